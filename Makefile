@@ -1,0 +1,42 @@
+# One-command set-up and test entry points. See README.md.
+PY ?= python3.11
+VENV ?= .venv
+BIN := $(VENV)/bin
+TORCH_PIN := torch==2.13.0
+EXTRAS ?= train,usd,dev
+
+.PHONY: setup system venv test test-all demo bench clean
+
+setup: system venv
+
+# System pieces: libLLVM >= 16 for Mitsuba's llvm_ad_rgb variant (falls back to scalar_rgb without it).
+system:
+	@if ! ls /usr/lib/x86_64-linux-gnu/libLLVM-19.so* >/dev/null 2>&1 && ! ls /usr/lib/*/libLLVM.so.19* >/dev/null 2>&1; then \
+	  if command -v apt-get >/dev/null 2>&1 && [ "$$(id -u)" = 0 ]; then \
+	    (apt-get update -qq && apt-get install -y -qq libllvm19) || echo "warning: could not install libllvm19; Mitsuba will fall back to scalar_rgb"; \
+	  else echo "warning: install libLLVM >= 16 (Debian: libllvm19) for Mitsuba's fast variant"; fi; \
+	fi
+
+$(BIN)/python:
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+
+# The CPU torch is installed first so that no CUDA build is pulled by the train extra.
+venv: $(BIN)/python
+	$(BIN)/pip install -q $(TORCH_PIN)
+	$(BIN)/pip install -q -e ".[$(EXTRAS)]"
+
+test: setup
+	$(BIN)/python -m pytest -q -m "not slow"
+
+test-all: setup
+	$(BIN)/python -m pytest -q
+
+demo: setup
+	$(BIN)/hiss-gen render --scenes 2 --out data/demo
+
+bench: setup
+	$(BIN)/python bench/scene_bench.py
+
+clean:
+	rm -rf $(VENV) build *.egg-info .pytest_cache

@@ -1,0 +1,43 @@
+"""Atomic file writes: write to a temp file in the same folder, fsync, then rename, so readers
+never see a half-written file and a killed process leaves only ``*.tmp*`` debris (ignored and
+cleaned by resume)."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+
+def atomic_write_bytes(path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically."""
+    atomic_write_with(path, lambda tmp: Path(tmp).write_bytes(data))
+
+
+def atomic_write_text(path, text: str) -> None:
+    """Write ``text`` (UTF-8) to ``path`` atomically."""
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def atomic_write_with(path, writer: Callable[[str], object]) -> None:
+    """Call ``writer(tmp_path)`` to produce the file, then rename it onto ``path``.
+
+    The temp name keeps the real suffix (``x.tmp123.png``) so writers that pick a codec by
+    extension (OpenCV, OpenEXR) work. On any error the temp file is removed and the error raised.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.stem + ".tmp", suffix=path.suffix)
+    os.close(fd)
+    try:
+        writer(tmp)
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
