@@ -1,0 +1,329 @@
+"""Training / model / diffusion configuration as documented dataclasses (one docstring per field),
+named model presets, and JSON round-tripping. The resolved :class:`TrainConfig` is saved as
+``{out}/config.json`` and, inside every checkpoint, as ``d3roma_config.json``.
+
+Sizes are ``(width, height)`` in pixels everywhere in this module (as on the CLI: ``320x240``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from typing import Any
+
+from hiss_gen.errors import ConfigError, unknown_name
+
+SOURCE_KINDS = ("auto", "shards", "folders", "hiss", "sceneflow")
+HFLIP_MODES = ("off", "auto", "swap", "plain")
+PREDICTION_TYPES = ("sample", "epsilon", "v_prediction")
+NOISE_TYPES = ("gaussian", "pyramid")
+LOSS_TYPES = ("mse", "l1")
+MIXED_PRECISION = ("no", "fp16", "bf16")
+MINMAX_SOURCES = ("raw", "gt")
+
+
+@dataclass
+class SourceConfig:
+    """One training data source (mixed with the others at the batch level)."""
+
+    path: str = ""
+    """Shard folder (``.../shards`` with ``{split}-*.tar``), our folder layout root, a published
+    HISS root (``{root}/{split}/**/*depth.exr``) or a SceneFlow root."""
+    kind: str = "auto"
+    """One of ``SOURCE_KINDS``; ``auto`` detects from the folder contents."""
+    weight: float = 1.0
+    """Relative probability that a batch is drawn from this source."""
+    split: str = "train"
+    """Split to train on (shard prefix / sub-folder; for SceneFlow ``TRAIN``/``TEST``)."""
+    skip_words: tuple[str, ...] = ()
+    """Skip frames whose path contains any of these words (the official HISS loader skips
+    ``glass``, ``mirror``, ``bed``); empty = keep everything."""
+    raw_dir: str = ""
+    """SceneFlow only: root of precomputed raw disparity PFMs mirroring ``disparity/``; empty =
+    compute raw disparity on the fly with OpenCV SGBM."""
+    fxb: float = 0.0
+    """Override ``fx * baseline`` (px*m) for sources without meta.json (0 = default: HISS camera
+    446.31 * 0.055; SceneFlow 1050 * 1.0)."""
+
+
+@dataclass
+class DataConfig:
+    """Data loading, augmentation and normalisation."""
+
+    sources: list[SourceConfig] = field(default_factory=list)
+    """Training sources; batches are drawn from one source at a time by weight."""
+    val_path: str = ""
+    """Source for validation (default: the first source)."""
+    val_split: str = "val"
+    """Held-out split for validation EPE. If the source has no such split, ``val_fraction`` of
+    the training frames (chosen by a hash of the frame key) is held out instead."""
+    val_fraction: float = 0.1
+    """Fraction of frame keys held out when there is no ``val_split`` (0 disables validation)."""
+    val_max_frames: int = 8
+    """At most this many validation frames per validation run."""
+    crop: tuple[int, int] = (320, 240)
+    """Random crop ``(W, H)`` (the paper: 320x240). Must fit inside every image."""
+    resize: tuple[int, int] | None = None
+    """Resize whole images to ``(W, H)`` before cropping (disparity scaled with the width);
+    ``None`` keeps the native resolution."""
+    hflip: str = "off"
+    """Horizontal flip augmentation: ``off`` (paper); ``swap`` mirrors both views and swaps them
+    (GT and raw disparity re-projected into the new left view, occlusions marked invalid);
+    ``plain`` mirrors (only for modes without a stereo pair); ``auto`` picks swap/plain."""
+    flip_prob: float = 0.5
+    """Probability of a flip when ``hflip`` is not ``off``."""
+    norm: str = "fixed"
+    """Disparity normalisation (``d3roma.normalize.NORM_MODES``): ``fixed`` or ``minmax``."""
+    max_disp: float = 128.0
+    """Upper bound (px) of the ``fixed`` normalisation (official default 128)."""
+    minmax_source: str = "raw"
+    """``minmax`` only: range taken from the ``raw`` disparity (invertible at inference) or the
+    ``gt`` (scale-and-shift invariant; the ``rgb`` mode forces ``gt``)."""
+    batch_size: int = 6
+    """Per-process batch size (the paper: 6 per GPU x 8 GPUs)."""
+    num_workers: int = 2
+    """DataLoader worker processes per source (0 = load in the main process)."""
+    shuffle_buffer: int = 256
+    """Shard streams: samples held in the shuffle buffer of each worker."""
+    min_depth: float = 0.0
+    """Valid GT depth lower bound (m); 0 = from each frame's meta.json camera (HISS: 0.2)."""
+    max_depth: float = 0.0
+    """Valid GT depth upper bound (m); 0 = from meta.json (HISS: 5.0)."""
+
+
+@dataclass
+class ModelConfig:
+    """The denoising UNet (diffusers ``UNet2DModel``) or a pretrained latent variant."""
+
+    preset: str = "d3roma-pixel"
+    """Name in ``MODEL_PRESETS`` this config was built from (informational once resolved)."""
+    block_out_channels: tuple[int, ...] = (128, 128, 256, 256, 512, 512)
+    """Channels per resolution level; the input must be a multiple of ``2**(levels-1)``
+    (inputs are padded and the output cropped back by ``d3roma.model.unet_forward``)."""
+    down_block_types: tuple[str, ...] = ("DownBlock2D",) * 4 + ("AttnDownBlock2D", "DownBlock2D")
+    """diffusers down block per level (spatial attention at the second-to-last level)."""
+    up_block_types: tuple[str, ...] = ("UpBlock2D", "AttnUpBlock2D") + ("UpBlock2D",) * 4
+    """diffusers up block per level, deepest first."""
+    layers_per_block: int = 2
+    """ResNet layers per block."""
+    norm_num_groups: int = 32
+    """GroupNorm groups (must divide every channel count)."""
+    attention_head_dim: int = 8
+    """Channels per attention head."""
+    pretrained_dir: str = ""
+    """Local directory with a pretrained ``unet/`` (and ``vae/`` if ``latent``); its ``conv_in``
+    is widened to the conditioning channels. Never downloads."""
+    latent: bool = False
+    """Latent variant: disparity and conditions are encoded with the VAE in ``pretrained_dir``."""
+
+
+@dataclass
+class DiffusionConfig:
+    """DDPM training objective."""
+
+    num_train_timesteps: int = 128
+    """Diffusion steps T (the paper: 128)."""
+    beta_schedule: str = "squaredcos_cap_v2"
+    """diffusers beta schedule (cosine, as in the paper)."""
+    beta_start: float = 1e-4
+    """First beta (used by linear schedules)."""
+    beta_end: float = 0.02
+    """Last beta (used by linear schedules)."""
+    prediction_type: str = "sample"
+    """Network target: ``sample`` (x0), ``epsilon`` or ``v_prediction``."""
+    clip_sample: bool = True
+    """Clip x0 to [-clip_sample_range, clip_sample_range] while sampling (official default)."""
+    clip_sample_range: float = 1.0
+    """Range of ``clip_sample``."""
+    noise: str = "gaussian"
+    """``gaussian`` or ``pyramid`` (multi-resolution noise, Marigold)."""
+    pyramid_discount: float = 0.9
+    """Pyramid noise: weight ratio between successive (coarser) levels."""
+    loss: str = "mse"
+    """``mse`` (paper) or ``l1``, averaged over valid GT pixels."""
+    val_inference_steps: int = 10
+    """DDPM steps of the validation sampler."""
+
+
+@dataclass
+class OptimConfig:
+    """Optimiser, accumulation, EMA."""
+
+    lr: float = 1e-4
+    """Constant learning rate of AdamW (after warm-up)."""
+    weight_decay: float = 0.0
+    """AdamW weight decay."""
+    adam_betas: tuple[float, float] = (0.9, 0.999)
+    """AdamW betas."""
+    warmup_steps: int = 0
+    """Linear warm-up steps (0: constant from the start)."""
+    grad_accum: int = 1
+    """Gradient accumulation steps per optimiser step."""
+    max_grad_norm: float = 1.0
+    """Gradient clipping (0 disables)."""
+    ema: bool = False
+    """Keep an exponential moving average of the weights (exported as the run's ``unet/``)."""
+    ema_decay: float = 0.999
+    """EMA decay."""
+
+
+@dataclass
+class TrainConfig:
+    """A whole training run (what ``d3roma-train`` resolves and saves as ``config.json``)."""
+
+    out: str = "runs/exp"
+    """Run folder: config.json, checkpoints/, logs/, and the final ``unet/``, ``scheduler/``."""
+    cond: str = "left+right+raw"
+    """Conditioning mode (``d3roma.conditioning.COND_MODES``)."""
+    seed: int = 0
+    """Seed of everything random (data order, crops, noise, timesteps, init)."""
+    max_steps: int = 100_000
+    """Optimiser steps to train."""
+    mixed_precision: str = "no"
+    """Accelerate mixed precision: ``no``, ``fp16``, ``bf16``."""
+    save_every: int = 1000
+    """Save a resumable checkpoint every N optimiser steps (and at the end)."""
+    val_every: int = 1000
+    """Validation EPE every N optimiser steps (0 disables)."""
+    log_every: int = 10
+    """TensorBoard scalars every N optimiser steps."""
+    keep_checkpoints: int = 3
+    """Keep the newest N checkpoints (0 = all)."""
+    data: DataConfig = field(default_factory=DataConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    diffusion: DiffusionConfig = field(default_factory=DiffusionConfig)
+    optim: OptimConfig = field(default_factory=OptimConfig)
+
+
+# ------------------------------------------------------------------------------------- presets
+MODEL_PRESETS: dict[str, ModelConfig] = {
+    # The paper's DREDS / HISS network: 6 levels, attention at the second-to-last; 113.7 M params.
+    "d3roma-pixel": ModelConfig(preset="d3roma-pixel"),
+    # One-GPU / CPU-debug size: 4 levels (inputs padded to multiples of 8); ~7 M params.
+    "small": ModelConfig(
+        preset="small",
+        block_out_channels=(32, 64, 128, 128),
+        down_block_types=("DownBlock2D", "DownBlock2D", "AttnDownBlock2D", "DownBlock2D"),
+        up_block_types=("UpBlock2D", "AttnUpBlock2D", "UpBlock2D", "UpBlock2D"),
+        layers_per_block=2,
+        norm_num_groups=16,
+    ),
+    # Tests: 2 levels, a few thousand parameters, runs a step in milliseconds on CPU.
+    "tiny": ModelConfig(
+        preset="tiny",
+        block_out_channels=(16, 32),
+        down_block_types=("DownBlock2D", "DownBlock2D"),
+        up_block_types=("UpBlock2D", "UpBlock2D"),
+        layers_per_block=1,
+        norm_num_groups=8,
+    ),
+}
+
+
+def model_preset(name: str) -> ModelConfig:
+    """A copy of ``MODEL_PRESETS[name]``; ConfigError (with the closest name) if unknown."""
+    if name not in MODEL_PRESETS:
+        raise unknown_name("model preset", name, MODEL_PRESETS, "--preset")
+    return dataclasses.replace(MODEL_PRESETS[name])
+
+
+# ---------------------------------------------------------------------------------- validation
+def _choice(value, allowed, option: str) -> None:
+    if value not in allowed:
+        raise unknown_name("value", value, allowed, option)
+
+
+def validate(cfg: TrainConfig) -> TrainConfig:
+    """Check every enumerated / ranged field; raise ConfigError naming the option. Returns cfg."""
+    from d3roma.conditioning import check_mode
+    from d3roma.normalize import NORM_MODES
+
+    check_mode(cfg.cond)
+    d, m, f, o = cfg.data, cfg.model, cfg.diffusion, cfg.optim
+    _choice(d.norm, NORM_MODES, "--norm")
+    _choice(d.hflip, HFLIP_MODES, "--hflip")
+    _choice(d.minmax_source, MINMAX_SOURCES, "--minmax-source")
+    _choice(f.prediction_type, PREDICTION_TYPES, "--prediction-type")
+    _choice(f.noise, NOISE_TYPES, "--noise")
+    _choice(f.loss, LOSS_TYPES, "--loss")
+    _choice(cfg.mixed_precision, MIXED_PRECISION, "--mixed-precision")
+    for s in d.sources:
+        _choice(s.kind, SOURCE_KINDS, "--data kind")
+        if s.weight <= 0:
+            raise ConfigError(f"--data {s.path}: weight must be > 0, got {s.weight}")
+    for name, val in (("--crop", d.crop), ("--resize", d.resize)):
+        if val is not None and (len(val) != 2 or min(val) <= 0):
+            raise ConfigError(f"{name}: expected WxH with positive sizes, got {val}")
+    positive = {"--batch-size": d.batch_size, "--max-steps": cfg.max_steps,
+                "--timesteps": f.num_train_timesteps, "--grad-accum": o.grad_accum,
+                "--save-every": cfg.save_every, "--val-steps": f.val_inference_steps}
+    for name, val in positive.items():
+        if val <= 0:
+            raise ConfigError(f"{name}: must be > 0, got {val}")
+    if not o.lr > 0:
+        raise ConfigError(f"--lr: must be > 0, got {o.lr}")
+    if d.max_disp <= 0:
+        raise ConfigError(f"--max-disp: must be > 0, got {d.max_disp}")
+    if not 0.0 <= d.val_fraction < 1.0:
+        raise ConfigError(f"--val-fraction: must be in [0, 1), got {d.val_fraction}")
+    if len(m.down_block_types) != len(m.block_out_channels) or len(m.up_block_types) != len(
+            m.block_out_channels):
+        raise ConfigError("model: block_out_channels, down_block_types and up_block_types must "
+                          f"have the same length, got {m.block_out_channels}, "
+                          f"{m.down_block_types}, {m.up_block_types}")
+    bad = [c for c in m.block_out_channels if c % m.norm_num_groups]
+    if bad:
+        raise ConfigError(f"model: norm_num_groups {m.norm_num_groups} does not divide channels {bad}")
+    if m.latent and not m.pretrained_dir:
+        raise ConfigError("--latent needs --pretrained DIR (a local folder with unet/ and vae/)")
+    return cfg
+
+
+# ---------------------------------------------------------------------------------------- JSON
+def to_dict(cfg) -> dict[str, Any]:
+    """Plain-JSON dict of a config dataclass (tuples become lists)."""
+    return json.loads(json.dumps(dataclasses.asdict(cfg)))
+
+
+def _build(cls, data: dict, where: str):
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where}: expected an object, got {type(data).__name__}")
+    names = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = [k for k in data if k not in names]
+    if unknown:
+        raise unknown_name("config field", unknown[0], names, where)
+    kwargs = {}
+    sub = {"data": DataConfig, "model": ModelConfig, "diffusion": DiffusionConfig,
+           "optim": OptimConfig}
+    for k, v in data.items():
+        if cls is TrainConfig and k in sub:
+            kwargs[k] = _build(sub[k], v, f"{where}.{k}")
+        elif cls is DataConfig and k == "sources":
+            kwargs[k] = [_build(SourceConfig, s, f"{where}.sources[{i}]") for i, s in enumerate(v)]
+        elif isinstance(v, list):
+            kwargs[k] = tuple(v)
+        else:
+            kwargs[k] = v
+    return cls(**kwargs)
+
+
+def from_dict(data: dict, where: str = "config") -> TrainConfig:
+    """Inverse of :func:`to_dict` for a TrainConfig; unknown fields raise ConfigError."""
+    return _build(TrainConfig, data, where)
+
+
+def save_config(cfg: TrainConfig, path) -> None:
+    """Write ``cfg`` as indented JSON, atomically."""
+    from hiss_gen.io import atomic_write_text
+
+    atomic_write_text(path, json.dumps(to_dict(cfg), indent=2) + "\n")
+
+
+def load_config(path) -> TrainConfig:
+    """Read a TrainConfig JSON written by :func:`save_config`."""
+    try:
+        data = json.loads(open(path, encoding="utf-8").read())
+    except (OSError, json.JSONDecodeError) as e:
+        raise ConfigError(f"{path}: cannot read config ({e})") from e
+    return from_dict(data, str(path))

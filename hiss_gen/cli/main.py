@@ -1,0 +1,134 @@
+"""``hiss-gen`` command line. Each subcommand parses and validates its arguments, then calls one
+function of the pipeline. User errors (:class:`hiss_gen.errors.HissError`) print one clear
+message and exit 2; nothing partial is left behind (all writes are atomic)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def _cmd_scenes(args) -> int:
+    from hiss_gen.compose import list_recipes, load_recipe
+
+    for name in list_recipes():
+        r = load_recipe(name)
+        desc = getattr(r, "description", "") or ""
+        print(f"{name:16s} {desc}")
+    return 0
+
+
+def _cmd_materials(args) -> int:
+    from hiss_gen.assets import list_presets, load_preset
+
+    names = list_presets(cls=args.cls)
+    for name in names:
+        p = load_preset(name)
+        print(f"{name:22s} {p.cls}  {p.bsdf:11s} {getattr(p, 'description', '') or ''}")
+    return 0
+
+
+def _cmd_cameras(args) -> int:
+    from hiss_gen.sensor import get_rig, list_rigs
+
+    for name in list_rigs():
+        r = get_rig(name)
+        print(
+            f"{name:6s} {r.ir.width}x{r.ir.height} fx={r.ir.fx:.3f} fy={r.ir.fy:.3f} "
+            f"cx={r.ir.cx:.3f} cy={r.ir.cy:.3f} baseline={r.baseline:.4f} m "
+            f"projector={r.projector.pattern}@{r.projector.x:+.3f} m"
+        )
+    return 0
+
+
+def _cmd_scene(args) -> int:
+    from hiss_gen.compose import load_recipe
+    from hiss_gen.run.scene_job import make_scene
+    from hiss_gen.sensor import get_rig, parse_resolution
+
+    recipe = load_recipe(args.recipe)
+    res = parse_resolution(args.resolution) if args.resolution else None
+    rig = get_rig(args.camera, resolution=res)
+    scene, t = make_scene(args.recipe, args.seed, rig, args.views)
+    out = Path(args.out)
+    # Derived outputs first, the scene JSON last: a failure leaves no scene.json behind.
+    if args.usd:
+        from hiss_gen.export.usd import write_usd
+
+        write_usd(scene, args.usd)
+    if args.preview:
+        from hiss_gen.export.preview import write_preview
+
+        write_preview(scene, args.preview)
+    scene.save(out)
+    print(
+        f"{out}: recipe {recipe.name}, seed {args.seed}, {len(scene.furniture)} furniture, "
+        f"{len(scene.objects)} objects kept, {len(scene.dropped)} dropped, {len(scene.views)} views "
+        f"(compose {t.compose:.2f} s, physics {t.physics:.2f} s, views {t.views:.2f} s)"
+    )
+    return 0
+
+
+def _cmd_render(args) -> int:
+    from hiss_gen.run.render import RenderJobConfig, render_dataset
+
+    cfg = RenderJobConfig.from_cli(args)
+    summary = render_dataset(cfg)
+    return 0 if summary.failed == 0 else 1
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="hiss-gen",
+        description="Generate HISS-style active-stereo data (IR pair, raw and GT depth) of "
+        "specular, transparent and diffuse objects.",
+    )
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    s = sub.add_parser("scenes", help="list the bundled scene recipes")
+    s.set_defaults(func=_cmd_scenes)
+
+    s = sub.add_parser("materials", help="list the material presets")
+    s.add_argument("--cls", choices=["S", "T", "D"], help="only this class")
+    s.set_defaults(func=_cmd_materials)
+
+    s = sub.add_parser("cameras", help="list the camera presets")
+    s.set_defaults(func=_cmd_cameras)
+
+    s = sub.add_parser("scene", help="compose and settle one scene, write it as JSON")
+    s.add_argument("--recipe", required=True, help="recipe name (see `hiss-gen scenes`) or YAML path")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--out", required=True, help="scene JSON to write")
+    s.add_argument("--camera", default="d415", help="d415 | d435 | hiss | FILE.yaml")
+    s.add_argument("--resolution", default=None, help="WxH, e.g. 640x360 (default: preset's)")
+    s.add_argument("--views", type=int, default=3, help="camera views to sample")
+    s.add_argument("--usd", default=None, help="also write the scene as USD (.usda/.usdc)")
+    s.add_argument("--preview", default=None, help="also write a top-down + oblique preview PNG")
+    s.set_defaults(func=_cmd_scene)
+
+    s = sub.add_parser("render", help="compose, settle and render N scenes into a dataset")
+    from hiss_gen.run.render import add_render_args
+
+    add_render_args(s)
+    s.set_defaults(func=_cmd_render)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    from hiss_gen.errors import HissError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except HissError as e:
+        print(f"hiss-gen {args.command}: error: {e}", file=sys.stderr)
+        return e.exit_code
+    except KeyboardInterrupt:
+        print("interrupted; re-run the same command to resume", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

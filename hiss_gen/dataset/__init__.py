@@ -1,0 +1,1 @@
+"""Dataset I/O: frame schema, image codecs, folder writer (layout ``hiss``)."""

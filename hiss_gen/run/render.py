@@ -1,0 +1,286 @@
+"""``hiss-gen render``: compose, settle and render N scenes into the D3RoMa folder layout.
+
+Reading order: config -> plan (scene index -> recipe, seed, split) -> per scene: make the scene
+(compose + physics + views) -> per view: render passes, raw depth by SGBM, write the frame.
+Re-running the same command resumes: frames whose ``_meta.json`` carries the same config hash are
+skipped, and since every seed derives from (base seed, scene index, view index) the result is the
+same bytes as an uninterrupted run.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+from hiss_gen.errors import ConfigError, HissError
+
+DEFAULT_SPLITS = {"train": 0.8, "val": 0.1, "test": 0.1}
+
+
+class RenderJobConfig(BaseModel):
+    """Everything that defines a render run. Fields that change frames enter the config hash."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    scenes: int = Field(2, ge=1, description="number of scenes to compose and render")
+    out: Path = Field(Path("data"), description="output root")
+    recipes: list[str] = Field(default_factory=list, description="recipes to cycle (all if empty)")
+    views_per_scene: int = Field(3, ge=1, description="camera views per scene")
+    camera: str = Field("d415", description="d415 | d435 | hiss | FILE.yaml")
+    resolution: str | None = Field("640x360", description="WxH of the IR/depth images")
+    spp_rgb: int = Field(16, ge=1, description="samples per pixel of the colour pass")
+    spp_ir: int = Field(16, ge=1, description="samples per pixel of each IR image")
+    seed: int = Field(0, ge=0, description="base seed; per-frame seeds derive from it")
+    renderer: str = Field("mitsuba", description="renderer backend")
+    threads: int | None = Field(None, ge=1, description="render threads (None: all cores)")
+    ir_noise: bool = Field(True, description="add shot + read noise to the IR images")
+    splits: dict[str, float] = Field(default_factory=lambda: dict(DEFAULT_SPLITS))
+
+    @field_validator("splits")
+    @classmethod
+    def _splits(cls, v):
+        if not v or any(f < 0 for f in v.values()) or sum(v.values()) <= 0:
+            raise ValueError(f"split fractions must be >= 0 and sum > 0, got {v}")
+        return v
+
+    def frame_hash(self) -> str:
+        """sha256 (16 hex) of the fields that change frame content."""
+        keys = ("recipes", "views_per_scene", "camera", "resolution", "spp_rgb", "spp_ir",
+                "seed", "renderer", "ir_noise", "splits")
+        d = {k: getattr(self, k) for k in keys}
+        if self.camera.endswith((".yaml", ".yml")) and Path(self.camera).is_file():
+            d["camera_file"] = hashlib.sha256(Path(self.camera).read_bytes()).hexdigest()
+        return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+
+    @classmethod
+    def from_cli(cls, args) -> RenderJobConfig:
+        recipes = [r for part in (args.recipes or []) for r in part.split(",") if r]
+        try:
+            return cls(
+                scenes=args.scenes, out=Path(args.out), recipes=recipes,
+                views_per_scene=args.views_per_scene, camera=args.camera,
+                resolution=args.resolution, spp_rgb=args.spp_rgb, spp_ir=args.spp_ir,
+                seed=args.seed, renderer=args.renderer, threads=args.threads,
+                ir_noise=not args.no_ir_noise,
+            )
+        except ValueError as e:
+            raise ConfigError(f"invalid render option: {e}") from None
+
+
+def add_render_args(p) -> None:
+    """Add ``hiss-gen render`` options to an argparse parser."""
+    p.add_argument("--scenes", type=int, required=True, help="number of scenes")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--recipes", action="append", help="comma-separated recipes (default: all)")
+    p.add_argument("--views-per-scene", type=int, default=3)
+    p.add_argument("--camera", default="d415", help="d415 | d435 | hiss | FILE.yaml")
+    p.add_argument("--resolution", default="640x360", help="640x360 | 1280x720 | WxH")
+    p.add_argument("--spp-rgb", type=int, default=16)
+    p.add_argument("--spp-ir", type=int, default=16)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--renderer", default="mitsuba", help="mitsuba | blender")
+    p.add_argument("--threads", type=int, default=None)
+    p.add_argument("--no-ir-noise", action="store_true", help="disable IR sensor noise")
+
+
+@dataclass
+class SceneJob:
+    """One unit of work: one scene with all its views."""
+
+    index: int
+    recipe: str
+    seed: int
+    split: str
+
+
+@dataclass
+class RenderSummary:
+    frames_done: int = 0
+    frames_skipped: int = 0
+    failed: int = 0
+    errors: list[str] = field(default_factory=list)
+    stage_seconds: dict[str, float] = field(default_factory=dict)
+
+
+def plan_jobs(cfg: RenderJobConfig) -> list[SceneJob]:
+    """Scene index -> (recipe, seed, split); recipes cycle in the given order."""
+    from hiss_gen.compose import list_recipes, load_recipe
+    from hiss_gen.run.seeds import assign_split, scene_seed
+
+    recipes = cfg.recipes or list_recipes()
+    for r in recipes:
+        load_recipe(r)  # fail early with the recipe's own error
+    return [
+        SceneJob(i, recipes[i % len(recipes)], scene_seed(cfg.seed, i), assign_split(cfg.seed, i, cfg.splits))
+        for i in range(cfg.scenes)
+    ]
+
+
+def build_meta(scene, view, rig, job: SceneJob, cfg: RenderJobConfig, renderer, extra: dict) -> dict:
+    """The per-frame metadata dict (see DATASET_FORMAT.md)."""
+    import hiss_gen
+    from hiss_gen.run.seeds import frame_seed
+    from hiss_gen.sensor import rig_poses
+
+    poses = rig_poses(rig, np.asarray(view.cam_to_world))
+    objects = {
+        str(o.id): {"name": o.name, "family": o.family, "material": o.material.preset, "cls": o.material.cls}
+        for o in scene.objects
+    }
+    return {
+        "scene_id": scene.scene_id,
+        "view": view.index,
+        "split": job.split,
+        "seed": frame_seed(cfg.seed, job.index, view.index),
+        "scene_seed": job.seed,
+        "scene_index": job.index,
+        "recipe": scene.recipe,
+        "surface": view.support,
+        "camera": {
+            "name": rig.name, "width": rig.ir.width, "height": rig.ir.height,
+            "fx": rig.ir.fx, "fy": rig.ir.fy, "cx": rig.ir.cx, "cy": rig.ir.cy,
+            "baseline": rig.baseline, "min_depth": rig.min_depth, "max_depth": rig.max_depth,
+            "color": rig.color.model_dump(), "color_x": rig.color_x, "projector_x": rig.projector.x,
+            "projector_pattern": rig.projector.pattern,
+        },
+        "poses": {k: np.asarray(v).tolist() for k, v in poses.items()},
+        "objects": objects,
+        "renderer": {
+            "name": renderer.name, "version": renderer.version, "variant": renderer.variant,
+            "spp_rgb": cfg.spp_rgb, "spp_ir": cfg.spp_ir,
+        },
+        "config_hash": cfg.frame_hash(),
+        "hiss_gen_version": hiss_gen.__version__,
+        **extra,
+    }
+
+
+def render_view(scene, view, rig, renderer, settings, rng, timings: dict) -> dict[str, np.ndarray]:
+    """Render all passes of one view and run the sensor model. Returns the frame arrays
+    (keys of :mod:`hiss_gen.dataset.schema`); adds wall seconds per stage to ``timings``."""
+    from hiss_gen.sensor import raw_depth
+
+    frame: dict[str, np.ndarray] = {}
+    for pass_name, stage in (("gt", "pass_one"), ("color", "color"), ("ir", "ir_pair")):
+        t0 = time.perf_counter()
+        out = renderer.render(scene, view, [pass_name], settings, rng)
+        timings[stage] = timings.get(stage, 0.0) + time.perf_counter() - t0
+        frame.update(out)
+    if "rgb" in frame:
+        frame["rgb_gt"] = frame.pop("rgb")
+    t0 = time.perf_counter()
+    frame["raw_disp"], frame["raw_depth"] = raw_depth(frame["ir_l"], frame["ir_r"], rig)
+    timings["sgbm"] = timings.get("sgbm", 0.0) + time.perf_counter() - t0
+    depth = frame["depth"]
+    frame["disp"] = np.where(depth > 0, rig.fxb / np.maximum(depth, 1e-12), 0.0).astype(np.float32)
+    return frame
+
+
+def run_scene_job(job: SceneJob, cfg: RenderJobConfig, rig, renderer, settings_base, summary: RenderSummary,
+                  on_frame=None) -> None:
+    """Compose, settle and render one scene's views, skipping frames already complete."""
+    from hiss_gen.dataset.folder import frame_prefix, is_complete, write_frame
+    from hiss_gen.run.scene_job import make_scene
+    from hiss_gen.run.seeds import frame_seed, view_rng
+
+    st = summary.stage_seconds
+    scene, t = make_scene(job.recipe, job.seed, rig, cfg.views_per_scene)
+    st["compose"] = st.get("compose", 0.0) + t.compose
+    st["physics"] = st.get("physics", 0.0) + t.physics + t.views
+    scene_dir = Path(cfg.out) / job.split / scene.scene_id
+    h = cfg.frame_hash()
+    for view in scene.views:
+        prefix = frame_prefix(cfg.out, job.split, scene.scene_id, view.support, view.index)
+        if is_complete(prefix, h):
+            summary.frames_skipped += 1
+            if on_frame:
+                on_frame()
+            continue
+        rng = view_rng(cfg.seed, job.index, view.index)
+        settings = settings_base.model_copy(update={"seed": frame_seed(cfg.seed, job.index, view.index)})
+        frame = render_view(scene, view, rig, renderer, settings, rng, st)
+        extra = {}
+        lighting = getattr(renderer, "last_lighting", None)
+        if lighting is not None:
+            extra["lighting"] = lighting.model_dump(mode="json") if hasattr(lighting, "model_dump") else lighting
+        meta = build_meta(scene, view, rig, job, cfg, renderer, extra)
+        t0 = time.perf_counter()
+        write_frame(prefix, frame, meta)
+        st["writing"] = st.get("writing", 0.0) + time.perf_counter() - t0
+        summary.frames_done += 1
+        if on_frame:
+            on_frame()
+    scene.save(scene_dir / "scene.json")
+
+
+def _clean_temp(out: Path) -> None:
+    """Remove temp files left by a killed run (atomic writes name them ``*.tmp*``)."""
+    if out.is_dir():
+        for p in out.rglob("*.tmp*"):
+            if p.is_file():
+                p.unlink()
+
+
+def render_dataset(cfg: RenderJobConfig, progress: bool = True) -> RenderSummary:
+    """Render the whole run described by ``cfg`` (resuming), with a progress bar."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from hiss_gen.render import RenderSettings, get_renderer
+    from hiss_gen.sensor import get_rig, parse_resolution
+
+    res = parse_resolution(cfg.resolution) if cfg.resolution else None
+    rig = get_rig(cfg.camera, resolution=res)
+    renderer = get_renderer(cfg.renderer)
+    settings = RenderSettings(spp_rgb=cfg.spp_rgb, spp_ir=cfg.spp_ir, threads=cfg.threads, ir_noise=cfg.ir_noise)
+    jobs = plan_jobs(cfg)
+    out = Path(cfg.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".write_probe"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as e:
+        raise HissError(f"--out {out}: output folder is not writable: {e}") from None
+    _clean_temp(out)
+    summary = RenderSummary()
+    total = len(jobs) * cfg.views_per_scene
+    t_start = time.perf_counter()
+    cols = [
+        TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+        TextColumn("{task.fields[rate]}"), TimeRemainingColumn(),
+    ]
+    with Progress(*cols, disable=not progress, transient=False) as bar:
+        t_scenes = bar.add_task("scenes", total=len(jobs), rate="")
+        t_frames = bar.add_task("frames", total=total, rate="")
+
+        def on_frame():
+            bar.advance(t_frames)
+            mins = (time.perf_counter() - t_start) / 60
+            if summary.frames_done and mins > 0:
+                bar.update(t_frames, rate=f"{summary.frames_done / mins:.1f} frames/min")
+
+        for job in jobs:
+            try:
+                run_scene_job(job, cfg, rig, renderer, settings, summary, on_frame)
+            except HissError:
+                raise
+            except Exception as e:  # a scene that raises is recorded, the run goes on
+                summary.failed += 1
+                summary.errors.append(f"scene {job.index} ({job.recipe}, seed {job.seed}): {type(e).__name__}: {e}")
+            bar.advance(t_scenes)
+    wall = time.perf_counter() - t_start
+    print(
+        f"{summary.frames_done} frames rendered, {summary.frames_skipped} already complete, "
+        f"{summary.failed} scenes failed, {wall:.1f} s -> {out}"
+    )
+    for e in summary.errors:
+        print(f"  failed: {e}")
+    if summary.failed:
+        print("  re-run the same command to retry the failed scenes")
+    return summary

@@ -1,0 +1,271 @@
+"""Stereo rig presets (D415, D435, HISS) and user rig YAML files -> :class:`StereoRig`.
+
+Offsets follow the spec (``hiss_gen.spec``): every camera and the projector sit on the left IR
+camera's +x axis (OpenCV: +x is image right); the right IR camera is at ``+baseline``. A
+negative ``color_x`` puts the colour camera to the left of the left IR camera.
+
+Preset choices (facts in ``shared/design/SENSORS.md``):
+
+* ``d415`` - one real D415 unit: IR 640x360 fx = fy = 443.9146, cx = 315.9384, cy = 186.5704,
+  baseline 0.0547804 m, colour camera at color_x = -0.015 m. Colour intrinsics are *derived*
+  (not that unit's): the D415 colour FOV is about 69.4 x 42.5 deg, so at 640x360
+  fx = fy = 320 / tan(34.7 deg) = 462.1, principal point at the image centre (319.5, 179.5).
+  Projector at x = 0.041 m, the value the D3RoMa authors used for their D415 model (HISS);
+  DREDS put it at 0.51 * baseline = 0.028 m instead. The D415 projector sits between the IR
+  cameras; its exact offset only moves projector shadows. Depth 0.2 .. 5.0 m (the D415's
+  128-disparity search reaches 0.19 m at 640x360; RealSense quotes ~0.3 .. 10 m but
+  beyond ~5 m the raw depth error of a 55 mm baseline is over 10 %).
+* ``hiss`` - the idealised D415 of the HISS dataset: 640x360, fx = fy = 446.31, cx 319.5,
+  cy 179.5, baseline 0.055 m, colour coincident with the left IR camera (same intrinsics),
+  projector 0.041 m, depth 0.2 .. 5.0 m.
+* ``d435`` - nominal D435: baseline 0.050 m, depth HFOV 87 deg -> fx = fy = 320 / tan(43.5 deg)
+  = 337.2 at 640x360 (VFOV 56 deg), principal point at the centre; colour as the D415's
+  (69.4 deg HFOV) at color_x = -0.015 m; projector at 0.025 m (between the IR cameras, assumed)
+  with the wider, sparser ``d435`` pattern; depth 0.2 .. 5.0 m.
+
+Other resolutions (``resolution=(w, h)``) rescale with :meth:`CameraIntrinsics.scaled` (same
+FOV, pixel-centre convention: cx' = (cx + 0.5) * s - 0.5). The real unit's own table differs from
+that by up to 0.35 px in cx at 424x240.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from hiss_gen.errors import ConfigError, closest, unknown_name
+from hiss_gen.sensor.patterns import PATTERN_FOV_DEG, PATTERN_NAMES
+from hiss_gen.spec import CameraIntrinsics, Projector, StereoRig
+
+RIG_PRESETS: tuple[str, ...] = ("d415", "d435", "hiss")
+
+#: Common depth-stream resolutions offered in error messages, by aspect.
+COMMON_RESOLUTIONS: tuple[tuple[int, int], ...] = (
+    (1280, 720), (848, 480), (640, 360), (480, 270), (424, 240),
+    (1280, 800), (640, 400), (640, 480), (320, 240),
+)
+
+_ASPECT_TOL = 0.01
+
+
+def _centred(w: int, h: int, hfov_deg: float) -> CameraIntrinsics:
+    """Square-pixel intrinsics with the principal point at the image centre for a given HFOV."""
+    f = (w / 2) / math.tan(math.radians(hfov_deg) / 2)
+    return CameraIntrinsics(width=w, height=h, fx=f, fy=f, cx=w / 2 - 0.5, cy=h / 2 - 0.5)
+
+
+def _projector(pattern: str, x: float) -> Projector:
+    return Projector(pattern=pattern, fov=math.radians(PATTERN_FOV_DEG[pattern]), x=x)
+
+
+def _presets() -> dict[str, StereoRig]:
+    d415_ir = CameraIntrinsics(width=640, height=360, fx=443.9146, fy=443.9146, cx=315.9384, cy=186.5704)
+    hiss_ir = CameraIntrinsics(width=640, height=360, fx=446.31, fy=446.31, cx=319.5, cy=179.5)
+    color_69 = _centred(640, 360, 69.4)
+    return {
+        "d415": StereoRig(
+            name="d415", ir=d415_ir, baseline=0.0547804, color=color_69, color_x=-0.015,
+            min_depth=0.2, max_depth=5.0, projector=_projector("d415", 0.041),
+        ),
+        "hiss": StereoRig(
+            name="hiss", ir=hiss_ir, baseline=0.055, color=hiss_ir, color_x=0.0,
+            min_depth=0.2, max_depth=5.0, projector=_projector("d415", 0.041),
+        ),
+        "d435": StereoRig(
+            name="d435", ir=_centred(640, 360, 87.0), baseline=0.050, color=color_69, color_x=-0.015,
+            min_depth=0.2, max_depth=5.0, projector=_projector("d435", 0.025),
+        ),
+    }
+
+
+def list_rigs() -> tuple[str, ...]:
+    """Names of the built-in rig presets."""
+    return RIG_PRESETS
+
+
+def parse_resolution(text: str) -> tuple[int, int]:
+    """``"640x360"`` -> ``(640, 360)`` (width, height). Raises ConfigError on anything else."""
+    s = str(text).strip().lower().replace(" ", "")
+    parts = s.split("x")
+    if len(parts) == 2 and all(p.isdigit() for p in parts) and all(int(p) > 0 for p in parts):
+        return int(parts[0]), int(parts[1])
+    allowed = ", ".join(f"{w}x{h}" for w, h in COMMON_RESOLUTIONS)
+    raise ConfigError(f"resolution {text!r} is not WIDTHxHEIGHT (e.g. {allowed})")
+
+
+# ---------------------------------------------------------------------------------------------
+# user rig files
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class IntrinsicsFile(_Strict):
+    """Intrinsics in a rig file; ``fy`` defaults to ``fx``, ``cx``/``cy`` to the image centre
+    (W/2 - 0.5, H/2 - 0.5); ``hfov_deg`` may replace ``fx``."""
+
+    width: int = Field(gt=0)
+    height: int = Field(gt=0)
+    fx: float | None = Field(default=None, gt=0)
+    fy: float | None = Field(default=None, gt=0)
+    cx: float | None = None
+    cy: float | None = None
+    hfov_deg: float | None = Field(default=None, gt=0, lt=180)
+
+    @model_validator(mode="after")
+    def _need_f(self):
+        if (self.fx is None) == (self.hfov_deg is None):
+            raise ValueError("give exactly one of 'fx' or 'hfov_deg'")
+        return self
+
+    def build(self) -> CameraIntrinsics:
+        fx = self.fx if self.fx is not None else (self.width / 2) / math.tan(math.radians(self.hfov_deg) / 2)
+        return CameraIntrinsics(
+            width=self.width, height=self.height, fx=fx, fy=self.fy if self.fy is not None else fx,
+            cx=self.cx if self.cx is not None else self.width / 2 - 0.5,
+            cy=self.cy if self.cy is not None else self.height / 2 - 0.5,
+        )
+
+
+class ProjectorFile(_Strict):
+    """Projector in a rig file: ``pattern`` (built-in name or PNG path), ``fov_deg`` horizontal
+    (default: the pattern's design FOV, 80 deg for a PNG), ``power``, ``x`` metres."""
+
+    pattern: str = "d415"
+    fov_deg: float | None = Field(default=None, gt=0, lt=180)
+    power: float = Field(default=1.0, ge=0)
+    x: float = 0.041
+
+    def build(self) -> Projector:
+        fov = self.fov_deg if self.fov_deg is not None else PATTERN_FOV_DEG.get(self.pattern, 80.0)
+        return Projector(pattern=self.pattern, fov=math.radians(fov), power=self.power, x=self.x)
+
+
+class RigFile(_Strict):
+    """Schema of a user rig YAML file (unknown keys are errors). Example::
+
+        name: my_d415
+        ir: {width: 640, height: 360, fx: 443.9, cx: 315.9, cy: 186.6}
+        baseline: 0.0548          # metres, right IR at +x
+        color: {width: 640, height: 360, hfov_deg: 69.4}   # optional, default = ir
+        color_x: -0.015           # metres along +x from the left IR camera
+        min_depth: 0.2
+        max_depth: 5.0
+        projector: {pattern: d415, fov_deg: 80, x: 0.041}
+    """
+
+    name: str
+    ir: IntrinsicsFile
+    baseline: float = Field(gt=0)
+    color: IntrinsicsFile | None = None
+    color_x: float = 0.0
+    min_depth: float = Field(default=0.2, gt=0)
+    max_depth: float = Field(default=5.0, gt=0)
+    projector: ProjectorFile = ProjectorFile()
+
+    @model_validator(mode="after")
+    def _range(self):
+        if self.max_depth <= self.min_depth:
+            raise ValueError(f"max_depth ({self.max_depth}) must exceed min_depth ({self.min_depth})")
+        return self
+
+    def build(self) -> StereoRig:
+        ir = self.ir.build()
+        return StereoRig(
+            name=self.name, ir=ir, baseline=self.baseline,
+            color=self.color.build() if self.color is not None else ir, color_x=self.color_x,
+            min_depth=self.min_depth, max_depth=self.max_depth, projector=self.projector.build(),
+        )
+
+
+_SECTION_MODELS = {"ir": IntrinsicsFile, "color": IntrinsicsFile, "projector": ProjectorFile}
+
+
+def _format_validation(path: Path, err: ValidationError) -> str:
+    lines = []
+    for e in err.errors():
+        field = ".".join(str(p) for p in e["loc"]) or "(top level)"
+        msg = e["msg"]
+        if e["type"] == "extra_forbidden":
+            model = _SECTION_MODELS.get(str(e["loc"][0]) if len(e["loc"]) > 1 else "", RigFile)
+            allowed = list(model.model_fields)
+            msg = f"unknown field{closest(str(e['loc'][-1]), allowed)}; allowed: {', '.join(allowed)}"
+        elif "input" in e and e["type"] != "missing":
+            msg = f"{msg} (got {e['input']!r})"
+        lines.append(f"{path}: field '{field}': {msg}")
+    return "\n".join(lines)
+
+
+def load_rig_file(path) -> StereoRig:
+    """Read and validate a user rig YAML file; errors name the file, the field and the bad value."""
+    import yaml
+
+    p = Path(path)
+    try:
+        data = yaml.safe_load(p.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{p}: rig file not found") from None
+    except yaml.YAMLError as e:
+        raise ConfigError(f"{p}: not valid YAML: {e}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{p}: a rig file must be a mapping of fields ({', '.join(RigFile.model_fields)})")
+    try:
+        spec = RigFile.model_validate(data)
+    except ValidationError as e:
+        raise ConfigError(_format_validation(p, e)) from None
+    pat = spec.projector.pattern
+    if pat not in PATTERN_NAMES and not pat.lower().endswith(".png"):
+        raise unknown_name("projector pattern", pat, PATTERN_NAMES, where=f"{p}: field 'projector.pattern'")
+    try:
+        return spec.build()
+    except ValidationError as e:
+        raise ConfigError(_format_validation(p, e)) from None
+
+
+# ---------------------------------------------------------------------------------------------
+
+
+def rescale_rig(rig: StereoRig, width: int, height: int) -> StereoRig:
+    """The rig at another IR resolution (colour camera scaled by the same factors, so the colour
+    image keeps the IR image's size ratio). Refuses a change of aspect ratio over 1 %."""
+    ir = rig.ir
+    if (width, height) == (ir.width, ir.height):
+        return rig
+    a0, a1 = ir.width / ir.height, width / height
+    if abs(a1 / a0 - 1.0) > _ASPECT_TOL:
+        same = [f"{w}x{h}" for w, h in COMMON_RESOLUTIONS if abs((w / h) / a0 - 1.0) <= _ASPECT_TOL]
+        raise ConfigError(
+            f"resolution {width}x{height} (aspect {a1:.4f}) does not match rig {rig.name!r} "
+            f"({ir.width}x{ir.height}, aspect {a0:.4f}); allowed: any WIDTHxHEIGHT within 1 % of "
+            f"that aspect, e.g. {', '.join(same) or f'{ir.width}x{ir.height}'}"
+        )
+    sx, sy = width / ir.width, height / ir.height
+    c = rig.color
+    cw, ch = max(1, round(c.width * sx)), max(1, round(c.height * sy))
+    return rig.model_copy(update={"ir": ir.scaled(width, height), "color": c.scaled(cw, ch)})
+
+
+def get_rig(name_or_path: str, resolution: tuple[int, int] | None = None) -> StereoRig:
+    """A preset name (``RIG_PRESETS``) or a path to a rig YAML file -> :class:`StereoRig`,
+    optionally at another IR ``resolution`` (width, height) with rescaled intrinsics.
+
+    Unknown names raise ConfigError with the closest preset; bad files name file and field."""
+    s = str(name_or_path)
+    presets = _presets()
+    if s in presets:
+        rig = presets[s]
+    elif s.lower().endswith((".yaml", ".yml")) or Path(s).is_file():
+        rig = load_rig_file(s)
+    else:
+        raise unknown_name("camera rig", s, RIG_PRESETS)
+    if resolution is not None:
+        if isinstance(resolution, str):
+            resolution = parse_resolution(resolution)
+        w, h = (int(v) for v in resolution)
+        if w <= 0 or h <= 0:
+            raise ConfigError(f"resolution {w}x{h} must be positive")
+        rig = rescale_rig(rig, w, h)
+    return rig
