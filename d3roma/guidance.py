@@ -127,7 +127,7 @@ class StereoGuidanceConfig:
 
     scale: float = 1.0
     """s in eq. 9: strength of the geometric gradient (paper: 1)."""
-    gamma: float = 0.01
+    gamma: float = 0.1
     """gamma in eq. 10: weight of the edge-aware smoothness term (the paper gives no value)."""
     levels: int = 3
     """number of pyramid levels k (1 = full resolution only)."""
@@ -155,7 +155,7 @@ GUIDANCE_FORMS = ("score", "x0")
 
 
 def stereo_loss(left: torch.Tensor, right: torch.Tensor, disp: torch.Tensor,
-                levels: int = 3, gamma: float = 0.01, window: int | Sequence[int] = 3,
+                levels: int = 3, gamma: float = 0.1, window: int | Sequence[int] = 3,
                 reduce: bool = True) -> torch.Tensor:
     """L_sm of eq. 10: sum over pyramid levels of the mean SSIM loss + gamma * mean smoothness.
 

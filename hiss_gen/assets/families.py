@@ -206,15 +206,31 @@ def _flat_bottom(r0: float, fillet: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _open_vessel(ctrl, p, fillet=None) -> trimesh.Trimesh:
-    """Vessel with a flat base: ``ctrl`` (k, 2) wall control points from the base edge (r0, 0)
-    up to the rim; the wall starts after a small rounded base edge."""
+    """Vessel with a flat base: ``ctrl`` (k, 2) outside-wall control points from the base edge
+    (r0, 0) up to the outer rim point; the wall starts after a small rounded base edge and ends
+    in a rounded rim whose top is at ``p["height"]`` (or ``p["body_height"]``)."""
     ctrl = np.asarray(ctrl, dtype=np.float64)
     f = min(p["wall"], 0.003) if fillet is None else fillet
     bottom, start = _flat_bottom(ctrl[0, 0], f)
     ctrl = np.vstack([start, ctrl[1:]])
-    wall = smooth_curve(ctrl, N_WALL)
-    prof = vessel_profile(bottom, wall, p["wall"], floor_z=p["base"])
-    return revolve_profile(prof)
+
+    def profile(c):
+        return vessel_profile(bottom, smooth_curve(c, N_WALL), p["wall"], floor_z=p["base"])
+
+    top = p.get("body_height", p["height"])
+    return revolve_profile(_fit_top(profile, ctrl, top))
+
+
+def _fit_top(profile, ctrl, top):
+    """Move the last control point up/down so the rim's apex lands on ``top`` (the rim bulges
+    above the wall end by up to half a wall, depending on the wall's slope). Two fixed-point
+    steps bring the error below a micrometre."""
+    c = ctrl.copy()
+    prof = profile(c)
+    for _ in range(2):
+        c[-1, 1] += top - prof[:, 1].max()
+        prof = profile(c)
+    return prof
 
 
 def _cup(p):
@@ -322,10 +338,13 @@ def _wine_glass(p):
         ((rmax + rim) / 2 + 0.15 * (rmax - rim), zb + 0.78 * bowl_h),
         (rim, h - w / 2),
     ]
-    wall = smooth_curve(ctrl, 2 * N_WALL)
     floor = zb + p["base"]
-    prof = vessel_profile(np.vstack([bottom, wall[:1]]), wall, w, floor_z=floor)
-    return revolve_profile(prof)
+
+    def profile(c):
+        wall = smooth_curve(c, 2 * N_WALL)
+        return vessel_profile(np.vstack([bottom, wall[:1]]), wall, w, floor_z=floor)
+
+    return revolve_profile(_fit_top(profile, np.asarray(ctrl), h))
 
 
 def _bottle(p):
@@ -362,9 +381,7 @@ def _jar(p):
         (rm, hb - neck * 0.4),
         (rm, hb - w / 2),
     ]
-    body = _open_vessel(ctrl, p)
-    # The rounded rim tops out exactly at hb: the body's top is the rim arc's apex.
-    hb_actual = body.vertices[:, 2].max()
+    body = _open_vessel(ctrl, {**p, "body_height": hb})
     lid_r = rm + 0.002
     lid_edge = min(0.003, lid_t / 3)
     lid_prof = np.vstack(
@@ -376,7 +393,7 @@ def _jar(p):
         ]
     )
     lid = revolve_profile(lid_prof)
-    lid.apply_translation([0, 0, hb_actual])
+    lid.apply_translation([0, 0, hb])
     return trimesh.util.concatenate([body, lid])
 
 
@@ -431,11 +448,10 @@ def _can(p):
     h, r = p["height"], p["radius"]
     prof = np.vstack(
         [
-            [0.0, 0.006],  # dome apex (underside, raised)
-            smooth_curve([(0.0, 0.006), (0.45 * r, 0.0045), (0.7 * r, 0.0008)], 8)[1:],
-            arc((0.72 * r, 0.0008 + 0.0008), 0.0008, -np.pi * 0.75, 0.0, 5)[2:] * [1, 1],
-            [(0.78 * r, 0.001)],
-            smooth_curve([(0.78 * r, 0.001), (0.95 * r, 0.005), (r, 0.012)], 8)[1:],
+            [0.0, 0.007],  # dome apex (underside, raised into the can)
+            smooth_curve([(0.0, 0.007), (0.45 * r, 0.0055), (0.74 * r - 0.0015, 0.0015)], 8)[1:],
+            arc((0.74 * r, 0.0015), 0.0015, np.pi, 2 * np.pi, 7)[1:],  # standing ring, z = 0
+            smooth_curve([(0.74 * r + 0.0015, 0.0015), (0.95 * r, 0.006), (r, 0.012)], 8)[1:],
             [(r, h - 0.014)],
             smooth_curve([(r, h - 0.014), (0.93 * r, h - 0.008), (0.84 * r, h - 0.0025)], 8)[1:],
             arc((0.84 * r - 0.001, h - 0.001), 0.001, -np.pi / 2 + 0.6, np.pi, 8)[1:],  # rim bead

@@ -112,6 +112,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_render_args(s)
     s.set_defaults(func=_cmd_render)
+
+    try:  # dataset commands (validate, info, pack) live with the dataset package
+        from hiss_gen.cli.dataset_cmds import register
+    except ImportError:
+        register = None
+    if register is not None:
+        register(sub)
     return p
 
 

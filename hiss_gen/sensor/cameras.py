@@ -255,8 +255,8 @@ def get_rig(name_or_path: str, resolution: tuple[int, int] | None = None) -> Ste
     Unknown names raise ConfigError with the closest preset; bad files name file and field."""
     s = str(name_or_path)
     presets = _presets()
-    if s in presets:
-        rig = presets[s]
+    if s.lower() in presets:
+        rig = presets[s.lower()]
     elif s.lower().endswith((".yaml", ".yml")) or Path(s).is_file():
         rig = load_rig_file(s)
     else:

@@ -1,0 +1,130 @@
+"""Training-side diffusion: the DDPM scheduler from a :class:`DiffusionConfig`, noise (Gaussian or
+multi-resolution pyramid), targets for the three prediction types, the masked loss, and a minimal
+DDPM sampler used for validation EPE (the full guided pipeline lives in ``d3roma.pipeline``).
+
+Tensors are ``(B, C, H, W)`` float32 in network space ([-1, 1] for x0). All randomness comes from
+an explicit ``torch.Generator``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+
+from d3roma.config import DiffusionConfig
+
+
+def make_scheduler(cfg: DiffusionConfig):
+    """``diffusers.DDPMScheduler`` with the config's betas, T and prediction type."""
+    from diffusers import DDPMScheduler
+
+    return DDPMScheduler(
+        num_train_timesteps=cfg.num_train_timesteps,
+        beta_schedule=cfg.beta_schedule,
+        beta_start=cfg.beta_start,
+        beta_end=cfg.beta_end,
+        prediction_type=cfg.prediction_type,
+        clip_sample=cfg.clip_sample,
+        clip_sample_range=cfg.clip_sample_range,
+    )
+
+
+def pyramid_noise(shape, generator=None, *, discount: float = 0.9, device="cpu"):
+    """Multi-resolution noise (Marigold / Ke et al. 2023): sum of Gaussian noise at H/2^i
+    upsampled bilinearly, weighted ``discount**i``, rescaled to unit variance. ``(B, C, H, W)``."""
+    b, c, h, w = shape
+    noise = torch.randn(shape, generator=generator, device=device)
+    i, total = 1, 1.0
+    while min(h, w) >> i >= 1 and i < 10:
+        hh, ww = max(1, h >> i), max(1, w >> i)
+        n = torch.randn((b, c, hh, ww), generator=generator, device=device)
+        noise = noise + F.interpolate(n, size=(h, w), mode="bilinear", align_corners=False) * (
+            discount**i)
+        total += discount ** (2 * i)
+        if hh == 1 or ww == 1:
+            break
+        i += 1
+    return noise / noise.std(dim=(1, 2, 3), keepdim=True).clamp(min=1e-6)
+
+
+def sample_noise(shape, cfg: DiffusionConfig, generator=None, device="cpu"):
+    """Noise of ``shape`` per ``cfg.noise`` (``gaussian`` | ``pyramid``)."""
+    if cfg.noise == "pyramid":
+        return pyramid_noise(shape, generator, discount=cfg.pyramid_discount, device=device)
+    return torch.randn(shape, generator=generator, device=device)
+
+
+def training_target(scheduler, x0, noise, t):
+    """What the network regresses: x0 (``sample``), the noise (``epsilon``) or
+    ``v = sqrt(abar) eps - sqrt(1-abar) x0`` (``v_prediction``)."""
+    kind = scheduler.config.prediction_type
+    if kind == "sample":
+        return x0
+    if kind == "epsilon":
+        return noise
+    if kind == "v_prediction":
+        return scheduler.get_velocity(x0, noise, t)
+    raise ValueError(f"unknown prediction_type {kind!r}")
+
+
+def predict_x0(scheduler, model_out, x_t, t):
+    """x0 estimate from a network output at timesteps ``t`` (int or ``(B,)``)."""
+    kind = scheduler.config.prediction_type
+    if kind == "sample":
+        return model_out
+    ac = scheduler.alphas_cumprod.to(x_t.device, x_t.dtype)
+    tt = torch.as_tensor(t, device=x_t.device).long().reshape(-1)
+    a = ac[tt].reshape(-1, 1, 1, 1)
+    if kind == "epsilon":
+        return (x_t - (1 - a).sqrt() * model_out) / a.sqrt()
+    return a.sqrt() * x_t - (1 - a).sqrt() * model_out  # v_prediction
+
+
+def masked_loss(pred, target, mask=None, kind: str = "mse"):
+    """Mean ``(pred-target)^2`` (``mse``) or ``|pred-target|`` (``l1``) over ``mask`` pixels
+    (bool ``(B, 1|C, H, W)``, broadcast over channels); all pixels when ``mask`` is None. Returns
+    a 0-d tensor (0 if the mask is empty, still differentiable)."""
+    err = (pred - target).float()
+    err = err.abs() if kind == "l1" else err.square()
+    if mask is None:
+        return err.mean()
+    m = mask.to(err.dtype).expand_as(err)
+    return (err * m).sum() / m.sum().clamp(min=1.0)
+
+
+def sample_timesteps(batch: int, num_train_timesteps: int, generator=None, device="cpu"):
+    """Uniform integer timesteps in ``[0, T)``, ``(B,)`` long."""
+    return torch.randint(0, num_train_timesteps, (batch,), generator=generator, device=device)
+
+
+@torch.no_grad()
+def ddpm_sample(unet, cond, scheduler, *, steps: int = 10, generator=None, shape=None,
+                noise_cfg: DiffusionConfig | None = None):
+    """Plain (unguided) DDPM ancestral sampling with ``steps`` steps (diffusers ``DDPMScheduler``
+    step spacing). ``cond``: ``(B, C, H, W)``; returns x0 ``(B, 1, H, W)`` in network space.
+    Used for validation; a copy of the scheduler is used so the caller's is left untouched."""
+    from diffusers import DDPMScheduler
+
+    from d3roma.model import unet_forward
+
+    sch = DDPMScheduler.from_config(scheduler.config)
+    sch.set_timesteps(min(steps, sch.config.num_train_timesteps), device=cond.device)
+    b, _, h, w = cond.shape
+    shape = shape or (b, 1, h, w)
+    cfg = noise_cfg or DiffusionConfig()
+    x = sample_noise(shape, cfg, generator, device=cond.device)
+    for t in sch.timesteps:
+        out = unet_forward(unet, x, cond, t)
+        x = sch.step(out, t, x, generator=generator).prev_sample
+    return x.clamp(-1, 1)
+
+
+def endpoint_error(pred_px, gt_px, valid):
+    """Mean absolute disparity error (px) over ``valid`` pixels, per image: ``(B,)``. Images with
+    no valid pixel give NaN."""
+    v = valid.float()
+    err = (pred_px - gt_px).abs() * v
+    n = v.flatten(1).sum(1)
+    return err.flatten(1).sum(1) / n.where(n > 0, torch.tensor(math.nan, device=n.device))

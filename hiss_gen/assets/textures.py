@@ -1,0 +1,178 @@
+"""Procedural textures made with numpy, for floors, walls, furniture and diffuse objects.
+
+A texture image is ONE tileable period of the pattern: it covers ``tex.scale`` x ``tex.scale``
+metres of surface, and a renderer repeats it every ``tex.scale`` metres (uv = surface metres /
+scale). Every kind tiles seamlessly (the noise lattices are periodic). Images are
+``(size, size, 3)`` float32 **linear** RGB in [0, 1]; rows go along v, columns along u.
+
+Kinds (:data:`TEXTURE_KINDS`): ``plain`` (color_a), ``checker`` (2 x 2 squares per period),
+``stripes`` (one a/b pair per period, soft edges), ``noise`` (fBm value noise blending a -> b),
+``wood`` (distorted growth rings with grain), ``tiles`` (2 x 2 tiles per period, color_a tiles
+with per-tile brightness jitter, color_b grout lines).
+"""
+
+from __future__ import annotations
+
+import colorsys
+
+import numpy as np
+
+from hiss_gen.errors import ConfigError, unknown_name
+from hiss_gen.spec import Texture
+
+TEXTURE_KINDS: tuple[str, ...] = ("plain", "checker", "stripes", "noise", "wood", "tiles")
+
+
+def make_texture(tex: Texture, size: int = 256) -> np.ndarray:
+    """Render ``tex`` to a ``(size, size, 3)`` float32 linear-RGB image in [0, 1].
+
+    Deterministic: the same Texture and size give identical bytes (noise comes from
+    ``np.random.default_rng(tex.seed)``).
+    """
+    if tex.kind not in TEXTURE_KINDS:
+        raise unknown_name("texture kind", tex.kind, TEXTURE_KINDS)
+    if size < 2:
+        raise ConfigError(f"texture size must be >= 2 pixels, got {size}")
+    a = np.asarray(tex.color_a, dtype=np.float64)
+    b = np.asarray(tex.color_b, dtype=np.float64)
+    rng = np.random.default_rng(tex.seed)
+    # Pixel-centre coordinates in [0, 1) of one period.
+    u = (np.arange(size) + 0.5) / size
+    uu, vv = np.meshgrid(u, u)
+    if tex.kind == "plain":
+        img = np.broadcast_to(a, (size, size, 3))
+    elif tex.kind == "checker":
+        m = ((np.floor(uu * 2) + np.floor(vv * 2)) % 2).astype(np.float64)
+        img = _mix(a, b, m)
+    elif tex.kind == "stripes":
+        m = 0.5 + 0.5 * np.tanh(6.0 * np.sin(2 * np.pi * uu))  # soft-edged stripes
+        img = _mix(a, b, m)
+    elif tex.kind == "noise":
+        m = fbm(size, rng, octaves=5, base=4)
+        img = _mix(a, b, m)
+    elif tex.kind == "wood":
+        img = _wood(uu, vv, a, b, rng, size)
+    elif tex.kind == "tiles":
+        img = _tiles(uu, vv, a, b, rng, size)
+    return np.clip(img, 0.0, 1.0).astype(np.float32)
+
+
+def _mix(a, b, m):
+    return a * (1.0 - m[..., None]) + b * m[..., None]
+
+
+def value_noise(size: int, cells: int, rng: np.random.Generator) -> np.ndarray:
+    """Periodic value noise: a ``cells`` x ``cells`` lattice of uniform values, smoothstep-
+    interpolated to ``(size, size)`` float64 in [0, 1]; tiles seamlessly."""
+    lat = rng.random((cells, cells))
+    x = (np.arange(size) + 0.5) / size * cells
+    i0 = np.floor(x).astype(int) % cells
+    i1 = (i0 + 1) % cells
+    f = x - np.floor(x)
+    f = f * f * (3 - 2 * f)
+    rows = lat[i0][:, i0] * (1 - f)[None, :] + lat[i0][:, i1] * f[None, :]
+    rows1 = lat[i1][:, i0] * (1 - f)[None, :] + lat[i1][:, i1] * f[None, :]
+    return rows * (1 - f)[:, None] + rows1 * f[:, None]
+
+
+def fbm(size: int, rng: np.random.Generator, octaves: int = 5, base: int = 4) -> np.ndarray:
+    """Fractal (fBm) sum of periodic value noise, octave k with 2**k * base cells and weight
+    0.5**k, normalised to [0, 1]; ``(size, size)`` float64."""
+    acc = np.zeros((size, size))
+    for k in range(octaves):
+        acc += 0.5**k * value_noise(size, base * 2**k, rng)
+    acc -= acc.min()
+    return acc / max(acc.max(), 1e-12)
+
+
+def _wood(uu, vv, a, b, rng, size):
+    # Rings: distance from a log axis running along v (periodic in v), distorted by noise.
+    warp = fbm(size, rng, octaves=4, base=2)
+    rings_per_period = int(rng.integers(4, 9))
+    d = np.abs(np.sin(np.pi * uu)) + 0.35 * warp  # |sin| keeps the pattern periodic in u
+    ring = 0.5 + 0.5 * np.sin(2 * np.pi * rings_per_period * d)
+    ring = ring**3  # thin dark late-wood bands
+    grain = value_noise(size, 64, rng)
+    m = np.clip(0.8 * ring + 0.2 * grain, 0, 1)
+    return _mix(a, b, m)
+
+
+def _tiles(uu, vv, a, b, rng, size):
+    n = 2
+    grout = 0.025
+    fu, fv = (uu * n) % 1.0, (vv * n) % 1.0
+    line = (np.minimum(fu, 1 - fu) < grout) | (np.minimum(fv, 1 - fv) < grout)
+    tile_id = np.floor(uu * n).astype(int) * n + np.floor(vv * n).astype(int)
+    jitter = 1.0 + 0.08 * (rng.random(n * n) - 0.5)
+    speck = 0.04 * (fbm(size, rng, octaves=3, base=8) - 0.5)
+    tile = a[None, None, :] * (jitter[tile_id] + speck)[..., None]
+    return np.where(line[..., None], b[None, None, :], tile)
+
+
+# ---------------------------------------------------------------------------------------------
+# Palettes for sample_texture: (kinds with weights, HSV ranges of colour a, how b relates to a).
+PALETTES: dict[str, dict] = {
+    "floor": {
+        "kinds": {"wood": 0.4, "tiles": 0.3, "noise": 0.2, "checker": 0.1},
+        "hsv": ((0.02, 0.12), (0.15, 0.6), (0.15, 0.6)),
+        "scale": (0.3, 1.2),
+    },
+    "wall": {
+        "kinds": {"plain": 0.5, "noise": 0.3, "stripes": 0.1, "tiles": 0.1},
+        "hsv": ((0.0, 1.0), (0.0, 0.25), (0.45, 0.9)),
+        "scale": (0.3, 1.5),
+    },
+    "wood": {
+        "kinds": {"wood": 1.0},
+        "hsv": ((0.04, 0.1), (0.35, 0.75), (0.2, 0.65)),
+        "scale": (0.2, 0.8),
+    },
+    "fabric": {
+        "kinds": {"noise": 0.5, "stripes": 0.25, "checker": 0.25},
+        "hsv": ((0.0, 1.0), (0.1, 0.8), (0.15, 0.8)),
+        "scale": (0.02, 0.15),
+    },
+    "any": {
+        "kinds": {k: 1.0 for k in TEXTURE_KINDS},
+        "hsv": ((0.0, 1.0), (0.0, 0.9), (0.1, 0.9)),
+        "scale": (0.05, 1.0),
+    },
+}
+
+
+def srgb_to_linear(c):
+    """sRGB-encoded [0, 1] -> linear RGB (IEC 61966-2-1); array in, float64 array out."""
+    c = np.asarray(c, dtype=np.float64)
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def hsv_to_linear(h: float, s: float, v: float) -> tuple[float, float, float]:
+    """A colour picked in (perceptual, sRGB-encoded) HSV, returned as linear RGB."""
+    return tuple(float(x) for x in srgb_to_linear(colorsys.hsv_to_rgb(h % 1.0, s, v)))
+
+
+def sample_texture(rng: np.random.Generator, palette: str | None = None) -> Texture:
+    """A random Texture from a palette (``floor``, ``wall``, ``wood``, ``fabric``; None = any).
+
+    Colour a is drawn in HSV from the palette's ranges (sRGB-encoded, converted to linear); colour
+    b is a darker/lighter variant of a (same hue), except grout for tiles (light grey) .
+    """
+    name = "any" if palette is None else palette
+    if name not in PALETTES:
+        raise unknown_name("texture palette", name, [p for p in PALETTES if p != "any"])
+    pal = PALETTES[name]
+    kinds = list(pal["kinds"])
+    w = np.array([pal["kinds"][k] for k in kinds], dtype=np.float64)
+    kind = kinds[int(rng.choice(len(kinds), p=w / w.sum()))]
+    (h0, h1), (s0, s1), (v0, v1) = pal["hsv"]
+    h, s, v = rng.uniform(h0, h1), rng.uniform(s0, s1), rng.uniform(v0, v1)
+    a = hsv_to_linear(h, s, v)
+    if kind == "tiles":
+        g = rng.uniform(0.5, 0.85)
+        b = hsv_to_linear(0.0, 0.0, g)
+    else:
+        f = rng.uniform(0.45, 0.8) if rng.random() < 0.7 else rng.uniform(1.2, 1.6)
+        b = hsv_to_linear(h + rng.uniform(-0.02, 0.02), s, min(v * f, 1.0))
+    scale = float(rng.uniform(*pal["scale"]))
+    seed = int(rng.integers(0, 2**31 - 1))
+    return Texture(kind=kind, color_a=a, color_b=b, scale=scale, seed=seed)

@@ -1,0 +1,52 @@
+"""Sensor-realism statistics of rendered frames: raw-disparity error and valid fraction per
+material class, the figures a real RealSense shows (diffuse good, glass and metal poor)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hiss_gen.dataset.schema import CLASS_CODES
+
+GROUPS = {"background": (0,), "D": (3,), "T": (2,), "S": (1,), "diffuse (bg + D)": (0, 3)}
+
+
+def raw_stats(frame: dict[str, np.ndarray], min_depth: float = 0.2, max_depth: float = 5.0) -> dict:
+    """Per class group: ``n`` GT-valid pixels, ``valid`` raw-valid count, ``abs_err`` sum of
+    |raw_disp - disp| over pixels valid in both, ``bad1`` count of errors > 1 px.
+
+    Accumulate these sums over frames, then EPE = abs_err / valid, valid fraction = valid / n."""
+    depth, disp, raw, cls = frame["depth"], frame["disp"], frame["raw_disp"], frame["cls"]
+    gt_ok = (depth >= min_depth) & (depth <= max_depth)
+    raw_ok = raw > 0
+    out = {}
+    for name, codes in GROUPS.items():
+        m = gt_ok & np.isin(cls, codes)
+        both = m & raw_ok
+        err = np.abs(raw[both] - disp[both])
+        out[name] = {"n": int(m.sum()), "valid": int(both.sum()), "abs_err": float(err.sum()),
+                     "bad1": int((err > 1).sum())}
+    return out
+
+
+def summarise(acc: dict) -> dict:
+    """Accumulated raw_stats sums -> {group: {epe_px, valid_frac, bad1_frac, pixels}}."""
+    res = {}
+    for name, s in acc.items():
+        res[name] = {
+            "pixels": s["n"],
+            "valid_frac": s["valid"] / s["n"] if s["n"] else float("nan"),
+            "epe_px": s["abs_err"] / s["valid"] if s["valid"] else float("nan"),
+            "bad1_frac": s["bad1"] / s["valid"] if s["valid"] else float("nan"),
+        }
+    return res
+
+
+def accumulate(acc: dict, stats: dict) -> dict:
+    for name, s in stats.items():
+        a = acc.setdefault(name, {"n": 0, "valid": 0, "abs_err": 0.0, "bad1": 0})
+        for k in a:
+            a[k] += s[k]
+    return acc
+
+
+__all__ = ["GROUPS", "CLASS_CODES", "raw_stats", "summarise", "accumulate"]

@@ -1,0 +1,102 @@
+"""`hiss-gen scene` end to end as a user runs it (subprocess), and its error contract:
+exit code 2, a message naming the file/field/allowed values, and no output file."""
+
+import hashlib
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from hiss_gen.spec import Scene
+
+CLI = [sys.executable, "-m", "hiss_gen.cli.main"]
+
+
+def run(*args, cwd=None):
+    return subprocess.run([*CLI, *map(str, args)], capture_output=True, text=True, cwd=cwd, timeout=600)
+
+
+@pytest.fixture(scope="module")
+def kitchen(tmp_path_factory):
+    d = tmp_path_factory.mktemp("scene")
+    r = run("scene", "--recipe", "kitchen", "--seed", 7, "--out", d / "s.json",
+            "--usd", d / "s.usda", "--preview", d / "p.png", "--views", 2)
+    assert r.returncode == 0, r.stderr
+    return d, r
+
+
+def test_scene_writes_settled_scene_usd_and_preview(kitchen):
+    d, r = kitchen
+    s = Scene.load(d / "s.json")
+    assert s.settled and s.recipe == "kitchen" and s.seed == 7
+    assert len(s.objects) >= 1 and len(s.views) == 2
+    assert "objects kept" in r.stdout
+    from pxr import Usd, UsdGeom
+
+    stage = Usd.Stage.Open(str(d / "s.usda"))
+    meshes = [p for p in stage.Traverse() if p.IsA(UsdGeom.Mesh)]
+    n_parts = len(s.room.shell) + sum(len(f.parts) for f in s.furniture) + len(s.objects)
+    assert len(meshes) == n_parts
+    import cv2
+
+    img = cv2.imread(str(d / "p.png"))
+    assert img is not None and img.shape[1] == 2 * img.shape[0] and img.std() > 10
+
+
+def test_scene_is_byte_identical_across_processes(kitchen, tmp_path):
+    d, _ = kitchen
+    r = run("scene", "--recipe", "kitchen", "--seed", 7, "--out", tmp_path / "s.json", "--views", 2)
+    assert r.returncode == 0, r.stderr
+    h = lambda p: hashlib.sha256(Path(p).read_bytes()).hexdigest()  # noqa: E731
+    assert h(tmp_path / "s.json") == h(d / "s.json")
+
+
+def test_unknown_recipe_exits_2_with_closest_name(tmp_path):
+    r = run("scene", "--recipe", "kitchn", "--out", tmp_path / "s.json")
+    assert r.returncode == 2
+    assert "kitchen" in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "s.json").exists()
+
+
+def test_malformed_recipe_file_names_file_and_field(tmp_path):
+    from hiss_gen import SCENES_DIR
+
+    bad = tmp_path / "bad.yaml"
+    text = (SCENES_DIR / "office.yaml").read_text()
+    bad.write_text(text + "\nnot_a_field: 3\n")
+    r = run("scene", "--recipe", bad, "--out", tmp_path / "s.json")
+    assert r.returncode == 2, r.stderr
+    assert "bad.yaml" in r.stderr and "not_a_field" in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "s.json").exists()
+
+
+def test_unknown_material_in_recipe_names_closest(tmp_path):
+    from hiss_gen import SCENES_DIR
+
+    text = (SCENES_DIR / "office.yaml").read_text()
+    assert "clear_glass" in text
+    bad = tmp_path / "office_bad.yaml"
+    bad.write_text(text.replace("clear_glass", "clear_glas", 1))
+    r = run("scene", "--recipe", bad, "--out", tmp_path / "s.json")
+    assert r.returncode == 2, r.stderr
+    assert "office_bad.yaml" in r.stderr and "clear_glass" in r.stderr
+    assert not (tmp_path / "s.json").exists()
+
+
+def test_listing_commands():
+    r = run("scenes")
+    assert r.returncode == 0 and len(r.stdout.strip().splitlines()) >= 6
+    r = run("materials")
+    assert r.returncode == 0 and len(r.stdout.strip().splitlines()) >= 15
+    r = run("materials", "--cls", "T")
+    assert r.returncode == 0 and all(" T " in ln for ln in r.stdout.strip().splitlines())
+    r = run("cameras")
+    assert r.returncode == 0 and "d415" in r.stdout
+
+
+def test_bad_cli_value_exits_2(tmp_path):
+    r = run("scene", "--recipe", "kitchen", "--camera", "d999", "--out", tmp_path / "s.json")
+    assert r.returncode == 2 and "d415" in r.stderr
+    assert not (tmp_path / "s.json").exists()
