@@ -209,14 +209,15 @@ MODEL_PRESETS: dict[str, ModelConfig] = {
         layers_per_block=2,
         norm_num_groups=16,
     ),
-    # Tests: 2 levels, a few thousand parameters, runs a step in milliseconds on CPU.
+    # Tests: 2 levels, ~42 k parameters (inputs padded to even sizes).
     "tiny": ModelConfig(
         preset="tiny",
-        block_out_channels=(16, 32),
+        block_out_channels=(8, 16),
         down_block_types=("DownBlock2D", "DownBlock2D"),
         up_block_types=("UpBlock2D", "UpBlock2D"),
         layers_per_block=1,
-        norm_num_groups=8,
+        norm_num_groups=4,
+        attention_head_dim=4,
     ),
 }
 

@@ -4,8 +4,8 @@
 
 Writes ``d415.png``, ``d435.png`` and ``random.png`` (8-bit grey, 1600x1000) and prints the dot
 statistics quoted in README.md. Geometry is in *pattern pixels*; at the design FOV (d415 and
-random: 80 deg, d435: 95 deg, horizontal) one pattern pixel images to about 0.47 camera pixels of
-the matching preset at 640x360 (tan-space: 2 tan(fov/2) / 1600 vs 1 / fx).
+random: 80 deg, d435: 90 deg, horizontal) one pattern pixel images to about 0.466 (d415) / 0.422
+(d435) camera pixels of the matching preset at 640x360 (tan-space: 2 tan(fov/2) / 1600 vs 1 / fx).
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ sys.path.insert(0, str(HERE.parent))  # run from a source checkout
 D415 = dict(seed=415, cell=58.0, ring_step=8.6, rings=3, dot_d=5.0, dot_d_jitter=0.5,
             pos_jitter=0.4, angle_jitter=0.1, dropout=0.1, centre_jitter=1.5, level=(0.6, 1.0))
 # D435-like: sparser blue-noise dots (jittered hexagonal grid with dropout).
-D435 = dict(seed=435, spacing=13.0, jitter=0.28, dropout=0.2, dot_d=5.0, dot_d_jitter=0.5,
+D435 = dict(seed=435, spacing=15.0, jitter=0.28, dropout=0.2, dot_d=5.0, dot_d_jitter=0.5,
             level=(0.6, 1.0))
 # Uniform random: 4x4-pixel cells lit with probability 0.15 (ablation baseline).
 RANDOM = dict(seed=1, block=4, density=0.15)
@@ -52,7 +52,7 @@ def d415_dots(p=D415) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     own random rotation, every dot an angular and radial jitter, and some dots are dropped, so no
     two cells (and no two windows along an image row) look alike."""
     rng = np.random.default_rng(p["seed"])
-    xy, d, lv = [], [], []
+    xy = []
     for c in hex_centres(rng, p["cell"], p["centre_jitter"]):
         xy.append(c)
         for k in range(1, p["rings"] + 1):

@@ -11,9 +11,9 @@ params are wall/base thicknesses in metres and dimensionless shape ratios; the r
 :func:`sample_object_params` are listed in :data:`OBJECT_PARAM_RANGES` (real objects measured or
 taken from product sheets: a 250 ml cup, a 330 ml can, a 750 ml wine bottle, ...).
 
-Multi-body objects: ``mug`` is the cup body plus a swept-tube handle whose ends sink 1 mm into
-the wall (two watertight bodies in one mesh, overlapping slightly; no boolean union because no
-boolean engine is a dependency); ``jar`` is the open jar plus a lid resting exactly on the rim
+Multi-body objects: ``mug`` is the cup body plus a swept-tube handle whose flat end caps sink
+60 % of the way into the wall (two watertight bodies in one mesh that overlap inside the wall
+material only; no boolean union because no boolean engine is a dependency); ``jar`` is the open jar plus a lid resting exactly on the rim
 (two watertight bodies touching). Every other family is one body.
 """
 
@@ -80,7 +80,7 @@ OBJECT_PARAM_RANGES: dict[str, dict[str, tuple[float, float]]] = {
     "bottle": {  # wine / beer / water bottle, open mouth
         "height": (0.2, 0.32),
         "radius": (0.03, 0.045),
-        "neck_radius": (0.01, 0.016),
+        "neck_radius": (0.01, 0.016),  # outside; at least wall + 4 mm so the mouth stays open
         "neck_frac": (0.18, 0.3),  # neck length / height
         "shoulder_frac": (0.12, 0.22),  # shoulder height / height
         "wall": (0.0015, 0.003),
@@ -223,13 +223,14 @@ def _open_vessel(ctrl, p, fillet=None) -> trimesh.Trimesh:
 
 def _fit_top(profile, ctrl, top):
     """Move the last control point up/down so the rim's apex lands on ``top`` (the rim bulges
-    above the wall end by up to half a wall, depending on the wall's slope). Two fixed-point
-    steps bring the error below a micrometre."""
+    above the wall end by up to half a wall, depending on the wall's slope). Four fixed-point
+    steps bring the error below a micrometre; a final z scale by (1 +- 1e-5) makes it exact."""
     c = ctrl.copy()
     prof = profile(c)
-    for _ in range(2):
+    for _ in range(4):
         c[-1, 1] += top - prof[:, 1].max()
         prof = profile(c)
+    prof[:, 1] *= top / prof[:, 1].max()
     return prof
 
 
@@ -253,7 +254,7 @@ def _mug(p):
 
 def _mug_handle(p) -> trimesh.Trimesh:
     """A tube of diameter ``handle_thickness`` along a D-shaped path in the x-z plane on the +x
-    side; its two ends sink 1 mm into the wall (closed with flat caps)."""
+    side; its two flat-capped ends sink into the wall (see the module docstring)."""
     h, r = p["height"], p["radius"]
     rb = r * p["base_ratio"]
     span = p["handle_frac"] * h
@@ -269,8 +270,9 @@ def _mug_handle(p) -> trimesh.Trimesh:
     zz = zc - (span / 2) * np.cos(s)
     reach = p["handle_reach"] * np.sin(s) ** 0.6
     xx = wall_r(zz) + reach
-    # Sink the end points into the wall by (tube radius + 1 mm) so the caps are hidden.
-    sink = tube_r + 0.001
+    # Sink the end caps 60 % of the way into the wall: hidden inside the material, never
+    # poking through into the cavity (the tube is thicker than many walls).
+    sink = 0.6 * p["wall"]
     xx[0] = wall_r(z0) - sink
     xx[-1] = wall_r(z1) - sink
     path = np.column_stack([xx, np.zeros_like(xx), zz])
@@ -401,7 +403,7 @@ def _bowl(p):
     h, r = p["height"], p["radius"]
     rb = p["base_ratio"] * r
     w = p["wall"]
-    # Foot ring: the bowl stands on a short foot, the underside rises inside it.
+    # Flat base of radius base_ratio * radius, then a wall flaring out ever more steeply.
     ctrl = [
         (rb, 0.0),
         (rb + 0.35 * (r - rb), 0.22 * h),
@@ -454,7 +456,9 @@ def _can(p):
             smooth_curve([(0.74 * r + 0.0015, 0.0015), (0.95 * r, 0.006), (r, 0.012)], 8)[1:],
             [(r, h - 0.014)],
             smooth_curve([(r, h - 0.014), (0.93 * r, h - 0.008), (0.84 * r, h - 0.0025)], 8)[1:],
-            arc((0.84 * r - 0.001, h - 0.001), 0.001, -np.pi / 2 + 0.6, np.pi, 8)[1:],  # rim bead
+            # Rolled rim bead; its apex (angle pi/2) is a vertex, so the can is exactly h tall.
+            arc((0.84 * r - 0.001, h - 0.001), 0.001, -np.pi / 2 + 0.6, np.pi / 2, 5)[1:],
+            arc((0.84 * r - 0.001, h - 0.001), 0.001, np.pi / 2, np.pi, 4)[1:],
             [(0.84 * r - 0.002, h - 0.005)],  # inside of the rim down to the lid
             [(0.0, h - 0.005)],
         ]

@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import numpy as np
 import trimesh
-from scipy.interpolate import PchipInterpolator
-
 from hiss_gen.errors import AssetError
 
 #: Angular sections of every revolved mesh (a multiple of 4 keeps the x/y extremes on vertices).
@@ -28,6 +26,8 @@ def smooth_curve(points, n: int) -> np.ndarray:
     Returns (n, 2) float64. Uses a shape-preserving PCHIP spline in the chord-length parameter,
     so monotone control polygons give monotone curves (no overshoot through the axis).
     """
+    from scipy.interpolate import PchipInterpolator
+
     p = np.asarray(points, dtype=np.float64)
     if len(p) == 2:
         t = np.linspace(0.0, 1.0, n)[:, None]

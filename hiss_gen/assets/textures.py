@@ -114,7 +114,7 @@ def _tiles(uu, vv, a, b, rng, size):
 PALETTES: dict[str, dict] = {
     "floor": {
         "kinds": {"wood": 0.4, "tiles": 0.3, "noise": 0.2, "checker": 0.1},
-        "hsv": ((0.02, 0.12), (0.15, 0.6), (0.15, 0.6)),
+        "hsv": ((0.02, 0.12), (0.15, 0.6), (0.25, 0.7)),
         "scale": (0.3, 1.2),
     },
     "wall": {
@@ -146,16 +146,26 @@ def srgb_to_linear(c):
     return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
 
 
+def linear_to_srgb(c):
+    """Linear RGB [0, 1] -> sRGB-encoded; array in, float64 array out."""
+    c = np.clip(np.asarray(c, dtype=np.float64), 0.0, 1.0)
+    return np.where(c <= 0.0031308, c * 12.92, 1.055 * c ** (1 / 2.4) - 0.055)
+
+
 def hsv_to_linear(h: float, s: float, v: float) -> tuple[float, float, float]:
     """A colour picked in (perceptual, sRGB-encoded) HSV, returned as linear RGB."""
     return tuple(float(x) for x in srgb_to_linear(colorsys.hsv_to_rgb(h % 1.0, s, v)))
 
 
-def sample_texture(rng: np.random.Generator, palette: str | None = None) -> Texture:
+def sample_texture(
+    rng: np.random.Generator, palette: str | None = None, base=None
+) -> Texture:
     """A random Texture from a palette (``floor``, ``wall``, ``wood``, ``fabric``; None = any).
 
-    Colour a is drawn in HSV from the palette's ranges (sRGB-encoded, converted to linear); colour
-    b is a darker/lighter variant of a (same hue), except grout for tiles (light grey) .
+    Colour a is drawn in HSV from the palette's ranges (sRGB-encoded, converted to linear), or is
+    ``base`` (linear RGB) when given (a material's sampled albedo); colour b is a darker or
+    lighter variant of a (same hue), except for tiles, whose b is the grout (light grey).
+    The same rng state gives the same Texture (the same number of draws either way).
     """
     name = "any" if palette is None else palette
     if name not in PALETTES:
@@ -167,6 +177,9 @@ def sample_texture(rng: np.random.Generator, palette: str | None = None) -> Text
     (h0, h1), (s0, s1), (v0, v1) = pal["hsv"]
     h, s, v = rng.uniform(h0, h1), rng.uniform(s0, s1), rng.uniform(v0, v1)
     a = hsv_to_linear(h, s, v)
+    if base is not None:
+        a = tuple(float(np.clip(c, 0.0, 1.0)) for c in base)
+        h, s, v = colorsys.rgb_to_hsv(*(float(x) for x in linear_to_srgb(a)))
     if kind == "tiles":
         g = rng.uniform(0.5, 0.85)
         b = hsv_to_linear(0.0, 0.0, g)

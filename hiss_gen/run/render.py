@@ -126,7 +126,7 @@ def build_meta(scene, view, rig, job: SceneJob, cfg: RenderJobConfig, renderer, 
     """The per-frame metadata dict (see DATASET_FORMAT.md)."""
     import hiss_gen
     from hiss_gen.run.seeds import frame_seed
-    from hiss_gen.sensor import rig_poses
+    from hiss_gen.sensor import rig_poses, sgbm_params
 
     poses = rig_poses(rig, np.asarray(view.cam_to_world))
     objects = {
@@ -155,6 +155,7 @@ def build_meta(scene, view, rig, job: SceneJob, cfg: RenderJobConfig, renderer, 
             "name": renderer.name, "version": renderer.version, "variant": renderer.variant,
             "spp_rgb": cfg.spp_rgb, "spp_ir": cfg.spp_ir,
         },
+        "sgbm": sgbm_params(rig),
         "config_hash": cfg.frame_hash(),
         "hiss_gen_version": hiss_gen.__version__,
         **extra,
@@ -238,7 +239,7 @@ def render_dataset(cfg: RenderJobConfig, progress: bool = True) -> RenderSummary
     rig = get_rig(cfg.camera, resolution=res)
     renderer = get_renderer(cfg.renderer)
     settings = RenderSettings(spp_rgb=cfg.spp_rgb, spp_ir=cfg.spp_ir, threads=cfg.threads, ir_noise=cfg.ir_noise)
-    jobs = plan_jobs(cfg)
+    jobs = plan_jobs(cfg)  # validates recipes before anything is written
     out = Path(cfg.out)
     try:
         out.mkdir(parents=True, exist_ok=True)

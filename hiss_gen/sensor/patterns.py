@@ -3,8 +3,9 @@ was made, its dot size and density, and the field of view it was designed for).
 
 A pattern is angular: the projector spreads the image's width over ``fov`` (horizontal,
 radians). ``PATTERN_FOV_DEG[name]`` is that design FOV; :func:`hiss_gen.sensor.get_rig` puts it
-into ``StereoRig.projector.fov``. At that FOV one pattern pixel is about 0.47 camera pixels of the
-matching preset at 640x360, so a 5-pixel pattern dot images to about 2.3 camera pixels.
+into ``StereoRig.projector.fov``. At that FOV one pattern pixel is about 0.47 (d415) / 0.42
+(d435) camera pixels of the matching preset at 640x360 (:func:`pattern_scale`), so a 5-pixel
+pattern dot images to about 2.1 - 2.5 camera pixels.
 """
 
 from __future__ import annotations
@@ -21,7 +22,18 @@ from hiss_gen.errors import AssetError, unknown_name
 PATTERN_NAMES: tuple[str, ...] = ("d415", "d435", "random")
 
 #: Horizontal projector field of view (degrees) each pattern was designed for.
-PATTERN_FOV_DEG: dict[str, float] = {"d415": 80.0, "d435": 95.0, "random": 80.0}
+PATTERN_FOV_DEG: dict[str, float] = {"d415": 80.0, "d435": 90.0, "random": 80.0}
+
+
+def pattern_scale(rig, pattern_width: int | None = None) -> float:
+    """Camera pixels per pattern pixel near the image centre for ``rig`` (a StereoRig): the
+    pattern's width spans 2 tan(fov / 2) in tangent space, a camera pixel 1 / fx. For a
+    fronto-parallel surface this holds at every distance (the projector offset only shifts the
+    pattern), so dot sizes and densities in the image do not change with depth."""
+    import math
+
+    w = pattern_width if pattern_width is not None else load_pattern(rig.projector.pattern).shape[1]
+    return 2.0 * math.tan(rig.projector.fov / 2.0) / w * rig.ir.fx
 
 
 def pattern_path(name: str) -> Path:

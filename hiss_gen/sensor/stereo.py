@@ -44,7 +44,10 @@ class SGBMConfig(BaseModel):
     * ``speckle_window_size``: max area (px at 640x360, scaled by the pixel count) of a blob
       removed as a speckle; ``speckle_range``: max disparity variation inside a blob (px).
     * ``texture_threshold``: invalidate pixels whose left-image standard deviation over a
-      block_size window is below this (grey levels); 0 disables. The D415's texture threshold.
+      ``texture_window`` box (default 2 * block_size - 1) is below this (grey levels), measured
+      after a Gaussian blur of ``texture_blur`` px (at 640 px width, scaled with the width) so
+      that sensor noise alone does not count as texture; 0 disables. The D415's texture
+      threshold: large dark or textureless areas get no depth, small gaps between dots do.
     * ``median``: 3 or 5 applies a median filter to the valid disparities (invalid stays
       invalid); 0 disables.
     * ``blank_left_band``: zero the ``min_disparity + num_disparities`` leftmost columns, whose
@@ -66,6 +69,8 @@ class SGBMConfig(BaseModel):
     speckle_window_size: int = Field(default=100, ge=0)
     speckle_range: int = Field(default=2, ge=0)
     texture_threshold: float = Field(default=2.0, ge=0)
+    texture_window: int | None = Field(default=None, ge=1)
+    texture_blur: float = Field(default=1.0, ge=0)
     median: Literal[0, 3, 5] = 0
     blank_left_band: bool = True
 
@@ -80,7 +85,8 @@ def sgbm_params(rig: StereoRig, config: SGBMConfig | None = None) -> dict:
     Returns a dict with the ``cv2.StereoSGBM_create`` keyword arguments (``minDisparity``,
     ``numDisparities``, ``blockSize``, ``P1``, ``P2``, ``disp12MaxDiff``, ``preFilterCap``,
     ``uniquenessRatio``, ``speckleWindowSize``, ``speckleRange``, ``mode`` as its name) plus
-    ``band`` (blank left columns), ``texture_threshold``, ``median``. Plain ints/floats/str,
+    ``band`` (blank left columns), ``texture_threshold``, ``texture_window`` (odd),
+    ``texture_blur`` (sigma px at this resolution), ``median``. Plain ints/floats/str,
     so it can go into meta.json."""
     c = config or SGBMConfig()
     w, h = rig.ir.width, rig.ir.height
@@ -115,6 +121,8 @@ def sgbm_params(rig: StereoRig, config: SGBMConfig | None = None) -> dict:
         "mode": c.mode,
         "band": int(min_d + num_d) if c.blank_left_band else 0,
         "texture_threshold": float(c.texture_threshold),
+        "texture_window": int(c.texture_window if c.texture_window is not None else 2 * bs - 1) | 1,
+        "texture_blur": float(c.texture_blur * w / 640.0),
         "median": int(c.median),
     }
 
@@ -139,6 +147,17 @@ def local_std(img: np.ndarray, k: int) -> np.ndarray:
     m = cv2.boxFilter(f, -1, (k, k), borderType=cv2.BORDER_REFLECT)
     m2 = cv2.boxFilter(f * f, -1, (k, k), borderType=cv2.BORDER_REFLECT)
     return np.sqrt(np.maximum(m2 - m * m, 0.0))
+
+
+def texture_map(img: np.ndarray, window: int, blur: float) -> np.ndarray:
+    """(H, W) float32 texture measure (grey levels): :func:`local_std` over ``window`` of ``img``
+    blurred with a Gaussian of sigma ``blur`` px (0: no blur)."""
+    import cv2
+
+    f = img.astype(np.float32)
+    if blur > 0:
+        f = cv2.GaussianBlur(f, (0, 0), blur, borderType=cv2.BORDER_REFLECT)
+    return local_std(f, window)
 
 
 def raw_disparity(ir_l: np.ndarray, ir_r: np.ndarray, rig: StereoRig,
@@ -167,7 +186,7 @@ def raw_disparity(ir_l: np.ndarray, ir_r: np.ndarray, rig: StereoRig,
         # a median over a window that contains holes is biased towards 0: keep those as they were
         disp = np.where(valid & (med > 0), med, disp)
     if p["texture_threshold"] > 0:
-        disp[local_std(ir_l, p["blockSize"]) < p["texture_threshold"]] = 0.0
+        disp[texture_map(ir_l, p["texture_window"], p["texture_blur"]) < p["texture_threshold"]] = 0.0
     if p["band"]:
         disp[:, : p["band"]] = 0.0
     disp[disp < 0] = 0.0

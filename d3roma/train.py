@@ -1,0 +1,558 @@
+"""``d3roma-train``: train the D3RoMa disparity-diffusion UNet.
+
+    d3roma-train --data DIR/shards --out runs/exp1 --preset d3roma-pixel --cond left+right+raw
+    accelerate launch -m d3roma.train --data ... --out ... --mixed-precision bf16
+    d3roma-train --out runs/exp1 --resume            # continue from the newest checkpoint
+
+The run folder ``--out`` gets ``config.json`` (the resolved :class:`d3roma.config.TrainConfig`),
+``logs/`` (TensorBoard: train/loss, train/lr, val/epe, val/raw_epe ...), ``checkpoints/step-N/``
+(``unet/``, ``scheduler/``, ``d3roma_config.json`` for eval/infer, plus ``state/`` and
+``trainer_state.json`` for ``--resume``) and, at the end, the final export at its top level
+(what ``d3roma-eval --model runs/exp1`` and ``d3roma.checkpoint.load_run`` read).
+
+Determinism: the data order, crops, flips, noise and timesteps are pure functions of
+``(seed, step, rank)`` (see :mod:`d3roma.data.stream`), so ``--resume`` continues from the same
+step with the same data order as an uninterrupted run (same world size, workers, batch size).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import shutil
+import sys
+import time
+from pathlib import Path
+
+from d3roma.config import (HFLIP_MODES, LOSS_TYPES, MINMAX_SOURCES, MIXED_PRECISION, NOISE_TYPES,
+                           PREDICTION_TYPES, SOURCE_KINDS, SourceConfig, TrainConfig, load_config,
+                           model_preset, save_config, to_dict, validate)
+from hiss_gen.errors import ConfigError, HissError
+
+#: Options that may change when resuming (everything else must match the saved config).
+RESUME_MUTABLE = {"max_steps", "save_every", "val_every", "log_every", "keep_checkpoints",
+                  "val_max_frames"}
+
+
+# ------------------------------------------------------------------------------------------ CLI
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = text.lower().split("x")
+        return int(w), int(h)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WxH (e.g. 320x240), got {text!r}") from None
+
+
+def parse_source(spec: str) -> SourceConfig:
+    """``[KIND:]PATH[@WEIGHT]`` -> SourceConfig (KIND in SOURCE_KINDS)."""
+    kind, path, weight = "auto", spec, 1.0
+    head, sep, rest = spec.partition(":")
+    if sep and head in SOURCE_KINDS:
+        kind, path = head, rest
+    elif sep and "/" not in head and len(head) > 1 and not Path(spec).exists():
+        from hiss_gen.errors import unknown_name
+
+        raise unknown_name("data kind", head, SOURCE_KINDS, f"--data {spec}")
+    if "@" in path:
+        p, _, w = path.rpartition("@")
+        try:
+            weight, path = float(w), p
+        except ValueError:
+            raise ConfigError(f"--data {spec}: weight {w!r} is not a number") from None
+    return SourceConfig(path=path, kind=kind, weight=weight)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``d3roma-train`` argument parser. Defaults are None: unset options keep the preset /
+    saved-config value (see :func:`config_from_args`)."""
+    p = argparse.ArgumentParser(prog="d3roma-train", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    a = p.add_argument
+    g = p.add_argument_group("run")
+    g.add_argument("--out", required=True, help="run folder")
+    g.add_argument("--preset", help="model preset: d3roma-pixel (default), small, tiny")
+    g.add_argument("--cond", help="conditioning: left+right+raw (default), left+right, rgb+raw, "
+                   "rgb+left+right+raw, rgb")
+    g.add_argument("--config", help="start from this config.json instead of the preset defaults")
+    g.add_argument("--resume", nargs="?", const="latest", default=None,
+                   help="continue from the newest checkpoint of --out (or the given checkpoint)")
+    g.add_argument("--seed", type=int)
+    g.add_argument("--max-steps", type=int)
+    g.add_argument("--mixed-precision", help=f"one of {', '.join(MIXED_PRECISION)}")
+    g.add_argument("--save-every", type=int)
+    g.add_argument("--val-every", type=int)
+    g.add_argument("--log-every", type=int)
+    g.add_argument("--keep-checkpoints", type=int)
+    g.add_argument("--no-progress", action="store_true", help="no progress bar")
+    g = p.add_argument_group("data")
+    g.add_argument("--data", action="append", metavar="[KIND:]PATH[@WEIGHT]",
+                   help=f"training source, repeatable (KIND: {', '.join(SOURCE_KINDS)})")
+    g.add_argument("--split", help="training split (default train)")
+    g.add_argument("--val-data", help="validation source (default: the first --data)")
+    g.add_argument("--val-split")
+    g.add_argument("--val-fraction", type=float)
+    g.add_argument("--val-max-frames", type=int)
+    g.add_argument("--crop", type=_size, help="random crop WxH (default 320x240)")
+    g.add_argument("--resize", type=_size, help="resize images to WxH before cropping")
+    g.add_argument("--hflip", help=f"one of {', '.join(HFLIP_MODES)}")
+    g.add_argument("--norm", help="disparity normalisation: fixed (default), minmax")
+    g.add_argument("--max-disp", type=float)
+    g.add_argument("--minmax-source", help=f"one of {', '.join(MINMAX_SOURCES)}")
+    g.add_argument("--batch-size", type=int)
+    g.add_argument("--num-workers", type=int)
+    g.add_argument("--shuffle-buffer", type=int)
+    g.add_argument("--skip-words", help="comma-separated path words to skip (e.g. glass,mirror,bed)")
+    g.add_argument("--sceneflow-raw", help="raw disparity PFM root for sceneflow sources")
+    g.add_argument("--fxb", type=float, help="fx*baseline for sources without meta.json")
+    g.add_argument("--min-depth", type=float)
+    g.add_argument("--max-depth", type=float)
+    g = p.add_argument_group("model / diffusion / optimiser")
+    g.add_argument("--pretrained", help="local folder with unet/ (and vae/): widen conv_in")
+    g.add_argument("--latent", action="store_true", default=None, help="latent variant (needs vae/)")
+    g.add_argument("--timesteps", type=int)
+    g.add_argument("--prediction-type", help=f"one of {', '.join(PREDICTION_TYPES)}")
+    g.add_argument("--noise", help=f"one of {', '.join(NOISE_TYPES)}")
+    g.add_argument("--loss", help=f"one of {', '.join(LOSS_TYPES)}")
+    g.add_argument("--val-steps", type=int, help="DDPM steps of the validation sampler")
+    g.add_argument("--lr", type=float)
+    g.add_argument("--weight-decay", type=float)
+    g.add_argument("--warmup-steps", type=int)
+    g.add_argument("--grad-accum", type=int)
+    g.add_argument("--max-grad-norm", type=float)
+    g.add_argument("--ema", action="store_true", default=None)
+    g.add_argument("--ema-decay", type=float)
+    del a
+    return p
+
+
+#: argparse dest -> (config section or None for TrainConfig, field)
+_FIELDS = {
+    "seed": (None, "seed"), "max_steps": (None, "max_steps"), "cond": (None, "cond"),
+    "mixed_precision": (None, "mixed_precision"), "save_every": (None, "save_every"),
+    "val_every": (None, "val_every"), "log_every": (None, "log_every"),
+    "keep_checkpoints": (None, "keep_checkpoints"),
+    "val_data": ("data", "val_path"), "val_split": ("data", "val_split"),
+    "val_fraction": ("data", "val_fraction"), "val_max_frames": ("data", "val_max_frames"),
+    "crop": ("data", "crop"), "resize": ("data", "resize"), "hflip": ("data", "hflip"),
+    "norm": ("data", "norm"), "max_disp": ("data", "max_disp"),
+    "minmax_source": ("data", "minmax_source"), "batch_size": ("data", "batch_size"),
+    "num_workers": ("data", "num_workers"), "shuffle_buffer": ("data", "shuffle_buffer"),
+    "min_depth": ("data", "min_depth"), "max_depth": ("data", "max_depth"),
+    "pretrained": ("model", "pretrained_dir"), "latent": ("model", "latent"),
+    "timesteps": ("diffusion", "num_train_timesteps"),
+    "prediction_type": ("diffusion", "prediction_type"), "noise": ("diffusion", "noise"),
+    "loss": ("diffusion", "loss"), "val_steps": ("diffusion", "val_inference_steps"),
+    "lr": ("optim", "lr"), "weight_decay": ("optim", "weight_decay"),
+    "warmup_steps": ("optim", "warmup_steps"), "grad_accum": ("optim", "grad_accum"),
+    "max_grad_norm": ("optim", "max_grad_norm"), "ema": ("optim", "ema"),
+    "ema_decay": ("optim", "ema_decay"),
+}
+
+
+def config_from_args(args: argparse.Namespace) -> TrainConfig:
+    """Resolve the run config: the saved ``{out}/config.json`` when resuming, else ``--config``
+    or the preset defaults; then every option given on the command line. Validated."""
+    out = Path(args.out)
+    saved = out / "config.json"
+    if args.resume:
+        if not saved.is_file():
+            raise ConfigError(f"--resume: {saved} does not exist (nothing to resume in {out})")
+        cfg = load_config(saved)
+    elif args.config:
+        cfg = load_config(args.config)
+    else:
+        cfg = TrainConfig()
+    if args.preset is not None:
+        if args.resume and args.preset != cfg.model.preset:
+            raise ConfigError(f"--resume: --preset {args.preset} differs from the run's "
+                              f"{cfg.model.preset!r}")
+        keep = cfg.model
+        cfg.model = model_preset(args.preset)
+        cfg.model.pretrained_dir, cfg.model.latent = keep.pretrained_dir, keep.latent
+    elif not args.resume and not args.config:
+        cfg.model = model_preset("d3roma-pixel")
+    cfg.out = str(out)
+    changed = []
+    for dest, (section, name) in _FIELDS.items():
+        val = getattr(args, dest, None)
+        if val is None:
+            continue
+        obj = cfg if section is None else getattr(cfg, section)
+        if args.resume and name not in RESUME_MUTABLE and getattr(obj, name) != val:
+            changed.append(f"--{dest.replace('_', '-')} ({getattr(obj, name)!r} -> {val!r})")
+        setattr(obj, name, val)
+    if args.data:
+        sources = [parse_source(s) for s in args.data]
+        if args.resume and [s.path for s in sources] != [s.path for s in cfg.data.sources]:
+            changed.append("--data")
+        cfg.data.sources = sources
+    for s in cfg.data.sources:
+        if args.split:
+            s.split = args.split
+        if args.skip_words:
+            s.skip_words = tuple(w for w in args.skip_words.split(",") if w)
+        if args.sceneflow_raw and s.kind == "sceneflow":
+            s.raw_dir = args.sceneflow_raw
+        if args.fxb:
+            s.fxb = args.fxb
+    if changed:
+        raise ConfigError("--resume continues the saved run; these options differ from "
+                          f"{saved}: {', '.join(changed)} (start a new --out instead)")
+    if not cfg.data.sources:
+        raise ConfigError("--data is required (a shard folder, folder layout, HISS or SceneFlow root)")
+    return validate(cfg)
+
+
+def preflight(cfg: TrainConfig, sources) -> None:
+    """Fail fast with a clear message: every shard's first sample has the required members, and
+    the crop fits inside the (resized) images of each source."""
+    from d3roma.conditioning import cond_keys
+    from d3roma.data.frames import ShardFrames, check_members
+
+    need_rgb = "rgb" in cond_keys(cfg.cond)
+    for sc, src in zip(cfg.data.sources, sources):
+        if isinstance(src, ShardFrames):
+            first = None
+            for sh in src.shards:
+                for m in src.iter_members(sh):
+                    check_members(m, where=sh, key=m["__key__"], need_rgb=need_rgb)
+                    first = first or (m, sh)
+                    break
+            if first is None:
+                from d3roma.data.frames import DataError
+
+                raise DataError(f"{src.root}: the {src.split!r} shards are empty")
+            frame = src.decode(first[0], first[1], need_rgb=need_rgb)
+        else:
+            frame = src.load(0, need_rgb=need_rgb)
+        h, w = frame["left"].shape[:2]
+        if cfg.data.resize:
+            w, h = cfg.data.resize
+        cw, ch = cfg.data.crop
+        if cw > w or ch > h:
+            raise ConfigError(f"--crop {cw}x{ch} is larger than the {w}x{h} images of --data "
+                              f"{sc.path}; use --crop <= {w}x{h} or --resize")
+
+
+# ------------------------------------------------------------------------------------- training
+def _seed_of(*parts: int) -> int:
+    import numpy as np
+
+    return int(np.random.SeedSequence([int(p) for p in parts]).generate_state(1, np.uint64)[0] >> 1)
+
+
+def _flat_hparams(cfg: TrainConfig) -> dict:
+    out = {}
+
+    def walk(prefix, d):
+        for k, v in d.items():
+            if isinstance(v, dict):
+                walk(f"{prefix}{k}.", v)
+            else:
+                out[f"{prefix}{k}"] = v if isinstance(v, (int, float, str, bool)) else json.dumps(v)
+
+    walk("", to_dict(cfg))
+    return out
+
+
+def _torch():
+    import torch
+
+    return torch
+
+
+def validate_epe(unet, scheduler, cfg: TrainConfig, samples: list[dict], device, *,
+                 codec=None) -> dict:
+    """Validation on ``samples``: unguided DDPM with ``val_inference_steps`` steps (seeded), EPE
+    (px) over valid GT pixels, and the raw disparity's EPE over the same pixels (holes count as
+    0 px) and over raw-valid pixels only. The ``rgb`` mode is scale-and-shift aligned first."""
+    torch = _torch()
+    from torch.utils.data import default_collate
+
+    from d3roma.conditioning import build_condition, needs_scale_shift
+    from d3roma.diffusion import ddpm_sample, endpoint_error
+    from d3roma.normalize import denormalize_disp
+
+    d = cfg.data
+    gen = torch.Generator(device=device).manual_seed(cfg.seed + 12345)
+    epe, raw_all, raw_valid, bad3 = [], [], [], []
+    was_training = unet.training
+    unet.eval()
+    for i in range(0, len(samples), d.batch_size):
+        b = default_collate(samples[i:i + d.batch_size])
+        b = {k: v.to(device) if hasattr(v, "to") else v for k, v in b.items()}
+        cond = build_condition(b, cfg.cond)
+        if codec is not None:
+            lat_cond = codec.encode_cond(b, cfg.cond)
+            shape = (cond.shape[0], codec.latent_channels, *lat_cond.shape[-2:])
+            x0 = codec.decode(ddpm_sample(unet, lat_cond, scheduler, shape=shape, generator=gen,
+                                          steps=cfg.diffusion.val_inference_steps,
+                                          noise_cfg=cfg.diffusion), b["disp"].shape[-2:])
+        else:
+            x0 = ddpm_sample(unet, cond, scheduler, steps=cfg.diffusion.val_inference_steps,
+                             generator=gen, noise_cfg=cfg.diffusion)
+        valid = b["valid"]
+        if needs_scale_shift(cfg.cond):
+            pred = _align_scale_shift(x0, b["disp_px"], valid)
+        else:
+            pred = denormalize_disp(x0, d.norm, max_disp=d.max_disp, lo=b["norm_lo"],
+                                    hi=b["norm_hi"])
+        epe.append(endpoint_error(pred, b["disp_px"], valid))
+        raw_all.append(endpoint_error(b["raw_px"], b["disp_px"], valid))
+        raw_valid.append(endpoint_error(b["raw_px"], b["disp_px"], valid & b["raw_valid"]))
+        err = (pred - b["disp_px"]).abs()
+        bad3.append(((err > 3) & valid).flatten(1).sum(1) / valid.flatten(1).sum(1).clamp(min=1))
+    unet.train(was_training)
+    cat = lambda xs: torch.cat(xs).nanmean().item()  # noqa: E731
+    return {"epe": cat(epe), "raw_epe": cat(raw_all), "raw_epe_raw_valid": cat(raw_valid),
+            "bad3": cat(bad3), "frames": len(samples)}
+
+
+def _align_scale_shift(x, gt, valid):
+    """Least-squares ``s * x + t`` matching ``gt`` on ``valid`` pixels, per image."""
+    torch = _torch()
+    out = torch.empty_like(x)
+    for i in range(x.shape[0]):
+        v = valid[i].bool()
+        a, y = x[i][v], gt[i][v]
+        if a.numel() < 2:
+            out[i] = x[i]
+            continue
+        A = torch.stack([a, torch.ones_like(a)], 1)
+        sol = torch.linalg.lstsq(A, y[:, None]).solution
+        out[i] = x[i] * sol[0, 0] + sol[1, 0]
+    return out
+
+
+class _EMA:
+    """Exponential moving average of a module's parameters (kept as a full copy of the UNet, so
+    it saves with ``save_pretrained`` and loads without pickles)."""
+
+    def __init__(self, unet, decay: float):
+        import copy
+
+        self.model = copy.deepcopy(unet).eval().requires_grad_(False)
+        self.decay = decay
+
+    def update(self, unet) -> None:
+        """``ema = decay * ema + (1 - decay) * current``."""
+        torch = _torch()
+        with torch.no_grad():
+            for pe, p in zip(self.model.parameters(), unet.parameters()):
+                pe.lerp_(p.detach().to(pe.dtype), 1.0 - self.decay)
+
+
+def _latest_checkpoint(out: Path, resume: str) -> Path:
+    from d3roma.checkpoint import list_checkpoints
+
+    if resume != "latest":
+        p = Path(resume)
+        if not (p / "trainer_state.json").is_file():
+            raise ConfigError(f"--resume {resume}: not a training checkpoint (no trainer_state.json)")
+        return p
+    ckpts = [c for c in list_checkpoints(out) if (c / "trainer_state.json").is_file()]
+    if not ckpts:
+        raise ConfigError(f"--resume: {out}/checkpoints has no complete checkpoint")
+    return ckpts[-1]
+
+
+def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
+          record: bool = False, stop_after: int | None = None) -> dict:
+    """Run training for ``cfg`` (validated). Returns a summary dict: ``step``, ``losses``
+    (per optimiser step, mean over micro-batches), ``val`` (list of validation dicts with
+    ``step``), and with ``record`` the frame keys of every micro-batch (``keys``).
+    ``stop_after`` stops after that many optimiser steps of *this call* without the final
+    export, saving a checkpoint first (used to test interruption)."""
+    torch = _torch()
+    from accelerate import Accelerator
+    from accelerate.utils import ProjectConfiguration
+    from tqdm.auto import tqdm
+
+    from d3roma.checkpoint import list_checkpoints, save_run
+    from d3roma.conditioning import build_condition
+    from d3roma.data.build import open_sources, train_batches, validation_samples
+    from d3roma.diffusion import (make_scheduler, masked_loss, sample_noise, sample_timesteps,
+                                  training_target)
+    from d3roma.model import build_unet, count_parameters, unet_forward
+
+    out = Path(cfg.out)
+    d, o = cfg.data, cfg.optim
+    acc = Accelerator(
+        mixed_precision=cfg.mixed_precision, gradient_accumulation_steps=o.grad_accum,
+        log_with="tensorboard",
+        project_config=ProjectConfiguration(project_dir=str(out), logging_dir=str(out / "logs")))
+    rank, world, device = acc.process_index, acc.num_processes, acc.device
+    sources = open_sources(cfg)
+    if acc.is_main_process:
+        preflight(cfg, sources)
+        out.mkdir(parents=True, exist_ok=True)
+        if not resume:
+            save_config(cfg, out / "config.json")
+
+    torch.manual_seed(cfg.seed)  # identical init on every rank
+    codec = None
+    if cfg.model.latent:
+        from d3roma.model import LatentCodec
+
+        codec = LatentCodec(cfg.model.pretrained_dir, device=device)
+    unet = build_unet(cfg.model, cfg.cond)
+    scheduler = make_scheduler(cfg.diffusion)
+    n_params = count_parameters(unet)
+    ema = _EMA(unet, o.ema_decay) if o.ema else None
+    optimizer = torch.optim.AdamW(unet.parameters(), lr=o.lr, betas=tuple(o.adam_betas),
+                                  weight_decay=o.weight_decay)
+    unet, optimizer = acc.prepare(unet, optimizer)
+
+    step = 0
+    if resume:
+        ck = _latest_checkpoint(out, resume)
+        state = json.loads((ck / "trainer_state.json").read_text())
+        acc.load_state(str(ck / "state"))
+        step = int(state["step"])
+        if ema is not None:
+            from d3roma.model import load_unet_dir
+
+            ema.model.load_state_dict(load_unet_dir(ck / "ema").state_dict())
+            ema.model.to(device)
+        mismatch = {k: (state.get(k), v) for k, v in (("world", world), ("num_workers", d.num_workers),
+                                                      ("batch_size", d.batch_size)) if state.get(k) != v}
+        if mismatch:
+            acc.print(f"warning: resuming with different {mismatch} (saved, now): the data order "
+                      "will not match an uninterrupted run")
+    if ema is not None:
+        ema.model.to(device)
+
+    val_samples = validation_samples(cfg) if acc.is_main_process else []
+    if acc.is_main_process:
+        acc.init_trackers("d3roma", config=_flat_hparams(cfg))
+        acc.print(f"d3roma-train: {cfg.model.preset} ({n_params / 1e6:.2f} M params), cond "
+                  f"{cfg.cond}, {len(sources)} source(s), {len(val_samples)} val frames, "
+                  f"start step {step}, world {world}")
+
+    def checkpoint(step_now: int) -> None:
+        ck = out / "checkpoints" / f"step-{step_now:08d}"
+        acc.wait_for_everyone()
+        acc.save_state(str(ck / "state"), safe_serialization=True)
+        if acc.is_main_process:
+            from hiss_gen.io import atomic_write_text
+
+            export = ema.model if ema is not None else acc.unwrap_model(unet)
+            if ema is not None:
+                ema.model.save_pretrained(str(ck / "ema"), safe_serialization=True)
+            atomic_write_text(ck / "trainer_state.json", json.dumps({
+                "step": step_now, "micro_step": step_now * o.grad_accum, "seed": cfg.seed,
+                "world": world, "num_workers": d.num_workers, "batch_size": d.batch_size,
+                "time": time.time()}, indent=2))
+            save_run(ck, export, scheduler, cfg, step=step_now)
+            if cfg.keep_checkpoints > 0:
+                for old in list_checkpoints(out)[:-cfg.keep_checkpoints]:
+                    shutil.rmtree(old, ignore_errors=True)
+        acc.wait_for_everyone()
+
+    losses, vals, keys = [], [], []
+    start_step = step
+    batches = iter(train_batches(cfg, sources, rank=rank, world=world,
+                                 start_micro=step * o.grad_accum))
+    bar = tqdm(total=cfg.max_steps, initial=step, disable=not (progress and acc.is_main_process),
+               desc="train", dynamic_ncols=True)
+    unet.train()
+    micro_losses: list[float] = []
+    t0 = time.time()
+    while step < cfg.max_steps:
+        micro = step * o.grad_accum + len(micro_losses)
+        src_idx, batch = next(batches)
+        if record:
+            keys.append(list(batch["key"]))
+        batch = {k: v.to(device, non_blocking=True) if hasattr(v, "to") else v
+                 for k, v in batch.items()}
+        for g in optimizer.param_groups:  # constant LR after a linear warm-up
+            g["lr"] = o.lr * min(1.0, (step + 1) / o.warmup_steps) if o.warmup_steps else o.lr
+        gen = torch.Generator(device=device).manual_seed(_seed_of(cfg.seed, 77, rank, micro))
+        with acc.accumulate(unet):
+            if codec is not None:
+                x0, cond = codec.encode_disp(batch["disp"]), codec.encode_cond(batch, cfg.cond)
+                mask = codec.latent_mask(batch["valid"])
+            else:
+                x0, cond, mask = batch["disp"], build_condition(batch, cfg.cond), batch["valid"]
+            noise = sample_noise(x0.shape, cfg.diffusion, gen, device=device)
+            t = sample_timesteps(x0.shape[0], cfg.diffusion.num_train_timesteps, gen, device)
+            x_t = scheduler.add_noise(x0, noise, t)
+            with acc.autocast():
+                pred = unet_forward(unet, x_t, cond, t)
+            target = training_target(scheduler, x0, noise, t)
+            loss = masked_loss(pred.float(), target, mask, cfg.diffusion.loss)
+            acc.backward(loss)
+            if acc.sync_gradients and o.max_grad_norm > 0:
+                acc.clip_grad_norm_(unet.parameters(), o.max_grad_norm)
+            optimizer.step()
+            optimizer.zero_grad(set_to_none=True)
+        micro_losses.append(float(loss.detach()))
+        if not acc.sync_gradients:
+            continue
+        step += 1
+        step_loss = sum(micro_losses) / len(micro_losses)
+        micro_losses = []
+        losses.append(step_loss)
+        if ema is not None:
+            ema.update(acc.unwrap_model(unet))
+        bar.update(1)
+        bar.set_postfix(loss=f"{step_loss:.4f}", src=src_idx)
+        if step % cfg.log_every == 0 or step == cfg.max_steps:
+            mean_loss = acc.reduce(torch.tensor(step_loss, device=device), "mean").item()
+            el = time.time() - t0
+            acc.log({"train/loss": mean_loss, "train/lr": optimizer.param_groups[0]["lr"],
+                     "train/samples_per_s": (step - start_step) * o.grad_accum * d.batch_size
+                     * world / max(el, 1e-9), "train/source": src_idx}, step=step)
+        if cfg.val_every > 0 and val_samples and (step % cfg.val_every == 0 or
+                                                  step == cfg.max_steps):
+            if acc.is_main_process:
+                model = ema.model if ema is not None else acc.unwrap_model(unet)
+                v = validate_epe(model, scheduler, cfg, val_samples, device, codec=codec)
+                v["step"] = step
+                vals.append(v)
+                acc.log({f"val/{k}": x for k, x in v.items() if k not in ("step", "frames")},
+                        step=step)
+                bar.write(f"step {step}: val EPE {v['epe']:.3f} px (raw {v['raw_epe']:.3f}, "
+                          f"raw on its valid pixels {v['raw_epe_raw_valid']:.3f}), bad3 {v['bad3']:.3f}")
+            acc.wait_for_everyone()
+        interrupted = stop_after is not None and step - start_step >= stop_after
+        if step % cfg.save_every == 0 or step == cfg.max_steps or interrupted:
+            checkpoint(step)
+        if interrupted:
+            break
+    bar.close()
+    if step >= cfg.max_steps and acc.is_main_process:
+        export = ema.model if ema is not None else acc.unwrap_model(unet)
+        save_run(out, export, scheduler, cfg, step=step)
+    acc.end_training()
+    summary = {"step": step, "losses": losses, "val": vals, "params": n_params,
+               "seconds": time.time() - t0}
+    if record:
+        summary["keys"] = keys
+    if acc.is_main_process:
+        from hiss_gen.io import atomic_write_text
+
+        atomic_write_text(out / "train_summary.json", json.dumps(
+            {k: v for k, v in summary.items() if k != "keys"}, indent=1, default=float))
+    return summary
+
+
+def main(argv=None) -> int:
+    """Console entry point (``d3roma-train`` / ``python -m d3roma.train``). Exit 2 on bad input."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        cfg = config_from_args(args)
+        train(cfg, resume=args.resume, progress=not args.no_progress)
+    except HissError as e:
+        print(f"d3roma-train: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("d3roma-train: interrupted; continue with --resume", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

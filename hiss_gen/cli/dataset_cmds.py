@@ -1,0 +1,217 @@
+"""Dataset subcommands: ``validate``, ``info``, ``pack`` (registered by :mod:`hiss_gen.cli.main`),
+and the run options of ``render`` (``--layout``, ``--workers``, ``--executor``, ...)."""
+
+from __future__ import annotations
+
+import json
+import re
+import sys
+from pathlib import Path
+
+from hiss_gen.errors import ConfigError, HissError
+
+
+def parse_size(text: str) -> int:
+    """``"1G"``, ``"500M"``, ``"64k"``, ``"123"`` -> bytes."""
+    m = re.fullmatch(r"\s*(\d+(?:\.\d+)?)\s*([kKmMgGtT]?)i?[bB]?\s*", str(text))
+    if not m:
+        raise ConfigError(f"size {text!r}: expected a number with an optional unit k, M, G, T (e.g. 1G)")
+    mult = {"": 1, "k": 1 << 10, "m": 1 << 20, "g": 1 << 30, "t": 1 << 40}[m[2].lower()]
+    return int(float(m[1]) * mult)
+
+
+# -- render options ---------------------------------------------------------------------------
+def add_run_args(p) -> None:
+    """The run options of ``hiss-gen render`` (how to run; none changes a frame)."""
+    from hiss_gen.run.dataset_run import LAYOUTS
+
+    g = p.add_argument_group("dataset run")
+    g.add_argument("--layout", default="hiss", choices=LAYOUTS,
+                   help="hiss: D3RoMa folders; shards: WebDataset shards; both (default: hiss)")
+    g.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    g.add_argument("--executor", default="local", choices=("local", "ray", "inline"),
+                   help="local processes, a Ray cluster (optional extra), or inline (debugging)")
+    g.add_argument("--ray-address", default=None, help="Ray cluster address (default: start a local Ray)")
+    g.add_argument("--retries", type=int, default=2, help="extra attempts of a failing scene (default 2)")
+    g.add_argument("--retry-failed", action="store_true", help="re-run scenes recorded as failed")
+    g.add_argument("--shard-samples", type=int, default=1000, help="max samples per shard (default 1000)")
+    g.add_argument("--shard-size", default="1G", help="max bytes per shard, e.g. 500M (default 1G)")
+    g.add_argument("--scene-timeout", type=float, default=None, help="seconds per scene attempt (local executor)")
+
+
+def run_options_from_args(args):
+    from hiss_gen.run.dataset_run import RunOptions
+
+    if args.executor != "ray" and args.ray_address:
+        raise ConfigError("--ray-address needs --executor ray")
+    if args.workers < 1:
+        raise ConfigError(f"--workers must be >= 1, got {args.workers}")
+    if args.retries < 0:
+        raise ConfigError(f"--retries must be >= 0, got {args.retries}")
+    if args.shard_samples < 1:
+        raise ConfigError(f"--shard-samples must be >= 1, got {args.shard_samples}")
+    return RunOptions(layout=args.layout, workers=args.workers, executor=args.executor,
+                      ray_address=args.ray_address, retries=args.retries, retry_failed=args.retry_failed,
+                      max_shard_samples=args.shard_samples, max_shard_bytes=parse_size(args.shard_size),
+                      timeout_s=args.scene_timeout)
+
+
+# -- validate ---------------------------------------------------------------------------------
+def _cmd_validate(args) -> int:
+    from hiss_gen.dataset.report import print_summary, write_report
+    from hiss_gen.dataset.validate import ValidateOptions, validate
+
+    opts = ValidateOptions(workers=args.workers, photometric=not args.no_photometric, thumbnails=args.thumbnails)
+    res = validate(args.dir, opts, progress=not args.json and sys.stderr.isatty())
+    if args.report:
+        write_report(res, args.report)
+    if args.json:
+        print(json.dumps(res.to_json(), indent=1, default=str))
+    else:
+        print_summary(res)
+        if args.report:
+            print(f"report: {args.report}")
+    return 0 if res.ok else 1
+
+
+# -- info -------------------------------------------------------------------------------------
+def _du(path: Path) -> tuple[int, int]:
+    n = size = 0
+    for p in path.rglob("*"):
+        if p.is_file():
+            n += 1
+            size += p.stat().st_size
+    return n, size
+
+
+def _human(n: float) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB"):
+        if n < 1024 or unit == "TiB":
+            return f"{n:.1f} {unit}" if unit != "B" else f"{int(n)} B"
+        n /= 1024
+    return str(n)
+
+
+def dataset_info(root) -> dict:
+    """What a dataset holds: config, counts, camera, sizes (from the manifest, else a scan)."""
+    from hiss_gen.dataset import manifest as mf
+    from hiss_gen.dataset.reader import find_frames
+    from hiss_gen.dataset.shards import iter_shard, list_shards
+
+    root = Path(root)
+    if not root.is_dir():
+        raise HissError(f"{root}: not a folder")
+    m = mf.load(root)
+    info: dict = {"root": str(root)}
+    shards = list_shards(root / "shards")
+    frames = [p for p in find_frames(root) if not any(part.startswith(".") for part in p.relative_to(root).parts)]
+    if m is not None:
+        info.update(layout=m.data.get("layout"), hiss_gen_version=m.data.get("hiss_gen_version"),
+                    config=m.data.get("config"), config_hash=m.data.get("config_hash"),
+                    base_seed=m.data.get("base_seed"), counts=m.recount(),
+                    failed=[{"index": s["index"], "seed": s["seed"], "error": s.get("error")} for s in m.failed_scenes()])
+    else:
+        splits: dict = {}
+        for p in frames:
+            sp = p.relative_to(root).parts[0]
+            splits.setdefault(sp, {"scenes": set(), "frames": 0})
+            splits[sp]["frames"] += 1
+            splits[sp]["scenes"].add(p.relative_to(root).parts[1])
+        info.update(layout=("both" if frames and shards else "shards" if shards else "hiss"), config=None,
+                    counts={"frames": len(frames), "splits": {k: {"scenes": len(v["scenes"]), "frames": v["frames"]}
+                                                              for k, v in sorted(splits.items())}})
+    meta = None
+    if frames:
+        meta = json.loads((frames[0].parent / f"{frames[0].name}_meta.json").read_text())
+    elif shards:
+        for _, members in iter_shard(shards[0]):
+            meta = json.loads(members["meta.json"])
+            break
+    if meta:
+        info["camera"] = meta.get("camera")
+        info["renderer"] = meta.get("renderer")
+    sizes = {}
+    for split_dir in sorted(p for p in root.iterdir() if p.is_dir() and not p.name.startswith(".")):
+        n, size = _du(split_dir)
+        sizes[split_dir.name] = {"files": n, "bytes": size}
+    info["sizes"] = sizes
+    info["shards"] = {"count": len(shards), "bytes": sum(p.stat().st_size for p in shards)}
+    return info
+
+
+def _cmd_info(args) -> int:
+    info = dataset_info(args.dir)
+    if args.json:
+        print(json.dumps(info, indent=1, default=str))
+        return 0
+    print(f"{info['root']}: layout {info.get('layout')}"
+          + (f", hiss-gen {info['hiss_gen_version']}" if info.get("hiss_gen_version") else ""))
+    c = info.get("counts", {})
+    if "scenes" in c:
+        print(f"  scenes: {c['scenes']['done']} done, {c['scenes']['failed']} failed; frames: {c['frames']}")
+    else:
+        print(f"  frames: {c.get('frames')} (no manifest.json)")
+    for sp, v in c.get("splits", {}).items():
+        print(f"  split {sp:8s} {v['scenes']:6d} scenes {v['frames']:8d} frames")
+    for cl, v in c.get("classes", {}).items():
+        print(f"  class {cl}: {v['objects']} objects, in {v['frames']} frames, {v['pixels']} pixels")
+    if info.get("config"):
+        print("  config: " + ", ".join(f"{k}={v}" for k, v in info["config"].items()))
+        print(f"  config hash {info.get('config_hash')}, base seed {info.get('base_seed')}")
+    cam = info.get("camera")
+    if cam:
+        print(f"  camera {cam.get('name')}: {cam.get('width')}x{cam.get('height')} fx={cam.get('fx'):.3f} "
+              f"fy={cam.get('fy'):.3f} cx={cam.get('cx'):.3f} cy={cam.get('cy'):.3f} baseline={cam.get('baseline')} m "
+              f"depth {cam.get('min_depth')}-{cam.get('max_depth')} m")
+    if info.get("renderer"):
+        r = info["renderer"]
+        print(f"  renderer {r.get('name')} {r.get('version')} ({r.get('variant')}), spp rgb {r.get('spp_rgb')} ir {r.get('spp_ir')}")
+    for name, v in info["sizes"].items():
+        print(f"  {name + '/':10s} {v['files']:8d} files {_human(v['bytes']):>12s}")
+    if info["shards"]["count"]:
+        print(f"  shards: {info['shards']['count']} files, {_human(info['shards']['bytes'])}")
+    for f in info.get("failed", [])[:10]:
+        print(f"  failed scene {f['index']} (seed {f['seed']}): {f['error']}")
+    return 0
+
+
+# -- pack -------------------------------------------------------------------------------------
+def _cmd_pack(args) -> int:
+    from hiss_gen.dataset.shards import pack
+    from hiss_gen.run.dataset_run import RunLock
+
+    root = Path(args.dir)
+    if not root.is_dir():
+        raise HissError(f"{root}: not a folder")
+    out = Path(args.out) if args.out else root
+    out.mkdir(parents=True, exist_ok=True)
+    with RunLock(out):
+        infos = pack(root, out, max_samples=args.max_samples, max_bytes=parse_size(args.max_size))
+    n = sum(i.samples for i in infos)
+    print(f"{n} samples -> {len(infos)} shards in {out / 'shards'} "
+          f"({', '.join(sorted({i.split for i in infos}))}); listed in {out / 'manifest.json'}")
+    return 0
+
+
+def register(sub) -> None:
+    """Add ``validate``, ``info`` and ``pack`` to the ``hiss-gen`` subparsers."""
+    s = sub.add_parser("validate", help="check a dataset (folders and/or shards); exit 0 only when clean")
+    s.add_argument("dir", help="dataset root (holding manifest.json, split folders and/or shards/)")
+    s.add_argument("--report", default=None, help="also write a self-contained HTML report here")
+    s.add_argument("--json", action="store_true", help="print the result as JSON (for machines)")
+    s.add_argument("--workers", type=int, default=None, help="reader processes (default: all cores)")
+    s.add_argument("--thumbnails", type=int, default=8, help="frames in the report's contact sheet")
+    s.add_argument("--no-photometric", action="store_true", help="skip the left/right IR consistency check")
+    s.set_defaults(func=_cmd_validate)
+
+    s = sub.add_parser("info", help="print what a dataset holds (config, counts, camera, sizes)")
+    s.add_argument("dir", help="dataset root")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=_cmd_info)
+
+    s = sub.add_parser("pack", help="turn a folder layout into WebDataset shards")
+    s.add_argument("dir", help="dataset root with the folder layout")
+    s.add_argument("--out", default=None, help="where shards/ and manifest.json go (default: DIR)")
+    s.add_argument("--max-samples", type=int, default=1000, help="samples per shard (default 1000)")
+    s.add_argument("--max-size", default="1G", help="bytes per shard, e.g. 500M (default 1G)")
+    s.set_defaults(func=_cmd_pack)

@@ -1,0 +1,150 @@
+"""Sampling STD objects onto support surfaces (before physics).
+
+Each object gets a class (S/T/D) from the recipe weights, a family and a material preset that
+suit each other, random real-world dimensions, a random yaw (and, for bottles, cans, jars,
+boxes and tumblers, sometimes lying on its side), and a start pose 1-3 cm above a support so
+that ``hiss_gen.physics.settle`` drops it into a resting pose. Positions are rejection-sampled
+inside the support rectangle (shrunk by its margin and the object's bounding circle) so that no
+two objects' bounding circles overlap at the start.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from hiss_gen.compose.appearance import pick_object_material
+from hiss_gen.compose.sampling import integer, quat_from_matrix, rot_x, rot_z, uniform, weighted
+from hiss_gen.spec import MeshRef, ObjectInstance, Pose, SupportSurface
+
+#: Families that may start lying on their side (they roll or rest stably that way).
+LIE_FAMILIES: frozenset[str] = frozenset({"bottle", "can", "jar", "box_object", "tumbler"})
+
+#: Family name of objects imported from a folder of user meshes (``objects_from``).
+IMPORTED_FAMILY = "imported"
+
+#: Rough bulk densities (kg/m^3) by bsdf for the mass of the (solid) mesh volume.
+_DENSITY = {"dielectric": 2500.0, "conductor": 5000.0, "plastic": 2300.0, "diffuse": 900.0}
+
+
+@dataclass
+class SupportSlot:
+    """A support with its placement data: ``weight`` (relative share of objects) and
+    ``clearance`` (free height above it, m)."""
+
+    surface: SupportSurface
+    weight: float
+    clearance: float = math.inf
+
+
+@dataclass
+class _Body:
+    mesh_ref: MeshRef
+    family: str
+    rot: np.ndarray  # (3, 3) body -> world rotation
+    offset_xy: np.ndarray  # (2,) footprint centre in the rotated body frame
+    radius: float  # bounding-circle radius of the footprint
+    z_min: float  # lowest point in the rotated body frame
+    height: float
+    volume: float
+
+
+def _body(ref: MeshRef, family: str, yaw: float, lying: bool, rng) -> _Body:
+    from hiss_gen.assets import load_mesh
+
+    mesh = load_mesh(ref)
+    r = rot_z(yaw) @ rot_x(math.pi / 2) if lying else rot_z(yaw)
+    v = mesh.vertices @ r.T
+    lo, hi = v.min(axis=0), v.max(axis=0)
+    c = (lo[:2] + hi[:2]) / 2
+    radius = float(np.linalg.norm(v[:, :2] - c, axis=1).max())
+    vol = float(abs(mesh.volume)) if mesh.is_volume else 0.2 * float(mesh.convex_hull.volume)
+    return _Body(ref, family, r, c, radius, float(lo[2]), float(hi[2] - lo[2]), vol)
+
+
+def object_count(spec, n_objects) -> tuple[int, int]:
+    """The (lo, hi) object count: ``n_objects`` (int or (lo, hi)) overrides the recipe."""
+    if n_objects is None:
+        return tuple(spec.count)
+    if isinstance(n_objects, (int, np.integer)):
+        return (int(n_objects), int(n_objects))
+    lo, hi = n_objects
+    return (int(lo), int(hi))
+
+
+def sample_objects(spec, slots: list[SupportSlot], rng: np.random.Generator,
+                   n_objects=None, imported: list[MeshRef] | None = None,
+                   tries: int = 40) -> list[ObjectInstance]:
+    """Draw objects onto ``slots`` (see the module docstring); ids 1..N in placement order.
+
+    ``spec``: the recipe's ``objects`` section; ``imported``: MeshRefs of user meshes used with
+    probability ``spec.import_fraction``. An object that fits nowhere (too big or tall for every
+    support, or no free spot after ``tries`` draws per support) is skipped, so fewer than the
+    drawn count may come back."""
+    from hiss_gen.assets import sample_material, sample_object_params
+
+    n = integer(rng, object_count(spec, n_objects))
+    placed: dict[str, list[tuple[np.ndarray, float]]] = {s.surface.name: [] for s in slots}
+    out: list[ObjectInstance] = []
+    for _ in range(n):
+        cls = weighted(rng, spec.classes)
+        families = spec.class_families.get(cls, spec.families)
+        family, preset = pick_object_material(spec, cls, rng, families)
+        material = sample_material(preset, rng)
+        yaw = uniform(rng, (-math.pi, math.pi))
+        lie_draw = rng.random()
+        if imported and rng.random() < spec.import_fraction:
+            ref = imported[int(rng.integers(len(imported)))]
+            ref = ref.model_copy(update={"params": {**ref.params,
+                                                    "target_size": uniform(rng, spec.import_size)}})
+            family = IMPORTED_FAMILY
+        else:
+            ref = MeshRef(source="procedural", family=family,
+                          params=sample_object_params(family, rng))
+        lying = family in LIE_FAMILIES and lie_draw < spec.lying
+        body = _body(ref, family, yaw, lying, rng)
+        drop = uniform(rng, spec.drop_height)
+        spot = _find_spot(body, drop, slots, placed, spec.gap, rng, tries)
+        if spot is None:
+            continue
+        slot, xy = spot
+        placed[slot.surface.name].append((xy, body.radius))
+        top = slot.surface.center[2]
+        pos = (float(xy[0] - body.offset_xy[0]), float(xy[1] - body.offset_xy[1]),
+               float(top + drop - body.z_min))
+        oid = len(out) + 1
+        mass = float(np.clip(_DENSITY[material.bsdf] * body.volume, 0.01, 3.0))
+        out.append(ObjectInstance(
+            id=oid, name=f"{family}_{oid:02d}", family=family, mesh=ref,
+            pose=Pose(position=pos, quat=quat_from_matrix(body.rot)), material=material,
+            support=slot.surface.name, mass=mass,
+        ))
+    return out
+
+
+def _find_spot(body: _Body, drop: float, slots, placed, gap, rng, tries):
+    """(slot, world xy of the footprint centre) or None."""
+    fits = []
+    for s in slots:
+        sx, sy = s.surface.size
+        half = min(sx, sy) / 2 - s.surface.margin
+        if s.weight > 0 and half >= body.radius and s.clearance >= body.height + drop + 0.01:
+            fits.append(s)
+    if not fits:
+        return None
+    weights = {str(i): s.weight * s.surface.size[0] * s.surface.size[1] for i, s in enumerate(fits)}
+    for _ in range(3):
+        s = fits[int(weighted(rng, weights))]
+        sf = s.surface
+        hx = sf.size[0] / 2 - sf.margin - body.radius
+        hy = sf.size[1] / 2 - sf.margin - body.radius
+        c, si = math.cos(sf.yaw), math.sin(sf.yaw)
+        others = placed[sf.name]
+        for _ in range(tries):
+            lx, ly = uniform(rng, (-hx, hx)), uniform(rng, (-hy, hy))
+            xy = np.array([sf.center[0] + c * lx - si * ly, sf.center[1] + si * lx + c * ly])
+            if all(np.hypot(*(xy - q)) >= body.radius + r + gap for q, r in others):
+                return s, xy
+    return None

@@ -1,0 +1,539 @@
+"""Scene recipes: the YAML schema (pydantic, unknown fields are errors) and its loader.
+
+A recipe says what a room *may* look like; :func:`hiss_gen.compose.compose` draws one scene from
+it with a passed rng. Conventions of every recipe field (see ``scenes/README.md``):
+
+* a **range** is ``[lo, hi]`` (``lo <= hi``) sampled uniformly, or one number (fixed);
+* a **choice** is a list of names (equal weights) or a mapping ``{name: weight}``;
+* colours are linear RGB in [0, 1]; lengths metres; powers watts; temperatures kelvin.
+
+Errors name the YAML file, the field path (``furniture[2].size``), the bad value, the allowed
+values and the closest allowed name.
+"""
+
+from __future__ import annotations
+
+import re
+import typing
+from pathlib import Path
+from typing import Annotated, Any
+
+import yaml
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    PrivateAttr,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
+
+from hiss_gen.errors import ConfigError, closest, unknown_name
+from hiss_gen.compose.sampling import FORBIDDEN_PATH_WORDS, path_safe
+
+#: Furniture kinds the composer can build (see :mod:`hiss_gen.compose.furniture`).
+FURNITURE_KINDS: tuple[str, ...] = (
+    "table", "dining_table", "coffee_table", "desk", "counter", "cabinet", "shelf", "nightstand",
+    "workbench", "wall_cabinet", "sofa", "chair", "bed",
+)
+
+#: How a piece is placed: back against a wall, in a corner, free in the room, or any of these.
+PLACEMENTS: tuple[str, ...] = ("wall", "corner", "center", "any")
+
+CLASSES: tuple[str, ...] = ("S", "T", "D")
+
+_SLUG = re.compile(r"^[a-z0-9][a-z0-9_]*$")
+
+
+# ---------------------------------------------------------------------------------------------
+# Field types: ranges, choices, colours.
+
+
+def _pair(v: Any):
+    if isinstance(v, bool):
+        raise ValueError(f"expected a number or a [lo, hi] pair, got {v!r}")
+    if isinstance(v, (int, float)):
+        return (v, v)
+    if isinstance(v, (list, tuple)) and len(v) == 2:
+        return tuple(v)
+    raise ValueError(f"expected a number or a [lo, hi] pair, got {v!r}")
+
+
+def _ordered(v):
+    if v[0] > v[1]:
+        raise ValueError(f"range [{v[0]}, {v[1]}] has lo > hi; write [lo, hi] with lo <= hi")
+    return v
+
+
+def _positive(v):
+    if v[0] <= 0:
+        raise ValueError(f"range [{v[0]}, {v[1]}] must be > 0")
+    return v
+
+
+def _nonneg(v):
+    if v[0] < 0:
+        raise ValueError(f"range [{v[0]}, {v[1]}] must be >= 0")
+    return v
+
+
+FloatRange = Annotated[
+    tuple[float, float], BeforeValidator(_pair), AfterValidator(_ordered), AfterValidator(_nonneg)
+]
+PosRange = Annotated[
+    tuple[float, float], BeforeValidator(_pair), AfterValidator(_ordered), AfterValidator(_positive)
+]
+IntRange = Annotated[
+    tuple[int, int], BeforeValidator(_pair), AfterValidator(_ordered), AfterValidator(_nonneg)
+]
+Size3 = tuple[PosRange, PosRange, PosRange]
+
+
+def _to_weights(v: Any):
+    if isinstance(v, str):
+        return {v: 1.0}
+    if isinstance(v, (list, tuple)):
+        dup = sorted({str(k) for k in v if list(v).count(k) > 1})
+        if dup:
+            raise ValueError(f"repeated name(s) {', '.join(dup)} in choice list {list(v)!r}")
+        return {str(k): 1.0 for k in v}
+    return v
+
+
+def _check_weights(d: dict[str, float]):
+    bad = {k: w for k, w in d.items() if not w >= 0}
+    if bad:
+        raise ValueError(f"weights must be >= 0, got {bad!r}")
+    if d and sum(d.values()) <= 0:
+        raise ValueError(f"weights must not all be 0, got {d!r}")
+    return d
+
+
+#: A choice: a list of names (equal weights) or {name: weight}.
+Weights = Annotated[dict[str, float], BeforeValidator(_to_weights), AfterValidator(_check_weights)]
+
+
+def _rgb(v):
+    if not all(0.0 <= c <= 1.0 for c in v):
+        raise ValueError(f"colour {list(v)!r} must be linear RGB with every channel in [0, 1]")
+    return v
+
+
+RGB = Annotated[tuple[float, float, float], AfterValidator(_rgb)]
+Fraction = Annotated[float, Field(ge=0.0, le=1.0)]
+
+
+def _check_names(kind: str, names, allowed) -> None:
+    allowed = list(allowed)
+    for n in names:
+        if n not in allowed:
+            raise ValueError(
+                f"unknown {kind} {n!r}{closest(n, allowed)}; allowed: {', '.join(sorted(allowed))}"
+            )
+
+
+def _path_safe_name(v: str | None, what: str) -> str | None:
+    if v is None:
+        return v
+    if not _SLUG.match(v):
+        raise ValueError(f"{what} {v!r} must match [a-z0-9][a-z0-9_]* (it becomes a folder name)")
+    if not path_safe(v):
+        raise ValueError(
+            f"{what} {v!r} contains one of {', '.join(FORBIDDEN_PATH_WORDS)}: the D3RoMa HISS "
+            f"loader skips such paths (e.g. use 'bdrm' for a bedroom)"
+        )
+    return v
+
+
+# ---------------------------------------------------------------------------------------------
+# Recipe sections.
+
+
+class _R(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Finish(_R):
+    """Appearance of a surface (floor, walls, a furniture body).
+
+    A material preset from ``materials/`` is drawn from ``presets`` and sampled (its own albedo
+    and texture ranges). Optional overrides give a recipe its own look: ``colors`` replaces the
+    albedo by one of these base colours (+- ``jitter`` per channel), and ``textures`` replaces
+    the texture kind (``plain`` = no texture; second colour = base * ``contrast``, period
+    ``scale`` metres). With ``colors`` but no ``textures`` a preset texture is recoloured."""
+
+    presets: Weights = {"diffuse_furniture": 1.0}
+    colors: list[RGB] = []
+    jitter: Annotated[float, Field(ge=0.0, le=0.5)] = 0.03
+    textures: Weights = {}
+    contrast: FloatRange = (0.6, 0.9)
+    scale: PosRange = (0.1, 0.4)
+
+    @field_validator("textures")
+    @classmethod
+    def _kinds(cls, v):
+        from hiss_gen.assets import TEXTURE_KINDS
+
+        _check_names("texture kind", v, TEXTURE_KINDS)
+        return v
+
+    @field_validator("presets")
+    @classmethod
+    def _presets(cls, v):
+        from hiss_gen.assets import list_presets
+
+        if not v:
+            raise ValueError("give at least one material preset")
+        _check_names("material preset", v, list_presets())
+        return v
+
+
+class Windows(_R):
+    """Windows: ``count`` walls get one rectangular cut-out each (``width`` x ``height`` m,
+    bottom edge ``sill`` m above the floor)."""
+
+    count: Annotated[IntRange, AfterValidator(lambda v: _max(v, 4, "window count"))] = (0, 0)
+    width: PosRange = (0.8, 1.4)
+    height: PosRange = (0.8, 1.2)
+    sill: PosRange = (0.8, 1.0)
+
+
+def _max(v, hi, what):
+    if v[1] > hi:
+        raise ValueError(f"{what} {list(v)!r} must be <= {hi}")
+    return v
+
+
+class RoomSpec(_R):
+    """An axis-aligned room: ``size`` = (x, y, height) ranges; floor at z = 0."""
+
+    size: Size3
+    wall_thickness: Annotated[float, Field(gt=0.0, le=1.0)] = 0.1
+    floor: Finish = Finish(presets={"floor": 1.0})
+    walls: Finish = Finish(presets={"painted_wall": 1.0})
+    ceiling: Finish = Finish(presets={"painted_wall": 1.0}, colors=[(0.85, 0.85, 0.85)],
+                             textures={"plain": 1.0})
+    windows: Windows = Windows()
+
+    @field_validator("size")
+    @classmethod
+    def _big_enough(cls, v):
+        if v[0][0] < 1.5 or v[1][0] < 1.5 or v[2][0] < 2.0:
+            raise ValueError(
+                f"room size {[list(r) for r in v]!r} too small: need x, y >= 1.5 m, height >= 2 m"
+            )
+        return v
+
+
+class FurnitureSpec(_R):
+    """One line of furniture: ``count`` pieces of ``kind``. ``size`` = (width along the wall,
+    depth, height) ranges (a per-kind default if omitted). Support names are
+    ``{name}{index}_{surface}`` (e.g. ``counter0_top``, ``shelf1_level2``)."""
+
+    kind: str
+    name: str | None = None  # prefix of part and support names (default: the kind)
+    count: IntRange = (1, 1)
+    size: Size3 | None = None
+    place: str | None = None  # PLACEMENTS; default per kind
+    finish: Finish | None = None  # body (default per kind: furniture/wood, fabric for sofas)
+    top: Finish | None = None  # table top / worktop / shelf boards (default: the body's)
+    accent: Finish | None = None  # legs, frames, chairs, plinths (default: the body's)
+    levels: IntRange | None = None  # shelf: boards above the floor; cabinet/workbench: ignored
+    chairs: IntRange = (0, 0)  # tables and desks: chairs pushed in around it
+    mount_height: PosRange | None = None  # wall_cabinet: bottom edge above the floor
+    holds_objects: Annotated[float, Field(ge=0.0)] = 1.0  # relative weight of its supports
+    optional: bool = False  # skip (instead of failing) if it does not fit
+
+    @field_validator("kind")
+    @classmethod
+    def _kind(cls, v):
+        _check_names("furniture kind", [v], FURNITURE_KINDS)
+        return v
+
+    @field_validator("place")
+    @classmethod
+    def _place(cls, v):
+        if v is not None:
+            _check_names("placement", [v], PLACEMENTS)
+        return v
+
+    @field_validator("name")
+    @classmethod
+    def _name(cls, v):
+        return _path_safe_name(v, "furniture name")
+
+    @model_validator(mode="after")
+    def _levels(self):
+        if self.levels is not None and self.levels[0] < 1:
+            raise ValueError(f"levels {list(self.levels)!r} must be >= 1")
+        return self
+
+
+class LightsSpec(_R):
+    """Room lights: ``ceiling`` area panels, ``lamps`` point lights (desk/floor lamps) and one
+    daylight area light behind every window. Powers in watts, temperatures in kelvin."""
+
+    ceiling: IntRange = (1, 2)
+    ceiling_size: tuple[PosRange, PosRange] = ((0.3, 0.6), (0.3, 0.6))
+    ceiling_power: PosRange = (40.0, 120.0)
+    lamps: IntRange = (0, 1)
+    lamp_power: PosRange = (5.0, 30.0)
+    window_power: FloatRange = (50.0, 200.0)
+    temperature: PosRange = (2700.0, 5000.0)
+    window_temperature: PosRange = (5000.0, 6500.0)
+    ir_fraction: FloatRange = (0.1, 0.4)
+
+
+def _default_families():
+    from hiss_gen.assets import OBJECT_FAMILIES
+
+    return {f: 1.0 for f in OBJECT_FAMILIES}
+
+
+class ObjectsSpec(_R):
+    """The STD objects dropped onto the supports: how many, which classes, shape families and
+    material presets (per class), and how they start (drop height, lying on their side)."""
+
+    count: IntRange = (8, 16)
+    classes: Weights = {"T": 0.45, "S": 0.35, "D": 0.2}
+    families: Weights = Field(default_factory=_default_families)
+    class_families: dict[str, Weights] = {}  # per-class family weights, overriding `families`
+    materials: dict[str, Weights] = {}  # per-class preset weights (default: all of the class)
+    drop_height: FloatRange = (0.01, 0.03)
+    lying: Fraction = 0.1  # probability that a bottle/can/jar/box/... starts on its side
+    gap: Annotated[float, Field(ge=0.0)] = 0.01  # min xy gap between bounding circles, m
+    import_size: PosRange = (0.06, 0.2)  # objects_from meshes: largest extent, m
+    import_fraction: Fraction = 1.0  # with objects_from: fraction of objects taken from it
+
+    @field_validator("classes")
+    @classmethod
+    def _classes(cls, v):
+        _check_names("material class", v, CLASSES)
+        return v
+
+    @field_validator("families")
+    @classmethod
+    def _families(cls, v):
+        from hiss_gen.assets import OBJECT_FAMILIES
+
+        _check_names("object family", v, OBJECT_FAMILIES)
+        return v
+
+    @field_validator("class_families")
+    @classmethod
+    def _class_families(cls, v):
+        from hiss_gen.assets import OBJECT_FAMILIES
+
+        _check_names("material class", v, CLASSES)
+        for fam in v.values():
+            _check_names("object family", fam, OBJECT_FAMILIES)
+        return v
+
+    @field_validator("materials")
+    @classmethod
+    def _materials(cls, v):
+        from hiss_gen.assets import list_presets
+
+        _check_names("material class", v, CLASSES)
+        for c, presets in v.items():
+            allowed = list_presets(c)
+            for n in presets:
+                if n not in allowed:
+                    everything = list_presets()
+                    if n in everything:
+                        raise ValueError(
+                            f"material preset {n!r} is not of class {c}; presets of class {c}: "
+                            f"{', '.join(sorted(allowed))}"
+                        )
+                    raise ValueError(
+                        f"unknown material preset {n!r}{closest(n, everything)}; "
+                        f"allowed for class {c}: {', '.join(sorted(allowed))}"
+                    )
+        return v
+
+
+class SupportDetection(_R):
+    """Options of :func:`hiss_gen.compose.detect_supports` for an external scene mesh."""
+
+    min_area: Annotated[float, Field(gt=0.0)] = 0.05
+    normal_tol_deg: Annotated[float, Field(gt=0.0, lt=90.0)] = 10.0
+    height_tol: Annotated[float, Field(gt=0.0)] = 0.01
+    min_height: float = 0.3
+    max_height: float = 2.0
+
+
+class Recipe(_R):
+    """A scene recipe (one YAML file in ``scenes/``). Either a procedural ``room`` with
+    ``furniture``, or an ``external_mesh`` (GLB/OBJ/PLY/USD) whose supports are detected."""
+
+    name: str = ""  # default: the file stem
+    slug: str  # short path-safe id: scene ids are f"{slug}_{seed:06d}"
+    description: str = ""
+    room: RoomSpec | None = None
+    furniture: list[FurnitureSpec] = []
+    lights: LightsSpec = LightsSpec()
+    objects: ObjectsSpec = ObjectsSpec()
+    objects_from: str | None = None  # folder of user meshes (OBJ/PLY/GLB/STL) dropped as objects
+    external_mesh: str | None = None  # a whole scene mesh (e.g. an HSSD scene)
+    up_axis: str = "z"  # external_mesh up axis: "z" or "y" (glTF)
+    scale: Annotated[float, Field(gt=0.0)] = 1.0  # external_mesh units -> metres
+    supports: SupportDetection = SupportDetection()
+
+    _file: Path | None = PrivateAttr(default=None)
+
+    @field_validator("slug")
+    @classmethod
+    def _slug(cls, v):
+        return _path_safe_name(v, "slug")
+
+    @field_validator("up_axis")
+    @classmethod
+    def _up(cls, v):
+        _check_names("up axis", [v], ("z", "y"))
+        return v
+
+    @model_validator(mode="after")
+    def _one_room(self):
+        if (self.room is None) == (self.external_mesh is None):
+            raise ValueError("give exactly one of 'room' (procedural) or 'external_mesh'")
+        if self.external_mesh is not None and self.furniture:
+            raise ValueError(
+                "'furniture' is not allowed with 'external_mesh' (its supports are detected)"
+            )
+        if self.room is not None and not any(f.holds_objects > 0 for f in self.furniture):
+            raise ValueError("at least one furniture line needs holds_objects > 0")
+        return self
+
+    @property
+    def file(self) -> Path | None:
+        """The YAML file this recipe came from (None if built in code)."""
+        return self._file
+
+    def resolve(self, p: str) -> Path:
+        """A path of the recipe (``objects_from``, ``external_mesh``): absolute, or relative to
+        the recipe file's folder."""
+        q = Path(p).expanduser()
+        if not q.is_absolute() and self._file is not None:
+            q = self._file.parent / q
+        return q.resolve()
+
+
+# ---------------------------------------------------------------------------------------------
+# Loading and error messages.
+
+
+def list_recipes() -> list[str]:
+    """Names (file stems) of the recipes in ``scenes/``, sorted."""
+    from hiss_gen import SCENES_DIR
+
+    return sorted(p.stem for p in Path(SCENES_DIR).glob("*.yaml"))
+
+
+def load_recipe(name_or_path: str | Path) -> Recipe:
+    """Load a recipe by name (``scenes/{name}.yaml``) or path; ConfigError on any problem."""
+    from hiss_gen import SCENES_DIR
+
+    s = str(name_or_path)
+    p = Path(s).expanduser()
+    if not (p.suffix in (".yaml", ".yml") or p.exists() or "/" in s):
+        p = Path(SCENES_DIR) / f"{s}.yaml"
+        if not p.is_file():
+            raise unknown_name("recipe", s, list_recipes(), where=str(SCENES_DIR))
+    if not p.is_file():
+        raise ConfigError(f"{p}: recipe file not found")
+    try:
+        data = yaml.safe_load(p.read_text())
+    except yaml.YAMLError as e:
+        raise ConfigError(f"{p}: not valid YAML: {e}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{p}: a recipe must be a YAML mapping, got {type(data).__name__}")
+    data.setdefault("name", p.stem)
+    return recipe_from_dict(data, source=p)
+
+
+def recipe_from_dict(data: dict, source: str | Path = "<dict>") -> Recipe:
+    """Validate a recipe mapping; ``source`` names it in errors and anchors relative paths."""
+    try:
+        r = Recipe.model_validate(data)
+    except ValidationError as e:
+        raise ConfigError(format_validation(source, e, Recipe)) from None
+    if not isinstance(source, str) or source != "<dict>":
+        r._file = Path(source).resolve()
+    return r
+
+
+def format_validation(source, err: ValidationError, model: type[BaseModel]) -> str:
+    """One line per error: ``file: field.path: message (got value)``; an unknown field lists the
+    allowed fields of its section and the closest one."""
+    lines = []
+    for e in err.errors():
+        loc = e["loc"]
+        where = _loc_str(loc) or "(top level)"
+        if e["type"] == "extra_forbidden":
+            allowed = _fields_at(model, loc[:-1])
+            bad = str(loc[-1])
+            msg = f"unknown field {bad!r}{closest(bad, allowed)}; allowed: {', '.join(allowed)}"
+        else:
+            msg = e["msg"]
+            if msg.startswith("Value error, "):
+                msg = msg[len("Value error, "):]
+            if e["type"] not in ("value_error", "assertion_error", "missing"):
+                msg += f" (got {_short(e.get('input'))})"
+        lines.append(f"{source}: {where}: {msg}")
+    head = f"{source}: invalid recipe ({len(lines)} error{'s' if len(lines) > 1 else ''})"
+    return head + "\n  " + "\n  ".join(lines) if len(lines) > 1 else lines[0]
+
+
+def _short(v, n: int = 80) -> str:
+    s = repr(v)
+    return s if len(s) <= n else s[: n - 3] + "..."
+
+
+def _loc_str(loc) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            out += ("." if out else "") + str(part)
+    return out
+
+
+def _unwrap(tp):
+    while True:
+        origin = typing.get_origin(tp)
+        if origin is Annotated:
+            tp = typing.get_args(tp)[0]
+        elif origin in (typing.Union, getattr(__import__("types"), "UnionType", None)):
+            args = [a for a in typing.get_args(tp) if a is not type(None)]
+            tp = args[0]
+        else:
+            return tp
+
+
+def _fields_at(model, loc) -> list[str]:
+    """Field names of the model section at ``loc`` (for unknown-field errors)."""
+    tp = model
+    for part in loc:
+        tp = _unwrap(tp)
+        origin = typing.get_origin(tp)
+        if isinstance(tp, type) and issubclass(tp, BaseModel) and isinstance(part, str):
+            if part not in tp.model_fields:
+                return []
+            tp = tp.model_fields[part].annotation
+        elif origin is list:
+            tp = typing.get_args(tp)[0]
+        elif origin is tuple and isinstance(part, int):
+            args = typing.get_args(tp)
+            tp = args[0] if len(args) == 2 and args[1] is Ellipsis else args[part]
+        elif origin is dict:
+            tp = typing.get_args(tp)[1]
+        else:
+            return []
+    tp = _unwrap(tp)
+    if isinstance(tp, type) and issubclass(tp, BaseModel):
+        return sorted(tp.model_fields)
+    return []

@@ -1,0 +1,222 @@
+"""Compile a Scene into a MuJoCo model with ``mujoco.MjSpec`` (in code, no XML).
+
+* Room shell and furniture parts are static world geoms: ``box``/``wall``/``quad``/``cylinder``/
+  ``sphere`` primitives become exact MuJoCo primitives (a wall with a window is four boxes, a
+  one-sided quad a 1 cm box under its face); any other mesh collides as its convex hull.
+* Each object is a body with a free joint and one mesh geom per convex collision piece
+  (:func:`hiss_gen.physics.collision.collision_parts`), the instance's per-axis ``scale`` applied
+  to the piece vertices. Mass, centre of mass and full inertia are set explicitly from the
+  scaled true mesh (trimesh mass properties at the material's density): MuJoCo would derive
+  them from the pieces, which overlap and overfill cavities.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hiss_gen.physics.config import SettleConfig
+
+_BOX_FAMILIES = ("box", "wall", "quad", "cylinder", "sphere")
+_QUAD_THICKNESS = 0.01  # m: a one-sided quad (floor) collides as a slab this thick below it
+
+
+@dataclass
+class ObjectBody:
+    """One object's physical data. ``mesh``: the scaled true mesh in the object frame;
+    ``pieces``: scaled convex collision pieces (vertices (n, 3) float64, faces (m, 3) int32);
+    ``mass`` kg, ``com`` (3,) m and ``inertia`` (3, 3) kg m^2 about the com, object frame."""
+
+    name: str
+    mesh: object
+    pieces: list
+    density: float
+    mass: float
+    com: np.ndarray
+    inertia: np.ndarray
+
+
+@dataclass
+class BuiltModel:
+    """A compiled model and the bookkeeping to read it back: ``objects[i]`` is body ``i + 1``
+    (with free joint ``i``), ``collision_s`` the CPU seconds spent getting collision pieces."""
+
+    spec: object
+    model: object
+    objects: list[ObjectBody]
+    collision_s: float = 0.0
+    static_geoms: int = 0
+    notes: list[str] = field(default_factory=list)
+
+
+def density_for(material, config: SettleConfig) -> float:
+    """kg/m^3 for a Material: the first keyword of ``config.densities`` found in its preset
+    name, else ``config.bsdf_densities[material.bsdf]``, else 1000."""
+    preset = material.preset.lower()
+    for word, rho in config.densities.items():
+        if word in preset:
+            return float(rho)
+    return float(config.bsdf_densities.get(material.bsdf, 1000.0))
+
+
+def object_body(obj, config: SettleConfig) -> ObjectBody:
+    """Load an ObjectInstance's mesh, scale it, and get its collision pieces and inertia."""
+    from hiss_gen.physics._assets import is_hollow, load_mesh
+    from hiss_gen.physics.collision import collision_parts
+
+    mesh = load_mesh(obj.mesh)
+    hollow = _is_hollow(obj.family, is_hollow)
+    pieces = collision_parts(obj.mesh, hollow, config, mesh=mesh)
+    scale = np.asarray(obj.scale, dtype=np.float64)
+    if not np.allclose(scale, 1.0):
+        mesh.apply_transform(np.diag([*scale, 1.0]))
+    pieces = [(v * scale, f) for v, f in pieces]
+    rho = density_for(obj.material, config)
+    mesh.density = rho
+    props = mesh.mass_properties
+    mass = float(props["mass"])
+    com = np.asarray(props["center_mass"], dtype=np.float64)
+    inertia = np.asarray(props["inertia"], dtype=np.float64)
+    if not (np.isfinite(mass) and mass > 0):
+        # Not a closed volume (an imported open surface): fall back to its convex hull.
+        hull = mesh.convex_hull
+        hull.density = rho
+        props = hull.mass_properties
+        mass = float(props["mass"])
+        com = np.asarray(props["center_mass"], dtype=np.float64)
+        inertia = np.asarray(props["inertia"], dtype=np.float64)
+    return ObjectBody(obj.name, mesh, pieces, rho, mass, com, inertia)
+
+
+def _is_hollow(family: str, is_hollow) -> bool:
+    try:
+        return bool(is_hollow(family))
+    except Exception:  # an imported object's family name is free text: treat as hollow-capable
+        return True
+
+
+def build_model(scene, config: SettleConfig | None = None, objects=None, bodies=None) -> BuiltModel:
+    """MjSpec + compiled MjModel of ``scene`` (static shell and furniture, free objects).
+
+    objects : the ObjectInstances to simulate (default ``scene.objects``), placed at their poses.
+    bodies : precomputed :class:`ObjectBody` by name (reused across passes).
+    """
+    import time
+
+    import mujoco
+
+    config = config or SettleConfig()
+    objects = list(scene.objects if objects is None else objects)
+    spec = mujoco.MjSpec()
+    spec.modelname = "settle"
+    opt = spec.option
+    opt.timestep = config.timestep
+    opt.impratio = config.impratio
+    opt.cone = {"elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC,
+                "pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL}[config.cone]
+    opt.integrator = {"euler": mujoco.mjtIntegrator.mjINT_EULER,
+                      "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+                      "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST}[config.integrator]
+    opt.enableflags |= int(mujoco.mjtEnableBit.mjENBL_SLEEP)
+    opt.sleep_tolerance = config.sleep_tolerance
+    spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
+
+    n_static = 0
+    for shape in [*scene.room.shell, *(p for f in scene.furniture for p in f.parts)]:
+        n_static += _add_static(spec, shape, config)
+
+    t0 = time.process_time()
+    built = []
+    for obj in objects:
+        body = (bodies or {}).get(obj.name) or object_body(obj, config)
+        built.append(body)
+    collision_s = time.process_time() - t0
+
+    for obj, ob in zip(objects, built):
+        b = spec.worldbody.add_body(name=obj.name, pos=list(obj.pose.position), quat=list(obj.pose.quat))
+        b.add_freejoint()
+        b.explicitinertial = True
+        b.mass = ob.mass
+        b.ipos = ob.com
+        i = ob.inertia
+        b.fullinertia = [i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]]
+        for k, (v, f) in enumerate(ob.pieces):
+            mname = f"{obj.name}/{k}"
+            spec.add_mesh(name=mname, uservert=np.ascontiguousarray(v, dtype=np.float64).ravel().tolist(),
+                          userface=np.ascontiguousarray(f, dtype=np.int32).ravel().tolist())
+            b.add_geom(
+                type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mname,
+                condim=config.condim, friction=list(config.friction), solref=list(config.solref),
+                solimp=[*config.solimp, 0.5, 2.0], margin=config.margin,
+            )
+    model = spec.compile()
+    return BuiltModel(spec, model, built, collision_s, n_static)
+
+
+def _add_static(spec, shape, config: SettleConfig) -> int:
+    """Add the world geoms of one static Shape; returns how many were added."""
+    import mujoco
+
+    ref = shape.mesh
+    pose = shape.pose
+    scale = np.asarray(shape.scale, dtype=np.float64)
+    rot = pose.matrix()[:3, :3]
+    pos = np.asarray(pose.position, dtype=np.float64)
+    kw = dict(condim=3, friction=list(config.friction), solref=list(config.solref),
+              solimp=[*config.solimp, 0.5, 2.0])
+    fam = ref.family if ref.source == "procedural" else None
+    p = ref.params
+
+    def box(center_local, half):
+        c = pos + rot @ (np.asarray(center_local) * scale)
+        spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, pos=c.tolist(), quat=list(pose.quat),
+                                size=(np.asarray(half) * scale).tolist(), **kw)
+
+    if fam == "box":
+        box((0, 0, 0), (p["sx"] / 2, p["sy"] / 2, p["sz"] / 2))
+        return 1
+    if fam == "quad":
+        t = _QUAD_THICKNESS / max(scale[2], 1e-9)
+        box((0, 0, -t / 2), (p["sx"] / 2, p["sy"] / 2, t / 2))
+        return 1
+    if fam == "wall":
+        return _add_wall(box, p)
+    if fam == "cylinder" and np.isclose(scale[0], scale[1]):
+        spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, pos=pos.tolist(),
+                                quat=list(pose.quat),
+                                size=[p["radius"] * scale[0], p["height"] / 2 * scale[2], 0], **kw)
+        return 1
+    if fam == "sphere" and np.allclose(scale, scale[0]):
+        spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, pos=pos.tolist(),
+                                size=[p["radius"] * scale[0], 0, 0], **kw)
+        return 1
+    # Any other mesh: its convex hull (furniture made of primitives never gets here).
+    from hiss_gen.physics.collision import collision_parts
+
+    n = 0
+    for k, (v, f) in enumerate(collision_parts(ref, False, config)):
+        mname = f"static/{shape.name}/{k}"
+        spec.add_mesh(name=mname, uservert=(v * scale).ravel().tolist(), userface=f.ravel().tolist())
+        spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mname, pos=pos.tolist(),
+                                quat=list(pose.quat), **kw)
+        n += 1
+    return n
+
+
+def _add_wall(box, p) -> int:
+    """A wall primitive (x-z slab, thickness along y) as boxes: one, or four around a window."""
+    sx, sz, ty = p["sx"], p["sz"], p["thickness"]
+    ww, wh = p.get("window_w", 0.0), p.get("window_h", 0.0)
+    if ww <= 0 or wh <= 0:
+        box((0, 0, 0), (sx / 2, ty / 2, sz / 2))
+        return 1
+    wx, wz = p.get("window_x", 0.0), p.get("window_z", 0.0)
+    x0, x1, z0, z1 = wx - ww / 2, wx + ww / 2, wz - wh / 2, wz + wh / 2
+    hx, hz = sx / 2, sz / 2
+    n = 0
+    for cx0, cx1, cz0, cz1 in ((-hx, x0, -hz, hz), (x1, hx, -hz, hz), (x0, x1, -hz, z0), (x0, x1, z1, hz)):
+        if cx1 - cx0 > 1e-6 and cz1 - cz0 > 1e-6:
+            box(((cx0 + cx1) / 2, 0, (cz0 + cz1) / 2), ((cx1 - cx0) / 2, ty / 2, (cz1 - cz0) / 2))
+            n += 1
+    return n

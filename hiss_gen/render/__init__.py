@@ -1,0 +1,84 @@
+"""Renderers: a small :class:`Renderer` protocol and a registry by name.
+
+``get_renderer("mitsuba")`` gives the Mitsuba 3 backend (``hiss_gen.render.mitsuba``);
+``"blender"`` is registered but not implemented. Importing this package imports no renderer:
+backends load on first use.
+
+A renderer turns ``(scene, view, passes, settings, rng)`` into the frame arrays:
+
+* ``"gt"``: ``depth`` (H, W) float32 m (planar z in the left IR camera, 0 = no surface),
+  ``normal`` (H, W, 3) float32 (left IR camera frame, OpenCV axes), ``instance`` (H, W) uint16
+  (ObjectInstance.id, 0 = room/furniture/background), ``cls`` (H, W) uint8 (0 background, 1 S,
+  2 T, 3 D), ``rgb`` (H, W, 3) uint8 (diffuse-shaded, left camera) - all at pixel centres;
+* ``"color"``: ``color`` (Hc, Wc, 3) uint8 sRGB from the colour camera (true materials);
+* ``"ir"``: ``ir_l``, ``ir_r`` (H, W) uint8 (projector on, room lights dimmed, fixed exposure).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from hiss_gen.errors import HissError, unknown_name
+from hiss_gen.render.lighting import FrameLighting, sample_lighting  # noqa: F401
+from hiss_gen.render.settings import RenderSettings  # noqa: F401
+from hiss_gen.spec import Scene, View
+
+PASSES: tuple[str, ...] = ("gt", "color", "ir")
+
+
+@runtime_checkable
+class Renderer(Protocol):
+    """A rendering backend. ``name``/``version``/``variant`` go into every frame's metadata."""
+
+    name: str
+    version: str
+    variant: str
+
+    def render(self, scene: Scene, view: View, passes: Sequence[str], settings: RenderSettings,
+               rng: np.random.Generator) -> dict[str, np.ndarray]:
+        """Render ``passes`` (subset of :data:`PASSES`) of ``view``; keys as in the module doc."""
+        ...
+
+
+def _mitsuba() -> Renderer:
+    try:
+        import mitsuba  # noqa: F401
+    except ImportError:
+        raise HissError("the 'mitsuba' renderer needs the mitsuba package: pip install 'mitsuba>=3.5'") from None
+    from hiss_gen.render.mitsuba.backend import MitsubaRenderer
+
+    return MitsubaRenderer()
+
+
+def _blender() -> Renderer:
+    import importlib.util
+
+    if importlib.util.find_spec("bpy") is None:
+        raise HissError(
+            "the 'blender' renderer needs Blender as a Python module: pip install 'hiss-gen[blender]' "
+            "(bpy, about 820 MB); it is not implemented yet either: use renderer 'mitsuba'"
+        )
+    raise HissError("the 'blender' renderer is not implemented yet: use renderer 'mitsuba'")
+
+
+_REGISTRY: dict[str, Callable[[], Renderer]] = {"mitsuba": _mitsuba, "blender": _blender}
+
+
+def register_renderer(name: str, factory: Callable[[], Renderer]) -> None:
+    """Add (or replace) a backend: ``factory()`` builds it on first ``get_renderer(name)``."""
+    _REGISTRY[name] = factory
+
+
+def list_renderers() -> list[str]:
+    """Registered backend names (whether or not their packages are installed)."""
+    return sorted(_REGISTRY)
+
+
+def get_renderer(name: str) -> Renderer:
+    """A new renderer by name; unknown names and missing backends raise :class:`HissError`."""
+    if name not in _REGISTRY:
+        raise unknown_name("renderer", name, _REGISTRY)
+    return _REGISTRY[name]()

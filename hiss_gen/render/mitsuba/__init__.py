@@ -1,0 +1,15 @@
+"""Mitsuba 3 backend: variant selection (``variant``), the pure Scene -> ``load_dict`` compiler
+(``compile``), the ``hiss_ir`` integrator (``integrator``) and the renderer (``backend``).
+
+Nothing here imports mitsuba at import time; :func:`compile_scene` sets the variant itself.
+"""
+
+from hiss_gen.render.mitsuba.compile import PASS_NAMES, bsdf_dict, compile_scene, decode_labels  # noqa: F401
+
+
+def __getattr__(name):
+    if name == "MitsubaRenderer":
+        from hiss_gen.render.mitsuba.backend import MitsubaRenderer
+
+        return MitsubaRenderer
+    raise AttributeError(name)

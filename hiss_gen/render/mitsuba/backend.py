@@ -1,0 +1,204 @@
+"""The Mitsuba 3 renderer: compile (``compile.py``), load, render, and turn the film into the
+frame arrays of /tmp/brief/FRAME.md (``hiss_gen.dataset`` documents the keys).
+
+Reading order of :meth:`MitsubaRenderer.render`: variant + threads -> this frame's lighting
+(from ``settings.seed``, so separate calls for the passes of one frame agree) -> per pass:
+compile the tree, ``mi.load_dict``, ``mi.render`` with a seed drawn from ``rng``, post-process.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from hiss_gen.errors import unknown_name
+from hiss_gen.render.lighting import FrameLighting, ir_calibration, sample_lighting
+from hiss_gen.render.settings import RenderSettings
+from hiss_gen.spec import Scene, View
+
+PASSES: tuple[str, ...] = ("gt", "color", "ir")
+_LUMA = np.array([0.2126, 0.7152, 0.0722])
+_LIGHTING_STREAM = 0x11647
+
+
+def srgb_encode(x: np.ndarray) -> np.ndarray:
+    """Linear [0, 1] -> sRGB-encoded [0, 1] (IEC 61966-2-1), float64."""
+    x = np.clip(np.asarray(x, dtype=np.float64), 0.0, 1.0)
+    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+
+
+def auto_exposure(rgb: np.ndarray, key: float, mask: np.ndarray | None = None) -> float:
+    """Exposure mapping the log-average luminance of ``rgb`` (H, W, 3) linear to ``key``."""
+    lum = np.asarray(rgb, dtype=np.float64) @ _LUMA
+    if mask is not None and mask.any():
+        lum = lum[mask]
+    log_avg = float(np.exp(np.mean(np.log(1e-4 + np.maximum(lum, 0.0)))))
+    return key / max(log_avg, 1e-6)
+
+
+def to_srgb8(rgb: np.ndarray, exposure: float) -> np.ndarray:
+    """Linear RGB x exposure -> (H, W, 3) uint8 sRGB."""
+    return np.round(srgb_encode(np.asarray(rgb, dtype=np.float64) * exposure) * 255.0).astype(np.uint8)
+
+
+def lighting_rng(settings: RenderSettings, rng: np.random.Generator) -> np.random.Generator:
+    """The generator lighting is drawn from: ``settings.seed``'s own stream when set, else ``rng``."""
+    if settings.seed is None:
+        return rng
+    return np.random.default_rng(np.random.SeedSequence([settings.seed, _LIGHTING_STREAM]))
+
+
+def _seed(rng: np.random.Generator) -> int:
+    return int(rng.integers(0, 2**31 - 1))
+
+
+def _check_channels(img: np.ndarray, n: int, what: str) -> None:
+    if img.ndim != 3 or img.shape[-1] != n:
+        raise RuntimeError(f"unexpected Mitsuba film layout for {what}: shape {img.shape}, expected {n} channels")
+
+
+class MitsubaRenderer:
+    """Mitsuba 3 backend (``get_renderer("mitsuba")``).
+
+    ``variant``: a Mitsuba variant, or None for the automatic choice (``llvm_ad_rgb`` when a
+    libLLVM >= 16 is found, else ``scalar_rgb``; ``RenderSettings.variant`` overrides per call).
+    Keeps a mesh cache across calls; ``last_lighting`` is the lighting of the last call."""
+
+    name = "mitsuba"
+
+    def __init__(self, variant: str | None = None):
+        from hiss_gen.render.mitsuba.meshes import MeshCache
+
+        self._variant = variant
+        self.meshes = MeshCache()
+        self.last_lighting: FrameLighting | None = None
+        self.last_variant: str | None = None
+
+    # -- identity ----------------------------------------------------------------------------
+    @property
+    def variant(self) -> str:
+        """The variant of the last render (or the one the next render would use)."""
+        if self.last_variant is not None:
+            return self.last_variant
+        return self._mi(None).variant()
+
+    @property
+    def version(self) -> str:
+        import mitsuba as mi
+
+        return str(mi.__version__)
+
+    def _mi(self, settings: RenderSettings | None):
+        from hiss_gen.render.mitsuba.integrator import register
+        from hiss_gen.render.mitsuba.variant import ensure_variant, set_threads
+
+        req = settings.variant if settings is not None and settings.variant is not None else self._variant
+        mi = ensure_variant(req)
+        register(mi)
+        if settings is not None:
+            set_threads(settings.threads)
+        return mi
+
+    # -- rendering -----------------------------------------------------------------------------
+    def render(self, scene: Scene, view: View, passes: Sequence[str], settings: RenderSettings,
+               rng: np.random.Generator, lighting: FrameLighting | None = None) -> dict[str, np.ndarray]:
+        """Render ``passes`` (any of "gt", "color", "ir") of ``view``.
+
+        Returns the FRAME.md arrays: gt -> ``depth`` (H, W) float32 m (planar z, 0 = no surface),
+        ``normal`` (H, W, 3) float32 (left IR camera frame, OpenCV axes, facing the camera, 0 on
+        background), ``instance`` (H, W) uint16, ``cls`` (H, W) uint8, ``rgb`` (H, W, 3) uint8;
+        color -> ``color`` (Hc, Wc, 3) uint8 sRGB; ir -> ``ir_l``, ``ir_r`` (H, W) uint8.
+        ``lighting`` overrides the sampled lighting (e.g. to re-render a stored frame)."""
+        if isinstance(passes, str):
+            passes = [passes]
+        for p in passes:
+            if p not in PASSES:
+                raise unknown_name("render pass", p, PASSES)
+        mi = self._mi(settings)
+        self.last_variant = mi.variant()
+        if lighting is None:
+            lighting = sample_lighting(scene, lighting_rng(settings, rng), settings)
+        lighting = ir_calibration(scene, view, lighting, settings)
+        self.last_lighting = lighting
+        out: dict[str, np.ndarray] = {}
+        for p in PASSES:  # fixed order: rng draws do not depend on the order asked
+            if p in passes:
+                out.update(getattr(self, f"_render_{p}")(mi, scene, view, settings, rng, lighting))
+        return out
+
+    def _load(self, mi, scene, view, pass_name, settings, lighting):
+        from hiss_gen.render.mitsuba.compile import compile_scene
+
+        tree = compile_scene(scene, view, pass_name, settings, lighting, meshes=self.meshes)
+        return mi.load_dict(tree)
+
+    def _render_gt(self, mi, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
+        from hiss_gen.render.mitsuba.compile import decode_labels
+
+        cam = np.asarray(view.cam_to_world, dtype=np.float64)
+        r_cv, origin = cam[:3, :3], cam[:3, 3]
+
+        s = self._load(mi, scene, view, "gt", settings, lighting)
+        aov = np.array(mi.render(s, spp=1, seed=0), dtype=np.float32)
+        del s
+        _check_channels(aov, 10, "gt (depth, position, normal, albedo)")
+        t, p, n, albedo = aov[..., 0], aov[..., 1:4], aov[..., 4:7], aov[..., 7:10]
+        valid = t > 0
+        rel = (p.astype(np.float64) - origin) @ r_cv  # camera-frame positions (OpenCV)
+        depth = np.where(valid, rel[..., 2], 0.0).astype(np.float32)
+        n_cam = n.astype(np.float64) @ r_cv
+        facing_away = np.sum(n_cam * rel, axis=-1) > 0
+        n_cam[facing_away] *= -1.0
+        n_cam /= np.maximum(np.linalg.norm(n_cam, axis=-1, keepdims=True), 1e-12)
+        normal = np.where(valid[..., None], n_cam, 0.0).astype(np.float32)
+        instance, cls = decode_labels(albedo)
+        instance[~valid] = 0
+        cls[~valid] = 0
+
+        s = self._load(mi, scene, view, "gt_rgb", settings, lighting)
+        img = np.array(mi.render(s, spp=1, seed=_seed(rng)), dtype=np.float64)
+        del s
+        # channels: the nested integrator's RGB, then the albedo AOV
+        _check_channels(img, 6, "gt_rgb (rgb, albedo)")
+        direct, alb = img[..., 0:3], img[..., 3:6]
+        # direct light only: add an ambient term proportional to the mean brightness
+        mean_lum = float((direct @ _LUMA)[valid].mean()) if valid.any() else 0.0
+        mean_alb = float((alb @ _LUMA)[valid].mean()) if valid.any() else 1.0
+        rgb_lin = direct + settings.gt_ambient * mean_lum / max(mean_alb, 1e-3) * alb
+        exposure = settings.color_exposure or auto_exposure(rgb_lin, settings.color_key, valid)
+        return {"depth": depth, "normal": normal, "instance": instance, "cls": cls,
+                "rgb": to_srgb8(rgb_lin, exposure)}
+
+    def _render_color(self, mi, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
+        s = self._load(mi, scene, view, "color", settings, lighting)
+        img = np.array(mi.render(s, spp=settings.spp_rgb, seed=_seed(rng)), dtype=np.float64)[..., :3]
+        del s
+        exposure = settings.color_exposure or auto_exposure(img, settings.color_key)
+        return {"color": to_srgb8(img, exposure)}
+
+    def render_ir_linear(self, mi, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
+        """Both IR images before noise and quantisation: (H, W) float32, 1.0 = full scale."""
+        from hiss_gen.render.mitsuba.compile import sensor_index
+
+        s = self._load(mi, scene, view, "ir", settings, lighting)
+        out = {}
+        for key, sensor in (("ir_l", "ir_left"), ("ir_r", "ir_right")):
+            img = np.array(mi.render(s, sensor=sensor_index(s, sensor), spp=settings.spp_ir,
+                                     seed=_seed(rng)), dtype=np.float64)
+            out[key] = (img[..., :3].mean(axis=-1) * lighting.ir_exposure).astype(np.float32)
+        del s
+        return out
+
+    def _render_ir(self, mi, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
+        from hiss_gen.sensor import add_ir_noise, to_uint8
+
+        lin = self.render_ir_linear(mi, scene, view, settings, rng, lighting)
+        out = {}
+        for key in ("ir_l", "ir_r"):
+            ir = lin[key]
+            if settings.ir_noise:
+                ir = add_ir_noise(ir, rng, full_scale_e=settings.ir_full_scale_e,
+                                  read_noise_e=settings.ir_read_noise_e)
+            out[key] = to_uint8(ir)
+        return out

@@ -1,0 +1,430 @@
+"""Scene + view + pass -> Mitsuba ``load_dict`` tree, in one pure function (:func:`compile_scene`).
+
+Passes (the tree of each; the renderer runs "gt" and "gt_rgb" for its ground-truth pass):
+
+* ``gt``: left IR camera, 1 sample at each pixel centre (``stratified``, no jitter, ``box``
+  filter: no blending across depth edges), ``aov`` integrator (depth, position, shading normal,
+  albedo). Every shape gets a diffuse BSDF whose albedo *encodes* its labels: R = instance id /
+  65536, G = class / 4 (0 background, 1 S, 2 T, 3 D), exact in float32 and independent of
+  Mitsuba's shape order or variant (see :func:`decode_labels`).
+* ``gt_rgb``: left IR camera, pixel centres, diffuse materials (true albedo and textures), room
+  lights, ``direct`` integrator with ``settings.gt_light_samples`` light samples, plus the albedo.
+* ``color``: colour camera, true materials, room lights (and daylight), projector off, ``path``.
+* ``ir``: both IR cameras (sensors ``ir_left`` then ``ir_right``), true materials in the near-IR
+  (grey: ``ir_albedo``, IR metal reflectances), room lights scaled to the IR ambient level, the
+  projector on, and the ``hiss_ir`` integrator (projector shadow rays cross glass) or ``path``.
+
+Conventions: OpenCV cameras are converted once here (:func:`cv_to_mitsuba`); Mitsuba's
+``principal_point_offset_x/_y`` are fractions of the film width/height with the sign measured in
+the tests (cx = W/2 - 0.5 - offset_x * W). Only Mitsuba objects that must be built in memory
+(meshes, pattern and texture tensors) are objects in the tree; everything else is plain dicts.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from functools import lru_cache
+
+import numpy as np
+
+from hiss_gen.errors import ConfigError, unknown_name
+from hiss_gen.render.lighting import SPOT_BEAM_DEG, SPOT_CUTOFF_DEG, FrameLighting, ir_calibration
+from hiss_gen.spec import CameraIntrinsics, Material, Scene, View
+
+PASS_NAMES: tuple[str, ...] = ("gt", "gt_rgb", "color", "ir")
+CLASS_CODES: dict[str, int] = {"S": 1, "T": 2, "D": 3}
+ID_SCALE = 65536.0
+CLS_SCALE = 4.0
+NEAR_CLIP = 0.01
+
+#: Approximate normal-incidence reflectance of Mitsuba's named conductors, linear sRGB (for
+#: the diffuse ground-truth rgb) and in the near-IR around 850 nm (for the IR pass, which uses
+#: a grey mirror: named metals are nearly colourless there). Others: grey 0.7 / 0.8.
+CONDUCTOR_RGB: dict[str, tuple[float, float, float]] = {
+    "Ag": (0.97, 0.96, 0.91), "Al": (0.91, 0.92, 0.92), "Au": (1.0, 0.78, 0.34),
+    "Cu": (0.95, 0.64, 0.54), "Cr": (0.55, 0.56, 0.55),
+}
+CONDUCTOR_IR: dict[str, float] = {"Ag": 0.98, "Al": 0.87, "Au": 0.98, "Cu": 0.97, "Cr": 0.62}
+IR_BLEND_MIN = 1e-3  # below this ir_albedo no diffuse lobe is blended into glass/metal in IR
+
+
+# ---------------------------------------------------------------------------------------------
+# cameras
+
+
+def cv_to_mitsuba(cam_to_world) -> np.ndarray:
+    """OpenCV camera->world (4, 4) -> Mitsuba camera->world: ``R_mi = R_cv @ diag(-1, -1, 1)``
+    (Mitsuba's camera +x points to the image left, +y up)."""
+    m = np.array(cam_to_world, dtype=np.float64)
+    m[:3, :3] = m[:3, :3] @ np.diag([-1.0, -1.0, 1.0])
+    return m
+
+
+def intrinsics_to_mitsuba(k: CameraIntrinsics) -> dict:
+    """``fov`` (degrees, along x), ``principal_point_offset_x/_y`` for a perspective sensor.
+
+    Mitsuba has square pixels: the vertical focal length follows ``fx``."""
+    fov = math.degrees(2.0 * math.atan(0.5 * k.width / k.fx))
+    return {
+        "fov": fov,
+        "fov_axis": "x",
+        "principal_point_offset_x": (k.width / 2 - 0.5 - k.cx) / k.width,
+        "principal_point_offset_y": (k.height / 2 - 0.5 - k.cy) / k.height,
+    }
+
+
+def camera_dict(mi, k: CameraIntrinsics, cam_to_world, spp: int, pixel_centres: bool) -> dict:
+    """A ``perspective`` sensor at ``cam_to_world`` (OpenCV axes), its film and sampler.
+
+    ``pixel_centres``: one sample exactly at each pixel centre (ground truth); otherwise ``spp``
+    stratified (or independent when ``spp`` is not a square) samples with a box filter (the
+    pixel-area integral; the box splat keeps the render deterministic)."""
+    if abs(k.fy - k.fx) > 1e-3 * k.fx:
+        raise ConfigError(
+            f"camera fx={k.fx} and fy={k.fy} differ: the Mitsuba backend needs square pixels (fx == fy)"
+        )
+    if pixel_centres:
+        sampler = {"type": "stratified", "sample_count": 1, "jitter": False}
+    elif math.isqrt(spp) ** 2 == spp:
+        sampler = {"type": "stratified", "sample_count": spp, "jitter": True}
+    else:
+        sampler = {"type": "independent", "sample_count": spp}
+    return {
+        "type": "perspective",
+        **intrinsics_to_mitsuba(k),
+        "near_clip": NEAR_CLIP,
+        "far_clip": 1.0e4,
+        "to_world": mi.ScalarTransform4f(cv_to_mitsuba(cam_to_world).tolist()),
+        "film": {
+            "type": "hdrfilm", "width": k.width, "height": k.height, "pixel_format": "rgb",
+            "component_format": "float32", "rfilter": {"type": "box"}, "sample_border": False,
+        },
+        "sampler": sampler,
+    }
+
+
+# ---------------------------------------------------------------------------------------------
+# materials
+
+
+def _rgb(c) -> dict:
+    return {"type": "rgb", "value": [float(x) for x in c]}
+
+
+def _grey(g: float) -> dict:
+    return {"type": "rgb", "value": [float(g)] * 3}
+
+
+@lru_cache(maxsize=64)
+def texture_image(tex) -> np.ndarray:
+    """(256, 256, 3) float32 linear RGB of a :class:`Texture` (cached; read-only)."""
+    from hiss_gen.assets.textures import make_texture
+
+    img = make_texture(tex, size=256)
+    img.setflags(write=False)
+    return img
+
+
+def _bitmap(mi, img: np.ndarray, filter_type: str = "bilinear") -> dict:
+    data = np.ascontiguousarray(img if img.ndim == 3 else img[..., None], dtype=np.float32)
+    return {"type": "bitmap", "data": mi.TensorXf(data), "raw": True, "filter_type": filter_type,
+            "wrap_mode": "repeat"}
+
+
+def gt_albedo(m: Material):
+    """Diffuse stand-in colour (linear RGB) of any material for the ground-truth rgb."""
+    if m.bsdf in ("diffuse", "plastic"):
+        return m.albedo
+    if m.bsdf == "dielectric":
+        return tuple(0.8 * t for t in m.tint)
+    base = CONDUCTOR_RGB.get(m.conductor, (0.7, 0.7, 0.7)) if m.conductor != "none" else (1.0, 1.0, 1.0)
+    return tuple(0.8 * b * s for b, s in zip(base, m.specular))
+
+
+def _reflectance(mi, m: Material, pass_name: str, albedo):
+    """Reflectance texture: the material texture if any (visible), its luminance scaled to
+    ``ir_albedo`` (IR), else a constant."""
+    if m.texture is None or m.bsdf not in ("diffuse", "plastic"):
+        return _grey(albedo) if np.isscalar(albedo) else _rgb(albedo)
+    img = texture_image(m.texture)
+    if pass_name == "ir":
+        lum = img @ np.array([0.2126, 0.7152, 0.0722], dtype=np.float32)
+        lum = np.clip(lum * (m.ir_albedo / max(float(lum.mean()), 1e-4)), 0.0, 0.98)
+        return _bitmap(mi, lum)
+    return _bitmap(mi, img)
+
+
+def _twosided(b: dict) -> dict:
+    return {"type": "twosided", "material": b}
+
+
+def bsdf_dict(mi, m: Material, pass_name: str) -> dict:
+    """Mitsuba BSDF dict of ``m`` for ``pass_name`` ("gt_rgb", "color" or "ir").
+
+    Mapping: diffuse -> ``diffuse``; plastic -> ``plastic``/``roughplastic`` (GGX alpha =
+    roughness); dielectric -> ``dielectric``/``roughdielectric``/``thindielectric`` (thin wins);
+    conductor -> ``conductor``/``roughconductor`` with Mitsuba's named ``material`` ("none" =
+    mirror scaled by ``specular``). gt_rgb: everything ``diffuse`` with :func:`gt_albedo`. IR:
+    grey, diffuse/plastic use ``ir_albedo``, metals a grey mirror of their near-IR reflectance,
+    and glass/metal get a faint diffuse lobe of weight ``ir_albedo`` (``blendbsdf``). Opaque
+    BSDFs are two-sided."""
+    if pass_name not in ("gt_rgb", "color", "ir"):
+        raise unknown_name("material pass", pass_name, ("gt_rgb", "color", "ir"))
+    ir = pass_name == "ir"
+    if pass_name == "gt_rgb":
+        if m.bsdf in ("diffuse", "plastic") and m.texture is not None:
+            return _twosided({"type": "diffuse", "reflectance": _reflectance(mi, m, pass_name, m.albedo)})
+        return _twosided({"type": "diffuse", "reflectance": _rgb(gt_albedo(m))})
+    if m.bsdf == "diffuse":
+        albedo = m.ir_albedo if ir else m.albedo
+        return _twosided({"type": "diffuse", "reflectance": _reflectance(mi, m, pass_name, albedo)})
+    if m.bsdf == "plastic":
+        albedo = m.ir_albedo if ir else m.albedo
+        b = {"type": "plastic", "diffuse_reflectance": _reflectance(mi, m, pass_name, albedo),
+             "int_ior": float(m.ior)}
+        if m.roughness > 0:
+            b.update(type="roughplastic", distribution="ggx", alpha=float(m.roughness))
+        return _twosided(b)
+    if m.bsdf == "dielectric":
+        tint = _grey(float(np.mean(m.tint))) if ir else _rgb(m.tint)
+        if m.thin:
+            b = {"type": "thindielectric", "int_ior": float(m.ior), "ext_ior": 1.0,
+                 "specular_transmittance": tint}
+        elif m.roughness > 0:
+            b = {"type": "roughdielectric", "distribution": "ggx", "alpha": float(m.roughness),
+                 "int_ior": float(m.ior), "ext_ior": 1.0, "specular_transmittance": tint}
+        else:
+            b = {"type": "dielectric", "int_ior": float(m.ior), "ext_ior": 1.0,
+                 "specular_transmittance": tint}
+        return _ir_blend(b, m) if ir else b
+    if m.bsdf == "conductor":
+        if ir:
+            r = CONDUCTOR_IR.get(m.conductor, 0.8) if m.conductor != "none" else float(np.mean(m.specular))
+            b = {"type": "conductor", "material": "none", "specular_reflectance": _grey(r)}
+        else:
+            b = {"type": "conductor", "material": m.conductor, "specular_reflectance": _rgb(m.specular)}
+        if m.roughness > 0:
+            b.update(type="roughconductor", distribution="ggx", alpha=float(m.roughness))
+        return _twosided(_ir_blend(b, m) if ir else b)
+    raise unknown_name("material bsdf", m.bsdf, ("diffuse", "plastic", "dielectric", "conductor"))
+
+
+def _ir_blend(b: dict, m: Material) -> dict:
+    """Glass and metal scatter a little near-IR diffusely (dust, micro-scratches): blend in a
+    white diffuse lobe of weight ``ir_albedo`` so faint dots land on them, as on a real D415."""
+    if m.ir_albedo < IR_BLEND_MIN:
+        return b
+    return {"type": "blendbsdf", "weight": float(m.ir_albedo), "bsdf_0": b,
+            "bsdf_1": {"type": "diffuse", "reflectance": _grey(1.0)}}
+
+
+def label_bsdf(instance: int, cls: int) -> dict:
+    """Diffuse BSDF whose albedo encodes (instance id, class) for the ``gt`` pass."""
+    if not 0 <= instance < ID_SCALE:
+        raise ConfigError(f"object id {instance} out of range for uint16 masks (1..65535)")
+    return {"type": "diffuse", "reflectance": _rgb((instance / ID_SCALE, cls / CLS_SCALE, 0.0))}
+
+
+def decode_labels(albedo: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(H, W, 3) albedo AOV of the ``gt`` pass -> (instance (H, W) uint16, cls (H, W) uint8)."""
+    inst = np.rint(albedo[..., 0].astype(np.float64) * ID_SCALE).astype(np.uint16)
+    cls = np.rint(albedo[..., 1].astype(np.float64) * CLS_SCALE).astype(np.uint8)
+    return inst, cls
+
+
+# ---------------------------------------------------------------------------------------------
+# geometry
+
+
+def _safe(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_]", "_", name)
+
+
+def scene_shapes(scene: Scene):
+    """Every static shape and object in render order: ``(key, mesh_ref, to_world (4, 4),
+    scale (3,), material, instance id, class code)``; room and furniture have id 0, class 0."""
+    out = []
+    for i, s in enumerate(scene.room.shell):
+        out.append((f"room_{i:02d}_{_safe(s.name)}", s.mesh, s.pose.matrix(), s.scale, s.material, 0, 0))
+    for fi, f in enumerate(scene.furniture):
+        for pi, s in enumerate(f.parts):
+            out.append((f"furn_{fi:02d}_{pi:02d}_{_safe(s.name)}", s.mesh, s.pose.matrix(), s.scale,
+                        s.material, 0, 0))
+    for o in scene.objects:
+        out.append((f"obj_{o.id:05d}_{_safe(o.name)}", o.mesh, o.pose.matrix(), o.scale, o.material,
+                    o.id, CLASS_CODES[o.material.cls]))
+    return out
+
+
+def _analytic_sphere(ref, to_world, scale):
+    """``(centre (3,), radius)`` when a shape is a uniformly scaled primitive sphere, else None
+    (Mitsuba's exact sphere beats an icosphere for ground-truth depth)."""
+    if ref.source != "procedural" or ref.family != "sphere" or "radius" not in ref.params:
+        return None
+    s = np.asarray(scale, dtype=np.float64)
+    if not np.allclose(s, s[0]) or s[0] <= 0:
+        return None
+    return np.asarray(to_world, dtype=np.float64)[:3, 3], float(ref.params["radius"]) * float(s[0])
+
+
+def shape_entry(mi, key, ref, to_world, scale, bsdf: dict, meshes, texture_period: float | None):
+    """A tree entry for one shape: a ``sphere`` dict, or an in-memory ``mi.Mesh`` object."""
+    from hiss_gen.render.mitsuba.meshes import build_mi_mesh, place, planar_uv
+
+    sph = _analytic_sphere(ref, to_world, scale)
+    if sph is not None:
+        return {"type": "sphere", "center": [float(c) for c in sph[0]], "radius": sph[1], "bsdf": bsdf}
+    arrays = meshes.get(ref)
+    v, n, local, faces = place(arrays, to_world, scale)
+    uv = None
+    if texture_period is not None:
+        idx, uv, faces = planar_uv(local, faces, texture_period)
+        v, n = v[idx], n[idx]
+    return build_mi_mesh(mi, key, v, n, faces, mi.load_dict(bsdf), uv)
+
+
+def _light_entries(mi, lighting: FrameLighting, pass_name: str, ir_scale: float) -> dict:
+    """Room lights: area lights as emitting one-sided rectangles facing -z of their pose (a light
+    that is off stays as a white panel), point and spot lights as delta emitters."""
+    out = {}
+    for i, st in enumerate(lighting.lights):
+        light = st.light
+        key = f"light_{i:02d}_{_safe(light.name)}"
+        if pass_name == "ir":
+            gain = light.power * light.ir_fraction * ir_scale
+            colour = (1.0, 1.0, 1.0)
+        else:
+            gain = light.power
+            colour = st.rgb
+        on = st.on and gain > 0 and pass_name != "gt"
+        m = light.pose.matrix()
+        if light.kind == "area":
+            sx, sy = light.size
+            entry = {"type": "rectangle",
+                     "to_world": mi.ScalarTransform4f((m @ np.diag([sx / 2, -sy / 2, -1.0, 1.0])).tolist())}
+            if pass_name == "gt":
+                entry["bsdf"] = label_bsdf(0, 0)
+            else:
+                entry["bsdf"] = {"type": "diffuse", "reflectance": _grey(0.8)}
+            if on:
+                radiance = gain / (math.pi * sx * sy)
+                entry["emitter"] = {"type": "area", "radiance": _rgb([radiance * c for c in colour])}
+            out[key] = entry
+        elif on:
+            intensity = gain / (4 * math.pi)
+            if light.kind == "point":
+                out[key] = {"type": "point", "position": [float(c) for c in light.pose.position],
+                            "intensity": _rgb([intensity * c for c in colour])}
+            else:
+                out[key] = {"type": "spot", "cutoff_angle": SPOT_CUTOFF_DEG, "beam_width": SPOT_BEAM_DEG,
+                            "to_world": mi.ScalarTransform4f((m @ np.diag([1.0, -1.0, -1.0, 1.0])).tolist()),
+                            "intensity": _rgb([intensity * c for c in colour])}
+    if lighting.sky_radiance > 0 and pass_name in ("color", "gt_rgb", "ir"):
+        gain = lighting.sky_radiance * (ir_scale if pass_name == "ir" else 1.0)
+        colour = (1.0, 1.0, 1.0) if pass_name == "ir" else lighting.sky_rgb
+        if gain > 0:
+            out["sky"] = {"type": "constant", "radiance": _rgb([gain * c for c in colour])}
+    return out
+
+
+def projector_dict(mi, scene: Scene, view: View, lighting: FrameLighting) -> dict:
+    """The dot projector: ``projector`` emitter at the rig's projector pose, the pattern as a raw
+    (linear) nearest-filtered bitmap spread over ``rig.projector.fov`` horizontally."""
+    from hiss_gen.sensor import load_pattern, rig_poses
+
+    rig = scene.rig
+    pattern = load_pattern(rig.projector.pattern)
+    pose = rig_poses(rig, view.cam_to_world)["projector"]
+    return {
+        "type": "projector",
+        "irradiance": _bitmap(mi, pattern, filter_type="nearest") | {"wrap_mode": "clamp"},
+        "scale": float(lighting.projector_power),
+        "fov": math.degrees(rig.projector.fov),
+        "fov_axis": "x",
+        "to_world": mi.ScalarTransform4f(cv_to_mitsuba(pose).tolist()),
+    }
+
+
+# ---------------------------------------------------------------------------------------------
+# the tree
+
+
+def compile_scene(scene: Scene, view: View, pass_name: str, settings, lighting: FrameLighting, *,
+                  meshes=None) -> dict:
+    """The ``mi.load_dict`` tree of one pass of one view (no rendering).
+
+    ``scene``/``view``: what to render (``view.cam_to_world`` = left IR camera, OpenCV axes);
+    ``pass_name``: one of :data:`PASS_NAMES`; ``settings``: :class:`RenderSettings`;
+    ``lighting``: this frame's :class:`FrameLighting` (for "ir" it is calibrated for ``view``
+    here when needed); ``meshes``: a :class:`MeshCache` (a fresh one if None).
+
+    Sets the Mitsuba variant (``settings.variant`` or the automatic choice) because transforms
+    and in-memory meshes are Mitsuba objects. Deterministic: same inputs, same tree."""
+    from hiss_gen.render.mitsuba.meshes import MeshCache
+    from hiss_gen.render.mitsuba.variant import ensure_variant
+    from hiss_gen.sensor import rig_poses
+
+    if pass_name not in PASS_NAMES:
+        raise unknown_name("render pass", pass_name, PASS_NAMES)
+    mi = ensure_variant(settings.variant)
+    meshes = meshes if meshes is not None else MeshCache()
+    rig = scene.rig
+    poses = rig_poses(rig, view.cam_to_world)
+    tree: dict = {"type": "scene"}
+
+    # -- integrator and sensors --------------------------------------------------------------
+    if pass_name == "gt":
+        tree["integrator"] = {"type": "aov", "aovs": "d:depth,p:position,n:sh_normal,a:albedo"}
+        tree["ir_left"] = camera_dict(mi, rig.ir, poses["ir_left"], 1, pixel_centres=True)
+    elif pass_name == "gt_rgb":
+        tree["integrator"] = {"type": "aov", "aovs": "a:albedo",
+                              "shade": {"type": "direct", "emitter_samples": settings.gt_light_samples,
+                                        "bsdf_samples": 1}}
+        tree["ir_left"] = camera_dict(mi, rig.ir, poses["ir_left"], 1, pixel_centres=True)
+    elif pass_name == "color":
+        tree["integrator"] = {"type": "path", "max_depth": settings.max_depth}
+        tree["color"] = camera_dict(mi, rig.color, poses["color"], settings.spp_rgb, pixel_centres=False)
+    else:
+        if lighting.ir_exposure is None:
+            lighting = ir_calibration(scene, view, lighting, settings)
+        proj = projector_dict(mi, scene, view, lighting)
+        if ir_integrator_for(mi, settings) == "hiss_ir":
+            tree["integrator"] = {"type": "hiss_ir", "max_depth": settings.ir_max_depth, "projector": proj}
+        else:
+            tree["integrator"] = {"type": "path", "max_depth": settings.ir_max_depth}
+            tree["projector"] = proj
+        tree["ir_left"] = camera_dict(mi, rig.ir, poses["ir_left"], settings.spp_ir, pixel_centres=False)
+        tree["ir_right"] = camera_dict(mi, rig.ir, poses["ir_right"], settings.spp_ir, pixel_centres=False)
+
+    # -- geometry ------------------------------------------------------------------------------
+    for key, ref, to_world, scale, material, inst, cls in scene_shapes(scene):
+        if pass_name == "gt":
+            bsdf, period = label_bsdf(inst, cls), None
+        else:
+            bsdf = bsdf_dict(mi, material, pass_name)
+            textured = material.texture is not None and material.bsdf in ("diffuse", "plastic")
+            period = material.texture.scale if textured else None
+        tree[key] = shape_entry(mi, key, ref, to_world, scale, bsdf, meshes, period)
+
+    # -- lights --------------------------------------------------------------------------------
+    ir_scale = (lighting.ir_light_scale or 0.0) if pass_name == "ir" else 1.0
+    tree.update(_light_entries(mi, lighting, pass_name, ir_scale))
+    return tree
+
+
+def ir_integrator_for(mi, settings) -> str:
+    """The IR integrator actually used: ``hiss_ir`` needs a JIT (llvm/cuda) variant, since a
+    Python integrator runs per sample in scalar variants (far too slow): there it is ``path``."""
+    if settings.ir_integrator == "hiss_ir" and mi.variant().startswith("scalar"):
+        return "path"
+    return settings.ir_integrator
+
+
+def sensor_index(scene_obj, name: str) -> int:
+    """Index of the sensor whose id is ``name`` in a loaded ``mi.Scene``."""
+    ids = [s.id() for s in scene_obj.sensors()]
+    if name not in ids:
+        raise KeyError(f"sensor {name!r} not in scene (have {ids})")
+    return ids.index(name)
+

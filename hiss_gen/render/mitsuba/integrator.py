@@ -1,0 +1,171 @@
+"""``hiss_ir``: a path tracer whose projector light crosses glass.
+
+Why: the dot projector is a point (delta) light a few centimetres from the IR cameras. In a
+unidirectional path tracer (Mitsuba's ``path``) its light can only arrive by next-event shadow
+rays, and any glass surface blocks them; BSDF sampling never hits a point light. So the table
+seen *through* a glass is exactly the patch that the glass shadows from the projector, and it
+renders black (RENDERING_NOTES.md), while a real D415 sees (refracted) dots through clear glass.
+
+What this integrator does (vectorised, Dr.Jit symbolic loops; LLVM/CUDA variants):
+
+* Camera paths as in ``path``: BSDF sampling through every material (so dots are seen through
+  glass and in mirrors), Russian roulette, next-event estimation of the room lights with MIS.
+* The projector is *not* in the scene's emitter list (it is a child of the integrator), so room
+  light sampling is unchanged. At every non-delta vertex a projector sample is taken and its
+  shadow ray is traced as a *transmittance* ray: at each surface it crosses, the surface's BSDF
+  is sampled with a transmission-only context in importance mode, which returns the Fresnel
+  transmittance (1 - F) times the tint for ``dielectric``, the multiple-reflection transmittance
+  for ``thindielectric``, a microfacet estimate for ``roughdielectric``, and 0 for any opaque
+  material (the ray is blocked). The ray itself goes straight on: the refraction offset is
+  ignored, which is nearly exact for thin walls (cups, glasses, bottles) and an approximation for
+  solid glass. Total internal reflection blocks the ray.
+
+Properties: ``max_depth`` (int, default 6), ``rr_depth`` (5), ``max_crossings`` (surfaces a
+projector shadow ray may cross, 8), ``glass_shadows`` (bool, default True; False makes the
+projector shadow rays opaque like ``path``, for comparisons), and the nested ``projector``
+emitter.
+"""
+
+from __future__ import annotations
+
+# Imported only by the Mitsuba backend, after the variant is set. ``mi`` is Mitsuba's alias module
+# (it resolves to the current variant); the class is built per variant by ``register``.
+import drjit as dr
+import mitsuba as mi
+
+_REGISTERED: set[str] = set()
+NAME = "hiss_ir"
+
+
+def register(mi_module=None) -> None:
+    """Register ``hiss_ir`` for the current variant (once per variant)."""
+    variant = mi.variant()
+    if variant in _REGISTERED:
+        return
+    cls = _make_class()
+    mi.register_integrator(NAME, lambda props: cls(props))
+    _REGISTERED.add(variant)
+
+
+def mis_weight(pdf_a, pdf_b):
+    """Power heuristic; 0 where undefined."""
+    a2 = dr.square(pdf_a)
+    w = a2 / (a2 + dr.square(pdf_b))
+    return dr.select(dr.isfinite(w), w, 0.0)
+
+
+def _make_class():
+
+    class HissIRIntegrator(mi.SamplingIntegrator):
+        def __init__(self, props):
+            super().__init__(props)
+            self.max_depth = int(props.get("max_depth", 6))
+            self.rr_depth = int(props.get("rr_depth", 5))
+            self.max_crossings = int(props.get("max_crossings", 8))
+            self.glass_shadows = bool(props.get("glass_shadows", True))
+            self.projector = props.get("projector", None)
+            if self.max_depth < 1:
+                raise ValueError(f"hiss_ir: max_depth must be >= 1, got {self.max_depth}")
+
+        def aov_names(self):
+            return []
+
+        def to_string(self):
+            return (f"HissIRIntegrator[max_depth={self.max_depth}, rr_depth={self.rr_depth}, "
+                    f"max_crossings={self.max_crossings}, glass_shadows={self.glass_shadows}]")
+
+        @dr.syntax
+        def transmittance(self, scene, sampler, si, target, active):
+            """Transmittance (Spectrum) from ``si`` to the point ``target`` through dielectrics."""
+            ctx = mi.BSDFContext(mi.TransportMode.Importance, mi.BSDFFlags.Transmission)
+            tr = mi.Spectrum(1.0)
+            ray = si.spawn_ray_to(target)
+            crossings = mi.UInt32(0)
+            active = mi.Bool(active)
+            while dr.hint(active, label="hiss_ir_shadow"):
+                hit_si = scene.ray_intersect(ray, mi.RayFlags.All, False, active)
+                hit = active & hit_si.is_valid()
+                bsdf = hit_si.bsdf()
+                passes = hit & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Transmission) & (
+                    crossings < self.max_crossings)
+                bs, weight = bsdf.sample(ctx, hit_si, sampler.next_1d(passes), sampler.next_2d(passes), passes)
+                through = passes & (bs.pdf > 0)
+                tr[hit] = dr.select(through, tr * weight, 0.0)
+                crossings += 1
+                ray = hit_si.spawn_ray_to(target)
+                active = through & (dr.max(tr) > 0)
+            return tr
+
+        @dr.syntax
+        def sample(self, scene, sampler, ray, medium=None, active=True):
+            ctx = mi.BSDFContext()
+            ray = mi.Ray3f(ray)
+            L = mi.Spectrum(0.0)
+            beta = mi.Spectrum(1.0)
+            eta = mi.Float(1.0)
+            depth = mi.UInt32(0)
+            active = mi.Bool(active)
+            valid = mi.Bool(False)
+            prev_si = dr.zeros(mi.SurfaceInteraction3f)
+            prev_pdf = mi.Float(1.0)
+            prev_delta = mi.Bool(True)
+            has_lights = len(scene.emitters()) > 0
+            projector = self.projector
+
+            while dr.hint(active, max_iterations=self.max_depth, label="hiss_ir"):
+                si = scene.ray_intersect(ray, mi.RayFlags.All, depth == 0, active)
+                valid |= active & si.is_valid()
+
+                # -- emission hit by BSDF sampling (room lights, sky), MIS-weighted ---------
+                if dr.hint(has_lights, mode="scalar"):
+                    ds = mi.DirectionSample3f(scene, si=si, ref=prev_si)
+                    em_pdf = scene.pdf_emitter_direction(prev_si, ds, active & ~prev_delta)
+                    L += dr.select(active, beta * mis_weight(prev_pdf, em_pdf) * ds.emitter.eval(si, active), 0.0)
+
+                active_next = active & si.is_valid() & (depth + 1 < self.max_depth)
+                bsdf = si.bsdf(ray)
+                smooth = active_next & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Smooth)
+
+                # -- room lights: next-event estimation, opaque shadow rays -------------------
+                if dr.hint(has_lights, mode="scalar"):
+                    ds_em, w_em = scene.sample_emitter_direction(si, sampler.next_2d(smooth), True, smooth)
+                    use_em = smooth & (ds_em.pdf != 0)
+                    f_em, pdf_em = bsdf.eval_pdf(ctx, si, si.to_local(ds_em.d), use_em)
+                    mis_em = dr.select(ds_em.delta, 1.0, mis_weight(ds_em.pdf, pdf_em))
+                    L += dr.select(use_em, beta * mis_em * f_em * w_em, 0.0)
+
+                # -- projector: next-event estimation through glass ---------------------------
+                if dr.hint(projector is not None, mode="scalar"):
+                    ds_p, w_p = projector.sample_direction(si, sampler.next_2d(smooth), smooth)
+                    use_p = smooth & (dr.max(w_p) > 0)
+                    if dr.hint(self.glass_shadows, mode="scalar"):
+                        tr = self.transmittance(scene, sampler, si, ds_p.p, use_p)
+                    else:
+                        tr = dr.select(scene.ray_test(si.spawn_ray_to(ds_p.p), use_p), 0.0, mi.Spectrum(1.0))
+                    f_p = bsdf.eval(ctx, si, si.to_local(ds_p.d), use_p)
+                    L += dr.select(use_p, beta * f_p * w_p * tr, 0.0)
+
+                # -- continue the path by BSDF sampling ---------------------------------------
+                bs, w = bsdf.sample(ctx, si, sampler.next_1d(active_next), sampler.next_2d(active_next),
+                                    active_next)
+                beta *= w
+                eta *= bs.eta
+                prev_si = dr.detach(si, True)
+                prev_pdf = bs.pdf
+                prev_delta = mi.has_flag(bs.sampled_type, mi.BSDFFlags.Delta)
+                ray = si.spawn_ray(si.to_world(bs.wo))
+
+                # Russian roulette (on the unitless throughput, as in Mitsuba's path tracer)
+                b_max = dr.max(beta)
+                active_next &= b_max != 0
+                rr_prob = dr.minimum(b_max * dr.square(eta), 0.95)
+                rr_on = depth >= self.rr_depth
+                beta[rr_on] *= dr.rcp(rr_prob)
+                active_next &= ~rr_on | (sampler.next_1d(active_next) < rr_prob)
+
+                depth[si.is_valid()] += 1
+                active = active_next
+
+            return L, valid, []
+
+    return HissIRIntegrator

@@ -1,0 +1,110 @@
+"""Render settings shared by every backend (pydantic, one docstring per field)."""
+
+from __future__ import annotations
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+
+def _range(lo: float, hi: float | None = None):
+    """A ``(lo, hi)`` range validator: lo <= hi, both within [lo_ok, hi_ok]."""
+
+    def check(v: tuple[float, float]) -> tuple[float, float]:
+        a, b = float(v[0]), float(v[1])
+        if a > b:
+            raise ValueError(f"range must be (lo, hi) with lo <= hi, got {v}")
+        if a < lo or (hi is not None and b > hi):
+            raise ValueError(f"range {v} must lie within [{lo}, {hi if hi is not None else 'inf'}]")
+        return a, b
+
+    return check
+
+
+IR_INTEGRATORS: tuple[str, ...] = ("hiss_ir", "path")
+
+_RANGES = {
+    "ir_ambient": _range(0.0),
+    "projector_power": _range(0.0),
+    "light_power": _range(1e-6),
+    "light_temperature_range": _range(1000.0, 40000.0),
+    "sky_radiance": _range(0.0),
+}
+
+
+class RenderSettings(BaseModel):
+    """How to render (not what: that is the Scene). Frozen; change with ``model_copy(update=...)``.
+
+    Sampling, lighting ranges and IR exposure. Every range is sampled per frame by
+    :func:`hiss_gen.render.lighting.sample_lighting` from ``seed`` (so separate ``render`` calls
+    for the passes of one frame share the lighting)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    # -- sampling ---------------------------------------------------------------------------
+    spp_rgb: int = Field(16, ge=1, description="samples per pixel of the colour pass")
+    spp_ir: int = Field(16, ge=1, description="samples per pixel of each IR image (16 is enough for SGBM)")
+    gt_light_samples: int = Field(
+        16, ge=1, description="light samples per pixel of the ground-truth diffuse-shaded rgb "
+        "(rendered at the pixel centres with 1 camera ray, so it aligns with depth and masks)"
+    )
+    max_depth: int = Field(8, ge=2, description="longest path (vertices) of the colour pass")
+    ir_max_depth: int = Field(6, ge=2, description="longest path of the IR pass")
+    ir_integrator: str = Field(
+        "hiss_ir", description="IR integrator: 'hiss_ir' (projector shadow rays cross glass with "
+        "Fresnel transmittance) or 'path' (Mitsuba's plain path tracer: glass shadows the dots)"
+    )
+    seed: int | None = Field(
+        None, ge=0, description="frame seed: lighting is drawn from it; None draws lighting from the "
+        "rng passed to render()"
+    )
+    threads: int | None = Field(None, ge=1, description="render threads (None: all cores)")
+    variant: str | None = Field(
+        None, description="Mitsuba variant (None: llvm_ad_rgb when libLLVM >= 16 is found, else scalar_rgb)"
+    )
+
+    # -- IR sensor --------------------------------------------------------------------------
+    ir_noise: bool = Field(True, description="add shot + read noise (hiss_gen.sensor.add_ir_noise) to the IR images")
+    ir_dot_level: float = Field(
+        0.45, gt=0, description="fixed IR exposure, shared by both IR cameras: the image value (1 = full "
+        "scale) of a full-intensity dot of the nominal projector on a surface of IR albedo 0.5 facing it at "
+        "the view's target distance"
+    )
+    ir_ambient: tuple[float, float] = Field(
+        (0.1, 0.5), description="per-frame range of the IR ambient level: (dimmed room-light irradiance) / "
+        "(projector dot irradiance) at the view target"
+    )
+    projector_power: tuple[float, float] = Field(
+        (0.7, 1.3), description="per-frame range of the multiplier on rig.projector.power (the exposure "
+        "uses the nominal power, so this varies dot brightness as on a real sensor)"
+    )
+    ir_full_scale_e: float = Field(4000.0, gt=0, description="IR noise: electrons at full scale")
+    ir_read_noise_e: float = Field(4.0, ge=0, description="IR noise: read noise, electrons rms")
+
+    # -- room lights (colour, ground truth; dimmed in IR) -------------------------------------
+    light_on_prob: float = Field(0.8, ge=0, le=1, description="probability that each room light is on (at least one always is)")
+    light_power: tuple[float, float] = Field((0.5, 1.6), description="per-frame range of the multiplier on each light's power (log-uniform)")
+    light_temperature_jitter: float = Field(600.0, ge=0, description="per-frame colour temperature jitter, kelvin (uniform +-)")
+    light_temperature_range: tuple[float, float] = Field((2200.0, 8000.0), description="colour temperatures are clipped to this range, kelvin")
+    light_position_jitter: float = Field(0.3, ge=0, description="per-frame horizontal jitter of each light, metres (uniform +-, kept in the room)")
+    default_light_power: float = Field(150.0, gt=0, description="power (W) of the ceiling light added when a scene has none")
+    sky_radiance: tuple[float, float] = Field((0.0, 0.6), description="per-frame range of the daylight (constant environment) radiance; only used when the room has windows")
+
+    # -- colour output --------------------------------------------------------------------------
+    color_key: float = Field(0.18, gt=0, description="auto exposure of the colour/rgb images: log-average luminance maps to this value")
+    color_exposure: float | None = Field(None, gt=0, description="fixed colour exposure (multiplier on radiance) instead of the auto exposure")
+    gt_ambient: float = Field(0.15, ge=0, description="ambient fraction added to the direct-only ground-truth rgb (albedo * this * mean light)")
+
+    @field_validator("ir_ambient", "projector_power", "light_power", "light_temperature_range", "sky_radiance")
+    @classmethod
+    def _check_range(cls, v, info):
+        return _RANGES[info.field_name](v)
+
+    @field_validator("ir_integrator")
+    @classmethod
+    def _check_integrator(cls, v: str) -> str:
+        if v not in IR_INTEGRATORS:
+            from hiss_gen.errors import closest
+
+            raise ValueError(
+                f"unknown ir_integrator {v!r}{closest(v, IR_INTEGRATORS)}; allowed: {', '.join(IR_INTEGRATORS)}"
+            )
+        return v

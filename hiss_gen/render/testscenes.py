@@ -1,0 +1,157 @@
+"""Tiny hand-built scenes with known geometry, for renderer tests and benchmarks.
+
+Each returns ``(scene, view)``. Geometry is in metres, world +z up; the camera looks along world
++y from the origin region, so the analytic depth of every surface is easy to compute. Materials
+are built directly (no presets), so these scenes do not depend on ``materials/*.yaml``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hiss_gen.spec import (Furniture, Light, Material, MeshRef, ObjectInstance, Pose, Room, Scene,
+                           Shape, StereoRig, Texture, View)
+
+
+def look_at_cv(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """(4, 4) float64 camera->world pose with OpenCV axes (+x right, +y down, +z forward)."""
+    eye = np.asarray(eye, dtype=np.float64)
+    z = np.asarray(target, dtype=np.float64) - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, np.asarray(up, dtype=np.float64))
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    m = np.eye(4)
+    m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = x, y, z, eye
+    return m
+
+
+def quat_from_matrix(r: np.ndarray) -> tuple[float, float, float, float]:
+    """(w, x, y, z) unit quaternion of a (3, 3) rotation matrix."""
+    r = np.asarray(r, dtype=np.float64)
+    w = np.sqrt(max(0.0, 1.0 + r[0, 0] + r[1, 1] + r[2, 2])) / 2
+    x = np.sqrt(max(0.0, 1.0 + r[0, 0] - r[1, 1] - r[2, 2])) / 2
+    y = np.sqrt(max(0.0, 1.0 - r[0, 0] + r[1, 1] - r[2, 2])) / 2
+    z = np.sqrt(max(0.0, 1.0 - r[0, 0] - r[1, 1] + r[2, 2])) / 2
+    x = np.copysign(x, r[2, 1] - r[1, 2])
+    y = np.copysign(y, r[0, 2] - r[2, 0])
+    z = np.copysign(z, r[1, 0] - r[0, 1])
+    q = np.array([w, x, y, z])
+    q /= np.linalg.norm(q)
+    return tuple(float(c) for c in q)
+
+
+def pose(position, rotation=None) -> Pose:
+    """A Pose from a position and an optional (3, 3) rotation matrix."""
+    quat = (1.0, 0.0, 0.0, 0.0) if rotation is None else quat_from_matrix(rotation)
+    return Pose(position=tuple(float(c) for c in position), quat=quat)
+
+
+def rot_x(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+
+
+def rot_z(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+def diffuse(albedo=(0.6, 0.6, 0.6), ir_albedo: float = 0.6, texture: Texture | None = None) -> Material:
+    return Material(preset="test_diffuse", cls="D", bsdf="diffuse", albedo=tuple(albedo),
+                    ir_albedo=ir_albedo, texture=texture)
+
+
+def clear_glass(thin: bool = False) -> Material:
+    return Material(preset="test_glass", cls="T", bsdf="dielectric", ior=1.5, tint=(1.0, 1.0, 1.0),
+                    thin=thin, ir_albedo=0.0)
+
+
+def mirror_metal() -> Material:
+    return Material(preset="test_steel", cls="S", bsdf="conductor", conductor="none",
+                    specular=(0.9, 0.9, 0.9), ir_albedo=0.0)
+
+
+def ceiling_light(z: float = 2.5, power: float = 200.0) -> Light:
+    return Light(name="ceiling", kind="area", pose=Pose(position=(0.3, 0.4, z)), size=(0.8, 0.8),
+                 power=power, temperature=4500.0, ir_fraction=0.3)
+
+
+def _scene(rig: StereoRig, shapes=(), objects=(), lights=(), room_size=(6.0, 6.0, 3.0)) -> Scene:
+    room = Room(size=room_size, shell=tuple(shapes))
+    return Scene(scene_id="test", recipe="test", seed=0, room=room, objects=tuple(objects),
+                 lights=tuple(lights) or (ceiling_light(),), rig=rig)
+
+
+def _view(cam_to_world: np.ndarray, target) -> View:
+    return View(index=0, cam_to_world=tuple(tuple(float(c) for c in row) for row in cam_to_world),
+                target=tuple(float(c) for c in target))
+
+
+def plane_scene(rig: StereoRig, distance: float = 1.0, tilt: float = np.radians(30.0),
+                material: Material | None = None):
+    """A 4 m square plane ``distance`` m in front of a camera at (0, 0, 1) looking along +y,
+    rotated by ``tilt`` radians about the world z axis. Returns ``(scene, view, point, normal)``
+    with a point on the plane and its unit normal (world)."""
+    eye = np.array([0.0, 0.0, 1.0])
+    target = eye + [0.0, distance, 0.0]
+    r = rot_z(tilt) @ rot_x(np.pi / 2)  # quad faces +z; rot_x(90) makes it face -y (the camera)
+    plane = Shape(name="plane", mesh=MeshRef(source="procedural", family="quad", params={"sx": 4.0, "sy": 4.0}),
+                  pose=pose(target, r), material=material or diffuse())
+    normal = r @ np.array([0.0, 0.0, 1.0])
+    return _scene(rig, shapes=[plane]), _view(look_at_cv(eye, target), target), target, normal
+
+
+def sphere_scene(rig: StereoRig, distance: float = 1.0, radius: float = 0.25, offset=(0.05, 0.0, 0.03)):
+    """A sphere (object id 1, class D) of ``radius`` near the optical axis of a camera at
+    (0, 0, 1) looking along +y, nothing behind it. Returns ``(scene, view, centre, radius)``."""
+    eye = np.array([0.0, 0.0, 1.0])
+    target = eye + [0.0, distance, 0.0]
+    centre = target + np.asarray(offset)
+    obj = ObjectInstance(id=1, name="ball", family="sphere",
+                         mesh=MeshRef(source="procedural", family="sphere", params={"radius": radius}),
+                         pose=pose(centre), material=diffuse(), support="none")
+    return _scene(rig, objects=[obj]), _view(look_at_cv(eye, target), target), centre, radius
+
+
+def stereo_scene(rig: StereoRig, distance: float = 1.2):
+    """A textured back wall ``distance`` m away, a textured box (id 1) and a sphere (id 2) in
+    front of it, all diffuse: for disparity and left/right consistency tests."""
+    eye = np.array([0.0, 0.0, 1.0])
+    target = eye + [0.0, distance, 0.0]
+    tex = Texture(kind="checker", color_a=(0.8, 0.75, 0.7), color_b=(0.2, 0.25, 0.3), scale=0.12)
+    wall = Shape(name="wall", mesh=MeshRef(source="procedural", family="quad", params={"sx": 6.0, "sy": 4.0}),
+                 pose=pose(target, rot_x(np.pi / 2)), material=diffuse(texture=tex))
+    noise = Texture(kind="noise", color_a=(0.9, 0.9, 0.85), color_b=(0.1, 0.15, 0.1), scale=0.1, seed=3)
+    box = ObjectInstance(id=1, name="box", family="box",
+                         mesh=MeshRef(source="procedural", family="box", params={"sx": 0.25, "sy": 0.25, "sz": 0.25}),
+                         pose=pose(eye + [-0.2, 0.75 * distance, -0.05], rot_z(0.5)),
+                         material=diffuse(texture=noise), support="none")
+    ball = ObjectInstance(id=2, name="ball", family="sphere",
+                          mesh=MeshRef(source="procedural", family="sphere", params={"radius": 0.12}),
+                          pose=pose(eye + [0.22, 0.65 * distance, 0.05]), material=diffuse((0.7, 0.3, 0.2)),
+                          support="none")
+    return _scene(rig, shapes=[wall], objects=[box, ball]), _view(look_at_cv(eye, target), target)
+
+
+def glass_on_table_scene(rig: StereoRig, glass: Material | None = None, cup_radius: float = 0.05,
+                         cup_height: float = 0.11, camera_distance: float = 0.42):
+    """A clear glass cup (id 1, class T) on a bright diffuse table top, seen from above at about
+    35 degrees, with a back wall: the scene of the "dots through glass" test."""
+    table_top = 0.75
+    table = Shape(name="table", mesh=MeshRef(source="procedural", family="box",
+                                             params={"sx": 1.6, "sy": 1.2, "sz": 0.04}),
+                  pose=pose((0.0, 0.0, table_top - 0.02)), material=diffuse((0.7, 0.68, 0.62), 0.7))
+    wall = Shape(name="wall", mesh=MeshRef(source="procedural", family="quad", params={"sx": 6.0, "sy": 3.0}),
+                 pose=pose((0.0, 0.7, 1.5), rot_x(np.pi / 2)), material=diffuse((0.8, 0.8, 0.8), 0.7))
+    cup = ObjectInstance(
+        id=1, name="cup", family="cup",
+        mesh=MeshRef(source="procedural", family="cup",
+                     params={"radius": cup_radius, "height": cup_height, "wall": 0.003, "base": 0.008,
+                             "base_ratio": 0.85}),
+        pose=pose((0.0, 0.0, table_top)), material=glass or clear_glass(), support="table")
+    target = np.array([0.0, 0.0, table_top + cup_height * 0.45])
+    ang = np.radians(35.0)
+    eye = target + camera_distance * np.array([0.0, -np.cos(ang), np.sin(ang)])
+    return (_scene(rig, shapes=[table, wall], objects=[cup], lights=[ceiling_light(2.6)]),
+            _view(look_at_cv(eye, target), target))

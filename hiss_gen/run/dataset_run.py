@@ -1,0 +1,343 @@
+"""A dataset run: scene jobs -> executor -> manifest -> shards, resumable at any point.
+
+Reading order of :func:`run_dataset`:
+
+1. prepare ``out``: writable (clear error otherwise), locked against a second concurrent run,
+   interrupted shard commits rolled forward/back, temp files of killed writes removed;
+2. load ``manifest.json`` (refusing one made with other frame-affecting options) and keep the
+   scenes it records as done whose files are all there; failed scenes are kept as failed unless
+   ``retry_failed``;
+3. run the other scenes with :func:`hiss_gen.run.executor.execute` (K local processes or Ray);
+   each job writes only its own scene's files (folder layout; frames already complete are kept)
+   and returns its scene record; the parent alone writes the manifest (atomically, in scene-
+   index order, at most every few seconds and at the end), so nothing depends on K or timing;
+4. layout ``shards`` / ``both``: pack every done scene into shards (two-phase commit, from the
+   folder layout or the previous shards), then drop the staged folders of layout ``shards``;
+5. write the manifest, a run log ``logs/render-*.json`` (timings, workers, RSS: everything that
+   may differ between runs stays out of the manifest), print the summary.
+
+A job function has the contract of :func:`hiss_gen.dataset.synthetic.synthetic_scene_job`:
+``fn(job: dict) -> scene record`` where job holds ``index``, ``seed``, ``split``, ``recipe``,
+``frame_seeds`` and ``out`` (the folder root to write into), plus whatever the function needs.
+Keys of the record starting with ``_`` (``_timings``) go to the run log, not the manifest.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import json
+import os
+import shutil
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from hiss_gen.dataset import manifest as mf
+from hiss_gen.errors import HissError
+
+LAYOUTS = ("hiss", "shards", "both")
+STAGING = ".staging"
+LOCK = ".hiss-gen.lock"
+
+
+@dataclass
+class RunOptions:
+    """How to run (none of these change a frame, so none enter the config hash)."""
+
+    layout: str = "hiss"
+    """hiss: D3RoMa folders; shards: WebDataset shards only; both"""
+    workers: int = 1
+    """local worker processes (or CPUs of a local Ray instance)"""
+    executor: str = "local"
+    """local | ray | inline (in this process, no crash isolation)"""
+    ray_address: str | None = None
+    """Ray cluster address (None: start a local instance)"""
+    retries: int = 2
+    """extra attempts of a scene whose job raised or whose worker died"""
+    retry_failed: bool = False
+    """re-run scenes a previous run recorded as failed"""
+    max_shard_samples: int = 1000
+    max_shard_bytes: int = 1 << 30
+    timeout_s: float | None = None
+    """per scene attempt (local executor); None: no limit"""
+    progress: bool = True
+    save_every_s: float = 5.0
+    """manifest write throttle while jobs complete"""
+
+
+@dataclass
+class RunSummary:
+    scenes: int = 0
+    rendered: int = 0
+    skipped: int = 0
+    failed: list[dict] = field(default_factory=list)
+    frames: int = 0
+    shards: int = 0
+    wall_s: float = 0.0
+    log: str | None = None
+
+    @property
+    def exit_code(self) -> int:
+        return 1 if self.failed else 0
+
+
+# -- preparing the output folder --------------------------------------------------------------
+def prepare_out(out: Path) -> None:
+    """Create ``out`` and prove it is writable (one clear error otherwise)."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / f".write_probe.{os.getpid()}"
+        probe.write_bytes(b"x")
+        probe.unlink()
+    except OSError as e:
+        raise HissError(f"--out {out}: output folder is not writable ({e.strerror or e}); "
+                        "choose another folder or fix its permissions / free space") from None
+
+
+class RunLock:
+    """An exclusive ``flock`` on ``{out}/.hiss-gen.lock`` (released by the kernel even on kill -9)."""
+
+    def __init__(self, out: Path):
+        self.path = out / LOCK
+        self.fd = None
+
+    def __enter__(self):
+        self.fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            other = os.pread(self.fd, 64, 0).decode(errors="replace").strip()
+            os.close(self.fd)
+            raise HissError(f"{self.path.parent}: another hiss-gen run is writing this folder "
+                            f"(pid {other or '?'}); wait for it or choose another --out") from None
+        os.ftruncate(self.fd, 0)
+        os.pwrite(self.fd, str(os.getpid()).encode(), 0)
+        return self
+
+    def __exit__(self, *exc):
+        fcntl.flock(self.fd, fcntl.LOCK_UN)
+        os.close(self.fd)
+
+
+def clean_temp(out: Path) -> int:
+    """Delete ``*.tmp*`` files (temp halves of atomic writes a killed run left). Returns count."""
+    n = 0
+    for p in out.rglob("*.tmp*"):
+        if p.is_file() and p.name != LOCK:
+            p.unlink()
+            n += 1
+    return n
+
+
+# -- what is already done ---------------------------------------------------------------------
+def _scene_complete(out: Path, rec: dict, layout: str, shard_keys: set) -> bool:
+    frames = [f for f in rec.get("frames", []) if f.get("status", "done") == "done"]
+    if not frames:
+        return False
+    for f in frames:
+        if layout in ("hiss", "both"):
+            if not f.get("files") or not all((out / rel).is_file() for rel in f["files"]):
+                return False
+        elif f.get("key") not in shard_keys:  # shards: packed, or staged and waiting to be packed
+            staged = f.get("staged_files")
+            if not staged or not all((out / rel).is_file() for rel in staged):
+                return False
+    return True
+
+
+def _failure_record(job: dict, res) -> dict:
+    first = (res.error or "").splitlines()[0] if res.error else "unknown error"
+    return {"index": int(job["index"]), "scene_id": job.get("scene_id"), "recipe": job.get("recipe"),
+            "seed": int(job["seed"]), "split": job["split"], "status": "failed", "attempts": res.attempts,
+            "error": first, "error_detail": res.error, "objects": {},
+            "frames": [{"view": v, "seed": s, "status": "failed"} for v, s in enumerate(job.get("frame_seeds", []))]}
+
+
+def _done_record(job: dict, res, layout: str, out: Path) -> tuple[dict, dict]:
+    rec = dict(res.value)
+    extra = {k: rec.pop(k) for k in list(rec) if k.startswith("_")}
+    if int(rec["index"]) != int(job["index"]):
+        raise HissError(f"job function returned scene {rec['index']} for job {job['index']}")
+    rec["attempts"] = res.attempts
+    rec.setdefault("status", "done")
+    rec.setdefault("error", None)
+    if layout == "shards":  # frames live in the staging folder until packed
+        staging = f"{STAGING}/"
+        for f in rec.get("frames", []):
+            f["staged_files"] = {(staging + k): v for k, v in f.pop("files", {}).items()}
+    return rec, extra
+
+
+# -- packing ----------------------------------------------------------------------------------
+def _pack(out: Path, m: mf.Manifest, layout: str, opts: RunOptions) -> list:
+    from hiss_gen.dataset import shards as sh
+
+    done = m.done_scenes()
+    want = {f["key"] for s in done for f in s["frames"] if f.get("status", "done") == "done"}
+    have = {k: s["path"] for s in m.data.get("shards", []) for k in s.get("keys", [])}
+    current = m.data.get("shards", [])
+    if want == set(have) and all((out / s["path"]).is_file() for s in current) and \
+            m.data.get("shard_limits") == [opts.max_shard_samples, opts.max_shard_bytes]:
+        return current  # nothing new: shards are already these scenes' (resume after the pack)
+    folder_root = out if layout == "both" else out / STAGING
+    staged_keys = set()
+    prefixes = []
+    for s in done:
+        for f in s["frames"]:
+            files = f.get("files") or {k[len(STAGING) + 1:]: v for k, v in (f.get("staged_files") or {}).items()}
+            meta = next((r for r in files if r.endswith("_meta.json")), None)
+            if meta and (folder_root / meta).is_file():
+                prefixes.append(folder_root / meta[: -len("_meta.json")])
+                staged_keys.add(f["key"])
+    refs = sh.folder_samples(folder_root, prefixes)
+    old = sorted({Path(p) for k, p in have.items() if k in want and k not in staged_keys})
+    if old:
+        refs += [r for r in sh.shard_samples([out / p for p in old]) if r.key in want and r.key not in staged_keys]
+    missing = want - {r.key for r in refs}
+    if missing:
+        raise HissError(f"{out}: {len(missing)} frames recorded as done are neither in the folders nor in the "
+                        f"shards (e.g. {sorted(missing)[0]}); run `hiss-gen validate {out}`")
+    infos = sh.commit_shards(out, refs, max_samples=opts.max_shard_samples, max_bytes=opts.max_shard_bytes)
+    m.data["shard_limits"] = [opts.max_shard_samples, opts.max_shard_bytes]
+    return [i.to_json() for i in infos]
+
+
+def _drop_staging(out: Path, m: mf.Manifest) -> None:
+    """Layout ``shards``: once packed, a done scene's staged folder goes; its scene JSON is kept
+    as ``scenes/{split}/{scene_id}.json`` (it re-renders the scene)."""
+    staging = out / STAGING
+    for s in m.done_scenes():
+        d = staging / s["split"] / str(s.get("scene_id"))
+        if d.is_dir():
+            sj = d / "scene.json"
+            if sj.is_file():
+                dest = out / "scenes" / s["split"] / f"{s['scene_id']}.json"
+                dest.parent.mkdir(parents=True, exist_ok=True)
+                os.replace(sj, dest)
+            shutil.rmtree(d)
+        for f in s["frames"]:
+            f.pop("staged_files", None)
+
+
+# -- the run ----------------------------------------------------------------------------------
+def run_dataset(out, jobs: list[dict], job_fn: Callable[[dict], dict], *, config: dict, config_hash: str,
+                base_seed: int, opts: RunOptions | None = None, log: Callable[[str], None] = print) -> RunSummary:
+    """Run (or resume) a dataset; see the module docstring. Returns the :class:`RunSummary`."""
+    from hiss_gen.run.executor import execute
+
+    opts = opts or RunOptions()
+    if opts.layout not in LAYOUTS:
+        from hiss_gen.errors import unknown_name
+
+        raise unknown_name("layout", opts.layout, LAYOUTS, "--layout")
+    out = Path(out)
+    t_start = time.perf_counter()
+    prepare_out(out)
+    with RunLock(out):
+        from hiss_gen.dataset.shards import recover_shards
+
+        recover_shards(out)
+        clean_temp(out)
+        m = mf.load(out)
+        if m is not None:
+            mf.check_compatible(m, config, config_hash, out)
+            if m.data.get("layout") != opts.layout:
+                raise HissError(f"{out / mf.MANIFEST}: dataset was rendered with --layout {m.data.get('layout')}, "
+                                f"not {opts.layout}; re-run with --layout {m.data.get('layout')} "
+                                f"(or `hiss-gen pack {out}` to add shards to a folder layout)")
+        else:
+            m = mf.Manifest.new(config=config, config_hash=config_hash, base_seed=base_seed, layout=opts.layout)
+        shard_keys = {k for s in m.data.get("shards", []) if (out / s["path"]).is_file() for k in s.get("keys", [])}
+        folder_root = out if opts.layout in ("hiss", "both") else out / STAGING
+        summary = RunSummary(scenes=len(jobs))
+        todo = []
+        for job in jobs:
+            rec = m.scenes.get(int(job["index"]))
+            if rec is not None and rec["status"] == "done" and _scene_complete(out, rec, opts.layout, shard_keys):
+                summary.skipped += 1
+                continue
+            if rec is not None and rec["status"] == "failed" and not opts.retry_failed:
+                continue
+            todo.append({**job, "out": str(folder_root)})
+        # scenes beyond this run's --scenes stay recorded (a smaller N never deletes data)
+
+        worker_log: list[dict] = []
+        last_save = [time.monotonic()]
+
+        def on_result(res):
+            job = todo[res.position]
+            if res.ok:
+                try:
+                    rec, extra = _done_record(job, res, opts.layout, out)
+                except (KeyError, TypeError, ValueError, HissError) as e:
+                    res.ok, res.error = False, f"job returned a bad record: {type(e).__name__}: {e}"
+                    rec, extra = _failure_record(job, res), {}
+            else:
+                rec, extra = _failure_record(job, res), {}
+            m.set_scene(rec)
+            worker_log.append({"index": job["index"], "ok": res.ok, "attempts": res.attempts,
+                               "errors": res.errors, **res.worker, **extra})
+            if res.ok:
+                summary.rendered += 1
+            bar_advance()
+            if time.monotonic() - last_save[0] > opts.save_every_s:
+                m.save(out)
+                last_save[0] = time.monotonic()
+
+        bar = None
+        if opts.progress and todo:
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+            bar = Progress(TextColumn("[bold]scenes"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())
+            task = bar.add_task("scenes", total=len(todo))
+            bar.start()
+
+        def bar_advance():
+            if bar is not None:
+                bar.advance(task)
+
+        try:
+            execute(todo, job_fn, workers=opts.workers, executor=opts.executor, ray_address=opts.ray_address,
+                    retries=opts.retries, on_result=on_result, timeout_s=opts.timeout_s)
+        finally:
+            if bar is not None:
+                bar.stop()
+            m.save(out)  # whatever finished is recorded, even on Ctrl-C
+
+        if opts.layout in ("shards", "both"):
+            m.set_shards(_pack(out, m, opts.layout, opts))
+            m.save(out)  # the new shards are recorded before their staged sources go
+            if opts.layout == "shards":
+                _drop_staging(out, m)
+        m.save(out)
+        summary.failed = m.failed_scenes()
+        summary.frames = m.recount()["frames"]
+        summary.shards = len(m.data.get("shards", []))
+        summary.wall_s = time.perf_counter() - t_start
+        summary.log = _write_log(out, opts, summary, worker_log)
+    _print_summary(summary, out, log)
+    return summary
+
+
+def _write_log(out: Path, opts: RunOptions, summary: RunSummary, worker_log: list[dict]) -> str:
+    from dataclasses import asdict
+
+    from hiss_gen.io import atomic_write_text
+
+    name = f"logs/render-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}.json"
+    body = {"options": asdict(opts), "wall_s": round(summary.wall_s, 3), "rendered": summary.rendered,
+            "skipped": summary.skipped, "failed": len(summary.failed), "jobs": worker_log}
+    atomic_write_text(out / name, json.dumps(body, indent=1, default=str) + "\n")
+    return name
+
+
+def _print_summary(s: RunSummary, out: Path, log) -> None:
+    log(f"{s.scenes} scenes: {s.rendered} rendered, {s.skipped} already complete, {len(s.failed)} failed; "
+        f"{s.frames} frames{f', {s.shards} shards' if s.shards else ''} in {out} ({s.wall_s:.1f} s)")
+    for f in s.failed[:20]:
+        log(f"  failed: scene {f['index']} ({f.get('recipe')}, seed {f['seed']}, {f['attempts']} attempts): {f['error']}")
+    if len(s.failed) > 20:
+        log(f"  ... and {len(s.failed) - 20} more (see manifest.json)")
+    if s.failed:
+        log("  re-run the same command with --retry-failed to retry the failed scenes")

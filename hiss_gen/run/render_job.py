@@ -1,0 +1,120 @@
+"""The render job: one scene (compose + settle + views + every pass + SGBM) per call, as a
+module-level function the executors can pickle. Also the planner turning a
+:class:`hiss_gen.run.render.RenderJobConfig` into job dicts, and :func:`render_run`, the
+``hiss-gen render`` entry with layouts, workers, Ray, resume and failure records.
+
+A worker process keeps its rig and renderer between jobs (``_STATE``, keyed by the config), so
+the renderer starts once per worker, not once per scene.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+_STATE: dict = {}
+
+
+def plan(cfg) -> list[dict]:
+    """Job dicts (index, recipe, seed, split, scene_id, frame_seeds, config, threads) of a run.
+
+    Scene ids are ``{recipe slug}_{scene index:06d}``: unique within a run whatever the seeds."""
+    from hiss_gen.compose import load_recipe
+    from hiss_gen.run.render import plan_jobs
+    from hiss_gen.run.seeds import frame_seed
+
+    slugs = {}
+    jobs = []
+    for j in plan_jobs(cfg):
+        if j.recipe not in slugs:
+            slugs[j.recipe] = load_recipe(j.recipe).slug
+        jobs.append({"index": j.index, "recipe": j.recipe, "seed": j.seed, "split": j.split,
+                     "scene_id": f"{slugs[j.recipe]}_{j.index:06d}",
+                     "frame_seeds": [frame_seed(cfg.seed, j.index, v) for v in range(cfg.views_per_scene)],
+                     "config": cfg.model_dump(mode="json")})
+    return jobs
+
+
+def _state(config: dict, threads: int | None):
+    from hiss_gen.render import RenderSettings, get_renderer
+    from hiss_gen.run.render import RenderJobConfig
+    from hiss_gen.sensor import get_rig, parse_resolution
+
+    key = (repr(sorted(config.items())), threads)
+    if key not in _STATE:
+        _STATE.clear()
+        cfg = RenderJobConfig(**config)
+        res = parse_resolution(cfg.resolution) if cfg.resolution else None
+        rig = get_rig(cfg.camera, resolution=res)
+        renderer = get_renderer(cfg.renderer)
+        settings = RenderSettings(spp_rgb=cfg.spp_rgb, spp_ir=cfg.spp_ir, threads=threads or cfg.threads,
+                                  ir_noise=cfg.ir_noise)
+        _STATE[key] = (cfg, rig, renderer, settings)
+    return _STATE[key]
+
+
+def render_scene_job(job: dict) -> dict:
+    """Render scene ``job["index"]`` into the folder layout under ``job["out"]`` (frames already
+    complete with the same config hash are kept, only hashed) and return its manifest record."""
+    from hiss_gen.dataset.folder import frame_prefix, is_complete, write_frame
+    from hiss_gen.dataset.manifest import frame_record, objects_per_class
+    from hiss_gen.run.render import SceneJob, build_meta, render_view
+    from hiss_gen.run.scene_job import make_scene
+    from hiss_gen.run.seeds import frame_seed, view_rng
+
+    cfg, rig, renderer, settings_base = _state(job["config"], job.get("threads"))
+    out = Path(job["out"])
+    sj = SceneJob(int(job["index"]), job["recipe"], int(job["seed"]), job["split"])
+    timings: dict[str, float] = {}
+    scene, t = make_scene(sj.recipe, sj.seed, rig, cfg.views_per_scene, scene_id=job.get("scene_id"))
+    timings.update(compose=t.compose, physics=t.physics + t.views)
+    h = cfg.frame_hash()
+    frames = []
+    meta = None
+    for view in scene.views:
+        prefix = frame_prefix(out, sj.split, scene.scene_id, view.support, view.index)
+        if is_complete(prefix, h):
+            import json
+
+            meta = json.loads((prefix.parent / f"{prefix.name}_meta.json").read_text())
+            frames.append(frame_record(out, prefix, meta))
+            continue
+        rng = view_rng(cfg.seed, sj.index, view.index)
+        settings = settings_base.model_copy(update={"seed": frame_seed(cfg.seed, sj.index, view.index)})
+        frame = render_view(scene, view, rig, renderer, settings, rng, timings)
+        extra = {}
+        lighting = getattr(renderer, "last_lighting", None)
+        if lighting is not None:
+            extra["lighting"] = lighting.model_dump(mode="json") if hasattr(lighting, "model_dump") else lighting
+        meta = build_meta(scene, view, rig, sj, cfg, renderer, extra)
+        cls = frame.pop("cls", None)
+        t0 = time.perf_counter()
+        write_frame(prefix, frame, meta)
+        timings["writing"] = timings.get("writing", 0.0) + time.perf_counter() - t0
+        frames.append(frame_record(out, prefix, meta, cls))
+    # the scene JSON re-renders every frame; written after them, atomically
+    scene.save(out / sj.split / scene.scene_id / "scene.json")
+    objs = {str(o.id): {"cls": o.material.cls} for o in scene.objects}
+    return {"index": sj.index, "scene_id": scene.scene_id, "recipe": scene.recipe, "seed": sj.seed,
+            "split": sj.split, "status": "done", "error": None, "objects": objects_per_class(objs),
+            "frames": frames, "_timings": {k: round(v, 3) for k, v in timings.items()}}
+
+
+def render_run(cfg, opts, progress: bool = True):
+    """``hiss-gen render`` with :class:`hiss_gen.run.dataset_run.RunOptions` ``opts``: plan, then
+    :func:`hiss_gen.run.dataset_run.run_dataset` with :func:`render_scene_job`."""
+    from hiss_gen.run.dataset_run import run_dataset
+
+    jobs = plan(cfg)  # validates recipes before anything is written
+    threads = cfg.threads
+    if threads is None and opts.executor == "local" and opts.workers > 1:
+        threads = max(1, (os.cpu_count() or 1) // opts.workers)  # K renderers share the cores
+    for j in jobs:
+        j["threads"] = threads
+    keys = ("recipes", "views_per_scene", "camera", "resolution", "spp_rgb", "spp_ir", "seed",
+            "renderer", "ir_noise", "splits")
+    config = {k: getattr(cfg, k) for k in keys}
+    opts.progress = progress
+    return run_dataset(cfg.out, jobs, render_scene_job, config=config, config_hash=cfg.frame_hash(),
+                       base_seed=cfg.seed, opts=opts)

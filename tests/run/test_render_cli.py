@@ -1,0 +1,106 @@
+"""`hiss-gen render` end to end on tiny real renders: the D3RoMa file set, EXR channel names,
+disparity = fx*b/depth, metadata, resume (a re-run skips complete frames and leaves the same
+bytes) and determinism across runs."""
+
+import hashlib
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import OpenEXR
+import pytest
+
+CLI = [sys.executable, "-m", "hiss_gen.cli.main"]
+TINY = ["--scenes", "1", "--views-per-scene", "2", "--resolution", "64x36", "--spp-rgb", "2",
+        "--spp-ir", "4", "--recipes", "office", "--seed", "3"]
+SUFFIXES = ["color.png", "ir_l.png", "ir_r.png", "depth.exr", "disp.exr", "simDepthImage.exr",
+            "rawDisp.exr", "mask.png", "mask.json", "normal.exr", "normal.png", "meta.json"]
+
+
+def render(out, *extra):
+    r = subprocess.run([*CLI, "render", "--out", str(out), *TINY, *extra], capture_output=True,
+                       text=True, timeout=900)
+    return r
+
+
+def tree_hashes(root: Path) -> dict:
+    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    out = tmp_path_factory.mktemp("render") / "data"
+    r = render(out)
+    assert r.returncode == 0, r.stdout + r.stderr
+    return out
+
+
+def test_file_set_and_meta(dataset):
+    metas = sorted(dataset.rglob("*_meta.json"))
+    assert len(metas) == 2
+    for m in metas:
+        prefix = str(m)[: -len("meta.json")]
+        for suf in SUFFIXES:
+            assert Path(prefix + suf).is_file(), prefix + suf
+        meta = json.loads(m.read_text())
+        cam = meta["camera"]
+        assert (cam["width"], cam["height"]) == (64, 36)
+        assert set(meta["poses"]) >= {"ir_left", "ir_right", "color", "projector"}
+        assert meta["renderer"]["name"] == "mitsuba" and meta["config_hash"]
+        for bad in ("glass", "mirror", "bed"):
+            assert bad not in str(m.relative_to(dataset))
+    assert list(dataset.rglob("scene.json"))
+    assert not list(dataset.rglob("*.tmp*"))
+
+
+def test_exr_channels_and_disparity(dataset):
+    from hiss_gen.dataset.codecs import read_exr
+
+    meta_p = sorted(dataset.rglob("*_meta.json"))[0]
+    meta = json.loads(meta_p.read_text())
+    prefix = str(meta_p)[: -len("meta.json")]
+    for suf in ("depth.exr", "disp.exr", "simDepthImage.exr", "rawDisp.exr"):
+        with OpenEXR.File(prefix + suf) as f:
+            assert list(f.channels()) == ["Y"], suf
+    depth, disp = read_exr(prefix + "depth.exr"), read_exr(prefix + "disp.exr")
+    cam = meta["camera"]
+    ok = depth > 0
+    assert ok.mean() > 0.9
+    np.testing.assert_allclose(disp[ok], cam["fx"] * cam["baseline"] / depth[ok], rtol=1e-5)
+    assert np.all(disp[~ok] == 0)
+
+
+def test_resume_skips_and_keeps_bytes(dataset):
+    before = tree_hashes(dataset)
+    r = render(dataset)
+    assert r.returncode == 0, r.stderr
+    assert "0 frames rendered, 2 already complete" in r.stdout
+    assert tree_hashes(dataset) == before
+
+
+@pytest.mark.slow
+def test_same_seed_same_bytes_after_partial_loss(dataset, tmp_path):
+    # Delete one frame's meta (as a killed run would leave it): the re-run re-renders it only,
+    # and the result equals the uninterrupted run byte for byte.
+    import shutil
+
+    copy = tmp_path / "data"
+    shutil.copytree(dataset, copy)
+    sorted(copy.rglob("*_meta.json"))[1].unlink()
+    r = render(copy)
+    assert r.returncode == 0, r.stderr
+    assert "1 frames rendered, 1 already complete" in r.stdout
+    assert tree_hashes(copy) == tree_hashes(dataset)
+
+
+def test_bad_values_exit_2(tmp_path):
+    for args, needle in ((["--camera", "d41"], "d415"), (["--resolution", "640by360"], "640x360"),
+                         (["--recipes", "kitchn"], "kitchen"), (["--renderer", "povray"], "mitsuba")):
+        r = subprocess.run([*CLI, "render", "--scenes", "1", "--out", str(tmp_path / "o"), *args],
+                           capture_output=True, text=True, timeout=300)
+        assert r.returncode == 2, (args, r.stderr)
+        assert needle in r.stderr and "Traceback" not in r.stderr
+        assert not list((tmp_path).rglob("*_meta.json"))

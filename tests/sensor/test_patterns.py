@@ -1,0 +1,97 @@
+"""Projector patterns: loading, determinism of make_patterns.py, and the README's statistics."""
+
+import importlib.util
+import math
+
+import numpy as np
+import pytest
+
+from hiss_gen import PATTERNS_DIR
+from hiss_gen.errors import AssetError, ConfigError
+from hiss_gen.sensor import PATTERN_NAMES, get_rig, load_pattern, pattern_scale
+
+
+def _make_patterns():
+    spec = importlib.util.spec_from_file_location("make_patterns", PATTERNS_DIR / "make_patterns.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(scope="module")
+def mp():
+    return _make_patterns()
+
+
+def test_load_all_patterns():
+    for name in PATTERN_NAMES:
+        p = load_pattern(name)
+        assert p.dtype == np.float32 and p.shape == (1000, 1600)
+        assert p.min() == 0.0 and p.max() == 1.0
+    a = load_pattern("d415")
+    a[:] = 0  # a copy: the cache is not modified
+    assert load_pattern("d415").max() == 1.0
+
+
+def test_unknown_or_missing_pattern(tmp_path):
+    with pytest.raises(ConfigError, match="did you mean 'd415'"):
+        load_pattern("d41")
+    with pytest.raises(AssetError, match="not found"):
+        load_pattern(str(tmp_path / "none.png"))
+
+
+def test_user_png_pattern(tmp_path):
+    import cv2
+
+    img = (np.arange(12, dtype=np.uint8).reshape(3, 4) * 20)
+    cv2.imwrite(str(tmp_path / "p.png"), img)
+    np.testing.assert_allclose(load_pattern(str(tmp_path / "p.png")), img / 255.0, rtol=1e-6)
+
+
+def test_generator_reproduces_the_pngs(mp):
+    for name, u8 in mp.build_all().items():
+        ref = np.round(load_pattern(name) * 255).astype(np.uint8)
+        assert np.array_equal(u8, ref), name
+
+
+# The figures stated in projector_patterns/README.md.
+README = {
+    "d415": dict(per_1000px2=11.3, equiv_diameter_px=5.3, median_nn_px=8.2, fill_fraction=0.25, cam_density=52, cam_d=2.5),
+    "d435": dict(per_1000px2=4.1, equiv_diameter_px=5.3, median_nn_px=11.4, fill_fraction=0.09, cam_density=23, cam_d=2.2),
+}
+
+
+@pytest.mark.parametrize("name, rig", [("d415", "d415"), ("d435", "d435")])
+def test_statistics_match_readme(mp, name, rig):
+    st = mp.dot_stats(np.round(load_pattern(name) * 255).astype(np.uint8))
+    ref = README[name]
+    for k in ("per_1000px2", "equiv_diameter_px", "median_nn_px", "fill_fraction"):
+        assert st[k] == pytest.approx(ref[k], rel=0.05), k
+    s = pattern_scale(get_rig(rig))
+    assert st["per_1000px2"] / s**2 == pytest.approx(ref["cam_density"], rel=0.05)
+    assert st["equiv_diameter_px"] * s == pytest.approx(ref["cam_d"], rel=0.05)
+    assert 2.0 <= st["equiv_diameter_px"] * s <= 3.0  # dots 2-3 px at 640x360, as on a D415
+
+
+def test_d415_is_structured_not_uniform_random(mp):
+    """Ring cells give a tight nearest-neighbour spacing (~4 camera px at 640x360); uniform
+    random dots of the same density would spread it widely."""
+    from scipy.spatial import cKDTree
+
+    xy, _, _ = mp.d415_dots()
+    inside = (xy[:, 0] > 50) & (xy[:, 0] < 1550) & (xy[:, 1] > 50) & (xy[:, 1] < 950)
+    nn = cKDTree(xy).query(xy[inside], k=2)[0][:, 1]
+    med = np.median(nn)
+    assert med * pattern_scale(get_rig("d415")) == pytest.approx(4.0, abs=0.5)
+    assert np.mean(np.abs(nn / med - 1) < 0.2) > 0.8
+    rng = np.random.default_rng(0)
+    rnd = rng.uniform([0, 0], [1600, 1000], (len(xy), 2))
+    nn_r = cKDTree(rnd).query(rnd, k=2)[0][:, 1]
+    assert np.mean(np.abs(nn_r / np.median(nn_r) - 1) < 0.2) < 0.4
+    # cells: ~58 px hexagonal period shows in the autocorrelation of the dot image
+    img = load_pattern("d415").astype(np.float64) - load_pattern("d415").mean()
+    f = np.fft.rfft2(img)
+    ac = np.fft.irfft2(f * np.conj(f), s=img.shape)
+    ac /= ac[0, 0]
+    assert ac[0, 58] > 3 * abs(ac[0, 29])  # a cell's period correlates, half a period does not
+    assert math.isclose(get_rig("d415").projector.fov, math.radians(80.0))
