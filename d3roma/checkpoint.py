@@ -23,12 +23,14 @@ FORMAT = 1
 META = "d3roma_config.json"
 
 
-def save_run(path, unet, scheduler, cfg, *, step: int | None = None, extra: dict | None = None):
+def save_run(path, unet, scheduler, cfg, *, step: int | None = None, extra: dict | None = None,
+             vae=None):
     """Write ``unet/``, ``scheduler/`` and ``d3roma_config.json`` under ``path`` (created).
 
     ``unet``: a diffusers model (unwrapped, any device); ``scheduler``: a diffusers scheduler;
-    ``cfg``: the resolved :class:`d3roma.config.TrainConfig`. The metadata file is written last
-    and atomically, so a folder with ``d3roma_config.json`` is complete.
+    ``cfg``: the resolved :class:`d3roma.config.TrainConfig`; ``vae``: the latent variant's
+    AutoencoderKL (saved as ``vae/`` so the checkpoint is self-contained). The metadata file is
+    written last and atomically, so a folder with ``d3roma_config.json`` is complete.
     """
     from d3roma import __version__
     from d3roma.conditioning import cond_channels
@@ -39,6 +41,8 @@ def save_run(path, unet, scheduler, cfg, *, step: int | None = None, extra: dict
     path.mkdir(parents=True, exist_ok=True)
     unet.save_pretrained(str(path / "unet"), safe_serialization=True)
     scheduler.save_pretrained(str(path / "scheduler"))
+    if vae is not None:
+        vae.save_pretrained(str(path / "vae"), safe_serialization=True)
     meta = {
         "format": FORMAT,
         "step": step,
@@ -98,5 +102,16 @@ def load_run(path, device="cpu"):
         raise ConfigError(f"{ck / META}: unsupported checkpoint format {meta.get('format')!r}")
     cfg = from_dict(meta["config"], str(ck / META))
     unet = load_unet_dir(ck / "unet", device=device).eval()
+    if str(device) != "cpu":
+        unet = unet.to(device)
     scheduler = DDPMScheduler.from_pretrained(str(ck / "scheduler"), local_files_only=True)
     return unet, scheduler, cfg
+
+
+def load_codec(path, device="cpu"):
+    """The latent variant's :class:`d3roma.model.LatentCodec` from a checkpoint's ``vae/``
+    (None for pixel-space checkpoints)."""
+    from d3roma.model import LatentCodec
+
+    ck = find_checkpoint(path)
+    return LatentCodec(ck, device=device) if (ck / "vae").is_dir() else None

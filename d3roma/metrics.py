@@ -181,6 +181,9 @@ def format_markdown(result: Mapping[str, Mapping[str, Mapping]], regions: Iterab
         if not rows:
             continue
         npx = max(int(m.get("pixels") or 0) for _, m in rows)
+        if npx == 0:
+            lines += [f"## {region_names.get(reg, reg)}: no evaluated pixels", ""]
+            continue
         lines += [f"## {region_names.get(reg, reg)} ({npx} px)", "",
                   "| method | " + " | ".join(METRICS.values()) + " |",
                   "|---" * (len(METRICS) + 1) + "|"]

@@ -86,6 +86,7 @@ def load_unet_dir(folder, device="cpu"):
     return unet if str(device) == "cpu" else unet.to(device)
 
 
+
 def _load_pretrained_unet(root: Path, cin: int, model_cfg: ModelConfig):
     import torch
 
@@ -145,17 +146,67 @@ def unet_forward(unet, x_t, cond, t):
     """
     import torch
 
+    base = getattr(unet, "module", unet)  # DDP / compiled wrappers hide .config
     inp = x_t if cond is None else torch.cat([x_t, cond.to(x_t.dtype)], dim=1)
-    inp, (h, w) = pad_multiple(inp, size_multiple(unet))
+    inp, (h, w) = pad_multiple(inp, size_multiple(base))
     if not torch.is_tensor(t):
         t = torch.tensor(t, device=inp.device)
     if t.dim() == 0:
         t = t.expand(inp.shape[0])
     kwargs = {}
-    cad = getattr(unet.config, "cross_attention_dim", None)
+    cad = getattr(base.config, "cross_attention_dim", None)
     if cad is not None:  # UNet2DConditionModel
         kwargs["encoder_hidden_states"] = torch.zeros(
             inp.shape[0], 1, cad if isinstance(cad, int) else cad[0], device=inp.device,
             dtype=inp.dtype)
     out = unet(inp, t, return_dict=False, **kwargs)[0]
     return out[..., :h, :w]
+
+
+class LatentCodec:
+    """VAE wrapper of the latent variant (Marigold-style): disparity and each condition image
+    (1-channel maps repeated to 3) are encoded separately and concatenated along channels.
+
+    Images are padded (replicate) to the VAE's downsampling factor; latents are
+    ``(B, latent_channels, ceil(H/f), ceil(W/f))``. The VAE is frozen.
+    """
+
+    def __init__(self, root, device="cpu"):
+        self.vae = load_vae(root, device=device)
+        cfg = self.vae.config
+        self.scale = float(getattr(cfg, "scaling_factor", 1.0))
+        self.latent_channels = int(cfg.latent_channels)
+        self.factor = 2 ** (len(cfg.block_out_channels) - 1)
+
+    def _encode(self, x):
+        import torch
+
+        x3 = x.repeat(1, 3, 1, 1) if x.shape[1] == 1 else x
+        x3, _ = pad_multiple(x3.float(), self.factor)
+        with torch.no_grad():
+            return self.vae.encode(x3).latent_dist.mode() * self.scale
+
+    def encode_disp(self, disp):
+        """``(B, 1, H, W)`` in [-1, 1] -> latents."""
+        return self._encode(disp)
+
+    def encode_cond(self, batch: dict, mode: str):
+        """Latents of every condition image of ``mode``, concatenated: ``(B, 4*k, h, w)``."""
+        import torch
+
+        return torch.cat([self._encode(batch[k]) for k in cond_keys(mode)], dim=1)
+
+    def latent_mask(self, valid):
+        """Latent-resolution mask: a latent pixel is valid if its whole ``f x f`` patch is."""
+        import torch.nn.functional as F
+
+        v, _ = pad_multiple(valid.float(), self.factor)
+        return (-F.max_pool2d(-v, self.factor)) > 0.5
+
+    def decode(self, z, size):
+        """Latents -> ``(B, 1, H, W)`` disparity in network space (mean of the 3 channels)."""
+        import torch
+
+        with torch.no_grad():
+            x = self.vae.decode(z / self.scale).sample
+        return x.mean(dim=1, keepdim=True)[..., : size[0], : size[1]].clamp(-1, 1)

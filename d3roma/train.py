@@ -378,6 +378,12 @@ def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
 
     out = Path(cfg.out)
     d, o = cfg.data, cfg.optim
+    try:  # several runs in one process (tests, notebooks) may differ in mixed precision
+        from accelerate.state import AcceleratorState
+
+        AcceleratorState._reset_state(reset_partial_state=False)
+    except (ImportError, AttributeError):
+        pass
     acc = Accelerator(
         mixed_precision=cfg.mixed_precision, gradient_accumulation_steps=o.grad_accum,
         log_with="tensorboard",
@@ -387,8 +393,7 @@ def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
     if acc.is_main_process:
         preflight(cfg, sources)
         out.mkdir(parents=True, exist_ok=True)
-        if not resume:
-            save_config(cfg, out / "config.json")
+        save_config(cfg, out / "config.json")  # on resume: with the new max_steps etc.
 
     torch.manual_seed(cfg.seed)  # identical init on every rank
     codec = None
@@ -423,7 +428,7 @@ def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
     if ema is not None:
         ema.model.to(device)
 
-    val_samples = validation_samples(cfg) if acc.is_main_process else []
+    val_samples = validation_samples(cfg)  # every rank: all must agree on when to validate
     if acc.is_main_process:
         acc.init_trackers("d3roma", config=_flat_hparams(cfg))
         acc.print(f"d3roma-train: {cfg.model.preset} ({n_params / 1e6:.2f} M params), cond "
@@ -444,7 +449,8 @@ def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
                 "step": step_now, "micro_step": step_now * o.grad_accum, "seed": cfg.seed,
                 "world": world, "num_workers": d.num_workers, "batch_size": d.batch_size,
                 "time": time.time()}, indent=2))
-            save_run(ck, export, scheduler, cfg, step=step_now)
+            save_run(ck, export, scheduler, cfg, step=step_now,
+                     vae=codec.vae if codec is not None else None)
             if cfg.keep_checkpoints > 0:
                 for old in list_checkpoints(out)[:-cfg.keep_checkpoints]:
                     shutil.rmtree(old, ignore_errors=True)
@@ -524,7 +530,8 @@ def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
     bar.close()
     if step >= cfg.max_steps and acc.is_main_process:
         export = ema.model if ema is not None else acc.unwrap_model(unet)
-        save_run(out, export, scheduler, cfg, step=step)
+        save_run(out, export, scheduler, cfg, step=step,
+                 vae=codec.vae if codec is not None else None)
     acc.end_training()
     summary = {"step": step, "losses": losses, "val": vals, "params": n_params,
                "seconds": time.time() - t0}

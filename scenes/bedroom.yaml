@@ -22,6 +22,8 @@ furniture:
     holds_objects: 0
   - kind: nightstand
     count: [1, 2]
+    near: sleeper
+    relation: side
     holds_objects: 1.5
   - kind: cabinet
     name: dresser

@@ -29,6 +29,8 @@ furniture:
       scale: [0.2, 0.6]
   - kind: wall_cabinet
     count: [0, 2]
+    near: counter
+    relation: above
     optional: true
     holds_objects: 0
   - kind: shelf

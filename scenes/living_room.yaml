@@ -21,6 +21,8 @@ furniture:
     holds_objects: 0
   - kind: coffee_table
     count: 1
+    near: sofa
+    relation: front
     holds_objects: 1.5
     top:
       presets: {wood: 2, diffuse_furniture: 1}
@@ -37,6 +39,8 @@ furniture:
   - kind: nightstand
     name: side_table
     count: [0, 2]
+    near: sofa
+    relation: side
     optional: true
     holds_objects: 0.5
 lights:

@@ -178,13 +178,13 @@ def _cmd_info(args) -> int:
 # -- pack -------------------------------------------------------------------------------------
 def _cmd_pack(args) -> int:
     from hiss_gen.dataset.shards import pack
-    from hiss_gen.run.dataset_run import RunLock
+    from hiss_gen.run.dataset_run import RunLock, prepare_out
 
     root = Path(args.dir)
     if not root.is_dir():
         raise HissError(f"{root}: not a folder")
     out = Path(args.out) if args.out else root
-    out.mkdir(parents=True, exist_ok=True)
+    prepare_out(out)
     with RunLock(out):
         infos = pack(root, out, max_samples=args.max_samples, max_bytes=parse_size(args.max_size))
     n = sum(i.samples for i in infos)

@@ -61,8 +61,8 @@ def class_presets(spec, cls: str) -> dict[str, float]:
     """Preset weights of class ``cls`` for objects: the recipe's, or every preset of the class."""
     from hiss_gen.assets import list_presets
 
-    if cls in spec.materials:
-        return dict(spec.materials[cls])
+    if spec.materials.get(cls) is not None:
+        return dict(spec.materials.get(cls))
     return {n: 1.0 for n in list_presets(cls)}
 
 

@@ -28,6 +28,9 @@ from hiss_gen.spec import (
 _DEFAULT_FINISH = Finish(presets={"diffuse_furniture": 2.0, "wood": 1.0})
 _SOFT_FINISH = Finish(presets={"fabric": 1.0})
 
+#: Room height given to an external mesh lower than this (no ceiling), metres.
+EXTERNAL_MIN_HEIGHT = 2.6
+
 
 def compose(recipe: Recipe | str, rng: np.random.Generator, rig: StereoRig, seed: int,
             scene_id: str | None = None, n_objects: int | tuple[int, int] | None = None) -> Scene:
@@ -52,8 +55,14 @@ def compose(recipe: Recipe | str, rng: np.random.Generator, rig: StereoRig, seed
     supports = [s.surface for s in slots]
 
     # --- Lights -------------------------------------------------------------------------------
+    from hiss_gen.compose.views import furniture_boxes, inside_boxes
+
+    boxes = furniture_boxes(furniture)
     lights = ceiling_lights(recipe.lights, size, rng)
-    lights += lamps(recipe.lights, size, supports, rng)
+    if recipe.external_mesh is not None:
+        lights = _under_ceiling(lights, room)
+    lights += lamps(recipe.lights, size, supports, rng,
+                    blocked=lambda p: inside_boxes(p, boxes, 0.05))
     if recipe.room is not None:
         lights += window_lights(recipe.lights, size, windows, recipe.room.wall_thickness, rng)
 
@@ -85,12 +94,19 @@ def _procedural_room(recipe: Recipe, rng):
     layout = Layout(size[:2], windows)
     furniture, slots = [], []
     counters: dict[str, int] = {}
+    first: dict[str, object] = {}  # line key -> placement of its first piece (for `near`)
     for i, item in enumerate(recipe.furniture):
         n = integer(rng, item.count)
         for _ in range(n):
             piece, mats = _build(item, rng)
             fp = piece.footprint()
-            pl = layout.try_place(rng, fp, piece.z_range, item.place or DEFAULT_PLACE[item.kind])
+            pl = None
+            if item.near is not None and item.near in first:
+                pl = layout.try_place_near(rng, fp, piece.z_range, first[item.near],
+                                           item.relation)
+            if pl is None:
+                pl = layout.try_place(rng, fp, piece.z_range,
+                                      item.place or DEFAULT_PLACE[item.kind])
             if pl is None:
                 if item.optional:
                     continue
@@ -99,10 +115,10 @@ def _procedural_room(recipe: Recipe, rng):
                     f"in a {size[0]:.2f} x {size[1]:.2f} m room after 200 tries; enlarge "
                     f"room.size, lower its count or size, or set optional: true"
                 )
-            prefix = item.name or item.kind
-            k = counters.get(prefix, 0)
-            counters[prefix] = k + 1
-            f, f_slots = _to_world(f"{prefix}{k}", piece, mats, pl, item.holds_objects)
+            first.setdefault(item.key, pl)
+            k = counters.get(item.key, 0)
+            counters[item.key] = k + 1
+            f, f_slots = _to_world(f"{item.key}{k}", piece, mats, pl, item.holds_objects)
             furniture.append(f)
             slots += f_slots
     return room, furniture, slots, size, windows
@@ -164,13 +180,19 @@ def _wrap(a: float) -> float:
 def _external_room(recipe: Recipe):
     from hiss_gen.assets import diffuse_material
     from hiss_gen.compose.external import clearances, load_external
-    from hiss_gen.compose.supports import detect_supports
+    from hiss_gen.compose.supports import detect_supports, floor_height
 
     ref, mesh = load_external(recipe)
+    # Room frame: centred in x/y (load_mesh did that) and the floor surface at z = 0 (the top of
+    # a floor slab, found by detect-like clustering, not the slab's underside).
+    z_floor = floor_height(mesh)
+    mesh.apply_translation((0.0, 0.0, -z_floor))
     ext = mesh.extents
-    # The frame of the Room: centred in x/y, floor (lowest point) at z = 0.
-    size = (float(ext[0]), float(ext[1]), float(ext[2]))
-    shape = Shape(name="external", mesh=ref, pose=Pose(), material=diffuse_material(None))
+    # A mesh without a ceiling (a furnished floor plan) still gets a room height for lights
+    # and cameras.
+    size = (float(ext[0]), float(ext[1]), max(float(mesh.bounds[1, 2]), EXTERNAL_MIN_HEIGHT))
+    shape = Shape(name="external", mesh=ref, pose=Pose(position=(0.0, 0.0, -z_floor)),
+                  material=diffuse_material(None))
     d = recipe.supports
     found = detect_supports(mesh, min_area=d.min_area, normal_tol_deg=d.normal_tol_deg,
                             height_tol=d.height_tol, min_height=d.min_height,
@@ -186,3 +208,20 @@ def _external_room(recipe: Recipe):
     room = Room(size=size, shell=(shape,), windows=0)
     furniture = [Furniture(name="external", kind="external", parts=(), supports=tuple(found))]
     return room, furniture, slots, size
+
+
+def _under_ceiling(lights, room: Room):
+    """Move ceiling panels of an external mesh 2 cm below the surface above them (its real
+    ceiling), if there is one below the room height."""
+    from hiss_gen.compose.geometry import posed_mesh
+    from hiss_gen.compose.raycast import upward_hits
+
+    tri = np.vstack([np.asarray(posed_mesh(s.mesh, s.pose, s.scale).triangles)
+                     for s in room.shell])
+    pts = np.array([[l.pose.position[0], l.pose.position[1], 1.2] for l in lights]).reshape(-1, 3)
+    up = upward_hits(tri, pts)
+    out = []
+    for l, d in zip(lights, up):
+        z = min(l.pose.position[2], 1.2 + float(d) - 0.02)
+        out.append(l.model_copy(update={"pose": Pose(position=(*l.pose.position[:2], z))}))
+    return out

@@ -112,11 +112,11 @@ def load_external(recipe) -> tuple["object", "trimesh.Trimesh"]:
 
 
 def clearances(mesh: trimesh.Trimesh, supports, samples: int = 3) -> list[float]:
-    """Free height above each support (m): the nearest hit of upward rays from a
+    """Free height above each support (m): the nearest surface straight above a
     ``samples`` x ``samples`` grid over its rectangle (inf if nothing is above)."""
-    from trimesh.ray.ray_triangle import RayMeshIntersector
+    from hiss_gen.compose.raycast import upward_hits
 
-    ray = RayMeshIntersector(mesh)
+    tri = np.asarray(mesh.triangles)
     out = []
     for s in supports:
         u = (np.arange(samples) + 0.5) / samples - 0.5
@@ -124,11 +124,6 @@ def clearances(mesh: trimesh.Trimesh, supports, samples: int = 3) -> list[float]
         c, si = math.cos(s.yaw), math.sin(s.yaw)
         x = s.center[0] + c * lx.ravel() - si * ly.ravel()
         y = s.center[1] + si * lx.ravel() + c * ly.ravel()
-        o = np.column_stack([x, y, np.full(x.shape, s.center[2] + 0.005)])
-        d = np.tile([0.0, 0.0, 1.0], (len(o), 1))
-        loc, idx, _ = ray.intersects_location(o, d, multiple_hits=False)
-        if len(idx) == 0:
-            out.append(math.inf)
-        else:
-            out.append(float((loc[:, 2] - s.center[2]).min()))
+        pts = np.column_stack([x, y, np.full(x.shape, s.center[2] + 0.005)])
+        out.append(float(upward_hits(tri, pts).min()) + 0.005)
     return out

@@ -61,12 +61,15 @@ class Placed:
 
 @dataclass
 class Placement:
-    """Where a piece went: local frame origin ``(x, y)`` on the floor and ``yaw`` radians."""
+    """Where a piece went: local frame origin ``(x, y)`` on the floor and ``yaw`` radians;
+    ``footprint`` its local (xmin, xmax, ymin, ymax); ``slot`` its index in the layout."""
 
     x: float
     y: float
     yaw: float
     wall: int | None
+    footprint: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    slot: int = -1
 
 
 def wall_length(room_xy, wall: int) -> float:
@@ -108,8 +111,59 @@ class Layout:
             placement, placed = cand
             placed.z_range = (float(z_range[0]), float(z_range[1]))
             if self._accept(placed):
-                self.placed.append(placed)
-                return placement
+                return self._commit(placement, placed, footprint)
+        return None
+
+    def _commit(self, placement, placed, footprint) -> Placement:
+        placement.footprint = tuple(float(v) for v in footprint)
+        placement.slot = len(self.placed)
+        self.placed.append(placed)
+        return placement
+
+    def try_place_near(self, rng: np.random.Generator, footprint, z_range, ref: Placement,
+                       relation: str, tries: int = 60) -> Placement | None:
+        """Place a piece relative to an already placed one (``ref``), with the same yaw:
+
+        * ``front``: centred (+- 10 % of its width) 0.3-0.5 m in front of it (a coffee table
+          before a sofa);
+        * ``side``: beside it, 2-10 cm away, backs aligned (nightstands by a bed); alternates
+          left / right;
+        * ``above``: same back line, somewhere along its width (wall cabinets over a counter).
+
+        The new piece may enter ``ref``'s clearance zone (not its body). None after ``tries``."""
+        xmin, xmax, ymin, ymax = footprint
+        rx0, rx1, ry0, ry1 = ref.footprint
+        c, s = math.cos(ref.yaw), math.sin(ref.yaw)
+        for k in range(tries):
+            if relation == "front":
+                lx = (rx0 + rx1) / 2 + uniform(rng, (-0.1, 0.1)) * (rx1 - rx0) - (xmin + xmax) / 2
+                ly = ry0 - uniform(rng, (0.3, 0.5)) - ymax
+            elif relation == "side":
+                gap = uniform(rng, (0.02, 0.1))
+                left = (k + int(rng.integers(0, 2))) % 2 == 0
+                lx = (rx0 - gap - xmax) if left else (rx1 + gap - xmin)
+                ly = ry1 - ymax
+            else:  # above
+                lo, hi = rx0 - xmin, rx1 - xmax
+                lx = uniform(rng, (min(lo, hi), max(lo, hi)))
+                ly = ry1 - ymax
+            x = ref.x + c * lx - s * ly
+            y = ref.y + s * lx + c * ly
+            body = _poly(footprint, x, y, ref.yaw)
+            if relation == "front":
+                zone = body.buffer(FREE_CLEARANCE, join_style=2)
+            elif z_range[0] < 1.0:
+                zone = body.union(_poly((xmin, xmax, ymin - FRONT_CLEARANCE, ymin), x, y, ref.yaw))
+            else:
+                zone = body
+            wall = ref.wall if relation != "front" else None
+            placed = Placed(body, zone, (float(z_range[0]), float(z_range[1])), wall, None)
+            if wall is not None:
+                b = body.bounds
+                placed.along = (b[0], b[2]) if wall in (0, 2) else (b[1], b[3])
+            if self._accept(placed, exempt=ref.slot):
+                placement = Placement(x, y, ref.yaw, wall)
+                return self._commit(placement, placed, footprint)
         return None
 
     def _wall_candidate(self, rng, fp, z_range, corner: bool):
@@ -156,7 +210,7 @@ class Layout:
         zone = body.buffer(FREE_CLEARANCE, join_style=2)
         return Placement(x, y, yaw, None), Placed(body, zone, (0.0, 0.0), None, None)
 
-    def _accept(self, new: Placed) -> bool:
+    def _accept(self, new: Placed, exempt: int = -1) -> bool:
         # The zone of a floor piece must stay inside the room (reachable, viewable).
         inside = self.room.buffer(1e-9)
         if not new.body.within(inside):
@@ -164,10 +218,12 @@ class Layout:
         if new.z_range[0] < 1.0 and not new.zone.within(inside):
             return False
         grown = new.body.buffer(BODY_GAP, join_style=2)
-        for old in self.placed:
+        for i, old in enumerate(self.placed):
             share = _overlaps(new.z_range, old.z_range)
             if share and grown.intersects(old.body):
                 return False
+            if i == exempt:
+                continue
             if old.z_range[0] < 1.0 and new.z_range[0] < 1.0:
                 if new.body.intersects(old.zone) or new.zone.intersects(old.body):
                     return False

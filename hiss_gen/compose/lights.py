@@ -37,31 +37,38 @@ def ceiling_lights(spec, size, rng: np.random.Generator) -> list[Light]:
     return out
 
 
-def lamps(spec, size, supports: list[SupportSurface], rng: np.random.Generator) -> list[Light]:
-    """``spec.lamps`` point lights: a desk lamp 0.35-0.5 m above a corner of a support (when
-    there is one below 1.2 m) or a floor lamp at 1.5-1.7 m near a room corner."""
+def lamps(spec, size, supports: list[SupportSurface], rng: np.random.Generator,
+          blocked=None, tries: int = 20) -> list[Light]:
+    """``spec.lamps`` point lights: a desk lamp 0.35-0.5 m above a support (when there is one
+    below 1.2 m) or a floor lamp at 1.5-1.7 m near a room corner. ``blocked(point) -> bool``
+    rejects positions inside furniture (redrawn up to ``tries`` times, then the lamp is left
+    out)."""
     sx, sy, sz = size
     n = integer(rng, spec.lamps)
     low = [s for s in supports if s.center[2] < 1.2]
     out = []
     for i in range(n):
-        if low and rng.random() < 0.6:
-            s = low[int(rng.integers(len(low)))]
-            cx, cy = (rng.uniform(-0.4, 0.4, 2) * np.asarray(s.size))
-            c, si = np.cos(s.yaw), np.sin(s.yaw)
-            x = s.center[0] + c * cx - si * cy
-            y = s.center[1] + si * cx + c * cy
-            z = s.center[2] + uniform(rng, (0.35, 0.5))
-        else:
-            x = float(np.sign(rng.random() - 0.5)) * (sx / 2 - 0.3)
-            y = float(np.sign(rng.random() - 0.5)) * (sy / 2 - 0.3)
-            z = uniform(rng, (1.5, 1.7))
-        z = min(float(z), sz - 0.1)
-        out.append(Light(
-            name=f"lamp{i}", kind="point", pose=Pose(position=(float(x), float(y), z)),
-            size=(0.05, 0.05), power=uniform(rng, spec.lamp_power),
-            temperature=uniform(rng, spec.temperature), ir_fraction=uniform(rng, spec.ir_fraction),
-        ))
+        power = uniform(rng, spec.lamp_power)
+        temp = uniform(rng, spec.temperature)
+        irf = uniform(rng, spec.ir_fraction)
+        for _ in range(tries):
+            if low and rng.random() < 0.6:
+                s = low[int(rng.integers(len(low)))]
+                cx, cy = rng.uniform(-0.4, 0.4, 2) * np.asarray(s.size)
+                c, si = np.cos(s.yaw), np.sin(s.yaw)
+                x = s.center[0] + c * cx - si * cy
+                y = s.center[1] + si * cx + c * cy
+                z = s.center[2] + uniform(rng, (0.35, 0.5))
+            else:
+                x = float(np.sign(rng.random() - 0.5)) * (sx / 2 - 0.3)
+                y = float(np.sign(rng.random() - 0.5)) * (sy / 2 - 0.3)
+                z = uniform(rng, (1.5, 1.7))
+            p = (float(x), float(y), min(float(z), sz - 0.1))
+            if blocked is None or not blocked(np.array(p)):
+                out.append(Light(name=f"lamp{i}", kind="point", pose=Pose(position=p),
+                                 size=(0.05, 0.05), power=power, temperature=temp,
+                                 ir_fraction=irf))
+                break
     return out
 
 

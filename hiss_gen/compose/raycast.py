@@ -105,3 +105,32 @@ def _moller_trumbore(tri: np.ndarray, d: np.ndarray) -> np.ndarray:
     t = np.einsum("ij,ij->i", e2, q) * inv
     hit = good & (a >= 0) & (b >= 0) & (a + b <= 1) & (t > _NEAR)
     return np.where(hit, t, np.inf)
+
+
+def upward_hits(tri_world: np.ndarray, points: np.ndarray, eps: float = 1e-6) -> np.ndarray:
+    """Distance (m) from each point straight up (+z) to the first surface above it.
+
+    tri_world : (F, 3, 3) float triangles; points : (N, 3) float. Returns (N,) float64, inf
+    where nothing is above. Vertical rays reduce to a 2-D point-in-triangle test in xy plus the
+    plane height, so this is cheap even for large scene meshes."""
+    tri = np.asarray(tri_world, dtype=np.float64)
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    lo, hi = tri[:, :, :2].min(axis=1), tri[:, :, :2].max(axis=1)
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    det = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1])
+    out = np.full(len(pts), np.inf)
+    for i, p in enumerate(pts):
+        cand = np.nonzero((lo[:, 0] <= p[0] + eps) & (hi[:, 0] >= p[0] - eps)
+                          & (lo[:, 1] <= p[1] + eps) & (hi[:, 1] >= p[1] - eps)
+                          & (np.abs(det) > 1e-15))[0]
+        if len(cand) == 0:
+            continue
+        A, B, C, D = a[cand], b[cand], c[cand], det[cand]
+        l1 = ((p[0] - A[:, 0]) * (C[:, 1] - A[:, 1]) - (C[:, 0] - A[:, 0]) * (p[1] - A[:, 1])) / D
+        l2 = ((B[:, 0] - A[:, 0]) * (p[1] - A[:, 1]) - (p[0] - A[:, 0]) * (B[:, 1] - A[:, 1])) / D
+        inside = (l1 >= -eps) & (l2 >= -eps) & (l1 + l2 <= 1 + eps)
+        z = A[:, 2] + l1 * (B[:, 2] - A[:, 2]) + l2 * (C[:, 2] - A[:, 2])
+        above = inside & (z > p[2] + eps)
+        if above.any():
+            out[i] = float((z[above] - p[2]).min())
+    return out

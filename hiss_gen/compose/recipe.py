@@ -43,6 +43,9 @@ FURNITURE_KINDS: tuple[str, ...] = (
 #: How a piece is placed: back against a wall, in a corner, free in the room, or any of these.
 PLACEMENTS: tuple[str, ...] = ("wall", "corner", "center", "any")
 
+#: Placement relative to an earlier furniture line (``near``).
+RELATIONS: tuple[str, ...] = ("front", "side", "above")
+
 CLASSES: tuple[str, ...] = ("S", "T", "D")
 
 _SLUG = re.compile(r"^[a-z0-9][a-z0-9_]*$")
@@ -244,6 +247,8 @@ class FurnitureSpec(_R):
     levels: IntRange | None = None  # shelf: boards above the floor; cabinet/workbench: ignored
     chairs: IntRange = (0, 0)  # tables and desks: chairs pushed in around it
     mount_height: PosRange | None = None  # wall_cabinet: bottom edge above the floor
+    near: str | None = None  # place relative to an earlier line (its name, or kind if unnamed)
+    relation: str = "front"  # with near: RELATIONS (front of / beside / above it)
     holds_objects: Annotated[float, Field(ge=0.0)] = 1.0  # relative weight of its supports
     optional: bool = False  # skip (instead of failing) if it does not fit
 
@@ -264,6 +269,17 @@ class FurnitureSpec(_R):
     @classmethod
     def _name(cls, v):
         return _path_safe_name(v, "furniture name")
+
+    @field_validator("relation")
+    @classmethod
+    def _relation(cls, v):
+        _check_names("relation", [v], RELATIONS)
+        return v
+
+    @property
+    def key(self) -> str:
+        """The name other lines use in ``near`` (and the prefix of its pieces' names)."""
+        return self.name or self.kind
 
     @model_validator(mode="after")
     def _levels(self):
@@ -293,6 +309,64 @@ def _default_families():
     return {f: 1.0 for f in OBJECT_FAMILIES}
 
 
+def _check_presets(cls: str, presets: dict[str, float]) -> None:
+    from hiss_gen.assets import list_presets
+
+    allowed = list_presets(cls)
+    for n in presets:
+        if n in allowed:
+            continue
+        everything = list_presets()
+        if n in everything:
+            raise ValueError(f"material preset {n!r} is not of class {cls}; presets of class "
+                             f"{cls}: {', '.join(sorted(allowed))}")
+        raise ValueError(f"unknown material preset {n!r}{closest(n, everything)}; allowed for "
+                         f"class {cls}: {', '.join(sorted(allowed))}")
+
+
+def _check_families(fams: dict[str, float]) -> None:
+    from hiss_gen.assets import OBJECT_FAMILIES
+
+    _check_names("object family", fams, OBJECT_FAMILIES)
+
+
+class ClassPresets(_R):
+    """Material preset weights per STD class (a missing class uses all its presets)."""
+
+    S: Weights | None = None
+    T: Weights | None = None
+    D: Weights | None = None
+
+    @field_validator("S", "T", "D")
+    @classmethod
+    def _known(cls, v, info):
+        if v is not None:
+            _check_presets(info.field_name, v)
+        return v
+
+    def get(self, c: str) -> dict[str, float] | None:
+        return getattr(self, c)
+
+
+class ClassFamilies(_R):
+    """Object family weights per STD class (a missing class uses ``objects.families``)."""
+
+    S: Weights | None = None
+    T: Weights | None = None
+    D: Weights | None = None
+
+    @field_validator("S", "T", "D")
+    @classmethod
+    def _known(cls, v):
+        if v is not None:
+            _check_families(v)
+        return v
+
+    def get(self, c: str, default=None):
+        v = getattr(self, c)
+        return default if v is None else v
+
+
 class ObjectsSpec(_R):
     """The STD objects dropped onto the supports: how many, which classes, shape families and
     material presets (per class), and how they start (drop height, lying on their side)."""
@@ -300,10 +374,10 @@ class ObjectsSpec(_R):
     count: IntRange = (8, 16)
     classes: Weights = {"T": 0.45, "S": 0.35, "D": 0.2}
     families: Weights = Field(default_factory=_default_families)
-    class_families: dict[str, Weights] = {}  # per-class family weights, overriding `families`
-    materials: dict[str, Weights] = {}  # per-class preset weights (default: all of the class)
+    class_families: ClassFamilies = ClassFamilies()  # per-class overrides of `families`
+    materials: ClassPresets = ClassPresets()  # per-class preset weights
     drop_height: FloatRange = (0.01, 0.03)
-    lying: Fraction = 0.1  # probability that a bottle/can/jar/box/... starts on its side
+    lying: Fraction = 0.1  # probability that a bottle/can/jar/box/tumbler starts on its side
     gap: Annotated[float, Field(ge=0.0)] = 0.01  # min xy gap between bounding circles, m
     import_size: PosRange = (0.06, 0.2)  # objects_from meshes: largest extent, m
     import_fraction: Fraction = 1.0  # with objects_from: fraction of objects taken from it
@@ -317,41 +391,7 @@ class ObjectsSpec(_R):
     @field_validator("families")
     @classmethod
     def _families(cls, v):
-        from hiss_gen.assets import OBJECT_FAMILIES
-
-        _check_names("object family", v, OBJECT_FAMILIES)
-        return v
-
-    @field_validator("class_families")
-    @classmethod
-    def _class_families(cls, v):
-        from hiss_gen.assets import OBJECT_FAMILIES
-
-        _check_names("material class", v, CLASSES)
-        for fam in v.values():
-            _check_names("object family", fam, OBJECT_FAMILIES)
-        return v
-
-    @field_validator("materials")
-    @classmethod
-    def _materials(cls, v):
-        from hiss_gen.assets import list_presets
-
-        _check_names("material class", v, CLASSES)
-        for c, presets in v.items():
-            allowed = list_presets(c)
-            for n in presets:
-                if n not in allowed:
-                    everything = list_presets()
-                    if n in everything:
-                        raise ValueError(
-                            f"material preset {n!r} is not of class {c}; presets of class {c}: "
-                            f"{', '.join(sorted(allowed))}"
-                        )
-                    raise ValueError(
-                        f"unknown material preset {n!r}{closest(n, everything)}; "
-                        f"allowed for class {c}: {', '.join(sorted(allowed))}"
-                    )
+        _check_families(v)
         return v
 
 
@@ -405,6 +445,14 @@ class Recipe(_R):
             )
         if self.room is not None and not any(f.holds_objects > 0 for f in self.furniture):
             raise ValueError("at least one furniture line needs holds_objects > 0")
+        seen: list[str] = []
+        for i, f in enumerate(self.furniture):
+            if f.near is not None and f.near not in seen:
+                raise ValueError(
+                    f"furniture[{i}].near: {f.near!r} is not an earlier furniture line"
+                    f"{closest(f.near, seen)}; earlier lines: {', '.join(seen) or '(none)'}"
+                )
+            seen.append(f.key)
         return self
 
     @property

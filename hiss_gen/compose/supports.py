@@ -23,7 +23,7 @@ _MAX_CELLS = 250_000
 
 def detect_supports(mesh, *, min_area: float = 0.05, normal_tol_deg: float = 10.0,
                     height_tol: float = 0.01, min_height: float = 0.3, max_height: float = 2.0,
-                    margin: float = 0.02, grid: float = 0.01,
+                    margin: float = 0.02, grid: float = 0.01, max_per_region: int = 3,
                     prefix: str = "surface") -> list[SupportSurface]:
     """Horizontal support rectangles of ``mesh`` (a ``trimesh.Trimesh`` in metres, +z up).
 
@@ -35,7 +35,9 @@ def detect_supports(mesh, *, min_area: float = 0.05, normal_tol_deg: float = 10.
       ``min_area`` m^2 are ignored;
     * each region's largest inscribed rectangle (rasterised at ``grid`` m) becomes a
       :class:`SupportSurface` with ``center`` z = the region's area-weighted height, ``yaw``
-      along the region's minimum-area rectangle, and ``margin`` m kept free at its edges.
+      along the region's minimum-area rectangle, and ``margin`` m kept free at its edges; up to
+      ``max_per_region`` rectangles per region (the largest, then the largest of the rest) of at
+      least ``min_area`` each.
 
     Returns surfaces sorted by (height, x, y), named ``{prefix}00``, ``{prefix}01``, ...
     """
@@ -55,8 +57,10 @@ def detect_supports(mesh, *, min_area: float = 0.05, normal_tol_deg: float = 10.
         if areas[cluster].sum() < min_area:
             continue
         polys = [Polygon(t[:, :2]) for t in tri[cluster]]
-        # A hair of buffer joins triangles that only touch along edges (split vertices).
-        region = unary_union([p.buffer(1e-6) for p in polys if p.is_valid and p.area > 0])
+        # Snapping to a micrometre grid joins triangles that only touch along edges (meshes
+        # with split vertices) without bending any edge.
+        polys = [p for p in polys if p.is_valid and p.area > 0]
+        region = shapely.set_precision(unary_union(shapely.set_precision(polys, 1e-6)), 1e-6)
         parts = getattr(region, "geoms", [region])
         centroids = shapely.points(tri[cluster][:, :, :2].mean(axis=1))
         for part in parts:
@@ -66,19 +70,51 @@ def detect_supports(mesh, *, min_area: float = 0.05, normal_tol_deg: float = 10.
             w = areas[cluster][inside]
             height = float((cz[cluster][inside] * w).sum() / w.sum()) if w.sum() > 0 else float(
                 cz[cluster].mean())
-            rect = inscribed_rectangle(part, grid)
-            if rect is None:
-                continue
-            (x, y), (sx, sy), yaw = rect
-            if sx * sy < min_area:
-                continue
-            found.append((height, x, y, sx, sy, yaw))
+            # An L-shaped counter gives its largest rectangle, then the largest one left over.
+            rest = part
+            for _ in range(max_per_region):
+                rect = inscribed_rectangle(rest, grid)
+                if rect is None:
+                    break
+                (x, y), (sx, sy), yaw = rect
+                if sx * sy < min_area:
+                    break
+                found.append((height, x, y, sx, sy, yaw))
+                rest = rest.difference(_rect_polygon(rect).buffer(1e-6, join_style=2))
+                if rest.is_empty or rest.area < min_area:
+                    break
     found.sort(key=lambda f: (round(f[0], 6), round(f[1], 6), round(f[2], 6)))
     return [
         SupportSurface(name=f"{prefix}{i:02d}", center=(float(x), float(y), float(h)),
                        size=(float(sx), float(sy)), yaw=float(yaw), margin=margin)
         for i, (h, x, y, sx, sy, yaw) in enumerate(found)
     ]
+
+
+def floor_height(mesh, *, normal_tol_deg: float = 10.0, height_tol: float = 0.01,
+                 search: float = 0.5) -> float:
+    """Height (m) of the floor of a scene mesh: the upward-facing height cluster with the most
+    area within ``search`` m of the mesh's lowest point (a floor slab's top, not its underside).
+    Falls back to the lowest point if nothing faces up there."""
+    normals = np.asarray(mesh.face_normals)
+    cz = np.asarray(mesh.triangles)[:, :, 2].mean(axis=1)
+    areas = np.asarray(mesh.area_faces)
+    z0 = float(mesh.bounds[0, 2])
+    up = (normals[:, 2] >= math.cos(math.radians(normal_tol_deg))) & (cz <= z0 + search)
+    idx = np.nonzero(up)[0]
+    if len(idx) == 0:
+        return z0
+    idx = idx[np.argsort(cz[idx], kind="stable")]
+    clusters = np.split(idx, np.nonzero(np.diff(cz[idx]) > height_tol)[0] + 1)
+    best = max(clusters, key=lambda c: float(areas[c].sum()))
+    return float((cz[best] * areas[best]).sum() / max(float(areas[best].sum()), 1e-12))
+
+
+def _rect_polygon(rect) -> Polygon:
+    (x, y), (sx, sy), yaw = rect
+    from hiss_gen.compose.sampling import rect_corners
+
+    return Polygon(rect_corners((x, y), (sx, sy), yaw))
 
 
 def _principal_yaw(poly) -> float:
@@ -108,12 +144,13 @@ def inscribed_rectangle(poly, grid: float = 0.01):
     xs = x0 + (np.arange(nx) + 0.5) * (x1 - x0) / nx
     ys = y0 + (np.arange(ny) + 0.5) * (y1 - y0) / ny
     gx, gy = (x1 - x0) / nx, (y1 - y0) / ny
+    # A cell counts when its centre and its four corners are inside.
+    tol = p.buffer(1e-5, join_style=2)  # 10 um: rounding of the yaw and the grid
     xx, yy = np.meshgrid(xs, ys)
-    # A cell counts when its whole square is inside: test the centre against the eroded polygon.
-    inner = p.buffer(-0.5 * max(gx, gy) * 0.999, join_style=2)
-    if inner.is_empty:
-        return None
-    occ = shapely.contains_xy(inner, xx, yy)  # (ny, nx) bool
+    occ = shapely.contains_xy(tol, xx, yy)  # (ny, nx) bool
+    for dx in (-gx / 2, gx / 2):
+        for dy in (-gy / 2, gy / 2):
+            occ &= shapely.contains_xy(tol, xx + dx, yy + dy)
     best = _max_rectangle(occ)
     if best is None:
         return None

@@ -39,10 +39,10 @@ def look_at(eye, target, roll: float = 0.0) -> np.ndarray:
     return m
 
 
-def _box_parts(scene: Scene):
-    """(centre (3,), rotation (3, 3), half extents (3,)) of every furniture box part."""
+def furniture_boxes(furniture):
+    """(centre (3,), rotation (3, 3), half extents (3,)) of every box part of ``furniture``."""
     out = []
-    for f in scene.furniture:
+    for f in furniture:
         for p in f.parts:
             if p.mesh.source == "procedural" and p.mesh.family == "box":
                 m = p.pose.matrix()
@@ -52,7 +52,8 @@ def _box_parts(scene: Scene):
     return out
 
 
-def _inside_boxes(point, boxes, margin: float) -> bool:
+def inside_boxes(point, boxes, margin: float) -> bool:
+    """Whether ``point`` (3,) lies within ``margin`` m of any box of :func:`furniture_boxes`."""
     for c, r, half in boxes:
         local = r.T @ (point - c)
         if np.all(np.abs(local) <= half + margin):
@@ -86,7 +87,7 @@ def sample_views(scene: Scene, rng: np.random.Generator, n: int, *,
         raise HissError(f"{scene.scene_id}: no objects in the scene, no view can see one")
     mesh, owner = scene_mesh(scene)
     tri = np.asarray(mesh.triangles)
-    boxes = _box_parts(scene)
+    boxes = furniture_boxes(scene.furniture)
     supports = {s.name: s for s in scene.supports}
     by_support: dict[str, list] = {}
     for o in scene.objects:
@@ -157,7 +158,7 @@ def _reject_pose(eye, sx, sy, sz, margin, boxes) -> str | None:
         return "outside room"
     if eye[2] < margin or eye[2] > sz - margin:
         return "outside room"
-    if _inside_boxes(eye, boxes, 0.05):
+    if inside_boxes(eye, boxes, 0.05):
         return "inside furniture"
     return None
 

@@ -130,7 +130,10 @@ class Manifest:
     def save(self, root) -> Path:
         """Write ``{root}/manifest.json`` atomically (temp + fsync + rename)."""
         path = Path(root) / MANIFEST
-        atomic_write_text(path, self.dumps())
+        try:
+            atomic_write_text(path, self.dumps())
+        except OSError as e:
+            raise ManifestError(f"cannot write {path}: {e.strerror or e}; the previous manifest is unchanged") from None
         return path
 
 

@@ -202,10 +202,14 @@ class ShardWriter:
         self.index += 1
 
     def _abort(self) -> None:
-        for closer in (getattr(self._file, "close", None),):
+        if self._tar is not None:  # drop the tar stream without writing its end blocks
+            self._tar.closed = True
+            stream = getattr(self._tar, "fileobj", None)
+            if stream is not None and hasattr(stream, "closed"):
+                stream.closed = True
+        if self._file is not None:
             try:
-                if closer:
-                    closer()
+                self._file.close()
             except OSError:
                 pass
         if self._tmp is not None and self._tmp.exists():
@@ -492,9 +496,14 @@ def pack(folder_root, out_root=None, *, max_samples=DEFAULT_MAX_SAMPLES, max_byt
     if not refs:
         raise HissError(f"{folder_root}: no frames found (no *_meta.json under it)")
     infos = commit_shards(out_root, refs, max_samples=max_samples, max_bytes=max_bytes)
-    m = mf.load(out_root) or mf.from_folder(folder_root)
+    m = mf.load(folder_root) or mf.from_folder(folder_root)
+    if out_root.resolve() == folder_root.resolve():
+        m.data["layout"] = "both"
+    else:  # shards only at out_root: the folder files are not part of that dataset
+        m.data["layout"] = "shards"
+        for _, f in m.frames():
+            f.pop("files", None)
     m.set_shards(infos)
-    if out_root == folder_root:
-        m.data["layout"] = "both" if m.data.get("layout") in (None, "hiss", "both") else m.data["layout"]
+    m.data["shard_limits"] = [max_samples, max_bytes]
     m.save(out_root)
     return infos

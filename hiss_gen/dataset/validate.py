@@ -129,6 +129,9 @@ class ValidationResult:
     root: str
     layouts: list[str]
     frames: int = 0
+    """distinct frames (scene, view) found"""
+    checked: int = 0
+    """frame copies checked (a frame in both layouts counts twice)"""
     problems: list[Problem] = field(default_factory=list)
     stats: dict = field(default_factory=dict)
     thumbnails: list[tuple[str, np.ndarray]] = field(default_factory=list)
@@ -149,6 +152,7 @@ class ValidationResult:
 
     def to_json(self) -> dict:
         return {"root": self.root, "ok": self.ok, "layouts": self.layouts, "frames": self.frames,
+                "checked": self.checked,
                 "errors": len(self.errors), "warnings": len(self.problems) - len(self.errors),
                 "problems_by_kind": self.by_kind(), "stats": self.stats,
                 "problems": [asdict(p) | {"severity": p.severity} for p in self.problems]}
@@ -653,11 +657,21 @@ class _Stats:
         self.scene_splits: dict[str, set] = {}
         self.frame_keys: dict[tuple, list[str]] = {}
         self.scenes_counted: set = set()
+        self.seen: set = set()
 
-    def add(self, r: dict) -> None:
+    def add(self, r: dict) -> bool:
+        """Record a checked frame; statistics count each (scene, view) once even when both
+        layouts hold it. Returns True when the frame was new."""
         from hiss_gen.sensor_stats import accumulate
 
         s, info = r["stats"], r["info"]
+        sid = info.get("scene_id")
+        if sid is not None:
+            self.frame_keys.setdefault((r["layout"], sid, info.get("view")), []).append(r["where"])
+            self.scene_splits.setdefault(sid, set()).add(info["split"])
+            if (sid, info.get("view")) in self.seen:
+                return False
+            self.seen.add((sid, info.get("view")))
         if "depth_hist" in s:
             self.depth_hist += np.asarray(s["depth_hist"], np.int64)
             self.depth_oor += s["depth_out_of_range"]
@@ -670,25 +684,23 @@ class _Stats:
             accumulate(self.raw, s["raw"])
         if "photometric_mad" in s:
             self.mad.append(float(s["photometric_mad"]))
-        sid = info.get("scene_id")
         if sid is None:
-            return
+            return True
         self.recipes[info["recipe"]] = self.recipes.get(info["recipe"], 0) + 1
         sp = self.splits.setdefault(info["split"], {"frames": 0, "scenes": set()})
         sp["frames"] += 1
         sp["scenes"].add(sid)
-        self.scene_splits.setdefault(sid, set()).add(info["split"])
-        self.frame_keys.setdefault((r["layout"], sid, info.get("view")), []).append(r["where"])
         for c, n in info["objects"].items():
             self.classes[c]["frames"] += int(n > 0)
-            if (sid, r["layout"]) not in self.scenes_counted:
+            if sid not in self.scenes_counted:
                 self.classes[c]["objects"] += n
-        self.scenes_counted.add((sid, r["layout"]))
+        self.scenes_counted.add(sid)
         cam = info.get("camera") or {}
         ck = json.dumps(cam, sort_keys=True)
         if ck not in self.cameras:
             self.cameras[ck] = {**cam, "frames": 0}
         self.cameras[ck]["frames"] += 1
+        return True
 
     def to_json(self) -> dict:
         from hiss_gen.sensor_stats import summarise
@@ -809,8 +821,8 @@ def validate(root, opts: ValidateOptions | None = None, progress: bool = False) 
             problems.extend(r["problems"])
             if r["where"] in unlisted_frames:
                 problems.append(Problem("unlisted", f"{r['where']}_meta.json", "frame not in manifest.json"))
-            stats.add(r)
-            res.frames += 1
+            res.frames += int(stats.add(r))
+            res.checked += 1
             if r.get("thumb") is not None and len(thumbs) < opts.thumbnails:
                 thumbs.append((r["where"], r["thumb"]))
 

@@ -30,7 +30,8 @@ def render_preview(scene: Scene, size: int = 480) -> np.ndarray:
 
     from hiss_gen.geometry import display_color, scene_meshes
 
-    meshes = [m for m in scene_meshes(scene) if not (m.kind == "room" and m.name.startswith("ceiling"))]
+    # Of the room only the floor: walls and ceiling would hide the inside from both viewpoints.
+    meshes = [m for m in scene_meshes(scene) if m.kind != "room" or m.name.startswith("floor")]
     light = np.array([0.3, -0.4, 0.85])
     light /= np.linalg.norm(light)
     sx, sy, sz = scene.room.size
@@ -39,7 +40,7 @@ def render_preview(scene: Scene, size: int = 480) -> np.ndarray:
         if view == "top":
             rot = np.eye(3)
         else:
-            a = np.radians(50.0)
+            a = np.radians(-50.0)  # viewer on the -y side, looking north and down
             rot = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
         tris_all, cols_all, dep_all = [], [], []
         for m in meshes:
@@ -49,8 +50,6 @@ def render_preview(scene: Scene, size: int = 480) -> np.ndarray:
             nl = np.linalg.norm(n, axis=1, keepdims=True)
             n = n / np.maximum(nl, 1e-12)
             keep = n[:, 2] > 1e-3  # faces towards the viewer (looking down -z)
-            if m.kind == "room" and view == "top":
-                keep &= t[:, :, 2].max(1) < 0.05  # only the floor from above
             if not keep.any():
                 continue
             base = np.array(CLASS_COLORS[m.material.cls]) if m.kind == "object" else np.array(display_color(m.material)) * 255
@@ -63,7 +62,7 @@ def render_preview(scene: Scene, size: int = 480) -> np.ndarray:
         scale = size / (2 * half)
         px = np.stack([(tris[..., 0] + half) * scale, (half - tris[..., 1]) * scale], -1)
         if view == "oblique":
-            px[..., 1] += size * 0.15
+            px[..., 1] += size * 0.08
         img = _rasterise(px, np.concatenate(cols_all), np.concatenate(dep_all), (size, size))
         if view == "top":
             for v in scene.views:

@@ -153,19 +153,27 @@ def convex_piece(points: np.ndarray) -> Piece | None:
 
 
 def hull_piece(mesh, config: SettleConfig | None = None) -> Piece | None:
-    """The convex hull of a mesh as one piece. A lathe mesh is hulled from its 2-D profile hull
-    revolved on a circumscribed polygon (a superset, at most ``hull_bulge`` larger, with far
-    fewer vertices than the hull of its 64 meridians)."""
+    """The convex hull of a mesh as one piece. Lathe bodies enter it as their 2-D profile hull
+    revolved on a circumscribed polygon (a superset of the body, at most ``hull_bulge`` larger,
+    with far fewer vertices than the 64 meridians); other bodies with their vertices."""
+    config = config or SettleConfig()
+    bodies = [mesh] if revolved_profile(mesh) is not None else mesh.split(only_watertight=False)
+    pts = []
+    for body in bodies or [mesh]:
+        prof = revolved_profile(body)
+        if prof is None:
+            pts.append(np.asarray(body.vertices, dtype=np.float64))
+            continue
+        ring, ang = prof
+        qv = simplify_convex(_convex_ring(ring), config.hull_bulge)
+        pts.append(revolve_points(qv, *_full_turn(float(qv[:, 0].max()), ang, config)))
+    return convex_piece(np.vstack(pts))
+
+
+def _convex_ring(ring: np.ndarray) -> np.ndarray:
     import shapely
 
-    config = config or SettleConfig()
-    prof = revolved_profile(mesh)
-    if prof is None:
-        return convex_piece(mesh.vertices)
-    ring, ang = prof
-    qv = simplify_convex(np.asarray(shapely.Polygon(ring).convex_hull.exterior.coords)[:-1],
-                         config.hull_bulge)
-    return convex_piece(revolve_points(qv, *_full_turn(float(qv[:, 0].max()), ang, config)))
+    return np.asarray(shapely.Polygon(ring).convex_hull.exterior.coords)[:-1]
 
 
 def _hull(points: np.ndarray):

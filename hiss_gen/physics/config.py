@@ -40,6 +40,7 @@ DEFAULT_DENSITIES: dict[str, float] = {
     "paper": 800.0,
     "cardboard": 700.0,
     "rubber": 1100.0,
+    "fabric": 400.0,
 }
 
 #: Fallback density (kg/m^3) by ``Material.bsdf`` when no keyword of the preset name matches.
@@ -48,6 +49,14 @@ BSDF_DENSITIES: dict[str, float] = {
     "conductor": 2700.0,  # aluminium
     "plastic": 2300.0,  # glazed ceramic
     "diffuse": 1000.0,
+}
+
+
+#: Effective density (kg/m^3) of families whose mesh is a closed solid standing for a filled
+#: container: the volume is mostly contents, not the material of the shell.
+FAMILY_DENSITIES: dict[str, float] = {
+    "can": 1050.0,  # a full 330 ml can: ~0.36 kg
+    "box_object": 350.0,  # a packed carton / tea box
 }
 
 
@@ -139,6 +148,10 @@ class SettleConfig:
     """kg/m^3 by material keyword (matched in ``Material.preset``)."""
     bsdf_densities: dict[str, float] = field(default_factory=lambda: dict(BSDF_DENSITIES))
     """kg/m^3 by ``Material.bsdf`` when no keyword matches."""
+    family_densities: dict[str, float] = field(default_factory=lambda: dict(FAMILY_DENSITIES))
+    """kg/m^3 by object family, overriding the material: families modelled as closed solids
+    that are really filled containers (a full can weighs ~1000 kg/m^3 of its volume, not steel's
+    7850)."""
 
     def __post_init__(self) -> None:
         choices = {

@@ -50,9 +50,12 @@ class BuiltModel:
     notes: list[str] = field(default_factory=list)
 
 
-def density_for(material, config: SettleConfig) -> float:
-    """kg/m^3 for a Material: the first keyword of ``config.densities`` found in its preset
-    name, else ``config.bsdf_densities[material.bsdf]``, else 1000."""
+def density_for(material, config: SettleConfig, family: str | None = None) -> float:
+    """kg/m^3 of an object: ``config.family_densities[family]`` if listed, else the first
+    keyword of ``config.densities`` found in the material's preset name, else
+    ``config.bsdf_densities[material.bsdf]``, else 1000."""
+    if family in config.family_densities:
+        return float(config.family_densities[family])
     preset = material.preset.lower()
     for word, rho in config.densities.items():
         if word in preset:
@@ -72,7 +75,7 @@ def object_body(obj, config: SettleConfig) -> ObjectBody:
     if not np.allclose(scale, 1.0):
         mesh.apply_transform(np.diag([*scale, 1.0]))
     pieces = [(v * scale, f) for v, f in pieces]
-    rho = density_for(obj.material, config)
+    rho = density_for(obj.material, config, obj.family)
     mesh.density = rho
     props = mesh.mass_properties
     mass = float(props["mass"])

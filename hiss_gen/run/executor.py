@@ -63,8 +63,8 @@ def rss_mb() -> float:
 
 
 def _format_exc(e: BaseException) -> str:
-    tb = traceback.format_exception(type(e), e, e.__traceback__)
-    tail = "".join(tb[-3:]).strip()
+    frames = traceback.format_tb(e.__traceback__)[-2:]  # innermost: where the job failed
+    tail = "".join(frames).rstrip()
     return f"{type(e).__name__}: {e}\n{tail}" if tail else f"{type(e).__name__}: {e}"
 
 

@@ -53,6 +53,35 @@ def _seed(rng: np.random.Generator) -> int:
     return int(rng.integers(0, 2**31 - 1))
 
 
+_BUFFERS = ("vertex_positions", "vertex_normals", "vertex_texcoords", "faces")
+
+
+def make_opaque(mi, scene_obj) -> None:
+    """Turn every scene parameter (colours, IORs, transforms, emitter power ...) into an opaque
+    Dr.Jit variable, so that it is a kernel *input* rather than a literal baked into the kernel.
+
+    Why: with literals every new lighting or camera pose compiles new kernels (about 1 to 2 s of
+    LLVM time each); opaque, the views of a scene (and scenes of the same structure) reuse them.
+    Mesh buffers are inputs already and are skipped (updating them would rebuild the BVH)."""
+    import drjit as dr
+
+    if not dr.is_jit_v(mi.Float):
+        return
+    params = mi.traverse(scene_obj)
+    changed = False
+    for key in list(params.keys()):
+        if key.endswith(_BUFFERS):
+            continue
+        v = params[key]
+        if dr.is_jit_v(v) or isinstance(v, mi.Transform4f):
+            v = type(v)(v)
+            dr.make_opaque(v)
+            params[key] = v
+            changed = True
+    if changed:
+        params.update()
+
+
 def _check_channels(img: np.ndarray, n: int, what: str) -> None:
     if img.ndim != 3 or img.shape[-1] != n:
         raise RuntimeError(f"unexpected Mitsuba film layout for {what}: shape {img.shape}, expected {n} channels")
@@ -95,7 +124,7 @@ class MitsubaRenderer:
 
         req = settings.variant if settings is not None and settings.variant is not None else self._variant
         mi = ensure_variant(req)
-        register(mi)
+        register()
         if settings is not None:
             set_threads(settings.threads)
         return mi
@@ -131,7 +160,10 @@ class MitsubaRenderer:
         from hiss_gen.render.mitsuba.compile import compile_scene
 
         tree = compile_scene(scene, view, pass_name, settings, lighting, meshes=self.meshes)
-        return mi.load_dict(tree)
+        s = mi.load_dict(tree)
+        del tree
+        make_opaque(mi, s)
+        return s
 
     def _render_gt(self, mi, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
         from hiss_gen.render.mitsuba.compile import decode_labels

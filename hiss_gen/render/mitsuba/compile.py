@@ -285,19 +285,20 @@ def shape_entry(mi, key, ref, to_world, scale, bsdf: dict, meshes, texture_perio
 
 
 def _light_entries(mi, lighting: FrameLighting, pass_name: str, ir_scale: float) -> dict:
-    """Room lights: area lights as emitting one-sided rectangles facing -z of their pose (a light
-    that is off stays as a white panel), point and spot lights as delta emitters."""
+    """Room lights: area lights as emitting one-sided rectangles facing -z of their pose, point
+    and spot lights as delta emitters. A light that is off keeps its emitter with zero power and
+    sampling weight (the kernel structure, hence Dr.Jit's compiled kernel, stays the same across
+    the views of a scene); the ``gt`` pass has no emitters."""
     out = {}
     for i, st in enumerate(lighting.lights):
         light = st.light
         key = f"light_{i:02d}_{_safe(light.name)}"
         if pass_name == "ir":
-            gain = light.power * light.ir_fraction * ir_scale
-            colour = (1.0, 1.0, 1.0)
+            gain, colour = light.power * light.ir_fraction * ir_scale, (1.0, 1.0, 1.0)
         else:
-            gain = light.power
-            colour = st.rgb
-        on = st.on and gain > 0 and pass_name != "gt"
+            gain, colour = light.power, st.rgb
+        gain = gain if st.on else 0.0
+        weight = 1.0 if st.on else 0.0
         m = light.pose.matrix()
         if light.kind == "area":
             sx, sy = light.size
@@ -307,24 +308,23 @@ def _light_entries(mi, lighting: FrameLighting, pass_name: str, ir_scale: float)
                 entry["bsdf"] = label_bsdf(0, 0)
             else:
                 entry["bsdf"] = {"type": "diffuse", "reflectance": _grey(0.8)}
-            if on:
                 radiance = gain / (math.pi * sx * sy)
-                entry["emitter"] = {"type": "area", "radiance": _rgb([radiance * c for c in colour])}
+                entry["emitter"] = {"type": "area", "radiance": _rgb([radiance * c for c in colour]),
+                                    "sampling_weight": weight}
             out[key] = entry
-        elif on:
-            intensity = gain / (4 * math.pi)
+        elif pass_name != "gt":
+            intensity = _rgb([gain / (4 * math.pi) * c for c in colour])
             if light.kind == "point":
                 out[key] = {"type": "point", "position": [float(c) for c in light.pose.position],
-                            "intensity": _rgb([intensity * c for c in colour])}
+                            "intensity": intensity, "sampling_weight": weight}
             else:
                 out[key] = {"type": "spot", "cutoff_angle": SPOT_CUTOFF_DEG, "beam_width": SPOT_BEAM_DEG,
                             "to_world": mi.ScalarTransform4f((m @ np.diag([1.0, -1.0, -1.0, 1.0])).tolist()),
-                            "intensity": _rgb([intensity * c for c in colour])}
-    if lighting.sky_radiance > 0 and pass_name in ("color", "gt_rgb", "ir"):
+                            "intensity": intensity, "sampling_weight": weight}
+    if lighting.sky_radiance > 0 and pass_name != "gt":
         gain = lighting.sky_radiance * (ir_scale if pass_name == "ir" else 1.0)
         colour = (1.0, 1.0, 1.0) if pass_name == "ir" else lighting.sky_rgb
-        if gain > 0:
-            out["sky"] = {"type": "constant", "radiance": _rgb([gain * c for c in colour])}
+        out["sky"] = {"type": "constant", "radiance": _rgb([gain * c for c in colour])}
     return out
 
 
@@ -378,9 +378,12 @@ def compile_scene(scene: Scene, view: View, pass_name: str, settings, lighting: 
         tree["integrator"] = {"type": "aov", "aovs": "d:depth,p:position,n:sh_normal,a:albedo"}
         tree["ir_left"] = camera_dict(mi, rig.ir, poses["ir_left"], 1, pixel_centres=True)
     elif pass_name == "gt_rgb":
-        tree["integrator"] = {"type": "aov", "aovs": "a:albedo",
-                              "shade": {"type": "direct", "emitter_samples": settings.gt_light_samples,
-                                        "bsdf_samples": 1}}
+        if mi.variant().startswith("scalar"):
+            tree["integrator"] = {"type": "aov", "aovs": "a:albedo",
+                                  "shade": {"type": "direct", "emitter_samples": settings.gt_light_samples,
+                                            "bsdf_samples": 0}}
+        else:
+            tree["integrator"] = {"type": "hiss_gt_rgb", "light_samples": settings.gt_light_samples}
         tree["ir_left"] = camera_dict(mi, rig.ir, poses["ir_left"], 1, pixel_centres=True)
     elif pass_name == "color":
         tree["integrator"] = {"type": "path", "max_depth": settings.max_depth}

@@ -35,15 +35,17 @@ import mitsuba as mi
 
 _REGISTERED: set[str] = set()
 NAME = "hiss_ir"
+GT_NAME = "hiss_gt_rgb"
 
 
-def register(mi_module=None) -> None:
-    """Register ``hiss_ir`` for the current variant (once per variant)."""
+def register() -> None:
+    """Register ``hiss_ir`` and ``hiss_gt_rgb`` for the current variant (once per variant)."""
     variant = mi.variant()
     if variant in _REGISTERED:
         return
-    cls = _make_class()
-    mi.register_integrator(NAME, lambda props: cls(props))
+    ir_cls, gt_cls = _make_class(), _make_gt_class()
+    mi.register_integrator(NAME, lambda props: ir_cls(props))
+    mi.register_integrator(GT_NAME, lambda props: gt_cls(props))
     _REGISTERED.add(variant)
 
 
@@ -169,3 +171,44 @@ def _make_class():
             return L, valid, []
 
     return HissIRIntegrator
+
+
+def _make_gt_class():
+    class HissGTRGBIntegrator(mi.SamplingIntegrator):
+        """Diffuse-shaded colour at the camera ray's first hit: emission seen directly plus the
+        mean of ``light_samples`` shadowed next-event estimates of the scene's emitters (direct
+        light only), and the albedo as AOV ``a.R, a.G, a.B``. Written because Mitsuba's ``aov`` +
+        ``direct`` with many emitter samples unrolls them into kernels that take seconds to
+        compile; this one keeps the light samples in a loop."""
+
+        def __init__(self, props):
+            super().__init__(props)
+            self.light_samples = int(props.get("light_samples", 16))
+
+        def aov_names(self):
+            return ["a.R", "a.G", "a.B"]
+
+        def to_string(self):
+            return f"HissGTRGBIntegrator[light_samples={self.light_samples}]"
+
+        @dr.syntax
+        def sample(self, scene, sampler, ray, medium=None, active=True):
+            ctx = mi.BSDFContext()
+            si = scene.ray_intersect(ray, mi.RayFlags.All, True, active)
+            valid = mi.Bool(active) & si.is_valid()
+            bsdf = si.bsdf(ray)
+            L = dr.select(valid, si.emitter(scene).eval(si, valid), 0.0)
+            direct = mi.Spectrum(0.0)
+            i = mi.UInt32(0)
+            if dr.hint(len(scene.emitters()) > 0, mode="scalar"):
+                while dr.hint(i < self.light_samples, label="hiss_gt_rgb"):
+                    ds, w = scene.sample_emitter_direction(si, sampler.next_2d(valid), True, valid)
+                    use = valid & (ds.pdf != 0)
+                    f = bsdf.eval(ctx, si, si.to_local(ds.d), use)
+                    direct += dr.select(use, f * w, 0.0)
+                    i += 1
+            L += direct / self.light_samples
+            albedo = dr.select(valid, bsdf.eval_diffuse_reflectance(si, valid), 0.0)
+            return L, valid, [albedo.x, albedo.y, albedo.z]
+
+    return HissGTRGBIntegrator

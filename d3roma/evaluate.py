@@ -1,0 +1,222 @@
+"""``d3roma-eval``: the paper's metrics for a trained run on a dataset split.
+
+    d3roma-eval --ckpt runs/exp --data data/shards --split test [--guidance none,stereo]
+
+For every frame (native resolution, or ``--size``) it samples disparity with each requested
+guidance mode (default: without and with stereo guidance), converts to depth with the frame's
+``fx * b``, and pools the metrics of :mod:`d3roma.metrics` over all valid pixels, object pixels
+and each material class (S, T, D; from ``mask.png`` + ``meta.json`` objects when the data has
+them). The raw sensor disparity (SGBM) is a baseline row. Valid pixels: GT depth within the
+camera's [min_depth, max_depth] (meta.json; HISS 0.2-5 m; ``--min-depth`` / ``--max-depth``
+override). Monocular (``rgb``) models are scale-and-shift aligned per frame in disparity
+(least squares on the valid pixels) and labelled so.
+
+Writes ``metrics.md`` and ``metrics.json`` to ``--out`` (default ``RUN/eval/``), atomically.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from hiss_gen.errors import ConfigError, HissError
+
+RAW_ROW = "raw sensor (SGBM)"
+
+
+def cls_map_from(mask: np.ndarray | None, meta: dict | None) -> np.ndarray | None:
+    """(H, W) uint8 class map (0 bg, 1 S, 2 T, 3 D) from an instance mask and meta.objects."""
+    if mask is None or not meta or "objects" not in meta:
+        return None
+    codes = {"S": 1, "T": 2, "D": 3}
+    lut = np.zeros(int(mask.max()) + 1, np.uint8)
+    for oid, obj in meta["objects"].items():
+        i = int(oid)
+        if 0 < i < len(lut):
+            lut[i] = codes.get(str(obj.get("cls", "")).upper(), 0)
+    return lut[mask]
+
+
+def iter_eval_frames(src, *, need_rgb: bool = False):
+    """Frames of an opened :mod:`d3roma.data` source with an extra ``cls`` map (or None)."""
+    from d3roma import exr
+    from d3roma.data import FolderFrames, ShardFrames, iter_frames
+
+    if isinstance(src, ShardFrames):
+        for sh in src.shards:
+            for members in src.iter_members(sh):
+                fr = src.decode(members, sh, need_rgb=need_rgb)
+                mask = exr.read_png(members["mask.png"], rgb=False) if "mask.png" in members else None
+                fr["cls"] = cls_map_from(mask, fr.get("meta"))
+                yield fr
+    elif isinstance(src, FolderFrames):
+        for i, pre in enumerate(src.prefixes):
+            fr = src.load(i, need_rgb=need_rgb)
+            mp = Path(pre + "mask.png")
+            mask = exr.read_png(mp, rgb=False) if mp.is_file() else None
+            fr["cls"] = cls_map_from(mask, fr.get("meta"))
+            yield fr
+    else:
+        for fr in iter_frames(src, need_rgb=need_rgb):
+            fr["cls"] = None
+            yield fr
+
+
+def _resize(fr: dict, size) -> dict:
+    import cv2
+
+    from d3roma.data.transforms import resize_frame
+
+    out = resize_frame(fr, size)
+    if fr.get("cls") is not None and out is not fr:
+        out["cls"] = cv2.resize(fr["cls"], tuple(size), interpolation=cv2.INTER_NEAREST)
+    return out
+
+
+def evaluate(ckpt, data, *, split="test", kind="auto", guidance=("none", "stereo"), args=None,
+             size=None, max_frames=0, min_depth=0.0, max_depth=0.0, progress=True) -> dict:
+    """Evaluate a run on a data split; returns the result dict written to metrics.json.
+
+    ``guidance``: the model rows to run (``none``, ``stereo``, ``raw``); ``args``: parsed CLI
+    namespace for sampler / guidance settings (see :func:`d3roma.infer.add_sampling_args`).
+    """
+    import torch
+
+    from d3roma.data import open_source
+    from d3roma.infer import guidance_config
+    from d3roma.metrics import (HOLE_POLICY, MetricTable, align_scale_shift, disparity_to_depth,
+                                region_masks, valid_mask)
+    from d3roma.pipeline import D3RoMaPipeline
+
+    pipe = D3RoMaPipeline.from_run(ckpt, device=args.device)
+    from d3roma.conditioning import cond_keys
+
+    need_rgb = "rgb" in cond_keys(pipe.cond_mode)
+    src = open_source(str(data), kind, split, min_depth=min_depth or None, max_depth=max_depth or None)
+    table = MetricTable()
+    label = {"none": f"d3roma ({args.steps} steps, {args.scheduler})",
+             "stereo": f"d3roma + stereo guidance (s={args.scale:g}, gamma={args.gamma:g}, "
+                       f"{args.levels} levels)",
+             "raw": f"d3roma + raw-disparity guidance (alpha={args.alpha:g} px)"}
+    aligned = pipe.cond_mode == "rgb" or (pipe.norm == "minmax" and pipe.minmax_source == "gt")
+    if aligned:
+        label = {k: v + " [scale-and-shift aligned]" for k, v in label.items()}
+    per_frame, n, t_model = [], 0, {g: 0.0 for g in guidance}
+    t_start = time.perf_counter()
+    for fr in iter_eval_frames(src, need_rgb=need_rgb):
+        if max_frames and n >= max_frames:
+            break
+        if size is not None:
+            fr = _resize(fr, size)
+        fxb, lo, hi = fr["fxb"], fr["min_depth"], fr["max_depth"]
+        gt_d = fr["disp"]
+        gt_z = fr["depth"]
+        valid = valid_mask(gt_z, lo, hi) & fr["valid"]
+        regions = region_masks(valid, fr.get("cls"))
+        raw = fr["raw"]
+        table.add(RAW_ROW, raw, disparity_to_depth(raw, fxb), gt_d, gt_z, regions)
+        rec = {"key": fr["key"], "pixels": int(valid.sum())}
+        for g in guidance:
+            gen = torch.Generator(device=args.device).manual_seed(args.seed + n)
+            t0 = time.perf_counter()
+            out = pipe(left=fr["left"], right=fr["right"], raw=raw,
+                       rgb=fr.get("rgb") if need_rgb else None, num_inference_steps=args.steps,
+                       scheduler=args.scheduler, guidance=g, guidance_config=guidance_config(args, g),
+                       num_samples=args.samples, generator=gen,
+                       timestep_spacing=args.timestep_spacing)
+            t_model[g] += time.perf_counter() - t0
+            pred = out.disparity[0, 0].cpu().numpy().astype(np.float64)
+            if aligned:
+                if valid.sum() >= 2:
+                    pred, _, _ = align_scale_shift(pred, gt_d, valid)
+            table.add(label[g], pred, disparity_to_depth(pred, fxb), gt_d, gt_z, regions)
+            err = np.abs(pred - gt_d)[valid]
+            rec[g] = {"epe": float(err.mean()) if err.size else None}
+            if out.variance is not None:
+                rec[g]["mean_variance_px2"] = float(out.variance[0, 0].cpu().numpy()[valid].mean()) if valid.any() else None
+        per_frame.append(rec)
+        n += 1
+        if progress:
+            print(f"  frame {n}: {fr['key']} " + " ".join(
+                f"{g}={rec[g]['epe']:.3f}px" for g in guidance if rec[g]["epe"] is not None),
+                file=sys.stderr)
+    if n == 0:
+        raise ConfigError(f"--data {data}: split {split!r} has no frames")
+    notes = [
+        f"checkpoint: {ckpt}; data: {data} (split {split}, {n} frames); cond {pipe.cond_mode}; "
+        f"sampler {args.scheduler}, {args.steps} steps, K={args.samples} sample(s) (mean), seed {args.seed}",
+        "evaluated pixels: GT depth within the camera range [min_depth, max_depth] of each frame "
+        "(meta.json; HISS 0.2-5 m)" + (f"; resized to {size[0]}x{size[1]}" if size else ""),
+        HOLE_POLICY + " (raw holes are the sensor's 0-disparity pixels; model rows have none)",
+        "metrics are pixel-pooled over all frames; disparity in px, depth errors in metres",
+    ]
+    if aligned:
+        notes.append("monocular variant: per-frame least-squares scale and shift in disparity "
+                     "(on the evaluated pixels) before the metrics")
+    result = table.result()
+    return {"rows": result, "notes": notes, "frames": n, "per_frame": per_frame,
+            "seconds": {"total": time.perf_counter() - t_start,
+                        **{f"sampling_{g}": t for g, t in t_model.items()}},
+            "settings": {"ckpt": str(ckpt), "data": str(data), "split": split, "cond": pipe.cond_mode,
+                         "steps": args.steps, "scheduler": args.scheduler, "samples": args.samples,
+                         "seed": args.seed, "guidance": list(guidance),
+                         "stereo": vars(guidance_config(args, "stereo")),
+                         "raw": vars(guidance_config(args, "raw")),
+                         "size": list(size) if size else None, "aligned": aligned}}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from d3roma.infer import _size, add_sampling_args
+
+    p = argparse.ArgumentParser(prog="d3roma-eval", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--ckpt", "--model", dest="ckpt", required=True, help="run or checkpoint folder")
+    p.add_argument("--data", required=True, help="shards folder, our/HISS folder layout or SceneFlow root")
+    p.add_argument("--kind", default="auto", help="auto | shards | folders | hiss | sceneflow")
+    p.add_argument("--split", default="test", help="split to evaluate (default: test)")
+    p.add_argument("--size", type=_size, default=None, help="resize frames to WxH (default: native)")
+    p.add_argument("--max-frames", type=int, default=0, help="evaluate at most N frames (0 = all)")
+    p.add_argument("--min-depth", type=float, default=0.0, help="override the valid depth range (m)")
+    p.add_argument("--max-depth", type=float, default=0.0, help="override the valid depth range (m)")
+    p.add_argument("--out", default=None, help="output folder (default: CKPT/eval)")
+    p.add_argument("--quiet", action="store_true", help="no per-frame progress lines")
+    add_sampling_args(p, "none,stereo")
+    return p
+
+
+def main(argv=None) -> int:
+    from d3roma.guidance import GUIDANCE_KINDS
+    from d3roma.metrics import format_markdown
+    from hiss_gen.errors import unknown_name
+    from hiss_gen.io import atomic_write_text
+
+    args = build_parser().parse_args(argv)
+    try:
+        kinds = tuple(k.strip() for k in args.guidance.split(",") if k.strip())
+        for k in kinds:
+            if k not in GUIDANCE_KINDS:
+                raise unknown_name("guidance", k, GUIDANCE_KINDS, "--guidance")
+        if not kinds:
+            raise ConfigError(f"--guidance: empty; allowed: {', '.join(GUIDANCE_KINDS)} (comma-separated)")
+        res = evaluate(args.ckpt, args.data, split=args.split, kind=args.kind, guidance=kinds,
+                       args=args, size=args.size, max_frames=args.max_frames,
+                       min_depth=args.min_depth, max_depth=args.max_depth, progress=not args.quiet)
+    except HissError as e:
+        print(f"d3roma-eval: error: {e}", file=sys.stderr)
+        return 2
+    out = Path(args.out) if args.out else Path(args.ckpt) / "eval"
+    md = format_markdown(res["rows"], title="D3RoMa evaluation", notes=res["notes"])
+    atomic_write_text(out / "metrics.md", md + "\n")
+    atomic_write_text(out / "metrics.json", json.dumps(res, indent=2, default=str) + "\n")
+    print(md)
+    print(f"\nwrote {out / 'metrics.md'} and {out / 'metrics.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,260 @@
+"""``d3roma-infer``: restore depth for one RealSense capture.
+
+    d3roma-infer --ckpt runs/exp --left ir_l.png --right ir_r.png --raw depth.png \\
+                 --intrinsics cam.json --out out/ [--samples 10] [--guidance none]
+
+Inputs in the RealSense conventions (:mod:`d3roma.realsense`): 8-bit IR pair, 16-bit raw depth
+PNG in ``depth_scale`` units (mm) or a raw disparity (``--raw-disp``, px), intrinsics and
+baseline from JSON / YAML or saved ``rs-enumerate-devices -c`` text. The capture is resized to
+the model resolution (``--size``; default the run's ``--resize`` or 640x360, the HISS / D415
+resolution the paper samples at), sampled, and the disparity resized back (nearest, so no
+flying pixels across depth edges) and converted to depth with the capture's ``fx * b``.
+
+Outputs in ``--out``: ``depth.png`` (16-bit, depth_scale units), ``depth.exr`` (m),
+``disparity.exr`` (px), ``depth_preview.png``, ``points.ply`` (left IR camera frame, m),
+``uncertainty.exr`` / ``uncertainty_preview.png`` (per-pixel disparity variance, px^2, when
+``--samples`` > 1) and ``infer.json`` (settings, intrinsics, timings). All writes are atomic.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from hiss_gen.errors import ConfigError, HissError
+
+DEFAULT_SIZE = (640, 360)
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = text.lower().split("x")
+        w, h = int(w), int(h)
+        if w <= 0 or h <= 0:
+            raise ValueError
+        return w, h
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WxH (e.g. 640x360), got {text!r}") from None
+
+
+def add_sampling_args(p: argparse.ArgumentParser, guidance_default: str) -> None:
+    """Sampler / guidance options shared by d3roma-infer and d3roma-eval."""
+    from d3roma.guidance import GUIDANCE_FORMS, GUIDE_AT
+
+    g = p.add_argument_group("sampling")
+    g.add_argument("--steps", type=int, default=10, help="denoising steps (paper: 10)")
+    g.add_argument("--scheduler", default="ddpm",
+                   help="sampler: ddpm (default), ddim, euler, dpm++, unipc, ... or a diffusers class name")
+    g.add_argument("--timestep-spacing", default=None, choices=("leading", "trailing", "linspace"),
+                   help="override the scheduler's timestep spacing")
+    g.add_argument("--samples", type=int, default=1,
+                   help="K samples per frame; K > 1 writes the per-pixel mean and variance")
+    g.add_argument("--seed", type=int, default=0, help="seed of the sampler noise")
+    g.add_argument("--device", default="cpu", help="torch device (cpu, cuda, cuda:1, mps)")
+    g.add_argument("--guidance", default=guidance_default,
+                   help="none | stereo (eqs. 9-10) | raw (appendix E)" + (
+                       "; comma-separated list of the rows to evaluate" if guidance_default != "stereo" else ""))
+    g.add_argument("--scale", type=float, default=1.0, help="stereo guidance strength s (paper: 1)")
+    g.add_argument("--gamma", type=float, default=0.1, help="smoothness weight gamma of eq. 10")
+    g.add_argument("--levels", type=int, default=3, help="pyramid levels of the SSIM term")
+    g.add_argument("--window", type=int, default=3, help="SSIM window (odd, px)")
+    g.add_argument("--alpha", type=float, default=1.0, help="raw-disparity guidance strength (px)")
+    g.add_argument("--guide-at", default="x0", choices=GUIDE_AT,
+                   help="evaluate the guidance at the x0 estimate (default) or at x_t (literal eq. 9)")
+    g.add_argument("--guidance-form", default="score", choices=GUIDANCE_FORMS,
+                   help="add the gradient to the score (eq. 9, default) or to the x0 estimate")
+
+
+def guidance_config(args, kind: str):
+    """The guidance config of ``kind`` from parsed CLI args (None for ``none``)."""
+    from d3roma.guidance import RawGuidanceConfig, StereoGuidanceConfig
+
+    if kind == "stereo":
+        return StereoGuidanceConfig(scale=args.scale, gamma=args.gamma, levels=args.levels,
+                                    window=args.window, guide_at=args.guide_at,
+                                    form=args.guidance_form)
+    if kind == "raw":
+        return RawGuidanceConfig(alpha=args.alpha, guide_at=args.guide_at, form=args.guidance_form)
+    return None
+
+
+def model_size(cfg, override=None) -> tuple[int, int]:
+    """Model resolution (W, H): ``--size``, else the run's ``data.resize``, else 640x360."""
+    if override is not None:
+        return tuple(override)
+    if cfg is not None and cfg.data.resize:
+        return tuple(cfg.data.resize)
+    return DEFAULT_SIZE
+
+
+def resize_inputs(left, right, raw_disp, size, rgb=None):
+    """Resize a capture to ``size`` (W, H): IR area/linear, raw disparity nearest x (W'/W)."""
+    import cv2
+
+    w, h = size
+    h0, w0 = left.shape[:2]
+    if (w, h) == (w0, h0):
+        return left, right, raw_disp, rgb
+    interp = cv2.INTER_AREA if w < w0 else cv2.INTER_LINEAR
+    r = lambda a: cv2.resize(a, (w, h), interpolation=interp)  # noqa: E731
+    raw = cv2.resize(raw_disp, (w, h), interpolation=cv2.INTER_NEAREST) * (w / w0)
+    return r(left), r(right), raw.astype(np.float32), (r(rgb) if rgb is not None else None)
+
+
+def resize_back(disp, var, native_hw):
+    """Model-resolution disparity (px) and variance (px^2) -> native size (nearest)."""
+    import cv2
+
+    H, W = native_hw
+    h, w = disp.shape
+    if (h, w) == (H, W):
+        return disp, var
+    s = W / w
+    d = cv2.resize(disp, (W, H), interpolation=cv2.INTER_NEAREST) * s
+    v = cv2.resize(var, (W, H), interpolation=cv2.INTER_NEAREST) * s * s if var is not None else None
+    return d.astype(np.float32), v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="d3roma-infer", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--ckpt", required=True, help="run or checkpoint folder (d3roma-train --out)")
+    p.add_argument("--left", required=True, help="left IR image (8-bit PNG, RealSense 'Infrared 1')")
+    p.add_argument("--right", required=True, help="right IR image (8-bit PNG, 'Infrared 2')")
+    raw = p.add_mutually_exclusive_group(required=True)
+    raw.add_argument("--raw", help="raw sensor depth: 16-bit PNG (depth_scale units, mm), EXR or .npy (m)")
+    raw.add_argument("--raw-disp", help="raw disparity (px, 0 = hole): EXR, PFM or .npy")
+    p.add_argument("--color", help="colour image registered to the left IR (only for rgb models)")
+    p.add_argument("--intrinsics", required=True,
+                   help="JSON/YAML (width, height, fx, fy, cx, cy, baseline [m], depth_scale) or "
+                        "the saved output of `rs-enumerate-devices -c`")
+    p.add_argument("--depth-scale", type=float, default=None,
+                   help="metres per unit of the depth PNG (default: from --intrinsics, else 0.001)")
+    p.add_argument("--size", type=_size, default=None,
+                   help="model resolution WxH (default: the run's --resize, else 640x360)")
+    p.add_argument("--min-depth", type=float, default=0.0, help="drop depth below this (m) in outputs")
+    p.add_argument("--max-depth", type=float, default=0.0, help="drop depth beyond this (m); 0 = keep")
+    p.add_argument("--out", required=True, help="output folder")
+    add_sampling_args(p, "stereo")
+    return p
+
+
+def run(args) -> dict:
+    """Execute one inference from parsed args; returns the info dict written to infer.json."""
+    import torch
+
+    from d3roma import realsense as rs
+    from d3roma.exr import read_png, write_exr, write_png
+    from d3roma.pipeline import D3RoMaPipeline
+    from hiss_gen.io import atomic_write_text
+
+    left = rs.read_ir(args.left, "--left")
+    right = rs.read_ir(args.right, "--right")
+    H, W = left.shape
+    if right.shape != left.shape:
+        raise ConfigError(f"--right: {args.right} is {right.shape[1]}x{right.shape[0]}, but --left "
+                          f"{args.left} is {W}x{H}; the IR pair must have the same size")
+    intr = rs.load_intrinsics(args.intrinsics, W, H)
+    scale = args.depth_scale if args.depth_scale is not None else intr.depth_scale
+    if args.raw:
+        raw_depth = rs.read_depth(args.raw, scale, "--raw")
+        src_name, src_shape = args.raw, raw_depth.shape
+        raw_disp = np.where(raw_depth > 0, intr.fxb / np.maximum(raw_depth, 1e-9), 0).astype(np.float32)
+    else:
+        raw_disp = rs.read_disparity(args.raw_disp)
+        src_name, src_shape = args.raw_disp, raw_disp.shape
+    if src_shape != left.shape:
+        raise ConfigError(f"{'--raw' if args.raw else '--raw-disp'}: {src_name} is "
+                          f"{src_shape[1]}x{src_shape[0]}, but the IR images are {W}x{H}; depth must "
+                          "be registered to the left IR camera at the same resolution")
+    rgb = None
+    if args.color:
+        rgb = read_png(args.color)
+        if rgb.shape[:2] != left.shape:
+            raise ConfigError(f"--color: {args.color} is {rgb.shape[1]}x{rgb.shape[0]}, the IR "
+                              f"images are {W}x{H}; register the colour image to the left IR first")
+
+    pipe = D3RoMaPipeline.from_run(args.ckpt, device=args.device)
+    size = model_size(getattr(pipe, "train_config", None), args.size)
+    l2, r2, raw2, rgb2 = resize_inputs(left, right, raw_disp, size, rgb)
+    from d3roma.conditioning import cond_keys
+
+    if "rgb" in cond_keys(pipe.cond_mode) and rgb2 is None:
+        raise ConfigError(f"--color: the model ({args.ckpt}) is conditioned on {pipe.cond_mode!r} "
+                          "and needs a colour image registered to the left IR")
+    kind = args.guidance
+    gen = torch.Generator(device=args.device).manual_seed(args.seed)
+    t0 = time.perf_counter()
+    out = pipe(left=l2, right=r2, raw=raw2, rgb=rgb2 if "rgb" in cond_keys(pipe.cond_mode) else None,
+               num_inference_steps=args.steps, scheduler=args.scheduler, guidance=kind,
+               guidance_config=guidance_config(args, kind), num_samples=args.samples,
+               generator=gen, timestep_spacing=args.timestep_spacing)
+    seconds = time.perf_counter() - t0
+    disp_m = out.disparity[0, 0].cpu().numpy()
+    var_m = out.variance[0, 0].cpu().numpy() if out.variance is not None else None
+    if out.needs_alignment:
+        from d3roma.metrics import align_scale_shift
+
+        ok = raw2 > 0
+        if ok.sum() < 2:
+            raise ConfigError("monocular model: scale-and-shift alignment needs raw disparity "
+                              "pixels, but the raw input has none")
+        disp_m, a, _ = align_scale_shift(disp_m, raw2, ok)
+        var_m = var_m * a * a if var_m is not None else None
+    disp, var = resize_back(disp_m.astype(np.float32), var_m, (H, W))
+    depth = np.where(disp > 0, intr.fxb / np.maximum(disp, 1e-9), 0).astype(np.float32)
+    keep = depth > 0
+    if args.min_depth > 0:
+        keep &= depth >= args.min_depth
+    if args.max_depth > 0:
+        keep &= depth <= args.max_depth
+    depth = np.where(keep, depth, 0).astype(np.float32)
+
+    outdir = Path(args.out)
+    outdir.mkdir(parents=True, exist_ok=True)
+    rs.write_depth_png(outdir / "depth.png", depth, scale)
+    write_exr(outdir / "depth.exr", depth)
+    write_exr(outdir / "disparity.exr", np.where(keep, disp, 0).astype(np.float32))
+    write_png(outdir / "depth_preview.png", rs.colorize(depth, keep, invert=True))
+    pts, vu = rs.backproject(depth, intr, keep)
+    grey = left[vu[:, 0], vu[:, 1]]
+    rs.write_ply(outdir / "points.ply", pts, np.repeat(grey[:, None], 3, axis=1))
+    files = ["depth.png", "depth.exr", "disparity.exr", "depth_preview.png", "points.ply"]
+    if var is not None:
+        write_exr(outdir / "uncertainty.exr", var.astype(np.float32))
+        write_png(outdir / "uncertainty_preview.png", rs.colorize(var, np.isfinite(var)))
+        files += ["uncertainty.exr", "uncertainty_preview.png"]
+    info = {
+        "ckpt": str(args.ckpt), "inputs": {"left": args.left, "right": args.right,
+                                          "raw": args.raw, "raw_disp": args.raw_disp},
+        "intrinsics": intr.to_dict(), "depth_scale": scale, "native_size": [W, H],
+        "model_size": list(size), "cond": pipe.cond_mode, "steps": args.steps,
+        "scheduler": args.scheduler, "guidance": kind,
+        "guidance_config": (vars(guidance_config(args, kind)) if kind != "none" else None),
+        "samples": args.samples, "seed": args.seed, "sampling_seconds": seconds,
+        "points": int(len(pts)), "scale_shift_aligned": bool(out.needs_alignment), "files": files,
+    }
+    atomic_write_text(outdir / "infer.json", json.dumps(info, indent=2, default=str) + "\n")
+    return info
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        info = run(args)
+    except HissError as e:
+        print(f"d3roma-infer: error: {e}", file=sys.stderr)
+        return 2
+    print(f"d3roma-infer: {info['points']} points, {info['sampling_seconds']:.2f} s sampling "
+          f"({info['steps']} steps, {info['scheduler']}, guidance {info['guidance']}, "
+          f"K={info['samples']}) -> {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
