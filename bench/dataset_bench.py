@@ -142,7 +142,7 @@ def main(argv=None) -> int:
     # 1. frames/min, 1 vs 2 workers (layout both: rendering + packing + manifest)
     for k in (1, 2):
         s, wall, _ = _run(root / f"w{k}", a, a.scenes, k, layout="both")
-        res[f"workers_{k}"] = {"frames": s.frames, "failed": len(s.failed), "wall_s": round(wall, 2),
+        res[f"workers_{k}"] = {"frames": s.frames, "failed": s.failed, "wall_s": round(wall, 2),
                                "frames_per_min": round(60 * s.frames / wall, 2)}
     res["ratio_2_over_1"] = round(res["workers_2"]["frames_per_min"] / res["workers_1"]["frames_per_min"], 3)
     same = _tree(root / "w1") == _tree(root / "w2")
@@ -205,7 +205,7 @@ def _tree(root: Path) -> dict:
 
     return {p.relative_to(root).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
             for p in sorted(root.rglob("*")) if p.is_file() and not p.relative_to(root).as_posix().startswith("logs/")
-            and p.name != ".hiss-gen.lock"}
+            and not p.name.startswith(".hiss-gen.")}
 
 
 if __name__ == "__main__":

@@ -54,7 +54,8 @@ def main(argv=None) -> int:
     acc, sheet_frames = {}, []
     for i, (_, frame, meta) in enumerate(iter_frames(out)):
         cam = meta["camera"]
-        accumulate(acc, raw_stats(frame, cam["min_depth"], cam["max_depth"]))
+        band = meta.get("sgbm", {}).get("band", 0)
+        accumulate(acc, raw_stats(frame, cam["min_depth"], cam["max_depth"], band))
         if i < 4:
             sheet_frames.append(frame)
     realism = summarise(acc)
@@ -74,9 +75,10 @@ def main(argv=None) -> int:
     print("\n| stage | s per frame |\n|---|---|")
     for k, v in stages.items():
         print(f"| {k} | {v:.3f} |")
-    print("\n| class | pixels | raw valid | EPE (px) | bad-1 |\n|---|---|---|---|---|")
+    print("\n| class | GT pixels | raw valid | valid outside left band | EPE (px) | bad-1 |\n|---|---|---|---|---|---|")
     for k, v in realism.items():
-        print(f"| {k} | {v['pixels']} | {v['valid_frac']:.1%} | {v['epe_px']:.2f} | {v['bad1_frac']:.1%} |")
+        print(f"| {k} | {v['pixels']} | {v['valid_frac']:.1%} | {v['valid_frac_outside_band']:.1%} | "
+              f"{v['epe_px']:.2f} | {v['bad1_frac']:.1%} |")
     print(f"\nwrote {a.json} and {a.sheet}")
     return 0 if summary.failed == 0 else 1
 

@@ -200,14 +200,16 @@ class TrainConfig:
 MODEL_PRESETS: dict[str, ModelConfig] = {
     # The paper's DREDS / HISS network: 6 levels, attention at the second-to-last; 113.7 M params.
     "d3roma-pixel": ModelConfig(preset="d3roma-pixel"),
-    # One-GPU / CPU-debug size: 4 levels (inputs padded to multiples of 8); ~7 M params.
+    # One-GPU size: 5 levels (inputs padded to multiples of 16), attention at the second-to-last
+    # level as in the paper's layout (at 1/8 resolution: 1200 tokens for 320x240); 8.7 M params.
     "small": ModelConfig(
         preset="small",
-        block_out_channels=(32, 64, 128, 128),
-        down_block_types=("DownBlock2D", "DownBlock2D", "AttnDownBlock2D", "DownBlock2D"),
-        up_block_types=("UpBlock2D", "AttnUpBlock2D", "UpBlock2D", "UpBlock2D"),
+        block_out_channels=(32, 64, 128, 128, 128),
+        down_block_types=("DownBlock2D",) * 3 + ("AttnDownBlock2D", "DownBlock2D"),
+        up_block_types=("UpBlock2D", "AttnUpBlock2D") + ("UpBlock2D",) * 3,
         layers_per_block=2,
         norm_num_groups=16,
+        attention_head_dim=32,
     ),
     # Tests: 2 levels, ~42 k parameters (inputs padded to even sizes).
     "tiny": ModelConfig(

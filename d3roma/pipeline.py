@@ -213,6 +213,7 @@ class D3RoMaPipeline:
         self.minmax_source = minmax_source
         self.minmax_quantiles = tuple(minmax_quantiles)
         self.diffusion_cfg = diffusion_cfg
+        self.train_config = None  # the TrainConfig when built by from_run
 
     # ------------------------------------------------------------------ construction
     @classmethod

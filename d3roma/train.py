@@ -390,8 +390,12 @@ def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
         project_config=ProjectConfiguration(project_dir=str(out), logging_dir=str(out / "logs")))
     rank, world, device = acc.process_index, acc.num_processes, acc.device
     sources = open_sources(cfg)
+    preflight(cfg, sources)  # on every rank, so a bad input stops all of them
+    if not resume and list_checkpoints(out):
+        raise ConfigError(f"--out {out} already holds checkpoints; continue it with --resume or "
+                          "choose a new --out")
+    acc.wait_for_everyone()
     if acc.is_main_process:
-        preflight(cfg, sources)
         out.mkdir(parents=True, exist_ok=True)
         save_config(cfg, out / "config.json")  # on resume: with the new max_steps etc.
 

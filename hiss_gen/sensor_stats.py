@@ -10,21 +10,27 @@ from hiss_gen.dataset.schema import CLASS_CODES
 GROUPS = {"background": (0,), "D": (3,), "T": (2,), "S": (1,), "diffuse (bg + D)": (0, 3)}
 
 
-def raw_stats(frame: dict[str, np.ndarray], min_depth: float = 0.2, max_depth: float = 5.0) -> dict:
+def raw_stats(frame: dict[str, np.ndarray], min_depth: float = 0.2, max_depth: float = 5.0,
+              band: int = 0) -> dict:
     """Per class group: ``n`` GT-valid pixels, ``valid`` raw-valid count, ``abs_err`` sum of
-    |raw_disp - disp| over pixels valid in both, ``bad1`` count of errors > 1 px.
+    |raw_disp - disp| over pixels valid in both, ``bad1`` count of errors > 1 px; ``n_in`` and
+    ``valid_in`` the same counts outside the matcher's invalid left band of ``band`` columns
+    (no match is possible there, on a real D415 too).
 
     Accumulate these sums over frames, then EPE = abs_err / valid, valid fraction = valid / n."""
     depth, disp, raw, cls = frame["depth"], frame["disp"], frame["raw_disp"], frame["cls"]
     gt_ok = (depth >= min_depth) & (depth <= max_depth)
     raw_ok = raw > 0
+    inside = np.zeros_like(gt_ok)
+    inside[:, band:] = True
     out = {}
     for name, codes in GROUPS.items():
         m = gt_ok & np.isin(cls, codes)
         both = m & raw_ok
         err = np.abs(raw[both] - disp[both])
         out[name] = {"n": int(m.sum()), "valid": int(both.sum()), "abs_err": float(err.sum()),
-                     "bad1": int((err > 1).sum())}
+                     "bad1": int((err > 1).sum()), "n_in": int((m & inside).sum()),
+                     "valid_in": int((both & inside).sum())}
     return out
 
 
@@ -35,6 +41,7 @@ def summarise(acc: dict) -> dict:
         res[name] = {
             "pixels": s["n"],
             "valid_frac": s["valid"] / s["n"] if s["n"] else float("nan"),
+            "valid_frac_outside_band": s["valid_in"] / s["n_in"] if s["n_in"] else float("nan"),
             "epe_px": s["abs_err"] / s["valid"] if s["valid"] else float("nan"),
             "bad1_frac": s["bad1"] / s["valid"] if s["valid"] else float("nan"),
         }
@@ -43,7 +50,7 @@ def summarise(acc: dict) -> dict:
 
 def accumulate(acc: dict, stats: dict) -> dict:
     for name, s in stats.items():
-        a = acc.setdefault(name, {"n": 0, "valid": 0, "abs_err": 0.0, "bad1": 0})
+        a = acc.setdefault(name, {"n": 0, "valid": 0, "abs_err": 0.0, "bad1": 0, "n_in": 0, "valid_in": 0})
         for k in a:
             a[k] += s[k]
     return acc

@@ -51,6 +51,7 @@ lights:
   lamp_power: [5, 25]
 objects:
   count: [8, 14]
+  surfaces: [1, 2]
   classes: {T: 0.45, S: 0.3, D: 0.25}
   families: {tumbler: 2, cup: 1.5, mug: 1.5, vase: 2, bottle: 1.5, jar: 1.5, box_object: 1.5,
              bowl: 1, can: 0.5, wine_glass: 0.5}

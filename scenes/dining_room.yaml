@@ -43,6 +43,7 @@ lights:
   window_power: [80, 220]
 objects:
   count: [10, 20]
+  surfaces: [1, 2]
   classes: {T: 0.5, S: 0.3, D: 0.2}
   families: {plate: 3, wine_glass: 3, tumbler: 2, bowl: 2, bottle: 2, cup: 1, jar: 1, vase: 1,
              mug: 0.5, can: 0.5}

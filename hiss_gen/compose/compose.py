@@ -18,15 +18,14 @@ from hiss_gen.compose.lights import ceiling_lights, lamps, window_lights
 from hiss_gen.compose.objects import SupportSlot, sample_objects
 from hiss_gen.compose.recipe import Finish, Recipe, load_recipe
 from hiss_gen.compose.room import build_shell, sample_windows
-from hiss_gen.compose.sampling import path_safe, rot_z, uniform, integer, yaw_quat
+from hiss_gen.compose.sampling import integer, path_safe, rot_z, uniform, yaw_quat
+from hiss_gen.compose.views import furniture_boxes, inside_boxes
 from hiss_gen.errors import ConfigError
-from hiss_gen.spec import (
-    Furniture, MeshRef, Pose, Room, Scene, Shape, StereoRig, SupportSurface,
-)
+from hiss_gen.spec import Furniture, MeshRef, Pose, Room, Scene, Shape, StereoRig, SupportSurface
 
-#: Default finishes by kind when a recipe gives none.
-_DEFAULT_FINISH = Finish(presets={"diffuse_furniture": 2.0, "wood": 1.0})
-_SOFT_FINISH = Finish(presets={"fabric": 1.0})
+#: Default finishes by kind when a recipe gives none (preset weights).
+_DEFAULT_FINISH = {"diffuse_furniture": 2.0, "wood": 1.0}
+_SOFT_FINISH = {"fabric": 1.0}
 
 #: Room height given to an external mesh lower than this (no ceiling), metres.
 EXTERNAL_MIN_HEIGHT = 2.6
@@ -55,8 +54,6 @@ def compose(recipe: Recipe | str, rng: np.random.Generator, rig: StereoRig, seed
     supports = [s.surface for s in slots]
 
     # --- Lights -------------------------------------------------------------------------------
-    from hiss_gen.compose.views import furniture_boxes, inside_boxes
-
     boxes = furniture_boxes(furniture)
     lights = ceiling_lights(recipe.lights, size, rng)
     if recipe.external_mesh is not None:
@@ -97,7 +94,7 @@ def _procedural_room(recipe: Recipe, rng):
     first: dict[str, object] = {}  # line key -> placement of its first piece (for `near`)
     for i, item in enumerate(recipe.furniture):
         n = integer(rng, item.count)
-        for _ in range(n):
+        for j in range(n):
             piece, mats = _build(item, rng)
             fp = piece.footprint()
             pl = None
@@ -108,7 +105,7 @@ def _procedural_room(recipe: Recipe, rng):
                 pl = layout.try_place(rng, fp, piece.z_range,
                                       item.place or DEFAULT_PLACE[item.kind])
             if pl is None:
-                if item.optional:
+                if item.optional or j >= item.count[0]:  # beyond the minimum count: optional
                     continue
                 raise ConfigError(
                     f"{recipe.file or recipe.name}: furniture[{i}] ({item.kind}): no free spot "
@@ -130,12 +127,13 @@ def _build(item, rng):
     opt = {"chairs": integer(rng, item.chairs), "levels": item.levels,
            "mount_height": item.mount_height}
     piece = build_piece(item.kind, size, rng, **opt)
-    default = _SOFT_FINISH if item.kind in ("sofa", "bed") else _DEFAULT_FINISH
-    body = sample_finish(item.finish or default, rng)
+    soft = item.kind in ("sofa", "bed")
+    body = sample_finish(item.finish or Finish(presets=_SOFT_FINISH if soft else _DEFAULT_FINISH),
+                         rng)
     top = sample_finish(item.top, rng) if item.top else body
     accent = sample_finish(item.accent, rng) if item.accent else body
-    if item.kind in ("sofa", "bed") and not item.accent:
-        accent = sample_finish(_DEFAULT_FINISH, rng)
+    if soft and not item.accent:  # wooden frame under the fabric
+        accent = sample_finish(Finish(presets=_DEFAULT_FINISH), rng)
     return piece, {"body": body, "top": top, "accent": accent}
 
 

@@ -313,7 +313,7 @@ def _workbench(rng, w, d, h, opt):
                       "accent"))
     sups = [
         LocalSupport("top", (0.0, -0.01, h), (w, d - 0.02)),
-        LocalSupport("lower", (0.0, 0.0, zb), inner, clearance=h - t - zb, weight=0.2),
+        LocalSupport("lower", (0.0, 0.0, zb), inner, clearance=h - t - zb, weight=0.1),
     ]
     return Piece("workbench", parts, sups, (0.0, h + panel_h))
 

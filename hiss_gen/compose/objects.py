@@ -87,6 +87,7 @@ def sample_objects(spec, slots: list[SupportSlot], rng: np.random.Generator,
 
     n = integer(rng, object_count(spec, n_objects))
     placed: dict[str, list[tuple[np.ndarray, float]]] = {s.surface.name: [] for s in slots}
+    chosen = choose_surfaces(slots, integer(rng, spec.surfaces), rng)
     out: list[ObjectInstance] = []
     for _ in range(n):
         cls = weighted(rng, spec.classes)
@@ -106,7 +107,9 @@ def sample_objects(spec, slots: list[SupportSlot], rng: np.random.Generator,
         lying = family in LIE_FAMILIES and lie_draw < spec.lying
         body = _body(ref, family, yaw, lying, rng)
         drop = uniform(rng, spec.drop_height)
-        spot = _find_spot(body, drop, slots, placed, spec.gap, rng, tries)
+        spot = _find_spot(body, drop, chosen, placed, spec.gap, rng, tries)
+        if spot is None and len(chosen) < len(slots):  # too big for the chosen ones: any other
+            spot = _find_spot(body, drop, slots, placed, spec.gap, rng, tries)
         if spot is None:
             continue
         slot, xy = spot
@@ -122,6 +125,19 @@ def sample_objects(spec, slots: list[SupportSlot], rng: np.random.Generator,
             support=slot.surface.name, mass=mass,
         ))
     return out
+
+
+def choose_surfaces(slots: list[SupportSlot], k: int, rng) -> list[SupportSlot]:
+    """``k`` distinct slots drawn without replacement with probability ~ weight x area (the
+    surfaces that get this scene's objects, so they are cluttered like HISS tabletops)."""
+    pool = {str(i): s.weight * s.surface.size[0] * s.surface.size[1]
+            for i, s in enumerate(slots) if s.weight > 0}
+    out = []
+    while pool and len(out) < k:
+        i = weighted(rng, pool)
+        out.append(slots[int(i)])
+        del pool[i]
+    return sorted(out, key=lambda s: slots.index(s))
 
 
 def _find_spot(body: _Body, drop: float, slots, placed, gap, rng, tries):

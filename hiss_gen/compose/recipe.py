@@ -204,6 +204,12 @@ class Windows(_R):
     sill: PosRange = (0.8, 1.0)
 
 
+def _min1(v, what):
+    if v[0] < 1:
+        raise ValueError(f"{what} {list(v)!r} must be >= 1")
+    return v
+
+
 def _max(v, hi, what):
     if v[1] > hi:
         raise ValueError(f"{what} {list(v)!r} must be <= {hi}")
@@ -215,10 +221,12 @@ class RoomSpec(_R):
 
     size: Size3
     wall_thickness: Annotated[float, Field(gt=0.0, le=1.0)] = 0.1
-    floor: Finish = Finish(presets={"floor": 1.0})
-    walls: Finish = Finish(presets={"painted_wall": 1.0})
-    ceiling: Finish = Finish(presets={"painted_wall": 1.0}, colors=[(0.85, 0.85, 0.85)],
-                             textures={"plain": 1.0})
+    # Factories: the presets are checked against materials/ when a recipe is loaded, not at
+    # import time.
+    floor: Finish = Field(default_factory=lambda: Finish(presets={"floor": 1.0}))
+    walls: Finish = Field(default_factory=lambda: Finish(presets={"painted_wall": 1.0}))
+    ceiling: Finish = Field(default_factory=lambda: Finish(
+        presets={"painted_wall": 1.0}, colors=[(0.85, 0.85, 0.85)], textures={"plain": 1.0}))
     windows: Windows = Windows()
 
     @field_validator("size")
@@ -372,6 +380,7 @@ class ObjectsSpec(_R):
     material presets (per class), and how they start (drop height, lying on their side)."""
 
     count: IntRange = (8, 16)
+    surfaces: Annotated[IntRange, AfterValidator(lambda v: _min1(v, "surfaces"))] = (1, 3)
     classes: Weights = {"T": 0.45, "S": 0.35, "D": 0.2}
     families: Weights = Field(default_factory=_default_families)
     class_families: ClassFamilies = ClassFamilies()  # per-class overrides of `families`
@@ -504,6 +513,10 @@ def load_recipe(name_or_path: str | Path) -> Recipe:
 
 def recipe_from_dict(data: dict, source: str | Path = "<dict>") -> Recipe:
     """Validate a recipe mapping; ``source`` names it in errors and anchors relative paths."""
+    if isinstance(data, dict) and not data.get("name"):
+        src = Path(str(source))
+        data = {**data, "name": src.stem if src.suffix in (".yaml", ".yml") else
+                str(data.get("slug", ""))}
     try:
         r = Recipe.model_validate(data)
     except ValidationError as e:

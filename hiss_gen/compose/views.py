@@ -2,10 +2,10 @@
 
 A view aims the left IR camera at a target point on a support (near one of its objects) from a
 distance, elevation (angle above the horizontal) and azimuth, with a small roll about the optical
-axis. Candidates are rejected when the camera is outside the room or inside furniture, when it
-is pressed against a surface, when furniture or walls block the line of sight to the target, or
-when a coarse grid of rays (default 40 x 23) sees fewer than ``min_object_rays`` rays on the
-target support's objects.
+axis. Candidates are rejected when the camera is outside the room, inside furniture or under
+it, when it is pressed against a surface, when furniture or walls block the line of sight to the
+target, or when a coarse grid of rays (default 40 x 23, :mod:`hiss_gen.compose.raycast`) sees
+fewer than ``min_object_rays`` rays on the target support's objects.
 """
 
 from __future__ import annotations
@@ -18,6 +18,10 @@ from hiss_gen.compose.raycast import first_hits
 from hiss_gen.compose.sampling import uniform, weighted
 from hiss_gen.errors import HissError
 from hiss_gen.spec import Scene, View
+
+
+#: A camera with furniture less than this far (m) straight above it is rejected.
+UNDER_FURNITURE = 1.0
 
 
 def look_at(eye, target, roll: float = 0.0) -> np.ndarray:
@@ -73,8 +77,9 @@ def sample_views(scene: Scene, rng: np.random.Generator, n: int, *,
     xy (+- 5 cm, kept on the surface) at the surface height, then distance (m), elevation and roll
     (degrees) uniform in their ranges and azimuth uniform in [0, 360). ``View.cam_to_world`` is
     the left IR camera of ``scene.rig`` (OpenCV axes). A candidate is kept only if the camera is
-    inside the room (``room_margin`` m from its walls, floor, ceiling) and outside furniture, at
-    most 5 % of the ``grid`` rays hit within 0.15 m, the optical-axis ray reaches the target
+    inside the room (``room_margin`` m from its walls, floor, ceiling), outside furniture and
+    not under it (no furniture within 1 m straight above), at most 5 % of the ``grid`` rays hit
+    within 0.15 m, the optical-axis ray reaches the target
     (first hit an object or at >= 85 % of the distance), and at least ``min_object_rays`` grid
     rays hit objects of the target support. Raises HissError (with the rejection counts) if a
     view is not found in ``max_tries`` candidates.
@@ -88,6 +93,7 @@ def sample_views(scene: Scene, rng: np.random.Generator, n: int, *,
     mesh, owner = scene_mesh(scene)
     tri = np.asarray(mesh.triangles)
     boxes = furniture_boxes(scene.furniture)
+    furn_tri = _furniture_triangles(scene)
     supports = {s.name: s for s in scene.supports}
     by_support: dict[str, list] = {}
     for o in scene.objects:
@@ -123,7 +129,7 @@ def sample_views(scene: Scene, rng: np.random.Generator, n: int, *,
             roll = math.radians(uniform(rng, roll_deg))
             eye = target + d * np.array([math.cos(el) * math.cos(az),
                                          math.cos(el) * math.sin(az), math.sin(el)])
-            why = _reject_pose(eye, sx, sy, sz, room_margin, boxes)
+            why = _reject_pose(eye, sx, sy, sz, room_margin, boxes, furn_tri)
             if why is None:
                 pose = look_at(eye, target, roll)
                 depth, face = first_hits(tri, pose, K, u, v)
@@ -153,13 +159,27 @@ def _target(s, o, rng) -> np.ndarray:
     return np.array([s.center[0] + c * lx - si * ly, s.center[1] + si * lx + c * ly, s.center[2]])
 
 
-def _reject_pose(eye, sx, sy, sz, margin, boxes) -> str | None:
+def _furniture_triangles(scene: Scene) -> np.ndarray:
+    """(F, 3, 3) world triangles of all furniture parts (empty for external scenes)."""
+    from hiss_gen.compose.geometry import posed_mesh
+
+    tris = [np.asarray(posed_mesh(p.mesh, p.pose, p.scale).triangles)
+            for f in scene.furniture for p in f.parts]
+    return np.vstack(tris) if tris else np.zeros((0, 3, 3))
+
+
+def _reject_pose(eye, sx, sy, sz, margin, boxes, furn_tri) -> str | None:
+    from hiss_gen.compose.raycast import upward_hits
+
     if abs(eye[0]) > sx / 2 - margin or abs(eye[1]) > sy / 2 - margin:
         return "outside room"
     if eye[2] < margin or eye[2] > sz - margin:
         return "outside room"
     if inside_boxes(eye, boxes, 0.05):
         return "inside furniture"
+    # A camera under a table top, shelf board or wall cabinet is not where people hold one.
+    if len(furn_tri) and upward_hits(furn_tri, eye[None])[0] < UNDER_FURNITURE:
+        return "under furniture"
     return None
 
 

@@ -226,10 +226,11 @@ def render_html(result) -> str:
         parts.append("<h2>Cameras</h2>")
         keys = [k for k in cams[0] if k != "frames"] + ["frames"]
         parts.append(_table(keys, [tuple(c.get(k) for k in keys) for c in cams]))
-    pm = st.get("photometric_mad", {})
+    pm, pn = st.get("photometric_mad", {}), st.get("photometric_ncc", {})
     if pm.get("frames"):
-        parts.append(f"<p>Photometric check (median |IR_l - warped IR_r|, grey levels): median over frames "
-                     f"{_f(pm['median'], '{:.2f}')}, worst {_f(pm['max'], '{:.2f}')} ({pm['frames']} frames)</p>")
+        parts.append(f"<p>Photometric check over {pm['frames']} frames: correlation of left IR and warped right "
+                     f"IR median {_f(pn.get('median'))}, lowest {_f(pn.get('min'))}; median |IR_l - warped IR_r| "
+                     f"median {_f(pm['median'], '{:.2f}')}, worst {_f(pm['max'], '{:.2f}')} grey levels</p>")
     if result.thumbnails:
         parts.append("<h2>Contact sheet</h2><p>" + " | ".join(SHEET_COLUMNS) + "</p>")
         for where, img in result.thumbnails:

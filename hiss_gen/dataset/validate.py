@@ -22,7 +22,8 @@ Checks per frame (problem kind in brackets):
 * normals finite and unit length on surfaces [normal]
 * sha256 of every file / shard equals the manifest's [checksum]
 * photometric: the right IR sampled at (u - d, v), d = fx*b/depth, matches the left IR at (u, v)
-  on diffuse (background or D), non-occluded, non-edge pixels [photometric]
+  on diffuse (background or D), non-occluded, non-edge pixels: their correlation (1 px blur
+  against render noise) is high and higher than with the disparity 3 px off [photometric]
 * metadata has the required keys [meta] and names the split it is stored in [split]
 
 Dataset-level: a scene in two splits [split_overlap], the same frame twice [duplicate], frames
@@ -96,12 +97,12 @@ class ValidateOptions:
     """|cx - (W-1)/2| must be below this fraction of W (same for cy, H)"""
     normal_tol: float = 0.05
     """| |n| - 1 | tolerance on surface pixels"""
-    photometric_max_mad: float = 14.0
-    """median |IR_l - warped IR_r| (grey levels) above which a frame fails"""
-    photometric_max_ratio: float = 0.6
-    """... or above this fraction of the error with the disparity 3 px off (images misaligned)"""
-    photometric_min_texture: float = 3.0
-    """the ratio test applies only when misaligned images differ by at least this much"""
+    photometric_min_ncc: float = 0.5
+    """left IR vs right IR warped by the GT disparity (both blurred 1 px): correlation below this fails"""
+    photometric_margin: float = 0.02
+    """... as does a correlation not this much above the one with the disparity 3 px off"""
+    photometric_min_std: float = 2.0
+    """the check is skipped when the left image has less structure than this (grey levels)"""
     photometric_min_pixels: int = 64
     """fewer eligible pixels than this: the photometric check is skipped"""
     photometric: bool = True
@@ -236,30 +237,45 @@ def occlusion_mask(xr: np.ndarray, margin: float = 0.5) -> np.ndarray:
     return xr > nxt - margin
 
 
-def photometric_error(ir_l: np.ndarray, ir_r: np.ndarray, disp: np.ndarray, eligible: np.ndarray,
-                      offset: float = 3.0) -> tuple[float, float, int]:
-    """Median |ir_l(u, v) - ir_r(u - d, v)| (grey levels) over eligible, non-occluded pixels away
-    from disparity edges and image borders, and the same with the disparity off by ``offset`` px
-    (how different misaligned images are: the texture the check can see). Returns
-    (aligned median, misaligned median, pixel count)."""
+def photometric_consistency(ir_l: np.ndarray, ir_r: np.ndarray, disp: np.ndarray, eligible: np.ndarray,
+                            offset: float = 3.0, sigma: float = 1.0) -> dict:
+    """How well the right IR sampled at (u - d, v) matches the left IR at (u, v).
+
+    Over eligible, non-occluded pixels away from disparity edges and image borders, both images
+    blurred by a Gaussian of ``sigma`` px (renders at low spp are noisy per pixel): ``ncc`` the
+    normalised cross-correlation of left and warped right, ``ncc_off`` the best NCC with the
+    disparity ``offset`` px too small or too large (what misaligned images give: room shading
+    alone correlates), ``mad`` the median absolute difference (grey levels, unblurred),
+    ``std`` the left image's blurred standard deviation (structure to compare), ``n`` pixels."""
     import cv2
 
     h, w = disp.shape
     uu, vv = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
     xr = uu - disp
-    m = eligible & (disp > 0) & (xr >= 1) & (xr <= w - 2) & ~occlusion_mask(xr)
+    m = eligible & (disp > 0) & (xr - offset >= 1) & (xr + offset <= w - 2) & ~occlusion_mask(xr)
     gx = np.abs(np.diff(disp, axis=1, prepend=disp[:, :1])) + np.abs(np.diff(disp, axis=1, append=disp[:, -1:]))
     gy = np.abs(np.diff(disp, axis=0, prepend=disp[:1])) + np.abs(np.diff(disp, axis=0, append=disp[-1:]))
     edge = cv2.dilate(((gx + gy) > 0.5).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
     m &= ~edge
-    m &= (xr - offset >= 1)
     n = int(m.sum())
-    if n == 0:
-        return float("nan"), float("nan"), 0
+    out = {"n": n, "ncc": float("nan"), "ncc_off": float("nan"), "mad": float("nan"), "std": 0.0}
+    if n < 2:
+        return out
     left, right = ir_l.astype(np.float32), ir_r.astype(np.float32)
-    warped = cv2.remap(right, xr, vv, cv2.INTER_LINEAR)
-    off = cv2.remap(right, xr - offset, vv, cv2.INTER_LINEAR)
-    return float(np.median(np.abs(left - warped)[m])), float(np.median(np.abs(left - off)[m])), n
+    lb, rb = cv2.GaussianBlur(left, (0, 0), sigma), cv2.GaussianBlur(right, (0, 0), sigma)
+
+    def ncc(x_off: float) -> float:
+        a = lb[m]
+        b = cv2.remap(rb, xr + np.float32(x_off), vv, cv2.INTER_LINEAR)[m]
+        a, b = a - a.mean(), b - b.mean()
+        den = float(np.sqrt((a * a).sum() * (b * b).sum()))
+        return float((a * b).sum() / den) if den > 0 else 0.0
+
+    out["ncc"] = ncc(0.0)
+    out["ncc_off"] = max(ncc(-offset), ncc(offset))
+    out["mad"] = float(np.median(np.abs(left - cv2.remap(right, xr, vv, cv2.INTER_LINEAR))[m]))
+    out["std"] = float(lb[m].std())
+    return out
 
 
 def check_values(frame: dict, meta: dict, objects: dict, names: dict, where: str, opts: ValidateOptions,
@@ -355,15 +371,16 @@ def check_values(frame: dict, meta: dict, objects: dict, names: dict, where: str
             and "ir_l" in ok and "ir_r" in ok):
         z = depth.astype(np.float64)
         d = np.where(z > 0, fxb / np.where(z > 0, z, 1.0), 0.0).astype(np.float32)
-        mad, mis, n = photometric_error(ok["ir_l"], ok["ir_r"], d, np.isin(cls, (0, 3)))
-        if n >= opts.photometric_min_pixels:
-            stats["photometric_mad"] = mad
-            textured = mis >= opts.photometric_min_texture
-            if mad > opts.photometric_max_mad or (textured and mad > opts.photometric_max_ratio * mis):
+        pc = photometric_consistency(ok["ir_l"], ok["ir_r"], d, np.isin(cls, (0, 3)))
+        if pc["n"] >= opts.photometric_min_pixels and pc["std"] >= opts.photometric_min_std:
+            stats["photometric_ncc"] = pc["ncc"]
+            stats["photometric_mad"] = pc["mad"]
+            if pc["ncc"] < opts.photometric_min_ncc or pc["ncc"] < pc["ncc_off"] + opts.photometric_margin:
                 probs.append(Problem("photometric", names["ir_r"],
-                                     f"right IR at (u - d, v) differs from left IR by {mad:.1f} grey levels "
-                                     f"(median over {n} diffuse pixels; {mis:.1f} when misaligned by 3 px; "
-                                     f"limits {opts.photometric_max_mad}, ratio {opts.photometric_max_ratio})"))
+                                     f"right IR at (u - d, v) does not match left IR: correlation {pc['ncc']:.2f} "
+                                     f"(with the disparity 3 px off: {pc['ncc_off']:.2f}; need >= "
+                                     f"{opts.photometric_min_ncc} and {opts.photometric_margin} above it) over "
+                                     f"{pc['n']} diffuse pixels"))
     return probs, stats
 
 
@@ -652,6 +669,7 @@ class _Stats:
         self.splits: dict[str, dict] = {}
         self.classes = {c: {"objects": 0, "frames": 0} for c in ("S", "T", "D")}
         self.mad: list[float] = []
+        self.ncc: list[float] = []
         self.depth_oor = self.depth_valid = 0
         self.cameras: dict[str, dict] = {}
         self.scene_splits: dict[str, set] = {}
@@ -684,6 +702,7 @@ class _Stats:
             accumulate(self.raw, s["raw"])
         if "photometric_mad" in s:
             self.mad.append(float(s["photometric_mad"]))
+            self.ncc.append(float(s["photometric_ncc"]))
         if sid is None:
             return True
         self.recipes[info["recipe"]] = self.recipes.get(info["recipe"], 0) + 1
@@ -720,6 +739,8 @@ class _Stats:
             "classes": self.classes,
             "photometric_mad": {"median": float(np.median(self.mad)) if self.mad else None,
                                 "max": float(np.max(self.mad)) if self.mad else None, "frames": len(self.mad)},
+            "photometric_ncc": {"median": float(np.median(self.ncc)) if self.ncc else None,
+                                "min": float(np.min(self.ncc)) if self.ncc else None, "frames": len(self.ncc)},
             "cameras": list(self.cameras.values()),
         }
 
@@ -827,6 +848,8 @@ def validate(root, opts: ValidateOptions | None = None, progress: bool = False) 
                 thumbs.append((r["where"], r["thumb"]))
 
     workers = opts.workers or os.cpu_count() or 1
+    # a reader process costs ~1 s to start: only worth it for ~100 frames (or a few shards) each
+    workers = max(1, min(workers, (len(folder_frames) + 50 * len(shard_files)) // 100))
     bar = None
     if progress:
         from rich.progress import Progress

@@ -1,27 +1,33 @@
-"""Collision shapes of meshes: a list of convex pieces, cached on disk and in memory.
+"""Collision shapes of meshes: lists of convex pieces, cached in memory (and on disk when slow).
 
 MuJoCo collides every mesh geom as its convex hull, so a cup's hull would be a solid cylinder.
 Hollow shapes (``hiss_gen.assets.is_hollow``) are therefore split into convex pieces:
 
-* ``sectors`` (default for procedural meshes): cut the mesh by horizontal planes into z-slabs
-  (extra cuts just above every upward-facing flat face, e.g. a cup's inner floor), split each slab
-  that has a cavity on the z axis into K angular sectors, and take the convex hull of the mesh
-  clipped to each cell; then merge vertically adjacent pieces while their joint hull is barely
-  larger. The hull of ``mesh ∩ cell`` contains that part of the solid (its extreme points are
-  clipped surface points or cell corners inside the solid, both included), so **the union of
-  the pieces contains the true mesh**: nothing can sink into the true surface further than into
-  the collision pieces. Pieces only add volume: the chord of each sector over the cavity
-  (at most ``sector_fill``, 2 mm by default) and what merging accepts. It costs about 0.05 s per
-  shape, so every randomised instance gets its own exact decomposition; there is no canonical
-  shape to approximate.
+* ``sectors`` (default for procedural meshes): cut into z-slabs (extra cuts just above every
+  upward-facing flat face, e.g. a cup's inner floor); a slab with a cavity on the z axis is
+  split into K angular sectors, then vertically adjacent pieces are merged while their joint
+  hull stays close to the surface. Every piece contains the part of the solid in its cell, so
+  **the union of the pieces contains the true mesh**: nothing can sink into the true surface
+  further than into the collision pieces. They only add volume: the chord of each sector across
+  the cavity (``sector_fill``) and what merging accepts (``merge_fill``, 1 mm). Lathe bodies
+  (every revolved vessel; recognised from the mesh itself) are cut in their 2-D (r, z)
+  profile, exactly (see :func:`_lathe_pieces`); other bodies (a mug's handle) are clipped in
+  3-D (:func:`_clip_pieces`). 20 to 80 ms per shape, so every randomised instance gets its own
+  exact decomposition: there is no canonical base shape to approximate, and nothing to bin.
 * ``coacd`` (default for imported files, whose shapes can be anything): CoACD on the exact mesh
-  (no voxel remesh when the mesh is watertight), 4.5 to 10 s per shape, cached by content hash.
+  (no voxel remesh when the mesh is watertight), 4.5 to 10 s per shape, cached on disk by
+  content hash, so each imported shape is decomposed once.
 
-Solid shapes use one piece, their convex hull.
+Solid shapes use one piece, their convex hull (lathe bodies: the hull of the 2-D profile hull on
+a circumscribed polygon, a superset at most ``hull_bulge`` larger with far fewer vertices).
 
 Pieces are in the unscaled object frame; an instance's ``scale`` (per axis) is applied to their
-vertices, which keeps each piece convex. The cache key is ``mesh_key(ref)`` plus the settings
-that change the result, the npz is written atomically; the in-memory cache is a small LRU.
+vertices, which keeps each piece convex. Internally a decomposition is a list of *templates*
+(vertices, faces, angles): the piece turned about z by each angle; the K sectors of a lathe
+slab are one template, so MuJoCo processes one mesh for them. The cache key is
+``mesh_key(ref)`` plus the settings that change the result; decompositions that took longer
+than ``disk_cache_min_s`` (CoACD always) are also written as npz (atomically, via
+:mod:`hiss_gen.io`): recomputing a 30 ms decomposition is as fast as reading it back.
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ from __future__ import annotations
 import hashlib
 import json
 import threading
+import time
 import warnings
 from collections import OrderedDict
 from pathlib import Path
@@ -38,19 +45,21 @@ import numpy as np
 from hiss_gen.physics.config import SettleConfig
 
 Piece = tuple[np.ndarray, np.ndarray]  # vertices (n, 3) float64, faces (m, 3) int32
+Template = tuple[np.ndarray, np.ndarray, tuple[float, ...]]  # a piece and its turns about z (rad)
 
 #: Bumped when a decomposition algorithm changes, so stale cache files are not reused.
 DECOMPOSITION_VERSION = 1
 
 _LRU_SIZE = 512
 _lock = threading.Lock()
-_memory: OrderedDict[str, list[Piece]] = OrderedDict()
-_stats = {"memory_hits": 0, "disk_hits": 0, "computed": 0, "coacd_calls": 0}
+_memory: OrderedDict[str, list[Template]] = OrderedDict()
+_stats = {"memory_hits": 0, "disk_hits": 0, "computed": 0, "coacd_calls": 0, "disk_writes": 0}
 
 
 def cache_info() -> dict[str, int]:
     """Counters since the last :func:`clear_memory_cache`: ``memory_hits``, ``disk_hits``,
-    ``computed`` (decompositions made), ``coacd_calls`` and ``size`` (entries in memory)."""
+    ``computed`` (decompositions made), ``coacd_calls``, ``disk_writes`` and ``size``
+    (entries in memory)."""
     with _lock:
         return {**_stats, "size": len(_memory)}
 
@@ -73,7 +82,7 @@ def resolve_method(ref, hollow: bool, config: SettleConfig) -> str:
 
 
 def cache_path(ref, hollow: bool, config: SettleConfig | None = None) -> Path:
-    """The npz file that holds (or will hold) the decomposition of ``ref``."""
+    """The npz file that holds (or would hold) the decomposition of ``ref``."""
     config = config or SettleConfig()
     return config.collision_cache_dir() / f"{_cache_key(ref, hollow, config)}.npz"
 
@@ -97,10 +106,29 @@ def collision_parts(ref, hollow: bool, config: SettleConfig | None = None, mesh=
     ref : MeshRef. hollow : decompose (True) or use the convex hull (False).
     config : decomposition settings and cache folder (default ``SettleConfig()``).
     mesh : the already loaded ``trimesh.Trimesh`` of ``ref`` (saves loading it again).
-    Returns a list of (vertices (n, 3) float64, faces (m, 3) int32) convex hulls (outward
-    triangles), deterministic for the same mesh and settings. Do not modify the arrays: they are
-    shared with the in-memory cache (they are marked read-only).
+    Returns a list of (vertices (n, 3) float64, faces (m, 3) int32) convex hulls with outward
+    triangles, whose union contains the mesh; deterministic for the same mesh and settings.
     """
+    return expand(collision_templates(ref, hollow, config, mesh))
+
+
+def expand(templates: list[Template]) -> list[Piece]:
+    """Pieces of templates: each template's vertices turned about z by each of its angles."""
+    out = []
+    for v, f, angles in templates:
+        for a in angles:
+            out.append((v if a == 0.0 else np.ascontiguousarray(v @ _turn(a).T), f))
+    return out
+
+
+def _turn(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def collision_templates(ref, hollow: bool, config: SettleConfig | None = None, mesh=None) -> list[Template]:
+    """The cached decomposition of ``ref`` as templates (see the module docstring). The arrays
+    are shared with the cache and read-only."""
     config = config or SettleConfig()
     key = _cache_key(ref, hollow, config)
     with _lock:
@@ -109,9 +137,10 @@ def collision_parts(ref, hollow: bool, config: SettleConfig | None = None, mesh=
             _memory.move_to_end(key)
             _stats["memory_hits"] += 1
             return list(hit)
+    method = resolve_method(ref, hollow, config)
     path = config.collision_cache_dir() / f"{key}.npz"
-    pieces = _read_npz(path)
-    if pieces is not None:
+    templates = _read_npz(path)
+    if templates is not None:
         with _lock:
             _stats["disk_hits"] += 1
     else:
@@ -119,30 +148,51 @@ def collision_parts(ref, hollow: bool, config: SettleConfig | None = None, mesh=
             from hiss_gen.physics._assets import load_mesh
 
             mesh = load_mesh(ref)
-        method = resolve_method(ref, hollow, config)
-        if method == "hull":
-            pieces = [hull_piece(mesh, config)]
-        elif method == "sectors":
-            pieces = sector_decomposition(mesh, config)
-        else:
-            pieces = coacd_decomposition(mesh, config)
-        pieces = [p for p in pieces if p is not None]
-        _write_npz(path, pieces)
+        t0 = time.process_time()
+        templates = decompose(mesh, method, config)
         with _lock:
             _stats["computed"] += 1
-    for v, f in pieces:
+        if method == "coacd" or time.process_time() - t0 >= config.disk_cache_min_s:
+            _write_npz(path, templates)
+    for v, f, _ in templates:
         v.setflags(write=False)
         f.setflags(write=False)
     with _lock:
-        _memory[key] = pieces
+        _memory[key] = templates
         _memory.move_to_end(key)
         while len(_memory) > _LRU_SIZE:
             _memory.popitem(last=False)
-    return list(pieces)
+    return list(templates)
+
+
+def decompose(mesh, method: str, config: SettleConfig | None = None) -> list[Template]:
+    """Decompose ``mesh`` (object frame) by ``method`` (``hull``, ``sectors``, ``coacd``);
+    no caching. Returns templates."""
+    config = config or SettleConfig()
+    if method == "hull":
+        p = hull_piece(mesh, config)
+        return [] if p is None else [(p[0], p[1], (0.0,))]
+    if method == "sectors":
+        out: list[Template] = []
+        for body, prof in _bodies(mesh):
+            if prof is not None:
+                out += _lathe_pieces(body, prof, config)
+            else:
+                out += [(v, f, (0.0,)) for v, f in _clip_pieces(body, config)]
+        return out
+    if method == "coacd":
+        return [(v, f, (0.0,)) for v, f in coacd_decomposition(mesh, config)]
+    raise ValueError(f"unknown decomposition method {method!r}; allowed: hull, sectors, coacd")
+
+
+def sector_decomposition(mesh, config: SettleConfig | None = None) -> list[Piece]:
+    """The ``sectors`` decomposition of ``mesh`` (watertight, object frame: base at z = 0,
+    centred on z) as pieces whose union contains the solid. Deterministic."""
+    return expand(decompose(mesh, "sectors", config))
 
 
 # ---------------------------------------------------------------------------------------------
-# Convex hull of a point set
+# Convex hulls
 
 
 def convex_piece(points: np.ndarray) -> Piece | None:
@@ -157,10 +207,8 @@ def hull_piece(mesh, config: SettleConfig | None = None) -> Piece | None:
     revolved on a circumscribed polygon (a superset of the body, at most ``hull_bulge`` larger,
     with far fewer vertices than the 64 meridians); other bodies with their vertices."""
     config = config or SettleConfig()
-    bodies = [mesh] if revolved_profile(mesh) is not None else mesh.split(only_watertight=False)
     pts = []
-    for body in bodies or [mesh]:
-        prof = revolved_profile(body)
+    for body, prof in _bodies(mesh):
         if prof is None:
             pts.append(np.asarray(body.vertices, dtype=np.float64))
             continue
@@ -207,25 +255,40 @@ def _piece_from_hull(hull) -> Piece | None:
 
 
 # ---------------------------------------------------------------------------------------------
-# The sector decomposition
+# Bodies and lathe profiles
 
 
-def sector_decomposition(mesh, config: SettleConfig | None = None) -> list[Piece]:
-    """Exact conservative convex decomposition of a hollow object about its z axis.
+def _bodies(mesh) -> list:
+    """[(body mesh, revolved_profile(body) or None)]: the mesh itself when it is one lathe
+    body, else its connected bodies (a mug's cup and handle, a jar and its lid)."""
+    prof = revolved_profile(mesh)
+    if prof is not None:
+        return [(mesh, prof)]
+    return [(b, revolved_profile(b)) for b in split_bodies(mesh)]
 
-    mesh : watertight ``trimesh.Trimesh`` in the object frame (base at z = 0, centred on z).
-    Returns convex pieces whose union contains the solid (see the module docstring).
-    Each body of the mesh that is a polygonal surface of revolution (every lathe vessel) is cut
-    in its 2-D (r, z) profile (:func:`_lathe_pieces`, a few ms); any other body (a mug's handle,
-    an imported shape) is clipped in 3-D (:func:`_clip_pieces`). Deterministic.
-    """
-    config = config or SettleConfig()
-    bodies = [mesh] if revolved_profile(mesh) is not None else mesh.split(only_watertight=False)
-    pieces: list[Piece] = []
-    for body in bodies:
-        prof = revolved_profile(body)
-        pieces += _lathe_pieces(body, prof, config) if prof is not None else _clip_pieces(body, config)
-    return pieces
+
+def split_bodies(mesh) -> list:
+    """The connected bodies of a mesh (shared vertices), as new trimeshes, in order of their
+    first face (deterministic). Much faster than ``trimesh.Trimesh.split`` on lathe meshes."""
+    import trimesh
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    f = np.asarray(mesh.faces, dtype=np.int64)
+    n = len(mesh.vertices)
+    e = f[:, [0, 1, 1, 2]].reshape(-1, 2)
+    g = coo_matrix((np.ones(len(e), dtype=np.int8), (e[:, 0], e[:, 1])), shape=(n, n))
+    n_comp, label = connected_components(g, directed=False)
+    if n_comp <= 1:
+        return [mesh]
+    face_label = label[f[:, 0]]
+    order = np.unique(face_label, return_index=True)[1]
+    out = []
+    for lab in face_label[np.sort(order)]:
+        sub = f[face_label == lab]
+        used, inv = np.unique(sub, return_inverse=True)
+        out.append(trimesh.Trimesh(np.asarray(mesh.vertices)[used], inv.reshape(-1, 3), process=False))
+    return out
 
 
 def revolved_profile(mesh) -> tuple[np.ndarray, np.ndarray] | None:
@@ -258,31 +321,34 @@ def revolved_profile(mesh) -> tuple[np.ndarray, np.ndarray] | None:
         return None
     col = np.zeros(len(v), dtype=np.int64)
     col[~pole] = np.mod(np.round((th - ang[0]) / step), n_col).astype(np.int64)
-    # Profile points: the (r, z) of each vertex; each must appear once per meridian.
-    key = np.round(np.column_stack([r, v[:, 2]]) / 1e-9).astype(np.int64)
-    key[pole, 0] = 0
-    uniq, group, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    # Profile points: the (r, z) of each vertex (1 nm grid); each must appear once per meridian.
+    rq = np.where(pole, 0, np.round(r / 1e-9)).astype(np.int64)
+    zq = np.round((v[:, 2] - v[:, 2].min()) / 1e-9).astype(np.int64)
+    if rq.max() >= 2**31 or zq.max() >= 2**31:
+        return None
+    uniq, group, counts = np.unique(rq * 2**31 + zq, return_inverse=True, return_counts=True)
     group = group.ravel()
-    ring_groups = (uniq[:, 0] != 0)
-    if not (counts[ring_groups] == n_col).all():
+    on_axis = uniq < 2**31
+    if not (counts[~on_axis] == n_col).all():
         return None
     if len(np.unique(group[~pole] * n_col + col[~pole])) != int((~pole).sum()):
         return None
     # Order the profile by walking the edges of meridian 0 (and the poles).
     on0 = pole | (col == 0)
-    e = np.asarray(mesh.edges_unique)
+    e = f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
     e = e[on0[e[:, 0]] & on0[e[:, 1]]]
-    ge = group[e]
+    ge = np.sort(group[e], axis=1)
     ge = ge[ge[:, 0] != ge[:, 1]]
     n_groups = len(uniq)
+    ge = np.unique(ge[:, 0] * n_groups + ge[:, 1])
     adj: dict[int, list[int]] = {}
-    for a, b in np.unique(np.sort(ge, axis=1), axis=0):
-        adj.setdefault(int(a), []).append(int(b))
-        adj.setdefault(int(b), []).append(int(a))
+    for a, b in zip((ge // n_groups).tolist(), (ge % n_groups).tolist()):
+        adj.setdefault(a, []).append(b)
+        adj.setdefault(b, []).append(a)
     if len(adj) != n_groups or any(len(n) > 2 for n in adj.values()):
         return None
     ends = sorted(g for g, n in adj.items() if len(n) == 1)
-    if ends and (len(ends) != 2 or any(uniq[g, 0] != 0 for g in ends)):
+    if ends and (len(ends) != 2 or not all(on_axis[g] for g in ends)):
         return None
     order = [ends[0] if ends else 0]
     prev = -1
@@ -312,19 +378,19 @@ def revolved_profile(mesh) -> tuple[np.ndarray, np.ndarray] | None:
     first = np.zeros(n_groups, dtype=np.int64)
     first[group] = np.arange(len(v))
     ring = prof[first[np.asarray(order)]]
-    ring[uniq[np.asarray(order), 0] == 0, 0] = 0.0
+    ring[on_axis[np.asarray(order)], 0] = 0.0
     poly = shapely.Polygon(ring)
     if not poly.is_valid or poly.area <= 0:
         return None
     return ring, np.mod(ang[0] + step * np.arange(n_col), 2 * np.pi)
 
 
-def _lathe_pieces(mesh, profile, config: SettleConfig) -> list[Piece]:
+def _lathe_pieces(mesh, profile, config: SettleConfig) -> list[Template]:
     """Pieces of a surface of revolution from its 2-D profile.
 
     The profile polygon P is cut into z-strips; each strip's part is replaced by its 2-D convex
-    hull Q (containing it), vertically adjacent hulls are merged while the merged solid of
-    revolution is at most ``merge_tolerance`` larger (Pappus volumes), and each Q becomes 3-D
+    hull Q (containing it), vertically adjacent hulls are merged while the merged hull stays
+    within ``merge_fill`` of the true profile (Hausdorff distance), and each Q becomes 3-D
     pieces: the hull of Q's vertices on the meridians of a sector. For Q = conv of (rho_v, z_v)
     and the meridians u_k of a sector, hull{(rho_v u_k, z_v)} contains
     {(rho w, z) : (rho, z) in Q, w on a chord between neighbouring u_k} (a convex set; write
@@ -353,75 +419,103 @@ def _lathe_pieces(mesh, profile, config: SettleConfig) -> list[Piece]:
             prev = next((c for c in chains if c["strip"] == si - 1 and c["solid"] == solid
                          and c["last"].intersects(g)), None)
             if prev is not None:
+                true = shapely.union(prev["true"], g)
                 joint = shapely.union(prev["hull"], q).convex_hull
-                if _pappus(joint) <= (1.0 + config.merge_tolerance) * (_pappus(prev["hull"]) + _pappus(q)):
-                    prev.update(hull=joint, last=g, strip=si)
+                # How far the merged hull stands off the true profile (a gap others would see).
+                if shapely.hausdorff_distance(joint, true, densify=0.05) <= config.merge_fill:
+                    prev.update(hull=joint, true=true, last=g, strip=si)
                     continue
                 prev["strip"] = -2  # closed: the next strip's piece starts a new chain
-            chains.append({"solid": solid, "hull": q, "last": g, "strip": si})
+            chains.append({"solid": solid, "hull": q, "true": g, "last": g, "strip": si})
 
     k = _sector_count(rmax, config, n_col)
     per = n_col // k
     cos_a, sin_a = np.cos(ang), np.sin(ang)
-    pieces: list[Piece] = []
+    out: list[Template] = []
     for c in chains:
         qv = simplify_convex(np.asarray(c["hull"].exterior.coords)[:-1], config.hull_bulge)
         if c["solid"]:
             piece = convex_piece(revolve_points(qv, *_full_turn(float(qv[:, 0].max()), ang, config)))
             if piece is not None:
-                pieces.append(piece)
+                out.append((piece[0], piece[1], (0.0,)))
             continue
-        for j in range(k):
-            cols = np.arange(j * per, j * per + per + 1) % n_col
-            piece = convex_piece(revolve_points(qv, cos_a[cols], sin_a[cols]))
-            if piece is not None:
-                pieces.append(piece)
-    return pieces
+        # One sector's hull, turned about z for the others (the meridians are equally spaced).
+        cols = np.arange(per + 1)
+        piece = convex_piece(revolve_points(qv, cos_a[cols], sin_a[cols]))
+        if piece is not None:
+            out.append((piece[0], piece[1], tuple(float(j * per * 2 * np.pi / n_col) for j in range(k))))
+    return out
+
+
+_LOOKAHEAD = 24  # most edges one kept line may swallow (bounds the work per kept line)
 
 
 def simplify_convex(poly: np.ndarray, tol: float) -> np.ndarray:
-    """Fewer vertices for a convex polygon, never smaller: repeatedly drop the edge whose two
-    neighbours, extended, meet closest to it (at most ``tol`` m away) and put that meeting
-    point in its place. poly : (n, 2) float, counter-clockwise or clockwise, no repeated
-    closing point. Returns (m, 2), m <= n, a convex polygon containing ``poly``; points on the
-    axis (r = 0) stay on it (they are never moved off r = 0 by more than rounding)."""
-    p = [np.asarray(x, dtype=np.float64) for x in poly]
-    while len(p) > 3:
-        n = len(p)
-        best, best_h, best_pt = -1, tol, None
-        for i in range(n):
-            a, b, c, d = p[i - 1], p[i], p[(i + 1) % n], p[(i + 2) % n]
-            pt = _line_meet(a, b, c, d)
-            if pt is None:
-                continue
-            e = c - b
-            le = np.hypot(*e)
-            if le == 0:
-                continue
-            h = abs(e[0] * (pt[1] - b[1]) - e[1] * (pt[0] - b[0])) / le
-            if h <= best_h and pt[0] >= -1e-12:
-                best, best_h, best_pt = i, h, pt
-        if best < 0:
+    """Fewer vertices for a convex polygon, never smaller.
+
+    A convex polygon is the intersection of the half-planes of its edges; the intersection of
+    a subset of them contains it. Walking the edges from the longest, each kept edge's line is
+    extended over the following edges as long as it meets the next candidate's line within
+    ``tol`` m of the polygon. poly : (n, 2) float, either orientation, no repeated closing
+    point. Returns (m, 2), m <= n: the vertices of the kept lines' intersection, convex,
+    containing ``poly``; no vertex is moved to r < 0 (the axis side of a profile)."""
+    p0 = np.asarray(poly, dtype=np.float64)
+    n = len(p0)
+    if n <= 4 or tol <= 0:
+        return p0.copy()
+    e0 = np.roll(p0, -1, axis=0) - p0  # edge i: p[i] -> p[i + 1]
+    start = int(np.argmax(np.hypot(e0[:, 0], e0[:, 1])))
+    p, e = np.roll(p0, -start, axis=0), np.roll(e0, -start, axis=0)
+    # Lines and vertices twice over, so a chain may wrap past the start.
+    P, E = np.vstack([p, p]), np.vstack([e, e])
+    kept = [0]
+    while True:
+        i = kept[-1]
+        ks = np.arange(i + 2, min(i + 2 + _LOOKAHEAD, n + 1))  # candidates (n: the first line)
+        if not len(ks):
             break
-        i = best
-        p[i] = best_pt
-        del p[(i + 1) % n]
-    out = np.array(p)
+        x, t = _meets(P[i], E[i], P[ks], E[ks])
+        # Gap: distance from the meeting point to the skipped boundary, vertices i+1 .. k.
+        seg_a, seg_b = P[i + 1: ks[-1]], P[i + 2: ks[-1] + 1]
+        d = _point_segment_dist(x[:, None, :], seg_a[None], seg_b[None])  # (k, segment)
+        upto = np.arange(len(seg_a))[None, :] < (ks - i - 1)[:, None]
+        gap = np.where(upto, d, np.inf).min(axis=1)
+        ok = np.isfinite(t) & (t >= 1.0) & (x[:, 0] >= -1e-12) & (gap <= tol)
+        bad = np.flatnonzero(~ok)
+        k = int(ks[bad[0]] - 1) if len(bad) else int(ks[-1])
+        k = max(k, i + 1)
+        if k >= n:
+            break
+        kept.append(k)
+    if len(kept) < 3:
+        return p0.copy()
+    out = []
+    for a_, b_ in zip(kept, kept[1:] + kept[:1]):
+        x, t = _meets(P[a_], E[a_], P[b_][None], E[b_][None])
+        if not np.isfinite(t[0]):
+            return p0.copy()
+        out.append(x[0])
+    out = np.array(out)
     out[:, 0] = np.maximum(out[:, 0], 0.0)
     return out
 
 
-def _line_meet(a, b, c, d):
-    """Where the ray a->b extended past b meets the ray d->c extended past c, or None."""
-    r, s_ = b - a, c - d
-    den = r[0] * s_[1] - r[1] * s_[0]
-    if abs(den) < 1e-18:
-        return None
-    t = ((d[0] - a[0]) * s_[1] - (d[1] - a[1]) * s_[0]) / den
-    u = ((d[0] - a[0]) * r[1] - (d[1] - a[1]) * r[0]) / den
-    if t < 1.0 or u < 1.0:  # the lines meet behind the edge: dropping it would shrink the polygon
-        return None
-    return a + t * r
+def _meets(p0, d0, p1, d1):
+    """Where the line p0 + t d0 meets each line p1[k] + u d1[k] (2-D): (points (k, 2), t (k,)),
+    t = inf for parallel lines."""
+    den = d0[0] * d1[:, 1] - d0[1] * d1[:, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = ((p1[:, 0] - p0[0]) * d1[:, 1] - (p1[:, 1] - p0[1]) * d1[:, 0]) / den
+    t = np.where(np.abs(den) < 1e-18, np.inf, t)
+    return p0 + np.where(np.isfinite(t), t, 0.0)[:, None] * d0, t
+
+
+def _point_segment_dist(x, a, b):
+    """Distances between points x (..., 2) and segments a -> b (..., 2), broadcast."""
+    ab = b - a
+    t = np.clip(((x - a) * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-30), 0.0, 1.0)
+    q = a + t[..., None] * ab
+    return np.hypot(q[..., 0] - x[..., 0], q[..., 1] - x[..., 1])
 
 
 def revolve_points(qv: np.ndarray, cos_a: np.ndarray, sin_a: np.ndarray) -> np.ndarray:
@@ -443,6 +537,8 @@ def _full_turn(rmax: float, ang: np.ndarray, config: SettleConfig):
     rmax (1 / cos(pi / n) - 1) <= ``config.hull_bulge``; the mesh's own meridians (exact, no
     bulge) when that would need as many."""
     n_col = len(ang)
+    if config.hull_bulge <= 0:
+        return np.cos(ang), np.sin(ang)
     need = np.pi / np.arccos(1.0 / (1.0 + config.hull_bulge / max(rmax, 1e-9)))
     n = int(8 * np.ceil(need / 8))
     if n >= n_col:
@@ -463,11 +559,6 @@ def _sector_count(rmax: float, config: SettleConfig, n_col: int | None = None) -
     if not ok:
         return n_col
     return next((d for d in ok if d >= need), ok[-1])
-
-
-def _pappus(q) -> float:
-    """Volume (m^3) of the full revolution of a 2-D (r, z) polygon: 2 pi * area * centroid r."""
-    return 2 * np.pi * q.area * q.centroid.x if q.area > 0 else 0.0
 
 
 def _clip_pieces(mesh, config: SettleConfig) -> list[Piece]:
@@ -627,29 +718,41 @@ def coacd_decomposition(mesh, config: SettleConfig | None = None) -> list[Piece]
 
 
 # ---------------------------------------------------------------------------------------------
-# Disk cache
+# Disk cache: one npz per decomposition, all templates concatenated.
 
 
-def _read_npz(path: Path) -> list[Piece] | None:
+def _read_npz(path: Path) -> list[Template] | None:
     if not path.is_file():
         return None
     try:
         with np.load(path) as z:
-            n = int(z["count"])
-            return [(np.array(z[f"v{i}"], dtype=np.float64), np.array(z[f"f{i}"], dtype=np.int32))
-                    for i in range(n)]
+            v, f = np.array(z["vertices"], dtype=np.float64), np.array(z["faces"], dtype=np.int32)
+            vo, fo, ao = z["vertex_offsets"], z["face_offsets"], z["angle_offsets"]
+            ang = np.array(z["angles"], dtype=np.float64)
     except Exception:  # a corrupt cache file is recomputed, never trusted
         return None
+    return [(v[vo[i]: vo[i + 1]].copy(), f[fo[i]: fo[i + 1]].copy(),
+             tuple(float(x) for x in ang[ao[i]: ao[i + 1]])) for i in range(len(vo) - 1)]
 
 
-def _write_npz(path: Path, pieces: list[Piece]) -> None:
+def _write_npz(path: Path, templates: list[Template]) -> None:
     from hiss_gen.io import atomic_write_with
 
-    arrays = {"count": np.array(len(pieces))}
-    for i, (v, f) in enumerate(pieces):
-        arrays[f"v{i}"] = v
-        arrays[f"f{i}"] = f
+    def offsets(parts):
+        return np.cumsum([0] + [len(x) for x in parts]).astype(np.int64)
+
+    vs, fs, angs = [t[0] for t in templates], [t[1] for t in templates], [t[2] for t in templates]
+    arrays = {
+        "vertices": np.concatenate(vs) if vs else np.zeros((0, 3)),
+        "faces": np.concatenate(fs).astype(np.int32) if fs else np.zeros((0, 3), np.int32),
+        "angles": np.array([a for x in angs for a in x], dtype=np.float64),
+        "vertex_offsets": offsets(vs),
+        "face_offsets": offsets(fs),
+        "angle_offsets": offsets(angs),
+    }
     try:
         atomic_write_with(path, lambda tmp: np.savez(tmp, **arrays))
+        with _lock:
+            _stats["disk_writes"] += 1
     except OSError as e:  # a read-only cache must not stop generation
         warnings.warn(f"could not write collision cache {path.parent}: {e}", stacklevel=3)

@@ -97,8 +97,13 @@ class SettleConfig:
     """Each object starts with a random angular velocity up to this (rad/s), drawn from the rng
     passed to ``settle``, so exactly balanced stacks do not stay balanced by symmetry."""
     resettle: bool = True
-    """After removing dropped objects, simulate the rest once more when a removed object was
-    near a kept one (it may have been holding it up)."""
+    """After removing objects, simulate the rest again when a removed object was near a kept
+    one (it may have been holding it up, or pushing into it)."""
+    max_passes: int = 3
+    """Most simulation passes (the first plus re-settles after removals)."""
+    retire_below: float = 0.05
+    """An object whose centre of mass falls this far (m) below the lowest support top can reach
+    no support any more: its contacts are switched off and it no longer keeps the run awake."""
 
     # --- judging the rest state -------------------------------------------------------------
     rest_gap: float = 0.002
@@ -109,6 +114,10 @@ class SettleConfig:
     max_overhang: float = 0.0
     """The object's centre of mass may lie at most this far (m) outside its support rectangle
     (0: the centre of mass must be over the surface)."""
+    max_penetration: float = 0.001
+    """Two kept objects whose collision shapes interpenetrate deeper than this (m, MuJoCo's
+    contact distance) at the end: the later one in scene order is removed. The collision
+    shapes contain the true meshes, so the true meshes interpenetrate no deeper."""
     rest_speed: float = 0.01
     """Linear speed (m/s) of the body (and ``rest_speed / 0.05`` rad/s angular) above which a
     body counts as still moving at the end and is dropped."""
@@ -118,7 +127,7 @@ class SettleConfig:
     """Collision decomposition of hollow objects: ``sectors`` (fast exact cut into z-slabs and
     angular sectors, see :mod:`hiss_gen.physics.collision`), ``coacd``, or ``auto`` (sectors
     for procedural meshes, CoACD for imported files)."""
-    sector_fill: float = 0.002
+    sector_fill: float = 0.01
     """``sectors``: the largest depth (m) by which a sector's chord may fill a cavity; sets the
     number of angular sectors from the object's radius."""
     min_sectors: int = 8
@@ -127,9 +136,12 @@ class SettleConfig:
     """``sectors``: most angular sectors of a hollow slab."""
     slab_height: float = 0.015
     """``sectors``: the tallest z-slab (m) before merging."""
+    merge_fill: float = 0.001
+    """``sectors`` on lathe bodies: merge vertically adjacent pieces while the merged hull stands
+    at most this far (m) off the true profile (what merging may add, inside or out)."""
     merge_tolerance: float = 0.1
-    """``sectors``: merge vertically adjacent pieces while the merged hull's volume exceeds the
-    sum of the two hulls by at most this fraction."""
+    """``sectors`` on other bodies (3-D clipping): merge vertically adjacent pieces while the
+    merged hull's volume exceeds the sum of the two hulls by at most this fraction."""
     hull_bulge: float = 0.00025
     """How much (m) a revolved piece's circumscribed polygon may stand out of the true surface
     of revolution (fewer hull vertices: faster compile and contacts)."""
@@ -139,6 +151,9 @@ class SettleConfig:
     """``coacd``: most convex pieces per shape (-1: no limit)."""
     coacd_seed: int = 0
     """``coacd``: its internal random seed (fixed, so decompositions are reproducible)."""
+    disk_cache_min_s: float = 0.25
+    """Also write a decomposition to the disk cache when it took at least this much CPU (s);
+    CoACD results are always written. Faster ones are only kept in memory."""
     cache_dir: str | None = None
     """Where decompositions are cached (npz); None: ``$HISS_GEN_CACHE/collision``, default
     ``~/.cache/hiss_gen/collision``."""
@@ -191,8 +206,8 @@ class SettleConfig:
     def decomposition_settings(self, method: str) -> dict:
         """The fields that change a ``method`` decomposition (part of its cache key)."""
         if method == "sectors":
-            names = ("sector_fill", "min_sectors", "max_sectors", "slab_height", "merge_tolerance",
-                     "hull_bulge")
+            names = ("sector_fill", "min_sectors", "max_sectors", "slab_height", "merge_fill",
+                     "merge_tolerance", "hull_bulge")
         elif method == "coacd":
             names = ("coacd_threshold", "coacd_max_hulls", "coacd_seed")
         else:

@@ -2,7 +2,7 @@
 
 * Room shell and furniture parts are static world geoms: ``box``/``wall``/``quad``/``cylinder``/
   ``sphere`` primitives become exact MuJoCo primitives (a wall with a window is four boxes, a
-  one-sided quad a 1 cm box under its face); any other mesh collides as its convex hull.
+  one-sided quad a 20 cm slab behind its face); any other mesh collides as its convex hull.
 * Each object is a body with a free joint and one mesh geom per convex collision piece
   (:func:`hiss_gen.physics.collision.collision_parts`), the instance's per-axis ``scale`` applied
   to the piece vertices. Mass, centre of mass and full inertia are set explicitly from the
@@ -19,18 +19,19 @@ import numpy as np
 from hiss_gen.physics.config import SettleConfig
 
 _BOX_FAMILIES = ("box", "wall", "quad", "cylinder", "sphere")
-_QUAD_THICKNESS = 0.01  # m: a one-sided quad (floor) collides as a slab this thick below it
+_QUAD_THICKNESS = 0.2  # m: a one-sided quad (a floor) is a slab this thick behind it: no tunnelling
 
 
 @dataclass
 class ObjectBody:
     """One object's physical data. ``mesh``: the scaled true mesh in the object frame;
-    ``pieces``: scaled convex collision pieces (vertices (n, 3) float64, faces (m, 3) int32);
-    ``mass`` kg, ``com`` (3,) m and ``inertia`` (3, 3) kg m^2 about the com, object frame."""
+    ``templates``: scaled convex collision pieces as (vertices (n, 3) float64, faces (m, 3)
+    int32, turns about z in rad) (see :mod:`hiss_gen.physics.collision`); ``mass`` kg, ``com``
+    (3,) m and ``inertia`` (3, 3) kg m^2 about the com, object frame."""
 
     name: str
     mesh: object
-    pieces: list
+    templates: list
     density: float
     mass: float
     com: np.ndarray
@@ -66,15 +67,17 @@ def density_for(material, config: SettleConfig, family: str | None = None) -> fl
 def object_body(obj, config: SettleConfig) -> ObjectBody:
     """Load an ObjectInstance's mesh, scale it, and get its collision pieces and inertia."""
     from hiss_gen.physics._assets import is_hollow, load_mesh
-    from hiss_gen.physics.collision import collision_parts
+    from hiss_gen.physics.collision import collision_templates, expand
 
     mesh = load_mesh(obj.mesh)
     hollow = _is_hollow(obj.family, is_hollow)
-    pieces = collision_parts(obj.mesh, hollow, config, mesh=mesh)
+    templates = collision_templates(obj.mesh, hollow, config, mesh=mesh)
     scale = np.asarray(obj.scale, dtype=np.float64)
     if not np.allclose(scale, 1.0):
         mesh.apply_transform(np.diag([*scale, 1.0]))
-    pieces = [(v * scale, f) for v, f in pieces]
+        if scale[0] != scale[1]:  # turning about z and a non-uniform x/y scale do not commute
+            templates = [(v, f, (0.0,)) for v, f in expand(templates)]
+        templates = [(v * scale, f, a) for v, f, a in templates]
     rho = density_for(obj.material, config, obj.family)
     mesh.density = rho
     props = mesh.mass_properties
@@ -89,7 +92,7 @@ def object_body(obj, config: SettleConfig) -> ObjectBody:
         mass = float(props["mass"])
         com = np.asarray(props["center_mass"], dtype=np.float64)
         inertia = np.asarray(props["inertia"], dtype=np.float64)
-    return ObjectBody(obj.name, mesh, pieces, rho, mass, com, inertia)
+    return ObjectBody(obj.name, mesh, templates, rho, mass, com, inertia)
 
 
 def _is_hollow(family: str, is_hollow) -> bool:
@@ -144,15 +147,17 @@ def build_model(scene, config: SettleConfig | None = None, objects=None, bodies=
         b.ipos = ob.com
         i = ob.inertia
         b.fullinertia = [i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]]
-        for k, (v, f) in enumerate(ob.pieces):
+        for k, (v, f, turns) in enumerate(ob.templates):
             mname = f"{obj.name}/{k}"
             spec.add_mesh(name=mname, uservert=np.ascontiguousarray(v, dtype=np.float64).ravel().tolist(),
                           userface=np.ascontiguousarray(f, dtype=np.int32).ravel().tolist())
-            b.add_geom(
-                type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mname,
-                condim=config.condim, friction=list(config.friction), solref=list(config.solref),
-                solimp=[*config.solimp, 0.5, 2.0], margin=config.margin,
-            )
+            for a in turns:  # one mesh, one geom per turn about the body's z axis
+                b.add_geom(
+                    type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mname,
+                    quat=[float(np.cos(a / 2)), 0.0, 0.0, float(np.sin(a / 2))],
+                    condim=config.condim, friction=list(config.friction), solref=list(config.solref),
+                    solimp=[*config.solimp, 0.5, 2.0], margin=config.margin,
+                )
     model = spec.compile()
     return BuiltModel(spec, model, built, collision_s, n_static)
 

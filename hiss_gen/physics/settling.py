@@ -37,12 +37,17 @@ class SettleReport:
     geoms: int
     gaps: dict = field(default_factory=dict)
     """{kept name: lowest point minus support top (m)}."""
+    final_poses: dict = field(default_factory=dict)
+    """{name: Pose} where every simulated object ended (dropped ones too; for inspection)."""
+    speeds: dict = field(default_factory=dict)
+    """{kept name: (linear m/s, angular rad/s)} at the end."""
 
     def to_dict(self) -> dict:
         """JSON-able dict (dropped objects as dicts)."""
         d = {k: getattr(self, k) for k in self.__dataclass_fields__}
         d["dropped"] = [x.model_dump() for x in self.dropped]
         d["kept"] = list(self.kept)
+        d["final_poses"] = {k: p.model_dump() for k, p in self.final_poses.items()}
         return d
 
 
@@ -55,47 +60,56 @@ def settle(scene, rng: np.random.Generator, config: SettleConfig | None = None):
     ``settled=True``, dropped objects appended to ``scene.dropped``; SettleReport).
     Objects are removed (and recorded as DroppedObject with a reason) when their centre of
     mass is over no support surface, their lowest point ends more than ``max_below`` under it or
-    more than ``rest_gap`` above it (resting on another object), or they are still moving.
+    more than ``rest_gap`` above it (resting on another object), they are still moving, or their
+    collision shapes interpenetrate a kept object's by more than ``max_penetration``. When a
+    removed object was near a kept one, the kept ones are settled again without it (at most
+    ``max_passes`` passes).
     """
     from hiss_gen.physics.model import build_model
-    from hiss_gen.spec import Pose
+    from hiss_gen.spec import DroppedObject, Pose
 
     config = config or SettleConfig()
     t_wall, t_cpu = time.perf_counter(), time.process_time()
     spin = _draw_spin(len(scene.objects), rng, config.initial_spin)
 
-    built = build_model(scene, config)
-    collision_s = built.collision_s
-    bodies = {b.name: b for b in built.objects}
     objects = list(scene.objects)
-    state, stats = _run(built, config, spin)
-    verdicts = _judge(scene, objects, state, bodies, config)
-    passes, geoms = 1, int(built.model.ngeom)
-    sim_time, steps, sim_s, asleep = stats
-
-    dropped = [(o, v[1]) for o, v in zip(objects, verdicts) if v[0] is None]
-    if dropped and config.resettle and _touches_kept(objects, verdicts, state, bodies):
-        keep = [(o, st) for o, st, v in zip(objects, state, verdicts) if v[0] is not None]
-        moved = [o.model_copy(update={"pose": _pose(st[0], st[1], Pose)}) for o, st in keep]
-        built2 = build_model(scene, config, objects=moved, bodies=bodies)
-        state2, stats2 = _run(built2, config, np.zeros((len(moved), 3)))
-        verdicts2 = _judge(scene, moved, state2, bodies, config)
-        dropped += [(o, v[1]) for o, v in zip(moved, verdicts2) if v[0] is None]
-        objects, state, verdicts = moved, state2, verdicts2
+    bodies: dict = {}
+    dropped: list = []  # (object, reason)
+    final_poses: dict = {}
+    collision_s = sim_time = sim_s = 0.0
+    steps = passes = geoms = 0
+    asleep = False
+    while True:
+        built = build_model(scene, config, objects=objects, bodies=bodies)
+        bodies.update({b.name: b for b in built.objects})
+        collision_s += built.collision_s
+        state, (t_sim, n_steps, cpu_sim, asleep) = _run(built, scene, config, spin if passes == 0 else None)
         passes += 1
-        sim_time += stats2[0]
-        steps += stats2[1]
-        sim_s += stats2[2]
-        asleep = stats2[3]
+        geoms = max(geoms, int(built.model.ngeom))
+        sim_time, steps, sim_s = sim_time + t_sim, steps + n_steps, sim_s + cpu_sim
+        verdicts = _judge(scene, objects, state, bodies, config)
+        for (i, j), depth in _deep_contacts(built, state, config.max_penetration):
+            if verdicts[i][0] is not None and verdicts[j][0] is not None:
+                verdicts[j] = (None, f"interpenetrates {objects[i].name} by {depth * 1000:.1f} mm")
+        for o, st in zip(objects, state):
+            final_poses[o.name] = _pose(st[0], st[1], Pose)
+        gone = [(o, v[1]) for o, v in zip(objects, verdicts) if v[0] is None]
+        dropped += gone
+        again = (gone and config.resettle and passes < config.max_passes
+                 and _touches_kept(objects, verdicts, state, bodies))
+        if not again:
+            break
+        objects = [o.model_copy(update={"pose": final_poses[o.name]})
+                   for o, v in zip(objects, verdicts) if v[0] is not None]
+        spin = None
 
-    from hiss_gen.spec import DroppedObject
-
-    kept_objs, gaps = [], {}
-    for obj, st, (sup, gap) in zip(objects, state, verdicts):
+    kept_objs, gaps, speeds = [], {}, {}
+    for obj, (sup, gap), st in zip(objects, verdicts, state):
         if sup is None:
             continue
+        speeds[obj.name] = (float(np.linalg.norm(st[2])), float(np.linalg.norm(st[3])))
         kept_objs.append(obj.model_copy(update={
-            "pose": _pose(st[0], st[1], Pose),
+            "pose": final_poses[obj.name],
             "mass": float(bodies[obj.name].mass),
             "support": sup,
         }))
@@ -111,6 +125,7 @@ def settle(scene, rng: np.random.Generator, config: SettleConfig | None = None):
         steps=int(steps), passes=passes, asleep=bool(asleep),
         wall_s=time.perf_counter() - t_wall, cpu_s=time.process_time() - t_cpu,
         collision_s=float(collision_s), sim_s=float(sim_s), geoms=geoms, gaps=gaps,
+        final_poses=final_poses, speeds=speeds,
     )
     return out, report
 
@@ -122,34 +137,76 @@ def _draw_spin(n: int, rng: np.random.Generator, magnitude: float) -> np.ndarray
     return axis * rng.uniform(0.0, magnitude, size=(n, 1))
 
 
-def _run(built, config: SettleConfig, spin: np.ndarray):
-    """Step the model until all trees sleep (after ``min_time``) or ``max_time``.
+def _run(built, scene, config: SettleConfig, spin: np.ndarray | None):
+    """Step the model until every tree still in play sleeps (after ``min_time``) or
+    ``max_time``. Objects that fall ``retire_below`` under the lowest support top are retired:
+    their contacts are switched off and they no longer count (they can reach no support).
 
-    Returns (per object (pos (3,), quat (4,), linear vel (3,), angular vel (3,)),
-    (sim time s, steps, CPU s, all asleep))."""
+    Returns (per object (pos (3,), quat (4,), linear vel (3,), angular vel (3,)) at the end,
+    or where it was retired; (sim time s, steps, CPU s, all in play asleep))."""
     import mujoco
 
     m = built.model
     d = mujoco.MjData(m)
-    for i in range(len(built.objects)):
-        d.qvel[6 * i + 3: 6 * i + 6] = spin[i]
+    n = len(built.objects)
+    if spin is not None:
+        for i in range(n):
+            d.qvel[6 * i + 3: 6 * i + 6] = spin[i]
     mujoco.mj_forward(m, d)
+    floor = min((s.center[2] for s in scene.supports), default=-np.inf) - config.retire_below
+    trees = m.body_treeid[1: n + 1]
+    active = np.ones(n, dtype=bool)
+    frozen: dict[int, tuple] = {}
     t0 = time.process_time()
     steps = 0
     asleep = False
     while d.time < config.max_time - 1e-12:
         mujoco.mj_step(m, d, nstep=config.check_every)
         steps += config.check_every
-        if d.time >= config.min_time and d.ntree_awake == 0:
+        for i in np.flatnonzero(active & (d.xipos[1: n + 1, 2] < floor)):
+            frozen[i] = _body_state(d, i)
+            active[i] = False
+            g = m.body_geomadr[i + 1]
+            m.geom_contype[g: g + m.body_geomnum[i + 1]] = 0
+            m.geom_conaffinity[g: g + m.body_geomnum[i + 1]] = 0
+        if d.time >= config.min_time and not d.tree_awake[trees[active]].any():
             asleep = True
             break
     sim_s = time.process_time() - t0
-    state = []
-    for i in range(len(built.objects)):
-        q = d.qpos[7 * i: 7 * i + 7]
-        v = d.qvel[6 * i: 6 * i + 6]
-        state.append((q[:3].copy(), q[3:].copy(), v[:3].copy(), v[3:].copy()))
+    state = [frozen[i] if i in frozen else _body_state(d, i) for i in range(n)]
     return state, (float(d.time), steps, sim_s, asleep)
+
+
+def _body_state(d, i: int):
+    q = d.qpos[7 * i: 7 * i + 7]
+    v = d.qvel[6 * i: 6 * i + 6]
+    return (q[:3].copy(), q[3:].copy(), v[:3].copy(), v[3:].copy())
+
+
+def _deep_contacts(built, state, limit: float) -> list:
+    """[((i, j), depth m)] object pairs (i < j, indices into ``built.objects``) whose collision
+    pieces interpenetrate deeper than ``limit`` at the end state, deepest first. Contacts are
+    recomputed from the final poses in fresh data (every tree awake)."""
+    import mujoco
+
+    m = built.model
+    n = len(built.objects)
+    d = mujoco.MjData(m)
+    for i, (pos, quat, _, _) in enumerate(state):
+        d.qpos[7 * i: 7 * i + 3] = pos
+        d.qpos[7 * i + 3: 7 * i + 7] = quat
+    mujoco.mj_forward(m, d)
+    deepest: dict = {}
+    for k in range(d.ncon):
+        c = d.contact[k]
+        b1, b2 = m.geom_bodyid[c.geom1] - 1, m.geom_bodyid[c.geom2] - 1
+        if b1 < 0 or b2 < 0 or b1 == b2 or b1 >= n or b2 >= n:
+            continue
+        depth = -(float(c.dist))
+        if depth > limit:
+            key = (min(b1, b2), max(b1, b2))
+            deepest[key] = max(deepest.get(key, 0.0), depth)
+    return sorted(deepest.items(), key=lambda kv: (-kv[1], kv[0]))
 
 
 def _pose(pos, quat, Pose):

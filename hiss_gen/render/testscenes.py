@@ -149,9 +149,53 @@ def glass_on_table_scene(rig: StereoRig, glass: Material | None = None, cup_radi
         mesh=MeshRef(source="procedural", family="cup",
                      params={"radius": cup_radius, "height": cup_height, "wall": 0.003, "base": 0.008,
                              "base_ratio": 0.85}),
-        pose=pose((0.0, 0.0, table_top)), material=glass or clear_glass(), support="table")
+        pose=pose((0.0, 0.0, table_top + 0.001)), material=glass or clear_glass(), support="table")
     target = np.array([0.0, 0.0, table_top + cup_height * 0.45])
     ang = np.radians(35.0)
     eye = target + camera_distance * np.array([0.0, -np.cos(ang), np.sin(ang)])
     return (_scene(rig, shapes=[table, wall], objects=[cup], lights=[ceiling_light(2.6)]),
             _view(look_at_cv(eye, target), target))
+
+
+def pixel_rays(k) -> np.ndarray:
+    """(H, W, 3) float64 OpenCV camera-frame ray directions with z = 1 through the pixel centres
+    of intrinsics ``k`` (so a hit at parameter t has planar depth t)."""
+    u, v = np.meshgrid(np.arange(k.width, dtype=np.float64), np.arange(k.height, dtype=np.float64))
+    return np.stack([(u - k.cx) / k.fx, (v - k.cy) / k.fy, np.ones_like(u)], axis=-1)
+
+
+def ncc(a, b) -> float:
+    """Normalised cross-correlation of two equally shaped arrays."""
+    a = np.asarray(a, np.float64) - np.mean(a)
+    b = np.asarray(b, np.float64) - np.mean(b)
+    return float((a * b).sum() / np.sqrt((a * a).sum() * (b * b).sum()))
+
+
+def dot_pattern_png(path, spacing: int = 40, radius: int = 7, size=(1600, 1000)) -> str:
+    """Write a coarse grid of discs (a test projector pattern whose dots are resolved even at
+    160x90) to ``path``; returns the path as str."""
+    import cv2
+
+    w, h = size
+    yy, xx = np.mgrid[0:h, 0:w]
+    dx, dy = (xx % spacing) - spacing / 2, (yy % spacing) - spacing / 2
+    img = np.where(dx * dx + dy * dy <= radius * radius, 255, 0).astype(np.uint8)
+    cv2.imwrite(str(path), img)
+    return str(path)
+
+
+def count_dots(img: np.ndarray, region: np.ndarray, reference: np.ndarray, rel: float = 0.3) -> float:
+    """Projector dots per pixel of ``region`` in a linear IR image.
+
+    A dot is a 3x3 local maximum (after a 0.7 px Gaussian) standing out of its 5x5 minimum by
+    more than ``rel`` x the median contrast of the clear dots in ``reference`` (boolean mask,
+    e.g. the bare table), so Monte Carlo speckle does not count."""
+    import cv2
+
+    s = cv2.GaussianBlur(np.asarray(img, np.float32), (0, 0), 0.7)
+    contrast = s - cv2.erode(s, np.ones((5, 5), np.uint8))
+    peak = (s >= cv2.dilate(s, np.ones((3, 3), np.uint8))) & (contrast > 0)
+    ref = contrast[peak & reference]
+    ref = float(np.median(ref[ref > 0.2 * ref.max()])) if ref.size else 0.0
+    dots = peak & (contrast > rel * ref)
+    return float(dots[region].mean()) if region.any() else 0.0

@@ -25,6 +25,7 @@ Keys of the record starting with ``_`` (``_timings``) go to the run log, not the
 from __future__ import annotations
 
 import fcntl
+import functools
 import json
 import os
 import shutil
@@ -39,6 +40,8 @@ from hiss_gen.errors import HissError
 LAYOUTS = ("hiss", "shards", "both")
 STAGING = ".staging"
 LOCK = ".hiss-gen.lock"
+WORKERS_LOCK = ".hiss-gen.workers.lock"
+_HELD: list[int] = []
 
 
 @dataclass
@@ -68,14 +71,24 @@ class RunOptions:
 
 @dataclass
 class RunSummary:
+    """What a run did. ``failed`` counts the scenes recorded as failed (this run or before and
+    not retried); their records (index, seed, error, attempts) are in ``failed_scenes``."""
+
     scenes: int = 0
     rendered: int = 0
     skipped: int = 0
-    failed: list[dict] = field(default_factory=list)
+    failed: int = 0
+    failed_scenes: list[dict] = field(default_factory=list)
     frames: int = 0
+    frames_done: int = 0
+    """frames rendered by this run (frames of a resumed scene that were complete are not)"""
     shards: int = 0
     wall_s: float = 0.0
     log: str | None = None
+
+    @property
+    def errors(self) -> list[str]:
+        return [f"scene {f['index']} ({f.get('recipe')}, seed {f['seed']}): {f['error']}" for f in self.failed_scenes]
 
     @property
     def exit_code(self) -> int:
@@ -124,11 +137,40 @@ class RunLock:
         os.close(self.fd)
 
 
+def hold_worker_lock(path: str) -> None:
+    """Worker-process init: hold a shared lock on ``path`` for the worker's life, so a later run
+    can wait until workers orphaned by a killed run have exited (they exit within a second)."""
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    fcntl.flock(fd, fcntl.LOCK_SH)
+    _HELD.append(fd)
+
+
+def wait_for_orphans(out: Path, timeout_s: float = 120.0, log=print) -> None:
+    """Block until no worker of an earlier (killed) run still holds the workers lock."""
+    fd = os.open(out / WORKERS_LOCK, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        t0, told = time.monotonic(), False
+        while True:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                return
+            except BlockingIOError:
+                if time.monotonic() - t0 > timeout_s:
+                    raise HissError(f"{out}: worker processes of an earlier run are still running after "
+                                    f"{timeout_s:.0f} s; stop them (see `fuser {out / WORKERS_LOCK}`)") from None
+                if not told:
+                    log("waiting for worker processes of an interrupted run to exit ...")
+                    told = True
+                time.sleep(0.2)
+    finally:
+        os.close(fd)  # releases the lock again
+
+
 def clean_temp(out: Path) -> int:
     """Delete ``*.tmp*`` files (temp halves of atomic writes a killed run left). Returns count."""
     n = 0
     for p in out.rglob("*.tmp*"):
-        if p.is_file() and p.name != LOCK:
+        if p.is_file() and p.name not in (LOCK, WORKERS_LOCK):
             p.unlink()
             n += 1
     return n
@@ -160,7 +202,7 @@ def _failure_record(job: dict, res) -> dict:
 
 def _done_record(job: dict, res, layout: str, out: Path) -> tuple[dict, dict]:
     rec = dict(res.value)
-    extra = {k: rec.pop(k) for k in list(rec) if k.startswith("_")}
+    extra = {k[1:]: rec.pop(k) for k in list(rec) if k.startswith("_")}
     if int(rec["index"]) != int(job["index"]):
         raise HissError(f"job function returned scene {rec['index']} for job {job['index']}")
     rec["attempts"] = res.attempts
@@ -241,6 +283,7 @@ def run_dataset(out, jobs: list[dict], job_fn: Callable[[dict], dict], *, config
     with RunLock(out):
         from hiss_gen.dataset.shards import recover_shards
 
+        wait_for_orphans(out, log=log)
         recover_shards(out)
         clean_temp(out)
         m = mf.load(out)
@@ -284,6 +327,7 @@ def run_dataset(out, jobs: list[dict], job_fn: Callable[[dict], dict], *, config
                                "errors": res.errors, **res.worker, **extra})
             if res.ok:
                 summary.rendered += 1
+                summary.frames_done += int(extra.get("frames_rendered", len(rec.get("frames", []))))
             bar_advance()
             if time.monotonic() - last_save[0] > opts.save_every_s:
                 m.save(out)
@@ -302,8 +346,9 @@ def run_dataset(out, jobs: list[dict], job_fn: Callable[[dict], dict], *, config
                 bar.advance(task)
 
         try:
+            init = functools.partial(hold_worker_lock, str(out / WORKERS_LOCK)) if opts.executor == "local" else None
             execute(todo, job_fn, workers=opts.workers, executor=opts.executor, ray_address=opts.ray_address,
-                    retries=opts.retries, on_result=on_result, timeout_s=opts.timeout_s)
+                    retries=opts.retries, on_result=on_result, timeout_s=opts.timeout_s, init=init)
         finally:
             if bar is not None:
                 bar.stop()
@@ -315,7 +360,8 @@ def run_dataset(out, jobs: list[dict], job_fn: Callable[[dict], dict], *, config
             if opts.layout == "shards":
                 _drop_staging(out, m)
         m.save(out)
-        summary.failed = m.failed_scenes()
+        summary.failed_scenes = m.failed_scenes()
+        summary.failed = len(summary.failed_scenes)
         summary.frames = m.recount()["frames"]
         summary.shards = len(m.data.get("shards", []))
         summary.wall_s = time.perf_counter() - t_start
@@ -331,17 +377,17 @@ def _write_log(out: Path, opts: RunOptions, summary: RunSummary, worker_log: lis
 
     name = f"logs/render-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}.json"
     body = {"options": asdict(opts), "wall_s": round(summary.wall_s, 3), "rendered": summary.rendered,
-            "skipped": summary.skipped, "failed": len(summary.failed), "jobs": worker_log}
+            "skipped": summary.skipped, "failed": summary.failed, "jobs": worker_log}
     atomic_write_text(out / name, json.dumps(body, indent=1, default=str) + "\n")
     return name
 
 
 def _print_summary(s: RunSummary, out: Path, log) -> None:
-    log(f"{s.scenes} scenes: {s.rendered} rendered, {s.skipped} already complete, {len(s.failed)} failed; "
+    log(f"{s.scenes} scenes: {s.rendered} rendered, {s.skipped} already complete, {s.failed} failed; "
         f"{s.frames} frames{f', {s.shards} shards' if s.shards else ''} in {out} ({s.wall_s:.1f} s)")
-    for f in s.failed[:20]:
+    for f in s.failed_scenes[:20]:
         log(f"  failed: scene {f['index']} ({f.get('recipe')}, seed {f['seed']}, {f['attempts']} attempts): {f['error']}")
-    if len(s.failed) > 20:
-        log(f"  ... and {len(s.failed) - 20} more (see manifest.json)")
+    if s.failed > 20:
+        log(f"  ... and {s.failed - 20} more (see manifest.json)")
     if s.failed:
         log("  re-run the same command with --retry-failed to retry the failed scenes")

@@ -72,6 +72,7 @@ def render_scene_job(job: dict) -> dict:
     h = cfg.frame_hash()
     frames = []
     meta = None
+    rendered = 0
     for view in scene.views:
         prefix = frame_prefix(out, sj.split, scene.scene_id, view.support, view.index)
         if is_complete(prefix, h):
@@ -93,12 +94,14 @@ def render_scene_job(job: dict) -> dict:
         write_frame(prefix, frame, meta)
         timings["writing"] = timings.get("writing", 0.0) + time.perf_counter() - t0
         frames.append(frame_record(out, prefix, meta, cls))
+        rendered += 1
     # the scene JSON re-renders every frame; written after them, atomically
     scene.save(out / sj.split / scene.scene_id / "scene.json")
     objs = {str(o.id): {"cls": o.material.cls} for o in scene.objects}
     return {"index": sj.index, "scene_id": scene.scene_id, "recipe": scene.recipe, "seed": sj.seed,
             "split": sj.split, "status": "done", "error": None, "objects": objects_per_class(objs),
-            "frames": frames, "_timings": {k: round(v, 3) for k, v in timings.items()}}
+            "frames": frames, "_timings": {k: round(v, 3) for k, v in timings.items()},
+            "_frames_rendered": rendered}
 
 
 def render_run(cfg, opts, progress: bool = True):
@@ -118,3 +121,32 @@ def render_run(cfg, opts, progress: bool = True):
     opts.progress = progress
     return run_dataset(cfg.out, jobs, render_scene_job, config=config, config_hash=cfg.frame_hash(),
                        base_seed=cfg.seed, opts=opts)
+
+
+def main(argv=None) -> int:
+    """``python -m hiss_gen.run.render_job`` = ``hiss-gen render`` with the run options
+    (``--layout``, ``--workers``, ``--executor``, ``--ray-address``, ``--retry-failed``, ...)."""
+    import argparse
+
+    from hiss_gen.cli.dataset_cmds import add_run_args, run_options_from_args
+    from hiss_gen.errors import HissError
+    from hiss_gen.run.render import RenderJobConfig, add_render_args
+
+    p = argparse.ArgumentParser(prog="hiss-gen render")
+    add_render_args(p)
+    add_run_args(p)
+    args = p.parse_args(argv)
+    try:
+        summary = render_run(RenderJobConfig.from_cli(args), run_options_from_args(args))
+    except HissError as e:
+        import sys
+
+        print(f"hiss-gen render: error: {e}", file=sys.stderr)
+        return e.exit_code
+    return summary.exit_code
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())

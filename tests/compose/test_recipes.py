@@ -149,8 +149,13 @@ _SCRIPT = (
 def test_deterministic_across_processes(rig):
     from hiss_gen.compose import sample_views
 
-    runs = [subprocess.run([sys.executable, "-c", _SCRIPT], capture_output=True, text=True,
-                           check=True).stdout.strip() for _ in range(2)]
+    procs = [subprocess.Popen([sys.executable, "-c", _SCRIPT], stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    runs = []
+    for p in procs:
+        out, err = p.communicate(timeout=300)
+        assert p.returncode == 0, err
+        runs.append(out.strip())
     s = compose("dining_room", np.random.default_rng(5), rig, 5)
     s = sample_views(s, np.random.default_rng(6), 2)
     here = hashlib.sha256(s.to_json().encode()).hexdigest()
@@ -176,3 +181,24 @@ def test_recipes_differ(scenes):
     kinds = {name: frozenset(f.kind for sc in scenes[name] for f in sc.furniture)
              for name in RECIPES}
     assert len(set(kinds.values())) == len(RECIPES)
+
+
+def test_lights_inside_or_shining_in(scenes):
+    from hiss_gen.spec import Pose
+
+    n_window = 0
+    for name in RECIPES:
+        for scene in scenes[name]:
+            sx, sy, sz = scene.room.size
+            for light in scene.lights:
+                p = np.array(light.pose.position)
+                assert light.power > 0 and 1000 < light.temperature < 10000
+                if light.name.startswith("window"):
+                    n_window += 1
+                    emit = Pose(**light.pose.model_dump()).matrix()[:3, :3] @ [0, 0, -1.0]
+                    # Outside the interior, shining back towards the room centre.
+                    assert abs(p[0]) > sx / 2 or abs(p[1]) > sy / 2
+                    assert np.dot(emit, -p) > 0 and abs(emit[2]) < 1e-9
+                else:
+                    assert abs(p[0]) < sx / 2 and abs(p[1]) < sy / 2 and 0 < p[2] < sz
+    assert n_window > 0

@@ -31,7 +31,7 @@ def tree(root: Path) -> dict[str, str]:
     out = {}
     for p in sorted(root.rglob("*")):
         rel = p.relative_to(root).as_posix()
-        if p.is_file() and not rel.startswith("logs/") and p.name != ".hiss-gen.lock":
+        if p.is_file() and not rel.startswith("logs/") and not p.name.startswith(".hiss-gen."):
             out[rel] = hashlib.sha256(p.read_bytes()).hexdigest()
     return out
 
@@ -102,7 +102,7 @@ def test_failures_recorded_then_retry_failed(tmp_path):
     extra = {"marks": str(marks), "bad": {"1": "raise", "3": "exit"}}
     s = build(out, n=5, layout="both", executor="local", workers=2, retries=1, job=dscale_jobs.misbehaving_job,
               job_extra=extra)
-    assert s.exit_code == 1 and [f["index"] for f in s.failed] == [1, 3]
+    assert s.exit_code == 1 and [f["index"] for f in s.failed_scenes] == [1, 3]
     m = json.loads((out / "manifest.json").read_text())
     f1, f3 = m["scenes"][1], m["scenes"][3]
     assert f1["status"] == "failed" and f1["attempts"] == 2 and f1["error"].startswith("ValueError: synthetic failure")
@@ -114,10 +114,10 @@ def test_failures_recorded_then_retry_failed(tmp_path):
     assert res.ok and {p.kind for p in res.problems} == {"failed_scene"}
     # the same command again keeps them failed; --retry-failed renders them (now healthy)
     s2 = build(out, n=5, layout="both", job=dscale_jobs.misbehaving_job, job_extra=extra)
-    assert s2.rendered == 0 and len(s2.failed) == 2
+    assert s2.rendered == 0 and s2.failed == 2
     s3 = build(out, n=5, layout="both", retry_failed=True, job=dscale_jobs.misbehaving_job,
                job_extra={"marks": str(marks), "bad": {}})
-    assert s3.rendered == 2 and s3.failed == [] and s3.exit_code == 0
+    assert s3.rendered == 2 and s3.failed == 0 and s3.exit_code == 0
     clean = tmp_path / "clean"
     build(clean, n=5, layout="both")
     assert tree(out) == tree(clean)
@@ -161,7 +161,7 @@ def test_kill9_then_rerun_equals_uninterrupted(tmp_path, layout):
     proc.wait()
     partial = json.loads((out / "manifest.json").read_text())["counts"]["scenes"]["done"]
     assert 2 <= partial < n
-    time.sleep(1.5)  # orphaned workers notice the dead parent and exit
+    # no pause: the re-run itself waits for the orphaned workers (workers lock) before cleaning up
     r = subprocess.run([sys.executable, str(script), str(out)], env=env, cwd=ROOT, capture_output=True, text=True,
                        timeout=300)
     assert r.returncode == 0, r.stderr

@@ -36,7 +36,7 @@ def test_clean_dataset_is_ok(base_dataset):
     assert sum(v["frames"] for v in st["splits"].values()) == 12
     # the synthetic sensor fails on glass and metal far more than on diffuse surfaces
     assert st["raw_hole_rate"]["T"] > 5 * st["raw_hole_rate"]["D"]
-    assert st["photometric_mad"]["frames"] == 12 and st["photometric_mad"]["max"] < 8
+    assert st["photometric_ncc"]["frames"] == 12 and st["photometric_ncc"]["min"] > 0.9
     assert len(res.thumbnails) == 8 or len(res.thumbnails) == min(8, 12)
 
 

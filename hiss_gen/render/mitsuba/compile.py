@@ -420,6 +420,10 @@ def ir_integrator_for(mi, settings) -> str:
     """The IR integrator actually used: ``hiss_ir`` needs a JIT (llvm/cuda) variant, since a
     Python integrator runs per sample in scalar variants (far too slow): there it is ``path``."""
     if settings.ir_integrator == "hiss_ir" and mi.variant().startswith("scalar"):
+        from hiss_gen.render.mitsuba.variant import warn_once
+
+        warn_once(f"the 'hiss_ir' integrator needs a JIT variant (llvm_ad_rgb); variant {mi.variant()!r} "
+                  "renders the IR pass with the plain path tracer (no projector dots through glass)")
         return "path"
     return settings.ir_integrator
 

@@ -18,7 +18,9 @@ What this integrator does (vectorised, Dr.Jit symbolic loops; LLVM/CUDA variants
   for ``thindielectric``, a microfacet estimate for ``roughdielectric``, and 0 for any opaque
   material (the ray is blocked). The ray itself goes straight on: the refraction offset is
   ignored, which is nearly exact for thin walls (cups, glasses, bottles) and an approximation for
-  solid glass. Total internal reflection blocks the ray.
+  solid glass. Each crossing is evaluated at the outside angle (for a wall, the exit Fresnel term
+  of the refracted ray equals the entry one by reciprocity), so a straight ray never totally
+  reflects inside a wall.
 
 Properties: ``max_depth`` (int, default 6), ``rr_depth`` (5), ``max_crossings`` (surfaces a
 projector shadow ray may cross, 8), ``glass_shadows`` (bool, default True; False makes the
@@ -88,6 +90,11 @@ def _make_class():
                 hit_si = scene.ray_intersect(ray, mi.RayFlags.All, False, active)
                 hit = active & hit_si.is_valid()
                 bsdf = hit_si.bsdf()
+                # Straight-through: the real ray would have refracted on entry, so its exit angle
+                # is the refracted one and it never totally reflects in a thin wall. By
+                # reciprocity the exit transmittance equals the entry one at the outside angle,
+                # so every crossing is evaluated from the outside (wi mirrored to the front).
+                hit_si.wi = mi.Vector3f(hit_si.wi.x, hit_si.wi.y, dr.abs(hit_si.wi.z))
                 passes = hit & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Transmission) & (
                     crossings < self.max_crossings)
                 bs, weight = bsdf.sample(ctx, hit_si, sampler.next_1d(passes), sampler.next_2d(passes), passes)

@@ -192,10 +192,16 @@ def ensure_variant(requested: str | None = None):
                 variant = FALLBACK_VARIANT
                 _choices[requested] = (variant, None, msg)
                 mi.set_variant(variant)
-    if msg and msg not in _warned:
-        _warned.add(msg)
-        warnings.warn(msg, RenderWarning, stacklevel=2)
+    if msg:
+        warn_once(msg)
     return mi
+
+
+def warn_once(msg: str) -> None:
+    """Emit ``msg`` as a :class:`RenderWarning` once per process."""
+    if msg not in _warned:
+        _warned.add(msg)
+        warnings.warn(msg, RenderWarning, stacklevel=3)
 
 
 #: Variant decisions made in this process, by requested name (the library search runs once).

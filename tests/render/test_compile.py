@@ -1,0 +1,166 @@
+"""compile_scene trees, inspected without rendering."""
+
+import math
+
+import numpy as np
+import pytest
+
+from hiss_gen.render import RenderSettings
+from hiss_gen.render.lighting import ir_calibration, sample_lighting
+from hiss_gen.render.mitsuba.compile import (PASS_NAMES, bsdf_dict, compile_scene, cv_to_mitsuba, decode_labels,
+                                             intrinsics_to_mitsuba, label_bsdf)
+from hiss_gen.render.testscenes import glass_on_table_scene, mirror_metal, stereo_scene
+from hiss_gen.sensor import rig_poses
+from hiss_gen.spec import CameraIntrinsics, Material
+
+
+@pytest.fixture(scope="module")
+def mi():
+    from hiss_gen.render.mitsuba.variant import ensure_variant
+
+    return ensure_variant(None)
+
+
+def _matrix(t) -> np.ndarray:
+    return np.array(t.matrix, dtype=np.float64)
+
+
+def _lit(scene, view, st=RenderSettings()):
+    return ir_calibration(scene, view, sample_lighting(scene, np.random.default_rng(1), st), st)
+
+
+def test_intrinsics_mapping():
+    k = CameraIntrinsics(width=64, height=36, fx=40.0, fy=40.0, cx=25.0, cy=20.0)
+    m = intrinsics_to_mitsuba(k)
+    assert math.isclose(m["fov"], math.degrees(2 * math.atan(32 / 40.0)))
+    assert m["fov_axis"] == "x"
+    # measured convention: cx = W/2 - 0.5 - offset_x * W (fractions of width / height)
+    assert math.isclose(m["principal_point_offset_x"], (31.5 - 25.0) / 64)
+    assert math.isclose(m["principal_point_offset_y"], (17.5 - 20.0) / 36)
+
+
+def test_camera_nodes(mi, rig64):
+    scene, view = stereo_scene(rig64)
+    st = RenderSettings(spp_ir=9, spp_rgb=8)
+    lit = _lit(scene, view, st)
+    poses = rig_poses(rig64, view.cam_to_world)
+    gt = compile_scene(scene, view, "gt", st, lit)
+    cam = gt["ir_left"]
+    assert cam["type"] == "perspective" and cam["film"]["width"] == 64 and cam["film"]["height"] == 36
+    assert cam["sampler"] == {"type": "stratified", "sample_count": 1, "jitter": False}
+    assert cam["film"]["rfilter"] == {"type": "box"}
+    assert np.allclose(_matrix(cam["to_world"]), cv_to_mitsuba(poses["ir_left"]), atol=1e-6)
+    assert math.isclose(cam["principal_point_offset_x"], (32 - 0.5 - rig64.ir.cx) / 64)
+    ir = compile_scene(scene, view, "ir", st, lit)
+    left, right = _matrix(ir["ir_left"]["to_world"]), _matrix(ir["ir_right"]["to_world"])
+    assert np.allclose(right[:3, 3] - left[:3, 3], rig64.baseline * poses["ir_left"][:3, 0], atol=1e-6)
+    assert ir["ir_left"]["sampler"]["sample_count"] == 9 and ir["ir_left"]["sampler"]["jitter"]
+    color = compile_scene(scene, view, "color", st, lit)
+    assert color["color"]["film"]["width"] == rig64.color.width
+    assert color["color"]["sampler"] == {"type": "independent", "sample_count": 8}  # 8 is not a square
+    assert np.allclose(_matrix(color["color"]["to_world"]), cv_to_mitsuba(poses["color"]), atol=1e-6)
+    # Mitsuba's camera x points left, y up: R_mi = R_cv diag(-1, -1, 1)
+    assert np.allclose(_matrix(cam["to_world"])[:3, 0], -poses["ir_left"][:3, 0], atol=1e-6)
+
+
+def test_projector_only_in_ir(mi, rig64):
+    scene, view = stereo_scene(rig64)
+    st = RenderSettings()
+    lit = _lit(scene, view, st)
+    for p in ("gt", "gt_rgb", "color"):
+        tree = compile_scene(scene, view, p, st, lit)
+        assert "projector" not in tree and "projector" not in tree["integrator"]
+    ir = compile_scene(scene, view, "ir", st, lit)
+    assert ir["integrator"]["type"] == "hiss_ir"
+    proj = ir["integrator"]["projector"]
+    assert proj["type"] == "projector" and math.isclose(proj["fov"], math.degrees(rig64.projector.fov))
+    assert proj["irradiance"]["raw"] and proj["irradiance"]["filter_type"] == "nearest"
+    assert math.isclose(proj["scale"], lit.projector_power)
+    pose = rig_poses(rig64, view.cam_to_world)["projector"]
+    assert np.allclose(_matrix(proj["to_world"]), cv_to_mitsuba(pose), atol=1e-6)
+    plain = compile_scene(scene, view, "ir", st.model_copy(update={"ir_integrator": "path"}), lit)
+    assert plain["integrator"]["type"] == "path" and plain["projector"]["type"] == "projector"
+
+
+def _radiance(tree):
+    out = {}
+    for k, v in tree.items():
+        if isinstance(v, dict) and "emitter" in v:
+            out[k] = np.array(v["emitter"]["radiance"]["value"])
+    return out
+
+
+def test_lights_dimmed_in_ir(mi, rig64):
+    scene, view = glass_on_table_scene(rig64)
+    st = RenderSettings()
+    lit = _lit(scene, view, st)
+    color = _radiance(compile_scene(scene, view, "color", st, lit))
+    ir = _radiance(compile_scene(scene, view, "ir", st, lit))
+    assert color.keys() == ir.keys() and len(ir) == 1
+    (key,) = ir
+    light = lit.lights[0].light
+    lum = float(color[key] @ [0.2126, 0.7152, 0.0722])
+    assert np.allclose(ir[key], lum * light.ir_fraction * lit.ir_light_scale, rtol=1e-6)
+    assert np.ptp(ir[key]) == 0  # grey in IR
+    assert lit.ir_light_scale * light.ir_fraction < 1  # dimmed
+    off = lit.model_copy(update={"lights": (lit.lights[0].model_copy(update={"on": False}),)})
+    tree = compile_scene(scene, view, "color", st, off)
+    assert tree[key]["emitter"]["sampling_weight"] == 0.0 and not np.any(_radiance(tree)[key])
+
+
+def test_bsdf_mapping(mi):
+    diffuse = Material(preset="d", cls="D", bsdf="diffuse", albedo=(0.2, 0.4, 0.6), ir_albedo=0.7)
+    b = bsdf_dict(mi, diffuse, "color")
+    assert b["type"] == "twosided" and b["material"]["reflectance"]["value"] == [0.2, 0.4, 0.6]
+    assert bsdf_dict(mi, diffuse, "ir")["material"]["reflectance"]["value"] == [0.7] * 3
+
+    glaze = Material(preset="g", cls="S", bsdf="plastic", albedo=(0.9, 0.9, 0.8), ior=1.5, roughness=0.1)
+    b = bsdf_dict(mi, glaze, "color")["material"]
+    assert b["type"] == "roughplastic" and b["alpha"] == 0.1 and b["int_ior"] == 1.5
+    assert bsdf_dict(mi, glaze.model_copy(update={"roughness": 0.0}), "color")["material"]["type"] == "plastic"
+
+    glass = Material(preset="c", cls="T", bsdf="dielectric", ior=1.52, tint=(0.9, 1.0, 0.95), ir_albedo=0.03)
+    b = bsdf_dict(mi, glass, "color")
+    assert b["type"] == "dielectric" and b["int_ior"] == 1.52 and b["specular_transmittance"]["value"] == [0.9, 1.0, 0.95]
+    assert bsdf_dict(mi, glass.model_copy(update={"roughness": 0.2}), "color")["type"] == "roughdielectric"
+    assert bsdf_dict(mi, glass.model_copy(update={"thin": True}), "color")["type"] == "thindielectric"
+    b = bsdf_dict(mi, glass, "ir")
+    assert b["type"] == "blendbsdf" and b["weight"] == 0.03 and b["bsdf_0"]["type"] == "dielectric"
+    assert np.ptp(b["bsdf_0"]["specular_transmittance"]["value"]) == 0  # grey in IR
+
+    copper = Material(preset="cu", cls="S", bsdf="conductor", conductor="Cu", roughness=0.05, ir_albedo=0.0)
+    b = bsdf_dict(mi, copper, "color")["material"]
+    assert b["type"] == "roughconductor" and b["material"] == "Cu" and b["alpha"] == 0.05
+    b = bsdf_dict(mi, copper, "ir")["material"]
+    assert b["material"] == "none" and b["specular_reflectance"]["value"][0] > 0.9  # copper mirrors near-IR
+    steel = mirror_metal()
+    b = bsdf_dict(mi, steel, "color")["material"]
+    assert b["type"] == "conductor" and b["material"] == "none" and b["specular_reflectance"]["value"] == [0.9] * 3
+    for m in (diffuse, glaze, glass, copper):  # ground-truth rgb: always diffuse
+        assert bsdf_dict(mi, m, "gt_rgb")["material"]["type"] == "diffuse"
+    for b in [bsdf_dict(mi, m, p) for m in (diffuse, glaze, glass, copper) for p in ("color", "ir", "gt_rgb")]:
+        mi.load_dict(b)  # every dict is a valid Mitsuba BSDF
+
+
+def test_label_encoding_roundtrip():
+    ids = np.array([[0, 1, 7], [300, 65535, 12]])
+    cls = np.array([[0, 3, 1], [2, 3, 1]])
+    albedo = np.zeros(ids.shape + (3,), np.float32)
+    for (r, c), i in np.ndenumerate(ids):
+        v = label_bsdf(int(i), int(cls[r, c]))["reflectance"]["value"]
+        albedo[r, c] = np.float32(v)
+    inst, k = decode_labels(albedo)
+    assert inst.dtype == np.uint16 and k.dtype == np.uint8
+    assert np.array_equal(inst, ids) and np.array_equal(k, cls)
+
+
+def test_gt_tree_labels_and_meshes(mi, rig64):
+    scene, view = stereo_scene(rig64)
+    tree = compile_scene(scene, view, "gt", RenderSettings(), _lit(scene, view))
+    assert tree["integrator"]["type"] == "aov" and "position" in tree["integrator"]["aovs"]
+    box = tree["obj_00001_box"]  # a mesh object built in memory
+    assert isinstance(box, mi.Mesh) and box.face_count() == 12
+    assert tree["obj_00002_ball"]["type"] == "sphere"  # primitive spheres stay analytic
+    v = tree["obj_00002_ball"]["bsdf"]["reflectance"]["value"]
+    assert v[0] * 65536 == 2 and v[1] * 4 == 3
+    assert sorted(PASS_NAMES) == ["color", "gt", "gt_rgb", "ir"]
