@@ -36,16 +36,13 @@ def pyramid_noise(shape, generator=None, *, discount: float = 0.9, device="cpu")
     upsampled bilinearly, weighted ``discount**i``, rescaled to unit variance. ``(B, C, H, W)``."""
     b, c, h, w = shape
     noise = torch.randn(shape, generator=generator, device=device)
-    i, total = 1, 1.0
-    while min(h, w) >> i >= 1 and i < 10:
-        hh, ww = max(1, h >> i), max(1, w >> i)
+    for i in range(1, 10):
+        hh, ww = h >> i, w >> i
+        if hh < 1 or ww < 1:
+            break
         n = torch.randn((b, c, hh, ww), generator=generator, device=device)
         noise = noise + F.interpolate(n, size=(h, w), mode="bilinear", align_corners=False) * (
             discount**i)
-        total += discount ** (2 * i)
-        if hh == 1 or ww == 1:
-            break
-        i += 1
     return noise / noise.std(dim=(1, 2, 3), keepdim=True).clamp(min=1e-6)
 
 

@@ -13,8 +13,6 @@ from pathlib import Path
 
 import numpy as np
 
-Source = "str | Path | bytes"
-
 
 def _stream(src):
     if isinstance(src, (bytes, bytearray, memoryview)):

@@ -1,7 +1,9 @@
 """``d3roma-train``: train the D3RoMa disparity-diffusion UNet.
 
     d3roma-train --data DIR/shards --out runs/exp1 --preset d3roma-pixel --cond left+right+raw
-    accelerate launch -m d3roma.train --data ... --out ... --mixed-precision bf16
+    accelerate launch --multi_gpu --num_processes 8 -m d3roma.train --data ... --out ... \
+        --mixed-precision bf16
+    ACCELERATE_USE_CPU=true torchrun --nproc_per_node 2 -m d3roma.train ...   # CPU processes
     d3roma-train --out runs/exp1 --resume            # continue from the newest checkpoint
 
 The run folder ``--out`` gets ``config.json`` (the resolved :class:`d3roma.config.TrainConfig`),
@@ -19,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import shutil
 import sys
 import time
@@ -68,7 +69,6 @@ def build_parser() -> argparse.ArgumentParser:
     saved-config value (see :func:`config_from_args`)."""
     p = argparse.ArgumentParser(prog="d3roma-train", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    a = p.add_argument
     g = p.add_argument_group("run")
     g.add_argument("--out", required=True, help="run folder")
     g.add_argument("--preset", help="model preset: d3roma-pixel (default), small, tiny")
@@ -122,7 +122,6 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--max-grad-norm", type=float)
     g.add_argument("--ema", action="store_true", default=None)
     g.add_argument("--ema-decay", type=float)
-    del a
     return p
 
 

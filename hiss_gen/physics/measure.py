@@ -69,19 +69,22 @@ def sample_surface(mesh, n: int, rng: np.random.Generator) -> np.ndarray:
 
 
 def penetration_depths(scene, n_points: int = 2000, rng: np.random.Generator | None = None,
-                       meshes: dict | None = None) -> dict[tuple[str, str], float]:
+                       meshes: dict | None = None, config=None) -> dict[tuple[str, str], float]:
     """{(name_a, name_b): depth m} for every object pair whose bounding boxes touch.
 
     depth: the largest distance from the surface of one object to the surface of the other,
     over the points of each object's surface (``n_points`` uniform samples and all vertices)
     that lie inside the other's true mesh (``trimesh`` ray containment, then exact closest
     point distance). 0.0 where nothing is inside. rng: for the samples (default seed 0).
-    meshes: posed true meshes by object name, if already built.
+    meshes: posed true meshes by object name, if already built. Points that are outside every
+    collision piece of the other object (which together contain its true mesh, see
+    :mod:`hiss_gen.physics.collision`) are skipped before the exact test: same result, much
+    faster for nested objects. config: the SettleConfig whose pieces to use (default).
     """
     rng = np.random.default_rng(0) if rng is None else rng
     objs = list(scene.objects)
     meshes = meshes or {o.name: object_mesh(o) for o in objs}
-    pts = {}
+    pts, planes, solids = {}, {}, {}
     out = {}
     for i, a in enumerate(objs):
         for b in objs[i + 1:]:
@@ -92,8 +95,33 @@ def penetration_depths(scene, n_points: int = 2000, rng: np.random.Generator | N
                 if o.name not in pts:
                     m = meshes[o.name]
                     pts[o.name] = np.vstack([sample_surface(m, n_points, rng), m.vertices])
-            d = max(_depth_inside(pts[a.name], mb), _depth_inside(pts[b.name], ma))
+                    planes[o.name] = _piece_planes(o, config)
+                    solids[o.name] = TrueSolid(o)
+            d = max(_depth_inside(pts[a.name], mb, planes[b.name], solids[b.name]),
+                    _depth_inside(pts[b.name], ma, planes[a.name], solids[a.name]))
             out[(a.name, b.name)] = d
+    return out
+
+
+def _piece_planes(obj, config) -> list:
+    """World-frame face planes (normals (k, 3), offsets (k,)) of each collision piece of obj."""
+    from hiss_gen.physics._assets import is_hollow
+    from hiss_gen.physics.collision import collision_parts
+    from hiss_gen.physics.config import SettleConfig
+
+    try:
+        hollow = bool(is_hollow(obj.family))
+    except Exception:
+        hollow = True
+    pose = obj.pose.matrix()
+    scale = np.asarray(obj.scale, dtype=np.float64)
+    out = []
+    for v, f in collision_parts(obj.mesh, hollow, config or SettleConfig()):
+        w = (v * scale) @ pose[:3, :3].T + pose[:3, 3]
+        tri = w[f]
+        n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+        out.append((n, np.einsum("ij,ij->i", n, tri[:, 0])))
     return out
 
 
@@ -101,12 +129,55 @@ def _boxes_touch(ba, bb, pad: float) -> bool:
     return bool((ba[0] <= bb[1] + pad).all() and (bb[0] <= ba[1] + pad).all())
 
 
-def _depth_inside(points: np.ndarray, mesh) -> float:
+class TrueSolid:
+    """Exact point containment in an object's true (posed, scaled) mesh.
+
+    Lathe bodies (recognised by :func:`hiss_gen.physics.collision.revolved_profile`) are tested
+    exactly and fast in their profile: a point at angle theta in the sector between meridians
+    k and k + 1 is inside the polygonal solid iff (r / c(theta), z) lies in the profile, with
+    c(theta) = cos(d / 2) / cos(theta - theta_mid) the radius of the facet chord (d = 2 pi / S).
+    Other bodies use trimesh's ray test. A point is inside if it is inside any body.
+    """
+
+    def __init__(self, obj):
+        from hiss_gen.physics._assets import load_mesh
+        from hiss_gen.physics.collision import _bodies
+
+        self.pose = obj.pose.matrix()
+        self.scale = np.asarray(obj.scale, dtype=np.float64)
+        self.bodies = _bodies(load_mesh(obj.mesh))
+
+    def contains(self, points: np.ndarray) -> np.ndarray:
+        """(n,) bool for world points (n, 3)."""
+        import shapely
+
+        local = (np.asarray(points, dtype=np.float64) - self.pose[:3, 3]) @ self.pose[:3, :3] / self.scale
+        inside = np.zeros(len(local), dtype=bool)
+        for body, prof in self.bodies:
+            if prof is None:
+                inside |= np.asarray(body.contains(local), dtype=bool)
+                continue
+            ring, ang = prof
+            step = 2 * np.pi / len(ang)
+            r = np.hypot(local[:, 0], local[:, 1])
+            th = np.mod(np.arctan2(local[:, 1], local[:, 0]) - ang[0], 2 * np.pi)
+            mid = (np.floor(th / step) + 0.5) * step
+            chord = np.cos(step / 2) / np.cos(th - mid)
+            inside |= shapely.contains_xy(shapely.Polygon(ring), r / chord, local[:, 2])
+        return inside
+
+
+def _depth_inside(points: np.ndarray, mesh, planes, solid=None, pad: float = 1e-4) -> float:
     lo, hi = mesh.bounds
     p = points[((points >= lo) & (points <= hi)).all(axis=1)]
+    if len(p) and planes:
+        near = np.zeros(len(p), dtype=bool)
+        for n, off in planes:
+            near |= (p @ n.T - off).max(axis=1) <= pad
+        p = p[near]
     if not len(p):
         return 0.0
-    inside = np.asarray(mesh.contains(p), dtype=bool)
+    inside = solid.contains(p) if solid is not None else np.asarray(mesh.contains(p), dtype=bool)
     if not inside.any():
         return 0.0
     from trimesh.proximity import closest_point

@@ -12,6 +12,9 @@
 
 from __future__ import annotations
 
+import dataclasses
+import json
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -64,13 +67,41 @@ def density_for(material, config: SettleConfig, family: str | None = None) -> fl
     return float(config.bsdf_densities.get(material.bsdf, 1000.0))
 
 
+_BODY_LRU = 256
+_bodies: OrderedDict = OrderedDict()
+
+
 def object_body(obj, config: SettleConfig) -> ObjectBody:
-    """Load an ObjectInstance's mesh, scale it, and get its collision pieces and inertia."""
-    from hiss_gen.physics._assets import is_hollow, load_mesh
+    """Load an ObjectInstance's mesh, scale it, and get its collision pieces and inertia.
+
+    Memoised in memory by (mesh content hash, scale, density, decomposition settings): a scene
+    settled again (or an object re-used) costs nothing here. The returned mesh is shared: do
+    not modify it."""
+    from hiss_gen.physics._assets import is_hollow, mesh_key
+
+    hollow = _is_hollow(obj.family, is_hollow)
+    rho = density_for(obj.material, config, obj.family)
+    from hiss_gen.physics.collision import resolve_method
+
+    method = resolve_method(obj.mesh, hollow, config)
+    key = (mesh_key(obj.mesh), tuple(obj.scale), rho, hollow,
+           json.dumps(config.decomposition_settings(method), sort_keys=True))
+    hit = _bodies.get(key)
+    if hit is None:
+        hit = _make_body(obj, hollow, rho, config)
+        _bodies[key] = hit
+        while len(_bodies) > _BODY_LRU:
+            _bodies.popitem(last=False)
+    else:
+        _bodies.move_to_end(key)
+    return dataclasses.replace(hit, name=obj.name)
+
+
+def _make_body(obj, hollow: bool, rho: float, config: SettleConfig) -> ObjectBody:
+    from hiss_gen.physics._assets import load_mesh
     from hiss_gen.physics.collision import collision_templates, expand
 
     mesh = load_mesh(obj.mesh)
-    hollow = _is_hollow(obj.family, is_hollow)
     templates = collision_templates(obj.mesh, hollow, config, mesh=mesh)
     scale = np.asarray(obj.scale, dtype=np.float64)
     if not np.allclose(scale, 1.0):
@@ -78,7 +109,6 @@ def object_body(obj, config: SettleConfig) -> ObjectBody:
         if scale[0] != scale[1]:  # turning about z and a non-uniform x/y scale do not commute
             templates = [(v, f, (0.0,)) for v, f in expand(templates)]
         templates = [(v * scale, f, a) for v, f, a in templates]
-    rho = density_for(obj.material, config, obj.family)
     mesh.density = rho
     props = mesh.mass_properties
     mass = float(props["mass"])

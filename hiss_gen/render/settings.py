@@ -46,8 +46,15 @@ class RenderSettings(BaseModel):
         16, ge=1, description="light samples per pixel of the ground-truth diffuse-shaded rgb "
         "(rendered at the pixel centres with 1 camera ray, so it aligns with depth and masks)"
     )
-    max_depth: int = Field(8, ge=2, description="longest path (vertices) of the colour pass")
-    ir_max_depth: int = Field(6, ge=2, description="longest path of the IR pass")
+    bounces: int = Field(
+        3, ge=1, description="colour pass: diffuse/glossy bounces that gather light (1 = direct light "
+        "only); smooth glass and mirror events do not count"
+    )
+    ir_bounces: int = Field(
+        2, ge=1, description="IR pass: diffuse/glossy bounces that gather light (2 = projector dots, "
+        "ambient and one interreflection)"
+    )
+    max_depth: int = Field(12, ge=2, description="longest path in vertices, glass and mirror events included")
     ir_integrator: str = Field(
         "hiss_ir", description="IR integrator: 'hiss_ir' (projector shadow rays cross glass with "
         "Fresnel transmittance) or 'path' (Mitsuba's plain path tracer: glass shadows the dots)"

@@ -77,7 +77,7 @@ def test_kill9_then_rerun(reference, tmp_path):
     assert proc.poll() is None, "the run ended before it could be killed"
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
-    time.sleep(1.5)  # orphaned workers notice and exit
+    # no pause: the re-run waits for the orphaned workers itself
     r = run(out, "--workers", "2")
     assert "rendered" in r.stdout
     assert tree(out) == tree(reference)

@@ -169,8 +169,9 @@ def test_coacd_decomposition_cached_on_disk(tmp_path):
     path = C.cache_path(ref, True, cfg)
     mtime = path.stat().st_mtime_ns
     mesh = load_mesh(ref)
-    # CoACD pieces are hulls of cut parts of the exact (watertight, not remeshed) mesh.
-    assert _outside(np.asarray(mesh.vertices), pieces).max() < 1e-6
+    # CoACD pieces are hulls of cut parts of the exact (watertight, not remeshed) mesh, to
+    # CoACD's own rounding (micrometres).
+    assert _outside(np.asarray(mesh.vertices), pieces).max() < 2e-5
     C.clear_memory_cache()
     again = collision_parts(ref, True, cfg)
     assert C.cache_info()["coacd_calls"] == 0 and C.cache_info()["disk_hits"] == 1

@@ -386,16 +386,16 @@ def compile_scene(scene: Scene, view: View, pass_name: str, settings, lighting: 
             tree["integrator"] = {"type": "hiss_gt_rgb", "light_samples": settings.gt_light_samples}
         tree["ir_left"] = camera_dict(mi, rig.ir, poses["ir_left"], 1, pixel_centres=True)
     elif pass_name == "color":
-        tree["integrator"] = {"type": "path", "max_depth": settings.max_depth}
+        tree["integrator"] = path_integrator(mi, settings, settings.bounces)
         tree["color"] = camera_dict(mi, rig.color, poses["color"], settings.spp_rgb, pixel_centres=False)
     else:
         if lighting.ir_exposure is None:
             lighting = ir_calibration(scene, view, lighting, settings)
         proj = projector_dict(mi, scene, view, lighting)
         if ir_integrator_for(mi, settings) == "hiss_ir":
-            tree["integrator"] = {"type": "hiss_ir", "max_depth": settings.ir_max_depth, "projector": proj}
+            tree["integrator"] = path_integrator(mi, settings, settings.ir_bounces) | {"projector": proj}
         else:
-            tree["integrator"] = {"type": "path", "max_depth": settings.ir_max_depth}
+            tree["integrator"] = {"type": "path", "max_depth": settings.ir_bounces + 4}
             tree["projector"] = proj
         tree["ir_left"] = camera_dict(mi, rig.ir, poses["ir_left"], settings.spp_ir, pixel_centres=False)
         tree["ir_right"] = camera_dict(mi, rig.ir, poses["ir_right"], settings.spp_ir, pixel_centres=False)
@@ -414,6 +414,15 @@ def compile_scene(scene: Scene, view: View, pass_name: str, settings, lighting: 
     ir_scale = (lighting.ir_light_scale or 0.0) if pass_name == "ir" else 1.0
     tree.update(_light_entries(mi, lighting, pass_name, ir_scale))
     return tree
+
+
+def path_integrator(mi, settings, bounces: int) -> dict:
+    """The path tracer of the colour and IR passes: ``hiss_ir`` (bounces counted without glass
+    and mirror events) on JIT variants, Mitsuba's ``path`` on scalar ones (where a Python
+    integrator would run per sample), with room for a few delta events."""
+    if mi.variant().startswith("scalar"):
+        return {"type": "path", "max_depth": bounces + 4}
+    return {"type": "hiss_ir", "max_diffuse": bounces, "max_depth": settings.max_depth}
 
 
 def ir_integrator_for(mi, settings) -> str:

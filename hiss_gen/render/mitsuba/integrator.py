@@ -22,10 +22,17 @@ What this integrator does (vectorised, Dr.Jit symbolic loops; LLVM/CUDA variants
   of the refracted ray equals the entry one by reciprocity), so a straight ray never totally
   reflects inside a wall.
 
-Properties: ``max_depth`` (int, default 6), ``rr_depth`` (5), ``max_crossings`` (surfaces a
-projector shadow ray may cross, 8), ``glass_shadows`` (bool, default True; False makes the
-projector shadow rays opaque like ``path``, for comparisons), and the nested ``projector``
-emitter.
+* Path length is counted in *non-delta* scattering events (``max_diffuse``): light is gathered
+  at the first ``max_diffuse`` diffuse/glossy vertices, while chains of delta events (smooth
+  glass, mirrors) are free up to ``max_depth`` vertices. So a view through both walls of a cup
+  costs no extra bounce budget, and the closed rooms of the scenes do not pay for 8 bounces.
+  Without a projector this is a plain (unidirectional, MIS) path tracer, used for the colour pass.
+
+Properties: ``max_diffuse`` (int, default 2: direct light + one indirect bounce), ``max_depth``
+(all vertices, 12), ``rr_depth`` (Russian roulette after this many diffuse events, 2),
+``max_crossings`` (surfaces a projector shadow ray may cross, 8), ``glass_shadows`` (bool,
+default True; False makes the projector shadow rays opaque like ``path``, for comparisons), and
+the nested ``projector`` emitter (optional).
 """
 
 from __future__ import annotations
@@ -63,20 +70,23 @@ def _make_class():
     class HissIRIntegrator(mi.SamplingIntegrator):
         def __init__(self, props):
             super().__init__(props)
-            self.max_depth = int(props.get("max_depth", 6))
-            self.rr_depth = int(props.get("rr_depth", 5))
+            self.max_depth = int(props.get("max_depth", 12))
+            self.max_diffuse = int(props.get("max_diffuse", 2))
+            self.rr_depth = int(props.get("rr_depth", 2))
             self.max_crossings = int(props.get("max_crossings", 8))
             self.glass_shadows = bool(props.get("glass_shadows", True))
             self.projector = props.get("projector", None)
-            if self.max_depth < 1:
-                raise ValueError(f"hiss_ir: max_depth must be >= 1, got {self.max_depth}")
+            if self.max_depth < 1 or self.max_diffuse < 1:
+                raise ValueError(f"hiss_ir: max_depth and max_diffuse must be >= 1, got "
+                                 f"{self.max_depth}, {self.max_diffuse}")
 
         def aov_names(self):
             return []
 
         def to_string(self):
-            return (f"HissIRIntegrator[max_depth={self.max_depth}, rr_depth={self.rr_depth}, "
-                    f"max_crossings={self.max_crossings}, glass_shadows={self.glass_shadows}]")
+            return (f"HissIRIntegrator[max_depth={self.max_depth}, max_diffuse={self.max_diffuse}, "
+                    f"rr_depth={self.rr_depth}, max_crossings={self.max_crossings}, "
+                    f"glass_shadows={self.glass_shadows}, projector={self.projector is not None}]")
 
         @dr.syntax
         def transmittance(self, scene, sampler, si, target, active):
@@ -112,7 +122,8 @@ def _make_class():
             L = mi.Spectrum(0.0)
             beta = mi.Spectrum(1.0)
             eta = mi.Float(1.0)
-            depth = mi.UInt32(0)
+            depth = mi.UInt32(0)  # path vertices so far
+            n_diffuse = mi.UInt32(0)  # non-delta scattering events so far
             active = mi.Bool(active)
             valid = mi.Bool(False)
             prev_si = dr.zeros(mi.SurfaceInteraction3f)
@@ -133,14 +144,19 @@ def _make_class():
 
                 active_next = active & si.is_valid() & (depth + 1 < self.max_depth)
                 bsdf = si.bsdf(ray)
-                smooth = active_next & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Smooth)
+                # light is gathered at the first ``max_diffuse`` non-delta vertices only; at the
+                # last one next-event estimation takes the full weight (no MIS) and the path ends
+                # there unless it continues through a delta event (saves one ray per path)
+                smooth = active_next & (n_diffuse < self.max_diffuse) & mi.has_flag(
+                    bsdf.flags(), mi.BSDFFlags.Smooth)
+                last = n_diffuse + 1 >= self.max_diffuse
 
                 # -- room lights: next-event estimation, opaque shadow rays -------------------
                 if dr.hint(has_lights, mode="scalar"):
                     ds_em, w_em = scene.sample_emitter_direction(si, sampler.next_2d(smooth), True, smooth)
                     use_em = smooth & (ds_em.pdf != 0)
                     f_em, pdf_em = bsdf.eval_pdf(ctx, si, si.to_local(ds_em.d), use_em)
-                    mis_em = dr.select(ds_em.delta, 1.0, mis_weight(ds_em.pdf, pdf_em))
+                    mis_em = dr.select(ds_em.delta | last, 1.0, mis_weight(ds_em.pdf, pdf_em))
                     L += dr.select(use_em, beta * mis_em * f_em * w_em, 0.0)
 
                 # -- projector: next-event estimation through glass ---------------------------
@@ -163,12 +179,14 @@ def _make_class():
                 prev_pdf = bs.pdf
                 prev_delta = mi.has_flag(bs.sampled_type, mi.BSDFFlags.Delta)
                 ray = si.spawn_ray(si.to_world(bs.wo))
+                n_diffuse[active_next & ~prev_delta] += 1
+                active_next &= n_diffuse < self.max_diffuse  # delta chains (glass, mirrors) are free
 
                 # Russian roulette (on the unitless throughput, as in Mitsuba's path tracer)
                 b_max = dr.max(beta)
                 active_next &= b_max != 0
                 rr_prob = dr.minimum(b_max * dr.square(eta), 0.95)
-                rr_on = depth >= self.rr_depth
+                rr_on = (n_diffuse > self.rr_depth) & (n_diffuse < self.max_diffuse)
                 beta[rr_on] *= dr.rcp(rr_prob)
                 active_next &= ~rr_on | (sampler.next_1d(active_next) < rr_prob)
 
