@@ -22,14 +22,15 @@ What this integrator does (vectorised, Dr.Jit symbolic loops; LLVM/CUDA variants
   of the refracted ray equals the entry one by reciprocity), so a straight ray never totally
   reflects inside a wall.
 
-* Path length is counted in *non-delta* scattering events (``max_diffuse``): light is gathered
-  at the first ``max_diffuse`` diffuse/glossy vertices, while chains of delta events (smooth
-  glass, mirrors) are free up to ``max_depth`` vertices. So a view through both walls of a cup
-  costs no extra bounce budget, and the closed rooms of the scenes do not pay for 8 bounces.
-  Without a projector this is a plain (unidirectional, MIS) path tracer, used for the colour pass.
+* Path length is counted in *diffuse* scattering events (``max_diffuse``); glossy and delta events
+  (metal, glass, glazes) are free up to ``max_depth`` vertices, with Russian roulette. So a view
+  through both walls of a cup or in brushed steel costs no bounce budget, while the closed rooms
+  of the scenes do not pay for 8 diffuse bounces. Without a projector this is a plain
+  (unidirectional, MIS) path tracer, used for the colour pass.
 
-Properties: ``max_diffuse`` (int, default 2: direct light + one indirect bounce), ``max_depth``
-(all vertices, 12), ``rr_depth`` (Russian roulette after this many diffuse events, 2),
+Properties: ``max_diffuse`` (int, default 2: direct light + one diffuse interreflection),
+``max_depth`` (all vertices, 12), ``rr_depth`` (Russian roulette after this many diffuse events,
+or from vertex rr_depth + 4 on; default 2),
 ``max_crossings`` (surfaces a projector shadow ray may cross, 8), ``glass_shadows`` (bool,
 default True; False makes the projector shadow rays opaque like ``path``, for comparisons), and
 the nested ``projector`` emitter (optional).
@@ -129,6 +130,7 @@ def _make_class():
             prev_si = dr.zeros(mi.SurfaceInteraction3f)
             prev_pdf = mi.Float(1.0)
             prev_delta = mi.Bool(True)
+            prev_full = mi.Bool(False)  # the previous vertex gave its light samples full weight
             has_lights = len(scene.emitters()) > 0
             projector = self.projector
 
@@ -140,13 +142,16 @@ def _make_class():
                 if dr.hint(has_lights, mode="scalar"):
                     ds = mi.DirectionSample3f(scene, si=si, ref=prev_si)
                     em_pdf = scene.pdf_emitter_direction(prev_si, ds, active & ~prev_delta)
-                    L += dr.select(active, beta * mis_weight(prev_pdf, em_pdf) * ds.emitter.eval(si, active), 0.0)
+                    w_hit = dr.select(prev_delta, 1.0, dr.select(prev_full, 0.0, mis_weight(prev_pdf, em_pdf)))
+                    L += dr.select(active, beta * w_hit * ds.emitter.eval(si, active), 0.0)
 
                 active_next = active & si.is_valid() & (depth + 1 < self.max_depth)
                 bsdf = si.bsdf(ray)
-                # light is gathered at the first ``max_diffuse`` non-delta vertices only; at the
-                # last one next-event estimation takes the full weight (no MIS) and the path ends
-                # there unless it continues through a delta event (saves one ray per path)
+                # Light is gathered until ``max_diffuse`` diffuse events; glossy and delta events
+                # (metal, glass) are free. At a vertex whose diffuse sample would end the path,
+                # light samples take the full weight (no MIS; BSDF-sampled emission after a
+                # non-delta event from there is not counted), which saves the extra ray that
+                # MIS would need.
                 smooth = active_next & (n_diffuse < self.max_diffuse) & mi.has_flag(
                     bsdf.flags(), mi.BSDFFlags.Smooth)
                 last = n_diffuse + 1 >= self.max_diffuse
@@ -178,15 +183,16 @@ def _make_class():
                 prev_si = dr.detach(si, True)
                 prev_pdf = bs.pdf
                 prev_delta = mi.has_flag(bs.sampled_type, mi.BSDFFlags.Delta)
+                prev_full = last
                 ray = si.spawn_ray(si.to_world(bs.wo))
-                n_diffuse[active_next & ~prev_delta] += 1
-                active_next &= n_diffuse < self.max_diffuse  # delta chains (glass, mirrors) are free
+                n_diffuse[active_next & mi.has_flag(bs.sampled_type, mi.BSDFFlags.Diffuse)] += 1
+                active_next &= n_diffuse < self.max_diffuse
 
                 # Russian roulette (on the unitless throughput, as in Mitsuba's path tracer)
                 b_max = dr.max(beta)
                 active_next &= b_max != 0
                 rr_prob = dr.minimum(b_max * dr.square(eta), 0.95)
-                rr_on = (n_diffuse > self.rr_depth) & (n_diffuse < self.max_diffuse)
+                rr_on = (n_diffuse > self.rr_depth) | (depth + 1 >= self.rr_depth + 4)
                 beta[rr_on] *= dr.rcp(rr_prob)
                 active_next &= ~rr_on | (sampler.next_1d(active_next) < rr_prob)
 
