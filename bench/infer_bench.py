@@ -7,7 +7,7 @@ For every (preset, size, steps, guidance) a fresh subprocess builds a randomly i
 UNet of the preset (weights do not change the cost), samples one synthetic frame
 (``d3roma.synthetic``) with DDPM, and reports the best of ``--repeats`` timings after a
 1-step warm-up, plus the process's peak resident memory (ru_maxrss, includes the ~0.4 GB of
-the torch import). Prints a table and writes ``bench/results/infer.json``.
+the torch import). Prints a table and writes ``bench/results/infer.json`` (``--append`` merges).
 """
 
 from __future__ import annotations
@@ -25,10 +25,14 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def one(preset: str, w: int, h: int, steps: int, guidance: str, repeats: int) -> dict:
+def one(preset: str, w: int, h: int, steps: int, guidance: str, repeats: int,
+        threads: int = 0) -> dict:
     """Run one configuration in this process; returns the measurement dict."""
     import numpy as np
     import torch
+
+    if threads > 0:
+        torch.set_num_threads(threads)
 
     from d3roma import synthetic
     from d3roma.config import DiffusionConfig, model_preset
@@ -60,13 +64,16 @@ def main(argv=None) -> int:
     p.add_argument("--steps", nargs="+", type=int, default=[1, 5, 10])
     p.add_argument("--guidance", nargs="+", default=["none", "stereo"])
     p.add_argument("--repeats", type=int, default=2)
+    p.add_argument("--threads", type=int, default=0, help="torch threads (0 = torch default)")
+    p.add_argument("--append", action="store_true",
+                   help="merge into an existing --out file (rows of the same config replaced)")
     p.add_argument("--out", default=str(ROOT / "bench" / "results" / "infer.json"))
     p.add_argument("--child", nargs=5, metavar=("PRESET", "W", "H", "STEPS", "GUIDANCE"),
                    help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.child:
         pr, w, h, s, g = args.child
-        print(json.dumps(one(pr, int(w), int(h), int(s), g, args.repeats)))
+        print(json.dumps(one(pr, int(w), int(h), int(s), g, args.repeats, args.threads)))
         return 0
     rows = []
     env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
@@ -76,7 +83,8 @@ def main(argv=None) -> int:
             w, h = (int(v) for v in size.lower().split("x"))
             for steps in args.steps:
                 for g in args.guidance:
-                    cmd = [sys.executable, __file__, "--repeats", str(args.repeats), "--child",
+                    cmd = [sys.executable, __file__, "--repeats", str(args.repeats),
+                           "--threads", str(args.threads), "--child",
                            preset, str(w), str(h), str(steps), g]
                     res = subprocess.run(cmd, capture_output=True, text=True, env=env)
                     if res.returncode != 0:
@@ -89,6 +97,10 @@ def main(argv=None) -> int:
     out = Path(args.out)
     from hiss_gen.io import atomic_write_text
 
+    if args.append and out.is_file():
+        key = lambda r: (r["preset"], r["width"], r["height"], r["steps"], r["guidance"])  # noqa: E731
+        new = {key(r) for r in rows}
+        rows = [r for r in json.loads(out.read_text())["rows"] if key(r) not in new] + rows
     meta = {"machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
             "python": platform.python_version(), "sampler": "ddpm", "repeats": args.repeats}
     atomic_write_text(out, json.dumps({"meta": meta, "rows": rows}, indent=2) + "\n")

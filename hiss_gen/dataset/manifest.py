@@ -228,10 +228,11 @@ def from_folder(folder_root) -> Manifest:
             "error": None, "objects": objects_per_class(meta.get("objects", {})), "frames": []})
         rec["frames"].append(frame_record(root, prefix, meta))
     m = Manifest.new(config=config or {}, config_hash=config_hash or "", base_seed=seed, layout="hiss")
-    for i, key in enumerate(sorted(scenes, key=lambda k: (k[0], k[1]))):
+    next_free = 1 + max((r["index"] for r in scenes.values() if r["index"] is not None), default=-1)
+    for key in sorted(scenes, key=lambda k: (k[0], k[1])):
         rec = scenes[key]
-        if rec["index"] is None:
-            rec["index"] = i
+        if rec["index"] is None:  # frames without a scene index (other writers): number them after
+            rec["index"], next_free = next_free, next_free + 1
         rec["frames"].sort(key=lambda f: f["view"])
         m.set_scene(rec)
     return m

@@ -288,10 +288,33 @@ def iter_shard(path) -> Iterator[tuple[str, dict[str, bytes]]]:
         yield cur_key, cur
 
 
+def decode_member(data: bytes, name: str) -> np.ndarray:
+    """One member's bytes -> array: EXR (read from memory: no temp file) as (H, W) float32 for
+    one channel or (H, W, 3) for R, G, B; PNG via OpenCV (RGB order). Raises CodecError naming
+    ``name`` when the bytes do not decode."""
+    from hiss_gen.dataset.codecs import CodecError, decode_png
+
+    if not name.endswith(".exr"):
+        return decode_png(data, name)
+    import OpenEXR
+
+    try:
+        with OpenEXR.File(io.BytesIO(data), separate_channels=True) as f:
+            ch = f.channels()
+            if all(c in ch for c in "RGB"):
+                return np.stack([ch[c].pixels for c in "RGB"], -1).astype(np.float32, copy=False)
+            if len(ch) == 1:
+                return np.asarray(next(iter(ch.values())).pixels)
+            raise CodecError(f"{name}: unexpected EXR channels {sorted(ch)}")
+    except CodecError:
+        raise
+    except Exception as e:  # OpenEXR raises RuntimeError / ValueError on truncated data
+        raise CodecError(f"{name}: cannot decode EXR: {e}") from None
+
+
 def decode_sample(members: dict[str, bytes], name: str = "", keys=None) -> tuple[dict[str, np.ndarray], dict]:
     """Shard members -> (frame arrays keyed as in the schema, meta dict); adds ``cls`` from the
     instance mask and ``meta.objects``. ``keys``: only decode these frame keys."""
-    from hiss_gen.dataset.codecs import decode_exr, decode_png
     from hiss_gen.dataset.reader import class_map
 
     meta = json.loads(members[META_MEMBER]) if META_MEMBER in members else {}
@@ -300,8 +323,7 @@ def decode_sample(members: dict[str, bytes], name: str = "", keys=None) -> tuple
         k = MEMBER_KEYS.get(member)
         if k is None or (keys is not None and k not in keys):
             continue
-        where = f"{name}.{member}" if name else member
-        frame[k] = decode_exr(data, where) if member.endswith(".exr") else decode_png(data, where)
+        frame[k] = decode_member(data, f"{name}.{member}" if name else member)
     if "instance" in frame:
         frame["cls"] = class_map(frame["instance"], meta.get("objects", {}))
     return frame, meta

@@ -35,7 +35,6 @@ raw-depth hole rates where transparent/specular do not fail more often than diff
 from __future__ import annotations
 
 import hashlib
-import io
 import json
 import os
 import re
@@ -112,6 +111,8 @@ class ValidateOptions:
     """width in px of one contact-sheet cell"""
     chunk: int = 16
     """folder frames per worker task"""
+    min_frames_per_worker: int = 100
+    """fewer frames than this per reader process: use fewer processes (each costs ~1 s to start)"""
 
 
 @dataclass
@@ -402,24 +403,9 @@ def check_frame(frame: dict, meta: dict, objects: dict | None, names: dict, wher
 # reading: folder frames and shard samples
 # =============================================================================================
 def _decode(data: bytes, name: str) -> np.ndarray:
-    from hiss_gen.dataset.codecs import CodecError, decode_png
+    from hiss_gen.dataset.shards import decode_member
 
-    if name.endswith(".exr"):
-        import OpenEXR
-
-        try:
-            with OpenEXR.File(io.BytesIO(data), separate_channels=True) as f:
-                ch = f.channels()
-                if all(c in ch for c in "RGB"):
-                    return np.stack([ch[c].pixels for c in "RGB"], -1).astype(np.float32, copy=False)
-                if len(ch) == 1:
-                    return np.asarray(next(iter(ch.values())).pixels)
-                raise CodecError(f"{name}: unexpected EXR channels {sorted(ch)}")
-        except CodecError:
-            raise
-        except Exception as e:
-            raise CodecError(f"{name}: cannot decode EXR: {e}") from None
-    return decode_png(data, name)
+    return decode_member(data, name)
 
 
 def _thumb(frame: dict, meta: dict, opts: ValidateOptions) -> np.ndarray | None:
@@ -849,7 +835,7 @@ def validate(root, opts: ValidateOptions | None = None, progress: bool = False) 
 
     workers = opts.workers or os.cpu_count() or 1
     # a reader process costs ~1 s to start: only worth it for ~100 frames (or a few shards) each
-    workers = max(1, min(workers, (len(folder_frames) + 50 * len(shard_files)) // 100))
+    workers = max(1, min(workers, (len(folder_frames) + 50 * len(shard_files)) // opts.min_frames_per_worker))
     bar = None
     if progress:
         from rich.progress import Progress

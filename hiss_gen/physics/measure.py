@@ -74,8 +74,10 @@ def penetration_depths(scene, n_points: int = 2000, rng: np.random.Generator | N
 
     depth: the largest distance from the surface of one object to the surface of the other,
     over the points of each object's surface (``n_points`` uniform samples and all vertices)
-    that lie inside the other's true mesh (``trimesh`` ray containment, then exact closest
-    point distance). 0.0 where nothing is inside. rng: for the samples (default seed 0).
+    that lie inside the other's true mesh (exact containment, :class:`TrueSolid`, then exact
+    closest-point distance with trimesh). 0.0 where nothing is inside. For thin walls this
+    reads at most about half the wall thickness even when walls cross (a point inside a wall
+    is never deeper than that); ``settle`` also bounds the collision shapes' contact depth. rng: for the samples (default seed 0).
     meshes: posed true meshes by object name, if already built. Points that are outside every
     collision piece of the other object (which together contain its true mesh, see
     :mod:`hiss_gen.physics.collision`) are skipped before the exact test: same result, much

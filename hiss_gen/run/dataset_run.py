@@ -311,6 +311,7 @@ def run_dataset(out, jobs: list[dict], job_fn: Callable[[dict], dict], *, config
 
         worker_log: list[dict] = []
         last_save = [time.monotonic()]
+        save_cost = [0.0]
 
         def on_result(res):
             job = todo[res.position]
@@ -329,9 +330,12 @@ def run_dataset(out, jobs: list[dict], job_fn: Callable[[dict], dict], *, config
                 summary.rendered += 1
                 summary.frames_done += int(extra.get("frames_rendered", len(rec.get("frames", []))))
             bar_advance()
-            if time.monotonic() - last_save[0] > opts.save_every_s:
+            # throttled, and never more than ~5 % of the time (big manifests take a while to write)
+            if time.monotonic() - last_save[0] > max(opts.save_every_s, 20 * save_cost[0]):
+                t0 = time.monotonic()
                 m.save(out)
                 last_save[0] = time.monotonic()
+                save_cost[0] = last_save[0] - t0
 
         bar = None
         if opts.progress and todo:

@@ -41,7 +41,7 @@ def test_eval_end_to_end_writes_tables_with_raw_baseline(data, tmp_path, capsys)
 
     root, frames = data
     run = make_run(tmp_path / "run")
-    assert main(["--ckpt", str(run), "--data", str(root / "shards"), "--steps", "2",
+    assert main(["--ckpt", str(run), "--data", str(root / "shards"), "--steps", "1",
                  "--guidance", "none,stereo", "--quiet"]) == 0
     res = json.loads((run / "eval" / "metrics.json").read_text())
     md = (run / "eval" / "metrics.md").read_text()
@@ -164,3 +164,22 @@ def test_infer_clear_errors(data, tmp_path, capsys, rs_text):
     args = base[:5] + [str(tmp_path / "bad.json")] + base[6:]
     assert main(args + ["--right", str(tmp_path / "ir_r.png"), "--raw", str(tmp_path / "depth.png")]) == 2
     assert "missing intrinsics field(s) cx, cy, baseline" in capsys.readouterr().err
+
+
+def test_infer_with_raw_disparity_and_guidance(data, tmp_path, rs_text):
+    from d3roma.exr import write_exr
+    from d3roma.infer import main
+
+    _, frames = data
+    write_capture(tmp_path, frames[0], rs_text)
+    write_exr(tmp_path / "raw.exr", frames[0]["raw_disp"])
+    run = make_run(tmp_path / "run")
+    out = tmp_path / "out"
+    assert main(["--ckpt", str(run), "--left", str(tmp_path / "ir_l.png"), "--right",
+                 str(tmp_path / "ir_r.png"), "--raw-disp", str(tmp_path / "raw.exr"),
+                 "--intrinsics", str(tmp_path / "cam.txt"), "--out", str(out), "--size", "96x64",
+                 "--steps", "2", "--max-depth", "5"]) == 0
+    info = json.loads((out / "infer.json").read_text())
+    assert info["guidance"] == "stereo" and info["guidance_config"]["scale"] == 1.0
+    assert not (out / "uncertainty.exr").exists()
+    assert 0 < info["points"] <= 96 * 64

@@ -14,7 +14,7 @@ def tiny_unet(in_channels=4, seed=0):
     torch.manual_seed(seed)
     return UNet2DModel(in_channels=in_channels, out_channels=1, block_out_channels=(8, 16),
                        down_block_types=("DownBlock2D",) * 2, up_block_types=("UpBlock2D",) * 2,
-                       layers_per_block=1, norm_num_groups=4).eval()
+                       layers_per_block=1, norm_num_groups=4, add_attention=False).eval()
 
 
 def train_scheduler(pred="sample"):

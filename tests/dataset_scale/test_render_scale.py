@@ -2,8 +2,8 @@
 options: identical bytes with 1 and 2 workers and with the Ray executor; a kill -9 mid-run
 followed by the same command gives the uninterrupted run's bytes; the result validates.
 
-The commands run ``python -m hiss_gen.run.render_job``, the ``render`` entry with the run options
-(what ``hiss-gen render`` calls once wired)."""
+The commands run ``hiss-gen render`` when it takes the run options, else
+``python -m hiss_gen.run.render_job`` (the same entry)."""
 
 import json
 import os
@@ -28,8 +28,23 @@ TINY = ["--resolution", "64x36", "--spp-rgb", "1", "--spp-ir", "2", "--views-per
 N = 3
 
 
+def _entry() -> list[str]:
+    """``hiss-gen render`` once it takes the run options, else the equivalent module entry."""
+    import contextlib
+    import io
+
+    from hiss_gen.cli.main import build_parser
+
+    try:
+        with contextlib.redirect_stderr(io.StringIO()):
+            build_parser().parse_args(["render", "--scenes", "1", "--out", "x", "--layout", "both", "--workers", "2"])
+        return ["-m", "hiss_gen.cli.main", "render"]
+    except SystemExit:
+        return ["-m", "hiss_gen.run.render_job"]
+
+
 def render_cmd(out, *extra):
-    return [sys.executable, "-m", "hiss_gen.run.render_job", "--scenes", str(N), "--out", str(out), *TINY, *extra]
+    return [sys.executable, *_entry(), "--scenes", str(N), "--out", str(out), *TINY, *extra]
 
 
 def run(out, *extra, timeout=900):

@@ -27,7 +27,7 @@ def _problems(root, opts=OPTS):
 
 
 def test_clean_dataset_is_ok(base_dataset):
-    res = validate(base_dataset, ValidateOptions(workers=2))
+    res = validate(base_dataset, ValidateOptions(workers=1))
     assert res.ok, [(p.kind, p.where, p.message) for p in res.problems]
     assert res.problems == []
     assert res.layouts == ["hiss", "shards"]
@@ -139,7 +139,7 @@ def test_all_faults_at_once_parallel(dataset_copy):
         else:
             _truncate(p, 0.4)
         expected.add((kind, f"{rel}_{suffix}"))
-    res, found = _problems(dataset_copy, ValidateOptions(workers=2, chunk=2))
+    res, found = _problems(dataset_copy, ValidateOptions(workers=2, chunk=2, min_frames_per_worker=1))
     assert expected <= found
 
 

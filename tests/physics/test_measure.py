@@ -37,3 +37,27 @@ def test_resting_check_measures_the_gap():
     off = make_scene([obj(1, "cup", (2.0, 0.0), z=TABLE_TOP)])
     off = off.model_copy(update={"objects": (off.objects[0].model_copy(update={"support": "none"}),)})
     assert np.isnan(resting_check(off)["cup_01"])
+
+
+@pytest.mark.parametrize("family", ["cup", "bottle", "mug"])
+def test_true_solid_matches_ray_containment(family):
+    """The fast profile containment agrees with trimesh's ray test away from the surface."""
+    from trimesh.proximity import closest_point
+
+    from hiss_gen.physics.measure import TrueSolid, object_mesh
+
+    o = obj(1, family, (0.1, -0.2), tilt=0.4, yaw=1.0, scale=(1.1, 1.1, 0.9))
+    mesh = object_mesh(o)
+    rng = np.random.default_rng(0)
+    pts = np.vstack([rng.uniform(*mesh.bounds, size=(600, 3)),
+                     mesh.sample(600) + rng.normal(scale=0.001, size=(600, 3))])
+    mine = TrueSolid(o).contains(pts)
+    ray = np.asarray(mesh.contains(pts), dtype=bool)
+    assert 100 < mine.sum() < len(pts) - 100
+    bad = pts[mine != ray]
+    if len(bad):
+        _, dist, _ = closest_point(mesh, bad)
+        # Disagreements only on the surface, or (mug) where the handle sinks into the wall:
+        # inside both bodies, which the ray parity test counts as outside.
+        assert family == "mug" or dist.max() < 1e-5, dist.max()
+        assert mine[mine != ray].all()

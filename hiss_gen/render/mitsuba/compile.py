@@ -127,8 +127,10 @@ def texture_image(tex) -> np.ndarray:
 
 
 def _bitmap(mi, img: np.ndarray, filter_type: str = "bilinear") -> dict:
-    data = np.ascontiguousarray(img if img.ndim == 3 else img[..., None], dtype=np.float32)
-    return {"type": "bitmap", "data": mi.TensorXf(data), "raw": True, "filter_type": filter_type,
+    # an mi.Bitmap (a copy), not a TensorXf: the bitmap plugin takes a tensor over, so a tree
+    # holding one could be loaded only once
+    data = np.array(img if img.ndim == 3 else img[..., None], dtype=np.float32, order="C", copy=True)
+    return {"type": "bitmap", "bitmap": mi.Bitmap(data), "raw": True, "filter_type": filter_type,
             "wrap_mode": "repeat"}
 
 
@@ -187,7 +189,7 @@ def bsdf_dict(mi, m: Material, pass_name: str) -> dict:
             b.update(type="roughplastic", distribution="ggx", alpha=float(m.roughness))
         return _twosided(b)
     if m.bsdf == "dielectric":
-        tint = _grey(float(np.mean(m.tint))) if ir else _rgb(m.tint)
+        tint = _grey(float(np.max(m.tint))) if ir else _rgb(m.tint)  # glass is clearer in the near-IR than its visible tint
         if m.thin:
             b = {"type": "thindielectric", "int_ior": float(m.ior), "ext_ior": 1.0,
                  "specular_transmittance": tint}

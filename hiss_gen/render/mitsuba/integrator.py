@@ -31,7 +31,10 @@ What this integrator does (vectorised, Dr.Jit symbolic loops; LLVM/CUDA variants
 Properties: ``max_diffuse`` (int, default 2: direct light + one diffuse interreflection),
 ``max_depth`` (all vertices, 12), ``rr_depth`` (Russian roulette after this many diffuse events,
 or from vertex rr_depth + 4 on; default 2),
-``max_crossings`` (surfaces a projector shadow ray may cross, 8), ``glass_shadows`` (bool,
+``projector_bounces`` (diffuse events after which the projector is still sampled, 1: the dots
+and their reflections/refractions; their diffuse interreflection is left out, it is faint and
+costs a second transmittance ray), ``max_crossings`` (surfaces a projector shadow ray may
+cross, 8), ``glass_shadows`` (bool,
 default True; False makes the projector shadow rays opaque like ``path``, for comparisons), and
 the nested ``projector`` emitter (optional).
 """
@@ -76,6 +79,7 @@ def _make_class():
             self.rr_depth = int(props.get("rr_depth", 2))
             self.max_crossings = int(props.get("max_crossings", 8))
             self.glass_shadows = bool(props.get("glass_shadows", True))
+            self.projector_bounces = int(props.get("projector_bounces", 1))
             self.projector = props.get("projector", None)
             if self.max_depth < 1 or self.max_diffuse < 1:
                 raise ValueError(f"hiss_ir: max_depth and max_diffuse must be >= 1, got "
@@ -86,6 +90,7 @@ def _make_class():
 
         def to_string(self):
             return (f"HissIRIntegrator[max_depth={self.max_depth}, max_diffuse={self.max_diffuse}, "
+                    f"projector_bounces={self.projector_bounces}, "
                     f"rr_depth={self.rr_depth}, max_crossings={self.max_crossings}, "
                     f"glass_shadows={self.glass_shadows}, projector={self.projector is not None}]")
 
@@ -98,16 +103,18 @@ def _make_class():
             crossings = mi.UInt32(0)
             active = mi.Bool(active)
             while dr.hint(active, label="hiss_ir_shadow"):
-                hit_si = scene.ray_intersect(ray, mi.RayFlags.All, False, active)
-                hit = active & hit_si.is_valid()
-                bsdf = hit_si.bsdf()
+                # cheap preliminary hit first: most blockers are opaque and need no surface record
+                pi = scene.ray_intersect_preliminary(ray, False, active)
+                hit = active & pi.is_valid()
+                bsdf = pi.shape.bsdf()
+                passes = hit & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Transmission) & (
+                    crossings < self.max_crossings)
+                hit_si = pi.compute_surface_interaction(ray, mi.RayFlags.All, passes)
                 # Straight-through: the real ray would have refracted on entry, so its exit angle
                 # is the refracted one and it never totally reflects in a thin wall. By
                 # reciprocity the exit transmittance equals the entry one at the outside angle,
                 # so every crossing is evaluated from the outside (wi mirrored to the front).
                 hit_si.wi = mi.Vector3f(hit_si.wi.x, hit_si.wi.y, dr.abs(hit_si.wi.z))
-                passes = hit & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Transmission) & (
-                    crossings < self.max_crossings)
                 bs, weight = bsdf.sample(ctx, hit_si, sampler.next_1d(passes), sampler.next_2d(passes), passes)
                 through = passes & (bs.pdf > 0)
                 tr[hit] = dr.select(through, tr * weight, 0.0)
@@ -166,8 +173,9 @@ def _make_class():
 
                 # -- projector: next-event estimation through glass ---------------------------
                 if dr.hint(projector is not None, mode="scalar"):
-                    ds_p, w_p = projector.sample_direction(si, sampler.next_2d(smooth), smooth)
-                    use_p = smooth & (dr.max(w_p) > 0)
+                    at_p = smooth & (n_diffuse < self.projector_bounces)
+                    ds_p, w_p = projector.sample_direction(si, sampler.next_2d(at_p), at_p)
+                    use_p = at_p & (dr.max(w_p) > 0)
                     if dr.hint(self.glass_shadows, mode="scalar"):
                         tr = self.transmittance(scene, sampler, si, ds_p.p, use_p)
                     else:
