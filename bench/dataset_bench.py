@@ -36,13 +36,14 @@ def _synthetic_jobs(n, views, res):
              "config_hash": "bench", "resolution": list(res)} for i in range(n)]
 
 
-def _run(out: Path, a, n_scenes: int, workers: int, layout: str = "hiss"):
+def _run(out: Path, a, n_scenes: int, workers: int, layout: str = "hiss", recycle: int | None = None):
     """Render (or synthesise) n_scenes into out; returns (summary, wall seconds, jobs log)."""
     from hiss_gen.run.dataset_run import RunOptions, run_dataset
 
     if out.exists():
         shutil.rmtree(out)
-    opts = RunOptions(layout=layout, workers=workers, progress=False, max_shard_samples=200)
+    opts = RunOptions(layout=layout, workers=workers, progress=False, max_shard_samples=200,
+                      max_scenes_per_worker=recycle)
     t0 = time.perf_counter()
     if a.job == "render":
         from hiss_gen.run.render import RenderJobConfig
@@ -130,6 +131,9 @@ def main(argv=None) -> int:
     ap.add_argument("--spp-ir", type=int, default=2)
     ap.add_argument("--recipes", action="append", default=[])
     ap.add_argument("--rss-scenes", type=int, default=50, help="scenes of the one-worker RSS run (0: skip)")
+    ap.add_argument("--rss-recycle", type=int, default=0,
+                    help="also run the RSS test with a fresh worker process every N scenes (0: skip)")
+    ap.add_argument("--only-rss", action="store_true", help="skip the throughput parts")
     ap.add_argument("--validate-frames", type=int, default=0, help="also validate a cloned dataset this big")
     ap.add_argument("--out", default="/tmp/hiss_dataset_bench")
     ap.add_argument("--json", default=str(HERE / "results" / "dataset.json"))
@@ -138,6 +142,9 @@ def main(argv=None) -> int:
     root.mkdir(parents=True, exist_ok=True)
     res: dict = {"job": a.job, "resolution": a.resolution, "views": a.views, "spp": [a.spp_rgb, a.spp_ir],
                  "cpus": os.cpu_count()}
+
+    if a.only_rss:
+        return _rss_only(a, root, res)
 
     # 1. frames/min, 1 vs 2 workers (layout both: rendering + packing + manifest)
     for k in (1, 2):
@@ -165,14 +172,7 @@ def main(argv=None) -> int:
     res["shard_read"] = {"samples": n, "s": round(secs, 3), "samples_per_s": round(n / secs, 1)}
 
     # 4. RSS over a long run in one worker
-    if a.rss_scenes:
-        s, wall, log = _run(root / "rss", a, a.rss_scenes, 1, layout="hiss")
-        rss = [j["rss_mb"] for j in sorted(log, key=lambda j: j["index"]) if j.get("rss_mb")]
-        first, last = rss[:10], rss[-10:]
-        res["rss_one_worker"] = {"scenes": len(rss), "first10_mean_mb": round(sum(first) / len(first), 1),
-                                 "last10_mean_mb": round(sum(last) / len(last), 1),
-                                 "growth_mb": round(sum(last) / len(last) - sum(first) / len(first), 1),
-                                 "frames_per_min": round(60 * s.frames / wall, 2)}
+    _rss(a, root, res)
     res["parent_peak_rss_mb"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
 
     rows = [("frames/min, 1 worker", res["workers_1"]["frames_per_min"]),
@@ -186,14 +186,50 @@ def main(argv=None) -> int:
         rows.append((f"validate {vb['frames']} frames: frames/s", vb["frames_per_s"]))
         rows.append(("  validating process peak RSS MiB", vb["parent_peak_rss_mb"]))
     rows.append(("shard read samples/s (decoded)", res["shard_read"]["samples_per_s"]))
-    if "rss_one_worker" in res:
-        r = res["rss_one_worker"]
-        rows.append((f"worker RSS first 10 of {r['scenes']} scenes MiB", r["first10_mean_mb"]))
-        rows.append(("worker RSS last 10 scenes MiB", r["last10_mean_mb"]))
+    rows += _rss_rows(res)
     w = max(len(r[0]) for r in rows)
     print(f"dataset bench ({a.job}, {a.resolution}, {a.views} view(s)/scene, {os.cpu_count()} CPUs)")
     for name, val in rows:
         print(f"  {name:<{w}}  {val}")
+    Path(a.json).parent.mkdir(parents=True, exist_ok=True)
+    Path(a.json).write_text(json.dumps(res, indent=1) + "\n")
+    print(f"-> {a.json}")
+    return 0
+
+
+def _rss(a, root: Path, res: dict) -> None:
+    runs = [("rss_one_worker", None)] if a.rss_scenes else []
+    if a.rss_scenes and a.rss_recycle:
+        runs.append(("rss_recycled", a.rss_recycle))
+    for name, recycle in runs:
+        s, wall, log = _run(root / "rss", a, a.rss_scenes, 1, layout="hiss", recycle=recycle)
+        jobs = sorted(log, key=lambda j: j["index"])
+        rss = [j["rss_mb"] for j in jobs if j.get("rss_mb")]
+        first, last = rss[:10], rss[-10:]
+        res[name] = {"scenes": len(rss), "recycle_every": recycle, "rss_mb": rss,
+                     "first10_mean_mb": round(sum(first) / len(first), 1),
+                     "last10_mean_mb": round(sum(last) / len(last), 1),
+                     "max_mb": round(max(rss), 1), "processes": len({j["pid"] for j in jobs}),
+                     "growth_mb": round(sum(last) / len(last) - sum(first) / len(first), 1),
+                     "frames_per_min": round(60 * s.frames / wall, 2)}
+
+
+def _rss_rows(res: dict) -> list:
+    rows = []
+    for name in ("rss_one_worker", "rss_recycled"):
+        if name in res:
+            r = res[name]
+            tag = f" (fresh process every {r['recycle_every']})" if r["recycle_every"] else ""
+            rows.append((f"worker RSS first 10 of {r['scenes']} scenes MiB{tag}", r["first10_mean_mb"]))
+            rows.append((f"worker RSS last 10 scenes MiB{tag}", r["last10_mean_mb"]))
+            rows.append((f"  frames/min of that run{tag}", r["frames_per_min"]))
+    return rows
+
+
+def _rss_only(a, root: Path, res: dict) -> int:
+    _rss(a, root, res)
+    for name, val in _rss_rows(res):
+        print(f"  {name}  {val}")
     Path(a.json).parent.mkdir(parents=True, exist_ok=True)
     Path(a.json).write_text(json.dumps(res, indent=1) + "\n")
     print(f"-> {a.json}")

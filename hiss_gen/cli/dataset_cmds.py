@@ -37,6 +37,9 @@ def add_run_args(p) -> None:
     g.add_argument("--shard-samples", type=int, default=1000, help="max samples per shard (default 1000)")
     g.add_argument("--shard-size", default="1G", help="max bytes per shard, e.g. 500M (default 1G)")
     g.add_argument("--scene-timeout", type=float, default=None, help="seconds per scene attempt (local executor)")
+    g.add_argument("--worker-max-scenes", type=int, default=20,
+                   help="start a fresh worker process after this many scenes, bounding the memory "
+                   "renderer caches take in long runs (0: never; default 20)")
 
 
 def run_options_from_args(args):
@@ -53,7 +56,7 @@ def run_options_from_args(args):
     return RunOptions(layout=args.layout, workers=args.workers, executor=args.executor,
                       ray_address=args.ray_address, retries=args.retries, retry_failed=args.retry_failed,
                       max_shard_samples=args.shard_samples, max_shard_bytes=parse_size(args.shard_size),
-                      timeout_s=args.scene_timeout)
+                      timeout_s=args.scene_timeout, max_scenes_per_worker=args.worker_max_scenes or None)
 
 
 # -- validate ---------------------------------------------------------------------------------

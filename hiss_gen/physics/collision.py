@@ -48,7 +48,7 @@ Piece = tuple[np.ndarray, np.ndarray]  # vertices (n, 3) float64, faces (m, 3) i
 Template = tuple[np.ndarray, np.ndarray, tuple[float, ...]]  # a piece and its turns about z (rad)
 
 #: Bumped when a decomposition algorithm changes, so stale cache files are not reused.
-DECOMPOSITION_VERSION = 1
+DECOMPOSITION_VERSION = 2
 
 _LRU_SIZE = 512
 _lock = threading.Lock()

@@ -158,6 +158,15 @@ class SettleConfig:
     """Where decompositions are cached (npz); None: ``$HISS_GEN_CACHE/collision``, default
     ``~/.cache/hiss_gen/collision``."""
 
+    # --- static meshes (imported scenes) ----------------------------------------------------
+    static_reach: float = 0.4
+    """Triangles of a non-primitive static mesh within this distance (m) of a support
+    rectangle (sideways and above its top) collide; the rest of the mesh is ignored."""
+    static_thickness: float = 0.02
+    """Each such triangle collides as a prism this thick (m) behind its face."""
+    max_static_triangles: int = 6000
+    """At most this many static triangles (the closest to a support centre) collide."""
+
     # --- mass -------------------------------------------------------------------------------
     densities: dict[str, float] = field(default_factory=lambda: dict(DEFAULT_DENSITIES))
     """kg/m^3 by material keyword (matched in ``Material.preset``)."""

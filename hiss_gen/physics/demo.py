@@ -2,6 +2,7 @@
 surface) and objects posed a little above the table top, made from spec models only (no
 recipe, no compose), so a test or a demo states exactly what it drops where.
 
+>>> import numpy as np
 >>> from hiss_gen.physics import settle
 >>> from hiss_gen.physics.demo import make_scene, tabletop_objects
 >>> out, report = settle(make_scene(tabletop_objects()), np.random.default_rng(0))
@@ -10,8 +11,6 @@ recipe, no compose), so a test or a demo states exactly what it drops where.
 from __future__ import annotations
 
 import math
-
-import numpy as np
 
 from hiss_gen.spec import (
     CameraIntrinsics,

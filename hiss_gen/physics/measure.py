@@ -168,6 +168,26 @@ class TrueSolid:
             inside |= shapely.contains_xy(shapely.Polygon(ring), r / chord, local[:, 2])
         return inside
 
+    def depth_estimate(self, points: np.ndarray) -> np.ndarray:
+        """(n,) approximate depth (m) of inside world points below the surface, to rank them:
+        the distance to the profile in the meridian plane for lathe bodies (exact for the ideal
+        surface of revolution, scaled by the mean scale), the hull-plane distance otherwise."""
+        import shapely
+
+        local = (np.asarray(points, dtype=np.float64) - self.pose[:3, 3]) @ self.pose[:3, :3] / self.scale
+        best = np.zeros(len(local))
+        for body, prof in self.bodies:
+            if prof is None:
+                hull = body.convex_hull
+                d = (np.asarray(hull.face_normals) @ local.T * -1.0
+                     + np.einsum("ij,ij->i", hull.face_normals, hull.triangles[:, 0])[:, None]).min(axis=0)
+            else:
+                ring = shapely.LinearRing(prof[0])
+                r = np.hypot(local[:, 0], local[:, 1])
+                d = shapely.distance(shapely.points(np.column_stack([r, local[:, 2]])), ring)
+            best = np.maximum(best, d)
+        return best * float(np.mean(self.scale))
+
 
 def _depth_inside(points: np.ndarray, mesh, planes, solid=None, pad: float = 1e-4) -> float:
     lo, hi = mesh.bounds
@@ -184,5 +204,12 @@ def _depth_inside(points: np.ndarray, mesh, planes, solid=None, pad: float = 1e-
         return 0.0
     from trimesh.proximity import closest_point
 
-    _, dist, _ = closest_point(mesh, p[inside])
+    p = p[inside]
+    if solid is not None and len(p) > _EXACT:
+        # Exact distances (trimesh, slow per point) only for the deepest candidates.
+        p = p[np.argsort(-solid.depth_estimate(p), kind="stable")[:_EXACT]]
+    _, dist, _ = closest_point(mesh, p)
     return float(np.max(dist))
+
+
+_EXACT = 48  # inside points whose exact depth is computed (the deepest by estimate)

@@ -160,7 +160,7 @@ def build_model(scene, config: SettleConfig | None = None, objects=None, bodies=
 
     n_static = 0
     for shape in [*scene.room.shell, *(p for f in scene.furniture for p in f.parts)]:
-        n_static += _add_static(spec, shape, config)
+        n_static += _add_static(spec, shape, config, scene.supports)
 
     t0 = time.process_time()
     built = []
@@ -192,7 +192,7 @@ def build_model(scene, config: SettleConfig | None = None, objects=None, bodies=
     return BuiltModel(spec, model, built, collision_s, n_static)
 
 
-def _add_static(spec, shape, config: SettleConfig) -> int:
+def _add_static(spec, shape, config: SettleConfig, supports=()) -> int:
     """Add the world geoms of one static Shape; returns how many were added."""
     import mujoco
 
@@ -229,15 +229,60 @@ def _add_static(spec, shape, config: SettleConfig) -> int:
         spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, pos=pos.tolist(),
                                 size=[p["radius"] * scale[0], 0, 0], **kw)
         return 1
-    # Any other mesh: its convex hull (furniture made of primitives never gets here).
-    from hiss_gen.physics.collision import collision_parts
+    # Any other mesh (an imported scene, a file furniture piece): its hull would fill rooms and
+    # shelves, so it collides as its own surface near the supports instead.
+    return _add_surface_prisms(spec, shape, supports, config, kw)
 
+
+def _add_surface_prisms(spec, shape, supports, config: SettleConfig, kw) -> int:
+    """The triangles of a static mesh near the support surfaces, each as a thin convex prism
+    (the triangle extruded ``static_thickness`` m against its normal): objects meet the true
+    surface. Near = the triangle's box touches a support rectangle grown by ``static_reach``
+    sideways and from 5 cm below to ``static_reach`` above its top. At most
+    ``max_static_triangles`` (the ones closest to a support centre; a warning says so)."""
+    import warnings
+
+    import mujoco
+
+    from hiss_gen.physics._assets import load_mesh
+
+    mesh = load_mesh(shape.mesh)
+    m = shape.pose.matrix() @ np.diag([*shape.scale, 1.0])
+    v = np.asarray(mesh.vertices) @ m[:3, :3].T + m[:3, 3]
+    tri = v[np.asarray(mesh.faces)]
+    lo, hi = tri.min(axis=1), tri.max(axis=1)
+    near = np.zeros(len(tri), dtype=bool)
+    dist = np.full(len(tri), np.inf)
+    reach = config.static_reach
+    for s in supports:
+        c, sn = np.cos(s.yaw), np.sin(s.yaw)
+        hx, hy = s.size[0] / 2 + reach, s.size[1] / 2 + reach
+        ex = abs(c) * hx + abs(sn) * hy  # world box of the grown, rotated rectangle
+        ey = abs(sn) * hx + abs(c) * hy
+        blo = np.array([s.center[0] - ex, s.center[1] - ey, s.center[2] - 0.05])
+        bhi = np.array([s.center[0] + ex, s.center[1] + ey, s.center[2] + reach])
+        hit = ((lo <= bhi) & (hi >= blo)).all(axis=1)
+        near |= hit
+        d = np.linalg.norm(tri.mean(axis=1) - np.asarray(s.center), axis=1)
+        dist = np.where(hit, np.minimum(dist, d), dist)
+    idx = np.flatnonzero(near)
+    if len(idx) > config.max_static_triangles:
+        warnings.warn(
+            f"settle: static mesh {shape.name!r} has {len(idx)} triangles near the supports; "
+            f"colliding with the {config.max_static_triangles} closest (SettleConfig."
+            "max_static_triangles)", stacklevel=4)
+        idx = idx[np.argsort(dist[idx], kind="stable")[: config.max_static_triangles]]
     n = 0
-    for k, (v, f) in enumerate(collision_parts(ref, False, config)):
-        mname = f"static/{shape.name}/{k}"
-        spec.add_mesh(name=mname, uservert=(v * scale).ravel().tolist(), userface=f.ravel().tolist())
-        spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mname, pos=pos.tolist(),
-                                quat=list(pose.quat), **kw)
+    for i in idx:
+        t = tri[i]
+        nrm = np.cross(t[1] - t[0], t[2] - t[0])
+        area2 = np.linalg.norm(nrm)
+        if area2 < 2e-8:  # < 0.1 cm^2: a sliver
+            continue
+        pts = np.vstack([t, t - config.static_thickness * nrm / area2])
+        mname = f"static/{shape.name}/{n}"
+        spec.add_mesh(name=mname, uservert=pts.ravel().tolist())
+        spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mname, **kw)
         n += 1
     return n
 

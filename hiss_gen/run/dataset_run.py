@@ -64,6 +64,9 @@ class RunOptions:
     max_shard_bytes: int = 1 << 30
     timeout_s: float | None = None
     """per scene attempt (local executor); None: no limit"""
+    max_scenes_per_worker: int | None = None
+    """replace a local worker process after this many scenes (bounds the memory renderer and
+    asset caches take over long runs); None: never"""
     progress: bool = True
     save_every_s: float = 5.0
     """manifest write throttle while jobs complete"""
@@ -352,7 +355,8 @@ def run_dataset(out, jobs: list[dict], job_fn: Callable[[dict], dict], *, config
         try:
             init = functools.partial(hold_worker_lock, str(out / WORKERS_LOCK)) if opts.executor == "local" else None
             execute(todo, job_fn, workers=opts.workers, executor=opts.executor, ray_address=opts.ray_address,
-                    retries=opts.retries, on_result=on_result, timeout_s=opts.timeout_s, init=init)
+                    retries=opts.retries, on_result=on_result, timeout_s=opts.timeout_s, init=init,
+                    max_jobs_per_worker=opts.max_scenes_per_worker)
         finally:
             if bar is not None:
                 bar.stop()

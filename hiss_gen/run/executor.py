@@ -116,6 +116,7 @@ class _Worker:
         self.pos: int | None = None
         self.started = 0.0
         self.timed_out = False
+        self.done = 0  # jobs finished by this process (recycled after max_jobs_per_worker)
 
     def send(self, pos: int, job) -> None:
         self.pos, self.started = pos, time.monotonic()
@@ -136,7 +137,8 @@ class _Worker:
         self.conn.close()
 
 
-def _run_local(jobs, fn, workers, retries, on_result, timeout_s, start_method, init) -> list[JobResult]:
+def _run_local(jobs, fn, workers, retries, on_result, timeout_s, start_method, init,
+               max_jobs_per_worker=None) -> list[JobResult]:
     import multiprocessing as mp
     from multiprocessing.connection import wait
 
@@ -184,6 +186,10 @@ def _run_local(jobs, fn, workers, retries, on_result, timeout_s, start_method, i
                         dead.append(w)
                         continue
                     w.pos = None
+                    w.done += 1
+                    if max_jobs_per_worker and w.done >= max_jobs_per_worker and finished + 1 < len(jobs):
+                        w.stop()  # a fresh process: memory held by caches and allocators is returned
+                        pool[pool.index(w)] = _Worker(ctx, fn, init)
                     finish(pos, ok, value, info)
                 elif w.proc.sentinel in ready or not w.proc.is_alive():
                     dead.append(w)
@@ -308,13 +314,16 @@ def _run_ray(jobs, fn, workers, retries, on_result, ray_address) -> list[JobResu
 def execute(jobs: Sequence, fn: Callable, *, workers: int = 1, executor: str = "local",
             ray_address: str | None = None, retries: int = 2,
             on_result: Callable[[JobResult], None] | None = None, timeout_s: float | None = None,
-            start_method: str = "spawn", init: Callable[[], None] | None = None) -> list[JobResult]:
+            start_method: str = "spawn", init: Callable[[], None] | None = None,
+            max_jobs_per_worker: int | None = None) -> list[JobResult]:
     """Run ``fn(job)`` for every job; see the module docstring.
 
     ``workers``: local processes (or Ray CPUs of a local instance); ``retries``: extra attempts
     after a failure (so at most ``retries + 1`` runs per job); ``on_result``: called in this
     process as each job ends for good (completion order); ``timeout_s``: per attempt, local
-    executor only (the worker is killed); ``init``: called once in each local worker."""
+    executor only (the worker is killed); ``init``: called once in each local worker;
+    ``max_jobs_per_worker``: replace a local worker process after this many jobs (bounds the
+    memory of long runs whatever the job code caches; None: never)."""
     if executor not in EXECUTORS:
         from hiss_gen.errors import unknown_name
 
@@ -330,4 +339,4 @@ def execute(jobs: Sequence, fn: Callable, *, workers: int = 1, executor: str = "
         return _run_inline(jobs, fn, retries, on_result)
     if executor == "ray":
         return _run_ray(jobs, fn, workers, retries, on_result, ray_address)
-    return _run_local(jobs, fn, workers, retries, on_result, timeout_s, start_method, init)
+    return _run_local(jobs, fn, workers, retries, on_result, timeout_s, start_method, init, max_jobs_per_worker)

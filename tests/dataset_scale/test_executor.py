@@ -63,3 +63,11 @@ def test_bad_arguments():
         execute([1], dscale_jobs.square, executor="locl")
     with pytest.raises(HissError, match="--workers"):
         execute([1], dscale_jobs.square, workers=0)
+
+
+def test_workers_recycled_after_max_jobs():
+    res = execute(list(range(7)), dscale_jobs.square, workers=2, max_jobs_per_worker=2)
+    assert [r.value for r in res] == [i * i for i in range(7)]
+    pids = [r.worker["pid"] for r in res]
+    assert len(set(pids)) >= 4  # 7 jobs, at most 2 per process
+    assert all(pids.count(p) <= 2 for p in set(pids))

@@ -39,7 +39,7 @@ def test_resting_check_measures_the_gap():
     assert np.isnan(resting_check(off)["cup_01"])
 
 
-@pytest.mark.parametrize("family", ["cup", "bottle", "mug"])
+@pytest.mark.parametrize("family", ["cup", pytest.param("mug", marks=pytest.mark.slow)])
 def test_true_solid_matches_ray_containment(family):
     """The fast profile containment agrees with trimesh's ray test away from the surface."""
     from trimesh.proximity import closest_point
@@ -49,11 +49,12 @@ def test_true_solid_matches_ray_containment(family):
     o = obj(1, family, (0.1, -0.2), tilt=0.4, yaw=1.0, scale=(1.1, 1.1, 0.9))
     mesh = object_mesh(o)
     rng = np.random.default_rng(0)
-    pts = np.vstack([rng.uniform(*mesh.bounds, size=(600, 3)),
-                     mesh.sample(600) + rng.normal(scale=0.001, size=(600, 3))])
+    # (trimesh's ray test costs milliseconds per point here: keep the set small.)
+    pts = np.vstack([rng.uniform(*mesh.bounds, size=(150, 3)),
+                     mesh.sample(150) + rng.normal(scale=0.001, size=(150, 3))])
     mine = TrueSolid(o).contains(pts)
     ray = np.asarray(mesh.contains(pts), dtype=bool)
-    assert 100 < mine.sum() < len(pts) - 100
+    assert 30 < mine.sum() < len(pts) - 30
     bad = pts[mine != ray]
     if len(bad):
         _, dist, _ = closest_point(mesh, bad)

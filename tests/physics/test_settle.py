@@ -60,8 +60,6 @@ def test_upright_cup_stays_upright(tabletop_settled):
 
 
 def test_masses_and_inertia_come_from_trimesh(tabletop_settled, physics_cache):
-    import mujoco  # noqa: F401
-
     scene, out, _ = tabletop_settled
     cfg = SettleConfig(cache_dir=physics_cache)
     built = build_model(scene, cfg)
@@ -191,3 +189,35 @@ def test_import_is_cheap():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "[]"
+
+
+def test_imported_static_mesh_collides_as_its_surface(tmp_path, physics_cache):
+    """A table that is one imported mesh (top, legs and a shelf below, whose convex hull would
+    be a solid block) holds objects on its real top, and one dropped beside the top falls."""
+    import trimesh
+
+    from hiss_gen.assets import import_mesh_file
+    from hiss_gen.physics.demo import WOOD, room_and_table
+    from hiss_gen.spec import Furniture, Shape, SupportSurface
+
+    parts = [trimesh.creation.box((1.0, 0.6, 0.04), trimesh.transformations.translation_matrix((0, 0, 0.73)))]
+    parts += [trimesh.creation.box((0.05, 0.05, 0.71), trimesh.transformations.translation_matrix(
+        (sx * 0.45, sy * 0.25, 0.355))) for sx in (-1, 1) for sy in (-1, 1)]
+    parts.append(trimesh.creation.box((0.9, 0.5, 0.02), trimesh.transformations.translation_matrix((0, 0, 0.3))))
+    path = tmp_path / "table.obj"
+    trimesh.util.concatenate(parts).export(path)
+    ref = import_mesh_file(path, target_size=1.0)
+    room, _ = room_and_table()
+    table = Furniture(name="ext", kind="external",
+                      parts=(Shape(name="ext_table", mesh=ref, material=WOOD),),
+                      supports=(SupportSurface(name="ext_top", center=(0.0, 0.0, 0.75), size=(1.0, 0.6)),))
+    objs = [obj(1, "cup", (0.1, 0.0)), obj(2, "bowl", (-0.2, 0.1), material=CERAMIC),
+            obj(3, "cup", (0.56, 0.0))]
+    objs = [o.model_copy(update={"support": "ext_top"}) for o in objs]
+    base = make_scene(objs)
+    scene = base.model_copy(update={"furniture": (table,)})
+    out, report = settle(scene, np.random.default_rng(0), SettleConfig(cache_dir=physics_cache))
+    assert report.kept == ("cup_01", "bowl_02")
+    for name, gap in resting_check(out).items():
+        assert -0.0005 <= gap <= 0.002, (name, gap)
+    assert report.final_poses["cup_03"].position[2] < 0.7

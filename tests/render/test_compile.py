@@ -86,7 +86,7 @@ def _radiance(tree):
     out = {}
     for k, v in tree.items():
         if isinstance(v, dict) and "emitter" in v:
-            out[k] = np.array(v["emitter"]["radiance"]["value"])
+            out[k] = np.broadcast_to(np.array(v["emitter"]["radiance"]["value"]), 3)
     return out
 
 
@@ -101,11 +101,13 @@ def test_lights_dimmed_in_ir(mi, rig64):
     light = lit.lights[0].light
     lum = float(color[key] @ [0.2126, 0.7152, 0.0722])
     assert np.allclose(ir[key], lum * light.ir_fraction * lit.ir_light_scale, rtol=1e-6)
-    assert np.ptp(ir[key]) == 0  # grey in IR
+    assert compile_scene(scene, view, "ir", st, lit)[key]["emitter"]["radiance"]["type"] == "uniform"  # grey
     assert lit.ir_light_scale * light.ir_fraction < 1  # dimmed
     off = lit.model_copy(update={"lights": (lit.lights[0].model_copy(update={"on": False}),)})
     tree = compile_scene(scene, view, "color", st, off)
-    assert tree[key]["emitter"]["sampling_weight"] == 0.0 and not np.any(_radiance(tree)[key])
+    assert tree[key]["emitter"]["sampling_weight"] < 1e-5 * light.power and not np.any(_radiance(tree)[key])
+    # on: light sampling in proportion to power
+    assert compile_scene(scene, view, "color", st, lit)[key]["emitter"]["sampling_weight"] == light.power
 
 
 def test_bsdf_mapping(mi):

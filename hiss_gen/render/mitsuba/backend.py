@@ -82,6 +82,19 @@ def make_opaque(mi, scene_obj) -> None:
         params.update()
 
 
+def _release(scene_obj) -> None:
+    """Free a loaded scene now. A Python integrator and the scene reference each other, so
+    without a collection the old scene (and its Dr.Jit registry ids) would outlive the next load
+    and change the next frame's kernels: a needless recompile."""
+    import gc
+
+    integrator = scene_obj.integrator()
+    if hasattr(integrator, "projector"):
+        integrator.projector = None
+    del scene_obj, integrator
+    gc.collect()
+
+
 def _check_channels(img: np.ndarray, n: int, what: str) -> None:
     if img.ndim != 3 or img.shape[-1] != n:
         raise RuntimeError(f"unexpected Mitsuba film layout for {what}: shape {img.shape}, expected {n} channels")
@@ -173,7 +186,7 @@ class MitsubaRenderer:
 
         s = self._load(mi, scene, view, "gt", settings, lighting)
         aov = np.array(mi.render(s, spp=1, seed=0), dtype=np.float32)
-        del s
+        _release(s)
         _check_channels(aov, 10, "gt (depth, position, normal, albedo)")
         t, p, n, albedo = aov[..., 0], aov[..., 1:4], aov[..., 4:7], aov[..., 7:10]
         valid = t > 0
@@ -190,7 +203,7 @@ class MitsubaRenderer:
 
         s = self._load(mi, scene, view, "gt_rgb", settings, lighting)
         img = np.array(mi.render(s, spp=1, seed=_seed(rng)), dtype=np.float64)
-        del s
+        _release(s)
         # channels: the nested integrator's RGB, then the albedo AOV
         _check_channels(img, 6, "gt_rgb (rgb, albedo)")
         direct, alb = img[..., 0:3], img[..., 3:6]
@@ -205,7 +218,7 @@ class MitsubaRenderer:
     def _render_color(self, mi, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
         s = self._load(mi, scene, view, "color", settings, lighting)
         img = np.array(mi.render(s, spp=settings.spp_rgb, seed=_seed(rng)), dtype=np.float64)[..., :3]
-        del s
+        _release(s)
         exposure = settings.color_exposure or auto_exposure(img, settings.color_key)
         return {"color": to_srgb8(img, exposure)}
 
@@ -219,7 +232,7 @@ class MitsubaRenderer:
             img = np.array(mi.render(s, sensor=sensor_index(s, sensor), spp=settings.spp_ir,
                                      seed=_seed(rng)), dtype=np.float64)
             out[key] = (img[..., :3].mean(axis=-1) * lighting.ir_exposure).astype(np.float32)
-        del s
+        _release(s)
         return out
 
     def _render_ir(self, mi, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:

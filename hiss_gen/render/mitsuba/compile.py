@@ -286,21 +286,32 @@ def shape_entry(mi, key, ref, to_world, scale, bsdf: dict, meshes, texture_perio
     return build_mi_mesh(mi, key, v, n, faces, mi.load_dict(bsdf), uv)
 
 
+def _emitted(values, grey: bool) -> dict:
+    """An emitter spectrum: ``uniform`` when grey (IR), else ``rgb``. One type per pass, whatever
+    the values, so that the compiled kernel does not change with the lighting."""
+    return {"type": "uniform", "value": float(values[0])} if grey else _rgb(values)
+
+
 def _light_entries(mi, lighting: FrameLighting, pass_name: str, ir_scale: float) -> dict:
     """Room lights: area lights as emitting one-sided rectangles facing -z of their pose, point
-    and spot lights as delta emitters. A light that is off keeps its emitter with zero power and
-    sampling weight (the kernel structure, hence Dr.Jit's compiled kernel, stays the same across
-    the views of a scene); the ``gt`` pass has no emitters."""
+    and spot lights as delta emitters; the ``gt`` pass has no emitters.
+
+    Light sampling is proportional to each light's power. A light that is off keeps its emitter
+    with zero power and a negligible sampling weight, so the kernel structure (hence Dr.Jit's
+    compiled kernel) stays the same across the views of a scene."""
     out = {}
+    ir = pass_name == "ir"
+    on_power = [s.light.power for s in lighting.lights if s.on] or [1.0]
+    off_weight = 1e-6 * float(np.mean(on_power))
     for i, st in enumerate(lighting.lights):
         light = st.light
         key = f"light_{i:02d}_{_safe(light.name)}"
-        if pass_name == "ir":
+        if ir:
             gain, colour = light.power * light.ir_fraction * ir_scale, (1.0, 1.0, 1.0)
         else:
             gain, colour = light.power, st.rgb
         gain = gain if st.on else 0.0
-        weight = 1.0 if st.on else 0.0
+        weight = float(light.power) if st.on else off_weight
         m = light.pose.matrix()
         if light.kind == "area":
             sx, sy = light.size
@@ -311,11 +322,11 @@ def _light_entries(mi, lighting: FrameLighting, pass_name: str, ir_scale: float)
             else:
                 entry["bsdf"] = {"type": "diffuse", "reflectance": _grey(0.8)}
                 radiance = gain / (math.pi * sx * sy)
-                entry["emitter"] = {"type": "area", "radiance": _rgb([radiance * c for c in colour]),
+                entry["emitter"] = {"type": "area", "radiance": _emitted([radiance * c for c in colour], ir),
                                     "sampling_weight": weight}
             out[key] = entry
         elif pass_name != "gt":
-            intensity = _rgb([gain / (4 * math.pi) * c for c in colour])
+            intensity = _emitted([gain / (4 * math.pi) * c for c in colour], ir)
             if light.kind == "point":
                 out[key] = {"type": "point", "position": [float(c) for c in light.pose.position],
                             "intensity": intensity, "sampling_weight": weight}
@@ -324,9 +335,11 @@ def _light_entries(mi, lighting: FrameLighting, pass_name: str, ir_scale: float)
                             "to_world": mi.ScalarTransform4f((m @ np.diag([1.0, -1.0, -1.0, 1.0])).tolist()),
                             "intensity": intensity, "sampling_weight": weight}
     if lighting.sky_radiance > 0 and pass_name != "gt":
-        gain = lighting.sky_radiance * (ir_scale if pass_name == "ir" else 1.0)
-        colour = (1.0, 1.0, 1.0) if pass_name == "ir" else lighting.sky_rgb
-        out["sky"] = {"type": "constant", "radiance": _rgb([gain * c for c in colour])}
+        gain = lighting.sky_radiance * (ir_scale if ir else 1.0)
+        colour = (1.0, 1.0, 1.0) if ir else lighting.sky_rgb
+        # daylight mostly arrives through windows: few light samples go to it
+        out["sky"] = {"type": "constant", "radiance": _emitted([gain * c for c in colour], ir),
+                      "sampling_weight": 0.1 * float(np.mean(on_power))}
     return out
 
 
@@ -398,7 +411,8 @@ def compile_scene(scene: Scene, view: View, pass_name: str, settings, lighting: 
             tree["integrator"] = path_integrator(mi, settings, settings.ir_bounces) | {"projector": proj}
         else:
             tree["integrator"] = {"type": "path", "max_depth": settings.ir_bounces + 4}
-            tree["projector"] = proj
+            # as a scene emitter it competes with the lights (sampled by power): give it half
+            tree["projector"] = proj | {"sampling_weight": sum(s.light.power for s in lighting.lights)}
         tree["ir_left"] = camera_dict(mi, rig.ir, poses["ir_left"], settings.spp_ir, pixel_centres=False)
         tree["ir_right"] = camera_dict(mi, rig.ir, poses["ir_right"], settings.spp_ir, pixel_centres=False)
 
