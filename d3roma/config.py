@@ -111,6 +111,9 @@ class ModelConfig:
     """GroupNorm groups (must divide every channel count)."""
     attention_head_dim: int = 8
     """Channels per attention head."""
+    add_attention: bool = True
+    """Self-attention in the mid block (deepest level). Off for ``tiny``: with only 2 levels the
+    deepest level is half resolution, and attention there costs O((H*W/4)^2) on CPU."""
     pretrained_dir: str = ""
     """Local directory with a pretrained ``unet/`` (and ``vae/`` if ``latent``); its ``conv_in``
     is widened to the conditioning channels. Never downloads."""
@@ -211,7 +214,19 @@ MODEL_PRESETS: dict[str, ModelConfig] = {
         norm_num_groups=16,
         attention_head_dim=32,
     ),
-    # Tests: 2 levels, ~42 k parameters (inputs padded to even sizes).
+    # CPU proof-of-concept size: 4 levels (inputs padded to multiples of 8), no attention,
+    # 1.0 M params; about 0.2 s per 160x96 training sample on 2 CPU cores.
+    "cpu": ModelConfig(
+        preset="cpu",
+        block_out_channels=(16, 32, 64, 64),
+        down_block_types=("DownBlock2D",) * 4,
+        up_block_types=("UpBlock2D",) * 4,
+        layers_per_block=1,
+        norm_num_groups=8,
+        attention_head_dim=8,
+        add_attention=False,
+    ),
+    # Tests: 2 levels, ~41 k parameters (inputs padded to even sizes).
     "tiny": ModelConfig(
         preset="tiny",
         block_out_channels=(8, 16),
@@ -220,6 +235,7 @@ MODEL_PRESETS: dict[str, ModelConfig] = {
         layers_per_block=1,
         norm_num_groups=4,
         attention_head_dim=4,
+        add_attention=False,
     ),
 }
 

@@ -57,6 +57,7 @@ def build_unet(model_cfg: ModelConfig, cond_mode: str, *, sample_size=None):
         layers_per_block=model_cfg.layers_per_block,
         norm_num_groups=model_cfg.norm_num_groups,
         attention_head_dim=model_cfg.attention_head_dim,
+        add_attention=model_cfg.add_attention,
     )
 
 

@@ -71,7 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     g = p.add_argument_group("run")
     g.add_argument("--out", required=True, help="run folder")
-    g.add_argument("--preset", help="model preset: d3roma-pixel (default), small, tiny")
+    g.add_argument("--preset", help="model preset: d3roma-pixel (default), small, cpu, tiny")
     g.add_argument("--cond", help="conditioning: left+right+raw (default), left+right, rgb+raw, "
                    "rgb+left+right+raw, rgb")
     g.add_argument("--config", help="start from this config.json instead of the preset defaults")

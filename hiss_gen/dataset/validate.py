@@ -22,8 +22,9 @@ Checks per frame (problem kind in brackets):
 * normals finite and unit length on surfaces [normal]
 * sha256 of every file / shard equals the manifest's [checksum]
 * photometric: the right IR sampled at (u - d, v), d = fx*b/depth, matches the left IR at (u, v)
-  on diffuse (background or D), non-occluded, non-edge pixels: their correlation (1 px blur
-  against render noise) is high and higher than with the disparity 3 px off [photometric]
+  on diffuse (background or D), non-occluded, non-edge pixels better than with a swapped, zero
+  or doubled baseline (correlation of 1 px blurred images, robust to render noise and to the
+  glossy furniture the background class may hide), and, for clean images, well [photometric]
 * metadata has the required keys [meta] and names the split it is stored in [split]
 
 Dataset-level: a scene in two splits [split_overlap], the same frame twice [duplicate], frames
@@ -96,12 +97,18 @@ class ValidateOptions:
     """|cx - (W-1)/2| must be below this fraction of W (same for cy, H)"""
     normal_tol: float = 0.05
     """| |n| - 1 | tolerance on surface pixels"""
+    photometric_tol: float = 0.02
+    """fail when the left IR correlates this much better with the right IR warped by -d, 0 or 2d
+    (swapped images, no or doubled baseline) than by the GT disparity d (both blurred 1 px)"""
     photometric_min_ncc: float = 0.5
-    """left IR vs right IR warped by the GT disparity (both blurred 1 px): correlation below this fails"""
-    photometric_margin: float = 0.02
-    """... as does a correlation not this much above the one with the disparity 3 px off"""
+    """... or, for clean images (below), when the correlation at d is below this"""
+    photometric_clean: float = 0.9
+    """images whose noise allows a correlation of at least this count as clean"""
     photometric_min_std: float = 2.0
     """the check is skipped when the left image has less structure than this (grey levels)"""
+    photometric_min_disp: float = 3.0
+    """only pixels with a GT disparity of at least this (px) are compared (tiny images have too
+    little: their frames are skipped, counted in the statistics)"""
     photometric_min_pixels: int = 64
     """fewer eligible pixels than this: the photometric check is skipped"""
     photometric: bool = True
@@ -238,44 +245,66 @@ def occlusion_mask(xr: np.ndarray, margin: float = 0.5) -> np.ndarray:
     return xr > nxt - margin
 
 
-def photometric_consistency(ir_l: np.ndarray, ir_r: np.ndarray, disp: np.ndarray, eligible: np.ndarray,
-                            offset: float = 3.0, sigma: float = 1.0) -> dict:
-    """How well the right IR sampled at (u - d, v) matches the left IR at (u, v).
+def noise_sigma(img: np.ndarray) -> float:
+    """Per-pixel noise standard deviation of an image (grey levels), Immerkaer's estimator: the
+    mean absolute response to a Laplacian-difference kernel that cancels smooth content."""
+    import cv2
 
-    Over eligible, non-occluded pixels away from disparity edges and image borders, both images
-    blurred by a Gaussian of ``sigma`` px (renders at low spp are noisy per pixel): ``ncc`` the
-    normalised cross-correlation of left and warped right, ``ncc_off`` the best NCC with the
-    disparity ``offset`` px too small or too large (what misaligned images give: room shading
-    alone correlates), ``mad`` the median absolute difference (grey levels, unblurred),
-    ``std`` the left image's blurred standard deviation (structure to compare), ``n`` pixels."""
+    k = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
+    r = cv2.filter2D(img.astype(np.float32), -1, k)[1:-1, 1:-1]
+    return float(np.sqrt(np.pi / 2) * np.abs(r).mean() / 6.0) if r.size else 0.0
+
+
+def photometric_consistency(ir_l: np.ndarray, ir_r: np.ndarray, disp: np.ndarray, eligible: np.ndarray,
+                            sigma: float = 1.0, min_disp: float = 3.0) -> dict:
+    """How well the right IR sampled at (u - s*d, v) matches the left IR at (u, v), for the
+    ground-truth disparity d (s = 1) and for the geometric mistakes s = -1 (images swapped or
+    the right camera on the wrong side), s = 0 (no baseline) and s = 2 (baseline doubled).
+
+    Over eligible, non-occluded pixels with d >= ``min_disp`` px (so every alternative is at
+    least that far from the truth) away from disparity edges and image borders, both images
+    blurred by a Gaussian of ``sigma`` px (renders at low spp are noisy per pixel). Returns
+    ``ncc`` the normalised cross-correlation at s = 1, ``ncc_alt`` the best at s in {-1, 0, 2},
+    ``mad`` the median |left - warped right| at s = 1 (grey levels, unblurred), ``std`` the left
+    image's blurred standard deviation, ``ncc_max`` the correlation perfectly aligned images
+    would reach given the images' noise (signal / (signal + blurred noise) variance, noise by
+    :func:`noise_sigma`), ``n`` pixels."""
     import cv2
 
     h, w = disp.shape
     uu, vv = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
-    xr = uu - disp
-    m = eligible & (disp > 0) & (xr - offset >= 1) & (xr + offset <= w - 2) & ~occlusion_mask(xr)
+    scales = (1.0, -1.0, 0.0, 2.0)
+    # where d < min_disp the alternatives are within a pixel or two of the truth: not telling
+    m = eligible & (disp >= min_disp) & ~occlusion_mask(uu - disp)
+    for sc in scales:
+        x = uu - sc * disp
+        m &= (x >= 1) & (x <= w - 2)
     gx = np.abs(np.diff(disp, axis=1, prepend=disp[:, :1])) + np.abs(np.diff(disp, axis=1, append=disp[:, -1:]))
     gy = np.abs(np.diff(disp, axis=0, prepend=disp[:1])) + np.abs(np.diff(disp, axis=0, append=disp[-1:]))
     edge = cv2.dilate(((gx + gy) > 0.5).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
     m &= ~edge
     n = int(m.sum())
-    out = {"n": n, "ncc": float("nan"), "ncc_off": float("nan"), "mad": float("nan"), "std": 0.0}
+    out = {"n": n, "ncc": float("nan"), "ncc_alt": float("nan"), "mad": float("nan"), "std": 0.0, "ncc_max": 0.0}
     if n < 2:
         return out
     left, right = ir_l.astype(np.float32), ir_r.astype(np.float32)
     lb, rb = cv2.GaussianBlur(left, (0, 0), sigma), cv2.GaussianBlur(right, (0, 0), sigma)
+    a = lb[m] - lb[m].mean()
 
-    def ncc(x_off: float) -> float:
-        a = lb[m]
-        b = cv2.remap(rb, xr + np.float32(x_off), vv, cv2.INTER_LINEAR)[m]
-        a, b = a - a.mean(), b - b.mean()
+    def ncc(sc: float) -> float:
+        b = cv2.remap(rb, uu - np.float32(sc) * disp, vv, cv2.INTER_LINEAR)[m]
+        b = b - b.mean()
         den = float(np.sqrt((a * a).sum() * (b * b).sum()))
         return float((a * b).sum() / den) if den > 0 else 0.0
 
-    out["ncc"] = ncc(0.0)
-    out["ncc_off"] = max(ncc(-offset), ncc(offset))
-    out["mad"] = float(np.median(np.abs(left - cv2.remap(right, xr, vv, cv2.INTER_LINEAR))[m]))
+    out["ncc"] = ncc(1.0)
+    out["ncc_alt"] = max(ncc(sc) for sc in scales[1:])
+    out["mad"] = float(np.median(np.abs(left - cv2.remap(right, uu - disp, vv, cv2.INTER_LINEAR))[m]))
     out["std"] = float(lb[m].std())
+    # white noise of variance s2 keeps s2 / (4 pi sigma^2) of it after a Gaussian blur of sigma
+    noise_b = 0.5 * (noise_sigma(left) ** 2 + noise_sigma(right) ** 2) / (4 * np.pi * sigma**2)
+    signal = max(out["std"] ** 2 - noise_b, 0.0)
+    out["ncc_max"] = signal / (signal + noise_b) if signal + noise_b > 0 else 0.0
     return out
 
 
@@ -372,16 +401,23 @@ def check_values(frame: dict, meta: dict, objects: dict, names: dict, where: str
             and "ir_l" in ok and "ir_r" in ok):
         z = depth.astype(np.float64)
         d = np.where(z > 0, fxb / np.where(z > 0, z, 1.0), 0.0).astype(np.float32)
-        pc = photometric_consistency(ok["ir_l"], ok["ir_r"], d, np.isin(cls, (0, 3)))
+        pc = photometric_consistency(ok["ir_l"], ok["ir_r"], d, np.isin(cls, (0, 3)),
+                                     min_disp=opts.photometric_min_disp)
         if pc["n"] >= opts.photometric_min_pixels and pc["std"] >= opts.photometric_min_std:
             stats["photometric_ncc"] = pc["ncc"]
             stats["photometric_mad"] = pc["mad"]
-            if pc["ncc"] < opts.photometric_min_ncc or pc["ncc"] < pc["ncc_off"] + opts.photometric_margin:
+            why = None
+            if pc["ncc"] < pc["ncc_alt"] - opts.photometric_tol:
+                why = (f"the images line up better with a swapped, zero or doubled baseline "
+                       f"(correlation {pc['ncc_alt']:.3f}) than with the GT disparity ({pc['ncc']:.3f})")
+            elif pc["ncc_max"] >= opts.photometric_clean and pc["ncc"] < opts.photometric_min_ncc:
+                why = (f"correlation {pc['ncc']:.3f} at the GT disparity although the images' noise allows "
+                       f"{pc['ncc_max']:.3f} (need >= {opts.photometric_min_ncc})")
+            if why:
                 probs.append(Problem("photometric", names["ir_r"],
-                                     f"right IR at (u - d, v) does not match left IR: correlation {pc['ncc']:.2f} "
-                                     f"(with the disparity 3 px off: {pc['ncc_off']:.2f}; need >= "
-                                     f"{opts.photometric_min_ncc} and {opts.photometric_margin} above it) over "
-                                     f"{pc['n']} diffuse pixels"))
+                                     f"right IR at (u - d, v) does not match left IR: {why}; {pc['n']} diffuse pixels"))
+        else:
+            stats["photometric_skipped"] = 1
     return probs, stats
 
 
@@ -656,6 +692,7 @@ class _Stats:
         self.classes = {c: {"objects": 0, "frames": 0} for c in ("S", "T", "D")}
         self.mad: list[float] = []
         self.ncc: list[float] = []
+        self.photo_skipped = 0
         self.depth_oor = self.depth_valid = 0
         self.cameras: dict[str, dict] = {}
         self.scene_splits: dict[str, set] = {}
@@ -689,6 +726,7 @@ class _Stats:
         if "photometric_mad" in s:
             self.mad.append(float(s["photometric_mad"]))
             self.ncc.append(float(s["photometric_ncc"]))
+        self.photo_skipped += int(s.get("photometric_skipped", 0))
         if sid is None:
             return True
         self.recipes[info["recipe"]] = self.recipes.get(info["recipe"], 0) + 1
@@ -726,7 +764,8 @@ class _Stats:
             "photometric_mad": {"median": float(np.median(self.mad)) if self.mad else None,
                                 "max": float(np.max(self.mad)) if self.mad else None, "frames": len(self.mad)},
             "photometric_ncc": {"median": float(np.median(self.ncc)) if self.ncc else None,
-                                "min": float(np.min(self.ncc)) if self.ncc else None, "frames": len(self.ncc)},
+                                "min": float(np.min(self.ncc)) if self.ncc else None, "frames": len(self.ncc),
+                                "skipped": self.photo_skipped},
             "cameras": list(self.cameras.values()),
         }
 

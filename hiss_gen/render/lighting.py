@@ -137,7 +137,8 @@ def ir_calibration(scene: Scene, view: View, lighting: FrameLighting, settings) 
     power P is ``rho * P / z**2`` per unit pattern value, so
 
     * exposure (image value per unit radiance) = ``ir_dot_level * z**2 / (0.5 * P_nominal)``, with
-      z the projector-to-target distance clipped to the rig's depth range;
+      z the projector-to-target distance clipped to the rig's depth range (or
+      ``settings.ir_exposure`` when set);
     * room lights in IR = power * ir_fraction * ``ir_light_scale``, chosen so that the lights'
       irradiance at the target is ``ir_ambient_ratio`` x the dot irradiance (pi * P / z**2)."""
     from hiss_gen.sensor import rig_poses
@@ -148,7 +149,7 @@ def ir_calibration(scene: Scene, view: View, lighting: FrameLighting, settings) 
     z = float(np.linalg.norm(target - proj_pos))
     z = float(np.clip(z if np.isfinite(z) and z > 1e-6 else 1.0, rig.min_depth, rig.max_depth))
     nominal = max(rig.projector.power, 1e-12)
-    exposure = settings.ir_dot_level * z * z / (REFERENCE_IR_ALBEDO * nominal)
+    exposure = settings.ir_exposure or settings.ir_dot_level * z * z / (REFERENCE_IR_ALBEDO * nominal)
     p = lighting.projector_power
     e_lights = sum(light_irradiance(s.light, target) * s.light.ir_fraction for s in lighting.lights if s.on)
     scale = lighting.ir_ambient_ratio * math.pi * p / (z * z) / e_lights if e_lights > 0 else 0.0

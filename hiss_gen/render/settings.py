@@ -47,12 +47,13 @@ class RenderSettings(BaseModel):
         "(rendered at the pixel centres with 1 camera ray, so it aligns with depth and masks)"
     )
     bounces: int = Field(
-        3, ge=1, description="colour pass: diffuse/glossy bounces that gather light (1 = direct light "
-        "only); smooth glass and mirror events do not count"
+        2, ge=1, description="colour pass: diffuse bounces that gather light (1 = direct light only, "
+        "2 = plus one interreflection); glossy, glass and mirror events do not count"
     )
     ir_bounces: int = Field(
-        2, ge=1, description="IR pass: diffuse/glossy bounces that gather light (2 = projector dots, "
-        "ambient and one interreflection)"
+        1, ge=1, description="IR pass: diffuse bounces that gather light (1 = projector dots and "
+        "ambient, seen directly, through glass and in metal; 2 adds an interreflection at about "
+        "twice the cost)"
     )
     max_depth: int = Field(12, ge=2, description="longest path in vertices, glass and mirror events included")
     ir_integrator: str = Field(
@@ -74,6 +75,10 @@ class RenderSettings(BaseModel):
         0.45, gt=0, description="fixed IR exposure, shared by both IR cameras: the image value (1 = full "
         "scale) of a full-intensity dot of the nominal projector on a surface of IR albedo 0.5 facing it at "
         "the view's target distance"
+    )
+    ir_exposure: float | None = Field(
+        None, gt=0, description="fixed IR exposure (image value per unit radiance) for both cameras, "
+        "overriding the one derived from ir_dot_level"
     )
     ir_ambient: tuple[float, float] = Field(
         (0.1, 0.5), description="per-frame range of the IR ambient level: (dimmed room-light irradiance) / "

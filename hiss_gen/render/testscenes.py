@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hiss_gen.spec import (Furniture, Light, Material, MeshRef, ObjectInstance, Pose, Room, Scene,
+from hiss_gen.spec import (Light, Material, MeshRef, ObjectInstance, Pose, Room, Scene,
                            Shape, StereoRig, Texture, View)
 
 

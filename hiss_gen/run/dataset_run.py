@@ -267,6 +267,9 @@ def _drop_staging(out: Path, m: mf.Manifest) -> None:
             shutil.rmtree(d)
         for f in s["frames"]:
             f.pop("staged_files", None)
+    for d in sorted(staging.glob("*"), reverse=True) + [staging]:  # empty split folders, then staging
+        if d.is_dir() and not any(d.iterdir()):
+            d.rmdir()
 
 
 # -- the run ----------------------------------------------------------------------------------

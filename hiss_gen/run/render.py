@@ -269,9 +269,9 @@ def render_dataset(cfg: RenderJobConfig, progress: bool = True) -> RenderSummary
         for job in jobs:
             try:
                 run_scene_job(job, cfg, rig, renderer, settings, summary, on_frame)
-            except HissError:
-                raise
             except Exception as e:  # a scene that raises is recorded, the run goes on
+                # (bad user input was rejected up front by plan_jobs / get_rig / get_renderer;
+                # what fails here is one scene's sampling or rendering)
                 summary.failed += 1
                 summary.errors.append(f"scene {job.index} ({job.recipe}, seed {job.seed}): {type(e).__name__}: {e}")
             bar.advance(t_scenes)

@@ -69,10 +69,11 @@ def test_projector_only_in_ir(mi, rig64):
     lit = _lit(scene, view, st)
     for p in ("gt", "gt_rgb", "color"):
         tree = compile_scene(scene, view, p, st, lit)
-        assert "projector" not in tree and "projector" not in tree["integrator"]
+        assert "projector" not in tree and not any("projector" in str(v) for v in tree["integrator"].values())
     ir = compile_scene(scene, view, "ir", st, lit)
-    assert ir["integrator"]["type"] == "hiss_ir"
-    proj = ir["integrator"]["projector"]
+    assert ir["integrator"]["type"] == "hiss_ir" and ir["integrator"]["max_diffuse"] == st.ir_bounces
+    proj = ir["projector"]
+    assert proj["sampling_weight"] == 0  # sampled by hiss_ir itself (through glass), not by light sampling
     assert proj["type"] == "projector" and math.isclose(proj["fov"], math.degrees(rig64.projector.fov))
     assert proj["irradiance"]["raw"] and proj["irradiance"]["filter_type"] == "nearest"
     assert math.isclose(proj["scale"], lit.projector_power)
@@ -80,13 +81,18 @@ def test_projector_only_in_ir(mi, rig64):
     assert np.allclose(_matrix(proj["to_world"]), cv_to_mitsuba(pose), atol=1e-6)
     plain = compile_scene(scene, view, "ir", st.model_copy(update={"ir_integrator": "path"}), lit)
     assert plain["integrator"]["type"] == "path" and plain["projector"]["type"] == "projector"
+    assert plain["projector"]["sampling_weight"] > 0
 
 
-def _radiance(tree):
+def _emitters(mi, tree):
+    """{key: (radiance (3,), sampling weight, radiance type)} of the area lights (in-memory meshes)."""
     out = {}
     for k, v in tree.items():
-        if isinstance(v, dict) and "emitter" in v:
-            out[k] = np.broadcast_to(np.array(v["emitter"]["radiance"]["value"]), 3)
+        if isinstance(v, mi.Mesh) and v.emitter() is not None:
+            p = mi.traverse(v)
+            rad = np.broadcast_to(np.array(p["emitter.radiance.value"], dtype=np.float64).ravel(), 3)
+            out[k] = (rad, float(p["emitter.sampling_weight"][0] if hasattr(p["emitter.sampling_weight"], "__len__")
+                                 else p["emitter.sampling_weight"]), type(v.emitter()).__name__)
     return out
 
 
@@ -94,20 +100,24 @@ def test_lights_dimmed_in_ir(mi, rig64):
     scene, view = glass_on_table_scene(rig64)
     st = RenderSettings()
     lit = _lit(scene, view, st)
-    color = _radiance(compile_scene(scene, view, "color", st, lit))
-    ir = _radiance(compile_scene(scene, view, "ir", st, lit))
+    color = _emitters(mi, compile_scene(scene, view, "color", st, lit))
+    ir = _emitters(mi, compile_scene(scene, view, "ir", st, lit))
     assert color.keys() == ir.keys() and len(ir) == 1
     (key,) = ir
     light = lit.lights[0].light
-    lum = float(color[key] @ [0.2126, 0.7152, 0.0722])
-    assert np.allclose(ir[key], lum * light.ir_fraction * lit.ir_light_scale, rtol=1e-6)
-    assert compile_scene(scene, view, "ir", st, lit)[key]["emitter"]["radiance"]["type"] == "uniform"  # grey
-    assert lit.ir_light_scale * light.ir_fraction < 1  # dimmed
+    lum = float(color[key][0] @ [0.2126, 0.7152, 0.0722])
+    assert np.ptp(color[key][0]) > 0.05 * lum  # coloured (4500 K) in the colour pass ...
+    assert np.allclose(ir[key][0], lum * light.ir_fraction * lit.ir_light_scale, rtol=1e-5)  # ... grey, dimmed in IR
+    assert lit.ir_light_scale * light.ir_fraction < 1
+    assert np.isclose(color[key][1], light.power)  # light sampling in proportion to power
     off = lit.model_copy(update={"lights": (lit.lights[0].model_copy(update={"on": False}),)})
-    tree = compile_scene(scene, view, "color", st, off)
-    assert tree[key]["emitter"]["sampling_weight"] < 1e-5 * light.power and not np.any(_radiance(tree)[key])
-    # on: light sampling in proportion to power
-    assert compile_scene(scene, view, "color", st, lit)[key]["emitter"]["sampling_weight"] == light.power
+    rad, weight, _ = _emitters(mi, compile_scene(scene, view, "color", st, off))[key]
+    assert weight < 1e-5 * light.power and not np.any(rad)
+    assert not _emitters(mi, compile_scene(scene, view, "gt", st, lit))  # no emitters in the label pass
+    # the panel faces down (-z of the light pose), where the area emitter emits
+    panel = compile_scene(scene, view, "color", st, lit)[key]
+    n = np.array(mi.traverse(panel)["vertex_normals"]).reshape(-1, 3)
+    assert np.allclose(n, [0, 0, -1])
 
 
 def test_bsdf_mapping(mi):

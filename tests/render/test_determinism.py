@@ -46,6 +46,7 @@ def test_lighting_shared_across_pass_calls(renderer, rig64):
     assert renderer.last_lighting != first
 
 
+@pytest.mark.filterwarnings("ignore::hiss_gen.render.mitsuba.variant.RenderWarning")
 def test_scalar_variant_renders_the_same_ground_truth(rig64):
     """The scalar fallback (no libLLVM >= 16) gives the same ground truth and valid IR images
     (with the plain path tracer)."""

@@ -15,10 +15,12 @@ def _render(mi, tree, integrator, spp=64):
 
 
 @pytest.mark.parametrize("bounces", [1, 3])
-def test_matches_mitsuba_path_on_diffuse_scene(renderer, rig64, bounces):
+def test_matches_mitsuba_path_on_diffuse_scene(rig64, bounces):
     """hiss_ir with ``max_diffuse = k`` equals ``path`` with ``max_depth = k + 1`` in a purely
     diffuse scene (same estimator up to MIS and noise), so its lighting is unbiased."""
-    mi = renderer._mi(None)
+    from hiss_gen.render.mitsuba import load_mitsuba
+
+    mi = load_mitsuba()
     scene, view = stereo_scene(rig64)
     st = RenderSettings(seed=4)
     lit = ir_calibration(scene, view, sample_lighting(scene, np.random.default_rng(4), st), st)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from hiss_gen.render.testscenes import pixel_rays, plane_scene, sphere_scene, stereo_scene
+from hiss_gen.render.testscenes import pixel_rays, plane_scene, sphere_scene
 from hiss_gen.sensor import rig_poses
 from hiss_gen.spec import CameraIntrinsics, View
 

@@ -19,8 +19,7 @@ def _with_pattern(rig, pattern, x=None):
 def _linear_ir(renderer, scene, view, st):
     """Both IR images before noise/quantisation (and the gt of the view)."""
     gt = renderer.render(scene, view, ["gt"], st, np.random.default_rng(0))
-    mi = renderer._mi(st)
-    lin = renderer.render_ir_linear(mi, scene, view, st, np.random.default_rng(1), renderer.last_lighting)
+    lin = renderer.render_ir_linear(scene, view, st, np.random.default_rng(1), renderer.last_lighting)
     return gt, lin
 
 

@@ -53,24 +53,26 @@ def _seed(rng: np.random.Generator) -> int:
     return int(rng.integers(0, 2**31 - 1))
 
 
-_BUFFERS = ("vertex_positions", "vertex_normals", "vertex_texcoords", "faces")
-
-
 def make_opaque(mi, scene_obj) -> None:
     """Turn every scene parameter (colours, IORs, transforms, emitter power ...) into an opaque
     Dr.Jit variable, so that it is a kernel *input* rather than a literal baked into the kernel.
 
     Why: with literals every new lighting or camera pose compiles new kernels (about 1 to 2 s of
     LLVM time each); opaque, the views of a scene (and scenes of the same structure) reuse them.
-    Mesh buffers are inputs already and are skipped (updating them would rebuild the BVH)."""
+    Shape-level parameters are skipped (see below); moving geometry (area lights) is therefore
+    built as meshes whose vertex buffers are kernel inputs anyway."""
     import drjit as dr
 
     if not dr.is_jit_v(mi.Float):
         return
     params = mi.traverse(scene_obj)
+    shapes = {s.id() for s in scene_obj.shapes()}
     changed = False
     for key in list(params.keys()):
-        if key.endswith(_BUFFERS):
+        head, _, rest = key.partition(".")
+        # shape-level values (transforms, sampling weights, buffers) stay: updating any of them
+        # rebuilds the acceleration structure (about 0.5 s); their BSDFs and emitters are done
+        if head in shapes and not rest.startswith(("bsdf.", "emitter.")):
             continue
         v = params[key]
         if dr.is_jit_v(v) or isinstance(v, mi.Transform4f):
@@ -88,10 +90,7 @@ def _release(scene_obj) -> None:
     and change the next frame's kernels: a needless recompile."""
     import gc
 
-    integrator = scene_obj.integrator()
-    if hasattr(integrator, "projector"):
-        integrator.projector = None
-    del scene_obj, integrator
+    del scene_obj
     gc.collect()
 
 
@@ -132,12 +131,11 @@ class MitsubaRenderer:
         return str(mi.__version__)
 
     def _mi(self, settings: RenderSettings | None):
-        from hiss_gen.render.mitsuba.integrator import register
-        from hiss_gen.render.mitsuba.variant import ensure_variant, set_threads
+        from hiss_gen.render.mitsuba import load_mitsuba
+        from hiss_gen.render.mitsuba.variant import set_threads
 
         req = settings.variant if settings is not None and settings.variant is not None else self._variant
-        mi = ensure_variant(req)
-        register()
+        mi = load_mitsuba(req)
         if settings is not None:
             set_threads(settings.threads)
         return mi
@@ -159,6 +157,7 @@ class MitsubaRenderer:
                 raise unknown_name("render pass", p, PASSES)
         mi = self._mi(settings)
         self.last_variant = mi.variant()
+        settings = settings.model_copy(update={"variant": mi.variant()})  # compile_scene sets it too
         if lighting is None:
             lighting = sample_lighting(scene, lighting_rng(settings, rng), settings)
         lighting = ir_calibration(scene, view, lighting, settings)
@@ -179,34 +178,48 @@ class MitsubaRenderer:
         return s
 
     def _render_gt(self, mi, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
-        from hiss_gen.render.mitsuba.compile import decode_labels
+        from hiss_gen.render.mitsuba.compile import decode_labels, scene_shapes
 
         cam = np.asarray(view.cam_to_world, dtype=np.float64)
         r_cv, origin = cam[:3, :3], cam[:3, 3]
+        if mi.variant().startswith("scalar"):
+            # two renders: labels encoded in the albedo of the "gt" tree, then the shading
+            s = self._load(mi, scene, view, "gt", settings, lighting)
+            aov = np.array(mi.render(s, spp=1, seed=0), dtype=np.float64)
+            _release(s)
+            _check_channels(aov, 10, "gt (depth, position, normal, albedo)")
+            valid, p, n = aov[..., 0] > 0, aov[..., 1:4], aov[..., 4:7]
+            instance, cls = decode_labels(aov[..., 7:10])
+            s = self._load(mi, scene, view, "gt_rgb", settings, lighting)
+            img = np.array(mi.render(s, spp=1, seed=_seed(rng)), dtype=np.float64)
+            _release(s)
+            _check_channels(img, 6, "gt_rgb (rgb, albedo)")
+            direct, alb = img[..., 0:3], img[..., 3:6]
+        else:
+            # one render (hiss_gt_rgb): shading, albedo, hit flag, position, normal, shape id
+            import drjit as dr
 
-        s = self._load(mi, scene, view, "gt", settings, lighting)
-        aov = np.array(mi.render(s, spp=1, seed=0), dtype=np.float32)
-        _release(s)
-        _check_channels(aov, 10, "gt (depth, position, normal, albedo)")
-        t, p, n, albedo = aov[..., 0], aov[..., 1:4], aov[..., 4:7], aov[..., 7:10]
-        valid = t > 0
-        rel = (p.astype(np.float64) - origin) @ r_cv  # camera-frame positions (OpenCV)
-        depth = np.where(valid, rel[..., 2], 0.0).astype(np.float32)
-        n_cam = n.astype(np.float64) @ r_cv
-        facing_away = np.sum(n_cam * rel, axis=-1) > 0
-        n_cam[facing_away] *= -1.0
-        n_cam /= np.maximum(np.linalg.norm(n_cam, axis=-1, keepdims=True), 1e-12)
-        normal = np.where(valid[..., None], n_cam, 0.0).astype(np.float32)
-        instance, cls = decode_labels(albedo)
+            s = self._load(mi, scene, view, "gt_rgb", settings, lighting)
+            img = np.array(mi.render(s, spp=1, seed=_seed(rng)), dtype=np.float64)
+            reg = np.array(dr.reinterpret_array(mi.UInt32, s.shapes_dr()), dtype=np.int64)
+            keys = [shape.id() for shape in s.shapes()]
+            _release(s)
+            _check_channels(img, 14, "gt_rgb (rgb, albedo, hit, position, normal, shape id)")
+            direct, alb, valid = img[..., 0:3], img[..., 3:6], img[..., 6] > 0.5
+            p, n, sid = img[..., 7:10], img[..., 10:13], np.rint(img[..., 13]).astype(np.int64)
+            labels = {key: (inst, c) for key, _, _, _, _, inst, c in scene_shapes(scene)}
+            lut = np.zeros((max(int(reg.max(initial=0)), int(sid.max(initial=0))) + 1, 2), dtype=np.int64)
+            for key, rid in zip(keys, reg):
+                lut[rid] = labels.get(key, (0, 0))
+            instance, cls = lut[sid, 0].astype(np.uint16), lut[sid, 1].astype(np.uint8)
         instance[~valid] = 0
         cls[~valid] = 0
-
-        s = self._load(mi, scene, view, "gt_rgb", settings, lighting)
-        img = np.array(mi.render(s, spp=1, seed=_seed(rng)), dtype=np.float64)
-        _release(s)
-        # channels: the nested integrator's RGB, then the albedo AOV
-        _check_channels(img, 6, "gt_rgb (rgb, albedo)")
-        direct, alb = img[..., 0:3], img[..., 3:6]
+        rel = (p - origin) @ r_cv  # camera-frame positions (OpenCV)
+        depth = np.where(valid, rel[..., 2], 0.0).astype(np.float32)
+        n_cam = n @ r_cv
+        n_cam[np.sum(n_cam * rel, axis=-1) > 0] *= -1.0  # face the camera
+        n_cam /= np.maximum(np.linalg.norm(n_cam, axis=-1, keepdims=True), 1e-12)
+        normal = np.where(valid[..., None], n_cam, 0.0).astype(np.float32)
         # direct light only: add an ambient term proportional to the mean brightness
         mean_lum = float((direct @ _LUMA)[valid].mean()) if valid.any() else 0.0
         mean_alb = float((alb @ _LUMA)[valid].mean()) if valid.any() else 1.0
@@ -222,8 +235,19 @@ class MitsubaRenderer:
         exposure = settings.color_exposure or auto_exposure(img, settings.color_key)
         return {"color": to_srgb8(img, exposure)}
 
-    def render_ir_linear(self, mi, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
-        """Both IR images before noise and quantisation: (H, W) float32, 1.0 = full scale."""
+    def render_ir_linear(self, scene: Scene, view: View, settings: RenderSettings, rng: np.random.Generator,
+                         lighting: FrameLighting | None = None) -> dict[str, np.ndarray]:
+        """Both IR images before noise and quantisation: ``ir_l``, ``ir_r`` (H, W) float32,
+        1.0 = full scale (for analysis; ``render(..., ["ir"])`` gives the 8-bit sensor images).
+        ``lighting`` defaults to :attr:`last_lighting` when it exists, else it is sampled."""
+        mi = self._mi(settings)
+        settings = settings.model_copy(update={"variant": mi.variant()})
+        if lighting is None:
+            lighting = self.last_lighting or sample_lighting(scene, lighting_rng(settings, rng), settings)
+        lighting = ir_calibration(scene, view, lighting, settings)
+        return self._ir_linear(mi, scene, view, settings, rng, lighting)
+
+    def _ir_linear(self, mi, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
         from hiss_gen.render.mitsuba.compile import sensor_index
 
         s = self._load(mi, scene, view, "ir", settings, lighting)
@@ -238,7 +262,7 @@ class MitsubaRenderer:
     def _render_ir(self, mi, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
         from hiss_gen.sensor import add_ir_noise, to_uint8
 
-        lin = self.render_ir_linear(mi, scene, view, settings, rng, lighting)
+        lin = self._ir_linear(mi, scene, view, settings, rng, lighting)
         out = {}
         for key in ("ir_l", "ir_r"):
             ir = lin[key]

@@ -1,23 +1,27 @@
 """Scene + view + pass -> Mitsuba ``load_dict`` tree, in one pure function (:func:`compile_scene`).
 
-Passes (the tree of each; the renderer runs "gt" and "gt_rgb" for its ground-truth pass):
+Passes (the renderer's "gt" pass renders ``gt_rgb`` alone on JIT variants, ``gt`` + ``gt_rgb``
+on scalar ones):
 
-* ``gt``: left IR camera, 1 sample at each pixel centre (``stratified``, no jitter, ``box``
-  filter: no blending across depth edges), ``aov`` integrator (depth, position, shading normal,
-  albedo). Every shape gets a diffuse BSDF whose albedo *encodes* its labels: R = instance id /
-  65536, G = class / 4 (0 background, 1 S, 2 T, 3 D), exact in float32 and independent of
-  Mitsuba's shape order or variant (see :func:`decode_labels`).
-* ``gt_rgb``: left IR camera, pixel centres, diffuse materials (true albedo and textures), room
-  lights, ``direct`` integrator with ``settings.gt_light_samples`` light samples, plus the albedo.
-* ``color``: colour camera, true materials, room lights (and daylight), projector off, ``path``.
+* ``gt_rgb``: left IR camera, one sample exactly at each pixel centre (``stratified`` without
+  jitter, ``box`` filter: no blending across depth edges), diffuse materials (true albedo and
+  textures), room lights. JIT variants: the ``hiss_gt_rgb`` integrator returns the
+  direct-light shading plus albedo, hit flag, position, normal and the shape's registry id (the
+  backend maps ids to labels). Scalar: ``aov`` + ``direct``, shading and albedo only.
+* ``gt``: same camera, ``aov`` integrator (depth, position, shading normal, albedo) where every
+  shape's diffuse albedo *encodes* its labels: R = instance id / 65536, G = class / 4 (0
+  background, 1 S, 2 T, 3 D), exact in float32 (:func:`decode_labels`). Used on scalar variants.
+* ``color``: colour camera, true materials, room lights (and daylight), projector off.
 * ``ir``: both IR cameras (sensors ``ir_left`` then ``ir_right``), true materials in the near-IR
   (grey: ``ir_albedo``, IR metal reflectances), room lights scaled to the IR ambient level, the
-  projector on, and the ``hiss_ir`` integrator (projector shadow rays cross glass) or ``path``.
+  projector on (scene emitter ``projector``), and the ``hiss_ir`` integrator (projector shadow
+  rays cross glass) or Mitsuba's ``path``.
 
 Conventions: OpenCV cameras are converted once here (:func:`cv_to_mitsuba`); Mitsuba's
 ``principal_point_offset_x/_y`` are fractions of the film width/height with the sign measured in
-the tests (cx = W/2 - 0.5 - offset_x * W). Only Mitsuba objects that must be built in memory
-(meshes, pattern and texture tensors) are objects in the tree; everything else is plain dicts.
+the tests (cx = W/2 - 0.5 - offset_x * W). Meshes (and area-light panels) are in-memory
+``mi.Mesh`` objects in world space, bitmaps are ``mi.Bitmap`` copies; everything else is plain
+dicts, so a tree can be inspected, and loaded more than once.
 """
 
 from __future__ import annotations
@@ -286,6 +290,22 @@ def shape_entry(mi, key, ref, to_world, scale, bsdf: dict, meshes, texture_perio
     return build_mi_mesh(mi, key, v, n, faces, mi.load_dict(bsdf), uv)
 
 
+def light_panel(mi, key: str, pose: np.ndarray, sx: float, sy: float, bsdf: dict, emitter: dict | None):
+    """An area light's panel: an ``sx`` x ``sy`` m rectangle in the pose's z = 0 plane, facing
+    (and emitting towards) the pose's -z. Built as an in-memory mesh with world-space vertices,
+    so a moved light changes only buffers (a kernel input), not a transform baked into the
+    kernel, and needs no acceleration-structure update after loading."""
+    from hiss_gen.render.mitsuba.meshes import build_mi_mesh
+
+    a, b = sx / 2, sy / 2
+    local = np.array([[-a, -b, 0.0], [a, -b, 0.0], [a, b, 0.0], [-a, b, 0.0]])
+    v = local @ pose[:3, :3].T + pose[:3, 3]
+    n = np.tile(-pose[:3, 2], (4, 1))
+    faces = np.array([[0, 2, 1], [0, 3, 2]], dtype=np.uint32)  # clockwise seen from +z: normal -z
+    return build_mi_mesh(mi, key, v, n, faces, mi.load_dict(bsdf),
+                         emitter=None if emitter is None else mi.load_dict(emitter))
+
+
 def _emitted(values, grey: bool) -> dict:
     """An emitter spectrum: ``uniform`` when grey (IR), else ``rgb``. One type per pass, whatever
     the values, so that the compiled kernel does not change with the lighting."""
@@ -293,8 +313,9 @@ def _emitted(values, grey: bool) -> dict:
 
 
 def _light_entries(mi, lighting: FrameLighting, pass_name: str, ir_scale: float) -> dict:
-    """Room lights: area lights as emitting one-sided rectangles facing -z of their pose, point
-    and spot lights as delta emitters; the ``gt`` pass has no emitters.
+    """Room lights: area lights as emitting one-sided panels facing -z of their pose
+    (:func:`light_panel`), point and spot lights as delta emitters; the ``gt`` pass has no
+    emitters.
 
     Light sampling is proportional to each light's power. A light that is off keeps its emitter
     with zero power and a negligible sampling weight, so the kernel structure (hence Dr.Jit's
@@ -315,16 +336,13 @@ def _light_entries(mi, lighting: FrameLighting, pass_name: str, ir_scale: float)
         m = light.pose.matrix()
         if light.kind == "area":
             sx, sy = light.size
-            entry = {"type": "rectangle",
-                     "to_world": mi.ScalarTransform4f((m @ np.diag([sx / 2, -sy / 2, -1.0, 1.0])).tolist())}
-            if pass_name == "gt":
-                entry["bsdf"] = label_bsdf(0, 0)
-            else:
-                entry["bsdf"] = {"type": "diffuse", "reflectance": _grey(0.8)}
+            bsdf = label_bsdf(0, 0) if pass_name == "gt" else {"type": "diffuse", "reflectance": _grey(0.8)}
+            emitter = None
+            if pass_name != "gt":
                 radiance = gain / (math.pi * sx * sy)
-                entry["emitter"] = {"type": "area", "radiance": _emitted([radiance * c for c in colour], ir),
-                                    "sampling_weight": weight}
-            out[key] = entry
+                emitter = {"type": "area", "radiance": _emitted([radiance * c for c in colour], ir),
+                           "sampling_weight": weight}
+            out[key] = light_panel(mi, key, m, sx, sy, bsdf, emitter)
         elif pass_name != "gt":
             intensity = _emitted([gain / (4 * math.pi) * c for c in colour], ir)
             if light.kind == "point":
@@ -408,7 +426,9 @@ def compile_scene(scene: Scene, view: View, pass_name: str, settings, lighting: 
             lighting = ir_calibration(scene, view, lighting, settings)
         proj = projector_dict(mi, scene, view, lighting)
         if ir_integrator_for(mi, settings) == "hiss_ir":
-            tree["integrator"] = path_integrator(mi, settings, settings.ir_bounces) | {"projector": proj}
+            tree["integrator"] = path_integrator(mi, settings, settings.ir_bounces)
+            # sampled by hiss_ir itself, through glass; never by the room-light sampling
+            tree["projector"] = proj | {"sampling_weight": 0.0}
         else:
             tree["integrator"] = {"type": "path", "max_depth": settings.ir_bounces + 4}
             # as a scene emitter it competes with the lights (sampled by power): give it half

@@ -10,8 +10,8 @@ What this integrator does (vectorised, Dr.Jit symbolic loops; LLVM/CUDA variants
 
 * Camera paths as in ``path``: BSDF sampling through every material (so dots are seen through
   glass and in mirrors), Russian roulette, next-event estimation of the room lights with MIS.
-* The projector is *not* in the scene's emitter list (it is a child of the integrator), so room
-  light sampling is unchanged. At every non-delta vertex a projector sample is taken and its
+* The projector is the scene emitter with id ``projector`` and sampling weight 0, so the room
+  light sampling never picks it. At every non-delta vertex a projector sample is taken and its
   shadow ray is traced as a *transmittance* ray: at each surface it crosses, the surface's BSDF
   is sampled with a transmission-only context in importance mode, which returns the Fresnel
   transmittance (1 - F) times the tint for ``dielectric``, the multiple-reflection transmittance
@@ -22,21 +22,25 @@ What this integrator does (vectorised, Dr.Jit symbolic loops; LLVM/CUDA variants
   of the refracted ray equals the entry one by reciprocity), so a straight ray never totally
   reflects inside a wall.
 
-* Path length is counted in *diffuse* scattering events (``max_diffuse``); glossy and delta events
-  (metal, glass, glazes) are free up to ``max_depth`` vertices, with Russian roulette. So a view
-  through both walls of a cup or in brushed steel costs no bounce budget, while the closed rooms
-  of the scenes do not pay for 8 diffuse bounces. Without a projector this is a plain
-  (unidirectional, MIS) path tracer, used for the colour pass.
+* Path length is counted in *diffuse* scattering events (``max_diffuse``); glossy and delta
+  events (metal, glass, glazes) are free up to ``max_depth`` vertices, with Russian roulette. So a
+  view through both walls of a cup or in brushed steel costs no bounce budget, while the closed
+  rooms of the scenes do not pay for 8 diffuse bounces. At the last light-gathering vertex the
+  light samples take full weight (no MIS), which saves the extra ray MIS would need there.
+  Without a projector this is a plain unidirectional MIS path tracer, used for the colour pass
+  (tests check it against Mitsuba's ``path``).
 
-Properties: ``max_diffuse`` (int, default 2: direct light + one diffuse interreflection),
-``max_depth`` (all vertices, 12), ``rr_depth`` (Russian roulette after this many diffuse events,
-or from vertex rr_depth + 4 on; default 2),
-``projector_bounces`` (diffuse events after which the projector is still sampled, 1: the dots
-and their reflections/refractions; their diffuse interreflection is left out, it is faint and
-costs a second transmittance ray), ``max_crossings`` (surfaces a projector shadow ray may
-cross, 8), ``glass_shadows`` (bool,
-default True; False makes the projector shadow rays opaque like ``path``, for comparisons), and
-the nested ``projector`` emitter (optional).
+Properties:
+
+* ``max_diffuse`` (int, default 2): diffuse events that gather light (1 = direct light only).
+* ``max_depth`` (int, 12): all vertices, glass and mirror events included.
+* ``rr_depth`` (int, 2): Russian roulette after this many diffuse events (or from vertex
+  ``rr_depth + 4`` on).
+* ``projector_bounces`` (int, 1): diffuse events after which the projector is still sampled; 1
+  gives the dots and their reflections and refractions, and leaves out their faint diffuse
+  interreflection, which would cost a second transmittance ray.
+* ``max_crossings`` (int, 8): surfaces a projector shadow ray may cross.
+* ``glass_shadows`` (bool, True): False makes projector shadow rays opaque, like ``path``.
 """
 
 from __future__ import annotations
@@ -48,6 +52,7 @@ import mitsuba as mi
 
 _REGISTERED: set[str] = set()
 NAME = "hiss_ir"
+PROJECTOR_ID = "projector"  # the scene key of the dot projector
 GT_NAME = "hiss_gt_rgb"
 
 
@@ -80,7 +85,6 @@ def _make_class():
             self.max_crossings = int(props.get("max_crossings", 8))
             self.glass_shadows = bool(props.get("glass_shadows", True))
             self.projector_bounces = int(props.get("projector_bounces", 1))
-            self.projector = props.get("projector", None)
             if self.max_depth < 1 or self.max_diffuse < 1:
                 raise ValueError(f"hiss_ir: max_depth and max_diffuse must be >= 1, got "
                                  f"{self.max_depth}, {self.max_diffuse}")
@@ -92,7 +96,7 @@ def _make_class():
             return (f"HissIRIntegrator[max_depth={self.max_depth}, max_diffuse={self.max_diffuse}, "
                     f"projector_bounces={self.projector_bounces}, "
                     f"rr_depth={self.rr_depth}, max_crossings={self.max_crossings}, "
-                    f"glass_shadows={self.glass_shadows}, projector={self.projector is not None}]")
+                    f"glass_shadows={self.glass_shadows}]")
 
         @dr.syntax
         def transmittance(self, scene, sampler, si, target, active):
@@ -139,7 +143,9 @@ def _make_class():
             prev_delta = mi.Bool(True)
             prev_full = mi.Bool(False)  # the previous vertex gave its light samples full weight
             has_lights = len(scene.emitters()) > 0
-            projector = self.projector
+            # found per call, not kept: a reference held by this Python object would keep the
+            # previous scene's emitter alive (and change the next scene's kernel)
+            projector = next((e for e in scene.emitters() if e.id() == PROJECTOR_ID), None)
 
             while dr.hint(active, max_iterations=self.max_depth, label="hiss_ir"):
                 si = scene.ray_intersect(ray, mi.RayFlags.All, depth == 0, active)
@@ -214,18 +220,22 @@ def _make_class():
 
 def _make_gt_class():
     class HissGTRGBIntegrator(mi.SamplingIntegrator):
-        """Diffuse-shaded colour at the camera ray's first hit: emission seen directly plus the
-        mean of ``light_samples`` shadowed next-event estimates of the scene's emitters (direct
-        light only), and the albedo as AOV ``a.R, a.G, a.B``. Written because Mitsuba's ``aov`` +
-        ``direct`` with many emitter samples unrolls them into kernels that take seconds to
-        compile; this one keeps the light samples in a loop."""
+        """Ground truth in one render (JIT variants): at the camera ray's first hit, the
+        diffuse-shaded colour (emission seen directly plus the mean of ``light_samples`` shadowed
+        next-event estimates: direct light only) and the AOVs ``a`` albedo (3), ``v`` hit flag,
+        ``p`` world position (3), ``n`` shading normal (3) and ``id`` the shape's Dr.Jit registry
+        id (exact in float32), which the backend maps to instance ids and classes.
+
+        Written because Mitsuba's ``aov`` + ``direct`` with many emitter samples unrolls them into
+        kernels that take seconds to compile, and a second render for the labels costs a scene
+        load; this one keeps the light samples in a loop."""
 
         def __init__(self, props):
             super().__init__(props)
             self.light_samples = int(props.get("light_samples", 16))
 
         def aov_names(self):
-            return ["a.R", "a.G", "a.B"]
+            return ["a.R", "a.G", "a.B", "v", "p.X", "p.Y", "p.Z", "n.X", "n.Y", "n.Z", "id"]
 
         def to_string(self):
             return f"HissGTRGBIntegrator[light_samples={self.light_samples}]"
@@ -248,6 +258,10 @@ def _make_gt_class():
                     i += 1
             L += direct / self.light_samples
             albedo = dr.select(valid, bsdf.eval_diffuse_reflectance(si, valid), 0.0)
-            return L, valid, [albedo.x, albedo.y, albedo.z]
+            p = dr.select(valid, si.p, 0.0)
+            n = dr.select(valid, si.sh_frame.n, 0.0)
+            shape_id = dr.select(valid, mi.Float(dr.reinterpret_array(mi.UInt32, si.shape)), 0.0)
+            return L, valid, [albedo.x, albedo.y, albedo.z, dr.select(valid, 1.0, 0.0),
+                              p.x, p.y, p.z, n.x, n.y, n.z, shape_id]
 
     return HissGTRGBIntegrator

@@ -108,19 +108,27 @@ def planar_uv(local: np.ndarray, faces: np.ndarray, period: float):
 
 
 def build_mi_mesh(mi, name: str, vertices: np.ndarray, normals: np.ndarray, faces: np.ndarray,
-                  bsdf, uv: np.ndarray | None = None):
-    """An in-memory ``mi.Mesh`` with ``bsdf`` (an instantiated BSDF object) attached.
+                  bsdf, uv: np.ndarray | None = None, emitter=None):
+    """An in-memory ``mi.Mesh`` with ``bsdf`` (an instantiated BSDF object) and optionally an
+    area ``emitter`` (instantiated) attached.
 
     ``vertices``/``normals`` (N, 3) world space, ``faces`` (M, 3), ``uv`` optional (N, 2)."""
     props = mi.Properties()
     props["bsdf"] = bsdf
+    if emitter is not None:
+        props["emitter"] = emitter
     mesh = mi.Mesh(name, len(vertices), len(faces), props=props, has_vertex_normals=True,
                    has_vertex_texcoords=uv is not None)
     params = mi.traverse(mesh)
-    params["vertex_positions"] = mi.Float(np.ascontiguousarray(vertices, dtype=np.float32).ravel())
-    params["vertex_normals"] = mi.Float(np.ascontiguousarray(normals, dtype=np.float32).ravel())
-    params["faces"] = mi.UInt32(np.ascontiguousarray(faces, dtype=np.uint32).ravel())
+
+    def put(key, arr, dtype):
+        # the buffer's own type: a JIT array (llvm/cuda) or a dynamic host array (scalar)
+        params[key] = type(params[key])(np.ascontiguousarray(arr, dtype=dtype).ravel())
+
+    put("vertex_positions", vertices, np.float32)
+    put("vertex_normals", normals, np.float32)
+    put("faces", faces, np.uint32)
     if uv is not None:
-        params["vertex_texcoords"] = mi.Float(np.ascontiguousarray(uv, dtype=np.float32).ravel())
+        put("vertex_texcoords", uv, np.float32)
     params.update()
     return mesh
