@@ -64,7 +64,8 @@ def _cmd_validate(args) -> int:
     from hiss_gen.dataset.report import print_summary, write_report
     from hiss_gen.dataset.validate import ValidateOptions, validate
 
-    opts = ValidateOptions(workers=args.workers, photometric=not args.no_photometric, thumbnails=args.thumbnails)
+    opts = ValidateOptions(workers=args.workers, photometric=not args.no_photometric, thumbnails=args.thumbnails,
+                           photometric_background=True if args.photometric_background else None)
     res = validate(args.dir, opts, progress=not args.json and sys.stderr.isatty())
     if args.report:
         write_report(res, args.report)
@@ -205,6 +206,9 @@ def register(sub) -> None:
     s.add_argument("--workers", type=int, default=None, help="reader processes (default: all cores)")
     s.add_argument("--thumbnails", type=int, default=8, help="frames in the report's contact sheet")
     s.add_argument("--no-photometric", action="store_true", help="skip the left/right IR consistency check")
+    s.add_argument("--photometric-background", action="store_true",
+                   help="use room/furniture pixels in that check at any size (default: only for images "
+                   ">= 160 px wide; D objects always)")
     s.set_defaults(func=_cmd_validate)
 
     s = sub.add_parser("info", help="print what a dataset holds (config, counts, camera, sizes)")

@@ -227,6 +227,9 @@ def render_html(result) -> str:
         keys = [k for k in cams[0] if k != "frames"] + ["frames"]
         parts.append(_table(keys, [tuple(c.get(k) for k in keys) for c in cams]))
     pm, pn = st.get("photometric_mad", {}), st.get("photometric_ncc", {})
+    if pn.get("skipped"):
+        parts.append(f"<p>Photometric check skipped on {pn['skipped']} frames (fewer than 64 diffuse pixels "
+                     f"with a disparity of 3 px or more)</p>")
     if pm.get("frames"):
         parts.append(f"<p>Photometric check over {pm['frames']} frames: correlation of left IR and warped right "
                      f"IR median {_f(pn.get('median'))}, lowest {_f(pn.get('min'))}; median |IR_l - warped IR_r| "

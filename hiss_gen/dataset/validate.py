@@ -22,9 +22,9 @@ Checks per frame (problem kind in brackets):
 * normals finite and unit length on surfaces [normal]
 * sha256 of every file / shard equals the manifest's [checksum]
 * photometric: the right IR sampled at (u - d, v), d = fx*b/depth, matches the left IR at (u, v)
-  on diffuse (background or D), non-occluded, non-edge pixels better than with a swapped, zero
-  or doubled baseline (correlation of 1 px blurred images, robust to render noise and to the
-  glossy furniture the background class may hide), and, for clean images, well [photometric]
+  on diffuse (class D; optionally also background), non-occluded, non-edge pixels better than
+  with a swapped, zero or doubled baseline (correlation of 1 px blurred images, robust to
+  render noise), and, for clean images, well [photometric]
 * metadata has the required keys [meta] and names the split it is stored in [split]
 
 Dataset-level: a scene in two splits [split_overlap], the same frame twice [duplicate], frames
@@ -106,6 +106,12 @@ class ValidateOptions:
     """images whose noise allows a correlation of at least this count as clean"""
     photometric_min_std: float = 2.0
     """the check is skipped when the left image has less structure than this (grey levels)"""
+    photometric_background: bool | None = None
+    """also compare room/furniture pixels (class 0; D objects are always compared). None: when
+    the image is at least ``photometric_background_min_width`` wide. Below that the dot pattern
+    is sub-pixel and render noise and glossy furniture highlights dominate (measured: 64x36
+    renders at 2 spp give false alarms, 320x180 at 8 spp peak sharply at the GT disparity)"""
+    photometric_background_min_width: int = 160
     photometric_min_disp: float = 3.0
     """only pixels with a GT disparity of at least this (px) are compared (tiny images have too
     little: their frames are skipped, counted in the statistics)"""
@@ -401,7 +407,11 @@ def check_values(frame: dict, meta: dict, objects: dict, names: dict, where: str
             and "ir_l" in ok and "ir_r" in ok):
         z = depth.astype(np.float64)
         d = np.where(z > 0, fxb / np.where(z > 0, z, 1.0), 0.0).astype(np.float32)
-        pc = photometric_consistency(ok["ir_l"], ok["ir_r"], d, np.isin(cls, (0, 3)),
+        bg = opts.photometric_background
+        if bg is None:  # auto: tiny renders do not resolve the dots; glossy furniture then misleads
+            bg = ok["ir_l"].shape[1] >= opts.photometric_background_min_width
+        classes = (0, 3) if bg else (3,)
+        pc = photometric_consistency(ok["ir_l"], ok["ir_r"], d, np.isin(cls, classes),
                                      min_disp=opts.photometric_min_disp)
         if pc["n"] >= opts.photometric_min_pixels and pc["std"] >= opts.photometric_min_std:
             stats["photometric_ncc"] = pc["ncc"]

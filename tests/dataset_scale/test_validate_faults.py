@@ -12,7 +12,8 @@ import pytest
 from hiss_gen.dataset.codecs import encode_png, read_exr, read_png, write_exr, write_png
 from hiss_gen.dataset.validate import ValidateOptions, validate
 
-OPTS = ValidateOptions(workers=1, thumbnails=2)
+# synthetic backgrounds are diffuse, so the photometric check may use them
+OPTS = ValidateOptions(workers=1, thumbnails=2, photometric_background=True)
 
 
 def _frame(root: Path, split="train") -> str:
@@ -27,7 +28,7 @@ def _problems(root, opts=OPTS):
 
 
 def test_clean_dataset_is_ok(base_dataset):
-    res = validate(base_dataset, ValidateOptions(workers=1))
+    res = validate(base_dataset, OPTS)
     assert res.ok, [(p.kind, p.where, p.message) for p in res.problems]
     assert res.problems == []
     assert res.layouts == ["hiss", "shards"]
@@ -36,8 +37,9 @@ def test_clean_dataset_is_ok(base_dataset):
     assert sum(v["frames"] for v in st["splits"].values()) == 12
     # the synthetic sensor fails on glass and metal far more than on diffuse surfaces
     assert st["raw_hole_rate"]["T"] > 5 * st["raw_hole_rate"]["D"]
-    assert st["photometric_ncc"]["frames"] == 12 and st["photometric_ncc"]["min"] > 0.9
-    assert len(res.thumbnails) == 8 or len(res.thumbnails) == min(8, 12)
+    judged = st["photometric_ncc"]["frames"]  # frames with enough pixels at d >= 3 px
+    assert judged >= 6 and judged + st["photometric_ncc"]["skipped"] == 12 and st["photometric_ncc"]["min"] > 0.9
+    assert len(res.thumbnails) == 2
 
 
 def _truncate(p: Path, keep=0.5):
@@ -110,11 +112,17 @@ def _inject(root: Path, fault: str) -> tuple[str, str]:
         arr = read_png(other)
         write_png(f("ir_r.png"), np.roll(arr, 5, axis=1))
         return "photometric", f"{rel}_ir_r.png"
+    if fault == "photometric_swapped":  # left and right IR exchanged
+        left, right = f("ir_l.png").read_bytes(), f("ir_r.png").read_bytes()
+        f("ir_l.png").write_bytes(right)
+        f("ir_r.png").write_bytes(left)
+        return "photometric", f"{rel}_ir_r.png"
     raise AssertionError(fault)
 
 
 FAULTS = ["truncated_png", "truncated_exr", "nan_depth", "wrong_size", "missing_file", "checksum",
-          "intrinsics", "intrinsics_size", "disparity", "mask_id", "split_overlap", "photometric"]
+          "intrinsics", "intrinsics_size", "disparity", "mask_id", "split_overlap", "photometric",
+          "photometric_swapped"]
 
 
 @pytest.mark.parametrize("fault", FAULTS)
@@ -139,7 +147,8 @@ def test_all_faults_at_once_parallel(dataset_copy):
         else:
             _truncate(p, 0.4)
         expected.add((kind, f"{rel}_{suffix}"))
-    res, found = _problems(dataset_copy, ValidateOptions(workers=2, chunk=2, min_frames_per_worker=1))
+    res, found = _problems(dataset_copy, ValidateOptions(workers=2, chunk=2, min_frames_per_worker=1,
+                                                                  photometric_background=True))
     assert expected <= found
 
 
