@@ -49,7 +49,14 @@ def main(argv=None) -> int:
     summary = render_dataset(cfg, progress=False)
     wall = time.perf_counter() - t0
     n = max(summary.frames_done, 1)
-    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    # peak of this process and of the (recycled) worker processes that rendered
+    peak_mb = max(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
+                  resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss) / 1024
+    stage_sum: dict[str, float] = {}
+    log = json.loads((out / summary.log).read_text()) if summary.log else {"jobs": []}
+    for job in log["jobs"]:
+        for k, v in (job.get("timings") or {}).items():
+            stage_sum[k] = stage_sum.get(k, 0.0) + v
 
     acc, sheet_frames = {}, []
     for i, (_, frame, meta) in enumerate(iter_frames(out)):
@@ -59,7 +66,7 @@ def main(argv=None) -> int:
         if i < 4:
             sheet_frames.append(frame)
     realism = summarise(acc)
-    stages = {k: v / n for k, v in summary.stage_seconds.items()}
+    stages = {k: v / n for k, v in stage_sum.items()}
     result = {
         "config": cfg.model_dump(mode="json"), "frames": summary.frames_done, "failed": summary.failed,
         "wall_s_per_frame": wall / n, "stage_s_per_frame": stages, "peak_rss_mb": peak_mb,

@@ -71,11 +71,12 @@ def _cmd_scene(args) -> int:
 
 
 def _cmd_render(args) -> int:
+    from hiss_gen.cli.dataset_cmds import run_options_from_args
     from hiss_gen.run.render import RenderJobConfig, render_dataset
 
     cfg = RenderJobConfig.from_cli(args)
-    summary = render_dataset(cfg)
-    return 0 if summary.failed == 0 else 1
+    summary = render_dataset(cfg, opts=run_options_from_args(args))
+    return summary.exit_code
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -113,12 +114,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_render_args(s)
     s.set_defaults(func=_cmd_render)
 
-    try:  # dataset commands (validate, info, pack) live with the dataset package
-        from hiss_gen.cli.dataset_cmds import register
-    except ImportError:
-        register = None
-    if register is not None:
-        register(sub)
+    from hiss_gen.cli.dataset_cmds import register
+
+    register(sub)  # validate, info, pack
     return p
 
 

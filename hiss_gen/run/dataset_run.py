@@ -347,13 +347,16 @@ def run_dataset(out, jobs: list[dict], job_fn: Callable[[dict], dict], *, config
         if opts.progress and todo:
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-            bar = Progress(TextColumn("[bold]scenes"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())
-            task = bar.add_task("scenes", total=len(todo))
+            bar = Progress(TextColumn("[bold]scenes"), BarColumn(), MofNCompleteColumn(),
+                           TextColumn("{task.fields[frames]}"), TimeRemainingColumn())
+            task = bar.add_task("scenes", total=len(todo), frames="")
             bar.start()
 
         def bar_advance():
             if bar is not None:
-                bar.advance(task)
+                mins = (time.perf_counter() - t_start) / 60
+                rate = f", {summary.frames_done / mins:.1f} frames/min" if mins > 0 else ""
+                bar.update(task, advance=1, frames=f"{summary.frames_done} frames{rate}")
 
         try:
             init = functools.partial(hold_worker_lock, str(out / WORKERS_LOCK)) if opts.executor == "local" else None

@@ -1,10 +1,12 @@
-"""``hiss-gen render``: compose, settle and render N scenes into the D3RoMa folder layout.
+"""``hiss-gen render``: compose, settle and render N scenes into the D3RoMa folder layout
+and/or WebDataset shards.
 
-Reading order: config -> plan (scene index -> recipe, seed, split) -> per scene: make the scene
-(compose + physics + views) -> per view: render passes, raw depth by SGBM, write the frame.
-Re-running the same command resumes: frames whose ``_meta.json`` carries the same config hash are
-skipped, and since every seed derives from (base seed, scene index, view index) the result is the
-same bytes as an uninterrupted run.
+Reading order: config -> plan (scene index -> recipe, seed, split) -> per scene job
+(:func:`hiss_gen.run.render_job.render_scene_job`): make the scene (compose + physics + views)
+-> per view (:func:`render_view`): render passes, raw depth by SGBM -> write the frame
+(:func:`build_meta` + the folder writer). Jobs run through :mod:`hiss_gen.run.dataset_run`
+(workers, Ray, retries, manifest, resume). Since every seed derives from (base seed, scene index,
+view index) a resumed or parallel run gives the same bytes as an uninterrupted serial one.
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ from __future__ import annotations
 import hashlib
 import json
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -87,6 +89,9 @@ def add_render_args(p) -> None:
     p.add_argument("--renderer", default="mitsuba", help="mitsuba | blender")
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--no-ir-noise", action="store_true", help="disable IR sensor noise")
+    from hiss_gen.cli.dataset_cmds import add_run_args
+
+    add_run_args(p)  # --layout, --workers, --executor, --ray-address, --retry-failed, ...
 
 
 @dataclass
@@ -97,15 +102,6 @@ class SceneJob:
     recipe: str
     seed: int
     split: str
-
-
-@dataclass
-class RenderSummary:
-    frames_done: int = 0
-    frames_skipped: int = 0
-    failed: int = 0
-    errors: list[str] = field(default_factory=list)
-    stage_seconds: dict[str, float] = field(default_factory=dict)
 
 
 def plan_jobs(cfg: RenderJobConfig) -> list[SceneJob]:
@@ -183,105 +179,16 @@ def render_view(scene, view, rig, renderer, settings, rng, timings: dict) -> dic
     return frame
 
 
-def run_scene_job(job: SceneJob, cfg: RenderJobConfig, rig, renderer, settings_base, summary: RenderSummary,
-                  on_frame=None) -> None:
-    """Compose, settle and render one scene's views, skipping frames already complete."""
-    from hiss_gen.dataset.folder import frame_prefix, is_complete, write_frame
-    from hiss_gen.run.scene_job import make_scene
-    from hiss_gen.run.seeds import frame_seed, view_rng
-
-    st = summary.stage_seconds
-    scene, t = make_scene(job.recipe, job.seed, rig, cfg.views_per_scene)
-    st["compose"] = st.get("compose", 0.0) + t.compose
-    st["physics"] = st.get("physics", 0.0) + t.physics + t.views
-    scene_dir = Path(cfg.out) / job.split / scene.scene_id
-    h = cfg.frame_hash()
-    for view in scene.views:
-        prefix = frame_prefix(cfg.out, job.split, scene.scene_id, view.support, view.index)
-        if is_complete(prefix, h):
-            summary.frames_skipped += 1
-            if on_frame:
-                on_frame()
-            continue
-        rng = view_rng(cfg.seed, job.index, view.index)
-        settings = settings_base.model_copy(update={"seed": frame_seed(cfg.seed, job.index, view.index)})
-        frame = render_view(scene, view, rig, renderer, settings, rng, st)
-        extra = {}
-        lighting = getattr(renderer, "last_lighting", None)
-        if lighting is not None:
-            extra["lighting"] = lighting.model_dump(mode="json") if hasattr(lighting, "model_dump") else lighting
-        meta = build_meta(scene, view, rig, job, cfg, renderer, extra)
-        t0 = time.perf_counter()
-        write_frame(prefix, frame, meta)
-        st["writing"] = st.get("writing", 0.0) + time.perf_counter() - t0
-        summary.frames_done += 1
-        if on_frame:
-            on_frame()
-    scene.save(scene_dir / "scene.json")
-
-
-def _clean_temp(out: Path) -> None:
-    """Remove temp files left by a killed run (atomic writes name them ``*.tmp*``)."""
-    if out.is_dir():
-        for p in out.rglob("*.tmp*"):
-            if p.is_file():
-                p.unlink()
-
-
-def render_dataset(cfg: RenderJobConfig, progress: bool = True) -> RenderSummary:
-    """Render the whole run described by ``cfg`` (resuming), with a progress bar."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-    from hiss_gen.render import RenderSettings, get_renderer
+def render_dataset(cfg: RenderJobConfig, progress: bool = True, opts=None):
+    """Render (or resume) the run described by ``cfg`` with run options ``opts``
+    (:class:`hiss_gen.run.dataset_run.RunOptions`: layout, workers, executor, retries).
+    Returns the :class:`hiss_gen.run.dataset_run.RunSummary`."""
+    from hiss_gen.render import get_renderer
+    from hiss_gen.run.dataset_run import RunOptions
+    from hiss_gen.run.render_job import render_run
     from hiss_gen.sensor import get_rig, parse_resolution
 
-    res = parse_resolution(cfg.resolution) if cfg.resolution else None
-    rig = get_rig(cfg.camera, resolution=res)
-    renderer = get_renderer(cfg.renderer)
-    settings = RenderSettings(spp_rgb=cfg.spp_rgb, spp_ir=cfg.spp_ir, threads=cfg.threads, ir_noise=cfg.ir_noise)
-    jobs = plan_jobs(cfg)  # validates recipes before anything is written
-    out = Path(cfg.out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".write_probe"
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as e:
-        raise HissError(f"--out {out}: output folder is not writable: {e}") from None
-    _clean_temp(out)
-    summary = RenderSummary()
-    total = len(jobs) * cfg.views_per_scene
-    t_start = time.perf_counter()
-    cols = [
-        TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-        TextColumn("{task.fields[rate]}"), TimeRemainingColumn(),
-    ]
-    with Progress(*cols, disable=not progress, transient=False) as bar:
-        t_scenes = bar.add_task("scenes", total=len(jobs), rate="")
-        t_frames = bar.add_task("frames", total=total, rate="")
-
-        def on_frame():
-            bar.advance(t_frames)
-            mins = (time.perf_counter() - t_start) / 60
-            if summary.frames_done and mins > 0:
-                bar.update(t_frames, rate=f"{summary.frames_done / mins:.1f} frames/min")
-
-        for job in jobs:
-            try:
-                run_scene_job(job, cfg, rig, renderer, settings, summary, on_frame)
-            except Exception as e:  # a scene that raises is recorded, the run goes on
-                # (bad user input was rejected up front by plan_jobs / get_rig / get_renderer;
-                # what fails here is one scene's sampling or rendering)
-                summary.failed += 1
-                summary.errors.append(f"scene {job.index} ({job.recipe}, seed {job.seed}): {type(e).__name__}: {e}")
-            bar.advance(t_scenes)
-    wall = time.perf_counter() - t_start
-    print(
-        f"{summary.frames_done} frames rendered, {summary.frames_skipped} already complete, "
-        f"{summary.failed} scenes failed, {wall:.1f} s -> {out}"
-    )
-    for e in summary.errors:
-        print(f"  failed: {e}")
-    if summary.failed:
-        print("  re-run the same command to retry the failed scenes")
-    return summary
+    # Bad camera / resolution / renderer values fail here, before anything is written.
+    get_rig(cfg.camera, resolution=parse_resolution(cfg.resolution) if cfg.resolution else None)
+    get_renderer(cfg.renderer)
+    return render_run(cfg, opts or RunOptions(), progress)

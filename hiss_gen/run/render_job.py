@@ -121,32 +121,3 @@ def render_run(cfg, opts, progress: bool = True):
     opts.progress = progress
     return run_dataset(cfg.out, jobs, render_scene_job, config=config, config_hash=cfg.frame_hash(),
                        base_seed=cfg.seed, opts=opts)
-
-
-def main(argv=None) -> int:
-    """``python -m hiss_gen.run.render_job`` = ``hiss-gen render`` with the run options
-    (``--layout``, ``--workers``, ``--executor``, ``--ray-address``, ``--retry-failed``, ...)."""
-    import argparse
-
-    from hiss_gen.cli.dataset_cmds import add_run_args, run_options_from_args
-    from hiss_gen.errors import HissError
-    from hiss_gen.run.render import RenderJobConfig, add_render_args
-
-    p = argparse.ArgumentParser(prog="hiss-gen render")
-    add_render_args(p)
-    add_run_args(p)
-    args = p.parse_args(argv)
-    try:
-        summary = render_run(RenderJobConfig.from_cli(args), run_options_from_args(args))
-    except HissError as e:
-        import sys
-
-        print(f"hiss-gen render: error: {e}", file=sys.stderr)
-        return e.exit_code
-    return summary.exit_code
-
-
-if __name__ == "__main__":
-    import sys
-
-    sys.exit(main())

@@ -2,8 +2,7 @@
 options: identical bytes with 1 and 2 workers and with the Ray executor; a kill -9 mid-run
 followed by the same command gives the uninterrupted run's bytes; the result validates.
 
-The commands run ``hiss-gen render`` when it takes the run options, else
-``python -m hiss_gen.run.render_job`` (the same entry)."""
+The commands run ``hiss-gen render`` (as ``python -m hiss_gen.cli.main render``)."""
 
 import json
 import os
@@ -29,18 +28,7 @@ N = 3
 
 
 def _entry() -> list[str]:
-    """``hiss-gen render`` once it takes the run options, else the equivalent module entry."""
-    import contextlib
-    import io
-
-    from hiss_gen.cli.main import build_parser
-
-    try:
-        with contextlib.redirect_stderr(io.StringIO()):
-            build_parser().parse_args(["render", "--scenes", "1", "--out", "x", "--layout", "both", "--workers", "2"])
-        return ["-m", "hiss_gen.cli.main", "render"]
-    except SystemExit:
-        return ["-m", "hiss_gen.run.render_job"]
+    return ["-m", "hiss_gen.cli.main", "render"]
 
 
 def render_cmd(out, *extra):

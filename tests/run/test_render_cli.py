@@ -26,8 +26,10 @@ def render(out, *extra):
 
 
 def tree_hashes(root: Path) -> dict:
+    # run logs (logs/render-<time>.json) and the run lock (holds the pid) differ by design
     return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(root.rglob("*")) if p.is_file()}
+            for p in sorted(root.rglob("*"))
+            if p.is_file() and p.relative_to(root).parts[0] not in ("logs", ".hiss-gen.lock")}
 
 
 @pytest.fixture(scope="module")
@@ -77,7 +79,7 @@ def test_resume_skips_and_keeps_bytes(dataset):
     before = tree_hashes(dataset)
     r = render(dataset)
     assert r.returncode == 0, r.stderr
-    assert "0 frames rendered, 2 already complete" in r.stdout
+    assert "0 rendered, 1 already complete, 0 failed" in r.stdout
     assert tree_hashes(dataset) == before
 
 
@@ -92,7 +94,7 @@ def test_same_seed_same_bytes_after_partial_loss(dataset, tmp_path):
     sorted(copy.rglob("*_meta.json"))[1].unlink()
     r = render(copy)
     assert r.returncode == 0, r.stderr
-    assert "1 frames rendered, 1 already complete" in r.stdout
+    assert "1 rendered, 0 already complete, 0 failed" in r.stdout
     assert tree_hashes(copy) == tree_hashes(dataset)
 
 
