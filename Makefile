@@ -3,7 +3,7 @@ PY ?= python3.11
 VENV ?= .venv
 BIN := $(VENV)/bin
 TORCH_PIN := torch==2.13.0
-EXTRAS ?= train,usd,dev
+EXTRAS ?= train,usd,ray,dev
 
 .PHONY: setup system venv test test-all demo bench clean
 
