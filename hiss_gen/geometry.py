@@ -24,19 +24,11 @@ class PosedMesh:
     faces: np.ndarray
 
 
-def pose_vertices(vertices: np.ndarray, scale, pose: Pose) -> np.ndarray:
-    """(n, 3) body-frame vertices -> world: scale per axis, then rotate and translate."""
-    m = pose.matrix()
-    v = np.asarray(vertices, dtype=np.float64) * np.asarray(scale, dtype=np.float64)
-    return v @ m[:3, :3].T + m[:3, 3]
+def _posed(name, kind, oid, mesh_ref: MeshRef, scale, pose: Pose, material) -> PosedMesh:
+    from hiss_gen.compose.geometry import posed_mesh
 
-
-def _posed(name, kind, oid, mesh_ref: MeshRef, scale, pose, material) -> PosedMesh:
-    from hiss_gen.assets import load_mesh
-
-    mesh = load_mesh(mesh_ref)
-    return PosedMesh(name, kind, oid, material, pose_vertices(mesh.vertices, scale, pose),
-                     np.asarray(mesh.faces))
+    m = posed_mesh(mesh_ref, pose, scale)
+    return PosedMesh(name, kind, oid, material, np.asarray(m.vertices), np.asarray(m.faces))
 
 
 def scene_meshes(scene: Scene, include=("room", "furniture", "object")) -> list[PosedMesh]:
