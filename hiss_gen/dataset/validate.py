@@ -784,7 +784,7 @@ def validate(root, opts: ValidateOptions | None = None, progress: bool = False) 
     """Validate the dataset at ``root`` (folder layout, shards, or both, with or without a
     manifest). Returns a :class:`ValidationResult`; ``result.ok`` is True when there are no errors."""
     from hiss_gen.dataset import manifest as mf
-    from hiss_gen.dataset.shards import SHARD_RE, list_shards
+    from hiss_gen.dataset.shards import list_shards
 
     opts = opts or ValidateOptions()
     root = Path(root)

@@ -2,7 +2,6 @@
 exit code 2, a message naming the file/field/allowed values, and no output file."""
 
 import hashlib
-import json
 import subprocess
 import sys
 from pathlib import Path
