@@ -52,16 +52,24 @@ def _cmd_scene(args) -> int:
     rig = get_rig(args.camera, resolution=res)
     scene, t = make_scene(args.recipe, args.seed, rig, args.views)
     out = Path(args.out)
-    # Derived outputs first, the scene JSON last: a failure leaves no scene.json behind.
-    if args.usd:
-        from hiss_gen.export.usd import write_usd
+    # Derived outputs first, the scene JSON last; on any failure remove what this run wrote.
+    written: list[Path] = []
+    try:
+        if args.usd:
+            from hiss_gen.export.usd import write_usd
 
-        write_usd(scene, args.usd)
-    if args.preview:
-        from hiss_gen.export.preview import write_preview
+            write_usd(scene, args.usd)
+            written.append(Path(args.usd))
+        if args.preview:
+            from hiss_gen.export.preview import write_preview
 
-        write_preview(scene, args.preview)
-    scene.save(out)
+            write_preview(scene, args.preview)
+            written.append(Path(args.preview))
+        scene.save(out)
+    except BaseException:
+        for p in written:
+            p.unlink(missing_ok=True)
+        raise
     print(
         f"{out}: recipe {recipe.name}, seed {args.seed}, {len(scene.furniture)} furniture, "
         f"{len(scene.objects)} objects kept, {len(scene.dropped)} dropped, {len(scene.views)} views "

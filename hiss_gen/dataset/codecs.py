@@ -25,7 +25,8 @@ def encode_exr(arr: np.ndarray) -> bytes:
     import os
     import tempfile
 
-    path = tempfile.mktemp(suffix=".exr")
+    fd, path = tempfile.mkstemp(suffix=".exr")
+    os.close(fd)
     try:
         _write_exr_file(path, arr)
         return Path(path).read_bytes()

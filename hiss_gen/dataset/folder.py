@@ -25,15 +25,22 @@ def meta_path(prefix: Path) -> Path:
     return prefix.parent / f"{prefix.name}_meta.json"
 
 
+#: files every rendered frame has besides ``_meta.json`` (a frame missing one is re-rendered)
+RENDERED_FILES = tuple(FOLDER_FILES.values()) + ("mask.json",)
+
+
 def is_complete(prefix: Path, config_hash: str) -> bool:
-    """True when the frame's meta exists and was written by the same frame-affecting config."""
+    """True when the frame's meta exists, was written by the same frame-affecting config, and
+    every other file of the frame exists (a deleted file makes the frame render again)."""
     mp = meta_path(prefix)
     if not mp.is_file():
         return False
     try:
-        return json.loads(mp.read_text()).get("config_hash") == config_hash
+        if json.loads(mp.read_text()).get("config_hash") != config_hash:
+            return False
     except (ValueError, OSError):
         return False
+    return all((prefix.parent / f"{prefix.name}_{suf}").is_file() for suf in RENDERED_FILES)
 
 
 def normal_to_png(normal: np.ndarray) -> np.ndarray:

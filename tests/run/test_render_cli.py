@@ -106,3 +106,18 @@ def test_bad_values_exit_2(tmp_path):
         assert r.returncode == 2, (args, r.stderr)
         assert needle in r.stderr and "Traceback" not in r.stderr
         assert not list((tmp_path).rglob("*_meta.json"))
+
+
+def test_missing_file_is_rendered_again(dataset, tmp_path):
+    # A frame whose meta survived but one of whose images was lost (a user's rm, a bad copy)
+    # is re-rendered on resume, giving back the same bytes.
+    import shutil
+
+    copy = tmp_path / "data"
+    shutil.copytree(dataset, copy)
+    victim = sorted(copy.rglob("*_ir_r.png"))[0]
+    victim.unlink()
+    r = render(copy)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert victim.is_file()
+    assert tree_hashes(copy) == tree_hashes(dataset)
