@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -189,6 +190,17 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _check_writable(out: Path) -> None:
+    """Create ``out`` and prove it is writable, or raise a ConfigError naming it."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / f".write_probe.{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as e:
+        raise ConfigError(f"--out {out}: output folder is not writable ({e}); pass --out DIR") from None
+
+
 def main(argv=None) -> int:
     from d3roma.guidance import GUIDANCE_KINDS
     from d3roma.metrics import format_markdown
@@ -203,13 +215,19 @@ def main(argv=None) -> int:
                 raise unknown_name("guidance", k, GUIDANCE_KINDS, "--guidance")
         if not kinds:
             raise ConfigError(f"--guidance: empty; allowed: {', '.join(GUIDANCE_KINDS)} (comma-separated)")
+        for name in ("steps", "samples"):
+            if getattr(args, name, 1) is not None and getattr(args, name, 1) < 1:
+                raise ConfigError(f"--{name} must be >= 1, got {getattr(args, name)}")
+        if args.max_frames is not None and args.max_frames < 0:
+            raise ConfigError(f"--max-frames must be >= 0, got {args.max_frames}")
+        out = Path(args.out) if args.out else Path(args.ckpt) / "eval"
+        _check_writable(out)  # before the (long) evaluation, not after it
         res = evaluate(args.ckpt, args.data, split=args.split, kind=args.kind, guidance=kinds,
                        args=args, size=args.size, max_frames=args.max_frames,
                        min_depth=args.min_depth, max_depth=args.max_depth, progress=not args.quiet)
     except HissError as e:
         print(f"d3roma-eval: error: {e}", file=sys.stderr)
         return 2
-    out = Path(args.out) if args.out else Path(args.ckpt) / "eval"
     md = format_markdown(res["rows"], title="D3RoMa evaluation", notes=res["notes"])
     atomic_write_text(out / "metrics.md", md + "\n")
     atomic_write_text(out / "metrics.json", json.dumps(res, indent=2, default=str) + "\n")
