@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -190,22 +189,11 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _check_writable(out: Path) -> None:
-    """Create ``out`` and prove it is writable, or raise a ConfigError naming it."""
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / f".write_probe.{os.getpid()}"
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as e:
-        raise ConfigError(f"--out {out}: output folder is not writable ({e}); pass --out DIR") from None
-
-
 def main(argv=None) -> int:
     from d3roma.guidance import GUIDANCE_KINDS
     from d3roma.metrics import format_markdown
     from hiss_gen.errors import unknown_name
-    from hiss_gen.io import atomic_write_text
+    from hiss_gen.io import atomic_write_text, prepare_out
 
     args = build_parser().parse_args(argv)
     try:
@@ -221,7 +209,7 @@ def main(argv=None) -> int:
         if args.max_frames is not None and args.max_frames < 0:
             raise ConfigError(f"--max-frames must be >= 0, got {args.max_frames}")
         out = Path(args.out) if args.out else Path(args.ckpt) / "eval"
-        _check_writable(out)  # before the (long) evaluation, not after it
+        prepare_out(out)  # before the (long) evaluation, not after it
         res = evaluate(args.ckpt, args.data, split=args.split, kind=args.kind, guidance=kinds,
                        args=args, size=args.size, max_frames=args.max_frames,
                        min_depth=args.min_depth, max_depth=args.max_depth, progress=not args.quiet)

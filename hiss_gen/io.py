@@ -45,3 +45,19 @@ def atomic_write_with(path, writer: Callable[[str], object]) -> None:
         except FileNotFoundError:
             pass
         raise
+
+
+def prepare_out(out, option: str = "--out") -> None:
+    """Create folder ``out`` and prove it is writable, before any long work; otherwise raise a
+    HissError naming the ``option`` and the folder."""
+    from hiss_gen.errors import HissError
+
+    out = Path(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / f".write_probe.{os.getpid()}"
+        probe.write_bytes(b"x")
+        probe.unlink()
+    except OSError as e:
+        raise HissError(f"{option} {out}: output folder is not writable ({e.strerror or e}); "
+                        "choose another folder or fix its permissions / free space") from None

@@ -182,7 +182,8 @@ def _cmd_info(args) -> int:
 # -- pack -------------------------------------------------------------------------------------
 def _cmd_pack(args) -> int:
     from hiss_gen.dataset.shards import pack
-    from hiss_gen.run.dataset_run import RunLock, prepare_out
+    from hiss_gen.io import prepare_out
+    from hiss_gen.run.dataset_run import RunLock
 
     root = Path(args.dir)
     if not root.is_dir():

@@ -36,6 +36,7 @@ from pathlib import Path
 
 from hiss_gen.dataset import manifest as mf
 from hiss_gen.errors import HissError
+from hiss_gen.io import prepare_out
 
 LAYOUTS = ("hiss", "shards", "both")
 STAGING = ".staging"
@@ -98,19 +99,7 @@ class RunSummary:
         return 1 if self.failed else 0
 
 
-# -- preparing the output folder --------------------------------------------------------------
-def prepare_out(out: Path) -> None:
-    """Create ``out`` and prove it is writable (one clear error otherwise)."""
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / f".write_probe.{os.getpid()}"
-        probe.write_bytes(b"x")
-        probe.unlink()
-    except OSError as e:
-        raise HissError(f"--out {out}: output folder is not writable ({e.strerror or e}); "
-                        "choose another folder or fix its permissions / free space") from None
-
-
+# -- preparing the output folder (hiss_gen.io.prepare_out) ------------------------------------
 class RunLock:
     """An exclusive ``flock`` on ``{out}/.hiss-gen.lock`` (released by the kernel even on kill -9)."""
 
