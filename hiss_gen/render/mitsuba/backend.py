@@ -14,43 +14,13 @@ import numpy as np
 
 from hiss_gen.errors import unknown_name
 from hiss_gen.render.lighting import FrameLighting, ir_calibration, sample_lighting
+from hiss_gen.render.post import (auto_exposure, camera_normals, gt_rgb, ir_sensor,  # noqa: F401
+                                   lighting_rng, render_seed, srgb_encode, to_srgb8)
 from hiss_gen.render.settings import RenderSettings
 from hiss_gen.spec import Scene, View
 
 PASSES: tuple[str, ...] = ("gt", "color", "ir")
-_LUMA = np.array([0.2126, 0.7152, 0.0722])
-_LIGHTING_STREAM = 0x11647
-
-
-def srgb_encode(x: np.ndarray) -> np.ndarray:
-    """Linear [0, 1] -> sRGB-encoded [0, 1] (IEC 61966-2-1), float64."""
-    x = np.clip(np.asarray(x, dtype=np.float64), 0.0, 1.0)
-    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
-
-
-def auto_exposure(rgb: np.ndarray, key: float, mask: np.ndarray | None = None) -> float:
-    """Exposure mapping the log-average luminance of ``rgb`` (H, W, 3) linear to ``key``."""
-    lum = np.asarray(rgb, dtype=np.float64) @ _LUMA
-    if mask is not None and mask.any():
-        lum = lum[mask]
-    log_avg = float(np.exp(np.mean(np.log(1e-4 + np.maximum(lum, 0.0)))))
-    return key / max(log_avg, 1e-6)
-
-
-def to_srgb8(rgb: np.ndarray, exposure: float) -> np.ndarray:
-    """Linear RGB x exposure -> (H, W, 3) uint8 sRGB."""
-    return np.round(srgb_encode(np.asarray(rgb, dtype=np.float64) * exposure) * 255.0).astype(np.uint8)
-
-
-def lighting_rng(settings: RenderSettings, rng: np.random.Generator) -> np.random.Generator:
-    """The generator lighting is drawn from: ``settings.seed``'s own stream when set, else ``rng``."""
-    if settings.seed is None:
-        return rng
-    return np.random.default_rng(np.random.SeedSequence([settings.seed, _LIGHTING_STREAM]))
-
-
-def _seed(rng: np.random.Generator) -> int:
-    return int(rng.integers(0, 2**31 - 1))
+_seed = render_seed
 
 
 def make_opaque(mi, scene_obj) -> None:
@@ -109,7 +79,7 @@ class MitsubaRenderer:
     name = "mitsuba"
 
     def __init__(self, variant: str | None = None):
-        from hiss_gen.render.mitsuba.meshes import MeshCache
+        from hiss_gen.render.meshes import MeshCache
 
         self._variant = variant
         self.meshes = MeshCache()
@@ -216,17 +186,9 @@ class MitsubaRenderer:
         cls[~valid] = 0
         rel = (p - origin) @ r_cv  # camera-frame positions (OpenCV)
         depth = np.where(valid, rel[..., 2], 0.0).astype(np.float32)
-        n_cam = n @ r_cv
-        n_cam[np.sum(n_cam * rel, axis=-1) > 0] *= -1.0  # face the camera
-        n_cam /= np.maximum(np.linalg.norm(n_cam, axis=-1, keepdims=True), 1e-12)
-        normal = np.where(valid[..., None], n_cam, 0.0).astype(np.float32)
-        # direct light only: add an ambient term proportional to the mean brightness
-        mean_lum = float((direct @ _LUMA)[valid].mean()) if valid.any() else 0.0
-        mean_alb = float((alb @ _LUMA)[valid].mean()) if valid.any() else 1.0
-        rgb_lin = direct + settings.gt_ambient * mean_lum / max(mean_alb, 1e-3) * alb
-        exposure = settings.color_exposure or auto_exposure(rgb_lin, settings.color_key, valid)
-        return {"depth": depth, "normal": normal, "instance": instance, "cls": cls,
-                "rgb": to_srgb8(rgb_lin, exposure)}
+        # direct light only: gt_rgb adds an ambient term proportional to the mean brightness
+        return {"depth": depth, "normal": camera_normals(n, rel, r_cv, valid), "instance": instance,
+                "cls": cls, "rgb": gt_rgb(direct, alb, valid, settings)}
 
     def _render_color(self, mi, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
         s = self._load(mi, scene, view, "color", settings, lighting)
@@ -260,14 +222,4 @@ class MitsubaRenderer:
         return out
 
     def _render_ir(self, mi, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
-        from hiss_gen.sensor import add_ir_noise, to_uint8
-
-        lin = self._ir_linear(mi, scene, view, settings, rng, lighting)
-        out = {}
-        for key in ("ir_l", "ir_r"):
-            ir = lin[key]
-            if settings.ir_noise:
-                ir = add_ir_noise(ir, rng, full_scale_e=settings.ir_full_scale_e,
-                                  read_noise_e=settings.ir_read_noise_e)
-            out[key] = to_uint8(ir)
-        return out
+        return ir_sensor(self._ir_linear(mi, scene, view, settings, rng, lighting), settings, rng)

@@ -27,30 +27,21 @@ dicts, so a tree can be inspected, and loaded more than once.
 from __future__ import annotations
 
 import math
-import re
-from functools import lru_cache
 
 import numpy as np
 
 from hiss_gen.errors import ConfigError, unknown_name
 from hiss_gen.render.lighting import SPOT_BEAM_DEG, SPOT_CUTOFF_DEG, FrameLighting, ir_calibration
+from hiss_gen.render.shading import (CLASS_CODES, CONDUCTOR_IR, CONDUCTOR_RGB, IR_BLEND_MIN,  # noqa: F401
+                                     analytic_sphere, gt_albedo, ir_texture, safe_name, scene_shapes,
+                                     texture_image)
 from hiss_gen.spec import CameraIntrinsics, Material, Scene, View
 
 PASS_NAMES: tuple[str, ...] = ("gt", "gt_rgb", "color", "ir")
-CLASS_CODES: dict[str, int] = {"S": 1, "T": 2, "D": 3}
 ID_SCALE = 65536.0
 CLS_SCALE = 4.0
 NEAR_CLIP = 0.01
 
-#: Approximate normal-incidence reflectance of Mitsuba's named conductors, linear sRGB (for
-#: the diffuse ground-truth rgb) and in the near-IR around 850 nm (for the IR pass, which uses
-#: a grey mirror: named metals are nearly colourless there). Others: grey 0.7 / 0.8.
-CONDUCTOR_RGB: dict[str, tuple[float, float, float]] = {
-    "Ag": (0.97, 0.96, 0.91), "Al": (0.91, 0.92, 0.92), "Au": (1.0, 0.78, 0.34),
-    "Cu": (0.95, 0.64, 0.54), "Cr": (0.55, 0.56, 0.55),
-}
-CONDUCTOR_IR: dict[str, float] = {"Ag": 0.98, "Al": 0.87, "Au": 0.98, "Cu": 0.97, "Cr": 0.62}
-IR_BLEND_MIN = 1e-3  # below this ir_albedo no diffuse lobe is blended into glass/metal in IR
 
 
 # ---------------------------------------------------------------------------------------------
@@ -120,32 +111,12 @@ def _grey(g: float) -> dict:
     return {"type": "rgb", "value": [float(g)] * 3}
 
 
-@lru_cache(maxsize=64)
-def texture_image(tex) -> np.ndarray:
-    """(256, 256, 3) float32 linear RGB of a :class:`Texture` (cached; read-only)."""
-    from hiss_gen.assets.textures import make_texture
-
-    img = make_texture(tex, size=256)
-    img.setflags(write=False)
-    return img
-
-
 def _bitmap(mi, img: np.ndarray, filter_type: str = "bilinear") -> dict:
     # an mi.Bitmap (a copy), not a TensorXf: the bitmap plugin takes a tensor over, so a tree
     # holding one could be loaded only once
     data = np.array(img if img.ndim == 3 else img[..., None], dtype=np.float32, order="C", copy=True)
     return {"type": "bitmap", "bitmap": mi.Bitmap(data), "raw": True, "filter_type": filter_type,
             "wrap_mode": "repeat"}
-
-
-def gt_albedo(m: Material):
-    """Diffuse stand-in colour (linear RGB) of any material for the ground-truth rgb."""
-    if m.bsdf in ("diffuse", "plastic"):
-        return m.albedo
-    if m.bsdf == "dielectric":
-        return tuple(0.8 * t for t in m.tint)
-    base = CONDUCTOR_RGB.get(m.conductor, (0.7, 0.7, 0.7)) if m.conductor != "none" else (1.0, 1.0, 1.0)
-    return tuple(0.8 * b * s for b, s in zip(base, m.specular))
 
 
 def _reflectance(mi, m: Material, pass_name: str, albedo):
@@ -155,9 +126,7 @@ def _reflectance(mi, m: Material, pass_name: str, albedo):
         return _grey(albedo) if np.isscalar(albedo) else _rgb(albedo)
     img = texture_image(m.texture)
     if pass_name == "ir":
-        lum = img @ np.array([0.2126, 0.7152, 0.0722], dtype=np.float32)
-        lum = np.clip(lum * (m.ir_albedo / max(float(lum.mean()), 1e-4)), 0.0, 0.98)
-        return _bitmap(mi, lum)
+        return _bitmap(mi, ir_texture(img, m.ir_albedo))
     return _bitmap(mi, img)
 
 
@@ -243,42 +212,11 @@ def decode_labels(albedo: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 # geometry
 
 
-def _safe(name: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_]", "_", name)
-
-
-def scene_shapes(scene: Scene):
-    """Every static shape and object in render order: ``(key, mesh_ref, to_world (4, 4),
-    scale (3,), material, instance id, class code)``; room and furniture have id 0, class 0."""
-    out = []
-    for i, s in enumerate(scene.room.shell):
-        out.append((f"room_{i:02d}_{_safe(s.name)}", s.mesh, s.pose.matrix(), s.scale, s.material, 0, 0))
-    for fi, f in enumerate(scene.furniture):
-        for pi, s in enumerate(f.parts):
-            out.append((f"furn_{fi:02d}_{pi:02d}_{_safe(s.name)}", s.mesh, s.pose.matrix(), s.scale,
-                        s.material, 0, 0))
-    for o in scene.objects:
-        out.append((f"obj_{o.id:05d}_{_safe(o.name)}", o.mesh, o.pose.matrix(), o.scale, o.material,
-                    o.id, CLASS_CODES[o.material.cls]))
-    return out
-
-
-def _analytic_sphere(ref, to_world, scale):
-    """``(centre (3,), radius)`` when a shape is a uniformly scaled primitive sphere, else None
-    (Mitsuba's exact sphere beats an icosphere for ground-truth depth)."""
-    if ref.source != "procedural" or ref.family != "sphere" or "radius" not in ref.params:
-        return None
-    s = np.asarray(scale, dtype=np.float64)
-    if not np.allclose(s, s[0]) or s[0] <= 0:
-        return None
-    return np.asarray(to_world, dtype=np.float64)[:3, 3], float(ref.params["radius"]) * float(s[0])
-
-
 def shape_entry(mi, key, ref, to_world, scale, bsdf: dict, meshes, texture_period: float | None):
     """A tree entry for one shape: a ``sphere`` dict, or an in-memory ``mi.Mesh`` object."""
     from hiss_gen.render.mitsuba.meshes import build_mi_mesh, place, planar_uv
 
-    sph = _analytic_sphere(ref, to_world, scale)
+    sph = analytic_sphere(ref, to_world, scale)
     if sph is not None:
         return {"type": "sphere", "center": [float(c) for c in sph[0]], "radius": sph[1], "bsdf": bsdf}
     arrays = meshes.get(ref)
@@ -326,7 +264,7 @@ def _light_entries(mi, lighting: FrameLighting, pass_name: str, ir_scale: float)
     off_weight = 1e-6 * float(np.mean(on_power))
     for i, st in enumerate(lighting.lights):
         light = st.light
-        key = f"light_{i:02d}_{_safe(light.name)}"
+        key = f"light_{i:02d}_{safe_name(light.name)}"
         if ir:
             gain, colour = light.power * light.ir_fraction * ir_scale, (1.0, 1.0, 1.0)
         else:
@@ -394,7 +332,7 @@ def compile_scene(scene: Scene, view: View, pass_name: str, settings, lighting: 
 
     Sets the Mitsuba variant (``settings.variant`` or the automatic choice) because transforms
     and in-memory meshes are Mitsuba objects. Deterministic: same inputs, same tree."""
-    from hiss_gen.render.mitsuba.meshes import MeshCache
+    from hiss_gen.render.meshes import MeshCache
     from hiss_gen.render.mitsuba.variant import ensure_variant
     from hiss_gen.sensor import rig_poses
 

@@ -1,0 +1,107 @@
+"""Scene meshes as render-ready arrays, shared by every backend (no renderer imported).
+
+A :class:`hiss_gen.spec.MeshRef` is resolved by ``hiss_gen.assets.load_mesh``, split at creases
+(30 degrees) so that boxes stay flat-shaded while revolved glassware is smooth, and cached per
+``mesh_key`` in a small LRU (:class:`MeshCache`). Placing a mesh in the world (scale in the body
+frame, then the pose) and texture coordinates (in surface metres / texture period, planar along
+each face's dominant axis) are cheap numpy steps done per shape.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+
+CREASE_ANGLE = math.radians(30.0)
+
+
+@dataclass(frozen=True)
+class MeshArrays:
+    """A triangle mesh in its body frame: ``vertices`` (N, 3) float64 m, ``normals`` (N, 3)
+    float64 unit vertex normals, ``faces`` (M, 3) uint32 (counter-clockwise = outward)."""
+
+    vertices: np.ndarray
+    normals: np.ndarray
+    faces: np.ndarray
+
+
+def prepare_mesh(mesh) -> MeshArrays:
+    """trimesh.Trimesh -> :class:`MeshArrays`, split at creases sharper than 30 degrees."""
+    import trimesh
+
+    smooth = trimesh.graph.smooth_shade(mesh, angle=CREASE_ANGLE)
+    v = np.asarray(smooth.vertices, dtype=np.float64)
+    n = np.asarray(smooth.vertex_normals, dtype=np.float64)
+    f = np.asarray(smooth.faces, dtype=np.uint32)
+    for a in (v, n, f):
+        a.setflags(write=False)
+    return MeshArrays(v, n, f)
+
+
+class MeshCache:
+    """LRU of :class:`MeshArrays` keyed by ``hiss_gen.assets.mesh_key`` (thread-safe)."""
+
+    def __init__(self, max_entries: int = 256):
+        self.max_entries = max_entries
+        self._items: OrderedDict[str, MeshArrays] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def get(self, ref) -> MeshArrays:
+        """Arrays of ``ref`` (a MeshRef), built on first use."""
+        from hiss_gen.assets import load_mesh, mesh_key
+
+        key = mesh_key(ref)
+        with self._lock:
+            if key in self._items:
+                self._items.move_to_end(key)
+                return self._items[key]
+        arrays = prepare_mesh(load_mesh(ref))
+        with self._lock:
+            self._items[key] = arrays
+            while len(self._items) > self.max_entries:
+                self._items.popitem(last=False)
+        return arrays
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+
+def place(arrays: MeshArrays, to_world: np.ndarray, scale=(1.0, 1.0, 1.0)):
+    """World-space copy: ``p_world = to_world @ diag(scale) @ p``.
+
+    Returns ``(vertices (N, 3) float64, normals (N, 3) float64 unit, local (N, 3) float64 scaled
+    body-frame positions, faces (M, 3) uint32)``; a mirroring transform reverses the winding so
+    faces stay outward."""
+    s = np.asarray(scale, dtype=np.float64)
+    local = arrays.vertices * s
+    r = np.asarray(to_world, dtype=np.float64)[:3, :3]
+    t = np.asarray(to_world, dtype=np.float64)[:3, 3]
+    v = local @ r.T + t
+    n = (arrays.normals / s) @ r.T  # inverse-transpose of r @ diag(s), r orthonormal
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
+    faces = arrays.faces
+    if np.prod(s) * np.linalg.det(r) < 0:
+        faces = np.ascontiguousarray(faces[:, ::-1])
+    return v, n, local, faces
+
+
+def planar_uv(local: np.ndarray, faces: np.ndarray, period: float):
+    """Per-face planar texture coordinates (surface metres / ``period``).
+
+    Each face is projected along the dominant axis of its normal, so vertices are unshared.
+    Returns ``(index (3M,) int64 into the original vertices, uv (3M, 2) float64, faces (M, 3)
+    uint32 into the unshared vertices)``."""
+    tri = local[faces]  # (M, 3, 3)
+    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    axis = np.argmax(np.abs(fn), axis=1)  # 0: x, 1: y, 2: z
+    uv_axes = np.array([[1, 2], [0, 2], [0, 1]])[axis]  # (M, 2)
+    m = len(faces)
+    coords = np.take_along_axis(tri, uv_axes[:, None, :].repeat(3, axis=1), axis=2)  # (M, 3, 2)
+    uv = coords.reshape(-1, 2) / period
+    index = faces.reshape(-1).astype(np.int64)
+    new_faces = np.arange(3 * m, dtype=np.uint32).reshape(m, 3)
+    return index, uv, new_faces
