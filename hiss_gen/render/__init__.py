@@ -1,7 +1,7 @@
 """Renderers: a small :class:`Renderer` protocol and a registry by name.
 
-``get_renderer("mitsuba")`` gives the Mitsuba 3 backend (``hiss_gen.render.mitsuba``);
-``"blender"`` is registered but not implemented. Importing this package imports no renderer:
+``get_renderer("mitsuba")`` gives the Mitsuba 3 backend (``hiss_gen.render.mitsuba``),
+``get_renderer("blender")`` the Blender Cycles one (``hiss_gen.render.blender``, optional extra). Importing this package imports no renderer:
 backends load on first use.
 
 A renderer turns ``(scene, view, passes, settings, rng)`` into the frame arrays:
@@ -58,10 +58,12 @@ def _blender() -> Renderer:
 
     if importlib.util.find_spec("bpy") is None:
         raise HissError(
-            "the 'blender' renderer needs Blender as a Python module: pip install 'hiss-gen[blender]' "
-            "(bpy, about 820 MB); it is not implemented yet either: use renderer 'mitsuba'"
+            "the 'blender' renderer needs Blender as a Python module (bpy 4.2+, Python 3.11 for "
+            "bpy 5.0): pip install 'hiss-gen[blender]' (about 820 MB), or make setup-blender"
         )
-    raise HissError("the 'blender' renderer is not implemented yet: use renderer 'mitsuba'")
+    from hiss_gen.render.blender.backend import BlenderRenderer
+
+    return BlenderRenderer()
 
 
 _REGISTRY: dict[str, Callable[[], Renderer]] = {"mitsuba": _mitsuba, "blender": _blender}

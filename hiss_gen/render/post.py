@@ -47,6 +47,13 @@ def render_seed(rng: np.random.Generator) -> int:
     return int(rng.integers(0, 2**31 - 1))
 
 
+def pixel_rays(k) -> np.ndarray:
+    """(H, W, 3) float64 OpenCV camera-frame ray directions with z = 1 through the pixel centres
+    of intrinsics ``k`` (so a hit at parameter t has planar depth t)."""
+    u, v = np.meshgrid(np.arange(k.width, dtype=np.float64), np.arange(k.height, dtype=np.float64))
+    return np.stack([(u - k.cx) / k.fx, (v - k.cy) / k.fy, np.ones_like(u)], axis=-1)
+
+
 def camera_normals(n_world: np.ndarray, view_dirs: np.ndarray, r_cv: np.ndarray, valid: np.ndarray) -> np.ndarray:
     """World normals (H, W, 3) -> (H, W, 3) float32 unit normals in the camera frame (OpenCV axes),
     flipped to face the camera, 0 where not ``valid``.

@@ -19,7 +19,7 @@ def _range(lo: float, hi: float | None = None):
     return check
 
 
-IR_INTEGRATORS: tuple[str, ...] = ("hiss_ir", "path")
+IR_INTEGRATORS: tuple[str, ...] = ("hiss_ir", "path", "mnee")
 
 _RANGES = {
     "ir_ambient": _range(0.0),
@@ -57,8 +57,9 @@ class RenderSettings(BaseModel):
     )
     max_depth: int = Field(12, ge=2, description="longest path in vertices, glass and mirror events included")
     ir_integrator: str = Field(
-        "hiss_ir", description="IR integrator: 'hiss_ir' (projector shadow rays cross glass with "
-        "Fresnel transmittance) or 'path' (Mitsuba's plain path tracer: glass shadows the dots)"
+        "hiss_ir", description="IR glass model: 'hiss_ir' (projector shadow rays cross glass with "
+        "Fresnel transmittance; both backends), 'path' (a plain path tracer: glass shadows the dots) "
+        "or 'mnee' (Blender only: Cycles' MNEE shadow caustics, refracted dots through simple glass)"
     )
     seed: int | None = Field(
         None, ge=0, description="frame seed: lighting is drawn from it; None draws lighting from the "

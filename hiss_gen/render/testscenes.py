@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from hiss_gen.render.post import pixel_rays  # noqa: F401  (re-exported for tests)
 from hiss_gen.spec import (Light, Material, MeshRef, ObjectInstance, Pose, Room, Scene,
                            Shape, StereoRig, Texture, View)
 
@@ -155,13 +156,6 @@ def glass_on_table_scene(rig: StereoRig, glass: Material | None = None, cup_radi
     eye = target + camera_distance * np.array([0.0, -np.cos(ang), np.sin(ang)])
     return (_scene(rig, shapes=[table, wall], objects=[cup], lights=[ceiling_light(2.6)]),
             _view(look_at_cv(eye, target), target))
-
-
-def pixel_rays(k) -> np.ndarray:
-    """(H, W, 3) float64 OpenCV camera-frame ray directions with z = 1 through the pixel centres
-    of intrinsics ``k`` (so a hit at parameter t has planar depth t)."""
-    u, v = np.meshgrid(np.arange(k.width, dtype=np.float64), np.arange(k.height, dtype=np.float64))
-    return np.stack([(u - k.cx) / k.fx, (v - k.cy) / k.fy, np.ones_like(u)], axis=-1)
 
 
 def ncc(a, b) -> float:

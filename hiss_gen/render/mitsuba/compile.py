@@ -401,7 +401,11 @@ def path_integrator(mi, settings, bounces: int) -> dict:
 
 def ir_integrator_for(mi, settings) -> str:
     """The IR integrator actually used: ``hiss_ir`` needs a JIT (llvm/cuda) variant, since a
-    Python integrator runs per sample in scalar variants (far too slow): there it is ``path``."""
+    Python integrator runs per sample in scalar variants (far too slow): there it is ``path``.
+    ``mnee`` is Cycles' (the Blender backend's) and is refused here."""
+    if settings.ir_integrator == "mnee":
+        raise ConfigError("ir_integrator 'mnee' (Cycles' shadow caustics) needs the Blender renderer; "
+                          "the Mitsuba renderer allows: hiss_ir, path")
     if settings.ir_integrator == "hiss_ir" and mi.variant().startswith("scalar"):
         from hiss_gen.render.mitsuba.variant import warn_once
 

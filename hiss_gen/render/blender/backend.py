@@ -1,0 +1,265 @@
+"""The Blender Cycles renderer: build (``build.py``), render to a multi-layer EXR, read the passes
+back with OpenEXR, and post-process exactly as the Mitsuba backend (:mod:`hiss_gen.render.post`),
+so both write the same arrays and metadata.
+
+Reading order of :meth:`BlenderRenderer.render`: this frame's lighting (from ``settings.seed``,
+shared with the Mitsuba backend's draw) -> per pass: :func:`build_scene` into a factory-empty
+file, ``bpy.ops.render.render`` per camera with a seed drawn from ``rng``, read the EXR.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from hiss_gen.errors import HissError, unknown_name
+from hiss_gen.render.lighting import FrameLighting, ir_calibration, sample_lighting
+from hiss_gen.render.post import (auto_exposure, camera_normals, gt_rgb, ir_sensor, lighting_rng, pixel_rays,
+                                   render_seed, to_srgb8)
+from hiss_gen.render.settings import RenderSettings
+from hiss_gen.spec import Scene, View
+
+PASSES: tuple[str, ...] = ("gt", "color", "ir")
+DEVICES: tuple[str, ...] = ("auto", "cpu", "gpu")
+_GPU_BACKENDS = ("OPTIX", "CUDA", "HIP", "ONEAPI", "METAL")
+_BACKGROUND_Z = 1.0e9  # Cycles writes 1e10 where a ray hits nothing
+
+
+@contextlib.contextmanager
+def quiet_stdout():
+    """Silence Blender's per-render log lines (written by C code to file descriptor 1)."""
+    import sys
+
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):  # captured stdout (pytest): nothing to silence
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(fd)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, fd)
+        yield
+    finally:
+        os.dup2(saved, fd)
+        os.close(saved)
+        os.close(devnull)
+
+
+def read_multilayer_exr(path: Path) -> dict[str, np.ndarray]:
+    """Every channel of a Blender multi-layer EXR: ``{"Combined": (H, W, 4), "Depth.Z": (H, W),
+    "Normal.X": ..., "inst.X": ...}`` float32, row 0 = top (the view-layer prefix dropped)."""
+    import OpenEXR
+
+    out: dict[str, np.ndarray] = {}
+    with OpenEXR.File(str(path), separate_channels=True) as f:
+        for part in f.parts:
+            for name, ch in part.channels.items():
+                key = name.split(".", 1)[1] if "." in name else name
+                out[key] = np.array(ch.pixels, dtype=np.float32)
+    return out
+
+
+def _stack(ch: dict[str, np.ndarray], prefix: str, comps: str) -> np.ndarray:
+    keys = [f"{prefix}.{c}" for c in comps]
+    missing = [k for k in keys if k not in ch]
+    if missing:
+        raise RuntimeError(f"Blender render has no {missing} (channels: {sorted(ch)})")
+    return np.stack([ch[k] for k in keys], axis=-1).astype(np.float64)
+
+
+def _channel(ch: dict[str, np.ndarray], name: str) -> np.ndarray:
+    if name not in ch:
+        raise RuntimeError(f"Blender render has no {name!r} (channels: {sorted(ch)})")
+    return ch[name].astype(np.float64)
+
+
+class BlenderRenderer:
+    """Blender Cycles backend (``get_renderer("blender")``).
+
+    ``device``: "auto" (a GPU when Cycles finds one, else the CPU), "cpu" or "gpu";
+    ``blend_out``: when set, every :meth:`render` call also saves an inspection .blend of the
+    frame (colour-pass materials, all three cameras, the projector hidden) at this path.
+    Keeps a mesh cache across calls; ``last_lighting`` is the lighting of the last call."""
+
+    name = "blender"
+
+    def __init__(self, device: str = "auto", blend_out: str | os.PathLike | None = None):
+        from hiss_gen.render.meshes import MeshCache
+
+        if device not in DEVICES:
+            raise unknown_name("Blender device", device, DEVICES)
+        self.device = device
+        self.blend_out = Path(blend_out) if blend_out is not None else None
+        self.meshes = MeshCache()
+        self.last_lighting: FrameLighting | None = None
+        self._cycles_device: str | None = None
+        self._tmp = Path(tempfile.mkdtemp(prefix="hiss_blender_"))
+
+    def __del__(self):
+        shutil.rmtree(getattr(self, "_tmp", ""), ignore_errors=True)
+
+    # -- identity ----------------------------------------------------------------------------
+    @property
+    def version(self) -> str:
+        import bpy
+
+        return str(bpy.app.version_string)
+
+    @property
+    def variant(self) -> str:
+        """``cycles-cpu`` or ``cycles-gpu-<backend>`` (the device the renders run on)."""
+        return f"cycles-{(self._cycles_device or self._pick_device()).lower()}"
+
+    def _pick_device(self) -> str:
+        """"CPU" or "GPU-<backend>": the first GPU backend Cycles reports devices for."""
+        if self._cycles_device is not None:
+            return self._cycles_device
+        dev = "CPU"
+        if self.device != "cpu":
+            import bpy
+
+            prefs = bpy.context.preferences.addons["cycles"].preferences
+            for backend in _GPU_BACKENDS:
+                try:
+                    prefs.compute_device_type = backend
+                    prefs.get_devices()
+                except (TypeError, ValueError, RuntimeError):
+                    continue
+                if any(d.type == backend for d in prefs.devices):
+                    dev = f"GPU-{backend}"
+                    break
+            if dev == "CPU" and self.device == "gpu":
+                raise HissError("Blender device 'gpu' asked for, but Cycles finds no GPU "
+                                f"(tried {', '.join(_GPU_BACKENDS)}): use --blender-device cpu or auto")
+        self._cycles_device = dev
+        return dev
+
+    def _activate_device(self) -> str:
+        """Select the picked device in the (freshly reset) preferences; returns "CPU" or "GPU"."""
+        import bpy
+
+        dev = self._pick_device()
+        if dev == "CPU":
+            return "CPU"
+        prefs = bpy.context.preferences.addons["cycles"].preferences
+        prefs.compute_device_type = dev.split("-", 1)[1]
+        prefs.get_devices()
+        for d in prefs.devices:
+            d.use = d.type != "CPU"
+        return "GPU"
+
+    # -- rendering -----------------------------------------------------------------------------
+    def render(self, scene: Scene, view: View, passes: Sequence[str], settings: RenderSettings,
+               rng: np.random.Generator, lighting: FrameLighting | None = None) -> dict[str, np.ndarray]:
+        """Render ``passes`` (any of "gt", "color", "ir") of ``view``: the same arrays as
+        :meth:`hiss_gen.render.mitsuba.backend.MitsubaRenderer.render` (see
+        :mod:`hiss_gen.render`). ``lighting`` overrides the sampled lighting."""
+        if isinstance(passes, str):
+            passes = [passes]
+        for p in passes:
+            if p not in PASSES:
+                raise unknown_name("render pass", p, PASSES)
+        if lighting is None:
+            lighting = sample_lighting(scene, lighting_rng(settings, rng), settings)
+        lighting = ir_calibration(scene, view, lighting, settings)
+        self.last_lighting = lighting
+        out: dict[str, np.ndarray] = {}
+        for p in PASSES:  # fixed order: rng draws do not depend on the order asked
+            if p in passes:
+                out.update(getattr(self, f"_render_{p}")(scene, view, settings, rng, lighting))
+        if self.blend_out is not None:
+            self.save_blend(scene, view, settings, lighting, self.blend_out)
+        return out
+
+    def _build(self, scene, view, pass_name, settings, lighting, inspect=False):
+        import bpy
+
+        from hiss_gen.render.blender.build import build_scene
+
+        # the factory reset inside build_scene also resets the preferences: build, then select
+        cams = build_scene(bpy, scene, view, pass_name, settings, lighting, meshes=self.meshes,
+                           device="CPU", inspect=inspect)
+        bpy.context.scene.cycles.device = self._activate_device()
+        return bpy, cams
+
+    def _render_camera(self, bpy, cam, seed: int, tag: str) -> dict[str, np.ndarray]:
+        sc = bpy.context.scene
+        sc.camera = cam
+        sc.cycles.seed = int(seed)
+        path = self._tmp / f"{tag}.exr"
+        sc.render.filepath = str(path)
+        with quiet_stdout():
+            result = bpy.ops.render.render(write_still=True)
+        if "FINISHED" not in result or not path.is_file():
+            raise RuntimeError(f"Blender render of {tag!r} failed ({result})")
+        try:
+            return read_multilayer_exr(path)
+        finally:
+            path.unlink(missing_ok=True)
+
+    def _render_gt(self, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
+        from hiss_gen.render.blender.materials import AOV_CLASS, AOV_INSTANCE
+
+        bpy, cams = self._build(scene, view, "gt", settings, lighting)
+        ch = self._render_camera(bpy, cams["ir_left"], render_seed(rng), "gt")
+        z = _channel(ch, "Depth.Z")
+        valid = z < _BACKGROUND_Z
+        r_cv = np.asarray(view.cam_to_world, dtype=np.float64)[:3, :3]
+        normal = camera_normals(_stack(ch, "Normal", "XYZ"), pixel_rays(scene.rig.ir), r_cv, valid)
+        inst = np.rint(_channel(ch, f"{AOV_INSTANCE}.X"))
+        cls = np.rint(_channel(ch, f"{AOV_CLASS}.X"))
+        inst = np.where(valid, inst, 0).astype(np.uint16)
+        cls = np.where(valid, cls, 0).astype(np.uint8)
+        albedo = _stack(ch, "Diffuse Color", "RGB")
+        direct = _stack(ch, "Diffuse Direct", "RGB") * albedo  # Cycles stores lighting / colour
+        depth = np.where(valid, z, 0.0).astype(np.float32)
+        return {"depth": depth, "normal": normal, "instance": inst, "cls": cls,
+                "rgb": gt_rgb(direct, albedo, valid, settings)}
+
+    def _render_color(self, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
+        bpy, cams = self._build(scene, view, "color", settings, lighting)
+        img = _stack(self._render_camera(bpy, cams["color"], render_seed(rng), "color"), "Combined", "RGB")
+        exposure = settings.color_exposure or auto_exposure(img, settings.color_key)
+        return {"color": to_srgb8(img, exposure)}
+
+    def render_ir_linear(self, scene: Scene, view: View, settings: RenderSettings, rng: np.random.Generator,
+                         lighting: FrameLighting | None = None) -> dict[str, np.ndarray]:
+        """Both IR images before noise and quantisation: ``ir_l``, ``ir_r`` (H, W) float32,
+        1.0 = full scale. ``lighting`` defaults to :attr:`last_lighting`, else it is sampled."""
+        if lighting is None:
+            lighting = self.last_lighting or sample_lighting(scene, lighting_rng(settings, rng), settings)
+        lighting = ir_calibration(scene, view, lighting, settings)
+        return self._ir_linear(scene, view, settings, rng, lighting)
+
+    def _ir_linear(self, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
+        bpy, cams = self._build(scene, view, "ir", settings, lighting)
+        out = {}
+        for key, cam in (("ir_l", "ir_left"), ("ir_r", "ir_right")):
+            img = _stack(self._render_camera(bpy, cams[cam], render_seed(rng), cam), "Combined", "RGB")
+            out[key] = (img.mean(axis=-1) * lighting.ir_exposure).astype(np.float32)
+        return out
+
+    def _render_ir(self, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
+        return ir_sensor(self._ir_linear(scene, view, settings, rng, lighting), settings, rng)
+
+    # -- inspection ------------------------------------------------------------------------------
+    def save_blend(self, scene: Scene, view: View, settings: RenderSettings, lighting: FrameLighting,
+                   path: str | os.PathLike) -> Path:
+        """Save the frame as a .blend a person can open: colour-pass materials and lights, the
+        three cameras, the projector (hidden in renders). Atomic (temp file + rename)."""
+        bpy, _ = self._build(scene, view, "color", settings, lighting, inspect=True)
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.blend")
+        with quiet_stdout():
+            bpy.ops.wm.save_as_mainfile(filepath=str(tmp), copy=True, compress=True)
+        os.replace(tmp, path)
+        return path
