@@ -43,17 +43,17 @@ class Renderer(Protocol):
         ...
 
 
-def _mitsuba() -> Renderer:
+def _mitsuba(**options) -> Renderer:
     try:
         import mitsuba  # noqa: F401
     except ImportError:
         raise HissError("the 'mitsuba' renderer needs the mitsuba package: pip install 'mitsuba>=3.5'") from None
     from hiss_gen.render.mitsuba.backend import MitsubaRenderer
 
-    return MitsubaRenderer()
+    return MitsubaRenderer(**options)
 
 
-def _blender() -> Renderer:
+def _blender(**options) -> Renderer:
     import importlib.util
 
     if importlib.util.find_spec("bpy") is None:
@@ -63,14 +63,14 @@ def _blender() -> Renderer:
         )
     from hiss_gen.render.blender.backend import BlenderRenderer
 
-    return BlenderRenderer()
+    return BlenderRenderer(**options)
 
 
-_REGISTRY: dict[str, Callable[[], Renderer]] = {"mitsuba": _mitsuba, "blender": _blender}
+_REGISTRY: dict[str, Callable[..., Renderer]] = {"mitsuba": _mitsuba, "blender": _blender}
 
 
-def register_renderer(name: str, factory: Callable[[], Renderer]) -> None:
-    """Add (or replace) a backend: ``factory()`` builds it on first ``get_renderer(name)``."""
+def register_renderer(name: str, factory: Callable[..., Renderer]) -> None:
+    """Add (or replace) a backend: ``factory(**options)`` builds it on ``get_renderer(name, ...)``."""
     _REGISTRY[name] = factory
 
 
@@ -79,8 +79,9 @@ def list_renderers() -> list[str]:
     return sorted(_REGISTRY)
 
 
-def get_renderer(name: str) -> Renderer:
-    """A new renderer by name; unknown names and missing backends raise :class:`HissError`."""
+def get_renderer(name: str, **options) -> Renderer:
+    """A new renderer by name, built with the backend's keyword ``options`` (mitsuba:
+    ``variant``; blender: ``device``); unknown names and missing backends raise :class:`HissError`."""
     if name not in _REGISTRY:
         raise unknown_name("renderer", name, _REGISTRY)
-    return _REGISTRY[name]()
+    return _REGISTRY[name](**options)

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from hiss_gen.errors import ConfigError
 
@@ -39,7 +39,12 @@ class RenderJobConfig(BaseModel):
     spp_rgb: int = Field(8, ge=1, description="samples per pixel of the colour pass")
     spp_ir: int = Field(8, ge=1, description="samples per pixel of each IR image")
     seed: int = Field(0, ge=0, description="base seed; per-frame seeds derive from it")
-    renderer: str = Field("mitsuba", description="renderer backend")
+    renderer: str = Field("mitsuba", description="renderer backend: mitsuba | blender")
+    ir_integrator: str = Field("hiss_ir", description="IR glass model: hiss_ir | path | mnee (blender only)")
+    blender_device: str = Field("auto", description="Blender Cycles device: auto | cpu | gpu (not in the hash)")
+    blend_out: Path | None = Field(
+        None, description="save an inspection .blend (blender only): of the first frame at this path, or "
+        "of every frame when the path holds {scene} and/or {view} (not in the hash)")
     threads: int | None = Field(None, ge=1, description="render threads (None: all cores)")
     ir_noise: bool = Field(True, description="add shot + read noise to the IR images")
     splits: dict[str, float] = Field(default_factory=lambda: dict(DEFAULT_SPLITS))
@@ -55,10 +60,54 @@ class RenderJobConfig(BaseModel):
         """sha256 (16 hex) of the fields that change frame content."""
         keys = ("recipes", "views_per_scene", "camera", "resolution", "spp_rgb", "spp_ir",
                 "seed", "renderer", "ir_noise", "splits")
-        d = {k: getattr(self, k) for k in keys}
+        # added after the first release: enters the hash only when not the default, so the
+        # frames of earlier runs stay complete
+        extra = {"ir_integrator": self.ir_integrator} if self.ir_integrator != "hiss_ir" else {}
+        d = {k: getattr(self, k) for k in keys} | extra
         if self.camera.endswith((".yaml", ".yml")) and Path(self.camera).is_file():
             d["camera_file"] = hashlib.sha256(Path(self.camera).read_bytes()).hexdigest()
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+
+    @field_validator("ir_integrator")
+    @classmethod
+    def _integrator(cls, v):
+        from hiss_gen.render.settings import IR_INTEGRATORS
+
+        if v not in IR_INTEGRATORS:
+            raise ValueError(f"unknown --ir-integrator {v!r}; allowed: {', '.join(IR_INTEGRATORS)}")
+        return v
+
+    @field_validator("blender_device")
+    @classmethod
+    def _device(cls, v):
+        if v not in ("auto", "cpu", "gpu"):
+            raise ValueError(f"unknown --blender-device {v!r}; allowed: auto, cpu, gpu")
+        return v
+
+    @model_validator(mode="after")
+    def _blender_only(self):
+        if self.renderer != "blender":
+            if self.blend_out is not None:
+                raise ValueError("--blend-out needs --renderer blender")
+            if self.ir_integrator == "mnee":
+                raise ValueError("--ir-integrator mnee (Cycles' shadow caustics) needs --renderer blender; "
+                                 f"renderer {self.renderer!r} allows: hiss_ir, path")
+        if self.blend_out is not None and self.blend_out.suffix != ".blend":
+            raise ValueError(f"--blend-out must name a .blend file, got {str(self.blend_out)!r}")
+        return self
+
+    def blend_path(self, scene_id: str, scene_index: int, view: int) -> Path | None:
+        """Where to save the inspection .blend of a frame, or None (see ``blend_out``)."""
+        if self.blend_out is None:
+            return None
+        s = str(self.blend_out)
+        if "{scene}" in s or "{view}" in s:
+            return Path(s.replace("{scene}", scene_id).replace("{view}", str(view)))
+        return self.blend_out if (scene_index, view) == (0, 0) else None
+
+    def renderer_options(self) -> dict:
+        """Keyword options of ``get_renderer(self.renderer, ...)``."""
+        return {"device": self.blender_device} if self.renderer == "blender" else {}
 
     @classmethod
     def from_cli(cls, args) -> RenderJobConfig:
@@ -69,10 +118,14 @@ class RenderJobConfig(BaseModel):
                 views_per_scene=args.views_per_scene, camera=args.camera,
                 resolution=args.resolution, spp_rgb=args.spp_rgb, spp_ir=args.spp_ir,
                 seed=args.seed, renderer=args.renderer, threads=args.threads,
-                ir_noise=not args.no_ir_noise,
+                ir_noise=not args.no_ir_noise, ir_integrator=args.ir_integrator,
+                blender_device=args.blender_device,
+                blend_out=Path(args.blend_out) if args.blend_out else None,
             )
-        except ValueError as e:
-            raise ConfigError(f"invalid render option: {e}") from None
+        except ValidationError as e:
+            msgs = [f"{'.'.join(map(str, err['loc'])) or 'options'}: {err['msg'].removeprefix('Value error, ')}"
+                    for err in e.errors()]
+            raise ConfigError("invalid render option: " + "; ".join(msgs)) from None
 
 
 def add_render_args(p) -> None:
@@ -86,7 +139,14 @@ def add_render_args(p) -> None:
     p.add_argument("--spp-rgb", type=int, default=8)
     p.add_argument("--spp-ir", type=int, default=8)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--renderer", default="mitsuba", help="mitsuba | blender")
+    p.add_argument("--renderer", default="mitsuba", help="mitsuba | blender (optional extra hiss-gen[blender])")
+    p.add_argument("--ir-integrator", default="hiss_ir",
+                   help="IR glass model: hiss_ir (projector shadow rays cross glass with Fresnel transmittance) | "
+                   "path (glass shadows the dots) | mnee (blender only: Cycles' shadow caustics)")
+    p.add_argument("--blender-device", default="auto", help="blender: auto | cpu | gpu")
+    p.add_argument("--blend-out", default=None, metavar="FILE.blend",
+                   help="blender: save an inspection .blend of the first frame (or of every frame when "
+                   "the path holds {scene} and/or {view})")
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--no-ir-noise", action="store_true", help="disable IR sensor noise")
     from hiss_gen.cli.dataset_cmds import add_run_args
@@ -190,5 +250,5 @@ def render_dataset(cfg: RenderJobConfig, progress: bool = True, opts=None):
 
     # Bad camera / resolution / renderer values fail here, before anything is written.
     get_rig(cfg.camera, resolution=parse_resolution(cfg.resolution) if cfg.resolution else None)
-    get_renderer(cfg.renderer)
+    get_renderer(cfg.renderer, **cfg.renderer_options())
     return render_run(cfg, opts or RunOptions(), progress)

@@ -47,9 +47,9 @@ def _state(config: dict, threads: int | None):
         cfg = RenderJobConfig(**config)
         res = parse_resolution(cfg.resolution) if cfg.resolution else None
         rig = get_rig(cfg.camera, resolution=res)
-        renderer = get_renderer(cfg.renderer)
+        renderer = get_renderer(cfg.renderer, **cfg.renderer_options())
         settings = RenderSettings(spp_rgb=cfg.spp_rgb, spp_ir=cfg.spp_ir, threads=threads or cfg.threads,
-                                  ir_noise=cfg.ir_noise)
+                                  ir_noise=cfg.ir_noise, ir_integrator=cfg.ir_integrator)
         _STATE[key] = (cfg, rig, renderer, settings)
     return _STATE[key]
 
@@ -95,6 +95,9 @@ def render_scene_job(job: dict) -> dict:
         timings["writing"] = timings.get("writing", 0.0) + time.perf_counter() - t0
         frames.append(frame_record(out, prefix, meta, cls))
         rendered += 1
+        blend = cfg.blend_path(scene.scene_id, sj.index, view.index)
+        if blend is not None:
+            renderer.save_blend(scene, view, settings, renderer.last_lighting, blend)
     # the scene JSON re-renders every frame; written after them, atomically
     scene.save(out / sj.split / scene.scene_id / "scene.json")
     objs = {str(o.id): {"cls": o.material.cls} for o in scene.objects}

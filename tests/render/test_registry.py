@@ -12,9 +12,25 @@ def test_list_and_unknown():
         get_renderer("mitsba")
 
 
-def test_blender_is_a_clear_error():
-    with pytest.raises(HissError, match="blender.*(pip install|not implemented)"):
+def test_blender_without_bpy_is_an_install_hint(monkeypatch):
+    """Without the optional extra, asking for Blender says how to install it."""
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "bpy" else real(name, *a))
+    with pytest.raises(HissError, match=r"blender.*pip install 'hiss-gen\[blender\]'"):
         get_renderer("blender")
+
+
+def test_import_never_loads_bpy():
+    """``import hiss_gen`` and the Mitsuba path never import Blender (a fresh interpreter)."""
+    import subprocess
+    import sys
+
+    code = ("import sys, hiss_gen, hiss_gen.render, hiss_gen.render.blender, hiss_gen.run.render; "
+            "from hiss_gen.render import get_renderer; get_renderer('mitsuba'); "
+            "assert 'bpy' not in sys.modules, 'bpy imported'")
+    subprocess.run([sys.executable, "-c", code], check=True)
 
 
 def test_mitsuba_satisfies_protocol(renderer):

@@ -32,16 +32,18 @@ _BACKGROUND_Z = 1.0e9  # Cycles writes 1e10 where a ray hits nothing
 
 
 @contextlib.contextmanager
-def quiet_stdout():
-    """Silence Blender's per-render log lines (written by C code to file descriptor 1)."""
+def quiet_fd(fd: int = 1):
+    """Silence what Blender's C code writes to file descriptor ``fd`` (1: its per-render log
+    lines; 2: GPU loader warnings) for the duration of the block."""
     import sys
 
+    stream = sys.stdout if fd == 1 else sys.stderr
     try:
-        fd = sys.stdout.fileno()
-    except (AttributeError, OSError, ValueError):  # captured stdout (pytest): nothing to silence
+        stream.flush()
+        os.fstat(fd)
+    except (AttributeError, OSError, ValueError):
         yield
         return
-    sys.stdout.flush()
     saved = os.dup(fd)
     devnull = os.open(os.devnull, os.O_WRONLY)
     try:
@@ -84,20 +86,17 @@ def _channel(ch: dict[str, np.ndarray], name: str) -> np.ndarray:
 class BlenderRenderer:
     """Blender Cycles backend (``get_renderer("blender")``).
 
-    ``device``: "auto" (a GPU when Cycles finds one, else the CPU), "cpu" or "gpu";
-    ``blend_out``: when set, every :meth:`render` call also saves an inspection .blend of the
-    frame (colour-pass materials, all three cameras, the projector hidden) at this path.
-    Keeps a mesh cache across calls; ``last_lighting`` is the lighting of the last call."""
+    ``device``: "auto" (a GPU when Cycles finds one, else the CPU), "cpu" or "gpu".
+    :meth:`save_blend` writes a frame as a .blend to inspect. Keeps a mesh cache across calls; ``last_lighting`` is the lighting of the last call."""
 
     name = "blender"
 
-    def __init__(self, device: str = "auto", blend_out: str | os.PathLike | None = None):
+    def __init__(self, device: str = "auto"):
         from hiss_gen.render.meshes import MeshCache
 
         if device not in DEVICES:
             raise unknown_name("Blender device", device, DEVICES)
         self.device = device
-        self.blend_out = Path(blend_out) if blend_out is not None else None
         self.meshes = MeshCache()
         self.last_lighting: FrameLighting | None = None
         self._cycles_device: str | None = None
@@ -127,15 +126,16 @@ class BlenderRenderer:
             import bpy
 
             prefs = bpy.context.preferences.addons["cycles"].preferences
-            for backend in _GPU_BACKENDS:
-                try:
-                    prefs.compute_device_type = backend
-                    prefs.get_devices()
-                except (TypeError, ValueError, RuntimeError):
-                    continue
-                if any(d.type == backend for d in prefs.devices):
-                    dev = f"GPU-{backend}"
-                    break
+            with quiet_fd(1), quiet_fd(2):  # "CUEW initialization failed" etc. where there is no GPU
+                for backend in _GPU_BACKENDS:
+                    try:
+                        prefs.compute_device_type = backend
+                        prefs.get_devices()
+                    except (TypeError, ValueError, RuntimeError):
+                        continue
+                    if any(d.type == backend for d in prefs.devices):
+                        dev = f"GPU-{backend}"
+                        break
             if dev == "CPU" and self.device == "gpu":
                 raise HissError("Blender device 'gpu' asked for, but Cycles finds no GPU "
                                 f"(tried {', '.join(_GPU_BACKENDS)}): use --blender-device cpu or auto")
@@ -175,8 +175,6 @@ class BlenderRenderer:
         for p in PASSES:  # fixed order: rng draws do not depend on the order asked
             if p in passes:
                 out.update(getattr(self, f"_render_{p}")(scene, view, settings, rng, lighting))
-        if self.blend_out is not None:
-            self.save_blend(scene, view, settings, lighting, self.blend_out)
         return out
 
     def _build(self, scene, view, pass_name, settings, lighting, inspect=False):
@@ -196,7 +194,9 @@ class BlenderRenderer:
         sc.cycles.seed = int(seed)
         path = self._tmp / f"{tag}.exr"
         sc.render.filepath = str(path)
-        with quiet_stdout():
+        # Cycles' log lines (fd 1) and, on first use, its GPU loader warnings (fd 2); a failed
+        # render raises with Blender's message
+        with quiet_fd(1), quiet_fd(2):
             result = bpy.ops.render.render(write_still=True)
         if "FINISHED" not in result or not path.is_file():
             raise RuntimeError(f"Blender render of {tag!r} failed ({result})")
@@ -259,7 +259,7 @@ class BlenderRenderer:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.blend")
-        with quiet_stdout():
+        with quiet_fd(1):
             bpy.ops.wm.save_as_mainfile(filepath=str(tmp), copy=True, compress=True)
         os.replace(tmp, path)
         return path
