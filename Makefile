@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 TORCH_PIN := torch==2.13.0
 EXTRAS ?= train,usd,ray,dev
 
-.PHONY: setup system venv test test-all demo bench clean
+.PHONY: setup setup-blender system venv test test-blender test-all demo bench clean
 
 setup: system venv
 
@@ -28,6 +28,15 @@ venv: $(BIN)/python
 
 test: setup
 	$(BIN)/python -m pytest -q -m "not slow"
+
+# The optional Blender backend: bpy (about 820 MB installed; Python 3.11) into the same venv.
+# It pins numpy < 2 and OpenCV 4.11 (see pyproject's blender extra).
+setup-blender: setup
+	$(BIN)/pip install -q -e ".[$(EXTRAS),blender]"
+
+# The Blender backend's tests, parity with Mitsuba included (CI runs them after make test).
+test-blender: setup-blender
+	$(BIN)/python -m pytest -q -rs tests/render_blender
 
 test-all: setup
 	$(BIN)/python -m pytest -q

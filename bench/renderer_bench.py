@@ -1,0 +1,418 @@
+"""Renderer backend comparison: Mitsuba against Blender Cycles on the same scenes and views.
+
+    .venv/bin/python bench/renderer_bench.py [--recipes kitchen] [--scenes 1] [--views 1]
+        [--sizes 640x360,1280x720] [--spp 16] [--ladder "2,4,8,16;4,16"] [--ref-spp 64,32]
+        [--ladder-passes "ir,color;ir,color"] [--quick]
+
+Composes scenes (compose + MuJoCo settle, not timed) once at the first size; every size renders
+the same views (the rig rescaled). Per size and view, interleaving the backends step by step so
+that a change of load on this shared machine hits both:
+
+1. ``gt`` (timed cold: Mitsuba's first call includes Dr.Jit kernel compilation, reported);
+2. quality ladders, for the linear IR pair (``render_ir_linear``, the pass SGBM sees) and the
+   colour image (uint8 sRGB / 255, auto exposure as shipped): a reference at ``--ref-spp``, then
+   each rung of ``--ladder``, each with its own sample seed. MSE(N) against the reference is
+   corrected for the reference's own noise (unbiased renderers, independent seeds:
+   E[MSE] = v/N + v/R, so v/N = MSE * R / (N + R)). The target is Mitsuba's MSE at
+   ``--target-spp``; each backend's spp for it is interpolated in log-log along its ladder
+   (extrapolated from the end segment when outside) and its seconds at that spp from a
+   least-squares ``a + b * spp`` fit of the rung times. SGBM diffuse EPE at every rung;
+3. seconds per view at equal spp (``--spp`` for colour and IR): ``gt``, ``color``, ``ir`` (pair)
+   warm, and their total;
+4. agreement of the two backends' ground truth: depth (valid in both, |dz| < 1 mm), instance
+   and class masks, and the SGBM diffuse EPE of each backend's ``ir`` pass (ir_noise off).
+
+Same lighting on both backends (``settings.seed`` set), ``threads`` fixed, no IR sensor noise.
+``--quick``: a smoke run at 160x90 (one size, short ladder). Writes bench/results/renderer.json
+and renderer.md (the printed tables).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))
+
+BACKENDS = ("mitsuba", "blender")
+PASSES = ("gt", "color", "ir")
+
+
+# -- timing ----------------------------------------------------------------------------------
+def _jit_seconds() -> float:
+    """Dr.Jit kernel compile seconds since the last call (0 when Dr.Jit is not loaded)."""
+    if "drjit" not in sys.modules:
+        return 0.0
+    import drjit as dr
+
+    return sum(k.get("backend_time", 0.0) for k in dr.kernel_history()) / 1000.0
+
+
+def timed(fn) -> tuple[object, dict]:
+    """Run ``fn()``; returns (its result, {"wall", "cpu", "jit"} seconds). ``cpu`` counts all
+    threads of this process (both backends render in it); ``jit`` is Mitsuba's kernel compile."""
+    _jit_seconds()
+    w, c = time.perf_counter(), time.process_time()
+    out = fn()
+    return out, {"wall": time.perf_counter() - w, "cpu": time.process_time() - c, "jit": _jit_seconds()}
+
+
+# -- metrics ---------------------------------------------------------------------------------
+def mse(a: dict[str, np.ndarray], b: dict[str, np.ndarray], scale: float = 1.0) -> float:
+    """Mean squared error over all keys of ``a`` (same shapes in ``b``), after dividing both by
+    ``scale`` (255 for uint8 images, so every MSE is in units of full scale squared)."""
+    num = sum(float(np.sum((a[k].astype(np.float64) - b[k].astype(np.float64)) ** 2)) for k in a)
+    return num / sum(a[k].size for k in a) / scale**2
+
+
+def diffuse_mask(gt: dict[str, np.ndarray]) -> np.ndarray:
+    """(H, W) bool: diffuse objects (cls 3) and the room/furniture (instance 0 with a surface)."""
+    return (gt["cls"] == 3) | ((gt["instance"] == 0) & (gt["depth"] > 0))
+
+
+def diffuse_epe(ir_l: np.ndarray, ir_r: np.ndarray, gt: dict[str, np.ndarray], rig) -> dict:
+    """SGBM on a uint8 (H, W) IR pair -> {"epe" px, "valid" fraction, "pixels"} over the diffuse
+    pixels outside the blank left band (minDisparity + numDisparities columns); EPE over those
+    with a raw disparity, against fx*b/depth of ``gt``'s depth."""
+    from hiss_gen.sensor import raw_depth, sgbm_params
+
+    raw_disp, _ = raw_depth(ir_l, ir_r, rig)
+    depth = gt["depth"]
+    gt_disp = np.where(depth > 0, rig.fxb / np.maximum(depth, 1e-12), 0.0)
+    m = diffuse_mask(gt)
+    m[:, : sgbm_params(rig)["band"]] = False
+    ok = m & (raw_disp > 0)
+    epe = float(np.abs(raw_disp[ok] - gt_disp[ok]).mean()) if ok.any() else float("nan")
+    return {"epe": epe, "valid": float(ok.sum() / max(m.sum(), 1)), "pixels": int(m.sum())}
+
+
+def gt_agreement(a: dict[str, np.ndarray], b: dict[str, np.ndarray]) -> dict:
+    """Agreement of two backends' ``gt`` passes (fractions): depth within 1 mm where both have a
+    surface, surface in exactly one, instance and class equal over all pixels and over object
+    pixels (instance > 0 in either), plus the median |dz| (m) where both have a surface."""
+    both = (a["depth"] > 0) & (b["depth"] > 0)
+    dz = np.abs(a["depth"].astype(np.float64) - b["depth"])[both]
+    obj = (a["instance"] > 0) | (b["instance"] > 0)
+    same_inst = a["instance"] == b["instance"]
+    return {
+        "depth_within_1mm": float((dz < 1e-3).mean()) if dz.size else float("nan"),
+        "depth_median_abs_m": float(np.median(dz)) if dz.size else float("nan"),
+        "surface_in_one_only": float(((a["depth"] > 0) != (b["depth"] > 0)).mean()),
+        "instance_equal": float(same_inst.mean()),
+        "instance_equal_objects": float(same_inst[obj].mean()) if obj.any() else float("nan"),
+        "cls_equal": float((a["cls"] == b["cls"]).mean()),
+    }
+
+
+def spp_at_mse(spps: list[int], mses: list[float], target: float) -> tuple[float, bool]:
+    """spp at which MSE(spp) reaches ``target``: piecewise-linear in log-log along the ladder
+    (``spps`` increasing), extrapolated from the nearest end segment. Returns (spp, extrapolated)."""
+    ls, lm = np.log(np.asarray(spps, float)), np.log(np.maximum(np.asarray(mses, float), 1e-30))
+    lt = np.log(max(target, 1e-30))
+    if len(ls) == 1:  # assume MSE ~ 1/spp
+        return float(np.exp(ls[0] + lm[0] - lt)), True
+    for i in range(len(ls) - 1):
+        lo, hi = sorted((lm[i], lm[i + 1]))
+        if lo <= lt <= hi and lm[i] != lm[i + 1]:
+            return float(np.exp(np.interp(lt, [lm[i + 1], lm[i]], [ls[i + 1], ls[i]]))), False
+    i = 0 if lt > lm[0] else len(ls) - 2  # above the first rung's MSE: fewer spp than the ladder
+    slope = (lm[i + 1] - lm[i]) / (ls[i + 1] - ls[i])
+    if slope >= 0:  # noise not falling (bias-dominated): no spp reaches it
+        return float("inf"), True
+    j = 0 if i == 0 else len(ls) - 1
+    return float(np.exp(ls[j] + (lt - lm[j]) / slope)), True
+
+
+def seconds_at_spp(spps: list[int], secs: list[float], spp: float) -> float:
+    """Seconds at ``spp`` from a least-squares fit secs = a + b * spp (fixed + per-sample cost)."""
+    if not np.isfinite(spp):
+        return float("inf")
+    if len(set(spps)) < 2:
+        return float(secs[0] * spp / spps[0])
+    b, a = np.polyfit(np.asarray(spps, float), np.asarray(secs, float), 1)
+    return float(max(a, 0.0) + max(b, 0.0) * spp)
+
+
+# -- rendering -------------------------------------------------------------------------------
+def render_ladder_image(r, kind: str, scene, view, settings, spp: int, seed: int, lighting):
+    """One ladder image at ``spp``: kind "ir" -> {"ir_l", "ir_r"} (H, W) float32 linear
+    (1 = full scale); "color" -> {"color"} (Hc, Wc, 3) uint8. ``seed`` seeds the sample rng."""
+    rng = np.random.default_rng(seed)
+    if kind == "ir":
+        st = settings.model_copy(update={"spp_ir": spp})
+        return r.render_ir_linear(scene, view, st, rng, lighting)
+    st = settings.model_copy(update={"spp_rgb": spp})
+    return r.render(scene, view, ["color"], st, rng, lighting=lighting)
+
+
+def ir_uint8(lin: dict[str, np.ndarray], settings) -> dict[str, np.ndarray]:
+    """Linear IR pair -> the uint8 sensor pair exactly as ``render(["ir"])`` makes it."""
+    from hiss_gen.render.post import ir_sensor
+
+    return ir_sensor(lin, settings, np.random.default_rng(0))
+
+
+def ladder(renderers: dict, kind: str, scene, view, settings, rungs: list[int], ref_spp: int,
+           lighting, gts: dict, rig, seed: int) -> dict:
+    """Reference then rungs for ``kind`` ("ir" or "color"), the backends interleaved per image.
+    Returns {backend: {"ref": {spp, wall, cpu, jit, mean}, "rungs": [{spp, wall, cpu, jit, mse_raw,
+    mse, [epe, valid]}]}}; mse is corrected for the reference's noise (module doc)."""
+    out = {name: {"rungs": []} for name in renderers}
+    refs = {}
+    for name, r in renderers.items():
+        refs[name], t = timed(lambda r=r: render_ladder_image(r, kind, scene, view, settings, ref_spp, seed, lighting))
+        scale = 255.0 if kind == "color" else 1.0
+        out[name]["ref"] = {"spp": ref_spp, **t, "mean": float(np.mean([v.mean() for v in refs[name].values()])) / scale}
+    for i, spp in enumerate(rungs):
+        for name, r in renderers.items():
+            img, t = timed(lambda r=r: render_ladder_image(r, kind, scene, view, settings, spp, seed + 1 + i, lighting))
+            scale = 255.0 if kind == "color" else 1.0
+            raw = mse(img, refs[name], scale)
+            row = {"spp": spp, **t, "mse_raw": raw, "mse": raw * ref_spp / (spp + ref_spp),
+                   "mean_diff": float(np.mean([img[k].mean() - refs[name][k].mean() for k in img])) / scale}
+            if kind == "ir":
+                u8 = ir_uint8(img, settings)
+                row.update(diffuse_epe(u8["ir_l"], u8["ir_r"], gts[name], rig))
+            out[name]["rungs"].append(row)
+    if kind == "ir":  # EPE of the references too: the converged-image limit
+        for name in renderers:
+            u8 = ir_uint8(refs[name], settings)
+            out[name]["ref"].update(diffuse_epe(u8["ir_l"], u8["ir_r"], gts[name], rig))
+    # how far apart the two converged images are (the backends should agree up to noise)
+    names = list(renderers)
+    if len(names) == 2:
+        a, b = refs[names[0]], refs[names[1]]
+        out["cross_ref_mse"] = mse(a, b, 255.0 if kind == "color" else 1.0)
+    return out
+
+
+def equal_quality(lad: dict, target_spp: int, settings_spp: int) -> dict:
+    """From a ``ladder`` result: the target MSE (Mitsuba's at ``target_spp``, or its rung nearest
+    to it) and, per backend, the spp reaching it and the seconds at that spp."""
+    m = lad["mitsuba"]["rungs"]
+    tgt_row = min(m, key=lambda row: abs(np.log(row["spp"] / target_spp)))
+    res = {"target_spp": tgt_row["spp"], "target_mse": tgt_row["mse"]}
+    for name in BACKENDS:
+        if name not in lad:
+            continue
+        rows = lad[name]["rungs"] + [lad[name]["ref"]]  # the reference's time helps the fit
+        spps = [row["spp"] for row in lad[name]["rungs"]]
+        spp, extra = spp_at_mse(spps, [row["mse"] for row in lad[name]["rungs"]], tgt_row["mse"])
+        res[name] = {"spp": spp, "extrapolated": extra,
+                     "seconds": seconds_at_spp([row["spp"] for row in rows], [row["wall"] for row in rows], spp),
+                     "seconds_at_equal_spp": seconds_at_spp([row["spp"] for row in rows],
+                                                            [row["wall"] for row in rows], settings_spp)}
+    if "blender" in res and "mitsuba" in res:
+        res["ratio_m_over_b"] = res["mitsuba"]["seconds"] / res["blender"]["seconds"]
+    return res
+
+
+def bench_view(renderers: dict, scene, view, rig, settings, rungs: list[int], ref_spp: int,
+               kinds: list[str], target_spp: int, seed: int) -> dict:
+    """Everything measured on one view at one size (see the module doc, steps 1-4)."""
+    st = settings.model_copy(update={"seed": seed})
+    row: dict = {"view": view.index, "gt_cold": {}, "equal_spp": {}, "epe_ir_pass": {}}
+    gts, lighting = {}, None
+    for name, r in renderers.items():
+        gts[name], row["gt_cold"][name] = timed(lambda r=r: r.render(scene, view, ["gt"], st, np.random.default_rng(seed)))
+        lighting = lighting or r.last_lighting  # identical on both (same settings.seed): share it anyway
+    row["agreement"] = gt_agreement(gts["mitsuba"], gts["blender"]) if len(gts) == 2 else {}
+    row["ladders"], row["equal_quality"] = {}, {}
+    for kind in kinds:
+        lad = ladder(renderers, kind, scene, view, st, rungs, ref_spp, lighting, gts, rig, seed + 100)
+        row["ladders"][kind] = lad
+        if "mitsuba" in lad:
+            row["equal_quality"][kind] = equal_quality(lad, target_spp, st.spp_ir if kind == "ir" else st.spp_rgb)
+    for p in PASSES:  # warm now: kernels compiled by the gt pass and the ladders
+        for name, r in renderers.items():
+            out, t = timed(lambda r=r, p=p: r.render(scene, view, [p], st, np.random.default_rng(seed + 7), lighting=lighting))
+            row["equal_spp"].setdefault(name, {})[p] = t
+            if p == "ir":
+                row["epe_ir_pass"][name] = diffuse_epe(out["ir_l"], out["ir_r"], gts[name], rig)
+    for name in renderers:
+        row["equal_spp"][name]["total"] = {k: sum(row["equal_spp"][name][p][k] for p in PASSES)
+                                           for k in ("wall", "cpu", "jit")}
+    return row
+
+
+# -- summary ---------------------------------------------------------------------------------
+def _mean(xs) -> float:
+    xs = [x for x in xs if x is not None and np.isfinite(x)]
+    return float(np.mean(xs)) if xs else float("nan")
+
+
+def summarise(views: list[dict], kinds: list[str]) -> dict:
+    """Mean over views of the headline numbers of one size."""
+    s: dict = {"equal_spp": {}, "equal_quality": {}, "agreement": {}, "epe_ir_pass": {}}
+    for name in BACKENDS:
+        s["equal_spp"][name] = {p: _mean(v["equal_spp"][name][p]["wall"] for v in views) for p in (*PASSES, "total")}
+        s["epe_ir_pass"][name] = _mean(v["epe_ir_pass"][name]["epe"] for v in views)
+    s["equal_spp"]["ratio_m_over_b"] = {p: s["equal_spp"]["mitsuba"][p] / s["equal_spp"]["blender"][p]
+                                        for p in (*PASSES, "total")}
+    for kind in kinds:
+        eq = [v["equal_quality"][kind] for v in views]
+        s["equal_quality"][kind] = {
+            "target_mse": _mean(e["target_mse"] for e in eq), "target_spp": eq[0]["target_spp"],
+            **{name: {"spp": _mean(e[name]["spp"] for e in eq), "seconds": _mean(e[name]["seconds"] for e in eq),
+                      "extrapolated": any(e[name]["extrapolated"] for e in eq)} for name in BACKENDS},
+            "ratio_m_over_b": _mean(e["ratio_m_over_b"] for e in eq),
+            "cross_ref_mse": _mean(v["ladders"][kind]["cross_ref_mse"] for v in views),
+            "ref_mean": {name: _mean(v["ladders"][kind][name]["ref"]["mean"] for v in views) for name in BACKENDS},
+        }
+    # total at equal quality: gt as measured + colour and IR at their equal-quality spp
+    if {"ir", "color"} <= set(kinds):
+        tot = {name: s["equal_spp"][name]["gt"] + sum(s["equal_quality"][k][name]["seconds"] for k in ("ir", "color"))
+               for name in BACKENDS}
+        s["equal_quality"]["total"] = {**tot, "ratio_m_over_b": tot["mitsuba"] / tot["blender"]}
+    for k in views[0]["agreement"]:
+        s["agreement"][k] = _mean(v["agreement"][k] for v in views)
+    return s
+
+
+def tables(result: dict) -> str:
+    """The markdown tables of ``result`` (one block per size)."""
+    L = [f"Mitsuba {result['versions']['mitsuba']['version']} ({result['versions']['mitsuba']['variant']}) vs "
+         f"Blender {result['versions']['blender']['version']} ({result['versions']['blender']['variant']}); "
+         f"{result['machine']['cpus']} CPUs, threads {result['settings']['threads']}, load avg "
+         f"{result['machine']['loadavg_before'][0]:.2f} before / {result['machine']['loadavg_after'][0]:.2f} after; "
+         f"{result['n_views']} view(s) ({', '.join(result['config']['recipes'])}); wall {result['wall_s']:.0f} s", ""]
+    for size, s in result["summary"].items():
+        c = result["sizes"][size]
+        L += [f"### {size}: seconds per view at equal spp ({c['spp']} colour / IR; gt {result['settings']['gt_light_samples']} light samples)", "",
+              "| pass | Mitsuba s | Blender s | Mitsuba / Blender |", "|---|---|---|---|"]
+        for p in (*PASSES, "total"):
+            e = s["equal_spp"]
+            L.append(f"| {p} | {e['mitsuba'][p]:.2f} | {e['blender'][p]:.2f} | {e['ratio_m_over_b'][p]:.2f} |")
+        L += ["", f"### {size}: equal quality (MSE against own {c['ref_spp']}-spp reference, reference noise removed; "
+              f"target = Mitsuba's MSE at its {c['target_spp']}-spp rung)", "",
+              "| image | target MSE | Mitsuba spp | Blender spp | Mitsuba s | Blender s | Mitsuba / Blender | "
+              "ref mean M / B | MSE between refs |", "|---|---|---|---|---|---|---|---|---|"]
+        for kind in c["kinds"]:
+            q = s["equal_quality"][kind]
+            star = lambda n: "*" if q[n]["extrapolated"] else ""  # noqa: E731
+            L.append(f"| {kind} | {q['target_mse']:.3g} | {q['mitsuba']['spp']:.1f}{star('mitsuba')} | "
+                     f"{q['blender']['spp']:.1f}{star('blender')} | {q['mitsuba']['seconds']:.2f} | "
+                     f"{q['blender']['seconds']:.2f} | {q['ratio_m_over_b']:.2f} | "
+                     f"{q['ref_mean']['mitsuba']:.4f} / {q['ref_mean']['blender']:.4f} | {q['cross_ref_mse']:.3g} |")
+        if "total" in s["equal_quality"]:
+            t = s["equal_quality"]["total"]
+            L.append(f"| gt + color + ir | | | | {t['mitsuba']:.2f} | {t['blender']:.2f} | {t['ratio_m_over_b']:.2f} | | |")
+        L += ["", "(* extrapolated beyond the ladder)", "",
+              f"### {size}: per rung (mean over views): MSE (ref noise removed), seconds, SGBM diffuse EPE px (valid)", "",
+              "| image | spp | Mitsuba MSE | Blender MSE | Mitsuba s | Blender s | Mitsuba EPE | Blender EPE |",
+              "|---|---|---|---|---|---|---|---|"]
+        for kind in c["kinds"]:
+            views = [v["ladders"][kind] for v in c["views"]]
+            for key in [*range(len(c["ladder"])), "ref"]:
+                def get(name, f, key=key):
+                    rows = [(v[name]["ref"] if key == "ref" else v[name]["rungs"][key]) for v in views]
+                    return _mean(r.get(f) for r in rows)
+                spp = c["ref_spp"] if key == "ref" else c["ladder"][key]
+                epe = (lambda n: f"{get(n, 'epe'):.3f} ({get(n, 'valid'):.0%})") if kind == "ir" else (lambda n: "")
+                mm = (lambda n: f"{get(n, 'mse'):.3g}") if key != "ref" else (lambda n: "ref")
+                L.append(f"| {kind} | {spp} | {mm('mitsuba')} | {mm('blender')} | {get('mitsuba', 'wall'):.2f} | "
+                         f"{get('blender', 'wall'):.2f} | {epe('mitsuba')} | {epe('blender')} |")
+        a = s["agreement"]
+        L += ["", f"### {size}: agreement of the ground truth and SGBM diffuse EPE of the ir pass ({c['spp']} spp, no sensor noise)", "",
+              "| depth within 1 mm | median abs dz mm | surface in one only | instance equal | instance equal (objects) | "
+              "class equal | EPE Mitsuba px | EPE Blender px |", "|---|---|---|---|---|---|---|---|",
+              f"| {a['depth_within_1mm']:.2%} | {a['depth_median_abs_m'] * 1e3:.3f} | {a['surface_in_one_only']:.2%} | "
+              f"{a['instance_equal']:.2%} | {a['instance_equal_objects']:.2%} | {a['cls_equal']:.2%} | "
+              f"{s['epe_ir_pass']['mitsuba']:.3f} | {s['epe_ir_pass']['blender']:.3f} |", ""]
+    return "\n".join(L)
+
+
+def _per_size(spec: str, n: int, cast=str) -> list:
+    """'a;b' -> [a, b, b, ...] of length ``n`` (the last entry repeats for later sizes)."""
+    parts = [cast(p) for p in spec.split(";") if p.strip()]
+    return (parts + [parts[-1]] * n)[:n]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--recipes", default="kitchen")
+    ap.add_argument("--scenes", type=int, default=1, help="scenes (cycling through --recipes)")
+    ap.add_argument("--views", type=int, default=1, help="views per scene")
+    ap.add_argument("--sizes", default="640x360,1280x720")
+    ap.add_argument("--spp", type=int, default=16, help="colour and IR spp of the equal-spp timing")
+    ap.add_argument("--ladder", default="2,4,8,16;4,16", help="spp rungs per size, ';' between sizes")
+    ap.add_argument("--ref-spp", default="64;32", help="reference spp per size, ';' between sizes")
+    ap.add_argument("--ladder-passes", default="ir,color", help="images with a quality ladder, ';' between sizes")
+    ap.add_argument("--target-spp", type=int, default=16, help="target MSE = Mitsuba's at this rung (nearest)")
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--quick", action="store_true", help="smoke run: 160x90, ladder 2,8, reference 32")
+    ap.add_argument("--json", default=str(HERE / "results" / "renderer.json"))
+    ap.add_argument("--md", default=str(HERE / "results" / "renderer.md"))
+    a = ap.parse_args(argv)
+    if a.quick:
+        a.sizes, a.ladder, a.ref_spp, a.spp, a.target_spp = "160x90", "2,8", "32", 8, 8
+
+    from hiss_gen.render import RenderSettings, get_renderer
+    from hiss_gen.run.scene_job import make_scene
+    from hiss_gen.sensor import get_rig, parse_resolution
+
+    t_start = time.perf_counter()
+    load_before = os.getloadavg()
+    sizes = a.sizes.split(",")
+    ladders = _per_size(a.ladder, len(sizes), lambda s: [int(x) for x in s.split(",")])
+    refs = _per_size(a.ref_spp, len(sizes), int)
+    kinds = _per_size(a.ladder_passes, len(sizes), lambda s: s.split(","))
+    renderers = {name: get_renderer(name) for name in BACKENDS}
+    from hiss_gen.render.mitsuba import load_mitsuba
+
+    load_mitsuba()  # imports Dr.Jit (and picks the variant) before the first timed call
+    import drjit as dr
+
+    dr.set_flag(dr.JitFlag.KernelHistory, True)  # to report Mitsuba's compile time
+    settings = RenderSettings(spp_rgb=a.spp, spp_ir=a.spp, threads=a.threads, ir_noise=False)
+    rig0 = get_rig("d415", resolution=parse_resolution(sizes[0]))
+    recipes = a.recipes.split(",")
+    scenes = [make_scene(recipes[i % len(recipes)], a.seed + i, rig0, a.views)[0] for i in range(a.scenes)]
+    print(f"composed {len(scenes)} scene(s) in {time.perf_counter() - t_start:.1f} s", flush=True)
+
+    result: dict = {"config": {**vars(a), "recipes": recipes}, "settings": settings.model_dump(mode="json"),
+                    "sizes": {}, "summary": {}}
+    for si, size in enumerate(sizes):
+        rig = get_rig("d415", resolution=parse_resolution(size))
+        views = []
+        for sc_i, scene0 in enumerate(scenes):
+            scene = scene0.model_copy(update={"rig": rig})  # same views, this resolution
+            for view in scene.views:
+                t0 = time.perf_counter()
+                row = bench_view(renderers, scene, view, rig, settings, ladders[si], refs[si], kinds[si],
+                                 a.target_spp, seed=1000 * (a.seed + sc_i) + view.index)
+                row.update(scene=sc_i, recipe=scene.recipe, objects=len(scene.objects))
+                views.append(row)
+                e = row["equal_spp"]
+                print(f"{size} scene {sc_i} ({scene.recipe}) view {view.index}: {time.perf_counter() - t0:.0f} s; "
+                      f"equal spp total M {e['mitsuba']['total']['wall']:.2f} s / B {e['blender']['total']['wall']:.2f} s"
+                      + "".join(f"; {k} eq. quality M/B {q['ratio_m_over_b']:.2f}" for k, q in row["equal_quality"].items()),
+                      flush=True)
+        result["sizes"][size] = {"ladder": ladders[si], "ref_spp": refs[si], "kinds": kinds[si], "spp": a.spp,
+                                 "target_spp": a.target_spp, "views": views}
+        result["summary"][size] = summarise(views, kinds[si])
+    result["n_views"] = len(scenes) * a.views
+    result["versions"] = {name: {"version": r.version, "variant": r.variant} for name, r in renderers.items()}
+    result["machine"] = {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
+                         "loadavg_before": load_before, "loadavg_after": os.getloadavg()}
+    result["wall_s"] = time.perf_counter() - t_start
+    md = tables(result)
+    for path, text in ((a.json, json.dumps(result, indent=1)), (a.md, md + "\n")):
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        Path(path).write_text(text)
+    print("\n" + md)
+    print(f"wrote {a.json} and {a.md}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
