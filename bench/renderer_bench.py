@@ -1,24 +1,27 @@
 """Renderer backend comparison: Mitsuba against Blender Cycles on the same scenes and views.
 
     .venv/bin/python bench/renderer_bench.py [--recipes kitchen] [--scenes 1] [--views 1]
-        [--sizes 640x360,1280x720] [--spp 16] [--ladder "2,4,8,16;4,16"] [--ref-spp 64,32]
-        [--ladder-passes "ir,color;ir,color"] [--quick]
+        [--sizes 640x360,1280x720] [--spp 16] [--ladder "2,4,8,16;4,8,16"] [--ref-spp "64;32"]
+        [--ladder-passes "ir,color;ir"] [--target-spp 8] [--repeat 1] [--quick]
 
 Composes scenes (compose + MuJoCo settle, not timed) once at the first size; every size renders
 the same views (the rig rescaled). Per size and view, interleaving the backends step by step so
 that a change of load on this shared machine hits both:
 
 1. ``gt`` (timed cold: Mitsuba's first call includes Dr.Jit kernel compilation, reported);
-2. quality ladders, for the linear IR pair (``render_ir_linear``, the pass SGBM sees) and the
-   colour image (uint8 sRGB / 255, auto exposure as shipped): a reference at ``--ref-spp``, then
-   each rung of ``--ladder``, each with its own sample seed. MSE(N) against the reference is
-   corrected for the reference's own noise (unbiased renderers, independent seeds:
-   E[MSE] = v/N + v/R, so v/N = MSE * R / (N + R)). The target is Mitsuba's MSE at
+2. quality ladders (after an untimed 1-spp warm-up), for the linear IR pair
+   (``render_ir_linear``, the pass SGBM sees; clipped to the sensor's full scale, see ``mse``)
+   and the colour image (uint8 sRGB / 255, at the exposure Mitsuba's reference picks, see
+   ``captured_auto_exposure``): a reference at ``--ref-spp``, then each rung of ``--ladder``,
+   each with its own sample seed. MSE(N) against the backend's own reference is corrected for
+   the reference's noise (unbiased renderers, independent seeds: E[MSE] = v/N + v/R, so
+   v/N = MSE * R / (N + R)). The target is Mitsuba's MSE at
    ``--target-spp``; each backend's spp for it is interpolated in log-log along its ladder
    (extrapolated from the end segment when outside) and its seconds at that spp from a
    least-squares ``a + b * spp`` fit of the rung times. SGBM diffuse EPE at every rung;
 3. seconds per view at equal spp (``--spp`` for colour and IR): ``gt``, ``color``, ``ir`` (pair)
-   warm, and their total;
+   warm (best of ``--repeat``), and their total; wall and CPU (all threads) seconds, since the
+   machine may be shared;
 4. agreement of the two backends' ground truth: depth (valid in both, |dz| < 1 mm), instance
    and class masks, and the SGBM diffuse EPE of each backend's ``ir`` pass (ir_noise off).
 
@@ -30,11 +33,13 @@ and renderer.md (the printed tables).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import platform
 import sys
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -66,11 +71,15 @@ def timed(fn) -> tuple[object, dict]:
 
 
 # -- metrics ---------------------------------------------------------------------------------
-def mse(a: dict[str, np.ndarray], b: dict[str, np.ndarray], scale: float = 1.0) -> float:
+def mse(a: dict[str, np.ndarray], b: dict[str, np.ndarray], scale: float = 1.0, clip: bool = False) -> float:
     """Mean squared error over all keys of ``a`` (same shapes in ``b``), after dividing both by
-    ``scale`` (255 for uint8 images, so every MSE is in units of full scale squared)."""
-    num = sum(float(np.sum((a[k].astype(np.float64) - b[k].astype(np.float64)) ** 2)) for k in a)
-    return num / sum(a[k].size for k in a) / scale**2
+    ``scale`` (255 for uint8 images, so every MSE is in units of full scale squared).
+
+    ``clip``: clip both to [0, 1] first, as the 8-bit sensor does. Why: unclipped, the MSE of the
+    linear IR images is dominated by a few fireflies (measured: the top 10 pixels carry 20 to 97 %
+    of it at 160x90) and does not fall as 1/spp; clipped, it measures what SGBM sees."""
+    f = (lambda x: np.clip(x.astype(np.float64) / scale, 0.0, 1.0)) if clip else (lambda x: x.astype(np.float64) / scale)
+    return sum(float(np.sum((f(a[k]) - f(b[k])) ** 2)) for k in a) / sum(a[k].size for k in a)
 
 
 def diffuse_mask(gt: dict[str, np.ndarray]) -> np.ndarray:
@@ -142,6 +151,35 @@ def seconds_at_spp(spps: list[int], secs: list[float], spp: float) -> float:
 
 
 # -- rendering -------------------------------------------------------------------------------
+@contextlib.contextmanager
+def captured_auto_exposure():
+    """Yield a list that collects every exposure the backends' colour passes pick automatically.
+
+    Why: auto exposure of a noisy image is biased (the log-average luminance falls with noise;
+    measured: +0.12 of full scale in mean at 2 spp), which would swamp the noise in the colour
+    MSE. The colour ladder therefore takes Mitsuba's reference exposure and renders everything
+    else at that fixed ``color_exposure``; this wrapper is how the bench learns its value."""
+    import hiss_gen.render.blender.backend as bb
+    import hiss_gen.render.mitsuba.backend as mb
+
+    seen: list[float] = []
+    originals = {m: m.auto_exposure for m in (mb, bb)}
+
+    def wrap(orig):
+        def auto_exposure(*args, **kw):
+            seen.append(orig(*args, **kw))
+            return seen[-1]
+        return auto_exposure
+
+    for m, orig in originals.items():
+        m.auto_exposure = wrap(orig)
+    try:
+        yield seen
+    finally:
+        for m, orig in originals.items():
+            m.auto_exposure = orig
+
+
 def render_ladder_image(r, kind: str, scene, view, settings, spp: int, seed: int, lighting):
     """One ladder image at ``spp``: kind "ir" -> {"ir_l", "ir_r"} (H, W) float32 linear
     (1 = full scale); "color" -> {"color"} (Hc, Wc, 3) uint8. ``seed`` seeds the sample rng."""
@@ -165,19 +203,27 @@ def ladder(renderers: dict, kind: str, scene, view, settings, rungs: list[int], 
     """Reference then rungs for ``kind`` ("ir" or "color"), the backends interleaved per image.
     Returns {backend: {"ref": {spp, wall, cpu, jit, mean}, "rungs": [{spp, wall, cpu, jit, mse_raw,
     mse, [epe, valid]}]}}; mse is corrected for the reference's noise (module doc)."""
-    out = {name: {"rungs": []} for name in renderers}
+    out: dict = {name: {"rungs": []} for name in renderers}
+    scale, clip = (255.0, False) if kind == "color" else (1.0, True)
+    for name, r in renderers.items():  # warm-up (kernel compilation, caches): not timed
+        render_ladder_image(r, kind, scene, view, settings, 1, seed - 1, lighting)
     refs = {}
     for name, r in renderers.items():
-        refs[name], t = timed(lambda r=r: render_ladder_image(r, kind, scene, view, settings, ref_spp, seed, lighting))
-        scale = 255.0 if kind == "color" else 1.0
+        with captured_auto_exposure() as seen:
+            refs[name], t = timed(partial(render_ladder_image, r, kind, scene, view, settings, ref_spp, seed, lighting))
+        if kind == "color" and settings.color_exposure is None:
+            # Mitsuba's reference fixes the exposure of every other colour image (see above)
+            settings = settings.model_copy(update={"color_exposure": seen[-1]})
+            out["color_exposure"] = seen[-1]
         out[name]["ref"] = {"spp": ref_spp, **t, "mean": float(np.mean([v.mean() for v in refs[name].values()])) / scale}
     for i, spp in enumerate(rungs):
         for name, r in renderers.items():
-            img, t = timed(lambda r=r: render_ladder_image(r, kind, scene, view, settings, spp, seed + 1 + i, lighting))
-            scale = 255.0 if kind == "color" else 1.0
-            raw = mse(img, refs[name], scale)
+            img, t = timed(partial(render_ladder_image, r, kind, scene, view, settings, spp, seed + 1 + i, lighting))
+            raw = mse(img, refs[name], scale, clip)
             row = {"spp": spp, **t, "mse_raw": raw, "mse": raw * ref_spp / (spp + ref_spp),
                    "mean_diff": float(np.mean([img[k].mean() - refs[name][k].mean() for k in img])) / scale}
+            if clip:
+                row["mse_raw_unclipped"] = mse(img, refs[name], scale)
             if kind == "ir":
                 u8 = ir_uint8(img, settings)
                 row.update(diffuse_epe(u8["ir_l"], u8["ir_r"], gts[name], rig))
@@ -190,7 +236,7 @@ def ladder(renderers: dict, kind: str, scene, view, settings, rungs: list[int], 
     names = list(renderers)
     if len(names) == 2:
         a, b = refs[names[0]], refs[names[1]]
-        out["cross_ref_mse"] = mse(a, b, 255.0 if kind == "color" else 1.0)
+        out["cross_ref_mse"] = mse(a, b, scale, clip)
     return out
 
 
@@ -206,17 +252,19 @@ def equal_quality(lad: dict, target_spp: int, settings_spp: int) -> dict:
         rows = lad[name]["rungs"] + [lad[name]["ref"]]  # the reference's time helps the fit
         spps = [row["spp"] for row in lad[name]["rungs"]]
         spp, extra = spp_at_mse(spps, [row["mse"] for row in lad[name]["rungs"]], tgt_row["mse"])
+        x = [row["spp"] for row in rows]
         res[name] = {"spp": spp, "extrapolated": extra,
-                     "seconds": seconds_at_spp([row["spp"] for row in rows], [row["wall"] for row in rows], spp),
-                     "seconds_at_equal_spp": seconds_at_spp([row["spp"] for row in rows],
-                                                            [row["wall"] for row in rows], settings_spp)}
+                     "seconds": seconds_at_spp(x, [row["wall"] for row in rows], spp),
+                     "cpu_seconds": seconds_at_spp(x, [row["cpu"] for row in rows], spp),
+                     "seconds_at_equal_spp": seconds_at_spp(x, [row["wall"] for row in rows], settings_spp)}
     if "blender" in res and "mitsuba" in res:
         res["ratio_m_over_b"] = res["mitsuba"]["seconds"] / res["blender"]["seconds"]
+        res["cpu_ratio_m_over_b"] = res["mitsuba"]["cpu_seconds"] / res["blender"]["cpu_seconds"]
     return res
 
 
 def bench_view(renderers: dict, scene, view, rig, settings, rungs: list[int], ref_spp: int,
-               kinds: list[str], target_spp: int, seed: int) -> dict:
+               kinds: list[str], target_spp: int, seed: int, repeat: int = 1) -> dict:
     """Everything measured on one view at one size (see the module doc, steps 1-4)."""
     st = settings.model_copy(update={"seed": seed})
     row: dict = {"view": view.index, "gt_cold": {}, "equal_spp": {}, "epe_ir_pass": {}}
@@ -233,8 +281,12 @@ def bench_view(renderers: dict, scene, view, rig, settings, rungs: list[int], re
             row["equal_quality"][kind] = equal_quality(lad, target_spp, st.spp_ir if kind == "ir" else st.spp_rgb)
     for p in PASSES:  # warm now: kernels compiled by the gt pass and the ladders
         for name, r in renderers.items():
-            out, t = timed(lambda r=r, p=p: r.render(scene, view, [p], st, np.random.default_rng(seed + 7), lighting=lighting))
-            row["equal_spp"].setdefault(name, {})[p] = t
+            best = None
+            for k in range(repeat):
+                out, t = timed(lambda r=r, p=p, k=k: r.render(scene, view, [p], st, np.random.default_rng(seed + 7 + k),
+                                                              lighting=lighting))
+                best = t if best is None or t["wall"] < best["wall"] else best
+            row["equal_spp"].setdefault(name, {})[p] = best
             if p == "ir":
                 row["epe_ir_pass"][name] = diffuse_epe(out["ir_l"], out["ir_r"], gts[name], rig)
     for name in renderers:
@@ -245,88 +297,119 @@ def bench_view(renderers: dict, scene, view, rig, settings, rungs: list[int], re
 
 # -- summary ---------------------------------------------------------------------------------
 def _mean(xs) -> float:
+    """Mean of the finite values of ``xs`` (nan when there are none)."""
     xs = [x for x in xs if x is not None and np.isfinite(x)]
     return float(np.mean(xs)) if xs else float("nan")
 
 
-def summarise(views: list[dict], kinds: list[str]) -> dict:
-    """Mean over views of the headline numbers of one size."""
-    s: dict = {"equal_spp": {}, "equal_quality": {}, "agreement": {}, "epe_ir_pass": {}}
+def _rung_means(views: list[dict], kind: str, n_rungs: int) -> list[dict]:
+    """Per rung (then the reference, ``mse`` None) the mean over views of MSE, wall seconds, EPE."""
+    out = []
+    for key in [*range(n_rungs), "ref"]:
+        row: dict = {}
+        for name in BACKENDS:
+            rows = [v["ladders"][kind][name]["ref" if key == "ref" else "rungs"] for v in views]
+            rows = rows if key == "ref" else [r[key] for r in rows]
+            row["spp"] = rows[0]["spp"]
+            row[name] = {f: _mean(r.get(f) for r in rows) for f in ("mse", "wall", "cpu", "epe", "valid")}
+        out.append(row)
+    return out
+
+
+def summarise(views: list[dict], kinds: list[str], n_rungs: int) -> dict:
+    """Mean over the views of one size of the headline numbers (seconds, ratios Mitsuba / Blender)."""
+    s: dict = {"equal_spp": {}, "equal_quality": {}, "rungs": {}, "agreement": {}, "epe_ir_pass": {}}
+    es, q = s["equal_spp"], s["equal_quality"]
     for name in BACKENDS:
-        s["equal_spp"][name] = {p: _mean(v["equal_spp"][name][p]["wall"] for v in views) for p in (*PASSES, "total")}
+        for unit in ("wall", "cpu"):
+            es[f"{name}_{unit}"] = {p: _mean(v["equal_spp"][name][p][unit] for v in views) for p in (*PASSES, "total")}
         s["epe_ir_pass"][name] = _mean(v["epe_ir_pass"][name]["epe"] for v in views)
-    s["equal_spp"]["ratio_m_over_b"] = {p: s["equal_spp"]["mitsuba"][p] / s["equal_spp"]["blender"][p]
-                                        for p in (*PASSES, "total")}
+    for unit in ("wall", "cpu"):
+        es[f"ratio_{unit}"] = {p: es[f"mitsuba_{unit}"][p] / es[f"blender_{unit}"][p] for p in (*PASSES, "total")}
     for kind in kinds:
         eq = [v["equal_quality"][kind] for v in views]
-        s["equal_quality"][kind] = {
+        q[kind] = {
             "target_mse": _mean(e["target_mse"] for e in eq), "target_spp": eq[0]["target_spp"],
-            **{name: {"spp": _mean(e[name]["spp"] for e in eq), "seconds": _mean(e[name]["seconds"] for e in eq),
+            **{name: {"spp": _mean(e[name]["spp"] for e in eq), "wall": _mean(e[name]["seconds"] for e in eq),
+                      "cpu": _mean(e[name]["cpu_seconds"] for e in eq),
                       "extrapolated": any(e[name]["extrapolated"] for e in eq)} for name in BACKENDS},
-            "ratio_m_over_b": _mean(e["ratio_m_over_b"] for e in eq),
+            "ratio_wall": _mean(e["ratio_m_over_b"] for e in eq),
+            "ratio_cpu": _mean(e["cpu_ratio_m_over_b"] for e in eq),
             "cross_ref_mse": _mean(v["ladders"][kind]["cross_ref_mse"] for v in views),
             "ref_mean": {name: _mean(v["ladders"][kind][name]["ref"]["mean"] for v in views) for name in BACKENDS},
         }
-    # total at equal quality: gt as measured + colour and IR at their equal-quality spp
-    if {"ir", "color"} <= set(kinds):
-        tot = {name: s["equal_spp"][name]["gt"] + sum(s["equal_quality"][k][name]["seconds"] for k in ("ir", "color"))
-               for name in BACKENDS}
-        s["equal_quality"]["total"] = {**tot, "ratio_m_over_b": tot["mitsuba"] / tot["blender"]}
+        s["rungs"][kind] = _rung_means(views, kind, n_rungs)
+    if {"ir", "color"} <= set(kinds):  # a whole view at equal quality: gt as timed + colour and IR
+        tot = {f"{name}_{unit}": es[f"{name}_{unit}"]["gt"] + q["ir"][name][unit] + q["color"][name][unit]
+               for name in BACKENDS for unit in ("wall", "cpu")}
+        q["total"] = {**tot, **{f"ratio_{u}": tot[f"mitsuba_{u}"] / tot[f"blender_{u}"] for u in ("wall", "cpu")}}
     for k in views[0]["agreement"]:
         s["agreement"][k] = _mean(v["agreement"][k] for v in views)
     return s
 
 
+def _md(header: list[str], rows: list[list]) -> list[str]:
+    """A markdown table as lines."""
+    return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header),
+            *("| " + " | ".join(str(c) for c in r) + " |" for r in rows)]
+
+
+def _size_tables(size: str, s: dict, c: dict, gt_samples: int) -> list[str]:
+    """Markdown lines of one size: equal spp, equal quality, per rung, agreement."""
+    es, q = s["equal_spp"], s["equal_quality"]
+    L = [f"### {size}: seconds per view at equal spp ({c['spp']} colour and IR; gt: {gt_samples} light samples)", ""]
+    L += _md(["pass", "Mitsuba s", "Blender s", "**Mitsuba / Blender**", "Mitsuba CPU s", "Blender CPU s", "CPU ratio"],
+             [[p, f"{es['mitsuba_wall'][p]:.2f}", f"{es['blender_wall'][p]:.2f}", f"**{es['ratio_wall'][p]:.2f}**",
+               f"{es['mitsuba_cpu'][p]:.2f}", f"{es['blender_cpu'][p]:.2f}", f"{es['ratio_cpu'][p]:.2f}"]
+              for p in (*PASSES, "total")])
+    L += ["", (f"### {size}: equal quality (MSE against own {c['ref_spp']}-spp reference, its noise removed; "
+               f"target: Mitsuba's MSE at {q[c['kinds'][0]]['target_spp']} spp)"), ""]
+
+    def spp(kind, name):
+        return f"{q[kind][name]['spp']:.1f}" + ("*" if q[kind][name]["extrapolated"] else "")
+
+    rows = [[kind, f"{q[kind]['target_mse']:.3g}", spp(kind, "mitsuba"), spp(kind, "blender"),
+             f"{q[kind]['mitsuba']['wall']:.2f}", f"{q[kind]['blender']['wall']:.2f}", f"**{q[kind]['ratio_wall']:.2f}**",
+             f"{q[kind]['ratio_cpu']:.2f}", f"{q[kind]['ref_mean']['mitsuba']:.4f} / {q[kind]['ref_mean']['blender']:.4f}",
+             f"{q[kind]['cross_ref_mse']:.3g}"] for kind in c["kinds"]]
+    if "total" in q:
+        t = q["total"]
+        rows.append(["gt + color + ir", "", "", "", f"{t['mitsuba_wall']:.2f}", f"{t['blender_wall']:.2f}",
+                     f"**{t['ratio_wall']:.2f}**", f"{t['ratio_cpu']:.2f}", "", ""])
+    L += _md(["image", "target MSE", "Mitsuba spp", "Blender spp", "Mitsuba s", "Blender s", "**Mitsuba / Blender**",
+              "CPU ratio", "ref mean M / B", "MSE between refs"], rows)
+    L += ["", ("(* extrapolated beyond the ladder; IR MSE on the linear pair clipped to full scale, colour on "
+               "uint8 / 255 at one fixed exposure)"), "",
+          f"### {size}: per rung: MSE (reference noise removed), seconds, SGBM diffuse EPE px (valid fraction)", ""]
+    rows = []
+    for kind in c["kinds"]:
+        for r in s["rungs"][kind]:
+            m, b = r["mitsuba"], r["blender"]
+            ref = r is s["rungs"][kind][-1]
+            epe = (lambda x: f"{x['epe']:.3f} ({x['valid']:.0%})") if kind == "ir" else (lambda x: "")
+            rows.append([kind, f"{r['spp']}" + (" (ref)" if ref else ""), "" if ref else f"{m['mse']:.3g}",
+                         "" if ref else f"{b['mse']:.3g}", f"{m['wall']:.2f}", f"{b['wall']:.2f}", epe(m), epe(b)])
+    L += _md(["image", "spp", "Mitsuba MSE", "Blender MSE", "Mitsuba s", "Blender s", "Mitsuba EPE", "Blender EPE"], rows)
+    a = s["agreement"]
+    L += ["", f"### {size}: ground-truth agreement, and SGBM diffuse EPE of the ir pass ({c['spp']} spp, no sensor noise)", ""]
+    L += _md(["depth within 1 mm", "median abs dz mm", "surface in one only", "instance equal", "instance equal (objects)",
+              "class equal", "EPE Mitsuba px", "EPE Blender px"],
+             [[f"{a['depth_within_1mm']:.2%}", f"{a['depth_median_abs_m'] * 1e3:.3f}", f"{a['surface_in_one_only']:.2%}",
+               f"{a['instance_equal']:.2%}", f"{a['instance_equal_objects']:.2%}", f"{a['cls_equal']:.2%}",
+               f"{s['epe_ir_pass']['mitsuba']:.3f}", f"{s['epe_ir_pass']['blender']:.3f}"]])
+    return [*L, ""]
+
+
 def tables(result: dict) -> str:
-    """The markdown tables of ``result`` (one block per size)."""
-    L = [f"Mitsuba {result['versions']['mitsuba']['version']} ({result['versions']['mitsuba']['variant']}) vs "
-         f"Blender {result['versions']['blender']['version']} ({result['versions']['blender']['variant']}); "
-         f"{result['machine']['cpus']} CPUs, threads {result['settings']['threads']}, load avg "
-         f"{result['machine']['loadavg_before'][0]:.2f} before / {result['machine']['loadavg_after'][0]:.2f} after; "
-         f"{result['n_views']} view(s) ({', '.join(result['config']['recipes'])}); wall {result['wall_s']:.0f} s", ""]
+    """The markdown report of ``result``: a header line, then the tables of each size."""
+    v, m = result["versions"], result["machine"]
+    head = (f"Mitsuba {v['mitsuba']['version']} ({v['mitsuba']['variant']}) vs Blender {v['blender']['version']} "
+            f"({v['blender']['variant']}); {m['cpus']} CPUs, {result['settings']['threads']} render threads, load average "
+            f"{m['loadavg_before'][0]:.2f} before / {m['loadavg_after'][0]:.2f} after; {result['n_views']} view(s) of "
+            f"{', '.join(result['config']['recipes'])}; bench wall {result['wall_s']:.0f} s")
+    L = [head, ""]
     for size, s in result["summary"].items():
-        c = result["sizes"][size]
-        L += [f"### {size}: seconds per view at equal spp ({c['spp']} colour / IR; gt {result['settings']['gt_light_samples']} light samples)", "",
-              "| pass | Mitsuba s | Blender s | Mitsuba / Blender |", "|---|---|---|---|"]
-        for p in (*PASSES, "total"):
-            e = s["equal_spp"]
-            L.append(f"| {p} | {e['mitsuba'][p]:.2f} | {e['blender'][p]:.2f} | {e['ratio_m_over_b'][p]:.2f} |")
-        L += ["", f"### {size}: equal quality (MSE against own {c['ref_spp']}-spp reference, reference noise removed; "
-              f"target = Mitsuba's MSE at its {c['target_spp']}-spp rung)", "",
-              "| image | target MSE | Mitsuba spp | Blender spp | Mitsuba s | Blender s | Mitsuba / Blender | "
-              "ref mean M / B | MSE between refs |", "|---|---|---|---|---|---|---|---|---|"]
-        for kind in c["kinds"]:
-            q = s["equal_quality"][kind]
-            star = lambda n: "*" if q[n]["extrapolated"] else ""  # noqa: E731
-            L.append(f"| {kind} | {q['target_mse']:.3g} | {q['mitsuba']['spp']:.1f}{star('mitsuba')} | "
-                     f"{q['blender']['spp']:.1f}{star('blender')} | {q['mitsuba']['seconds']:.2f} | "
-                     f"{q['blender']['seconds']:.2f} | {q['ratio_m_over_b']:.2f} | "
-                     f"{q['ref_mean']['mitsuba']:.4f} / {q['ref_mean']['blender']:.4f} | {q['cross_ref_mse']:.3g} |")
-        if "total" in s["equal_quality"]:
-            t = s["equal_quality"]["total"]
-            L.append(f"| gt + color + ir | | | | {t['mitsuba']:.2f} | {t['blender']:.2f} | {t['ratio_m_over_b']:.2f} | | |")
-        L += ["", "(* extrapolated beyond the ladder)", "",
-              f"### {size}: per rung (mean over views): MSE (ref noise removed), seconds, SGBM diffuse EPE px (valid)", "",
-              "| image | spp | Mitsuba MSE | Blender MSE | Mitsuba s | Blender s | Mitsuba EPE | Blender EPE |",
-              "|---|---|---|---|---|---|---|---|"]
-        for kind in c["kinds"]:
-            views = [v["ladders"][kind] for v in c["views"]]
-            for key in [*range(len(c["ladder"])), "ref"]:
-                def get(name, f, key=key):
-                    rows = [(v[name]["ref"] if key == "ref" else v[name]["rungs"][key]) for v in views]
-                    return _mean(r.get(f) for r in rows)
-                spp = c["ref_spp"] if key == "ref" else c["ladder"][key]
-                epe = (lambda n: f"{get(n, 'epe'):.3f} ({get(n, 'valid'):.0%})") if kind == "ir" else (lambda n: "")
-                mm = (lambda n: f"{get(n, 'mse'):.3g}") if key != "ref" else (lambda n: "ref")
-                L.append(f"| {kind} | {spp} | {mm('mitsuba')} | {mm('blender')} | {get('mitsuba', 'wall'):.2f} | "
-                         f"{get('blender', 'wall'):.2f} | {epe('mitsuba')} | {epe('blender')} |")
-        a = s["agreement"]
-        L += ["", f"### {size}: agreement of the ground truth and SGBM diffuse EPE of the ir pass ({c['spp']} spp, no sensor noise)", "",
-              "| depth within 1 mm | median abs dz mm | surface in one only | instance equal | instance equal (objects) | "
-              "class equal | EPE Mitsuba px | EPE Blender px |", "|---|---|---|---|---|---|---|---|",
-              f"| {a['depth_within_1mm']:.2%} | {a['depth_median_abs_m'] * 1e3:.3f} | {a['surface_in_one_only']:.2%} | "
-              f"{a['instance_equal']:.2%} | {a['instance_equal_objects']:.2%} | {a['cls_equal']:.2%} | "
-              f"{s['epe_ir_pass']['mitsuba']:.3f} | {s['epe_ir_pass']['blender']:.3f} |", ""]
+        L += _size_tables(size, s, result["sizes"][size], result["settings"]["gt_light_samples"])
     return "\n".join(L)
 
 
@@ -343,10 +426,14 @@ def main(argv=None) -> int:
     ap.add_argument("--views", type=int, default=1, help="views per scene")
     ap.add_argument("--sizes", default="640x360,1280x720")
     ap.add_argument("--spp", type=int, default=16, help="colour and IR spp of the equal-spp timing")
-    ap.add_argument("--ladder", default="2,4,8,16;4,16", help="spp rungs per size, ';' between sizes")
+    ap.add_argument("--ladder", default="2,4,8,16;4,8,16", help="spp rungs per size, ';' between sizes")
     ap.add_argument("--ref-spp", default="64;32", help="reference spp per size, ';' between sizes")
-    ap.add_argument("--ladder-passes", default="ir,color", help="images with a quality ladder, ';' between sizes")
-    ap.add_argument("--target-spp", type=int, default=16, help="target MSE = Mitsuba's at this rung (nearest)")
+    ap.add_argument("--ladder-passes", default="ir,color;ir",
+                    help="images with a quality ladder (ir, color), ';' between sizes")
+    ap.add_argument("--target-spp", type=int, default=8,
+                    help="target MSE = Mitsuba's at this rung (the nearest; mid-ladder, so Blender's spp is "
+                         "interpolated rather than extrapolated)")
+    ap.add_argument("--repeat", type=int, default=1, help="equal-spp timings: best of this many renders")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true", help="smoke run: 160x90, ladder 2,8, reference 32")
@@ -354,7 +441,7 @@ def main(argv=None) -> int:
     ap.add_argument("--md", default=str(HERE / "results" / "renderer.md"))
     a = ap.parse_args(argv)
     if a.quick:
-        a.sizes, a.ladder, a.ref_spp, a.spp, a.target_spp = "160x90", "2,8", "32", 8, 8
+        a.sizes, a.ladder, a.ref_spp, a.ladder_passes, a.spp, a.target_spp = "160x90", "2,8", "32", "ir,color", 8, 8
 
     from hiss_gen.render import RenderSettings, get_renderer
     from hiss_gen.run.scene_job import make_scene
@@ -389,7 +476,7 @@ def main(argv=None) -> int:
             for view in scene.views:
                 t0 = time.perf_counter()
                 row = bench_view(renderers, scene, view, rig, settings, ladders[si], refs[si], kinds[si],
-                                 a.target_spp, seed=1000 * (a.seed + sc_i) + view.index)
+                                 a.target_spp, seed=1000 * (a.seed + sc_i) + view.index, repeat=a.repeat)
                 row.update(scene=sc_i, recipe=scene.recipe, objects=len(scene.objects))
                 views.append(row)
                 e = row["equal_spp"]
@@ -399,7 +486,7 @@ def main(argv=None) -> int:
                       flush=True)
         result["sizes"][size] = {"ladder": ladders[si], "ref_spp": refs[si], "kinds": kinds[si], "spp": a.spp,
                                  "target_spp": a.target_spp, "views": views}
-        result["summary"][size] = summarise(views, kinds[si])
+        result["summary"][size] = summarise(views, kinds[si], len(ladders[si]))
     result["n_views"] = len(scenes) * a.views
     result["versions"] = {name: {"version": r.version, "variant": r.variant} for name, r in renderers.items()}
     result["machine"] = {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),

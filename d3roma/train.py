@@ -238,7 +238,8 @@ def preflight(cfg: TrainConfig, sources) -> None:
 def _seed_of(*parts: int) -> int:
     import numpy as np
 
-    return int(np.random.SeedSequence([int(p) for p in parts]).generate_state(1, np.uint64)[0] >> 1)
+    # int() first: numpy 1.x refuses uint64 >> int
+    return int(np.random.SeedSequence([int(p) for p in parts]).generate_state(1, np.uint64)[0]) >> 1
 
 
 def _flat_hparams(cfg: TrainConfig) -> dict:
