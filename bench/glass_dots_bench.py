@@ -18,10 +18,8 @@ import json
 import os
 import sys
 import tempfile
-import time
 from pathlib import Path
 
-import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
@@ -29,35 +27,9 @@ sys.path.insert(0, str(HERE.parent))
 
 def scenes(rig):
     """{"cup": (scene, view), "sphere": (scene, view)}: the cup, and a solid sphere (r 5 cm) in its place."""
-    from hiss_gen.render.testscenes import clear_glass, glass_on_table_scene
-    from hiss_gen.spec import MeshRef
+    from hiss_gen.render.testscenes import clear_glass, glass_on_table_scene, glass_sphere_on_table_scene
 
-    cup = glass_on_table_scene(rig, glass=clear_glass())
-    obj = cup[0].objects[0]
-    ball = obj.model_copy(update={"mesh": MeshRef(source="procedural", family="sphere", params={"radius": 0.05}),
-                                  "pose": obj.pose.model_copy(update={"position": (0.0, 0.0, 0.801)})})
-    return {"cup": cup, "sphere": (cup[0].model_copy(update={"objects": [ball]}), cup[1])}
-
-
-def measure(renderer, scene, view, integrator: str, spp: int) -> dict:
-    """Dot density and mean IR (linear, 1 = full scale) through the glass (instance 1, eroded)
-    and on the table (up-facing room pixels); seconds of the IR pair."""
-    import cv2
-
-    from hiss_gen.render import RenderSettings
-    from hiss_gen.render.testscenes import count_dots
-
-    st = RenderSettings(seed=1, ir_integrator=integrator, spp_ir=spp, ir_ambient=(0.0, 0.0), threads=2)
-    gt = renderer.render(scene, view, ["gt"], st, np.random.default_rng(0))
-    t0 = time.perf_counter()
-    lin = renderer.render_ir_linear(scene, view, st, np.random.default_rng(1), renderer.last_lighting)["ir_l"]
-    seconds = time.perf_counter() - t0
-    glass = cv2.erode((gt["instance"] == 1).astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
-    up = (gt["normal"] @ np.array(view.cam_to_world)[:3, :3].T)[..., 2] > 0.9
-    table = (gt["instance"] == 0) & up & (gt["depth"] > 0)
-    return {"dots_glass": count_dots(lin, glass, table), "dots_table": count_dots(lin, table, table),
-            "mean_glass": float(lin[glass].mean()), "mean_table": float(lin[table].mean()),
-            "ir_pair_s": round(seconds, 2)}
+    return {"cup": glass_on_table_scene(rig, glass=clear_glass()), "sphere": glass_sphere_on_table_scene(rig)}
 
 
 def main(argv=None) -> int:
@@ -66,8 +38,8 @@ def main(argv=None) -> int:
     ap.add_argument("--spp", type=int, default=16)
     args = ap.parse_args(argv)
 
-    from hiss_gen.render import get_renderer
-    from hiss_gen.render.testscenes import dot_pattern_png
+    from hiss_gen.render import RenderSettings, get_renderer
+    from hiss_gen.render.testscenes import dot_pattern_png, glass_dot_stats
     from hiss_gen.sensor import get_rig, parse_resolution
 
     w, h = parse_resolution(args.size)
@@ -80,7 +52,8 @@ def main(argv=None) -> int:
             r = get_renderer(backend)
             for shape, (scene, view) in scenes(rig).items():
                 for integ in integrators:
-                    m = measure(r, scene, view, integ, args.spp)
+                    st = RenderSettings(seed=1, ir_integrator=integ, spp_ir=args.spp, ir_ambient=(0.0, 0.0), threads=2)
+                    m = glass_dot_stats(r, scene, view, st)
                     rows.append({"backend": backend, "glass": shape, "integrator": integ, **m,
                                  "version": r.version, "variant": r.variant})
                     print(rows[-1], flush=True)

@@ -158,6 +158,18 @@ def glass_on_table_scene(rig: StereoRig, glass: Material | None = None, cup_radi
             _view(look_at_cv(eye, target), target))
 
 
+def glass_sphere_on_table_scene(rig: StereoRig, radius: float = 0.05):
+    """:func:`glass_on_table_scene` with a solid clear glass sphere (id 1, 2 interfaces between
+    the camera and the table behind it) resting where the cup stands."""
+    scene, view = glass_on_table_scene(rig)
+    obj = scene.objects[0]
+    ball = obj.model_copy(update={
+        "name": "ball", "family": "sphere",
+        "mesh": MeshRef(source="procedural", family="sphere", params={"radius": radius}),
+        "pose": pose((0.0, 0.0, 0.75 + radius + 0.001))})
+    return scene.model_copy(update={"objects": [ball]}), view
+
+
 def ncc(a, b) -> float:
     """Normalised cross-correlation of two equally shaped arrays."""
     a = np.asarray(a, np.float64) - np.mean(a)
@@ -193,3 +205,25 @@ def count_dots(img: np.ndarray, region: np.ndarray, reference: np.ndarray, rel: 
     ref = float(np.median(ref[ref > 0.2 * ref.max()])) if ref.size else 0.0
     dots = peak & (contrast > rel * ref)
     return float(dots[region].mean()) if region.any() else 0.0
+
+
+def glass_dot_stats(renderer, scene, view, settings) -> dict:
+    """The "dots through glass" measure of any backend on a scene whose glass is instance 1:
+    ``dots_glass``/``dots_table`` (:func:`count_dots` per pixel, through the eroded glass mask
+    and on the up-facing room surfaces), ``mean_glass``/``mean_table`` (linear IR, 1 = full
+    scale) and ``ir_pair_s`` (seconds of the IR pair). Renders the gt pass, then the linear IR
+    pair with the same lighting."""
+    import time
+
+    import cv2
+
+    gt = renderer.render(scene, view, ["gt"], settings, np.random.default_rng(0))
+    t0 = time.perf_counter()
+    lin = renderer.render_ir_linear(scene, view, settings, np.random.default_rng(1), renderer.last_lighting)["ir_l"]
+    seconds = time.perf_counter() - t0
+    glass = cv2.erode((gt["instance"] == 1).astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    up = (gt["normal"] @ np.asarray(view.cam_to_world)[:3, :3].T)[..., 2] > 0.9
+    table = (gt["instance"] == 0) & up & (gt["depth"] > 0)
+    return {"dots_glass": count_dots(lin, glass, table), "dots_table": count_dots(lin, table, table),
+            "mean_glass": float(lin[glass].mean()), "mean_table": float(lin[table].mean()),
+            "ir_pair_s": round(seconds, 2)}

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from hiss_gen.render import RenderSettings
-from hiss_gen.render.testscenes import (clear_glass, count_dots, dot_pattern_png, glass_on_table_scene, ncc,
+from hiss_gen.render.testscenes import (clear_glass, count_dots, dot_pattern_png, glass_dot_stats, glass_on_table_scene, ncc,
                                         pixel_rays, plane_scene, stereo_scene)
 
 
@@ -86,12 +86,9 @@ def glass_dots(renderer, tmp_path_factory):
     out = {}
     for integ in ("hiss_ir", "path"):
         st = RenderSettings(seed=1, ir_integrator=integ, spp_ir=16, ir_ambient=(0.0, 0.0), threads=2)
-        gt, lin = _linear_ir(renderer, scene, view, st)
-        cup = cv2.erode((gt["instance"] == 1).astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
-        up = (gt["normal"] @ np.array(view.cam_to_world)[:3, :3].T)[..., 2] > 0.9
-        table = (gt["instance"] == 0) & up & (gt["depth"] > 0)
-        out[integ] = {"glass": count_dots(lin["ir_l"], cup, table), "table": count_dots(lin["ir_l"], table, table),
-                      "glass_mean": float(lin["ir_l"][cup].mean()), "table_mean": float(lin["ir_l"][table].mean())}
+        d = glass_dot_stats(renderer, scene, view, st)
+        out[integ] = {"glass": d["dots_glass"], "table": d["dots_table"], "glass_mean": d["mean_glass"],
+                      "table_mean": d["mean_table"]}
     return out
 
 

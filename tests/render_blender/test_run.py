@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from hiss_gen.render import RenderSettings
-from hiss_gen.render.testscenes import glass_on_table_scene, stereo_scene
+from hiss_gen.render.testscenes import glass_on_table_scene
 
 pytestmark = pytest.mark.blender
 
