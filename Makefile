@@ -31,8 +31,13 @@ test: setup
 
 # The optional Blender backend: bpy (about 820 MB installed; Python 3.11) into the same venv.
 # It pins numpy < 2 and OpenCV 4.11 (see pyproject's blender extra).
+# BLENDER_OPTIONAL=1 (CI): where the wheel cannot be had, say so loudly and go on; the Blender
+# tests then skip with that reason in the summary.
 setup-blender: setup
-	$(BIN)/pip install -q -e ".[$(EXTRAS),blender]"
+	@$(BIN)/pip install -q -e ".[$(EXTRAS),blender]" || { \
+	  if [ "$(BLENDER_OPTIONAL)" = 1 ]; then \
+	    echo "WARNING: could not install the blender extra (bpy); the Blender backend tests will be SKIPPED"; \
+	  else exit 1; fi; }
 
 # The Blender backend's tests, parity with Mitsuba included (CI runs them after make test).
 test-blender: setup-blender

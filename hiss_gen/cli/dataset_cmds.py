@@ -53,9 +53,16 @@ def run_options_from_args(args):
         raise ConfigError(f"--retries must be >= 0, got {args.retries}")
     if args.shard_samples < 1:
         raise ConfigError(f"--shard-samples must be >= 1, got {args.shard_samples}")
+    if args.scene_timeout is not None and not args.scene_timeout > 0:
+        raise ConfigError(f"--scene-timeout must be > 0 seconds, got {args.scene_timeout}")
+    if args.worker_max_scenes is not None and args.worker_max_scenes < 0:
+        raise ConfigError(f"--worker-max-scenes must be >= 0 (0: never replace a worker), got {args.worker_max_scenes}")
+    shard_bytes = parse_size(args.shard_size)
+    if shard_bytes < 1:
+        raise ConfigError(f"--shard-size must be > 0, e.g. 500M or 1G, got {args.shard_size!r}")
     return RunOptions(layout=args.layout, workers=args.workers, executor=args.executor,
                       ray_address=args.ray_address, retries=args.retries, retry_failed=args.retry_failed,
-                      max_shard_samples=args.shard_samples, max_shard_bytes=parse_size(args.shard_size),
+                      max_shard_samples=args.shard_samples, max_shard_bytes=shard_bytes,
                       timeout_s=args.scene_timeout, max_scenes_per_worker=args.worker_max_scenes or None)
 
 

@@ -99,3 +99,16 @@ def test_bad_cli_value_exits_2(tmp_path):
     r = run("scene", "--recipe", "kitchen", "--camera", "d999", "--out", tmp_path / "s.json")
     assert r.returncode == 2 and "d415" in r.stderr
     assert not (tmp_path / "s.json").exists()
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--shard-size", "0"], "--shard-size must be > 0"),
+    (["--scene-timeout", "0"], "--scene-timeout must be > 0"),
+    (["--scene-timeout", "-5"], "--scene-timeout must be > 0"),
+    (["--worker-max-scenes", "-1"], "--worker-max-scenes must be >= 0"),
+    (["--renderer", "mitsba"], "did you mean 'mitsuba'"),
+])
+def test_bad_render_run_option_exits_2_and_writes_nothing(tmp_path, args, needle):
+    r = run("render", "--scenes", 1, "--out", tmp_path / "out", *args)
+    assert r.returncode == 2 and needle in r.stderr, r.stderr
+    assert not (tmp_path / "out").exists()
