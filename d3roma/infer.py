@@ -229,6 +229,9 @@ def run(args) -> dict:
         write_exr(outdir / "uncertainty.exr", var.astype(np.float32))
         write_png(outdir / "uncertainty_preview.png", rs.colorize(var, np.isfinite(var)))
         files += ["uncertainty.exr", "uncertainty_preview.png"]
+    else:  # a rerun with --samples 1 into the same folder: no stale uncertainty of an earlier run
+        for name in ("uncertainty.exr", "uncertainty_preview.png"):
+            (outdir / name).unlink(missing_ok=True)
     info = {
         "ckpt": str(args.ckpt), "inputs": {"left": args.left, "right": args.right,
                                           "raw": args.raw, "raw_disp": args.raw_disp},

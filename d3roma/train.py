@@ -187,14 +187,21 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
             changed.append("--data")
         cfg.data.sources = sources
     for s in cfg.data.sources:
+        # per-source options change what the run reads: like the others, fixed on --resume
+        new = {}
         if args.split:
-            s.split = args.split
+            new["split"] = args.split
         if args.skip_words:
-            s.skip_words = tuple(w for w in args.skip_words.split(",") if w)
+            new["skip_words"] = tuple(w for w in args.skip_words.split(",") if w)
         if args.sceneflow_raw and s.kind == "sceneflow":
-            s.raw_dir = args.sceneflow_raw
+            new["raw_dir"] = args.sceneflow_raw
         if args.fxb:
-            s.fxb = args.fxb
+            new["fxb"] = args.fxb
+        for name, val in new.items():
+            if args.resume and getattr(s, name) != val:
+                flag = f"--{name.replace('_', '-')}" if name != "raw_dir" else "--sceneflow-raw"
+                changed.append(f"{flag} of {s.path} ({getattr(s, name)!r} -> {val!r})")
+            setattr(s, name, val)
     if changed:
         raise ConfigError("--resume continues the saved run; these options differ from "
                           f"{saved}: {', '.join(changed)} (start a new --out instead)")

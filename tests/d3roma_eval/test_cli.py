@@ -175,6 +175,8 @@ def test_infer_with_raw_disparity_and_guidance(data, tmp_path, rs_text):
     write_exr(tmp_path / "raw.exr", frames[0]["raw_disp"])
     run = make_run(tmp_path / "run")
     out = tmp_path / "out"
+    out.mkdir()
+    (out / "uncertainty.exr").write_bytes(b"from an earlier run with --samples 4")  # must not survive
     assert main(["--ckpt", str(run), "--left", str(tmp_path / "ir_l.png"), "--right",
                  str(tmp_path / "ir_r.png"), "--raw-disp", str(tmp_path / "raw.exr"),
                  "--intrinsics", str(tmp_path / "cam.txt"), "--out", str(out), "--size", "96x64",

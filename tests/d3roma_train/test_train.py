@@ -155,6 +155,11 @@ def test_cli_trains_and_resumes(tmp_path, data, capsys):
     assert read_meta(out)["step"] == 3
     assert main(["--out", str(out), "--resume", "--lr", "0.5", "--no-progress"]) == 2
     assert "--lr (0.0001 -> 0.5)" in capsys.readouterr().err
+    assert main(["--out", str(out), "--resume", "--split", "test", "--no-progress"]) == 2
+    assert "--split of" in capsys.readouterr().err
+    assert main(["--out", str(out), "--resume", "--fxb", "99.5", "--no-progress"]) == 2
+    assert "--fxb of" in capsys.readouterr().err
+    assert read_meta(out)["step"] == 3  # refused runs trained nothing
 
 
 @pytest.mark.parametrize("extra,message", [
