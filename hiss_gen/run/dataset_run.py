@@ -159,10 +159,15 @@ def wait_for_orphans(out: Path, timeout_s: float = 120.0, log=print) -> None:
 
 
 def clean_temp(out: Path) -> int:
-    """Delete ``*.tmp*`` files (temp halves of atomic writes a killed run left). Returns count."""
+    """Delete the temp halves of atomic writes a killed run left: names ending in ``.tmp``,
+    ``.tmpXXXXXXXX`` (mkstemp's 8 characters) or either with one suffix (``x.tmpab12cd_3.png``,
+    ``shard.tar.tmpab12cd_3``). Other files, a user's ``notes.tmp.d/`` included, stay. Returns count."""
+    import re
+
+    pattern = re.compile(r".*\.tmp([a-z0-9_]{8})?(\.[A-Za-z0-9]+)?")
     n = 0
     for p in out.rglob("*.tmp*"):
-        if p.is_file() and p.name not in (LOCK, WORKERS_LOCK):
+        if p.is_file() and pattern.fullmatch(p.name) and p.name not in (LOCK, WORKERS_LOCK):
             p.unlink()
             n += 1
     return n
