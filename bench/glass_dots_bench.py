@@ -57,11 +57,12 @@ def main(argv=None) -> int:
                     rows.append({"backend": backend, "glass": shape, "integrator": integ, **m,
                                  "version": r.version, "variant": r.variant})
                     print(rows[-1], flush=True)
-    head = "| backend | glass | IR glass model | dots through glass | dots on table | mean IR through glass | mean IR on table | IR pair s |"
+    head = ("| backend | glass | IR glass model | dots through glass | dots on table | mean IR through glass "
+            "| mean IR on table | IR pair s |")
     lines = [head, "|" + "---|" * 8]
     for r in rows:
-        lines.append(f"| {r['backend']} | {r['glass']} | {r['integrator']} | {r['dots_glass']:.4f} | {r['dots_table']:.4f} "
-                     f"| {r['mean_glass']:.4f} | {r['mean_table']:.4f} | {r['ir_pair_s']} |")
+        lines.append(f"| {r['backend']} | {r['glass']} | {r['integrator']} | {r['dots_glass']:.4f} "
+                     f"| {r['dots_table']:.4f} | {r['mean_glass']:.4f} | {r['mean_table']:.4f} | {r['ir_pair_s']} |")
     table = "\n".join(lines)
     print(table)
     out = HERE / "results"

@@ -1,8 +1,8 @@
 """Renderers: a small :class:`Renderer` protocol and a registry by name.
 
 ``get_renderer("mitsuba")`` gives the Mitsuba 3 backend (``hiss_gen.render.mitsuba``),
-``get_renderer("blender")`` the Blender Cycles one (``hiss_gen.render.blender``, optional extra). Importing this package imports no renderer:
-backends load on first use.
+``get_renderer("blender")`` the Blender Cycles one (``hiss_gen.render.blender``, optional extra).
+Importing this package imports no renderer: backends load on first use.
 
 A renderer turns ``(scene, view, passes, settings, rng)`` into the frame arrays:
 

@@ -56,8 +56,8 @@ def quiet_fd(fd: int = 1):
 
 
 def read_multilayer_exr(path: Path) -> dict[str, np.ndarray]:
-    """Every channel of a Blender multi-layer EXR: ``{"Combined": (H, W, 4), "Depth.Z": (H, W),
-    "Normal.X": ..., "inst.X": ...}`` float32, row 0 = top (the view-layer prefix dropped)."""
+    """Every channel of a Blender multi-layer EXR as (H, W) float32, row 0 = top, keyed without
+    the view-layer prefix: ``"Combined.R"``, ``"Depth.Z"``, ``"Normal.X"``, ``"inst.X"``, ..."""
     import OpenEXR
 
     out: dict[str, np.ndarray] = {}
@@ -87,7 +87,8 @@ class BlenderRenderer:
     """Blender Cycles backend (``get_renderer("blender")``).
 
     ``device``: "auto" (a GPU when Cycles finds one, else the CPU), "cpu" or "gpu".
-    :meth:`save_blend` writes a frame as a .blend to inspect. Keeps a mesh cache across calls; ``last_lighting`` is the lighting of the last call."""
+    :meth:`save_blend` writes a frame as a .blend to inspect. Keeps a mesh cache across calls;
+    ``last_lighting`` is the lighting of the last call."""
 
     name = "blender"
 
