@@ -1,39 +1,44 @@
 """Renderer backend comparison: Mitsuba against Blender Cycles on the same scenes and views.
 
     .venv/bin/python bench/renderer_bench.py [--recipes kitchen] [--scenes 1] [--views 1]
-        [--sizes 640x360,1280x720] [--spp 16] [--ladder "2,4,8,16;4,8,16"] [--ref-spp "64;32"]
-        [--ladder-passes "ir,color;ir"] [--target-spp 8] [--repeat 1] [--quick]
+        [--sizes 640x360,1280x720] [--spp 16] [--ladder "2,4,8,16;4,16"] [--ref-spp "32;32"]
+        [--ladder-passes "ir,color;ir"] [--target-spp "8;4"] [--repeat 1] [--quick]
 
 Composes scenes (compose + MuJoCo settle, not timed) once at the first size; every size renders
-the same views (the rig rescaled). Per size and view, interleaving the backends step by step so
+the same views (the rig rescaled). First an untimed warm-up (every pass at 160x90, 1 spp) takes
+the one-off start-up costs out of the timings. Dr.Jit still compiles a kernel (about 2 s) the
+first time it meets a new image size and spp (measured; then cached on disk across runs, so a
+rerun or a long dataset job does not pay it): every timing records its ``jit`` seconds, and the
+reported seconds exclude them. Then per size and view, the backends interleaved step by step so
 that a change of load on this shared machine hits both:
 
-1. ``gt`` (timed cold: Mitsuba's first call includes Dr.Jit kernel compilation, reported);
-2. quality ladders (after an untimed 1-spp warm-up), for the linear IR pair
-   (``render_ir_linear``, the pass SGBM sees; clipped to the sensor's full scale, see ``mse``)
-   and the colour image (uint8 sRGB / 255, at the exposure Mitsuba's reference picks, see
-   ``captured_auto_exposure``): a reference at ``--ref-spp``, then each rung of ``--ladder``,
-   each with its own sample seed. MSE(N) against the backend's own reference is corrected for
-   the reference's noise (unbiased renderers, independent seeds: E[MSE] = v/N + v/R, so
-   v/N = MSE * R / (N + R)). The target is Mitsuba's MSE at
+1. ``gt`` of both backends (timed; its arrays give the agreement and the EPE ground truth);
+2. quality ladders for the linear IR pair (``render_ir_linear``, the pass SGBM sees; clipped to
+   the sensor's full scale, see ``mse``) and the colour image (uint8 sRGB / 255, at the exposure
+   Mitsuba's reference picks, ``last_color_exposure``): a reference at ``--ref-spp``, then
+   each rung of ``--ladder``, each with its own sample seed. MSE(N) against the backend's own
+   reference is corrected for the reference's noise (unbiased renderers, independent seeds:
+   E[MSE] = v/N + v/R, so v/N = MSE * R / (N + R)). The target is Mitsuba's MSE at
    ``--target-spp``; each backend's spp for it is interpolated in log-log along its ladder
-   (extrapolated from the end segment when outside) and its seconds at that spp from a
-   least-squares ``a + b * spp`` fit of the rung times. SGBM diffuse EPE at every rung;
-3. seconds per view at equal spp (``--spp`` for colour and IR): ``gt``, ``color``, ``ir`` (pair)
-   warm (best of ``--repeat``), and their total; wall and CPU (all threads) seconds, since the
-   machine may be shared;
+   (extrapolated from the end segment when outside, marked *) and its seconds at that spp from
+   a least-squares ``a + b * spp`` fit of the rung and reference times. SGBM diffuse EPE
+   (``diffuse_epe``) at every rung and of the reference;
+3. seconds per view at equal spp (``--spp`` for colour and IR): ``gt``, ``color``, ``ir`` (the
+   pair) and their total, wall and CPU (all threads) seconds. A ladder rung at ``--spp`` is that
+   very render and is reused; passes without one are rendered (best of ``--repeat``);
 4. agreement of the two backends' ground truth: depth (valid in both, |dz| < 1 mm), instance
-   and class masks, and the SGBM diffuse EPE of each backend's ``ir`` pass (ir_noise off).
+   and class masks; and the SGBM diffuse EPE of each backend's ``ir`` pass at ``--spp``.
 
-Same lighting on both backends (``settings.seed`` set), ``threads`` fixed, no IR sensor noise.
-``--quick``: a smoke run at 160x90 (one size, short ladder). Writes bench/results/renderer.json
-and renderer.md (the printed tables).
+Same lighting on both backends (``settings.seed`` set), ``--threads`` render threads, no IR
+sensor noise. The defaults (1 kitchen view; IR and colour ladders at 640x360, IR only at
+1280x720) take about 9 minutes on 2 cores; ``--quick`` is a smoke run at 160x90 (under a
+minute). Writes bench/results/renderer.json (after each size, too) and renderer.md (the printed
+tables).
 """
 
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import os
 import platform
@@ -151,35 +156,6 @@ def seconds_at_spp(spps: list[int], secs: list[float], spp: float) -> float:
 
 
 # -- rendering -------------------------------------------------------------------------------
-@contextlib.contextmanager
-def captured_auto_exposure():
-    """Yield a list that collects every exposure the backends' colour passes pick automatically.
-
-    Why: auto exposure of a noisy image is biased (the log-average luminance falls with noise;
-    measured: +0.12 of full scale in mean at 2 spp), which would swamp the noise in the colour
-    MSE. The colour ladder therefore takes Mitsuba's reference exposure and renders everything
-    else at that fixed ``color_exposure``; this wrapper is how the bench learns its value."""
-    import hiss_gen.render.blender.backend as bb
-    import hiss_gen.render.mitsuba.backend as mb
-
-    seen: list[float] = []
-    originals = {m: m.auto_exposure for m in (mb, bb)}
-
-    def wrap(orig):
-        def auto_exposure(*args, **kw):
-            seen.append(orig(*args, **kw))
-            return seen[-1]
-        return auto_exposure
-
-    for m, orig in originals.items():
-        m.auto_exposure = wrap(orig)
-    try:
-        yield seen
-    finally:
-        for m, orig in originals.items():
-            m.auto_exposure = orig
-
-
 def render_ladder_image(r, kind: str, scene, view, settings, spp: int, seed: int, lighting):
     """One ladder image at ``spp``: kind "ir" -> {"ir_l", "ir_r"} (H, W) float32 linear
     (1 = full scale); "color" -> {"color"} (Hc, Wc, 3) uint8. ``seed`` seeds the sample rng."""
@@ -205,16 +181,15 @@ def ladder(renderers: dict, kind: str, scene, view, settings, rungs: list[int], 
     mse, [epe, valid]}]}}; mse is corrected for the reference's noise (module doc)."""
     out: dict = {name: {"rungs": []} for name in renderers}
     scale, clip = (255.0, False) if kind == "color" else (1.0, True)
-    for name, r in renderers.items():  # warm-up (kernel compilation, caches): not timed
-        render_ladder_image(r, kind, scene, view, settings, 1, seed - 1, lighting)
     refs = {}
     for name, r in renderers.items():
-        with captured_auto_exposure() as seen:
-            refs[name], t = timed(partial(render_ladder_image, r, kind, scene, view, settings, ref_spp, seed, lighting))
+        refs[name], t = timed(partial(render_ladder_image, r, kind, scene, view, settings, ref_spp, seed, lighting))
         if kind == "color" and settings.color_exposure is None:
-            # Mitsuba's reference fixes the exposure of every other colour image (see above)
-            settings = settings.model_copy(update={"color_exposure": seen[-1]})
-            out["color_exposure"] = seen[-1]
+            # auto exposure of a noisy image is biased (the log-average luminance falls with
+            # noise; measured +0.12 of full scale at 2 spp), which would swamp the noise in the
+            # MSE: Mitsuba's reference exposure is fixed for every other colour image
+            settings = settings.model_copy(update={"color_exposure": r.last_color_exposure})
+            out["color_exposure"] = r.last_color_exposure
         out[name]["ref"] = {"spp": ref_spp, **t, "mean": float(np.mean([v.mean() for v in refs[name].values()])) / scale}
     for i, spp in enumerate(rungs):
         for name, r in renderers.items():
@@ -240,9 +215,18 @@ def ladder(renderers: dict, kind: str, scene, view, settings, rungs: list[int], 
     return out
 
 
+def noise_per_sample(rungs: list[dict]) -> float:
+    """Per-sample variance v (full scale squared) of a ladder, from MSE(N) = v / N: the geometric
+    mean of MSE * N over the rungs. Why: one rung's MSE is itself noisy (rare bright paths; the
+    clipped IR MSE of a single image can stay flat from one rung to the next), a fit over all
+    rungs is not."""
+    return float(np.exp(np.mean([np.log(max(r["mse"] * r["spp"], 1e-30)) for r in rungs])))
+
+
 def equal_quality(lad: dict, target_spp: int, settings_spp: int) -> dict:
     """From a ``ladder`` result: the target MSE (Mitsuba's at ``target_spp``, or its rung nearest
-    to it) and, per backend, the spp reaching it and the seconds at that spp."""
+    to it) and, per backend, the spp reaching it and the seconds at that spp. ``fit``: the same
+    from :func:`noise_per_sample` (spp ratio Blender / Mitsuba = v_B / v_M at any target)."""
     m = lad["mitsuba"]["rungs"]
     tgt_row = min(m, key=lambda row: abs(np.log(row["spp"] / target_spp)))
     res = {"target_spp": tgt_row["spp"], "target_mse": tgt_row["mse"]}
@@ -252,46 +236,89 @@ def equal_quality(lad: dict, target_spp: int, settings_spp: int) -> dict:
         rows = lad[name]["rungs"] + [lad[name]["ref"]]  # the reference's time helps the fit
         spps = [row["spp"] for row in lad[name]["rungs"]]
         spp, extra = spp_at_mse(spps, [row["mse"] for row in lad[name]["rungs"]], tgt_row["mse"])
-        x = [row["spp"] for row in rows]
-        res[name] = {"spp": spp, "extrapolated": extra,
-                     "seconds": seconds_at_spp(x, [row["wall"] for row in rows], spp),
-                     "cpu_seconds": seconds_at_spp(x, [row["cpu"] for row in rows], spp),
-                     "seconds_at_equal_spp": seconds_at_spp(x, [row["wall"] for row in rows], settings_spp)}
+        # kernel compilation is a once-per-(size, spp) cost, not a per-view one: left out of the fit
+        x, wall = [row["spp"] for row in rows], [row["wall"] - row["jit"] for row in rows]
+        res[name] = {"spp": spp, "extrapolated": extra, "seconds": seconds_at_spp(x, wall, spp),
+                     "cpu_seconds": seconds_at_spp(x, [row["cpu"] - row["jit"] for row in rows], spp),
+                     "seconds_at_equal_spp": seconds_at_spp(x, wall, settings_spp)}
+        res[name]["v"] = noise_per_sample(lad[name]["rungs"])
+        res[name]["time_fit"] = (x, wall, [row["cpu"] - row["jit"] for row in rows])
     if "blender" in res and "mitsuba" in res:
         res["ratio_m_over_b"] = res["mitsuba"]["seconds"] / res["blender"]["seconds"]
         res["cpu_ratio_m_over_b"] = res["mitsuba"]["cpu_seconds"] / res["blender"]["cpu_seconds"]
+        fit = {"target_mse": res["mitsuba"]["v"] / tgt_row["spp"]}
+        for name in BACKENDS:
+            x, wall, cpu = res[name].pop("time_fit")
+            spp = res[name]["v"] / fit["target_mse"]
+            fit[name] = {"spp": spp, "seconds": seconds_at_spp(x, wall, spp), "cpu_seconds": seconds_at_spp(x, cpu, spp)}
+        fit["ratio_m_over_b"] = fit["mitsuba"]["seconds"] / fit["blender"]["seconds"]
+        fit["cpu_ratio_m_over_b"] = fit["mitsuba"]["cpu_seconds"] / fit["blender"]["cpu_seconds"]
+        res["fit"] = fit
     return res
+
+
+def warm_up(renderers: dict, scene, settings) -> None:
+    """Untimed: every backend renders every pass (and the linear IR pair) of ``scene``'s first
+    view once at 160x90 and 1 spp, so that one-off costs (Dr.Jit kernel compilation, Blender's
+    first-render start-up) stay out of the timings. ``jit`` in the timings shows what is left."""
+    from hiss_gen.sensor import get_rig
+
+    small = scene.model_copy(update={"rig": get_rig("d415", resolution=(160, 90))})
+    st = settings.model_copy(update={"spp_rgb": 1, "spp_ir": 1, "seed": 0})
+    for r in renderers.values():
+        r.render(small, small.views[0], list(PASSES), st, np.random.default_rng(0))
+        r.render_ir_linear(small, small.views[0], st, np.random.default_rng(1), r.last_lighting)
+
+
+def equal_spp(renderers: dict, scene, view, st, lighting, gts: dict, gt_times: dict, ladders: dict,
+              rig, seed: int, repeat: int) -> tuple[dict, dict]:
+    """Seconds per view of each pass at the settings' spp -> ({backend: {pass: {wall, cpu, jit}}},
+    {backend: EPE of the ir pass}). A ladder rung at that spp is the same render (the linear IR
+    pair is the ir pass before its 8-bit conversion), so it is reused rather than rendered again
+    (unless ``repeat`` > 1, which renders each pass ``repeat`` times and keeps the fastest)."""
+    times: dict = {name: {"gt": dict(gt_times[name])} for name in renderers}
+    epe: dict = {}
+    for p in PASSES:
+        spp = {"gt": None, "color": st.spp_rgb, "ir": st.spp_ir}[p]
+        for name, r in renderers.items():
+            rung = next((x for x in ladders.get(p, {}).get(name, {}).get("rungs", []) if x["spp"] == spp), None)
+            if p == "ir" and rung is not None:
+                epe[name] = {k: rung[k] for k in ("epe", "valid", "pixels")}
+            if repeat == 1 and (p == "gt" or rung is not None):
+                if rung is not None:
+                    times[name][p] = {k: rung[k] for k in ("wall", "cpu", "jit")}
+                continue
+            for k in range(repeat - (p == "gt")):
+                out, t = timed(partial(r.render, scene, view, [p], st, np.random.default_rng(seed + 7 + k),
+                                       lighting=lighting))
+                if p not in times[name] or t["wall"] < times[name][p]["wall"]:
+                    times[name][p] = t
+                if p == "ir" and name not in epe:
+                    epe[name] = diffuse_epe(out["ir_l"], out["ir_r"], gts[name], rig)
+    for name in renderers:
+        times[name]["total"] = {k: sum(times[name][p][k] for p in PASSES) for k in ("wall", "cpu", "jit")}
+    return times, epe
 
 
 def bench_view(renderers: dict, scene, view, rig, settings, rungs: list[int], ref_spp: int,
                kinds: list[str], target_spp: int, seed: int, repeat: int = 1) -> dict:
     """Everything measured on one view at one size (see the module doc, steps 1-4)."""
     st = settings.model_copy(update={"seed": seed})
-    row: dict = {"view": view.index, "gt_cold": {}, "equal_spp": {}, "epe_ir_pass": {}}
+    row: dict = {"view": view.index, "gt_time": {}}
     gts, lighting = {}, None
     for name, r in renderers.items():
-        gts[name], row["gt_cold"][name] = timed(lambda r=r: r.render(scene, view, ["gt"], st, np.random.default_rng(seed)))
+        gts[name], row["gt_time"][name] = timed(partial(r.render, scene, view, ["gt"], st, np.random.default_rng(seed)))
         lighting = lighting or r.last_lighting  # identical on both (same settings.seed): share it anyway
     row["agreement"] = gt_agreement(gts["mitsuba"], gts["blender"]) if len(gts) == 2 else {}
     row["ladders"], row["equal_quality"] = {}, {}
     for kind in kinds:
+        t0 = time.perf_counter()
         lad = ladder(renderers, kind, scene, view, st, rungs, ref_spp, lighting, gts, rig, seed + 100)
         row["ladders"][kind] = lad
-        if "mitsuba" in lad:
-            row["equal_quality"][kind] = equal_quality(lad, target_spp, st.spp_ir if kind == "ir" else st.spp_rgb)
-    for p in PASSES:  # warm now: kernels compiled by the gt pass and the ladders
-        for name, r in renderers.items():
-            best = None
-            for k in range(repeat):
-                out, t = timed(lambda r=r, p=p, k=k: r.render(scene, view, [p], st, np.random.default_rng(seed + 7 + k),
-                                                              lighting=lighting))
-                best = t if best is None or t["wall"] < best["wall"] else best
-            row["equal_spp"].setdefault(name, {})[p] = best
-            if p == "ir":
-                row["epe_ir_pass"][name] = diffuse_epe(out["ir_l"], out["ir_r"], gts[name], rig)
-    for name in renderers:
-        row["equal_spp"][name]["total"] = {k: sum(row["equal_spp"][name][p][k] for p in PASSES)
-                                           for k in ("wall", "cpu", "jit")}
+        row["equal_quality"][kind] = equal_quality(lad, target_spp, st.spp_ir if kind == "ir" else st.spp_rgb)
+        print(f"  {kind} ladder {rungs} + ref {ref_spp}: {time.perf_counter() - t0:.0f} s", flush=True)
+    row["equal_spp"], row["epe_ir_pass"] = equal_spp(renderers, scene, view, st, lighting, gts, row["gt_time"],
+                                                     row["ladders"], rig, seed, repeat)
     return row
 
 
@@ -303,7 +330,8 @@ def _mean(xs) -> float:
 
 
 def _rung_means(views: list[dict], kind: str, n_rungs: int) -> list[dict]:
-    """Per rung (then the reference, ``mse`` None) the mean over views of MSE, wall seconds, EPE."""
+    """Per rung (then the reference, ``mse`` None) the mean over views of MSE, seconds (wall and
+    CPU, without kernel compilation), EPE."""
     out = []
     for key in [*range(n_rungs), "ref"]:
         row: dict = {}
@@ -311,7 +339,8 @@ def _rung_means(views: list[dict], kind: str, n_rungs: int) -> list[dict]:
             rows = [v["ladders"][kind][name]["ref" if key == "ref" else "rungs"] for v in views]
             rows = rows if key == "ref" else [r[key] for r in rows]
             row["spp"] = rows[0]["spp"]
-            row[name] = {f: _mean(r.get(f) for r in rows) for f in ("mse", "wall", "cpu", "epe", "valid")}
+            row[name] = {f: _mean(r.get(f) for r in rows) for f in ("mse", "epe", "valid", "jit")}
+            row[name].update({u: _mean(r[u] - r["jit"] for r in rows) for u in ("wall", "cpu")})
         out.append(row)
     return out
 
@@ -320,9 +349,11 @@ def summarise(views: list[dict], kinds: list[str], n_rungs: int) -> dict:
     """Mean over the views of one size of the headline numbers (seconds, ratios Mitsuba / Blender)."""
     s: dict = {"equal_spp": {}, "equal_quality": {}, "rungs": {}, "agreement": {}, "epe_ir_pass": {}}
     es, q = s["equal_spp"], s["equal_quality"]
-    for name in BACKENDS:
+    for name in BACKENDS:  # without Mitsuba's kernel compilation (module doc)
         for unit in ("wall", "cpu"):
-            es[f"{name}_{unit}"] = {p: _mean(v["equal_spp"][name][p][unit] for v in views) for p in (*PASSES, "total")}
+            es[f"{name}_{unit}"] = {p: _mean(v["equal_spp"][name][p][unit] - v["equal_spp"][name][p]["jit"] for v in views)
+                                    for p in (*PASSES, "total")}
+        es[f"{name}_jit"] = {p: _mean(v["equal_spp"][name][p]["jit"] for v in views) for p in (*PASSES, "total")}
         s["epe_ir_pass"][name] = _mean(v["epe_ir_pass"][name]["epe"] for v in views)
     for unit in ("wall", "cpu"):
         es[f"ratio_{unit}"] = {p: es[f"mitsuba_{unit}"][p] / es[f"blender_{unit}"][p] for p in (*PASSES, "total")}
@@ -335,14 +366,22 @@ def summarise(views: list[dict], kinds: list[str], n_rungs: int) -> dict:
                       "extrapolated": any(e[name]["extrapolated"] for e in eq)} for name in BACKENDS},
             "ratio_wall": _mean(e["ratio_m_over_b"] for e in eq),
             "ratio_cpu": _mean(e["cpu_ratio_m_over_b"] for e in eq),
+            "fit": {**{name: {u: _mean(e["fit"][name][k] for e in eq) for u, k in
+                              (("spp", "spp"), ("wall", "seconds"), ("cpu", "cpu_seconds"))} for name in BACKENDS},
+                    "v": {name: _mean(e[name]["v"] for e in eq) for name in BACKENDS},
+                    "ratio_wall": _mean(e["fit"]["ratio_m_over_b"] for e in eq),
+                    "ratio_cpu": _mean(e["fit"]["cpu_ratio_m_over_b"] for e in eq)},
             "cross_ref_mse": _mean(v["ladders"][kind]["cross_ref_mse"] for v in views),
             "ref_mean": {name: _mean(v["ladders"][kind][name]["ref"]["mean"] for v in views) for name in BACKENDS},
         }
         s["rungs"][kind] = _rung_means(views, kind, n_rungs)
     if {"ir", "color"} <= set(kinds):  # a whole view at equal quality: gt as timed + colour and IR
-        tot = {f"{name}_{unit}": es[f"{name}_{unit}"]["gt"] + q["ir"][name][unit] + q["color"][name][unit]
-               for name in BACKENDS for unit in ("wall", "cpu")}
-        q["total"] = {**tot, **{f"ratio_{u}": tot[f"mitsuba_{u}"] / tot[f"blender_{u}"] for u in ("wall", "cpu")}}
+        def view_total(get):
+            tot = {f"{n}_{u}": es[f"{n}_{u}"]["gt"] + get("ir")[n][u] + get("color")[n][u]
+                   for n in BACKENDS for u in ("wall", "cpu")}
+            return {**tot, **{f"ratio_{u}": tot[f"mitsuba_{u}"] / tot[f"blender_{u}"] for u in ("wall", "cpu")}}
+
+        q["total"] = {**view_total(lambda k: q[k]), "fit": view_total(lambda k: q[k]["fit"])}
     for k in views[0]["agreement"]:
         s["agreement"][k] = _mean(v["agreement"][k] for v in views)
     return s
@@ -358,10 +397,11 @@ def _size_tables(size: str, s: dict, c: dict, gt_samples: int) -> list[str]:
     """Markdown lines of one size: equal spp, equal quality, per rung, agreement."""
     es, q = s["equal_spp"], s["equal_quality"]
     L = [f"### {size}: seconds per view at equal spp ({c['spp']} colour and IR; gt: {gt_samples} light samples)", ""]
-    L += _md(["pass", "Mitsuba s", "Blender s", "**Mitsuba / Blender**", "Mitsuba CPU s", "Blender CPU s", "CPU ratio"],
+    L += _md(["pass", "Mitsuba s", "Blender s", "**Mitsuba / Blender**", "Mitsuba CPU s", "Blender CPU s", "CPU ratio",
+              "Mitsuba JIT s (excluded)"],
              [[p, f"{es['mitsuba_wall'][p]:.2f}", f"{es['blender_wall'][p]:.2f}", f"**{es['ratio_wall'][p]:.2f}**",
-               f"{es['mitsuba_cpu'][p]:.2f}", f"{es['blender_cpu'][p]:.2f}", f"{es['ratio_cpu'][p]:.2f}"]
-              for p in (*PASSES, "total")])
+               f"{es['mitsuba_cpu'][p]:.2f}", f"{es['blender_cpu'][p]:.2f}", f"{es['ratio_cpu'][p]:.2f}",
+               f"{es['mitsuba_jit'][p]:.2f}"] for p in (*PASSES, "total")])
     L += ["", (f"### {size}: equal quality (MSE against own {c['ref_spp']}-spp reference, its noise removed; "
                f"target: Mitsuba's MSE at {q[c['kinds'][0]]['target_spp']} spp)"), ""]
 
@@ -370,16 +410,19 @@ def _size_tables(size: str, s: dict, c: dict, gt_samples: int) -> list[str]:
 
     rows = [[kind, f"{q[kind]['target_mse']:.3g}", spp(kind, "mitsuba"), spp(kind, "blender"),
              f"{q[kind]['mitsuba']['wall']:.2f}", f"{q[kind]['blender']['wall']:.2f}", f"**{q[kind]['ratio_wall']:.2f}**",
-             f"{q[kind]['ratio_cpu']:.2f}", f"{q[kind]['ref_mean']['mitsuba']:.4f} / {q[kind]['ref_mean']['blender']:.4f}",
+             f"{q[kind]['ratio_cpu']:.2f}", f"{q[kind]['fit']['blender']['spp'] / q[kind]['fit']['mitsuba']['spp']:.2f}",
+             f"{q[kind]['fit']['ratio_wall']:.2f}",
+             f"{q[kind]['ref_mean']['mitsuba']:.4f} / {q[kind]['ref_mean']['blender']:.4f}",
              f"{q[kind]['cross_ref_mse']:.3g}"] for kind in c["kinds"]]
     if "total" in q:
         t = q["total"]
         rows.append(["gt + color + ir", "", "", "", f"{t['mitsuba_wall']:.2f}", f"{t['blender_wall']:.2f}",
-                     f"**{t['ratio_wall']:.2f}**", f"{t['ratio_cpu']:.2f}", "", ""])
+                     f"**{t['ratio_wall']:.2f}**", f"{t['ratio_cpu']:.2f}", "", f"{t['fit']['ratio_wall']:.2f}", "", ""])
     L += _md(["image", "target MSE", "Mitsuba spp", "Blender spp", "Mitsuba s", "Blender s", "**Mitsuba / Blender**",
-              "CPU ratio", "ref mean M / B", "MSE between refs"], rows)
-    L += ["", ("(* extrapolated beyond the ladder; IR MSE on the linear pair clipped to full scale, colour on "
-               "uint8 / 255 at one fixed exposure)"), "",
+              "CPU ratio", "spp B / M (1/N fit)", "Mitsuba / Blender (1/N fit)", "ref mean M / B", "MSE between refs"], rows)
+    L += ["", ("(* extrapolated beyond the ladder. IR MSE on the linear pair clipped to full scale, colour on "
+               "uint8 / 255 at one fixed exposure. 1/N fit: each backend's per-sample variance v from all rungs "
+               "(MSE = v / N), so spp B / M = v_B / v_M; robust to one noisy rung)"), "",
           f"### {size}: per rung: MSE (reference noise removed), seconds, SGBM diffuse EPE px (valid fraction)", ""]
     rows = []
     for kind in c["kinds"]:
@@ -413,6 +456,20 @@ def tables(result: dict) -> str:
     return "\n".join(L)
 
 
+def resummarise(src: Path, json_out: Path, md_out: Path) -> int:
+    """Recompute equal quality, summaries and tables of a saved run (no rendering); write both."""
+    result = json.loads(src.read_text())
+    for size, c in result["sizes"].items():
+        for v in c["views"]:
+            v["equal_quality"] = {kind: equal_quality(v["ladders"][kind], c["target_spp"], c["spp"]) for kind in c["kinds"]}
+        result["summary"][size] = summarise(c["views"], c["kinds"], len(c["ladder"]))
+    md = tables(result)
+    json_out.write_text(json.dumps(result, indent=1))
+    md_out.write_text(md + "\n")
+    print(md)
+    return 0
+
+
 def _per_size(spec: str, n: int, cast=str) -> list:
     """'a;b' -> [a, b, b, ...] of length ``n`` (the last entry repeats for later sizes)."""
     parts = [cast(p) for p in spec.split(";") if p.strip()]
@@ -426,22 +483,26 @@ def main(argv=None) -> int:
     ap.add_argument("--views", type=int, default=1, help="views per scene")
     ap.add_argument("--sizes", default="640x360,1280x720")
     ap.add_argument("--spp", type=int, default=16, help="colour and IR spp of the equal-spp timing")
-    ap.add_argument("--ladder", default="2,4,8,16;4,8,16", help="spp rungs per size, ';' between sizes")
-    ap.add_argument("--ref-spp", default="64;32", help="reference spp per size, ';' between sizes")
+    ap.add_argument("--ladder", default="2,4,8,16;4,16", help="spp rungs per size, ';' between sizes")
+    ap.add_argument("--ref-spp", default="32;32", help="reference spp per size, ';' between sizes")
     ap.add_argument("--ladder-passes", default="ir,color;ir",
                     help="images with a quality ladder (ir, color), ';' between sizes")
-    ap.add_argument("--target-spp", type=int, default=8,
-                    help="target MSE = Mitsuba's at this rung (the nearest; mid-ladder, so Blender's spp is "
-                         "interpolated rather than extrapolated)")
+    ap.add_argument("--target-spp", default="8;4",
+                    help="target MSE = Mitsuba's at this rung (the nearest), ';' between sizes; mid-ladder, so "
+                         "Blender's spp is interpolated rather than extrapolated")
     ap.add_argument("--repeat", type=int, default=1, help="equal-spp timings: best of this many renders")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true", help="smoke run: 160x90, ladder 2,8, reference 32")
+    ap.add_argument("--from-json", metavar="PATH",
+                    help="render nothing: recompute the summary and tables from a saved run's per-view measurements")
     ap.add_argument("--json", default=str(HERE / "results" / "renderer.json"))
     ap.add_argument("--md", default=str(HERE / "results" / "renderer.md"))
     a = ap.parse_args(argv)
+    if a.from_json:
+        return resummarise(Path(a.from_json), Path(a.json), Path(a.md))
     if a.quick:
-        a.sizes, a.ladder, a.ref_spp, a.ladder_passes, a.spp, a.target_spp = "160x90", "2,8", "32", "ir,color", 8, 8
+        a.sizes, a.ladder, a.ref_spp, a.ladder_passes, a.spp, a.target_spp = "160x90", "2,8", "32", "ir,color", 8, "8"
 
     from hiss_gen.render import RenderSettings, get_renderer
     from hiss_gen.run.scene_job import make_scene
@@ -453,6 +514,7 @@ def main(argv=None) -> int:
     ladders = _per_size(a.ladder, len(sizes), lambda s: [int(x) for x in s.split(",")])
     refs = _per_size(a.ref_spp, len(sizes), int)
     kinds = _per_size(a.ladder_passes, len(sizes), lambda s: s.split(","))
+    targets = _per_size(a.target_spp, len(sizes), int)
     renderers = {name: get_renderer(name) for name in BACKENDS}
     from hiss_gen.render.mitsuba import load_mitsuba
 
@@ -465,6 +527,8 @@ def main(argv=None) -> int:
     recipes = a.recipes.split(",")
     scenes = [make_scene(recipes[i % len(recipes)], a.seed + i, rig0, a.views)[0] for i in range(a.scenes)]
     print(f"composed {len(scenes)} scene(s) in {time.perf_counter() - t_start:.1f} s", flush=True)
+    warm_up(renderers, scenes[0], settings)
+    print(f"warmed up at {time.perf_counter() - t_start:.1f} s", flush=True)
 
     result: dict = {"config": {**vars(a), "recipes": recipes}, "settings": settings.model_dump(mode="json"),
                     "sizes": {}, "summary": {}}
@@ -476,17 +540,20 @@ def main(argv=None) -> int:
             for view in scene.views:
                 t0 = time.perf_counter()
                 row = bench_view(renderers, scene, view, rig, settings, ladders[si], refs[si], kinds[si],
-                                 a.target_spp, seed=1000 * (a.seed + sc_i) + view.index, repeat=a.repeat)
+                                 targets[si], seed=1000 * (a.seed + sc_i) + view.index, repeat=a.repeat)
                 row.update(scene=sc_i, recipe=scene.recipe, objects=len(scene.objects))
                 views.append(row)
                 e = row["equal_spp"]
                 print(f"{size} scene {sc_i} ({scene.recipe}) view {view.index}: {time.perf_counter() - t0:.0f} s; "
-                      f"equal spp total M {e['mitsuba']['total']['wall']:.2f} s / B {e['blender']['total']['wall']:.2f} s"
+                      f"equal spp total M {e['mitsuba']['total']['wall'] - e['mitsuba']['total']['jit']:.2f} s / "
+                      f"B {e['blender']['total']['wall']:.2f} s"
                       + "".join(f"; {k} eq. quality M/B {q['ratio_m_over_b']:.2f}" for k, q in row["equal_quality"].items()),
                       flush=True)
         result["sizes"][size] = {"ladder": ladders[si], "ref_spp": refs[si], "kinds": kinds[si], "spp": a.spp,
-                                 "target_spp": a.target_spp, "views": views}
+                                 "target_spp": targets[si], "views": views}
         result["summary"][size] = summarise(views, kinds[si], len(ladders[si]))
+        Path(a.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(a.json).write_text(json.dumps(result, indent=1))  # partial: a long run keeps what it has
     result["n_views"] = len(scenes) * a.views
     result["versions"] = {name: {"version": r.version, "variant": r.variant} for name, r in renderers.items()}
     result["machine"] = {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),

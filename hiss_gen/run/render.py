@@ -209,7 +209,7 @@ def build_meta(scene, view, rig, job: SceneJob, cfg: RenderJobConfig, renderer, 
         "objects": objects,
         "renderer": {
             "name": renderer.name, "version": renderer.version, "variant": renderer.variant,
-            "spp_rgb": cfg.spp_rgb, "spp_ir": cfg.spp_ir,
+            "spp_rgb": cfg.spp_rgb, "spp_ir": cfg.spp_ir, "ir_integrator": cfg.ir_integrator,
         },
         "sgbm": sgbm_params(rig),
         "config_hash": cfg.frame_hash(),

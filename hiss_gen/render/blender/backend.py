@@ -100,6 +100,7 @@ class BlenderRenderer:
         self.device = device
         self.meshes = MeshCache()
         self.last_lighting: FrameLighting | None = None
+        self.last_color_exposure: float | None = None  # of the last colour pass (auto or fixed)
         self._cycles_device: str | None = None
         self._tmp = Path(tempfile.mkdtemp(prefix="hiss_blender_"))
 
@@ -229,6 +230,7 @@ class BlenderRenderer:
         bpy, cams = self._build(scene, view, "color", settings, lighting)
         img = _stack(self._render_camera(bpy, cams["color"], render_seed(rng), "color"), "Combined", "RGB")
         exposure = settings.color_exposure or auto_exposure(img, settings.color_key)
+        self.last_color_exposure = exposure
         return {"color": to_srgb8(img, exposure)}
 
     def render_ir_linear(self, scene: Scene, view: View, settings: RenderSettings, rng: np.random.Generator,

@@ -84,6 +84,7 @@ class MitsubaRenderer:
         self._variant = variant
         self.meshes = MeshCache()
         self.last_lighting: FrameLighting | None = None
+        self.last_color_exposure: float | None = None  # of the last colour pass (auto or fixed)
         self.last_variant: str | None = None
 
     # -- identity ----------------------------------------------------------------------------
@@ -195,6 +196,7 @@ class MitsubaRenderer:
         img = np.array(mi.render(s, spp=settings.spp_rgb, seed=_seed(rng)), dtype=np.float64)[..., :3]
         _release(s)
         exposure = settings.color_exposure or auto_exposure(img, settings.color_key)
+        self.last_color_exposure = exposure
         return {"color": to_srgb8(img, exposure)}
 
     def render_ir_linear(self, scene: Scene, view: View, settings: RenderSettings, rng: np.random.Generator,
