@@ -250,5 +250,7 @@ def render_dataset(cfg: RenderJobConfig, progress: bool = True, opts=None):
 
     # Bad camera / resolution / renderer values fail here, before anything is written.
     get_rig(cfg.camera, resolution=parse_resolution(cfg.resolution) if cfg.resolution else None)
-    get_renderer(cfg.renderer, **cfg.renderer_options())
+    renderer = get_renderer(cfg.renderer, **cfg.renderer_options())
+    if cfg.renderer == "blender":
+        _ = renderer.variant  # picks the device: --blender-device gpu without a GPU fails now
     return render_run(cfg, opts or RunOptions(), progress)

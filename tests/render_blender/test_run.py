@@ -89,6 +89,8 @@ def test_blend_out_is_a_loadable_scene(runs):
     (["--blend-out", "x.blend"], "--blend-out needs --renderer blender"),
     (["--renderer", "blender", "--blend-out", "x.png"], "must name a .blend"),
     (["--renderer", "blender", "--blender-device", "tpu"], "allowed: auto, cpu, gpu"),
+    pytest.param(["--renderer", "blender", "--blender-device", "gpu"], "finds no GPU", marks=pytest.mark.skipif(
+        __import__("shutil").which("nvidia-smi") is not None, reason="this machine may have a GPU")),
     (["--ir-integrator", "mnee"], "needs --renderer blender"),
     (["--renderer", "blender", "--ir-integrator", "mne"], "allowed: hiss_ir, path, mnee"),
 ])
