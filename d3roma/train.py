@@ -185,7 +185,8 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         sources = [parse_source(s) for s in args.data]
         if args.resume and [s.path for s in sources] != [s.path for s in cfg.data.sources]:
             changed.append("--data")
-        cfg.data.sources = sources
+        if not args.resume:  # resuming with the same --data keeps the saved sources' options
+            cfg.data.sources = sources
     for s in cfg.data.sources:
         # per-source options change what the run reads: like the others, fixed on --resume
         new = {}

@@ -56,11 +56,14 @@ def _mitsuba(**options) -> Renderer:
 def _blender(**options) -> Renderer:
     import importlib.util
 
+    hint = ("the 'blender' renderer needs Blender as a Python module (bpy 5.0, Python 3.11): "
+            "pip install 'hiss-gen[blender]' (about 820 MB), or make setup-blender")
     if importlib.util.find_spec("bpy") is None:
-        raise HissError(
-            "the 'blender' renderer needs Blender as a Python module (bpy 4.2+, Python 3.11 for "
-            "bpy 5.0): pip install 'hiss-gen[blender]' (about 820 MB), or make setup-blender"
-        )
+        raise HissError(hint)
+    try:
+        import bpy  # noqa: F401  (the wheel links X11/GL libraries a bare image may lack)
+    except ImportError as e:
+        raise HissError(f"{hint}; bpy is installed but cannot be imported: {e}") from None
     from hiss_gen.render.blender.backend import BlenderRenderer
 
     return BlenderRenderer(**options)

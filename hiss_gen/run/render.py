@@ -56,14 +56,22 @@ class RenderJobConfig(BaseModel):
             raise ValueError(f"split fractions must be >= 0 and sum > 0, got {v}")
         return v
 
-    def frame_hash(self) -> str:
-        """sha256 (16 hex) of the fields that change frame content."""
+    def hashed_fields(self) -> dict:
+        """The fields that change frame content (the manifest's ``config``, and the hash)."""
         keys = ("recipes", "views_per_scene", "camera", "resolution", "spp_rgb", "spp_ir",
                 "seed", "renderer", "ir_noise", "splits")
-        # added after the first release: enters the hash only when not the default, so the
-        # frames of earlier runs stay complete
-        extra = {"ir_integrator": self.ir_integrator} if self.ir_integrator != "hiss_ir" else {}
-        d = {k: getattr(self, k) for k in keys} | extra
+        d = {k: getattr(self, k) for k in keys}
+        # added after the first release: they enter only when not the default, so the frames of
+        # earlier (Mitsuba, hiss_ir) runs stay complete
+        if self.ir_integrator != "hiss_ir":
+            d["ir_integrator"] = self.ir_integrator
+        if self.renderer == "blender":
+            d["blender_device"] = self.blender_device  # Cycles CPU and GPU differ in the last bits
+        return d
+
+    def frame_hash(self) -> str:
+        """sha256 (16 hex) of :meth:`hashed_fields` (and the camera file's bytes)."""
+        d = self.hashed_fields()
         if self.camera.endswith((".yaml", ".yml")) and Path(self.camera).is_file():
             d["camera_file"] = hashlib.sha256(Path(self.camera).read_bytes()).hexdigest()
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
@@ -97,13 +105,16 @@ class RenderJobConfig(BaseModel):
         return self
 
     def blend_path(self, scene_id: str, scene_index: int, view: int) -> Path | None:
-        """Where to save the inspection .blend of a frame, or None (see ``blend_out``)."""
+        """Where to save the inspection .blend of a frame, or None (see ``blend_out``): a path
+        with ``{scene}`` saves that view of every scene, with ``{view}`` every view of those
+        scenes; without them only scene 0, view 0."""
         if self.blend_out is None:
             return None
         s = str(self.blend_out)
-        if "{scene}" in s or "{view}" in s:
+        every_scene, every_view = "{scene}" in s, "{view}" in s
+        if (scene_index == 0 or every_scene) and (view == 0 or every_view):
             return Path(s.replace("{scene}", scene_id).replace("{view}", str(view)))
-        return self.blend_out if (scene_index, view) == (0, 0) else None
+        return None
 
     def renderer_options(self) -> dict:
         """Keyword options of ``get_renderer(self.renderer, ...)``."""
@@ -120,7 +131,8 @@ class RenderJobConfig(BaseModel):
                 seed=args.seed, renderer=args.renderer, threads=args.threads,
                 ir_noise=not args.no_ir_noise, ir_integrator=args.ir_integrator,
                 blender_device=args.blender_device,
-                blend_out=Path(args.blend_out) if args.blend_out else None,
+                # absolute: workers (and Ray nodes) may run elsewhere
+                blend_out=Path(args.blend_out).absolute() if args.blend_out else None,
             )
         except ValidationError as e:
             msgs = [f"{'.'.join(map(str, err['loc'])) or 'options'}: {err['msg'].removeprefix('Value error, ')}"
@@ -209,7 +221,8 @@ def build_meta(scene, view, rig, job: SceneJob, cfg: RenderJobConfig, renderer, 
         "objects": objects,
         "renderer": {
             "name": renderer.name, "version": renderer.version, "variant": renderer.variant,
-            "spp_rgb": cfg.spp_rgb, "spp_ir": cfg.spp_ir, "ir_integrator": cfg.ir_integrator,
+            "spp_rgb": cfg.spp_rgb, "spp_ir": cfg.spp_ir,
+            "ir_integrator": getattr(renderer, "last_ir_integrator", None) or cfg.ir_integrator,
         },
         "sgbm": sgbm_params(rig),
         "config_hash": cfg.frame_hash(),
@@ -239,6 +252,17 @@ def render_view(scene, view, rig, renderer, settings, rng, timings: dict) -> dic
     return frame
 
 
+def _check_writable(folder: Path, option: str) -> None:
+    """Fail (ConfigError) unless ``folder`` exists and is writable, or can be created."""
+    import os
+
+    probe = folder
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    if not probe.is_dir() or not os.access(probe, os.W_OK):
+        raise ConfigError(f"{option}: cannot write into {folder} ({probe} is not a writable folder)")
+
+
 def render_dataset(cfg: RenderJobConfig, progress: bool = True, opts=None):
     """Render (or resume) the run described by ``cfg`` with run options ``opts``
     (:class:`hiss_gen.run.dataset_run.RunOptions`: layout, workers, executor, retries).
@@ -250,7 +274,20 @@ def render_dataset(cfg: RenderJobConfig, progress: bool = True, opts=None):
 
     # Bad camera / resolution / renderer values fail here, before anything is written.
     get_rig(cfg.camera, resolution=parse_resolution(cfg.resolution) if cfg.resolution else None)
-    renderer = get_renderer(cfg.renderer, **cfg.renderer_options())
     if cfg.renderer == "blender":
-        _ = renderer.variant  # picks the device: --blender-device gpu without a GPU fails now
+        # resolve --blender-device auto here, once: the device enters the frame hash, so a
+        # resume on a machine that would pick the other device does not mix CPU and GPU frames
+        # (and 'gpu' without a GPU fails before anything is written)
+        import importlib.util
+
+        if importlib.util.find_spec("bpy") is None:
+            get_renderer("blender")  # the install hint
+        from hiss_gen.render.blender.backend import probe_variant
+
+        variant = probe_variant(cfg.blender_device)  # in a child: this process stays bpy-free
+        cfg = cfg.model_copy(update={"blender_device": "gpu" if variant.startswith("cycles-gpu") else "cpu"})
+        if cfg.blend_out is not None:
+            _check_writable(cfg.blend_out.parent, "--blend-out")
+    else:
+        get_renderer(cfg.renderer, **cfg.renderer_options())
     return render_run(cfg, opts or RunOptions(), progress)

@@ -75,14 +75,20 @@ def render_scene_job(job: dict) -> dict:
     rendered = 0
     for view in scene.views:
         prefix = frame_prefix(out, sj.split, scene.scene_id, view.support, view.index)
+        settings = settings_base.model_copy(update={"seed": frame_seed(cfg.seed, sj.index, view.index)})
+        blend = cfg.blend_path(scene.scene_id, sj.index, view.index)
         if is_complete(prefix, h):
             import json
 
             meta = json.loads((prefix.parent / f"{prefix.name}_meta.json").read_text())
             frames.append(frame_record(out, prefix, meta))
+            if blend is not None and not blend.is_file() and "lighting" in meta:
+                # resumed after the frame but before its .blend: the frame's own lighting
+                from hiss_gen.render.lighting import FrameLighting
+
+                renderer.save_blend(scene, view, settings, FrameLighting(**meta["lighting"]), blend)
             continue
         rng = view_rng(cfg.seed, sj.index, view.index)
-        settings = settings_base.model_copy(update={"seed": frame_seed(cfg.seed, sj.index, view.index)})
         frame = render_view(scene, view, rig, renderer, settings, rng, timings)
         extra = {}
         lighting = getattr(renderer, "last_lighting", None)
@@ -95,7 +101,6 @@ def render_scene_job(job: dict) -> dict:
         timings["writing"] = timings.get("writing", 0.0) + time.perf_counter() - t0
         frames.append(frame_record(out, prefix, meta, cls))
         rendered += 1
-        blend = cfg.blend_path(scene.scene_id, sj.index, view.index)
         if blend is not None:
             renderer.save_blend(scene, view, settings, renderer.last_lighting, blend)
     # the scene JSON re-renders every frame; written after them, atomically
@@ -118,9 +123,7 @@ def render_run(cfg, opts, progress: bool = True):
         threads = max(1, (os.cpu_count() or 1) // opts.workers)  # K renderers share the cores
     for j in jobs:
         j["threads"] = threads
-    keys = ("recipes", "views_per_scene", "camera", "resolution", "spp_rgb", "spp_ir", "seed",
-            "renderer", "ir_noise", "splits")
-    config = {k: getattr(cfg, k) for k in keys}
+    config = cfg.hashed_fields()
     opts.progress = progress
     return run_dataset(cfg.out, jobs, render_scene_job, config=config, config_hash=cfg.frame_hash(),
                        base_seed=cfg.seed, opts=opts)

@@ -159,7 +159,10 @@ def test_cli_trains_and_resumes(tmp_path, data, capsys):
     assert "--split of" in capsys.readouterr().err
     assert main(["--out", str(out), "--resume", "--fxb", "99.5", "--no-progress"]) == 2
     assert "--fxb of" in capsys.readouterr().err
-    assert read_meta(out)["step"] == 3  # refused runs trained nothing
+    # the same --data again on resume keeps the saved sources' options (not parse defaults)
+    assert main(["--out", str(out), "--resume", "--data", str(data / "shards"), "--max-steps", "4",
+                 "--no-progress"]) == 0
+    assert read_meta(out)["step"] == 4  # refused runs trained nothing
 
 
 @pytest.mark.parametrize("extra,message", [

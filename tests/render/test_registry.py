@@ -29,7 +29,7 @@ def test_import_never_loads_bpy():
 
     code = ("import sys, hiss_gen, hiss_gen.render, hiss_gen.render.blender, hiss_gen.run.render; "
             "from hiss_gen.render import get_renderer; get_renderer('mitsuba'); "
-            "assert 'bpy' not in sys.modules, 'bpy imported'")
+            "assert sys.modules.get('bpy') is None, 'bpy imported'")
     subprocess.run([sys.executable, "-c", code], check=True)
 
 

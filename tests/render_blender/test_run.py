@@ -32,7 +32,7 @@ def test_same_seed_same_bytes_any_thread_count(blender, rig64):
 def test_variant_names_the_device(blender):
     assert blender.name == "blender"
     assert blender.variant.startswith("cycles-")
-    assert blender.version.startswith(("4.", "5."))
+    assert blender.version.startswith("5.")
 
 
 def _hiss(*args, cwd=None):
@@ -92,9 +92,29 @@ def test_blend_out_is_a_loadable_scene(runs):
     pytest.param(["--renderer", "blender", "--blender-device", "gpu"], "finds no GPU", marks=pytest.mark.skipif(
         __import__("shutil").which("nvidia-smi") is not None, reason="this machine may have a GPU")),
     (["--ir-integrator", "mnee"], "needs --renderer blender"),
+    (["--renderer", "blender", "--blend-out", "{tmp}/a_file/x.blend"], "cannot write into"),
     (["--renderer", "blender", "--ir-integrator", "mne"], "allowed: hiss_ir, path, mnee"),
 ])
 def test_bad_options_exit_2_and_write_nothing(tmp_path, args, needle):
+    (tmp_path / "a_file").write_text("not a folder")
+    args = [a.replace("{tmp}", str(tmp_path)) for a in args]
     r = _hiss("render", "--scenes", "1", "--out", str(tmp_path / "out"), *args)
     assert r.returncode == 2 and needle in r.stderr, r.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_blend_path_templates():
+    from pathlib import Path
+
+    from hiss_gen.run.render import RenderJobConfig
+
+    def saved(path):
+        cfg = RenderJobConfig(renderer="blender", blend_out=Path(path))
+        return [(i, v) for i in range(2) for v in range(2) if cfg.blend_path(f"s{i}", i, v) is not None]
+
+    assert saved("/x/f.blend") == [(0, 0)]
+    assert saved("/x/{scene}.blend") == [(0, 0), (1, 0)]
+    assert saved("/x/v{view}.blend") == [(0, 0), (0, 1)]
+    assert saved("/x/{scene}_{view}.blend") == [(0, 0), (0, 1), (1, 0), (1, 1)]
+    cfg = RenderJobConfig(renderer="blender", blend_out=Path("/x/{scene}_{view}.blend"))
+    assert cfg.blend_path("kitchen_000001", 1, 2) == Path("/x/kitchen_000001_2.blend")

@@ -13,6 +13,7 @@ import contextlib
 import os
 import shutil
 import tempfile
+import weakref
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -83,6 +84,28 @@ def _channel(ch: dict[str, np.ndarray], name: str) -> np.ndarray:
     return ch[name].astype(np.float64)
 
 
+def probe_variant(device: str = "auto") -> str:
+    """The variant (``cycles-cpu`` / ``cycles-gpu-<backend>``) a :class:`BlenderRenderer` with
+    ``device`` would render with, found in a child process: importing bpy into a process that
+    then starts worker processes breaks their own import of it (measured: "No module named
+    '_bpy'"), and holds about 400 MB (and a GPU context) for nothing. Raises HissError with the
+    child's message when bpy cannot be imported or the device is not there."""
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom hiss_gen.errors import HissError\n"
+            "try:\n    import bpy  # noqa: F401\nexcept ImportError as e:\n"
+            "    sys.exit(f'Blender (bpy) is installed but cannot be imported: {e}')\n"
+            "from hiss_gen.render.blender.backend import BlenderRenderer\n"
+            "try:\n    print(BlenderRenderer(sys.argv[1]).variant)\n"
+            "except HissError as e:\n    sys.exit(str(e))\n")
+    r = subprocess.run([sys.executable, "-c", code, device], capture_output=True, text=True)
+    lines = [x for x in r.stdout.splitlines() if x.startswith("cycles-")]
+    if r.returncode != 0 or not lines:
+        raise HissError((r.stderr.strip().splitlines() or ["probing Blender failed"])[-1])
+    return lines[-1]
+
+
 class BlenderRenderer:
     """Blender Cycles backend (``get_renderer("blender")``).
 
@@ -102,10 +125,9 @@ class BlenderRenderer:
         self.last_lighting: FrameLighting | None = None
         self.last_color_exposure: float | None = None  # of the last colour pass (auto or fixed)
         self._cycles_device: str | None = None
-        self._tmp = Path(tempfile.mkdtemp(prefix="hiss_blender_"))
-
-    def __del__(self):
-        shutil.rmtree(getattr(self, "_tmp", ""), ignore_errors=True)
+        self.last_ir_integrator: str | None = None  # the IR glass model of the last IR pass
+        self._tmp = Path(tempfile.mkdtemp(prefix="hiss_blender_"))  # EXRs, deleted once read
+        weakref.finalize(self, shutil.rmtree, str(self._tmp), True)
 
     # -- identity ----------------------------------------------------------------------------
     @property
@@ -221,7 +243,8 @@ class BlenderRenderer:
         inst = np.where(valid, inst, 0).astype(np.uint16)
         cls = np.where(valid, cls, 0).astype(np.uint8)
         albedo = _stack(ch, "Diffuse Color", "RGB")
-        direct = _stack(ch, "Diffuse Direct", "RGB") * albedo  # Cycles stores lighting / colour
+        # Cycles stores the diffuse lighting divided by the colour; emitters seen directly apart
+        direct = _stack(ch, "Diffuse Direct", "RGB") * albedo + _stack(ch, "Emission", "RGB")
         depth = np.where(valid, z, 0.0).astype(np.float32)
         return {"depth": depth, "normal": normal, "instance": inst, "cls": cls,
                 "rgb": gt_rgb(direct, albedo, valid, settings)}
@@ -244,6 +267,7 @@ class BlenderRenderer:
 
     def _ir_linear(self, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
         bpy, cams = self._build(scene, view, "ir", settings, lighting)
+        self.last_ir_integrator = settings.ir_integrator
         out = {}
         for key, cam in (("ir_l", "ir_left"), ("ir_r", "ir_right")):
             img = _stack(self._render_camera(bpy, cams[cam], render_seed(rng), cam), "Combined", "RGB")
@@ -261,8 +285,13 @@ class BlenderRenderer:
         bpy, _ = self._build(scene, view, "color", settings, lighting, inspect=True)
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.blend")
-        with quiet_fd(1):
-            bpy.ops.wm.save_as_mainfile(filepath=str(tmp), copy=True, compress=True)
-        os.replace(tmp, path)
+        # an atomic-write temp name (hiss_gen.io's pattern), which resume clean-up removes
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.stem + ".tmp", suffix=".blend")
+        os.close(fd)
+        try:
+            with quiet_fd(1):
+                bpy.ops.wm.save_as_mainfile(filepath=tmp, copy=True, compress=True)
+            os.replace(tmp, path)
+        finally:
+            Path(tmp).unlink(missing_ok=True)
         return path

@@ -30,8 +30,8 @@ strength scaled by 1 / cos^3. Emission shaders and the world background are radi
 
 Conventions: OpenCV cameras; Blender cameras look down their -z with +y up, so R_bl = R_cv @
 diag(1, -1, -1); horizontal sensor fit with lens = fx * sensor_width / W; shift_x = (W/2 - 0.5 -
-cx) / W and shift_y = (cy - (H/2 - 0.5)) / W (shifts are fractions of the larger side; verified to
-1e-6 px on a tilted plane). Meshes are world-space copies of the renderer-neutral arrays
+cx) / W and shift_y = (cy - (H/2 - 0.5)) / W (with a horizontal fit both shifts are fractions of
+the width; verified to 1e-6 m of depth on tilted planes, landscape and portrait). Meshes are world-space copies of the renderer-neutral arrays
 (:mod:`hiss_gen.render.meshes`) with their vertex normals as custom normals.
 """
 
@@ -53,7 +53,7 @@ PASS_NAMES: tuple[str, ...] = ("gt", "color", "ir")
 SENSOR_WIDTH_MM = 36.0
 NEAR_CLIP = 0.01
 GT_FILTER_WIDTH = 0.01  # px: Cycles' minimum; every sample within 0.005 px of the pixel centre
-SPHERE_SUBDIVISIONS = 5  # icosphere for analytic spheres: sagitta < 1e-4 x radius
+SPHERE_SUBDIVISIONS = 5  # icosphere for analytic spheres: sagitta about 3e-4 x radius
 _CV_TO_BL = np.diag([1.0, -1.0, -1.0, 1.0])
 
 
@@ -75,8 +75,9 @@ def camera_params(k: CameraIntrinsics) -> dict:
         "sensor_fit": "HORIZONTAL",
         "sensor_width": SENSOR_WIDTH_MM,
         "lens": k.fx * SENSOR_WIDTH_MM / k.width,
-        "shift_x": (k.width / 2 - 0.5 - k.cx) / max(k.width, k.height),
-        "shift_y": (k.cy - (k.height / 2 - 0.5)) / max(k.width, k.height),
+        # horizontal sensor fit: both shifts are fractions of the width
+        "shift_x": (k.width / 2 - 0.5 - k.cx) / k.width,
+        "shift_y": (k.cy - (k.height / 2 - 0.5)) / k.width,
         "clip_start": NEAR_CLIP,
         "clip_end": 1.0e4,
     }
@@ -186,14 +187,14 @@ def add_lights(bpy, lighting: FrameLighting, pass_name: str, ir_scale: float) ->
         elif gain > 0:
             kind = "POINT" if light.kind == "point" else "SPOT"
             bl, _ = _delta_light(bpy, key, kind, m, gain, colour)
-            if kind == "SPOT":
-                bl.spot_size = math.radians(2 * SPOT_CUTOFF_DEG)
+            if kind == "SPOT":  # Mitsuba's falloff is linear in angle, Blender's blend a
+                bl.spot_size = math.radians(2 * SPOT_CUTOFF_DEG)  # smoothstep: close, not equal
                 bl.spot_blend = (SPOT_CUTOFF_DEG - SPOT_BEAM_DEG) / SPOT_CUTOFF_DEG
     world = bpy.data.worlds.new("world")
     bpy.context.scene.world = world
     world.use_nodes = True
     bg = world.node_tree.nodes["Background"]
-    sky = lighting.sky_radiance * (ir_scale if ir else 1.0) if pass_name != "gt" else 0.0
+    sky = lighting.sky_radiance * (ir_scale if ir else 1.0)  # gt too, as Mitsuba's gt_rgb
     sky_rgb = (1.0, 1.0, 1.0) if ir else lighting.sky_rgb
     bg.inputs["Color"].default_value = (*[float(c) for c in sky_rgb], 1.0)
     bg.inputs["Strength"].default_value = float(sky)
@@ -239,7 +240,7 @@ def add_projector(bpy, scene: Scene, view: View, lighting: FrameLighting, causti
     nt.links.new(u, uv.inputs["X"])
     nt.links.new(v, uv.inputs["Y"])
     tex = nt.nodes.new("ShaderNodeTexImage")
-    tex.image = new_image(bpy, "projector_pattern", pattern)
+    tex.image = new_image(bpy, "projector_pattern", pattern, top_at_v1=True)  # v = 0.5 + y_up / ...
     tex.interpolation = "Closest"  # crisp dots, as Mitsuba's nearest filter
     tex.extension = "CLIP"  # no light outside the pattern
     nt.links.new(uv.outputs[0], tex.inputs["Vector"])
@@ -303,6 +304,7 @@ def configure_cycles(bpy, pass_name: str, settings, spp: int, device: str) -> No
         vl.use_pass_normal = True
         vl.use_pass_diffuse_color = True
         vl.use_pass_diffuse_direct = True
+        vl.use_pass_emit = True  # light panels seen directly, as Mitsuba's gt shading
         for name in (AOV_INSTANCE, AOV_CLASS):
             aov = vl.aovs.add()
             aov.name = name
@@ -345,7 +347,7 @@ def build_scene(bpy, scene: Scene, view: View, pass_name: str, settings, lightin
     caustics = pass_name == "ir" and ir_caustics(settings)
     for key, ref, to_world, scale, material, inst, cls in scene_shapes(scene):
         mat = build_material(bpy, key, material, pass_name, images, instance=inst, cls=cls,
-                             shadow_through_glass=settings.ir_integrator == "hiss_ir")
+                             ir_glass=settings.ir_integrator)
         textured = material.texture is not None and material.bsdf in ("diffuse", "plastic")
         period = material.texture.scale if textured else None
         obj = _shape(bpy, key, ref, to_world, scale, mat, meshes, period)

@@ -65,16 +65,20 @@ def _rough(alpha: float) -> float:
     return math.sqrt(max(float(alpha), 0.0))
 
 
-def new_image(bpy, name: str, img: np.ndarray):
-    """A packed float image datablock from ``img`` (H, W) or (H, W, 3) linear values, row 0 = top
-    (Blender stores rows bottom-up). Non-Color, so no transform is applied on lookup."""
+def new_image(bpy, name: str, img: np.ndarray, top_at_v1: bool):
+    """A packed float image datablock from ``img`` (H, W) or (H, W, 3) linear values.
+
+    Blender looks up row ``v * H`` counting from its first stored row. ``top_at_v1``: array row
+    0 at v = 1 (an image shown upright, the projector slide); else at v = 0, as Mitsuba's bitmap
+    (surface textures, so both backends put a texture the same way round). Non-Color: no
+    transform on lookup."""
     img = np.asarray(img, dtype=np.float32)
     h, w = img.shape[:2]
     rgba = np.ones((h, w, 4), dtype=np.float32)
     rgba[..., :3] = img[..., None] if img.ndim == 2 else img[..., :3]
     im = bpy.data.images.new(name, w, h, float_buffer=True, alpha=False)
     im.colorspace_settings.name = "Non-Color"
-    im.pixels.foreach_set(np.ascontiguousarray(rgba[::-1]).ravel())
+    im.pixels.foreach_set(np.ascontiguousarray(rgba[::-1] if top_at_v1 else rgba).ravel())
     im.update()
     im.pack()
     return im
@@ -92,7 +96,7 @@ class ImageCache:
         if key not in self._items:
             img = texture_image(tex)
             data = img if ir_albedo is None else ir_texture(img, ir_albedo)
-            self._items[key] = new_image(self.bpy, f"tex_{len(self._items):03d}", data)
+            self._items[key] = new_image(self.bpy, f"tex_{len(self._items):03d}", data, top_at_v1=False)
         return self._items[key]
 
 
@@ -112,44 +116,6 @@ def _principled(t: _Tree, **inputs):
     for k, v in inputs.items():
         t.set(n, k, v)
     return n.outputs[0]
-
-
-def _thin_glass(t: _Tree, m: Material, tint):
-    """Thin dielectric slab: reflect with 2R/(1+R) (R the Fresnel reflectance), else pass
-    straight through (Transparent BSDF: shadow rays cross it too, so dots show behind it)."""
-    fres = t.node("ShaderNodeFresnel", IOR=float(m.ior))
-    num = t.node("ShaderNodeMath")
-    num.operation = "MULTIPLY"
-    t.link(fres.outputs[0], num.inputs[0])
-    num.inputs[1].default_value = 2.0
-    den = t.node("ShaderNodeMath")
-    den.operation = "ADD"
-    t.link(fres.outputs[0], den.inputs[0])
-    den.inputs[1].default_value = 1.0
-    fac = t.node("ShaderNodeMath")
-    fac.operation = "DIVIDE"
-    t.link(num.outputs[0], fac.inputs[0])
-    t.link(den.outputs[0], fac.inputs[1])
-    mix = t.node("ShaderNodeMixShader")
-    t.link(fac.outputs[0], mix.inputs[0])
-    t.link(t.node("ShaderNodeBsdfTransparent", Color=tint).outputs[0], mix.inputs[1])
-    glossy = t.node("ShaderNodeBsdfGlossy")
-    glossy.distribution = "GGX"
-    t.set(glossy, "Roughness", _rough(m.roughness))
-    t.set(glossy, "Color", _grey(1.0))
-    t.link(glossy.outputs[0], mix.inputs[2])
-    return mix.outputs[0]
-
-
-def _ir_blend(t: _Tree, shader, m: Material):
-    """Glass and metal scatter a little near-IR diffusely: mix in white diffuse by ir_albedo."""
-    if m.ir_albedo < IR_BLEND_MIN:
-        return shader
-    mix = t.node("ShaderNodeMixShader")
-    mix.inputs[0].default_value = float(m.ir_albedo)
-    t.link(shader, mix.inputs[1])
-    t.link(t.node("ShaderNodeBsdfDiffuse", Color=_grey(1.0)).outputs[0], mix.inputs[2])
-    return mix.outputs[0]
 
 
 def _math(t: _Tree, op: str, a, b=None, c=None):
@@ -185,6 +151,41 @@ def _outside_fresnel(t: _Tree, ior: float):
     return _math(t, "MULTIPLY", _math(t, "MULTIPLY", a, b), 0.5)
 
 
+def _thin_glass(t: _Tree, m: Material, tint, shadows: bool = True):
+    """Thin dielectric slab (Mitsuba's ``thindielectric``): reflect with 2R/(1+R), R the Fresnel
+    reflectance at the outside angle (the same from either face), else pass straight through
+    (Transparent BSDF, so shadow rays cross it too). ``shadows=False``: opaque to shadow rays,
+    as a plain path tracer's delta BSDF (the IR "path" model)."""
+    r = _outside_fresnel(t, float(m.ior))
+    fac = _math(t, "DIVIDE", _math(t, "MULTIPLY", r, 2.0), _math(t, "ADD", r, 1.0))
+    mix = t.node("ShaderNodeMixShader")
+    t.link(fac, mix.inputs[0])
+    t.link(t.node("ShaderNodeBsdfTransparent", Color=tint).outputs[0], mix.inputs[1])
+    glossy = t.node("ShaderNodeBsdfGlossy")
+    glossy.distribution = "GGX"
+    t.set(glossy, "Roughness", _rough(m.roughness))
+    t.set(glossy, "Color", _grey(1.0))
+    t.link(glossy.outputs[0], mix.inputs[2])
+    if shadows:
+        return mix.outputs[0]
+    block = t.node("ShaderNodeMixShader")
+    t.link(t.node("ShaderNodeLightPath").outputs["Is Shadow Ray"], block.inputs[0])
+    t.link(mix.outputs[0], block.inputs[1])
+    t.link(t.node("ShaderNodeBsdfDiffuse", Color=_grey(0.0)).outputs[0], block.inputs[2])
+    return block.outputs[0]
+
+
+def _ir_blend(t: _Tree, shader, m: Material):
+    """Glass and metal scatter a little near-IR diffusely: mix in white diffuse by ir_albedo."""
+    if m.ir_albedo < IR_BLEND_MIN:
+        return shader
+    mix = t.node("ShaderNodeMixShader")
+    mix.inputs[0].default_value = float(m.ir_albedo)
+    t.link(shader, mix.inputs[1])
+    t.link(t.node("ShaderNodeBsdfDiffuse", Color=_grey(1.0)).outputs[0], mix.inputs[2])
+    return mix.outputs[0]
+
+
 def _shadow_straight_through(t: _Tree, shader, m: Material, tint: float):
     """Shadow rays cross the glass straight, attenuated at each interface by the Fresnel
     transmittance 1 - R at the outside angle (times the tint, and the part not scattered
@@ -208,12 +209,13 @@ def _aov(t: _Tree, name: str, value: float):
 
 
 def build_material(bpy, name: str, m: Material, pass_name: str, images: ImageCache, *,
-                   instance: int = 0, cls: int = 0, shadow_through_glass: bool = False):
+                   instance: int = 0, cls: int = 0, ir_glass: str = "hiss_ir"):
     """A new Blender material for ``m`` in ``pass_name`` ("gt", "color" or "ir").
 
     ``instance``/``cls`` are written to the ``inst``/``cls`` AOVs in the "gt" pass;
-    ``shadow_through_glass``: (IR) thick glass lets shadow rays through with its Fresnel
-    transmittance (:func:`_shadow_straight_through`)."""
+    ``ir_glass`` (the IR glass model, ``RenderSettings.ir_integrator``): "hiss_ir" lets shadow
+    rays cross thick glass with its Fresnel transmittance (:func:`_shadow_straight_through`),
+    "path" makes thin glass opaque to them too, "mnee" leaves glass to Cycles' MNEE."""
     if pass_name not in PASS_MATERIALS:
         raise unknown_name("material pass", pass_name, PASS_MATERIALS)
     mat = bpy.data.materials.new(name)
@@ -236,12 +238,12 @@ def build_material(bpy, name: str, m: Material, pass_name: str, images: ImageCac
     elif m.bsdf == "dielectric":
         tint = _grey(float(np.max(m.tint))) if ir else _rgba(m.tint)
         if m.thin:
-            shader = _thin_glass(t, m, tint)
+            shader = _thin_glass(t, m, tint, shadows=not (ir and ir_glass == "path"))
         else:
             shader = _principled(t, **{"Base Color": tint, "Roughness": _rough(m.roughness),
                                        "IOR": float(m.ior), "Transmission Weight": 1.0})
         shader = _ir_blend(t, shader, m) if ir else shader
-        if ir and shadow_through_glass and not m.thin:  # thin glass: Transparent BSDF already
+        if ir and ir_glass == "hiss_ir" and not m.thin:  # thin glass: Transparent BSDF already
             shader = _shadow_straight_through(t, shader, m, float(np.max(m.tint)))
     elif m.bsdf == "conductor":
         if ir:

@@ -85,6 +85,7 @@ class MitsubaRenderer:
         self.meshes = MeshCache()
         self.last_lighting: FrameLighting | None = None
         self.last_color_exposure: float | None = None  # of the last colour pass (auto or fixed)
+        self.last_ir_integrator: str | None = None  # the IR integrator the last IR pass ran
         self.last_variant: str | None = None
 
     # -- identity ----------------------------------------------------------------------------
@@ -212,7 +213,9 @@ class MitsubaRenderer:
         return self._ir_linear(mi, scene, view, settings, rng, lighting)
 
     def _ir_linear(self, mi, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
-        from hiss_gen.render.mitsuba.compile import sensor_index
+        from hiss_gen.render.mitsuba.compile import ir_integrator_for, sensor_index
+
+        self.last_ir_integrator = ir_integrator_for(mi, settings)  # scalar variants: 'path'
 
         s = self._load(mi, scene, view, "ir", settings, lighting)
         out = {}
