@@ -63,7 +63,11 @@ def test_cli_writes_the_same_layout_and_metadata(runs):
            for name, d in out.items()}
     assert rel["mitsuba"] == rel["blender"] and any(p.endswith("_depth.exr") for p in rel["blender"])
     metas = {name: json.loads(next(d.rglob("*_meta.json")).read_text()) for name, d in out.items()}
-    assert set(metas["mitsuba"]) == set(metas["blender"])
+    def keys(d, prefix=""):
+        return {prefix + k for k in d} | {x for k, v in d.items() if isinstance(v, dict) and k != "objects"
+                                          for x in keys(v, prefix + k + ".")}
+
+    assert keys(metas["mitsuba"]) == keys(metas["blender"])
     assert metas["blender"]["renderer"]["name"] == "blender"
     assert metas["blender"]["renderer"]["variant"].startswith("cycles-")
     assert metas["mitsuba"]["lighting"] == metas["blender"]["lighting"]  # one lighting draw per frame
