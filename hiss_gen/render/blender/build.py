@@ -4,9 +4,9 @@
 state leaks between passes or frames. Passes, as the Mitsuba backend's:
 
 * ``gt``: left IR camera, every sample through the pixel centre (a 0.01 px Gaussian filter), every
-  shape diffuse (:func:`hiss_gen.render.shading.gt_albedo`), direct light only (no bounces);
-  passes Depth (planar z), Normal (world), diffuse colour and direct, and the ``inst``/``cls``
-  AOVs.
+  shape diffuse (:func:`hiss_gen.render.shading.gt_albedo`), direct light only (no bounces),
+  daylight included; passes Depth (planar z), Normal (world), diffuse colour and direct, Emission
+  (light panels seen directly), and the ``inst``/``cls`` AOVs.
 * ``color``: colour camera, true materials, room lights and daylight, ``settings.bounces``.
 * ``ir``: cameras ``ir_left`` and ``ir_right``, IR materials, room lights scaled to the IR
   ambient, and the projector: a spot light (radius 0) whose emission colour is the dot pattern,
@@ -20,7 +20,7 @@ state leaks between passes or frames. Passes, as the Mitsuba backend's:
   - ``"mnee"``: Cycles' MNEE shadow caustics (projector = caustic light, thick glass = casters,
     every other shape a receiver): truly refracted dots, but measured to reach through solid
     glass (2 interfaces) and hardly through a cup's 4 (see bench/RESULTS.md);
-  - ``"path"``: neither (glass shadows the dots, as a plain path tracer).
+  - ``"path"``: neither (glass, thin glass too, shadows the dots, as a plain path tracer).
 
 Radiometry, measured against Mitsuba (tests/render_blender): a Blender point or spot light of
 power E (W) has radiant intensity E / (4 pi) per unit colour, so a Mitsuba point/spot of the same
@@ -31,8 +31,9 @@ strength scaled by 1 / cos^3. Emission shaders and the world background are radi
 Conventions: OpenCV cameras; Blender cameras look down their -z with +y up, so R_bl = R_cv @
 diag(1, -1, -1); horizontal sensor fit with lens = fx * sensor_width / W; shift_x = (W/2 - 0.5 -
 cx) / W and shift_y = (cy - (H/2 - 0.5)) / W (with a horizontal fit both shifts are fractions of
-the width; verified to 1e-6 m of depth on tilted planes, landscape and portrait). Meshes are world-space copies of the renderer-neutral arrays
-(:mod:`hiss_gen.render.meshes`) with their vertex normals as custom normals.
+the width; verified to 1e-6 m of depth on tilted planes, landscape and portrait). Meshes are
+world-space copies of the renderer-neutral arrays (:mod:`hiss_gen.render.meshes`) with their
+vertex normals as custom normals.
 """
 
 from __future__ import annotations
