@@ -23,10 +23,8 @@ import numpy as np
 
 from hiss_gen.errors import HissError, unknown_name
 from hiss_gen.render.lighting import FrameLighting, sample_lighting  # noqa: F401
-from hiss_gen.render.settings import RenderSettings  # noqa: F401
+from hiss_gen.render.settings import PASSES, RenderSettings  # noqa: F401
 from hiss_gen.spec import Scene, View
-
-PASSES: tuple[str, ...] = ("gt", "color", "ir")
 
 
 @runtime_checkable

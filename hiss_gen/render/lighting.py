@@ -111,6 +111,19 @@ def sample_lighting(scene: Scene, rng: np.random.Generator, settings) -> FrameLi
                          sky_radiance=sky, sky_rgb=blackbody_rgb(SKY_TEMPERATURE))
 
 
+def frame_lighting(scene: Scene, view: View, settings, rng: np.random.Generator,
+                   lighting: FrameLighting | None = None) -> FrameLighting:
+    """The lighting a backend renders a frame with: ``lighting`` if given, else drawn by
+    :func:`sample_lighting` from ``settings.seed``'s own stream (or ``rng`` when no seed is set,
+    see :func:`hiss_gen.render.post.lighting_rng`), then calibrated for ``view``. The same on
+    every backend, so Mitsuba and Blender frames of one seed share their lighting."""
+    from hiss_gen.render.post import lighting_rng
+
+    if lighting is None:
+        lighting = sample_lighting(scene, lighting_rng(settings, rng), settings)
+    return ir_calibration(scene, view, lighting, settings)
+
+
 def light_irradiance(light: Light, point: np.ndarray) -> float:
     """Unoccluded irradiance (W/m^2) of ``light`` at world ``point`` (3,) on a surface facing the
     light (small-source approximation). Area lights are Lambertian and face -z of their pose."""

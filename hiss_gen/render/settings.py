@@ -20,6 +20,19 @@ def _range(lo: float, hi: float | None = None):
 
 
 IR_INTEGRATORS: tuple[str, ...] = ("hiss_ir", "path", "mnee")
+PASSES: tuple[str, ...] = ("gt", "color", "ir")
+
+
+def check_passes(passes) -> list[str]:
+    """``passes`` (a name or a sequence) as a list, each one of :data:`PASSES`, else the
+    error naming the closest."""
+    from hiss_gen.errors import unknown_name
+
+    passes = [passes] if isinstance(passes, str) else list(passes)
+    for p in passes:
+        if p not in PASSES:
+            raise unknown_name("render pass", p, PASSES)
+    return passes
 
 _RANGES = {
     "ir_ambient": _range(0.0),

@@ -20,13 +20,12 @@ from pathlib import Path
 import numpy as np
 
 from hiss_gen.errors import HissError, unknown_name
-from hiss_gen.render.lighting import FrameLighting, ir_calibration, sample_lighting
+from hiss_gen.render.lighting import FrameLighting, frame_lighting, ir_calibration, sample_lighting
 from hiss_gen.render.post import (auto_exposure, camera_normals, gt_rgb, ir_sensor, lighting_rng, pixel_rays,
                                    render_seed, to_srgb8)
-from hiss_gen.render.settings import RenderSettings
+from hiss_gen.render.settings import PASSES, RenderSettings, check_passes
 from hiss_gen.spec import Scene, View
 
-PASSES: tuple[str, ...] = ("gt", "color", "ir")
 DEVICES: tuple[str, ...] = ("auto", "cpu", "gpu")
 _GPU_BACKENDS = ("OPTIX", "CUDA", "HIP", "ONEAPI", "METAL")
 _BACKGROUND_Z = 1.0e9  # Cycles writes 1e10 where a ray hits nothing
@@ -186,15 +185,8 @@ class BlenderRenderer:
         """Render ``passes`` (any of "gt", "color", "ir") of ``view``: the same arrays as
         :meth:`hiss_gen.render.mitsuba.backend.MitsubaRenderer.render` (see
         :mod:`hiss_gen.render`). ``lighting`` overrides the sampled lighting."""
-        if isinstance(passes, str):
-            passes = [passes]
-        for p in passes:
-            if p not in PASSES:
-                raise unknown_name("render pass", p, PASSES)
-        if lighting is None:
-            lighting = sample_lighting(scene, lighting_rng(settings, rng), settings)
-        lighting = ir_calibration(scene, view, lighting, settings)
-        self.last_lighting = lighting
+        passes = check_passes(passes)
+        lighting = self.last_lighting = frame_lighting(scene, view, settings, rng, lighting)
         out: dict[str, np.ndarray] = {}
         for p in PASSES:  # fixed order: rng draws do not depend on the order asked
             if p in passes:

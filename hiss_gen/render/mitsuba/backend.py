@@ -12,14 +12,12 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from hiss_gen.errors import unknown_name
-from hiss_gen.render.lighting import FrameLighting, ir_calibration, sample_lighting
+from hiss_gen.render.lighting import FrameLighting, frame_lighting, ir_calibration, sample_lighting
 from hiss_gen.render.post import (auto_exposure, camera_normals, gt_rgb, ir_sensor,  # noqa: F401
                                    lighting_rng, render_seed, srgb_encode, to_srgb8)
-from hiss_gen.render.settings import RenderSettings
+from hiss_gen.render.settings import PASSES, RenderSettings, check_passes
 from hiss_gen.spec import Scene, View
 
-PASSES: tuple[str, ...] = ("gt", "color", "ir")
 _seed = render_seed
 
 
@@ -122,18 +120,11 @@ class MitsubaRenderer:
         background), ``instance`` (H, W) uint16, ``cls`` (H, W) uint8, ``rgb`` (H, W, 3) uint8;
         color -> ``color`` (Hc, Wc, 3) uint8 sRGB; ir -> ``ir_l``, ``ir_r`` (H, W) uint8.
         ``lighting`` overrides the sampled lighting (e.g. to re-render a stored frame)."""
-        if isinstance(passes, str):
-            passes = [passes]
-        for p in passes:
-            if p not in PASSES:
-                raise unknown_name("render pass", p, PASSES)
+        passes = check_passes(passes)
         mi = self._mi(settings)
         self.last_variant = mi.variant()
         settings = settings.model_copy(update={"variant": mi.variant()})  # compile_scene sets it too
-        if lighting is None:
-            lighting = sample_lighting(scene, lighting_rng(settings, rng), settings)
-        lighting = ir_calibration(scene, view, lighting, settings)
-        self.last_lighting = lighting
+        lighting = self.last_lighting = frame_lighting(scene, view, settings, rng, lighting)
         out: dict[str, np.ndarray] = {}
         for p in PASSES:  # fixed order: rng draws do not depend on the order asked
             if p in passes:
