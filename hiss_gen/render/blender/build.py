@@ -268,11 +268,12 @@ def configure_cycles(bpy, pass_name: str, settings, spp: int, device: str) -> No
     cy.sample_clamp_indirect = 0.0
     cy.blur_glossy = 0.0
     cy.light_sampling_threshold = 0.0
-    # our rooms have a handful of lights: the light tree costs more than it saves (measured
-    # 1.5x per sample on a kitchen view, gt, colour and IR alike)
+    # our rooms have a handful of lights: the light tree costs more than it saves (1.17x to
+    # 1.29x the time per pass on a kitchen view, bench/cycles_settings_bench.py)
     cy.use_light_tree = False
     # box: the pixel-area integral; ground truth: a 0.01 px Gaussian, since Cycles' box filter
-    # ignores the width for AOVs (measured: 4% of label pixels averaged across edges)
+    # ignores the width for AOVs (labels averaged across edges: 0.61% of a kitchen view's pixels
+    # against 0.01%, bench/cycles_settings_bench.py)
     cy.pixel_filter_type = "GAUSSIAN" if pass_name == "gt" else "BOX"
     cy.filter_width = GT_FILTER_WIDTH if pass_name == "gt" else 1.0
     if pass_name == "gt":
@@ -294,7 +295,7 @@ def configure_cycles(bpy, pass_name: str, settings, spp: int, device: str) -> No
         sc.render.threads = int(settings.threads)
     sc.render.film_transparent = False
     sc.view_settings.view_transform = "Standard"
-    sc.render.use_persistent_data = False  # measured: no gain for the IR pair, and memory held across frames
+    sc.render.use_persistent_data = False  # tried: no faster for the IR pair, and holds memory across frames
     sc.render.image_settings.media_type = "MULTI_LAYER_IMAGE"  # before file_format (Blender 5)
     sc.render.image_settings.file_format = "OPEN_EXR_MULTILAYER"
     sc.render.image_settings.color_depth = "32"
