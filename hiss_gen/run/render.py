@@ -273,7 +273,11 @@ def render_dataset(cfg: RenderJobConfig, progress: bool = True, opts=None):
     from hiss_gen.sensor import get_rig, parse_resolution
 
     # Bad camera / resolution / renderer values fail here, before anything is written.
-    get_rig(cfg.camera, resolution=parse_resolution(cfg.resolution) if cfg.resolution else None)
+    rig = get_rig(cfg.camera, resolution=parse_resolution(cfg.resolution) if cfg.resolution else None)
+    for cam, k in (("ir", rig.ir), ("color", rig.color)):
+        if abs(k.fy - k.fx) > 1e-3 * k.fx:  # both backends render square pixels only
+            raise ConfigError(f"--camera {cfg.camera}: {cam}.fx = {k.fx} and {cam}.fy = {k.fy} differ; "
+                              f"the renderers need square pixels (fx == fy)")
     if cfg.renderer == "blender":
         # resolve --blender-device auto here, once: the device enters the frame hash, so a
         # resume on a machine that would pick the other device does not mix CPU and GPU frames

@@ -112,3 +112,11 @@ def test_bad_render_run_option_exits_2_and_writes_nothing(tmp_path, args, needle
     r = run("render", "--scenes", 1, "--out", tmp_path / "out", *args)
     assert r.returncode == 2 and needle in r.stderr, r.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_non_square_pixels_exit_2_before_rendering(tmp_path):
+    cam = tmp_path / "rect.yaml"
+    cam.write_text("name: rect\nir: {width: 320, height: 240, fx: 300.0, fy: 330.0}\nbaseline: 0.05\n")
+    r = run("render", "--scenes", 1, "--camera", cam, "--resolution", "320x240", "--out", tmp_path / "out")
+    assert r.returncode == 2 and "ir.fx = 300.0 and ir.fy = 330.0 differ" in r.stderr, r.stderr
+    assert not (tmp_path / "out").exists()

@@ -27,14 +27,6 @@ def pytest_collection_modifyitems(config, items):
 
 
 @pytest.fixture(scope="session")
-def rig64():
-    """The d415 preset at 64x36 (off-centre principal point: cx 31.14, cy 18.21)."""
-    from hiss_gen.sensor import get_rig
-
-    return get_rig("d415", resolution=(64, 36))
-
-
-@pytest.fixture(scope="session")
 def blender():
     from hiss_gen.render import get_renderer
 

@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from hiss_gen.errors import HissError, unknown_name
-from hiss_gen.render.lighting import FrameLighting, frame_lighting, ir_calibration, sample_lighting
-from hiss_gen.render.post import (auto_exposure, camera_normals, gt_rgb, ir_sensor, lighting_rng, pixel_rays,
+from hiss_gen.render.lighting import FrameLighting, frame_lighting
+from hiss_gen.render.post import (auto_exposure, camera_normals, gt_rgb, ir_sensor, pixel_rays,
                                    render_seed, to_srgb8)
 from hiss_gen.render.settings import PASSES, RenderSettings, check_passes
 from hiss_gen.spec import Scene, View
@@ -252,9 +252,7 @@ class BlenderRenderer:
                          lighting: FrameLighting | None = None) -> dict[str, np.ndarray]:
         """Both IR images before noise and quantisation: ``ir_l``, ``ir_r`` (H, W) float32,
         1.0 = full scale. ``lighting`` defaults to :attr:`last_lighting`, else it is sampled."""
-        if lighting is None:
-            lighting = self.last_lighting or sample_lighting(scene, lighting_rng(settings, rng), settings)
-        lighting = ir_calibration(scene, view, lighting, settings)
+        lighting = frame_lighting(scene, view, settings, rng, lighting or self.last_lighting)
         return self._ir_linear(scene, view, settings, rng, lighting)
 
     def _ir_linear(self, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:

@@ -12,7 +12,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from hiss_gen.render.lighting import FrameLighting, frame_lighting, ir_calibration, sample_lighting
+from hiss_gen.render.lighting import FrameLighting, frame_lighting
 from hiss_gen.render.post import (auto_exposure, camera_normals, gt_rgb, ir_sensor,  # noqa: F401
                                    lighting_rng, render_seed, srgb_encode, to_srgb8)
 from hiss_gen.render.settings import PASSES, RenderSettings, check_passes
@@ -198,9 +198,7 @@ class MitsubaRenderer:
         ``lighting`` defaults to :attr:`last_lighting` when it exists, else it is sampled."""
         mi = self._mi(settings)
         settings = settings.model_copy(update={"variant": mi.variant()})
-        if lighting is None:
-            lighting = self.last_lighting or sample_lighting(scene, lighting_rng(settings, rng), settings)
-        lighting = ir_calibration(scene, view, lighting, settings)
+        lighting = frame_lighting(scene, view, settings, rng, lighting or self.last_lighting)
         return self._ir_linear(mi, scene, view, settings, rng, lighting)
 
     def _ir_linear(self, mi, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
