@@ -14,9 +14,10 @@ import math
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
+from hiss_gen.render.settings import ir_model_for
 from hiss_gen.spec import Light, Pose, Scene, View
 
-#: IR albedo of the reference surface of ``RenderSettings.ir_dot_level``.
+#: IR albedo of the reference surface of ``IRModel.dot_level``.
 REFERENCE_IR_ALBEDO = 0.5
 SKY_TEMPERATURE = 7500.0
 
@@ -104,7 +105,7 @@ def sample_lighting(scene: Scene, rng: np.random.Generator, settings) -> FrameLi
         new = light.model_copy(update={"pose": Pose(position=pos, quat=light.pose.quat),
                                        "power": float(light.power * mult), "temperature": temp})
         states.append(LightState(light=new, on=bool(is_on), rgb=blackbody_rgb(temp)))
-    ratio = float(rng.uniform(*settings.ir_ambient))
+    ratio = float(rng.uniform(*ir_model_for(settings, scene.rig).ambient))
     proj = float(rng.uniform(*settings.projector_power)) * scene.rig.projector.power
     sky = float(rng.uniform(*settings.sky_radiance)) if scene.room.windows > 0 else 0.0
     return FrameLighting(lights=tuple(states), ir_ambient_ratio=ratio, projector_power=proj,
@@ -149,7 +150,7 @@ def ir_calibration(scene: Scene, view: View, lighting: FrameLighting, settings) 
     Radiance of a Lambertian surface of albedo rho at distance z facing a Mitsuba projector of
     power P is ``rho * P / z**2`` per unit pattern value, so
 
-    * exposure (image value per unit radiance) = ``ir_dot_level * z**2 / (0.5 * P_nominal)``, with
+    * exposure (image value per unit radiance) = ``dot_level * z**2 / (0.5 * P_nominal)``, with
       z the projector-to-target distance clipped to the rig's depth range (or
       ``settings.ir_exposure`` when set);
     * room lights in IR = power * ir_fraction * ``ir_light_scale``, chosen so that the lights'
@@ -162,7 +163,8 @@ def ir_calibration(scene: Scene, view: View, lighting: FrameLighting, settings) 
     z = float(np.linalg.norm(target - proj_pos))
     z = float(np.clip(z if np.isfinite(z) and z > 1e-6 else 1.0, rig.min_depth, rig.max_depth))
     nominal = max(rig.projector.power, 1e-12)
-    exposure = settings.ir_exposure or settings.ir_dot_level * z * z / (REFERENCE_IR_ALBEDO * nominal)
+    dot_level = ir_model_for(settings, rig).dot_level
+    exposure = settings.ir_exposure or dot_level * z * z / (REFERENCE_IR_ALBEDO * nominal)
     p = lighting.projector_power
     e_lights = sum(light_irradiance(s.light, target) * s.light.ir_fraction for s in lighting.lights if s.on)
     scale = lighting.ir_ambient_ratio * math.pi * p / (z * z) / e_lights if e_lights > 0 else 0.0

@@ -77,15 +77,38 @@ def gt_rgb(direct: np.ndarray, albedo: np.ndarray, valid: np.ndarray, settings: 
     return to_srgb8(rgb_lin, exposure)
 
 
-def ir_sensor(lin: dict[str, np.ndarray], settings: RenderSettings, rng: np.random.Generator) -> dict[str, np.ndarray]:
-    """Linear IR images (``ir_l``, ``ir_r`` (H, W) float, 1 = full scale) -> uint8 sensor images,
-    with shot + read noise drawn from ``rng`` when ``settings.ir_noise``."""
-    from hiss_gen.sensor import add_ir_noise, to_uint8
+def ir_sensor(lin: dict[str, np.ndarray], settings: RenderSettings, rng: np.random.Generator,
+              model=None) -> dict[str, np.ndarray]:
+    """Linear IR images (``ir_l``, ``ir_r`` (H, W) float, 1 = full scale) -> uint8 sensor images
+    through the IR imager ``model`` (an :class:`hiss_gen.spec.IRModel`; default: the settings'
+    overrides on the default model): the lens PSF (Gaussian ``blur_sigma`` px), shot + read
+    noise drawn from ``rng`` when ``settings.ir_noise``, the black level, 8 bits. Pure numpy
+    plus OpenCV's blur; the same on every backend."""
+    from hiss_gen.spec import IRModel
 
+    if model is None:
+        model = IRModel()
+    upd = {k: v for k, v in (("full_scale_e", settings.ir_full_scale_e),
+                             ("read_noise_e", settings.ir_read_noise_e)) if v is not None}
+    model = model.model_copy(update=upd) if upd else model
     out = {}
     for key in ("ir_l", "ir_r"):
-        ir = lin[key]
-        if settings.ir_noise:
-            ir = add_ir_noise(ir, rng, full_scale_e=settings.ir_full_scale_e, read_noise_e=settings.ir_read_noise_e)
-        out[key] = to_uint8(ir)
+        out[key] = ir_image(lin[key], model, rng if settings.ir_noise else None)
     return out
+
+
+def ir_image(lin: np.ndarray, model, rng: np.random.Generator | None) -> np.ndarray:
+    """One linear IR image (H, W) float (1 = full scale) -> (H, W) uint8 through ``model`` (an
+    :class:`hiss_gen.spec.IRModel`): blur, noise (skipped when ``rng`` is None), black level."""
+    from hiss_gen.sensor import add_ir_noise, to_uint8
+
+    ir = np.asarray(lin, dtype=np.float32)
+    if model.blur_sigma > 0:
+        import cv2
+
+        ir = cv2.GaussianBlur(ir, (0, 0), float(model.blur_sigma), borderType=cv2.BORDER_REFLECT)
+    if rng is not None:
+        ir = add_ir_noise(ir, rng, full_scale_e=model.full_scale_e, read_noise_e=model.read_noise_e)
+    if model.black_level > 0:
+        ir = ir + np.float32(model.black_level)
+    return to_uint8(ir)

@@ -43,6 +43,16 @@ _RANGES = {
 }
 
 
+def ir_model_for(settings: "RenderSettings", rig):
+    """The IR sensor model a frame renders with: ``rig.ir_model`` (an
+    :class:`hiss_gen.spec.IRModel`) with the settings' non-None overrides applied."""
+    m = rig.ir_model
+    upd = {k: v for k, v in (("ambient", settings.ir_ambient), ("dot_level", settings.ir_dot_level),
+                             ("full_scale_e", settings.ir_full_scale_e),
+                             ("read_noise_e", settings.ir_read_noise_e)) if v is not None}
+    return m.model_copy(update=upd) if upd else m
+
+
 class RenderSettings(BaseModel):
     """How to render (not what: that is the Scene). Frozen; change with ``model_copy(update=...)``.
 
@@ -50,7 +60,7 @@ class RenderSettings(BaseModel):
     :func:`hiss_gen.render.lighting.sample_lighting` from ``seed`` (so separate ``render`` calls
     for the passes of one frame share the lighting)."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     # -- sampling ---------------------------------------------------------------------------
     spp_rgb: int = Field(16, ge=1, description="samples per pixel of the colour pass")
@@ -83,27 +93,27 @@ class RenderSettings(BaseModel):
         None, description="Mitsuba variant (None: llvm_ad_rgb when libLLVM >= 16 is found, else scalar_rgb)"
     )
 
-    # -- IR sensor --------------------------------------------------------------------------
+    # -- IR sensor (None: the rig's sensor model, ``StereoRig.ir_model``) --------------------
     ir_noise: bool = Field(True, description="add shot + read noise (hiss_gen.sensor.add_ir_noise) to the IR images")
-    ir_dot_level: float = Field(
-        0.45, gt=0, description="fixed IR exposure, shared by both IR cameras: the image value (1 = full "
-        "scale) of a full-intensity dot of the nominal projector on a surface of IR albedo 0.5 facing it at "
-        "the view's target distance"
+    ir_dot_level: float | None = Field(
+        None, gt=0, description="override of the rig's ir_model.dot_level: fixed IR exposure, shared by "
+        "both IR cameras, as the image value (1 = full scale) of a full-intensity dot of the nominal "
+        "projector on a surface of IR albedo 0.5 facing it at the view's target distance"
     )
     ir_exposure: float | None = Field(
         None, gt=0, description="fixed IR exposure (image value per unit radiance) for both cameras, "
-        "overriding the one derived from ir_dot_level"
+        "overriding the one derived from the dot level"
     )
-    ir_ambient: tuple[float, float] = Field(
-        (0.1, 0.5), description="per-frame range of the IR ambient level: (dimmed room-light irradiance) / "
-        "(projector dot irradiance) at the view target"
+    ir_ambient: tuple[float, float] | None = Field(
+        None, description="override of the rig's ir_model.ambient: per-frame range of the IR ambient "
+        "level, (dimmed room-light irradiance) / (projector dot irradiance) at the view target"
     )
     projector_power: tuple[float, float] = Field(
         (0.7, 1.3), description="per-frame range of the multiplier on rig.projector.power (the exposure "
         "uses the nominal power, so this varies dot brightness as on a real sensor)"
     )
-    ir_full_scale_e: float = Field(4000.0, gt=0, description="IR noise: electrons at full scale")
-    ir_read_noise_e: float = Field(4.0, ge=0, description="IR noise: read noise, electrons rms")
+    ir_full_scale_e: float | None = Field(None, gt=0, description="override of the rig's ir_model.full_scale_e (electrons at full scale)")
+    ir_read_noise_e: float | None = Field(None, ge=0, description="override of the rig's ir_model.read_noise_e (electrons rms)")
 
     # -- room lights (colour, ground truth; dimmed in IR) -------------------------------------
     light_on_prob: float = Field(0.8, ge=0, le=1, description="probability that each room light is on (at least one always is)")
@@ -122,7 +132,7 @@ class RenderSettings(BaseModel):
     @field_validator("ir_ambient", "projector_power", "light_power", "light_temperature_range", "sky_radiance")
     @classmethod
     def _check_range(cls, v, info):
-        return _RANGES[info.field_name](v)
+        return None if v is None else _RANGES[info.field_name](v)
 
     @field_validator("ir_integrator")
     @classmethod

@@ -37,7 +37,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from hiss_gen.errors import ConfigError, closest, unknown_name
 from hiss_gen.sensor.patterns import PATTERN_FOV_DEG, PATTERN_NAMES
-from hiss_gen.spec import CameraIntrinsics, Projector, StereoRig
+from hiss_gen.spec import CameraIntrinsics, IRModel, MatcherConfig, Projector, StereoRig
 
 RIG_PRESETS: tuple[str, ...] = ("d415", "d435", "hiss")
 
@@ -100,7 +100,7 @@ def parse_resolution(text: str) -> tuple[int, int]:
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
 
 class IntrinsicsFile(_Strict):
@@ -155,6 +155,11 @@ class RigFile(_Strict):
         min_depth: 0.2
         max_depth: 5.0
         projector: {pattern: d415, fov_deg: 80, x: 0.041}
+        ir_model: {ambient: [0.3, 0.5], blur_sigma: 0.6}   # optional (IRModel fields)
+        matcher: {left_band: 64, uniqueness_ratio: 15}     # optional (MatcherConfig fields)
+        calibration: {...}        # optional, informational: what hiss-gen calibrate measured
+
+    ``ir_model`` and ``matcher`` default to the built-in defaults (not a preset's).
     """
 
     name: str
@@ -165,6 +170,9 @@ class RigFile(_Strict):
     min_depth: float = Field(default=0.2, gt=0)
     max_depth: float = Field(default=5.0, gt=0)
     projector: ProjectorFile = ProjectorFile()
+    ir_model: IRModel = IRModel()
+    matcher: MatcherConfig = MatcherConfig()
+    calibration: dict | None = None
 
     @model_validator(mode="after")
     def _range(self):
@@ -178,10 +186,12 @@ class RigFile(_Strict):
             name=self.name, ir=ir, baseline=self.baseline,
             color=self.color.build() if self.color is not None else ir, color_x=self.color_x,
             min_depth=self.min_depth, max_depth=self.max_depth, projector=self.projector.build(),
+            ir_model=self.ir_model, matcher=self.matcher,
         )
 
 
-_SECTION_MODELS = {"ir": IntrinsicsFile, "color": IntrinsicsFile, "projector": ProjectorFile}
+_SECTION_MODELS = {"ir": IntrinsicsFile, "color": IntrinsicsFile, "projector": ProjectorFile,
+                   "ir_model": IRModel, "matcher": MatcherConfig}
 
 
 def _format_validation(path: Path, err: ValidationError) -> str:
@@ -217,12 +227,62 @@ def load_rig_file(path) -> StereoRig:
     except ValidationError as e:
         raise ConfigError(_format_validation(p, e)) from None
     pat = spec.projector.pattern
-    if pat not in PATTERN_NAMES and not pat.lower().endswith(".png"):
-        raise unknown_name("projector pattern", pat, PATTERN_NAMES, where=f"{p}: field 'projector.pattern'")
+    if pat not in PATTERN_NAMES:
+        if not pat.lower().endswith(".png"):
+            err = unknown_name("projector pattern", pat, PATTERN_NAMES, where=f"{p}: field 'projector.pattern'")
+            raise ConfigError(f"{err}, or a path to a .png image") from None
+        # a relative path is taken as given (from the working directory), else next to the rig
+        # file, so that a rig file and its pattern can move together
+        pat_path = Path(pat)
+        if not pat_path.is_absolute() and not pat_path.is_file() and (p.parent / pat).is_file():
+            pat_path = p.parent / pat
+        _check_pattern_file(p, pat_path)
+        spec = spec.model_copy(update={"projector": spec.projector.model_copy(
+            update={"pattern": str(pat_path)})})
     try:
-        return spec.build()
+        rig = spec.build()
     except ValidationError as e:
         raise ConfigError(_format_validation(p, e)) from None
+    if rig.matcher.num_disparities is not None and rig.matcher.num_disparities % 16:
+        raise ConfigError(f"{p}: field 'matcher.num_disparities': must be a multiple of 16, got "
+                          f"{rig.matcher.num_disparities}")
+    return rig
+
+
+def _check_pattern_file(rig_path: Path, pat: Path) -> None:
+    """A rig file's pattern PNG must exist and decode as an image, checked before any work."""
+    import cv2
+
+    where = f"{rig_path}: field 'projector.pattern'"
+    if not pat.is_file():
+        raise ConfigError(f"{where}: pattern file {str(pat)!r} not found (looked in the working "
+                          f"directory and beside the rig file; built-in patterns: "
+                          f"{', '.join(PATTERN_NAMES)})")
+    img = cv2.imread(str(pat), cv2.IMREAD_UNCHANGED)
+    if img is None or img.size == 0:
+        raise ConfigError(f"{where}: {str(pat)!r} is not a readable PNG image")
+
+
+def rig_to_dict(rig: StereoRig, calibration: dict | None = None) -> dict:
+    """A rig as the plain mapping of a rig YAML file (:class:`RigFile`), exact: ``fx``, ``fy``,
+    ``cx``, ``cy`` and the projector's ``fov_deg`` are written out, and the whole sensor model,
+    so that ``load_rig_file`` of the written file gives ``rig`` back (a pattern path as given)."""
+    import math
+
+    def intr(k: CameraIntrinsics) -> dict:
+        return {"width": k.width, "height": k.height, "fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy}
+
+    pr = rig.projector
+    out = {
+        "name": rig.name, "ir": intr(rig.ir), "baseline": rig.baseline, "color": intr(rig.color),
+        "color_x": rig.color_x, "min_depth": rig.min_depth, "max_depth": rig.max_depth,
+        "projector": {"pattern": pr.pattern, "fov_deg": math.degrees(pr.fov), "power": pr.power, "x": pr.x},
+        "ir_model": rig.ir_model.model_dump(mode="json"),
+        "matcher": rig.matcher.model_dump(mode="json", exclude_defaults=False),
+    }
+    if calibration is not None:
+        out["calibration"] = calibration
+    return out
 
 
 # ---------------------------------------------------------------------------------------------

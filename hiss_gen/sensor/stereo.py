@@ -7,95 +7,51 @@ marks "no measurement" in every raw map (as a RealSense depth stream does).
 The matcher imitates what a D415 does on chip (SENSORS.md): a fixed disparity search range sized
 from the rig's depth range, a left-right consistency check, uniqueness and texture thresholds,
 speckle removal, and a blank band on the left of the image where the search range runs off the
-right image. :func:`sgbm_params` turns an :class:`SGBMConfig` plus a rig into the exact
-``cv2.StereoSGBM_create`` arguments, so a frame's settings can be logged and reproduced.
+right image. The settings are the rig's (``StereoRig.matcher``, a
+:class:`hiss_gen.spec.MatcherConfig`, fitted to a real sensor by ``hiss-gen calibrate``);
+:func:`sgbm_params` turns them into the exact ``cv2.StereoSGBM_create`` arguments, so a frame's
+settings can be logged and reproduced.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
 
-from hiss_gen.spec import StereoRig
+from hiss_gen.errors import ConfigError
+from hiss_gen.spec import MatcherConfig, StereoRig
 
 #: OpenCV SGBM modes by name.
 _MODES = {"sgbm": "STEREO_SGBM_MODE_SGBM", "hh": "STEREO_SGBM_MODE_HH",
           "3way": "STEREO_SGBM_MODE_SGBM_3WAY", "hh4": "STEREO_SGBM_MODE_HH4"}
 
-
-class SGBMConfig(BaseModel):
-    """Matcher settings. ``None`` means "derive from the rig" (see :func:`sgbm_params`).
-
-    * ``mode``: OpenCV SGBM variant: ``sgbm`` (5 directions), ``hh`` (8 directions, full
-      2-pass), ``3way``, ``hh4``. Default ``sgbm`` (best EPE-per-second trade-off measured in
-      ``bench/sgbm_bench.py``; ``hh`` is slightly more accurate at ~2-3x the time).
-    * ``num_disparities``: search range (multiple of 16); default covers fx*b/min_depth -
-      min_disparity, rounded up to 16, capped at ``max_num_disparities``. A real D415 searches
-      128 at every resolution; set 128 to reproduce its larger minimum depth at 1280x720.
-    * ``min_disparity``: default floor(fx*b/max_depth) (farther surfaces are not searched).
-    * ``block_size``: odd matching window; default 5 at 640 px width, scaled by sqrt(width/640)
-      (7 at 1280x720), at least 3.
-    * ``p1``/``p2``: smoothness penalties = ``p1_factor``/``p2_factor`` * block_size^2 (grey).
-    * ``uniqueness_ratio`` (percent), ``disp12_max_diff`` (left-right check, px; <0 disables),
-      ``pre_filter_cap`` (clip of the x-derivative prefilter).
-    * ``speckle_window_size``: max area (px at 640x360, scaled by the pixel count) of a blob
-      removed as a speckle; ``speckle_range``: max disparity variation inside a blob (px).
-    * ``texture_threshold``: invalidate pixels whose left-image standard deviation over a
-      ``texture_window`` box (default 2 * block_size - 1) is below this (grey levels), measured
-      after a Gaussian blur of ``texture_blur`` px (at 640 px width, scaled with the width) so
-      that sensor noise alone does not count as texture; 0 disables. The D415's texture
-      threshold: large dark or textureless areas get no depth, small gaps between dots do.
-    * ``median``: 3 or 5 applies a median filter to the valid disparities (invalid stays
-      invalid); 0 disables.
-    * ``blank_left_band``: zero the ``min_disparity + num_disparities`` leftmost columns, whose
-      search range leaves the right image (the real D415 does).
-    """
-
-    model_config = ConfigDict(frozen=True, extra="forbid")
-
-    mode: Literal["sgbm", "hh", "3way", "hh4"] = "sgbm"
-    num_disparities: int | None = Field(default=None, gt=0)
-    max_num_disparities: int = Field(default=256, gt=0)
-    min_disparity: int | None = None
-    block_size: int | None = Field(default=None, ge=1)
-    p1_factor: float = Field(default=8.0, ge=0)
-    p2_factor: float = Field(default=32.0, ge=0)
-    uniqueness_ratio: int = Field(default=10, ge=0, le=100)
-    disp12_max_diff: int = 1
-    pre_filter_cap: int = Field(default=31, ge=1, le=63)
-    speckle_window_size: int = Field(default=100, ge=0)
-    speckle_range: int = Field(default=2, ge=0)
-    texture_threshold: float = Field(default=2.0, ge=0)
-    texture_window: int | None = Field(default=None, ge=1)
-    texture_blur: float = Field(default=1.0, ge=0)
-    median: Literal[0, 3, 5] = 0
-    blank_left_band: bool = True
+#: The matcher settings model lives in the spec (a rig carries its matcher); the old name stays.
+SGBMConfig = MatcherConfig
 
 
 def _ceil16(x: float) -> int:
     return max(16, int(math.ceil(x / 16.0)) * 16)
 
 
-def sgbm_params(rig: StereoRig, config: SGBMConfig | None = None) -> dict:
-    """The matcher's concrete settings for ``rig`` at its IR resolution.
+def sgbm_params(rig: StereoRig, config: MatcherConfig | None = None) -> dict:
+    """The matcher's concrete settings for ``rig`` at its IR resolution (``config`` defaults to
+    ``rig.matcher``).
 
     Returns a dict with the ``cv2.StereoSGBM_create`` keyword arguments (``minDisparity``,
     ``numDisparities``, ``blockSize``, ``P1``, ``P2``, ``disp12MaxDiff``, ``preFilterCap``,
     ``uniquenessRatio``, ``speckleWindowSize``, ``speckleRange``, ``mode`` as its name) plus
-    ``band`` (blank left columns), ``texture_threshold``, ``texture_window`` (odd),
+    ``band`` (blank left columns), ``pad`` (columns of zeros the images get on the left so that
+    OpenCV's own band of ``minDisparity + numDisparities`` shrinks to ``band``),
+    ``texture_threshold``, ``texture_window`` (odd),
     ``texture_blur`` (sigma px at this resolution), ``median``. Plain ints/floats/str,
     so it can go into meta.json."""
-    c = config or SGBMConfig()
+    c = config if config is not None else rig.matcher
     w, h = rig.ir.width, rig.ir.height
     fxb = rig.fxb
     min_d = c.min_disparity if c.min_disparity is not None else int(math.floor(fxb / rig.max_depth))
     if c.num_disparities is not None:
         if c.num_disparities % 16:
-            from hiss_gen.errors import ConfigError
-
             raise ConfigError(f"sgbm num_disparities must be a multiple of 16, got {c.num_disparities}")
         num_d = c.num_disparities
     else:
@@ -107,6 +63,13 @@ def sgbm_params(rig: StereoRig, config: SGBMConfig | None = None) -> dict:
     if bs % 2 == 0:
         bs += 1
     area = (w * h) / (640 * 360)
+    full_band = int(min_d + num_d)
+    if not c.blank_left_band:
+        band = 0
+    elif c.left_band is None:
+        band = full_band
+    else:
+        band = min(int(c.left_band), full_band)
     return {
         "minDisparity": int(min_d),
         "numDisparities": int(num_d),
@@ -119,7 +82,8 @@ def sgbm_params(rig: StereoRig, config: SGBMConfig | None = None) -> dict:
         "speckleWindowSize": int(round(c.speckle_window_size * area)),
         "speckleRange": int(c.speckle_range),
         "mode": c.mode,
-        "band": int(min_d + num_d) if c.blank_left_band else 0,
+        "band": band,
+        "pad": full_band - band,
         "texture_threshold": float(c.texture_threshold),
         "texture_window": int(c.texture_window if c.texture_window is not None else 2 * bs - 1) | 1,
         "texture_blur": float(c.texture_blur * w / 640.0),
@@ -161,13 +125,14 @@ def texture_map(img: np.ndarray, window: int, blur: float) -> np.ndarray:
 
 
 def raw_disparity(ir_l: np.ndarray, ir_r: np.ndarray, rig: StereoRig,
-                  config: SGBMConfig | None = None) -> np.ndarray:
+                  config: MatcherConfig | None = None) -> np.ndarray:
     """Sensor-like disparity of a rectified IR pair.
 
     ``ir_l``, ``ir_r``: (H, W) uint8 grey at the rig's IR resolution (right camera at
     +baseline). Returns (H, W) float32 disparity in pixels (1/16 px sub-pixel steps), 0 where the
     matcher gave no valid match (left band, failed left-right/uniqueness/texture checks,
-    speckles). Depth-range clipping is done by :func:`raw_depth`."""
+    speckles). ``config`` defaults to ``rig.matcher``. Depth-range clipping is done by
+    :func:`raw_depth`."""
     import cv2
 
     _check_pair(ir_l, ir_r, rig)
@@ -178,7 +143,15 @@ def raw_disparity(ir_l: np.ndarray, ir_r: np.ndarray, rig: StereoRig,
         uniquenessRatio=p["uniquenessRatio"], speckleWindowSize=p["speckleWindowSize"],
         speckleRange=p["speckleRange"], mode=getattr(cv2, _MODES[p["mode"]]),
     )
+    pad = p["pad"]
+    if pad:
+        # zeros on the left: a candidate that falls off the right image meets black, not dots,
+        # so the truncated search range still finds the true match where it holds it
+        ir_l = cv2.copyMakeBorder(ir_l, 0, 0, pad, 0, cv2.BORDER_CONSTANT, value=0)
+        ir_r = cv2.copyMakeBorder(ir_r, 0, 0, pad, 0, cv2.BORDER_CONSTANT, value=0)
     raw = sgbm.compute(ir_l, ir_r)  # int16, 16x fixed point; invalid = (minDisparity - 1) * 16
+    if pad:
+        raw, ir_l = raw[:, pad:], ir_l[:, pad:]
     valid = raw >= p["minDisparity"] * 16
     disp = np.where(valid, raw.astype(np.float32) / 16.0, np.float32(0.0))
     if p["median"]:
@@ -215,7 +188,7 @@ def depth_to_disparity(depth: np.ndarray, rig: StereoRig) -> np.ndarray:
 
 
 def raw_depth(ir_l: np.ndarray, ir_r: np.ndarray, rig: StereoRig,
-              config: SGBMConfig | None = None) -> tuple[np.ndarray, np.ndarray]:
+              config: MatcherConfig | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(raw_disp, raw_depth): (H, W) float32 disparity px and planar depth m in the left IR
     frame, both 0 where invalid or where the depth falls outside [min_depth, max_depth] (so
     raw_disp == fx*b/raw_depth wherever either is non-zero)."""

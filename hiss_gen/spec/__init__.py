@@ -34,3 +34,4 @@ from hiss_gen.spec.scene import (  # noqa: F401
     Texture,
     View,
 )
+from hiss_gen.spec.sensor import SGBM_MODES, IRModel, MatcherConfig  # noqa: F401

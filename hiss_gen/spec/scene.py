@@ -8,6 +8,8 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from hiss_gen.spec.sensor import IRModel, MatcherConfig
+
 SPEC_VERSION = 1
 
 Vec3 = tuple[float, float, float]
@@ -244,7 +246,9 @@ class Projector(_Data):
 class StereoRig(_Data):
     """An active stereo camera: IR intrinsics (both IR cameras identical, rectified), ``baseline``
     metres (right IR at +baseline along +x), colour camera offset ``color_x`` metres along +x
-    and its intrinsics, depth range ``min_depth``..``max_depth`` metres, and the projector."""
+    and its intrinsics, depth range ``min_depth``..``max_depth`` metres, the projector, and the
+    sensor model: how the IR imager renders (``ir_model``) and how the matcher turns the IR
+    pair into raw depth (``matcher``)."""
 
     name: str
     ir: CameraIntrinsics
@@ -254,6 +258,8 @@ class StereoRig(_Data):
     min_depth: float = 0.2
     max_depth: float = 5.0
     projector: Projector = Projector()
+    ir_model: IRModel = IRModel()
+    matcher: MatcherConfig = MatcherConfig()
 
     @property
     def fxb(self) -> float:

@@ -31,7 +31,8 @@ def test_sampling_is_seeded_and_in_range(rig64):
     assert len({tuple(x.on for x in d.lights) for d in draws}) > 1  # the number of lights varies
     half = np.array(scene.room.size[:2]) / 2
     for d in draws:
-        assert st.ir_ambient[0] <= d.ir_ambient_ratio <= st.ir_ambient[1]
+        lo, hi = scene.rig.ir_model.ambient  # the rig's sensor model, no override in st
+        assert lo <= d.ir_ambient_ratio <= hi
         assert st.projector_power[0] * scene.rig.projector.power <= d.projector_power
         for x, orig in zip(d.lights, scene.lights):
             assert np.all(np.abs(x.light.pose.position[:2]) <= half)
@@ -66,10 +67,25 @@ def test_ir_calibration_reproduces_ratio_and_exposure(rig64):
     proj = rig_poses(scene.rig, view.cam_to_world)["projector"][:3, 3]
     z = float(np.linalg.norm(np.array(view.target) - proj))
     assert math.isclose(lit.ir_target_distance, z)
-    assert math.isclose(lit.ir_exposure, st.ir_dot_level * z * z / (REFERENCE_IR_ALBEDO * scene.rig.projector.power))
+    level = scene.rig.ir_model.dot_level
+    assert math.isclose(lit.ir_exposure, level * z * z / (REFERENCE_IR_ALBEDO * scene.rig.projector.power))
     e = sum(light_irradiance(x.light, np.array(view.target)) * x.light.ir_fraction for x in lit.lights if x.on)
     dot_irradiance = math.pi * lit.projector_power / z**2
     assert math.isclose(lit.ir_light_scale * e, lit.ir_ambient_ratio * dot_irradiance, rel_tol=1e-9)
+
+
+def test_settings_override_the_rigs_ir_model(rig64):
+    scene, view = _scene(rig64)
+    rig = scene.rig.model_copy(update={"ir_model": scene.rig.ir_model.model_copy(
+        update={"ambient": (0.7, 0.7), "dot_level": 0.2})})
+    scene = scene.model_copy(update={"rig": rig})
+    d = sample_lighting(scene, np.random.default_rng(1), RenderSettings())
+    assert d.ir_ambient_ratio == 0.7  # from the rig
+    d = sample_lighting(scene, np.random.default_rng(1), RenderSettings(ir_ambient=(0.2, 0.2)))
+    assert d.ir_ambient_ratio == 0.2  # the override wins
+    a = ir_calibration(scene, view, d, RenderSettings())
+    b = ir_calibration(scene, view, d, RenderSettings(ir_dot_level=0.4))
+    assert math.isclose(b.ir_exposure / a.ir_exposure, 2.0)
 
 
 def test_light_irradiance_falls_off(rig64):

@@ -265,7 +265,8 @@ class BlenderRenderer:
         return out
 
     def _render_ir(self, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
-        return ir_sensor(self._ir_linear(scene, view, settings, rng, lighting), settings, rng)
+        return ir_sensor(self._ir_linear(scene, view, settings, rng, lighting), settings, rng,
+                         scene.rig.ir_model)
 
     # -- inspection ------------------------------------------------------------------------------
     def save_blend(self, scene: Scene, view: View, settings: RenderSettings, lighting: FrameLighting,

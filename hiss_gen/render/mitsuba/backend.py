@@ -216,4 +216,5 @@ class MitsubaRenderer:
         return out
 
     def _render_ir(self, mi, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
-        return ir_sensor(self._ir_linear(mi, scene, view, settings, rng, lighting), settings, rng)
+        return ir_sensor(self._ir_linear(mi, scene, view, settings, rng, lighting), settings, rng,
+                         scene.rig.ir_model)

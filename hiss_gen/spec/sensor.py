@@ -1,0 +1,108 @@
+"""The sensor model a rig carries: how its IR imager renders the projector's dots
+(:class:`IRModel`) and how its on-chip matcher turns the IR pair into raw depth
+(:class:`MatcherConfig`). Plain validated data, so a scene JSON (which holds the rig) re-renders
+a frame with the sensor it was made with, and ``hiss-gen calibrate`` can write fitted values into
+a rig YAML file.
+
+Units: grey levels are 8-bit values (0..255); image values of :class:`IRModel` are linear with
+1.0 = the IR sensor's full scale; lengths in pixels are at the rig's IR resolution.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+
+class _Data(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
+
+
+class IRModel(_Data):
+    """The IR imager's appearance: exposure, ambient light, optics and noise.
+
+    Each frame's linear IR image is ``exposure * (dots + ambient)`` (the renderer's), then
+    blurred by the lens PSF, given shot and read noise, offset by the black level and quantised
+    to 8 bits (:func:`hiss_gen.render.post.ir_sensor`). ``hiss-gen calibrate`` fits these
+    against real captures."""
+
+    ambient: tuple[float, float] = Field(
+        (0.1, 0.5), description="per-frame range of the IR ambient level: (dimmed room-light "
+        "irradiance) / (projector dot irradiance) at the view target; a real sensor indoors "
+        "shows a bright ambient-lit background between the dots")
+    dot_level: float = Field(
+        0.45, gt=0, description="exposure: the image value (1 = full scale) of a full-intensity "
+        "dot of the nominal projector on a surface of IR albedo 0.5 facing it at the view's "
+        "target distance")
+    blur_sigma: float = Field(
+        0.0, ge=0, le=10, description="lens/sensor point-spread function: Gaussian sigma in IR "
+        "pixels at the rig's resolution, applied to the linear image before noise (0 = none)")
+    full_scale_e: float = Field(4000.0, gt=0, description="electrons at full scale (shot noise)")
+    read_noise_e: float = Field(4.0, ge=0, description="read noise, electrons rms")
+    black_level: float = Field(
+        0.0, ge=0, le=0.5, description="constant offset added after the noise (image units, "
+        "1 = full scale)")
+
+    @field_validator("ambient")
+    @classmethod
+    def _range(cls, v: tuple[float, float]) -> tuple[float, float]:
+        a, b = float(v[0]), float(v[1])
+        if not 0 <= a <= b:
+            raise ValueError(f"ambient must be (lo, hi) with 0 <= lo <= hi, got {v}")
+        return a, b
+
+
+#: OpenCV SGBM modes by name (``cv2.STEREO_SGBM_MODE_*``).
+SGBM_MODES: tuple[str, ...] = ("sgbm", "hh", "3way", "hh4")
+
+
+class MatcherConfig(_Data):
+    """The matcher's settings (OpenCV semi-global matching standing in for the on-chip one).
+    ``None`` means "derive from the rig" (see :func:`hiss_gen.sensor.sgbm_params`).
+
+    * ``mode``: OpenCV SGBM variant: ``sgbm`` (5 directions), ``hh`` (8 directions, full
+      2-pass), ``3way``, ``hh4``.
+    * ``num_disparities``: search range (multiple of 16); default covers fx*b/min_depth -
+      min_disparity, rounded up to 16, capped at ``max_num_disparities``. A real D415 searches
+      128 at every resolution.
+    * ``min_disparity``: the search's start (the RealSense "disparity shift"); default
+      floor(fx*b/max_depth) (farther surfaces are not searched).
+    * ``left_band``: columns blanked on the left (px at the rig's resolution). OpenCV blanks
+      ``min_disparity + num_disparities`` columns, where the search range leaves the right image;
+      a smaller band pads the images so that the columns between keep the matches their
+      truncated search range still holds (a real D415 at 640x360 blanks about 64 columns while
+      searching 128 disparities). ``None``: OpenCV's band; 0 with ``blank_left_band`` False: none.
+    * ``block_size``: odd matching window; default 5 at 640 px width, scaled by sqrt(width/640)
+      (7 at 1280x720), at least 3.
+    * ``p1_factor``/``p2_factor``: smoothness penalties P1/P2 = factor * block_size^2 (grey).
+    * ``uniqueness_ratio`` (percent), ``disp12_max_diff`` (left-right check, px; < 0 disables),
+      ``pre_filter_cap`` (clip of the x-derivative prefilter).
+    * ``speckle_window_size``: max area (px at 640x360, scaled by the pixel count) of a blob
+      removed as a speckle; ``speckle_range``: max disparity variation inside a blob (px).
+    * ``texture_threshold``: invalidate pixels whose left-image standard deviation over a
+      ``texture_window`` box (default 2 * block_size - 1) is below this (grey levels), measured
+      after a Gaussian blur of ``texture_blur`` px (at 640 px width, scaled with the width) so
+      that sensor noise alone does not count as texture; 0 disables.
+    * ``median``: 3 or 5 applies a median filter to the valid disparities; 0 disables.
+    * ``blank_left_band``: blank the left band at all (the real D415 does).
+    """
+
+    mode: Literal["sgbm", "hh", "3way", "hh4"] = "sgbm"
+    num_disparities: int | None = Field(default=None, gt=0)
+    max_num_disparities: int = Field(default=256, gt=0)
+    min_disparity: int | None = None
+    left_band: int | None = Field(default=None, ge=0)
+    block_size: int | None = Field(default=None, ge=1, le=31)
+    p1_factor: float = Field(default=8.0, ge=0)
+    p2_factor: float = Field(default=32.0, ge=0)
+    uniqueness_ratio: int = Field(default=10, ge=0, le=100)
+    disp12_max_diff: int = 1
+    pre_filter_cap: int = Field(default=31, ge=1, le=63)
+    speckle_window_size: int = Field(default=100, ge=0)
+    speckle_range: int = Field(default=2, ge=0)
+    texture_threshold: float = Field(default=2.0, ge=0)
+    texture_window: int | None = Field(default=None, ge=1)
+    texture_blur: float = Field(default=1.0, ge=0)
+    median: Literal[0, 3, 5] = 0
+    blank_left_band: bool = True
