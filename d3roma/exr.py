@@ -8,10 +8,11 @@ numpy array; every writer is atomic (temp file + rename, :mod:`hiss_gen.io`).
 from __future__ import annotations
 
 import io
-import re
-from pathlib import Path
 
 import numpy as np
+
+# one PFM reader for both halves: hiss_gen's codecs
+from hiss_gen.dataset.codecs import read_pfm  # noqa: F401
 
 
 def _stream(src):
@@ -138,25 +139,6 @@ def write_png(path, arr: np.ndarray) -> None:
 
 
 # ----------------------------------------------------------------------------------------- PFM
-_PFM_HEADER = re.compile(rb"^(PF|Pf)\s+(\d+)\s+(\d+)\s+(-?[\d.eE+-]+)\s", re.S)
-
-
-def read_pfm(src) -> np.ndarray:
-    """A PFM (SceneFlow disparity) as ``(H, W) float32`` (or ``(H, W, 3)`` for colour PFM),
-    top row first (PFM stores rows bottom-up). Negative scale means little endian."""
-    data = bytes(src) if isinstance(src, (bytes, bytearray, memoryview)) else Path(src).read_bytes()
-    m = _PFM_HEADER.match(data)
-    if not m:
-        raise ValueError(f"{_name(src)}: not a PFM file (bad header)")
-    colour = m.group(1) == b"PF"
-    w, h, scale = int(m.group(2)), int(m.group(3)), float(m.group(4))
-    dtype = "<f4" if scale < 0 else ">f4"
-    n = w * h * (3 if colour else 1)
-    arr = np.frombuffer(data, dtype=dtype, count=n, offset=m.end())
-    arr = arr.reshape((h, w, 3) if colour else (h, w))[::-1]
-    return np.ascontiguousarray(arr, dtype=np.float32)
-
-
 def encode_pfm(arr: np.ndarray) -> bytes:
     """Encode ``(H, W)`` float32 as a little-endian greyscale PFM."""
     a = np.asarray(arr, dtype="<f4")

@@ -8,6 +8,7 @@ PNG goes through OpenCV (8-bit grey/RGB, 16-bit grey). All writers are atomic an
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -129,3 +130,26 @@ def read_png(path) -> np.ndarray:
     if not p.is_file():
         raise CodecError(f"{p}: file not found")
     return decode_png(p.read_bytes(), str(p))
+
+
+def _src_name(src) -> str:
+    return "<bytes>" if isinstance(src, (bytes, bytearray, memoryview)) else str(src)
+
+
+_PFM_HEADER = re.compile(rb"^(PF|Pf)\s+(\d+)\s+(\d+)\s+(-?[\d.eE+-]+)\s", re.S)
+
+
+def read_pfm(src) -> np.ndarray:
+    """A PFM (SceneFlow disparity) as ``(H, W) float32`` (or ``(H, W, 3)`` for colour PFM),
+    top row first (PFM stores rows bottom-up). Negative scale means little endian."""
+    data = bytes(src) if isinstance(src, (bytes, bytearray, memoryview)) else Path(src).read_bytes()
+    m = _PFM_HEADER.match(data)
+    if not m:
+        raise CodecError(f"{_src_name(src)}: not a PFM file (bad header)")
+    colour = m.group(1) == b"PF"
+    w, h, scale = int(m.group(2)), int(m.group(3)), float(m.group(4))
+    dtype = "<f4" if scale < 0 else ">f4"
+    n = w * h * (3 if colour else 1)
+    arr = np.frombuffer(data, dtype=dtype, count=n, offset=m.end())
+    arr = arr.reshape((h, w, 3) if colour else (h, w))[::-1]
+    return np.ascontiguousarray(arr, dtype=np.float32)

@@ -1,0 +1,360 @@
+"""Fit the IR appearance (projector pattern scale, lens blur, ambient level, exposure, shot
+noise) so that rendered IR images show the real sensor's dot statistics
+(:mod:`hiss_gen.sensor.ir_stats`).
+
+Calibration targets are (scene, view) pairs: for a real capture, its own geometry
+(:func:`relief_scene`: the sensor's depth as a diffuse relief mesh, holes filled, seen by the
+capture's camera), so that distances, slants and occlusions are the real ones; for a preset, a
+few rendered recipe views.
+
+Rendering is linear in the light: per target and projector FOV the renderer draws two linear
+left IR images once, dots only (``D``) and ambient only at ratio 1 (``A``); then a candidate
+(ambient ratio r, dot level k, blur sigma, full-scale electrons) is
+``ir = post(k / k0 * (D + r * A))`` (:func:`hiss_gen.render.post.ir_image`: blur, shot + read
+noise, 8 bits) without rendering again. The fit:
+
+1. pattern scale: the projector FOV is corrected until the median nearest-dot spacing matches
+   (spacing scales with tan(fov / 2)), re-rendering ``D`` and ``A`` at each new FOV;
+2. post parameters: Nelder-Mead (scipy) on the log-parameters, minimising the sum of squared
+   log ratios sim / real of density, mean dot area, contrast, background level and noise, with a
+   fixed noise seed per evaluation (common random numbers, so the objective is deterministic);
+3. steps 1 and 2 once more (blur merges dots and moves the spacing a little).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from hiss_gen.assets.meshes import import_mesh_file
+from hiss_gen.render.post import ir_image
+from hiss_gen.render.settings import RenderSettings
+from hiss_gen.render.testscenes import _scene, _view, ceiling_light, diffuse, look_at_cv
+from hiss_gen.sensor.ir_stats import STAT_KEYS, DotStats, central_region, dot_stats, pool
+from hiss_gen.spec import IRModel, Pose, Shape, StereoRig
+
+#: Figures the post-parameter fit matches, with their weights in the objective.
+FIT_WEIGHTS: dict[str, float] = {"density": 1.0, "area": 1.0, "contrast": 2.0, "background": 1.0, "noise": 0.5}
+
+
+@dataclass
+class AppearanceFit:
+    ir_model: IRModel
+    fov: float  # radians, the projector's fitted horizontal FOV
+    before: dict[str, float]
+    after: dict[str, float]
+    real: dict[str, float | None]
+    renders: int = 0
+    evaluations: int = 0
+    trace: list[dict] = field(default_factory=list)
+    samples: list[np.ndarray] = field(default_factory=list)  # simulated left IR images (uint8)
+
+
+def relief_scene(depth: np.ndarray, rig: StereoRig, step: int = 4, ir_albedo: float = 0.5):
+    """A scene whose only surface is the depth map ``depth`` ((H, W) metres, 0 = hole) as a
+    diffuse relief mesh seen from the left IR camera of ``rig`` (at the depth's resolution), holes
+    filled from their nearest valid neighbours. Returns ``(scene, view)``; the camera sits at
+    (0, 0, 1) m looking along world +y, the view target on the optical axis at the median depth.
+
+    A grid vertex every ``step`` px keeps the mesh small (23k triangles at 640x360, step 4);
+    depth edges become steep skirts, as the sides of real objects are."""
+    import cv2
+    import trimesh
+
+    z = np.asarray(depth, np.float64)
+    h, w = z.shape
+    valid = np.isfinite(z) & (z > 0)
+    if not valid.any():
+        raise ValueError("relief_scene: the depth map has no valid pixel")
+    # nearest valid neighbour fill (the band and glass holes)
+    _, idx = cv2.distanceTransformWithLabels((~valid).astype(np.uint8), cv2.DIST_L2, 5,
+                                             labelType=cv2.DIST_LABEL_PIXEL)
+    vy, vx = np.nonzero(valid)
+    lut = np.zeros(idx.max() + 1, np.int64)
+    lab_valid = idx[vy, vx]
+    lut[lab_valid] = np.arange(len(vy))
+    src = lut[idx]
+    zf = np.where(valid, z, z[vy[src], vx[src]])
+    us = np.r_[np.arange(0, w, step), w - 1] if (w - 1) % step else np.arange(0, w, step)
+    vs = np.r_[np.arange(0, h, step), h - 1] if (h - 1) % step else np.arange(0, h, step)
+    # one pixel beyond the image on every side so the mesh covers the whole frame
+    uu = np.r_[-step, us, w - 1 + step].astype(np.float64)
+    vv = np.r_[-step, vs, h - 1 + step].astype(np.float64)
+    zs = zf[np.clip(vv, 0, h - 1).astype(int)][:, np.clip(uu, 0, w - 1).astype(int)]
+    U, V = np.meshgrid(uu, vv)
+    k = rig.ir
+    xc, yc = (U - k.cx) / k.fx * zs, (V - k.cy) / k.fy * zs
+    p_cam = np.stack([xc, yc, zs], -1).reshape(-1, 3)
+    cam = _levelled_camera(p_cam)
+    pts = p_cam @ cam[:3, :3].T + cam[:3, 3]
+    nv, nu = U.shape
+    i = np.arange(nv - 1)[:, None] * nu + np.arange(nu - 1)[None, :]
+    i = i.ravel()
+    faces = np.concatenate([np.stack([i, i + nu, i + 1], 1), np.stack([i + 1, i + nu, i + nu + 1], 1)])
+    mesh = trimesh.Trimesh(pts, faces, process=False)
+    return _relief_from_mesh(mesh, rig, cam, float(np.median(z[valid])), ir_albedo)
+
+
+def _relief_from_mesh(mesh, rig: StereoRig, cam: np.ndarray, z_med: float, ir_albedo: float):
+    """The scene of :func:`relief_scene` around a world-space ``mesh``. The mesh goes through a
+    PLY file named by its content hash in the temp folder (scenes reference meshes by file)."""
+    data = mesh.export(file_type="ply")
+    digest = hashlib.sha256(data).hexdigest()[:16]
+    folder = Path(tempfile.gettempdir()) / "hiss-gen-calib"
+    folder.mkdir(exist_ok=True)
+    path = folder / f"relief-{digest}.ply"
+    if not path.is_file():
+        tmp = path.with_suffix(f".tmp{digest}")
+        tmp.write_bytes(data)
+        tmp.replace(path)
+    lo, hi = mesh.bounds
+    ref = import_mesh_file(path, target_size=float((hi - lo).max()), up="z")
+    # file meshes are centred in x/y with their base at z = 0: put it back where it was
+    offset = ((lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2])
+    shape = Shape(name="relief", mesh=ref, pose=Pose(position=tuple(float(c) for c in offset)),
+                  material=diffuse(ir_albedo=ir_albedo))
+    target = cam[:3, 3] + cam[:3, 2] * z_med
+    light = ceiling_light(z=float(target[2] + 1.7))
+    light = light.model_copy(update={"pose": Pose(position=(float(target[0] + 0.3), float(target[1] + 0.3),
+                                                            float(target[2] + 1.7)))})
+    scene = _scene(rig, shapes=[shape], lights=[light],
+                   room_size=(float(2 * max(abs(lo[0]), abs(hi[0])) + 2), float(2 * max(abs(lo[1]), abs(hi[1])) + 2),
+                              float(hi[2] + 2)))
+    return scene, _view(cam, target)
+
+
+def _levelled_camera(p_cam: np.ndarray, table_z: float = 0.75) -> np.ndarray:
+    """(4, 4) camera->world pose that makes the dominant plane of the camera-frame points
+    ``p_cam`` (N, 3) horizontal at height ``table_z`` (a RANSAC plane fit, fixed seed): real
+    captures are mostly of a table, and room light then falls on it as in a tabletop scene.
+    Without a clear plane the camera looks horizontally from 1 m."""
+    rng = np.random.default_rng(0)
+    pts = p_cam[rng.choice(len(p_cam), size=min(len(p_cam), 4000), replace=False)]
+    best_n, best_in, best_d = None, 0, 0.0
+    tol = 0.01 * float(np.median(pts[:, 2]))
+    for _ in range(200):
+        a, b, c = pts[rng.choice(len(pts), 3, replace=False)]
+        n = np.cross(b - a, c - a)
+        if np.linalg.norm(n) < 1e-9:
+            continue
+        n /= np.linalg.norm(n)
+        d = -n @ a
+        inl = int((np.abs(pts @ n + d) < tol).sum())
+        if inl > best_in:
+            best_n, best_in, best_d = n, inl, d
+    if best_n is None or best_in < 0.3 * len(pts):
+        return look_at_cv(np.array([0.0, 0.0, 1.0]), np.array([0.0, 1.0, 1.0]))
+    n, d = best_n, best_d
+    if d < 0:  # orient the normal towards the camera (the origin): it is "up"
+        n, d = -n, -d
+    fwd = np.array([0.0, 0.0, 1.0]) - n * n[2]  # optical axis projected on the plane = world +y
+    fwd = fwd / np.linalg.norm(fwd) if np.linalg.norm(fwd) > 1e-6 else np.array([0.0, 1.0, 0.0]) - n * n[1]
+    fwd /= np.linalg.norm(fwd)
+    right = np.cross(fwd, n)
+    r_wc = np.stack([right, fwd, n])  # rows: world axes in camera coordinates
+    m = np.eye(4)
+    m[:3, :3] = r_wc
+    m[:3, 3] = [0.0, 0.0, table_z + d]  # the camera is d above the plane
+    return m
+
+
+def render_components(renderer, scene, view, settings: RenderSettings, dot_level: float) -> tuple[np.ndarray, np.ndarray]:
+    """(D, A): (H, W) float32 linear left IR images of ``view`` (1 = full scale at ``dot_level``):
+    projector only at its nominal power, and room light only at ambient ratio 1."""
+    from hiss_gen.render.lighting import sample_lighting
+
+    st = settings.model_copy(update={"ir_ambient": (1.0, 1.0), "projector_power": (1.0, 1.0),
+                                     "ir_dot_level": dot_level, "light_on_prob": 1.0,
+                                     "light_power": (1.0, 1.0), "light_position_jitter": 0.0})
+    lit = sample_lighting(scene, np.random.default_rng(0), st)
+    dots = lit.model_copy(update={"ir_ambient_ratio": 0.0})
+    # the backend re-derives the room-light scale from ratio x projector power: a projector at
+    # 1e-6 of its power with a ratio of 1e6 keeps the ambient at ratio 1 and the dots at ~0
+    eps = 1e-6
+    amb = lit.model_copy(update={"ir_ambient_ratio": 1.0 / eps, "projector_power": lit.projector_power * eps})
+    d = renderer.render_ir_linear(scene, view, st, np.random.default_rng(1), lighting=dots)["ir_l"]
+    a = renderer.render_ir_linear(scene, view, st, np.random.default_rng(2), lighting=amb)["ir_l"]
+    return np.asarray(d, np.float32), np.asarray(a, np.float32)
+
+
+def simulate(d: np.ndarray, a: np.ndarray, model: IRModel, dot_level0: float, ambient: float,
+             seed: int = 0) -> np.ndarray:
+    """The 8-bit IR image of components ``d``, ``a`` (rendered at ``dot_level0``) under
+    ``model`` at ambient ratio ``ambient``, noise from ``seed``."""
+    lin = (model.dot_level / dot_level0) * (d + ambient * a)
+    return ir_image(lin, model, np.random.default_rng(seed))
+
+
+#: Margin (px) kept around the central region when components are cropped: 4 x the background
+#: blur's sigma, so the cropped statistics equal the full image's.
+_CROP_MARGIN = 16
+
+
+def _crop(d: np.ndarray, a: np.ndarray):
+    """Components cropped to the statistics' central region plus a margin, and that region's
+    slices in the crop: the fit's many evaluations only blur and noise what is measured."""
+    rs, cs = central_region(d.shape)
+    r0, c0 = max(0, rs.start - _CROP_MARGIN), max(0, cs.start - _CROP_MARGIN)
+    r1, c1 = min(d.shape[0], rs.stop + _CROP_MARGIN), min(d.shape[1], cs.stop + _CROP_MARGIN)
+    reg = (slice(rs.start - r0, rs.stop - r0), slice(cs.start - c0, cs.stop - c0))
+    return d[r0:r1, c0:c1].copy(), a[r0:r1, c0:c1].copy(), reg
+
+
+def _stats_of(comps, model: IRModel, level0: float, ambient: float) -> DotStats:
+    return pool(dot_stats(simulate(d, a, model, level0, ambient, seed=i), region=reg)
+                for i, (d, a, reg) in enumerate(comps))
+
+
+def _loss(sim: DotStats, real: dict) -> float:
+    tot = 0.0
+    for k, wgt in FIT_WEIGHTS.items():
+        r = real.get(k)
+        if r is None or not np.isfinite(r) or r <= 0:
+            continue
+        s = float(np.mean(sim.areas)) if k == "area" and sim.areas else getattr(sim, k)
+        r = (real.get("area_mean") or r) if k == "area" else r
+        if k == "area" and not real.get("area_mean"):
+            s = sim.area  # only the median is known (e.g. SENSORS.md's figures)
+        if not np.isfinite(s) or s <= 0:
+            tot += wgt * 25.0
+            continue
+        tot += wgt * math.log(s / r) ** 2
+    return tot
+
+
+def target_figures(stats: DotStats) -> dict:
+    """The figures a fit matches, from real statistics: :data:`STAT_KEYS` plus ``area_mean``
+    (the mean dot area: smoother to fit than the median of whole pixel counts)."""
+    return {**stats.figures(), "area_mean": float(np.mean(stats.areas)) if stats.areas else None}
+
+
+def fit_appearance(targets, real: dict, rig: StereoRig, renderer, *, settings: RenderSettings | None = None,
+                   start: IRModel | None = None, ambient_spread: float = 0.15, iterations: int = 3,
+                   progress=None) -> AppearanceFit:
+    """Fit the projector FOV and the IR model of ``rig`` so that renders of ``targets``
+    ((scene, view) pairs whose scenes carry ``rig``) match ``real`` (figures of
+    :data:`hiss_gen.sensor.ir_stats.STAT_KEYS`, None = unknown; ``area_mean`` optionally the
+    real mean dot area). Returns the fitted model with an ambient range of +-``ambient_spread``
+    around the fitted ratio. ``settings``: render settings (spp, threads)."""
+    settings = settings or RenderSettings(spp_ir=4)
+    start = start if start is not None else rig.ir_model
+    level0 = start.dot_level
+    amb0 = float(np.mean(start.ambient))
+    fov = rig.projector.fov
+    n_render = 0
+    trace: list[dict] = []
+
+    def components(fov_, full=False):
+        nonlocal n_render
+        r = rig.model_copy(update={"projector": rig.projector.model_copy(update={"fov": fov_})})
+        out = []
+        for scene, view in targets:
+            d, a = render_components(renderer, scene.model_copy(update={"rig": r}), view, settings, level0)
+            out.append((d, a) if full else _crop(d, a))
+            n_render += 2
+        return out
+
+    comps = components(fov)
+    before = _stats_of(comps, start, level0, amb0)
+    model, amb = start, amb0
+    n_eval = 0
+    for it in range(iterations + 1):
+        # 1. post parameters at this FOV
+        model, amb, info, k = _fit_post(comps, model, amb, level0, real, grid=it == 0)
+        n_eval += k
+        trace.append({"step": f"iteration {it + 1}: post parameters", "fov_deg": math.degrees(fov), **info})
+        if progress:
+            progress(f"appearance: ambient {amb:.3f}, dot level {model.dot_level:.3f}, blur "
+                     f"{model.blur_sigma:.2f} px, full scale {model.full_scale_e:.0f} e- "
+                     f"(loss {info['loss']:.4f})")
+        if it == iterations or not real.get("spacing"):
+            break
+        # 2. pattern scale from the spacing under these post parameters (spacing ~ tan(fov / 2))
+        s = _stats_of(comps, model, level0, amb)
+        if not np.isfinite(s.spacing) or abs(s.spacing / real["spacing"] - 1) < 0.015:
+            break
+        t = math.tan(fov / 2) * real["spacing"] / s.spacing
+        fov = float(np.clip(2 * math.atan(t), math.radians(20), math.radians(150)))
+        comps = components(fov)
+        trace.append({"step": f"iteration {it + 1}: projector fov {math.degrees(fov):.2f} deg",
+                      "spacing": s.spacing})
+        if progress:
+            progress(f"appearance: projector fov {math.degrees(fov):.2f} deg (spacing was {s.spacing:.2f} px)")
+    after = _stats_of(comps, model, level0, amb)
+    lo, hi = amb * (1 - ambient_spread), amb * (1 + ambient_spread)
+    model = model.model_copy(update={"ambient": (float(lo), float(hi))})
+    samples = [simulate(d, a, model, level0, amb, seed=99) for d, a in components(fov, full=True)]
+    return AppearanceFit(ir_model=model, fov=fov, before=before.figures(), after=after.figures(),
+                         real={k: real.get(k) for k in STAT_KEYS}, renders=n_render,
+                         evaluations=n_eval, trace=trace, samples=samples)
+
+
+#: Grid of the post-parameter fit: lens blur sigma (px) and ambient ratio.
+BLUR_GRID = (0.0, 0.3, 0.5, 0.7, 0.9, 1.1, 1.4, 1.8)
+AMBIENT_GRID = tuple(float(v) for v in np.geomspace(0.03, 4.0, 14))
+FULL_SCALE_GRID = tuple(float(v) for v in np.geomspace(300, 40000, 12))
+
+
+def _fit_post(comps, model: IRModel, amb: float, level0: float, real: dict, grid: bool = True):
+    """Lens blur, ambient ratio, dot level and full-scale electrons for the components
+    ``comps``: a grid over (blur, ambient) with the dot level solved from the background level at
+    each point, refined by Nelder-Mead, then the full scale from the noise. Returns (model,
+    ambient, info, evaluations)."""
+    from scipy.optimize import minimize
+
+    n = 0
+    shape_keys = {k: real.get(k) for k in ("density", "area", "area_mean", "contrast")}
+
+    def with_level(m: IRModel, a_: float) -> tuple[IRModel, DotStats]:
+        nonlocal n
+        st = _stats_of(comps, m, level0, a_)
+        n += 1
+        bg = real.get("background")
+        for _ in range(1):
+            if not bg or not np.isfinite(st.background) or st.background <= 0:
+                break
+            m = m.model_copy(update={"dot_level": float(np.clip(m.dot_level * bg / st.background, 1e-3, 10.0))})
+            st = _stats_of(comps, m, level0, a_)
+            n += 1
+        return m, st
+
+    m0, st0 = with_level(model, amb)
+    best = (_loss(st0, shape_keys), m0, amb)
+    for blur in BLUR_GRID if grid else ():
+        for a_ in AMBIENT_GRID:
+            m, st = with_level(model.model_copy(update={"blur_sigma": blur}), a_)
+            loss = _loss(st, shape_keys)
+            if loss < best[0]:
+                best = (loss, m, a_)
+    _, model, amb = best
+
+    def objective(x):
+        m, st = with_level(model.model_copy(update={"blur_sigma": float(np.clip(x[1], 0.0, 10.0))}),
+                           float(np.exp(x[0])))
+        return _loss(st, shape_keys)
+
+    x0 = np.array([math.log(amb), model.blur_sigma])
+    res = minimize(objective, x0, method="Nelder-Mead",
+                   options={"maxfev": 40, "xatol": 0.01, "fatol": 1e-5,
+                            "initial_simplex": np.array([x0, x0 + [0.15, 0.0], x0 + [0.0, 0.15]])})
+    if res.fun < best[0]:
+        model, _ = with_level(model.model_copy(update={"blur_sigma": float(np.clip(res.x[1], 0.0, 10.0))}),
+                              float(np.exp(res.x[0])))
+        amb = float(np.exp(res.x[0]))
+    if real.get("noise"):
+        errs = []
+        for fs in FULL_SCALE_GRID:
+            st = _stats_of(comps, model.model_copy(update={"full_scale_e": fs}), level0, amb)
+            n += 1
+            errs.append(abs(math.log(max(st.noise, 1e-3) / real["noise"])))
+        model = model.model_copy(update={"full_scale_e": FULL_SCALE_GRID[int(np.argmin(errs))]})
+    m_final, st = with_level(model, amb)
+    info = {"loss": _loss(st, {**shape_keys, "background": real.get("background"), "noise": real.get("noise")}),
+            "ambient": amb, "dot_level": m_final.dot_level, "blur_sigma": m_final.blur_sigma,
+            "full_scale_e": m_final.full_scale_e}
+    return m_final, amb, info, n

@@ -1,0 +1,206 @@
+"""Real captures in RealSense conventions: find them in folders or by file stem, load and check
+them, with one clear error naming the file for anything wrong.
+
+A capture is one frame of a real active-stereo camera:
+
+* ``{stem}_ir_l.png``, ``{stem}_ir_r.png``: the left and right IR images, 8-bit grey (1 channel,
+  or 3 equal channels as the D3RoMa authors save them). ``_ir_left``/``_ir_right``,
+  ``_infrared_1``/``_infrared_2`` and ``_left``/``_right`` are accepted too.
+* ``{stem}_depth.png``: the sensor's own depth, 16-bit, registered to the left IR camera, in
+  depth units of ``depth_scale`` metres (the intrinsics' ``depth_scale``, ``--depth-scale``, or
+  millimetres).
+* optional ``{stem}_rgb.png`` (or ``_color.png``) and ``{stem}_raw_disparity.png``; unused by
+  the calibration but recorded.
+* intrinsics: ``{stem}_intrinsics.{json,yaml,yml,txt}``, else one ``intrinsics.{txt,json,yaml,yml}``
+  (or ``camera.*``) in the folder, else ``--intrinsics FILE``. Text is the saved output of
+  ``rs-enumerate-devices -c`` (every resolution listed: the IR stream at the image size is
+  taken); JSON/YAML as ``hiss_gen.calib.realsense.intrinsics_from_dict`` reads.
+
+The D3RoMa authors' layout for real captures (one folder of ``NNNN_ir_l.png``, ``NNNN_ir_r.png``,
+``NNNN_depth.png``, optional ``NNNN_rgb.png`` / ``NNNN_raw_disparity.png`` and one
+``intrinsics.txt``) works as it is: each ``NNNN`` is a capture.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from hiss_gen.calib.realsense import StereoIntrinsics, load_intrinsics, read_depth, read_ir
+from hiss_gen.errors import ConfigError
+
+#: Accepted suffixes per role, in order of preference.
+ROLE_SUFFIXES: dict[str, tuple[str, ...]] = {
+    "ir_l": ("_ir_l", "_ir_left", "_infrared_1", "_left"),
+    "ir_r": ("_ir_r", "_ir_right", "_infrared_2", "_right"),
+    "depth": ("_depth",),
+    "rgb": ("_rgb", "_color"),
+    "raw_disparity": ("_raw_disparity",),
+}
+_INTR_NAMES = ("intrinsics", "camera")
+_INTR_EXT = (".txt", ".json", ".yaml", ".yml")
+
+
+@dataclass(frozen=True)
+class Capture:
+    """One real frame.
+
+    ``ir_l``, ``ir_r``: (H, W) uint8; ``depth``: (H, W) float32 metres in the left IR camera, 0 =
+    no depth; ``intr``: the left IR intrinsics and baseline at (W, H); ``files``: role -> path;
+    ``sha256``: file name -> hex digest of every file used (so a calibration names its inputs)."""
+
+    name: str
+    ir_l: np.ndarray
+    ir_r: np.ndarray
+    depth: np.ndarray
+    intr: StereoIntrinsics
+    files: dict[str, Path] = field(default_factory=dict)
+    sha256: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def disparity(self) -> np.ndarray:
+        """(H, W) float32 disparity of the sensor's depth, px: fx * b / z (0 = no depth)."""
+        z = self.depth.astype(np.float64)
+        return np.where(z > 0, self.intr.fxb / np.where(z > 0, z, 1.0), 0.0).astype(np.float32)
+
+
+def _role_of(path: Path) -> tuple[str, str] | None:
+    """(stem, role) of a capture file name, or None."""
+    if path.suffix.lower() != ".png":
+        return None
+    base = path.stem
+    for role, sufs in ROLE_SUFFIXES.items():
+        for suf in sufs:
+            if base.lower().endswith(suf) and len(base) > len(suf):
+                return base[: -len(suf)], role
+    return None
+
+
+def _files_of_stem(folder: Path, stem: str) -> dict[str, Path]:
+    out: dict[str, Path] = {}
+    for role, sufs in ROLE_SUFFIXES.items():
+        for suf in sufs:
+            p = folder / f"{stem}{suf}.png"
+            if p.is_file():
+                out[role] = p
+                break
+    return out
+
+
+def _intrinsics_file(folder: Path, stem: str) -> Path | None:
+    for ext in _INTR_EXT:
+        p = folder / f"{stem}_intrinsics{ext}"
+        if p.is_file():
+            return p
+    for name in _INTR_NAMES:
+        for ext in _INTR_EXT:
+            p = folder / f"{name}{ext}"
+            if p.is_file():
+                return p
+    return None
+
+
+def find_captures(paths, intrinsics=None) -> list[tuple[str, dict[str, Path], Path | None]]:
+    """Resolve CAPTURE arguments (folders or file stems) to ``(name, files, intrinsics_path)``
+    per capture, sorted by name within a folder. Raises ConfigError naming the path when a
+    folder holds no capture, a stem matches no file, or a capture lacks a required file."""
+    found: list[tuple[str, dict[str, Path], Path | None]] = []
+    for arg in paths:
+        p = Path(arg)
+        if p.is_dir():
+            stems = sorted({r[0] for f in p.iterdir() if f.is_file() and (r := _role_of(f))})
+            if not stems:
+                have = sorted(f.name for f in p.iterdir())[:6]
+                raise ConfigError(
+                    f"{p}: no capture found (expected STEM_ir_l.png, STEM_ir_r.png and "
+                    f"STEM_depth.png; the folder holds {', '.join(have) or 'nothing'})")
+            items = [(p, s) for s in stems]
+        else:
+            # a stem: "dir/0001" (or one of its files, "dir/0001_ir_l.png")
+            role = _role_of(p)
+            stem = role[0] if role else p.name
+            if not p.parent.is_dir():
+                raise ConfigError(f"{p}: no such capture folder or file stem")
+            items = [(p.parent, stem)]
+        for folder, stem in items:
+            files = _files_of_stem(folder, stem)
+            if not files:
+                raise ConfigError(f"{folder / stem}: no capture files (expected {stem}_ir_l.png, "
+                                  f"{stem}_ir_r.png, {stem}_depth.png)")
+            for role in ("ir_l", "ir_r", "depth"):
+                if role not in files:
+                    want = " or ".join(f"{stem}{s}.png" for s in ROLE_SUFFIXES[role])
+                    raise ConfigError(f"{folder / stem}: capture has no {role.replace('_', ' ')} image "
+                                      f"(looked for {want} in {folder})")
+            intr = Path(intrinsics) if intrinsics is not None else _intrinsics_file(folder, stem)
+            if intr is None:
+                raise ConfigError(f"{folder / stem}: no intrinsics (looked for {stem}_intrinsics.* and "
+                                  f"intrinsics.{{txt,json,yaml}} in {folder}); pass --intrinsics FILE "
+                                  "(JSON/YAML or the saved output of `rs-enumerate-devices -c`)")
+            name = f"{folder.name}/{stem}" if len(items) > 1 or p.is_dir() else stem
+            found.append((name, files, intr))
+    return found
+
+
+def _sha(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def load_capture(name: str, files: dict[str, Path], intrinsics: Path,
+                 depth_scale: float | None = None) -> Capture:
+    """Read and check one capture (see the module docstring). Errors name the file: an
+    unreadable or corrupt PNG, a colour IR image, an 8-bit depth image, left and right (or
+    depth) sizes that differ, intrinsics of another resolution."""
+    ir_l = read_ir(files["ir_l"], "left IR")
+    ir_r = read_ir(files["ir_r"], "right IR")
+    if ir_r.shape != ir_l.shape:
+        raise ConfigError(f"{files['ir_r']}: right IR is {ir_r.shape[1]}x{ir_r.shape[0]} but the left "
+                          f"IR {files['ir_l'].name} is {ir_l.shape[1]}x{ir_l.shape[0]}; a rectified "
+                          "pair has one size")
+    h, w = ir_l.shape
+    intr = load_intrinsics(intrinsics, w, h, exact=True)
+    scale = depth_scale if depth_scale is not None else intr.depth_scale
+    if not scale > 0:
+        raise ConfigError(f"--depth-scale must be > 0 (metres per depth unit), got {scale}")
+    depth = read_depth(files["depth"], scale, "sensor depth")
+    if depth.shape != ir_l.shape:
+        raise ConfigError(f"{files['depth']}: depth is {depth.shape[1]}x{depth.shape[0]} but the IR "
+                          f"images are {w}x{h}; the depth must be registered to the left IR camera "
+                          "at its resolution (rs2::align to infrared 1, or the depth stream as is)")
+    if not (depth > 0).any():
+        raise ConfigError(f"{files['depth']}: the depth image has no valid pixel (all 0)")
+    used = dict(files)
+    used["intrinsics"] = intrinsics
+    sha = {str(p.name): _sha(p) for p in used.values()}
+    return Capture(name=name, ir_l=ir_l, ir_r=ir_r, depth=depth, intr=intr, files=used, sha256=sha)
+
+
+def load_captures(paths, intrinsics=None, depth_scale: float | None = None) -> list[Capture]:
+    """All captures named by ``paths`` (folders or stems), loaded and checked; at least one."""
+    found = find_captures(paths, intrinsics)
+    if not found:
+        raise ConfigError("no capture given (pass folders or file stems of real captures)")
+    return [load_capture(n, f, i, depth_scale) for n, f, i in found]
+
+
+def write_capture(folder, stem: str, ir_l: np.ndarray, ir_r: np.ndarray, depth_m: np.ndarray,
+                  intr: StereoIntrinsics, three_channel: bool = True) -> None:
+    """Write a capture in the D3RoMa authors' real-capture layout (3-channel grey IR PNGs,
+    16-bit mm depth) and an ``intrinsics.json`` beside it: how tests and benches make
+    captures from renders. Atomic writes."""
+    import json
+
+    from hiss_gen.calib.realsense import write_depth_png
+    from hiss_gen.dataset.codecs import write_png
+    from hiss_gen.io import atomic_write_text
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    for suf, img in (("_ir_l", ir_l), ("_ir_r", ir_r)):
+        write_png(folder / f"{stem}{suf}.png", np.dstack([img] * 3) if three_channel else img)
+    write_depth_png(folder / f"{stem}_depth.png", depth_m, intr.depth_scale)
+    d = {k: getattr(intr, k) for k in ("width", "height", "fx", "fy", "cx", "cy", "baseline", "depth_scale")}
+    atomic_write_text(folder / "intrinsics.json", json.dumps(d, indent=1) + "\n")
