@@ -125,6 +125,9 @@ def build_parser() -> argparse.ArgumentParser:
     from hiss_gen.cli.dataset_cmds import register
 
     register(sub)  # validate, info, pack
+    from hiss_gen.cli import calib_cmds
+
+    calib_cmds.register(sub)  # calibrate, realism
     return p
 
 

@@ -1,0 +1,155 @@
+"""``hiss-gen calibrate``: fit a rig's sensor model to real captures and write it as a rig YAML.
+
+Reading order of :func:`calibrate`: load and check the captures (one resolution) -> the start
+rig (a preset or rig file) with the captures' own intrinsics and baseline -> real IR statistics
+per capture and pooled -> matcher fit on the real pairs against the sensor's depth -> IR
+appearance fit on relief renders of the captures' geometry -> a verification render of every
+relief with the fitted rig through the ordinary render path -> the rig YAML (fitted values,
+the captures' checksums, the scores) and, optionally, the HTML report and JSON.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hiss_gen.calib.appearance_fit import AppearanceFit, fit_appearance, relief_scene, target_figures
+from hiss_gen.calib.capture import Capture
+from hiss_gen.calib.matcher_fit import MatcherFit, fit_matcher
+from hiss_gen.errors import ConfigError
+from hiss_gen.render.settings import RenderSettings
+from hiss_gen.sensor.ir_stats import STAT_KEYS, DotStats, compare, dot_stats, pool
+from hiss_gen.spec import CameraIntrinsics, StereoRig
+
+
+@dataclass
+class Calibration:
+    """Everything a calibration measured and fitted (the YAML, report and JSON come from it)."""
+
+    rig: StereoRig
+    start_rig: StereoRig
+    real: DotStats
+    real_per_capture: list[dict]
+    matcher: MatcherFit
+    appearance: AppearanceFit
+    verify: dict[str, float]  # statistics of verification renders with the fitted rig
+    verify_images: list[np.ndarray] = field(default_factory=list)
+    captures: list[dict] = field(default_factory=list)
+    seconds: float = 0.0
+
+    def summary(self) -> dict:
+        """The JSON/YAML record: inputs, scores before/after, figures real/before/after."""
+        real = self.real.figures()
+        return {
+            "captures": self.captures,
+            "start_rig": self.start_rig.name,
+            "matcher": {"sensor_left_band_px": self.matcher.sensor_band,
+                        "plain_sgbm": self.matcher.plain_sgbm.to_dict(),
+                        "before": self.matcher.before.to_dict(), "after": self.matcher.after.to_dict(),
+                        "evaluations": self.matcher.evaluations, "search": self.matcher.trace},
+            "ir": {"real": real, "before": self.appearance.before, "fit": self.appearance.after,
+                   "verify": self.verify, "within_20pct_before": _within(self.appearance.before, real),
+                   "within_20pct_after": _within(self.verify, real),
+                   "renders": self.appearance.renders, "evaluations": self.appearance.evaluations,
+                   "search": self.appearance.trace},
+            "seconds": round(self.seconds, 1),
+        }
+
+
+def _within(sim: dict, real: dict) -> dict:
+    return {k: v["within"] for k, v in compare(sim, real).items()}
+
+
+def rig_for_captures(start: StereoRig, cap: Capture, name: str) -> StereoRig:
+    """``start`` with the capture's left IR intrinsics and baseline (the user's own unit), its
+    colour camera rescaled to the same size."""
+    i = cap.intr
+    ir = CameraIntrinsics(width=i.width, height=i.height, fx=i.fx, fy=i.fy, cx=i.cx, cy=i.cy)
+    c = start.color
+    sx, sy = i.width / start.ir.width, i.height / start.ir.height
+    color = c.scaled(max(1, round(c.width * sx)), max(1, round(c.height * sy)))
+    return start.model_copy(update={"name": name, "ir": ir, "baseline": float(i.baseline), "color": color})
+
+
+def calibrate(captures: list[Capture], start: StereoRig, renderer, *, name: str = "my_sensor",
+              spp: int = 16, threads: int | None = None, progress=None) -> Calibration:
+    """Fit ``start``'s sensor model to ``captures`` (see the module docstring). ``renderer``: a
+    backend from :func:`hiss_gen.render.get_renderer`; ``spp``: IR samples per pixel of the
+    calibration renders (keep the dataset's, so render noise is accounted for)."""
+    t0 = time.perf_counter()
+    say = progress or (lambda s: None)
+    sizes = {(c.ir_l.shape[1], c.ir_l.shape[0]) for c in captures}
+    if len(sizes) != 1:
+        raise ConfigError("captures have different sizes (" + ", ".join(f"{w}x{h}" for w, h in sorted(sizes))
+                          + "); calibrate one stream resolution at a time")
+    rig0 = rig_for_captures(start, captures[0], name)
+    fxbs = [c.intr.fxb for c in captures]
+    if max(fxbs) / min(fxbs) > 1.01:
+        raise ConfigError("captures come from different intrinsics (fx * baseline differs by more than 1 %); "
+                          "calibrate one camera at a time")
+
+    say(f"real IR statistics of {len(captures)} capture(s)")
+    per = [dot_stats(c.ir_l) for c in captures]
+    real = pool(per)
+
+    say("matcher: coordinate search against the sensor's depth")
+    mfit = fit_matcher([(c.ir_l, c.ir_r, c.disparity) for c in captures], rig0, progress=say)
+    rig1 = rig0.model_copy(update={"matcher": mfit.config})
+
+    say("appearance: relief renders of the captures' geometry")
+    settings = RenderSettings(spp_ir=spp, threads=threads, seed=0)
+    targets = [relief_scene(c.depth, rig1) for c in captures]
+    afit = fit_appearance(targets, target_figures(real), rig1, renderer, settings=settings, progress=say)
+    proj = rig1.projector.model_copy(update={"fov": afit.fov})
+    rig2 = rig1.model_copy(update={"projector": proj, "ir_model": afit.ir_model})
+
+    say("verification renders with the fitted rig")
+    vstats, vimgs = [], []
+    for i, (scene, view) in enumerate(targets):
+        out = renderer.render(scene.model_copy(update={"rig": rig2}), view, ["ir"],
+                              settings.model_copy(update={"seed": 1000 + i}), np.random.default_rng(i))
+        vstats.append(dot_stats(out["ir_l"]))
+        vimgs.append(out["ir_l"])
+    verify = pool(vstats).figures()
+    caps = [{"name": c.name, "size": [c.ir_l.shape[1], c.ir_l.shape[0]], "sha256": c.sha256,
+             "intrinsics": c.intr.source} for c in captures]
+    return Calibration(rig=rig2, start_rig=start, real=real, real_per_capture=[p.to_dict() for p in per],
+                       matcher=mfit, appearance=afit, verify=verify, verify_images=vimgs, captures=caps,
+                       seconds=time.perf_counter() - t0)
+
+
+def calibration_record(cal: Calibration) -> dict:
+    """The ``calibration:`` section of the written rig YAML: inputs and scores, compact."""
+    s = cal.summary()
+    r = lambda d: {k: (round(v, 4) if isinstance(v, float) else v) for k, v in d.items()}  # noqa: E731
+    return {
+        "tool": "hiss-gen calibrate", "start_rig": s["start_rig"],
+        "captures": [{"name": c["name"], "sha256": c["sha256"]} for c in s["captures"]],
+        "matcher": {"sensor_left_band_px": s["matcher"]["sensor_left_band_px"],
+                    "before": r(s["matcher"]["before"]), "after": r(s["matcher"]["after"]),
+                    "plain_sgbm": r(s["matcher"]["plain_sgbm"])},
+        "ir_stats": {"real": r(s["ir"]["real"]), "before": r(s["ir"]["before"]), "after": r(s["ir"]["verify"])},
+    }
+
+
+def figures_table(rows: dict[str, dict], real_key: str = "real") -> str:
+    """A plain-text table of the statistics: one column per entry of ``rows``, the real figures
+    first, and a within-20 % mark for every other column."""
+    names = list(rows)
+    lines = [f"{'figure':<40}" + "".join(f"{n:>16}" for n in names)]
+    real = rows.get(real_key, {})
+    from hiss_gen.sensor.ir_stats import STAT_LABELS
+
+    for k in STAT_KEYS:
+        cells = []
+        for n in names:
+            v = rows[n].get(k)
+            txt = "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.2f}"
+            if n != real_key and real.get(k) and v is not None and math.isfinite(v):
+                txt += " ok" if abs(v / real[k] - 1) <= 0.2 else " !!"
+            cells.append(f"{txt:>16}")
+        lines.append(f"{STAT_LABELS[k]:<40}" + "".join(cells))
+    return "\n".join(lines)

@@ -1,0 +1,90 @@
+"""``hiss-gen realism``: a generated dataset's sensor figures beside real captures'.
+
+Figures: the dot statistics of the left IR images (:mod:`hiss_gen.sensor.ir_stats`) and two of
+the raw depth: the blank left band (first column at least half valid) and the valid fraction
+right of it. Real captures give the same from their IR and the sensor's own depth; each
+dataset figure is marked within 20 % of the real one or not.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from hiss_gen.calib.matcher_fit import sensor_band
+from hiss_gen.errors import ConfigError
+from hiss_gen.sensor.ir_stats import STAT_KEYS, compare, dot_stats, pool
+
+DEPTH_KEYS: tuple[str, ...] = ("left_band", "valid_right_of_band")
+
+
+def depth_figures(disps) -> dict[str, float]:
+    """Left band (px) and valid fraction right of it, pooled over (H, W) disparity maps."""
+    disps = list(disps)
+    band = sensor_band(disps)
+    v = np.concatenate([(np.asarray(d)[:, band:] > 0).ravel() for d in disps])
+    return {"left_band": float(band), "valid_right_of_band": float(v.mean()) if v.size else float("nan")}
+
+
+def _dataset_frames(root: Path, max_frames: int):
+    """(ir_l, raw_disp) of up to ``max_frames`` frames of a folder dataset or its shards."""
+    from hiss_gen.dataset.reader import find_frames, read_frame
+    from hiss_gen.dataset.shards import iter_shard_samples, list_shards
+
+    prefixes = find_frames(root)
+    out = []
+    if prefixes:
+        step = max(1, len(prefixes) // max_frames)
+        for p in prefixes[::step][:max_frames]:
+            f, _ = read_frame(p, keys=("ir_l", "raw_disp"))
+            if "ir_l" in f and "raw_disp" in f:
+                out.append((f["ir_l"], f["raw_disp"]))
+        return out
+    shards = list_shards(root / "shards") or list_shards(root)
+    for s in shards:
+        for _, f, _ in iter_shard_samples(s, keys=("ir_l", "raw_disp")):
+            if "ir_l" in f and "raw_disp" in f:
+                out.append((f["ir_l"], f["raw_disp"]))
+            if len(out) >= max_frames:
+                return out
+    return out
+
+
+def realism(dataset, captures, max_frames: int = 50) -> dict:
+    """Figures of the dataset at ``dataset`` (folder layout or shards) and of ``captures`` (loaded
+    :class:`hiss_gen.calib.capture.Capture` list), compared. Returns a JSON-ready dict with
+    ``dataset``, ``real``, ``compare`` ({figure: {sim, real, ratio, within}}), ``frames``."""
+    root = Path(dataset)
+    if not root.exists():
+        raise ConfigError(f"{root}: dataset folder not found")
+    frames = _dataset_frames(root, max_frames)
+    if not frames:
+        raise ConfigError(f"{root}: no frames with ir_l and raw_disp (neither the folder layout nor "
+                          "shards/*.tar); is this a hiss-gen dataset?")
+    sim = {**pool(dot_stats(ir) for ir, _ in frames).figures(), **depth_figures(d for _, d in frames)}
+    real = {**pool(dot_stats(c.ir_l) for c in captures).figures(),
+            **depth_figures(c.disparity for c in captures)}
+    cmp = compare(sim, real)
+    for k in DEPTH_KEYS:
+        s, r = sim[k], real[k]
+        ratio = s / r if r else None
+        cmp[k] = {"sim": s, "real": r, "ratio": ratio,
+                  "within": None if ratio is None else bool(abs(ratio - 1) <= 0.2)}
+    return {"dataset": str(root), "frames": len(frames), "captures": [c.name for c in captures],
+            "sim": sim, "real": real, "compare": cmp,
+            "all_within": all(v["within"] for v in cmp.values() if v["within"] is not None)}
+
+
+def realism_table(res: dict) -> str:
+    """The comparison as a plain-text table."""
+    from hiss_gen.sensor.ir_stats import STAT_LABELS
+
+    labels = {**STAT_LABELS, "left_band": "left band (px)", "valid_right_of_band": "valid right of band"}
+    lines = [f"{'figure':<42}{'dataset':>12}{'real':>12}{'ratio':>8}  within 20%"]
+    for k in (*STAT_KEYS, *DEPTH_KEYS):
+        c = res["compare"][k]
+        f = lambda v: "-" if v is None or not np.isfinite(v) else f"{v:.3g}"  # noqa: E731
+        w = "-" if c["within"] is None else ("yes" if c["within"] else "NO")
+        lines.append(f"{labels[k]:<42}{f(c['sim']):>12}{f(c['real']):>12}{f(c['ratio']):>8}  {w}")
+    return "\n".join(lines)

@@ -1,0 +1,173 @@
+"""``hiss-gen calibrate`` and ``hiss-gen realism``: hold the simulated sensor against real
+captures. Every output path is checked before any work; on a user error nothing is written."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+
+from hiss_gen.errors import ConfigError
+
+
+def _check_out(path: str | None, option: str, suffixes: tuple[str, ...]) -> Path | None:
+    """An output file path: its folder exists and is writable, it is not a folder, its suffix is
+    one of ``suffixes``. Checked before the work starts."""
+    if path is None:
+        return None
+    p = Path(path)
+    if p.is_dir():
+        raise ConfigError(f"{option} {p}: is a folder; give a file name ({' or '.join(suffixes)})")
+    if p.suffix.lower() not in suffixes:
+        raise ConfigError(f"{option} {p}: expected a {' or '.join(suffixes)} file")
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir():
+        raise ConfigError(f"{option} {p}: folder {parent} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise ConfigError(f"{option} {p}: folder {parent} is not writable")
+    return p
+
+
+def _plain(x):
+    """Nested dicts/lists of numpy scalars -> plain Python values (for YAML)."""
+    if isinstance(x, dict):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    if hasattr(x, "item") and not isinstance(x, (str, bytes)):
+        return x.item()
+    return x
+
+
+def _positive(text: str) -> float:
+    import argparse
+    import math
+
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
+    return v
+
+
+def _spp(text: str) -> int:
+    import argparse
+
+    if not text.isdigit() or not 1 <= int(text) <= 4096:
+        raise argparse.ArgumentTypeError(f"expected a whole number 1..4096, got {text!r}")
+    return int(text)
+
+
+def cmd_calibrate(args) -> int:
+    import yaml
+
+    from hiss_gen.calib.calibrate import calibrate, calibration_record, figures_table
+    from hiss_gen.calib.capture import load_captures
+    from hiss_gen.io import atomic_write_text
+    from hiss_gen.render import get_renderer
+    from hiss_gen.sensor import get_rig
+    from hiss_gen.sensor.cameras import rig_to_dict
+
+    out = _check_out(args.out, "--out", (".yaml", ".yml"))
+    report = _check_out(args.report, "--report", (".html", ".htm"))
+    json_out = _check_out(args.json_out, "--json-out", (".json",))
+    start = get_rig(args.camera)
+    caps = load_captures(args.captures, intrinsics=args.intrinsics, depth_scale=args.depth_scale)
+    name = args.name or out.stem
+    say = (lambda s: print(f"[calibrate] {s}", file=sys.stderr, flush=True)) if not args.quiet else None
+    if say:
+        say(f"{len(caps)} capture(s): {', '.join(c.name for c in caps)}")
+    cal = calibrate(caps, start, get_renderer("mitsuba"), name=name, spp=args.spp, threads=args.threads,
+                    progress=say)
+    data = _plain(rig_to_dict(cal.rig, calibration=calibration_record(cal)))
+    header = (f"# Rig fitted by `hiss-gen calibrate` to {len(caps)} real capture(s) from start rig "
+              f"{start.name!r}.\n# Use it wherever a camera preset is accepted: --camera {out.name}\n")
+    atomic_write_text(out, header + yaml.safe_dump(data, sort_keys=False, width=100))
+    get_rig(str(out))  # the written file must load back (it is validated like any rig file)
+    if report is not None:
+        from hiss_gen.calib.report import write_report
+
+        write_report(report, cal, caps, rig_path=str(out))
+    summary = cal.summary()
+    if json_out is not None:
+        atomic_write_text(json_out, json.dumps(summary, indent=1, default=float) + "\n")
+    if args.json:
+        print(json.dumps(summary, indent=1, default=float))
+    else:
+        m = summary["matcher"]
+        print(f"{out}: rig {name!r} from {len(caps)} capture(s) in {summary['seconds']} s")
+        print(f"matcher (right of the sensor's {m['sensor_left_band_px']} px band): agree within 1 px "
+              f"{m['before']['agree_1px']:.3f} -> {m['after']['agree_1px']:.3f}, hole IoU "
+              f"{m['before']['hole_iou']:.3f} -> {m['after']['hole_iou']:.3f} "
+              f"(plain SGBM {m['plain_sgbm']['agree_1px']:.3f} / {m['plain_sgbm']['hole_iou']:.3f})")
+        print(figures_table({"real": summary["ir"]["real"], "start rig": summary["ir"]["before"],
+                             "fitted": summary["ir"]["verify"]}))
+        if report is not None:
+            print(f"report: {report}")
+    return 0
+
+
+def cmd_realism(args) -> int:
+    from hiss_gen.calib.capture import load_captures
+    from hiss_gen.calib.realism import realism, realism_table
+    from hiss_gen.io import atomic_write_text
+
+    report = _check_out(args.report, "--report", (".html", ".htm"))
+    caps = load_captures(args.real, intrinsics=args.intrinsics, depth_scale=args.depth_scale)
+    res = realism(args.dataset, caps, max_frames=args.max_frames)
+    if report is not None:
+        import html
+
+        atomic_write_text(report, "<!doctype html><html><head><meta charset='utf-8'><title>hiss-gen realism"
+                                  f"</title></head><body><h1>Realism: {html.escape(str(args.dataset))}</h1>"
+                                  f"<pre>{html.escape(realism_table(res))}</pre></body></html>\n")
+    if args.json:
+        print(json.dumps(res, indent=1, default=float))
+    else:
+        print(f"{args.dataset}: {res['frames']} frame(s) against {len(caps)} real capture(s)")
+        print(realism_table(res))
+    if args.strict and not res["all_within"]:
+        print("hiss-gen realism: some figures are not within 20 % of the real ones (--strict)", file=sys.stderr)
+        return 1
+    return 0
+
+
+def register(sub) -> None:
+    """Add ``calibrate`` and ``realism`` to the ``hiss-gen`` subparsers."""
+    s = sub.add_parser(
+        "calibrate", help="fit a rig's sensor model (matcher, IR appearance) to real captures",
+        description="Fit the simulated sensor to real RealSense captures: the matcher against the "
+        "sensor's own depth, the IR appearance (pattern scale, blur, ambient, exposure, noise) against "
+        "the real dot statistics; writes a rig YAML that --camera accepts.")
+    s.add_argument("captures", nargs="+", metavar="CAPTURE",
+                   help="capture folder (NNNN_ir_l.png, NNNN_ir_r.png, NNNN_depth.png, intrinsics.txt) or file stem")
+    s.add_argument("--out", required=True, help="rig YAML to write (e.g. my_sensor.yaml)")
+    s.add_argument("--camera", default="d415", help="start rig: d415 | d435 | hiss | FILE.yaml (default d415)")
+    s.add_argument("--intrinsics", default=None, help="intrinsics file for every capture (JSON/YAML or "
+                   "saved `rs-enumerate-devices -c` output); default: found beside the captures")
+    s.add_argument("--depth-scale", type=_positive, default=None,
+                   help="metres per depth unit (default: the intrinsics' depth_scale, else 0.001 = mm)")
+    s.add_argument("--name", default=None, help="rig name (default: the --out file's stem)")
+    s.add_argument("--report", default=None, help="also write an HTML report (crops, table, histograms, hole maps)")
+    s.add_argument("--json", action="store_true", help="print the full record as JSON instead of the table")
+    s.add_argument("--json-out", default=None, help="also write the full record to this JSON file")
+    s.add_argument("--spp", type=_spp, default=16, help="IR samples per pixel of the calibration renders (16)")
+    s.add_argument("--threads", type=int, default=None, help="render threads (default: all cores)")
+    s.add_argument("--quiet", action="store_true", help="no progress lines")
+    s.set_defaults(func=cmd_calibrate)
+
+    s = sub.add_parser("realism", help="a dataset's sensor figures beside real captures'",
+                       description="The dot statistics and raw-depth figures of a generated dataset "
+                       "(folder layout or shards) beside real captures', each marked within 20 %% or not.")
+    s.add_argument("dataset", help="dataset folder (hiss-gen render --out)")
+    s.add_argument("--real", nargs="+", required=True, metavar="CAPTURE", help="real capture folders or stems")
+    s.add_argument("--intrinsics", default=None, help="intrinsics file for every capture")
+    s.add_argument("--depth-scale", type=_positive, default=None, help="metres per depth unit (default mm)")
+    s.add_argument("--max-frames", type=int, default=50, help="frames of the dataset to measure (50)")
+    s.add_argument("--report", default=None, help="also write an HTML page of the table")
+    s.add_argument("--json", action="store_true", help="print JSON instead of the table")
+    s.add_argument("--strict", action="store_true", help="exit 1 unless every figure is within 20 %%")
+    s.set_defaults(func=cmd_realism)
