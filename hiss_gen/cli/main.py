@@ -44,13 +44,15 @@ def _cmd_cameras(args) -> int:
 
 def _cmd_scene(args) -> int:
     from hiss_gen.compose import load_recipe
+    from hiss_gen.run.render import view_overrides_from_args
     from hiss_gen.run.scene_job import make_scene
     from hiss_gen.sensor import get_rig, parse_resolution
 
+    views = view_overrides_from_args(args)
     recipe = load_recipe(args.recipe)
     res = parse_resolution(args.resolution) if args.resolution else None
     rig = get_rig(args.camera, resolution=res)
-    scene, t = make_scene(args.recipe, args.seed, rig, args.views)
+    scene, t = make_scene(args.recipe, args.seed, rig, args.views, view_override=views)
     out = Path(args.out)
     # Derived outputs first, the scene JSON last; on any failure remove what this run wrote.
     written: list[Path] = []
@@ -73,9 +75,16 @@ def _cmd_scene(args) -> int:
     print(
         f"{out}: recipe {recipe.name}, seed {args.seed}, {len(scene.furniture)} furniture, "
         f"{len(scene.objects)} objects kept, {len(scene.dropped)} dropped, {len(scene.views)} views "
-        f"(compose {t.compose:.2f} s, physics {t.physics:.2f} s, views {t.views:.2f} s)"
+        f"({_views_text(scene.view_distribution)}) (compose {t.compose:.2f} s, physics {t.physics:.2f} s, views {t.views:.2f} s)"
     )
     return 0
+
+
+def _views_text(d) -> str:
+    if d is None:
+        return "no views"
+    return (f"distance {d.distance[0]:g}-{d.distance[1]:g} m, elevation {d.elevation_deg[0]:g}-"
+            f"{d.elevation_deg[1]:g} deg")
 
 
 def _cmd_render(args) -> int:
@@ -114,6 +123,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--views", type=int, default=3, help="camera views to sample")
     s.add_argument("--usd", default=None, help="also write the scene as USD (.usda/.usdc)")
     s.add_argument("--preview", default=None, help="also write a top-down + oblique preview PNG")
+    from hiss_gen.run.render import add_view_args
+
+    add_view_args(s)
     s.set_defaults(func=_cmd_scene)
 
     s = sub.add_parser("render", help="compose, settle and render N scenes into a dataset")

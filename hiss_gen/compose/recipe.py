@@ -33,6 +33,7 @@ from pydantic import (
 
 from hiss_gen.errors import ConfigError, closest, unknown_name
 from hiss_gen.compose.sampling import FORBIDDEN_PATH_WORDS, path_safe
+from hiss_gen.spec.views import ViewChoice, ViewDistribution, resolve_views
 
 #: Furniture kinds the composer can build (see :mod:`hiss_gen.compose.furniture`).
 FURNITURE_KINDS: tuple[str, ...] = (
@@ -430,6 +431,9 @@ class Recipe(_R):
     up_axis: str = "z"  # external_mesh up axis: "z" or "y" (glTF)
     scale: Annotated[float, Field(gt=0.0)] = 1.0  # external_mesh units -> metres
     supports: SupportDetection = SupportDetection()
+    # camera distribution: a profile name (tabletop, room) or {profile: ..., distance: [lo, hi],
+    # elevation_deg: [lo, hi], roll_deg: [lo, hi], target_jitter: m}; None: the default profile
+    views: ViewChoice | None = None
 
     _file: Path | None = PrivateAttr(default=None)
 
@@ -463,6 +467,12 @@ class Recipe(_R):
                 )
             seen.append(f.key)
         return self
+
+    def view_distribution(self, override=None) -> ViewDistribution:
+        """The camera distribution of this recipe's views: the default profile, then this
+        recipe's ``views``, then ``override`` (a :class:`hiss_gen.spec.ViewOverrides`, the
+        command line's ``--view-*`` options)."""
+        return resolve_views(self.views, override)
 
     @property
     def file(self) -> Path | None:

@@ -17,22 +17,36 @@ import numpy as np
 from hiss_gen.compose.raycast import first_hits
 from hiss_gen.compose.sampling import uniform, weighted
 from hiss_gen.errors import HissError
-from hiss_gen.spec import Scene, View
+from hiss_gen.spec import Scene, View, ViewDistribution, ViewOverrides, resolve_views
 
 
 #: A camera with furniture less than this far (m) straight above it is rejected.
 UNDER_FURNITURE = 1.0
 
 
-def look_at(eye, target, roll: float = 0.0) -> np.ndarray:
+def look_at(eye, target, roll: float = 0.0, azimuth: float | None = None) -> np.ndarray:
     """(4, 4) camera->world pose at ``eye`` looking at ``target`` (OpenCV axes: +z forward,
     +y down, +x right; image "up" is world +z), rolled by ``roll`` radians about the optical
-    axis. Undefined for a vertical view direction (elevations here stay below 90 degrees)."""
+    axis.
+
+    A vertical view direction (straight down or up) leaves image "up" undefined: there image
+    right is ``(-sin(azimuth), cos(azimuth), 0)`` for the camera's azimuth ``azimuth`` (radians,
+    the direction target -> eye in the xy plane), which is what any less steep view from that
+    azimuth has, so poses stay continuous up to 90 degrees elevation. Without ``azimuth`` a
+    vertical view is a ValueError."""
     eye, target = np.asarray(eye, dtype=np.float64), np.asarray(target, dtype=np.float64)
     f = target - eye
     f /= np.linalg.norm(f)
     right = np.cross(f, [0.0, 0.0, 1.0])
-    right /= np.linalg.norm(right)
+    n = np.linalg.norm(right)
+    if n < 1e-6:  # vertical: cross product is (near) zero and its direction noise
+        if azimuth is None:
+            raise ValueError("look_at: vertical view direction; pass the camera's azimuth")
+        right = np.array([-math.sin(azimuth), math.cos(azimuth), 0.0])
+        right -= f * float(right @ f)
+        right /= np.linalg.norm(right)
+    else:
+        right /= n
     down = np.cross(f, right)
     r = np.column_stack([right, down, f])
     c, s = math.cos(roll), math.sin(roll)
@@ -65,29 +79,40 @@ def inside_boxes(point, boxes, margin: float) -> bool:
     return False
 
 
-def sample_views(scene: Scene, rng: np.random.Generator, n: int, *,
-                 distance: tuple[float, float] = (0.4, 1.5),
-                 elevation_deg: tuple[float, float] = (25.0, 85.0),
-                 roll_deg: tuple[float, float] = (-5.0, 5.0), max_tries: int = 200,
+def sample_views(scene: Scene, rng: np.random.Generator, n: int,
+                 views: ViewDistribution | None = None, *,
+                 distance: tuple[float, float] | None = None,
+                 elevation_deg: tuple[float, float] | None = None,
+                 roll_deg: tuple[float, float] | None = None,
+                 target_jitter: float | None = None, max_tries: int = 200,
                  grid: tuple[int, int] = (40, 23), min_object_rays: int = 3,
                  room_margin: float = 0.1) -> Scene:
-    """Return ``scene`` with ``n`` views (replacing any it had), index 0..n-1.
+    """Return ``scene`` with ``n`` views (replacing any it had), index 0..n-1, and
+    ``view_distribution`` set to the distribution they were drawn from: ``views`` (default: the
+    ``tabletop`` profile, :mod:`hiss_gen.spec.views`) with any of ``distance``,
+    ``elevation_deg``, ``roll_deg``, ``target_jitter`` given here replacing its fields.
 
     Each view: support drawn with weight = its number of objects, target = one of its objects'
-    xy (+- 5 cm, kept on the surface) at the surface height, then distance (m), elevation and roll
-    (degrees) uniform in their ranges and azimuth uniform in [0, 360). ``View.cam_to_world`` is
-    the left IR camera of ``scene.rig`` (OpenCV axes). A candidate is kept only if the camera is
-    inside the room (``room_margin`` m from its walls, floor, ceiling), outside furniture and
-    not under it (no furniture within 1 m straight above), at most 5 % of the ``grid`` rays hit
-    within 0.15 m, the optical-axis ray reaches the target
+    xy (+- ``target_jitter`` m, kept on the surface) at the surface height, then distance (m),
+    elevation and roll (degrees) uniform in their ranges and azimuth uniform in [0, 360).
+    ``View.cam_to_world`` is the left IR camera of ``scene.rig`` (OpenCV axes; at 90 degrees
+    elevation image right is perpendicular to the azimuth, see :func:`look_at`). A candidate is
+    kept only if the camera is inside the room (``room_margin`` m from its walls, floor,
+    ceiling), outside furniture and not under it (no furniture within 1 m straight above), at
+    most 5 % of the ``grid`` rays hit within 0.15 m, the optical-axis ray reaches the target
     (first hit an object or at >= 85 % of the distance), and at least ``min_object_rays`` grid
     rays hit objects of the target support. Raises HissError (with the rejection counts) if a
     view is not found in ``max_tries`` candidates.
     """
     from hiss_gen.compose.geometry import scene_mesh
 
+    dist = views if views is not None else resolve_views()
+    extra = ViewOverrides(distance=distance, elevation_deg=elevation_deg, roll_deg=roll_deg,
+                          target_jitter=target_jitter)
+    if not extra.is_empty():
+        dist = extra.apply(dist)
     if n <= 0:
-        return scene.model_copy(update={"views": ()})
+        return scene.model_copy(update={"views": (), "view_distribution": None})
     if not scene.objects:
         raise HissError(f"{scene.scene_id}: no objects in the scene, no view can see one")
     mesh, owner = scene_mesh(scene)
@@ -122,16 +147,16 @@ def sample_views(scene: Scene, rng: np.random.Generator, n: int, *,
             s = supports[name]
             objs = by_support[name]
             o = objs[int(rng.integers(len(objs)))]
-            target = _target(s, o, rng)
-            d = uniform(rng, distance)
-            el = math.radians(uniform(rng, elevation_deg))
+            target = _target(s, o, rng, dist.target_jitter)
+            d = uniform(rng, dist.distance)
+            el = math.radians(uniform(rng, dist.elevation_deg))
             az = uniform(rng, (0.0, 2 * math.pi))
-            roll = math.radians(uniform(rng, roll_deg))
+            roll = math.radians(uniform(rng, dist.roll_deg))
             eye = target + d * np.array([math.cos(el) * math.cos(az),
                                          math.cos(el) * math.sin(az), math.sin(el)])
             why = _reject_pose(eye, sx, sy, sz, room_margin, boxes, furn_tri)
             if why is None:
-                pose = look_at(eye, target, roll)
+                pose = look_at(eye, target, roll, azimuth=az)
                 depth, face = first_hits(tri, pose, K, u, v)
                 why = _reject_rays(depth, face, owner, ids_on[name], d, min_object_rays)
             if why is not None:
@@ -144,16 +169,19 @@ def sample_views(scene: Scene, rng: np.random.Generator, n: int, *,
         else:
             detail = ", ".join(f"{k}: {c}" for k, c in sorted(reasons.items()))
             raise HissError(f"{scene.scene_id}: no acceptable view {index} after {max_tries} "
-                            f"tries ({detail}); widen distance/elevation or add objects")
-    return scene.model_copy(update={"views": tuple(views)})
+                            f"tries ({detail}) with distance {list(dist.distance)} m, elevation "
+                            f"{list(dist.elevation_deg)} degrees; widen them (recipe 'views:', "
+                            f"--view-distance, --view-elevation) or add objects")
+    return scene.model_copy(update={"views": tuple(views), "view_distribution": dist})
 
 
-def _target(s, o, rng) -> np.ndarray:
-    """A point on support ``s`` near object ``o`` (xy +- 5 cm, clipped to the rectangle)."""
+def _target(s, o, rng, jitter: float) -> np.ndarray:
+    """A point on support ``s`` near object ``o`` (xy +- ``jitter`` m, clipped to the
+    rectangle)."""
     c, si = math.cos(s.yaw), math.sin(s.yaw)
     d = np.asarray(o.pose.position[:2]) - np.asarray(s.center[:2])
     lx, ly = c * d[0] + si * d[1], -si * d[0] + c * d[1]
-    jx, jy = rng.uniform(-0.05, 0.05, 2)
+    jx, jy = rng.uniform(-jitter, jitter, 2)
     hx, hy = s.size[0] / 2 - s.margin, s.size[1] / 2 - s.margin
     lx, ly = float(np.clip(lx + jx, -hx, hx)), float(np.clip(ly + jy, -hy, hy))
     return np.array([s.center[0] + c * lx - si * ly, s.center[1] + si * lx + c * ly, s.center[2]])

@@ -18,9 +18,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, field_validator,
+                      model_validator)
 
 from hiss_gen.errors import ConfigError
+from hiss_gen.spec.views import (VIEW_PROFILES, DistanceRange, ElevationRange, ViewDistribution,
+                                 ViewOverrides)
 
 DEFAULT_SPLITS = {"train": 0.8, "val": 0.1, "test": 0.1}
 
@@ -48,6 +51,37 @@ class RenderJobConfig(BaseModel):
     threads: int | None = Field(None, ge=1, description="render threads (None: all cores)")
     ir_noise: bool = Field(True, description="add shot + read noise to the IR images")
     splits: dict[str, float] = Field(default_factory=lambda: dict(DEFAULT_SPLITS))
+    view_profile: str | None = Field(
+        None, description="camera distribution profile (tabletop | room); None: each recipe's "
+        "views: (default tabletop). Replaces the recipe's choice")
+    view_distance: DistanceRange | None = Field(
+        None, description="camera distance range (m), replacing the profile's / recipe's")
+    view_elevation: ElevationRange | None = Field(
+        None, description="camera elevation range (degrees), replacing the profile's / recipe's")
+
+    _views: dict | None = PrivateAttr(default=None)
+
+    @field_validator("view_profile")
+    @classmethod
+    def _view_profile(cls, v):
+        return ViewOverrides(profile=v).profile
+
+    def view_overrides(self) -> ViewOverrides | None:
+        """The ``--view-*`` options as a :class:`hiss_gen.spec.ViewOverrides` (None: none given)."""
+        o = ViewOverrides(profile=self.view_profile, distance=self.view_distance,
+                          elevation_deg=self.view_elevation)
+        return None if o.is_empty() else o
+
+    def view_distributions(self) -> dict[str, ViewDistribution]:
+        """recipe -> the camera distribution its views use (default profile < recipe's
+        ``views:`` < the ``--view-*`` options)."""
+        if self._views is None:
+            from hiss_gen.compose import list_recipes, load_recipe
+
+            o = self.view_overrides()
+            self._views = {r: load_recipe(r).view_distribution(o)
+                           for r in (self.recipes or list_recipes())}
+        return self._views
 
     @field_validator("splits")
     @classmethod
@@ -67,6 +101,14 @@ class RenderJobConfig(BaseModel):
             d["ir_integrator"] = self.ir_integrator
         if self.renderer == "blender":
             d["blender_device"] = self.blender_device  # Cycles CPU and GPU differ in the last bits
+        # the resolved camera distribution (one, or one per recipe when they differ); left out
+        # when every recipe uses the 'room' profile, the views of releases before profiles, so
+        # their datasets resume with --view-profile room
+        dists = {r: v.model_dump(mode="json") for r, v in self.view_distributions().items()}
+        room = VIEW_PROFILES["room"].model_dump(mode="json")
+        if any(v != room for v in dists.values()):
+            first = next(iter(dists.values()))
+            d["views"] = first if all(v == first for v in dists.values()) else dists
         return d
 
     def frame_hash(self) -> str:
@@ -123,6 +165,7 @@ class RenderJobConfig(BaseModel):
     @classmethod
     def from_cli(cls, args) -> RenderJobConfig:
         recipes = [r for part in (args.recipes or []) for r in part.split(",") if r]
+        views = view_overrides_from_args(args) or ViewOverrides()
         try:
             return cls(
                 scenes=args.scenes, out=Path(args.out), recipes=recipes,
@@ -133,11 +176,52 @@ class RenderJobConfig(BaseModel):
                 blender_device=args.blender_device,
                 # absolute: workers (and Ray nodes) may run elsewhere
                 blend_out=Path(args.blend_out).absolute() if args.blend_out else None,
+                view_profile=views.profile, view_distance=views.distance,
+                view_elevation=views.elevation_deg,
             )
         except ValidationError as e:
             msgs = [f"{'.'.join(map(str, err['loc'])) or 'options'}: {err['msg'].removeprefix('Value error, ')}"
                     for err in e.errors()]
             raise ConfigError("invalid render option: " + "; ".join(msgs)) from None
+
+
+#: ``--view-*`` option -> (ViewOverrides field, what it allows)
+VIEW_OPTIONS = {
+    "--view-profile": ("profile", "one of " + ", ".join(sorted(VIEW_PROFILES))),
+    "--view-distance": ("distance", "two numbers LO,HI in metres with 0.1 < LO <= HI < 10, "
+                        "e.g. 0.35,1.0"),
+    "--view-elevation": ("elevation_deg", "two numbers LO,HI in degrees above the horizontal "
+                         "with 0 <= LO <= HI <= 90, e.g. 32,90"),
+}
+
+
+def add_view_args(p) -> None:
+    """Add the camera-distribution options (``hiss-gen render`` and ``hiss-gen scene``)."""
+    p.add_argument("--view-profile", default=None, metavar="PROFILE",
+                   help="camera distribution: tabletop (0.5-0.95 m, 32-90 deg elevation; the "
+                   "default) | room (0.4-1.5 m, 25-85 deg); replaces the recipe's views:")
+    p.add_argument("--view-distance", default=None, metavar="LO,HI",
+                   help="camera-to-target distance range in m, within (0.1, 10), e.g. 0.35,1.0 "
+                   "(replaces the profile's / recipe's)")
+    p.add_argument("--view-elevation", default=None, metavar="LO,HI",
+                   help="camera elevation range in degrees above the horizontal, within [0, 90]")
+
+
+def view_overrides_from_args(args) -> ViewOverrides | None:
+    """The ``--view-*`` options of ``args``; ConfigError (exit 2) naming the option and what it
+    allows for a bad value."""
+    given = {}
+    for opt, (fld, allowed) in VIEW_OPTIONS.items():
+        val = getattr(args, opt[2:].replace("-", "_"), None)
+        if val is None:
+            continue
+        try:
+            given[fld] = getattr(ViewOverrides(**{fld: val}), fld)
+        except ValidationError as e:
+            msg = "; ".join(err["msg"].removeprefix("Value error, ") for err in e.errors())
+            tail = "" if "allowed:" in msg else f"; allowed: {allowed}"
+            raise ConfigError(f"{opt} {val}: {msg}{tail}") from None
+    return ViewOverrides(**given) if given else None
 
 
 def add_render_args(p) -> None:
@@ -161,6 +245,7 @@ def add_render_args(p) -> None:
                    "the path holds {scene} and/or {view})")
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--no-ir-noise", action="store_true", help="disable IR sensor noise")
+    add_view_args(p)
     from hiss_gen.cli.dataset_cmds import add_run_args
 
     add_run_args(p)  # --layout, --workers, --executor, --ray-address, --retry-failed, ...
@@ -225,6 +310,8 @@ def build_meta(scene, view, rig, job: SceneJob, cfg: RenderJobConfig, renderer, 
             "ir_integrator": getattr(renderer, "last_ir_integrator", None) or cfg.ir_integrator,
         },
         "sgbm": sgbm_params(rig),
+        "view_distribution": (scene.view_distribution.model_dump(mode="json")
+                              if scene.view_distribution is not None else None),
         "config_hash": cfg.frame_hash(),
         "hiss_gen_version": hiss_gen.__version__,
         **extra,

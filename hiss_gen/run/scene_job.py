@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hiss_gen.spec import Scene, StereoRig
+from hiss_gen.spec import Scene, StereoRig, ViewDistribution, ViewOverrides
 
 
 @dataclass
@@ -28,23 +28,31 @@ def make_scene(
     rig: StereoRig,
     n_views: int,
     scene_id: str | None = None,
+    views: ViewDistribution | None = None,
+    view_override: ViewOverrides | None = None,
 ) -> tuple[Scene, SceneTimings]:
-    """Compose recipe ``recipe`` with ``seed``, settle it in MuJoCo and sample ``n_views`` views.
+    """Compose recipe ``recipe`` with ``seed``, settle it in MuJoCo and sample ``n_views`` views
+    from the camera distribution ``views`` (default: the recipe's, with ``view_override``, the
+    ``--view-*`` options, applied; see :meth:`hiss_gen.compose.Recipe.view_distribution`).
 
     One Generator seeded with ``seed`` is passed through every stage in a fixed order, so the
-    same (recipe, seed, rig, n_views) gives a byte-identical scene JSON in any process.
+    same (recipe, seed, rig, n_views, distribution) gives a byte-identical scene JSON in any
+    process.
     """
-    from hiss_gen.compose import compose, sample_views
+    from hiss_gen.compose import compose, load_recipe, sample_views
     from hiss_gen.physics import settle
 
+    r = load_recipe(recipe)
+    if views is None:
+        views = r.view_distribution(view_override)
     rng = np.random.default_rng(seed)
     t = SceneTimings()
     t0 = time.perf_counter()
-    scene = compose(recipe, rng, rig, seed=seed, scene_id=scene_id)
+    scene = compose(r, rng, rig, seed=seed, scene_id=scene_id)
     t1 = time.perf_counter()
     scene, report = settle(scene, rng)
     t2 = time.perf_counter()
-    scene = sample_views(scene, rng, n_views)
+    scene = sample_views(scene, rng, n_views, views)
     t3 = time.perf_counter()
     t.compose, t.physics, t.views = t1 - t0, t2 - t1, t3 - t2
     t.kept, t.dropped = len(scene.objects), len(scene.dropped)

@@ -34,3 +34,11 @@ from hiss_gen.spec.scene import (  # noqa: F401
     Texture,
     View,
 )
+from hiss_gen.spec.views import (  # noqa: F401
+    DEFAULT_VIEW_PROFILE,
+    VIEW_PROFILES,
+    ViewDistribution,
+    ViewOverrides,
+    resolve_views,
+    view_profile,
+)

@@ -8,6 +8,8 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from hiss_gen.spec.views import ViewDistribution
+
 SPEC_VERSION = 1
 
 Vec3 = tuple[float, float, float]
@@ -285,6 +287,8 @@ class Scene(_Data):
     lights: tuple[Light, ...] = ()
     rig: StereoRig
     views: tuple[View, ...] = ()
+    #: the camera distribution the views were drawn from (None: no views sampled yet)
+    view_distribution: ViewDistribution | None = None
     settled: bool = False
 
     @model_validator(mode="after")
