@@ -1,5 +1,6 @@
 """Sensor-realism statistics of rendered frames: raw-disparity error and valid fraction per
-material class, the figures a real RealSense shows (diffuse good, glass and metal poor)."""
+material class, and the raw-depth failure rate (hole, or depth more than 2 % off), the figures
+a real RealSense shows (diffuse good, glass and metal poor)."""
 
 from __future__ import annotations
 
@@ -34,6 +35,42 @@ def raw_stats(frame: dict[str, np.ndarray], min_depth: float = 0.2, max_depth: f
     return out
 
 
+#: Raw depth off the GT depth by more than this fraction of it counts as a failure (with holes).
+FAIL_REL = 0.02
+
+
+def failure_counts(depth: np.ndarray, raw_depth: np.ndarray, cls: np.ndarray,
+                   min_depth: float = 0.2, max_depth: float = 5.0, band: int = 0,
+                   rel: float = FAIL_REL) -> list[list[int]]:
+    """Per class code 0..3 (background, S, T, D): ``[n, fail, holes]`` over the pixels whose GT
+    depth lies in the camera's [min_depth, max_depth] right of the matcher's invalid left band
+    (``band`` columns, where no match is possible): ``n`` such pixels, ``fail`` those where the
+    raw depth is a hole (<= 0) or off by more than ``rel`` of the GT depth
+    (``|raw - gt| / gt > rel``), ``holes`` the holes alone.
+
+    Sum over frames; failure rate = fail / n. A see-through read of glass (the table behind it)
+    or a mirror read of metal is a valid but wrong depth: holes alone miss it."""
+    depth = np.asarray(depth, np.float64)
+    raw = np.asarray(raw_depth, np.float64)
+    m = (depth >= min_depth) & (depth <= max_depth)
+    m[:, :band] = False
+    hole = ~(raw > 0)
+    off = np.abs(raw - depth) > rel * depth
+    fail = hole | off
+    out = []
+    for c in range(4):
+        mc = m & (cls == c)
+        out.append([int(mc.sum()), int((mc & fail).sum()), int((mc & hole).sum())])
+    return out
+
+
+def failure_rates(counts) -> dict[str, float | None]:
+    """Summed :func:`failure_counts` -> {class name: fail / n} (None without pixels)."""
+    names = ("background", "S", "T", "D")
+    return {n: (int(counts[i][1]) / int(counts[i][0]) if counts[i][0] else None)
+            for i, n in enumerate(names)}
+
+
 def summarise(acc: dict) -> dict:
     """Accumulated raw_stats sums -> {group: {epe_px, valid_frac, bad1_frac, pixels}}."""
     res = {}
@@ -56,4 +93,5 @@ def accumulate(acc: dict, stats: dict) -> dict:
     return acc
 
 
-__all__ = ["GROUPS", "CLASS_CODES", "raw_stats", "summarise", "accumulate"]
+__all__ = ["GROUPS", "CLASS_CODES", "FAIL_REL", "raw_stats", "failure_counts", "failure_rates",
+           "summarise", "accumulate"]

@@ -27,7 +27,7 @@ def synthetic_frame(rig: StereoRig, rng: np.random.Generator, obj_cls: str = "T"
 
     Background plane 0.7-1.1 m, object (instance id 1, class ``obj_cls``) at 0.35-0.5 m.
     depth (H, W) float32 m, disp = fx*b/depth px, ir_l/ir_r uint8, raw maps with class-dependent
-    holes, instance uint16, cls uint8, normal (0, 0, -1), color/rgb_gt uint8 RGB."""
+    holes and 0.1 px (at 640 px wide, scaled with the width) of disparity noise, instance uint16, cls uint8, normal (0, 0, -1), color/rgb_gt uint8 RGB."""
     from hiss_gen.sensor.synthetic import synthetic_pair
 
     w, h = rig.ir.width, rig.ir.height
@@ -49,7 +49,10 @@ def synthetic_frame(rig: StereoRig, rng: np.random.Generator, obj_cls: str = "T"
     cls = np.zeros((h, w), np.uint8)
     cls[v0:v1, u0:u1] = _CLASS_OF_KIND[obj_cls]
     hole = rng.random((h, w)) < _HOLE_P[cls]
-    raw_disp = np.where(hole | pair["occluded"], 0.0, disp + rng.normal(0, 0.1, (h, w))).astype(np.float32)
+    # matcher noise 0.1 px at 640 px wide, the same angle at any size (at 64x36 a fixed 0.1 px
+    # would be ~4 % of the depth, failing every diffuse pixel by the 2 % measure of validate)
+    sigma = 0.1 * w / 640.0
+    raw_disp = np.where(hole | pair["occluded"], 0.0, disp + rng.normal(0, sigma, (h, w))).astype(np.float32)
     raw_depth = np.where(raw_disp > 0, fxb / np.maximum(raw_disp, 1e-6), 0.0)
     out_of_range = (raw_depth < rig.min_depth) | (raw_depth > rig.max_depth)
     raw_disp[out_of_range] = 0

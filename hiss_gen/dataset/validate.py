@@ -30,7 +30,8 @@ Checks per frame (problem kind in brackets):
 Dataset-level: a scene in two splits [split_overlap], the same frame twice [duplicate], frames
 or shards on disk but not in the manifest [unlisted]; warnings (do not fail): scenes recorded
 as failed [failed_scene], leftover temp files [temp_file], a blank IR image [blank_image],
-raw-depth hole rates where transparent/specular do not fail more often than diffuse [hole_rate].
+raw-depth failure rates (hole, or depth more than 2 % off the GT, right of the matcher's left
+band) where transparent or specular do not fail clearly more often than diffuse [hole_rate].
 """
 
 from __future__ import annotations
@@ -71,7 +72,8 @@ KINDS = {
     "failed_scene": "scene recorded as failed in the manifest (warning)",
     "temp_file": "leftover temp file of an interrupted write (warning)",
     "blank_image": "an IR image is constant (warning)",
-    "hole_rate": "transparent/specular raw depth not failing more often than diffuse (warning)",
+    "hole_rate": "transparent/specular raw depth (hole or > 2% off) not failing clearly more often "
+                 "than diffuse (warning)",
 }
 WARNING_KINDS = {"failed_scene", "temp_file", "blank_image", "hole_rate"}
 REQUIRED_KEYS = ("color", "ir_l", "ir_r", "depth", "disp", "raw_depth", "raw_disp", "instance")
@@ -118,6 +120,15 @@ class ValidateOptions:
     photometric_min_pixels: int = 64
     """fewer eligible pixels than this: the photometric check is skipped"""
     photometric: bool = True
+    failure_rel: float = 0.02
+    """raw depth off the GT by more than this fraction of it is a failure (as is a hole)"""
+    failure_ratio: float = 2.0
+    """[hole_rate] warns unless the T and the S failure rates are each at least this many times
+    the diffuse (D) one ..."""
+    failure_margin: float = 0.02
+    """... and at least this much above it (absolute)"""
+    failure_min_pixels: int = 1000
+    """classes with fewer judged pixels than this over the dataset are not compared"""
     thumbnails: int = 8
     """frames in the contact sheet (evenly spread over the dataset)"""
     thumb_width: int = 112
@@ -318,7 +329,7 @@ def check_values(frame: dict, meta: dict, objects: dict, names: dict, where: str
                  bad: set) -> tuple[list[Problem], dict]:
     """Value checks and statistics of a frame whose arrays passed :func:`check_shapes`."""
     from hiss_gen.dataset.reader import class_map
-    from hiss_gen.sensor_stats import raw_stats
+    from hiss_gen.sensor_stats import failure_counts, raw_stats
 
     probs: list[Problem] = []
     stats: dict = {}
@@ -403,6 +414,9 @@ def check_values(frame: dict, meta: dict, objects: dict, names: dict, where: str
             m = gt_ok & (cls == c)
             holes.append([int(m.sum()), int((m & (rp <= 0)).sum())])
         stats["holes"] = holes
+        if "raw_depth" not in bad:
+            band = meta.get("sgbm", {}).get("band", 0) if isinstance(meta.get("sgbm"), dict) else 0
+            stats["fail"] = failure_counts(depth, rd, cls, lo, hi, int(band or 0), opts.failure_rel)
     if (opts.photometric and cls is not None and depth is not None and not ({"ir_l", "ir_r", "depth"} & bad)
             and "ir_l" in ok and "ir_r" in ok):
         z = depth.astype(np.float64)
@@ -696,6 +710,7 @@ class _Stats:
         self.depth_hist = np.zeros(len(DEPTH_BINS) - 1, np.int64)
         self.class_pixels = np.zeros(4, np.int64)
         self.holes = np.zeros((4, 2), np.int64)
+        self.fail = np.zeros((4, 3), np.int64)
         self.raw: dict = {}
         self.recipes: dict[str, int] = {}
         self.splits: dict[str, dict] = {}
@@ -731,6 +746,8 @@ class _Stats:
             self.class_pixels += np.asarray(s["class_pixels"], np.int64)
         if "holes" in s:
             self.holes += np.asarray(s["holes"], np.int64)
+        if "fail" in s:
+            self.fail += np.asarray(s["fail"], np.int64)
         if "raw" in s:
             accumulate(self.raw, s["raw"])
         if "photometric_mad" in s:
@@ -756,7 +773,7 @@ class _Stats:
         return True
 
     def to_json(self) -> dict:
-        from hiss_gen.sensor_stats import summarise
+        from hiss_gen.sensor_stats import failure_rates, summarise
 
         names = ("background", "S", "T", "D")
         tot = max(1, int(self.class_pixels.sum()))
@@ -766,6 +783,9 @@ class _Stats:
             "class_pixel_frac": {n: int(self.class_pixels[i]) / tot for i, n in enumerate(names)},
             "raw_hole_rate": {n: (int(self.holes[i, 1]) / int(self.holes[i, 0]) if self.holes[i, 0] else None)
                               for i, n in enumerate(names)},
+            # hole, or raw depth off the GT by more than failure_rel of it, right of the left band
+            "raw_failure_rate": failure_rates(self.fail.tolist()),
+            "raw_failure_pixels": {n: int(self.fail[i, 0]) for i, n in enumerate(names)},
             "raw": {k: {kk: (None if isinstance(vv, float) and np.isnan(vv) else vv) for kk, vv in v.items()}
                     for k, v in summarise(self.raw).items()},
             "recipes": dict(sorted(self.recipes.items())),
@@ -778,6 +798,26 @@ class _Stats:
                                 "skipped": self.photo_skipped},
             "cameras": list(self.cameras.values()),
         }
+
+
+def failure_rate_problems(rates: dict, pixels, opts: ValidateOptions) -> list[Problem]:
+    """[hole_rate] warnings: T or S raw depth not failing clearly more often than D (failure =
+    hole or more than ``opts.failure_rel`` off; ``rates`` per class name, ``pixels`` judged per
+    class code). On a real D415 at tabletop range glass and metal fail several times as often as
+    diffuse surfaces."""
+    d = rates.get("D")
+    if d is None or pixels[CLASS_CODES["D"]] < opts.failure_min_pixels:
+        return []
+    need = max(opts.failure_ratio * d, d + opts.failure_margin)
+    out = []
+    for c, name in (("T", "transparent"), ("S", "specular")):
+        r = rates.get(c)
+        if r is not None and pixels[CLASS_CODES[c]] >= opts.failure_min_pixels and r < need:
+            out.append(Problem("hole_rate", c, f"raw-depth failure rate (hole or > {opts.failure_rel:.0%} off) of "
+                               f"{name} ({r:.3f}) is not clearly above diffuse ({d:.3f}; want >= {need:.3f}, "
+                               f"{opts.failure_ratio:g}x); views too far for see-through/mirror errors to "
+                               f"exceed {opts.failure_rel:.0%}? (try --view-profile tabletop)"))
+    return out
 
 
 def validate(root, opts: ValidateOptions | None = None, progress: bool = False) -> ValidationResult:
@@ -919,11 +959,7 @@ def validate(root, opts: ValidateOptions | None = None, progress: bool = False) 
         if len(wheres) > 1:
             problems.append(Problem("duplicate", wheres[1], f"frame {sid}/{view} stored {len(wheres)} times: {', '.join(wheres[:3])}"))
     st = stats.to_json()
-    hr = st["raw_hole_rate"]
-    if hr.get("D") is not None:
-        for c in ("T", "S"):
-            if hr.get(c) is not None and stats.holes[CLASS_CODES[c], 0] > 1000 and hr[c] <= hr["D"]:
-                problems.append(Problem("hole_rate", c, f"raw-depth hole rate of {c} ({hr[c]:.3f}) is not above diffuse ({hr['D']:.3f})"))
+    problems += failure_rate_problems(st["raw_failure_rate"], stats.fail[:, 0], opts)
     if not folder_frames and not shard_files:
         problems.append(Problem("missing_file", str(root), "no frames (*_meta.json) and no shards found"))
     res.problems = sorted(problems, key=lambda p: (p.severity != "error", p.kind, p.where))

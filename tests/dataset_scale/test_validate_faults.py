@@ -37,6 +37,9 @@ def test_clean_dataset_is_ok(base_dataset):
     assert sum(v["frames"] for v in st["splits"].values()) == 12
     # the synthetic sensor fails on glass and metal far more than on diffuse surfaces
     assert st["raw_hole_rate"]["T"] > 5 * st["raw_hole_rate"]["D"]
+    # the [hole_rate] check's figure: holes or > 2 % off (the synthetic sensor's error is small)
+    fr = st["raw_failure_rate"]
+    assert fr["T"] > 5 * fr["D"] and fr["S"] > 5 * fr["D"] and st["raw_failure_pixels"]["D"] > 1000
     judged = st["photometric_ncc"]["frames"]  # frames with enough pixels at d >= 3 px
     assert judged >= 6 and judged + st["photometric_ncc"]["skipped"] == 12 and st["photometric_ncc"]["min"] > 0.9
     assert len(res.thumbnails) == 2
