@@ -121,3 +121,34 @@ def test_recipe_from_dict_names_its_source():
     with pytest.raises(ConfigError, match=r"<mine>: room.size"):
         recipe_from_dict({"slug": "x", "room": {"size": [1, 2]}, "furniture": [{"kind": "table"}]},
                          source="<mine>")
+
+
+def test_views_field_profile_or_fields(tmp_path):
+    from hiss_gen.spec import VIEW_PROFILES
+
+    assert load_recipe(str(_write(tmp_path, GOOD))).view_distribution() == VIEW_PROFILES["tabletop"]
+    r = load_recipe(str(_write(tmp_path, GOOD + "views: room\n")))
+    assert r.view_distribution() == VIEW_PROFILES["room"]
+    r = load_recipe(str(_write(tmp_path, GOOD + "views:\n  profile: room\n  distance: [0.3, 0.6]\n"
+                                        "  target_jitter: 0.02\n")))
+    d = r.view_distribution()
+    assert d.distance == (0.3, 0.6) and d.elevation_deg == (25.0, 85.0) and d.target_jitter == 0.02
+    r = load_recipe(str(_write(tmp_path, GOOD + "views:\n  elevation_deg: [60, 90]\n")))
+    assert r.view_distribution().distance == (0.5, 0.95)  # the default profile's
+    assert r.view_distribution().elevation_deg == (60.0, 90.0)
+
+
+@pytest.mark.parametrize("views, needles", [
+    ("views: tabeltop", ["views.profile", "did you mean 'tabletop'", "allowed: room, tabletop"]),
+    ("views:\n  distance: [0.05, 0.5]", ["views.distance", "(0.1, 10) m"]),
+    ("views:\n  distance: [12, 13]", ["views.distance", "(0.1, 10) m"]),
+    ("views:\n  distance: [1.0, 0.5]", ["views.distance", "min > max"]),
+    ("views:\n  distance: abc", ["views.distance", "two numbers"]),
+    ("views:\n  elevation_deg: [30, 95]", ["views.elevation_deg", "[0, 90] degrees"]),
+    ("views:\n  distnce: [0.5, 1]", ["views.distnce", "did you mean 'distance'", "elevation_deg"]),
+    ("views: 3", ["views", "profile name (room, tabletop)"]),
+])
+def test_views_field_errors(tmp_path, views, needles):
+    msg = _error(tmp_path, GOOD + views + "\n")
+    for n in needles:
+        assert n in msg, msg
