@@ -110,7 +110,8 @@ def summary_rows(result) -> dict[str, list[tuple]]:
         cl = st.get("classes", {}).get(c, {})
         rows["classes"].append((c, cl.get("objects", 0), cl.get("frames", 0),
                                 st.get("class_pixel_frac", {}).get(c, 0.0),
-                                st.get("raw_hole_rate", {}).get(c), (st.get("raw", {}).get(c) or {}).get("epe_px")))
+                                st.get("raw_hole_rate", {}).get(c), (st.get("raw", {}).get(c) or {}).get("epe_px"),
+                                st.get("raw_failure_rate", {}).get(c)))
     from hiss_gen.dataset.validate import KINDS, WARNING_KINDS
 
     for kind, n in result.by_kind().items():
@@ -140,11 +141,13 @@ def print_summary(result, console=None, max_problems: int = 50) -> None:
         t.add_row(r[0], str(r[1]), str(r[2]))
     con.print(t)
     t = Table(title="material classes")
-    for c in ("class", "objects", "frames with", "pixel frac", "raw hole rate", "raw EPE px"):
+    for c in ("class", "objects", "frames with", "pixel frac", "raw hole rate", "raw fail rate", "raw EPE px"):
         t.add_column(c, justify="right")
     for r in rows["classes"]:
-        t.add_row(r[0], str(r[1]), str(r[2]), _f(r[3]), _f(r[4]), _f(r[5], "{:.2f}"))
+        t.add_row(r[0], str(r[1]), str(r[2]), _f(r[3]), _f(r[4]), _f(r[6]), _f(r[5], "{:.2f}"))
     con.print(t)
+    con.print("raw fail rate: hole or depth > 2% off the GT, right of the matcher's left band "
+              "(the hole_rate check); raw hole rate: holes alone, whole width", highlight=False)
     if rows["problems"]:
         t = Table(title="problems by kind")
         for c in ("kind", "severity", "count", "meaning", "first"):
@@ -186,8 +189,9 @@ def render_html(result) -> str:
         f"{len(result.problems) - len(result.errors)} warnings</p>",
         "<h2>Splits</h2>", _table(["split", "scenes", "frames"], rows["splits"]),
         "<h2>Material classes</h2>",
-        _table(["class", "objects", "frames with", "pixel fraction", "raw-depth hole rate", "raw EPE (px)"],
-               [(r[0], r[1], r[2], _f(r[3]), _f(r[4]), _f(r[5], "{:.2f}")) for r in rows["classes"]]),
+        _table(["class", "objects", "frames with", "pixel fraction", "raw-depth hole rate",
+                "raw-depth failure rate (hole or > 2% off, right of the left band)", "raw EPE (px)"],
+               [(r[0], r[1], r[2], _f(r[3]), _f(r[4]), _f(r[6]), _f(r[5], "{:.2f}")) for r in rows["classes"]]),
     ]
     raw = st.get("raw", {})
     if raw:
@@ -212,6 +216,10 @@ def render_html(result) -> str:
     if hr:
         parts.append("<div><h3>Raw-depth hole rate per class</h3>"
                      + svg_bars(list(hr), list(hr.values()), width=320, color="#aa3377") + "</div>")
+    fr = st.get("raw_failure_rate", {})
+    if fr:
+        parts.append("<div><h3>Raw-depth failure rate per class (hole or &gt; 2% off)</h3>"
+                     + svg_bars(list(fr), list(fr.values()), width=320, color="#cc6677") + "</div>")
     if raw:
         parts.append("<div><h3>Raw disparity EPE per class (px)</h3>"
                      + svg_bars(list(raw), [v.get("epe_px") for v in raw.values()], width=420, color="#228833") + "</div>")

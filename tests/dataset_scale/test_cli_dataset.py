@@ -17,7 +17,7 @@ def test_validate_clean_json_and_report(base_dataset, tmp_path, capsys):
     assert html.count("data:image/png;base64,") >= 8 and "<svg" in html
     assert not re.search(r"(src|href)=['\"]https?://", html)
     for title in ("GT depth histogram", "Material-class pixel fractions", "Raw-depth hole rate per class",
-                  "Raw disparity EPE per class", "Images per recipe", "Contact sheet"):
+                  "Raw-depth failure rate per class", "Raw disparity EPE per class", "Images per recipe", "Contact sheet"):
         assert title in html
 
 
