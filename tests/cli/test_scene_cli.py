@@ -120,3 +120,35 @@ def test_non_square_pixels_exit_2_before_rendering(tmp_path):
     r = run("render", "--scenes", 1, "--camera", cam, "--resolution", "320x240", "--out", tmp_path / "out")
     assert r.returncode == 2 and "ir.fx = 300.0 and ir.fy = 330.0 differ" in r.stderr, r.stderr
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("args, option", [
+    (["--view-distance", "0.05,0.5"], "--view-distance"),
+    (["--view-distance", "12,13"], "--view-distance"),
+    (["--view-distance", "1.0,0.5"], "--view-distance"),
+    (["--view-distance", "abc"], "--view-distance"),
+    (["--view-profile", "rooom"], "--view-profile"),
+])
+def test_bad_view_options_exit_2(tmp_path, args, option):
+    r = run("scene", "--recipe", "kitchen", "--out", tmp_path / "s.json", *args)
+    assert r.returncode == 2
+    assert option in r.stderr and "allowed:" in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "s.json").exists()
+
+
+def test_view_options_reach_the_scene(kitchen, tmp_path):
+    import numpy as np
+
+    d, _ = kitchen
+    assert Scene.load(d / "s.json").view_distribution.distance == (0.5, 0.95)  # the default
+    r = run("scene", "--recipe", "kitchen", "--seed", 7, "--out", tmp_path / "s.json", "--views", 2,
+            "--view-profile", "room", "--view-distance", "1.2,1.4", "--view-elevation", "40,50")
+    assert r.returncode == 0, r.stderr
+    s = Scene.load(tmp_path / "s.json")
+    vd = s.view_distribution
+    assert (vd.distance, vd.elevation_deg, vd.roll_deg) == ((1.2, 1.4), (40.0, 50.0), (-5.0, 5.0))
+    for v in s.views:
+        m = np.array(v.cam_to_world)
+        off = m[:3, 3] - np.array(v.target)
+        assert 1.2 <= np.linalg.norm(off) <= 1.4
+        assert 40 <= np.degrees(np.arcsin(off[2] / np.linalg.norm(off))) <= 50

@@ -121,3 +121,43 @@ def test_missing_file_is_rendered_again(dataset, tmp_path):
     assert r.returncode == 0, r.stdout + r.stderr
     assert victim.is_file()
     assert tree_hashes(copy) == tree_hashes(dataset)
+
+
+def test_frames_record_their_view_distribution(dataset):
+    from hiss_gen.spec import VIEW_PROFILES
+
+    tab = VIEW_PROFILES["tabletop"].model_dump(mode="json")
+    for m in sorted(dataset.rglob("*_meta.json")):
+        assert json.loads(m.read_text())["view_distribution"] == tab
+    man = json.loads((dataset / "manifest.json").read_text())
+    assert man["config"]["views"] == tab  # part of the hash: a resume with other views is refused
+
+
+@pytest.mark.parametrize("args, option", [
+    (["--view-distance", "0.05,0.5"], "--view-distance"),
+    (["--view-distance", "12,13"], "--view-distance"),
+    (["--view-distance", "1.0,0.5"], "--view-distance"),
+    (["--view-distance", "abc"], "--view-distance"),
+    (["--view-elevation", "10,95"], "--view-elevation"),
+    (["--view-profile", "tabletp"], "--view-profile"),
+])
+def test_bad_view_options_exit_2_before_writing(tmp_path, args, option):
+    out = tmp_path / "o"
+    r = subprocess.run([*CLI, "render", "--scenes", "1", "--out", str(out), *args],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2, (args, r.stderr)
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and option in lines[0] and "allowed:" in lines[0], r.stderr
+    assert ("tabletop" in lines[0]) if option == "--view-profile" else ("LO,HI" in lines[0])
+    assert not out.exists()
+
+
+def test_resume_with_other_views_is_refused(dataset, tmp_path):
+    import shutil
+
+    copy = tmp_path / "data"
+    shutil.copytree(dataset, copy)
+    before = tree_hashes(copy)
+    r = render(copy, "--view-distance", "0.6,0.8")
+    assert r.returncode == 2 and "views" in r.stderr and "Traceback" not in r.stderr
+    assert tree_hashes(copy) == before
