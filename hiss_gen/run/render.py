@@ -59,7 +59,7 @@ class RenderJobConfig(BaseModel):
     view_elevation: ElevationRange | None = Field(
         None, description="camera elevation range (degrees), replacing the profile's / recipe's")
 
-    _views: dict | None = PrivateAttr(default=None)
+    _views: tuple | None = PrivateAttr(default=None)
 
     @field_validator("view_profile")
     @classmethod
@@ -75,13 +75,13 @@ class RenderJobConfig(BaseModel):
     def view_distributions(self) -> dict[str, ViewDistribution]:
         """recipe -> the camera distribution its views use (default profile < recipe's
         ``views:`` < the ``--view-*`` options)."""
-        if self._views is None:
-            from hiss_gen.compose import list_recipes, load_recipe
+        from hiss_gen.compose import list_recipes, load_recipe
 
-            o = self.view_overrides()
-            self._views = {r: load_recipe(r).view_distribution(o)
-                           for r in (self.recipes or list_recipes())}
-        return self._views
+        o = self.view_overrides()
+        key = (tuple(self.recipes or list_recipes()), o)
+        if self._views is None or self._views[0] != key:  # cached: frame_hash() runs per scene
+            self._views = (key, {r: load_recipe(r).view_distribution(o) for r in key[0]})
+        return self._views[1]
 
     @field_validator("splits")
     @classmethod
