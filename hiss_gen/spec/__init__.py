@@ -10,6 +10,9 @@ Conventions (stated once, used everywhere):
   pose of the **left IR camera**; the right IR camera sits at +baseline along the camera's +x,
   the projector and the colour camera at their rig offsets (also along +x, in metres).
 * Depth is planar z in the left IR frame; disparity d = fx * baseline / z in pixels.
+* Views are drawn from a :class:`ViewDistribution` (distance m, elevation and roll degrees,
+  target jitter m; profiles ``tabletop``, the default, and ``room``, :mod:`hiss_gen.spec.views`),
+  recorded as ``Scene.view_distribution``.
 
 A Scene serialises to JSON and back exactly (``Scene.model_validate_json(s.to_json())`` equals
 ``s``, and ``to_json`` is byte-stable), so a scene JSON beside a frame re-renders that frame.
