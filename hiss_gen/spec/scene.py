@@ -9,6 +9,7 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from hiss_gen.spec.sensor import IRModel, MatcherConfig
+from hiss_gen.spec.views import ViewDistribution
 
 SPEC_VERSION = 1
 
@@ -291,6 +292,8 @@ class Scene(_Data):
     lights: tuple[Light, ...] = ()
     rig: StereoRig
     views: tuple[View, ...] = ()
+    #: the camera distribution the views were drawn from (None: no views sampled yet)
+    view_distribution: ViewDistribution | None = None
     settled: bool = False
 
     @model_validator(mode="after")
