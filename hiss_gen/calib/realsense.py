@@ -284,9 +284,15 @@ def _imread(path, what: str):
     p = Path(path)
     if not p.is_file():
         raise ConfigError(f"{what}: {p} does not exist")
-    img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
-    if img is None:
-        raise ConfigError(f"{what}: {p} is not a readable image")
+    log = cv2.utils.logging
+    old = log.getLogLevel()
+    log.setLogLevel(log.LOG_LEVEL_SILENT)  # a corrupt file gets our one message, not OpenCV's too
+    try:
+        img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+    finally:
+        log.setLogLevel(old)
+    if img is None or img.size == 0:
+        raise ConfigError(f"{what}: {p} is not a readable image (corrupt or truncated)")
     return img
 
 

@@ -11,6 +11,9 @@ Preset choices (facts in ``shared/design/SENSORS.md``):
   (not that unit's): the D415 colour FOV is about 69.4 x 42.5 deg, so at 640x360
   fx = fy = 320 / tan(34.7 deg) = 462.1, principal point at the image centre (319.5, 179.5).
   Projector at x = 0.041 m, the value the D3RoMa authors used for their D415 model (HISS);
+  its FOV (85.2 deg), the IR model (ambient 0.61-0.83, lens blur 0.73 px) and the matcher's
+  64 px left band are calibrated to the real D415 figures of SENSORS.md (see
+  ``D415_IR_MODEL``);
   DREDS put it at 0.51 * baseline = 0.028 m instead. The D415 projector sits between the IR
   cameras; its exact offset only moves projector shadows. Depth 0.2 .. 5.0 m (the D415's
   128-disparity search reaches 0.19 m at 640x360; RealSense quotes ~0.3 .. 10 m but
@@ -56,8 +59,17 @@ def _centred(w: int, h: int, hfov_deg: float) -> CameraIntrinsics:
     return CameraIntrinsics(width=w, height=h, fx=f, fy=f, cx=w / 2 - 0.5, cy=h / 2 - 0.5)
 
 
-def _projector(pattern: str, x: float) -> Projector:
-    return Projector(pattern=pattern, fov=math.radians(PATTERN_FOV_DEG[pattern]), x=x)
+def _projector(pattern: str, x: float, fov_deg: float | None = None) -> Projector:
+    return Projector(pattern=pattern, fov=math.radians(fov_deg or PATTERN_FOV_DEG[pattern]), x=x)
+
+
+#: The d415 preset's sensor model, fitted to the real D415 figures of SENSORS.md ("Measured on
+#: real captures": 28.9 dots per 1000 px, dot area 3 px, contrast 1.64, spacing 4.1 px; left
+#: band 64 px at 640x360) by ``bench/realism_bench.py --fit d415`` (the calibration fit of
+#: ``hiss-gen calibrate`` on rendered tabletop views; bench/RESULTS.md has the figures).
+D415_PROJECTOR_FOV_DEG = 85.2
+D415_IR_MODEL = IRModel(ambient=(0.61, 0.83), blur_sigma=0.73)
+D415_MATCHER = MatcherConfig(left_band=64)
 
 
 def _presets() -> dict[str, StereoRig]:
@@ -67,7 +79,8 @@ def _presets() -> dict[str, StereoRig]:
     return {
         "d415": StereoRig(
             name="d415", ir=d415_ir, baseline=0.0547804, color=color_69, color_x=-0.015,
-            min_depth=0.2, max_depth=5.0, projector=_projector("d415", 0.041),
+            min_depth=0.2, max_depth=5.0, projector=_projector("d415", 0.041, D415_PROJECTOR_FOV_DEG),
+            ir_model=D415_IR_MODEL, matcher=D415_MATCHER,
         ),
         "hiss": StereoRig(
             name="hiss", ir=hiss_ir, baseline=0.055, color=hiss_ir, color_x=0.0,
@@ -305,7 +318,15 @@ def rescale_rig(rig: StereoRig, width: int, height: int) -> StereoRig:
     sx, sy = width / ir.width, height / ir.height
     c = rig.color
     cw, ch = max(1, round(c.width * sx)), max(1, round(c.height * sy))
-    return rig.model_copy(update={"ir": ir.scaled(width, height), "color": c.scaled(cw, ch)})
+    upd = {"ir": ir.scaled(width, height), "color": c.scaled(cw, ch)}
+    m, im = rig.matcher, rig.ir_model
+    # pixel-sized sensor settings follow the resolution (the real band is a fixed share of the width)
+    mu = {k: int(round(getattr(m, k) * sx)) for k in ("left_band",) if getattr(m, k) is not None}
+    if mu:
+        upd["matcher"] = m.model_copy(update=mu)
+    if im.blur_sigma:
+        upd["ir_model"] = im.model_copy(update={"blur_sigma": im.blur_sigma * sx})
+    return rig.model_copy(update=upd)
 
 
 def get_rig(name_or_path: str, resolution: tuple[int, int] | None = None) -> StereoRig:

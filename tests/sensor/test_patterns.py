@@ -61,7 +61,8 @@ README = {
 }
 
 
-@pytest.mark.parametrize("name, rig", [("d415", "d415"), ("d435", "d435")])
+# at the design FOV (the hiss preset; the d415 preset widens it to its calibrated 85.2 deg)
+@pytest.mark.parametrize("name, rig", [("d415", "hiss"), ("d435", "d435")])
 def test_statistics_match_readme(mp, name, rig):
     st = mp.dot_stats(np.round(load_pattern(name) * 255).astype(np.uint8))
     ref = README[name]
@@ -82,7 +83,7 @@ def test_d415_is_structured_not_uniform_random(mp):
     inside = (xy[:, 0] > 50) & (xy[:, 0] < 1550) & (xy[:, 1] > 50) & (xy[:, 1] < 950)
     nn = cKDTree(xy).query(xy[inside], k=2)[0][:, 1]
     med = np.median(nn)
-    assert med * pattern_scale(get_rig("d415")) == pytest.approx(4.0, abs=0.5)
+    assert med * pattern_scale(get_rig("d415")) == pytest.approx(4.1, abs=0.5)  # real D415: 4.1
     assert np.mean(np.abs(nn / med - 1) < 0.2) > 0.8
     rng = np.random.default_rng(0)
     rnd = rng.uniform([0, 0], [1600, 1000], (len(xy), 2))
@@ -94,4 +95,4 @@ def test_d415_is_structured_not_uniform_random(mp):
     ac = np.fft.irfft2(f * np.conj(f), s=img.shape)
     ac /= ac[0, 0]
     assert ac[0, 58] > 3 * abs(ac[0, 29])  # a cell's period correlates, half a period does not
-    assert math.isclose(get_rig("d415").projector.fov, math.radians(80.0))
+    assert math.isclose(get_rig("hiss").projector.fov, math.radians(80.0))

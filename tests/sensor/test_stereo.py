@@ -168,3 +168,28 @@ def test_median_option_keeps_holes(pair, rig):
     assert ((d3 > 0) == (d0 > 0)).all()
     m = _interior(d0.shape, sgbm_params(rig)["band"]) & (d3 > 0)
     assert np.abs(d3 - pair["disp"])[m].mean() < 0.3
+
+
+def test_left_band_narrower_than_the_search_range():
+    """left_band pads the images: columns between the band and OpenCV's own band keep the
+    matches their truncated search holds, and the rest is unchanged."""
+    from hiss_gen.sensor import get_rig
+    from hiss_gen.sensor.synthetic import synthetic_pair
+
+    rig = get_rig("hiss")
+    pair = synthetic_pair(640, 360, np.random.default_rng(0), plane=(0.0, 0.0, 30.0))
+    full = raw_disparity(pair["ir_l"], pair["ir_r"], rig, SGBMConfig())
+    p_full = sgbm_params(rig, SGBMConfig())
+    narrow_cfg = SGBMConfig(left_band=64)
+    assert sgbm_params(rig, narrow_cfg)["band"] == 64
+    assert sgbm_params(rig, narrow_cfg)["pad"] == p_full["band"] - 64
+    narrow = raw_disparity(pair["ir_l"], pair["ir_r"], rig, narrow_cfg)
+    assert not (full[:, : p_full["band"]] > 0).any()
+    assert not (narrow[:, :64] > 0).any()
+    between = narrow[:, 70 : p_full["band"]]
+    assert (between > 0).mean() > 0.9  # true disparity 30 px < column: still found
+    ok = between > 0
+    assert np.abs(between[ok] - 30.0).mean() < 0.5
+    right = slice(p_full["band"] + 8, None)
+    same = (full[:, right] > 0) & (narrow[:, right] > 0)
+    assert same.mean() > 0.95 and np.abs(full[:, right][same] - narrow[:, right][same]).mean() < 0.05

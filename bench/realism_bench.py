@@ -1,0 +1,113 @@
+"""Sensor realism of the camera presets against the real-capture figures of SENSORS.md
+("Measured on real captures"), issue 11.
+
+    .venv/bin/python bench/realism_bench.py [--rigs d415,d435] [--scenes 2] [--views 2] [--spp 16]
+    .venv/bin/python bench/realism_bench.py --fit d415 [--scenes 2]    # how the preset was tuned
+
+Default mode: per rig, compose and settle ``--scenes`` scenes of the bundled recipes (seeds 0..),
+render ``--views`` tabletop views of each through the ordinary IR path (the preset's sensor model:
+pattern, ambient, exposure, lens blur, noise), measure the left IR images with the SENSORS.md
+dot measure (:func:`hiss_gen.sensor.ir_stats.dot_stats`, pooled) and run the preset's matcher
+for the left band and the valid fraction right of it. Prints the table (each figure marked
+within 20 % of the real sensor's or not) and writes bench/results/realism.json.
+
+``--fit RIG``: fit the preset's IR appearance to the SENSORS.md figures of that sensor with the
+calibration fit (:func:`hiss_gen.calib.appearance_fit.fit_appearance`) on the same views, and
+print the values to put into :mod:`hiss_gen.sensor.cameras`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from hiss_gen.calib.realism import depth_figures  # noqa: E402
+from hiss_gen.render import get_renderer  # noqa: E402
+from hiss_gen.render.settings import RenderSettings  # noqa: E402
+from hiss_gen.run.scene_job import make_scene  # noqa: E402
+from hiss_gen.sensor import get_rig, raw_depth  # noqa: E402
+from hiss_gen.sensor.ir_stats import REAL_FIGURES, STAT_KEYS, STAT_LABELS, compare, dot_stats, pool  # noqa: E402
+
+RECIPES = ("kitchen", "office", "dining_room", "living_room", "lab_bench", "bedroom")
+#: The real D415's sensor depth (SENSORS.md): left band about 64 px, 95.3 % valid right of it.
+REAL_DEPTH = {"d415": {"left_band": 64.0, "valid_right_of_band": 0.953}, "d435": {}}
+
+
+def views(rig, scenes: int, n_views: int):
+    out = []
+    for i in range(scenes):
+        scene, _ = make_scene(RECIPES[i % len(RECIPES)], i, rig, n_views)
+        out += [(scene, v) for v in scene.views]
+    return out
+
+
+def measure(rig_name: str, scenes: int, n_views: int, spp: int) -> dict:
+    rig = get_rig(rig_name)
+    r = get_renderer("mitsuba")
+    t0 = time.perf_counter()
+    stats, disps = [], []
+    for i, (scene, view) in enumerate(views(rig, scenes, n_views)):
+        out = r.render(scene, view, ["ir"], RenderSettings(seed=100 + i, spp_ir=spp), np.random.default_rng(i))
+        stats.append(dot_stats(out["ir_l"]))
+        disps.append(raw_depth(out["ir_l"], out["ir_r"], rig)[0])
+    sim = {**pool(stats).figures(), **depth_figures(disps)}
+    real = {**REAL_FIGURES[rig_name], **REAL_DEPTH.get(rig_name, {})}
+    cmp = compare(sim, real)
+    for k in ("left_band", "valid_right_of_band"):
+        rv = real.get(k)
+        cmp[k] = {"sim": sim[k], "real": rv, "ratio": sim[k] / rv if rv else None,
+                  "within": None if not rv else bool(abs(sim[k] / rv - 1) <= 0.2)}
+    return {"rig": rig_name, "frames": len(stats), "seconds": round(time.perf_counter() - t0, 1),
+            "sim": sim, "real": real, "compare": cmp}
+
+
+def fit(rig_name: str, scenes: int, n_views: int, spp: int) -> dict:
+    from hiss_gen.calib.appearance_fit import fit_appearance
+
+    rig = get_rig(rig_name)
+    real = dict(REAL_FIGURES[rig_name])
+    f = fit_appearance(views(rig, scenes, n_views), real, rig, get_renderer("mitsuba"),
+                       settings=RenderSettings(spp_ir=spp), progress=print)
+    return {"rig": rig_name, "fov_deg": math.degrees(f.fov), "ir_model": f.ir_model.model_dump(),
+            "before": f.before, "after": f.after, "real": real}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--rigs", default="d415,d435")
+    ap.add_argument("--scenes", type=int, default=2)
+    ap.add_argument("--views", type=int, default=2)
+    ap.add_argument("--spp", type=int, default=16)
+    ap.add_argument("--fit", default=None, help="fit this preset's IR appearance instead")
+    ap.add_argument("--out", default=str(ROOT / "bench" / "results" / "realism.json"))
+    a = ap.parse_args()
+    if a.fit:
+        res = fit(a.fit, a.scenes, a.views, a.spp)
+        print(json.dumps(res, indent=1, default=float))
+        return
+    results = [measure(n, a.scenes, a.views, a.spp) for n in a.rigs.split(",")]
+    labels = {**STAT_LABELS, "left_band": "left band (px)", "valid_right_of_band": "valid right of band"}
+    for res in results:
+        print(f"\n{res['rig']}: {res['frames']} frames ({res['seconds']} s)")
+        print(f"{'figure':<42}{'preset':>10}{'real':>10}  within 20%")
+        for k in (*STAT_KEYS, "left_band", "valid_right_of_band"):
+            c = res["compare"][k]
+            f = lambda v: "-" if v is None or not np.isfinite(v) else f"{v:.3g}"  # noqa: E731
+            w = "-" if c["within"] is None else ("yes" if c["within"] else "NO")
+            print(f"{labels[k]:<42}{f(c['sim']):>10}{f(c['real']):>10}  {w}")
+    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(a.out).write_text(json.dumps({"args": vars(a), "results": results}, indent=1, default=float) + "\n")
+    print(f"\nwrote {a.out}")
+
+
+if __name__ == "__main__":
+    main()
