@@ -274,13 +274,22 @@ def fit_appearance(targets, real: dict, rig: StereoRig, renderer, *, settings: R
                      f"(loss {info['loss']:.4f})")
         if it == iterations or not real.get("spacing"):
             break
-        # 2. pattern scale from the spacing under these post parameters (spacing ~ tan(fov / 2))
+        # 2. pattern scale from the spacing under these post parameters (spacing ~ tan(fov / 2)),
+        # at most +-20 % per step; a step that moves the spacing the wrong way is undone and ends
+        # the search (the detected dots then no longer follow the pattern's geometry)
         s = _stats_of(comps, model, level0, amb)
         if not np.isfinite(s.spacing) or abs(s.spacing / real["spacing"] - 1) < 0.015:
             break
-        t = math.tan(fov / 2) * real["spacing"] / s.spacing
-        fov = float(np.clip(2 * math.atan(t), math.radians(20), math.radians(150)))
-        comps = components(fov)
+        ratio = float(np.clip(real["spacing"] / s.spacing, 0.8, 1.25))
+        t = math.tan(fov / 2) * ratio
+        new_fov = float(np.clip(2 * math.atan(t), math.radians(20), math.radians(150)))
+        new_comps = components(new_fov)
+        s_new = _stats_of(new_comps, model, level0, amb)
+        if np.isfinite(s_new.spacing) and (s_new.spacing - s.spacing) * (ratio - 1) < 0:
+            trace.append({"step": f"iteration {it + 1}: fov {math.degrees(new_fov):.2f} deg moved the "
+                                  "spacing the wrong way; kept the previous FOV", "spacing": s_new.spacing})
+            break
+        fov, comps = new_fov, new_comps
         trace.append({"step": f"iteration {it + 1}: projector fov {math.degrees(fov):.2f} deg",
                       "spacing": s.spacing})
         if progress:
@@ -352,7 +361,11 @@ def _fit_post(comps, model: IRModel, amb: float, level0: float, real: dict, grid
             st = _stats_of(comps, model.model_copy(update={"full_scale_e": fs}), level0, amb)
             n += 1
             errs.append(abs(math.log(max(st.noise, 1e-3) / real["noise"])))
-        model = model.model_copy(update={"full_scale_e": FULL_SCALE_GRID[int(np.argmin(errs))]})
+        i = int(np.argmin(errs))
+        # a best match at the end of the grid means the "noise" figure is scene structure the
+        # relief lacks (refraction, texture), not sensor noise: keep the start value then
+        if 0 < i < len(FULL_SCALE_GRID) - 1:
+            model = model.model_copy(update={"full_scale_e": FULL_SCALE_GRID[i]})
     m_final, st = with_level(model, amb)
     info = {"loss": _loss(st, {**shape_keys, "background": real.get("background"), "noise": real.get("noise")}),
             "ambient": amb, "dot_level": m_final.dot_level, "blur_sigma": m_final.blur_sigma,

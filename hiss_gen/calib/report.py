@@ -74,6 +74,25 @@ def hole_map(sensor: np.ndarray, ours: np.ndarray) -> np.ndarray:
     return img
 
 
+def figure(cal, captures, n: int = 2) -> np.ndarray:
+    """(H, W, 3) uint8 summary picture: for up to ``n`` captures, the real | simulated crop pair
+    and the fitted matcher's hole map (the README's picture)."""
+    import cv2
+
+    from hiss_gen.sensor.stereo import raw_disparity
+
+    rows = []
+    for c, v in list(zip(captures, cal.verify_images))[:n]:
+        pair = cv2.cvtColor(crop_pair(c.ir_l, v), cv2.COLOR_GRAY2RGB)
+        holes = hole_map(c.disparity, raw_disparity(c.ir_l, c.ir_r, cal.rig))
+        holes = cv2.resize(holes, (int(holes.shape[1] * pair.shape[0] / holes.shape[0]), pair.shape[0]),
+                           interpolation=cv2.INTER_NEAREST)
+        rows.append(np.hstack([pair, np.full((pair.shape[0], 6, 3), 255, np.uint8), holes]))
+    w = max(r.shape[1] for r in rows)
+    rows = [np.pad(r, ((0, 6), (0, w - r.shape[1]), (0, 0)), constant_values=255) for r in rows]
+    return np.vstack(rows)
+
+
 def write_report(path, cal, captures, rig_path: str = "") -> None:
     """Write the HTML report of calibration ``cal`` (:class:`hiss_gen.calib.calibrate.Calibration`)
     of ``captures``. Atomic."""
