@@ -210,6 +210,20 @@ def _stats_of(comps, model: IRModel, level0: float, ambient: float) -> DotStats:
                 for i, (d, a, reg) in enumerate(comps))
 
 
+def grouped_median(values) -> float:
+    """The median of whole-number ``values`` as grouped data (linear within the median's unit
+    bin): continuous in the distribution, where the plain median jumps from 3 to 4, so a fit
+    can aim at a reported median of 3 (the bin's centre)."""
+    v = np.rint(np.asarray(values, float))
+    if not v.size:
+        return float("nan")
+    ks, counts = np.unique(v, return_counts=True)
+    cdf = np.cumsum(counts) / v.size
+    i = int(np.searchsorted(cdf, 0.5))
+    below = cdf[i - 1] if i > 0 else 0.0
+    return float(ks[i] - 0.5 + (0.5 - below) / max(cdf[i] - below, 1e-12))
+
+
 def _loss(sim: DotStats, real: dict) -> float:
     tot = 0.0
     for k, wgt in FIT_WEIGHTS.items():
@@ -219,7 +233,12 @@ def _loss(sim: DotStats, real: dict) -> float:
         s = float(np.mean(sim.areas)) if k == "area" and sim.areas else getattr(sim, k)
         r = (real.get("area_mean") or r) if k == "area" else r
         if k == "area" and not real.get("area_mean"):
-            s = sim.area  # only the median is known (e.g. SENSORS.md's figures)
+            # only the median is known (e.g. SENSORS.md's figures): a whole number of pixels, so
+            # any grouped median inside its unit bin reports the same figure
+            s = grouped_median(sim.areas)
+            if np.isfinite(s) and s > 0:
+                tot += wgt * math.log(s / float(np.clip(s, r - 0.4, r + 0.4))) ** 2
+                continue
         if not np.isfinite(s) or s <= 0:
             tot += wgt * 25.0
             continue

@@ -50,7 +50,7 @@ class Calibration:
                         "plain_sgbm": self.matcher.plain_sgbm.to_dict(),
                         "before": self.matcher.before.to_dict(), "after": self.matcher.after.to_dict(),
                         "evaluations": self.matcher.evaluations, "search": self.matcher.trace},
-            "ir": {"real": real, "before": self.appearance.before, "fit": self.appearance.after,
+            "ir": {"real": real, "real_per_capture": self.real_per_capture, "before": self.appearance.before, "fit": self.appearance.after,
                    "verify": self.verify, "within_20pct_before": _within(self.appearance.before, real),
                    "within_20pct_after": _within(self.verify, real),
                    "renders": self.appearance.renders, "evaluations": self.appearance.evaluations,

@@ -70,6 +70,11 @@ def _projector(pattern: str, x: float, fov_deg: float | None = None) -> Projecto
 D415_PROJECTOR_FOV_DEG = 85.2
 D415_IR_MODEL = IRModel(ambient=(0.61, 0.83), blur_sigma=0.73)
 D415_MATCHER = MatcherConfig(left_band=64)
+#: The d435 preset: SENSORS.md gives only a D435(i) frame's density (19 per 1000 px at 640x360)
+#: and spacing (6 px); the d435 pattern cannot show both (a blue-noise pattern spaced 6 px has
+#: ~13 dots per 1000 px), so its FOV is the compromise that puts both within 20 % (95.5 deg,
+#: scale 1.10 of the design FOV), with the D415's imager model (same sensor family).
+D435_PROJECTOR_FOV_DEG = 95.5
 
 
 def _presets() -> dict[str, StereoRig]:
@@ -88,7 +93,8 @@ def _presets() -> dict[str, StereoRig]:
         ),
         "d435": StereoRig(
             name="d435", ir=_centred(640, 360, 87.0), baseline=0.050, color=color_69, color_x=-0.015,
-            min_depth=0.2, max_depth=5.0, projector=_projector("d435", 0.025),
+            min_depth=0.2, max_depth=5.0, projector=_projector("d435", 0.025, D435_PROJECTOR_FOV_DEG),
+            ir_model=D415_IR_MODEL,
         ),
     }
 
