@@ -7,6 +7,7 @@ from __future__ import annotations
 import os
 import tempfile
 from collections.abc import Callable
+from contextlib import contextmanager
 from pathlib import Path
 
 _UMASK = os.umask(0o022)
@@ -47,17 +48,78 @@ def atomic_write_with(path, writer: Callable[[str], object]) -> None:
         raise
 
 
-def prepare_out(out, option: str = "--out") -> None:
+def prepare_out(out, option: str = "--out") -> list[Path]:
     """Create folder ``out`` and prove it is writable, before any long work; otherwise raise a
-    HissError naming the ``option`` and the folder."""
+    HissError naming the ``option`` and the folder. Returns the folders it created (outermost
+    first), for :func:`remove_created`."""
     from hiss_gen.errors import HissError
 
     out = Path(out)
+    created = []
+    p = out
+    while not p.exists() and p != p.parent:
+        created.append(p)
+        p = p.parent
+    created.reverse()
+    if out.exists() and not out.is_dir():
+        raise HissError(f"{option} {out}: exists and is not a folder; choose a folder") from None
     try:
         out.mkdir(parents=True, exist_ok=True)
         probe = out / f".write_probe.{os.getpid()}"
         probe.write_bytes(b"x")
         probe.unlink()
     except OSError as e:
+        remove_created(created)
         raise HissError(f"{option} {out}: output folder is not writable ({e.strerror or e}); "
                         "choose another folder or fix its permissions / free space") from None
+    return created
+
+
+def remove_created(created: list[Path]) -> None:
+    """Remove the folders :func:`prepare_out` created, innermost first, where they are empty."""
+    for d in reversed(created):
+        try:
+            d.rmdir()
+        except OSError:
+            return  # not empty (or gone): keep it and everything above it
+
+
+@contextmanager
+def output_folder(out, option: str = "--out"):
+    """:func:`prepare_out` for a ``with`` block: on any error in the block the folders it created
+    are removed again when empty (so a refused run leaves no empty output folder)."""
+    created = prepare_out(out, option)
+    try:
+        yield Path(out)
+    except BaseException:
+        remove_created(created)
+        raise
+
+
+def check_out_file(path, option: str) -> Path:
+    """Check, before any work, that file ``path`` can be written: not a folder, its folder exists
+    or can be created and is writable. Creates nothing. Raises a HissError naming ``option``."""
+    from hiss_gen.errors import HissError
+
+    path = Path(path)
+    if path.is_dir():
+        raise HissError(f"{option} {path}: is a folder; give a file name (e.g. {path / 'out'}{path.suffix})")
+    p = path.parent
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    if not p.is_dir():
+        raise HissError(f"{option} {path}: {p} is not a folder")
+    if not os.access(p, os.W_OK | os.X_OK) or _read_only_fs(p):
+        raise HissError(f"{option} {path}: {p} is not writable; choose another path or fix its permissions")
+    return path
+
+
+def _read_only_fs(p: Path) -> bool:
+    """True when a file cannot be created in folder ``p`` (read-only mount, or root on sysfs)."""
+    try:
+        fd, tmp = tempfile.mkstemp(dir=p, prefix=".write_probe.")
+    except OSError:
+        return True
+    os.close(fd)
+    os.unlink(tmp)
+    return False

@@ -187,18 +187,52 @@ def _cmd_info(args) -> int:
 
 
 # -- pack -------------------------------------------------------------------------------------
+def check_integrity(root: Path, workers: int | None = None) -> None:
+    """Refuse (HissError) a dataset ``hiss-gen validate`` fails: checksums against the manifest,
+    every file decodes, every check of a frame. Used by ``pack`` before it writes anything."""
+    from hiss_gen.dataset.validate import ValidateOptions, validate
+
+    res = validate(root, ValidateOptions(workers=workers, thumbnails=0))
+    errors = res.errors
+    if errors:
+        kinds = {}
+        for p in errors:
+            kinds[p.kind] = kinds.get(p.kind, 0) + 1
+        first = errors[0]
+        raise HissError(
+            f"{root}: fails validation ({len(errors)} errors: "
+            + ", ".join(f"{k} {n}" for k, n in sorted(kinds.items()))
+            + f"; first: {first.kind} in {first.where}: {first.message}); nothing packed. "
+            f"See `hiss-gen validate {root}`, or pack it anyway with --force")
+
+
 def _cmd_pack(args) -> int:
+    from hiss_gen.dataset import manifest as mf
     from hiss_gen.dataset.shards import pack
-    from hiss_gen.io import prepare_out
+    from hiss_gen.io import output_folder
     from hiss_gen.run.dataset_run import RunLock
 
     root = Path(args.dir)
     if not root.is_dir():
         raise HissError(f"{root}: not a folder")
+    if args.max_samples < 1:
+        raise ConfigError(f"--max-samples must be >= 1, got {args.max_samples}")
+    try:
+        max_bytes = parse_size(args.max_size)
+    except ConfigError as e:
+        raise ConfigError(f"--max-size: {e}") from None
+    if max_bytes < 1:
+        raise ConfigError(f"--max-size must be > 0, e.g. 500M or 1G, got {args.max_size!r}")
+    mf.load(root)  # a broken manifest.json is refused before anything is written
+    from hiss_gen.dataset.shards import folder_samples
+
+    if not folder_samples(root):
+        raise HissError(f"{root}: no frames found (no *_meta.json under it)")
+    if not args.force:
+        check_integrity(root)
     out = Path(args.out) if args.out else root
-    prepare_out(out)
-    with RunLock(out):
-        infos = pack(root, out, max_samples=args.max_samples, max_bytes=parse_size(args.max_size))
+    with output_folder(out), RunLock(out):
+        infos = pack(root, out, max_samples=args.max_samples, max_bytes=max_bytes)
     n = sum(i.samples for i in infos)
     print(f"{n} samples -> {len(infos)} shards in {out / 'shards'} "
           f"({', '.join(sorted({i.split for i in infos}))}); listed in {out / 'manifest.json'}")
@@ -229,4 +263,6 @@ def register(sub) -> None:
     s.add_argument("--out", default=None, help="where shards/ and manifest.json go (default: DIR)")
     s.add_argument("--max-samples", type=int, default=1000, help="samples per shard (default 1000)")
     s.add_argument("--max-size", default="1G", help="bytes per shard, e.g. 500M (default 1G)")
+    s.add_argument("--force", action="store_true",
+                   help="pack even when `hiss-gen validate` fails (checksums, decoding, frame checks)")
     s.set_defaults(func=_cmd_pack)

@@ -514,11 +514,12 @@ def pack(folder_root, out_root=None, *, max_samples=DEFAULT_MAX_SAMPLES, max_byt
 
     folder_root = Path(folder_root)
     out_root = Path(out_root) if out_root is not None else folder_root
+    m = mf.load(folder_root)  # first: a broken manifest.json is refused before any shard is written
     refs = folder_samples(folder_root)
     if not refs:
         raise HissError(f"{folder_root}: no frames found (no *_meta.json under it)")
+    m = m or mf.from_folder(folder_root)
     infos = commit_shards(out_root, refs, max_samples=max_samples, max_bytes=max_bytes)
-    m = mf.load(folder_root) or mf.from_folder(folder_root)
     if out_root.resolve() == folder_root.resolve():
         m.data["layout"] = "both"
     else:  # shards only at out_root: the folder files are not part of that dataset

@@ -36,7 +36,7 @@ from pathlib import Path
 
 from hiss_gen.dataset import manifest as mf
 from hiss_gen.errors import HissError
-from hiss_gen.io import prepare_out
+from hiss_gen.io import output_folder
 
 LAYOUTS = ("hiss", "shards", "both")
 STAGING = ".staging"
@@ -101,32 +101,66 @@ class RunSummary:
 
 # -- preparing the output folder (hiss_gen.io.prepare_out) ------------------------------------
 class RunLock:
-    """An exclusive ``flock`` on ``{out}/.hiss-gen.lock`` (released by the kernel even on kill -9)."""
+    """An exclusive ``flock`` on ``{out}/.hiss-gen.lock`` (released by the kernel even on kill -9).
+
+    The lock file is removed when the run ends (also on an error): it is unlinked while still
+    locked, and a run that locked a file which is no longer the one at that path retries, so two
+    runs never both hold "the" lock. A killed run leaves the file; the next run takes it over."""
 
     def __init__(self, out: Path):
         self.path = out / LOCK
         self.fd = None
 
     def __enter__(self):
-        try:
-            self.fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
-        except OSError as e:
-            raise HissError(f"{self.path}: cannot create the run lock ({e.strerror or e}); "
-                            "is the output folder writable?") from None
-        try:
-            fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            other = os.pread(self.fd, 64, 0).decode(errors="replace").strip()
-            os.close(self.fd)
-            raise HissError(f"{self.path.parent}: another hiss-gen run is writing this folder "
-                            f"(pid {other or '?'}); wait for it or choose another --out") from None
+        while True:
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            except OSError as e:
+                raise HissError(f"{self.path}: cannot create the run lock ({e.strerror or e}); "
+                                "is the output folder writable?") from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                other = os.pread(fd, 64, 0).decode(errors="replace").strip()
+                os.close(fd)
+                raise HissError(f"{self.path.parent}: another hiss-gen run is writing this folder "
+                                f"(pid {other or '?'}); wait for it or choose another --out") from None
+            try:
+                same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)  # the run before us removed it after we opened it: lock the new one
+        self.fd = fd
         os.ftruncate(self.fd, 0)
         os.pwrite(self.fd, str(os.getpid()).encode(), 0)
         return self
 
     def __exit__(self, *exc):
+        try:
+            os.unlink(self.path)
+        except FileNotFoundError:
+            pass
         fcntl.flock(self.fd, fcntl.LOCK_UN)
         os.close(self.fd)
+
+
+def remove_workers_lock(out: Path) -> None:
+    """Remove ``{out}/.hiss-gen.workers.lock`` when no worker process holds it any more (called
+    by the run holding the :class:`RunLock`, after its workers have exited)."""
+    path = out / WORKERS_LOCK
+    try:
+        fd = os.open(path, os.O_RDWR)
+    except OSError:
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        os.unlink(path)
+    except OSError:
+        pass  # still held by a worker (or gone): keep it
+    finally:
+        os.close(fd)
 
 
 def hold_worker_lock(path: str) -> None:
@@ -279,8 +313,7 @@ def run_dataset(out, jobs: list[dict], job_fn: Callable[[dict], dict], *, config
         raise unknown_name("layout", opts.layout, LAYOUTS, "--layout")
     out = Path(out)
     t_start = time.perf_counter()
-    prepare_out(out)
-    with RunLock(out):
+    with output_folder(out), RunLock(out):
         from hiss_gen.dataset.shards import recover_shards
 
         wait_for_orphans(out, log=log)
@@ -374,6 +407,7 @@ def run_dataset(out, jobs: list[dict], job_fn: Callable[[dict], dict], *, config
         summary.shards = len(m.data.get("shards", []))
         summary.wall_s = time.perf_counter() - t_start
         summary.log = _write_log(out, opts, summary, worker_log)
+        remove_workers_lock(out)
     _print_summary(summary, out, log)
     return summary
 

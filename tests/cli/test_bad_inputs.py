@@ -1,0 +1,311 @@
+"""Bad inputs to every CLI, as a user types them (subprocess): each must exit 2 with one clear
+message naming the file or field (no traceback), and leave nothing new behind (no output folder,
+no lock, no temp file, no partial shard).
+
+The inputs live in module-scoped fixtures (a tiny synthetic dataset, tiny d3roma shards, a tiny
+d3roma run and a capture); each case works in its own ``tmp_path``, whose whole tree is compared
+before and after the command.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+HISS = [sys.executable, "-m", "hiss_gen.cli.main"]
+TRAIN = [sys.executable, "-m", "d3roma.train"]
+EVAL = [sys.executable, "-m", "d3roma.evaluate"]
+INFER = [sys.executable, "-m", "d3roma.infer"]
+RO = Path("/sys/hiss-gen-read-only-test")  # sysfs: creating anything there fails, even for root
+ENV = {**os.environ, "OMP_NUM_THREADS": "1"}
+
+
+# -- fixtures ---------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def env(tmp_path_factory):
+    """Inputs shared by the cases (never written by them): see the module docstring."""
+    from hiss_gen.dataset.synthetic import synthetic_scene_job
+    from hiss_gen.run.dataset_run import RunOptions, run_dataset
+    from hiss_gen.run.seeds import frame_seed, scene_seed
+
+    root = tmp_path_factory.mktemp("bad_inputs")
+    ds = root / "ds"
+    jobs = [{"index": i, "recipe": "synthetic", "seed": scene_seed(0, i), "split": "train", "views": 1,
+             "base_seed": 0, "frame_seeds": [frame_seed(0, i, 0)], "config_hash": "cfg1"} for i in range(3)]
+    run_dataset(ds, jobs, synthetic_scene_job, config={"synthetic": True, "views": 1}, config_hash="cfg1",
+                base_seed=0, opts=RunOptions(executor="inline", progress=False), log=lambda s: None)
+
+    import torch
+
+    from d3roma import synthetic
+    from d3roma.checkpoint import save_run
+    from d3roma.config import TrainConfig, model_preset
+    from d3roma.diffusion import make_scheduler
+    from d3roma.exr import write_png
+    from d3roma.model import build_unet
+    from d3roma import realsense as rs
+
+    rng = np.random.default_rng(0)
+    frames = synthetic.make_frames(rng, 2, 64, 48)
+    synthetic.write_shards(root / "shards", frames, "train")
+    synthetic.write_shards(root / "shards", synthetic.make_frames(rng, 1, 64, 48, split="test"), "test")
+    run = root / "run"
+    cfg = TrainConfig(out=str(run))
+    cfg.model = model_preset("tiny")
+    torch.manual_seed(0)
+    save_run(run, build_unet(cfg.model, cfg.cond), make_scheduler(cfg.diffusion), cfg, step=0)
+    cap = root / "cap"
+    cap.mkdir()
+    fr = frames[0]
+    write_png(cap / "ir_l.png", fr["ir_l"])
+    write_png(cap / "ir_r.png", fr["ir_r"])
+    rs.write_depth_png(cap / "depth.png", fr["raw_depth"])
+    cam = fr["meta"]["camera"]
+    good = {k: cam[k] for k in ("width", "height", "fx", "fy", "cx", "cy", "baseline")}
+    (cap / "cam.json").write_text(json.dumps(good))
+    return {"root": root, "ds": ds, "shards": root / "shards", "run": run, "cap": cap, "cam": good}
+
+
+def _copy_ds(env, tmp):
+    dst = tmp / "ds"
+    shutil.copytree(env["ds"], dst)
+    return dst
+
+
+def _frame_file(ds, suffix):
+    return sorted(ds.rglob(f"*{suffix}"))[0]
+
+
+def _recipe(tmp, **lights):
+    import yaml
+
+    data = yaml.safe_load((Path(__file__).resolve().parents[2] / "scenes" / "kitchen.yaml").read_text())
+    data.setdefault("lights", {}).update(lights)
+    p = tmp / "bad_recipe.yaml"
+    p.write_text(yaml.safe_dump(data))
+    return p
+
+
+def _infer(env, tmp, *extra, intr=None, out=None):
+    cap = env["cap"]
+    cam = cap / "cam.json"
+    if intr is not None:
+        cam = tmp / "cam.json"
+        cam.write_text(intr if isinstance(intr, str) else json.dumps(intr))
+    return [*INFER, "--ckpt", env["run"], "--left", cap / "ir_l.png", "--right", cap / "ir_r.png",
+            "--raw", cap / "depth.png", "--intrinsics", cam, "--out", out or tmp / "out", "--steps", "1", *extra]
+
+
+def _eval(env, tmp, *extra, data=None):
+    return [*EVAL, "--ckpt", env["run"], "--data", data or env["shards"], "--out", tmp / "ev",
+            "--steps", "1", "--quiet", *extra]
+
+
+def _train(env, tmp, *extra, data=None, out=None):
+    return [*TRAIN, "--data", data or env["shards"], "--out", out or tmp / "run", "--preset", "tiny",
+            "--crop", "32x24", "--batch-size", "1", "--num-workers", "0", "--max-steps", "1",
+            "--val-every", "0", "--no-progress", *extra]
+
+
+def _bad_pixel(env, tmp):
+    ds = _copy_ds(env, tmp)
+    import cv2
+
+    p = _frame_file(ds, "_ir_l.png")
+    img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+    img[0, 0] ^= 1
+    cv2.imwrite(str(p), img)
+    return ds
+
+
+def _truncated_png(env, tmp):
+    ds = _copy_ds(env, tmp)
+    p = _frame_file(ds, "_ir_r.png")
+    p.write_bytes(p.read_bytes()[:100])
+    return ds
+
+
+def _random_exr(env, tmp):
+    ds = _copy_ds(env, tmp)
+    p = _frame_file(ds, "_depth.exr")
+    p.write_bytes(np.random.default_rng(1).bytes(p.stat().st_size))
+    return ds
+
+
+def _bad_manifest(env, tmp):
+    ds = _copy_ds(env, tmp)
+    (ds / "manifest.json").write_text('{"format": "hiss-gen-dataset", "scenes": [')
+    return ds
+
+
+def _empty(tmp):
+    d = tmp / "empty"
+    d.mkdir()
+    return d
+
+
+def _a_file(tmp, name="afile"):
+    p = tmp / name
+    p.write_text("not a folder\n")
+    return p
+
+
+def _bad_member_shards(env, tmp):
+    """Training shards where one sample's disparity member is random bytes."""
+    import io
+    import tarfile
+
+    src = sorted(env["shards"].glob("train-*.tar"))[0]
+    d = tmp / "badshards"
+    d.mkdir()
+    with tarfile.open(src) as tin, tarfile.open(d / src.name, "w") as tout:
+        for ti in tin:
+            data = tin.extractfile(ti).read()
+            if ti.name.endswith(("disp.exr", "disparity.exr")) or ".disp" in ti.name:
+                data = b"\x00garbage" * 10
+                ti.size = len(data)
+            tout.addfile(ti, io.BytesIO(data))
+    return d
+
+
+def _train_config(tmp, **optim):
+    from d3roma.config import TrainConfig, to_dict
+
+    data = to_dict(TrainConfig())
+    data["optim"].update(optim)
+    p = tmp / "config.json"
+    p.write_text(json.dumps(data).replace('"NAN"', "NaN"))
+    return p
+
+
+# -- the table --------------------------------------------------------------------------------
+# id -> (build(env, tmp) -> argv, words the error message must contain)
+CASES = {
+    # hiss-gen scene
+    "scene_unknown_recipe": (lambda e, t: [*HISS, "scene", "--recipe", "kitchn", "--out", t / "s.json"], ["kitchen"]),
+    "scene_unknown_camera": (lambda e, t: [*HISS, "scene", "--recipe", "kitchen", "--camera", "d999", "--out", t / "s.json"], ["d415"]),
+    "scene_bad_resolution": (lambda e, t: [*HISS, "scene", "--recipe", "kitchen", "--resolution", "abc", "--out", t / "s.json"], ["abc"]),
+    # hiss-gen render
+    "render_views_0": (lambda e, t: [*HISS, "render", "--scenes", "1", "--views-per-scene", "0", "--out", t / "o"], ["views_per_scene"]),
+    "render_scenes_0": (lambda e, t: [*HISS, "render", "--scenes", "0", "--out", t / "o"], ["scenes"]),
+    "render_out_read_only": (lambda e, t: [*HISS, "render", "--scenes", "1", "--out", RO / "o"], ["--out"]),
+    "render_out_is_file": (lambda e, t: [*HISS, "render", "--scenes", "1", "--out", _a_file(t)], ["--out"]),
+    "render_workers_0": (lambda e, t: [*HISS, "render", "--scenes", "1", "--workers", "0", "--out", t / "o"], ["--workers"]),
+    "render_shard_size_abc": (lambda e, t: [*HISS, "render", "--scenes", "1", "--shard-size", "abc", "--out", t / "o"], ["abc"]),
+    "render_seed_negative": (lambda e, t: [*HISS, "render", "--scenes", "1", "--seed", "-1", "--out", t / "o"], ["seed"]),
+    # hiss-gen validate
+    "validate_missing_dir": (lambda e, t: [*HISS, "validate", t / "nope"], ["nope"]),
+    # hiss-gen pack
+    "pack_empty_dir": (lambda e, t: [*HISS, "pack", _empty(t)], ["no frames"]),
+    "pack_max_size_abc": (lambda e, t: [*HISS, "pack", _copy_ds(e, t), "--max-size", "abc"], ["--max-size", "abc"]),
+    "pack_max_samples_0": (lambda e, t: [*HISS, "pack", _copy_ds(e, t), "--max-samples", "0"], ["--max-samples", ">= 1"]),
+    "pack_bad_manifest": (lambda e, t: [*HISS, "pack", _bad_manifest(e, t)], ["manifest.json"]),
+    "pack_changed_pixel": (lambda e, t: [*HISS, "pack", _bad_pixel(e, t)], ["checksum", "--force"]),
+    "pack_truncated_png": (lambda e, t: [*HISS, "pack", _truncated_png(e, t)], ["_ir_r.png", "--force"]),
+    "pack_random_exr": (lambda e, t: [*HISS, "pack", _random_exr(e, t)], ["_depth.exr", "--force"]),
+    "pack_out_read_only": (lambda e, t: [*HISS, "pack", e["ds"], "--out", RO / "o"], ["--out"]),
+    "pack_new_out_bad_pixel": (lambda e, t: [*HISS, "pack", _bad_pixel(e, t), "--out", t / "packed"], ["checksum"]),
+    "pack_not_a_dir": (lambda e, t: [*HISS, "pack", t / "nope"], ["nope"]),
+    # hiss-gen info / listings
+    "info_missing_dir": (lambda e, t: [*HISS, "info", t / "nope"], ["nope"]),
+    "info_bad_manifest": (lambda e, t: [*HISS, "info", _bad_manifest(e, t)], ["manifest.json"]),
+    "materials_bad_class": (lambda e, t: [*HISS, "materials", "--cls", "X"], ["--cls"]),
+    # d3roma-infer
+    "infer_intrinsics_not_mapping": (lambda e, t: _infer(e, t, intr="[1, 2, 3]"), ["cam.json"]),
+    "infer_missing_left": (lambda e, t: [*INFER, "--ckpt", e["run"], "--left", t / "no.png", "--right", e["cap"] / "ir_r.png",
+                                         "--raw", e["cap"] / "depth.png", "--intrinsics", e["cap"] / "cam.json",
+                                         "--out", t / "out"], ["--left", "no.png"]),
+    "infer_missing_ckpt": (lambda e, t: [*INFER, "--ckpt", t / "norun", "--left", e["cap"] / "ir_l.png", "--right",
+                                         e["cap"] / "ir_r.png", "--raw", e["cap"] / "depth.png", "--intrinsics",
+                                         e["cap"] / "cam.json", "--out", t / "out"], ["norun"]),
+    # d3roma-eval
+    "eval_bad_guidance": (lambda e, t: _eval(e, t, "--guidance", "stero"), ["stereo"]),
+    "eval_out_read_only": (lambda e, t: [*EVAL, "--ckpt", e["run"], "--data", e["shards"], "--out", RO / "ev"], ["--out"]),
+    # d3roma-train
+    "train_lr_nan": (lambda e, t: _train(e, t, "--lr", "nan"), ["--lr"]),
+    "train_missing_data": (lambda e, t: _train(e, t, data=t / "nodata"), ["nodata"]),
+}
+
+
+def _tree(root: Path) -> dict:
+    return {p.relative_to(root).as_posix(): (p.is_dir() or p.stat().st_size, p.is_dir() or p.stat().st_mtime_ns)
+            for p in root.rglob("*")}
+
+
+def run_case(argv, cwd) -> subprocess.CompletedProcess:
+    return subprocess.run([str(a) for a in argv], capture_output=True, text=True, cwd=cwd, env=ENV, timeout=300)
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_bad_input_exits_2_with_one_message_and_nothing_left(env, tmp_path, case):
+    build, words = CASES[case]
+    work = tmp_path / "work"
+    work.mkdir()
+    argv = build(env, work)
+    before, inputs = _tree(work), _tree(env["root"])
+    r = run_case(argv, cwd=work)
+    err = r.stderr.strip()
+    assert r.returncode == 2, (r.returncode, r.stdout[-2000:], err[-3000:])
+    assert "Traceback" not in err, err
+    lines = err.splitlines()
+    first = next((i for i, ln in enumerate(lines) if "error:" in ln), None)
+    assert first is not None, err
+    msg = "\n".join(lines[first:])  # the message (argparse prints its usage before it)
+    assert len(lines) - first <= 6, err  # one message (a recipe lists each bad field below it)
+    for w in words:
+        assert w.lower() in msg.lower(), (w, err)
+    assert _tree(work) == before, "left behind: " + ", ".join(sorted(set(_tree(work)) ^ set(before)))
+    assert _tree(env["root"]) == inputs, "the shared inputs changed"
+    assert not RO.exists()
+
+
+# -- pack integrity ---------------------------------------------------------------------------
+def test_pack_clean_dataset_leaves_no_lock_and_force_packs_a_bad_one(env, tmp_path):
+    from hiss_gen.dataset.validate import ValidateOptions, validate
+
+    ds = _copy_ds(env, tmp_path)
+    r = run_case([*HISS, "pack", ds, "--max-samples", "2"], cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert sorted(ds.glob("shards/*.tar")) and not list(ds.rglob(".hiss-gen*.lock"))
+    assert validate(ds, ValidateOptions(workers=1)).ok
+    bad = _bad_pixel(env, tmp_path / "b")
+    r = run_case([*HISS, "pack", bad, "--out", tmp_path / "forced", "--force"], cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert sorted((tmp_path / "forced").glob("shards/*.tar"))
+    assert not list((tmp_path / "forced").rglob(".hiss-gen*.lock"))
+
+
+# -- locks ------------------------------------------------------------------------------------
+def test_render_run_leaves_no_locks(tmp_path):
+    from hiss_gen.dataset.synthetic import synthetic_scene_job
+    from hiss_gen.run.dataset_run import RunOptions, run_dataset
+
+    job = {"index": 0, "recipe": "synthetic", "seed": 1, "split": "train", "views": 1, "base_seed": 0,
+           "frame_seeds": [2], "config_hash": "c"}
+    for executor in ("inline", "local"):
+        out = tmp_path / executor
+        run_dataset(out, [job], synthetic_scene_job, config={"s": 1}, config_hash="c", base_seed=0,
+                    opts=RunOptions(executor=executor, progress=False), log=lambda s: None)
+        assert (out / "manifest.json").is_file()
+        assert not list(out.glob(".hiss-gen*")), list(out.glob(".hiss-gen*"))
+
+
+def test_run_lock_still_excludes_a_second_run(tmp_path):
+    from hiss_gen.errors import HissError
+    from hiss_gen.run.dataset_run import LOCK, RunLock
+
+    with RunLock(tmp_path):
+        with pytest.raises(HissError, match="another hiss-gen run"):
+            with RunLock(tmp_path):
+                pass
+        assert (tmp_path / LOCK).is_file()
+    assert not (tmp_path / LOCK).exists()
+    with RunLock(tmp_path):  # taken again after release
+        pass
