@@ -45,8 +45,19 @@ def _cmd_cameras(args) -> int:
 def _cmd_scene(args) -> int:
     from hiss_gen.compose import load_recipe
     from hiss_gen.run.scene_job import make_scene
+    from hiss_gen.errors import ConfigError
+    from hiss_gen.io import check_out_file
     from hiss_gen.sensor import get_rig, parse_resolution
 
+    if args.seed < 0:
+        raise ConfigError(f"--seed must be >= 0, got {args.seed}")
+    if args.views < 1:  # as `render --views-per-scene`
+        raise ConfigError(f"--views must be >= 1 (camera views to sample), got {args.views}")
+    # every output path is checked before the (long) compose and settle
+    check_out_file(args.out, "--out")
+    for opt in ("usd", "preview"):
+        if getattr(args, opt):
+            check_out_file(getattr(args, opt), f"--{opt}")
     recipe = load_recipe(args.recipe)
     res = parse_resolution(args.resolution) if args.resolution else None
     rig = get_rig(args.camera, resolution=res)

@@ -189,9 +189,17 @@ def _train_config(tmp, **optim):
 # id -> (build(env, tmp) -> argv, words the error message must contain)
 CASES = {
     # hiss-gen scene
+    "scene_out_is_dir": (lambda e, t: [*HISS, "scene", "--recipe", "kitchen", "--out", _empty(t)], ["--out", "folder"]),
+    "scene_out_read_only": (lambda e, t: [*HISS, "scene", "--recipe", "kitchen", "--out", RO / "s.json"], ["--out"]),
+    "scene_out_under_file": (lambda e, t: [*HISS, "scene", "--recipe", "kitchen", "--out", _a_file(t) / "s.json"], ["--out"]),
+    "scene_seed_negative": (lambda e, t: [*HISS, "scene", "--recipe", "kitchen", "--seed", "-5", "--out", t / "s.json"], ["--seed", ">= 0"]),
+    "scene_views_0": (lambda e, t: [*HISS, "scene", "--recipe", "kitchen", "--views", "0", "--out", t / "s.json"], ["--views", ">= 1"]),
+    "scene_views_negative": (lambda e, t: [*HISS, "scene", "--recipe", "kitchen", "--views", "-2", "--out", t / "s.json"], ["--views", ">= 1"]),
     "scene_unknown_recipe": (lambda e, t: [*HISS, "scene", "--recipe", "kitchn", "--out", t / "s.json"], ["kitchen"]),
     "scene_unknown_camera": (lambda e, t: [*HISS, "scene", "--recipe", "kitchen", "--camera", "d999", "--out", t / "s.json"], ["d415"]),
     "scene_bad_resolution": (lambda e, t: [*HISS, "scene", "--recipe", "kitchen", "--resolution", "abc", "--out", t / "s.json"], ["abc"]),
+    "scene_usd_read_only": (lambda e, t: [*HISS, "scene", "--recipe", "kitchen", "--out", t / "s.json", "--usd", RO / "s.usda"], ["--usd"]),
+    "scene_preview_is_dir": (lambda e, t: [*HISS, "scene", "--recipe", "kitchen", "--out", t / "s.json", "--preview", _empty(t)], ["--preview"]),
     # hiss-gen render
     "render_views_0": (lambda e, t: [*HISS, "render", "--scenes", "1", "--views-per-scene", "0", "--out", t / "o"], ["views_per_scene"]),
     "render_scenes_0": (lambda e, t: [*HISS, "render", "--scenes", "0", "--out", t / "o"], ["scenes"]),
