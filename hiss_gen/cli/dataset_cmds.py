@@ -70,7 +70,12 @@ def run_options_from_args(args):
 def _cmd_validate(args) -> int:
     from hiss_gen.dataset.report import print_summary, write_report
     from hiss_gen.dataset.validate import ValidateOptions, validate
+    from hiss_gen.io import check_out_file
 
+    if args.thumbnails < 0:
+        raise ConfigError(f"--thumbnails must be >= 0 (frames in the report's contact sheet), got {args.thumbnails}")
+    if args.report:
+        check_out_file(args.report, "--report")  # before the (long) validation, not after it
     opts = ValidateOptions(workers=args.workers, photometric=not args.no_photometric, thumbnails=args.thumbnails,
                            photometric_background=True if args.photometric_background else None)
     res = validate(args.dir, opts, progress=not args.json and sys.stderr.isatty())

@@ -210,6 +210,10 @@ CASES = {
     "render_seed_negative": (lambda e, t: [*HISS, "render", "--scenes", "1", "--seed", "-1", "--out", t / "o"], ["seed"]),
     # hiss-gen validate
     "validate_missing_dir": (lambda e, t: [*HISS, "validate", t / "nope"], ["nope"]),
+    "validate_report_read_only": (lambda e, t: [*HISS, "validate", e["ds"], "--report", RO / "r.html"], ["--report"]),
+    "validate_report_under_file": (lambda e, t: [*HISS, "validate", e["ds"], "--report", _a_file(t) / "r.html"], ["--report"]),
+    "validate_report_is_dir": (lambda e, t: [*HISS, "validate", e["ds"], "--report", _empty(t)], ["--report"]),
+    "validate_thumbnails_negative": (lambda e, t: [*HISS, "validate", e["ds"], "--thumbnails", "-3"], ["--thumbnails", ">= 0"]),
     # hiss-gen pack
     "pack_empty_dir": (lambda e, t: [*HISS, "pack", _empty(t)], ["no frames"]),
     "pack_max_size_abc": (lambda e, t: [*HISS, "pack", _copy_ds(e, t), "--max-size", "abc"], ["--max-size", "abc"]),
