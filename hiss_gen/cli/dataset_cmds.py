@@ -72,12 +72,15 @@ def _cmd_validate(args) -> int:
     from hiss_gen.dataset.validate import ValidateOptions, validate
     from hiss_gen.io import check_out_file
 
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError(f"--workers must be >= 1 (default: all cores), got {args.workers}")
     if args.thumbnails < 0:
         raise ConfigError(f"--thumbnails must be >= 0 (frames in the report's contact sheet), got {args.thumbnails}")
     if args.report:
         check_out_file(args.report, "--report")  # before the (long) validation, not after it
     opts = ValidateOptions(workers=args.workers, photometric=not args.no_photometric, thumbnails=args.thumbnails,
-                           photometric_background=True if args.photometric_background else None)
+                           photometric_background=True if args.photometric_background else None,
+                           strict=args.strict)
     res = validate(args.dir, opts, progress=not args.json and sys.stderr.isatty())
     if args.report:
         write_report(res, args.report)
@@ -253,6 +256,9 @@ def register(sub) -> None:
     s.add_argument("--workers", type=int, default=None, help="reader processes (default: all cores)")
     s.add_argument("--thumbnails", type=int, default=8, help="frames in the report's contact sheet")
     s.add_argument("--no-photometric", action="store_true", help="skip the left/right IR consistency check")
+    s.add_argument("--strict", action="store_true",
+                   help="an incomplete dataset (scenes missing) or one without manifest.json (checksums "
+                   "not verified) fails instead of warning")
     s.add_argument("--photometric-background", action="store_true",
                    help="use room/furniture pixels in that check at any size (default: only for images "
                    ">= 160 px wide; D objects always)")

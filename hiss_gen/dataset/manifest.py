@@ -8,6 +8,8 @@ timings go to ``logs/``)::
       "format": "hiss-gen-dataset", "format_version": 1, "hiss_gen_version": "0.1.0",
       "layout": "hiss" | "shards" | "both",
       "config": {...resolved frame-affecting config...}, "config_hash": "…", "base_seed": 0,
+      "planned_scenes": n,   (the largest scene count a run was started with: `validate` warns
+                              "incomplete" while scenes below it are not recorded)
       "scenes": [ {"index": 0, "scene_id": "kitchen_000000", "recipe": "kitchen", "seed": 123,
                    "split": "train", "status": "done" | "failed", "attempts": 1,
                    "error": null | "ValueError: …",

@@ -111,11 +111,11 @@ def summary_rows(result) -> dict[str, list[tuple]]:
         rows["classes"].append((c, cl.get("objects", 0), cl.get("frames", 0),
                                 st.get("class_pixel_frac", {}).get(c, 0.0),
                                 st.get("raw_hole_rate", {}).get(c), (st.get("raw", {}).get(c) or {}).get("epe_px")))
-    from hiss_gen.dataset.validate import KINDS, WARNING_KINDS
+    from hiss_gen.dataset.validate import KINDS
 
     for kind, n in result.by_kind().items():
         first = next(p for p in result.problems if p.kind == kind)
-        rows["problems"].append((kind, "warning" if kind in WARNING_KINDS else "error", n,
+        rows["problems"].append((kind, first.severity, n,
                                  KINDS.get(kind, ""), f"{first.where}: {first.message}"))
     return rows
 
@@ -158,8 +158,9 @@ def print_summary(result, console=None, max_problems: int = 50) -> None:
         if len(result.problems) > max_problems:
             con.print(f"  ... and {len(result.problems) - max_problems} more (use --json for all)")
     n_err = len(result.errors)
+    notes = "".join(f"; {p.message.split(';')[0]}" for p in result.problems if p.kind in ("incomplete", "no_manifest"))
     con.print(f"[bold {'green' if result.ok else 'red'}]{'OK' if result.ok else 'FAILED'}[/]: "
-              f"{n_err} errors, {len(result.problems) - n_err} warnings")
+              f"{n_err} errors, {len(result.problems) - n_err} warnings{notes}", highlight=False)
 
 
 # -- HTML -------------------------------------------------------------------------------------

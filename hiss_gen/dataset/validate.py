@@ -72,8 +72,15 @@ KINDS = {
     "temp_file": "leftover temp file of an interrupted write (warning)",
     "blank_image": "an IR image is constant (warning)",
     "hole_rate": "transparent/specular raw depth not failing more often than diffuse (warning)",
+    "incomplete": "scenes of the run are not in the manifest: a killed run, not yet resumed "
+                  "(warning; error with --strict)",
+    "no_manifest": "no manifest.json: checksums not verified, completeness unknown "
+                   "(warning; error with --strict)",
+    "unsafe_name": "a tar member name is absolute or climbs out with '..'",
 }
-WARNING_KINDS = {"failed_scene", "temp_file", "blank_image", "hole_rate"}
+WARNING_KINDS = {"failed_scene", "temp_file", "blank_image", "hole_rate", "incomplete", "no_manifest"}
+STRICT_KINDS = {"incomplete", "no_manifest"}
+"""warnings that ``strict`` turns into errors"""
 REQUIRED_KEYS = ("color", "ir_l", "ir_r", "depth", "disp", "raw_depth", "raw_disp", "instance")
 META_KEYS = ("scene_id", "view", "split", "seed", "camera", "poses", "objects", "config_hash")
 CAMERA_KEYS = ("width", "height", "fx", "fy", "cx", "cy", "baseline", "min_depth", "max_depth")
@@ -118,6 +125,8 @@ class ValidateOptions:
     photometric_min_pixels: int = 64
     """fewer eligible pixels than this: the photometric check is skipped"""
     photometric: bool = True
+    strict: bool = False
+    """an incomplete dataset or one without manifest.json fails (``STRICT_KINDS`` are errors)"""
     thumbnails: int = 8
     """frames in the contact sheet (evenly spread over the dataset)"""
     thumb_width: int = 112
@@ -133,9 +142,13 @@ class Problem:
     kind: str
     where: str
     message: str
+    strict: bool = False
+    """``STRICT_KINDS`` count as errors (``ValidateOptions.strict``)"""
 
     @property
     def severity(self) -> str:
+        if self.strict and self.kind in STRICT_KINDS:
+            return "error"
         return "warning" if self.kind in WARNING_KINDS else "error"
 
 
@@ -632,6 +645,11 @@ def check_shard(root: str, shard_rel: str, sha256: str | None, opts: ValidateOpt
         try:
             with tarfile.open(fileobj=hr, mode="r|") as tar:
                 for ti in tar:
+                    if ti.name.startswith("/") or ".." in ti.name.replace("\\", "/").split("/"):
+                        shard_probs.append(Problem("unsafe_name", f"{shard_rel}:{ti.name}",
+                                                   "unsafe member name (absolute or with '..'): extracting "
+                                                   "it would write outside the target folder"))
+                        continue
                     if not ti.isfile():
                         continue
                     key, ext = base_plus_ext(ti.name)
@@ -832,6 +850,18 @@ def validate(root, opts: ValidateOptions | None = None, progress: bool = False) 
         for rel in shard_files:
             if rel not in shard_sums:
                 problems.append(Problem("unlisted", rel, "shard not in manifest.json"))
+        planned = int(man.data.get("planned_scenes") or 0)
+        expected = max(planned, 1 + max(man.scenes, default=-1))
+        missing_scenes = [i for i in range(expected) if i not in man.scenes]
+        if missing_scenes:
+            problems.append(Problem("incomplete", str(root / mf.MANIFEST),
+                                    f"incomplete: {len(missing_scenes)} scenes missing of {expected} "
+                                    f"(e.g. index {missing_scenes[0]}); resume the run with the same command",
+                                    strict=opts.strict))
+    elif (folder_frames or shard_files) and not any(p.kind == "manifest" for p in problems):
+        problems.append(Problem("no_manifest", str(root / mf.MANIFEST),
+                                "no manifest: checksums not verified (and whether scenes are missing is "
+                                "unknown)", strict=opts.strict))
     for p in sorted(root.rglob("*")):
         if p.is_file() and _TMP_RE.search(p.name):
             problems.append(Problem("temp_file", p.relative_to(root).as_posix(), "leftover of an interrupted write"))

@@ -328,6 +328,10 @@ def run_dataset(out, jobs: list[dict], job_fn: Callable[[dict], dict], *, config
                                 f"(or `hiss-gen pack {out}` to add shards to a folder layout)")
         else:
             m = mf.Manifest.new(config=config, config_hash=config_hash, base_seed=base_seed, layout=opts.layout)
+        # how many scenes the run is meant to have (the largest --scenes so far), so that
+        # `hiss-gen validate` can tell a killed, not yet resumed run from a complete one
+        planned = 1 + max((int(j["index"]) for j in jobs), default=-1)
+        m.data["planned_scenes"] = max(int(m.data.get("planned_scenes") or 0), planned)
         shard_keys = {k for s in m.data.get("shards", []) if (out / s["path"]).is_file() for k in s.get("keys", [])}
         folder_root = out if opts.layout in ("hiss", "both") else out / STAGING
         summary = RunSummary(scenes=len(jobs))

@@ -214,6 +214,7 @@ CASES = {
     "validate_report_under_file": (lambda e, t: [*HISS, "validate", e["ds"], "--report", _a_file(t) / "r.html"], ["--report"]),
     "validate_report_is_dir": (lambda e, t: [*HISS, "validate", e["ds"], "--report", _empty(t)], ["--report"]),
     "validate_thumbnails_negative": (lambda e, t: [*HISS, "validate", e["ds"], "--thumbnails", "-3"], ["--thumbnails", ">= 0"]),
+    "validate_workers_0": (lambda e, t: [*HISS, "validate", e["ds"], "--workers", "0"], ["--workers", ">= 1"]),
     # hiss-gen pack
     "pack_empty_dir": (lambda e, t: [*HISS, "pack", _empty(t)], ["no frames"]),
     "pack_max_size_abc": (lambda e, t: [*HISS, "pack", _copy_ds(e, t), "--max-size", "abc"], ["--max-size", "abc"]),
@@ -321,3 +322,60 @@ def test_run_lock_still_excludes_a_second_run(tmp_path):
     assert not (tmp_path / LOCK).exists()
     with RunLock(tmp_path):  # taken again after release
         pass
+
+
+# -- incomplete / unchecked datasets ----------------------------------------------------------
+def _validate(ds, *extra):
+    r = run_case([*HISS, "validate", ds, "--no-photometric", "--workers", "1", *extra], cwd=ds.parent)
+    return r.returncode, r.stdout + r.stderr
+
+
+def test_validate_says_incomplete_when_scenes_are_missing(env, tmp_path):
+    ds = _copy_ds(env, tmp_path)
+    m = json.loads((ds / "manifest.json").read_text())
+    assert m["planned_scenes"] == 3
+    m["scenes"] = m["scenes"][:1]  # what a run killed after its first scene recorded
+    (ds / "manifest.json").write_text(json.dumps(m))
+    for sc in ("synthetic_000001", "synthetic_000002"):
+        for d in ds.glob(f"*/{sc}"):
+            shutil.rmtree(d)
+    rc, out = _validate(ds)
+    assert rc == 0 and "incomplete: 2 scenes missing" in out, out
+    rc, out = _validate(ds, "--strict")
+    assert rc == 1 and "incomplete: 2 scenes missing" in out, out
+    # an older manifest without planned_scenes: a gap in the scene indices still shows
+    del m["planned_scenes"]
+    m["scenes"] = [dict(s, index=2) for s in m["scenes"]]
+    (ds / "manifest.json").write_text(json.dumps(m))
+    rc, out = _validate(ds, "--json")
+    assert rc == 0 and json.loads(out[: out.rindex("}") + 1])["problems_by_kind"].get("incomplete") == 1, out
+
+
+def test_validate_says_no_manifest_checksums_not_verified(env, tmp_path):
+    ds = _copy_ds(env, tmp_path)
+    rc, out = _validate(ds)
+    assert rc == 0 and "incomplete" not in out and "no manifest" not in out, out
+    (ds / "manifest.json").unlink()
+    rc, out = _validate(ds)
+    assert rc == 0 and "no manifest: checksums not verified" in out, out
+    rc, out = _validate(ds, "--strict")
+    assert rc == 1 and "no manifest: checksums not verified" in out, out
+
+
+def test_validate_reports_unsafe_tar_member_names(env, tmp_path):
+    import io
+    import tarfile
+
+    from hiss_gen.dataset.validate import validate
+
+    ds = tmp_path / "sh"
+    (ds / "shards").mkdir(parents=True)
+    with tarfile.open(ds / "shards" / "train-000000.tar", "w") as tar:
+        for name in ("../evil/000.ir_l.png", "/abs/000.ir_r.png"):
+            ti = tarfile.TarInfo(name)
+            ti.size = 3
+            tar.addfile(ti, io.BytesIO(b"abc"))
+    res = validate(ds)
+    unsafe = [p for p in res.problems if p.kind == "unsafe_name"]
+    assert len(unsafe) == 2 and all("unsafe" in p.message for p in unsafe), res.problems
+    assert not res.ok
