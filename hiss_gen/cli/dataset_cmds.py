@@ -84,13 +84,27 @@ def _cmd_validate(args) -> int:
     res = validate(args.dir, opts, progress=not args.json and sys.stderr.isatty())
     if args.report:
         write_report(res, args.report)
-    if args.json:
-        print(json.dumps(res.to_json(), indent=1, default=str))
-    else:
-        print_summary(res)
-        if args.report:
-            print(f"report: {args.report}")
-    return 0 if res.ok else 1
+    code = 0 if res.ok else 1
+    try:
+        if args.json:
+            print(json.dumps(res.to_json(), indent=1, default=str))
+        else:
+            from rich.console import Console
+
+            class _Console(Console):
+                def on_broken_pipe(self) -> None:  # rich would exit 1; the verdict decides here
+                    self.quiet = True
+                    raise BrokenPipeError
+
+            print_summary(res, console=_Console())
+            if args.report:
+                print(f"report: {args.report}")
+        sys.stdout.flush()
+    except BrokenPipeError:  # `validate DIR | head -1`: the exit code is still the verdict
+        from hiss_gen.cli.main import silence_stdout
+
+        silence_stdout()
+    return code
 
 
 # -- info -------------------------------------------------------------------------------------

@@ -279,6 +279,19 @@ def test_bad_input_exits_2_with_one_message_and_nothing_left(env, tmp_path, case
     assert not RO.exists()
 
 
+# -- closed pipes -----------------------------------------------------------------------------
+@pytest.mark.parametrize("cmd", [["materials"], ["scenes"], ["cameras"], ["info", "DS"], ["validate", "DS"]])
+def test_closed_pipe_is_quiet_and_exits_0(env, cmd):
+    """`hiss-gen materials | head -1`: the reader stops early; no BrokenPipeError traceback, exit 0
+    (validate: its verdict, 0 on this valid dataset)."""
+    argv = [*HISS, *[str(env["ds"]) if a == "DS" else a for a in cmd], *(["--no-photometric"] if "validate" in cmd else [])]
+    p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=ENV)
+    p.stdout.close()  # the reader is gone before the first line is written
+    err = p.stderr.read().decode()
+    assert p.wait(timeout=300) == 0, err
+    assert "Traceback" not in err and "BrokenPipe" not in err, err
+
+
 # -- pack integrity ---------------------------------------------------------------------------
 def test_pack_clean_dataset_leaves_no_lock_and_force_packs_a_bad_one(env, tmp_path):
     from hiss_gen.dataset.validate import ValidateOptions, validate
