@@ -193,7 +193,7 @@ def main(argv=None) -> int:
     from d3roma.guidance import GUIDANCE_KINDS
     from d3roma.metrics import format_markdown
     from hiss_gen.errors import unknown_name
-    from hiss_gen.io import atomic_write_text, prepare_out
+    from hiss_gen.io import atomic_write_text, check_out_file, prepare_out
 
     args = build_parser().parse_args(argv)
     try:
@@ -209,7 +209,8 @@ def main(argv=None) -> int:
         if args.max_frames is not None and args.max_frames < 0:
             raise ConfigError(f"--max-frames must be >= 0, got {args.max_frames}")
         out = Path(args.out) if args.out else Path(args.ckpt) / "eval"
-        prepare_out(out)  # before the (long) evaluation, not after it
+        # before the (long) evaluation, not after it; the folder is created only with the results
+        check_out_file(out / "metrics.json", "--out")
         res = evaluate(args.ckpt, args.data, split=args.split, kind=args.kind, guidance=kinds,
                        args=args, size=args.size, max_frames=args.max_frames,
                        min_depth=args.min_depth, max_depth=args.max_depth, progress=not args.quiet)
@@ -217,6 +218,11 @@ def main(argv=None) -> int:
         print(f"d3roma-eval: error: {e}", file=sys.stderr)
         return 2
     md = format_markdown(res["rows"], title="D3RoMa evaluation", notes=res["notes"])
+    try:
+        prepare_out(out)
+    except HissError as e:
+        print(f"d3roma-eval: error: {e}", file=sys.stderr)
+        return 2
     atomic_write_text(out / "metrics.md", md + "\n")
     atomic_write_text(out / "metrics.json", json.dumps(res, indent=2, default=str) + "\n")
     print(md)

@@ -153,6 +153,12 @@ def run(args) -> dict:
     from d3roma.pipeline import D3RoMaPipeline
     from hiss_gen.io import atomic_write_text
 
+    from hiss_gen.io import check_out_file
+
+    check_out_file(Path(args.out) / "infer.json", "--out")  # before any work; created at the end
+    for name in ("steps", "samples"):
+        if getattr(args, name) < 1:
+            raise ConfigError(f"--{name} must be >= 1, got {getattr(args, name)}")
     left = rs.read_ir(args.left, "--left")
     right = rs.read_ir(args.right, "--right")
     H, W = left.shape

@@ -557,14 +557,29 @@ def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
     return summary
 
 
+def _remove_failed_run(out: Path, new_out: bool) -> None:
+    """A new run refused on bad input (say a shard member that does not decode) leaves nothing:
+    its folder goes, unless it already holds a checkpoint (work worth keeping)."""
+    from d3roma.checkpoint import list_checkpoints
+
+    if new_out and out.is_dir() and not list_checkpoints(out):
+        shutil.rmtree(out, ignore_errors=True)
+
+
 def main(argv=None) -> int:
     """Console entry point (``d3roma-train`` / ``python -m d3roma.train``). Exit 2 on bad input."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    out = Path(args.out)
+    new_out = not out.exists()
     try:
+        from hiss_gen.io import check_out_file
+
+        check_out_file(out / "config.json", "--out")  # before any work
         cfg = config_from_args(args)
         train(cfg, resume=args.resume, progress=not args.no_progress)
     except HissError as e:
+        _remove_failed_run(out, new_out)
         print(f"d3roma-train: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -122,17 +122,22 @@ def decode_shard_sample(members: dict, *, where: str = "", need_rgb: bool = Fals
     Only members needed for training are decoded (colour only if ``need_rgb``)."""
     key = members.get("__key__", "?")
     check_members(members, where=where, key=key, need_rgb=need_rgb)
+
+    def dec(name, fn):
+        if name not in members:
+            return None
+        try:
+            return fn(members[name])
+        except Exception as e:
+            raise DataError(f"{where}: sample {key!r}: member {name} does not decode: {e}") from e
+
+    meta = dec("meta.json", json.loads)
+    arrays = {k: dec(f"{k}.exr", exr.read_exr) for k in ("depth", "disp", "raw_disp", "raw_depth")}
+    left, right = dec("ir_l.png", exr.read_grey), dec("ir_r.png", exr.read_grey)
+    rgb = dec("color.png", exr.read_png) if need_rgb else None
     try:
-        meta = json.loads(members["meta.json"])
-        get = members.get
-        return assemble_frame(
-            left=exr.read_grey(members["ir_l.png"]), right=exr.read_grey(members["ir_r.png"]),
-            rgb=exr.read_png(members["color.png"]) if need_rgb else None,
-            depth=exr.read_exr(get("depth.exr")) if "depth.exr" in members else None,
-            disp=exr.read_exr(get("disp.exr")) if "disp.exr" in members else None,
-            raw_disp=exr.read_exr(get("raw_disp.exr")) if "raw_disp.exr" in members else None,
-            raw_depth=exr.read_exr(get("raw_depth.exr")) if "raw_depth.exr" in members else None,
-            meta=meta, key=key, source=where, fxb=fxb, min_depth=min_depth, max_depth=max_depth)
+        return assemble_frame(left=left, right=right, rgb=rgb, **arrays, meta=meta, key=key, source=where,
+                              fxb=fxb, min_depth=min_depth, max_depth=max_depth)
     except DataError:
         raise
     except Exception as e:

@@ -232,16 +232,25 @@ CASES = {
     "materials_bad_class": (lambda e, t: [*HISS, "materials", "--cls", "X"], ["--cls"]),
     # d3roma-infer
     "infer_intrinsics_not_mapping": (lambda e, t: _infer(e, t, intr="[1, 2, 3]"), ["cam.json"]),
+    "infer_out_is_file": (lambda e, t: _infer(e, t, out=_a_file(t)), ["--out"]),
+    "infer_out_read_only": (lambda e, t: _infer(e, t, out=RO / "o"), ["--out"]),
     "infer_missing_left": (lambda e, t: [*INFER, "--ckpt", e["run"], "--left", t / "no.png", "--right", e["cap"] / "ir_r.png",
                                          "--raw", e["cap"] / "depth.png", "--intrinsics", e["cap"] / "cam.json",
                                          "--out", t / "out"], ["--left", "no.png"]),
     "infer_missing_ckpt": (lambda e, t: [*INFER, "--ckpt", t / "norun", "--left", e["cap"] / "ir_l.png", "--right",
                                          e["cap"] / "ir_r.png", "--raw", e["cap"] / "depth.png", "--intrinsics",
                                          e["cap"] / "cam.json", "--out", t / "out"], ["norun"]),
+    "infer_steps_0": (lambda e, t: _infer(e, t, "--steps", "0"), ["--steps", ">= 1"]),
     # d3roma-eval
     "eval_bad_guidance": (lambda e, t: _eval(e, t, "--guidance", "stero"), ["stereo"]),
+    "eval_missing_data": (lambda e, t: _eval(e, t, data=t / "nodata"), ["nodata"]),
+    "eval_empty_split": (lambda e, t: _eval(e, t, "--split", "val"), ["val"]),
     "eval_out_read_only": (lambda e, t: [*EVAL, "--ckpt", e["run"], "--data", e["shards"], "--out", RO / "ev"], ["--out"]),
+    "eval_missing_ckpt": (lambda e, t: [*EVAL, "--ckpt", t / "norun", "--data", e["shards"], "--out", t / "ev"], ["norun"]),
     # d3roma-train
+    "train_out_read_only": (lambda e, t: _train(e, t, out=RO / "run"), ["--out"]),
+    "train_out_is_file": (lambda e, t: _train(e, t, out=_a_file(t)), ["--out"]),
+    "train_bad_shard_member": (lambda e, t: _train(e, t, data=_bad_member_shards(e, t)), ["disp"]),
     "train_lr_nan": (lambda e, t: _train(e, t, "--lr", "nan"), ["--lr"]),
     "train_missing_data": (lambda e, t: _train(e, t, data=t / "nodata"), ["nodata"]),
 }
