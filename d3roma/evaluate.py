@@ -112,6 +112,11 @@ def evaluate(ckpt, data, *, split="test", kind="auto", guidance=("none", "stereo
         if max_frames and n >= max_frames:
             break
         if size is not None:
+            h0, w0 = fr["left"].shape[:2]
+            if abs(w0 * size[1] - h0 * size[0]) > 0.01 * w0 * size[1]:
+                raise ConfigError(f"--size {size[0]}x{size[1]}: the frames of --data {data} are {w0}x{h0}, "
+                                  f"another aspect ratio ({w0 / h0:.3f} vs {size[0] / size[1]:.3f}); resizing "
+                                  "would distort the geometry (fx != fy). Use a size of the same aspect ratio")
             fr = _resize(fr, size)
         fxb, lo, hi = fr["fxb"], fr["min_depth"], fr["max_depth"]
         gt_d = fr["disp"]

@@ -173,9 +173,15 @@ def intrinsics_from_dict(data: dict, source: str = "<dict>", width: int | None =
             flat = {**data[sub], **{k: v for k, v in data.items() if not isinstance(v, dict)}}
             break
     vals = {k: _get(flat, names) for k, names in _ALIASES.items()}
+    for k, v in vals.items():
+        if v is not None:
+            vals[k] = _number(v, k, source)
     K = flat.get("K") or flat.get("camera_matrix")
     if K is not None:
-        K = np.asarray(K, float).reshape(3, 3)
+        try:
+            K = np.asarray(K, float).reshape(3, 3)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{source}: K must be a 3x3 matrix of numbers (row-major), got {K!r}") from None
         vals["fx"] = vals["fx"] if vals["fx"] is not None else K[0, 0]
         vals["fy"] = vals["fy"] if vals["fy"] is not None else K[1, 1]
         vals["cx"] = vals["cx"] if vals["cx"] is not None else K[0, 2]
@@ -183,10 +189,16 @@ def intrinsics_from_dict(data: dict, source: str = "<dict>", width: int | None =
     if vals["fy"] is None and vals["fx"] is not None:
         vals["fy"] = vals["fx"]
     base = flat.get("baseline")
+    if base is not None:
+        base = _number(base, "baseline", source)
     if base is None and flat.get("baseline_mm") is not None:
-        base = float(flat["baseline_mm"]) / 1000.0
+        base = _number(flat["baseline_mm"], "baseline_mm", source) / 1000.0
     if base is None and flat.get("translation") is not None:
-        base = -float(np.asarray(flat["translation"], float).reshape(-1)[0])
+        try:
+            base = -float(np.asarray(flat["translation"], float).reshape(-1)[0])
+        except (TypeError, ValueError, IndexError):
+            raise ConfigError(f"{source}: translation must be [tx, ty, tz] in metres, "
+                              f"got {flat['translation']!r}") from None
     missing = [k for k in ("width", "height", "fx", "cx", "cy") if vals[k] is None]
     if base is None:
         missing.append("baseline (m) | baseline_mm | translation")
@@ -198,13 +210,41 @@ def intrinsics_from_dict(data: dict, source: str = "<dict>", width: int | None =
     if not 0 < base < 1.0:
         hint = " (looks like millimetres: use baseline_mm)" if base >= 1.0 else ""
         raise ConfigError(f"{source}: baseline must be in metres, 0 < b < 1, got {base}{hint}")
-    scale = float(flat.get("depth_scale", DEFAULT_DEPTH_SCALE))
+    scale = _number(flat.get("depth_scale", DEFAULT_DEPTH_SCALE), "depth_scale", source)
+    if not (vals["width"] >= 1 and vals["height"] >= 1 and vals["fx"] > 0 and vals["fy"] > 0 and scale > 0):
+        raise ConfigError(f"{source}: width, height, fx, fy and depth_scale must be > 0, got "
+                          f"{vals['width']:g}x{vals['height']:g}, fx {vals['fx']:g}, fy {vals['fy']:g}, "
+                          f"depth_scale {scale:g}")
     intr = StereoIntrinsics(width=int(vals["width"]), height=int(vals["height"]),
                             fx=float(vals["fx"]), fy=float(vals["fy"]), cx=float(vals["cx"]),
                             cy=float(vals["cy"]), baseline=base, depth_scale=scale, source=source)
     if width is not None and height is not None and (intr.width, intr.height) != (width, height):
+        check_aspect(intr.width, intr.height, width, height, source)
         intr = intr.scaled(width, height)
     return intr
+
+
+def _number(v, key: str, source: str) -> float:
+    """``v`` as a finite float, else a ConfigError naming the file and the field."""
+    import math
+
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{source}: {key} must be a number, got {v!r}") from None
+    if isinstance(v, bool) or not math.isfinite(x):
+        raise ConfigError(f"{source}: {key} must be a finite number, got {v!r}")
+    return x
+
+
+def check_aspect(w0: int, h0: int, w: int, h: int, source: str, rtol: float = 0.01) -> None:
+    """Refuse to rescale ``w0 x h0`` intrinsics to a ``w x h`` image of another aspect ratio:
+    the per-axis scale would give fx != fy of a camera that has square pixels (wrong geometry)."""
+    if abs(w0 * h - h0 * w) > rtol * w0 * h:
+        raise ConfigError(f"{source}: intrinsics are for {w0}x{h0} but the images are {w}x{h}, another "
+                          f"aspect ratio ({w0 / h0:.3f} vs {w / h:.3f}); rescaling would distort the "
+                          f"geometry (fx != fy). Use the intrinsics of the {w}x{h} stream "
+                          "(`rs-enumerate-devices -c` lists every resolution)")
 
 
 def load_intrinsics(path, width: int | None = None, height: int | None = None) -> StereoIntrinsics:

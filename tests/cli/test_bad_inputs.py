@@ -231,6 +231,10 @@ CASES = {
     "info_bad_manifest": (lambda e, t: [*HISS, "info", _bad_manifest(e, t)], ["manifest.json"]),
     "materials_bad_class": (lambda e, t: [*HISS, "materials", "--cls", "X"], ["--cls"]),
     # d3roma-infer
+    "infer_other_aspect": (lambda e, t: _infer(e, t, intr={**e["cam"], "width": 640, "height": 360, "fx": 600.0,
+                                                            "fy": 600.0, "cx": 320.0, "cy": 180.0}), ["640x360", "aspect"]),
+    "infer_fx_not_a_number": (lambda e, t: _infer(e, t, intr={**e["cam"], "fx": "abc"}), ["fx", "abc"]),
+    "infer_fx_nan": (lambda e, t: _infer(e, t, intr=json.dumps({**e["cam"], "fx": "NAN"}).replace('"NAN"', "NaN")), ["fx", "finite"]),
     "infer_intrinsics_not_mapping": (lambda e, t: _infer(e, t, intr="[1, 2, 3]"), ["cam.json"]),
     "infer_out_is_file": (lambda e, t: _infer(e, t, out=_a_file(t)), ["--out"]),
     "infer_out_read_only": (lambda e, t: _infer(e, t, out=RO / "o"), ["--out"]),
@@ -245,6 +249,7 @@ CASES = {
     "eval_bad_guidance": (lambda e, t: _eval(e, t, "--guidance", "stero"), ["stereo"]),
     "eval_missing_data": (lambda e, t: _eval(e, t, data=t / "nodata"), ["nodata"]),
     "eval_empty_split": (lambda e, t: _eval(e, t, "--split", "val"), ["val"]),
+    "eval_other_aspect": (lambda e, t: _eval(e, t, "--size", "64x64"), ["--size", "aspect"]),
     "eval_out_read_only": (lambda e, t: [*EVAL, "--ckpt", e["run"], "--data", e["shards"], "--out", RO / "ev"], ["--out"]),
     "eval_missing_ckpt": (lambda e, t: [*EVAL, "--ckpt", t / "norun", "--data", e["shards"], "--out", t / "ev"], ["norun"]),
     # d3roma-train
