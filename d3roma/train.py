@@ -365,6 +365,33 @@ def _latest_checkpoint(out: Path, resume: str) -> Path:
     return ckpts[-1]
 
 
+RNG_KEYS = ("random_state", "numpy_random_seed", "torch_manual_seed")
+
+
+def check_state_files(state_dir: Path, rank: int = 0) -> None:
+    """Before a resume: every ``*.bin`` of the accelerate state loads as a safe (weights-only)
+    checkpoint, and ``random_states_{rank}.pkl`` exists and holds the RNG states (accelerate
+    would skip a damaged one silently, and the resumed run would draw other data). ConfigError
+    naming the file otherwise."""
+    from accelerate.utils.other import load
+
+    files = sorted(state_dir.glob("*.bin")) + [state_dir / f"random_states_{rank}.pkl"]
+    for f in files:
+        if not f.is_file():
+            raise ConfigError(f"--resume: {f} is missing; the checkpoint is incomplete (resume from "
+                              "an earlier one with --resume PATH, or start a new --out)")
+        try:
+            obj = load(f, map_location="cpu")
+        except Exception as e:  # noqa: BLE001 - unpickling refused, truncated, not a torch file
+            raise ConfigError(f"--resume: {f} is not a safe checkpoint file ({type(e).__name__}: "
+                              f"{(str(e).splitlines() or [''])[0][:200]}); it is not loaded. Resume from "
+                              "an earlier checkpoint (--resume PATH) or start a new --out") from None
+        if f.suffix == ".pkl" and not (isinstance(obj, dict) and all(k in obj for k in RNG_KEYS)):
+            raise ConfigError(f"--resume: {f} does not hold the random states ({', '.join(RNG_KEYS)}); "
+                              "the resumed run would not continue the same data order. Resume from an "
+                              "earlier checkpoint (--resume PATH) or start a new --out")
+
+
 def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
           record: bool = False, stop_after: int | None = None) -> dict:
     """Run training for ``cfg`` (validated). Returns a summary dict: ``step``, ``losses``
@@ -399,6 +426,8 @@ def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
     rank, world, device = acc.process_index, acc.num_processes, acc.device
     sources = open_sources(cfg)
     preflight(cfg, sources)  # on every rank, so a bad input stops all of them
+    if resume:  # a damaged checkpoint is refused before anything is written (config.json included)
+        check_state_files(_latest_checkpoint(out, resume) / "state", rank)
     if not resume and list_checkpoints(out):
         raise ConfigError(f"--out {out} already holds checkpoints; continue it with --resume or "
                           "choose a new --out")
@@ -425,7 +454,13 @@ def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
     if resume:
         ck = _latest_checkpoint(out, resume)
         state = json.loads((ck / "trainer_state.json").read_text())
-        acc.load_state(str(ck / "state"))
+        check_state_files(ck / "state", rank)
+        try:
+            acc.load_state(str(ck / "state"))
+        except Exception as e:  # noqa: BLE001 - a damaged checkpoint is bad input: say which
+            raise ConfigError(f"--resume: {ck / 'state'}: cannot restore the training state "
+                              f"({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}); "
+                              "resume from an earlier checkpoint (--resume PATH) or start a new --out") from None
         step = int(state["step"])
         if ema is not None:
             from d3roma.model import load_unet_dir

@@ -406,3 +406,43 @@ def test_validate_reports_unsafe_tar_member_names(env, tmp_path):
     unsafe = [p for p in res.problems if p.kind == "unsafe_name"]
     assert len(unsafe) == 2 and all("unsafe" in p.message for p in unsafe), res.problems
     assert not res.ok
+
+
+# -- doctored resume state --------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def trained(env, tmp_path_factory):
+    """A tiny run trained 1 step with a checkpoint (to doctor its state files)."""
+    from d3roma.train import main
+
+    out = tmp_path_factory.mktemp("trained") / "run"
+    argv = _train(env, out.parent, "--save-every", "1", out=out)[len(TRAIN):]
+    assert main([str(a) for a in argv]) == 0
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("victim,content,words", [
+    ("random_states_0.pkl", "TENSOR", "does not hold the random states"),
+    ("random_states_0.pkl", "GARBAGE", "not a safe checkpoint"),
+    ("optimizer.bin", "PICKLE", "not a safe checkpoint"),
+    ("optimizer.bin", "GARBAGE", "not a safe checkpoint"),
+])
+def test_resume_refuses_doctored_state(trained, tmp_path, victim, content, words):
+    import pickle
+
+    import torch
+
+    run = tmp_path / "run"
+    shutil.copytree(trained, run)
+    (f,) = run.glob(f"checkpoints/step-*/state/{victim}")
+    if content == "TENSOR":
+        torch.save({"step": 1}, f)
+    elif content == "PICKLE":  # a pickle that would run code when loaded without weights_only
+        f.write_bytes(pickle.dumps(os.system, protocol=2))
+    else:
+        f.write_bytes(b"\x00not a torch file" * 8)
+    before = _tree(run)
+    r = run_case([*TRAIN, "--out", run, "--resume", "--max-steps", "2", "--no-progress"], cwd=tmp_path)
+    assert r.returncode == 2, r.stderr[-3000:]
+    assert "Traceback" not in r.stderr and words in r.stderr and victim in r.stderr, r.stderr
+    assert _tree(run) == before
