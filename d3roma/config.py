@@ -253,11 +253,30 @@ def _choice(value, allowed, option: str) -> None:
         raise unknown_name("value", value, allowed, option)
 
 
+def check_finite(obj, where: str = "") -> None:
+    """Refuse NaN / inf in every float field of a config dataclass (nested ones and lists of
+    them included): ConfigError naming the field and its command-line option."""
+    import math
+
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        name = f"{where}.{f.name}" if where else f.name
+        items = v if isinstance(v, (list, tuple)) else [v]
+        for i, item in enumerate(items):
+            at = f"{name}[{i}]" if isinstance(v, (list, tuple)) else name
+            if dataclasses.is_dataclass(item):
+                check_finite(item, at)
+            elif isinstance(item, float) and not math.isfinite(item):
+                raise ConfigError(f"config {at} (--{f.name.replace('_', '-')}): must be a finite "
+                                  f"number, got {item}")
+
+
 def validate(cfg: TrainConfig) -> TrainConfig:
     """Check every enumerated / ranged field; raise ConfigError naming the option. Returns cfg."""
     from d3roma.conditioning import check_mode
     from d3roma.normalize import NORM_MODES
 
+    check_finite(cfg)
     check_mode(cfg.cond)
     d, m, f, o = cfg.data, cfg.model, cfg.diffusion, cfg.optim
     _choice(d.norm, NORM_MODES, "--norm")

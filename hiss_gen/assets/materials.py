@@ -85,7 +85,7 @@ class ColorSpec(BaseModel):
       colours), converted to linear RGB.
     """
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     rgb: tuple[Unit, Unit, Unit] | None = None
     grey: Unit | None = None
@@ -144,7 +144,7 @@ class TextureSpec(BaseModel):
     """An optional procedural texture: ``palette`` of :func:`hiss_gen.assets.textures.
     sample_texture` (floor, wall, wood, fabric, any) used with ``probability``."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     palette: Literal["floor", "wall", "wood", "fabric", "any"] = "any"
     probability: Annotated[float, BeforeValidator(lambda v: _unit_float(v))] = 1.0
@@ -165,7 +165,7 @@ class MaterialPreset(BaseModel):
     diffuse part) applies to every preset.
     """
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     name: str
     cls: Literal["S", "T", "D"]

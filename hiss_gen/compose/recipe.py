@@ -156,7 +156,7 @@ def _path_safe_name(v: str | None, what: str) -> str | None:
 
 
 class _R(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class Finish(_R):

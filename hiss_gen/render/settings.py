@@ -50,7 +50,7 @@ class RenderSettings(BaseModel):
     :func:`hiss_gen.render.lighting.sample_lighting` from ``seed`` (so separate ``render`` calls
     for the passes of one frame share the lighting)."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     # -- sampling ---------------------------------------------------------------------------
     spp_rgb: int = Field(16, ge=1, description="samples per pixel of the colour pass")

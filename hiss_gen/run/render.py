@@ -28,7 +28,7 @@ DEFAULT_SPLITS = {"train": 0.8, "val": 0.1, "test": 0.1}
 class RenderJobConfig(BaseModel):
     """Everything that defines a render run. Fields that change frames enter the config hash."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     scenes: int = Field(2, ge=1, description="number of scenes to compose and render")
     out: Path = Field(Path("data"), description="output root")

@@ -23,7 +23,7 @@ Mat4 = tuple[
 class _Data(BaseModel):
     """Base: frozen, no unknown fields, so a typo in a JSON file is an error, not silence."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
 
 class Pose(_Data):

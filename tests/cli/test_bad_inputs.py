@@ -93,6 +93,12 @@ def _recipe(tmp, **lights):
     return p
 
 
+def _rig(tmp, cx, extra=""):
+    p = tmp / "rig.yaml"
+    p.write_text(f"name: my_rig\nir: {{width: 64, height: 36, fx: 44.39, {cx}, cy: 18.6}}\nbaseline: 0.0548\n{extra}\n")
+    return p
+
+
 def _infer(env, tmp, *extra, intr=None, out=None):
     cap = env["cap"]
     cam = cap / "cam.json"
@@ -198,6 +204,10 @@ CASES = {
     "scene_unknown_recipe": (lambda e, t: [*HISS, "scene", "--recipe", "kitchn", "--out", t / "s.json"], ["kitchen"]),
     "scene_unknown_camera": (lambda e, t: [*HISS, "scene", "--recipe", "kitchen", "--camera", "d999", "--out", t / "s.json"], ["d415"]),
     "scene_bad_resolution": (lambda e, t: [*HISS, "scene", "--recipe", "kitchen", "--resolution", "abc", "--out", t / "s.json"], ["abc"]),
+    "scene_recipe_nan": (lambda e, t: [*HISS, "scene", "--recipe", _recipe(t, ceiling_power=float("nan")), "--out", t / "s.json"], ["ceiling_power", "finite"]),
+    "scene_recipe_inf": (lambda e, t: [*HISS, "scene", "--recipe", _recipe(t, lamp_power=[1.0, float("inf")]), "--out", t / "s.json"], ["lamp_power", "finite"]),
+    "scene_rig_nan": (lambda e, t: [*HISS, "scene", "--recipe", "kitchen", "--camera", _rig(t, "cx: .nan"), "--out", t / "s.json"], ["rig.yaml", "cx", "finite"]),
+    "scene_rig_inf": (lambda e, t: [*HISS, "scene", "--recipe", "kitchen", "--camera", _rig(t, "cx: 31.0", "max_depth: .inf"), "--out", t / "s.json"], ["rig.yaml", "max_depth", "finite"]),
     "scene_usd_read_only": (lambda e, t: [*HISS, "scene", "--recipe", "kitchen", "--out", t / "s.json", "--usd", RO / "s.usda"], ["--usd"]),
     "scene_preview_is_dir": (lambda e, t: [*HISS, "scene", "--recipe", "kitchen", "--out", t / "s.json", "--preview", _empty(t)], ["--preview"]),
     # hiss-gen render
@@ -257,6 +267,9 @@ CASES = {
     "train_out_is_file": (lambda e, t: _train(e, t, out=_a_file(t)), ["--out"]),
     "train_bad_shard_member": (lambda e, t: _train(e, t, data=_bad_member_shards(e, t)), ["disp"]),
     "train_lr_nan": (lambda e, t: _train(e, t, "--lr", "nan"), ["--lr"]),
+    "train_max_disp_inf": (lambda e, t: _train(e, t, "--max-disp", "inf"), ["--max-disp"]),
+    "train_config_nan": (lambda e, t: [*TRAIN, "--config", _train_config(t, weight_decay="NAN"), "--data", e["shards"],
+                                       "--out", t / "run", "--no-progress"], ["weight_decay", "finite"]),
     "train_missing_data": (lambda e, t: _train(e, t, data=t / "nodata"), ["nodata"]),
 }
 
@@ -293,6 +306,10 @@ def test_bad_input_exits_2_with_one_message_and_nothing_left(env, tmp_path, case
     assert not RO.exists()
 
 
+def test_table_has_at_least_40_bad_inputs():
+    assert len(CASES) >= 40
+
+
 # -- closed pipes -----------------------------------------------------------------------------
 @pytest.mark.parametrize("cmd", [["materials"], ["scenes"], ["cameras"], ["info", "DS"], ["validate", "DS"]])
 def test_closed_pipe_is_quiet_and_exits_0(env, cmd):
@@ -304,6 +321,41 @@ def test_closed_pipe_is_quiet_and_exits_0(env, cmd):
     err = p.stderr.read().decode()
     assert p.wait(timeout=300) == 0, err
     assert "Traceback" not in err and "BrokenPipe" not in err, err
+
+
+# -- NaN / inf in config models -------------------------------------------------------------
+@pytest.mark.parametrize("value", [float("nan"), float("inf")])
+def test_nan_and_inf_refused_in_every_config_model(tmp_path, value):
+    """One mechanism (pydantic allow_inf_nan=False in the model configs, check_finite for the
+    d3roma dataclasses): presets, render settings, render job, scene spec, train config."""
+    import dataclasses
+
+    import yaml
+    from pydantic import ValidationError
+
+    from d3roma.config import TrainConfig, validate
+    from hiss_gen.assets import load_preset
+    from hiss_gen.errors import ConfigError
+    from hiss_gen.render.settings import RenderSettings
+    from hiss_gen.run.render import RenderJobConfig
+    from hiss_gen.spec.scene import Light, Pose
+
+    preset = yaml.safe_load((Path(__file__).resolve().parents[2] / "materials" / "clear_glass.yaml").read_text())
+    preset["roughness"] = value
+    p = tmp_path / "glass.yaml"
+    p.write_text(yaml.safe_dump(preset))
+    with pytest.raises(ConfigError, match="roughness"):
+        load_preset(p)
+    with pytest.raises(ValidationError, match="finite"):
+        RenderSettings(ir_dot_level=value)
+    with pytest.raises(ValidationError, match="finite"):
+        RenderJobConfig(splits={"train": value, "val": 0.2})
+    with pytest.raises(ValidationError, match="finite"):
+        Light(name="l", kind="point", pose=Pose(), power=value)
+    cfg = TrainConfig()
+    cfg.optim = dataclasses.replace(cfg.optim, weight_decay=value)
+    with pytest.raises(ConfigError, match="weight_decay.*finite"):
+        validate(cfg)
 
 
 # -- pack integrity ---------------------------------------------------------------------------
