@@ -328,7 +328,7 @@ def _check_presets(cls: str, presets: dict[str, float]) -> None:
         if n in everything:
             raise ValueError(f"material preset {n!r} is not of class {cls}; presets of class "
                              f"{cls}: {', '.join(sorted(allowed))}")
-        raise ValueError(f"unknown material preset {n!r}{closest(n, everything)}; allowed for "
+        raise ValueError(f"unknown material preset {n!r}{closest(n, allowed)}; allowed for "
                          f"class {cls}: {', '.join(sorted(allowed))}")
 
 

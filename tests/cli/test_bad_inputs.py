@@ -358,6 +358,28 @@ def test_nan_and_inf_refused_in_every_config_model(tmp_path, value):
         validate(cfg)
 
 
+# -- material hints ---------------------------------------------------------------------------
+def test_unknown_material_hint_only_from_the_same_class(tmp_path):
+    import yaml
+
+    from hiss_gen.compose import load_recipe
+    from hiss_gen.errors import ConfigError
+
+    data = yaml.safe_load((Path(__file__).resolve().parents[2] / "scenes" / "kitchen.yaml").read_text())
+    data["objects"]["materials"]["T"] = {"polished_stel": 1.0}  # close to an S preset, not a T one
+    p = tmp_path / "r.yaml"
+    p.write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError) as e:
+        load_recipe(p)
+    msg = str(e.value)
+    assert "polished_stel" in msg and "clear_glass" in msg  # the allowed T presets are listed
+    assert "did you mean 'polished_steel'" not in msg, msg
+    data["objects"]["materials"]["T"] = {"clear_glas": 1.0}
+    p.write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError, match="did you mean 'clear_glass'"):
+        load_recipe(p)
+
+
 # -- pack integrity ---------------------------------------------------------------------------
 def test_pack_clean_dataset_leaves_no_lock_and_force_packs_a_bad_one(env, tmp_path):
     from hiss_gen.dataset.validate import ValidateOptions, validate
