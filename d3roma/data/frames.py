@@ -18,7 +18,7 @@ key            type / shape          meaning
 ``meta``       dict                  meta.json (or {} )
 =============  ====================  =============================================================
 
-Three on-disk layouts are read (see /work/shared/design/DATASET_FORMAT.md): webdataset shards
+Three on-disk layouts are read (see :mod:`hiss_gen.dataset.schema`): webdataset shards
 (``{split}-NNNNNN.tar``, member names ``ir_l.png`` ...), our folder layout, and the published
 HISS folder layout (``{root}/{split}/**/*depth.exr`` with sibling names), plus SceneFlow
 (``frames_*pass/.../left/*.png``, ``disparity/.../left/*.pfm``).

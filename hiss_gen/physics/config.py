@@ -1,9 +1,9 @@
 """Settings of :func:`hiss_gen.physics.settle` (a frozen dataclass, one docstring per field).
 
 The defaults are the MuJoCo settings measured to settle 15 to 20 revolved STD objects on a table
-without creep or millimetre interpenetration (``/work/shared/design/RENDERING_NOTES.md``,
-"Physics"): 2 ms steps, elliptic friction cones, ``impratio = 10``, ``solref = (0.01, 1)``,
-``condim = 6`` and island sleeping.
+without creep or millimetre interpenetration (on the true meshes, :mod:`hiss_gen.physics.measure`):
+2 ms steps, elliptic friction cones, ``impratio = 10``, ``solref = (0.01, 1)``, ``condim = 6`` and
+island sleeping.
 """
 
 from __future__ import annotations

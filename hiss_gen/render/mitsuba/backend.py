@@ -1,5 +1,5 @@
 """The Mitsuba 3 renderer: compile (``compile.py``), load, render, and turn the film into the
-frame arrays of /tmp/brief/FRAME.md (``hiss_gen.dataset`` documents the keys).
+frame arrays documented in :mod:`hiss_gen.dataset.schema`.
 
 Reading order of :meth:`MitsubaRenderer.render`: variant + threads -> this frame's lighting
 (from ``settings.seed``, so separate calls for the passes of one frame agree) -> per pass:
