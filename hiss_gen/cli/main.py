@@ -46,9 +46,20 @@ def _cmd_scene(args) -> int:
     from hiss_gen.compose import load_recipe
     from hiss_gen.run.render import view_overrides_from_args
     from hiss_gen.run.scene_job import make_scene
+    from hiss_gen.errors import ConfigError
+    from hiss_gen.io import check_out_file
     from hiss_gen.sensor import get_rig, parse_resolution
 
     views = view_overrides_from_args(args)
+    if args.seed < 0:
+        raise ConfigError(f"--seed must be >= 0, got {args.seed}")
+    if args.views < 1:  # as `render --views-per-scene`
+        raise ConfigError(f"--views must be >= 1 (camera views to sample), got {args.views}")
+    # every output path is checked before the (long) compose and settle
+    check_out_file(args.out, "--out")
+    for opt in ("usd", "preview"):
+        if getattr(args, opt):
+            check_out_file(getattr(args, opt), f"--{opt}")
     recipe = load_recipe(args.recipe)
     res = parse_resolution(args.resolution) if args.resolution else None
     rig = get_rig(args.camera, resolution=res)
@@ -153,9 +164,25 @@ def main(argv: list[str] | None = None) -> int:
     except HissError as e:
         print(f"hiss-gen {args.command}: error: {e}", file=sys.stderr)
         return e.exit_code
+    except BrokenPipeError:  # `hiss-gen materials | head -3`: the reader has all it wants
+        silence_stdout()
+        return 0
     except KeyboardInterrupt:
         print("interrupted; re-run the same command to resume", file=sys.stderr)
         return 130
+
+
+def silence_stdout() -> None:
+    """After a BrokenPipeError: point stdout at /dev/null so the interpreter's final flush does
+    not print a second error (and exit 120)."""
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):
+        pass
 
 
 if __name__ == "__main__":

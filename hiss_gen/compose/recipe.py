@@ -157,7 +157,7 @@ def _path_safe_name(v: str | None, what: str) -> str | None:
 
 
 class _R(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class Finish(_R):
@@ -329,7 +329,7 @@ def _check_presets(cls: str, presets: dict[str, float]) -> None:
         if n in everything:
             raise ValueError(f"material preset {n!r} is not of class {cls}; presets of class "
                              f"{cls}: {', '.join(sorted(allowed))}")
-        raise ValueError(f"unknown material preset {n!r}{closest(n, everything)}; allowed for "
+        raise ValueError(f"unknown material preset {n!r}{closest(n, allowed)}; allowed for "
                          f"class {cls}: {', '.join(sorted(allowed))}")
 
 

@@ -1,0 +1,522 @@
+"""Bad inputs to every CLI, as a user types them (subprocess): each must exit 2 with one clear
+message naming the file or field (no traceback), and leave nothing new behind (no output folder,
+no lock, no temp file, no partial shard).
+
+The inputs live in module-scoped fixtures (a tiny synthetic dataset, tiny d3roma shards, a tiny
+d3roma run and a capture); each case works in its own ``tmp_path``, whose whole tree is compared
+before and after the command.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+HISS = [sys.executable, "-m", "hiss_gen.cli.main"]
+TRAIN = [sys.executable, "-m", "d3roma.train"]
+EVAL = [sys.executable, "-m", "d3roma.evaluate"]
+INFER = [sys.executable, "-m", "d3roma.infer"]
+RO = Path("/sys/hiss-gen-read-only-test")  # sysfs: creating anything there fails, even for root
+ENV = {**os.environ, "OMP_NUM_THREADS": "1"}
+
+
+# -- fixtures ---------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def env(tmp_path_factory):
+    """Inputs shared by the cases (never written by them): see the module docstring."""
+    from hiss_gen.dataset.synthetic import synthetic_scene_job
+    from hiss_gen.run.dataset_run import RunOptions, run_dataset
+    from hiss_gen.run.seeds import frame_seed, scene_seed
+
+    root = tmp_path_factory.mktemp("bad_inputs")
+    ds = root / "ds"
+    jobs = [{"index": i, "recipe": "synthetic", "seed": scene_seed(0, i), "split": "train", "views": 1,
+             "base_seed": 0, "frame_seeds": [frame_seed(0, i, 0)], "config_hash": "cfg1"} for i in range(3)]
+    run_dataset(ds, jobs, synthetic_scene_job, config={"synthetic": True, "views": 1}, config_hash="cfg1",
+                base_seed=0, opts=RunOptions(executor="inline", progress=False), log=lambda s: None)
+
+    import torch
+
+    from d3roma import synthetic
+    from d3roma.checkpoint import save_run
+    from d3roma.config import TrainConfig, model_preset
+    from d3roma.diffusion import make_scheduler
+    from d3roma.exr import write_png
+    from d3roma.model import build_unet
+    from d3roma import realsense as rs
+
+    rng = np.random.default_rng(0)
+    frames = synthetic.make_frames(rng, 2, 64, 48)
+    synthetic.write_shards(root / "shards", frames, "train")
+    synthetic.write_shards(root / "shards", synthetic.make_frames(rng, 1, 64, 48, split="test"), "test")
+    run = root / "run"
+    cfg = TrainConfig(out=str(run))
+    cfg.model = model_preset("tiny")
+    torch.manual_seed(0)
+    save_run(run, build_unet(cfg.model, cfg.cond), make_scheduler(cfg.diffusion), cfg, step=0)
+    cap = root / "cap"
+    cap.mkdir()
+    fr = frames[0]
+    write_png(cap / "ir_l.png", fr["ir_l"])
+    write_png(cap / "ir_r.png", fr["ir_r"])
+    rs.write_depth_png(cap / "depth.png", fr["raw_depth"])
+    cam = fr["meta"]["camera"]
+    good = {k: cam[k] for k in ("width", "height", "fx", "fy", "cx", "cy", "baseline")}
+    (cap / "cam.json").write_text(json.dumps(good))
+    return {"root": root, "ds": ds, "shards": root / "shards", "run": run, "cap": cap, "cam": good}
+
+
+def _copy_ds(env, tmp):
+    dst = tmp / "ds"
+    shutil.copytree(env["ds"], dst)
+    return dst
+
+
+def _frame_file(ds, suffix):
+    return sorted(ds.rglob(f"*{suffix}"))[0]
+
+
+def _recipe(tmp, **lights):
+    import yaml
+
+    data = yaml.safe_load((Path(__file__).resolve().parents[2] / "scenes" / "kitchen.yaml").read_text())
+    data.setdefault("lights", {}).update(lights)
+    p = tmp / "bad_recipe.yaml"
+    p.write_text(yaml.safe_dump(data))
+    return p
+
+
+def _rig(tmp, cx, extra=""):
+    p = tmp / "rig.yaml"
+    p.write_text(f"name: my_rig\nir: {{width: 64, height: 36, fx: 44.39, {cx}, cy: 18.6}}\nbaseline: 0.0548\n{extra}\n")
+    return p
+
+
+def _infer(env, tmp, *extra, intr=None, out=None):
+    cap = env["cap"]
+    cam = cap / "cam.json"
+    if intr is not None:
+        cam = tmp / "cam.json"
+        cam.write_text(intr if isinstance(intr, str) else json.dumps(intr))
+    return [*INFER, "--ckpt", env["run"], "--left", cap / "ir_l.png", "--right", cap / "ir_r.png",
+            "--raw", cap / "depth.png", "--intrinsics", cam, "--out", out or tmp / "out", "--steps", "1", *extra]
+
+
+def _eval(env, tmp, *extra, data=None):
+    return [*EVAL, "--ckpt", env["run"], "--data", data or env["shards"], "--out", tmp / "ev",
+            "--steps", "1", "--quiet", *extra]
+
+
+def _train(env, tmp, *extra, data=None, out=None):
+    return [*TRAIN, "--data", data or env["shards"], "--out", out or tmp / "run", "--preset", "tiny",
+            "--crop", "32x24", "--batch-size", "1", "--num-workers", "0", "--max-steps", "1",
+            "--val-every", "0", "--no-progress", *extra]
+
+
+def _bad_pixel(env, tmp):
+    ds = _copy_ds(env, tmp)
+    import cv2
+
+    p = _frame_file(ds, "_ir_l.png")
+    img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+    img[0, 0] ^= 1
+    cv2.imwrite(str(p), img)
+    return ds
+
+
+def _truncated_png(env, tmp):
+    ds = _copy_ds(env, tmp)
+    p = _frame_file(ds, "_ir_r.png")
+    p.write_bytes(p.read_bytes()[:100])
+    return ds
+
+
+def _random_exr(env, tmp):
+    ds = _copy_ds(env, tmp)
+    p = _frame_file(ds, "_depth.exr")
+    p.write_bytes(np.random.default_rng(1).bytes(p.stat().st_size))
+    return ds
+
+
+def _bad_manifest(env, tmp):
+    ds = _copy_ds(env, tmp)
+    (ds / "manifest.json").write_text('{"format": "hiss-gen-dataset", "scenes": [')
+    return ds
+
+
+def _empty(tmp):
+    d = tmp / "empty"
+    d.mkdir()
+    return d
+
+
+def _a_file(tmp, name="afile"):
+    p = tmp / name
+    p.write_text("not a folder\n")
+    return p
+
+
+def _bad_member_shards(env, tmp):
+    """Training shards where one sample's disparity member is random bytes."""
+    import io
+    import tarfile
+
+    src = sorted(env["shards"].glob("train-*.tar"))[0]
+    d = tmp / "badshards"
+    d.mkdir()
+    with tarfile.open(src) as tin, tarfile.open(d / src.name, "w") as tout:
+        for ti in tin:
+            data = tin.extractfile(ti).read()
+            if ti.name.endswith(("disp.exr", "disparity.exr")) or ".disp" in ti.name:
+                data = b"\x00garbage" * 10
+                ti.size = len(data)
+            tout.addfile(ti, io.BytesIO(data))
+    return d
+
+
+def _train_config(tmp, **optim):
+    from d3roma.config import TrainConfig, to_dict
+
+    data = to_dict(TrainConfig())
+    data["optim"].update(optim)
+    p = tmp / "config.json"
+    p.write_text(json.dumps(data).replace('"NAN"', "NaN"))
+    return p
+
+
+# -- the table --------------------------------------------------------------------------------
+# id -> (build(env, tmp) -> argv, words the error message must contain)
+CASES = {
+    # hiss-gen scene
+    "scene_out_is_dir": (lambda e, t: [*HISS, "scene", "--recipe", "kitchen", "--out", _empty(t)], ["--out", "folder"]),
+    "scene_out_read_only": (lambda e, t: [*HISS, "scene", "--recipe", "kitchen", "--out", RO / "s.json"], ["--out"]),
+    "scene_out_under_file": (lambda e, t: [*HISS, "scene", "--recipe", "kitchen", "--out", _a_file(t) / "s.json"], ["--out"]),
+    "scene_seed_negative": (lambda e, t: [*HISS, "scene", "--recipe", "kitchen", "--seed", "-5", "--out", t / "s.json"], ["--seed", ">= 0"]),
+    "scene_views_0": (lambda e, t: [*HISS, "scene", "--recipe", "kitchen", "--views", "0", "--out", t / "s.json"], ["--views", ">= 1"]),
+    "scene_views_negative": (lambda e, t: [*HISS, "scene", "--recipe", "kitchen", "--views", "-2", "--out", t / "s.json"], ["--views", ">= 1"]),
+    "scene_unknown_recipe": (lambda e, t: [*HISS, "scene", "--recipe", "kitchn", "--out", t / "s.json"], ["kitchen"]),
+    "scene_unknown_camera": (lambda e, t: [*HISS, "scene", "--recipe", "kitchen", "--camera", "d999", "--out", t / "s.json"], ["d415"]),
+    "scene_bad_resolution": (lambda e, t: [*HISS, "scene", "--recipe", "kitchen", "--resolution", "abc", "--out", t / "s.json"], ["abc"]),
+    "scene_recipe_nan": (lambda e, t: [*HISS, "scene", "--recipe", _recipe(t, ceiling_power=float("nan")), "--out", t / "s.json"], ["ceiling_power", "finite"]),
+    "scene_recipe_inf": (lambda e, t: [*HISS, "scene", "--recipe", _recipe(t, lamp_power=[1.0, float("inf")]), "--out", t / "s.json"], ["lamp_power", "finite"]),
+    "scene_rig_nan": (lambda e, t: [*HISS, "scene", "--recipe", "kitchen", "--camera", _rig(t, "cx: .nan"), "--out", t / "s.json"], ["rig.yaml", "cx", "finite"]),
+    "scene_rig_inf": (lambda e, t: [*HISS, "scene", "--recipe", "kitchen", "--camera", _rig(t, "cx: 31.0", "max_depth: .inf"), "--out", t / "s.json"], ["rig.yaml", "max_depth", "finite"]),
+    "scene_usd_read_only": (lambda e, t: [*HISS, "scene", "--recipe", "kitchen", "--out", t / "s.json", "--usd", RO / "s.usda"], ["--usd"]),
+    "scene_preview_is_dir": (lambda e, t: [*HISS, "scene", "--recipe", "kitchen", "--out", t / "s.json", "--preview", _empty(t)], ["--preview"]),
+    # hiss-gen render
+    "render_views_0": (lambda e, t: [*HISS, "render", "--scenes", "1", "--views-per-scene", "0", "--out", t / "o"], ["views_per_scene"]),
+    "render_scenes_0": (lambda e, t: [*HISS, "render", "--scenes", "0", "--out", t / "o"], ["scenes"]),
+    "render_out_read_only": (lambda e, t: [*HISS, "render", "--scenes", "1", "--out", RO / "o"], ["--out"]),
+    "render_out_is_file": (lambda e, t: [*HISS, "render", "--scenes", "1", "--out", _a_file(t)], ["--out"]),
+    "render_workers_0": (lambda e, t: [*HISS, "render", "--scenes", "1", "--workers", "0", "--out", t / "o"], ["--workers"]),
+    "render_shard_size_abc": (lambda e, t: [*HISS, "render", "--scenes", "1", "--shard-size", "abc", "--out", t / "o"], ["abc"]),
+    "render_seed_negative": (lambda e, t: [*HISS, "render", "--scenes", "1", "--seed", "-1", "--out", t / "o"], ["seed"]),
+    # hiss-gen validate
+    "validate_missing_dir": (lambda e, t: [*HISS, "validate", t / "nope"], ["nope"]),
+    "validate_report_read_only": (lambda e, t: [*HISS, "validate", e["ds"], "--report", RO / "r.html"], ["--report"]),
+    "validate_report_under_file": (lambda e, t: [*HISS, "validate", e["ds"], "--report", _a_file(t) / "r.html"], ["--report"]),
+    "validate_report_is_dir": (lambda e, t: [*HISS, "validate", e["ds"], "--report", _empty(t)], ["--report"]),
+    "validate_thumbnails_negative": (lambda e, t: [*HISS, "validate", e["ds"], "--thumbnails", "-3"], ["--thumbnails", ">= 0"]),
+    "validate_workers_0": (lambda e, t: [*HISS, "validate", e["ds"], "--workers", "0"], ["--workers", ">= 1"]),
+    # hiss-gen pack
+    "pack_empty_dir": (lambda e, t: [*HISS, "pack", _empty(t)], ["no frames"]),
+    "pack_max_size_abc": (lambda e, t: [*HISS, "pack", _copy_ds(e, t), "--max-size", "abc"], ["--max-size", "abc"]),
+    "pack_max_samples_0": (lambda e, t: [*HISS, "pack", _copy_ds(e, t), "--max-samples", "0"], ["--max-samples", ">= 1"]),
+    "pack_bad_manifest": (lambda e, t: [*HISS, "pack", _bad_manifest(e, t)], ["manifest.json"]),
+    "pack_changed_pixel": (lambda e, t: [*HISS, "pack", _bad_pixel(e, t)], ["checksum", "--force"]),
+    "pack_truncated_png": (lambda e, t: [*HISS, "pack", _truncated_png(e, t)], ["_ir_r.png", "--force"]),
+    "pack_random_exr": (lambda e, t: [*HISS, "pack", _random_exr(e, t)], ["_depth.exr", "--force"]),
+    "pack_out_read_only": (lambda e, t: [*HISS, "pack", e["ds"], "--out", RO / "o"], ["--out"]),
+    "pack_new_out_bad_pixel": (lambda e, t: [*HISS, "pack", _bad_pixel(e, t), "--out", t / "packed"], ["checksum"]),
+    "pack_not_a_dir": (lambda e, t: [*HISS, "pack", t / "nope"], ["nope"]),
+    # hiss-gen info / listings
+    "info_missing_dir": (lambda e, t: [*HISS, "info", t / "nope"], ["nope"]),
+    "info_bad_manifest": (lambda e, t: [*HISS, "info", _bad_manifest(e, t)], ["manifest.json"]),
+    "materials_bad_class": (lambda e, t: [*HISS, "materials", "--cls", "X"], ["--cls"]),
+    # d3roma-infer
+    "infer_other_aspect": (lambda e, t: _infer(e, t, intr={**e["cam"], "width": 640, "height": 360, "fx": 600.0,
+                                                            "fy": 600.0, "cx": 320.0, "cy": 180.0}), ["640x360", "aspect"]),
+    "infer_fx_not_a_number": (lambda e, t: _infer(e, t, intr={**e["cam"], "fx": "abc"}), ["fx", "abc"]),
+    "infer_fx_nan": (lambda e, t: _infer(e, t, intr=json.dumps({**e["cam"], "fx": "NAN"}).replace('"NAN"', "NaN")), ["fx", "finite"]),
+    "infer_intrinsics_not_mapping": (lambda e, t: _infer(e, t, intr="[1, 2, 3]"), ["cam.json"]),
+    "infer_out_is_file": (lambda e, t: _infer(e, t, out=_a_file(t)), ["--out"]),
+    "infer_out_read_only": (lambda e, t: _infer(e, t, out=RO / "o"), ["--out"]),
+    "infer_missing_left": (lambda e, t: [*INFER, "--ckpt", e["run"], "--left", t / "no.png", "--right", e["cap"] / "ir_r.png",
+                                         "--raw", e["cap"] / "depth.png", "--intrinsics", e["cap"] / "cam.json",
+                                         "--out", t / "out"], ["--left", "no.png"]),
+    "infer_missing_ckpt": (lambda e, t: [*INFER, "--ckpt", t / "norun", "--left", e["cap"] / "ir_l.png", "--right",
+                                         e["cap"] / "ir_r.png", "--raw", e["cap"] / "depth.png", "--intrinsics",
+                                         e["cap"] / "cam.json", "--out", t / "out"], ["norun"]),
+    "infer_steps_0": (lambda e, t: _infer(e, t, "--steps", "0"), ["--steps", ">= 1"]),
+    # d3roma-eval
+    "eval_bad_guidance": (lambda e, t: _eval(e, t, "--guidance", "stero"), ["stereo"]),
+    "eval_missing_data": (lambda e, t: _eval(e, t, data=t / "nodata"), ["nodata"]),
+    "eval_empty_split": (lambda e, t: _eval(e, t, "--split", "val"), ["val"]),
+    "eval_other_aspect": (lambda e, t: _eval(e, t, "--size", "64x64"), ["--size", "aspect"]),
+    "eval_out_read_only": (lambda e, t: [*EVAL, "--ckpt", e["run"], "--data", e["shards"], "--out", RO / "ev"], ["--out"]),
+    "eval_missing_ckpt": (lambda e, t: [*EVAL, "--ckpt", t / "norun", "--data", e["shards"], "--out", t / "ev"], ["norun"]),
+    # d3roma-train
+    "train_out_read_only": (lambda e, t: _train(e, t, out=RO / "run"), ["--out"]),
+    "train_out_is_file": (lambda e, t: _train(e, t, out=_a_file(t)), ["--out"]),
+    "train_bad_shard_member": (lambda e, t: _train(e, t, data=_bad_member_shards(e, t)), ["disp"]),
+    "train_lr_nan": (lambda e, t: _train(e, t, "--lr", "nan"), ["--lr"]),
+    "train_max_disp_inf": (lambda e, t: _train(e, t, "--max-disp", "inf"), ["--max-disp"]),
+    "train_config_nan": (lambda e, t: [*TRAIN, "--config", _train_config(t, weight_decay="NAN"), "--data", e["shards"],
+                                       "--out", t / "run", "--no-progress"], ["weight_decay", "finite"]),
+    "train_missing_data": (lambda e, t: _train(e, t, data=t / "nodata"), ["nodata"]),
+}
+
+
+def _tree(root: Path) -> dict:
+    return {p.relative_to(root).as_posix(): (p.is_dir() or p.stat().st_size, p.is_dir() or p.stat().st_mtime_ns)
+            for p in root.rglob("*")}
+
+
+def run_case(argv, cwd) -> subprocess.CompletedProcess:
+    return subprocess.run([str(a) for a in argv], capture_output=True, text=True, cwd=cwd, env=ENV, timeout=300)
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_bad_input_exits_2_with_one_message_and_nothing_left(env, tmp_path, case):
+    build, words = CASES[case]
+    work = tmp_path / "work"
+    work.mkdir()
+    argv = build(env, work)
+    before, inputs = _tree(work), _tree(env["root"])
+    r = run_case(argv, cwd=work)
+    err = r.stderr.strip()
+    assert r.returncode == 2, (r.returncode, r.stdout[-2000:], err[-3000:])
+    assert "Traceback" not in err, err
+    lines = err.splitlines()
+    first = next((i for i, ln in enumerate(lines) if "error:" in ln), None)
+    assert first is not None, err
+    msg = "\n".join(lines[first:])  # the message (argparse prints its usage before it)
+    assert len(lines) - first <= 6, err  # one message (a recipe lists each bad field below it)
+    for w in words:
+        assert w.lower() in msg.lower(), (w, err)
+    assert _tree(work) == before, "left behind: " + ", ".join(sorted(set(_tree(work)) ^ set(before)))
+    assert _tree(env["root"]) == inputs, "the shared inputs changed"
+    assert not RO.exists()
+
+
+def test_table_has_at_least_40_bad_inputs():
+    assert len(CASES) >= 40
+
+
+# -- closed pipes -----------------------------------------------------------------------------
+@pytest.mark.parametrize("cmd", [["materials"], ["scenes"], ["cameras"], ["info", "DS"], ["validate", "DS"]])
+def test_closed_pipe_is_quiet_and_exits_0(env, cmd):
+    """`hiss-gen materials | head -1`: the reader stops early; no BrokenPipeError traceback, exit 0
+    (validate: its verdict, 0 on this valid dataset)."""
+    argv = [*HISS, *[str(env["ds"]) if a == "DS" else a for a in cmd], *(["--no-photometric"] if "validate" in cmd else [])]
+    p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=ENV)
+    p.stdout.close()  # the reader is gone before the first line is written
+    err = p.stderr.read().decode()
+    assert p.wait(timeout=300) == 0, err
+    assert "Traceback" not in err and "BrokenPipe" not in err, err
+
+
+# -- NaN / inf in config models -------------------------------------------------------------
+@pytest.mark.parametrize("value", [float("nan"), float("inf")])
+def test_nan_and_inf_refused_in_every_config_model(tmp_path, value):
+    """One mechanism (pydantic allow_inf_nan=False in the model configs, check_finite for the
+    d3roma dataclasses): presets, render settings, render job, scene spec, train config."""
+    import dataclasses
+
+    import yaml
+    from pydantic import ValidationError
+
+    from d3roma.config import TrainConfig, validate
+    from hiss_gen.assets import load_preset
+    from hiss_gen.errors import ConfigError
+    from hiss_gen.render.settings import RenderSettings
+    from hiss_gen.run.render import RenderJobConfig
+    from hiss_gen.spec.scene import Light, Pose
+
+    preset = yaml.safe_load((Path(__file__).resolve().parents[2] / "materials" / "clear_glass.yaml").read_text())
+    preset["roughness"] = value
+    p = tmp_path / "glass.yaml"
+    p.write_text(yaml.safe_dump(preset))
+    with pytest.raises(ConfigError, match="roughness"):
+        load_preset(p)
+    with pytest.raises(ValidationError, match="finite"):
+        RenderSettings(ir_dot_level=value)
+    with pytest.raises(ValidationError, match="finite"):
+        RenderJobConfig(splits={"train": value, "val": 0.2})
+    with pytest.raises(ValidationError, match="finite"):
+        Light(name="l", kind="point", pose=Pose(), power=value)
+    cfg = TrainConfig()
+    cfg.optim = dataclasses.replace(cfg.optim, weight_decay=value)
+    with pytest.raises(ConfigError, match="weight_decay.*finite"):
+        validate(cfg)
+
+
+# -- material hints ---------------------------------------------------------------------------
+def test_unknown_material_hint_only_from_the_same_class(tmp_path):
+    import yaml
+
+    from hiss_gen.compose import load_recipe
+    from hiss_gen.errors import ConfigError
+
+    data = yaml.safe_load((Path(__file__).resolve().parents[2] / "scenes" / "kitchen.yaml").read_text())
+    data["objects"]["materials"]["T"] = {"polished_stel": 1.0}  # close to an S preset, not a T one
+    p = tmp_path / "r.yaml"
+    p.write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError) as e:
+        load_recipe(p)
+    msg = str(e.value)
+    assert "polished_stel" in msg and "clear_glass" in msg  # the allowed T presets are listed
+    assert "did you mean 'polished_steel'" not in msg, msg
+    data["objects"]["materials"]["T"] = {"clear_glas": 1.0}
+    p.write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError, match="did you mean 'clear_glass'"):
+        load_recipe(p)
+
+
+# -- pack integrity ---------------------------------------------------------------------------
+def test_pack_clean_dataset_leaves_no_lock_and_force_packs_a_bad_one(env, tmp_path):
+    from hiss_gen.dataset.validate import ValidateOptions, validate
+
+    ds = _copy_ds(env, tmp_path)
+    r = run_case([*HISS, "pack", ds, "--max-samples", "2"], cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert sorted(ds.glob("shards/*.tar")) and not list(ds.rglob(".hiss-gen*.lock"))
+    assert validate(ds, ValidateOptions(workers=1)).ok
+    bad = _bad_pixel(env, tmp_path / "b")
+    r = run_case([*HISS, "pack", bad, "--out", tmp_path / "forced", "--force"], cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert sorted((tmp_path / "forced").glob("shards/*.tar"))
+    assert not list((tmp_path / "forced").rglob(".hiss-gen*.lock"))
+
+
+# -- locks ------------------------------------------------------------------------------------
+def test_render_run_leaves_no_locks(tmp_path):
+    from hiss_gen.dataset.synthetic import synthetic_scene_job
+    from hiss_gen.run.dataset_run import RunOptions, run_dataset
+
+    job = {"index": 0, "recipe": "synthetic", "seed": 1, "split": "train", "views": 1, "base_seed": 0,
+           "frame_seeds": [2], "config_hash": "c"}
+    for executor in ("inline", "local"):
+        out = tmp_path / executor
+        run_dataset(out, [job], synthetic_scene_job, config={"s": 1}, config_hash="c", base_seed=0,
+                    opts=RunOptions(executor=executor, progress=False), log=lambda s: None)
+        assert (out / "manifest.json").is_file()
+        assert not list(out.glob(".hiss-gen*")), list(out.glob(".hiss-gen*"))
+
+
+def test_run_lock_still_excludes_a_second_run(tmp_path):
+    from hiss_gen.errors import HissError
+    from hiss_gen.run.dataset_run import LOCK, RunLock
+
+    with RunLock(tmp_path):
+        with pytest.raises(HissError, match="another hiss-gen run"):
+            with RunLock(tmp_path):
+                pass
+        assert (tmp_path / LOCK).is_file()
+    assert not (tmp_path / LOCK).exists()
+    with RunLock(tmp_path):  # taken again after release
+        pass
+
+
+# -- incomplete / unchecked datasets ----------------------------------------------------------
+def _validate(ds, *extra):
+    r = run_case([*HISS, "validate", ds, "--no-photometric", "--workers", "1", *extra], cwd=ds.parent)
+    return r.returncode, r.stdout + r.stderr
+
+
+def test_validate_says_incomplete_when_scenes_are_missing(env, tmp_path):
+    ds = _copy_ds(env, tmp_path)
+    m = json.loads((ds / "manifest.json").read_text())
+    assert m["planned_scenes"] == 3
+    m["scenes"] = m["scenes"][:1]  # what a run killed after its first scene recorded
+    (ds / "manifest.json").write_text(json.dumps(m))
+    for sc in ("synthetic_000001", "synthetic_000002"):
+        for d in ds.glob(f"*/{sc}"):
+            shutil.rmtree(d)
+    rc, out = _validate(ds)
+    assert rc == 0 and "incomplete: 2 scenes missing" in out, out
+    rc, out = _validate(ds, "--strict")
+    assert rc == 1 and "incomplete: 2 scenes missing" in out, out
+    # an older manifest without planned_scenes: a gap in the scene indices still shows
+    del m["planned_scenes"]
+    m["scenes"] = [dict(s, index=2) for s in m["scenes"]]
+    (ds / "manifest.json").write_text(json.dumps(m))
+    rc, out = _validate(ds, "--json")
+    assert rc == 0 and json.loads(out[: out.rindex("}") + 1])["problems_by_kind"].get("incomplete") == 1, out
+
+
+def test_validate_says_no_manifest_checksums_not_verified(env, tmp_path):
+    ds = _copy_ds(env, tmp_path)
+    rc, out = _validate(ds)
+    assert rc == 0 and "incomplete" not in out and "no manifest" not in out, out
+    (ds / "manifest.json").unlink()
+    rc, out = _validate(ds)
+    assert rc == 0 and "no manifest: checksums not verified" in out, out
+    rc, out = _validate(ds, "--strict")
+    assert rc == 1 and "no manifest: checksums not verified" in out, out
+
+
+def test_validate_reports_unsafe_tar_member_names(env, tmp_path):
+    import io
+    import tarfile
+
+    from hiss_gen.dataset.validate import validate
+
+    ds = tmp_path / "sh"
+    (ds / "shards").mkdir(parents=True)
+    with tarfile.open(ds / "shards" / "train-000000.tar", "w") as tar:
+        for name in ("../evil/000.ir_l.png", "/abs/000.ir_r.png"):
+            ti = tarfile.TarInfo(name)
+            ti.size = 3
+            tar.addfile(ti, io.BytesIO(b"abc"))
+    res = validate(ds)
+    unsafe = [p for p in res.problems if p.kind == "unsafe_name"]
+    assert len(unsafe) == 2 and all("unsafe" in p.message for p in unsafe), res.problems
+    assert not res.ok
+
+
+# -- doctored resume state --------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def trained(env, tmp_path_factory):
+    """A tiny run trained 1 step with a checkpoint (to doctor its state files)."""
+    from d3roma.train import main
+
+    out = tmp_path_factory.mktemp("trained") / "run"
+    argv = _train(env, out.parent, "--save-every", "1", out=out)[len(TRAIN):]
+    assert main([str(a) for a in argv]) == 0
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("victim,content,words", [
+    ("random_states_0.pkl", "TENSOR", "does not hold the random states"),
+    ("random_states_0.pkl", "GARBAGE", "not a safe checkpoint"),
+    ("optimizer.bin", "PICKLE", "not a safe checkpoint"),
+    ("optimizer.bin", "GARBAGE", "not a safe checkpoint"),
+])
+def test_resume_refuses_doctored_state(trained, tmp_path, victim, content, words):
+    import pickle
+
+    import torch
+
+    run = tmp_path / "run"
+    shutil.copytree(trained, run)
+    (f,) = run.glob(f"checkpoints/step-*/state/{victim}")
+    if content == "TENSOR":
+        torch.save({"step": 1}, f)
+    elif content == "PICKLE":  # a pickle that would run code when loaded without weights_only
+        f.write_bytes(pickle.dumps(os.system, protocol=2))
+    else:
+        f.write_bytes(b"\x00not a torch file" * 8)
+    before = _tree(run)
+    r = run_case([*TRAIN, "--out", run, "--resume", "--max-steps", "2", "--no-progress"], cwd=tmp_path)
+    assert r.returncode == 2, r.stderr[-3000:]
+    assert "Traceback" not in r.stderr and words in r.stderr and victim in r.stderr, r.stderr
+    assert _tree(run) == before
