@@ -237,7 +237,9 @@ def _loss(sim: DotStats, real: dict) -> float:
             # any grouped median inside its unit bin reports the same figure
             s = grouped_median(sim.areas)
             if np.isfinite(s) and s > 0:
-                tot += wgt * math.log(s / float(np.clip(s, r - 0.4, r + 0.4))) ** 2
+                # outside the bin the reported median changes: a penalty as steep as a 30 %
+                # miss of a continuous figure for every quarter pixel
+                tot += wgt * ((s - float(np.clip(s, r - 0.4, r + 0.4))) / 0.25 * 0.26) ** 2
                 continue
         if not np.isfinite(s) or s <= 0:
             tot += wgt * 25.0

@@ -4,7 +4,6 @@ captures. Every output path is checked before any work; on a user error nothing 
 from __future__ import annotations
 
 import json
-import os
 import sys
 from pathlib import Path
 
@@ -12,20 +11,18 @@ from hiss_gen.errors import ConfigError
 
 
 def _check_out(path: str | None, option: str, suffixes: tuple[str, ...]) -> Path | None:
-    """An output file path: its folder exists and is writable, it is not a folder, its suffix is
-    one of ``suffixes``. Checked before the work starts."""
+    """An output file path (:func:`hiss_gen.io.check_out_file`: not a folder, writable) whose
+    folder exists and whose suffix is one of ``suffixes``. Checked before the work starts."""
+    from hiss_gen.io import check_out_file
+
     if path is None:
         return None
-    p = Path(path)
-    if p.is_dir():
-        raise ConfigError(f"{option} {p}: is a folder; give a file name ({' or '.join(suffixes)})")
+    p = check_out_file(path, option)
     if p.suffix.lower() not in suffixes:
         raise ConfigError(f"{option} {p}: expected a {' or '.join(suffixes)} file")
     parent = p.parent if str(p.parent) else Path(".")
     if not parent.is_dir():
         raise ConfigError(f"{option} {p}: folder {parent} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise ConfigError(f"{option} {p}: folder {parent} is not writable")
     return p
 
 

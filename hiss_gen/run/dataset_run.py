@@ -179,6 +179,12 @@ def wait_for_orphans(out: Path, timeout_s: float = 120.0, log=print) -> None:
         while True:
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                # no orphan holds it: remove it now (this run's workers make it again), so a run
+                # refused before any work leaves no lock behind
+                try:
+                    os.unlink(out / WORKERS_LOCK)
+                except FileNotFoundError:
+                    pass
                 return
             except BlockingIOError:
                 if time.monotonic() - t0 > timeout_s:

@@ -11,7 +11,8 @@ Preset choices (facts in ``shared/design/SENSORS.md``):
   (not that unit's): the D415 colour FOV is about 69.4 x 42.5 deg, so at 640x360
   fx = fy = 320 / tan(34.7 deg) = 462.1, principal point at the image centre (319.5, 179.5).
   Projector at x = 0.041 m, the value the D3RoMa authors used for their D415 model (HISS);
-  its FOV (85.2 deg), the IR model (ambient 0.61-0.83, lens blur 0.73 px) and the matcher's
+  its FOV (85.2 deg), the IR model (ambient 0.71-0.96 and a 0.64 px lens blur: the bright
+  background and soft dots of a real indoor IR frame) and the matcher's
   64 px left band are calibrated to the real D415 figures of SENSORS.md (see
   ``D415_IR_MODEL``);
   DREDS put it at 0.51 * baseline = 0.028 m instead. The D415 projector sits between the IR
@@ -68,13 +69,14 @@ def _projector(pattern: str, x: float, fov_deg: float | None = None) -> Projecto
 #: band 64 px at 640x360) by ``bench/realism_bench.py --fit d415`` (the calibration fit of
 #: ``hiss-gen calibrate`` on rendered tabletop views; bench/RESULTS.md has the figures).
 D415_PROJECTOR_FOV_DEG = 85.2
-D415_IR_MODEL = IRModel(ambient=(0.61, 0.83), blur_sigma=0.73)
+D415_IR_MODEL = IRModel(ambient=(0.71, 0.96), blur_sigma=0.64)
 D415_MATCHER = MatcherConfig(left_band=64)
 #: The d435 preset: SENSORS.md gives only a D435(i) frame's density (19 per 1000 px at 640x360)
 #: and spacing (6 px); the d435 pattern cannot show both (a blue-noise pattern spaced 6 px has
 #: ~13 dots per 1000 px), so its FOV is the compromise that puts both within 20 % (95.5 deg,
 #: scale 1.10 of the design FOV), with the D415's imager model (same sensor family).
 D435_PROJECTOR_FOV_DEG = 95.5
+D435_IR_MODEL = IRModel(ambient=(0.61, 0.83), blur_sigma=0.73)
 
 
 def _presets() -> dict[str, StereoRig]:
@@ -94,7 +96,7 @@ def _presets() -> dict[str, StereoRig]:
         "d435": StereoRig(
             name="d435", ir=_centred(640, 360, 87.0), baseline=0.050, color=color_69, color_x=-0.015,
             min_depth=0.2, max_depth=5.0, projector=_projector("d435", 0.025, D435_PROJECTOR_FOV_DEG),
-            ir_model=D415_IR_MODEL,
+            ir_model=D435_IR_MODEL,
         ),
     }
 

@@ -48,7 +48,12 @@ def test_left_right_consistency_and_shared_exposure(renderer, tmp_path):
     (160x90 with a pattern whose dots are resolved there; sensor noise on)."""
     from hiss_gen.sensor import get_rig
 
+    from hiss_gen.spec import IRModel
+
     rig = _with_pattern(get_rig("d415", resolution=(160, 90)), dot_pattern_png(tmp_path / "coarse.png"))
+    # geometry, not appearance: the default imager (no lens blur, modest ambient) keeps dots crisp
+    rig = rig.model_copy(update={"ir_model": IRModel(),
+                             "projector": rig.projector.model_copy(update={"fov": np.radians(80.0)})})
     scene, view = stereo_scene(rig)
     st = RenderSettings(seed=2, spp_ir=16, threads=2)
     out = renderer.render(scene, view, ["gt", "ir"], st, np.random.default_rng(2))

@@ -26,8 +26,8 @@ def test_presets_load_with_documented_values():
     assert d435.baseline == 0.050
     assert math.degrees(2 * math.atan(320 / d435.ir.fx)) == pytest.approx(87.0)
     assert d435.projector.pattern == "d435" and d415.projector.pattern == "d415"
-    for r in (hiss, d435):
-        assert r.projector.fov == pytest.approx(math.radians(PATTERN_FOV_DEG[r.projector.pattern]))
+    assert hiss.projector.fov == pytest.approx(math.radians(PATTERN_FOV_DEG[hiss.projector.pattern]))
+    assert math.degrees(d435.projector.fov) == pytest.approx(95.5)  # SENSORS.md's D435 compromise
     # the d415 preset's sensor model is calibrated to the real D415 figures (SENSORS.md)
     assert math.degrees(d415.projector.fov) == pytest.approx(85.2)
     assert d415.matcher.left_band == 64 and d415.ir_model.blur_sigma > 0

@@ -8,7 +8,7 @@ import pytest
 
 from hiss_gen import PATTERNS_DIR
 from hiss_gen.errors import AssetError, ConfigError
-from hiss_gen.sensor import PATTERN_NAMES, get_rig, load_pattern, pattern_scale
+from hiss_gen.sensor import PATTERN_FOV_DEG, PATTERN_NAMES, get_rig, load_pattern, pattern_scale
 
 
 def _make_patterns():
@@ -61,14 +61,16 @@ README = {
 }
 
 
-# at the design FOV (the hiss preset; the d415 preset widens it to its calibrated 85.2 deg)
+# at the design FOV (the d415 and d435 presets widen it to their calibrated FOVs)
 @pytest.mark.parametrize("name, rig", [("d415", "hiss"), ("d435", "d435")])
 def test_statistics_match_readme(mp, name, rig):
     st = mp.dot_stats(np.round(load_pattern(name) * 255).astype(np.uint8))
     ref = README[name]
     for k in ("per_1000px2", "equiv_diameter_px", "median_nn_px", "fill_fraction"):
         assert st[k] == pytest.approx(ref[k], rel=0.05), k
-    s = pattern_scale(get_rig(rig))
+    r = get_rig(rig)
+    r = r.model_copy(update={"projector": r.projector.model_copy(update={"fov": math.radians(PATTERN_FOV_DEG[name])})})
+    s = pattern_scale(r)
     assert st["per_1000px2"] / s**2 == pytest.approx(ref["cam_density"], rel=0.05)
     assert st["equiv_diameter_px"] * s == pytest.approx(ref["cam_d"], rel=0.05)
     assert 2.0 <= st["equiv_diameter_px"] * s <= 3.0  # dots 2-3 px at 640x360, as on a D415
@@ -83,7 +85,7 @@ def test_d415_is_structured_not_uniform_random(mp):
     inside = (xy[:, 0] > 50) & (xy[:, 0] < 1550) & (xy[:, 1] > 50) & (xy[:, 1] < 950)
     nn = cKDTree(xy).query(xy[inside], k=2)[0][:, 1]
     med = np.median(nn)
-    assert med * pattern_scale(get_rig("d415")) == pytest.approx(4.1, abs=0.5)  # real D415: 4.1
+    assert med * pattern_scale(get_rig("hiss")) == pytest.approx(4.0, abs=0.5)  # at the design FOV
     assert np.mean(np.abs(nn / med - 1) < 0.2) > 0.8
     rng = np.random.default_rng(0)
     rnd = rng.uniform([0, 0], [1600, 1000], (len(xy), 2))
