@@ -139,8 +139,9 @@ class DiffusionConfig:
     """Clip x0 to [-clip_sample_range, clip_sample_range] while sampling (official default)."""
     clip_sample_range: float = 1.0
     """Range of ``clip_sample``."""
-    noise: str = "gaussian"
-    """``gaussian`` or ``pyramid`` (multi-resolution noise, Marigold)."""
+    noise: str = "pyramid"
+    """``pyramid`` (multi-resolution noise as in Marigold; the paper's appendix) or ``gaussian``
+    (standard white noise; the paper's "randn noise" ablation)."""
     pyramid_discount: float = 0.9
     """Pyramid noise: weight ratio between successive (coarser) levels."""
     loss: str = "mse"

@@ -31,19 +31,55 @@ def make_scheduler(cfg: DiffusionConfig):
     )
 
 
-def pyramid_noise(shape, generator=None, *, discount: float = 0.9, device="cpu"):
-    """Multi-resolution noise (Marigold / Ke et al. 2023): sum of Gaussian noise at H/2^i
-    upsampled bilinearly, weighted ``discount**i``, rescaled to unit variance. ``(B, C, H, W)``."""
-    b, c, h, w = shape
-    noise = torch.randn(shape, generator=generator, device=device)
+def _levels(h: int, w: int) -> list[tuple[int, int]]:
+    """Grid sizes of the pyramid: full resolution, then H/2^i x W/2^i while both are >= 1
+    (at most 10 levels)."""
+    out = [(h, w)]
     for i in range(1, 10):
         hh, ww = h >> i, w >> i
         if hh < 1 or ww < 1:
             break
+        out.append((hh, ww))
+    return out
+
+
+def pyramid_noise(shape, generator=None, *, discount: float = 0.9, device="cpu"):
+    """Multi-resolution noise (Marigold / Ke et al. 2023, the paper's appendix): the sum of
+    Gaussian noise drawn at H/2^i x W/2^i (i = 0, 1, ...; full resolution first), upsampled
+    bilinearly and weighted ``discount**i``, rescaled to unit variance per sample.
+    ``(B, C, H, W)``.
+
+    How much of the variance each level carries is :func:`pyramid_level_shares`: with the
+    default ``discount=0.9`` on a 64x64 image the levels at 1/2, 1/4 and 1/8 resolution and
+    coarser carry 62%, 50% and 38% of it (bilinear upsampling keeps 40-90% of a level's unit
+    variance), and the power spectrum has about that share below Nyquist/2, /4 and /8 (white
+    noise: 25%, 6%, 1.6%)."""
+    b, c, h, w = shape
+    noise = torch.randn(shape, generator=generator, device=device)
+    for i, (hh, ww) in enumerate(_levels(h, w)[1:], start=1):
         n = torch.randn((b, c, hh, ww), generator=generator, device=device)
         noise = noise + F.interpolate(n, size=(h, w), mode="bilinear", align_corners=False) * (
             discount**i)
     return noise / noise.std(dim=(1, 2, 3), keepdim=True).clamp(min=1e-6)
+
+
+def pyramid_level_shares(h: int, w: int, discount: float = 0.9) -> list[float]:
+    """Expected share of the variance of :func:`pyramid_noise` (before the final rescale) that
+    each level carries, full resolution first (sums to 1). Exact: level ``i`` contributes
+    ``discount**(2 i)`` times the mean variance of bilinearly upsampled unit noise, which is the
+    product of the mean squared interpolation weights along each axis."""
+
+    def axis_var(n_small: int, n: int) -> float:
+        if n_small == n:
+            return 1.0
+        eye = torch.eye(n_small, dtype=torch.float64)[:, None, :]  # (n_small, 1, n_small)
+        m = F.interpolate(eye, size=n, mode="linear", align_corners=False)[:, 0, :]
+        return float(m.square().sum(0).mean())  # sum over sources, mean over outputs
+
+    var = [discount ** (2 * i) * axis_var(hh, h) * axis_var(ww, w)
+           for i, (hh, ww) in enumerate(_levels(h, w))]
+    total = sum(var)
+    return [v / total for v in var]
 
 
 def sample_noise(shape, cfg: DiffusionConfig, generator=None, device="cpu"):

@@ -41,3 +41,35 @@ def test_masked_loss_ignores_invalid_pixels():
     assert masked_loss(pred, target, mask, "mse").item() == pytest.approx((1 + 9 + 4) / 3)
     assert masked_loss(pred, target, mask, "l1").item() == pytest.approx(2.0)
     assert masked_loss(pred, target, torch.zeros_like(mask)).item() == 0.0
+
+
+def test_pyramid_noise_is_the_default():
+    assert DiffusionConfig().noise == "pyramid"
+
+
+def test_pyramid_noise_spectrum_carries_the_stated_coarse_shares():
+    """The docstring's figures: at 64x64 (discount 0.9) the levels at 1/2, 1/4, 1/8 resolution
+    and coarser carry 62%, 50%, 38% of the variance, and the measured power spectrum of the
+    noise has about that share (not less, at most 12 points more: bilinear leakage and the
+    full-resolution level's own low frequencies) below Nyquist/2, /4, /8."""
+    from d3roma.diffusion import pyramid_level_shares
+
+    shares = pyramid_level_shares(64, 64)
+    assert sum(shares) == pytest.approx(1.0)
+    coarse = [sum(shares[k:]) for k in (1, 2, 3)]
+    assert coarse == pytest.approx([0.62, 0.50, 0.38], abs=0.01)
+    g = torch.Generator().manual_seed(0)
+    f = torch.fft.fftfreq(64).abs()
+
+    def band_shares(x):
+        p = torch.fft.fft2(x).abs().square()
+        return [float((p * ((f[:, None] < 0.5 / 2**k) & (f[None, :] < 0.5 / 2**k))).sum()
+                      / p.sum()) for k in (1, 2, 3)]
+
+    pyr = band_shares(pyramid_noise((256, 1, 64, 64), g))
+    white = band_shares(torch.randn(256, 1, 64, 64, generator=g))
+    for k, (p, c, wn) in enumerate(zip(pyr, coarse, white), start=1):
+        assert c - 0.01 <= p <= c + 0.12, (k, p, c)
+        area = float((f < 0.5 / 2**k).float().mean()) ** 2
+        assert wn == pytest.approx(area, rel=0.1)  # white noise: the band's area
+        assert p > 2.5 * wn
