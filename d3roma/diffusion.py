@@ -1,6 +1,6 @@
 """Training-side diffusion: the DDPM scheduler from a :class:`DiffusionConfig`, noise (Gaussian or
-multi-resolution pyramid), targets for the three prediction types, the masked loss, and a minimal
-DDPM sampler used for validation EPE (the full guided pipeline lives in ``d3roma.pipeline``).
+multi-resolution pyramid), targets for the three prediction types, the masked loss and the EPE.
+Sampling (training-time validation included) is ``d3roma.pipeline.D3RoMaPipeline``.
 
 Tensors are ``(B, C, H, W)`` float32 in network space ([-1, 1] for x0). All randomness comes from
 an explicit ``torch.Generator``.
@@ -16,8 +16,9 @@ import torch.nn.functional as F
 from d3roma.config import DiffusionConfig
 
 
-def make_scheduler(cfg: DiffusionConfig):
-    """``diffusers.DDPMScheduler`` with the config's betas, T and prediction type."""
+def make_scheduler(cfg: DiffusionConfig, *, latent: bool = False):
+    """``diffusers.DDPMScheduler`` with the config's betas, T and prediction type. ``latent``:
+    no x0 clipping (VAE latents are not confined to [-1, 1]; the decoded disparity is clipped)."""
     from diffusers import DDPMScheduler
 
     return DDPMScheduler(
@@ -26,7 +27,7 @@ def make_scheduler(cfg: DiffusionConfig):
         beta_start=cfg.beta_start,
         beta_end=cfg.beta_end,
         prediction_type=cfg.prediction_type,
-        clip_sample=cfg.clip_sample,
+        clip_sample=cfg.clip_sample and not latent,
         clip_sample_range=cfg.clip_sample_range,
     )
 
@@ -130,28 +131,6 @@ def masked_loss(pred, target, mask=None, kind: str = "mse"):
 def sample_timesteps(batch: int, num_train_timesteps: int, generator=None, device="cpu"):
     """Uniform integer timesteps in ``[0, T)``, ``(B,)`` long."""
     return torch.randint(0, num_train_timesteps, (batch,), generator=generator, device=device)
-
-
-@torch.no_grad()
-def ddpm_sample(unet, cond, scheduler, *, steps: int = 10, generator=None, shape=None,
-                noise_cfg: DiffusionConfig | None = None):
-    """Plain (unguided) DDPM ancestral sampling with ``steps`` steps (diffusers ``DDPMScheduler``
-    step spacing). ``cond``: ``(B, C, H, W)``; returns x0 ``(B, 1, H, W)`` in network space.
-    Used for validation; a copy of the scheduler is used so the caller's is left untouched."""
-    from diffusers import DDPMScheduler
-
-    from d3roma.model import unet_forward
-
-    sch = DDPMScheduler.from_config(scheduler.config)
-    sch.set_timesteps(min(steps, sch.config.num_train_timesteps), device=cond.device)
-    b, _, h, w = cond.shape
-    shape = shape or (b, 1, h, w)
-    cfg = noise_cfg or DiffusionConfig()
-    x = sample_noise(shape, cfg, generator, device=cond.device)
-    for t in sch.timesteps:
-        out = unet_forward(unet, x, cond, t)
-        x = sch.step(out, t, x, generator=generator).prev_sample
-    return x.clamp(-1, 1)
 
 
 def endpoint_error(pred_px, gt_px, valid):

@@ -6,6 +6,14 @@ guided by stereo geometry (paper eqs. 9-10) or by the raw disparity (appendix E)
                guidance="stereo", generator=torch.Generator().manual_seed(0))
     out.disparity  # (B, 1, H, W) float32 px
 
+Latent models (``d3roma-train --latent``: a local VAE + conditional UNet) sample through the same
+loop: the conditions are encoded with the run's VAE (:class:`d3roma.model.LatentCodec`), the
+sample lives in latent space, guidance is applied to the decoded x0 estimate and re-encoded, and
+the final latent is decoded to disparity.
+
+Training-time validation (``d3roma.train.validate_epe``), ``d3roma-eval`` and ``d3roma-infer`` all
+sample through this class: one sampler.
+
 The loop is written out (``set_timesteps`` / ``step``) so any diffusers scheduler compatible
 with the training ``DDPMScheduler`` can sample (:data:`SCHEDULER_ALIASES` or a class name from
 :func:`scheduler_names`). Any image size works: ``d3roma.model.unet_forward`` pads to the
@@ -193,18 +201,25 @@ class D3RoMaPipeline:
     minmax_source : ``"raw"`` (range from the raw disparity) or ``"gt"`` (monocular: the output
         scale is arbitrary, ``needs_alignment`` is set).
     minmax_quantiles : quantiles of the raw disparity giving (lo, hi) for minmax.
-    diffusion_cfg : ``d3roma.config.DiffusionConfig`` (initial noise type); None = Gaussian.
+    diffusion_cfg : ``d3roma.config.DiffusionConfig`` (initial noise type); None = the
+        config's default (pyramid noise).
+    codec      : :class:`d3roma.model.LatentCodec` of a latent model (None: pixel space).
     """
 
     def __init__(self, unet, scheduler, cond_mode: str = "left+right+raw", norm: str = "fixed",
                  max_disp: float = 128.0, minmax_source: str = "raw",
-                 minmax_quantiles: tuple[float, float] = (0.0, 1.0), diffusion_cfg=None):
+                 minmax_quantiles: tuple[float, float] = (0.0, 1.0), diffusion_cfg=None,
+                 codec=None):
         from d3roma.conditioning import check_mode
 
-        if getattr(unet.config, "cross_attention_dim", None) is not None or \
-                getattr(unet.config, "out_channels", 1) != 1:
-            raise ConfigError("D3RoMaPipeline samples pixel-space models (UNet2DModel, out_channels"
-                              " 1); latent (VAE) checkpoints are not supported by this pipeline")
+        out_ch = int(getattr(unet.config, "out_channels", 1))
+        if codec is None and out_ch != 1:
+            raise ConfigError(f"D3RoMaPipeline: the UNet outputs {out_ch} channels; a pixel-space "
+                              "model outputs 1 (a latent model needs its VAE: codec=)")
+        if codec is not None and out_ch != codec.latent_channels:
+            raise ConfigError(f"D3RoMaPipeline: the UNet outputs {out_ch} channels but the VAE has "
+                              f"{codec.latent_channels} latent channels")
+        self.codec = codec
         self.unet = unet
         self.scheduler = scheduler
         self.cond_mode = check_mode(cond_mode)
@@ -217,18 +232,30 @@ class D3RoMaPipeline:
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def from_run(cls, path, device="cpu") -> "D3RoMaPipeline":
-        """Load a run or checkpoint folder (``d3roma.checkpoint.load_run``)."""
-        from d3roma.checkpoint import load_run
-
-        unet, scheduler, cfg = load_run(path, device=device)
-        if cfg.model.latent:
-            raise ConfigError(f"{path}: latent checkpoints are not supported by D3RoMaPipeline")
+    def from_config(cls, unet, scheduler, cfg, codec=None) -> "D3RoMaPipeline":
+        """The pipeline of a :class:`d3roma.config.TrainConfig` (conditioning, normalisation,
+        noise) around ``unet`` / ``scheduler``: what :meth:`from_run` and training-time
+        validation build, so both sample the same way."""
         src = "gt" if cfg.cond == "rgb" else cfg.data.minmax_source
         pipe = cls(unet, scheduler, cond_mode=cfg.cond, norm=cfg.data.norm,
-                   max_disp=cfg.data.max_disp, minmax_source=src, diffusion_cfg=cfg.diffusion)
+                   max_disp=cfg.data.max_disp, minmax_source=src, diffusion_cfg=cfg.diffusion,
+                   codec=codec)
         pipe.train_config = cfg
         return pipe
+
+    @classmethod
+    def from_run(cls, path, device="cpu") -> "D3RoMaPipeline":
+        """Load a run or checkpoint folder (``d3roma.checkpoint.load_run``; a latent run's
+        ``vae/`` with :func:`d3roma.checkpoint.load_codec`)."""
+        from d3roma.checkpoint import load_codec, load_run
+
+        unet, scheduler, cfg = load_run(path, device=device)
+        codec = None
+        if cfg.model.latent:
+            codec = load_codec(path, device=device)
+            if codec is None:
+                raise ConfigError(f"{path}: a latent checkpoint without its vae/ folder")
+        return cls.from_config(unet, scheduler, cfg, codec=codec)
 
     @property
     def device(self) -> torch.device:
@@ -333,6 +360,8 @@ class D3RoMaPipeline:
         if raw is not None:
             # raw holes (0) map to -1 under both modes, as the GT's invalid pixels in training
             batch["raw"] = torch.where(raw > 0, self._norm(raw, lo, hi), torch.full_like(raw, -1.0))
+        if self.codec is not None:  # latent model: each condition image through the VAE
+            return self.codec.encode_cond(batch, self.cond_mode)
         return build_condition(batch, self.cond_mode)
 
     # ------------------------------------------------------------------ sampling
@@ -378,9 +407,11 @@ class D3RoMaPipeline:
             lo, hi = self._disp_range(D)
             lo, hi = lo.to(dev).expand(b, 1, 1, 1), hi.to(dev).expand(b, 1, 1, 1)
         cond = self.build_condition(L, R, D, C, lo, hi)
+        out_hw = next(t.shape[-2:] for t in (L, R, C, D) if t is not None)
         h, w = cond.shape[-2:]
-        if latents is not None and (num_samples != 1 or tuple(latents.shape) != (b, 1, h, w)):
-            raise ConfigError(f"latents: need shape {(b, 1, h, w)} and num_samples=1, got "
+        k = self.codec.latent_channels if self.codec is not None else 1
+        if latents is not None and (num_samples != 1 or tuple(latents.shape) != (b, k, h, w)):
+            raise ConfigError(f"latents: need shape {(b, k, h, w)} and num_samples=1, got "
                               f"{tuple(latents.shape)} with num_samples={num_samples}")
 
         guide = None
@@ -393,7 +424,7 @@ class D3RoMaPipeline:
         xs = []
         for _ in range(num_samples):
             x = self._sample_one(cond, sch, num_inference_steps, generator, latents, guide,
-                                 slope, lo, hi, callback)
+                                 slope, lo, hi, callback, out_hw)
             xs.append(x)
         x0 = torch.stack(xs)  # (K, B, 1, H, W)
         samples = self._denorm(x0, lo, hi)
@@ -405,15 +436,20 @@ class D3RoMaPipeline:
                             needs_alignment=needs_scale_shift(self.cond_mode) or (
                                 self.norm == "minmax" and self.minmax_source == "gt"))
 
-    def _sample_one(self, cond, sch, steps, generator, latents, guide, slope, lo, hi, callback):
+    def _sample_one(self, cond, sch, steps, generator, latents, guide, slope, lo, hi, callback,
+                    out_hw):
         from d3roma.diffusion import sample_noise
         from d3roma.config import DiffusionConfig
         from d3roma.model import unet_forward
 
         b, _, h, w = cond.shape
+        codec = self.codec
+        k = codec.latent_channels if codec is not None else 1
+        # network space <-> [-1, 1] disparity (identity in pixel space)
+        dec = (lambda z: codec.decode(z, out_hw)) if codec is not None else (lambda z: z)
         sch.set_timesteps(steps, device=cond.device)
         if latents is None:
-            x = sample_noise((b, 1, h, w), self.diffusion_cfg or DiffusionConfig(), generator,
+            x = sample_noise((b, k, h, w), self.diffusion_cfg or DiffusionConfig(), generator,
                              device=cond.device)
         else:
             x = latents.to(cond.device, torch.float32)
@@ -428,7 +464,7 @@ class D3RoMaPipeline:
             out = unet_forward(self.unet, x_in, cond, t)
             abar = self._alpha_bar(sch, t, karras).to(x_in)
             x0_hat, eps_hat = _to_x0_eps(out, x_in, abar, kind)
-            if guide is not None:
+            if guide is not None and codec is None:
                 cfg = guide.config
                 x_eval = x0_hat if cfg.guide_at == "x0" else x_in
                 a = slope * guide(self._denorm(x_eval.clamp(-1, 1), lo, hi))
@@ -443,10 +479,20 @@ class D3RoMaPipeline:
                 x0_hat = x0_hat.clamp(-1.0, 1.0)
                 eps_hat = (x_in - abar.sqrt() * x0_hat) / (1 - abar).sqrt()
                 out = _from_x0_eps(x0_hat, eps_hat, abar, kind)
+            elif guide is not None:
+                # latent: the same x0 step, taken on the decoded estimate and re-encoded (the
+                # score form's step on x0 is (1 - abar) / sqrt(abar) times the ascent direction)
+                cfg = guide.config
+                d0 = dec(x0_hat)
+                a = slope * guide(self._denorm(d0 if cfg.guide_at == "x0" else dec(x_in), lo, hi))
+                gain = (1 - abar) / abar.sqrt() if cfg.form == "score" else 1.0
+                x0_hat = codec.encode_disp((d0 + gain * a).clamp(-1.0, 1.0))
+                eps_hat = (x_in - abar.sqrt() * x0_hat) / (1 - abar).sqrt()
+                out = _from_x0_eps(x0_hat, eps_hat, abar, kind)
             x = sch.step(out, t, x, return_dict=False, **step_kw)[0]
             if callback is not None:
-                callback(i, t, x0_hat)
-        return x.clamp(-1.0, 1.0)
+                callback(i, t, dec(x0_hat).clamp(-1.0, 1.0))
+        return dec(x).clamp(-1.0, 1.0)
 
     @staticmethod
     def _alpha_bar(sch, t, karras: bool) -> torch.Tensor:

@@ -109,7 +109,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--max-depth", type=float)
     g = p.add_argument_group("model / diffusion / optimiser")
     g.add_argument("--pretrained", help="local folder with unet/ (and vae/): widen conv_in")
-    g.add_argument("--latent", action="store_true", default=None, help="latent variant (needs vae/)")
+    g.add_argument("--latent", action="store_true", default=None, help="latent variant: --pretrained holds a diffusers vae/ and unet/ (UNet2DConditionModel); "
+                        "d3roma-eval and d3roma-infer sample it like pixel models")
     g.add_argument("--timesteps", type=int)
     g.add_argument("--prediction-type", help=f"one of {', '.join(PREDICTION_TYPES)}")
     g.add_argument("--noise", help=f"one of {', '.join(NOISE_TYPES)}")
@@ -272,40 +273,33 @@ def _torch():
 
 def validate_epe(unet, scheduler, cfg: TrainConfig, samples: list[dict], device, *,
                  codec=None) -> dict:
-    """Validation on ``samples``: unguided DDPM with ``val_inference_steps`` steps (seeded), EPE
-    (px) over valid GT pixels, and the raw disparity's EPE over the same pixels (holes count as
-    0 px) and over raw-valid pixels only. The ``rgb`` mode is scale-and-shift aligned first."""
+    """Validation on ``samples`` through the same sampler as ``d3roma-eval`` / ``d3roma-infer``
+    (:class:`d3roma.pipeline.D3RoMaPipeline`): unguided DDPM with ``val_inference_steps`` steps,
+    frame ``n`` seeded ``cfg.seed + n`` (as ``d3roma-eval --seed SEED`` seeds its frame ``n``).
+    EPE (px) over valid GT pixels (per frame in ``per_frame``, and the mean over frames), and the
+    raw disparity's EPE over the same pixels (holes count as 0 px) and over raw-valid pixels
+    only. Models without a metric output (``rgb``, minmax on the GT range) are scale-and-shift
+    aligned first, as in ``d3roma-eval``."""
     torch = _torch()
-    from torch.utils.data import default_collate
 
-    from d3roma.conditioning import build_condition, needs_scale_shift
-    from d3roma.diffusion import ddpm_sample, endpoint_error
-    from d3roma.normalize import denormalize_disp
+    from d3roma.diffusion import endpoint_error
+    from d3roma.pipeline import D3RoMaPipeline
 
-    d = cfg.data
-    gen = torch.Generator(device=device).manual_seed(cfg.seed + 12345)
+    pipe = D3RoMaPipeline.from_config(unet, scheduler, cfg, codec=codec)
     epe, raw_all, raw_valid, bad3 = [], [], [], []
     was_training = unet.training
     unet.eval()
-    for i in range(0, len(samples), d.batch_size):
-        b = default_collate(samples[i:i + d.batch_size])
-        b = {k: v.to(device) if hasattr(v, "to") else v for k, v in b.items()}
-        cond = build_condition(b, cfg.cond)
-        if codec is not None:
-            lat_cond = codec.encode_cond(b, cfg.cond)
-            shape = (cond.shape[0], codec.latent_channels, *lat_cond.shape[-2:])
-            x0 = codec.decode(ddpm_sample(unet, lat_cond, scheduler, shape=shape, generator=gen,
-                                          steps=cfg.diffusion.val_inference_steps,
-                                          noise_cfg=cfg.diffusion), b["disp"].shape[-2:])
-        else:
-            x0 = ddpm_sample(unet, cond, scheduler, steps=cfg.diffusion.val_inference_steps,
-                             generator=gen, noise_cfg=cfg.diffusion)
+    for n, smp in enumerate(samples):
+        b = {k: v[None].to(device) if hasattr(v, "to") else v for k, v in smp.items()}
+        img = lambda k: (b[k] + 1.0) / 2.0 if k in b else None  # noqa: E731  [-1, 1] -> [0, 1]
+        gen = torch.Generator(device=device).manual_seed(cfg.seed + n)
+        out = pipe(left=img("left"), right=img("right"), raw=b["raw_px"], rgb=img("rgb"),
+                   num_inference_steps=cfg.diffusion.val_inference_steps, scheduler="ddpm",
+                   guidance="none", generator=gen)
         valid = b["valid"]
-        if needs_scale_shift(cfg.cond):
-            pred = _align_scale_shift(x0, b["disp_px"], valid)
-        else:
-            pred = denormalize_disp(x0, d.norm, max_disp=d.max_disp, lo=b["norm_lo"],
-                                    hi=b["norm_hi"])
+        pred = out.disparity
+        if out.needs_alignment:
+            pred = _align_scale_shift(pred, b["disp_px"], valid)
         epe.append(endpoint_error(pred, b["disp_px"], valid))
         raw_all.append(endpoint_error(b["raw_px"], b["disp_px"], valid))
         raw_valid.append(endpoint_error(b["raw_px"], b["disp_px"], valid & b["raw_valid"]))
@@ -314,7 +308,9 @@ def validate_epe(unet, scheduler, cfg: TrainConfig, samples: list[dict], device,
     unet.train(was_training)
     cat = lambda xs: torch.cat(xs).nanmean().item()  # noqa: E731
     return {"epe": cat(epe), "raw_epe": cat(raw_all), "raw_epe_raw_valid": cat(raw_valid),
-            "bad3": cat(bad3), "frames": len(samples)}
+            "bad3": cat(bad3), "frames": len(samples),
+            "per_frame": [{"key": smp["key"], "epe": float(e)} for smp, e in
+                          zip(samples, torch.cat(epe).tolist())]}
 
 
 def _align_scale_shift(x, gt, valid):
@@ -414,7 +410,7 @@ def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
 
         codec = LatentCodec(cfg.model.pretrained_dir, device=device)
     unet = build_unet(cfg.model, cfg.cond)
-    scheduler = make_scheduler(cfg.diffusion)
+    scheduler = make_scheduler(cfg.diffusion, latent=cfg.model.latent)
     n_params = count_parameters(unet)
     ema = _EMA(unet, o.ema_decay) if o.ema else None
     optimizer = torch.optim.AdamW(unet.parameters(), lr=o.lr, betas=tuple(o.adam_betas),
@@ -529,7 +525,8 @@ def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
                 v = validate_epe(model, scheduler, cfg, val_samples, device, codec=codec)
                 v["step"] = step
                 vals.append(v)
-                acc.log({f"val/{k}": x for k, x in v.items() if k not in ("step", "frames")},
+                acc.log({f"val/{k}": x for k, x in v.items()
+                         if k not in ("step", "frames", "per_frame")},
                         step=step)
                 bar.write(f"step {step}: val EPE {v['epe']:.3f} px (raw {v['raw_epe']:.3f}, "
                           f"raw on its valid pixels {v['raw_epe_raw_valid']:.3f}), bad3 {v['bad3']:.3f}")
