@@ -90,6 +90,10 @@ class DataConfig:
     """Valid GT depth lower bound (m); 0 = from each frame's meta.json camera (HISS: 0.2)."""
     max_depth: float = 0.0
     """Valid GT depth upper bound (m); 0 = from meta.json (HISS: 5.0)."""
+    frame_size: tuple[int, int] | None = None
+    """Recorded by ``d3roma-train`` (not an option): ``(W, H)`` of the first training source's
+    frames after ``resize``, the model's training scale. ``d3roma-infer`` and ``d3roma-eval``
+    sample at this width by default (disparity rescaled with it)."""
 
 
 @dataclass

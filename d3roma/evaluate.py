@@ -2,7 +2,8 @@
 
     d3roma-eval --ckpt runs/exp --data data/shards --split test [--guidance none,stereo]
 
-For every frame (native resolution, or ``--size``) it samples disparity with each requested
+For every frame (at the model's training scale, see :func:`d3roma.scale.training_size`; native
+for runs that recorded none; or ``--size``) it samples disparity with each requested
 guidance mode (default: without and with stereo guidance), converts to depth with the frame's
 ``fx * b``, and pools the metrics of :mod:`d3roma.metrics` over all valid pixels, object pixels
 and each material class (S, T, D; from ``mask.png`` + ``meta.json`` objects when the data has
@@ -107,12 +108,21 @@ def evaluate(ckpt, data, *, split="test", kind="auto", guidance=("none", "stereo
     if aligned:
         label = {k: v + " [scale-and-shift aligned]" for k, v in label.items()}
     per_frame, n, t_model = [], 0, {g: 0.0 for g in guidance}
+    from d3roma.scale import range_warning, training_size
+
+    sizes, warned = set(), []
     t_start = time.perf_counter()
     for fr in iter_eval_frames(src, need_rgb=need_rgb):
         if max_frames and n >= max_frames:
             break
-        if size is not None:
-            fr = _resize(fr, size)
+        native = (fr["left"].shape[1], fr["left"].shape[0])
+        fsize = tuple(size) if size is not None else training_size(pipe.train_config, native)
+        if fsize is not None and fsize != native:
+            fr = _resize(fr, fsize)
+        sizes.add(fsize if fsize is not None else native)
+        warn = range_warning(fr["raw"], pipe.train_config, fsize)
+        if warn:
+            warned.append((fr["key"], warn))
         fxb, lo, hi = fr["fxb"], fr["min_depth"], fr["max_depth"]
         gt_d = fr["disp"]
         gt_z = fr["depth"]
@@ -151,10 +161,16 @@ def evaluate(ckpt, data, *, split="test", kind="auto", guidance=("none", "stereo
         f"checkpoint: {ckpt}; data: {data} (split {split}, {n} frames); cond {pipe.cond_mode}; "
         f"sampler {args.scheduler}, {args.steps} steps, K={args.samples} sample(s) (mean), seed {args.seed}",
         "evaluated pixels: GT depth within the camera range [min_depth, max_depth] of each frame "
-        "(meta.json; HISS 0.2-5 m)" + (f"; resized to {size[0]}x{size[1]}" if size else ""),
+        "(meta.json; HISS 0.2-5 m); sampled at " + ", ".join(f"{w}x{h}" for w, h in sorted(sizes))
+        + (" (--size)" if size else " (native)" if training_size(pipe.train_config, (1, 1)) is None
+           else " (the model's training scale)"),
         HOLE_POLICY + " (raw holes are the sensor's 0-disparity pixels; model rows have none)",
         "metrics are pixel-pooled over all frames; disparity in px, depth errors in metres",
     ]
+    if warned:
+        msg = f"{len(warned)} of {n} frames: raw disparity beyond the trained range; first, {warned[0][0]}: {warned[0][1]}"
+        print(f"d3roma-eval: {msg}", file=sys.stderr)
+        notes.append(msg)
     if aligned:
         notes.append("monocular variant: per-frame least-squares scale and shift in disparity "
                      "(on the evaluated pixels) before the metrics")
@@ -167,7 +183,8 @@ def evaluate(ckpt, data, *, split="test", kind="auto", guidance=("none", "stereo
                          "seed": args.seed, "guidance": list(guidance),
                          "stereo": vars(guidance_config(args, "stereo")),
                          "raw": vars(guidance_config(args, "raw")),
-                         "size": list(size) if size else None, "aligned": aligned}}
+                         "size": list(size) if size else None,
+                         "sizes": sorted(list(s) for s in sizes), "aligned": aligned}}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -179,7 +196,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--data", required=True, help="shards folder, our/HISS folder layout or SceneFlow root")
     p.add_argument("--kind", default="auto", help="auto | shards | folders | hiss | sceneflow")
     p.add_argument("--split", default="test", help="split to evaluate (default: test)")
-    p.add_argument("--size", type=_size, default=None, help="resize frames to WxH (default: native)")
+    p.add_argument("--size", type=_size, default=None, help="resize frames to WxH (default: the model's "
+                   "training scale, the frames' aspect ratio kept; native for runs without one)")
     p.add_argument("--max-frames", type=int, default=0, help="evaluate at most N frames (0 = all)")
     p.add_argument("--min-depth", type=float, default=0.0, help="override the valid depth range (m)")
     p.add_argument("--max-depth", type=float, default=0.0, help="override the valid depth range (m)")

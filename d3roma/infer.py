@@ -6,8 +6,9 @@
 Inputs in the RealSense conventions (:mod:`d3roma.realsense`): 8-bit IR pair, 16-bit raw depth
 PNG in ``depth_scale`` units (mm) or a raw disparity (``--raw-disp``, px), intrinsics and
 baseline from JSON / YAML or saved ``rs-enumerate-devices -c`` text. The capture is resized to
-the model resolution (``--size``; default the run's ``--resize`` or 640x360, the HISS / D415
-resolution the paper samples at), sampled, and the disparity resized back (nearest, so no
+the model resolution (``--size``; default the run's training scale, :func:`d3roma.scale.training_size`,
+or 640x360, the HISS / D415 resolution the paper samples at, for runs that recorded none; a raw
+disparity beyond the trained range is warned about), sampled, and the disparity resized back (nearest, so no
 flying pixels across depth edges) and converted to depth with the capture's ``fx * b``.
 
 Outputs in ``--out``: ``depth.png`` (16-bit, depth_scale units), ``depth.exr`` (m),
@@ -83,13 +84,17 @@ def guidance_config(args, kind: str):
     return None
 
 
-def model_size(cfg, override=None) -> tuple[int, int]:
-    """Model resolution (W, H): ``--size``, else the run's ``data.resize``, else 640x360."""
+def model_size(cfg, override=None, native=None) -> tuple[int, int]:
+    """Model resolution (W, H): ``--size``, else the run's training scale
+    (:func:`d3roma.scale.training_size` of the ``native`` capture size: the run's ``data.resize``,
+    or its training frames' width at the capture's aspect ratio), else 640x360."""
+    from d3roma.scale import training_size
+
     if override is not None:
         return tuple(override)
-    if cfg is not None and cfg.data.resize:
-        return tuple(cfg.data.resize)
-    return DEFAULT_SIZE
+    size = training_size(cfg, native) if native is not None else (
+        tuple(cfg.data.resize) if cfg is not None and cfg.data.resize else None)
+    return size or DEFAULT_SIZE
 
 
 def resize_inputs(left, right, raw_disp, size, rgb=None):
@@ -136,7 +141,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--depth-scale", type=float, default=None,
                    help="metres per unit of the depth PNG (default: from --intrinsics, else 0.001)")
     p.add_argument("--size", type=_size, default=None,
-                   help="model resolution WxH (default: the run's --resize, else 640x360)")
+                   help="model resolution WxH (default: the run's training scale: its --resize, "
+                        "or its training frames' width at the capture's aspect ratio; else 640x360)")
     p.add_argument("--min-depth", type=float, default=0.0, help="drop depth below this (m) in outputs")
     p.add_argument("--max-depth", type=float, default=0.0, help="drop depth beyond this (m); 0 = keep")
     p.add_argument("--out", required=True, help="output folder")
@@ -180,8 +186,13 @@ def run(args) -> dict:
                               f"images are {W}x{H}; register the colour image to the left IR first")
 
     pipe = D3RoMaPipeline.from_run(args.ckpt, device=args.device)
-    size = model_size(getattr(pipe, "train_config", None), args.size)
+    size = model_size(getattr(pipe, "train_config", None), args.size, native=(W, H))
     l2, r2, raw2, rgb2 = resize_inputs(left, right, raw_disp, size, rgb)
+    from d3roma.scale import range_warning
+
+    warn = range_warning(raw2, getattr(pipe, "train_config", None), size)
+    if warn:
+        print(f"d3roma-infer: {warn}", file=sys.stderr)
     from d3roma.conditioning import cond_keys
 
     if "rgb" in cond_keys(pipe.cond_mode) and rgb2 is None:
@@ -241,6 +252,7 @@ def run(args) -> dict:
         "guidance_config": (vars(guidance_config(args, kind)) if kind != "none" else None),
         "samples": args.samples, "seed": args.seed, "sampling_seconds": seconds,
         "points": int(len(pts)), "scale_shift_aligned": bool(out.needs_alignment), "files": files,
+        "warnings": [warn] if warn else [],
     }
     atomic_write_text(outdir / "infer.json", json.dumps(info, indent=2, default=str) + "\n")
     return info

@@ -34,6 +34,11 @@ from hiss_gen.errors import ConfigError, HissError
 #: Options that may change when resuming (everything else must match the saved config).
 RESUME_MUTABLE = {"max_steps", "save_every", "val_every", "log_every", "keep_checkpoints",
                   "val_max_frames"}
+#: Presets sized for a GPU, and those a CPU trains in reasonable time.
+GPU_PRESETS = ("d3roma-pixel", "small")
+CPU_PRESETS = ("cpu", "tiny")
+#: Optimiser steps timed at the start of a run for the seconds-per-step / ETA line.
+TIMED_STEPS = 3
 
 
 # ------------------------------------------------------------------------------------------ CLI
@@ -219,7 +224,7 @@ def preflight(cfg: TrainConfig, sources) -> None:
     from d3roma.data.frames import ShardFrames, check_members
 
     need_rgb = "rgb" in cond_keys(cfg.cond)
-    for sc, src in zip(cfg.data.sources, sources):
+    for i, (sc, src) in enumerate(zip(cfg.data.sources, sources)):
         if isinstance(src, ShardFrames):
             first = None
             for sh in src.shards:
@@ -237,6 +242,8 @@ def preflight(cfg: TrainConfig, sources) -> None:
         h, w = frame["left"].shape[:2]
         if cfg.data.resize:
             w, h = cfg.data.resize
+        if i == 0 and cfg.data.frame_size is None:
+            cfg.data.frame_size = (int(w), int(h))  # the training scale, saved with the config
         cw, ch = cfg.data.crop
         if cw > w or ch > h:
             raise ConfigError(f"--crop {cw}x{ch} is larger than the {w}x{h} images of --data "
@@ -361,6 +368,34 @@ def _latest_checkpoint(out: Path, resume: str) -> Path:
     return ckpts[-1]
 
 
+def _duration(seconds: float) -> str:
+    s = int(round(seconds))
+    if s < 120:
+        return f"{seconds:.0f} s"
+    if s < 7200:
+        return f"{s // 60} min"
+    return f"{s // 3600} h {s % 3600 // 60:02d} min"
+
+
+def device_warning(cfg: TrainConfig, device) -> str | None:
+    """A warning when a GPU-sized preset is about to train on a CPU (None otherwise)."""
+    if str(getattr(device, "type", device)) != "cpu" or cfg.model.preset not in GPU_PRESETS:
+        return None
+    return (f"warning: preset {cfg.model.preset!r} is sized for a GPU and this run is on the CPU, "
+            "where one step can take minutes (d3roma-pixel: about 17 s per 320x256 sample on 2 "
+            f"cores); presets that fit a CPU: {', '.join(CPU_PRESETS)} (--preset cpu)")
+
+
+def timing_line(per_step: float, timed: int, step: int, max_steps: int) -> str:
+    """``d3roma-train: X s/step (...); ETA for --max-steps N: ...``; ``timed``: how many steps
+    the figure averages (0: the first step alone, warm-up included)."""
+    left = max(0, max_steps - step)
+    how = (f"mean of {timed} step(s) after the first" if timed else
+           "the first step, warm-up included")
+    return (f"d3roma-train: {per_step:.3g} s/step ({how}); ETA for --max-steps {max_steps}: "
+            f"{_duration(per_step * left)} ({left} steps left)")
+
+
 def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
           record: bool = False, stop_after: int | None = None) -> dict:
     """Run training for ``cfg`` (validated). Returns a summary dict: ``step``, ``losses``
@@ -441,7 +476,13 @@ def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
         acc.init_trackers("d3roma", config=_flat_hparams(cfg))
         acc.print(f"d3roma-train: {cfg.model.preset} ({n_params / 1e6:.2f} M params), cond "
                   f"{cfg.cond}, {len(sources)} source(s), {len(val_samples)} val frames, "
-                  f"start step {step}, world {world}")
+                  f"start step {step}, world {world}, device {device}")
+        warn = device_warning(cfg, device)
+        if warn:
+            acc.print(warn)
+        if step < cfg.max_steps:
+            acc.print(f"d3roma-train: timing the first {min(TIMED_STEPS, cfg.max_steps - step)} "
+                      "step(s) ...")
 
     def checkpoint(step_now: int) -> None:
         ck = out / "checkpoints" / f"step-{step_now:08d}"
@@ -473,6 +514,7 @@ def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
     unet.train()
     micro_losses: list[float] = []
     t0 = time.time()
+    t_first = None  # end of the first step (it carries the warm-up; later steps are timed)
     while step < cfg.max_steps:
         micro = step * o.grad_accum + len(micro_losses)
         src_idx, batch = next(batches)
@@ -512,6 +554,12 @@ def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
             ema.update(acc.unwrap_model(unet))
         bar.update(1)
         bar.set_postfix(loss=f"{step_loss:.4f}", src=src_idx)
+        done = step - start_step
+        if done == 1:
+            t_first = time.time()
+        if done == min(TIMED_STEPS, cfg.max_steps - start_step) and acc.is_main_process:
+            per = (time.time() - t_first) / (done - 1) if done > 1 else time.time() - t0
+            bar.write(timing_line(per, done - 1, step, cfg.max_steps))
         if step % cfg.log_every == 0 or step == cfg.max_steps:
             mean_loss = acc.reduce(torch.tensor(step_loss, device=device), "mean").item()
             el = time.time() - t0

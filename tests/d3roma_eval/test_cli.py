@@ -185,3 +185,57 @@ def test_infer_with_raw_disparity_and_guidance(data, tmp_path, rs_text):
     assert info["guidance"] == "stereo" and info["guidance_config"]["scale"] == 1.0
     assert not (out / "uncertainty.exr").exists()
     assert 0 < info["points"] <= 96 * 64
+
+
+def make_scaled_run(path):
+    """A run as trained on 48x32 frames with max_disp 6 (the frames here are 96x64: twice the
+    training scale, with a fifth of frame 0's raw disparity above 6 px at the native size)."""
+    cfg = TrainConfig(out=str(path))
+    cfg.model = model_preset("tiny")
+    cfg.data.frame_size = (48, 32)
+    cfg.data.max_disp = 6.0
+    torch.manual_seed(0)
+    save_run(path, build_unet(cfg.model, cfg.cond), make_scheduler(cfg.diffusion), cfg, step=0)
+    return path
+
+
+def test_infer_samples_at_the_training_scale_and_warns_outside_the_trained_range(
+        data, tmp_path, rs_text, capsys):
+    from d3roma.infer import main
+
+    _, frames = data
+    write_capture(tmp_path, frames[0], rs_text)
+    run = make_scaled_run(tmp_path / "run")
+    base = ["--ckpt", str(run), "--left", str(tmp_path / "ir_l.png"), "--right",
+            str(tmp_path / "ir_r.png"), "--raw", str(tmp_path / "depth.png"), "--intrinsics",
+            str(tmp_path / "cam.txt"), "--steps", "1", "--guidance", "none"]
+    assert main(base + ["--out", str(tmp_path / "a")]) == 0
+    info = json.loads((tmp_path / "a" / "infer.json").read_text())
+    assert info["model_size"] == [48, 32] and info["native_size"] == [96, 64]
+    assert info["warnings"] == [] and "warning" not in capsys.readouterr().err
+    # at the native size the raw disparity leaves the trained 0-6 px: said, and recorded
+    assert main(base + ["--out", str(tmp_path / "b"), "--size", "96x64"]) == 0
+    err = capsys.readouterr().err
+    assert "of the raw disparity at 96x64 is above the model's trained range 0-6 px" in err, err
+    assert "trained on 48x32 frames" in err
+    info = json.loads((tmp_path / "b" / "infer.json").read_text())
+    assert len(info["warnings"]) == 1 and "21.6%" in info["warnings"][0]
+
+
+def test_eval_samples_at_the_training_scale_and_warns_outside_the_trained_range(
+        data, tmp_path, capsys):
+    from d3roma.evaluate import main
+
+    root, _ = data
+    run = make_scaled_run(tmp_path / "run")
+    args = ["--ckpt", str(run), "--data", str(root / "shards"), "--steps", "1",
+            "--guidance", "none", "--quiet"]
+    assert main(args + ["--out", str(tmp_path / "a")]) == 0
+    res = json.loads((tmp_path / "a" / "metrics.json").read_text())
+    assert res["settings"]["sizes"] == [[48, 32]]
+    assert any("sampled at 48x32 (the model's training scale)" in n for n in res["notes"])
+    assert "beyond the trained range" not in capsys.readouterr().err
+    assert main(args + ["--out", str(tmp_path / "b"), "--size", "96x64"]) == 0
+    assert "1 of 2 frames: raw disparity beyond the trained range" in capsys.readouterr().err
+    res = json.loads((tmp_path / "b" / "metrics.json").read_text())
+    assert any("above the model's trained range 0-6 px" in n for n in res["notes"])

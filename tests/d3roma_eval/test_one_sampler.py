@@ -119,9 +119,9 @@ def test_latent_run_trains_evaluates_and_infers(tmp_path, shards, rs_text):
     assert infer_main(["--ckpt", str(run), "--left", str(tmp_path / "ir_l.png"), "--right",
                        str(tmp_path / "ir_r.png"), "--raw", str(tmp_path / "depth.png"),
                        "--intrinsics", str(tmp_path / "cam.txt"), "--out", str(out),
-                       "--size", "64x48", "--steps", "2", "--samples", "2"]) == 0
+                       "--steps", "2", "--samples", "2"]) == 0
     depth = read_exr(out / "depth.exr")
     assert depth.shape == (48, 64) and np.isfinite(depth).all() and (depth > 0).any()
     info = json.loads((out / "infer.json").read_text())
-    assert info["guidance"] == "stereo"
+    assert info["model_size"] == [64, 48] and info["guidance"] == "stereo"  # training scale
     assert read_exr(out / "uncertainty.exr").min() >= 0

@@ -265,3 +265,29 @@ def test_pixel_pretrained_widens_conv_in(tmp_path):
     x = torch.randn(1, 2, 8, 8)
     torch.testing.assert_close(wide.conv_in(x.repeat(1, 2, 1, 1)), small.conv_in(x),
                                rtol=1e-4, atol=1e-5)
+
+
+def test_start_prints_seconds_per_step_and_eta(tmp_path, data, capsys):
+    args = ["--data", str(data / "shards"), "--out", str(tmp_path / "run"), "--preset", "tiny",
+            "--crop", "32x24", "--batch-size", "2", "--num-workers", "0", "--max-steps", "4",
+            "--val-every", "0", "--max-disp", "16", "--no-progress"]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    line = next(x for x in out.splitlines() if "s/step" in x)
+    print(line)
+    assert "mean of 2 step(s) after the first" in line and "ETA for --max-steps 4" in line
+    assert float(line.split("d3roma-train: ")[1].split(" s/step")[0]) > 0
+    assert "sized for a GPU" not in out
+    cfg = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert cfg["data"]["frame_size"] == [64, 48]  # the training scale, for eval / infer
+
+
+def test_gpu_sized_preset_on_cpu_is_named_with_the_presets_that_fit(tmp_path, data, capsys):
+    args = ["--data", str(data / "shards"), "--out", str(tmp_path / "run"), "--preset", "small",
+            "--crop", "32x24", "--batch-size", "1", "--num-workers", "0", "--max-steps", "1",
+            "--val-every", "0", "--max-disp", "16", "--no-progress"]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "preset 'small' is sized for a GPU and this run is on the CPU" in out, out
+    assert "presets that fit a CPU: cpu, tiny" in out
+    assert "s/step (the first step, warm-up included); ETA for --max-steps 1" in out
