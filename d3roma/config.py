@@ -190,6 +190,12 @@ class TrainConfig:
     """Optimiser steps to train."""
     mixed_precision: str = "no"
     """Accelerate mixed precision: ``no``, ``fp16``, ``bf16``."""
+    channels_last: bool = False
+    """Keep the UNet in channels-last memory format (faster convolutions on recent GPUs,
+    notably with bf16; same numbers up to rounding)."""
+    time_budget: float = 0.0
+    """Stop training after this many seconds (checkpoint, validation and final export at the
+    step reached, as at ``max_steps``); 0 = no limit."""
     save_every: int = 1000
     """Save a resumable checkpoint every N optimiser steps (and at the end)."""
     val_every: int = 1000
@@ -285,6 +291,8 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     for name, val in positive.items():
         if val <= 0:
             raise ConfigError(f"{name}: must be > 0, got {val}")
+    if cfg.time_budget < 0:
+        raise ConfigError(f"--time-budget: must be >= 0 seconds, got {cfg.time_budget}")
     if not o.lr > 0:
         raise ConfigError(f"--lr: must be > 0, got {o.lr}")
     if d.max_disp <= 0:

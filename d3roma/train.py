@@ -33,7 +33,7 @@ from hiss_gen.errors import ConfigError, HissError
 
 #: Options that may change when resuming (everything else must match the saved config).
 RESUME_MUTABLE = {"max_steps", "save_every", "val_every", "log_every", "keep_checkpoints",
-                  "val_max_frames"}
+                  "val_max_frames", "time_budget", "channels_last"}
 #: Presets sized for a GPU, and those a CPU trains in reasonable time.
 GPU_PRESETS = ("d3roma-pixel", "small")
 CPU_PRESETS = ("cpu", "tiny")
@@ -85,6 +85,10 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--seed", type=int)
     g.add_argument("--max-steps", type=int)
     g.add_argument("--mixed-precision", help=f"one of {', '.join(MIXED_PRECISION)}")
+    g.add_argument("--channels-last", action="store_true", default=None,
+                   help="UNet in channels-last memory format (GPU speed-up)")
+    g.add_argument("--time-budget", type=float, metavar="SECONDS",
+                   help="stop after this many seconds of training, exported as at --max-steps")
     g.add_argument("--save-every", type=int)
     g.add_argument("--val-every", type=int)
     g.add_argument("--log-every", type=int)
@@ -135,6 +139,7 @@ def build_parser() -> argparse.ArgumentParser:
 _FIELDS = {
     "seed": (None, "seed"), "max_steps": (None, "max_steps"), "cond": (None, "cond"),
     "mixed_precision": (None, "mixed_precision"), "save_every": (None, "save_every"),
+    "channels_last": (None, "channels_last"), "time_budget": (None, "time_budget"),
     "val_every": (None, "val_every"), "log_every": (None, "log_every"),
     "keep_checkpoints": (None, "keep_checkpoints"),
     "val_data": ("data", "val_path"), "val_split": ("data", "val_split"),
@@ -445,6 +450,8 @@ def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
 
         codec = LatentCodec(cfg.model.pretrained_dir, device=device)
     unet = build_unet(cfg.model, cfg.cond)
+    if cfg.channels_last:
+        unet = unet.to(memory_format=torch.channels_last)
     scheduler = make_scheduler(cfg.diffusion, latent=cfg.model.latent)
     n_params = count_parameters(unet)
     ema = _EMA(unet, o.ema_decay) if o.ema else None
@@ -515,6 +522,7 @@ def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
     micro_losses: list[float] = []
     t0 = time.time()
     t_first = None  # end of the first step (it carries the warm-up; later steps are timed)
+    out_of_time = False
     while step < cfg.max_steps:
         micro = step * o.grad_accum + len(micro_losses)
         src_idx, batch = next(batches)
@@ -560,14 +568,20 @@ def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
         if done == min(TIMED_STEPS, cfg.max_steps - start_step) and acc.is_main_process:
             per = (time.time() - t_first) / (done - 1) if done > 1 else time.time() - t0
             bar.write(timing_line(per, done - 1, step, cfg.max_steps))
-        if step % cfg.log_every == 0 or step == cfg.max_steps:
+        if cfg.time_budget > 0:  # every rank stops at the same step (the slowest one's clock)
+            over = float(time.time() - t0 >= cfg.time_budget)
+            out_of_time = acc.reduce(torch.tensor(over, device=device), "max").item() > 0
+        final = step == cfg.max_steps or out_of_time
+        if out_of_time and step < cfg.max_steps:
+            bar.write(f"d3roma-train: --time-budget {cfg.time_budget:g} s reached at step {step}")
+        if step % cfg.log_every == 0 or final:
             mean_loss = acc.reduce(torch.tensor(step_loss, device=device), "mean").item()
             el = time.time() - t0
             acc.log({"train/loss": mean_loss, "train/lr": optimizer.param_groups[0]["lr"],
                      "train/samples_per_s": (step - start_step) * o.grad_accum * d.batch_size
                      * world / max(el, 1e-9), "train/source": src_idx}, step=step)
         if cfg.val_every > 0 and val_samples and (step % cfg.val_every == 0 or
-                                                  step == cfg.max_steps):
+                                                  final):
             if acc.is_main_process:
                 model = ema.model if ema is not None else acc.unwrap_model(unet)
                 v = validate_epe(model, scheduler, cfg, val_samples, device, codec=codec)
@@ -580,12 +594,12 @@ def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
                           f"raw on its valid pixels {v['raw_epe_raw_valid']:.3f}), bad3 {v['bad3']:.3f}")
             acc.wait_for_everyone()
         interrupted = stop_after is not None and step - start_step >= stop_after
-        if step % cfg.save_every == 0 or step == cfg.max_steps or interrupted:
+        if step % cfg.save_every == 0 or final or interrupted:
             checkpoint(step)
-        if interrupted:
+        if interrupted or out_of_time:
             break
     bar.close()
-    if step >= cfg.max_steps and acc.is_main_process:
+    if (step >= cfg.max_steps or out_of_time) and acc.is_main_process:
         export = ema.model if ema is not None else acc.unwrap_model(unet)
         save_run(out, export, scheduler, cfg, step=step,
                  vae=codec.vae if codec is not None else None)

@@ -291,3 +291,12 @@ def test_gpu_sized_preset_on_cpu_is_named_with_the_presets_that_fit(tmp_path, da
     assert "preset 'small' is sized for a GPU and this run is on the CPU" in out, out
     assert "presets that fit a CPU: cpu, tiny" in out
     assert "s/step (the first step, warm-up included); ETA for --max-steps 1" in out
+
+
+def test_time_budget_stops_and_exports_with_channels_last(tmp_path, data):
+    cfg = tiny_cfg(tmp_path / "run", data / "shards", max_steps=10_000, time_budget=1e-6,
+                   channels_last=True, val_every=5000, data__val_split="val")
+    s = train(cfg, progress=False)
+    assert s["step"] == 1 and s["val"] and s["val"][-1]["step"] == 1  # validated at the stop
+    assert read_meta(tmp_path / "run")["step"] == 1  # final export at the step reached
+    assert list_checkpoints(tmp_path / "run")
