@@ -1,0 +1,73 @@
+#!/usr/bin/env bash
+# Issue 14 (part 6): the GPU proof in one command, sized for <= 9 minutes on one H100 including
+# start-up. Trains the `small` preset (bf16, channels-last, the loader fed from pre-rendered
+# shards carried with the tree) for PROOF_TRAIN_SECONDS on generated HISS-style data, evaluates
+# on the held-out test scenes (per-class table with the raw SGBM row, without and with stereo
+# guidance) and times inference at 640x360, 10 DDPM steps, without and with guidance.
+#
+#   bash bench/proof_gpu.sh prerender      # beforehand, on any machine (CPU): render + slim the
+#                                          # shards into $PROOF_SHARDS (not on the GPU's clock)
+#   bash bench/proof_gpu.sh [OUT]          # on the GPU machine (carry bench/data/proof_gpu)
+#   PROOF_DRY=1 bash bench/proof_gpu.sh [OUT]   # CPU dry run: tiny synthetic shards, 2 steps,
+#                                          # small sizes; the same commands end to end
+#
+# Environment: PYTHON (default python), PROOF_SHARDS (default bench/data/proof_gpu/shards),
+# PROOF_TRAIN_SECONDS (default 300), PROOF_DEVICE (default cuda; cpu when PROOF_DRY=1).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PY=${PYTHON:-python}
+SHARDS=${PROOF_SHARDS:-bench/data/proof_gpu/shards}
+
+if [[ "${1:-}" == "prerender" ]]; then
+  # 40 scenes x 2 views at 320x180 (scenes split train / val / test by scene), then only the
+  # members training and evaluation read: about 0.5 MiB a frame, well inside a 64 MiB carry.
+  TMP=${PROOF_RENDER_TMP:-$(mktemp -d)}
+  $PY -m hiss_gen.cli.main render --scenes "${PROOF_SCENES:-40}" --views-per-scene 2 \
+    --resolution 320x180 --seed 140 --layout shards --workers "${PROOF_WORKERS:-2}" --out "$TMP"
+  $PY bench/proof_gpu.py slim "$TMP/shards" "$SHARDS"
+  du -sh "$SHARDS"
+  exit 0
+fi
+
+OUT=${1:-/tmp/hiss_proof_gpu}
+mkdir -p "$OUT"
+t_start=$(date +%s)
+if [[ "${PROOF_DRY:-0}" == "1" ]]; then
+  DEV=${PROOF_DEVICE:-cpu}
+  SHARDS="$OUT/shards"
+  rm -rf "$SHARDS" "$OUT/run"
+  $PY bench/proof_gpu.py synthetic "$SHARDS" --size 64x48
+  TRAIN=(--preset tiny --crop 32x24 --batch-size 2 --num-workers 0 --max-steps 2
+         --max-disp 16 --val-every 2 --val-steps 2 --val-max-frames 2 --save-every 2)
+  EVAL=(--steps 2)
+  LAT=(--size 64x36 --steps 2 --repeats 1)
+else
+  DEV=${PROOF_DEVICE:-cuda}
+  if ! ls "$SHARDS"/test-*.tar >/dev/null 2>&1; then
+    echo "proof_gpu.sh: no pre-rendered shards in $SHARDS (train/val/test-*.tar); run" \
+         "'bash bench/proof_gpu.sh prerender' first and carry bench/data/proof_gpu" >&2
+    exit 2
+  fi
+  # small preset (8.7 M params), the paper's x0 / cosine / 128 steps / pyramid-noise defaults;
+  # the time budget, not the step count, bounds the run (validation + export at the stop)
+  TRAIN=(--preset small --crop 320x176 --batch-size 24 --num-workers 6 --max-steps 100000
+         --time-budget "${PROOF_TRAIN_SECONDS:-300}" --lr 3e-4 --max-disp 64
+         --val-every 1000 --val-steps 10 --val-max-frames 8 --save-every 100000)
+  EVAL=(--steps 10)
+  LAT=(--size 640x360 --steps 10 --repeats 5)
+fi
+
+echo "== train ($DEV)"
+if [[ "$DEV" == cpu* ]]; then export ACCELERATE_USE_CPU=true; fi
+$PY -m d3roma.train --data "$SHARDS" --split train --val-data "$SHARDS" --val-split val \
+  --out "$OUT/run" --mixed-precision bf16 --channels-last --no-progress "${TRAIN[@]}"
+
+echo "== evaluate held-out test scenes"
+$PY -m d3roma.evaluate --ckpt "$OUT/run" --data "$SHARDS" --split test --guidance none,stereo \
+  --device "$DEV" --out "$OUT/eval_test" --quiet "${EVAL[@]}"
+
+echo "== inference latency"
+$PY bench/proof_gpu.py latency --ckpt "$OUT/run" --data "$SHARDS" --device "$DEV" \
+  --out "$OUT/latency.json" "${LAT[@]}"
+
+echo "== proof_gpu.sh: done in $(( $(date +%s) - t_start )) s; results in $OUT"
