@@ -20,7 +20,9 @@ SHARDS=${PROOF_SHARDS:-bench/data/proof_gpu/shards}
 
 if [[ "${1:-}" == "prerender" ]]; then
   # 40 scenes x 2 views at 320x180 (scenes split train / val / test by scene), then only the
-  # members training and evaluation read: about 0.5 MiB a frame, well inside a 64 MiB carry.
+  # members training and evaluation read. Measured on a 2-core CPU: 2 scenes x 2 views in 27 s,
+  # 3.1 MiB of shards slimmed to 1.2 MiB (0.3 MiB a frame), so 80 frames are about 25 MiB,
+  # inside the 64 MiB a run can carry; the 40 scenes take roughly 10 minutes there.
   TMP=${PROOF_RENDER_TMP:-$(mktemp -d)}
   $PY -m hiss_gen.cli.main render --scenes "${PROOF_SCENES:-40}" --views-per-scene 2 \
     --resolution 320x180 --seed 140 --layout shards --workers "${PROOF_WORKERS:-2}" --out "$TMP"
@@ -49,9 +51,10 @@ else
     exit 2
   fi
   # small preset (8.7 M params), the paper's x0 / cosine / 128 steps / pyramid-noise defaults;
+  # max-disp 80: tabletop views at 320x180 reach about 62 px of GT disparity;
   # the time budget, not the step count, bounds the run (validation + export at the stop)
   TRAIN=(--preset small --crop 320x176 --batch-size 24 --num-workers 6 --max-steps 100000
-         --time-budget "${PROOF_TRAIN_SECONDS:-300}" --lr 3e-4 --max-disp 64
+         --time-budget "${PROOF_TRAIN_SECONDS:-300}" --lr 3e-4 --max-disp 80
          --val-every 1000 --val-steps 10 --val-max-frames 8 --save-every 100000)
   EVAL=(--steps 10)
   LAT=(--size 640x360 --steps 10 --repeats 5)
