@@ -14,7 +14,6 @@ warm-up call each; it prints the median and best of ``--repeats`` in ms.
 from __future__ import annotations
 
 import argparse
-import io
 import json
 import sys
 import tarfile
@@ -72,7 +71,7 @@ def latency(args) -> dict:
     sync = torch.cuda.synchronize if dev.type == "cuda" else (lambda: None)
     rows = {}
     for g in ("none", "stereo"):
-        def call():
+        def call(g=g):
             gen = torch.Generator(device=dev).manual_seed(0)
             return pipe(left=fr["left"], right=fr["right"], raw=fr["raw"],
                         num_inference_steps=args.steps, guidance=g, generator=gen)

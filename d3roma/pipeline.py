@@ -232,7 +232,7 @@ class D3RoMaPipeline:
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def from_config(cls, unet, scheduler, cfg, codec=None) -> "D3RoMaPipeline":
+    def from_config(cls, unet, scheduler, cfg, codec=None) -> D3RoMaPipeline:
         """The pipeline of a :class:`d3roma.config.TrainConfig` (conditioning, normalisation,
         noise) around ``unet`` / ``scheduler``: what :meth:`from_run` and training-time
         validation build, so both sample the same way."""

@@ -122,7 +122,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "d3roma-eval and d3roma-infer sample it like pixel models")
     g.add_argument("--timesteps", type=int)
     g.add_argument("--prediction-type", help=f"one of {', '.join(PREDICTION_TYPES)}")
-    g.add_argument("--noise", help=f"one of {', '.join(NOISE_TYPES)}")
+    g.add_argument("--noise", help=f"one of {', '.join(NOISE_TYPES)} (default pyramid: "
+                   "multi-resolution noise, as the paper)")
     g.add_argument("--loss", help=f"one of {', '.join(LOSS_TYPES)}")
     g.add_argument("--val-steps", type=int, help="DDPM steps of the validation sampler")
     g.add_argument("--lr", type=float)
@@ -303,9 +304,10 @@ def validate_epe(unet, scheduler, cfg: TrainConfig, samples: list[dict], device,
     unet.eval()
     for n, smp in enumerate(samples):
         b = {k: v[None].to(device) if hasattr(v, "to") else v for k, v in smp.items()}
-        img = lambda k: (b[k] + 1.0) / 2.0 if k in b else None  # noqa: E731  [-1, 1] -> [0, 1]
+        img = {k: (b[k] + 1.0) / 2.0 for k in ("left", "right", "rgb") if k in b}  # -> [0, 1]
         gen = torch.Generator(device=device).manual_seed(cfg.seed + n)
-        out = pipe(left=img("left"), right=img("right"), raw=b["raw_px"], rgb=img("rgb"),
+        out = pipe(left=img.get("left"), right=img.get("right"), raw=b["raw_px"],
+                   rgb=img.get("rgb"),
                    num_inference_steps=cfg.diffusion.val_inference_steps, scheduler="ddpm",
                    guidance="none", generator=gen)
         valid = b["valid"]
@@ -374,7 +376,7 @@ def _latest_checkpoint(out: Path, resume: str) -> Path:
 
 
 def _duration(seconds: float) -> str:
-    s = int(round(seconds))
+    s = round(seconds)
     if s < 120:
         return f"{seconds:.0f} s"
     if s < 7200:
