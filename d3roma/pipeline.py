@@ -192,7 +192,8 @@ def _from_x0_eps(x0, eps, abar, kind):
 
 
 class D3RoMaPipeline:
-    """Disparity sampler around a trained UNet (pixel space) and its training scheduler.
+    """Disparity sampler around a trained UNet (pixel space, or latent with ``codec``) and its
+    training scheduler.
 
     unet       : diffusers ``UNet2DModel`` with ``in_channels = 1 + condition channels``.
     scheduler  : the training ``DDPMScheduler`` (its config seeds every sampler).

@@ -381,7 +381,9 @@ def _duration(seconds: float) -> str:
         return f"{seconds:.0f} s"
     if s < 7200:
         return f"{s // 60} min"
-    return f"{s // 3600} h {s % 3600 // 60:02d} min"
+    if s < 172800:
+        return f"{s // 3600} h {s % 3600 // 60:02d} min"
+    return f"{s / 86400:.1f} days"
 
 
 def device_warning(cfg: TrainConfig, device) -> str | None:

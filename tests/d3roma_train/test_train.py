@@ -300,3 +300,13 @@ def test_time_budget_stops_and_exports_with_channels_last(tmp_path, data):
     assert s["step"] == 1 and s["val"] and s["val"][-1]["step"] == 1  # validated at the stop
     assert read_meta(tmp_path / "run")["step"] == 1  # final export at the step reached
     assert list_checkpoints(tmp_path / "run")
+
+
+def test_timing_line_reads_like_the_wait():
+    from d3roma.train import timing_line
+
+    # d3roma-pixel on this CPU (44 s a step at batch 1) against the default 100,000 steps
+    assert timing_line(44.4, 2, 3, 100_000).endswith("ETA for --max-steps 100000: 51.4 days "
+                                                     "(99997 steps left)")
+    assert "ETA for --max-steps 4000: 59 min" in timing_line(0.9, 2, 3, 4000)
+    assert "(the first step, warm-up included)" in timing_line(2.0, 0, 1, 1)
