@@ -90,6 +90,10 @@ class DataConfig:
     """Valid GT depth lower bound (m); 0 = from each frame's meta.json camera (HISS: 0.2)."""
     max_depth: float = 0.0
     """Valid GT depth upper bound (m); 0 = from meta.json (HISS: 5.0)."""
+    frame_size: tuple[int, int] | None = None
+    """Recorded by ``d3roma-train`` (not an option): ``(W, H)`` of the first training source's
+    frames after ``resize``, the model's training scale. ``d3roma-infer`` and ``d3roma-eval``
+    sample at this width by default (disparity rescaled with it)."""
 
 
 @dataclass
@@ -139,8 +143,9 @@ class DiffusionConfig:
     """Clip x0 to [-clip_sample_range, clip_sample_range] while sampling (official default)."""
     clip_sample_range: float = 1.0
     """Range of ``clip_sample``."""
-    noise: str = "gaussian"
-    """``gaussian`` or ``pyramid`` (multi-resolution noise, Marigold)."""
+    noise: str = "pyramid"
+    """``pyramid`` (multi-resolution noise as in Marigold; the paper's appendix) or ``gaussian``
+    (standard white noise; the paper's "randn noise" ablation)."""
     pyramid_discount: float = 0.9
     """Pyramid noise: weight ratio between successive (coarser) levels."""
     loss: str = "mse"
@@ -185,6 +190,12 @@ class TrainConfig:
     """Optimiser steps to train."""
     mixed_precision: str = "no"
     """Accelerate mixed precision: ``no``, ``fp16``, ``bf16``."""
+    channels_last: bool = False
+    """Keep the UNet in channels-last memory format (faster convolutions on recent GPUs,
+    notably with bf16; same numbers up to rounding)."""
+    time_budget: float = 0.0
+    """Stop training after this many seconds (checkpoint, validation and final export at the
+    step reached, as at ``max_steps``); 0 = no limit."""
     save_every: int = 1000
     """Save a resumable checkpoint every N optimiser steps (and at the end)."""
     val_every: int = 1000
@@ -299,6 +310,8 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     for name, val in positive.items():
         if val <= 0:
             raise ConfigError(f"{name}: must be > 0, got {val}")
+    if cfg.time_budget < 0:
+        raise ConfigError(f"--time-budget: must be >= 0 seconds, got {cfg.time_budget}")
     if not o.lr > 0:
         raise ConfigError(f"--lr: must be > 0, got {o.lr}")
     if d.max_disp <= 0:

@@ -33,7 +33,12 @@ from hiss_gen.errors import ConfigError, HissError
 
 #: Options that may change when resuming (everything else must match the saved config).
 RESUME_MUTABLE = {"max_steps", "save_every", "val_every", "log_every", "keep_checkpoints",
-                  "val_max_frames"}
+                  "val_max_frames", "time_budget", "channels_last"}
+#: Presets sized for a GPU, and those a CPU trains in reasonable time.
+GPU_PRESETS = ("d3roma-pixel", "small")
+CPU_PRESETS = ("cpu", "tiny")
+#: Optimiser steps timed at the start of a run for the seconds-per-step / ETA line.
+TIMED_STEPS = 3
 
 
 # ------------------------------------------------------------------------------------------ CLI
@@ -80,6 +85,10 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--seed", type=int)
     g.add_argument("--max-steps", type=int)
     g.add_argument("--mixed-precision", help=f"one of {', '.join(MIXED_PRECISION)}")
+    g.add_argument("--channels-last", action="store_true", default=None,
+                   help="UNet in channels-last memory format (GPU speed-up)")
+    g.add_argument("--time-budget", type=float, metavar="SECONDS",
+                   help="stop after this many seconds of training, exported as at --max-steps")
     g.add_argument("--save-every", type=int)
     g.add_argument("--val-every", type=int)
     g.add_argument("--log-every", type=int)
@@ -109,10 +118,12 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--max-depth", type=float)
     g = p.add_argument_group("model / diffusion / optimiser")
     g.add_argument("--pretrained", help="local folder with unet/ (and vae/): widen conv_in")
-    g.add_argument("--latent", action="store_true", default=None, help="latent variant (needs vae/)")
+    g.add_argument("--latent", action="store_true", default=None, help="latent variant: --pretrained holds a diffusers vae/ and unet/ (UNet2DConditionModel); "
+                        "d3roma-eval and d3roma-infer sample it like pixel models")
     g.add_argument("--timesteps", type=int)
     g.add_argument("--prediction-type", help=f"one of {', '.join(PREDICTION_TYPES)}")
-    g.add_argument("--noise", help=f"one of {', '.join(NOISE_TYPES)}")
+    g.add_argument("--noise", help=f"one of {', '.join(NOISE_TYPES)} (default pyramid: "
+                   "multi-resolution noise, as the paper)")
     g.add_argument("--loss", help=f"one of {', '.join(LOSS_TYPES)}")
     g.add_argument("--val-steps", type=int, help="DDPM steps of the validation sampler")
     g.add_argument("--lr", type=float)
@@ -129,6 +140,7 @@ def build_parser() -> argparse.ArgumentParser:
 _FIELDS = {
     "seed": (None, "seed"), "max_steps": (None, "max_steps"), "cond": (None, "cond"),
     "mixed_precision": (None, "mixed_precision"), "save_every": (None, "save_every"),
+    "channels_last": (None, "channels_last"), "time_budget": (None, "time_budget"),
     "val_every": (None, "val_every"), "log_every": (None, "log_every"),
     "keep_checkpoints": (None, "keep_checkpoints"),
     "val_data": ("data", "val_path"), "val_split": ("data", "val_split"),
@@ -218,7 +230,7 @@ def preflight(cfg: TrainConfig, sources) -> None:
     from d3roma.data.frames import ShardFrames, check_members
 
     need_rgb = "rgb" in cond_keys(cfg.cond)
-    for sc, src in zip(cfg.data.sources, sources):
+    for i, (sc, src) in enumerate(zip(cfg.data.sources, sources)):
         if isinstance(src, ShardFrames):
             first = None
             for sh in src.shards:
@@ -236,6 +248,8 @@ def preflight(cfg: TrainConfig, sources) -> None:
         h, w = frame["left"].shape[:2]
         if cfg.data.resize:
             w, h = cfg.data.resize
+        if i == 0 and cfg.data.frame_size is None:
+            cfg.data.frame_size = (int(w), int(h))  # the training scale, saved with the config
         cw, ch = cfg.data.crop
         if cw > w or ch > h:
             raise ConfigError(f"--crop {cw}x{ch} is larger than the {w}x{h} images of --data "
@@ -272,40 +286,34 @@ def _torch():
 
 def validate_epe(unet, scheduler, cfg: TrainConfig, samples: list[dict], device, *,
                  codec=None) -> dict:
-    """Validation on ``samples``: unguided DDPM with ``val_inference_steps`` steps (seeded), EPE
-    (px) over valid GT pixels, and the raw disparity's EPE over the same pixels (holes count as
-    0 px) and over raw-valid pixels only. The ``rgb`` mode is scale-and-shift aligned first."""
+    """Validation on ``samples`` through the same sampler as ``d3roma-eval`` / ``d3roma-infer``
+    (:class:`d3roma.pipeline.D3RoMaPipeline`): unguided DDPM with ``val_inference_steps`` steps,
+    frame ``n`` seeded ``cfg.seed + n`` (as ``d3roma-eval --seed SEED`` seeds its frame ``n``).
+    EPE (px) over valid GT pixels (per frame in ``per_frame``, and the mean over frames), and the
+    raw disparity's EPE over the same pixels (holes count as 0 px) and over raw-valid pixels
+    only. Models without a metric output (``rgb``, minmax on the GT range) are scale-and-shift
+    aligned first, as in ``d3roma-eval``."""
     torch = _torch()
-    from torch.utils.data import default_collate
 
-    from d3roma.conditioning import build_condition, needs_scale_shift
-    from d3roma.diffusion import ddpm_sample, endpoint_error
-    from d3roma.normalize import denormalize_disp
+    from d3roma.diffusion import endpoint_error
+    from d3roma.pipeline import D3RoMaPipeline
 
-    d = cfg.data
-    gen = torch.Generator(device=device).manual_seed(cfg.seed + 12345)
+    pipe = D3RoMaPipeline.from_config(unet, scheduler, cfg, codec=codec)
     epe, raw_all, raw_valid, bad3 = [], [], [], []
     was_training = unet.training
     unet.eval()
-    for i in range(0, len(samples), d.batch_size):
-        b = default_collate(samples[i:i + d.batch_size])
-        b = {k: v.to(device) if hasattr(v, "to") else v for k, v in b.items()}
-        cond = build_condition(b, cfg.cond)
-        if codec is not None:
-            lat_cond = codec.encode_cond(b, cfg.cond)
-            shape = (cond.shape[0], codec.latent_channels, *lat_cond.shape[-2:])
-            x0 = codec.decode(ddpm_sample(unet, lat_cond, scheduler, shape=shape, generator=gen,
-                                          steps=cfg.diffusion.val_inference_steps,
-                                          noise_cfg=cfg.diffusion), b["disp"].shape[-2:])
-        else:
-            x0 = ddpm_sample(unet, cond, scheduler, steps=cfg.diffusion.val_inference_steps,
-                             generator=gen, noise_cfg=cfg.diffusion)
+    for n, smp in enumerate(samples):
+        b = {k: v[None].to(device) if hasattr(v, "to") else v for k, v in smp.items()}
+        img = {k: (b[k] + 1.0) / 2.0 for k in ("left", "right", "rgb") if k in b}  # -> [0, 1]
+        gen = torch.Generator(device=device).manual_seed(cfg.seed + n)
+        out = pipe(left=img.get("left"), right=img.get("right"), raw=b["raw_px"],
+                   rgb=img.get("rgb"),
+                   num_inference_steps=cfg.diffusion.val_inference_steps, scheduler="ddpm",
+                   guidance="none", generator=gen)
         valid = b["valid"]
-        if needs_scale_shift(cfg.cond):
-            pred = _align_scale_shift(x0, b["disp_px"], valid)
-        else:
-            pred = denormalize_disp(x0, d.norm, max_disp=d.max_disp, lo=b["norm_lo"],
-                                    hi=b["norm_hi"])
+        pred = out.disparity
+        if out.needs_alignment:
+            pred = _align_scale_shift(pred, b["disp_px"], valid)
         epe.append(endpoint_error(pred, b["disp_px"], valid))
         raw_all.append(endpoint_error(b["raw_px"], b["disp_px"], valid))
         raw_valid.append(endpoint_error(b["raw_px"], b["disp_px"], valid & b["raw_valid"]))
@@ -314,7 +322,9 @@ def validate_epe(unet, scheduler, cfg: TrainConfig, samples: list[dict], device,
     unet.train(was_training)
     cat = lambda xs: torch.cat(xs).nanmean().item()  # noqa: E731
     return {"epe": cat(epe), "raw_epe": cat(raw_all), "raw_epe_raw_valid": cat(raw_valid),
-            "bad3": cat(bad3), "frames": len(samples)}
+            "bad3": cat(bad3), "frames": len(samples),
+            "per_frame": [{"key": smp["key"], "epe": float(e)} for smp, e in
+                          zip(samples, torch.cat(epe).tolist())]}
 
 
 def _align_scale_shift(x, gt, valid):
@@ -392,6 +402,36 @@ def check_state_files(state_dir: Path, rank: int = 0) -> None:
                               "earlier checkpoint (--resume PATH) or start a new --out")
 
 
+def _duration(seconds: float) -> str:
+    s = round(seconds)
+    if s < 120:
+        return f"{seconds:.0f} s"
+    if s < 7200:
+        return f"{s // 60} min"
+    if s < 172800:
+        return f"{s // 3600} h {s % 3600 // 60:02d} min"
+    return f"{s / 86400:.1f} days"
+
+
+def device_warning(cfg: TrainConfig, device) -> str | None:
+    """A warning when a GPU-sized preset is about to train on a CPU (None otherwise)."""
+    if str(getattr(device, "type", device)) != "cpu" or cfg.model.preset not in GPU_PRESETS:
+        return None
+    return (f"warning: preset {cfg.model.preset!r} is sized for a GPU and this run is on the CPU, "
+            "where one step can take minutes (d3roma-pixel: about 17 s per 320x256 sample on 2 "
+            f"cores); presets that fit a CPU: {', '.join(CPU_PRESETS)} (--preset cpu)")
+
+
+def timing_line(per_step: float, timed: int, step: int, max_steps: int) -> str:
+    """``d3roma-train: X s/step (...); ETA for --max-steps N: ...``; ``timed``: how many steps
+    the figure averages (0: the first step alone, warm-up included)."""
+    left = max(0, max_steps - step)
+    how = (f"mean of {timed} step(s) after the first" if timed else
+           "the first step, warm-up included")
+    return (f"d3roma-train: {per_step:.3g} s/step ({how}); ETA for --max-steps {max_steps}: "
+            f"{_duration(per_step * left)} ({left} steps left)")
+
+
 def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
           record: bool = False, stop_after: int | None = None) -> dict:
     """Run training for ``cfg`` (validated). Returns a summary dict: ``step``, ``losses``
@@ -443,7 +483,9 @@ def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
 
         codec = LatentCodec(cfg.model.pretrained_dir, device=device)
     unet = build_unet(cfg.model, cfg.cond)
-    scheduler = make_scheduler(cfg.diffusion)
+    if cfg.channels_last:
+        unet = unet.to(memory_format=torch.channels_last)
+    scheduler = make_scheduler(cfg.diffusion, latent=cfg.model.latent)
     n_params = count_parameters(unet)
     ema = _EMA(unet, o.ema_decay) if o.ema else None
     optimizer = torch.optim.AdamW(unet.parameters(), lr=o.lr, betas=tuple(o.adam_betas),
@@ -480,7 +522,13 @@ def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
         acc.init_trackers("d3roma", config=_flat_hparams(cfg))
         acc.print(f"d3roma-train: {cfg.model.preset} ({n_params / 1e6:.2f} M params), cond "
                   f"{cfg.cond}, {len(sources)} source(s), {len(val_samples)} val frames, "
-                  f"start step {step}, world {world}")
+                  f"start step {step}, world {world}, device {device}")
+        warn = device_warning(cfg, device)
+        if warn:
+            acc.print(warn)
+        if step < cfg.max_steps:
+            acc.print(f"d3roma-train: timing the first {min(TIMED_STEPS, cfg.max_steps - step)} "
+                      "step(s) ...")
 
     def checkpoint(step_now: int) -> None:
         ck = out / "checkpoints" / f"step-{step_now:08d}"
@@ -512,6 +560,8 @@ def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
     unet.train()
     micro_losses: list[float] = []
     t0 = time.time()
+    t_first = None  # end of the first step (it carries the warm-up; later steps are timed)
+    out_of_time = False
     while step < cfg.max_steps:
         micro = step * o.grad_accum + len(micro_losses)
         src_idx, batch = next(batches)
@@ -551,31 +601,44 @@ def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
             ema.update(acc.unwrap_model(unet))
         bar.update(1)
         bar.set_postfix(loss=f"{step_loss:.4f}", src=src_idx)
-        if step % cfg.log_every == 0 or step == cfg.max_steps:
+        done = step - start_step
+        if done == 1:
+            t_first = time.time()
+        if done == min(TIMED_STEPS, cfg.max_steps - start_step) and acc.is_main_process:
+            per = (time.time() - t_first) / (done - 1) if done > 1 else time.time() - t0
+            bar.write(timing_line(per, done - 1, step, cfg.max_steps))
+        if cfg.time_budget > 0:  # every rank stops at the same step (the slowest one's clock)
+            over = float(time.time() - t0 >= cfg.time_budget)
+            out_of_time = acc.reduce(torch.tensor(over, device=device), "max").item() > 0
+        final = step == cfg.max_steps or out_of_time
+        if out_of_time and step < cfg.max_steps:
+            bar.write(f"d3roma-train: --time-budget {cfg.time_budget:g} s reached at step {step}")
+        if step % cfg.log_every == 0 or final:
             mean_loss = acc.reduce(torch.tensor(step_loss, device=device), "mean").item()
             el = time.time() - t0
             acc.log({"train/loss": mean_loss, "train/lr": optimizer.param_groups[0]["lr"],
                      "train/samples_per_s": (step - start_step) * o.grad_accum * d.batch_size
                      * world / max(el, 1e-9), "train/source": src_idx}, step=step)
         if cfg.val_every > 0 and val_samples and (step % cfg.val_every == 0 or
-                                                  step == cfg.max_steps):
+                                                  final):
             if acc.is_main_process:
                 model = ema.model if ema is not None else acc.unwrap_model(unet)
                 v = validate_epe(model, scheduler, cfg, val_samples, device, codec=codec)
                 v["step"] = step
                 vals.append(v)
-                acc.log({f"val/{k}": x for k, x in v.items() if k not in ("step", "frames")},
+                acc.log({f"val/{k}": x for k, x in v.items()
+                         if k not in ("step", "frames", "per_frame")},
                         step=step)
                 bar.write(f"step {step}: val EPE {v['epe']:.3f} px (raw {v['raw_epe']:.3f}, "
                           f"raw on its valid pixels {v['raw_epe_raw_valid']:.3f}), bad3 {v['bad3']:.3f}")
             acc.wait_for_everyone()
         interrupted = stop_after is not None and step - start_step >= stop_after
-        if step % cfg.save_every == 0 or step == cfg.max_steps or interrupted:
+        if step % cfg.save_every == 0 or final or interrupted:
             checkpoint(step)
-        if interrupted:
+        if interrupted or out_of_time:
             break
     bar.close()
-    if step >= cfg.max_steps and acc.is_main_process:
+    if (step >= cfg.max_steps or out_of_time) and acc.is_main_process:
         export = ema.model if ema is not None else acc.unwrap_model(unet)
         save_run(out, export, scheduler, cfg, step=step,
                  vae=codec.vae if codec is not None else None)
