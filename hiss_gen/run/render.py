@@ -21,7 +21,7 @@ import numpy as np
 from pydantic import (BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, field_validator,
                       model_validator)
 
-from hiss_gen.errors import ConfigError
+from hiss_gen.errors import ConfigError, HissError
 from hiss_gen.spec.views import (VIEW_PROFILES, DistanceRange, ElevationRange, ViewDistribution,
                                  ViewOverrides)
 
@@ -116,7 +116,26 @@ class RenderJobConfig(BaseModel):
         d = self.hashed_fields()
         if self.camera.endswith((".yaml", ".yml")) and Path(self.camera).is_file():
             d["camera_file"] = hashlib.sha256(Path(self.camera).read_bytes()).hexdigest()
+        d.update(self._sensor_hash())
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+
+    def _sensor_hash(self) -> dict:
+        """The resolved rig's sensor model (projector, IR imager, matcher) and the bytes of a
+        pattern file: a preset recalibrated in a new release, or an edited pattern PNG, changes
+        the frames, so a resume must not mix them."""
+        from hiss_gen.sensor import get_rig, parse_resolution
+
+        try:
+            rig = get_rig(self.camera, resolution=parse_resolution(self.resolution) if self.resolution else None)
+        except HissError:
+            return {}  # reported where the camera is resolved, before anything is written
+        model = {"projector": rig.projector.model_dump(mode="json"), "ir_model": rig.ir_model.model_dump(mode="json"),
+                 "matcher": rig.matcher.model_dump(mode="json")}
+        out = {"sensor_model": hashlib.sha256(json.dumps(model, sort_keys=True).encode()).hexdigest()[:16]}
+        pat = Path(rig.projector.pattern)
+        if pat.suffix.lower() == ".png" and pat.is_file():
+            out["pattern_file"] = hashlib.sha256(pat.read_bytes()).hexdigest()
+        return out
 
     @field_validator("ir_integrator")
     @classmethod
