@@ -14,6 +14,22 @@ from hiss_gen.spec import (Light, Material, MeshRef, ObjectInstance, Pose, Room,
                            Shape, StereoRig, Texture, View)
 
 
+def ideal_rig(name: str = "d415", resolution=None) -> StereoRig:
+    """A preset's geometry (intrinsics, baseline, offsets) with an idealised sensor: the
+    pattern's design FOV, the default IR imager (no lens blur, modest ambient) and the default
+    matcher, so renderer tests of glass, dots and parity do not move when a preset's sensor model
+    is recalibrated."""
+    import math
+
+    from hiss_gen.sensor import PATTERN_FOV_DEG, get_rig
+    from hiss_gen.spec import IRModel, MatcherConfig
+
+    rig = get_rig(name, resolution=resolution)
+    fov = math.radians(PATTERN_FOV_DEG.get(rig.projector.pattern, 80.0))
+    return rig.model_copy(update={"ir_model": IRModel(), "matcher": MatcherConfig(),
+                                  "projector": rig.projector.model_copy(update={"fov": fov})})
+
+
 def look_at_cv(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
     """(4, 4) float64 camera->world pose with OpenCV axes (+x right, +y down, +z forward)."""
     eye = np.asarray(eye, dtype=np.float64)

@@ -7,8 +7,18 @@ import numpy as np
 import pytest
 
 from hiss_gen.render import RenderSettings
-from hiss_gen.render.testscenes import (clear_glass, count_dots, dot_pattern_png, glass_dot_stats, glass_on_table_scene, ncc,
-                                        pixel_rays, plane_scene, stereo_scene)
+from hiss_gen.render.testscenes import (
+    clear_glass,
+    count_dots,
+    dot_pattern_png,
+    glass_dot_stats,
+    glass_on_table_scene,
+    ideal_rig,
+    ncc,
+    pixel_rays,
+    plane_scene,
+    stereo_scene,
+)
 
 
 def _with_pattern(rig, pattern, x=None):
@@ -46,14 +56,8 @@ def test_projector_orientation_and_fov(renderer, rig64, tmp_path):
 def test_left_right_consistency_and_shared_exposure(renderer, tmp_path):
     """Right IR sampled at (u - d, v) matches left IR at (u, v) on diffuse, non-occluded pixels
     (160x90 with a pattern whose dots are resolved there; sensor noise on)."""
-    from hiss_gen.sensor import get_rig
 
-    from hiss_gen.spec import IRModel
-
-    rig = _with_pattern(get_rig("d415", resolution=(160, 90)), dot_pattern_png(tmp_path / "coarse.png"))
-    # geometry, not appearance: the default imager (no lens blur, modest ambient) keeps dots crisp
-    rig = rig.model_copy(update={"ir_model": IRModel(),
-                             "projector": rig.projector.model_copy(update={"fov": np.radians(80.0)})})
+    rig = _with_pattern(ideal_rig("d415", resolution=(160, 90)), dot_pattern_png(tmp_path / "coarse.png"))
     scene, view = stereo_scene(rig)
     st = RenderSettings(seed=2, spp_ir=16, threads=2)
     out = renderer.render(scene, view, ["gt", "ir"], st, np.random.default_rng(2))
@@ -83,10 +87,9 @@ def test_left_right_consistency_and_shared_exposure(renderer, tmp_path):
 def glass_dots(renderer, tmp_path_factory):
     """Dot densities through a clear glass cup and on the bare table, with ``hiss_ir`` and with
     Mitsuba's plain ``path`` (a coarse test pattern so that dots are resolved at 160x90)."""
-    from hiss_gen.sensor import get_rig
 
     pattern = dot_pattern_png(tmp_path_factory.mktemp("pat") / "coarse.png", spacing=40, radius=7)
-    rig = _with_pattern(get_rig("d415", resolution=(160, 90)), pattern)
+    rig = _with_pattern(ideal_rig("d415", resolution=(160, 90)), pattern)
     scene, view = glass_on_table_scene(rig, glass=clear_glass())
     out = {}
     for integ in ("hiss_ir", "path"):
@@ -117,10 +120,9 @@ def test_dots_reflected_by_metal(renderer, tmp_path):
     """A mirror beside the camera shows the dotted wall it reflects (camera -> metal -> wall ->
     projector), as on a real sensor."""
     from hiss_gen.render.testscenes import diffuse, mirror_metal, pose, rot_z
-    from hiss_gen.sensor import get_rig
     from hiss_gen.spec import MeshRef, ObjectInstance
 
-    rig = _with_pattern(get_rig("d415", resolution=(160, 90)), dot_pattern_png(tmp_path / "coarse.png"))
+    rig = _with_pattern(ideal_rig("d415", resolution=(160, 90)), dot_pattern_png(tmp_path / "coarse.png"))
     scene, view, _, _ = plane_scene(rig, distance=1.2, tilt=0.0, material=diffuse((0.6, 0.6, 0.6), 0.8))
     mirror = ObjectInstance(id=1, name="mirror", family="box", mesh=MeshRef(source="procedural", family="box",
                             params={"sx": 0.005, "sy": 0.5, "sz": 0.5}),

@@ -4,7 +4,13 @@ density test as the Mitsuba backend's), and not without the glass model."""
 import pytest
 
 from hiss_gen.render import RenderSettings
-from hiss_gen.render.testscenes import clear_glass, dot_pattern_png, glass_dot_stats, glass_on_table_scene
+from hiss_gen.render.testscenes import (
+    clear_glass,
+    dot_pattern_png,
+    glass_dot_stats,
+    glass_on_table_scene,
+    ideal_rig,
+)
 
 pytestmark = pytest.mark.blender
 
@@ -18,10 +24,9 @@ def glass_dots(blender, tmp_path_factory):
     """Dot densities through the cup and on the bare table with each IR glass model (Fresnel
     straight-through shadow rays "hiss_ir", MNEE, plain "path"), at 160x90 with a coarse pattern
     whose dots are resolved there."""
-    from hiss_gen.sensor import get_rig
 
     pattern = dot_pattern_png(tmp_path_factory.mktemp("pat") / "coarse.png", spacing=40, radius=7)
-    rig = _with_pattern(get_rig("d415", resolution=(160, 90)), pattern)
+    rig = _with_pattern(ideal_rig("d415", resolution=(160, 90)), pattern)
     scene, view = glass_on_table_scene(rig, glass=clear_glass())
     out = {}
     for integ in ("hiss_ir", "path", "mnee"):
@@ -50,10 +55,9 @@ def test_mnee_refracts_dots_through_solid_glass(blender, tmp_path):
     """Cycles' shadow caustics are on for ``mnee``: behind a solid glass sphere (2 interfaces)
     the IR is several times the plain path tracer's."""
     from hiss_gen.render.testscenes import glass_sphere_on_table_scene
-    from hiss_gen.sensor import get_rig
 
     pattern = dot_pattern_png(tmp_path / "coarse.png", spacing=40, radius=7)
-    rig = _with_pattern(get_rig("d415", resolution=(160, 90)), pattern)
+    rig = _with_pattern(ideal_rig("d415", resolution=(160, 90)), pattern)
     scene, view = glass_sphere_on_table_scene(rig)
     mean = {integ: glass_dot_stats(blender, scene, view, RenderSettings(seed=1, ir_integrator=integ, spp_ir=16,
                                                                         ir_ambient=(0.0, 0.0), threads=2))["mean_glass"]

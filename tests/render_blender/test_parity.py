@@ -9,7 +9,14 @@ import numpy as np
 import pytest
 
 from hiss_gen.render import RenderSettings
-from hiss_gen.render.testscenes import glass_on_table_scene, ncc, plane_scene, sphere_scene, stereo_scene
+from hiss_gen.render.testscenes import (
+    glass_on_table_scene,
+    ideal_rig,
+    ncc,
+    plane_scene,
+    sphere_scene,
+    stereo_scene,
+)
 
 pytestmark = pytest.mark.blender
 
@@ -51,9 +58,8 @@ def test_ground_truth_matches_mitsuba(blender, mitsuba, rig64, make):
 def kitchen():
     """A composed, physics-settled kitchen scene and its first view at 320x180 (d415)."""
     from hiss_gen.run.scene_job import make_scene
-    from hiss_gen.sensor import get_rig
 
-    rig = get_rig("d415", resolution=(320, 180))
+    rig = ideal_rig("d415", resolution=(320, 180))
     scene, _ = make_scene("kitchen", 7, rig, 1)
     return scene, scene.views[0], rig
 
@@ -151,10 +157,9 @@ def test_textures_are_placed_as_mitsuba_places_them(blender, mitsuba):
     """An asymmetric (wood) texture on a tilted plane: the same image in the ground-truth rgb and
     the colour pass; its mirror image would not correlate."""
     from hiss_gen.render.testscenes import diffuse
-    from hiss_gen.sensor import get_rig
     from hiss_gen.spec import Texture
 
-    rig = get_rig("d415", resolution=(160, 90))
+    rig = ideal_rig("d415", resolution=(160, 90))
     wood = Texture(kind="wood", color_a=(0.6, 0.4, 0.2), color_b=(0.2, 0.1, 0.05), scale=0.7, seed=3)
     scene, view, _, _ = plane_scene(rig, distance=1.0, tilt=np.radians(20), material=diffuse(texture=wood))
     a, b = _colour_pair(blender, mitsuba, scene, view)
@@ -168,9 +173,8 @@ def test_thin_glass_matches_mitsuba(blender, mitsuba, tmp_path):
     """A thin-walled glass cup: the colour images agree, dots show through it with hiss_ir, and
     the plain path tracer model ("path") shadows them, as Mitsuba's thindielectric does."""
     from hiss_gen.render.testscenes import clear_glass, dot_pattern_png, glass_dot_stats
-    from hiss_gen.sensor import get_rig
 
-    rig = get_rig("d415", resolution=(160, 90))
+    rig = ideal_rig("d415", resolution=(160, 90))
     pattern = dot_pattern_png(tmp_path / "coarse.png", spacing=40, radius=7)
     rig = rig.model_copy(update={"projector": rig.projector.model_copy(update={"pattern": pattern})})
     scene, view = glass_on_table_scene(rig, glass=clear_glass(thin=True))
