@@ -23,7 +23,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))  # run from a source checkout
 
 # D415-like: hexagonal cells, each with concentric rings of dots (pattern pixels).
-D415 = dict(seed=415, cell=58.0, ring_step=8.6, rings=3, dot_d=5.0, dot_d_jitter=0.5,
+D415 = dict(seed=415, cell=58.0, ring_step=8.6, rings=3, dot_d=4.0, dot_d_jitter=0.5,
             pos_jitter=0.4, angle_jitter=0.1, dropout=0.1, centre_jitter=1.5, level=(0.6, 1.0))
 # D435-like: sparser blue-noise dots (jittered hexagonal grid with dropout).
 D435 = dict(seed=435, spacing=15.0, jitter=0.28, dropout=0.2, dot_d=5.0, dot_d_jitter=0.5,

@@ -11,14 +11,17 @@ Rendering is linear in the light: per target and projector FOV the renderer draw
 left IR images once, dots only (``D``) and ambient only at ratio 1 (``A``); then a candidate
 (ambient ratio r, dot level k, blur sigma, full-scale electrons) is
 ``ir = post(k / k0 * (D + r * A))`` (:func:`hiss_gen.render.post.ir_image`: blur, shot + read
-noise, 8 bits) without rendering again. The fit:
+noise, 8 bits) without rendering again. The fit, iterated (``iterations`` + 1 passes):
 
-1. pattern scale: the projector FOV is corrected until the median nearest-dot spacing matches
-   (spacing scales with tan(fov / 2)), re-rendering ``D`` and ``A`` at each new FOV;
-2. post parameters: Nelder-Mead (scipy) on the log-parameters, minimising the sum of squared
-   log ratios sim / real of density, mean dot area, contrast, background level and noise, with a
-   fixed noise seed per evaluation (common random numbers, so the objective is deterministic);
-3. steps 1 and 2 once more (blur merges dots and moves the spacing a little).
+1. post parameters at the current FOV: a grid over (lens blur, ambient ratio) with the dot level
+   solved from the background level at each point (first pass only), refined by Nelder-Mead
+   (scipy), then the full-scale electrons from the background noise; the objective is the
+   weighted sum of squared log ratios sim / real of density, mean dot area (or the grouped
+   median when only the median is known), contrast, background and noise, with a fixed noise
+   seed per evaluation (common random numbers, so it is deterministic);
+2. pattern scale: the projector FOV is corrected so that the median nearest-dot spacing matches
+   (spacing scales with tan(fov / 2)), at most +-20 % per pass, re-rendering ``D`` and ``A``; a
+   step that moves the spacing the wrong way is undone and ends the search.
 """
 
 from __future__ import annotations
@@ -58,8 +61,9 @@ class AppearanceFit:
 def relief_scene(depth: np.ndarray, rig: StereoRig, step: int = 4, ir_albedo: float = 0.5):
     """A scene whose only surface is the depth map ``depth`` ((H, W) metres, 0 = hole) as a
     diffuse relief mesh seen from the left IR camera of ``rig`` (at the depth's resolution), holes
-    filled from their nearest valid neighbours. Returns ``(scene, view)``; the camera sits at
-    (0, 0, 1) m looking along world +y, the view target on the optical axis at the median depth.
+    filled from their nearest valid neighbours, levelled on its dominant plane
+    (:func:`_levelled_camera`) under a ceiling light. Returns ``(scene, view)``, the view target on
+    the optical axis at the median depth.
 
     A grid vertex every ``step`` px keeps the mesh small (23k triangles at 640x360, step 4);
     depth edges become steep skirts, as the sides of real objects are."""
@@ -237,9 +241,7 @@ def _loss(sim: DotStats, real: dict) -> float:
             # any grouped median inside its unit bin reports the same figure
             s = grouped_median(sim.areas)
             if np.isfinite(s) and s > 0:
-                # outside the bin the reported median changes: a penalty as steep as a 30 %
-                # miss of a continuous figure for every quarter pixel
-                tot += wgt * ((s - float(np.clip(s, r - 0.4, r + 0.4))) / 0.25 * 0.26) ** 2
+                tot += wgt * math.log(s / float(np.clip(s, r - 0.4, r + 0.4))) ** 2
                 continue
         if not np.isfinite(s) or s <= 0:
             tot += wgt * 25.0

@@ -58,6 +58,14 @@ def _spp(text: str) -> int:
     return int(text)
 
 
+def _threads(text: str) -> int:
+    import argparse
+
+    if not text.isdigit() or int(text) < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
+    return int(text)
+
+
 def cmd_calibrate(args) -> int:
     import yaml
 
@@ -152,7 +160,7 @@ def register(sub) -> None:
     s.add_argument("--json", action="store_true", help="print the full record as JSON instead of the table")
     s.add_argument("--json-out", default=None, help="also write the full record to this JSON file")
     s.add_argument("--spp", type=_spp, default=16, help="IR samples per pixel of the calibration renders (16)")
-    s.add_argument("--threads", type=int, default=None, help="render threads (default: all cores)")
+    s.add_argument("--threads", type=_threads, default=None, help="render threads (default: all cores)")
     s.add_argument("--quiet", action="store_true", help="no progress lines")
     s.set_defaults(func=cmd_calibrate)
 

@@ -11,12 +11,11 @@ Preset choices (facts in ``shared/design/SENSORS.md``):
   (not that unit's): the D415 colour FOV is about 69.4 x 42.5 deg, so at 640x360
   fx = fy = 320 / tan(34.7 deg) = 462.1, principal point at the image centre (319.5, 179.5).
   Projector at x = 0.041 m, the value the D3RoMa authors used for their D415 model (HISS);
-  its FOV (85.2 deg), the IR model (ambient 0.71-0.96 and a 0.64 px lens blur: the bright
-  background and soft dots of a real indoor IR frame) and the matcher's
-  64 px left band are calibrated to the real D415 figures of SENSORS.md (see
-  ``D415_IR_MODEL``);
   DREDS put it at 0.51 * baseline = 0.028 m instead. The D415 projector sits between the IR
-  cameras; its exact offset only moves projector shadows. Depth 0.2 .. 5.0 m (the D415's
+  cameras; its exact offset only moves projector shadows. Its FOV (85.2 deg), the IR model
+  (ambient 0.59-0.80 and a 0.69 px lens blur: the bright background and soft dots of a real
+  indoor IR frame) and the matcher (the 64 px left band, texture threshold 1) are calibrated to
+  the real D415 figures of SENSORS.md (see ``D415_IR_MODEL``, ``D415_MATCHER``). Depth 0.2 .. 5.0 m (the D415's
   128-disparity search reaches 0.19 m at 640x360; RealSense quotes ~0.3 .. 10 m but
   beyond ~5 m the raw depth error of a 55 mm baseline is over 10 %).
 * ``hiss`` - the idealised D415 of the HISS dataset: 640x360, fx = fy = 446.31, cx 319.5,
@@ -69,8 +68,11 @@ def _projector(pattern: str, x: float, fov_deg: float | None = None) -> Projecto
 #: band 64 px at 640x360) by ``bench/realism_bench.py --fit d415`` (the calibration fit of
 #: ``hiss-gen calibrate`` on rendered tabletop views; bench/RESULTS.md has the figures).
 D415_PROJECTOR_FOV_DEG = 85.2
-D415_IR_MODEL = IRModel(ambient=(0.71, 0.96), blur_sigma=0.64)
-D415_MATCHER = MatcherConfig(left_band=64)
+D415_IR_MODEL = IRModel(ambient=(0.59, 0.80), blur_sigma=0.69)
+#: Its matcher: the real 64 px left band, and a texture threshold of 1 grey level (2 blanks the
+#: darker gaps of the calibrated, softer dots: 76 % valid right of the band where the real sensor
+#: has 95 %; 1 gives 83 % at 5.7 % of diffuse pixels off by > 2 %, 0 gives 88 % at 9.4 %).
+D415_MATCHER = MatcherConfig(left_band=64, texture_threshold=1.0)
 #: The d435 preset: SENSORS.md gives only a D435(i) frame's density (19 per 1000 px at 640x360)
 #: and spacing (6 px); the d435 pattern cannot show both (a blue-noise pattern spaced 6 px has
 #: ~13 dots per 1000 px), so its FOV is the compromise that puts both within 20 % (95.5 deg,

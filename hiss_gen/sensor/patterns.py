@@ -2,10 +2,11 @@
 was made, its dot size and density, and the field of view it was designed for).
 
 A pattern is angular: the projector spreads the image's width over ``fov`` (horizontal,
-radians). ``PATTERN_FOV_DEG[name]`` is that design FOV; :func:`hiss_gen.sensor.get_rig` puts it
-into ``StereoRig.projector.fov``. At that FOV one pattern pixel is about 0.47 (d415) / 0.42
-(d435) camera pixels of the matching preset at 640x360 (:func:`pattern_scale`), so a 5-pixel
-pattern dot images to about 2.1 - 2.5 camera pixels.
+radians). ``PATTERN_FOV_DEG[name]`` is that design FOV (the ``hiss`` preset's; the ``d415`` and
+``d435`` presets use FOVs calibrated to the real sensors, see :mod:`hiss_gen.sensor.cameras`).
+At the design FOV one pattern pixel is about 0.47 (d415) / 0.42 (d435) camera pixels at 640x360
+(:func:`pattern_scale`), so the 4-pixel d415 dots image to about 1.9 camera pixels and the
+5-pixel d435 dots to about 2.2.
 """
 
 from __future__ import annotations

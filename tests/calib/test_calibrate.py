@@ -100,7 +100,7 @@ def test_realism_compares_dataset_with_captures(hidden_captures, tmp_path):
 
 
 # ------------------------------------------------------------------------------ bad captures
-def _small_capture(folder, w=64, h=36):
+def _small_capture(folder, w=64, h=36, stem="0000"):
     from hiss_gen.calib.capture import write_capture
     from hiss_gen.calib.realsense import StereoIntrinsics
 
@@ -108,7 +108,7 @@ def _small_capture(folder, w=64, h=36):
     ir = rng.integers(0, 255, (h, w), dtype=np.uint8)
     z = np.full((h, w), 0.5, np.float32)
     intr = StereoIntrinsics(width=w, height=h, fx=44.0, fy=44.0, cx=w / 2 - 0.5, cy=h / 2 - 0.5, baseline=0.055)
-    write_capture(folder, "0000", ir, ir, z, intr)
+    write_capture(folder, stem, ir, ir, z, intr)
 
 
 def _break_right_missing(d):
@@ -181,3 +181,67 @@ def test_bad_output_paths_refused_first(tmp_path, hidden_captures):
         assert r.returncode == 2 and expect in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert list(out.iterdir()) == []
     shutil.rmtree(out)
+
+
+# ------------------------------------------------------------------ the D3RoMa real layout
+_RS_TEXT = """Device info:
+    Name                          : \tIntel RealSense D415
+
+Intrinsic Parameters:
+
+ Intrinsic of "Infrared 1" / 640x360 / {Y8}
+  Width:      \t640
+  Height:     \t360
+  PPX:        \t315.938415527344
+  PPY:        \t186.570373535156
+  Fx:         \t443.914611816406
+  Fy:         \t443.914611816406
+  Distortion: \tBrown Conrady
+  Coeffs:     \t0  \t0  \t0  \t0  \t0
+  FOV (deg):  \t71.61 x 44.17
+
+ Intrinsic of "Infrared 1" / 64x36 / {Y8}
+  Width:      \t64
+  Height:     \t36
+  PPX:        \t31.5
+  PPY:        \t17.5
+  Fx:         \t44.39
+  Fy:         \t44.39
+  Distortion: \tBrown Conrady
+  Coeffs:     \t0  \t0  \t0  \t0  \t0
+  FOV (deg):  \t71.61 x 44.17
+
+Extrinsic Parameters:
+Extrinsic from "Infrared 1"\t  To\t  "Infrared 2" :
+ Rotation Matrix:
+   1             0             0
+   0             1             0
+   0             0             1
+
+ Translation Vector: -0.0547804273664951  0  0
+"""
+
+
+def test_d3roma_real_layout_with_rs_enumerate_text(tmp_path):
+    """One folder of NNNN_ir_l/_ir_r (3-channel grey), NNNN_depth (16-bit mm), optional rgb and
+    raw disparity, and the saved `rs-enumerate-devices -c` text listing several resolutions."""
+    import cv2
+
+    from hiss_gen.calib.capture import load_captures
+
+    cap = tmp_path / "real"
+    for stem in ("0000", "0001"):
+        _small_capture(cap, stem=stem)
+    cv2.imwrite(str(cap / "0000_rgb.png"), np.zeros((36, 64, 3), np.uint8))
+    cv2.imwrite(str(cap / "0000_raw_disparity.png"), np.zeros((36, 64), np.uint16))
+    (cap / "intrinsics.json").unlink()
+    (cap / "intrinsics.txt").write_text(_RS_TEXT)
+    caps = load_captures([cap])
+    assert [c.name for c in caps] == ["real/0000", "real/0001"]
+    c = caps[0]
+    assert c.ir_l.shape == (36, 64) and c.ir_l.dtype == np.uint8
+    assert (c.intr.width, c.intr.fx, c.intr.cx) == (64, 44.39, 31.5)  # the 64x36 stream, not rescaled
+    assert abs(c.intr.baseline - 0.0547804) < 1e-6
+    assert np.allclose(c.depth, 0.5) and "0000_rgb.png" in c.sha256 and "intrinsics.txt" in c.sha256
+    # a file stem names one capture
+    assert [x.name for x in load_captures([cap / "0001"])] == ["0001"]
