@@ -39,7 +39,7 @@ def synthetic_frame(rig: StereoRig, rng: np.random.Generator, obj_cls: str = "T"
     u0, v0 = int(rng.integers(w // 6, w // 3)), int(rng.integers(h // 6, h // 3))
     u1, v1 = u0 + w // 3, v0 + h // 3
     # dots at least ~2 px wide so the photometric check has texture to compare at tiny sizes
-    scale = max(0.4656 * w / 640.0, 0.4)
+    scale = max(0.4656 * w / 640.0, 0.5)  # the d415 pattern's 4 px dots -> 2 px
     pair = synthetic_pair(w, h, rng, plane=(a, 0.0, c), foreground=(u0, v0, u1, v1, fxb / zf), scale=scale, noise=1.0)
     disp0 = pair["disp"].astype(np.float64)
     depth = (fxb / disp0).astype(np.float32)

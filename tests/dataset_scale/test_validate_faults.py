@@ -50,6 +50,18 @@ def _truncate(p: Path, keep=0.5):
     p.write_bytes(data[: int(len(data) * keep)])
 
 
+def _truncate_inside_member(p: Path):
+    """Cut a tar in the middle of the data of the member nearest its middle (a cut that lands
+    on a member boundary reads as a short, complete tar)."""
+    import tarfile
+
+    with tarfile.open(p) as t:
+        members = [m for m in t.getmembers() if m.size > 64]
+    mid = min(members, key=lambda m: abs(m.offset_data - p.stat().st_size / 2))
+    data = p.read_bytes()
+    p.write_bytes(data[: mid.offset_data + mid.size // 2])
+
+
 def _edit_meta(root: Path, rel: str, fn):
     p = root / f"{rel}_meta.json"
     m = json.loads(p.read_text())
@@ -164,7 +176,7 @@ def test_shard_faults(dataset_copy):
     # 1. a truncated shard: decode error naming it (and its checksum)
     sh = _shard(root)
     rel = sh.relative_to(root).as_posix()
-    _truncate(sh, 0.5)
+    _truncate_inside_member(sh)
     res, found = _problems(root)
     assert ("decode", rel) in found and ("checksum", rel) in found
 
