@@ -62,17 +62,19 @@ class MatcherConfig(_Data):
     ``None`` means "derive from the rig" (see :func:`hiss_gen.sensor.sgbm_params`).
 
     * ``mode``: OpenCV SGBM variant: ``sgbm`` (5 directions), ``hh`` (8 directions, full
-      2-pass), ``3way``, ``hh4``.
+      2-pass), ``3way``, ``hh4``. Default ``sgbm`` (best EPE-per-second trade-off measured in
+      ``bench/sgbm_bench.py``; ``hh`` is slightly more accurate at ~2-3x the time).
     * ``num_disparities``: search range (multiple of 16); default covers fx*b/min_depth -
       min_disparity, rounded up to 16, capped at ``max_num_disparities``. A real D415 searches
-      128 at every resolution.
+      128 at every resolution; set 128 to reproduce its larger minimum depth at 1280x720.
     * ``min_disparity``: the search's start (the RealSense "disparity shift"); default
       floor(fx*b/max_depth) (farther surfaces are not searched).
     * ``left_band``: columns blanked on the left (px at the rig's resolution). OpenCV blanks
       ``min_disparity + num_disparities`` columns, where the search range leaves the right image;
       a smaller band pads the images so that the columns between keep the matches their
       truncated search range still holds (a real D415 at 640x360 blanks about 64 columns while
-      searching 128 disparities). ``None``: OpenCV's band; 0 with ``blank_left_band`` False: none.
+      searching 128 disparities). ``None``: OpenCV's band. Pixels at the rig's resolution
+      (``hiss_gen.sensor.rescale_rig`` scales it with the width).
     * ``block_size``: odd matching window; default 5 at 640 px width, scaled by sqrt(width/640)
       (7 at 1280x720), at least 3.
     * ``p1_factor``/``p2_factor``: smoothness penalties P1/P2 = factor * block_size^2 (grey).
@@ -83,9 +85,12 @@ class MatcherConfig(_Data):
     * ``texture_threshold``: invalidate pixels whose left-image standard deviation over a
       ``texture_window`` box (default 2 * block_size - 1) is below this (grey levels), measured
       after a Gaussian blur of ``texture_blur`` px (at 640 px width, scaled with the width) so
-      that sensor noise alone does not count as texture; 0 disables.
-    * ``median``: 3 or 5 applies a median filter to the valid disparities; 0 disables.
-    * ``blank_left_band``: blank the left band at all (the real D415 does).
+      that sensor noise alone does not count as texture; 0 disables. The D415's texture
+      threshold: large dark or textureless areas get no depth, small gaps between dots do.
+    * ``median``: 3 or 5 applies a median filter to the valid disparities (invalid stays
+      invalid); 0 disables.
+    * ``blank_left_band``: blank a left band at all (the real D415 does); False pads the images
+      by the whole search range, so every column gets a (truncated) search.
     """
 
     mode: Literal["sgbm", "hh", "3way", "hh4"] = "sgbm"
