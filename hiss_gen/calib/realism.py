@@ -71,8 +71,15 @@ def realism(dataset, captures, max_frames: int = 50) -> dict:
         ratio = s / r if r else None
         cmp[k] = {"sim": s, "real": r, "ratio": ratio,
                   "within": None if ratio is None else bool(abs(ratio - 1) <= 0.2)}
+    warnings = []
+    sizes = {f"{ir.shape[1]}x{ir.shape[0]}" for ir, _ in frames}
+    real_sizes = {f"{c.ir_l.shape[1]}x{c.ir_l.shape[0]}" for c in captures}
+    if sizes != real_sizes:
+        warnings.append(f"the dataset's frames are {', '.join(sorted(sizes))} but the captures "
+                        f"{', '.join(sorted(real_sizes))}: dot sizes, spacings and the band are in "
+                        "pixels, so compare at one resolution (hiss-gen render --resolution)")
     return {"dataset": str(root), "frames": len(frames), "captures": [c.name for c in captures],
-            "sim": sim, "real": real, "compare": cmp,
+            "sim": sim, "real": real, "compare": cmp, "warnings": warnings,
             "all_within": all(v["within"] for v in cmp.values() if v["within"] is not None)}
 
 

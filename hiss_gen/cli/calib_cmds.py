@@ -123,6 +123,8 @@ def cmd_realism(args) -> int:
     report = _check_out(args.report, "--report", (".html", ".htm"))
     caps = load_captures(args.real, intrinsics=args.intrinsics, depth_scale=args.depth_scale)
     res = realism(args.dataset, caps, max_frames=args.max_frames)
+    for w in res["warnings"]:
+        print(f"hiss-gen realism: warning: {w}", file=sys.stderr)
     if report is not None:
         import html
 

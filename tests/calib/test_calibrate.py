@@ -93,7 +93,7 @@ def test_realism_compares_dataset_with_captures(hidden_captures, tmp_path):
         write_exr(ds / f"{i:04d}_rawDisp.exr", c.disparity)
         (ds / f"{i:04d}_meta.json").write_text("{}")
     res = realism(tmp_path / "ds", caps)
-    assert res["frames"] == 3 and res["all_within"]
+    assert res["frames"] == 3 and res["all_within"] and res["warnings"] == []
     r = _cli("realism", tmp_path / "ds", "--real", hidden_captures, "--json")
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["compare"]["density"]["within"] is True
