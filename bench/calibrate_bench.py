@@ -70,7 +70,7 @@ def main() -> None:
     ap.add_argument("--captures", type=int, default=5)
     ap.add_argument("--resolution", default="640x360")
     ap.add_argument("--spp", type=int, default=16)
-    ap.add_argument("--out", default=str(ROOT / "bench" / "results" / "calibrate.json"))
+    ap.add_argument("--out", default="bench/results/calibrate.json", help="JSON to write (relative to the repo)")
     a = ap.parse_args()
     res = parse_resolution(a.resolution)
     with tempfile.TemporaryDirectory() as tmp:
@@ -99,8 +99,9 @@ def main() -> None:
         print(f"matcher {name:<11} agree 1 px {m[name]['agree_1px']:.3f}  hole IoU {m[name]['hole_iou']:.3f}")
     within = ir["within_20pct_after"]
     print("IR figures within 20 % after:", ", ".join(f"{k} {'yes' if v else 'NO'}" for k, v in within.items()))
-    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(a.out).write_text(json.dumps({"args": vars(a), "wall_s": wall, "peak_rss_mb": rss_mb, "hidden": HIDDEN,
+    out = Path(a.out) if Path(a.out).is_absolute() else ROOT / a.out
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps({"args": vars(a), "wall_s": wall, "peak_rss_mb": rss_mb, "hidden": HIDDEN,
                                        "recovered": got, "matcher": {k: m[k] for k in ("plain_sgbm", "before", "after")},
                                        "ir": {k: ir[k] for k in ("real", "before", "verify", "within_20pct_after")}},
                                       indent=1, default=float) + "\n")

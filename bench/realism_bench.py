@@ -88,7 +88,7 @@ def main() -> None:
     ap.add_argument("--views", type=int, default=2)
     ap.add_argument("--spp", type=int, default=16)
     ap.add_argument("--fit", default=None, help="fit this preset's IR appearance instead")
-    ap.add_argument("--out", default=str(ROOT / "bench" / "results" / "realism.json"))
+    ap.add_argument("--out", default="bench/results/realism.json", help="JSON to write (relative to the repo)")
     a = ap.parse_args()
     if a.fit:
         res = fit(a.fit, a.scenes, a.views, a.spp)
@@ -104,8 +104,9 @@ def main() -> None:
             f = lambda v: "-" if v is None or not np.isfinite(v) else f"{v:.3g}"  # noqa: E731
             w = "-" if c["within"] is None else ("yes" if c["within"] else "NO")
             print(f"{labels[k]:<42}{f(c['sim']):>10}{f(c['real']):>10}  {w}")
-    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(a.out).write_text(json.dumps({"args": vars(a), "results": results}, indent=1, default=float) + "\n")
+    out = Path(a.out) if Path(a.out).is_absolute() else ROOT / a.out
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps({"args": vars(a), "results": results}, indent=1, default=float) + "\n")
     print(f"\nwrote {a.out}")
 
 
