@@ -21,6 +21,7 @@ from hiss_gen.calib.capture import Capture
 from hiss_gen.calib.matcher_fit import MatcherFit, fit_matcher
 from hiss_gen.errors import ConfigError
 from hiss_gen.render.settings import RenderSettings
+from hiss_gen.sensor.cameras import rescale_rig
 from hiss_gen.sensor.ir_stats import STAT_KEYS, DotStats, compare, dot_stats, pool
 from hiss_gen.spec import CameraIntrinsics, StereoRig
 
@@ -64,13 +65,20 @@ def _within(sim: dict, real: dict) -> dict:
 
 
 def rig_for_captures(start: StereoRig, cap: Capture, name: str) -> StereoRig:
-    """``start`` with the capture's left IR intrinsics and baseline (the user's own unit), its
-    colour camera rescaled to the same size."""
+    """``start`` with the capture's left IR intrinsics and baseline (the user's own unit) and its
+    colour camera scaled uniformly by the width ratio (square pixels kept, for any aspect).
+
+    The renderers need square pixels: a unit whose fx and fy differ by under 1 % (factory
+    calibrations often do, by a fraction of a pixel) renders with fy = fx; more is refused."""
     i = cap.intr
-    ir = CameraIntrinsics(width=i.width, height=i.height, fx=i.fx, fy=i.fy, cx=i.cx, cy=i.cy)
+    if abs(i.fy / i.fx - 1.0) > 0.01:
+        raise ConfigError(f"{i.source}: fx = {i.fx:g} and fy = {i.fy:g} differ by more than 1 %; the "
+                          "renderers model square pixels, so this camera cannot be simulated as it is")
+    ir = CameraIntrinsics(width=i.width, height=i.height, fx=i.fx, fy=i.fx, cx=i.cx, cy=i.cy)
     c = start.color
-    sx, sy = i.width / start.ir.width, i.height / start.ir.height
-    color = c.scaled(max(1, round(c.width * sx)), max(1, round(c.height * sy)))
+    s = i.width / start.ir.width
+    color = CameraIntrinsics(width=max(1, round(c.width * s)), height=max(1, round(c.height * s)),
+                             fx=c.fx * s, fy=c.fx * s, cx=(c.cx + 0.5) * s - 0.5, cy=(c.cy + 0.5) * s - 0.5)
     return start.model_copy(update={"name": name, "ir": ir, "baseline": float(i.baseline), "color": color})
 
 
@@ -85,7 +93,12 @@ def calibrate(captures: list[Capture], start: StereoRig, renderer, *, name: str 
     if len(sizes) != 1:
         raise ConfigError("captures have different sizes (" + ", ".join(f"{w}x{h}" for w, h in sorted(sizes))
                           + "); calibrate one stream resolution at a time")
-    rig0 = rig_for_captures(start, captures[0], name)
+    w, h = next(iter(sizes))
+    try:  # the start rig's pixel-sized settings (band, blur) at the captures' size
+        start_px = rescale_rig(start, w, h)
+    except ConfigError:  # another aspect ratio: keep them as they are
+        start_px = start
+    rig0 = rig_for_captures(start_px, captures[0], name)
     fxbs = [c.intr.fxb for c in captures]
     if max(fxbs) / min(fxbs) > 1.01:
         raise ConfigError("captures come from different intrinsics (fx * baseline differs by more than 1 %); "

@@ -245,3 +245,24 @@ def test_d3roma_real_layout_with_rs_enumerate_text(tmp_path):
     assert np.allclose(c.depth, 0.5) and "0000_rgb.png" in c.sha256 and "intrinsics.txt" in c.sha256
     # a file stem names one capture
     assert [x.name for x in load_captures([cap / "0001"])] == ["0001"]
+
+
+def test_rig_for_captures_keeps_square_pixels():
+    """The user's unit's intrinsics and baseline go into the rig; fx/fy within 1 % render with
+    fy = fx, more is refused; the colour camera scales uniformly (square pixels) for any aspect."""
+    from hiss_gen.calib.calibrate import rig_for_captures
+    from hiss_gen.calib.capture import Capture
+    from hiss_gen.calib.realsense import StereoIntrinsics
+    from hiss_gen.errors import ConfigError
+    from hiss_gen.sensor import get_rig
+
+    def cap(fx, fy, w=640, h=480):
+        z = np.zeros((h, w), np.uint8)
+        return Capture("c", z, z, z.astype(np.float32),
+                       StereoIntrinsics(width=w, height=h, fx=fx, fy=fy, cx=320.0, cy=240.0, baseline=0.05))
+
+    rig = rig_for_captures(get_rig("d415"), cap(600.0, 600.9), "mine")
+    assert (rig.ir.width, rig.ir.height, rig.ir.fx, rig.ir.fy, rig.baseline) == (640, 480, 600.0, 600.0, 0.05)
+    assert rig.color.fx == rig.color.fy and rig.name == "mine"
+    with pytest.raises(ConfigError, match="differ by more than 1 %"):
+        rig_for_captures(get_rig("d415"), cap(600.0, 620.0), "mine")
