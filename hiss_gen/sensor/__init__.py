@@ -10,6 +10,8 @@ state. OpenCV is imported lazily by the functions that need it.
 * ``raw_disparity`` / ``raw_depth`` sensor-like raw maps (OpenCV SGBM, D415-like settings);
   ``disparity_to_depth`` / ``depth_to_disparity``.
 * ``add_ir_noise`` / ``to_uint8`` IR noise and quantisation (``hiss_gen.sensor.noise``).
+* ``register_color`` / ``register_rig_color`` the colour image warped into the left IR camera
+  with the GT depth, and its validity mask (``hiss_gen.sensor.registration``).
 """
 
 from hiss_gen.sensor.cameras import (  # noqa: F401
@@ -30,6 +32,11 @@ from hiss_gen.sensor.patterns import (  # noqa: F401
     pattern_path,
     pattern_scale,
     splat_dots,
+)
+from hiss_gen.sensor.registration import (  # noqa: F401
+    color_is_left_ir,
+    register_color,
+    register_rig_color,
 )
 from hiss_gen.sensor.stereo import (  # noqa: F401
     SGBMConfig,
