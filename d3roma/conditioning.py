@@ -12,7 +12,8 @@ mode                   sample keys (channels)                      channels
 =====================  ==========================================  ========
 
 Sample tensors (see :mod:`d3roma.data`): ``left``/``right`` ``(1, H, W)`` IR in [-1, 1], ``rgb``
-``(3, H, W)`` in [-1, 1], ``raw`` ``(1, H, W)`` raw disparity normalised like the GT.
+``(3, H, W)`` in [-1, 1] (the colour image registered to the left IR camera, ``color_ir.png``),
+``raw`` ``(1, H, W)`` raw disparity normalised like the GT.
 """
 
 from __future__ import annotations
@@ -73,7 +74,7 @@ def build_condition(batch: dict, mode: str):
     ``batch``: dict with the keys of :func:`cond_keys` as torch tensors ``(B, c, H, W)`` or
     unbatched ``(c, H, W)`` (a batch dim is added); ``(B, H, W)`` is read as one channel.
     Returns float32 ``(B, C, H, W)`` with ``C = num_cond_channels(mode)``. Raises KeyError naming
-    a missing key (e.g. ``rgb`` absent because the data has no ``color.png``).
+    a missing key (e.g. ``rgb`` absent because the data has no ``color_ir.png``).
     """
     import torch
 

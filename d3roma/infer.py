@@ -15,6 +15,13 @@ Outputs in ``--out``: ``depth.png`` (16-bit, depth_scale units), ``depth.exr`` (
 ``disparity.exr`` (px), ``depth_preview.png``, ``points.ply`` (left IR camera frame, m),
 ``uncertainty.exr`` / ``uncertainty_preview.png`` (per-pixel disparity variance, px^2, when
 ``--samples`` > 1) and ``infer.json`` (settings, intrinsics, timings). All writes are atomic.
+
+``--color`` (models conditioned on rgb) must be the colour image *registered to the left IR
+camera*: the same size as the IR images and pixel-aligned with them, as the ``*_color_ir.png``
+that ``hiss-gen render`` writes for training. A RealSense colour stream is not (another
+position and field of view): align it to the left IR first (e.g. librealsense's
+``rs2::align`` to the depth stream, whose frame is the left IR camera's). Only the size is
+checked here.
 """
 
 from __future__ import annotations
@@ -134,7 +141,8 @@ def build_parser() -> argparse.ArgumentParser:
     raw = p.add_mutually_exclusive_group(required=True)
     raw.add_argument("--raw", help="raw sensor depth: 16-bit PNG (depth_scale units, mm), EXR or .npy (m)")
     raw.add_argument("--raw-disp", help="raw disparity (px, 0 = hole): EXR, PFM or .npy")
-    p.add_argument("--color", help="colour image registered to the left IR (only for rgb models)")
+    p.add_argument("--color", help="colour image registered to the left IR camera: pixel-aligned "
+                   "with --left, the same size (only for rgb models; not the raw colour stream)")
     p.add_argument("--intrinsics", required=True,
                    help="JSON/YAML (width, height, fx, fy, cx, cy, baseline [m], depth_scale) or "
                         "the saved output of `rs-enumerate-devices -c`")

@@ -5,7 +5,9 @@ key            type / shape          meaning
 =============  ====================  =============================================================
 ``left``       uint8 (H, W)          left IR (or grey left image for SceneFlow)
 ``right``      uint8 (H, W)          right IR
-``rgb``        uint8 (H, W, 3)       colour image (only if present / requested)
+``rgb``        uint8 (H, W, 3)       colour image registered to the left IR (only if requested):
+                                     ``color_ir.png``, or ``color.png`` where the colour camera
+                                     is the left IR camera (see :func:`registered_color_name`)
 ``disp``       float32 (H, W)        GT disparity, px; 0 where no GT
 ``raw``        float32 (H, W)        raw sensor / SGM disparity, px; 0 = hole
 ``valid``      bool (H, W)           GT usable: depth within [min_depth, max_depth], disp finite > 0
@@ -47,6 +49,49 @@ REQUIRED_MEMBERS = (("ir_l.png",), ("ir_r.png",), ("depth.exr", "disp.exr"),
 
 class DataError(HissError, ValueError):
     """Unreadable or incomplete data (names the file / shard, the frame key and what is wrong)."""
+
+
+#: The colour image registered to the left IR camera (hiss-gen writes it beside ``color.png``).
+REGISTERED_COLOR = "color_ir.png"
+UNREGISTERED_COLOR = "color.png"
+
+
+def registered_color_name(present, meta: dict | None, *, where: str) -> str:
+    """Which colour file an RGB-conditioned mode reads: ``color_ir.png`` (the colour image warped
+    into the left IR camera by hiss-gen) when ``present(name)`` says it is there, else
+    ``color.png`` when it is registered already: the frame's meta.json says the colour camera is
+    the left IR camera (``color_x`` 0, same intrinsics; the ``hiss`` rig), or there is no
+    meta.json (the published HISS layout, whose colour camera is the left one).
+
+    Raises DataError naming the file ``where + name`` otherwise: a ``color.png`` of a colour camera
+    beside the IR camera (another position and field of view) would feed the model colour that
+    does not line up with the IR and the depth."""
+    if present(REGISTERED_COLOR):
+        return REGISTERED_COLOR
+    if not present(UNREGISTERED_COLOR):
+        raise DataError(f"{where}{REGISTERED_COLOR}: missing (and no {UNREGISTERED_COLOR}); rgb "
+                        "conditioning needs the colour image registered to the left IR camera")
+    cam = (meta or {}).get("camera") if meta else None
+    if not meta or not isinstance(cam, dict) or "color" not in cam:
+        return UNREGISTERED_COLOR  # published HISS frames: colour camera = left IR camera
+    from hiss_gen.sensor.registration import color_is_left_ir
+
+    try:
+        same = color_is_left_ir(cam, cam["color"], float(cam.get("color_x", 0.0)))
+    except (KeyError, TypeError, ValueError):
+        same = False
+    if same:
+        return UNREGISTERED_COLOR
+    col = cam.get("color") or {}
+    raise DataError(
+        f"{where}{UNREGISTERED_COLOR}: not registered to the left IR camera (camera "
+        f"{cam.get('name', '?')!r}: colour camera at color_x = {cam.get('color_x')} m, "
+        f"{col.get('width')}x{col.get('height')} fx {col.get('fx')}, left IR {cam.get('width')}x"
+        f"{cam.get('height')} fx {cam.get('fx')}), and {where}{REGISTERED_COLOR} is missing. rgb "
+        f"conditioning needs the registered image: re-render the dataset with this hiss-gen "
+        f"(`hiss-gen render` writes *_{REGISTERED_COLOR}, the colour image warped into the left IR "
+        f"camera, and *_color_ir_mask.png), or render with `--camera hiss` (colour camera at the "
+        f"left IR camera)")
 
 
 def _safe_div(num: float, den: np.ndarray) -> np.ndarray:
@@ -108,12 +153,23 @@ def assemble_frame(*, left, right, rgb=None, depth=None, disp=None, raw_disp=Non
 def check_members(members: dict, *, where: str, key: str, need_rgb: bool = False) -> None:
     """Raise DataError naming the shard, frame key and missing member(s) of an incomplete sample."""
     missing = [" or ".join(alts) for alts in REQUIRED_MEMBERS if not any(a in members for a in alts)]
-    if need_rgb and "color.png" not in members:
-        missing.append("color.png (needed by rgb conditioning)")
+    if need_rgb and REGISTERED_COLOR not in members and UNREGISTERED_COLOR not in members:
+        missing.append(f"{REGISTERED_COLOR} (needed by rgb conditioning)")
     if missing:
         have = sorted(k for k in members if not k.startswith("__"))
         raise DataError(f"{where}: sample {key!r} lacks required member(s) {', '.join(missing)} "
                         f"(has: {', '.join(have)})")
+    if need_rgb:
+        _shard_color_member(members, where=where, key=key)
+
+
+def _shard_color_member(members: dict, *, where: str, key: str) -> str:
+    """The colour member rgb conditioning reads (:func:`registered_color_name`)."""
+    try:
+        meta = json.loads(members["meta.json"]) if "meta.json" in members else {}
+    except ValueError:
+        meta = {}
+    return registered_color_name(lambda n: n in members, meta, where=f"{where}: {key}.")
 
 
 def decode_shard_sample(members: dict, *, where: str = "", need_rgb: bool = False,
@@ -134,7 +190,7 @@ def decode_shard_sample(members: dict, *, where: str = "", need_rgb: bool = Fals
     meta = dec("meta.json", json.loads)
     arrays = {k: dec(f"{k}.exr", exr.read_exr) for k in ("depth", "disp", "raw_disp", "raw_depth")}
     left, right = dec("ir_l.png", exr.read_grey), dec("ir_r.png", exr.read_grey)
-    rgb = dec("color.png", exr.read_png) if need_rgb else None
+    rgb = dec(_shard_color_member(members, where=where, key=key), exr.read_png) if need_rgb else None
     try:
         return assemble_frame(left=left, right=right, rgb=rgb, **arrays, meta=meta, key=key, source=where,
                               fxb=fxb, min_depth=min_depth, max_depth=max_depth)
@@ -163,6 +219,8 @@ class FolderFrames:
     (raw depth, m), ``meta.json`` (ours; HISS camera defaults otherwise).
 
     ``keys[i]`` is the frame prefix relative to the split folder, e.g. ``"scene/table/0003"``.
+    RGB conditioning reads ``color_ir.png`` (``color.png`` only where it is registered already,
+    see :func:`registered_color_name`).
     """
 
     kind = "folders"
@@ -189,9 +247,9 @@ class FolderFrames:
     def load(self, i: int, *, need_rgb: bool = False) -> dict:
         """Decode frame ``i`` (see module doc)."""
         pre = self.prefixes[i]
-        sib = {n: Path(pre + n) for n in ("ir_l.png", "ir_r.png", "color.png", "disp.exr",
+        sib = {n: Path(pre + n) for n in ("ir_l.png", "ir_r.png", "disp.exr",
                                           "rawDisp.exr", "simDepthImage.exr", "meta.json")}
-        need = ["ir_l.png", "ir_r.png"] + (["color.png"] if need_rgb else [])
+        need = ["ir_l.png", "ir_r.png"]
         missing = [n for n in need if not sib[n].is_file()]
         if not (sib["rawDisp.exr"].is_file() or sib["simDepthImage.exr"].is_file()):
             missing.append("rawDisp.exr or simDepthImage.exr")
@@ -199,9 +257,13 @@ class FolderFrames:
             raise DataError(f"{pre}depth.exr: frame lacks sibling(s) {', '.join(missing)}")
         try:
             meta = json.loads(sib["meta.json"].read_text()) if sib["meta.json"].is_file() else {}
+        except ValueError as e:
+            raise DataError(f"{sib['meta.json']}: not valid JSON: {e}") from e
+        color = registered_color_name(lambda n: Path(pre + n).is_file(), meta, where=pre) if need_rgb else None
+        try:
             return assemble_frame(
                 left=exr.read_grey(sib["ir_l.png"]), right=exr.read_grey(sib["ir_r.png"]),
-                rgb=exr.read_png(sib["color.png"]) if need_rgb else None,
+                rgb=exr.read_png(pre + color) if need_rgb else None,
                 depth=exr.read_exr(pre + "depth.exr"),
                 disp=exr.read_exr(sib["disp.exr"]) if sib["disp.exr"].is_file() else None,
                 raw_disp=exr.read_exr(sib["rawDisp.exr"]) if sib["rawDisp.exr"].is_file() else None,

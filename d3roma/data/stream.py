@@ -29,7 +29,7 @@ from d3roma.data.frames import DataError, ShardFrames
 from d3roma.data.transforms import SampleSpec, frame_to_sample
 
 #: Shard members worth keeping in the shuffle buffer (the rest - normals, masks - are dropped).
-KEEP_MEMBERS = ("__key__", "ir_l.png", "ir_r.png", "color.png", "depth.exr", "disp.exr",
+KEEP_MEMBERS = ("__key__", "ir_l.png", "ir_r.png", "color.png", "color_ir.png", "depth.exr", "disp.exr",
                 "raw_disp.exr", "raw_depth.exr", "meta.json")
 
 

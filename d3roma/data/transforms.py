@@ -155,7 +155,7 @@ def frame_to_sample(frame: dict, spec: SampleSpec, rng: np.random.Generator | No
         frame = flip_frame(frame, spec.flip)
     if spec.need_rgb and "rgb" not in frame:
         raise DataError(f"frame {frame['key']!r} ({frame['source']}) has no colour image "
-                        "(color.png), needed by rgb conditioning")
+                        "(color_ir.png), needed by rgb conditioning")
     disp, raw, valid = frame["disp"], frame["raw"], frame["valid"] & (frame["disp"] > 0)
     if spec.norm == "minmax":
         src = "gt" if spec.minmax_source == "gt" else "raw"
