@@ -60,7 +60,7 @@ def write_frame(prefix: Path, frame: dict[str, np.ndarray], meta: dict) -> list[
     def path(key: str) -> Path:
         return prefix.parent / f"{prefix.name}_{FOLDER_FILES[key]}"
 
-    for key in ("color", "rgb_gt", "ir_l", "ir_r", "instance"):
+    for key in ("color", "color_ir", "color_ir_mask", "rgb_gt", "ir_l", "ir_r", "instance"):
         if key in frame:
             write_png(path(key), frame[key])
             written.append(path(key))

@@ -3,7 +3,11 @@
 ==================  ===============  ========  ==========================================
 key                 shape            dtype     meaning
 ==================  ===============  ========  ==========================================
-``color``           (H, W, 3)        uint8     colour camera, true materials, sRGB
+``color``           (Hc, Wc, 3)      uint8     colour camera, true materials, sRGB
+``color_ir``        (H, W, 3)        uint8     ``color`` warped into the left IR camera with
+                                               the GT depth, 0 where ``color_ir_mask`` is 0
+``color_ir_mask``   (H, W)           uint8     255 = registered colour valid; 0 = no depth,
+                                               outside the colour image or occluded there
 ``rgb_gt``          (H, W, 3)        uint8     diffuse-shaded colour of pass one (left cam)
 ``ir_l``, ``ir_r``  (H, W)           uint8     left / right IR, projector on
 ``depth``           (H, W)           float32   GT planar z, metres, left IR frame, 0 = none
@@ -27,6 +31,8 @@ CLASS_NAMES = {v: k for k, v in CLASS_CODES.items()}
 #: frame key -> file suffix in the folder layout (``{frame:04d}_{suffix}``)
 FOLDER_FILES = {
     "color": "color.png",
+    "color_ir": "color_ir.png",
+    "color_ir_mask": "color_ir_mask.png",
     "ir_l": "ir_l.png",
     "ir_r": "ir_r.png",
     "depth": "depth.exr",
@@ -42,6 +48,8 @@ FOLDER_FILES = {
 #: frame key -> member name in a WebDataset shard sample
 SHARD_MEMBERS = {
     "color": "color.png",
+    "color_ir": "color_ir.png",
+    "color_ir_mask": "color_ir_mask.png",
     "ir_l": "ir_l.png",
     "ir_r": "ir_r.png",
     "depth": "depth.exr",
@@ -54,6 +62,8 @@ SHARD_MEMBERS = {
 
 DTYPES = {
     "color": ("uint8", 3),
+    "color_ir": ("uint8", 3),
+    "color_ir_mask": ("uint8", 2),
     "rgb_gt": ("uint8", 3),
     "ir_l": ("uint8", 2),
     "ir_r": ("uint8", 2),

@@ -27,7 +27,8 @@ def synthetic_frame(rig: StereoRig, rng: np.random.Generator, obj_cls: str = "T"
 
     Background plane 0.7-1.1 m, object (instance id 1, class ``obj_cls``) at 0.35-0.5 m.
     depth (H, W) float32 m, disp = fx*b/depth px, ir_l/ir_r uint8, raw maps with class-dependent
-    holes and 0.1 px (at 640 px wide, scaled with the width) of disparity noise, instance uint16, cls uint8, normal (0, 0, -1), color/rgb_gt uint8 RGB."""
+    holes and 0.1 px (at 640 px wide, scaled with the width) of disparity noise, instance uint16, cls uint8, normal (0, 0, -1), color/color_ir/rgb_gt uint8 RGB (color_ir = color: made from
+    the left IR, it is registered by construction), color_ir_mask uint8 255 where there is depth."""
     from hiss_gen.sensor.synthetic import synthetic_pair
 
     w, h = rig.ir.width, rig.ir.height
@@ -61,7 +62,11 @@ def synthetic_frame(rig: StereoRig, rng: np.random.Generator, obj_cls: str = "T"
     normal[..., 2] = -1.0
     tint = np.array([[0.9, 0.9, 0.9], [1.0, 0.85, 0.4], [0.5, 0.9, 1.0], [0.9, 0.4, 0.35]])[cls]
     color = np.clip(pair["ir_l"][..., None] * tint, 0, 255).astype(np.uint8)
-    return {"color": color, "rgb_gt": color.copy(), "ir_l": pair["ir_l"], "ir_r": pair["ir_r"],
+    # made from the left IR, so registered to it by construction (whatever the rig's colour camera)
+    has = depth > 0
+    color_ir = np.where(has[..., None], color, 0).astype(np.uint8)
+    return {"color": color, "color_ir": color_ir, "color_ir_mask": np.where(has, 255, 0).astype(np.uint8),
+            "rgb_gt": color.copy(), "ir_l": pair["ir_l"], "ir_r": pair["ir_r"],
             "depth": depth, "disp": disp, "raw_depth": raw_depth, "raw_disp": raw_disp,
             "instance": instance, "cls": cls, "normal": normal}
 

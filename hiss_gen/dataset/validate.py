@@ -20,6 +20,9 @@ Checks per frame (problem kind in brackets):
 * every instance id of ``mask.png`` is in its map (``mask.json`` / ``meta.objects``), classes are
   S, T or D, and mask.json equals meta.objects [mask_id]
 * normals finite and unit length on surfaces [normal]
+* registered colour (optional: datasets before it lack it): ``color_ir`` and ``color_ir_mask``
+  come together, the mask is 0 / 255, 0 where there is no depth, and ``color_ir`` is 0 where
+  the mask is [registration]
 * sha256 of every file / shard equals the manifest's [checksum]
 * photometric: the right IR sampled at (u - d, v), d = fx*b/depth, matches the left IR at (u, v)
   on diffuse (class D; optionally also background), non-occluded, non-edge pixels better than
@@ -61,6 +64,7 @@ KINDS = {
     "raw_consistency": "raw disparity and raw depth disagree (fx*b/raw_depth)",
     "mask_id": "an instance id is missing from the mask map (or a bad class)",
     "normal": "normals not unit length on surfaces",
+    "registration": "registered colour (color_ir + mask) inconsistent with its mask or the depth",
     "checksum": "sha256 differs from the manifest",
     "photometric": "right IR at (u - d, v) does not match left IR at (u, v)",
     "meta": "meta.json missing required keys or not valid JSON",
@@ -469,7 +473,35 @@ def check_frame(frame: dict, meta: dict, objects: dict | None, names: dict, wher
     shp, bad = check_shapes(frame, meta, names, where, opts)
     probs += shp
     vp, stats = check_values(frame, meta, objects, names, where, opts, bad | set(decode_failed))
-    return probs + vp, stats
+    return probs + vp + check_registered_color(frame, names, where, bad | set(decode_failed)), stats
+
+
+def check_registered_color(frame: dict, names: dict, where: str, bad: set) -> list[Problem]:
+    """``color_ir`` / ``color_ir_mask`` (the colour image warped into the left IR camera, see
+    :mod:`hiss_gen.sensor.registration`): both or neither, mask 0 / 255, 0 where there is no
+    depth, colour 0 where the mask is 0."""
+    have = [k for k in ("color_ir", "color_ir_mask") if k in frame]
+    if not have:
+        return []
+    if len(have) == 1:
+        other = ({"color_ir", "color_ir_mask"} - set(have)).pop()
+        return [Problem("registration", names.get(other, where), f"{have[0]} present but {other} missing")]
+    if bad & {"color_ir", "color_ir_mask"}:
+        return []
+    m, c = frame["color_ir_mask"], frame["color_ir"]
+    mw = names.get("color_ir_mask", where)
+    probs = []
+    if not np.isin(m, (0, 255)).all():
+        probs.append(Problem("registration", mw, f"mask values {sorted(np.unique(m).tolist())[:6]}, expected 0 / 255"))
+    if "depth" in frame and "depth" not in bad and frame["depth"].shape == m.shape:
+        n = int(((m > 0) & ~(frame["depth"] > 0)).sum())
+        if n:
+            probs.append(Problem("registration", mw, f"{n} pixels marked valid without GT depth"))
+    n = int(((m == 0) & np.any(c != 0, axis=-1)).sum())
+    if n:
+        probs.append(Problem("registration", names.get("color_ir", where),
+                             f"{n} pixels non-zero where color_ir_mask is 0"))
+    return probs
 
 
 # =============================================================================================

@@ -340,7 +340,7 @@ def build_meta(scene, view, rig, job: SceneJob, cfg: RenderJobConfig, renderer, 
 def render_view(scene, view, rig, renderer, settings, rng, timings: dict) -> dict[str, np.ndarray]:
     """Render all passes of one view and run the sensor model. Returns the frame arrays
     (keys of :mod:`hiss_gen.dataset.schema`); adds wall seconds per stage to ``timings``."""
-    from hiss_gen.sensor import raw_depth
+    from hiss_gen.sensor import raw_depth, register_rig_color
 
     frame: dict[str, np.ndarray] = {}
     for pass_name, stage in (("gt", "pass_one"), ("color", "color"), ("ir", "ir_pair")):
@@ -355,6 +355,8 @@ def render_view(scene, view, rig, renderer, settings, rng, timings: dict) -> dic
     timings["sgbm"] = timings.get("sgbm", 0.0) + time.perf_counter() - t0
     depth = frame["depth"]
     frame["disp"] = np.where(depth > 0, rig.fxb / np.maximum(depth, 1e-12), 0.0).astype(np.float32)
+    if "color" in frame:  # the colour image registered to the left IR camera, and its mask
+        frame["color_ir"], frame["color_ir_mask"] = register_rig_color(frame["color"], depth, rig)
     return frame
 
 

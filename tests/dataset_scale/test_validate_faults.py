@@ -241,3 +241,21 @@ def test_shards_only_tar_read_by_tarfile_has_sorted_members(base_dataset):
         per_key.setdefault(n.split(".")[0], []).append(n)
     for members in per_key.values():
         assert members == sorted(members)
+
+
+
+def test_registered_colour_faults(dataset_copy):
+    """The registered colour: a mask that is not 0 / 255, and colour where the mask is 0, are
+    [registration] problems of the file they are in."""
+    rel = _frame(dataset_copy)
+    mask_p, col_p = dataset_copy / f"{rel}_color_ir_mask.png", dataset_copy / f"{rel}_color_ir.png"
+    mask, col = read_png(mask_p), read_png(col_p)
+    assert set(np.unique(mask)) <= {0, 255} and mask.shape == col.shape[:2] and (mask == 255).mean() > 0.9
+    mask[0, :3] = 7
+    mask[1, :2] = 0
+    col[1, :2] = 9
+    write_png(mask_p, mask)
+    write_png(col_p, col)
+    _, found = _problems(dataset_copy)
+    assert ("registration", f"{rel}_color_ir_mask.png") in found, found
+    assert ("registration", f"{rel}_color_ir.png") in found, found

@@ -15,8 +15,8 @@ import pytest
 CLI = [sys.executable, "-m", "hiss_gen.cli.main"]
 TINY = ["--scenes", "1", "--views-per-scene", "2", "--resolution", "64x36", "--spp-rgb", "2",
         "--spp-ir", "4", "--recipes", "office", "--seed", "3"]
-SUFFIXES = ["color.png", "ir_l.png", "ir_r.png", "depth.exr", "disp.exr", "simDepthImage.exr",
-            "rawDisp.exr", "mask.png", "mask.json", "normal.exr", "normal.png", "meta.json"]
+SUFFIXES = ["color.png", "color_ir.png", "color_ir_mask.png", "ir_l.png", "ir_r.png", "depth.exr",
+            "disp.exr", "simDepthImage.exr", "rawDisp.exr", "mask.png", "mask.json", "normal.exr", "normal.png", "meta.json"]
 
 
 def render(out, *extra):
@@ -56,6 +56,22 @@ def test_file_set_and_meta(dataset):
             assert bad not in str(m.relative_to(dataset))
     assert list(dataset.rglob("scene.json"))
     assert not list(dataset.rglob("*.tmp*"))
+
+
+def test_registered_colour_is_written(dataset):
+    """_color_ir.png / _color_ir_mask.png: the colour image warped into the left IR camera with
+    the frame's own GT depth and rig (d415: colour camera 15 mm to the left)."""
+    from hiss_gen.dataset.codecs import read_exr, read_png
+    from hiss_gen.sensor import get_rig, register_rig_color
+
+    rig = get_rig("d415", resolution=(64, 36))
+    for m in sorted(dataset.rglob("*_meta.json")):
+        prefix = str(m)[: -len("meta.json")]
+        reg, mask = read_png(prefix + "color_ir.png"), read_png(prefix + "color_ir_mask.png")
+        assert reg.shape == (36, 64, 3) and mask.shape == (36, 64) and mask.dtype == np.uint8
+        want, want_mask = register_rig_color(read_png(prefix + "color.png"), read_exr(prefix + "depth.exr"), rig)
+        assert np.array_equal(reg, want) and np.array_equal(mask, want_mask)
+        assert 0.5 < (mask > 0).mean() < 1.0  # the colour camera's narrower view clips the border
 
 
 def test_exr_channels_and_disparity(dataset):
