@@ -20,6 +20,7 @@ def _range(lo: float, hi: float | None = None):
 
 
 IR_INTEGRATORS: tuple[str, ...] = ("hiss_ir", "path", "mnee")
+DENOISERS: tuple[str, ...] = ("oidn", "none")
 PASSES: tuple[str, ...] = ("gt", "color", "ir")
 
 
@@ -127,12 +128,27 @@ class RenderSettings(BaseModel):
     # -- colour output --------------------------------------------------------------------------
     color_key: float = Field(0.18, gt=0, description="auto exposure of the colour/rgb images: log-average luminance maps to this value")
     color_exposure: float | None = Field(None, gt=0, description="fixed colour exposure (multiplier on radiance) instead of the auto exposure")
+    denoise: str = Field(
+        "oidn", description="colour pass denoiser: 'oidn' (Intel Open Image Denoise on the linear HDR "
+        "colour before exposure, guided by albedo and normal AOVs; Mitsuba through the pyoidn "
+        "binding, Blender through Cycles' built-in OIDN) or 'none'. Never applied to the IR images: "
+        "the projector dots are the signal"
+    )
     gt_ambient: float = Field(0.15, ge=0, description="ambient fraction added to the direct-only ground-truth rgb (albedo * this * mean light)")
 
     @field_validator("ir_ambient", "projector_power", "light_power", "light_temperature_range", "sky_radiance")
     @classmethod
     def _check_range(cls, v, info):
         return None if v is None else _RANGES[info.field_name](v)
+
+    @field_validator("denoise")
+    @classmethod
+    def _check_denoise(cls, v: str) -> str:
+        if v not in DENOISERS:
+            from hiss_gen.errors import closest
+
+            raise ValueError(f"unknown denoise {v!r}{closest(v, DENOISERS)}; allowed: {', '.join(DENOISERS)}")
+        return v
 
     @field_validator("ir_integrator")
     @classmethod

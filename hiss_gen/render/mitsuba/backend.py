@@ -84,6 +84,7 @@ class MitsubaRenderer:
         self.last_lighting: FrameLighting | None = None
         self.last_color_exposure: float | None = None  # of the last colour pass (auto or fixed)
         self.last_ir_integrator: str | None = None  # the IR integrator the last IR pass ran
+        self.last_denoise_s: float | None = None  # wall seconds of the last colour denoise
         self.last_variant: str | None = None
 
     # -- identity ----------------------------------------------------------------------------
@@ -185,8 +186,18 @@ class MitsubaRenderer:
 
     def _render_color(self, mi, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
         s = self._load(mi, scene, view, "color", settings, lighting)
-        img = np.array(mi.render(s, spp=settings.spp_rgb, seed=_seed(rng)), dtype=np.float64)[..., :3]
+        img = np.array(mi.render(s, spp=settings.spp_rgb, seed=_seed(rng)), dtype=np.float64)
         _release(s)
+        if settings.denoise == "oidn":
+            import time
+
+            from hiss_gen.render.denoise import oidn_denoise
+
+            _check_channels(img, 9, "color (rgb, albedo, normal)")
+            t0 = time.perf_counter()
+            img = oidn_denoise(img[..., 0:3], img[..., 3:6], img[..., 6:9])
+            self.last_denoise_s = time.perf_counter() - t0
+        img = img[..., :3]
         exposure = settings.color_exposure or auto_exposure(img, settings.color_key)
         self.last_color_exposure = exposure
         return {"color": to_srgb8(img, exposure)}

@@ -1,0 +1,61 @@
+"""Colour denoising (issue 12): OIDN on the linear colour with albedo + normal guides, closer to
+a high-spp reference than the noisy render; deterministic; never touches the IR images."""
+
+import numpy as np
+import pytest
+
+from hiss_gen.render import RenderSettings
+from hiss_gen.render.testscenes import stereo_scene
+
+pytest.importorskip("pyoidn")
+
+
+def _mse(a, b):
+    return float(np.mean((a.astype(np.float64) - b.astype(np.float64)) ** 2))
+
+
+@pytest.fixture(scope="module")
+def colour(renderer, rig64):
+    """Noisy 4-spp, denoised 4-spp and a 256-spp reference colour image of one view, at one
+    fixed exposure (the reference's), so that only the noise differs."""
+    scene, view = stereo_scene(rig64)
+    base = RenderSettings(seed=7, threads=2, denoise="none")
+    ref = renderer.render(scene, view, ["color"], base.model_copy(update={"spp_rgb": 256}),
+                          np.random.default_rng(7))["color"]
+    st = base.model_copy(update={"spp_rgb": 4, "color_exposure": renderer.last_color_exposure})
+    noisy = renderer.render(scene, view, ["color"], st, np.random.default_rng(7))["color"]
+    den = [renderer.render(scene, view, ["color"], st.model_copy(update={"denoise": "oidn"}),
+                           np.random.default_rng(7))["color"] for _ in range(2)]
+    return ref, noisy, den
+
+
+def test_denoised_differs_and_is_closer_to_the_reference(colour):
+    ref, noisy, (den, _) = colour
+    assert den.shape == noisy.shape == ref.shape and den.dtype == np.uint8
+    assert not np.array_equal(den, noisy)
+    assert _mse(den, ref) < 0.7 * _mse(noisy, ref), (_mse(den, ref), _mse(noisy, ref))
+
+
+def test_denoise_is_deterministic(colour):
+    _, _, (a, b) = colour
+    assert np.array_equal(a, b)
+
+
+def test_ir_and_ground_truth_bit_identical_with_and_without_denoise(renderer, rig64):
+    scene, view = stereo_scene(rig64)
+    outs = {d: renderer.render(scene, view, ["gt", "color", "ir"],
+                               RenderSettings(seed=5, spp_rgb=2, spp_ir=4, threads=2, denoise=d),
+                               np.random.default_rng(5)) for d in ("none", "oidn")}
+    for k in ("ir_l", "ir_r", "depth", "normal", "instance", "cls", "rgb"):
+        assert np.array_equal(outs["none"][k], outs["oidn"][k]), k
+    assert not np.array_equal(outs["none"]["color"], outs["oidn"]["color"])
+
+
+def test_denoise_setting_is_validated():
+    from pydantic import ValidationError
+
+    assert RenderSettings().denoise == "oidn"
+    with pytest.raises(ValidationError, match="did you mean 'oidn'"):
+        RenderSettings(denoise="oidm")
+    with pytest.raises(ValidationError):
+        RenderSettings(denoise=float("nan"))
