@@ -7,7 +7,8 @@ state leaks between passes or frames. Passes, as the Mitsuba backend's:
   shape diffuse (:func:`hiss_gen.render.shading.gt_albedo`), direct light only (no bounces),
   daylight included; passes Depth (planar z), Normal (world), diffuse colour and direct, Emission
   (light panels seen directly), and the ``inst``/``cls`` AOVs.
-* ``color``: colour camera, true materials, room lights and daylight, ``settings.bounces``.
+* ``color``: colour camera, true materials, room lights and daylight, ``settings.bounces``;
+  Cycles' OIDN denoiser (albedo + normal guides) when ``settings.denoise == "oidn"``.
 * ``ir``: cameras ``ir_left`` and ``ir_right``, IR materials, room lights scaled to the IR
   ambient, and the projector: a spot light (radius 0) whose emission colour is the dot pattern,
   looked up through a pinhole projection of the light-space direction (Texture Coordinate
@@ -253,7 +254,8 @@ def add_projector(bpy, scene: Scene, view: View, lighting: FrameLighting, causti
 
 
 def configure_cycles(bpy, pass_name: str, settings, spp: int, device: str) -> None:
-    """Cycles settings: fixed seed per render (set by the caller), no denoiser, no adaptive
+    """Cycles settings: fixed seed per render (set by the caller), no denoiser (but OIDN on the
+    colour pass when ``settings.denoise == "oidn"``), no adaptive
     sampling, no clamping or glossy filter (unbiased, as Mitsuba), box pixel filter (pixel-area
     integral), and the bounce limits of the pass."""
     sc = bpy.context.scene
@@ -262,7 +264,17 @@ def configure_cycles(bpy, pass_name: str, settings, spp: int, device: str) -> No
     cy.device = device
     cy.samples = int(spp)
     cy.use_adaptive_sampling = False
-    cy.use_denoising = False
+    # OIDN on the colour pass only (settings.denoise), on the CPU (deterministic), guided by
+    # albedo and normal; never on the IR pair (the dots are the signal) nor the ground truth
+    denoise = pass_name == "color" and getattr(settings, "denoise", "none") == "oidn"
+    cy.use_denoising = denoise
+    if denoise:
+        cy.denoiser = "OPENIMAGEDENOISE"
+        cy.denoising_input_passes = "RGB_ALBEDO_NORMAL"
+        cy.denoising_prefilter = "ACCURATE"
+        cy.denoising_quality = "HIGH"
+        if hasattr(cy, "denoising_use_gpu"):
+            cy.denoising_use_gpu = False
     cy.use_animated_seed = False
     cy.sample_clamp_direct = 0.0
     cy.sample_clamp_indirect = 0.0
