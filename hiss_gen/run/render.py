@@ -44,6 +44,8 @@ class RenderJobConfig(BaseModel):
     seed: int = Field(0, ge=0, description="base seed; per-frame seeds derive from it")
     renderer: str = Field("mitsuba", description="renderer backend: mitsuba | blender")
     ir_integrator: str = Field("hiss_ir", description="IR glass model: hiss_ir | path | mnee (blender only)")
+    denoise: str = Field("oidn", description="colour denoiser: oidn (Intel Open Image Denoise, albedo + "
+                         "normal guides) | none; never on the IR images")
     blender_device: str = Field("auto", description="Blender Cycles device: auto | cpu | gpu (not in the hash)")
     blend_out: Path | None = Field(
         None, description="save an inspection .blend (blender only): of the first frame at this path, or "
@@ -99,6 +101,8 @@ class RenderJobConfig(BaseModel):
         # earlier (Mitsuba, hiss_ir) runs stay complete
         if self.ir_integrator != "hiss_ir":
             d["ir_integrator"] = self.ir_integrator
+        if self.denoise != "none":  # frames of releases before the denoiser are noisy
+            d["denoise"] = self.denoise
         if self.renderer == "blender":
             d["blender_device"] = self.blender_device  # Cycles CPU and GPU differ in the last bits
         # the resolved camera distribution (one, or one per recipe when they differ); left out
@@ -146,6 +150,16 @@ class RenderJobConfig(BaseModel):
             raise ValueError(f"unknown --ir-integrator {v!r}; allowed: {', '.join(IR_INTEGRATORS)}")
         return v
 
+    @field_validator("denoise")
+    @classmethod
+    def _denoise(cls, v):
+        from hiss_gen.errors import closest
+        from hiss_gen.render.settings import DENOISERS
+
+        if v not in DENOISERS:
+            raise ValueError(f"unknown --denoise {v!r}{closest(v, DENOISERS)}; allowed: {', '.join(DENOISERS)}")
+        return v
+
     @field_validator("blender_device")
     @classmethod
     def _device(cls, v):
@@ -191,7 +205,7 @@ class RenderJobConfig(BaseModel):
                 views_per_scene=args.views_per_scene, camera=args.camera,
                 resolution=args.resolution, spp_rgb=args.spp_rgb, spp_ir=args.spp_ir,
                 seed=args.seed, renderer=args.renderer, threads=args.threads,
-                ir_noise=not args.no_ir_noise, ir_integrator=args.ir_integrator,
+                ir_noise=not args.no_ir_noise, ir_integrator=args.ir_integrator, denoise=args.denoise,
                 blender_device=args.blender_device,
                 # absolute: workers (and Ray nodes) may run elsewhere
                 blend_out=Path(args.blend_out).absolute() if args.blend_out else None,
@@ -258,6 +272,9 @@ def add_render_args(p) -> None:
     p.add_argument("--ir-integrator", default="hiss_ir",
                    help="IR glass model: hiss_ir (projector shadow rays cross glass with Fresnel transmittance) | "
                    "path (glass shadows the dots) | mnee (blender only: Cycles' shadow caustics)")
+    p.add_argument("--denoise", default="oidn", metavar="{oidn,none}",
+                   help="colour-pass denoiser: oidn (Intel Open Image Denoise with albedo + normal guides; "
+                   "default) | none. Never applied to the IR images")
     p.add_argument("--blender-device", default="auto", help="blender: auto | cpu | gpu")
     p.add_argument("--blend-out", default=None, metavar="FILE.blend",
                    help="blender: save an inspection .blend of the first frame (or of every frame when "
@@ -327,6 +344,7 @@ def build_meta(scene, view, rig, job: SceneJob, cfg: RenderJobConfig, renderer, 
             "name": renderer.name, "version": renderer.version, "variant": renderer.variant,
             "spp_rgb": cfg.spp_rgb, "spp_ir": cfg.spp_ir,
             "ir_integrator": getattr(renderer, "last_ir_integrator", None) or cfg.ir_integrator,
+            "denoise": cfg.denoise,
         },
         "sgbm": sgbm_params(rig),
         "view_distribution": (scene.view_distribution.model_dump(mode="json")
@@ -378,7 +396,10 @@ def render_dataset(cfg: RenderJobConfig, progress: bool = True, opts=None):
     from hiss_gen.run.render_job import render_run
     from hiss_gen.sensor import get_rig, parse_resolution
 
-    # Bad camera / resolution / renderer values fail here, before anything is written.
+    # Bad camera / resolution / renderer / denoiser values fail here, before anything is written.
+    from hiss_gen.render.denoise import check_denoiser
+
+    check_denoiser(cfg.denoise, cfg.renderer)
     rig = get_rig(cfg.camera, resolution=parse_resolution(cfg.resolution) if cfg.resolution else None)
     for cam, k in (("ir", rig.ir), ("color", rig.color)):
         if abs(k.fy - k.fx) > 1e-3 * k.fx:  # both backends render square pixels only

@@ -52,6 +52,7 @@ def test_file_set_and_meta(dataset):
         assert (cam["width"], cam["height"]) == (64, 36)
         assert set(meta["poses"]) >= {"ir_left", "ir_right", "color", "projector"}
         assert meta["renderer"]["name"] == "mitsuba" and meta["config_hash"]
+        assert meta["renderer"]["denoise"] == "oidn"  # the default
         for bad in ("glass", "mirror", "bed"):
             assert bad not in str(m.relative_to(dataset))
     assert list(dataset.rglob("scene.json"))
@@ -106,6 +107,47 @@ def test_bad_values_exit_2(tmp_path):
         assert r.returncode == 2, (args, r.stderr)
         assert needle in r.stderr and "Traceback" not in r.stderr
         assert not list((tmp_path).rglob("*_meta.json"))
+
+
+@pytest.mark.parametrize("value, needle", [("oidm", "did you mean 'oidn'"), ("OIDN", "allowed: oidn, none"),
+                                           ("", "allowed: oidn, none")])
+def test_unknown_denoise_exits_2_before_writing(tmp_path, value, needle):
+    out = tmp_path / "o"
+    r = subprocess.run([*CLI, "render", "--scenes", "1", "--out", str(out), "--denoise", value],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2, r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "--denoise" in lines[0] and needle in lines[0], r.stderr
+    assert not out.exists()
+
+
+def test_missing_denoiser_exits_2_before_writing(tmp_path):
+    """Without the pyoidn binding (here: shadowed by one that fails to import) the default
+    --denoise oidn is refused with the way out; --denoise none still renders."""
+    import os
+
+    fake = tmp_path / "fake" / "pyoidn"
+    fake.mkdir(parents=True)
+    (fake / "__init__.py").write_text("raise ImportError('libOpenImageDenoise.so.2: cannot open shared object file')\n")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(fake.parent), os.environ.get("PYTHONPATH", "")])}
+    out = tmp_path / "o"
+    r = subprocess.run([*CLI, "render", "--out", str(out), *TINY], capture_output=True, text=True,
+                       timeout=300, env=env)
+    assert r.returncode == 2, r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "pip install pyoidn" in lines[0] and "--denoise none" in lines[0], r.stderr
+    assert "Traceback" not in r.stderr
+    assert not out.exists()
+
+
+def test_denoise_enters_the_frame_hash():
+    """A resume never mixes denoised and noisy frames; 'none' keeps the hash of the frames of
+    releases before the denoiser (which were noisy)."""
+    from hiss_gen.run.render import RenderJobConfig
+
+    on, off = RenderJobConfig(), RenderJobConfig(denoise="none")
+    assert on.denoise == "oidn" and on.frame_hash() != off.frame_hash()
+    assert "denoise" not in off.hashed_fields() and on.hashed_fields()["denoise"] == "oidn"
 
 
 def test_missing_file_is_rendered_again(dataset, tmp_path):
