@@ -85,6 +85,7 @@ class MitsubaRenderer:
         self.last_color_exposure: float | None = None  # of the last colour pass (auto or fixed)
         self.last_ir_integrator: str | None = None  # the IR integrator the last IR pass ran
         self.last_denoise_s: float | None = None  # wall seconds of the last colour denoise
+        self._aov = None  # (variant, the aov integrator rendering the denoiser's guides)
         self.last_variant: str | None = None
 
     # -- identity ----------------------------------------------------------------------------
@@ -186,21 +187,33 @@ class MitsubaRenderer:
 
     def _render_color(self, mi, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
         s = self._load(mi, scene, view, "color", settings, lighting)
-        img = np.array(mi.render(s, spp=settings.spp_rgb, seed=_seed(rng)), dtype=np.float64)
-        _release(s)
+        seed = _seed(rng)
+        img = np.array(mi.render(s, spp=settings.spp_rgb, seed=seed), dtype=np.float64)[..., :3]
         if settings.denoise == "oidn":
-            import time
-
-            from hiss_gen.render.denoise import oidn_denoise
-
-            _check_channels(img, 9, "color (rgb, albedo, normal)")
-            t0 = time.perf_counter()
-            img = oidn_denoise(img[..., 0:3], img[..., 3:6], img[..., 6:9])
-            self.last_denoise_s = time.perf_counter() - t0
-        img = img[..., :3]
+            img = self._denoise(mi, s, img, settings.spp_rgb, seed)
+        _release(s)
         exposure = settings.color_exposure or auto_exposure(img, settings.color_key)
         self.last_color_exposure = exposure
         return {"color": to_srgb8(img, exposure)}
+
+    def _denoise(self, mi, s, img: np.ndarray, spp: int, seed: int) -> np.ndarray:
+        """OIDN on the linear colour ``img`` of loaded scene ``s``, guided by albedo and shading
+        normal from a separate ``aov`` render of the same scene, samples and seed (measured on a
+        kitchen view at 320x180, 8 spp: 0.07 s, against 0.4 s more for the colour render with
+        its integrator wrapped in the aov one). Draws nothing from the rng: the IR pass that
+        follows gets the same seeds with and without the denoiser."""
+        import time
+
+        from hiss_gen.render.denoise import oidn_denoise
+
+        if self._aov is None or self._aov[0] != mi.variant():
+            self._aov = (mi.variant(), mi.load_dict({"type": "aov", "aovs": "a:albedo,n:sh_normal"}))
+        guides = np.array(mi.render(s, integrator=self._aov[1], spp=spp, seed=seed), dtype=np.float64)
+        _check_channels(guides, 6, "color guides (albedo, normal)")
+        t0 = time.perf_counter()
+        out = oidn_denoise(img, guides[..., 0:3], guides[..., 3:6])
+        self.last_denoise_s = time.perf_counter() - t0
+        return out
 
     def render_ir_linear(self, scene: Scene, view: View, settings: RenderSettings, rng: np.random.Generator,
                          lighting: FrameLighting | None = None) -> dict[str, np.ndarray]:

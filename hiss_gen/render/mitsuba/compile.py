@@ -11,9 +11,7 @@ on scalar ones):
 * ``gt``: same camera, ``aov`` integrator (depth, position, shading normal, albedo) where every
   shape's diffuse albedo *encodes* its labels: R = instance id / 65536, G = class / 4 (0
   background, 1 S, 2 T, 3 D), exact in float32 (:func:`decode_labels`). Used on scalar variants.
-* ``color``: colour camera, true materials, room lights (and daylight), projector off; with
-  ``settings.denoise == "oidn"`` wrapped in an ``aov`` integrator adding albedo and shading
-  normal (the denoiser's guides).
+* ``color``: colour camera, true materials, room lights (and daylight), projector off.
 * ``ir``: both IR cameras (sensors ``ir_left`` then ``ir_right``), true materials in the near-IR
   (grey: ``ir_albedo``, IR metal reflectances), room lights scaled to the IR ambient level, the
   projector on (scene emitter ``projector``), and the ``hiss_ir`` integrator (projector shadow
@@ -360,9 +358,6 @@ def compile_scene(scene: Scene, view: View, pass_name: str, settings, lighting: 
         tree["ir_left"] = camera_dict(mi, rig.ir, poses["ir_left"], 1, pixel_centres=True)
     elif pass_name == "color":
         tree["integrator"] = path_integrator(mi, settings, settings.bounces)
-        if getattr(settings, "denoise", "none") == "oidn":
-            # the denoiser's guides, averaged over the same samples: rgb, then albedo, normal
-            tree["integrator"] = {"type": "aov", "aovs": "a:albedo,n:sh_normal", "shade": tree["integrator"]}
         tree["color"] = camera_dict(mi, rig.color, poses["color"], settings.spp_rgb, pixel_centres=False)
     else:
         if lighting.ir_exposure is None:
