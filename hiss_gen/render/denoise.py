@@ -31,18 +31,50 @@ def check_denoiser(name: str, renderer: str = "mitsuba") -> None:
                               f"--denoise none") from None
 
 
-def oidn_denoise(color: np.ndarray, albedo: np.ndarray | None, normal: np.ndarray | None) -> np.ndarray:
+_FILTERS: dict[int, tuple] = {}  # threads (0: OIDN's choice, all cores) -> (device, RT filter)
+
+
+def _rt_filter(threads: int | None):
+    """A committed CPU device with ``threads`` worker threads and its RT filter, made once per
+    thread count (setting up the filter loads its weights: about 2 to 3 s the first time)."""
+    import pyoidn
+
+    key = int(threads or 0)
+    if key not in _FILTERS:
+        dev = pyoidn.Device(pyoidn.OIDN_DEVICE_TYPE_CPU)
+        if key:
+            dev.set_int("numThreads", key)
+        dev.commit()
+        err = dev.get_error()
+        if err:
+            raise RuntimeError(f"OIDN device: {err}")
+        _FILTERS[key] = (dev, pyoidn.Filter(dev, pyoidn.OIDN_FILTER_TYPE_RT))
+    return _FILTERS[key]
+
+
+def oidn_denoise(color: np.ndarray, albedo: np.ndarray, normal: np.ndarray, threads: int | None = None) -> np.ndarray:
     """OIDN's RT filter (hdr mode, high quality) on ``color`` (H, W, 3) linear radiance, guided by
-    ``albedo`` (H, W, 3) in [0, 1] and ``normal`` (H, W, 3) in [-1, 1] (both optional). Returns a
-    float64 (H, W, 3) image. Deterministic on the CPU device (same inputs, same bytes)."""
+    ``albedo`` (H, W, 3) in [0, 1] and ``normal`` (H, W, 3) in [-1, 1], on the CPU with
+    ``threads`` threads (None: all cores; the render threads, so that workers do not
+    oversubscribe). Returns a float64 (H, W, 3) image. Deterministic: same inputs, same bytes,
+    for any thread count (tested)."""
     check_denoiser("oidn")
     import pyoidn
 
-    c = np.ascontiguousarray(np.nan_to_num(np.maximum(color, 0.0)), dtype=np.float32)
-    guides = {}
-    if albedo is not None:
-        guides["albedo"] = np.ascontiguousarray(np.clip(np.nan_to_num(albedo), 0.0, 1.0), dtype=np.float32)
-        if normal is not None:  # OIDN takes a normal only with an albedo
-            guides["normal"] = np.ascontiguousarray(np.clip(np.nan_to_num(normal), -1.0, 1.0), dtype=np.float32)
-    out = pyoidn.denoise(c, hdr=True, quality="high", **guides)
-    return np.maximum(np.asarray(out, dtype=np.float64), 0.0)
+    def f32(a, lo, hi):
+        return np.ascontiguousarray(np.clip(np.nan_to_num(a), lo, hi), dtype=np.float32)
+
+    imgs = {"color": f32(color, 0.0, np.finfo(np.float32).max), "albedo": f32(albedo, 0.0, 1.0),
+            "normal": f32(normal, -1.0, 1.0)}
+    imgs["output"] = np.empty_like(imgs["color"])
+    dev, flt = _rt_filter(threads)
+    for name, img in imgs.items():
+        flt.set_image(name, img, pyoidn.OIDN_FORMAT_FLOAT3)
+    flt.set_bool("hdr", True)
+    flt.set_quality(pyoidn.OIDN_QUALITY_HIGH)
+    flt.commit()
+    flt.execute()
+    err = dev.get_error()
+    if err:
+        raise RuntimeError(f"OIDN denoise failed: {err}")
+    return np.maximum(imgs["output"].astype(np.float64), 0.0)

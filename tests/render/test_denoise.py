@@ -59,3 +59,16 @@ def test_denoise_setting_is_validated():
         RenderSettings(denoise="oidm")
     with pytest.raises(ValidationError):
         RenderSettings(denoise=float("nan"))
+
+
+def test_oidn_same_bytes_for_any_thread_count():
+    from hiss_gen.render.denoise import oidn_denoise
+
+    r = np.random.default_rng(0)
+    c = np.abs(0.5 + 0.3 * r.standard_normal((36, 64, 3)))
+    a = np.full_like(c, 0.5)
+    n = np.zeros_like(c)
+    n[..., 2] = 1.0
+    outs = [oidn_denoise(c, a, n, threads=t) for t in (1, 2, None, 1)]
+    assert all(np.array_equal(outs[0], o) for o in outs[1:])
+    assert outs[0].std() < 0.5 * c.std()  # it denoised
