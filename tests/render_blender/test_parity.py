@@ -145,8 +145,9 @@ def test_projector_orientation_and_fov(blender, rig64, tmp_path):
 
 def _colour_pair(blender, mitsuba, scene, view, passes=("gt", "color")):
     """Both backends' renders; Blender's colour pass at the exposure Mitsuba's picked (128 spp:
-    at 32 the Monte Carlo noise alone holds the correlation of glass scenes near 0.86)."""
-    st = RenderSettings(seed=4, spp_rgb=128, threads=2)
+    at 32 the Monte Carlo noise alone holds the correlation of glass scenes near 0.86); not
+    denoised: this compares the renderers, not their denoisers."""
+    st = RenderSettings(seed=4, spp_rgb=128, threads=2, denoise="none")
     a = mitsuba.render(scene, view, list(passes), st, np.random.default_rng(0))
     st = st.model_copy(update={"color_exposure": mitsuba.last_color_exposure})
     b = blender.render(scene, view, list(passes), st, np.random.default_rng(0))
