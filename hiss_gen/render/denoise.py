@@ -25,7 +25,7 @@ def check_denoiser(name: str, renderer: str = "mitsuba") -> None:
     if name == "oidn" and renderer != "blender":
         try:
             import pyoidn  # noqa: F401
-        except Exception as e:  # ImportError, or a broken native library
+        except (ImportError, OSError) as e:  # absent, or its native library cannot be loaded
             raise ConfigError(f"--denoise oidn needs Intel Open Image Denoise's Python binding, which "
                               f"cannot be imported ({e}); {INSTALL_HINT}, or render noisy colour with "
                               f"--denoise none") from None

@@ -392,13 +392,12 @@ def render_dataset(cfg: RenderJobConfig, progress: bool = True, opts=None):
     (:class:`hiss_gen.run.dataset_run.RunOptions`: layout, workers, executor, retries).
     Returns the :class:`hiss_gen.run.dataset_run.RunSummary`."""
     from hiss_gen.render import get_renderer
+    from hiss_gen.render.denoise import check_denoiser
     from hiss_gen.run.dataset_run import RunOptions
     from hiss_gen.run.render_job import render_run
     from hiss_gen.sensor import get_rig, parse_resolution
 
     # Bad camera / resolution / renderer / denoiser values fail here, before anything is written.
-    from hiss_gen.render.denoise import check_denoiser
-
     check_denoiser(cfg.denoise, cfg.renderer)
     rig = get_rig(cfg.camera, resolution=parse_resolution(cfg.resolution) if cfg.resolution else None)
     for cam, k in (("ir", rig.ir), ("color", rig.color)):
