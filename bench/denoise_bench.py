@@ -11,7 +11,9 @@ exposure, so the sRGB images differ only by noise and denoising. Prints the colo
 sRGB units squared) of the noisy and the denoised image against the reference per view, and the
 colour pass seconds with and without the denoiser (after an untimed warm-up: kernels, OIDN's
 one-off set-up); writes bench/results/denoise.json and
-bench/denoise_sheet.png (rows: views; columns: noisy, denoised, reference).
+bench/denoise_sheet.png (rows: views; columns: noisy, denoised, reference); with
+``--renderer blender``: bench/results/denoise_blender.json only (Cycles' built-in OIDN; its
+denoise seconds are the colour pass difference, guides included).
 """
 
 from __future__ import annotations
@@ -112,9 +114,11 @@ def main(argv=None) -> int:
             "renderer": r.name, "version": r.version, "variant": r.variant, "threads": a.threads,
             "cpus": os.cpu_count(), "loadavg": os.getloadavg(),
             "oidn_first_call_s": oidn_first_s}
-    (out / "denoise.json").write_text(json.dumps({"config": info, "rows": rows, "mean": mean}, indent=1))
+    tag = "" if r.name == "mitsuba" else f"_{r.name}"  # the README's sheet is Mitsuba's
+    (out / f"denoise{tag}.json").write_text(json.dumps({"config": info, "rows": rows, "mean": mean}, indent=1))
     labels = [f"{a.spp} spp noisy", f"{a.spp} spp + OIDN", f"{a.ref_spp} spp reference"]
-    write_png(HERE / "denoise_sheet.png", sheet(pics, labels))
+    if not tag:
+        write_png(HERE / "denoise_sheet.png", sheet(pics, labels))
     return 0
 
 
