@@ -1,0 +1,80 @@
+"""Colour-pass denoising: Intel Open Image Denoise (OIDN) through the ``pyoidn`` binding.
+
+Used by the Mitsuba backend (Cycles has OIDN built in, see the Blender backend). Only ever on
+the linear HDR colour image, before exposure and sRGB, with albedo and normal AOVs as guides;
+never on the IR images, whose projector dots are the signal."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hiss_gen.errors import ConfigError
+
+INSTALL_HINT = "pip install pyoidn (a dependency of hiss-gen; `make setup` installs it)"
+
+
+def check_denoiser(name: str, renderer: str = "mitsuba") -> None:
+    """Fail (ConfigError, exit 2) unless denoiser ``name`` can run with ``renderer``: an unknown
+    name, or 'oidn' on Mitsuba without the pyoidn binding. Call it before anything is written."""
+    from hiss_gen.render.settings import DENOISERS
+
+    if name not in DENOISERS:
+        from hiss_gen.errors import unknown_name
+
+        raise unknown_name("--denoise value", name, DENOISERS)
+    if name == "oidn" and renderer != "blender":
+        try:
+            import pyoidn  # noqa: F401
+        except (ImportError, OSError) as e:  # absent, or its native library cannot be loaded
+            raise ConfigError(f"--denoise oidn needs Intel Open Image Denoise's Python binding, which "
+                              f"cannot be imported ({e}); {INSTALL_HINT}, or render noisy colour with "
+                              f"--denoise none") from None
+
+
+_FILTERS: dict[int, tuple] = {}  # threads (0: OIDN's choice, all cores) -> (device, RT filter)
+
+
+def _rt_filter(threads: int | None):
+    """A committed CPU device with ``threads`` worker threads and its RT filter, made once per
+    thread count (setting up the filter loads its weights: about 2 to 3 s the first time)."""
+    import pyoidn
+
+    key = int(threads or 0)
+    if key not in _FILTERS:
+        dev = pyoidn.Device(pyoidn.OIDN_DEVICE_TYPE_CPU)
+        if key:
+            dev.set_int("numThreads", key)
+        dev.commit()
+        err = dev.get_error()
+        if err:
+            raise RuntimeError(f"OIDN device: {err}")
+        _FILTERS[key] = (dev, pyoidn.Filter(dev, pyoidn.OIDN_FILTER_TYPE_RT))
+    return _FILTERS[key]
+
+
+def oidn_denoise(color: np.ndarray, albedo: np.ndarray, normal: np.ndarray, threads: int | None = None) -> np.ndarray:
+    """OIDN's RT filter (hdr mode, high quality) on ``color`` (H, W, 3) linear radiance, guided by
+    ``albedo`` (H, W, 3) in [0, 1] and ``normal`` (H, W, 3) in [-1, 1], on the CPU with
+    ``threads`` threads (None: all cores; the render threads, so that workers do not
+    oversubscribe). Returns a float64 (H, W, 3) image. Deterministic: same inputs, same bytes,
+    for any thread count (tested)."""
+    check_denoiser("oidn")
+    import pyoidn
+
+    def f32(a, lo, hi):
+        return np.ascontiguousarray(np.clip(np.nan_to_num(a), lo, hi), dtype=np.float32)
+
+    imgs = {"color": f32(color, 0.0, np.finfo(np.float32).max), "albedo": f32(albedo, 0.0, 1.0),
+            "normal": f32(normal, -1.0, 1.0)}
+    imgs["output"] = np.empty_like(imgs["color"])
+    dev, flt = _rt_filter(threads)
+    for name, img in imgs.items():
+        flt.set_image(name, img, pyoidn.OIDN_FORMAT_FLOAT3)
+    flt.set_bool("hdr", True)
+    flt.set_quality(pyoidn.OIDN_QUALITY_HIGH)
+    flt.commit()
+    flt.execute()
+    err = dev.get_error()
+    if err:
+        raise RuntimeError(f"OIDN denoise failed: {err}")
+    return np.maximum(imgs["output"].astype(np.float64), 0.0)
