@@ -1,8 +1,8 @@
 """Manipulation-range views (issue 11): raw-depth failure rates of transparent (T), specular (S)
 and diffuse (D) object pixels on the default `hiss-gen render` job, per camera profile.
 
-    .venv/bin/python bench/views_bench.py --render [--scenes 4] [--seed 0] [--root /tmp/views]
-    .venv/bin/python bench/views_bench.py --data tabletop=/tmp/views_demo --data room=/tmp/views_demo_room
+    .venv/bin/python bench/views_bench.py --render [--scenes 4] [--seed 0] [--root data/views]
+    .venv/bin/python bench/views_bench.py --data tabletop=data/views_demo --data room=data/views_demo_room
 
 A pixel fails when its raw depth is a hole or more than 2 % off the GT depth (the measure of
 `hiss-gen validate`'s [hole_rate] check, :func:`hiss_gen.sensor_stats.failure_counts`), over
@@ -139,7 +139,7 @@ def main(argv=None) -> int:
                     help="a rendered dataset to measure (repeatable)")
     ap.add_argument("--render", action="store_true", help="render ROOT/PROFILE first where missing")
     ap.add_argument("--profiles", default="tabletop,room")
-    ap.add_argument("--root", type=Path, default=Path("/tmp/views"), help="with --render: where to render")
+    ap.add_argument("--root", type=Path, default=Path("data/views"), help="with --render: where to render (relative to the working directory)")
     ap.add_argument("--scenes", type=int, default=4)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=None)
