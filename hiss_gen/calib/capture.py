@@ -128,8 +128,8 @@ def find_captures(paths, intrinsics=None) -> list[tuple[str, dict[str, Path], Pa
         for folder, stem in items:
             files = _files_of_stem(folder, stem)
             if not files:
-                raise ConfigError(f"{folder / stem}: no capture files (expected {stem}_ir_l.png, "
-                                  f"{stem}_ir_r.png, {stem}_depth.png)")
+                raise ConfigError(f"{p}: neither a capture folder nor the stem of capture files "
+                                  f"(expected {folder / stem}_ir_l.png, _ir_r.png and _depth.png)")
             for role in ("ir_l", "ir_r", "depth"):
                 if role not in files:
                     want = " or ".join(f"{stem}{s}.png" for s in ROLE_SUFFIXES[role])

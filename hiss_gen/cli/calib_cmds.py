@@ -58,7 +58,8 @@ def _spp(text: str) -> int:
     return int(text)
 
 
-def _threads(text: str) -> int:
+def _at_least_one(text: str) -> int:
+    """argparse type: a whole number >= 1 (threads, frames)."""
     import argparse
 
     if not text.isdigit() or int(text) < 1:
@@ -162,7 +163,7 @@ def register(sub) -> None:
     s.add_argument("--json", action="store_true", help="print the full record as JSON instead of the table")
     s.add_argument("--json-out", default=None, help="also write the full record to this JSON file")
     s.add_argument("--spp", type=_spp, default=16, help="IR samples per pixel of the calibration renders (16)")
-    s.add_argument("--threads", type=_threads, default=None, help="render threads (default: all cores)")
+    s.add_argument("--threads", type=_at_least_one, default=None, help="render threads (default: all cores)")
     s.add_argument("--quiet", action="store_true", help="no progress lines")
     s.set_defaults(func=cmd_calibrate)
 
@@ -173,7 +174,7 @@ def register(sub) -> None:
     s.add_argument("--real", nargs="+", required=True, metavar="CAPTURE", help="real capture folders or stems")
     s.add_argument("--intrinsics", default=None, help="intrinsics file for every capture")
     s.add_argument("--depth-scale", type=_positive, default=None, help="metres per depth unit (default mm)")
-    s.add_argument("--max-frames", type=int, default=50, help="frames of the dataset to measure (50)")
+    s.add_argument("--max-frames", type=_at_least_one, default=50, help="frames of the dataset to measure (50)")
     s.add_argument("--report", default=None, help="also write an HTML page of the table")
     s.add_argument("--json", action="store_true", help="print JSON instead of the table")
     s.add_argument("--strict", action="store_true", help="exit 1 unless every figure is within 20 %%")

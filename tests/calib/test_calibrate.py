@@ -176,9 +176,20 @@ def test_bad_output_paths_refused_first(tmp_path, hidden_captures):
     out.mkdir()
     for args, expect in ((["--out", out], "is a folder"), (["--out", out / "rig.txt"], ".yaml"),
                          (["--out", tmp_path / "nope" / "rig.yaml"], "does not exist"),
-                         (["--out", out / "r.yaml", "--spp", "0"], "--spp")):
+                         (["--out", out / "r.yaml", "--spp", "0"], "--spp"),
+                         (["--out", out / "r.yaml", "--threads", "0"], "--threads"),
+                         (["--out", out / "r.yaml", "--depth-scale", "abc"], "--depth-scale"),
+                         (["--out", out / "r.yaml", "--camera", "d999"], "allowed: d415, d435, hiss"),
+                         (["--out", out / "r.yaml", "--json-out", out / "x.txt"], ".json")):
         r = _cli("calibrate", hidden_captures, *args)
         assert r.returncode == 2 and expect in r.stderr and "Traceback" not in r.stderr, r.stderr
+    r = _cli("calibrate", tmp_path / "nope", "--out", out / "r.yaml")
+    assert r.returncode == 2 and "neither a capture folder" in r.stderr, r.stderr
+    for args, expect in ((["--max-frames", "0"], "--max-frames"), (["--report", out], "is a folder")):
+        r = _cli("realism", hidden_captures, "--real", hidden_captures, *args)
+        assert r.returncode == 2 and expect in r.stderr and "Traceback" not in r.stderr, r.stderr
+    r = _cli("realism", tmp_path / "nope", "--real", hidden_captures)
+    assert r.returncode == 2 and "dataset folder not found" in r.stderr, r.stderr
     assert list(out.iterdir()) == []
     shutil.rmtree(out)
 
