@@ -11,6 +11,9 @@ dot measure (:func:`hiss_gen.sensor.ir_stats.dot_stats`, pooled) and run the pre
 for the left band and the valid fraction right of it. Prints the table (each figure marked
 within 20 % of the real sensor's or not) and writes bench/results/realism.json.
 
+``--texture-sweep RIG``: the preset's matcher at texture thresholds 2, 1, 0 on the same frames
+(valid fraction right of the band, diffuse pixels off by more than 2 %).
+
 ``--fit RIG``: fit the preset's IR appearance to the SENSORS.md figures of that sensor with the
 calibration fit (:func:`hiss_gen.calib.appearance_fit.fit_appearance`) on the same views, and
 print the values to put into :mod:`hiss_gen.sensor.cameras`.
@@ -81,6 +84,29 @@ def fit(rig_name: str, scenes: int, n_views: int, spp: int) -> dict:
             "before": f.before, "after": f.after, "real": real}
 
 
+def texture_sweep(rig_name: str, scenes: int, n_views: int, spp: int, thresholds=(2.0, 1.0, 0.0)) -> list[dict]:
+    """The preset's matcher at other texture thresholds on the same frames: valid fraction right
+    of its band, and the share of valid diffuse (D and background) pixels more than 2 % off the
+    GT depth."""
+    rig = get_rig(rig_name)
+    r = get_renderer("mitsuba")
+    frames = [r.render(scene, view, ["gt", "ir"], RenderSettings(seed=100 + i, spp_ir=spp), np.random.default_rng(i))
+              for i, (scene, view) in enumerate(views(rig, scenes, n_views))]
+    band = rig.matcher.left_band or 0
+    rows = []
+    for t in thresholds:
+        m = rig.matcher.model_copy(update={"texture_threshold": t})
+        valid, bad = [], []
+        for o in frames:
+            d, z = raw_depth(o["ir_l"], o["ir_r"], rig, m)
+            valid.append((d[:, band:] > 0).ravel())
+            ok = (z > 0) & (o["depth"] > 0) & np.isin(o["cls"], (0, 3))
+            bad.append(np.abs(z[ok] - o["depth"][ok]) / o["depth"][ok] > 0.02)
+        rows.append({"texture_threshold": t, "valid_right_of_band": float(np.concatenate(valid).mean()),
+                     "diffuse_off_2pct": float(np.concatenate(bad).mean())})
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--rigs", default="d415,d435")
@@ -88,11 +114,18 @@ def main() -> None:
     ap.add_argument("--views", type=int, default=2)
     ap.add_argument("--spp", type=int, default=16)
     ap.add_argument("--fit", default=None, help="fit this preset's IR appearance instead")
+    ap.add_argument("--texture-sweep", default=None, metavar="RIG",
+                    help="the preset's matcher at texture thresholds 2, 1, 0 on the same frames instead")
     ap.add_argument("--out", default="bench/results/realism.json", help="JSON to write (relative to the repo)")
     a = ap.parse_args()
     if a.fit:
         res = fit(a.fit, a.scenes, a.views, a.spp)
         print(json.dumps(res, indent=1, default=float))
+        return
+    if a.texture_sweep:
+        print(f"{'texture threshold':>18}{'valid right of band':>22}{'diffuse > 2 % off':>20}")
+        for row in texture_sweep(a.texture_sweep, a.scenes, a.views, a.spp):
+            print(f"{row['texture_threshold']:>18g}{row['valid_right_of_band']:>22.3f}{row['diffuse_off_2pct']:>20.3f}")
         return
     results = [measure(n, a.scenes, a.views, a.spp) for n in a.rigs.split(",")]
     labels = {**STAT_LABELS, "left_band": "left band (px)", "valid_right_of_band": "valid right of band"}
