@@ -33,12 +33,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from hiss_gen.calib.realism import depth_figures  # noqa: E402
+from hiss_gen.calib.realism import compare_all, depth_figures  # noqa: E402
 from hiss_gen.render import get_renderer  # noqa: E402
 from hiss_gen.render.settings import RenderSettings  # noqa: E402
 from hiss_gen.run.scene_job import make_scene  # noqa: E402
 from hiss_gen.sensor import get_rig, raw_depth  # noqa: E402
-from hiss_gen.sensor.ir_stats import REAL_FIGURES, STAT_KEYS, STAT_LABELS, compare, dot_stats, pool  # noqa: E402
+from hiss_gen.sensor.ir_stats import REAL_FIGURES, STAT_KEYS, STAT_LABELS, dot_stats, pool  # noqa: E402
 
 RECIPES = ("kitchen", "office", "dining_room", "living_room", "lab_bench", "bedroom")
 #: The real D415's sensor depth (SENSORS.md): left band about 64 px, 95.3 % valid right of it.
@@ -64,11 +64,7 @@ def measure(rig_name: str, scenes: int, n_views: int, spp: int) -> dict:
         disps.append(raw_depth(out["ir_l"], out["ir_r"], rig)[0])
     sim = {**pool(stats).figures(), **depth_figures(disps)}
     real = {**REAL_FIGURES[rig_name], **REAL_DEPTH.get(rig_name, {})}
-    cmp = compare(sim, real)
-    for k in ("left_band", "valid_right_of_band"):
-        rv = real.get(k)
-        cmp[k] = {"sim": sim[k], "real": rv, "ratio": sim[k] / rv if rv else None,
-                  "within": None if not rv else bool(abs(sim[k] / rv - 1) <= 0.2)}
+    cmp = compare_all(sim, real)
     return {"rig": rig_name, "frames": len(stats), "seconds": round(time.perf_counter() - t0, 1),
             "sim": sim, "real": real, "compare": cmp}
 

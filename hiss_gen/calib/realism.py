@@ -27,6 +27,18 @@ def depth_figures(disps) -> dict[str, float]:
     return {"left_band": float(band), "valid_right_of_band": float(v.mean()) if v.size else float("nan")}
 
 
+def compare_all(sim: dict, real: dict, tol: float = 0.2) -> dict:
+    """:func:`hiss_gen.sensor.ir_stats.compare` over the dot figures and :data:`DEPTH_KEYS`
+    (a figure the real side lacks compares as None)."""
+    cmp = compare(sim, real, tol)
+    for k in DEPTH_KEYS:
+        s, r = sim.get(k), real.get(k)
+        ratio = s / r if r and s is not None else None
+        cmp[k] = {"sim": s, "real": r, "ratio": ratio,
+                  "within": None if ratio is None else bool(abs(ratio - 1) <= tol)}
+    return cmp
+
+
 def _dataset_frames(root: Path, max_frames: int):
     """(ir_l, raw_disp) of up to ``max_frames`` frames of a folder dataset or its shards."""
     from hiss_gen.dataset.reader import find_frames, read_frame
@@ -65,12 +77,7 @@ def realism(dataset, captures, max_frames: int = 50) -> dict:
     sim = {**pool(dot_stats(ir) for ir, _ in frames).figures(), **depth_figures(d for _, d in frames)}
     real = {**pool(dot_stats(c.ir_l) for c in captures).figures(),
             **depth_figures(c.disparity for c in captures)}
-    cmp = compare(sim, real)
-    for k in DEPTH_KEYS:
-        s, r = sim[k], real[k]
-        ratio = s / r if r else None
-        cmp[k] = {"sim": s, "real": r, "ratio": ratio,
-                  "within": None if ratio is None else bool(abs(ratio - 1) <= 0.2)}
+    cmp = compare_all(sim, real)
     warnings = []
     sizes = {f"{ir.shape[1]}x{ir.shape[0]}" for ir, _ in frames}
     real_sizes = {f"{c.ir_l.shape[1]}x{c.ir_l.shape[0]}" for c in captures}
