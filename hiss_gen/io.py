@@ -5,6 +5,7 @@ cleaned by resume)."""
 from __future__ import annotations
 
 import os
+import re
 import tempfile
 from collections.abc import Callable
 from contextlib import contextmanager
@@ -123,3 +124,12 @@ def _read_only_fs(p: Path) -> bool:
     os.close(fd)
     os.unlink(tmp)
     return False
+
+
+def parse_size(text: str) -> int:
+    """``"1G"``, ``"500M"``, ``"64k"``, ``"123"`` -> bytes (binary units)."""
+    m = re.fullmatch(r"\s*(\d+(?:\.\d+)?)\s*([kKmMgGtT]?)i?[bB]?\s*", str(text))
+    if not m:
+        raise ValueError(f"size {text!r}: expected a number with an optional unit k, M, G, T (e.g. 1G)")
+    mult = {"": 1, "k": 1 << 10, "m": 1 << 20, "g": 1 << 30, "t": 1 << 40}[m[2].lower()]
+    return int(float(m[1]) * mult)

@@ -9,61 +9,15 @@ import sys
 from pathlib import Path
 
 from hiss_gen.errors import ConfigError, HissError
+from hiss_gen.io import parse_size as io_parse_size
 
 
 def parse_size(text: str) -> int:
-    """``"1G"``, ``"500M"``, ``"64k"``, ``"123"`` -> bytes."""
-    m = re.fullmatch(r"\s*(\d+(?:\.\d+)?)\s*([kKmMgGtT]?)i?[bB]?\s*", str(text))
-    if not m:
-        raise ConfigError(f"size {text!r}: expected a number with an optional unit k, M, G, T (e.g. 1G)")
-    mult = {"": 1, "k": 1 << 10, "m": 1 << 20, "g": 1 << 30, "t": 1 << 40}[m[2].lower()]
-    return int(float(m[1]) * mult)
-
-
-# -- render options ---------------------------------------------------------------------------
-def add_run_args(p) -> None:
-    """The run options of ``hiss-gen render`` (how to run; none changes a frame)."""
-    from hiss_gen.run.dataset_run import LAYOUTS
-
-    g = p.add_argument_group("dataset run")
-    g.add_argument("--layout", default="hiss", choices=LAYOUTS,
-                   help="hiss: D3RoMa folders; shards: WebDataset shards; both (default: hiss)")
-    g.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
-    g.add_argument("--executor", default="local", choices=("local", "ray", "inline"),
-                   help="local processes, a Ray cluster (optional extra), or inline (debugging)")
-    g.add_argument("--ray-address", default=None, help="Ray cluster address (default: start a local Ray)")
-    g.add_argument("--retries", type=int, default=2, help="extra attempts of a failing scene (default 2)")
-    g.add_argument("--retry-failed", action="store_true", help="re-run scenes recorded as failed")
-    g.add_argument("--shard-samples", type=int, default=1000, help="max samples per shard (default 1000)")
-    g.add_argument("--shard-size", default="1G", help="max bytes per shard, e.g. 500M (default 1G)")
-    g.add_argument("--scene-timeout", type=float, default=None, help="seconds per scene attempt (local executor)")
-    g.add_argument("--worker-max-scenes", type=int, default=20,
-                   help="start a fresh worker process after this many scenes, bounding the memory "
-                   "renderer caches take in long runs (0: never; default 20)")
-
-
-def run_options_from_args(args):
-    from hiss_gen.run.dataset_run import RunOptions
-
-    if args.executor != "ray" and args.ray_address:
-        raise ConfigError("--ray-address needs --executor ray")
-    if args.workers < 1:
-        raise ConfigError(f"--workers must be >= 1, got {args.workers}")
-    if args.retries < 0:
-        raise ConfigError(f"--retries must be >= 0, got {args.retries}")
-    if args.shard_samples < 1:
-        raise ConfigError(f"--shard-samples must be >= 1, got {args.shard_samples}")
-    if args.scene_timeout is not None and not args.scene_timeout > 0:
-        raise ConfigError(f"--scene-timeout must be > 0 seconds, got {args.scene_timeout}")
-    if args.worker_max_scenes is not None and args.worker_max_scenes < 0:
-        raise ConfigError(f"--worker-max-scenes must be >= 0 (0: never replace a worker), got {args.worker_max_scenes}")
-    shard_bytes = parse_size(args.shard_size)
-    if shard_bytes < 1:
-        raise ConfigError(f"--shard-size must be > 0, e.g. 500M or 1G, got {args.shard_size!r}")
-    return RunOptions(layout=args.layout, workers=args.workers, executor=args.executor,
-                      ray_address=args.ray_address, retries=args.retries, retry_failed=args.retry_failed,
-                      max_shard_samples=args.shard_samples, max_shard_bytes=shard_bytes,
-                      timeout_s=args.scene_timeout, max_scenes_per_worker=args.worker_max_scenes or None)
+    """:func:`hiss_gen.io.parse_size` with a ConfigError (exit 2) for a bad size."""
+    try:
+        return io_parse_size(text)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
 
 
 # -- validate ---------------------------------------------------------------------------------

@@ -44,7 +44,7 @@ def _cmd_cameras(args) -> int:
 
 def _cmd_scene(args) -> int:
     from hiss_gen.compose import load_recipe
-    from hiss_gen.run.render import view_overrides_from_args
+    from hiss_gen.cli.render_args import view_overrides_from_args
     from hiss_gen.run.scene_job import make_scene
     from hiss_gen.errors import ConfigError
     from hiss_gen.io import check_out_file
@@ -99,10 +99,10 @@ def _views_text(d) -> str:
 
 
 def _cmd_render(args) -> int:
-    from hiss_gen.cli.dataset_cmds import run_options_from_args
-    from hiss_gen.run.render import RenderJobConfig, render_dataset
+    from hiss_gen.cli.render_args import render_config_from_args, run_options_from_args
+    from hiss_gen.run.render import render_dataset
 
-    cfg = RenderJobConfig.from_cli(args)
+    cfg = render_config_from_args(args)
     summary = render_dataset(cfg, opts=run_options_from_args(args))
     return summary.exit_code
 
@@ -134,13 +134,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--views", type=int, default=3, help="camera views to sample")
     s.add_argument("--usd", default=None, help="also write the scene as USD (.usda/.usdc)")
     s.add_argument("--preview", default=None, help="also write a top-down + oblique preview PNG")
-    from hiss_gen.run.render import add_view_args
+    from hiss_gen.cli.render_args import add_view_args
 
     add_view_args(s)
     s.set_defaults(func=_cmd_scene)
 
     s = sub.add_parser("render", help="compose, settle and render N scenes into a dataset")
-    from hiss_gen.run.render import add_render_args
+    from hiss_gen.cli.render_args import add_render_args
 
     add_render_args(s)
     s.set_defaults(func=_cmd_render)

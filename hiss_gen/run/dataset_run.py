@@ -33,10 +33,14 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Annotated, Literal
+
+from pydantic import BeforeValidator, ConfigDict, Field, model_validator
+from pydantic.dataclasses import dataclass as pydantic_dataclass
 
 from hiss_gen.dataset import manifest as mf
 from hiss_gen.errors import HissError
-from hiss_gen.io import output_folder
+from hiss_gen.io import output_folder, parse_size
 
 LAYOUTS = ("hiss", "shards", "both")
 STAGING = ".staging"
@@ -45,32 +49,58 @@ WORKERS_LOCK = ".hiss-gen.workers.lock"
 _HELD: list[int] = []
 
 
-@dataclass
-class RunOptions:
-    """How to run (none of these change a frame, so none enter the config hash)."""
+def _size(v):
+    return parse_size(v) if isinstance(v, str) else v
 
-    layout: str = "hiss"
-    """hiss: D3RoMa folders; shards: WebDataset shards only; both"""
-    workers: int = 1
-    """local worker processes (or CPUs of a local Ray instance)"""
-    executor: str = "local"
-    """local | ray | inline (in this process, no crash isolation)"""
-    ray_address: str | None = None
-    """Ray cluster address (None: start a local instance)"""
-    retries: int = 2
-    """extra attempts of a scene whose job raised or whose worker died"""
-    retry_failed: bool = False
-    """re-run scenes a previous run recorded as failed"""
-    max_shard_samples: int = 1000
-    max_shard_bytes: int = 1 << 30
-    timeout_s: float | None = None
-    """per scene attempt (local executor); None: no limit"""
-    max_scenes_per_worker: int | None = None
-    """replace a local worker process after this many scenes (bounds the memory renderer and
-    asset caches take over long runs); None: never"""
-    progress: bool = True
-    save_every_s: float = 5.0
-    """manifest write throttle while jobs complete"""
+
+def _zero_is_never(v):
+    return None if v in (0, "0") else v
+
+
+def _run_opt(default, description: str, flag: str | None = None, hidden: bool = False,
+             shown: str | None = None, **kw):
+    cli = {"group": "dataset run"}
+    if shown:
+        cli["default"] = shown
+    if flag:
+        cli["flag"] = flag
+    if hidden:
+        cli["hidden"] = True
+    return Field(default, description=description, json_schema_extra={"cli": cli}, **kw)
+
+
+@pydantic_dataclass(config=ConfigDict(allow_inf_nan=False))
+class RunOptions:
+    """How to run (none of these change a frame, so none enter the config hash). The
+    ``hiss-gen render`` run options are generated from these fields
+    (:mod:`hiss_gen.cli.options`)."""
+
+    layout: Literal["hiss", "shards", "both"] = _run_opt(
+        "hiss", "hiss: D3RoMa folders; shards: WebDataset shards only; both")
+    workers: int = _run_opt(1, "worker processes (or CPUs of a local Ray instance)", ge=1)
+    executor: Literal["local", "ray", "inline"] = _run_opt(
+        "local", "local processes | ray (a Ray cluster, optional extra) | inline (this process, "
+        "no crash isolation; debugging)")
+    ray_address: str | None = _run_opt(None, "Ray cluster address (default: start a local Ray)")
+    retries: int = _run_opt(2, "extra attempts of a scene whose job raised or whose worker died", ge=0)
+    retry_failed: bool = _run_opt(False, "re-run scenes a previous run recorded as failed")
+    max_shard_samples: int = _run_opt(1000, "max samples per shard", flag="--shard-samples", ge=1)
+    max_shard_bytes: Annotated[int, BeforeValidator(_size)] = _run_opt(
+        1 << 30, "max bytes per shard: a number with an optional unit k, M, G, T, e.g. 500M",
+        flag="--shard-size", shown="1G", gt=0)
+    timeout_s: float | None = _run_opt(None, "seconds per scene attempt (local executor); default: no limit",
+                                       flag="--scene-timeout", gt=0)
+    max_scenes_per_worker: Annotated[int | None, BeforeValidator(_zero_is_never)] = _run_opt(
+        20, "start a fresh worker process after this many scenes, bounding the memory renderer "
+        "and asset caches take in long runs (0: never)", flag="--worker-max-scenes", ge=0)
+    progress: bool = _run_opt(True, "progress bars", hidden=True)
+    save_every_s: float = _run_opt(5.0, "manifest write throttle while jobs complete (s)", hidden=True, ge=0)
+
+    @model_validator(mode="after")
+    def _ray(self):
+        if self.executor != "ray" and self.ray_address:
+            raise ValueError("--ray-address needs --executor ray")
+        return self
 
 
 @dataclass

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pydantic import (BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, field_validator,
+from pydantic import (BaseModel, ConfigDict, Field, PrivateAttr, field_validator,
                       model_validator)
 
 from hiss_gen.errors import ConfigError, HissError
@@ -33,35 +33,62 @@ class RenderJobConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
-    scenes: int = Field(2, ge=1, description="number of scenes to compose and render")
-    out: Path = Field(Path("data"), description="output root")
-    recipes: list[str] = Field(default_factory=list, description="recipes to cycle (all if empty)")
+    scenes: int = Field(2, ge=1, description="number of scenes to compose and render",
+                        json_schema_extra={"cli": {"required": True}})
+    out: Path = Field(Path("data"), description="output folder", json_schema_extra={"cli": {"required": True}})
+    recipes: list[str] = Field(default_factory=list, description="recipes to cycle, comma-separated "
+                               "and/or repeated (default: all bundled recipes)")
     views_per_scene: int = Field(3, ge=1, description="camera views per scene")
-    camera: str = Field("d415", description="d415 | d435 | hiss | FILE.yaml")
-    resolution: str | None = Field("640x360", description="WxH of the IR/depth images")
+    camera: str = Field("d415", description="d415 | d435 | hiss | FILE.yaml (a rig file, e.g. from "
+                        "`hiss-gen calibrate`)")
+    resolution: str | None = Field("640x360", description="WxH of the IR/depth images: 640x360 | 1280x720 | WxH")
     spp_rgb: int = Field(8, ge=1, description="samples per pixel of the colour pass")
     spp_ir: int = Field(8, ge=1, description="samples per pixel of each IR image")
     seed: int = Field(0, ge=0, description="base seed; per-frame seeds derive from it")
-    renderer: str = Field("mitsuba", description="renderer backend: mitsuba | blender")
-    ir_integrator: str = Field("hiss_ir", description="IR glass model: hiss_ir | path | mnee (blender only)")
-    denoise: str = Field("oidn", description="colour denoiser: oidn (Intel Open Image Denoise, albedo + "
-                         "normal guides) | none; never on the IR images")
+    renderer: str = Field("mitsuba", description="renderer backend: mitsuba | blender (optional extra "
+                          "hiss-gen[blender])")
+    ir_integrator: str = Field("hiss_ir", description="IR glass model: hiss_ir (projector shadow rays cross "
+                               "glass with Fresnel transmittance) | path (glass shadows the dots) | mnee "
+                               "(blender only: Cycles' shadow caustics)")
+    denoise: str = Field("oidn", description="colour-pass denoiser: oidn (Intel Open Image Denoise with albedo "
+                         "+ normal guides) | none. Never applied to the IR images",
+                         json_schema_extra={"cli": {"metavar": "{oidn,none}"}})
     blender_device: str = Field("auto", description="Blender Cycles device: auto | cpu | gpu (not in the hash)")
     blend_out: Path | None = Field(
-        None, description="save an inspection .blend (blender only): of the first frame at this path, or "
-        "of every frame when the path holds {scene} and/or {view} (not in the hash)")
-    threads: int | None = Field(None, ge=1, description="render threads (None: all cores)")
-    ir_noise: bool = Field(True, description="add shot + read noise to the IR images")
-    splits: dict[str, float] = Field(default_factory=lambda: dict(DEFAULT_SPLITS))
+        None, description="blender: save an inspection .blend of the first frame at this path, or of "
+        "every frame when the path holds {scene} and/or {view} (not in the hash)",
+        json_schema_extra={"cli": {"metavar": "FILE.blend"}})
+    threads: int | None = Field(None, ge=1, description="render threads (default: all cores)")
+    ir_noise: bool = Field(True, description="disable the IR sensor noise (shot + read noise)")
+    splits: dict[str, float] = Field(default_factory=lambda: dict(DEFAULT_SPLITS),
+                                     json_schema_extra={"cli": {"hidden": True}})
     view_profile: str | None = Field(
-        None, description="camera distribution profile (tabletop | room); None: each recipe's "
-        "views: (default tabletop). Replaces the recipe's choice")
+        None, description="camera distribution: tabletop (0.5-0.95 m, 32-90 deg elevation; the default) | "
+        "room (0.4-1.5 m, 25-85 deg); replaces each recipe's views:", json_schema_extra={"cli": {
+            "metavar": "PROFILE", "allowed": ", ".join(sorted(VIEW_PROFILES))}})
     view_distance: DistanceRange | None = Field(
-        None, description="camera distance range (m), replacing the profile's / recipe's")
+        None, description="camera-to-target distance range in m, LO,HI within (0.1, 10), e.g. 0.35,1.0 "
+        "(replaces the profile's / recipe's)", json_schema_extra={"cli": {
+            "metavar": "LO,HI", "allowed": "two numbers LO,HI in metres with 0.1 < LO <= HI < 10, e.g. 0.35,1.0"}})
     view_elevation: ElevationRange | None = Field(
-        None, description="camera elevation range (degrees), replacing the profile's / recipe's")
+        None, description="camera elevation range in degrees above the horizontal, LO,HI within [0, 90], "
+        "e.g. 32,90 (replaces the profile's / recipe's)", json_schema_extra={"cli": {
+            "metavar": "LO,HI", "allowed": "two numbers LO,HI in degrees above the horizontal with "
+            "0 <= LO <= HI <= 90, e.g. 32,90"}})
 
     _views: tuple | None = PrivateAttr(default=None)
+
+    @field_validator("recipes", mode="before")
+    @classmethod
+    def _recipes(cls, v):
+        if isinstance(v, str):
+            v = [v]
+        return [r for part in v for r in str(part).split(",") if r] if isinstance(v, list) else v
+
+    @field_validator("blend_out")
+    @classmethod
+    def _blend_out(cls, v):
+        return v.absolute() if v is not None else v  # workers (and Ray nodes) may run elsewhere
 
     @field_validator("view_profile")
     @classmethod
@@ -194,97 +221,6 @@ class RenderJobConfig(BaseModel):
     def renderer_options(self) -> dict:
         """Keyword options of ``get_renderer(self.renderer, ...)``."""
         return {"device": self.blender_device} if self.renderer == "blender" else {}
-
-    @classmethod
-    def from_cli(cls, args) -> RenderJobConfig:
-        recipes = [r for part in (args.recipes or []) for r in part.split(",") if r]
-        views = view_overrides_from_args(args) or ViewOverrides()
-        try:
-            return cls(
-                scenes=args.scenes, out=Path(args.out), recipes=recipes,
-                views_per_scene=args.views_per_scene, camera=args.camera,
-                resolution=args.resolution, spp_rgb=args.spp_rgb, spp_ir=args.spp_ir,
-                seed=args.seed, renderer=args.renderer, threads=args.threads,
-                ir_noise=not args.no_ir_noise, ir_integrator=args.ir_integrator, denoise=args.denoise,
-                blender_device=args.blender_device,
-                # absolute: workers (and Ray nodes) may run elsewhere
-                blend_out=Path(args.blend_out).absolute() if args.blend_out else None,
-                view_profile=views.profile, view_distance=views.distance,
-                view_elevation=views.elevation_deg,
-            )
-        except ValidationError as e:
-            msgs = [f"{'.'.join(map(str, err['loc'])) or 'options'}: {err['msg'].removeprefix('Value error, ')}"
-                    for err in e.errors()]
-            raise ConfigError("invalid render option: " + "; ".join(msgs)) from None
-
-
-#: ``--view-*`` option -> (ViewOverrides field, what it allows)
-VIEW_OPTIONS = {
-    "--view-profile": ("profile", "one of " + ", ".join(sorted(VIEW_PROFILES))),
-    "--view-distance": ("distance", "two numbers LO,HI in metres with 0.1 < LO <= HI < 10, "
-                        "e.g. 0.35,1.0"),
-    "--view-elevation": ("elevation_deg", "two numbers LO,HI in degrees above the horizontal "
-                         "with 0 <= LO <= HI <= 90, e.g. 32,90"),
-}
-
-
-def add_view_args(p) -> None:
-    """Add the camera-distribution options (``hiss-gen render`` and ``hiss-gen scene``)."""
-    p.add_argument("--view-profile", default=None, metavar="PROFILE",
-                   help="camera distribution: tabletop (0.5-0.95 m, 32-90 deg elevation; the "
-                   "default) | room (0.4-1.5 m, 25-85 deg); replaces the recipe's views:")
-    p.add_argument("--view-distance", default=None, metavar="LO,HI",
-                   help="camera-to-target distance range in m, within (0.1, 10), e.g. 0.35,1.0 "
-                   "(replaces the profile's / recipe's)")
-    p.add_argument("--view-elevation", default=None, metavar="LO,HI",
-                   help="camera elevation range in degrees above the horizontal, within [0, 90]")
-
-
-def view_overrides_from_args(args) -> ViewOverrides | None:
-    """The ``--view-*`` options of ``args``; ConfigError (exit 2) naming the option and what it
-    allows for a bad value."""
-    given = {}
-    for opt, (fld, allowed) in VIEW_OPTIONS.items():
-        val = getattr(args, opt[2:].replace("-", "_"), None)
-        if val is None:
-            continue
-        try:
-            given[fld] = getattr(ViewOverrides(**{fld: val}), fld)
-        except ValidationError as e:
-            msg = "; ".join(err["msg"].removeprefix("Value error, ") for err in e.errors())
-            tail = "" if "allowed:" in msg else f"; allowed: {allowed}"
-            raise ConfigError(f"{opt} {val}: {msg}{tail}") from None
-    return ViewOverrides(**given) if given else None
-
-
-def add_render_args(p) -> None:
-    """Add ``hiss-gen render`` options to an argparse parser."""
-    p.add_argument("--scenes", type=int, required=True, help="number of scenes")
-    p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--recipes", action="append", help="comma-separated recipes (default: all)")
-    p.add_argument("--views-per-scene", type=int, default=3)
-    p.add_argument("--camera", default="d415", help="d415 | d435 | hiss | FILE.yaml")
-    p.add_argument("--resolution", default="640x360", help="640x360 | 1280x720 | WxH")
-    p.add_argument("--spp-rgb", type=int, default=8)
-    p.add_argument("--spp-ir", type=int, default=8)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--renderer", default="mitsuba", help="mitsuba | blender (optional extra hiss-gen[blender])")
-    p.add_argument("--ir-integrator", default="hiss_ir",
-                   help="IR glass model: hiss_ir (projector shadow rays cross glass with Fresnel transmittance) | "
-                   "path (glass shadows the dots) | mnee (blender only: Cycles' shadow caustics)")
-    p.add_argument("--denoise", default="oidn", metavar="{oidn,none}",
-                   help="colour-pass denoiser: oidn (Intel Open Image Denoise with albedo + normal guides; "
-                   "default) | none. Never applied to the IR images")
-    p.add_argument("--blender-device", default="auto", help="blender: auto | cpu | gpu")
-    p.add_argument("--blend-out", default=None, metavar="FILE.blend",
-                   help="blender: save an inspection .blend of the first frame (or of every frame when "
-                   "the path holds {scene} and/or {view})")
-    p.add_argument("--threads", type=int, default=None)
-    p.add_argument("--no-ir-noise", action="store_true", help="disable IR sensor noise")
-    add_view_args(p)
-    from hiss_gen.cli.dataset_cmds import add_run_args
-
-    add_run_args(p)  # --layout, --workers, --executor, --ray-address, --retry-failed, ...
 
 
 @dataclass

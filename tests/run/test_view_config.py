@@ -6,7 +6,8 @@ import argparse
 import pytest
 
 from hiss_gen.errors import ConfigError
-from hiss_gen.run.render import RenderJobConfig, add_render_args
+from hiss_gen.cli.render_args import add_render_args, render_config_from_args
+from hiss_gen.run.render import RenderJobConfig
 from hiss_gen.spec import VIEW_PROFILES
 
 
@@ -37,17 +38,17 @@ def test_default_views_enter_the_hash_room_keeps_the_old_one():
 
 def test_cli_overrides_recipe_overrides_default(tmp_path):
     r = _recipe(tmp_path, "{profile: room, distance: [0.3, 0.6]}")
-    cfg = RenderJobConfig.from_cli(_args("--recipes", f"office,{r}"))
+    cfg = render_config_from_args(_args("--recipes", f"office,{r}"))
     d = cfg.view_distributions()
     assert d["office"] == VIEW_PROFILES["tabletop"]
     assert d[r].distance == (0.3, 0.6) and d[r].elevation_deg == (25.0, 85.0)
     # recipes differ: the hash holds one distribution per recipe
     assert set(cfg.hashed_fields()["views"]) == {"office", r}
-    cfg = RenderJobConfig.from_cli(_args("--recipes", f"office,{r}", "--view-elevation", "40,60"))
+    cfg = render_config_from_args(_args("--recipes", f"office,{r}", "--view-elevation", "40,60"))
     d = cfg.view_distributions()
     assert d[r].distance == (0.3, 0.6) and d[r].elevation_deg == (40.0, 60.0)
     assert d["office"].distance == (0.5, 0.95) and d["office"].elevation_deg == (40.0, 60.0)
-    cfg = RenderJobConfig.from_cli(_args("--recipes", f"office,{r}", "--view-profile", "room",
+    cfg = render_config_from_args(_args("--recipes", f"office,{r}", "--view-profile", "room",
                                          "--view-distance", "0.35,1.0"))
     d = cfg.view_distributions()
     assert d[r] == d["office"] == VIEW_PROFILES["room"].model_copy(update={"distance": (0.35, 1.0)})
@@ -62,6 +63,6 @@ def test_cli_overrides_recipe_overrides_default(tmp_path):
 ])
 def test_bad_view_options_name_the_option(argv, needle):
     with pytest.raises(ConfigError) as e:
-        RenderJobConfig.from_cli(_args(*argv))
+        render_config_from_args(_args(*argv))
     msg = str(e.value)
     assert msg.startswith(argv[0].split("=")[0]) and needle in msg and "allowed:" in msg
