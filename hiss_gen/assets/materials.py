@@ -395,3 +395,38 @@ def _midpoint(p: MaterialPreset) -> dict:
 
         albedo = hsv_to_linear(*(sum(r) / 2 for r in (a.hue, a.saturation, a.value)))
     return {"albedo": albedo, "ir_albedo": sum(p.ir_albedo) / 2}
+
+
+# ---------------------------------------------------------------------------------------------
+# Imported (glTF / USD) materials
+
+#: Class rule of imported PBR materials (issue 13): above these, T and S.
+TRANSMISSION_T = 0.5
+METALLIC_S = 0.5
+
+
+def imported_material(maps, base_color=(1.0, 1.0, 1.0), roughness: float = 1.0, ior: float = 1.5,
+                      thin: bool = False, mean_albedo: float | None = None) -> Material:
+    """A :class:`Material` for an imported scene part's PBR material.
+
+    ``maps``: its :class:`hiss_gen.spec.SurfaceMaps`; ``base_color``: linear RGB factor;
+    ``roughness``: glTF perceptual roughness factor; ``ior`` of a transmissive material;
+    ``thin``: the part is a sheet (not watertight); ``mean_albedo``: mean linear luminance of the
+    base colour (texture x factor) when known, for the near-IR albedo.
+
+    Class rule: ``transmission > 0.5`` or alpha ``blend`` -> T, a ``dielectric`` tinted by the
+    base colour (GGX alpha = roughness^2; thin when alpha-blended or a sheet); else
+    ``metallic > 0.5`` -> S, else D, both ``principled`` (the maps drawn as they are)."""
+    rgb = tuple(float(np.clip(c, 0.0, 1.0)) for c in base_color[:3])
+    lum = float(0.2126 * rgb[0] + 0.7152 * rgb[1] + 0.0722 * rgb[2]) if mean_albedo is None else float(mean_albedo)
+    r = float(np.clip(roughness, 0.0, 1.0))
+    name = f"imported:{maps.source}" if maps.source else "imported"
+    if maps.transmission > TRANSMISSION_T or maps.alpha_mode == "blend":
+        return Material(preset=name, cls="T", bsdf="dielectric", albedo=rgb, ior=float(ior),
+                        roughness=r * r, tint=rgb, thin=bool(thin or maps.alpha_mode == "blend"),
+                        ir_albedo=0.02, maps=maps)
+    cls = "S" if maps.metallic > METALLIC_S else "D"
+    # near-IR: paints and fabrics reflect about as much as in the visible; metals are mirrors
+    ir = 0.02 if cls == "S" else float(np.clip(lum, 0.05, 0.9))
+    return Material(preset=name, cls=cls, bsdf="principled", albedo=rgb, roughness=r, ior=float(ior),
+                    ir_albedo=ir, maps=maps)

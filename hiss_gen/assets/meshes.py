@@ -31,7 +31,9 @@ MESH_EXTENSIONS: tuple[str, ...] = (
 )  # fmt: skip
 _USD_EXTENSIONS = (".usd", ".usda", ".usdc", ".usdz")
 #: Import options allowed in a file MeshRef's params.
-FILE_PARAMS: dict[str, float] = {"target_size": 0.15, "up": 2.0}  # up: 0 = x, 1 = y, 2 = z
+#: ``uv`` = 1: the file's own texture coordinates are drawn (an imported scene part; see
+#: :func:`load_textured_mesh`); geometry is the same either way.
+FILE_PARAMS: dict[str, float] = {"target_size": 0.15, "up": 2.0, "uv": 0.0}  # up: 0 = x, 1 = y, 2 = z
 _UP_AXES = {"x": 0.0, "y": 1.0, "z": 2.0}
 
 _LRU_SIZE = 128
@@ -321,6 +323,25 @@ def _normalise(mesh: trimesh.Trimesh, ref: MeshRef) -> trimesh.Trimesh:
     if mesh.is_watertight and mesh.volume < 0:
         mesh.invert()
     return mesh
+
+
+def load_textured_mesh(ref: MeshRef) -> trimesh.Trimesh:
+    """The mesh of a file ``ref`` with the file's vertices kept as they are (no merging), so its
+    per-vertex UVs (``mesh.visual.uv``, (N, 2), v = 0 at the image's bottom) and normals
+    (``mesh.vertex_normals``) stay aligned; normalised exactly as :func:`load_mesh` (same
+    bounds, so the same placement). Not cached here: the renderers' MeshCache holds it."""
+    _verify_file(ref)
+    p = Path(ref.path)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            loaded = trimesh.load(str(p), force="mesh", process=False)
+    except Exception as e:
+        raise AssetError(f"{p}: cannot read as {p.suffix[1:].upper()}: {type(e).__name__}: {e}") from None
+    if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
+        raise AssetError(f"{p}: no triangle mesh in the file")
+    loaded.vertex_normals  # noqa: B018  (read now, so that the transforms below carry them)
+    return _normalise(loaded, ref)
 
 
 def import_mesh_file(path, target_size: float = 0.15, up: str = "z") -> MeshRef:

@@ -9,6 +9,12 @@ Kinds (:data:`TEXTURE_KINDS`): ``plain`` (color_a), ``checker`` (2 x 2 squares p
 ``stripes`` (one a/b pair per period, soft edges), ``noise`` (fBm value noise blending a -> b),
 ``wood`` (distorted growth rings with grain), ``tiles`` (2 x 2 tiles per period, color_a tiles
 with per-tile brightness jitter, color_b grout lines).
+
+Image textures (a user's texture set, an imported scene's maps) live in a content-addressed
+cache: :func:`store_image` re-encodes an image as PNG into ``$HISS_GEN_CACHE/textures`` (default
+``~/.cache/hiss_gen/textures``) named by the PNG's sha256, which an :class:`ImageRef` records;
+:func:`load_image` reads it back, checking the hash. A Scene JSON therefore names its images by
+content: it re-renders with the same pixels, and a lost cache is an error naming the image.
 """
 
 from __future__ import annotations
@@ -17,8 +23,8 @@ import colorsys
 
 import numpy as np
 
-from hiss_gen.errors import ConfigError, unknown_name
-from hiss_gen.spec import Texture
+from hiss_gen.errors import AssetError, ConfigError, unknown_name
+from hiss_gen.spec import ImageRef, Texture
 
 TEXTURE_KINDS: tuple[str, ...] = ("plain", "checker", "stripes", "noise", "wood", "tiles")
 
@@ -29,8 +35,10 @@ def make_texture(tex: Texture, size: int = 256) -> np.ndarray:
     Deterministic: the same Texture and size give identical bytes (noise comes from
     ``np.random.default_rng(tex.seed)``).
     """
+    if tex.kind == "image":
+        return image_texture(tex.image)
     if tex.kind not in TEXTURE_KINDS:
-        raise unknown_name("texture kind", tex.kind, TEXTURE_KINDS)
+        raise unknown_name("texture kind", tex.kind, TEXTURE_KINDS + ("image",))
     if size < 2:
         raise ConfigError(f"texture size must be >= 2 pixels, got {size}")
     a = np.asarray(tex.color_a, dtype=np.float64)
@@ -189,3 +197,141 @@ def sample_texture(
     scale = float(rng.uniform(*pal["scale"]))
     seed = int(rng.integers(0, 2**31 - 1))
     return Texture(kind=kind, color_a=a, color_b=b, scale=scale, seed=seed)
+
+
+# ---------------------------------------------------------------------------------------------
+# Image files (texture sets, imported maps)
+
+#: Image files a texture folder may hold (read with Pillow).
+IMAGE_EXTENSIONS: tuple[str, ...] = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".webp")
+#: Largest side of an image texture handed to a renderer (bigger ones are downsampled).
+MAX_IMAGE_SIZE = 2048
+#: File-name words of the non-colour maps of a PBR texture set (``Wood049_2K_NormalGL.jpg``):
+#: a texture folder uses only its colour images.
+COMPANION_WORDS: tuple[str, ...] = (
+    "normal", "normalgl", "normaldx", "nrm", "rough", "roughness", "metal", "metallic",
+    "metalness", "ao", "ambientocclusion", "occlusion", "height", "disp", "displacement",
+    "bump", "opacity", "mask", "specular", "gloss", "glossiness", "emission", "emissive",
+)
+
+
+def image_cache_dir():
+    """``$HISS_GEN_CACHE/textures`` (default ``~/.cache/hiss_gen/textures``)."""
+    import os
+    from pathlib import Path
+
+    root = os.environ.get("HISS_GEN_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "hiss_gen")
+    return Path(root) / "textures"
+
+
+def open_image(path):
+    """A Pillow image of ``path``, fully decoded; AssetError naming the file when it is missing,
+    empty or not a readable image."""
+    from pathlib import Path
+
+    from PIL import Image, UnidentifiedImageError
+
+    p = Path(path)
+    if not p.is_file():
+        raise AssetError(f"{p}: image file not found")
+    if p.stat().st_size == 0:
+        raise AssetError(f"{p}: empty file, not an image")
+    try:
+        with Image.open(p) as im:
+            im.load()
+            return im.copy()
+    except (UnidentifiedImageError, OSError, ValueError, SyntaxError) as e:
+        raise AssetError(f"{p}: cannot read as an image: {type(e).__name__}: {e}") from None
+
+
+def store_image(img, name: str = "") -> ImageRef:
+    """Put a Pillow image into the texture cache as PNG (8-bit L/LA/RGB/RGBA, 16-bit kept as
+    I;16) and return its :class:`ImageRef` (sha256 of the PNG bytes). Written atomically, once.
+    Same pixels, same bytes, same ref."""
+    import hashlib
+    import io
+
+    from hiss_gen.io import atomic_write_bytes
+
+    if img.mode not in ("L", "LA", "RGB", "RGBA", "I;16"):
+        img = img.convert("RGBA" if "A" in img.getbands() or img.mode == "P" else "RGB")
+    buf = io.BytesIO()
+    img.save(buf, format="PNG", optimize=False, compress_level=6)
+    data = buf.getvalue()
+    sha = hashlib.sha256(data).hexdigest()
+    out = image_cache_dir() / f"{sha}.png"
+    if not out.is_file():
+        atomic_write_bytes(out, data)
+    return ImageRef(sha256=sha, name=str(name))
+
+
+def import_image(path) -> ImageRef:
+    """Read an image file (AssetError naming it when unreadable) into the texture cache."""
+    from pathlib import Path
+
+    return store_image(open_image(path), name=Path(path).name)
+
+
+def load_image(ref: ImageRef) -> np.ndarray:
+    """The cached image of ``ref`` as float32 (H, W, C) in [0, 1] (no colour transform; C = 1,
+    2, 3 or 4), rows flipped so that array row 0 is the image's BOTTOM row: texture coordinate
+    v = 0 there, as both renderers look up arrays and as OBJ/trimesh UVs count v. Images larger
+    than :data:`MAX_IMAGE_SIZE` are downsampled (Lanczos). AssetError when the file is missing
+    or its bytes no longer match the hash."""
+    import hashlib
+
+    from PIL import Image
+
+    f = image_cache_dir() / f"{ref.sha256}.png"
+    what = f"texture image {ref.name or ref.sha256[:12]!r} ({f})"
+    if not f.is_file():
+        raise AssetError(f"{what}: not in the texture cache; re-import the scene or texture set "
+                         "that made it (HISS_GEN_CACHE must point at the same cache)")
+    data = f.read_bytes()
+    if hashlib.sha256(data).hexdigest() != ref.sha256:
+        raise AssetError(f"{what}: the cached file changed (sha256 mismatch); delete it and re-import")
+    im = open_image(f)
+    if max(im.size) > MAX_IMAGE_SIZE:
+        k = MAX_IMAGE_SIZE / max(im.size)
+        im = im.resize((max(1, round(im.size[0] * k)), max(1, round(im.size[1] * k))), Image.LANCZOS)
+    a = np.asarray(im)
+    a = a.astype(np.float32) / (65535.0 if a.dtype == np.uint16 or im.mode == "I;16" else 255.0)
+    if a.ndim == 2:
+        a = a[..., None]
+    return np.ascontiguousarray(a[::-1])
+
+
+def image_texture(ref: ImageRef) -> np.ndarray:
+    """(H, W, 3) float32 linear RGB of an sRGB colour image (alpha dropped, grey expanded)."""
+    a = load_image(ref)
+    rgb = a[..., :3] if a.shape[2] >= 3 else np.repeat(a[..., :1], 3, axis=2)
+    return np.ascontiguousarray(srgb_to_linear(rgb).astype(np.float32))
+
+
+def is_colour_map(path) -> bool:
+    """False for the companion maps of a PBR texture set (normal, roughness, AO, height, ...),
+    judged by the words of the file name; True otherwise."""
+    import re
+    from pathlib import Path
+
+    words = [w.lower() for w in re.split(r"[^A-Za-z0-9]+|(?<=[a-z])(?=[A-Z])", Path(path).stem) if w]
+    return not any(w in COMPANION_WORDS for w in words)
+
+
+def texture_folder(folder) -> list:
+    """The colour images of a texture folder, sorted by name (companion maps left out, see
+    :func:`is_colour_map`). AssetError naming the folder or file when the folder is missing,
+    holds no colour image, or an image cannot be read."""
+    from pathlib import Path
+
+    d = Path(folder)
+    if not d.is_dir():
+        raise AssetError(f"{d}: texture folder not found")
+    files = sorted(f for f in d.iterdir() if f.is_file() and f.suffix.lower() in IMAGE_EXTENSIONS)
+    colour = [f for f in files if is_colour_map(f)]
+    if not colour:
+        raise AssetError(f"{d}: no colour images ({', '.join(IMAGE_EXTENSIONS)}) in the texture folder"
+                         + (f" (only companion maps: {', '.join(f.name for f in files[:4])})" if files else ""))
+    for f in colour:
+        open_image(f)
+    return colour

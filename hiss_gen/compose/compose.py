@@ -176,21 +176,16 @@ def _wrap(a: float) -> float:
 
 
 def _external_room(recipe: Recipe):
-    from hiss_gen.assets import diffuse_material
-    from hiss_gen.compose.external import clearances, load_external
-    from hiss_gen.compose.supports import detect_supports, floor_height
+    from hiss_gen.compose.external import clearances, load_external_shapes
+    from hiss_gen.compose.supports import detect_supports
 
-    ref, mesh = load_external(recipe)
-    # Room frame: centred in x/y (load_mesh did that) and the floor surface at z = 0 (the top of
-    # a floor slab, found by detect-like clustering, not the slab's underside).
-    z_floor = floor_height(mesh)
-    mesh.apply_translation((0.0, 0.0, -z_floor))
+    # the shell (one shape, or one per material of a file with materials) and the whole mesh
+    # in the room frame, floor surface at z = 0
+    shapes, mesh = load_external_shapes(recipe)
     ext = mesh.extents
     # A mesh without a ceiling (a furnished floor plan) still gets a room height for lights
     # and cameras.
     size = (float(ext[0]), float(ext[1]), max(float(mesh.bounds[1, 2]), EXTERNAL_MIN_HEIGHT))
-    shape = Shape(name="external", mesh=ref, pose=Pose(position=(0.0, 0.0, -z_floor)),
-                  material=diffuse_material(None))
     d = recipe.supports
     found = detect_supports(mesh, min_area=d.min_area, normal_tol_deg=d.normal_tol_deg,
                             height_tol=d.height_tol, min_height=d.min_height,
@@ -203,7 +198,7 @@ def _external_room(recipe: Recipe):
         )
     clear = clearances(mesh, found)
     slots = [SupportSlot(s, 1.0, c) for s, c in zip(found, clear)]
-    room = Room(size=size, shell=(shape,), windows=0)
+    room = Room(size=size, shell=tuple(shapes), windows=0)
     furniture = [Furniture(name="external", kind="external", parts=(), supports=tuple(found))]
     return room, furniture, slots, size
 

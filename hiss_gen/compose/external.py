@@ -10,6 +10,17 @@ USD files (``.usd``, ``.usda``, ``.usdc``, ``.usdz``) are read with ``pxr`` (eve
 prim, world transforms applied, polygons fan-triangulated, stage ``metersPerUnit`` and
 ``upAxis`` honoured) and converted once to a PLY in the mesh cache keyed by the USD file's
 sha256; the MeshRef points at that PLY.
+
+Materials (issue 13). A file whose meshes carry materials (GLB/glTF: PBR metallic-roughness,
+``KHR_materials_transmission`` and ``KHR_materials_ior``; OBJ: its MTL colours and diffuse
+maps) keeps its look: :func:`import_parts` splits the scene into one part per material, each a
+:class:`Shape` with its own :class:`Material` (:func:`hiss_gen.assets.materials.imported_material`:
+T when transmissive or alpha-blended, S when metallic, else D) and maps (:class:`SurfaceMaps`).
+Parts are baked into the mesh cache as GLB files holding positions, normals and UVs in the
+room frame, named by the sha256 of their bytes (``imported/{sha256}.glb``), their images into
+the texture cache by content hash
+(:func:`hiss_gen.assets.textures.store_image`); the Scene JSON names both by hash, so it
+re-renders the frame exactly. A file without materials stays one grey diffuse shape.
 """
 
 from __future__ import annotations
@@ -23,6 +34,9 @@ import trimesh
 from hiss_gen.errors import AssetError, ConfigError
 
 USD_EXTENSIONS: tuple[str, ...] = (".usd", ".usda", ".usdc", ".usdz")
+#: Formats read with their materials (trimesh scene graph).
+MATERIAL_EXTENSIONS: tuple[str, ...] = (".glb", ".gltf", ".obj")
+
 _UP = {"x": 0.0, "y": 1.0, "z": 2.0}
 
 
@@ -84,6 +98,27 @@ def usd_to_ply(path) -> tuple[Path, str, float]:
     return out, up, mpu
 
 
+def load_external_shapes(recipe):
+    """The external scene of ``recipe`` as ``(shapes, mesh)``: its shell :class:`Shape` list and
+    the whole mesh in the room frame, floor surface at z = 0. A file with materials (see
+    :func:`has_materials`) gives one shape per material; any other one grey diffuse shape."""
+    from hiss_gen.assets import diffuse_material
+    from hiss_gen.compose.supports import floor_height
+    from hiss_gen.spec import Pose, Shape
+
+    src = recipe.resolve(recipe.external_mesh)
+    if src.is_file() and has_materials(src):
+        return import_parts(src, recipe.up_axis, recipe.scale)
+    ref, mesh = load_external(recipe)
+    # Room frame: centred in x/y (load_mesh did that) and the floor surface at z = 0 (the top of
+    # a floor slab, found by detect-like clustering, not the slab's underside).
+    z_floor = floor_height(mesh)
+    mesh.apply_translation((0.0, 0.0, -z_floor))
+    shape = Shape(name="external", mesh=ref, pose=Pose(position=(0.0, 0.0, -z_floor)),
+                  material=diffuse_material(None))
+    return [shape], mesh
+
+
 def load_external(recipe) -> tuple["object", "trimesh.Trimesh"]:
     """The external mesh of ``recipe`` as (Shape-ready MeshRef, mesh in the room frame)."""
     from hiss_gen.assets import load_mesh
@@ -127,3 +162,213 @@ def clearances(mesh: trimesh.Trimesh, supports, samples: int = 3) -> list[float]
         pts = np.column_stack([x, y, np.full(x.shape, s.center[2] + 0.005)])
         out.append(float(upward_hits(tri, pts).min()) + 0.005)
     return out
+
+
+# ---------------------------------------------------------------------------------------------
+# Scenes with materials: one part per material
+
+
+def _gltf_extensions(path: Path) -> list[dict]:
+    """The ``materials`` array of a GLB/glTF file's JSON (for the extensions trimesh drops:
+    transmission, ior); [] for other files or when unreadable."""
+    import json
+    import struct
+
+    try:
+        if path.suffix.lower() == ".glb":
+            b = path.read_bytes()
+            n = struct.unpack("<I", b[12:16])[0]
+            doc = json.loads(b[20:20 + n])
+        elif path.suffix.lower() == ".gltf":
+            doc = json.loads(path.read_text())
+        else:
+            return []
+    except (OSError, ValueError, struct.error):
+        return []
+    mats = doc.get("materials", [])
+    return mats if isinstance(mats, list) else []
+
+
+def _by_name(gltf_mats: list[dict]) -> dict[str, dict]:
+    names = [m.get("name") for m in gltf_mats if isinstance(m, dict)]
+    return {m["name"]: m for m in gltf_mats
+            if isinstance(m, dict) and m.get("name") and names.count(m["name"]) == 1}
+
+
+def _factor(v, default: float) -> float:
+    return default if v is None else float(np.asarray(v, dtype=np.float64).ravel()[0])
+
+
+def _rgba01(c, default=(1.0, 1.0, 1.0, 1.0)) -> np.ndarray:
+    """trimesh colour (uint8 0..255 or float 0..1, RGB or RGBA) -> float RGBA in [0, 1]."""
+    if c is None:
+        return np.asarray(default, dtype=np.float64)
+    a = np.asarray(c).ravel()
+    a = a / 255.0 if a.dtype.kind in "ui" else a.astype(np.float64)
+    return np.r_[a[:3], a[3] if len(a) > 3 else 1.0]
+
+
+def _mean_lum(img, factor_rgb) -> float:
+    """Mean linear luminance of a base colour: sRGB texture (Pillow image) x factor."""
+    from hiss_gen.assets.textures import srgb_to_linear
+
+    if img is None:
+        c = np.asarray(factor_rgb)
+    else:
+        small = img.convert("RGB").resize((32, 32))
+        c = srgb_to_linear(np.asarray(small, dtype=np.float64) / 255.0).reshape(-1, 3).mean(0) * factor_rgb
+    return float(c @ np.array([0.2126, 0.7152, 0.0722]))
+
+
+def part_material(visual, where: str, ext: dict[str, dict], images: dict, thin: bool):
+    """The :class:`Material` of one trimesh visual (a PBR, simple or colour visual).
+
+    ``ext`` maps glTF material names to their JSON (for transmission and ior); ``images``
+    memoises stored images by ``id`` of the Pillow image (each stored once)."""
+    from trimesh.visual.material import PBRMaterial, SimpleMaterial
+
+    from hiss_gen.assets.materials import imported_material
+    from hiss_gen.assets.textures import srgb_to_linear, store_image
+    from hiss_gen.spec import SurfaceMaps
+
+    def img(im, kind):
+        if im is None:
+            return None
+        if id(im) not in images:
+            images[id(im)] = store_image(im, name=f"{where}:{kind}")
+        return images[id(im)]
+
+    mat = getattr(visual, "material", None)
+    if isinstance(mat, SimpleMaterial) and not isinstance(mat, PBRMaterial):
+        # OBJ/MTL: Kd (sRGB 8-bit in trimesh) and map_Kd; no metal, fairly rough
+        kd = srgb_to_linear(_rgba01(mat.diffuse)[:3])
+        maps = SurfaceMaps(base_color=img(mat.image, "map_Kd"), source=str(mat.name or ""))
+        return imported_material(maps, kd, roughness=0.8, thin=thin,
+                                 mean_albedo=_mean_lum(mat.image, kd))
+    if isinstance(mat, PBRMaterial):
+        j = ext.get(str(mat.name), {}) if mat.name else {}
+        x = j.get("extensions", {}) if isinstance(j, dict) else {}
+        base = _rgba01(mat.baseColorFactor)
+        mode = str(mat.alphaMode or "OPAQUE").lower()
+        emissive = np.asarray(mat.emissiveFactor if mat.emissiveFactor is not None else (0, 0, 0), dtype=np.float64)
+        maps = SurfaceMaps(
+            base_color=img(mat.baseColorTexture, "baseColor"),
+            metallic_roughness=img(mat.metallicRoughnessTexture, "metallicRoughness"),
+            normal=img(mat.normalTexture, "normal"),
+            normal_scale=float(((j.get("normalTexture") or {}).get("scale", 1.0)) if isinstance(j, dict) else 1.0),
+            emissive=tuple(float(c) for c in np.clip(emissive[:3], 0, None)),
+            emissive_map=img(mat.emissiveTexture, "emissive"),
+            # glTF defaults: metallic 1, roughness 1 when the factor is absent
+            metallic=float(np.clip(_factor(mat.metallicFactor, 1.0), 0, 1)),
+            transmission=float(np.clip((x.get("KHR_materials_transmission") or {}).get("transmissionFactor", 0.0), 0, 1)),
+            alpha=float(np.clip(base[3], 0, 1)),
+            alpha_mode=mode if mode in ("opaque", "mask", "blend") else "opaque",
+            alpha_cutoff=_factor(mat.alphaCutoff, 0.5),
+            source=str(mat.name or ""),
+        )
+        ior = float((x.get("KHR_materials_ior") or {}).get("ior", 1.5))
+        return imported_material(maps, base[:3], roughness=_factor(mat.roughnessFactor, 1.0), ior=ior,
+                                 thin=thin, mean_albedo=_mean_lum(mat.baseColorTexture, base[:3]))
+    # no material: colour visuals (their main colour, sRGB) or trimesh's default grey
+    from hiss_gen.assets import diffuse_material
+
+    albedo = diffuse_material(None).albedo
+    if getattr(visual, "kind", None) in ("vertex", "face"):
+        albedo = srgb_to_linear(_rgba01(visual.main_color)[:3])
+    return imported_material(SurfaceMaps(metallic=0.0), albedo, roughness=1.0, thin=thin)
+
+
+def has_materials(path) -> bool:
+    """Whether a mesh file is read with its materials (GLB/glTF/OBJ with a material or UVs)."""
+    p = Path(path)
+    if p.suffix.lower() not in MATERIAL_EXTENSIONS:
+        return False
+    return any(getattr(g.visual, "kind", None) == "texture" for g in _geometries(p))
+
+
+def _geometries(p: Path) -> list[trimesh.Trimesh]:
+    import warnings
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            loaded = trimesh.load(str(p), force="scene", process=False)
+        geoms = [g for g in loaded.dump() if isinstance(g, trimesh.Trimesh) and len(g.faces)]
+    except Exception as e:
+        raise AssetError(f"{p}: cannot read as {p.suffix[1:].upper()}: {type(e).__name__}: {e}") from None
+    if not geoms:
+        raise AssetError(f"{p}: no triangle mesh in the file")
+    return geoms
+
+
+def _room_transform(verts: np.ndarray, up: str, scale: float) -> np.ndarray:
+    """(4, 4) file -> room frame: up axis to +z, ``scale`` (file units -> m), centred in x/y and
+    lowest point at z = 0 (the floor surface is found afterwards)."""
+    m = np.eye(4)
+    if up == "y":
+        m = trimesh.transformations.rotation_matrix(np.pi / 2, [1, 0, 0])
+    elif up == "x":
+        m = trimesh.transformations.rotation_matrix(-np.pi / 2, [0, 1, 0])
+    m = np.diag([scale, scale, scale, 1.0]) @ m
+    v = verts @ m[:3, :3].T
+    lo, hi = v.min(0), v.max(0)
+    m[:3, 3] = [-(lo[0] + hi[0]) / 2, -(lo[1] + hi[1]) / 2, -lo[2]]
+    return m
+
+
+def import_parts(src: Path, up: str, scale: float):
+    """Bake a scene file with materials into per-material parts.
+
+    Returns ``(shapes, room_mesh)``: one :class:`Shape` per material (file MeshRef of its baked
+    part, ``uv`` flag set; pose = the part's offset in the room frame) and the whole scene as
+    one trimesh in the room frame with the floor surface at z = 0 (for support detection)."""
+    import hashlib
+
+    from hiss_gen.assets.meshes import cache_dir, file_sha256, read_mesh_file
+    from hiss_gen.compose.supports import floor_height
+    from hiss_gen.io import atomic_write_with
+    from hiss_gen.render.shading import safe_name
+    from hiss_gen.spec import MeshRef, Pose, Shape
+
+    geoms = _geometries(src)
+    ext = _by_name(_gltf_extensions(src))
+    # one part per distinct material (equal materials of several nodes merge), in file order
+    images: dict = {}
+    groups: dict = {}
+    for g in geoms:
+        groups.setdefault(part_material(g.visual, src.name, ext, images, thin=False), []).append(g)
+    allv = np.vstack([g.vertices for g in geoms])
+    to_room = _room_transform(allv, up, scale)
+    whole = trimesh.Trimesh(trimesh.transform_points(allv, to_room),
+                            np.vstack([g.faces + o for g, o in zip(geoms, np.cumsum([0] + [len(g.vertices) for g in geoms])[:-1])]),
+                            process=True)
+    z_floor = floor_height(whole)
+    whole.apply_translation((0.0, 0.0, -z_floor))
+    to_room[2, 3] -= z_floor
+    shapes = []
+    for k, (mat, gs) in enumerate(groups.items()):
+        v = trimesh.transform_points(np.vstack([g.vertices for g in gs]), to_room)
+        n = np.vstack([g.vertex_normals for g in gs]) @ to_room[:3, :3].T
+        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
+        off = np.cumsum([0] + [len(g.vertices) for g in gs])[:-1]
+        f = np.vstack([g.faces + o for g, o in zip(gs, off)])
+        uv = np.vstack([np.asarray(g.visual.uv, dtype=np.float64) if getattr(g.visual, "uv", None) is not None
+                        and len(g.visual.uv) == len(g.vertices) else np.zeros((len(g.vertices), 2)) for g in gs])
+        lo, hi = v.min(0), v.max(0)
+        offset = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]])
+        if mat.cls == "T" and not mat.thin and not trimesh.Trimesh(v, f, process=True).is_watertight:
+            mat = mat.model_copy(update={"thin": True})  # a glass sheet, not a solid
+        mesh = trimesh.Trimesh(v - offset, f, vertex_normals=n, process=False,
+                               visual=trimesh.visual.TextureVisuals(uv=uv))
+        data = mesh.export(file_type="glb")
+        # content-addressed: a part file never changes under a Scene JSON that names it
+        part = cache_dir() / "imported" / f"{hashlib.sha256(data).hexdigest()}.glb"
+        if not part.is_file():
+            atomic_write_with(part, lambda tmp, d=data: Path(tmp).write_bytes(d))
+        target = float(read_mesh_file(part).extents.max())
+        ref = MeshRef(source="file", path=str(part.resolve()), sha256=file_sha256(part),
+                      params={"target_size": target, "up": 2.0, "uv": 1.0})
+        label = safe_name(mat.maps.source)[:24] if mat.maps.source else "part"
+        shapes.append(Shape(name=f"external_{k:03d}_{label}", mesh=ref,
+                            pose=Pose(position=tuple(float(c) for c in offset)), material=mat))
+    return shapes, whole

@@ -22,11 +22,13 @@ CREASE_ANGLE = math.radians(30.0)
 @dataclass(frozen=True)
 class MeshArrays:
     """A triangle mesh in its body frame: ``vertices`` (N, 3) float64 m, ``normals`` (N, 3)
-    float64 unit vertex normals, ``faces`` (M, 3) uint32 (counter-clockwise = outward)."""
+    float64 unit vertex normals, ``faces`` (M, 3) uint32 (counter-clockwise = outward), and for
+    an imported part its own texture coordinates ``uv`` (N, 2) float64 (else None)."""
 
     vertices: np.ndarray
     normals: np.ndarray
     faces: np.ndarray
+    uv: np.ndarray | None = None
 
 
 def prepare_mesh(mesh) -> MeshArrays:
@@ -40,6 +42,20 @@ def prepare_mesh(mesh) -> MeshArrays:
     for a in (v, n, f):
         a.setflags(write=False)
     return MeshArrays(v, n, f)
+
+
+def prepare_textured_mesh(mesh) -> MeshArrays:
+    """A mesh read with :func:`hiss_gen.assets.meshes.load_textured_mesh` -> :class:`MeshArrays`
+    with its UVs; its vertices and normals are the file's (already split at UV seams and hard
+    edges by the exporter), so no crease splitting."""
+    v = np.asarray(mesh.vertices, dtype=np.float64)
+    n = np.asarray(mesh.vertex_normals, dtype=np.float64)
+    f = np.asarray(mesh.faces, dtype=np.uint32)
+    uv = getattr(mesh.visual, "uv", None)
+    uv = np.zeros((len(v), 2)) if uv is None or len(uv) != len(v) else np.asarray(uv, dtype=np.float64)
+    for a in (v, n, f, uv):
+        a.setflags(write=False)
+    return MeshArrays(v, n, f, uv)
 
 
 class MeshCache:
@@ -59,7 +75,12 @@ class MeshCache:
             if key in self._items:
                 self._items.move_to_end(key)
                 return self._items[key]
-        arrays = prepare_mesh(load_mesh(ref))
+        if ref.source == "file" and ref.params.get("uv", 0.0) == 1.0:
+            from hiss_gen.assets.meshes import load_textured_mesh
+
+            arrays = prepare_textured_mesh(load_textured_mesh(ref))
+        else:
+            arrays = prepare_mesh(load_mesh(ref))
         with self._lock:
             self._items[key] = arrays
             while len(self._items) > self.max_entries:

@@ -36,7 +36,7 @@ def texture_image(tex) -> np.ndarray:
 
 def gt_albedo(m: Material):
     """Diffuse stand-in colour (linear RGB) of any material for the ground-truth rgb."""
-    if m.bsdf in ("diffuse", "plastic"):
+    if m.bsdf in ("diffuse", "plastic", "principled"):
         return m.albedo
     if m.bsdf == "dielectric":
         return tuple(0.8 * t for t in m.tint)
@@ -51,10 +51,13 @@ def safe_name(name: str) -> str:
 
 def scene_shapes(scene: Scene):
     """Every static shape and object in render order: ``(key, mesh_ref, to_world (4, 4),
-    scale (3,), material, instance id, class code)``; room and furniture have id 0, class 0."""
+    scale (3,), material, instance id, class code)``; room and furniture have id 0, class 0,
+    except the parts of an imported scene (materials with ``maps``): id 0 and their own class,
+    so the class map shows an imported room's glass and metal."""
     out = []
     for i, s in enumerate(scene.room.shell):
-        out.append((f"room_{i:02d}_{safe_name(s.name)}", s.mesh, s.pose.matrix(), s.scale, s.material, 0, 0))
+        c = CLASS_CODES[s.material.cls] if s.material.maps is not None else 0
+        out.append((f"room_{i:02d}_{safe_name(s.name)}", s.mesh, s.pose.matrix(), s.scale, s.material, 0, c))
     for fi, f in enumerate(scene.furniture):
         for pi, s in enumerate(f.parts):
             out.append((f"furn_{fi:02d}_{pi:02d}_{safe_name(s.name)}", s.mesh, s.pose.matrix(), s.scale,
@@ -81,3 +84,52 @@ def ir_texture(img: np.ndarray, ir_albedo: float) -> np.ndarray:
     luminance scaled to mean ``ir_albedo``, clipped to [0, 0.98]."""
     lum = img @ np.array([0.2126, 0.7152, 0.0722], dtype=np.float32)
     return np.clip(lum * (ir_albedo / max(float(lum.mean()), 1e-4)), 0.0, 0.98).astype(np.float32)
+
+
+#: Near-IR reflectance (grey) of an imported metal (class S) part.
+IMPORTED_METAL_IR = 0.8
+MAP_KINDS: tuple[str, ...] = ("base", "alpha", "roughness", "metallic", "normal", "emissive")
+
+
+@lru_cache(maxsize=64)
+def map_image(ref, kind: str, factor=(1.0, 1.0, 1.0), scale: float = 1.0) -> np.ndarray:
+    """One channel set of an imported material's map (:class:`hiss_gen.spec.ImageRef`), ready
+    for a renderer, float32, row 0 at v = 0 (cached; read-only):
+
+    * ``base``/``emissive``: (H, W, 3) linear RGB (sRGB decoded) x ``factor``;
+    * ``alpha``: (H, W) the base colour's alpha (1 where it has none) x ``scale``;
+    * ``roughness``/``metallic``: (H, W) glTF's G / B channel x ``scale``;
+    * ``normal``: (H, W, 3) tangent-space normal in [0, 1] encoding, x/y scaled by ``scale``
+      (glTF ``normalTexture.scale``) and renormalised."""
+    from hiss_gen.assets.textures import load_image, srgb_to_linear
+
+    a = load_image(ref)
+    c = a.shape[2]
+    if kind in ("base", "emissive"):
+        rgb = a[..., :3] if c >= 3 else np.repeat(a[..., :1], 3, axis=2)
+        out = srgb_to_linear(rgb) * np.asarray(factor, dtype=np.float64)
+    elif kind == "alpha":
+        out = (a[..., 3] if c == 4 else a[..., 1] if c == 2 else np.ones(a.shape[:2])) * scale
+    elif kind in ("roughness", "metallic"):
+        ch = {"roughness": 1, "metallic": 2}[kind]
+        out = (a[..., ch] if c >= 3 else a[..., 0]) * scale
+    elif kind == "normal":
+        n = 2.0 * a[..., :3].astype(np.float64) - 1.0
+        n[..., :2] *= scale
+        n /= np.maximum(np.linalg.norm(n, axis=2, keepdims=True), 1e-8)
+        out = 0.5 * n + 0.5
+    else:
+        raise ValueError(f"unknown map kind {kind!r}; allowed: {', '.join(MAP_KINDS)}")
+    out = np.ascontiguousarray(np.clip(out, 0.0, None), dtype=np.float32)
+    out.setflags(write=False)
+    return out
+
+
+def ir_reflectance_map(m: Material):
+    """Near-IR base reflectance of a ``principled`` material: a grey (float) or an (H, W)
+    map (the base colour's luminance scaled to ``ir_albedo``); metals (class S) a grey mirror."""
+    if m.cls == "S":
+        return IMPORTED_METAL_IR
+    if m.maps is not None and m.maps.base_color is not None:
+        return ir_texture(map_image(m.maps.base_color, "base", m.albedo), m.ir_albedo)
+    return float(m.ir_albedo)

@@ -23,6 +23,7 @@ from hiss_gen.spec.scene import (  # noqa: F401
     CameraIntrinsics,
     DroppedObject,
     Furniture,
+    ImageRef,
     Light,
     Material,
     MeshRef,
@@ -34,6 +35,7 @@ from hiss_gen.spec.scene import (  # noqa: F401
     Shape,
     StereoRig,
     SupportSurface,
+    SurfaceMaps,
     Texture,
     View,
 )

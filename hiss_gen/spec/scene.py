@@ -85,18 +85,68 @@ class MeshRef(_Data):
         return self
 
 
-class Texture(_Data):
-    """A procedural texture made with numpy (``hiss_gen.assets.textures.make_texture``).
+class ImageRef(_Data):
+    """An image file by content: the PNG ``{sha256}.png`` in the texture cache
+    (``hiss_gen.assets.textures.image_cache_dir()``, ``$HISS_GEN_CACHE/textures``), written when
+    a scene or texture set was imported. ``name`` is where it came from (informative only), so
+    a Scene JSON re-renders with the same pixels wherever the cache lives, and a changed image
+    can never be picked up silently."""
 
-    ``kind`` is one of ``checker``, ``stripes``, ``noise``, ``wood``, ``tiles``, ``plain``; colours
+    sha256: str = Field(pattern=r"^[0-9a-f]{64}$")
+    name: str = ""
+
+
+class Texture(_Data):
+    """A surface texture: procedural (made with numpy, ``hiss_gen.assets.textures.make_texture``)
+    or an image file of a user's texture set.
+
+    ``kind`` is one of ``checker``, ``stripes``, ``noise``, ``wood``, ``tiles``, ``plain``, or
+    ``image`` (then ``image`` names the file, an sRGB colour image; colours are unused); colours
     are linear RGB in [0, 1]; ``scale`` is the texture period in metres; ``seed`` fixes the noise.
     """
 
     kind: str
-    color_a: Vec3
-    color_b: Vec3
+    color_a: Vec3 = (0.5, 0.5, 0.5)
+    color_b: Vec3 = (0.5, 0.5, 0.5)
     scale: float = 0.2
     seed: int = 0
+    image: ImageRef | None = None
+
+    @model_validator(mode="after")
+    def _image(self) -> Texture:
+        if (self.kind == "image") != (self.image is not None):
+            raise ValueError("a texture has 'image' exactly when its kind is 'image'")
+        return self
+
+
+class SurfaceMaps(_Data):
+    """The PBR material of an imported scene part (glTF metallic-roughness, or USD
+    UsdPreviewSurface), kept as data so both renderers draw it the same way. Factors multiply
+    the maps, as in glTF; the base colour factor is the Material's ``albedo`` (linear RGB) and
+    the roughness factor its ``roughness`` (perceptual, glTF's).
+
+    * ``base_color``: sRGB RGBA image (alpha = coverage), looked up with the mesh's own UVs;
+    * ``metallic_roughness``: linear image, G = roughness, B = metallic (glTF);
+    * ``normal``: tangent-space normal map (linear, +y up, OpenGL convention), ``normal_scale``;
+    * ``emissive`` linear RGB factor (W/m^2/sr scale 1 = as bright as a white diffuse wall in
+      the renderer's units) and ``emissive_map`` (sRGB);
+    * ``metallic`` factor, ``transmission`` factor (KHR_materials_transmission);
+    * ``alpha`` factor and ``alpha_mode`` (``opaque``, ``mask``: cut out below
+      ``alpha_cutoff``, ``blend``: see-through, rendered as a thin dielectric);
+    * ``source``: the material's name in the file."""
+
+    base_color: ImageRef | None = None
+    metallic_roughness: ImageRef | None = None
+    normal: ImageRef | None = None
+    normal_scale: float = 1.0
+    emissive: Vec3 = (0.0, 0.0, 0.0)
+    emissive_map: ImageRef | None = None
+    metallic: float = Field(default=0.0, ge=0.0, le=1.0)
+    transmission: float = Field(default=0.0, ge=0.0, le=1.0)
+    alpha: float = Field(default=1.0, ge=0.0, le=1.0)
+    alpha_mode: Literal["opaque", "mask", "blend"] = "opaque"
+    alpha_cutoff: float = 0.5
+    source: str = ""
 
 
 class Material(_Data):
@@ -112,11 +162,17 @@ class Material(_Data):
       (transmittance colour), ``thin`` (thin-walled sheet)
     * ``conductor`` (metal): ``conductor`` (Mitsuba material name, e.g. ``Cu``, ``Al``, ``Au``,
       ``Cr``, ``Fe``/steel as ``none`` + ``specular``), ``roughness``, ``specular`` RGB
+    * ``principled`` (an imported scene's own PBR material, class S or D): base colour
+      ``albedo`` x ``maps.base_color``, ``maps.metallic``, ``roughness`` (glTF's perceptual
+      roughness), normal map, emission and alpha cut-out from ``maps``
+
+    ``maps`` (:class:`SurfaceMaps`) is set on every material of an imported scene (also the
+    ``dielectric`` ones made from transmissive or alpha-blended glTF materials).
     """
 
     preset: str
     cls: Literal["S", "T", "D"]
-    bsdf: Literal["diffuse", "plastic", "dielectric", "conductor"]
+    bsdf: Literal["diffuse", "plastic", "dielectric", "conductor", "principled"]
     albedo: Vec3 = (0.5, 0.5, 0.5)
     ior: float = 1.5
     roughness: float = 0.0
@@ -126,6 +182,7 @@ class Material(_Data):
     specular: Vec3 = (1.0, 1.0, 1.0)
     ir_albedo: float = 0.5
     texture: Texture | None = None
+    maps: SurfaceMaps | None = None
 
 
 class Shape(_Data):

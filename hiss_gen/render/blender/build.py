@@ -140,8 +140,9 @@ def _shape(bpy, key, ref, to_world, scale, material, meshes: MeshCache, period: 
     if sph is not None:
         v, n, f = _sphere_arrays(*sph)
         return add_mesh(bpy, key, v, n, f, material)
-    v, n, local, faces = place(meshes.get(ref), to_world, scale)
-    uv = None
+    arrays = meshes.get(ref)
+    v, n, local, faces = place(arrays, to_world, scale)
+    uv = arrays.uv  # an imported part's own UVs
     if period is not None:
         idx, uv, faces = planar_uv(local, faces, period)
         v, n = v[idx], n[idx]

@@ -19,7 +19,8 @@ import math
 import numpy as np
 
 from hiss_gen.errors import unknown_name
-from hiss_gen.render.shading import CONDUCTOR_IR, CONDUCTOR_RGB, IR_BLEND_MIN, gt_albedo, ir_texture, texture_image
+from hiss_gen.render.shading import (CONDUCTOR_IR, CONDUCTOR_RGB, IR_BLEND_MIN, gt_albedo, ir_reflectance_map,
+                                     ir_texture, map_image, texture_image)
 from hiss_gen.spec import Material
 
 AOV_INSTANCE = "inst"
@@ -91,6 +92,12 @@ class ImageCache:
         self.bpy = bpy
         self._items: dict = {}
 
+    def array(self, key, img: np.ndarray):
+        """An image datablock of an array (an imported material's map), built once per key."""
+        if key not in self._items:
+            self._items[key] = new_image(self.bpy, f"tex_{len(self._items):03d}", img, top_at_v1=False)
+        return self._items[key]
+
     def get(self, tex, ir_albedo: float | None):
         key = (tex, ir_albedo)
         if key not in self._items:
@@ -109,6 +116,69 @@ def _colour_socket(t: _Tree, m: Material, pass_name: str, albedo, images: ImageC
     tex.interpolation = "Linear"
     tex.extension = "REPEAT"
     return tex.outputs["Color"]
+
+
+def _map_socket(t: _Tree, images: ImageCache, key, value):
+    """A constant (float or RGB), or an image node over an (H, W[, 3]) map (UV lookup, repeat)."""
+    if np.isscalar(value):
+        return float(value)
+    v = np.asarray(value)
+    if v.ndim == 1:
+        return _rgba(v)
+    tex = t.node("ShaderNodeTexImage")
+    tex.image = images.array(key, v)
+    tex.interpolation = "Linear"
+    tex.extension = "REPEAT"
+    return tex.outputs["Color"]
+
+
+def _principled_imported(t: _Tree, m: Material, pass_name: str, images: ImageCache):
+    """An imported part's PBR material (``principled``), as Mitsuba's :func:`principled_dict`:
+    Principled BSDF with base colour, metallic, roughness (maps: glTF's B / G channels), a
+    Normal Map node, emission (colour pass) and an alpha cut-out (``mask`` mode: alpha >=
+    cutoff, mixed with a Transparent BSDF)."""
+    mp = m.maps
+    base_map = mp.base_color if mp is not None else None
+    base = map_image(base_map, "base", m.albedo) if base_map is not None else m.albedo
+    if pass_name == "ir":
+        base = ir_reflectance_map(m)
+    metallic, rough = (mp.metallic if mp is not None else 0.0), m.roughness
+    if mp is not None and mp.metallic_roughness is not None:
+        metallic = map_image(mp.metallic_roughness, "metallic", scale=metallic)
+        rough = map_image(mp.metallic_roughness, "roughness", scale=m.roughness)
+    ins = {"Base Color": _map_socket(t, images, ("base", base_map, pass_name, m.albedo, m.ir_albedo, m.cls), base),
+           "Metallic": _map_socket(t, images, ("metallic", mp and mp.metallic_roughness, metallic if np.isscalar(metallic) else 0), metallic),
+           "Roughness": _map_socket(t, images, ("rough", mp and mp.metallic_roughness, m.roughness), rough),
+           "IOR": 1.5}
+    if mp is not None and mp.normal is not None:
+        nm = t.node("ShaderNodeNormalMap")
+        nm.space = "TANGENT"
+        nm.uv_map = "UVMap"
+        t.link(_map_socket(t, images, ("normal", mp.normal, mp.normal_scale),
+                           map_image(mp.normal, "normal", scale=mp.normal_scale)), nm.inputs["Color"])
+        ins["Normal"] = nm.outputs["Normal"]
+    if pass_name == "color" and mp is not None and max(mp.emissive) > 0:
+        em = (map_image(mp.emissive_map, "emissive", mp.emissive) if mp.emissive_map is not None
+              else mp.emissive)
+        ins["Emission Color"] = _map_socket(t, images, ("emissive", mp.emissive_map, mp.emissive), em)
+        ins["Emission Strength"] = 1.0
+    shader = _principled(t, **ins)
+    if pass_name == "ir" and m.cls == "S":
+        shader = _ir_blend(t, shader, m)
+    if mp is not None and mp.alpha_mode == "mask":
+        alpha = map_image(base_map, "alpha", scale=mp.alpha) if base_map is not None else mp.alpha
+        cut = (np.asarray(alpha) >= mp.alpha_cutoff).astype(np.float32)
+        fac = _map_socket(t, images, ("alpha", base_map, mp.alpha, mp.alpha_cutoff),
+                          float(cut) if cut.ndim == 0 else cut)
+        mix = t.node("ShaderNodeMixShader")
+        if isinstance(fac, float):
+            mix.inputs[0].default_value = fac
+        else:
+            t.link(fac, mix.inputs[0])
+        t.link(t.node("ShaderNodeBsdfTransparent").outputs[0], mix.inputs[1])
+        t.link(shader, mix.inputs[2])
+        shader = mix.outputs[0]
+    return shader
 
 
 def _principled(t: _Tree, **inputs):
@@ -222,11 +292,20 @@ def build_material(bpy, name: str, m: Material, pass_name: str, images: ImageCac
     mat.use_nodes = True  # a no-op on Blender 5 (always nodes), needed on 4.x
     t = _Tree(mat)
     ir = pass_name == "ir"
-    if pass_name == "gt":
+    if pass_name == "gt" and m.bsdf == "principled":
+        mp = m.maps
+        base = map_image(mp.base_color, "base", m.albedo) if mp is not None and mp.base_color is not None else m.albedo
+        colour = _map_socket(t, images, ("base", mp and mp.base_color, "gt", m.albedo), base)
+        shader = t.node("ShaderNodeBsdfDiffuse", Color=colour).outputs[0]
+        _aov(t, AOV_INSTANCE, instance)
+        _aov(t, AOV_CLASS, cls)
+    elif pass_name == "gt":
         albedo = m.albedo if m.bsdf in ("diffuse", "plastic") else gt_albedo(m)
         shader = t.node("ShaderNodeBsdfDiffuse", Color=_colour_socket(t, m, "color", albedo, images)).outputs[0]
         _aov(t, AOV_INSTANCE, instance)
         _aov(t, AOV_CLASS, cls)
+    elif m.bsdf == "principled":
+        shader = _principled_imported(t, m, pass_name, images)
     elif m.bsdf == "diffuse":
         albedo = m.ir_albedo if ir else m.albedo
         shader = t.node("ShaderNodeBsdfDiffuse", Color=_colour_socket(t, m, pass_name, albedo, images)).outputs[0]
@@ -255,7 +334,7 @@ def build_material(bpy, name: str, m: Material, pass_name: str, images: ImageCac
         shader = _principled(t, **{"Base Color": colour, "Metallic": 1.0, "Roughness": _rough(m.roughness)})
         shader = _ir_blend(t, shader, m) if ir else shader
     else:
-        raise unknown_name("material bsdf", m.bsdf, ("diffuse", "plastic", "dielectric", "conductor"))
+        raise unknown_name("material bsdf", m.bsdf, ("diffuse", "plastic", "dielectric", "conductor", "principled"))
     t.link(shader, t.out.inputs["Surface"])
     return mat
 

@@ -33,8 +33,8 @@ import numpy as np
 from hiss_gen.errors import ConfigError, unknown_name
 from hiss_gen.render.lighting import SPOT_BEAM_DEG, SPOT_CUTOFF_DEG, FrameLighting, ir_calibration
 from hiss_gen.render.shading import (CLASS_CODES, CONDUCTOR_IR, CONDUCTOR_RGB, IR_BLEND_MIN,  # noqa: F401
-                                     analytic_sphere, gt_albedo, ir_texture, safe_name, scene_shapes,
-                                     texture_image)
+                                     analytic_sphere, gt_albedo, ir_reflectance_map, ir_texture, map_image,
+                                     safe_name, scene_shapes, texture_image)
 from hiss_gen.spec import CameraIntrinsics, Material, Scene, View
 
 PASS_NAMES: tuple[str, ...] = ("gt", "gt_rgb", "color", "ir")
@@ -147,6 +147,8 @@ def bsdf_dict(mi, m: Material, pass_name: str) -> dict:
     if pass_name not in ("gt_rgb", "color", "ir"):
         raise unknown_name("material pass", pass_name, ("gt_rgb", "color", "ir"))
     ir = pass_name == "ir"
+    if m.bsdf == "principled":
+        return principled_dict(mi, m, pass_name)
     if pass_name == "gt_rgb":
         if m.bsdf in ("diffuse", "plastic") and m.texture is not None:
             return _twosided({"type": "diffuse", "reflectance": _reflectance(mi, m, pass_name, m.albedo)})
@@ -185,6 +187,65 @@ def bsdf_dict(mi, m: Material, pass_name: str) -> dict:
     raise unknown_name("material bsdf", m.bsdf, ("diffuse", "plastic", "dielectric", "conductor"))
 
 
+def _value(mi, v):
+    """A float, an (H, W) map (a raw bitmap) or an (H, W, 3) map / RGB triple."""
+    if np.isscalar(v):
+        return float(v)
+    v = np.asarray(v)
+    return _bitmap(mi, v) if v.ndim >= 2 else _rgb(v)
+
+
+def principled_dict(mi, m: Material, pass_name: str) -> dict:
+    """An imported scene part's own PBR material (``bsdf == "principled"``, class S or D).
+
+    colour: Mitsuba ``principled`` with ``base_color`` (factor x sRGB-decoded base map, a raw
+    bitmap looked up with the part's UVs), ``metallic`` and ``roughness`` (glTF's B and G
+    channels x factors; Mitsuba's roughness is perceptual, as glTF's), under a ``normalmap``
+    when the material has one, in ``twosided``, and cut out by ``mask`` (opacity = alpha >=
+    cutoff) in glTF's alpha ``mask`` mode. gt_rgb: ``diffuse`` base colour. IR: the same lobes
+    in grey, base = :func:`ir_reflectance_map` (metals a grey near-IR mirror with the faint
+    diffuse lobe of :func:`_ir_blend`)."""
+    mp = m.maps
+    base_map = mp.base_color if mp is not None else None
+    base = map_image(base_map, "base", m.albedo) if base_map is not None else m.albedo
+    if pass_name == "gt_rgb":
+        return _twosided({"type": "diffuse", "reflectance": _value(mi, base)})
+    metallic = mp.metallic if mp is not None else 0.0
+    rough = m.roughness
+    if mp is not None and mp.metallic_roughness is not None:
+        metallic = map_image(mp.metallic_roughness, "metallic", scale=metallic)
+        rough = map_image(mp.metallic_roughness, "roughness", scale=m.roughness)
+    if pass_name == "ir":
+        r = ir_reflectance_map(m)
+        base = _grey(r) if np.isscalar(r) else _bitmap(mi, r)
+    else:
+        base = _value(mi, base)
+    b = {"type": "principled", "base_color": base, "metallic": _value(mi, metallic),
+         "roughness": _value(mi, rough)}
+    if mp is not None and mp.normal is not None:
+        b = {"type": "normalmap", "normalmap": _bitmap(mi, map_image(mp.normal, "normal", scale=mp.normal_scale)),
+             "bsdf": b}
+    if pass_name == "ir" and m.cls == "S":
+        b = _ir_blend(b, m)
+    b = _twosided(b)
+    if mp is not None and mp.alpha_mode == "mask":
+        alpha = map_image(base_map, "alpha", scale=mp.alpha) if base_map is not None else np.float32(mp.alpha)
+        cut = (np.asarray(alpha) >= mp.alpha_cutoff).astype(np.float32)
+        b = {"type": "mask", "opacity": _value(mi, float(cut) if cut.ndim == 0 else cut), "material": b}
+    return b
+
+
+def emitter_dict(m: Material, pass_name: str, mi=None) -> dict | None:
+    """The area emitter of an imported emissive material in the colour pass (radiance =
+    emissive factor x emissive map, linear RGB), else None."""
+    mp = m.maps
+    if pass_name != "color" or mp is None or max(mp.emissive) <= 0:
+        return None
+    if mp.emissive_map is not None and mi is not None:
+        return {"type": "area", "radiance": _bitmap(mi, map_image(mp.emissive_map, "emissive", mp.emissive))}
+    return {"type": "area", "radiance": _rgb(mp.emissive)}
+
+
 def _ir_blend(b: dict, m: Material) -> dict:
     """Glass and metal scatter a little near-IR diffusely (dust, micro-scratches): blend in a
     white diffuse lobe of weight ``ir_albedo`` so faint dots land on them, as on a real D415."""
@@ -212,8 +273,10 @@ def decode_labels(albedo: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 # geometry
 
 
-def shape_entry(mi, key, ref, to_world, scale, bsdf: dict, meshes, texture_period: float | None):
-    """A tree entry for one shape: a ``sphere`` dict, or an in-memory ``mi.Mesh`` object."""
+def shape_entry(mi, key, ref, to_world, scale, bsdf: dict, meshes, texture_period: float | None,
+                emitter: dict | None = None):
+    """A tree entry for one shape: a ``sphere`` dict, or an in-memory ``mi.Mesh`` object (with
+    the file's own UVs for an imported part, planar UVs for a procedural texture)."""
     from hiss_gen.render.mitsuba.meshes import build_mi_mesh, place, planar_uv
 
     sph = analytic_sphere(ref, to_world, scale)
@@ -221,11 +284,12 @@ def shape_entry(mi, key, ref, to_world, scale, bsdf: dict, meshes, texture_perio
         return {"type": "sphere", "center": [float(c) for c in sph[0]], "radius": sph[1], "bsdf": bsdf}
     arrays = meshes.get(ref)
     v, n, local, faces = place(arrays, to_world, scale)
-    uv = None
+    uv = arrays.uv
     if texture_period is not None:
         idx, uv, faces = planar_uv(local, faces, texture_period)
         v, n = v[idx], n[idx]
-    return build_mi_mesh(mi, key, v, n, faces, mi.load_dict(bsdf), uv)
+    return build_mi_mesh(mi, key, v, n, faces, mi.load_dict(bsdf), uv,
+                         emitter=None if emitter is None else mi.load_dict(emitter))
 
 
 def light_panel(mi, key: str, pose: np.ndarray, sx: float, sy: float, bsdf: dict, emitter: dict | None):
@@ -382,7 +446,8 @@ def compile_scene(scene: Scene, view: View, pass_name: str, settings, lighting: 
             bsdf = bsdf_dict(mi, material, pass_name)
             textured = material.texture is not None and material.bsdf in ("diffuse", "plastic")
             period = material.texture.scale if textured else None
-        tree[key] = shape_entry(mi, key, ref, to_world, scale, bsdf, meshes, period)
+        tree[key] = shape_entry(mi, key, ref, to_world, scale, bsdf, meshes, period,
+                                emitter=None if pass_name == "gt" else emitter_dict(material, pass_name, mi))
 
     # -- lights --------------------------------------------------------------------------------
     ir_scale = (lighting.ir_light_scale or 0.0) if pass_name == "ir" else 1.0
