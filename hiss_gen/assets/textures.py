@@ -318,10 +318,14 @@ def is_colour_map(path) -> bool:
     return not any(w in COMPANION_WORDS for w in words)
 
 
-def texture_folder(folder) -> list:
+_readable: set = set()  # (path, size, mtime) of images decoded once in this process
+
+
+def texture_folder(folder, check: bool = True) -> list:
     """The colour images of a texture folder, sorted by name (companion maps left out, see
     :func:`is_colour_map`). AssetError naming the folder or file when the folder is missing,
-    holds no colour image, or an image cannot be read."""
+    holds no colour image, or (``check``) an image cannot be decoded (each file is decoded once
+    per process)."""
     from pathlib import Path
 
     d = Path(folder)
@@ -332,6 +336,10 @@ def texture_folder(folder) -> list:
     if not colour:
         raise AssetError(f"{d}: no colour images ({', '.join(IMAGE_EXTENSIONS)}) in the texture folder"
                          + (f" (only companion maps: {', '.join(f.name for f in files[:4])})" if files else ""))
-    for f in colour:
-        open_image(f)
+    for f in colour if check else ():
+        st = f.stat()
+        key = (str(f), st.st_size, st.st_mtime_ns)
+        if key not in _readable:
+            open_image(f)
+            _readable.add(key)
     return colour

@@ -42,6 +42,38 @@ def _cmd_cameras(args) -> int:
     return 0
 
 
+def _scene_recipe(args):
+    """The recipe of ``hiss-gen scene``: ``--recipe``, with its room replaced by ``--scene-file``
+    when given (a recipe of its own: slug ``imported``, 6 objects, when there is no --recipe)."""
+    from hiss_gen.compose import load_recipe, recipe_from_dict
+    from hiss_gen.errors import ConfigError
+
+    if args.recipe is None and args.scene_file is None:
+        raise ConfigError("give --recipe (a recipe name or YAML file) or --scene-file (a scene mesh)")
+    if args.scene_file is None:
+        for opt in ("up_axis", "scale"):
+            if getattr(args, opt) is not None:
+                raise ConfigError(f"--{opt.replace('_', '-')} applies to --scene-file only")
+        return load_recipe(args.recipe)
+    f = Path(args.scene_file).expanduser().resolve()
+    if not f.is_file():
+        raise ConfigError(f"--scene-file: file not found: {args.scene_file}")
+    if args.scale is not None and not args.scale > 0:
+        raise ConfigError(f"--scale must be > 0 (scene file units -> metres), got {args.scale}")
+    data: dict = {"slug": "imported", "objects": {"count": 6}}
+    source = "<dict>"
+    if args.recipe is not None:
+        base = load_recipe(args.recipe)
+        data = base.model_dump(exclude_unset=True, exclude={"room", "furniture"})
+        source = base.file or "<dict>"
+    data["external_mesh"] = str(f)
+    if args.up_axis is not None:
+        data["up_axis"] = args.up_axis
+    if args.scale is not None:
+        data["scale"] = args.scale
+    return recipe_from_dict(data, source=source)
+
+
 def _cmd_scene(args) -> int:
     from hiss_gen.compose import load_recipe
     from hiss_gen.run.render import view_overrides_from_args
@@ -60,10 +92,10 @@ def _cmd_scene(args) -> int:
     for opt in ("usd", "preview"):
         if getattr(args, opt):
             check_out_file(getattr(args, opt), f"--{opt}")
-    recipe = load_recipe(args.recipe)
+    recipe = _scene_recipe(args)
     res = parse_resolution(args.resolution) if args.resolution else None
     rig = get_rig(args.camera, resolution=res)
-    scene, t = make_scene(args.recipe, args.seed, rig, args.views, view_override=views)
+    scene, t = make_scene(recipe, args.seed, rig, args.views, view_override=views)
     out = Path(args.out)
     # Derived outputs first, the scene JSON last; on any failure remove what this run wrote.
     written: list[Path] = []
@@ -126,7 +158,16 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=_cmd_cameras)
 
     s = sub.add_parser("scene", help="compose and settle one scene, write it as JSON")
-    s.add_argument("--recipe", required=True, help="recipe name (see `hiss-gen scenes`) or YAML path")
+    s.add_argument("--recipe", default=None,
+                   help="recipe name (see `hiss-gen scenes`) or YAML path (required unless --scene-file)")
+    s.add_argument("--scene-file", default=None,
+                   help="a whole scene mesh (GLB/glTF/OBJ keep their materials; PLY/STL/OFF; USD) used "
+                        "as the room instead of the recipe's: its supports are detected and the "
+                        "recipe's objects (default recipe: 6 objects) dropped onto them")
+    s.add_argument("--up-axis", choices=["z", "y"], default=None,
+                   help="--scene-file's up axis (default: the recipe's, else z; glTF files are y-up "
+                        "but trimesh already turns them z-up)")
+    s.add_argument("--scale", type=float, default=None, help="--scene-file units -> metres (default 1)")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--out", required=True, help="scene JSON to write")
     s.add_argument("--camera", default="d415", help="d415 | d435 | hiss | FILE.yaml")

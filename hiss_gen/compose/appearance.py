@@ -1,7 +1,7 @@
 """Materials of rooms, furniture and objects drawn from recipe choices.
 
 Room and furniture surfaces come from a :class:`~hiss_gen.compose.recipe.Finish` (a preset plus
-optional colour / texture overrides); objects from the recipe's per-class preset weights,
+optional colour / texture overrides, or image textures from a folder); objects from the recipe's per-class preset weights,
 restricted to presets whose ``families`` hint fits the object's family.
 """
 
@@ -26,12 +26,33 @@ def sample_finish(finish, rng: np.random.Generator) -> Material:
         base = base + rng.uniform(-finish.jitter, finish.jitter, 3)
         albedo = tuple(float(c) for c in np.clip(base, 0.0, 1.0))
     tex = m.texture
-    if finish.textures:
+    if finish.texture_dir is not None:
+        tex = image_texture_of(finish.texture_dir, finish.texture_size, rng)
+    elif finish.textures:
         kind = weighted(rng, finish.textures)
         tex = None if kind == "plain" else _texture(kind, albedo, finish, rng)
     elif finish.colors and tex is not None:
         tex = _texture(tex.kind, albedo, finish, rng)
     return m.model_copy(update={"albedo": albedo, "texture": tex})
+
+
+_imported: dict = {}  # (path, size, mtime) -> ImageRef: a texture set is re-encoded once per process
+
+
+def image_texture_of(folder: str, size_range, rng: np.random.Generator) -> Texture:
+    """An image :class:`Texture` from a texture folder: one colour image drawn uniformly (by
+    sorted name), put into the texture cache, covering ``size`` metres (drawn from
+    ``size_range``) per repeat. AssetError naming the folder or file if it cannot be read."""
+    from hiss_gen.assets.textures import import_image, texture_folder
+
+    files = texture_folder(folder, check=False)  # decoded when the recipe was loaded
+    f = files[int(rng.integers(len(files)))]
+    size = uniform(rng, size_range)
+    st = f.stat()
+    key = (str(f), st.st_size, st.st_mtime_ns)
+    if key not in _imported:
+        _imported[key] = import_image(f)
+    return Texture(kind="image", image=_imported[key], scale=size)
 
 
 def _texture(kind: str, albedo, finish, rng) -> Texture:

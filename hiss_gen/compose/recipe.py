@@ -167,7 +167,12 @@ class Finish(_R):
     and texture ranges). Optional overrides give a recipe its own look: ``colors`` replaces the
     albedo by one of these base colours (+- ``jitter`` per channel), and ``textures`` replaces
     the texture kind (``plain`` = no texture; second colour = base * ``contrast``, period
-    ``scale`` metres). With ``colors`` but no ``textures`` a preset texture is recoloured."""
+    ``scale`` metres). With ``colors`` but no ``textures`` a preset texture is recoloured.
+    ``texture_dir`` (a folder of image textures, e.g. a CC0 set; relative to the recipe file)
+    replaces the procedural textures: each surface draws one colour image of the folder, which
+    covers ``texture_size`` metres square (normal, roughness, AO, ... maps of a set are
+    recognised by their file names and left out). Checked when the recipe is loaded: a missing
+    folder, an empty one or an unreadable image is an error naming it."""
 
     presets: Weights = {"diffuse_furniture": 1.0}
     colors: list[RGB] = []
@@ -175,6 +180,32 @@ class Finish(_R):
     textures: Weights = {}
     contrast: FloatRange = (0.6, 0.9)
     scale: PosRange = (0.1, 0.4)
+    texture_dir: str | None = None
+    texture_size: PosRange = (0.5, 1.5)
+
+    @field_validator("texture_dir")
+    @classmethod
+    def _texture_dir(cls, v, info):
+        if v is None:
+            return v
+        from hiss_gen.assets.textures import texture_folder
+        from hiss_gen.errors import AssetError
+
+        q = Path(v).expanduser()
+        base = (info.context or {}).get("base_dir") if info.context else None
+        if not q.is_absolute() and base is not None:
+            q = Path(base) / q
+        try:
+            texture_folder(q)
+        except AssetError as e:
+            raise ValueError(str(e)) from None
+        return str(q.resolve())
+
+    @model_validator(mode="after")
+    def _one_texture_source(self):
+        if self.texture_dir is not None and self.textures:
+            raise ValueError("give either 'textures' (procedural kinds) or 'texture_dir' (image files), not both")
+        return self
 
     @field_validator("textures")
     @classmethod
@@ -527,8 +558,10 @@ def recipe_from_dict(data: dict, source: str | Path = "<dict>") -> Recipe:
         src = Path(str(source))
         data = {**data, "name": src.stem if src.suffix in (".yaml", ".yml") else
                 str(data.get("slug", ""))}
+    # relative paths inside sections (texture_dir) are anchored at the recipe file's folder
+    base = Path(str(source)).resolve().parent if str(source) != "<dict>" else None
     try:
-        r = Recipe.model_validate(data)
+        r = Recipe.model_validate(data, context={"base_dir": base})
     except ValidationError as e:
         raise ConfigError(format_validation(source, e, Recipe)) from None
     if not isinstance(source, str) or source != "<dict>":

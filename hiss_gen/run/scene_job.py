@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -23,7 +24,7 @@ class SceneTimings:
 
 
 def make_scene(
-    recipe: str,
+    recipe,
     seed: int,
     rig: StereoRig,
     n_views: int,
@@ -31,7 +32,7 @@ def make_scene(
     views: ViewDistribution | None = None,
     view_override: ViewOverrides | None = None,
 ) -> tuple[Scene, SceneTimings]:
-    """Compose recipe ``recipe`` with ``seed``, settle it in MuJoCo and sample ``n_views`` views
+    """Compose recipe ``recipe`` (a name, YAML path or Recipe) with ``seed``, settle it in MuJoCo and sample ``n_views`` views
     from the camera distribution ``views`` (default: the recipe's, with ``view_override``, the
     ``--view-*`` options, applied; see :meth:`hiss_gen.compose.Recipe.view_distribution`).
 
@@ -42,7 +43,7 @@ def make_scene(
     from hiss_gen.compose import compose, load_recipe, sample_views
     from hiss_gen.physics import settle
 
-    r = load_recipe(recipe)
+    r = recipe if not isinstance(recipe, (str, Path)) else load_recipe(recipe)  # a Recipe too
     if views is None:
         views = r.view_distribution(view_override)
     rng = np.random.default_rng(seed)
