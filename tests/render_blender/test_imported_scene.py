@@ -1,0 +1,36 @@
+"""The imported textured glTF scene on the Blender backend: the floor texture (the file's UVs)
+in the ground-truth rgb and colour image, the imported parts' classes in the class map, and
+ground truth matching Mitsuba's."""
+
+import numpy as np
+import pytest
+
+from hiss_gen.compose.example_room import class_problems, imported_scene, texture_problems
+from hiss_gen.render import RenderSettings
+from hiss_gen.sensor import rig_poses
+
+pytestmark = pytest.mark.blender
+
+
+@pytest.fixture(scope="module")
+def pair(tmp_path_factory, blender, mitsuba, rig64):
+    scene, view = imported_scene(tmp_path_factory.mktemp("impb"), rig64)
+    st = RenderSettings(seed=3, spp_rgb=4, spp_ir=4, threads=2)
+    b = blender.render(scene, view, ["gt", "color"], st, np.random.default_rng(0))
+    m = mitsuba.render(scene, view, ["gt"], st, np.random.default_rng(0))
+    return view, b, m
+
+
+def test_texture_placed_by_uvs(pair, rig64):
+    view, b, _ = pair
+    assert texture_problems(b["rgb"], rig64.ir, view.cam_to_world, depth=b["depth"]) == []
+    cam = rig_poses(rig64, view.cam_to_world)["color"]
+    assert texture_problems(b["color"], rig64.color, cam) == []
+
+
+def test_classes_match_mitsuba(pair, rig64):
+    view, b, m = pair
+    assert class_problems(b, rig64, view) == []
+    valid = (b["depth"] > 0) & (m["depth"] > 0)
+    assert np.mean(b["cls"] == m["cls"]) >= 0.99
+    assert np.mean(np.abs(b["depth"] - m["depth"])[valid] < 1e-3) >= 0.99
