@@ -1,5 +1,7 @@
 """External scene meshes (OBJ, y-up GLB in centimetres, USD) and user object folders."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import trimesh
@@ -121,3 +123,132 @@ def test_objects_from_folder(tmp_path):
     for o in s.objects:
         assert o.family == "imported" and o.mesh.source == "file" and o.mesh.sha256
         assert 0.06 <= o.mesh.params["target_size"] <= 0.2
+
+
+# ---------------------------------------------------------------------------------------------
+# Scenes with materials (GLB/glTF): one shell part per material
+
+
+@pytest.fixture(scope="module")
+def textured(tmp_path_factory):
+    from hiss_gen.compose.example_room import write_room
+
+    d = tmp_path_factory.mktemp("textured")
+    write_room(d / "room.glb")
+    return d
+
+
+def _textured_scene(folder, seed=0):
+    r = recipe_from_dict({"slug": "ext", "external_mesh": "room.glb", "objects": {"count": 4}},
+                         source=folder / "ext.yaml")
+    return compose(r, np.random.default_rng(seed), get_rig("d415"), seed)
+
+
+def test_glb_parts_keep_their_materials(textured):
+    from hiss_gen.assets.textures import load_image
+
+    s = _textured_scene(textured)
+    by = {sh.material.maps.source: sh for sh in s.room.shell}
+    assert sorted(by) == ["floor_tex", "glass", "steel", "table", "wall"]  # 4 walls: one part
+    m = {k: sh.material for k, sh in by.items()}
+    assert (m["glass"].cls, m["glass"].bsdf, m["glass"].thin) == ("T", "dielectric", False)
+    assert (m["steel"].cls, m["steel"].bsdf, m["steel"].maps.metallic) == ("S", "principled", 1.0)
+    assert m["steel"].roughness == pytest.approx(0.2)
+    assert (m["table"].cls, m["wall"].cls, m["floor_tex"].cls) == ("D", "D", "D")
+    assert m["wall"].albedo == pytest.approx((200 / 255, 200 / 255, 190 / 255), abs=1e-6)
+    # the floor's base colour map, row 0 = the image's bottom row (v = 0): red left, blue right
+    # there; green added in the top half
+    img = load_image(m["floor_tex"].maps.base_color)
+    assert img.shape == (16, 16, 3)
+    assert img[0, 0].tolist() == [1.0, 0.0, 0.0] and img[0, -1].tolist() == [0.0, 0.0, 1.0]
+    assert img[-1, 0].tolist() == [1.0, 1.0, 0.0] and img[-1, -1].tolist() == [0.0, 1.0, 1.0]
+    # parts are placed where the file has them (this file is already in the room frame)
+    from hiss_gen.compose.geometry import posed_mesh
+
+    table = posed_mesh(by["table"].mesh, by["table"].pose, by["table"].scale)
+    assert table.bounds == pytest.approx(np.array([[-0.3, 0.0, 0.71], [0.9, 0.8, 0.75]]), abs=1e-6)
+    assert by["table"].mesh.params["uv"] == 1.0 and Path(by["table"].mesh.path).is_file()
+    # the support is still found and the objects dropped onto it
+    assert [round(x.center[2], 3) for x in s.supports] == [0.75]
+    assert s.objects and {o.support for o in s.objects} == {s.supports[0].name}
+
+
+def test_textured_scene_same_seed_same_bytes(textured):
+    from hiss_gen.spec import Scene
+
+    a, b = _textured_scene(textured, 3), _textured_scene(textured, 3)
+    assert a.to_json() == b.to_json()
+    assert Scene.from_json(a.to_json()) == a
+
+
+def test_a_changed_part_file_is_refused(textured, tmp_path):
+    import shutil
+
+    from hiss_gen.assets import load_mesh
+    from hiss_gen.errors import AssetError
+
+    ref = _textured_scene(textured).room.shell[0].mesh
+    copy = tmp_path / "part.glb"
+    shutil.copy(ref.path, copy)
+    with open(copy, "ab") as f:
+        f.write(b"\0")
+    with pytest.raises(AssetError, match="part.glb: sha256 mismatch"):
+        load_mesh(ref.model_copy(update={"path": str(copy)}))
+
+
+def test_missing_cached_image_is_named():
+    from hiss_gen.assets.textures import load_image
+    from hiss_gen.errors import AssetError
+    from hiss_gen.spec import ImageRef
+
+    with pytest.raises(AssetError, match="'floor.png:baseColor'.*not in the texture cache"):
+        load_image(ImageRef(sha256="f" * 64, name="floor.png:baseColor"))
+
+
+@pytest.mark.parametrize("maps, cls, bsdf", [
+    ({"metallic": 0.0}, "D", "principled"),
+    ({"metallic": 0.6}, "S", "principled"),
+    ({"metallic": 0.0, "transmission": 0.6}, "T", "dielectric"),
+    ({"metallic": 1.0, "transmission": 0.9}, "T", "dielectric"),  # transmission wins
+    ({"metallic": 0.0, "alpha": 0.3, "alpha_mode": "blend"}, "T", "dielectric"),
+    ({"metallic": 0.0, "alpha": 0.3, "alpha_mode": "mask"}, "D", "principled"),
+])
+def test_class_rule_of_imported_materials(maps, cls, bsdf):
+    from hiss_gen.assets.materials import imported_material
+    from hiss_gen.spec import SurfaceMaps
+
+    m = imported_material(SurfaceMaps(**maps), (0.5, 0.6, 0.7), roughness=0.5)
+    assert (m.cls, m.bsdf) == (cls, bsdf)
+    if maps.get("alpha_mode") == "blend":
+        assert m.thin  # a see-through sheet
+    if bsdf == "dielectric":
+        assert m.tint == (0.5, 0.6, 0.7) and m.roughness == pytest.approx(0.25)  # GGX alpha
+
+
+def test_gltf_without_metallic_factor_is_metal_as_gltf_says(tmp_path):
+    """glTF's default metallicFactor is 1: a material without one is a metal (class S)."""
+    from trimesh.visual.material import PBRMaterial
+
+    from hiss_gen.compose.external import import_parts
+
+    b = trimesh.creation.box(extents=(1, 1, 1))
+    b.visual = trimesh.visual.TextureVisuals(material=PBRMaterial(name="m", roughnessFactor=0.3))
+    b.export(tmp_path / "one.glb")
+    shapes, _ = import_parts(tmp_path / "one.glb", "z", 1.0)
+    assert [s.material.cls for s in shapes] == ["S"]
+
+
+def test_scene_file_cli(textured, tmp_path):
+    from hiss_gen.cli.main import main
+    from hiss_gen.spec import Scene
+
+    out = tmp_path / "s.json"
+    assert main(["scene", "--scene-file", str(textured / "room.glb"), "--out", str(out), "--views", "1"]) == 0
+    s = Scene.load(out)
+    assert s.recipe == "imported" and len(s.room.shell) == 5 and len(s.views) == 1
+    # bad values: exit 2, nothing written
+    for argv in (["--scene-file", str(tmp_path / "none.glb")], ["--recipe", "office", "--scale", "2"],
+                 ["--scene-file", str(textured / "room.glb"), "--scale", "0"], []):
+        o = tmp_path / "bad.json"
+        assert main(["scene", *argv, "--out", str(o)]) == 2
+        assert not o.exists()
