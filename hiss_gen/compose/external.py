@@ -108,7 +108,11 @@ def load_external_shapes(recipe):
 
     src = recipe.resolve(recipe.external_mesh)
     if src.is_file() and has_materials(src):
-        return import_parts(src, recipe.up_axis, recipe.scale)
+        up, scale = recipe.up_axis, recipe.scale
+        if src.suffix.lower() in USD_EXTENSIONS:  # the stage declares its up axis and units
+            _, up, mpu = usd_geometries(src)
+            scale *= mpu
+        return import_parts(src, up, scale)
     ref, mesh = load_external(recipe)
     # Room frame: centred in x/y (load_mesh did that) and the floor surface at z = 0 (the top of
     # a floor slab, found by detect-like clustering, not the slab's underside).
@@ -279,15 +283,172 @@ def part_material(visual, where: str, ext: dict[str, dict], images: dict, thin: 
 
 
 def has_materials(path) -> bool:
-    """Whether a mesh file is read with its materials (GLB/glTF/OBJ with a material or UVs)."""
+    """Whether a mesh file is read with its materials (GLB/glTF/OBJ with a material or UVs; a
+    USD stage with a UsdPreviewSurface bound to a mesh)."""
     p = Path(path)
+    if p.suffix.lower() in USD_EXTENSIONS:
+        return any(getattr(g.visual, "material", None) is not None for g in usd_geometries(p)[0])
     if p.suffix.lower() not in MATERIAL_EXTENSIONS:
         return False
     return any(getattr(g.visual, "kind", None) == "texture" for g in _geometries(p))
 
 
+# -- USD: UsdPreviewSurface materials --------------------------------------------------------
+
+
+def _usd_image(shader_input, where: str):
+    """The Pillow image of the UsdUVTexture connected to a UsdPreviewSurface input, or None.
+    Read through USD's asset resolver (so images inside a .usdz work)."""
+    import io
+
+    from PIL import Image
+
+    from hiss_gen.assets.textures import open_image
+
+    if not shader_input or not shader_input.HasConnectedSource():
+        return None
+    src = shader_input.GetConnectedSource()[0]
+    from pxr import Ar, UsdShade
+
+    tex = UsdShade.Shader(src.GetPrim())
+    f = tex.GetInput("file")
+    asset = f.Get() if f else None
+    if asset is None:
+        return None
+    resolved = asset.resolvedPath or asset.path
+    try:
+        buf = Ar.GetResolver().OpenAsset(Ar.ResolvedPath(resolved)).GetBuffer()
+        with Image.open(io.BytesIO(bytes(buf))) as im:
+            im.load()
+            return im.copy()
+    except Exception:
+        return open_image(resolved)  # AssetError naming the file if it cannot be read
+
+
+def _usd_material(prim, cache: dict):
+    """(trimesh PBRMaterial, extensions dict) of the UsdPreviewSurface bound to ``prim``; None
+    when there is none. ``cache`` memoises by material path."""
+    from pxr import UsdShade
+    from trimesh.visual.material import PBRMaterial
+
+    mat = UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial()[0]
+    if not mat:
+        return None
+    key = str(mat.GetPath())
+    if key in cache:
+        return cache[key]
+    shader = mat.ComputeSurfaceSource()[0]
+    if not shader or shader.GetIdAttr().Get() != "UsdPreviewSurface":
+        cache[key] = None
+        return None
+
+    def val(name, default):
+        i = shader.GetInput(name)
+        v = i.Get() if i and not i.HasConnectedSource() else None
+        return default if v is None else v
+
+    def inp(name):
+        return shader.GetInput(name)
+
+    textured = bool(inp("diffuseColor") and inp("diffuseColor").HasConnectedSource())
+    diffuse = [float(c) for c in val("diffuseColor", (1.0, 1.0, 1.0) if textured else (0.18, 0.18, 0.18))]
+    opacity = float(val("opacity", 1.0))
+    threshold = float(val("opacityThreshold", 0.0))
+    see_through = opacity < 1.0 or bool(inp("opacity") and inp("opacity").HasConnectedSource())
+    mode = ("MASK" if threshold > 0 else "BLEND") if see_through else "OPAQUE"
+    use_metal = int(val("useSpecularWorkflow", 0)) == 0
+    m = PBRMaterial(
+        name=key,
+        baseColorFactor=[*diffuse, min(opacity, 1.0)],
+        baseColorTexture=_usd_image(inp("diffuseColor"), key),
+        metallicFactor=float(val("metallic", 0.0)) if use_metal else 0.0,
+        roughnessFactor=float(val("roughness", 0.5)),
+        normalTexture=_usd_image(inp("normal"), key),
+        emissiveFactor=[float(c) for c in val("emissiveColor", (0.0, 0.0, 0.0))],
+        emissiveTexture=_usd_image(inp("emissiveColor"), key),
+        alphaMode=mode,
+        alphaCutoff=threshold if mode == "MASK" else None,
+    )
+    ext = {"extensions": {"KHR_materials_ior": {"ior": float(val("ior", 1.5))}}}
+    cache[key] = (m, ext)
+    return cache[key]
+
+
+_usd_memo: dict = {}  # (path, sha256) -> result: a stage is parsed once per process
+
+
+def usd_geometries(path) -> tuple[list[trimesh.Trimesh], str, float]:
+    """Memoised :func:`read_usd_geometries` (copies of the meshes)."""
+    from hiss_gen.assets.meshes import file_sha256
+
+    key = (str(Path(path).resolve()), file_sha256(path))
+    if key not in _usd_memo:
+        if len(_usd_memo) > 4:
+            _usd_memo.clear()
+        _usd_memo[key] = read_usd_geometries(path)
+    geoms, up, mpu = _usd_memo[key]
+    return [g.copy() for g in geoms], up, mpu
+
+
+def read_usd_geometries(path) -> tuple[list[trimesh.Trimesh], str, float]:
+    """Every ``UsdGeom.Mesh`` of a USD stage as a trimesh in stage units with world transforms
+    applied, its ``st`` texture coordinates (vertex or faceVarying; faces unshared per corner)
+    and bound UsdPreviewSurface as a trimesh PBRMaterial; with the stage's up axis and
+    metersPerUnit. AssetError if usd-core is missing or the stage has no mesh."""
+    try:
+        from pxr import Usd, UsdGeom
+    except ImportError:
+        raise AssetError(f"{path}: reading USD needs usd-core: pip install usd-core") from None
+    stage = Usd.Stage.Open(str(path))
+    if stage is None:
+        raise AssetError(f"{path}: cannot open as a USD stage")
+    up = "y" if str(UsdGeom.GetStageUpAxis(stage)).lower() == "y" else "z"
+    mpu = float(UsdGeom.GetStageMetersPerUnit(stage) or 1.0)
+    xf_cache, mats, out = UsdGeom.XformCache(), {}, []
+    for prim in stage.Traverse():
+        if not prim.IsA(UsdGeom.Mesh):
+            continue
+        m = UsdGeom.Mesh(prim)
+        pts, counts, index = (m.GetPointsAttr().Get(), m.GetFaceVertexCountsAttr().Get(),
+                              m.GetFaceVertexIndicesAttr().Get())
+        if pts is None or counts is None or index is None or len(pts) == 0:
+            continue
+        pts = np.asarray(pts, dtype=np.float64)
+        xf = np.asarray(xf_cache.GetLocalToWorldTransform(prim), dtype=np.float64)
+        pts = (np.c_[pts, np.ones(len(pts))] @ xf)[:, :3]  # USD: row vectors, p @ M
+        index = np.asarray(index, dtype=np.int64)
+        counts = np.asarray(counts, dtype=np.int64)
+        starts = np.r_[0, np.cumsum(counts)[:-1]]
+        tris = np.asarray([(s0, s0 + k, s0 + k + 1) for s0, c in zip(starts, counts) for k in range(1, c - 1)],
+                          dtype=np.int64).reshape(-1, 3)  # corner ids
+        if len(tris) == 0:
+            continue
+        if m.GetOrientationAttr().Get() == UsdGeom.Tokens.leftHanded:
+            tris = tris[:, ::-1]
+        uv = np.zeros((len(index), 2))
+        pv = UsdGeom.PrimvarsAPI(prim).GetPrimvar("st")
+        if pv and pv.HasValue():
+            st = np.asarray(pv.ComputeFlattened(), dtype=np.float64).reshape(-1, 2)
+            interp = pv.GetInterpolation()
+            if interp == UsdGeom.Tokens.faceVarying and len(st) == len(index):
+                uv = st
+            elif interp in (UsdGeom.Tokens.vertex, UsdGeom.Tokens.varying) and len(st) == len(pts):
+                uv = st[index]
+        got = _usd_material(prim, mats)
+        g = trimesh.Trimesh(pts[index], tris, process=False)
+        g.visual = trimesh.visual.TextureVisuals(uv=uv, material=got[0] if got else None)
+        g.metadata["hiss_ext"] = got[1] if got else {}
+        out.append(g)
+    if not out:
+        raise AssetError(f"{path}: no UsdGeom.Mesh with faces in the stage")
+    return out, up, mpu
+
+
 def _geometries(p: Path) -> list[trimesh.Trimesh]:
     import warnings
+
+    if p.suffix.lower() in USD_EXTENSIONS:
+        return usd_geometries(p)[0]
 
     try:
         with warnings.catch_warnings():
@@ -332,6 +493,9 @@ def import_parts(src: Path, up: str, scale: float):
 
     geoms = _geometries(src)
     ext = _by_name(_gltf_extensions(src))
+    for g in geoms:  # USD materials carry theirs (ior)
+        if g.metadata.get("hiss_ext") and getattr(g.visual, "material", None) is not None:
+            ext[str(g.visual.material.name)] = g.metadata["hiss_ext"]
     # one part per distinct material (equal materials of several nodes merge), in file order
     images: dict = {}
     groups: dict = {}

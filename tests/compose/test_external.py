@@ -252,3 +252,76 @@ def test_scene_file_cli(textured, tmp_path):
         o = tmp_path / "bad.json"
         assert main(["scene", *argv, "--out", str(o)]) == 2
         assert not o.exists()
+
+
+def _usd_textured_room(path):
+    """A USD stage (y-up, centimetres) with UsdPreviewSurface materials: a floor with a
+    diffuse texture (vertex ``st``), a wall, a table, a steel box (metallic 1) and a glass box
+    (opacity 0.1), all as in :func:`hiss_gen.compose.example_room.room_scene`."""
+    from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade, Vt
+
+    from hiss_gen.compose.example_room import quadrant_texture
+
+    quadrant_texture().save(path.parent / "floor.png")
+    st = Usd.Stage.CreateNew(str(path))
+    UsdGeom.SetStageUpAxis(st, UsdGeom.Tokens.y)
+    UsdGeom.SetStageMetersPerUnit(st, 0.01)
+
+    def material(name, diffuse, metallic=0.0, opacity=1.0, tex=None):
+        m = UsdShade.Material.Define(st, f"/World/Looks/{name}")
+        sh = UsdShade.Shader.Define(st, f"/World/Looks/{name}/pbr")
+        sh.CreateIdAttr("UsdPreviewSurface")
+        sh.CreateInput("diffuseColor", Sdf.ValueTypeNames.Color3f).Set(Gf.Vec3f(*diffuse))
+        sh.CreateInput("metallic", Sdf.ValueTypeNames.Float).Set(metallic)
+        sh.CreateInput("opacity", Sdf.ValueTypeNames.Float).Set(opacity)
+        if tex:
+            t = UsdShade.Shader.Define(st, f"/World/Looks/{name}/tex")
+            t.CreateIdAttr("UsdUVTexture")
+            t.CreateInput("file", Sdf.ValueTypeNames.Asset).Set(tex)
+            t.CreateOutput("rgb", Sdf.ValueTypeNames.Float3)
+            sh.GetInput("diffuseColor").ConnectToSource(t.ConnectableAPI(), "rgb")
+        m.CreateSurfaceOutput().ConnectToSource(sh.ConnectableAPI(), "surface")
+        return m
+
+    def box(name, lo, hi, m, uv=False):
+        b = trimesh.creation.box(bounds=[lo, hi])
+        # z-up metres -> this stage's y-up centimetres
+        p = b.vertices[:, [0, 2, 1]] * np.array([100.0, 100.0, -100.0])
+        mesh = UsdGeom.Mesh.Define(st, f"/World/{name}")
+        mesh.CreatePointsAttr(Vt.Vec3fArray([Gf.Vec3f(*map(float, q)) for q in p]))
+        mesh.CreateFaceVertexCountsAttr([3] * len(b.faces))
+        mesh.CreateFaceVertexIndicesAttr([int(i) for i in b.faces.ravel()])  # a rotation: winding kept
+        if uv:
+            s = np.c_[(b.vertices[:, 0] - lo[0]) / (hi[0] - lo[0]), (b.vertices[:, 1] - lo[1]) / (hi[1] - lo[1])]
+            pv = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray,
+                                                         UsdGeom.Tokens.vertex)
+            pv.Set(Vt.Vec2fArray([Gf.Vec2f(*map(float, x)) for x in s]))
+        UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(m)
+
+    wall = material("wall", (0.6, 0.6, 0.55))
+    box("floor", (-1.5, -1.2, -0.1), (1.5, 1.2, 0.0), material("floor", (1, 1, 1), tex="floor.png"), uv=True)
+    box("wall", (-1.6, -1.3, 0.0), (-1.5, 1.3, 2.5), wall)
+    box("table", (-0.3, 0.0, 0.71), (0.9, 0.8, 0.75), wall)
+    box("steel", (0.5, 0.5, 0.75), (0.7, 0.7, 0.95), material("steel", (0.9, 0.9, 0.9), metallic=1.0))
+    box("glass", (-0.1, 0.5, 0.75), (0.1, 0.7, 0.95), material("glass", (1, 1, 1), opacity=0.1))
+    st.Save()
+
+
+def test_usd_preview_surface_materials(tmp_path):
+    pytest.importorskip("pxr")
+    from hiss_gen.assets.textures import load_image
+
+    _usd_textured_room(tmp_path / "room.usda")
+    r = recipe_from_dict({"slug": "ext", "external_mesh": "room.usda", "objects": {"count": 3}},
+                         source=tmp_path / "ext.yaml")
+    s = compose(r, np.random.default_rng(0), get_rig("d415"), 0)
+    m = {sh.material.maps.source.rsplit("/", 1)[-1]: sh.material for sh in s.room.shell}
+    assert sorted(m) == ["floor", "glass", "steel", "wall"]
+    assert (m["glass"].cls, m["glass"].bsdf, m["glass"].thin) == ("T", "dielectric", True)  # opacity < 1
+    assert (m["steel"].cls, m["wall"].cls, m["floor"].cls) == ("S", "D", "D")
+    assert m["floor"].albedo == (1.0, 1.0, 1.0)  # the texture alone, no default grey factor
+    img = load_image(m["floor"].maps.base_color)
+    assert img[0, 0].tolist() == [1.0, 0.0, 0.0] and img[-1, -1].tolist() == [0.0, 1.0, 1.0]
+    # y-up centimetres honoured: the table top is a 0.75 m support
+    assert [round(x.center[2], 3) for x in s.supports] == [0.75]
+    assert {o.support for o in s.objects} == {s.supports[0].name}
