@@ -174,6 +174,27 @@ def class_problems(gt: dict, rig, view) -> list[str]:
     return bad
 
 
+def every_map_material():
+    """A principled material with every map: base colour with alpha (mask mode), metallic-
+    roughness, normal and emissive."""
+    from hiss_gen.assets.materials import imported_material
+    from hiss_gen.assets.textures import store_image
+    from hiss_gen.spec import SurfaceMaps
+
+    rgba = np.zeros((4, 4, 4), np.uint8)
+    rgba[..., 0], rgba[..., 3] = 200, 255
+    rgba[:2, :, 3] = 0  # the image's top half cut out
+    mr = np.zeros((4, 4, 3), np.uint8)
+    mr[..., 1], mr[..., 2] = 128, 255
+    nrm = np.full((4, 4, 3), (128, 128, 255), np.uint8)
+    maps = SurfaceMaps(base_color=store_image(Image.fromarray(rgba)),
+                       metallic_roughness=store_image(Image.fromarray(mr)),
+                       normal=store_image(Image.fromarray(nrm)), emissive=(0.5, 0.5, 0.5),
+                       emissive_map=store_image(Image.fromarray(rgba[..., :3])), metallic=0.2,
+                       alpha_mode="mask", source="full")
+    return imported_material(maps, (1.0, 1.0, 1.0), roughness=0.6)
+
+
 def main(argv=None) -> int:
     import argparse
 

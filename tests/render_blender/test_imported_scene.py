@@ -34,3 +34,33 @@ def test_classes_match_mitsuba(pair, rig64):
     valid = (b["depth"] > 0) & (m["depth"] > 0)
     assert np.mean(b["cls"] == m["cls"]) >= 0.99
     assert np.mean(np.abs(b["depth"] - m["depth"])[valid] < 1e-3) >= 0.99
+
+
+def test_every_map_builds_in_every_pass():
+    import bpy
+
+    from hiss_gen.compose.example_room import every_map_material
+    from hiss_gen.render.blender.materials import ImageCache, build_material
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    m = every_map_material()
+    images = ImageCache(bpy)
+    for p in ("gt", "color", "ir"):
+        mat = build_material(bpy, f"m_{p}", m, p, images, instance=0, cls=3)
+        kinds = {n.bl_idname for n in mat.node_tree.nodes}
+        assert "ShaderNodeTexImage" in kinds
+        if p != "gt":
+            assert {"ShaderNodeNormalMap", "ShaderNodeBsdfTransparent"} <= kinds  # normal map, cut-out
+
+
+@pytest.mark.parametrize("alpha, visible", [(0.2, False), (0.8, True)])
+def test_alpha_mask_cuts_out(alpha, visible, blender, rig64):
+    from hiss_gen.assets.materials import imported_material
+    from hiss_gen.render.testscenes import plane_scene
+    from hiss_gen.spec import SurfaceMaps
+
+    m = imported_material(SurfaceMaps(metallic=0.0, alpha=alpha, alpha_mode="mask"), (0.8, 0.2, 0.2))
+    scene, view, _, _ = plane_scene(rig64, tilt=0.0, material=m)
+    st = RenderSettings(seed=3, spp_rgb=4, threads=2, color_exposure=1.0)
+    out = blender.render(scene, view, ["color"], st, np.random.default_rng(0))
+    assert (out["color"].mean() > 20) == visible
