@@ -69,6 +69,8 @@ def _scene_recipe(args):
     data["external_mesh"] = str(f)
     if args.up_axis is not None:
         data["up_axis"] = args.up_axis
+    elif f.suffix.lower() in (".glb", ".gltf"):
+        data["up_axis"] = "y"  # glTF 2.0: +y is up
     if args.scale is not None:
         data["scale"] = args.scale
     return recipe_from_dict(data, source=source)
@@ -165,8 +167,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "as the room instead of the recipe's: its supports are detected and the "
                         "recipe's objects (default recipe: 6 objects) dropped onto them")
     s.add_argument("--up-axis", choices=["z", "y"], default=None,
-                   help="--scene-file's up axis (default: the recipe's, else z; glTF files are y-up "
-                        "but trimesh already turns them z-up)")
+                   help="--scene-file's up axis (default: y for .glb/.gltf, as glTF says, else the "
+                        "recipe's, else z; USD stages declare theirs)")
     s.add_argument("--scale", type=float, default=None, help="--scene-file units -> metres (default 1)")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--out", required=True, help="scene JSON to write")

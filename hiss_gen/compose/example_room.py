@@ -82,10 +82,13 @@ def add_transmission(glb: bytes, material: str = "glass") -> bytes:
 
 
 def write_room(path) -> None:
-    """Write the room as a GLB file at ``path`` (atomically)."""
+    """Write the room as a GLB file at ``path`` (atomically), +y up as glTF wants it (read it
+    with ``up_axis: y``)."""
     from hiss_gen.io import atomic_write_bytes
 
-    atomic_write_bytes(path, add_transmission(room_scene().export(file_type="glb")))
+    scene = room_scene()
+    scene.apply_transform(trimesh.transformations.rotation_matrix(-np.pi / 2, [1, 0, 0]))  # z-up -> y-up
+    atomic_write_bytes(path, add_transmission(scene.export(file_type="glb")))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -107,7 +110,7 @@ def imported_scene(folder, rig):
 
     glb = Path(folder) / "room.glb"
     write_room(glb)
-    r = recipe_from_dict({"slug": "ext", "external_mesh": str(glb), "objects": {"count": 1}})
+    r = recipe_from_dict({"slug": "ext", "external_mesh": str(glb), "up_axis": "y", "objects": {"count": 1}})
     scene = compose(r, np.random.default_rng(0), rig, 0).model_copy(update={"objects": ()})
     cam = look_at_cv(EYE, TARGET)
     view = View(index=0, cam_to_world=tuple(tuple(float(x) for x in row) for row in cam), target=TARGET)

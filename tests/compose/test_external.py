@@ -139,7 +139,7 @@ def textured(tmp_path_factory):
 
 
 def _textured_scene(folder, seed=0):
-    r = recipe_from_dict({"slug": "ext", "external_mesh": "room.glb", "objects": {"count": 4}},
+    r = recipe_from_dict({"slug": "ext", "external_mesh": "room.glb", "up_axis": "y", "objects": {"count": 4}},
                          source=folder / "ext.yaml")
     return compose(r, np.random.default_rng(seed), get_rig("d415"), seed)
 
