@@ -477,6 +477,21 @@ def _room_transform(verts: np.ndarray, up: str, scale: float) -> np.ndarray:
     return m
 
 
+def _concat(geoms) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (N, 3) and faces (M, 3) of several meshes as one (vertices not merged)."""
+    off = np.cumsum([0] + [len(g.vertices) for g in geoms])[:-1]
+    return (np.vstack([np.asarray(g.vertices, dtype=np.float64) for g in geoms]),
+            np.vstack([np.asarray(g.faces, dtype=np.int64) + o for g, o in zip(geoms, off)]))
+
+
+def _uv(g) -> np.ndarray:
+    """(N, 2) texture coordinates of a mesh (its first set; zeros when it has none)."""
+    uv = getattr(g.visual, "uv", None)
+    if uv is None or len(uv) != len(g.vertices):
+        return np.zeros((len(g.vertices), 2))
+    return np.asarray(uv, dtype=np.float64)
+
+
 def import_parts(src: Path, up: str, scale: float):
     """Bake a scene file with materials into per-material parts.
 
@@ -487,7 +502,7 @@ def import_parts(src: Path, up: str, scale: float):
 
     from hiss_gen.assets.meshes import cache_dir, file_sha256, read_mesh_file
     from hiss_gen.compose.supports import floor_height
-    from hiss_gen.io import atomic_write_with
+    from hiss_gen.io import atomic_write_bytes
     from hiss_gen.render.shading import safe_name
     from hiss_gen.spec import MeshRef, Pose, Shape
 
@@ -501,23 +516,19 @@ def import_parts(src: Path, up: str, scale: float):
     groups: dict = {}
     for g in geoms:
         groups.setdefault(part_material(g.visual, src.name, ext, images, thin=False), []).append(g)
-    allv = np.vstack([g.vertices for g in geoms])
+    allv, allf = _concat(geoms)
     to_room = _room_transform(allv, up, scale)
-    whole = trimesh.Trimesh(trimesh.transform_points(allv, to_room),
-                            np.vstack([g.faces + o for g, o in zip(geoms, np.cumsum([0] + [len(g.vertices) for g in geoms])[:-1])]),
-                            process=True)
+    whole = trimesh.Trimesh(trimesh.transform_points(allv, to_room), allf, process=True)
     z_floor = floor_height(whole)
     whole.apply_translation((0.0, 0.0, -z_floor))
     to_room[2, 3] -= z_floor
     shapes = []
     for k, (mat, gs) in enumerate(groups.items()):
-        v = trimesh.transform_points(np.vstack([g.vertices for g in gs]), to_room)
-        n = np.vstack([g.vertex_normals for g in gs]) @ to_room[:3, :3].T
+        v, f = _concat(gs)
+        v = trimesh.transform_points(v, to_room)
+        n = np.vstack([g.vertex_normals for g in gs]) @ to_room[:3, :3].T  # uniform scale: renormalise
         n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
-        off = np.cumsum([0] + [len(g.vertices) for g in gs])[:-1]
-        f = np.vstack([g.faces + o for g, o in zip(gs, off)])
-        uv = np.vstack([np.asarray(g.visual.uv, dtype=np.float64) if getattr(g.visual, "uv", None) is not None
-                        and len(g.visual.uv) == len(g.vertices) else np.zeros((len(g.vertices), 2)) for g in gs])
+        uv = np.vstack([_uv(g) for g in gs])
         lo, hi = v.min(0), v.max(0)
         offset = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]])
         if mat.cls == "T" and not mat.thin and not trimesh.Trimesh(v, f, process=True).is_watertight:
@@ -528,7 +539,7 @@ def import_parts(src: Path, up: str, scale: float):
         # content-addressed: a part file never changes under a Scene JSON that names it
         part = cache_dir() / "imported" / f"{hashlib.sha256(data).hexdigest()}.glb"
         if not part.is_file():
-            atomic_write_with(part, lambda tmp, d=data: Path(tmp).write_bytes(d))
+            atomic_write_bytes(part, data)
         target = float(read_mesh_file(part).extents.max())
         ref = MeshRef(source="file", path=str(part.resolve()), sha256=file_sha256(part),
                       params={"target_size": target, "up": 2.0, "uv": 1.0})
