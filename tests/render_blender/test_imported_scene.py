@@ -64,3 +64,18 @@ def test_alpha_mask_cuts_out(alpha, visible, blender, rig64):
     st = RenderSettings(seed=3, spp_rgb=4, threads=2, color_exposure=1.0)
     out = blender.render(scene, view, ["color"], st, np.random.default_rng(0))
     assert (out["color"].mean() > 20) == visible
+
+
+def test_ir_images_match_mitsuba(blender, mitsuba, rig64, tmp_path):
+    """The imported room's IR pair (principled parts drawn as the presets are in IR) agrees
+    with Mitsuba's as the composed scenes' do: mean within 10 %, NCC > 0.8."""
+    from hiss_gen.render.testscenes import ncc
+
+    scene, view = imported_scene(tmp_path, rig64)
+    st = RenderSettings(seed=5, spp_ir=16, threads=2, ir_noise=False)
+    a = mitsuba.render(scene, view, ["ir"], st, np.random.default_rng(1))
+    b = blender.render(scene, view, ["ir"], st, np.random.default_rng(1))
+    for k in ("ir_l", "ir_r"):
+        ma, mb = float(a[k].mean()), float(b[k].mean())
+        assert abs(ma - mb) < 0.1 * ma, (k, ma, mb)
+        assert ncc(a[k].astype(np.float64), b[k].astype(np.float64)) > 0.8, k

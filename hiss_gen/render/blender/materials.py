@@ -146,6 +146,8 @@ def _principled_imported(t: _Tree, m: Material, pass_name: str, images: ImageCac
     if mp is not None and mp.metallic_roughness is not None:
         metallic = map_image(mp.metallic_roughness, "metallic", scale=metallic)
         rough = map_image(mp.metallic_roughness, "roughness", scale=m.roughness)
+    if np.isscalar(base):  # a grey (the near-IR reflectance): a colour socket needs RGBA
+        base = _grey(base)
     ins = {"Base Color": _map_socket(t, images, ("base", base_map, pass_name, m.albedo, m.ir_albedo, m.cls), base),
            "Metallic": _map_socket(t, images, ("metallic", mp and mp.metallic_roughness, metallic if np.isscalar(metallic) else 0), metallic),
            "Roughness": _map_socket(t, images, ("rough", mp and mp.metallic_roughness, m.roughness), rough),
@@ -162,9 +164,16 @@ def _principled_imported(t: _Tree, m: Material, pass_name: str, images: ImageCac
               else mp.emissive)
         ins["Emission Color"] = _map_socket(t, images, ("emissive", mp.emissive_map, mp.emissive), em)
         ins["Emission Strength"] = 1.0
-    shader = _principled(t, **ins)
-    if pass_name == "ir" and m.cls == "S":
-        shader = _ir_blend(t, shader, m)
+    if pass_name == "ir" and m.cls == "D":  # as the diffuse presets in IR: grey Lambertian
+        d = t.node("ShaderNodeBsdfDiffuse", Color=ins["Base Color"])
+        if "Normal" in ins:
+            t.link(ins["Normal"], d.inputs["Normal"])
+        shader = d.outputs[0]
+    elif pass_name == "ir":  # as the metal presets: grey mirror, the faint diffuse lobe
+        ins["Metallic"] = 1.0
+        shader = _ir_blend(t, _principled(t, **ins), m)
+    else:
+        shader = _principled(t, **ins)
     if mp is not None and mp.alpha_mode == "mask":
         alpha = map_image(base_map, "alpha", scale=mp.alpha) if base_map is not None else mp.alpha
         cut = (np.asarray(alpha) >= mp.alpha_cutoff).astype(np.float32)

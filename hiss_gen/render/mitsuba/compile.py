@@ -202,9 +202,10 @@ def principled_dict(mi, m: Material, pass_name: str) -> dict:
     bitmap looked up with the part's UVs), ``metallic`` and ``roughness`` (glTF's B and G
     channels x factors; Mitsuba's roughness is perceptual, as glTF's), under a ``normalmap``
     when the material has one, in ``twosided``, and cut out by ``mask`` (opacity = alpha >=
-    cutoff) in glTF's alpha ``mask`` mode. gt_rgb: ``diffuse`` base colour. IR: the same lobes
-    in grey, base = :func:`ir_reflectance_map` (metals a grey near-IR mirror with the faint
-    diffuse lobe of :func:`_ir_blend`)."""
+    cutoff) in glTF's alpha ``mask`` mode. gt_rgb: ``diffuse`` base colour. IR: as the presets
+    (the IR parity of both renderers rests on it): D a grey ``diffuse`` of
+    :func:`ir_reflectance_map`, S a grey ``roughconductor`` mirror (alpha = roughness^2) with
+    the faint diffuse lobe of :func:`_ir_blend`; normal map and cut-out kept."""
     mp = m.maps
     base_map = mp.base_color if mp is not None else None
     base = map_image(base_map, "base", m.albedo) if base_map is not None else m.albedo
@@ -215,13 +216,19 @@ def principled_dict(mi, m: Material, pass_name: str) -> dict:
     if mp is not None and mp.metallic_roughness is not None:
         metallic = map_image(mp.metallic_roughness, "metallic", scale=metallic)
         rough = map_image(mp.metallic_roughness, "roughness", scale=m.roughness)
-    if pass_name == "ir":
+    if pass_name == "ir" and m.cls == "S":
+        # as the metal presets in IR: a grey GGX mirror (alpha = roughness^2)
+        alpha = np.square(rough) if not np.isscalar(rough) else float(rough) ** 2
+        b = {"type": "conductor", "material": "none", "specular_reflectance": _grey(ir_reflectance_map(m))}
+        if not np.isscalar(alpha) or alpha > 0:
+            b.update(type="roughconductor", distribution="ggx", alpha=_value(mi, alpha))
+    elif pass_name == "ir":
+        # as the diffuse presets in IR: grey Lambertian (its luminance map scaled to ir_albedo)
         r = ir_reflectance_map(m)
-        base = _grey(r) if np.isscalar(r) else _bitmap(mi, r)
+        b = {"type": "diffuse", "reflectance": _grey(r) if np.isscalar(r) else _bitmap(mi, r)}
     else:
-        base = _value(mi, base)
-    b = {"type": "principled", "base_color": base, "metallic": _value(mi, metallic),
-         "roughness": _value(mi, rough)}
+        b = {"type": "principled", "base_color": _value(mi, base), "metallic": _value(mi, metallic),
+             "roughness": _value(mi, rough)}
     if mp is not None and mp.normal is not None:
         b = {"type": "normalmap", "normalmap": _bitmap(mi, map_image(mp.normal, "normal", scale=mp.normal_scale)),
              "bsdf": b}
