@@ -244,8 +244,9 @@ def part_material(visual, where: str, ext: dict[str, dict], images: dict, thin: 
 
     mat = getattr(visual, "material", None)
     if isinstance(mat, SimpleMaterial) and not isinstance(mat, PBRMaterial):
-        # OBJ/MTL: Kd (sRGB 8-bit in trimesh) and map_Kd; no metal, fairly rough
-        kd = srgb_to_linear(_rgba01(mat.diffuse)[:3])
+        # OBJ/MTL: Kd (sRGB 8-bit in trimesh), or map_Kd alone when there is one (as Blender's
+        # importer reads it: exporters write a placeholder Kd beside a map); no metal, rough
+        kd = np.ones(3) if mat.image is not None else srgb_to_linear(_rgba01(mat.diffuse)[:3])
         maps = SurfaceMaps(base_color=img(mat.image, "map_Kd"), source=str(mat.name or ""))
         return imported_material(maps, kd, roughness=0.8, thin=thin,
                                  mean_albedo=_mean_lum(mat.image, kd))

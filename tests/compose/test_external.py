@@ -325,3 +325,23 @@ def test_usd_preview_surface_materials(tmp_path):
     # y-up centimetres honoured: the table top is a 0.75 m support
     assert [round(x.center[2], 3) for x in s.supports] == [0.75]
     assert {o.support for o in s.objects} == {s.supports[0].name}
+
+
+def test_obj_with_mtl_keeps_colours_and_map(tmp_path):
+    """OBJ + MTL (trimesh writes room.obj, material.mtl, floor_tex.png): Kd colours and the
+    floor's map_Kd are kept; MTL has no metal or glass, so every part is D."""
+    from hiss_gen.assets.textures import load_image
+    from hiss_gen.compose.example_room import room_scene
+
+    room_scene().export(tmp_path / "room.obj")
+    r = recipe_from_dict({"slug": "ext", "external_mesh": "room.obj", "objects": {"count": 2}},
+                         source=tmp_path / "ext.yaml")
+    s = compose(r, np.random.default_rng(0), get_rig("d415"), 0)
+    m = {sh.material.maps.source: sh.material for sh in s.room.shell}
+    assert sorted(m) == ["floor_tex", "glass", "steel", "table", "wall"]
+    assert {x.cls for x in m.values()} == {"D"}
+    assert m["floor_tex"].albedo == (1.0, 1.0, 1.0)  # the map alone, not x the placeholder Kd
+    assert load_image(m["floor_tex"].maps.base_color)[0, 0].tolist() == [1.0, 0.0, 0.0]
+    assert m["wall"].albedo == pytest.approx(tuple(((200 / 255 + 0.055) / 1.055) ** 2.4 for _ in range(2))
+                                             + (((190 / 255 + 0.055) / 1.055) ** 2.4,), abs=1e-6)
+    assert [round(x.center[2], 3) for x in s.supports] == [0.75]
