@@ -1,7 +1,8 @@
 """Meshes, textures and materials for hiss-gen scenes.
 
 * Procedural STD objects (:data:`OBJECT_FAMILIES`: cups, mugs, glasses, bottles, jars, bowls,
-  vases, plates, cans, boxes) with randomised real-world dimensions, built as watertight
+  vases, plates, cans, boxes; crumpled foil, cutlery, PET bottles with cap and label, food
+  clamshells, pots, glasses holding liquid) with randomised real-world dimensions, built as watertight
   revolved solids with real wall thickness, base at z = 0, +z up, metres.
 * Primitives (:data:`PRIMITIVE_FAMILIES`: box, cylinder, sphere, quad, wall) centred on the
   origin, for rooms, furniture and tests.
@@ -13,9 +14,11 @@
 """
 
 from hiss_gen.assets.families import (  # noqa: F401
+    FAMILY_PARTS,
     OBJECT_FAMILIES,
     OBJECT_PARAM_RANGES,
     build_mesh,
+    build_parts,
     is_hollow,
     sample_object_params,
 )

@@ -11,6 +11,11 @@ params are wall/base thicknesses in metres and dimensionless shape ratios; the r
 :func:`sample_object_params` are listed in :data:`OBJECT_PARAM_RANGES` (real objects measured or
 taken from product sheets: a 250 ml cup, a 330 ml can, a 750 ml wine bottle, ...).
 
+The families after ``box_object`` (crumpled foil, cutlery, PET bottle, food clamshell, pot,
+glass with liquid) live in :mod:`hiss_gen.assets.household`; ``pet_bottle`` and
+``glass_liquid`` are made of parts with their own materials (:data:`FAMILY_PARTS`,
+:func:`build_parts`; ``build_mesh("pet_bottle/label", params)`` is one part).
+
 Multi-body objects: ``mug`` is the cup body plus a swept-tube handle whose flat end caps sink
 60 % of the way into the wall (two watertight bodies in one mesh that overlap inside the wall
 material only; no boolean union because no boolean engine is a dependency); ``jar`` is the open jar plus a lid resting exactly on the rim
@@ -37,6 +42,15 @@ OBJECT_FAMILIES: tuple[str, ...] = (
     "plate",
     "can",
     "box_object",
+    # hiss_gen.assets.household: shapes real STD test sets hold
+    "foil",
+    "knife",
+    "fork",
+    "spoon",
+    "pet_bottle",
+    "food_container",
+    "pot",
+    "glass_liquid",
 )
 
 #: Uniform sampling ranges (lo, hi) of every param of every family; metres unless the name ends
@@ -129,7 +143,16 @@ OBJECT_PARAM_RANGES: dict[str, dict[str, tuple[float, float]]] = {
     },
 }
 
-_HOLLOW = {"cup", "mug", "tumbler", "wine_glass", "bowl", "vase", "plate"}
+from hiss_gen.assets.household import (  # noqa: E402
+    FAMILY_PARTS,
+    HOUSEHOLD_BUILDERS,
+    HOUSEHOLD_RANGES,
+    HOLLOW as _HOUSEHOLD_HOLLOW,
+)
+
+OBJECT_PARAM_RANGES.update(HOUSEHOLD_RANGES)
+
+_HOLLOW = {"cup", "mug", "tumbler", "wine_glass", "bowl", "vase", "plate"} | _HOUSEHOLD_HOLLOW
 
 
 def is_hollow(family: str) -> bool:
@@ -171,19 +194,49 @@ def build_mesh(family: str, params: dict[str, float]) -> trimesh.Trimesh:
     (:data:`hiss_gen.assets.primitives.PRIMITIVE_FAMILIES`) are centred on the origin.
     Returns a new ``trimesh.Trimesh`` (float64 vertices, int64 faces).
     """
-    from hiss_gen.assets.primitives import PRIMITIVE_FAMILIES, build_primitive, check_params
+    from hiss_gen.assets.primitives import PRIMITIVE_FAMILIES, build_primitive
 
     if family in PRIMITIVE_FAMILIES:
         return build_primitive(family, params)
+    base, _, part = family.partition("/")
+    if part:
+        parts = build_parts(base, params)
+        if part not in parts:
+            e = unknown_name(f"part of {base}", part, tuple(parts))
+            raise AssetError(str(e))
+        return parts[part]
     if family not in OBJECT_FAMILIES:
         raise _unknown(family)
+    built = _BUILDERS[family](_checked(family, params))
+    if isinstance(built, dict):  # a multi-part object as one mesh: the parts side by side
+        return _finish(trimesh.util.concatenate(list(built.values())))
+    return _finish(built)
+
+
+def _checked(family: str, params: dict[str, float]) -> dict[str, float]:
+    from hiss_gen.assets.primitives import check_params
+
     ranges = OBJECT_PARAM_RANGES[family]
     p = check_params(family, params, ((), {k: (lo + hi) / 2 for k, (lo, hi) in ranges.items()}))
     for k, v in p.items():
-        if not np.isfinite(v) or v <= 0:
+        if not np.isfinite(v) or (v <= 0 and k != "shape_seed"):
             raise AssetError(f"{family}: parameter {k!r} must be > 0, got {v!r}")
-    mesh = _BUILDERS[family](p)
-    return _finish(mesh)
+    return p
+
+
+def build_parts(family: str, params: dict[str, float]) -> dict[str, trimesh.Trimesh]:
+    """The named parts of an object family (:data:`FAMILY_PARTS`; a one-material family is the
+    single part ``{family: mesh}``), each watertight, in the object frame shared with
+    :func:`build_mesh` (the same lift onto z = 0 for all parts). Deterministic."""
+    if family not in OBJECT_FAMILIES:
+        raise _unknown(family)
+    built = _BUILDERS[family](_checked(family, params))
+    if not isinstance(built, dict):
+        return {family: _finish(built)}
+    dz = -min(float(m.vertices[:, 2].min()) for m in built.values())
+    for m in built.values():
+        m.apply_translation([0.0, 0.0, dz])
+    return built
 
 
 def _finish(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
@@ -493,4 +546,5 @@ _BUILDERS = {
     "plate": _plate,
     "can": _can,
     "box_object": _box_object,
+    **HOUSEHOLD_BUILDERS,
 }

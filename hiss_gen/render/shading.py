@@ -51,7 +51,8 @@ def safe_name(name: str) -> str:
 
 def scene_shapes(scene: Scene):
     """Every static shape and object in render order: ``(key, mesh_ref, to_world (4, 4),
-    scale (3,), material, instance id, class code)``; room and furniture have id 0, class 0."""
+    scale (3,), material, instance id, class code)``; room and furniture have id 0, class 0; an
+    object with ``parts`` gives one entry per part (its own id, material and class)."""
     out = []
     for i, s in enumerate(scene.room.shell):
         out.append((f"room_{i:02d}_{safe_name(s.name)}", s.mesh, s.pose.matrix(), s.scale, s.material, 0, 0))
@@ -60,6 +61,11 @@ def scene_shapes(scene: Scene):
             out.append((f"furn_{fi:02d}_{pi:02d}_{safe_name(s.name)}", s.mesh, s.pose.matrix(), s.scale,
                         s.material, 0, 0))
     for o in scene.objects:
+        if o.parts:  # a multi-material object: each part its own shape, id and class
+            for p in o.parts:
+                out.append((f"obj_{p.id:05d}_{safe_name(o.name)}_{safe_name(p.name)}", p.mesh,
+                            o.pose.matrix(), o.scale, p.material, p.id, CLASS_CODES[p.material.cls]))
+            continue
         out.append((f"obj_{o.id:05d}_{safe_name(o.name)}", o.mesh, o.pose.matrix(), o.scale, o.material,
                     o.id, CLASS_CODES[o.material.cls]))
     return out

@@ -107,6 +107,7 @@ def render_scene_job(job: dict) -> dict:
     # the scene JSON re-renders every frame; written after them, atomically
     scene.save(out / sj.split / scene.scene_id / "scene.json")
     objs = {str(o.id): {"cls": o.material.cls} for o in scene.objects}
+    objs.update({str(p.id): {"cls": p.material.cls} for o in scene.objects for p in o.parts})
     return {"index": sj.index, "scene_id": scene.scene_id, "recipe": scene.recipe, "seed": sj.seed,
             "split": sj.split, "status": "done", "error": None, "objects": objects_per_class(objs),
             "frames": frames, "_timings": {k: round(v, 3) for k, v in timings.items()},

@@ -27,6 +27,7 @@ from hiss_gen.spec.scene import (  # noqa: F401
     Material,
     MeshRef,
     ObjectInstance,
+    ObjectPart,
     Pose,
     Projector,
     Room,

@@ -169,9 +169,26 @@ class Room(_Data):
     windows: int = 0
 
 
+class ObjectPart(_Data):
+    """One material part of a multi-material object (a bottle's label, a glass's liquid).
+
+    ``id`` >= 1 is the part's own instance id in masks (the first part, the main body, shares
+    the object's id), so the mask map gives each part its class; ``mesh`` is in the object's
+    body frame (the object's ``scale`` and ``pose`` apply)."""
+
+    id: int = Field(ge=1)
+    name: str
+    mesh: MeshRef
+    material: Material
+
+
 class ObjectInstance(_Data):
     """A dropped STD object: ``id`` >= 1 is its instance id in masks; ``scale`` is applied in the
-    body frame before ``pose``; ``support`` names the surface it rests on."""
+    body frame before ``pose``; ``support`` names the surface it rests on.
+
+    ``parts`` (empty for one-material objects): the renderers draw these instead of ``mesh``,
+    each with its own material, id and class; ``mesh`` (the union of the parts) stays what
+    physics, views and composition use."""
 
     id: int = Field(ge=1)
     name: str
@@ -182,6 +199,7 @@ class ObjectInstance(_Data):
     material: Material
     support: str
     mass: float = 0.1
+    parts: tuple[ObjectPart, ...] = ()
 
 
 class DroppedObject(_Data):
@@ -301,6 +319,11 @@ class Scene(_Data):
         ids = [o.id for o in self.objects]
         if len(ids) != len(set(ids)):
             raise ValueError(f"object ids must be unique, got {ids}")
+        # A part's mask id is its object's id (the main body) or one no other object uses.
+        part_ids = [p.id for o in self.objects for p in o.parts if p.id != o.id]
+        if len(set(part_ids)) != len(part_ids) or set(part_ids) & set(ids):
+            raise ValueError(f"object part ids must be unique and differ from object ids, got "
+                             f"{part_ids}")
         return self
 
     @property
