@@ -5,4 +5,4 @@ description: Brushed aluminium (cans, bottles, kitchenware); measured Al constan
 conductor: Al
 roughness: [0.1, 0.3]
 ir_albedo: [0.03, 0.08]
-families: [can, bottle, cup, box_object, plate]
+families: [can, bottle, cup, box_object, plate, foil, pot]

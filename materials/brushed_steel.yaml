@@ -6,4 +6,4 @@ conductor: none
 roughness: [0.08, 0.2]
 specular: {grey: [0.5, 0.6]}
 ir_albedo: [0.03, 0.08]
-families: [cup, mug, bowl, bottle, can, jar, tumbler]
+families: [cup, mug, bowl, bottle, can, jar, tumbler, knife, fork, spoon, pot]

@@ -6,4 +6,4 @@ conductor: none
 roughness: [0.0, 0.02]
 specular: {grey: [0.55, 0.62]}
 ir_albedo: [0.02, 0.06]
-families: [cup, mug, bowl, bottle, can, jar, plate, tumbler, vase]
+families: [cup, mug, bowl, bottle, can, jar, plate, tumbler, vase, knife, fork, spoon, pot]

@@ -230,9 +230,10 @@ def _finish_flat(x, y, z, p, keep=None):
     return mesh
 
 
-def _lift(x, length, bend):
-    """Upward curve of the handle end: 0 from the middle on, ``bend`` at the butt."""
-    s = np.clip((-x) / (length / 2), 0.0, 1.0)
+def _lift(x, length, bend, butt):
+    """Upward curve of the handle end: 0 from the middle on, ``bend`` over the rounded butt
+    (its last ``butt`` metres are level, so the piece rests on the butt's width, not a point)."""
+    s = np.clip((-x) / (length / 2 - butt), 0.0, 1.0)
     return bend * s**2
 
 
@@ -241,16 +242,17 @@ def _knife(p):
     xs = np.linspace(-L / 2, L / 2, 97)
     x_bolster = -L / 2 + 0.45 * L
     hw = _handle_width(xs, L, wh, 0.8 * wh, x_bolster)
-    # Blade: the spine straight at y = +wb/2 - ..., the edge curving up to the tip.
+    # Blade: the spine nearly straight at y = +wb/2, the edge curving up to it at the tip.
     s = np.clip((xs - x_bolster) / (L / 2 - x_bolster), 0.0, 1.0)
-    edge = -wb / 2 + wb * np.clip((s - 0.55) / 0.45, 0.0, 1.0) ** 2 * 0.97
     spine = wb / 2 - 0.15 * wb * s**3
+    ramp = np.clip((s - 0.55) / 0.45, 0.0, 1.0) ** 2  # the edge meets the spine at the tip
+    edge = -wb / 2 + (spine + wb / 2 - 0.0006) * ramp
     blade = xs >= x_bolster
     y_lo = np.where(blade, edge, -hw / 2)
     y_hi = np.where(blade, spine, hw / 2)
     y_hi = np.maximum(y_hi, y_lo + 0.0006)
     x, y = _strip(xs, y_lo, y_hi, 7)
-    z = _lift(x, L, p["bend"])
+    z = _lift(x, L, p["bend"], wh / 2)
     return _finish_flat(x, y, z, p)
 
 
@@ -271,7 +273,7 @@ def _fork(p):
     rows = (xs[:-1] + xs[1:]) / 2 > L / 2 - tine_len
     keep[np.ix_(rows, slot)] = False
     tip = np.clip((x - x_head) / head_len, 0.0, 1.0)
-    z = _lift(x, L, p["bend"]) + 0.5 * p["bend"] * tip**2
+    z = _lift(x, L, p["bend"], wh / 2) + 0.5 * p["bend"] * tip**2
     return _finish_flat(x, y, z, p, keep)
 
 
@@ -290,7 +292,7 @@ def _spoon(p):
     x, y = _strip(xs, -w / 2, w / 2, 15)
     rho2 = ((x - xc) / a) ** 2 + (y / (wb / 2)) ** 2
     dish = -p["bowl_depth"] * np.clip(1.0 - rho2, 0.0, 1.0) ** 2
-    z = _lift(x, L, p["bend"]) + dish
+    z = _lift(x, L, p["bend"], wh / 2) + dish
     z = z - z.min()
     return _finish_flat(x, y, z, p)
 
@@ -355,7 +357,7 @@ def _food_container(p):
     for z, s in ((b, 1 - t), (h / 2, 1.0), (h - b, 1 - t)):
         for cx in (-1, 1):
             for cy in (-1, 1):
-                core.append([cx * (hx * s - t * b), cy * (hy * s - t * b), z])
+                core.append([cx * hx * s, cy * hy * s, z])
     core = np.asarray(core)
     ball = trimesh.creation.icosphere(subdivisions=2, radius=1.0).vertices
 

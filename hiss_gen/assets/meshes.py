@@ -24,7 +24,7 @@ from hiss_gen.spec import MeshRef
 
 #: Bumped whenever procedural geometry or file normalisation changes, so stale cache entries
 #: (and stale hashes in old scene files) are never reused.
-GEOMETRY_VERSION = 1
+GEOMETRY_VERSION = 2
 
 MESH_EXTENSIONS: tuple[str, ...] = (
     ".obj", ".ply", ".stl", ".glb", ".gltf", ".off", ".usd", ".usda", ".usdc", ".usdz",

@@ -17,10 +17,11 @@ import numpy as np
 
 from hiss_gen.compose.appearance import pick_object_material
 from hiss_gen.compose.sampling import integer, quat_from_matrix, rot_x, rot_z, uniform, weighted
-from hiss_gen.spec import MeshRef, ObjectInstance, Pose, SupportSurface
+from hiss_gen.spec import MeshRef, ObjectInstance, ObjectPart, Pose, SupportSurface
 
 #: Families that may start lying on their side (they roll or rest stably that way).
-LIE_FAMILIES: frozenset[str] = frozenset({"bottle", "can", "jar", "box_object", "tumbler"})
+LIE_FAMILIES: frozenset[str] = frozenset({"bottle", "can", "jar", "box_object", "tumbler",
+                                          "pet_bottle"})
 
 #: Family name of objects imported from a folder of user meshes (``objects_from``).
 IMPORTED_FAMILY = "imported"
@@ -122,8 +123,47 @@ def sample_objects(spec, slots: list[SupportSlot], rng: np.random.Generator,
         out.append(ObjectInstance(
             id=oid, name=f"{family}_{oid:02d}", family=family, mesh=ref,
             pose=Pose(position=pos, quat=quat_from_matrix(body.rot)), material=material,
-            support=slot.surface.name, mass=mass,
+            support=slot.surface.name, mass=mass, parts=object_parts(ref, family, material, rng),
         ))
+    return number_parts(out)
+
+
+def object_parts(ref: MeshRef, family: str, material, rng) -> tuple[ObjectPart, ...]:
+    """The material parts of a multi-material family (:data:`hiss_gen.assets.FAMILY_PARTS`):
+    the first part takes ``material``, the others draw theirs from
+    :data:`hiss_gen.assets.household.PART_MATERIALS`; () for every other family (no rng draw,
+    so one-material objects draw exactly as before). Part ids are set by :func:`number_parts`."""
+    from hiss_gen.assets import FAMILY_PARTS, sample_material
+    from hiss_gen.assets.household import PART_MATERIALS, sample_liquid
+
+    if ref.source != "procedural" or family not in FAMILY_PARTS:
+        return ()
+    parts = []
+    for i, name in enumerate(FAMILY_PARTS[family]):
+        m = material
+        if i > 0:
+            choice = PART_MATERIALS[family][name]
+            m = sample_liquid(rng) if choice == "liquid" else sample_material(weighted(rng, choice), rng)
+        parts.append(ObjectPart(id=1, name=name, material=m,
+                                mesh=MeshRef(source="procedural", family=f"{family}/{name}",
+                                             params=ref.params)))
+    return tuple(parts)
+
+
+def number_parts(objects: list[ObjectInstance]) -> list[ObjectInstance]:
+    """Mask ids of parts: the first part shares its object's id, every other part gets the next
+    id after all objects' (N + 1, N + 2, ... in object order), so object ids stay 1..N."""
+    nxt = max((o.id for o in objects), default=0) + 1
+    out = []
+    for o in objects:
+        if o.parts:
+            parts = []
+            for i, p in enumerate(o.parts):
+                pid = o.id if i == 0 else nxt
+                nxt += i > 0
+                parts.append(p.model_copy(update={"id": pid}))
+            o = o.model_copy(update={"parts": tuple(parts)})
+        out.append(o)
     return out
 
 

@@ -12,7 +12,11 @@ from hiss_gen.assets import (
     is_hollow,
     sample_object_params,
 )
+from hiss_gen.assets.household import HOUSEHOLD_RANGES
 from hiss_gen.errors import AssetError, HissError
+
+# The lathe families; the household ones (foil, cutlery, ...) are tested in test_household.py.
+LATHE_FAMILIES = tuple(f for f in OBJECT_FAMILIES if f not in HOUSEHOLD_RANGES)
 
 SEEDS = (0, 1, 2, 3, 4)
 # Families whose revolved body is open or closed-but-empty inside: a point on the axis at
@@ -21,7 +25,7 @@ GEOMETRICALLY_HOLLOW = {"cup", "mug", "tumbler", "wine_glass", "bottle", "jar", 
 
 
 def _meshes():
-    for fam in OBJECT_FAMILIES:
+    for fam in LATHE_FAMILIES:
         for seed in SEEDS:
             p = sample_object_params(fam, np.random.default_rng(seed))
             yield fam, seed, p
@@ -50,7 +54,7 @@ def test_object_is_a_valid_solid(built, fam, seed):
         assert np.abs(centre_xy).max() < 1e-6
 
 
-@pytest.mark.parametrize("fam", OBJECT_FAMILIES)
+@pytest.mark.parametrize("fam", LATHE_FAMILIES)
 def test_dimensions_match_params_and_ranges(built, fam):
     ranges = OBJECT_PARAM_RANGES[fam]
     for seed in SEEDS:

@@ -46,11 +46,13 @@ def test_sector_pieces_contain_mesh_and_keep_cavity(family):
     floor = params.get("base", params.get("wall"))
     if family == "wine_glass":
         floor = params["height"] * (1 - params["bowl_frac"]) + params["base"]
+    if family == "glass_liquid":  # the liquid is solid to other objects: the cavity is above it
+        floor += params["fill_frac"] * (params["height"] - floor)
     cavity = np.array([[0.0, 0.0, floor + 0.4 * (params["height"] - floor)]])
     assert _outside(cavity, pieces)[0] > 0.002
     # Much tighter than the convex hull (a cup's hull is a solid cylinder).
     vol = sum(C._hull(v).volume for v, _ in pieces)
-    assert vol < 0.8 * mesh.convex_hull.volume
+    assert vol < (0.8 if family != "glass_liquid" else 0.97) * mesh.convex_hull.volume
     assert vol >= mesh.volume * (1 - 1e-9)
 
 
