@@ -31,7 +31,8 @@ MESH_EXTENSIONS: tuple[str, ...] = (
 )  # fmt: skip
 _USD_EXTENSIONS = (".usd", ".usda", ".usdc", ".usdz")
 #: Import options allowed in a file MeshRef's params.
-FILE_PARAMS: dict[str, float] = {"target_size": 0.15, "up": 2.0}  # up: 0 = x, 1 = y, 2 = z
+#: up: 0 = x, 1 = y, 2 = z; repair: 1 = run :func:`hiss_gen.assets.library.repair_mesh` first.
+FILE_PARAMS: dict[str, float] = {"target_size": 0.15, "up": 2.0, "repair": 0.0}
 _UP_AXES = {"x": 0.0, "y": 1.0, "z": 2.0}
 
 _LRU_SIZE = 128
@@ -304,11 +305,17 @@ def _file_params(ref: MeshRef) -> dict[str, float]:
         raise AssetError(f"{ref.path}: target_size must be > 0 metres, got {p['target_size']!r}")
     if p["up"] not in (0.0, 1.0, 2.0):
         raise AssetError(f"{ref.path}: up must be 0 (x), 1 (y) or 2 (z), got {p['up']!r}")
+    if p["repair"] not in (0.0, 1.0):
+        raise AssetError(f"{ref.path}: repair must be 0 or 1, got {p['repair']!r}")
     return p
 
 
 def _normalise(mesh: trimesh.Trimesh, ref: MeshRef) -> trimesh.Trimesh:
     p = _file_params(ref)
+    if p["repair"]:
+        from hiss_gen.assets.library import repair_mesh
+
+        mesh = repair_mesh(mesh, ref.path)
     mesh = mesh.copy()
     up = int(p["up"])
     if up == 1:  # y-up (glTF, most DCC exports): rotate +y onto +z

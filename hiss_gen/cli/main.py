@@ -63,7 +63,12 @@ def _cmd_scene(args) -> int:
     recipe = load_recipe(args.recipe)
     res = parse_resolution(args.resolution) if args.resolution else None
     rig = get_rig(args.camera, resolution=res)
-    scene, t = make_scene(args.recipe, args.seed, rig, args.views, view_override=views)
+    if args.objects_from is not None:  # checked (and every mesh read) before compose
+        from hiss_gen.assets.library import load_library
+
+        load_library(args.objects_from)
+    scene, t = make_scene(args.recipe, args.seed, rig, args.views, view_override=views,
+                          objects_from=args.objects_from)
     out = Path(args.out)
     # Derived outputs first, the scene JSON last; on any failure remove what this run wrote.
     written: list[Path] = []
@@ -134,6 +139,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--views", type=int, default=3, help="camera views to sample")
     s.add_argument("--usd", default=None, help="also write the scene as USD (.usda/.usdc)")
     s.add_argument("--preview", default=None, help="also write a top-down + oblique preview PNG")
+    s.add_argument("--objects-from", default=None, metavar="DIR",
+                   help="folder of object meshes (GLB/OBJ/PLY/USD, optional sidecar YAML); "
+                   "replaces the recipe's objects_from (see README 'Bring your own objects')")
     from hiss_gen.run.render import add_view_args
 
     add_view_args(s)

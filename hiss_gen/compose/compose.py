@@ -64,13 +64,12 @@ def compose(recipe: Recipe | str, rng: np.random.Generator, rig: StereoRig, seed
         lights += window_lights(recipe.lights, size, windows, recipe.room.wall_thickness, rng)
 
     # --- Objects ------------------------------------------------------------------------------
-    imported = None
-    if recipe.objects_from:
-        from hiss_gen.assets import import_folder
+    library = None
+    if recipe.objects_from:  # a folder of user meshes with sidecars (hiss_gen.assets.library)
+        from hiss_gen.assets.library import load_library
 
-        folder = recipe.resolve(recipe.objects_from)
-        imported = import_folder(folder, target_size=float(np.mean(recipe.objects.import_size)))
-    objects = sample_objects(recipe.objects, slots, rng, n_objects=n_objects, imported=imported)
+        library = load_library(recipe.resolve(recipe.objects_from))
+    objects = sample_objects(recipe.objects, slots, rng, n_objects=n_objects, library=library)
 
     return Scene(scene_id=scene_id, recipe=recipe.name, seed=int(seed), room=room,
                  furniture=tuple(furniture), objects=tuple(objects), lights=tuple(lights),

@@ -76,14 +76,15 @@ def object_count(spec, n_objects) -> tuple[int, int]:
 
 
 def sample_objects(spec, slots: list[SupportSlot], rng: np.random.Generator,
-                   n_objects=None, imported: list[MeshRef] | None = None,
-                   tries: int = 40) -> list[ObjectInstance]:
+                   n_objects=None, library=None, tries: int = 40) -> list[ObjectInstance]:
     """Draw objects onto ``slots`` (see the module docstring); ids 1..N in placement order.
 
-    ``spec``: the recipe's ``objects`` section; ``imported``: MeshRefs of user meshes used with
-    probability ``spec.import_fraction``. An object that fits nowhere (too big or tall for every
-    support, or no free spot after ``tries`` draws per support) is skipped, so fewer than the
-    drawn count may come back."""
+    ``spec``: the recipe's ``objects`` section; ``library``: the
+    :class:`hiss_gen.assets.library.LibraryItem` list of ``objects_from``, used with probability
+    ``spec.import_fraction`` (an item drawn by its weight; its class, material and size from its
+    sidecars, else from the recipe, see :func:`library_object`). An object that fits nowhere
+    (too big or tall for every support, or no free spot after ``tries`` draws per support) is
+    skipped, so fewer than the drawn count may come back."""
     from hiss_gen.assets import sample_material, sample_object_params
 
     n = integer(rng, object_count(spec, n_objects))
@@ -97,10 +98,9 @@ def sample_objects(spec, slots: list[SupportSlot], rng: np.random.Generator,
         material = sample_material(preset, rng)
         yaw = uniform(rng, (-math.pi, math.pi))
         lie_draw = rng.random()
-        if imported and rng.random() < spec.import_fraction:
-            ref = imported[int(rng.integers(len(imported)))]
-            ref = ref.model_copy(update={"params": {**ref.params,
-                                                    "target_size": uniform(rng, spec.import_size)}})
+        name = None
+        if library and rng.random() < spec.import_fraction:
+            ref, material, name = library_object(spec, library, cls, material, rng)
             family = IMPORTED_FAMILY
         else:
             ref = MeshRef(source="procedural", family=family,
@@ -121,11 +121,34 @@ def sample_objects(spec, slots: list[SupportSlot], rng: np.random.Generator,
         oid = len(out) + 1
         mass = float(np.clip(_DENSITY[material.bsdf] * body.volume, 0.01, 3.0))
         out.append(ObjectInstance(
-            id=oid, name=f"{family}_{oid:02d}", family=family, mesh=ref,
+            id=oid, name=f"{name or family}_{oid:02d}", family=family, mesh=ref,
             pose=Pose(position=pos, quat=quat_from_matrix(body.rot)), material=material,
             support=slot.surface.name, mass=mass, parts=object_parts(ref, family, material, rng),
         ))
     return number_parts(out)
+
+
+def library_object(spec, library, cls: str, material, rng):
+    """(MeshRef with its ``target_size``, material, category) of one library object: the item
+    drawn by weight; its class from its sidecar (or material preset, or own materials with
+    ``keep``), else ``cls`` (the recipe's draw); its material the sidecar's preset, ``keep``, or
+    else ``material`` when the class is the drawn one (or a preset of its class drawn from the
+    recipe's class presets); its size from ``size`` / ``scale`` or ``spec.import_size``."""
+    from hiss_gen.assets import sample_material
+    from hiss_gen.assets.library import keep_material
+    from hiss_gen.compose.appearance import class_presets
+
+    item = library[int(weighted(rng, {str(i): it.weight for i, it in enumerate(library)}))]
+    size = item.target_size(rng, spec.import_size)
+    ref = item.ref.model_copy(update={"params": {**item.ref.params, "target_size": size}})
+    own = item.cls or ("D" if item.material == "keep" else None)
+    if item.material == "keep":
+        material = keep_material(item, own, rng)
+    elif item.material is not None:
+        material = sample_material(item.material, rng)
+    elif own is not None and own != cls:
+        material = sample_material(weighted(rng, class_presets(spec, own)), rng)
+    return ref, material, item.category
 
 
 def object_parts(ref: MeshRef, family: str, material, rng) -> tuple[ObjectPart, ...]:

@@ -51,6 +51,8 @@ class RenderJobConfig(BaseModel):
         None, description="save an inspection .blend (blender only): of the first frame at this path, or "
         "of every frame when the path holds {scene} and/or {view} (not in the hash)")
     threads: int | None = Field(None, ge=1, description="render threads (None: all cores)")
+    objects_from: Path | None = Field(
+        None, description="object library folder replacing every recipe's objects_from (absolute)")
     ir_noise: bool = Field(True, description="add shot + read noise to the IR images")
     splits: dict[str, float] = Field(default_factory=lambda: dict(DEFAULT_SPLITS))
     view_profile: str | None = Field(
@@ -105,6 +107,10 @@ class RenderJobConfig(BaseModel):
             d["denoise"] = self.denoise
         if self.renderer == "blender":
             d["blender_device"] = self.blender_device  # Cycles CPU and GPU differ in the last bits
+        if self.objects_from is not None:  # the library's files (and sidecars) by content
+            from hiss_gen.assets.library import library_digest
+
+            d["objects_from"] = library_digest(self.objects_from)
         # the resolved camera distribution (one, or one per recipe when they differ); left out
         # when every recipe uses the 'room' profile, the views of releases before profiles, so
         # their datasets resume with --view-profile room
@@ -209,6 +215,7 @@ class RenderJobConfig(BaseModel):
                 blender_device=args.blender_device,
                 # absolute: workers (and Ray nodes) may run elsewhere
                 blend_out=Path(args.blend_out).absolute() if args.blend_out else None,
+                objects_from=Path(args.objects_from).absolute() if args.objects_from else None,
                 view_profile=views.profile, view_distance=views.distance,
                 view_elevation=views.elevation_deg,
             )
@@ -280,6 +287,9 @@ def add_render_args(p) -> None:
                    help="blender: save an inspection .blend of the first frame (or of every frame when "
                    "the path holds {scene} and/or {view})")
     p.add_argument("--threads", type=int, default=None)
+    p.add_argument("--objects-from", default=None, metavar="DIR",
+                   help="folder of object meshes (GLB/OBJ/PLY/USD, optional sidecar YAML) replacing "
+                   "every recipe's objects_from (see README 'Bring your own objects')")
     p.add_argument("--no-ir-noise", action="store_true", help="disable IR sensor noise")
     add_view_args(p)
     from hiss_gen.cli.dataset_cmds import add_run_args
@@ -405,6 +415,10 @@ def render_dataset(cfg: RenderJobConfig, progress: bool = True, opts=None):
 
     # Bad camera / resolution / renderer / denoiser values fail here, before anything is written.
     check_denoiser(cfg.denoise, cfg.renderer)
+    if cfg.objects_from is not None:  # every library mesh read and checked
+        from hiss_gen.assets.library import load_library
+
+        load_library(cfg.objects_from)
     rig = get_rig(cfg.camera, resolution=parse_resolution(cfg.resolution) if cfg.resolution else None)
     for cam, k in (("ir", rig.ir), ("color", rig.color)):
         if abs(k.fy - k.fx) > 1e-3 * k.fx:  # both backends render square pixels only

@@ -68,7 +68,8 @@ def render_scene_job(job: dict) -> dict:
     sj = SceneJob(int(job["index"]), job["recipe"], int(job["seed"]), job["split"])
     timings: dict[str, float] = {}
     scene, t = make_scene(sj.recipe, sj.seed, rig, cfg.views_per_scene, scene_id=job.get("scene_id"),
-                          views=cfg.view_distributions()[sj.recipe])
+                          views=cfg.view_distributions()[sj.recipe],
+                          objects_from=str(cfg.objects_from) if cfg.objects_from else None)
     timings.update(compose=t.compose, physics=t.physics + t.views)
     h = cfg.frame_hash()
     frames = []

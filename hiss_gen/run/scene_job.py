@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -30,6 +31,7 @@ def make_scene(
     scene_id: str | None = None,
     views: ViewDistribution | None = None,
     view_override: ViewOverrides | None = None,
+    objects_from: str | None = None,
 ) -> tuple[Scene, SceneTimings]:
     """Compose recipe ``recipe`` with ``seed``, settle it in MuJoCo and sample ``n_views`` views
     from the camera distribution ``views`` (default: the recipe's, with ``view_override``, the
@@ -37,12 +39,14 @@ def make_scene(
 
     One Generator seeded with ``seed`` is passed through every stage in a fixed order, so the
     same (recipe, seed, rig, n_views, distribution) gives a byte-identical scene JSON in any
-    process.
+    process. ``objects_from``: a library folder replacing the recipe's ``objects_from``.
     """
     from hiss_gen.compose import compose, load_recipe, sample_views
     from hiss_gen.physics import settle
 
     r = load_recipe(recipe)
+    if objects_from is not None:  # --objects-from: replaces the recipe's objects_from
+        r = r.model_copy(update={"objects_from": str(Path(objects_from).resolve())})
     if views is None:
         views = r.view_distribution(view_override)
     rng = np.random.default_rng(seed)
