@@ -332,10 +332,11 @@ def build_meta(scene, view, rig, job: SceneJob, cfg: RenderJobConfig, renderer, 
         str(o.id): {"name": o.name, "family": o.family, "material": o.material.preset, "cls": o.material.cls}
         for o in scene.objects
     }
-    for o in scene.objects:  # multi-material objects: every part's id with its own class
+    for o in scene.objects:  # multi-material objects: every further part's id, its own class
         for p in o.parts:
-            objects[str(p.id)] = {"name": f"{o.name}/{p.name}", "family": o.family,
-                                  "material": p.material.preset, "cls": p.material.cls}
+            if p.id != o.id:  # the main body shares the object's id and material
+                objects[str(p.id)] = {"name": f"{o.name}/{p.name}", "family": o.family,
+                                      "material": p.material.preset, "cls": p.material.cls}
     return {
         "scene_id": scene.scene_id,
         "view": view.index,

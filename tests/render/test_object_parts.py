@@ -72,3 +72,45 @@ def test_part_ids_must_not_clash():
                                                objs[1].parts[1].model_copy(update={"id": 3}))})
     with pytest.raises(ValueError, match="part ids must be unique"):
         type(scene).model_validate({**scene.model_dump(), "objects": [objs[0].model_dump(), bad.model_dump()]})
+
+
+@pytest.mark.slow
+def test_rendered_dataset_maps_every_part_id_and_validates(tmp_path):
+    """`hiss-gen render` of a recipe of PET bottles and glasses of liquid: mask.json maps every
+    part's id to its class, the mask holds only mapped ids, and `hiss-gen validate` passes."""
+    import json
+    import subprocess
+    import sys
+
+    import yaml
+
+    from hiss_gen import SCENES_DIR
+
+    data = yaml.safe_load((SCENES_DIR / "kitchen.yaml").read_text())
+    data["objects"].update({"families": {"pet_bottle": 1, "glass_liquid": 1}, "classes": {"T": 1},
+                            "count": [4, 4]})
+    recipe = tmp_path / "parts.yaml"
+    recipe.write_text(yaml.safe_dump(data))
+    out = tmp_path / "data"
+    cli = [sys.executable, "-m", "hiss_gen.cli.main"]
+    r = subprocess.run([*cli, "render", "--scenes", "1", "--views-per-scene", "1", "--out", str(out),
+                        "--recipes", str(recipe), "--resolution", "64x36", "--spp-rgb", "1",
+                        "--spp-ir", "2", "--denoise", "none", "--seed", "2"],
+                       capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stdout + r.stderr
+    from hiss_gen.spec import Scene
+
+    (scene_file,) = out.rglob("scene.json")
+    s = Scene.load(scene_file)
+    assert s.objects and all(o.parts for o in s.objects)
+    (mask_json,) = out.rglob("*_mask.json")
+    m = json.loads(mask_json.read_text())
+    m = m.get("objects", m)
+    for o in s.objects:
+        for p in o.parts:
+            assert m[str(p.id)]["cls"] == p.material.cls
+            assert m[str(p.id)]["name"] == (o.name if p.id == o.id else f"{o.name}/{p.name}")
+    labels = {m[str(p.id)]["cls"] for o in s.objects for p in o.parts}
+    assert labels == {"T", "D"}  # bodies, glasses, liquids T; labels (and plastic caps) D
+    v = subprocess.run([*cli, "validate", str(out)], capture_output=True, text=True, timeout=600)
+    assert v.returncode == 0, v.stdout + v.stderr
