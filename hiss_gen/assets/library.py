@@ -177,18 +177,33 @@ def _merge(*cars: Sidecar | None) -> dict:
     return out
 
 
+_LOADED: dict[tuple, list] = {}
+
+
 def load_library(folder, check: bool = True) -> list[LibraryItem]:
     """Every mesh of the library ``folder`` (sorted by relative path) with its merged sidecar
     settings. ``check``: read and repair every mesh now (refusing broken ones, see the module
     docstring); the item order and content do not depend on the file system's listing order.
-    Raises AssetError naming the folder or file on any problem."""
-    from hiss_gen.assets.materials import load_preset
-    from hiss_gen.assets.meshes import MESH_EXTENSIONS, file_sha256
-
+    Remembered per process while no file of the folder changes (size, mtime), so composing many
+    scenes reads the library once. Raises AssetError naming the folder or file on any problem."""
     root = Path(folder)
     if not root.is_dir():
         raise AssetError(f"{root}: objects_from folder not found (or not a folder)")
     root = root.resolve()
+    stamp = tuple((str(p), p.stat().st_size, p.stat().st_mtime_ns)
+                  for p in sorted(root.rglob("*")) if p.is_file())
+    key = (str(root), check, stamp)
+    if key not in _LOADED:
+        if len(_LOADED) > 8:
+            _LOADED.clear()
+        _LOADED[key] = _load(root, check)
+    return list(_LOADED[key])
+
+
+def _load(root: Path, check: bool) -> list[LibraryItem]:
+    from hiss_gen.assets.materials import load_preset
+    from hiss_gen.assets.meshes import MESH_EXTENSIONS, file_sha256
+
     folder_cars: dict[Path, Sidecar | None] = {}
     items = []
     for dirpath, dirnames, filenames in os.walk(root):
@@ -278,15 +293,15 @@ def repair_mesh(mesh, path) -> object:
     m.remove_unreferenced_vertices()
     if len(m.faces) == 0:
         raise AssetError(f"{path}: no usable triangles (all degenerate)")
-    trimesh.repair.fix_winding(m)
-    if not m.is_watertight:
-        trimesh.repair.fill_holes(m)
     with np.errstate(invalid="ignore", divide="ignore"):  # a flat mesh: refused just below
+        trimesh.repair.fix_winding(m)
+        if not m.is_watertight:
+            trimesh.repair.fill_holes(m)
         trimesh.repair.fix_inversion(m)
-    try:
-        hull_vol = float(m.convex_hull.volume)
-    except Exception:  # qhull fails on flat or collinear input
-        hull_vol = 0.0
+        try:
+            hull_vol = float(m.convex_hull.volume)
+        except Exception:  # qhull fails on flat or collinear input
+            hull_vol = 0.0
     if not hull_vol > 1e-9 * float(m.extents.max()) ** 3:
         raise AssetError(f"{path}: the mesh is flat (it encloses no volume even as its convex "
                          "hull), so it cannot be dropped as an object")

@@ -426,7 +426,8 @@ class Recipe(_R):
     furniture: list[FurnitureSpec] = []
     lights: LightsSpec = LightsSpec()
     objects: ObjectsSpec = ObjectsSpec()
-    objects_from: str | None = None  # folder of user meshes (OBJ/PLY/GLB/STL) dropped as objects
+    # object library: a folder of meshes with optional sidecars (hiss_gen.assets.library)
+    objects_from: str | None = None
     external_mesh: str | None = None  # a whole scene mesh (e.g. an HSSD scene)
     up_axis: str = "z"  # external_mesh up axis: "z" or "y" (glTF)
     scale: Annotated[float, Field(gt=0.0)] = 1.0  # external_mesh units -> metres

@@ -416,10 +416,16 @@ def render_dataset(cfg: RenderJobConfig, progress: bool = True, opts=None):
 
     # Bad camera / resolution / renderer / denoiser values fail here, before anything is written.
     check_denoiser(cfg.denoise, cfg.renderer)
-    if cfg.objects_from is not None:  # every library mesh read and checked
-        from hiss_gen.assets.library import load_library
+    from hiss_gen.assets.library import load_library
+    from hiss_gen.compose import list_recipes, load_recipe
 
+    if cfg.objects_from is not None:  # every library mesh read and checked
         load_library(cfg.objects_from)
+    else:  # the recipes' own object libraries
+        for name in cfg.recipes or list_recipes():
+            r = load_recipe(name)
+            if r.objects_from:
+                load_library(r.resolve(r.objects_from))
     rig = get_rig(cfg.camera, resolution=parse_resolution(cfg.resolution) if cfg.resolution else None)
     for cam, k in (("ir", rig.ir), ("color", rig.color)):
         if abs(k.fy - k.fx) > 1e-3 * k.fx:  # both backends render square pixels only
