@@ -19,7 +19,9 @@ glass with liquid) live in :mod:`hiss_gen.assets.household`; ``pet_bottle`` and
 Multi-body objects: ``mug`` is the cup body plus a swept-tube handle whose flat end caps sink
 60 % of the way into the wall (two watertight bodies in one mesh that overlap inside the wall
 material only; no boolean union because no boolean engine is a dependency); ``jar`` is the open jar plus a lid resting exactly on the rim
-(two watertight bodies touching). Every other family is one body.
+(two watertight bodies touching). Every other family above is one body; the pot has a tube
+handle like the mug, and the food clamshell is a closed shell around a sealed cavity (its inner
+surface faces into the cavity).
 """
 
 from __future__ import annotations
