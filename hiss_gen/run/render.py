@@ -59,6 +59,9 @@ class RenderJobConfig(BaseModel):
         "every frame when the path holds {scene} and/or {view} (not in the hash)",
         json_schema_extra={"cli": {"metavar": "FILE.blend"}})
     threads: int | None = Field(None, ge=1, description="render threads (default: all cores)")
+    objects_from: Path | None = Field(
+        None, description="folder of object meshes (GLB/OBJ/PLY/USD, optional sidecar YAML) replacing "
+        "every recipe's objects_from (see README 'Objects')", json_schema_extra={"cli": {"metavar": "DIR"}})
     ir_noise: bool = Field(True, description="disable the IR sensor noise (shot + read noise)")
     splits: dict[str, float] = Field(default_factory=lambda: dict(DEFAULT_SPLITS),
                                      json_schema_extra={"cli": {"hidden": True}})
@@ -89,6 +92,11 @@ class RenderJobConfig(BaseModel):
     @classmethod
     def _blend_out(cls, v):
         return v.absolute() if v is not None else v  # workers (and Ray nodes) may run elsewhere
+
+    @field_validator("objects_from")
+    @classmethod
+    def _objects_from(cls, v):
+        return v.absolute() if v is not None else v
 
     @field_validator("view_profile")
     @classmethod
@@ -132,6 +140,10 @@ class RenderJobConfig(BaseModel):
             d["denoise"] = self.denoise
         if self.renderer == "blender":
             d["blender_device"] = self.blender_device  # Cycles CPU and GPU differ in the last bits
+        if self.objects_from is not None:  # the library's files (and sidecars) by content
+            from hiss_gen.assets.library import library_digest
+
+            d["objects_from"] = library_digest(self.objects_from)
         # the resolved camera distribution (one, or one per recipe when they differ); left out
         # when every recipe uses the 'room' profile, the views of releases before profiles, so
         # their datasets resume with --view-profile room
@@ -258,6 +270,11 @@ def build_meta(scene, view, rig, job: SceneJob, cfg: RenderJobConfig, renderer, 
         str(o.id): {"name": o.name, "family": o.family, "material": o.material.preset, "cls": o.material.cls}
         for o in scene.objects
     }
+    for o in scene.objects:  # multi-material objects: every further part's id, its own class
+        for p in o.parts:
+            if p.id != o.id:  # the main body shares the object's id and material
+                objects[str(p.id)] = {"name": f"{o.name}/{p.name}", "family": o.family,
+                                      "material": p.material.preset, "cls": p.material.cls}
     return {
         "scene_id": scene.scene_id,
         "view": view.index,
@@ -337,6 +354,16 @@ def render_dataset(cfg: RenderJobConfig, progress: bool = True, opts=None):
 
     # Bad camera / resolution / renderer / denoiser values fail here, before anything is written.
     check_denoiser(cfg.denoise, cfg.renderer)
+    from hiss_gen.assets.library import load_library
+    from hiss_gen.compose import list_recipes, load_recipe
+
+    if cfg.objects_from is not None:  # every library mesh read and checked
+        load_library(cfg.objects_from)
+    else:  # the recipes' own object libraries
+        for name in cfg.recipes or list_recipes():
+            r = load_recipe(name)
+            if r.objects_from:
+                load_library(r.resolve(r.objects_from))
     rig = get_rig(cfg.camera, resolution=parse_resolution(cfg.resolution) if cfg.resolution else None)
     for cam, k in (("ir", rig.ir), ("color", rig.color)):
         if abs(k.fy - k.fx) > 1e-3 * k.fx:  # both backends render square pixels only
