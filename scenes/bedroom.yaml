@@ -54,7 +54,8 @@ objects:
   surfaces: [1, 2]
   classes: {T: 0.45, S: 0.3, D: 0.25}
   families: {tumbler: 2, cup: 1.5, mug: 1.5, vase: 2, bottle: 1.5, jar: 1.5, box_object: 1.5,
-             bowl: 1, can: 0.5, wine_glass: 0.5}
+             bowl: 1, can: 0.5, wine_glass: 0.5,
+             pet_bottle: 1, glass_liquid: 1}
   materials:
     T: {clear_glass: 3, frosted_glass: 1, tinted_glass: 1, clear_plastic: 1.5, acrylic: 1}
     S: {chrome: 1, silver: 1, gold: 1, copper: 0.5, brushed_steel: 1, glazed_ceramic: 2}

@@ -46,7 +46,8 @@ objects:
   surfaces: [1, 2]
   classes: {T: 0.5, S: 0.3, D: 0.2}
   families: {plate: 3, wine_glass: 3, tumbler: 2, bowl: 2, bottle: 2, cup: 1, jar: 1, vase: 1,
-             mug: 0.5, can: 0.5}
+             mug: 0.5, can: 0.5,
+             glass_liquid: 2, knife: 1, fork: 1, spoon: 1, pet_bottle: 0.5}
   materials:
     T: {clear_glass: 4, thin_glass: 2, tinted_glass: 1.5, frosted_glass: 0.5, acrylic: 0.5}
     S: {glazed_ceramic: 3, silver: 1.5, polished_steel: 1.5, chrome: 1, gold: 0.5, copper: 0.5}

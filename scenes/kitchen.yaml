@@ -55,7 +55,9 @@ objects:
   count: [10, 18]
   classes: {T: 0.45, S: 0.35, D: 0.2}
   families: {cup: 2, mug: 2, tumbler: 2, wine_glass: 1, bottle: 2, jar: 2, bowl: 2, plate: 1,
-             can: 1.5, box_object: 0.5, vase: 0.3}
+             can: 1.5, box_object: 0.5, vase: 0.3,
+             pot: 1, knife: 0.7, fork: 0.7, spoon: 0.7, glass_liquid: 1, pet_bottle: 1,
+             food_container: 1, foil: 0.5}
   materials:
     T: {clear_glass: 4, thin_glass: 1, tinted_glass: 1, clear_plastic: 1.5, frosted_glass: 0.5}
     S: {polished_steel: 3, brushed_steel: 2, brushed_aluminium: 1.5, chrome: 1, glazed_ceramic: 2,

@@ -56,7 +56,8 @@ objects:
   count: [10, 20]
   classes: {T: 0.5, S: 0.3, D: 0.2}
   families: {jar: 3, bottle: 3, tumbler: 3, bowl: 1, can: 2, box_object: 2, cup: 1, vase: 0.5,
-             plate: 0.5}
+             plate: 0.5,
+             pet_bottle: 1.5, food_container: 1.5, foil: 1, glass_liquid: 0.5}
   materials:
     T: {clear_glass: 4, clear_plastic: 2, frosted_glass: 1, tinted_glass: 1, acrylic: 1}
     S: {polished_steel: 2, brushed_steel: 2, brushed_aluminium: 2, chrome: 1, copper: 0.5}

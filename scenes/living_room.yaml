@@ -53,7 +53,8 @@ objects:
   count: [8, 16]
   classes: {T: 0.45, S: 0.35, D: 0.2}
   families: {vase: 2, bowl: 2, wine_glass: 1.5, tumbler: 1.5, bottle: 1.5, cup: 1, mug: 1,
-             jar: 1, plate: 0.5, can: 0.5, box_object: 1}
+             jar: 1, plate: 0.5, can: 0.5, box_object: 1,
+             glass_liquid: 1, pet_bottle: 0.5}
   materials:
     T: {clear_glass: 3, tinted_glass: 2, thin_glass: 1, frosted_glass: 1, acrylic: 1}
     S: {polished_steel: 1, chrome: 1.5, silver: 1, gold: 1, copper: 1, glazed_ceramic: 2}

@@ -59,7 +59,8 @@ objects:
   count: [8, 16]
   classes: {T: 0.4, S: 0.35, D: 0.25}
   families: {mug: 3, cup: 2, tumbler: 2, bottle: 2, can: 2, box_object: 2, jar: 1, bowl: 0.5,
-             vase: 0.5}
+             vase: 0.5,
+             pet_bottle: 1.5, glass_liquid: 0.5, food_container: 0.5, spoon: 0.5}
   materials:
     T: {clear_plastic: 3, clear_glass: 3, acrylic: 1, tinted_glass: 0.5}
     S: {brushed_aluminium: 3, polished_steel: 1, brushed_steel: 2, chrome: 1, glazed_ceramic: 2}
