@@ -14,6 +14,11 @@ _UMASK = os.umask(0o022)
 os.umask(_UMASK)  # read once at import (os.umask can only be read by setting it)
 
 
+def file_mode() -> int:
+    """The mode new shared files get: 0o666 less the process umask (``mkstemp`` makes 0600)."""
+    return 0o666 & ~_UMASK
+
+
 def atomic_write_bytes(path, data: bytes) -> None:
     """Write ``data`` to ``path`` atomically."""
     atomic_write_with(path, lambda tmp: Path(tmp).write_bytes(data))
@@ -34,7 +39,7 @@ def atomic_write_with(path, writer: Callable[[str], object]) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.stem + ".tmp", suffix=path.suffix)
     os.close(fd)
-    os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; datasets are shared, so honour the umask
+    os.chmod(tmp, file_mode())  # datasets are shared, so honour the umask
     try:
         writer(tmp)
         with open(tmp, "rb+") as f:

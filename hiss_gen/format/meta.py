@@ -1,0 +1,74 @@
+"""The per-frame metadata (``{frame:04d}_meta.json`` / the shard member ``meta.json``).
+
+One builder for the renderer's frames and the synthetic ones, so both carry the same keys
+(:data:`hiss_gen.format.schema.META_KEYS` at least). Units: pixels for intrinsics, metres for
+the baseline, depth range and poses; poses are camera -> world (4, 4), OpenCV camera axes.
+
+=====================  ======================================================================
+key                    content
+=====================  ======================================================================
+``scene_id``, ``view``  the sample key ``{scene_id}/{view:03d}`` of the shards
+``split``              the split the frame is stored in
+``seed``               the frame's seed (``SeedSequence([base, scene, view])``); ``scene_seed``,
+                       ``scene_index`` the scene's
+``recipe``, ``surface``  the recipe name and the support surface the view looks at
+``camera``             :func:`camera_meta`: left IR intrinsics, baseline, depth range, colour
+                       camera, projector
+``poses``              :func:`poses_meta`: ``ir_left``, ``ir_right``, ``color``, ``projector``
+``objects``            :func:`objects_meta`: instance id -> name, family, material, class
+``renderer``           name, version, variant, samples per pixel
+``config_hash``        hash of every setting that changes the frame's pixels
+=====================  ======================================================================
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+import numpy as np
+
+import hiss_gen
+from hiss_gen.spec import StereoRig
+
+
+def camera_meta(rig: StereoRig) -> dict:
+    """``meta["camera"]``: the left IR intrinsics (px), baseline and depth range (m), the colour
+    camera's intrinsics and x offset (m), the projector's x offset and pattern."""
+    return {
+        "name": rig.name, "width": rig.ir.width, "height": rig.ir.height,
+        "fx": rig.ir.fx, "fy": rig.ir.fy, "cx": rig.ir.cx, "cy": rig.ir.cy,
+        "baseline": rig.baseline, "min_depth": rig.min_depth, "max_depth": rig.max_depth,
+        "color": rig.color.model_dump(), "color_x": rig.color_x, "projector_x": rig.projector.x,
+        "projector_pattern": rig.projector.pattern,
+    }
+
+
+def poses_meta(poses: dict) -> dict[str, list]:
+    """``meta["poses"]``: the (4, 4) camera -> world pose of every device
+    (:func:`hiss_gen.sensor.rig_poses`) as nested lists."""
+    return {k: np.asarray(v).tolist() for k, v in poses.items()}
+
+
+def object_meta(name: str, family: str, material: str, cls: str) -> dict:
+    """One entry of ``meta["objects"]`` (and of ``mask.json``); ``cls`` is S, T or D."""
+    return {"name": name, "family": family, "material": material, "cls": cls}
+
+
+def objects_meta(objects: Iterable) -> dict[str, dict]:
+    """``meta["objects"]`` of scene objects (:class:`hiss_gen.spec.scene.ObjectInstance`): instance id
+    (as a string, JSON keys) -> :func:`object_meta`."""
+    return {str(o.id): object_meta(o.name, o.family, o.material.preset, o.material.cls) for o in objects}
+
+
+def frame_meta(rig: StereoRig, poses: dict, *, scene_id: str, view: int, split: str, seed: int,
+               scene_seed: int, scene_index: int, recipe: str, surface: str, objects: dict,
+               renderer: dict, config_hash: str, **extra) -> dict:
+    """The whole ``meta.json`` of one frame; ``poses`` as :func:`hiss_gen.sensor.rig_poses` gives
+    them; ``extra`` keys (``sgbm``, ``view_distribution``, ...) are added as given."""
+    return {
+        "scene_id": scene_id, "view": view, "split": split, "seed": seed, "scene_seed": scene_seed,
+        "scene_index": scene_index, "recipe": recipe, "surface": surface,
+        "camera": camera_meta(rig), "poses": poses_meta(poses), "objects": objects,
+        "renderer": renderer, "config_hash": config_hash, "hiss_gen_version": hiss_gen.__version__,
+        **extra,
+    }
