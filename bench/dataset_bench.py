@@ -95,7 +95,7 @@ def _clone_frames(src: Path, dst: Path, n_frames: int) -> int:
 def _shard_read(out: Path) -> tuple[int, float]:
     import webdataset as wds
 
-    from hiss_gen.dataset.shards import decode_sample, list_shards
+    from hiss_gen.format.shards import decode_sample, list_shards
 
     urls = [str(p) for p in list_shards(out / "shards")]
     t0 = time.perf_counter()
@@ -135,7 +135,7 @@ def main(argv=None) -> int:
                     help="also run the RSS test with a fresh worker process every N scenes (0: skip)")
     ap.add_argument("--only-rss", action="store_true", help="skip the throughput parts")
     ap.add_argument("--validate-frames", type=int, default=0, help="also validate a cloned dataset this big")
-    ap.add_argument("--out", default="/tmp/hiss_dataset_bench")
+    ap.add_argument("--out", default=str(HERE.parent / "data" / "dataset_bench"))  # ignored by git
     ap.add_argument("--json", default=str(HERE / "results" / "dataset.json"))
     a = ap.parse_args(argv)
     root = Path(a.out)

@@ -67,7 +67,7 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=2)
     a = ap.parse_args(argv)
 
-    from hiss_gen.dataset.codecs import write_png
+    from hiss_gen.format.codecs import write_png
     from hiss_gen.render import RenderSettings, get_renderer
     from hiss_gen.run.scene_job import make_scene
     from hiss_gen.sensor import get_rig, parse_resolution

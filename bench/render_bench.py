@@ -4,7 +4,7 @@ Renders ``--scenes`` scenes of the bundled recipes with the default settings (64
 Mitsuba), then reports: seconds per frame by stage, peak memory, and raw-disparity EPE and valid
 fraction per material class; writes bench/results/render_bench.json and a contact sheet PNG.
 
-    python bench/render_bench.py --scenes 4 --views 3 [--out /tmp/render_bench]
+    python bench/render_bench.py --scenes 4 --views 3 [--out data/render_bench]
 """
 
 from __future__ import annotations
@@ -28,14 +28,14 @@ def main(argv=None) -> int:
     ap.add_argument("--spp-rgb", type=int, default=8)
     ap.add_argument("--spp-ir", type=int, default=8)
     ap.add_argument("--camera", default="d415")
-    ap.add_argument("--out", default="/tmp/hiss_render_bench")
+    ap.add_argument("--out", default=str(HERE.parent / "data" / "render_bench"))  # ignored by git
     ap.add_argument("--keep", action="store_true", help="keep an existing output (resume)")
     ap.add_argument("--sheet", default=str(HERE / "contact_sheet.png"))
     ap.add_argument("--json", default=str(HERE / "results" / "render_bench.json"))
     a = ap.parse_args(argv)
 
     from hiss_gen.dataset.contact import contact_sheet
-    from hiss_gen.dataset.codecs import write_png
+    from hiss_gen.format.codecs import write_png
     from hiss_gen.dataset.reader import iter_frames
     from hiss_gen.run.render import RenderJobConfig, render_dataset
     from hiss_gen.sensor_stats import accumulate, raw_stats, summarise

@@ -43,7 +43,7 @@ def child_loader(data: str, workers: int, batch: int, batches: int) -> dict:
     from d3roma.config import SourceConfig, TrainConfig, validate
     from d3roma.data.build import open_sources, train_batches
 
-    cfg = TrainConfig(out="/tmp/unused")
+    cfg = TrainConfig(out="unused")  # a loader test: nothing is written
     cfg.data.sources = [SourceConfig(path=data)]
     cfg.data.batch_size, cfg.data.num_workers, cfg.data.shuffle_buffer = batch, workers, 16
     cfg.data.crop = (320, 240)

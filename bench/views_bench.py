@@ -31,10 +31,11 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from hiss_gen.dataset.reader import iter_frames  # noqa: E402
+from hiss_gen.format.schema import CLASS_CODES  # noqa: E402
 from hiss_gen.sensor_stats import FAIL_REL, failure_counts  # noqa: E402
 from hiss_gen.spec import Scene  # noqa: E402
 
-CLASSES = {"T": 2, "S": 1, "D": 3, "background": 0}
+CLASSES = {c: CLASS_CODES[c] for c in ("T", "S", "D", "background")}  # table order
 DEPTH_BINS = (0.0, 0.6, 0.8, 1.0, 1.3, 10.0)
 
 

@@ -34,7 +34,8 @@ def cls_map_from(mask: np.ndarray | None, meta: dict | None) -> np.ndarray | Non
     """(H, W) uint8 class map (0 bg, 1 S, 2 T, 3 D) from an instance mask and meta.objects."""
     if mask is None or not meta or "objects" not in meta:
         return None
-    codes = {"S": 1, "T": 2, "D": 3}
+    from hiss_gen.format.schema import OBJECT_CLASS_CODES as codes
+
     lut = np.zeros(int(mask.max()) + 1, np.uint8)
     for oid, obj in meta["objects"].items():
         i = int(oid)

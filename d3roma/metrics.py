@@ -26,6 +26,8 @@ from collections.abc import Iterable, Mapping
 
 import numpy as np
 
+from hiss_gen.format.schema import OBJECT_CLASS_CODES as CLASS_CODES  # codes of the cls map: S, T, D -> 1, 2, 3
+
 #: metric keys in table order, with their units/direction for table headers
 METRICS: dict[str, str] = {
     "epe": "EPE px ↓", "bad1": "bad-1 % ↓", "bad3": "bad-3 % ↓",
@@ -33,8 +35,6 @@ METRICS: dict[str, str] = {
     "d105": "δ1.05 % ↑", "d110": "δ1.10 % ↑", "d125": "δ1.25 % ↑", "density": "density % ↑",
 }
 DELTAS = (1.05, 1.10, 1.25)
-#: material-class codes of the ``cls`` map (FRAME.md): 0 background, 1 S, 2 T, 3 D
-CLASS_CODES = {"S": 1, "T": 2, "D": 3}
 REGIONS = ("all", "obj", "S", "T", "D")
 
 HOLE_POLICY = ("holes (prediction 0) are excluded from EPE/RMSE/MAE/REL and counted as failures "

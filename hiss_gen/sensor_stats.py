@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hiss_gen.dataset.schema import CLASS_CODES
+from hiss_gen.format.schema import CLASS_CODES
 
 GROUPS = {"background": (0,), "D": (3,), "T": (2,), "S": (1,), "diffuse (bg + D)": (0, 3)}
 

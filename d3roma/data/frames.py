@@ -20,7 +20,7 @@ key            type / shape          meaning
 ``meta``       dict                  meta.json (or {} )
 =============  ====================  =============================================================
 
-Three on-disk layouts are read (see :mod:`hiss_gen.dataset.schema`): webdataset shards
+Three on-disk layouts are read (see :mod:`hiss_gen.format.schema`): webdataset shards
 (``{split}-NNNNNN.tar``, member names ``ir_l.png`` ...), our folder layout, and the published
 HISS folder layout (``{root}/{split}/**/*depth.exr`` with sibling names), plus SceneFlow
 (``frames_*pass/.../left/*.png``, ``disparity/.../left/*.pfm``).
@@ -33,8 +33,10 @@ from pathlib import Path
 
 import numpy as np
 
-from d3roma import exr
 from hiss_gen.errors import HissError
+from hiss_gen.format.codecs import decode_exr_single, decode_grey, decode_pfm, decode_png
+from hiss_gen.format.schema import FOLDER_FILES, META_FILE, META_MEMBER, SHARD_MEMBERS
+from hiss_gen.format.shards import ShardError, ShardReader
 
 #: The published HISS camera (used when a frame has no meta.json).
 HISS_FX, HISS_BASELINE = 446.31, 0.055
@@ -43,8 +45,9 @@ HISS_MIN_DEPTH, HISS_MAX_DEPTH = 0.2, 5.0
 SCENEFLOW_FXB = 1050.0 * 1.0
 
 #: Shard members a training frame needs: each entry is a tuple of alternatives.
-REQUIRED_MEMBERS = (("ir_l.png",), ("ir_r.png",), ("depth.exr", "disp.exr"),
-                    ("raw_disp.exr", "raw_depth.exr"), ("meta.json",))
+REQUIRED_MEMBERS = ((SHARD_MEMBERS["ir_l"],), (SHARD_MEMBERS["ir_r"],),
+                    (SHARD_MEMBERS["depth"], SHARD_MEMBERS["disp"]),
+                    (SHARD_MEMBERS["raw_disp"], SHARD_MEMBERS["raw_depth"]), (META_MEMBER,))
 
 
 class DataError(HissError, ValueError):
@@ -52,8 +55,8 @@ class DataError(HissError, ValueError):
 
 
 #: The colour image registered to the left IR camera (hiss-gen writes it beside ``color.png``).
-REGISTERED_COLOR = "color_ir.png"
-UNREGISTERED_COLOR = "color.png"
+REGISTERED_COLOR = SHARD_MEMBERS["color_ir"]
+UNREGISTERED_COLOR = SHARD_MEMBERS["color"]
 
 
 def registered_color_name(present, meta: dict | None, *, where: str) -> str:
@@ -166,7 +169,7 @@ def check_members(members: dict, *, where: str, key: str, need_rgb: bool = False
 def _shard_color_member(members: dict, *, where: str, key: str) -> str:
     """The colour member rgb conditioning reads (:func:`registered_color_name`)."""
     try:
-        meta = json.loads(members["meta.json"]) if "meta.json" in members else {}
+        meta = json.loads(members[META_MEMBER]) if META_MEMBER in members else {}
     except ValueError:
         meta = {}
     return registered_color_name(lambda n: n in members, meta, where=f"{where}: {key}.")
@@ -187,10 +190,10 @@ def decode_shard_sample(members: dict, *, where: str = "", need_rgb: bool = Fals
         except Exception as e:
             raise DataError(f"{where}: sample {key!r}: member {name} does not decode: {e}") from e
 
-    meta = dec("meta.json", json.loads)
-    arrays = {k: dec(f"{k}.exr", exr.read_exr) for k in ("depth", "disp", "raw_disp", "raw_depth")}
-    left, right = dec("ir_l.png", exr.read_grey), dec("ir_r.png", exr.read_grey)
-    rgb = dec(_shard_color_member(members, where=where, key=key), exr.read_png) if need_rgb else None
+    meta = dec(META_MEMBER, json.loads)
+    arrays = {k: dec(SHARD_MEMBERS[k], decode_exr_single) for k in ("depth", "disp", "raw_disp", "raw_depth")}
+    left, right = dec(SHARD_MEMBERS["ir_l"], decode_grey), dec(SHARD_MEMBERS["ir_r"], decode_grey)
+    rgb = dec(_shard_color_member(members, where=where, key=key), decode_png) if need_rgb else None
     try:
         return assemble_frame(left=left, right=right, rgb=rgb, **arrays, meta=meta, key=key, source=where,
                               fxb=fxb, min_depth=min_depth, max_depth=max_depth)
@@ -201,14 +204,14 @@ def decode_shard_sample(members: dict, *, where: str = "", need_rgb: bool = Fals
 
 
 def iter_shard_members(path):
-    """Raw samples of one tar shard, in file order: dicts ``{"__key__", member: bytes}``."""
-    from webdataset.tariterators import group_by_keys, tar_file_iterator
-
-    with open(path, "rb") as f:
-        files = (dict(m, __url__=str(path)) for m in tar_file_iterator(f))
-        for sample in group_by_keys(files):
-            sample.pop("__url__", None)
-            yield sample
+    """Raw samples of one tar shard, in file order: dicts ``{"__key__", member: bytes}`` (read by
+    :class:`hiss_gen.format.shards.ShardReader`; a broken tar or an unsafe member name is a
+    DataError naming the shard)."""
+    try:
+        for key, members in ShardReader(path):
+            yield {"__key__": key, **members}
+    except ShardError as e:
+        raise DataError(str(e)) from None
 
 
 # -------------------------------------------------------------------------------- folder frames
@@ -247,27 +250,27 @@ class FolderFrames:
     def load(self, i: int, *, need_rgb: bool = False) -> dict:
         """Decode frame ``i`` (see module doc)."""
         pre = self.prefixes[i]
-        sib = {n: Path(pre + n) for n in ("ir_l.png", "ir_r.png", "disp.exr",
-                                          "rawDisp.exr", "simDepthImage.exr", "meta.json")}
-        need = ["ir_l.png", "ir_r.png"]
-        missing = [n for n in need if not sib[n].is_file()]
-        if not (sib["rawDisp.exr"].is_file() or sib["simDepthImage.exr"].is_file()):
-            missing.append("rawDisp.exr or simDepthImage.exr")
+        f = {k: Path(pre + FOLDER_FILES[k]) for k in ("ir_l", "ir_r", "depth", "disp", "raw_disp", "raw_depth")}
+        meta_p = Path(pre + META_FILE)
+        missing = [FOLDER_FILES[k] for k in ("ir_l", "ir_r") if not f[k].is_file()]
+        if not (f["raw_disp"].is_file() or f["raw_depth"].is_file()):
+            missing.append(f"{FOLDER_FILES['raw_disp']} or {FOLDER_FILES['raw_depth']}")
         if missing:
             raise DataError(f"{pre}depth.exr: frame lacks sibling(s) {', '.join(missing)}")
         try:
-            meta = json.loads(sib["meta.json"].read_text()) if sib["meta.json"].is_file() else {}
+            meta = json.loads(meta_p.read_text()) if meta_p.is_file() else {}
         except ValueError as e:
-            raise DataError(f"{sib['meta.json']}: not valid JSON: {e}") from e
+            raise DataError(f"{meta_p}: not valid JSON: {e}") from e
         color = registered_color_name(lambda n: Path(pre + n).is_file(), meta, where=pre) if need_rgb else None
+        has_raw_disp = f["raw_disp"].is_file()
         try:
             return assemble_frame(
-                left=exr.read_grey(sib["ir_l.png"]), right=exr.read_grey(sib["ir_r.png"]),
-                rgb=exr.read_png(pre + color) if need_rgb else None,
-                depth=exr.read_exr(pre + "depth.exr"),
-                disp=exr.read_exr(sib["disp.exr"]) if sib["disp.exr"].is_file() else None,
-                raw_disp=exr.read_exr(sib["rawDisp.exr"]) if sib["rawDisp.exr"].is_file() else None,
-                raw_depth=exr.read_exr(sib["simDepthImage.exr"]) if not sib["rawDisp.exr"].is_file() else None,
+                left=decode_grey(f["ir_l"]), right=decode_grey(f["ir_r"]),
+                rgb=decode_png(pre + color) if need_rgb else None,
+                depth=decode_exr_single(f["depth"]),
+                disp=decode_exr_single(f["disp"]) if f["disp"].is_file() else None,
+                raw_disp=decode_exr_single(f["raw_disp"]) if has_raw_disp else None,
+                raw_depth=decode_exr_single(f["raw_depth"]) if not has_raw_disp else None,
                 meta=meta, key=self.keys[i], source=str(self.root), fxb=self.fxb,
                 min_depth=self.min_depth, max_depth=self.max_depth)
         except DataError:
@@ -324,16 +327,16 @@ class SceneFlowFrames:
         for p in (rp, dp):
             if not p.is_file():
                 raise DataError(f"{lp}: SceneFlow pair lacks {p}")
-        rgb = exr.read_png(lp)
-        rgb_r = exr.read_png(rp)
+        rgb = decode_png(lp)
+        rgb_r = decode_png(rp)
         left = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY) if rgb.ndim == 3 else rgb
         right = cv2.cvtColor(rgb_r, cv2.COLOR_RGB2GRAY) if rgb_r.ndim == 3 else rgb_r
-        disp = np.abs(exr.read_pfm(dp))
+        disp = np.abs(decode_pfm(dp))
         if self.raw_dir is not None:
             rawp = self._disp_path(lp, self.raw_dir)
             if not rawp.is_file():
                 raise DataError(f"{lp}: raw disparity {rawp} is missing (--data ...:raw_dir)")
-            raw = exr.read_pfm(rawp)
+            raw = decode_pfm(rawp)
         else:
             raw = sgbm_disparity(left, right, num_disp=int(self.max_disp))
         disp = _clean(disp)

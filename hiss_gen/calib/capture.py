@@ -194,7 +194,7 @@ def write_capture(folder, stem: str, ir_l: np.ndarray, ir_r: np.ndarray, depth_m
     import json
 
     from hiss_gen.calib.realsense import write_depth_png
-    from hiss_gen.dataset.codecs import write_png
+    from hiss_gen.format.codecs import write_png
     from hiss_gen.io import atomic_write_text
 
     folder = Path(folder)

@@ -42,7 +42,7 @@ def compare_all(sim: dict, real: dict, tol: float = 0.2) -> dict:
 def _dataset_frames(root: Path, max_frames: int):
     """(ir_l, raw_disp) of up to ``max_frames`` frames of a folder dataset or its shards."""
     from hiss_gen.dataset.reader import find_frames, read_frame
-    from hiss_gen.dataset.shards import iter_shard_samples, list_shards
+    from hiss_gen.format.shards import iter_shard_samples, list_shards
 
     prefixes = find_frames(root)
     out = []

@@ -318,11 +318,11 @@ def read_depth(path, depth_scale: float = DEFAULT_DEPTH_SCALE, what: str = "--ra
     """
     p = Path(path)
     if p.suffix.lower() == ".exr":
-        from hiss_gen.dataset.codecs import read_exr
+        from hiss_gen.format.codecs import decode_exr
 
         if not p.is_file():
             raise ConfigError(f"{what}: {p} does not exist")
-        z = read_exr(p)
+        z = decode_exr(p)
     elif p.suffix.lower() == ".npy":
         z = np.load(p, allow_pickle=False)
     else:
@@ -343,16 +343,16 @@ def read_depth(path, depth_scale: float = DEFAULT_DEPTH_SCALE, what: str = "--ra
 
 def read_disparity(path, what: str = "--raw-disp") -> np.ndarray:
     """Raw disparity (px, 0 = hole) from EXR / PFM / ``.npy`` -> (H, W) float32."""
-    from hiss_gen.dataset.codecs import read_exr, read_pfm
+    from hiss_gen.format.codecs import decode_exr, decode_pfm
 
     p = Path(path)
     if not p.is_file():
         raise ConfigError(f"{what}: {p} does not exist")
     suf = p.suffix.lower()
     if suf == ".exr":
-        d = read_exr(p)
+        d = decode_exr(p)
     elif suf == ".pfm":
-        d = read_pfm(p)
+        d = decode_pfm(p)
     elif suf == ".npy":
         d = np.load(p, allow_pickle=False)
     else:
@@ -364,7 +364,7 @@ def read_disparity(path, what: str = "--raw-disp") -> np.ndarray:
 def write_depth_png(path, depth_m: np.ndarray, depth_scale: float = DEFAULT_DEPTH_SCALE) -> None:
     """(H, W) metres -> 16-bit PNG in ``depth_scale`` units (RealSense mm), 0 = no depth; values
     beyond 65535 units are written as 0 (out of range). Atomic."""
-    from hiss_gen.dataset.codecs import write_png
+    from hiss_gen.format.codecs import write_png
 
     q = np.rint(np.asarray(depth_m, np.float64) / depth_scale)
     q = np.where(np.isfinite(q) & (q > 0) & (q <= 65535), q, 0).astype(np.uint16)

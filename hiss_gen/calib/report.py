@@ -12,7 +12,7 @@ import html
 
 import numpy as np
 
-from hiss_gen.dataset.codecs import encode_png
+from hiss_gen.format.codecs import encode_png
 from hiss_gen.io import atomic_write_text
 from hiss_gen.sensor.ir_stats import STAT_KEYS, STAT_LABELS, dot_stats, pool
 

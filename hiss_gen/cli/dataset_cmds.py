@@ -129,7 +129,7 @@ def dataset_info(root) -> dict:
     """What a dataset holds: config, counts, camera, sizes (from the manifest, else a scan)."""
     from hiss_gen.dataset import manifest as mf
     from hiss_gen.dataset.reader import find_frames
-    from hiss_gen.dataset.shards import iter_shard, list_shards
+    from hiss_gen.format.shards import iter_shard, list_shards
 
     root = Path(root)
     if not root.is_dir():

@@ -11,8 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hiss_gen.dataset.codecs import write_exr, write_png
-from hiss_gen.dataset.schema import FOLDER_FILES
+from hiss_gen.format.codecs import write_exr, write_png
+from hiss_gen.format.schema import FOLDER_FILES, MASK_JSON_FILE, META_FILE
 from hiss_gen.io import atomic_write_text
 
 
@@ -22,11 +22,11 @@ def frame_prefix(out: Path, split: str, scene_id: str, surface: str, frame: int)
 
 
 def meta_path(prefix: Path) -> Path:
-    return prefix.parent / f"{prefix.name}_meta.json"
+    return prefix.parent / f"{prefix.name}_{META_FILE}"
 
 
 #: files every rendered frame has besides ``_meta.json`` (a frame missing one is re-rendered)
-RENDERED_FILES = tuple(FOLDER_FILES.values()) + ("mask.json",)
+RENDERED_FILES = tuple(FOLDER_FILES.values()) + (MASK_JSON_FILE,)
 
 
 def is_complete(prefix: Path, config_hash: str) -> bool:
@@ -51,7 +51,7 @@ def normal_to_png(normal: np.ndarray) -> np.ndarray:
 
 
 def write_frame(prefix: Path, frame: dict[str, np.ndarray], meta: dict) -> list[Path]:
-    """Write one frame's arrays (keys of :mod:`hiss_gen.dataset.schema`) and its metadata.
+    """Write one frame's arrays (keys of :mod:`hiss_gen.format.schema`) and its metadata.
 
     Returns the written paths, meta last."""
     prefix = Path(prefix)
@@ -71,7 +71,7 @@ def write_frame(prefix: Path, frame: dict[str, np.ndarray], meta: dict) -> list[
     if "normal" in frame:
         write_png(path("normal_png"), normal_to_png(frame["normal"]))
         written.append(path("normal_png"))
-    mask_json = prefix.parent / f"{prefix.name}_mask.json"
+    mask_json = prefix.parent / f"{prefix.name}_{MASK_JSON_FILE}"
     atomic_write_text(mask_json, json.dumps(meta.get("objects", {}), indent=1, sort_keys=True) + "\n")
     written.append(mask_json)
     mp = meta_path(prefix)

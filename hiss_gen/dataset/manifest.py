@@ -33,13 +33,18 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
+
+from hiss_gen.dataset.reader import find_frames, read_frame
 from hiss_gen.errors import HissError
+from hiss_gen.format.schema import CLASS_CODES, OBJECT_CLASSES
+from hiss_gen.format.shards import sample_key, sha256_file
 from hiss_gen.io import atomic_write_text
 
 FORMAT = "hiss-gen-dataset"
 FORMAT_VERSION = 1
 MANIFEST = "manifest.json"
-CLASSES = ("background", "S", "T", "D")
+CLASSES = tuple(CLASS_CODES)  # class names in code order: background, S, T, D
 
 
 class ManifestError(HissError):
@@ -170,15 +175,13 @@ def check_compatible(m: Manifest, config: dict, config_hash: str, path) -> None:
 
 def class_pixels(cls_map) -> dict[str, int]:
     """(H, W) uint8 class codes -> pixel count per class name."""
-    import numpy as np
-
     n = np.bincount(np.asarray(cls_map).ravel(), minlength=4)
     return {c: int(n[i]) for i, c in enumerate(CLASSES)}
 
 
 def objects_per_class(objects: dict) -> dict[str, int]:
     """meta ``objects`` map -> number of instances per class."""
-    out = {"S": 0, "T": 0, "D": 0}
+    out = dict.fromkeys(OBJECT_CLASSES, 0)
     for o in objects.values():
         out[o["cls"]] = out.get(o["cls"], 0) + 1
     return out
@@ -186,8 +189,6 @@ def objects_per_class(objects: dict) -> dict[str, int]:
 
 def frame_files(root, prefix) -> dict[str, str]:
     """relative path -> sha256 of a folder-layout frame's files (temp files excluded)."""
-    from hiss_gen.dataset.shards import sha256_file
-
     root, prefix = Path(root), Path(prefix)
     return {p.relative_to(root).as_posix(): sha256_file(p)
             for p in sorted(prefix.parent.glob(f"{prefix.name}_*")) if ".tmp" not in p.name and p.is_file()}
@@ -196,11 +197,7 @@ def frame_files(root, prefix) -> dict[str, str]:
 def frame_record(root, prefix, meta: dict, cls_map=None) -> dict:
     """The manifest record of one written folder-layout frame. ``cls_map`` (H, W) uint8 class
     codes if at hand; otherwise read from the mask files."""
-    from hiss_gen.dataset.shards import sample_key
-
     if cls_map is None:
-        from hiss_gen.dataset.reader import read_frame
-
         frame, _ = read_frame(prefix, keys=("instance",))
         cls_map = frame.get("cls")
     rec = {"view": int(meta["view"]), "seed": meta.get("seed"), "status": "done",
@@ -213,8 +210,6 @@ def frame_record(root, prefix, meta: dict, cls_map=None) -> dict:
 def from_folder(folder_root) -> Manifest:
     """A manifest rebuilt from a folder layout's ``*_meta.json`` files (for ``pack`` of folders
     that were not rendered by ``hiss-gen render``, or whose manifest was lost)."""
-    from hiss_gen.dataset.reader import find_frames
-
     root = Path(folder_root)
     scenes: dict[tuple, dict] = {}
     config = config_hash = None

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hiss_gen.dataset.codecs import read_exr, read_png
-from hiss_gen.dataset.schema import CLASS_CODES, FOLDER_FILES
+from hiss_gen.format.codecs import decode_file
+from hiss_gen.format.schema import FOLDER_FILES, class_map
 
 
 def find_frames(root) -> list[Path]:
@@ -28,21 +28,11 @@ def read_frame(prefix, keys=None) -> tuple[dict[str, np.ndarray], dict]:
         if keys is not None and key not in keys:
             continue
         p = prefix.parent / f"{prefix.name}_{suffix}"
-        if not p.is_file():
-            continue
-        frame[key] = read_exr(p) if suffix.endswith(".exr") else read_png(p)
+        if p.is_file():
+            frame[key] = decode_file(p, str(p))
     if "instance" in frame:
         frame["cls"] = class_map(frame["instance"], meta.get("objects", {}))
     return frame, meta
-
-
-def class_map(instance: np.ndarray, objects: dict) -> np.ndarray:
-    """(H, W) uint16 instance ids + {id: {cls}} -> (H, W) uint8 class codes (0 background)."""
-    lut = np.zeros(int(instance.max(initial=0)) + 1, np.uint8)
-    for k, v in objects.items():
-        if int(k) < len(lut):
-            lut[int(k)] = CLASS_CODES[v["cls"]]
-    return lut[instance]
 
 
 def iter_frames(root, keys=None) -> Iterator[tuple[Path, dict[str, np.ndarray], dict]]:

@@ -15,22 +15,24 @@ from pathlib import Path
 
 import numpy as np
 
+from hiss_gen.dataset.folder import frame_prefix, is_complete, write_frame
+from hiss_gen.dataset.manifest import frame_record, objects_per_class
+from hiss_gen.format.meta import frame_meta, object_meta
+from hiss_gen.format.schema import OBJECT_CLASS_CODES, OBJECT_CLASSES
+from hiss_gen.sensor import get_rig, rig_poses
+from hiss_gen.sensor.synthetic import synthetic_pair
 from hiss_gen.spec import StereoRig
-
-_CLASS_OF_KIND = {"S": 1, "T": 2, "D": 3}
 # raw-depth hole probability per class code (background, S, T, D): a real sensor fails on glass
 _HOLE_P = np.array([0.03, 0.45, 0.7, 0.03])
 
 
 def synthetic_frame(rig: StereoRig, rng: np.random.Generator, obj_cls: str = "T") -> dict[str, np.ndarray]:
-    """One frame at the rig's IR resolution with the arrays of :mod:`hiss_gen.dataset.schema`.
+    """One frame at the rig's IR resolution with the arrays of :mod:`hiss_gen.format.schema`.
 
     Background plane 0.7-1.1 m, object (instance id 1, class ``obj_cls``) at 0.35-0.5 m.
     depth (H, W) float32 m, disp = fx*b/depth px, ir_l/ir_r uint8, raw maps with class-dependent
     holes and 0.1 px (at 640 px wide, scaled with the width) of disparity noise, instance uint16, cls uint8, normal (0, 0, -1), color/color_ir/rgb_gt uint8 RGB (color_ir = color: made from
     the left IR, it is registered by construction), color_ir_mask uint8 255 where there is depth."""
-    from hiss_gen.sensor.synthetic import synthetic_pair
-
     w, h = rig.ir.width, rig.ir.height
     fxb = rig.fxb
     z0 = rng.uniform(0.7, 1.1)
@@ -48,7 +50,7 @@ def synthetic_frame(rig: StereoRig, rng: np.random.Generator, obj_cls: str = "T"
     instance = np.zeros((h, w), np.uint16)
     instance[v0:v1, u0:u1] = 1
     cls = np.zeros((h, w), np.uint8)
-    cls[v0:v1, u0:u1] = _CLASS_OF_KIND[obj_cls]
+    cls[v0:v1, u0:u1] = OBJECT_CLASS_CODES[obj_cls]
     hole = rng.random((h, w)) < _HOLE_P[cls]
     # matcher noise 0.1 px at 640 px wide, the same angle at any size (at 64x36 a fixed 0.1 px
     # would be ~4 % of the depth, failing every diffuse pixel by the 2 % measure of validate)
@@ -73,25 +75,14 @@ def synthetic_frame(rig: StereoRig, rng: np.random.Generator, obj_cls: str = "T"
 
 def synthetic_meta(rig: StereoRig, *, scene_id: str, view: int, split: str, seed: int, scene_index: int,
                    scene_seed: int, obj_cls: str, config_hash: str) -> dict:
-    """meta.json of a synthetic frame (same keys as a rendered one, see DATASET_FORMAT.md)."""
-    import hiss_gen
-    from hiss_gen.sensor import rig_poses
-
-    poses = rig_poses(rig, np.eye(4))
-    return {
-        "scene_id": scene_id, "view": view, "split": split, "seed": seed, "scene_seed": scene_seed,
-        "scene_index": scene_index, "recipe": "synthetic", "surface": "plane",
-        "camera": {"name": rig.name, "width": rig.ir.width, "height": rig.ir.height, "fx": rig.ir.fx,
-                   "fy": rig.ir.fy, "cx": rig.ir.cx, "cy": rig.ir.cy, "baseline": rig.baseline,
-                   "min_depth": rig.min_depth, "max_depth": rig.max_depth,
-                   "color": rig.color.model_dump(), "color_x": rig.color_x, "projector_x": rig.projector.x,
-                   "projector_pattern": rig.projector.pattern},
-        "poses": {k: v.tolist() for k, v in poses.items()},
-        "objects": {"1": {"name": f"box_{obj_cls}", "family": "box", "material": f"synthetic_{obj_cls}",
-                          "cls": obj_cls}},
-        "renderer": {"name": "synthetic", "version": "1", "variant": "numpy", "spp_rgb": 1, "spp_ir": 1},
-        "config_hash": config_hash, "hiss_gen_version": hiss_gen.__version__,
-    }
+    """meta.json of a synthetic frame (:func:`hiss_gen.format.meta.frame_meta`, the keys of a
+    rendered one): the rig at the world origin, one box of class ``obj_cls``."""
+    return frame_meta(
+        rig, rig_poses(rig, np.eye(4)), scene_id=scene_id, view=view, split=split, seed=seed,
+        scene_seed=scene_seed, scene_index=scene_index, recipe="synthetic", surface="plane",
+        objects={"1": object_meta(f"box_{obj_cls}", "box", f"synthetic_{obj_cls}", obj_cls)},
+        renderer={"name": "synthetic", "version": "1", "variant": "numpy", "spp_rgb": 1, "spp_ir": 1},
+        config_hash=config_hash)
 
 
 def synthetic_scene_job(job: dict) -> dict:
@@ -101,15 +92,12 @@ def synthetic_scene_job(job: dict) -> dict:
 
     ``job`` keys: index, seed (scene), split, views, base_seed, out, config_hash, and optional
     camera ("d415"), resolution ([w, h], default [64, 36]), scene_id."""
-    from hiss_gen.dataset.folder import frame_prefix, is_complete, write_frame
-    from hiss_gen.dataset.manifest import frame_record, objects_per_class
     from hiss_gen.run.seeds import frame_seed, view_rng
-    from hiss_gen.sensor import get_rig
 
     rig = get_rig(job.get("camera", "d415"), resolution=tuple(job.get("resolution", (64, 36))))
     idx, base = int(job["index"]), int(job["base_seed"])
     scene_id = job.get("scene_id") or f"synthetic_{idx:06d}"
-    obj_cls = "STD"[idx % 3]
+    obj_cls = OBJECT_CLASSES[idx % 3]
     out = Path(job["out"])
     frames = []
     meta = None

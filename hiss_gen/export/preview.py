@@ -80,6 +80,6 @@ def render_preview(scene: Scene, size: int = 480) -> np.ndarray:
 
 def write_preview(scene: Scene, path, size: int = 480) -> None:
     """Write the preview PNG atomically."""
-    from hiss_gen.dataset.codecs import write_png
+    from hiss_gen.format.codecs import write_png
 
     write_png(path, render_preview(scene, size))

@@ -10,9 +10,9 @@ from functools import lru_cache
 
 import numpy as np
 
+from hiss_gen.format.schema import OBJECT_CLASS_CODES as CLASS_CODES  # S, T, D -> 1, 2, 3
 from hiss_gen.spec import Material, Scene
 
-CLASS_CODES: dict[str, int] = {"S": 1, "T": 2, "D": 3}
 #: Approximate normal-incidence reflectance of Mitsuba's named conductors, linear sRGB (for
 #: the diffuse ground-truth rgb) and in the near-IR around 850 nm (for the IR pass, which uses
 #: a grey mirror: named metals are nearly colourless there). Others: grey 0.7 / 0.8.

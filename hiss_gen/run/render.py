@@ -312,52 +312,31 @@ def plan_jobs(cfg: RenderJobConfig) -> list[SceneJob]:
 
 
 def build_meta(scene, view, rig, job: SceneJob, cfg: RenderJobConfig, renderer, extra: dict) -> dict:
-    """The per-frame metadata dict (see DATASET_FORMAT.md)."""
-    import hiss_gen
+    """The per-frame metadata dict (:func:`hiss_gen.format.meta.frame_meta`, DATASET_FORMAT.md)."""
+    from hiss_gen.format.meta import frame_meta, objects_meta
     from hiss_gen.run.seeds import frame_seed
     from hiss_gen.sensor import rig_poses, sgbm_params
 
-    poses = rig_poses(rig, np.asarray(view.cam_to_world))
-    objects = {
-        str(o.id): {"name": o.name, "family": o.family, "material": o.material.preset, "cls": o.material.cls}
-        for o in scene.objects
+    renderer_meta = {
+        "name": renderer.name, "version": renderer.version, "variant": renderer.variant,
+        "spp_rgb": cfg.spp_rgb, "spp_ir": cfg.spp_ir,
+        "ir_integrator": getattr(renderer, "last_ir_integrator", None) or cfg.ir_integrator,
+        "denoise": cfg.denoise,
     }
-    return {
-        "scene_id": scene.scene_id,
-        "view": view.index,
-        "split": job.split,
-        "seed": frame_seed(cfg.seed, job.index, view.index),
-        "scene_seed": job.seed,
-        "scene_index": job.index,
-        "recipe": scene.recipe,
-        "surface": view.support,
-        "camera": {
-            "name": rig.name, "width": rig.ir.width, "height": rig.ir.height,
-            "fx": rig.ir.fx, "fy": rig.ir.fy, "cx": rig.ir.cx, "cy": rig.ir.cy,
-            "baseline": rig.baseline, "min_depth": rig.min_depth, "max_depth": rig.max_depth,
-            "color": rig.color.model_dump(), "color_x": rig.color_x, "projector_x": rig.projector.x,
-            "projector_pattern": rig.projector.pattern,
-        },
-        "poses": {k: np.asarray(v).tolist() for k, v in poses.items()},
-        "objects": objects,
-        "renderer": {
-            "name": renderer.name, "version": renderer.version, "variant": renderer.variant,
-            "spp_rgb": cfg.spp_rgb, "spp_ir": cfg.spp_ir,
-            "ir_integrator": getattr(renderer, "last_ir_integrator", None) or cfg.ir_integrator,
-            "denoise": cfg.denoise,
-        },
-        "sgbm": sgbm_params(rig),
-        "view_distribution": (scene.view_distribution.model_dump(mode="json")
-                              if scene.view_distribution is not None else None),
-        "config_hash": cfg.frame_hash(),
-        "hiss_gen_version": hiss_gen.__version__,
+    return frame_meta(
+        rig, rig_poses(rig, np.asarray(view.cam_to_world)), scene_id=scene.scene_id, view=view.index,
+        split=job.split, seed=frame_seed(cfg.seed, job.index, view.index), scene_seed=job.seed,
+        scene_index=job.index, recipe=scene.recipe, surface=view.support, objects=objects_meta(scene.objects),
+        renderer=renderer_meta, config_hash=cfg.frame_hash(), sgbm=sgbm_params(rig),
+        view_distribution=(scene.view_distribution.model_dump(mode="json")
+                           if scene.view_distribution is not None else None),
         **extra,
-    }
+    )
 
 
 def render_view(scene, view, rig, renderer, settings, rng, timings: dict) -> dict[str, np.ndarray]:
     """Render all passes of one view and run the sensor model. Returns the frame arrays
-    (keys of :mod:`hiss_gen.dataset.schema`); adds wall seconds per stage to ``timings``."""
+    (keys of :mod:`hiss_gen.format.schema`); adds wall seconds per stage to ``timings``."""
     from hiss_gen.sensor import raw_depth, register_rig_color
 
     frame: dict[str, np.ndarray] = {}

@@ -86,7 +86,7 @@ def test_realism_compares_dataset_with_captures(hidden_captures, tmp_path):
     caps = load_captures([hidden_captures])
     ds = tmp_path / "ds" / "train" / "scene0" / "table"
     ds.mkdir(parents=True)
-    from hiss_gen.dataset.codecs import write_exr, write_png
+    from hiss_gen.format.codecs import write_exr, write_png
 
     for i, c in enumerate(caps):
         write_png(ds / f"{i:04d}_ir_l.png", c.ir_l)

@@ -7,7 +7,7 @@ import numpy as np
 import OpenEXR
 import pytest
 
-from hiss_gen.dataset.codecs import CodecError, decode_exr, encode_exr, read_exr, read_png, write_exr, write_png
+from hiss_gen.format.codecs import CodecError, decode_exr, decode_png, encode_exr, write_exr, write_png
 
 
 def test_exr_single_channel_is_Y_and_exact(tmp_path):
@@ -16,7 +16,7 @@ def test_exr_single_channel_is_Y_and_exact(tmp_path):
     with OpenEXR.File(str(tmp_path / "d.exr")) as f:
         assert list(f.channels()) == ["Y"]
         assert f.channels()["Y"].pixels.dtype == np.float32
-    np.testing.assert_array_equal(read_exr(tmp_path / "d.exr"), a)
+    np.testing.assert_array_equal(decode_exr(tmp_path / "d.exr"), a)
 
 
 def test_exr_rgb_channels(tmp_path):
@@ -24,7 +24,7 @@ def test_exr_rgb_channels(tmp_path):
     write_exr(tmp_path / "n.exr", a)
     with OpenEXR.File(str(tmp_path / "n.exr")) as f:
         assert sorted(f.header()["channels"][i].name for i in range(3)) == ["B", "G", "R"]
-    np.testing.assert_array_equal(read_exr(tmp_path / "n.exr"), a)
+    np.testing.assert_array_equal(decode_exr(tmp_path / "n.exr"), a)
 
 
 def test_exr_bytes_stable():
@@ -39,11 +39,11 @@ def test_truncated_files_raise_named_errors(tmp_path):
     data = (tmp_path / "d.exr").read_bytes()
     (tmp_path / "t.exr").write_bytes(data[: len(data) // 2])
     with pytest.raises(CodecError, match="t.exr"):
-        read_exr(tmp_path / "t.exr")
+        decode_exr(tmp_path / "t.exr")
     write_png(tmp_path / "i.png", np.zeros((24, 32), np.uint8))
     (tmp_path / "t.png").write_bytes((tmp_path / "i.png").read_bytes()[:20])
     with pytest.raises(CodecError, match="t.png"):
-        read_png(tmp_path / "t.png")
+        decode_png(tmp_path / "t.png")
 
 
 def test_png_roundtrip_rgb_and_uint16(tmp_path):
@@ -52,8 +52,8 @@ def test_png_roundtrip_rgb_and_uint16(tmp_path):
     ids = rng.integers(0, 60000, (24, 32), dtype=np.uint16)
     write_png(tmp_path / "c.png", rgb)
     write_png(tmp_path / "m.png", ids)
-    np.testing.assert_array_equal(read_png(tmp_path / "c.png"), rgb)
-    out = read_png(tmp_path / "m.png")
+    np.testing.assert_array_equal(decode_png(tmp_path / "c.png"), rgb)
+    out = decode_png(tmp_path / "m.png")
     assert out.dtype == np.uint16
     np.testing.assert_array_equal(out, ids)
     assert not list(tmp_path.glob("*.tmp*"))

@@ -10,19 +10,14 @@ import numpy as np
 import pytest
 
 from hiss_gen.dataset.reader import find_frames, read_frame
-from hiss_gen.dataset.shards import (
-    COMMIT_FILE,
-    NEW_DIR,
+from hiss_gen.dataset.shards import COMMIT_FILE, NEW_DIR, commit_shards, folder_samples, pack, recover_shards
+from hiss_gen.format.shards import (
     ShardError,
     ShardWriter,
-    commit_shards,
-    folder_samples,
     iter_shard,
     iter_shard_samples,
     list_shards,
-    pack,
     parse_key,
-    recover_shards,
     sample_key,
 )
 

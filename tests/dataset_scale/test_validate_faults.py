@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hiss_gen.dataset.codecs import encode_png, read_exr, read_png, write_exr, write_png
+from hiss_gen.format.codecs import decode_exr, decode_png, encode_png, write_exr, write_png
 from hiss_gen.dataset.validate import ValidateOptions, validate
 
 # synthetic backgrounds are diffuse, so the photometric check may use them
@@ -80,7 +80,7 @@ def _inject(root: Path, fault: str) -> tuple[str, str]:
         _truncate(f("depth.exr"), 0.6)
         return "decode", f"{rel}_depth.exr"
     if fault == "nan_depth":
-        d = read_exr(f("depth.exr"))
+        d = decode_exr(f("depth.exr"))
         d[3:5, 7:9] = np.nan
         write_exr(f("depth.exr"), d)
         return "nonfinite", f"{rel}_depth.exr"
@@ -91,7 +91,7 @@ def _inject(root: Path, fault: str) -> tuple[str, str]:
         f("rawDisp.exr").unlink()
         return "missing_file", f"{rel}_rawDisp.exr"
     if fault == "checksum":  # same pixels, other PNG bytes: only the checksum can tell
-        img = read_png(f("color.png"))
+        img = decode_png(f("color.png"))
         import cv2
 
         ok, buf = cv2.imencode(".png", img[..., ::-1], [cv2.IMWRITE_PNG_COMPRESSION, 9])
@@ -105,11 +105,11 @@ def _inject(root: Path, fault: str) -> tuple[str, str]:
         _edit_meta(root, rel, lambda m: m["camera"].update(width=640, height=360))
         return "intrinsics", f"{rel}_meta.json"
     if fault == "disparity":
-        d = read_exr(f("disp.exr"))
+        d = decode_exr(f("disp.exr"))
         write_exr(f("disp.exr"), d * 1.05)
         return "disparity", f"{rel}_disp.exr"
     if fault == "mask_id":
-        m = read_png(f("mask.png"))
+        m = decode_png(f("mask.png"))
         m[0:3, 0:3] = 7
         write_png(f("mask.png"), m)
         return "mask_id", f"{rel}_mask.png"
@@ -124,7 +124,7 @@ def _inject(root: Path, fault: str) -> tuple[str, str]:
         return "split_overlap", scene_dir.name
     if fault == "photometric":  # right IR of another view: geometry no longer consistent
         other = sorted((root / "train").rglob("*_ir_r.png"))[-1]
-        arr = read_png(other)
+        arr = decode_png(other)
         write_png(f("ir_r.png"), np.roll(arr, 5, axis=1))
         return "photometric", f"{rel}_ir_r.png"
     if fault == "photometric_swapped":  # left and right IR exchanged
@@ -183,8 +183,8 @@ def test_shard_faults(dataset_copy):
 
 def test_shard_sample_faults(dataset_copy):
     """Rewrite one shard with a NaN depth and a wrong-size IR in its first sample."""
-    from hiss_gen.dataset.codecs import decode_exr, encode_exr
-    from hiss_gen.dataset.shards import ShardWriter, iter_shard
+    from hiss_gen.format.codecs import decode_exr, encode_exr
+    from hiss_gen.format.shards import ShardWriter, iter_shard
 
     root = dataset_copy
     sh = _shard(root)
@@ -208,7 +208,7 @@ def test_shard_sample_faults(dataset_copy):
 
 def test_shard_scene_in_two_splits(dataset_copy):
     """A train scene's sample also written into a val shard: split_overlap names the scene."""
-    from hiss_gen.dataset.shards import ShardWriter, iter_shard, parse_key
+    from hiss_gen.format.shards import ShardWriter, iter_shard, parse_key
 
     root = dataset_copy
     key, members = next(iter_shard(_shard(root, "train")))
@@ -249,7 +249,7 @@ def test_registered_colour_faults(dataset_copy):
     [registration] problems of the file they are in."""
     rel = _frame(dataset_copy)
     mask_p, col_p = dataset_copy / f"{rel}_color_ir_mask.png", dataset_copy / f"{rel}_color_ir.png"
-    mask, col = read_png(mask_p), read_png(col_p)
+    mask, col = decode_png(mask_p), decode_png(col_p)
     assert set(np.unique(mask)) <= {0, 255} and mask.shape == col.shape[:2] and (mask == 255).mean() > 0.9
     mask[0, :3] = 7
     mask[1, :2] = 0

@@ -62,21 +62,21 @@ def test_file_set_and_meta(dataset):
 def test_registered_colour_is_written(dataset):
     """_color_ir.png / _color_ir_mask.png: the colour image warped into the left IR camera with
     the frame's own GT depth and rig (d415: colour camera 15 mm to the left)."""
-    from hiss_gen.dataset.codecs import read_exr, read_png
+    from hiss_gen.format.codecs import decode_exr, decode_png
     from hiss_gen.sensor import get_rig, register_rig_color
 
     rig = get_rig("d415", resolution=(64, 36))
     for m in sorted(dataset.rglob("*_meta.json")):
         prefix = str(m)[: -len("meta.json")]
-        reg, mask = read_png(prefix + "color_ir.png"), read_png(prefix + "color_ir_mask.png")
+        reg, mask = decode_png(prefix + "color_ir.png"), decode_png(prefix + "color_ir_mask.png")
         assert reg.shape == (36, 64, 3) and mask.shape == (36, 64) and mask.dtype == np.uint8
-        want, want_mask = register_rig_color(read_png(prefix + "color.png"), read_exr(prefix + "depth.exr"), rig)
+        want, want_mask = register_rig_color(decode_png(prefix + "color.png"), decode_exr(prefix + "depth.exr"), rig)
         assert np.array_equal(reg, want) and np.array_equal(mask, want_mask)
         assert 0.5 < (mask > 0).mean() < 1.0  # the colour camera's narrower view clips the border
 
 
 def test_exr_channels_and_disparity(dataset):
-    from hiss_gen.dataset.codecs import read_exr
+    from hiss_gen.format.codecs import decode_exr
 
     meta_p = sorted(dataset.rglob("*_meta.json"))[0]
     meta = json.loads(meta_p.read_text())
@@ -84,7 +84,7 @@ def test_exr_channels_and_disparity(dataset):
     for suf in ("depth.exr", "disp.exr", "simDepthImage.exr", "rawDisp.exr"):
         with OpenEXR.File(prefix + suf) as f:
             assert list(f.channels()) == ["Y"], suf
-    depth, disp = read_exr(prefix + "depth.exr"), read_exr(prefix + "disp.exr")
+    depth, disp = decode_exr(prefix + "depth.exr"), decode_exr(prefix + "disp.exr")
     cam = meta["camera"]
     ok = depth > 0
     assert ok.mean() > 0.9

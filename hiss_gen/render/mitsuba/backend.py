@@ -1,5 +1,5 @@
 """The Mitsuba 3 renderer: compile (``compile.py``), load, render, and turn the film into the
-frame arrays documented in :mod:`hiss_gen.dataset.schema`.
+frame arrays documented in :mod:`hiss_gen.format.schema`.
 
 Reading order of :meth:`MitsubaRenderer.render`: variant + threads -> this frame's lighting
 (from ``settings.seed``, so separate calls for the passes of one frame agree) -> per pass:

@@ -1,0 +1,64 @@
+"""Tolerances and resources of a validation run (:class:`ValidateOptions`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass
+class ValidateOptions:
+    """Tolerances and resources of a validation run."""
+
+    workers: int | None = None
+    """worker processes (None: all cores; 1: in this process)"""
+    disp_rtol: float = 1e-4
+    """relative tolerance of disp == fx*b/depth (float32 EXR round-off is ~1e-7)"""
+    disp_atol: float = 1e-4
+    """absolute tolerance in px of the disparity checks"""
+    max_gt_depth: float = 50.0
+    """GT depth beyond this (m) is implausible for indoor scenes"""
+    principal_tol: float = 0.25
+    """|cx - (W-1)/2| must be below this fraction of W (same for cy, H)"""
+    normal_tol: float = 0.05
+    """| |n| - 1 | tolerance on surface pixels"""
+    photometric_tol: float = 0.02
+    """fail when the left IR correlates this much better with the right IR warped by -d, 0 or 2d
+    (swapped images, no or doubled baseline) than by the GT disparity d (both blurred 1 px)"""
+    photometric_min_ncc: float = 0.5
+    """... or, for clean images (below), when the correlation at d is below this"""
+    photometric_clean: float = 0.9
+    """images whose noise allows a correlation of at least this count as clean"""
+    photometric_min_std: float = 2.0
+    """the check is skipped when the left image has less structure than this (grey levels)"""
+    photometric_background: bool | None = None
+    """also compare room/furniture pixels (class 0; D objects are always compared). None: when
+    the image is at least ``photometric_background_min_width`` wide. Below that the dot pattern
+    is sub-pixel and render noise and glossy furniture highlights dominate (measured: 64x36
+    renders at 2 spp give false alarms, 320x180 at 8 spp peak sharply at the GT disparity)"""
+    photometric_background_min_width: int = 160
+    photometric_min_disp: float = 3.0
+    """only pixels with a GT disparity of at least this (px) are compared (tiny images have too
+    little: their frames are skipped, counted in the statistics)"""
+    photometric_min_pixels: int = 64
+    """fewer eligible pixels than this: the photometric check is skipped"""
+    photometric: bool = True
+    failure_rel: float = 0.02
+    """raw depth off the GT by more than this fraction of it is a failure (as is a hole)"""
+    failure_ratio: float = 2.0
+    """[hole_rate] warns unless the T and the S failure rates are each at least this many times
+    the diffuse (D) one ..."""
+    failure_margin: float = 0.02
+    """... and at least this much above it (absolute)"""
+    failure_min_pixels: int = 1000
+    """classes with fewer judged pixels than this over the dataset are not compared"""
+    strict: bool = False
+    """an incomplete dataset or one without manifest.json fails (``STRICT_KINDS`` are errors)"""
+    thumbnails: int = 8
+    """frames in the contact sheet (evenly spread over the dataset)"""
+    thumb_width: int = 112
+    """width in px of one contact-sheet cell"""
+    chunk: int = 16
+    """folder frames per worker task"""
+    min_frames_per_worker: int = 100
+    """fewer frames than this per reader process: use fewer processes (each costs ~1 s to start)"""
+
