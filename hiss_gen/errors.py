@@ -4,7 +4,13 @@ allowed values, and suggests the closest name. The CLI maps :class:`HissError` t
 from __future__ import annotations
 
 import difflib
+import re
+import types
+import typing
 from collections.abc import Iterable
+from typing import Annotated
+
+from pydantic import BaseModel, ValidationError
 
 
 class HissError(Exception):
@@ -34,3 +40,83 @@ def unknown_name(kind: str, name: str, allowed: Iterable[str], where: str = "") 
     return ConfigError(
         f"{loc}unknown {kind} {name!r}{closest(name, allowed)}; allowed: {', '.join(allowed)}"
     )
+
+
+# -- pydantic validation errors ---------------------------------------------------------------
+def format_validation(source, err: ValidationError, model: type[BaseModel], what: str) -> str:
+    """A pydantic ``ValidationError`` of ``model`` read from ``source`` as one message:
+    ``{source}: invalid {what}: field 'a.b[0]': {msg} (got {value})``, or with several errors a
+    head line and one indented line per field. An unknown field lists the allowed fields of its
+    section and the closest one; a missing one says so."""
+    lines = []
+    for e in err.errors():
+        loc = e["loc"]
+        where = _loc_str(loc)
+        msg = e["msg"].removeprefix("Value error, ")
+        m = re.match(r"^(\w+): (.*)$", msg, flags=re.S)
+        if not where and m:  # a whole-model check that names its field first ("cls: ...")
+            where, msg = m.group(1), m.group(2)
+        if e["type"] == "extra_forbidden":
+            allowed = _fields_at(model, loc[:-1])
+            msg = f"unknown field{closest(str(loc[-1]), allowed)}; allowed: {', '.join(allowed)}"
+        elif e["type"] == "missing":
+            msg = "required field is missing"
+        elif e["type"] not in ("value_error", "assertion_error") and not isinstance(e.get("input"), dict):
+            msg += f" (got {_short(e.get('input'))})"
+        lines.append(f"field {where or '(top level)'!r}: {msg}")
+    if len(lines) == 1:
+        return f"{source}: invalid {what}: {lines[0]}"
+    return f"{source}: invalid {what} ({len(lines)} errors):\n  " + "\n  ".join(lines)
+
+
+def _short(v, n: int = 80) -> str:
+    s = repr(v)
+    return s if len(s) <= n else s[: n - 3] + "..."
+
+
+def _loc_str(loc) -> str:
+    """``("furniture", 0, "size")`` -> ``furniture[0].size``."""
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            out += ("." if out else "") + str(part)
+    return out
+
+
+def _unwrap(tp):
+    """The type inside ``Annotated[...]`` and ``X | None``."""
+    while True:
+        origin = typing.get_origin(tp)
+        if origin is Annotated:
+            tp = typing.get_args(tp)[0]
+        elif origin in (typing.Union, types.UnionType):
+            tp = [a for a in typing.get_args(tp) if a is not type(None)][0]
+        else:
+            return tp
+
+
+def _fields_at(model: type[BaseModel], loc) -> list[str]:
+    """Field names (sorted) of the model section at ``loc`` (for unknown-field errors)."""
+    tp = model
+    for part in loc:
+        tp = _unwrap(tp)
+        origin = typing.get_origin(tp)
+        if isinstance(tp, type) and issubclass(tp, BaseModel) and isinstance(part, str):
+            if part not in tp.model_fields:
+                return []
+            tp = tp.model_fields[part].annotation
+        elif origin is list:
+            tp = typing.get_args(tp)[0]
+        elif origin is tuple and isinstance(part, int):
+            args = typing.get_args(tp)
+            tp = args[0] if len(args) == 2 and args[1] is Ellipsis else args[part]
+        elif origin is dict:
+            tp = typing.get_args(tp)[1]
+        else:
+            return []
+    tp = _unwrap(tp)
+    if isinstance(tp, type) and issubclass(tp, BaseModel):
+        return sorted(tp.model_fields)
+    return []

@@ -10,6 +10,8 @@ from collections.abc import Callable
 from contextlib import contextmanager
 from pathlib import Path
 
+from hiss_gen.errors import ConfigError, HissError
+
 _UMASK = os.umask(0o022)
 os.umask(_UMASK)  # read once at import (os.umask can only be read by setting it)
 
@@ -57,8 +59,6 @@ def prepare_out(out, option: str = "--out") -> list[Path]:
     """Create folder ``out`` and prove it is writable, before any long work; otherwise raise a
     HissError naming the ``option`` and the folder. Returns the folders it created (outermost
     first), for :func:`remove_created`."""
-    from hiss_gen.errors import HissError
-
     out = Path(out)
     created = []
     p = out
@@ -104,8 +104,6 @@ def output_folder(out, option: str = "--out"):
 def check_out_file(path, option: str) -> Path:
     """Check, before any work, that file ``path`` can be written: not a folder, its folder exists
     or can be created and is writable. Creates nothing. Raises a HissError naming ``option``."""
-    from hiss_gen.errors import HissError
-
     path = Path(path)
     if path.is_dir():
         raise HissError(f"{option} {path}: is a folder; give a file name (e.g. {path / 'out'}{path.suffix})")
@@ -128,3 +126,20 @@ def _read_only_fs(p: Path) -> bool:
     os.close(fd)
     os.unlink(tmp)
     return False
+
+
+def read_yaml_mapping(path, what: str) -> dict:
+    """The mapping a YAML file holds (a recipe, a material preset, a rig file); ConfigError naming
+    the file when it is missing, not YAML, or not a mapping. ``what`` names the kind of file."""
+    import yaml
+
+    p = Path(path)
+    try:
+        data = yaml.safe_load(p.read_text())
+    except (FileNotFoundError, IsADirectoryError):
+        raise ConfigError(f"{p}: {what} file not found") from None
+    except yaml.YAMLError as e:
+        raise ConfigError(f"{p}: not valid YAML: {e}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{p}: a {what} must be a YAML mapping of fields, got {type(data).__name__}")
+    return data

@@ -13,10 +13,11 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-import yaml
 from pydantic import BaseModel, BeforeValidator, ConfigDict, ValidationError, model_validator
 
-from hiss_gen.errors import ConfigError, unknown_name
+from hiss_gen.errors import ConfigError, format_validation, unknown_name
+from hiss_gen.format.schema import OBJECT_CLASSES as CLASSES
+from hiss_gen.io import read_yaml_mapping
 from hiss_gen.spec import Material
 
 #: Conductor names Mitsuba 3's ``conductor``/``roughconductor`` accept (its ``data/ior`` tables),
@@ -33,7 +34,6 @@ MITSUBA_CONDUCTORS: tuple[str, ...] = (
 )  # fmt: skip
 
 BSDFS = ("diffuse", "plastic", "dielectric", "conductor")
-CLASSES = ("S", "T", "D")
 
 
 def materials_dir() -> Path:
@@ -226,53 +226,14 @@ class MaterialPreset(BaseModel):
 # Loading
 
 
-def _format_validation(path: Path, e: ValidationError) -> ConfigError:
-    import re
-
-    from hiss_gen.errors import closest
-
-    lines = []
-    for err in e.errors():
-        loc = ".".join(str(x) for x in err["loc"])
-        msg = err["msg"].removeprefix("Value error, ")
-        m = re.match(r"^(\w+): (.*)$", msg, flags=re.S)
-        if not loc and m:  # a whole-preset check that names its field first ("cls: ...")
-            loc, msg = m.group(1), m.group(2)
-        if err["type"] == "extra_forbidden":
-            allowed = _allowed_fields(err["loc"])
-            hint = closest(str(err["loc"][-1]), allowed)
-            msg = f"unknown field{hint}; allowed: {', '.join(allowed)}"
-        elif err["type"] == "missing":
-            msg = "required field is missing"
-        elif not err["type"].startswith("value_error") and not isinstance(err.get("input"), dict):
-            msg = f"{msg}, got {err.get('input')!r}"
-        lines.append(f"field {loc or '(top level)'!r}: {msg}")
-    return ConfigError(f"{path}: invalid material preset: " + "; ".join(lines))
-
-
-def _allowed_fields(loc) -> list[str]:
-    model = MaterialPreset
-    for part in loc[:-1]:
-        if part in ("albedo", "tint", "specular"):
-            model = ColorSpec
-        elif part == "texture":
-            model = TextureSpec
-    return sorted(model.model_fields)
-
-
 @functools.lru_cache(maxsize=256)
 def _load_file(path: str, mtime_ns: int) -> MaterialPreset:
     p = Path(path)
-    try:
-        data = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as e:
-        raise ConfigError(f"{p}: not valid YAML: {e}") from None
-    if not isinstance(data, dict):
-        raise ConfigError(f"{p}: a material preset must be a YAML mapping, got {type(data).__name__}")
+    data = read_yaml_mapping(p, "material preset")
     try:
         preset = MaterialPreset.model_validate(data)
     except ValidationError as e:
-        raise _format_validation(p, e) from None
+        raise ConfigError(format_validation(p, e, MaterialPreset, "material preset")) from None
     return preset
 
 

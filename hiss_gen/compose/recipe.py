@@ -14,11 +14,9 @@ values and the closest allowed name.
 from __future__ import annotations
 
 import re
-import typing
 from pathlib import Path
 from typing import Annotated, Any
 
-import yaml
 from pydantic import (
     AfterValidator,
     BaseModel,
@@ -31,7 +29,9 @@ from pydantic import (
     model_validator,
 )
 
-from hiss_gen.errors import ConfigError, closest, unknown_name
+from hiss_gen.errors import ConfigError, closest, format_validation, unknown_name
+from hiss_gen.format.schema import OBJECT_CLASSES as CLASSES
+from hiss_gen.io import read_yaml_mapping
 from hiss_gen.compose.sampling import FORBIDDEN_PATH_WORDS, path_safe
 from hiss_gen.spec.views import ViewChoice, ViewDistribution, resolve_views
 
@@ -47,7 +47,6 @@ PLACEMENTS: tuple[str, ...] = ("wall", "corner", "center", "any")
 #: Placement relative to an earlier furniture line (``near``).
 RELATIONS: tuple[str, ...] = ("front", "side", "above")
 
-CLASSES: tuple[str, ...] = ("S", "T", "D")
 
 _SLUG = re.compile(r"^[a-z0-9][a-z0-9_]*$")
 
@@ -511,12 +510,7 @@ def load_recipe(name_or_path: str | Path) -> Recipe:
             raise unknown_name("recipe", s, list_recipes(), where=str(SCENES_DIR))
     if not p.is_file():
         raise ConfigError(f"{p}: recipe file not found")
-    try:
-        data = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as e:
-        raise ConfigError(f"{p}: not valid YAML: {e}") from None
-    if not isinstance(data, dict):
-        raise ConfigError(f"{p}: a recipe must be a YAML mapping, got {type(data).__name__}")
+    data = read_yaml_mapping(p, "recipe")
     data.setdefault("name", p.stem)
     return recipe_from_dict(data, source=p)
 
@@ -530,81 +524,7 @@ def recipe_from_dict(data: dict, source: str | Path = "<dict>") -> Recipe:
     try:
         r = Recipe.model_validate(data)
     except ValidationError as e:
-        raise ConfigError(format_validation(source, e, Recipe)) from None
+        raise ConfigError(format_validation(source, e, Recipe, "recipe")) from None
     if not isinstance(source, str) or source != "<dict>":
         r._file = Path(source).resolve()
     return r
-
-
-def format_validation(source, err: ValidationError, model: type[BaseModel]) -> str:
-    """One line per error: ``file: field.path: message (got value)``; an unknown field lists the
-    allowed fields of its section and the closest one."""
-    lines = []
-    for e in err.errors():
-        loc = e["loc"]
-        where = _loc_str(loc) or "(top level)"
-        if e["type"] == "extra_forbidden":
-            allowed = _fields_at(model, loc[:-1])
-            bad = str(loc[-1])
-            msg = f"unknown field {bad!r}{closest(bad, allowed)}; allowed: {', '.join(allowed)}"
-        else:
-            msg = e["msg"]
-            if msg.startswith("Value error, "):
-                msg = msg[len("Value error, "):]
-            if e["type"] not in ("value_error", "assertion_error", "missing"):
-                msg += f" (got {_short(e.get('input'))})"
-        lines.append(f"{source}: {where}: {msg}")
-    head = f"{source}: invalid recipe ({len(lines)} error{'s' if len(lines) > 1 else ''})"
-    return head + "\n  " + "\n  ".join(lines) if len(lines) > 1 else lines[0]
-
-
-def _short(v, n: int = 80) -> str:
-    s = repr(v)
-    return s if len(s) <= n else s[: n - 3] + "..."
-
-
-def _loc_str(loc) -> str:
-    out = ""
-    for part in loc:
-        if isinstance(part, int):
-            out += f"[{part}]"
-        else:
-            out += ("." if out else "") + str(part)
-    return out
-
-
-def _unwrap(tp):
-    while True:
-        origin = typing.get_origin(tp)
-        if origin is Annotated:
-            tp = typing.get_args(tp)[0]
-        elif origin in (typing.Union, getattr(__import__("types"), "UnionType", None)):
-            args = [a for a in typing.get_args(tp) if a is not type(None)]
-            tp = args[0]
-        else:
-            return tp
-
-
-def _fields_at(model, loc) -> list[str]:
-    """Field names of the model section at ``loc`` (for unknown-field errors)."""
-    tp = model
-    for part in loc:
-        tp = _unwrap(tp)
-        origin = typing.get_origin(tp)
-        if isinstance(tp, type) and issubclass(tp, BaseModel) and isinstance(part, str):
-            if part not in tp.model_fields:
-                return []
-            tp = tp.model_fields[part].annotation
-        elif origin is list:
-            tp = typing.get_args(tp)[0]
-        elif origin is tuple and isinstance(part, int):
-            args = typing.get_args(tp)
-            tp = args[0] if len(args) == 2 and args[1] is Ellipsis else args[part]
-        elif origin is dict:
-            tp = typing.get_args(tp)[1]
-        else:
-            return []
-    tp = _unwrap(tp)
-    if isinstance(tp, type) and issubclass(tp, BaseModel):
-        return sorted(tp.model_fields)
-    return []

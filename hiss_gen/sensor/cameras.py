@@ -4,7 +4,7 @@ Offsets follow the spec (``hiss_gen.spec``): every camera and the projector sit 
 camera's +x axis (OpenCV: +x is image right); the right IR camera is at ``+baseline``. A
 negative ``color_x`` puts the colour camera to the left of the left IR camera.
 
-Preset choices (facts in ``shared/design/SENSORS.md``):
+Preset choices (from the real-sensor measurements the project keeps in its design notes, SENSORS.md):
 
 * ``d415`` - one real D415 unit: IR 640x360 fx = fy = 443.9146, cx = 315.9384, cy = 186.5704,
   baseline 0.0547804 m, colour camera at color_x = -0.015 m. Colour intrinsics are *derived*
@@ -38,7 +38,8 @@ from pathlib import Path
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from hiss_gen.errors import ConfigError, closest, unknown_name
+from hiss_gen.errors import ConfigError, format_validation, unknown_name
+from hiss_gen.io import read_yaml_mapping
 from hiss_gen.sensor.patterns import PATTERN_FOV_DEG, PATTERN_NAMES
 from hiss_gen.spec import CameraIntrinsics, IRModel, MatcherConfig, Projector, StereoRig
 
@@ -213,42 +214,14 @@ class RigFile(_Strict):
         )
 
 
-_SECTION_MODELS = {"ir": IntrinsicsFile, "color": IntrinsicsFile, "projector": ProjectorFile,
-                   "ir_model": IRModel, "matcher": MatcherConfig}
-
-
-def _format_validation(path: Path, err: ValidationError) -> str:
-    lines = []
-    for e in err.errors():
-        field = ".".join(str(p) for p in e["loc"]) or "(top level)"
-        msg = e["msg"]
-        if e["type"] == "extra_forbidden":
-            model = _SECTION_MODELS.get(str(e["loc"][0]) if len(e["loc"]) > 1 else "", RigFile)
-            allowed = list(model.model_fields)
-            msg = f"unknown field{closest(str(e['loc'][-1]), allowed)}; allowed: {', '.join(allowed)}"
-        elif "input" in e and e["type"] != "missing":
-            msg = f"{msg} (got {e['input']!r})"
-        lines.append(f"{path}: field '{field}': {msg}")
-    return "\n".join(lines)
-
-
 def load_rig_file(path) -> StereoRig:
     """Read and validate a user rig YAML file; errors name the file, the field and the bad value."""
-    import yaml
-
     p = Path(path)
-    try:
-        data = yaml.safe_load(p.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{p}: rig file not found") from None
-    except yaml.YAMLError as e:
-        raise ConfigError(f"{p}: not valid YAML: {e}") from None
-    if not isinstance(data, dict):
-        raise ConfigError(f"{p}: a rig file must be a mapping of fields ({', '.join(RigFile.model_fields)})")
+    data = read_yaml_mapping(p, "rig")
     try:
         spec = RigFile.model_validate(data)
     except ValidationError as e:
-        raise ConfigError(_format_validation(p, e)) from None
+        raise ConfigError(format_validation(p, e, RigFile, "rig file")) from None
     pat = spec.projector.pattern
     if pat not in PATTERN_NAMES:
         if not pat.lower().endswith(".png"):
@@ -265,7 +238,7 @@ def load_rig_file(path) -> StereoRig:
     try:
         rig = spec.build()
     except ValidationError as e:
-        raise ConfigError(_format_validation(p, e)) from None
+        raise ConfigError(format_validation(p, e, RigFile, "rig file")) from None
     if rig.matcher.num_disparities is not None and rig.matcher.num_disparities % 16:
         raise ConfigError(f"{p}: field 'matcher.num_disparities': must be a multiple of 16, got "
                           f"{rig.matcher.num_disparities}")

@@ -118,7 +118,7 @@ def test_missing_recipe_file(tmp_path):
 
 
 def test_recipe_from_dict_names_its_source():
-    with pytest.raises(ConfigError, match=r"<mine>: room.size"):
+    with pytest.raises(ConfigError, match=r"<mine>: invalid recipe: field 'room.size"):
         recipe_from_dict({"slug": "x", "room": {"size": [1, 2]}, "furniture": [{"kind": "table"}]},
                          source="<mine>")
 

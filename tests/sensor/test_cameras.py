@@ -103,13 +103,13 @@ def test_user_yaml(tmp_path):
 @pytest.mark.parametrize(
     "text, pattern",
     [
-        (GOOD.replace("baseline: 0.06", "baselin: 0.06"), r"field 'baselin'.*did you mean 'baseline'.*allowed: name, ir, baseline"),
-        (GOOD.replace("fx: 450.0", "fz: 450.0"), r"field 'ir.fz'.*allowed: width, height, fx"),
+        (GOOD.replace("baseline: 0.06", "baselin: 0.06"), r"field 'baselin'.*did you mean 'baseline'.*allowed: baseline, calibration, color"),
+        (GOOD.replace("fx: 450.0", "fz: 450.0"), r"field 'ir.fz'.*allowed: cx, cy, fx, fy, height"),
         (GOOD.replace("baseline: 0.06", "baseline: -1"), r"field 'baseline'.*greater than 0.*-1"),
         (GOOD.replace("width: 640, height: 360, fx", "width: wide, height: 360, fx"), r"field 'ir.width'.*'wide'"),
         (GOOD.replace("pattern: d435", "pattern: d453"), r"field 'projector.pattern'.*unknown projector pattern 'd453'.*allowed: d415, d435, random"),
         (GOOD.replace("max_depth: 4.0", "max_depth: 0.1"), r"max_depth \(0.1\) must exceed min_depth"),
-        ("- just\n- a list\n", r"must be a mapping"),
+        ("- just\n- a list\n", r"must be a YAML mapping"),
         ("name: [unclosed\n", r"not valid YAML"),
     ],
 )
