@@ -3,7 +3,7 @@
 # evaluate against the raw SGBM sensor with and without stereo guidance.
 # Exactly the commands behind the "proof" table in bench/RESULTS.md. Usage: bash bench/proof_bench.sh [OUT]
 set -euo pipefail
-OUT=${1:-/tmp/hiss_proof}
+OUT=${1:-bench/data/proof}  # git-ignored
 STEPS=${STEPS:-1200}
 hiss-gen render --scenes 30 --views-per-scene 3 --resolution 320x180 --seed 100 --out "$OUT/data"
 d3roma-train --data "$OUT/data" --split train --val-data "$OUT/data" --val-split val \

@@ -31,7 +31,7 @@ if [[ "${1:-}" == "prerender" ]]; then
   exit 0
 fi
 
-OUT=${1:-/tmp/hiss_proof_gpu}
+OUT=${1:-bench/data/proof_gpu_run}  # git-ignored, beside the pre-rendered shards
 mkdir -p "$OUT"
 t_start=$(date +%s)
 if [[ "${PROOF_DRY:-0}" == "1" ]]; then
