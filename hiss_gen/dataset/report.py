@@ -13,6 +13,7 @@ import numpy as np
 from hiss_gen.dataset.contact import SHEET_COLUMNS
 from hiss_gen.dataset.validate.kinds import KINDS
 from hiss_gen.format.codecs import encode_png
+from hiss_gen.format.schema import OBJECT_CLASSES
 from hiss_gen.io import atomic_write_text
 
 def _png_b64(img: np.ndarray) -> str:
@@ -50,7 +51,7 @@ def summary_rows(result) -> dict[str, list[tuple]]:
     st = result.stats
     rows = {"splits": [(k, v["scenes"], v["frames"]) for k, v in st.get("splits", {}).items()],
             "classes": [], "problems": []}
-    for c in ("S", "T", "D"):
+    for c in OBJECT_CLASSES:
         cl = st.get("classes", {}).get(c, {})
         rows["classes"].append((c, cl.get("objects", 0), cl.get("frames", 0),
                                 st.get("class_pixel_frac", {}).get(c, 0.0),

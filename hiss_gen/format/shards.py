@@ -285,6 +285,13 @@ class _HashReader:
         return self.h.hexdigest()
 
 
+def _finish_or_none(hr: _HashReader) -> str | None:
+    try:
+        return hr.finish()
+    except OSError:
+        return None
+
+
 class ShardReader:
     """The samples of one shard, read once: iterate for ``(key, {member: bytes})``, grouping
     consecutive members by webdataset's own key rule (member names lower-cased).
@@ -292,7 +299,8 @@ class ShardReader:
     ``unsafe``: ``"raise"`` a :class:`ShardError` on an absolute or ``..`` member name, or
     ``"skip"`` it and list it in :attr:`unsafe_names`. A broken or truncated tar raises a
     ShardError naming the shard; :attr:`samples` says how many samples came before it.
-    After the iteration ends (or fails), :attr:`sha256` is the digest of the whole file."""
+    After the iteration ends (or fails), :attr:`sha256` is the digest of the whole file (None
+    when the caller stopped early)."""
 
     def __init__(self, path, *, unsafe: str = "raise"):
         if unsafe not in ("raise", "skip"):
@@ -339,13 +347,15 @@ class ShardReader:
                 if cur_key is not None:
                     self.samples += 1
                     yield cur_key, cur
+            except GeneratorExit:  # the reader stopped early: no digest (and no reading the rest)
+                raise
+            except ShardError:
+                self.sha256 = _finish_or_none(hr)
+                raise
             except (tarfile.TarError, EOFError, OSError) as e:
+                self.sha256 = _finish_or_none(hr)
                 raise ShardError(f"{self.path}: broken tar ({type(e).__name__}: {e})") from None
-            finally:
-                try:
-                    self.sha256 = hr.finish()
-                except OSError:
-                    self.sha256 = None
+            self.sha256 = _finish_or_none(hr)
 
 
 def iter_shard(path) -> Iterator[tuple[str, dict[str, bytes]]]:

@@ -17,7 +17,8 @@ from hiss_gen.dataset.validate.frame import check_frame
 from hiss_gen.dataset.validate.kinds import Problem
 from hiss_gen.dataset.validate.options import ValidateOptions
 from hiss_gen.format.codecs import CodecError, decode_file
-from hiss_gen.format.schema import FOLDER_FILES, META_MEMBER, MEMBER_KEYS, REQUIRED_KEYS, SHARD_MEMBERS
+from hiss_gen.format.schema import (FOLDER_FILES, META_MEMBER, MEMBER_KEYS, OBJECT_CLASSES, REQUIRED_KEYS,
+                                    SHARD_MEMBERS)
 from hiss_gen.format.shards import SHARD_RE, ShardError, ShardReader
 
 #: the infix of every temp file of an atomic write (``x.tmp123.png``, ``train-000000.tar.tmpab``)
@@ -33,7 +34,7 @@ def _thumb(frame: dict, meta: dict, opts: ValidateOptions) -> np.ndarray | None:
 
 def _frame_info(meta: dict, split_at: str) -> dict:
     objs = meta.get("objects", {}) if isinstance(meta.get("objects"), dict) else {}
-    per = {"S": 0, "T": 0, "D": 0}
+    per = dict.fromkeys(OBJECT_CLASSES, 0)
     for o in objs.values():
         if isinstance(o, dict) and o.get("cls") in per:
             per[o["cls"]] += 1
@@ -178,7 +179,7 @@ def check_shard(root: str, shard_rel: str, sha256: str | None, opts: ValidateOpt
     shard_probs += [Problem("unsafe_name", f"{shard_rel}:{n}", "unsafe member name (absolute or with '..'): "
                             "extracting it would write outside the target folder") for n in reader.unsafe_names]
     digest = reader.sha256
-    if sha256 is not None and digest != sha256:
+    if sha256 is not None and digest is not None and digest != sha256:
         shard_probs.append(Problem("checksum", shard_rel, "sha256 differs from manifest.json"))
     return {"frames": results, "problems": shard_probs}
 
