@@ -7,7 +7,8 @@ geometry (per-layer textures sampled at ``u_r + d``), the raw disparity is OpenC
 specular additionally lose their raw disparity, as on a real active-stereo sensor.
 
 Writers produce the exact on-disk layouts read by :mod:`d3roma.data`: webdataset shards
-(FRAME.md member names), our folder layout, and a SceneFlow-format tree (PFM disparity).
+(member names of :mod:`hiss_gen.format.schema`), our folder layout, and a SceneFlow-format tree
+(PFM disparity).
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ def _texture(rng: np.random.Generator, h: int, w: int) -> np.ndarray:
 def make_frame(rng: np.random.Generator, width: int = 96, height: int = 64, *, n_objects: int = 2,
                scene_id: str = "synth", view: int = 0, split: str = "train",
                min_depth: float = 0.2, max_depth: float = 5.0) -> dict:
-    """One frame as the renderer + sensor would produce it (FRAME.md names):
+    """One frame as the renderer + sensor would produce it (:mod:`hiss_gen.format.schema` names):
     ``ir_l, ir_r`` uint8 (H, W); ``color`` uint8 (H, W, 3); ``depth, disp, raw_disp, raw_depth``
     float32 (H, W); ``mask`` uint16; ``cls`` uint8; ``normal`` float32 (H, W, 3); ``meta`` dict.
     The camera is the HISS camera scaled to ``width`` (fx = 446.31 * width / 640, b = 0.055 m).

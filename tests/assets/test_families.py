@@ -72,7 +72,7 @@ def test_dimensions_match_params_and_ranges(built, fam):
 
 
 def test_real_world_sizes():
-    # A few fixed sanity anchors from the brief (metres).
+    # A few fixed sanity anchors (metres).
     r = OBJECT_PARAM_RANGES
     assert r["cup"]["height"] == (0.08, 0.11) and r["cup"]["radius"] == (0.035, 0.045)
     assert r["cup"]["wall"] == (0.002, 0.004)

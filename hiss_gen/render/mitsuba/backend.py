@@ -117,7 +117,8 @@ class MitsubaRenderer:
                rng: np.random.Generator, lighting: FrameLighting | None = None) -> dict[str, np.ndarray]:
         """Render ``passes`` (any of "gt", "color", "ir") of ``view``.
 
-        Returns the FRAME.md arrays: gt -> ``depth`` (H, W) float32 m (planar z, 0 = no surface),
+        Returns arrays named by :mod:`hiss_gen.format.schema`: gt -> ``depth`` (H, W) float32 m
+        (planar z, 0 = no surface),
         ``normal`` (H, W, 3) float32 (left IR camera frame, OpenCV axes, facing the camera, 0 on
         background), ``instance`` (H, W) uint16, ``cls`` (H, W) uint8, ``rgb`` (H, W, 3) uint8;
         color -> ``color`` (Hc, Wc, 3) uint8 sRGB; ir -> ``ir_l``, ``ir_r`` (H, W) uint8.
