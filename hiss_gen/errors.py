@@ -8,9 +8,10 @@ import re
 import types
 import typing
 from collections.abc import Iterable
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
-from pydantic import BaseModel, ValidationError
+if TYPE_CHECKING:  # pydantic costs ~0.5 s to import; only the formatter needs it
+    from pydantic import BaseModel, ValidationError
 
 
 class HissError(Exception):
@@ -99,6 +100,8 @@ def _unwrap(tp):
 
 def _fields_at(model: type[BaseModel], loc) -> list[str]:
     """Field names (sorted) of the model section at ``loc`` (for unknown-field errors)."""
+    from pydantic import BaseModel
+
     tp = model
     for part in loc:
         tp = _unwrap(tp)
