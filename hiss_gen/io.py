@@ -11,8 +11,15 @@ from collections.abc import Callable
 from contextlib import contextmanager
 from pathlib import Path
 
+from hiss_gen.errors import ConfigError, HissError
+
 _UMASK = os.umask(0o022)
 os.umask(_UMASK)  # read once at import (os.umask can only be read by setting it)
+
+
+def file_mode() -> int:
+    """The mode new shared files get: 0o666 less the process umask (``mkstemp`` makes 0600)."""
+    return 0o666 & ~_UMASK
 
 
 def atomic_write_bytes(path, data: bytes) -> None:
@@ -35,7 +42,7 @@ def atomic_write_with(path, writer: Callable[[str], object]) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.stem + ".tmp", suffix=path.suffix)
     os.close(fd)
-    os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; datasets are shared, so honour the umask
+    os.chmod(tmp, file_mode())  # datasets are shared, so honour the umask
     try:
         writer(tmp)
         with open(tmp, "rb+") as f:
@@ -53,8 +60,6 @@ def prepare_out(out, option: str = "--out") -> list[Path]:
     """Create folder ``out`` and prove it is writable, before any long work; otherwise raise a
     HissError naming the ``option`` and the folder. Returns the folders it created (outermost
     first), for :func:`remove_created`."""
-    from hiss_gen.errors import HissError
-
     out = Path(out)
     created = []
     p = out
@@ -100,8 +105,6 @@ def output_folder(out, option: str = "--out"):
 def check_out_file(path, option: str) -> Path:
     """Check, before any work, that file ``path`` can be written: not a folder, its folder exists
     or can be created and is writable. Creates nothing. Raises a HissError naming ``option``."""
-    from hiss_gen.errors import HissError
-
     path = Path(path)
     if path.is_dir():
         raise HissError(f"{option} {path}: is a folder; give a file name (e.g. {path / 'out'}{path.suffix})")
@@ -133,3 +136,18 @@ def parse_size(text: str) -> int:
         raise ValueError(f"size {text!r}: expected a number with an optional unit k, M, G, T (e.g. 1G)")
     mult = {"": 1, "k": 1 << 10, "m": 1 << 20, "g": 1 << 30, "t": 1 << 40}[m[2].lower()]
     return int(float(m[1]) * mult)
+def read_yaml_mapping(path, what: str) -> dict:
+    """The mapping a YAML file holds (a recipe, a material preset, a rig file); ConfigError naming
+    the file when it is missing, not YAML, or not a mapping. ``what`` names the kind of file."""
+    import yaml
+
+    p = Path(path)
+    try:
+        data = yaml.safe_load(p.read_text())
+    except (FileNotFoundError, IsADirectoryError):
+        raise ConfigError(f"{p}: {what} file not found") from None
+    except yaml.YAMLError as e:
+        raise ConfigError(f"{p}: not valid YAML: {e}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{p}: a {what} must be a YAML mapping of fields, got {type(data).__name__}")
+    return data
