@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hiss_gen.spec import Material, MeshRef, Pose, Scene
+from hiss_gen.compose.geometry import posed_mesh
 
 
 @dataclass
@@ -25,7 +26,6 @@ class PosedMesh:
 
 
 def _posed(name, kind, oid, mesh_ref: MeshRef, scale, pose: Pose, material) -> PosedMesh:
-    from hiss_gen.compose.geometry import posed_mesh
 
     m = posed_mesh(mesh_ref, pose, scale)
     return PosedMesh(name, kind, oid, material, np.asarray(m.vertices), np.asarray(m.faces))

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import re
+import sys
 import tempfile
 from collections.abc import Callable
 from contextlib import contextmanager
@@ -151,3 +152,14 @@ def read_yaml_mapping(path, what: str) -> dict:
     if not isinstance(data, dict):
         raise ConfigError(f"{p}: a {what} must be a YAML mapping of fields, got {type(data).__name__}")
     return data
+
+
+def silence_stdout() -> None:
+    """After a BrokenPipeError: point stdout at /dev/null so the interpreter's final flush does
+    not print a second error (and exit 120)."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):
+        pass

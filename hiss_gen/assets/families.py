@@ -29,7 +29,11 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from hiss_gen.assets.lathe import arc, revolve_profile, smooth_curve, vessel_profile
+from hiss_gen.assets.household import (FAMILY_PARTS, HOLLOW as _HOUSEHOLD_HOLLOW,
+                                       HOUSEHOLD_BUILDERS, HOUSEHOLD_RANGES)
+from hiss_gen.assets.lathe import (N_WALL, arc, fit_top, flat_bottom, open_vessel, revolve_profile,
+                                   smooth_curve, tube, vessel_profile)
+from hiss_gen.assets.primitives import PRIMITIVE_FAMILIES, build_primitive, check_params
 from hiss_gen.errors import AssetError, unknown_name
 
 OBJECT_FAMILIES: tuple[str, ...] = (
@@ -145,13 +149,6 @@ OBJECT_PARAM_RANGES: dict[str, dict[str, tuple[float, float]]] = {
     },
 }
 
-from hiss_gen.assets.household import (  # noqa: E402
-    FAMILY_PARTS,
-    HOUSEHOLD_BUILDERS,
-    HOUSEHOLD_RANGES,
-    HOLLOW as _HOUSEHOLD_HOLLOW,
-)
-
 OBJECT_PARAM_RANGES.update(HOUSEHOLD_RANGES)
 
 _HOLLOW = {"cup", "mug", "tumbler", "wine_glass", "bowl", "vase", "plate"} | _HOUSEHOLD_HOLLOW
@@ -164,7 +161,6 @@ def is_hollow(family: str) -> bool:
     Bottles (narrow mouth), lidded jars, cans and boxes collide well as their hulls; primitives
     are convex (box, cylinder, sphere) or static (quad, wall).
     """
-    from hiss_gen.assets.primitives import PRIMITIVE_FAMILIES
 
     if family not in OBJECT_FAMILIES and family not in PRIMITIVE_FAMILIES:
         raise _unknown(family)
@@ -172,7 +168,6 @@ def is_hollow(family: str) -> bool:
 
 
 def _unknown(family: str) -> AssetError:
-    from hiss_gen.assets.primitives import PRIMITIVE_FAMILIES
 
     e = unknown_name("mesh family", family, OBJECT_FAMILIES + PRIMITIVE_FAMILIES)
     return AssetError(str(e))
@@ -196,7 +191,6 @@ def build_mesh(family: str, params: dict[str, float]) -> trimesh.Trimesh:
     (:data:`hiss_gen.assets.primitives.PRIMITIVE_FAMILIES`) are centred on the origin.
     Returns a new ``trimesh.Trimesh`` (float64 vertices, int64 faces).
     """
-    from hiss_gen.assets.primitives import PRIMITIVE_FAMILIES, build_primitive
 
     if family in PRIMITIVE_FAMILIES:
         return build_primitive(family, params)
@@ -216,7 +210,6 @@ def build_mesh(family: str, params: dict[str, float]) -> trimesh.Trimesh:
 
 
 def _checked(family: str, params: dict[str, float]) -> dict[str, float]:
-    from hiss_gen.assets.primitives import check_params
 
     ranges = OBJECT_PARAM_RANGES[family]
     p = check_params(family, params, ((), {k: (lo + hi) / 2 for k, (lo, hi) in ranges.items()}))
@@ -248,45 +241,7 @@ def _finish(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
 
 
 # --------------------------------------------------------------------------------------------
-# Revolved vessels. Profiles in (r, z); N_WALL points along each wall curve.
-N_WALL = 40
-
-
-def _flat_bottom(r0: float, fillet: float) -> tuple[np.ndarray, np.ndarray]:
-    """Underside from the axis to radius ``r0`` with a quarter-round edge of radius ``fillet``;
-    returns (bottom points, start of the wall: the arc's top (r0, fillet))."""
-    edge = arc((r0 - fillet, fillet), fillet, -np.pi / 2, 0.0, 6)
-    bottom = np.vstack([[0.0, 0.0], edge])
-    return bottom, edge[-1]
-
-
-def _open_vessel(ctrl, p, fillet=None) -> trimesh.Trimesh:
-    """Vessel with a flat base: ``ctrl`` (k, 2) outside-wall control points from the base edge
-    (r0, 0) up to the outer rim point; the wall starts after a small rounded base edge and ends
-    in a rounded rim whose top is at ``p["height"]`` (or ``p["body_height"]``)."""
-    ctrl = np.asarray(ctrl, dtype=np.float64)
-    f = min(p["wall"], 0.003) if fillet is None else fillet
-    bottom, start = _flat_bottom(ctrl[0, 0], f)
-    ctrl = np.vstack([start, ctrl[1:]])
-
-    def profile(c):
-        return vessel_profile(bottom, smooth_curve(c, N_WALL), p["wall"], floor_z=p["base"])
-
-    top = p.get("body_height", p["height"])
-    return revolve_profile(_fit_top(profile, ctrl, top))
-
-
-def _fit_top(profile, ctrl, top):
-    """Move the last control point up/down so the rim's apex lands on ``top`` (the rim bulges
-    above the wall end by up to half a wall, depending on the wall's slope). Four fixed-point
-    steps bring the error below a micrometre; a final z scale by (1 +- 1e-5) makes it exact."""
-    c = ctrl.copy()
-    prof = profile(c)
-    for _ in range(4):
-        c[-1, 1] += top - prof[:, 1].max()
-        prof = profile(c)
-    prof[:, 1] *= top / prof[:, 1].max()
-    return prof
+# Revolved vessels (helpers in :mod:`hiss_gen.assets.lathe`).
 
 
 def _cup(p):
@@ -294,7 +249,7 @@ def _cup(p):
     rb = r * p["base_ratio"]
     # The rim point sits w/2 below the top: the rounded rim adds the last w/2.
     ctrl = [(rb, 0.0), (rb + 0.55 * (r - rb), 0.55 * h), (r, h - w / 2)]
-    return _open_vessel(ctrl, p)
+    return open_vessel(ctrl, p)
 
 
 def _tumbler(p):
@@ -334,45 +289,6 @@ def _mug_handle(p) -> trimesh.Trimesh:
     return tube(path, tube_r, sections=16)
 
 
-def tube(path: np.ndarray, radius: float, sections: int = 16) -> trimesh.Trimesh:
-    """Watertight tube of circular cross-section swept along a polyline, with flat end caps.
-
-    path : (n, 3) float points (metres), n >= 2, no repeated points. The ring frame is
-    propagated by parallel transport (no twist). Returns a closed trimesh, outward normals.
-    """
-    path = np.asarray(path, dtype=np.float64)
-    t = np.gradient(path, axis=0)
-    t /= np.linalg.norm(t, axis=1, keepdims=True)
-    ref = np.array([0.0, 1.0, 0.0]) if abs(t[0, 1]) < 0.9 else np.array([1.0, 0.0, 0.0])
-    u = np.cross(t[0], ref)
-    u /= np.linalg.norm(u)
-    a = np.linspace(0, 2 * np.pi, sections, endpoint=False)
-    rings = []
-    for i in range(len(path)):
-        u = u - np.dot(u, t[i]) * t[i]  # parallel transport: keep u perpendicular to the tangent
-        u /= np.linalg.norm(u)
-        v = np.cross(t[i], u)
-        rings.append(path[i] + radius * (np.cos(a)[:, None] * u + np.sin(a)[:, None] * v))
-    n = len(path)
-    verts = np.vstack(rings + [path[:1], path[-1:]])
-    faces = []
-    for i in range(n - 1):
-        for k in range(sections):
-            a0, a1 = i * sections + k, i * sections + (k + 1) % sections
-            b0, b1 = a0 + sections, a1 + sections
-            faces += [[a0, a1, b1], [a0, b1, b0]]
-    c0, c1 = n * sections, n * sections + 1
-    for k in range(sections):
-        faces.append([c0, (k + 1) % sections, k])
-        last = (n - 1) * sections
-        faces.append([c1, last + k, last + (k + 1) % sections])
-    mesh = trimesh.Trimesh(verts, np.array(faces), process=True)
-    trimesh.repair.fix_normals(mesh)
-    if mesh.volume < 0:
-        mesh.invert()
-    return mesh
-
-
 def _wine_glass(p):
     h, rmax = p["height"], p["radius"]
     rs, rf, tf = p["stem_radius"], p["foot_ratio"] * rmax, p["foot_thickness"]
@@ -401,7 +317,7 @@ def _wine_glass(p):
         wall = smooth_curve(c, 2 * N_WALL)
         return vessel_profile(np.vstack([bottom, wall[:1]]), wall, w, floor_z=floor)
 
-    return revolve_profile(_fit_top(profile, np.asarray(ctrl), h))
+    return revolve_profile(fit_top(profile, np.asarray(ctrl), h))
 
 
 def _bottle(p):
@@ -421,7 +337,7 @@ def _bottle(p):
         (rn_out + min(0.0025, w), h - 0.006),  # lip bead
         (rn_out, h - w / 2),
     ]
-    return _open_vessel(ctrl, p)
+    return open_vessel(ctrl, p)
 
 
 def _jar(p):
@@ -438,7 +354,7 @@ def _jar(p):
         (rm, hb - neck * 0.4),
         (rm, hb - w / 2),
     ]
-    body = _open_vessel(ctrl, {**p, "body_height": hb})
+    body = open_vessel(ctrl, {**p, "body_height": hb})
     lid_r = rm + 0.002
     lid_edge = min(0.003, lid_t / 3)
     lid_prof = np.vstack(
@@ -465,7 +381,7 @@ def _bowl(p):
         (rb + 0.75 * (r - rb), 0.6 * h),
         (r, h - w / 2),
     ]
-    return _open_vessel(ctrl, p, fillet=min(0.002, w))
+    return open_vessel(ctrl, p, fillet=min(0.002, w))
 
 
 def _vase(p):
@@ -483,7 +399,7 @@ def _vase(p):
         (0.5 * (rn + rmouth), 0.92 * h),
         (rmouth - w / 2, h - w / 2),
     ]
-    return _open_vessel(ctrl, p)
+    return open_vessel(ctrl, p)
 
 
 def _plate(p):
@@ -496,7 +412,7 @@ def _plate(p):
         (r, h - w / 2),
     ]
     p = {**p, "base": w}
-    return _open_vessel(ctrl, p, fillet=min(0.0015, w / 2))
+    return open_vessel(ctrl, p, fillet=min(0.0015, w / 2))
 
 
 def _can(p):

@@ -26,6 +26,9 @@ from __future__ import annotations
 
 import numpy as np
 import trimesh
+from hiss_gen.assets.lathe import (N_WALL, arc, fit_top, flat_bottom, open_vessel, revolve_profile,
+                                   smooth_curve, tube, vessel_profile)
+from hiss_gen.spec import Material
 
 #: Gap between a glass's inner wall and its liquid (m); see the module docstring.
 LIQUID_GAP = 0.0002
@@ -127,7 +130,6 @@ HOLLOW = {"pot", "glass_liquid"}
 def sample_liquid(rng: np.random.Generator):
     """A class-T dielectric :class:`hiss_gen.spec.Material` of a random liquid (preset name
     ``liquid_<kind>``). Draw order: kind, ior, tint."""
-    from hiss_gen.spec import Material
 
     kinds = sorted(LIQUIDS)
     kind = kinds[int(rng.integers(len(kinds)))]
@@ -302,8 +304,6 @@ def _spoon(p):
 
 
 def _pet_bottle(p) -> dict[str, trimesh.Trimesh]:
-    from hiss_gen.assets.families import _open_vessel
-    from hiss_gen.assets.lathe import arc, revolve_profile
 
     h, r, rn, w = p["height"], p["radius"], p["neck_radius"], p["wall"]
     cap_h = p["cap_height"]
@@ -322,7 +322,7 @@ def _pet_bottle(p) -> dict[str, trimesh.Trimesh]:
         (rn, hb - w / 2),
     ]
     f = 0.8 * p["base"]  # base edge fillet: below the inner floor, so the thin wall stays valid
-    body = _open_vessel(ctrl, {**p, "body_height": hb}, fillet=f)
+    body = open_vessel(ctrl, {**p, "body_height": hb}, fillet=f)
     rc = rn + 0.0015
     e = 0.0015
     cap_prof = np.vstack([
@@ -370,10 +370,9 @@ def _food_container(p):
 
 
 def _pot(p):
-    from hiss_gen.assets.families import _open_vessel, tube
 
     h, r, w = p["height"], p["radius"], p["wall"]
-    body = _open_vessel([(r, 0.0), (r, 0.5 * h), (r, h - w / 2)], p, fillet=min(0.006, 0.3 * h))
+    body = open_vessel([(r, 0.0), (r, 0.5 * h), (r, h - w / 2)], p, fillet=min(0.006, 0.3 * h))
     tube_r = p["handle_thickness"] / 2
     z0 = min(0.72 * h, h - w - 1.5 * tube_r)
     # The handle leaves the wall horizontally (its flat end cap sinks into the wall and stays
@@ -395,19 +394,17 @@ def _glass_liquid(p) -> dict[str, trimesh.Trimesh]:
     import shapely.affinity as sa
     import shapely.geometry as sg
 
-    from hiss_gen.assets.families import N_WALL, _fit_top, _flat_bottom
-    from hiss_gen.assets.lathe import revolve_profile, smooth_curve, vessel_profile
 
     h, r, w = p["height"], p["radius"], p["wall"]
     rb = r * p["base_ratio"]
     ctrl = np.array([(rb, 0.0), (rb + 0.55 * (r - rb), 0.55 * h), (r, h - w / 2)])
-    bottom, start = _flat_bottom(ctrl[0, 0], min(w, 0.003))
+    bottom, start = flat_bottom(ctrl[0, 0], min(w, 0.003))
     ctrl = np.vstack([start, ctrl[1:]])
 
     def profile(c):
         return vessel_profile(bottom, smooth_curve(c, N_WALL), w, floor_z=p["base"])
 
-    prof = _fit_top(profile, ctrl, h)
+    prof = fit_top(profile, ctrl, h)
     glass = revolve_profile(prof)
     # Liquid: the cavity below the fill level, mirrored about the axis so the inset does not
     # pull it off the axis, shrunk by LIQUID_GAP, cut back to r >= 0.

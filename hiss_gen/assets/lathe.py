@@ -131,3 +131,84 @@ def _dedupe(p: np.ndarray, tol: float = 1e-9) -> np.ndarray:
     """Drop consecutive duplicate points (zero-length profile segments)."""
     keep = np.r_[True, np.linalg.norm(np.diff(p, axis=0), axis=1) > tol]
     return p[keep]
+
+
+# --------------------------------------------------------------------------------------------
+# Vessels with a flat base, and tubes (handles, stems). N_WALL points along each wall curve.
+N_WALL = 40
+
+
+def flat_bottom(r0: float, fillet: float) -> tuple[np.ndarray, np.ndarray]:
+    """Underside from the axis to radius ``r0`` with a quarter-round edge of radius ``fillet``;
+    returns (bottom points, start of the wall: the arc's top (r0, fillet))."""
+    edge = arc((r0 - fillet, fillet), fillet, -np.pi / 2, 0.0, 6)
+    bottom = np.vstack([[0.0, 0.0], edge])
+    return bottom, edge[-1]
+
+
+def open_vessel(ctrl, p, fillet=None) -> trimesh.Trimesh:
+    """Vessel with a flat base: ``ctrl`` (k, 2) outside-wall control points from the base edge
+    (r0, 0) up to the outer rim point; the wall starts after a small rounded base edge and ends
+    in a rounded rim whose top is at ``p["height"]`` (or ``p["body_height"]``)."""
+    ctrl = np.asarray(ctrl, dtype=np.float64)
+    f = min(p["wall"], 0.003) if fillet is None else fillet
+    bottom, start = flat_bottom(ctrl[0, 0], f)
+    ctrl = np.vstack([start, ctrl[1:]])
+
+    def profile(c):
+        return vessel_profile(bottom, smooth_curve(c, N_WALL), p["wall"], floor_z=p["base"])
+
+    top = p.get("body_height", p["height"])
+    return revolve_profile(fit_top(profile, ctrl, top))
+
+
+def fit_top(profile, ctrl, top):
+    """Move the last control point up/down so the rim's apex lands on ``top`` (the rim bulges
+    above the wall end by up to half a wall, depending on the wall's slope). Four fixed-point
+    steps bring the error below a micrometre; a final z scale by (1 +- 1e-5) makes it exact."""
+    c = ctrl.copy()
+    prof = profile(c)
+    for _ in range(4):
+        c[-1, 1] += top - prof[:, 1].max()
+        prof = profile(c)
+    prof[:, 1] *= top / prof[:, 1].max()
+    return prof
+
+
+def tube(path: np.ndarray, radius: float, sections: int = 16) -> trimesh.Trimesh:
+    """Watertight tube of circular cross-section swept along a polyline, with flat end caps.
+
+    path : (n, 3) float points (metres), n >= 2, no repeated points. The ring frame is
+    propagated by parallel transport (no twist). Returns a closed trimesh, outward normals.
+    """
+    path = np.asarray(path, dtype=np.float64)
+    t = np.gradient(path, axis=0)
+    t /= np.linalg.norm(t, axis=1, keepdims=True)
+    ref = np.array([0.0, 1.0, 0.0]) if abs(t[0, 1]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    u = np.cross(t[0], ref)
+    u /= np.linalg.norm(u)
+    a = np.linspace(0, 2 * np.pi, sections, endpoint=False)
+    rings = []
+    for i in range(len(path)):
+        u = u - np.dot(u, t[i]) * t[i]  # parallel transport: keep u perpendicular to the tangent
+        u /= np.linalg.norm(u)
+        v = np.cross(t[i], u)
+        rings.append(path[i] + radius * (np.cos(a)[:, None] * u + np.sin(a)[:, None] * v))
+    n = len(path)
+    verts = np.vstack(rings + [path[:1], path[-1:]])
+    faces = []
+    for i in range(n - 1):
+        for k in range(sections):
+            a0, a1 = i * sections + k, i * sections + (k + 1) % sections
+            b0, b1 = a0 + sections, a1 + sections
+            faces += [[a0, a1, b1], [a0, b1, b0]]
+    c0, c1 = n * sections, n * sections + 1
+    for k in range(sections):
+        faces.append([c0, (k + 1) % sections, k])
+        last = (n - 1) * sections
+        faces.append([c1, last + k, last + (k + 1) % sections])
+    mesh = trimesh.Trimesh(verts, np.array(faces), process=True)
+    trimesh.repair.fix_normals(mesh)
+    if mesh.volume < 0:
+        mesh.invert()
+    return mesh

@@ -48,6 +48,8 @@ from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationEr
 
 from hiss_gen.errors import AssetError, closest
 from hiss_gen.spec import Material, MeshRef
+from hiss_gen.assets.materials import list_presets, load_preset, sample_material
+from hiss_gen.assets.meshes import MESH_EXTENSIONS, file_sha256, read_mesh_file, repair_mesh
 
 FOLDER_SIDECAR = "_folder.yaml"
 #: Most faces a library mesh may have (decimate bigger ones first, e.g. Blender's Decimate).
@@ -92,7 +94,6 @@ class Sidecar(BaseModel):
     def _preset(cls, v):
         if v is None or v == "keep":
             return v
-        from hiss_gen.assets.materials import list_presets
 
         names = list_presets()
         if v not in names:
@@ -201,8 +202,6 @@ def load_library(folder, check: bool = True) -> list[LibraryItem]:
 
 
 def _load(root: Path, check: bool) -> list[LibraryItem]:
-    from hiss_gen.assets.materials import load_preset
-    from hiss_gen.assets.meshes import MESH_EXTENSIONS, file_sha256
 
     folder_cars: dict[Path, Sidecar | None] = {}
     items = []
@@ -269,7 +268,6 @@ def library_digest(folder) -> str:
     path and bytes (sorted), so a changed library changes a render run's frame hash."""
     import hashlib
 
-    from hiss_gen.assets.meshes import MESH_EXTENSIONS, file_sha256
 
     root = Path(folder)
     h = hashlib.sha256()
@@ -280,38 +278,9 @@ def library_digest(folder) -> str:
     return h.hexdigest()[:16]
 
 
-def repair_mesh(mesh, path) -> object:
-    """What trimesh can fix, in place on a copy: merged vertices, degenerate and duplicate faces
-    dropped, consistent winding, outward normals, holes filled. Returns the repaired
-    ``trimesh.Trimesh``; AssetError naming ``path`` when nothing with a volume is left."""
-    import trimesh
-
-    m = mesh.copy()
-    m.merge_vertices()
-    m.update_faces(m.nondegenerate_faces())
-    m.update_faces(m.unique_faces())
-    m.remove_unreferenced_vertices()
-    if len(m.faces) == 0:
-        raise AssetError(f"{path}: no usable triangles (all degenerate)")
-    with np.errstate(invalid="ignore", divide="ignore"):  # a flat mesh: refused just below
-        trimesh.repair.fix_winding(m)
-        if not m.is_watertight:
-            trimesh.repair.fill_holes(m)
-        trimesh.repair.fix_inversion(m)
-        try:
-            hull_vol = float(m.convex_hull.volume)
-        except Exception:  # qhull fails on flat or collinear input
-            hull_vol = 0.0
-    if not hull_vol > 1e-9 * float(m.extents.max()) ** 3:
-        raise AssetError(f"{path}: the mesh is flat (it encloses no volume even as its convex "
-                         "hull), so it cannot be dropped as an object")
-    return m
-
-
 def inspect_mesh(path: Path, up: str) -> tuple[float, str | None, tuple | None]:
     """Read, check and repair one library mesh: (largest extent in file units, class from its
     own materials or None, base colour or None). AssetError naming the file when refused."""
-    from hiss_gen.assets.meshes import read_mesh_file
 
     mesh = read_mesh_file(path)
     if len(mesh.faces) > MAX_FACES:
@@ -360,7 +329,6 @@ def own_material_class(path: Path) -> tuple[str | None, tuple | None]:
 def keep_material(item: LibraryItem, cls: str, rng: np.random.Generator) -> Material:
     """``material: keep`` as data: the nearest built-in preset of ``cls`` (:data:`KEEP_PRESETS`)
     sampled, named ``keep``, with the mesh's own base colour as albedo when it has one."""
-    from hiss_gen.assets.materials import sample_material
 
     m = sample_material(KEEP_PRESETS[cls], rng)
     update: dict = {"preset": "keep"}

@@ -15,10 +15,13 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, BeforeValidator, ConfigDict, ValidationError, model_validator
 
-from hiss_gen.errors import ConfigError, format_validation, unknown_name
+from hiss_gen.errors import ConfigError, closest, format_validation, unknown_name
 from hiss_gen.format.schema import OBJECT_CLASSES as CLASSES
 from hiss_gen.io import read_yaml_mapping
 from hiss_gen.spec import Material
+from hiss_gen.assets.families import OBJECT_FAMILIES
+from hiss_gen.assets.textures import hsv_to_linear, sample_texture
+import hiss_gen
 
 #: Conductor names Mitsuba 3's ``conductor``/``roughconductor`` accept (its ``data/ior`` tables),
 #: plus ``none`` (a perfect mirror scaled by ``specular``).
@@ -38,7 +41,6 @@ BSDFS = ("diffuse", "plastic", "dielectric", "conductor")
 
 def materials_dir() -> Path:
     """The folder of the built-in presets (``hiss_gen.MATERIALS_DIR``)."""
-    import hiss_gen
 
     return Path(hiss_gen.MATERIALS_DIR)
 
@@ -123,7 +125,6 @@ class ColorSpec(BaseModel):
         if self.grey is not None:
             g = float(rng.uniform(*self.grey))
             return (g, g, g)
-        from hiss_gen.assets.textures import hsv_to_linear
 
         h, s, v = (rng.uniform(*r) for r in (self.hue, self.saturation, self.value))
         return hsv_to_linear(h, s, v)
@@ -192,7 +193,6 @@ class MaterialPreset(BaseModel):
 
     @model_validator(mode="after")
     def _consistent(self) -> MaterialPreset:
-        from hiss_gen.errors import closest
 
         for c in self.conductor:
             if c not in MITSUBA_CONDUCTORS:
@@ -211,7 +211,6 @@ class MaterialPreset(BaseModel):
         if self.thin and self.bsdf != "dielectric":
             raise ValueError(f"thin: only a dielectric can be thin, this preset's bsdf is {self.bsdf!r}")
         if self.families:
-            from hiss_gen.assets.families import OBJECT_FAMILIES
 
             for f in self.families:
                 if f not in OBJECT_FAMILIES:
@@ -292,7 +291,6 @@ def sample_preset(preset: MaterialPreset, rng: np.random.Generator) -> Material:
     ir_albedo = float(rng.uniform(*preset.ir_albedo))
     texture = None
     if preset.texture is not None and rng.random() < preset.texture.probability:
-        from hiss_gen.assets.textures import sample_texture
 
         texture = sample_texture(rng, preset.texture.palette, base=albedo)
     return Material(
@@ -352,7 +350,6 @@ def _midpoint(p: MaterialPreset) -> dict:
         g = sum(a.grey) / 2
         albedo = (g, g, g)
     else:
-        from hiss_gen.assets.textures import hsv_to_linear
 
         albedo = hsv_to_linear(*(sum(r) / 2 for r in (a.hue, a.saturation, a.value)))
     return {"albedo": albedo, "ir_albedo": sum(p.ir_albedo) / 2}

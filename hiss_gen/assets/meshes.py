@@ -21,6 +21,8 @@ import trimesh
 
 from hiss_gen.errors import AssetError, closest
 from hiss_gen.spec import MeshRef
+from hiss_gen.assets.families import build_mesh
+from hiss_gen.io import atomic_write_with
 
 #: Bumped whenever procedural geometry or file normalisation changes, so stale cache entries
 #: (and stale hashes in old scene files) are never reused.
@@ -31,7 +33,7 @@ MESH_EXTENSIONS: tuple[str, ...] = (
 )  # fmt: skip
 _USD_EXTENSIONS = (".usd", ".usda", ".usdc", ".usdz")
 #: Import options allowed in a file MeshRef's params.
-#: up: 0 = x, 1 = y, 2 = z; repair: 1 = run :func:`hiss_gen.assets.library.repair_mesh` first;
+#: up: 0 = x, 1 = y, 2 = z; repair: 1 = run :func:`repair_mesh` first;
 #: ``uv`` = 1: the file's own texture coordinates are drawn (an imported scene part; see
 #: :func:`load_textured_mesh`); geometry is the same either way.
 FILE_PARAMS: dict[str, float] = {"target_size": 0.15, "up": 2.0, "repair": 0.0, "uv": 0.0}
@@ -152,7 +154,6 @@ def load_mesh(ref: MeshRef) -> trimesh.Trimesh:
 
 def _build(ref: MeshRef) -> trimesh.Trimesh:
     if ref.source == "procedural":
-        from hiss_gen.assets.families import build_mesh
 
         return build_mesh(ref.family, dict(ref.params))
     return _normalise(read_mesh_file(ref.path), ref)
@@ -184,7 +185,6 @@ def _read_disk(key: str) -> trimesh.Trimesh | None:
 
 
 def _write_disk(key: str, mesh: trimesh.Trimesh) -> None:
-    from hiss_gen.io import atomic_write_with
 
     try:
         atomic_write_with(
@@ -315,7 +315,6 @@ def _file_params(ref: MeshRef) -> dict[str, float]:
 def _normalise(mesh: trimesh.Trimesh, ref: MeshRef) -> trimesh.Trimesh:
     p = _file_params(ref)
     if p["repair"]:
-        from hiss_gen.assets.library import repair_mesh
 
         mesh = repair_mesh(mesh, ref.path)
     mesh = mesh.copy()
@@ -395,3 +394,29 @@ def import_folder(folder, target_size: float = 0.15, skip_broken: bool = False, 
                 raise
             warnings.warn(f"skipping broken mesh: {e}", stacklevel=2)
     return refs
+
+
+def repair_mesh(mesh, path) -> object:
+    """What trimesh can fix, in place on a copy: merged vertices, degenerate and duplicate faces
+    dropped, consistent winding, outward normals, holes filled. Returns the repaired
+    ``trimesh.Trimesh``; AssetError naming ``path`` when nothing with a volume is left."""
+    m = mesh.copy()
+    m.merge_vertices()
+    m.update_faces(m.nondegenerate_faces())
+    m.update_faces(m.unique_faces())
+    m.remove_unreferenced_vertices()
+    if len(m.faces) == 0:
+        raise AssetError(f"{path}: no usable triangles (all degenerate)")
+    with np.errstate(invalid="ignore", divide="ignore"):  # a flat mesh: refused just below
+        trimesh.repair.fix_winding(m)
+        if not m.is_watertight:
+            trimesh.repair.fill_holes(m)
+        trimesh.repair.fix_inversion(m)
+        try:
+            hull_vol = float(m.convex_hull.volume)
+        except Exception:  # qhull fails on flat or collinear input
+            hull_vol = 0.0
+    if not hull_vol > 1e-9 * float(m.extents.max()) ** 3:
+        raise AssetError(f"{path}: the mesh is flat (it encloses no volume even as its convex "
+                         "hull), so it cannot be dropped as an object")
+    return m

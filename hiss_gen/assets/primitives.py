@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from hiss_gen.errors import AssetError
+from hiss_gen.errors import AssetError, closest
 
 PRIMITIVE_FAMILIES: tuple[str, ...] = ("box", "cylinder", "sphere", "quad", "wall")
 
@@ -41,7 +41,6 @@ PRIMITIVE_PARAMS: dict[str, tuple[tuple[str, ...], dict[str, float]]] = {
 def check_params(family: str, params: dict[str, float], spec) -> dict[str, float]:
     """Fill defaults and check names/positivity: AssetError names the family, the parameter and
     the allowed names. ``spec`` is (required names, {optional: default})."""
-    from hiss_gen.errors import closest
 
     required, optional = spec
     allowed = set(required) | set(optional)

@@ -25,6 +25,7 @@ import numpy as np
 
 from hiss_gen.errors import AssetError, ConfigError, unknown_name
 from hiss_gen.spec import ImageRef, Texture
+from hiss_gen.io import atomic_write_bytes
 
 TEXTURE_KINDS: tuple[str, ...] = ("plain", "checker", "stripes", "noise", "wood", "tiles")
 
@@ -251,7 +252,6 @@ def store_image(img, name: str = "") -> ImageRef:
     import hashlib
     import io
 
-    from hiss_gen.io import atomic_write_bytes
 
     if img.mode not in ("L", "LA", "RGB", "RGBA", "I;16"):
         img = img.convert("RGBA" if "A" in img.getbands() or img.mode == "P" else "RGB")

@@ -40,6 +40,7 @@ from hiss_gen.render.settings import RenderSettings
 from hiss_gen.render.testscenes import _scene, _view, ceiling_light, diffuse, look_at_cv
 from hiss_gen.sensor.ir_stats import STAT_KEYS, DotStats, central_region, dot_stats, pool
 from hiss_gen.spec import IRModel, Pose, Shape, StereoRig
+from hiss_gen.render.lighting import sample_lighting
 
 #: Figures the post-parameter fit matches, with their weights in the objective.
 FIT_WEIGHTS: dict[str, float] = {"density": 1.0, "area": 1.0, "contrast": 2.0, "background": 1.0, "noise": 0.5}
@@ -170,7 +171,6 @@ def _levelled_camera(p_cam: np.ndarray, table_z: float = 0.75) -> np.ndarray:
 def render_components(renderer, scene, view, settings: RenderSettings, dot_level: float) -> tuple[np.ndarray, np.ndarray]:
     """(D, A): (H, W) float32 linear left IR images of ``view`` (1 = full scale at ``dot_level``):
     projector only at its nominal power, and room light only at ambient ratio 1."""
-    from hiss_gen.render.lighting import sample_lighting
 
     st = settings.model_copy(update={"ir_ambient": (1.0, 1.0), "projector_power": (1.0, 1.0),
                                      "ir_dot_level": dot_level, "light_on_prob": 1.0,

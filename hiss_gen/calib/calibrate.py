@@ -22,7 +22,7 @@ from hiss_gen.calib.matcher_fit import MatcherFit, fit_matcher
 from hiss_gen.errors import ConfigError
 from hiss_gen.render.settings import RenderSettings
 from hiss_gen.sensor.cameras import rescale_rig
-from hiss_gen.sensor.ir_stats import STAT_KEYS, DotStats, compare, dot_stats, pool
+from hiss_gen.sensor.ir_stats import DotStats, STAT_KEYS, STAT_LABELS, compare, dot_stats, pool
 from hiss_gen.spec import CameraIntrinsics, StereoRig
 
 
@@ -154,7 +154,6 @@ def figures_table(rows: dict[str, dict], real_key: str = "real") -> str:
     names = list(rows)
     lines = [f"{'figure':<40}" + "".join(f"{n:>16}" for n in names)]
     real = rows.get(real_key, {})
-    from hiss_gen.sensor.ir_stats import STAT_LABELS
 
     for k in STAT_KEYS:
         cells = []

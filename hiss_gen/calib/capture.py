@@ -29,8 +29,11 @@ from pathlib import Path
 
 import numpy as np
 
-from hiss_gen.calib.realsense import StereoIntrinsics, load_intrinsics, read_depth, read_ir
+from hiss_gen.calib.realsense import (StereoIntrinsics, load_intrinsics, read_depth, read_ir,
+                                      write_depth_png)
 from hiss_gen.errors import ConfigError
+from hiss_gen.format.codecs import write_png
+from hiss_gen.io import atomic_write_text
 
 #: Accepted suffixes per role, in order of preference.
 ROLE_SUFFIXES: dict[str, tuple[str, ...]] = {
@@ -193,9 +196,6 @@ def write_capture(folder, stem: str, ir_l: np.ndarray, ir_r: np.ndarray, depth_m
     captures from renders. Atomic writes."""
     import json
 
-    from hiss_gen.calib.realsense import write_depth_png
-    from hiss_gen.format.codecs import write_png
-    from hiss_gen.io import atomic_write_text
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)

@@ -14,7 +14,9 @@ import numpy as np
 
 from hiss_gen.calib.matcher_fit import sensor_band
 from hiss_gen.errors import ConfigError
-from hiss_gen.sensor.ir_stats import STAT_KEYS, compare, dot_stats, pool
+from hiss_gen.sensor.ir_stats import STAT_KEYS, STAT_LABELS, compare, dot_stats, pool
+from hiss_gen.dataset.reader import find_frames, read_frame
+from hiss_gen.format.shards import iter_shard_samples, list_shards
 
 DEPTH_KEYS: tuple[str, ...] = ("left_band", "valid_right_of_band")
 
@@ -41,8 +43,6 @@ def compare_all(sim: dict, real: dict, tol: float = 0.2) -> dict:
 
 def _dataset_frames(root: Path, max_frames: int):
     """(ir_l, raw_disp) of up to ``max_frames`` frames of a folder dataset or its shards."""
-    from hiss_gen.dataset.reader import find_frames, read_frame
-    from hiss_gen.format.shards import iter_shard_samples, list_shards
 
     prefixes = find_frames(root)
     out = []
@@ -92,7 +92,6 @@ def realism(dataset, captures, max_frames: int = 50) -> dict:
 
 def realism_table(res: dict) -> str:
     """The comparison as a plain-text table."""
-    from hiss_gen.sensor.ir_stats import STAT_LABELS
 
     labels = {**STAT_LABELS, "left_band": "left band (px)", "valid_right_of_band": "valid right of band"}
     lines = [f"{'figure':<42}{'dataset':>12}{'real':>12}{'ratio':>8}  within 20%"]

@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from hiss_gen.errors import ConfigError
+from hiss_gen.format.codecs import decode_exr, decode_pfm, write_png
 
 #: librealsense's default depth unit for D400 cameras (metres per 16-bit count).
 DEFAULT_DEPTH_SCALE = 0.001
@@ -318,7 +319,6 @@ def read_depth(path, depth_scale: float = DEFAULT_DEPTH_SCALE, what: str = "--ra
     """
     p = Path(path)
     if p.suffix.lower() == ".exr":
-        from hiss_gen.format.codecs import decode_exr
 
         if not p.is_file():
             raise ConfigError(f"{what}: {p} does not exist")
@@ -343,7 +343,6 @@ def read_depth(path, depth_scale: float = DEFAULT_DEPTH_SCALE, what: str = "--ra
 
 def read_disparity(path, what: str = "--raw-disp") -> np.ndarray:
     """Raw disparity (px, 0 = hole) from EXR / PFM / ``.npy`` -> (H, W) float32."""
-    from hiss_gen.format.codecs import decode_exr, decode_pfm
 
     p = Path(path)
     if not p.is_file():
@@ -364,7 +363,6 @@ def read_disparity(path, what: str = "--raw-disp") -> np.ndarray:
 def write_depth_png(path, depth_m: np.ndarray, depth_scale: float = DEFAULT_DEPTH_SCALE) -> None:
     """(H, W) metres -> 16-bit PNG in ``depth_scale`` units (RealSense mm), 0 = no depth; values
     beyond 65535 units are written as 0 (out of range). Atomic."""
-    from hiss_gen.format.codecs import write_png
 
     q = np.rint(np.asarray(depth_m, np.float64) / depth_scale)
     q = np.where(np.isfinite(q) & (q > 0) & (q <= 65535), q, 0).astype(np.uint16)

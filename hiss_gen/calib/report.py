@@ -15,6 +15,7 @@ import numpy as np
 from hiss_gen.format.codecs import encode_png
 from hiss_gen.io import atomic_write_text
 from hiss_gen.sensor.ir_stats import STAT_KEYS, STAT_LABELS, dot_stats, pool
+from hiss_gen.sensor.stereo import raw_disparity
 
 
 def _b64(img: np.ndarray) -> str:
@@ -79,7 +80,6 @@ def figure(cal, captures, n: int = 2) -> np.ndarray:
     and the fitted matcher's hole map (the README's picture)."""
     import cv2
 
-    from hiss_gen.sensor.stereo import raw_disparity
 
     rows = []
     for c, v in list(zip(captures, cal.verify_images))[:n]:
@@ -96,7 +96,6 @@ def figure(cal, captures, n: int = 2) -> np.ndarray:
 def write_report(path, cal, captures, rig_path: str = "") -> None:
     """Write the HTML report of calibration ``cal`` (:class:`hiss_gen.calib.calibrate.Calibration`)
     of ``captures``. Atomic."""
-    from hiss_gen.sensor.stereo import raw_disparity
 
     s = cal.summary()
     real, before, after = s["ir"]["real"], s["ir"]["before"], s["ir"]["verify"]

@@ -8,12 +8,19 @@ import sys
 from pathlib import Path
 
 from hiss_gen.errors import ConfigError
+from hiss_gen.calib.calibrate import calibrate, calibration_record, figures_table
+from hiss_gen.calib.capture import load_captures
+from hiss_gen.calib.realism import realism, realism_table
+from hiss_gen.calib.report import write_report
+from hiss_gen.io import atomic_write_text, check_out_file
+from hiss_gen.render import get_renderer
+from hiss_gen.sensor import get_rig
+from hiss_gen.sensor.cameras import rig_to_dict
 
 
 def _check_out(path: str | None, option: str, suffixes: tuple[str, ...]) -> Path | None:
     """An output file path (:func:`hiss_gen.io.check_out_file`: not a folder, writable) whose
     folder exists and whose suffix is one of ``suffixes``. Checked before the work starts."""
-    from hiss_gen.io import check_out_file
 
     if path is None:
         return None
@@ -70,12 +77,6 @@ def _at_least_one(text: str) -> int:
 def cmd_calibrate(args) -> int:
     import yaml
 
-    from hiss_gen.calib.calibrate import calibrate, calibration_record, figures_table
-    from hiss_gen.calib.capture import load_captures
-    from hiss_gen.io import atomic_write_text
-    from hiss_gen.render import get_renderer
-    from hiss_gen.sensor import get_rig
-    from hiss_gen.sensor.cameras import rig_to_dict
 
     out = _check_out(args.out, "--out", (".yaml", ".yml"))
     report = _check_out(args.report, "--report", (".html", ".htm"))
@@ -94,7 +95,6 @@ def cmd_calibrate(args) -> int:
     atomic_write_text(out, header + yaml.safe_dump(data, sort_keys=False, width=100))
     get_rig(str(out))  # the written file must load back (it is validated like any rig file)
     if report is not None:
-        from hiss_gen.calib.report import write_report
 
         write_report(report, cal, caps, rig_path=str(out))
     summary = cal.summary()
@@ -117,9 +117,6 @@ def cmd_calibrate(args) -> int:
 
 
 def cmd_realism(args) -> int:
-    from hiss_gen.calib.capture import load_captures
-    from hiss_gen.calib.realism import realism, realism_table
-    from hiss_gen.io import atomic_write_text
 
     report = _check_out(args.report, "--report", (".html", ".htm"))
     caps = load_captures(args.real, intrinsics=args.intrinsics, depth_scale=args.depth_scale)

@@ -9,7 +9,15 @@ import sys
 from pathlib import Path
 
 from hiss_gen.errors import ConfigError, HissError
+from hiss_gen.io import check_out_file, output_folder, silence_stdout
 from hiss_gen.io import parse_size as io_parse_size
+from hiss_gen.dataset import manifest as mf
+from hiss_gen.dataset.reader import find_frames
+from hiss_gen.dataset.report import print_summary, write_report
+from hiss_gen.dataset.shards import folder_samples, pack
+from hiss_gen.dataset.validate import ValidateOptions, validate
+from hiss_gen.format.shards import iter_shard, list_shards
+from hiss_gen.run.dataset_run import RunLock
 
 
 def parse_size(text: str) -> int:
@@ -22,9 +30,6 @@ def parse_size(text: str) -> int:
 
 # -- validate ---------------------------------------------------------------------------------
 def _cmd_validate(args) -> int:
-    from hiss_gen.dataset.report import print_summary, write_report
-    from hiss_gen.dataset.validate import ValidateOptions, validate
-    from hiss_gen.io import check_out_file
 
     if args.workers is not None and args.workers < 1:
         raise ConfigError(f"--workers must be >= 1 (default: all cores), got {args.workers}")
@@ -55,7 +60,6 @@ def _cmd_validate(args) -> int:
                 print(f"report: {args.report}")
         sys.stdout.flush()
     except BrokenPipeError:  # `validate DIR | head -1`: the exit code is still the verdict
-        from hiss_gen.cli.main import silence_stdout
 
         silence_stdout()
     return code
@@ -81,9 +85,6 @@ def _human(n: float) -> str:
 
 def dataset_info(root) -> dict:
     """What a dataset holds: config, counts, camera, sizes (from the manifest, else a scan)."""
-    from hiss_gen.dataset import manifest as mf
-    from hiss_gen.dataset.reader import find_frames
-    from hiss_gen.format.shards import iter_shard, list_shards
 
     root = Path(root)
     if not root.is_dir():
@@ -167,7 +168,6 @@ def _cmd_info(args) -> int:
 def check_integrity(root: Path, workers: int | None = None) -> None:
     """Refuse (HissError) a dataset ``hiss-gen validate`` fails: checksums against the manifest,
     every file decodes, every check of a frame. Used by ``pack`` before it writes anything."""
-    from hiss_gen.dataset.validate import ValidateOptions, validate
 
     res = validate(root, ValidateOptions(workers=workers, thumbnails=0))
     errors = res.errors
@@ -184,10 +184,6 @@ def check_integrity(root: Path, workers: int | None = None) -> None:
 
 
 def _cmd_pack(args) -> int:
-    from hiss_gen.dataset import manifest as mf
-    from hiss_gen.dataset.shards import pack
-    from hiss_gen.io import output_folder
-    from hiss_gen.run.dataset_run import RunLock
 
     root = Path(args.dir)
     if not root.is_dir():
@@ -201,7 +197,6 @@ def _cmd_pack(args) -> int:
     if max_bytes < 1:
         raise ConfigError(f"--max-size must be > 0, e.g. 500M or 1G, got {args.max_size!r}")
     mf.load(root)  # a broken manifest.json is refused before anything is written
-    from hiss_gen.dataset.shards import folder_samples
 
     if not folder_samples(root):
         raise HissError(f"{root}: no frames found (no *_meta.json under it)")

@@ -7,10 +7,23 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from hiss_gen.assets import list_presets, load_preset
+from hiss_gen.assets.library import load_library
+from hiss_gen.cli import calib_cmds
+from hiss_gen.cli.dataset_cmds import register
+from hiss_gen.cli.render_args import (add_render_args, add_view_args, render_config_from_args,
+                                      run_options_from_args, view_overrides_from_args)
+from hiss_gen.compose import list_recipes, load_recipe, recipe_from_dict
+from hiss_gen.errors import ConfigError, HissError
+from hiss_gen.export.preview import write_preview
+from hiss_gen.export.usd import write_usd
+from hiss_gen.io import check_out_file, silence_stdout
+from hiss_gen.run.render import render_dataset
+from hiss_gen.run.scene_job import make_scene
+from hiss_gen.sensor import get_rig, list_rigs, parse_resolution
 
 
 def _cmd_scenes(args) -> int:
-    from hiss_gen.compose import list_recipes, load_recipe
 
     for name in list_recipes():
         r = load_recipe(name)
@@ -20,7 +33,6 @@ def _cmd_scenes(args) -> int:
 
 
 def _cmd_materials(args) -> int:
-    from hiss_gen.assets import list_presets, load_preset
 
     names = list_presets(cls=args.cls)
     for name in names:
@@ -30,7 +42,6 @@ def _cmd_materials(args) -> int:
 
 
 def _cmd_cameras(args) -> int:
-    from hiss_gen.sensor import get_rig, list_rigs
 
     for name in list_rigs():
         r = get_rig(name)
@@ -45,8 +56,6 @@ def _cmd_cameras(args) -> int:
 def _scene_recipe(args):
     """The recipe of ``hiss-gen scene``: ``--recipe``, with its room replaced by ``--scene-file``
     when given (a recipe of its own: slug ``imported``, 6 objects, when there is no --recipe)."""
-    from hiss_gen.compose import load_recipe, recipe_from_dict
-    from hiss_gen.errors import ConfigError
 
     if args.recipe is None and args.scene_file is None:
         raise ConfigError("give --recipe (a recipe name or YAML file) or --scene-file (a scene mesh)")
@@ -77,12 +86,6 @@ def _scene_recipe(args):
 
 
 def _cmd_scene(args) -> int:
-    from hiss_gen.compose import load_recipe
-    from hiss_gen.cli.render_args import view_overrides_from_args
-    from hiss_gen.run.scene_job import make_scene
-    from hiss_gen.errors import ConfigError
-    from hiss_gen.io import check_out_file
-    from hiss_gen.sensor import get_rig, parse_resolution
 
     views = view_overrides_from_args(args)
     if args.seed < 0:
@@ -98,7 +101,6 @@ def _cmd_scene(args) -> int:
     res = parse_resolution(args.resolution) if args.resolution else None
     rig = get_rig(args.camera, resolution=res)
     if args.objects_from is not None:  # checked (and every mesh read) before compose
-        from hiss_gen.assets.library import load_library
 
         load_library(args.objects_from)
     scene, t = make_scene(recipe, args.seed, rig, args.views, view_override=views,
@@ -108,12 +110,10 @@ def _cmd_scene(args) -> int:
     written: list[Path] = []
     try:
         if args.usd:
-            from hiss_gen.export.usd import write_usd
 
             write_usd(scene, args.usd)
             written.append(Path(args.usd))
         if args.preview:
-            from hiss_gen.export.preview import write_preview
 
             write_preview(scene, args.preview)
             written.append(Path(args.preview))
@@ -138,8 +138,6 @@ def _views_text(d) -> str:
 
 
 def _cmd_render(args) -> int:
-    from hiss_gen.cli.render_args import render_config_from_args, run_options_from_args
-    from hiss_gen.run.render import render_dataset
 
     cfg = render_config_from_args(args)
     summary = render_dataset(cfg, opts=run_options_from_args(args))
@@ -185,28 +183,23 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--objects-from", default=None, metavar="DIR",
                    help="folder of object meshes (GLB/OBJ/PLY/USD, optional sidecar YAML); "
                    "replaces the recipe's objects_from (see README 'Objects')")
-    from hiss_gen.cli.render_args import add_view_args
 
     add_view_args(s)
     s.set_defaults(func=_cmd_scene)
 
     s = sub.add_parser("render", help="compose, settle and render N scenes into a dataset")
-    from hiss_gen.cli.render_args import add_render_args
 
     add_render_args(s)
     s.set_defaults(func=_cmd_render)
 
-    from hiss_gen.cli.dataset_cmds import register
 
     register(sub)  # validate, info, pack
-    from hiss_gen.cli import calib_cmds
 
     calib_cmds.register(sub)  # calibrate, realism
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
-    from hiss_gen.errors import HissError
 
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -221,19 +214,6 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted; re-run the same command to resume", file=sys.stderr)
         return 130
-
-
-def silence_stdout() -> None:
-    """After a BrokenPipeError: point stdout at /dev/null so the interpreter's final flush does
-    not print a second error (and exit 120)."""
-    import os
-
-    try:
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-        os.close(devnull)
-    except (OSError, ValueError):
-        pass
 
 
 if __name__ == "__main__":

@@ -11,11 +11,12 @@ import numpy as np
 
 from hiss_gen.compose.sampling import uniform, weighted
 from hiss_gen.spec import Material, Texture
+from hiss_gen.assets import list_presets, load_preset, sample_material
+from hiss_gen.assets.textures import import_image, texture_folder
 
 
 def sample_finish(finish, rng: np.random.Generator) -> Material:
     """One :class:`Material` for a surface from a recipe ``Finish``."""
-    from hiss_gen.assets import sample_material
 
     m = sample_material(weighted(rng, finish.presets), rng)
     if m.bsdf not in ("diffuse", "plastic"):
@@ -43,7 +44,6 @@ def image_texture_of(folder: str, size_range, rng: np.random.Generator) -> Textu
     """An image :class:`Texture` from a texture folder: one colour image drawn uniformly (by
     sorted name), put into the texture cache, covering ``size`` metres (drawn from
     ``size_range``) per repeat. AssetError naming the folder or file if it cannot be read."""
-    from hiss_gen.assets.textures import import_image, texture_folder
 
     files = texture_folder(folder, check=False)  # decoded when the recipe was loaded
     f = files[int(rng.integers(len(files)))]
@@ -73,14 +73,12 @@ def _texture(kind: str, albedo, finish, rng) -> Texture:
 
 def preset_families(name: str) -> tuple[str, ...]:
     """The ``families`` hint of a material preset (empty = fits any family)."""
-    from hiss_gen.assets import load_preset
 
     return tuple(load_preset(name).families)
 
 
 def class_presets(spec, cls: str) -> dict[str, float]:
     """Preset weights of class ``cls`` for objects: the recipe's, or every preset of the class."""
-    from hiss_gen.assets import list_presets
 
     if spec.materials.get(cls) is not None:
         return dict(spec.materials.get(cls))

@@ -22,6 +22,11 @@ from hiss_gen.compose.sampling import integer, path_safe, rot_z, uniform, yaw_qu
 from hiss_gen.compose.views import furniture_boxes, inside_boxes
 from hiss_gen.errors import ConfigError
 from hiss_gen.spec import Furniture, MeshRef, Pose, Room, Scene, Shape, StereoRig, SupportSurface
+from hiss_gen.assets.library import load_library
+from hiss_gen.compose.external import clearances, load_external_shapes
+from hiss_gen.compose.geometry import posed_mesh
+from hiss_gen.compose.raycast import upward_hits
+from hiss_gen.compose.supports import detect_supports
 
 #: Default finishes by kind when a recipe gives none (preset weights).
 _DEFAULT_FINISH = {"diffuse_furniture": 2.0, "wood": 1.0}
@@ -66,7 +71,6 @@ def compose(recipe: Recipe | str, rng: np.random.Generator, rig: StereoRig, seed
     # --- Objects ------------------------------------------------------------------------------
     library = None
     if recipe.objects_from:  # a folder of user meshes with sidecars (hiss_gen.assets.library)
-        from hiss_gen.assets.library import load_library
 
         library = load_library(recipe.resolve(recipe.objects_from))
     objects = sample_objects(recipe.objects, slots, rng, n_objects=n_objects, library=library)
@@ -175,8 +179,6 @@ def _wrap(a: float) -> float:
 
 
 def _external_room(recipe: Recipe):
-    from hiss_gen.compose.external import clearances, load_external_shapes
-    from hiss_gen.compose.supports import detect_supports
 
     # the shell (one shape, or one per material of a file with materials) and the whole mesh
     # in the room frame, floor surface at z = 0
@@ -205,8 +207,6 @@ def _external_room(recipe: Recipe):
 def _under_ceiling(lights, room: Room):
     """Move ceiling panels of an external mesh 2 cm below the surface above them (its real
     ceiling), if there is one below the room height."""
-    from hiss_gen.compose.geometry import posed_mesh
-    from hiss_gen.compose.raycast import upward_hits
 
     tri = np.vstack([np.asarray(posed_mesh(s.mesh, s.pose, s.scale).triangles)
                      for s in room.shell])

@@ -16,6 +16,13 @@ import numpy as np
 import trimesh
 from PIL import Image
 from trimesh.visual.material import PBRMaterial
+from hiss_gen.assets.materials import imported_material
+from hiss_gen.assets.textures import store_image
+from hiss_gen.compose import compose, recipe_from_dict
+from hiss_gen.io import atomic_write_bytes
+from hiss_gen.render.shading import CLASS_CODES
+from hiss_gen.render.testscenes import look_at_cv
+from hiss_gen.spec import SurfaceMaps, View
 
 
 def _box(extents, center, material, uv=None):
@@ -84,7 +91,6 @@ def add_transmission(glb: bytes, material: str = "glass") -> bytes:
 def write_room(path) -> None:
     """Write the room as a GLB file at ``path`` (atomically), +y up as glTF wants it (read it
     with ``up_axis: y``)."""
-    from hiss_gen.io import atomic_write_bytes
 
     scene = room_scene()
     scene.apply_transform(trimesh.transformations.rotation_matrix(-np.pi / 2, [1, 0, 0]))  # z-up -> y-up
@@ -104,9 +110,6 @@ EYE, TARGET = (0.2, -1.0, 1.9), (0.2, 0.3, 0.5)
 
 def imported_scene(folder, rig):
     """(scene, view) of the room GLB written into ``folder``, with no objects."""
-    from hiss_gen.compose import compose, recipe_from_dict
-    from hiss_gen.render.testscenes import look_at_cv
-    from hiss_gen.spec import View
 
     glb = Path(folder) / "room.glb"
     write_room(glb)
@@ -165,7 +168,6 @@ def class_problems(gt: dict, rig, view) -> list[str]:
     """What is wrong with the ground-truth ``cls``/``instance`` maps of the example room; []
     when the glass box shows T, the steel box S (both instance 0: parts of the room) and the
     textured floor D."""
-    from hiss_gen.render.shading import CLASS_CODES
 
     bad = []
     for cls, p in (*BOX_POINTS.items(), ("D", FLOOR_POINTS["red"])):
@@ -180,9 +182,6 @@ def class_problems(gt: dict, rig, view) -> list[str]:
 def every_map_material():
     """A principled material with every map: base colour with alpha (mask mode), metallic-
     roughness, normal and emissive."""
-    from hiss_gen.assets.materials import imported_material
-    from hiss_gen.assets.textures import store_image
-    from hiss_gen.spec import SurfaceMaps
 
     rgba = np.zeros((4, 4, 4), np.uint8)
     rgba[..., 0], rgba[..., 3] = 200, 255

@@ -32,6 +32,15 @@ import numpy as np
 import trimesh
 
 from hiss_gen.errors import AssetError, ConfigError
+from hiss_gen.assets import diffuse_material, load_mesh
+from hiss_gen.assets.materials import imported_material
+from hiss_gen.assets.meshes import MESH_EXTENSIONS, cache_dir, file_sha256, read_mesh_file
+from hiss_gen.assets.textures import open_image, srgb_to_linear, store_image
+from hiss_gen.compose.raycast import upward_hits
+from hiss_gen.compose.supports import floor_height
+from hiss_gen.io import atomic_write_bytes
+from hiss_gen.render.shading import safe_name
+from hiss_gen.spec import MeshRef, Pose, Shape, SurfaceMaps
 
 USD_EXTENSIONS: tuple[str, ...] = (".usd", ".usda", ".usdc", ".usdz")
 #: Formats read with their materials (trimesh scene graph).
@@ -87,8 +96,6 @@ def read_usd(path) -> tuple[trimesh.Trimesh, str, float]:
 def usd_to_ply(path) -> tuple[Path, str, float]:
     """Convert a USD file to a cached PLY (stage units); returns (ply path, up axis,
     metersPerUnit). The cache file is named by the USD file's sha256, so it is reused."""
-    from hiss_gen.assets.meshes import cache_dir, file_sha256
-    from hiss_gen.io import atomic_write_bytes
 
     sha = file_sha256(path)
     mesh, up, mpu = read_usd(path)
@@ -102,9 +109,6 @@ def load_external_shapes(recipe):
     """The external scene of ``recipe`` as ``(shapes, mesh)``: its shell :class:`Shape` list and
     the whole mesh in the room frame, floor surface at z = 0. A file with materials (see
     :func:`has_materials`) gives one shape per material; any other one grey diffuse shape."""
-    from hiss_gen.assets import diffuse_material
-    from hiss_gen.compose.supports import floor_height
-    from hiss_gen.spec import Pose, Shape
 
     src = recipe.resolve(recipe.external_mesh)
     if src.is_file() and has_materials(src):
@@ -125,9 +129,6 @@ def load_external_shapes(recipe):
 
 def load_external(recipe) -> tuple["object", "trimesh.Trimesh"]:
     """The external mesh of ``recipe`` as (Shape-ready MeshRef, mesh in the room frame)."""
-    from hiss_gen.assets import load_mesh
-    from hiss_gen.assets.meshes import MESH_EXTENSIONS, file_sha256, read_mesh_file
-    from hiss_gen.spec import MeshRef
 
     src = recipe.resolve(recipe.external_mesh)
     where = f"{recipe.file or '<recipe>'}: external_mesh"
@@ -153,7 +154,6 @@ def load_external(recipe) -> tuple["object", "trimesh.Trimesh"]:
 def clearances(mesh: trimesh.Trimesh, supports, samples: int = 3) -> list[float]:
     """Free height above each support (m): the nearest surface straight above a
     ``samples`` x ``samples`` grid over its rectangle (inf if nothing is above)."""
-    from hiss_gen.compose.raycast import upward_hits
 
     tri = np.asarray(mesh.triangles)
     out = []
@@ -214,7 +214,6 @@ def _rgba01(c, default=(1.0, 1.0, 1.0, 1.0)) -> np.ndarray:
 
 def _mean_lum(img, factor_rgb) -> float:
     """Mean linear luminance of a base colour: sRGB texture (Pillow image) x factor."""
-    from hiss_gen.assets.textures import srgb_to_linear
 
     if img is None:
         c = np.asarray(factor_rgb)
@@ -231,9 +230,6 @@ def part_material(visual, where: str, ext: dict[str, dict], images: dict, thin: 
     memoises stored images by ``id`` of the Pillow image (each stored once)."""
     from trimesh.visual.material import PBRMaterial, SimpleMaterial
 
-    from hiss_gen.assets.materials import imported_material
-    from hiss_gen.assets.textures import srgb_to_linear, store_image
-    from hiss_gen.spec import SurfaceMaps
 
     def img(im, kind):
         if im is None:
@@ -275,7 +271,6 @@ def part_material(visual, where: str, ext: dict[str, dict], images: dict, thin: 
         return imported_material(maps, base[:3], roughness=_factor(mat.roughnessFactor, 1.0), ior=ior,
                                  thin=thin, mean_albedo=_mean_lum(mat.baseColorTexture, base[:3]))
     # no material: colour visuals (their main colour, sRGB) or trimesh's default grey
-    from hiss_gen.assets import diffuse_material
 
     albedo = diffuse_material(None).albedo
     if getattr(visual, "kind", None) in ("vertex", "face"):
@@ -304,7 +299,6 @@ def _usd_image(shader_input, where: str):
 
     from PIL import Image
 
-    from hiss_gen.assets.textures import open_image
 
     if not shader_input or not shader_input.HasConnectedSource():
         return None
@@ -380,7 +374,6 @@ _usd_memo: dict = {}  # (path, sha256) -> result: a stage is parsed once per pro
 
 def usd_geometries(path) -> tuple[list[trimesh.Trimesh], str, float]:
     """Memoised :func:`read_usd_geometries` (copies of the meshes)."""
-    from hiss_gen.assets.meshes import file_sha256
 
     key = (str(Path(path).resolve()), file_sha256(path))
     if key not in _usd_memo:
@@ -501,11 +494,6 @@ def import_parts(src: Path, up: str, scale: float):
     one trimesh in the room frame with the floor surface at z = 0 (for support detection)."""
     import hashlib
 
-    from hiss_gen.assets.meshes import cache_dir, file_sha256, read_mesh_file
-    from hiss_gen.compose.supports import floor_height
-    from hiss_gen.io import atomic_write_bytes
-    from hiss_gen.render.shading import safe_name
-    from hiss_gen.spec import MeshRef, Pose, Shape
 
     geoms = _geometries(src)
     ext = _by_name(_gltf_extensions(src))

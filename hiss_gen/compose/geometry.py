@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 import trimesh
+from hiss_gen.assets import load_mesh
 
 
 def posed_mesh(mesh_ref, pose, scale=(1.0, 1.0, 1.0)) -> trimesh.Trimesh:
     """The mesh of ``mesh_ref`` in world coordinates: body-frame ``scale`` (3,), then ``pose``."""
-    from hiss_gen.assets import load_mesh
 
     m = load_mesh(mesh_ref)
     t = pose.matrix() @ np.diag([*scale, 1.0])

@@ -15,9 +15,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hiss_gen.compose.appearance import pick_object_material
+from hiss_gen.compose.appearance import class_presets, pick_object_material
 from hiss_gen.compose.sampling import integer, quat_from_matrix, rot_x, rot_z, uniform, weighted
 from hiss_gen.spec import MeshRef, ObjectInstance, ObjectPart, Pose, SupportSurface
+from hiss_gen.assets import FAMILY_PARTS, load_mesh, sample_material, sample_object_params
+from hiss_gen.assets.household import PART_MATERIALS, sample_liquid
+from hiss_gen.assets.library import keep_material
 
 #: Families that may start lying on their side (they roll or rest stably that way).
 LIE_FAMILIES: frozenset[str] = frozenset({"bottle", "can", "jar", "box_object", "tumbler",
@@ -53,7 +56,6 @@ class _Body:
 
 
 def _body(ref: MeshRef, family: str, yaw: float, lying: bool, rng) -> _Body:
-    from hiss_gen.assets import load_mesh
 
     mesh = load_mesh(ref)
     r = rot_z(yaw) @ rot_x(math.pi / 2) if lying else rot_z(yaw)
@@ -85,7 +87,6 @@ def sample_objects(spec, slots: list[SupportSlot], rng: np.random.Generator,
     sidecars, else from the recipe, see :func:`library_object`). An object that fits nowhere
     (too big or tall for every support, or no free spot after ``tries`` draws per support) is
     skipped, so fewer than the drawn count may come back."""
-    from hiss_gen.assets import sample_material, sample_object_params
 
     n = integer(rng, object_count(spec, n_objects))
     placed: dict[str, list[tuple[np.ndarray, float]]] = {s.surface.name: [] for s in slots}
@@ -134,9 +135,6 @@ def library_object(spec, library, cls: str, material, rng):
     ``keep``), else ``cls`` (the recipe's draw); its material the sidecar's preset, ``keep``, or
     else ``material`` when the class is the drawn one (or a preset of its class drawn from the
     recipe's class presets); its size from ``size`` / ``scale`` or ``spec.import_size``."""
-    from hiss_gen.assets import sample_material
-    from hiss_gen.assets.library import keep_material
-    from hiss_gen.compose.appearance import class_presets
 
     item = library[int(weighted(rng, {str(i): it.weight for i, it in enumerate(library)}))]
     size = item.target_size(rng, spec.import_size)
@@ -156,8 +154,6 @@ def object_parts(ref: MeshRef, family: str, material, rng) -> tuple[ObjectPart, 
     the first part takes ``material``, the others draw theirs from
     :data:`hiss_gen.assets.household.PART_MATERIALS`; () for every other family (no rng draw,
     so one-material objects draw exactly as before). Part ids are set by :func:`number_parts`."""
-    from hiss_gen.assets import FAMILY_PARTS, sample_material
-    from hiss_gen.assets.household import PART_MATERIALS, sample_liquid
 
     if ref.source != "procedural" or family not in FAMILY_PARTS:
         return ()

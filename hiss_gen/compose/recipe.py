@@ -29,11 +29,14 @@ from pydantic import (
     model_validator,
 )
 
-from hiss_gen.errors import ConfigError, closest, format_validation, unknown_name
+from hiss_gen.errors import AssetError, ConfigError, closest, format_validation, unknown_name
 from hiss_gen.format.schema import OBJECT_CLASSES as CLASSES
 from hiss_gen.io import read_yaml_mapping
 from hiss_gen.compose.sampling import FORBIDDEN_PATH_WORDS, path_safe
 from hiss_gen.spec.views import ViewChoice, ViewDistribution, resolve_views
+from hiss_gen import SCENES_DIR
+from hiss_gen.assets import OBJECT_FAMILIES, TEXTURE_KINDS, list_presets
+from hiss_gen.assets.textures import texture_folder
 
 #: Furniture kinds the composer can build (see :mod:`hiss_gen.compose.furniture`).
 FURNITURE_KINDS: tuple[str, ...] = (
@@ -187,8 +190,6 @@ class Finish(_R):
     def _texture_dir(cls, v, info):
         if v is None:
             return v
-        from hiss_gen.assets.textures import texture_folder
-        from hiss_gen.errors import AssetError
 
         q = Path(v).expanduser()
         base = (info.context or {}).get("base_dir") if info.context else None
@@ -209,7 +210,6 @@ class Finish(_R):
     @field_validator("textures")
     @classmethod
     def _kinds(cls, v):
-        from hiss_gen.assets import TEXTURE_KINDS
 
         _check_names("texture kind", v, TEXTURE_KINDS)
         return v
@@ -217,7 +217,6 @@ class Finish(_R):
     @field_validator("presets")
     @classmethod
     def _presets(cls, v):
-        from hiss_gen.assets import list_presets
 
         if not v:
             raise ValueError("give at least one material preset")
@@ -343,13 +342,11 @@ class LightsSpec(_R):
 
 
 def _default_families():
-    from hiss_gen.assets import OBJECT_FAMILIES
 
     return {f: 1.0 for f in OBJECT_FAMILIES}
 
 
 def _check_presets(cls: str, presets: dict[str, float]) -> None:
-    from hiss_gen.assets import list_presets
 
     allowed = list_presets(cls)
     for n in presets:
@@ -364,7 +361,6 @@ def _check_presets(cls: str, presets: dict[str, float]) -> None:
 
 
 def _check_families(fams: dict[str, float]) -> None:
-    from hiss_gen.assets import OBJECT_FAMILIES
 
     _check_names("object family", fams, OBJECT_FAMILIES)
 
@@ -525,14 +521,12 @@ class Recipe(_R):
 
 def list_recipes() -> list[str]:
     """Names (file stems) of the recipes in ``scenes/``, sorted."""
-    from hiss_gen import SCENES_DIR
 
     return sorted(p.stem for p in Path(SCENES_DIR).glob("*.yaml"))
 
 
 def load_recipe(name_or_path: str | Path) -> Recipe:
     """Load a recipe by name (``scenes/{name}.yaml``) or path; ConfigError on any problem."""
-    from hiss_gen import SCENES_DIR
 
     s = str(name_or_path)
     p = Path(s).expanduser()

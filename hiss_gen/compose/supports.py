@@ -17,6 +17,7 @@ from shapely.geometry import Polygon
 from shapely.ops import unary_union
 
 from hiss_gen.spec import SupportSurface
+from hiss_gen.compose.sampling import rect_corners
 
 _MAX_CELLS = 250_000
 
@@ -112,7 +113,6 @@ def floor_height(mesh, *, normal_tol_deg: float = 10.0, height_tol: float = 0.01
 
 def _rect_polygon(rect) -> Polygon:
     (x, y), (sx, sy), yaw = rect
-    from hiss_gen.compose.sampling import rect_corners
 
     return Polygon(rect_corners((x, y), (sx, sy), yaw))
 

@@ -14,10 +14,11 @@ import math
 
 import numpy as np
 
-from hiss_gen.compose.raycast import first_hits
+from hiss_gen.compose.raycast import first_hits, upward_hits
 from hiss_gen.compose.sampling import uniform, weighted
 from hiss_gen.errors import HissError
 from hiss_gen.spec import Scene, View, ViewDistribution, ViewOverrides, resolve_views
+from hiss_gen.compose.geometry import posed_mesh, scene_mesh
 
 
 #: A camera with furniture less than this far (m) straight above it is rejected.
@@ -104,7 +105,6 @@ def sample_views(scene: Scene, rng: np.random.Generator, n: int,
     rays hit objects of the target support. Raises HissError (with the rejection counts) if a
     view is not found in ``max_tries`` candidates.
     """
-    from hiss_gen.compose.geometry import scene_mesh
 
     dist = views if views is not None else resolve_views()
     extra = ViewOverrides(distance=distance, elevation_deg=elevation_deg, roll_deg=roll_deg,
@@ -189,7 +189,6 @@ def _target(s, o, rng, jitter: float) -> np.ndarray:
 
 def _furniture_triangles(scene: Scene) -> np.ndarray:
     """(F, 3, 3) world triangles of all furniture parts (empty for external scenes)."""
-    from hiss_gen.compose.geometry import posed_mesh
 
     tris = [np.asarray(posed_mesh(p.mesh, p.pose, p.scale).triangles)
             for f in scene.furniture for p in f.parts]
@@ -197,7 +196,6 @@ def _furniture_triangles(scene: Scene) -> np.ndarray:
 
 
 def _reject_pose(eye, sx, sy, sz, margin, boxes, furn_tri) -> str | None:
-    from hiss_gen.compose.raycast import upward_hits
 
     if abs(eye[0]) > sx / 2 - margin or abs(eye[1]) > sy / 2 - margin:
         return "outside room"

@@ -40,6 +40,7 @@ from hiss_gen.errors import HissError
 from hiss_gen.format.schema import CLASS_CODES, OBJECT_CLASSES
 from hiss_gen.format.shards import sample_key, sha256_file
 from hiss_gen.io import atomic_write_text
+import hiss_gen
 
 FORMAT = "hiss-gen-dataset"
 FORMAT_VERSION = 1
@@ -60,7 +61,6 @@ class Manifest:
 
     @classmethod
     def new(cls, *, config: dict, config_hash: str, base_seed: int, layout: str) -> Manifest:
-        import hiss_gen
 
         return cls({"format": FORMAT, "format_version": FORMAT_VERSION,
                     "hiss_gen_version": hiss_gen.__version__, "layout": layout, "config": config,

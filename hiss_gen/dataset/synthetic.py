@@ -22,6 +22,7 @@ from hiss_gen.format.schema import OBJECT_CLASS_CODES, OBJECT_CLASSES
 from hiss_gen.sensor import get_rig, rig_poses
 from hiss_gen.sensor.synthetic import synthetic_pair
 from hiss_gen.spec import StereoRig
+from hiss_gen.run.seeds import frame_seed, view_rng
 # raw-depth hole probability per class code (background, S, T, D): a real sensor fails on glass
 _HOLE_P = np.array([0.03, 0.45, 0.7, 0.03])
 
@@ -92,7 +93,6 @@ def synthetic_scene_job(job: dict) -> dict:
 
     ``job`` keys: index, seed (scene), split, views, base_seed, out, config_hash, and optional
     camera ("d415"), resolution ([w, h], default [64, 36]), scene_id."""
-    from hiss_gen.run.seeds import frame_seed, view_rng
 
     rig = get_rig(job.get("camera", "d415"), resolution=tuple(job.get("resolution", (64, 36))))
     idx, base = int(job["index"]), int(job["base_seed"])

@@ -7,6 +7,8 @@ from __future__ import annotations
 import numpy as np
 
 from hiss_gen.spec import Scene
+from hiss_gen.format.codecs import write_png
+from hiss_gen.geometry import display_color, scene_meshes
 
 CLASS_COLORS = {"S": (230, 190, 40), "T": (60, 200, 230), "D": (220, 70, 60)}
 
@@ -28,7 +30,6 @@ def render_preview(scene: Scene, size: int = 480) -> np.ndarray:
     """(size, 2 * size, 3) uint8 RGB: left top-down, right oblique (45 degrees)."""
     import cv2
 
-    from hiss_gen.geometry import display_color, scene_meshes
 
     # Of the room only the floor: walls and ceiling would hide the inside from both viewpoints.
     meshes = [m for m in scene_meshes(scene) if m.kind != "room" or m.name.startswith("floor")]
@@ -80,6 +81,5 @@ def render_preview(scene: Scene, size: int = 480) -> np.ndarray:
 
 def write_preview(scene: Scene, path, size: int = 480) -> None:
     """Write the preview PNG atomically."""
-    from hiss_gen.format.codecs import write_png
 
     write_png(path, render_preview(scene, size))

@@ -12,6 +12,8 @@ import numpy as np
 
 from hiss_gen.errors import HissError
 from hiss_gen.spec import Scene
+from hiss_gen.geometry import display_color, scene_meshes
+from hiss_gen.io import atomic_write_with
 
 
 def _safe(name: str) -> str:
@@ -25,8 +27,6 @@ def write_usd(scene: Scene, path) -> None:
         from pxr import Gf, Sdf, Usd, UsdGeom, Vt
     except ImportError:
         raise HissError("USD export needs usd-core: pip install 'hiss-gen[usd]'") from None
-    from hiss_gen.geometry import display_color, scene_meshes
-    from hiss_gen.io import atomic_write_with
 
     path = Path(path)
     if path.suffix not in (".usda", ".usdc", ".usd"):

@@ -43,6 +43,8 @@ from pathlib import Path
 import numpy as np
 
 from hiss_gen.physics.config import SettleConfig
+from hiss_gen.io import atomic_write_with
+from hiss_gen.physics._assets import load_mesh, mesh_key
 
 Piece = tuple[np.ndarray, np.ndarray]  # vertices (n, 3) float64, faces (m, 3) int32
 Template = tuple[np.ndarray, np.ndarray, tuple[float, ...]]  # a piece and its turns about z (rad)
@@ -88,7 +90,6 @@ def cache_path(ref, hollow: bool, config: SettleConfig | None = None) -> Path:
 
 
 def _cache_key(ref, hollow: bool, config: SettleConfig) -> str:
-    from hiss_gen.physics._assets import mesh_key
 
     method = resolve_method(ref, hollow, config)
     content = {
@@ -145,7 +146,6 @@ def collision_templates(ref, hollow: bool, config: SettleConfig | None = None, m
             _stats["disk_hits"] += 1
     else:
         if mesh is None:
-            from hiss_gen.physics._assets import load_mesh
 
             mesh = load_mesh(ref)
         t0 = time.process_time()
@@ -736,7 +736,6 @@ def _read_npz(path: Path) -> list[Template] | None:
 
 
 def _write_npz(path: Path, templates: list[Template]) -> None:
-    from hiss_gen.io import atomic_write_with
 
     def offsets(parts):
         return np.cumsum([0] + [len(x) for x in parts]).astype(np.int64)

@@ -25,6 +25,7 @@ from hiss_gen.spec import (
     StereoRig,
     SupportSurface,
 )
+from hiss_gen.assets import load_mesh
 
 TABLE_TOP = 0.75  # m
 TABLE_SIZE = (1.0, 0.6)  # m
@@ -74,7 +75,6 @@ def obj(i: int, family: str, xy, params=None, material=GLASS, drop: float = 0.01
     q = (cy * cx, cy * sx, sy_ * sx, sy_ * cx)
     zz = TABLE_TOP + drop if z is None else z
     if tilt and z is None:
-        from hiss_gen.assets import load_mesh
 
         m = load_mesh(ref)
         m.apply_transform(Pose(quat=q).matrix())

@@ -4,12 +4,14 @@ interpenetrate, how far each object's lowest point is from its support surface."
 from __future__ import annotations
 
 import numpy as np
+from hiss_gen.physics._assets import is_hollow, load_mesh
+from hiss_gen.physics.collision import _bodies, collision_parts
+from hiss_gen.physics.config import SettleConfig
 
 
 def object_mesh(obj, posed: bool = True):
     """The true mesh of an ObjectInstance: scaled (per axis, object frame) and, with ``posed``,
     moved to its world pose. Returns a new ``trimesh.Trimesh`` (metres)."""
-    from hiss_gen.physics._assets import load_mesh
 
     mesh = load_mesh(obj.mesh)
     scale = np.asarray(obj.scale, dtype=np.float64)
@@ -107,9 +109,6 @@ def penetration_depths(scene, n_points: int = 2000, rng: np.random.Generator | N
 
 def _piece_planes(obj, config) -> list:
     """World-frame face planes (normals (k, 3), offsets (k,)) of each collision piece of obj."""
-    from hiss_gen.physics._assets import is_hollow
-    from hiss_gen.physics.collision import collision_parts
-    from hiss_gen.physics.config import SettleConfig
 
     try:
         hollow = bool(is_hollow(obj.family))
@@ -142,8 +141,6 @@ class TrueSolid:
     """
 
     def __init__(self, obj):
-        from hiss_gen.physics._assets import load_mesh
-        from hiss_gen.physics.collision import _bodies
 
         self.pose = obj.pose.matrix()
         self.scale = np.asarray(obj.scale, dtype=np.float64)

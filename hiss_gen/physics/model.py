@@ -20,6 +20,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hiss_gen.physics.config import SettleConfig
+from hiss_gen.physics._assets import is_hollow, load_mesh, mesh_key
+from hiss_gen.physics.collision import collision_templates, expand, resolve_method
 
 _BOX_FAMILIES = ("box", "wall", "quad", "cylinder", "sphere")
 _QUAD_THICKNESS = 0.2  # m: a one-sided quad (a floor) is a slab this thick behind it: no tunnelling
@@ -77,11 +79,9 @@ def object_body(obj, config: SettleConfig) -> ObjectBody:
     Memoised in memory by (mesh content hash, scale, density, decomposition settings): a scene
     settled again (or an object re-used) costs nothing here. The returned mesh is shared: do
     not modify it."""
-    from hiss_gen.physics._assets import is_hollow, mesh_key
 
     hollow = _is_hollow(obj.family, is_hollow)
     rho = density_for(obj.material, config, obj.family)
-    from hiss_gen.physics.collision import resolve_method
 
     method = resolve_method(obj.mesh, hollow, config)
     key = (mesh_key(obj.mesh), tuple(obj.scale), rho, hollow,
@@ -98,8 +98,6 @@ def object_body(obj, config: SettleConfig) -> ObjectBody:
 
 
 def _make_body(obj, hollow: bool, rho: float, config: SettleConfig) -> ObjectBody:
-    from hiss_gen.physics._assets import load_mesh
-    from hiss_gen.physics.collision import collision_templates, expand
 
     mesh = load_mesh(obj.mesh)
     templates = collision_templates(obj.mesh, hollow, config, mesh=mesh)
@@ -244,7 +242,6 @@ def _add_surface_prisms(spec, shape, supports, config: SettleConfig, kw) -> int:
 
     import mujoco
 
-    from hiss_gen.physics._assets import load_mesh
 
     mesh = load_mesh(shape.mesh)
     m = shape.pose.matrix() @ np.diag([*shape.scale, 1.0])

@@ -16,6 +16,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hiss_gen.physics.config import SettleConfig
+from hiss_gen.physics.measure import supports_under
+from hiss_gen.physics.model import build_model
+from hiss_gen.spec import DroppedObject, Pose
 
 
 @dataclass(frozen=True)
@@ -65,8 +68,6 @@ def settle(scene, rng: np.random.Generator, config: SettleConfig | None = None):
     removed object was near a kept one, the kept ones are settled again without it (at most
     ``max_passes`` passes).
     """
-    from hiss_gen.physics.model import build_model
-    from hiss_gen.spec import DroppedObject, Pose
 
     config = config or SettleConfig()
     t_wall, t_cpu = time.perf_counter(), time.process_time()
@@ -237,7 +238,6 @@ def _world_mesh_stats(body, pos, quat):
 
 def _judge(scene, objects, state, bodies, config: SettleConfig):
     """Per object (support name, gap m) when it rests on a support, else (None, reason)."""
-    from hiss_gen.physics.measure import supports_under
 
     out = []
     for obj, (pos, quat, lin, ang) in zip(objects, state):

@@ -38,9 +38,11 @@ from typing import Annotated, Literal
 from pydantic import BeforeValidator, ConfigDict, Field, model_validator
 from pydantic.dataclasses import dataclass as pydantic_dataclass
 
-from hiss_gen.dataset import manifest as mf
-from hiss_gen.errors import HissError
-from hiss_gen.io import output_folder, parse_size
+from hiss_gen.dataset import manifest as mf, shards as sh
+from hiss_gen.errors import HissError, unknown_name
+from hiss_gen.io import atomic_write_text, output_folder, parse_size
+from hiss_gen.dataset.shards import recover_shards
+from hiss_gen.run.executor import execute
 
 LAYOUTS = ("hiss", "shards", "both")
 STAGING = ".staging"
@@ -284,7 +286,6 @@ def _done_record(job: dict, res, layout: str, out: Path) -> tuple[dict, dict]:
 
 # -- packing ----------------------------------------------------------------------------------
 def _pack(out: Path, m: mf.Manifest, layout: str, opts: RunOptions) -> list:
-    from hiss_gen.dataset import shards as sh
 
     done = m.done_scenes()
     want = {f["key"] for s in done for f in s["frames"] if f.get("status", "done") == "done"}
@@ -340,17 +341,14 @@ def _drop_staging(out: Path, m: mf.Manifest) -> None:
 def run_dataset(out, jobs: list[dict], job_fn: Callable[[dict], dict], *, config: dict, config_hash: str,
                 base_seed: int, opts: RunOptions | None = None, log: Callable[[str], None] = print) -> RunSummary:
     """Run (or resume) a dataset; see the module docstring. Returns the :class:`RunSummary`."""
-    from hiss_gen.run.executor import execute
 
     opts = opts or RunOptions()
     if opts.layout not in LAYOUTS:
-        from hiss_gen.errors import unknown_name
 
         raise unknown_name("layout", opts.layout, LAYOUTS, "--layout")
     out = Path(out)
     t_start = time.perf_counter()
     with output_folder(out), RunLock(out):
-        from hiss_gen.dataset.shards import recover_shards
 
         wait_for_orphans(out, log=log)
         recover_shards(out)
@@ -455,7 +453,6 @@ def run_dataset(out, jobs: list[dict], job_fn: Callable[[dict], dict], *, config
 def _write_log(out: Path, opts: RunOptions, summary: RunSummary, worker_log: list[dict]) -> str:
     from dataclasses import asdict
 
-    from hiss_gen.io import atomic_write_text
 
     name = f"logs/render-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}.json"
     body = {"options": asdict(opts), "wall_s": round(summary.wall_s, 3), "rendered": summary.rendered,

@@ -31,7 +31,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from hiss_gen.errors import HissError
+from hiss_gen.errors import HissError, unknown_name
 
 EXECUTORS = ("local", "ray", "inline")
 
@@ -325,7 +325,6 @@ def execute(jobs: Sequence, fn: Callable, *, workers: int = 1, executor: str = "
     ``max_jobs_per_worker``: replace a local worker process after this many jobs (bounds the
     memory of long runs whatever the job code caches; None: never)."""
     if executor not in EXECUTORS:
-        from hiss_gen.errors import unknown_name
 
         raise unknown_name("executor", executor, EXECUTORS, "--executor")
     if workers < 1:

@@ -9,6 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from hiss_gen.spec import Scene, StereoRig, ViewDistribution, ViewOverrides
+from hiss_gen.compose import compose, load_recipe, sample_views
+from hiss_gen.physics import settle
 
 
 @dataclass
@@ -41,8 +43,6 @@ def make_scene(
     same (recipe, seed, rig, n_views, distribution) gives a byte-identical scene JSON in any
     process. ``objects_from``: a library folder replacing the recipe's ``objects_from``.
     """
-    from hiss_gen.compose import compose, load_recipe, sample_views
-    from hiss_gen.physics import settle
 
     r = recipe if not isinstance(recipe, (str, Path)) else load_recipe(recipe)  # a Recipe too
     if objects_from is not None:  # --objects-from: replaces the recipe's objects_from

@@ -10,6 +10,8 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 
 from hiss_gen.spec.sensor import IRModel, MatcherConfig
 from hiss_gen.spec.views import ViewDistribution
+from hiss_gen.errors import ConfigError
+from hiss_gen.io import atomic_write_text
 
 SPEC_VERSION = 1
 
@@ -401,7 +403,6 @@ class Scene(_Data):
         """Read a scene JSON file; errors name the file."""
         from pathlib import Path
 
-        from hiss_gen.errors import ConfigError
 
         p = Path(path)
         try:
@@ -413,6 +414,5 @@ class Scene(_Data):
 
     def save(self, path) -> None:
         """Write atomically (temp file + rename)."""
-        from hiss_gen.io import atomic_write_text
 
         atomic_write_text(path, self.to_json())

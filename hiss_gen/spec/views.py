@@ -22,6 +22,7 @@ import math
 from typing import Annotated, Any
 
 from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, field_validator
+from hiss_gen.errors import closest, unknown_name
 
 #: Distances (m) a view may use: open interval, the sensor sees nothing nearer than 0.1 m and
 #: rooms are smaller than 10 m.
@@ -107,7 +108,6 @@ DEFAULT_VIEW_PROFILE = "tabletop"
 
 def view_profile(name: str) -> ViewDistribution:
     """The named profile; ConfigError (closest name, allowed names) for an unknown one."""
-    from hiss_gen.errors import unknown_name
 
     if name not in VIEW_PROFILES:
         raise unknown_name("view profile", name, VIEW_PROFILES)
@@ -116,7 +116,6 @@ def view_profile(name: str) -> ViewDistribution:
 
 def _profile_name(v):
     if v is not None and v not in VIEW_PROFILES:
-        from hiss_gen.errors import closest
 
         raise ValueError(f"unknown view profile {v!r}{closest(v, VIEW_PROFILES)}; allowed: "
                          f"{', '.join(sorted(VIEW_PROFILES))}")

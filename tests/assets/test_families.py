@@ -262,7 +262,7 @@ def test_primitive_params_checked():
 
 
 def test_tube_helper_is_closed():
-    from hiss_gen.assets.families import tube
+    from hiss_gen.assets.lathe import tube
 
     s = np.linspace(0, np.pi, 20)
     m = tube(np.column_stack([np.cos(s), np.zeros_like(s), np.sin(s)]) * 0.05, 0.005)
