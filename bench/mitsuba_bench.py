@@ -71,7 +71,7 @@ def glass_dots(resolution=(640, 360), spp: int = 16) -> dict:
         for integ in ("hiss_ir", "path"):
             st = RenderSettings(seed=1, ir_integrator=integ, spp_ir=spp, ir_ambient=(0.0, 0.0))
             gt = r.render(scene, view, ["gt"], st, np.random.default_rng(0))
-            lin = r.render_ir_linear(scene, view, st, np.random.default_rng(1), r.last_lighting)["ir_l"]
+            lin = r.render_ir_linear(scene, view, st, np.random.default_rng(1))["ir_l"]  # same seed: same lighting
             cup = cv2.erode((gt["instance"] == 1).astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
             up = (gt["normal"] @ np.array(view.cam_to_world)[:3, :3].T)[..., 2] > 0.9
             table = (gt["instance"] == 0) & up & (gt["depth"] > 0)
@@ -132,7 +132,6 @@ def main(argv=None) -> int:
             frame["raw_disp"], frame["raw_depth"] = raw_depth(frame["ir_l"], frame["ir_r"], rig)
             row["sgbm"] = time.perf_counter() - t0
             if write_frame is not None:
-                frame["rgb_gt"] = frame.pop("rgb")
                 depth = frame["depth"]
                 frame["disp"] = np.where(depth > 0, rig.fxb / np.maximum(depth, 1e-12), 0).astype(np.float32)
                 t0 = time.perf_counter()

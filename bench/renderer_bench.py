@@ -267,7 +267,7 @@ def warm_up(renderers: dict, scene, settings) -> None:
     st = settings.model_copy(update={"spp_rgb": 1, "spp_ir": 1, "seed": 0})
     for r in renderers.values():
         r.render(small, small.views[0], list(PASSES), st, np.random.default_rng(0))
-        r.render_ir_linear(small, small.views[0], st, np.random.default_rng(1), r.last_lighting)
+        r.render_ir_linear(small, small.views[0], st, np.random.default_rng(1))  # lighting from st.seed
 
 
 def equal_spp(renderers: dict, scene, view, st, lighting, gts: dict, gt_times: dict, ladders: dict,
@@ -305,10 +305,13 @@ def bench_view(renderers: dict, scene, view, rig, settings, rungs: list[int], re
     """Everything measured on one view at one size (see the module doc, steps 1-4)."""
     st = settings.model_copy(update={"seed": seed})
     row: dict = {"view": view.index, "gt_time": {}}
-    gts, lighting = {}, None
+    from hiss_gen.render.lighting import frame_lighting
+
+    gts = {}
+    lighting = frame_lighting(scene, view, st, np.random.default_rng(seed))  # one lighting for both backends
     for name, r in renderers.items():
-        gts[name], row["gt_time"][name] = timed(partial(r.render, scene, view, ["gt"], st, np.random.default_rng(seed)))
-        lighting = lighting or r.last_lighting  # identical on both (same settings.seed): share it anyway
+        gts[name], row["gt_time"][name] = timed(partial(r.render, scene, view, ["gt"], st, np.random.default_rng(seed),
+                                                        lighting))
     row["agreement"] = gt_agreement(gts["mitsuba"], gts["blender"]) if len(gts) == 2 else {}
     row["ladders"], row["equal_quality"] = {}, {}
     for kind in kinds:

@@ -4,12 +4,15 @@
 ``get_renderer("blender")`` the Blender Cycles one (``hiss_gen.render.blender``, optional extra).
 Importing this package imports no renderer: backends load on first use.
 
-A renderer turns ``(scene, view, passes, settings, rng)`` into the frame arrays:
+A renderer turns ``(scene, view, passes, settings, rng, lighting)`` into the frame arrays, under
+the names of :mod:`hiss_gen.dataset.schema`; ``lighting`` (a :class:`FrameLighting`) is drawn
+once per frame by the caller (:func:`hiss_gen.render.lighting.frame_lighting`) and is an input,
+never renderer state:
 
 * ``"gt"``: ``depth`` (H, W) float32 m (planar z in the left IR camera, 0 = no surface),
   ``normal`` (H, W, 3) float32 (left IR camera frame, OpenCV axes), ``instance`` (H, W) uint16
   (ObjectInstance.id, 0 = room/furniture/background), ``cls`` (H, W) uint8 (0 background, 1 S,
-  2 T, 3 D), ``rgb`` (H, W, 3) uint8 (diffuse-shaded, left camera) - all at pixel centres;
+  2 T, 3 D), ``rgb_gt`` (H, W, 3) uint8 (diffuse-shaded, left camera) - all at pixel centres;
 * ``"color"``: ``color`` (Hc, Wc, 3) uint8 sRGB from the colour camera (true materials);
 * ``"ir"``: ``ir_l``, ``ir_r`` (H, W) uint8 (projector on, room lights dimmed, fixed exposure).
 """
@@ -36,8 +39,9 @@ class Renderer(Protocol):
     variant: str
 
     def render(self, scene: Scene, view: View, passes: Sequence[str], settings: RenderSettings,
-               rng: np.random.Generator) -> dict[str, np.ndarray]:
-        """Render ``passes`` (subset of :data:`PASSES`) of ``view``; keys as in the module doc."""
+               rng: np.random.Generator, lighting: FrameLighting | None = None) -> dict[str, np.ndarray]:
+        """Render ``passes`` (subset of :data:`PASSES`) of ``view`` under ``lighting`` (None:
+        drawn from ``settings.seed``); keys as in the module doc."""
         ...
 
 

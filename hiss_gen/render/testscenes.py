@@ -233,9 +233,12 @@ def glass_dot_stats(renderer, scene, view, settings) -> dict:
 
     import cv2
 
-    gt = renderer.render(scene, view, ["gt"], settings, np.random.default_rng(0))
+    from hiss_gen.render.lighting import frame_lighting
+
+    lighting = frame_lighting(scene, view, settings, np.random.default_rng(0))
+    gt = renderer.render(scene, view, ["gt"], settings, np.random.default_rng(0), lighting)
     t0 = time.perf_counter()
-    lin = renderer.render_ir_linear(scene, view, settings, np.random.default_rng(1), renderer.last_lighting)["ir_l"]
+    lin = renderer.render_ir_linear(scene, view, settings, np.random.default_rng(1), lighting)["ir_l"]
     seconds = time.perf_counter() - t0
     glass = cv2.erode((gt["instance"] == 1).astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
     up = (gt["normal"] @ np.asarray(view.cam_to_world)[:3, :3].T)[..., 2] > 0.9

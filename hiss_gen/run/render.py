@@ -355,19 +355,19 @@ def build_meta(scene, view, rig, job: SceneJob, cfg: RenderJobConfig, renderer, 
     }
 
 
-def render_view(scene, view, rig, renderer, settings, rng, timings: dict) -> dict[str, np.ndarray]:
-    """Render all passes of one view and run the sensor model. Returns the frame arrays
-    (keys of :mod:`hiss_gen.dataset.schema`); adds wall seconds per stage to ``timings``."""
+def render_view(scene, view, rig, renderer, settings, rng, timings: dict, lighting) -> dict[str, np.ndarray]:
+    """Render all passes of one view under ``lighting`` (the frame's
+    :class:`hiss_gen.render.lighting.FrameLighting`, drawn once by the job) and run the sensor
+    model. Returns the frame arrays (keys of :mod:`hiss_gen.dataset.schema`); adds wall seconds
+    per stage to ``timings``."""
     from hiss_gen.sensor import raw_depth, register_rig_color
 
     frame: dict[str, np.ndarray] = {}
     for pass_name, stage in (("gt", "pass_one"), ("color", "color"), ("ir", "ir_pair")):
         t0 = time.perf_counter()
-        out = renderer.render(scene, view, [pass_name], settings, rng)
+        out = renderer.render(scene, view, [pass_name], settings, rng, lighting)
         timings[stage] = timings.get(stage, 0.0) + time.perf_counter() - t0
         frame.update(out)
-    if "rgb" in frame:
-        frame["rgb_gt"] = frame.pop("rgb")
     t0 = time.perf_counter()
     frame["raw_disp"], frame["raw_depth"] = raw_depth(frame["ir_l"], frame["ir_r"], rig)
     timings["sgbm"] = timings.get("sgbm", 0.0) + time.perf_counter() - t0

@@ -59,6 +59,7 @@ def render_scene_job(job: dict) -> dict:
     complete with the same config hash are kept, only hashed) and return its manifest record."""
     from hiss_gen.dataset.folder import frame_prefix, is_complete, write_frame
     from hiss_gen.dataset.manifest import frame_record, objects_per_class
+    from hiss_gen.render.lighting import frame_lighting
     from hiss_gen.run.render import SceneJob, build_meta, render_view
     from hiss_gen.run.scene_job import make_scene
     from hiss_gen.run.seeds import frame_seed, view_rng
@@ -90,11 +91,10 @@ def render_scene_job(job: dict) -> dict:
                 renderer.save_blend(scene, view, settings, FrameLighting(**meta["lighting"]), blend)
             continue
         rng = view_rng(cfg.seed, sj.index, view.index)
-        frame = render_view(scene, view, rig, renderer, settings, rng, timings)
-        extra = {}
-        lighting = getattr(renderer, "last_lighting", None)
-        if lighting is not None:
-            extra["lighting"] = lighting.model_dump(mode="json") if hasattr(lighting, "model_dump") else lighting
+        # the frame's lighting, drawn once (from the frame seed) and passed to every pass
+        lighting = frame_lighting(scene, view, settings, rng)
+        frame = render_view(scene, view, rig, renderer, settings, rng, timings, lighting)
+        extra = {"lighting": lighting.model_dump(mode="json")}
         meta = build_meta(scene, view, rig, sj, cfg, renderer, extra)
         cls = frame.pop("cls", None)
         t0 = time.perf_counter()
@@ -103,7 +103,7 @@ def render_scene_job(job: dict) -> dict:
         frames.append(frame_record(out, prefix, meta, cls))
         rendered += 1
         if blend is not None:
-            renderer.save_blend(scene, view, settings, renderer.last_lighting, blend)
+            renderer.save_blend(scene, view, settings, lighting, blend)
     # the scene JSON re-renders every frame; written after them, atomically
     scene.save(out / sj.split / scene.scene_id / "scene.json")
     objs = {str(o.id): {"cls": o.material.cls} for o in scene.objects}

@@ -46,7 +46,7 @@ def test_ir_and_ground_truth_bit_identical_with_and_without_denoise(renderer, ri
     outs = {d: renderer.render(scene, view, ["gt", "color", "ir"],
                                RenderSettings(seed=5, spp_rgb=2, spp_ir=4, threads=2, denoise=d),
                                np.random.default_rng(5)) for d in ("none", "oidn")}
-    for k in ("ir_l", "ir_r", "depth", "normal", "instance", "cls", "rgb"):
+    for k in ("ir_l", "ir_r", "depth", "normal", "instance", "cls", "rgb_gt"):
         assert np.array_equal(outs["none"][k], outs["oidn"][k]), k
     assert not np.array_equal(outs["none"]["color"], outs["oidn"]["color"])
 

@@ -18,7 +18,7 @@ def test_same_seed_same_bytes(renderer, rig64):
     st = RenderSettings(seed=11, spp_rgb=4, spp_ir=4, threads=2)
     a = renderer.render(scene, view, ["gt", "color", "ir"], st, np.random.default_rng(11))
     b = renderer.render(scene, view, ["gt", "color", "ir"], st, np.random.default_rng(11))
-    assert set(a) == {"depth", "normal", "instance", "cls", "rgb", "color", "ir_l", "ir_r"}
+    assert set(a) == {"depth", "normal", "instance", "cls", "rgb_gt", "color", "ir_l", "ir_r"}
     assert _digest(a) == _digest(b)
     c = renderer.render(scene, view, ["ir"], st.model_copy(update={"seed": 12}), np.random.default_rng(12))
     assert _digest(c)["ir_l"] != _digest(a)["ir_l"]  # a new frame seed: new lighting and noise
@@ -31,19 +31,49 @@ def test_threads_do_not_change_bytes(renderer, rig64):
     assert _digest(outs[0]) == _digest(outs[1])
 
 
-def test_lighting_shared_across_pass_calls(renderer, rig64):
-    """The lead renders the passes of a frame in separate calls: with the frame seed set, they
-    see the same lighting whatever the rng state."""
+def test_lighting_is_an_input(renderer, rig64):
+    """The lighting is drawn once per frame (from the frame seed, whatever the rng state) and
+    passed to the renderer: passing it gives the bytes of the default, another lighting others."""
+    from hiss_gen.render.lighting import frame_lighting
+
     scene, view = stereo_scene(rig64)
     st = RenderSettings(seed=21, spp_rgb=1, spp_ir=1, threads=2)
-    rng = np.random.default_rng(0)
-    renderer.render(scene, view, ["color"], st, rng)
-    first = renderer.last_lighting
-    renderer.render(scene, view, ["ir"], st, rng)
-    assert renderer.last_lighting == first
+    first = frame_lighting(scene, view, st, np.random.default_rng(0))
+    assert first == frame_lighting(scene, view, st, np.random.default_rng(99))
     assert first.ir_exposure > 0 and first.ir_light_scale > 0
-    renderer.render(scene, view, ["ir"], st.model_copy(update={"seed": 22}), rng)
-    assert renderer.last_lighting != first
+    assert not hasattr(renderer, "last_lighting")
+    a = renderer.render(scene, view, ["ir"], st, np.random.default_rng(3))
+    b = renderer.render(scene, view, ["ir"], st, np.random.default_rng(3), first)
+    assert _digest(a) == _digest(b)
+    other = frame_lighting(scene, view, st.model_copy(update={"seed": 22}), np.random.default_rng(0))
+    assert other != first
+    c = renderer.render(scene, view, ["ir"], st, np.random.default_rng(3), other)
+    assert _digest(c)["ir_l"] != _digest(a)["ir_l"]
+
+
+def test_scene_loaded_once_any_view_order(rig64):
+    """The passes are loaded once per scene and each view set by parameter updates: a view
+    rendered after another one gives the bytes of a fresh renderer's (resume, any worker count),
+    and the second view loads nothing."""
+    from hiss_gen.render.mitsuba.backend import MitsubaRenderer
+    from hiss_gen.run.scene_job import make_scene
+
+    scene, _ = make_scene("kitchen", 3, rig64, 2)
+    st = RenderSettings(seed=7, spp_rgb=2, spp_ir=2, threads=2)
+    passes = ["gt", "color", "ir"]
+
+    def frame(r, v):
+        return _digest(r.render(scene, scene.views[v], passes, st.model_copy(update={"seed": 7 + v}),
+                                np.random.default_rng(v)))
+
+    warm = MitsubaRenderer()
+    first = frame(warm, 0)
+    loaded = {p: id(s) for p, (s, _) in warm.loaded.scenes.items()}
+    second = frame(warm, 1)
+    assert {p: id(s) for p, (s, _) in warm.loaded.scenes.items()} == loaded  # updated, not reloaded
+    assert second != first
+    assert frame(MitsubaRenderer(), 1) == second
+    assert frame(warm, 0) == first
 
 
 @pytest.mark.filterwarnings("ignore::hiss_gen.render.mitsuba.variant.RenderWarning")

@@ -35,7 +35,7 @@ def test_tilted_plane_depth_and_normal(renderer, settings, rig64, strong_offset)
     facing = n_c if n_c[2] < 0 else -n_c
     assert np.abs(out["normal"] - facing).max() < 1e-4
     assert not out["instance"].any() and not out["cls"].any()  # room geometry is background
-    assert out["rgb"].dtype == np.uint8 and out["rgb"].shape == (36, 64, 3) and out["rgb"].std() > 1
+    assert out["rgb_gt"].dtype == np.uint8 and out["rgb_gt"].shape == (36, 64, 3) and out["rgb_gt"].std() > 1
 
 
 def test_sphere_depth_normals_and_labels(renderer, settings, rig64):

@@ -28,8 +28,11 @@ def _with_pattern(rig, pattern, x=None):
 
 def _linear_ir(renderer, scene, view, st):
     """Both IR images before noise/quantisation (and the gt of the view)."""
-    gt = renderer.render(scene, view, ["gt"], st, np.random.default_rng(0))
-    lin = renderer.render_ir_linear(scene, view, st, np.random.default_rng(1), renderer.last_lighting)
+    from hiss_gen.render.lighting import frame_lighting
+
+    lighting = frame_lighting(scene, view, st, np.random.default_rng(0))
+    gt = renderer.render(scene, view, ["gt"], st, np.random.default_rng(0), lighting)
+    lin = renderer.render_ir_linear(scene, view, st, np.random.default_rng(1), lighting)
     return gt, lin
 
 

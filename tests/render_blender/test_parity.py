@@ -105,9 +105,11 @@ def test_ir_images_match_mitsuba(blender, mitsuba, kitchen):
     """Same lighting, exposure and projector: the noiseless IR images agree pixel by pixel."""
     scene, view, _ = kitchen
     st = RenderSettings(seed=5, spp_ir=16, threads=2, ir_noise=False)
-    a = mitsuba.render(scene, view, ["ir"], st, np.random.default_rng(1))
-    b = blender.render(scene, view, ["ir"], st, np.random.default_rng(1))
-    assert mitsuba.last_lighting == blender.last_lighting
+    from hiss_gen.render.lighting import frame_lighting
+
+    lighting = frame_lighting(scene, view, st, np.random.default_rng(1))
+    a = mitsuba.render(scene, view, ["ir"], st, np.random.default_rng(1), lighting)
+    b = blender.render(scene, view, ["ir"], st, np.random.default_rng(1), lighting)
     for k in ("ir_l", "ir_r"):
         ma, mb = float(a[k].mean()), float(b[k].mean())
         assert abs(ma - mb) < 0.1 * ma, (k, ma, mb)
@@ -164,7 +166,7 @@ def test_textures_are_placed_as_mitsuba_places_them(blender, mitsuba):
     wood = Texture(kind="wood", color_a=(0.6, 0.4, 0.2), color_b=(0.2, 0.1, 0.05), scale=0.7, seed=3)
     scene, view, _, _ = plane_scene(rig, distance=1.0, tilt=np.radians(20), material=diffuse(texture=wood))
     a, b = _colour_pair(blender, mitsuba, scene, view)
-    for key in ("rgb", "color"):
+    for key in ("rgb_gt", "color"):
         ga, gb = a[key].mean(axis=-1).astype(np.float64), b[key].mean(axis=-1).astype(np.float64)
         assert ncc(ga, gb) > 0.9, key
         assert ncc(ga, gb) > ncc(ga, gb[::-1]) + 0.3, key

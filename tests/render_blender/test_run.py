@@ -23,7 +23,7 @@ def test_same_seed_same_bytes_any_thread_count(blender, rig64):
     scene, view = glass_on_table_scene(rig64)
     outs = [blender.render(scene, view, ["gt", "color", "ir"], RenderSettings(seed=11, spp_rgb=4, spp_ir=4, threads=t),
                            np.random.default_rng(11)) for t in (2, 2, 1)]
-    assert set(outs[0]) == {"depth", "normal", "instance", "cls", "rgb", "color", "ir_l", "ir_r"}
+    assert set(outs[0]) == {"depth", "normal", "instance", "cls", "rgb_gt", "color", "ir_l", "ir_r"}
     assert _digest(outs[0]) == _digest(outs[1]) == _digest(outs[2])
     c = blender.render(scene, view, ["ir"], RenderSettings(seed=12, spp_ir=4, threads=2), np.random.default_rng(12))
     assert _digest(c)["ir_l"] != _digest(outs[0])["ir_l"]

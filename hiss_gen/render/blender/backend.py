@@ -110,7 +110,7 @@ class BlenderRenderer:
 
     ``device``: "auto" (a GPU when Cycles finds one, else the CPU), "cpu" or "gpu".
     :meth:`save_blend` writes a frame as a .blend to inspect. Keeps a mesh cache across calls;
-    ``last_lighting`` is the lighting of the last call."""
+    the lighting is an input of every call, never state."""
 
     name = "blender"
 
@@ -121,7 +121,6 @@ class BlenderRenderer:
             raise unknown_name("Blender device", device, DEVICES)
         self.device = device
         self.meshes = MeshCache()
-        self.last_lighting: FrameLighting | None = None
         self.last_color_exposure: float | None = None  # of the last colour pass (auto or fixed)
         self._cycles_device: str | None = None
         self.last_ir_integrator: str | None = None  # the IR glass model of the last IR pass
@@ -184,9 +183,10 @@ class BlenderRenderer:
                rng: np.random.Generator, lighting: FrameLighting | None = None) -> dict[str, np.ndarray]:
         """Render ``passes`` (any of "gt", "color", "ir") of ``view``: the same arrays as
         :meth:`hiss_gen.render.mitsuba.backend.MitsubaRenderer.render` (see
-        :mod:`hiss_gen.render`). ``lighting`` overrides the sampled lighting."""
+        :mod:`hiss_gen.render`). ``lighting``: the frame's lighting, drawn once by the caller
+        (None: drawn from ``settings.seed``)."""
         passes = check_passes(passes)
-        lighting = self.last_lighting = frame_lighting(scene, view, settings, rng, lighting)
+        lighting = frame_lighting(scene, view, settings, rng, lighting)
         out: dict[str, np.ndarray] = {}
         for p in PASSES:  # fixed order: rng draws do not depend on the order asked
             if p in passes:
@@ -239,7 +239,7 @@ class BlenderRenderer:
         direct = _stack(ch, "Diffuse Direct", "RGB") * albedo + _stack(ch, "Emission", "RGB")
         depth = np.where(valid, z, 0.0).astype(np.float32)
         return {"depth": depth, "normal": normal, "instance": inst, "cls": cls,
-                "rgb": gt_rgb(direct, albedo, valid, settings)}
+                "rgb_gt": gt_rgb(direct, albedo, valid, settings)}
 
     def _render_color(self, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
         bpy, cams = self._build(scene, view, "color", settings, lighting)
@@ -251,8 +251,8 @@ class BlenderRenderer:
     def render_ir_linear(self, scene: Scene, view: View, settings: RenderSettings, rng: np.random.Generator,
                          lighting: FrameLighting | None = None) -> dict[str, np.ndarray]:
         """Both IR images before noise and quantisation: ``ir_l``, ``ir_r`` (H, W) float32,
-        1.0 = full scale. ``lighting`` defaults to :attr:`last_lighting`, else it is sampled."""
-        lighting = frame_lighting(scene, view, settings, rng, lighting or self.last_lighting)
+        1.0 = full scale. ``lighting``: the frame's lighting (None: drawn from ``settings.seed``)."""
+        lighting = frame_lighting(scene, view, settings, rng, lighting)
         return self._ir_linear(scene, view, settings, rng, lighting)
 
     def _ir_linear(self, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:

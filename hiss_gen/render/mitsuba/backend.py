@@ -1,9 +1,11 @@
 """The Mitsuba 3 renderer: compile (``compile.py``), load, render, and turn the film into the
 frame arrays documented in :mod:`hiss_gen.dataset.schema`.
 
-Reading order of :meth:`MitsubaRenderer.render`: variant + threads -> this frame's lighting
-(from ``settings.seed``, so separate calls for the passes of one frame agree) -> per pass:
-compile the tree, ``mi.load_dict``, ``mi.render`` with a seed drawn from ``rng``, post-process.
+Reading order of :meth:`MitsubaRenderer.render`: variant + threads -> the frame's lighting (an
+argument: the job draws it once per frame; when None it is drawn from ``settings.seed``) -> per
+pass: the loaded scene of this pass (compiled and loaded once per scene, see
+:class:`LoadedScenes`), its view and lighting parameters updated (``mi.traverse``), ``mi.render``
+with a seed drawn from ``rng``, post-process.
 """
 
 from __future__ import annotations
@@ -52,14 +54,62 @@ def make_opaque(mi, scene_obj) -> None:
         params.update()
 
 
-def _release(scene_obj) -> None:
-    """Free a loaded scene now. A Python integrator and the scene reference each other, so
-    without a collection the old scene (and its Dr.Jit registry ids) would outlive the next load
-    and change the next frame's kernels: a needless recompile."""
-    import gc
+def _mi_value(mi, cur, kind: str, value):
+    """A :func:`hiss_gen.render.mitsuba.compile.view_params` value as the type of the parameter
+    ``cur`` it replaces, opaque on JIT variants (a kernel input, so no recompile per view)."""
+    import drjit as dr
 
-    del scene_obj
-    gc.collect()
+    if kind == "transform":
+        v = type(cur)(np.asarray(value, dtype=np.float64).tolist())
+    elif kind == "buffer":
+        v = type(cur)(np.ascontiguousarray(value, dtype=np.float32))
+    elif kind in ("spectrum", "point"):
+        v = type(cur)(*[float(x) for x in value])
+    else:
+        v = type(cur)(float(value))
+    if dr.is_jit_v(v) or isinstance(v, mi.Transform4f):
+        dr.make_opaque(v)
+    return v
+
+
+class LoadedScenes:
+    """The loaded ``mi.Scene`` of each pass of ONE scene (a worker renders its scenes one after
+    another), keyed by :func:`hiss_gen.render.mitsuba.compile.structure_key`: built on the first
+    view that needs the pass, then every view (this one included, so the state never depends
+    on which view came first: resume and any worker count give the same bytes) sets its camera,
+    projector and lighting by ``params.update``. A new scene drops the old ones.
+
+    Why: a ``load_dict`` per pass per view (compile 0.25-0.4 s + load 0.2-0.35 s at 640x360)
+    was the fixed cost of every pass."""
+
+    def __init__(self):
+        self.key: str | None = None
+        self.scenes: dict[str, tuple] = {}  # pass -> (mi.Scene, SceneParameters)
+
+    def get(self, mi, key: str, pass_name: str, build, values: dict):
+        if key != self.key:
+            self.clear()
+            self.key = key
+        if pass_name not in self.scenes:
+            s = build()
+            self.scenes[pass_name] = (s, mi.traverse(s))
+        s, params = self.scenes[pass_name]
+        for k, (kind, value) in values.items():
+            params[k] = _mi_value(mi, params[k], kind, value)
+        params.update()
+        return s
+
+    def clear(self) -> None:
+        """Free the loaded scenes now. A Python integrator and the scene reference each other,
+        so without a collection the old scenes (and their Dr.Jit registry ids) would outlive the
+        next load and change the next scene's kernels: a needless recompile."""
+        import gc
+
+        had = bool(self.scenes)
+        self.scenes.clear()
+        self.key = None
+        if had:
+            gc.collect()
 
 
 def _check_channels(img: np.ndarray, n: int, what: str) -> None:
@@ -72,7 +122,8 @@ class MitsubaRenderer:
 
     ``variant``: a Mitsuba variant, or None for the automatic choice (``llvm_ad_rgb`` when a
     libLLVM >= 16 is found, else ``scalar_rgb``; ``RenderSettings.variant`` overrides per call).
-    Keeps a mesh cache across calls; ``last_lighting`` is the lighting of the last call."""
+    Keeps a mesh cache and the current scene's loaded passes (:class:`LoadedScenes`) across
+    calls; the lighting is an input of every call, never state."""
 
     name = "mitsuba"
 
@@ -81,7 +132,7 @@ class MitsubaRenderer:
 
         self._variant = variant
         self.meshes = MeshCache()
-        self.last_lighting: FrameLighting | None = None
+        self.loaded = LoadedScenes()
         self.last_color_exposure: float | None = None  # of the last colour pass (auto or fixed)
         self.last_ir_integrator: str | None = None  # the IR integrator the last IR pass ran
         self.last_denoise_s: float | None = None  # wall seconds of the last colour denoise
@@ -119,14 +170,16 @@ class MitsubaRenderer:
 
         Returns the FRAME.md arrays: gt -> ``depth`` (H, W) float32 m (planar z, 0 = no surface),
         ``normal`` (H, W, 3) float32 (left IR camera frame, OpenCV axes, facing the camera, 0 on
-        background), ``instance`` (H, W) uint16, ``cls`` (H, W) uint8, ``rgb`` (H, W, 3) uint8;
+        background), ``instance`` (H, W) uint16, ``cls`` (H, W) uint8, ``rgb_gt`` (H, W, 3) uint8;
         color -> ``color`` (Hc, Wc, 3) uint8 sRGB; ir -> ``ir_l``, ``ir_r`` (H, W) uint8.
-        ``lighting`` overrides the sampled lighting (e.g. to re-render a stored frame)."""
+        ``lighting``: this frame's :class:`FrameLighting` (the job draws it once per frame with
+        :func:`hiss_gen.render.lighting.frame_lighting`); None draws it from ``settings.seed``
+        (so separate calls for the passes of one frame agree)."""
         passes = check_passes(passes)
         mi = self._mi(settings)
         self.last_variant = mi.variant()
         settings = settings.model_copy(update={"variant": mi.variant()})  # compile_scene sets it too
-        lighting = self.last_lighting = frame_lighting(scene, view, settings, rng, lighting)
+        lighting = frame_lighting(scene, view, settings, rng, lighting)
         out: dict[str, np.ndarray] = {}
         for p in PASSES:  # fixed order: rng draws do not depend on the order asked
             if p in passes:
@@ -134,13 +187,19 @@ class MitsubaRenderer:
         return out
 
     def _load(self, mi, scene, view, pass_name, settings, lighting):
-        from hiss_gen.render.mitsuba.compile import compile_scene
+        """The loaded scene of ``pass_name``, set to ``view`` and ``lighting``."""
+        from hiss_gen.render.mitsuba.compile import compile_scene, ir_integrator_for, structure_key, view_params
 
-        tree = compile_scene(scene, view, pass_name, settings, lighting, meshes=self.meshes)
-        s = mi.load_dict(tree)
-        del tree
-        make_opaque(mi, s)
-        return s
+        def build():
+            tree = compile_scene(scene, view, pass_name, settings, lighting, meshes=self.meshes)
+            s = mi.load_dict(tree)
+            del tree
+            make_opaque(mi, s)
+            return s
+
+        integ = ir_integrator_for(mi, settings) if pass_name == "ir" else "hiss_ir"
+        values = view_params(scene, view, pass_name, settings, lighting, integ)
+        return self.loaded.get(mi, structure_key(scene, settings, lighting), pass_name, build, values)
 
     def _render_gt(self, mi, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
         from hiss_gen.render.mitsuba.compile import decode_labels, scene_shapes
@@ -151,13 +210,11 @@ class MitsubaRenderer:
             # two renders: labels encoded in the albedo of the "gt" tree, then the shading
             s = self._load(mi, scene, view, "gt", settings, lighting)
             aov = np.array(mi.render(s, spp=1, seed=0), dtype=np.float64)
-            _release(s)
             _check_channels(aov, 10, "gt (depth, position, normal, albedo)")
             valid, p, n = aov[..., 0] > 0, aov[..., 1:4], aov[..., 4:7]
             instance, cls = decode_labels(aov[..., 7:10])
             s = self._load(mi, scene, view, "gt_rgb", settings, lighting)
             img = np.array(mi.render(s, spp=1, seed=_seed(rng)), dtype=np.float64)
-            _release(s)
             _check_channels(img, 6, "gt_rgb (rgb, albedo)")
             direct, alb = img[..., 0:3], img[..., 3:6]
         else:
@@ -168,7 +225,6 @@ class MitsubaRenderer:
             img = np.array(mi.render(s, spp=1, seed=_seed(rng)), dtype=np.float64)
             reg = np.array(dr.reinterpret_array(mi.UInt32, s.shapes_dr()), dtype=np.int64)
             keys = [shape.id() for shape in s.shapes()]
-            _release(s)
             _check_channels(img, 14, "gt_rgb (rgb, albedo, hit, position, normal, shape id)")
             direct, alb, valid = img[..., 0:3], img[..., 3:6], img[..., 6] > 0.5
             p, n, sid = img[..., 7:10], img[..., 10:13], np.rint(img[..., 13]).astype(np.int64)
@@ -183,7 +239,7 @@ class MitsubaRenderer:
         depth = np.where(valid, rel[..., 2], 0.0).astype(np.float32)
         # direct light only: gt_rgb adds an ambient term proportional to the mean brightness
         return {"depth": depth, "normal": camera_normals(n, rel, r_cv, valid), "instance": instance,
-                "cls": cls, "rgb": gt_rgb(direct, alb, valid, settings)}
+                "cls": cls, "rgb_gt": gt_rgb(direct, alb, valid, settings)}
 
     def _render_color(self, mi, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
         s = self._load(mi, scene, view, "color", settings, lighting)
@@ -191,7 +247,6 @@ class MitsubaRenderer:
         img = np.array(mi.render(s, spp=settings.spp_rgb, seed=seed), dtype=np.float64)[..., :3]
         if settings.denoise == "oidn":
             img = self._denoise(mi, s, img, settings.spp_rgb, seed, settings.threads)
-        _release(s)
         exposure = settings.color_exposure or auto_exposure(img, settings.color_key)
         self.last_color_exposure = exposure
         return {"color": to_srgb8(img, exposure)}
@@ -219,10 +274,10 @@ class MitsubaRenderer:
                          lighting: FrameLighting | None = None) -> dict[str, np.ndarray]:
         """Both IR images before noise and quantisation: ``ir_l``, ``ir_r`` (H, W) float32,
         1.0 = full scale (for analysis; ``render(..., ["ir"])`` gives the 8-bit sensor images).
-        ``lighting`` defaults to :attr:`last_lighting` when it exists, else it is sampled."""
+        ``lighting``: the frame's lighting (None: drawn from ``settings.seed`` as in :meth:`render`)."""
         mi = self._mi(settings)
         settings = settings.model_copy(update={"variant": mi.variant()})
-        lighting = frame_lighting(scene, view, settings, rng, lighting or self.last_lighting)
+        lighting = frame_lighting(scene, view, settings, rng, lighting)
         return self._ir_linear(mi, scene, view, settings, rng, lighting)
 
     def _ir_linear(self, mi, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
@@ -236,7 +291,6 @@ class MitsubaRenderer:
             img = np.array(mi.render(s, sensor=sensor_index(s, sensor), spp=settings.spp_ir,
                                      seed=_seed(rng)), dtype=np.float64)
             out[key] = (img[..., :3].mean(axis=-1) * lighting.ir_exposure).astype(np.float32)
-        _release(s)
         return out
 
     def _render_ir(self, mi, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:

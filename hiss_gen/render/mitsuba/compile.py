@@ -228,18 +228,25 @@ def shape_entry(mi, key, ref, to_world, scale, bsdf: dict, meshes, texture_perio
     return build_mi_mesh(mi, key, v, n, faces, mi.load_dict(bsdf), uv)
 
 
-def light_panel(mi, key: str, pose: np.ndarray, sx: float, sy: float, bsdf: dict, emitter: dict | None):
-    """An area light's panel: an ``sx`` x ``sy`` m rectangle in the pose's z = 0 plane, facing
-    (and emitting towards) the pose's -z. Built as an in-memory mesh with world-space vertices,
-    so a moved light changes only buffers (a kernel input), not a transform baked into the
-    kernel, and needs no acceleration-structure update after loading."""
-    from hiss_gen.render.mitsuba.meshes import build_mi_mesh
-
+def panel_geometry(pose: np.ndarray, sx: float, sy: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """World vertices (4, 3), normals (4, 3) and faces (2, 3) of an ``sx`` x ``sy`` m rectangle
+    in the z = 0 plane of ``pose`` (4, 4), facing its -z."""
     a, b = sx / 2, sy / 2
     local = np.array([[-a, -b, 0.0], [a, -b, 0.0], [a, b, 0.0], [-a, b, 0.0]])
     v = local @ pose[:3, :3].T + pose[:3, 3]
     n = np.tile(-pose[:3, 2], (4, 1))
     faces = np.array([[0, 2, 1], [0, 3, 2]], dtype=np.uint32)  # clockwise seen from +z: normal -z
+    return v, n, faces
+
+
+def light_panel(mi, key: str, pose: np.ndarray, sx: float, sy: float, bsdf: dict, emitter: dict | None):
+    """An area light's panel: an ``sx`` x ``sy`` m rectangle in the pose's z = 0 plane, facing
+    (and emitting towards) the pose's -z. Built as an in-memory mesh with world-space vertices,
+    so a moved light changes only buffers (a kernel input), not a transform baked into the
+    kernel."""
+    from hiss_gen.render.mitsuba.meshes import build_mi_mesh
+
+    v, n, faces = panel_geometry(pose, sx, sy)
     return build_mi_mesh(mi, key, v, n, faces, mi.load_dict(bsdf),
                          emitter=None if emitter is None else mi.load_dict(emitter))
 
@@ -250,27 +257,48 @@ def _emitted(values, grey: bool) -> dict:
     return {"type": "uniform", "value": float(values[0])} if grey else _rgb(values)
 
 
-def _light_entries(mi, lighting: FrameLighting, pass_name: str, ir_scale: float) -> dict:
-    """Room lights: area lights as emitting one-sided panels facing -z of their pose
-    (:func:`light_panel`), point and spot lights as delta emitters; the ``gt`` pass has no
-    emitters.
+def _light_values(lighting: FrameLighting, pass_name: str, ir_scale: float):
+    """Per room light of this frame: (key, light, gain (W), linear colour, sampling weight).
 
     Light sampling is proportional to each light's power. A light that is off keeps its emitter
     with zero power and a negligible sampling weight, so the kernel structure (hence Dr.Jit's
     compiled kernel) stays the same across the views of a scene."""
-    out = {}
     ir = pass_name == "ir"
     on_power = [s.light.power for s in lighting.lights if s.on] or [1.0]
     off_weight = 1e-6 * float(np.mean(on_power))
     for i, st in enumerate(lighting.lights):
         light = st.light
-        key = f"light_{i:02d}_{safe_name(light.name)}"
         if ir:
             gain, colour = light.power * light.ir_fraction * ir_scale, (1.0, 1.0, 1.0)
         else:
             gain, colour = light.power, st.rgb
-        gain = gain if st.on else 0.0
-        weight = float(light.power) if st.on else off_weight
+        yield (f"light_{i:02d}_{safe_name(light.name)}", light, gain if st.on else 0.0, colour,
+               float(light.power) if st.on else off_weight)
+
+
+def _sky_values(lighting: FrameLighting, pass_name: str, ir_scale: float):
+    """(radiance values (3,), sampling weight) of the daylight, or None (no sky, or gt)."""
+    if lighting.sky_radiance <= 0 or pass_name == "gt":
+        return None
+    ir = pass_name == "ir"
+    gain = lighting.sky_radiance * (ir_scale if ir else 1.0)
+    colour = (1.0, 1.0, 1.0) if ir else lighting.sky_rgb
+    on_power = [s.light.power for s in lighting.lights if s.on] or [1.0]
+    # daylight mostly arrives through windows: few light samples go to it
+    return [gain * c for c in colour], 0.1 * float(np.mean(on_power))
+
+
+def _spot_matrix(m: np.ndarray) -> np.ndarray:
+    return m @ np.diag([1.0, -1.0, -1.0, 1.0])
+
+
+def _light_entries(mi, lighting: FrameLighting, pass_name: str, ir_scale: float) -> dict:
+    """Room lights: area lights as emitting one-sided panels facing -z of their pose
+    (:func:`light_panel`), point and spot lights as delta emitters; the ``gt`` pass has no
+    emitters (see :func:`_light_values` for powers and sampling weights)."""
+    out = {}
+    ir = pass_name == "ir"
+    for key, light, gain, colour, weight in _light_values(lighting, pass_name, ir_scale):
         m = light.pose.matrix()
         if light.kind == "area":
             sx, sy = light.size
@@ -288,14 +316,11 @@ def _light_entries(mi, lighting: FrameLighting, pass_name: str, ir_scale: float)
                             "intensity": intensity, "sampling_weight": weight}
             else:
                 out[key] = {"type": "spot", "cutoff_angle": SPOT_CUTOFF_DEG, "beam_width": SPOT_BEAM_DEG,
-                            "to_world": mi.ScalarTransform4f((m @ np.diag([1.0, -1.0, -1.0, 1.0])).tolist()),
+                            "to_world": mi.ScalarTransform4f(_spot_matrix(m).tolist()),
                             "intensity": intensity, "sampling_weight": weight}
-    if lighting.sky_radiance > 0 and pass_name != "gt":
-        gain = lighting.sky_radiance * (ir_scale if ir else 1.0)
-        colour = (1.0, 1.0, 1.0) if ir else lighting.sky_rgb
-        # daylight mostly arrives through windows: few light samples go to it
-        out["sky"] = {"type": "constant", "radiance": _emitted([gain * c for c in colour], ir),
-                      "sampling_weight": 0.1 * float(np.mean(on_power))}
+    sky = _sky_values(lighting, pass_name, ir_scale)
+    if sky is not None:
+        out["sky"] = {"type": "constant", "radiance": _emitted(sky[0], ir), "sampling_weight": sky[1]}
     return out
 
 
@@ -422,3 +447,84 @@ def sensor_index(scene_obj, name: str) -> int:
         raise KeyError(f"sensor {name!r} not in scene (have {ids})")
     return ids.index(name)
 
+
+
+# ---------------------------------------------------------------------------------------------
+# loaded once per scene: what changes from view to view
+
+
+#: RenderSettings fields that change a compiled tree's structure (samplers, integrators); the
+#: others (seed, lighting ranges, exposure, noise) change parameters or post-processing only.
+STRUCTURE_FIELDS = ("spp_rgb", "spp_ir", "gt_light_samples", "bounces", "ir_bounces", "max_depth",
+                    "ir_integrator", "variant")
+
+
+def structure_key(scene: Scene, settings, lighting: FrameLighting) -> str:
+    """A digest of everything that fixes the loaded trees of ``scene`` (its geometry, materials,
+    rig and lights, the structural settings, whether there is daylight), not the view or this
+    frame's light powers and positions: two frames with the same key can share loaded scenes
+    and differ only by :func:`view_params`."""
+    import hashlib
+    import json
+
+    h = hashlib.sha256(scene.model_dump_json(exclude={"views", "view_distribution"}).encode())
+    h.update(json.dumps({f: getattr(settings, f) for f in STRUCTURE_FIELDS}, sort_keys=True).encode())
+    h.update(json.dumps([len(lighting.lights), lighting.sky_radiance > 0]).encode())
+    return h.hexdigest()
+
+
+def view_params(scene: Scene, view: View, pass_name: str, settings, lighting: FrameLighting,
+                ir_integrator: str = "hiss_ir") -> dict[str, tuple[str, np.ndarray | float]]:
+    """The parameters of a loaded ``pass_name`` tree that depend on the view and this frame's
+    lighting, as ``mi.traverse`` key -> (kind, value): kind "transform" (4, 4) camera->world in
+    Mitsuba's convention, "buffer" (N*3,) float32 vertex data, "spectrum" (3,) linear RGB (or a
+    float for the grey IR pass), "point" (3,) m, "float". Same values :func:`compile_scene` puts
+    in the tree, so a tree loaded for one view and updated with these renders any other view.
+
+    ``ir_integrator``: the IR integrator actually run (``ir_integrator_for``), which decides the
+    projector's sampling weight."""
+    from hiss_gen.sensor import rig_poses
+
+    if pass_name not in PASS_NAMES:
+        raise unknown_name("render pass", pass_name, PASS_NAMES)
+    poses = rig_poses(scene.rig, view.cam_to_world)
+    ir = pass_name == "ir"
+    out: dict[str, tuple[str, np.ndarray | float]] = {}
+    sensors = {"color": ("color",), "ir": ("ir_left", "ir_right")}.get(pass_name, ("ir_left",))
+    for name in sensors:
+        out[f"{name}.to_world"] = ("transform", cv_to_mitsuba(poses[name]))
+    if ir:
+        if lighting.ir_exposure is None:
+            lighting = ir_calibration(scene, view, lighting, settings)
+        out["projector.to_world"] = ("transform", cv_to_mitsuba(poses["projector"]))
+        out["projector.scale"] = ("float", float(lighting.projector_power))
+        if ir_integrator != "hiss_ir":
+            out["projector.sampling_weight"] = ("float", float(sum(s.light.power for s in lighting.lights)))
+    ir_scale = (lighting.ir_light_scale or 0.0) if ir else 1.0
+
+    def spectrum(values):
+        return ("float", float(values[0])) if ir else ("spectrum", np.array(values, dtype=np.float64))
+
+    for key, light, gain, colour, weight in _light_values(lighting, pass_name, ir_scale):
+        m = light.pose.matrix()
+        if light.kind == "area":
+            sx, sy = light.size
+            v, n, _ = panel_geometry(m, sx, sy)
+            out[f"{key}.vertex_positions"] = ("buffer", v.astype(np.float32).ravel())
+            out[f"{key}.vertex_normals"] = ("buffer", n.astype(np.float32).ravel())
+            if pass_name != "gt":
+                radiance = gain / (math.pi * sx * sy)
+                out[f"{key}.emitter.radiance.value"] = spectrum([radiance * c for c in colour])
+                out[f"{key}.emitter.sampling_weight"] = ("float", weight)
+        elif pass_name != "gt":
+            if light.kind == "point":
+                out[f"{key}.position"] = ("point", np.array(light.pose.position, dtype=np.float64))
+            else:
+                out[f"{key}.to_world"] = ("transform", _spot_matrix(m))
+            out[f"{key}.intensity.value"] = spectrum([gain / (4 * math.pi) * c for c in colour])
+            out[f"{key}.sampling_weight"] = ("float", weight)
+    sky = _sky_values(lighting, pass_name, ir_scale)
+    if sky is not None:
+        out["sky.radiance.value"] = spectrum(sky[0])
+        out["sky.sampling_weight"] = ("float", sky[1])
+    return out
