@@ -122,6 +122,18 @@ class LoadedScenes:
             gc.collect()
 
 
+def _opaque_seed(mi, seed: int):
+    """The render seed as an opaque ``mi.UInt32`` on JIT variants. Why: a Python int is baked
+    into the kernel as a literal, so every frame (a new seed per pass) compiled new kernels, a
+    Dr.Jit kernel-cache miss each time (1 to 2 s of LLVM per pass); opaque, one kernel serves
+    every seed, and the on-disk cache (~/.drjit) serves every later process. Same values."""
+    import drjit as dr
+
+    if not dr.is_jit_v(mi.Float):
+        return int(seed)
+    return dr.opaque(mi.UInt32, int(seed))
+
+
 def _check_channels(img: np.ndarray, n: int, what: str) -> None:
     if img.ndim != 3 or img.shape[-1] != n:
         raise RuntimeError(f"unexpected Mitsuba film layout for {what}: shape {img.shape}, expected {n} channels")
@@ -219,12 +231,12 @@ class MitsubaRenderer:
         if mi.variant().startswith("scalar"):
             # two renders: labels encoded in the albedo of the "gt" tree, then the shading
             s = self._load(mi, scene, view, "gt", settings, lighting)
-            aov = np.array(mi.render(s, spp=1, seed=0), dtype=np.float64)
+            aov = np.array(mi.render(s, spp=1, seed=_opaque_seed(mi, 0)), dtype=np.float64)
             _check_channels(aov, 10, "gt (depth, position, normal, albedo)")
             valid, p, n = aov[..., 0] > 0, aov[..., 1:4], aov[..., 4:7]
             instance, cls = decode_labels(aov[..., 7:10])
             s = self._load(mi, scene, view, "gt_rgb", settings, lighting)
-            img = np.array(mi.render(s, spp=1, seed=_seed(rng)), dtype=np.float64)
+            img = np.array(mi.render(s, spp=1, seed=_opaque_seed(mi, _seed(rng))), dtype=np.float64)
             _check_channels(img, 6, "gt_rgb (rgb, albedo)")
             direct, alb = img[..., 0:3], img[..., 3:6]
         else:
@@ -232,7 +244,7 @@ class MitsubaRenderer:
             import drjit as dr
 
             s = self._load(mi, scene, view, "gt_rgb", settings, lighting)
-            img = np.array(mi.render(s, spp=1, seed=_seed(rng)), dtype=np.float64)
+            img = np.array(mi.render(s, spp=1, seed=_opaque_seed(mi, _seed(rng))), dtype=np.float64)
             reg = np.array(dr.reinterpret_array(mi.UInt32, s.shapes_dr()), dtype=np.int64)
             keys = [shape.id() for shape in s.shapes()]
             _check_channels(img, 14, "gt_rgb (rgb, albedo, hit, position, normal, shape id)")
@@ -254,7 +266,7 @@ class MitsubaRenderer:
     def _render_color(self, mi, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
         s = self._load(mi, scene, view, "color", settings, lighting)
         seed = _seed(rng)
-        img = np.array(mi.render(s, spp=settings.spp_rgb, seed=seed), dtype=np.float64)[..., :3]
+        img = np.array(mi.render(s, spp=settings.spp_rgb, seed=_opaque_seed(mi, seed)), dtype=np.float64)[..., :3]
         if settings.denoise == "oidn":
             img = self._denoise(mi, s, img, settings.spp_rgb, seed, settings.threads)
         exposure = settings.color_exposure or auto_exposure(img, settings.color_key)
@@ -273,7 +285,7 @@ class MitsubaRenderer:
 
         if self._aov is None or self._aov[0] != mi.variant():
             self._aov = (mi.variant(), mi.load_dict({"type": "aov", "aovs": "a:albedo,n:sh_normal"}))
-        guides = np.array(mi.render(s, integrator=self._aov[1], spp=spp, seed=seed), dtype=np.float64)
+        guides = np.array(mi.render(s, integrator=self._aov[1], spp=spp, seed=_opaque_seed(mi, seed)), dtype=np.float64)
         _check_channels(guides, 6, "color guides (albedo, normal)")
         t0 = time.perf_counter()
         out = oidn_denoise(img, guides[..., 0:3], guides[..., 3:6], threads=threads)
@@ -299,7 +311,7 @@ class MitsubaRenderer:
         out = {}
         for key, sensor in (("ir_l", "ir_left"), ("ir_r", "ir_right")):
             img = np.array(mi.render(s, sensor=sensor_index(s, sensor), spp=settings.spp_ir,
-                                     seed=_seed(rng)), dtype=np.float64)
+                                     seed=_opaque_seed(mi, _seed(rng))), dtype=np.float64)
             out[key] = (img[..., :3].mean(axis=-1) * lighting.ir_exposure).astype(np.float32)
         return out
 
