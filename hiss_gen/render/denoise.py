@@ -13,6 +13,26 @@ from hiss_gen.errors import ConfigError
 INSTALL_HINT = "pip install pyoidn (a dependency of hiss-gen; `make setup` installs it)"
 
 
+def _import_pyoidn():
+    """``import pyoidn`` without the PyTorch it imports eagerly when installed (for optional
+    tensor inputs; we pass numpy arrays): in a render worker torch cost about 150 MB of RSS
+    and seconds of start-up. Where torch is already imported nothing changes; otherwise it
+    stays importable afterwards (only pyoidn's tensor path is off in this process)."""
+    import sys
+
+    if "pyoidn" in sys.modules or "torch" in sys.modules:
+        import pyoidn
+
+        return pyoidn
+    sys.modules["torch"] = None  # makes pyoidn's `import torch` raise ImportError
+    try:
+        import pyoidn
+    finally:
+        if sys.modules.get("torch", 0) is None:
+            del sys.modules["torch"]
+    return pyoidn
+
+
 def check_denoiser(name: str, renderer: str = "mitsuba") -> None:
     """Fail (ConfigError, exit 2) unless denoiser ``name`` can run with ``renderer``: an unknown
     name, or 'oidn' on Mitsuba without the pyoidn binding. Call it before anything is written."""
@@ -24,7 +44,7 @@ def check_denoiser(name: str, renderer: str = "mitsuba") -> None:
         raise unknown_name("--denoise value", name, DENOISERS)
     if name == "oidn" and renderer != "blender":
         try:
-            import pyoidn  # noqa: F401
+            _import_pyoidn()
         except (ImportError, OSError) as e:  # absent, or its native library cannot be loaded
             raise ConfigError(f"--denoise oidn needs Intel Open Image Denoise's Python binding, which "
                               f"cannot be imported ({e}); {INSTALL_HINT}, or render noisy colour with "
@@ -37,7 +57,7 @@ _FILTERS: dict[int, tuple] = {}  # threads (0: OIDN's choice, all cores) -> (dev
 def _rt_filter(threads: int | None):
     """A committed CPU device with ``threads`` worker threads and its RT filter, made once per
     thread count (setting up the filter loads its weights: about 2 to 3 s the first time)."""
-    import pyoidn
+    pyoidn = _import_pyoidn()
 
     key = int(threads or 0)
     if key not in _FILTERS:
@@ -59,7 +79,7 @@ def oidn_denoise(color: np.ndarray, albedo: np.ndarray, normal: np.ndarray, thre
     oversubscribe). Returns a float64 (H, W, 3) image. Deterministic: same inputs, same bytes,
     for any thread count (tested)."""
     check_denoiser("oidn")
-    import pyoidn
+    pyoidn = _import_pyoidn()
 
     def f32(a, lo, hi):
         return np.ascontiguousarray(np.clip(np.nan_to_num(a), lo, hi), dtype=np.float32)
