@@ -2,15 +2,17 @@
 today's settings, Mitsuba against Blender, 1280x720 against 640x360, and worker layouts.
 
     python bench/throughput_bench.py [--quick] [--size 640x360] [--big 1280x720] [--views 3]
-        [--recipe kitchen] [--seed 5] [--worker-scenes 4] [--rss-scenes 0] [--rss-size 160x90]
+        [--job-scenes 2] [--recipe kitchen] [--seed 5] [--worker-scenes 4] [--rss-scenes 0]
+        [--rss-size 160x90] [--ir-spp 2,4,8,16] [--rgb-spp 2,4,8] [--ref-spp 256] [--skip SECTIONS]
         [--blender-python PY] [--code DIR] [--json bench/results/throughput.json]
 
 Sections (each a table on stdout, all of them in the JSON):
 
 1. ``job``: the real CLI (``python -m hiss_gen.cli.main render``, defaults but ``--resolution``)
-   in a subprocess on 1 scene x ``--views`` views: wall and CPU seconds of the whole job and per
-   frame, and the per-stage seconds per frame from its run log (gt pass, colour, IR pair,
-   SGBM, writing, compose + physics). Rows: Mitsuba at ``--size`` and at ``--big`` (their
+   in a subprocess on ``--job-scenes`` scenes x ``--views`` views: wall and CPU seconds of the
+   whole job per frame, and the per-stage seconds per frame from its run log (gt pass, colour,
+   IR pair, SGBM, writing, compose + physics), for the whole job and for the scenes after the
+   worker's first ("scenes 2+": start-up, first loads and OIDN's set-up excluded). Rows: Mitsuba at ``--size`` and at ``--big`` (their
    ratio), and Blender at ``--size`` when ``--blender-python`` names a Python that imports
    ``bpy`` (per-pass and whole-job ratio Mitsuba / Blender). ``--code DIR`` runs the CLI of
    another checkout (e.g. a ``git worktree`` of an older commit) for an A/B comparison.
@@ -24,7 +26,7 @@ Sections (each a table on stdout, all of them in the JSON):
 4. ``rss`` (``--rss-scenes N`` > 0): the largest and the last worker RSS over N scenes at
    ``--rss-size`` (the issue asks < 1 GB over 50).
 
-``--quick``: 64x36 / 128x72, 2 views, 2 worker scenes, spp ladders of 2 rungs, a 16-spp
+``--quick``: 64x36 / 128x72, 2 scenes x 1 view per row, 2 worker scenes, spp ladders of 2 rungs, a 16-spp
 reference: a smoke run of every code path (a few minutes here), figures meaningless. Timings
 on a shared machine are noisy: compare rows of one run.
 """
@@ -76,9 +78,11 @@ def cli_run(python: str, code: Path, args: list[str], out: Path) -> dict:
         for k, v in (j.get("timings") or {}).items():
             stages[k] = stages.get(k, 0.0) + float(v)
     rss = [float(j["rss_mb"]) for j in log["jobs"] if j.get("rss_mb") is not None]
+    per_job = [{"frames": int(j.get("frames_rendered") or 0), "seconds": j.get("seconds"),
+                "timings": j.get("timings") or {}} for j in log["jobs"]]
     return {"wall_s": round(wall, 2), "cpu_s": round(cpu, 2), "frames": frames, "stages": stages,
             "rss_max_mb": max(rss, default=None), "rss_last_mb": rss[-1] if rss else None,
-            "run_wall_s": log.get("wall_s")}
+            "run_wall_s": log.get("wall_s"), "jobs": per_job}
 
 
 def per_frame(run: dict) -> dict:
@@ -89,6 +93,21 @@ def per_frame(run: dict) -> dict:
     row["compose_physics"] = round((st.get("compose", 0.0) + st.get("physics", 0.0)) / n, 3)
     row["frame_wall"] = round(run["wall_s"] / n, 3)
     row["frame_cpu"] = round(run["cpu_s"] / n, 3)
+    return row
+
+
+def steady(run: dict) -> dict | None:
+    """Seconds per frame of the scenes after a worker's first (start-up, first loads and OIDN's
+    set-up excluded): what a long run pays per frame. None with one scene."""
+    later = run["jobs"][1:]
+    n = sum(j["frames"] for j in later)
+    if not later or n == 0:
+        return None
+    row = {k: round(sum(float(j["timings"].get(k, 0.0)) for j in later) / n, 3) for k in STAGES}
+    row["compose_physics"] = round(sum(float(j["timings"].get("compose", 0.0)) + float(j["timings"].get("physics", 0.0))
+                                       for j in later) / n, 3)
+    row["frame_wall"] = round(sum(float(j["seconds"] or 0.0) for j in later) / n, 3)
+    row["frame_cpu"] = None
     return row
 
 
@@ -170,7 +189,9 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="tiny smoke run of every section")
     ap.add_argument("--size", default="640x360")
     ap.add_argument("--big", default="1280x720")
-    ap.add_argument("--views", type=int, default=3, help="views of the job's scene")
+    ap.add_argument("--views", type=int, default=3, help="views per scene")
+    ap.add_argument("--job-scenes", type=int, default=2, help="scenes of each job row (the later ones give "
+                    "the steady per-frame cost)")
     ap.add_argument("--recipe", default="kitchen")
     ap.add_argument("--seed", type=int, default=5)
     ap.add_argument("--worker-scenes", type=int, default=4)
@@ -186,7 +207,7 @@ def main(argv=None) -> int:
     ap.add_argument("--json", default=str(HERE / "results" / "throughput.json"))
     a = ap.parse_args(argv)
     if a.quick:
-        a.size, a.big, a.views, a.worker_scenes = "64x36", "128x72", 2, 2
+        a.size, a.big, a.views, a.worker_scenes, a.job_scenes = "64x36", "128x72", 1, 2, 2
         a.ir_spp, a.rgb_spp, a.ref_spp = "4,8", "4,8", 16
     skip = {s for s in a.skip.split(",") if s}
     code, py = Path(a.code).resolve(), sys.executable
@@ -198,28 +219,37 @@ def main(argv=None) -> int:
         tmp = Path(tmp)
         if "job" not in skip:
             jobs = {}
-            one = ["--scenes", "1", "--views-per-scene", str(a.views), *common]
+            one = ["--scenes", str(a.job_scenes), "--views-per-scene", str(a.views), *common]
             # warm-up (untimed): Dr.Jit's kernel cache on disk, Blender's first start
-            cli_run(py, code, one[:2] + ["--views-per-scene", "1", *common, "--resolution", "32x18"], tmp / "warm")
+            warm = ["--scenes", "1", "--views-per-scene", "1", *common, "--resolution", "32x18"]
+            cli_run(py, code, warm, tmp / "warm")
             jobs[f"mitsuba {a.size}"] = cli_run(py, code, [*one, "--resolution", a.size], tmp / "m1")
             jobs[f"mitsuba {a.big}"] = cli_run(py, code, [*one, "--resolution", a.big], tmp / "m2")
             if a.blender_python and has_bpy(a.blender_python):
-                cli_run(a.blender_python, code, one[:2] + ["--views-per-scene", "1", *common, "--resolution", "32x18",
-                                                          "--renderer", "blender"], tmp / "bwarm")
+                cli_run(a.blender_python, code, [*warm, "--renderer", "blender"], tmp / "bwarm")
                 jobs[f"blender {a.size}"] = cli_run(a.blender_python, code,
                                                     [*one, "--resolution", a.size, "--renderer", "blender"], tmp / "b1")
-            res["job"] = {k: {**v, "per_frame": per_frame(v)} for k, v in jobs.items()}
-            rows = [[k, *[v["per_frame"][s] for s in (*STAGES, "compose_physics", "frame_wall", "frame_cpu")],
-                     v["rss_max_mb"]] for k, v in res["job"].items()]
-            print(table(f"whole job, 1 scene x {a.views} views, seconds per frame (compose + physics per frame)",
+            res["job"] = {k: {**v, "per_frame": per_frame(v), "steady": steady(v)} for k, v in jobs.items()}
+            cols = (*STAGES, "compose_physics", "frame_wall", "frame_cpu")
+            rows = []
+            for k, v in res["job"].items():
+                rows.append([f"{k} whole job", *[v["per_frame"][c] for c in cols], v["rss_max_mb"]])
+                if v["steady"] is not None:
+                    rows.append([f"{k} scenes 2+", *[v["steady"][c] for c in cols], None])
+            print(table(f"jobs of {a.job_scenes} scenes x {a.views} views, seconds per frame (compose + physics "
+                        "per frame; 'scenes 2+': after the worker's first scene)",
                         ["run", "gt", "colour", "ir pair", "sgbm", "write", "compose+phys", "frame wall",
                          "frame cpu", "rss MiB"], rows))
-            m, big = res["job"][f"mitsuba {a.size}"]["per_frame"], res["job"][f"mitsuba {a.big}"]["per_frame"]
-            res["ratios"] = {f"{a.big} / {a.size} wall": round(big["frame_wall"] / m["frame_wall"], 2)}
+            key = "steady" if res["job"][f"mitsuba {a.size}"]["steady"] is not None else "per_frame"
+            m, big = res["job"][f"mitsuba {a.size}"][key], res["job"][f"mitsuba {a.big}"][key]
+            res["ratios"] = {f"{a.big} / {a.size} frame wall ({key})": round(big["frame_wall"] / m["frame_wall"], 2)}
             if f"blender {a.size}" in res["job"]:
-                b = res["job"][f"blender {a.size}"]["per_frame"]
-                for k in ("pass_one", "color", "ir_pair", "frame_wall", "frame_cpu"):
-                    res["ratios"][f"blender / mitsuba {k}"] = round(b[k] / max(m[k], 1e-9), 2)
+                b = res["job"][f"blender {a.size}"][key]
+                for k in ("pass_one", "color", "ir_pair", "frame_wall"):
+                    res["ratios"][f"blender / mitsuba {k} ({key})"] = round(b[k] / max(m[k], 1e-9), 2)
+                bw, mw = res["job"][f"blender {a.size}"], res["job"][f"mitsuba {a.size}"]
+                res["ratios"]["blender / mitsuba whole job wall"] = round(bw["wall_s"] / mw["wall_s"], 2)
+                res["ratios"]["blender / mitsuba whole job cpu"] = round(bw["cpu_s"] / mw["cpu_s"], 2)
             print(table("ratios", ["what", "ratio"], [[k, v] for k, v in res["ratios"].items()]))
 
         if "workers" not in skip:

@@ -18,15 +18,15 @@ def test_throughput_bench_quick(tmp_path, capsys):
     out = tmp_path / "t.json"
     assert mod.main(["--quick", "--json", str(out)]) == 0
     printed = capsys.readouterr().out
-    for title in ("whole job", "workers", "IR pair: SGBM EPE", "colour: MSE"):
+    for title in ("jobs of 2 scenes", "workers", "IR pair: SGBM EPE", "colour: MSE"):
         assert title in printed
     res = json.loads(out.read_text())
     for name in ("mitsuba 64x36", "mitsuba 128x72"):
         run = res["job"][name]
-        assert run["frames"] == 2
-        pf = run["per_frame"]
-        assert pf["pass_one"] > 0 and pf["color"] > 0 and pf["ir_pair"] > 0 and pf["frame_wall"] >= pf["ir_pair"]
-    assert res["ratios"]["128x72 / 64x36 wall"] > 0
+        assert run["frames"] == 2 and len(run["jobs"]) == 2
+        for pf in (run["per_frame"], run["steady"]):
+            assert pf["pass_one"] > 0 and pf["color"] > 0 and pf["ir_pair"] > 0 and pf["frame_wall"] >= pf["ir_pair"]
+    assert res["ratios"]["128x72 / 64x36 frame wall (steady)"] > 0
     assert set(res["workers"]) == {"1 proc x 2 threads", "2 procs x 1 thread", "default"}
     for run in res["workers"].values():
         assert run["frames"] == 2 and run["frames_per_min"] > 0 and run["rss_max_mb"] > 0
