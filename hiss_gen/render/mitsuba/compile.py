@@ -22,6 +22,10 @@ Conventions: OpenCV cameras are converted once here (:func:`cv_to_mitsuba`); Mit
 the tests (cx = W/2 - 0.5 - offset_x * W). Meshes (and area-light panels) are in-memory
 ``mi.Mesh`` objects in world space, bitmaps are ``mi.Bitmap`` copies; everything else is plain
 dicts, so a tree can be inspected, and loaded more than once.
+
+A loaded tree serves every view of its scene: :func:`view_params` gives the parameters that
+change from view to view (cameras, projector, light powers, colours and placement) and
+:func:`structure_key` what must not change for that.
 """
 
 from __future__ import annotations
