@@ -212,7 +212,10 @@ def main(argv=None) -> int:
     skip = {s for s in a.skip.split(",") if s}
     code, py = Path(a.code).resolve(), sys.executable
     common = ["--recipes", a.recipe, "--seed", str(a.seed)]
-    res: dict = {"args": vars(a), "machine": {"cpus": os.cpu_count(), "load_avg": os.getloadavg()}}
+    # paths recorded relative to the repository (no machine paths in the results)
+    args = {k: (os.path.relpath(v, ROOT) if k in ("code", "json", "blender_python") and v and os.path.isabs(v) else v)
+            for k, v in vars(a).items()}
+    res: dict = {"args": args, "machine": {"cpus": os.cpu_count(), "load_avg": os.getloadavg()}}
     t_start = time.perf_counter()
 
     with tempfile.TemporaryDirectory(prefix="throughput_") as tmp:
