@@ -213,8 +213,11 @@ def main(argv=None) -> int:
     code, py = Path(a.code).resolve(), sys.executable
     common = ["--recipes", a.recipe, "--seed", str(a.seed)]
     # paths recorded relative to the repository (no machine paths in the results)
-    args = {k: (os.path.relpath(v, ROOT) if k in ("code", "json", "blender_python") and v and os.path.isabs(v) else v)
-            for k, v in vars(a).items()}
+    def _rel(v):
+        p = Path(v).resolve()
+        return str(p.relative_to(ROOT)) if p.is_relative_to(ROOT) else p.name
+
+    args = {k: (_rel(v) if k in ("code", "json", "blender_python") and v else v) for k, v in vars(a).items()}
     res: dict = {"args": args, "machine": {"cpus": os.cpu_count(), "load_avg": os.getloadavg()}}
     t_start = time.perf_counter()
 
