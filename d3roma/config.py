@@ -152,6 +152,13 @@ class DiffusionConfig:
     """``mse`` (paper) or ``l1``, averaged over valid GT pixels."""
     val_inference_steps: int = 10
     """DDPM steps of the validation sampler."""
+    target: str = "direct"
+    """What the diffusion variable is (``d3roma.target.TARGETS``): ``direct`` (the paper: the
+    normalised GT disparity), ``residual`` (the correction to the normalised raw disparity; the
+    sampler adds the raw back, so a zero output keeps it) or ``blend`` (a second output channel,
+    a confidence ``c``: x0 = c * raw + (1 - c) * prediction; needs ``prediction_type``
+    ``sample``). ``residual`` and ``blend`` need a ``raw`` condition and a pixel-space model.
+    Saved with the checkpoint, so ``d3roma-eval`` / ``d3roma-infer`` sample it the same way."""
 
 
 @dataclass
@@ -296,6 +303,24 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     _choice(f.prediction_type, PREDICTION_TYPES, "--prediction-type")
     _choice(f.noise, NOISE_TYPES, "--noise")
     _choice(f.loss, LOSS_TYPES, "--loss")
+    from d3roma.conditioning import cond_keys
+    from d3roma.target import TARGETS
+
+    _choice(f.target, TARGETS, "--target")
+    if f.target != "direct":
+        if "raw" not in cond_keys(cfg.cond):
+            raise ConfigError(f"--target {f.target}: needs the raw disparity among the conditions; "
+                              f"--cond {cfg.cond} has none (use left+right+raw, rgb+raw or "
+                              "rgb+left+right+raw)")
+        if m.latent:
+            raise ConfigError(f"--target {f.target}: pixel-space models only (not with --latent)")
+    if f.target == "blend":
+        if f.prediction_type != "sample":
+            raise ConfigError(f"--target blend: needs --prediction-type sample (the blend is "
+                              f"taken on the x0 prediction), got {f.prediction_type}")
+        if m.pretrained_dir:
+            raise ConfigError("--target blend: needs a fresh UNet with 2 output channels; not "
+                              "with --pretrained")
     _choice(cfg.mixed_precision, MIXED_PRECISION, "--mixed-precision")
     for s in d.sources:
         _choice(s.kind, SOURCE_KINDS, "--data kind")

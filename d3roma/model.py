@@ -34,10 +34,11 @@ def in_channels_for(model_cfg: ModelConfig, cond_mode: str) -> int:
     return 1 + num_cond_channels(cond_mode)
 
 
-def build_unet(model_cfg: ModelConfig, cond_mode: str, *, sample_size=None):
+def build_unet(model_cfg: ModelConfig, cond_mode: str, *, sample_size=None, out_channels: int = 1):
     """A freshly initialised (or local-pretrained, widened) UNet for ``cond_mode``.
 
-    Pixel presets give ``UNet2DModel(in_channels=1+C, out_channels=1)``. With ``pretrained_dir``
+    Pixel presets give ``UNet2DModel(in_channels=1+C, out_channels=out_channels)`` (2 for the
+    ``blend`` target, :func:`d3roma.target.out_channels`). With ``pretrained_dir``
     the ``{dir}/unet`` model (either class) is loaded with safetensors only and its ``conv_in``
     widened to the new input channels, each copy of the original kernel divided by the number of
     copies so the initial response is unchanged (Marigold / paper appendix).
@@ -50,7 +51,7 @@ def build_unet(model_cfg: ModelConfig, cond_mode: str, *, sample_size=None):
     return UNet2DModel(
         sample_size=sample_size,
         in_channels=cin,
-        out_channels=1,
+        out_channels=out_channels,
         block_out_channels=tuple(model_cfg.block_out_channels),
         down_block_types=tuple(model_cfg.down_block_types),
         up_block_types=tuple(model_cfg.up_block_types),

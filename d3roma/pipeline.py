@@ -205,18 +205,35 @@ class D3RoMaPipeline:
     diffusion_cfg : ``d3roma.config.DiffusionConfig`` (initial noise type); None = the
         config's default (pyramid noise).
     codec      : :class:`d3roma.model.LatentCodec` of a latent model (None: pixel space).
+    target     : ``d3roma.target.TARGETS``: ``direct`` (the paper), ``residual`` (the sample is
+        the correction to the hole-filled raw disparity, added back at the end) or ``blend``
+        (a 2-channel UNet: x0 = c * raw + (1 - c) * prediction).
     """
 
     def __init__(self, unet, scheduler, cond_mode: str = "left+right+raw", norm: str = "fixed",
                  max_disp: float = 128.0, minmax_source: str = "raw",
                  minmax_quantiles: tuple[float, float] = (0.0, 1.0), diffusion_cfg=None,
-                 codec=None):
-        from d3roma.conditioning import check_mode
+                 codec=None, target: str = "direct"):
+        from d3roma.conditioning import check_mode, cond_keys
 
+        from d3roma.target import TARGETS, out_channels
+
+        if target not in TARGETS:
+            raise ConfigError(f"D3RoMaPipeline: target: unknown {target!r}{closest(target, TARGETS)};"
+                              f" allowed: {', '.join(TARGETS)}")
+        if target != "direct" and codec is not None:
+            raise ConfigError(f"D3RoMaPipeline: target {target!r} is for pixel-space models only")
+        if target != "direct" and "raw" not in cond_keys(cond_mode):
+            raise ConfigError(f"D3RoMaPipeline: target {target!r} needs a raw condition; "
+                              f"cond_mode {cond_mode!r} has none")
+        if target == "blend" and scheduler.config.prediction_type != "sample":
+            raise ConfigError("D3RoMaPipeline: target 'blend' needs prediction_type 'sample', got "
+                              f"{scheduler.config.prediction_type!r}")
         out_ch = int(getattr(unet.config, "out_channels", 1))
-        if codec is None and out_ch != 1:
+        if codec is None and out_ch != out_channels(target):
             raise ConfigError(f"D3RoMaPipeline: the UNet outputs {out_ch} channels; a pixel-space "
-                              "model outputs 1 (a latent model needs its VAE: codec=)")
+                              f"model with target {target!r} outputs {out_channels(target)} (a "
+                              "latent model needs its VAE: codec=)")
         if codec is not None and out_ch != codec.latent_channels:
             raise ConfigError(f"D3RoMaPipeline: the UNet outputs {out_ch} channels but the VAE has "
                               f"{codec.latent_channels} latent channels")
@@ -229,6 +246,7 @@ class D3RoMaPipeline:
         self.minmax_source = minmax_source
         self.minmax_quantiles = tuple(minmax_quantiles)
         self.diffusion_cfg = diffusion_cfg
+        self.target = target
         self.train_config = None  # the TrainConfig when built by from_run
 
     # ------------------------------------------------------------------ construction
@@ -240,7 +258,7 @@ class D3RoMaPipeline:
         src = "gt" if cfg.cond == "rgb" else cfg.data.minmax_source
         pipe = cls(unet, scheduler, cond_mode=cfg.cond, norm=cfg.data.norm,
                    max_disp=cfg.data.max_disp, minmax_source=src, diffusion_cfg=cfg.diffusion,
-                   codec=codec)
+                   codec=codec, target=cfg.diffusion.target)
         pipe.train_config = cfg
         return pipe
 
@@ -422,13 +440,29 @@ class D3RoMaPipeline:
             scheduler, self.scheduler.config, timestep_spacing)
         slope = self._slope(lo, hi)
 
+        from d3roma import target as tgt
+
+        base_px = base = None
+        if tgt.needs_base(self.target):
+            # the raw disparity inside the normalisation's range, holes filled (d3roma.target)
+            rlo, rhi = self._px_range(lo, hi)
+            base_px = tgt.fill_holes(torch.minimum(torch.maximum(D, rlo), rhi), D > 0,
+                                     empty=float(self._denorm(torch.zeros(1, device=dev), lo, hi).flatten()[0]))
+            base = self._norm(base_px, lo, hi)
         xs = []
         for _ in range(num_samples):
             x = self._sample_one(cond, sch, num_inference_steps, generator, latents, guide,
-                                 slope, lo, hi, callback, out_hw)
+                                 slope, lo, hi, callback, out_hw, base=base, raw_valid=D)
             xs.append(x)
-        x0 = torch.stack(xs)  # (K, B, 1, H, W)
-        samples = self._denorm(x0, lo, hi)
+        x = torch.stack(xs)  # (K, B, 1, H, W), the diffusion variable
+        if self.target == "residual":
+            # in pixels, so a zero correction returns the raw disparity bit for bit
+            rlo, rhi = self._px_range(lo, hi)
+            samples = torch.minimum(torch.maximum(base_px + x / slope, rlo), rhi)
+            x0 = self._norm(samples, lo, hi)
+        else:
+            x0 = x
+            samples = self._denorm(x0, lo, hi)
         mean = samples.mean(0)
         var = samples.var(0, unbiased=False) if num_samples > 1 else None
         from d3roma.conditioning import needs_scale_shift
@@ -437,8 +471,17 @@ class D3RoMaPipeline:
                             needs_alignment=needs_scale_shift(self.cond_mode) or (
                                 self.norm == "minmax" and self.minmax_source == "gt"))
 
+    def _px_range(self, lo, hi):
+        """Disparity range (px) the normalisation covers: tensors broadcastable to (B,1,H,W)."""
+        if self.norm == "fixed":
+            return torch.tensor(0.0, device=self.device), torch.tensor(self.max_disp, device=self.device)
+        return lo, hi
+
     def _sample_one(self, cond, sch, steps, generator, latents, guide, slope, lo, hi, callback,
-                    out_hw):
+                    out_hw, base=None, raw_valid=None):
+        """One sample of the diffusion variable, (B, k, H, W) network space: the disparity in
+        [-1, 1] (``direct``, ``blend``) or the correction to ``base`` (``residual``)."""
+        from d3roma.target import compose
         from d3roma.diffusion import sample_noise
         from d3roma.config import DiffusionConfig
         from d3roma.model import unet_forward
@@ -460,14 +503,17 @@ class D3RoMaPipeline:
         # only stochastic samplers take a generator (UniPC, DEIS ... reject the keyword)
         step_kw = {"generator": generator} if "generator" in inspect.signature(sch.step).parameters else {}
         x0_hat = None
+        # residual: the sample is a correction; disparity-space estimates are it + base
+        shift = base if self.target == "residual" else 0.0
+        valid = raw_valid > 0 if raw_valid is not None else None
         for i, t in enumerate(sch.timesteps):
             x_in = sch.scale_model_input(x, t)  # the VP sample x_t (identity for DDPM/DDIM)
-            out = unet_forward(self.unet, x_in, cond, t)
+            out = compose(unet_forward(self.unet, x_in, cond, t), base, valid, self.target)
             abar = self._alpha_bar(sch, t, karras).to(x_in)
             x0_hat, eps_hat = _to_x0_eps(out, x_in, abar, kind)
             if guide is not None and codec is None:
                 cfg = guide.config
-                x_eval = x0_hat if cfg.guide_at == "x0" else x_in
+                x_eval = (x0_hat if cfg.guide_at == "x0" else x_in) + shift
                 a = slope * guide(self._denorm(x_eval.clamp(-1, 1), lo, hi))
                 if cfg.form == "score":
                     eps_hat = eps_hat - (1 - abar).sqrt() * a
@@ -477,7 +523,7 @@ class D3RoMaPipeline:
                     eps_hat = (x_in - abar.sqrt() * x0_hat) / (1 - abar).sqrt()
                 # disparity lives in [-1, 1] in network space: keep the guided estimate there
                 # (bounds the score form's (1 - abar) / sqrt(abar) gain at high noise)
-                x0_hat = x0_hat.clamp(-1.0, 1.0)
+                x0_hat = (x0_hat + shift).clamp(-1.0, 1.0) - shift
                 eps_hat = (x_in - abar.sqrt() * x0_hat) / (1 - abar).sqrt()
                 out = _from_x0_eps(x0_hat, eps_hat, abar, kind)
             elif guide is not None:
@@ -492,7 +538,9 @@ class D3RoMaPipeline:
                 out = _from_x0_eps(x0_hat, eps_hat, abar, kind)
             x = sch.step(out, t, x, return_dict=False, **step_kw)[0]
             if callback is not None:
-                callback(i, t, dec(x0_hat).clamp(-1.0, 1.0))
+                callback(i, t, (dec(x0_hat) + shift).clamp(-1.0, 1.0))
+        if self.target == "residual":
+            return x.clamp(-2.0, 2.0)  # a correction; __call__ adds the raw back in pixels
         return dec(x).clamp(-1.0, 1.0)
 
     @staticmethod

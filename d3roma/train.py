@@ -125,6 +125,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--noise", help=f"one of {', '.join(NOISE_TYPES)} (default pyramid: "
                    "multi-resolution noise, as the paper)")
     g.add_argument("--loss", help=f"one of {', '.join(LOSS_TYPES)}")
+    g.add_argument("--target", help="diffusion variable: direct (default, the paper: the disparity), "
+                   "residual (the correction to the raw disparity) or blend (a learned confidence "
+                   "c: c * raw + (1 - c) * prediction)")
     g.add_argument("--val-steps", type=int, help="DDPM steps of the validation sampler")
     g.add_argument("--lr", type=float)
     g.add_argument("--weight-decay", type=float)
@@ -153,7 +156,8 @@ _FIELDS = {
     "pretrained": ("model", "pretrained_dir"), "latent": ("model", "latent"),
     "timesteps": ("diffusion", "num_train_timesteps"),
     "prediction_type": ("diffusion", "prediction_type"), "noise": ("diffusion", "noise"),
-    "loss": ("diffusion", "loss"), "val_steps": ("diffusion", "val_inference_steps"),
+    "loss": ("diffusion", "loss"), "target": ("diffusion", "target"),
+    "val_steps": ("diffusion", "val_inference_steps"),
     "lr": ("optim", "lr"), "weight_decay": ("optim", "weight_decay"),
     "warmup_steps": ("optim", "warmup_steps"), "grad_accum": ("optim", "grad_accum"),
     "max_grad_norm": ("optim", "max_grad_norm"), "ema": ("optim", "ema"),
@@ -482,7 +486,9 @@ def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
         from d3roma.model import LatentCodec
 
         codec = LatentCodec(cfg.model.pretrained_dir, device=device)
-    unet = build_unet(cfg.model, cfg.cond)
+    from d3roma import target as tgt
+
+    unet = build_unet(cfg.model, cfg.cond, out_channels=tgt.out_channels(cfg.diffusion.target))
     if cfg.channels_last:
         unet = unet.to(memory_format=torch.channels_last)
     scheduler = make_scheduler(cfg.diffusion, latent=cfg.model.latent)
@@ -578,11 +584,15 @@ def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
                 mask = codec.latent_mask(batch["valid"])
             else:
                 x0, cond, mask = batch["disp"], build_condition(batch, cfg.cond), batch["valid"]
+            kind = cfg.diffusion.target  # direct (paper) | residual | blend: d3roma.target
+            base = tgt.raw_base(batch["raw"], batch["raw_valid"]) if tgt.needs_base(kind) else None
+            x0 = tgt.to_diffusion(x0, base, kind)
             noise = sample_noise(x0.shape, cfg.diffusion, gen, device=device)
             t = sample_timesteps(x0.shape[0], cfg.diffusion.num_train_timesteps, gen, device)
             x_t = scheduler.add_noise(x0, noise, t)
             with acc.autocast():
                 pred = unet_forward(unet, x_t, cond, t)
+            pred = tgt.compose(pred, base, batch.get("raw_valid"), kind)
             target = training_target(scheduler, x0, noise, t)
             loss = masked_loss(pred.float(), target, mask, cfg.diffusion.loss)
             acc.backward(loss)
