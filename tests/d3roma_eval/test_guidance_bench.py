@@ -1,0 +1,80 @@
+"""bench/guidance_bench.py on a tiny checkpoint and synthetic frames: every guidance setting is a
+row with per-class metrics next to the raw SGBM row, the best setting is chosen on the selection
+split, and bad input exits 2 writing nothing."""
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from d3roma import synthetic
+from d3roma.checkpoint import save_run
+from d3roma.config import TrainConfig, model_preset
+from d3roma.diffusion import make_scheduler
+from d3roma.model import build_unet
+
+ROOT = Path(__file__).resolve().parents[2]
+BENCH = ROOT / "bench" / "guidance_bench.py"
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory):
+    root = tmp_path_factory.mktemp("gbench")
+    rng = np.random.default_rng(0)
+    synthetic.write_folders(root / "data", synthetic.make_frames(rng, 2, 48, 32, split="test"), "test")
+    synthetic.write_folders(root / "data", synthetic.make_frames(rng, 1, 48, 32, split="val"), "val")
+    cfg = TrainConfig(out=str(root / "run"))
+    cfg.model = model_preset("tiny")
+    cfg.data.max_disp = 32.0
+    torch.manual_seed(0)
+    save_run(root / "run", build_unet(cfg.model, cfg.cond), make_scheduler(cfg.diffusion), cfg, step=0)
+    return root, root / "run"
+
+
+def bench():
+    spec = importlib.util.spec_from_file_location("guidance_bench", BENCH)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_guidance_bench_rows_per_class_and_selection(setup, tmp_path, capsys):
+    root, ck = setup
+    out = tmp_path / "g.json"
+    rc = bench().main(["--ckpt", f"tiny={ck}", "--data", str(root / "data"), "--split", "test",
+            "--select-split", "val", "--scales", "1,3", "--alphas", "1", "--steps", "2",
+            "--out", str(out)])
+    printed = capsys.readouterr().out
+    assert rc == 0
+    res = json.loads(out.read_text())
+    test, val = res["splits"]["test"], res["splits"]["val"]
+    assert test["frames"] == 2 and val["frames"] == 1
+    assert [x["setting"] for x in test["rows"]] == ["none", "stereo s=1", "stereo s=3", "raw alpha=1"]
+    assert {"S", "T", "D"} & {c for c, m in test["raw"].items() if m and m["pixels"]}
+    for x in test["rows"]:
+        present = [c for c in ("S", "T", "D") if test["raw"].get(c) and test["raw"][c]["pixels"]]
+        assert all(x["classes"][c]["epe"] is not None for c in present)
+        assert x["score"] > 0
+    # guidance changes the numbers (the rows are not copies of one evaluation)
+    epes = {x["setting"]: x["classes"]["all"]["epe"] for x in test["rows"]}
+    assert len(set(np.round(list(epes.values()), 6))) > 1
+    # the best setting is the lowest score of the selection split
+    want = min(val["rows"], key=lambda x: x["score"])["setting"]
+    assert res["best"] == {"tiny": want} and res["selected_on"] == "val"
+    assert "| raw SGBM |" in printed and "stereo s=3" in printed
+
+
+@pytest.mark.parametrize("argv, msg", [
+    (["--scales", "1,x"], "--scales: expected comma-separated numbers"),
+    (["--alphas", "0"], "--alphas: strengths must be > 0"),
+    (["--split", "nope"], "nope"),
+])
+def test_guidance_bench_bad_input_exits_2_and_writes_nothing(setup, tmp_path, capsys, argv, msg):
+    root, ck = setup
+    out = tmp_path / "g.json"
+    rc = bench().main(["--ckpt", str(ck), "--data", str(root / "data"), "--steps", "1",
+                       "--out", str(out), *argv])
+    assert rc == 2 and msg in capsys.readouterr().err
+    assert not out.exists()
