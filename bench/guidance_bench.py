@@ -3,18 +3,22 @@ without guidance, with stereo guidance at several strengths and with raw-dispari
 several strengths, per material class (S / T / D): EPE (px), MAE (m), delta1.05 (%), next to the
 raw SGBM row.
 
-    python bench/guidance_bench.py --ckpt runs/direct --ckpt runs/residual \\
-        --data data/proof/data --split test --select-split val
+    python bench/guidance_bench.py --ckpt direct=runs/direct --ckpt residual=runs/residual \\
+        --data data/proof/heldout --split test --select-data data/proof/data --select-split val
 
 Every row samples through ``d3roma.evaluate.evaluate`` (what ``d3roma-eval`` runs: the model's
 training scale, DDPM 10 steps, frame ``n`` seeded ``--seed + n``, so the rows of one checkpoint
-share their initial noise and differ only by the guidance). ``--select-split`` evaluates the
-same grid on a second split and ranks the settings there, so the setting picked as best is not
-chosen on the split it is reported on. Score of a setting: the mean over the classes present of
-the class EPE relative to the raw sensor's EPE of that class (lower is better; each class
-weighs the same, whatever its pixel count).
+share their initial noise and differ only by the guidance). ``--select-split`` (of
+``--select-data``, default ``--data``) evaluates the same grid on a second split and ranks the
+settings there, so the setting picked as best is not chosen on the frames it is reported on.
+Score of a setting: the mean over the classes present of the class EPE relative to the raw
+sensor's EPE of that class (lower is better; each class weighs the same, whatever its pixel
+count).
 
-Prints one markdown table per split and writes ``--out`` (JSON, atomically).
+Prints one markdown table per split and writes ``--out`` (JSON, atomically): ``report`` and
+``select`` (``"report"`` when the same) hold ``raw`` (per-class metrics of the raw sensor) and
+``rows`` (per checkpoint and setting: per-class metrics and the score); ``best`` names the
+setting picked per checkpoint.
 """
 
 from __future__ import annotations
@@ -66,9 +70,9 @@ def eval_args(steps: int, seed: int, device: str, overrides: dict) -> argparse.N
 
 
 def run_split(ckpts: list[str], data: str, split: str, grid, *, steps: int, seed: int,
-              device: str, max_frames: int) -> dict:
+              device: str, max_frames: int, on_row=None) -> dict:
     """{"raw": {cls: metrics}, "rows": [{"ckpt", "setting", "classes": {cls: metrics},
-    "seconds"}], "frames": n} for one split."""
+    "seconds"}], "frames": n} for one split; ``on_row(result_so_far)`` after every row."""
     from d3roma.evaluate import evaluate
 
     out = {"split": split, "rows": [], "raw": None, "frames": None}
@@ -87,6 +91,8 @@ def run_split(ckpts: list[str], data: str, split: str, grid, *, steps: int, seed
                                 "label": model,
                                 "classes": {c: rows[model].get(c) for c in CLASSES + ("obj", "all")},
                                 "seconds": time.perf_counter() - t0})
+            if on_row is not None:
+                on_row(out)
             print(f"  {split}: {ck} {name}: " + ", ".join(
                 f"{c} EPE {rows[model][c]['epe']:.3f}" for c in CLASSES
                 if rows[model].get(c) and rows[model][c]["epe"] is not None), file=sys.stderr)
@@ -149,6 +155,8 @@ def main(argv=None) -> int:
     p.add_argument("--split", default="test", help="split the table reports (default test)")
     p.add_argument("--select-split", default="",
                    help="split the best setting is chosen on (e.g. val); empty = rank on --split")
+    p.add_argument("--select-data", default="",
+                   help="data holding --select-split (default --data)")
     p.add_argument("--scales", default="0.3,1,3,10", help="stereo guidance strengths s")
     p.add_argument("--alphas", default="0.25,1,4", help="raw-disparity guidance strengths (px)")
     p.add_argument("--steps", type=int, default=10, help="DDPM steps (paper: 10)")
@@ -157,6 +165,8 @@ def main(argv=None) -> int:
     p.add_argument("--max-frames", type=int, default=0, help="at most N frames per split (0 = all)")
     p.add_argument("--out", default="bench/results/guidance.json", help="JSON output")
     args = p.parse_args(argv)
+    # rows so far, for a long run on a loaded machine (removed once --out is written)
+    partial = Path(args.out).with_suffix(".partial.json")
     try:
         from hiss_gen.io import atomic_write_text, check_out_file
 
@@ -173,27 +183,47 @@ def main(argv=None) -> int:
             names[path] = name if sep else Path(path).name
             ckpts.append(path)
         t0 = time.perf_counter()
-        splits = [args.split] + ([args.select_split] if args.select_split and
-                                 args.select_split != args.split else [])
-        results = {s: run_split(ckpts, args.data, s, grid, steps=args.steps, seed=args.seed,
-                                device=args.device, max_frames=args.max_frames) for s in splits}
+        sel_data = args.select_data or args.data
+        if args.select_data and not Path(args.select_data).exists():
+            raise ConfigError(f"--select-data {args.select_data}: does not exist")
+        runs = {"report": (args.data, args.split)}
+        if args.select_split and (args.select_split, sel_data) != (args.split, args.data):
+            runs["select"] = (sel_data, args.select_split)
+        results = {}
+
+        def save_partial(role, res):
+            results[role] = res
+            atomic_write_text(partial, json.dumps(results, indent=1, default=str) + "\n")
+
+        for role, (data, split) in runs.items():
+            results[role] = run_split(ckpts, data, split, grid, steps=args.steps, seed=args.seed,
+                                      device=args.device, max_frames=args.max_frames,
+                                      on_row=lambda res, role=role: save_partial(role, res))
+            results[role]["data"] = data
+        results.setdefault("select", results["report"])
     except HissError as e:
+        partial.unlink(missing_ok=True)
         print(f"guidance_bench: error: {e}", file=sys.stderr)
         return 2
-    sel = args.select_split or args.split
-    picked = best(results[sel])
-    for s, res in results.items():
-        print(f"\n## split {s}{' (selection)' if s == sel else ''}\n")
+    sel = results["select"]
+    picked = best(sel)
+    shown = [("report", results["report"])] + ([("select", sel)] if sel is not results["report"] else [])
+    for role, res in shown:
+        print(f"\n## {res['data']} split {res['split']}"
+              f"{' (selection)' if res is sel else ''}\n")
         print(table(res, names))
-    print(f"\nbest setting per checkpoint, chosen on split {sel!r}:")
+    where = f"{sel['data']} split {sel['split']!r}"
+    print(f"\nbest setting per checkpoint, chosen on {where}:")
     for ck, r in picked.items():
-        none = next(x for x in results[sel]["rows"] if x["ckpt"] == ck and x["setting"] == "none")
+        none = next(x for x in sel["rows"] if x["ckpt"] == ck and x["setting"] == "none")
         print(f"  {names[ck]}: {r['setting']} (score {r['score']:.4f}; none {none['score']:.4f})")
     payload = {"settings": {k: v for k, v in vars(args).items()}, "names": names,
-               "splits": results, "selected_on": sel,
+               "report": results["report"], "select": sel if sel is not results["report"] else "report",
+               "selected_on": where,
                "best": {names[ck]: r["setting"] for ck, r in picked.items()},
                "seconds": time.perf_counter() - t0}
     atomic_write_text(Path(args.out), json.dumps(payload, indent=1, default=str) + "\n")
+    partial.unlink(missing_ok=True)
     print(f"wrote {args.out}")
     return 0
 

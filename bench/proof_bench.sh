@@ -8,22 +8,29 @@
 #
 #   bash bench/proof_bench.sh [OUT]          # OUT default data/proof (git-ignored)
 #
-# Environment: PYTHON (default python), SCENES (default 30), BUDGET (seconds of training per run,
+# Environment: PYTHON (default python), TRAIN_SCENES (default 24), TEST_SCENES (default 3), BUDGET (seconds of training per run,
 # default 2100), TARGETS (default "direct residual"; each run trains in its own process with one
-# thread, niced, so that a shared machine stays usable), STEPS (sampling steps, default 10).
+# thread, niced, so that a shared machine stays usable), STEPS (sampling steps, default 10),
+# SCALES / ALPHAS (stereo / raw guidance strengths of the ablation, default 1,10 / 1),
+# MAX_FRAMES (frames per split of the ablation, default 6).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python}
 OUT=${1:-data/proof}
-SCENES=${SCENES:-30}
 BUDGET=${BUDGET:-2100}
 TARGETS=${TARGETS:-direct residual}
 mkdir -p "$OUT"
 
-# seed 100: scenes 0, 3, 14, 18 are val and 29 is test (hiss_gen.run.seeds.assign_split), the
-# rest train; a rerun resumes and skips finished scenes
-nice -n 10 $PY -m hiss_gen.cli.main render --scenes "$SCENES" --views-per-scene 3 \
-  --resolution 320x180 --seed 100 --spp-rgb 4 --denoise none --workers 2 --out "$OUT/data"
+# Training data: seed 100, scenes 0-23 (0, 3, 14, 18 are val by hiss_gen.run.seeds.assign_split,
+# the rest train; 22 fails: no room for a cabinet). Held-out test scenes: seed 612, whose
+# scenes 0-2 are all test (other scene seeds than any training scene), rendered beside the
+# training, niced further, once every run has listed its frames. Reruns resume.
+render() {  # OUT SEED SCENES WORKERS NICENESS
+  nice -n "$5" $PY -m hiss_gen.cli.main render --scenes "$3" --views-per-scene 3 \
+    --resolution 320x180 --seed "$2" --spp-rgb 4 --denoise none --workers "$4" --out "$1"
+}
+# exit status 1 = some scene failed (scene 22, listed in the output): go on with the others
+render "$OUT/data" 100 "${TRAIN_SCENES:-24}" 2 10 || [[ $? == 1 ]]
 
 pids=()
 for t in $TARGETS; do
@@ -34,9 +41,22 @@ for t in $TARGETS; do
     --num-workers 0 --no-progress > "$OUT/train_$t.log" 2>&1 &
   pids+=($!)
 done
+for t in $TARGETS; do
+  until grep -q "start step" "$OUT/train_$t.log" 2>/dev/null; do sleep 5; done
+done
+render "$OUT/heldout" 612 "${TEST_SCENES:-3}" 2 15 > "$OUT/render_heldout.log" 2>&1 &
+render_pid=$!
 for p in "${pids[@]}"; do wait "$p"; done
+wait "$render_pid"
 
-ckpts=()
-for t in $TARGETS; do ckpts+=(--ckpt "$t=$OUT/run_$t"); done
-OMP_NUM_THREADS=2 nice -n 10 $PY bench/guidance_bench.py "${ckpts[@]}" --data "$OUT/data" \
-  --split test --select-split val --steps "${STEPS:-10}" --out bench/results/guidance.json
+# the guidance ablation: settings chosen on val (training scenes' seed, held out by split),
+# reported on the held-out test scenes; one process per checkpoint
+for t in $TARGETS; do
+  OMP_NUM_THREADS=1 nice -n 10 $PY bench/guidance_bench.py --ckpt "$t=$OUT/run_$t" \
+    --data "$OUT/heldout" --split test --select-data "$OUT/data" --select-split val \
+    --max-frames "${MAX_FRAMES:-6}" --scales "${SCALES:-1,10}" --alphas "${ALPHAS:-1}" \
+    --steps "${STEPS:-10}" --out "bench/results/guidance_$t.json" > "$OUT/guidance_$t.log" 2>&1 &
+  pids+=($!)
+done
+wait
+cat "$OUT"/guidance_*.log

@@ -446,8 +446,8 @@ class D3RoMaPipeline:
         if tgt.needs_base(self.target):
             # the raw disparity inside the normalisation's range, holes filled (d3roma.target)
             rlo, rhi = self._px_range(lo, hi)
-            base_px = tgt.fill_holes(torch.minimum(torch.maximum(D, rlo), rhi), D > 0,
-                                     empty=float(self._denorm(torch.zeros(1, device=dev), lo, hi).flatten()[0]))
+            mid = float(self._denorm(torch.zeros(1, device=dev), lo, hi).flatten()[0])
+            base_px = tgt.fill_holes(torch.minimum(torch.maximum(D, rlo), rhi), D > 0, empty=mid)
             base = self._norm(base_px, lo, hi)
         xs = []
         for _ in range(num_samples):

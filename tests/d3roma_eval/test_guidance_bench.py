@@ -49,7 +49,9 @@ def test_guidance_bench_rows_per_class_and_selection(setup, tmp_path, capsys):
     printed = capsys.readouterr().out
     assert rc == 0
     res = json.loads(out.read_text())
-    test, val = res["splits"]["test"], res["splits"]["val"]
+    assert not out.with_suffix(".partial.json").exists()
+    test, val = res["report"], res["select"]
+    assert (test["split"], val["split"]) == ("test", "val")
     assert test["frames"] == 2 and val["frames"] == 1
     assert [x["setting"] for x in test["rows"]] == ["none", "stereo s=1", "stereo s=3", "raw alpha=1"]
     assert {"S", "T", "D"} & {c for c, m in test["raw"].items() if m and m["pixels"]}
@@ -62,7 +64,7 @@ def test_guidance_bench_rows_per_class_and_selection(setup, tmp_path, capsys):
     assert len(set(np.round(list(epes.values()), 6))) > 1
     # the best setting is the lowest score of the selection split
     want = min(val["rows"], key=lambda x: x["score"])["setting"]
-    assert res["best"] == {"tiny": want} and res["selected_on"] == "val"
+    assert res["best"] == {"tiny": want} and res["selected_on"].endswith("split 'val'")
     assert "| raw SGBM |" in printed and "stereo s=3" in printed
 
 
@@ -77,4 +79,4 @@ def test_guidance_bench_bad_input_exits_2_and_writes_nothing(setup, tmp_path, ca
     rc = bench().main(["--ckpt", str(ck), "--data", str(root / "data"), "--steps", "1",
                        "--out", str(out), *argv])
     assert rc == 2 and msg in capsys.readouterr().err
-    assert not out.exists()
+    assert list(tmp_path.iterdir()) == []  # neither --out nor the partial rows

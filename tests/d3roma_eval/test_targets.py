@@ -10,7 +10,8 @@ import torch
 from diffusers import DDPMScheduler, UNet2DModel
 
 from d3roma import synthetic
-from d3roma.config import DiffusionConfig, SourceConfig, TrainConfig, from_dict, model_preset, to_dict, validate
+from d3roma.config import (DiffusionConfig, SourceConfig, TrainConfig, from_dict, model_preset,
+                           to_dict, validate)
 from d3roma.pipeline import D3RoMaPipeline
 from d3roma.train import train
 from hiss_gen.errors import ConfigError
