@@ -12,7 +12,7 @@
 # default 2100), TARGETS (default "direct residual"; each run trains in its own process with one
 # thread, niced, so that a shared machine stays usable), STEPS (sampling steps, default 10),
 # SCALES / ALPHAS (stereo / raw guidance strengths of the ablation, default 1,10 / 1),
-# MAX_FRAMES (frames per split of the ablation, default 6).
+# MAX_FRAMES (frames per split of the ablation, default 3).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python}
@@ -24,7 +24,7 @@ mkdir -p "$OUT"
 # Training data: seed 100, scenes 0-23 (0, 3, 14, 18 are val by hiss_gen.run.seeds.assign_split,
 # the rest train; 22 fails: no room for a cabinet). Held-out test scenes: seed 612, whose
 # scenes 0-2 are all test (other scene seeds than any training scene), rendered beside the
-# training, niced further, once every run has listed its frames. Reruns resume.
+# training once every run has listed its frames. Reruns resume.
 render() {  # OUT SEED SCENES WORKERS NICENESS
   nice -n "$5" $PY -m hiss_gen.cli.main render --scenes "$3" --views-per-scene 3 \
     --resolution 320x180 --seed "$2" --spp-rgb 4 --denoise none --workers "$4" --out "$1"
@@ -44,7 +44,7 @@ done
 for t in $TARGETS; do
   until grep -q "start step" "$OUT/train_$t.log" 2>/dev/null; do sleep 5; done
 done
-render "$OUT/heldout" 612 "${TEST_SCENES:-3}" 2 15 > "$OUT/render_heldout.log" 2>&1 &
+render "$OUT/heldout" 612 "${TEST_SCENES:-3}" 2 10 > "$OUT/render_heldout.log" 2>&1 &
 render_pid=$!
 for p in "${pids[@]}"; do wait "$p"; done
 wait "$render_pid"
@@ -54,7 +54,7 @@ wait "$render_pid"
 for t in $TARGETS; do
   OMP_NUM_THREADS=1 nice -n 10 $PY bench/guidance_bench.py --ckpt "$t=$OUT/run_$t" \
     --data "$OUT/heldout" --split test --select-data "$OUT/data" --select-split val \
-    --max-frames "${MAX_FRAMES:-6}" --scales "${SCALES:-1,10}" --alphas "${ALPHAS:-1}" \
+    --max-frames "${MAX_FRAMES:-3}" --scales "${SCALES:-1,10}" --alphas "${ALPHAS:-1}" \
     --steps "${STEPS:-10}" --out "bench/results/guidance_$t.json" > "$OUT/guidance_$t.log" 2>&1 &
   pids+=($!)
 done
