@@ -13,7 +13,9 @@ share their initial noise and differ only by the guidance). ``--select-split`` (
 settings there, so the setting picked as best is not chosen on the frames it is reported on.
 Score of a setting: the mean over the classes present of the class EPE relative to the raw
 sensor's EPE of that class (lower is better; each class weighs the same, whatever its pixel
-count).
+count). Settings within ``--tie`` (1 %) of the lowest score tie, and the cheapest of them is
+picked (no guidance before stereo before raw): a difference inside the noise of a few frames
+does not buy the guidance's cost.
 
 Prints one markdown table per split and writes ``--out`` (JSON, atomically): ``report`` and
 ``select`` (``"report"`` when the same) hold ``raw`` (per-class metrics of the raw sensor) and
@@ -136,13 +138,17 @@ def table(res: dict, names: dict[str, str]) -> str:
     return "\n".join(lines)
 
 
-def best(res: dict) -> dict[str, dict]:
-    """Per checkpoint, the row with the lowest score."""
+def best(res: dict, tie: float = 0.0) -> dict[str, dict]:
+    """Per checkpoint, the setting to use: the first row in grid order (none, stereo by
+    strength, raw by strength: cheapest first) whose score is within a factor ``1 + tie`` of the
+    lowest score. ``tie = 0``: the lowest score."""
+    low: dict[str, float] = {}
+    for r in res["rows"]:
+        if r["score"] is not None:
+            low[r["ckpt"]] = min(low.get(r["ckpt"], r["score"]), r["score"])
     out = {}
     for r in res["rows"]:
-        if r["score"] is None:
-            continue
-        if r["ckpt"] not in out or r["score"] < out[r["ckpt"]]["score"]:
+        if r["score"] is not None and r["ckpt"] not in out and r["score"] <= low[r["ckpt"]] * (1 + tie):
             out[r["ckpt"]] = r
     return out
 
@@ -162,6 +168,9 @@ def main(argv=None) -> int:
     p.add_argument("--steps", type=int, default=10, help="DDPM steps (paper: 10)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="cpu")
+    p.add_argument("--tie", type=float, default=0.01,
+                   help="settings within this fraction of the lowest score tie; the cheapest "
+                        "(first in grid order: none, stereo, raw) of them is picked (default 0.01)")
     p.add_argument("--max-frames", type=int, default=0, help="at most N frames per split (0 = all)")
     p.add_argument("--out", default="bench/results/guidance.json", help="JSON output")
     args = p.parse_args(argv)
@@ -173,6 +182,8 @@ def main(argv=None) -> int:
         check_out_file(Path(args.out), "--out")
         if args.steps < 1:
             raise ConfigError(f"--steps: must be >= 1, got {args.steps}")
+        if not args.tie >= 0:
+            raise ConfigError(f"--tie: must be >= 0, got {args.tie}")
         grid = settings(parse_grid(args.scales, "--scales"), parse_grid(args.alphas, "--alphas"))
         names, ckpts = {}, []
         for spec in args.ckpt:
@@ -206,7 +217,8 @@ def main(argv=None) -> int:
         print(f"guidance_bench: error: {e}", file=sys.stderr)
         return 2
     sel = results["select"]
-    picked = best(sel)
+    picked = best(sel, args.tie)
+    lowest = best(sel)
     shown = [("report", results["report"])] + ([("select", sel)] if sel is not results["report"] else [])
     for role, res in shown:
         print(f"\n## {res['data']} split {res['split']}"
@@ -215,12 +227,14 @@ def main(argv=None) -> int:
     where = f"{sel['data']} split {sel['split']!r}"
     print(f"\nbest setting per checkpoint, chosen on {where}:")
     for ck, r in picked.items():
-        none = next(x for x in sel["rows"] if x["ckpt"] == ck and x["setting"] == "none")
-        print(f"  {names[ck]}: {r['setting']} (score {r['score']:.4f}; none {none['score']:.4f})")
+        lo = lowest[ck]
+        print(f"  {names[ck]}: {r['setting']} (score {r['score']:.4f}; lowest {lo['setting']} "
+              f"{lo['score']:.4f}; ties within {args.tie:g} go to the cheapest)")
     payload = {"settings": {k: v for k, v in vars(args).items()}, "names": names,
                "report": results["report"], "select": sel if sel is not results["report"] else "report",
                "selected_on": where,
                "best": {names[ck]: r["setting"] for ck, r in picked.items()},
+               "lowest": {names[ck]: r["setting"] for ck, r in lowest.items()},
                "seconds": time.perf_counter() - t0}
     atomic_write_text(Path(args.out), json.dumps(payload, indent=1, default=str) + "\n")
     partial.unlink(missing_ok=True)

@@ -62,15 +62,18 @@ def test_guidance_bench_rows_per_class_and_selection(setup, tmp_path, capsys):
     # guidance changes the numbers (the rows are not copies of one evaluation)
     epes = {x["setting"]: x["classes"]["all"]["epe"] for x in test["rows"]}
     assert len(set(np.round(list(epes.values()), 6))) > 1
-    # the best setting is the lowest score of the selection split
-    want = min(val["rows"], key=lambda x: x["score"])["setting"]
-    assert res["best"] == {"tiny": want} and res["selected_on"].endswith("split 'val'")
+    # the lowest score of the selection split; the pick is the cheapest setting within 1 % of it
+    low = min(val["rows"], key=lambda x: x["score"])
+    assert res["lowest"] == {"tiny": low["setting"]} and res["selected_on"].endswith("split 'val'")
+    pick = next(x for x in val["rows"] if x["score"] <= low["score"] * 1.01)
+    assert res["best"] == {"tiny": pick["setting"]}
     assert "| raw SGBM |" in printed and "stereo s=3" in printed
 
 
 @pytest.mark.parametrize("argv, msg", [
     (["--scales", "1,x"], "--scales: expected comma-separated numbers"),
     (["--alphas", "0"], "--alphas: strengths must be > 0"),
+    (["--tie", "-1"], "--tie: must be >= 0"),
     (["--split", "nope"], "nope"),
 ])
 def test_guidance_bench_bad_input_exits_2_and_writes_nothing(setup, tmp_path, capsys, argv, msg):
