@@ -209,7 +209,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-depth", type=float, default=0.0, help="override the valid depth range (m)")
     p.add_argument("--out", default=None, help="output folder (default: CKPT/eval)")
     p.add_argument("--quiet", action="store_true", help="no per-frame progress lines")
-    add_sampling_args(p, "none,stereo")
+    add_sampling_args(p, "none,stereo", rows=True)
     return p
 
 

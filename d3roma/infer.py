@@ -1,7 +1,7 @@
 """``d3roma-infer``: restore depth for one RealSense capture.
 
     d3roma-infer --ckpt runs/exp --left ir_l.png --right ir_r.png --raw depth.png \\
-                 --intrinsics cam.json --out out/ [--samples 10] [--guidance none]
+                 --intrinsics cam.json --out out/ [--samples 10] [--guidance stereo]
 
 Inputs in the RealSense conventions (:mod:`d3roma.realsense`): 8-bit IR pair, 16-bit raw depth
 PNG in ``depth_scale`` units (mm) or a raw disparity (``--raw-disp``, px), intrinsics and
@@ -50,8 +50,10 @@ def _size(text: str) -> tuple[int, int]:
         raise argparse.ArgumentTypeError(f"expected WxH (e.g. 640x360), got {text!r}") from None
 
 
-def add_sampling_args(p: argparse.ArgumentParser, guidance_default: str) -> None:
-    """Sampler / guidance options shared by d3roma-infer and d3roma-eval."""
+def add_sampling_args(p: argparse.ArgumentParser, guidance_default: str, *,
+                      rows: bool = False) -> None:
+    """Sampler / guidance options shared by d3roma-infer and d3roma-eval (``rows``: --guidance
+    takes a comma-separated list of rows to evaluate)."""
     from d3roma.guidance import GUIDANCE_FORMS, GUIDE_AT
 
     g = p.add_argument_group("sampling")
@@ -66,7 +68,9 @@ def add_sampling_args(p: argparse.ArgumentParser, guidance_default: str) -> None
     g.add_argument("--device", default="cpu", help="torch device (cpu, cuda, cuda:1, mps)")
     g.add_argument("--guidance", default=guidance_default,
                    help="none | stereo (eqs. 9-10) | raw (appendix E)" + (
-                       "; comma-separated list of the rows to evaluate" if guidance_default != "stereo" else ""))
+                       "; comma-separated list of the rows to evaluate" if rows else
+                       f" (default {guidance_default}: what bench/guidance_bench.py measured best; "
+                       "bench/RESULTS.md)"))
     g.add_argument("--scale", type=float, default=1.0, help="stereo guidance strength s (paper: 1)")
     g.add_argument("--gamma", type=float, default=0.1, help="smoothness weight gamma of eq. 10")
     g.add_argument("--levels", type=int, default=3, help="pyramid levels of the SSIM term")
@@ -154,7 +158,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--min-depth", type=float, default=0.0, help="drop depth below this (m) in outputs")
     p.add_argument("--max-depth", type=float, default=0.0, help="drop depth beyond this (m); 0 = keep")
     p.add_argument("--out", required=True, help="output folder")
-    add_sampling_args(p, "stereo")
+    # guidance off by default: no strength of stereo or raw guidance changed EPE by more than
+    # 0.01 px on held-out scenes (bench/guidance_bench.py, bench/RESULTS.md), at 0.04-0.15 s a step
+    add_sampling_args(p, "none")
     return p
 
 

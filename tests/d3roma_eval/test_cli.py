@@ -180,7 +180,7 @@ def test_infer_with_raw_disparity_and_guidance(data, tmp_path, rs_text):
     assert main(["--ckpt", str(run), "--left", str(tmp_path / "ir_l.png"), "--right",
                  str(tmp_path / "ir_r.png"), "--raw-disp", str(tmp_path / "raw.exr"),
                  "--intrinsics", str(tmp_path / "cam.txt"), "--out", str(out), "--size", "96x64",
-                 "--steps", "2", "--max-depth", "5"]) == 0
+                 "--steps", "2", "--max-depth", "5", "--guidance", "stereo"]) == 0
     info = json.loads((out / "infer.json").read_text())
     assert info["guidance"] == "stereo" and info["guidance_config"]["scale"] == 1.0
     assert not (out / "uncertainty.exr").exists()

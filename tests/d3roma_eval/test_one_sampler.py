@@ -123,5 +123,6 @@ def test_latent_run_trains_evaluates_and_infers(tmp_path, shards, rs_text):
     depth = read_exr(out / "depth.exr")
     assert depth.shape == (48, 64) and np.isfinite(depth).all() and (depth > 0).any()
     info = json.loads((out / "infer.json").read_text())
-    assert info["model_size"] == [64, 48] and info["guidance"] == "stereo"  # training scale
+    # the training scale; guidance off, the measured default (bench/guidance_bench.py)
+    assert info["model_size"] == [64, 48] and info["guidance"] == "none"
     assert read_exr(out / "uncertainty.exr").min() >= 0
