@@ -30,7 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from hiss_gen.calib.capture import write_capture  # noqa: E402
-from hiss_gen.calib.realsense import StereoIntrinsics  # noqa: E402
+from hiss_gen.format.realsense import StereoIntrinsics  # noqa: E402
 from hiss_gen.render import get_renderer  # noqa: E402
 from hiss_gen.render.settings import RenderSettings  # noqa: E402
 from hiss_gen.render.testscenes import glass_on_table_scene, glass_sphere_on_table_scene  # noqa: E402

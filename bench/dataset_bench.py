@@ -7,7 +7,7 @@
 * RSS of one worker over a ``--rss-scenes`` run: mean of the first vs the last 10 scenes.
 
 ``--job render`` renders real scenes (Mitsuba, tiny settings by default); ``--job synthetic``
-uses :mod:`hiss_gen.dataset.synthetic` frames (no renderer: measures the dataset machinery).
+uses :mod:`hiss_gen.run.synthetic_job` frames (no renderer: measures the dataset machinery).
 
     python bench/dataset_bench.py --job render --scenes 4 --rss-scenes 50
     python bench/dataset_bench.py --job synthetic --scenes 40 --validate-frames 10000
@@ -53,7 +53,7 @@ def _run(out: Path, a, n_scenes: int, workers: int, layout: str = "hiss", recycl
                               spp_rgb=a.spp_rgb, spp_ir=a.spp_ir, recipes=a.recipes)
         s = render_run(cfg, opts, progress=False)
     else:
-        from hiss_gen.dataset.synthetic import synthetic_scene_job
+        from hiss_gen.run.synthetic_job import synthetic_scene_job
         from hiss_gen.sensor import parse_resolution
 
         jobs = _synthetic_jobs(n_scenes, a.views, parse_resolution(a.resolution))

@@ -37,7 +37,8 @@ def main(argv=None) -> int:
     from hiss_gen.dataset.contact import contact_sheet
     from hiss_gen.format.codecs import write_png
     from hiss_gen.dataset.reader import iter_frames
-    from hiss_gen.run.render import RenderJobConfig, render_dataset
+    from hiss_gen.run.render import RenderJobConfig
+    from hiss_gen.run.render_job import render_dataset
     from hiss_gen.sensor_stats import accumulate, raw_stats, summarise
 
     out = Path(a.out)

@@ -18,6 +18,11 @@ import json
 from pathlib import Path
 
 from hiss_gen.errors import ConfigError
+from d3roma import __version__
+from d3roma.conditioning import cond_channels
+from d3roma.config import from_dict, to_dict
+from d3roma.model import LatentCodec, load_unet_dir
+from hiss_gen.io import atomic_write_text
 
 FORMAT = 1
 META = "d3roma_config.json"
@@ -32,10 +37,6 @@ def save_run(path, unet, scheduler, cfg, *, step: int | None = None, extra: dict
     AutoencoderKL (saved as ``vae/`` so the checkpoint is self-contained). The metadata file is
     written last and atomically, so a folder with ``d3roma_config.json`` is complete.
     """
-    from d3roma import __version__
-    from d3roma.conditioning import cond_channels
-    from d3roma.config import to_dict
-    from hiss_gen.io import atomic_write_text
 
     path = Path(path)
     path.mkdir(parents=True, exist_ok=True)
@@ -93,8 +94,6 @@ def load_run(path, device="cpu"):
     """
     from diffusers import DDPMScheduler
 
-    from d3roma.config import from_dict
-    from d3roma.model import load_unet_dir
 
     ck = find_checkpoint(path)
     meta = json.loads((ck / META).read_text(encoding="utf-8"))
@@ -111,7 +110,6 @@ def load_run(path, device="cpu"):
 def load_codec(path, device="cpu"):
     """The latent variant's :class:`d3roma.model.LatentCodec` from a checkpoint's ``vae/``
     (None for pixel-space checkpoints)."""
-    from d3roma.model import LatentCodec
 
     ck = find_checkpoint(path)
     return LatentCodec(ck, device=device) if (ck / "vae").is_dir() else None

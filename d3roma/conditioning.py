@@ -17,6 +17,7 @@ Sample tensors (see :mod:`d3roma.data`): ``left``/``right`` ``(1, H, W)`` IR in 
 """
 
 from __future__ import annotations
+from hiss_gen.errors import unknown_name
 
 COND_MODES: dict[str, tuple[str, ...]] = {
     "left+right+raw": ("left", "right", "raw"),
@@ -33,7 +34,6 @@ KEY_CHANNELS = {"left": 1, "right": 1, "raw": 1, "rgb": 3}
 def check_mode(mode: str) -> str:
     """Return ``mode`` if known, else raise a ConfigError naming the allowed modes."""
     if mode not in COND_MODES:
-        from hiss_gen.errors import unknown_name
 
         raise unknown_name("conditioning mode", mode, COND_MODES, "--cond")
     return mode

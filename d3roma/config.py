@@ -13,6 +13,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from hiss_gen.errors import ConfigError, unknown_name
+from d3roma.conditioning import check_mode, cond_keys
+from d3roma.normalize import NORM_MODES
+from d3roma.target import TARGETS
+from hiss_gen.io import atomic_write_text
 
 SOURCE_KINDS = ("auto", "shards", "folders", "hiss", "sceneflow")
 HFLIP_MODES = ("off", "auto", "swap", "plain")
@@ -291,8 +295,6 @@ def check_finite(obj, where: str = "") -> None:
 
 def validate(cfg: TrainConfig) -> TrainConfig:
     """Check every enumerated / ranged field; raise ConfigError naming the option. Returns cfg."""
-    from d3roma.conditioning import check_mode
-    from d3roma.normalize import NORM_MODES
 
     check_finite(cfg)
     check_mode(cfg.cond)
@@ -303,8 +305,6 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     _choice(f.prediction_type, PREDICTION_TYPES, "--prediction-type")
     _choice(f.noise, NOISE_TYPES, "--noise")
     _choice(f.loss, LOSS_TYPES, "--loss")
-    from d3roma.conditioning import cond_keys
-    from d3roma.target import TARGETS
 
     _choice(f.target, TARGETS, "--target")
     if f.target != "direct":
@@ -391,7 +391,6 @@ def from_dict(data: dict, where: str = "config") -> TrainConfig:
 
 def save_config(cfg: TrainConfig, path) -> None:
     """Write ``cfg`` as indented JSON, atomically."""
-    from hiss_gen.io import atomic_write_text
 
     atomic_write_text(path, json.dumps(to_dict(cfg), indent=2) + "\n")
 

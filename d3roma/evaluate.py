@@ -25,7 +25,19 @@ from pathlib import Path
 
 import numpy as np
 
-from hiss_gen.errors import ConfigError, HissError
+from hiss_gen.errors import ConfigError, HissError, unknown_name
+from d3roma import exr
+from d3roma.conditioning import cond_keys
+from d3roma.data import FolderFrames, ShardFrames, iter_frames, open_source
+from d3roma.data.transforms import resize_frame
+from d3roma.guidance import GUIDANCE_KINDS
+from d3roma.infer import _size, add_sampling_args, guidance_config
+from d3roma.metrics import (HOLE_POLICY, MetricTable, align_scale_shift, disparity_to_depth,
+                            format_markdown, region_masks, valid_mask)
+from d3roma.pipeline import D3RoMaPipeline
+from d3roma.scale import range_warning, training_size
+from hiss_gen.format.schema import OBJECT_CLASS_CODES as codes
+from hiss_gen.io import atomic_write_text, check_out_file, prepare_out
 
 RAW_ROW = "raw sensor (SGBM)"
 
@@ -34,7 +46,6 @@ def cls_map_from(mask: np.ndarray | None, meta: dict | None) -> np.ndarray | Non
     """(H, W) uint8 class map (0 bg, 1 S, 2 T, 3 D) from an instance mask and meta.objects."""
     if mask is None or not meta or "objects" not in meta:
         return None
-    from hiss_gen.format.schema import OBJECT_CLASS_CODES as codes
 
     lut = np.zeros(int(mask.max()) + 1, np.uint8)
     for oid, obj in meta["objects"].items():
@@ -46,8 +57,6 @@ def cls_map_from(mask: np.ndarray | None, meta: dict | None) -> np.ndarray | Non
 
 def iter_eval_frames(src, *, need_rgb: bool = False):
     """Frames of an opened :mod:`d3roma.data` source with an extra ``cls`` map (or None)."""
-    from d3roma import exr
-    from d3roma.data import FolderFrames, ShardFrames, iter_frames
 
     if isinstance(src, ShardFrames):
         for sh in src.shards:
@@ -72,7 +81,6 @@ def iter_eval_frames(src, *, need_rgb: bool = False):
 def _resize(fr: dict, size) -> dict:
     import cv2
 
-    from d3roma.data.transforms import resize_frame
 
     out = resize_frame(fr, size)
     if fr.get("cls") is not None and out is not fr:
@@ -89,14 +97,8 @@ def evaluate(ckpt, data, *, split="test", kind="auto", guidance=("none", "stereo
     """
     import torch
 
-    from d3roma.data import open_source
-    from d3roma.infer import guidance_config
-    from d3roma.metrics import (HOLE_POLICY, MetricTable, align_scale_shift, disparity_to_depth,
-                                region_masks, valid_mask)
-    from d3roma.pipeline import D3RoMaPipeline
 
     pipe = D3RoMaPipeline.from_run(ckpt, device=args.device)
-    from d3roma.conditioning import cond_keys
 
     need_rgb = "rgb" in cond_keys(pipe.cond_mode)
     src = open_source(str(data), kind, split, min_depth=min_depth or None, max_depth=max_depth or None)
@@ -109,7 +111,6 @@ def evaluate(ckpt, data, *, split="test", kind="auto", guidance=("none", "stereo
     if aligned:
         label = {k: v + " [scale-and-shift aligned]" for k, v in label.items()}
     per_frame, n, t_model = [], 0, {g: 0.0 for g in guidance}
-    from d3roma.scale import range_warning, training_size
 
     sizes, warned = set(), []
     t_start = time.perf_counter()
@@ -195,7 +196,6 @@ def evaluate(ckpt, data, *, split="test", kind="auto", guidance=("none", "stereo
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from d3roma.infer import _size, add_sampling_args
 
     p = argparse.ArgumentParser(prog="d3roma-eval", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -215,10 +215,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    from d3roma.guidance import GUIDANCE_KINDS
-    from d3roma.metrics import format_markdown
-    from hiss_gen.errors import unknown_name
-    from hiss_gen.io import atomic_write_text, check_out_file, prepare_out
 
     args = build_parser().parse_args(argv)
     try:

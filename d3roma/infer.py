@@ -35,6 +35,14 @@ from pathlib import Path
 import numpy as np
 
 from hiss_gen.errors import ConfigError, HissError
+from d3roma import realsense as rs
+from d3roma.conditioning import cond_keys
+from d3roma.exr import read_png, write_exr, write_png
+from d3roma.guidance import GUIDANCE_FORMS, GUIDE_AT, RawGuidanceConfig, StereoGuidanceConfig
+from d3roma.metrics import align_scale_shift
+from d3roma.pipeline import D3RoMaPipeline
+from d3roma.scale import range_warning, training_size
+from hiss_gen.io import atomic_write_text, check_out_file
 
 DEFAULT_SIZE = (640, 360)
 
@@ -54,7 +62,6 @@ def add_sampling_args(p: argparse.ArgumentParser, guidance_default: str, *,
                       rows: bool = False) -> None:
     """Sampler / guidance options shared by d3roma-infer and d3roma-eval (``rows``: --guidance
     takes a comma-separated list of rows to evaluate)."""
-    from d3roma.guidance import GUIDANCE_FORMS, GUIDE_AT
 
     g = p.add_argument_group("sampling")
     g.add_argument("--steps", type=int, default=10, help="denoising steps (paper: 10)")
@@ -84,7 +91,6 @@ def add_sampling_args(p: argparse.ArgumentParser, guidance_default: str, *,
 
 def guidance_config(args, kind: str):
     """The guidance config of ``kind`` from parsed CLI args (None for ``none``)."""
-    from d3roma.guidance import RawGuidanceConfig, StereoGuidanceConfig
 
     if kind == "stereo":
         return StereoGuidanceConfig(scale=args.scale, gamma=args.gamma, levels=args.levels,
@@ -99,7 +105,6 @@ def model_size(cfg, override=None, native=None) -> tuple[int, int]:
     """Model resolution (W, H): ``--size``, else the run's training scale
     (:func:`d3roma.scale.training_size` of the ``native`` capture size: the run's ``data.resize``,
     or its training frames' width at the capture's aspect ratio), else 640x360."""
-    from d3roma.scale import training_size
 
     if override is not None:
         return tuple(override)
@@ -168,12 +173,7 @@ def run(args) -> dict:
     """Execute one inference from parsed args; returns the info dict written to infer.json."""
     import torch
 
-    from d3roma import realsense as rs
-    from d3roma.exr import read_png, write_exr, write_png
-    from d3roma.pipeline import D3RoMaPipeline
-    from hiss_gen.io import atomic_write_text
 
-    from hiss_gen.io import check_out_file
 
     check_out_file(Path(args.out) / "infer.json", "--out")  # before any work; created at the end
     for name in ("steps", "samples"):
@@ -208,12 +208,10 @@ def run(args) -> dict:
     pipe = D3RoMaPipeline.from_run(args.ckpt, device=args.device)
     size = model_size(getattr(pipe, "train_config", None), args.size, native=(W, H))
     l2, r2, raw2, rgb2 = resize_inputs(left, right, raw_disp, size, rgb)
-    from d3roma.scale import range_warning
 
     warn = range_warning(raw2, getattr(pipe, "train_config", None), size)
     if warn:
         print(f"d3roma-infer: {warn}", file=sys.stderr)
-    from d3roma.conditioning import cond_keys
 
     if "rgb" in cond_keys(pipe.cond_mode) and rgb2 is None:
         raise ConfigError(f"--color: the model ({args.ckpt}) is conditioned on {pipe.cond_mode!r} "
@@ -229,7 +227,6 @@ def run(args) -> dict:
     disp_m = out.disparity[0, 0].cpu().numpy()
     var_m = out.variance[0, 0].cpu().numpy() if out.variance is not None else None
     if out.needs_alignment:
-        from d3roma.metrics import align_scale_shift
 
         ok = raw2 > 0
         if ok.sum() < 2:

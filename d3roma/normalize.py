@@ -17,6 +17,7 @@ All functions accept numpy arrays or torch tensors of any shape; ``lo`` / ``hi``
 from __future__ import annotations
 
 import numpy as np
+from hiss_gen.errors import unknown_name
 
 NORM_MODES = ("fixed", "minmax")
 #: Smallest ``hi - lo`` (px) used by minmax, so flat / empty references stay finite.
@@ -25,7 +26,6 @@ MIN_SPAN = 1.0
 
 def _check(mode: str) -> None:
     if mode not in NORM_MODES:
-        from hiss_gen.errors import unknown_name
 
         raise unknown_name("disparity normalisation mode", mode, NORM_MODES, "norm")
 

@@ -54,6 +54,14 @@ import torch
 from d3roma.guidance import (GUIDANCE_FORMS, GUIDANCE_KINDS, GUIDE_AT, Guidance,
                              RawGuidanceConfig, StereoGuidanceConfig)
 from hiss_gen.errors import ConfigError, closest
+from d3roma import target as tgt
+from d3roma.checkpoint import load_codec, load_run
+from d3roma.conditioning import build_condition, check_mode, cond_keys, needs_scale_shift
+from d3roma.config import DiffusionConfig
+from d3roma.diffusion import sample_noise
+from d3roma.model import unet_forward
+from d3roma.normalize import MIN_SPAN, denormalize_disp, disp_range, normalize_disp
+from d3roma.target import TARGETS, compose, out_channels
 
 #: Short names for common samplers; any class of :func:`scheduler_names` works too.
 SCHEDULER_ALIASES = {
@@ -214,9 +222,7 @@ class D3RoMaPipeline:
                  max_disp: float = 128.0, minmax_source: str = "raw",
                  minmax_quantiles: tuple[float, float] = (0.0, 1.0), diffusion_cfg=None,
                  codec=None, target: str = "direct"):
-        from d3roma.conditioning import check_mode, cond_keys
 
-        from d3roma.target import TARGETS, out_channels
 
         if target not in TARGETS:
             raise ConfigError(f"D3RoMaPipeline: target: unknown {target!r}{closest(target, TARGETS)};"
@@ -266,7 +272,6 @@ class D3RoMaPipeline:
     def from_run(cls, path, device="cpu") -> "D3RoMaPipeline":
         """Load a run or checkpoint folder (``d3roma.checkpoint.load_run``; a latent run's
         ``vae/`` with :func:`d3roma.checkpoint.load_codec`)."""
-        from d3roma.checkpoint import load_codec, load_run
 
         unet, scheduler, cfg = load_run(path, device=device)
         codec = None
@@ -288,7 +293,6 @@ class D3RoMaPipeline:
     def check_inputs(self, left, right, raw, rgb, num_inference_steps, scheduler, guidance,
                      num_samples, guidance_config) -> None:
         """Raise ConfigError naming the parameter, the bad value and the allowed values."""
-        from d3roma.conditioning import cond_keys
 
         need = set(cond_keys(self.cond_mode))
         if guidance == "stereo":
@@ -336,7 +340,6 @@ class D3RoMaPipeline:
     # ------------------------------------------------------------------ normalisation
     def _disp_range(self, raw):
         """(lo, hi) (B,1,1,1) px for minmax, from the raw disparity (or 0..max_disp)."""
-        from d3roma.normalize import disp_range
 
         if raw is not None:
             return disp_range(raw, quantiles=self.minmax_quantiles)
@@ -344,14 +347,12 @@ class D3RoMaPipeline:
         return (torch.zeros(b, 1, 1, 1), torch.full((b, 1, 1, 1), self.max_disp))
 
     def _norm(self, d, lo, hi):
-        from d3roma.normalize import normalize_disp
 
         if self.norm == "fixed":
             return normalize_disp(d, "fixed", max_disp=self.max_disp)
         return normalize_disp(d, "minmax", lo=lo, hi=hi)
 
     def _denorm(self, x, lo, hi):
-        from d3roma.normalize import denormalize_disp
 
         if self.norm == "fixed":
             return denormalize_disp(x, "fixed", max_disp=self.max_disp)
@@ -359,7 +360,6 @@ class D3RoMaPipeline:
 
     def _slope(self, lo, hi):
         """d(x)/d(disparity px) of the normalisation: scalar or (B,1,1,1)."""
-        from d3roma.normalize import MIN_SPAN
 
         if self.norm == "fixed":
             return 2.0 / self.max_disp
@@ -367,7 +367,6 @@ class D3RoMaPipeline:
 
     def build_condition(self, left=None, right=None, raw=None, rgb=None, lo=None, hi=None):
         """Condition tensor (B, C, H, W) for the UNet from [0, 1] images and raw disparity (px)."""
-        from d3roma.conditioning import build_condition
 
         batch = {}
         if left is not None:
@@ -440,7 +439,6 @@ class D3RoMaPipeline:
             scheduler, self.scheduler.config, timestep_spacing)
         slope = self._slope(lo, hi)
 
-        from d3roma import target as tgt
 
         base_px = base = None
         if tgt.needs_base(self.target):
@@ -465,7 +463,6 @@ class D3RoMaPipeline:
             samples = self._denorm(x0, lo, hi)
         mean = samples.mean(0)
         var = samples.var(0, unbiased=False) if num_samples > 1 else None
-        from d3roma.conditioning import needs_scale_shift
 
         return D3RoMaOutput(disparity=mean, variance=var, samples=samples, x0=x0,
                             needs_alignment=needs_scale_shift(self.cond_mode) or (
@@ -481,10 +478,6 @@ class D3RoMaPipeline:
                     out_hw, base=None, raw_valid=None):
         """One sample of the diffusion variable, (B, k, H, W) network space: the disparity in
         [-1, 1] (``direct``, ``blend``) or the correction to ``base`` (``residual``)."""
-        from d3roma.target import compose
-        from d3roma.diffusion import sample_noise
-        from d3roma.config import DiffusionConfig
-        from d3roma.model import unet_forward
 
         b, _, h, w = cond.shape
         codec = self.codec

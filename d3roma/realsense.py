@@ -1,12 +1,12 @@
 """RealSense captures for d3roma: the readers (intrinsics from JSON / YAML / ``rs-enumerate-devices
--c`` text, IR and depth PNGs) are hiss_gen's (:mod:`hiss_gen.calib.realsense`), shared with
+-c`` text, IR and depth PNGs) are hiss_gen's (:mod:`hiss_gen.format.realsense`), shared with
 ``hiss-gen calibrate``; this module adds previews and point clouds."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from hiss_gen.calib.realsense import (  # noqa: F401
+from hiss_gen.format.realsense import (  # noqa: F401
     DEFAULT_DEPTH_SCALE,
     StereoIntrinsics,
     intrinsics_from_dict,
@@ -17,6 +17,7 @@ from hiss_gen.calib.realsense import (  # noqa: F401
     read_ir,
     write_depth_png,
 )
+from hiss_gen.io import atomic_write_bytes
 
 
 def colorize(values: np.ndarray, valid: np.ndarray | None = None, *, invert: bool = False) -> np.ndarray:
@@ -54,7 +55,6 @@ def write_ply(path, points: np.ndarray, colors: np.ndarray | None = None) -> Non
     trimesh, written atomically."""
     import trimesh
 
-    from hiss_gen.io import atomic_write_bytes
 
     pc = trimesh.PointCloud(np.asarray(points, np.float32), colors=colors)
     atomic_write_bytes(path, pc.export(file_type="ply", encoding="binary"))

@@ -20,6 +20,7 @@ import numpy as np
 
 from d3roma import exr
 from d3roma.data.frames import HISS_BASELINE, HISS_FX
+from d3roma.data.raw import sgbm_disparity
 
 
 def _texture(rng: np.random.Generator, h: int, w: int) -> np.ndarray:
@@ -44,7 +45,6 @@ def make_frame(rng: np.random.Generator, width: int = 96, height: int = 64, *, n
     """
     import cv2
 
-    from d3roma.data.raw import sgbm_disparity
 
     h, w = height, width
     fx = HISS_FX * w / 640.0

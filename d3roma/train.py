@@ -29,7 +29,17 @@ from pathlib import Path
 from d3roma.config import (HFLIP_MODES, LOSS_TYPES, MINMAX_SOURCES, MIXED_PRECISION, NOISE_TYPES,
                            PREDICTION_TYPES, SOURCE_KINDS, SourceConfig, TrainConfig, load_config,
                            model_preset, save_config, to_dict, validate)
-from hiss_gen.errors import ConfigError, HissError
+from hiss_gen.errors import ConfigError, HissError, unknown_name
+from d3roma import target as tgt
+from d3roma.checkpoint import list_checkpoints, save_run
+from d3roma.conditioning import build_condition, cond_keys
+from d3roma.data.build import open_sources, train_batches, validation_samples
+from d3roma.data.frames import DataError, ShardFrames, check_members
+from d3roma.diffusion import (endpoint_error, make_scheduler, masked_loss, sample_noise,
+                              sample_timesteps, training_target)
+from d3roma.model import LatentCodec, build_unet, count_parameters, load_unet_dir, unet_forward
+from d3roma.pipeline import D3RoMaPipeline
+from hiss_gen.io import atomic_write_text, check_out_file
 
 #: Options that may change when resuming (everything else must match the saved config).
 RESUME_MUTABLE = {"max_steps", "save_every", "val_every", "log_every", "keep_checkpoints",
@@ -57,7 +67,6 @@ def parse_source(spec: str) -> SourceConfig:
     if sep and head in SOURCE_KINDS:
         kind, path = head, rest
     elif sep and "/" not in head and len(head) > 1 and not Path(spec).exists():
-        from hiss_gen.errors import unknown_name
 
         raise unknown_name("data kind", head, SOURCE_KINDS, f"--data {spec}")
     if "@" in path:
@@ -230,8 +239,6 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
 def preflight(cfg: TrainConfig, sources) -> None:
     """Fail fast with a clear message: every shard's first sample has the required members, and
     the crop fits inside the (resized) images of each source."""
-    from d3roma.conditioning import cond_keys
-    from d3roma.data.frames import ShardFrames, check_members
 
     need_rgb = "rgb" in cond_keys(cfg.cond)
     for i, (sc, src) in enumerate(zip(cfg.data.sources, sources)):
@@ -243,7 +250,6 @@ def preflight(cfg: TrainConfig, sources) -> None:
                     first = first or (m, sh)
                     break
             if first is None:
-                from d3roma.data.frames import DataError
 
                 raise DataError(f"{src.root}: the {src.split!r} shards are empty")
             frame = src.decode(first[0], first[1], need_rgb=need_rgb)
@@ -299,8 +305,6 @@ def validate_epe(unet, scheduler, cfg: TrainConfig, samples: list[dict], device,
     aligned first, as in ``d3roma-eval``."""
     torch = _torch()
 
-    from d3roma.diffusion import endpoint_error
-    from d3roma.pipeline import D3RoMaPipeline
 
     pipe = D3RoMaPipeline.from_config(unet, scheduler, cfg, codec=codec)
     epe, raw_all, raw_valid, bad3 = [], [], [], []
@@ -366,7 +370,6 @@ class _EMA:
 
 
 def _latest_checkpoint(out: Path, resume: str) -> Path:
-    from d3roma.checkpoint import list_checkpoints
 
     if resume != "latest":
         p = Path(resume)
@@ -448,12 +451,6 @@ def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
     from accelerate.utils import ProjectConfiguration
     from tqdm.auto import tqdm
 
-    from d3roma.checkpoint import list_checkpoints, save_run
-    from d3roma.conditioning import build_condition
-    from d3roma.data.build import open_sources, train_batches, validation_samples
-    from d3roma.diffusion import (make_scheduler, masked_loss, sample_noise, sample_timesteps,
-                                  training_target)
-    from d3roma.model import build_unet, count_parameters, unet_forward
 
     out = Path(cfg.out)
     d, o = cfg.data, cfg.optim
@@ -483,10 +480,8 @@ def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
     torch.manual_seed(cfg.seed)  # identical init on every rank
     codec = None
     if cfg.model.latent:
-        from d3roma.model import LatentCodec
 
         codec = LatentCodec(cfg.model.pretrained_dir, device=device)
-    from d3roma import target as tgt
 
     unet = build_unet(cfg.model, cfg.cond, out_channels=tgt.out_channels(cfg.diffusion.target))
     if cfg.channels_last:
@@ -511,7 +506,6 @@ def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
                               "resume from an earlier checkpoint (--resume PATH) or start a new --out") from None
         step = int(state["step"])
         if ema is not None:
-            from d3roma.model import load_unet_dir
 
             ema.model.load_state_dict(load_unet_dir(ck / "ema").state_dict())
             ema.model.to(device)
@@ -541,7 +535,6 @@ def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
         acc.wait_for_everyone()
         acc.save_state(str(ck / "state"), safe_serialization=True)
         if acc.is_main_process:
-            from hiss_gen.io import atomic_write_text
 
             export = ema.model if ema is not None else acc.unwrap_model(unet)
             if ema is not None:
@@ -658,7 +651,6 @@ def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
     if record:
         summary["keys"] = keys
     if acc.is_main_process:
-        from hiss_gen.io import atomic_write_text
 
         atomic_write_text(out / "train_summary.json", json.dumps(
             {k: v for k, v in summary.items() if k != "keys"}, indent=1, default=float))
@@ -668,7 +660,6 @@ def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
 def _remove_failed_run(out: Path, new_out: bool) -> None:
     """A new run refused on bad input (say a shard member that does not decode) leaves nothing:
     its folder goes, unless it already holds a checkpoint (work worth keeping)."""
-    from d3roma.checkpoint import list_checkpoints
 
     if new_out and out.is_dir() and not list_checkpoints(out):
         shutil.rmtree(out, ignore_errors=True)
@@ -681,7 +672,6 @@ def main(argv=None) -> int:
     out = Path(args.out)
     new_out = not out.exists()
     try:
-        from hiss_gen.io import check_out_file
 
         check_out_file(out / "config.json", "--out")  # before any work
         cfg = config_from_args(args)

@@ -163,3 +163,8 @@ def silence_stdout() -> None:
         os.close(devnull)
     except (OSError, ValueError):
         pass
+
+
+def safe_name(name: str) -> str:
+    """``name`` with every character outside [A-Za-z0-9_] replaced by ``_`` (a renderer id)."""
+    return re.sub(r"[^A-Za-z0-9_]", "_", name)

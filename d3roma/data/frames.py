@@ -33,10 +33,12 @@ from pathlib import Path
 
 import numpy as np
 
-from hiss_gen.errors import HissError
+from hiss_gen.errors import HissError, unknown_name
 from hiss_gen.format.codecs import decode_exr_single, decode_grey, decode_pfm, decode_png
 from hiss_gen.format.schema import FOLDER_FILES, META_FILE, META_MEMBER, SHARD_MEMBERS
 from hiss_gen.format.shards import ShardError, ShardReader
+from d3roma.data.raw import sgbm_disparity
+from hiss_gen.format.meta import color_is_left_ir
 
 #: The published HISS camera (used when a frame has no meta.json).
 HISS_FX, HISS_BASELINE = 446.31, 0.055
@@ -77,7 +79,6 @@ def registered_color_name(present, meta: dict | None, *, where: str) -> str:
     cam = (meta or {}).get("camera") if meta else None
     if not meta or not isinstance(cam, dict) or "color" not in cam:
         return UNREGISTERED_COLOR  # published HISS frames: colour camera = left IR camera
-    from hiss_gen.sensor.registration import color_is_left_ir
 
     try:
         same = color_is_left_ir(cam, cam["color"], float(cam.get("color_x", 0.0)))
@@ -319,7 +320,6 @@ class SceneFlowFrames:
         """Decode pair ``i``; ``valid`` = finite GT disparity in (0, max_disp]."""
         import cv2
 
-        from d3roma.data.raw import sgbm_disparity
 
         lp = self.lefts[i]
         rp = lp.parent.parent / "right" / lp.name
@@ -431,7 +431,6 @@ def open_source(path, kind: str = "auto", split: str = "train", **kw):
         kw.pop("min_depth", None)
         kw.pop("max_depth", None)
         return SceneFlowFrames(path, split, **kw)
-    from hiss_gen.errors import unknown_name
 
     raise unknown_name("data kind", kind, ("auto", "shards", "folders", "hiss", "sceneflow"), "--data")
 

@@ -31,7 +31,7 @@ import trimesh
 
 from hiss_gen.assets.household import (FAMILY_PARTS, HOLLOW as _HOUSEHOLD_HOLLOW,
                                        HOUSEHOLD_BUILDERS, HOUSEHOLD_RANGES)
-from hiss_gen.assets.lathe import (N_WALL, arc, fit_top, flat_bottom, open_vessel, revolve_profile,
+from hiss_gen.assets.lathe import (N_WALL, arc, fit_top, open_vessel, revolve_profile,
                                    smooth_curve, tube, vessel_profile)
 from hiss_gen.assets.primitives import PRIMITIVE_FAMILIES, build_primitive, check_params
 from hiss_gen.errors import AssetError, unknown_name

@@ -14,7 +14,7 @@ A capture is one frame of a real active-stereo camera:
 * intrinsics: ``{stem}_intrinsics.{json,yaml,yml,txt}``, else one ``intrinsics.{txt,json,yaml,yml}``
   (or ``camera.*``) in the folder, else ``--intrinsics FILE``. Text is the saved output of
   ``rs-enumerate-devices -c`` (every resolution listed: the IR stream at the image size is
-  taken); JSON/YAML as ``hiss_gen.calib.realsense.intrinsics_from_dict`` reads.
+  taken); JSON/YAML as ``hiss_gen.format.realsense.intrinsics_from_dict`` reads.
 
 The D3RoMa authors' layout for real captures (one folder of ``NNNN_ir_l.png``, ``NNNN_ir_r.png``,
 ``NNNN_depth.png``, optional ``NNNN_rgb.png`` / ``NNNN_raw_disparity.png`` and one
@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hiss_gen.calib.realsense import (StereoIntrinsics, load_intrinsics, read_depth, read_ir,
+from hiss_gen.format.realsense import (StereoIntrinsics, load_intrinsics, read_depth, read_ir,
                                       write_depth_png)
 from hiss_gen.errors import ConfigError
 from hiss_gen.format.codecs import write_png

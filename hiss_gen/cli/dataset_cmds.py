@@ -4,7 +4,6 @@ and the run options of ``render`` (``--layout``, ``--workers``, ``--executor``, 
 from __future__ import annotations
 
 import json
-import re
 import sys
 from pathlib import Path
 

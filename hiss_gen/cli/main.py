@@ -18,7 +18,7 @@ from hiss_gen.errors import ConfigError, HissError
 from hiss_gen.export.preview import write_preview
 from hiss_gen.export.usd import write_usd
 from hiss_gen.io import check_out_file, silence_stdout
-from hiss_gen.run.render import render_dataset
+from hiss_gen.run.render_job import render_dataset
 from hiss_gen.run.scene_job import make_scene
 from hiss_gen.sensor import get_rig, list_rigs, parse_resolution
 

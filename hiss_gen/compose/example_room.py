@@ -20,8 +20,8 @@ from hiss_gen.assets.materials import imported_material
 from hiss_gen.assets.textures import store_image
 from hiss_gen.compose import compose, recipe_from_dict
 from hiss_gen.io import atomic_write_bytes
-from hiss_gen.render.shading import CLASS_CODES
-from hiss_gen.render.testscenes import look_at_cv
+from hiss_gen.format.schema import CLASS_CODES
+from hiss_gen.spec.views import look_at_cv
 from hiss_gen.spec import SurfaceMaps, View
 
 

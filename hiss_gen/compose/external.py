@@ -39,7 +39,7 @@ from hiss_gen.assets.textures import open_image, srgb_to_linear, store_image
 from hiss_gen.compose.raycast import upward_hits
 from hiss_gen.compose.supports import floor_height
 from hiss_gen.io import atomic_write_bytes
-from hiss_gen.render.shading import safe_name
+from hiss_gen.io import safe_name
 from hiss_gen.spec import MeshRef, Pose, Shape, SurfaceMaps
 
 USD_EXTENSIONS: tuple[str, ...] = (".usd", ".usda", ".usdc", ".usdz")

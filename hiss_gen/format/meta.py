@@ -28,7 +28,7 @@ from collections.abc import Iterable
 import numpy as np
 
 import hiss_gen
-from hiss_gen.spec import StereoRig
+from hiss_gen.spec import CameraIntrinsics, StereoRig
 
 
 def camera_meta(rig: StereoRig) -> dict:
@@ -80,3 +80,20 @@ def frame_meta(rig: StereoRig, poses: dict, *, scene_id: str, view: int, split: 
         "renderer": renderer, "config_hash": config_hash, "hiss_gen_version": hiss_gen.__version__,
         **extra,
     }
+
+
+def intrinsics_tuple(d) -> tuple[float, float, float, float, int, int]:
+    """(fx, fy, cx, cy, width, height) of a :class:`CameraIntrinsics` or a meta ``camera`` dict."""
+    if isinstance(d, CameraIntrinsics):
+        return d.fx, d.fy, d.cx, d.cy, d.width, d.height
+    return (float(d["fx"]), float(d["fy"]), float(d["cx"]), float(d["cy"]), int(d["width"]),
+            int(d["height"]))
+
+
+def color_is_left_ir(ir, color, color_x: float, tol: float = 1e-6) -> bool:
+    """True when the colour camera coincides with the left IR camera (no offset, same size and
+    intrinsics), so the colour image is already registered. ``ir`` / ``color``:
+    :class:`CameraIntrinsics` or the ``camera`` / ``camera.color`` dicts of a frame's meta.json."""
+    a, b = intrinsics_tuple(ir), intrinsics_tuple(color)
+    return abs(float(color_x)) <= tol and a[4:] == b[4:] and all(
+        abs(x - y) <= tol * max(1.0, abs(x)) for x, y in zip(a[:4], b[:4]))

@@ -28,6 +28,8 @@ from hiss_gen.errors import HissError, unknown_name
 from hiss_gen.render.lighting import FrameLighting, sample_lighting  # noqa: F401
 from hiss_gen.render.settings import PASSES, RenderSettings  # noqa: F401
 from hiss_gen.spec import Scene, View
+from hiss_gen.render.blender.backend import BlenderRenderer
+from hiss_gen.render.mitsuba.backend import MitsubaRenderer
 
 
 @runtime_checkable
@@ -54,7 +56,6 @@ def _mitsuba(**options) -> Renderer:
         import mitsuba  # noqa: F401
     except ImportError:
         raise HissError("the 'mitsuba' renderer needs the mitsuba package: pip install 'mitsuba>=3.5'") from None
-    from hiss_gen.render.mitsuba.backend import MitsubaRenderer
 
     return MitsubaRenderer(**options)
 
@@ -70,7 +71,6 @@ def _blender(**options) -> Renderer:
         import bpy  # noqa: F401  (the wheel links X11/GL libraries a bare image may lack)
     except ImportError as e:
         raise HissError(f"{hint}; bpy is installed but cannot be imported: {e}") from None
-    from hiss_gen.render.blender.backend import BlenderRenderer
 
     return BlenderRenderer(**options)
 

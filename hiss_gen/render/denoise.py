@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from hiss_gen.errors import ConfigError
+from hiss_gen.errors import ConfigError, unknown_name
+from hiss_gen.render.settings import DENOISERS
 
 INSTALL_HINT = "pip install pyoidn (a dependency of hiss-gen; `make setup` installs it)"
 
@@ -36,10 +37,8 @@ def _import_pyoidn():
 def check_denoiser(name: str, renderer: str = "mitsuba") -> None:
     """Fail (ConfigError, exit 2) unless denoiser ``name`` can run with ``renderer``: an unknown
     name, or 'oidn' on Mitsuba without the pyoidn binding. Call it before anything is written."""
-    from hiss_gen.render.settings import DENOISERS
 
     if name not in DENOISERS:
-        from hiss_gen.errors import unknown_name
 
         raise unknown_name("--denoise value", name, DENOISERS)
     if name == "oidn" and renderer != "blender":

@@ -16,6 +16,8 @@ from pydantic import BaseModel, ConfigDict
 
 from hiss_gen.render.settings import ir_model_for
 from hiss_gen.spec import Light, Pose, Scene, View
+from hiss_gen.render.post import lighting_rng
+from hiss_gen.sensor import rig_poses
 
 #: IR albedo of the reference surface of ``IRModel.dot_level``.
 REFERENCE_IR_ALBEDO = 0.5
@@ -125,7 +127,6 @@ def frame_lighting(scene: Scene, view: View, settings, rng: np.random.Generator,
     :func:`sample_lighting` from ``settings.seed``'s own stream (or ``rng`` when no seed is set,
     see :func:`hiss_gen.render.post.lighting_rng`), then calibrated for ``view``. The same on
     every backend, so Mitsuba and Blender frames of one seed share their lighting."""
-    from hiss_gen.render.post import lighting_rng
 
     if lighting is None:
         lighting = sample_lighting(scene, lighting_rng(settings, rng), settings)
@@ -162,7 +163,6 @@ def ir_calibration(scene: Scene, view: View, lighting: FrameLighting, settings) 
       ``settings.ir_exposure`` when set);
     * room lights in IR = power * ir_fraction * ``ir_light_scale``, chosen so that the lights'
       irradiance at the target is ``ir_ambient_ratio`` x the dot irradiance (pi * P / z**2)."""
-    from hiss_gen.sensor import rig_poses
 
     rig = scene.rig
     proj_pos = rig_poses(rig, view.cam_to_world)["projector"][:3, 3]

@@ -15,6 +15,8 @@ from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
+from hiss_gen.assets import load_mesh, mesh_key
+from hiss_gen.assets.meshes import load_textured_mesh
 
 CREASE_ANGLE = math.radians(30.0)
 
@@ -68,7 +70,6 @@ class MeshCache:
 
     def get(self, ref) -> MeshArrays:
         """Arrays of ``ref`` (a MeshRef), built on first use."""
-        from hiss_gen.assets import load_mesh, mesh_key
 
         key = mesh_key(ref)
         with self._lock:
@@ -76,7 +77,6 @@ class MeshCache:
                 self._items.move_to_end(key)
                 return self._items[key]
         if ref.source == "file" and ref.params.get("uv", 0.0) == 1.0:
-            from hiss_gen.assets.meshes import load_textured_mesh
 
             arrays = prepare_textured_mesh(load_textured_mesh(ref))
         else:

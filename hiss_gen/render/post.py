@@ -9,6 +9,8 @@ from __future__ import annotations
 import numpy as np
 
 from hiss_gen.render.settings import RenderSettings
+from hiss_gen.sensor import add_ir_noise, to_uint8
+from hiss_gen.spec import IRModel
 
 LUMA = np.array([0.2126, 0.7152, 0.0722])
 _LIGHTING_STREAM = 0x11647
@@ -84,7 +86,6 @@ def ir_sensor(lin: dict[str, np.ndarray], settings: RenderSettings, rng: np.rand
     overrides on the default model): the lens PSF (Gaussian ``blur_sigma`` px), shot + read
     noise drawn from ``rng`` when ``settings.ir_noise``, the black level, 8 bits. Pure numpy
     plus OpenCV's blur; the same on every backend."""
-    from hiss_gen.spec import IRModel
 
     if model is None:
         model = IRModel()
@@ -100,7 +101,6 @@ def ir_sensor(lin: dict[str, np.ndarray], settings: RenderSettings, rng: np.rand
 def ir_image(lin: np.ndarray, model, rng: np.random.Generator | None) -> np.ndarray:
     """One linear IR image (H, W) float (1 = full scale) -> (H, W) uint8 through ``model`` (an
     :class:`hiss_gen.spec.IRModel`): blur, noise (skipped when ``rng`` is None), black level."""
-    from hiss_gen.sensor import add_ir_noise, to_uint8
 
     ir = np.asarray(lin, dtype=np.float32)
     if model.blur_sigma > 0:

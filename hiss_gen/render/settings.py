@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
+from hiss_gen.errors import closest, unknown_name
 
 
 def _range(lo: float, hi: float | None = None):
@@ -27,7 +28,6 @@ PASSES: tuple[str, ...] = ("gt", "color", "ir")
 def check_passes(passes) -> list[str]:
     """``passes`` (a name or a sequence) as a list, each one of :data:`PASSES`, else the
     error naming the closest."""
-    from hiss_gen.errors import unknown_name
 
     passes = [passes] if isinstance(passes, str) else list(passes)
     for p in passes:
@@ -145,7 +145,6 @@ class RenderSettings(BaseModel):
     @classmethod
     def _check_denoise(cls, v: str) -> str:
         if v not in DENOISERS:
-            from hiss_gen.errors import closest
 
             raise ValueError(f"unknown denoise {v!r}{closest(v, DENOISERS)}; allowed: {', '.join(DENOISERS)}")
         return v
@@ -154,7 +153,6 @@ class RenderSettings(BaseModel):
     @classmethod
     def _check_integrator(cls, v: str) -> str:
         if v not in IR_INTEGRATORS:
-            from hiss_gen.errors import closest
 
             raise ValueError(
                 f"unknown ir_integrator {v!r}{closest(v, IR_INTEGRATORS)}; allowed: {', '.join(IR_INTEGRATORS)}"

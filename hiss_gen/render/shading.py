@@ -11,7 +11,9 @@ from functools import lru_cache
 import numpy as np
 
 from hiss_gen.format.schema import OBJECT_CLASS_CODES as CLASS_CODES  # S, T, D -> 1, 2, 3
+from hiss_gen.io import safe_name  # noqa: F401
 from hiss_gen.spec import Material, Scene
+from hiss_gen.assets.textures import load_image, make_texture, srgb_to_linear
 
 #: Approximate normal-incidence reflectance of Mitsuba's named conductors, linear sRGB (for
 #: the diffuse ground-truth rgb) and in the near-IR around 850 nm (for the IR pass, which uses
@@ -27,7 +29,6 @@ IR_BLEND_MIN = 1e-3  # below this ir_albedo no diffuse lobe is blended into glas
 @lru_cache(maxsize=64)
 def texture_image(tex) -> np.ndarray:
     """(256, 256, 3) float32 linear RGB of a :class:`Texture` (cached; read-only)."""
-    from hiss_gen.assets.textures import make_texture
 
     img = make_texture(tex, size=256)
     img.setflags(write=False)
@@ -42,11 +43,6 @@ def gt_albedo(m: Material):
         return tuple(0.8 * t for t in m.tint)
     base = CONDUCTOR_RGB.get(m.conductor, (0.7, 0.7, 0.7)) if m.conductor != "none" else (1.0, 1.0, 1.0)
     return tuple(0.8 * b * s for b, s in zip(base, m.specular))
-
-
-def safe_name(name: str) -> str:
-    """``name`` with every character outside [A-Za-z0-9_] replaced by ``_`` (a renderer id)."""
-    return re.sub(r"[^A-Za-z0-9_]", "_", name)
 
 
 def scene_shapes(scene: Scene):
@@ -107,7 +103,6 @@ def map_image(ref, kind: str, factor=(1.0, 1.0, 1.0), scale: float = 1.0) -> np.
     * ``roughness``/``metallic``: (H, W) glTF's G / B channel x ``scale``;
     * ``normal``: (H, W, 3) tangent-space normal in [0, 1] encoding, x/y scaled by ``scale``
       (glTF ``normalTexture.scale``) and renormalised."""
-    from hiss_gen.assets.textures import load_image, srgb_to_linear
 
     a = load_image(ref)
     c = a.shape[2]

@@ -10,8 +10,12 @@ from __future__ import annotations
 import numpy as np
 
 from hiss_gen.render.post import pixel_rays  # noqa: F401  (re-exported for tests)
+from hiss_gen.spec.views import look_at_cv  # noqa: F401
 from hiss_gen.spec import (Light, Material, MeshRef, ObjectInstance, Pose, Room, Scene,
                            Shape, StereoRig, Texture, View)
+from hiss_gen.render.lighting import frame_lighting
+from hiss_gen.sensor import PATTERN_FOV_DEG, get_rig
+from hiss_gen.spec import IRModel, MatcherConfig
 
 
 def ideal_rig(name: str = "d415", resolution=None) -> StereoRig:
@@ -21,26 +25,11 @@ def ideal_rig(name: str = "d415", resolution=None) -> StereoRig:
     is recalibrated."""
     import math
 
-    from hiss_gen.sensor import PATTERN_FOV_DEG, get_rig
-    from hiss_gen.spec import IRModel, MatcherConfig
 
     rig = get_rig(name, resolution=resolution)
     fov = math.radians(PATTERN_FOV_DEG.get(rig.projector.pattern, 80.0))
     return rig.model_copy(update={"ir_model": IRModel(), "matcher": MatcherConfig(),
                                   "projector": rig.projector.model_copy(update={"fov": fov})})
-
-
-def look_at_cv(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
-    """(4, 4) float64 camera->world pose with OpenCV axes (+x right, +y down, +z forward)."""
-    eye = np.asarray(eye, dtype=np.float64)
-    z = np.asarray(target, dtype=np.float64) - eye
-    z /= np.linalg.norm(z)
-    x = np.cross(z, np.asarray(up, dtype=np.float64))
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    m = np.eye(4)
-    m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = x, y, z, eye
-    return m
 
 
 def quat_from_matrix(r: np.ndarray) -> tuple[float, float, float, float]:
@@ -233,7 +222,6 @@ def glass_dot_stats(renderer, scene, view, settings) -> dict:
 
     import cv2
 
-    from hiss_gen.render.lighting import frame_lighting
 
     lighting = frame_lighting(scene, view, settings, np.random.default_rng(0))
     gt = renderer.render(scene, view, ["gt"], settings, np.random.default_rng(0), lighting)

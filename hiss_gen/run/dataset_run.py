@@ -16,7 +16,7 @@ Reading order of :func:`run_dataset`:
 5. write the manifest, a run log ``logs/render-*.json`` (timings, workers, RSS: everything that
    may differ between runs stays out of the manifest), print the summary.
 
-A job function has the contract of :func:`hiss_gen.dataset.synthetic.synthetic_scene_job`:
+A job function has the contract of :func:`hiss_gen.run.synthetic_job.synthetic_scene_job`:
 ``fn(job: dict) -> scene record`` where job holds ``index``, ``seed``, ``split``, ``recipe``,
 ``frame_seeds`` and ``out`` (the folder root to write into), plus whatever the function needs.
 Keys of the record starting with ``_`` (``_timings``) go to the run log, not the manifest.

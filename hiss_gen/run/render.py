@@ -21,9 +21,16 @@ import numpy as np
 from pydantic import (BaseModel, ConfigDict, Field, PrivateAttr, field_validator,
                       model_validator)
 
-from hiss_gen.errors import ConfigError, HissError
+from hiss_gen.errors import HissError, closest
 from hiss_gen.spec.views import (VIEW_PROFILES, DistanceRange, ElevationRange, ViewDistribution,
                                  ViewOverrides)
+from hiss_gen.assets.library import library_digest
+from hiss_gen.compose import list_recipes, load_recipe
+from hiss_gen.format.meta import frame_meta, objects_meta
+from hiss_gen.render.settings import DENOISERS, IR_INTEGRATORS
+from hiss_gen.run.seeds import assign_split, frame_seed, scene_seed
+from hiss_gen.sensor import (get_rig, parse_resolution, raw_depth, register_rig_color, rig_poses,
+                             sgbm_params)
 
 DEFAULT_SPLITS = {"train": 0.8, "val": 0.1, "test": 0.1}
 
@@ -112,7 +119,6 @@ class RenderJobConfig(BaseModel):
     def view_distributions(self) -> dict[str, ViewDistribution]:
         """recipe -> the camera distribution its views use (default profile < recipe's
         ``views:`` < the ``--view-*`` options)."""
-        from hiss_gen.compose import list_recipes, load_recipe
 
         o = self.view_overrides()
         key = (tuple(self.recipes or list_recipes()), o)
@@ -141,7 +147,6 @@ class RenderJobConfig(BaseModel):
         if self.renderer == "blender":
             d["blender_device"] = self.blender_device  # Cycles CPU and GPU differ in the last bits
         if self.objects_from is not None:  # the library's files (and sidecars) by content
-            from hiss_gen.assets.library import library_digest
 
             d["objects_from"] = library_digest(self.objects_from)
         # the resolved camera distribution (one, or one per recipe when they differ); left out
@@ -166,7 +171,6 @@ class RenderJobConfig(BaseModel):
         """The resolved rig's sensor model (projector, IR imager, matcher) and the bytes of a
         pattern file: a preset recalibrated in a new release, or an edited pattern PNG, changes
         the frames, so a resume must not mix them."""
-        from hiss_gen.sensor import get_rig, parse_resolution
 
         try:
             rig = get_rig(self.camera, resolution=parse_resolution(self.resolution) if self.resolution else None)
@@ -183,7 +187,6 @@ class RenderJobConfig(BaseModel):
     @field_validator("ir_integrator")
     @classmethod
     def _integrator(cls, v):
-        from hiss_gen.render.settings import IR_INTEGRATORS
 
         if v not in IR_INTEGRATORS:
             raise ValueError(f"unknown --ir-integrator {v!r}; allowed: {', '.join(IR_INTEGRATORS)}")
@@ -192,8 +195,6 @@ class RenderJobConfig(BaseModel):
     @field_validator("denoise")
     @classmethod
     def _denoise(cls, v):
-        from hiss_gen.errors import closest
-        from hiss_gen.render.settings import DENOISERS
 
         if v not in DENOISERS:
             raise ValueError(f"unknown --denoise {v!r}{closest(v, DENOISERS)}; allowed: {', '.join(DENOISERS)}")
@@ -247,8 +248,6 @@ class SceneJob:
 
 def plan_jobs(cfg: RenderJobConfig) -> list[SceneJob]:
     """Scene index -> (recipe, seed, split); recipes cycle in the given order."""
-    from hiss_gen.compose import list_recipes, load_recipe
-    from hiss_gen.run.seeds import assign_split, scene_seed
 
     recipes = cfg.recipes or list_recipes()
     for r in recipes:
@@ -261,9 +260,6 @@ def plan_jobs(cfg: RenderJobConfig) -> list[SceneJob]:
 
 def build_meta(scene, view, rig, job: SceneJob, cfg: RenderJobConfig, renderer, settings, extra: dict) -> dict:
     """The per-frame metadata dict (:func:`hiss_gen.format.meta.frame_meta`, DATASET_FORMAT.md)."""
-    from hiss_gen.format.meta import frame_meta, objects_meta
-    from hiss_gen.run.seeds import frame_seed
-    from hiss_gen.sensor import rig_poses, sgbm_params
 
     renderer_meta = {
         "name": renderer.name, "version": renderer.version, "variant": renderer.variant,
@@ -287,7 +283,6 @@ def render_view(scene, view, rig, renderer, settings, rng, timings: dict, lighti
     :class:`hiss_gen.render.lighting.FrameLighting`, drawn once by the job) and run the sensor
     model. Returns the frame arrays (keys of :mod:`hiss_gen.format.schema`); adds wall seconds
     per stage to ``timings``."""
-    from hiss_gen.sensor import raw_depth, register_rig_color
 
     frame: dict[str, np.ndarray] = {}
     for pass_name, stage in (("gt", "pass_one"), ("color", "color"), ("ir", "ir_pair")):
@@ -303,60 +298,3 @@ def render_view(scene, view, rig, renderer, settings, rng, timings: dict, lighti
     if "color" in frame:  # the colour image registered to the left IR camera, and its mask
         frame["color_ir"], frame["color_ir_mask"] = register_rig_color(frame["color"], depth, rig)
     return frame
-
-
-def _check_writable(folder: Path, option: str) -> None:
-    """Fail (ConfigError) unless ``folder`` exists and is writable, or can be created."""
-    import os
-
-    probe = folder
-    while not probe.exists() and probe != probe.parent:
-        probe = probe.parent
-    if not probe.is_dir() or not os.access(probe, os.W_OK):
-        raise ConfigError(f"{option}: cannot write into {folder} ({probe} is not a writable folder)")
-
-
-def render_dataset(cfg: RenderJobConfig, progress: bool = True, opts=None):
-    """Render (or resume) the run described by ``cfg`` with run options ``opts``
-    (:class:`hiss_gen.run.dataset_run.RunOptions`: layout, workers, executor, retries).
-    Returns the :class:`hiss_gen.run.dataset_run.RunSummary`."""
-    from hiss_gen.render import get_renderer
-    from hiss_gen.render.denoise import check_denoiser
-    from hiss_gen.run.dataset_run import RunOptions
-    from hiss_gen.run.render_job import render_run
-    from hiss_gen.sensor import get_rig, parse_resolution
-
-    # Bad camera / resolution / renderer / denoiser values fail here, before anything is written.
-    check_denoiser(cfg.denoise, cfg.renderer)
-    from hiss_gen.assets.library import load_library
-    from hiss_gen.compose import list_recipes, load_recipe
-
-    if cfg.objects_from is not None:  # every library mesh read and checked
-        load_library(cfg.objects_from)
-    else:  # the recipes' own object libraries
-        for name in cfg.recipes or list_recipes():
-            r = load_recipe(name)
-            if r.objects_from:
-                load_library(r.resolve(r.objects_from))
-    rig = get_rig(cfg.camera, resolution=parse_resolution(cfg.resolution) if cfg.resolution else None)
-    for cam, k in (("ir", rig.ir), ("color", rig.color)):
-        if abs(k.fy - k.fx) > 1e-3 * k.fx:  # both backends render square pixels only
-            raise ConfigError(f"--camera {cfg.camera}: {cam}.fx = {k.fx} and {cam}.fy = {k.fy} differ; "
-                              f"the renderers need square pixels (fx == fy)")
-    if cfg.renderer == "blender":
-        # resolve --blender-device auto here, once: the device enters the frame hash, so a
-        # resume on a machine that would pick the other device does not mix CPU and GPU frames
-        # (and 'gpu' without a GPU fails before anything is written)
-        import importlib.util
-
-        if importlib.util.find_spec("bpy") is None:
-            get_renderer("blender")  # the install hint
-        from hiss_gen.render.blender.backend import probe_variant
-
-        variant = probe_variant(cfg.blender_device)  # in a child: this process stays bpy-free
-        cfg = cfg.model_copy(update={"blender_device": "gpu" if variant.startswith("cycles-gpu") else "cpu"})
-        if cfg.blend_out is not None:
-            _check_writable(cfg.blend_out.parent, "--blend-out")
-    else:
-        get_renderer(cfg.renderer, **cfg.renderer_options())
-    return render_run(cfg, opts or RunOptions(), progress)

@@ -1,7 +1,8 @@
 """The render job: one scene (compose + settle + views + every pass + SGBM) per call, as a
 module-level function the executors can pickle. Also the planner turning a
 :class:`hiss_gen.run.render.RenderJobConfig` into job dicts, and :func:`render_run`, the
-``hiss-gen render`` entry with layouts, workers, Ray, resume and failure records.
+``hiss-gen render`` entry with layouts, workers, Ray, resume and failure records, behind
+:func:`render_dataset`, which checks the whole config before anything is written.
 
 A worker process keeps its rig and renderer between jobs (``_STATE``, keyed by the config), so
 the renderer starts once per worker, not once per scene.
@@ -9,9 +10,25 @@ the renderer starts once per worker, not once per scene.
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import time
 from pathlib import Path
+
+from hiss_gen.assets.library import load_library
+from hiss_gen.compose import list_recipes, load_recipe
+from hiss_gen.dataset.folder import frame_prefix, is_complete, write_frame
+from hiss_gen.dataset.manifest import frame_record, objects_per_class
+from hiss_gen.errors import ConfigError
+from hiss_gen.render import RenderSettings, get_renderer
+from hiss_gen.render.blender.backend import probe_variant
+from hiss_gen.render.denoise import check_denoiser
+from hiss_gen.render.lighting import FrameLighting, frame_lighting
+from hiss_gen.run.dataset_run import RunOptions, run_dataset
+from hiss_gen.run.render import RenderJobConfig, SceneJob, build_meta, plan_jobs, render_view
+from hiss_gen.run.scene_job import make_scene
+from hiss_gen.run.seeds import frame_seed, view_rng
+from hiss_gen.sensor import get_rig, parse_resolution
 
 _STATE: dict = {}
 
@@ -20,9 +37,6 @@ def plan(cfg) -> list[dict]:
     """Job dicts (index, recipe, seed, split, scene_id, frame_seeds, config, threads) of a run.
 
     Scene ids are ``{recipe slug}_{scene index:06d}``: unique within a run whatever the seeds."""
-    from hiss_gen.compose import load_recipe
-    from hiss_gen.run.render import plan_jobs
-    from hiss_gen.run.seeds import frame_seed
 
     slugs = {}
     jobs = []
@@ -37,9 +51,6 @@ def plan(cfg) -> list[dict]:
 
 
 def _state(config: dict, threads: int | None):
-    from hiss_gen.render import RenderSettings, get_renderer
-    from hiss_gen.run.render import RenderJobConfig
-    from hiss_gen.sensor import get_rig, parse_resolution
 
     key = (repr(sorted(config.items())), threads)
     if key not in _STATE:
@@ -57,12 +68,6 @@ def _state(config: dict, threads: int | None):
 def render_scene_job(job: dict) -> dict:
     """Render scene ``job["index"]`` into the folder layout under ``job["out"]`` (frames already
     complete with the same config hash are kept, only hashed) and return its manifest record."""
-    from hiss_gen.dataset.folder import frame_prefix, is_complete, write_frame
-    from hiss_gen.dataset.manifest import frame_record, objects_per_class
-    from hiss_gen.render.lighting import frame_lighting
-    from hiss_gen.run.render import SceneJob, build_meta, render_view
-    from hiss_gen.run.scene_job import make_scene
-    from hiss_gen.run.seeds import frame_seed, view_rng
 
     cfg, rig, renderer, settings_base = _state(job["config"], job.get("threads"))
     out = Path(job["out"])
@@ -87,7 +92,6 @@ def render_scene_job(job: dict) -> dict:
             frames.append(frame_record(out, prefix, meta))
             if blend is not None and not blend.is_file() and "lighting" in meta:
                 # resumed after the frame but before its .blend: the frame's own lighting
-                from hiss_gen.render.lighting import FrameLighting
 
                 renderer.save_blend(scene, view, settings, FrameLighting(**meta["lighting"]), blend)
             continue
@@ -118,7 +122,6 @@ def render_scene_job(job: dict) -> dict:
 def render_run(cfg, opts, progress: bool = True):
     """``hiss-gen render`` with :class:`hiss_gen.run.dataset_run.RunOptions` ``opts``: plan, then
     :func:`hiss_gen.run.dataset_run.run_dataset` with :func:`render_scene_job`."""
-    from hiss_gen.run.dataset_run import run_dataset
 
     jobs = plan(cfg)  # validates recipes before anything is written
     threads = cfg.threads
@@ -130,3 +133,48 @@ def render_run(cfg, opts, progress: bool = True):
     opts.progress = progress
     return run_dataset(cfg.out, jobs, render_scene_job, config=config, config_hash=cfg.frame_hash(),
                        base_seed=cfg.seed, opts=opts)
+
+
+def _check_writable(folder: Path, option: str) -> None:
+    """Fail (ConfigError) unless ``folder`` exists and is writable, or can be created."""
+    probe = folder
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    if not probe.is_dir() or not os.access(probe, os.W_OK):
+        raise ConfigError(f"{option}: cannot write into {folder} ({probe} is not a writable folder)")
+
+
+def render_dataset(cfg: RenderJobConfig, progress: bool = True, opts=None):
+    """Render (or resume) the run described by ``cfg`` with run options ``opts``
+    (:class:`hiss_gen.run.dataset_run.RunOptions`: layout, workers, executor, retries).
+    Returns the :class:`hiss_gen.run.dataset_run.RunSummary`."""
+
+    # Bad camera / resolution / renderer / denoiser values fail here, before anything is written.
+    check_denoiser(cfg.denoise, cfg.renderer)
+
+    if cfg.objects_from is not None:  # every library mesh read and checked
+        load_library(cfg.objects_from)
+    else:  # the recipes' own object libraries
+        for name in cfg.recipes or list_recipes():
+            r = load_recipe(name)
+            if r.objects_from:
+                load_library(r.resolve(r.objects_from))
+    rig = get_rig(cfg.camera, resolution=parse_resolution(cfg.resolution) if cfg.resolution else None)
+    for cam, k in (("ir", rig.ir), ("color", rig.color)):
+        if abs(k.fy - k.fx) > 1e-3 * k.fx:  # both backends render square pixels only
+            raise ConfigError(f"--camera {cfg.camera}: {cam}.fx = {k.fx} and {cam}.fy = {k.fy} differ; "
+                              f"the renderers need square pixels (fx == fy)")
+    if cfg.renderer == "blender":
+        # resolve --blender-device auto here, once: the device enters the frame hash, so a
+        # resume on a machine that would pick the other device does not mix CPU and GPU frames
+        # (and 'gpu' without a GPU fails before anything is written)
+        if importlib.util.find_spec("bpy") is None:
+            get_renderer("blender")  # the install hint
+
+        variant = probe_variant(cfg.blender_device)  # in a child: this process stays bpy-free
+        cfg = cfg.model_copy(update={"blender_device": "gpu" if variant.startswith("cycles-gpu") else "cpu"})
+        if cfg.blend_out is not None:
+            _check_writable(cfg.blend_out.parent, "--blend-out")
+    else:
+        get_renderer(cfg.renderer, **cfg.renderer_options())
+    return render_run(cfg, opts or RunOptions(), progress)

@@ -25,27 +25,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from hiss_gen.format.meta import color_is_left_ir, intrinsics_tuple as _k  # noqa: F401
 from hiss_gen.spec import CameraIntrinsics, StereoRig
 
 #: colour pixels: a left-IR point whose colour position a nearer point of its row reaches within
 #: this is masked as occluded (its bilinear sample would mix in the occluder)
 OCCLUSION_MARGIN = 0.5
-
-
-def _k(d) -> tuple[float, float, float, float, int, int]:
-    if isinstance(d, CameraIntrinsics):
-        return d.fx, d.fy, d.cx, d.cy, d.width, d.height
-    return (float(d["fx"]), float(d["fy"]), float(d["cx"]), float(d["cy"]), int(d["width"]),
-            int(d["height"]))
-
-
-def color_is_left_ir(ir, color, color_x: float, tol: float = 1e-6) -> bool:
-    """True when the colour camera coincides with the left IR camera (no offset, same size and
-    intrinsics), so the colour image is already registered. ``ir`` / ``color``:
-    :class:`CameraIntrinsics` or the ``camera`` / ``camera.color`` dicts of a frame's meta.json."""
-    a, b = _k(ir), _k(color)
-    return abs(float(color_x)) <= tol and a[4:] == b[4:] and all(
-        abs(x - y) <= tol * max(1.0, abs(x)) for x, y in zip(a[:4], b[:4]))
 
 
 def registration_maps(depth: np.ndarray, ir, color, color_x: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

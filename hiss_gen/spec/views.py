@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from typing import Annotated, Any
 
+import numpy as np
 from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, field_validator
 from hiss_gen.errors import closest, unknown_name
 
@@ -180,3 +181,16 @@ def resolve_views(*choices: ViewOverrides | None) -> ViewDistribution:
         if c is not None:
             d = c.apply(d)
     return d
+
+
+def look_at_cv(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """(4, 4) float64 camera->world pose with OpenCV axes (+x right, +y down, +z forward)."""
+    eye = np.asarray(eye, dtype=np.float64)
+    z = np.asarray(target, dtype=np.float64) - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, np.asarray(up, dtype=np.float64))
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    m = np.eye(4)
+    m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = x, y, z, eye
+    return m

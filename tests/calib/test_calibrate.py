@@ -102,7 +102,7 @@ def test_realism_compares_dataset_with_captures(hidden_captures, tmp_path):
 # ------------------------------------------------------------------------------ bad captures
 def _small_capture(folder, w=64, h=36, stem="0000"):
     from hiss_gen.calib.capture import write_capture
-    from hiss_gen.calib.realsense import StereoIntrinsics
+    from hiss_gen.format.realsense import StereoIntrinsics
 
     rng = np.random.default_rng(0)
     ir = rng.integers(0, 255, (h, w), dtype=np.uint8)
@@ -263,7 +263,7 @@ def test_rig_for_captures_keeps_square_pixels():
     fy = fx, more is refused; the colour camera scales uniformly (square pixels) for any aspect."""
     from hiss_gen.calib.calibrate import rig_for_captures
     from hiss_gen.calib.capture import Capture
-    from hiss_gen.calib.realsense import StereoIntrinsics
+    from hiss_gen.format.realsense import StereoIntrinsics
     from hiss_gen.errors import ConfigError
     from hiss_gen.sensor import get_rig
 

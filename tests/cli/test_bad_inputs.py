@@ -31,7 +31,7 @@ ENV = {**os.environ, "OMP_NUM_THREADS": "1"}
 @pytest.fixture(scope="module")
 def env(tmp_path_factory):
     """Inputs shared by the cases (never written by them): see the module docstring."""
-    from hiss_gen.dataset.synthetic import synthetic_scene_job
+    from hiss_gen.run.synthetic_job import synthetic_scene_job
     from hiss_gen.run.dataset_run import RunOptions, run_dataset
     from hiss_gen.run.seeds import frame_seed, scene_seed
 
@@ -398,7 +398,7 @@ def test_pack_clean_dataset_leaves_no_lock_and_force_packs_a_bad_one(env, tmp_pa
 
 # -- locks ------------------------------------------------------------------------------------
 def test_render_run_leaves_no_locks(tmp_path):
-    from hiss_gen.dataset.synthetic import synthetic_scene_job
+    from hiss_gen.run.synthetic_job import synthetic_scene_job
     from hiss_gen.run.dataset_run import RunOptions, run_dataset
 
     job = {"index": 0, "recipe": "synthetic", "seed": 1, "split": "train", "views": 1, "base_seed": 0,

@@ -5,7 +5,7 @@ import os
 import time
 from pathlib import Path
 
-from hiss_gen.dataset.synthetic import synthetic_scene_job
+from hiss_gen.run.synthetic_job import synthetic_scene_job
 from hiss_gen.run.seeds import assign_split, frame_seed, scene_seed
 
 SPLITS = {"train": 0.6, "val": 0.2, "test": 0.2}

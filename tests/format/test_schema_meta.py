@@ -24,7 +24,7 @@ def test_class_map():
 
 
 def test_synthetic_and_rendered_meta_share_the_builder(rig64):
-    from hiss_gen.dataset.synthetic import synthetic_meta
+    from hiss_gen.run.synthetic_job import synthetic_meta
     from hiss_gen.sensor import rig_poses
 
     m = synthetic_meta(rig64, scene_id="s", view=1, split="train", seed=5, scene_index=0, scene_seed=9,

@@ -25,6 +25,9 @@ from hiss_gen.render.post import (auto_exposure, camera_normals, gt_rgb, ir_sens
                                    render_seed, to_srgb8)
 from hiss_gen.render.settings import PASSES, RenderSettings, check_passes
 from hiss_gen.spec import Scene, View
+from hiss_gen.render.blender.build import build_scene
+from hiss_gen.render.blender.materials import AOV_CLASS, AOV_INSTANCE
+from hiss_gen.render.meshes import MeshCache
 
 DEVICES: tuple[str, ...] = ("auto", "cpu", "gpu")
 _GPU_BACKENDS = ("OPTIX", "CUDA", "HIP", "ONEAPI", "METAL")
@@ -115,7 +118,6 @@ class BlenderRenderer:
     name = "blender"
 
     def __init__(self, device: str = "auto"):
-        from hiss_gen.render.meshes import MeshCache
 
         if device not in DEVICES:
             raise unknown_name("Blender device", device, DEVICES)
@@ -195,7 +197,6 @@ class BlenderRenderer:
     def _build(self, scene, view, pass_name, settings, lighting, inspect=False):
         import bpy
 
-        from hiss_gen.render.blender.build import build_scene
 
         # the factory reset inside build_scene also resets the preferences: build, then select
         cams = build_scene(bpy, scene, view, pass_name, settings, lighting, meshes=self.meshes,
@@ -221,7 +222,6 @@ class BlenderRenderer:
             path.unlink(missing_ok=True)
 
     def _render_gt(self, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
-        from hiss_gen.render.blender.materials import AOV_CLASS, AOV_INSTANCE
 
         bpy, cams = self._build(scene, view, "gt", settings, lighting)
         ch = self._render_camera(bpy, cams["ir_left"], render_seed(rng), "gt")

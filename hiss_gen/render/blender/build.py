@@ -50,6 +50,7 @@ from hiss_gen.render.lighting import SPOT_BEAM_DEG, SPOT_CUTOFF_DEG, FrameLighti
 from hiss_gen.render.meshes import MeshCache, place, planar_uv
 from hiss_gen.render.shading import analytic_sphere, safe_name, scene_shapes
 from hiss_gen.spec import CameraIntrinsics, Scene, View
+from hiss_gen.sensor import load_pattern, rig_poses
 
 PASS_NAMES: tuple[str, ...] = ("gt", "color", "ir")
 SENSOR_WIDTH_MM = 36.0
@@ -205,7 +206,6 @@ def add_lights(bpy, lighting: FrameLighting, pass_name: str, ir_scale: float) ->
 
 def add_projector(bpy, scene: Scene, view: View, lighting: FrameLighting, caustics: bool):
     """The dot projector as a textured spot light at the rig's projector pose (see module doc)."""
-    from hiss_gen.sensor import load_pattern, rig_poses
 
     rig = scene.rig
     pattern = load_pattern(rig.projector.pattern)
@@ -335,7 +335,6 @@ def build_scene(bpy, scene: Scene, view: View, pass_name: str, settings, lightin
     ``device``: "CPU" or "GPU"; ``inspect``: add every camera and the projector (hidden in
     renders) for a .blend a person opens. Returns the camera objects by name ("ir_left",
     "ir_right", "color"); the scene camera is set to the pass's first camera."""
-    from hiss_gen.sensor import rig_poses
 
     if pass_name not in PASS_NAMES:
         raise unknown_name("render pass", pass_name, PASS_NAMES)

@@ -19,6 +19,12 @@ from hiss_gen.render.post import (auto_exposure, camera_normals, gt_rgb, ir_sens
                                    lighting_rng, render_seed, srgb_encode, to_srgb8)
 from hiss_gen.render.settings import PASSES, RenderSettings, check_passes
 from hiss_gen.spec import Scene, View
+from hiss_gen.render.denoise import oidn_denoise
+from hiss_gen.render.meshes import MeshCache
+from hiss_gen.render.mitsuba.loader import load_mitsuba
+from hiss_gen.render.mitsuba.compile import (compile_scene, decode_labels, ir_integrator_for,
+                                             scene_shapes, sensor_index, structure_key, view_params)
+from hiss_gen.render.mitsuba.variant import set_threads
 
 _seed = render_seed
 
@@ -150,7 +156,6 @@ class MitsubaRenderer:
     name = "mitsuba"
 
     def __init__(self, variant: str | None = None):
-        from hiss_gen.render.meshes import MeshCache
 
         self._variant = variant
         self.meshes = MeshCache()
@@ -176,13 +181,10 @@ class MitsubaRenderer:
 
     def ir_integrator(self, settings: RenderSettings) -> str:
         """The IR integrator the IR pass runs with ``settings`` (scalar variants: ``path``)."""
-        from hiss_gen.render.mitsuba.compile import ir_integrator_for
 
         return ir_integrator_for(self._mi(settings), settings)
 
     def _mi(self, settings: RenderSettings | None):
-        from hiss_gen.render.mitsuba import load_mitsuba
-        from hiss_gen.render.mitsuba.variant import set_threads
 
         req = settings.variant if settings is not None and settings.variant is not None else self._variant
         mi = load_mitsuba(req)
@@ -216,7 +218,6 @@ class MitsubaRenderer:
 
     def _load(self, mi, scene, view, pass_name, settings, lighting):
         """The loaded scene of ``pass_name``, set to ``view`` and ``lighting``."""
-        from hiss_gen.render.mitsuba.compile import compile_scene, ir_integrator_for, structure_key, view_params
 
         def build():
             tree = compile_scene(scene, view, pass_name, settings, lighting, meshes=self.meshes)
@@ -230,7 +231,6 @@ class MitsubaRenderer:
         return self.loaded.get(mi, structure_key(scene, settings, lighting), pass_name, build, values)
 
     def _render_gt(self, mi, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
-        from hiss_gen.render.mitsuba.compile import decode_labels, scene_shapes
 
         cam = np.asarray(view.cam_to_world, dtype=np.float64)
         r_cv, origin = cam[:3, :3], cam[:3, 3]
@@ -287,7 +287,6 @@ class MitsubaRenderer:
         follows gets the same seeds with and without the denoiser."""
         import time
 
-        from hiss_gen.render.denoise import oidn_denoise
 
         if self._aov is None or self._aov[0] != mi.variant():
             self._aov = (mi.variant(), mi.load_dict({"type": "aov", "aovs": "a:albedo,n:sh_normal"}))
@@ -309,7 +308,6 @@ class MitsubaRenderer:
         return self._ir_linear(mi, scene, view, settings, rng, lighting)
 
     def _ir_linear(self, mi, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
-        from hiss_gen.render.mitsuba.compile import sensor_index
 
         s = self._load(mi, scene, view, "ir", settings, lighting)
         out = {}

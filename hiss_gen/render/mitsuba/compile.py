@@ -40,6 +40,10 @@ from hiss_gen.render.shading import (CLASS_CODES, CONDUCTOR_IR, CONDUCTOR_RGB, I
                                      analytic_sphere, gt_albedo, ir_reflectance_map, ir_texture, map_image,
                                      safe_name, scene_shapes, texture_image)
 from hiss_gen.spec import CameraIntrinsics, Material, Scene, View
+from hiss_gen.render.meshes import MeshCache
+from hiss_gen.render.mitsuba.meshes import build_mi_mesh, place, planar_uv
+from hiss_gen.render.mitsuba.variant import ensure_variant, warn_once
+from hiss_gen.sensor import load_pattern, rig_poses
 
 PASS_NAMES: tuple[str, ...] = ("gt", "gt_rgb", "color", "ir")
 ID_SCALE = 65536.0
@@ -288,7 +292,6 @@ def shape_entry(mi, key, ref, to_world, scale, bsdf: dict, meshes, texture_perio
                 emitter: dict | None = None):
     """A tree entry for one shape: a ``sphere`` dict, or an in-memory ``mi.Mesh`` object (with
     the file's own UVs for an imported part, planar UVs for a procedural texture)."""
-    from hiss_gen.render.mitsuba.meshes import build_mi_mesh, place, planar_uv
 
     sph = analytic_sphere(ref, to_world, scale)
     if sph is not None:
@@ -319,7 +322,6 @@ def light_panel(mi, key: str, pose: np.ndarray, sx: float, sy: float, bsdf: dict
     (and emitting towards) the pose's -z. Built as an in-memory mesh with world-space vertices,
     so a moved light changes only buffers (a kernel input), not a transform baked into the
     kernel."""
-    from hiss_gen.render.mitsuba.meshes import build_mi_mesh
 
     v, n, faces = panel_geometry(pose, sx, sy)
     return build_mi_mesh(mi, key, v, n, faces, mi.load_dict(bsdf),
@@ -402,7 +404,6 @@ def _light_entries(mi, lighting: FrameLighting, pass_name: str, ir_scale: float)
 def projector_dict(mi, scene: Scene, view: View, lighting: FrameLighting) -> dict:
     """The dot projector: ``projector`` emitter at the rig's projector pose, the pattern as a raw
     (linear) nearest-filtered bitmap spread over ``rig.projector.fov`` horizontally."""
-    from hiss_gen.sensor import load_pattern, rig_poses
 
     rig = scene.rig
     pattern = load_pattern(rig.projector.pattern)
@@ -432,9 +433,6 @@ def compile_scene(scene: Scene, view: View, pass_name: str, settings, lighting: 
 
     Sets the Mitsuba variant (``settings.variant`` or the automatic choice) because transforms
     and in-memory meshes are Mitsuba objects. Deterministic: same inputs, same tree."""
-    from hiss_gen.render.meshes import MeshCache
-    from hiss_gen.render.mitsuba.variant import ensure_variant
-    from hiss_gen.sensor import rig_poses
 
     if pass_name not in PASS_NAMES:
         raise unknown_name("render pass", pass_name, PASS_NAMES)
@@ -508,7 +506,6 @@ def ir_integrator_for(mi, settings) -> str:
         raise ConfigError("ir_integrator 'mnee' (Cycles' shadow caustics) needs the Blender renderer; "
                           "the Mitsuba renderer allows: hiss_ir, path")
     if settings.ir_integrator == "hiss_ir" and mi.variant().startswith("scalar"):
-        from hiss_gen.render.mitsuba.variant import warn_once
 
         warn_once(f"the 'hiss_ir' integrator needs a JIT variant (llvm_ad_rgb); variant {mi.variant()!r} "
                   "renders the IR pass with the plain path tracer (no projector dots through glass)")
@@ -559,7 +556,6 @@ def view_params(scene: Scene, view: View, pass_name: str, settings, lighting: Fr
 
     ``ir_integrator``: the IR integrator actually run (``ir_integrator_for``), which decides the
     projector's sampling weight."""
-    from hiss_gen.sensor import rig_poses
 
     if pass_name not in PASS_NAMES:
         raise unknown_name("render pass", pass_name, PASS_NAMES)

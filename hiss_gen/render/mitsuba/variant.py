@@ -21,6 +21,7 @@ import os
 import re
 import warnings
 from collections.abc import Iterable, Mapping
+from hiss_gen.errors import HissError
 
 ENV_VAR = "DRJIT_LIBLLVM_PATH"
 MIN_LLVM = 16
@@ -138,7 +139,6 @@ def select_variant(requested: str | None = None, env: Mapping[str, str] | None =
     Returns ``(variant, libllvm_path or None, warning text or None)``. ``requested`` names a
     variant explicitly (``llvm_*`` then requires a suitable libLLVM: HissError otherwise);
     ``None`` means auto: ``llvm_ad_rgb`` when a libLLVM >= 16 is found, else ``scalar_rgb``."""
-    from hiss_gen.errors import HissError
 
     needs_llvm = requested is None or requested.startswith("llvm_")
     path, notes = find_libllvm(env, candidates) if needs_llvm else (None, [])
@@ -169,7 +169,6 @@ def ensure_variant(requested: str | None = None):
     :class:`RenderWarning`) on the scalar fallback. Cheap when the variant is already set."""
     import mitsuba as mi
 
-    from hiss_gen.errors import HissError
 
     if requested not in _choices:
         _choices[requested] = select_variant(requested)
