@@ -75,7 +75,7 @@ def test_image_texture_renders(tmp_path, rig64):
     tex = Texture(kind="image", image=import_image(tmp_path / "tex" / "tiles_red.png"), scale=0.5)
     scene, view, _, _ = plane_scene(rig64, material=diffuse(texture=tex))
     out = get_renderer("mitsuba").render(scene, view, ["gt"], RenderSettings(threads=2), np.random.default_rng(0))
-    rgb = out["rgb"][out["depth"] > 0].astype(int)
+    rgb = out["rgb_gt"][out["depth"] > 0].astype(int)
     assert (rgb[:, 0] > 3 * rgb[:, 1] + 10).mean() > 0.95  # the red tiles, not the grey albedo
 
 
@@ -96,7 +96,7 @@ def test_bad_texture_folder_is_named(tmp_path, case, message):
     if case == "broken":
         (d / "broken.png").write_bytes(b"\x89PNG not really")
     p = _recipe(tmp_path, case, where=("furniture", 0, "finish"))
-    with pytest.raises(ConfigError, match=f"r.yaml: furniture\\[0\\].finish.texture_dir: .*{message}"):
+    with pytest.raises(ConfigError, match=f"r.yaml: invalid recipe: field 'furniture\\[0\\].finish.texture_dir': .*{message}"):
         load_recipe(p)
     out = tmp_path / "s.json"
     assert main(["scene", "--recipe", str(p), "--out", str(out)]) == 2

@@ -19,7 +19,7 @@ def rendered(tmp_path_factory, renderer, settings, rig64):
 
 def test_texture_in_ground_truth_rgb(rendered, rig64):
     scene, view, out = rendered
-    assert texture_problems(out["rgb"], rig64.ir, view.cam_to_world, depth=out["depth"]) == []
+    assert texture_problems(out["rgb_gt"], rig64.ir, view.cam_to_world, depth=out["depth"]) == []
 
 
 def test_texture_in_colour_image(rendered, rig64):
@@ -38,7 +38,7 @@ def test_scene_json_re_renders_the_same_frame(rendered, renderer, settings):
     again = Scene.from_json(scene.to_json())
     assert again == scene
     gt = renderer.render(again, view, ["gt"], settings, np.random.default_rng(0))
-    for k in ("depth", "cls", "rgb"):
+    for k in ("depth", "cls", "rgb_gt"):
         assert np.array_equal(gt[k], out[k]), k
 
 

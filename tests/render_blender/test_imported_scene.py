@@ -23,7 +23,7 @@ def pair(tmp_path_factory, blender, mitsuba, rig64):
 
 def test_texture_placed_by_uvs(pair, rig64):
     view, b, _ = pair
-    assert texture_problems(b["rgb"], rig64.ir, view.cam_to_world, depth=b["depth"]) == []
+    assert texture_problems(b["rgb_gt"], rig64.ir, view.cam_to_world, depth=b["depth"]) == []
     cam = rig_poses(rig64, view.cam_to_world)["color"]
     assert texture_problems(b["color"], rig64.color, cam) == []
 
