@@ -5,6 +5,7 @@ message and exit 2; nothing partial is left behind (all writes are atomic)."""
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 from hiss_gen.assets import list_presets, load_preset
@@ -67,8 +68,8 @@ def _scene_recipe(args):
     f = Path(args.scene_file).expanduser().resolve()
     if not f.is_file():
         raise ConfigError(f"--scene-file: file not found: {args.scene_file}")
-    if args.scale is not None and not args.scale > 0:
-        raise ConfigError(f"--scale must be > 0 (scene file units -> metres), got {args.scale}")
+    if args.scale is not None and not (math.isfinite(args.scale) and args.scale > 0):
+        raise ConfigError(f"--scale must be a finite number > 0 (scene file units -> metres), got {args.scale}")
     data: dict = {"slug": "imported", "objects": {"count": 6}}
     source = "<dict>"
     if args.recipe is not None:

@@ -142,7 +142,7 @@ def load_external(recipe) -> tuple["object", "trimesh.Trimesh"]:
     elif ext in MESH_EXTENSIONS:
         path = src
     else:
-        allowed = ", ".join(MESH_EXTENSIONS + USD_EXTENSIONS)
+        allowed = ", ".join(dict.fromkeys(MESH_EXTENSIONS + USD_EXTENSIONS))  # MESH_EXTENSIONS holds USD too
         raise ConfigError(f"{where}: unsupported format {ext!r} of {src}; allowed: {allowed}")
     raw = read_mesh_file(path)
     target = scale * float(raw.extents.max())
