@@ -109,7 +109,15 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(HERE / "families_sheet.png"))
     ap.add_argument("--json", default=str(HERE / "results" / "families_sheet.json"))
     a = ap.parse_args(argv)
-    w, h = (int(v) for v in a.tile.lower().split("x"))
+    from hiss_gen.errors import HissError
+    from hiss_gen.sensor import parse_resolution
+
+    try:
+        w, h = parse_resolution(a.tile)
+    except HissError as e:
+        ap.error(f"--tile: {e}")
+    if a.spp < 1:
+        ap.error(f"--spp must be >= 1, got {a.spp}")
     sheet, rows = render_sheet((w, h), a.spp, a.seed)
     atomic_write_with(Path(a.out), lambda tmp: cv2.imwrite(tmp, sheet))
     print(f"| family | parts (class, preset) | faces | largest extent m | render s ({w}x{h}, {a.spp} spp) |")

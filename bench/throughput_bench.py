@@ -184,6 +184,33 @@ def table(title: str, header: list[str], rows: list[list]) -> str:
     return "\n".join(lines)
 
 
+def _check_args(ap: argparse.ArgumentParser, a) -> None:
+    """Every bad value: one message naming the option, exit 2, before anything runs."""
+    from hiss_gen.errors import HissError
+    from hiss_gen.sensor import parse_resolution
+
+    for opt in ("size", "big", "rss_size"):
+        try:
+            parse_resolution(getattr(a, opt))
+        except HissError as e:
+            ap.error(f"--{opt.replace('_', '-')}: {e}")
+    for opt in ("ir_spp", "rgb_spp"):
+        parts = getattr(a, opt).split(",")
+        if not all(p.strip().isdigit() and int(p) > 0 for p in parts):
+            ap.error(f"--{opt.replace('_', '-')} {getattr(a, opt)!r}: expected comma-separated counts >= 1, e.g. 2,4,8")
+    for opt, lo in (("views", 1), ("job_scenes", 1), ("worker_scenes", 1), ("rss_scenes", 0), ("ref_spp", 1),
+                    ("threads", 1)):
+        if getattr(a, opt) < lo:
+            ap.error(f"--{opt.replace('_', '-')} must be >= {lo}, got {getattr(a, opt)}")
+    bad = {x for x in a.skip.split(",") if x} - {"job", "quality", "workers"}
+    if bad:
+        ap.error(f"--skip {a.skip!r}: unknown section(s) {', '.join(sorted(bad))}; allowed: job, quality, workers")
+    if not (Path(a.code) / "hiss_gen").is_dir():
+        ap.error(f"--code {a.code}: not a checkout (no hiss_gen/ in it)")
+    if a.blender_python and not Path(a.blender_python).is_file():
+        ap.error(f"--blender-python {a.blender_python}: no such file")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="tiny smoke run of every section")
@@ -206,6 +233,7 @@ def main(argv=None) -> int:
     ap.add_argument("--skip", default="", help="comma-separated sections to skip: job,quality,workers")
     ap.add_argument("--json", default=str(HERE / "results" / "throughput.json"))
     a = ap.parse_args(argv)
+    _check_args(ap, a)
     if a.quick:
         a.size, a.big, a.views, a.worker_scenes, a.job_scenes = "64x36", "128x72", 1, 2, 2
         a.ir_spp, a.rgb_spp, a.ref_spp = "4,8", "4,8", 16

@@ -1,0 +1,32 @@
+"""Bad options of the bench scripts this release added: exit 2, one message naming the option,
+nothing written (they run for minutes, so they check everything first)."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.parametrize("script, argv, needle", [
+    ("throughput_bench.py", ["--rss-scenes", "-1"], "--rss-scenes must be >= 0"),
+    ("throughput_bench.py", ["--size", "0x3"], "--size: resolution '0x3'"),
+    ("throughput_bench.py", ["--ir-spp", "4,x"], "--ir-spp '4,x'"),
+    ("throughput_bench.py", ["--skip", "jobs"], "allowed: job, quality, workers"),
+    ("throughput_bench.py", ["--code", "{tmp}"], "not a checkout"),
+    ("families_sheet.py", ["--tile", "0"], "--tile: resolution '0'"),
+    ("families_sheet.py", ["--spp", "0"], "--spp must be >= 1"),
+    ("guidance_bench.py", ["--ckpt", "{tmp}/none", "--data", "{tmp}", "--alphas", "abc"], "--alphas"),
+])
+def test_bad_bench_option_exits_2_and_writes_nothing(tmp_path, script, argv, needle):
+    out = tmp_path / "out"
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    extra = ["--json", str(out / "r.json")] + (["--out", str(out / "s.png")] if script == "families_sheet.py" else [])
+    if script == "guidance_bench.py":
+        extra = ["--out", str(out)]
+    r = subprocess.run([sys.executable, str(ROOT / "bench" / script), *argv, *extra], cwd=ROOT,
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and needle in r.stderr, r.stderr
+    assert not out.exists()
