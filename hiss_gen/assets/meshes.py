@@ -239,18 +239,26 @@ def read_mesh_file(path) -> trimesh.Trimesh:
     return mesh
 
 
+def open_usd_stage(path):
+    """``(stage, Usd, UsdGeom, up, meters_per_unit)`` of a USD file: ``up`` is "y" or "z" (the
+    stage's up axis), the ``pxr`` modules come back for the caller's traversal. AssetError
+    naming the file when usd-core is missing or the file is no USD stage."""
+    try:
+        from pxr import Usd, UsdGeom
+    except ImportError:
+        raise AssetError(f"{path}: reading USD needs the optional usd-core package (pip install usd-core)") from None
+    stage = Usd.Stage.Open(str(path))
+    if stage is None:
+        raise AssetError(f"{path}: cannot open as a USD stage")
+    up = "y" if str(UsdGeom.GetStageUpAxis(stage)).lower() == "y" else "z"
+    return stage, Usd, UsdGeom, up, float(UsdGeom.GetStageMetersPerUnit(stage) or 1.0)
+
+
 def _read_usd(p: Path) -> trimesh.Trimesh:
     """All ``UsdGeom.Mesh`` prims of a USD stage (world transforms applied, polygons fan-
     triangulated, stage units times metersPerUnit) as one z-up trimesh: a Y-up stage is turned
     to z-up here, since USD records its up axis (so leave ``up="z"`` for USD). Needs usd-core."""
-    try:
-        from pxr import Usd, UsdGeom
-    except ImportError:
-        raise AssetError(f"{p}: reading USD needs the optional usd-core package (pip install usd-core)") from None
-    stage = Usd.Stage.Open(str(p))
-    if stage is None:
-        raise AssetError(f"{p}: cannot open as a USD stage")
-    mpu = UsdGeom.GetStageMetersPerUnit(stage) or 1.0
+    stage, Usd, UsdGeom, _, mpu = open_usd_stage(p)
     verts, faces, n = [], [], 0
     for prim in stage.Traverse():
         if not prim.IsA(UsdGeom.Mesh):

@@ -34,7 +34,7 @@ import trimesh
 from hiss_gen.errors import AssetError, ConfigError
 from hiss_gen.assets import diffuse_material, load_mesh
 from hiss_gen.assets.materials import imported_material
-from hiss_gen.assets.meshes import MESH_EXTENSIONS, cache_dir, file_sha256, read_mesh_file
+from hiss_gen.assets.meshes import MESH_EXTENSIONS, cache_dir, file_sha256, open_usd_stage, read_mesh_file
 from hiss_gen.assets.textures import open_image, srgb_to_linear, store_image
 from hiss_gen.compose.raycast import upward_hits
 from hiss_gen.compose.supports import floor_height
@@ -52,15 +52,7 @@ _UP = {"x": 0.0, "y": 1.0, "z": 2.0}
 def read_usd(path) -> tuple[trimesh.Trimesh, str, float]:
     """Triangles of every mesh prim of a USD stage in stage units, with the stage's up axis
     ("y" or "z") and metersPerUnit. AssetError if usd-core is missing or there is no mesh."""
-    try:
-        from pxr import Usd, UsdGeom
-    except ImportError:
-        raise AssetError(f"{path}: reading USD needs usd-core: pip install usd-core") from None
-    stage = Usd.Stage.Open(str(path))
-    if stage is None:
-        raise AssetError(f"{path}: cannot open as a USD stage")
-    up = str(UsdGeom.GetStageUpAxis(stage)).lower()
-    mpu = float(UsdGeom.GetStageMetersPerUnit(stage) or 1.0)
+    stage, Usd, UsdGeom, up, mpu = open_usd_stage(path)
     cache = UsdGeom.XformCache()
     verts, faces, base = [], [], 0
     for prim in stage.Traverse():
@@ -389,15 +381,7 @@ def read_usd_geometries(path) -> tuple[list[trimesh.Trimesh], str, float]:
     applied, its ``st`` texture coordinates (vertex or faceVarying; faces unshared per corner)
     and bound UsdPreviewSurface as a trimesh PBRMaterial; with the stage's up axis and
     metersPerUnit. AssetError if usd-core is missing or the stage has no mesh."""
-    try:
-        from pxr import Usd, UsdGeom
-    except ImportError:
-        raise AssetError(f"{path}: reading USD needs usd-core: pip install usd-core") from None
-    stage = Usd.Stage.Open(str(path))
-    if stage is None:
-        raise AssetError(f"{path}: cannot open as a USD stage")
-    up = "y" if str(UsdGeom.GetStageUpAxis(stage)).lower() == "y" else "z"
-    mpu = float(UsdGeom.GetStageMetersPerUnit(stage) or 1.0)
+    stage, Usd, UsdGeom, up, mpu = open_usd_stage(path)
     xf_cache, mats, out = UsdGeom.XformCache(), {}, []
     for prim in stage.Traverse():
         if not prim.IsA(UsdGeom.Mesh):
