@@ -2,14 +2,14 @@
 today's settings, Mitsuba against Blender, 1280x720 against 640x360, and worker layouts.
 
     python bench/throughput_bench.py [--quick] [--size 640x360] [--big 1280x720] [--views 3]
-        [--job-scenes 2] [--recipe kitchen] [--seed 5] [--worker-scenes 4] [--rss-scenes 0]
+        [--job-scenes 2] [--recipe kitchen] [--seed 5] [--worker-scenes 6] [--rss-scenes 0]
         [--rss-size 160x90] [--ir-spp 2,4,8,16] [--rgb-spp 2,4,8] [--ref-spp 256] [--skip SECTIONS]
         [--blender-python PY] [--code DIR] [--json bench/results/throughput.json]
 
 Sections (each a table on stdout, all of them in the JSON):
 
 1. ``job``: the real CLI (``python -m hiss_gen.cli.main render``, defaults but ``--resolution``)
-   in a subprocess on ``--job-scenes`` scenes x ``--views`` views: wall and CPU seconds of the
+   with ``--workers 1``, in a subprocess on ``--job-scenes`` scenes x ``--views`` views: wall and CPU seconds of the
    whole job per frame, and the per-stage seconds per frame from its run log (gt pass, colour,
    IR pair, SGBM, writing, compose + physics), for the whole job and for the scenes after the
    worker's first ("scenes 2+": start-up, first loads and OIDN's set-up excluded). Rows: Mitsuba at ``--size`` and at ``--big`` (their
@@ -22,11 +22,13 @@ Sections (each a table on stdout, all of them in the JSON):
    ``--ref-spp`` reference, per colour spp, with and without the denoiser; the rows at today's
    8 spp are the bar.
 3. ``workers``: frames/min of ``--worker-scenes`` scenes for 1 process x 2 threads, 2 processes
-   x 1 thread and the default options, with the largest worker RSS of the run log.
-4. ``rss`` (``--rss-scenes N`` > 0): the largest and the last worker RSS over N scenes at
-   ``--rss-size`` (the issue asks < 1 GB over 50).
+   x 1 thread and the default options (``--workers auto``), for the whole run and "steady"
+   (after each worker's first scene: the rate a long run delivers), with the worker RSS.
+4. ``rss`` (``--rss-scenes N`` > 0): the largest and the last worker RSS after a scene, and the
+   largest peak (``ru_maxrss``, while rendering), over N scenes at ``--rss-size`` (the issue asks
+   < 1 GB over 50).
 
-``--quick``: 64x36 / 128x72, 2 scenes x 1 view per row, 2 worker scenes, spp ladders of 2 rungs, a 16-spp
+``--quick``: 64x36 / 128x72, 2 scenes x 1 view per row, 4 worker scenes, spp ladders of 2 rungs, a 16-spp
 reference: a smoke run of every code path (a few minutes here), figures meaningless. Timings
 on a shared machine are noisy: compare rows of one run.
 """
@@ -81,10 +83,13 @@ def cli_run(python: str, code: Path, args: list[str], out: Path, allow_failed: b
         for k, v in (j.get("timings") or {}).items():
             stages[k] = stages.get(k, 0.0) + float(v)
     rss = [float(j["rss_mb"]) for j in log["jobs"] if j.get("rss_mb") is not None]
-    per_job = [{"frames": int(j.get("frames_rendered") or 0), "seconds": j.get("seconds"),
+    # a worker's true peak (ru_maxrss, while rendering); rss_mb is the RSS after each scene
+    peak = [float(j["rss_peak_mb"]) for j in log["jobs"] if j.get("rss_peak_mb") is not None]
+    per_job = [{"frames": int(j.get("frames_rendered") or 0), "seconds": j.get("seconds"), "pid": j.get("pid"),
                 "timings": j.get("timings") or {}, "rss_mb": j.get("rss_mb")} for j in log["jobs"]]
     return {"wall_s": round(wall, 2), "cpu_s": round(cpu, 2), "frames": frames, "stages": stages,
             "rss_max_mb": max(rss, default=None), "rss_last_mb": rss[-1] if rss else None,
+            "rss_peak_mb": max(peak, default=None),
             "run_wall_s": log.get("wall_s"), "jobs": per_job}
 
 
@@ -99,10 +104,32 @@ def per_frame(run: dict) -> dict:
     return row
 
 
+def _later_jobs(run: dict) -> list[dict]:
+    """The jobs after each worker's first (grouped by worker pid, in the log's order)."""
+    seen, later = set(), []
+    for j in run["jobs"]:
+        if j.get("pid") in seen:
+            later.append(j)
+        seen.add(j.get("pid"))
+    return later
+
+
+def steady_rate(run: dict) -> float | None:
+    """Frames per minute of the whole run after each worker's first scene: the workers run side
+    by side, so their rates (frames / seconds of their later scenes) add. What a long run of
+    this layout delivers; None when no worker rendered a second scene."""
+    by_pid: dict = {}
+    for j in _later_jobs(run):
+        f, t = by_pid.get(j.get("pid"), (0, 0.0))
+        by_pid[j.get("pid")] = (f + j["frames"], t + float(j["seconds"] or 0.0))
+    rate = sum(60.0 * f / t for f, t in by_pid.values() if t > 0)
+    return round(rate, 2) if rate > 0 else None
+
+
 def steady(run: dict) -> dict | None:
     """Seconds per frame of the scenes after a worker's first (start-up, first loads and OIDN's
-    set-up excluded): what a long run pays per frame. None with one scene."""
-    later = run["jobs"][1:]
+    set-up excluded): what a long run pays per frame. None with one scene per worker."""
+    later = _later_jobs(run)
     n = sum(j["frames"] for j in later)
     if not later or n == 0:
         return None
@@ -226,7 +253,7 @@ def main(argv=None) -> int:
                     "the steady per-frame cost)")
     ap.add_argument("--recipe", default="kitchen")
     ap.add_argument("--seed", type=int, default=5)
-    ap.add_argument("--worker-scenes", type=int, default=4)
+    ap.add_argument("--worker-scenes", type=int, default=6)
     ap.add_argument("--rss-scenes", type=int, default=0)
     ap.add_argument("--rss-size", default="160x90")
     ap.add_argument("--ir-spp", default="2,4,8,16")
@@ -240,7 +267,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     _check_args(ap, a)
     if a.quick:
-        a.size, a.big, a.views, a.worker_scenes, a.job_scenes = "64x36", "128x72", 1, 2, 2
+        a.size, a.big, a.views, a.worker_scenes, a.job_scenes = "64x36", "128x72", 1, 4, 2
         a.ir_spp, a.rgb_spp, a.ref_spp = "4,8", "4,8", 16
     skip = {s for s in a.skip.split(",") if s}
     code, py = Path(a.code).resolve(), sys.executable
@@ -258,7 +285,9 @@ def main(argv=None) -> int:
         tmp = Path(tmp)
         if "job" not in skip:
             jobs = {}
-            one = ["--scenes", str(a.job_scenes), "--views-per-scene", str(a.views), *common]
+            # one worker with every core: the stages of a frame one after another, so that the
+            # per-stage seconds add up to the frame (the worker layouts are section 3)
+            one = ["--scenes", str(a.job_scenes), "--views-per-scene", str(a.views), *common, "--workers", "1"]
             # warm-up (untimed): Dr.Jit's kernel cache on disk, Blender's first start
             warm = ["--scenes", "1", "--views-per-scene", "1", *common, "--resolution", "32x18"]
             cli_run(py, code, warm, tmp / "warm")
@@ -301,10 +330,15 @@ def main(argv=None) -> int:
             for i, (name, extra) in enumerate(layouts.items()):
                 run = cli_run(py, code, [*base, *extra], tmp / f"w{i}")
                 run["frames_per_min"] = round(60.0 * run["frames"] / run["wall_s"], 2)
+                run["steady_frames_per_min"] = steady_rate(run)
+                run["steady_s_per_frame"] = round(60.0 / run["steady_frames_per_min"], 3) \
+                    if run["steady_frames_per_min"] else None
                 res["workers"][name] = run
-            print(table(f"workers, {n} scenes x {a.views} views at {a.size}", ["layout", "frames/min", "wall s",
-                        "cpu s", "max worker RSS MiB"],
-                        [[k, v["frames_per_min"], v["wall_s"], v["cpu_s"], v["rss_max_mb"]]
+            print(table(f"workers, {n} scenes x {a.views} views at {a.size} ('steady': after each worker's "
+                        "first scene)", ["layout", "frames/min", "wall s", "cpu s", "steady frames/min",
+                                         "steady s/frame", "max worker RSS MiB", "peak RSS MiB"],
+                        [[k, v["frames_per_min"], v["wall_s"], v["cpu_s"], v["steady_frames_per_min"],
+                          v["steady_s_per_frame"], v["rss_max_mb"], v["rss_peak_mb"]]
                          for k, v in res["workers"].items()]))
 
         if a.rss_scenes > 0:
@@ -314,10 +348,13 @@ def main(argv=None) -> int:
             k = max(1, min(10, len(seq) // 3))  # the first and last scenes: is it flat?
             first, last = (round(sum(seq[:k]) / k, 1), round(sum(seq[-k:]) / k, 1)) if seq else (None, None)
             res["rss"] = {"scenes": a.rss_scenes, "size": a.rss_size, "max_mb": run["rss_max_mb"],
-                          "last_mb": run["rss_last_mb"], "first_k_mean_mb": first, "last_k_mean_mb": last,
+                          "last_mb": run["rss_last_mb"], "peak_mb": run["rss_peak_mb"],
+                          "first_k_mean_mb": first, "last_k_mean_mb": last,
                           "k": k, "failed_scenes": a.rss_scenes - len(seq), "wall_s": run["wall_s"]}
-            print(table("worker RSS", ["scenes", "size", "max MiB", "last MiB", f"first {k} mean", f"last {k} mean"],
-                        [[a.rss_scenes, a.rss_size, run["rss_max_mb"], run["rss_last_mb"], first, last]]))
+            print(table("worker RSS (after each scene; peak: the largest ru_maxrss, while rendering)",
+                        ["scenes", "size", "max MiB", "last MiB", "peak MiB", f"first {k} mean", f"last {k} mean"],
+                        [[a.rss_scenes, a.rss_size, run["rss_max_mb"], run["rss_last_mb"], run["rss_peak_mb"],
+                          first, last]]))
 
     if "quality" not in skip:
         from hiss_gen.run.scene_job import make_scene

@@ -18,6 +18,7 @@ from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
+import trimesh
 
 from hiss_gen.physics.config import SettleConfig
 from hiss_gen.physics._assets import is_hollow, load_mesh, mesh_key
@@ -120,7 +121,10 @@ def _make_body(obj, hollow: bool, rho: float, config: SettleConfig) -> ObjectBod
         mass = float(props["mass"])
         com = np.asarray(props["center_mass"], dtype=np.float64)
         inertia = np.asarray(props["inertia"], dtype=np.float64)
-    return ObjectBody(obj.name, mesh, templates, rho, mass, com, inertia)
+    # only the vertices are read later: a bare copy, without the mass-property and hull caches
+    # trimesh keeps on the mesh (about 1 MB per object, most of a worker's growth over scenes)
+    lean = trimesh.Trimesh(vertices=np.array(mesh.vertices), faces=np.array(mesh.faces), process=False)
+    return ObjectBody(obj.name, lean, templates, rho, mass, com, inertia)
 
 
 def _is_hollow(family: str, is_hollow) -> bool:

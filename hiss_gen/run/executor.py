@@ -68,13 +68,39 @@ def _format_exc(e: BaseException) -> str:
     return f"{type(e).__name__}: {e}\n{tail}" if tail else f"{type(e).__name__}: {e}"
 
 
+def peak_rss_mb() -> float:
+    """The largest resident set size this process has had, in MiB (``ru_maxrss``)."""
+    import resource
+
+    kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return kb / 1024 if sys.platform != "darwin" else kb / 2**20
+
+
+def trim_heap() -> None:
+    """Collect garbage and give freed heap pages back to the system (glibc ``malloc_trim``;
+    elsewhere only the collection). Why: a worker renders scene after scene, and without it
+    the memory of the last scene's meshes and images stayed resident until reused."""
+    import ctypes
+    import gc
+
+    gc.collect()
+    if sys.platform.startswith("linux"):
+        try:
+            ctypes.CDLL("libc.so.6").malloc_trim(0)
+        except (OSError, AttributeError):  # not glibc (musl): nothing to trim
+            pass
+
+
 def _call(fn, job) -> tuple[bool, Any, dict]:
     t0 = time.perf_counter()
     try:
         value, ok = fn(job), True
     except Exception as e:  # noqa: BLE001 - the job's failure is data, reported to the parent
         value, ok = _format_exc(e), False
-    info = {"pid": os.getpid(), "rss_mb": round(rss_mb(), 1), "seconds": round(time.perf_counter() - t0, 3)}
+    seconds = round(time.perf_counter() - t0, 3)
+    peak = round(peak_rss_mb(), 1)  # the worker's peak so far, this job included
+    trim_heap()
+    info = {"pid": os.getpid(), "rss_mb": round(rss_mb(), 1), "rss_peak_mb": peak, "seconds": seconds}
     return ok, value, info
 
 

@@ -165,6 +165,19 @@ class MitsubaRenderer:
         self._aov = None  # (variant, the aov integrator rendering the denoiser's guides)
         self.last_variant: str | None = None
 
+    def release(self) -> None:
+        """Free the current scene: its loaded passes, Dr.Jit's cached allocations and in-memory
+        kernels (later processes and scenes still find them in the on-disk kernel cache). A
+        worker calls it after each scene; without it a worker's RSS grew by about 25 MiB per
+        scene (bench/RESULTS.md, issue 12). The next render loads what it needs again."""
+        self.loaded.clear()
+        import sys
+
+        dr = sys.modules.get("drjit")
+        if dr is not None:
+            dr.flush_malloc_cache()
+            dr.flush_kernel_cache()
+
     # -- identity ----------------------------------------------------------------------------
     @property
     def variant(self) -> str:
