@@ -285,26 +285,31 @@ class MitsubaRenderer:
     def _render_color(self, mi, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
         s = self._load(mi, scene, view, "color", settings, lighting)
         seed = _seed(rng)
-        img = np.array(mi.render(s, spp=settings.spp_rgb, seed=_opaque_seed(mi, seed)), dtype=np.float64)[..., :3]
+        film = np.array(mi.render(s, spp=settings.spp_rgb, seed=_opaque_seed(mi, seed)), dtype=np.float64)
+        img = film[..., :3]
         if settings.denoise == "oidn":
-            img = self._denoise(mi, s, img, settings.spp_rgb, seed, settings.threads, settings.denoise_quality)
+            # JIT variants: hiss_ir rendered the guides with the colour (rgb, albedo, normal)
+            guides = film[..., 3:9] if film.shape[-1] == 9 else None
+            img = self._denoise(mi, s, img, settings.spp_rgb, seed, settings.threads, settings.denoise_quality,
+                                guides)
         exposure = settings.color_exposure or auto_exposure(img, settings.color_key)
         self.last_color_exposure = exposure
         return {"color": to_srgb8(img, exposure)}
 
     def _denoise(self, mi, s, img: np.ndarray, spp: int, seed: int, threads: int | None,
-                 quality: str = "fast") -> np.ndarray:
-        """OIDN on the linear colour ``img`` of loaded scene ``s``, guided by albedo and shading
-        normal from a separate ``aov`` render of the same scene, samples and seed (measured on a
-        kitchen view at 320x180, 8 spp: 0.07 s, against 0.4 s more for the colour render with
-        its integrator wrapped in the aov one). Draws nothing from the rng: the IR pass that
-        follows gets the same seeds with and without the denoiser."""
+                 quality: str = "fast", guides: np.ndarray | None = None) -> np.ndarray:
+        """OIDN on the linear colour ``img`` (H, W, 3) of loaded scene ``s``, guided by albedo and
+        shading normal ``guides`` (H, W, 6): on JIT variants the colour render's own AOVs
+        (``hiss_ir`` with ``guides``); None (scalar variants, Mitsuba's ``path``) renders them with
+        a separate ``aov`` render of the same scene, samples and seed. Draws nothing from the
+        rng: the IR pass that follows gets the same seeds with and without the denoiser."""
         import time
 
-
-        if self._aov is None or self._aov[0] != mi.variant():
-            self._aov = (mi.variant(), mi.load_dict({"type": "aov", "aovs": "a:albedo,n:sh_normal"}))
-        guides = np.array(mi.render(s, integrator=self._aov[1], spp=spp, seed=_opaque_seed(mi, seed)), dtype=np.float64)
+        if guides is None:
+            if self._aov is None or self._aov[0] != mi.variant():
+                self._aov = (mi.variant(), mi.load_dict({"type": "aov", "aovs": "a:albedo,n:sh_normal"}))
+            guides = np.array(mi.render(s, integrator=self._aov[1], spp=spp, seed=_opaque_seed(mi, seed)),
+                              dtype=np.float64)
         _check_channels(guides, 6, "color guides (albedo, normal)")
         t0 = time.perf_counter()
         out = oidn_denoise(img, guides[..., 0:3], guides[..., 3:6], threads=threads, quality=quality)

@@ -11,7 +11,8 @@ on scalar ones):
 * ``gt``: same camera, ``aov`` integrator (depth, position, shading normal, albedo) where every
   shape's diffuse albedo *encodes* its labels: R = instance id / 65536, G = class / 4 (0
   background, 1 S, 2 T, 3 D), exact in float32 (:func:`decode_labels`). Used on scalar variants.
-* ``color``: colour camera, true materials, room lights (and daylight), projector off.
+* ``color``: colour camera, true materials, room lights (and daylight), projector off; on JIT
+  variants ``hiss_ir`` also returns the first hit's albedo and normal (the denoiser's guides).
 * ``ir``: both IR cameras in one launch (a ``batch`` sensor ``ir_pair`` holding ``ir_left`` and
   ``ir_right``: one trace and one kernel per frame instead of two), true materials in the near-IR
   (grey: ``ir_albedo``, IR metal reflectances), room lights scaled to the IR ambient level, the
@@ -457,6 +458,8 @@ def compile_scene(scene: Scene, view: View, pass_name: str, settings, lighting: 
         tree["ir_left"] = camera_dict(mi, rig.ir, poses["ir_left"], 1, pixel_centres=True)
     elif pass_name == "color":
         tree["integrator"] = path_integrator(mi, settings, settings.bounces)
+        if tree["integrator"]["type"] == "hiss_ir":  # the denoiser's guides from the same samples
+            tree["integrator"]["guides"] = True
         tree["color"] = camera_dict(mi, rig.color, poses["color"], settings.spp_rgb, pixel_centres=False)
     else:
         if lighting.ir_exposure is None:

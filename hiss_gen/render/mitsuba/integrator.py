@@ -41,6 +41,11 @@ Properties:
   interreflection, which would cost a second transmittance ray.
 * ``max_crossings`` (int, 8): surfaces a projector shadow ray may cross.
 * ``glass_shadows`` (bool, True): False makes projector shadow rays opaque, like ``path``.
+* ``guides`` (bool, False): also return the first hit's albedo (``a``, 3) and shading normal
+  (``n``, 3, world space), 0 where the camera ray misses, as AOVs: the denoiser's guides from
+  the colour samples themselves (Mitsuba's ``aov`` albedo and ``sh_normal``), which saved a
+  second render of the colour pass (issue 12). They draw no random numbers, so the radiance is
+  the same with and without them.
 """
 
 from __future__ import annotations
@@ -85,15 +90,17 @@ def _make_class():
             self.max_crossings = int(props.get("max_crossings", 8))
             self.glass_shadows = bool(props.get("glass_shadows", True))
             self.projector_bounces = int(props.get("projector_bounces", 1))
+            self.guides = bool(props.get("guides", False))
             if self.max_depth < 1 or self.max_diffuse < 1:
                 raise ValueError(f"hiss_ir: max_depth and max_diffuse must be >= 1, got "
                                  f"{self.max_depth}, {self.max_diffuse}")
 
         def aov_names(self):
-            return []
+            return ["a.R", "a.G", "a.B", "n.X", "n.Y", "n.Z"] if self.guides else []
 
         def to_string(self):
             return (f"HissIRIntegrator[max_depth={self.max_depth}, max_diffuse={self.max_diffuse}, "
+                    f"guides={self.guides}, "
                     f"projector_bounces={self.projector_bounces}, "
                     f"rr_depth={self.rr_depth}, max_crossings={self.max_crossings}, "
                     f"glass_shadows={self.glass_shadows}]")
@@ -142,6 +149,8 @@ def _make_class():
             prev_pdf = mi.Float(1.0)
             prev_delta = mi.Bool(True)
             prev_full = mi.Bool(False)  # the previous vertex gave its light samples full weight
+            albedo = mi.Color3f(0.0)  # the first hit's, for the guides
+            normal = mi.Vector3f(0.0)
             has_lights = len(scene.emitters()) > 0
             # found per call, not kept: a reference held by this Python object would keep the
             # previous scene's emitter alive (and change the next scene's kernel)
@@ -160,6 +169,10 @@ def _make_class():
 
                 active_next = active & si.is_valid() & (depth + 1 < self.max_depth)
                 bsdf = si.bsdf(ray)
+                if dr.hint(self.guides, mode="scalar"):
+                    first = active & si.is_valid() & (depth == 0)
+                    albedo[first] = bsdf.eval_diffuse_reflectance(si, first)
+                    normal[first] = si.sh_frame.n
                 # Light is gathered until ``max_diffuse`` diffuse events; glossy and delta events
                 # (metal, glass) are free. At a vertex whose diffuse sample would end the path,
                 # light samples take the full weight (no MIS; BSDF-sampled emission after a
@@ -213,6 +226,8 @@ def _make_class():
                 depth[si.is_valid()] += 1
                 active = active_next
 
+            if dr.hint(self.guides, mode="scalar"):
+                return L, valid, [albedo.x, albedo.y, albedo.z, normal.x, normal.y, normal.z]
             return L, valid, []
 
     return HissIRIntegrator
