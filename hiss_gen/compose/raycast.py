@@ -40,18 +40,18 @@ def first_hits(tri_world: np.ndarray, cam_to_world: np.ndarray, K: np.ndarray,
     C = np.asarray(cam_to_world, dtype=np.float64)[:3, 3]
     tri = (np.asarray(tri_world, dtype=np.float64) - C) @ R  # (F, 3, 3) camera frame
     z = tri[:, :, 2]
-    keep = z.max(axis=1) > _NEAR
+    keep = _max3(z) > _NEAR
     idx = np.nonzero(keep)[0]
     tri, z = tri[idx], z[idx]
     if len(idx) == 0 or n == 0:
         return depth, face
     # Project; a triangle crossing the near plane may cover anything: give it every ray.
-    front = z.min(axis=1) > _NEAR
+    front = _min3(z) > _NEAR
     zz = np.where(z > _NEAR, z, 1.0)
     pu = K[0, 0] * tri[:, :, 0] / zz + K[0, 2]
     pv = K[1, 1] * tri[:, :, 1] / zz + K[1, 2]
-    umin, umax = np.where(front, pu.min(1), -np.inf), np.where(front, pu.max(1), np.inf)
-    vmin, vmax = np.where(front, pv.min(1), -np.inf), np.where(front, pv.max(1), np.inf)
+    umin, umax = np.where(front, _min3(pu), -np.inf), np.where(front, _max3(pu), np.inf)
+    vmin, vmax = np.where(front, _min3(pv), -np.inf), np.where(front, _max3(pv), np.inf)
 
     # Rays sorted by u so a triangle's rays in [umin, umax] are a contiguous run; then filter v.
     order = np.argsort(u, kind="stable")
@@ -88,6 +88,17 @@ def first_hits(tri_world: np.ndarray, cam_to_world: np.ndarray, K: np.ndarray,
     depth[order[r[first]]] = t[first]
     face[order[r[first]]] = f[first]
     return depth, face
+
+
+def _min3(a: np.ndarray) -> np.ndarray:
+    """(F, 3) -> (F,) row minimum: two elementwise minima, several times faster than
+    ``a.min(axis=1)`` on 3-wide rows (a strided reduction), which was a third of a view's cast."""
+    return np.minimum(np.minimum(a[:, 0], a[:, 1]), a[:, 2])
+
+
+def _max3(a: np.ndarray) -> np.ndarray:
+    """(F, 3) -> (F,) row maximum (see :func:`_min3`)."""
+    return np.maximum(np.maximum(a[:, 0], a[:, 1]), a[:, 2])
 
 
 def _moller_trumbore(tri: np.ndarray, d: np.ndarray) -> np.ndarray:
