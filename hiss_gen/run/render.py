@@ -49,8 +49,9 @@ class RenderJobConfig(BaseModel):
     camera: str = Field("d415", description="d415 | d435 | hiss | FILE.yaml (a rig file, e.g. from "
                         "`hiss-gen calibrate`)")
     resolution: str | None = Field("640x360", description="WxH of the IR/depth images: 640x360 | 1280x720 | WxH")
-    spp_rgb: int = Field(4, ge=1, description="samples per pixel of the colour pass (denoised: 4 spp + OIDN "
-                         "is 3.4-5x closer to a high-spp reference than 8 noisy spp, bench/RESULTS.md)")
+    spp_rgb: int = Field(2, ge=1, description="samples per pixel of the colour pass (denoised: 2 spp + OIDN "
+                         "is 3-5x closer to a high-spp reference than 8 noisy spp and as close as 4 spp + "
+                         "OIDN on five recipes, bench/RESULTS.md)")
     spp_ir: int = Field(8, ge=1, description="samples per pixel of each IR image")
     seed: int = Field(0, ge=0, description="base seed; per-frame seeds derive from it")
     renderer: str = Field("mitsuba", description="renderer backend: mitsuba | blender (optional extra "

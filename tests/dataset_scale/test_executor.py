@@ -22,6 +22,8 @@ def test_results_in_job_order(executor, workers):
     assert sorted(r.position for r in seen) == list(range(7))
     if executor == "local":
         assert all(r.worker["pid"] and r.worker["rss_mb"] > 0 for r in res)
+        # the peak (ru_maxrss) is taken before the heap is trimmed: never below the RSS after it
+        assert all(r.worker["rss_peak_mb"] >= 0.95 * r.worker["rss_mb"] for r in res)
 
 
 def test_raise_and_dead_worker_are_retried_then_failed(tmp_path):

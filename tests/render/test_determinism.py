@@ -88,6 +88,12 @@ def test_scene_loaded_once_any_view_order(rig64):
            for r in (warm, MitsubaRenderer())]
     assert got[0] == got[1] and got[0] != second
 
+    # release() (a worker's end of scene) frees the loaded passes and Dr.Jit's caches; the
+    # next render loads again and gives the same bytes
+    warm.release()
+    assert warm.loaded.scenes == {} and warm.loaded.key is None
+    assert frame(warm, 1) == second
+
 
 @pytest.mark.filterwarnings("ignore::hiss_gen.render.mitsuba.variant.RenderWarning")
 def test_scalar_variant_renders_the_same_ground_truth(rig64):
