@@ -327,6 +327,10 @@ def main(argv=None) -> int:
                        "2 procs x 1 thread": ["--workers", "2", "--threads", "1"],
                        "default": []}
             res["workers"] = {}
+            # warm-up (untimed, one view per scene): these scenes' kernels into Dr.Jit's disk
+            # cache, so that the first layout does not pay the LLVM compiles the later ones skip
+            cli_run(py, code, ["--scenes", str(n), "--views-per-scene", "1", *common, "--resolution", a.size],
+                    tmp / "wwarm")
             for i, (name, extra) in enumerate(layouts.items()):
                 run = cli_run(py, code, [*base, *extra], tmp / f"w{i}")
                 run["frames_per_min"] = round(60.0 * run["frames"] / run["wall_s"], 2)
