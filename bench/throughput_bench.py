@@ -8,9 +8,9 @@ today's settings, Mitsuba against Blender, 1280x720 against 640x360, and worker 
 
 Sections (each a table on stdout, all of them in the JSON):
 
-1. ``job``: the real CLI (``python -m hiss_gen.cli.main render``, defaults but ``--resolution``)
-   with ``--workers 1``, in a subprocess on ``--job-scenes`` scenes x ``--views`` views: wall and CPU seconds of the
-   whole job per frame, and the per-stage seconds per frame from its run log (gt pass, colour,
+1. ``job``: the real CLI (``python -m hiss_gen.cli.main render``, defaults but ``--resolution``,
+   and ``--workers 1`` so that the stages of a frame add up) in a subprocess on ``--job-scenes``
+   scenes x ``--views`` views: wall and CPU seconds of the whole job per frame, and the per-stage seconds per frame from its run log (gt pass, colour,
    IR pair, SGBM, writing, compose + physics), for the whole job and for the scenes after the
    worker's first ("scenes 2+": start-up, first loads and OIDN's set-up excluded). Rows: Mitsuba at ``--size`` and at ``--big`` (their
    ratio), and Blender at ``--size`` when ``--blender-python`` names a Python that imports
