@@ -15,6 +15,8 @@ ROOT = Path(__file__).resolve().parents[1]
     ("throughput_bench.py", ["--size", "0x3"], "--size: resolution '0x3'"),
     ("throughput_bench.py", ["--ir-spp", "4,x"], "--ir-spp '4,x'"),
     ("throughput_bench.py", ["--skip", "jobs"], "allowed: job, quality, workers"),
+    ("throughput_bench.py", ["--worker-scenes", "0"], "--worker-scenes must be >= 1, got 0"),
+    ("throughput_bench.py", ["--worker-scenes", "six"], "--worker-scenes: invalid int value: 'six'"),
     ("throughput_bench.py", ["--code", "{tmp}"], "not a checkout"),
     ("families_sheet.py", ["--tile", "0"], "--tile: resolution '0'"),
     ("families_sheet.py", ["--spp", "0"], "--spp must be >= 1"),
