@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 from hiss_gen.errors import closest, unknown_name
 
 
@@ -21,6 +21,35 @@ def _range(lo: float, hi: float | None = None):
 
 
 IR_INTEGRATORS: tuple[str, ...] = ("hiss_ir", "path", "mnee")
+#: the IR pair's Mitsuba samplers; "auto": stratified when spp_ir is a square, else independent
+IR_SAMPLERS: tuple[str, ...] = ("auto", "independent", "stratified", "multijitter", "ldsampler")
+
+
+def check_sampler_spp(sampler: str, spp: int, spp_name: str = "spp_ir", sampler_name: str = "ir_sampler") -> None:
+    """ValueError when ``sampler`` would silently render another count than ``spp``."""
+    real = sampler_spp(sampler, spp)
+    if real != spp:
+        takes = {"ldsampler": "a square power of two: 1, 4, 16, 64, ...", "stratified": "a square: 1, 4, 9, 16, ..."}
+        raise ValueError(f"{spp_name} {spp} with {sampler_name} {sampler}: Mitsuba's {sampler} takes {takes[sampler]} "
+                         f"samples and would render {real}; choose such a count, or {sampler_name} multijitter "
+                         f"(any count)")
+
+
+def sampler_spp(sampler: str, spp: int) -> int:
+    """The samples per pixel Mitsuba's ``sampler`` really takes when asked for ``spp``: stratified
+    rounds up to a square, ldsampler to a square power of two (1, 4, 16, 64, ...); the others
+    (and "auto", which picks stratified only for squares) take any count."""
+    import math
+
+    if sampler == "stratified":
+        r = math.isqrt(spp)
+        return (r + (r * r < spp)) ** 2
+    if sampler == "ldsampler":
+        n = 1
+        while n < spp:
+            n *= 4
+        return n
+    return spp
 DENOISERS: tuple[str, ...] = ("oidn", "none")
 #: OIDN filter qualities (``RenderSettings.denoise_quality``); "fast" runs a smaller network
 #: than "high" (bench/RESULTS.md, issue 12)
@@ -69,6 +98,10 @@ class RenderSettings(BaseModel):
     # -- sampling ---------------------------------------------------------------------------
     spp_rgb: int = Field(16, ge=1, description="samples per pixel of the colour pass")
     spp_ir: int = Field(16, ge=1, description="samples per pixel of each IR image (16 is enough for SGBM)")
+    ir_sampler: str = Field(
+        "auto", description="Mitsuba sampler of the IR pair: auto (stratified when spp_ir is a square, else "
+        "independent) | independent | stratified | multijitter | ldsampler | orthogonal"
+    )
     gt_light_samples: int = Field(
         16, ge=1, description="light samples per pixel of the ground-truth diffuse-shaded rgb "
         "(rendered at the pixel centres with 1 camera ray, so it aligns with depth and masks)"
@@ -163,6 +196,18 @@ class RenderSettings(BaseModel):
             raise ValueError(f"unknown denoise_quality {v!r}{closest(v, DENOISE_QUALITIES)}; allowed: "
                              f"{', '.join(DENOISE_QUALITIES)}")
         return v
+
+    @field_validator("ir_sampler")
+    @classmethod
+    def _check_sampler(cls, v: str) -> str:
+        if v not in IR_SAMPLERS:
+            raise ValueError(f"unknown ir_sampler {v!r}{closest(v, IR_SAMPLERS)}; allowed: {', '.join(IR_SAMPLERS)}")
+        return v
+
+    @model_validator(mode="after")
+    def _check_sampler_spp(self):
+        check_sampler_spp(self.ir_sampler, self.spp_ir, "spp_ir", "ir_sampler")
+        return self
 
     @field_validator("ir_integrator")
     @classmethod

@@ -27,7 +27,7 @@ from hiss_gen.spec.views import (VIEW_PROFILES, DistanceRange, ElevationRange, V
 from hiss_gen.assets.library import library_digest
 from hiss_gen.compose import list_recipes, load_recipe
 from hiss_gen.format.meta import frame_meta, objects_meta
-from hiss_gen.render.settings import DENOISE_QUALITIES, DENOISERS, IR_INTEGRATORS
+from hiss_gen.render.settings import DENOISE_QUALITIES, DENOISERS, IR_INTEGRATORS, IR_SAMPLERS, check_sampler_spp
 from hiss_gen.run.seeds import assign_split, frame_seed, scene_seed
 from hiss_gen.sensor import (depth_to_disparity, get_rig, parse_resolution, raw_depth, register_rig_color,
                              rig_poses, sgbm_params)
@@ -52,7 +52,15 @@ class RenderJobConfig(BaseModel):
     spp_rgb: int = Field(2, ge=1, description="samples per pixel of the colour pass (denoised: 2 spp + OIDN "
                          "is 3-5x closer to a high-spp reference than 8 noisy spp and as close as 4 spp + "
                          "OIDN on five recipes, bench/RESULTS.md)")
-    spp_ir: int = Field(8, ge=1, description="samples per pixel of each IR image")
+    spp_ir: int = Field(4, ge=1, description="samples per pixel of each IR image (4 multi-jittered samples: "
+                        "SGBM's error on 30 views 0.025 px lower than with 8 independent ones, in half the "
+                        "time; bench/RESULTS.md)")
+    ir_sampler: str = Field("multijitter", description="Mitsuba sampler of the IR pair: multijitter (correlated "
+                            "multi-jittered, any count) | ldsampler (low-discrepancy: 1, 4, 16, 64 ... spp) | "
+                            "stratified (squares) | independent | auto (stratified when --spp-ir is a square, "
+                            "else independent: the sampler before this option). Blender: Cycles' own pattern; "
+                            "only the default is accepted",
+                            json_schema_extra={"cli": {"metavar": "{" + ",".join(IR_SAMPLERS) + "}"}})
     seed: int = Field(0, ge=0, description="base seed; per-frame seeds derive from it")
     renderer: str = Field("mitsuba", description="renderer backend: mitsuba | blender (optional extra "
                           "hiss-gen[blender])")
@@ -147,6 +155,8 @@ class RenderJobConfig(BaseModel):
         # earlier (Mitsuba, hiss_ir) runs stay complete
         if self.ir_integrator != "hiss_ir":
             d["ir_integrator"] = self.ir_integrator
+        if self.ir_sampler != "auto" and self.renderer != "blender":  # releases before the option: auto
+            d["ir_sampler"] = self.ir_sampler
         if self.denoise != "none":  # frames of releases before the denoiser are noisy
             d["denoise"] = self.denoise
             if self.denoise_quality != "high":  # releases before the option denoised at "high"
@@ -199,6 +209,13 @@ class RenderJobConfig(BaseModel):
             raise ValueError(f"unknown --ir-integrator {v!r}; allowed: {', '.join(IR_INTEGRATORS)}")
         return v
 
+    @field_validator("ir_sampler")
+    @classmethod
+    def _ir_sampler(cls, v):
+        if v not in IR_SAMPLERS:
+            raise ValueError(f"unknown --ir-sampler {v!r}{closest(v, IR_SAMPLERS)}; allowed: {', '.join(IR_SAMPLERS)}")
+        return v
+
     @field_validator("denoise_quality")
     @classmethod
     def _denoise_quality(cls, v):
@@ -230,6 +247,10 @@ class RenderJobConfig(BaseModel):
             if self.ir_integrator == "mnee":
                 raise ValueError("--ir-integrator mnee (Cycles' shadow caustics) needs --renderer blender; "
                                  f"renderer {self.renderer!r} allows: hiss_ir, path")
+            check_sampler_spp(self.ir_sampler, self.spp_ir, "--spp-ir", "--ir-sampler")
+        elif self.ir_sampler != type(self).model_fields["ir_sampler"].default:
+            raise ValueError(f"--ir-sampler {self.ir_sampler} is a Mitsuba sampler; --renderer blender renders "
+                             f"with Cycles' own sampling pattern (leave --ir-sampler at its default)")
         if self.blend_out is not None and self.blend_out.suffix != ".blend":
             raise ValueError(f"--blend-out must name a .blend file, got {str(self.blend_out)!r}")
         return self
@@ -279,6 +300,7 @@ def build_meta(scene, view, rig, job: SceneJob, cfg: RenderJobConfig, renderer, 
     renderer_meta = {
         "name": renderer.name, "version": renderer.version, "variant": renderer.variant,
         "spp_rgb": cfg.spp_rgb, "spp_ir": cfg.spp_ir,
+        **({"ir_sampler": cfg.ir_sampler} if cfg.renderer != "blender" else {}),
         "ir_integrator": renderer.ir_integrator(settings),
         "denoise": cfg.denoise,
     }

@@ -59,7 +59,8 @@ def _state(config: dict, threads: int | None):
         res = parse_resolution(cfg.resolution) if cfg.resolution else None
         rig = get_rig(cfg.camera, resolution=res)
         renderer = get_renderer(cfg.renderer, **cfg.renderer_options())
-        settings = RenderSettings(spp_rgb=cfg.spp_rgb, spp_ir=cfg.spp_ir, threads=threads or cfg.threads,
+        settings = RenderSettings(spp_rgb=cfg.spp_rgb, spp_ir=cfg.spp_ir, ir_sampler=cfg.ir_sampler,
+                                  threads=threads or cfg.threads,
                                   ir_noise=cfg.ir_noise, ir_integrator=cfg.ir_integrator, denoise=cfg.denoise,
                                   denoise_quality=cfg.denoise_quality)
         _STATE[key] = (cfg, rig, renderer, settings)

@@ -178,3 +178,48 @@ def test_gt_tree_labels_and_meshes(mi, rig64):
     v = tree["obj_00002_ball"]["bsdf"]["reflectance"]["value"]
     assert v[0] * 65536 == 2 and v[1] * 4 == 3
     assert sorted(PASS_NAMES) == ["color", "gt", "gt_rgb", "ir"]
+
+
+def test_one_bsdf_object_per_material(mi, rig64):
+    # shapes of one material share one instantiated BSDF in every pass (smaller kernels);
+    # another material gets its own
+    scene, view = stereo_scene(rig64)
+    box, ball = scene.objects
+    scene = scene.model_copy(update={"objects": [box, ball.model_copy(update={"material": box.material})]})
+    st = RenderSettings()
+    lit = _lit(scene, view, st)
+    for p in ("gt_rgb", "color", "ir"):
+        tree = compile_scene(scene, view, p, st, lit)
+        shared = tree["obj_00001_box"].bsdf()
+        assert tree["obj_00002_ball"]["bsdf"] is shared, p
+        assert tree["room_00_wall"].bsdf() is not shared, p
+
+
+@pytest.mark.parametrize("sampler,spp,expected", [
+    ("auto", 8, {"type": "independent", "sample_count": 8}),
+    ("auto", 4, {"type": "stratified", "sample_count": 4, "jitter": True}),
+    ("ldsampler", 4, {"type": "ldsampler", "sample_count": 4}),
+    ("multijitter", 6, {"type": "multijitter", "sample_count": 6}),
+])
+def test_ir_sampler_in_tree(mi, rig64, sampler, spp, expected):
+    scene, view = stereo_scene(rig64)
+    st = RenderSettings(spp_ir=spp, ir_sampler=sampler)
+    pair = compile_scene(scene, view, "ir", st, _lit(scene, view, st))["ir_pair"]
+    assert pair["sampler"] == expected
+    # the colour camera keeps its own rule
+    color = compile_scene(scene, view, "color", st, _lit(scene, view, st))["color"]
+    assert color["sampler"]["type"] == "stratified"  # spp_rgb 16
+
+
+def test_sampler_counts_checked():
+    from pydantic import ValidationError
+
+    from hiss_gen.render.settings import sampler_spp
+
+    assert [sampler_spp("ldsampler", n) for n in (1, 2, 4, 5, 16)] == [1, 4, 4, 16, 16]
+    assert [sampler_spp("stratified", n) for n in (1, 2, 4, 5, 9, 10)] == [1, 4, 4, 9, 9, 16]
+    assert sampler_spp("multijitter", 6) == sampler_spp("independent", 6) == sampler_spp("auto", 6) == 6
+    with pytest.raises(ValidationError, match=r"spp_ir 8 with ir_sampler ldsampler: .* would render 16"):
+        RenderSettings(spp_ir=8, ir_sampler="ldsampler")
+    with pytest.raises(ValidationError, match=r"unknown ir_sampler 'sobol'.*allowed: auto, independent"):
+        RenderSettings(ir_sampler="sobol")
