@@ -21,8 +21,10 @@ import numpy as np
 from hiss_gen.errors import HissError
 from hiss_gen.io import atomic_write_bytes
 
-#: the compression level of the generator's PNGs (``None``: OpenCV's default, d3roma's writers)
-PNG_LEVEL = 3
+#: the zlib level of the generator's PNGs (``None``: OpenCV's default, d3roma's writers). 1, not
+#: 3: a 640x360 frame's eight PNGs encode in 0.080 s instead of 0.126 s and are 5 % larger
+#: (789 against 748 kB; issue 12)
+PNG_LEVEL = 1
 
 
 class CodecError(HissError, ValueError):

@@ -62,18 +62,23 @@ def test_png_roundtrip_rgb_and_uint16(tmp_path):
 
 # The bytes the generator wrote before the codec was unified (OpenEXR through a temp file, PNG at
 # zlib level 3): the in-memory codec must give the same files, or every dataset's checksums move.
+# Since issue 12 the default PNG level is 1 (other bytes, the same pixels); level 3 still gives
+# the old files.
 GOLDEN = {
     "exr_y": "d10a4acf65434410a7a1e6ac4dbec3ee595b335a290369fdae6485eb0bd1649f",
     "exr_rgb": "42397112ee9c70b01aaba993ac0ff3dd6bdfb830ebe5ca023eb96c5bd779e4e3",
-    "png_grey": "fe132f8c43b3f538da4098b9ccb69c74abf6262c959ef7a31540419f9245b065",
+    "png_grey_level3": "fe132f8c43b3f538da4098b9ccb69c74abf6262c959ef7a31540419f9245b065",
+    "png_grey": "5beea99ed0dc330ee419772a994043acf166926c390d2bd0efdd5493d9bddce7",
 }
 
 
 def test_bytes_equal_the_generators_before_unification():
     a = np.linspace(0, 3, 24 * 32, dtype=np.float32).reshape(24, 32)
+    grey = (a * 80).astype(np.uint8)
     got = {"exr_y": encode_exr(a), "exr_rgb": encode_exr(np.stack([a, a * 2, a * 3], -1)),
-           "png_grey": encode_png((a * 80).astype(np.uint8))}
+           "png_grey_level3": encode_png(grey, 3), "png_grey": encode_png(grey)}
     assert {k: hashlib.sha256(v).hexdigest() for k, v in got.items()} == GOLDEN
+    np.testing.assert_array_equal(decode_png(got["png_grey"]), decode_png(got["png_grey_level3"]))
 
 
 def test_one_decoder_for_paths_and_bytes(tmp_path):
