@@ -152,7 +152,8 @@ def _cmd_info(args) -> int:
               f"depth {cam.get('min_depth')}-{cam.get('max_depth')} m")
     if info.get("renderer"):
         r = info["renderer"]
-        print(f"  renderer {r.get('name')} {r.get('version')} ({r.get('variant')}), spp rgb {r.get('spp_rgb')} ir {r.get('spp_ir')}, "
+        print(f"  renderer {r.get('name')} {r.get('version')} ({r.get('variant')}), spp rgb {r.get('spp_rgb')} ir {r.get('spp_ir')}"
+              f"{' (' + r['ir_sampler'] + ')' if r.get('ir_sampler') else ''}, "
               f"colour denoise {r.get('denoise', 'none')}")
     for name, v in info["sizes"].items():
         print(f"  {name + '/':10s} {v['files']:8d} files {_human(v['bytes']):>12s}")
