@@ -100,11 +100,17 @@ class RenderSettings(BaseModel):
     spp_ir: int = Field(16, ge=1, description="samples per pixel of each IR image (16 is enough for SGBM)")
     ir_sampler: str = Field(
         "auto", description="Mitsuba sampler of the IR pair: auto (stratified when spp_ir is a square, else "
-        "independent) | independent | stratified | multijitter | ldsampler | orthogonal"
+        "independent) | independent | stratified | multijitter | ldsampler"
+    )
+    gt_light_points: int = Field(
+        1, ge=1, description="Mitsuba (LLVM/CUDA): points per light of the ground-truth rgb's direct light. 1: "
+        "each light's centre, the same point every frame (hard shadows, no noise, one shadow ray per light); "
+        "N: a jittered grid of N points (soft shadows, with noise)"
     )
     gt_light_samples: int = Field(
-        16, ge=1, description="light samples per pixel of the ground-truth diffuse-shaded rgb "
-        "(rendered at the pixel centres with 1 camera ray, so it aligns with depth and masks)"
+        16, ge=1, description="Blender, and Mitsuba's scalar variant: light samples per pixel of the "
+        "ground-truth diffuse-shaded rgb (rendered at the pixel centres with 1 camera ray, so it aligns with "
+        "depth and masks); the LLVM/CUDA variants use gt_light_points"
     )
     bounces: int = Field(
         2, ge=1, description="colour pass: diffuse bounces that gather light (1 = direct light only, "

@@ -91,3 +91,44 @@ def test_disparity_is_fxb_over_depth(renderer, settings, rig64):
     assert np.abs(zr - z)[ok].max() < 1e-4
     zr_bad, ok_bad = right_depth_at(u + disp)
     assert np.abs(zr_bad - z)[ok_bad].mean() > 0.01
+
+
+def _gt_direct(renderer, scene, view, settings, light_samples: int, seed: int = 1) -> np.ndarray:
+    """The gt pass's direct shading (H, W, 3 linear) of the loaded gt_rgb scene, rendered by
+    ``hiss_gt_rgb`` with ``light_samples`` points per light."""
+    import drjit as dr
+    import mitsuba as mi
+
+    renderer.render(scene, view, ["gt"], settings, np.random.default_rng(0))  # loads gt_rgb for this view
+    s = renderer.loaded.scenes["gt_rgb"][0]
+    integ = mi.load_dict({"type": "hiss_gt_rgb", "light_samples": light_samples})
+    return np.array(mi.render(s, integrator=integ, spp=1, seed=dr.opaque(mi.UInt32, seed)))[..., :3]
+
+
+def test_gt_rgb_lit_by_every_light(renderer, settings, rig64):
+    # two ceiling lights of unequal power: the gt direct light of both is the sum of each one's.
+    # Light samples drawn from the pixel-centre camera sampler were all 0.5, so one light (the
+    # one the power CDF puts at 0.5) lit the whole image, scaled by 1 / its probability
+    from hiss_gen.render.testscenes import _scene, ceiling_light, pose
+
+    scene, view, _, _ = plane_scene(rig64, distance=1.2, tilt=0.0)
+    left = ceiling_light(power=100.0).model_copy(update={"pose": pose((-1.0, 0.4, 2.0))})
+    right = ceiling_light(power=300.0).model_copy(update={"pose": pose((1.0, 0.4, 2.0))})
+    fixed = settings.model_copy(update={"light_on_prob": 1.0, "light_power": (1.0, 1.0),
+                                        "light_temperature_jitter": 0.0, "light_position_jitter": 0.0})
+    a, b, both = (_gt_direct(renderer, _scene(rig64, shapes=scene.room.shell, lights=ls), view, fixed, 1)
+                  for ls in ([left], [right], [left, right]))
+    assert a.mean() > 0 and b.mean() > 0
+    np.testing.assert_allclose(both, a + b, rtol=1e-4, atol=1e-6)
+
+
+def test_gt_rgb_light_points(renderer, settings, rig64):
+    from hiss_gen.render.testscenes import glass_on_table_scene
+
+    scene, view = glass_on_table_scene(rig64)
+    one = _gt_direct(renderer, scene, view, settings, 1)
+    assert np.array_equal(one, _gt_direct(renderer, scene, view, settings, 1, seed=7))  # one fixed point per light
+    ref = _gt_direct(renderer, scene, view, settings, 256)
+    err = {n: np.sqrt(np.mean((_gt_direct(renderer, scene, view, settings, n) - ref) ** 2)) for n in (4, 64)}
+    assert err[64] < 0.5 * err[4]  # the points differ: more of them, less noise in the penumbrae
+    assert abs(_gt_direct(renderer, scene, view, settings, 64).mean() / ref.mean() - 1) < 0.02

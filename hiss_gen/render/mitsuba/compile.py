@@ -459,7 +459,7 @@ def compile_scene(scene: Scene, view: View, pass_name: str, settings, lighting: 
                                   "shade": {"type": "direct", "emitter_samples": settings.gt_light_samples,
                                             "bsdf_samples": 0}}
         else:
-            tree["integrator"] = {"type": "hiss_gt_rgb", "light_samples": settings.gt_light_samples}
+            tree["integrator"] = {"type": "hiss_gt_rgb", "light_samples": settings.gt_light_points}
         tree["ir_left"] = camera_dict(mi, rig.ir, poses["ir_left"], 1, pixel_centres=True)
     elif pass_name == "color":
         tree["integrator"] = path_integrator(mi, settings, settings.bounces)
@@ -557,7 +557,7 @@ def sensor_index(scene_obj, name: str) -> int:
 
 #: RenderSettings fields that change a compiled tree's structure (samplers, integrators); the
 #: others (seed, lighting ranges, exposure, noise) change parameters or post-processing only.
-STRUCTURE_FIELDS = ("spp_rgb", "spp_ir", "ir_sampler", "gt_light_samples", "bounces", "ir_bounces",
+STRUCTURE_FIELDS = ("spp_rgb", "spp_ir", "ir_sampler", "gt_light_samples", "gt_light_points", "bounces", "ir_bounces",
                     "max_depth", "ir_integrator", "variant")
 
 

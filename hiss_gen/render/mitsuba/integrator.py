@@ -52,6 +52,8 @@ from __future__ import annotations
 
 # Imported only by the Mitsuba backend, after the variant is set. ``mi`` is Mitsuba's alias module
 # (it resolves to the current variant); the class is built per variant by ``register``.
+import math
+
 import drjit as dr
 import mitsuba as mi
 
@@ -236,24 +238,49 @@ def _make_class():
 def _make_gt_class():
     class HissGTRGBIntegrator(mi.SamplingIntegrator):
         """Ground truth in one render (JIT variants): at the camera ray's first hit, the
-        diffuse-shaded colour (emission seen directly plus the mean of ``light_samples`` shadowed
-        next-event estimates: direct light only) and the AOVs ``a`` albedo (3), ``v`` hit flag,
-        ``p`` world position (3), ``n`` shading normal (3) and ``id`` the shape's Dr.Jit registry
-        id (exact in float32), which the backend maps to instance ids and classes.
+        diffuse-shaded colour (emission seen directly plus the shadowed direct light of every
+        room light, each emitter not at infinity; the daylight sky is left to the ambient term of
+        :func:`hiss_gen.render.post.gt_rgb`) and the AOVs ``a`` albedo (3), ``v`` hit flag, ``p``
+        world position (3), ``n`` shading normal (3) and ``id`` the shape's Dr.Jit registry id
+        (exact in float32), which the backend maps to instance ids and classes.
+
+        ``light_samples`` (int, default 1): points per light. 1: the centre of the light's sample
+        square, the same point every frame (hard shadows, no noise, one shadow ray per light);
+        N > 1: one point in each cell of a jittered grid of N cells, the jitter hashed from the
+        pixel and the sample (soft shadows, with noise; deterministic).
+
+        Why each light is sampled on its own, with its own numbers: the camera's sampler puts
+        one un-jittered sample at each pixel centre (the labels must align with depth), so every
+        later dimension it gives is the constant 0.5. Light samples drawn from it were all the
+        same: a single emitter (chosen at 0.5 by power) lit the whole image from a single point,
+        16 times over (issue 12).
 
         Written because Mitsuba's ``aov`` + ``direct`` with many emitter samples unrolls them into
         kernels that take seconds to compile, and a second render for the labels costs a scene
-        load; this one keeps the light samples in a loop."""
+        load."""
 
         def __init__(self, props):
             super().__init__(props)
-            self.light_samples = int(props.get("light_samples", 16))
+            self.light_samples = int(props.get("light_samples", 1))
+            n = self.light_samples
+            if n < 1:
+                raise ValueError(f"hiss_gt_rgb: light_samples must be >= 1, got {n}")
+            # the most square grid of n cells (8 -> 2 x 4, 16 -> 4 x 4, a prime -> 1 x n)
+            self.grid_rows = next(a for a in range(math.isqrt(n), 0, -1) if n % a == 0)
 
         def aov_names(self):
             return ["a.R", "a.G", "a.B", "v", "p.X", "p.Y", "p.Z", "n.X", "n.Y", "n.Z", "id"]
 
         def to_string(self):
             return f"HissGTRGBIntegrator[light_samples={self.light_samples}]"
+
+        def _light(self, scene, ctx, si, bsdf, emitter, u, valid):
+            """One shadowed estimate (Spectrum) of ``emitter``'s direct light from sample ``u``."""
+            ds, w = emitter.sample_direction(si, u, valid)
+            use = valid & (ds.pdf != 0)
+            lit = use & ~scene.ray_test(si.spawn_ray_to(ds.p), use)
+            f = bsdf.eval(ctx, si, si.to_local(ds.d), lit)
+            return dr.select(lit, f * w, 0.0)
 
         @dr.syntax
         def sample(self, scene, sampler, ray, medium=None, active=True):
@@ -262,21 +289,28 @@ def _make_gt_class():
             valid = mi.Bool(active) & si.is_valid()
             bsdf = si.bsdf(ray)
             L = dr.select(valid, si.emitter(scene).eval(si, valid), 0.0)
-            direct = mi.Spectrum(0.0)
-            i = mi.UInt32(0)
-            if dr.hint(len(scene.emitters()) > 0, mode="scalar"):
-                while dr.hint(i < self.light_samples, label="hiss_gt_rgb"):
-                    ds, w = scene.sample_emitter_direction(si, sampler.next_2d(valid), True, valid)
-                    use = valid & (ds.pdf != 0)
-                    f = bsdf.eval(ctx, si, si.to_local(ds.d), use)
-                    direct += dr.select(use, f * w, 0.0)
-                    i += 1
-            L += direct / self.light_samples
+            lights = [e for e in scene.emitters() if not mi.has_flag(e.flags(), mi.EmitterFlags.Infinite)]
+            n = self.light_samples
+            rows, cols = self.grid_rows, n // self.grid_rows
+            lane = dr.arange(mi.UInt32, dr.width(valid))
+            for k, emitter in enumerate(lights):  # a Python loop: each light its own traced call
+                if dr.hint(n == 1, mode="scalar"):
+                    L += self._light(scene, ctx, si, bsdf, emitter, mi.Point2f(0.5, 0.5), valid)
+                else:
+                    acc = mi.Spectrum(0.0)
+                    i = mi.UInt32(0)
+                    while dr.hint(i < n, label="hiss_gt_rgb"):
+                        key = (k * n + i) * 2
+                        jitter = mi.Point2f(mi.sample_tea_float32(lane, key), mi.sample_tea_float32(lane, key + 1))
+                        u = mi.Point2f((mi.Float(i % cols) + jitter.x) / cols, (mi.Float(i // cols) + jitter.y) / rows)
+                        acc += self._light(scene, ctx, si, bsdf, emitter, u, valid)
+                        i += 1
+                    L += acc / n
             albedo = dr.select(valid, bsdf.eval_diffuse_reflectance(si, valid), 0.0)
             p = dr.select(valid, si.p, 0.0)
-            n = dr.select(valid, si.sh_frame.n, 0.0)
+            nrm = dr.select(valid, si.sh_frame.n, 0.0)
             shape_id = dr.select(valid, mi.Float(dr.reinterpret_array(mi.UInt32, si.shape)), 0.0)
             return L, valid, [albedo.x, albedo.y, albedo.z, dr.select(valid, 1.0, 0.0),
-                              p.x, p.y, p.z, n.x, n.y, n.z, shape_id]
+                              p.x, p.y, p.z, nrm.x, nrm.y, nrm.z, shape_id]
 
     return HissGTRGBIntegrator
