@@ -16,8 +16,8 @@ key                    content
                        camera, projector
 ``poses``              :func:`poses_meta`: ``ir_left``, ``ir_right``, ``color``, ``projector``
 ``objects``            :func:`objects_meta`: instance id -> name, family, material, class
-``renderer``           name, version, variant, samples per pixel, IR sampler (``ir_sampler``,
-                       Mitsuba only), IR integrator, colour denoiser
+``renderer``           name, version, variant, samples per pixel, IR sampler (``ir_sampler``:
+                       Mitsuba's, ``cycles`` for Blender), IR integrator, colour denoiser
                        (``denoise``, and its ``denoise_quality`` when not ``none``)
 ``config_hash``        hash of every setting that changes the frame's pixels
 =====================  ======================================================================

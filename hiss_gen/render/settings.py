@@ -23,6 +23,11 @@ def _range(lo: float, hi: float | None = None):
 IR_INTEGRATORS: tuple[str, ...] = ("hiss_ir", "path", "mnee")
 #: the IR pair's Mitsuba samplers; "auto": stratified when spp_ir is a square, else independent
 IR_SAMPLERS: tuple[str, ...] = ("auto", "independent", "stratified", "multijitter", "ldsampler")
+DENOISERS: tuple[str, ...] = ("oidn", "none")
+#: OIDN filter qualities (``RenderSettings.denoise_quality``); "fast" runs a smaller network
+#: than "high" (bench/RESULTS.md, issue 12)
+DENOISE_QUALITIES: tuple[str, ...] = ("fast", "balanced", "high")
+PASSES: tuple[str, ...] = ("gt", "color", "ir")
 
 
 def check_sampler_spp(sampler: str, spp: int, spp_name: str = "spp_ir", sampler_name: str = "ir_sampler") -> None:
@@ -50,11 +55,6 @@ def sampler_spp(sampler: str, spp: int) -> int:
             n *= 4
         return n
     return spp
-DENOISERS: tuple[str, ...] = ("oidn", "none")
-#: OIDN filter qualities (``RenderSettings.denoise_quality``); "fast" runs a smaller network
-#: than "high" (bench/RESULTS.md, issue 12)
-DENOISE_QUALITIES: tuple[str, ...] = ("fast", "balanced", "high")
-PASSES: tuple[str, ...] = ("gt", "color", "ir")
 
 
 def check_passes(passes) -> list[str]:

@@ -300,7 +300,7 @@ def build_meta(scene, view, rig, job: SceneJob, cfg: RenderJobConfig, renderer, 
     renderer_meta = {
         "name": renderer.name, "version": renderer.version, "variant": renderer.variant,
         "spp_rgb": cfg.spp_rgb, "spp_ir": cfg.spp_ir,
-        **({"ir_sampler": cfg.ir_sampler} if cfg.renderer != "blender" else {}),
+        "ir_sampler": "cycles" if cfg.renderer == "blender" else cfg.ir_sampler,  # Cycles' own pattern
         "ir_integrator": renderer.ir_integrator(settings),
         "denoise": cfg.denoise,
     }

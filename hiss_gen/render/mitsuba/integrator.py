@@ -292,7 +292,7 @@ def _make_gt_class():
             lights = [e for e in scene.emitters() if not mi.has_flag(e.flags(), mi.EmitterFlags.Infinite)]
             n = self.light_samples
             rows, cols = self.grid_rows, n // self.grid_rows
-            lane = dr.arange(mi.UInt32, dr.width(valid))
+            lane = dr.arange(mi.UInt32, dr.width(valid)) if n > 1 else None  # the jitter's hash key
             for k, emitter in enumerate(lights):  # a Python loop: each light its own traced call
                 if dr.hint(n == 1, mode="scalar"):
                     L += self._light(scene, ctx, si, bsdf, emitter, mi.Point2f(0.5, 0.5), valid)
