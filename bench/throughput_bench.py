@@ -269,6 +269,8 @@ def main(argv=None) -> int:
     if a.quick:
         a.size, a.big, a.views, a.worker_scenes, a.job_scenes = "64x36", "128x72", 1, 4, 2
         a.ir_spp, a.rgb_spp, a.ref_spp = "4,8", "4,8", 16
+        print("--quick: --size 64x36 --big 128x72 --views 1 --worker-scenes 4 --job-scenes 2 --ir-spp 4,8 "
+              "--rgb-spp 4,8 --ref-spp 16 (any of these given are overridden)", file=sys.stderr)
     skip = {s for s in a.skip.split(",") if s}
     code, py = Path(a.code).resolve(), sys.executable
     common = ["--recipes", a.recipe, "--seed", str(a.seed)]

@@ -14,7 +14,11 @@ Reading order of :func:`run_dataset`:
 4. layout ``shards`` / ``both``: pack every done scene into shards (two-phase commit, from the
    folder layout or the previous shards), then drop the staged folders of layout ``shards``;
 5. write the manifest, a run log ``logs/render-*.json`` (timings, workers, RSS: everything that
-   may differ between runs stays out of the manifest), print the summary.
+   may differ between runs stays out of the manifest), print the summary. The log's ``jobs``
+   hold one entry per job: ``index``, ``ok``, ``attempts``, ``errors``, the worker's ``pid``,
+   ``seconds``, ``rss_mb`` (its resident memory after the job, after freeing the heap, MiB),
+   ``rss_peak_mb`` (its largest resident memory so far, ``ru_maxrss``, MiB) and the record's
+   ``_`` keys without the underscore (``timings``: seconds per stage; ``frames_rendered``).
 
 A job function has the contract of :func:`hiss_gen.run.synthetic_job.synthetic_scene_job`:
 ``fn(job: dict) -> scene record`` where job holds ``index``, ``seed``, ``split``, ``recipe``,
