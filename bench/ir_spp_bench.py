@@ -10,10 +10,9 @@ stratified when N is a square, else independent) or ``SAMPLER:N`` with a Mitsuba
 (``multijitter:6``, ``ldsampler:4``; ``hiss_gen.render.settings.IR_SAMPLERS``).
 
 Every view of every scene is rendered once per rung with the same render seed and the same
-sensor-noise draw (shot + read noise, as ``hiss-gen render`` applies it), plus once more at
-``--base`` spp with another render seed: the *noise floor*, how far two equally good renders
-differ. For each
-view and spp it computes
+sensor-noise draw (shot + read noise, as ``hiss-gen render`` applies it), plus once more at the
+``--base`` rung with another render seed: the *noise floor*, how far two equally good renders
+differ. For each view and rung it computes
 
 * ``epe_d``: SGBM end-point error (px) on the diffuse pixels (ground truth present, class D or
   the room), the issue's quality figure; ``epe_all``: the same on every pixel with ground truth
@@ -23,8 +22,8 @@ view and spp it computes
   top-hat noise;
 * the IR pair's render seconds (one process, ``--threads``).
 
-and prints, per spp, the mean of each figure and its *paired* difference from the base spp
-(mean over views of spp - base, with the standard error of that mean). Views differ by far more
+and prints, per rung, the mean of each figure and its *paired* difference from the base rung
+(mean over views of rung - base, with the standard error of that mean). Views differ by far more
 than the spp changes them (the EPE's spread over views is ~0.3 px), so only the paired
 difference, set against the noise floor's, says whether fewer samples are worse.
 """
