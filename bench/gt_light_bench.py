@@ -20,7 +20,6 @@ truth:
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -45,25 +44,15 @@ def main(argv=None) -> int:
     ap.add_argument("--json", default=str(ROOT / "bench" / "results" / "gt_light.json"))
     a = ap.parse_args(argv)
 
-    from hiss_gen.compose import list_recipes
-    from hiss_gen.errors import HissError
-    from hiss_gen.sensor import get_rig, parse_resolution
+    import _options
 
-    try:
-        res = parse_resolution(a.size)
-    except HissError as e:
-        ap.error(f"--size: {e}")
-    recipes = [r for r in a.recipes.split(",") if r]
-    unknown = [r for r in recipes if r not in list_recipes()]
-    if unknown or not recipes:
-        ap.error(f"--recipes {a.recipes!r}: unknown {', '.join(unknown) or '(none given)'}; "
-                 f"built-in: {', '.join(list_recipes())}")
-    parts = a.samples.split(",")
-    if not all(p.strip().isdigit() and int(p) > 0 for p in parts):
-        ap.error(f"--samples {a.samples!r}: expected comma-separated counts >= 1, e.g. 1,4,16")
-    for opt in ("scenes", "views", "threads", "ref", "repeat"):
-        if getattr(a, opt) < 1:
-            ap.error(f"--{opt} must be >= 1, got {getattr(a, opt)}")
+    from hiss_gen.sensor import get_rig
+
+    res = _options.resolution(ap, a.size)
+    recipes = _options.recipes(ap, a.recipes)
+    rungs = sorted(set(_options.counts(ap, a.samples, "--samples")))
+    out = _options.json_target(ap, a.json)
+    _options.at_least(ap, a, scenes=1, views=1, threads=1, ref=1, repeat=1, seed=0)
 
     import drjit as dr
     import mitsuba as mi
@@ -75,7 +64,6 @@ def main(argv=None) -> int:
     rig = get_rig("d415", resolution=res)
     r = get_renderer("mitsuba")
     st = RenderSettings(threads=a.threads)
-    rungs = sorted({int(n) for n in parts})
     rows = []
     for recipe in recipes:
         for si in range(a.scenes):
@@ -118,12 +106,8 @@ def main(argv=None) -> int:
     print(f"{'points per light':16s}  {'rel RMSE':>9s}  {'mean ratio':>10s}  {'render s':>9s}")
     for label, v in summary.items():
         print(f"{label:16s}  {v['rel_rmse']:9.4f}  {v['mean_ratio']:10.4f}  {v['gt_s']:9.3f}")
-    out = Path(a.json)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(".tmp")
-    tmp.write_text(json.dumps({"args": {k: v for k, v in vars(a).items() if k != "json"}, "views": n_views,
-                               "summary": summary, "rows": rows}, indent=1))
-    tmp.replace(out)
+    _options.write_json(out, {"args": {k: v for k, v in vars(a).items() if k != "json"}, "views": n_views,
+                              "summary": summary, "rows": rows})
     print(f"\nwrote {a.json}")
     return 0
 

@@ -31,7 +31,6 @@ difference, set against the noise floor's, says whether fewer samples are worse.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -107,28 +106,20 @@ def main(argv=None) -> int:
     ap.add_argument("--json", default=str(ROOT / "bench" / "results" / "ir_spp.json"))
     a = ap.parse_args(argv)
 
-    from hiss_gen.compose import list_recipes
-    from hiss_gen.errors import HissError
-    from hiss_gen.sensor import get_rig, parse_resolution
+    import _options
 
-    try:
-        res = parse_resolution(a.size)
-    except HissError as e:
-        ap.error(f"--size: {e}")
-    recipes = [r for r in a.recipes.split(",") if r]
-    unknown = [r for r in recipes if r not in list_recipes()]
-    if unknown or not recipes:
-        ap.error(f"--recipes {a.recipes!r}: unknown {', '.join(unknown) or '(none given)'}; "
-                 f"built-in: {', '.join(list_recipes())}")
+    from hiss_gen.sensor import get_rig
+
+    res = _options.resolution(ap, a.size)
+    recipes = _options.recipes(ap, a.recipes)
+    out = _options.json_target(ap, a.json)
+    _options.at_least(ap, a, scenes=1, views=1, threads=1, seed=0)
     try:
         base = parse_rung(a.base)
         rungs = sorted({parse_rung(p) for p in a.spp.split(",")} | {base}, key=lambda r: (r[0] != "auto", r[0], r[1]))
     except ValueError as e:
         ap.error(f"--spp {a.spp!r} / --base {a.base!r}: {e}")
     base_label = rung_label(*base)
-    for opt in ("scenes", "views", "threads"):
-        if getattr(a, opt) < 1:
-            ap.error(f"--{opt} must be >= 1, got {getattr(a, opt)}")
 
     from hiss_gen.render import RenderSettings, get_renderer
     from hiss_gen.render.lighting import frame_lighting
@@ -193,13 +184,8 @@ def main(argv=None) -> int:
         print("  ".join(c.ljust(w[j]) for j, c in enumerate(l)))
         if i == 0:
             print("  ".join("-" * x for x in w))
-    out = Path(a.json)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    doc = {"args": {k: v for k, v in vars(a).items() if k != "json"}, "views": n_views,
-           "summary": summary, "rows": rows}
-    tmp = out.with_suffix(".tmp")
-    tmp.write_text(json.dumps(doc, indent=1))
-    tmp.replace(out)
+    _options.write_json(out, {"args": {k: v for k, v in vars(a).items() if k != "json"}, "views": n_views,
+                              "summary": summary, "rows": rows})
     print(f"\nwrote {a.json}")
     return 0
 

@@ -18,7 +18,6 @@ Rows (each the median of ``--repeat`` passes over the meshes of the scenes of ``
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -49,6 +48,9 @@ def main(argv=None) -> int:
         ap.error(f"--seeds {a.seeds!r}: expected comma-separated integers >= 0, e.g. 5,6,7")
     if a.repeat < 1:
         ap.error(f"--repeat must be >= 1, got {a.repeat}")
+    import _options
+
+    out = _options.json_target(ap, a.json)
 
     import trimesh
 
@@ -129,11 +131,7 @@ def main(argv=None) -> int:
     print(f"view ray cast: {v['ms_per_call']} ms per candidate view ({v['calls']} calls)")
     print(f"physics bodies, {b['objects']} objects: {b['with_caches_mib']} MiB with trimesh's caches, "
           f"{b['bare_mib']} MiB bare")
-    out = Path(a.json)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(".tmp")
-    tmp.write_text(json.dumps(res, indent=1) + "\n")
-    tmp.replace(out)
+    _options.write_json(out, res)
     print(f"wrote {out}")
     return 0
 

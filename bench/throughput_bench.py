@@ -241,6 +241,9 @@ def _check_args(ap: argparse.ArgumentParser, a) -> None:
         ap.error(f"--code {a.code}: not a checkout (no hiss_gen/ in it)")
     if a.blender_python and not Path(a.blender_python).is_file():
         ap.error(f"--blender-python {a.blender_python}: no such file")
+    import _options
+
+    _options.json_target(ap, a.json)
 
 
 def main(argv=None) -> int:

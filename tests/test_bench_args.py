@@ -28,6 +28,16 @@ ROOT = Path(__file__).resolve().parents[1]
     ("gt_light_bench.py", ["--samples", "0,4"], "--samples '0,4'"),
     ("gt_light_bench.py", ["--ref", "0"], "--ref must be >= 1, got 0"),
     ("gt_light_bench.py", ["--size", "abc"], "--size:"),
+    ("gt_light_bench.py", ["--recipes", "garage"], "--recipes 'garage': unknown garage"),
+    ("gt_light_bench.py", ["--repeat", "0"], "--repeat must be >= 1, got 0"),
+    ("gt_light_bench.py", ["--seed", "-1"], "--seed must be >= 0, got -1"),
+    ("gt_light_bench.py", ["--scenes", "0"], "--scenes must be >= 1, got 0"),
+    ("gt_light_bench.py", ["--threads", "0"], "--threads must be >= 1, got 0"),
+    ("ir_spp_bench.py", ["--base", "ldsampler:2"], "would render 4"),
+    ("ir_spp_bench.py", ["--seed", "-3"], "--seed must be >= 0, got -3"),
+    ("ir_spp_bench.py", ["--scenes", "0"], "--scenes must be >= 1, got 0"),
+    ("ir_spp_bench.py", ["--size", "12"], "--size:"),
+    ("ir_spp_bench.py", ["--threads", "two"], "--threads: invalid int value"),
     ("families_sheet.py", ["--tile", "0"], "--tile: resolution '0'"),
     ("families_sheet.py", ["--spp", "0"], "--spp must be >= 1"),
     ("guidance_bench.py", ["--ckpt", "{tmp}/none", "--data", "{tmp}", "--alphas", "abc"], "--alphas"),
@@ -42,3 +52,20 @@ def test_bad_bench_option_exits_2_and_writes_nothing(tmp_path, script, argv, nee
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and needle in r.stderr, r.stderr
     assert not out.exists()
+
+
+@pytest.mark.parametrize("script", ["ir_spp_bench.py", "gt_light_bench.py", "scene_setup_bench.py",
+                                    "throughput_bench.py"])
+@pytest.mark.parametrize("where", ["folder", "under_a_file"])
+def test_bad_json_target_exits_2_before_running(tmp_path, script, where):
+    # a results path that cannot be written is refused up front, not after minutes of work
+    if where == "folder":
+        target, needle = tmp_path, "is a folder"
+    else:
+        (tmp_path / "f").write_text("x")
+        target, needle = tmp_path / "f" / "r.json", "is not a writable folder"
+    before = sorted(tmp_path.rglob("*"))
+    r = subprocess.run([sys.executable, str(ROOT / "bench" / script), "--json", str(target)], cwd=ROOT,
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and f"--json {target}: " in r.stderr and needle in r.stderr, r.stderr
+    assert sorted(tmp_path.rglob("*")) == before
