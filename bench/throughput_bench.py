@@ -51,6 +51,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))  # _options, also when loaded as a module
 
 STAGES = ("pass_one", "color", "ir_pair", "sgbm", "writing")
 
