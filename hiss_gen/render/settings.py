@@ -30,6 +30,13 @@ DENOISE_QUALITIES: tuple[str, ...] = ("fast", "balanced", "high")
 PASSES: tuple[str, ...] = ("gt", "color", "ir")
 
 
+def check_ir_sampler(v: str, name: str = "ir_sampler") -> str:
+    """``v`` if it is one of :data:`IR_SAMPLERS`, else ValueError naming ``name`` and the allowed values."""
+    if v not in IR_SAMPLERS:
+        raise ValueError(f"unknown {name} {v!r}{closest(v, IR_SAMPLERS)}; allowed: {', '.join(IR_SAMPLERS)}")
+    return v
+
+
 def check_sampler_spp(sampler: str, spp: int, spp_name: str = "spp_ir", sampler_name: str = "ir_sampler") -> None:
     """ValueError when ``sampler`` would silently render another count than ``spp``."""
     real = sampler_spp(sampler, spp)
@@ -206,9 +213,7 @@ class RenderSettings(BaseModel):
     @field_validator("ir_sampler")
     @classmethod
     def _check_sampler(cls, v: str) -> str:
-        if v not in IR_SAMPLERS:
-            raise ValueError(f"unknown ir_sampler {v!r}{closest(v, IR_SAMPLERS)}; allowed: {', '.join(IR_SAMPLERS)}")
-        return v
+        return check_ir_sampler(v)
 
     @model_validator(mode="after")
     def _check_sampler_spp(self):

@@ -27,7 +27,8 @@ from hiss_gen.spec.views import (VIEW_PROFILES, DistanceRange, ElevationRange, V
 from hiss_gen.assets.library import library_digest
 from hiss_gen.compose import list_recipes, load_recipe
 from hiss_gen.format.meta import frame_meta, objects_meta
-from hiss_gen.render.settings import DENOISE_QUALITIES, DENOISERS, IR_INTEGRATORS, IR_SAMPLERS, check_sampler_spp
+from hiss_gen.render.settings import (DENOISE_QUALITIES, DENOISERS, IR_INTEGRATORS, IR_SAMPLERS, check_ir_sampler,
+                                     check_sampler_spp)
 from hiss_gen.run.seeds import assign_split, frame_seed, scene_seed
 from hiss_gen.sensor import (depth_to_disparity, get_rig, parse_resolution, raw_depth, register_rig_color,
                              rig_poses, sgbm_params)
@@ -212,9 +213,7 @@ class RenderJobConfig(BaseModel):
     @field_validator("ir_sampler")
     @classmethod
     def _ir_sampler(cls, v):
-        if v not in IR_SAMPLERS:
-            raise ValueError(f"unknown --ir-sampler {v!r}{closest(v, IR_SAMPLERS)}; allowed: {', '.join(IR_SAMPLERS)}")
-        return v
+        return check_ir_sampler(v, "--ir-sampler")
 
     @field_validator("denoise_quality")
     @classmethod
