@@ -6,7 +6,8 @@ state. OpenCV is imported lazily by the functions that need it.
 
 * ``get_rig(name_or_path, resolution=None) -> StereoRig`` presets ``d415``, ``d435``, ``hiss``
   or a rig YAML file; ``rig_poses(rig, cam_to_world)`` the (4, 4) poses of every device.
-* ``load_pattern(name) -> (H, W) float32`` projector dot patterns.
+* ``load_pattern(name) -> (H, W) float32`` projector dot patterns; ``projector_image(projector)``
+  the pattern with the projector's radial fall-off, as the renderers emit it.
 * ``raw_disparity`` / ``raw_depth`` sensor-like raw maps (OpenCV SGBM, D415-like settings);
   ``disparity_to_depth`` / ``depth_to_disparity``.
 * ``add_ir_noise`` / ``to_uint8`` IR noise and quantisation (``hiss_gen.sensor.noise``).
@@ -31,6 +32,7 @@ from hiss_gen.sensor.patterns import (  # noqa: F401
     load_pattern,
     pattern_path,
     pattern_scale,
+    projector_image,
     splat_dots,
 )
 from hiss_gen.sensor.registration import (  # noqa: F401

@@ -156,16 +156,19 @@ class IntrinsicsFile(_Strict):
 
 class ProjectorFile(_Strict):
     """Projector in a rig file: ``pattern`` (built-in name or PNG path), ``fov_deg`` horizontal
-    (default: the pattern's design FOV, 80 deg for a PNG), ``power``, ``x`` metres."""
+    (default: the pattern's design FOV, 80 deg for a PNG), ``power``, ``x`` metres, ``falloff``
+    (radial fall-off exponent n of cos(theta)^n, 0 = none)."""
 
     pattern: str = "d415"
     fov_deg: float | None = Field(default=None, gt=0, lt=180)
-    power: float = Field(default=1.0, ge=0)
-    x: float = 0.041
+    power: float = Field(default=1.0, gt=0, le=1e6)
+    x: float = Field(default=0.041, ge=-1.0, le=1.0)
+    falloff: float = Field(default=0.0, ge=0, le=12)
 
     def build(self) -> Projector:
         fov = self.fov_deg if self.fov_deg is not None else PATTERN_FOV_DEG.get(self.pattern, 80.0)
-        return Projector(pattern=self.pattern, fov=math.radians(fov), power=self.power, x=self.x)
+        return Projector(pattern=self.pattern, fov=math.radians(fov), power=self.power, x=self.x,
+                         falloff=self.falloff)
 
 
 class RigFile(_Strict):
@@ -179,7 +182,8 @@ class RigFile(_Strict):
         min_depth: 0.2
         max_depth: 5.0
         projector: {pattern: d415, fov_deg: 80, x: 0.041}
-        ir_model: {ambient: [0.3, 0.5], blur_sigma: 0.6}   # optional (IRModel fields)
+        ir_model: {ambient: [0.3, 0.5], blur_sigma: 0.6,   # optional (IRModel fields)
+                   exposure: auto, ae_setpoint: 0.28, vignetting: 4}
         matcher: {left_band: 64, uniqueness_ratio: 15}     # optional (MatcherConfig fields)
         calibration: {...}        # optional, informational: what hiss-gen calibrate measured
 
@@ -272,7 +276,8 @@ def rig_to_dict(rig: StereoRig, calibration: dict | None = None) -> dict:
     out = {
         "name": rig.name, "ir": intr(rig.ir), "baseline": rig.baseline, "color": intr(rig.color),
         "color_x": rig.color_x, "min_depth": rig.min_depth, "max_depth": rig.max_depth,
-        "projector": {"pattern": pr.pattern, "fov_deg": math.degrees(pr.fov), "power": pr.power, "x": pr.x},
+        "projector": {"pattern": pr.pattern, "fov_deg": math.degrees(pr.fov), "power": pr.power, "x": pr.x,
+                      "falloff": pr.falloff},
         "ir_model": rig.ir_model.model_dump(mode="json"),
         "matcher": rig.matcher.model_dump(mode="json", exclude_defaults=False),
     }

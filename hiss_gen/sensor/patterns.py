@@ -57,6 +57,30 @@ def load_pattern(name: str) -> np.ndarray:
     return _load(str(pattern_path(name))).copy()
 
 
+def projector_image(projector) -> np.ndarray:
+    """The irradiance image a renderer's projector emits for ``projector`` (a
+    :class:`hiss_gen.spec.Projector`): its pattern (H, W) float32 in [0, 1] times the radial
+    fall-off cos(theta)^falloff, theta the angle of each pattern pixel's ray off the projector
+    axis (the pattern spans ``fov`` horizontally, square pixels). Read-only, cached."""
+    path = str(pattern_path(projector.pattern))
+    if not projector.falloff:
+        return _load(path)
+    return _with_falloff(path, float(projector.fov), float(projector.falloff))
+
+
+@lru_cache(maxsize=8)
+def _with_falloff(path: str, fov: float, power: float) -> np.ndarray:
+    import math
+
+    img = _load(path)
+    h, w = img.shape
+    t = 2.0 * math.tan(fov / 2.0) / w  # tangent-space size of one pattern pixel
+    u, v = np.meshgrid((np.arange(w) + 0.5 - w / 2) * t, (np.arange(h) + 0.5 - h / 2) * t)
+    out = (img * (1.0 / np.sqrt(1.0 + u * u + v * v)) ** power).astype(np.float32)
+    out.setflags(write=False)
+    return out
+
+
 @lru_cache(maxsize=8)
 def _load(path: str) -> np.ndarray:
     import cv2

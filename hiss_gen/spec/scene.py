@@ -313,12 +313,15 @@ class CameraIntrinsics(_Data):
 
 class Projector(_Data):
     """The IR dot projector: ``pattern`` name in ``projector_patterns/``, horizontal ``fov``
-    radians, ``power`` (radiant scale), offset ``x`` metres along the rig's +x from the left IR."""
+    radians, ``power`` (radiant scale), offset ``x`` metres along the rig's +x from the left IR,
+    ``falloff``: its radial fall-off, cos(theta)^n of the angle off its axis (0 = none; laser
+    diffraction patterns dim towards their edges)."""
 
     pattern: str = "d415"
     fov: float = math.radians(80.0)
     power: float = 1.0
     x: float = 0.041
+    falloff: float = Field(0.0, ge=0, le=12)
 
 
 class StereoRig(_Data):

@@ -22,10 +22,20 @@ class _Data(BaseModel):
 class IRModel(_Data):
     """The IR imager's appearance: exposure, ambient light, optics and noise.
 
-    Each frame's linear IR image is ``exposure * (dots + ambient)`` (the renderer's), then
-    blurred by the lens PSF, given shot and read noise, offset by the black level and quantised
-    to 8 bits (:func:`hiss_gen.render.post.ir_sensor`). ``hiss-gen calibrate`` fits these
-    against real captures."""
+    Each frame's linear IR image is ``exposure * (dots + ambient)`` (the renderer's), dimmed
+    towards the corners by the lens (``vignetting``), scaled by the exposure and gain the camera
+    chose (``exposure``: auto or manual), blurred by the lens PSF, given shot and read noise,
+    offset by the black level and quantised to 8 bits (:func:`hiss_gen.render.post.ir_sensor`).
+    ``hiss-gen calibrate`` fits these against real captures.
+
+    Exposure. ``manual``: fixed, from ``dot_level`` at the view's target distance (the old
+    model; a capture recorded with manual exposure). ``auto`` (a D4xx's default): per frame the
+    exposure and gain are chosen so that the mean of the left IR image over the central
+    ``ae_roi`` reaches ``ae_setpoint`` (both IR cameras share them), exposure first within
+    ``exposure_range``, then analog gain within ``gain_range`` (gain > 1 amplifies shot and
+    read noise, as Intel's tuning guide warns). The room light stays a ratio to the projector
+    (``ambient``), so a rig gives the same background level, dot contrast and noise in any
+    room: the camera, not the lamps, sets the brightness."""
 
     ambient: tuple[float, float] = Field(
         (0.1, 0.5), description="per-frame range of the IR ambient level: (dimmed room-light "
@@ -43,6 +53,29 @@ class IRModel(_Data):
     black_level: float = Field(
         0.0, ge=0, le=0.5, description="constant offset added after the noise (image units, "
         "1 = full scale)")
+    exposure: Literal["manual", "auto"] = Field(
+        "manual", description="'auto': exposure and gain follow the image to ae_setpoint (a D4xx's "
+        "default); 'manual': fixed, from dot_level")
+    ae_setpoint: float = Field(
+        0.28, gt=0, lt=1, description="auto exposure: the mean linear image value (1 = full scale) "
+        "over ae_roi that the camera drives the left IR image to (0.28 = 71 grey)")
+    ae_roi: tuple[float, float] = Field(
+        (0.2, 0.8), description="auto exposure: the region metered, rows and columns from lo to hi "
+        "as fractions of the image (0.2-0.8: the central 60 %)")
+    exposure_range: tuple[float, float] = Field(
+        (0.002, 1.0), description="auto exposure: exposure limits, as the image value of a "
+        "full-intensity dot of the nominal projector on an albedo-0.5 surface 1 m away")
+    gain_range: tuple[float, float] = Field(
+        (1.0, 4.0), description="auto exposure: analog gain limits (1 = the sensor's lowest); gain "
+        "is raised only when the exposure is at its upper limit")
+    ae_max_saturated: float = Field(
+        0.05, ge=0, le=1, description="auto exposure: highlight guard, the largest fraction of the "
+        "whole left image let clip at full scale (a lamp or a sunlit window in view darkens the "
+        "frame instead of burning out; 1 = no guard)")
+    vignetting: float = Field(
+        0.0, ge=0, le=12, description="lens relative illumination cos(theta)^n (theta the pixel's "
+        "angle off the optical axis): 0 = none, 4 = the natural cos^4 law (a real D415 at 640x360: "
+        "outer ring / centre 0.41)")
 
     @field_validator("ambient")
     @classmethod
@@ -50,6 +83,30 @@ class IRModel(_Data):
         a, b = float(v[0]), float(v[1])
         if not 0 <= a <= b:
             raise ValueError(f"ambient must be (lo, hi) with 0 <= lo <= hi, got {v}")
+        return a, b
+
+    @field_validator("ae_roi")
+    @classmethod
+    def _roi(cls, v: tuple[float, float]) -> tuple[float, float]:
+        a, b = float(v[0]), float(v[1])
+        if not 0 <= a < b <= 1:
+            raise ValueError(f"ae_roi must be (lo, hi) with 0 <= lo < hi <= 1, got {v}")
+        return a, b
+
+    @field_validator("exposure_range")
+    @classmethod
+    def _exposure_range(cls, v: tuple[float, float]) -> tuple[float, float]:
+        a, b = float(v[0]), float(v[1])
+        if not 0 < a <= b <= 1e6:
+            raise ValueError(f"exposure_range must be (lo, hi) with 0 < lo <= hi <= 1e6, got {v}")
+        return a, b
+
+    @field_validator("gain_range")
+    @classmethod
+    def _gain_range(cls, v: tuple[float, float]) -> tuple[float, float]:
+        a, b = float(v[0]), float(v[1])
+        if not 1 <= a <= b <= 64:
+            raise ValueError(f"gain_range must be (lo, hi) with 1 <= lo <= hi <= 64, got {v}")
         return a, b
 
 

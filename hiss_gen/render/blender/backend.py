@@ -21,9 +21,9 @@ import numpy as np
 
 from hiss_gen.errors import HissError, unknown_name
 from hiss_gen.render.lighting import FrameLighting, frame_lighting
-from hiss_gen.render.post import (auto_exposure, camera_normals, gt_rgb, ir_sensor, pixel_rays,
+from hiss_gen.render.post import (auto_exposure, camera_normals, gt_rgb, ir_sensor, nominal_exposure, pixel_rays,
                                    render_seed, to_srgb8)
-from hiss_gen.render.settings import PASSES, RenderSettings, check_passes
+from hiss_gen.render.settings import PASSES, RenderSettings, check_passes, ir_model_for
 from hiss_gen.spec import Scene, View
 from hiss_gen.render.blender.build import build_scene
 from hiss_gen.render.blender.materials import AOV_CLASS, AOV_INSTANCE
@@ -268,7 +268,8 @@ class BlenderRenderer:
 
     def _render_ir(self, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
         return ir_sensor(self._ir_linear(scene, view, settings, rng, lighting), settings, rng,
-                         scene.rig.ir_model)
+                         ir_model_for(settings, scene.rig), scene.rig.ir,
+                         nominal_exposure(lighting.ir_exposure, scene.rig.projector.power))
 
     # -- inspection ------------------------------------------------------------------------------
     def save_blend(self, scene: Scene, view: View, settings: RenderSettings, lighting: FrameLighting,

@@ -50,7 +50,7 @@ from hiss_gen.render.lighting import SPOT_BEAM_DEG, SPOT_CUTOFF_DEG, FrameLighti
 from hiss_gen.render.meshes import MeshCache, place, planar_uv
 from hiss_gen.render.shading import analytic_sphere, safe_name, scene_shapes
 from hiss_gen.spec import CameraIntrinsics, Scene, View
-from hiss_gen.sensor import load_pattern, rig_poses
+from hiss_gen.sensor import projector_image, rig_poses
 
 PASS_NAMES: tuple[str, ...] = ("gt", "color", "ir")
 SENSOR_WIDTH_MM = 36.0
@@ -208,7 +208,7 @@ def add_projector(bpy, scene: Scene, view: View, lighting: FrameLighting, causti
     """The dot projector as a textured spot light at the rig's projector pose (see module doc)."""
 
     rig = scene.rig
-    pattern = load_pattern(rig.projector.pattern)
+    pattern = projector_image(rig.projector)
     h, w = pattern.shape[:2]
     tx = math.tan(rig.projector.fov / 2)
     ty = tx * h / w

@@ -15,9 +15,9 @@ from collections.abc import Sequence
 import numpy as np
 
 from hiss_gen.render.lighting import FrameLighting, frame_lighting
-from hiss_gen.render.post import (auto_exposure, camera_normals, gt_rgb, ir_sensor,  # noqa: F401
+from hiss_gen.render.post import (auto_exposure, camera_normals, gt_rgb, ir_sensor, mix_ir, nominal_exposure,  # noqa: F401
                                    lighting_rng, render_seed, srgb_encode, to_srgb8)
-from hiss_gen.render.settings import PASSES, RenderSettings, check_passes
+from hiss_gen.render.settings import PASSES, RenderSettings, check_passes, ir_model_for
 from hiss_gen.spec import Scene, View
 from hiss_gen.render.denoise import oidn_denoise
 from hiss_gen.render.meshes import MeshCache
@@ -326,15 +326,36 @@ class MitsubaRenderer:
         lighting = frame_lighting(scene, view, settings, rng, lighting)
         return self._ir_linear(mi, scene, view, settings, rng, lighting)
 
-    def _ir_linear(self, mi, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
-        """Both IR images in one render of the ``ir_pair`` batch sensor (one seed)."""
+    def render_ir_components(self, scene: Scene, view: View, settings: RenderSettings,
+                             rng: np.random.Generator, lighting: FrameLighting | None = None):
+        """The IR pair's two light components from one render: ``(dots, room)``, each
+        ``{"ir_l", "ir_r"}`` (H, W) float32 at the nominal exposure (1.0 = full scale), the
+        projector's light and the room's (lamps, daylight) at the lighting's analytic scale.
+        :func:`hiss_gen.render.post.mix_ir` makes the frame's image of them."""
+        mi = self._mi(settings)
+        settings = settings.model_copy(update={"variant": mi.variant()})
+        lighting = frame_lighting(scene, view, settings, rng, lighting)
+        return self._ir_components(mi, scene, view, settings, rng, lighting)
+
+    def _ir_components(self, mi, scene, view, settings, rng, lighting):
+        """Both IR images in one render of the ``ir_pair`` batch sensor (one seed), split into the
+        projector's (red) and the room's (green) channels (``compile.IR_DOTS_RGB``)."""
         s = self._load(mi, scene, view, "ir", settings, lighting)
         img = np.array(mi.render(s, sensor=sensor_index(s, "ir_pair"), spp=settings.spp_ir,
                                  seed=_opaque_seed(mi, _seed(rng))), dtype=np.float64)
-        lin = (img[..., :3].mean(axis=-1) * lighting.ir_exposure).astype(np.float32)
-        w = lin.shape[1] // 2  # the batch film: left | right
-        return {"ir_l": np.ascontiguousarray(lin[:, :w]), "ir_r": np.ascontiguousarray(lin[:, w:])}
+        w = img.shape[1] // 2  # the batch film: left | right
+        out = []
+        for ch in (0, 1):
+            lin = (img[..., ch] * lighting.ir_exposure).astype(np.float32)
+            out.append({"ir_l": np.ascontiguousarray(lin[:, :w]), "ir_r": np.ascontiguousarray(lin[:, w:])})
+        return out[0], out[1]
+
+    def _ir_linear(self, mi, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
+        """Both IR images, the room light set to the frame's ratio on the image (``mix_ir``)."""
+        dots, room = self._ir_components(mi, scene, view, settings, rng, lighting)
+        return mix_ir(dots, room, lighting.ir_ambient_ratio, ir_model_for(settings, scene.rig).ae_roi)
 
     def _render_ir(self, mi, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
         return ir_sensor(self._ir_linear(mi, scene, view, settings, rng, lighting), settings, rng,
-                         scene.rig.ir_model)
+                         ir_model_for(settings, scene.rig), scene.rig.ir,
+                         nominal_exposure(lighting.ir_exposure, scene.rig.projector.power))

@@ -22,8 +22,10 @@ on scalar ones):
 Conventions: OpenCV cameras are converted once here (:func:`cv_to_mitsuba`); Mitsuba's
 ``principal_point_offset_x/_y`` are fractions of the film width/height with the sign measured in
 the tests (cx = W/2 - 0.5 - offset_x * W). Meshes (and area-light panels) are in-memory
-``mi.Mesh`` objects in world space, bitmaps are ``mi.Bitmap`` copies; everything else is plain
-dicts, so a tree can be inspected, and loaded more than once.
+``mi.Mesh`` objects in world space, bitmaps are ``mi.Bitmap`` copies, the room lights' point and
+spot emitters and the daylight are instantiated one by one (:func:`own_emitter`: else Mitsuba's
+loader merges equal spectra of different lights, see there); everything else is plain dicts, so a
+tree can be inspected, and loaded more than once.
 
 A loaded tree serves every view of its scene: :func:`view_params` gives the parameters that
 change from view to view (cameras, projector, light powers, colours and placement) and
@@ -45,9 +47,15 @@ from hiss_gen.spec import CameraIntrinsics, Material, Scene, View
 from hiss_gen.render.meshes import MeshCache
 from hiss_gen.render.mitsuba.meshes import build_mi_mesh, place, planar_uv
 from hiss_gen.render.mitsuba.variant import ensure_variant, warn_once
-from hiss_gen.sensor import load_pattern, rig_poses
+from hiss_gen.sensor import projector_image, rig_poses
 
 PASS_NAMES: tuple[str, ...] = ("gt", "gt_rgb", "color", "ir")
+#: The IR pass's light in the film's channels: the projector in red, room light and daylight in
+#: green (every IR material is grey, so the channels never mix). The backend splits the film into
+#: the two components (:func:`hiss_gen.render.post.mix_ir`), so the room-light-to-projector ratio
+#: is set on the image itself, not from an estimate at one point.
+IR_DOTS_RGB: tuple[float, float, float] = (1.0, 0.0, 0.0)
+IR_ROOM_RGB: tuple[float, float, float] = (0.0, 1.0, 0.0)
 ID_SCALE = 65536.0
 CLS_SCALE = 4.0
 NEAR_CLIP = 0.01
@@ -335,12 +343,6 @@ def light_panel(mi, key: str, pose: np.ndarray, sx: float, sy: float, bsdf: dict
                          emitter=None if emitter is None else mi.load_dict(emitter))
 
 
-def _emitted(values, grey: bool) -> dict:
-    """An emitter spectrum: ``uniform`` when grey (IR), else ``rgb``. One type per pass, whatever
-    the values, so that the compiled kernel does not change with the lighting."""
-    return {"type": "uniform", "value": float(values[0])} if grey else _rgb(values)
-
-
 def _light_values(lighting: FrameLighting, pass_name: str, ir_scale: float):
     """Per room light of this frame: (key, light, gain (W), linear colour, sampling weight).
 
@@ -353,7 +355,7 @@ def _light_values(lighting: FrameLighting, pass_name: str, ir_scale: float):
     for i, st in enumerate(lighting.lights):
         light = st.light
         if ir:
-            gain, colour = light.power * light.ir_fraction * ir_scale, (1.0, 1.0, 1.0)
+            gain, colour = light.power * light.ir_fraction * ir_scale, IR_ROOM_RGB
         else:
             gain, colour = light.power, st.rgb
         yield (f"light_{i:02d}_{safe_name(light.name)}", light, gain if st.on else 0.0, colour,
@@ -366,7 +368,7 @@ def _sky_values(lighting: FrameLighting, pass_name: str, ir_scale: float):
         return None
     ir = pass_name == "ir"
     gain = lighting.sky_radiance * (ir_scale if ir else 1.0)
-    colour = (1.0, 1.0, 1.0) if ir else lighting.sky_rgb
+    colour = IR_ROOM_RGB if ir else lighting.sky_rgb
     on_power = [s.light.power for s in lighting.lights if s.on] or [1.0]
     # daylight mostly arrives through windows: few light samples go to it
     return [gain * c for c in colour], 0.1 * float(np.mean(on_power))
@@ -376,10 +378,26 @@ def _spot_matrix(m: np.ndarray) -> np.ndarray:
     return m @ np.diag([1.0, -1.0, -1.0, 1.0])
 
 
+def own_emitter(mi, d: dict):
+    """The emitter dict ``d`` instantiated on its own, for the tree: ``load_dict`` takes an object
+    as it is, so the light keeps its own spectrum whatever the other lights' values.
+
+    Why: ``mi.load_dict`` merges equal nodes of a tree into one object (Mitsuba 3.7+,
+    ``optimize=True``: "merge_equivalent"; emitters are kept apart, their spectra are not). Two
+    lamps with equal intensities in the view a tree was loaded for (both off in the IR pass:
+    ``uniform`` 0) then shared one spectrum: ``mi.traverse`` named it after the first lamp only,
+    so the second's ``intensity.value`` from :func:`view_params` was missing (a KeyError on every
+    attempt of the scene), and setting one lamp would have set both. The area lights' emitters are
+    instantiated one by one too (:func:`light_panel`)."""
+    return mi.load_dict(d)
+
+
 def _light_entries(mi, lighting: FrameLighting, pass_name: str, ir_scale: float) -> dict:
     """Room lights: area lights as emitting one-sided panels facing -z of their pose
     (:func:`light_panel`), point and spot lights as delta emitters; the ``gt`` pass has no
-    emitters (see :func:`_light_values` for powers and sampling weights)."""
+    emitters (see :func:`_light_values` for powers and sampling weights). Every light and the
+    daylight is an object of its own (:func:`own_emitter`), so that each keeps the parameters
+    :func:`view_params` sets."""
     out = {}
     ir = pass_name == "ir"
     for key, light, gain, colour, weight in _light_values(lighting, pass_name, ir_scale):
@@ -390,30 +408,35 @@ def _light_entries(mi, lighting: FrameLighting, pass_name: str, ir_scale: float)
             emitter = None
             if pass_name != "gt":
                 radiance = gain / (math.pi * sx * sy)
-                emitter = {"type": "area", "radiance": _emitted([radiance * c for c in colour], ir),
+                emitter = {"type": "area", "radiance": _rgb([radiance * c for c in colour]),
                            "sampling_weight": weight}
             out[key] = light_panel(mi, key, m, sx, sy, bsdf, emitter)
         elif pass_name != "gt":
-            intensity = _emitted([gain / (4 * math.pi) * c for c in colour], ir)
+            intensity = _rgb([gain / (4 * math.pi) * c for c in colour])
             if light.kind == "point":
-                out[key] = {"type": "point", "position": [float(c) for c in light.pose.position],
-                            "intensity": intensity, "sampling_weight": weight}
+                d = {"type": "point", "position": [float(c) for c in light.pose.position],
+                     "intensity": intensity, "sampling_weight": weight}
             else:
-                out[key] = {"type": "spot", "cutoff_angle": SPOT_CUTOFF_DEG, "beam_width": SPOT_BEAM_DEG,
-                            "to_world": mi.ScalarTransform4f(_spot_matrix(m).tolist()),
-                            "intensity": intensity, "sampling_weight": weight}
+                d = {"type": "spot", "cutoff_angle": SPOT_CUTOFF_DEG, "beam_width": SPOT_BEAM_DEG,
+                     "to_world": mi.ScalarTransform4f(_spot_matrix(m).tolist()),
+                     "intensity": intensity, "sampling_weight": weight}
+            out[key] = own_emitter(mi, d)
     sky = _sky_values(lighting, pass_name, ir_scale)
     if sky is not None:
-        out["sky"] = {"type": "constant", "radiance": _emitted(sky[0], ir), "sampling_weight": sky[1]}
+        out["sky"] = own_emitter(mi, {"type": "constant", "radiance": _rgb(sky[0]), "sampling_weight": sky[1]})
     return out
 
 
 def projector_dict(mi, scene: Scene, view: View, lighting: FrameLighting) -> dict:
-    """The dot projector: ``projector`` emitter at the rig's projector pose, the pattern as a raw
-    (linear) nearest-filtered bitmap spread over ``rig.projector.fov`` horizontally."""
+    """The dot projector: ``projector`` emitter at the rig's projector pose, the pattern (with
+    the projector's fall-off) as a raw (linear) nearest-filtered bitmap spread over
+    ``rig.projector.fov`` horizontally, in the red channel only (:data:`IR_DOTS_RGB`), so that
+    the IR film keeps the projector's light apart from the room's."""
 
     rig = scene.rig
-    pattern = load_pattern(rig.projector.pattern)
+    p = projector_image(rig.projector)
+    pattern = np.zeros(p.shape + (3,), np.float32)
+    pattern[..., 0] = p
     pose = rig_poses(rig, view.cam_to_world)["projector"]
     return {
         "type": "projector",
@@ -604,7 +627,7 @@ def view_params(scene: Scene, view: View, pass_name: str, settings, lighting: Fr
     ir_scale = (lighting.ir_light_scale or 0.0) if ir else 1.0
 
     def spectrum(values):
-        return ("float", float(values[0])) if ir else ("spectrum", np.array(values, dtype=np.float64))
+        return ("spectrum", np.array(values, dtype=np.float64))
 
     for key, light, gain, colour, weight in _light_values(lighting, pass_name, ir_scale):
         m = light.pose.matrix()
