@@ -18,6 +18,13 @@ from hiss_gen.assets.textures import load_image, make_texture, srgb_to_linear
 #: Approximate normal-incidence reflectance of Mitsuba's named conductors, linear sRGB (for
 #: the diffuse ground-truth rgb) and in the near-IR around 850 nm (for the IR pass, which uses
 #: a grey mirror: named metals are nearly colourless there). Others: grey 0.7 / 0.8.
+#: The IR pass's light in the film's channels: the projector in red, room light and daylight in
+#: green (every IR material is grey, so the channels never mix). The backend splits the film into
+#: the two components (:func:`hiss_gen.render.post.mix_ir`), so the room-light-to-projector ratio
+#: is set on the image itself, not from an estimate at one point.
+IR_DOTS_RGB: tuple[float, float, float] = (1.0, 0.0, 0.0)
+IR_ROOM_RGB: tuple[float, float, float] = (0.0, 1.0, 0.0)
+
 CONDUCTOR_RGB: dict[str, tuple[float, float, float]] = {
     "Ag": (0.97, 0.96, 0.91), "Al": (0.91, 0.92, 0.92), "Au": (1.0, 0.78, 0.34),
     "Cu": (0.95, 0.64, 0.54), "Cr": (0.55, 0.56, 0.55),

@@ -21,7 +21,7 @@ import numpy as np
 
 from hiss_gen.errors import HissError, unknown_name
 from hiss_gen.render.lighting import FrameLighting, frame_lighting
-from hiss_gen.render.post import (auto_exposure, camera_normals, gt_rgb, ir_sensor, nominal_exposure, pixel_rays,
+from hiss_gen.render.post import (auto_exposure, camera_normals, gt_rgb, ir_sensor, mix_ir, nominal_exposure, pixel_rays,
                                    render_seed, to_srgb8)
 from hiss_gen.render.settings import PASSES, RenderSettings, check_passes, ir_model_for
 from hiss_gen.spec import Scene, View
@@ -258,13 +258,27 @@ class BlenderRenderer:
         """The IR glass model the IR pass runs with ``settings``."""
         return settings.ir_integrator
 
-    def _ir_linear(self, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
+    def render_ir_components(self, scene: Scene, view: View, settings: RenderSettings,
+                             rng: np.random.Generator, lighting: FrameLighting | None = None):
+        """``(dots, room)``: the projector's and the room's light of both IR images, each
+        ``{"ir_l", "ir_r"}`` (H, W) float32 at the nominal exposure (as Mitsuba's)."""
+        lighting = frame_lighting(scene, view, settings, rng, lighting)
+        return self._ir_components(scene, view, settings, rng, lighting)
+
+    def _ir_components(self, scene, view, settings, rng, lighting):
+        """Both IR cameras rendered, split into the projector's (red) and the room's (green)
+        channels (``shading.IR_DOTS_RGB``)."""
         bpy, cams = self._build(scene, view, "ir", settings, lighting)
-        out = {}
+        dots, room = {}, {}
         for key, cam in (("ir_l", "ir_left"), ("ir_r", "ir_right")):
             img = _stack(self._render_camera(bpy, cams[cam], render_seed(rng), cam), "Combined", "RGB")
-            out[key] = (img.mean(axis=-1) * lighting.ir_exposure).astype(np.float32)
-        return out
+            dots[key] = (img[..., 0] * lighting.ir_exposure).astype(np.float32)
+            room[key] = (img[..., 1] * lighting.ir_exposure).astype(np.float32)
+        return dots, room
+
+    def _ir_linear(self, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
+        dots, room = self._ir_components(scene, view, settings, rng, lighting)
+        return mix_ir(dots, room, lighting.ir_ambient_ratio, ir_model_for(settings, scene.rig).ae_roi)
 
     def _render_ir(self, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
         return ir_sensor(self._ir_linear(scene, view, settings, rng, lighting), settings, rng,

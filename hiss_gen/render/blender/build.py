@@ -48,7 +48,7 @@ from hiss_gen.render.blender.materials import (AOV_CLASS, AOV_INSTANCE, ImageCac
                                                panel_material, stop_at_diffuse_rays)
 from hiss_gen.render.lighting import SPOT_BEAM_DEG, SPOT_CUTOFF_DEG, FrameLighting, ir_calibration
 from hiss_gen.render.meshes import MeshCache, place, planar_uv
-from hiss_gen.render.shading import analytic_sphere, safe_name, scene_shapes
+from hiss_gen.render.shading import IR_DOTS_RGB, IR_ROOM_RGB, analytic_sphere, safe_name, scene_shapes
 from hiss_gen.spec import CameraIntrinsics, Scene, View
 from hiss_gen.sensor import projector_image, rig_poses
 
@@ -181,7 +181,7 @@ def add_lights(bpy, lighting: FrameLighting, pass_name: str, ir_scale: float) ->
         light = st.light
         key = f"light_{i:02d}_{safe_name(light.name)}"
         gain = light.power * light.ir_fraction * ir_scale if ir else light.power
-        colour = (1.0, 1.0, 1.0) if ir else st.rgb
+        colour = IR_ROOM_RGB if ir else st.rgb
         gain = gain if st.on else 0.0
         m = light.pose.matrix()
         if light.kind == "area":
@@ -199,7 +199,7 @@ def add_lights(bpy, lighting: FrameLighting, pass_name: str, ir_scale: float) ->
     world.use_nodes = True
     bg = world.node_tree.nodes["Background"]
     sky = lighting.sky_radiance * (ir_scale if ir else 1.0)  # gt too, as Mitsuba's gt_rgb
-    sky_rgb = (1.0, 1.0, 1.0) if ir else lighting.sky_rgb
+    sky_rgb = IR_ROOM_RGB if ir else lighting.sky_rgb
     bg.inputs["Color"].default_value = (*[float(c) for c in sky_rgb], 1.0)
     bg.inputs["Strength"].default_value = float(sky)
 
@@ -247,7 +247,11 @@ def add_projector(bpy, scene: Scene, view: View, lighting: FrameLighting, causti
     tex.interpolation = "Closest"  # crisp dots, as Mitsuba's nearest filter
     tex.extension = "CLIP"  # no light outside the pattern
     nt.links.new(uv.outputs[0], tex.inputs["Vector"])
-    nt.links.new(tex.outputs["Color"], em.inputs["Color"])
+    red = nt.nodes.new("ShaderNodeVectorMath")  # the projector's light in the red channel only
+    red.operation = "MULTIPLY"
+    red.inputs[1].default_value = IR_DOTS_RGB
+    nt.links.new(tex.outputs["Color"], red.inputs[0])
+    nt.links.new(red.outputs["Vector"], em.inputs["Color"])
     # Mitsuba's projector puts the pattern's irradiance on the plane at unit distance, i.e. its
     # intensity grows as 1 / cos^3 off-axis; a Blender spot light's is flat: scale it
     nt.links.new(op("POWER", depth, -3.0), em.inputs["Strength"])

@@ -339,7 +339,7 @@ class MitsubaRenderer:
 
     def _ir_components(self, mi, scene, view, settings, rng, lighting):
         """Both IR images in one render of the ``ir_pair`` batch sensor (one seed), split into the
-        projector's (red) and the room's (green) channels (``compile.IR_DOTS_RGB``)."""
+        projector's (red) and the room's (green) channels (``shading.IR_DOTS_RGB``)."""
         s = self._load(mi, scene, view, "ir", settings, lighting)
         img = np.array(mi.render(s, sensor=sensor_index(s, "ir_pair"), spp=settings.spp_ir,
                                  seed=_opaque_seed(mi, _seed(rng))), dtype=np.float64)

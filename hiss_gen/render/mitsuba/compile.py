@@ -40,7 +40,7 @@ import numpy as np
 
 from hiss_gen.errors import ConfigError, unknown_name
 from hiss_gen.render.lighting import SPOT_BEAM_DEG, SPOT_CUTOFF_DEG, FrameLighting, ir_calibration
-from hiss_gen.render.shading import (CLASS_CODES, CONDUCTOR_IR, CONDUCTOR_RGB, IR_BLEND_MIN,  # noqa: F401
+from hiss_gen.render.shading import (CLASS_CODES, CONDUCTOR_IR, CONDUCTOR_RGB, IR_BLEND_MIN, IR_DOTS_RGB, IR_ROOM_RGB,  # noqa: F401
                                      analytic_sphere, gt_albedo, ir_reflectance_map, ir_texture, map_image,
                                      safe_name, scene_shapes, texture_image)
 from hiss_gen.spec import CameraIntrinsics, Material, Scene, View
@@ -50,12 +50,6 @@ from hiss_gen.render.mitsuba.variant import ensure_variant, warn_once
 from hiss_gen.sensor import projector_image, rig_poses
 
 PASS_NAMES: tuple[str, ...] = ("gt", "gt_rgb", "color", "ir")
-#: The IR pass's light in the film's channels: the projector in red, room light and daylight in
-#: green (every IR material is grey, so the channels never mix). The backend splits the film into
-#: the two components (:func:`hiss_gen.render.post.mix_ir`), so the room-light-to-projector ratio
-#: is set on the image itself, not from an estimate at one point.
-IR_DOTS_RGB: tuple[float, float, float] = (1.0, 0.0, 0.0)
-IR_ROOM_RGB: tuple[float, float, float] = (0.0, 1.0, 0.0)
 ID_SCALE = 65536.0
 CLS_SCALE = 4.0
 NEAR_CLIP = 0.01
