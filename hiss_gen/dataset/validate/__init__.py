@@ -31,15 +31,20 @@ Checks per frame (problem kind in brackets):
 * metadata has the required keys [meta] and names the split it is stored in [split]
 
 Dataset-level: a scene in two splits [split_overlap], the same frame twice [duplicate], frames
-or shards on disk but not in the manifest [unlisted]; warnings (do not fail): scenes recorded
-as failed [failed_scene], leftover temp files [temp_file], a blank IR image [blank_image],
-raw-depth failure rates (hole, or depth more than 2 % off the GT, right of the matcher's left
-band) where transparent or specular do not fail clearly more often than diffuse [hole_rate].
+or shards on disk but not in the manifest [unlisted]; a broken sensor (:mod:`.sensor`), one
+error per kind naming the worst frames, the measured figure and the threshold: IR images with
+more than 5 % of their pixels at 255 [ir_saturated] or a mean below 2 grey levels [ir_black],
+raw depth a hole on more than half of the diffuse pixels right of the matcher's left band
+[raw_holes]; warnings (do not fail): scenes recorded as failed [failed_scene], leftover temp
+files [temp_file], a constant IR image neither saturated nor black [blank_image], raw-depth
+failure rates (hole, or depth more than 2 % off the GT, right of the matcher's left band) where
+transparent or specular do not fail clearly more often than diffuse, over the frames with
+working IR and only when [raw_holes] does not fire [hole_rate].
 
 Modules by concern: :mod:`.kinds` (problem kinds, :class:`Problem`, :class:`ValidationResult`),
 :mod:`.options` (:class:`ValidateOptions`), :mod:`.frame` (per-frame checks), :mod:`.photometric`,
-:mod:`.sources` (folder frames and shard samples), :mod:`.dataset` (dataset-level checks and
-:func:`validate`).
+:mod:`.sensor` (the broken-sensor checks), :mod:`.sources` (folder frames and shard samples),
+:mod:`.dataset` (dataset-level checks and :func:`validate`).
 """
 
 from hiss_gen.dataset.validate.dataset import failure_rate_problems, validate  # noqa: F401

@@ -1,6 +1,7 @@
 """Dataset-level checks and :func:`validate`: what the manifest promises (files, shards,
 checksums, completeness), the frames' tasks run in worker processes, and the checks across
-frames (a scene in two splits, a frame twice, raw-depth failure rates per class)."""
+frames (a scene in two splits, a frame twice, a broken sensor, raw-depth failure rates per
+class)."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from hiss_gen.dataset import manifest as mf
 from hiss_gen.dataset.validate.frame import DEPTH_BINS
 from hiss_gen.dataset.validate.kinds import Problem, ValidationResult
 from hiss_gen.dataset.validate.options import ValidateOptions
+from hiss_gen.dataset.validate.sensor import SensorHealth
 from hiss_gen.dataset.validate.sources import TMP_RE, check_folder_frame, check_shard, find_folder_frames
 from hiss_gen.errors import HissError
 from hiss_gen.format.schema import CLASS_CODES, OBJECT_CLASSES
@@ -49,7 +51,10 @@ def _bounded_map(pool, tasks: Iterator[tuple], limit: int) -> Iterator:
 class _Stats:
     """Streaming accumulator of the per-frame statistics."""
 
-    def __init__(self):
+    def __init__(self, opts: ValidateOptions | None = None):
+        self.sensor = SensorHealth(opts or ValidateOptions())
+        self.fail_healthy = np.zeros((4, 3), np.int64)
+        """``fail`` over the frames whose IR is neither saturated nor black ([hole_rate] judges these)"""
         self.depth_hist = np.zeros(len(DEPTH_BINS) - 1, np.int64)
         self.class_pixels = np.zeros(4, np.int64)
         self.holes = np.zeros((4, 2), np.int64)
@@ -87,8 +92,11 @@ class _Stats:
             self.class_pixels += np.asarray(s["class_pixels"], np.int64)
         if "holes" in s:
             self.holes += np.asarray(s["holes"], np.int64)
+        broken_ir = self.sensor.add(r["where"], s)
         if "fail" in s:
             self.fail += np.asarray(s["fail"], np.int64)
+            if not broken_ir:
+                self.fail_healthy += np.asarray(s["fail"], np.int64)
         if "raw" in s:
             accumulate(self.raw, s["raw"])
         if "photometric_mad" in s:
@@ -136,6 +144,7 @@ class _Stats:
                                 "min": float(np.min(self.ncc)) if self.ncc else None, "frames": len(self.ncc),
                                 "skipped": self.photo_skipped},
             "cameras": list(self.cameras.values()),
+            "sensor": self.sensor.to_json(),
         }
 
 
@@ -225,7 +234,12 @@ def _thumbnail_picks(man, folder_frames: list[str], shard_files: list[str], n: i
 
 
 def cross_frame_problems(stats: _Stats, st: dict, opts: ValidateOptions) -> list[Problem]:
-    """[split_overlap], [duplicate] and [hole_rate] over all checked frames."""
+    """[split_overlap], [duplicate], the broken-sensor errors ([ir_saturated], [ir_black],
+    [raw_holes]) and [hole_rate] over all checked frames.
+
+    [hole_rate] compares the classes over the frames with working IR only, and not at all when
+    [raw_holes] fires: with diffuse raw depth failing on most pixels no class can fail "clearly
+    more often", and its hint (views too far) would mislead."""
     problems = []
     for sid, splits in sorted(stats.scene_splits.items()):
         if len(splits) > 1:
@@ -233,7 +247,10 @@ def cross_frame_problems(stats: _Stats, st: dict, opts: ValidateOptions) -> list
     for (layout, sid, view), wheres in sorted(stats.frame_keys.items(), key=lambda kv: str(kv[0])):
         if len(wheres) > 1:
             problems.append(Problem("duplicate", wheres[1], f"frame {sid}/{view} stored {len(wheres)} times: {', '.join(wheres[:3])}"))
-    return problems + failure_rate_problems(st["raw_failure_rate"], stats.fail[:, 0], opts)
+    problems += stats.sensor.problems()
+    if stats.sensor.raw_holes_broken:
+        return problems
+    return problems + failure_rate_problems(failure_rates(stats.fail_healthy.tolist()), stats.fail_healthy[:, 0], opts)
 
 
 def _run_tasks(tasks: Iterator[tuple], n_items: int, workers: int, consume, progress: bool) -> None:
@@ -316,7 +333,7 @@ def validate(root, opts: ValidateOptions | None = None, progress: bool = False) 
             tk = shard_thumb_keys.get(rel, set())
             yield (_shard_task, str(root), rel, promised.shard_sums.get(rel), opts, tk if tk is not None else _FirstKey())
 
-    stats = _Stats()
+    stats = _Stats(opts)
     thumbs: list[tuple[str, np.ndarray]] = []
     listed_layout = man is not None and man.data.get("layout") in ("hiss", "both")
     unlisted_frames = set(folder_frames) - set(promised.frame_sums) if listed_layout else set()

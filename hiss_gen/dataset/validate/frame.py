@@ -11,6 +11,7 @@ import numpy as np
 from hiss_gen.dataset.validate.kinds import Problem
 from hiss_gen.dataset.validate.options import ValidateOptions
 from hiss_gen.dataset.validate.photometric import check_photometric
+from hiss_gen.dataset.validate.sensor import IR_KEYS, ir_figures, ir_verdict
 from hiss_gen.format.schema import CAMERA_KEYS, DTYPES, META_KEYS, OBJECT_CLASSES, class_map
 from hiss_gen.sensor_stats import failure_counts, raw_stats
 
@@ -160,9 +161,13 @@ def check_values(frame: dict, meta: dict, objects: dict, names: dict, where: str
         off = int((np.abs(ln - 1) > opts.normal_tol).sum())
         if off > 0.01 * max(1, surf.sum()):
             probs.append(Problem("normal", names["normal"], f"{off} surface pixels with |n| not 1"))
-    for k in ("ir_l", "ir_r"):
-        if k in ok and ok[k].size and int(ok[k].max()) == int(ok[k].min()):
-            probs.append(Problem("blank_image", names[k], f"{k} is constant ({int(ok[k].max())})"))
+    ir = {k: ir_figures(ok[k]) for k in IR_KEYS if k in ok and ok[k].size}
+    if ir:
+        stats["ir"] = ir  # [fraction at 255, mean]: [ir_saturated] / [ir_black] over the dataset
+    for k, fig in ir.items():
+        # a constant 255 or 0 image is reported (as an error) by those
+        if ir_verdict(fig, opts) is None and int(ok[k].max()) == int(ok[k].min()):
+            probs.append(Problem("blank_image", names.get(k, where), f"{k} is constant ({int(ok[k].max())})"))
     if cls is not None and depth is not None and rp is not None and "disp" in ok and "raw_disp" not in bad:
         st = raw_stats({"depth": depth, "disp": ok["disp"], "raw_disp": rp, "cls": cls}, lo, hi)
         stats["raw"] = st

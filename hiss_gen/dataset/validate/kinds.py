@@ -30,7 +30,13 @@ KINDS = {
     "manifest": "manifest.json unreadable or inconsistent",
     "failed_scene": "scene recorded as failed in the manifest (warning)",
     "temp_file": "leftover temp file of an interrupted write (warning)",
-    "blank_image": "an IR image is constant (warning)",
+    "blank_image": "an IR image is constant, neither saturated nor black (warning)",
+    "ir_saturated": "IR over-exposed: more than ir_saturated_frac (default 5%) of an image's pixels at 255 "
+                    "(exposure / ambient too bright for the setpoint / projector power)",
+    "ir_black": "IR black: an image's mean grey level below ir_black_mean (default 2) (exposure too low, "
+                "projector off)",
+    "raw_holes": "raw depth a hole on more than raw_hole_max (default 50%) of the diffuse pixels, right of the "
+                 "left band (exposure, projector power, matcher)",
     "hole_rate": "transparent/specular raw depth (hole or > 2% off) not failing clearly more often "
                  "than diffuse (warning)",
     "incomplete": "scenes of the run are not in the manifest: a killed run, not yet resumed "

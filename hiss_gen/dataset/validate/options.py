@@ -51,6 +51,23 @@ class ValidateOptions:
     """... and at least this much above it (absolute)"""
     failure_min_pixels: int = 1000
     """classes with fewer judged pixels than this over the dataset are not compared"""
+    ir_saturated_frac: float = 0.05
+    """[ir_saturated] error: an IR image with more than this fraction of its pixels at 255 is
+    over-exposed (renders of a working sensor measured 0.4 % at 64x36 and 1.3 % at 160x90 at
+    most: the cores of dots on near, bright surfaces)"""
+    ir_black_mean: float = 2.0
+    """[ir_black] error: an IR image whose mean grey level is below this is black (exposure too low
+    or projector off; an image 99 % at 0 has a mean of at most 2.55). Renders of a working sensor
+    measured a mean of 10 (a room at 64x36, 2 spp) to 36 grey levels (160x90); auto exposure aims
+    at 71"""
+    raw_hole_max: float = 0.5
+    """[raw_holes] error: the raw depth is a hole on more than this fraction of the diffuse (class
+    D) pixels of the dataset, counted where the GT depth is in the camera's range right of the
+    matcher's blank left band (``meta.sgbm.band``; renders of a working sensor measured 19-24 %)"""
+    raw_hole_min_pixels: int = 200
+    """[raw_holes] is judged only with at least this many such diffuse pixels over the dataset"""
+    list_frames: int = 5
+    """frames named in a broken-sensor message (the worst ones; the rest are counted)"""
     strict: bool = False
     """an incomplete dataset (scenes missing) or one without manifest.json (checksums not
     verified) fails instead of warning (the ``STRICT_KINDS`` problems become errors)"""
