@@ -22,9 +22,9 @@ W, H = 1600, 1000
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))  # run from a source checkout
 
-# D415-like: hexagonal cells, each with concentric rings of dots (pattern pixels).
-D415 = dict(seed=415, cell=58.0, ring_step=8.6, rings=3, dot_d=4.0, dot_d_jitter=0.5,
-            pos_jitter=0.4, angle_jitter=0.1, dropout=0.1, centre_jitter=1.5, level=(0.6, 1.0))
+# D415-like: a hexagonal lattice of ring cells (pattern pixels; see d415_dots).
+D415 = dict(seed=415, cell=55.4, lattice_deg=2.5, ring_step=12.0, rings=2, arc=8.0, dot_d=4.0,
+            dot_d_jitter=0.5, pos_jitter=0.2, angle_jitter=0.2, centre_jitter=0.3, level=(0.6, 1.0))
 # D435-like: sparser blue-noise dots (jittered hexagonal grid with dropout).
 D435 = dict(seed=435, spacing=15.0, jitter=0.28, dropout=0.2, dot_d=5.0, dot_d_jitter=0.5,
             level=(0.6, 1.0))
@@ -44,25 +44,74 @@ def hex_centres(rng, cell: float, jitter: float) -> np.ndarray:
     return pts + rng.uniform(-jitter, jitter, pts.shape)
 
 
+def lattice_centres(cell: float, angle_deg: float, margin: float) -> np.ndarray:
+    """(N, 2) x, y points of a hexagonal lattice (neighbour distance ``cell``) through the pattern
+    centre, rotated by ``angle_deg``, covering W x H plus ``margin`` on every side."""
+    a = math.radians(angle_deg)
+    e1 = cell * np.array([math.cos(a), math.sin(a)])
+    e2 = cell * np.array([math.cos(a + math.pi / 3), math.sin(a + math.pi / 3)])
+    n = int(math.hypot(W, H) / cell) + 2
+    i, j = np.meshgrid(np.arange(-n, n + 1), np.arange(-n, n + 1), indexing="ij")
+    pts = i.reshape(-1, 1) * e1 + j.reshape(-1, 1) * e2 + (W / 2, H / 2)
+    inside = ((pts[:, 0] > -margin) & (pts[:, 0] < W + margin)
+              & (pts[:, 1] > -margin) & (pts[:, 1] < H + margin))
+    return pts[inside]
+
+
 def d415_dots(p=D415) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Dot centres (N, 2), diameters (N,), levels (N,) of the D415-like pattern.
 
-    Each hexagonal cell holds a centre dot and rings k = 1..rings at radius k * ring_step with
-    6k dots each (a hexagonal-number layout, nearest spacing ~ring_step); every ring gets its
-    own random rotation, every dot an angular and radial jitter, and some dots are dropped, so no
-    two cells (and no two windows along an image row) look alike."""
+    Design: one rigid hexagonal lattice of ring cells (centre spacing ``cell`` = 55.4 px,
+    rotated by 2.5 deg, each centre jittered by +-0.3 px). Every cell holds a centre dot and
+    ``rings`` = 2 concentric circles of radius k * ``ring_step`` (12 and 24 px) with dots about
+    ``arc`` = 8 px apart along them (9 and 19 dots; 29 per cell, none dropped). Every ring of
+    every cell gets its own random rotation, every dot an angular jitter of +-20 % of its
+    spacing and a radial one of +-0.2 px, so no two cells (and no two matching windows along
+    an image row) are alike, while the ring radii and the lattice stay exact. That coherence is
+    what makes the real sensor's spectral ring: the rings put the power near 1 / ring_step and
+    the lattice concentrates it on its reciprocal-lattice points; the 12 of the shell at
+    sqrt(19) * 2 / (sqrt(3) * cell) fall at 1 / (5.6 camera px) at the d415 preset's scale, so
+    the peak is sharp and anisotropic (6 strong directions) like the real one.
+
+    Measured with hiss_gen.sensor.ir_stats (ring_spectrum, dot_stats) at the d415 preset's scale
+    (85.2 deg: 0.510 camera px per pattern px at 640x360; cells 28.3 camera px, rings 6.1 px
+    apart). Real D415: ring 0.178 cycles/px, sharpness 25 / 62, anisotropy 5.3 / 7.9 (left /
+    right); 28.9 dots per 1000 px, median dot area 3 px, median nearest-dot spacing 4.1 px.
+
+    * the PNG imaged onto a fronto-parallel plane (exact pinhole warp, blur sigma 0.69 px,
+      background 70 grey, Gaussian noise): ring 0.1775 cycles/px, sharpness 30, anisotropy 5.8
+      (over 5 pattern offsets x 4 exposure / noise / blur settings: 0.1775 every time,
+      sharpness 15-42, anisotropy 4.8-6.0); 38 dots per 1000 px, area 4 px, spacing 3.8 px;
+    * rendered (Mitsuba, d415 preset) on a fronto-parallel diffuse plane at 0.45 m: 0.1775,
+      41 / 41, 6.1 / 5.9 (left / right); 37.5 dots per 1000 px, area 4 px, spacing 3.9 px;
+    * rendered in the bundled kitchen and office (2 scenes x 2 views, seed 3): ring 0.1775
+      in 6 of the 8 IR images (0.1625 and 0.1225 in two left images whose textured, slanted
+      surfaces dominate the spectrum), pooled 27.1 dots per 1000 px, area 3 px, spacing 3.9 px;
+      with the auto-exposed IR model: 0.1775 in all 8, sharpness 6-34, anisotropy 3.8-5.8,
+      pooled 30.5 dots per 1000 px, area 4 px, spacing 3.9 px (the previous pattern: 35.1).
+
+    The previous design (every ring randomly rotated on a 1.5 px-jittered 58 px lattice, rings
+    8.6 px apart, 10 % of the dots dropped) imaged as a uniform scatter: ring 0.233-0.238,
+    sharpness 10.5-11.5, anisotropy 2.0-2.8. Row-wise self-similarity (best ZNCC of a 7 x 7
+    window against the same row shifted 3..128 px, median over the image) is lower than the
+    previous pattern's (0.68 against 0.73), and SGBM's raw depth on diffuse planes is as valid
+    and as accurate."""
     rng = np.random.default_rng(p["seed"])
-    xy = []
-    for c in hex_centres(rng, p["cell"], p["centre_jitter"]):
-        xy.append(c)
-        for k in range(1, p["rings"] + 1):
-            n = 6 * k
-            a = rng.uniform(0, 2 * math.pi) + (np.arange(n) + rng.uniform(-p["angle_jitter"], p["angle_jitter"], n)) * (2 * math.pi / n)
-            r = k * p["ring_step"] + rng.uniform(-p["pos_jitter"], p["pos_jitter"], n)
-            xy.extend(np.stack([c[0] + r * np.cos(a), c[1] + r * np.sin(a)], 1))
-    xy = np.asarray(xy)
-    keep = rng.random(len(xy)) >= p["dropout"]
-    xy = xy[keep]
+    centres = lattice_centres(p["cell"], p["lattice_deg"], p["cell"])
+    centres = centres + rng.uniform(-p["centre_jitter"], p["centre_jitter"], centres.shape)
+    aj, pj = p["angle_jitter"], p["pos_jitter"]
+    xy = [centres]
+    for k in range(1, p["rings"] + 1):
+        r0 = k * p["ring_step"]
+        n = int(round(2 * math.pi * r0 / p["arc"]))
+        m = len(centres)
+        a = (rng.uniform(0, 2 * math.pi, (m, 1))
+             + (np.arange(n) + rng.uniform(-aj, aj, (m, n))) * (2 * math.pi / n))
+        r = r0 + rng.uniform(-pj, pj, (m, n))
+        xy.append((centres[:, None, :] + np.stack([r * np.cos(a), r * np.sin(a)], -1)).reshape(-1, 2))
+    xy = np.concatenate(xy)
+    pad = p["dot_d"]
+    xy = xy[(xy[:, 0] > -pad) & (xy[:, 0] < W + pad) & (xy[:, 1] > -pad) & (xy[:, 1] < H + pad)]
     d = p["dot_d"] + rng.uniform(-p["dot_d_jitter"], p["dot_d_jitter"], len(xy))
     lv = rng.uniform(*p["level"], len(xy))
     return xy, d, lv
