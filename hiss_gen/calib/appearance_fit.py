@@ -7,21 +7,26 @@ Calibration targets are (scene, view) pairs: for a real capture, its own geometr
 capture's camera), so that distances, slants and occlusions are the real ones; for a preset, a
 few rendered recipe views.
 
-Rendering is linear in the light: per target and projector FOV the renderer draws two linear
-left IR images once, dots only (``D``) and ambient only at ratio 1 (``A``); then a candidate
-(ambient ratio r, dot level k, blur sigma, full-scale electrons) is
-``ir = post(k / k0 * (D + r * A))`` (:func:`hiss_gen.render.post.ir_image`: blur, shot + read
-noise, 8 bits) without rendering again. The fit, iterated (``iterations`` + 1 passes):
+Rendering is linear in the light: per target and projector FOV the renderer draws the left IR
+image once, split into the projector's light (``D``) and the room's (``A``, the backend's
+``render_ir_components``); a candidate (ambient ratio r, blur sigma, full-scale electrons, and
+in manual exposure the dot level k) is then the renderer's own post path
+(:func:`simulate`: ``D + s(r) A`` as :func:`hiss_gen.render.post.mix_ir` mixes them, the lens
+vignetting, the exposure, blur, shot + read noise, 8 bits) without rendering again. With auto
+exposure (the default of ``hiss-gen calibrate``) the setpoint is the real images' metered mean:
+the camera's AE reached it, so it is measured, not fitted. The fit:
 
-1. post parameters at the current FOV: a grid over (lens blur, ambient ratio) with the dot level
-   solved from the background level at each point (first pass only), refined by Nelder-Mead
-   (scipy), then the full-scale electrons from the background noise; the objective is the
-   weighted sum of squared log ratios sim / real of density, mean dot area (or the grouped
-   median when only the median is known), contrast, background and noise, with a fixed noise
-   seed per evaluation (common random numbers, so it is deterministic);
+0. lens vignetting: the cos^n exponent whose images show the real falloff
+   (:func:`fit_vignetting`);
+1. post parameters at the current FOV: a grid over (lens blur, ambient ratio) on the dot shape
+   (first pass only), the full-scale electrons from the background noise, then every figure
+   at once (density, mean dot area or the grouped median when only the median is known,
+   contrast, background, noise) by Nelder-Mead (scipy) over (ambient, blur, full scale); the
+   objective is the weighted sum of squared log ratios sim / real, with a fixed noise seed per
+   evaluation (common random numbers, so it is deterministic);
 2. pattern scale: the projector FOV is corrected so that the median nearest-dot spacing matches
-   (spacing scales with tan(fov / 2)), at most +-20 % per pass, re-rendering ``D`` and ``A``; a
-   step that moves the spacing the wrong way is undone and ends the search.
+   (spacing scales with tan(fov / 2)), at most +-20 % per pass, re-rendering; a step that moves
+   the spacing the wrong way is undone and ends the search.
 """
 
 from __future__ import annotations
@@ -38,12 +43,14 @@ from hiss_gen.assets.meshes import import_mesh_file
 from hiss_gen.render.post import ir_image
 from hiss_gen.render.settings import RenderSettings
 from hiss_gen.render.testscenes import _scene, _view, ceiling_light, diffuse, look_at_cv
-from hiss_gen.sensor.ir_stats import STAT_KEYS, DotStats, central_region, dot_stats, pool
+from hiss_gen.sensor.ir_stats import ALL_KEYS, DotStats, central_region, dot_stats, falloff, pool
 from hiss_gen.spec import IRModel, Pose, Shape, StereoRig
 from hiss_gen.render.lighting import sample_lighting
 
-#: Figures the post-parameter fit matches, with their weights in the objective.
-FIT_WEIGHTS: dict[str, float] = {"density": 1.0, "area": 1.0, "contrast": 2.0, "background": 1.0, "noise": 0.5}
+#: Figures the post-parameter fit matches, with their weights in the objective (the ring and
+#: the falloff are the pattern's and the lens's: fitted by pattern recovery and
+#: :func:`fit_vignetting`).
+FIT_WEIGHTS: dict[str, float] = {"density": 1.0, "area": 1.0, "contrast": 2.0, "background": 1.0, "noise": 1.0}
 
 
 @dataclass
@@ -169,29 +176,76 @@ def _levelled_camera(p_cam: np.ndarray, table_z: float = 0.75) -> np.ndarray:
 
 
 def render_components(renderer, scene, view, settings: RenderSettings, dot_level: float) -> tuple[np.ndarray, np.ndarray]:
-    """(D, A): (H, W) float32 linear left IR images of ``view`` (1 = full scale at ``dot_level``):
-    projector only at its nominal power, and room light only at ambient ratio 1."""
+    """(D, A): (H, W) float32 linear left IR images of ``view`` (1 = full scale at ``dot_level``)
+    from one render: the projector's light at its nominal power and the room's (every lamp on,
+    where the scene puts it), as the backend's ``render_ir_components`` splits them."""
 
     st = settings.model_copy(update={"ir_ambient": (1.0, 1.0), "projector_power": (1.0, 1.0),
                                      "ir_dot_level": dot_level, "light_on_prob": 1.0,
                                      "light_power": (1.0, 1.0), "light_position_jitter": 0.0})
     lit = sample_lighting(scene, np.random.default_rng(0), st)
-    dots = lit.model_copy(update={"ir_ambient_ratio": 0.0})
-    # the backend re-derives the room-light scale from ratio x projector power: a projector at
-    # 1e-6 of its power with a ratio of 1e6 keeps the ambient at ratio 1 and the dots at ~0
-    eps = 1e-6
-    amb = lit.model_copy(update={"ir_ambient_ratio": 1.0 / eps, "projector_power": lit.projector_power * eps})
-    d = renderer.render_ir_linear(scene, view, st, np.random.default_rng(1), lighting=dots)["ir_l"]
-    a = renderer.render_ir_linear(scene, view, st, np.random.default_rng(2), lighting=amb)["ir_l"]
-    return np.asarray(d, np.float32), np.asarray(a, np.float32)
+    dots, room = renderer.render_ir_components(scene, view, st, np.random.default_rng(1), lighting=lit)
+    return np.asarray(dots["ir_l"], np.float32), np.asarray(room["ir_l"], np.float32)
 
 
-def simulate(d: np.ndarray, a: np.ndarray, model: IRModel, dot_level0: float, ambient: float,
-             seed: int = 0) -> np.ndarray:
-    """The 8-bit IR image of components ``d``, ``a`` (rendered at ``dot_level0``) under
-    ``model`` at ambient ratio ``ambient``, noise from ``seed``."""
-    lin = (model.dot_level / dot_level0) * (d + ambient * a)
-    return ir_image(lin, model, np.random.default_rng(seed))
+@dataclass
+class Components:
+    """One calibration target's light components, cropped to the statistics' region plus a margin
+    (``d``, ``a``, and ``vig`` the lens vignetting there), with the full-image means the
+    renderer's mixing and metering use (:func:`hiss_gen.render.post.mix_ir`,
+    :func:`~hiss_gen.render.post.auto_exposure_state`): ``md``/``ma`` of D and A over the
+    metered region, ``mvd``/``mva`` the same after vignetting. ``reg``: the statistics' region in
+    the crop."""
+
+    d: np.ndarray
+    a: np.ndarray
+    vig: np.ndarray | None
+    reg: tuple[slice, slice]
+    md: float
+    ma: float
+    mvd: float
+    mva: float
+
+    def room_scale(self, ambient: float) -> float:
+        """The factor on A that puts the room light at ``ambient`` x the projector's (mix_ir)."""
+        return ambient * self.md / self.ma if self.md > 1e-12 and self.ma > 1e-12 else 1.0
+
+
+def make_components(d: np.ndarray, a: np.ndarray, intrinsics, vignetting: float, roi=(0.2, 0.8),
+                    full: bool = False) -> Components:
+    """:class:`Components` of full left images ``d``, ``a`` (H, W) under lens ``vignetting``
+    (cos^n of the camera ``intrinsics``); ``full`` keeps the whole image (no crop)."""
+    from hiss_gen.render.post import vignetting_map
+
+    h, w = d.shape
+    rs = slice(int(round(h * roi[0])), max(int(round(h * roi[1])), int(round(h * roi[0])) + 1))
+    cs = slice(int(round(w * roi[0])), max(int(round(w * roi[1])), int(round(w * roi[0])) + 1))
+    vig = vignetting_map(intrinsics, vignetting) if intrinsics is not None else None
+    vd, va = (d, a) if vig is None else (d * vig, a * vig)
+    means = [float(np.mean(x[rs, cs], dtype=np.float64)) for x in (d, a, vd, va)]
+    if full:
+        return Components(d, a, vig, central_region(d.shape), *means)
+    dc, ac, reg, sl = _crop(d, a)
+    return Components(dc, ac, None if vig is None else vig[sl], reg, *means)
+
+
+def simulate(c: Components, model: IRModel, dot_level0: float, ambient: float, seed: int = 0) -> np.ndarray:
+    """The 8-bit IR image of components ``c`` (rendered at ``dot_level0``) under ``model`` at
+    ambient ratio ``ambient``, noise from ``seed``: the renderer's own post path (mix, vignetting,
+    exposure: manual from the dot level, auto metered to the setpoint without limits, blur, noise,
+    8 bits)."""
+    from hiss_gen.render.post import ExposureState
+
+    s = c.room_scale(ambient)
+    lin = c.d + np.float32(s) * c.a
+    if c.vig is not None:
+        lin = lin * c.vig
+    if model.exposure == "auto":
+        m = c.mvd + s * c.mva
+        state = ExposureState(model.ae_setpoint / m if m > 1e-12 else 1.0, 1.0)
+    else:
+        state = ExposureState(model.dot_level / dot_level0, 1.0)
+    return ir_image(lin, model, np.random.default_rng(seed), state=state)
 
 
 #: Margin (px) kept around the central region when components are cropped: 4 x the background
@@ -200,18 +254,41 @@ _CROP_MARGIN = 16
 
 
 def _crop(d: np.ndarray, a: np.ndarray):
-    """Components cropped to the statistics' central region plus a margin, and that region's
-    slices in the crop: the fit's many evaluations only blur and noise what is measured."""
+    """Components cropped to the statistics' central region plus a margin, that region's slices
+    in the crop, and the crop's slices in the image: the fit's many evaluations only blur and
+    noise what is measured."""
     rs, cs = central_region(d.shape)
     r0, c0 = max(0, rs.start - _CROP_MARGIN), max(0, cs.start - _CROP_MARGIN)
     r1, c1 = min(d.shape[0], rs.stop + _CROP_MARGIN), min(d.shape[1], cs.stop + _CROP_MARGIN)
     reg = (slice(rs.start - r0, rs.stop - r0), slice(cs.start - c0, cs.stop - c0))
-    return d[r0:r1, c0:c1].copy(), a[r0:r1, c0:c1].copy(), reg
+    sl = (slice(r0, r1), slice(c0, c1))
+    return d[sl].copy(), a[sl].copy(), reg, sl
 
 
 def _stats_of(comps, model: IRModel, level0: float, ambient: float) -> DotStats:
-    return pool(dot_stats(simulate(d, a, model, level0, ambient, seed=i), region=reg)
-                for i, (d, a, reg) in enumerate(comps))
+    return pool(dot_stats(simulate(c, model, level0, ambient, seed=i), region=c.reg)
+                for i, c in enumerate(comps))
+
+
+def fit_vignetting(full, real_falloff: float, ambient: float, intrinsics) -> float | None:
+    """The lens vignetting exponent n (cos^n, 0..8) whose noiseless images of the full-image
+    component pairs ``full`` ((D, A) list) at ``ambient`` show ``real_falloff`` (outer ring over
+    centre, pooled as the median over images); None when the real figure is unknown."""
+    from hiss_gen.render.post import vignetting_map
+
+    if real_falloff is None or not np.isfinite(real_falloff) or real_falloff <= 0:
+        return None
+    grid = np.arange(0.0, 8.01, 0.25)
+    errs = []
+    for n in grid:
+        vig = vignetting_map(intrinsics, float(n))
+        f = []
+        for d, a in full:
+            c = make_components(d, a, None, 0.0, full=True)
+            img = d + np.float32(c.room_scale(ambient)) * a
+            f.append(falloff(img if vig is None else img * vig))
+        errs.append(abs(math.log(max(float(np.nanmedian(f)), 1e-6) / real_falloff)))
+    return float(grid[int(np.argmin(errs))])
 
 
 def grouped_median(values) -> float:
@@ -250,10 +327,12 @@ def _loss(sim: DotStats, real: dict) -> float:
     return tot
 
 
-def target_figures(stats: DotStats) -> dict:
-    """The figures a fit matches, from real statistics: :data:`STAT_KEYS` plus ``area_mean``
-    (the mean dot area: smoother to fit than the median of whole pixel counts)."""
-    return {**stats.figures(), "area_mean": float(np.mean(stats.areas)) if stats.areas else None}
+def target_figures(stats: DotStats, ae_mean: float | None = None) -> dict:
+    """The figures a fit matches, from real statistics: :data:`ALL_KEYS` plus ``area_mean``
+    (the mean dot area: smoother to fit than the median of whole pixel counts) and ``ae_mean``
+    (the real images' mean grey over the metered region: the auto-exposure setpoint they show)."""
+    return {**stats.figures(), "area_mean": float(np.mean(stats.areas)) if stats.areas else None,
+            "ae_mean": ae_mean}
 
 
 def fit_appearance(targets, real: dict, rig: StereoRig, renderer, *, settings: RenderSettings | None = None,
@@ -261,30 +340,48 @@ def fit_appearance(targets, real: dict, rig: StereoRig, renderer, *, settings: R
                    progress=None) -> AppearanceFit:
     """Fit the projector FOV and the IR model of ``rig`` so that renders of ``targets``
     ((scene, view) pairs whose scenes carry ``rig``) match ``real`` (figures of
-    :data:`hiss_gen.sensor.ir_stats.STAT_KEYS`, None = unknown; ``area_mean`` optionally the
-    real mean dot area). Returns the fitted model with an ambient range of +-``ambient_spread``
-    around the fitted ratio. ``settings``: render settings (spp, threads)."""
+    :data:`hiss_gen.sensor.ir_stats.ALL_KEYS`, None = unknown; ``area_mean`` optionally the
+    real mean dot area, ``ae_mean`` the real mean grey over the metered region). Returns the
+    fitted model with an ambient range of +-``ambient_spread`` around the fitted ratio.
+    ``settings``: render settings (spp, threads).
+
+    With ``start.exposure == "auto"`` the setpoint is the real images' metered mean
+    (``ae_mean`` / 255: the camera's AE reached it) and the dot level plays no part; with
+    ``manual`` the dot level is solved from the background level. The lens vignetting exponent
+    is fitted to the real falloff first (:func:`fit_vignetting`)."""
     settings = settings or RenderSettings(spp_ir=4)
     start = start if start is not None else rig.ir_model
+    if start.exposure == "auto" and real.get("ae_mean"):
+        start = start.model_copy(update={"ae_setpoint": float(np.clip(real["ae_mean"] / 255.0, 0.01, 0.95))})
     level0 = start.dot_level
     amb0 = float(np.mean(start.ambient))
     fov = rig.projector.fov
     n_render = 0
     trace: list[dict] = []
+    raw: dict[float, list] = {}
 
-    def components(fov_, full=False):
+    def full_components(fov_):
         nonlocal n_render
-        r = rig.model_copy(update={"projector": rig.projector.model_copy(update={"fov": fov_})})
-        out = []
-        for scene, view in targets:
-            d, a = render_components(renderer, scene.model_copy(update={"rig": r}), view, settings, level0)
-            out.append((d, a) if full else _crop(d, a))
-            n_render += 2
-        return out
+        if fov_ not in raw:
+            r = rig.model_copy(update={"projector": rig.projector.model_copy(update={"fov": fov_})})
+            raw[fov_] = [render_components(renderer, scene.model_copy(update={"rig": r}), view, settings, level0)
+                         for scene, view in targets]
+            n_render += len(targets)
+        return raw[fov_]
 
-    comps = components(fov)
-    before = _stats_of(comps, start, level0, amb0)
-    model, amb = start, amb0
+    def components(fov_, model_, full=False):
+        return [make_components(d, a, rig.ir, model_.vignetting, model_.ae_roi, full=full)
+                for d, a in full_components(fov_)]
+
+    vig = fit_vignetting(full_components(fov), real.get("falloff"), amb0, rig.ir)
+    model = start if vig is None else start.model_copy(update={"vignetting": vig})
+    if vig is not None:
+        trace.append({"step": "lens vignetting from the falloff", "vignetting": vig})
+        if progress:
+            progress(f"appearance: lens vignetting cos^{vig:g} (real falloff {real['falloff']:.3f})")
+    comps = components(fov, model)
+    before = _stats_of(components(fov, start), start, level0, amb0)
+    amb = amb0
     n_eval = 0
     for it in range(iterations + 1):
         # 1. post parameters at this FOV
@@ -292,9 +389,10 @@ def fit_appearance(targets, real: dict, rig: StereoRig, renderer, *, settings: R
         n_eval += k
         trace.append({"step": f"iteration {it + 1}: post parameters", "fov_deg": math.degrees(fov), **info})
         if progress:
-            progress(f"appearance: ambient {amb:.3f}, dot level {model.dot_level:.3f}, blur "
-                     f"{model.blur_sigma:.2f} px, full scale {model.full_scale_e:.0f} e- "
-                     f"(loss {info['loss']:.4f})")
+            level = (f"setpoint {255 * model.ae_setpoint:.1f} grey" if model.exposure == "auto"
+                     else f"dot level {model.dot_level:.3f}")
+            progress(f"appearance: ambient {amb:.3f}, {level}, blur {model.blur_sigma:.2f} px, full scale "
+                     f"{model.full_scale_e:.0f} e- (loss {info['loss']:.4f})")
         if it == iterations or not real.get("spacing"):
             break
         # 2. pattern scale from the spacing under these post parameters (spacing ~ tan(fov / 2)),
@@ -306,7 +404,7 @@ def fit_appearance(targets, real: dict, rig: StereoRig, renderer, *, settings: R
         ratio = float(np.clip(real["spacing"] / s.spacing, 0.8, 1.25))
         t = math.tan(fov / 2) * ratio
         new_fov = float(np.clip(2 * math.atan(t), math.radians(20), math.radians(150)))
-        new_comps = components(new_fov)
+        new_comps = components(new_fov, model)
         s_new = _stats_of(new_comps, model, level0, amb)
         if np.isfinite(s_new.spacing) and (s_new.spacing - s.spacing) * (ratio - 1) < 0:
             trace.append({"step": f"iteration {it + 1}: fov {math.degrees(new_fov):.2f} deg moved the "
@@ -320,9 +418,9 @@ def fit_appearance(targets, real: dict, rig: StereoRig, renderer, *, settings: R
     after = _stats_of(comps, model, level0, amb)
     lo, hi = amb * (1 - ambient_spread), amb * (1 + ambient_spread)
     model = model.model_copy(update={"ambient": (float(lo), float(hi))})
-    samples = [simulate(d, a, model, level0, amb, seed=99) for d, a in components(fov, full=True)]
+    samples = [simulate(c, model, level0, amb, seed=99) for c in components(fov, model, full=True)]
     return AppearanceFit(ir_model=model, fov=fov, before=before.figures(), after=after.figures(),
-                         real={k: real.get(k) for k in STAT_KEYS}, renders=n_render,
+                         real={k: real.get(k) for k in ALL_KEYS}, renders=n_render,
                          evaluations=n_eval, trace=trace, samples=samples)
 
 
@@ -333,23 +431,24 @@ FULL_SCALE_GRID = tuple(float(v) for v in np.geomspace(300, 40000, 12))
 
 
 def _fit_post(comps, model: IRModel, amb: float, level0: float, real: dict, grid: bool = True):
-    """Lens blur, ambient ratio, dot level and full-scale electrons for the components
-    ``comps``: a grid over (blur, ambient) with the dot level solved from the background level at
-    each point, refined by Nelder-Mead, then the full scale from the noise. Returns (model,
-    ambient, info, evaluations)."""
+    """Lens blur, ambient ratio, full-scale electrons (and in manual exposure the dot level) for
+    the components ``comps``: a grid over (blur, ambient) on the dot shape (density, area,
+    contrast), then every figure at once (those and background and noise) by Nelder-Mead over
+    (log ambient, blur, log full scale). The dot level, where it matters (manual exposure), is
+    solved from the background level at each point. Returns (model, ambient, info, evaluations)."""
     from scipy.optimize import minimize
 
     n = 0
     shape_keys = {k: real.get(k) for k in ("density", "area", "area_mean", "contrast")}
+    all_keys = {**shape_keys, "background": real.get("background"), "noise": real.get("noise")}
+    manual = model.exposure != "auto"
 
     def with_level(m: IRModel, a_: float) -> tuple[IRModel, DotStats]:
         nonlocal n
         st = _stats_of(comps, m, level0, a_)
         n += 1
         bg = real.get("background")
-        for _ in range(1):
-            if not bg or not np.isfinite(st.background) or st.background <= 0:
-                break
+        if manual and bg and np.isfinite(st.background) and st.background > 0:
             m = m.model_copy(update={"dot_level": float(np.clip(m.dot_level * bg / st.background, 1e-3, 10.0))})
             st = _stats_of(comps, m, level0, a_)
             n += 1
@@ -364,21 +463,7 @@ def _fit_post(comps, model: IRModel, amb: float, level0: float, real: dict, grid
             if loss < best[0]:
                 best = (loss, m, a_)
     _, model, amb = best
-
-    def objective(x):
-        m, st = with_level(model.model_copy(update={"blur_sigma": float(np.clip(x[1], 0.0, 10.0))}),
-                           float(np.exp(x[0])))
-        return _loss(st, shape_keys)
-
-    x0 = np.array([math.log(amb), model.blur_sigma])
-    res = minimize(objective, x0, method="Nelder-Mead",
-                   options={"maxfev": 40, "xatol": 0.01, "fatol": 1e-5,
-                            "initial_simplex": np.array([x0, x0 + [0.15, 0.0], x0 + [0.0, 0.15]])})
-    if res.fun < best[0]:
-        model, _ = with_level(model.model_copy(update={"blur_sigma": float(np.clip(res.x[1], 0.0, 10.0))}),
-                              float(np.exp(res.x[0])))
-        amb = float(np.exp(res.x[0]))
-    if real.get("noise"):
+    if real.get("noise") and grid:  # a start for the joint search: the full scale from the noise
         errs = []
         for fs in FULL_SCALE_GRID:
             st = _stats_of(comps, model.model_copy(update={"full_scale_e": fs}), level0, amb)
@@ -389,8 +474,25 @@ def _fit_post(comps, model: IRModel, amb: float, level0: float, real: dict, grid
         # relief lacks (refraction, texture), not sensor noise: keep the start value then
         if 0 < i < len(FULL_SCALE_GRID) - 1:
             model = model.model_copy(update={"full_scale_e": FULL_SCALE_GRID[i]})
+
+    def params(x) -> tuple[IRModel, float]:
+        return (model.model_copy(update={"blur_sigma": float(np.clip(x[1], 0.0, 10.0)),
+                                         "full_scale_e": float(np.clip(np.exp(x[2]), 50.0, 1e6))}),
+                float(np.exp(x[0])))
+
+    def objective(x):
+        m, a_ = params(x)
+        return _loss(with_level(m, a_)[1], all_keys)
+
+    x0 = np.array([math.log(amb), model.blur_sigma, math.log(model.full_scale_e)])
+    f0 = objective(x0)
+    res = minimize(objective, x0, method="Nelder-Mead",
+                   options={"maxfev": 60, "xatol": 0.01, "fatol": 1e-5,
+                            "initial_simplex": np.array([x0, x0 + [0.15, 0, 0], x0 + [0, 0.15, 0], x0 + [0, 0, 0.3]])})
+    if res.fun < f0:
+        model, amb = params(res.x)
     m_final, st = with_level(model, amb)
-    info = {"loss": _loss(st, {**shape_keys, "background": real.get("background"), "noise": real.get("noise")}),
-            "ambient": amb, "dot_level": m_final.dot_level, "blur_sigma": m_final.blur_sigma,
+    info = {"loss": _loss(st, all_keys), "ambient": amb, "dot_level": m_final.dot_level,
+            "ae_setpoint": m_final.ae_setpoint, "blur_sigma": m_final.blur_sigma,
             "full_scale_e": m_final.full_scale_e}
     return m_final, amb, info, n

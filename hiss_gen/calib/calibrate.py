@@ -23,7 +23,8 @@ from hiss_gen.calib.matcher_fit import MatcherFit, fit_matcher
 from hiss_gen.errors import ConfigError
 from hiss_gen.render.settings import RenderSettings
 from hiss_gen.sensor.cameras import rescale_rig
-from hiss_gen.sensor.ir_stats import DotStats, STAT_KEYS, STAT_LABELS, compare, dot_stats, pool
+from hiss_gen.sensor import raw_depth
+from hiss_gen.sensor.ir_stats import ABS_TOLERANCE, ALL_KEYS, DotStats, STAT_LABELS, compare, dot_stats, pool
 from hiss_gen.spec import CameraIntrinsics, StereoRig
 
 
@@ -41,6 +42,29 @@ class Calibration:
     verify_images: list[np.ndarray] = field(default_factory=list)
     captures: list[dict] = field(default_factory=list)
     seconds: float = 0.0
+    start_verify: dict[str, float] = field(default_factory=dict)  # the start rig's, rendered the same way
+    verify_right: list[np.ndarray] = field(default_factory=list)
+    verify_raw_depth: list[np.ndarray] = field(default_factory=list)
+    ncc: dict[str, float] = field(default_factory=dict)  # pixel agreement, left and held-out right
+
+    def worse(self, tol: float = 0.02) -> list[str]:
+        """Figures the fitted rig matches worse than the start rig (by more than ``tol`` in
+        |log(sim / real)|; saturation by more than half a percentage point)."""
+        real = self.real.figures()
+        out = []
+        for k, r in real.items():
+            a, b = self.verify.get(k), self.start_verify.get(k)
+            if r is None or a is None or b is None or not all(np.isfinite(v) for v in (r, a, b)):
+                continue
+            if k in ABS_TOLERANCE:
+                if abs(a - r) > abs(b - r) + 0.005:
+                    out.append(k)
+                continue
+            if r <= 0 or a <= 0 or b <= 0:
+                continue
+            if abs(math.log(a / r)) > abs(math.log(b / r)) + tol:
+                out.append(k)
+        return out
 
     def summary(self) -> dict:
         """The JSON/YAML record: inputs, scores before/after, figures real/before/after."""
@@ -52,9 +76,11 @@ class Calibration:
                         "plain_sgbm": self.matcher.plain_sgbm.to_dict(),
                         "before": self.matcher.before.to_dict(), "after": self.matcher.after.to_dict(),
                         "evaluations": self.matcher.evaluations, "search": self.matcher.trace},
-            "ir": {"real": real, "real_per_capture": self.real_per_capture, "before": self.appearance.before, "fit": self.appearance.after,
-                   "verify": self.verify, "within_20pct_before": _within(self.appearance.before, real),
-                   "within_20pct_after": _within(self.verify, real),
+            "ir": {"real": real, "real_per_capture": self.real_per_capture, "before": self.start_verify or self.appearance.before,
+                   "fit": self.appearance.after, "verify": self.verify,
+                   "within_20pct_before": _within(self.start_verify or self.appearance.before, real),
+                   "within_20pct_after": _within(self.verify, real), "worse_than_start": self.worse(),
+                   "ncc": self.ncc, "exposure": self.rig.ir_model.exposure,
                    "renders": self.appearance.renders, "evaluations": self.appearance.evaluations,
                    "search": self.appearance.trace},
             "seconds": round(self.seconds, 1),
@@ -101,11 +127,57 @@ def verification_settings(settings: RenderSettings, ir_model) -> RenderSettings:
                                        "ir_ambient": (amb, amb)})
 
 
+def metered_mean(ir: np.ndarray, roi: tuple[float, float]) -> float:
+    """Mean grey of an (H, W) image over the auto exposure's central ``roi`` (fractions)."""
+    h, w = ir.shape[:2]
+    return float(np.mean(ir[int(round(h * roi[0])):int(round(h * roi[1])),
+                            int(round(w * roi[0])):int(round(w * roi[1]))], dtype=np.float64))
+
+
+def highpass_ncc(a: np.ndarray, b: np.ndarray, mask: np.ndarray) -> float:
+    """NCC of two (H, W) images on ``mask`` after subtracting a sigma-4 Gaussian blur from each:
+    the dots' agreement, not the shading's (SENSORS.md: the real D415's own left image warped to
+    its right camera reaches 0.65)."""
+    import cv2
+
+    def hp(x):
+        x = np.asarray(x, np.float32)
+        return x - cv2.GaussianBlur(x, (0, 0), 4.0, borderType=cv2.BORDER_REFLECT)
+
+    m = np.asarray(mask, bool)
+    if m.sum() < 16:
+        return float("nan")
+    x, y = hp(a)[m].astype(np.float64), hp(b)[m].astype(np.float64)
+    x -= x.mean()
+    y -= y.mean()
+    den = math.sqrt(float((x * x).sum() * (y * y).sum()))
+    return float((x * y).sum() / den) if den > 0 else float("nan")
+
+
+def _agreement_mask(cap: Capture, band: int) -> np.ndarray:
+    """Pixels where a render of the capture's geometry should match the real image: the
+    sensor's valid depth right of the band, away from depth edges (2 px)."""
+    import cv2
+
+    z = np.asarray(cap.depth, np.float32)
+    valid = (z > 0) & np.isfinite(z)
+    gy, gx = np.gradient(np.where(valid, z, 0.0))
+    edge = (np.hypot(gx, gy) > 0.01) | ~valid
+    keep = ~(cv2.dilate(edge.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0)
+    keep[:, :band] = False
+    return keep
+
+
 def calibrate(captures: list[Capture], start: StereoRig, renderer, *, name: str = "my_sensor",
-              spp: int = 16, threads: int | None = None, progress=None) -> Calibration:
+              spp: int = 16, threads: int | None = None, progress=None, exposure: str = "auto") -> Calibration:
     """Fit ``start``'s sensor model to ``captures`` (see the module docstring). ``renderer``: a
     backend from :func:`hiss_gen.render.get_renderer`; ``spp``: IR samples per pixel of the
-    calibration renders (keep the dataset's, so render noise is accounted for)."""
+    calibration renders (keep the dataset's, so render noise is accounted for); ``exposure``:
+    ``auto`` (the captures were taken with the camera's auto exposure, its default: the fitted rig
+    meters every frame to the captures' setpoint), ``manual`` (a fixed exposure was recorded:
+    the dot level is fitted) or ``keep`` (the start rig's mode)."""
+    if exposure not in ("auto", "manual", "keep"):
+        raise ConfigError(f"exposure {exposure!r}: allowed auto, manual, keep")
     t0 = time.perf_counter()
     say = progress or (lambda s: None)
     sizes = {(c.ir_l.shape[1], c.ir_l.shape[0]) for c in captures}
@@ -134,24 +206,62 @@ def calibrate(captures: list[Capture], start: StereoRig, renderer, *, name: str 
     say("appearance: relief renders of the captures' geometry")
     settings = RenderSettings(spp_ir=spp, threads=threads, seed=0)
     targets = [relief_scene(c.depth, rig1) for c in captures]
-    afit = fit_appearance(targets, target_figures(real), rig1, renderer, settings=settings, progress=say)
+    start_model = rig1.ir_model if exposure == "keep" else rig1.ir_model.model_copy(update={"exposure": exposure})
+    ae_mean = float(np.mean([metered_mean(c.ir_l, start_model.ae_roi) for c in captures]))
+    afit = fit_appearance(targets, target_figures(real, ae_mean), rig1, renderer, settings=settings,
+                          start=start_model, progress=say)
     proj = rig1.projector.model_copy(update={"fov": afit.fov})
     rig2 = rig1.model_copy(update={"projector": proj, "ir_model": afit.ir_model})
 
-    say("verification renders with the fitted rig")
-    vstats, vimgs = [], []
-    vset = verification_settings(settings, afit.ir_model)
-    for i, (scene, view) in enumerate(targets):
-        out = renderer.render(scene.model_copy(update={"rig": rig2}), view, ["ir"],
-                              vset.model_copy(update={"seed": 1000 + i}), np.random.default_rng(i))
-        vstats.append(dot_stats(out["ir_l"]))
-        vimgs.append(out["ir_l"])
-    verify = pool(vstats).figures()
+    say("verification renders with the start and the fitted rig")
+    band = mfit.sensor_band
+
+    def verify_rig(rig, model):
+        vset = verification_settings(settings, model)
+        stats, left, right, raw = [], [], [], []
+        for i, (scene, view) in enumerate(targets):
+            out = renderer.render(scene.model_copy(update={"rig": rig}), view, ["ir"],
+                                  vset.model_copy(update={"seed": 1000 + i}), np.random.default_rng(i))
+            stats.append(dot_stats(out["ir_l"]))
+            left.append(out["ir_l"])
+            right.append(out["ir_r"])
+            raw.append(raw_depth(out["ir_l"], out["ir_r"], rig)[1])
+        return pool(stats).figures(), left, right, raw
+
+    start_fig, _, _, _ = verify_rig(rig1, rig1.ir_model)
+    verify, vimgs, vright, vraw = verify_rig(rig2, afit.ir_model)
+    masks = [_agreement_mask(c, band) for c in captures]
+    ncc = {"left": float(np.nanmedian([highpass_ncc(v, c.ir_l, m) for v, c, m in zip(vimgs, captures, masks)])),
+           "right_held_out": float(np.nanmedian([highpass_ncc(v, c.ir_r, m)
+                                                 for v, c, m in zip(vright, captures, masks)]))}
     caps = [{"name": c.name, "size": [c.ir_l.shape[1], c.ir_l.shape[0]], "sha256": c.sha256,
              "intrinsics": c.intr.source} for c in captures]
     return Calibration(rig=rig2, start_rig=start, real=real, real_per_capture=[p.to_dict() for p in per],
                        matcher=mfit, appearance=afit, verify=verify, verify_images=vimgs, captures=caps,
-                       seconds=time.perf_counter() - t0)
+                       seconds=time.perf_counter() - t0, start_verify=start_fig, verify_right=vright,
+                       verify_raw_depth=vraw, ncc=ncc)
+
+
+def write_verification_renders(cal: Calibration, captures: list[Capture], folder) -> list:
+    """Write, per capture, the fitted rig's simulated ``{name}_ir_l.png``, ``{name}_ir_r.png`` and
+    raw ``{name}_depth.png`` (16-bit millimetres, 0 = hole, as the sensor writes it) on the
+    capture's geometry into ``folder`` (created), so they can be set beside the real images.
+    Atomic writes; returns the paths."""
+    from pathlib import Path
+
+    from hiss_gen.format.codecs import write_png
+    from hiss_gen.format.realsense import write_depth_png
+
+    out = Path(folder)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for c, l_img, r_img, z in zip(captures, cal.verify_images, cal.verify_right, cal.verify_raw_depth):
+        for suffix, img in (("_ir_l.png", l_img), ("_ir_r.png", r_img)):
+            write_png(out / f"{c.name}{suffix}", img)
+            paths.append(out / f"{c.name}{suffix}")
+        write_depth_png(out / f"{c.name}_depth.png", z)
+        paths.append(out / f"{c.name}_depth.png")
+    return paths
 
 
 def calibration_record(cal: Calibration) -> dict:
@@ -164,8 +274,18 @@ def calibration_record(cal: Calibration) -> dict:
         "matcher": {"sensor_left_band_px": s["matcher"]["sensor_left_band_px"],
                     "before": r(s["matcher"]["before"]), "after": r(s["matcher"]["after"]),
                     "plain_sgbm": r(s["matcher"]["plain_sgbm"])},
-        "ir_stats": {"real": r(s["ir"]["real"]), "before": r(s["ir"]["before"]), "after": r(s["ir"]["verify"])},
+        "ir_stats": {"real": r(s["ir"]["real"]), "before": r(s["ir"]["before"]), "after": r(s["ir"]["verify"]),
+                     "worse_than_start": s["ir"]["worse_than_start"], "ncc": r(s["ir"]["ncc"])},
     }
+
+
+def format_figure(key: str, v: float) -> str:
+    """A figure as a report prints it (saturation in percent, the ring frequency to 3 places)."""
+    if key == "saturation":
+        return f"{100 * v:.3f}%"
+    if key == "ring_freq":
+        return f"{v:.3f}"
+    return f"{v:.2f}"
 
 
 def figures_table(rows: dict[str, dict], real_key: str = "real") -> str:
@@ -175,13 +295,14 @@ def figures_table(rows: dict[str, dict], real_key: str = "real") -> str:
     lines = [f"{'figure':<40}" + "".join(f"{n:>16}" for n in names)]
     real = rows.get(real_key, {})
 
-    for k in STAT_KEYS:
+    for k in ALL_KEYS:
         cells = []
         for n in names:
             v = rows[n].get(k)
-            txt = "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.2f}"
-            if n != real_key and real.get(k) and v is not None and math.isfinite(v):
-                txt += " ok" if abs(v / real[k] - 1) <= 0.2 else " !!"
+            txt = "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format_figure(k, v)
+            if n != real_key and real.get(k) is not None and v is not None and math.isfinite(v):
+                w = compare({k: v}, {k: real[k]})[k]["within"]
+                txt += "" if w is None else " ok" if w else " !!"
             cells.append(f"{txt:>16}")
         lines.append(f"{STAT_LABELS[k]:<40}" + "".join(cells))
     return "\n".join(lines)

@@ -4,11 +4,13 @@ captures. Every output path is checked before any work; on a user error nothing 
 from __future__ import annotations
 
 import json
+import os
 import sys
+import time
 from pathlib import Path
 
 from hiss_gen.errors import ConfigError
-from hiss_gen.calib.calibrate import calibrate, calibration_record, figures_table
+from hiss_gen.calib.calibrate import calibrate, calibration_record, figures_table, write_verification_renders
 from hiss_gen.calib.capture import load_captures
 from hiss_gen.calib.realism import realism, realism_table
 from hiss_gen.calib.report import write_report
@@ -57,6 +59,20 @@ def _positive(text: str) -> float:
     return v
 
 
+def _fraction(text: str) -> float:
+    """argparse type: a number in (0, 1)."""
+    import argparse
+    import math
+
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number between 0 and 1, got {text!r}") from None
+    if not (math.isfinite(v) and 0 < v < 1):
+        raise argparse.ArgumentTypeError(f"expected a number between 0 and 1, got {text!r}")
+    return v
+
+
 def _spp(text: str) -> int:
     import argparse
 
@@ -81,14 +97,27 @@ def cmd_calibrate(args) -> int:
     out = _check_out(args.out, "--out", (".yaml", ".yml"))
     report = _check_out(args.report, "--report", (".html", ".htm"))
     json_out = _check_out(args.json_out, "--json-out", (".json",))
+    renders = _check_out_dir(args.renders, "--renders")
     start = get_rig(args.camera)
     caps = load_captures(args.captures, intrinsics=args.intrinsics, depth_scale=args.depth_scale)
+    _check_not_inputs([p for p in (out, report, json_out) if p is not None], renders, caps)
     name = args.name or out.stem
-    say = (lambda s: print(f"[calibrate] {s}", file=sys.stderr, flush=True)) if not args.quiet else None
-    if say:
-        say(f"{len(caps)} capture(s): {', '.join(c.name for c in caps)}")
+    t0 = time.perf_counter()
+
+    def say(s):
+        if not args.quiet:
+            print(f"[calibrate {time.perf_counter() - t0:6.1f} s] {s}", file=sys.stderr, flush=True)
+
+    say(f"{len(caps)} capture(s): {', '.join(c.name for c in caps)}")
     cal = calibrate(caps, start, get_renderer("mitsuba"), name=name, spp=args.spp, threads=args.threads,
-                    progress=say)
+                    progress=say, exposure=args.exposure)
+    worse = cal.worse()
+    if worse and args.strict:
+        print(f"hiss-gen calibrate: the fitted rig matches {', '.join(worse)} worse than the start rig "
+              f"{start.name!r} (--strict): nothing written", file=sys.stderr)
+        print(figures_table({"real": cal.real.figures(), "start rig": cal.start_verify, "fitted": cal.verify}),
+              file=sys.stderr)
+        return 3
     data = _plain(rig_to_dict(cal.rig, calibration=calibration_record(cal)))
     header = (f"# Rig fitted by `hiss-gen calibrate` to {len(caps)} real capture(s) from start rig "
               f"{start.name!r}.\n# Use it wherever a camera preset is accepted: --camera {out.name}\n")
@@ -100,6 +129,8 @@ def cmd_calibrate(args) -> int:
     summary = cal.summary()
     if json_out is not None:
         atomic_write_text(json_out, json.dumps(summary, indent=1, default=float) + "\n")
+    if renders is not None:
+        write_verification_renders(cal, caps, renders)
     if args.json:
         print(json.dumps(summary, indent=1, default=float))
     else:
@@ -111,16 +142,56 @@ def cmd_calibrate(args) -> int:
               f"(plain SGBM {m['plain_sgbm']['agree_1px']:.3f} / {m['plain_sgbm']['hole_iou']:.3f})")
         print(figures_table({"real": summary["ir"]["real"], "start rig": summary["ir"]["before"],
                              "fitted": summary["ir"]["verify"]}))
+        ncc = summary["ir"]["ncc"]
+        print(f"pixel agreement (high-passed NCC on the sensor's valid depth): left {ncc['left']:.3f}, "
+              f"held-out right {ncc['right_held_out']:.3f}")
         if report is not None:
             print(f"report: {report}")
+        if renders is not None:
+            print(f"verification renders: {renders}")
+    if worse:
+        print(f"hiss-gen calibrate: warning: the fitted rig matches {', '.join(worse)} worse than the start "
+              f"rig {start.name!r} (see the table; --strict refuses such a fit)", file=sys.stderr)
     return 0
+
+
+def _check_out_dir(path: str | None, option: str) -> Path | None:
+    """An output folder: absent (created after the work) or an empty folder; its parent must
+    exist and be writable. Checked before the work starts."""
+    if path is None:
+        return None
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise ConfigError(f"{option} {p}: exists and is not a folder")
+    if p.is_dir() and any(p.iterdir()):
+        raise ConfigError(f"{option} {p}: folder is not empty (give a new or empty folder)")
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir():
+        raise ConfigError(f"{option} {p}: folder {parent} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise ConfigError(f"{option} {p}: folder {parent} is not writable")
+    return p
+
+
+def _check_not_inputs(outs: list[Path], out_dir: Path | None, captures) -> None:
+    """Refuse an output file that is one of the captures' files, or an output folder that holds
+    one of them (the verification renders carry the captures' names)."""
+    inputs = {Path(f).resolve() for c in captures for f in (getattr(c, "files", None) or {}).values()}
+    for o in outs:
+        if o.resolve() in inputs:
+            raise ConfigError(f"output {o} is one of the captures' files; give another path")
+    if out_dir is not None:
+        d = out_dir.resolve()
+        for f in inputs:
+            if d == f.parent:
+                raise ConfigError(f"--renders {out_dir}: holds the capture file {f.name}; give another folder")
 
 
 def cmd_realism(args) -> int:
 
     report = _check_out(args.report, "--report", (".html", ".htm"))
     caps = load_captures(args.real, intrinsics=args.intrinsics, depth_scale=args.depth_scale)
-    res = realism(args.dataset, caps, max_frames=args.max_frames)
+    res = realism(args.dataset, caps, max_frames=args.max_frames, tol=args.tolerance)
     for w in res["warnings"]:
         print(f"hiss-gen realism: warning: {w}", file=sys.stderr)
     if report is not None:
@@ -128,14 +199,15 @@ def cmd_realism(args) -> int:
 
         atomic_write_text(report, "<!doctype html><html><head><meta charset='utf-8'><title>hiss-gen realism"
                                   f"</title></head><body><h1>Realism: {html.escape(str(args.dataset))}</h1>"
-                                  f"<pre>{html.escape(realism_table(res))}</pre></body></html>\n")
+                                  f"<pre>{html.escape(realism_table(res, args.tolerance))}</pre></body></html>\n")
     if args.json:
         print(json.dumps(res, indent=1, default=float))
     else:
         print(f"{args.dataset}: {res['frames']} frame(s) against {len(caps)} real capture(s)")
-        print(realism_table(res))
+        print(realism_table(res, args.tolerance))
     if args.strict and not res["all_within"]:
-        print("hiss-gen realism: some figures are not within 20 % of the real ones (--strict)", file=sys.stderr)
+        print(f"hiss-gen realism: some figures are not within {100 * args.tolerance:g} % of the real ones "
+              "(--strict)", file=sys.stderr)
         return 1
     return 0
 
@@ -162,6 +234,15 @@ def register(sub) -> None:
     s.add_argument("--spp", type=_spp, default=16, help="IR samples per pixel of the calibration renders (16)")
     s.add_argument("--threads", type=_at_least_one, default=None, help="render threads (default: all cores)")
     s.add_argument("--quiet", action="store_true", help="no progress lines")
+    s.add_argument("--exposure", choices=("auto", "manual", "keep"), default="auto",
+                   help="how the captures were exposed: auto (the D4xx default: the fitted rig meters every "
+                   "frame to the captures' setpoint), manual (a fixed exposure was recorded: the dot level is "
+                   "fitted) or keep (the start rig's mode) (default auto)")
+    s.add_argument("--renders", default=None, metavar="DIR",
+                   help="also write the fitted rig's simulated NAME_ir_l.png, NAME_ir_r.png and raw NAME_depth.png "
+                   "on each capture's geometry into this new folder")
+    s.add_argument("--strict", action="store_true",
+                   help="exit 3 and write nothing when the fitted rig matches any figure worse than the start rig")
     s.set_defaults(func=cmd_calibrate)
 
     s = sub.add_parser("realism", help="a dataset's sensor figures beside real captures'",
@@ -174,5 +255,8 @@ def register(sub) -> None:
     s.add_argument("--max-frames", type=_at_least_one, default=50, help="frames of the dataset to measure (50)")
     s.add_argument("--report", default=None, help="also write an HTML page of the table")
     s.add_argument("--json", action="store_true", help="print JSON instead of the table")
-    s.add_argument("--strict", action="store_true", help="exit 1 unless every figure is within 20 %%")
+    s.add_argument("--tolerance", type=_fraction, default=0.2,
+                   help="a figure is 'within' when |dataset / real - 1| <= this (0.2; saturation: within 1 "
+                   "percentage point)")
+    s.add_argument("--strict", action="store_true", help="exit 1 unless every figure is within the tolerance")
     s.set_defaults(func=cmd_realism)
