@@ -3,7 +3,7 @@ PY ?= python3.11
 VENV ?= .venv
 BIN := $(VENV)/bin
 TORCH_PIN := torch==2.13.0
-EXTRAS ?= train,usd,ray,dev
+EXTRAS ?= train,usd,ray,bag,dev
 
 .PHONY: setup setup-blender system venv test test-blender test-all demo bench clean
 

@@ -2,10 +2,15 @@
 
     d3roma-infer --ckpt runs/exp --left ir_l.png --right ir_r.png --raw depth.png \\
                  --intrinsics cam.json --out out/ [--samples 10] [--guidance stereo]
+    d3roma-infer --ckpt runs/exp --bag recording.bag [--frame 0] --out out/
 
 Inputs in the RealSense conventions (:mod:`d3roma.realsense`): 8-bit IR pair, 16-bit raw depth
 PNG in ``depth_scale`` units (mm) or a raw disparity (``--raw-disp``, px), intrinsics and
-baseline from JSON / YAML or saved ``rs-enumerate-devices -c`` text. The capture is resized to
+baseline from JSON / YAML or saved ``rs-enumerate-devices -c`` text; or ``--bag``, a RealSense
+recording (realsense-viewer / ``rs-record``, read by :mod:`hiss_gen.format.bag`; the optional
+``bag`` extra), of which one frame is restored: ``--frame N`` (default 0, the first frame with a
+left IR, right IR and depth image; indices count those frames), with the recorded intrinsics,
+baseline and depth units (``--intrinsics`` / ``--depth-scale`` replace them). The capture is resized to
 the model resolution (``--size``; default the run's training scale, :func:`d3roma.scale.training_size`,
 or 640x360, the HISS / D415 resolution the paper samples at, for runs that recorded none; a raw
 disparity beyond the trained range is warned about), sampled, and the disparity resized back (nearest, so no
@@ -44,6 +49,7 @@ from d3roma.guidance import GUIDANCE_FORMS, GUIDE_AT, RawGuidanceConfig, StereoG
 from d3roma.metrics import align_scale_shift
 from d3roma.pipeline import D3RoMaPipeline
 from d3roma.scale import range_warning, training_size
+from hiss_gen.format.bag import RealSenseBag
 from hiss_gen.io import atomic_write_text, check_out_file
 
 DEFAULT_SIZE = (640, 360)
@@ -176,16 +182,23 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="d3roma-infer", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--ckpt", required=True, help="run or checkpoint folder (d3roma-train --out)")
-    p.add_argument("--left", required=True, help="left IR image (8-bit PNG, RealSense 'Infrared 1')")
-    p.add_argument("--right", required=True, help="right IR image (8-bit PNG, 'Infrared 2')")
-    raw = p.add_mutually_exclusive_group(required=True)
+    p.add_argument("--left", help="left IR image (8-bit PNG, RealSense 'Infrared 1'); required "
+                   "unless --bag")
+    p.add_argument("--right", help="right IR image (8-bit PNG, 'Infrared 2'); required unless --bag")
+    raw = p.add_mutually_exclusive_group()
     raw.add_argument("--raw", help="raw sensor depth: 16-bit PNG (depth_scale units, mm), EXR or .npy (m)")
     raw.add_argument("--raw-disp", help="raw disparity (px, 0 = hole): EXR, PFM or .npy")
+    p.add_argument("--bag", help="a RealSense recording (.bag from realsense-viewer / rs-record) in "
+                   "place of --left, --right, --raw and --intrinsics: one frame of it (--frame)")
+    p.add_argument("--frame", type=int, default=0, metavar="N",
+                   help="the frame of --bag to restore: N-th frame with both IR images and depth, "
+                        "from 0 (default 0)")
     p.add_argument("--color", help="colour image registered to the left IR camera: pixel-aligned "
                    "with --left, the same size (only for rgb models; not the raw colour stream)")
-    p.add_argument("--intrinsics", required=True,
+    p.add_argument("--intrinsics",
                    help="JSON/YAML (width, height, fx, fy, cx, cy, baseline [m], depth_scale) or "
-                        "the saved output of `rs-enumerate-devices -c`")
+                        "the saved output of `rs-enumerate-devices -c`; required unless --bag "
+                        "(then it replaces the recorded intrinsics)")
     for name in ("depth_scale", "size", "min_depth", "max_depth"):
         add_field_option(p, InferOptions, name)
     p.add_argument("--out", required=True, help="output folder")
@@ -195,16 +208,26 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def run(args) -> dict:
-    """Execute one inference from parsed args; returns the info dict written to infer.json."""
-    import torch
-
-
-
-    check_out_file(Path(args.out) / "infer.json", "--out")  # before any work; created at the end
-    for name in ("steps", "samples"):
-        if getattr(args, name) < 1:
-            raise ConfigError(f"--{name} must be >= 1, got {getattr(args, name)}")
+def read_capture(args):
+    """The capture the args name -> ``(left, right, raw_disp, intr, depth_scale)``: the IR pair
+    (H, W) uint8, the raw disparity (px, 0 = hole), the intrinsics at (W, H) and the depth
+    scale; from ``--left/--right/--raw|--raw-disp/--intrinsics`` or one frame of ``--bag``."""
+    if getattr(args, "bag", None):
+        given = [f for f, v in (("--left", args.left), ("--right", args.right), ("--raw", args.raw),
+                                ("--raw-disp", args.raw_disp)) if v]
+        if given:
+            raise ConfigError(f"--bag {args.bag} holds the IR pair and the depth; drop {', '.join(given)}")
+        with RealSenseBag(args.bag, intrinsics=args.intrinsics, depth_scale=args.depth_scale) as bag:
+            fr = bag.frame(args.frame)
+            intr = bag.intr
+        left, right, scale = fr.ir_l, fr.ir_r, fr.depth_scale
+        raw_disp = np.where(fr.depth > 0, intr.fxb / np.maximum(fr.depth, 1e-9), 0).astype(np.float32)
+        return left, right, raw_disp, intr, scale
+    missing = [f for f, v in (("--left", args.left), ("--right", args.right),
+                              ("--raw or --raw-disp", args.raw or args.raw_disp),
+                              ("--intrinsics", args.intrinsics)) if not v]
+    if missing:
+        raise ConfigError(f"the capture needs {', '.join(missing)} (or --bag RECORDING.bag)")
     left = rs.read_ir(args.left, "--left")
     right = rs.read_ir(args.right, "--right")
     H, W = left.shape
@@ -224,6 +247,21 @@ def run(args) -> dict:
         raise ConfigError(f"{'--raw' if args.raw else '--raw-disp'}: {src_name} is "
                           f"{src_shape[1]}x{src_shape[0]}, but the IR images are {W}x{H}; depth must "
                           "be registered to the left IR camera at the same resolution")
+    return left, right, raw_disp, intr, scale
+
+
+def run(args) -> dict:
+    """Execute one inference from parsed args; returns the info dict written to infer.json."""
+    import torch
+
+
+
+    check_out_file(Path(args.out) / "infer.json", "--out")  # before any work; created at the end
+    for name in ("steps", "samples"):
+        if getattr(args, name) < 1:
+            raise ConfigError(f"--{name} must be >= 1, got {getattr(args, name)}")
+    left, right, raw_disp, intr, scale = read_capture(args)
+    H, W = left.shape
     rgb = None
     if args.color:
         rgb = read_png(args.color)
@@ -286,9 +324,10 @@ def run(args) -> dict:
     else:  # a rerun with --samples 1 into the same folder: no stale uncertainty of an earlier run
         for name in ("uncertainty.exr", "uncertainty_preview.png"):
             (outdir / name).unlink(missing_ok=True)
+    bag_input = {"bag": args.bag, "frame": args.frame} if getattr(args, "bag", None) else {}
     info = {
         "ckpt": str(args.ckpt), "inputs": {"left": args.left, "right": args.right,
-                                          "raw": args.raw, "raw_disp": args.raw_disp},
+                                          "raw": args.raw, "raw_disp": args.raw_disp, **bag_input},
         "intrinsics": intr.to_dict(), "depth_scale": scale, "native_size": [W, H],
         "model_size": list(size), "cond": pipe.cond_mode, "steps": args.steps,
         "scheduler": args.scheduler, "guidance": kind,

@@ -19,12 +19,20 @@ A capture is one frame of a real active-stereo camera:
 The D3RoMa authors' layout for real captures (one folder of ``NNNN_ir_l.png``, ``NNNN_ir_r.png``,
 ``NNNN_depth.png``, optional ``NNNN_rgb.png`` / ``NNNN_raw_disparity.png`` and one
 ``intrinsics.txt``) works as it is: each ``NNNN`` is a capture.
+
+A CAPTURE argument ending in ``.bag`` is a RealSense recording (realsense-viewer / ``rs-record``;
+read by :mod:`hiss_gen.format.bag`, the optional ``bag`` extra): up to ``bag_frames``
+(:data:`hiss_gen.format.bag.DEFAULT_MAX_FRAMES`, 10) of its frames with a left IR, right IR and
+depth image, evenly spaced over the recording, each a capture named ``{bag stem}_{index}``
+(index: the frame's place among the recording's matched frames, from 0). Intrinsics, baseline and
+depth units are the recorded ones; ``--intrinsics`` replaces the intrinsics and baseline,
+``--depth-scale`` the depth units. Frames whose depth has no valid pixel are left out.
 """
 
 from __future__ import annotations
 
 import hashlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +40,7 @@ import numpy as np
 from hiss_gen.format.realsense import (StereoIntrinsics, load_intrinsics, read_depth, read_ir,
                                       write_depth_png)
 from hiss_gen.errors import ConfigError
+from hiss_gen.format.bag import DEFAULT_MAX_FRAMES, RealSenseBag, is_bag
 from hiss_gen.format.codecs import write_png
 from hiss_gen.io import atomic_write_text
 
@@ -113,6 +122,9 @@ def find_captures(paths, intrinsics=None) -> list[tuple[str, dict[str, Path], Pa
     found: list[tuple[str, dict[str, Path], Path | None]] = []
     for arg in paths:
         p = Path(arg)
+        if is_bag(p) and not p.is_dir():
+            raise ConfigError(f"{p}: a RealSense recording (.bag) holds many frames; load it with "
+                              "load_captures (or hiss_gen.format.bag.RealSenseBag)")
         if p.is_dir():
             stems = sorted({r[0] for f in p.iterdir() if f.is_file() and (r := _role_of(f))})
             if not stems:
@@ -149,7 +161,11 @@ def find_captures(paths, intrinsics=None) -> list[tuple[str, dict[str, Path], Pa
 
 
 def _sha(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
+    h = hashlib.sha256()
+    with open(path, "rb") as f:  # in pieces: a recording can be gigabytes
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 def load_capture(name: str, files: dict[str, Path], intrinsics: Path,
@@ -181,12 +197,52 @@ def load_capture(name: str, files: dict[str, Path], intrinsics: Path,
     return Capture(name=name, ir_l=ir_l, ir_r=ir_r, depth=depth, intr=intr, files=used, sha256=sha)
 
 
-def load_captures(paths, intrinsics=None, depth_scale: float | None = None) -> list[Capture]:
-    """All captures named by ``paths`` (folders or stems), loaded and checked; at least one."""
-    found = find_captures(paths, intrinsics)
-    if not found:
-        raise ConfigError("no capture given (pass folders or file stems of real captures)")
-    return [load_capture(n, f, i, depth_scale) for n, f, i in found]
+def load_bag_captures(path, intrinsics=None, depth_scale: float | None = None,
+                      max_frames: int | None = DEFAULT_MAX_FRAMES) -> list[Capture]:
+    """The captures of one RealSense recording (see the module docstring): up to ``max_frames``
+    evenly spaced frames, named ``{stem}_{index}``. Errors name the file."""
+    path = Path(path)
+    with RealSenseBag(path, intrinsics=intrinsics, depth_scale=depth_scale) as bag:
+        frames = [bag.frame(i) for i in bag.select(max_frames)]
+        intr = bag.intr
+    kept = [f for f in frames if (f.depth > 0).any()]
+    if not kept:
+        raise ConfigError(f"{path}: the depth of the {len(frames)} selected frame(s) has no valid pixel "
+                          "(all 0); was the depth stream (or the emitter) off?")
+    files = {"bag": path}
+    if intrinsics is not None:
+        files["intrinsics"] = Path(intrinsics)
+    sha = {p.name: _sha(p) for p in files.values()}
+    return [Capture(name=f"{bag.name}_{f.index}", ir_l=f.ir_l, ir_r=f.ir_r, depth=f.depth,
+                    intr=replace(intr, depth_scale=f.depth_scale), files=dict(files), sha256=dict(sha))
+            for f in kept]
+
+
+def load_captures(paths, intrinsics=None, depth_scale: float | None = None,
+                  bag_frames: int | None = DEFAULT_MAX_FRAMES) -> list[Capture]:
+    """All captures named by ``paths`` (folders, stems or ``.bag`` recordings), loaded and
+    checked, in the order given; at least one. Every argument is resolved before any is read."""
+    paths = list(paths)
+    plan: list[tuple[str, object]] = []
+    for arg in paths:
+        if is_bag(arg) and not Path(arg).is_dir():
+            if not Path(arg).is_file():
+                raise ConfigError(f"{arg}: no such RealSense recording (.bag file)")
+            plan.append(("bag", Path(arg)))
+        else:
+            plan.extend(("files", x) for x in find_captures([arg], intrinsics))
+    if not plan:
+        raise ConfigError("no capture given (pass folders or file stems of real captures, or "
+                          "RealSense recordings (.bag))")
+    if depth_scale is not None and not depth_scale > 0:
+        raise ConfigError(f"--depth-scale must be > 0 (metres per depth unit), got {depth_scale}")
+    out: list[Capture] = []
+    for kind, item in plan:
+        if kind == "bag":
+            out.extend(load_bag_captures(item, intrinsics, depth_scale, bag_frames))
+        else:
+            out.append(load_capture(*item, depth_scale))
+    return out
 
 
 def write_capture(folder, stem: str, ir_l: np.ndarray, ir_r: np.ndarray, depth_m: np.ndarray,

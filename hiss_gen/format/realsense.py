@@ -279,19 +279,34 @@ def load_intrinsics(path, width: int | None = None, height: int | None = None,
 
 
 # -------------------------------------------------------------------------------- capture IO
+def _cv_log_level(cv2):
+    """``(get, set, silent)`` for OpenCV's log level, or None when this build offers neither:
+    ``cv2.utils.logging`` (OpenCV 5.x) or ``cv2.getLogLevel``/``cv2.setLogLevel`` (4.x, e.g. the
+    4.11 the blender extra pins, where ``cv2.utils`` has no ``logging``; level 0 is silent)."""
+    log = getattr(getattr(cv2, "utils", None), "logging", None)
+    if log is not None and hasattr(log, "getLogLevel") and hasattr(log, "setLogLevel"):
+        return log.getLogLevel, log.setLogLevel, getattr(log, "LOG_LEVEL_SILENT", 0)
+    if hasattr(cv2, "getLogLevel") and hasattr(cv2, "setLogLevel"):
+        return cv2.getLogLevel, cv2.setLogLevel, 0
+    return None
+
+
 def _imread(path, what: str):
     import cv2
 
     p = Path(path)
     if not p.is_file():
         raise ConfigError(f"{what}: {p} does not exist")
-    log = cv2.utils.logging
-    old = log.getLogLevel()
-    log.setLogLevel(log.LOG_LEVEL_SILENT)  # a corrupt file gets our one message, not OpenCV's too
+    level = _cv_log_level(cv2)
+    if level is not None:  # a corrupt file gets our one message, not OpenCV's too
+        get, set_, silent = level
+        old = get()
+        set_(silent)
     try:
         img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
     finally:
-        log.setLogLevel(old)
+        if level is not None:
+            set_(old)
     if img is None or img.size == 0:
         raise ConfigError(f"{what}: {p} is not a readable image (corrupt or truncated)")
     return img

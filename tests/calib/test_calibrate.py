@@ -100,6 +100,29 @@ def test_realism_compares_dataset_with_captures(hidden_captures, tmp_path):
     assert json.loads(r.stdout)["compare"]["density"]["within"] is True
 
 
+@pytest.mark.parametrize("value, why", [(255, "saturated"), (0, "black")])
+def test_realism_on_a_dataset_without_dots_says_why(hidden_captures, tmp_path, value, why):
+    """An over-exposed (or black) dataset: no traceback, 0 dots, a warning naming the cause, and
+    --strict fails it."""
+    from hiss_gen.calib.capture import load_captures
+    from hiss_gen.format.codecs import write_exr, write_png
+
+    caps = load_captures([hidden_captures])
+    ds = tmp_path / "ds" / "train" / "scene0" / "table"
+    ds.mkdir(parents=True)
+    for i, c in enumerate(caps):
+        write_png(ds / f"{i:04d}_ir_l.png", np.full_like(c.ir_l, value))
+        write_exr(ds / f"{i:04d}_rawDisp.exr", np.zeros_like(c.disparity))
+        (ds / f"{i:04d}_meta.json").write_text("{}")
+    r = _cli("realism", tmp_path / "ds", "--real", hidden_captures)
+    assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
+    assert "no dots" in r.stderr and why in r.stderr, r.stderr
+    line = next(li for li in r.stdout.splitlines() if li.startswith("dots per 1000 px"))
+    assert line.split()[4] == "0" and line.rstrip().endswith("NO"), line
+    r = _cli("realism", tmp_path / "ds", "--real", hidden_captures, "--strict")
+    assert r.returncode == 1 and "Traceback" not in r.stderr
+
+
 # ------------------------------------------------------------------------------ bad captures
 def _small_capture(folder, w=64, h=36, stem="0000"):
     from hiss_gen.calib.capture import write_capture
