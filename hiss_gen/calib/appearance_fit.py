@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from hiss_gen.assets.meshes import import_mesh_file
-from hiss_gen.render.post import ir_image
+from hiss_gen.render.post import ExposureState, ir_image, vignetting_map
 from hiss_gen.render.settings import RenderSettings
 from hiss_gen.render.testscenes import _scene, _view, ceiling_light, diffuse, look_at_cv
 from hiss_gen.sensor.ir_stats import ALL_KEYS, DotStats, central_region, dot_stats, falloff, pool
@@ -215,8 +215,6 @@ def make_components(d: np.ndarray, a: np.ndarray, intrinsics, vignetting: float,
                     full: bool = False) -> Components:
     """:class:`Components` of full left images ``d``, ``a`` (H, W) under lens ``vignetting``
     (cos^n of the camera ``intrinsics``); ``full`` keeps the whole image (no crop)."""
-    from hiss_gen.render.post import vignetting_map
-
     h, w = d.shape
     rs = slice(int(round(h * roi[0])), max(int(round(h * roi[1])), int(round(h * roi[0])) + 1))
     cs = slice(int(round(w * roi[0])), max(int(round(w * roi[1])), int(round(w * roi[0])) + 1))
@@ -234,8 +232,6 @@ def simulate(c: Components, model: IRModel, dot_level0: float, ambient: float, s
     ambient ratio ``ambient``, noise from ``seed``: the renderer's own post path (mix, vignetting,
     exposure: manual from the dot level, auto metered to the setpoint without limits, blur, noise,
     8 bits)."""
-    from hiss_gen.render.post import ExposureState
-
     s = c.room_scale(ambient)
     lin = c.d + np.float32(s) * c.a
     if c.vig is not None:
@@ -274,8 +270,6 @@ def fit_vignetting(full, real_falloff: float, ambient: float, intrinsics) -> flo
     """The lens vignetting exponent n (cos^n, 0..8) whose noiseless images of the full-image
     component pairs ``full`` ((D, A) list) at ``ambient`` show ``real_falloff`` (outer ring over
     centre, pooled as the median over images); None when the real figure is unknown."""
-    from hiss_gen.render.post import vignetting_map
-
     if real_falloff is None or not np.isfinite(real_falloff) or real_falloff <= 0:
         return None
     grid = np.arange(0.0, 8.01, 0.25)
@@ -448,8 +442,13 @@ def _fit_post(comps, model: IRModel, amb: float, level0: float, real: dict, grid
         st = _stats_of(comps, m, level0, a_)
         n += 1
         bg = real.get("background")
-        if manual and bg and np.isfinite(st.background) and st.background > 0:
-            m = m.model_copy(update={"dot_level": float(np.clip(m.dot_level * bg / st.background, 1e-3, 10.0))})
+        # the brightness: the dot level (manual exposure), or the setpoint where the real images'
+        # metered mean is unknown (auto exposure, e.g. SENSORS.md's figures of a preset)
+        if bg and np.isfinite(st.background) and st.background > 0 and (manual or not real.get("ae_mean")):
+            if manual:
+                m = m.model_copy(update={"dot_level": float(np.clip(m.dot_level * bg / st.background, 1e-3, 10.0))})
+            else:
+                m = m.model_copy(update={"ae_setpoint": float(np.clip(m.ae_setpoint * bg / st.background, 0.01, 0.95))})
             st = _stats_of(comps, m, level0, a_)
             n += 1
         return m, st

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -21,6 +22,8 @@ from hiss_gen.calib.appearance_fit import AppearanceFit, fit_appearance, relief_
 from hiss_gen.calib.capture import Capture
 from hiss_gen.calib.matcher_fit import MatcherFit, fit_matcher
 from hiss_gen.errors import ConfigError
+from hiss_gen.format.codecs import write_png
+from hiss_gen.format.realsense import write_depth_png
 from hiss_gen.render.settings import RenderSettings
 from hiss_gen.sensor.cameras import rescale_rig
 from hiss_gen.sensor import raw_depth
@@ -247,11 +250,6 @@ def write_verification_renders(cal: Calibration, captures: list[Capture], folder
     raw ``{name}_depth.png`` (16-bit millimetres, 0 = hole, as the sensor writes it) on the
     capture's geometry into ``folder`` (created), so they can be set beside the real images.
     Atomic writes; returns the paths."""
-    from pathlib import Path
-
-    from hiss_gen.format.codecs import write_png
-    from hiss_gen.format.realsense import write_depth_png
-
     out = Path(folder)
     out.mkdir(parents=True, exist_ok=True)
     paths = []
