@@ -73,7 +73,8 @@ def fit(rig_name: str, scenes: int, n_views: int, spp: int) -> dict:
     from hiss_gen.calib.appearance_fit import fit_appearance
 
     rig = get_rig(rig_name)
-    real = dict(REAL_FIGURES[rig_name])
+    # the falloff is the lens's (the preset's cos^n): a room's views measure their content, not it
+    real = {k: v for k, v in REAL_FIGURES[rig_name].items() if k != "falloff"}
     f = fit_appearance(views(rig, scenes, n_views), real, rig, get_renderer("mitsuba"),
                        settings=RenderSettings(spp_ir=spp), progress=print)
     return {"rig": rig_name, "fov_deg": math.degrees(f.fov), "ir_model": f.ir_model.model_dump(),

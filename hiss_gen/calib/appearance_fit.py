@@ -47,10 +47,11 @@ from hiss_gen.sensor.ir_stats import ALL_KEYS, DotStats, central_region, dot_sta
 from hiss_gen.spec import IRModel, Pose, Shape, StereoRig
 from hiss_gen.render.lighting import sample_lighting
 
-#: Figures the post-parameter fit matches, with their weights in the objective (the ring and
-#: the falloff are the pattern's and the lens's: fitted by pattern recovery and
-#: :func:`fit_vignetting`).
-FIT_WEIGHTS: dict[str, float] = {"density": 1.0, "area": 1.0, "contrast": 2.0, "background": 1.0, "noise": 1.0}
+#: Figures the post-parameter fit matches, with their weights in the objective. The ring's
+#: frequency and sharpness weigh in so that shot noise and blur do not wash out the lattice (its
+#: scale is the projector FOV's); the falloff is the lens's (:func:`fit_vignetting`).
+FIT_WEIGHTS: dict[str, float] = {"density": 1.0, "area": 1.0, "contrast": 2.0, "background": 1.0, "noise": 0.5,
+                                  "ring_freq": 2.0, "ring_sharpness": 0.25}
 
 
 @dataclass
@@ -387,28 +388,34 @@ def fit_appearance(targets, real: dict, rig: StereoRig, renderer, *, settings: R
                      else f"dot level {model.dot_level:.3f}")
             progress(f"appearance: ambient {amb:.3f}, {level}, blur {model.blur_sigma:.2f} px, full scale "
                      f"{model.full_scale_e:.0f} e- (loss {info['loss']:.4f})")
-        if it == iterations or not real.get("spacing"):
+        if it == iterations:
             break
-        # 2. pattern scale from the spacing under these post parameters (spacing ~ tan(fov / 2)),
-        # at most +-20 % per step; a step that moves the spacing the wrong way is undone and ends
-        # the search (the detected dots then no longer follow the pattern's geometry)
+        # 2. pattern scale (a length in the image ~ tan(fov / 2)) from the pattern's period: the
+        # spectral ring's wavelength where both images show a ring (a lattice of ring cells: the
+        # sensor's own pattern), else the median nearest-dot spacing; at most +-20 % per step; a
+        # step that moves the figure the wrong way is undone and ends the search (the detected
+        # dots then no longer follow the pattern's geometry)
         s = _stats_of(comps, model, level0, amb)
-        if not np.isfinite(s.spacing) or abs(s.spacing / real["spacing"] - 1) < 0.015:
+        fig = _scale_figure(s, real)
+        if fig is None:
             break
-        ratio = float(np.clip(real["spacing"] / s.spacing, 0.8, 1.25))
+        key, sim_len, real_len = fig
+        if abs(sim_len / real_len - 1) < 0.015:
+            break
+        ratio = float(np.clip(real_len / sim_len, 0.8, 1.25))
         t = math.tan(fov / 2) * ratio
         new_fov = float(np.clip(2 * math.atan(t), math.radians(20), math.radians(150)))
         new_comps = components(new_fov, model)
-        s_new = _stats_of(new_comps, model, level0, amb)
-        if np.isfinite(s_new.spacing) and (s_new.spacing - s.spacing) * (ratio - 1) < 0:
+        new_fig = _scale_figure(_stats_of(new_comps, model, level0, amb), real, key)
+        if new_fig is not None and (new_fig[1] - sim_len) * (ratio - 1) < 0:
             trace.append({"step": f"iteration {it + 1}: fov {math.degrees(new_fov):.2f} deg moved the "
-                                  "spacing the wrong way; kept the previous FOV", "spacing": s_new.spacing})
+                                  f"{key} the wrong way; kept the previous FOV", key: new_fig[1]})
             break
         fov, comps = new_fov, new_comps
-        trace.append({"step": f"iteration {it + 1}: projector fov {math.degrees(fov):.2f} deg",
-                      "spacing": s.spacing})
+        trace.append({"step": f"iteration {it + 1}: projector fov {math.degrees(fov):.2f} deg", key: sim_len})
         if progress:
-            progress(f"appearance: projector fov {math.degrees(fov):.2f} deg (spacing was {s.spacing:.2f} px)")
+            progress(f"appearance: projector fov {math.degrees(fov):.2f} deg ({key} was {sim_len:.2f} px, "
+                     f"real {real_len:.2f})")
     after = _stats_of(comps, model, level0, amb)
     lo, hi = amb * (1 - ambient_spread), amb * (1 + ambient_spread)
     model = model.model_copy(update={"ambient": (float(lo), float(hi))})
@@ -416,6 +423,24 @@ def fit_appearance(targets, real: dict, rig: StereoRig, renderer, *, settings: R
     return AppearanceFit(ir_model=model, fov=fov, before=before.figures(), after=after.figures(),
                          real={k: real.get(k) for k in ALL_KEYS}, renders=n_render,
                          evaluations=n_eval, trace=trace, samples=samples)
+
+
+#: A spectral ring counts as the pattern's period when it stands this far above the spectrum.
+RING_MIN_SHARPNESS = 8.0
+
+
+def _scale_figure(sim: DotStats, real: dict, key: str | None = None):
+    """(name, simulated, real) of the length that sets the pattern's scale: the ring wavelength
+    (1 / ring frequency, px) where both show a sharp ring, else the nearest-dot spacing; None
+    when neither is measurable. ``key`` forces one."""
+    rf, rs = real.get("ring_freq"), real.get("ring_sharpness")
+    ring_ok = (rf and rs and np.isfinite(rf) and rs >= RING_MIN_SHARPNESS and np.isfinite(sim.ring_freq)
+               and sim.ring_sharpness >= RING_MIN_SHARPNESS)
+    if key in (None, "ring wavelength") and ring_ok:
+        return "ring wavelength", 1.0 / sim.ring_freq, 1.0 / rf
+    if key in (None, "spacing") and real.get("spacing") and np.isfinite(sim.spacing) and sim.spacing > 0:
+        return "spacing", sim.spacing, real["spacing"]
+    return None
 
 
 #: Grid of the post-parameter fit: lens blur sigma (px) and ambient ratio.
@@ -434,7 +459,9 @@ def _fit_post(comps, model: IRModel, amb: float, level0: float, real: dict, grid
 
     n = 0
     shape_keys = {k: real.get(k) for k in ("density", "area", "area_mean", "contrast")}
-    all_keys = {**shape_keys, "background": real.get("background"), "noise": real.get("noise")}
+    # the ring: shot noise and blur must not wash out the lattice the real images show
+    all_keys = {**shape_keys, "background": real.get("background"), "noise": real.get("noise"),
+                "ring_freq": real.get("ring_freq"), "ring_sharpness": real.get("ring_sharpness")}
     manual = model.exposure != "auto"
 
     def with_level(m: IRModel, a_: float) -> tuple[IRModel, DotStats]:

@@ -13,9 +13,10 @@ Preset choices (from the real-sensor measurements the project keeps in its desig
   Projector at x = 0.041 m, the value the D3RoMa authors used for their D415 model (HISS);
   DREDS put it at 0.51 * baseline = 0.028 m instead. The D415 projector sits between the IR
   cameras; its exact offset only moves projector shadows. Its FOV (85.2 deg), the IR model
-  (ambient 0.59-0.80 and a 0.69 px lens blur: the bright background and soft dots of a real
+  (room light 4.1-5.6 x the projector's and a 0.69 px lens blur: the bright background and soft dots of a real
   indoor IR frame) and the matcher (the 64 px left band, texture threshold 1) are calibrated to
-  the real D415 figures of SENSORS.md (see ``D415_IR_MODEL``, ``D415_MATCHER``). Depth 0.2 .. 5.0 m (the D415's
+  the real D415 figures of SENSORS.md (see ``D415_IR_MODEL``, ``D415_MATCHER``: auto
+  exposure, cos^4 lens falloff). Depth 0.2 .. 5.0 m (the D415's
   128-disparity search reaches 0.19 m at 640x360; RealSense quotes ~0.3 .. 10 m but
   beyond ~5 m the raw depth error of a 55 mm baseline is over 10 %).
 * ``hiss`` - the idealised D415 of the HISS dataset: 640x360, fx = fy = 446.31, cx 319.5,
@@ -65,11 +66,18 @@ def _projector(pattern: str, x: float, fov_deg: float | None = None) -> Projecto
 
 
 #: The d415 preset's sensor model, fitted to the real D415 figures of SENSORS.md ("Measured on
-#: real captures": 28.9 dots per 1000 px, dot area 3 px, contrast 1.64, spacing 4.1 px; left
-#: band 64 px at 640x360) by ``bench/realism_bench.py --fit d415`` (the calibration fit of
-#: ``hiss-gen calibrate`` on rendered tabletop views; bench/RESULTS.md has the figures).
+#: real captures": 28.9 dots per 1000 px, dot area 3 px, contrast 1.64, spacing 4.1 px,
+#: background 70.3 grey, falloff 0.41; left band 64 px at 640x360) on rendered tabletop views of
+#: the bundled recipes (``bench/realism_bench.py``; the fit of ``hiss-gen calibrate``, then the
+#: blur held at the old 0.69 px, which keeps the median dot at 3 px; bench/RESULTS.md has the
+#: figures). The camera runs auto exposure, as a D4xx does by default: every frame is metered to
+#: 0.27 of full scale (69 grey over the central 60 %), the room light is 4.1-5.6 x the
+#: projector's light over that region (the image-measured ratio of ``mix_ir``), and the lens
+#: dims the corners by the natural cos^4 law (0.43 outer ring / centre on a flat wall; the real
+#: frame shows 0.41).
 D415_PROJECTOR_FOV_DEG = 85.2
-D415_IR_MODEL = IRModel(ambient=(0.59, 0.80), blur_sigma=0.69)
+D415_IR_MODEL = IRModel(ambient=(4.1, 5.6), blur_sigma=0.69, full_scale_e=4300.0, exposure="auto",
+                        ae_setpoint=0.27, vignetting=4.0)
 #: Its matcher: the real 64 px left band, and a texture threshold of 1 grey level (2 blanks the
 #: darker gaps of the calibrated, softer dots: 76 % valid right of the band where the real sensor
 #: has 95 %; 1 gives 83 % at 5.7 % of diffuse pixels off by > 2 %, 0 gives 88 % at 9.4 %).
@@ -77,9 +85,11 @@ D415_MATCHER = MatcherConfig(left_band=64, texture_threshold=1.0)
 #: The d435 preset: SENSORS.md gives only a D435(i) frame's density (19 per 1000 px at 640x360)
 #: and spacing (6 px); the d435 pattern cannot show both (a blue-noise pattern spaced 6 px has
 #: ~13 dots per 1000 px), so its FOV is the compromise that puts both within 20 % (95.5 deg,
-#: scale 1.10 of the design FOV), with the D415's imager model (same sensor family).
+#: scale 1.10 of the design FOV), with the D415's imager (same sensor family), metered to the
+#: D435i frame's brighter background (0.42 of full scale: 102 grey), room light 3-4 x the
+#: projector's (contrast 2.2 against the frame's 2.04).
 D435_PROJECTOR_FOV_DEG = 95.5
-D435_IR_MODEL = IRModel(ambient=(0.61, 0.83), blur_sigma=0.73)
+D435_IR_MODEL = IRModel(ambient=(3.0, 4.0), blur_sigma=0.73, exposure="auto", ae_setpoint=0.42, vignetting=4.0)
 
 
 def _presets() -> dict[str, StereoRig]:
