@@ -167,13 +167,16 @@ def main() -> None:
             sims[name] = rr["sim"]
             real = rr["real"]
         pattern_ncc = None
-        if Path(fitted.projector.pattern).suffix.lower() == ".png" and fitted.projector.pattern != str(pat):
-            try:
-                from hiss_gen.calib.pattern_recovery import compare_with_pattern
+        seen_png = Path(fitted.projector.pattern.replace("_pattern.png", "_pattern_seen.png"))
+        if seen_png.is_file():
+            # the recovered pattern against the hidden one on the recovered grid, where it was seen
+            from hiss_gen.calib.pattern_recovery import pattern_ncc as ncc_of, resample_pattern
+            from hiss_gen.sensor import load_pattern
 
-                pattern_ncc = compare_with_pattern(fitted.projector, rig.projector)
-            except ImportError:
-                pattern_ncc = None
+            got = load_pattern(fitted.projector.pattern)
+            seen = load_pattern(str(seen_png)) > 0.5
+            want = resample_pattern(load_pattern(str(pat)), rig.projector.fov, got.shape, fitted.projector.fov)
+            pattern_ncc = ncc_of(got, want, seen)
     rows = []
     print(f"hidden sensor at {res[0]}x{res[1]}: {a.fit} captures fitted, {a.held} held out; bundled recipes "
           f"{a.scenes} scenes x {a.views} views per rig")

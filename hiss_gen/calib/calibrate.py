@@ -12,6 +12,7 @@ scores) and, optionally, the HTML report and JSON.
 from __future__ import annotations
 
 import math
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,6 +22,7 @@ import numpy as np
 from hiss_gen.calib.appearance_fit import AppearanceFit, fit_appearance, relief_scene, target_figures
 from hiss_gen.calib.capture import Capture
 from hiss_gen.calib.matcher_fit import MatcherFit, fit_matcher
+from hiss_gen.calib.pattern_recovery import RecoveredPattern, recover_pattern, write_pattern
 from hiss_gen.errors import ConfigError
 from hiss_gen.format.codecs import write_png
 from hiss_gen.format.realsense import write_depth_png
@@ -49,6 +51,8 @@ class Calibration:
     verify_right: list[np.ndarray] = field(default_factory=list)
     verify_raw_depth: list[np.ndarray] = field(default_factory=list)
     ncc: dict[str, float] = field(default_factory=dict)  # pixel agreement, left and held-out right
+    pattern: RecoveredPattern | None = None  # the projector pattern recovered from the captures
+    pattern_files: tuple[Path, Path] | None = None  # (pattern PNG, seen mask PNG) in a temp folder
 
     def worse(self, tol: float = 0.02) -> list[str]:
         """Figures the fitted rig matches worse than the start rig (by more than ``tol`` in
@@ -86,6 +90,7 @@ class Calibration:
                    "ncc": self.ncc, "exposure": self.rig.ir_model.exposure,
                    "renders": self.appearance.renders, "evaluations": self.appearance.evaluations,
                    "search": self.appearance.trace},
+            "pattern": None if self.pattern is None else self.pattern.summary(),
             "seconds": round(self.seconds, 1),
         }
 
@@ -172,15 +177,23 @@ def _agreement_mask(cap: Capture, band: int) -> np.ndarray:
 
 
 def calibrate(captures: list[Capture], start: StereoRig, renderer, *, name: str = "my_sensor",
-              spp: int = 16, threads: int | None = None, progress=None, exposure: str = "auto") -> Calibration:
+              spp: int = 16, threads: int | None = None, progress=None, exposure: str = "auto",
+              pattern: str = "recover") -> Calibration:
     """Fit ``start``'s sensor model to ``captures`` (see the module docstring). ``renderer``: a
     backend from :func:`hiss_gen.render.get_renderer`; ``spp``: IR samples per pixel of the
     calibration renders (keep the dataset's, so render noise is accounted for); ``exposure``:
     ``auto`` (the captures were taken with the camera's auto exposure, its default: the fitted rig
     meters every frame to the captures' setpoint), ``manual`` (a fixed exposure was recorded:
-    the dot level is fitted) or ``keep`` (the start rig's mode)."""
+    the dot level is fitted) or ``keep`` (the start rig's mode); ``pattern``: ``recover`` (the
+    projector pattern, its field of view and fall-off recovered from the captures' left images,
+    :func:`hiss_gen.calib.pattern_recovery.recover_pattern`, written to a temporary folder named in
+    ``Calibration.pattern_files`` for the caller to keep) or ``keep`` (the start rig's pattern,
+    its scale fitted). The right images are never used for the pattern: they are the held-out
+    check (``Calibration.ncc``)."""
     if exposure not in ("auto", "manual", "keep"):
         raise ConfigError(f"exposure {exposure!r}: allowed auto, manual, keep")
+    if pattern not in ("recover", "keep"):
+        raise ConfigError(f"pattern {pattern!r}: allowed recover, keep")
     t0 = time.perf_counter()
     say = progress or (lambda s: None)
     sizes = {(c.ir_l.shape[1], c.ir_l.shape[0]) for c in captures}
@@ -206,13 +219,30 @@ def calibrate(captures: list[Capture], start: StereoRig, renderer, *, name: str 
     mfit = fit_matcher([(c.ir_l, c.ir_r, c.disparity) for c in captures], rig0, progress=say)
     rig1 = rig0.model_copy(update={"matcher": mfit.config})
 
+    rec, files = None, None
+    if pattern == "recover":
+        say("pattern: the left IR images back-projected into the projector")
+        # at least the start projector's field, and the camera's with a margin, so that the
+        # pattern (unseen parts filled) still covers the image at other distances
+        cam_fov = 2 * math.atan((rig1.ir.width / 2) / rig1.ir.fx)
+        rec = recover_pattern(captures, rig1, fov=max(rig1.projector.fov, cam_fov + math.radians(8)),
+                              exclude_left_band=mfit.sensor_band)
+        folder = Path(tempfile.mkdtemp(prefix="hiss-gen-pattern-"))
+        files = (folder / "pattern.png", folder / "pattern_seen.png")
+        write_pattern(rec, files[0])
+        write_png(files[1], (rec.seen * 255).astype(np.uint8))
+        rig1 = rig1.model_copy(update={"projector": rec.projector(rig1.projector, files[0])})
+        say(f"pattern: {rec.shape[1]}x{rec.shape[0]} over {math.degrees(rec.fov):.1f} deg, {100 * rec.coverage:.0f} % "
+            f"seen, fall-off cos^{rec.falloff:.2f}")
+
     say("appearance: relief renders of the captures' geometry")
     settings = RenderSettings(spp_ir=spp, threads=threads, seed=0)
     targets = [relief_scene(c.depth, rig1) for c in captures]
     start_model = rig1.ir_model if exposure == "keep" else rig1.ir_model.model_copy(update={"exposure": exposure})
     ae_mean = float(np.mean([metered_mean(c.ir_l, start_model.ae_roi) for c in captures]))
+    # a recovered pattern carries its own scale: no FOV search
     afit = fit_appearance(targets, target_figures(real, ae_mean), rig1, renderer, settings=settings,
-                          start=start_model, progress=say)
+                          start=start_model, progress=say, iterations=0 if rec is not None else 3)
     proj = rig1.projector.model_copy(update={"fov": afit.fov})
     rig2 = rig1.model_copy(update={"projector": proj, "ir_model": afit.ir_model})
 
@@ -231,7 +261,7 @@ def calibrate(captures: list[Capture], start: StereoRig, renderer, *, name: str 
             raw.append(raw_depth(out["ir_l"], out["ir_r"], rig)[1])
         return pool(stats).figures(), left, right, raw
 
-    start_fig, _, _, _ = verify_rig(rig1, rig1.ir_model)
+    start_fig, _, _, _ = verify_rig(rig0, rig0.ir_model)  # the start rig as given, on the captures' camera
     verify, vimgs, vright, vraw = verify_rig(rig2, afit.ir_model)
     masks = [_agreement_mask(c, band) for c in captures]
     ncc = {"left": float(np.nanmedian([highpass_ncc(v, c.ir_l, m) for v, c, m in zip(vimgs, captures, masks)])),
@@ -242,7 +272,7 @@ def calibrate(captures: list[Capture], start: StereoRig, renderer, *, name: str 
     return Calibration(rig=rig2, start_rig=start, real=real, real_per_capture=[p.to_dict() for p in per],
                        matcher=mfit, appearance=afit, verify=verify, verify_images=vimgs, captures=caps,
                        seconds=time.perf_counter() - t0, start_verify=start_fig, verify_right=vright,
-                       verify_raw_depth=vraw, ncc=ncc)
+                       verify_raw_depth=vraw, ncc=ncc, pattern=rec, pattern_files=files)
 
 
 def write_verification_renders(cal: Calibration, captures: list[Capture], folder) -> list:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -14,7 +15,7 @@ from hiss_gen.calib.calibrate import calibrate, calibration_record, figures_tabl
 from hiss_gen.calib.capture import load_captures
 from hiss_gen.calib.realism import realism, realism_table
 from hiss_gen.calib.report import write_report
-from hiss_gen.io import atomic_write_text, check_out_file
+from hiss_gen.io import atomic_write_bytes, atomic_write_text, check_out_file
 from hiss_gen.render import get_renderer
 from hiss_gen.sensor import get_rig
 from hiss_gen.sensor.cameras import rig_to_dict
@@ -91,9 +92,6 @@ def _at_least_one(text: str) -> int:
 
 
 def cmd_calibrate(args) -> int:
-    import yaml
-
-
     out = _check_out(args.out, "--out", (".yaml", ".yml"))
     report = _check_out(args.report, "--report", (".html", ".htm"))
     json_out = _check_out(args.json_out, "--json-out", (".json",))
@@ -110,7 +108,17 @@ def cmd_calibrate(args) -> int:
 
     say(f"{len(caps)} capture(s): {', '.join(c.name for c in caps)}")
     cal = calibrate(caps, start, get_renderer("mitsuba"), name=name, spp=args.spp, threads=args.threads,
-                    progress=say, exposure=args.exposure)
+                    progress=say, exposure=args.exposure, pattern=args.pattern)
+    try:
+        return _write_calibration(args, cal, caps, start, out, report, json_out, renders, name)
+    finally:
+        if cal.pattern_files is not None:
+            shutil.rmtree(cal.pattern_files[0].parent, ignore_errors=True)
+
+
+def _write_calibration(args, cal, caps, start, out, report, json_out, renders, name) -> int:
+    import yaml
+
     worse = cal.worse()
     if worse and args.strict:
         print(f"hiss-gen calibrate: the fitted rig matches {', '.join(worse)} worse than the start rig "
@@ -118,7 +126,15 @@ def cmd_calibrate(args) -> int:
         print(figures_table({"real": cal.real.figures(), "start rig": cal.start_verify, "fitted": cal.verify}),
               file=sys.stderr)
         return 3
-    data = _plain(rig_to_dict(cal.rig, calibration=calibration_record(cal)))
+    rig = cal.rig
+    if cal.pattern_files is not None:
+        # the recovered pattern beside the rig file, referenced by its name (rig files look for a
+        # relative pattern beside themselves)
+        png, seen = (out.with_name(f"{out.stem}_pattern.png"), out.with_name(f"{out.stem}_pattern_seen.png"))
+        atomic_write_bytes(png, cal.pattern_files[0].read_bytes())
+        atomic_write_bytes(seen, cal.pattern_files[1].read_bytes())
+        rig = rig.model_copy(update={"projector": rig.projector.model_copy(update={"pattern": png.name})})
+    data = _plain(rig_to_dict(rig, calibration=calibration_record(cal)))
     header = (f"# Rig fitted by `hiss-gen calibrate` to {len(caps)} real capture(s) from start rig "
               f"{start.name!r}.\n# Use it wherever a camera preset is accepted: --camera {out.name}\n")
     atomic_write_text(out, header + yaml.safe_dump(data, sort_keys=False, width=100))
@@ -149,6 +165,11 @@ def cmd_calibrate(args) -> int:
             print(f"report: {report}")
         if renders is not None:
             print(f"verification renders: {renders}")
+        if summary.get("pattern"):
+            pt = summary["pattern"]
+            print(f"projector pattern recovered: {out.stem}_pattern.png ({pt['shape'][1]}x{pt['shape'][0]}, "
+                  f"{pt['fov_deg']:.1f} deg, {100 * pt['coverage']:.0f} % seen: {out.stem}_pattern_seen.png; "
+                  f"fall-off cos^{pt['falloff']:.2f})")
     if worse:
         print(f"hiss-gen calibrate: warning: the fitted rig matches {', '.join(worse)} worse than the start "
               f"rig {start.name!r} (see the table; --strict refuses such a fit)", file=sys.stderr)
@@ -238,6 +259,11 @@ def register(sub) -> None:
                    help="how the captures were exposed: auto (the D4xx default: the fitted rig meters every "
                    "frame to the captures' setpoint), manual (a fixed exposure was recorded: the dot level is "
                    "fitted) or keep (the start rig's mode) (default auto)")
+    s.add_argument("--pattern", choices=("recover", "keep"), default="recover",
+                   help="recover: the projector pattern, its field of view and fall-off from the captures' left IR "
+                   "images (written beside the rig file as NAME_pattern.png, with NAME_pattern_seen.png; the right "
+                   "images stay out as the held-out check); keep: the start rig's pattern, its scale fitted "
+                   "(default recover)")
     s.add_argument("--renders", default=None, metavar="DIR",
                    help="also write the fitted rig's simulated NAME_ir_l.png, NAME_ir_r.png and raw NAME_depth.png "
                    "on each capture's geometry into this new folder")

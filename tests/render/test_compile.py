@@ -10,6 +10,7 @@ from hiss_gen.render.lighting import ir_calibration, sample_lighting
 from hiss_gen.render.mitsuba.compile import (PASS_NAMES, bsdf_dict, compile_scene, cv_to_mitsuba, decode_labels,
                                              intrinsics_to_mitsuba, label_bsdf)
 from hiss_gen.render.testscenes import glass_on_table_scene, mirror_metal, stereo_scene
+from hiss_gen.render.shading import IR_ROOM_RGB
 from hiss_gen.sensor import rig_poses
 from hiss_gen.spec import CameraIntrinsics, Material
 
@@ -109,7 +110,8 @@ def test_lights_dimmed_in_ir(mi, rig64):
     light = lit.lights[0].light
     lum = float(color[key][0] @ [0.2126, 0.7152, 0.0722])
     assert np.ptp(color[key][0]) > 0.05 * lum  # coloured (4500 K) in the colour pass ...
-    assert np.allclose(ir[key][0], lum * light.ir_fraction * lit.ir_light_scale, rtol=1e-5)  # ... grey, dimmed in IR
+    # ... in IR dimmed, and in the film's room-light channel only (green; the projector is red)
+    assert np.allclose(ir[key][0], np.array(IR_ROOM_RGB) * lum * light.ir_fraction * lit.ir_light_scale, rtol=1e-5)
     assert lit.ir_light_scale * light.ir_fraction < 1
     assert np.isclose(color[key][1], light.power)  # light sampling in proportion to power
     off = lit.model_copy(update={"lights": (lit.lights[0].model_copy(update={"on": False}),)})
