@@ -112,7 +112,9 @@ def test_lights_dimmed_in_ir(mi, rig64):
     assert np.ptp(color[key][0]) > 0.05 * lum  # coloured (4500 K) in the colour pass ...
     # ... in IR dimmed, and in the film's room-light channel only (green; the projector is red)
     assert np.allclose(ir[key][0], np.array(IR_ROOM_RGB) * lum * light.ir_fraction * lit.ir_light_scale, rtol=1e-5)
-    assert lit.ir_light_scale * light.ir_fraction < 1
+    # the room light is a ratio to the projector's: twice the ratio, twice the IR light scale
+    twice = ir_calibration(scene, view, lit.model_copy(update={"ir_ambient_ratio": 2 * lit.ir_ambient_ratio}), st)
+    assert twice.ir_light_scale == pytest.approx(2 * lit.ir_light_scale)
     assert np.isclose(color[key][1], light.power)  # light sampling in proportion to power
     off = lit.model_copy(update={"lights": (lit.lights[0].model_copy(update={"on": False}),)})
     rad, weight, _ = _emitters(mi, compile_scene(scene, view, "color", st, off))[key]
