@@ -135,6 +135,12 @@ def verification_settings(settings: RenderSettings, ir_model) -> RenderSettings:
                                        "ir_ambient": (amb, amb)})
 
 
+#: Median nearest-dot spacing (px) below which the captures cannot show the pattern dot by dot:
+#: recovery then keeps the start pattern (at 2.5 px the recovered pattern's NCC with the true one
+#: is 0.74 and the fitted dot density half the real one; at 4 px, a D415 at 640x360, 0.92).
+MIN_RECOVER_SPACING = 3.0
+
+
 def metered_mean(ir: np.ndarray, roi: tuple[float, float]) -> float:
     """Mean grey of an (H, W) image over the auto exposure's central ``roi`` (fractions)."""
     h, w = ir.shape[:2]
@@ -220,6 +226,10 @@ def calibrate(captures: list[Capture], start: StereoRig, renderer, *, name: str 
     rig1 = rig0.model_copy(update={"matcher": mfit.config})
 
     rec, files = None, None
+    if pattern == "recover" and not (np.isfinite(real.spacing) and real.spacing >= MIN_RECOVER_SPACING):
+        say(f"pattern: kept the start rig's: the captures' dots are {real.spacing:.1f} px apart, under the "
+            f"{MIN_RECOVER_SPACING:g} px a pattern can be recovered from (capture at a higher resolution)")
+        pattern = "keep"
     if pattern == "recover":
         say("pattern: the left IR images back-projected into the projector")
         # at least the start projector's field, and the camera's with a margin, so that the
@@ -284,11 +294,12 @@ def write_verification_renders(cal: Calibration, captures: list[Capture], folder
     out.mkdir(parents=True, exist_ok=True)
     paths = []
     for c, l_img, r_img, z in zip(captures, cal.verify_images, cal.verify_right, cal.verify_raw_depth):
+        stem = c.name.replace("/", "_").replace("\\", "_")  # "folder/NNNN" -> one flat folder
         for suffix, img in (("_ir_l.png", l_img), ("_ir_r.png", r_img)):
-            write_png(out / f"{c.name}{suffix}", img)
-            paths.append(out / f"{c.name}{suffix}")
-        write_depth_png(out / f"{c.name}_depth.png", z)
-        paths.append(out / f"{c.name}_depth.png")
+            write_png(out / f"{stem}{suffix}", img)
+            paths.append(out / f"{stem}{suffix}")
+        write_depth_png(out / f"{stem}_depth.png", z)
+        paths.append(out / f"{stem}_depth.png")
     return paths
 
 

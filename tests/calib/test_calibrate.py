@@ -8,6 +8,7 @@ import math
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -39,10 +40,12 @@ def test_calibration_recovers_the_hidden_sensor(calibrated, hidden):
     # matcher: the band is measured, uniqueness found by the search
     assert abs(rig.matcher.left_band - hidden["left_band"]) <= 2
     assert abs(rig.matcher.uniqueness_ratio - hidden["uniqueness_ratio"]) <= 5
-    # pattern scale (camera px per pattern px relative to the preset's): within 5 %
+    # the hidden dots are 2.5 px apart at 480x270 (the d415 pattern at 0.8 of the preset's scale),
+    # under calibrate.MIN_RECOVER_SPACING: the pattern is kept and its scale fitted
+    # (tests/calib/test_pattern_recovery.py and bench/sensor_loop_bench.py recover resolvable ones)
+    assert rig.projector.pattern == "d415" and rec["pattern"] is None
     scale = math.tan(rig.projector.fov / 2) / math.tan(d415.projector.fov / 2)
     assert abs(scale / hidden["pattern_scale"] - 1) <= 0.05, scale
-    # ambient level: within 50 % (it trades against the lens blur and the relief's uniform albedo)
     amb = float(np.mean(rig.ir_model.ambient))
     assert abs(amb / hidden["ambient"] - 1) <= 0.5, amb
     # scores: the fitted matcher agrees better with the sensor's depth than the start rig's

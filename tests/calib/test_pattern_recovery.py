@@ -259,3 +259,33 @@ def test_speed(tmp_path, res, limit):
     seconds = time.perf_counter() - t0
     print(f"{res}: {seconds:.2f} s, {rec.shape}, falloff {rec.falloff:.2f}")
     assert seconds < limit
+
+
+def test_calibrate_writes_the_recovered_pattern_beside_the_rig(world, tmp_path):
+    """hiss-gen calibrate (--pattern recover, the default) on the raw captures: the rig file
+    names NAME_pattern.png beside it (and the seen mask), loads back with it, and its verification
+    renders reproduce the held-out right images; --renders writes them."""
+    import json
+    import subprocess
+    import sys
+
+    from hiss_gen.calib.pattern_recovery import pattern_ncc, resample_pattern
+    from hiss_gen.sensor import get_rig, load_pattern
+
+    out = tmp_path / "cam.yaml"
+    r = subprocess.run([sys.executable, "-m", "hiss_gen.cli.main", "calibrate", str(world["base"] / "raw"),
+                        "--out", str(out), "--spp", "8", "--json-out", str(tmp_path / "c.json"),
+                        "--renders", str(tmp_path / "renders")], capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr
+    assert "projector pattern recovered: cam_pattern.png" in r.stdout, r.stdout
+    rig = get_rig(str(out))
+    assert rig.projector.pattern == str(tmp_path / "cam_pattern.png")
+    seen = load_pattern(str(tmp_path / "cam_pattern_seen.png")) > 0.5
+    got = load_pattern(rig.projector.pattern)
+    want = resample_pattern(load_pattern(world["pattern"]), HIDDEN_FOV, got.shape, rig.projector.fov)
+    assert pattern_ncc(got, want, seen) >= 0.85
+    rec = json.loads((tmp_path / "c.json").read_text())
+    assert rec["pattern"]["coverage"] > 0.3
+    assert rec["ir"]["ncc"]["right_held_out"] >= 0.6, rec["ir"]["ncc"]
+    names = sorted(p.name for p in (tmp_path / "renders").iterdir())
+    assert len(names) == 3 * 4 and all(n.endswith(("_ir_l.png", "_ir_r.png", "_depth.png")) for n in names)
