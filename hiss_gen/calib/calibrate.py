@@ -135,6 +135,29 @@ def verification_settings(settings: RenderSettings, ir_model) -> RenderSettings:
                                        "ir_ambient": (amb, amb)})
 
 
+class _Stages:
+    """Progress by stage with an estimate of the time left: each stage's share of a calibration's
+    time (:data:`STAGE_SHARE`, measured on 640x360 and 1280x720 captures) scales the time taken
+    so far."""
+
+    def __init__(self, say):
+        self.say, self.t0, self.done = say, time.perf_counter(), 0.0
+        self.current: str | None = None
+
+    def __call__(self, name: str, text: str) -> None:
+        if self.current is not None:
+            self.done += STAGE_SHARE.get(self.current, 0.0)
+        self.current = name
+        spent = time.perf_counter() - self.t0
+        eta = f", about {spent * (1 - self.done) / self.done:.0f} s left" if self.done >= 0.05 and spent > 1 else ""
+        self.say(f"{name}: {text}{eta}")
+
+
+#: Each stage's share of a calibration's time.
+STAGE_SHARE: dict[str, float] = {"real IR statistics": 0.01, "matcher": 0.3, "pattern": 0.04,
+                                 "appearance": 0.4, "verification": 0.25}
+
+
 #: Median nearest-dot spacing (px) below which the captures cannot show the pattern dot by dot:
 #: recovery then keeps the start pattern (at 2.5 px the recovered pattern's NCC with the true one
 #: is 0.74 and the fitted dot density half the real one; at 4 px, a D415 at 640x360, 0.92).
@@ -217,11 +240,12 @@ def calibrate(captures: list[Capture], start: StereoRig, renderer, *, name: str 
         raise ConfigError("captures come from different intrinsics (fx * baseline differs by more than 1 %); "
                           "calibrate one camera at a time")
 
-    say(f"real IR statistics of {len(captures)} capture(s)")
+    stage = _Stages(say)
+    stage("real IR statistics", f"{len(captures)} capture(s)")
     per = [dot_stats(c.ir_l) for c in captures]
     real = pool(per)
 
-    say("matcher: coordinate search against the sensor's depth")
+    stage("matcher", "coordinate search against the sensor's depth")
     mfit = fit_matcher([(c.ir_l, c.ir_r, c.disparity) for c in captures], rig0, progress=say)
     rig1 = rig0.model_copy(update={"matcher": mfit.config})
 
@@ -231,7 +255,7 @@ def calibrate(captures: list[Capture], start: StereoRig, renderer, *, name: str 
             f"{MIN_RECOVER_SPACING:g} px a pattern can be recovered from (capture at a higher resolution)")
         pattern = "keep"
     if pattern == "recover":
-        say("pattern: the left IR images back-projected into the projector")
+        stage("pattern", "the left IR images back-projected into the projector")
         # at least the start projector's field, and the camera's with a margin, so that the
         # pattern (unseen parts filled) still covers the image at other distances
         cam_fov = 2 * math.atan((rig1.ir.width / 2) / rig1.ir.fx)
@@ -245,7 +269,7 @@ def calibrate(captures: list[Capture], start: StereoRig, renderer, *, name: str 
         say(f"pattern: {rec.shape[1]}x{rec.shape[0]} over {math.degrees(rec.fov):.1f} deg, {100 * rec.coverage:.0f} % "
             f"seen, fall-off cos^{rec.falloff:.2f}")
 
-    say("appearance: relief renders of the captures' geometry")
+    stage("appearance", "relief renders of the captures' geometry")
     settings = RenderSettings(spp_ir=spp, threads=threads, seed=0)
     targets = [relief_scene(c.depth, rig1) for c in captures]
     start_model = rig1.ir_model if exposure == "keep" else rig1.ir_model.model_copy(update={"exposure": exposure})
@@ -256,7 +280,7 @@ def calibrate(captures: list[Capture], start: StereoRig, renderer, *, name: str 
     proj = rig1.projector.model_copy(update={"fov": afit.fov})
     rig2 = rig1.model_copy(update={"projector": proj, "ir_model": afit.ir_model})
 
-    say("verification renders with the start and the fitted rig")
+    stage("verification", "renders with the start and the fitted rig")
     band = mfit.sensor_band
 
     def verify_rig(rig, model):

@@ -19,6 +19,9 @@ Reading order of :func:`run_dataset`:
    ``seconds``, ``rss_mb`` (its resident memory after the job, after freeing the heap, MiB),
    ``rss_peak_mb`` (its largest resident memory so far, ``ru_maxrss``, MiB) and the record's
    ``_`` keys without the underscore (``timings``: seconds per stage; ``frames_rendered``).
+   A failed scene's record keeps its error and traceback (``error``, ``error_detail``) and names
+   ``logs/failures/{scene_id}.txt`` (``error_log``: every attempt's whole traceback), which the
+   summary prints too.
 
 A job function has the contract of :func:`hiss_gen.run.synthetic_job.synthetic_scene_job`:
 ``fn(job: dict) -> scene record`` where job holds ``index``, ``seed``, ``split``, ``recipe``,
@@ -317,12 +320,48 @@ def _scene_complete(out: Path, rec: dict, layout: str, shard_keys: set) -> bool:
     return True
 
 
-def _failure_record(job: dict, res) -> dict:
+FAILURES = "logs/failures"
+
+
+def _failure_file(out: Path, job: dict, res) -> str:
+    """Write every attempt's error with its whole traceback to ``logs/failures/{scene id}.txt``
+    (atomically; a later failure of the scene replaces it) and return that path, relative to
+    ``out``. Why: the manifest's one-line ``error`` names the exception, not where it came from,
+    and a scene that fails the same way on every attempt is a bug to fix, not a flaky worker."""
+    import re
+
+    name = re.sub(r"[^A-Za-z0-9._-]", "_", str(job.get("scene_id") or f"scene_{int(job['index']):06d}"))
+    rel = f"{FAILURES}/{name}.txt"
+    errors = list(res.errors) or [res.error or "unknown error"]
+    same = len(errors) > 1 and len(set(errors)) == 1
+    lines = [f"scene {job['index']} ({job.get('scene_id')}, recipe {job.get('recipe')}, seed {job['seed']}, "
+             f"split {job['split']}): failed {res.attempts} attempt(s)"
+             + ("; the same error every time (deterministic: --retry-failed will fail again)" if same else ""),
+             f"frame seeds: {list(job.get('frame_seeds', []))}", ""]
+    for i, err in enumerate(errors, 1):
+        lines += [f"--- attempt {i} of {len(errors)} ---",
+                  "(the same error as attempt 1)" if i > 1 and err == errors[0] else err, ""]
+    atomic_write_text(out / rel, "\n".join(lines))
+    return rel
+
+
+def _failure_record(job: dict, res, out: Path | None = None) -> dict:
+    """The manifest record of a failed scene: ``error`` (the last attempt's first line),
+    ``error_detail`` (its whole traceback), ``error_log`` (the file with every attempt's
+    traceback, see :func:`_failure_file`; when ``out`` is given) and ``error_repeated`` (every
+    attempt failed the same way)."""
     first = (res.error or "").splitlines()[0] if res.error else "unknown error"
-    return {"index": int(job["index"]), "scene_id": job.get("scene_id"), "recipe": job.get("recipe"),
-            "seed": int(job["seed"]), "split": job["split"], "status": "failed", "attempts": res.attempts,
-            "error": first, "error_detail": res.error, "objects": {},
-            "frames": [{"view": v, "seed": s, "status": "failed"} for v, s in enumerate(job.get("frame_seeds", []))]}
+    rec = {"index": int(job["index"]), "scene_id": job.get("scene_id"), "recipe": job.get("recipe"),
+           "seed": int(job["seed"]), "split": job["split"], "status": "failed", "attempts": res.attempts,
+           "error": first, "error_detail": res.error, "objects": {},
+           "error_repeated": len(res.errors) > 1 and len(set(res.errors)) == 1,
+           "frames": [{"view": v, "seed": s, "status": "failed"} for v, s in enumerate(job.get("frame_seeds", []))]}
+    if out is not None:
+        try:
+            rec["error_log"] = _failure_file(out, job, res)
+        except OSError:  # a full or read-only disk: the manifest still records the failure
+            pass
+    return rec
 
 
 def _done_record(job: dict, res, layout: str, out: Path) -> tuple[dict, dict]:
@@ -447,9 +486,9 @@ def run_dataset(out, jobs: list[dict], job_fn: Callable[[dict], dict], *, config
                     rec, extra = _done_record(job, res, opts.layout, out)
                 except (KeyError, TypeError, ValueError, HissError) as e:
                     res.ok, res.error = False, f"job returned a bad record: {type(e).__name__}: {e}"
-                    rec, extra = _failure_record(job, res), {}
+                    rec, extra = _failure_record(job, res, out), {}
             else:
-                rec, extra = _failure_record(job, res), {}
+                rec, extra = _failure_record(job, res, out), {}
             m.set_scene(rec)
             worker_log.append({"index": job["index"], "ok": res.ok, "attempts": res.attempts,
                                "errors": res.errors, **res.worker, **extra})
@@ -521,8 +560,15 @@ def _print_summary(s: RunSummary, out: Path, log) -> None:
     log(f"{s.scenes} scenes: {s.rendered} rendered, {s.skipped} already complete, {s.failed} failed; "
         f"{s.frames} frames{f', {s.shards} shards' if s.shards else ''} in {out} ({s.wall_s:.1f} s)")
     for f in s.failed_scenes[:20]:
-        log(f"  failed: scene {f['index']} ({f.get('recipe')}, seed {f['seed']}, {f['attempts']} attempts): {f['error']}")
+        log(f"  failed: scene {f['index']} ({f.get('recipe')}, seed {f['seed']}, {f['attempts']} attempts): {f['error']}"
+            + (" [the same error on every attempt]" if f.get("error_repeated") else ""))
+        if f.get("error_log"):
+            log(f"    traceback: {out / f['error_log']}")
     if s.failed > 20:
-        log(f"  ... and {s.failed - 20} more (see manifest.json)")
-    if s.failed:
+        log(f"  ... and {s.failed - 20} more (see manifest.json, {out / FAILURES})")
+    repeated = sum(1 for f in s.failed_scenes if f.get("error_repeated"))
+    if repeated:
+        log(f"  {repeated} of {s.failed} failed scenes failed the same way on every attempt: most likely a "
+            "bug (or a limit: memory, --scene-timeout) that --retry-failed will not get past; see the tracebacks")
+    if repeated < s.failed:
         log("  re-run the same command with --retry-failed to retry the failed scenes")

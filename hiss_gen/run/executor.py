@@ -39,7 +39,7 @@ EXECUTORS = ("local", "ray", "inline")
 @dataclass
 class JobResult:
     """Outcome of one job: ``value`` (what ``fn`` returned) when ``ok``, else ``error`` (the last
-    attempt's, with traceback tail); ``attempts`` tried; ``worker`` pid / RSS / seconds of the
+    attempt's, with its traceback); ``attempts`` tried; ``worker`` pid / RSS / seconds of the
     successful (or last) attempt; ``errors`` of every failed attempt."""
 
     position: int
@@ -63,9 +63,11 @@ def rss_mb() -> float:
 
 
 def _format_exc(e: BaseException) -> str:
-    frames = traceback.format_tb(e.__traceback__)[-2:]  # innermost: where the job failed
-    tail = "".join(frames).rstrip()
-    return f"{type(e).__name__}: {e}\n{tail}" if tail else f"{type(e).__name__}: {e}"
+    """``Type: message`` (the first line: the manifest's ``error``), then the whole traceback,
+    chained exceptions included (the run's failure file keeps it; the innermost frames alone
+    were Mitsuba's, not the job's own)."""
+    tb = "".join(traceback.format_exception(type(e), e, e.__traceback__)).rstrip()
+    return f"{type(e).__name__}: {e}\n{tb}"
 
 
 def peak_rss_mb() -> float:

@@ -378,11 +378,13 @@ def own_emitter(mi, d: dict):
 
     Why: ``mi.load_dict`` merges equal nodes of a tree into one object (Mitsuba 3.7+,
     ``optimize=True``: "merge_equivalent"; emitters are kept apart, their spectra are not). Two
-    lamps with equal intensities in the view a tree was loaded for (both off in the IR pass:
-    ``uniform`` 0) then shared one spectrum: ``mi.traverse`` named it after the first lamp only,
-    so the second's ``intensity.value`` from :func:`view_params` was missing (a KeyError on every
-    attempt of the scene), and setting one lamp would have set both. The area lights' emitters are
-    instantiated one by one too (:func:`light_panel`)."""
+    lamps with equal intensities in the view a tree was loaded for (both off in the IR pass,
+    whose spectra were ``uniform`` nodes: 0 and 0) then shared one spectrum: ``mi.traverse``
+    named it after the first lamp only, so the second's ``intensity.value`` from
+    :func:`view_params` was missing (a KeyError on every attempt of the scene), and setting one
+    lamp would have set both. ``rgb`` values are not merged today, but nothing promises that: an
+    object of its own is never merged. The area lights' emitters are instantiated one by one too
+    (:func:`light_panel`)."""
     return mi.load_dict(d)
 
 
