@@ -43,7 +43,8 @@ from hiss_gen.assets.meshes import import_mesh_file
 from hiss_gen.render.post import ExposureState, ir_image, vignetting_map
 from hiss_gen.render.settings import RenderSettings
 from hiss_gen.render.testscenes import _scene, _view, ceiling_light, diffuse, look_at_cv
-from hiss_gen.sensor.ir_stats import ALL_KEYS, DotStats, central_region, dot_stats, falloff, pool
+from hiss_gen.sensor.ir_stats import (ALL_KEYS, RING_MIN_SHARPNESS, DotStats, central_region, dot_stats,
+                                      falloff, pool)
 from hiss_gen.spec import IRModel, Pose, Shape, StereoRig
 from hiss_gen.render.lighting import sample_lighting
 
@@ -425,10 +426,6 @@ def fit_appearance(targets, real: dict, rig: StereoRig, renderer, *, settings: R
                          evaluations=n_eval, trace=trace, samples=samples)
 
 
-#: A spectral ring counts as the pattern's period when it stands this far above the spectrum.
-RING_MIN_SHARPNESS = 8.0
-
-
 def _scale_figure(sim: DotStats, real: dict, key: str | None = None):
     """(name, simulated, real) of the length that sets the pattern's scale: the ring wavelength
     (1 / ring frequency, px) where both show a sharp ring, else the nearest-dot spacing; None
@@ -460,8 +457,9 @@ def _fit_post(comps, model: IRModel, amb: float, level0: float, real: dict, grid
     n = 0
     shape_keys = {k: real.get(k) for k in ("density", "area", "area_mean", "contrast")}
     # the ring: shot noise and blur must not wash out the lattice the real images show
+    ring = real.get("ring_sharpness") is not None and real["ring_sharpness"] >= RING_MIN_SHARPNESS
     all_keys = {**shape_keys, "background": real.get("background"), "noise": real.get("noise"),
-                "ring_freq": real.get("ring_freq"), "ring_sharpness": real.get("ring_sharpness")}
+                "ring_freq": real.get("ring_freq") if ring else None, "ring_sharpness": real.get("ring_sharpness")}
     manual = model.exposure != "auto"
 
     def with_level(m: IRModel, a_: float) -> tuple[IRModel, DotStats]:

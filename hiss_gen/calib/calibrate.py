@@ -59,7 +59,10 @@ class Calibration:
         |log(sim / real)|; saturation by more than half a percentage point)."""
         real = self.real.figures()
         out = []
+        known = {k for k, v in compare(self.verify, real).items() if v["within"] is not None}
         for k, r in real.items():
+            if k not in known:
+                continue
             a, b = self.verify.get(k), self.start_verify.get(k)
             if r is None or a is None or b is None or not all(np.isfinite(v) for v in (r, a, b)):
                 continue

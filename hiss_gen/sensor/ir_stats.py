@@ -51,6 +51,9 @@ STAT_LABELS: dict[str, str] = {
 #: Figures compared as differences, not ratios (a real figure near 0 makes a ratio meaningless):
 #: key -> the absolute tolerance of "within".
 ABS_TOLERANCE: dict[str, float] = {"saturation": 0.01}
+#: A spectral ring this far above the radial spectrum's median is the pattern's lattice; below
+#: it the peak is scene content or noise, and the ring's frequency and anisotropy are not compared.
+RING_MIN_SHARPNESS: float = 8.0
 #: The figures SENSORS.md gives for the real sensors (640x360); None where it gives none.
 REAL_FIGURES: dict[str, dict[str, float | None]] = {
     "d415": {"density": 28.9, "area": 3.0, "contrast": 1.64, "spacing": 4.1, "background": 70.3, "noise": 7.2,
@@ -302,12 +305,16 @@ def _nanmedian(v) -> float:
 def compare(sim: dict[str, float], real: dict[str, float | None], tol: float = 0.2) -> dict[str, dict]:
     """Figure by figure over :data:`ALL_KEYS`: ``{key: {sim, real, ratio, within}}``, ``within``
     when |sim / real - 1| <= ``tol`` (for :data:`ABS_TOLERANCE` figures: |sim - real| <= that
-    tolerance); None where the real figure is unknown. A figure the simulation cannot measure
-    (NaN: no dots) while the real one is known is not within."""
+    tolerance); None where the real figure is unknown, and for the ring's frequency and
+    anisotropy where the real image shows no ring (sharpness under :data:`RING_MIN_SHARPNESS`).
+    A figure the simulation cannot measure (NaN: no dots) while the real one is known is not
+    within."""
     out = {}
+    rs = real.get("ring_sharpness")
+    no_ring = rs is not None and np.isfinite(rs) and rs < RING_MIN_SHARPNESS
     for k in ALL_KEYS:
         s, r = sim.get(k), real.get(k)
-        if r is None or not np.isfinite(r):
+        if r is None or not np.isfinite(r) or (no_ring and k in ("ring_freq", "ring_anisotropy")):
             out[k] = {"sim": s, "real": r, "ratio": None, "within": None}
             continue
         if s is None or not np.isfinite(s):
