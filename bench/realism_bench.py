@@ -8,8 +8,10 @@ Default mode: per rig, compose and settle ``--scenes`` scenes of the bundled rec
 render ``--views`` tabletop views of each through the ordinary IR path (the preset's sensor model:
 pattern, ambient, exposure, lens blur, noise), measure the left IR images with the SENSORS.md
 dot measure (:func:`hiss_gen.sensor.ir_stats.dot_stats`, pooled) and run the preset's matcher
-for the left band and the valid fraction right of it. Prints the table (each figure marked
-within 20 % of the real sensor's or not) and writes bench/results/realism.json.
+for the left band and the valid fraction right of it; then the same figures on a flat,
+fronto-parallel wall at 0.45 m (the spectral ring and the falloff are stated for flat, lit
+surfaces). Prints the tables (each figure marked within 20 % of the real sensor's or not) and
+writes bench/results/realism.json.
 
 ``--texture-sweep RIG``: the preset's matcher at texture thresholds 2, 1, 0 on the same frames
 (valid fraction right of the band, diffuse pixels off by more than 2 %).
@@ -38,7 +40,7 @@ from hiss_gen.render import get_renderer  # noqa: E402
 from hiss_gen.render.settings import RenderSettings  # noqa: E402
 from hiss_gen.run.scene_job import make_scene  # noqa: E402
 from hiss_gen.sensor import get_rig, raw_depth  # noqa: E402
-from hiss_gen.sensor.ir_stats import REAL_FIGURES, STAT_KEYS, STAT_LABELS, dot_stats, pool  # noqa: E402
+from hiss_gen.sensor.ir_stats import ALL_KEYS, REAL_FIGURES, STAT_LABELS, dot_stats, pool  # noqa: E402
 
 RECIPES = ("kitchen", "office", "dining_room", "living_room", "lab_bench", "bedroom")
 #: The real D415's sensor depth (SENSORS.md): left band about 64 px, 95.3 % valid right of it.
@@ -67,6 +69,26 @@ def measure(rig_name: str, scenes: int, n_views: int, spp: int) -> dict:
     cmp = compare_all(sim, real)
     return {"rig": rig_name, "frames": len(stats), "seconds": round(time.perf_counter() - t0, 1),
             "sim": sim, "real": real, "compare": cmp}
+
+
+def measure_plane(rig_name: str, spp: int, distance: float = 0.45) -> dict:
+    """The preset on a flat, fronto-parallel, evenly lit wall ``distance`` m away (2 seeds): the
+    figures SENSORS.md states for flat, lit surfaces (the spectral ring, the falloff)."""
+    from hiss_gen.render.testscenes import plane_scene
+
+    rig = get_rig(rig_name)
+    scene, view, _, _ = plane_scene(rig, distance=distance, tilt=0.0)
+    r = get_renderer("mitsuba")
+    t0 = time.perf_counter()
+    stats, disps = [], []
+    for seed in (1, 2):
+        out = r.render(scene, view, ["ir"], RenderSettings(seed=seed, spp_ir=spp), np.random.default_rng(seed))
+        stats.append(dot_stats(out["ir_l"]))
+        disps.append(raw_depth(out["ir_l"], out["ir_r"], rig)[0])
+    sim = {**pool(stats).figures(), **depth_figures(disps)}
+    real = {**REAL_FIGURES[rig_name], **REAL_DEPTH.get(rig_name, {})}
+    return {"rig": rig_name, "what": f"flat wall at {distance} m", "frames": len(stats),
+            "seconds": round(time.perf_counter() - t0, 1), "sim": sim, "real": real, "compare": compare_all(sim, real)}
 
 
 def fit(rig_name: str, scenes: int, n_views: int, spp: int) -> dict:
@@ -125,11 +147,12 @@ def main() -> None:
             print(f"{row['texture_threshold']:>18g}{row['valid_right_of_band']:>22.3f}{row['diffuse_off_2pct']:>20.3f}")
         return
     results = [measure(n, a.scenes, a.views, a.spp) for n in a.rigs.split(",")]
+    results += [measure_plane(n, a.spp) for n in a.rigs.split(",")]
     labels = {**STAT_LABELS, "left_band": "left band (px)", "valid_right_of_band": "valid right of band"}
     for res in results:
-        print(f"\n{res['rig']}: {res['frames']} frames ({res['seconds']} s)")
+        print(f"\n{res['rig']}: {res['frames']} frames ({res['seconds']} s)" + (f", {res['what']}" if "what" in res else ""))
         print(f"{'figure':<42}{'preset':>10}{'real':>10}  within 20%")
-        for k in (*STAT_KEYS, "left_band", "valid_right_of_band"):
+        for k in (*ALL_KEYS, "left_band", "valid_right_of_band"):
             c = res["compare"][k]
             f = lambda v: "-" if v is None or not np.isfinite(v) else f"{v:.3g}"  # noqa: E731
             w = "-" if c["within"] is None else ("yes" if c["within"] else "NO")

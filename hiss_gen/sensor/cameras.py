@@ -78,10 +78,12 @@ def _projector(pattern: str, x: float, fov_deg: float | None = None) -> Projecto
 D415_PROJECTOR_FOV_DEG = 85.2
 D415_IR_MODEL = IRModel(ambient=(4.1, 5.6), blur_sigma=0.69, full_scale_e=4300.0, exposure="auto",
                         ae_setpoint=0.27, vignetting=4.0)
-#: Its matcher: the real 64 px left band, and a texture threshold of 1 grey level (2 blanks the
-#: darker gaps of the calibrated, softer dots: 76 % valid right of the band where the real sensor
-#: has 95 %; 1 gives 83 % at 5.7 % of diffuse pixels off by > 2 %, 0 gives 88 % at 9.4 %).
-D415_MATCHER = MatcherConfig(left_band=64, texture_threshold=1.0)
+#: Its matcher: the real 64 px left band, a texture threshold of 1 grey level, and a 7x7 window
+#: (SAPIEN's D415 census window): on 4 tabletop views of the bundled recipes with the ring-cell
+#: pattern and auto exposure, 79 % valid right of the band with 10.7 % of the valid diffuse
+#: pixels more than 2 % off, against 73 % / 11.1 % with OpenCV's 5x5 (9x9: 83 % / 10.5 %, with
+#: fatter holes at depth edges); the real sensor has 95 % valid.
+D415_MATCHER = MatcherConfig(left_band=64, texture_threshold=1.0, block_size=7)
 #: The d435 preset: SENSORS.md gives only a D435(i) frame's density (19 per 1000 px at 640x360)
 #: and spacing (6 px); the d435 pattern cannot show both (a blue-noise pattern spaced 6 px has
 #: ~13 dots per 1000 px), so its FOV is the compromise that puts both within 20 % (95.5 deg,
@@ -320,6 +322,8 @@ def rescale_rig(rig: StereoRig, width: int, height: int) -> StereoRig:
     m, im = rig.matcher, rig.ir_model
     # pixel-sized sensor settings follow the resolution (the real band is a fixed share of the width)
     mu = {k: int(round(getattr(m, k) * sx)) for k in ("left_band",) if getattr(m, k) is not None}
+    if m.block_size is not None and m.block_size > 3:  # as the default window: sqrt of the width ratio, odd
+        mu["block_size"] = max(3, 2 * int(round((m.block_size * math.sqrt(sx) - 1) / 2)) + 1)
     if mu:
         upd["matcher"] = m.model_copy(update=mu)
     if im.blur_sigma:
