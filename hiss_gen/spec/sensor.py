@@ -69,9 +69,10 @@ class IRModel(_Data):
         (1.0, 4.0), description="auto exposure: analog gain limits (1 = the sensor's lowest); gain "
         "is raised only when the exposure is at its upper limit")
     ae_max_saturated: float = Field(
-        0.05, ge=0, le=1, description="auto exposure: highlight guard, the largest fraction of the "
-        "whole left image let clip at full scale (a lamp or a sunlit window in view darkens the "
-        "frame instead of burning out; 1 = no guard)")
+        0.01, ge=0, le=1, description="auto exposure: highlight guard, the largest fraction of the "
+        "whole left image let clip at full scale before noise (a lamp, a sunlit window or a "
+        "sharp, bright dot field darkens the frame instead of burning out; a real D415 frame clips "
+        "0.015 %; 1 = no guard)")
     vignetting: float = Field(
         0.0, ge=0, le=12, description="lens relative illumination cos(theta)^n (theta the pixel's "
         "angle off the optical axis): 0 = none, 4 = the natural cos^4 law (a real D415 at 640x360: "

@@ -264,7 +264,8 @@ def test_speed(tmp_path, res, limit):
 def test_calibrate_writes_the_recovered_pattern_beside_the_rig(world, tmp_path):
     """hiss-gen calibrate (--pattern recover, the default) on the raw captures: the rig file
     names NAME_pattern.png beside it (and the seen mask), loads back with it, and its verification
-    renders reproduce the held-out right images; --renders writes them."""
+    renders reproduce the held-out right images; --renders writes them; the rig renders a bundled
+    room with under 1 % of the pixels saturated in the median frame."""
     import json
     import subprocess
     import sys
@@ -289,3 +290,11 @@ def test_calibrate_writes_the_recovered_pattern_beside_the_rig(world, tmp_path):
     assert rec["ir"]["ncc"]["right_held_out"] >= 0.6, rec["ir"]["ncc"]
     names = sorted(p.name for p in (tmp_path / "renders").iterdir())
     assert len(names) == 3 * 4 and all(n.endswith(("_ir_l.png", "_ir_r.png", "_depth.png")) for n in names)
+    # the fitted rig in a bundled room: metered, so no over-exposed frames
+    ds = tmp_path / "ds"
+    r = subprocess.run([sys.executable, "-m", "hiss_gen.cli.main", "render", "--scenes", "1", "--views-per-scene",
+                        "3", "--recipes", "kitchen", "--camera", str(out), "--resolution", "160x90", "--out", str(ds),
+                        "--seed", "2"], capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr
+    sat = [float(np.mean(cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) == 255)) for p in sorted(ds.rglob("*_ir_l.png"))]
+    assert len(sat) == 3 and np.median(sat) < 0.01 and max(sat) < 0.05, sat
