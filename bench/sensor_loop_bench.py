@@ -47,7 +47,7 @@ from hiss_gen.render.settings import RenderSettings  # noqa: E402
 from hiss_gen.render.testscenes import glass_on_table_scene, glass_sphere_on_table_scene  # noqa: E402
 from hiss_gen.sensor import get_rig, raw_depth, splat_dots  # noqa: E402
 from hiss_gen.sensor.cameras import rig_to_dict  # noqa: E402
-from hiss_gen.sensor.ir_stats import ALL_KEYS, STAT_LABELS  # noqa: E402
+from hiss_gen.sensor.ir_stats import ALL_KEYS, STAT_LABELS, compare  # noqa: E402
 
 #: The hidden sensor (values no preset has).
 HIDDEN = {"pattern_fov_deg": 78.0, "falloff": 2.0, "vignetting": 3.0, "ae_setpoint": 0.33,
@@ -181,6 +181,9 @@ def main() -> None:
     print(f"hidden sensor at {res[0]}x{res[1]}: {a.fit} captures fitted, {a.held} held out; bundled recipes "
           f"{a.scenes} scenes x {a.views} views per rig")
     print(f"{'figure':<40}{'held-out':>10}{'fitted':>10}{'ratio':>8}{'hidden':>10}{'ratio':>8}  fitted within 15%")
+    # the project's own comparison (hiss-gen realism's): saturation by an absolute margin, the
+    # ring's frequency and anisotropy only where the held-out images show a ring
+    verdict = compare(sims["fitted"], real, tol=TARGET)
     for k in (*ALL_KEYS, "left_band", "valid_right_of_band"):
         r, f, h = real.get(k), sims["fitted"].get(k), sims["hidden"].get(k)
 
@@ -188,8 +191,8 @@ def main() -> None:
             return x / r if (r and x is not None and np.isfinite(x) and np.isfinite(r)) else None
 
         fr, hr = ratio(f), ratio(h)
-        if k == "saturation":
-            ok = None if f is None or r is None else abs(f - r) <= 0.01
+        if k in verdict:
+            ok = verdict[k]["within"]
         else:
             ok = None if fr is None else abs(fr - 1) <= TARGET
         rows.append({"figure": k, "held_out": r, "fitted": f, "hidden": h, "fitted_ratio": fr, "hidden_ratio": hr,

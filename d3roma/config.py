@@ -16,7 +16,7 @@ from hiss_gen.errors import ConfigError, unknown_name
 from d3roma.conditioning import check_mode, cond_keys
 from d3roma.normalize import NORM_MODES
 from d3roma.target import TARGETS
-from hiss_gen.io import atomic_write_text
+from hiss_gen.io import atomic_write_text, read_text_file
 
 SOURCE_KINDS = ("auto", "shards", "folders", "hiss", "sceneflow")
 HFLIP_MODES = ("off", "auto", "swap", "plain")
@@ -398,8 +398,9 @@ def save_config(cfg: TrainConfig, path) -> None:
 
 def load_config(path) -> TrainConfig:
     """Read a TrainConfig JSON written by :func:`save_config`."""
+    text = read_text_file(path, "training config")
     try:
-        data = json.loads(open(path, encoding="utf-8").read())
-    except (OSError, json.JSONDecodeError) as e:
-        raise ConfigError(f"{path}: cannot read config ({e})") from e
+        data = json.loads(text)
+    except ValueError as e:  # JSONDecodeError, and ints too long to convert
+        raise ConfigError(f"{path}: not valid JSON ({str(e)[:200]})") from None
     return from_dict(data, str(path))

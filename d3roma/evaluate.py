@@ -39,7 +39,7 @@ from d3roma.metrics import (HOLE_POLICY, MetricTable, align_scale_shift, dispari
 from d3roma.pipeline import D3RoMaPipeline
 from d3roma.scale import range_warning, training_size
 from hiss_gen.format.schema import OBJECT_CLASS_CODES as codes
-from hiss_gen.io import atomic_write_text, check_out_file, prepare_out
+from hiss_gen.io import atomic_write_text, check_out_file, check_outputs_apart, prepare_out, quiet_closed_pipes
 
 RAW_ROW = "raw sensor (SGBM)"
 
@@ -235,7 +235,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-
+    quiet_closed_pipes()  # `d3roma-eval ... | head -1`: the metrics are still written
     args = build_parser().parse_args(argv)
     try:
         kinds = tuple(k.strip() for k in args.guidance.split(",") if k.strip())
@@ -252,6 +252,8 @@ def main(argv=None) -> int:
         out = Path(args.out) if args.out else Path(args.ckpt) / "eval"
         # before the (long) evaluation, not after it; the folder is created only with the results
         check_out_file(out / "metrics.json", "--out")
+        check_outputs_apart([("--out", out)], [("--ckpt", Path(args.ckpt)), ("--data", Path(args.data))],
+                            inside_ok=("--ckpt",))
         res = evaluate(args.ckpt, args.data, split=args.split, kind=args.kind, guidance=kinds,
                        args=args, size=args.size, max_frames=args.max_frames,
                        min_depth=args.min_depth, max_depth=args.max_depth, progress=not args.quiet)

@@ -50,7 +50,7 @@ from d3roma.metrics import align_scale_shift
 from d3roma.pipeline import D3RoMaPipeline
 from d3roma.scale import range_warning, training_size
 from hiss_gen.format.bag import RealSenseBag
-from hiss_gen.io import atomic_write_text, check_out_file
+from hiss_gen.io import atomic_write_text, check_out_file, check_outputs_apart, quiet_closed_pipes
 
 DEFAULT_SIZE = (640, 360)
 #: timestep spacings a diffusers scheduler takes
@@ -250,6 +250,11 @@ def read_capture(args):
     return left, right, raw_disp, intr, scale
 
 
+#: Every file ``d3roma-infer`` writes into ``--out``.
+OUTPUT_FILES = ("depth.png", "depth.exr", "disparity.exr", "depth_preview.png", "points.ply",
+                "uncertainty.exr", "uncertainty_preview.png", "infer.json")
+
+
 def run(args) -> dict:
     """Execute one inference from parsed args; returns the info dict written to infer.json."""
     import torch
@@ -257,6 +262,11 @@ def run(args) -> dict:
 
 
     check_out_file(Path(args.out) / "infer.json", "--out")  # before any work; created at the end
+    # the files it writes never replace a capture file (--raw CAP/depth.png --out CAP)
+    check_outputs_apart([("--out", Path(args.out) / n) for n in OUTPUT_FILES],
+                        [(f"--{k.replace('_', '-')}", getattr(args, k, None))
+                         for k in ("left", "right", "raw", "raw_disp", "bag", "color", "intrinsics")]
+                        + [("--ckpt", Path(args.ckpt))], inside_ok=("--ckpt",))
     for name in ("steps", "samples"):
         if getattr(args, name) < 1:
             raise ConfigError(f"--{name} must be >= 1, got {getattr(args, name)}")
@@ -341,6 +351,7 @@ def run(args) -> dict:
 
 
 def main(argv=None) -> int:
+    quiet_closed_pipes()
     args = build_parser().parse_args(argv)
     try:
         info = run(args)

@@ -41,7 +41,7 @@ from d3roma.diffusion import (endpoint_error, make_scheduler, masked_loss, sampl
                               sample_timesteps, training_target)
 from d3roma.model import LatentCodec, build_unet, count_parameters, load_unet_dir, unet_forward
 from d3roma.pipeline import D3RoMaPipeline
-from hiss_gen.io import atomic_write_text, check_out_file
+from hiss_gen.io import atomic_write_text, check_out_file, check_outputs_apart, quiet_closed_pipes
 
 #: Options that may change when resuming (everything else must match the saved config).
 RESUME_MUTABLE = {"max_steps", "save_every", "val_every", "log_every", "keep_checkpoints",
@@ -734,6 +734,7 @@ def _remove_failed_run(out: Path, new_out: bool) -> None:
 
 def main(argv=None) -> int:
     """Console entry point (``d3roma-train`` / ``python -m d3roma.train``). Exit 2 on bad input."""
+    quiet_closed_pipes()  # `d3roma-train ... | head -1`: training goes on
     parser = build_parser()
     args = parser.parse_args(argv)
     out = Path(args.out)
@@ -742,6 +743,12 @@ def main(argv=None) -> int:
 
         check_out_file(out / "config.json", "--out")  # before any work
         cfg = config_from_args(args)
+        # the run folder never lies in (or is) a dataset, a source or the pretrained weights
+        check_outputs_apart([("--out", out)],
+                            [("--data", s.path) for s in cfg.data.sources]
+                            + [("--val-data", cfg.data.val_path or None),
+                               ("--pretrained", cfg.model.pretrained_dir or None),
+                               ("--config", getattr(args, "config", None))])
         train(cfg, resume=args.resume, progress=not args.no_progress)
     except HissError as e:
         _remove_failed_run(out, new_out)

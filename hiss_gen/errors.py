@@ -71,7 +71,14 @@ def format_validation(source, err: ValidationError, model: type[BaseModel], what
 
 
 def _short(v, n: int = 80) -> str:
-    s = repr(v)
+    """``repr(v)`` in at most ``n`` characters, bounded *before* it is built (a huge nested value,
+    an alias bomb's, is never turned into text whole)."""
+    import reprlib
+
+    r = reprlib.Repr()
+    r.maxlevel, r.maxlist, r.maxtuple, r.maxdict, r.maxset = 2, 4, 4, 4, 4
+    r.maxstring = r.maxother = r.maxlong = n
+    s = r.repr(v)
     return s if len(s) <= n else s[: n - 3] + "..."
 
 

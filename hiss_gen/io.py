@@ -137,18 +137,83 @@ def parse_size(text: str) -> int:
         raise ValueError(f"size {text!r}: expected a number with an optional unit k, M, G, T (e.g. 1G)")
     mult = {"": 1, "k": 1 << 10, "m": 1 << 20, "g": 1 << 30, "t": 1 << 40}[m[2].lower()]
     return int(float(m[1]) * mult)
-def read_yaml_mapping(path, what: str) -> dict:
-    """The mapping a YAML file holds (a recipe, a material preset, a rig file); ConfigError naming
-    the file when it is missing, not YAML, or not a mapping. ``what`` names the kind of file."""
+#: Largest YAML file read (a recipe, preset, rig or sidecar is a few kB).
+MAX_YAML_BYTES = 16 << 20
+#: Most values a YAML document may expand to, aliases followed (a 371-byte alias bomb expands to
+#: millions; the largest bundled recipe holds under a thousand).
+MAX_YAML_VALUES = 200_000
+
+
+def load_yaml(text: str, source) -> object:
+    """Parse YAML ``text`` (safe types only) read from ``source``. An alias bomb is refused
+    before anything is built: the document's size with every alias expanded is counted on the
+    parsed node graph (each node once), and a ConfigError names ``source`` when it is over
+    :data:`MAX_YAML_VALUES`. Syntax errors are ConfigErrors naming ``source`` too."""
     import yaml
 
+    loader = yaml.SafeLoader(text)
+    try:
+        try:
+            node = loader.get_single_node()
+        except yaml.YAMLError as e:
+            raise ConfigError(f"{source}: not valid YAML: {str(e)[:500]}") from None
+        if node is None:
+            return None
+        sizes: dict[int, int] = {}
+
+        def size(n) -> int:  # values under n, aliases expanded; memoised per node
+            if id(n) in sizes:
+                return sizes[id(n)]
+            sizes[id(n)] = 1  # a recursive alias counts once (the constructor refuses it anyway)
+            if isinstance(n, yaml.SequenceNode):
+                total = 1 + sum(size(c) for c in n.value)
+            elif isinstance(n, yaml.MappingNode):
+                total = 1 + sum(size(k) + size(v) for k, v in n.value)
+            else:
+                total = 1
+            sizes[id(n)] = min(total, MAX_YAML_VALUES + 1)
+            return sizes[id(n)]
+
+        if size(node) > MAX_YAML_VALUES:
+            raise ConfigError(f"{source}: YAML expands to more than {MAX_YAML_VALUES} values once its "
+                              "aliases (*name) are followed; refused (an alias bomb?)")
+        try:
+            return loader.construct_document(node)
+        except yaml.YAMLError as e:
+            raise ConfigError(f"{source}: not valid YAML: {str(e)[:500]}") from None
+        except RecursionError:
+            raise ConfigError(f"{source}: YAML nests too deep") from None
+    finally:
+        loader.dispose()
+
+
+def read_text_file(path, what: str, max_bytes: int = MAX_YAML_BYTES) -> str:
+    """The UTF-8 text of a user-supplied file; ConfigError naming it (and ``what`` it should be)
+    when it is missing, a folder, unreadable, too large or not text."""
     p = Path(path)
     try:
-        data = yaml.safe_load(p.read_text())
-    except (FileNotFoundError, IsADirectoryError):
+        with open(p, "rb") as f:
+            raw = f.read(max_bytes + 1)
+    except IsADirectoryError:
+        raise ConfigError(f"{p}: is a folder; give the {what} file") from None
+    except (FileNotFoundError, NotADirectoryError):
         raise ConfigError(f"{p}: {what} file not found") from None
-    except yaml.YAMLError as e:
-        raise ConfigError(f"{p}: not valid YAML: {e}") from None
+    except OSError as e:
+        raise ConfigError(f"{p}: cannot read the {what} file ({e.strerror or e})") from None
+    if len(raw) > max_bytes:
+        raise ConfigError(f"{p}: {what} file is over {max_bytes >> 20} MiB; not a {what}?")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"{p}: not a text {what} file (byte {e.start} is not UTF-8); binary?") from None
+
+
+def read_yaml_mapping(path, what: str) -> dict:
+    """The mapping a YAML file holds (a recipe, a material preset, a rig file); ConfigError naming
+    the file when it is missing, unreadable, binary, not YAML, an alias bomb, or not a mapping.
+    ``what`` names the kind of file."""
+    p = Path(path)
+    data = load_yaml(read_text_file(p, what), p)
     if not isinstance(data, dict):
         raise ConfigError(f"{p}: a {what} must be a YAML mapping of fields, got {type(data).__name__}")
     return data
@@ -165,6 +230,107 @@ def silence_stdout() -> None:
         pass
 
 
+class _PipeSafe:
+    """A text stream (stdout or stderr) that a closed reader cannot stop: the first write or
+    flush that meets a closed pipe points the file descriptor at /dev/null (so later writes,
+    rich's and tqdm's included, and processes started afterwards, write there) and the work goes
+    on. Everything else is the wrapped stream's."""
+
+    def __init__(self, stream):
+        self._stream = stream
+        self.pipe_closed = False
+
+    def _closed(self) -> None:
+        self.pipe_closed = True
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, self._stream.fileno())
+            os.close(devnull)
+        except (OSError, ValueError):
+            pass
+
+    def write(self, text):
+        try:
+            return self._stream.write(text)
+        except BrokenPipeError:
+            self._closed()
+            return len(text)
+
+    def writelines(self, lines):
+        for line in lines:
+            self.write(line)
+
+    def flush(self):
+        try:
+            self._stream.flush()
+        except BrokenPipeError:
+            self._closed()
+            try:  # the buffered text goes to /dev/null now
+                self._stream.flush()
+            except OSError:
+                pass
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
+def quiet_closed_pipes() -> None:
+    """Make stdout and stderr survive a closed reader (``hiss-gen render ... | head -1``, a
+    terminal gone): progress and tables go nowhere and the job finishes. Called by every
+    command's entry point and in worker processes; idempotent."""
+    for name in ("stdout", "stderr"):
+        stream = getattr(sys, name)
+        if stream is not None and not isinstance(stream, _PipeSafe):
+            setattr(sys, name, _PipeSafe(stream))
+
+
 def safe_name(name: str) -> str:
     """``name`` with every character outside [A-Za-z0-9_] replaced by ``_`` (a renderer id)."""
     return re.sub(r"[^A-Za-z0-9_]", "_", name)
+
+
+# -- outputs never destroy inputs ---------------------------------------------------------------
+def _real(p) -> Path:
+    return Path(p).expanduser().resolve()
+
+
+def dataset_root_of(path) -> Path | None:
+    """The dataset folder (one holding ``manifest.json``) that ``path`` is or lies in, else None.
+    A ``shards/`` folder belongs to the dataset above it."""
+    p = _real(path)
+    for d in (p, *p.parents):
+        if (d / "manifest.json").is_file():
+            return d
+    return None
+
+
+def check_outputs_apart(outputs, inputs, own_dataset=None, inside_ok=()) -> None:
+    """Refuse, before any work, outputs that would overwrite what the command reads.
+
+    ``outputs`` and ``inputs`` are ``(option, path)`` pairs (None paths skipped); an output is a
+    file the command writes or a folder it writes into. Raises a HissError (exit 2) naming both
+    options when an output
+    - is one of the inputs (the same file or folder, symlinks followed), or another output;
+    - lies inside an input folder (a dataset, a capture folder, a mesh library), except the
+      input options listed in ``inside_ok`` (a checkpoint folder that may hold its evaluation);
+    - is, or lies inside, a dataset (a folder with ``manifest.json``) other than ``own_dataset``,
+      the folder the command itself writes as a dataset (``render --out`` resuming)."""
+    outs = [(o, _real(p), p) for o, p in outputs if p is not None]
+    ins = [(o, _real(p), p) for o, p in inputs if p is not None]
+    own = _real(own_dataset) if own_dataset is not None else None
+    for i, (opt, out, shown) in enumerate(outs):
+        for opt2, out2, _ in outs[:i]:
+            if out == out2:
+                raise HissError(f"{opt} {shown}: is also the output {opt2}; give each output its own path")
+        for iopt, src, src_shown in ins:
+            folder_ok = iopt in inside_ok and src.is_dir()
+            if out == src and not folder_ok:
+                raise HissError(f"{opt} {shown}: is also the input {iopt} ({src_shown}); writing it "
+                                "would destroy that input; choose another path") from None
+            if src.is_dir() and src in out.parents and not folder_ok:
+                raise HissError(f"{opt} {shown}: lies inside the input {iopt} ({src_shown}); write "
+                                "outputs outside it so that its files stay as they are") from None
+        ds = dataset_root_of(out)
+        if ds is not None and ds != own and not any(ds == src and iopt in inside_ok for iopt, src, _ in ins):
+            raise HissError(f"{opt} {shown}: {'is' if ds == out else 'lies inside'} a dataset ({ds} holds "
+                            "manifest.json); choose a new or empty folder outside it") from None

@@ -43,10 +43,10 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-import yaml
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, field_validator
 
-from hiss_gen.errors import AssetError, closest
+from hiss_gen.errors import AssetError, ConfigError, closest
+from hiss_gen.io import load_yaml, read_text_file
 from hiss_gen.spec import Material, MeshRef
 from hiss_gen.assets.materials import list_presets, load_preset, sample_material
 from hiss_gen.assets.meshes import MESH_EXTENSIONS, file_sha256, read_mesh_file, repair_mesh
@@ -147,9 +147,9 @@ def read_sidecar(path: Path) -> Sidecar:
     """Parse and validate one sidecar; AssetError naming the file, the field and what it
     allows."""
     try:
-        data = yaml.safe_load(path.read_text()) or {}
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as e:
-        raise AssetError(f"{path}: not a readable YAML sidecar: {e}") from None
+        data = load_yaml(read_text_file(path, "sidecar"), path) or {}
+    except ConfigError as e:
+        raise AssetError(str(e)) from None
     if not isinstance(data, dict):
         raise AssetError(f"{path}: a sidecar must be a YAML mapping, got {type(data).__name__}")
     try:

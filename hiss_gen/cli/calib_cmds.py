@@ -15,7 +15,7 @@ from hiss_gen.calib.calibrate import calibrate, calibration_record, figures_tabl
 from hiss_gen.calib.capture import load_captures
 from hiss_gen.calib.realism import realism, realism_table
 from hiss_gen.calib.report import write_report
-from hiss_gen.io import atomic_write_bytes, atomic_write_text, check_out_file
+from hiss_gen.io import atomic_write_bytes, atomic_write_text, check_out_file, check_outputs_apart
 from hiss_gen.render import get_renderer
 from hiss_gen.sensor import get_rig
 from hiss_gen.sensor.cameras import rig_to_dict
@@ -98,7 +98,11 @@ def cmd_calibrate(args) -> int:
     renders = _check_out_dir(args.renders, "--renders")
     start = get_rig(args.camera)
     caps = load_captures(args.captures, intrinsics=args.intrinsics, depth_scale=args.depth_scale)
-    _check_not_inputs([p for p in (out, report, json_out) if p is not None], renders, caps)
+    check_outputs_apart([("--out", out), ("--out", out.with_name(f"{out.stem}_pattern.png")),
+                         ("--out", out.with_name(f"{out.stem}_pattern_seen.png")), ("--report", report),
+                         ("--json-out", json_out), ("--renders", renders)],
+                        _capture_inputs(args.captures, caps, args.intrinsics)
+                        + [("--camera", args.camera if Path(args.camera).is_file() else None)])
     name = args.name or out.stem
     t0 = time.perf_counter()
 
@@ -194,24 +198,22 @@ def _check_out_dir(path: str | None, option: str) -> Path | None:
     return p
 
 
-def _check_not_inputs(outs: list[Path], out_dir: Path | None, captures) -> None:
-    """Refuse an output file that is one of the captures' files, or an output folder that holds
-    one of them (the verification renders carry the captures' names)."""
-    inputs = {Path(f).resolve() for c in captures for f in (getattr(c, "files", None) or {}).values()}
-    for o in outs:
-        if o.resolve() in inputs:
-            raise ConfigError(f"output {o} is one of the captures' files; give another path")
-    if out_dir is not None:
-        d = out_dir.resolve()
-        for f in inputs:
-            if d == f.parent:
-                raise ConfigError(f"--renders {out_dir}: holds the capture file {f.name}; give another folder")
+def _capture_inputs(args_captures, captures, intrinsics=None) -> list[tuple[str, Path]]:
+    """The files and folders the captures were read from, as ``(option, path)`` inputs of
+    :func:`hiss_gen.io.check_outputs_apart` (a capture folder holds the real images: the
+    verification renders carry the same names)."""
+    ins = [("CAPTURE", Path(a)) for a in args_captures if Path(a).is_dir()]
+    ins += [("CAPTURE", Path(f)) for c in captures for f in (getattr(c, "files", None) or {}).values()]
+    return ins + [("--intrinsics", intrinsics)]
 
 
 def cmd_realism(args) -> int:
 
     report = _check_out(args.report, "--report", (".html", ".htm"))
     caps = load_captures(args.real, intrinsics=args.intrinsics, depth_scale=args.depth_scale)
+    check_outputs_apart([("--report", report)], [("DATASET", Path(args.dataset))]
+                        + [(o.replace("CAPTURE", "--real"), p)
+                           for o, p in _capture_inputs(args.real, caps, args.intrinsics)])
     res = realism(args.dataset, caps, max_frames=args.max_frames, tol=args.tolerance)
     for w in res["warnings"]:
         print(f"hiss-gen realism: warning: {w}", file=sys.stderr)

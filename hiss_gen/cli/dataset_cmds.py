@@ -9,7 +9,7 @@ from pathlib import Path
 
 from hiss_gen.dataclass_options import add_field_option
 from hiss_gen.errors import ConfigError, HissError
-from hiss_gen.io import check_out_file, output_folder, silence_stdout
+from hiss_gen.io import check_out_file, check_outputs_apart, output_folder, silence_stdout
 from hiss_gen.io import parse_size as io_parse_size
 from hiss_gen.dataset import manifest as mf
 from hiss_gen.dataset.reader import find_frames
@@ -37,6 +37,7 @@ def _cmd_validate(args) -> int:
         raise ConfigError(f"--thumbnails must be >= 0 (frames in the report's contact sheet), got {args.thumbnails}")
     if args.report:
         check_out_file(args.report, "--report")  # before the (long) validation, not after it
+        check_outputs_apart([("--report", args.report)], [("DIR", args.dir)])
     opts = ValidateOptions(workers=args.workers, photometric=args.photometric, thumbnails=args.thumbnails,
                            photometric_background=args.photometric_background, strict=args.strict)
     res = validate(args.dir, opts, progress=not args.json and sys.stderr.isatty())
@@ -165,22 +166,49 @@ def _cmd_info(args) -> int:
 
 
 # -- pack -------------------------------------------------------------------------------------
-def check_integrity(root: Path, workers: int | None = None) -> None:
-    """Refuse (HissError) a dataset ``hiss-gen validate`` fails: checksums against the manifest,
-    every file decodes, every check of a frame. Used by ``pack`` before it writes anything."""
-
+def integrity_errors(root: Path, workers: int | None = None) -> dict | None:
+    """What ``hiss-gen validate`` fails ``root`` on (checksums against the manifest, every file
+    decodes, every check of a frame), as the record ``pack --force`` keeps in the manifest
+    (``{"errors": N, "kinds": {kind: n}, "first": "kind in where: message"}``); None when clean."""
     res = validate(root, ValidateOptions(workers=workers, thumbnails=0))
     errors = res.errors
-    if errors:
-        kinds = {}
-        for p in errors:
-            kinds[p.kind] = kinds.get(p.kind, 0) + 1
-        first = errors[0]
+    if not errors:
+        return None
+    kinds: dict[str, int] = {}
+    for p in errors:
+        kinds[p.kind] = kinds.get(p.kind, 0) + 1
+    first = errors[0]
+    return {"errors": len(errors), "kinds": dict(sorted(kinds.items())),
+            "first": f"{first.kind} in {first.where}: {first.message}"[:500]}
+
+
+def check_integrity(root: Path, workers: int | None = None) -> None:
+    """Refuse (HissError) a dataset ``hiss-gen validate`` fails. Used by ``pack`` before it
+    writes anything."""
+    bad = integrity_errors(root, workers)
+    if bad:
         raise HissError(
-            f"{root}: fails validation ({len(errors)} errors: "
-            + ", ".join(f"{k} {n}" for k, n in sorted(kinds.items()))
-            + f"; first: {first.kind} in {first.where}: {first.message}); nothing packed. "
-            f"See `hiss-gen validate {root}`, or pack it anyway with --force")
+            f"{root}: fails validation ({bad['errors']} errors: "
+            + ", ".join(f"{k} {n}" for k, n in bad["kinds"].items())
+            + f"; first: {bad['first']}); nothing packed. "
+            f"See `hiss-gen validate {root}`, or pack it anyway with --force (recorded in the manifest)")
+
+
+def _pack_target(root: Path, out: Path) -> Path:
+    """The dataset ``pack`` writes as its own: ``root``, or ``out`` where ``out`` holds an earlier
+    shards-only pack of the same frames (a re-pack). Any other dataset at ``out`` is refused by
+    :func:`check_outputs_apart`."""
+    if out.resolve() == root.resolve():
+        return root
+    try:
+        theirs = mf.load(out)
+    except mf.ManifestError:
+        return root
+    if theirs is None or theirs.data.get("layout") != "shards":
+        return root
+    ours = mf.load(root) or mf.from_folder(root)
+    keys = lambda m: sorted(f.get("key", "") for _, f in m.frames())  # noqa: E731
+    return out if keys(theirs) == keys(ours) else root
 
 
 def _cmd_pack(args) -> int:
@@ -200,11 +228,22 @@ def _cmd_pack(args) -> int:
 
     if not folder_samples(root):
         raise HissError(f"{root}: no frames found (no *_meta.json under it)")
-    if not args.force:
-        check_integrity(root)
     out = Path(args.out) if args.out else root
+    check_outputs_apart([("--out", out)], [("DIR", root)], own_dataset=_pack_target(root, out),
+                        inside_ok=("DIR",) if out.resolve() == root.resolve() else ())
+    if args.force:  # what it forces past goes into the manifest, and validate reports it
+        forced = integrity_errors(root)
+        earlier = (mf.load(root).data.get("forced") if (root / mf.MANIFEST).is_file() else None)
+        if forced and set(forced["kinds"]) == {"forced"} and earlier:
+            forced = earlier  # a re-pack of a forced pack: keep what the first one forced past
+        if forced:
+            print(f"hiss-gen pack: --force: packing past {forced['errors']} validation errors "
+                  f"(first: {forced['first']}); recorded in the manifest", file=sys.stderr)
+    else:
+        check_integrity(root)
+        forced = None
     with output_folder(out), RunLock(out):
-        infos = pack(root, out, max_samples=args.max_samples, max_bytes=max_bytes)
+        infos = pack(root, out, max_samples=args.max_samples, max_bytes=max_bytes, forced=forced)
     n = sum(i.samples for i in infos)
     print(f"{n} samples -> {len(infos)} shards in {out / 'shards'} "
           f"({', '.join(sorted({i.split for i in infos}))}); listed in {out / 'manifest.json'}")

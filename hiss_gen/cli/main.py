@@ -18,7 +18,7 @@ from hiss_gen.compose import list_recipes, load_recipe, recipe_from_dict
 from hiss_gen.errors import ConfigError, HissError
 from hiss_gen.export.preview import write_preview
 from hiss_gen.export.usd import write_usd
-from hiss_gen.io import check_out_file, silence_stdout
+from hiss_gen.io import check_out_file, check_outputs_apart, quiet_closed_pipes, silence_stdout
 from hiss_gen.run.render_job import render_dataset
 from hiss_gen.run.scene_job import make_scene
 from hiss_gen.sensor import get_rig, list_rigs, parse_resolution
@@ -98,6 +98,9 @@ def _cmd_scene(args) -> int:
     for opt in ("usd", "preview"):
         if getattr(args, opt):
             check_out_file(getattr(args, opt), f"--{opt}")
+    check_outputs_apart([("--out", args.out), ("--usd", args.usd), ("--preview", args.preview)],
+                        [("--recipe", _as_file(args.recipe)), ("--scene-file", args.scene_file),
+                         ("--camera", _as_file(args.camera)), ("--objects-from", args.objects_from)])
     recipe = _scene_recipe(args)
     res = parse_resolution(args.resolution) if args.resolution else None
     rig = get_rig(args.camera, resolution=res)
@@ -129,6 +132,12 @@ def _cmd_scene(args) -> int:
         f"({_views_text(scene.view_distribution)}) (compose {t.compose:.2f} s, physics {t.physics:.2f} s, views {t.views:.2f} s)"
     )
     return 0
+
+
+def _as_file(name):
+    """``name`` when it names an existing file (a recipe or rig given as a path), else None (a
+    bundled name such as ``kitchen`` or ``d415``)."""
+    return name if name is not None and Path(name).expanduser().is_file() else None
 
 
 def _views_text(d) -> str:
@@ -202,6 +211,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
 
+    quiet_closed_pipes()  # `hiss-gen render ... | head -1`: the job still finishes
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

@@ -52,6 +52,10 @@ class ManifestError(HissError):
     """A manifest that does not parse or belongs to another run configuration."""
 
 
+class ManifestUnreadable(ManifestError):
+    """A manifest the operating system will not let us read (permissions, an I/O error)."""
+
+
 class Manifest:
     """A mutable view of ``manifest.json``; ``scenes`` are keyed by scene index in memory."""
 
@@ -152,7 +156,11 @@ def load(root) -> Manifest | None:
     try:
         data = json.loads(path.read_text())
     except (ValueError, UnicodeDecodeError) as e:
-        raise ManifestError(f"{path}: not valid JSON ({e}); delete it to rebuild from the frames") from None
+        raise ManifestError(f"{path}: not valid JSON ({str(e)[:200]}); delete it to rebuild from the frames") from None
+    except OSError as e:
+        raise ManifestUnreadable(f"{path}: cannot be read ({e.strerror or e}); fix its permissions") from None
+    if not isinstance(data, dict):
+        raise ManifestError(f"{path}: not a JSON object; delete it to rebuild from the frames")
     if data.get("format") != FORMAT:
         raise ManifestError(f"{path}: format {data.get('format')!r} is not {FORMAT!r}")
     return Manifest(data)

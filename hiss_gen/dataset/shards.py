@@ -192,9 +192,12 @@ def commit_shards(root, refs: list[SampleRef], *, max_samples=DEFAULT_MAX_SAMPLE
     return infos
 
 
-def pack(folder_root, out_root=None, *, max_samples=DEFAULT_MAX_SAMPLES, max_bytes=DEFAULT_MAX_BYTES) -> list[ShardInfo]:
+def pack(folder_root, out_root=None, *, max_samples=DEFAULT_MAX_SAMPLES, max_bytes=DEFAULT_MAX_BYTES,
+         forced: dict | None = None) -> list[ShardInfo]:
     """Turn a folder layout into shards at ``{out_root}/shards`` (default: beside the folders)
-    and record them in ``{out_root}/manifest.json`` (``hiss-gen pack DIR``).
+    and record them in ``{out_root}/manifest.json`` (``hiss-gen pack DIR``). ``forced``: the
+    validation errors ``pack --force`` packed past, kept in the manifest as ``forced`` (which
+    ``hiss-gen validate`` reports as an error); None drops an earlier record only when clean.
 
     The shards are a pure function of the frames: same folders -> same bytes."""
     folder_root = Path(folder_root)
@@ -213,5 +216,9 @@ def pack(folder_root, out_root=None, *, max_samples=DEFAULT_MAX_SAMPLES, max_byt
             f.pop("files", None)
     m.set_shards(infos)
     m.data["shard_limits"] = [max_samples, max_bytes]
+    if forced:
+        m.data["forced"] = forced
+    else:
+        m.data.pop("forced", None)
     m.save(out_root)
     return infos

@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from hiss_gen.errors import ConfigError
+from hiss_gen.io import load_yaml
 from hiss_gen.format.codecs import decode_exr, decode_pfm, write_png
 
 #: librealsense's default depth unit for D400 cameras (metres per 16-bit count).
@@ -269,9 +270,9 @@ def load_intrinsics(path, width: int | None = None, height: int | None = None,
         if p.suffix.lower() == ".json":
             data = json.loads(text)
         else:
-            import yaml
-
-            data = yaml.safe_load(text)
+            data = load_yaml(text, f"--intrinsics: {p}")
+    except ConfigError:
+        raise
     except Exception as e:
         raise ConfigError(f"--intrinsics: {p} is neither JSON/YAML nor rs-enumerate-devices -c "
                           f"output ({e})") from e

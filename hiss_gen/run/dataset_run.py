@@ -523,6 +523,9 @@ def run_dataset(out, jobs: list[dict], job_fn: Callable[[dict], dict], *, config
             execute(todo, job_fn, workers=opts.workers, executor=opts.executor, ray_address=opts.ray_address,
                     retries=opts.retries, on_result=on_result, timeout_s=opts.timeout_s, init=init,
                     max_jobs_per_worker=opts.max_scenes_per_worker)
+        except BaseException:
+            remove_workers_lock(out)  # the workers have exited: a stopped run leaves no lock either
+            raise
         finally:
             if bar is not None:
                 bar.stop()

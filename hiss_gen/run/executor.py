@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from hiss_gen.errors import HissError, unknown_name
+from hiss_gen.io import quiet_closed_pipes
 
 EXECUTORS = ("local", "ray", "inline")
 
@@ -116,6 +117,7 @@ def _watch_parent(parent_pid: int) -> None:
 
 def _worker_main(conn, fn, parent_pid: int, init) -> None:
     threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
+    quiet_closed_pipes()  # a worker's warnings to a closed terminal do not fail its scene
     if init is not None:
         init()
     while True:

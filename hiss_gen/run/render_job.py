@@ -20,6 +20,7 @@ from hiss_gen.compose import list_recipes, load_recipe
 from hiss_gen.dataset.folder import frame_prefix, is_complete, write_frame
 from hiss_gen.dataset.manifest import frame_record, objects_per_class
 from hiss_gen.errors import ConfigError
+from hiss_gen.io import check_outputs_apart
 from hiss_gen.render import RenderSettings, get_renderer
 from hiss_gen.render.blender.backend import probe_variant
 from hiss_gen.render.denoise import check_denoiser
@@ -157,6 +158,12 @@ def render_dataset(cfg: RenderJobConfig, progress: bool = True, opts=None):
 
     # Bad camera / resolution / renderer / denoiser values fail here, before anything is written.
     check_denoiser(cfg.denoise, cfg.renderer)
+    # the dataset folder is this run's own (a resume); it must not hold or be inside an input
+    check_outputs_apart([("--out", cfg.out), ("--blend-out", cfg.blend_out)],
+                        [("--camera", cfg.camera if Path(cfg.camera).expanduser().is_file() else None),
+                         ("--objects-from", cfg.objects_from),
+                         *[("--recipes", r) for r in cfg.recipes if Path(r).expanduser().is_file()]],
+                        own_dataset=cfg.out)
 
     if cfg.objects_from is not None:  # every library mesh read and checked
         load_library(cfg.objects_from)

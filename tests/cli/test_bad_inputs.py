@@ -70,7 +70,13 @@ def env(tmp_path_factory):
     cam = fr["meta"]["camera"]
     good = {k: cam[k] for k in ("width", "height", "fx", "fy", "cx", "cy", "baseline")}
     (cap / "cam.json").write_text(json.dumps(good))
-    return {"root": root, "ds": ds, "shards": root / "shards", "run": run, "cap": cap, "cam": good}
+    calcap = root / "calcap"  # the same frame as a `hiss-gen calibrate` / `realism` capture folder
+    calcap.mkdir()
+    for a, b in (("ir_l.png", "c_ir_l.png"), ("ir_r.png", "c_ir_r.png"), ("depth.png", "c_depth.png"),
+                 ("cam.json", "cam.json")):
+        shutil.copy(cap / a, calcap / b)
+    return {"root": root, "ds": ds, "shards": root / "shards", "run": run, "cap": cap, "cam": good,
+            "calcap": calcap}
 
 
 def _copy_ds(env, tmp):
@@ -186,6 +192,30 @@ def _bad_member_shards(env, tmp):
     return d
 
 
+#: A 9-level YAML alias bomb in 370 bytes (9^7 strings once expanded).
+BOMB = "".join(f"{c}: &{c} [{', '.join([f'*{p}'] * 9)}]\n" for p, c in zip("abcdef", "bcdefg")).join(
+    ['a: &a ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]\n', "name: *g\n"])
+
+
+def _binary(path: Path) -> Path:
+    path.write_bytes(b"\x89PNG\r\n\x1a\n\x00\xff\xfe" * 8)
+    return path
+
+
+def test_alias_bomb_refused_in_under_a_second(tmp_path):
+    import time
+
+    from hiss_gen.compose import load_recipe
+    from hiss_gen.errors import ConfigError
+
+    p = _write(tmp_path / "bomb.yaml", BOMB)
+    assert len(BOMB) < 400
+    t0 = time.perf_counter()
+    with pytest.raises(ConfigError, match="alias"):
+        load_recipe(p)
+    assert time.perf_counter() - t0 < 1.0
+
+
 def _train_config(tmp, **optim):
     from d3roma.config import TrainConfig, to_dict
 
@@ -297,6 +327,35 @@ CASES = {
     "train_config_malformed": (lambda e, t: _train(e, t, "--config", _write(t / "bad.json", "{bad")), ["bad.json"]),
     "train_resume_nothing": (lambda e, t: _train(e, t, "--resume"), ["--resume", "nothing to resume"]),
     "train_no_progress_value": (lambda e, t: [*_train(e, t), "--no-progress=3"], ["--no-progress"]),
+    # hostile files: refused by the one reader, quickly, naming the file
+    "scene_recipe_alias_bomb": (lambda e, t: [*HISS, "scene", "--recipe", _write(t / "bomb.yaml", BOMB), "--out", t / "s.json"],
+                                ["bomb.yaml", "alias"]),
+    "scene_recipe_binary": (lambda e, t: [*HISS, "scene", "--recipe", _binary(t / "r.yaml"), "--out", t / "s.json"],
+                            ["r.yaml", "not a text recipe"]),
+    "render_camera_binary": (lambda e, t: [*HISS, "render", "--scenes", "1", "--camera", _binary(t / "rig.yaml"), "--out", t / "o"],
+                             ["rig.yaml", "not a text rig"]),
+    "render_camera_alias_bomb": (lambda e, t: [*HISS, "render", "--scenes", "1", "--camera", _write(t / "rig.yaml", BOMB), "--out", t / "o"],
+                                 ["rig.yaml", "alias"]),
+    "train_config_binary": (lambda e, t: _train(e, t, "--config", _binary(t / "c.json")), ["c.json", "not a text"]),
+    "train_config_is_a_folder": (lambda e, t: _train(e, t, "--config", _empty(t)), ["empty", "is a folder"]),
+    # an output onto an input: refused before any work, the input intact
+    "validate_report_onto_manifest": (lambda e, t: [*HISS, "validate", _copy_ds(e, t), "--report", t / "ds" / "manifest.json"],
+                                      ["--report", "inside the input"]),
+    "validate_report_into_dataset": (lambda e, t: [*HISS, "validate", e["ds"], "--report", e["ds"] / "r.html"], ["--report", "inside"]),
+    "pack_onto_another_dataset": (lambda e, t: [*HISS, "pack", e["ds"], "--out", _copy_ds(e, t)], ["--out", "a dataset"]),
+    "scene_out_onto_its_recipe": (lambda e, t: [*HISS, "scene", "--recipe", _recipe(t), "--out", t / "bad_recipe.yaml"],
+                                  ["--out", "is also the input --recipe"]),
+    "scene_preview_onto_out": (lambda e, t: [*HISS, "scene", "--recipe", "kitchen", "--out", t / "s.json", "--preview", t / "s.json"],
+                               ["--preview", "is also the output --out"]),
+    "infer_out_onto_raw_depth": (lambda e, t: _infer(e, t, out=e["cap"]), ["--out", "is also the input --raw"]),
+    "train_out_into_a_dataset": (lambda e, t: _train(e, t, out=_copy_ds(e, t) / "run"), ["--out", "dataset"]),
+    "eval_out_into_its_data": (lambda e, t: _eval(e, t, "--out", e["shards"] / "ev"), ["--out", "inside the input --data"]),
+    "realism_report_into_dataset": (lambda e, t: [*HISS, "realism", e["ds"], "--real", e["calcap"], "--intrinsics", e["calcap"] / "cam.json",
+                                                  "--report", e["ds"] / "realism.html"], ["--report", "inside"]),
+    "calibrate_renders_onto_capture": (lambda e, t: [*HISS, "calibrate", e["calcap"], "--intrinsics", e["calcap"] / "cam.json",
+                                                     "--out", t / "rig.yaml", "--renders", e["calcap"]], ["--renders", "not empty"]),
+    "calibrate_out_onto_start_rig": (lambda e, t: [*HISS, "calibrate", e["calcap"], "--intrinsics", e["calcap"] / "cam.json",
+                                                   "--camera", _rig(t, "cx: 31.6"), "--out", t / "rig.yaml"], ["--out", "--camera"]),
 }
 
 
@@ -347,6 +406,45 @@ def test_closed_pipe_is_quiet_and_exits_0(env, cmd):
     err = p.stderr.read().decode()
     assert p.wait(timeout=300) == 0, err
     assert "Traceback" not in err and "BrokenPipe" not in err, err
+
+
+def _closed_pipe_run(argv, cwd, which=("stdout",)):
+    """Run ``argv`` with its stdout (and/or stderr) a pipe whose reader has gone; returns
+    (exit code, what stderr said, or '' when stderr was the closed one)."""
+    out = subprocess.PIPE
+    p = subprocess.Popen([str(a) for a in argv], stdout=out, stderr=subprocess.PIPE, cwd=cwd, env=ENV)
+    for name in which:
+        getattr(p, name).close()  # the reader is gone before the first line is written
+    err = "" if "stderr" in which else p.stderr.read().decode()
+    return p.wait(timeout=600), err
+
+
+@pytest.mark.parametrize("which", [("stdout", "stderr"), pytest.param(("stdout",), marks=pytest.mark.slow)])
+def test_render_to_a_closed_pipe_finishes_every_scene(tmp_path, which):
+    """`hiss-gen render --scenes 3 ... | head -c 1` (and a terminal gone for stderr too): all
+    scenes rendered, exit 0, no lock left."""
+    out = tmp_path / "o"
+    rc, err = _closed_pipe_run([*HISS, "render", "--scenes", "3", "--views-per-scene", "1", "--resolution", "64x36",
+                                "--spp-ir", "1", "--spp-rgb", "1", "--denoise", "none", "--out", out, "--seed", "1",
+                                "--workers", "1"], tmp_path, which)
+    assert rc == 0 and "Traceback" not in err, err
+    m = json.loads((out / "manifest.json").read_text())
+    assert [s["status"] for s in m["scenes"]] == ["done"] * 3
+    assert not list(out.glob(".hiss-gen*.lock")), list(out.iterdir())
+
+
+def test_d3roma_commands_to_a_closed_pipe_finish(env, tmp_path):
+    """`d3roma-train | head -1`, `d3roma-eval | head -1`, `d3roma-infer` with stdout closed:
+    exit 0 and every output written."""
+    rc, err = _closed_pipe_run(_train(env, tmp_path), tmp_path)
+    assert rc == 0 and "Traceback" not in err, err
+    assert (tmp_path / "run" / "config.json").is_file()
+    rc, err = _closed_pipe_run(_eval(env, tmp_path, "--max-frames", "1"), tmp_path)
+    assert rc == 0 and "Traceback" not in err, err
+    assert (tmp_path / "ev" / "metrics.json").is_file()
+    rc, err = _closed_pipe_run(_infer(env, tmp_path), tmp_path, ("stdout", "stderr"))
+    assert rc == 0
+    assert (tmp_path / "out" / "infer.json").is_file()
 
 
 # -- NaN / inf in config models -------------------------------------------------------------
@@ -418,8 +516,40 @@ def test_pack_clean_dataset_leaves_no_lock_and_force_packs_a_bad_one(env, tmp_pa
     bad = _bad_pixel(env, tmp_path / "b")
     r = run_case([*HISS, "pack", bad, "--out", tmp_path / "forced", "--force"], cwd=tmp_path)
     assert r.returncode == 0, r.stderr
+    assert "--force: packing past 1 validation errors" in r.stderr, r.stderr
     assert sorted((tmp_path / "forced").glob("shards/*.tar"))
     assert not list((tmp_path / "forced").rglob(".hiss-gen*.lock"))
+    # what it forced past is recorded, and validate says so: the fresh checksums vouch for nothing
+    rec = json.loads((tmp_path / "forced" / "manifest.json").read_text())["forced"]
+    assert rec["errors"] == 1 and rec["kinds"] == {"checksum": 1}, rec
+    res = validate(tmp_path / "forced", ValidateOptions(workers=1))
+    assert not res.ok and [p.kind for p in res.errors] == ["forced"], res.problems
+    assert "checksum" in res.errors[0].message
+    # a re-pack into its own earlier output is not "another dataset"; it keeps the record
+    r = run_case([*HISS, "pack", bad, "--out", tmp_path / "forced", "--force"], cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert json.loads((tmp_path / "forced" / "manifest.json").read_text())["forced"] == rec
+
+
+def test_unreadable_manifest_is_a_warning_naming_what_is_not_verified(env, tmp_path, monkeypatch):
+    """A manifest the OS will not let us read (EACCES; simulated, since root reads mode 000):
+    a warning that says what is not verified, an error under --strict."""
+    from hiss_gen.dataset.validate import ValidateOptions, validate
+
+    ds = _copy_ds(env, tmp_path)
+    real_read = Path.read_text
+
+    def read_text(self, *a, **k):
+        if self.name == "manifest.json":
+            raise PermissionError(13, "Permission denied", str(self))
+        return real_read(self, *a, **k)
+
+    monkeypatch.setattr(Path, "read_text", read_text)
+    res = validate(ds, ValidateOptions(workers=1, photometric=False))
+    (p,) = [p for p in res.problems if p.kind == "no_manifest"]
+    assert res.ok and "cannot be read (Permission denied)" in p.message and "checksums not verified" in p.message
+    res = validate(ds, ValidateOptions(workers=1, photometric=False, strict=True))
+    assert not res.ok and [q.kind for q in res.errors] == ["no_manifest"]
 
 
 # -- locks ------------------------------------------------------------------------------------

@@ -295,6 +295,10 @@ def validate(root, opts: ValidateOptions | None = None, progress: bool = False) 
     man = None
     try:
         man = mf.load(root)
+    except mf.ManifestUnreadable as e:  # as if missing: a warning that says what is not verified
+        problems.append(Problem("no_manifest", str(root / mf.MANIFEST),
+                                f"{e}: checksums not verified (and whether scenes are missing is unknown)",
+                                strict=opts.strict))
     except mf.ManifestError as e:
         problems.append(Problem("manifest", str(root / mf.MANIFEST), str(e)))
     shards_dir = root / "shards" if (root / "shards").is_dir() else root
@@ -308,7 +312,15 @@ def validate(root, opts: ValidateOptions | None = None, progress: bool = False) 
     if man is not None:
         mp_, promised = manifest_problems(man, root, folder_frames, shard_files, opts)
         problems += mp_
-    elif (folder_frames or shard_files) and not any(p.kind == "manifest" for p in problems):
+        forced = man.data.get("forced")
+        if forced:
+            n = forced.get("errors", "?") if isinstance(forced, dict) else "?"
+            first = forced.get("first", "") if isinstance(forced, dict) else ""
+            problems.append(Problem("forced", str(root / mf.MANIFEST),
+                                    f"packed with --force past {n} validation errors (first: {first}); "
+                                    "the checksums were recorded after them, so they do not vouch for "
+                                    "these frames: re-render the damaged frames, then pack again"))
+    elif (folder_frames or shard_files) and not any(p.kind in ("manifest", "no_manifest") for p in problems):
         problems.append(Problem("no_manifest", str(root / mf.MANIFEST),
                                 "no manifest: checksums not verified (and whether scenes are missing is "
                                 "unknown)", strict=opts.strict))

@@ -44,6 +44,8 @@ KINDS = {
     "no_manifest": "no manifest.json: checksums not verified, completeness unknown "
                    "(warning; error with --strict)",
     "unsafe_name": "a tar member name is absolute or climbs out with '..'",
+    "forced": "packed with `pack --force` past validation errors (the manifest's 'forced' record): "
+              "its checksums were written after the damage",
 }
 WARNING_KINDS = {"failed_scene", "temp_file", "blank_image", "hole_rate", "incomplete", "no_manifest"}
 STRICT_KINDS = {"incomplete", "no_manifest"}
