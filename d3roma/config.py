@@ -12,6 +12,7 @@ import json
 from dataclasses import dataclass, field
 from typing import Any
 
+from hiss_gen.dataclass_options import bounded, check_fields
 from hiss_gen.errors import ConfigError, unknown_name
 from d3roma.conditioning import check_mode, cond_keys
 from d3roma.normalize import NORM_MODES
@@ -36,7 +37,7 @@ class SourceConfig:
     HISS root (``{root}/{split}/**/*depth.exr``) or a SceneFlow root."""
     kind: str = "auto"
     """One of ``SOURCE_KINDS``; ``auto`` detects from the folder contents."""
-    weight: float = 1.0
+    weight: float = bounded(1.0, gt=0, flag="--data PATH@WEIGHT")
     """Relative probability that a batch is drawn from this source."""
     split: str = "train"
     """Split to train on (shard prefix / sub-folder; for SceneFlow ``TRAIN``/``TEST``)."""
@@ -46,7 +47,7 @@ class SourceConfig:
     raw_dir: str = ""
     """SceneFlow only: root of precomputed raw disparity PFMs mirroring ``disparity/``; empty =
     compute raw disparity on the fly with OpenCV SGBM."""
-    fxb: float = 0.0
+    fxb: float = bounded(0.0, ge=0)
     """Override ``fx * baseline`` (px*m) for sources without meta.json (0 = default: HISS camera
     446.31 * 0.055; SceneFlow 1050 * 1.0)."""
 
@@ -62,9 +63,9 @@ class DataConfig:
     val_split: str = "val"
     """Held-out split for validation EPE. If the source has no such split, ``val_fraction`` of
     the training frames (chosen by a hash of the frame key) is held out instead."""
-    val_fraction: float = 0.1
+    val_fraction: float = bounded(0.1, ge=0, lt=1)
     """Fraction of frame keys held out when there is no ``val_split`` (0 disables validation)."""
-    val_max_frames: int = 8
+    val_max_frames: int = bounded(8, ge=0, le=100_000)
     """At most this many validation frames per validation run."""
     crop: tuple[int, int] = (320, 240)
     """Random crop ``(W, H)`` (the paper: 320x240). Must fit inside every image."""
@@ -75,24 +76,24 @@ class DataConfig:
     """Horizontal flip augmentation: ``off`` (paper); ``swap`` mirrors both views and swaps them
     (GT and raw disparity re-projected into the new left view, occlusions marked invalid);
     ``plain`` mirrors (only for modes without a stereo pair); ``auto`` picks swap/plain."""
-    flip_prob: float = 0.5
+    flip_prob: float = bounded(0.5, ge=0, le=1)
     """Probability of a flip when ``hflip`` is not ``off``."""
     norm: str = "fixed"
     """Disparity normalisation (``d3roma.normalize.NORM_MODES``): ``fixed`` or ``minmax``."""
-    max_disp: float = 128.0
+    max_disp: float = bounded(128.0, gt=0)
     """Upper bound (px) of the ``fixed`` normalisation (official default 128)."""
     minmax_source: str = "raw"
     """``minmax`` only: range taken from the ``raw`` disparity (invertible at inference) or the
     ``gt`` (scale-and-shift invariant; the ``rgb`` mode forces ``gt``)."""
-    batch_size: int = 6
+    batch_size: int = bounded(6, ge=1, le=65_536)
     """Per-process batch size (the paper: 6 per GPU x 8 GPUs)."""
-    num_workers: int = 2
+    num_workers: int = bounded(2, ge=0, le=256)
     """DataLoader worker processes per source (0 = load in the main process)."""
-    shuffle_buffer: int = 256
+    shuffle_buffer: int = bounded(256, ge=1, le=1_000_000)
     """Shard streams: samples held in the shuffle buffer of each worker."""
-    min_depth: float = 0.0
+    min_depth: float = bounded(0.0, ge=0)
     """Valid GT depth lower bound (m); 0 = from each frame's meta.json camera (HISS: 0.2)."""
-    max_depth: float = 0.0
+    max_depth: float = bounded(0.0, ge=0)
     """Valid GT depth upper bound (m); 0 = from meta.json (HISS: 5.0)."""
     frame_size: tuple[int, int] | None = None
     """Recorded by ``d3roma-train`` (not an option): ``(W, H)`` of the first training source's
@@ -113,11 +114,11 @@ class ModelConfig:
     """diffusers down block per level (spatial attention at the second-to-last level)."""
     up_block_types: tuple[str, ...] = ("UpBlock2D", "AttnUpBlock2D") + ("UpBlock2D",) * 4
     """diffusers up block per level, deepest first."""
-    layers_per_block: int = 2
+    layers_per_block: int = bounded(2, ge=1, le=16)
     """ResNet layers per block."""
-    norm_num_groups: int = 32
+    norm_num_groups: int = bounded(32, ge=1)
     """GroupNorm groups (must divide every channel count)."""
-    attention_head_dim: int = 8
+    attention_head_dim: int = bounded(8, ge=1)
     """Channels per attention head."""
     add_attention: bool = True
     """Self-attention in the mid block (deepest level). Off for ``tiny``: with only 2 levels the
@@ -133,28 +134,28 @@ class ModelConfig:
 class DiffusionConfig:
     """DDPM training objective."""
 
-    num_train_timesteps: int = 128
+    num_train_timesteps: int = bounded(128, ge=2, le=100_000, flag="--timesteps")
     """Diffusion steps T (the paper: 128)."""
     beta_schedule: str = "squaredcos_cap_v2"
     """diffusers beta schedule (cosine, as in the paper)."""
-    beta_start: float = 1e-4
+    beta_start: float = bounded(1e-4, gt=0, lt=1)
     """First beta (used by linear schedules)."""
-    beta_end: float = 0.02
+    beta_end: float = bounded(0.02, gt=0, lt=1)
     """Last beta (used by linear schedules)."""
     prediction_type: str = "sample"
     """Network target: ``sample`` (x0), ``epsilon`` or ``v_prediction``."""
     clip_sample: bool = True
     """Clip x0 to [-clip_sample_range, clip_sample_range] while sampling (official default)."""
-    clip_sample_range: float = 1.0
+    clip_sample_range: float = bounded(1.0, gt=0)
     """Range of ``clip_sample``."""
     noise: str = "pyramid"
     """``pyramid`` (multi-resolution noise as in Marigold; the paper's appendix) or ``gaussian``
     (standard white noise; the paper's "randn noise" ablation)."""
-    pyramid_discount: float = 0.9
+    pyramid_discount: float = bounded(0.9, gt=0, le=1)
     """Pyramid noise: weight ratio between successive (coarser) levels."""
     loss: str = "mse"
     """``mse`` (paper) or ``l1``, averaged over valid GT pixels."""
-    val_inference_steps: int = 10
+    val_inference_steps: int = bounded(10, ge=1, le=100_000, flag="--val-steps")
     """DDPM steps of the validation sampler."""
     target: str = "direct"
     """What the diffusion variable is (``d3roma.target.TARGETS``): ``direct`` (the paper: the
@@ -169,21 +170,21 @@ class DiffusionConfig:
 class OptimConfig:
     """Optimiser, accumulation, EMA."""
 
-    lr: float = 1e-4
+    lr: float = bounded(1e-4, gt=0, le=10)
     """Constant learning rate of AdamW (after warm-up)."""
-    weight_decay: float = 0.0
+    weight_decay: float = bounded(0.0, ge=0)
     """AdamW weight decay."""
-    adam_betas: tuple[float, float] = (0.9, 0.999)
+    adam_betas: tuple[float, float] = bounded((0.9, 0.999), ge=0, lt=1)
     """AdamW betas."""
-    warmup_steps: int = 0
+    warmup_steps: int = bounded(0, ge=0)
     """Linear warm-up steps (0: constant from the start)."""
-    grad_accum: int = 1
+    grad_accum: int = bounded(1, ge=1, le=65_536)
     """Gradient accumulation steps per optimiser step."""
-    max_grad_norm: float = 1.0
+    max_grad_norm: float = bounded(1.0, ge=0)
     """Gradient clipping (0 disables)."""
     ema: bool = False
     """Keep an exponential moving average of the weights (exported as the run's ``unet/``)."""
-    ema_decay: float = 0.999
+    ema_decay: float = bounded(0.999, ge=0, lt=1)
     """EMA decay."""
 
 
@@ -196,25 +197,25 @@ class TrainConfig:
     cond: str = "left+right+raw"
     """Conditioning mode: ``left+right+raw`` (the paper), ``left+right``, ``rgb+raw``,
     ``rgb+left+right+raw`` or ``rgb`` (``d3roma.conditioning.COND_MODES``)."""
-    seed: int = 0
+    seed: int = bounded(0, ge=0, le=2**63 - 1)
     """Seed of everything random (data order, crops, noise, timesteps, init)."""
-    max_steps: int = 100_000
+    max_steps: int = bounded(100_000, ge=1, le=10**12)
     """Optimiser steps to train."""
     mixed_precision: str = "no"
     """Accelerate mixed precision: ``no``, ``fp16``, ``bf16``."""
     channels_last: bool = False
     """Keep the UNet in channels-last memory format (faster convolutions on recent GPUs,
     notably with bf16; same numbers up to rounding)."""
-    time_budget: float = 0.0
+    time_budget: float = bounded(0.0, ge=0)
     """Stop training after this many seconds (checkpoint, validation and final export at the
     step reached, as at ``max_steps``); 0 = no limit."""
-    save_every: int = 1000
+    save_every: int = bounded(1000, ge=1)
     """Save a resumable checkpoint every N optimiser steps (and at the end)."""
-    val_every: int = 1000
+    val_every: int = bounded(1000, ge=0)
     """Validation EPE every N optimiser steps (0 disables)."""
-    log_every: int = 10
+    log_every: int = bounded(10, ge=1)
     """TensorBoard scalars every N optimiser steps."""
-    keep_checkpoints: int = 3
+    keep_checkpoints: int = bounded(3, ge=0)
     """Keep the newest N checkpoints (0 = all)."""
     data: DataConfig = field(default_factory=DataConfig)
     model: ModelConfig = field(default_factory=ModelConfig)
@@ -298,6 +299,7 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     """Check every enumerated / ranged field; raise ConfigError naming the option. Returns cfg."""
 
     check_finite(cfg)
+    check_fields(cfg)  # every field's declared bounds
     check_mode(cfg.cond)
     d, m, f, o = cfg.data, cfg.model, cfg.diffusion, cfg.optim
     _choice(d.norm, NORM_MODES, "--norm")
@@ -344,6 +346,16 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         raise ConfigError(f"--max-disp: must be > 0, got {d.max_disp}")
     if not 0.0 <= d.val_fraction < 1.0:
         raise ConfigError(f"--val-fraction: must be in [0, 1), got {d.val_fraction}")
+    if d.max_depth > 0 and d.min_depth >= d.max_depth:
+        raise ConfigError(f"--min-depth {d.min_depth:g} must be below --max-depth {d.max_depth:g} "
+                          "(0 = from each frame's camera)")
+    if f.val_inference_steps > f.num_train_timesteps:
+        raise ConfigError(f"--val-steps {f.val_inference_steps} must be at most --timesteps "
+                          f"{f.num_train_timesteps}")
+    if f.beta_schedule == "linear" and f.beta_start >= f.beta_end:
+        raise ConfigError(f"diffusion.beta_start {f.beta_start:g} must be below beta_end {f.beta_end:g}")
+    if min(m.block_out_channels) < 1:
+        raise ConfigError(f"model.block_out_channels: every level needs >= 1 channel, got {m.block_out_channels}")
     if len(m.down_block_types) != len(m.block_out_channels) or len(m.up_block_types) != len(
             m.block_out_channels):
         raise ConfigError("model: block_out_channels, down_block_types and up_block_types must "

@@ -28,12 +28,12 @@ import numpy as np
 
 from hiss_gen.errors import ConfigError, HissError, unknown_name
 from d3roma import exr
-from hiss_gen.dataclass_options import add_field_option
+from hiss_gen.dataclass_options import add_field_option, bounded
 from d3roma.conditioning import cond_keys
 from d3roma.data import FolderFrames, ShardFrames, iter_frames, open_source
 from d3roma.data.transforms import resize_frame
 from d3roma.guidance import GUIDANCE_KINDS
-from d3roma.infer import SamplingOptions, add_sampling_args, guidance_config
+from d3roma.infer import SamplingOptions, add_sampling_args, check_depth_range, guidance_config
 from d3roma.metrics import (HOLE_POLICY, MetricTable, align_scale_shift, disparity_to_depth,
                             format_markdown, region_masks, valid_mask)
 from d3roma.pipeline import D3RoMaPipeline
@@ -208,11 +208,11 @@ class EvalOptions(SamplingOptions):
     size: tuple[int, int] | None = None
     """Resize frames to WxH (default: the model's training scale, the frames' aspect ratio
     kept; native for runs without one)."""
-    max_frames: int = 0
+    max_frames: int = bounded(0, ge=0)
     """Evaluate at most N frames (0 = all)."""
-    min_depth: float = 0.0
+    min_depth: float = bounded(0.0, ge=0)
     """Override the lower end of the valid depth range (m); 0 = each frame's camera range."""
-    max_depth: float = 0.0
+    max_depth: float = bounded(0.0, ge=0)
     """Override the upper end of the valid depth range (m); 0 = each frame's camera range."""
     out: str | None = None
     """Output folder (default: CKPT/eval)."""
@@ -247,8 +247,7 @@ def main(argv=None) -> int:
         for name in ("steps", "samples"):
             if getattr(args, name, 1) is not None and getattr(args, name, 1) < 1:
                 raise ConfigError(f"--{name} must be >= 1, got {getattr(args, name)}")
-        if args.max_frames is not None and args.max_frames < 0:
-            raise ConfigError(f"--max-frames must be >= 0, got {args.max_frames}")
+        check_depth_range(args.min_depth, args.max_depth)
         out = Path(args.out) if args.out else Path(args.ckpt) / "eval"
         # before the (long) evaluation, not after it; the folder is created only with the results
         check_out_file(out / "metrics.json", "--out")

@@ -43,6 +43,8 @@ from dataclasses import dataclass, field
 import torch
 import torch.nn.functional as F
 
+from hiss_gen.dataclass_options import bounded, check_fields
+
 #: SSIM stabilisers for images in [0, 1] (Wang et al. 2004: K1 = 0.01, K2 = 0.03, L = 1).
 SSIM_C1 = 0.01**2
 SSIM_C2 = 0.03**2
@@ -120,18 +122,26 @@ def _downsample(t: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
     return t if tuple(t.shape[-2:]) == size else F.interpolate(t, size=size, mode="area")
 
 
+def _odd_windows(v) -> None:
+    """ValueError unless ``v`` is an odd SSIM window 1-63, or a sequence of them."""
+    items = (v,) if isinstance(v, int) else tuple(v) if isinstance(v, (tuple, list)) else (v,)
+    for w in items:
+        if isinstance(w, bool) or not isinstance(w, int) or w < 1 or w > 63 or w % 2 == 0:
+            raise ValueError(f"SSIM window must be an odd whole number 1-63 (3, 5, 7, ...), got {w!r}")
+
+
 # --------------------------------------------------------------------------- eq. 10
 @dataclass(frozen=True)
 class StereoGuidanceConfig:
     """Settings of the stereo-geometry guidance (eqs. 9-10)."""
 
-    scale: float = 1.0
+    scale: float = bounded(1.0, ge=0, le=1e6)
     """s in eq. 9: strength of the geometric gradient (paper: 1)."""
-    gamma: float = 0.1
+    gamma: float = bounded(0.1, ge=0, le=1e6)
     """gamma in eq. 10: weight of the edge-aware smoothness term (the paper gives no value)."""
-    levels: int = 3
+    levels: int = bounded(3, ge=1, le=8)
     """number of pyramid levels k (1 = full resolution only)."""
-    window: int | Sequence[int] = 3
+    window: int | Sequence[int] = bounded(3, check=lambda v: _odd_windows(v))
     """SSIM box window, one odd size for all levels or one per level."""
     guide_at: str = "x0"
     """where L_sm is evaluated: "x0" = the current clean-disparity estimate (Tweedie's
@@ -140,6 +150,9 @@ class StereoGuidanceConfig:
     form: str = "score"
     """how the gradient enters the sampler: "score" = eq. 9 (added to the score, i.e. classifier
     guidance, eps <- eps - sqrt(1 - abar) * g); "x0" = added directly to the x0-prediction."""
+
+    def __post_init__(self):
+        check_fields(self)  # the same bounds as the command line's, for API callers
 
     def windows(self) -> tuple[int, ...]:
         if isinstance(self.window, int):
@@ -201,12 +214,15 @@ def stereo_guidance(left: torch.Tensor, right: torch.Tensor, disp: torch.Tensor,
 class RawGuidanceConfig:
     """Appendix E: guidance by the raw sensor disparity, ``alpha * w * sign(raw - x)``."""
 
-    alpha: float = 1.0
+    alpha: float = bounded(1.0, ge=0, le=1e6)
     """strength, in pixels of disparity per unit guidance coefficient (the paper gives none)."""
     guide_at: str = "x0"
     """as in :class:`StereoGuidanceConfig`."""
     form: str = "score"
     """as in :class:`StereoGuidanceConfig`."""
+
+    def __post_init__(self):
+        check_fields(self)
 
 
 def raw_disparity_guidance(raw: torch.Tensor, disp: torch.Tensor,

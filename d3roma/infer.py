@@ -42,7 +42,7 @@ import numpy as np
 
 from hiss_gen.errors import ConfigError, HissError
 from d3roma import realsense as rs
-from hiss_gen.dataclass_options import add_field_option, size
+from hiss_gen.dataclass_options import add_field_option, bounded, size
 from d3roma.conditioning import cond_keys
 from d3roma.exr import read_png, write_exr, write_png
 from d3roma.guidance import GUIDANCE_FORMS, GUIDE_AT, RawGuidanceConfig, StereoGuidanceConfig
@@ -60,22 +60,48 @@ TIMESTEP_SPACINGS = ("leading", "trailing", "linspace")
 _size = size  # the WxH option type (kept under its old name: bench/proof_gpu.py imports it)
 
 
+def check_device(name: str) -> None:
+    """ValueError unless ``name`` is a torch device this machine has (cpu, cuda, cuda:N, mps)."""
+    import torch
+
+    try:
+        dev = torch.device(name)
+    except (RuntimeError, TypeError, ValueError):
+        raise ValueError(f"unknown torch device {str(name)[:40]!r}; allowed: cpu, cuda, cuda:N, mps") from None
+    if dev.type == "cuda":
+        if not torch.cuda.is_available():
+            raise ValueError(f"{name}: this torch ({torch.__version__}) sees no CUDA device; use cpu")
+        if dev.index is not None and dev.index >= torch.cuda.device_count():
+            raise ValueError(f"{name}: only {torch.cuda.device_count()} CUDA device(s) here")
+    elif dev.type == "mps":
+        if not torch.backends.mps.is_available():
+            raise ValueError(f"{name}: no Apple MPS device here; use cpu")
+    elif dev.type != "cpu":
+        raise ValueError(f"device {name!r}: allowed: cpu, cuda, cuda:N, mps")
+
+
+def check_depth_range(min_depth: float, max_depth: float) -> None:
+    """ConfigError when both depth bounds are set and the lower is not below the upper."""
+    if max_depth > 0 and min_depth >= max_depth:
+        raise ConfigError(f"--min-depth {min_depth:g} must be below --max-depth {max_depth:g} (0 = no bound)")
+
+
 @dataclass
 class SamplingOptions:
     """Sampler options shared by ``d3roma-infer`` and ``d3roma-eval``; the guidance strengths
     are the fields of :class:`StereoGuidanceConfig` and :class:`RawGuidanceConfig`."""
 
-    steps: int = 10
+    steps: int = bounded(10, ge=1, le=10_000)
     """Denoising steps (paper: 10)."""
     scheduler: str = "ddpm"
     """Sampler (ddpm, ddim, euler, dpm++, unipc or a diffusers class name)."""
     timestep_spacing: str | None = None
     """Override the scheduler's timestep spacing (default: the scheduler's own)."""
-    samples: int = 1
+    samples: int = bounded(1, ge=1, le=1000)
     """K samples per frame; K > 1 writes the per-pixel mean and variance."""
-    seed: int = 0
+    seed: int = bounded(0, ge=0, le=2**63 - 1)
     """Seed of the sampler noise."""
-    device: str = "cpu"
+    device: str = bounded("cpu", check=lambda v: check_device(v))
     """Torch device (cpu, cuda, cuda:1, mps)."""
     guidance: str = "none"
     """Guidance: none, stereo (eqs. 9-10) or raw (appendix E); the default is what
@@ -87,14 +113,14 @@ class InferOptions(SamplingOptions):
     """The ``d3roma-infer`` options with a default (the capture files and ``--out`` are
     required options)."""
 
-    depth_scale: float | None = None
+    depth_scale: float | None = bounded(None, gt=0, le=1)
     """Metres per unit of the depth PNG (default: from --intrinsics, else 0.001)."""
     size: tuple[int, int] | None = None
     """Model resolution WxH (default: the run's training scale: its --resize, or its training
     frames' width at the capture's aspect ratio; else 640x360)."""
-    min_depth: float = 0.0
+    min_depth: float = bounded(0.0, ge=0)
     """Drop depth below this (m) in the outputs."""
-    max_depth: float = 0.0
+    max_depth: float = bounded(0.0, ge=0)
     """Drop depth beyond this (m); 0 = keep."""
 
 
@@ -267,9 +293,7 @@ def run(args) -> dict:
                         [(f"--{k.replace('_', '-')}", getattr(args, k, None))
                          for k in ("left", "right", "raw", "raw_disp", "bag", "color", "intrinsics")]
                         + [("--ckpt", Path(args.ckpt))], inside_ok=("--ckpt",))
-    for name in ("steps", "samples"):
-        if getattr(args, name) < 1:
-            raise ConfigError(f"--{name} must be >= 1, got {getattr(args, name)}")
+    check_depth_range(args.min_depth, args.max_depth)
     left, right, raw_disp, intr, scale = read_capture(args)
     H, W = left.shape
     rgb = None

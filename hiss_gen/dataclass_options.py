@@ -88,17 +88,112 @@ def field_type(cls: type, name: str):
     return ann
 
 
-def size(text: str) -> tuple[int, int]:
-    """``WxH`` -> ``(W, H)`` px, both > 0 (argparse type: a bad value exits 2 naming the option)."""
+# -- bounds: declared on the field, checked on the command line and on every config object ----
+def bounded(default=dataclasses.MISSING, *, default_factory=dataclasses.MISSING, ge=None, gt=None,
+            le=None, lt=None, check=None, flag: str | None = None):
+    """A dataclass field whose value (each item, for a tuple) must satisfy the bounds
+    (``ge``/``gt``/``le``/``lt``) and ``check`` (a function raising ValueError with the reason).
+    :func:`check_fields` enforces them on a config object (a loaded ``config.json``, an API
+    caller's); :func:`add_field_option` in the option's argparse type (exit 2 naming the flag).
+    ``flag``: the command-line option, where it is not ``--field-name``."""
+    meta = {"bounds": {k: v for k, v in (("ge", ge), ("gt", gt), ("le", le), ("lt", lt)) if v is not None},
+            "check": check, "flag": flag}
+    return dataclasses.field(default=default, default_factory=default_factory, metadata=meta)
+
+
+def _num(x) -> str:
+    """A bound or value as a message shows it: whole numbers in full (up to 24 digits)."""
+    return str(x)[:24] if isinstance(x, int) else f"{x:g}"
+
+
+def _bound_problem(value, meta) -> str | None:
+    """Why ``value`` breaks the field's bounds (``meta``: its :func:`bounded` metadata), or None."""
+    import math
+
+    items = value if isinstance(value, (tuple, list)) else (value,)
+    for v in items:
+        if v is None:
+            continue
+        if isinstance(v, float) and not math.isfinite(v):
+            return f"must be a finite number, got {v}"
+        b = meta.get("bounds") or {}
+        if isinstance(v, (int, float)) and not isinstance(v, bool):
+            for op, lim, text in (("ge", b.get("ge"), ">="), ("gt", b.get("gt"), ">"),
+                                  ("le", b.get("le"), "<="), ("lt", b.get("lt"), "<")):
+                if lim is None:
+                    continue
+                ok = {"ge": v >= lim, "gt": v > lim, "le": v <= lim, "lt": v < lim}[op]
+                if not ok:
+                    return f"must be {text} {_num(lim)}, got {_num(v)}"
+    if meta.get("check") is not None:
+        try:
+            meta["check"](value)
+        except ValueError as e:
+            return str(e)
+    return None
+
+
+def check_fields(obj, where: str = "") -> None:
+    """Enforce every :func:`bounded` field of config dataclass ``obj`` (nested dataclasses and
+    lists of them included): ConfigError naming the field and its command-line option."""
+    from hiss_gen.errors import ConfigError
+
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        name = f"{where}.{f.name}" if where else f.name
+        items = v if isinstance(v, list) else [v]
+        for i, item in enumerate(items):
+            if dataclasses.is_dataclass(item):
+                check_fields(item, f"{name}[{i}]" if isinstance(v, list) else name)
+        if "bounds" in f.metadata:
+            why = _bound_problem(v, f.metadata)
+            if why:
+                flag = f.metadata.get("flag") or "--" + f.name.replace("_", "-")
+                raise ConfigError(f"{name} ({flag}): {why}")
+
+
+def strict_int(text: str) -> int:
+    """argparse type: a whole number in ASCII digits with an optional sign (``int`` alone takes
+    ``1_000`` and other scripts' digits)."""
+    if not re.fullmatch(r"[+-]?[0-9]+", text.strip(), flags=re.ASCII):
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}")
+    return int(text)
+
+
+def strict_float(text: str) -> float:
+    """argparse type: a finite number (``nan`` and ``inf`` refused)."""
+    import math
+
     try:
-        w, h = text.lower().split("x")
-        w, h = int(w), int(h)
-        if w <= 0 or h <= 0:
-            raise ValueError
-        return w, h
+        v = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected WxH with positive sizes (e.g. 320x240), "
-                                         f"got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return v
+
+
+def _with_bounds(typ, meta):
+    """``typ`` followed by the field's bounds check, as one argparse type."""
+    def parse(text):
+        v = typ(text)
+        why = _bound_problem(v, meta)
+        if why:
+            raise argparse.ArgumentTypeError(why)
+        return v
+
+    parse.__name__ = getattr(typ, "__name__", "value")
+    return parse
+
+
+def size(text: str) -> tuple[int, int]:
+    """``WxH`` -> ``(W, H)`` px, both > 0, ASCII digits (argparse type: a bad value exits 2
+    naming the option)."""
+    m = re.fullmatch(r"\s*([0-9]+)\s*[xX]\s*([0-9]+)\s*", text, flags=re.ASCII)
+    if not m or int(m[1]) <= 0 or int(m[2]) <= 0 or max(int(m[1]), int(m[2])) > 65536:
+        raise argparse.ArgumentTypeError(f"expected WxH with positive sizes up to 65536 (e.g. "
+                                         f"320x240), got {text!r}")
+    return int(m[1]), int(m[2])
 
 
 def words(text: str) -> tuple[str, ...]:
@@ -133,8 +228,12 @@ def _argparse_type(ann):
     ann = _unoptional(ann)
     if ann is bool:
         return None
-    if ann in (int, float, str):
-        return ann
+    if ann is int:
+        return strict_int
+    if ann is float:
+        return strict_float
+    if ann is str:
+        return str
     if typing.get_origin(ann) is tuple:
         args = typing.get_args(ann)
         if len(args) == 2 and args[1] is Ellipsis:
@@ -177,4 +276,7 @@ def add_field_option(parser, cls: type, name: str, *flags: str, dest: str | None
         if typ is size:
             opts["metavar"] = "WxH"
     opts.update(kwargs)
+    meta = {f.name: f for f in dataclasses.fields(cls)}[name].metadata
+    if "bounds" in meta and opts.get("type") is not None:  # the field's bounds at the flag
+        opts["type"] = _with_bounds(opts["type"], meta)
     return parser.add_argument(*flags, **opts)

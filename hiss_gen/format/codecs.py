@@ -186,7 +186,16 @@ def decode_pfm(src, name: str | None = None) -> np.ndarray:
     if not m:
         raise CodecError(f"{_name(src, name)}: not a PFM file (bad header)")
     colour = m.group(1) == b"PF"
-    w, h, scale = int(m.group(2)), int(m.group(3)), float(m.group(4))
+    w, h = int(m.group(2)), int(m.group(3))
+    try:
+        scale = float(m.group(4))
+    except ValueError:
+        scale = float("nan")
+    if not (np.isfinite(scale) and scale != 0):  # its sign is the byte order: 0 says nothing
+        raise CodecError(f"{_name(src, name)}: PFM scale {m.group(4)[:20].decode(errors='replace')!r} "
+                         "is not a non-zero number")
+    if not (0 < w <= 65536 and 0 < h <= 65536):
+        raise CodecError(f"{_name(src, name)}: PFM size {w}x{h} is not 1-65536 px per side")
     n = w * h * (3 if colour else 1)
     try:
         arr = np.frombuffer(data, dtype="<f4" if scale < 0 else ">f4", count=n, offset=m.end())

@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from hiss_gen.errors import ConfigError
-from hiss_gen.io import load_yaml
+from hiss_gen.io import load_yaml, read_text_file
 from hiss_gen.format.codecs import decode_exr, decode_pfm, write_png
 
 #: librealsense's default depth unit for D400 cameras (metres per 16-bit count).
@@ -260,10 +260,8 @@ def load_intrinsics(path, width: int | None = None, height: int | None = None,
     text (any other suffix, or detected by its ``Intrinsic of`` lines). ``width``/``height``
     (the capture size) pick the resolution; another size of the same aspect ratio is rescaled,
     unless ``exact`` (then refused), and another aspect ratio is always refused."""
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"--intrinsics: {p} does not exist")
-    text = p.read_text(encoding="utf-8", errors="replace")
+    p = need_file(path, "--intrinsics")
+    text = read_text_file(p, "intrinsics", max_bytes=4 << 20)
     if "Intrinsic of" in text:
         return parse_rs_enumerate(text, width, height, source=str(p), exact=exact)
     try:
@@ -280,6 +278,14 @@ def load_intrinsics(path, width: int | None = None, height: int | None = None,
 
 
 # -------------------------------------------------------------------------------- capture IO
+def need_file(path, what: str) -> Path:
+    """``path`` as a Path; ConfigError naming ``what`` unless it is an existing file."""
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"{what}: {p} " + ("is a folder; expected a file" if p.is_dir() else "does not exist"))
+    return p
+
+
 def _cv_log_level(cv2):
     """``(get, set, silent)`` for OpenCV's log level, or None when this build offers neither:
     ``cv2.utils.logging`` (OpenCV 5.x) or ``cv2.getLogLevel``/``cv2.setLogLevel`` (4.x, e.g. the
@@ -295,9 +301,7 @@ def _cv_log_level(cv2):
 def _imread(path, what: str):
     import cv2
 
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"{what}: {p} does not exist")
+    p = need_file(path, what)
     level = _cv_log_level(cv2)
     if level is not None:  # a corrupt file gets our one message, not OpenCV's too
         get, set_, silent = level
@@ -327,6 +331,26 @@ def read_ir(path, what: str = "--left") -> np.ndarray:
     return np.ascontiguousarray(img)
 
 
+def read_npy_image(path, what: str) -> np.ndarray:
+    """An ``(H, W)`` or ``(H, W, C)`` real-valued array from a ``.npy`` file (never unpickled);
+    ConfigError naming ``what`` and the file for a missing, folder, truncated, pickled,
+    non-numeric or not-2-D file. Returns the first channel of a 3-D array, as float32."""
+    p = need_file(path, what)
+    try:
+        a = np.load(p, allow_pickle=False)
+    except ValueError as e:  # pickled object arrays, a broken header, a truncated body
+        why = "holds pickled objects" if "pickle" in str(e) else f"is not a readable .npy file ({str(e)[:120]})"
+        raise ConfigError(f"{what}: {p} {why}; expected an (H, W) float array") from None
+    except (OSError, EOFError) as e:
+        raise ConfigError(f"{what}: {p} cannot be read ({getattr(e, 'strerror', None) or e})") from None
+    if not isinstance(a, np.ndarray) or a.dtype.kind not in "fiub" or a.ndim not in (2, 3) or 0 in a.shape:
+        shape = getattr(a, "shape", "?")
+        kind = getattr(getattr(a, "dtype", None), "name", type(a).__name__)
+        raise ConfigError(f"{what}: {p} holds a {kind} array of shape {shape}; expected an (H, W) "
+                          "float array")
+    return np.asarray(a[..., 0] if a.ndim == 3 else a, np.float32)
+
+
 def read_depth(path, depth_scale: float = DEFAULT_DEPTH_SCALE, what: str = "--raw") -> np.ndarray:
     """Raw sensor depth -> (H, W) float32 metres (0 = hole).
 
@@ -335,12 +359,9 @@ def read_depth(path, depth_scale: float = DEFAULT_DEPTH_SCALE, what: str = "--ra
     """
     p = Path(path)
     if p.suffix.lower() == ".exr":
-
-        if not p.is_file():
-            raise ConfigError(f"{what}: {p} does not exist")
-        z = decode_exr(p)
+        z = decode_exr(need_file(p, what))
     elif p.suffix.lower() == ".npy":
-        z = np.load(p, allow_pickle=False)
+        z = read_npy_image(p, what)
     else:
         img = _imread(p, what)
         if img.dtype == np.uint8:
@@ -360,19 +381,19 @@ def read_depth(path, depth_scale: float = DEFAULT_DEPTH_SCALE, what: str = "--ra
 def read_disparity(path, what: str = "--raw-disp") -> np.ndarray:
     """Raw disparity (px, 0 = hole) from EXR / PFM / ``.npy`` -> (H, W) float32."""
 
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"{what}: {p} does not exist")
+    p = need_file(path, what)
     suf = p.suffix.lower()
     if suf == ".exr":
         d = decode_exr(p)
     elif suf == ".pfm":
         d = decode_pfm(p)
     elif suf == ".npy":
-        d = np.load(p, allow_pickle=False)
+        d = read_npy_image(p, what)
     else:
         raise ConfigError(f"{what}: {p}: unsupported disparity file {suf!r}; allowed: .exr, .pfm, .npy")
     d = np.asarray(d, np.float32)
+    if d.ndim == 3:
+        d = d[..., 0]
     return np.where(np.isfinite(d) & (d > 0), d, 0).astype(np.float32)
 
 

@@ -27,58 +27,7 @@ RO = Path("/sys/hiss-gen-read-only-test")  # sysfs: creating anything there fail
 ENV = {**os.environ, "OMP_NUM_THREADS": "1"}
 
 
-# -- fixtures ---------------------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def env(tmp_path_factory):
-    """Inputs shared by the cases (never written by them): see the module docstring."""
-    from hiss_gen.run.synthetic_job import synthetic_scene_job
-    from hiss_gen.run.dataset_run import RunOptions, run_dataset
-    from hiss_gen.run.seeds import frame_seed, scene_seed
-
-    root = tmp_path_factory.mktemp("bad_inputs")
-    ds = root / "ds"
-    jobs = [{"index": i, "recipe": "synthetic", "seed": scene_seed(0, i), "split": "train", "views": 1,
-             "base_seed": 0, "frame_seeds": [frame_seed(0, i, 0)], "config_hash": "cfg1"} for i in range(3)]
-    run_dataset(ds, jobs, synthetic_scene_job, config={"synthetic": True, "views": 1}, config_hash="cfg1",
-                base_seed=0, opts=RunOptions(executor="inline", progress=False), log=lambda s: None)
-
-    import torch
-
-    from d3roma import synthetic
-    from d3roma.checkpoint import save_run
-    from d3roma.config import TrainConfig, model_preset
-    from d3roma.diffusion import make_scheduler
-    from d3roma.exr import write_png
-    from d3roma.model import build_unet
-    from d3roma import realsense as rs
-
-    rng = np.random.default_rng(0)
-    frames = synthetic.make_frames(rng, 2, 64, 48)
-    synthetic.write_shards(root / "shards", frames, "train")
-    synthetic.write_shards(root / "shards", synthetic.make_frames(rng, 1, 64, 48, split="test"), "test")
-    run = root / "run"
-    cfg = TrainConfig(out=str(run))
-    cfg.model = model_preset("tiny")
-    torch.manual_seed(0)
-    save_run(run, build_unet(cfg.model, cfg.cond), make_scheduler(cfg.diffusion), cfg, step=0)
-    cap = root / "cap"
-    cap.mkdir()
-    fr = frames[0]
-    write_png(cap / "ir_l.png", fr["ir_l"])
-    write_png(cap / "ir_r.png", fr["ir_r"])
-    rs.write_depth_png(cap / "depth.png", fr["raw_depth"])
-    cam = fr["meta"]["camera"]
-    good = {k: cam[k] for k in ("width", "height", "fx", "fy", "cx", "cy", "baseline")}
-    (cap / "cam.json").write_text(json.dumps(good))
-    calcap = root / "calcap"  # the same frame as a `hiss-gen calibrate` / `realism` capture folder
-    calcap.mkdir()
-    for a, b in (("ir_l.png", "c_ir_l.png"), ("ir_r.png", "c_ir_r.png"), ("depth.png", "c_depth.png"),
-                 ("cam.json", "cam.json")):
-        shutil.copy(cap / a, calcap / b)
-    return {"root": root, "ds": ds, "shards": root / "shards", "run": run, "cap": cap, "cam": good,
-            "calcap": calcap}
-
-
+# -- helpers (the shared inputs: the ``env`` fixture of conftest.py) ---------------------------
 def _copy_ds(env, tmp):
     dst = tmp / "ds"
     shutil.copytree(env["ds"], dst)
@@ -118,6 +67,11 @@ def _infer(env, tmp, *extra, intr=None, out=None):
 def _eval(env, tmp, *extra, data=None):
     return [*EVAL, "--ckpt", env["run"], "--data", data or env["shards"], "--out", tmp / "ev",
             "--steps", "1", "--quiet", *extra]
+
+
+def _write_bytes(path: Path, data: bytes) -> Path:
+    path.write_bytes(data)
+    return path
 
 
 def _write(path: Path, text: str) -> Path:
@@ -195,6 +149,15 @@ def _bad_member_shards(env, tmp):
 #: A 9-level YAML alias bomb in 370 bytes (9^7 strings once expanded).
 BOMB = "".join(f"{c}: &{c} [{', '.join([f'*{p}'] * 9)}]\n" for p, c in zip("abcdef", "bcdefg")).join(
     ['a: &a ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]\n', "name: *g\n"])
+
+
+def _npy(tmp, arr, cut=None) -> Path:
+    """``arr`` saved as ``tmp/d.npy`` (pickled when it holds objects), cut to ``cut`` bytes."""
+    p = tmp / "d.npy"
+    np.save(p, arr, allow_pickle=True)
+    if cut is not None:
+        p.write_bytes(p.read_bytes()[:cut])
+    return p
 
 
 def _binary(path: Path) -> Path:
@@ -354,6 +317,35 @@ CASES = {
                                                   "--report", e["ds"] / "realism.html"], ["--report", "inside"]),
     "calibrate_renders_onto_capture": (lambda e, t: [*HISS, "calibrate", e["calcap"], "--intrinsics", e["calcap"] / "cam.json",
                                                      "--out", t / "rig.yaml", "--renders", e["calcap"]], ["--renders", "not empty"]),
+    # bad numbers: each field's declared bounds, at the flag
+    "train_log_every_0": (lambda e, t: _train(e, t, "--log-every", "0"), ["--log-every", ">= 1"]),
+    "train_num_workers_negative": (lambda e, t: _train(e, t, "--num-workers", "-1"), ["--num-workers", ">= 0"]),
+    "train_weight_decay_negative": (lambda e, t: _train(e, t, "--weight-decay", "-1"), ["--weight-decay", ">= 0"]),
+    "train_seed_negative": (lambda e, t: _train(e, t, "--seed", "-1"), ["--seed", ">= 0"]),
+    "train_seed_huge": (lambda e, t: _train(e, t, "--seed", "99999999999999999999"), ["--seed", "<= 9223372036854775807"]),
+    "train_ema_decay_2": (lambda e, t: _train(e, t, "--ema-decay", "2"), ["--ema-decay", "< 1"]),
+    "train_val_every_negative": (lambda e, t: _train(e, t, "--val-every", "-1"), ["--val-every", ">= 0"]),
+    "train_max_grad_norm_negative": (lambda e, t: _train(e, t, "--max-grad-norm", "-1"), ["--max-grad-norm", ">= 0"]),
+    "train_timesteps_1": (lambda e, t: _train(e, t, "--timesteps", "1"), ["--timesteps", ">= 2"]),
+    "train_superscript_digits": (lambda e, t: _train(e, t, "--max-steps", "1\u00b2"), ["--max-steps", "whole number"]),
+    "train_min_depth_above_max": (lambda e, t: _train(e, t, "--min-depth", "2", "--max-depth", "1"), ["--min-depth", "--max-depth"]),
+    "eval_device_toaster": (lambda e, t: _eval(e, t, "--device", "toaster"), ["--device", "cpu, cuda"]),
+    "eval_device_cuda_on_cpu_torch": (lambda e, t: _eval(e, t, "--device", "cuda:7"), ["--device", "cuda"]),
+    "eval_window_even": (lambda e, t: _eval(e, t, "--window", "4"), ["--window", "odd"]),
+    "eval_scale_nan": (lambda e, t: _eval(e, t, "--scale", "nan"), ["--scale", "finite"]),
+    "eval_min_depth_above_max": (lambda e, t: _eval(e, t, "--min-depth", "2", "--max-depth", "1"), ["--min-depth", "--max-depth"]),
+    # d3roma-infer: a .npy raw depth that cannot be one
+    "infer_npy_missing": (lambda e, t: [*_infer(e, t), "--raw", t / "no.npy"], ["--raw", "no.npy"]),
+    "infer_npy_folder": (lambda e, t: [*_infer(e, t), "--raw", _empty(t)], ["--raw", "folder"]),
+    "infer_npy_pickled": (lambda e, t: [*_infer(e, t), "--raw", _npy(t, np.array([{"a": 1}], dtype=object))], ["--raw", "pickled"]),
+    "infer_npy_truncated": (lambda e, t: [*_infer(e, t), "--raw", _npy(t, np.ones((48, 64), np.float32), cut=200)], ["--raw", "d.npy"]),
+    "infer_npy_1d": (lambda e, t: [*_infer(e, t), "--raw", _npy(t, np.ones(64, np.float32))], ["--raw", "shape (64,)"]),
+    "infer_npy_strings": (lambda e, t: [*_infer(e, t), "--raw", _npy(t, np.array([["a", "b"]]))], ["--raw", "(H, W) float"]),
+    "infer_pfm_bad_scale": (lambda e, t: [a for a in _infer(e, t) if str(a) != str(e["cap"] / "depth.png") and a != "--raw"]
+                            + ["--raw-disp", _write_bytes(t / "d.pfm", b"Pf\n64 48\n1.2.3\n" + bytes(64 * 48 * 4))],
+                            ["d.pfm", "scale"]),
+    "infer_intrinsics_folder": (lambda e, t: [*_infer(e, t), "--intrinsics", _empty(t)], ["--intrinsics", "folder"]),
+    "infer_min_depth_above_max": (lambda e, t: _infer(e, t, "--min-depth", "2", "--max-depth", "1"), ["--min-depth", "--max-depth"]),
     "calibrate_out_onto_start_rig": (lambda e, t: [*HISS, "calibrate", e["calcap"], "--intrinsics", e["calcap"] / "cam.json",
                                                    "--camera", _rig(t, "cx: 31.6"), "--out", t / "rig.yaml"], ["--out", "--camera"]),
 }
