@@ -14,7 +14,7 @@ from typing import Any
 
 from hiss_gen.dataclass_options import bounded, check_fields
 from hiss_gen.errors import ConfigError, unknown_name
-from d3roma.conditioning import check_mode, cond_keys
+from d3roma.conditioning import COND_MODES, check_mode, cond_keys
 from d3roma.normalize import NORM_MODES
 from d3roma.target import TARGETS
 from hiss_gen.io import atomic_write_text, read_text_file
@@ -35,7 +35,7 @@ class SourceConfig:
     path: str = ""
     """Shard folder (``.../shards`` with ``{split}-*.tar``), our folder layout root, a published
     HISS root (``{root}/{split}/**/*depth.exr``) or a SceneFlow root."""
-    kind: str = "auto"
+    kind: str = bounded("auto", choices=SOURCE_KINDS, flag="--data PATH:KIND")
     """One of ``SOURCE_KINDS``; ``auto`` detects from the folder contents."""
     weight: float = bounded(1.0, gt=0, flag="--data PATH@WEIGHT")
     """Relative probability that a batch is drawn from this source."""
@@ -47,7 +47,7 @@ class SourceConfig:
     raw_dir: str = ""
     """SceneFlow only: root of precomputed raw disparity PFMs mirroring ``disparity/``; empty =
     compute raw disparity on the fly with OpenCV SGBM."""
-    fxb: float = bounded(0.0, ge=0)
+    fxb: float = bounded(0.0, ge=0, le=1e7)
     """Override ``fx * baseline`` (px*m) for sources without meta.json (0 = default: HISS camera
     446.31 * 0.055; SceneFlow 1050 * 1.0)."""
 
@@ -72,17 +72,17 @@ class DataConfig:
     resize: tuple[int, int] | None = None
     """Resize whole images to ``(W, H)`` before cropping (disparity scaled with the width);
     ``None`` keeps the native resolution."""
-    hflip: str = "off"
+    hflip: str = bounded("off", choices=HFLIP_MODES)
     """Horizontal flip augmentation: ``off`` (paper); ``swap`` mirrors both views and swaps them
     (GT and raw disparity re-projected into the new left view, occlusions marked invalid);
     ``plain`` mirrors (only for modes without a stereo pair); ``auto`` picks swap/plain."""
     flip_prob: float = bounded(0.5, ge=0, le=1)
     """Probability of a flip when ``hflip`` is not ``off``."""
-    norm: str = "fixed"
+    norm: str = bounded("fixed", choices=NORM_MODES)
     """Disparity normalisation (``d3roma.normalize.NORM_MODES``): ``fixed`` or ``minmax``."""
-    max_disp: float = bounded(128.0, gt=0)
+    max_disp: float = bounded(128.0, gt=0, le=100_000)
     """Upper bound (px) of the ``fixed`` normalisation (official default 128)."""
-    minmax_source: str = "raw"
+    minmax_source: str = bounded("raw", choices=MINMAX_SOURCES)
     """``minmax`` only: range taken from the ``raw`` disparity (invertible at inference) or the
     ``gt`` (scale-and-shift invariant; the ``rgb`` mode forces ``gt``)."""
     batch_size: int = bounded(6, ge=1, le=65_536)
@@ -91,9 +91,9 @@ class DataConfig:
     """DataLoader worker processes per source (0 = load in the main process)."""
     shuffle_buffer: int = bounded(256, ge=1, le=1_000_000)
     """Shard streams: samples held in the shuffle buffer of each worker."""
-    min_depth: float = bounded(0.0, ge=0)
+    min_depth: float = bounded(0.0, ge=0, le=1e4)
     """Valid GT depth lower bound (m); 0 = from each frame's meta.json camera (HISS: 0.2)."""
-    max_depth: float = bounded(0.0, ge=0)
+    max_depth: float = bounded(0.0, ge=0, le=1e4)
     """Valid GT depth upper bound (m); 0 = from meta.json (HISS: 5.0)."""
     frame_size: tuple[int, int] | None = None
     """Recorded by ``d3roma-train`` (not an option): ``(W, H)`` of the first training source's
@@ -116,9 +116,9 @@ class ModelConfig:
     """diffusers up block per level, deepest first."""
     layers_per_block: int = bounded(2, ge=1, le=16)
     """ResNet layers per block."""
-    norm_num_groups: int = bounded(32, ge=1)
+    norm_num_groups: int = bounded(32, ge=1, le=4096)
     """GroupNorm groups (must divide every channel count)."""
-    attention_head_dim: int = bounded(8, ge=1)
+    attention_head_dim: int = bounded(8, ge=1, le=4096)
     """Channels per attention head."""
     add_attention: bool = True
     """Self-attention in the mid block (deepest level). Off for ``tiny``: with only 2 levels the
@@ -142,22 +142,22 @@ class DiffusionConfig:
     """First beta (used by linear schedules)."""
     beta_end: float = bounded(0.02, gt=0, lt=1)
     """Last beta (used by linear schedules)."""
-    prediction_type: str = "sample"
+    prediction_type: str = bounded("sample", choices=PREDICTION_TYPES)
     """Network target: ``sample`` (x0), ``epsilon`` or ``v_prediction``."""
     clip_sample: bool = True
     """Clip x0 to [-clip_sample_range, clip_sample_range] while sampling (official default)."""
-    clip_sample_range: float = bounded(1.0, gt=0)
+    clip_sample_range: float = bounded(1.0, gt=0, le=1e6)
     """Range of ``clip_sample``."""
-    noise: str = "pyramid"
+    noise: str = bounded("pyramid", choices=NOISE_TYPES)
     """``pyramid`` (multi-resolution noise as in Marigold; the paper's appendix) or ``gaussian``
     (standard white noise; the paper's "randn noise" ablation)."""
     pyramid_discount: float = bounded(0.9, gt=0, le=1)
     """Pyramid noise: weight ratio between successive (coarser) levels."""
-    loss: str = "mse"
+    loss: str = bounded("mse", choices=LOSS_TYPES)
     """``mse`` (paper) or ``l1``, averaged over valid GT pixels."""
     val_inference_steps: int = bounded(10, ge=1, le=100_000, flag="--val-steps")
     """DDPM steps of the validation sampler."""
-    target: str = "direct"
+    target: str = bounded("direct", choices=TARGETS)
     """What the diffusion variable is (``d3roma.target.TARGETS``): ``direct`` (the paper: the
     normalised GT disparity), ``residual`` (the correction to the normalised raw disparity; the
     sampler adds the raw back, so a zero output keeps it) or ``blend`` (a second output channel,
@@ -172,15 +172,15 @@ class OptimConfig:
 
     lr: float = bounded(1e-4, gt=0, le=10)
     """Constant learning rate of AdamW (after warm-up)."""
-    weight_decay: float = bounded(0.0, ge=0)
+    weight_decay: float = bounded(0.0, ge=0, le=10)
     """AdamW weight decay."""
     adam_betas: tuple[float, float] = bounded((0.9, 0.999), ge=0, lt=1)
     """AdamW betas."""
-    warmup_steps: int = bounded(0, ge=0)
+    warmup_steps: int = bounded(0, ge=0, le=10**12)
     """Linear warm-up steps (0: constant from the start)."""
     grad_accum: int = bounded(1, ge=1, le=65_536)
     """Gradient accumulation steps per optimiser step."""
-    max_grad_norm: float = bounded(1.0, ge=0)
+    max_grad_norm: float = bounded(1.0, ge=0, le=1e6)
     """Gradient clipping (0 disables)."""
     ema: bool = False
     """Keep an exponential moving average of the weights (exported as the run's ``unet/``)."""
@@ -194,28 +194,28 @@ class TrainConfig:
 
     out: str = "runs/exp"
     """Run folder: config.json, checkpoints/, logs/, and the final ``unet/``, ``scheduler/``."""
-    cond: str = "left+right+raw"
+    cond: str = bounded("left+right+raw", choices=tuple(COND_MODES))
     """Conditioning mode: ``left+right+raw`` (the paper), ``left+right``, ``rgb+raw``,
     ``rgb+left+right+raw`` or ``rgb`` (``d3roma.conditioning.COND_MODES``)."""
     seed: int = bounded(0, ge=0, le=2**63 - 1)
     """Seed of everything random (data order, crops, noise, timesteps, init)."""
     max_steps: int = bounded(100_000, ge=1, le=10**12)
     """Optimiser steps to train."""
-    mixed_precision: str = "no"
+    mixed_precision: str = bounded("no", choices=MIXED_PRECISION)
     """Accelerate mixed precision: ``no``, ``fp16``, ``bf16``."""
     channels_last: bool = False
     """Keep the UNet in channels-last memory format (faster convolutions on recent GPUs,
     notably with bf16; same numbers up to rounding)."""
-    time_budget: float = bounded(0.0, ge=0)
+    time_budget: float = bounded(0.0, ge=0, le=10**9)
     """Stop training after this many seconds (checkpoint, validation and final export at the
     step reached, as at ``max_steps``); 0 = no limit."""
-    save_every: int = bounded(1000, ge=1)
+    save_every: int = bounded(1000, ge=1, le=10**12)
     """Save a resumable checkpoint every N optimiser steps (and at the end)."""
-    val_every: int = bounded(1000, ge=0)
+    val_every: int = bounded(1000, ge=0, le=10**12)
     """Validation EPE every N optimiser steps (0 disables)."""
-    log_every: int = bounded(10, ge=1)
+    log_every: int = bounded(10, ge=1, le=10**12)
     """TensorBoard scalars every N optimiser steps."""
-    keep_checkpoints: int = bounded(3, ge=0)
+    keep_checkpoints: int = bounded(3, ge=0, le=100_000)
     """Keep the newest N checkpoints (0 = all)."""
     data: DataConfig = field(default_factory=DataConfig)
     model: ModelConfig = field(default_factory=ModelConfig)
@@ -272,11 +272,6 @@ def model_preset(name: str) -> ModelConfig:
 
 
 # ---------------------------------------------------------------------------------- validation
-def _choice(value, allowed, option: str) -> None:
-    if value not in allowed:
-        raise unknown_name("value", value, allowed, option)
-
-
 def check_finite(obj, where: str = "") -> None:
     """Refuse NaN / inf in every float field of a config dataclass (nested ones and lists of
     them included): ConfigError naming the field and its command-line option."""
@@ -299,17 +294,9 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     """Check every enumerated / ranged field; raise ConfigError naming the option. Returns cfg."""
 
     check_finite(cfg)
-    check_fields(cfg)  # every field's declared bounds
+    check_fields(cfg)  # every field's declared bounds and choices
     check_mode(cfg.cond)
     d, m, f, o = cfg.data, cfg.model, cfg.diffusion, cfg.optim
-    _choice(d.norm, NORM_MODES, "--norm")
-    _choice(d.hflip, HFLIP_MODES, "--hflip")
-    _choice(d.minmax_source, MINMAX_SOURCES, "--minmax-source")
-    _choice(f.prediction_type, PREDICTION_TYPES, "--prediction-type")
-    _choice(f.noise, NOISE_TYPES, "--noise")
-    _choice(f.loss, LOSS_TYPES, "--loss")
-
-    _choice(f.target, TARGETS, "--target")
     if f.target != "direct":
         if "raw" not in cond_keys(cfg.cond):
             raise ConfigError(f"--target {f.target}: needs the raw disparity among the conditions; "
@@ -324,9 +311,7 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         if m.pretrained_dir:
             raise ConfigError("--target blend: needs a fresh UNet with 2 output channels; not "
                               "with --pretrained")
-    _choice(cfg.mixed_precision, MIXED_PRECISION, "--mixed-precision")
     for s in d.sources:
-        _choice(s.kind, SOURCE_KINDS, "--data kind")
         if s.weight <= 0:
             raise ConfigError(f"--data {s.path}: weight must be > 0, got {s.weight}")
     for name, val in (("--crop", d.crop), ("--resize", d.resize)):

@@ -208,11 +208,11 @@ class EvalOptions(SamplingOptions):
     size: tuple[int, int] | None = None
     """Resize frames to WxH (default: the model's training scale, the frames' aspect ratio
     kept; native for runs without one)."""
-    max_frames: int = bounded(0, ge=0)
+    max_frames: int = bounded(0, ge=0, le=10**9)
     """Evaluate at most N frames (0 = all)."""
-    min_depth: float = bounded(0.0, ge=0)
+    min_depth: float = bounded(0.0, ge=0, le=1e4)
     """Override the lower end of the valid depth range (m); 0 = each frame's camera range."""
-    max_depth: float = bounded(0.0, ge=0)
+    max_depth: float = bounded(0.0, ge=0, le=1e4)
     """Override the upper end of the valid depth range (m); 0 = each frame's camera range."""
     out: str | None = None
     """Output folder (default: CKPT/eval)."""

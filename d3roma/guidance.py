@@ -141,7 +141,7 @@ class StereoGuidanceConfig:
     """gamma in eq. 10: weight of the edge-aware smoothness term (the paper gives no value)."""
     levels: int = bounded(3, ge=1, le=8)
     """number of pyramid levels k (1 = full resolution only)."""
-    window: int | Sequence[int] = bounded(3, check=lambda v: _odd_windows(v))
+    window: int | Sequence[int] = bounded(3, ge=1, le=63, check=lambda v: _odd_windows(v))
     """SSIM box window, one odd size for all levels or one per level."""
     guide_at: str = "x0"
     """where L_sm is evaluated: "x0" = the current clean-disparity estimate (Tweedie's

@@ -42,7 +42,7 @@ import numpy as np
 
 from hiss_gen.errors import ConfigError, HissError
 from d3roma import realsense as rs
-from hiss_gen.dataclass_options import add_field_option, bounded, size
+from hiss_gen.dataclass_options import add_field_option, bounded, number, size, strict_int
 from d3roma.conditioning import cond_keys
 from d3roma.exr import read_png, write_exr, write_png
 from d3roma.guidance import GUIDANCE_FORMS, GUIDE_AT, RawGuidanceConfig, StereoGuidanceConfig
@@ -118,9 +118,9 @@ class InferOptions(SamplingOptions):
     size: tuple[int, int] | None = None
     """Model resolution WxH (default: the run's training scale: its --resize, or its training
     frames' width at the capture's aspect ratio; else 640x360)."""
-    min_depth: float = bounded(0.0, ge=0)
+    min_depth: float = bounded(0.0, ge=0, le=1e4)
     """Drop depth below this (m) in the outputs."""
-    max_depth: float = bounded(0.0, ge=0)
+    max_depth: float = bounded(0.0, ge=0, le=1e4)
     """Drop depth beyond this (m); 0 = keep."""
 
 
@@ -137,7 +137,7 @@ SAMPLING_FIELDS = {
 }
 #: argparse settings the annotation does not give
 _SAMPLING_EXTRA = {"timestep_spacing": {"choices": TIMESTEP_SPACINGS},
-                   "window": {"type": int, "metavar": "ODD"}, "guide_at": {"choices": GUIDE_AT},
+                   "window": {"type": strict_int, "metavar": "ODD"}, "guide_at": {"choices": GUIDE_AT},
                    "form": {"choices": GUIDANCE_FORMS, "dest": "guidance_form"}}
 
 
@@ -216,7 +216,7 @@ def build_parser() -> argparse.ArgumentParser:
     raw.add_argument("--raw-disp", help="raw disparity (px, 0 = hole): EXR, PFM or .npy")
     p.add_argument("--bag", help="a RealSense recording (.bag from realsense-viewer / rs-record) in "
                    "place of --left, --right, --raw and --intrinsics: one frame of it (--frame)")
-    p.add_argument("--frame", type=int, default=0, metavar="N",
+    p.add_argument("--frame", type=number("int", ge=0, le=10_000_000), default=0, metavar="N",
                    help="the frame of --bag to restore: N-th frame with both IR images and depth, "
                         "from 0 (default 0)")
     p.add_argument("--color", help="colour image registered to the left IR camera: pixel-aligned "

@@ -2,8 +2,8 @@
 
 Used by the d3roma commands (:mod:`d3roma.config`, :class:`d3roma.guidance.StereoGuidanceConfig`,
 the ``EvalOptions`` / ``InferOptions`` of their CLIs) and by ``hiss-gen validate``
-(:class:`hiss_gen.dataset.validate.options.ValidateOptions`); standard library only, so both
-halves may import it. The pydantic models of ``hiss-gen render`` have their own generator
+(:class:`hiss_gen.dataset.validate.options.ValidateOptions`); standard library and
+:mod:`hiss_gen.errors` only, so both halves may import it. The pydantic models of ``hiss-gen render`` have their own generator
 (:mod:`hiss_gen.cli.options`). The dataclasses document each field with an attribute docstring,
 a string literal right after it. :func:`field_docs` reads those from the class source with
 ``ast`` (Python keeps no runtime record of them); :func:`add_field_option` turns one field into
@@ -26,6 +26,8 @@ import re
 import textwrap
 import types
 import typing
+
+from hiss_gen.errors import ConfigError, closest
 
 #: a sentence ends at ". " (or the text's end), not after these abbreviations
 _ABBREV = ("e.g.", "i.e.", "etc.", "eq.", "eqs.", "vs.", "approx.")
@@ -90,14 +92,15 @@ def field_type(cls: type, name: str):
 
 # -- bounds: declared on the field, checked on the command line and on every config object ----
 def bounded(default=dataclasses.MISSING, *, default_factory=dataclasses.MISSING, ge=None, gt=None,
-            le=None, lt=None, check=None, flag: str | None = None):
+            le=None, lt=None, choices=None, check=None, flag: str | None = None):
     """A dataclass field whose value (each item, for a tuple) must satisfy the bounds
-    (``ge``/``gt``/``le``/``lt``) and ``check`` (a function raising ValueError with the reason).
+    (``ge``/``gt``/``le``/``lt``), be one of ``choices`` (names) and pass ``check`` (a function
+    raising ValueError with the reason).
     :func:`check_fields` enforces them on a config object (a loaded ``config.json``, an API
     caller's); :func:`add_field_option` in the option's argparse type (exit 2 naming the flag).
     ``flag``: the command-line option, where it is not ``--field-name``."""
     meta = {"bounds": {k: v for k, v in (("ge", ge), ("gt", gt), ("le", le), ("lt", lt)) if v is not None},
-            "check": check, "flag": flag}
+            "choices": tuple(choices) if choices is not None else None, "check": check, "flag": flag}
     return dataclasses.field(default=default, default_factory=default_factory, metadata=meta)
 
 
@@ -125,6 +128,10 @@ def _bound_problem(value, meta) -> str | None:
                 ok = {"ge": v >= lim, "gt": v > lim, "le": v <= lim, "lt": v < lim}[op]
                 if not ok:
                     return f"must be {text} {_num(lim)}, got {_num(v)}"
+    allowed = meta.get("choices")
+    if allowed is not None and value not in allowed:
+        return (f"unknown value {str(value)[:40]!r}{closest(value, map(str, allowed))}; allowed: "
+                f"{', '.join(map(str, allowed))}")
     if meta.get("check") is not None:
         try:
             meta["check"](value)
@@ -136,8 +143,6 @@ def _bound_problem(value, meta) -> str | None:
 def check_fields(obj, where: str = "") -> None:
     """Enforce every :func:`bounded` field of config dataclass ``obj`` (nested dataclasses and
     lists of them included): ConfigError naming the field and its command-line option."""
-    from hiss_gen.errors import ConfigError
-
     for f in dataclasses.fields(obj):
         v = getattr(obj, f.name)
         name = f"{where}.{f.name}" if where else f.name
@@ -165,6 +170,8 @@ def strict_float(text: str) -> float:
     import math
 
     try:
+        if not text.isascii():  # float() takes other scripts' digits too
+            raise ValueError
         v = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
@@ -173,8 +180,14 @@ def strict_float(text: str) -> float:
     return v
 
 
+strict_int.kind = "int"
+strict_float.kind = "float"
+
+
 def _with_bounds(typ, meta):
-    """``typ`` followed by the field's bounds check, as one argparse type."""
+    """``typ`` followed by the field's bounds check, as one argparse type. The result carries
+    ``kind`` (``int``/``float``, from ``typ``) and ``bounds`` (the declared ``ge``/``gt``/``le``/``lt``),
+    so the generated bad-input test knows what each numeric option allows."""
     def parse(text):
         v = typ(text)
         why = _bound_problem(v, meta)
@@ -183,7 +196,18 @@ def _with_bounds(typ, meta):
         return v
 
     parse.__name__ = getattr(typ, "__name__", "value")
+    parse.kind = getattr(typ, "kind", None)
+    parse.bounds = dict(meta.get("bounds") or {})
+    parse.choices = meta.get("choices")
     return parse
+
+
+def number(kind: str = "int", *, ge=None, gt=None, le=None, lt=None, check=None):
+    """An argparse type for a hand-written option: ``kind`` ``int`` (ASCII digits) or ``float``
+    (finite) within the bounds, the same checks and messages as a :func:`bounded` field's."""
+    meta = {"bounds": {k: v for k, v in (("ge", ge), ("gt", gt), ("le", le), ("lt", lt)) if v is not None},
+            "check": check}
+    return _with_bounds({"int": strict_int, "float": strict_float}[kind], meta)
 
 
 def size(text: str) -> tuple[int, int]:
@@ -277,6 +301,8 @@ def add_field_option(parser, cls: type, name: str, *flags: str, dest: str | None
             opts["metavar"] = "WxH"
     opts.update(kwargs)
     meta = {f.name: f for f in dataclasses.fields(cls)}[name].metadata
-    if "bounds" in meta and opts.get("type") is not None:  # the field's bounds at the flag
-        opts["type"] = _with_bounds(opts["type"], meta)
+    if opts.get("type") in (strict_int, strict_float) or ("bounds" in meta and opts.get("type") is not None):
+        opts["type"] = _with_bounds(opts["type"], meta)  # the field's bounds at the flag
+        if "bounds" not in meta:
+            opts["type"].bounds = None  # undeclared: the bad-input test asks for bounds
     return parser.add_argument(*flags, **opts)

@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+from hiss_gen.dataclass_options import number
 from hiss_gen.errors import ConfigError
 from hiss_gen.calib.calibrate import calibrate, calibration_record, figures_table, write_verification_renders
 from hiss_gen.calib.capture import load_captures
@@ -47,48 +48,12 @@ def _plain(x):
     return x
 
 
-def _positive(text: str) -> float:
-    import argparse
-    import math
-
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
-    return v
-
-
-def _fraction(text: str) -> float:
-    """argparse type: a number in (0, 1)."""
-    import argparse
-    import math
-
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number between 0 and 1, got {text!r}") from None
-    if not (math.isfinite(v) and 0 < v < 1):
-        raise argparse.ArgumentTypeError(f"expected a number between 0 and 1, got {text!r}")
-    return v
-
-
-def _spp(text: str) -> int:
-    import argparse
-
-    if not text.isdigit() or not 1 <= int(text) <= 4096:
-        raise argparse.ArgumentTypeError(f"expected a whole number 1..4096, got {text!r}")
-    return int(text)
-
-
-def _at_least_one(text: str) -> int:
-    """argparse type: a whole number >= 1 (threads, frames)."""
-    import argparse
-
-    if not text.isdigit() or int(text) < 1:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
-    return int(text)
+#: argparse types of the numeric options (bounds checked at the flag, as the config fields')
+_depth_scale = number("float", gt=0, le=1)  # metres per depth unit
+_fraction = number("float", gt=0, lt=1)
+_spp = number("int", ge=1, le=4096)
+_threads = number("int", ge=1, le=1024)
+_frames = number("int", ge=1, le=1_000_000)
 
 
 def cmd_calibrate(args) -> int:
@@ -248,14 +213,14 @@ def register(sub) -> None:
     s.add_argument("--camera", default="d415", help="start rig: d415 | d435 | hiss | FILE.yaml (default d415)")
     s.add_argument("--intrinsics", default=None, help="intrinsics file for every capture (JSON/YAML or "
                    "saved `rs-enumerate-devices -c` output); default: found beside the captures")
-    s.add_argument("--depth-scale", type=_positive, default=None,
+    s.add_argument("--depth-scale", type=_depth_scale, default=None,
                    help="metres per depth unit (default: the intrinsics' depth_scale, else 0.001 = mm)")
     s.add_argument("--name", default=None, help="rig name (default: the --out file's stem)")
     s.add_argument("--report", default=None, help="also write an HTML report (crops, table, histograms, hole maps)")
     s.add_argument("--json", action="store_true", help="print the full record as JSON instead of the table")
     s.add_argument("--json-out", default=None, help="also write the full record to this JSON file")
     s.add_argument("--spp", type=_spp, default=16, help="IR samples per pixel of the calibration renders (16)")
-    s.add_argument("--threads", type=_at_least_one, default=None, help="render threads (default: all cores)")
+    s.add_argument("--threads", type=_threads, default=None, help="render threads (default: all cores)")
     s.add_argument("--quiet", action="store_true", help="no progress lines")
     s.add_argument("--exposure", choices=("auto", "manual", "keep"), default="auto",
                    help="how the captures were exposed: auto (the D4xx default: the fitted rig meters every "
@@ -279,8 +244,8 @@ def register(sub) -> None:
     s.add_argument("dataset", help="dataset folder (hiss-gen render --out)")
     s.add_argument("--real", nargs="+", required=True, metavar="CAPTURE", help="real capture folders or stems")
     s.add_argument("--intrinsics", default=None, help="intrinsics file for every capture")
-    s.add_argument("--depth-scale", type=_positive, default=None, help="metres per depth unit (default mm)")
-    s.add_argument("--max-frames", type=_at_least_one, default=50, help="frames of the dataset to measure (50)")
+    s.add_argument("--depth-scale", type=_depth_scale, default=None, help="metres per depth unit (default mm)")
+    s.add_argument("--max-frames", type=_frames, default=50, help="frames of the dataset to measure (50)")
     s.add_argument("--report", default=None, help="also write an HTML page of the table")
     s.add_argument("--json", action="store_true", help="print JSON instead of the table")
     s.add_argument("--tolerance", type=_fraction, default=0.2,

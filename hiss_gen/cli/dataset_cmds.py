@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from hiss_gen.dataclass_options import add_field_option
+from hiss_gen.dataclass_options import add_field_option, number
 from hiss_gen.errors import ConfigError, HissError
 from hiss_gen.io import check_out_file, check_outputs_apart, output_folder, silence_stdout
 from hiss_gen.io import parse_size as io_parse_size
@@ -30,11 +30,7 @@ def parse_size(text: str) -> int:
 
 # -- validate ---------------------------------------------------------------------------------
 def _cmd_validate(args) -> int:
-
-    if args.workers is not None and args.workers < 1:
-        raise ConfigError(f"--workers must be >= 1 (default: all cores), got {args.workers}")
-    if args.thumbnails < 0:
-        raise ConfigError(f"--thumbnails must be >= 0 (frames in the report's contact sheet), got {args.thumbnails}")
+    # --workers and --thumbnails: their ValidateOptions bounds, checked at the flags
     if args.report:
         check_out_file(args.report, "--report")  # before the (long) validation, not after it
         check_outputs_apart([("--report", args.report)], [("DIR", args.dir)])
@@ -216,14 +212,12 @@ def _cmd_pack(args) -> int:
     root = Path(args.dir)
     if not root.is_dir():
         raise HissError(f"{root}: not a folder")
-    if args.max_samples < 1:
-        raise ConfigError(f"--max-samples must be >= 1, got {args.max_samples}")
     try:
         max_bytes = parse_size(args.max_size)
     except ConfigError as e:
         raise ConfigError(f"--max-size: {e}") from None
-    if max_bytes < 1:
-        raise ConfigError(f"--max-size must be > 0, e.g. 500M or 1G, got {args.max_size!r}")
+    if not 1 << 20 <= max_bytes <= 1 << 40:  # below a frame's size every shard holds one sample
+        raise ConfigError(f"--max-size must be 1M-1T, e.g. 500M or 1G, got {args.max_size!r}")
     mf.load(root)  # a broken manifest.json is refused before anything is written
 
     if not folder_samples(root):
@@ -275,7 +269,7 @@ def register(sub) -> None:
     s = sub.add_parser("pack", help="turn a folder layout into WebDataset shards")
     s.add_argument("dir", help="dataset root with the folder layout")
     s.add_argument("--out", default=None, help="where shards/ and manifest.json go (default: DIR)")
-    s.add_argument("--max-samples", type=int, default=1000, help="samples per shard (default 1000)")
+    s.add_argument("--max-samples", type=number("int", ge=1, le=10_000_000), default=1000, help="samples per shard (default 1000)")
     s.add_argument("--max-size", default="1G", help="bytes per shard, e.g. 500M (default 1G)")
     s.add_argument("--force", action="store_true",
                    help="pack even when `hiss-gen validate` fails (checksums, decoding, frame checks)")

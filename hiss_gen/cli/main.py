@@ -5,7 +5,6 @@ message and exit 2; nothing partial is left behind (all writes are atomic)."""
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from pathlib import Path
 from hiss_gen.assets import list_presets, load_preset
@@ -15,10 +14,12 @@ from hiss_gen.cli.dataset_cmds import register
 from hiss_gen.cli.render_args import (add_render_args, add_view_args, render_config_from_args,
                                       run_options_from_args, view_overrides_from_args)
 from hiss_gen.compose import list_recipes, load_recipe, recipe_from_dict
+from hiss_gen.dataclass_options import number
 from hiss_gen.errors import ConfigError, HissError
 from hiss_gen.export.preview import write_preview
 from hiss_gen.export.usd import write_usd
 from hiss_gen.io import check_out_file, check_outputs_apart, quiet_closed_pipes, silence_stdout
+from hiss_gen.run.render import MAX_VIEWS
 from hiss_gen.run.render_job import render_dataset
 from hiss_gen.run.scene_job import make_scene
 from hiss_gen.sensor import get_rig, list_rigs, parse_resolution
@@ -68,8 +69,6 @@ def _scene_recipe(args):
     f = Path(args.scene_file).expanduser().resolve()
     if not f.is_file():
         raise ConfigError(f"--scene-file: file not found: {args.scene_file}")
-    if args.scale is not None and not (math.isfinite(args.scale) and args.scale > 0):
-        raise ConfigError(f"--scale must be a finite number > 0 (scene file units -> metres), got {args.scale}")
     data: dict = {"slug": "imported", "objects": {"count": 6}}
     source = "<dict>"
     if args.recipe is not None:
@@ -89,10 +88,6 @@ def _scene_recipe(args):
 def _cmd_scene(args) -> int:
 
     views = view_overrides_from_args(args)
-    if args.seed < 0:
-        raise ConfigError(f"--seed must be >= 0, got {args.seed}")
-    if args.views < 1:  # as `render --views-per-scene`
-        raise ConfigError(f"--views must be >= 1 (camera views to sample), got {args.views}")
     # every output path is checked before the (long) compose and settle
     check_out_file(args.out, "--out")
     for opt in ("usd", "preview"):
@@ -182,12 +177,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--up-axis", choices=["z", "y"], default=None,
                    help="--scene-file's up axis (default: y for .glb/.gltf, as glTF says, else the "
                         "recipe's, else z; USD stages declare theirs)")
-    s.add_argument("--scale", type=float, default=None, help="--scene-file units -> metres (default 1)")
-    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--scale", type=number("float", gt=0, le=1e6), default=None, help="--scene-file units -> metres (default 1)")
+    s.add_argument("--seed", type=number("int", ge=0, le=2**63 - 1), default=0, help="scene seed (default 0)")
     s.add_argument("--out", required=True, help="scene JSON to write")
     s.add_argument("--camera", default="d415", help="d415 | d435 | hiss | FILE.yaml")
     s.add_argument("--resolution", default=None, help="WxH, e.g. 640x360 (default: preset's)")
-    s.add_argument("--views", type=int, default=3, help="camera views to sample")
+    s.add_argument("--views", type=number("int", ge=1, le=MAX_VIEWS), default=3,
+                   help="camera views to sample (default 3)")
     s.add_argument("--usd", default=None, help="also write the scene as USD (.usda/.usdc)")
     s.add_argument("--preview", default=None, help="also write a top-down + oblique preview PNG")
     s.add_argument("--objects-from", default=None, metavar="DIR",

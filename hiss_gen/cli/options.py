@@ -26,7 +26,7 @@ from pydantic import ValidationError
 from pydantic.fields import FieldInfo
 from pydantic_core import PydanticUndefined
 
-from hiss_gen.errors import ConfigError
+from hiss_gen.errors import ConfigError, closest
 
 
 def model_fields(model) -> dict[str, FieldInfo]:
@@ -130,7 +130,9 @@ _REASONS = {"greater_than": "must be > {gt}", "greater_than_equal": "must be >= 
             "bool_parsing": "must be true or false"}
 
 
-def _reason(err: dict) -> str:
+def _reason(err: dict, choices: tuple | None = None) -> str:
+    if err["type"] == "literal_error" and choices:
+        return f"unknown value{closest(str(err.get('input')), [str(c) for c in choices])}"
     text = _REASONS.get(err["type"])
     if text:
         try:
@@ -150,10 +152,10 @@ def build(model, values: dict, extra: dict | None = None):
         msgs = []
         for err in e.errors():
             loc = err["loc"][0] if err["loc"] else None
-            reason = _reason(err)
+            choices = _choices(fields[loc]) if loc in fields else None
+            reason = _reason(err, choices)
             allowed = ""
             if loc in fields and "allowed:" not in reason:
-                choices = _choices(fields[loc])
                 allowed = _cli(fields[loc]).get("allowed") or (", ".join(map(str, choices)) if choices else "")
                 allowed = f"; allowed: {allowed}" if allowed else ""
             if loc in fields and loc in values:

@@ -137,23 +137,23 @@ class RunOptions:
     workers: Annotated[int, BeforeValidator(_workers)] = _run_opt(
         "auto", "worker processes (or CPUs of a local Ray instance); auto: one per core, as many as "
         f"the available memory holds at {WORKER_MEMORY_MB} MiB each", shown="auto",
-        allowed="auto or an integer >= 1", ge=1,
+        allowed="auto or an integer 1-1024", ge=1, le=1024,
         validate_default=True)
     executor: Literal["local", "ray", "inline"] = _run_opt(
         "local", "local processes | ray (a Ray cluster, optional extra) | inline (this process, "
         "no crash isolation; debugging)")
     ray_address: str | None = _run_opt(None, "Ray cluster address (default: start a local Ray)")
-    retries: int = _run_opt(2, "extra attempts of a scene whose job raised or whose worker died", ge=0)
+    retries: int = _run_opt(2, "extra attempts of a scene whose job raised or whose worker died", ge=0, le=100)
     retry_failed: bool = _run_opt(False, "re-run scenes a previous run recorded as failed")
-    max_shard_samples: int = _run_opt(1000, "max samples per shard", flag="--shard-samples", ge=1)
+    max_shard_samples: int = _run_opt(1000, "max samples per shard", flag="--shard-samples", ge=1, le=10_000_000)
     max_shard_bytes: Annotated[int, BeforeValidator(_size)] = _run_opt(
         1 << 30, "max bytes per shard: a number with an optional unit k, M, G, T, e.g. 500M",
-        flag="--shard-size", shown="1G", gt=0)
+        flag="--shard-size", shown="1G", ge=1 << 20, le=1 << 40)
     timeout_s: float | None = _run_opt(None, "seconds per scene attempt (local executor); default: no limit",
-                                       flag="--scene-timeout", gt=0)
+                                       flag="--scene-timeout", gt=0, le=7 * 86400)
     max_scenes_per_worker: Annotated[int | None, BeforeValidator(_zero_is_never)] = _run_opt(
         20, "start a fresh worker process after this many scenes, bounding the memory renderer "
-        "and asset caches take in long runs (0: never)", flag="--worker-max-scenes", ge=0)
+        "and asset caches take in long runs (0: never)", flag="--worker-max-scenes", ge=0, le=10_000_000)
     progress: bool = _run_opt(True, "progress bars", hidden=True)
     save_every_s: float = _run_opt(5.0, "manifest write throttle while jobs complete (s)", hidden=True, ge=0)
 

@@ -15,19 +15,20 @@ import hashlib
 import json
 import time
 from dataclasses import dataclass
+from typing import Literal
 from pathlib import Path
 
 import numpy as np
 from pydantic import (BaseModel, ConfigDict, Field, PrivateAttr, field_validator,
                       model_validator)
 
-from hiss_gen.errors import HissError, closest
+from hiss_gen.errors import HissError
 from hiss_gen.spec.views import (VIEW_PROFILES, DistanceRange, ElevationRange, ViewDistribution,
                                  ViewOverrides)
 from hiss_gen.assets.library import library_digest
 from hiss_gen.compose import list_recipes, load_recipe
 from hiss_gen.format.meta import frame_meta, objects_meta
-from hiss_gen.render.settings import (DENOISE_QUALITIES, DENOISERS, IR_INTEGRATORS, IR_SAMPLERS, check_ir_sampler,
+from hiss_gen.render.settings import (DENOISE_QUALITIES, DENOISERS, IR_INTEGRATORS, IR_SAMPLERS,
                                      check_sampler_spp)
 from hiss_gen.run.seeds import assign_split, frame_seed, scene_seed
 from hiss_gen.sensor import (depth_to_disparity, get_rig, parse_resolution, raw_depth, register_rig_color,
@@ -36,50 +37,57 @@ from hiss_gen.sensor import (depth_to_disparity, get_rig, parse_resolution, raw_
 DEFAULT_SPLITS = {"train": 0.8, "val": 0.1, "test": 0.1}
 
 
+#: Upper bounds checked before any work, far above a real run's (HISS: 4 views a scene, 2-16 spp), so
+#: a typed extra zero or three is refused at once instead of hanging in the view sampler or renderer.
+MAX_VIEWS = 1000
+MAX_SCENES = 10_000_000
+MAX_SPP = 4096
+
+
 class RenderJobConfig(BaseModel):
     """Everything that defines a render run. Fields that change frames enter the config hash."""
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
-    scenes: int = Field(2, ge=1, description="number of scenes to compose and render",
+    scenes: int = Field(2, ge=1, le=MAX_SCENES, description="number of scenes to compose and render",
                         json_schema_extra={"cli": {"required": True}})
     out: Path = Field(Path("data"), description="output folder", json_schema_extra={"cli": {"required": True}})
     recipes: list[str] = Field(default_factory=list, description="recipes to cycle, comma-separated "
                                "and/or repeated (default: all bundled recipes)")
-    views_per_scene: int = Field(3, ge=1, description="camera views per scene")
+    views_per_scene: int = Field(3, ge=1, le=MAX_VIEWS, description="camera views per scene")
     camera: str = Field("d415", description="d415 | d435 | hiss | FILE.yaml (a rig file, e.g. from "
                         "`hiss-gen calibrate`)")
     resolution: str | None = Field("640x360", description="WxH of the IR/depth images: 640x360 | 1280x720 | WxH")
-    spp_rgb: int = Field(2, ge=1, description="samples per pixel of the colour pass (denoised: 2 spp + OIDN "
+    spp_rgb: int = Field(2, ge=1, le=MAX_SPP, description="samples per pixel of the colour pass (denoised: 2 spp + OIDN "
                          "is 3-5x closer to a high-spp reference than 8 noisy spp and as close as 4 spp + "
                          "OIDN on five recipes, bench/RESULTS.md)")
-    spp_ir: int = Field(4, ge=1, description="samples per pixel of each IR image (4 multi-jittered samples: "
+    spp_ir: int = Field(4, ge=1, le=MAX_SPP, description="samples per pixel of each IR image (4 multi-jittered samples: "
                         "SGBM's error on 30 views 0.025 px lower than with 8 independent ones, in half the "
                         "time; bench/RESULTS.md)")
-    ir_sampler: str = Field("multijitter", description="Mitsuba sampler of the IR pair: multijitter (correlated "
+    ir_sampler: Literal[IR_SAMPLERS] = Field("multijitter", description="Mitsuba sampler of the IR pair: multijitter (correlated "
                             "multi-jittered, any count) | ldsampler (low-discrepancy: 1, 4, 16, 64 ... spp) | "
                             "stratified (squares) | independent | auto (stratified when --spp-ir is a square, "
                             "else independent: the sampler before this option). Blender: Cycles' own pattern; "
                             "only the default is accepted",
                             json_schema_extra={"cli": {"metavar": "{" + ",".join(IR_SAMPLERS) + "}"}})
-    seed: int = Field(0, ge=0, description="base seed; per-frame seeds derive from it")
+    seed: int = Field(0, ge=0, le=2**63 - 1, description="base seed; per-frame seeds derive from it")
     renderer: str = Field("mitsuba", description="renderer backend: mitsuba | blender (optional extra "
                           "hiss-gen[blender])")
-    ir_integrator: str = Field("hiss_ir", description="IR glass model: hiss_ir (projector shadow rays cross "
+    ir_integrator: Literal[IR_INTEGRATORS] = Field("hiss_ir", description="IR glass model: hiss_ir (projector shadow rays cross "
                                "glass with Fresnel transmittance) | path (glass shadows the dots) | mnee "
                                "(blender only: Cycles' shadow caustics)")
-    denoise: str = Field("oidn", description="colour-pass denoiser: oidn (Intel Open Image Denoise with albedo "
+    denoise: Literal[DENOISERS] = Field("oidn", description="colour-pass denoiser: oidn (Intel Open Image Denoise with albedo "
                          "+ normal guides) | none. Never applied to the IR images",
                          json_schema_extra={"cli": {"metavar": "{oidn,none}"}})
-    denoise_quality: str = Field("fast", description="OIDN quality: fast | balanced | high (fast: MSE within "
+    denoise_quality: Literal[DENOISE_QUALITIES] = Field("fast", description="OIDN quality: fast | balanced | high (fast: MSE within "
                                  "0.5 % of high, 0.1-0.2 s less per 640x360 frame)",
                                  json_schema_extra={"cli": {"metavar": "{fast,balanced,high}"}})
-    blender_device: str = Field("auto", description="Blender Cycles device: auto | cpu | gpu (not in the hash)")
+    blender_device: Literal["auto", "cpu", "gpu"] = Field("auto", description="Blender Cycles device: auto | cpu | gpu (not in the hash)")
     blend_out: Path | None = Field(
         None, description="blender: save an inspection .blend of the first frame at this path, or of "
         "every frame when the path holds {scene} and/or {view} (not in the hash)",
         json_schema_extra={"cli": {"metavar": "FILE.blend"}})
-    threads: int | None = Field(None, ge=1, description="render threads (default: all cores)")
+    threads: int | None = Field(None, ge=1, le=1024, description="render threads (default: all cores)")
     objects_from: Path | None = Field(
         None, description="folder of object meshes (GLB/OBJ/PLY/USD, optional sidecar YAML) replacing "
         "every recipe's objects_from (see README 'Objects')", json_schema_extra={"cli": {"metavar": "DIR"}})
@@ -202,41 +210,8 @@ class RenderJobConfig(BaseModel):
             out["pattern_file"] = hashlib.sha256(pat.read_bytes()).hexdigest()
         return out
 
-    @field_validator("ir_integrator")
-    @classmethod
-    def _integrator(cls, v):
-
-        if v not in IR_INTEGRATORS:
-            raise ValueError(f"unknown --ir-integrator {v!r}; allowed: {', '.join(IR_INTEGRATORS)}")
-        return v
-
-    @field_validator("ir_sampler")
-    @classmethod
-    def _ir_sampler(cls, v):
-        return check_ir_sampler(v, "--ir-sampler")
-
-    @field_validator("denoise_quality")
-    @classmethod
-    def _denoise_quality(cls, v):
-        if v not in DENOISE_QUALITIES:
-            raise ValueError(f"unknown --denoise-quality {v!r}{closest(v, DENOISE_QUALITIES)}; allowed: "
-                             f"{', '.join(DENOISE_QUALITIES)}")
-        return v
-
-    @field_validator("denoise")
-    @classmethod
-    def _denoise(cls, v):
-
-        if v not in DENOISERS:
-            raise ValueError(f"unknown --denoise {v!r}{closest(v, DENOISERS)}; allowed: {', '.join(DENOISERS)}")
-        return v
-
-    @field_validator("blender_device")
-    @classmethod
-    def _device(cls, v):
-        if v not in ("auto", "cpu", "gpu"):
-            raise ValueError(f"unknown --blender-device {v!r}; allowed: auto, cpu, gpu")
-        return v
+    # ir_integrator, ir_sampler, denoise, denoise_quality, blender_device: Literal choices, their
+    # message (with the closest name) from hiss_gen.cli.options.build
 
     @model_validator(mode="after")
     def _blender_only(self):

@@ -51,8 +51,7 @@ def test_values_are_converted_and_checked_by_the_model():
     (["--spp-ir", "0"], "--spp-ir 0 (field spp_ir): must be >= 1"),
     (["--spp-ir", "abc"], "--spp-ir abc (field spp_ir): must be an integer"),
     (["--threads", "nan"], "--threads nan (field threads): must be an integer"),
-    (["--layout", "folders"], "--layout folders (field layout): Input should be 'hiss', 'shards' or 'both'; "
-     "allowed: hiss, shards, both"),
+    (["--layout", "folders"], "--layout folders (field layout): unknown value; allowed: hiss, shards, both"),
     (["--ray-address", "x:1"], "--ray-address needs --executor ray"),
 ])
 def test_bad_values_name_option_field_and_allowed(argv, needle):

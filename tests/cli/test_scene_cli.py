@@ -102,7 +102,7 @@ def test_bad_cli_value_exits_2(tmp_path):
 
 
 @pytest.mark.parametrize("args, needle", [
-    (["--shard-size", "0"], "--shard-size 0 (field max_shard_bytes): must be > 0"),
+    (["--shard-size", "0"], "--shard-size 0 (field max_shard_bytes): must be >= 1048576"),
     (["--scene-timeout", "0"], "--scene-timeout 0 (field timeout_s): must be > 0"),
     (["--scene-timeout", "-5"], "--scene-timeout -5 (field timeout_s): must be > 0"),
     (["--worker-max-scenes", "-1"], "--worker-max-scenes -1 (field max_scenes_per_worker): must be >= 0"),

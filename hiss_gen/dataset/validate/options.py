@@ -4,12 +4,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from hiss_gen.dataclass_options import bounded, check_fields
+
 
 @dataclass
 class ValidateOptions:
     """Tolerances and resources of a validation run."""
 
-    workers: int | None = None
+    workers: int | None = bounded(None, ge=1, le=1024)
     """worker processes (None: all cores; 1: in this process)"""
     disp_rtol: float = 1e-4
     """relative tolerance of disp == fx*b/depth (float32 EXR round-off is ~1e-7)"""
@@ -71,7 +73,7 @@ class ValidateOptions:
     strict: bool = False
     """an incomplete dataset (scenes missing) or one without manifest.json (checksums not
     verified) fails instead of warning (the ``STRICT_KINDS`` problems become errors)"""
-    thumbnails: int = 8
+    thumbnails: int = bounded(8, ge=0, le=1000)
     """frames in the report's contact sheet (evenly spread over the dataset)"""
     thumb_width: int = 112
     """width in px of one contact-sheet cell"""
@@ -80,3 +82,6 @@ class ValidateOptions:
     min_frames_per_worker: int = 100
     """fewer frames than this per reader process: use fewer processes (each costs ~1 s to start)"""
 
+
+    def __post_init__(self):
+        check_fields(self)  # the bounds of the command line's options, for API callers too

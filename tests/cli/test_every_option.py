@@ -1,0 +1,202 @@
+"""A bad-input test generated from the command lines themselves: every numeric and every choice
+option of every command, so an option is covered the day it is added.
+
+The options are enumerated from each command's argparse parser, which the config models generate
+(``hiss_gen.dataclass_options`` for dataclasses, ``hiss_gen.cli.options`` for the pydantic models
+of ``render``); a numeric option's kind and bounds come from the model (a dataclass field's
+``bounded`` metadata, carried by its argparse type; a pydantic field's ``ge``/``le`` constraints).
+Every numeric option must declare both a lower and an upper bound. Each case appends one bad value
+to an otherwise valid command line and runs the command in-process: it must exit 2 with a message
+naming the option, no traceback, and leave nothing new behind. Values inside an option's bounds are
+not run (they would start real work).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import types
+import typing
+
+import pytest
+
+from hiss_gen.cli.main import build_parser as hiss_parser
+from hiss_gen.cli.main import main as hiss_main
+from hiss_gen.cli.options import model_fields
+from hiss_gen.run.dataset_run import RunOptions
+from hiss_gen.run.render import RenderJobConfig
+
+#: the values every numeric option is given (0 and -1 only where its bounds exclude them)
+INT_VALUES = ("0", "-1", "1" + "0" * 30, "nan", "inf", "many", "1\u00b2", "\u0661\u0662")
+FLOAT_VALUES = ("0", "-1", "1e300", "nan", "inf", "many", "1\u00b2", "\u0661")
+UNKNOWN_CHOICE = "no-such-choice"
+
+
+def _subparsers(p: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    for a in p._actions:
+        if isinstance(a, argparse._SubParsersAction):
+            return dict(a.choices)
+    return {}
+
+
+def _d3roma():
+    from d3roma import evaluate, infer, train
+
+    return {"d3roma-train": (train.build_parser(), train.main), "d3roma-eval": (evaluate.build_parser(), evaluate.main),
+            "d3roma-infer": (infer.build_parser(), infer.main)}
+
+
+def parsers() -> dict[str, tuple[argparse.ArgumentParser, typing.Callable]]:
+    """command -> (its parser, its entry point taking argv)."""
+    out = {name: (p, lambda argv, _n=name: hiss_main([_n, *argv])) for name, p in _subparsers(hiss_parser()).items()}
+    out.update(_d3roma())
+    return out
+
+
+def _pydantic_field(dest: str):
+    for model in (RenderJobConfig, RunOptions):
+        f = model_fields(model).get(dest)
+        if f is not None:
+            return f
+    return None
+
+
+def _base(ann):
+    if typing.get_origin(ann) in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(ann) if a is not type(None)]
+        ann = args[0] if len(args) == 1 else ann
+    return ann
+
+
+def numeric(action: argparse.Action) -> tuple[str, dict | None] | None:
+    """``(kind, bounds)`` of a numeric option (``bounds`` None: undeclared), or None."""
+    t = action.type
+    if getattr(t, "kind", None) in ("int", "float"):
+        return t.kind, getattr(t, "bounds", None)
+    if t in (int, float):
+        return t.__name__, None
+    if t is None and action.nargs is None and action.option_strings:
+        f = _pydantic_field(action.dest)
+        if f is not None and _base(f.annotation) in (int, float):
+            b = {}
+            for m in f.metadata:
+                for k in ("ge", "gt", "le", "lt"):
+                    if getattr(m, k, None) is not None:
+                        b[k] = getattr(m, k)
+            return _base(f.annotation).__name__, b
+    return None
+
+
+def choices(action: argparse.Action) -> tuple | None:
+    if action.choices and not isinstance(action.choices, dict):
+        return tuple(action.choices)
+    if getattr(action.type, "choices", None):  # a dataclass field's declared choices
+        return tuple(action.type.choices)
+    if action.type is None and action.option_strings:
+        f = _pydantic_field(action.dest)
+        if f is not None and typing.get_origin(_base(f.annotation)) is typing.Literal:
+            return typing.get_args(_base(f.annotation))
+    return None
+
+
+def _options():
+    """(command, flag, kind, bounds) for every numeric / choice option."""
+    rows = []
+    for cmd, (p, _) in parsers().items():
+        for a in p._actions:
+            if not a.option_strings or isinstance(a, argparse._HelpAction):
+                continue
+            num = numeric(a)
+            if num is not None:
+                rows.append((cmd, a.option_strings[0], *num))
+            elif choices(a) is not None:
+                rows.append((cmd, a.option_strings[0], "choice", choices(a)))
+    return rows
+
+
+OPTIONS = _options()
+
+
+def _outside(value: str, kind: str, bounds: dict) -> bool:
+    """Whether a 0 / -1 ``value`` breaks ``bounds``."""
+    v = float(value)
+    return any((k == "ge" and v < lim) or (k == "gt" and v <= lim) or (k == "le" and v > lim)
+               or (k == "lt" and v >= lim) for k, lim in bounds.items())
+
+
+def _cases():
+    out = []
+    for cmd, flag, kind, extra in OPTIONS:
+        if kind == "choice":
+            out.append(pytest.param(cmd, flag, UNKNOWN_CHOICE, id=f"{cmd}{flag}={UNKNOWN_CHOICE}"))
+            continue
+        for v in INT_VALUES if kind == "int" else FLOAT_VALUES:
+            if v in ("0", "-1") and not _outside(v, kind, extra or {}):
+                continue  # allowed: it would run the command
+            out.append(pytest.param(cmd, flag, v, id=f"{cmd}{flag}={v.encode('unicode_escape').decode()}"))
+    return out
+
+
+def test_every_numeric_option_declares_both_bounds():
+    """A numeric option without a lower and an upper bound is a value nobody constrained."""
+    missing = [f"{cmd} {flag}: {b}" for cmd, flag, kind, b in OPTIONS if kind != "choice"
+               and (b is None or not {"ge", "gt"} & set(b) or not {"le", "lt"} & set(b))]
+    assert not missing, "numeric options without bounds:\n" + "\n".join(missing)
+
+
+def test_the_enumeration_sees_every_command():
+    """The generator found the options of each command (a renamed entry point would hide them)."""
+    cmds = {cmd for cmd, *_ in OPTIONS}
+    assert {"scene", "render", "validate", "pack", "calibrate", "realism", "d3roma-train", "d3roma-eval",
+            "d3roma-infer"} <= cmds, cmds
+    assert len(OPTIONS) >= 80
+
+
+def _base_argv(cmd: str, env, tmp) -> list[str]:
+    """A valid command line of ``cmd`` (its required inputs), the bad option appended to it."""
+    ds, cap, calcap = env["ds"], env["cap"], env["calcap"]
+    return [str(a) for a in {
+        "scene": ["--recipe", "kitchen", "--out", tmp / "s.json"],
+        "render": ["--scenes", "1", "--out", tmp / "o"],
+        "validate": [ds],
+        "info": [ds],
+        "pack": [ds, "--out", tmp / "packed"],
+        "calibrate": [calcap, "--intrinsics", calcap / "cam.json", "--out", tmp / "rig.yaml"],
+        "realism": [ds, "--real", calcap, "--intrinsics", calcap / "cam.json"],
+        "materials": [], "scenes": [], "cameras": [],
+        "d3roma-train": ["--data", env["shards"], "--out", tmp / "run", "--preset", "tiny", "--crop", "32x24",
+                         "--max-steps", "1", "--no-progress"],
+        "d3roma-eval": ["--ckpt", env["run"], "--data", env["shards"], "--out", tmp / "ev", "--quiet"],
+        "d3roma-infer": ["--ckpt", env["run"], "--left", cap / "ir_l.png", "--right", cap / "ir_r.png",
+                         "--raw", cap / "depth.png", "--intrinsics", cap / "cam.json", "--out", tmp / "out"],
+    }.get(cmd, [])]
+
+
+def _tree(root) -> set:
+    return {p.relative_to(root).as_posix() for p in root.rglob("*")}
+
+
+@pytest.mark.parametrize("cmd, flag, value", _cases())
+def test_bad_value_exits_2_naming_the_option(env, tmp_path, monkeypatch, cmd, flag, value):
+    monkeypatch.chdir(tmp_path)
+    entry = parsers()[cmd][1]
+    argv = [*_base_argv(cmd, env, tmp_path), f"{flag}={value}"]
+    before, inputs = _tree(tmp_path), _tree(env["root"])
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        try:
+            rc = entry(argv)
+        except SystemExit as e:  # argparse's exit
+            rc = e.code
+    msg = err.getvalue()
+    assert rc == 2, (rc, msg[-2000:])
+    assert "Traceback" not in msg, msg
+    assert flag in msg, msg
+    assert _tree(tmp_path) == before, "left behind: " + ", ".join(sorted(_tree(tmp_path) - before))
+    assert _tree(env["root"]) == inputs
+
+
+def test_outside_reads_the_bounds():
+    assert _outside("0", "int", {"ge": 1}) and not _outside("0", "int", {"ge": 0})
+    assert _outside("-1", "float", {"gt": -1}) and not _outside("-1", "float", {"ge": -1, "le": 0})
