@@ -17,12 +17,13 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from hiss_gen.dataclass_options import check_fields
 from hiss_gen.errors import ConfigError
 from d3roma import __version__
 from d3roma.conditioning import cond_channels
 from d3roma.config import from_dict, to_dict
 from d3roma.model import LatentCodec, load_unet_dir
-from hiss_gen.io import atomic_write_text
+from hiss_gen.io import atomic_write_text, read_text_file
 
 FORMAT = 1
 META = "d3roma_config.json"
@@ -79,10 +80,30 @@ def list_checkpoints(run_dir) -> list[Path]:
     return sorted(done, key=lambda p: int(p.name.split("-")[1]))
 
 
+def _damaged(path, what: str, e: BaseException) -> ConfigError:
+    """One message for a checkpoint part that the libraries fail to read (``e``: their error)."""
+    first = (str(e).strip().splitlines() or [""])[0][:200]
+    return ConfigError(f"{path}: {what} ({type(e).__name__}: {first}); the checkpoint is damaged "
+                       "or incomplete: use another step (checkpoints/step-*) or re-export the run")
+
+
+def _read_meta_file(ck: Path) -> dict:
+    p = ck / META
+    text = read_text_file(p, "checkpoint metadata")
+    try:
+        meta = json.loads(text)
+    except ValueError as e:
+        raise _damaged(p, "not valid JSON", e) from None
+    if not isinstance(meta, dict) or not isinstance(meta.get("config"), dict):
+        raise ConfigError(f"{p}: expected a JSON object with a 'config' mapping (written by d3roma-train); "
+                          "the checkpoint is damaged")
+    return meta
+
+
 def read_meta(path) -> dict:
-    """The parsed ``d3roma_config.json`` of a checkpoint (resolved with :func:`find_checkpoint`)."""
-    ck = find_checkpoint(path)
-    return json.loads((ck / META).read_text(encoding="utf-8"))
+    """The parsed ``d3roma_config.json`` of a checkpoint (resolved with :func:`find_checkpoint`);
+    ConfigError naming the file when it is unreadable, not JSON or not a checkpoint's."""
+    return _read_meta_file(find_checkpoint(path))
 
 
 def load_run(path, device="cpu"):
@@ -96,14 +117,36 @@ def load_run(path, device="cpu"):
 
 
     ck = find_checkpoint(path)
-    meta = json.loads((ck / META).read_text(encoding="utf-8"))
+    meta = _read_meta_file(ck)
     if meta.get("format") != FORMAT:
-        raise ConfigError(f"{ck / META}: unsupported checkpoint format {meta.get('format')!r}")
+        raise ConfigError(f"{ck / META}: unsupported checkpoint format {str(meta.get('format'))[:20]!r}; "
+                          f"this d3roma reads format {FORMAT}")
     cfg = from_dict(meta["config"], str(ck / META))
-    unet = load_unet_dir(ck / "unet", device=device).eval()
+    try:
+        check_fields(cfg)  # the training options' bounds: a hand-edited max_disp 0 is refused here
+    except ConfigError as e:
+        raise ConfigError(f"{ck / META}: {e}") from None
+    # every part is checked before the libraries see it: their errors name no file (diffusers
+    # even asks to check the internet connection for a missing scheduler/)
+    for part, name in (("unet", "config.json"), ("scheduler", "scheduler_config.json")):
+        if not (ck / part / name).is_file():
+            raise ConfigError(f"{ck / part / name}: missing; the checkpoint is incomplete (copy the run's "
+                              f"{part}/ folder back, or use another step)")
+    try:
+        unet = load_unet_dir(ck / "unet", device=device).eval()
+    except ConfigError:
+        raise
+    except Exception as e:  # truncated safetensors, shapes that disagree with config.json, bad JSON
+        raise _damaged(ck / "unet", "the UNet does not load", e) from None
     if str(device) != "cpu":
         unet = unet.to(device)
-    scheduler = DDPMScheduler.from_pretrained(str(ck / "scheduler"), local_files_only=True)
+    if meta.get("in_channels") is not None and int(unet.config.in_channels) != meta["in_channels"]:
+        raise ConfigError(f"{ck / 'unet' / 'config.json'}: in_channels {unet.config.in_channels}, but {META} "
+                          f"says {meta['in_channels']}; the checkpoint is damaged")
+    try:
+        scheduler = DDPMScheduler.from_pretrained(str(ck / "scheduler"), local_files_only=True)
+    except Exception as e:
+        raise _damaged(ck / "scheduler", "the scheduler does not load", e) from None
     return unet, scheduler, cfg
 
 
@@ -112,4 +155,11 @@ def load_codec(path, device="cpu"):
     (None for pixel-space checkpoints)."""
 
     ck = find_checkpoint(path)
-    return LatentCodec(ck, device=device) if (ck / "vae").is_dir() else None
+    if not (ck / "vae").is_dir():
+        return None
+    try:
+        return LatentCodec(ck, device=device)
+    except ConfigError:
+        raise
+    except Exception as e:
+        raise _damaged(ck / "vae", "the VAE does not load", e) from None

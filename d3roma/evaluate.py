@@ -28,7 +28,7 @@ import numpy as np
 
 from hiss_gen.errors import ConfigError, HissError, unknown_name
 from d3roma import exr
-from hiss_gen.dataclass_options import add_field_option, bounded
+from hiss_gen.dataclass_options import add_field_option, bounded, parse_command_line
 from d3roma.conditioning import cond_keys
 from d3roma.data import FolderFrames, ShardFrames, iter_frames, open_source
 from d3roma.data.transforms import resize_frame
@@ -236,7 +236,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     quiet_closed_pipes()  # `d3roma-eval ... | head -1`: the metrics are still written
-    args = build_parser().parse_args(argv)
+    args, code = parse_command_line(build_parser(), argv)
+    if args is None:
+        return code
     try:
         kinds = tuple(k.strip() for k in args.guidance.split(",") if k.strip())
         for k in kinds:

@@ -42,7 +42,7 @@ import numpy as np
 
 from hiss_gen.errors import ConfigError, HissError
 from d3roma import realsense as rs
-from hiss_gen.dataclass_options import add_field_option, bounded, number, size, strict_int
+from hiss_gen.dataclass_options import add_field_option, bounded, number, parse_command_line, size, strict_int
 from d3roma.conditioning import cond_keys
 from d3roma.exr import read_png, write_exr, write_png
 from d3roma.guidance import GUIDANCE_FORMS, GUIDE_AT, RawGuidanceConfig, StereoGuidanceConfig
@@ -376,7 +376,9 @@ def run(args) -> dict:
 
 def main(argv=None) -> int:
     quiet_closed_pipes()
-    args = build_parser().parse_args(argv)
+    args, code = parse_command_line(build_parser(), argv)
+    if args is None:
+        return code
     try:
         info = run(args)
     except HissError as e:

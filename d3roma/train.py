@@ -33,10 +33,10 @@ from d3roma.config import (MODEL_PRESETS, SOURCE_KINDS, ModelConfig, SourceConfi
 from hiss_gen.errors import ConfigError, HissError, unknown_name
 from d3roma import target as tgt
 from d3roma.checkpoint import list_checkpoints, save_run
-from hiss_gen.dataclass_options import add_field_option, field_default, field_type
+from hiss_gen.dataclass_options import add_field_option, field_default, field_type, parse_command_line
 from d3roma.conditioning import build_condition, cond_keys
 from d3roma.data.build import open_sources, train_batches, validation_samples
-from d3roma.data.frames import DataError, ShardFrames, check_members
+from d3roma.data.frames import DataError, ShardFrames, check_members, detect_kind
 from d3roma.diffusion import (endpoint_error, make_scheduler, masked_loss, sample_noise,
                               sample_timesteps, training_target)
 from d3roma.model import LatentCodec, build_unet, count_parameters, load_unet_dir, unet_forward
@@ -189,11 +189,14 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         # per-source options change what the run reads: like the others, fixed on --resume
         for dest, (section, name) in _FIELDS.items():
             val = getattr(args, dest, None)
-            if section != "source" or not val or (name == "raw_dir" and s.kind != "sceneflow"):
+            if section != "source" or not val or (name == "raw_dir" and _kind_of(s) != "sceneflow"):
                 continue  # unset, empty or 0: the source's own value stays
             if args.resume and getattr(s, name) != val:
                 changed.append(f"--{dest.replace('_', '-')} of {s.path} ({getattr(s, name)!r} -> {val!r})")
             setattr(s, name, val)
+    if args.sceneflow_raw and not any(s.raw_dir for s in cfg.data.sources):  # given for nothing
+        raise ConfigError(f"--sceneflow-raw {args.sceneflow_raw}: no --data source is a SceneFlow root "
+                          f"({', '.join(f'{s.path} is {_kind_of(s)}' for s in cfg.data.sources) or 'none given'})")
     if changed:
         raise ConfigError("--resume continues the saved run; these options differ from "
                           f"{saved}: {', '.join(changed)} (start a new --out instead)")
@@ -724,9 +727,15 @@ def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
                   export=run.step >= cfg.max_steps or out_of_time)
 
 
+def _kind_of(s: SourceConfig) -> str:
+    """A source's kind, detected from its folder for ``auto`` (DataError for a missing one)."""
+    return detect_kind(s.path) if s.kind == "auto" else s.kind
+
+
 def _remove_failed_run(out: Path, new_out: bool) -> None:
-    """A new run refused on bad input (say a shard member that does not decode) leaves nothing:
-    its folder goes, unless it already holds a checkpoint (work worth keeping)."""
+    """A new run that fails (bad input, say a shard member that does not decode; an interrupt or
+    a crash) leaves nothing: its folder (config.json, logs/) goes, unless it already holds a
+    checkpoint (work worth keeping)."""
 
     if new_out and out.is_dir() and not list_checkpoints(out):
         shutil.rmtree(out, ignore_errors=True)
@@ -736,7 +745,9 @@ def main(argv=None) -> int:
     """Console entry point (``d3roma-train`` / ``python -m d3roma.train``). Exit 2 on bad input."""
     quiet_closed_pipes()  # `d3roma-train ... | head -1`: training goes on
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, code = parse_command_line(parser, argv)
+    if args is None:
+        return code
     out = Path(args.out)
     new_out = not out.exists()
     try:
@@ -755,8 +766,13 @@ def main(argv=None) -> int:
         print(f"d3roma-train: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("d3roma-train: interrupted; continue with --resume", file=sys.stderr)
+        _remove_failed_run(out, new_out)
+        print("d3roma-train: interrupted; " + ("continue with --resume" if out.is_dir() else
+                                               "nothing was saved"), file=sys.stderr)
         return 130
+    except BaseException:  # a bug: its traceback is for us, but a new run leaves no half folder
+        _remove_failed_run(out, new_out)
+        raise
     return 0
 
 

@@ -306,3 +306,13 @@ def add_field_option(parser, cls: type, name: str, *flags: str, dest: str | None
         if "bounds" not in meta:
             opts["type"].bounds = None  # undeclared: the bad-input test asks for bounds
     return parser.add_argument(*flags, **opts)
+
+
+def parse_command_line(parser: argparse.ArgumentParser, argv) -> tuple[argparse.Namespace | None, int]:
+    """``parser.parse_args(argv)`` for an entry point ``main(argv) -> exit code``: ``(args, 0)``,
+    or ``(None, code)`` where argparse exits (a value refused at its flag: 2, having printed the
+    message; ``--help``: 0), so API callers get the code the shell would, not SystemExit."""
+    try:
+        return parser.parse_args(argv), 0
+    except SystemExit as e:
+        return None, e.code if isinstance(e.code, int) else 2

@@ -421,11 +421,13 @@ def open_source(path, kind: str = "auto", split: str = "train", **kw):
     elif not Path(path).is_dir():
         raise DataError(f"--data: {path} does not exist or is not a directory")
     kw = {k: v for k, v in kw.items() if v not in (None, "")}
+    if kw.get("raw_dir") and kind != "sceneflow":  # given for nothing: say so, do not ignore it
+        raise DataError(f"--sceneflow-raw {kw['raw_dir']}: only for SceneFlow sources; --data {path} is {kind}")
+    if kw.get("raw_dir") and not Path(kw["raw_dir"]).is_dir():
+        raise DataError(f"--sceneflow-raw: {kw['raw_dir']} does not exist or is not a directory")
     if kind == "shards":
-        kw.pop("raw_dir", None)
         return ShardFrames(path, split, **kw)
     if kind in ("folders", "hiss"):
-        kw.pop("raw_dir", None)
         return FolderFrames(path, split, **kw)
     if kind == "sceneflow":
         kw.pop("min_depth", None)

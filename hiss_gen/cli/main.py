@@ -14,7 +14,7 @@ from hiss_gen.cli.dataset_cmds import register
 from hiss_gen.cli.render_args import (add_render_args, add_view_args, render_config_from_args,
                                       run_options_from_args, view_overrides_from_args)
 from hiss_gen.compose import list_recipes, load_recipe, recipe_from_dict
-from hiss_gen.dataclass_options import number
+from hiss_gen.dataclass_options import number, parse_command_line
 from hiss_gen.errors import ConfigError, HissError
 from hiss_gen.export.preview import write_preview
 from hiss_gen.export.usd import write_usd
@@ -209,7 +209,9 @@ def main(argv: list[str] | None = None) -> int:
 
     quiet_closed_pipes()  # `hiss-gen render ... | head -1`: the job still finishes
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, code = parse_command_line(parser, argv)
+    if args is None:
+        return code
     try:
         return int(args.func(args) or 0)
     except HissError as e:

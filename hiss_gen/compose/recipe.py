@@ -240,6 +240,12 @@ def _min1(v, what):
     return v
 
 
+#: Upper bounds of a recipe's counts, far above the bundled recipes' (at most 20 objects, 2 pieces
+#: of a furniture kind): a typed extra zero is refused at load, not left to hang the physics.
+MAX_OBJECTS = 256
+MAX_FURNITURE = 32
+
+
 def _max(v, hi, what):
     if v[1] > hi:
         raise ValueError(f"{what} {list(v)!r} must be <= {hi}")
@@ -276,13 +282,13 @@ class FurnitureSpec(_R):
 
     kind: str
     name: str | None = None  # prefix of part and support names (default: the kind)
-    count: IntRange = (1, 1)
+    count: Annotated[IntRange, AfterValidator(lambda v: _max(v, MAX_FURNITURE, "furniture count"))] = (1, 1)
     size: Size3 | None = None
     place: str | None = None  # PLACEMENTS; default per kind
     finish: Finish | None = None  # body (default per kind: furniture/wood, fabric for sofas)
     top: Finish | None = None  # table top / worktop / shelf boards (default: the body's)
     accent: Finish | None = None  # legs, frames, chairs, plinths (default: the body's)
-    levels: IntRange | None = None  # shelf: boards above the floor; cabinet/workbench: ignored
+    levels: Annotated[IntRange, AfterValidator(lambda v: _max(v, 16, "levels"))] | None = None  # shelf: boards above the floor; cabinet/workbench: ignored
     chairs: IntRange = (0, 0)  # tables and desks: chairs pushed in around it
     mount_height: PosRange | None = None  # wall_cabinet: bottom edge above the floor
     near: str | None = None  # place relative to an earlier line (its name, or kind if unnamed)
@@ -406,8 +412,9 @@ class ObjectsSpec(_R):
     """The STD objects dropped onto the supports: how many, which classes, shape families and
     material presets (per class), and how they start (drop height, lying on their side)."""
 
-    count: IntRange = (8, 16)
-    surfaces: Annotated[IntRange, AfterValidator(lambda v: _min1(v, "surfaces"))] = (1, 3)
+    count: Annotated[IntRange, AfterValidator(lambda v: _max(v, MAX_OBJECTS, "objects count"))] = (8, 16)
+    surfaces: Annotated[IntRange, AfterValidator(lambda v: _min1(v, "surfaces")),
+                        AfterValidator(lambda v: _max(v, 64, "surfaces"))] = (1, 3)
     classes: Weights = {"T": 0.45, "S": 0.35, "D": 0.2}
     families: Weights = Field(default_factory=_default_families)
     class_families: ClassFamilies = ClassFamilies()  # per-class overrides of `families`

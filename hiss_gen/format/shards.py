@@ -285,6 +285,10 @@ class _HashReader:
         return self.h.hexdigest()
 
 
+#: The largest tar member a reader loads into memory (one frame file; 1280x720 float EXRs are 4 MB)
+MAX_MEMBER_BYTES = 256 << 20
+
+
 def _finish_or_none(hr: _HashReader) -> str | None:
     try:
         return hr.finish()
@@ -335,6 +339,10 @@ class ShardReader:
                         key, ext = base_plus_ext(ti.name)
                         if key is None:
                             raise ShardError(f"{self.path}: member {ti.name!r} has no extension")
+                        if ti.size > MAX_MEMBER_BYTES:  # refused from its header, before reading it
+                            raise ShardError(f"{self.path}: member {ti.name[:80]!r} declares {ti.size >> 20} MiB, "
+                                             f"over the {MAX_MEMBER_BYTES >> 20} MiB any frame file needs "
+                                             "(a 4096x4096 float EXR is 64 MiB): not a frame shard")
                         data = tar.extractfile(ti).read()
                         if len(data) != ti.size:
                             raise tarfile.ReadError(f"member {ti.name} truncated ({len(data)} of {ti.size} bytes)")

@@ -115,7 +115,23 @@ class RenderJobConfig(BaseModel):
     def _recipes(cls, v):
         if isinstance(v, str):
             v = [v]
-        return [r for part in v for r in str(part).split(",") if r] if isinstance(v, list) else v
+        if not isinstance(v, list):
+            return v
+        names = [r.strip() for part in v for r in str(part).split(",") if r.strip()]
+        if v and not names:  # `--recipes ,` is a mistake, not "every recipe"
+            raise ValueError(f"no recipe names in {','.join(map(str, v))[:40]!r}; give names such as "
+                             "kitchen,office (`hiss-gen scenes` lists them) or leave the option out for all")
+        return names
+
+    @field_validator("resolution")
+    @classmethod
+    def _resolution(cls, v):
+        if v is not None:
+            try:
+                parse_resolution(v)  # refused here, naming --resolution, not later in a worker
+            except HissError as e:
+                raise ValueError(str(e)) from None
+        return v
 
     @field_validator("blend_out")
     @classmethod

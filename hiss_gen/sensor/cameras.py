@@ -35,6 +35,7 @@ that by up to 0.35 px in cx at 424x240.
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
@@ -123,12 +124,12 @@ def list_rigs() -> tuple[str, ...]:
 
 def parse_resolution(text: str) -> tuple[int, int]:
     """``"640x360"`` -> ``(640, 360)`` (width, height). Raises ConfigError on anything else."""
-    s = str(text).strip().lower().replace(" ", "")
-    parts = s.split("x")
-    if len(parts) == 2 and all(p.isdigit() for p in parts) and all(int(p) > 0 for p in parts):
-        return int(parts[0]), int(parts[1])
+    # ASCII digits only (str.isdigit takes superscripts, which int() then refuses), 1-65536 px
+    m = re.fullmatch(r"\s*([0-9]{1,6})\s*[xX]\s*([0-9]{1,6})\s*", str(text)[:40], flags=re.ASCII)
+    if m and all(0 < int(g) <= 65536 for g in m.groups()):
+        return int(m[1]), int(m[2])
     allowed = ", ".join(f"{w}x{h}" for w, h in COMMON_RESOLUTIONS)
-    raise ConfigError(f"resolution {text!r} is not WIDTHxHEIGHT (e.g. {allowed})")
+    raise ConfigError(f"resolution {str(text)[:40]!r} is not WIDTHxHEIGHT with 1-65536 px per side (e.g. {allowed})")
 
 
 # ---------------------------------------------------------------------------------------------

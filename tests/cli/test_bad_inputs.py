@@ -48,6 +48,16 @@ def _recipe(tmp, **lights):
     return p
 
 
+def _recipe_objects(tmp, **objects):
+    import yaml
+
+    data = yaml.safe_load((Path(__file__).resolve().parents[2] / "scenes" / "kitchen.yaml").read_text())
+    data["objects"].update(objects)
+    p = tmp / "big_recipe.yaml"
+    p.write_text(yaml.safe_dump(data))
+    return p
+
+
 def _rig(tmp, cx, extra=""):
     p = tmp / "rig.yaml"
     p.write_text(f"name: my_rig\nir: {{width: 64, height: 36, fx: 44.39, {cx}, cy: 18.6}}\nbaseline: 0.0548\n{extra}\n")
@@ -151,6 +161,28 @@ BOMB = "".join(f"{c}: &{c} [{', '.join([f'*{p}'] * 9)}]\n" for p, c in zip("abcd
     ['a: &a ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]\n', "name: *g\n"])
 
 
+def _damaged_run(env, tmp, how: str) -> Path:
+    """A copy of the tiny run with one part damaged as a disk, a copy or a hand edit does."""
+    run = tmp / "run_copy"
+    shutil.copytree(env["run"], run)
+    w = run / "unet" / "diffusion_pytorch_model.safetensors"
+    if how == "truncated":
+        w.write_bytes(w.read_bytes()[:1000])
+    elif how == "shapes":
+        c = json.loads((run / "unet" / "config.json").read_text())
+        c["in_channels"] = 7
+        (run / "unet" / "config.json").write_text(json.dumps(c))
+    elif how == "bad_json":
+        (run / "d3roma_config.json").write_text('{"format": 1, "config": {')
+    elif how == "max_disp_0":
+        m = json.loads((run / "d3roma_config.json").read_text())
+        m["config"]["data"]["max_disp"] = 0
+        (run / "d3roma_config.json").write_text(json.dumps(m))
+    elif how == "no_scheduler":
+        shutil.rmtree(run / "scheduler")
+    return run
+
+
 def _npy(tmp, arr, cut=None) -> Path:
     """``arr`` saved as ``tmp/d.npy`` (pickled when it holds objects), cut to ``cut`` bytes."""
     p = tmp / "d.npy"
@@ -229,7 +261,7 @@ CASES = {
     "render_out_is_file": (lambda e, t: [*HISS, "render", "--scenes", "1", "--out", _a_file(t)], ["--out"]),
     "render_workers_0": (lambda e, t: [*HISS, "render", "--scenes", "1", "--workers", "0", "--out", t / "o"], ["--workers"]),
     "render_workers_word": (lambda e, t: [*HISS, "render", "--scenes", "1", "--workers", "many", "--out", t / "o"],
-                            ["--workers", "auto or an integer >= 1"]),
+                            ["--workers", "auto or an integer 1-1024"]),
     "render_shard_size_abc": (lambda e, t: [*HISS, "render", "--scenes", "1", "--shard-size", "abc", "--out", t / "o"], ["abc"]),
     "render_seed_negative": (lambda e, t: [*HISS, "render", "--scenes", "1", "--seed", "-1", "--out", t / "o"], ["seed"]),
     # hiss-gen validate
@@ -345,7 +377,23 @@ CASES = {
                             + ["--raw-disp", _write_bytes(t / "d.pfm", b"Pf\n64 48\n1.2.3\n" + bytes(64 * 48 * 4))],
                             ["d.pfm", "scale"]),
     "infer_intrinsics_folder": (lambda e, t: [*_infer(e, t), "--intrinsics", _empty(t)], ["--intrinsics", "folder"]),
+    # damaged checkpoints: one message naming the part, never the libraries' tracebacks
+    "infer_ckpt_truncated_weights": (lambda e, t: [*_infer(e, t), "--ckpt", _damaged_run(e, t, "truncated")], ["unet", "does not load"]),
+    "infer_ckpt_wrong_shapes": (lambda e, t: [*_infer(e, t), "--ckpt", _damaged_run(e, t, "shapes")], ["unet", "shape"]),
+    "infer_ckpt_bad_json": (lambda e, t: [*_infer(e, t), "--ckpt", _damaged_run(e, t, "bad_json")], ["d3roma_config.json", "json"]),
+    "infer_ckpt_max_disp_0": (lambda e, t: [*_infer(e, t), "--ckpt", _damaged_run(e, t, "max_disp_0")], ["d3roma_config.json", "max_disp"]),
+    "eval_ckpt_no_scheduler": (lambda e, t: _eval(e, t, "--ckpt", _damaged_run(e, t, "no_scheduler")), ["scheduler_config.json", "missing"]),
     "infer_min_depth_above_max": (lambda e, t: _infer(e, t, "--min-depth", "2", "--max-depth", "1"), ["--min-depth", "--max-depth"]),
+    # bounded work, refused up front
+    "render_views_huge": (lambda e, t: [*HISS, "render", "--scenes", "1", "--views-per-scene", "100000", "--out", t / "o"],
+                          ["--views-per-scene", "<= 1000"]),
+    "render_spp_huge": (lambda e, t: [*HISS, "render", "--scenes", "1", "--spp-rgb", "10000000", "--out", t / "o"], ["--spp-rgb", "<= 4096"]),
+    "render_recipes_empty": (lambda e, t: [*HISS, "render", "--scenes", "1", "--recipes", ",", "--out", t / "o"], ["--recipes", "no recipe names"]),
+    "render_resolution_superscript": (lambda e, t: [*HISS, "render", "--scenes", "1", "--resolution", "1\u00b20x90", "--out", t / "o"],
+                                      ["--resolution", "WIDTHxHEIGHT"]),
+    "scene_objects_count_huge": (lambda e, t: [*HISS, "scene", "--recipe", _recipe_objects(t, count=1000000), "--out", t / "s.json"],
+                                 ["big_recipe.yaml", "objects.count", "<= 256"]),
+    "pack_max_size_one_byte": (lambda e, t: [*HISS, "pack", e["ds"], "--out", t / "p", "--max-size", "1"], ["--max-size", "1M"]),
     "calibrate_out_onto_start_rig": (lambda e, t: [*HISS, "calibrate", e["calcap"], "--intrinsics", e["calcap"] / "cam.json",
                                                    "--camera", _rig(t, "cx: 31.6"), "--out", t / "rig.yaml"], ["--out", "--camera"]),
 }

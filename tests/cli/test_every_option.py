@@ -185,10 +185,7 @@ def test_bad_value_exits_2_naming_the_option(env, tmp_path, monkeypatch, cmd, fl
     before, inputs = _tree(tmp_path), _tree(env["root"])
     err = io.StringIO()
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-        try:
-            rc = entry(argv)
-        except SystemExit as e:  # argparse's exit
-            rc = e.code
+        rc = entry(argv)  # argparse's exit comes back as the code
     msg = err.getvalue()
     assert rc == 2, (rc, msg[-2000:])
     assert "Traceback" not in msg, msg
@@ -200,3 +197,121 @@ def test_bad_value_exits_2_naming_the_option(env, tmp_path, monkeypatch, cmd, fl
 def test_outside_reads_the_bounds():
     assert _outside("0", "int", {"ge": 1}) and not _outside("0", "int", {"ge": 0})
     assert _outside("-1", "float", {"gt": -1}) and not _outside("-1", "float", {"ge": -1, "le": 0})
+
+
+# -- every path option: a missing file, a folder, a binary file (inputs); a file where a folder
+# is wanted (folders). Every other option with a value is placed in one of these sets, so a new
+# option fails test_every_option_is_classified until it is.
+INPUT_FILES = {  # option -> the file ending it takes
+    ("scene", "--recipe"): ".yaml", ("scene", "--scene-file"): ".glb", ("scene", "--camera"): ".yaml",
+    ("render", "--camera"): ".yaml", ("render", "--recipes"): ".yaml", ("calibrate", "--camera"): ".yaml",
+    ("calibrate", "--intrinsics"): ".json", ("realism", "--intrinsics"): ".json", ("d3roma-train", "--config"): ".json",
+    ("d3roma-infer", "--left"): ".png", ("d3roma-infer", "--right"): ".png", ("d3roma-infer", "--raw"): ".png",
+    ("d3roma-infer", "--raw-disp"): ".exr", ("d3roma-infer", "--bag"): ".bag", ("d3roma-infer", "--color"): ".png",
+    ("d3roma-infer", "--intrinsics"): ".json",
+}
+INPUT_DIRS = {
+    ("scene", "--objects-from"), ("render", "--objects-from"), ("validate", "dir"), ("info", "dir"), ("pack", "dir"),
+    ("calibrate", "captures"), ("realism", "dataset"), ("realism", "--real"), ("d3roma-train", "--data"),
+    ("d3roma-train", "--val-data"), ("d3roma-train", "--sceneflow-raw"), ("d3roma-train", "--pretrained"),
+    ("d3roma-eval", "--ckpt"), ("d3roma-eval", "--data"), ("d3roma-infer", "--ckpt"),
+}
+#: outputs (tests/cli/test_bad_inputs.py: read-only, under a file, onto an input)
+OUTPUTS = {
+    ("scene", "--out"), ("scene", "--usd"), ("scene", "--preview"), ("render", "--out"), ("render", "--blend-out"),
+    ("validate", "--report"), ("pack", "--out"), ("calibrate", "--out"), ("calibrate", "--report"),
+    ("calibrate", "--json-out"), ("calibrate", "--renders"), ("realism", "--report"), ("d3roma-train", "--out"),
+    ("d3roma-eval", "--out"), ("d3roma-infer", "--out"),
+}
+#: text checked by its own parser (names, sizes, ranges), in the hand table
+TEXT = {
+    ("scene", "--resolution"), ("scene", "--view-profile"), ("scene", "--view-distance"), ("scene", "--view-elevation"),
+    ("render", "--resolution"), ("render", "--renderer"), ("render", "--view-profile"), ("render", "--view-distance"),
+    ("render", "--view-elevation"), ("render", "--ray-address"), ("pack", "--max-size"), ("calibrate", "--name"),
+    ("d3roma-train", "--preset"), ("d3roma-train", "--resume"), ("d3roma-train", "--split"),
+    ("d3roma-train", "--val-split"), ("d3roma-train", "--crop"), ("d3roma-train", "--resize"),
+    ("d3roma-train", "--skip-words"), ("d3roma-eval", "--kind"), ("d3roma-eval", "--split"), ("d3roma-eval", "--size"),
+    ("d3roma-eval", "--scheduler"), ("d3roma-eval", "--device"), ("d3roma-eval", "--guidance"),
+    ("d3roma-infer", "--size"), ("d3roma-infer", "--scheduler"), ("d3roma-infer", "--device"),
+    ("d3roma-infer", "--guidance"),
+}
+
+
+def _valued_options():
+    """(command, option) of every option that takes a value and is neither numeric nor a choice
+    (positionals by their name)."""
+    rows = []
+    for cmd, (p, _) in parsers().items():
+        for a in p._actions:
+            if isinstance(a, argparse._HelpAction) or a.nargs == 0 or numeric(a) or choices(a):
+                continue
+            rows.append((cmd, a.option_strings[0] if a.option_strings else a.dest))
+    return rows
+
+
+def test_every_option_is_classified():
+    sets = (set(INPUT_FILES), INPUT_DIRS, OUTPUTS, TEXT)
+    unplaced = [o for o in _valued_options() if sum(o in s for s in sets) != 1]
+    assert not unplaced, "place each in one of INPUT_FILES, INPUT_DIRS, OUTPUTS, TEXT: " + repr(unplaced)
+    assert not (set().union(*sets) - set(_valued_options())), "options that no longer exist"
+
+
+def _path_cases():
+    out = [pytest.param(cmd, flag, how, id=f"{cmd}{'' if flag.startswith('-') else ' '}{flag}={how}")
+           for (cmd, flag) in INPUT_FILES for how in ("missing", "folder", "binary")]
+    out += [pytest.param(cmd, flag, how, id=f"{cmd}{'' if flag.startswith('-') else ' '}{flag}={how}")
+            for (cmd, flag) in sorted(INPUT_DIRS) for how in ("missing_dir", "a_file")]
+    return out
+
+
+def _bad_path(tmp, how: str, suffix: str):
+    if how in ("missing", "missing_dir"):
+        return tmp / ("missing" + (suffix if how == "missing" else "_dir"))
+    if how == "folder":
+        (tmp / ("afolder" + suffix)).mkdir()
+        return tmp / ("afolder" + suffix)
+    p = tmp / (("binary" + suffix) if how == "binary" else "a_file.txt")
+    p.write_bytes(b"\x00\xff\xfe\x89garbage\x00" * 64 if how == "binary" else b"not a folder\n")
+    return p
+
+
+def _drop(argv: list[str], *flags: str) -> list[str]:
+    """``argv`` without ``flags`` and their values."""
+    out, skip = [], False
+    for a in argv:
+        if skip:
+            skip = False
+        elif a in flags:
+            skip = True
+        else:
+            out.append(a)
+    return out
+
+
+@pytest.mark.parametrize("cmd, flag, how", _path_cases())
+def test_bad_path_exits_2_naming_it(env, tmp_path, monkeypatch, cmd, flag, how):
+    monkeypatch.chdir(tmp_path)
+    work = tmp_path / "work"
+    work.mkdir()
+    bad = _bad_path(tmp_path, how, INPUT_FILES.get((cmd, flag), ""))
+    argv = _base_argv(cmd, env, work)
+    if cmd == "d3roma-infer" and flag in ("--raw-disp", "--bag"):  # one capture source at a time
+        argv = _drop(argv, "--raw", *(("--left", "--right", "--intrinsics") if flag == "--bag" else ()))
+    if flag.startswith("-"):
+        argv += [flag, str(bad)]
+    else:  # the positional: the command's first argument
+        argv[0] = str(bad)
+    before, inputs = _tree(work), _tree(env["root"])
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        rc = entry_point(cmd)(argv)
+    msg = err.getvalue()
+    assert rc == 2, (rc, msg[-2000:])
+    assert "Traceback" not in msg, msg
+    assert bad.name in msg or flag in msg, msg
+    assert _tree(work) == before, "left behind: " + ", ".join(sorted(_tree(work) - before))
+    assert _tree(env["root"]) == inputs
+
+
+def entry_point(cmd: str):
+    return parsers()[cmd][1]

@@ -163,10 +163,6 @@ def test_bad_target_exits_2_naming_the_option_and_leaves_nothing(tmp_path, capsy
     from d3roma.train import main
 
     out = tmp_path / "run"
-    try:
-        rc = main(["--data", str(tmp_path / "none"), "--out", str(out), "--preset", "tiny", *argv])
-    except SystemExit as e:  # refused at the option (argparse exits)
-        rc = e.code
-    assert rc == 2
+    assert main(["--data", str(tmp_path / "none"), "--out", str(out), "--preset", "tiny", *argv]) == 2
     assert re.search(msg, capsys.readouterr().err)
     assert not out.exists()

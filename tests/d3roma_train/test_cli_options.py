@@ -58,9 +58,7 @@ def test_a_changed_dataclass_default_changes_the_help(monkeypatch):
                                         ("--lr", "fast"), ("--resize", "0x24")])
 def test_a_bad_value_exits_2_naming_the_option(tmp_path, capsys, flag, value):
     out = tmp_path / "run"
-    with pytest.raises(SystemExit) as e:
-        main(["--out", str(out), "--data", str(tmp_path), flag, value])
-    assert e.value.code == 2
+    assert main(["--out", str(out), "--data", str(tmp_path), flag, value]) == 2  # argparse's exit, as a code
     err = capsys.readouterr().err
     assert f"argument {flag}:" in err and value in err, err
     assert not out.exists()

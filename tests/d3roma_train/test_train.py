@@ -182,11 +182,7 @@ def test_bad_arguments_name_the_problem(tmp_path, data, capsys, extra, message):
         args += ["--data", data_dir[extra[1]]]
     else:
         args += ["--data", str(data / "shards")] + extra
-    try:
-        rc = main(args)
-    except SystemExit as e:  # refused by the option's own check (argparse exits)
-        rc = e.code
-    assert rc == 2
+    assert main(args) == 2
     err = capsys.readouterr().err
     assert message in err, err
 
