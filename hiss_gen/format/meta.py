@@ -18,7 +18,8 @@ key                    content
 ``objects``            :func:`objects_meta`: instance id -> name, family, material, class
 ``renderer``           name, version, variant, samples per pixel, IR sampler (``ir_sampler``:
                        Mitsuba's, ``cycles`` for Blender), IR integrator, colour denoiser
-                       (``denoise``, and its ``denoise_quality`` when not ``none``)
+                       (``denoise``, and its ``denoise_quality`` when not ``none``;
+                       ``ir_room_denoise``, the IR room-light denoiser)
 ``config_hash``        hash of every setting that changes the frame's pixels
 =====================  ======================================================================
 """

@@ -34,9 +34,10 @@ def _import_pyoidn():
     return pyoidn
 
 
-def check_denoiser(name: str, renderer: str = "mitsuba") -> None:
+def check_denoiser(name: str, renderer: str = "mitsuba", option: str = "--denoise") -> None:
     """Fail (ConfigError, exit 2) unless denoiser ``name`` can run with ``renderer``: an unknown
-    name, or 'oidn' on Mitsuba without the pyoidn binding. Call it before anything is written."""
+    name, or 'oidn' on Mitsuba without the pyoidn binding. Call it before anything is written.
+    ``option``: the command-line option that asked for it (named in the message)."""
 
     if name not in DENOISERS:
 
@@ -45,9 +46,10 @@ def check_denoiser(name: str, renderer: str = "mitsuba") -> None:
         try:
             _import_pyoidn()
         except (ImportError, OSError) as e:  # absent, or its native library cannot be loaded
-            raise ConfigError(f"--denoise oidn needs Intel Open Image Denoise's Python binding, which "
-                              f"cannot be imported ({e}); {INSTALL_HINT}, or render noisy colour with "
-                              f"--denoise none") from None
+            what = "colour" if option == "--denoise" else "IR room light"
+            raise ConfigError(f"{option} oidn needs Intel Open Image Denoise's Python binding, which "
+                              f"cannot be imported ({e}); {INSTALL_HINT}, or render noisy {what} with "
+                              f"{option} none") from None
 
 
 _FILTERS: dict[int, tuple] = {}  # threads (0: OIDN's choice, all cores) -> (device, RT filter)

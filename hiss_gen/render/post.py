@@ -81,6 +81,31 @@ def gt_rgb(direct: np.ndarray, albedo: np.ndarray, valid: np.ndarray, settings: 
     return to_srgb8(rgb_lin, exposure)
 
 
+def smooth_room_light(room: np.ndarray, albedo: np.ndarray, sigma_at_640: float = 3.0) -> np.ndarray:
+    """The room light's IR component ``room`` (H, W) without its Monte Carlo noise: its
+    irradiance (``room / albedo``, ``albedo`` (H, W) the first hit's, in [0, 1]) smoothed by a
+    Gaussian of ``sigma_at_640`` px at 640 px width (scaled with ``W``), times the albedo again.
+    Room light is smooth at the pixel scale; its texture is the albedo's, which stays sharp; only
+    shading edges (a shadow's, a crease's) soften over a few pixels. Where the albedo is below
+    0.02 (black, or the ray missed) the pixel keeps its value. Returns (H, W) float64.
+
+    Measured on the d415 preset at 640x360, 4 spp: the images' noise figure on a flat wall 14.5
+    -> 10.3 grey rms (OIDN 10.1), valid raw depth right of the band in rooms 0.79 -> 0.92 (OIDN
+    0.93), in 0.02 s a frame against OIDN's 0.4 s (bench/RESULTS.md)."""
+    import cv2
+
+    room = np.asarray(room, np.float64)
+    a = np.asarray(albedo, np.float64)
+    ok = a >= 0.02
+    sigma = sigma_at_640 * room.shape[1] / 640.0
+    # normalised convolution: only pixels with an albedo enter the average
+    irr = np.where(ok, room / np.where(ok, a, 1.0), 0.0).astype(np.float32)
+    num = cv2.GaussianBlur(irr, (0, 0), sigma)
+    den = cv2.GaussianBlur(ok.astype(np.float32), (0, 0), sigma)
+    smooth = num / np.maximum(den, 1e-6)
+    return np.where(ok, a * smooth, room)
+
+
 def mix_ir(dots: dict[str, np.ndarray], room: dict[str, np.ndarray], ratio: float | None,
            roi: tuple[float, float] = (0.2, 0.8)) -> dict[str, np.ndarray]:
     """The linear IR pair from its two light components, ``dots`` (projector only) and ``room``

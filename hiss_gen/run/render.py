@@ -82,6 +82,11 @@ class RenderJobConfig(BaseModel):
     denoise_quality: Literal[DENOISE_QUALITIES] = Field("fast", description="OIDN quality: fast | balanced | high (fast: MSE within "
                                  "0.5 % of high, 0.1-0.2 s less per 640x360 frame)",
                                  json_schema_extra={"cli": {"metavar": "{fast,balanced,high}"}})
+    ir_room_denoise: Literal["auto", "smooth", "oidn", "none"] = Field(
+        "auto", description="IR pass: take the Monte Carlo noise out of the room light's component "
+        "alone, before the dots are added (it was most of the IR images' noise; the dots stay as "
+        "rendered): smooth (its irradiance smoothed over 3 px, 0.02 s a frame) | oidn (Open Image "
+        "Denoise, 0.4 s) | none. auto: smooth with mitsuba, none with blender (Mitsuba only for now)")
     blender_device: Literal["auto", "cpu", "gpu"] = Field("auto", description="Blender Cycles device: auto | cpu | gpu (not in the hash)")
     blend_out: Path | None = Field(
         None, description="blender: save an inspection .blend of the first frame at this path, or of "
@@ -186,6 +191,8 @@ class RenderJobConfig(BaseModel):
             d["denoise"] = self.denoise
             if self.denoise_quality != "high":  # releases before the option denoised at "high"
                 d["denoise_quality"] = self.denoise_quality
+        if self.room_denoiser() != "none":  # frames of releases before the option: none
+            d["ir_room_denoise"] = self.room_denoiser()
         if self.renderer == "blender":
             d["blender_device"] = self.blender_device  # Cycles CPU and GPU differ in the last bits
         if self.objects_from is not None:  # the library's files (and sidecars) by content
@@ -241,6 +248,9 @@ class RenderJobConfig(BaseModel):
         elif self.ir_sampler != type(self).model_fields["ir_sampler"].default:
             raise ValueError(f"--ir-sampler {self.ir_sampler} is a Mitsuba sampler; --renderer blender renders "
                              f"with Cycles' own sampling pattern (leave --ir-sampler at its default)")
+        elif self.ir_room_denoise in ("smooth", "oidn"):
+            raise ValueError(f"--ir-room-denoise {self.ir_room_denoise} is Mitsuba only for now; with "
+                             "--renderer blender use auto or none")
         if self.blend_out is not None and self.blend_out.suffix != ".blend":
             raise ValueError(f"--blend-out must name a .blend file, got {str(self.blend_out)!r}")
         return self
@@ -256,6 +266,12 @@ class RenderJobConfig(BaseModel):
         if (scene_index == 0 or every_scene) and (view == 0 or every_view):
             return Path(s.replace("{scene}", scene_id).replace("{view}", str(view)))
         return None
+
+    def room_denoiser(self) -> str:
+        """The IR room-light denoiser this run uses (``ir_room_denoise`` with ``auto`` resolved)."""
+        if self.ir_room_denoise == "auto":
+            return "none" if self.renderer == "blender" else "smooth"
+        return self.ir_room_denoise
 
     def renderer_options(self) -> dict:
         """Keyword options of ``get_renderer(self.renderer, ...)``."""
@@ -293,6 +309,7 @@ def build_meta(scene, view, rig, job: SceneJob, cfg: RenderJobConfig, renderer, 
         "ir_sampler": "cycles" if cfg.renderer == "blender" else cfg.ir_sampler,  # Cycles' own pattern
         "ir_integrator": renderer.ir_integrator(settings),
         "denoise": cfg.denoise,
+        "ir_room_denoise": cfg.room_denoiser(),
     }
     if cfg.denoise != "none":
         renderer_meta["denoise_quality"] = cfg.denoise_quality

@@ -63,7 +63,7 @@ def _state(config: dict, threads: int | None):
         settings = RenderSettings(spp_rgb=cfg.spp_rgb, spp_ir=cfg.spp_ir, ir_sampler=cfg.ir_sampler,
                                   threads=threads or cfg.threads,
                                   ir_noise=cfg.ir_noise, ir_integrator=cfg.ir_integrator, denoise=cfg.denoise,
-                                  denoise_quality=cfg.denoise_quality)
+                                  denoise_quality=cfg.denoise_quality, ir_room_denoise=cfg.room_denoiser())
         _STATE[key] = (cfg, rig, renderer, settings)
     return _STATE[key]
 
@@ -158,6 +158,8 @@ def render_dataset(cfg: RenderJobConfig, progress: bool = True, opts=None):
 
     # Bad camera / resolution / renderer / denoiser values fail here, before anything is written.
     check_denoiser(cfg.denoise, cfg.renderer)
+    if cfg.room_denoiser() == "oidn":
+        check_denoiser("oidn", cfg.renderer, "--ir-room-denoise")
     # the dataset folder is this run's own (a resume); it must not hold or be inside an input
     check_outputs_apart([("--out", cfg.out), ("--blend-out", cfg.blend_out)],
                         [("--camera", cfg.camera if Path(cfg.camera).expanduser().is_file() else None),

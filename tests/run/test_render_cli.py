@@ -154,11 +154,13 @@ def test_missing_denoiser_exits_2_before_writing(tmp_path):
     assert len(lines) == 1 and "pip install pyoidn" in lines[0] and "--denoise none" in lines[0], r.stderr
     assert "Traceback" not in r.stderr
     assert not out.exists()
-    r = subprocess.run([*CLI, "render", "--out", str(out), *TINY, "--views-per-scene", "1", "--denoise", "none"],
+    r = subprocess.run([*CLI, "render", "--out", str(out), *TINY, "--views-per-scene", "1", "--denoise", "none",
+                        "--ir-room-denoise", "none"],
                        capture_output=True, text=True, timeout=600, env=env)
     assert r.returncode == 0, r.stdout + r.stderr
     metas = list(out.rglob("*_meta.json"))
     assert len(metas) == 1 and json.loads(metas[0].read_text())["renderer"]["denoise"] == "none"
+    assert json.loads(metas[0].read_text())["renderer"]["ir_room_denoise"] == "none"
 
 
 def test_denoise_enters_the_frame_hash():

@@ -16,7 +16,7 @@ import numpy as np
 
 from hiss_gen.render.lighting import FrameLighting, frame_lighting
 from hiss_gen.render.post import (auto_exposure, camera_normals, gt_rgb, ir_sensor, mix_ir, nominal_exposure,  # noqa: F401
-                                   lighting_rng, render_seed, srgb_encode, to_srgb8)
+                                  lighting_rng, render_seed, smooth_room_light, srgb_encode, to_srgb8)
 from hiss_gen.render.settings import PASSES, RenderSettings, check_passes, ir_model_for
 from hiss_gen.spec import Scene, View
 from hiss_gen.render.denoise import oidn_denoise
@@ -163,6 +163,7 @@ class MitsubaRenderer:
         self.last_color_exposure: float | None = None  # of the last colour pass (auto or fixed)
         self.last_denoise_s: float | None = None  # wall seconds of the last colour denoise
         self._aov = None  # (variant, the aov integrator rendering the guides on scalar variants)
+        self.last_ir_denoise_s: float | None = None  # OIDN seconds of the last IR room-light denoise
         self.last_variant: str | None = None
 
     def release(self) -> None:
@@ -341,14 +342,46 @@ class MitsubaRenderer:
         """Both IR images in one render of the ``ir_pair`` batch sensor (one seed), split into the
         projector's (red) and the room's (green) channels (``shading.IR_DOTS_RGB``)."""
         s = self._load(mi, scene, view, "ir", settings, lighting)
+        seed = _seed(rng)
         img = np.array(mi.render(s, sensor=sensor_index(s, "ir_pair"), spp=settings.spp_ir,
-                                 seed=_opaque_seed(mi, _seed(rng))), dtype=np.float64)
+                                 seed=_opaque_seed(mi, seed)), dtype=np.float64)
         w = img.shape[1] // 2  # the batch film: left | right
+        room = img[..., 1]
+        if settings.ir_room_denoise != "none":
+            room = self._denoise_room(mi, s, img, seed, settings)
         out = []
-        for ch in (0, 1):
-            lin = (img[..., ch] * lighting.ir_exposure).astype(np.float32)
+        for lin in (img[..., 0], room):
+            lin = (lin * lighting.ir_exposure).astype(np.float32)
             out.append({"ir_l": np.ascontiguousarray(lin[:, :w]), "ir_r": np.ascontiguousarray(lin[:, w:])})
         return out[0], out[1]
+
+    def _denoise_room(self, mi, s, img: np.ndarray, seed: int, settings: RenderSettings) -> np.ndarray:
+        """The room-light channel of the IR batch film ``img`` (H, 2W, C) without its Monte Carlo
+        noise (``settings.ir_room_denoise``), each camera's half on its own, guided by albedo (and
+        normal): ``hiss_ir``'s own AOVs (channels 3-8), else (the ``path`` integrator) an ``aov``
+        render of the same samples. Returns (H, 2W) float64."""
+        import time
+
+        guides = img[..., 3:9] if img.shape[-1] == 9 else None
+        if guides is None:
+            if self._aov is None or self._aov[0] != mi.variant():
+                self._aov = (mi.variant(), mi.load_dict({"type": "aov", "aovs": "a:albedo,n:sh_normal"}))
+            guides = np.array(mi.render(s, sensor=sensor_index(s, "ir_pair"), integrator=self._aov[1],
+                                        spp=settings.spp_ir, seed=_opaque_seed(mi, seed)), dtype=np.float64)
+        _check_channels(guides, 6, "IR guides (albedo, normal)")
+        t0 = time.perf_counter()
+        w = img.shape[1] // 2
+        halves = []
+        for cols in (slice(0, w), slice(w, 2 * w)):  # never across the seam of the batch film
+            room, g = img[:, cols, 1], guides[:, cols]
+            if settings.ir_room_denoise == "oidn":
+                grey = np.repeat(room[..., None], 3, axis=-1)
+                halves.append(oidn_denoise(grey, g[..., 0:3], g[..., 3:6], threads=settings.threads,
+                                           quality="fast").mean(axis=-1))
+            else:
+                halves.append(smooth_room_light(room, g[..., 0:3].mean(axis=-1)))
+        self.last_ir_denoise_s = time.perf_counter() - t0
+        return np.concatenate(halves, axis=1)
 
     def _ir_linear(self, mi, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
         """Both IR images, the room light set to the frame's ratio on the image (``mix_ir``)."""

@@ -491,6 +491,8 @@ def compile_scene(scene: Scene, view: View, pass_name: str, settings, lighting: 
         proj = projector_dict(mi, scene, view, lighting)
         if ir_integrator_for(mi, settings) == "hiss_ir":
             tree["integrator"] = path_integrator(mi, settings, settings.ir_bounces)
+            if settings.ir_room_denoise != "none":  # the room-light denoiser's guides, same samples
+                tree["integrator"]["guides"] = True
             # sampled by hiss_ir itself, through glass; never by the room-light sampling
             tree["projector"] = proj | {"sampling_weight": 0.0}
         else:
@@ -577,7 +579,7 @@ def sensor_index(scene_obj, name: str) -> int:
 #: RenderSettings fields that change a compiled tree's structure (samplers, integrators); the
 #: others (seed, lighting ranges, exposure, noise) change parameters or post-processing only.
 STRUCTURE_FIELDS = ("spp_rgb", "spp_ir", "ir_sampler", "gt_light_samples", "gt_light_points", "bounces", "ir_bounces",
-                    "max_depth", "ir_integrator", "variant")
+                    "max_depth", "ir_integrator", "variant", "ir_room_denoise")
 
 
 def structure_key(scene: Scene, settings, lighting: FrameLighting) -> str:
