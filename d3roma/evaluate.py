@@ -34,8 +34,9 @@ from d3roma.data import FolderFrames, ShardFrames, iter_frames, open_source
 from d3roma.data.transforms import resize_frame
 from d3roma.guidance import GUIDANCE_KINDS
 from d3roma.infer import SamplingOptions, add_sampling_args, check_depth_range, guidance_config
+from d3roma.intervals import table_intervals, table_versus
 from d3roma.metrics import (HOLE_POLICY, MetricTable, align_scale_shift, disparity_to_depth,
-                            format_markdown, region_masks, valid_mask)
+                            format_markdown, format_versus_markdown, region_masks, valid_mask)
 from d3roma.pipeline import D3RoMaPipeline
 from d3roma.scale import range_warning, training_size
 from hiss_gen.format.schema import OBJECT_CLASS_CODES as codes
@@ -185,7 +186,10 @@ def evaluate(ckpt, data, *, split="test", kind="auto", guidance=("none", "stereo
         notes.append("monocular variant: per-frame least-squares scale and shift in disparity "
                      "(on the evaluated pixels) before the metrics")
     result = table.result()
-    return {"rows": result, "notes": notes, "frames": n, "per_frame": per_frame,
+    notes.append("intervals: 95 % bootstrap over frames (1000 draws), paired against the raw sensor; "
+                 "a verdict needs the interval to exclude 0")
+    return {"rows": result, "intervals": table_intervals(table, seed=args.seed),
+            "vs_raw": table_versus(table, RAW_ROW, seed=args.seed), "notes": notes, "frames": n, "per_frame": per_frame,
             "seconds": {"total": time.perf_counter() - t_start,
                         **{f"sampling_{g}": t for g, t in t_model.items()}},
             "settings": {"ckpt": str(ckpt), "data": str(data), "split": split, "cond": pipe.cond_mode,
@@ -262,6 +266,7 @@ def main(argv=None) -> int:
         print(f"d3roma-eval: error: {e}", file=sys.stderr)
         return 2
     md = format_markdown(res["rows"], title="D3RoMa evaluation", notes=res["notes"])
+    md += "\n" + format_versus_markdown(res["vs_raw"], RAW_ROW, res["frames"])
     try:
         prepare_out(out)
     except HissError as e:

@@ -157,16 +157,51 @@ class MetricTable:
 
     def __init__(self) -> None:
         self.sums: dict[str, dict[str, dict[str, float]]] = {}
+        self.frames: dict[str, dict[str, list[dict[str, float]]]] = {}  # per-frame sums, in add order
 
     def add(self, row: str, pred_disp: np.ndarray, pred_depth: np.ndarray, gt_disp: np.ndarray,
             gt_depth: np.ndarray, regions: Mapping[str, np.ndarray]) -> None:
         r = self.sums.setdefault(row, {})
+        f = self.frames.setdefault(row, {})
         for name, mask in regions.items():
-            r[name] = add_sums(r.get(name), frame_sums(pred_disp, gt_disp, pred_depth, gt_depth, mask))
+            s = frame_sums(pred_disp, gt_disp, pred_depth, gt_depth, mask)
+            r[name] = add_sums(r.get(name), s)
+            f.setdefault(name, []).append(s)
 
     def result(self) -> dict[str, dict[str, dict[str, float | int | None]]]:
         """{row: {region: metrics}}."""
         return {row: {reg: finalize(s) for reg, s in regs.items()} for row, regs in self.sums.items()}
+
+
+#: the metrics of the "against the raw sensor" tables
+VERSUS_METRICS = ("epe", "mae", "d105")
+
+
+def format_versus_markdown(versus: Mapping[str, Mapping[str, Mapping]], baseline: str, frames: int,
+                           regions: Iterable[str] = REGIONS, metrics: Iterable[str] = VERSUS_METRICS) -> str:
+    """Markdown: per region, each method's difference to ``baseline`` with its 95 % paired
+    bootstrap interval over ``frames`` frames and the verdict (better / worse / not decided)."""
+    metrics = tuple(metrics)
+    region_names = {"all": "all valid pixels", "obj": "object pixels", "S": "specular (S)",
+                    "T": "transparent (T)", "D": "diffuse (D)"}
+    lines = [f"# Against {baseline}: difference [95 % interval] over {frames} frames (bootstrap, paired)", ""]
+    for reg in regions:
+        rows = [(name, regs[reg]) for name, regs in versus.items() if reg in regs]
+        if not rows:
+            continue
+        lines += [f"## {region_names.get(reg, reg)}", "",
+                  "| method | " + " | ".join(f"Δ {METRICS[k]}" for k in metrics) + " |",
+                  "|---" * (len(metrics) + 1) + "|"]
+        for name, d in rows:
+            cells = []
+            for k in metrics:
+                v = d.get(k)
+                fmt = "{:+.2f}" if k.startswith(("d1", "bad", "density")) else "{:+.4f}"
+                cells.append("–" if v is None else
+                             f"{fmt.format(v['diff'])} [{fmt.format(v['lo'])}, {fmt.format(v['hi'])}] {v['verdict']}")
+            lines.append(f"| {name} | " + " | ".join(cells) + " |")
+        lines.append("")
+    return "\n".join(lines)
 
 
 def format_markdown(result: Mapping[str, Mapping[str, Mapping]], regions: Iterable[str] = REGIONS,

@@ -64,6 +64,13 @@ def test_eval_end_to_end_writes_tables_with_raw_baseline(data, tmp_path, capsys)
             assert (got[k] is None and m[k] is None) or got[k] == pytest.approx(m[k], rel=1e-6), (reg, k)
     assert rows["raw sensor (SGBM)"]["obj"]["pixels"] > 0
     assert "## object pixels" in capsys.readouterr().out
+    # every figure has its interval over the frames, every model row its difference to the raw
+    lo, hi = res["intervals"]["raw sensor (SGBM)"]["all"]["epe"]
+    assert lo <= rows["raw sensor (SGBM)"]["all"]["epe"] <= hi
+    assert set(res["vs_raw"]) == set(rows) - {"raw sensor (SGBM)"}
+    d = next(iter(res["vs_raw"].values()))["all"]["epe"]
+    assert d["lo"] <= d["diff"] <= d["hi"] and d["verdict"] in ("better", "worse", "not decided")
+    assert "# Against raw sensor (SGBM)" in md and "95 % interval" in md
 
 
 def test_eval_folders_and_bad_guidance(data, tmp_path, capsys):
