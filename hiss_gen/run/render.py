@@ -87,6 +87,10 @@ class RenderJobConfig(BaseModel):
         "alone, before the dots are added (it was most of the IR images' noise; the dots stay as "
         "rendered): smooth (its irradiance smoothed over 3 px, 0.02 s a frame) | oidn (Open Image "
         "Denoise, 0.4 s) | none. auto: smooth with mitsuba, none with blender (Mitsuba only for now)")
+    variant: Literal["auto", "cuda", "llvm", "scalar"] = Field(
+        "auto", description="Mitsuba variant: auto (cuda_ad_rgb when Dr.Jit finds a CUDA device, else "
+        "llvm_ad_rgb with a libLLVM >= 16, else scalar_rgb) | cuda | llvm | scalar; the same integrators "
+        "on each; recorded in the frame meta (renderer.variant), not in the hash")
     blender_device: Literal["auto", "cpu", "gpu"] = Field("auto", description="Blender Cycles device: auto | cpu | gpu (not in the hash)")
     blend_out: Path | None = Field(
         None, description="blender: save an inspection .blend of the first frame at this path, or of "
@@ -248,6 +252,9 @@ class RenderJobConfig(BaseModel):
         elif self.ir_sampler != type(self).model_fields["ir_sampler"].default:
             raise ValueError(f"--ir-sampler {self.ir_sampler} is a Mitsuba sampler; --renderer blender renders "
                              f"with Cycles' own sampling pattern (leave --ir-sampler at its default)")
+        elif self.variant != "auto":
+            raise ValueError(f"--variant {self.variant} is a Mitsuba variant; --renderer blender uses "
+                             "--blender-device")
         elif self.ir_room_denoise in ("smooth", "oidn"):
             raise ValueError(f"--ir-room-denoise {self.ir_room_denoise} is Mitsuba only for now; with "
                              "--renderer blender use auto or none")

@@ -23,6 +23,7 @@ from hiss_gen.errors import ConfigError
 from hiss_gen.io import check_outputs_apart
 from hiss_gen.render import RenderSettings, get_renderer
 from hiss_gen.render.blender.backend import probe_variant
+from hiss_gen.render.mitsuba.variant import variant_for
 from hiss_gen.render.denoise import check_denoiser
 from hiss_gen.render.lighting import FrameLighting, frame_lighting
 from hiss_gen.run.dataset_run import RunOptions, run_dataset, usable_cores
@@ -63,7 +64,8 @@ def _state(config: dict, threads: int | None):
         settings = RenderSettings(spp_rgb=cfg.spp_rgb, spp_ir=cfg.spp_ir, ir_sampler=cfg.ir_sampler,
                                   threads=threads or cfg.threads,
                                   ir_noise=cfg.ir_noise, ir_integrator=cfg.ir_integrator, denoise=cfg.denoise,
-                                  denoise_quality=cfg.denoise_quality, ir_room_denoise=cfg.room_denoiser())
+                                  denoise_quality=cfg.denoise_quality, ir_room_denoise=cfg.room_denoiser(),
+                                  variant=variant_for(cfg.variant) if cfg.renderer != "blender" else None)
         _STATE[key] = (cfg, rig, renderer, settings)
     return _STATE[key]
 
@@ -158,6 +160,8 @@ def render_dataset(cfg: RenderJobConfig, progress: bool = True, opts=None):
 
     # Bad camera / resolution / renderer / denoiser values fail here, before anything is written.
     check_denoiser(cfg.denoise, cfg.renderer)
+    if cfg.renderer != "blender":
+        variant_for(cfg.variant)  # --variant cuda without a CUDA device, llvm without libLLVM
     if cfg.room_denoiser() == "oidn":
         check_denoiser("oidn", cfg.renderer, "--ir-room-denoise")
     # the dataset folder is this run's own (a resume); it must not hold or be inside an input

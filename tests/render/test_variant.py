@@ -76,3 +76,47 @@ def test_candidate_paths_globs(tmp_path):
     _libs(tmp_path, "libLLVM-19.so", "libLLVM-19.so.txt2")
     found = v.candidate_paths(globs=(str(tmp_path / "libLLVM*.so*"), "{conda}/lib/libLLVM*.so*"), env={})
     assert [p.split("/")[-1] for p in found] == ["libLLVM-19.so", "libLLVM-19.so.txt2"]
+
+
+# -- the --variant choice (auto | cuda | llvm | scalar) ---------------------------------------
+def test_auto_prefers_cuda_then_llvm_then_scalar():
+    assert v.variant_for("auto", cuda=True) == v.CUDA_VARIANT
+    assert v.variant_for("auto", cuda=False) is None  # select_variant: llvm when libLLVM >= 16, else scalar
+    assert v.variant_for("scalar", cuda=True) == v.FALLBACK_VARIANT
+    assert v.variant_for("cuda", cuda=True) == v.CUDA_VARIANT
+
+
+def test_auto_picks_llvm_on_a_machine_without_cuda(tmp_path):
+    import ctypes.util
+
+    if ctypes.util.find_library("cuda") is not None:
+        pytest.skip("this machine has an NVIDIA driver")
+    assert v.cuda_available() is False
+    assert v.variant_for("auto") is None
+    libs = _libs(tmp_path, "libLLVM.so.19.1")
+    assert v.select_variant(None, env={}, candidates=libs)[0] == v.FAST_VARIANT
+
+
+def test_forced_cuda_without_a_device_names_the_option():
+    from hiss_gen.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="--variant cuda: Dr.Jit finds no CUDA device"):
+        v.variant_for("cuda", cuda=False)
+    with pytest.raises(ConfigError, match="allowed"):
+        v.variant_for("optix")
+
+
+def test_render_variant_cuda_without_cuda_exits_2_before_writing(tmp_path):
+    import ctypes.util
+    import subprocess
+    import sys
+
+    if ctypes.util.find_library("cuda") is not None:
+        pytest.skip("this machine has an NVIDIA driver")
+    out = tmp_path / "o"
+    r = subprocess.run([sys.executable, "-m", "hiss_gen.cli.main", "render", "--scenes", "1", "--variant", "cuda",
+                        "--out", str(out)], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2, r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "--variant cuda" in lines[0] and "Traceback" not in r.stderr, r.stderr
+    assert not out.exists()

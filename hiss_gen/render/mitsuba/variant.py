@@ -21,12 +21,16 @@ import os
 import re
 import warnings
 from collections.abc import Iterable, Mapping
-from hiss_gen.errors import HissError
+from hiss_gen.errors import ConfigError, HissError, unknown_name
 
 ENV_VAR = "DRJIT_LIBLLVM_PATH"
 MIN_LLVM = 16
 FAST_VARIANT = "llvm_ad_rgb"
 FALLBACK_VARIANT = "scalar_rgb"
+CUDA_VARIANT = "cuda_ad_rgb"
+#: ``hiss-gen render --variant`` choices -> Mitsuba variant (``auto``: :func:`variant_for`)
+VARIANT_CHOICES: dict[str, str | None] = {"auto": None, "cuda": CUDA_VARIANT, "llvm": FAST_VARIANT,
+                                          "scalar": FALLBACK_VARIANT}
 
 #: Where libLLVM usually lives. ``{conda}`` is replaced by ``$CONDA_PREFIX`` when set.
 SEARCH_GLOBS: tuple[str, ...] = (
@@ -130,6 +134,45 @@ def find_libllvm(
     else:
         notes.append("no libLLVM found")
     return None, notes
+
+
+def cuda_available() -> bool:
+    """Whether Dr.Jit finds a CUDA device. Without an NVIDIA driver library (``libcuda``) it is
+    False at once, without importing Dr.Jit (whose CUDA probe costs a start-up)."""
+    import ctypes.util
+
+    if ctypes.util.find_library("cuda") is None:
+        return False
+    try:
+        import drjit as dr
+
+        return bool(dr.has_backend(dr.JitBackend.CUDA))
+    except Exception:  # a driver without a device, or a Dr.Jit built without CUDA
+        return False
+
+
+def variant_for(choice: str, cuda: bool | None = None) -> str | None:
+    """The Mitsuba variant of a ``--variant`` choice (:data:`VARIANT_CHOICES`): ``auto`` is
+    ``cuda_ad_rgb`` when Dr.Jit finds a CUDA device (``cuda``: that answer, None to probe with
+    :func:`cuda_available`), else None (``llvm_ad_rgb`` when a libLLVM >= 16 is found, else
+    ``scalar_rgb``, by :func:`select_variant`); ``cuda`` without a device and ``llvm`` without a
+    libLLVM >= 16 are a ConfigError naming the option. The same integrators run on each."""
+    if choice not in VARIANT_CHOICES:
+        raise unknown_name("--variant value", choice, VARIANT_CHOICES)
+    if choice in ("auto", "cuda"):
+        has = cuda_available() if cuda is None else cuda
+        if has:
+            return CUDA_VARIANT
+        if choice == "cuda":
+            raise ConfigError("--variant cuda: Dr.Jit finds no CUDA device here (no NVIDIA GPU or driver); "
+                              "use --variant auto (llvm on this machine) or llvm")
+        return None
+    if choice == "llvm":
+        try:
+            select_variant(FAST_VARIANT)
+        except HissError as e:
+            raise ConfigError(f"--variant llvm: {e}") from None
+    return VARIANT_CHOICES[choice]
 
 
 def select_variant(requested: str | None = None, env: Mapping[str, str] | None = None,
