@@ -208,6 +208,16 @@ def read_text_file(path, what: str, max_bytes: int = MAX_YAML_BYTES) -> str:
         raise ConfigError(f"{p}: not a text {what} file (byte {e.start} is not UTF-8); binary?") from None
 
 
+def read_input_bytes(path, what: str = "file") -> bytes:
+    """The bytes of an input file; ConfigError naming it when the operating system refuses
+    (permissions, a folder, a disk error) instead of a raw OSError traceback."""
+    p = Path(path)
+    try:
+        return p.read_bytes()
+    except OSError as e:
+        raise ConfigError(f"{p}: cannot read the {what} ({e.strerror or e})") from None
+
+
 def read_yaml_mapping(path, what: str) -> dict:
     """The mapping a YAML file holds (a recipe, a material preset, a rig file); ConfigError naming
     the file when it is missing, unreadable, binary, not YAML, an alias bomb, or not a mapping.

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from hiss_gen.format.codecs import decode_file
+from hiss_gen.io import read_input_bytes
 from hiss_gen.format.schema import FOLDER_FILES, class_map
 
 
@@ -22,7 +23,7 @@ def read_frame(prefix, keys=None) -> tuple[dict[str, np.ndarray], dict]:
 
     Also derives ``cls`` (H, W) uint8 from the instance mask and the mask map."""
     prefix = Path(prefix)
-    meta = json.loads((prefix.parent / f"{prefix.name}_meta.json").read_text())
+    meta = json.loads(read_input_bytes(prefix.parent / f"{prefix.name}_meta.json", "frame metadata"))
     frame: dict[str, np.ndarray] = {}
     for key, suffix in FOLDER_FILES.items():
         if keys is not None and key not in keys:

@@ -18,7 +18,8 @@ from pathlib import Path
 
 from hiss_gen.dataset import manifest as mf
 from hiss_gen.dataset.reader import find_frames
-from hiss_gen.errors import HissError
+from hiss_gen.errors import ConfigError, HissError
+from hiss_gen.io import read_input_bytes
 from hiss_gen.format.schema import FOLDER_TO_MEMBER, META_MEMBER
 from hiss_gen.format.shards import (
     DEFAULT_MAX_BYTES,
@@ -57,7 +58,7 @@ def folder_frame_members(prefix) -> dict[str, bytes]:
     for suffix, member in FOLDER_TO_MEMBER.items():
         p = prefix.parent / f"{prefix.name}_{suffix}"
         if p.is_file():
-            out[member] = p.read_bytes()
+            out[member] = read_input_bytes(p, "frame file")
     return out
 
 
@@ -66,8 +67,12 @@ def folder_samples(folder_root, prefixes=None) -> list[SampleRef]:
     view and scene index)."""
     refs = []
     for prefix in prefixes if prefixes is not None else find_frames(folder_root):
-        meta = json.loads((prefix.parent / f"{prefix.name}_meta.json").read_text())
-        sid, view = meta["scene_id"], int(meta["view"])
+        mp = prefix.parent / f"{prefix.name}_meta.json"
+        try:
+            meta = json.loads(read_input_bytes(mp, "frame metadata"))
+            sid, view = meta["scene_id"], int(meta["view"])
+        except (ValueError, KeyError, TypeError) as e:  # reached only past validate (pack --force)
+            raise ConfigError(f"{mp}: not a frame's meta.json ({type(e).__name__}: {str(e)[:80]})") from None
         order = (int(meta.get("scene_index", 1 << 62)), sid, view)
         refs.append(SampleRef(order, sample_key(sid, view), meta["split"],
                               lambda p=prefix: folder_frame_members(p)))

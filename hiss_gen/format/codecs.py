@@ -46,7 +46,10 @@ def _read(src, name: str | None) -> bytes:
     p = Path(src)
     if not p.is_file():
         raise CodecError(f"{_name(src, name)}: file not found")
-    return p.read_bytes()
+    try:
+        return p.read_bytes()
+    except OSError as e:  # unreadable (permissions), an I/O error of the disk
+        raise CodecError(f"{_name(src, name)}: cannot be read ({e.strerror or e})") from None
 
 
 # ----------------------------------------------------------------------------------------- EXR

@@ -592,6 +592,33 @@ def test_unreadable_manifest_is_a_warning_naming_what_is_not_verified(env, tmp_p
     assert not res.ok and [q.kind for q in res.errors] == ["no_manifest"]
 
 
+def test_unreadable_frame_file_is_named_by_validate_and_pack(env, tmp_path, monkeypatch, capsys):
+    """A frame file the OS will not let us read (simulated EACCES): validate reports it as one
+    problem naming the file (not a traceback, not also "missing"); pack --force, which gets past
+    validate, exits 2 naming it and leaves no output."""
+    from hiss_gen.cli.main import main
+    from hiss_gen.dataset.validate import ValidateOptions, validate
+
+    ds = _copy_ds(env, tmp_path)
+    bad = _frame_file(ds, "_ir_l.png")
+    real_read = Path.read_bytes
+
+    def read_bytes(self):
+        if self.resolve() == bad.resolve():
+            raise PermissionError(13, "Permission denied", str(self))
+        return real_read(self)
+
+    monkeypatch.setattr(Path, "read_bytes", read_bytes)
+    res = validate(ds, ValidateOptions(workers=1, photometric=False))
+    named = [p for p in res.problems if (ds / p.where).resolve() == bad.resolve()]
+    assert not res.ok and len(named) == 1 and "cannot be read (Permission denied)" in named[0].message, named
+    out = tmp_path / "packed"
+    assert main(["pack", str(ds), "--out", str(out), "--force"]) == 2
+    err = capsys.readouterr().err
+    assert str(bad.relative_to(ds)) in err and "cannot read the frame file (Permission denied)" in err and "Traceback" not in err, err
+    assert not out.exists()
+
+
 # -- locks ------------------------------------------------------------------------------------
 def test_render_run_leaves_no_locks(tmp_path):
     from hiss_gen.run.synthetic_job import synthetic_scene_job

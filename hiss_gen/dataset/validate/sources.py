@@ -58,18 +58,25 @@ def check_folder_frame(root: str, prefix_rel: str, checksums: dict[str, str] | N
     listed = set(checksums or {})
     present = {p.name: p for p in prefix.parent.glob(f"{prefix.name}_*") if not TMP_RE.search(p.name)}
 
+    unreadable: set[str] = set()
+
     def read(rel: str) -> bytes | None:
         p = rootp / rel
         if not p.is_file():
             return None
-        data = p.read_bytes()
+        try:
+            data = p.read_bytes()
+        except OSError as e:  # permissions, a disk error: one problem naming the file, not a traceback
+            probs.append(Problem("decode", rel, f"cannot be read ({e.strerror or e})"))
+            unreadable.add(rel)
+            return None
         if checksums is not None and rel in checksums and hashlib.sha256(data).hexdigest() != checksums[rel]:
             probs.append(Problem("checksum", rel, "sha256 differs from manifest.json"))
         return data
 
     meta_b = read(names["meta"])
     meta: dict = {}
-    if meta_b is None:
+    if meta_b is None and names["meta"] not in unreadable:
         probs.append(Problem("missing_file", names["meta"], "meta.json missing"))
     else:
         try:
@@ -78,7 +85,9 @@ def check_folder_frame(root: str, prefix_rel: str, checksums: dict[str, str] | N
             probs.append(Problem("meta", names["meta"], f"not valid JSON: {e}"))
     mask_b = read(names["mask_json"])
     objects = None
-    if mask_b is None:
+    if mask_b is None and names["mask_json"] in unreadable:
+        pass
+    elif mask_b is None:
         probs.append(Problem("missing_file", names["mask_json"], "mask.json missing"))
     else:
         try:
@@ -92,7 +101,7 @@ def check_folder_frame(root: str, prefix_rel: str, checksums: dict[str, str] | N
         rel = names[k]
         data = read(rel)
         if data is None:
-            if k in REQUIRED_KEYS or rel in listed:
+            if (k in REQUIRED_KEYS or rel in listed) and rel not in unreadable:
                 probs.append(Problem("missing_file", rel, f"{k} missing"))
             continue
         if k == "normal_png":
