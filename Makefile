@@ -39,9 +39,11 @@ setup-blender: setup
 	    echo "WARNING: could not install the blender extra (bpy); the Blender backend tests will be SKIPPED"; \
 	  else exit 1; fi; }
 
-# The Blender backend's tests, parity with Mitsuba included (CI runs them after make test).
+# The whole default suite in the Blender environment (numpy < 2, OpenCV 4.11 beside bpy), the
+# Blender backend's tests and its parity with Mitsuba included (CI runs it after make test), so
+# no code path depends on an API one supported numpy or OpenCV lacks.
 test-blender: setup-blender
-	$(BIN)/python -m pytest -q -rs tests/render_blender
+	$(BIN)/python -m pytest -q -rs -m "not slow"
 
 test-all: setup
 	$(BIN)/python -m pytest -q
