@@ -92,6 +92,8 @@ def run_split(ckpts: list[str], data: str, split: str, grid, *, steps: int, seed
             out["rows"].append({"ckpt": ck, "setting": name, "guidance": kind, **over,
                                 "label": model,
                                 "classes": {c: rows[model].get(c) for c in CLASSES + ("obj", "all")},
+                                "vs_raw": {c: res["vs_raw"][model].get(c) for c in CLASSES + ("obj", "all")
+                                           if c in res["vs_raw"][model]},
                                 "seconds": time.perf_counter() - t0})
             if on_row is not None:
                 on_row(out)
@@ -111,6 +113,24 @@ def score(classes: dict, raw: dict) -> float | None:
     return sum(rel) / len(rel) if rel else None
 
 
+def verdicts(row: dict) -> dict[str, str]:
+    """The issue's questions, decided by the 95 % paired bootstrap interval over frames of the
+    difference to the raw sensor (``d3roma-eval``'s ``vs_raw``): per class, the EPE and
+    delta1.05 verdicts (better / worse / not decided); ``beats_raw_T``: both better on T;
+    ``no_worse_D``: neither worse on D. "not decided" where an interval holds 0."""
+    out: dict[str, str] = {}
+    for c in CLASSES:
+        d = (row.get("vs_raw") or {}).get(c) or {}
+        for k in ("epe", "d105"):
+            out[f"{c}_{k}"] = (d.get(k) or {}).get("verdict", "-")
+    t = (out["T_epe"], out["T_d105"])
+    out["beats_raw_T"] = ("yes" if t == ("better", "better") else "no" if "worse" in t
+                          else "-" if "-" in t else "not decided")
+    dd = (out["D_epe"], out["D_d105"])
+    out["no_worse_D"] = "-" if "-" in dd else ("no" if "worse" in dd else "yes")
+    return out
+
+
 def _cell(m: dict | None, key: str, nd: int) -> str:
     if not m or m.get(key) is None:
         return "-"
@@ -120,21 +140,25 @@ def _cell(m: dict | None, key: str, nd: int) -> str:
 def table(res: dict, names: dict[str, str]) -> str:
     """Markdown: one row per (checkpoint, setting) and the raw row; S/T/D column groups."""
     head = "| model | guidance | " + " | ".join(
-        f"{c} {label}" for c in CLASSES for _, label, _ in COLUMNS) + " | score |"
-    lines = [head, "|---" * (2 + len(CLASSES) * len(COLUMNS) + 1) + "|"]
+        f"{c} {label}" for c in CLASSES for _, label, _ in COLUMNS) + " | score | beats raw on T | no worse on D |"
+    lines = [head, "|---" * (2 + len(CLASSES) * len(COLUMNS) + 3) + "|"]
     raw = res["raw"]
     lines.append("| raw SGBM | - | " + " | ".join(
-        _cell(raw.get(c), k, nd) for c in CLASSES for k, _, nd in COLUMNS) + " | 1 |")
+        _cell(raw.get(c), k, nd) for c in CLASSES for k, _, nd in COLUMNS) + " | 1 | - | - |")
     for r in res["rows"]:
         sc = "-" if r["score"] is None else f"{r['score']:.3f}"
+        v = verdicts(r)
         lines.append(f"| {names[r['ckpt']]} | {r['setting']} | " + " | ".join(
             _cell(r["classes"].get(c), k, nd) for c in CLASSES for k, _, nd in COLUMNS)
-            + f" | {sc} |")
+            + f" | {sc} | {v['beats_raw_T']} | {v['no_worse_D']} |")
     px = {c: (raw.get(c) or {}).get("pixels", 0) for c in CLASSES}
     lines.append("")
     lines.append(f"{res['frames']} frames of split {res['split']!r}; pixels per class: "
                  + ", ".join(f"{c} {px[c]}" for c in CLASSES)
-                 + ". Score: mean over classes of EPE / raw EPE (lower is better).")
+                 + ". Score: mean over classes of EPE / raw EPE (lower is better). Verdicts: the 95 % "
+                 "paired bootstrap interval over frames of the difference to the raw sensor, EPE and "
+                 "δ1.05 (beats raw on T: both better; no worse on D: neither worse; not decided where "
+                 "an interval holds 0).")
     return "\n".join(lines)
 
 

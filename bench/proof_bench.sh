@@ -12,7 +12,8 @@
 # default 2100), TARGETS (default "direct residual"; each run trains in its own process with one
 # thread, niced, so that a shared machine stays usable), STEPS (sampling steps, default 10),
 # SCALES / ALPHAS (stereo / raw guidance strengths of the ablation, default 1,10 / 1),
-# MAX_FRAMES (frames per split of the ablation, default 3), TAG (prefix of the ablation's JSON
+# MAX_FRAMES (frames per split of the ablation, at most; default 30: the verdicts come from
+# intervals over frames; the 3 held-out scenes give 9), TAG (prefix of the ablation's JSON
 # names, bench/results/guidance_${TAG}<target>.json, default none).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -55,7 +56,7 @@ wait "$render_pid"
 for t in $TARGETS; do
   OMP_NUM_THREADS=1 nice -n 10 $PY bench/guidance_bench.py --ckpt "$t=$OUT/run_$t" \
     --data "$OUT/heldout" --split test --select-data "$OUT/data" --select-split val \
-    --max-frames "${MAX_FRAMES:-3}" --scales "${SCALES:-1,10}" --alphas "${ALPHAS:-1}" \
+    --max-frames "${MAX_FRAMES:-30}" --scales "${SCALES:-1,10}" --alphas "${ALPHAS:-1}" \
     --steps "${STEPS:-10}" --out "bench/results/guidance_${TAG:-}$t.json" > "$OUT/guidance_$t.log" 2>&1 &
   pids+=($!)
 done

@@ -68,6 +68,13 @@ def test_guidance_bench_rows_per_class_and_selection(setup, tmp_path, capsys):
     pick = next(x for x in val["rows"] if x["score"] <= low["score"] * 1.01)
     assert res["best"] == {"tiny": pick["setting"]}
     assert "| raw SGBM |" in printed and "stereo s=3" in printed
+    # the verdicts come from the paired intervals over frames
+    assert "beats raw on T" in printed
+    for x in test["rows"]:
+        d = x["vs_raw"]["all"]["epe"]
+        assert d["lo"] <= d["hi"] and d["verdict"] in ("better", "worse", "not decided")
+    v = bench().verdicts(test["rows"][0])
+    assert v["beats_raw_T"] in ("yes", "no", "not decided", "-") and v["no_worse_D"] in ("yes", "no", "-")
 
 
 @pytest.mark.parametrize("argv, msg", [
@@ -83,3 +90,17 @@ def test_guidance_bench_bad_input_exits_2_and_writes_nothing(setup, tmp_path, ca
                        "--out", str(out), *argv])
     assert rc == 2 and msg in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []  # neither --out nor the partial rows
+
+
+def test_verdicts_need_both_figures_and_say_when_undecided():
+    def row(t_epe, t_d, d_epe, d_d):
+        return {"vs_raw": {"T": {"epe": {"verdict": t_epe}, "d105": {"verdict": t_d}},
+                           "D": {"epe": {"verdict": d_epe}, "d105": {"verdict": d_d}}}}
+
+    v = bench().verdicts
+    assert v(row("better", "better", "not decided", "better"))["beats_raw_T"] == "yes"
+    assert v(row("better", "not decided", "better", "better"))["beats_raw_T"] == "not decided"
+    assert v(row("better", "worse", "better", "better"))["beats_raw_T"] == "no"
+    assert v(row("better", "better", "not decided", "not decided"))["no_worse_D"] == "yes"
+    assert v(row("better", "better", "worse", "better"))["no_worse_D"] == "no"
+    assert v({"vs_raw": {}})["beats_raw_T"] == "-"
