@@ -86,7 +86,7 @@ class RenderJobConfig(BaseModel):
         "auto", description="IR pass: take the Monte Carlo noise out of the room light's component "
         "alone, before the dots are added (it was most of the IR images' noise; the dots stay as "
         "rendered): smooth (its irradiance smoothed over 3 px, 0.02 s a frame) | oidn (Open Image "
-        "Denoise, 0.4 s) | none. auto: smooth with mitsuba, none with blender (Mitsuba only for now)")
+        "Denoise, 0.4 s; Mitsuba only) | none. auto: smooth")
     variant: Literal["auto", "cuda", "llvm", "scalar"] = Field(
         "auto", description="Mitsuba variant: auto (cuda_ad_rgb when Dr.Jit finds a CUDA device, else "
         "llvm_ad_rgb with a libLLVM >= 16, else scalar_rgb) | cuda | llvm | scalar; the same integrators "
@@ -255,9 +255,9 @@ class RenderJobConfig(BaseModel):
         elif self.variant != "auto":
             raise ValueError(f"--variant {self.variant} is a Mitsuba variant; --renderer blender uses "
                              "--blender-device")
-        elif self.ir_room_denoise in ("smooth", "oidn"):
-            raise ValueError(f"--ir-room-denoise {self.ir_room_denoise} is Mitsuba only for now; with "
-                             "--renderer blender use auto or none")
+        elif self.ir_room_denoise == "oidn":
+            raise ValueError("--ir-room-denoise oidn is Mitsuba only; with --renderer blender use auto "
+                             "(smooth) or none")
         if self.blend_out is not None and self.blend_out.suffix != ".blend":
             raise ValueError(f"--blend-out must name a .blend file, got {str(self.blend_out)!r}")
         return self
@@ -277,7 +277,7 @@ class RenderJobConfig(BaseModel):
     def room_denoiser(self) -> str:
         """The IR room-light denoiser this run uses (``ir_room_denoise`` with ``auto`` resolved)."""
         if self.ir_room_denoise == "auto":
-            return "none" if self.renderer == "blender" else "smooth"
+            return "smooth"
         return self.ir_room_denoise
 
     def renderer_options(self) -> dict:

@@ -72,10 +72,9 @@ def test_render_job_resolves_auto_and_hashes_it():
     from hiss_gen.run.render import RenderJobConfig
 
     mitsuba, blender = RenderJobConfig(scenes=1), RenderJobConfig(scenes=1, renderer="blender")
-    assert (mitsuba.room_denoiser(), blender.room_denoiser()) == ("smooth", "none")
+    assert (mitsuba.room_denoiser(), blender.room_denoiser()) == ("smooth", "smooth")
     assert mitsuba.hashed_fields()["ir_room_denoise"] == "smooth"
     # frames of releases before the option keep their hash with --ir-room-denoise none
     assert "ir_room_denoise" not in RenderJobConfig(scenes=1, ir_room_denoise="none").hashed_fields()
-    for mode in ("smooth", "oidn"):
-        with pytest.raises(ValueError, match="Mitsuba only"):
-            RenderJobConfig(scenes=1, renderer="blender", ir_room_denoise=mode)
+    with pytest.raises(ValueError, match="Mitsuba only"):
+        RenderJobConfig(scenes=1, renderer="blender", ir_room_denoise="oidn")

@@ -19,10 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-from hiss_gen.errors import HissError, unknown_name
+from hiss_gen.errors import ConfigError, HissError, unknown_name
 from hiss_gen.render.lighting import FrameLighting, frame_lighting
 from hiss_gen.render.post import (auto_exposure, camera_normals, gt_rgb, ir_sensor, mix_ir, nominal_exposure, pixel_rays,
-                                   render_seed, to_srgb8)
+                                  render_seed, smooth_room_light, to_srgb8)
 from hiss_gen.render.settings import PASSES, RenderSettings, check_passes, ir_model_for
 from hiss_gen.spec import Scene, View
 from hiss_gen.render.blender.build import build_scene
@@ -268,12 +268,19 @@ class BlenderRenderer:
     def _ir_components(self, scene, view, settings, rng, lighting):
         """Both IR cameras rendered, split into the projector's (red) and the room's (green)
         channels (``shading.IR_DOTS_RGB``)."""
+        if settings.ir_room_denoise not in ("none", "smooth"):
+            raise ConfigError(f"ir_room_denoise {settings.ir_room_denoise!r}: the Blender backend offers "
+                              "smooth or none")
         bpy, cams = self._build(scene, view, "ir", settings, lighting)
         dots, room = {}, {}
         for key, cam in (("ir_l", "ir_left"), ("ir_r", "ir_right")):
-            img = _stack(self._render_camera(bpy, cams[cam], render_seed(rng), cam), "Combined", "RGB")
+            ch = self._render_camera(bpy, cams[cam], render_seed(rng), cam)
+            img = _stack(ch, "Combined", "RGB")
+            lit = img[..., 1]
+            if settings.ir_room_denoise == "smooth":  # as Mitsuba's: the room light's samples only
+                lit = smooth_room_light(lit, _stack(ch, "Diffuse Color", "RGB").mean(axis=-1))
             dots[key] = (img[..., 0] * lighting.ir_exposure).astype(np.float32)
-            room[key] = (img[..., 1] * lighting.ir_exposure).astype(np.float32)
+            room[key] = (lit * lighting.ir_exposure).astype(np.float32)
         return dots, room
 
     def _ir_linear(self, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:

@@ -318,6 +318,8 @@ def configure_cycles(bpy, pass_name: str, settings, spp: int, device: str) -> No
     sc.render.image_settings.color_depth = "32"
     sc.render.image_settings.exr_codec = "ZIP"
     vl = sc.view_layers[0]
+    if pass_name == "ir" and settings.ir_room_denoise != "none":
+        vl.use_pass_diffuse_color = True  # the albedo the room light's smoothing divides out
     if pass_name == "gt":
         vl.use_pass_z = True
         vl.use_pass_normal = True
