@@ -200,6 +200,15 @@ def cmd_realism(args) -> int:
     return 0
 
 
+def add_capture_args(s) -> None:
+    """The capture-input group shared by ``calibrate`` and ``realism`` (defined once):
+    ``--intrinsics`` and ``--depth-scale``, the same help and checks in both."""
+    s.add_argument("--intrinsics", default=None, help="intrinsics file for every capture (JSON/YAML or "
+                   "saved `rs-enumerate-devices -c` output); default: found beside the captures")
+    s.add_argument("--depth-scale", type=_depth_scale, default=None,
+                   help="metres per depth unit (default: the intrinsics' depth_scale, else 0.001 = mm)")
+
+
 def register(sub) -> None:
     """Add ``calibrate`` and ``realism`` to the ``hiss-gen`` subparsers."""
     s = sub.add_parser(
@@ -211,10 +220,7 @@ def register(sub) -> None:
                    help="capture folder (NNNN_ir_l.png, NNNN_ir_r.png, NNNN_depth.png, intrinsics.txt) or file stem")
     s.add_argument("--out", required=True, help="rig YAML to write (e.g. my_sensor.yaml)")
     s.add_argument("--camera", default="d415", help="start rig: d415 | d435 | hiss | FILE.yaml (default d415)")
-    s.add_argument("--intrinsics", default=None, help="intrinsics file for every capture (JSON/YAML or "
-                   "saved `rs-enumerate-devices -c` output); default: found beside the captures")
-    s.add_argument("--depth-scale", type=_depth_scale, default=None,
-                   help="metres per depth unit (default: the intrinsics' depth_scale, else 0.001 = mm)")
+    add_capture_args(s)
     s.add_argument("--name", default=None, help="rig name (default: the --out file's stem)")
     s.add_argument("--report", default=None, help="also write an HTML report (crops, table, histograms, hole maps)")
     s.add_argument("--json", action="store_true", help="print the full record as JSON instead of the table")
@@ -243,8 +249,7 @@ def register(sub) -> None:
                        "(folder layout or shards) beside real captures', each marked within 20 %% or not.")
     s.add_argument("dataset", help="dataset folder (hiss-gen render --out)")
     s.add_argument("--real", nargs="+", required=True, metavar="CAPTURE", help="real capture folders or stems")
-    s.add_argument("--intrinsics", default=None, help="intrinsics file for every capture")
-    s.add_argument("--depth-scale", type=_depth_scale, default=None, help="metres per depth unit (default mm)")
+    add_capture_args(s)
     s.add_argument("--max-frames", type=_frames, default=50, help="frames of the dataset to measure (50)")
     s.add_argument("--report", default=None, help="also write an HTML page of the table")
     s.add_argument("--json", action="store_true", help="print JSON instead of the table")
