@@ -3,8 +3,8 @@
 Used by the d3roma commands (:mod:`d3roma.config`, :class:`d3roma.guidance.StereoGuidanceConfig`,
 the ``EvalOptions`` / ``InferOptions`` of their CLIs) and by ``hiss-gen validate``
 (:class:`hiss_gen.dataset.validate.options.ValidateOptions`); standard library and
-:mod:`hiss_gen.errors` only, so both halves may import it. The pydantic models of ``hiss-gen render`` have their own generator
-(:mod:`hiss_gen.cli.options`). The dataclasses document each field with an attribute docstring,
+:mod:`hiss_gen.errors` only, so both halves may import it. The pydantic models of ``hiss-gen
+render`` have their own generator (:mod:`hiss_gen.cli.options`). The dataclasses document each field with an attribute docstring,
 a string literal right after it. :func:`field_docs` reads those from the class source with
 ``ast`` (Python keeps no runtime record of them); :func:`add_field_option` turns one field into
 an option: the flag from the field name (or an override), the help from the docstring's first

@@ -87,11 +87,8 @@ def smooth_room_light(room: np.ndarray, albedo: np.ndarray, sigma_at_640: float 
     Gaussian of ``sigma_at_640`` px at 640 px width (scaled with ``W``), times the albedo again.
     Room light is smooth at the pixel scale; its texture is the albedo's, which stays sharp; only
     shading edges (a shadow's, a crease's) soften over a few pixels. Where the albedo is below
-    0.02 (black, or the ray missed) the pixel keeps its value. Returns (H, W) float64.
-
-    Measured on the d415 preset at 640x360, 4 spp: the images' noise figure on a flat wall 14.5
-    -> 10.3 grey rms (OIDN 10.1), valid raw depth right of the band in rooms 0.79 -> 0.92 (OIDN
-    0.93), in 0.02 s a frame against OIDN's 0.4 s (bench/RESULTS.md)."""
+    0.02 (black, or the ray missed) the pixel keeps its value. Returns (H, W) float64. Against
+    OIDN and no smoothing: bench/RESULTS.md, "Where the IR noise came from"."""
     import cv2
 
     room = np.asarray(room, np.float64)

@@ -189,12 +189,10 @@ class RenderSettings(BaseModel):
         "smooth", description="IR pass: take the Monte Carlo noise out of the room light's "
         "component alone (lamps, daylight) before it is mixed with the projector's dots, which stay "
         "as rendered. 'smooth': its irradiance (room / albedo) smoothed over 3 px, times the albedo "
-        "(hiss_gen.render.post.smooth_room_light; 0.02 s a frame); 'oidn': Intel Open Image Denoise "
-        "guided by albedo and normal (keeps shading edges; 0.4 s a frame at 640x360; Mitsuba only); "
-        "'none'. Why: "
-        "that component is a few samples per pixel of smooth light scaled up to the rig's ambient "
-        "ratio, and its noise was most of the images' noise (a flat wall at 4 spp: 14.5 grey rms, "
-        "10.3 smoothed, 10.1 with OIDN; the real D415 7.2)"
+        "(hiss_gen.render.post.smooth_room_light; cheap); 'oidn': Intel Open Image Denoise guided by "
+        "albedo and normal (keeps shading edges; about 20x the time; Mitsuba only); 'none'. Why: that "
+        "component is a few samples per pixel of smooth light scaled up to the rig's ambient ratio, "
+        "and its noise was most of the images' noise (figures: bench/RESULTS.md)"
     )
     denoise_quality: str = Field(
         "fast", description="OIDN quality of the colour denoiser: 'fast' (default: MSE against a "

@@ -85,8 +85,8 @@ class RenderJobConfig(BaseModel):
     ir_room_denoise: Literal["auto", "smooth", "oidn", "none"] = Field(
         "auto", description="IR pass: take the Monte Carlo noise out of the room light's component "
         "alone, before the dots are added (it was most of the IR images' noise; the dots stay as "
-        "rendered): smooth (its irradiance smoothed over 3 px, 0.02 s a frame) | oidn (Open Image "
-        "Denoise, 0.4 s; Mitsuba only) | none. auto: smooth")
+        "rendered): smooth (its irradiance smoothed over 3 px; cheap) | oidn (Open Image Denoise, about "
+        "20x the time; Mitsuba only) | none. auto: smooth")
     variant: Literal["auto", "cuda", "llvm", "scalar"] = Field(
         "auto", description="Mitsuba variant: auto (cuda_ad_rgb when Dr.Jit finds a CUDA device, else "
         "llvm_ad_rgb with a libLLVM >= 16, else scalar_rgb) | cuda | llvm | scalar; the same integrators "

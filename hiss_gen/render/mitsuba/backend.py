@@ -163,7 +163,7 @@ class MitsubaRenderer:
         self.last_color_exposure: float | None = None  # of the last colour pass (auto or fixed)
         self.last_denoise_s: float | None = None  # wall seconds of the last colour denoise
         self._aov = None  # (variant, the aov integrator rendering the guides on scalar variants)
-        self.last_ir_denoise_s: float | None = None  # OIDN seconds of the last IR room-light denoise
+        self.last_ir_denoise_s: float | None = None  # wall seconds of the last IR room-light denoise
         self.last_variant: str | None = None
 
     def release(self) -> None:
