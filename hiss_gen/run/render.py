@@ -71,8 +71,8 @@ class RenderJobConfig(BaseModel):
                             "only the default is accepted",
                             json_schema_extra={"cli": {"metavar": "{" + ",".join(IR_SAMPLERS) + "}"}})
     seed: int = Field(0, ge=0, le=2**63 - 1, description="base seed; per-frame seeds derive from it")
-    renderer: str = Field("mitsuba", description="renderer backend: mitsuba | blender (optional extra "
-                          "hiss-gen[blender])")
+    renderer: Literal["mitsuba", "blender"] = Field(
+        "mitsuba", description="renderer backend: mitsuba | blender (optional extra hiss-gen[blender])")
     ir_integrator: Literal[IR_INTEGRATORS] = Field("hiss_ir", description="IR glass model: hiss_ir (projector shadow rays cross "
                                "glass with Fresnel transmittance) | path (glass shadows the dots) | mnee "
                                "(blender only: Cycles' shadow caustics)")

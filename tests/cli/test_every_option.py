@@ -226,7 +226,7 @@ OUTPUTS = {
 #: text checked by its own parser (names, sizes, ranges), in the hand table
 TEXT = {
     ("scene", "--resolution"), ("scene", "--view-profile"), ("scene", "--view-distance"), ("scene", "--view-elevation"),
-    ("render", "--resolution"), ("render", "--renderer"), ("render", "--view-profile"), ("render", "--view-distance"),
+    ("render", "--resolution"), ("render", "--view-profile"), ("render", "--view-distance"),
     ("render", "--view-elevation"), ("render", "--ray-address"), ("pack", "--max-size"), ("calibrate", "--name"),
     ("d3roma-train", "--preset"), ("d3roma-train", "--resume"), ("d3roma-train", "--split"),
     ("d3roma-train", "--val-split"), ("d3roma-train", "--crop"), ("d3roma-train", "--resize"),
