@@ -187,35 +187,33 @@ def load_yaml(text: str, source) -> object:
         loader.dispose()
 
 
-def read_text_file(path, what: str, max_bytes: int = MAX_YAML_BYTES) -> str:
-    """The UTF-8 text of a user-supplied file; ConfigError naming it (and ``what`` it should be)
-    when it is missing, a folder, unreadable, too large or not text."""
+def read_input_bytes(path, what: str, max_bytes: int | None = None) -> bytes:
+    """The bytes of a user-supplied file: the one reader of input files. ConfigError naming it
+    (and ``what`` it should be) when it is missing, a folder, refused by the operating system
+    (permissions, a disk error) or over ``max_bytes`` (None: no limit)."""
     p = Path(path)
     try:
         with open(p, "rb") as f:
-            raw = f.read(max_bytes + 1)
+            raw = f.read() if max_bytes is None else f.read(max_bytes + 1)
     except IsADirectoryError:
         raise ConfigError(f"{p}: is a folder; give the {what} file") from None
     except (FileNotFoundError, NotADirectoryError):
         raise ConfigError(f"{p}: {what} file not found") from None
     except OSError as e:
         raise ConfigError(f"{p}: cannot read the {what} file ({e.strerror or e})") from None
-    if len(raw) > max_bytes:
+    if max_bytes is not None and len(raw) > max_bytes:
         raise ConfigError(f"{p}: {what} file is over {max_bytes >> 20} MiB; not a {what}?")
+    return raw
+
+
+def read_text_file(path, what: str, max_bytes: int = MAX_YAML_BYTES) -> str:
+    """The UTF-8 text of a user-supplied file (:func:`read_input_bytes`); ConfigError naming it
+    also when it is not text."""
+    raw = read_input_bytes(path, what, max_bytes)
     try:
         return raw.decode("utf-8")
     except UnicodeDecodeError as e:
-        raise ConfigError(f"{p}: not a text {what} file (byte {e.start} is not UTF-8); binary?") from None
-
-
-def read_input_bytes(path, what: str = "file") -> bytes:
-    """The bytes of an input file; ConfigError naming it when the operating system refuses
-    (permissions, a folder, a disk error) instead of a raw OSError traceback."""
-    p = Path(path)
-    try:
-        return p.read_bytes()
-    except OSError as e:
-        raise ConfigError(f"{p}: cannot read the {what} ({e.strerror or e})") from None
+        raise ConfigError(f"{path}: not a text {what} file (byte {e.start} is not UTF-8); binary?") from None
 
 
 def read_yaml_mapping(path, what: str) -> dict:
@@ -229,15 +227,21 @@ def read_yaml_mapping(path, what: str) -> dict:
     return data
 
 
-def silence_stdout() -> None:
-    """After a BrokenPipeError: point stdout at /dev/null so the interpreter's final flush does
-    not print a second error (and exit 120)."""
+def _to_devnull(stream) -> None:
+    """Point ``stream``'s file descriptor at /dev/null (later writes, and processes started
+    afterwards, go nowhere); quiet where the stream has no descriptor."""
     try:
         devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
+        os.dup2(devnull, stream.fileno())
         os.close(devnull)
     except (OSError, ValueError):
         pass
+
+
+def silence_stdout() -> None:
+    """After a BrokenPipeError: point stdout at /dev/null so the interpreter's final flush does
+    not print a second error (and exit 120)."""
+    _to_devnull(sys.stdout)
 
 
 class _PipeSafe:
@@ -252,12 +256,7 @@ class _PipeSafe:
 
     def _closed(self) -> None:
         self.pipe_closed = True
-        try:
-            devnull = os.open(os.devnull, os.O_WRONLY)
-            os.dup2(devnull, self._stream.fileno())
-            os.close(devnull)
-        except (OSError, ValueError):
-            pass
+        _to_devnull(self._stream)
 
     def write(self, text):
         try:

@@ -40,6 +40,8 @@ ROOT = Path(__file__).resolve().parents[1]
     ("ir_spp_bench.py", ["--threads", "two"], "--threads: invalid int value"),
     ("families_sheet.py", ["--tile", "0"], "--tile: resolution '0'"),
     ("families_sheet.py", ["--spp", "0"], "--spp must be >= 1"),
+    ("ir_noise_bench.py", ["--spp", "0"], "--spp must be >= 1, got 0"),
+    ("ir_noise_bench.py", ["--job-runs", "-1"], "--job-runs must be >= 0, got -1"),
     ("guidance_bench.py", ["--ckpt", "{tmp}/none", "--data", "{tmp}", "--alphas", "abc"], "--alphas"),
 ])
 def test_bad_bench_option_exits_2_and_writes_nothing(tmp_path, script, argv, needle):
@@ -55,7 +57,7 @@ def test_bad_bench_option_exits_2_and_writes_nothing(tmp_path, script, argv, nee
 
 
 @pytest.mark.parametrize("script", ["ir_spp_bench.py", "gt_light_bench.py", "scene_setup_bench.py",
-                                    "throughput_bench.py"])
+                                    "throughput_bench.py", "ir_noise_bench.py"])
 @pytest.mark.parametrize("where", ["folder", "under_a_file"])
 def test_bad_json_target_exits_2_before_running(tmp_path, script, where):
     # a results path that cannot be written is refused up front, not after minutes of work

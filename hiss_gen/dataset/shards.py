@@ -58,7 +58,7 @@ def folder_frame_members(prefix) -> dict[str, bytes]:
     for suffix, member in FOLDER_TO_MEMBER.items():
         p = prefix.parent / f"{prefix.name}_{suffix}"
         if p.is_file():
-            out[member] = read_input_bytes(p, "frame file")
+            out[member] = read_input_bytes(p, "frame")
     return out
 
 

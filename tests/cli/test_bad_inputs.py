@@ -599,16 +599,20 @@ def test_unreadable_frame_file_is_named_by_validate_and_pack(env, tmp_path, monk
     from hiss_gen.cli.main import main
     from hiss_gen.dataset.validate import ValidateOptions, validate
 
+    import builtins
+    import io
+
     ds = _copy_ds(env, tmp_path)
     bad = _frame_file(ds, "_ir_l.png")
-    real_read = Path.read_bytes
+    real_open = io.open
 
-    def read_bytes(self):
-        if self.resolve() == bad.resolve():
-            raise PermissionError(13, "Permission denied", str(self))
-        return real_read(self)
+    def refusing_open(file, *a, **k):  # what the OS says for a mode-000 file to a normal user
+        if isinstance(file, (str, os.PathLike)) and Path(file).resolve() == bad.resolve():
+            raise PermissionError(13, "Permission denied", str(file))
+        return real_open(file, *a, **k)
 
-    monkeypatch.setattr(Path, "read_bytes", read_bytes)
+    monkeypatch.setattr(io, "open", refusing_open)  # pathlib's reads
+    monkeypatch.setattr(builtins, "open", refusing_open)
     res = validate(ds, ValidateOptions(workers=1, photometric=False))
     named = [p for p in res.problems if (ds / p.where).resolve() == bad.resolve()]
     assert not res.ok and len(named) == 1 and "cannot be read (Permission denied)" in named[0].message, named
