@@ -10,7 +10,9 @@ pattern, ambient, exposure, lens blur, noise), measure the left IR images with t
 dot measure (:func:`hiss_gen.sensor.ir_stats.dot_stats`, pooled) and run the preset's matcher
 for the left band and the valid fraction right of it; then the same figures on a flat,
 fronto-parallel wall at 0.45 m (the spectral ring and the falloff are stated for flat, lit
-surfaces). Prints the tables (each figure marked within 20 % of the real sensor's or not) and
+surfaces). Each room view is rendered a second time with the dot pattern replaced by uniform
+light of the same mean: the noise figure of that frame is the scene's own content (textures,
+edges), the floor under the room figure. Prints the tables (each figure marked within 20 % of the real sensor's or not) and
 writes bench/results/realism.json.
 
 ``--texture-sweep RIG``: the preset's matcher at texture thresholds 2, 1, 0 on the same frames
@@ -55,20 +57,41 @@ def views(rig, scenes: int, n_views: int):
     return out
 
 
+def flat_projector(rig, folder: Path):
+    """``rig`` with its dot pattern replaced by uniform light of the same mean (a PNG written
+    into ``folder``): its frames' noise figure is that of the scene's own content (texture,
+    edges, shading), the floor below which no sensor model brings a room's figure."""
+    import cv2
+
+    from hiss_gen.sensor import load_pattern
+
+    pat = load_pattern(rig.projector.pattern)
+    path = folder / "flat.png"
+    cv2.imwrite(str(path), np.full(pat.shape, round(255 * float(pat.mean())), np.uint8))
+    return rig.model_copy(update={"projector": rig.projector.model_copy(update={"pattern": str(path)})})
+
+
 def measure(rig_name: str, scenes: int, n_views: int, spp: int) -> dict:
+    import tempfile
+
     rig = get_rig(rig_name)
     r = get_renderer("mitsuba")
     t0 = time.perf_counter()
-    stats, disps = [], []
-    for i, (scene, view) in enumerate(views(rig, scenes, n_views)):
-        out = r.render(scene, view, ["ir"], RenderSettings(seed=100 + i, spp_ir=spp), np.random.default_rng(i))
-        stats.append(dot_stats(out["ir_l"]))
-        disps.append(raw_depth(out["ir_l"], out["ir_r"], rig)[0])
+    stats, disps, content = [], [], []
+    with tempfile.TemporaryDirectory(prefix="realism_") as tmp:
+        flat = flat_projector(rig, Path(tmp))
+        for i, (scene, view) in enumerate(views(rig, scenes, n_views)):
+            s = RenderSettings(seed=100 + i, spp_ir=spp)
+            out = r.render(scene, view, ["ir"], s, np.random.default_rng(i))
+            stats.append(dot_stats(out["ir_l"]))
+            disps.append(raw_depth(out["ir_l"], out["ir_r"], rig)[0])
+            plain = r.render(scene.model_copy(update={"rig": flat}), view, ["ir"], s, np.random.default_rng(i))
+            content.append(dot_stats(plain["ir_l"]).noise)
     sim = {**pool(stats).figures(), **depth_figures(disps)}
     real = {**REAL_FIGURES[rig_name], **REAL_DEPTH.get(rig_name, {})}
     cmp = compare_all(sim, real)
     return {"rig": rig_name, "frames": len(stats), "seconds": round(time.perf_counter() - t0, 1),
-            "sim": sim, "real": real, "compare": cmp}
+            "sim": sim, "real": real, "compare": cmp, "content_noise": float(np.nanmedian(content))}
 
 
 def measure_plane(rig_name: str, spp: int, distance: float = 0.45) -> dict:
@@ -157,6 +180,8 @@ def main() -> None:
             f = lambda v: "-" if v is None or not np.isfinite(v) else f"{v:.3g}"  # noqa: E731
             w = "-" if c["within"] is None else ("yes" if c["within"] else "NO")
             print(f"{labels[k]:<42}{f(c['sim']):>10}{f(c['real']):>10}  {w}")
+        if "content_noise" in res:
+            print(f"{'  noise of the scene alone (uniform light)':<42}{res['content_noise']:>10.3g}")
     out = Path(a.out) if Path(a.out).is_absolute() else ROOT / a.out
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"args": vars(a), "results": results}, indent=1, default=float) + "\n")

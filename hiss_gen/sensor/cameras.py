@@ -13,10 +13,10 @@ Preset choices (from the real-sensor measurements the project keeps in its desig
   Projector at x = 0.041 m, the value the D3RoMa authors used for their D415 model (HISS);
   DREDS put it at 0.51 * baseline = 0.028 m instead. The D415 projector sits between the IR
   cameras; its exact offset only moves projector shadows. Its FOV (85.2 deg), the IR model
-  (room light 4.1-5.6 x the projector's and a 0.69 px lens blur: the bright background and soft dots of a real
-  indoor IR frame) and the matcher (the 64 px left band, texture threshold 1) are calibrated to
-  the real D415 figures of SENSORS.md (see ``D415_IR_MODEL``, ``D415_MATCHER``: auto
-  exposure, cos^4 lens falloff). Depth 0.2 .. 5.0 m (the D415's
+  (room light 8-10 x the projector's and a 0.45 px lens blur: the bright background and crisp
+  dots of a real indoor IR frame) and the matcher (the 64 px left band, texture threshold 1)
+  are calibrated to the real D415 figures of SENSORS.md (see ``D415_IR_MODEL``,
+  ``D415_MATCHER``: auto exposure, cos^4 lens falloff). Depth 0.2 .. 5.0 m (the D415's
   128-disparity search reaches 0.19 m at 640x360; RealSense quotes ~0.3 .. 10 m but
   beyond ~5 m the raw depth error of a 55 mm baseline is over 10 %).
 * ``hiss`` - the idealised D415 of the HISS dataset: 640x360, fx = fy = 446.31, cx 319.5,
@@ -69,15 +69,18 @@ def _projector(pattern: str, x: float, fov_deg: float | None = None) -> Projecto
 #: The d415 preset's sensor model, fitted to the real D415 figures of SENSORS.md ("Measured on
 #: real captures": 28.9 dots per 1000 px, dot area 3 px, contrast 1.64, spacing 4.1 px,
 #: background 70.3 grey, falloff 0.41; left band 64 px at 640x360) on rendered tabletop views of
-#: the bundled recipes (``bench/realism_bench.py``; the fit of ``hiss-gen calibrate``, then the
-#: blur held at the old 0.69 px, which keeps the median dot at 3 px; bench/RESULTS.md has the
-#: figures). The camera runs auto exposure, as a D4xx does by default: every frame is metered to
-#: 0.27 of full scale (69 grey over the central 60 %), the room light is 4.1-5.6 x the
-#: projector's light over that region (the image-measured ratio of ``mix_ir``), and the lens
-#: dims the corners by the natural cos^4 law (0.43 outer ring / centre on a flat wall; the real
-#: frame shows 0.41).
+#: the bundled recipes (``bench/realism_bench.py``; bench/RESULTS.md has the figures), with
+#: the background noise (7.2 grey rms) checked on a flat wall, the analogue of the real frame's
+#: plain table cloth: a room's own textures alone measure about 6.6 there. That figure is mostly
+#: the projector's mean light between the dots (the top-hat's negative offset), so it falls as
+#: the room light's share rises; a sharper lens keeps the dots' contrast and 3 px area. The
+#: camera runs auto exposure, as a D4xx does by default: every frame is metered to 0.27 of full
+#: scale (69 grey over the central 60 %), the room light is 8-10 x the projector's light over
+#: that region (the image-measured ratio of ``mix_ir``), the lens blurs by 0.45 px and dims the
+#: corners by the natural cos^4 law (0.43 outer ring / centre on a flat wall; the real frame
+#: shows 0.41).
 D415_PROJECTOR_FOV_DEG = 85.2
-D415_IR_MODEL = IRModel(ambient=(4.1, 5.6), blur_sigma=0.69, full_scale_e=4300.0, exposure="auto",
+D415_IR_MODEL = IRModel(ambient=(8.0, 10.0), blur_sigma=0.45, full_scale_e=4300.0, exposure="auto",
                         ae_setpoint=0.27, vignetting=4.0)
 #: Its matcher: the real 64 px left band, a texture threshold of 1 grey level, and a 7x7 window
 #: (SAPIEN's D415 census window): on 4 tabletop views of the bundled recipes with the ring-cell
