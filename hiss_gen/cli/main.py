@@ -11,8 +11,8 @@ from hiss_gen.assets import list_presets, load_preset
 from hiss_gen.assets.library import load_library
 from hiss_gen.cli import calib_cmds
 from hiss_gen.cli.dataset_cmds import register
-from hiss_gen.cli.render_args import (add_render_args, add_view_args, render_config_from_args,
-                                      run_options_from_args, view_overrides_from_args)
+from hiss_gen.cli.render_args import (add_render_args, add_scene_args, render_config_from_args,
+                                      run_options_from_args, scene_config_from_args)
 from hiss_gen.compose import list_recipes, load_recipe, recipe_from_dict
 from hiss_gen.dataclass_options import number, parse_command_line
 from hiss_gen.errors import ConfigError, HissError
@@ -87,7 +87,8 @@ def _scene_recipe(args):
 
 def _cmd_scene(args) -> int:
 
-    views = view_overrides_from_args(args)
+    cfg = scene_config_from_args(args)
+    views = cfg.view_overrides()
     # every output path is checked before the (long) compose and settle
     check_out_file(args.out, "--out")
     for opt in ("usd", "preview"):
@@ -95,15 +96,14 @@ def _cmd_scene(args) -> int:
             check_out_file(getattr(args, opt), f"--{opt}")
     check_outputs_apart([("--out", args.out), ("--usd", args.usd), ("--preview", args.preview)],
                         [("--recipe", _as_file(args.recipe)), ("--scene-file", args.scene_file),
-                         ("--camera", _as_file(args.camera)), ("--objects-from", args.objects_from)])
+                         ("--camera", _as_file(cfg.camera)), ("--objects-from", cfg.objects_from)])
     recipe = _scene_recipe(args)
-    res = parse_resolution(args.resolution) if args.resolution else None
-    rig = get_rig(args.camera, resolution=res)
-    if args.objects_from is not None:  # checked (and every mesh read) before compose
+    rig = get_rig(cfg.camera, resolution=parse_resolution(cfg.resolution) if cfg.resolution else None)
+    if cfg.objects_from is not None:  # checked (and every mesh read) before compose
 
-        load_library(args.objects_from)
-    scene, t = make_scene(recipe, args.seed, rig, args.views, view_override=views,
-                          objects_from=args.objects_from)
+        load_library(cfg.objects_from)
+    scene, t = make_scene(recipe, cfg.seed, rig, args.views, view_override=views,
+                          objects_from=cfg.objects_from)
     out = Path(args.out)
     # Derived outputs first, the scene JSON last; on any failure remove what this run wrote.
     written: list[Path] = []
@@ -122,7 +122,7 @@ def _cmd_scene(args) -> int:
             p.unlink(missing_ok=True)
         raise
     print(
-        f"{out}: recipe {recipe.name}, seed {args.seed}, {len(scene.furniture)} furniture, "
+        f"{out}: recipe {recipe.name}, seed {cfg.seed}, {len(scene.furniture)} furniture, "
         f"{len(scene.objects)} objects kept, {len(scene.dropped)} dropped, {len(scene.views)} views "
         f"({_views_text(scene.view_distribution)}) (compose {t.compose:.2f} s, physics {t.physics:.2f} s, views {t.views:.2f} s)"
     )
@@ -178,19 +178,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="--scene-file's up axis (default: y for .glb/.gltf, as glTF says, else the "
                         "recipe's, else z; USD stages declare theirs)")
     s.add_argument("--scale", type=number("float", gt=0, le=1e6), default=None, help="--scene-file units -> metres (default 1)")
-    s.add_argument("--seed", type=number("int", ge=0, le=2**63 - 1), default=0, help="scene seed (default 0)")
     s.add_argument("--out", required=True, help="scene JSON to write")
-    s.add_argument("--camera", default="d415", help="d415 | d435 | hiss | FILE.yaml")
-    s.add_argument("--resolution", default=None, help="WxH, e.g. 640x360 (default: preset's)")
     s.add_argument("--views", type=number("int", ge=1, le=MAX_VIEWS), default=3,
                    help="camera views to sample (default 3)")
     s.add_argument("--usd", default=None, help="also write the scene as USD (.usda/.usdc)")
     s.add_argument("--preview", default=None, help="also write a top-down + oblique preview PNG")
-    s.add_argument("--objects-from", default=None, metavar="DIR",
-                   help="folder of object meshes (GLB/OBJ/PLY/USD, optional sidecar YAML); "
-                   "replaces the recipe's objects_from (see README 'Objects')")
-
-    add_view_args(s)
+    add_scene_args(s)  # --camera, --resolution, --seed, --objects-from, --view-*: render's fields
     s.set_defaults(func=_cmd_scene)
 
     s = sub.add_parser("render", help="compose, settle and render N scenes into a dataset")
