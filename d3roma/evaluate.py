@@ -32,9 +32,10 @@ from hiss_gen.dataclass_options import add_field_option, bounded, parse_command_
 from d3roma.conditioning import cond_keys
 from d3roma.data import FolderFrames, ShardFrames, iter_frames, open_source
 from d3roma.data.transforms import resize_frame
+from d3roma.fuse import DEFAULT_THRESHOLD, FUSE_MODES, fuse
 from d3roma.guidance import GUIDANCE_KINDS
 from d3roma.infer import SamplingOptions, add_sampling_args, check_depth_range, guidance_config
-from d3roma.intervals import table_intervals, table_versus
+from d3roma.intervals import paired_differences, table_intervals, table_versus
 from d3roma.metrics import (HOLE_POLICY, MetricTable, align_scale_shift, disparity_to_depth,
                             format_markdown, format_versus_markdown, region_masks, valid_mask)
 from d3roma.pipeline import D3RoMaPipeline
@@ -92,15 +93,19 @@ def _resize(fr: dict, size) -> dict:
 
 
 def evaluate(ckpt, data, *, split="test", kind="auto", guidance=("none", "stereo"), args=None,
-             size=None, max_frames=0, min_depth=0.0, max_depth=0.0, progress=True) -> dict:
+             size=None, max_frames=0, min_depth=0.0, max_depth=0.0, progress=True,
+             fuses=("none",), fuse_threshold=DEFAULT_THRESHOLD) -> dict:
     """Evaluate a run on a data split; returns the result dict written to metrics.json.
 
     ``guidance``: the model rows to run (``none``, ``stereo``, ``raw``); ``args``: parsed CLI
-    namespace for sampler / guidance settings (see :func:`d3roma.infer.add_sampling_args`).
+    namespace for sampler / guidance settings (see :func:`d3roma.infer.add_sampling_args`);
+    ``fuses``: the fusions of each model row with the raw disparity to report, each a row:
+    ``none`` (the sample itself), ``lr`` (:func:`d3roma.fuse.fuse_lr` at ``fuse_threshold``
+    px) or a ``(mode, threshold)`` pair (several thresholds from one sampling pass).
     """
     import torch
 
-
+    guidance = tuple(dict.fromkeys(guidance))  # a row given twice would pair a frame with itself
     pipe = D3RoMaPipeline.from_run(ckpt, device=args.device)
 
     need_rgb = "rgb" in cond_keys(pipe.cond_mode)
@@ -113,6 +118,14 @@ def evaluate(ckpt, data, *, split="test", kind="auto", guidance=("none", "stereo
     aligned = pipe.cond_mode == "rgb" or (pipe.norm == "minmax" and pipe.minmax_source == "gt")
     if aligned:
         label = {k: v + " [scale-and-shift aligned]" for k, v in label.items()}
+    # (mode, threshold) pairs, each once (a row given twice would pair a frame with itself)
+    fuses = list(dict.fromkeys((f, None if f == "none" else float(fuse_threshold)) if isinstance(f, str)
+                               else (f[0], None if f[0] == "none" else float(f[1])) for f in fuses))
+    kept_px = {f: [0, 0] for f in fuses}
+
+    def fused_label(g, m, t):
+        return label[g] if m == "none" else f"{label[g]} + fuse {m} (raw kept within {t:g} px)"
+
     per_frame, n, t_model = [], 0, {g: 0.0 for g in guidance}
 
     sizes, warned = set(), []
@@ -155,7 +168,12 @@ def evaluate(ckpt, data, *, split="test", kind="auto", guidance=("none", "stereo
             if aligned:
                 if valid.sum() >= 2:
                     pred, _, _ = align_scale_shift(pred, gt_d, valid)
-            table.add(label[g], pred, disparity_to_depth(pred, fxb), gt_d, gt_z, regions)
+            for m, thr in fuses:
+                row, kept = fuse(m, pred, raw, thr)
+                kept_px[m, thr][0] += int(kept[valid].sum())
+                kept_px[m, thr][1] += int(valid.sum())
+                row = row.astype(np.float64)
+                table.add(fused_label(g, m, thr), row, disparity_to_depth(row, fxb), gt_d, gt_z, regions)
             err = np.abs(pred - gt_d)[valid]
             rec[g] = {"epe": float(err.mean()) if err.size else None}
             if out.variance is not None:
@@ -185,16 +203,32 @@ def evaluate(ckpt, data, *, split="test", kind="auto", guidance=("none", "stereo
     if aligned:
         notes.append("monocular variant: per-frame least-squares scale and shift in disparity "
                      "(on the evaluated pixels) before the metrics")
+    for m, thr in fuses:
+        if m != "none":
+            k, tot = kept_px[m, thr]
+            notes.append(f"fuse {m}: the raw disparity kept where the sensor reports one and the sample "
+                         f"agrees within {thr:g} px ({k / max(tot, 1):.1%} of the evaluated "
+                         "pixels, all model rows), the sample elsewhere")
     result = table.result()
     notes.append("intervals: 95 % bootstrap over frames (1000 draws), paired against the raw sensor; "
                  "a verdict needs the interval to exclude 0")
+    # each fused row against its own unfused sample (same frames, same noise): what fusing buys
+    vs_sample = {}
+    for g in guidance:
+        base = table.frames.get(label[g]) if any(m == "none" for m, _ in fuses) else None
+        for m, thr in fuses:
+            if m != "none" and base is not None:
+                vs_sample[fused_label(g, m, thr)] = {
+                    reg: paired_differences(fr, base[reg], seed=args.seed)
+                    for reg, fr in table.frames[fused_label(g, m, thr)].items() if reg in base}
     return {"rows": result, "intervals": table_intervals(table, seed=args.seed),
-            "vs_raw": table_versus(table, RAW_ROW, seed=args.seed), "notes": notes, "frames": n, "per_frame": per_frame,
+            "vs_raw": table_versus(table, RAW_ROW, seed=args.seed), "vs_sample": vs_sample, "notes": notes, "frames": n, "per_frame": per_frame,
             "seconds": {"total": time.perf_counter() - t_start,
                         **{f"sampling_{g}": t for g, t in t_model.items()}},
             "settings": {"ckpt": str(ckpt), "data": str(data), "split": split, "cond": pipe.cond_mode,
                          "steps": args.steps, "scheduler": args.scheduler, "samples": args.samples,
                          "seed": args.seed, "guidance": list(guidance),
+                         "fuse": [[m, t] for m, t in fuses],
                          "stereo": vars(guidance_config(args, "stereo")),
                          "raw": vars(guidance_config(args, "raw")),
                          "size": list(size) if size else None,
@@ -224,6 +258,12 @@ class EvalOptions(SamplingOptions):
     """No per-frame progress lines."""
     guidance: str = "none,stereo"
     """The model rows to evaluate, comma-separated: none, stereo (eqs. 9-10), raw (appendix E)."""
+    fuse: str = "none,lr"
+    """The fusions of each model row with the raw disparity, comma-separated, each a row: none
+    (the sample), lr (raw kept where the sensor reports a value and the sample agrees within
+    --fuse-threshold px; d3roma/fuse.py)."""
+    fuse_threshold: float = bounded(DEFAULT_THRESHOLD, ge=0, le=1000)
+    """--fuse lr: agreement threshold (disparity px at the sampling resolution)."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -232,7 +272,8 @@ def build_parser() -> argparse.ArgumentParser:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--ckpt", "--model", dest="ckpt", required=True, help="run or checkpoint folder")
     p.add_argument("--data", required=True, help="shards folder, our/HISS folder layout or SceneFlow root")
-    for name in ("kind", "split", "size", "max_frames", "min_depth", "max_depth", "out", "quiet"):
+    for name in ("kind", "split", "size", "max_frames", "min_depth", "max_depth", "out", "quiet", "fuse",
+                 "fuse_threshold"):
         add_field_option(p, EvalOptions, name)
     add_sampling_args(p, EvalOptions)
     return p
@@ -244,15 +285,18 @@ def main(argv=None) -> int:
     if args is None:
         return code
     try:
-        kinds = tuple(k.strip() for k in args.guidance.split(",") if k.strip())
+        kinds = tuple(dict.fromkeys(k.strip() for k in args.guidance.split(",") if k.strip()))
         for k in kinds:
             if k not in GUIDANCE_KINDS:
                 raise unknown_name("guidance", k, GUIDANCE_KINDS, "--guidance")
         if not kinds:
             raise ConfigError(f"--guidance: empty; allowed: {', '.join(GUIDANCE_KINDS)} (comma-separated)")
-        for name in ("steps", "samples"):
-            if getattr(args, name, 1) is not None and getattr(args, name, 1) < 1:
-                raise ConfigError(f"--{name} must be >= 1, got {getattr(args, name)}")
+        fuses = tuple(dict.fromkeys(k.strip() for k in args.fuse.split(",") if k.strip()))
+        for k in fuses:
+            if k not in FUSE_MODES:
+                raise unknown_name("fuse", k, FUSE_MODES, "--fuse")
+        if not fuses:
+            raise ConfigError(f"--fuse: empty; allowed: {', '.join(FUSE_MODES)} (comma-separated)")
         check_depth_range(args.min_depth, args.max_depth)
         out = Path(args.out) if args.out else Path(args.ckpt) / "eval"
         # before the (long) evaluation, not after it; the folder is created only with the results
@@ -261,12 +305,15 @@ def main(argv=None) -> int:
                             inside_ok=("--ckpt",))
         res = evaluate(args.ckpt, args.data, split=args.split, kind=args.kind, guidance=kinds,
                        args=args, size=args.size, max_frames=args.max_frames,
-                       min_depth=args.min_depth, max_depth=args.max_depth, progress=not args.quiet)
+                       min_depth=args.min_depth, max_depth=args.max_depth, progress=not args.quiet,
+                       fuses=fuses, fuse_threshold=args.fuse_threshold)
     except HissError as e:
         print(f"d3roma-eval: error: {e}", file=sys.stderr)
         return 2
     md = format_markdown(res["rows"], title="D3RoMa evaluation", notes=res["notes"])
     md += "\n" + format_versus_markdown(res["vs_raw"], RAW_ROW, res["frames"])
+    if res["vs_sample"]:
+        md += "\n" + format_versus_markdown(res["vs_sample"], "the unfused sample", res["frames"])
     try:
         prepare_out(out)
     except HissError as e:

@@ -45,6 +45,7 @@ from d3roma import realsense as rs
 from hiss_gen.dataclass_options import add_field_option, bounded, number, parse_command_line, size, strict_int
 from d3roma.conditioning import cond_keys
 from d3roma.exr import read_png, write_exr, write_png
+from d3roma.fuse import DEFAULT_THRESHOLD, FUSE_MODES, fuse
 from d3roma.guidance import GUIDANCE_FORMS, GUIDE_AT, RawGuidanceConfig, StereoGuidanceConfig
 from d3roma.metrics import align_scale_shift
 from d3roma.pipeline import D3RoMaPipeline
@@ -122,6 +123,14 @@ class InferOptions(SamplingOptions):
     """Drop depth below this (m) in the outputs."""
     max_depth: float = bounded(0.0, ge=0, le=1e4)
     """Drop depth beyond this (m); 0 = keep."""
+    fuse: str = "none"
+    """Keep the raw disparity where it is right: ``lr`` keeps it where the sensor reports a
+    value (its left-right check passed) and the sample agrees within --fuse-threshold px, and
+    takes the sample elsewhere; ``none``: the sample alone (see d3roma/fuse.py; the default is
+    what bench/fuse_bench.py measured best, bench/RESULTS.md)."""
+    fuse_threshold: float = bounded(DEFAULT_THRESHOLD, ge=0, le=1000)
+    """--fuse lr: agreement threshold (disparity px at the sampling resolution, --size; the
+    uncertainty outputs stay the samples' variance)."""
 
 
 #: the sampling options: field -> (dataclass, flag)
@@ -227,6 +236,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "(then it replaces the recorded intrinsics)")
     for name in ("depth_scale", "size", "min_depth", "max_depth"):
         add_field_option(p, InferOptions, name)
+    add_field_option(p, InferOptions, "fuse", choices=FUSE_MODES)
+    add_field_option(p, InferOptions, "fuse_threshold")
     p.add_argument("--out", required=True, help="output folder")
     # guidance off by default: no strength of stereo or raw guidance changed EPE by more than
     # 0.01 px on held-out scenes (bench/guidance_bench.py, bench/RESULTS.md), at 0.04-0.15 s a step
@@ -332,7 +343,9 @@ def run(args) -> dict:
                               "pixels, but the raw input has none")
         disp_m, a, _ = align_scale_shift(disp_m, raw2, ok)
         var_m = var_m * a * a if var_m is not None else None
-    disp, var = resize_back(disp_m.astype(np.float32), var_m, (H, W))
+    # fused at the sampling resolution, as d3roma-eval and bench/fuse_bench.py measure it
+    disp_m, kept = fuse(args.fuse, disp_m, raw2, args.fuse_threshold)
+    disp, var = resize_back(np.asarray(disp_m, np.float32), var_m, (H, W))
     depth = np.where(disp > 0, intr.fxb / np.maximum(disp, 1e-9), 0).astype(np.float32)
     keep = depth > 0
     if args.min_depth > 0:
@@ -367,6 +380,7 @@ def run(args) -> dict:
         "scheduler": args.scheduler, "guidance": kind,
         "guidance_config": (vars(guidance_config(args, kind)) if kind != "none" else None),
         "samples": args.samples, "seed": args.seed, "sampling_seconds": seconds,
+        "fuse": args.fuse, "fuse_threshold": args.fuse_threshold, "raw_kept": float(kept.mean()),
         "points": int(len(pts)), "scale_shift_aligned": bool(out.needs_alignment), "files": files,
         "warnings": [warn] if warn else [],
     }

@@ -41,6 +41,9 @@ ROOT = Path(__file__).resolve().parents[1]
     ("families_sheet.py", ["--tile", "0"], "--tile: resolution '0'"),
     ("families_sheet.py", ["--spp", "0"], "--spp must be >= 1"),
     ("ir_noise_bench.py", ["--spp", "0"], "--spp must be >= 1, got 0"),
+    ("fuse_bench.py", ["--ckpt", "{tmp}/none", "--data", "{tmp}", "--thresholds", "1,x"], "--thresholds"),
+    ("fuse_bench.py", ["--ckpt", "{tmp}/none", "--data", "{tmp}", "--steps", "0"], "--steps must be >= 1"),
+    ("fuse_bench.py", ["--ckpt", "{tmp}/none", "--data", "{tmp}", "--tie", "2"], "--tie must be in [0, 1)"),
     ("ir_noise_bench.py", ["--job-runs", "-1"], "--job-runs must be >= 0, got -1"),
     ("guidance_bench.py", ["--ckpt", "{tmp}/none", "--data", "{tmp}", "--alphas", "abc"], "--alphas"),
 ])

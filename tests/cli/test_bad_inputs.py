@@ -303,6 +303,7 @@ CASES = {
     "infer_steps_0": (lambda e, t: _infer(e, t, "--steps", "0"), ["--steps", ">= 1"]),
     # d3roma-eval
     "eval_bad_guidance": (lambda e, t: _eval(e, t, "--guidance", "stero"), ["stereo"]),
+    "eval_bad_fuse": (lambda e, t: _eval(e, t, "--fuse", "none,lrr"), ["--fuse", "'lrr'", "allowed: lr, none"]),
     "eval_missing_data": (lambda e, t: _eval(e, t, data=t / "nodata"), ["nodata"]),
     "eval_empty_split": (lambda e, t: _eval(e, t, "--split", "val"), ["val"]),
     "eval_other_aspect": (lambda e, t: _eval(e, t, "--size", "64x64"), ["--size", "aspect"]),

@@ -232,6 +232,7 @@ TEXT = {
     ("d3roma-train", "--val-split"), ("d3roma-train", "--crop"), ("d3roma-train", "--resize"),
     ("d3roma-train", "--skip-words"), ("d3roma-eval", "--kind"), ("d3roma-eval", "--split"), ("d3roma-eval", "--size"),
     ("d3roma-eval", "--scheduler"), ("d3roma-eval", "--device"), ("d3roma-eval", "--guidance"),
+    ("d3roma-eval", "--fuse"),
     ("d3roma-infer", "--size"), ("d3roma-infer", "--scheduler"), ("d3roma-infer", "--device"),
     ("d3roma-infer", "--guidance"),
 }

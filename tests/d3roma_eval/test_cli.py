@@ -46,7 +46,7 @@ def test_eval_end_to_end_writes_tables_with_raw_baseline(data, tmp_path, capsys)
     res = json.loads((run / "eval" / "metrics.json").read_text())
     md = (run / "eval" / "metrics.md").read_text()
     rows = res["rows"]
-    assert list(rows)[0] == "raw sensor (SGBM)" and len(rows) == 3
+    assert list(rows)[0] == "raw sensor (SGBM)" and len(rows) == 5  # 2 guidance rows x (sample, fuse lr)
     assert any("stereo guidance" in r for r in rows)
     assert "excluded from EPE" in md and "counted as failures" in md
     # the raw row equals the metrics computed directly from the frames (cls from mask + meta)
