@@ -11,8 +11,9 @@ drawn once per frame and fused at every threshold, so the rows differ only by th
 Per class (S / T / D, all): EPE (px), MAE (m), delta1.05 (%), and the verdicts of the paired 95 %
 bootstrap intervals over frames against the raw sensor and against the unfused sample
 (better / worse / not decided). Score of a row: the mean over the classes present of its EPE
-over the raw sensor's (guidance_bench's). The pick is the best-scoring row of the select split
-(``none`` unless a fusion scores lower by more than ``--tie``), reported on the other split.
+over the raw sensor's (guidance_bench's). The pick is the best-scoring row of the select split,
+rows within ``--tie`` of it tying toward the unfused sample, then the smaller threshold;
+reported on the other split.
 Prints a markdown table per split and writes ``--json`` (atomically).
 """
 
@@ -94,15 +95,13 @@ def table(res: dict) -> str:
 
 
 def pick(res: dict, tie: float) -> dict:
-    """The best-scoring row; the unfused sample unless a fusion beats it by more than ``tie``."""
+    """The best-scoring row, ties (within ``tie`` of the lowest score) going to the first in
+    row order: the unfused sample, then the smallest threshold (the raw has to agree closest)."""
     scored = [r for r in res["rows"] if r["score"] is not None]
     if not scored:
         return res["rows"][0]
-    base = res["rows"][0]
-    best = min(scored, key=lambda r: r["score"])
-    if base["score"] is not None and best["score"] > base["score"] * (1 - tie):
-        return base
-    return best
+    low = min(r["score"] for r in scored)
+    return next(r for r in scored if r["score"] <= low * (1 + tie))
 
 
 def main(argv=None) -> int:
@@ -122,9 +121,9 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     _options.at_least(ap, a, steps=1, seed=0, max_frames=0)
     try:
-        thresholds = parse_grid(a.thresholds, "--thresholds")
+        thresholds = sorted(set(parse_grid(a.thresholds, "--thresholds")))
     except HissError as e:
-        ap.error(str(e))
+        ap.error(str(e).replace("strengths", "thresholds"))
     if not 0 <= a.tie < 1:
         ap.error(f"--tie must be in [0, 1), got {a.tie}")
     target = _options.json_target(ap, a.json)

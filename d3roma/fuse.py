@@ -17,8 +17,14 @@ import numpy as np
 
 #: ``--fuse`` values: ``none`` (the sample as it is), ``lr`` (see the module docstring).
 FUSE_MODES: tuple[str, ...] = ("none", "lr")
-#: Default agreement threshold (px at the sampling resolution).
-DEFAULT_THRESHOLD: float = 1.0
+#: Default agreement threshold (px at the sampling resolution). Measured (bench/fuse_bench.py,
+#: bench/RESULTS.md): every threshold from 0.5 to 16 px beat the unfused sample on S, T and D
+#: of held-out scenes at 320x180, the more the larger up to 8 px, for a CPU-scale checkpoint
+#: that is worse than the raw sensor everywhere. But a threshold must stay under the error of
+#: glass's see-through reads (5-10 px at 640x360, SENSORS.md; 2.5-5 px at 320x180), or fusion
+#: puts them back wherever the model's answer is near them: 2 px is the largest measured value
+#: below that.
+DEFAULT_THRESHOLD: float = 2.0
 
 
 def fuse_lr(pred: np.ndarray, raw: np.ndarray, threshold: float = DEFAULT_THRESHOLD

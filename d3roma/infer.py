@@ -123,11 +123,11 @@ class InferOptions(SamplingOptions):
     """Drop depth below this (m) in the outputs."""
     max_depth: float = bounded(0.0, ge=0, le=1e4)
     """Drop depth beyond this (m); 0 = keep."""
-    fuse: str = "none"
+    fuse: str = "lr"
     """Keep the raw disparity where it is right: ``lr`` keeps it where the sensor reports a
     value (its left-right check passed) and the sample agrees within --fuse-threshold px, and
-    takes the sample elsewhere; ``none``: the sample alone (see d3roma/fuse.py; the default is
-    what bench/fuse_bench.py measured best, bench/RESULTS.md)."""
+    takes the sample elsewhere; ``none``: the sample alone (d3roma/fuse.py; ``lr`` is the
+    default because it measured better than ``none`` on every class, bench/RESULTS.md)."""
     fuse_threshold: float = bounded(DEFAULT_THRESHOLD, ge=0, le=1000)
     """--fuse lr: agreement threshold (disparity px at the sampling resolution, --size; the
     uncertainty outputs stay the samples' variance)."""

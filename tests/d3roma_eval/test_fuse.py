@@ -83,8 +83,8 @@ def test_infer_fuse_lr_keeps_the_agreeing_raw(data, tmp_path, rs_text):  # noqa:
     run = make_run(tmp_path / "run", zero=True)  # 64 px at 96x64
     base = ["--ckpt", str(run), "--left", str(tmp_path / "ir_l.png"), "--right", str(tmp_path / "ir_r.png"),
             "--raw", str(tmp_path / "depth.png"), "--intrinsics", str(tmp_path / "cam.txt"), "--steps", "1"]
-    assert main([*base, "--out", str(tmp_path / "plain")]) == 0
-    assert main([*base, "--out", str(tmp_path / "fused"), "--fuse", "lr", "--fuse-threshold", "58"]) == 0
+    assert main([*base, "--out", str(tmp_path / "plain"), "--fuse", "none"]) == 0
+    assert main([*base, "--out", str(tmp_path / "fused"), "--fuse-threshold", "58"]) == 0  # lr: the default
     plain = read_exr(tmp_path / "plain" / "disparity.exr")
     fused = read_exr(tmp_path / "fused" / "disparity.exr")
     info = json.loads((tmp_path / "fused" / "infer.json").read_text())

@@ -295,7 +295,7 @@ def test_infer_restores_one_frame_of_a_bag(tmp_path, capsys):
     torch.nn.init.zeros_(unet.conv_out.bias)
     save_run(tmp_path / "run", unet, make_scheduler(cfg.diffusion), cfg, step=0)
     base = ["--ckpt", str(tmp_path / "run"), "--bag", str(bag), "--size", "64x36", "--steps", "1",
-            "--guidance", "none"]
+            "--guidance", "none", "--fuse", "none"]  # the model's own output: its raw is near 64 px
     assert main(base + ["--frame", "1", "--out", str(tmp_path / "o")]) == 0
     info = json.loads((tmp_path / "o" / "infer.json").read_text())
     assert info["inputs"]["bag"] == str(bag) and info["inputs"]["frame"] == 1
