@@ -29,7 +29,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from hiss_gen.calib.capture import write_capture  # noqa: E402
+from hiss_gen.format.capture import write_capture  # noqa: E402
 from hiss_gen.format.realsense import StereoIntrinsics  # noqa: E402
 from hiss_gen.render import get_renderer  # noqa: E402
 from hiss_gen.render.settings import RenderSettings  # noqa: E402

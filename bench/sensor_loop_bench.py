@@ -39,7 +39,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import _options  # noqa: E402
 
-from hiss_gen.calib.capture import write_capture  # noqa: E402
+from hiss_gen.format.capture import write_capture  # noqa: E402
 from hiss_gen.format.codecs import write_png  # noqa: E402
 from hiss_gen.format.realsense import StereoIntrinsics  # noqa: E402
 from hiss_gen.render import get_renderer  # noqa: E402

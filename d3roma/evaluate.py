@@ -12,7 +12,17 @@ camera's [min_depth, max_depth] (meta.json; HISS 0.2-5 m; ``--min-depth`` / ``--
 override). Monocular (``rgb``) models are scale-and-shift aligned per frame in disparity
 (least squares on the valid pixels) and labelled so.
 
+Each model row is reported unfused and fused with the raw disparity (``--fuse none,lr``,
+:mod:`d3roma.fuse`), with 95 % bootstrap intervals over frames against the raw sensor and,
+for fused rows, against their own unfused sample.
+
 Writes ``metrics.md`` and ``metrics.json`` to ``--out`` (default ``RUN/eval/``), atomically.
+
+    d3roma-eval --ckpt runs/exp --real CAPTURE [CAPTURE ...] [--intrinsics F] [--depth-scale S]
+
+Real captures without ground truth instead (:mod:`d3roma.real_eval`): support-plane, object
+and photometric figures per capture and pooled, and a panel PNG per capture, into ``--out``
+(default ``RUN/eval_real/``).
 """
 
 from __future__ import annotations
@@ -35,10 +45,12 @@ from d3roma.data.transforms import resize_frame
 from d3roma.fuse import DEFAULT_THRESHOLD, FUSE_MODES, fuse
 from d3roma.guidance import GUIDANCE_KINDS
 from d3roma.infer import SamplingOptions, add_sampling_args, check_depth_range, guidance_config
+from hiss_gen.format.capture import add_capture_args, load_captures
 from d3roma.intervals import paired_differences, table_intervals, table_versus
 from d3roma.metrics import (HOLE_POLICY, MetricTable, align_scale_shift, disparity_to_depth,
                             format_markdown, format_versus_markdown, region_masks, valid_mask)
 from d3roma.pipeline import D3RoMaPipeline
+from d3roma.real_eval import evaluate_real, format_real_markdown
 from d3roma.scale import range_warning, training_size
 from hiss_gen.format.schema import OBJECT_CLASS_CODES as codes
 from hiss_gen.io import atomic_write_text, check_out_file, check_outputs_apart, prepare_out, quiet_closed_pipes
@@ -271,11 +283,17 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="d3roma-eval", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--ckpt", "--model", dest="ckpt", required=True, help="run or checkpoint folder")
-    p.add_argument("--data", required=True, help="shards folder, our/HISS folder layout or SceneFlow root")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--data", help="shards folder, our/HISS folder layout or SceneFlow root")
+    src.add_argument("--real", nargs="+", metavar="CAPTURE",
+                     help="real captures without ground truth instead (the layouts of `hiss-gen calibrate`: "
+                          "folders, file stems or RealSense .bag recordings): support-plane, object and "
+                          "photometric figures of the sensor and each model row, a panel PNG per capture")
     for name in ("kind", "split", "size", "max_frames", "min_depth", "max_depth", "out", "quiet", "fuse",
                  "fuse_threshold"):
         add_field_option(p, EvalOptions, name)
     add_sampling_args(p, EvalOptions)
+    add_capture_args(p.add_argument_group("--real captures"))
     return p
 
 
@@ -297,12 +315,18 @@ def main(argv=None) -> int:
                 raise unknown_name("fuse", k, FUSE_MODES, "--fuse")
         if not fuses:
             raise ConfigError(f"--fuse: empty; allowed: {', '.join(FUSE_MODES)} (comma-separated)")
+        for opt in ("intrinsics", "depth_scale"):
+            if not args.real and getattr(args, opt) is not None:
+                raise ConfigError(f"--{opt.replace('_', '-')} applies to --real captures only "
+                                  "(--data frames carry their own camera in meta.json)")
         check_depth_range(args.min_depth, args.max_depth)
-        out = Path(args.out) if args.out else Path(args.ckpt) / "eval"
+        out = Path(args.out) if args.out else Path(args.ckpt) / ("eval_real" if args.real else "eval")
         # before the (long) evaluation, not after it; the folder is created only with the results
         check_out_file(out / "metrics.json", "--out")
-        check_outputs_apart([("--out", out)], [("--ckpt", Path(args.ckpt)), ("--data", Path(args.data))],
-                            inside_ok=("--ckpt",))
+        inputs = [("--real", Path(c)) for c in args.real] if args.real else [("--data", Path(args.data))]
+        check_outputs_apart([("--out", out)], [("--ckpt", Path(args.ckpt)), *inputs], inside_ok=("--ckpt",))
+        if args.real:
+            return _main_real(args, out, kinds, fuses)
         res = evaluate(args.ckpt, args.data, split=args.split, kind=args.kind, guidance=kinds,
                        args=args, size=args.size, max_frames=args.max_frames,
                        min_depth=args.min_depth, max_depth=args.max_depth, progress=not args.quiet,
@@ -323,6 +347,24 @@ def main(argv=None) -> int:
     atomic_write_text(out / "metrics.json", json.dumps(res, indent=2, default=str) + "\n")
     print(md)
     print(f"\nwrote {out / 'metrics.md'} and {out / 'metrics.json'}")
+    return 0
+
+
+def _main_real(args, out: Path, kinds, fuses) -> int:
+    """``d3roma-eval --real``: :func:`d3roma.real_eval.evaluate_real`, then metrics.md,
+    metrics.json and ``panel_<capture>.png`` into ``out``. HissErrors propagate to main."""
+    caps = load_captures(args.real, intrinsics=args.intrinsics, depth_scale=args.depth_scale)
+    pairs = [(m, None if m == "none" else float(args.fuse_threshold)) for m in fuses]
+    res, panels = evaluate_real(args.ckpt, caps, args, guidance=kinds, fuses=pairs, progress=not args.quiet)
+    md = format_real_markdown(res)
+    prepare_out(out)
+    for name, img in panels.items():
+        safe = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in name)
+        exr.write_png(out / f"panel_{safe}.png", img)
+    atomic_write_text(out / "metrics.md", md + "\n")
+    atomic_write_text(out / "metrics.json", json.dumps(res, indent=2, default=str) + "\n")
+    print(md)
+    print(f"\nwrote {out / 'metrics.md'}, {out / 'metrics.json'} and {len(panels)} panel(s)")
     return 0
 
 

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from hiss_gen.calib.appearance_fit import AppearanceFit, fit_appearance, relief_scene, target_figures
-from hiss_gen.calib.capture import Capture
+from hiss_gen.format.capture import Capture
 from hiss_gen.calib.matcher_fit import MatcherFit, fit_matcher
 from hiss_gen.calib.pattern_recovery import RecoveredPattern, recover_pattern, write_pattern
 from hiss_gen.errors import ConfigError

@@ -635,7 +635,7 @@ def recover_pattern(captures, rig, *, fov: float | None = None, shape: tuple[int
                     min_samples: float = 0.5, disc_px: float = 1.0, fit: bool = True,
                     consistency_ncc: float = 0.3, floor: float = 1.0,
                     check_right: bool = True) -> RecoveredPattern:
-    """The projector pattern that lit ``captures`` (a list of :class:`hiss_gen.calib.capture.Capture`),
+    """The projector pattern that lit ``captures`` (a list of :class:`hiss_gen.format.capture.Capture`),
     from their left IR images and sensor depth, for ``rig`` (a :class:`hiss_gen.spec.StereoRig`:
     its projector's ``x`` offset, its start ``falloff``, its camera's ``vignetting``; the camera
     intrinsics are each capture's own). See the module docstring for the method and its

@@ -67,7 +67,7 @@ def _dataset_frames(root: Path, max_frames: int):
 
 def realism(dataset, captures, max_frames: int = 50, tol: float = 0.2) -> dict:
     """Figures of the dataset at ``dataset`` (folder layout or shards) and of ``captures`` (loaded
-    :class:`hiss_gen.calib.capture.Capture` list), compared within ``tol``. Returns a JSON-ready
+    :class:`hiss_gen.format.capture.Capture` list), compared within ``tol``. Returns a JSON-ready
     dict with ``dataset``, ``real``, ``compare`` ({figure: {sim, real, ratio, within}}),
     ``frames``, ``warnings``."""
     root = Path(dataset)

@@ -13,7 +13,7 @@ from pathlib import Path
 from hiss_gen.dataclass_options import number
 from hiss_gen.errors import ConfigError
 from hiss_gen.calib.calibrate import calibrate, calibration_record, figures_table, write_verification_renders
-from hiss_gen.calib.capture import load_captures
+from hiss_gen.format.capture import add_capture_args, load_captures
 from hiss_gen.calib.realism import realism, realism_table
 from hiss_gen.calib.report import write_report
 from hiss_gen.io import atomic_write_bytes, atomic_write_text, check_out_file, check_outputs_apart
@@ -49,7 +49,6 @@ def _plain(x):
 
 
 #: argparse types of the numeric options (bounds checked at the flag, as the config fields')
-_depth_scale = number("float", gt=0, le=1)  # metres per depth unit
 _fraction = number("float", gt=0, lt=1)
 _spp = number("int", ge=1, le=4096)
 _threads = number("int", ge=1, le=1024)
@@ -198,15 +197,6 @@ def cmd_realism(args) -> int:
               "(--strict)", file=sys.stderr)
         return 1
     return 0
-
-
-def add_capture_args(s) -> None:
-    """The capture-input group shared by ``calibrate`` and ``realism`` (defined once):
-    ``--intrinsics`` and ``--depth-scale``, the same help and checks in both."""
-    s.add_argument("--intrinsics", default=None, help="intrinsics file for every capture (JSON/YAML or "
-                   "saved `rs-enumerate-devices -c` output); default: found beside the captures")
-    s.add_argument("--depth-scale", type=_depth_scale, default=None,
-                   help="metres per depth unit (default: the intrinsics' depth_scale, else 0.001 = mm)")
 
 
 def register(sub) -> None:

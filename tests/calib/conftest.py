@@ -34,7 +34,7 @@ def hidden():
 def hidden_captures(tmp_path_factory):
     """A folder of 3 captures (480x270) of glass on a table seen by :func:`hidden_rig`: IR pair
     rendered with Mitsuba, the "sensor's depth" from the hidden matcher, intrinsics.json."""
-    from hiss_gen.calib.capture import write_capture
+    from hiss_gen.format.capture import write_capture
     from hiss_gen.format.realsense import StereoIntrinsics
     from hiss_gen.render import get_renderer
     from hiss_gen.render.settings import RenderSettings

@@ -84,7 +84,7 @@ def test_rig_file_records_inputs_and_renders(calibrated, hidden_captures):
 def test_realism_compares_dataset_with_captures(hidden_captures, tmp_path):
     """realism on a folder laid out like a dataset: figures for both sides, exit 0 without
     --strict; the hidden captures against themselves are within 20 % everywhere."""
-    from hiss_gen.calib.capture import load_captures
+    from hiss_gen.format.capture import load_captures
     from hiss_gen.calib.realism import realism
 
     caps = load_captures([hidden_captures])
@@ -107,7 +107,7 @@ def test_realism_compares_dataset_with_captures(hidden_captures, tmp_path):
 def test_realism_on_a_dataset_without_dots_says_why(hidden_captures, tmp_path, value, why):
     """An over-exposed (or black) dataset: no traceback, 0 dots, a warning naming the cause, and
     --strict fails it."""
-    from hiss_gen.calib.capture import load_captures
+    from hiss_gen.format.capture import load_captures
     from hiss_gen.format.codecs import write_exr, write_png
 
     caps = load_captures([hidden_captures])
@@ -128,7 +128,7 @@ def test_realism_on_a_dataset_without_dots_says_why(hidden_captures, tmp_path, v
 
 # ------------------------------------------------------------------------------ bad captures
 def _small_capture(folder, w=64, h=36, stem="0000"):
-    from hiss_gen.calib.capture import write_capture
+    from hiss_gen.format.capture import write_capture
     from hiss_gen.format.realsense import StereoIntrinsics
 
     rng = np.random.default_rng(0)
@@ -265,7 +265,7 @@ def test_d3roma_real_layout_with_rs_enumerate_text(tmp_path):
     raw disparity, and the saved `rs-enumerate-devices -c` text listing several resolutions."""
     import cv2
 
-    from hiss_gen.calib.capture import load_captures
+    from hiss_gen.format.capture import load_captures
 
     cap = tmp_path / "real"
     for stem in ("0000", "0001"):
@@ -289,7 +289,7 @@ def test_rig_for_captures_keeps_square_pixels():
     """The user's unit's intrinsics and baseline go into the rig; fx/fy within 1 % render with
     fy = fx, more is refused; the colour camera scales uniformly (square pixels) for any aspect."""
     from hiss_gen.calib.calibrate import rig_for_captures
-    from hiss_gen.calib.capture import Capture
+    from hiss_gen.format.capture import Capture
     from hiss_gen.format.realsense import StereoIntrinsics
     from hiss_gen.errors import ConfigError
     from hiss_gen.sensor import get_rig

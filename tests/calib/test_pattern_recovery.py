@@ -58,7 +58,7 @@ def world(tmp_path_factory):
     """Hidden pattern, rig, scenes and two folders of the same 4 captures (2 slanted planes, 2
     glass-on-table views): the sensor's depth from the hidden rig's matcher (``raw``) and the
     ground truth (``gt``)."""
-    from hiss_gen.calib.capture import write_capture
+    from hiss_gen.format.capture import write_capture
     from hiss_gen.format.realsense import StereoIntrinsics
     from hiss_gen.render import get_renderer
     from hiss_gen.render.settings import RenderSettings
@@ -87,7 +87,7 @@ def _start_rig(rig):
 
 @pytest.fixture(scope="module")
 def recovered(world):
-    from hiss_gen.calib.capture import load_captures
+    from hiss_gen.format.capture import load_captures
     from hiss_gen.calib.pattern_recovery import recover_pattern
 
     out = {}
@@ -221,7 +221,7 @@ def test_small_helpers():
 
 
 def test_refuses_captures_without_usable_pixels(world):
-    from hiss_gen.calib.capture import load_captures
+    from hiss_gen.format.capture import load_captures
     from hiss_gen.calib.pattern_recovery import recover_pattern
     from hiss_gen.errors import ConfigError
 
@@ -239,7 +239,7 @@ def test_speed(tmp_path, res, limit):
     """One capture at 640x360 in well under 10 s, 1280x720 under 30 s (the recovery alone)."""
     import time
 
-    from hiss_gen.calib.capture import Capture
+    from hiss_gen.format.capture import Capture
     from hiss_gen.calib.pattern_recovery import recover_pattern
     from hiss_gen.format.realsense import StereoIntrinsics
     from hiss_gen.render import get_renderer

@@ -208,13 +208,13 @@ INPUT_FILES = {  # option -> the file ending it takes
     ("calibrate", "--intrinsics"): ".json", ("realism", "--intrinsics"): ".json", ("d3roma-train", "--config"): ".json",
     ("d3roma-infer", "--left"): ".png", ("d3roma-infer", "--right"): ".png", ("d3roma-infer", "--raw"): ".png",
     ("d3roma-infer", "--raw-disp"): ".exr", ("d3roma-infer", "--bag"): ".bag", ("d3roma-infer", "--color"): ".png",
-    ("d3roma-infer", "--intrinsics"): ".json",
+    ("d3roma-infer", "--intrinsics"): ".json", ("d3roma-eval", "--intrinsics"): ".json",
 }
 INPUT_DIRS = {
     ("scene", "--objects-from"), ("render", "--objects-from"), ("validate", "dir"), ("info", "dir"), ("pack", "dir"),
     ("calibrate", "captures"), ("realism", "dataset"), ("realism", "--real"), ("d3roma-train", "--data"),
     ("d3roma-train", "--val-data"), ("d3roma-train", "--sceneflow-raw"), ("d3roma-train", "--pretrained"),
-    ("d3roma-eval", "--ckpt"), ("d3roma-eval", "--data"), ("d3roma-infer", "--ckpt"),
+    ("d3roma-eval", "--ckpt"), ("d3roma-eval", "--data"), ("d3roma-eval", "--real"), ("d3roma-infer", "--ckpt"),
 }
 #: outputs (tests/cli/test_bad_inputs.py: read-only, under a file, onto an input)
 OUTPUTS = {

@@ -112,7 +112,7 @@ def write_bag(path, frames, *, ir=True, ir_r=True, depth=True, camera_info=True,
 
 # ------------------------------------------------------------------------------ reading
 def test_bag_frames_are_the_recorded_arrays_intrinsics_baseline_and_depth(tmp_path):
-    from hiss_gen.calib.capture import load_captures
+    from hiss_gen.format.capture import load_captures
 
     frames = _frames(2)
     bag = write_bag(tmp_path / "rec.bag", frames, extra_ir=1)
@@ -153,7 +153,7 @@ def test_bag_reader_api_depth_raw_and_names(tmp_path):
 
 
 def test_frames_are_evenly_spaced_up_to_the_cap(tmp_path):
-    from hiss_gen.calib.capture import load_captures
+    from hiss_gen.format.capture import load_captures
     from hiss_gen.format.bag import DEFAULT_MAX_FRAMES, RealSenseBag
 
     bag = write_bag(tmp_path / "long.bag", _frames(25, seed=2, w=16, h=9), camera_info=False,
@@ -210,7 +210,7 @@ def test_frames_pair_by_nearest_timestamp_and_skip_unmatched(tmp_path):
 
 # ------------------------------------------------------------------------------- errors
 def _err(path, **kw):
-    from hiss_gen.calib.capture import load_captures
+    from hiss_gen.format.capture import load_captures
 
     with pytest.raises(ConfigError) as e:
         load_captures([path], **kw)

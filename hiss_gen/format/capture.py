@@ -39,6 +39,7 @@ import numpy as np
 
 from hiss_gen.format.realsense import (StereoIntrinsics, load_intrinsics, read_depth, read_ir,
                                       write_depth_png)
+from hiss_gen.dataclass_options import number
 from hiss_gen.errors import ConfigError
 from hiss_gen.format.bag import DEFAULT_MAX_FRAMES, RealSenseBag, is_bag
 from hiss_gen.format.codecs import write_png
@@ -260,3 +261,13 @@ def write_capture(folder, stem: str, ir_l: np.ndarray, ir_r: np.ndarray, depth_m
     write_depth_png(folder / f"{stem}_depth.png", depth_m, intr.depth_scale)
     d = {k: getattr(intr, k) for k in ("width", "height", "fx", "fy", "cx", "cy", "baseline", "depth_scale")}
     atomic_write_text(folder / "intrinsics.json", json.dumps(d, indent=1) + "\n")
+
+
+def add_capture_args(parser) -> None:
+    """The capture reader's command-line options, defined once for every command that reads
+    captures (``hiss-gen calibrate`` and ``realism``, ``d3roma-eval --real``): ``--intrinsics``
+    and ``--depth-scale``, the same help and checks in each."""
+    parser.add_argument("--intrinsics", default=None, help="intrinsics file for every capture (JSON/YAML or "
+                        "saved `rs-enumerate-devices -c` output); default: found beside the captures")
+    parser.add_argument("--depth-scale", type=number("float", gt=0, le=1), default=None,
+                        help="metres per depth unit (default: the intrinsics' depth_scale, else 0.001 = mm)")

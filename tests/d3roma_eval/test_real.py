@@ -1,0 +1,118 @@
+"""d3roma-eval --real: support plane, objects and photometric figures on a capture without
+ground truth (a tilted table with a box on it, the right image the left one shifted by the
+true disparity)."""
+import json
+
+import numpy as np
+import pytest
+
+from d3roma.real_eval import capture_figures, fit_support_plane, object_mask, warp_ncc
+from hiss_gen.format.realsense import StereoIntrinsics
+
+from .test_cli import make_run
+
+W, H = 128, 96
+INTR = StereoIntrinsics(width=W, height=H, fx=100.0, fy=100.0, cx=63.5, cy=47.5, baseline=0.05,
+                        depth_scale=0.001)
+#: the table plane n . P = 1 (tilted: the image's lower rows are nearer), 0.5 m ahead on the axis
+NORMAL = np.array([0.0, -0.8, 1.0]) * 2.0
+
+
+def table_capture():
+    """(left, right, sensor depth, true depth, table depth, box mask): the box stands a few cm
+    proud of the table; the sensor has a hole in the table (rows 70-79, cols 20-39) and one on
+    the box."""
+    import cv2
+
+    u, v = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
+    table = 1.0 / (NORMAL[0] * (u - INTR.cx) / INTR.fx + NORMAL[1] * (v - INTR.cy) / INTR.fy + NORMAL[2])
+    box = (u >= 70) & (u < 95) & (v >= 30) & (v < 55)
+    z = np.where(box, table - 0.04, table)  # 4 cm nearer along the ray: about 3 cm above the table
+    disp = INTR.fxb / z
+    tex = cv2.GaussianBlur(np.random.default_rng(0).uniform(40, 220, (H, W)).astype(np.float32), (0, 0), 0.8)
+    left = tex
+    right = np.zeros((H, W), np.float32)
+    for r in range(H):  # right(x - d) = left(x), row by row (no occlusion in this scene)
+        right[r] = np.interp(np.arange(W), u[r] - disp[r], left[r])
+    sensor = z.copy()
+    sensor[70:80, 20:40] = 0
+    sensor[40:45, 75:80] = 0
+    return left.astype(np.uint8), right.astype(np.uint8), sensor.astype(np.float32), z, table, box
+
+
+def _disp(depth):
+    return np.where(depth > 0, INTR.fxb / np.where(depth > 0, depth, 1), 0).astype(np.float32)
+
+
+def test_plane_objects_and_figures_of_a_known_table():
+    left, right, sensor, z, table, box = table_capture()
+    raw = _disp(sensor)
+    plane = fit_support_plane(raw, INTR.fx, INTR.fy, INTR.cx, INTR.cy, INTR.fxb)
+    assert plane is not None
+    unit = plane.normal / np.linalg.norm(plane.normal)
+    true = NORMAL / np.linalg.norm(NORMAL)
+    assert float(unit @ true) > np.cos(np.radians(1.0))
+    assert 1 / np.linalg.norm(plane.normal) == pytest.approx(1 / np.linalg.norm(NORMAL), rel=0.01)
+    assert not (plane.inliers & box).any() and plane.inliers.sum() > 0.8 * (~box).sum()
+    objects = object_mask(plane, sensor > 0)
+    assert (objects & box).sum() > 0.95 * box.sum() and (objects & ~box).sum() < 0.02 * box.sum()
+    valid = sensor > 0
+    f_raw = capture_figures(raw, plane, objects, valid, left, right, INTR)
+    assert f_raw["plane_kept"] > 0.99 and f_raw["holes_filled"] == 0 and f_raw["impossible"] == 0
+    assert f_raw["object_height_ok"] > 0.9 * (box & valid).sum() / box.sum()
+    assert f_raw["ncc"] > 0.9
+    # the true depth everywhere: the table's hole filled, the box given depth at its height
+    f_true = capture_figures(_disp(z), plane, objects, valid, left, right, INTR)
+    assert f_true["holes_filled"] == 1.0 and f_true["object_depth"] == 1.0 and f_true["object_height_ok"] > 0.99
+    # a see-through answer (the box at the table's depth) and a depth 5 cm too far
+    flat = _disp(np.where(box, table, z))
+    f_flat = capture_figures(flat, plane, objects, valid, left, right, INTR)
+    assert f_flat["object_height_ok"] < 0.1
+    far = capture_figures(_disp(np.where(valid, sensor + 0.05, 0)), plane, objects, valid, left, right, INTR)
+    assert far["plane_kept"] < 0.05 and far["impossible"] > 0.9
+    assert warp_ncc(left, right, raw + 3.0, valid) < f_raw["ncc"] - 0.3
+
+
+def test_no_plane_is_none():
+    assert fit_support_plane(np.zeros((H, W), np.float32), INTR.fx, INTR.fy, INTR.cx, INTR.cy, INTR.fxb) is None
+
+
+def test_eval_real_end_to_end(tmp_path, capsys):
+    from d3roma.evaluate import main
+    from hiss_gen.format.capture import write_capture
+
+    left, right, sensor, _, _, _ = table_capture()
+    write_capture(tmp_path / "cap", "0000", left, right, sensor, INTR)
+    write_capture(tmp_path / "cap", "0001", left, right, sensor, INTR)
+    run = make_run(tmp_path / "run")
+    out = tmp_path / "ev"
+    assert main(["--ckpt", str(run), "--real", str(tmp_path / "cap"), "--steps", "1", "--guidance", "none",
+                 "--out", str(out), "--quiet"]) == 0
+    res = json.loads((out / "metrics.json").read_text())
+    assert set(res["captures"]) == {"cap/0000", "cap/0001"} and res["frames"] == 2
+    rows = res["pooled"]
+    assert list(rows)[0] == "raw sensor" and len(rows) == 3  # raw, sample, sample + fuse lr
+    assert rows["raw sensor"]["plane_kept"] > 0.99 and rows["raw sensor"]["holes_filled"] == 0
+    assert all(0 <= r["plane_kept"] <= 1 and -1 <= r["ncc"] <= 1 for r in rows.values())
+    lo, hi = res["intervals"]["raw sensor"]["plane_kept"]
+    assert lo <= rows["raw sensor"]["plane_kept"] <= hi
+    assert res["planes"]["cap/0000"]["distance_m"] == pytest.approx(1 / np.linalg.norm(NORMAL), rel=0.01)
+    import cv2
+
+    pan = cv2.imread(str(out / "panel_cap_0000.png"))
+    assert pan.shape == (H, 4 * W, 3)
+    md = (out / "metrics.md").read_text()
+    assert "pooled over the captures" in md and "## cap/0000" in md and "plane kept" in md
+
+
+def test_eval_real_bad_inputs(tmp_path, capsys):
+    from d3roma.evaluate import main
+
+    run = make_run(tmp_path / "run")
+    assert main(["--ckpt", str(run), "--real", str(tmp_path / "nocap"), "--out", str(tmp_path / "ev")]) == 2
+    assert "nocap" in capsys.readouterr().err and not (tmp_path / "ev").exists()
+    assert main(["--ckpt", str(run), "--data", str(tmp_path), "--real", str(tmp_path)]) == 2
+    assert "not allowed with argument" in capsys.readouterr().err
+    assert main(["--ckpt", str(run), "--data", str(tmp_path), "--intrinsics", str(tmp_path / "i.json"),
+                 "--out", str(tmp_path / "ev")]) == 2
+    assert "--intrinsics applies to --real captures only" in capsys.readouterr().err
