@@ -8,12 +8,12 @@
 #
 #   bash bench/proof_bench.sh [OUT]          # OUT default data/proof (git-ignored)
 #
-# Environment: PYTHON (default python), TRAIN_SCENES (default 24), TEST_SCENES (default 3), BUDGET (seconds of training per run,
+# Environment: PYTHON (default python), TRAIN_SCENES (default 24), TEST_SCENES (default 10: 30 held-out frames), BUDGET (seconds of training per run,
 # default 2100), TARGETS (default "direct residual"; each run trains in its own process with one
 # thread, niced, so that a shared machine stays usable), STEPS (sampling steps, default 10),
 # SCALES / ALPHAS (stereo / raw guidance strengths of the ablation, default 1,10 / 1),
 # MAX_FRAMES (frames per split of the ablation, at most; default 30: the verdicts come from
-# intervals over frames; the 3 held-out scenes give 9), TAG (prefix of the ablation's JSON
+# intervals over frames), TAG (prefix of the ablation's JSON
 # names, bench/results/guidance_${TAG}<target>.json, default none).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -24,9 +24,10 @@ TARGETS=${TARGETS:-direct residual}
 mkdir -p "$OUT"
 
 # Training data: seed 100, scenes 0-23 (0, 3, 14, 18 are val by hiss_gen.run.seeds.assign_split,
-# the rest train; 22 fails: no room for a cabinet). Held-out test scenes: seed 612, whose
-# scenes 0-2 are all test (other scene seeds than any training scene), rendered beside the
-# training once every run has listed its frames. Reruns resume.
+# the rest train; 22 fails: no room for a cabinet). Held-out scenes: seed 612 (other scene
+# seeds than any training scene), rendered beside the training once every run has listed its
+# frames; every split of it is held out, so the ablation reports on train,val,test of it (30
+# frames at the default 10 scenes). Reruns resume.
 render() {  # OUT SEED SCENES WORKERS NICENESS
   nice -n "$5" $PY -m hiss_gen.cli.main render --scenes "$3" --views-per-scene 3 \
     --resolution 320x180 --seed "$2" --spp-rgb 4 --denoise none --workers "$4" --out "$1"
@@ -46,7 +47,7 @@ done
 for t in $TARGETS; do
   until grep -q "start step" "$OUT/train_$t.log" 2>/dev/null; do sleep 5; done
 done
-render "$OUT/heldout" 612 "${TEST_SCENES:-3}" 2 10 > "$OUT/render_heldout.log" 2>&1 &
+render "$OUT/heldout" 612 "${TEST_SCENES:-10}" 2 10 > "$OUT/render_heldout.log" 2>&1 &
 render_pid=$!
 for p in "${pids[@]}"; do wait "$p"; done
 wait "$render_pid"
@@ -55,7 +56,7 @@ wait "$render_pid"
 # reported on the held-out test scenes; one process per checkpoint
 for t in $TARGETS; do
   OMP_NUM_THREADS=1 nice -n 10 $PY bench/guidance_bench.py --ckpt "$t=$OUT/run_$t" \
-    --data "$OUT/heldout" --split test --select-data "$OUT/data" --select-split val \
+    --data "$OUT/heldout" --split train,val,test --select-data "$OUT/data" --select-split val \
     --max-frames "${MAX_FRAMES:-30}" --scales "${SCALES:-1,10}" --alphas "${ALPHAS:-1}" \
     --steps "${STEPS:-10}" --out "bench/results/guidance_${TAG:-}$t.json" > "$OUT/guidance_$t.log" 2>&1 &
   pids+=($!)

@@ -12,11 +12,14 @@
 #                                          # small sizes; the same commands end to end
 #
 # Environment: PYTHON (default python), PROOF_SHARDS (default bench/data/proof_gpu/shards),
+# PROOF_HELDOUT (default bench/data/proof_gpu/heldout: 15 scenes x 2 views of other scene seeds,
+# all evaluated: 30 held-out frames),
 # PROOF_TRAIN_SECONDS (default 300), PROOF_DEVICE (default cuda; cpu when PROOF_DRY=1).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python}
 SHARDS=${PROOF_SHARDS:-bench/data/proof_gpu/shards}
+HELDOUT=${PROOF_HELDOUT:-bench/data/proof_gpu/heldout}
 
 if [[ "${1:-}" == "prerender" ]]; then
   # 40 scenes x 2 views at 320x180 (scenes split train / val / test by scene), then only the
@@ -24,10 +27,20 @@ if [[ "${1:-}" == "prerender" ]]; then
   # 3.1 MiB of shards slimmed to 1.2 MiB (0.3 MiB a frame), so 80 frames are about 25 MiB,
   # inside the 64 MiB a run can carry; the 40 scenes take roughly 10 minutes there.
   TMP=${PROOF_RENDER_TMP:-$(mktemp -d)}
+  TMP_HELDOUT=$(mktemp -d)
   $PY -m hiss_gen.cli.main render --scenes "${PROOF_SCENES:-40}" --views-per-scene 2 \
-    --resolution 320x180 --seed 140 --layout shards --workers "${PROOF_WORKERS:-2}" --out "$TMP"
+    --resolution 320x180 --seed 140 --layout shards --workers "${PROOF_WORKERS:-2}" --out "$TMP" \
+    || [[ $? == 1 ]]  # exit 1: some scene failed (listed); go on with the others
   $PY bench/proof_gpu.py slim "$TMP/shards" "$SHARDS"
-  du -sh "$SHARDS"
+  # the held-out scenes: seed 612, every split of it evaluated (no scene of it is trained on)
+  $PY -m hiss_gen.cli.main render --scenes "${PROOF_HELDOUT_SCENES:-15}" --views-per-scene 2 \
+    --resolution 320x180 --seed 612 --layout shards --workers "${PROOF_WORKERS:-2}" --out "$TMP_HELDOUT" \
+    || [[ $? == 1 ]]
+  $PY bench/proof_gpu.py slim "$TMP_HELDOUT/shards" "$HELDOUT"
+  # the shards' digests (paths from the repo root; `sha256sum -c` there checks a carried copy):
+  # same seeds, same bytes, so a rerun anywhere must print the same
+  sha256sum "$SHARDS"/*.tar "$HELDOUT"/*.tar | tee "$(dirname "$SHARDS")/SHA256SUMS"
+  du -sh "$SHARDS" "$HELDOUT"
   exit 0
 fi
 
@@ -65,8 +78,14 @@ if [[ "$DEV" == cpu* ]]; then export ACCELERATE_USE_CPU=true; fi
 $PY -m d3roma.train --data "$SHARDS" --split train --val-data "$SHARDS" --val-split val \
   --out "$OUT/run" --mixed-precision bf16 --channels-last --no-progress "${TRAIN[@]}"
 
-echo "== evaluate held-out test scenes"
-$PY -m d3roma.evaluate --ckpt "$OUT/run" --data "$SHARDS" --split test --guidance none,stereo \
+echo "== evaluate held-out scenes"
+if [[ "${PROOF_DRY:-0}" != "1" ]] && ls "$HELDOUT"/*.tar >/dev/null 2>&1; then
+  EVAL_DATA=(--data "$HELDOUT" --split train,val,test)   # 30 frames of other scene seeds
+else
+  EVAL_DATA=(--data "$SHARDS" --split test)
+  [[ "${PROOF_DRY:-0}" == "1" ]] || echo "proof_gpu.sh: no $HELDOUT; evaluating the test split only" >&2
+fi
+$PY -m d3roma.evaluate --ckpt "$OUT/run" "${EVAL_DATA[@]}" --guidance none,stereo \
   --device "$DEV" --out "$OUT/eval_test" --quiet "${EVAL[@]}"
 
 echo "== inference latency"

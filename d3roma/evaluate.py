@@ -121,7 +121,10 @@ def evaluate(ckpt, data, *, split="test", kind="auto", guidance=("none", "stereo
     pipe = D3RoMaPipeline.from_run(ckpt, device=args.device)
 
     need_rgb = "rgb" in cond_keys(pipe.cond_mode)
-    src = open_source(str(data), kind, split, min_depth=min_depth or None, max_depth=max_depth or None)
+    # "val,test": the frames of several splits in turn (e.g. every split of a held-out render)
+    splits = list(dict.fromkeys(x.strip() for x in str(split).split(",") if x.strip())) or [str(split)]
+    srcs = [open_source(str(data), kind, sp, min_depth=min_depth or None, max_depth=max_depth or None)
+            for sp in splits]
     table = MetricTable()
     label = {"none": f"d3roma ({args.steps} steps, {args.scheduler})",
              "stereo": f"d3roma + stereo guidance (s={args.scale:g}, gamma={args.gamma:g}, "
@@ -142,7 +145,7 @@ def evaluate(ckpt, data, *, split="test", kind="auto", guidance=("none", "stereo
 
     sizes, warned = set(), []
     t_start = time.perf_counter()
-    for fr in iter_eval_frames(src, need_rgb=need_rgb):
+    for fr in (f for src in srcs for f in iter_eval_frames(src, need_rgb=need_rgb)):
         if max_frames and n >= max_frames:
             break
         if size is not None:
@@ -254,7 +257,8 @@ class EvalOptions(SamplingOptions):
     kind: str = "auto"
     """Data kind: auto, shards, folders, hiss or sceneflow (``d3roma.config.SOURCE_KINDS``)."""
     split: str = "test"
-    """Split to evaluate."""
+    """Split to evaluate; comma-separated for several in turn (e.g. train,val,test of a
+    held-out render: every frame of scenes no run trained on)."""
     size: tuple[int, int] | None = None
     """Resize frames to WxH (default: the model's training scale, the frames' aspect ratio
     kept; native for runs without one)."""

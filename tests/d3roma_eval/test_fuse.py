@@ -94,3 +94,23 @@ def test_infer_fuse_lr_keeps_the_agreeing_raw(data, tmp_path, rs_text):  # noqa:
     # where it changed, the value is the raw one, within 58 px of the sample
     assert changed.mean() == pytest.approx(info["raw_kept"], abs=0.02)
     assert np.all(np.abs(fused[changed] - plain[changed]) <= 58.0 + 1e-3)
+
+
+def test_eval_several_splits_in_turn(tmp_path):
+    from d3roma import synthetic
+    from d3roma.evaluate import main
+
+    root = tmp_path / "shards"
+    synthetic.write_shards(root, synthetic.make_frames(np.random.default_rng(1), 2, 96, 64, split="test"), "test")
+    synthetic.write_shards(root, synthetic.make_frames(np.random.default_rng(2), 1, 96, 64, split="val"), "val")
+    run = make_run(tmp_path / "run")
+    common = ["--ckpt", str(run), "--data", str(root), "--steps", "1", "--guidance", "none", "--fuse", "none",
+              "--quiet"]
+    assert main([*common, "--split", "val,test", "--out", str(tmp_path / "both")]) == 0
+    assert main([*common, "--split", "test", "--out", str(tmp_path / "test")]) == 0
+    both = json.loads((tmp_path / "both" / "metrics.json").read_text())
+    one = json.loads((tmp_path / "test" / "metrics.json").read_text())
+    assert both["frames"] == 3 and one["frames"] == 2
+    assert both["rows"]["raw sensor (SGBM)"]["all"]["pixels"] > one["rows"]["raw sensor (SGBM)"]["all"]["pixels"]
+    assert main([*common, "--split", "val,nosuch", "--out", str(tmp_path / "bad")]) == 2
+    assert not (tmp_path / "bad").exists()
