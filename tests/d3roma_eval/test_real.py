@@ -116,3 +116,52 @@ def test_eval_real_bad_inputs(tmp_path, capsys):
     assert main(["--ckpt", str(run), "--data", str(tmp_path), "--intrinsics", str(tmp_path / "i.json"),
                  "--out", str(tmp_path / "ev")]) == 2
     assert "--intrinsics applies to --real captures only" in capsys.readouterr().err
+
+def test_sensor_and_perfect_prediction_give_the_exact_figures_with_a_glass_cup():
+    """The issue's case: a plane with a box and a glass cup; the sensor has holes, and reads
+    through the cup 5 cm beyond the table (a see-through error)."""
+    left, right, sensor, z, table, box = table_capture()
+    u, v = np.meshgrid(np.arange(W), np.arange(H))
+    cup = (u - 35) ** 2 + (v - 30) ** 2 <= 8 ** 2
+    z = np.where(cup, table - 0.05, z)  # the cup stands about 4 cm tall
+    sensor = np.where(cup, table + 0.05, sensor).astype(np.float32)  # seen through, beyond the table
+    valid = sensor > 0
+    plane = fit_support_plane(_disp(sensor), INTR.fx, INTR.fy, INTR.cx, INTR.cy, INTR.fxb)
+    objects = object_mask(plane, valid)
+    assert (objects & cup).sum() == cup.sum() and (objects & box).sum() == box.sum()
+    holes = plane.region & ~valid & ~objects
+    assert holes.sum() == 200  # the table's 10 x 20 hole
+    raw = capture_figures(_disp(sensor), plane, objects, valid, left, right, INTR)
+    assert raw["plane_kept"] == 1.0 and raw["holes_filled"] == 0.0
+    assert raw["n_impossible"] == [int(cup.sum()), int((plane.region & valid).sum())]
+    assert raw["object_height_ok"] == (box & valid).sum() / (objects.sum())
+    perfect = capture_figures(_disp(z), plane, objects, valid, left, right, INTR)
+    assert perfect["plane_kept"] == 1.0 and perfect["holes_filled"] == 1.0 and perfect["impossible"] == 0.0
+    assert perfect["object_depth"] == 1.0 and perfect["object_height_ok"] == 1.0
+
+
+@pytest.mark.parametrize("case", ["no_depth", "size_mismatch", "bad_intrinsics"])
+def test_eval_real_bad_capture_exits_2_naming_the_file(tmp_path, capsys, case):
+    import cv2
+
+    from d3roma.evaluate import main
+    from hiss_gen.format.capture import write_capture
+
+    left, right, sensor, _, _, _ = table_capture()
+    cap = tmp_path / "cap"
+    write_capture(cap, "0000", left, right, sensor, INTR)
+    if case == "no_depth":
+        (cap / "0000_depth.png").unlink()
+        needle = "0000"
+    elif case == "size_mismatch":
+        cv2.imwrite(str(cap / "0000_depth.png"), np.zeros((H // 2, W // 2), np.uint16))
+        needle = "0000_depth.png"
+    else:
+        (cap / "intrinsics.json").write_bytes(b"\x00\xff{not json")
+        needle = "intrinsics.json"
+    run = make_run(tmp_path / "run")
+    out = tmp_path / "ev"
+    assert main(["--ckpt", str(run), "--real", str(cap), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and "Traceback" not in err and err.count("error:") == 1, err
+    assert not out.exists()
