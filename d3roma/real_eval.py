@@ -209,6 +209,44 @@ def capture_intervals(per_capture: list[dict], *, n_boot: int = 1000, level: flo
     return out
 
 
+#: figures where lower is better (the rest: higher is better)
+LOWER_BETTER = ("impossible",)
+
+
+def capture_versus(per_capture: list[dict], baseline: list[dict], *, n_boot: int = 1000, level: float = 0.95,
+                   seed: int = 0) -> dict:
+    """figure -> {diff, lo, hi, verdict}: the pooled figure of ``per_capture`` minus that of
+    ``baseline`` (the same captures, another method), its paired bootstrap interval over
+    captures (both resampled with the same draws), and the verdict: better / worse where the
+    interval excludes 0 (by the figure's direction), else "not decided" (also with fewer than 2
+    captures)."""
+    n = len(per_capture)
+    a, b = pool_figures(per_capture), pool_figures(baseline)
+    rng = np.random.default_rng(seed)
+    draws = [rng.integers(0, n, n) for _ in range(n_boot)] if n >= 2 else []
+    diffs = {k: [] for k in FIGURES}
+    for idx in draws:
+        pa = pool_figures([per_capture[i] for i in idx])
+        pb = pool_figures([baseline[i] for i in idx])
+        for k in FIGURES:
+            diffs[k].append(pa[k] - pb[k])
+    q = ((1 - level) / 2, (1 + level) / 2)
+    out = {}
+    for k in FIGURES:
+        d = a[k] - b[k]
+        v = np.array(diffs[k], np.float64)
+        v = v[np.isfinite(v)]
+        if not np.isfinite(d) or v.size == 0:
+            out[k] = {"diff": float(d), "lo": None, "hi": None, "verdict": "not decided"}
+            continue
+        lo, hi = float(np.quantile(v, q[0])), float(np.quantile(v, q[1]))
+        up = lo > 0 if k not in LOWER_BETTER else hi < 0
+        down = hi < 0 if k not in LOWER_BETTER else lo > 0
+        out[k] = {"diff": float(d), "lo": lo, "hi": hi,
+                  "verdict": "better" if up else "worse" if down else "not decided"}
+    return out
+
+
 def panel(left: np.ndarray, sensor_depth: np.ndarray, pred_depth: np.ndarray, plane: SupportPlane | None,
           intr) -> np.ndarray:
     """(H, 4W, 3) uint8 RGB: left IR | sensor depth | prediction (each its own colour range,
@@ -250,6 +288,18 @@ def format_real_markdown(res: dict) -> str:
              "", head]
     for name, f in res["pooled"].items():
         lines.append(row(name, f, res["intervals"].get(name)))
+    lines += ["", "## against the raw sensor: difference [95 % interval over captures], verdict", "",
+              "| method | " + " | ".join(LABELS[k] for k in FIGURES) + " |", "|---" * (len(FIGURES) + 1) + "|"]
+    for name, d in res.get("vs_raw", {}).items():
+        cells = []
+        for k in FIGURES:
+            x = d[k]
+            sc = 1.0 if k == "ncc" else 100.0
+            fmt = "{:+.3f}" if k == "ncc" else "{:+.1f}"
+            cells.append("–" if not np.isfinite(x["diff"]) else fmt.format(sc * x["diff"]) + (
+                f" [{fmt.format(sc * x['lo'])}, {fmt.format(sc * x['hi'])}]" if x["lo"] is not None else "")
+                + f" {x['verdict']}")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
     for cap, methods in res["captures"].items():
         p = res["planes"][cap]
         lines += ["", f"## {cap}", "", "support plane: " + (
@@ -299,6 +349,7 @@ def evaluate_real(ckpt, captures, args, *, guidance=("none",), fuses=(("none", N
         warn = range_warning(raw2, getattr(pipe, "train_config", None), size)
         if warn:
             warnings.append(f"{cap.name}: {warn}")
+            print(f"d3roma-eval: {cap.name}: {warn}", file=sys.stderr)  # as d3roma-infer warns
         first = None
         for g in guidance:
             gen = torch.Generator(device=args.device).manual_seed(args.seed + i)
@@ -326,13 +377,16 @@ def evaluate_real(ckpt, captures, args, *, guidance=("none",), fuses=(("none", N
     methods = list(next(iter(per.values())))
     pooled = {m: pool_figures([per[c][m] for c in per]) for m in methods}
     intervals = {m: capture_intervals([per[c][m] for c in per], seed=args.seed) for m in methods}
+    base = [per[c]["raw sensor"] for c in per]
+    vs_raw = {m: capture_versus([per[c][m] for c in per], base, seed=args.seed) for m in methods[1:]}
     notes = [f"checkpoint: {ckpt}; {len(captures)} real capture(s); sampler {args.scheduler}, {args.steps} steps, "
              f"K={args.samples}, seed {args.seed}; sampled at the run's training scale",
              "support plane: RANSAC (scikit-learn) on the sensor's valid disparity, inliers within "
              f"{100 * PLANE_TOL:g} cm; objects: regions of at least {MIN_OBJECT_PX} px inside the plane's "
              "extent that are not plane; fractions pool pixel counts over captures, NCC averages them",
              *warnings]
-    res = {"captures": per, "pooled": pooled, "intervals": intervals, "planes": planes, "notes": notes,
+    res = {"captures": per, "pooled": pooled, "intervals": intervals, "vs_raw": vs_raw, "planes": planes,
+           "notes": notes,
            "frames": len(captures), "seconds": time.perf_counter() - t0,
            "settings": {"ckpt": str(ckpt), "captures": [str(c.files.get("ir_l", c.name)) for c in captures],
                         "steps": args.steps, "scheduler": args.scheduler, "samples": args.samples,

@@ -96,6 +96,12 @@ def test_eval_real_end_to_end(tmp_path, capsys):
     assert all(0 <= r["plane_kept"] <= 1 and -1 <= r["ncc"] <= 1 for r in rows.values())
     lo, hi = res["intervals"]["raw sensor"]["plane_kept"]
     assert lo <= rows["raw sensor"]["plane_kept"] <= hi
+    # each model row against the raw sensor, paired over captures
+    assert set(res["vs_raw"]) == set(rows) - {"raw sensor"}
+    sample = next(r for r in res["vs_raw"] if "fuse" not in r)
+    d = res["vs_raw"][sample]["plane_kept"]
+    assert d["diff"] == pytest.approx(rows[sample]["plane_kept"] - 1.0) and d["verdict"] == "worse"
+    assert "against the raw sensor" in (out / "metrics.md").read_text()
     assert res["planes"]["cap/0000"]["distance_m"] == pytest.approx(1 / np.linalg.norm(NORMAL), rel=0.01)
     import cv2
 
@@ -165,3 +171,21 @@ def test_eval_real_bad_capture_exits_2_naming_the_file(tmp_path, capsys, case):
     err = capsys.readouterr().err
     assert needle in err and "Traceback" not in err and err.count("error:") == 1, err
     assert not out.exists()
+
+
+def test_capture_versus_direction_and_undecided():
+    from d3roma.real_eval import capture_versus
+
+    def cap(kept, below, ncc):
+        return {"plane_kept": kept / 100, "n_plane_kept": [kept, 100], "impossible": below / 100,
+                "n_impossible": [below, 100], "ncc": ncc}
+
+    base = [cap(50, 10, 0.5), cap(52, 12, 0.5), cap(48, 11, 0.5)]
+    better = [cap(80, 2, 0.7), cap(83, 3, 0.72), cap(79, 1, 0.69)]
+    v = capture_versus(better, base)
+    assert v["plane_kept"]["verdict"] == "better" and v["impossible"]["verdict"] == "better"  # fewer is better
+    assert v["ncc"]["verdict"] == "better" and v["impossible"]["diff"] == pytest.approx(-0.09)
+    assert capture_versus(base, better)["impossible"]["verdict"] == "worse"
+    mixed = [cap(60, 10, 0.5), cap(40, 12, 0.5), cap(50, 11, 0.5)]
+    assert capture_versus(mixed, base)["plane_kept"]["verdict"] == "not decided"
+    assert capture_versus(better[:1], base[:1])["plane_kept"]["verdict"] == "not decided"  # one capture
