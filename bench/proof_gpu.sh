@@ -23,9 +23,9 @@ HELDOUT=${PROOF_HELDOUT:-bench/data/proof_gpu/heldout}
 
 if [[ "${1:-}" == "prerender" ]]; then
   # 40 scenes x 2 views at 320x180 (scenes split train / val / test by scene), then only the
-  # members training and evaluation read. Measured on a 2-core CPU: 2 scenes x 2 views in 27 s,
-  # 3.1 MiB of shards slimmed to 1.2 MiB (0.3 MiB a frame), so 80 frames are about 25 MiB,
-  # inside the 64 MiB a run can carry; the 40 scenes take roughly 10 minutes there.
+  # members training and evaluation read, and 15 held-out scenes x 2 views. On the 2-core CPU:
+  # 686 s and 136 s, 23.3 + 8.6 MiB of slim shards (bench/RESULTS.md has the digests), inside
+  # the 64 MiB a run can carry.
   TMP=${PROOF_RENDER_TMP:-$(mktemp -d)}
   TMP_HELDOUT=$(mktemp -d)
   $PY -m hiss_gen.cli.main render --scenes "${PROOF_SCENES:-40}" --views-per-scene 2 \
@@ -37,6 +37,8 @@ if [[ "${1:-}" == "prerender" ]]; then
     --resolution 320x180 --seed 612 --layout shards --workers "${PROOF_WORKERS:-2}" --out "$TMP_HELDOUT" \
     || [[ $? == 1 ]]
   $PY bench/proof_gpu.py slim "$TMP_HELDOUT/shards" "$HELDOUT"
+  rm -rf "$TMP_HELDOUT"
+  [[ -n "${PROOF_RENDER_TMP:-}" ]] || rm -rf "$TMP"  # the full renders: only the slim shards travel
   # the shards' digests (paths from the repo root; `sha256sum -c` there checks a carried copy):
   # same seeds, same bytes, so a rerun anywhere must print the same
   sha256sum "$SHARDS"/*.tar "$HELDOUT"/*.tar | tee "$(dirname "$SHARDS")/SHA256SUMS"
