@@ -319,6 +319,12 @@ def main(argv=None) -> int:
                 raise unknown_name("fuse", k, FUSE_MODES, "--fuse")
         if not fuses:
             raise ConfigError(f"--fuse: empty; allowed: {', '.join(FUSE_MODES)} (comma-separated)")
+        # options of the one source that the other does not read are refused, not ignored
+        data_only = {"kind": "auto", "split": "test", "max_frames": 0, "min_depth": 0.0, "max_depth": 0.0}
+        for opt, default in data_only.items():
+            if args.real and getattr(args, opt) != default:
+                raise ConfigError(f"--{opt.replace('_', '-')} applies to --data only (--real captures are "
+                                  "judged on every pixel of each capture given)")
         for opt in ("intrinsics", "depth_scale"):
             if not args.real and getattr(args, opt) is not None:
                 raise ConfigError(f"--{opt.replace('_', '-')} applies to --real captures only "

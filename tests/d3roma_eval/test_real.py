@@ -122,6 +122,8 @@ def test_eval_real_bad_inputs(tmp_path, capsys):
     assert main(["--ckpt", str(run), "--data", str(tmp_path), "--intrinsics", str(tmp_path / "i.json"),
                  "--out", str(tmp_path / "ev")]) == 2
     assert "--intrinsics applies to --real captures only" in capsys.readouterr().err
+    assert main(["--ckpt", str(run), "--real", str(tmp_path), "--max-frames", "3", "--out", str(tmp_path / "ev")]) == 2
+    assert "--max-frames applies to --data only" in capsys.readouterr().err and not (tmp_path / "ev").exists()
 
 def test_sensor_and_perfect_prediction_give_the_exact_figures_with_a_glass_cup():
     """The issue's case: a plane with a box and a glass cup; the sensor has holes, and reads
