@@ -28,6 +28,8 @@ if [[ "${1:-}" == "prerender" ]]; then
   # the 64 MiB a run can carry.
   TMP=${PROOF_RENDER_TMP:-$(mktemp -d)}
   TMP_HELDOUT=$(mktemp -d)
+  trap 'rm -rf "$TMP_HELDOUT"; [[ -n "${PROOF_RENDER_TMP:-}" ]] || rm -rf "$TMP"' EXIT
+  rm -rf "$SHARDS" "$HELDOUT"  # replaced: no stale shard of an earlier prerender in the digests
   $PY -m hiss_gen.cli.main render --scenes "${PROOF_SCENES:-40}" --views-per-scene 2 \
     --resolution 320x180 --seed 140 --layout shards --workers "${PROOF_WORKERS:-2}" --out "$TMP" \
     || [[ $? == 1 ]]  # exit 1: some scene failed (listed); go on with the others
@@ -37,8 +39,6 @@ if [[ "${1:-}" == "prerender" ]]; then
     --resolution 320x180 --seed 612 --layout shards --workers "${PROOF_WORKERS:-2}" --out "$TMP_HELDOUT" \
     || [[ $? == 1 ]]
   $PY bench/proof_gpu.py slim "$TMP_HELDOUT/shards" "$HELDOUT"
-  rm -rf "$TMP_HELDOUT"
-  [[ -n "${PROOF_RENDER_TMP:-}" ]] || rm -rf "$TMP"  # the full renders: only the slim shards travel
   # the shards' digests (paths from the repo root; `sha256sum -c` there checks a carried copy):
   # same seeds, same bytes, so a rerun anywhere must print the same
   sha256sum "$SHARDS"/*.tar "$HELDOUT"/*.tar | tee "$(dirname "$SHARDS")/SHA256SUMS"

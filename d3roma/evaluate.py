@@ -360,10 +360,29 @@ def main(argv=None) -> int:
     return 0
 
 
+def _no_nan(x):
+    """``x`` with every non-finite float as None: strict JSON (a figure without pixels)."""
+    if isinstance(x, dict):
+        return {k: _no_nan(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_no_nan(v) for v in x]
+    if isinstance(x, float) and not np.isfinite(x):
+        return None
+    return x
+
+
 def _main_real(args, out: Path, kinds, fuses) -> int:
     """``d3roma-eval --real``: :func:`d3roma.real_eval.evaluate_real`, then metrics.md,
     metrics.json and ``panel_<capture>.png`` into ``out``. HissErrors propagate to main."""
     caps = load_captures(args.real, intrinsics=args.intrinsics, depth_scale=args.depth_scale)
+    seen: dict[str, str] = {}
+    for c in caps:  # names key the tables and the panels: two captures must not share one
+        safe = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in c.name)
+        src = str(c.files.get("ir_l", c.name))
+        if safe in seen:
+            raise ConfigError(f"--real: captures {seen[safe]} and {src} have the same name {c.name!r}; "
+                              "pass each capture once, from folders whose names differ")
+        seen[safe] = src
     pairs = [(m, None if m == "none" else float(args.fuse_threshold)) for m in fuses]
     res, panels = evaluate_real(args.ckpt, caps, args, guidance=kinds, fuses=pairs, progress=not args.quiet)
     md = format_real_markdown(res)
@@ -372,7 +391,7 @@ def _main_real(args, out: Path, kinds, fuses) -> int:
         safe = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in name)
         exr.write_png(out / f"panel_{safe}.png", img)
     atomic_write_text(out / "metrics.md", md + "\n")
-    atomic_write_text(out / "metrics.json", json.dumps(res, indent=2, default=str) + "\n")
+    atomic_write_text(out / "metrics.json", json.dumps(_no_nan(res), indent=2, default=str) + "\n")
     print(md)
     print(f"\nwrote {out / 'metrics.md'}, {out / 'metrics.json'} and {len(panels)} panel(s)")
     return 0

@@ -12,7 +12,8 @@ method's prediction:
 * **objects**: the connected regions inside the plane's region that are not plane, with at
   least ``MIN_OBJECT_PX`` pixels the sensor measured (a region of holes only is a hole in the
   table): ``object_depth``, the fraction of their pixels the method gives a
-  depth; ``object_height_ok``, the fraction it puts 0.5-40 cm above the plane;
+  depth; ``object_height_ok``, the fraction of them it puts 0.5-40 cm above the plane (of
+  all object pixels: one without depth is not at a plausible height either);
 * **photometric**: ``ncc``, the right IR image warped into the left camera with the method's
   disparity, as the mean zero-normalised cross-correlation over 7x7 windows against the left
   image, on the pixels the sensor calls valid (the paper's guidance signal, used as a score).
@@ -384,6 +385,9 @@ def evaluate_real(ckpt, captures, args, *, guidance=("none",), fuses=(("none", N
              "support plane: RANSAC (scikit-learn) on the sensor's valid disparity, inliers within "
              f"{100 * PLANE_TOL:g} cm; objects: regions of at least {MIN_OBJECT_PX} px inside the plane's "
              "extent that are not plane; fractions pool pixel counts over captures, NCC averages them",
+             "the raw sensor's plane kept is 100 % and its plane holes filled 0 % by construction (the "
+             "plane is fitted to its pixels, the holes are its own): against it, those two columns say "
+             "how much of the plane a method keeps and how much it adds",
              *warnings]
     res = {"captures": per, "pooled": pooled, "intervals": intervals, "vs_raw": vs_raw, "planes": planes,
            "notes": notes,

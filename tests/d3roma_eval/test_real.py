@@ -81,9 +81,14 @@ def test_eval_real_end_to_end(tmp_path, capsys):
     from d3roma.evaluate import main
     from hiss_gen.format.capture import write_capture
 
-    left, right, sensor, _, _, _ = table_capture()
+    left, right, sensor, _, table, _ = table_capture()
     write_capture(tmp_path / "cap", "0000", left, right, sensor, INTR)
-    write_capture(tmp_path / "cap", "0001", left, right, sensor, INTR)
+    # a second, different capture: a see-through read 5 cm beyond the table, and a wider hole
+    u, v = np.meshgrid(np.arange(W), np.arange(H))
+    cup = (u - 35) ** 2 + (v - 30) ** 2 <= 8 ** 2
+    other = np.where(cup, table + 0.05, sensor).astype(np.float32)
+    other[10:20, 100:120] = 0
+    write_capture(tmp_path / "cap", "0001", left, right, other, INTR)
     run = make_run(tmp_path / "run")
     out = tmp_path / "ev"
     assert main(["--ckpt", str(run), "--real", str(tmp_path / "cap"), "--steps", "1", "--guidance", "none",
@@ -94,8 +99,9 @@ def test_eval_real_end_to_end(tmp_path, capsys):
     assert list(rows)[0] == "raw sensor" and len(rows) == 3  # raw, sample, sample + fuse lr
     assert rows["raw sensor"]["plane_kept"] > 0.99 and rows["raw sensor"]["holes_filled"] == 0
     assert all(0 <= r["plane_kept"] <= 1 and -1 <= r["ncc"] <= 1 for r in rows.values())
-    lo, hi = res["intervals"]["raw sensor"]["plane_kept"]
-    assert lo <= rows["raw sensor"]["plane_kept"] <= hi
+    lo, hi = res["intervals"]["raw sensor"]["impossible"]  # the captures differ: a real interval
+    per = [res["captures"][c]["raw sensor"]["impossible"] for c in ("cap/0000", "cap/0001")]
+    assert per[0] == 0 < per[1] and lo < hi and lo <= rows["raw sensor"]["impossible"] <= hi
     # each model row against the raw sensor, paired over captures
     assert set(res["vs_raw"]) == set(rows) - {"raw sensor"}
     sample = next(r for r in res["vs_raw"] if "fuse" not in r)
@@ -124,6 +130,15 @@ def test_eval_real_bad_inputs(tmp_path, capsys):
     assert "--intrinsics applies to --real captures only" in capsys.readouterr().err
     assert main(["--ckpt", str(run), "--real", str(tmp_path), "--max-frames", "3", "--out", str(tmp_path / "ev")]) == 2
     assert "--max-frames applies to --data only" in capsys.readouterr().err and not (tmp_path / "ev").exists()
+    # two captures of one name (the same stem in two folders) are refused, not merged
+    from hiss_gen.format.capture import write_capture
+
+    left, right, sensor, _, _, _ = table_capture()
+    for sub in ("a", "b"):
+        write_capture(tmp_path / sub / "cap", "0000", left, right, sensor, INTR)
+    assert main(["--ckpt", str(run), "--real", str(tmp_path / "a" / "cap"), str(tmp_path / "b" / "cap"),
+                 "--out", str(tmp_path / "ev")]) == 2
+    assert "have the same name" in capsys.readouterr().err and not (tmp_path / "ev").exists()
 
 def test_sensor_and_perfect_prediction_give_the_exact_figures_with_a_glass_cup():
     """The issue's case: a plane with a box and a glass cup; the sensor has holes, and reads
