@@ -74,3 +74,16 @@ def test_bad_json_target_exits_2_before_running(tmp_path, script, where):
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and f"--json {target}: " in r.stderr and needle in r.stderr, r.stderr
     assert sorted(tmp_path.rglob("*")) == before
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["{tmp}", "--split", "nosuch", "--out", "{tmp}/caps"], "no frames"),
+    (["{tmp}", "--out", "{tmp}"], "no frames"),
+])
+def test_frames_to_captures_bad_input_exits_2_and_writes_nothing(tmp_path, argv, needle):
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    before = sorted(tmp_path.rglob("*"))
+    r = subprocess.run([sys.executable, str(ROOT / "bench" / "frames_to_captures.py"), *argv], cwd=ROOT,
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and needle in r.stderr, r.stderr
+    assert sorted(tmp_path.rglob("*")) == before
