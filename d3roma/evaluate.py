@@ -301,24 +301,27 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def choice_list(text: str, name: str, allowed) -> tuple[str, ...]:
+    """``"none,lr"`` -> ("none", "lr"): a comma-separated list of ``allowed`` names for option
+    ``--name``, each once, in order; ConfigError naming the option and the allowed names for
+    an unknown or an empty list."""
+    items = tuple(dict.fromkeys(k.strip() for k in text.split(",") if k.strip()))
+    for k in items:
+        if k not in allowed:
+            raise unknown_name(name, k, allowed, f"--{name}")
+    if not items:
+        raise ConfigError(f"--{name}: empty; allowed: {', '.join(allowed)} (comma-separated)")
+    return items
+
+
 def main(argv=None) -> int:
     quiet_closed_pipes()  # `d3roma-eval ... | head -1`: the metrics are still written
     args, code = parse_command_line(build_parser(), argv)
     if args is None:
         return code
     try:
-        kinds = tuple(dict.fromkeys(k.strip() for k in args.guidance.split(",") if k.strip()))
-        for k in kinds:
-            if k not in GUIDANCE_KINDS:
-                raise unknown_name("guidance", k, GUIDANCE_KINDS, "--guidance")
-        if not kinds:
-            raise ConfigError(f"--guidance: empty; allowed: {', '.join(GUIDANCE_KINDS)} (comma-separated)")
-        fuses = tuple(dict.fromkeys(k.strip() for k in args.fuse.split(",") if k.strip()))
-        for k in fuses:
-            if k not in FUSE_MODES:
-                raise unknown_name("fuse", k, FUSE_MODES, "--fuse")
-        if not fuses:
-            raise ConfigError(f"--fuse: empty; allowed: {', '.join(FUSE_MODES)} (comma-separated)")
+        kinds = choice_list(args.guidance, "guidance", GUIDANCE_KINDS)
+        fuses = choice_list(args.fuse, "fuse", FUSE_MODES)
         # options of the one source that the other does not read are refused, not ignored
         data_only = {"kind": "auto", "split": "test", "max_frames": 0, "min_depth": 0.0, "max_depth": 0.0}
         for opt, default in data_only.items():
