@@ -20,6 +20,7 @@ Prints a markdown table per split and writes ``--json`` (atomically).
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -124,6 +125,14 @@ def main(argv=None) -> int:
         thresholds = sorted(set(parse_grid(a.thresholds, "--thresholds")))
     except HissError as e:
         ap.error(str(e).replace("strengths", "thresholds"))
+    if not all(math.isfinite(t) and t <= 1000 for t in thresholds):
+        ap.error(f"--thresholds: each must be a finite number of px up to 1000, got {a.thresholds!r}")
+    # --steps, --seed, --device as d3roma-eval checks them (its bounds, a device torch has),
+    # before minutes of sampling
+    try:
+        eval_args(a.steps, a.seed, a.device, {})
+    except SystemExit:
+        return 2
     if not 0 <= a.tie < 1:
         ap.error(f"--tie must be in [0, 1), got {a.tie}")
     target = _options.json_target(ap, a.json)

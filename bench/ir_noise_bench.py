@@ -120,6 +120,9 @@ def main(argv=None) -> int:
     ap.add_argument("--json", default="bench/results/ir_noise.json", help="JSON to write")
     a = ap.parse_args(argv)
     _options.at_least(ap, a, spp=1, scenes=1, views=1, job_runs=0)
+    for name, hi in (("spp", 4096), ("scenes", 64), ("views", 16), ("job_runs", 20)):
+        if getattr(a, name) > hi:  # minutes a unit: a bench, not a dataset
+            ap.error(f"--{name.replace('_', '-')} must be <= {hi}, got {getattr(a, name)}")
     target = _options.json_target(ap, a.json)
     rig = get_rig("d415")
     r = get_renderer("mitsuba")

@@ -44,6 +44,13 @@ ROOT = Path(__file__).resolve().parents[1]
     ("fuse_bench.py", ["--ckpt", "{tmp}/none", "--data", "{tmp}", "--thresholds", "1,x"], "--thresholds"),
     ("fuse_bench.py", ["--ckpt", "{tmp}/none", "--data", "{tmp}", "--steps", "0"], "--steps must be >= 1"),
     ("fuse_bench.py", ["--ckpt", "{tmp}/none", "--data", "{tmp}", "--tie", "2"], "--tie must be in [0, 1)"),
+    ("fuse_bench.py", ["--ckpt", "{tmp}/none", "--data", "{tmp}", "--thresholds", "1,inf"], "finite number"),
+    ("fuse_bench.py", ["--ckpt", "{tmp}/none", "--data", "{tmp}", "--device", "toaster"], "--device"),
+    ("fuse_bench.py", ["--ckpt", "{tmp}/none", "--data", "{tmp}", "--max-frames", "-1"], "--max-frames must be >= 0"),
+    ("fuse_bench.py", ["--ckpt", "{tmp}/none", "--data", "{tmp}", "--seed", "-1"], "--seed must be >= 0"),
+    ("fuse_bench.py", ["--ckpt", "{tmp}/none", "--data", "{tmp}"], "no d3roma checkpoint here"),
+    ("ir_noise_bench.py", ["--scenes", "100000"], "--scenes must be <= 64"),
+    ("ir_noise_bench.py", ["--views", "0"], "--views must be >= 1"),
     ("ir_noise_bench.py", ["--job-runs", "-1"], "--job-runs must be >= 0, got -1"),
     ("guidance_bench.py", ["--ckpt", "{tmp}/none", "--data", "{tmp}", "--alphas", "abc"], "--alphas"),
 ])
@@ -87,3 +94,11 @@ def test_frames_to_captures_bad_input_exits_2_and_writes_nothing(tmp_path, argv,
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and needle in r.stderr, r.stderr
     assert sorted(tmp_path.rglob("*")) == before
+
+
+def test_fuse_bench_bad_json_target_exits_2_before_sampling(tmp_path):
+    r = subprocess.run([sys.executable, str(ROOT / "bench" / "fuse_bench.py"), "--ckpt", str(tmp_path / "none"),
+                        "--data", str(tmp_path), "--json", str(tmp_path)], cwd=ROOT, capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 2 and f"--json {tmp_path}: is a folder" in r.stderr, r.stderr
+    assert list(tmp_path.iterdir()) == []
