@@ -102,3 +102,13 @@ def test_fuse_bench_bad_json_target_exits_2_before_sampling(tmp_path):
                        text=True, timeout=120)
     assert r.returncode == 2 and f"--json {tmp_path}: is a folder" in r.stderr, r.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def test_frames_to_captures_incomplete_frame_names_it_and_leaves_nothing(tmp_path):
+    view = tmp_path / "ds" / "test" / "kit_000000" / "table0_top"
+    view.mkdir(parents=True)
+    (view / "0000_meta.json").write_text('{"camera": {"width": 4}}')  # no fx, no images
+    r = subprocess.run([sys.executable, str(ROOT / "bench" / "frames_to_captures.py"), str(tmp_path / "ds"),
+                        "--out", str(tmp_path / "caps")], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "0000: not a complete frame" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ds"]
