@@ -91,7 +91,8 @@ def measure(rig_name: str, scenes: int, n_views: int, spp: int) -> dict:
     real = {**REAL_FIGURES[rig_name], **REAL_DEPTH.get(rig_name, {})}
     cmp = compare_all(sim, real)
     return {"rig": rig_name, "frames": len(stats), "seconds": round(time.perf_counter() - t0, 1),
-            "sim": sim, "real": real, "compare": cmp, "content_noise": float(np.nanmedian(content))}
+            "sim": sim, "real": real, "compare": cmp, "content_noise": float(np.nanmedian(content)),
+            "content_noise_range": [float(np.nanmin(content)), float(np.nanmax(content))]}
 
 
 def measure_plane(rig_name: str, spp: int, distance: float = 0.45) -> dict:
@@ -181,7 +182,9 @@ def main() -> None:
             w = "-" if c["within"] is None else ("yes" if c["within"] else "NO")
             print(f"{labels[k]:<42}{f(c['sim']):>10}{f(c['real']):>10}  {w}")
         if "content_noise" in res:
-            print(f"{'  noise of the scene alone (uniform light)':<42}{res['content_noise']:>10.3g}")
+            lo, hi = res["content_noise_range"]
+            print(f"{'  noise of the scene alone (uniform light)':<42}{res['content_noise']:>10.3g}"
+                  f"{'-':>10}  (median; per view {lo:.3g}-{hi:.3g}; SENSORS.md has no real figure)")
     out = Path(a.out) if Path(a.out).is_absolute() else ROOT / a.out
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"args": vars(a), "results": results}, indent=1, default=float) + "\n")

@@ -82,6 +82,9 @@ class DotStats:
     ring_sharpness: float = float("nan")
     ring_anisotropy: float = float("nan")
     falloff: float = float("nan")
+    #: the mean of the top-hat where the noise is measured (grey, <= 0): how much of the noise
+    #: figure (an rms) is the projector's mean light spread between the dots, not noise
+    noise_offset: float = float("nan")
     # per-dot samples for pooling and histograms (not part of the figures)
     areas: tuple = ()
     contrasts: tuple = ()
@@ -153,6 +156,7 @@ def dot_stats(ir: np.ndarray, *, sigma: float = 4.0, min_threshold: float = 3.0,
         return DotStats(density=0.0 if region else nan, area=nan, contrast=nan, spacing=nan,
                         background=float(np.median(bg_c[m_c])) if region else nan,
                         noise=float(np.sqrt(np.mean(quiet.astype(np.float64) ** 2))) if quiet.size > 16 else nan,
+                        noise_offset=float(np.mean(quiet)) if quiet.size > 16 else nan,
                         n_dots=0, region_px=region, **image)
     ids = lab[ys, xs]
     vals = f_c[ys, xs]
@@ -181,6 +185,7 @@ def dot_stats(ir: np.ndarray, *, sigma: float = 4.0, min_threshold: float = 3.0,
     near = cv2.dilate(on, np.ones((3, 3), np.uint8)) > 0
     quiet = top_c[~near & m_c].astype(np.float64)
     noise = float(np.sqrt(np.mean(quiet**2))) if quiet.size > 16 else float("nan")
+    offset = float(np.mean(quiet)) if quiet.size > 16 else float("nan")
     nan = float("nan")
     return DotStats(
         density=1000.0 * len(a) / region if region else nan,
@@ -188,7 +193,7 @@ def dot_stats(ir: np.ndarray, *, sigma: float = 4.0, min_threshold: float = 3.0,
         contrast=float(np.median(c)) if len(c) else nan,
         spacing=float(np.median(sp)) if len(sp) else nan,
         background=float(np.median(bg_c[m_c])) if region else nan,
-        noise=noise, n_dots=int(len(a)), region_px=region,
+        noise=noise, noise_offset=offset, n_dots=int(len(a)), region_px=region,
         areas=tuple(a.tolist()), contrasts=tuple(c.tolist()), spacings=tuple(sp.tolist()), **image,
     )
 
@@ -290,7 +295,8 @@ def pool(stats) -> DotStats:
         area=float(np.median(a)) if len(a) else nan, contrast=float(np.median(c)) if len(c) else nan,
         spacing=float(np.median(sp)) if len(sp) else nan,
         background=_nanmedian([s.background for s in stats]),
-        noise=_nanmedian([s.noise for s in stats]), n_dots=n, region_px=region,
+        noise=_nanmedian([s.noise for s in stats]), noise_offset=_nanmedian([s.noise_offset for s in stats]),
+        n_dots=n, region_px=region,
         areas=tuple(a.tolist()), contrasts=tuple(c.tolist()), spacings=tuple(sp.tolist()),
         **{k: _nanmedian([getattr(s, k) for s in stats]) for k in IMAGE_KEYS},
     )
