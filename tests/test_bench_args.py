@@ -51,6 +51,8 @@ ROOT = Path(__file__).resolve().parents[1]
     ("fuse_bench.py", ["--ckpt", "{tmp}/none", "--data", "{tmp}"], "no d3roma checkpoint here"),
     ("ir_noise_bench.py", ["--scenes", "100000"], "--scenes must be <= 64"),
     ("ir_noise_bench.py", ["--views", "0"], "--views must be >= 1"),
+    ("ir_noise_bench.py", ["--sweep", "8:0.4"], "expected LO-HI:BLUR"),
+    ("ir_noise_bench.py", ["--sweep", "10-8:0.4"], "0 < LO <= HI <= 100"),
     ("ir_noise_bench.py", ["--job-runs", "-1"], "--job-runs must be >= 0, got -1"),
     ("guidance_bench.py", ["--ckpt", "{tmp}/none", "--data", "{tmp}", "--alphas", "abc"], "--alphas"),
 ])
