@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from hiss_gen.dataclass_options import check_fields
+from hiss_gen.options import check_fields
 from hiss_gen.errors import ConfigError
 from d3roma import __version__
 from d3roma.conditioning import cond_channels

@@ -12,7 +12,7 @@ import json
 from dataclasses import dataclass, field
 from typing import Any
 
-from hiss_gen.dataclass_options import bounded, check_fields
+from hiss_gen.options import bounded, check_fields, flag_for
 from hiss_gen.errors import ConfigError, unknown_name
 from d3roma.conditioning import COND_MODES, check_mode, cond_keys
 from d3roma.normalize import NORM_MODES
@@ -28,23 +28,31 @@ MIXED_PRECISION = ("no", "fp16", "bf16")
 MINMAX_SOURCES = ("raw", "gt")
 
 
+class _Checked:
+    """A config dataclass that checks its fields' bounds and choices when built, so an API
+    caller's values and a loaded ``config.json``'s meet the command line's checks."""
+
+    def __post_init__(self):
+        check_fields(self)
+
+
 @dataclass
-class SourceConfig:
+class SourceConfig(_Checked):
     """One training data source (mixed with the others at the batch level)."""
 
-    path: str = ""
+    path: str = bounded("", option=False)
     """Shard folder (``.../shards`` with ``{split}-*.tar``), our folder layout root, a published
     HISS root (``{root}/{split}/**/*depth.exr``) or a SceneFlow root."""
-    kind: str = bounded("auto", choices=SOURCE_KINDS, flag="--data PATH:KIND")
+    kind: str = bounded("auto", choices=SOURCE_KINDS, flag="--data PATH:KIND", option=False)
     """One of ``SOURCE_KINDS``; ``auto`` detects from the folder contents."""
-    weight: float = bounded(1.0, gt=0, flag="--data PATH@WEIGHT")
+    weight: float = bounded(1.0, gt=0, le=1e6, flag="--data PATH@WEIGHT", option=False)
     """Relative probability that a batch is drawn from this source."""
     split: str = "train"
     """Split to train on (shard prefix / sub-folder; for SceneFlow ``TRAIN``/``TEST``)."""
-    skip_words: tuple[str, ...] = ()
+    skip_words: tuple[str, ...] = bounded((), metavar="WORD[,WORD...]")
     """Skip frames whose path contains any of these words (the official HISS loader skips
     ``glass``, ``mirror``, ``bed``); empty = keep everything."""
-    raw_dir: str = ""
+    raw_dir: str = bounded("", flag="--sceneflow-raw", metavar="DIR")
     """SceneFlow only: root of precomputed raw disparity PFMs mirroring ``disparity/``; empty =
     compute raw disparity on the fly with OpenCV SGBM."""
     fxb: float = bounded(0.0, ge=0, le=1e7)
@@ -53,12 +61,12 @@ class SourceConfig:
 
 
 @dataclass
-class DataConfig:
+class DataConfig(_Checked):
     """Data loading, augmentation and normalisation."""
 
     sources: list[SourceConfig] = field(default_factory=list)
     """Training sources; batches are drawn from one source at a time by weight."""
-    val_path: str = ""
+    val_path: str = bounded("", flag="--val-data", metavar="PATH")
     """Source for validation (default: the first source)."""
     val_split: str = "val"
     """Held-out split for validation EPE. If the source has no such split, ``val_fraction`` of
@@ -67,9 +75,9 @@ class DataConfig:
     """Fraction of frame keys held out when there is no ``val_split`` (0 disables validation)."""
     val_max_frames: int = bounded(8, ge=0, le=100_000)
     """At most this many validation frames per validation run."""
-    crop: tuple[int, int] = (320, 240)
+    crop: tuple[int, int] = bounded((320, 240), ge=1, le=65536, check=lambda v: _wh(v))
     """Random crop ``(W, H)`` (the paper: 320x240). Must fit inside every image."""
-    resize: tuple[int, int] | None = None
+    resize: tuple[int, int] | None = bounded(None, ge=1, le=65536, check=lambda v: _wh(v))
     """Resize whole images to ``(W, H)`` before cropping (disparity scaled with the width);
     ``None`` keeps the native resolution."""
     hflip: str = bounded("off", choices=HFLIP_MODES)
@@ -95,35 +103,35 @@ class DataConfig:
     """Valid GT depth lower bound (m); 0 = from each frame's meta.json camera (HISS: 0.2)."""
     max_depth: float = bounded(0.0, ge=0, le=1e4)
     """Valid GT depth upper bound (m); 0 = from meta.json (HISS: 5.0)."""
-    frame_size: tuple[int, int] | None = None
+    frame_size: tuple[int, int] | None = bounded(None, ge=1, le=65536, check=lambda v: _wh(v), option=False)
     """Recorded by ``d3roma-train`` (not an option): ``(W, H)`` of the first training source's
     frames after ``resize``, the model's training scale. ``d3roma-infer`` and ``d3roma-eval``
     sample at this width by default (disparity rescaled with it)."""
 
 
 @dataclass
-class ModelConfig:
+class ModelConfig(_Checked):
     """The denoising UNet (diffusers ``UNet2DModel``) or a pretrained latent variant."""
 
-    preset: str = "d3roma-pixel"
+    preset: str = bounded("d3roma-pixel", option=False)
     """Name in ``MODEL_PRESETS`` this config was built from (informational once resolved)."""
-    block_out_channels: tuple[int, ...] = (128, 128, 256, 256, 512, 512)
+    block_out_channels: tuple[int, ...] = bounded((128, 128, 256, 256, 512, 512), ge=1, le=65536, option=False)
     """Channels per resolution level; the input must be a multiple of ``2**(levels-1)``
     (inputs are padded and the output cropped back by ``d3roma.model.unet_forward``)."""
-    down_block_types: tuple[str, ...] = ("DownBlock2D",) * 4 + ("AttnDownBlock2D", "DownBlock2D")
+    down_block_types: tuple[str, ...] = bounded(("DownBlock2D",) * 4 + ("AttnDownBlock2D", "DownBlock2D"), option=False)
     """diffusers down block per level (spatial attention at the second-to-last level)."""
-    up_block_types: tuple[str, ...] = ("UpBlock2D", "AttnUpBlock2D") + ("UpBlock2D",) * 4
+    up_block_types: tuple[str, ...] = bounded(("UpBlock2D", "AttnUpBlock2D") + ("UpBlock2D",) * 4, option=False)
     """diffusers up block per level, deepest first."""
-    layers_per_block: int = bounded(2, ge=1, le=16)
+    layers_per_block: int = bounded(2, ge=1, le=16, option=False)
     """ResNet layers per block."""
-    norm_num_groups: int = bounded(32, ge=1, le=4096)
+    norm_num_groups: int = bounded(32, ge=1, le=4096, option=False)
     """GroupNorm groups (must divide every channel count)."""
-    attention_head_dim: int = bounded(8, ge=1, le=4096)
+    attention_head_dim: int = bounded(8, ge=1, le=4096, option=False)
     """Channels per attention head."""
-    add_attention: bool = True
+    add_attention: bool = bounded(True, option=False)
     """Self-attention in the mid block (deepest level). Off for ``tiny``: with only 2 levels the
     deepest level is half resolution, and attention there costs O((H*W/4)^2) on CPU."""
-    pretrained_dir: str = ""
+    pretrained_dir: str = bounded("", flag="--pretrained", metavar="DIR")
     """Local directory with a pretrained ``unet/`` (and ``vae/`` if ``latent``); its ``conv_in``
     is widened to the conditioning channels. Never downloads."""
     latent: bool = False
@@ -131,27 +139,27 @@ class ModelConfig:
 
 
 @dataclass
-class DiffusionConfig:
+class DiffusionConfig(_Checked):
     """DDPM training objective."""
 
     num_train_timesteps: int = bounded(128, ge=2, le=100_000, flag="--timesteps")
     """Diffusion steps T (the paper: 128)."""
-    beta_schedule: str = "squaredcos_cap_v2"
+    beta_schedule: str = bounded("squaredcos_cap_v2", option=False)
     """diffusers beta schedule (cosine, as in the paper)."""
-    beta_start: float = bounded(1e-4, gt=0, lt=1)
+    beta_start: float = bounded(1e-4, gt=0, lt=1, option=False)
     """First beta (used by linear schedules)."""
-    beta_end: float = bounded(0.02, gt=0, lt=1)
+    beta_end: float = bounded(0.02, gt=0, lt=1, option=False)
     """Last beta (used by linear schedules)."""
     prediction_type: str = bounded("sample", choices=PREDICTION_TYPES)
     """Network target: ``sample`` (x0), ``epsilon`` or ``v_prediction``."""
-    clip_sample: bool = True
+    clip_sample: bool = bounded(True, option=False)
     """Clip x0 to [-clip_sample_range, clip_sample_range] while sampling (official default)."""
-    clip_sample_range: float = bounded(1.0, gt=0, le=1e6)
+    clip_sample_range: float = bounded(1.0, gt=0, le=1e6, option=False)
     """Range of ``clip_sample``."""
     noise: str = bounded("pyramid", choices=NOISE_TYPES)
     """``pyramid`` (multi-resolution noise as in Marigold; the paper's appendix) or ``gaussian``
     (standard white noise; the paper's "randn noise" ablation)."""
-    pyramid_discount: float = bounded(0.9, gt=0, le=1)
+    pyramid_discount: float = bounded(0.9, gt=0, le=1, option=False)
     """Pyramid noise: weight ratio between successive (coarser) levels."""
     loss: str = bounded("mse", choices=LOSS_TYPES)
     """``mse`` (paper) or ``l1``, averaged over valid GT pixels."""
@@ -167,14 +175,14 @@ class DiffusionConfig:
 
 
 @dataclass
-class OptimConfig:
+class OptimConfig(_Checked):
     """Optimiser, accumulation, EMA."""
 
     lr: float = bounded(1e-4, gt=0, le=10)
     """Constant learning rate of AdamW (after warm-up)."""
     weight_decay: float = bounded(0.0, ge=0, le=10)
     """AdamW weight decay."""
-    adam_betas: tuple[float, float] = bounded((0.9, 0.999), ge=0, lt=1)
+    adam_betas: tuple[float, float] = bounded((0.9, 0.999), ge=0, lt=1, option=False)
     """AdamW betas."""
     warmup_steps: int = bounded(0, ge=0, le=10**12)
     """Linear warm-up steps (0: constant from the start)."""
@@ -189,10 +197,10 @@ class OptimConfig:
 
 
 @dataclass
-class TrainConfig:
+class TrainConfig(_Checked):
     """A whole training run (what ``d3roma-train`` resolves and saves as ``config.json``)."""
 
-    out: str = "runs/exp"
+    out: str = bounded("runs/exp", option=False)
     """Run folder: config.json, checkpoints/, logs/, and the final ``unet/``, ``scheduler/``."""
     cond: str = bounded("left+right+raw", choices=tuple(COND_MODES))
     """Conditioning mode: ``left+right+raw`` (the paper), ``left+right``, ``rgb+raw``,
@@ -206,7 +214,7 @@ class TrainConfig:
     channels_last: bool = False
     """Keep the UNet in channels-last memory format (faster convolutions on recent GPUs,
     notably with bf16; same numbers up to rounding)."""
-    time_budget: float = bounded(0.0, ge=0, le=10**9)
+    time_budget: float = bounded(0.0, ge=0, le=10**9, metavar="SECONDS")
     """Stop training after this many seconds (checkpoint, validation and final export at the
     step reached, as at ``max_steps``); 0 = no limit."""
     save_every: int = bounded(1000, ge=1, le=10**12)
@@ -272,31 +280,20 @@ def model_preset(name: str) -> ModelConfig:
 
 
 # ---------------------------------------------------------------------------------- validation
-def check_finite(obj, where: str = "") -> None:
-    """Refuse NaN / inf in every float field of a config dataclass (nested ones and lists of
-    them included): ConfigError naming the field and its command-line option."""
-    import math
-
-    for f in dataclasses.fields(obj):
-        v = getattr(obj, f.name)
-        name = f"{where}.{f.name}" if where else f.name
-        items = v if isinstance(v, (list, tuple)) else [v]
-        for i, item in enumerate(items):
-            at = f"{name}[{i}]" if isinstance(v, (list, tuple)) else name
-            if dataclasses.is_dataclass(item):
-                check_finite(item, at)
-            elif isinstance(item, float) and not math.isfinite(item):
-                raise ConfigError(f"config {at} (--{f.name.replace('_', '-')}): must be a finite "
-                                  f"number, got {item}")
+def _wh(v) -> None:
+    """ValueError unless ``v`` is None or a ``(W, H)`` pair."""
+    if v is not None and (not isinstance(v, (tuple, list)) or len(v) != 2):
+        raise ValueError(f"expected WxH (two sizes), got {str(v)[:60]}")
 
 
 def validate(cfg: TrainConfig) -> TrainConfig:
-    """Check every enumerated / ranged field; raise ConfigError naming the option. Returns cfg."""
-
-    check_finite(cfg)
-    check_fields(cfg)  # every field's declared bounds and choices
+    """Check a whole run config: every field's declared bounds and choices (each config
+    dataclass checks its own on construction too; this catches values set afterwards), then the
+    rules between fields. ConfigError naming the option. Returns cfg."""
+    check_fields(cfg)
     check_mode(cfg.cond)
-    d, m, f, o = cfg.data, cfg.model, cfg.diffusion, cfg.optim
+    d, m, f = cfg.data, cfg.model, cfg.diffusion
+    flag = lambda cls, name: flag_for(cls, name)  # noqa: E731
     if f.target != "direct":
         if "raw" not in cond_keys(cfg.cond):
             raise ConfigError(f"--target {f.target}: needs the raw disparity among the conditions; "
@@ -311,36 +308,14 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         if m.pretrained_dir:
             raise ConfigError("--target blend: needs a fresh UNet with 2 output channels; not "
                               "with --pretrained")
-    for s in d.sources:
-        if s.weight <= 0:
-            raise ConfigError(f"--data {s.path}: weight must be > 0, got {s.weight}")
-    for name, val in (("--crop", d.crop), ("--resize", d.resize)):
-        if val is not None and (len(val) != 2 or min(val) <= 0):
-            raise ConfigError(f"{name}: expected WxH with positive sizes, got {val}")
-    positive = {"--batch-size": d.batch_size, "--max-steps": cfg.max_steps,
-                "--timesteps": f.num_train_timesteps, "--grad-accum": o.grad_accum,
-                "--save-every": cfg.save_every, "--val-steps": f.val_inference_steps}
-    for name, val in positive.items():
-        if val <= 0:
-            raise ConfigError(f"{name}: must be > 0, got {val}")
-    if cfg.time_budget < 0:
-        raise ConfigError(f"--time-budget: must be >= 0 seconds, got {cfg.time_budget}")
-    if not o.lr > 0:
-        raise ConfigError(f"--lr: must be > 0, got {o.lr}")
-    if d.max_disp <= 0:
-        raise ConfigError(f"--max-disp: must be > 0, got {d.max_disp}")
-    if not 0.0 <= d.val_fraction < 1.0:
-        raise ConfigError(f"--val-fraction: must be in [0, 1), got {d.val_fraction}")
     if d.max_depth > 0 and d.min_depth >= d.max_depth:
         raise ConfigError(f"--min-depth {d.min_depth:g} must be below --max-depth {d.max_depth:g} "
                           "(0 = from each frame's camera)")
     if f.val_inference_steps > f.num_train_timesteps:
-        raise ConfigError(f"--val-steps {f.val_inference_steps} must be at most --timesteps "
-                          f"{f.num_train_timesteps}")
+        raise ConfigError(f"{flag(DiffusionConfig, 'val_inference_steps')} {f.val_inference_steps} must be "
+                          f"at most {flag(DiffusionConfig, 'num_train_timesteps')} {f.num_train_timesteps}")
     if f.beta_schedule == "linear" and f.beta_start >= f.beta_end:
         raise ConfigError(f"diffusion.beta_start {f.beta_start:g} must be below beta_end {f.beta_end:g}")
-    if min(m.block_out_channels) < 1:
-        raise ConfigError(f"model.block_out_channels: every level needs >= 1 channel, got {m.block_out_channels}")
     if len(m.down_block_types) != len(m.block_out_channels) or len(m.up_block_types) != len(
             m.block_out_channels):
         raise ConfigError("model: block_out_channels, down_block_types and up_block_types must "
@@ -350,7 +325,8 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     if bad:
         raise ConfigError(f"model: norm_num_groups {m.norm_num_groups} does not divide channels {bad}")
     if m.latent and not m.pretrained_dir:
-        raise ConfigError("--latent needs --pretrained DIR (a local folder with unet/ and vae/)")
+        raise ConfigError(f"--latent needs {flag(ModelConfig, 'pretrained_dir')} DIR (a local folder with "
+                          "unet/ and vae/)")
     return cfg
 
 
@@ -379,7 +355,12 @@ def _build(cls, data: dict, where: str):
             kwargs[k] = tuple(v)
         else:
             kwargs[k] = v
-    return cls(**kwargs)
+    try:
+        return cls(**kwargs)
+    except ConfigError as e:  # a field's own check: name the file and the section
+        raise ConfigError(f"{where}: {e}") from None
+    except TypeError as e:  # a value of the wrong kind where a bound is compared
+        raise ConfigError(f"{where}: {str(e)[:200]}") from None
 
 
 def from_dict(data: dict, where: str = "config") -> TrainConfig:

@@ -38,7 +38,7 @@ import numpy as np
 
 from hiss_gen.errors import ConfigError, HissError, unknown_name
 from d3roma import exr
-from hiss_gen.dataclass_options import add_field_option, bounded, parse_command_line
+from hiss_gen.options import add_options, bounded, parse_command_line
 from d3roma.conditioning import cond_keys
 from d3roma.data import FolderFrames, ShardFrames, iter_frames, open_source
 from d3roma.data.transforms import resize_frame
@@ -293,9 +293,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="real captures without ground truth instead (the layouts of `hiss-gen calibrate`: "
                           "folders, file stems or RealSense .bag recordings): support-plane, object and "
                           "photometric figures of the sensor and each model row, a panel PNG per capture")
-    for name in ("kind", "split", "size", "max_frames", "min_depth", "max_depth", "out", "quiet", "fuse",
-                 "fuse_threshold"):
-        add_field_option(p, EvalOptions, name)
+    add_options(p, EvalOptions, ("kind", "split", "size", "max_frames", "min_depth", "max_depth", "out", "quiet",
+                                 "fuse", "fuse_threshold"))
     add_sampling_args(p, EvalOptions)
     add_capture_args(p.add_argument_group("--real captures"))
     return p

@@ -37,13 +37,15 @@ All tensors are ``torch`` (B, C, H, W); images are float in [0, 1]; disparity in
 
 from __future__ import annotations
 
+import typing
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Literal
 
 import torch
 import torch.nn.functional as F
 
-from hiss_gen.dataclass_options import bounded, check_fields
+from hiss_gen.options import bounded, check_fields
 
 #: SSIM stabilisers for images in [0, 1] (Wang et al. 2004: K1 = 0.01, K2 = 0.03, L = 1).
 SSIM_C1 = 0.01**2
@@ -131,6 +133,12 @@ def _odd_windows(v) -> None:
 
 
 # --------------------------------------------------------------------------- eq. 10
+GuideAt = Literal["x0", "xt"]
+GuidanceForm = Literal["score", "x0"]
+GUIDE_AT = typing.get_args(GuideAt)
+GUIDANCE_FORMS = typing.get_args(GuidanceForm)
+
+
 @dataclass(frozen=True)
 class StereoGuidanceConfig:
     """Settings of the stereo-geometry guidance (eqs. 9-10)."""
@@ -141,13 +149,13 @@ class StereoGuidanceConfig:
     """gamma in eq. 10: weight of the edge-aware smoothness term (the paper gives no value)."""
     levels: int = bounded(3, ge=1, le=8)
     """number of pyramid levels k (1 = full resolution only)."""
-    window: int | Sequence[int] = bounded(3, ge=1, le=63, check=lambda v: _odd_windows(v))
+    window: int | Sequence[int] = bounded(3, ge=1, le=63, check=lambda v: _odd_windows(v), metavar="ODD")
     """SSIM box window, one odd size for all levels or one per level."""
-    guide_at: str = "x0"
+    guide_at: GuideAt = "x0"
     """where L_sm is evaluated: "x0" = the current clean-disparity estimate (Tweedie's
     x0-prediction of the network at this step), "xt" = the noisy sample itself, literally as in
     eq. 9 (only meaningful late in sampling)."""
-    form: str = "score"
+    form: GuidanceForm = bounded("score", flag="--guidance-form", dest="guidance_form")
     """how the gradient enters the sampler: "score" = eq. 9 (added to the score, i.e. classifier
     guidance, eps <- eps - sqrt(1 - abar) * g); "x0" = added directly to the x0-prediction."""
 
@@ -161,10 +169,6 @@ class StereoGuidanceConfig:
         if len(w) != self.levels:
             raise ValueError(f"window: need one SSIM window per level ({self.levels}), got {w}")
         return w
-
-
-GUIDE_AT = ("x0", "xt")
-GUIDANCE_FORMS = ("score", "x0")
 
 
 def stereo_loss(left: torch.Tensor, right: torch.Tensor, disp: torch.Tensor,
@@ -216,9 +220,9 @@ class RawGuidanceConfig:
 
     alpha: float = bounded(1.0, ge=0, le=1e6)
     """strength, in pixels of disparity per unit guidance coefficient (the paper gives none)."""
-    guide_at: str = "x0"
+    guide_at: GuideAt = "x0"
     """as in :class:`StereoGuidanceConfig`."""
-    form: str = "score"
+    form: GuidanceForm = bounded("score", flag="--guidance-form", dest="guidance_form")
     """as in :class:`StereoGuidanceConfig`."""
 
     def __post_init__(self):

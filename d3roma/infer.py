@@ -42,20 +42,18 @@ import numpy as np
 
 from hiss_gen.errors import ConfigError, HissError
 from d3roma import realsense as rs
-from hiss_gen.dataclass_options import add_field_option, bounded, number, parse_command_line, size, strict_int
+from hiss_gen.options import add_options, bounded, number, parse_command_line, size
 from d3roma.conditioning import cond_keys
 from d3roma.exr import read_png, write_exr, write_png
 from d3roma.fuse import DEFAULT_THRESHOLD, FUSE_MODES, fuse
 from d3roma.guidance import GUIDANCE_FORMS, GUIDE_AT, RawGuidanceConfig, StereoGuidanceConfig
 from d3roma.metrics import align_scale_shift
-from d3roma.pipeline import D3RoMaPipeline
+from d3roma.pipeline import TIMESTEP_SPACINGS, D3RoMaPipeline
 from d3roma.scale import range_warning, training_size
 from hiss_gen.format.bag import RealSenseBag
 from hiss_gen.io import atomic_write_text, check_out_file, check_outputs_apart, quiet_closed_pipes
 
 DEFAULT_SIZE = (640, 360)
-#: timestep spacings a diffusers scheduler takes
-TIMESTEP_SPACINGS = ("leading", "trailing", "linspace")
 
 
 _size = size  # the WxH option type (kept under its old name: bench/proof_gpu.py imports it)
@@ -96,7 +94,7 @@ class SamplingOptions:
     """Denoising steps (paper: 10)."""
     scheduler: str = "ddpm"
     """Sampler (ddpm, ddim, euler, dpm++, unipc or a diffusers class name)."""
-    timestep_spacing: str | None = None
+    timestep_spacing: str | None = bounded(None, choices=TIMESTEP_SPACINGS)
     """Override the scheduler's timestep spacing (default: the scheduler's own)."""
     samples: int = bounded(1, ge=1, le=1000)
     """K samples per frame; K > 1 writes the per-pixel mean and variance."""
@@ -123,7 +121,7 @@ class InferOptions(SamplingOptions):
     """Drop depth below this (m) in the outputs."""
     max_depth: float = bounded(0.0, ge=0, le=1e4)
     """Drop depth beyond this (m); 0 = keep."""
-    fuse: str = "lr"
+    fuse: str = bounded("lr", choices=FUSE_MODES)
     """Keep the raw disparity where it is right: ``lr`` keeps it where the sensor reports a
     value (its left-right check passed) and the sample agrees within --fuse-threshold px, and
     takes the sample elsewhere; ``none``: the sample alone (d3roma/fuse.py; ``lr`` is the
@@ -133,31 +131,21 @@ class InferOptions(SamplingOptions):
     uncertainty outputs stay the samples' variance)."""
 
 
-#: the sampling options: field -> (dataclass, flag)
-SAMPLING_FIELDS = {
-    "steps": (SamplingOptions, "--steps"), "scheduler": (SamplingOptions, "--scheduler"),
-    "timestep_spacing": (SamplingOptions, "--timestep-spacing"),
-    "samples": (SamplingOptions, "--samples"), "seed": (SamplingOptions, "--seed"),
-    "device": (SamplingOptions, "--device"), "guidance": (SamplingOptions, "--guidance"),
-    "scale": (StereoGuidanceConfig, "--scale"), "gamma": (StereoGuidanceConfig, "--gamma"),
-    "levels": (StereoGuidanceConfig, "--levels"), "window": (StereoGuidanceConfig, "--window"),
-    "alpha": (RawGuidanceConfig, "--alpha"), "guide_at": (StereoGuidanceConfig, "--guide-at"),
-    "form": (StereoGuidanceConfig, "--guidance-form"),
-}
-#: argparse settings the annotation does not give
-_SAMPLING_EXTRA = {"timestep_spacing": {"choices": TIMESTEP_SPACINGS},
-                   "window": {"type": strict_int, "metavar": "ODD"}, "guide_at": {"choices": GUIDE_AT},
-                   "form": {"choices": GUIDANCE_FORMS, "dest": "guidance_form"}}
+#: the sampler options of SamplingOptions, then the guidance strengths (their own configs' fields)
+SAMPLING_FIELDS = ("steps", "scheduler", "timestep_spacing", "samples", "seed", "device", "guidance")
+STEREO_FIELDS = ("scale", "gamma", "levels", "window", "guide_at", "form")
+RAW_FIELDS = ("alpha",)
 
 
 def add_sampling_args(p: argparse.ArgumentParser, options: type = SamplingOptions) -> None:
-    """Add the sampler / guidance options (``SAMPLING_FIELDS``) to ``p``; ``options``: the
-    dataclass whose sampling fields give help and defaults (d3roma-eval's ``--guidance`` is a
-    comma-separated list of rows)."""
+    """Add the sampler / guidance options to ``p``: ``SAMPLING_FIELDS`` of ``options`` (the
+    dataclass whose sampling fields give help and defaults; d3roma-eval's ``--guidance`` is a
+    comma-separated list of rows), ``STEREO_FIELDS`` of :class:`StereoGuidanceConfig` and
+    ``RAW_FIELDS`` of :class:`RawGuidanceConfig`."""
     g = p.add_argument_group("sampling")
-    for name, (cls, flag) in SAMPLING_FIELDS.items():
-        add_field_option(g, options if cls is SamplingOptions else cls, name, flag,
-                         **_SAMPLING_EXTRA.get(name, {}))
+    add_options(g, options, SAMPLING_FIELDS)
+    add_options(g, StereoGuidanceConfig, STEREO_FIELDS)
+    add_options(g, RawGuidanceConfig, RAW_FIELDS)
 
 
 def guidance_config(args, kind: str):
@@ -234,10 +222,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="JSON/YAML (width, height, fx, fy, cx, cy, baseline [m], depth_scale) or "
                         "the saved output of `rs-enumerate-devices -c`; required unless --bag "
                         "(then it replaces the recorded intrinsics)")
-    for name in ("depth_scale", "size", "min_depth", "max_depth"):
-        add_field_option(p, InferOptions, name)
-    add_field_option(p, InferOptions, "fuse", choices=FUSE_MODES)
-    add_field_option(p, InferOptions, "fuse_threshold")
+    add_options(p, InferOptions, ("depth_scale", "size", "min_depth", "max_depth", "fuse", "fuse_threshold"))
     p.add_argument("--out", required=True, help="output folder")
     # guidance off by default: no strength of stereo or raw guidance changed EPE by more than
     # 0.01 px on held-out scenes (bench/guidance_bench.py, bench/RESULTS.md), at 0.04-0.15 s a step

@@ -33,7 +33,7 @@ from d3roma.config import (MODEL_PRESETS, SOURCE_KINDS, ModelConfig, SourceConfi
 from hiss_gen.errors import ConfigError, HissError, unknown_name
 from d3roma import target as tgt
 from d3roma.checkpoint import list_checkpoints, save_run
-from hiss_gen.dataclass_options import add_field_option, field_default, field_type, parse_command_line
+from hiss_gen.options import OptionSpec, add_options, field_default, field_type, option_specs, parse_command_line
 from d3roma.conditioning import build_condition, cond_keys
 from d3roma.data.build import open_sources, train_batches, validation_samples
 from d3roma.data.frames import DataError, ShardFrames, check_members, detect_kind
@@ -69,51 +69,20 @@ def parse_source(spec: str) -> SourceConfig:
             weight, path = float(w), p
         except ValueError:
             raise ConfigError(f"--data {spec}: weight {w!r} is not a number") from None
-    return SourceConfig(path=path, kind=kind, weight=weight)
+    try:
+        return SourceConfig(path=path, kind=kind, weight=weight)
+    except ConfigError as e:  # the field's own check (a weight <= 0, NaN, huge)
+        raise ConfigError(f"--data {spec}: {e}") from None
 
 
-#: Every d3roma-train option that sets a config field: argparse dest -> (section, field), the
-#: section None for TrainConfig itself, "source" for a field of every SourceConfig. The flag is
-#: ``--dest``; help, default and type come from the field (:mod:`hiss_gen.dataclass_options`).
-_FIELDS = {
-    # run
-    "seed": (None, "seed"), "max_steps": (None, "max_steps"), "cond": (None, "cond"),
-    "mixed_precision": (None, "mixed_precision"), "channels_last": (None, "channels_last"),
-    "time_budget": (None, "time_budget"), "save_every": (None, "save_every"),
-    "val_every": (None, "val_every"), "log_every": (None, "log_every"),
-    "keep_checkpoints": (None, "keep_checkpoints"),
-    # data
-    "split": ("source", "split"),
-    "val_data": ("data", "val_path"), "val_split": ("data", "val_split"),
-    "val_fraction": ("data", "val_fraction"), "val_max_frames": ("data", "val_max_frames"),
-    "crop": ("data", "crop"), "resize": ("data", "resize"), "hflip": ("data", "hflip"),
-    "norm": ("data", "norm"), "max_disp": ("data", "max_disp"),
-    "minmax_source": ("data", "minmax_source"), "batch_size": ("data", "batch_size"),
-    "num_workers": ("data", "num_workers"), "shuffle_buffer": ("data", "shuffle_buffer"),
-    "skip_words": ("source", "skip_words"), "sceneflow_raw": ("source", "raw_dir"),
-    "fxb": ("source", "fxb"),
-    "min_depth": ("data", "min_depth"), "max_depth": ("data", "max_depth"),
-    # model / diffusion / optimiser
-    "pretrained": ("model", "pretrained_dir"), "latent": ("model", "latent"),
-    "timesteps": ("diffusion", "num_train_timesteps"),
-    "prediction_type": ("diffusion", "prediction_type"), "noise": ("diffusion", "noise"),
-    "loss": ("diffusion", "loss"), "target": ("diffusion", "target"),
-    "val_steps": ("diffusion", "val_inference_steps"),
-    "lr": ("optim", "lr"), "weight_decay": ("optim", "weight_decay"),
-    "warmup_steps": ("optim", "warmup_steps"), "grad_accum": ("optim", "grad_accum"),
-    "max_grad_norm": ("optim", "max_grad_norm"), "ema": ("optim", "ema"),
-    "ema_decay": ("optim", "ema_decay"),
-}
-#: argparse group of each section
+#: argparse group of each config section ("source": a field of every SourceConfig)
 _GROUPS = {None: "run", "data": "data", "source": "data", "model": "model / diffusion / optimiser",
            "diffusion": "model / diffusion / optimiser", "optim": "model / diffusion / optimiser"}
-#: metavars that say more than the dest
-_METAVARS = {"time_budget": "SECONDS", "skip_words": "WORD[,WORD...]", "sceneflow_raw": "DIR",
-             "pretrained": "DIR", "val_data": "PATH"}
 
 
 def section_class(cfg_cls: type, section: str | None) -> type:
-    """The dataclass of a ``_FIELDS`` section of ``cfg_cls`` (TrainConfig or a subclass)."""
+    """The dataclass of a config section of ``cfg_cls`` (TrainConfig or a subclass): None is
+    ``cfg_cls`` itself, ``"source"`` :class:`SourceConfig`, else the field's type."""
     if section is None:
         return cfg_cls
     if section == "source":
@@ -121,9 +90,22 @@ def section_class(cfg_cls: type, section: str | None) -> type:
     return field_type(cfg_cls, section)
 
 
+def train_options(cfg_cls: type = TrainConfig) -> dict[str, tuple[str | None, OptionSpec]]:
+    """Every d3roma-train option that sets a config field, generated from the fields of
+    ``cfg_cls`` and its sections (those not declared ``option=False``): argparse dest ->
+    (section, its :class:`~hiss_gen.options.OptionSpec`)."""
+    out = {}
+    for section in _GROUPS:
+        for spec in option_specs(section_class(cfg_cls, section)).values():
+            if spec.dest in out:
+                raise TypeError(f"d3roma-train: two config fields make option {spec.flag}")
+            out[spec.dest] = (section, spec)
+    return out
+
+
 def build_parser(cfg_cls: type = TrainConfig) -> argparse.ArgumentParser:
     """The ``d3roma-train`` argument parser, its config options generated from the fields of
-    ``cfg_cls`` named in ``_FIELDS``. Their parse defaults are None: unset options keep the
+    ``cfg_cls`` (:func:`train_options`). Their parse defaults are None: unset options keep the
     preset / saved-config value (see :func:`config_from_args`); the help shows the dataclass
     default."""
     p = argparse.ArgumentParser(prog="d3roma-train", description=__doc__.split("\n\n")[0],
@@ -140,10 +122,8 @@ def build_parser(cfg_cls: type = TrainConfig) -> argparse.ArgumentParser:
     groups["data"].add_argument(
         "--data", action="append", metavar="[KIND:]PATH[@WEIGHT]",
         help=f"training source, repeatable (KIND: {', '.join(SOURCE_KINDS)})")
-    for dest, (section, name) in _FIELDS.items():
-        extra = {"metavar": _METAVARS[dest]} if dest in _METAVARS else {}
-        add_field_option(groups[_GROUPS[section]], section_class(cfg_cls, section), name,
-                         "--" + dest.replace("_", "-"), dest=dest, parser_default=None, **extra)
+    for section in _GROUPS:
+        add_options(groups[_GROUPS[section]], section_class(cfg_cls, section), parser_default=None)
     return p
 
 
@@ -171,14 +151,15 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         cfg.model = model_preset("d3roma-pixel")
     cfg.out = str(out)
     changed = []
-    for dest, (section, name) in _FIELDS.items():
+    options = train_options(type(cfg))
+    for dest, (section, spec) in options.items():
         val = getattr(args, dest, None)
         if val is None or section == "source":
             continue
         obj = cfg if section is None else getattr(cfg, section)
-        if args.resume and name not in RESUME_MUTABLE and getattr(obj, name) != val:
-            changed.append(f"--{dest.replace('_', '-')} ({getattr(obj, name)!r} -> {val!r})")
-        setattr(obj, name, val)
+        if args.resume and spec.name not in RESUME_MUTABLE and getattr(obj, spec.name) != val:
+            changed.append(f"{spec.flag} ({getattr(obj, spec.name)!r} -> {val!r})")
+        setattr(obj, spec.name, val)
     if args.data:
         sources = [parse_source(s) for s in args.data]
         if args.resume and [s.path for s in sources] != [s.path for s in cfg.data.sources]:
@@ -187,15 +168,15 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
             cfg.data.sources = sources
     for s in cfg.data.sources:
         # per-source options change what the run reads: like the others, fixed on --resume
-        for dest, (section, name) in _FIELDS.items():
+        for dest, (section, spec) in options.items():
             val = getattr(args, dest, None)
-            if section != "source" or not val or (name == "raw_dir" and _kind_of(s) != "sceneflow"):
+            if section != "source" or not val or (spec.name == "raw_dir" and _kind_of(s) != "sceneflow"):
                 continue  # unset, empty or 0: the source's own value stays
-            if args.resume and getattr(s, name) != val:
-                changed.append(f"--{dest.replace('_', '-')} of {s.path} ({getattr(s, name)!r} -> {val!r})")
-            setattr(s, name, val)
-    if args.sceneflow_raw and not any(s.raw_dir for s in cfg.data.sources):  # given for nothing
-        raise ConfigError(f"--sceneflow-raw {args.sceneflow_raw}: no --data source is a SceneFlow root "
+            if args.resume and getattr(s, spec.name) != val:
+                changed.append(f"{spec.flag} of {s.path} ({getattr(s, spec.name)!r} -> {val!r})")
+            setattr(s, spec.name, val)
+    if args.raw_dir and not any(s.raw_dir for s in cfg.data.sources):  # given for nothing
+        raise ConfigError(f"--sceneflow-raw {args.raw_dir}: no --data source is a SceneFlow root "
                           f"({', '.join(f'{s.path} is {_kind_of(s)}' for s in cfg.data.sources) or 'none given'})")
     if changed:
         raise ConfigError("--resume continues the saved run; these options differ from "

@@ -16,7 +16,7 @@ PACKAGES = ("hiss_gen", "d3roma")
 
 #: hiss_gen subpackage (or module) -> layer; a module may import its own layer or lower ones
 LAYERS = {
-    "hiss_gen": 0, "hiss_gen.errors": 0, "hiss_gen.io": 0, "hiss_gen.dataclass_options": 0,
+    "hiss_gen": 0, "hiss_gen.errors": 0, "hiss_gen.io": 0, "hiss_gen.options": 0,
     "hiss_gen.format": 1, "hiss_gen.spec": 1,
     "hiss_gen.assets": 2,
     "hiss_gen.compose": 3, "hiss_gen.physics": 3, "hiss_gen.geometry": 3,
@@ -27,7 +27,7 @@ LAYERS = {
     "hiss_gen.cli": 8,
 }
 #: what d3roma may import from hiss_gen
-D3ROMA_MAY_USE = ("hiss_gen.errors", "hiss_gen.io", "hiss_gen.format", "hiss_gen.dataclass_options")
+D3ROMA_MAY_USE = ("hiss_gen.errors", "hiss_gen.io", "hiss_gen.format", "hiss_gen.options")
 #: optional heavy backends: imported lazily, at first use
 HEAVY = ("mitsuba", "drjit", "bpy", "ray")
 

@@ -10,7 +10,7 @@ import sys
 import time
 from pathlib import Path
 
-from hiss_gen.dataclass_options import number
+from hiss_gen.options import number
 from hiss_gen.errors import ConfigError
 from hiss_gen.calib.calibrate import calibrate, calibration_record, figures_table, write_verification_renders
 from hiss_gen.format.capture import add_capture_args, load_captures

@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from hiss_gen.dataclass_options import add_field_option, number
+from hiss_gen.options import add_options, number
 from hiss_gen.errors import ConfigError, HissError
 from hiss_gen.io import check_out_file, check_outputs_apart, output_folder, silence_stdout
 from hiss_gen.io import parse_size as io_parse_size
@@ -250,15 +250,8 @@ def register(sub) -> None:
     s.add_argument("dir", help="dataset root (holding manifest.json, split folders and/or shards/)")
     s.add_argument("--report", default=None, help="also write a self-contained HTML report here")
     s.add_argument("--json", action="store_true", help="print the result as JSON (for machines)")
-    # help and defaults from ValidateOptions (its field docstrings)
-    add_field_option(s, ValidateOptions, "workers", help="worker processes (default: all cores; 1: in this process)")
-    add_field_option(s, ValidateOptions, "thumbnails")
-    add_field_option(s, ValidateOptions, "photometric", "--no-photometric", action="store_false",
-                     help="skip the left/right IR consistency check (the photometric check)")
-    add_field_option(s, ValidateOptions, "strict")
-    add_field_option(s, ValidateOptions, "photometric_background", action="store_true",
-                     help="use room/furniture pixels in the photometric check at any size (default: only "
-                     f"for images >= {ValidateOptions.photometric_background_min_width} px wide; D objects always)")
+    # help, defaults and bounds from ValidateOptions (its field docstrings)
+    add_options(s, ValidateOptions, ("workers", "thumbnails", "photometric", "strict", "photometric_background"))
     s.set_defaults(func=_cmd_validate)
 
     s = sub.add_parser("info", help="print what a dataset holds (config, counts, camera, sizes)")

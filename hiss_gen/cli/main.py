@@ -14,7 +14,7 @@ from hiss_gen.cli.dataset_cmds import register
 from hiss_gen.cli.render_args import (add_render_args, add_scene_args, render_config_from_args,
                                       run_options_from_args, scene_config_from_args)
 from hiss_gen.compose import list_recipes, load_recipe, recipe_from_dict
-from hiss_gen.dataclass_options import number, parse_command_line
+from hiss_gen.options import number, parse_command_line
 from hiss_gen.errors import ConfigError, HissError
 from hiss_gen.export.preview import write_preview
 from hiss_gen.export.usd import write_usd

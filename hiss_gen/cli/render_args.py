@@ -1,13 +1,13 @@
 """The options of ``hiss-gen render`` and those ``hiss-gen scene`` shares with it,
 generated from :class:`hiss_gen.run.render.RenderJobConfig` (what to render) and
-:class:`hiss_gen.run.dataset_run.RunOptions` (how to run) by :mod:`hiss_gen.cli.options`, so
+:class:`hiss_gen.run.dataset_run.RunOptions` (how to run) by :mod:`hiss_gen.options`, so
 each option's name, default, help and check exist once, in the config models."""
 
 from __future__ import annotations
 
 import argparse
 
-from hiss_gen.cli.options import add_model_options, build, options_given
+from hiss_gen.options import add_options, build, options_given
 from hiss_gen.run.dataset_run import RunOptions
 from hiss_gen.run.render import RenderJobConfig
 
@@ -27,7 +27,7 @@ _SCENE_HELP = {"resolution": "WxH of the IR/depth images: 640x360 | 1280x720 | W
 def add_scene_args(p: argparse.ArgumentParser) -> None:
     """Add the ``SCENE_FIELDS`` options (``--camera``, ``--resolution``, ``--seed``,
     ``--objects-from``, ``--view-*``) from the render config."""
-    add_model_options(p, RenderJobConfig, only=SCENE_FIELDS)
+    add_options(p, RenderJobConfig, only=SCENE_FIELDS)
     for action in p._actions:
         if action.dest in _SCENE_HELP:
             action.help = _SCENE_HELP[action.dest]
@@ -43,8 +43,8 @@ def scene_config_from_args(args: argparse.Namespace) -> RenderJobConfig:
 def add_render_args(p: argparse.ArgumentParser) -> None:
     """Add every ``hiss-gen render`` option: the render config's, then the run options
     (``--layout``, ``--workers``, ``--executor``, ...) in their own group."""
-    add_model_options(p, RenderJobConfig)
-    add_model_options(p, RunOptions)
+    add_options(p, RenderJobConfig)
+    add_options(p, RunOptions)
 
 
 def render_config_from_args(args: argparse.Namespace) -> RenderJobConfig:

@@ -39,7 +39,7 @@ import numpy as np
 
 from hiss_gen.format.realsense import (StereoIntrinsics, load_intrinsics, read_depth, read_ir,
                                       write_depth_png)
-from hiss_gen.dataclass_options import number
+from hiss_gen.options import number
 from hiss_gen.errors import ConfigError
 from hiss_gen.format.bag import DEFAULT_MAX_FRAMES, RealSenseBag, is_bag
 from hiss_gen.format.codecs import write_png

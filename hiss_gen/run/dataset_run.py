@@ -130,7 +130,7 @@ def _run_opt(default, description: str, flag: str | None = None, hidden: bool = 
 class RunOptions:
     """How to run (none of these change a frame, so none enter the config hash). The
     ``hiss-gen render`` run options are generated from these fields
-    (:mod:`hiss_gen.cli.options`)."""
+    (:mod:`hiss_gen.options`)."""
 
     layout: Literal["hiss", "shards", "both"] = _run_opt(
         "hiss", "hiss: D3RoMa folders; shards: WebDataset shards only; both")

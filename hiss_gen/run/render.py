@@ -238,7 +238,7 @@ class RenderJobConfig(BaseModel):
         return out
 
     # ir_integrator, ir_sampler, denoise, denoise_quality, blender_device: Literal choices, their
-    # message (with the closest name) from hiss_gen.cli.options.build
+    # message (with the closest name) from hiss_gen.options.build
 
     @model_validator(mode="after")
     def _blender_only(self):

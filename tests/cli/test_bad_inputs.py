@@ -491,8 +491,9 @@ def test_d3roma_commands_to_a_closed_pipe_finish(env, tmp_path):
 # -- NaN / inf in config models -------------------------------------------------------------
 @pytest.mark.parametrize("value", [float("nan"), float("inf")])
 def test_nan_and_inf_refused_in_every_config_model(tmp_path, value):
-    """One mechanism (pydantic allow_inf_nan=False in the model configs, check_finite for the
-    d3roma dataclasses): presets, render settings, render job, scene spec, train config."""
+    """One mechanism (pydantic allow_inf_nan=False in the model configs, hiss_gen.options.check_fields
+    for the d3roma dataclasses, on construction and in validate): presets, render settings,
+    render job, scene spec, train config."""
     import dataclasses
 
     import yaml
@@ -518,7 +519,9 @@ def test_nan_and_inf_refused_in_every_config_model(tmp_path, value):
     with pytest.raises(ValidationError, match="finite"):
         Light(name="l", kind="point", pose=Pose(), power=value)
     cfg = TrainConfig()
-    cfg.optim = dataclasses.replace(cfg.optim, weight_decay=value)
+    with pytest.raises(ConfigError, match="weight_decay.*finite"):
+        dataclasses.replace(cfg.optim, weight_decay=value)  # on construction
+    cfg.optim.weight_decay = value  # set afterwards: validate catches it
     with pytest.raises(ConfigError, match="weight_decay.*finite"):
         validate(cfg)
 

@@ -1,10 +1,11 @@
 """A bad-input test generated from the command lines themselves: every numeric and every choice
 option of every command, so an option is covered the day it is added.
 
-The options are enumerated from each command's argparse parser, which the config models generate
-(``hiss_gen.dataclass_options`` for dataclasses, ``hiss_gen.cli.options`` for the pydantic models
-of ``render``); a numeric option's kind and bounds come from the model (a dataclass field's
-``bounded`` metadata, carried by its argparse type; a pydantic field's ``ge``/``le`` constraints).
+The options are enumerated from each command's argparse parser, which ``hiss_gen.options``
+generates from the config classes (pydantic models and dataclasses alike): each generated option
+carries its field's row (``action.spec``: kind, choices, bounds), so a numeric option's kind and
+bounds come from the config itself; the few hand-written options carry theirs on their
+``hiss_gen.options.number`` type.
 Every numeric option must declare both a lower and an upper bound. Each case appends one bad value
 to an otherwise valid command line and runs the command in-process: it must exit 2 with a message
 naming the option, no traceback, and leave nothing new behind. Values inside an option's bounds are
@@ -16,16 +17,12 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
-import types
 import typing
 
 import pytest
 
 from hiss_gen.cli.main import build_parser as hiss_parser
 from hiss_gen.cli.main import main as hiss_main
-from hiss_gen.cli.options import model_fields
-from hiss_gen.run.dataset_run import RunOptions
-from hiss_gen.run.render import RenderJobConfig
 
 #: the values every numeric option is given (0 and -1 only where its bounds exclude them)
 INT_VALUES = ("0", "-1", "1" + "0" * 30, "nan", "inf", "many", "1\u00b2", "\u0661\u0662")
@@ -54,49 +51,29 @@ def parsers() -> dict[str, tuple[argparse.ArgumentParser, typing.Callable]]:
     return out
 
 
-def _pydantic_field(dest: str):
-    for model in (RenderJobConfig, RunOptions):
-        f = model_fields(model).get(dest)
-        if f is not None:
-            return f
-    return None
-
-
-def _base(ann):
-    if typing.get_origin(ann) in (typing.Union, types.UnionType):
-        args = [a for a in typing.get_args(ann) if a is not type(None)]
-        ann = args[0] if len(args) == 1 else ann
-    return ann
-
-
 def numeric(action: argparse.Action) -> tuple[str, dict | None] | None:
-    """``(kind, bounds)`` of a numeric option (``bounds`` None: undeclared), or None."""
+    """``(kind, bounds)`` of a numeric option (``bounds`` None: undeclared), or None. A generated
+    option carries its config field's row (``action.spec``); a hand-written one its
+    ``hiss_gen.options.number`` type."""
+    spec = getattr(action, "spec", None)
+    if spec is not None:
+        return (spec.kind, spec.bounds) if spec.kind in ("int", "float") else None
     t = action.type
     if getattr(t, "kind", None) in ("int", "float"):
         return t.kind, getattr(t, "bounds", None)
     if t in (int, float):
         return t.__name__, None
-    if t is None and action.nargs is None and action.option_strings:
-        f = _pydantic_field(action.dest)
-        if f is not None and _base(f.annotation) in (int, float):
-            b = {}
-            for m in f.metadata:
-                for k in ("ge", "gt", "le", "lt"):
-                    if getattr(m, k, None) is not None:
-                        b[k] = getattr(m, k)
-            return _base(f.annotation).__name__, b
     return None
 
 
 def choices(action: argparse.Action) -> tuple | None:
+    spec = getattr(action, "spec", None)
+    if spec is not None:
+        return spec.choices
     if action.choices and not isinstance(action.choices, dict):
         return tuple(action.choices)
-    if getattr(action.type, "choices", None):  # a dataclass field's declared choices
+    if getattr(action.type, "choices", None):
         return tuple(action.type.choices)
-    if action.type is None and action.option_strings:
-        f = _pydantic_field(action.dest)
-        if f is not None and typing.get_origin(_base(f.annotation)) is typing.Literal:
-            return typing.get_args(_base(f.annotation))
     return None
 
 
@@ -143,6 +120,15 @@ def test_every_numeric_option_declares_both_bounds():
     missing = [f"{cmd} {flag}: {b}" for cmd, flag, kind, b in OPTIONS if kind != "choice"
                and (b is None or not {"ge", "gt"} & set(b) or not {"le", "lt"} & set(b))]
     assert not missing, "numeric options without bounds:\n" + "\n".join(missing)
+
+
+def test_the_config_options_are_generated():
+    """Most options come from a config field (a regression to hand-written options shows here)."""
+    generated = {cmd: sum(1 for a in p._actions if getattr(a, "spec", None) is not None)
+                 for cmd, (p, _) in parsers().items()}
+    assert generated["render"] >= 30 and generated["d3roma-train"] >= 35, generated
+    assert generated["d3roma-eval"] >= 20 and generated["d3roma-infer"] >= 15, generated
+    assert generated["scene"] >= 7 and generated["validate"] == 5, generated
 
 
 def test_the_enumeration_sees_every_command():

@@ -1,11 +1,11 @@
 """The render options are generated from the config models: one source of names, defaults,
-help and checks (hiss_gen.cli.options)."""
+help and checks (hiss_gen.options)."""
 
 import argparse
 
 import pytest
 
-from hiss_gen.cli.options import cli_fields, flag_of
+from hiss_gen.options import model_fields, option_specs
 from hiss_gen.cli.render_args import add_render_args, render_config_from_args, run_options_from_args
 from hiss_gen.errors import ConfigError
 from hiss_gen.run.dataset_run import RunOptions
@@ -31,10 +31,10 @@ def test_no_options_give_the_models_defaults():
 def test_every_field_is_an_option_with_its_description_as_help():
     help_text = " ".join(_parser().format_help().split())
     for model in (RenderJobConfig, RunOptions):
-        for name, f in cli_fields(model).items():
-            flag = flag_of(name, f)
-            assert flag in help_text, flag
-            assert " ".join(f.description.split())[:40] in help_text, name
+        for name, spec in option_specs(model).items():
+            assert spec.flag in help_text, spec.flag
+            description = model_fields(model)[name].description
+            assert " ".join(description.split())[:40] in help_text, name
     assert "--splits" not in help_text and "--progress" not in help_text  # hidden fields
 
 

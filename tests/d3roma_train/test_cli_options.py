@@ -8,9 +8,9 @@ from dataclasses import dataclass
 
 import pytest
 
-from hiss_gen.dataclass_options import field_default, field_docs, first_sentence, show_default
+from hiss_gen.options import field_default, field_docs, first_sentence, show_default
 from d3roma.config import DataConfig, TrainConfig
-from d3roma.train import _FIELDS, build_parser, main, section_class
+from d3roma.train import build_parser, main, section_class, train_options
 
 
 def _flat(text: str) -> str:
@@ -25,15 +25,21 @@ def _help_of(parser, dest: str) -> str:
 def test_every_train_option_shows_its_dataclass_default():
     parser = build_parser()
     text = _flat(parser.format_help())
-    for dest, (section, name) in _FIELDS.items():
-        cls = section_class(TrainConfig, section)
+    options = train_options()
+    for dest, (section, spec) in options.items():
+        cls, name = section_class(TrainConfig, section), spec.name
         shown = f"(default: {show_default(field_default(cls, name))})"
         help_ = _help_of(parser, dest)
         assert help_.startswith(first_sentence(field_docs(cls)[name])), dest
         assert help_.endswith(shown) or "(default" in first_sentence(field_docs(cls)[name]), dest
-        assert _flat(f"--{dest.replace('_', '-')}") in text and _flat(help_) in text, dest
+        assert spec.flag in text and _flat(help_) in text, dest
         # unset stays None: the preset / saved config keeps its value
         assert parser.get_default(dest) is None, dest
+    # the options kept from the hand table it replaced, and no model-architecture field
+    flags = {spec.flag for _, spec in options.values()}
+    assert {"--timesteps", "--val-steps", "--val-data", "--pretrained", "--sceneflow-raw", "--skip-words",
+            "--max-depth", "--ema-decay", "--cond"} <= flags
+    assert not {"--block-out-channels", "--preset", "--out", "--adam-betas", "--path", "--weight"} & flags
     assert "(default: 320x240)" in _help_of(parser, "crop")
     assert "(default: 100000)" in _help_of(parser, "max_steps")
 
@@ -67,7 +73,7 @@ def test_a_bad_value_exits_2_naming_the_option(tmp_path, capsys, flag, value):
 def test_eval_and_infer_options_come_from_their_dataclasses():
     from d3roma.evaluate import EvalOptions, build_parser as eval_parser
     from d3roma.guidance import StereoGuidanceConfig
-    from d3roma.infer import SAMPLING_FIELDS, InferOptions, build_parser as infer_parser
+    from d3roma.infer import SAMPLING_FIELDS, STEREO_FIELDS, InferOptions, build_parser as infer_parser
 
     for parser, cls in ((eval_parser(), EvalOptions), (infer_parser(), InferOptions)):
         dests = {a.dest: a for a in parser._actions}
@@ -76,7 +82,8 @@ def test_eval_and_infer_options_come_from_their_dataclasses():
             assert a.default == field_default(cls, f.name), f.name  # no preset: the default applies
             assert a.help.startswith(first_sentence(field_docs(cls)[f.name])), f.name
         assert dests["guidance_form"].default == StereoGuidanceConfig().form
-        assert all(name in dests or name == "form" for name in SAMPLING_FIELDS)
+        assert all(name in dests for name in SAMPLING_FIELDS)
+        assert all(name in dests or name == "form" for name in STEREO_FIELDS)
     assert eval_parser().get_default("guidance") == "none,stereo"
     assert infer_parser().get_default("guidance") == "none"
 

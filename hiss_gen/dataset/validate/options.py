@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from hiss_gen.dataclass_options import bounded, check_fields
+from hiss_gen.options import bounded, check_fields
 
 
 @dataclass
@@ -12,7 +12,7 @@ class ValidateOptions:
     """Tolerances and resources of a validation run."""
 
     workers: int | None = bounded(None, ge=1, le=1024)
-    """worker processes (None: all cores; 1: in this process)"""
+    """Worker processes (default: all cores; 1: in this process)."""
     disp_rtol: float = 1e-4
     """relative tolerance of disp == fx*b/depth (float32 EXR round-off is ~1e-7)"""
     disp_atol: float = 1e-4
@@ -33,7 +33,8 @@ class ValidateOptions:
     photometric_min_std: float = 2.0
     """the check is skipped when the left image has less structure than this (grey levels)"""
     photometric_background: bool | None = None
-    """also compare room/furniture pixels (class 0; D objects are always compared). None: when
+    """Use room/furniture pixels (class 0) in the photometric check at any size (default: only
+    for images at least ``photometric_background_min_width`` px wide; D objects always). None: when
     the image is at least ``photometric_background_min_width`` wide. Below that the dot pattern
     is sub-pixel and render noise and glossy furniture highlights dominate (measured: 64x36
     renders at 2 spp give false alarms, 320x180 at 8 spp peak sharply at the GT disparity)"""
@@ -44,6 +45,7 @@ class ValidateOptions:
     photometric_min_pixels: int = 64
     """fewer eligible pixels than this: the photometric check is skipped"""
     photometric: bool = True
+    """The left/right IR consistency check (the photometric check); ``--no-photometric`` skips it."""
     failure_rel: float = 0.02
     """raw depth off the GT by more than this fraction of it is a failure (as is a hole)"""
     failure_ratio: float = 2.0
