@@ -359,14 +359,13 @@ def _flag(name: str, kind: str, default, declared: str | None) -> str:
     return "--" + name.replace("_", "-")
 
 
-def _help(text: str, default, required: bool, every_default: bool) -> str:
-    """``text (default: X)`` unless the text says its default already; ``every_default``
-    False (pydantic): nothing shown for a required option, a flag, None or an empty list."""
+def _help(text: str, default, required: bool) -> str:
+    """``text (default: X)``; nothing added where the text says its default already, for a
+    required option, a flag, or a default of None, "" or an empty list (nothing to show)."""
     text = " ".join(text.split())
-    if "(default" in text:
+    if "(default" in text or required or default is None or isinstance(default, bool) or default == "":
         return text
-    if not every_default and (required or default is None or isinstance(default, bool)
-                              or (isinstance(default, (list, dict, tuple)) and not default)):
+    if isinstance(default, (list, dict, tuple)) and not default:
         return text
     return f"{text} (default: {show_default(tuple(default) if isinstance(default, list) else default)})".strip()
 
@@ -410,7 +409,7 @@ def _pydantic_specs(model) -> dict[str, OptionSpec]:
         metavar = cli.get("metavar") or ("{" + ",".join(map(str, choices)) + "}" if choices else
                                          flag.lstrip("-").upper().replace("-", "_"))
         out[name] = OptionSpec(name=name, flag=flag, dest=name, kind=kind, default=default,
-                               help=_help((f.description or "").strip(), shown, required, False),
+                               help=_help((f.description or "").strip(), shown, required),
                                choices=choices, bounds=bounds or None, metavar=metavar,
                                group=cli.get("group"), required=required, typed=False,
                                meta={"allowed": cli.get("allowed")})
@@ -430,7 +429,7 @@ def _dataclass_specs(cls) -> dict[str, OptionSpec]:
         flag = _flag(f.name, kind, default, meta.get("flag"))
         out[f.name] = OptionSpec(
             name=f.name, flag=flag, dest=meta.get("dest") or f.name, kind=kind, default=default,
-            help=_help(first_sentence(docs.get(f.name, "")), default, False, True), choices=choices,
+            help=_help(first_sentence(docs.get(f.name, "")), default, False), choices=choices,
             bounds=dict(meta["bounds"]) if kind in ("int", "float") and "bounds" in meta else None,
             metavar=meta.get("metavar") or ("WxH" if kind == "size" else None), group=None,
             required=False, typed=True, meta=meta)

@@ -10,7 +10,10 @@ import sys
 import time
 from pathlib import Path
 
-from hiss_gen.options import number
+from dataclasses import dataclass
+from typing import Literal
+
+from hiss_gen.options import add_options, bounded
 from hiss_gen.errors import ConfigError
 from hiss_gen.calib.calibrate import calibrate, calibration_record, figures_table, write_verification_renders
 from hiss_gen.format.capture import add_capture_args, load_captures
@@ -49,10 +52,57 @@ def _plain(x):
 
 
 #: argparse types of the numeric options (bounds checked at the flag, as the config fields')
-_fraction = number("float", gt=0, lt=1)
-_spp = number("int", ge=1, le=4096)
-_threads = number("int", ge=1, le=1024)
-_frames = number("int", ge=1, le=1_000_000)
+@dataclass
+class CalibrateOptions:
+    """The ``hiss-gen calibrate`` options with a default (the captures and ``--out`` are
+    required; the capture reader's options are :class:`~hiss_gen.format.capture.CaptureOptions`)."""
+
+    camera: str = "d415"
+    """Start rig: d415 | d435 | hiss | FILE.yaml (default: d415)."""
+    name: str | None = None
+    """Rig name (default: the --out file's stem)."""
+    report: str | None = None
+    """Also write an HTML report (crops, table, histograms, hole maps)."""
+    json: bool = False
+    """Print the full record as JSON instead of the table."""
+    json_out: str | None = None
+    """Also write the full record to this JSON file."""
+    spp: int = bounded(16, ge=1, le=4096)
+    """IR samples per pixel of the calibration renders."""
+    threads: int | None = bounded(None, ge=1, le=1024)
+    """Render threads (default: all cores)."""
+    quiet: bool = False
+    """No progress lines."""
+    exposure: Literal["auto", "manual", "keep"] = "auto"
+    """How the captures were exposed: auto (the D4xx default: the fitted rig meters every frame to
+    the captures' setpoint), manual (a fixed exposure was recorded: the dot level is fitted) or
+    keep (the start rig's mode)."""
+    pattern: Literal["recover", "keep"] = "recover"
+    """recover: the projector pattern, its field of view and fall-off from the captures' left IR
+    images (written beside the rig file as NAME_pattern.png, with NAME_pattern_seen.png; the right
+    images stay out as the held-out check); keep: the start rig's pattern, its scale fitted."""
+    renders: str | None = bounded(None, metavar="DIR")
+    """Also write the fitted rig's simulated NAME_ir_l.png, NAME_ir_r.png and raw NAME_depth.png on
+    each capture's geometry into this new folder."""
+    strict: bool = False
+    """Exit 3 and write nothing when the fitted rig matches any figure worse than the start rig."""
+
+
+@dataclass
+class RealismOptions:
+    """The ``hiss-gen realism`` options with a default (the dataset and ``--real`` are required)."""
+
+    max_frames: int = bounded(50, ge=1, le=1_000_000)
+    """Frames of the dataset to measure."""
+    report: str | None = None
+    """Also write an HTML page of the table."""
+    json: bool = False
+    """Print JSON instead of the table."""
+    tolerance: float = bounded(0.2, gt=0, lt=1)
+    """A figure is 'within' when |dataset / real - 1| <= this (saturation: within 1 percentage
+    point)."""
+    strict: bool = False
+    """Exit 1 unless every figure is within the tolerance."""
 
 
 def cmd_calibrate(args) -> int:
@@ -209,29 +259,8 @@ def register(sub) -> None:
     s.add_argument("captures", nargs="+", metavar="CAPTURE",
                    help="capture folder (NNNN_ir_l.png, NNNN_ir_r.png, NNNN_depth.png, intrinsics.txt) or file stem")
     s.add_argument("--out", required=True, help="rig YAML to write (e.g. my_sensor.yaml)")
-    s.add_argument("--camera", default="d415", help="start rig: d415 | d435 | hiss | FILE.yaml (default d415)")
+    add_options(s, CalibrateOptions)
     add_capture_args(s)
-    s.add_argument("--name", default=None, help="rig name (default: the --out file's stem)")
-    s.add_argument("--report", default=None, help="also write an HTML report (crops, table, histograms, hole maps)")
-    s.add_argument("--json", action="store_true", help="print the full record as JSON instead of the table")
-    s.add_argument("--json-out", default=None, help="also write the full record to this JSON file")
-    s.add_argument("--spp", type=_spp, default=16, help="IR samples per pixel of the calibration renders (16)")
-    s.add_argument("--threads", type=_threads, default=None, help="render threads (default: all cores)")
-    s.add_argument("--quiet", action="store_true", help="no progress lines")
-    s.add_argument("--exposure", choices=("auto", "manual", "keep"), default="auto",
-                   help="how the captures were exposed: auto (the D4xx default: the fitted rig meters every "
-                   "frame to the captures' setpoint), manual (a fixed exposure was recorded: the dot level is "
-                   "fitted) or keep (the start rig's mode) (default auto)")
-    s.add_argument("--pattern", choices=("recover", "keep"), default="recover",
-                   help="recover: the projector pattern, its field of view and fall-off from the captures' left IR "
-                   "images (written beside the rig file as NAME_pattern.png, with NAME_pattern_seen.png; the right "
-                   "images stay out as the held-out check); keep: the start rig's pattern, its scale fitted "
-                   "(default recover)")
-    s.add_argument("--renders", default=None, metavar="DIR",
-                   help="also write the fitted rig's simulated NAME_ir_l.png, NAME_ir_r.png and raw NAME_depth.png "
-                   "on each capture's geometry into this new folder")
-    s.add_argument("--strict", action="store_true",
-                   help="exit 3 and write nothing when the fitted rig matches any figure worse than the start rig")
     s.set_defaults(func=cmd_calibrate)
 
     s = sub.add_parser("realism", help="a dataset's sensor figures beside real captures'",
@@ -240,11 +269,5 @@ def register(sub) -> None:
     s.add_argument("dataset", help="dataset folder (hiss-gen render --out)")
     s.add_argument("--real", nargs="+", required=True, metavar="CAPTURE", help="real capture folders or stems")
     add_capture_args(s)
-    s.add_argument("--max-frames", type=_frames, default=50, help="frames of the dataset to measure (50)")
-    s.add_argument("--report", default=None, help="also write an HTML page of the table")
-    s.add_argument("--json", action="store_true", help="print JSON instead of the table")
-    s.add_argument("--tolerance", type=_fraction, default=0.2,
-                   help="a figure is 'within' when |dataset / real - 1| <= this (0.2; saturation: within 1 "
-                   "percentage point)")
-    s.add_argument("--strict", action="store_true", help="exit 1 unless every figure is within the tolerance")
+    add_options(s, RealismOptions)
     s.set_defaults(func=cmd_realism)

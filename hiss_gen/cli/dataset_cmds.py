@@ -3,11 +3,13 @@ and the run options of ``render`` (``--layout``, ``--workers``, ``--executor``, 
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import json
 import sys
 from pathlib import Path
 
-from hiss_gen.options import add_options, number
+from hiss_gen.options import add_options, bounded
 from hiss_gen.errors import ConfigError, HissError
 from hiss_gen.io import check_out_file, check_outputs_apart, output_folder, silence_stdout
 from hiss_gen.io import parse_size as io_parse_size
@@ -244,6 +246,29 @@ def _cmd_pack(args) -> int:
     return 0
 
 
+@dataclass
+class InfoOptions:
+    """The ``hiss-gen info`` options (the dataset root is the positional)."""
+
+    json: bool = False
+    """Print the dataset's summary as JSON (for machines)."""
+
+
+@dataclass
+class PackOptions:
+    """The ``hiss-gen pack`` options (the dataset root is the positional)."""
+
+    out: str | None = None
+    """Where shards/ and manifest.json go (default: DIR)."""
+    max_samples: int = bounded(1000, ge=1, le=10_000_000)
+    """Samples per shard."""
+    max_size: str = "1G"
+    """Bytes per shard, e.g. 500M (1M-1T)."""
+    force: bool = False
+    """Pack even when `hiss-gen validate` fails (checksums, decoding, frame checks); the manifest
+    records what was forced past."""
+
+
 def register(sub) -> None:
     """Add ``validate``, ``info`` and ``pack`` to the ``hiss-gen`` subparsers."""
     s = sub.add_parser("validate", help="check a dataset (folders and/or shards); exit 0 only when clean")
@@ -256,14 +281,10 @@ def register(sub) -> None:
 
     s = sub.add_parser("info", help="print what a dataset holds (config, counts, camera, sizes)")
     s.add_argument("dir", help="dataset root")
-    s.add_argument("--json", action="store_true")
+    add_options(s, InfoOptions)
     s.set_defaults(func=_cmd_info)
 
     s = sub.add_parser("pack", help="turn a folder layout into WebDataset shards")
     s.add_argument("dir", help="dataset root with the folder layout")
-    s.add_argument("--out", default=None, help="where shards/ and manifest.json go (default: DIR)")
-    s.add_argument("--max-samples", type=number("int", ge=1, le=10_000_000), default=1000, help="samples per shard (default 1000)")
-    s.add_argument("--max-size", default="1G", help="bytes per shard, e.g. 500M (default 1G)")
-    s.add_argument("--force", action="store_true",
-                   help="pack even when `hiss-gen validate` fails (checksums, decoding, frame checks)")
+    add_options(s, PackOptions)
     s.set_defaults(func=_cmd_pack)

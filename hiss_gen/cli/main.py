@@ -6,7 +6,10 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
+
 from hiss_gen.assets import list_presets, load_preset
 from hiss_gen.assets.library import load_library
 from hiss_gen.cli import calib_cmds
@@ -14,7 +17,7 @@ from hiss_gen.cli.dataset_cmds import register
 from hiss_gen.cli.render_args import (add_render_args, add_scene_args, render_config_from_args,
                                       run_options_from_args, scene_config_from_args)
 from hiss_gen.compose import list_recipes, load_recipe, recipe_from_dict
-from hiss_gen.options import number, parse_command_line
+from hiss_gen.options import add_options, bounded, parse_command_line
 from hiss_gen.errors import ConfigError, HissError
 from hiss_gen.export.preview import write_preview
 from hiss_gen.export.usd import write_usd
@@ -149,6 +152,30 @@ def _cmd_render(args) -> int:
     return summary.exit_code
 
 
+@dataclass
+class SceneOptions:
+    """The ``hiss-gen scene`` options of its own (``--out`` is required; ``--camera``,
+    ``--resolution``, ``--seed``, ``--objects-from`` and ``--view-*`` are the render config's)."""
+
+    recipe: str | None = None
+    """Recipe name (see `hiss-gen scenes`) or YAML path (required unless --scene-file)."""
+    scene_file: str | None = None
+    """A whole scene mesh (GLB/glTF/OBJ keep their materials; PLY/STL/OFF; USD) used as the room
+    instead of the recipe's: its supports are detected and the recipe's objects (default recipe:
+    6 objects) dropped onto them."""
+    up_axis: Literal["z", "y"] | None = None
+    """--scene-file's up axis (default: y for .glb/.gltf, as glTF says, else the recipe's, else z;
+    USD stages declare theirs)."""
+    scale: float | None = bounded(None, gt=0, le=1e6)
+    """--scene-file units -> metres (default: 1)."""
+    views: int = bounded(3, ge=1, le=MAX_VIEWS)
+    """Camera views to sample."""
+    usd: str | None = None
+    """Also write the scene as USD (.usda/.usdc)."""
+    preview: str | None = None
+    """Also write a top-down + oblique preview PNG."""
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="hiss-gen",
@@ -168,21 +195,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=_cmd_cameras)
 
     s = sub.add_parser("scene", help="compose and settle one scene, write it as JSON")
-    s.add_argument("--recipe", default=None,
-                   help="recipe name (see `hiss-gen scenes`) or YAML path (required unless --scene-file)")
-    s.add_argument("--scene-file", default=None,
-                   help="a whole scene mesh (GLB/glTF/OBJ keep their materials; PLY/STL/OFF; USD) used "
-                        "as the room instead of the recipe's: its supports are detected and the "
-                        "recipe's objects (default recipe: 6 objects) dropped onto them")
-    s.add_argument("--up-axis", choices=["z", "y"], default=None,
-                   help="--scene-file's up axis (default: y for .glb/.gltf, as glTF says, else the "
-                        "recipe's, else z; USD stages declare theirs)")
-    s.add_argument("--scale", type=number("float", gt=0, le=1e6), default=None, help="--scene-file units -> metres (default 1)")
     s.add_argument("--out", required=True, help="scene JSON to write")
-    s.add_argument("--views", type=number("int", ge=1, le=MAX_VIEWS), default=3,
-                   help="camera views to sample (default 3)")
-    s.add_argument("--usd", default=None, help="also write the scene as USD (.usda/.usdc)")
-    s.add_argument("--preview", default=None, help="also write a top-down + oblique preview PNG")
+    add_options(s, SceneOptions)
     add_scene_args(s)  # --camera, --resolution, --seed, --objects-from, --view-*: render's fields
     s.set_defaults(func=_cmd_scene)
 

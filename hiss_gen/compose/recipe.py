@@ -14,8 +14,9 @@ values and the closest allowed name.
 from __future__ import annotations
 
 import re
+import typing
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from pydantic import (
     AfterValidator,
@@ -39,16 +40,19 @@ from hiss_gen.assets import OBJECT_FAMILIES, TEXTURE_KINDS, list_presets
 from hiss_gen.assets.textures import texture_folder
 
 #: Furniture kinds the composer can build (see :mod:`hiss_gen.compose.furniture`).
-FURNITURE_KINDS: tuple[str, ...] = (
+FurnitureKind = Literal[
     "table", "dining_table", "coffee_table", "desk", "counter", "cabinet", "shelf", "nightstand",
     "workbench", "wall_cabinet", "sofa", "chair", "bed",
-)
+]
+FURNITURE_KINDS: tuple[str, ...] = typing.get_args(FurnitureKind)
 
 #: How a piece is placed: back against a wall, in a corner, free in the room, or any of these.
-PLACEMENTS: tuple[str, ...] = ("wall", "corner", "center", "any")
+Placement = Literal["wall", "corner", "center", "any"]
+PLACEMENTS: tuple[str, ...] = typing.get_args(Placement)
 
 #: Placement relative to an earlier furniture line (``near``).
-RELATIONS: tuple[str, ...] = ("front", "side", "above")
+Relation = Literal["front", "side", "above"]
+RELATIONS: tuple[str, ...] = typing.get_args(Relation)
 
 
 _SLUG = re.compile(r"^[a-z0-9][a-z0-9_]*$")
@@ -280,11 +284,11 @@ class FurnitureSpec(_R):
     depth, height) ranges (a per-kind default if omitted). Support names are
     ``{name}{index}_{surface}`` (e.g. ``counter0_top``, ``shelf1_level2``)."""
 
-    kind: str
+    kind: FurnitureKind
     name: str | None = None  # prefix of part and support names (default: the kind)
     count: Annotated[IntRange, AfterValidator(lambda v: _max(v, MAX_FURNITURE, "furniture count"))] = (1, 1)
     size: Size3 | None = None
-    place: str | None = None  # PLACEMENTS; default per kind
+    place: Placement | None = None  # default per kind
     finish: Finish | None = None  # body (default per kind: furniture/wood, fabric for sofas)
     top: Finish | None = None  # table top / worktop / shelf boards (default: the body's)
     accent: Finish | None = None  # legs, frames, chairs, plinths (default: the body's)
@@ -292,33 +296,14 @@ class FurnitureSpec(_R):
     chairs: IntRange = (0, 0)  # tables and desks: chairs pushed in around it
     mount_height: PosRange | None = None  # wall_cabinet: bottom edge above the floor
     near: str | None = None  # place relative to an earlier line (its name, or kind if unnamed)
-    relation: str = "front"  # with near: RELATIONS (front of / beside / above it)
+    relation: Relation = "front"  # with near: front of / beside / above it
     holds_objects: Annotated[float, Field(ge=0.0)] = 1.0  # relative weight of its supports
     optional: bool = False  # skip (instead of failing) if it does not fit
-
-    @field_validator("kind")
-    @classmethod
-    def _kind(cls, v):
-        _check_names("furniture kind", [v], FURNITURE_KINDS)
-        return v
-
-    @field_validator("place")
-    @classmethod
-    def _place(cls, v):
-        if v is not None:
-            _check_names("placement", [v], PLACEMENTS)
-        return v
 
     @field_validator("name")
     @classmethod
     def _name(cls, v):
         return _path_safe_name(v, "furniture name")
-
-    @field_validator("relation")
-    @classmethod
-    def _relation(cls, v):
-        _check_names("relation", [v], RELATIONS)
-        return v
 
     @property
     def key(self) -> str:
@@ -462,7 +447,7 @@ class Recipe(_R):
     # object library: a folder of meshes with optional sidecars (hiss_gen.assets.library)
     objects_from: str | None = None
     external_mesh: str | None = None  # a whole scene mesh (e.g. an HSSD scene)
-    up_axis: str = "z"  # external_mesh up axis: "z" or "y" (glTF)
+    up_axis: Literal["z", "y"] = "z"  # external_mesh up axis (glTF: y)
     scale: Annotated[float, Field(gt=0.0)] = 1.0  # external_mesh units -> metres
     supports: SupportDetection = SupportDetection()
     # camera distribution: a profile name (tabletop, room) or {profile: ..., distance: [lo, hi],
@@ -475,12 +460,6 @@ class Recipe(_R):
     @classmethod
     def _slug(cls, v):
         return _path_safe_name(v, "slug")
-
-    @field_validator("up_axis")
-    @classmethod
-    def _up(cls, v):
-        _check_names("up axis", [v], ("z", "y"))
-        return v
 
     @model_validator(mode="after")
     def _one_room(self):

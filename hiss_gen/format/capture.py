@@ -39,7 +39,7 @@ import numpy as np
 
 from hiss_gen.format.realsense import (StereoIntrinsics, load_intrinsics, read_depth, read_ir,
                                       write_depth_png)
-from hiss_gen.options import number
+from hiss_gen.options import add_options, bounded
 from hiss_gen.errors import ConfigError
 from hiss_gen.format.bag import DEFAULT_MAX_FRAMES, RealSenseBag, is_bag
 from hiss_gen.format.codecs import write_png
@@ -263,11 +263,19 @@ def write_capture(folder, stem: str, ir_l: np.ndarray, ir_r: np.ndarray, depth_m
     atomic_write_text(folder / "intrinsics.json", json.dumps(d, indent=1) + "\n")
 
 
+@dataclass
+class CaptureOptions:
+    """How the capture reader reads every capture of a command (``hiss-gen calibrate`` and
+    ``realism``, ``d3roma-eval --real``): one definition of ``--intrinsics`` and
+    ``--depth-scale``."""
+
+    intrinsics: str | None = None
+    """Intrinsics file for every capture (JSON/YAML or saved `rs-enumerate-devices -c` output)
+    (default: found beside the captures)."""
+    depth_scale: float | None = bounded(None, gt=0, le=1)
+    """Metres per depth unit (default: the intrinsics' depth_scale, else 0.001 = mm)."""
+
+
 def add_capture_args(parser) -> None:
-    """The capture reader's command-line options, defined once for every command that reads
-    captures (``hiss-gen calibrate`` and ``realism``, ``d3roma-eval --real``): ``--intrinsics``
-    and ``--depth-scale``, the same help and checks in each."""
-    parser.add_argument("--intrinsics", default=None, help="intrinsics file for every capture (JSON/YAML or "
-                        "saved `rs-enumerate-devices -c` output); default: found beside the captures")
-    parser.add_argument("--depth-scale", type=number("float", gt=0, le=1), default=None,
-                        help="metres per depth unit (default: the intrinsics' depth_scale, else 0.001 = mm)")
+    """Add the :class:`CaptureOptions` (``--intrinsics``, ``--depth-scale``) to ``parser``."""
+    add_options(parser, CaptureOptions)

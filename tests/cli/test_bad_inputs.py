@@ -233,7 +233,7 @@ CASES = {
     "scene_file_missing": (lambda e, t: [*HISS, "scene", "--scene-file", t / "nope.glb", "--out", t / "s.json"], ["--scene-file", "not found"]),
     "scene_file_not_a_mesh": (lambda e, t: [*HISS, "scene", "--scene-file", _a_file(t), "--out", t / "s.json"], ["unsupported format", "allowed: .obj"]),
     "scene_file_scale_inf": (lambda e, t: [*HISS, "scene", "--scene-file", _a_file(t, "r.glb"), "--scale", "inf", "--out", t / "s.json"], ["--scale", "finite number"]),
-    "scene_file_up_axis_q": (lambda e, t: [*HISS, "scene", "--scene-file", _a_file(t, "r.glb"), "--up-axis", "q", "--out", t / "s.json"], ["--up-axis", "'z', 'y'"]),
+    "scene_file_up_axis_q": (lambda e, t: [*HISS, "scene", "--scene-file", _a_file(t, "r.glb"), "--up-axis", "q", "--out", t / "s.json"], ["--up-axis", "allowed: z, y"]),
     "scene_objects_from_missing": (lambda e, t: [*HISS, "scene", "--recipe", "kitchen", "--objects-from", t / "nodir", "--out", t / "s.json"], ["nodir", "objects_from folder not found"]),
     "render_objects_from_missing": (lambda e, t: [*HISS, "render", "--scenes", "1", "--objects-from", t / "nodir", "--out", t / "o"], ["nodir", "objects_from folder not found"]),
     "scene_views_negative": (lambda e, t: [*HISS, "scene", "--recipe", "kitchen", "--views", "-2", "--out", t / "s.json"], ["--views", ">= 1"]),

@@ -28,10 +28,14 @@ def test_every_train_option_shows_its_dataclass_default():
     options = train_options()
     for dest, (section, spec) in options.items():
         cls, name = section_class(TrainConfig, section), spec.name
-        shown = f"(default: {show_default(field_default(cls, name))})"
+        default = field_default(cls, name)
+        shown = f"(default: {show_default(default)})"
         help_ = _help_of(parser, dest)
         assert help_.startswith(first_sentence(field_docs(cls)[name])), dest
-        assert help_.endswith(shown) or "(default" in first_sentence(field_docs(cls)[name]), dest
+        if default in (None, "", ()) or isinstance(default, bool):  # nothing to show
+            assert help_ == first_sentence(field_docs(cls)[name]), dest
+        else:
+            assert help_.endswith(shown) or "(default" in first_sentence(field_docs(cls)[name]), dest
         assert spec.flag in text and _flat(help_) in text, dest
         # unset stays None: the preset / saved config keeps its value
         assert parser.get_default(dest) is None, dest
