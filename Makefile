@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 TORCH_PIN := torch==2.13.0
 EXTRAS ?= train,usd,ray,bag,dev
 
-.PHONY: setup setup-blender system venv test test-blender test-all demo bench clean
+.PHONY: setup setup-blender system venv test test-slow test-blender test-all lint demo bench clean
 
 setup: system venv
 
@@ -28,6 +28,15 @@ venv: $(BIN)/python
 
 test: setup
 	$(BIN)/python -m pytest -q -m "not slow"
+
+# The slow tests alone (whole jobs, the 60-scene no-loss render, long benches' smoke runs); CI runs them.
+test-slow: setup
+	$(BIN)/python -m pytest -q -m slow
+
+# ruff (configured in pyproject.toml): lint and the format check over the whole tree.
+lint: setup
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
 
 # The optional Blender backend: bpy (about 820 MB installed; Python 3.11) into the same venv.
 # It pins numpy < 2 and OpenCV 4.11 (see pyproject's blender extra).

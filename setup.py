@@ -12,5 +12,8 @@ DATA_FILES = ["*.yaml", "*.yml", "*.png", "*.md", "*.py"]
 setup(
     packages=find_packages(include=["hiss_gen*", "d3roma*"]) + [f"hiss_gen.data.{d}" for d in DATA],
     package_dir={f"hiss_gen.data.{d}": d for d in DATA},
-    package_data={"": ["*.yaml", "*.png", "*.json"], **{f"hiss_gen.data.{d}": DATA_FILES for d in DATA}},
+    package_data={
+        "": ["*.yaml", "*.png", "*.json"],
+        **{f"hiss_gen.data.{d}": DATA_FILES for d in DATA},
+    },
 )

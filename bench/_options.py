@@ -27,7 +27,9 @@ def recipes(ap: argparse.ArgumentParser, text: str, opt: str = "--recipes") -> l
     names = [r for r in text.split(",") if r]
     unknown = [r for r in names if r not in list_recipes()]
     if unknown or not names:
-        ap.error(f"{opt} {text!r}: unknown {', '.join(unknown) or '(none given)'}; built-in: {', '.join(list_recipes())}")
+        ap.error(
+            f"{opt} {text!r}: unknown {', '.join(unknown) or '(none given)'}; built-in: {', '.join(list_recipes())}"
+        )
     return names
 
 

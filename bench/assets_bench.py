@@ -46,7 +46,9 @@ def main(argv=None) -> int:
     from hiss_gen.spec import MeshRef, Texture
 
     rows = []
-    print(f"{'family':12s} {'faces':>7s} {'verts':>7s} {'build ms':>9s} {'disk ms':>8s} {'memory ms':>10s}")
+    print(
+        f"{'family':12s} {'faces':>7s} {'verts':>7s} {'build ms':>9s} {'disk ms':>8s} {'memory ms':>10s}"
+    )
     for fam in OBJECT_FAMILIES:
         p = sample_object_params(fam, np.random.default_rng(0))
         ref = MeshRef(source="procedural", family=fam, params=p)
@@ -62,9 +64,20 @@ def main(argv=None) -> int:
         t_disk = best(from_disk, args.repeat)
         assert cache_info()["disk_hits"] == 1
         t_mem = best(lambda: load_mesh(ref), args.repeat)
-        rows.append({"family": fam, "faces": len(m.faces), "vertices": len(m.vertices),
-                     "build_s": t_build, "disk_cache_s": t_disk, "memory_cache_s": t_mem})
-        print(f"{fam:12s} {len(m.faces):7d} {len(m.vertices):7d} {t_build * 1e3:9.1f} {t_disk * 1e3:8.2f} {t_mem * 1e3:10.3f}")
+        rows.append(
+            {
+                "family": fam,
+                "faces": len(m.faces),
+                "vertices": len(m.vertices),
+                "build_s": t_build,
+                "disk_cache_s": t_disk,
+                "memory_cache_s": t_mem,
+            }
+        )
+        print(
+            f"{fam:12s} {len(m.faces):7d} {len(m.vertices):7d} {t_build * 1e3:9.1f} "
+            f"{t_disk * 1e3:8.2f} {t_mem * 1e3:10.3f}"
+        )
 
     tex_rows = []
     n = args.texture_size
@@ -79,7 +92,10 @@ def main(argv=None) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     from hiss_gen.io import atomic_write_text
 
-    atomic_write_text(out, json.dumps({"repeat": args.repeat, "meshes": rows, "textures": tex_rows}, indent=1) + "\n")
+    atomic_write_text(
+        out,
+        json.dumps({"repeat": args.repeat, "meshes": rows, "textures": tex_rows}, indent=1) + "\n",
+    )
     print(f"\nwrote {out}")
     return 0
 

@@ -38,19 +38,29 @@ def main() -> None:
             t_v.append(t2 - t1)
             n_obj.append(len(s.objects))
             n_sup.append(len(s.supports))
-        rows.append({"recipe": name, "compose_s": float(np.mean(t_c)),
-                     "views_s": float(np.mean(t_v)), "views": args.views,
-                     "objects": float(np.mean(n_obj)), "supports": float(np.mean(n_sup))})
+        rows.append(
+            {
+                "recipe": name,
+                "compose_s": float(np.mean(t_c)),
+                "views_s": float(np.mean(t_v)),
+                "views": args.views,
+                "objects": float(np.mean(n_obj)),
+                "supports": float(np.mean(n_sup)),
+            }
+        )
     print(f"{'recipe':<14}{'compose s':>10}{'views s':>9}{'objects':>9}{'supports':>9}")
     for r in rows:
-        print(f"{r['recipe']:<14}{r['compose_s']:>10.2f}{r['views_s']:>9.2f}"
-              f"{r['objects']:>9.1f}{r['supports']:>9.1f}")
+        print(
+            f"{r['recipe']:<14}{r['compose_s']:>10.2f}{r['views_s']:>9.2f}"
+            f"{r['objects']:>9.1f}{r['supports']:>9.1f}"
+        )
     out = Path(__file__).resolve().parent / "results" / "compose.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     from hiss_gen.io import atomic_write_text
 
-    atomic_write_text(out, json.dumps({"seeds": args.seeds, "views": args.views, "rows": rows},
-                                      indent=1) + "\n")
+    atomic_write_text(
+        out, json.dumps({"seeds": args.seeds, "views": args.views, "rows": rows}, indent=1) + "\n"
+    )
 
 
 if __name__ == "__main__":

@@ -45,10 +45,13 @@ def light_tree(renderer, scene, view, settings, lighting) -> list[dict]:
         row = {"pass": pass_name}
         for tree in (False, True):
             bpy, cams = renderer._build(scene, view, pass_name, settings, lighting)
+
             def tweak(b, tree=tree):
                 b.context.scene.cycles.use_light_tree = tree
 
-            row[f"tree_{'on' if tree else 'off'}_s"] = round(_render(renderer, bpy, cams, cam, tweak)[1], 2)
+            row[f"tree_{'on' if tree else 'off'}_s"] = round(
+                _render(renderer, bpy, cams, cam, tweak)[1], 2
+            )
         row["on / off"] = round(row["tree_on_s"] / row["tree_off_s"], 2)
         rows.append(row)
         print(row, flush=True)
@@ -59,6 +62,7 @@ def gt_filter(renderer, scene, view, settings, lighting) -> dict:
     out = {}
     for kind in ("GAUSSIAN", "BOX"):
         bpy, cams = renderer._build(scene, view, "gt", settings, lighting)
+
         def tweak(b, kind=kind):
             b.context.scene.cycles.pixel_filter_type = kind
 
@@ -78,18 +82,27 @@ def mnee_bounces(renderer, size: str, spp: int) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         rig = get_rig("d415", resolution=parse_resolution(size))
         pattern = dot_pattern_png(Path(tmp) / "coarse.png", spacing=40, radius=7)
-        rig = rig.model_copy(update={"projector": rig.projector.model_copy(update={"pattern": pattern})})
+        rig = rig.model_copy(
+            update={"projector": rig.projector.model_copy(update={"pattern": pattern})}
+        )
         scene, view = glass_sphere_on_table_scene(rig)
         base = RenderSettings(seed=1, spp_ir=spp, ir_ambient=(0.0, 0.0), threads=2)
         gt = renderer.render(scene, view, ["gt"], base, np.random.default_rng(0))
         ball = gt["instance"] == 1
         lighting = frame_lighting(scene, view, base, np.random.default_rng(0))
         out = {}
-        for label, integ, bounces in (("mnee, 1 diffuse bounce", "mnee", None), ("mnee, 0 diffuse bounces", "mnee", 0),
-                                      ("path", "path", None)):
+        for label, integ, bounces in (
+            ("mnee, 1 diffuse bounce", "mnee", None),
+            ("mnee, 0 diffuse bounces", "mnee", 0),
+            ("path", "path", None),
+        ):
             st = base.model_copy(update={"ir_integrator": integ})
             bpy, cams = renderer._build(scene, view, "ir", st, lighting)
-            tweak = None if bounces is None else (lambda b: setattr(b.context.scene.cycles, "diffuse_bounces", 0))
+            tweak = (
+                None
+                if bounces is None
+                else (lambda b: setattr(b.context.scene.cycles, "diffuse_bounces", 0))
+            )
             ch, _ = _render(renderer, bpy, cams, "ir_left", tweak)
             img = np.mean([ch[f"Combined.{c}"] for c in "RGB"], axis=0) * lighting.ir_exposure
             out[label] = float(img[ball].mean())
@@ -118,20 +131,43 @@ def main(argv=None) -> int:
     filt = gt_filter(renderer, scene, view, st, lighting)
     mnee = mnee_bounces(renderer, "160x90", args.spp)
 
-    lines = [f"Blender {renderer.version} ({renderer.variant}), kitchen view at {args.size}, spp {args.spp}, "
-             f"2 threads, load average {os.getloadavg()[0]:.2f}", "",
-             "| pass | light tree off s | light tree on s | on / off |", "|---|---|---|---|"]
-    lines += [f"| {r['pass']} | {r['tree_off_s']} | {r['tree_on_s']} | {r['on / off']} |" for r in tree]
-    lines += ["", "| ground-truth filter | pixels with a non-integer instance AOV |", "|---|---|",
-              f"| Gaussian 0.01 px | {filt['gaussian']:.2%} |", f"| box 0.01 px | {filt['box']:.2%} |",
-              "", "| IR glass model (solid sphere, 160x90) | mean IR behind the glass |", "|---|---|"]
+    lines = [
+        f"Blender {renderer.version} ({renderer.variant}), kitchen view at {args.size}, spp {args.spp}, "
+        f"2 threads, load average {os.getloadavg()[0]:.2f}",
+        "",
+        "| pass | light tree off s | light tree on s | on / off |",
+        "|---|---|---|---|",
+    ]
+    lines += [
+        f"| {r['pass']} | {r['tree_off_s']} | {r['tree_on_s']} | {r['on / off']} |" for r in tree
+    ]
+    lines += [
+        "",
+        "| ground-truth filter | pixels with a non-integer instance AOV |",
+        "|---|---|",
+        f"| Gaussian 0.01 px | {filt['gaussian']:.2%} |",
+        f"| box 0.01 px | {filt['box']:.2%} |",
+        "",
+        "| IR glass model (solid sphere, 160x90) | mean IR behind the glass |",
+        "|---|---|",
+    ]
     lines += [f"| {k} | {v:.4f} |" for k, v in mnee.items()]
     table = "\n".join(lines)
     print(table)
     out = HERE / "results"
     out.mkdir(exist_ok=True)
-    (out / "cycles_settings.json").write_text(json.dumps(
-        {"size": args.size, "spp": args.spp, "light_tree": tree, "gt_filter": filt, "mnee": mnee}, indent=1))
+    (out / "cycles_settings.json").write_text(
+        json.dumps(
+            {
+                "size": args.size,
+                "spp": args.spp,
+                "light_tree": tree,
+                "gt_filter": filt,
+                "mnee": mnee,
+            },
+            indent=1,
+        )
+    )
     (out / "cycles_settings.md").write_text(table + "\n")
     return 0
 

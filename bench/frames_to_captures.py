@@ -32,7 +32,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("dataset", help="a rendered dataset folder (hiss-gen render --out)")
     ap.add_argument("--split", default="test")
-    ap.add_argument("--out", required=True, help="folder to write the captures into (must not exist)")
+    ap.add_argument(
+        "--out", required=True, help="folder to write the captures into (must not exist)"
+    )
     a = ap.parse_args(argv)
     src, out = Path(a.dataset) / a.split, Path(a.out)
     metas = sorted(src.glob("*/*/*_meta.json"))
@@ -45,18 +47,34 @@ def main(argv=None) -> int:
     shutil.rmtree(part, ignore_errors=True)
     try:
         for p in metas:
-            stem, d = p.name[:-len("_meta.json")], p.parent
+            stem, d = p.name[: -len("_meta.json")], p.parent
             try:
                 c = json.loads(p.read_text())["camera"]
-                intr = StereoIntrinsics(width=c["width"], height=c["height"], fx=c["fx"], fy=c["fy"], cx=c["cx"],
-                                        cy=c["cy"], baseline=c["baseline"], depth_scale=0.0001)
+                intr = StereoIntrinsics(
+                    width=c["width"],
+                    height=c["height"],
+                    fx=c["fx"],
+                    fy=c["fy"],
+                    cx=c["cx"],
+                    cy=c["cy"],
+                    baseline=c["baseline"],
+                    depth_scale=0.0001,
+                )
                 raw = decode_exr_single(str(d / f"{stem}_simDepthImage.exr"))
                 left = decode_grey(str(d / f"{stem}_ir_l.png"))
                 right = decode_grey(str(d / f"{stem}_ir_r.png"))
             except (OSError, ValueError, KeyError, TypeError, HissError) as e:
-                raise HissError(f"{d / stem}: not a complete frame ({type(e).__name__}: {e})") from None
-            write_capture(part, f"{d.parent.name}_{d.name}_{stem}", left, right,
-                          np.where(np.isfinite(raw), raw, 0).astype(np.float32), intr)
+                raise HissError(
+                    f"{d / stem}: not a complete frame ({type(e).__name__}: {e})"
+                ) from None
+            write_capture(
+                part,
+                f"{d.parent.name}_{d.name}_{stem}",
+                left,
+                right,
+                np.where(np.isfinite(raw), raw, 0).astype(np.float32),
+                intr,
+            )
         part.rename(out)
     except HissError as e:
         shutil.rmtree(part, ignore_errors=True)

@@ -37,29 +37,62 @@ from hiss_gen.errors import HissError  # noqa: E402
 REGIONS = CLASSES + ("all",)
 
 
-def run_split(ckpt: str, data: str, split: str, thresholds: list[float], *, steps: int, seed: int,
-              device: str, max_frames: int) -> dict:
+def run_split(
+    ckpt: str,
+    data: str,
+    split: str,
+    thresholds: list[float],
+    *,
+    steps: int,
+    seed: int,
+    device: str,
+    max_frames: int,
+) -> dict:
     """{"frames", "raw": {cls: metrics}, "rows": [{"setting", "threshold", "classes", "vs_raw",
     "vs_sample", "score"}]} of one split (the unfused sample first)."""
     from d3roma.evaluate import evaluate
 
     fuses = [("none", 0.0)] + [("lr", t) for t in thresholds]
-    res = evaluate(ckpt, data, split=split, guidance=("none",), args=eval_args(steps, seed, device, {}),
-                   max_frames=max_frames, progress=False, fuses=fuses)
+    res = evaluate(
+        ckpt,
+        data,
+        split=split,
+        guidance=("none",),
+        args=eval_args(steps, seed, device, {}),
+        max_frames=max_frames,
+        progress=False,
+        fuses=fuses,
+    )
     rows = res["rows"]
     names = [k for k in rows if k != RAW_ROW]  # the order of `fuses`
     raw = {c: rows[RAW_ROW].get(c) for c in REGIONS}
-    out = {"split": split, "data": data, "frames": res["frames"], "raw": raw, "rows": [],
-           "notes": [n for n in res["notes"] if n.startswith("fuse")]}
+    out = {
+        "split": split,
+        "data": data,
+        "frames": res["frames"],
+        "raw": raw,
+        "rows": [],
+        "notes": [n for n in res["notes"] if n.startswith("fuse")],
+    }
     for (mode, thr), name in zip(fuses, names):
         classes = {c: rows[name].get(c) for c in REGIONS}
-        out["rows"].append({
-            "setting": "none" if mode == "none" else f"lr {thr:g} px", "threshold": thr if mode != "none" else None,
-            "label": name, "classes": classes,
-            "vs_raw": {c: res["vs_raw"][name].get(c) for c in REGIONS if c in res["vs_raw"][name]},
-            "vs_sample": {c: res["vs_sample"][name].get(c) for c in REGIONS
-                          if name in res["vs_sample"] and c in res["vs_sample"][name]},
-            "score": score(classes, raw)})
+        out["rows"].append(
+            {
+                "setting": "none" if mode == "none" else f"lr {thr:g} px",
+                "threshold": thr if mode != "none" else None,
+                "label": name,
+                "classes": classes,
+                "vs_raw": {
+                    c: res["vs_raw"][name].get(c) for c in REGIONS if c in res["vs_raw"][name]
+                },
+                "vs_sample": {
+                    c: res["vs_sample"][name].get(c)
+                    for c in REGIONS
+                    if name in res["vs_sample"] and c in res["vs_sample"][name]
+                },
+                "score": score(classes, raw),
+            }
+        )
     return out
 
 
@@ -73,25 +106,36 @@ def _verdict(d, key):
 
 
 def table(res: dict) -> str:
-    lines = [f"### {res['split']} of {res['data']} ({res['frames']} frames)", "",
-             "| class | row | EPE px | MAE m | δ1.05 % | EPE vs raw | δ1.05 vs raw | EPE vs sample | δ1.05 vs sample |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        f"### {res['split']} of {res['data']} ({res['frames']} frames)",
+        "",
+        "| class | row | EPE px | MAE m | δ1.05 % | EPE vs raw | δ1.05 vs raw | EPE vs sample | δ1.05 vs sample |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for c in REGIONS:
         m = res["raw"].get(c)
         if not m:
             continue
-        lines.append(f"| {c} | raw sensor | {_cell(m, 'epe', 2)} | {_cell(m, 'mae', 3)} | {_cell(m, 'd105', 1)} "
-                     "| | | | |")
+        lines.append(
+            f"| {c} | raw sensor | {_cell(m, 'epe', 2)} | {_cell(m, 'mae', 3)} | {_cell(m, 'd105', 1)} "
+            "| | | | |"
+        )
         for r in res["rows"]:
             m = r["classes"].get(c)
             vr, vs = r["vs_raw"].get(c), r["vs_sample"].get(c)
-            lines.append(f"| {c} | {r['setting']} | {_cell(m, 'epe', 2)} | {_cell(m, 'mae', 3)} | "
-                         f"{_cell(m, 'd105', 1)} | {_verdict(vr, 'epe')} | {_verdict(vr, 'd105')} | "
-                         f"{_verdict(vs, 'epe') if r['threshold'] else ''} | "
-                         f"{_verdict(vs, 'd105') if r['threshold'] else ''} |")
+            lines.append(
+                f"| {c} | {r['setting']} | {_cell(m, 'epe', 2)} | {_cell(m, 'mae', 3)} | "
+                f"{_cell(m, 'd105', 1)} | {_verdict(vr, 'epe')} | {_verdict(vr, 'd105')} | "
+                f"{_verdict(vs, 'epe') if r['threshold'] else ''} | "
+                f"{_verdict(vs, 'd105') if r['threshold'] else ''} |"
+            )
     lines.append("")
-    lines.append("score (mean over classes of EPE / raw EPE): " + ", ".join(
-        f"{r['setting']} {r['score']:.3f}" for r in res["rows"] if r["score"] is not None))
+    lines.append(
+        "score (mean over classes of EPE / raw EPE): "
+        + ", ".join(
+            f"{r['setting']} {r['score']:.3f}" for r in res["rows"] if r["score"] is not None
+        )
+    )
     return "\n".join(lines)
 
 
@@ -110,14 +154,22 @@ def main(argv=None) -> int:
     ap.add_argument("--ckpt", required=True, help="run or checkpoint folder")
     ap.add_argument("--data", required=True, help="held-out data (shards or folders) to report on")
     ap.add_argument("--split", default="test")
-    ap.add_argument("--select-data", default=None, help="data to choose the threshold on (default --data)")
+    ap.add_argument(
+        "--select-data", default=None, help="data to choose the threshold on (default --data)"
+    )
     ap.add_argument("--select-split", default=None, help="split to choose on (default: --split)")
-    ap.add_argument("--thresholds", default="0.5,1,2,4", help="fusion thresholds (px), comma-separated")
+    ap.add_argument(
+        "--thresholds", default="0.5,1,2,4", help="fusion thresholds (px), comma-separated"
+    )
     ap.add_argument("--steps", type=int, default=10)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--max-frames", type=int, default=30, help="frames per split, at most (0 = all)")
+    ap.add_argument(
+        "--max-frames", type=int, default=30, help="frames per split, at most (0 = all)"
+    )
     ap.add_argument("--device", default="cpu")
-    ap.add_argument("--tie", type=float, default=0.01, help="relative score margin a fusion must beat")
+    ap.add_argument(
+        "--tie", type=float, default=0.01, help="relative score margin a fusion must beat"
+    )
     ap.add_argument("--json", default="bench/results/fuse.json", help="JSON to write")
     a = ap.parse_args(argv)
     _options.at_least(ap, a, steps=1, seed=0, max_frames=0)
@@ -126,7 +178,9 @@ def main(argv=None) -> int:
     except HissError as e:
         ap.error(str(e).replace("strengths", "thresholds"))
     if not all(math.isfinite(t) and t <= 1000 for t in thresholds):
-        ap.error(f"--thresholds: each must be a finite number of px up to 1000, got {a.thresholds!r}")
+        ap.error(
+            f"--thresholds: each must be a finite number of px up to 1000, got {a.thresholds!r}"
+        )
     # --steps, --seed, --device as d3roma-eval checks them (its bounds, a device torch has),
     # before minutes of sampling
     try:
@@ -146,11 +200,15 @@ def main(argv=None) -> int:
         print(f"fuse_bench: error: {e}", file=sys.stderr)
         return 2
     chosen = pick(select, a.tie)
-    for res in ([select] if same else [select, report]):
+    for res in [select] if same else [select, report]:
         print(table(res) + "\n")
     print(f"picked on {sel_split}: {chosen['setting']}")
-    doc = {"args": vars(a), "select": "report" if same else select, "report": report,
-           "best": chosen["setting"]}
+    doc = {
+        "args": vars(a),
+        "select": "report" if same else select,
+        "report": report,
+        "best": chosen["setting"],
+    }
     _options.write_json(target, doc)
     print(f"wrote {a.json}")
     return 0

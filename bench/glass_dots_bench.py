@@ -27,9 +27,16 @@ sys.path.insert(0, str(HERE.parent))
 
 def scenes(rig):
     """{"cup": (scene, view), "sphere": (scene, view)}: the cup, and a solid sphere (r 5 cm) in its place."""
-    from hiss_gen.render.testscenes import clear_glass, glass_on_table_scene, glass_sphere_on_table_scene
+    from hiss_gen.render.testscenes import (
+        clear_glass,
+        glass_on_table_scene,
+        glass_sphere_on_table_scene,
+    )
 
-    return {"cup": glass_on_table_scene(rig, glass=clear_glass()), "sphere": glass_sphere_on_table_scene(rig)}
+    return {
+        "cup": glass_on_table_scene(rig, glass=clear_glass()),
+        "sphere": glass_sphere_on_table_scene(rig),
+    }
 
 
 def main(argv=None) -> int:
@@ -46,23 +53,46 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         pattern = dot_pattern_png(Path(tmp) / "coarse.png", spacing=40, radius=7)
         rig = get_rig("d415", resolution=(w, h))
-        rig = rig.model_copy(update={"projector": rig.projector.model_copy(update={"pattern": pattern})})
+        rig = rig.model_copy(
+            update={"projector": rig.projector.model_copy(update={"pattern": pattern})}
+        )
         rows = []
-        for backend, integrators in (("mitsuba", ("hiss_ir", "path")), ("blender", ("hiss_ir", "mnee", "path"))):
+        for backend, integrators in (
+            ("mitsuba", ("hiss_ir", "path")),
+            ("blender", ("hiss_ir", "mnee", "path")),
+        ):
             r = get_renderer(backend)
             for shape, (scene, view) in scenes(rig).items():
                 for integ in integrators:
-                    st = RenderSettings(seed=1, ir_integrator=integ, spp_ir=args.spp, ir_ambient=(0.0, 0.0), threads=2)
+                    st = RenderSettings(
+                        seed=1,
+                        ir_integrator=integ,
+                        spp_ir=args.spp,
+                        ir_ambient=(0.0, 0.0),
+                        threads=2,
+                    )
                     m = glass_dot_stats(r, scene, view, st)
-                    rows.append({"backend": backend, "glass": shape, "integrator": integ, **m,
-                                 "version": r.version, "variant": r.variant})
+                    rows.append(
+                        {
+                            "backend": backend,
+                            "glass": shape,
+                            "integrator": integ,
+                            **m,
+                            "version": r.version,
+                            "variant": r.variant,
+                        }
+                    )
                     print(rows[-1], flush=True)
-    head = ("| backend | glass | IR glass model | dots through glass | dots on table | mean IR through glass "
-            "| mean IR on table | IR pair s |")
+    head = (
+        "| backend | glass | IR glass model | dots through glass | dots on table | mean IR through glass "
+        "| mean IR on table | IR pair s |"
+    )
     lines = [head, "|" + "---|" * 8]
     for r in rows:
-        lines.append(f"| {r['backend']} | {r['glass']} | {r['integrator']} | {r['dots_glass']:.4f} "
-                     f"| {r['dots_table']:.4f} | {r['mean_glass']:.4f} | {r['mean_table']:.4f} | {r['ir_pair_s']} |")
+        lines.append(
+            f"| {r['backend']} | {r['glass']} | {r['integrator']} | {r['dots_glass']:.4f} "
+            f"| {r['dots_table']:.4f} | {r['mean_glass']:.4f} | {r['mean_table']:.4f} | {r['ir_pair_s']} |"
+        )
     table = "\n".join(lines)
     print(table)
     out = HERE / "results"

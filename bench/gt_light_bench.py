@@ -72,13 +72,17 @@ def main(argv=None) -> int:
             scene, _ = make_scene(recipe, seed, rig, a.views)
             for view in scene.views:
                 lighting = frame_lighting(scene, view, st, np.random.default_rng(0))
-                gt = r.render(scene, view, ["gt"], st, np.random.default_rng(0), lighting)  # loads gt_rgb for this view
+                gt = r.render(
+                    scene, view, ["gt"], st, np.random.default_rng(0), lighting
+                )  # loads gt_rgb for this view
                 s = r.loaded.scenes["gt_rgb"][0]
                 valid = gt["depth"] > 0
 
                 def render(n, seed_):
                     integ = mi.load_dict({"type": "hiss_gt_rgb", "light_samples": n})
-                    img = np.array(mi.render(s, integrator=integ, spp=1, seed=dr.opaque(mi.UInt32, seed_)))
+                    img = np.array(
+                        mi.render(s, integrator=integ, spp=1, seed=dr.opaque(mi.UInt32, seed_))
+                    )
                     return img[..., :3]
 
                 ref = render(a.ref, 99)
@@ -91,24 +95,43 @@ def main(argv=None) -> int:
                         img = render(n, 1)
                         ts.append(time.perf_counter() - t0)
                     err = float(np.sqrt(np.mean((img[valid] - ref[valid]) ** 2)) / max(mean, 1e-12))
-                    rows.append({"scene": f"{recipe}/{seed}", "view": view.index, "samples": n,
-                                 "rel_rmse": round(err, 5), "mean_ratio": round(float(img[valid].mean()) / max(mean, 1e-12), 4),
-                                 "gt_s": round(float(np.median(ts)), 4)})
+                    rows.append(
+                        {
+                            "scene": f"{recipe}/{seed}",
+                            "view": view.index,
+                            "samples": n,
+                            "rel_rmse": round(err, 5),
+                            "mean_ratio": round(float(img[valid].mean()) / max(mean, 1e-12), 4),
+                            "gt_s": round(float(np.median(ts)), 4),
+                        }
+                    )
             r.release()
             print(f"  {recipe}/{seed}: {a.views} views done", file=sys.stderr, flush=True)
 
     summary = {}
     for n in rungs:
         sel = [x for x in rows if x["samples"] == n]
-        summary[str(n)] = {"samples": n, **{k: float(np.mean([x[k] for x in sel])) for k in ("rel_rmse", "mean_ratio", "gt_s")}}
+        summary[str(n)] = {
+            "samples": n,
+            **{k: float(np.mean([x[k] for x in sel])) for k in ("rel_rmse", "mean_ratio", "gt_s")},
+        }
     n_views = len({(x["scene"], x["view"]) for x in rows})
-    print(f"\nground-truth rgb, direct shading against {a.ref} points per light, {n_views} views at "
-          f"{a.size}, {a.threads} thread(s)")
+    print(
+        f"\nground-truth rgb, direct shading against {a.ref} points per light, {n_views} views at "
+        f"{a.size}, {a.threads} thread(s)"
+    )
     print(f"{'points per light':16s}  {'rel RMSE':>9s}  {'mean ratio':>10s}  {'render s':>9s}")
     for label, v in summary.items():
         print(f"{label:16s}  {v['rel_rmse']:9.4f}  {v['mean_ratio']:10.4f}  {v['gt_s']:9.3f}")
-    _options.write_json(out, {"args": {k: v for k, v in vars(a).items() if k != "json"}, "views": n_views,
-                              "summary": summary, "rows": rows})
+    _options.write_json(
+        out,
+        {
+            "args": {k: v for k, v in vars(a).items() if k != "json"},
+            "views": n_views,
+            "summary": summary,
+            "rows": rows,
+        },
+    )
     print(f"\nwrote {a.json}")
     return 0
 

@@ -64,15 +64,37 @@ def eval_args(steps: int, seed: int, device: str, overrides: dict) -> argparse.N
     """The parsed sampling options of ``d3roma-eval`` (its defaults) with ``overrides``."""
     from d3roma.evaluate import build_parser
 
-    ns = build_parser().parse_args(["--ckpt", "-", "--data", "-", "--steps", str(steps),
-                                    "--seed", str(seed), "--device", device])
+    ns = build_parser().parse_args(
+        [
+            "--ckpt",
+            "-",
+            "--data",
+            "-",
+            "--steps",
+            str(steps),
+            "--seed",
+            str(seed),
+            "--device",
+            device,
+        ]
+    )
     for k, v in overrides.items():
         setattr(ns, k, v)
     return ns
 
 
-def run_split(ckpts: list[str], data: str, split: str, grid, *, steps: int, seed: int,
-              device: str, max_frames: int, on_row=None) -> dict:
+def run_split(
+    ckpts: list[str],
+    data: str,
+    split: str,
+    grid,
+    *,
+    steps: int,
+    seed: int,
+    device: str,
+    max_frames: int,
+    on_row=None,
+) -> dict:
     """{"raw": {cls: metrics}, "rows": [{"ckpt", "setting", "classes": {cls: metrics},
     "seconds"}], "frames": n} for one split; ``on_row(result_so_far)`` after every row."""
     from d3roma.evaluate import evaluate
@@ -81,25 +103,47 @@ def run_split(ckpts: list[str], data: str, split: str, grid, *, steps: int, seed
     for ck in ckpts:
         for name, kind, over in grid:
             t0 = time.perf_counter()
-            res = evaluate(ck, data, split=split, guidance=(kind,),
-                           args=eval_args(steps, seed, device, over), max_frames=max_frames,
-                           progress=False)
+            res = evaluate(
+                ck,
+                data,
+                split=split,
+                guidance=(kind,),
+                args=eval_args(steps, seed, device, over),
+                max_frames=max_frames,
+                progress=False,
+            )
             rows = res["rows"]
             model = next(k for k in rows if k != RAW_ROW)
             if out["raw"] is None:
                 out["raw"] = {c: rows[RAW_ROW].get(c) for c in CLASSES + ("obj", "all")}
                 out["frames"] = res["frames"]
-            out["rows"].append({"ckpt": ck, "setting": name, "guidance": kind, **over,
-                                "label": model,
-                                "classes": {c: rows[model].get(c) for c in CLASSES + ("obj", "all")},
-                                "vs_raw": {c: res["vs_raw"][model].get(c) for c in CLASSES + ("obj", "all")
-                                           if c in res["vs_raw"][model]},
-                                "seconds": time.perf_counter() - t0})
+            out["rows"].append(
+                {
+                    "ckpt": ck,
+                    "setting": name,
+                    "guidance": kind,
+                    **over,
+                    "label": model,
+                    "classes": {c: rows[model].get(c) for c in CLASSES + ("obj", "all")},
+                    "vs_raw": {
+                        c: res["vs_raw"][model].get(c)
+                        for c in CLASSES + ("obj", "all")
+                        if c in res["vs_raw"][model]
+                    },
+                    "seconds": time.perf_counter() - t0,
+                }
+            )
             if on_row is not None:
                 on_row(out)
-            print(f"  {split}: {ck} {name}: " + ", ".join(
-                f"{c} EPE {rows[model][c]['epe']:.3f}" for c in CLASSES
-                if rows[model].get(c) and rows[model][c]["epe"] is not None), file=sys.stderr)
+            print(
+                f"  {split}: {ck} {name}: "
+                + ", ".join(
+                    f"{c} EPE {rows[model][c]['epe']:.3f}"
+                    for c in CLASSES
+                    if rows[model].get(c) and rows[model][c]["epe"] is not None
+                ),
+                file=sys.stderr,
+            )
     for r in out["rows"]:
         r["score"] = score(r["classes"], out["raw"])
     return out
@@ -107,9 +151,11 @@ def run_split(ckpts: list[str], data: str, split: str, grid, *, steps: int, seed
 
 def score(classes: dict, raw: dict) -> float | None:
     """Mean over the classes present of (class EPE / raw EPE of that class); None if none."""
-    rel = [classes[c]["epe"] / raw[c]["epe"] for c in CLASSES
-           if classes.get(c) and raw.get(c) and classes[c]["epe"] is not None
-           and raw[c]["epe"]]
+    rel = [
+        classes[c]["epe"] / raw[c]["epe"]
+        for c in CLASSES
+        if classes.get(c) and raw.get(c) and classes[c]["epe"] is not None and raw[c]["epe"]
+    ]
     return sum(rel) / len(rel) if rel else None
 
 
@@ -124,8 +170,15 @@ def verdicts(row: dict) -> dict[str, str]:
         for k in ("epe", "d105"):
             out[f"{c}_{k}"] = (d.get(k) or {}).get("verdict", "-")
     t = (out["T_epe"], out["T_d105"])
-    out["beats_raw_T"] = ("yes" if t == ("better", "better") else "no" if "worse" in t
-                          else "-" if "-" in t else "not decided")
+    out["beats_raw_T"] = (
+        "yes"
+        if t == ("better", "better")
+        else "no"
+        if "worse" in t
+        else "-"
+        if "-" in t
+        else "not decided"
+    )
     dd = (out["D_epe"], out["D_d105"])
     out["no_worse_D"] = "-" if "-" in dd else ("no" if "worse" in dd else "yes")
     return out
@@ -139,26 +192,36 @@ def _cell(m: dict | None, key: str, nd: int) -> str:
 
 def table(res: dict, names: dict[str, str]) -> str:
     """Markdown: one row per (checkpoint, setting) and the raw row; S/T/D column groups."""
-    head = "| model | guidance | " + " | ".join(
-        f"{c} {label}" for c in CLASSES for _, label, _ in COLUMNS) + " | score | beats raw on T | no worse on D |"
+    head = (
+        "| model | guidance | "
+        + " | ".join(f"{c} {label}" for c in CLASSES for _, label, _ in COLUMNS)
+        + " | score | beats raw on T | no worse on D |"
+    )
     lines = [head, "|---" * (2 + len(CLASSES) * len(COLUMNS) + 3) + "|"]
     raw = res["raw"]
-    lines.append("| raw SGBM | - | " + " | ".join(
-        _cell(raw.get(c), k, nd) for c in CLASSES for k, _, nd in COLUMNS) + " | 1 | - | - |")
+    lines.append(
+        "| raw SGBM | - | "
+        + " | ".join(_cell(raw.get(c), k, nd) for c in CLASSES for k, _, nd in COLUMNS)
+        + " | 1 | - | - |"
+    )
     for r in res["rows"]:
         sc = "-" if r["score"] is None else f"{r['score']:.3f}"
         v = verdicts(r)
-        lines.append(f"| {names[r['ckpt']]} | {r['setting']} | " + " | ".join(
-            _cell(r["classes"].get(c), k, nd) for c in CLASSES for k, _, nd in COLUMNS)
-            + f" | {sc} | {v['beats_raw_T']} | {v['no_worse_D']} |")
+        lines.append(
+            f"| {names[r['ckpt']]} | {r['setting']} | "
+            + " | ".join(_cell(r["classes"].get(c), k, nd) for c in CLASSES for k, _, nd in COLUMNS)
+            + f" | {sc} | {v['beats_raw_T']} | {v['no_worse_D']} |"
+        )
     px = {c: (raw.get(c) or {}).get("pixels", 0) for c in CLASSES}
     lines.append("")
-    lines.append(f"{res['frames']} frames of split {res['split']!r}; pixels per class: "
-                 + ", ".join(f"{c} {px[c]}" for c in CLASSES)
-                 + ". Score: mean over classes of EPE / raw EPE (lower is better). Verdicts: the 95 % "
-                 "paired bootstrap interval over frames of the difference to the raw sensor, EPE and "
-                 "δ1.05 (beats raw on T: both better; no worse on D: neither worse; not decided where "
-                 "an interval holds 0).")
+    lines.append(
+        f"{res['frames']} frames of split {res['split']!r}; pixels per class: "
+        + ", ".join(f"{c} {px[c]}" for c in CLASSES)
+        + ". Score: mean over classes of EPE / raw EPE (lower is better). Verdicts: the 95 % "
+        "paired bootstrap interval over frames of the difference to the raw sensor, EPE and "
+        "δ1.05 (beats raw on T: both better; no worse on D: neither worse; not decided where "
+        "an interval holds 0)."
+    )
     return "\n".join(lines)
 
 
@@ -172,29 +235,45 @@ def best(res: dict, tie: float = 0.0) -> dict[str, dict]:
             low[r["ckpt"]] = min(low.get(r["ckpt"], r["score"]), r["score"])
     out = {}
     for r in res["rows"]:
-        if r["score"] is not None and r["ckpt"] not in out and r["score"] <= low[r["ckpt"]] * (1 + tie):
+        if (
+            r["score"] is not None
+            and r["ckpt"] not in out
+            and r["score"] <= low[r["ckpt"]] * (1 + tie)
+        ):
             out[r["ckpt"]] = r
     return out
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--ckpt", action="append", required=True,
-                   help="run or checkpoint folder, repeatable (NAME=PATH names its rows)")
-    p.add_argument("--data", required=True, help="generated data (folders or shards) with the split")
+    p.add_argument(
+        "--ckpt",
+        action="append",
+        required=True,
+        help="run or checkpoint folder, repeatable (NAME=PATH names its rows)",
+    )
+    p.add_argument(
+        "--data", required=True, help="generated data (folders or shards) with the split"
+    )
     p.add_argument("--split", default="test", help="split the table reports (default test)")
-    p.add_argument("--select-split", default="",
-                   help="split the best setting is chosen on (e.g. val); empty = rank on --split")
-    p.add_argument("--select-data", default="",
-                   help="data holding --select-split (default --data)")
+    p.add_argument(
+        "--select-split",
+        default="",
+        help="split the best setting is chosen on (e.g. val); empty = rank on --split",
+    )
+    p.add_argument("--select-data", default="", help="data holding --select-split (default --data)")
     p.add_argument("--scales", default="0.3,1,3,10", help="stereo guidance strengths s")
     p.add_argument("--alphas", default="0.25,1,4", help="raw-disparity guidance strengths (px)")
     p.add_argument("--steps", type=int, default=10, help="DDPM steps (paper: 10)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="cpu")
-    p.add_argument("--tie", type=float, default=0.01,
-                   help="settings within this fraction of the lowest score tie; the cheapest "
-                        "(first in grid order: none, stereo, raw) of them is picked (default 0.01)")
+    p.add_argument(
+        "--tie",
+        type=float,
+        default=0.01,
+        help="settings within this fraction of the lowest score tie; the cheapest "
+        "(first in grid order: none, stereo, raw) of them is picked (default 0.01)",
+    )
     p.add_argument("--max-frames", type=int, default=0, help="at most N frames per split (0 = all)")
     p.add_argument("--out", default="bench/results/guidance.json", help="JSON output")
     args = p.parse_args(argv)
@@ -231,9 +310,17 @@ def main(argv=None) -> int:
             atomic_write_text(partial, json.dumps(results, indent=1, default=str) + "\n")
 
         for role, (data, split) in runs.items():
-            results[role] = run_split(ckpts, data, split, grid, steps=args.steps, seed=args.seed,
-                                      device=args.device, max_frames=args.max_frames,
-                                      on_row=lambda res, role=role: save_partial(role, res))
+            results[role] = run_split(
+                ckpts,
+                data,
+                split,
+                grid,
+                steps=args.steps,
+                seed=args.seed,
+                device=args.device,
+                max_frames=args.max_frames,
+                on_row=lambda res, role=role: save_partial(role, res),
+            )
             results[role]["data"] = data
         results.setdefault("select", results["report"])
     except HissError as e:
@@ -243,23 +330,30 @@ def main(argv=None) -> int:
     sel = results["select"]
     picked = best(sel, args.tie)
     lowest = best(sel)
-    shown = [("report", results["report"])] + ([("select", sel)] if sel is not results["report"] else [])
+    shown = [("report", results["report"])] + (
+        [("select", sel)] if sel is not results["report"] else []
+    )
     for role, res in shown:
-        print(f"\n## {res['data']} split {res['split']}"
-              f"{' (selection)' if res is sel else ''}\n")
+        print(f"\n## {res['data']} split {res['split']}{' (selection)' if res is sel else ''}\n")
         print(table(res, names))
     where = f"{sel['data']} split {sel['split']!r}"
     print(f"\nbest setting per checkpoint, chosen on {where}:")
     for ck, r in picked.items():
         lo = lowest[ck]
-        print(f"  {names[ck]}: {r['setting']} (score {r['score']:.4f}; lowest {lo['setting']} "
-              f"{lo['score']:.4f}; ties within {args.tie:g} go to the cheapest)")
-    payload = {"settings": {k: v for k, v in vars(args).items()}, "names": names,
-               "report": results["report"], "select": sel if sel is not results["report"] else "report",
-               "selected_on": where,
-               "best": {names[ck]: r["setting"] for ck, r in picked.items()},
-               "lowest": {names[ck]: r["setting"] for ck, r in lowest.items()},
-               "seconds": time.perf_counter() - t0}
+        print(
+            f"  {names[ck]}: {r['setting']} (score {r['score']:.4f}; lowest {lo['setting']} "
+            f"{lo['score']:.4f}; ties within {args.tie:g} go to the cheapest)"
+        )
+    payload = {
+        "settings": {k: v for k, v in vars(args).items()},
+        "names": names,
+        "report": results["report"],
+        "select": sel if sel is not results["report"] else "report",
+        "selected_on": where,
+        "best": {names[ck]: r["setting"] for ck, r in picked.items()},
+        "lowest": {names[ck]: r["setting"] for ck, r in lowest.items()},
+        "seconds": time.perf_counter() - t0,
+    }
     atomic_write_text(Path(args.out), json.dumps(payload, indent=1, default=str) + "\n")
     partial.unlink(missing_ok=True)
     print(f"wrote {args.out}")

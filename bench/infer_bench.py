@@ -25,8 +25,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def one(preset: str, w: int, h: int, steps: int, guidance: str, repeats: int,
-        threads: int = 0) -> dict:
+def one(
+    preset: str, w: int, h: int, steps: int, guidance: str, repeats: int, threads: int = 0
+) -> dict:
     """Run one configuration in this process; returns the measurement dict."""
     import numpy as np
     import torch
@@ -52,9 +53,17 @@ def one(preset: str, w: int, h: int, steps: int, guidance: str, repeats: int,
         pipe(**kw, num_inference_steps=steps, generator=torch.Generator().manual_seed(r))
         best = min(best, time.perf_counter() - t0)
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    return {"preset": preset, "params_m": count_parameters(unet) / 1e6, "width": w, "height": h,
-            "steps": steps, "guidance": guidance, "seconds_per_frame": best,
-            "peak_rss_mb": peak_mb, "threads": torch.get_num_threads()}
+    return {
+        "preset": preset,
+        "params_m": count_parameters(unet) / 1e6,
+        "width": w,
+        "height": h,
+        "steps": steps,
+        "guidance": guidance,
+        "seconds_per_frame": best,
+        "peak_rss_mb": peak_mb,
+        "threads": torch.get_num_threads(),
+    }
 
 
 def main(argv=None) -> int:
@@ -65,11 +74,18 @@ def main(argv=None) -> int:
     p.add_argument("--guidance", nargs="+", default=["none", "stereo"])
     p.add_argument("--repeats", type=int, default=2)
     p.add_argument("--threads", type=int, default=0, help="torch threads (0 = torch default)")
-    p.add_argument("--append", action="store_true",
-                   help="merge into an existing --out file (rows of the same config replaced)")
+    p.add_argument(
+        "--append",
+        action="store_true",
+        help="merge into an existing --out file (rows of the same config replaced)",
+    )
     p.add_argument("--out", default=str(ROOT / "bench" / "results" / "infer.json"))
-    p.add_argument("--child", nargs=5, metavar=("PRESET", "W", "H", "STEPS", "GUIDANCE"),
-                   help=argparse.SUPPRESS)
+    p.add_argument(
+        "--child",
+        nargs=5,
+        metavar=("PRESET", "W", "H", "STEPS", "GUIDANCE"),
+        help=argparse.SUPPRESS,
+    )
     args = p.parse_args(argv)
     if args.child:
         pr, w, h, s, g = args.child
@@ -83,17 +99,31 @@ def main(argv=None) -> int:
             w, h = (int(v) for v in size.lower().split("x"))
             for steps in args.steps:
                 for g in args.guidance:
-                    cmd = [sys.executable, __file__, "--repeats", str(args.repeats),
-                           "--threads", str(args.threads), "--child",
-                           preset, str(w), str(h), str(steps), g]
+                    cmd = [
+                        sys.executable,
+                        __file__,
+                        "--repeats",
+                        str(args.repeats),
+                        "--threads",
+                        str(args.threads),
+                        "--child",
+                        preset,
+                        str(w),
+                        str(h),
+                        str(steps),
+                        g,
+                    ]
                     res = subprocess.run(cmd, capture_output=True, text=True, env=env)
                     if res.returncode != 0:
                         print(res.stderr[-2000:], file=sys.stderr)
                         return 1
                     row = json.loads(res.stdout.strip().splitlines()[-1])
                     rows.append(row)
-                    print(f"{preset:<13} {size:>8} {steps:>5} {g:>8} "
-                          f"{row['seconds_per_frame']:>9.3f} {row['peak_rss_mb']:>8.0f}", flush=True)
+                    print(
+                        f"{preset:<13} {size:>8} {steps:>5} {g:>8} "
+                        f"{row['seconds_per_frame']:>9.3f} {row['peak_rss_mb']:>8.0f}",
+                        flush=True,
+                    )
     out = Path(args.out)
     from hiss_gen.io import atomic_write_text
 
@@ -101,8 +131,13 @@ def main(argv=None) -> int:
         key = lambda r: (r["preset"], r["width"], r["height"], r["steps"], r["guidance"])  # noqa: E731
         new = {key(r) for r in rows}
         rows = [r for r in json.loads(out.read_text())["rows"] if key(r) not in new] + rows
-    meta = {"machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
-            "python": platform.python_version(), "sampler": "ddpm", "repeats": args.repeats}
+    meta = {
+        "machine": platform.processor() or platform.machine(),
+        "cpus": os.cpu_count(),
+        "python": platform.python_version(),
+        "sampler": "ddpm",
+        "repeats": args.repeats,
+    }
     atomic_write_text(out, json.dumps({"meta": meta, "rows": rows}, indent=2) + "\n")
     print(f"wrote {out}")
     return 0

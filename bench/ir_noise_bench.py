@@ -61,7 +61,9 @@ def parts(r, rig) -> list[dict]:
     for spp, noise in ((4, True), (16, True), (16, False), (64, False)):
         s = RenderSettings(seed=1, spp_ir=spp, ir_noise=noise, ir_room_denoise="none")
         st = dot_stats(r.render(scene, view, ["ir"], s, np.random.default_rng(1))["ir_l"])
-        rows.append({"spp": spp, "sensor_noise": noise, "noise": st.noise, "noise_offset": st.noise_offset})
+        rows.append(
+            {"spp": spp, "sensor_noise": noise, "noise": st.noise, "noise_offset": st.noise_offset}
+        )
     return rows
 
 
@@ -71,20 +73,44 @@ def modes(r, rig, spp: int, scenes: int, n_views: int) -> list[dict]:
     band = rig.matcher.left_band or 0
     rows = []
     for mode in MODES:
-        wall = [dot_stats(r.render(scene, view, ["ir"], RenderSettings(seed=s, spp_ir=spp, ir_room_denoise=mode),
-                                   np.random.default_rng(s))["ir_l"]) for s in (1, 2)]
+        wall = [
+            dot_stats(
+                r.render(
+                    scene,
+                    view,
+                    ["ir"],
+                    RenderSettings(seed=s, spp_ir=spp, ir_room_denoise=mode),
+                    np.random.default_rng(s),
+                )["ir_l"]
+            )
+            for s in (1, 2)
+        ]
         stats, valid, secs = [], [], []
         for i, (sc, vw) in enumerate(room_views):
-            out = r.render(sc, vw, ["ir"], RenderSettings(seed=100 + i, spp_ir=spp, ir_room_denoise=mode),
-                           np.random.default_rng(i))
+            out = r.render(
+                sc,
+                vw,
+                ["ir"],
+                RenderSettings(seed=100 + i, spp_ir=spp, ir_room_denoise=mode),
+                np.random.default_rng(i),
+            )
             secs.append((r.last_ir_denoise_s or 0.0) if mode != "none" else 0.0)
             stats.append(dot_stats(out["ir_l"]))
             valid.append(float((raw_depth(out["ir_l"], out["ir_r"], rig)[0][:, band:] > 0).mean()))
         w, g = pool(wall).figures(), pool(stats).figures()
-        rows.append({"mode": mode, "wall_noise": w["noise"], "wall_ring_sharpness": w["ring_sharpness"],
-                     "wall_ring_anisotropy": w["ring_anisotropy"], "rooms_noise": g["noise"],
-                     "rooms_valid_right_of_band": float(np.mean(valid)), "denoise_s": float(np.median(secs)),
-                     "wall_frames": len(wall), "room_frames": len(stats)})
+        rows.append(
+            {
+                "mode": mode,
+                "wall_noise": w["noise"],
+                "wall_ring_sharpness": w["ring_sharpness"],
+                "wall_ring_anisotropy": w["ring_anisotropy"],
+                "rooms_noise": g["noise"],
+                "rooms_valid_right_of_band": float(np.mean(valid)),
+                "denoise_s": float(np.median(secs)),
+                "wall_frames": len(wall),
+                "room_frames": len(stats),
+            }
+        )
     return rows
 
 
@@ -104,8 +130,10 @@ def parse_sweep(ap, text: str) -> list[tuple[tuple[float, float], float]]:
             lo, hi = (float(x) for x in amb.split("-"))
             b = float(blur)
         except ValueError:
-            ap.error(f"--sweep {part!r}: expected LO-HI:BLUR (room light / projector, lens blur px), "
-                     "e.g. 8-10:0.45; rows separated by ';'")
+            ap.error(
+                f"--sweep {part!r}: expected LO-HI:BLUR (room light / projector, lens blur px), "
+                "e.g. 8-10:0.45; rows separated by ';'"
+            )
         if not (0 < lo <= hi <= 100 and 0 <= b <= 10):
             ap.error(f"--sweep {part!r}: need 0 < LO <= HI <= 100 and 0 <= BLUR <= 10")
         rows.append(((lo, hi), b))
@@ -121,25 +149,71 @@ def sweep(r, base, rows, spp: int, scenes: int, n_views: int) -> list[dict]:
     room_views = views(base, scenes, n_views)
     out = []
     for amb, blur in rows:
-        rig = base.model_copy(update={"ir_model": base.ir_model.model_copy(update={"ambient": amb, "blur_sigma": blur})})
+        rig = base.model_copy(
+            update={
+                "ir_model": base.ir_model.model_copy(update={"ambient": amb, "blur_sigma": blur})
+            }
+        )
         scene, view, _, _ = plane_scene(rig, distance=0.45, tilt=0.0)
-        wall = pool([dot_stats(r.render(scene, view, ["ir"], RenderSettings(seed=s, spp_ir=spp),
-                                        np.random.default_rng(s))["ir_l"]) for s in (1, 2)])
-        rooms = pool([dot_stats(r.render(sc.model_copy(update={"rig": rig}), vw, ["ir"],
-                                         RenderSettings(seed=100 + i, spp_ir=spp), np.random.default_rng(i))["ir_l"])
-                      for i, (sc, vw) in enumerate(room_views)])
+        wall = pool(
+            [
+                dot_stats(
+                    r.render(
+                        scene,
+                        view,
+                        ["ir"],
+                        RenderSettings(seed=s, spp_ir=spp),
+                        np.random.default_rng(s),
+                    )["ir_l"]
+                )
+                for s in (1, 2)
+            ]
+        )
+        rooms = pool(
+            [
+                dot_stats(
+                    r.render(
+                        sc.model_copy(update={"rig": rig}),
+                        vw,
+                        ["ir"],
+                        RenderSettings(seed=100 + i, spp_ir=spp),
+                        np.random.default_rng(i),
+                    )["ir_l"]
+                )
+                for i, (sc, vw) in enumerate(room_views)
+            ]
+        )
         w, g = wall.figures(), rooms.figures()
-        out.append({"ambient": list(amb), "blur_sigma": blur,
-                    "wall": {**{k: w[k] for k in ("noise", "density", "area", "contrast", "ring_sharpness")},
-                             "noise_offset": wall.noise_offset},
-                    "rooms": {k: g[k] for k in ("density", "area", "contrast", "spacing", "noise")}})
+        out.append(
+            {
+                "ambient": list(amb),
+                "blur_sigma": blur,
+                "wall": {
+                    **{k: w[k] for k in ("noise", "density", "area", "contrast", "ring_sharpness")},
+                    "noise_offset": wall.noise_offset,
+                },
+                "rooms": {k: g[k] for k in ("density", "area", "contrast", "spacing", "noise")},
+            }
+        )
     return out
 
 
 def job(runs: int) -> dict:
     """The whole CLI job with the default and with --ir-room-denoise none, interleaved."""
-    cmd = [sys.executable, "-m", "hiss_gen.cli.main", "render", "--scenes", "1", "--views-per-scene", "4",
-           "--recipes", "kitchen", "--workers", "1"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "hiss_gen.cli.main",
+        "render",
+        "--scenes",
+        "1",
+        "--views-per-scene",
+        "4",
+        "--recipes",
+        "kitchen",
+        "--workers",
+        "1",
+    ]
     out: dict[str, list] = {"smooth": [], "none": []}
     logs: dict[str, dict] = {}
     tmp = Path(tempfile.mkdtemp(prefix="ir_noise_job_"))
@@ -150,27 +224,46 @@ def job(runs: int) -> dict:
                 shutil.rmtree(d, ignore_errors=True)
                 extra = ["--ir-room-denoise", "none"] if mode == "none" else []
                 t0 = time.perf_counter()
-                subprocess.run([*cmd, "--out", str(d), *extra], check=True, capture_output=True, cwd=ROOT)
+                subprocess.run(
+                    [*cmd, "--out", str(d), *extra], check=True, capture_output=True, cwd=ROOT
+                )
                 out[mode].append(time.perf_counter() - t0)
-                j = json.loads(Path(sorted(glob.glob(str(d / "logs" / "*.json")))[-1]).read_text())["jobs"][0]
+                j = json.loads(Path(sorted(glob.glob(str(d / "logs" / "*.json")))[-1]).read_text())[
+                    "jobs"
+                ][0]
                 logs.setdefault(mode, {"ir_pair_s": [], "rss_peak_mb": []})
                 logs[mode]["ir_pair_s"].append(j["timings"]["ir_pair"])
                 logs[mode]["rss_peak_mb"].append(j["rss_peak_mb"])
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     ratios = [a / b for a, b in zip(out["smooth"], out["none"])]
-    return {"wall_s": out, "ratio_median": statistics.median(ratios), "ratio_min": min(ratios),
-            "ratio_max": max(ratios), "log": logs}
+    return {
+        "wall_s": out,
+        "ratio_median": statistics.median(ratios),
+        "ratio_min": min(ratios),
+        "ratio_max": max(ratios),
+        "log": logs,
+    }
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--spp", type=int, default=4, help="IR spp of the modes section (4: the render default)")
-    ap.add_argument("--scenes", type=int, default=2, help="bundled-recipe scenes of the modes section")
+    ap.add_argument(
+        "--spp", type=int, default=4, help="IR spp of the modes section (4: the render default)"
+    )
+    ap.add_argument(
+        "--scenes", type=int, default=2, help="bundled-recipe scenes of the modes section"
+    )
     ap.add_argument("--views", type=int, default=2, help="views per scene")
-    ap.add_argument("--job-runs", type=int, default=3, help="runs of each CLI job (0: skip the job section)")
-    ap.add_argument("--sweep", default=SWEEP, help="rows LO-HI:BLUR;... of the ambient / blur sweep "
-                    "(room light over projector, lens blur px; 'none' to skip; default: the RESULTS rows)")
+    ap.add_argument(
+        "--job-runs", type=int, default=3, help="runs of each CLI job (0: skip the job section)"
+    )
+    ap.add_argument(
+        "--sweep",
+        default=SWEEP,
+        help="rows LO-HI:BLUR;... of the ambient / blur sweep "
+        "(room light over projector, lens blur px; 'none' to skip; default: the RESULTS rows)",
+    )
     ap.add_argument("--json", default="bench/results/ir_noise.json", help="JSON to write")
     a = ap.parse_args(argv)
     _options.at_least(ap, a, spp=1, scenes=1, views=1, job_runs=0)
@@ -184,49 +277,94 @@ def main(argv=None) -> int:
     real, real_depth = REAL_FIGURES["d415"], REAL_DEPTH["d415"]
 
     doc = {"args": vars(a), "real": {**real, **real_depth}, "parts": parts(r, rig)}
-    print(f"flat wall at 0.45 m, 640x360, no room-light smoothing: noise figure (real D415 {real['noise']:g}), "
-          "and the mean of the top-hat it is measured on")
+    print(
+        f"flat wall at 0.45 m, 640x360, no room-light smoothing: noise figure (real D415 {real['noise']:g}), "
+        "and the mean of the top-hat it is measured on"
+    )
     print(f"{'spp':>5}{'sensor noise':>14}{'noise (grey rms)':>18}{'offset (grey)':>15}")
     for row in doc["parts"]:
-        print(f"{row['spp']:>5}{'on' if row['sensor_noise'] else 'off':>14}{row['noise']:>18.2f}"
-              f"{row['noise_offset']:>15.2f}")
+        print(
+            f"{row['spp']:>5}{'on' if row['sensor_noise'] else 'off':>14}{row['noise']:>18.2f}"
+            f"{row['noise_offset']:>15.2f}"
+        )
 
     if sweep_rows:
         doc["sweep"] = sweep(r, rig, sweep_rows, a.spp, a.scenes, a.views)
-        print(f"\nroom light / projector and lens blur at {a.spp} spp (wall: 2 frames; rooms: {a.scenes} x "
-              f"{a.views} views); real D415: noise {real['noise']:g}, density {real['density']:g}, area "
-              f"{real['area']:g}, contrast {real['contrast']:g}, spacing {real['spacing']:g}, ring sharpness "
-              f"{real['ring_sharpness']:g}")
-        print(f"{'ambient':>10}{'blur':>6} | {'wall noise':>10}{'offset':>8}{'dens.':>7}{'area':>5}{'contr.':>7}"
-              f"{'ring':>6} | {'rooms dens.':>11}{'area':>5}{'contr.':>7}{'spac.':>6}{'noise':>7}")
+        print(
+            f"\nroom light / projector and lens blur at {a.spp} spp (wall: 2 frames; rooms: {a.scenes} x "
+            f"{a.views} views); real D415: noise {real['noise']:g}, density {real['density']:g}, area "
+            f"{real['area']:g}, contrast {real['contrast']:g}, spacing {real['spacing']:g}, ring sharpness "
+            f"{real['ring_sharpness']:g}"
+        )
+        print(
+            f"{'ambient':>10}{'blur':>6} | {'wall noise':>10}{'offset':>8}{'dens.':>7}{'area':>5}{'contr.':>7}"
+            f"{'ring':>6} | {'rooms dens.':>11}{'area':>5}{'contr.':>7}{'spac.':>6}{'noise':>7}"
+        )
         for row in doc["sweep"]:
             w, g = row["wall"], row["rooms"]
-            print(f"{row['ambient'][0]:g}-{row['ambient'][1]:g}".rjust(10) + f"{row['blur_sigma']:>6g} | "
-                  f"{w['noise']:>10.2f}{w['noise_offset']:>8.2f}{w['density']:>7.1f}{w['area']:>5g}"
-                  f"{w['contrast']:>7.2f}{w['ring_sharpness']:>6.1f} | {g['density']:>11.1f}{g['area']:>5g}"
-                  f"{g['contrast']:>7.2f}{g['spacing']:>6.2f}{g['noise']:>7.2f}")
+            print(
+                f"{row['ambient'][0]:g}-{row['ambient'][1]:g}".rjust(10)
+                + f"{row['blur_sigma']:>6g} | "
+                f"{w['noise']:>10.2f}{w['noise_offset']:>8.2f}{w['density']:>7.1f}{w['area']:>5g}"
+                f"{w['contrast']:>7.2f}{w['ring_sharpness']:>6.1f} | {g['density']:>11.1f}{g['area']:>5g}"
+                f"{g['contrast']:>7.2f}{g['spacing']:>6.2f}{g['noise']:>7.2f}"
+            )
 
     doc["modes"] = modes(r, rig, a.spp, a.scenes, a.views)
     print(f"\nir_room_denoise at {a.spp} spp (wall: 2 frames; rooms: {a.scenes} x {a.views} views)")
-    head = ("mode", "wall noise", "wall ring sharp.", "wall ring aniso.", "rooms noise", "rooms valid", "s / frame")
+    head = (
+        "mode",
+        "wall noise",
+        "wall ring sharp.",
+        "wall ring aniso.",
+        "rooms noise",
+        "rooms valid",
+        "s / frame",
+    )
     print("".join(f"{h:>17}" for h in head))
-    print("".join(f"{v:>17}" for v in ("real D415", f"{real['noise']:g}", f"{real['ring_sharpness']:g}",
-                                        f"{real['ring_anisotropy']:g}", f"{real['noise']:g}",
-                                        f"{real_depth['valid_right_of_band']:g}", "-")))
+    print(
+        "".join(
+            f"{v:>17}"
+            for v in (
+                "real D415",
+                f"{real['noise']:g}",
+                f"{real['ring_sharpness']:g}",
+                f"{real['ring_anisotropy']:g}",
+                f"{real['noise']:g}",
+                f"{real_depth['valid_right_of_band']:g}",
+                "-",
+            )
+        )
+    )
     for row in doc["modes"]:
-        print("".join(f"{v:>17}" for v in (row["mode"], f"{row['wall_noise']:.2f}", f"{row['wall_ring_sharpness']:.1f}",
-                                            f"{row['wall_ring_anisotropy']:.2f}", f"{row['rooms_noise']:.2f}",
-                                            f"{row['rooms_valid_right_of_band']:.3f}", f"{row['denoise_s']:.3f}")))
+        print(
+            "".join(
+                f"{v:>17}"
+                for v in (
+                    row["mode"],
+                    f"{row['wall_noise']:.2f}",
+                    f"{row['wall_ring_sharpness']:.1f}",
+                    f"{row['wall_ring_anisotropy']:.2f}",
+                    f"{row['rooms_noise']:.2f}",
+                    f"{row['rooms_valid_right_of_band']:.3f}",
+                    f"{row['denoise_s']:.3f}",
+                )
+            )
+        )
     if a.job_runs:
         doc["job"] = job(a.job_runs)
         jb = doc["job"]
         print(f"\nhiss-gen render, 1 kitchen scene x 4 views, {a.job_runs} runs each, interleaved")
         for mode in ("smooth", "none"):
-            print(f"  {mode:>6}: wall median {statistics.median(jb['wall_s'][mode]):.2f} s, IR pair "
-                  f"{statistics.median(jb['log'][mode]['ir_pair_s']):.2f} s, peak RSS "
-                  f"{max(jb['log'][mode]['rss_peak_mb']):.0f} MiB")
-        print(f"  wall ratio smooth / none: median {jb['ratio_median']:.3f} "
-              f"({jb['ratio_min']:.3f}-{jb['ratio_max']:.3f})")
+            print(
+                f"  {mode:>6}: wall median {statistics.median(jb['wall_s'][mode]):.2f} s, IR pair "
+                f"{statistics.median(jb['log'][mode]['ir_pair_s']):.2f} s, peak RSS "
+                f"{max(jb['log'][mode]['rss_peak_mb']):.0f} MiB"
+            )
+        print(
+            f"  wall ratio smooth / none: median {jb['ratio_median']:.3f} "
+            f"({jb['ratio_min']:.3f}-{jb['ratio_max']:.3f})"
+        )
     _options.write_json(target, doc)
     print(f"\nwrote {a.json}")
     return 0

@@ -72,7 +72,9 @@ def parse_rung(text: str) -> tuple[str, int]:
     sampler, _, n = text.strip().rpartition(":")
     sampler = sampler or "auto"
     if sampler not in IR_SAMPLERS or not n.isdigit() or int(n) < 1:
-        raise ValueError(f"{text!r}: expected N or SAMPLER:N with N >= 1 and SAMPLER one of {', '.join(IR_SAMPLERS)}")
+        raise ValueError(
+            f"{text!r}: expected N or SAMPLER:N with N >= 1 and SAMPLER one of {', '.join(IR_SAMPLERS)}"
+        )
     check_sampler_spp(sampler, int(n), "rung count", "sampler")  # no silently rounded rung
     return sampler, int(n)
 
@@ -81,12 +83,19 @@ def rung_label(sampler: str, spp: int) -> str:
     return str(spp) if sampler == "auto" else f"{sampler}:{spp}"
 
 
-def paired(rows: list[dict], rung: str, floor: bool, base: str, key: str) -> tuple[float, float, int]:
+def paired(
+    rows: list[dict], rung: str, floor: bool, base: str, key: str
+) -> tuple[float, float, int]:
     """Mean and standard error over views of ``key`` at ``rung`` (the floor's rows when
     ``floor``) minus at ``base``; nan for the base rows themselves."""
     by = {(r["scene"], r["view"]): r for r in rows if r["rung"] == base and not r["floor"]}
-    d = np.array([r[key] - by[(r["scene"], r["view"])][key] for r in rows
-                  if r["rung"] == rung and r["floor"] == floor and (r["scene"], r["view"]) in by])
+    d = np.array(
+        [
+            r[key] - by[(r["scene"], r["view"])][key]
+            for r in rows
+            if r["rung"] == rung and r["floor"] == floor and (r["scene"], r["view"]) in by
+        ]
+    )
     d = d[np.isfinite(d)]
     if d.size == 0 or (rung == base and not floor):
         return float("nan"), float("nan"), 0
@@ -117,7 +126,10 @@ def main(argv=None) -> int:
     _options.at_least(ap, a, scenes=1, views=1, threads=1, seed=0)
     try:
         base = parse_rung(a.base)
-        rungs = sorted({parse_rung(p) for p in a.spp.split(",")} | {base}, key=lambda r: (r[0] != "auto", r[0], r[1]))
+        rungs = sorted(
+            {parse_rung(p) for p in a.spp.split(",")} | {base},
+            key=lambda r: (r[0] != "auto", r[0], r[1]),
+        )
     except ValueError as e:
         ap.error(f"--spp {a.spp!r} / --base {a.base!r}: {e}")
     base_label = rung_label(*base)
@@ -139,9 +151,13 @@ def main(argv=None) -> int:
                 if view.index == scene.views[0].index:  # untimed: the scene's IR load and kernels
                     st = RenderSettings(threads=a.threads)
                     for sampler, spp in rungs:
-                        r.render_ir_linear(scene, view, st.model_copy(update={"spp_ir": spp, "ir_sampler": sampler}),
-                                           np.random.default_rng(0), frame_lighting(scene, view, st,
-                                                                                    np.random.default_rng(0)))
+                        r.render_ir_linear(
+                            scene,
+                            view,
+                            st.model_copy(update={"spp_ir": spp, "ir_sampler": sampler}),
+                            np.random.default_rng(0),
+                            frame_lighting(scene, view, st, np.random.default_rng(0)),
+                        )
                 st = RenderSettings(seed=1000 * seed + view.index, threads=a.threads)
                 lighting = frame_lighting(scene, view, st, np.random.default_rng(0))
                 gt = r.render(scene, view, ["gt"], st, np.random.default_rng(0), lighting)
@@ -151,13 +167,24 @@ def main(argv=None) -> int:
                     t0 = time.perf_counter()
                     # the render seed drawn from rng(1), rng(2) for the floor; then the same
                     # sensor-noise draw for every row, as the pipeline applies it
-                    lin = r.render_ir_linear(scene, view, s2, np.random.default_rng(2 if floor else 1), lighting)
+                    lin = r.render_ir_linear(
+                        scene, view, s2, np.random.default_rng(2 if floor else 1), lighting
+                    )
                     dt = time.perf_counter() - t0
                     ir = ir_sensor(lin, s2, np.random.default_rng(3), scene.rig.ir_model)
-                    row = {"scene": name, "view": view.index, "rung": rung_label(sampler, spp), "sampler": sampler,
-                           "spp": spp, "floor": floor,
-                           **frame_figures(gt, ir, rig), "ir_s": dt}
-                    rows.append({k: (round(v, 5) if isinstance(v, float) else v) for k, v in row.items()})
+                    row = {
+                        "scene": name,
+                        "view": view.index,
+                        "rung": rung_label(sampler, spp),
+                        "sampler": sampler,
+                        "spp": spp,
+                        "floor": floor,
+                        **frame_figures(gt, ir, rig),
+                        "ir_s": dt,
+                    }
+                    rows.append(
+                        {k: (round(v, 5) if isinstance(v, float) else v) for k, v in row.items()}
+                    )
             r.release()
             print(f"  {name}: {a.views} views done", file=sys.stderr, flush=True)
 
@@ -167,26 +194,65 @@ def main(argv=None) -> int:
         rung = rung_label(sampler, spp)
         sel = [x for x in rows if x["rung"] == rung and x["floor"] == floor]
         label = f"{rung} (other seed)" if floor else rung
-        summary[label] = {"sampler": sampler, "spp": spp, "floor": floor,
-                          **{k: float(np.nanmean([x[k] for x in sel])) for k in FIGS},
-                          **{f"d_{k}": paired(rows, rung, floor, base_label, k)[:2] for k in ("epe_d", "epe_all", "valid")}}
-    print(f"\nIR spp, {n_views} views ({len(recipes)} recipes x {a.scenes} scenes x {a.views}) at {a.size}, "
-          f"{a.threads} thread(s); d = paired difference from {base_label} (mean +- standard error)")
-    head = ["rung", "EPE diffuse", "d EPE diffuse", "EPE all", "d EPE all", "valid", "d valid",
-            "dots/1000px", "contrast", "noise", "ir pair s"]
+        summary[label] = {
+            "sampler": sampler,
+            "spp": spp,
+            "floor": floor,
+            **{k: float(np.nanmean([x[k] for x in sel])) for k in FIGS},
+            **{
+                f"d_{k}": paired(rows, rung, floor, base_label, k)[:2]
+                for k in ("epe_d", "epe_all", "valid")
+            },
+        }
+    print(
+        f"\nIR spp, {n_views} views ({len(recipes)} recipes x {a.scenes} scenes x {a.views}) at {a.size}, "
+        f"{a.threads} thread(s); d = paired difference from {base_label} (mean +- standard error)"
+    )
+    head = [
+        "rung",
+        "EPE diffuse",
+        "d EPE diffuse",
+        "EPE all",
+        "d EPE all",
+        "valid",
+        "d valid",
+        "dots/1000px",
+        "contrast",
+        "noise",
+        "ir pair s",
+    ]
     lines = [head]
     for label, s in summary.items():
         pm = lambda v: "" if not np.isfinite(v[0]) else f"{v[0]:+.4f} +- {v[1]:.4f}"  # noqa: E731
-        lines.append([label, f"{s['epe_d']:.4f}", pm(s["d_epe_d"]), f"{s['epe_all']:.4f}", pm(s["d_epe_all"]),
-                      f"{s['valid']:.4f}", pm(s["d_valid"]), f"{s['density']:.2f}", f"{s['contrast']:.3f}",
-                      f"{s['noise']:.3f}", f"{s['ir_s']:.3f}"])
-    w = [max(len(l[i]) for l in lines) for i in range(len(head))]
-    for i, l in enumerate(lines):
-        print("  ".join(c.ljust(w[j]) for j, c in enumerate(l)))
+        lines.append(
+            [
+                label,
+                f"{s['epe_d']:.4f}",
+                pm(s["d_epe_d"]),
+                f"{s['epe_all']:.4f}",
+                pm(s["d_epe_all"]),
+                f"{s['valid']:.4f}",
+                pm(s["d_valid"]),
+                f"{s['density']:.2f}",
+                f"{s['contrast']:.3f}",
+                f"{s['noise']:.3f}",
+                f"{s['ir_s']:.3f}",
+            ]
+        )
+    w = [max(len(row[i]) for row in lines) for i in range(len(head))]
+    for i, row in enumerate(lines):
+        print("  ".join(c.ljust(w[j]) for j, c in enumerate(row)))
         if i == 0:
             print("  ".join("-" * x for x in w))
-    _options.write_json(out, {"args": {k: v for k, v in vars(a).items() if k != "json"}, "views": n_views,
-                              "summary": summary, "rows": rows})
+    _options.write_json(
+        out,
+        {
+            "args": {k: v for k, v in vars(a).items() if k != "json"},
+            "views": n_views,
+            "summary": summary,
+            "rows": rows,
+        },
+    )
     print(f"\nwrote {a.json}")
     return 0
 

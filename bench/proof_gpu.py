@@ -39,7 +39,9 @@ def slim(src: Path, dst: Path) -> None:
                 if m.isfile() and m.name.split(".", 1)[-1] in KEEP:
                     tout.addfile(m, tin.extractfile(m))
         after += (dst / sh.name).stat().st_size
-    print(f"slim: {len(shards)} shards, {before / 2**20:.1f} MiB -> {after / 2**20:.1f} MiB in {dst}")
+    print(
+        f"slim: {len(shards)} shards, {before / 2**20:.1f} MiB -> {after / 2**20:.1f} MiB in {dst}"
+    )
 
 
 def synthetic(dst: Path, size: tuple[int, int]) -> None:
@@ -71,10 +73,17 @@ def latency(args) -> dict:
     sync = torch.cuda.synchronize if dev.type == "cuda" else (lambda: None)
     rows = {}
     for g in ("none", "stereo"):
+
         def call(g=g):
             gen = torch.Generator(device=dev).manual_seed(0)
-            return pipe(left=fr["left"], right=fr["right"], raw=fr["raw"],
-                        num_inference_steps=args.steps, guidance=g, generator=gen)
+            return pipe(
+                left=fr["left"],
+                right=fr["right"],
+                raw=fr["raw"],
+                num_inference_steps=args.steps,
+                guidance=g,
+                generator=gen,
+            )
 
         call()  # warm-up (kernels, allocator)
         times = []
@@ -92,8 +101,13 @@ def latency(args) -> dict:
     print("| guidance | median ms | best ms |\n|---|---|---|")
     for g, r in rows.items():
         print(f"| {g} | {r['median_ms']:.1f} | {r['best_ms']:.1f} |")
-    res = {"size": [w, h], "steps": args.steps, "device": name, "repeats": args.repeats,
-           "rows": rows}
+    res = {
+        "size": [w, h],
+        "steps": args.steps,
+        "device": name,
+        "repeats": args.repeats,
+        "rows": rows,
+    }
     if args.out:
         Path(args.out).write_text(json.dumps(res, indent=2) + "\n")
     return res

@@ -12,7 +12,8 @@ for the left band and the valid fraction right of it; then the same figures on a
 fronto-parallel wall at 0.45 m (the spectral ring and the falloff are stated for flat, lit
 surfaces). Each room view is rendered a second time with the dot pattern replaced by uniform
 light of the same mean: the noise figure of that frame is the scene's own content (textures,
-edges), the floor under the room figure. Prints the tables (each figure marked within 20 % of the real sensor's or not) and
+edges), the floor under the room figure. Prints the tables (each figure marked within 20 % of the
+real sensor's or not) and
 writes bench/results/realism.json.
 
 ``--texture-sweep RIG``: the preset's matcher at texture thresholds 2, 1, 0 on the same frames
@@ -68,7 +69,9 @@ def flat_projector(rig, folder: Path):
     pat = load_pattern(rig.projector.pattern)
     path = folder / "flat.png"
     cv2.imwrite(str(path), np.full(pat.shape, round(255 * float(pat.mean())), np.uint8))
-    return rig.model_copy(update={"projector": rig.projector.model_copy(update={"pattern": str(path)})})
+    return rig.model_copy(
+        update={"projector": rig.projector.model_copy(update={"pattern": str(path)})}
+    )
 
 
 def measure(rig_name: str, scenes: int, n_views: int, spp: int) -> dict:
@@ -85,14 +88,23 @@ def measure(rig_name: str, scenes: int, n_views: int, spp: int) -> dict:
             out = r.render(scene, view, ["ir"], s, np.random.default_rng(i))
             stats.append(dot_stats(out["ir_l"]))
             disps.append(raw_depth(out["ir_l"], out["ir_r"], rig)[0])
-            plain = r.render(scene.model_copy(update={"rig": flat}), view, ["ir"], s, np.random.default_rng(i))
+            plain = r.render(
+                scene.model_copy(update={"rig": flat}), view, ["ir"], s, np.random.default_rng(i)
+            )
             content.append(dot_stats(plain["ir_l"]).noise)
     sim = {**pool(stats).figures(), **depth_figures(disps)}
     real = {**REAL_FIGURES[rig_name], **REAL_DEPTH.get(rig_name, {})}
     cmp = compare_all(sim, real)
-    return {"rig": rig_name, "frames": len(stats), "seconds": round(time.perf_counter() - t0, 1),
-            "sim": sim, "real": real, "compare": cmp, "content_noise": float(np.nanmedian(content)),
-            "content_noise_range": [float(np.nanmin(content)), float(np.nanmax(content))]}
+    return {
+        "rig": rig_name,
+        "frames": len(stats),
+        "seconds": round(time.perf_counter() - t0, 1),
+        "sim": sim,
+        "real": real,
+        "compare": cmp,
+        "content_noise": float(np.nanmedian(content)),
+        "content_noise_range": [float(np.nanmin(content)), float(np.nanmax(content))],
+    }
 
 
 def measure_plane(rig_name: str, spp: int, distance: float = 0.45) -> dict:
@@ -106,13 +118,22 @@ def measure_plane(rig_name: str, spp: int, distance: float = 0.45) -> dict:
     t0 = time.perf_counter()
     stats, disps = [], []
     for seed in (1, 2):
-        out = r.render(scene, view, ["ir"], RenderSettings(seed=seed, spp_ir=spp), np.random.default_rng(seed))
+        out = r.render(
+            scene, view, ["ir"], RenderSettings(seed=seed, spp_ir=spp), np.random.default_rng(seed)
+        )
         stats.append(dot_stats(out["ir_l"]))
         disps.append(raw_depth(out["ir_l"], out["ir_r"], rig)[0])
     sim = {**pool(stats).figures(), **depth_figures(disps)}
     real = {**REAL_FIGURES[rig_name], **REAL_DEPTH.get(rig_name, {})}
-    return {"rig": rig_name, "what": f"flat wall at {distance} m", "frames": len(stats),
-            "seconds": round(time.perf_counter() - t0, 1), "sim": sim, "real": real, "compare": compare_all(sim, real)}
+    return {
+        "rig": rig_name,
+        "what": f"flat wall at {distance} m",
+        "frames": len(stats),
+        "seconds": round(time.perf_counter() - t0, 1),
+        "sim": sim,
+        "real": real,
+        "compare": compare_all(sim, real),
+    }
 
 
 def fit(rig_name: str, scenes: int, n_views: int, spp: int) -> dict:
@@ -121,20 +142,42 @@ def fit(rig_name: str, scenes: int, n_views: int, spp: int) -> dict:
     rig = get_rig(rig_name)
     # the falloff is the lens's (the preset's cos^n): a room's views measure their content, not it
     real = {k: v for k, v in REAL_FIGURES[rig_name].items() if k != "falloff"}
-    f = fit_appearance(views(rig, scenes, n_views), real, rig, get_renderer("mitsuba"),
-                       settings=RenderSettings(spp_ir=spp), progress=print)
-    return {"rig": rig_name, "fov_deg": math.degrees(f.fov), "ir_model": f.ir_model.model_dump(),
-            "before": f.before, "after": f.after, "real": real}
+    f = fit_appearance(
+        views(rig, scenes, n_views),
+        real,
+        rig,
+        get_renderer("mitsuba"),
+        settings=RenderSettings(spp_ir=spp),
+        progress=print,
+    )
+    return {
+        "rig": rig_name,
+        "fov_deg": math.degrees(f.fov),
+        "ir_model": f.ir_model.model_dump(),
+        "before": f.before,
+        "after": f.after,
+        "real": real,
+    }
 
 
-def texture_sweep(rig_name: str, scenes: int, n_views: int, spp: int, thresholds=(2.0, 1.0, 0.0)) -> list[dict]:
+def texture_sweep(
+    rig_name: str, scenes: int, n_views: int, spp: int, thresholds=(2.0, 1.0, 0.0)
+) -> list[dict]:
     """The preset's matcher at other texture thresholds on the same frames: valid fraction right
     of its band, and the share of valid diffuse (D and background) pixels more than 2 % off the
     GT depth."""
     rig = get_rig(rig_name)
     r = get_renderer("mitsuba")
-    frames = [r.render(scene, view, ["gt", "ir"], RenderSettings(seed=100 + i, spp_ir=spp), np.random.default_rng(i))
-              for i, (scene, view) in enumerate(views(rig, scenes, n_views))]
+    frames = [
+        r.render(
+            scene,
+            view,
+            ["gt", "ir"],
+            RenderSettings(seed=100 + i, spp_ir=spp),
+            np.random.default_rng(i),
+        )
+        for i, (scene, view) in enumerate(views(rig, scenes, n_views))
+    ]
     band = rig.matcher.left_band or 0
     rows = []
     for t in thresholds:
@@ -145,8 +188,13 @@ def texture_sweep(rig_name: str, scenes: int, n_views: int, spp: int, thresholds
             valid.append((d[:, band:] > 0).ravel())
             ok = (z > 0) & (o["depth"] > 0) & np.isin(o["cls"], (0, 3))
             bad.append(np.abs(z[ok] - o["depth"][ok]) / o["depth"][ok] > 0.02)
-        rows.append({"texture_threshold": t, "valid_right_of_band": float(np.concatenate(valid).mean()),
-                     "diffuse_off_2pct": float(np.concatenate(bad).mean())})
+        rows.append(
+            {
+                "texture_threshold": t,
+                "valid_right_of_band": float(np.concatenate(valid).mean()),
+                "diffuse_off_2pct": float(np.concatenate(bad).mean()),
+            }
+        )
     return rows
 
 
@@ -157,9 +205,15 @@ def main() -> None:
     ap.add_argument("--views", type=int, default=2)
     ap.add_argument("--spp", type=int, default=16)
     ap.add_argument("--fit", default=None, help="fit this preset's IR appearance instead")
-    ap.add_argument("--texture-sweep", default=None, metavar="RIG",
-                    help="the preset's matcher at texture thresholds 2, 1, 0 on the same frames instead")
-    ap.add_argument("--out", default="bench/results/realism.json", help="JSON to write (relative to the repo)")
+    ap.add_argument(
+        "--texture-sweep",
+        default=None,
+        metavar="RIG",
+        help="the preset's matcher at texture thresholds 2, 1, 0 on the same frames instead",
+    )
+    ap.add_argument(
+        "--out", default="bench/results/realism.json", help="JSON to write (relative to the repo)"
+    )
     a = ap.parse_args()
     if a.fit:
         res = fit(a.fit, a.scenes, a.views, a.spp)
@@ -168,13 +222,22 @@ def main() -> None:
     if a.texture_sweep:
         print(f"{'texture threshold':>18}{'valid right of band':>22}{'diffuse > 2 % off':>20}")
         for row in texture_sweep(a.texture_sweep, a.scenes, a.views, a.spp):
-            print(f"{row['texture_threshold']:>18g}{row['valid_right_of_band']:>22.3f}{row['diffuse_off_2pct']:>20.3f}")
+            print(
+                f"{row['texture_threshold']:>18g}{row['valid_right_of_band']:>22.3f}{row['diffuse_off_2pct']:>20.3f}"
+            )
         return
     results = [measure(n, a.scenes, a.views, a.spp) for n in a.rigs.split(",")]
     results += [measure_plane(n, a.spp) for n in a.rigs.split(",")]
-    labels = {**STAT_LABELS, "left_band": "left band (px)", "valid_right_of_band": "valid right of band"}
+    labels = {
+        **STAT_LABELS,
+        "left_band": "left band (px)",
+        "valid_right_of_band": "valid right of band",
+    }
     for res in results:
-        print(f"\n{res['rig']}: {res['frames']} frames ({res['seconds']} s)" + (f", {res['what']}" if "what" in res else ""))
+        print(
+            f"\n{res['rig']}: {res['frames']} frames ({res['seconds']} s)"
+            + (f", {res['what']}" if "what" in res else "")
+        )
         print(f"{'figure':<42}{'preset':>10}{'real':>10}  within 20%")
         for k in (*ALL_KEYS, "left_band", "valid_right_of_band"):
             c = res["compare"][k]
@@ -183,11 +246,15 @@ def main() -> None:
             print(f"{labels[k]:<42}{f(c['sim']):>10}{f(c['real']):>10}  {w}")
         if "content_noise" in res:
             lo, hi = res["content_noise_range"]
-            print(f"{'  noise of the scene alone (uniform light)':<42}{res['content_noise']:>10.3g}"
-                  f"{'-':>10}  (median; per view {lo:.3g}-{hi:.3g}; SENSORS.md has no real figure)")
+            print(
+                f"{'  noise of the scene alone (uniform light)':<42}{res['content_noise']:>10.3g}"
+                f"{'-':>10}  (median; per view {lo:.3g}-{hi:.3g}; SENSORS.md has no real figure)"
+            )
     out = Path(a.out) if Path(a.out).is_absolute() else ROOT / a.out
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"args": vars(a), "results": results}, indent=1, default=float) + "\n")
+    out.write_text(
+        json.dumps({"args": vars(a), "results": results}, indent=1, default=float) + "\n"
+    )
     print(f"\nwrote {a.out}")
 
 

@@ -21,7 +21,9 @@ HERE = Path(__file__).resolve().parent
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--scenes", type=int, default=4)
     ap.add_argument("--views", type=int, default=3)
     ap.add_argument("--resolution", default="640x360")
@@ -44,15 +46,27 @@ def main(argv=None) -> int:
     out = Path(a.out)
     if out.exists() and not a.keep:
         shutil.rmtree(out)
-    cfg = RenderJobConfig(scenes=a.scenes, out=out, views_per_scene=a.views, camera=a.camera,
-                          resolution=a.resolution, spp_rgb=a.spp_rgb, spp_ir=a.spp_ir)
+    cfg = RenderJobConfig(
+        scenes=a.scenes,
+        out=out,
+        views_per_scene=a.views,
+        camera=a.camera,
+        resolution=a.resolution,
+        spp_rgb=a.spp_rgb,
+        spp_ir=a.spp_ir,
+    )
     t0 = time.perf_counter()
     summary = render_dataset(cfg, progress=False)
     wall = time.perf_counter() - t0
     n = max(summary.frames_done, 1)
     # peak of this process and of the (recycled) worker processes that rendered
-    peak_mb = max(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
-                  resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss) / 1024
+    peak_mb = (
+        max(
+            resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
+            resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss,
+        )
+        / 1024
+    )
     stage_sum: dict[str, float] = {}
     log = json.loads((out / summary.log).read_text()) if summary.log else {"jobs": []}
     for job in log["jobs"]:
@@ -69,8 +83,12 @@ def main(argv=None) -> int:
     realism = summarise(acc)
     stages = {k: v / n for k, v in stage_sum.items()}
     result = {
-        "config": cfg.model_dump(mode="json"), "frames": summary.frames_done, "failed": summary.failed,
-        "wall_s_per_frame": wall / n, "stage_s_per_frame": stages, "peak_rss_mb": peak_mb,
+        "config": cfg.model_dump(mode="json"),
+        "frames": summary.frames_done,
+        "failed": summary.failed,
+        "wall_s_per_frame": wall / n,
+        "stage_s_per_frame": stages,
+        "peak_rss_mb": peak_mb,
         "raw_disparity": realism,
     }
     Path(a.json).parent.mkdir(parents=True, exist_ok=True)
@@ -78,15 +96,21 @@ def main(argv=None) -> int:
     if sheet_frames:
         write_png(a.sheet, contact_sheet(sheet_frames))
 
-    print(f"\n{summary.frames_done} frames at {a.resolution}, spp rgb/ir {a.spp_rgb}/{a.spp_ir}, "
-          f"{wall / n:.2f} s wall per frame (all stages, incl. compose/physics), peak RSS {peak_mb:.0f} MB")
+    print(
+        f"\n{summary.frames_done} frames at {a.resolution}, spp rgb/ir {a.spp_rgb}/{a.spp_ir}, "
+        f"{wall / n:.2f} s wall per frame (all stages, incl. compose/physics), peak RSS {peak_mb:.0f} MB"
+    )
     print("\n| stage | s per frame |\n|---|---|")
     for k, v in stages.items():
         print(f"| {k} | {v:.3f} |")
-    print("\n| class | GT pixels | raw valid | valid outside left band | EPE (px) | bad-1 |\n|---|---|---|---|---|---|")
+    print(
+        "\n| class | GT pixels | raw valid | valid outside left band | EPE (px) | bad-1 |\n|---|---|---|---|---|---|"
+    )
     for k, v in realism.items():
-        print(f"| {k} | {v['pixels']} | {v['valid_frac']:.1%} | {v['valid_frac_outside_band']:.1%} | "
-              f"{v['epe_px']:.2f} | {v['bad1_frac']:.1%} |")
+        print(
+            f"| {k} | {v['pixels']} | {v['valid_frac']:.1%} | {v['valid_frac_outside_band']:.1%} | "
+            f"{v['epe_px']:.2f} | {v['bad1_frac']:.1%} |"
+        )
     print(f"\nwrote {a.json} and {a.sheet}")
     return 0 if summary.failed == 0 else 1
 

@@ -72,18 +72,28 @@ def timed(fn) -> tuple[object, dict]:
     _jit_seconds()
     w, c = time.perf_counter(), time.process_time()
     out = fn()
-    return out, {"wall": time.perf_counter() - w, "cpu": time.process_time() - c, "jit": _jit_seconds()}
+    return out, {
+        "wall": time.perf_counter() - w,
+        "cpu": time.process_time() - c,
+        "jit": _jit_seconds(),
+    }
 
 
 # -- metrics ---------------------------------------------------------------------------------
-def mse(a: dict[str, np.ndarray], b: dict[str, np.ndarray], scale: float = 1.0, clip: bool = False) -> float:
+def mse(
+    a: dict[str, np.ndarray], b: dict[str, np.ndarray], scale: float = 1.0, clip: bool = False
+) -> float:
     """Mean squared error over all keys of ``a`` (same shapes in ``b``), after dividing both by
     ``scale`` (255 for uint8 images, so every MSE is in units of full scale squared).
 
     ``clip``: clip both to [0, 1] first, as the 8-bit sensor does. Why: unclipped, the MSE of the
     linear IR images is dominated by a few fireflies (measured: the top 10 pixels carry 20 to 97 %
     of it at 160x90) and does not fall as 1/spp; clipped, it measures what SGBM sees."""
-    f = (lambda x: np.clip(x.astype(np.float64) / scale, 0.0, 1.0)) if clip else (lambda x: x.astype(np.float64) / scale)
+    f = (
+        (lambda x: np.clip(x.astype(np.float64) / scale, 0.0, 1.0))
+        if clip
+        else (lambda x: x.astype(np.float64) / scale)
+    )
     return sum(float(np.sum((f(a[k]) - f(b[k])) ** 2)) for k in a) / sum(a[k].size for k in a)
 
 
@@ -174,8 +184,19 @@ def ir_uint8(lin: dict[str, np.ndarray], settings) -> dict[str, np.ndarray]:
     return ir_sensor(lin, settings, np.random.default_rng(0))
 
 
-def ladder(renderers: dict, kind: str, scene, view, settings, rungs: list[int], ref_spp: int,
-           lighting, gts: dict, rig, seed: int) -> dict:
+def ladder(
+    renderers: dict,
+    kind: str,
+    scene,
+    view,
+    settings,
+    rungs: list[int],
+    ref_spp: int,
+    lighting,
+    gts: dict,
+    rig,
+    seed: int,
+) -> dict:
     """Reference then rungs for ``kind`` ("ir" or "color"), the backends interleaved per image.
     Returns {backend: {"ref": {spp, wall, cpu, jit, mean}, "rungs": [{spp, wall, cpu, jit, mse_raw,
     mse, [epe, valid]}]}}; mse is corrected for the reference's noise (module doc)."""
@@ -183,20 +204,36 @@ def ladder(renderers: dict, kind: str, scene, view, settings, rungs: list[int], 
     scale, clip = (255.0, False) if kind == "color" else (1.0, True)
     refs = {}
     for name, r in renderers.items():
-        refs[name], t = timed(partial(render_ladder_image, r, kind, scene, view, settings, ref_spp, seed, lighting))
+        refs[name], t = timed(
+            partial(render_ladder_image, r, kind, scene, view, settings, ref_spp, seed, lighting)
+        )
         if kind == "color" and settings.color_exposure is None:
             # auto exposure of a noisy image is biased (the log-average luminance falls with
             # noise; measured +0.12 of full scale at 2 spp), which would swamp the noise in the
             # MSE: Mitsuba's reference exposure is fixed for every other colour image
             settings = settings.model_copy(update={"color_exposure": r.last_color_exposure})
             out["color_exposure"] = r.last_color_exposure
-        out[name]["ref"] = {"spp": ref_spp, **t, "mean": float(np.mean([v.mean() for v in refs[name].values()])) / scale}
+        out[name]["ref"] = {
+            "spp": ref_spp,
+            **t,
+            "mean": float(np.mean([v.mean() for v in refs[name].values()])) / scale,
+        }
     for i, spp in enumerate(rungs):
         for name, r in renderers.items():
-            img, t = timed(partial(render_ladder_image, r, kind, scene, view, settings, spp, seed + 1 + i, lighting))
+            img, t = timed(
+                partial(
+                    render_ladder_image, r, kind, scene, view, settings, spp, seed + 1 + i, lighting
+                )
+            )
             raw = mse(img, refs[name], scale, clip)
-            row = {"spp": spp, **t, "mse_raw": raw, "mse": raw * ref_spp / (spp + ref_spp),
-                   "mean_diff": float(np.mean([img[k].mean() - refs[name][k].mean() for k in img])) / scale}
+            row = {
+                "spp": spp,
+                **t,
+                "mse_raw": raw,
+                "mse": raw * ref_spp / (spp + ref_spp),
+                "mean_diff": float(np.mean([img[k].mean() - refs[name][k].mean() for k in img]))
+                / scale,
+            }
             if clip:
                 row["mse_raw_unclipped"] = mse(img, refs[name], scale)
             if kind == "ir":
@@ -238,9 +275,13 @@ def equal_quality(lad: dict, target_spp: int, settings_spp: int) -> dict:
         spp, extra = spp_at_mse(spps, [row["mse"] for row in lad[name]["rungs"]], tgt_row["mse"])
         # kernel compilation is a once-per-(size, spp) cost, not a per-view one: left out of the fit
         x, wall = [row["spp"] for row in rows], [row["wall"] - row["jit"] for row in rows]
-        res[name] = {"spp": spp, "extrapolated": extra, "seconds": seconds_at_spp(x, wall, spp),
-                     "cpu_seconds": seconds_at_spp(x, [row["cpu"] - row["jit"] for row in rows], spp),
-                     "seconds_at_equal_spp": seconds_at_spp(x, wall, settings_spp)}
+        res[name] = {
+            "spp": spp,
+            "extrapolated": extra,
+            "seconds": seconds_at_spp(x, wall, spp),
+            "cpu_seconds": seconds_at_spp(x, [row["cpu"] - row["jit"] for row in rows], spp),
+            "seconds_at_equal_spp": seconds_at_spp(x, wall, settings_spp),
+        }
         res[name]["v"] = noise_per_sample(lad[name]["rungs"])
         res[name]["time_fit"] = (x, wall, [row["cpu"] - row["jit"] for row in rows])
     if "blender" in res and "mitsuba" in res:
@@ -250,7 +291,11 @@ def equal_quality(lad: dict, target_spp: int, settings_spp: int) -> dict:
         for name in BACKENDS:
             x, wall, cpu = res[name].pop("time_fit")
             spp = res[name]["v"] / fit["target_mse"]
-            fit[name] = {"spp": spp, "seconds": seconds_at_spp(x, wall, spp), "cpu_seconds": seconds_at_spp(x, cpu, spp)}
+            fit[name] = {
+                "spp": spp,
+                "seconds": seconds_at_spp(x, wall, spp),
+                "cpu_seconds": seconds_at_spp(x, cpu, spp),
+            }
         fit["ratio_m_over_b"] = fit["mitsuba"]["seconds"] / fit["blender"]["seconds"]
         fit["cpu_ratio_m_over_b"] = fit["mitsuba"]["cpu_seconds"] / fit["blender"]["cpu_seconds"]
         res["fit"] = fit
@@ -267,11 +312,24 @@ def warm_up(renderers: dict, scene, settings) -> None:
     st = settings.model_copy(update={"spp_rgb": 1, "spp_ir": 1, "seed": 0})
     for r in renderers.values():
         r.render(small, small.views[0], list(PASSES), st, np.random.default_rng(0))
-        r.render_ir_linear(small, small.views[0], st, np.random.default_rng(1))  # lighting from st.seed
+        r.render_ir_linear(
+            small, small.views[0], st, np.random.default_rng(1)
+        )  # lighting from st.seed
 
 
-def equal_spp(renderers: dict, scene, view, st, lighting, gts: dict, gt_times: dict, ladders: dict,
-              rig, seed: int, repeat: int) -> tuple[dict, dict]:
+def equal_spp(
+    renderers: dict,
+    scene,
+    view,
+    st,
+    lighting,
+    gts: dict,
+    gt_times: dict,
+    ladders: dict,
+    rig,
+    seed: int,
+    repeat: int,
+) -> tuple[dict, dict]:
     """Seconds per view of each pass at the settings' spp -> ({backend: {pass: {wall, cpu, jit}}},
     {backend: EPE of the ir pass}). A ladder rung at that spp is the same render (the linear IR
     pair is the ir pass before its 8-bit conversion), so it is reused rather than rendered again
@@ -281,7 +339,10 @@ def equal_spp(renderers: dict, scene, view, st, lighting, gts: dict, gt_times: d
     for p in PASSES:
         spp = {"gt": None, "color": st.spp_rgb, "ir": st.spp_ir}[p]
         for name, r in renderers.items():
-            rung = next((x for x in ladders.get(p, {}).get(name, {}).get("rungs", []) if x["spp"] == spp), None)
+            rung = next(
+                (x for x in ladders.get(p, {}).get(name, {}).get("rungs", []) if x["spp"] == spp),
+                None,
+            )
             if p == "ir" and rung is not None:
                 epe[name] = {k: rung[k] for k in ("epe", "valid", "pixels")}
             if repeat == 1 and (p == "gt" or rung is not None):
@@ -289,39 +350,71 @@ def equal_spp(renderers: dict, scene, view, st, lighting, gts: dict, gt_times: d
                     times[name][p] = {k: rung[k] for k in ("wall", "cpu", "jit")}
                 continue
             for k in range(repeat - (p == "gt")):
-                out, t = timed(partial(r.render, scene, view, [p], st, np.random.default_rng(seed + 7 + k),
-                                       lighting=lighting))
+                out, t = timed(
+                    partial(
+                        r.render,
+                        scene,
+                        view,
+                        [p],
+                        st,
+                        np.random.default_rng(seed + 7 + k),
+                        lighting=lighting,
+                    )
+                )
                 if p not in times[name] or t["wall"] < times[name][p]["wall"]:
                     times[name][p] = t
                 if p == "ir" and name not in epe:
                     epe[name] = diffuse_epe(out["ir_l"], out["ir_r"], gts[name], rig)
     for name in renderers:
-        times[name]["total"] = {k: sum(times[name][p][k] for p in PASSES) for k in ("wall", "cpu", "jit")}
+        times[name]["total"] = {
+            k: sum(times[name][p][k] for p in PASSES) for k in ("wall", "cpu", "jit")
+        }
     return times, epe
 
 
-def bench_view(renderers: dict, scene, view, rig, settings, rungs: list[int], ref_spp: int,
-               kinds: list[str], target_spp: int, seed: int, repeat: int = 1) -> dict:
+def bench_view(
+    renderers: dict,
+    scene,
+    view,
+    rig,
+    settings,
+    rungs: list[int],
+    ref_spp: int,
+    kinds: list[str],
+    target_spp: int,
+    seed: int,
+    repeat: int = 1,
+) -> dict:
     """Everything measured on one view at one size (see the module doc, steps 1-4)."""
     st = settings.model_copy(update={"seed": seed})
     row: dict = {"view": view.index, "gt_time": {}}
     from hiss_gen.render.lighting import frame_lighting
 
     gts = {}
-    lighting = frame_lighting(scene, view, st, np.random.default_rng(seed))  # one lighting for both backends
+    lighting = frame_lighting(
+        scene, view, st, np.random.default_rng(seed)
+    )  # one lighting for both backends
     for name, r in renderers.items():
-        gts[name], row["gt_time"][name] = timed(partial(r.render, scene, view, ["gt"], st, np.random.default_rng(seed),
-                                                        lighting))
+        gts[name], row["gt_time"][name] = timed(
+            partial(r.render, scene, view, ["gt"], st, np.random.default_rng(seed), lighting)
+        )
     row["agreement"] = gt_agreement(gts["mitsuba"], gts["blender"]) if len(gts) == 2 else {}
     row["ladders"], row["equal_quality"] = {}, {}
     for kind in kinds:
         t0 = time.perf_counter()
-        lad = ladder(renderers, kind, scene, view, st, rungs, ref_spp, lighting, gts, rig, seed + 100)
+        lad = ladder(
+            renderers, kind, scene, view, st, rungs, ref_spp, lighting, gts, rig, seed + 100
+        )
         row["ladders"][kind] = lad
-        row["equal_quality"][kind] = equal_quality(lad, target_spp, st.spp_ir if kind == "ir" else st.spp_rgb)
-        print(f"  {kind} ladder {rungs} + ref {ref_spp}: {time.perf_counter() - t0:.0f} s", flush=True)
-    row["equal_spp"], row["epe_ir_pass"] = equal_spp(renderers, scene, view, st, lighting, gts, row["gt_time"],
-                                                     row["ladders"], rig, seed, repeat)
+        row["equal_quality"][kind] = equal_quality(
+            lad, target_spp, st.spp_ir if kind == "ir" else st.spp_rgb
+        )
+        print(
+            f"  {kind} ladder {rungs} + ref {ref_spp}: {time.perf_counter() - t0:.0f} s", flush=True
+        )
+    row["equal_spp"], row["epe_ir_pass"] = equal_spp(
+        renderers, scene, view, st, lighting, gts, row["gt_time"], row["ladders"], rig, seed, repeat
+    )
     return row
 
 
@@ -350,39 +443,79 @@ def _rung_means(views: list[dict], kind: str, n_rungs: int) -> list[dict]:
 
 def summarise(views: list[dict], kinds: list[str], n_rungs: int) -> dict:
     """Mean over the views of one size of the headline numbers (seconds, ratios Mitsuba / Blender)."""
-    s: dict = {"equal_spp": {}, "equal_quality": {}, "rungs": {}, "agreement": {}, "epe_ir_pass": {}}
+    s: dict = {
+        "equal_spp": {},
+        "equal_quality": {},
+        "rungs": {},
+        "agreement": {},
+        "epe_ir_pass": {},
+    }
     es, q = s["equal_spp"], s["equal_quality"]
     for name in BACKENDS:  # without Mitsuba's kernel compilation (module doc)
         for unit in ("wall", "cpu"):
-            es[f"{name}_{unit}"] = {p: _mean(v["equal_spp"][name][p][unit] - v["equal_spp"][name][p]["jit"] for v in views)
-                                    for p in (*PASSES, "total")}
-        es[f"{name}_jit"] = {p: _mean(v["equal_spp"][name][p]["jit"] for v in views) for p in (*PASSES, "total")}
+            es[f"{name}_{unit}"] = {
+                p: _mean(
+                    v["equal_spp"][name][p][unit] - v["equal_spp"][name][p]["jit"] for v in views
+                )
+                for p in (*PASSES, "total")
+            }
+        es[f"{name}_jit"] = {
+            p: _mean(v["equal_spp"][name][p]["jit"] for v in views) for p in (*PASSES, "total")
+        }
         s["epe_ir_pass"][name] = _mean(v["epe_ir_pass"][name]["epe"] for v in views)
     for unit in ("wall", "cpu"):
-        es[f"ratio_{unit}"] = {p: es[f"mitsuba_{unit}"][p] / es[f"blender_{unit}"][p] for p in (*PASSES, "total")}
+        es[f"ratio_{unit}"] = {
+            p: es[f"mitsuba_{unit}"][p] / es[f"blender_{unit}"][p] for p in (*PASSES, "total")
+        }
     for kind in kinds:
         eq = [v["equal_quality"][kind] for v in views]
         q[kind] = {
-            "target_mse": _mean(e["target_mse"] for e in eq), "target_spp": eq[0]["target_spp"],
-            **{name: {"spp": _mean(e[name]["spp"] for e in eq), "wall": _mean(e[name]["seconds"] for e in eq),
-                      "cpu": _mean(e[name]["cpu_seconds"] for e in eq),
-                      "extrapolated": any(e[name]["extrapolated"] for e in eq)} for name in BACKENDS},
+            "target_mse": _mean(e["target_mse"] for e in eq),
+            "target_spp": eq[0]["target_spp"],
+            **{
+                name: {
+                    "spp": _mean(e[name]["spp"] for e in eq),
+                    "wall": _mean(e[name]["seconds"] for e in eq),
+                    "cpu": _mean(e[name]["cpu_seconds"] for e in eq),
+                    "extrapolated": any(e[name]["extrapolated"] for e in eq),
+                }
+                for name in BACKENDS
+            },
             "ratio_wall": _mean(e["ratio_m_over_b"] for e in eq),
             "ratio_cpu": _mean(e["cpu_ratio_m_over_b"] for e in eq),
-            "fit": {**{name: {u: _mean(e["fit"][name][k] for e in eq) for u, k in
-                              (("spp", "spp"), ("wall", "seconds"), ("cpu", "cpu_seconds"))} for name in BACKENDS},
-                    "v": {name: _mean(e[name]["v"] for e in eq) for name in BACKENDS},
-                    "ratio_wall": _mean(e["fit"]["ratio_m_over_b"] for e in eq),
-                    "ratio_cpu": _mean(e["fit"]["cpu_ratio_m_over_b"] for e in eq)},
+            "fit": {
+                **{
+                    name: {
+                        u: _mean(e["fit"][name][k] for e in eq)
+                        for u, k in (("spp", "spp"), ("wall", "seconds"), ("cpu", "cpu_seconds"))
+                    }
+                    for name in BACKENDS
+                },
+                "v": {name: _mean(e[name]["v"] for e in eq) for name in BACKENDS},
+                "ratio_wall": _mean(e["fit"]["ratio_m_over_b"] for e in eq),
+                "ratio_cpu": _mean(e["fit"]["cpu_ratio_m_over_b"] for e in eq),
+            },
             "cross_ref_mse": _mean(v["ladders"][kind]["cross_ref_mse"] for v in views),
-            "ref_mean": {name: _mean(v["ladders"][kind][name]["ref"]["mean"] for v in views) for name in BACKENDS},
+            "ref_mean": {
+                name: _mean(v["ladders"][kind][name]["ref"]["mean"] for v in views)
+                for name in BACKENDS
+            },
         }
         s["rungs"][kind] = _rung_means(views, kind, n_rungs)
     if {"ir", "color"} <= set(kinds):  # a whole view at equal quality: gt as timed + colour and IR
+
         def view_total(get):
-            tot = {f"{n}_{u}": es[f"{n}_{u}"]["gt"] + get("ir")[n][u] + get("color")[n][u]
-                   for n in BACKENDS for u in ("wall", "cpu")}
-            return {**tot, **{f"ratio_{u}": tot[f"mitsuba_{u}"] / tot[f"blender_{u}"] for u in ("wall", "cpu")}}
+            tot = {
+                f"{n}_{u}": es[f"{n}_{u}"]["gt"] + get("ir")[n][u] + get("color")[n][u]
+                for n in BACKENDS
+                for u in ("wall", "cpu")
+            }
+            return {
+                **tot,
+                **{
+                    f"ratio_{u}": tot[f"mitsuba_{u}"] / tot[f"blender_{u}"] for u in ("wall", "cpu")
+                },
+            }
 
         q["total"] = {**view_total(lambda k: q[k]), "fit": view_total(lambda k: q[k]["fit"])}
     for k in views[0]["agreement"]:
@@ -392,67 +525,195 @@ def summarise(views: list[dict], kinds: list[str], n_rungs: int) -> dict:
 
 def _md(header: list[str], rows: list[list]) -> list[str]:
     """A markdown table as lines."""
-    return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header),
-            *("| " + " | ".join(str(c) for c in r) + " |" for r in rows)]
+    return [
+        "| " + " | ".join(header) + " |",
+        "|" + "---|" * len(header),
+        *("| " + " | ".join(str(c) for c in r) + " |" for r in rows),
+    ]
 
 
 def _size_tables(size: str, s: dict, c: dict, gt_samples: int) -> list[str]:
     """Markdown lines of one size: equal spp, equal quality, per rung, agreement."""
     es, q = s["equal_spp"], s["equal_quality"]
-    L = [f"### {size}: seconds per view at equal spp ({c['spp']} colour and IR; gt: {gt_samples} light samples)", ""]
-    L += _md(["pass", "Mitsuba s", "Blender s", "**Mitsuba / Blender**", "Mitsuba CPU s", "Blender CPU s", "CPU ratio",
-              "Mitsuba JIT s (excluded)"],
-             [[p, f"{es['mitsuba_wall'][p]:.2f}", f"{es['blender_wall'][p]:.2f}", f"**{es['ratio_wall'][p]:.2f}**",
-               f"{es['mitsuba_cpu'][p]:.2f}", f"{es['blender_cpu'][p]:.2f}", f"{es['ratio_cpu'][p]:.2f}",
-               f"{es['mitsuba_jit'][p]:.2f}"] for p in (*PASSES, "total")])
-    L += ["", (f"### {size}: equal quality (MSE against own {c['ref_spp']}-spp reference, its noise removed; "
-               f"target: Mitsuba's MSE at {q[c['kinds'][0]]['target_spp']} spp)"), ""]
+    L = [
+        f"### {size}: seconds per view at equal spp ({c['spp']} colour and IR; gt: {gt_samples} light samples)",
+        "",
+    ]
+    L += _md(
+        [
+            "pass",
+            "Mitsuba s",
+            "Blender s",
+            "**Mitsuba / Blender**",
+            "Mitsuba CPU s",
+            "Blender CPU s",
+            "CPU ratio",
+            "Mitsuba JIT s (excluded)",
+        ],
+        [
+            [
+                p,
+                f"{es['mitsuba_wall'][p]:.2f}",
+                f"{es['blender_wall'][p]:.2f}",
+                f"**{es['ratio_wall'][p]:.2f}**",
+                f"{es['mitsuba_cpu'][p]:.2f}",
+                f"{es['blender_cpu'][p]:.2f}",
+                f"{es['ratio_cpu'][p]:.2f}",
+                f"{es['mitsuba_jit'][p]:.2f}",
+            ]
+            for p in (*PASSES, "total")
+        ],
+    )
+    L += [
+        "",
+        (
+            f"### {size}: equal quality (MSE against own {c['ref_spp']}-spp reference, its noise removed; "
+            f"target: Mitsuba's MSE at {q[c['kinds'][0]]['target_spp']} spp)"
+        ),
+        "",
+    ]
 
     def spp(kind, name):
         return f"{q[kind][name]['spp']:.1f}" + ("*" if q[kind][name]["extrapolated"] else "")
 
-    rows = [[kind, f"{q[kind]['target_mse']:.3g}", spp(kind, "mitsuba"), spp(kind, "blender"),
-             f"{q[kind]['mitsuba']['wall']:.2f}", f"{q[kind]['blender']['wall']:.2f}", f"**{q[kind]['ratio_wall']:.2f}**",
-             f"{q[kind]['ratio_cpu']:.2f}", f"{q[kind]['fit']['blender']['spp'] / q[kind]['fit']['mitsuba']['spp']:.2f}",
-             f"{q[kind]['fit']['ratio_wall']:.2f}",
-             f"{q[kind]['ref_mean']['mitsuba']:.4f} / {q[kind]['ref_mean']['blender']:.4f}",
-             f"{q[kind]['cross_ref_mse']:.3g}"] for kind in c["kinds"]]
+    rows = [
+        [
+            kind,
+            f"{q[kind]['target_mse']:.3g}",
+            spp(kind, "mitsuba"),
+            spp(kind, "blender"),
+            f"{q[kind]['mitsuba']['wall']:.2f}",
+            f"{q[kind]['blender']['wall']:.2f}",
+            f"**{q[kind]['ratio_wall']:.2f}**",
+            f"{q[kind]['ratio_cpu']:.2f}",
+            f"{q[kind]['fit']['blender']['spp'] / q[kind]['fit']['mitsuba']['spp']:.2f}",
+            f"{q[kind]['fit']['ratio_wall']:.2f}",
+            f"{q[kind]['ref_mean']['mitsuba']:.4f} / {q[kind]['ref_mean']['blender']:.4f}",
+            f"{q[kind]['cross_ref_mse']:.3g}",
+        ]
+        for kind in c["kinds"]
+    ]
     if "total" in q:
         t = q["total"]
-        rows.append(["gt + color + ir", "", "", "", f"{t['mitsuba_wall']:.2f}", f"{t['blender_wall']:.2f}",
-                     f"**{t['ratio_wall']:.2f}**", f"{t['ratio_cpu']:.2f}", "", f"{t['fit']['ratio_wall']:.2f}", "", ""])
-    L += _md(["image", "target MSE", "Mitsuba spp", "Blender spp", "Mitsuba s", "Blender s", "**Mitsuba / Blender**",
-              "CPU ratio", "spp B / M (1/N fit)", "Mitsuba / Blender (1/N fit)", "ref mean M / B", "MSE between refs"], rows)
-    L += ["", ("(* extrapolated beyond the ladder. IR MSE on the linear pair clipped to full scale, colour on "
-               "uint8 / 255 at one fixed exposure. 1/N fit: each backend's per-sample variance v from all rungs "
-               "(MSE = v / N), so spp B / M = v_B / v_M; robust to one noisy rung)"), "",
-          f"### {size}: per rung: MSE (reference noise removed), seconds, SGBM diffuse EPE px (valid fraction)", ""]
+        rows.append(
+            [
+                "gt + color + ir",
+                "",
+                "",
+                "",
+                f"{t['mitsuba_wall']:.2f}",
+                f"{t['blender_wall']:.2f}",
+                f"**{t['ratio_wall']:.2f}**",
+                f"{t['ratio_cpu']:.2f}",
+                "",
+                f"{t['fit']['ratio_wall']:.2f}",
+                "",
+                "",
+            ]
+        )
+    L += _md(
+        [
+            "image",
+            "target MSE",
+            "Mitsuba spp",
+            "Blender spp",
+            "Mitsuba s",
+            "Blender s",
+            "**Mitsuba / Blender**",
+            "CPU ratio",
+            "spp B / M (1/N fit)",
+            "Mitsuba / Blender (1/N fit)",
+            "ref mean M / B",
+            "MSE between refs",
+        ],
+        rows,
+    )
+    L += [
+        "",
+        (
+            "(* extrapolated beyond the ladder. IR MSE on the linear pair clipped to full scale, colour on "
+            "uint8 / 255 at one fixed exposure. 1/N fit: each backend's per-sample variance v from all rungs "
+            "(MSE = v / N), so spp B / M = v_B / v_M; robust to one noisy rung)"
+        ),
+        "",
+        f"### {size}: per rung: MSE (reference noise removed), seconds, SGBM diffuse EPE px (valid fraction)",
+        "",
+    ]
     rows = []
     for kind in c["kinds"]:
         for r in s["rungs"][kind]:
             m, b = r["mitsuba"], r["blender"]
             ref = r is s["rungs"][kind][-1]
-            epe = (lambda x: f"{x['epe']:.3f} ({x['valid']:.0%})") if kind == "ir" else (lambda x: "")
-            rows.append([kind, f"{r['spp']}" + (" (ref)" if ref else ""), "" if ref else f"{m['mse']:.3g}",
-                         "" if ref else f"{b['mse']:.3g}", f"{m['wall']:.2f}", f"{b['wall']:.2f}", epe(m), epe(b)])
-    L += _md(["image", "spp", "Mitsuba MSE", "Blender MSE", "Mitsuba s", "Blender s", "Mitsuba EPE", "Blender EPE"], rows)
+            epe = (
+                (lambda x: f"{x['epe']:.3f} ({x['valid']:.0%})") if kind == "ir" else (lambda x: "")
+            )
+            rows.append(
+                [
+                    kind,
+                    f"{r['spp']}" + (" (ref)" if ref else ""),
+                    "" if ref else f"{m['mse']:.3g}",
+                    "" if ref else f"{b['mse']:.3g}",
+                    f"{m['wall']:.2f}",
+                    f"{b['wall']:.2f}",
+                    epe(m),
+                    epe(b),
+                ]
+            )
+    L += _md(
+        [
+            "image",
+            "spp",
+            "Mitsuba MSE",
+            "Blender MSE",
+            "Mitsuba s",
+            "Blender s",
+            "Mitsuba EPE",
+            "Blender EPE",
+        ],
+        rows,
+    )
     a = s["agreement"]
-    L += ["", f"### {size}: ground-truth agreement, and SGBM diffuse EPE of the ir pass ({c['spp']} spp, no sensor noise)", ""]
-    L += _md(["depth within 1 mm", "median abs dz mm", "surface in one only", "instance equal", "instance equal (objects)",
-              "class equal", "EPE Mitsuba px", "EPE Blender px"],
-             [[f"{a['depth_within_1mm']:.2%}", f"{a['depth_median_abs_m'] * 1e3:.3f}", f"{a['surface_in_one_only']:.2%}",
-               f"{a['instance_equal']:.2%}", f"{a['instance_equal_objects']:.2%}", f"{a['cls_equal']:.2%}",
-               f"{s['epe_ir_pass']['mitsuba']:.3f}", f"{s['epe_ir_pass']['blender']:.3f}"]])
+    L += [
+        "",
+        f"### {size}: ground-truth agreement, and SGBM diffuse EPE of the ir pass ({c['spp']} spp, no sensor noise)",
+        "",
+    ]
+    L += _md(
+        [
+            "depth within 1 mm",
+            "median abs dz mm",
+            "surface in one only",
+            "instance equal",
+            "instance equal (objects)",
+            "class equal",
+            "EPE Mitsuba px",
+            "EPE Blender px",
+        ],
+        [
+            [
+                f"{a['depth_within_1mm']:.2%}",
+                f"{a['depth_median_abs_m'] * 1e3:.3f}",
+                f"{a['surface_in_one_only']:.2%}",
+                f"{a['instance_equal']:.2%}",
+                f"{a['instance_equal_objects']:.2%}",
+                f"{a['cls_equal']:.2%}",
+                f"{s['epe_ir_pass']['mitsuba']:.3f}",
+                f"{s['epe_ir_pass']['blender']:.3f}",
+            ]
+        ],
+    )
     return [*L, ""]
 
 
 def tables(result: dict) -> str:
     """The markdown report of ``result``: a header line, then the tables of each size."""
     v, m = result["versions"], result["machine"]
-    head = (f"Mitsuba {v['mitsuba']['version']} ({v['mitsuba']['variant']}) vs Blender {v['blender']['version']} "
-            f"({v['blender']['variant']}); {m['cpus']} CPUs, {result['settings']['threads']} render threads, load average "
-            f"{m['loadavg_before'][0]:.2f} before / {m['loadavg_after'][0]:.2f} after; {result['n_views']} view(s) of "
-            f"{', '.join(result['config']['recipes'])}; bench wall {result['wall_s']:.0f} s")
+    head = (
+        f"Mitsuba {v['mitsuba']['version']} ({v['mitsuba']['variant']}) vs Blender {v['blender']['version']} "
+        f"({v['blender']['variant']}); {m['cpus']} CPUs, {result['settings']['threads']} render threads, load average "
+        f"{m['loadavg_before'][0]:.2f} before / {m['loadavg_after'][0]:.2f} after; {result['n_views']} view(s) of "
+        f"{', '.join(result['config']['recipes'])}; bench wall {result['wall_s']:.0f} s"
+    )
     L = [head, ""]
     for size, s in result["summary"].items():
         L += _size_tables(size, s, result["sizes"][size], result["settings"]["gt_light_samples"])
@@ -464,7 +725,10 @@ def resummarise(src: Path, json_out: Path, md_out: Path) -> int:
     result = json.loads(src.read_text())
     for size, c in result["sizes"].items():
         for v in c["views"]:
-            v["equal_quality"] = {kind: equal_quality(v["ladders"][kind], c["target_spp"], c["spp"]) for kind in c["kinds"]}
+            v["equal_quality"] = {
+                kind: equal_quality(v["ladders"][kind], c["target_spp"], c["spp"])
+                for kind in c["kinds"]
+            }
         result["summary"][size] = summarise(c["views"], c["kinds"], len(c["ladder"]))
     md = tables(result)
     json_out.write_text(json.dumps(result, indent=1))
@@ -480,32 +744,56 @@ def _per_size(spec: str, n: int, cast=str) -> list:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--recipes", default="kitchen")
     ap.add_argument("--scenes", type=int, default=1, help="scenes (cycling through --recipes)")
     ap.add_argument("--views", type=int, default=1, help="views per scene")
     ap.add_argument("--sizes", default="640x360,1280x720")
     ap.add_argument("--spp", type=int, default=16, help="colour and IR spp of the equal-spp timing")
-    ap.add_argument("--ladder", default="2,4,8,16;4,16", help="spp rungs per size, ';' between sizes")
+    ap.add_argument(
+        "--ladder", default="2,4,8,16;4,16", help="spp rungs per size, ';' between sizes"
+    )
     ap.add_argument("--ref-spp", default="32;32", help="reference spp per size, ';' between sizes")
-    ap.add_argument("--ladder-passes", default="ir,color;ir",
-                    help="images with a quality ladder (ir, color), ';' between sizes")
-    ap.add_argument("--target-spp", default="8;4",
-                    help="target MSE = Mitsuba's at this rung (the nearest), ';' between sizes; mid-ladder, so "
-                         "Blender's spp is interpolated rather than extrapolated")
-    ap.add_argument("--repeat", type=int, default=1, help="equal-spp timings: best of this many renders")
+    ap.add_argument(
+        "--ladder-passes",
+        default="ir,color;ir",
+        help="images with a quality ladder (ir, color), ';' between sizes",
+    )
+    ap.add_argument(
+        "--target-spp",
+        default="8;4",
+        help="target MSE = Mitsuba's at this rung (the nearest), ';' between sizes; mid-ladder, so "
+        "Blender's spp is interpolated rather than extrapolated",
+    )
+    ap.add_argument(
+        "--repeat", type=int, default=1, help="equal-spp timings: best of this many renders"
+    )
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--quick", action="store_true", help="smoke run: 160x90, ladder 2,8, reference 32")
-    ap.add_argument("--from-json", metavar="PATH",
-                    help="render nothing: recompute the summary and tables from a saved run's per-view measurements")
+    ap.add_argument(
+        "--quick", action="store_true", help="smoke run: 160x90, ladder 2,8, reference 32"
+    )
+    ap.add_argument(
+        "--from-json",
+        metavar="PATH",
+        help="render nothing: recompute the summary and tables from a saved run's per-view measurements",
+    )
     ap.add_argument("--json", default=str(HERE / "results" / "renderer.json"))
     ap.add_argument("--md", default=str(HERE / "results" / "renderer.md"))
     a = ap.parse_args(argv)
     if a.from_json:
         return resummarise(Path(a.from_json), Path(a.json), Path(a.md))
     if a.quick:
-        a.sizes, a.ladder, a.ref_spp, a.ladder_passes, a.spp, a.target_spp = "160x90", "2,8", "32", "ir,color", 8, "8"
+        a.sizes, a.ladder, a.ref_spp, a.ladder_passes, a.spp, a.target_spp = (
+            "160x90",
+            "2,8",
+            "32",
+            "ir,color",
+            8,
+            "8",
+        )
 
     from hiss_gen.render import RenderSettings, get_renderer
     from hiss_gen.run.scene_job import make_scene
@@ -528,13 +816,19 @@ def main(argv=None) -> int:
     settings = RenderSettings(spp_rgb=a.spp, spp_ir=a.spp, threads=a.threads, ir_noise=False)
     rig0 = get_rig("d415", resolution=parse_resolution(sizes[0]))
     recipes = a.recipes.split(",")
-    scenes = [make_scene(recipes[i % len(recipes)], a.seed + i, rig0, a.views)[0] for i in range(a.scenes)]
+    scenes = [
+        make_scene(recipes[i % len(recipes)], a.seed + i, rig0, a.views)[0] for i in range(a.scenes)
+    ]
     print(f"composed {len(scenes)} scene(s) in {time.perf_counter() - t_start:.1f} s", flush=True)
     warm_up(renderers, scenes[0], settings)
     print(f"warmed up at {time.perf_counter() - t_start:.1f} s", flush=True)
 
-    result: dict = {"config": {**vars(a), "recipes": recipes}, "settings": settings.model_dump(mode="json"),
-                    "sizes": {}, "summary": {}}
+    result: dict = {
+        "config": {**vars(a), "recipes": recipes},
+        "settings": settings.model_dump(mode="json"),
+        "sizes": {},
+        "summary": {},
+    }
     for si, size in enumerate(sizes):
         rig = get_rig("d415", resolution=parse_resolution(size))
         views = []
@@ -542,25 +836,56 @@ def main(argv=None) -> int:
             scene = scene0.model_copy(update={"rig": rig})  # same views, this resolution
             for view in scene.views:
                 t0 = time.perf_counter()
-                row = bench_view(renderers, scene, view, rig, settings, ladders[si], refs[si], kinds[si],
-                                 targets[si], seed=1000 * (a.seed + sc_i) + view.index, repeat=a.repeat)
+                row = bench_view(
+                    renderers,
+                    scene,
+                    view,
+                    rig,
+                    settings,
+                    ladders[si],
+                    refs[si],
+                    kinds[si],
+                    targets[si],
+                    seed=1000 * (a.seed + sc_i) + view.index,
+                    repeat=a.repeat,
+                )
                 row.update(scene=sc_i, recipe=scene.recipe, objects=len(scene.objects))
                 views.append(row)
                 e = row["equal_spp"]
-                print(f"{size} scene {sc_i} ({scene.recipe}) view {view.index}: {time.perf_counter() - t0:.0f} s; "
-                      f"equal spp total M {e['mitsuba']['total']['wall'] - e['mitsuba']['total']['jit']:.2f} s / "
-                      f"B {e['blender']['total']['wall']:.2f} s"
-                      + "".join(f"; {k} eq. quality M/B {q['ratio_m_over_b']:.2f}" for k, q in row["equal_quality"].items()),
-                      flush=True)
-        result["sizes"][size] = {"ladder": ladders[si], "ref_spp": refs[si], "kinds": kinds[si], "spp": a.spp,
-                                 "target_spp": targets[si], "views": views}
+                print(
+                    f"{size} scene {sc_i} ({scene.recipe}) view {view.index}: {time.perf_counter() - t0:.0f} s; "
+                    f"equal spp total M {e['mitsuba']['total']['wall'] - e['mitsuba']['total']['jit']:.2f} s / "
+                    f"B {e['blender']['total']['wall']:.2f} s"
+                    + "".join(
+                        f"; {k} eq. quality M/B {q['ratio_m_over_b']:.2f}"
+                        for k, q in row["equal_quality"].items()
+                    ),
+                    flush=True,
+                )
+        result["sizes"][size] = {
+            "ladder": ladders[si],
+            "ref_spp": refs[si],
+            "kinds": kinds[si],
+            "spp": a.spp,
+            "target_spp": targets[si],
+            "views": views,
+        }
         result["summary"][size] = summarise(views, kinds[si], len(ladders[si]))
         Path(a.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(a.json).write_text(json.dumps(result, indent=1))  # partial: a long run keeps what it has
+        Path(a.json).write_text(
+            json.dumps(result, indent=1)
+        )  # partial: a long run keeps what it has
     result["n_views"] = len(scenes) * a.views
-    result["versions"] = {name: {"version": r.version, "variant": r.variant} for name, r in renderers.items()}
-    result["machine"] = {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
-                         "loadavg_before": load_before, "loadavg_after": os.getloadavg()}
+    result["versions"] = {
+        name: {"version": r.version, "variant": r.variant} for name, r in renderers.items()
+    }
+    result["machine"] = {
+        "cpus": os.cpu_count(),
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "loadavg_before": load_before,
+        "loadavg_after": os.getloadavg(),
+    }
     result["wall_s"] = time.perf_counter() - t_start
     md = tables(result)
     for path, text in ((a.json, json.dumps(result, indent=1)), (a.md, md + "\n")):

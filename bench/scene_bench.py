@@ -47,26 +47,32 @@ def bench_recipe(recipe: str, seeds: int, rig, config) -> dict:
         collision.clear_memory_cache()
         _, cold = settle(scene, np.random.default_rng(seed), config)
         _, warm = settle(scene, np.random.default_rng(seed), config)
-        rows.append({
-            "seed": seed,
-            "objects": len(scene.objects),
-            "kept": len(cold.kept),
-            "dropped": len(cold.dropped),
-            "drop_reasons": [d.reason for d in cold.dropped],
-            "compose_cpu_s": compose_cpu,
-            "compose_wall_s": compose_wall,
-            "settle_cold_cpu_s": cold.cpu_s,
-            "settle_cold_wall_s": cold.wall_s,
-            "collision_cold_cpu_s": cold.collision_s,
-            "settle_warm_cpu_s": warm.cpu_s,
-            "settle_warm_wall_s": warm.wall_s,
-            "sim_cpu_s": warm.sim_s,
-            "sim_time_s": warm.sim_time,
-            "passes": warm.passes,
-            "geoms": warm.geoms,
-            "asleep": warm.asleep,
-        })
-    med = {k: _median([r[k] for r in rows]) for k in rows[0] if k.endswith("_s") or k in ("objects", "geoms")}
+        rows.append(
+            {
+                "seed": seed,
+                "objects": len(scene.objects),
+                "kept": len(cold.kept),
+                "dropped": len(cold.dropped),
+                "drop_reasons": [d.reason for d in cold.dropped],
+                "compose_cpu_s": compose_cpu,
+                "compose_wall_s": compose_wall,
+                "settle_cold_cpu_s": cold.cpu_s,
+                "settle_cold_wall_s": cold.wall_s,
+                "collision_cold_cpu_s": cold.collision_s,
+                "settle_warm_cpu_s": warm.cpu_s,
+                "settle_warm_wall_s": warm.wall_s,
+                "sim_cpu_s": warm.sim_s,
+                "sim_time_s": warm.sim_time,
+                "passes": warm.passes,
+                "geoms": warm.geoms,
+                "asleep": warm.asleep,
+            }
+        )
+    med = {
+        k: _median([r[k] for r in rows])
+        for k in rows[0]
+        if k.endswith("_s") or k in ("objects", "geoms")
+    }
     per15 = _median([r["settle_warm_cpu_s"] / max(r["objects"], 1) * 15 for r in rows])
     return {
         "recipe": recipe,
@@ -74,7 +80,8 @@ def bench_recipe(recipe: str, seeds: int, rig, config) -> dict:
         "median": med,
         "settle_warm_cpu_s_per_15_objects": per15,
         "settle_cold_cpu_s_per_15_objects": _median(
-            [r["settle_cold_cpu_s"] / max(r["objects"], 1) * 15 for r in rows]),
+            [r["settle_cold_cpu_s"] / max(r["objects"], 1) * 15 for r in rows]
+        ),
         "kept_total": sum(r["kept"] for r in rows),
         "dropped_total": sum(r["dropped"] for r in rows),
         "objects_total": sum(r["objects"] for r in rows),
@@ -99,7 +106,12 @@ def bench_coacd(tmp: Path, config) -> dict:
     t = time.process_time()
     collision.collision_parts(ref, True, config)
     disk = time.process_time() - t
-    return {"mesh": "mug (file, 6k faces)", "pieces": len(pieces), "cold_cpu_s": cold, "disk_cpu_s": disk}
+    return {
+        "mesh": "mug (file, 6k faces)",
+        "pieces": len(pieces),
+        "cold_cpu_s": cold,
+        "disk_cpu_s": disk,
+    }
 
 
 def main(argv=None) -> int:
@@ -124,37 +136,54 @@ def main(argv=None) -> int:
     config = SettleConfig(cache_dir=str(tmp / "collision"))
     rig = get_rig("d415")
     recipes = args.recipes or list_recipes()
-    settle(make_scene(tabletop_objects()[:3]), np.random.default_rng(0), config)  # imports, JIT-free warm-up
+    settle(
+        make_scene(tabletop_objects()[:3]), np.random.default_rng(0), config
+    )  # imports, JIT-free warm-up
 
     results = [bench_recipe(r, args.seeds, rig, config) for r in recipes]
     out = {
         "bench": "scene",
         "seeds": args.seeds,
-        "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "python": platform.python_version()},
-        "versions": {"mujoco": mujoco.__version__, "trimesh": trimesh.__version__,
-                     "coacd": getattr(coacd, "__version__", "?")},
+        "machine": {
+            "platform": platform.platform(),
+            "cpus": os.cpu_count(),
+            "python": platform.python_version(),
+        },
+        "versions": {
+            "mujoco": mujoco.__version__,
+            "trimesh": trimesh.__version__,
+            "coacd": getattr(coacd, "__version__", "?"),
+        },
         "config_digest": config.digest(),
         "recipes": results,
     }
     if args.coacd:
         out["coacd"] = bench_coacd(tmp, config)
 
-    head = (f"{'recipe':12s} {'objs':>5s} {'kept':>5s} {'drop':>5s} {'compose':>8s} {'cold':>7s} "
-            f"{'(decomp)':>8s} {'warm':>7s} {'sim':>6s} {'warm/15':>8s} {'wall warm':>9s} {'geoms':>6s}")
-    print(f"median over {args.seeds} seeds; CPU seconds per scene (cold: new instances' "
-          "decompositions included; warm: cached)")
+    head = (
+        f"{'recipe':12s} {'objs':>5s} {'kept':>5s} {'drop':>5s} {'compose':>8s} {'cold':>7s} "
+        f"{'(decomp)':>8s} {'warm':>7s} {'sim':>6s} {'warm/15':>8s} {'wall warm':>9s} {'geoms':>6s}"
+    )
+    print(
+        f"median over {args.seeds} seeds; CPU seconds per scene (cold: new instances' "
+        "decompositions included; warm: cached)"
+    )
     print(head)
     print("-" * len(head))
     for r in results:
         m = r["median"]
-        print(f"{r['recipe']:12s} {m['objects']:5.0f} {r['kept_total']:5d} {r['dropped_total']:5d} "
-              f"{m['compose_cpu_s']:8.3f} {m['settle_cold_cpu_s']:7.3f} {m['collision_cold_cpu_s']:8.3f} "
-              f"{m['settle_warm_cpu_s']:7.3f} {m['sim_cpu_s']:6.3f} "
-              f"{r['settle_warm_cpu_s_per_15_objects']:8.3f} {m['settle_warm_wall_s']:9.3f} {m['geoms']:6.0f}")
+        print(
+            f"{r['recipe']:12s} {m['objects']:5.0f} {r['kept_total']:5d} {r['dropped_total']:5d} "
+            f"{m['compose_cpu_s']:8.3f} {m['settle_cold_cpu_s']:7.3f} {m['collision_cold_cpu_s']:8.3f} "
+            f"{m['settle_warm_cpu_s']:7.3f} {m['sim_cpu_s']:6.3f} "
+            f"{r['settle_warm_cpu_s_per_15_objects']:8.3f} {m['settle_warm_wall_s']:9.3f} {m['geoms']:6.0f}"
+        )
     if "coacd" in out:
         c = out["coacd"]
-        print(f"CoACD, {c['mesh']}: {c['pieces']} pieces, cold {c['cold_cpu_s']:.2f} s CPU, "
-              f"from disk cache {c['disk_cpu_s'] * 1000:.1f} ms")
+        print(
+            f"CoACD, {c['mesh']}: {c['pieces']} pieces, cold {c['cold_cpu_s']:.2f} s CPU, "
+            f"from disk cache {c['disk_cpu_s'] * 1000:.1f} ms"
+        )
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     from hiss_gen.io import atomic_write_text
 

@@ -67,7 +67,9 @@ def main(argv=None) -> int:
     from hiss_gen.sensor import get_rig
 
     if a.recipe not in list_recipes() and not Path(a.recipe).is_file():
-        ap.error(f"--recipe {a.recipe!r}: not a built-in recipe or a file; built-in: {', '.join(list_recipes())}")
+        ap.error(
+            f"--recipe {a.recipe!r}: not a built-in recipe or a file; built-in: {', '.join(list_recipes())}"
+        )
     calls = []
     cast = views.first_hits
 
@@ -101,8 +103,12 @@ def main(argv=None) -> int:
         return float(np.median(runs))
 
     t_new = timed(lambda: [crease_split(v, f, CREASE_ANGLE) for v, f in arrays])
-    t_old = timed(lambda: [trimesh.graph.smooth_shade(trimesh.Trimesh(v, f, process=False), angle=CREASE_ANGLE)
-                           for v, f in arrays])
+    t_old = timed(
+        lambda: [
+            trimesh.graph.smooth_shade(trimesh.Trimesh(v, f, process=False), angle=CREASE_ANGLE)
+            for v, f in arrays
+        ]
+    )
     same = 0
     for v, f in arrays:
         ref = trimesh.graph.smooth_shade(trimesh.Trimesh(v, f, process=False), angle=CREASE_ANGLE)
@@ -119,19 +125,33 @@ def main(argv=None) -> int:
         kept_before += _cache_mib(mesh)
         kept_now += _cache_mib(object_body(o, cfg).mesh)
 
-    res = {"args": {k: v for k, v in vars(a).items() if k != "json"},
-           "crease_split": {"meshes": len(arrays), "faces": int(sum(len(f) for _, f in arrays)),
-                            "numpy_s": round(t_new, 3), "trimesh_s": round(t_old, 3),
-                            "speedup": round(t_old / max(t_new, 1e-9), 2), "same_split": same},
-           "view_cast": {"calls": len(calls), "ms_per_call": round(1000 * t_cast, 1)},
-           "physics_body": {"objects": len(objects), "with_caches_mib": round(kept_before, 1),
-                            "bare_mib": round(kept_now, 1)}}
+    res = {
+        "args": {k: v for k, v in vars(a).items() if k != "json"},
+        "crease_split": {
+            "meshes": len(arrays),
+            "faces": int(sum(len(f) for _, f in arrays)),
+            "numpy_s": round(t_new, 3),
+            "trimesh_s": round(t_old, 3),
+            "speedup": round(t_old / max(t_new, 1e-9), 2),
+            "same_split": same,
+        },
+        "view_cast": {"calls": len(calls), "ms_per_call": round(1000 * t_cast, 1)},
+        "physics_body": {
+            "objects": len(objects),
+            "with_caches_mib": round(kept_before, 1),
+            "bare_mib": round(kept_now, 1),
+        },
+    }
     c, v, b = res["crease_split"], res["view_cast"], res["physics_body"]
-    print(f"crease split, {c['meshes']} meshes ({c['faces']} faces): numpy {c['numpy_s']} s, trimesh "
-          f"{c['trimesh_s']} s ({c['speedup']}x); same split on {c['same_split']}/{c['meshes']}")
+    print(
+        f"crease split, {c['meshes']} meshes ({c['faces']} faces): numpy {c['numpy_s']} s, trimesh "
+        f"{c['trimesh_s']} s ({c['speedup']}x); same split on {c['same_split']}/{c['meshes']}"
+    )
     print(f"view ray cast: {v['ms_per_call']} ms per candidate view ({v['calls']} calls)")
-    print(f"physics bodies, {b['objects']} objects: {b['with_caches_mib']} MiB with trimesh's caches, "
-          f"{b['bare_mib']} MiB bare")
+    print(
+        f"physics bodies, {b['objects']} objects: {b['with_caches_mib']} MiB with trimesh's caches, "
+        f"{b['bare_mib']} MiB bare"
+    )
     _options.write_json(out, res)
     print(f"wrote {out}")
     return 0

@@ -50,9 +50,17 @@ from hiss_gen.sensor.cameras import rig_to_dict  # noqa: E402
 from hiss_gen.sensor.ir_stats import ALL_KEYS, STAT_LABELS, compare  # noqa: E402
 
 #: The hidden sensor (values no preset has).
-HIDDEN = {"pattern_fov_deg": 78.0, "falloff": 2.0, "vignetting": 3.0, "ae_setpoint": 0.33,
-          "blur_sigma": 0.55, "full_scale_e": 2500.0, "ambient": 0.9, "left_band": 48,
-          "uniqueness_ratio": 12}
+HIDDEN = {
+    "pattern_fov_deg": 78.0,
+    "falloff": 2.0,
+    "vignetting": 3.0,
+    "ae_setpoint": 0.33,
+    "blur_sigma": 0.55,
+    "full_scale_e": 2500.0,
+    "ambient": 0.9,
+    "left_band": 48,
+    "uniqueness_ratio": 12,
+}
 TARGET = 0.15
 
 
@@ -81,31 +89,59 @@ def hidden_pattern(path: Path, seed: int = 7, size=(1200, 750)) -> Path:
 
 def hidden_rig(resolution, pattern: Path):
     rig = get_rig("d415", resolution=resolution)
-    return rig.model_copy(update={
-        "name": "hidden",
-        "projector": rig.projector.model_copy(update={"pattern": str(pattern), "fov": math.radians(HIDDEN["pattern_fov_deg"]),
-                                                      "falloff": HIDDEN["falloff"]}),
-        "ir_model": rig.ir_model.model_copy(update={
-            "exposure": "auto", "ae_setpoint": HIDDEN["ae_setpoint"], "vignetting": HIDDEN["vignetting"],
-            "blur_sigma": HIDDEN["blur_sigma"] * resolution[0] / 640, "full_scale_e": HIDDEN["full_scale_e"],
-            "ambient": (HIDDEN["ambient"], HIDDEN["ambient"])}),
-        "matcher": rig.matcher.model_copy(update={"left_band": int(round(HIDDEN["left_band"] * resolution[0] / 640)),
-                                                  "uniqueness_ratio": HIDDEN["uniqueness_ratio"]})})
+    return rig.model_copy(
+        update={
+            "name": "hidden",
+            "projector": rig.projector.model_copy(
+                update={
+                    "pattern": str(pattern),
+                    "fov": math.radians(HIDDEN["pattern_fov_deg"]),
+                    "falloff": HIDDEN["falloff"],
+                }
+            ),
+            "ir_model": rig.ir_model.model_copy(
+                update={
+                    "exposure": "auto",
+                    "ae_setpoint": HIDDEN["ae_setpoint"],
+                    "vignetting": HIDDEN["vignetting"],
+                    "blur_sigma": HIDDEN["blur_sigma"] * resolution[0] / 640,
+                    "full_scale_e": HIDDEN["full_scale_e"],
+                    "ambient": (HIDDEN["ambient"], HIDDEN["ambient"]),
+                }
+            ),
+            "matcher": rig.matcher.model_copy(
+                update={
+                    "left_band": int(round(HIDDEN["left_band"] * resolution[0] / 640)),
+                    "uniqueness_ratio": HIDDEN["uniqueness_ratio"],
+                }
+            ),
+        }
+    )
 
 
 def make_captures(rig, folders: list[Path], counts: list[int], spp: int) -> None:
     k = rig.ir
-    intr = StereoIntrinsics(width=k.width, height=k.height, fx=k.fx, fy=k.fy, cx=k.cx, cy=k.cy,
-                            baseline=rig.baseline)
+    intr = StereoIntrinsics(
+        width=k.width, height=k.height, fx=k.fx, fy=k.fy, cx=k.cx, cy=k.cy, baseline=rig.baseline
+    )
     r = get_renderer("mitsuba")
     n = sum(counts)
     dists = np.linspace(0.42, 0.75, max(1, n - 1))
     i = 0
     for folder, cnt in zip(folders, counts):
         for _ in range(cnt):
-            scene, view = (glass_on_table_scene(rig, camera_distance=float(dists[i])) if i < n - 1
-                           else glass_sphere_on_table_scene(rig))
-            o = r.render(scene, view, ["ir"], RenderSettings(seed=10 + i, spp_ir=spp), np.random.default_rng(i))
+            scene, view = (
+                glass_on_table_scene(rig, camera_distance=float(dists[i]))
+                if i < n - 1
+                else glass_sphere_on_table_scene(rig)
+            )
+            o = r.render(
+                scene,
+                view,
+                ["ir"],
+                RenderSettings(seed=10 + i, spp_ir=spp),
+                np.random.default_rng(i),
+            )
             _, z = raw_depth(o["ir_l"], o["ir_r"], rig)
             write_capture(folder, f"{i:04d}", o["ir_l"], o["ir_r"], z, intr)
             i += 1
@@ -124,10 +160,20 @@ def main() -> None:
     ap.add_argument("--resolution", default="640x360", help="capture and render size WxH (640x360)")
     ap.add_argument("--fit", default="3", help="captures to calibrate on (3)")
     ap.add_argument("--held", default="2", help="held-out captures (2)")
-    ap.add_argument("--scenes", default="5", help="bundled-recipe scenes rendered with each rig (5: one per recipe)")
+    ap.add_argument(
+        "--scenes",
+        default="5",
+        help="bundled-recipe scenes rendered with each rig (5: one per recipe)",
+    )
     ap.add_argument("--views", default="2", help="views per scene (2)")
-    ap.add_argument("--spp", default="8", help="IR samples per pixel of captures and calibration (8)")
-    ap.add_argument("--json", default="bench/results/sensor_loop.json", help="JSON to write (relative to the repo)")
+    ap.add_argument(
+        "--spp", default="8", help="IR samples per pixel of captures and calibration (8)"
+    )
+    ap.add_argument(
+        "--json",
+        default="bench/results/sensor_loop.json",
+        help="JSON to write (relative to the repo)",
+    )
     a = ap.parse_args()
     res = _options.resolution(ap, a.resolution, "--resolution")
     for opt in ("fit", "held", "scenes", "views", "spp"):
@@ -149,20 +195,54 @@ def main() -> None:
 
         hidden_yaml = tmp / "hidden.yaml"
         hidden_yaml.write_text(yaml.safe_dump(rig_to_dict(rig), sort_keys=False))
-        _, times["calibrate_s"] = _run([*py, "calibrate", str(tmp / "fit"), "--out", str(tmp / "fitted.yaml"),
-                                        "--json-out", str(tmp / "calib.json"), "--spp", str(a.spp), "--quiet",
-                                        "--renders", str(tmp / "renders")], "calibrate")
+        _, times["calibrate_s"] = _run(
+            [
+                *py,
+                "calibrate",
+                str(tmp / "fit"),
+                "--out",
+                str(tmp / "fitted.yaml"),
+                "--json-out",
+                str(tmp / "calib.json"),
+                "--spp",
+                str(a.spp),
+                "--quiet",
+                "--renders",
+                str(tmp / "renders"),
+            ],
+            "calibrate",
+        )
         cal = json.loads((tmp / "calib.json").read_text())
         fitted = get_rig(str(tmp / "fitted.yaml"))
         real = {}
         sims = {}
         for name, rig_file in (("fitted", tmp / "fitted.yaml"), ("hidden", hidden_yaml)):
             ds = tmp / f"ds_{name}"
-            _, times[f"render_{name}_s"] = _run([*py, "render", "--scenes", str(a.scenes), "--views-per-scene",
-                                                 str(a.views), "--camera", str(rig_file), "--resolution",
-                                                 f"{res[0]}x{res[1]}", "--out", str(ds), "--seed", "5",
-                                                 "--spp-ir", str(a.spp)], f"render ({name} rig)")
-            p, _ = _run([*py, "realism", str(ds), "--real", str(tmp / "held"), "--json"], f"realism ({name} rig)")
+            _, times[f"render_{name}_s"] = _run(
+                [
+                    *py,
+                    "render",
+                    "--scenes",
+                    str(a.scenes),
+                    "--views-per-scene",
+                    str(a.views),
+                    "--camera",
+                    str(rig_file),
+                    "--resolution",
+                    f"{res[0]}x{res[1]}",
+                    "--out",
+                    str(ds),
+                    "--seed",
+                    "5",
+                    "--spp-ir",
+                    str(a.spp),
+                ],
+                f"render ({name} rig)",
+            )
+            p, _ = _run(
+                [*py, "realism", str(ds), "--real", str(tmp / "held"), "--json"],
+                f"realism ({name} rig)",
+            )
             rr = json.loads(p.stdout)
             sims[name] = rr["sim"]
             real = rr["real"]
@@ -175,12 +255,18 @@ def main() -> None:
 
             got = load_pattern(fitted.projector.pattern)
             seen = load_pattern(str(seen_png)) > 0.5
-            want = resample_pattern(load_pattern(str(pat)), rig.projector.fov, got.shape, fitted.projector.fov)
+            want = resample_pattern(
+                load_pattern(str(pat)), rig.projector.fov, got.shape, fitted.projector.fov
+            )
             pattern_ncc = ncc_of(got, want, seen)
     rows = []
-    print(f"hidden sensor at {res[0]}x{res[1]}: {a.fit} captures fitted, {a.held} held out; bundled recipes "
-          f"{a.scenes} scenes x {a.views} views per rig")
-    print(f"{'figure':<40}{'held-out':>10}{'fitted':>10}{'ratio':>8}{'hidden':>10}{'ratio':>8}  fitted within 15%")
+    print(
+        f"hidden sensor at {res[0]}x{res[1]}: {a.fit} captures fitted, {a.held} held out; bundled recipes "
+        f"{a.scenes} scenes x {a.views} views per rig"
+    )
+    print(
+        f"{'figure':<40}{'held-out':>10}{'fitted':>10}{'ratio':>8}{'hidden':>10}{'ratio':>8}  fitted within 15%"
+    )
     # the project's own comparison (hiss-gen realism's): saturation by an absolute margin, the
     # ring's frequency and anisotropy only where the held-out images show a ring
     verdict = compare(sims["fitted"], real, tol=TARGET)
@@ -195,30 +281,68 @@ def main() -> None:
             ok = verdict[k]["within"]
         else:
             ok = None if fr is None else abs(fr - 1) <= TARGET
-        rows.append({"figure": k, "held_out": r, "fitted": f, "hidden": h, "fitted_ratio": fr, "hidden_ratio": hr,
-                     "within": ok})
+        rows.append(
+            {
+                "figure": k,
+                "held_out": r,
+                "fitted": f,
+                "hidden": h,
+                "fitted_ratio": fr,
+                "hidden_ratio": hr,
+                "within": ok,
+            }
+        )
         fmt = lambda v: "-" if v is None or not np.isfinite(v) else f"{v:.4g}"  # noqa: E731
         label = STAT_LABELS.get(k, k.replace("_", " "))
-        print(f"{label:<40}{fmt(r):>10}{fmt(f):>10}{fmt(fr):>8}{fmt(h):>10}{fmt(hr):>8}  "
-              f"{'-' if ok is None else 'yes' if ok else 'NO'}")
+        print(
+            f"{label:<40}{fmt(r):>10}{fmt(f):>10}{fmt(fr):>8}{fmt(h):>10}{fmt(hr):>8}  "
+            f"{'-' if ok is None else 'yes' if ok else 'NO'}"
+        )
     ncc = cal["ir"].get("ncc", {})
-    print(f"calibration pixel agreement (high-passed NCC, valid depth): left {ncc.get('left', float('nan')):.3f}, "
-          f"held-out right {ncc.get('right_held_out', float('nan')):.3f} (target >= 0.6)")
-    print("recovered pattern NCC with the hidden one where seen: "
-          + ("n/a (the fitted rig keeps the start pattern)" if pattern_ncc is None else f"{pattern_ncc:.3f} (target >= 0.9)"))
-    print("worse than the start rig: " + (", ".join(cal["ir"].get("worse_than_start") or []) or "none"))
+    print(
+        f"calibration pixel agreement (high-passed NCC, valid depth): left {ncc.get('left', float('nan')):.3f}, "
+        f"held-out right {ncc.get('right_held_out', float('nan')):.3f} (target >= 0.6)"
+    )
+    print(
+        "recovered pattern NCC with the hidden one where seen: "
+        + (
+            "n/a (the fitted rig keeps the start pattern)"
+            if pattern_ncc is None
+            else f"{pattern_ncc:.3f} (target >= 0.9)"
+        )
+    )
+    print(
+        "worse than the start rig: "
+        + (", ".join(cal["ir"].get("worse_than_start") or []) or "none")
+    )
     print("times: " + ", ".join(f"{k[:-2]} {v:.0f} s" for k, v in times.items()))
-    recovered = {"pattern_fov_deg": math.degrees(fitted.projector.fov), "falloff": fitted.projector.falloff,
-                 "vignetting": fitted.ir_model.vignetting, "ae_setpoint": fitted.ir_model.ae_setpoint,
-                 "blur_sigma": fitted.ir_model.blur_sigma, "full_scale_e": fitted.ir_model.full_scale_e,
-                 "ambient": float(np.mean(fitted.ir_model.ambient)), "left_band": fitted.matcher.left_band,
-                 "uniqueness_ratio": fitted.matcher.uniqueness_ratio}
+    recovered = {
+        "pattern_fov_deg": math.degrees(fitted.projector.fov),
+        "falloff": fitted.projector.falloff,
+        "vignetting": fitted.ir_model.vignetting,
+        "ae_setpoint": fitted.ir_model.ae_setpoint,
+        "blur_sigma": fitted.ir_model.blur_sigma,
+        "full_scale_e": fitted.ir_model.full_scale_e,
+        "ambient": float(np.mean(fitted.ir_model.ambient)),
+        "left_band": fitted.matcher.left_band,
+        "uniqueness_ratio": fitted.matcher.uniqueness_ratio,
+    }
     print(f"{'value':<20}{'hidden':>10}{'fitted':>10}")
     for k, v in HIDDEN.items():
         print(f"{k:<20}{v:>10.4g}{recovered[k]:>10.4g}")
-    _options.write_json(out, {"args": {k: v for k, v in vars(a).items()}, "hidden": HIDDEN, "recovered": recovered,
-                              "figures": rows, "calibration_ncc": ncc, "pattern_ncc": pattern_ncc,
-                              "worse_than_start": cal["ir"].get("worse_than_start"), "times": times})
+    _options.write_json(
+        out,
+        {
+            "args": {k: v for k, v in vars(a).items()},
+            "hidden": HIDDEN,
+            "recovered": recovered,
+            "figures": rows,
+            "calibration_ncc": ncc,
+            "pattern_ncc": pattern_ncc,
+            "worse_than_start": cal["ir"].get("worse_than_start"),
+            "times": times,
+        },
+    )
     print(f"wrote {a.json}")
 
 

@@ -54,8 +54,12 @@ def child_loader(data: str, workers: int, batch: int, batches: int) -> dict:
     for _ in range(batches):
         next(it)
     dt = time.time() - t
-    return {"samples_per_s": batches * batch / dt, "workers": workers, "batch": batch,
-            "peak_rss_mb": _rss_mb()}
+    return {
+        "samples_per_s": batches * batch / dt,
+        "workers": workers,
+        "batch": batch,
+        "peak_rss_mb": _rss_mb(),
+    }
 
 
 def child_step(preset: str, batch: int, steps: int, width: int, height: int) -> dict:
@@ -87,19 +91,30 @@ def child_step(preset: str, batch: int, steps: int, width: int, height: int) -> 
         if i:
             times.append(time.time() - t0)
     m = size_multiple(unet)
-    return {"preset": preset, "params": count_parameters(unet), "batch": batch,
-            "input": f"{width}x{height}",
-            "padded": f"{-(-width // m) * m}x{-(-height // m) * m}",
-            "step_s": sum(times) / len(times), "step_s_per_sample": sum(times) / len(times) / batch,
-            "threads": torch.get_num_threads(), "peak_rss_mb": _rss_mb()}
+    return {
+        "preset": preset,
+        "params": count_parameters(unet),
+        "batch": batch,
+        "input": f"{width}x{height}",
+        "padded": f"{-(-width // m) * m}x{-(-height // m) * m}",
+        "step_s": sum(times) / len(times),
+        "step_s_per_sample": sum(times) / len(times) / batch,
+        "threads": torch.get_num_threads(),
+        "peak_rss_mb": _rss_mb(),
+    }
 
 
 def _run_child(args: list[str], threads: int | None) -> dict:
     env = dict(os.environ)
     if threads:
         env["OMP_NUM_THREADS"] = str(threads)
-    out = subprocess.run([sys.executable, __file__, "--child", *args], capture_output=True,
-                         text=True, env=env, cwd=ROOT)
+    out = subprocess.run(
+        [sys.executable, __file__, "--child", *args],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=ROOT,
+    )
     if out.returncode != 0:
         raise RuntimeError(f"child {args} failed:\n{out.stderr[-3000:]}")
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -119,10 +134,13 @@ def main() -> int:
     a = ap.parse_args()
     if a.child is not None:
         kind, *rest = a.child
-        fn = {"data": lambda: child_make_data(rest[0], int(rest[1])),
-              "loader": lambda: child_loader(rest[0], int(rest[1]), int(rest[2]), int(rest[3])),
-              "step": lambda: child_step(rest[0], int(rest[1]), int(rest[2]), int(rest[3]),
-                                         int(rest[4]))}[kind]
+        fn = {
+            "data": lambda: child_make_data(rest[0], int(rest[1])),
+            "loader": lambda: child_loader(rest[0], int(rest[1]), int(rest[2]), int(rest[3])),
+            "step": lambda: child_step(
+                rest[0], int(rest[1]), int(rest[2]), int(rest[3]), int(rest[4])
+            ),
+        }[kind]
         print(json.dumps(fn()))
         return 0
 
@@ -130,13 +148,17 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         shards = str(Path(tmp) / "shards")
         res["make_data"] = _run_child(["data", shards, str(a.frames)], None)
-        res["loader"] = [_run_child(["loader", shards, str(w), str(a.batch),
-                                     str(a.loader_batches)], None) for w in (0, 2)]
+        res["loader"] = [
+            _run_child(["loader", shards, str(w), str(a.batch), str(a.loader_batches)], None)
+            for w in (0, 2)
+        ]
     res["step"] = [
-        _run_child(["step", "small", str(a.step_batch), str(a.small_steps), "320", "240"],
-                   a.threads),
-        _run_child(["step", "d3roma-pixel", str(a.step_batch), str(a.pixel_steps), "320", "240"],
-                   a.threads),
+        _run_child(
+            ["step", "small", str(a.step_batch), str(a.small_steps), "320", "240"], a.threads
+        ),
+        _run_child(
+            ["step", "d3roma-pixel", str(a.step_batch), str(a.pixel_steps), "320", "240"], a.threads
+        ),
     ]
     res["machine"]["loadavg_end"] = os.getloadavg()
     best_loader = max(x["samples_per_s"] for x in res["loader"])
@@ -146,13 +168,17 @@ def main() -> int:
 
     print(f"{'measurement':38s} {'value':>14s} {'peak RSS MB':>12s}")
     for x in res["loader"]:
-        print(f"{'loader 320x240 crops, workers=' + str(x['workers']):38s} "
-              f"{x['samples_per_s']:10.1f} sm/s {x['peak_rss_mb']:12.0f}")
+        print(
+            f"{'loader 320x240 crops, workers=' + str(x['workers']):38s} "
+            f"{x['samples_per_s']:10.1f} sm/s {x['peak_rss_mb']:12.0f}"
+        )
     for s in res["step"]:
         name = f"step {s['preset']} {s['input']} (pad {s['padded']}) b{s['batch']}"
         print(f"{name:38s} {s['step_s_per_sample']:10.2f} s/sm {s['peak_rss_mb']:12.0f}")
-        print(f"{'  consumes':38s} {s['consumes_samples_per_s']:10.2f} sm/s "
-              f"{'loader keeps up' if s['loader_keeps_up'] else 'LOADER TOO SLOW':>12s}")
+        print(
+            f"{'  consumes':38s} {s['consumes_samples_per_s']:10.2f} sm/s "
+            f"{'loader keeps up' if s['loader_keeps_up'] else 'LOADER TOO SLOW':>12s}"
+        )
         print(f"{'  parameters':38s} {s['params'] / 1e6:12.2f} M")
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps(res, indent=2) + "\n")

@@ -51,7 +51,9 @@ def measure(root: Path) -> dict:
     for _, f, meta in iter_frames(root, keys={"depth", "raw_depth", "instance"}):
         cam, band = meta["camera"], int(meta.get("sgbm", {}).get("band", 0))
         lo, hi = float(cam["min_depth"]), float(cam["max_depth"])
-        fail += np.asarray(failure_counts(f["depth"], f["raw_depth"], f["cls"], lo, hi, band), np.int64)
+        fail += np.asarray(
+            failure_counts(f["depth"], f["raw_depth"], f["cls"], lo, hi, band), np.int64
+        )
         views = meta.get("view_distribution", views)
         z, raw, cls = f["depth"].astype(np.float64), f["raw_depth"].astype(np.float64), f["cls"]
         judged = (z >= lo) & (z <= hi)
@@ -89,39 +91,74 @@ def measure(root: Path) -> dict:
     total = max(1, int(fail[:, 0].sum()))
     man = root / "manifest.json"
     config = json.loads(man.read_text()).get("config") if man.is_file() else None
-    out = {"root": str(root), "frames": frames, "config": config, "view_distribution": views,
-           "classes": {}}
+    out = {
+        "root": str(root),
+        "frames": frames,
+        "config": config,
+        "view_distribution": views,
+        "classes": {},
+    }
     for c, code in CLASSES.items():
         n, nf, nh = (int(x) for x in fail[code])
         zc = np.concatenate(depths[c]) if depths[c] else np.zeros(0)
-        row = {"pixels": n, "pixel_share": n / total, "failure_rate": nf / n if n else None,
-               "hole_rate": nh / n if n else None, "wrong_depth_rate": (nf - nh) / n if n else None,
-               "median_depth_m": float(np.median(zc)) if zc.size else None}
+        row = {
+            "pixels": n,
+            "pixel_share": n / total,
+            "failure_rate": nf / n if n else None,
+            "hole_rate": nh / n if n else None,
+            "wrong_depth_rate": (nf - nh) / n if n else None,
+            "median_depth_m": float(np.median(zc)) if zc.size else None,
+        }
         if c in by_depth:
             row["failure_by_depth"] = [
-                {"depth_m": [DEPTH_BINS[i], DEPTH_BINS[i + 1]], "pixels": int(b[0]),
-                 "failure_rate": float(b[1] / b[0]) if b[0] else None} for i, b in enumerate(by_depth[c])]
+                {
+                    "depth_m": [DEPTH_BINS[i], DEPTH_BINS[i + 1]],
+                    "pixels": int(b[0]),
+                    "failure_rate": float(b[1] / b[0]) if b[0] else None,
+                }
+                for i, b in enumerate(by_depth[c])
+            ]
         if c in interior:
             ni, fi = interior[c]
             row["interior_failure_rate"] = fi / ni if ni else None
-            row["presets"] = {p: {"pixels": v[0], "failure_rate": v[1] / v[0] if v[0] else None,
-                                  "hole_rate": v[2] / v[0] if v[0] else None}
-                              for (k, p), v in sorted(per_preset.items()) if k == c}
+            row["presets"] = {
+                p: {
+                    "pixels": v[0],
+                    "failure_rate": v[1] / v[0] if v[0] else None,
+                    "hole_rate": v[2] / v[0] if v[0] else None,
+                }
+                for (k, p), v in sorted(per_preset.items())
+                if k == c
+            }
         out["classes"][c] = row
     d = out["classes"]["D"]["failure_rate"]
     for c in ("T", "S"):
         r = out["classes"][c]["failure_rate"]
         out[f"{c}_over_D"] = r / d if (r is not None and d) else None
-    out["view_distance_m"] = ({"min": min(dist), "median": float(np.median(dist)), "max": max(dist)}
-                              if dist else None)
-    out["view_elevation_deg"] = ({"min": min(elev), "median": float(np.median(elev)), "max": max(elev)}
-                                 if elev else None)
+    out["view_distance_m"] = (
+        {"min": min(dist), "median": float(np.median(dist)), "max": max(dist)} if dist else None
+    )
+    out["view_elevation_deg"] = (
+        {"min": min(elev), "median": float(np.median(elev)), "max": max(elev)} if elev else None
+    )
     return out
 
 
 def render(root: Path, profile: str, scenes: int, seed: int, threads: int | None) -> list[str]:
-    cmd = [sys.executable, "-m", "hiss_gen.cli.main", "render", "--scenes", str(scenes), "--out",
-           str(root), "--seed", str(seed), "--view-profile", profile]
+    cmd = [
+        sys.executable,
+        "-m",
+        "hiss_gen.cli.main",
+        "render",
+        "--scenes",
+        str(scenes),
+        "--out",
+        str(root),
+        "--seed",
+        str(seed),
+        "--view-profile",
+        profile,
+    ]
     if threads:
         cmd += ["--threads", str(threads)]
     t = time.perf_counter()
@@ -136,11 +173,21 @@ def _f(x, fmt="{:.3f}") -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--data", action="append", default=[], metavar="NAME=PATH",
-                    help="a rendered dataset to measure (repeatable)")
+    ap.add_argument(
+        "--data",
+        action="append",
+        default=[],
+        metavar="NAME=PATH",
+        help="a rendered dataset to measure (repeatable)",
+    )
     ap.add_argument("--render", action="store_true", help="render ROOT/PROFILE first where missing")
     ap.add_argument("--profiles", default="tabletop,room")
-    ap.add_argument("--root", type=Path, default=Path("data/views"), help="with --render: where to render (relative to the working directory)")
+    ap.add_argument(
+        "--root",
+        type=Path,
+        default=Path("data/views"),
+        help="with --render: where to render (relative to the working directory)",
+    )
     ap.add_argument("--scenes", type=int, default=4)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=None)
@@ -157,32 +204,50 @@ def main(argv=None) -> int:
     if not data:
         ap.error("give --data NAME=PATH or --render")
     rows = {}
-    print(f"{'profile':9s} {'class':10s} {'pixels':>8s} {'share':>6s} {'fail':>6s} {'holes':>6s} "
-          f"{'wrong':>6s} {'x D':>5s} {'z med':>6s}")
+    print(
+        f"{'profile':9s} {'class':10s} {'pixels':>8s} {'share':>6s} {'fail':>6s} {'holes':>6s} "
+        f"{'wrong':>6s} {'x D':>5s} {'z med':>6s}"
+    )
     for name, path in data.items():
         r = measure(Path(path))
         rows[name] = r
         for c in ("T", "S", "D", "background"):
             s = r["classes"][c]
             ratio = r.get(f"{c}_over_D")
-            print(f"{name:9s} {c:10s} {s['pixels']:8d} {s['pixel_share']:6.3f} {_f(s['failure_rate']):>6s} "
-                  f"{_f(s['hole_rate']):>6s} {_f(s['wrong_depth_rate']):>6s} {_f(ratio, '{:.1f}'):>5s} "
-                  f"{_f(s['median_depth_m'], '{:.2f}'):>6s}")
+            print(
+                f"{name:9s} {c:10s} {s['pixels']:8d} {s['pixel_share']:6.3f} {_f(s['failure_rate']):>6s} "
+                f"{_f(s['hole_rate']):>6s} {_f(s['wrong_depth_rate']):>6s} {_f(ratio, '{:.1f}'):>5s} "
+                f"{_f(s['median_depth_m'], '{:.2f}'):>6s}"
+            )
         vd, ve = r["view_distance_m"], r["view_elevation_deg"]
         if vd:
-            print(f"{name:9s} {r['frames']} frames; view distance {vd['min']:.2f}-{vd['max']:.2f} m "
-                  f"(median {vd['median']:.2f}), elevation {ve['min']:.0f}-{ve['max']:.0f} deg")
+            print(
+                f"{name:9s} {r['frames']} frames; view distance {vd['min']:.2f}-{vd['max']:.2f} m "
+                f"(median {vd['median']:.2f}), elevation {ve['min']:.0f}-{ve['max']:.0f} deg"
+            )
         for c in ("T", "S", "D"):
-            bins = " ".join(f"{b['depth_m'][0]:.1f}-{b['depth_m'][1]:.1f}m:{_f(b['failure_rate'], '{:.2f}')}"
-                            f"({b['pixels']})" for b in r["classes"][c]["failure_by_depth"] if b["pixels"])
+            bins = " ".join(
+                f"{b['depth_m'][0]:.1f}-{b['depth_m'][1]:.1f}m:{_f(b['failure_rate'], '{:.2f}')}"
+                f"({b['pixels']})"
+                for b in r["classes"][c]["failure_by_depth"]
+                if b["pixels"]
+            )
             print(f"{name:9s} {c} failure by GT depth: {bins}")
             cr = r["classes"][c]
-            pre = " ".join(f"{p}:{_f(v['failure_rate'], '{:.2f}')}({v['pixels']})"
-                           for p, v in cr["presets"].items() if v["pixels"])
-            print(f"{name:9s} {c} interior (>= 3 px inside outline) {_f(cr['interior_failure_rate'])}; "
-                  f"by preset: {pre}")
-    out = {"definition": f"hole or |raw - gt| / gt > {FAIL_REL}, GT in camera range, right of the left band",
-           "commands": commands, "datasets": rows}
+            pre = " ".join(
+                f"{p}:{_f(v['failure_rate'], '{:.2f}')}({v['pixels']})"
+                for p, v in cr["presets"].items()
+                if v["pixels"]
+            )
+            print(
+                f"{name:9s} {c} interior (>= 3 px inside outline) {_f(cr['interior_failure_rate'])}; "
+                f"by preset: {pre}"
+            )
+    out = {
+        "definition": f"hole or |raw - gt| / gt > {FAIL_REL}, GT in camera range, right of the left band",
+        "commands": commands,
+        "datasets": rows,
+    }
     a.out.parent.mkdir(parents=True, exist_ok=True)
     a.out.write_text(json.dumps(out, indent=1) + "\n")
     print(f"wrote {a.out}")

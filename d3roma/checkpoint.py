@@ -29,8 +29,9 @@ FORMAT = 1
 META = "d3roma_config.json"
 
 
-def save_run(path, unet, scheduler, cfg, *, step: int | None = None, extra: dict | None = None,
-             vae=None):
+def save_run(
+    path, unet, scheduler, cfg, *, step: int | None = None, extra: dict | None = None, vae=None
+):
     """Write ``unet/``, ``scheduler/`` and ``d3roma_config.json`` under ``path`` (created).
 
     ``unet``: a diffusers model (unwrapped, any device); ``scheduler``: a diffusers scheduler;
@@ -67,8 +68,9 @@ def find_checkpoint(path) -> Path:
     ckpts = list_checkpoints(path)
     if ckpts:
         return ckpts[-1]
-    raise ConfigError(f"{path}: no d3roma checkpoint here (no {META} and no "
-                      "checkpoints/step-*/ with one)")
+    raise ConfigError(
+        f"{path}: no d3roma checkpoint here (no {META} and no checkpoints/step-*/ with one)"
+    )
 
 
 def list_checkpoints(run_dir) -> list[Path]:
@@ -83,8 +85,10 @@ def list_checkpoints(run_dir) -> list[Path]:
 def _damaged(path, what: str, e: BaseException) -> ConfigError:
     """One message for a checkpoint part that the libraries fail to read (``e``: their error)."""
     first = (str(e).strip().splitlines() or [""])[0][:200]
-    return ConfigError(f"{path}: {what} ({type(e).__name__}: {first}); the checkpoint is damaged "
-                       "or incomplete: use another step (checkpoints/step-*) or re-export the run")
+    return ConfigError(
+        f"{path}: {what} ({type(e).__name__}: {first}); the checkpoint is damaged "
+        "or incomplete: use another step (checkpoints/step-*) or re-export the run"
+    )
 
 
 def _read_meta_file(ck: Path) -> dict:
@@ -95,8 +99,10 @@ def _read_meta_file(ck: Path) -> dict:
     except ValueError as e:
         raise _damaged(p, "not valid JSON", e) from None
     if not isinstance(meta, dict) or not isinstance(meta.get("config"), dict):
-        raise ConfigError(f"{p}: expected a JSON object with a 'config' mapping (written by d3roma-train); "
-                          "the checkpoint is damaged")
+        raise ConfigError(
+            f"{p}: expected a JSON object with a 'config' mapping (written by d3roma-train); "
+            "the checkpoint is damaged"
+        )
     return meta
 
 
@@ -115,12 +121,13 @@ def load_run(path, device="cpu"):
     """
     from diffusers import DDPMScheduler
 
-
     ck = find_checkpoint(path)
     meta = _read_meta_file(ck)
     if meta.get("format") != FORMAT:
-        raise ConfigError(f"{ck / META}: unsupported checkpoint format {str(meta.get('format'))[:20]!r}; "
-                          f"this d3roma reads format {FORMAT}")
+        raise ConfigError(
+            f"{ck / META}: unsupported checkpoint format {str(meta.get('format'))[:20]!r}; "
+            f"this d3roma reads format {FORMAT}"
+        )
     cfg = from_dict(meta["config"], str(ck / META))
     try:
         check_fields(cfg)  # the training options' bounds: a hand-edited max_disp 0 is refused here
@@ -130,8 +137,10 @@ def load_run(path, device="cpu"):
     # even asks to check the internet connection for a missing scheduler/)
     for part, name in (("unet", "config.json"), ("scheduler", "scheduler_config.json")):
         if not (ck / part / name).is_file():
-            raise ConfigError(f"{ck / part / name}: missing; the checkpoint is incomplete (copy the run's "
-                              f"{part}/ folder back, or use another step)")
+            raise ConfigError(
+                f"{ck / part / name}: missing; the checkpoint is incomplete (copy the run's "
+                f"{part}/ folder back, or use another step)"
+            )
     try:
         unet = load_unet_dir(ck / "unet", device=device).eval()
     except ConfigError:
@@ -141,8 +150,10 @@ def load_run(path, device="cpu"):
     if str(device) != "cpu":
         unet = unet.to(device)
     if meta.get("in_channels") is not None and int(unet.config.in_channels) != meta["in_channels"]:
-        raise ConfigError(f"{ck / 'unet' / 'config.json'}: in_channels {unet.config.in_channels}, but {META} "
-                          f"says {meta['in_channels']}; the checkpoint is damaged")
+        raise ConfigError(
+            f"{ck / 'unet' / 'config.json'}: in_channels {unet.config.in_channels}, but {META} "
+            f"says {meta['in_channels']}; the checkpoint is damaged"
+        )
     try:
         scheduler = DDPMScheduler.from_pretrained(str(ck / "scheduler"), local_files_only=True)
     except Exception as e:

@@ -34,7 +34,6 @@ KEY_CHANNELS = {"left": 1, "right": 1, "raw": 1, "rgb": 3}
 def check_mode(mode: str) -> str:
     """Return ``mode`` if known, else raise a ConfigError naming the allowed modes."""
     if mode not in COND_MODES:
-
         raise unknown_name("conditioning mode", mode, COND_MODES, "--cond")
     return mode
 
@@ -81,8 +80,10 @@ def build_condition(batch: dict, mode: str):
     parts = []
     for k in cond_keys(mode):
         if k not in batch or batch[k] is None:
-            raise KeyError(f"conditioning mode {mode!r} needs sample key {k!r}, which is missing"
-                           f" (present: {sorted(x for x in batch if not x.startswith('_'))})")
+            raise KeyError(
+                f"conditioning mode {mode!r} needs sample key {k!r}, which is missing"
+                f" (present: {sorted(x for x in batch if not x.startswith('_'))})"
+            )
         t = torch.as_tensor(batch[k]).float()
         want = KEY_CHANNELS[k]
         if t.dim() == 2:
@@ -90,7 +91,9 @@ def build_condition(batch: dict, mode: str):
         elif t.dim() == 3:  # (c, H, W) unbatched, else (B, H, W) single-channel batch
             t = t[None] if t.shape[0] == want else t[:, None]
         if t.shape[1] != want:
-            raise ValueError(f"condition {k!r}: expected {want} channel(s), got shape {tuple(t.shape)}")
+            raise ValueError(
+                f"condition {k!r}: expected {want} channel(s), got shape {tuple(t.shape)}"
+            )
         parts.append(t)
     shapes = {tuple(p.shape[-2:]) for p in parts}
     if len(shapes) != 1:

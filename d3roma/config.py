@@ -103,7 +103,9 @@ class DataConfig(_Checked):
     """Valid GT depth lower bound (m); 0 = from each frame's meta.json camera (HISS: 0.2)."""
     max_depth: float = bounded(0.0, ge=0, le=1e4)
     """Valid GT depth upper bound (m); 0 = from meta.json (HISS: 5.0)."""
-    frame_size: tuple[int, int] | None = bounded(None, ge=1, le=65536, check=lambda v: _wh(v), option=False)
+    frame_size: tuple[int, int] | None = bounded(
+        None, ge=1, le=65536, check=lambda v: _wh(v), option=False
+    )
     """Recorded by ``d3roma-train`` (not an option): ``(W, H)`` of the first training source's
     frames after ``resize``, the model's training scale. ``d3roma-infer`` and ``d3roma-eval``
     sample at this width by default (disparity rescaled with it)."""
@@ -115,12 +117,18 @@ class ModelConfig(_Checked):
 
     preset: str = bounded("d3roma-pixel", option=False)
     """Name in ``MODEL_PRESETS`` this config was built from (informational once resolved)."""
-    block_out_channels: tuple[int, ...] = bounded((128, 128, 256, 256, 512, 512), ge=1, le=65536, option=False)
+    block_out_channels: tuple[int, ...] = bounded(
+        (128, 128, 256, 256, 512, 512), ge=1, le=65536, option=False
+    )
     """Channels per resolution level; the input must be a multiple of ``2**(levels-1)``
     (inputs are padded and the output cropped back by ``d3roma.model.unet_forward``)."""
-    down_block_types: tuple[str, ...] = bounded(("DownBlock2D",) * 4 + ("AttnDownBlock2D", "DownBlock2D"), option=False)
+    down_block_types: tuple[str, ...] = bounded(
+        ("DownBlock2D",) * 4 + ("AttnDownBlock2D", "DownBlock2D"), option=False
+    )
     """diffusers down block per level (spatial attention at the second-to-last level)."""
-    up_block_types: tuple[str, ...] = bounded(("UpBlock2D", "AttnUpBlock2D") + ("UpBlock2D",) * 4, option=False)
+    up_block_types: tuple[str, ...] = bounded(
+        ("UpBlock2D", "AttnUpBlock2D") + ("UpBlock2D",) * 4, option=False
+    )
     """diffusers up block per level, deepest first."""
     layers_per_block: int = bounded(2, ge=1, le=16, option=False)
     """ResNet layers per block."""
@@ -296,37 +304,55 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     flag = lambda cls, name: flag_for(cls, name)  # noqa: E731
     if f.target != "direct":
         if "raw" not in cond_keys(cfg.cond):
-            raise ConfigError(f"--target {f.target}: needs the raw disparity among the conditions; "
-                              f"--cond {cfg.cond} has none (use left+right+raw, rgb+raw or "
-                              "rgb+left+right+raw)")
+            raise ConfigError(
+                f"--target {f.target}: needs the raw disparity among the conditions; "
+                f"--cond {cfg.cond} has none (use left+right+raw, rgb+raw or "
+                "rgb+left+right+raw)"
+            )
         if m.latent:
             raise ConfigError(f"--target {f.target}: pixel-space models only (not with --latent)")
     if f.target == "blend":
         if f.prediction_type != "sample":
-            raise ConfigError(f"--target blend: needs --prediction-type sample (the blend is "
-                              f"taken on the x0 prediction), got {f.prediction_type}")
+            raise ConfigError(
+                f"--target blend: needs --prediction-type sample (the blend is "
+                f"taken on the x0 prediction), got {f.prediction_type}"
+            )
         if m.pretrained_dir:
-            raise ConfigError("--target blend: needs a fresh UNet with 2 output channels; not "
-                              "with --pretrained")
+            raise ConfigError(
+                "--target blend: needs a fresh UNet with 2 output channels; not with --pretrained"
+            )
     if d.max_depth > 0 and d.min_depth >= d.max_depth:
-        raise ConfigError(f"--min-depth {d.min_depth:g} must be below --max-depth {d.max_depth:g} "
-                          "(0 = from each frame's camera)")
+        raise ConfigError(
+            f"--min-depth {d.min_depth:g} must be below --max-depth {d.max_depth:g} "
+            "(0 = from each frame's camera)"
+        )
     if f.val_inference_steps > f.num_train_timesteps:
-        raise ConfigError(f"{flag(DiffusionConfig, 'val_inference_steps')} {f.val_inference_steps} must be "
-                          f"at most {flag(DiffusionConfig, 'num_train_timesteps')} {f.num_train_timesteps}")
+        raise ConfigError(
+            f"{flag(DiffusionConfig, 'val_inference_steps')} {f.val_inference_steps} must be "
+            f"at most {flag(DiffusionConfig, 'num_train_timesteps')} {f.num_train_timesteps}"
+        )
     if f.beta_schedule == "linear" and f.beta_start >= f.beta_end:
-        raise ConfigError(f"diffusion.beta_start {f.beta_start:g} must be below beta_end {f.beta_end:g}")
+        raise ConfigError(
+            f"diffusion.beta_start {f.beta_start:g} must be below beta_end {f.beta_end:g}"
+        )
     if len(m.down_block_types) != len(m.block_out_channels) or len(m.up_block_types) != len(
-            m.block_out_channels):
-        raise ConfigError("model: block_out_channels, down_block_types and up_block_types must "
-                          f"have the same length, got {m.block_out_channels}, "
-                          f"{m.down_block_types}, {m.up_block_types}")
+        m.block_out_channels
+    ):
+        raise ConfigError(
+            "model: block_out_channels, down_block_types and up_block_types must "
+            f"have the same length, got {m.block_out_channels}, "
+            f"{m.down_block_types}, {m.up_block_types}"
+        )
     bad = [c for c in m.block_out_channels if c % m.norm_num_groups]
     if bad:
-        raise ConfigError(f"model: norm_num_groups {m.norm_num_groups} does not divide channels {bad}")
+        raise ConfigError(
+            f"model: norm_num_groups {m.norm_num_groups} does not divide channels {bad}"
+        )
     if m.latent and not m.pretrained_dir:
-        raise ConfigError(f"--latent needs {flag(ModelConfig, 'pretrained_dir')} DIR (a local folder with "
-                          "unet/ and vae/)")
+        raise ConfigError(
+            f"--latent needs {flag(ModelConfig, 'pretrained_dir')} DIR (a local folder with "
+            "unet/ and vae/)"
+        )
     return cfg
 
 
@@ -344,8 +370,12 @@ def _build(cls, data: dict, where: str):
     if unknown:
         raise unknown_name("config field", unknown[0], names, where)
     kwargs = {}
-    sub = {"data": DataConfig, "model": ModelConfig, "diffusion": DiffusionConfig,
-           "optim": OptimConfig}
+    sub = {
+        "data": DataConfig,
+        "model": ModelConfig,
+        "diffusion": DiffusionConfig,
+        "optim": OptimConfig,
+    }
     for k, v in data.items():
         if cls is TrainConfig and k in sub:
             kwargs[k] = _build(sub[k], v, f"{where}.{k}")

@@ -60,7 +60,8 @@ def pyramid_noise(shape, generator=None, *, discount: float = 0.9, device="cpu")
     for i, (hh, ww) in enumerate(_levels(h, w)[1:], start=1):
         n = torch.randn((b, c, hh, ww), generator=generator, device=device)
         noise = noise + F.interpolate(n, size=(h, w), mode="bilinear", align_corners=False) * (
-            discount**i)
+            discount**i
+        )
     return noise / noise.std(dim=(1, 2, 3), keepdim=True).clamp(min=1e-6)
 
 
@@ -77,8 +78,10 @@ def pyramid_level_shares(h: int, w: int, discount: float = 0.9) -> list[float]:
         m = F.interpolate(eye, size=n, mode="linear", align_corners=False)[:, 0, :]
         return float(m.square().sum(0).mean())  # sum over sources, mean over outputs
 
-    var = [discount ** (2 * i) * axis_var(hh, h) * axis_var(ww, w)
-           for i, (hh, ww) in enumerate(_levels(h, w))]
+    var = [
+        discount ** (2 * i) * axis_var(hh, h) * axis_var(ww, w)
+        for i, (hh, ww) in enumerate(_levels(h, w))
+    ]
     total = sum(var)
     return [v / total for v in var]
 

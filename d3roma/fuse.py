@@ -27,8 +27,9 @@ FUSE_MODES: tuple[str, ...] = ("none", "lr")
 DEFAULT_THRESHOLD: float = 2.0
 
 
-def fuse_lr(pred: np.ndarray, raw: np.ndarray, threshold: float = DEFAULT_THRESHOLD
-            ) -> tuple[np.ndarray, np.ndarray]:
+def fuse_lr(
+    pred: np.ndarray, raw: np.ndarray, threshold: float = DEFAULT_THRESHOLD
+) -> tuple[np.ndarray, np.ndarray]:
     """``pred``, ``raw``: (H, W) disparity (px; raw 0 or non-finite = hole). Returns
     ``(fused, kept)``: fused (H, W) float32 = raw where ``kept`` = (raw valid) & (|pred - raw|
     <= threshold), else pred; kept (H, W) bool."""
@@ -43,8 +44,9 @@ def fuse_lr(pred: np.ndarray, raw: np.ndarray, threshold: float = DEFAULT_THRESH
     return np.where(kept, raw, pred).astype(np.float32), kept
 
 
-def fuse(mode: str, pred: np.ndarray, raw: np.ndarray, threshold: float = DEFAULT_THRESHOLD
-         ) -> tuple[np.ndarray, np.ndarray]:
+def fuse(
+    mode: str, pred: np.ndarray, raw: np.ndarray, threshold: float = DEFAULT_THRESHOLD
+) -> tuple[np.ndarray, np.ndarray]:
     """Dispatch on ``mode`` (``FUSE_MODES``): ``none`` returns ``(pred, all False)``."""
     if mode == "none":  # the sample untouched (its dtype kept: an aligned float64 stays exact)
         return np.asarray(pred), np.zeros(np.shape(pred), bool)

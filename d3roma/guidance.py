@@ -53,7 +53,9 @@ SSIM_C2 = 0.03**2
 
 
 # --------------------------------------------------------------------------- building blocks
-def warp_right_to_left(right: torch.Tensor, disp: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def warp_right_to_left(
+    right: torch.Tensor, disp: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Sample the right image at ``(u - d, v)`` for every left pixel (u, v).
 
     right : (B, C, H, W) float image.
@@ -69,8 +71,9 @@ def warp_right_to_left(right: torch.Tensor, disp: torch.Tensor) -> tuple[torch.T
     gx = 2.0 * us / max(w - 1, 1) - 1.0
     gy = (2.0 * v / max(h - 1, 1) - 1.0).expand_as(gx)
     grid = torch.stack([gx[:, 0], gy[:, 0]], dim=-1)  # (B, H, W, 2)
-    warped = F.grid_sample(right, grid.to(right.dtype), mode="bilinear",
-                           padding_mode="border", align_corners=True)
+    warped = F.grid_sample(
+        right, grid.to(right.dtype), mode="bilinear", padding_mode="border", align_corners=True
+    )
     inside = ((us >= 0) & (us <= w - 1)).to(right.dtype).detach()
     return warped, inside
 
@@ -98,8 +101,9 @@ def ssim_map(x: torch.Tensor, y: torch.Tensor, window: int = 3) -> torch.Tensor:
     return num / den
 
 
-def ssim_loss_map(left: torch.Tensor, right: torch.Tensor, disp: torch.Tensor,
-                  window: int = 3) -> torch.Tensor:
+def ssim_loss_map(
+    left: torch.Tensor, right: torch.Tensor, disp: torch.Tensor, window: int = 3
+) -> torch.Tensor:
     """Per-pixel photometric loss ``clamp((1 - SSIM(I_l, I_r<u - d, v>)) / 2, 0, 1)``.
 
     left, right : (B, C, H, W) in [0, 1]; disp : (B, 1, H, W) pixels.
@@ -129,7 +133,9 @@ def _odd_windows(v) -> None:
     items = (v,) if isinstance(v, int) else tuple(v) if isinstance(v, (tuple, list)) else (v,)
     for w in items:
         if isinstance(w, bool) or not isinstance(w, int) or w < 1 or w > 63 or w % 2 == 0:
-            raise ValueError(f"SSIM window must be an odd whole number 1-63 (3, 5, 7, ...), got {w!r}")
+            raise ValueError(
+                f"SSIM window must be an odd whole number 1-63 (3, 5, 7, ...), got {w!r}"
+            )
 
 
 # --------------------------------------------------------------------------- eq. 10
@@ -149,7 +155,9 @@ class StereoGuidanceConfig:
     """gamma in eq. 10: weight of the edge-aware smoothness term (the paper gives no value)."""
     levels: int = bounded(3, ge=1, le=8)
     """number of pyramid levels k (1 = full resolution only)."""
-    window: int | Sequence[int] = bounded(3, ge=1, le=63, check=lambda v: _odd_windows(v), metavar="ODD")
+    window: int | Sequence[int] = bounded(
+        3, ge=1, le=63, check=lambda v: _odd_windows(v), metavar="ODD"
+    )
     """SSIM box window, one odd size for all levels or one per level."""
     guide_at: GuideAt = "x0"
     """where L_sm is evaluated: "x0" = the current clean-disparity estimate (Tweedie's
@@ -171,9 +179,15 @@ class StereoGuidanceConfig:
         return w
 
 
-def stereo_loss(left: torch.Tensor, right: torch.Tensor, disp: torch.Tensor,
-                levels: int = 3, gamma: float = 0.1, window: int | Sequence[int] = 3,
-                reduce: bool = True) -> torch.Tensor:
+def stereo_loss(
+    left: torch.Tensor,
+    right: torch.Tensor,
+    disp: torch.Tensor,
+    levels: int = 3,
+    gamma: float = 0.1,
+    window: int | Sequence[int] = 3,
+    reduce: bool = True,
+) -> torch.Tensor:
     """L_sm of eq. 10: sum over pyramid levels of the mean SSIM loss + gamma * mean smoothness.
 
     left, right : (B, C, H, W) float in [0, 1]; disp : (B, 1, H, W) disparity in pixels.
@@ -195,8 +209,12 @@ def stereo_loss(left: torch.Tensor, right: torch.Tensor, disp: torch.Tensor,
     return total.sum() if reduce else total
 
 
-def stereo_guidance(left: torch.Tensor, right: torch.Tensor, disp: torch.Tensor,
-                    cfg: StereoGuidanceConfig = StereoGuidanceConfig()) -> torch.Tensor:
+def stereo_guidance(
+    left: torch.Tensor,
+    right: torch.Tensor,
+    disp: torch.Tensor,
+    cfg: StereoGuidanceConfig = StereoGuidanceConfig(),
+) -> torch.Tensor:
     """Ascent direction ``-s * H * W * dL_sm/dd`` in pixels (the guidance term of eq. 9).
 
     left, right : (B, C, H, W) in [0, 1]; disp : (B, 1, H, W) pixels (any grad state).
@@ -206,8 +224,9 @@ def stereo_guidance(left: torch.Tensor, right: torch.Tensor, disp: torch.Tensor,
     """
     with torch.enable_grad():
         d = disp.detach().clone().requires_grad_(True)
-        loss = stereo_loss(left.to(d.dtype), right.to(d.dtype), d, cfg.levels, cfg.gamma,
-                           cfg.window)
+        loss = stereo_loss(
+            left.to(d.dtype), right.to(d.dtype), d, cfg.levels, cfg.gamma, cfg.window
+        )
         (g,) = torch.autograd.grad(loss, d)
     h, w = disp.shape[-2:]
     return -cfg.scale * (h * w) * g
@@ -229,8 +248,9 @@ class RawGuidanceConfig:
         check_fields(self)
 
 
-def raw_disparity_guidance(raw: torch.Tensor, disp: torch.Tensor,
-                           cfg: RawGuidanceConfig = RawGuidanceConfig()) -> torch.Tensor:
+def raw_disparity_guidance(
+    raw: torch.Tensor, disp: torch.Tensor, cfg: RawGuidanceConfig = RawGuidanceConfig()
+) -> torch.Tensor:
     """``alpha * (raw > 0) * sign(raw - disp)`` in pixels.
 
     raw : (B, 1, H, W) raw disparity in pixels, 0 = hole; disp : (B, 1, H, W) pixels.

@@ -30,16 +30,31 @@ def _pooled_metrics(p: np.ndarray) -> dict[str, np.ndarray]:
     s = {k: p[:, i] for i, k in enumerate(_SUM_KEYS)}
     n, npred = s["n"], s["n_pred"]
     with np.errstate(divide="ignore", invalid="ignore"):
-        err = {k: np.where(npred > 0, s[k] / npred, np.nan) for k in ("abs_disp", "rel", "abs_depth")}
-        rate = {k: np.where(n > 0, 100.0 * s[k] / n, np.nan) for k in ("bad1", "bad3", "d105", "d110", "d125")}
-        return {"epe": err["abs_disp"], "bad1": rate["bad1"], "bad3": rate["bad3"],
-                "rmse": np.where(npred > 0, np.sqrt(s["sq_depth"] / npred), np.nan),
-                "rel": err["rel"], "mae": err["abs_depth"], "d105": rate["d105"], "d110": rate["d110"],
-                "d125": rate["d125"], "density": np.where(n > 0, 100.0 * npred / n, np.nan)}
+        err = {
+            k: np.where(npred > 0, s[k] / npred, np.nan) for k in ("abs_disp", "rel", "abs_depth")
+        }
+        rate = {
+            k: np.where(n > 0, 100.0 * s[k] / n, np.nan)
+            for k in ("bad1", "bad3", "d105", "d110", "d125")
+        }
+        return {
+            "epe": err["abs_disp"],
+            "bad1": rate["bad1"],
+            "bad3": rate["bad3"],
+            "rmse": np.where(npred > 0, np.sqrt(s["sq_depth"] / npred), np.nan),
+            "rel": err["rel"],
+            "mae": err["abs_depth"],
+            "d105": rate["d105"],
+            "d110": rate["d110"],
+            "d125": rate["d125"],
+            "density": np.where(n > 0, 100.0 * npred / n, np.nan),
+        }
 
 
 def _array(frames: Sequence[Mapping[str, float]]) -> np.ndarray:
-    return np.array([[float(f[k]) for k in _SUM_KEYS] for f in frames], dtype=np.float64).reshape(-1, len(_SUM_KEYS))
+    return np.array([[float(f[k]) for k in _SUM_KEYS] for f in frames], dtype=np.float64).reshape(
+        -1, len(_SUM_KEYS)
+    )
 
 
 def _draws(n_frames: int, n_boot: int, seed: int) -> np.ndarray:
@@ -60,8 +75,9 @@ def _interval(x: np.ndarray, level: float) -> tuple[float, float] | None:
     return float(lo), float(hi)
 
 
-def bootstrap_intervals(frames: Sequence[Mapping[str, float]], *, n_boot: int = 1000, level: float = 0.95,
-                        seed: int = 0) -> dict[str, tuple[float, float] | None]:
+def bootstrap_intervals(
+    frames: Sequence[Mapping[str, float]], *, n_boot: int = 1000, level: float = 0.95, seed: int = 0
+) -> dict[str, tuple[float, float] | None]:
     """metric -> (lo, hi): the ``level`` percentile interval of each pooled metric over
     ``n_boot`` resamplings of ``frames`` (None with fewer than 2 frames or no evaluated pixel)."""
     if not 0 < level < 1:
@@ -73,8 +89,14 @@ def bootstrap_intervals(frames: Sequence[Mapping[str, float]], *, n_boot: int = 
     return {k: _interval(m[k], level) for k in METRICS}
 
 
-def paired_differences(frames: Sequence[Mapping[str, float]], baseline: Sequence[Mapping[str, float]], *,
-                       n_boot: int = 1000, level: float = 0.95, seed: int = 0) -> dict[str, dict | None]:
+def paired_differences(
+    frames: Sequence[Mapping[str, float]],
+    baseline: Sequence[Mapping[str, float]],
+    *,
+    n_boot: int = 1000,
+    level: float = 0.95,
+    seed: int = 0,
+) -> dict[str, dict | None]:
     """metric -> {"diff", "lo", "hi", "verdict"}: the pooled metric of ``frames`` minus that of
     ``baseline`` (the same frames, another method), its paired bootstrap interval, and the
     verdict "better" / "worse" when the interval excludes zero on that side (by the metric's
@@ -82,7 +104,10 @@ def paired_differences(frames: Sequence[Mapping[str, float]], baseline: Sequence
     a, b = _array(frames), _array(baseline)
     if a.shape != b.shape:
         raise ValueError(f"paired differences need the same frames: {len(a)} against {len(b)}")
-    full_a, full_b = _pooled_metrics(a.sum(0, keepdims=True)), _pooled_metrics(b.sum(0, keepdims=True))
+    full_a, full_b = (
+        _pooled_metrics(a.sum(0, keepdims=True)),
+        _pooled_metrics(b.sum(0, keepdims=True)),
+    )
     out: dict[str, dict | None] = {}
     if len(a) < 2:
         return {k: None for k in METRICS}
@@ -106,9 +131,16 @@ def paired_differences(frames: Sequence[Mapping[str, float]], baseline: Sequence
 def table_intervals(table, *, n_boot: int = 1000, seed: int = 0) -> dict:
     """{row: {region: {metric: [lo, hi] or None}}}: :func:`bootstrap_intervals` of every row and
     region of a :class:`d3roma.metrics.MetricTable` (its per-frame sums)."""
-    return {row: {reg: {k: (list(v) if v else None) for k, v in
-                        bootstrap_intervals(fr, n_boot=n_boot, seed=seed).items()}
-                  for reg, fr in regs.items()} for row, regs in table.frames.items()}
+    return {
+        row: {
+            reg: {
+                k: (list(v) if v else None)
+                for k, v in bootstrap_intervals(fr, n_boot=n_boot, seed=seed).items()
+            }
+            for reg, fr in regs.items()
+        }
+        for row, regs in table.frames.items()
+    }
 
 
 def table_versus(table, baseline: str, *, n_boot: int = 1000, seed: int = 0) -> dict:
@@ -116,6 +148,12 @@ def table_versus(table, baseline: str, *, n_boot: int = 1000, seed: int = 0) -> 
     ``baseline``: :func:`paired_differences` against it (every row was added for the same
     frames, in the same order, as :func:`d3roma.evaluate.evaluate` does)."""
     base = table.frames.get(baseline, {})
-    return {row: {reg: paired_differences(fr, base[reg], n_boot=n_boot, seed=seed)
-                  for reg, fr in regs.items() if reg in base}
-            for row, regs in table.frames.items() if row != baseline}
+    return {
+        row: {
+            reg: paired_differences(fr, base[reg], n_boot=n_boot, seed=seed)
+            for reg, fr in regs.items()
+            if reg in base
+        }
+        for row, regs in table.frames.items()
+        if row != baseline
+    }

@@ -26,22 +26,44 @@ from collections.abc import Iterable, Mapping
 
 import numpy as np
 
-from hiss_gen.format.schema import OBJECT_CLASS_CODES as CLASS_CODES  # codes of the cls map: S, T, D -> 1, 2, 3
+from hiss_gen.format.schema import (
+    OBJECT_CLASS_CODES as CLASS_CODES,
+)  # codes of the cls map: S, T, D -> 1, 2, 3
 
 #: metric keys in table order, with their units/direction for table headers
 METRICS: dict[str, str] = {
-    "epe": "EPE px ↓", "bad1": "bad-1 % ↓", "bad3": "bad-3 % ↓",
-    "rmse": "RMSE m ↓", "rel": "REL ↓", "mae": "MAE m ↓",
-    "d105": "δ1.05 % ↑", "d110": "δ1.10 % ↑", "d125": "δ1.25 % ↑", "density": "density % ↑",
+    "epe": "EPE px ↓",
+    "bad1": "bad-1 % ↓",
+    "bad3": "bad-3 % ↓",
+    "rmse": "RMSE m ↓",
+    "rel": "REL ↓",
+    "mae": "MAE m ↓",
+    "d105": "δ1.05 % ↑",
+    "d110": "δ1.10 % ↑",
+    "d125": "δ1.25 % ↑",
+    "density": "density % ↑",
 }
 DELTAS = (1.05, 1.10, 1.25)
 REGIONS = ("all", "obj", "S", "T", "D")
 
-HOLE_POLICY = ("holes (prediction 0) are excluded from EPE/RMSE/MAE/REL and counted as failures "
-               "in bad-1/bad-3/δ; density = % of evaluated pixels with a prediction")
+HOLE_POLICY = (
+    "holes (prediction 0) are excluded from EPE/RMSE/MAE/REL and counted as failures "
+    "in bad-1/bad-3/δ; density = % of evaluated pixels with a prediction"
+)
 
-_SUM_KEYS = ("n", "n_pred", "abs_disp", "bad1", "bad3", "abs_depth", "sq_depth", "rel",
-             "d105", "d110", "d125")
+_SUM_KEYS = (
+    "n",
+    "n_pred",
+    "abs_disp",
+    "bad1",
+    "bad3",
+    "abs_depth",
+    "sq_depth",
+    "rel",
+    "d105",
+    "d110",
+    "d125",
+)
 
 
 def disparity_to_depth(disp: np.ndarray, fxb: float) -> np.ndarray:
@@ -58,7 +80,9 @@ def depth_to_disparity(depth: np.ndarray, fxb: float) -> np.ndarray:
     return disparity_to_depth(depth, fxb)  # the same reciprocal map
 
 
-def valid_mask(gt_depth: np.ndarray, min_depth: float = 0.0, max_depth: float = np.inf) -> np.ndarray:
+def valid_mask(
+    gt_depth: np.ndarray, min_depth: float = 0.0, max_depth: float = np.inf
+) -> np.ndarray:
     """(H, W) bool: ground truth finite, > 0 and within [min_depth, max_depth] metres."""
     z = np.asarray(gt_depth, dtype=np.float64)
     return np.isfinite(z) & (z > 0) & (z >= min_depth) & (z <= max_depth)
@@ -78,8 +102,13 @@ def region_masks(valid: np.ndarray, cls: np.ndarray | None) -> dict[str, np.ndar
     return out
 
 
-def frame_sums(pred_disp: np.ndarray, gt_disp: np.ndarray, pred_depth: np.ndarray,
-               gt_depth: np.ndarray, mask: np.ndarray) -> dict[str, float]:
+def frame_sums(
+    pred_disp: np.ndarray,
+    gt_disp: np.ndarray,
+    pred_depth: np.ndarray,
+    gt_depth: np.ndarray,
+    mask: np.ndarray,
+) -> dict[str, float]:
     """Per-frame sums for pooled metrics over ``mask`` (H, W) bool.
 
     pred_disp/gt_disp in pixels, pred_depth/gt_depth in metres, all (H, W); a prediction is a
@@ -96,12 +125,16 @@ def frame_sums(pred_disp: np.ndarray, gt_disp: np.ndarray, pred_depth: np.ndarra
     n = int(m.sum())
     holes = n - int(has.sum())
     return {
-        "n": n, "n_pred": int(has.sum()),
+        "n": n,
+        "n_pred": int(has.sum()),
         "abs_disp": float(ed.sum()),
-        "bad1": float((ed > 1.0).sum() + holes), "bad3": float((ed > 3.0).sum() + holes),
-        "abs_depth": float(np.abs(ez).sum()), "sq_depth": float((ez**2).sum()),
+        "bad1": float((ed > 1.0).sum() + holes),
+        "bad3": float((ed > 3.0).sum() + holes),
+        "abs_depth": float(np.abs(ez).sum()),
+        "sq_depth": float((ez**2).sum()),
         "rel": float((np.abs(ez) / gz).sum()),
-        "d105": float((ratio < 1.05).sum()), "d110": float((ratio < 1.10).sum()),
+        "d105": float((ratio < 1.05).sum()),
+        "d110": float((ratio < 1.10).sum()),
         "d125": float((ratio < 1.25).sum()),
     }
 
@@ -126,13 +159,20 @@ def finalize(s: Mapping[str, float]) -> dict[str, float | int | None]:
     return out
 
 
-def compute_metrics(pred_disp: np.ndarray, gt_disp: np.ndarray, pred_depth: np.ndarray,
-                    gt_depth: np.ndarray, mask: np.ndarray) -> dict[str, float | int | None]:
+def compute_metrics(
+    pred_disp: np.ndarray,
+    gt_disp: np.ndarray,
+    pred_depth: np.ndarray,
+    gt_depth: np.ndarray,
+    mask: np.ndarray,
+) -> dict[str, float | int | None]:
     """All metrics of one frame over ``mask`` (see the module docstring for the hole policy)."""
     return finalize(frame_sums(pred_disp, gt_disp, pred_depth, gt_depth, mask))
 
 
-def align_scale_shift(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, float, float]:
+def align_scale_shift(
+    pred: np.ndarray, gt: np.ndarray, mask: np.ndarray
+) -> tuple[np.ndarray, float, float]:
     """Least-squares scale and shift: argmin_{a,b} sum_mask (a * pred + b - gt)^2.
 
     pred, gt (H, W) float; mask (H, W) bool (at least 2 pixels with distinct pred).
@@ -157,10 +197,19 @@ class MetricTable:
 
     def __init__(self) -> None:
         self.sums: dict[str, dict[str, dict[str, float]]] = {}
-        self.frames: dict[str, dict[str, list[dict[str, float]]]] = {}  # per-frame sums, in add order
+        self.frames: dict[
+            str, dict[str, list[dict[str, float]]]
+        ] = {}  # per-frame sums, in add order
 
-    def add(self, row: str, pred_disp: np.ndarray, pred_depth: np.ndarray, gt_disp: np.ndarray,
-            gt_depth: np.ndarray, regions: Mapping[str, np.ndarray]) -> None:
+    def add(
+        self,
+        row: str,
+        pred_disp: np.ndarray,
+        pred_depth: np.ndarray,
+        gt_disp: np.ndarray,
+        gt_depth: np.ndarray,
+        regions: Mapping[str, np.ndarray],
+    ) -> None:
         r = self.sums.setdefault(row, {})
         f = self.frames.setdefault(row, {})
         for name, mask in regions.items():
@@ -170,47 +219,77 @@ class MetricTable:
 
     def result(self) -> dict[str, dict[str, dict[str, float | int | None]]]:
         """{row: {region: metrics}}."""
-        return {row: {reg: finalize(s) for reg, s in regs.items()} for row, regs in self.sums.items()}
+        return {
+            row: {reg: finalize(s) for reg, s in regs.items()} for row, regs in self.sums.items()
+        }
 
 
 #: the metrics of the "against the raw sensor" tables
 VERSUS_METRICS = ("epe", "mae", "d105")
 
 
-def format_versus_markdown(versus: Mapping[str, Mapping[str, Mapping]], baseline: str, frames: int,
-                           regions: Iterable[str] = REGIONS, metrics: Iterable[str] = VERSUS_METRICS) -> str:
+def format_versus_markdown(
+    versus: Mapping[str, Mapping[str, Mapping]],
+    baseline: str,
+    frames: int,
+    regions: Iterable[str] = REGIONS,
+    metrics: Iterable[str] = VERSUS_METRICS,
+) -> str:
     """Markdown: per region, each method's difference to ``baseline`` with its 95 % paired
     bootstrap interval over ``frames`` frames and the verdict (better / worse / not decided)."""
     metrics = tuple(metrics)
-    region_names = {"all": "all valid pixels", "obj": "object pixels", "S": "specular (S)",
-                    "T": "transparent (T)", "D": "diffuse (D)"}
-    lines = [f"# Against {baseline}: difference [95 % interval] over {frames} frames (bootstrap, paired)", ""]
+    region_names = {
+        "all": "all valid pixels",
+        "obj": "object pixels",
+        "S": "specular (S)",
+        "T": "transparent (T)",
+        "D": "diffuse (D)",
+    }
+    lines = [
+        f"# Against {baseline}: difference [95 % interval] over {frames} frames (bootstrap, paired)",
+        "",
+    ]
     for reg in regions:
         rows = [(name, regs[reg]) for name, regs in versus.items() if reg in regs]
         if not rows:
             continue
-        lines += [f"## {region_names.get(reg, reg)}", "",
-                  "| method | " + " | ".join(f"Δ {METRICS[k]}" for k in metrics) + " |",
-                  "|---" * (len(metrics) + 1) + "|"]
+        lines += [
+            f"## {region_names.get(reg, reg)}",
+            "",
+            "| method | " + " | ".join(f"Δ {METRICS[k]}" for k in metrics) + " |",
+            "|---" * (len(metrics) + 1) + "|",
+        ]
         for name, d in rows:
             cells = []
             for k in metrics:
                 v = d.get(k)
                 fmt = "{:+.2f}" if k.startswith(("d1", "bad", "density")) else "{:+.4f}"
-                cells.append("–" if v is None else
-                             f"{fmt.format(v['diff'])} [{fmt.format(v['lo'])}, {fmt.format(v['hi'])}] {v['verdict']}")
+                cells.append(
+                    "–"
+                    if v is None
+                    else f"{fmt.format(v['diff'])} [{fmt.format(v['lo'])}, {fmt.format(v['hi'])}] {v['verdict']}"
+                )
             lines.append(f"| {name} | " + " | ".join(cells) + " |")
         lines.append("")
     return "\n".join(lines)
 
 
-def format_markdown(result: Mapping[str, Mapping[str, Mapping]], regions: Iterable[str] = REGIONS,
-                    title: str = "", notes: Iterable[str] = ()) -> str:
+def format_markdown(
+    result: Mapping[str, Mapping[str, Mapping]],
+    regions: Iterable[str] = REGIONS,
+    title: str = "",
+    notes: Iterable[str] = (),
+) -> str:
     """Markdown: one table per region (rows = methods, columns = :data:`METRICS`)."""
     lines = [f"# {title}", ""] if title else []
     lines += [f"- {n}" for n in notes] + ([""] if notes else [])
-    region_names = {"all": "all valid pixels", "obj": "object pixels", "S": "specular (S)",
-                    "T": "transparent (T)", "D": "diffuse (D)"}
+    region_names = {
+        "all": "all valid pixels",
+        "obj": "object pixels",
+        "S": "specular (S)",
+        "T": "transparent (T)",
+        "D": "diffuse (D)",
+    }
     for reg in regions:
         rows = [(name, regs[reg]) for name, regs in result.items() if reg in regs]
         if not rows:
@@ -219,15 +298,25 @@ def format_markdown(result: Mapping[str, Mapping[str, Mapping]], regions: Iterab
         if npx == 0:
             lines += [f"## {region_names.get(reg, reg)}: no evaluated pixels", ""]
             continue
-        lines += [f"## {region_names.get(reg, reg)} ({npx} px)", "",
-                  "| method | " + " | ".join(METRICS.values()) + " |",
-                  "|---" * (len(METRICS) + 1) + "|"]
+        lines += [
+            f"## {region_names.get(reg, reg)} ({npx} px)",
+            "",
+            "| method | " + " | ".join(METRICS.values()) + " |",
+            "|---" * (len(METRICS) + 1) + "|",
+        ]
         for name, m in rows:
             cells = []
             for k in METRICS:
                 v = m.get(k)
-                cells.append("–" if v is None else (f"{v:.2f}" if k in ("bad1", "bad3", "d105", "d110", "d125", "density")
-                                                    else f"{v:.4f}"))
+                cells.append(
+                    "–"
+                    if v is None
+                    else (
+                        f"{v:.2f}"
+                        if k in ("bad1", "bad3", "d105", "d110", "d125", "density")
+                        else f"{v:.4f}"
+                    )
+                )
             lines.append(f"| {name} | " + " | ".join(cells) + " |")
         lines.append("")
     return "\n".join(lines)

@@ -69,12 +69,16 @@ def _unet_class(folder: Path):
 
     cfg_file = folder / "config.json"
     if not cfg_file.is_file():
-        raise ConfigError(f"--pretrained: {folder} has no config.json (expected a diffusers "
-                          "save_pretrained folder)")
+        raise ConfigError(
+            f"--pretrained: {folder} has no config.json (expected a diffusers "
+            "save_pretrained folder)"
+        )
     name = json.loads(cfg_file.read_text()).get("_class_name", "UNet2DModel")
     classes = {"UNet2DModel": UNet2DModel, "UNet2DConditionModel": UNet2DConditionModel}
     if name not in classes:
-        raise ConfigError(f"{cfg_file}: unsupported UNet class {name!r}; allowed: {sorted(classes)}")
+        raise ConfigError(
+            f"{cfg_file}: unsupported UNet class {name!r}; allowed: {sorted(classes)}"
+        )
     return classes[name]
 
 
@@ -86,7 +90,6 @@ def load_unet_dir(folder, device="cpu"):
         raise ConfigError(f"{folder}: no .safetensors weights (pickled .bin files are refused)")
     unet = cls.from_pretrained(str(folder), use_safetensors=True, local_files_only=True)
     return unet if str(device) == "cpu" else unet.to(device)
-
 
 
 def _load_pretrained_unet(root: Path, cin: int, model_cfg: ModelConfig):
@@ -104,8 +107,10 @@ def _load_pretrained_unet(root: Path, cin: int, model_cfg: ModelConfig):
         unet.conv_in = new
         unet.register_to_config(in_channels=cin)
     if not model_cfg.latent and getattr(unet.config, "out_channels", 1) != 1:
-        raise ConfigError(f"{folder}: a pixel-space model needs out_channels 1, got "
-                          f"{unet.config.out_channels} (use --latent with a VAE)")
+        raise ConfigError(
+            f"{folder}: a pixel-space model needs out_channels 1, got "
+            f"{unet.config.out_channels} (use --latent with a VAE)"
+        )
     return unet
 
 
@@ -159,8 +164,12 @@ def unet_forward(unet, x_t, cond, t):
     cad = getattr(base.config, "cross_attention_dim", None)
     if cad is not None:  # UNet2DConditionModel
         kwargs["encoder_hidden_states"] = torch.zeros(
-            inp.shape[0], 1, cad if isinstance(cad, int) else cad[0], device=inp.device,
-            dtype=inp.dtype)
+            inp.shape[0],
+            1,
+            cad if isinstance(cad, int) else cad[0],
+            device=inp.device,
+            dtype=inp.dtype,
+        )
     out = unet(inp, t, return_dict=False, **kwargs)[0]
     return out[..., :h, :w]
 

@@ -26,7 +26,6 @@ MIN_SPAN = 1.0
 
 def _check(mode: str) -> None:
     if mode not in NORM_MODES:
-
         raise unknown_name("disparity normalisation mode", mode, NORM_MODES, "norm")
 
 
@@ -86,13 +85,18 @@ def disp_range(ref, valid=None, *, quantiles: tuple[float, float] = (0.0, 1.0)):
                 los.append(0.0)
                 his.append(MIN_SPAN)
                 continue
-            q = torch.quantile(vals, torch.tensor(quantiles, dtype=vals.dtype)) if (
-                quantiles != (0.0, 1.0)) else torch.stack([vals.min(), vals.max()])
+            q = (
+                torch.quantile(vals, torch.tensor(quantiles, dtype=vals.dtype))
+                if (quantiles != (0.0, 1.0))
+                else torch.stack([vals.min(), vals.max()])
+            )
             los.append(float(q[0]))
             his.append(float(q[1]))
         shape = (b, 1, 1, 1)
-        return (torch.tensor(los, device=ref.device).reshape(shape),
-                torch.tensor(his, device=ref.device).reshape(shape))
+        return (
+            torch.tensor(los, device=ref.device).reshape(shape),
+            torch.tensor(his, device=ref.device).reshape(shape),
+        )
     r = np.asarray(ref, dtype=np.float32)
     v = r > 0 if valid is None else np.asarray(valid, bool)
     vals = r[v]

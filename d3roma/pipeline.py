@@ -51,8 +51,14 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from d3roma.guidance import (GUIDANCE_FORMS, GUIDANCE_KINDS, GUIDE_AT, Guidance,
-                             RawGuidanceConfig, StereoGuidanceConfig)
+from d3roma.guidance import (
+    GUIDANCE_FORMS,
+    GUIDANCE_KINDS,
+    GUIDE_AT,
+    Guidance,
+    RawGuidanceConfig,
+    StereoGuidanceConfig,
+)
 from hiss_gen.errors import ConfigError, closest
 from d3roma import target as tgt
 from d3roma.checkpoint import load_codec, load_run
@@ -105,14 +111,18 @@ def make_scheduler(name: str, train_config, timestep_spacing: str | None = None)
     allowed = scheduler_names()
     if cls_name not in allowed:
         opts = sorted(SCHEDULER_ALIASES) + allowed
-        raise ConfigError(f"scheduler: unknown sampler {name!r}{closest(name, opts)}; allowed: "
-                          f"{', '.join(sorted(SCHEDULER_ALIASES))} or a class name: {', '.join(allowed)}")
+        raise ConfigError(
+            f"scheduler: unknown sampler {name!r}{closest(name, opts)}; allowed: "
+            f"{', '.join(sorted(SCHEDULER_ALIASES))} or a class name: {', '.join(allowed)}"
+        )
     extra = {}
     if timestep_spacing is not None:
         if timestep_spacing not in TIMESTEP_SPACINGS:
-            raise ConfigError(f"timestep_spacing: unknown {timestep_spacing!r}"
-                              f"{closest(timestep_spacing, TIMESTEP_SPACINGS)}; allowed: "
-                              f"{', '.join(TIMESTEP_SPACINGS)}")
+            raise ConfigError(
+                f"timestep_spacing: unknown {timestep_spacing!r}"
+                f"{closest(timestep_spacing, TIMESTEP_SPACINGS)}; allowed: "
+                f"{', '.join(TIMESTEP_SPACINGS)}"
+            )
         extra["timestep_spacing"] = timestep_spacing
     return getattr(diffusers, cls_name).from_config(dict(train_config), **extra)
 
@@ -163,8 +173,10 @@ def _to_image(x, name: str, channels: int) -> torch.Tensor:
     else:
         raise ConfigError(f"{name}: expected a numpy array or torch tensor, got {type(x).__name__}")
     if t.dim() != 4 or t.shape[1] != channels:
-        raise ConfigError(f"{name}: expected {channels} channel(s) as (B, {channels}, H, W), "
-                          f"got shape {tuple(t.shape)}")
+        raise ConfigError(
+            f"{name}: expected {channels} channel(s) as (B, {channels}, H, W), "
+            f"got shape {tuple(t.shape)}"
+        )
     return t
 
 
@@ -218,31 +230,49 @@ class D3RoMaPipeline:
         (a 2-channel UNet: x0 = c * raw + (1 - c) * prediction).
     """
 
-    def __init__(self, unet, scheduler, cond_mode: str = "left+right+raw", norm: str = "fixed",
-                 max_disp: float = 128.0, minmax_source: str = "raw",
-                 minmax_quantiles: tuple[float, float] = (0.0, 1.0), diffusion_cfg=None,
-                 codec=None, target: str = "direct"):
-
+    def __init__(
+        self,
+        unet,
+        scheduler,
+        cond_mode: str = "left+right+raw",
+        norm: str = "fixed",
+        max_disp: float = 128.0,
+        minmax_source: str = "raw",
+        minmax_quantiles: tuple[float, float] = (0.0, 1.0),
+        diffusion_cfg=None,
+        codec=None,
+        target: str = "direct",
+    ):
 
         if target not in TARGETS:
-            raise ConfigError(f"D3RoMaPipeline: target: unknown {target!r}{closest(target, TARGETS)};"
-                              f" allowed: {', '.join(TARGETS)}")
+            raise ConfigError(
+                f"D3RoMaPipeline: target: unknown {target!r}{closest(target, TARGETS)};"
+                f" allowed: {', '.join(TARGETS)}"
+            )
         if target != "direct" and codec is not None:
             raise ConfigError(f"D3RoMaPipeline: target {target!r} is for pixel-space models only")
         if target != "direct" and "raw" not in cond_keys(cond_mode):
-            raise ConfigError(f"D3RoMaPipeline: target {target!r} needs a raw condition; "
-                              f"cond_mode {cond_mode!r} has none")
+            raise ConfigError(
+                f"D3RoMaPipeline: target {target!r} needs a raw condition; "
+                f"cond_mode {cond_mode!r} has none"
+            )
         if target == "blend" and scheduler.config.prediction_type != "sample":
-            raise ConfigError("D3RoMaPipeline: target 'blend' needs prediction_type 'sample', got "
-                              f"{scheduler.config.prediction_type!r}")
+            raise ConfigError(
+                "D3RoMaPipeline: target 'blend' needs prediction_type 'sample', got "
+                f"{scheduler.config.prediction_type!r}"
+            )
         out_ch = int(getattr(unet.config, "out_channels", 1))
         if codec is None and out_ch != out_channels(target):
-            raise ConfigError(f"D3RoMaPipeline: the UNet outputs {out_ch} channels; a pixel-space "
-                              f"model with target {target!r} outputs {out_channels(target)} (a "
-                              "latent model needs its VAE: codec=)")
+            raise ConfigError(
+                f"D3RoMaPipeline: the UNet outputs {out_ch} channels; a pixel-space "
+                f"model with target {target!r} outputs {out_channels(target)} (a "
+                "latent model needs its VAE: codec=)"
+            )
         if codec is not None and out_ch != codec.latent_channels:
-            raise ConfigError(f"D3RoMaPipeline: the UNet outputs {out_ch} channels but the VAE has "
-                              f"{codec.latent_channels} latent channels")
+            raise ConfigError(
+                f"D3RoMaPipeline: the UNet outputs {out_ch} channels but the VAE has "
+                f"{codec.latent_channels} latent channels"
+            )
         self.codec = codec
         self.unet = unet
         self.scheduler = scheduler
@@ -262,9 +292,17 @@ class D3RoMaPipeline:
         noise) around ``unet`` / ``scheduler``: what :meth:`from_run` and training-time
         validation build, so both sample the same way."""
         src = "gt" if cfg.cond == "rgb" else cfg.data.minmax_source
-        pipe = cls(unet, scheduler, cond_mode=cfg.cond, norm=cfg.data.norm,
-                   max_disp=cfg.data.max_disp, minmax_source=src, diffusion_cfg=cfg.diffusion,
-                   codec=codec, target=cfg.diffusion.target)
+        pipe = cls(
+            unet,
+            scheduler,
+            cond_mode=cfg.cond,
+            norm=cfg.data.norm,
+            max_disp=cfg.data.max_disp,
+            minmax_source=src,
+            diffusion_cfg=cfg.diffusion,
+            codec=codec,
+            target=cfg.diffusion.target,
+        )
         pipe.train_config = cfg
         return pipe
 
@@ -290,8 +328,18 @@ class D3RoMaPipeline:
         return self.scheduler.config.prediction_type
 
     # ------------------------------------------------------------------ validation
-    def check_inputs(self, left, right, raw, rgb, num_inference_steps, scheduler, guidance,
-                     num_samples, guidance_config) -> None:
+    def check_inputs(
+        self,
+        left,
+        right,
+        raw,
+        rgb,
+        num_inference_steps,
+        scheduler,
+        guidance,
+        num_samples,
+        guidance_config,
+    ) -> None:
         """Raise ConfigError naming the parameter, the bad value and the allowed values."""
 
         need = set(cond_keys(self.cond_mode))
@@ -305,34 +353,55 @@ class D3RoMaPipeline:
             why = f"conditioning mode {self.cond_mode!r}"
             if guidance != "none":
                 why += f" with guidance={guidance!r}"
-            raise ConfigError(f"{', '.join(missing)}: required by {why}; pass "
-                              + ", ".join(f"{k}=" for k in missing))
-        sizes = {k: (tuple(v.shape[:2]) if isinstance(v, np.ndarray) and v.ndim == 3 and v.shape[-1] == 3
-                     else tuple(v.shape[-2:])) for k, v in given.items() if v is not None}
+            raise ConfigError(
+                f"{', '.join(missing)}: required by {why}; pass "
+                + ", ".join(f"{k}=" for k in missing)
+            )
+        sizes = {
+            k: (
+                tuple(v.shape[:2])
+                if isinstance(v, np.ndarray) and v.ndim == 3 and v.shape[-1] == 3
+                else tuple(v.shape[-2:])
+            )
+            for k, v in given.items()
+            if v is not None
+        }
         if len(set(sizes.values())) > 1:
-            raise ConfigError("left/right/raw/rgb: image sizes differ: "
-                              + ", ".join(f"{k} {h}x{w} (HxW)" for k, (h, w) in sizes.items()))
+            raise ConfigError(
+                "left/right/raw/rgb: image sizes differ: "
+                + ", ".join(f"{k} {h}x{w} (HxW)" for k, (h, w) in sizes.items())
+            )
         if min(min(s) for s in sizes.values()) < 2:
             raise ConfigError(f"inputs: images must be at least 2x2 px, got {sizes}")
         T = int(self.scheduler.config.num_train_timesteps)
         if not isinstance(num_inference_steps, int) or not 1 <= num_inference_steps <= T:
-            raise ConfigError(f"num_inference_steps: must be an integer in [1, {T}] (the training"
-                              f" timesteps), got {num_inference_steps!r}")
+            raise ConfigError(
+                f"num_inference_steps: must be an integer in [1, {T}] (the training"
+                f" timesteps), got {num_inference_steps!r}"
+            )
         if not isinstance(num_samples, int) or num_samples < 1:
             raise ConfigError(f"num_samples: must be an integer >= 1, got {num_samples!r}")
         if guidance not in GUIDANCE_KINDS:
-            raise ConfigError(f"guidance: unknown {guidance!r}{closest(guidance, GUIDANCE_KINDS)};"
-                              f" allowed: {', '.join(GUIDANCE_KINDS)}")
+            raise ConfigError(
+                f"guidance: unknown {guidance!r}{closest(guidance, GUIDANCE_KINDS)};"
+                f" allowed: {', '.join(GUIDANCE_KINDS)}"
+            )
         if guidance_config is not None:
             if guidance_config.guide_at not in GUIDE_AT:
-                raise ConfigError(f"guide_at: unknown {guidance_config.guide_at!r}; allowed: "
-                                  f"{', '.join(GUIDE_AT)}")
+                raise ConfigError(
+                    f"guide_at: unknown {guidance_config.guide_at!r}; allowed: "
+                    f"{', '.join(GUIDE_AT)}"
+                )
             if guidance_config.form not in GUIDANCE_FORMS:
-                raise ConfigError(f"guidance form: unknown {guidance_config.form!r}; allowed: "
-                                  f"{', '.join(GUIDANCE_FORMS)}")
+                raise ConfigError(
+                    f"guidance form: unknown {guidance_config.form!r}; allowed: "
+                    f"{', '.join(GUIDANCE_FORMS)}"
+                )
             if isinstance(guidance_config, StereoGuidanceConfig):
                 if guidance_config.levels < 1:
-                    raise ConfigError(f"levels: need >= 1 pyramid level, got {guidance_config.levels}")
+                    raise ConfigError(
+                        f"levels: need >= 1 pyramid level, got {guidance_config.levels}"
+                    )
                 guidance_config.windows()
         if isinstance(scheduler, str):
             make_scheduler(scheduler, self.scheduler.config)  # raises with the allowed names
@@ -384,12 +453,23 @@ class D3RoMaPipeline:
 
     # ------------------------------------------------------------------ sampling
     @torch.no_grad()
-    def __call__(self, left=None, right=None, raw=None, rgb=None, *, num_inference_steps: int = 10,
-                 scheduler="ddpm", guidance: str = "none",
-                 guidance_config: StereoGuidanceConfig | RawGuidanceConfig | None = None,
-                 num_samples: int = 1, generator: torch.Generator | None = None,
-                 timestep_spacing: str | None = None, latents: torch.Tensor | None = None,
-                 callback=None) -> D3RoMaOutput:
+    def __call__(
+        self,
+        left=None,
+        right=None,
+        raw=None,
+        rgb=None,
+        *,
+        num_inference_steps: int = 10,
+        scheduler="ddpm",
+        guidance: str = "none",
+        guidance_config: StereoGuidanceConfig | RawGuidanceConfig | None = None,
+        num_samples: int = 1,
+        generator: torch.Generator | None = None,
+        timestep_spacing: str | None = None,
+        latents: torch.Tensor | None = None,
+        callback=None,
+    ) -> D3RoMaOutput:
         """Sample disparity.
 
         left, right : IR images, (H, W) uint8 numpy or (B, 1, H, W) float in [0, 1].
@@ -406,14 +486,31 @@ class D3RoMaPipeline:
         callback : called as ``callback(i, t, x0_hat)`` after every step (x0_hat in [-1, 1]).
         """
         if guidance_config is None and guidance != "none":
-            guidance_config = StereoGuidanceConfig() if guidance == "stereo" else RawGuidanceConfig()
-        if guidance == "stereo" and not isinstance(guidance_config, StereoGuidanceConfig) or \
-                guidance == "raw" and not isinstance(guidance_config, RawGuidanceConfig):
-            raise ConfigError(f"guidance_config: guidance={guidance!r} needs a "
-                              f"{'StereoGuidanceConfig' if guidance == 'stereo' else 'RawGuidanceConfig'}"
-                              f", got {type(guidance_config).__name__}")
-        self.check_inputs(left, right, raw, rgb, num_inference_steps, scheduler, guidance,
-                          num_samples, guidance_config)
+            guidance_config = (
+                StereoGuidanceConfig() if guidance == "stereo" else RawGuidanceConfig()
+            )
+        if (
+            guidance == "stereo"
+            and not isinstance(guidance_config, StereoGuidanceConfig)
+            or guidance == "raw"
+            and not isinstance(guidance_config, RawGuidanceConfig)
+        ):
+            raise ConfigError(
+                f"guidance_config: guidance={guidance!r} needs a "
+                f"{'StereoGuidanceConfig' if guidance == 'stereo' else 'RawGuidanceConfig'}"
+                f", got {type(guidance_config).__name__}"
+            )
+        self.check_inputs(
+            left,
+            right,
+            raw,
+            rgb,
+            num_inference_steps,
+            scheduler,
+            guidance,
+            num_samples,
+            guidance_config,
+        )
         dev = self.device
         L = _to_image(left, "left", 1).to(dev) if left is not None else None
         R = _to_image(right, "right", 1).to(dev) if right is not None else None
@@ -429,16 +526,20 @@ class D3RoMaPipeline:
         h, w = cond.shape[-2:]
         k = self.codec.latent_channels if self.codec is not None else 1
         if latents is not None and (num_samples != 1 or tuple(latents.shape) != (b, k, h, w)):
-            raise ConfigError(f"latents: need shape {(b, k, h, w)} and num_samples=1, got "
-                              f"{tuple(latents.shape)} with num_samples={num_samples}")
+            raise ConfigError(
+                f"latents: need shape {(b, k, h, w)} and num_samples=1, got "
+                f"{tuple(latents.shape)} with num_samples={num_samples}"
+            )
 
         guide = None
         if guidance != "none":
             guide = Guidance(guidance, guidance_config, left=L, right=R, raw=D)
-        sch = scheduler if not isinstance(scheduler, str) else make_scheduler(
-            scheduler, self.scheduler.config, timestep_spacing)
+        sch = (
+            scheduler
+            if not isinstance(scheduler, str)
+            else make_scheduler(scheduler, self.scheduler.config, timestep_spacing)
+        )
         slope = self._slope(lo, hi)
-
 
         base_px = base = None
         if tgt.needs_base(self.target):
@@ -449,8 +550,21 @@ class D3RoMaPipeline:
             base = self._norm(base_px, lo, hi)
         xs = []
         for _ in range(num_samples):
-            x = self._sample_one(cond, sch, num_inference_steps, generator, latents, guide,
-                                 slope, lo, hi, callback, out_hw, base=base, raw_valid=D)
+            x = self._sample_one(
+                cond,
+                sch,
+                num_inference_steps,
+                generator,
+                latents,
+                guide,
+                slope,
+                lo,
+                hi,
+                callback,
+                out_hw,
+                base=base,
+                raw_valid=D,
+            )
             xs.append(x)
         x = torch.stack(xs)  # (K, B, 1, H, W), the diffusion variable
         if self.target == "residual":
@@ -464,18 +578,39 @@ class D3RoMaPipeline:
         mean = samples.mean(0)
         var = samples.var(0, unbiased=False) if num_samples > 1 else None
 
-        return D3RoMaOutput(disparity=mean, variance=var, samples=samples, x0=x0,
-                            needs_alignment=needs_scale_shift(self.cond_mode) or (
-                                self.norm == "minmax" and self.minmax_source == "gt"))
+        return D3RoMaOutput(
+            disparity=mean,
+            variance=var,
+            samples=samples,
+            x0=x0,
+            needs_alignment=needs_scale_shift(self.cond_mode)
+            or (self.norm == "minmax" and self.minmax_source == "gt"),
+        )
 
     def _px_range(self, lo, hi):
         """Disparity range (px) the normalisation covers: tensors broadcastable to (B,1,H,W)."""
         if self.norm == "fixed":
-            return torch.tensor(0.0, device=self.device), torch.tensor(self.max_disp, device=self.device)
+            return torch.tensor(0.0, device=self.device), torch.tensor(
+                self.max_disp, device=self.device
+            )
         return lo, hi
 
-    def _sample_one(self, cond, sch, steps, generator, latents, guide, slope, lo, hi, callback,
-                    out_hw, base=None, raw_valid=None):
+    def _sample_one(
+        self,
+        cond,
+        sch,
+        steps,
+        generator,
+        latents,
+        guide,
+        slope,
+        lo,
+        hi,
+        callback,
+        out_hw,
+        base=None,
+        raw_valid=None,
+    ):
         """One sample of the diffusion variable, (B, k, H, W) network space: the disparity in
         [-1, 1] (``direct``, ``blend``) or the correction to ``base`` (``residual``)."""
 
@@ -486,15 +621,20 @@ class D3RoMaPipeline:
         dec = (lambda z: codec.decode(z, out_hw)) if codec is not None else (lambda z: z)
         sch.set_timesteps(steps, device=cond.device)
         if latents is None:
-            x = sample_noise((b, k, h, w), self.diffusion_cfg or DiffusionConfig(), generator,
-                             device=cond.device)
+            x = sample_noise(
+                (b, k, h, w), self.diffusion_cfg or DiffusionConfig(), generator, device=cond.device
+            )
         else:
             x = latents.to(cond.device, torch.float32)
         x = x * sch.init_noise_sigma
         kind = self.prediction_type
         karras = float(sch.init_noise_sigma) != 1.0
         # only stochastic samplers take a generator (UniPC, DEIS ... reject the keyword)
-        step_kw = {"generator": generator} if "generator" in inspect.signature(sch.step).parameters else {}
+        step_kw = (
+            {"generator": generator}
+            if "generator" in inspect.signature(sch.step).parameters
+            else {}
+        )
         x0_hat = None
         # residual: the sample is a correction; disparity-space estimates are it + base
         shift = base if self.target == "residual" else 0.0

@@ -49,8 +49,16 @@ def range_warning(raw_px, cfg, size: tuple[int, int] | None = None) -> str | Non
         return None
     at = f" at {size[0]}x{size[1]}" if size else ""
     trained = cfg.data.resize or cfg.data.frame_size
-    scale = (f"; the model was trained on {trained[0]}x{trained[1]} frames, sample at that "
-             "width (--size) so the disparity scales with it") if trained else ""
-    return (f"warning: {100 * frac:.1f}% of the raw disparity{at} is above the model's trained "
-            f"range 0-{md:g} px (max {raw[ok].max():.1f} px); those pixels are clipped to "
-            f"{md:g} px (too far from the camera plane in depth){scale}")
+    scale = (
+        (
+            f"; the model was trained on {trained[0]}x{trained[1]} frames, sample at that "
+            "width (--size) so the disparity scales with it"
+        )
+        if trained
+        else ""
+    )
+    return (
+        f"warning: {100 * frac:.1f}% of the raw disparity{at} is above the model's trained "
+        f"range 0-{md:g} px (max {raw[ok].max():.1f} px); those pixels are clipped to "
+        f"{md:g} px (too far from the camera plane in depth){scale}"
+    )

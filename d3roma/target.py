@@ -51,8 +51,9 @@ def raw_base(raw_n: torch.Tensor, raw_valid: torch.Tensor) -> torch.Tensor:
     return fill_holes(raw_n, raw_valid.bool()).clamp(-1.0, 1.0)
 
 
-def compose(out: torch.Tensor, base: torch.Tensor | None, raw_valid: torch.Tensor | None,
-            target: str) -> torch.Tensor:
+def compose(
+    out: torch.Tensor, base: torch.Tensor | None, raw_valid: torch.Tensor | None, target: str
+) -> torch.Tensor:
     """The network output in the diffusion variable's terms: ``blend`` turns the 2-channel output
     into ``c * base + (1 - c) * p`` (B, 1, H, W); other targets pass ``out`` through."""
     if target != "blend":

@@ -28,24 +28,55 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from d3roma.config import (MODEL_PRESETS, SOURCE_KINDS, ModelConfig, SourceConfig, TrainConfig,
-                           load_config, model_preset, save_config, to_dict, validate)
+from d3roma.config import (
+    MODEL_PRESETS,
+    SOURCE_KINDS,
+    ModelConfig,
+    SourceConfig,
+    TrainConfig,
+    load_config,
+    model_preset,
+    save_config,
+    to_dict,
+    validate,
+)
 from hiss_gen.errors import ConfigError, HissError, unknown_name
 from d3roma import target as tgt
 from d3roma.checkpoint import list_checkpoints, save_run
-from hiss_gen.options import OptionSpec, add_options, field_default, field_type, option_specs, parse_command_line
+from hiss_gen.options import (
+    OptionSpec,
+    add_options,
+    field_default,
+    field_type,
+    option_specs,
+    parse_command_line,
+)
 from d3roma.conditioning import build_condition, cond_keys
 from d3roma.data.build import open_sources, train_batches, validation_samples
 from d3roma.data.frames import DataError, ShardFrames, check_members, detect_kind
-from d3roma.diffusion import (endpoint_error, make_scheduler, masked_loss, sample_noise,
-                              sample_timesteps, training_target)
+from d3roma.diffusion import (
+    endpoint_error,
+    make_scheduler,
+    masked_loss,
+    sample_noise,
+    sample_timesteps,
+    training_target,
+)
 from d3roma.model import LatentCodec, build_unet, count_parameters, load_unet_dir, unet_forward
 from d3roma.pipeline import D3RoMaPipeline
 from hiss_gen.io import atomic_write_text, check_out_file, check_outputs_apart, quiet_closed_pipes
 
 #: Options that may change when resuming (everything else must match the saved config).
-RESUME_MUTABLE = {"max_steps", "save_every", "val_every", "log_every", "keep_checkpoints",
-                  "val_max_frames", "time_budget", "channels_last"}
+RESUME_MUTABLE = {
+    "max_steps",
+    "save_every",
+    "val_every",
+    "log_every",
+    "keep_checkpoints",
+    "val_max_frames",
+    "time_budget",
+    "channels_last",
+}
 #: Presets sized for a GPU, and those a CPU trains in reasonable time.
 GPU_PRESETS = ("d3roma-pixel", "small")
 CPU_PRESETS = ("cpu", "tiny")
@@ -61,7 +92,6 @@ def parse_source(spec: str) -> SourceConfig:
     if sep and head in SOURCE_KINDS:
         kind, path = head, rest
     elif sep and "/" not in head and len(head) > 1 and not Path(spec).exists():
-
         raise unknown_name("data kind", head, SOURCE_KINDS, f"--data {spec}")
     if "@" in path:
         p, _, w = path.rpartition("@")
@@ -76,8 +106,14 @@ def parse_source(spec: str) -> SourceConfig:
 
 
 #: argparse group of each config section ("source": a field of every SourceConfig)
-_GROUPS = {None: "run", "data": "data", "source": "data", "model": "model / diffusion / optimiser",
-           "diffusion": "model / diffusion / optimiser", "optim": "model / diffusion / optimiser"}
+_GROUPS = {
+    None: "run",
+    "data": "data",
+    "source": "data",
+    "model": "model / diffusion / optimiser",
+    "diffusion": "model / diffusion / optimiser",
+    "optim": "model / diffusion / optimiser",
+}
 
 
 def section_class(cfg_cls: type, section: str | None) -> type:
@@ -108,20 +144,34 @@ def build_parser(cfg_cls: type = TrainConfig) -> argparse.ArgumentParser:
     ``cfg_cls`` (:func:`train_options`). Their parse defaults are None: unset options keep the
     preset / saved-config value (see :func:`config_from_args`); the help shows the dataclass
     default."""
-    p = argparse.ArgumentParser(prog="d3roma-train", description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="d3roma-train",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     groups = {title: p.add_argument_group(title) for title in dict.fromkeys(_GROUPS.values())}
     g = groups["run"]
     g.add_argument("--out", required=True, help="run folder")
-    g.add_argument("--preset", help=f"model preset: {', '.join(MODEL_PRESETS)} (default: "
-                   f"{field_default(ModelConfig, 'preset')})")
+    g.add_argument(
+        "--preset",
+        help=f"model preset: {', '.join(MODEL_PRESETS)} (default: "
+        f"{field_default(ModelConfig, 'preset')})",
+    )
     g.add_argument("--config", help="start from this config.json instead of the preset defaults")
-    g.add_argument("--resume", nargs="?", const="latest", default=None,
-                   help="continue from the newest checkpoint of --out (or the given checkpoint)")
+    g.add_argument(
+        "--resume",
+        nargs="?",
+        const="latest",
+        default=None,
+        help="continue from the newest checkpoint of --out (or the given checkpoint)",
+    )
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
     groups["data"].add_argument(
-        "--data", action="append", metavar="[KIND:]PATH[@WEIGHT]",
-        help=f"training source, repeatable (KIND: {', '.join(SOURCE_KINDS)})")
+        "--data",
+        action="append",
+        metavar="[KIND:]PATH[@WEIGHT]",
+        help=f"training source, repeatable (KIND: {', '.join(SOURCE_KINDS)})",
+    )
     for section in _GROUPS:
         add_options(groups[_GROUPS[section]], section_class(cfg_cls, section), parser_default=None)
     return p
@@ -142,8 +192,9 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         cfg = TrainConfig()
     if args.preset is not None:
         if args.resume and args.preset != cfg.model.preset:
-            raise ConfigError(f"--resume: --preset {args.preset} differs from the run's "
-                              f"{cfg.model.preset!r}")
+            raise ConfigError(
+                f"--resume: --preset {args.preset} differs from the run's {cfg.model.preset!r}"
+            )
         keep = cfg.model
         cfg.model = model_preset(args.preset)
         cfg.model.pretrained_dir, cfg.model.latent = keep.pretrained_dir, keep.latent
@@ -170,19 +221,29 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         # per-source options change what the run reads: like the others, fixed on --resume
         for dest, (section, spec) in options.items():
             val = getattr(args, dest, None)
-            if section != "source" or not val or (spec.name == "raw_dir" and _kind_of(s) != "sceneflow"):
+            if (
+                section != "source"
+                or not val
+                or (spec.name == "raw_dir" and _kind_of(s) != "sceneflow")
+            ):
                 continue  # unset, empty or 0: the source's own value stays
             if args.resume and getattr(s, spec.name) != val:
                 changed.append(f"{spec.flag} of {s.path} ({getattr(s, spec.name)!r} -> {val!r})")
             setattr(s, spec.name, val)
     if args.raw_dir and not any(s.raw_dir for s in cfg.data.sources):  # given for nothing
-        raise ConfigError(f"--sceneflow-raw {args.raw_dir}: no --data source is a SceneFlow root "
-                          f"({', '.join(f'{s.path} is {_kind_of(s)}' for s in cfg.data.sources) or 'none given'})")
+        raise ConfigError(
+            f"--sceneflow-raw {args.raw_dir}: no --data source is a SceneFlow root "
+            f"({', '.join(f'{s.path} is {_kind_of(s)}' for s in cfg.data.sources) or 'none given'})"
+        )
     if changed:
-        raise ConfigError("--resume continues the saved run; these options differ from "
-                          f"{saved}: {', '.join(changed)} (start a new --out instead)")
+        raise ConfigError(
+            "--resume continues the saved run; these options differ from "
+            f"{saved}: {', '.join(changed)} (start a new --out instead)"
+        )
     if not cfg.data.sources:
-        raise ConfigError("--data is required (a shard folder, folder layout, HISS or SceneFlow root)")
+        raise ConfigError(
+            "--data is required (a shard folder, folder layout, HISS or SceneFlow root)"
+        )
     return validate(cfg)
 
 
@@ -200,7 +261,6 @@ def preflight(cfg: TrainConfig, sources) -> None:
                     first = first or (m, sh)
                     break
             if first is None:
-
                 raise DataError(f"{src.root}: the {src.split!r} shards are empty")
             frame = src.decode(first[0], first[1], need_rgb=need_rgb)
         else:
@@ -212,8 +272,10 @@ def preflight(cfg: TrainConfig, sources) -> None:
             cfg.data.frame_size = (int(w), int(h))  # the training scale, saved with the config
         cw, ch = cfg.data.crop
         if cw > w or ch > h:
-            raise ConfigError(f"--crop {cw}x{ch} is larger than the {w}x{h} images of --data "
-                              f"{sc.path}; use --crop <= {w}x{h} or --resize")
+            raise ConfigError(
+                f"--crop {cw}x{ch} is larger than the {w}x{h} images of --data "
+                f"{sc.path}; use --crop <= {w}x{h} or --resize"
+            )
 
 
 # ------------------------------------------------------------------------------------- training
@@ -244,8 +306,9 @@ def _torch():
     return torch
 
 
-def validate_epe(unet, scheduler, cfg: TrainConfig, samples: list[dict], device, *,
-                 codec=None) -> dict:
+def validate_epe(
+    unet, scheduler, cfg: TrainConfig, samples: list[dict], device, *, codec=None
+) -> dict:
     """Validation on ``samples`` through the same sampler as ``d3roma-eval`` / ``d3roma-infer``
     (:class:`d3roma.pipeline.D3RoMaPipeline`): unguided DDPM with ``val_inference_steps`` steps,
     frame ``n`` seeded ``cfg.seed + n`` (as ``d3roma-eval --seed SEED`` seeds its frame ``n``).
@@ -255,7 +318,6 @@ def validate_epe(unet, scheduler, cfg: TrainConfig, samples: list[dict], device,
     aligned first, as in ``d3roma-eval``."""
     torch = _torch()
 
-
     pipe = D3RoMaPipeline.from_config(unet, scheduler, cfg, codec=codec)
     epe, raw_all, raw_valid, bad3 = [], [], [], []
     was_training = unet.training
@@ -264,10 +326,16 @@ def validate_epe(unet, scheduler, cfg: TrainConfig, samples: list[dict], device,
         b = {k: v[None].to(device) if hasattr(v, "to") else v for k, v in smp.items()}
         img = {k: (b[k] + 1.0) / 2.0 for k in ("left", "right", "rgb") if k in b}  # -> [0, 1]
         gen = torch.Generator(device=device).manual_seed(cfg.seed + n)
-        out = pipe(left=img.get("left"), right=img.get("right"), raw=b["raw_px"],
-                   rgb=img.get("rgb"),
-                   num_inference_steps=cfg.diffusion.val_inference_steps, scheduler="ddpm",
-                   guidance="none", generator=gen)
+        out = pipe(
+            left=img.get("left"),
+            right=img.get("right"),
+            raw=b["raw_px"],
+            rgb=img.get("rgb"),
+            num_inference_steps=cfg.diffusion.val_inference_steps,
+            scheduler="ddpm",
+            guidance="none",
+            generator=gen,
+        )
         valid = b["valid"]
         pred = out.disparity
         if out.needs_alignment:
@@ -279,10 +347,16 @@ def validate_epe(unet, scheduler, cfg: TrainConfig, samples: list[dict], device,
         bad3.append(((err > 3) & valid).flatten(1).sum(1) / valid.flatten(1).sum(1).clamp(min=1))
     unet.train(was_training)
     cat = lambda xs: torch.cat(xs).nanmean().item()  # noqa: E731
-    return {"epe": cat(epe), "raw_epe": cat(raw_all), "raw_epe_raw_valid": cat(raw_valid),
-            "bad3": cat(bad3), "frames": len(samples),
-            "per_frame": [{"key": smp["key"], "epe": float(e)} for smp, e in
-                          zip(samples, torch.cat(epe).tolist())]}
+    return {
+        "epe": cat(epe),
+        "raw_epe": cat(raw_all),
+        "raw_epe_raw_valid": cat(raw_valid),
+        "bad3": cat(bad3),
+        "frames": len(samples),
+        "per_frame": [
+            {"key": smp["key"], "epe": float(e)} for smp, e in zip(samples, torch.cat(epe).tolist())
+        ],
+    }
 
 
 def _align_scale_shift(x, gt, valid):
@@ -324,7 +398,9 @@ def _latest_checkpoint(out: Path, resume: str) -> Path:
     if resume != "latest":
         p = Path(resume)
         if not (p / "trainer_state.json").is_file():
-            raise ConfigError(f"--resume {resume}: not a training checkpoint (no trainer_state.json)")
+            raise ConfigError(
+                f"--resume {resume}: not a training checkpoint (no trainer_state.json)"
+            )
         return p
     ckpts = [c for c in list_checkpoints(out) if (c / "trainer_state.json").is_file()]
     if not ckpts:
@@ -345,18 +421,24 @@ def check_state_files(state_dir: Path, rank: int = 0) -> None:
     files = sorted(state_dir.glob("*.bin")) + [state_dir / f"random_states_{rank}.pkl"]
     for f in files:
         if not f.is_file():
-            raise ConfigError(f"--resume: {f} is missing; the checkpoint is incomplete (resume from "
-                              "an earlier one with --resume PATH, or start a new --out)")
+            raise ConfigError(
+                f"--resume: {f} is missing; the checkpoint is incomplete (resume from "
+                "an earlier one with --resume PATH, or start a new --out)"
+            )
         try:
             obj = load(f, map_location="cpu")
         except Exception as e:  # noqa: BLE001 - unpickling refused, truncated, not a torch file
-            raise ConfigError(f"--resume: {f} is not a safe checkpoint file ({type(e).__name__}: "
-                              f"{(str(e).splitlines() or [''])[0][:200]}); it is not loaded. Resume from "
-                              "an earlier checkpoint (--resume PATH) or start a new --out") from None
+            raise ConfigError(
+                f"--resume: {f} is not a safe checkpoint file ({type(e).__name__}: "
+                f"{(str(e).splitlines() or [''])[0][:200]}); it is not loaded. Resume from "
+                "an earlier checkpoint (--resume PATH) or start a new --out"
+            ) from None
         if f.suffix == ".pkl" and not (isinstance(obj, dict) and all(k in obj for k in RNG_KEYS)):
-            raise ConfigError(f"--resume: {f} does not hold the random states ({', '.join(RNG_KEYS)}); "
-                              "the resumed run would not continue the same data order. Resume from an "
-                              "earlier checkpoint (--resume PATH) or start a new --out")
+            raise ConfigError(
+                f"--resume: {f} does not hold the random states ({', '.join(RNG_KEYS)}); "
+                "the resumed run would not continue the same data order. Resume from an "
+                "earlier checkpoint (--resume PATH) or start a new --out"
+            )
 
 
 def _duration(seconds: float) -> str:
@@ -374,19 +456,24 @@ def device_warning(cfg: TrainConfig, device) -> str | None:
     """A warning when a GPU-sized preset is about to train on a CPU (None otherwise)."""
     if str(getattr(device, "type", device)) != "cpu" or cfg.model.preset not in GPU_PRESETS:
         return None
-    return (f"warning: preset {cfg.model.preset!r} is sized for a GPU and this run is on the CPU, "
-            "where one step can take minutes (d3roma-pixel: about 17 s per 320x256 sample on 2 "
-            f"cores); presets that fit a CPU: {', '.join(CPU_PRESETS)} (--preset cpu)")
+    return (
+        f"warning: preset {cfg.model.preset!r} is sized for a GPU and this run is on the CPU, "
+        "where one step can take minutes (d3roma-pixel: about 17 s per 320x256 sample on 2 "
+        f"cores); presets that fit a CPU: {', '.join(CPU_PRESETS)} (--preset cpu)"
+    )
 
 
 def timing_line(per_step: float, timed: int, step: int, max_steps: int) -> str:
     """``d3roma-train: X s/step (...); ETA for --max-steps N: ...``; ``timed``: how many steps
     the figure averages (0: the first step alone, warm-up included)."""
     left = max(0, max_steps - step)
-    how = (f"mean of {timed} step(s) after the first" if timed else
-           "the first step, warm-up included")
-    return (f"d3roma-train: {per_step:.3g} s/step ({how}); ETA for --max-steps {max_steps}: "
-            f"{_duration(per_step * left)} ({left} steps left)")
+    how = (
+        f"mean of {timed} step(s) after the first" if timed else "the first step, warm-up included"
+    )
+    return (
+        f"d3roma-train: {per_step:.3g} s/step ({how}); ETA for --max-steps {max_steps}: "
+        f"{_duration(per_step * left)} ({left} steps left)"
+    )
 
 
 @dataclass
@@ -444,16 +531,20 @@ def setup(cfg: TrainConfig, resume: str | None = None) -> TrainRun:
     except (ImportError, AttributeError):
         pass
     acc = Accelerator(
-        mixed_precision=cfg.mixed_precision, gradient_accumulation_steps=o.grad_accum,
+        mixed_precision=cfg.mixed_precision,
+        gradient_accumulation_steps=o.grad_accum,
         log_with="tensorboard",
-        project_config=ProjectConfiguration(project_dir=str(out), logging_dir=str(out / "logs")))
+        project_config=ProjectConfiguration(project_dir=str(out), logging_dir=str(out / "logs")),
+    )
     sources = open_sources(cfg)
     preflight(cfg, sources)
     if resume:
         check_state_files(_latest_checkpoint(out, resume) / "state", acc.process_index)
     if not resume and list_checkpoints(out):
-        raise ConfigError(f"--out {out} already holds checkpoints; continue it with --resume or "
-                          "choose a new --out")
+        raise ConfigError(
+            f"--out {out} already holds checkpoints; continue it with --resume or "
+            "choose a new --out"
+        )
     acc.wait_for_everyone()
     if acc.is_main_process:
         out.mkdir(parents=True, exist_ok=True)
@@ -467,11 +558,22 @@ def setup(cfg: TrainConfig, resume: str | None = None) -> TrainRun:
     scheduler = make_scheduler(cfg.diffusion, latent=cfg.model.latent)
     n_params = count_parameters(unet)
     ema = _EMA(unet, o.ema_decay) if o.ema else None
-    optimizer = torch.optim.AdamW(unet.parameters(), lr=o.lr, betas=tuple(o.adam_betas),
-                                  weight_decay=o.weight_decay)
+    optimizer = torch.optim.AdamW(
+        unet.parameters(), lr=o.lr, betas=tuple(o.adam_betas), weight_decay=o.weight_decay
+    )
     unet, optimizer = acc.prepare(unet, optimizer)
-    run = TrainRun(cfg=cfg, acc=acc, out=out, sources=sources, unet=unet, optimizer=optimizer,
-                   scheduler=scheduler, ema=ema, codec=codec, n_params=n_params)
+    run = TrainRun(
+        cfg=cfg,
+        acc=acc,
+        out=out,
+        sources=sources,
+        unet=unet,
+        optimizer=optimizer,
+        scheduler=scheduler,
+        ema=ema,
+        codec=codec,
+        n_params=n_params,
+    )
     if resume:
         restore_state(run, resume)
     if ema is not None:
@@ -480,15 +582,19 @@ def setup(cfg: TrainConfig, resume: str | None = None) -> TrainRun:
     run.val_samples = validation_samples(cfg)  # every rank: all must agree on when to validate
     if acc.is_main_process:
         acc.init_trackers("d3roma", config=_flat_hparams(cfg))
-        acc.print(f"d3roma-train: {cfg.model.preset} ({n_params / 1e6:.2f} M params), cond "
-                  f"{cfg.cond}, {len(sources)} source(s), {len(run.val_samples)} val frames, "
-                  f"start step {run.step}, world {run.world}, device {run.device}")
+        acc.print(
+            f"d3roma-train: {cfg.model.preset} ({n_params / 1e6:.2f} M params), cond "
+            f"{cfg.cond}, {len(sources)} source(s), {len(run.val_samples)} val frames, "
+            f"start step {run.step}, world {run.world}, device {run.device}"
+        )
         warn = device_warning(cfg, run.device)
         if warn:
             acc.print(warn)
         if run.step < cfg.max_steps:
-            acc.print(f"d3roma-train: timing the first {min(TIMED_STEPS, cfg.max_steps - run.step)} "
-                      "step(s) ...")
+            acc.print(
+                f"d3roma-train: timing the first {min(TIMED_STEPS, cfg.max_steps - run.step)} "
+                "step(s) ..."
+            )
     return run
 
 
@@ -503,17 +609,28 @@ def restore_state(run: TrainRun, resume: str) -> None:
     try:
         acc.load_state(str(ck / "state"))
     except Exception as e:  # noqa: BLE001 - a damaged checkpoint is bad input: say which
-        raise ConfigError(f"--resume: {ck / 'state'}: cannot restore the training state "
-                          f"({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}); "
-                          "resume from an earlier checkpoint (--resume PATH) or start a new --out") from None
+        raise ConfigError(
+            f"--resume: {ck / 'state'}: cannot restore the training state "
+            f"({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}); "
+            "resume from an earlier checkpoint (--resume PATH) or start a new --out"
+        ) from None
     run.step = int(state["step"])
     if run.ema is not None:
         run.ema.model.load_state_dict(load_unet_dir(ck / "ema").state_dict())
-    mismatch = {k: (state.get(k), v) for k, v in (("world", run.world), ("num_workers", d.num_workers),
-                                                  ("batch_size", d.batch_size)) if state.get(k) != v}
+    mismatch = {
+        k: (state.get(k), v)
+        for k, v in (
+            ("world", run.world),
+            ("num_workers", d.num_workers),
+            ("batch_size", d.batch_size),
+        )
+        if state.get(k) != v
+    }
     if mismatch:
-        acc.print(f"warning: resuming with different {mismatch} (saved, now): the data order "
-                  "will not match an uninterrupted run")
+        acc.print(
+            f"warning: resuming with different {mismatch} (saved, now): the data order "
+            "will not match an uninterrupted run"
+        )
 
 
 def train_step(run: TrainRun, batch: dict, micro: int) -> float:
@@ -523,8 +640,9 @@ def train_step(run: TrainRun, batch: dict, micro: int) -> float:
     (``step * grad_accum + k``). Returns the micro-batch loss."""
     torch = _torch()
     cfg, o, acc, device = run.cfg, run.cfg.optim, run.acc, run.device
-    batch = {k: v.to(device, non_blocking=True) if hasattr(v, "to") else v
-             for k, v in batch.items()}
+    batch = {
+        k: v.to(device, non_blocking=True) if hasattr(v, "to") else v for k, v in batch.items()
+    }
     for g in run.optimizer.param_groups:  # constant LR after a linear warm-up
         g["lr"] = o.lr * min(1.0, (run.step + 1) / o.warmup_steps) if o.warmup_steps else o.lr
     gen = torch.Generator(device=device).manual_seed(_seed_of(cfg.seed, 77, run.rank, micro))
@@ -560,9 +678,19 @@ def log_train(run: TrainRun, step_loss: float, src_idx: int, start_step: int, t0
     acc, d = run.acc, run.cfg.data
     mean_loss = acc.reduce(torch.tensor(step_loss, device=run.device), "mean").item()
     el = time.time() - t0
-    acc.log({"train/loss": mean_loss, "train/lr": run.optimizer.param_groups[0]["lr"],
-             "train/samples_per_s": (run.step - start_step) * run.cfg.optim.grad_accum
-             * d.batch_size * run.world / max(el, 1e-9), "train/source": src_idx}, step=run.step)
+    acc.log(
+        {
+            "train/loss": mean_loss,
+            "train/lr": run.optimizer.param_groups[0]["lr"],
+            "train/samples_per_s": (run.step - start_step)
+            * run.cfg.optim.grad_accum
+            * d.batch_size
+            * run.world
+            / max(el, 1e-9),
+            "train/source": src_idx,
+        },
+        step=run.step,
+    )
 
 
 def validation(run: TrainRun, write=print) -> dict | None:
@@ -571,13 +699,18 @@ def validation(run: TrainRun, write=print) -> dict | None:
     it. Returns the dict (with ``step``) on the main process, None on the others."""
     acc, v = run.acc, None
     if acc.is_main_process:
-        v = validate_epe(run.export_model(), run.scheduler, run.cfg, run.val_samples, run.device,
-                         codec=run.codec)
+        v = validate_epe(
+            run.export_model(), run.scheduler, run.cfg, run.val_samples, run.device, codec=run.codec
+        )
         v["step"] = run.step
-        acc.log({f"val/{k}": x for k, x in v.items() if k not in ("step", "frames", "per_frame")},
-                step=run.step)
-        write(f"step {run.step}: val EPE {v['epe']:.3f} px (raw {v['raw_epe']:.3f}, "
-              f"raw on its valid pixels {v['raw_epe_raw_valid']:.3f}), bad3 {v['bad3']:.3f}")
+        acc.log(
+            {f"val/{k}": x for k, x in v.items() if k not in ("step", "frames", "per_frame")},
+            step=run.step,
+        )
+        write(
+            f"step {run.step}: val EPE {v['epe']:.3f} px (raw {v['raw_epe']:.3f}, "
+            f"raw on its valid pixels {v['raw_epe_raw_valid']:.3f}), bad3 {v['bad3']:.3f}"
+        )
     acc.wait_for_everyone()
     return v
 
@@ -604,35 +737,72 @@ def save_checkpoint(run: TrainRun, step: int) -> Path:
         export = run.export_model()
         if run.ema is not None:
             run.ema.model.save_pretrained(str(ck / "ema"), safe_serialization=True)
-        atomic_write_text(ck / "trainer_state.json", json.dumps({
-            "step": step, "micro_step": step * cfg.optim.grad_accum, "seed": cfg.seed,
-            "world": run.world, "num_workers": cfg.data.num_workers,
-            "batch_size": cfg.data.batch_size, "time": time.time()}, indent=2))
-        save_run(ck, export, run.scheduler, cfg, step=step,
-                 vae=run.codec.vae if run.codec is not None else None)
+        atomic_write_text(
+            ck / "trainer_state.json",
+            json.dumps(
+                {
+                    "step": step,
+                    "micro_step": step * cfg.optim.grad_accum,
+                    "seed": cfg.seed,
+                    "world": run.world,
+                    "num_workers": cfg.data.num_workers,
+                    "batch_size": cfg.data.batch_size,
+                    "time": time.time(),
+                },
+                indent=2,
+            ),
+        )
+        save_run(
+            ck,
+            export,
+            run.scheduler,
+            cfg,
+            step=step,
+            vae=run.codec.vae if run.codec is not None else None,
+        )
         prune_checkpoints(run.out, cfg.keep_checkpoints)
     acc.wait_for_everyone()
     return ck
 
 
-def finish(run: TrainRun, losses: list[float], vals: list[dict], keys: list | None, *,
-           t0: float, export: bool) -> dict:
+def finish(
+    run: TrainRun,
+    losses: list[float],
+    vals: list[dict],
+    keys: list | None,
+    *,
+    t0: float,
+    export: bool,
+) -> dict:
     """The end of a run: with ``export`` (``max_steps`` or the time budget reached, not an
     interruption) the final model at the run folder's top level; the trackers closed and
     ``train_summary.json`` written. Returns the summary (``keys`` only when recorded, and not in
     the file); ``seconds`` counts from ``t0``, the start of the loop."""
     acc = run.acc
     if export and acc.is_main_process:
-        save_run(run.out, run.export_model(), run.scheduler, run.cfg, step=run.step,
-                 vae=run.codec.vae if run.codec is not None else None)
+        save_run(
+            run.out,
+            run.export_model(),
+            run.scheduler,
+            run.cfg,
+            step=run.step,
+            vae=run.codec.vae if run.codec is not None else None,
+        )
     acc.end_training()
-    summary = {"step": run.step, "losses": losses, "val": vals, "params": run.n_params,
-               "seconds": time.time() - t0}
+    summary = {
+        "step": run.step,
+        "losses": losses,
+        "val": vals,
+        "params": run.n_params,
+        "seconds": time.time() - t0,
+    }
     if keys is not None:
         summary["keys"] = keys
     if acc.is_main_process:
-        atomic_write_text(run.out / "train_summary.json", json.dumps(
-            {k: v for k, v in summary.items() if k != "keys"}, indent=1, default=float))
+        atomic_write_text(
+            run.out / "train_summary.json",
+            json.dumps({k: v for k, v in summary.items() if k != "keys"}, indent=1, default=float),
+        )
     return summary
 
 
@@ -646,8 +816,14 @@ def _out_of_time(run: TrainRun, t0: float) -> bool:
     return run.acc.reduce(torch.tensor(over, device=run.device), "max").item() > 0
 
 
-def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
-          record: bool = False, stop_after: int | None = None) -> dict:
+def train(
+    cfg: TrainConfig,
+    *,
+    resume: str | None = None,
+    progress: bool = True,
+    record: bool = False,
+    stop_after: int | None = None,
+) -> dict:
     """Run training for ``cfg`` (validated). Returns a summary dict: ``step``, ``losses``
     (per optimiser step, mean over micro-batches), ``val`` (list of validation dicts with
     ``step``), and with ``record`` the frame keys of every micro-batch (``keys``).
@@ -657,10 +833,18 @@ def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
 
     run = setup(cfg, resume)
     acc, accum = run.acc, cfg.optim.grad_accum
-    batches = iter(train_batches(cfg, run.sources, rank=run.rank, world=run.world,
-                                 start_micro=run.step * accum))
-    bar = tqdm(total=cfg.max_steps, initial=run.step,
-               disable=not (progress and acc.is_main_process), desc="train", dynamic_ncols=True)
+    batches = iter(
+        train_batches(
+            cfg, run.sources, rank=run.rank, world=run.world, start_micro=run.step * accum
+        )
+    )
+    bar = tqdm(
+        total=cfg.max_steps,
+        initial=run.step,
+        disable=not (progress and acc.is_main_process),
+        desc="train",
+        dynamic_ncols=True,
+    )
     losses, vals, keys, micro_losses = [], [], [], []
     start_step, out_of_time = run.step, False
     run.unet.train()
@@ -704,8 +888,14 @@ def train(cfg: TrainConfig, *, resume: str | None = None, progress: bool = True,
         if interrupted or out_of_time:
             break
     bar.close()
-    return finish(run, losses, vals, keys if record else None, t0=t0,
-                  export=run.step >= cfg.max_steps or out_of_time)
+    return finish(
+        run,
+        losses,
+        vals,
+        keys if record else None,
+        t0=t0,
+        export=run.step >= cfg.max_steps or out_of_time,
+    )
 
 
 def _kind_of(s: SourceConfig) -> str:
@@ -732,15 +922,18 @@ def main(argv=None) -> int:
     out = Path(args.out)
     new_out = not out.exists()
     try:
-
         check_out_file(out / "config.json", "--out")  # before any work
         cfg = config_from_args(args)
         # the run folder never lies in (or is) a dataset, a source or the pretrained weights
-        check_outputs_apart([("--out", out)],
-                            [("--data", s.path) for s in cfg.data.sources]
-                            + [("--val-data", cfg.data.val_path or None),
-                               ("--pretrained", cfg.model.pretrained_dir or None),
-                               ("--config", getattr(args, "config", None))])
+        check_outputs_apart(
+            [("--out", out)],
+            [("--data", s.path) for s in cfg.data.sources]
+            + [
+                ("--val-data", cfg.data.val_path or None),
+                ("--pretrained", cfg.model.pretrained_dir or None),
+                ("--config", getattr(args, "config", None)),
+            ],
+        )
         train(cfg, resume=args.resume, progress=not args.no_progress)
     except HissError as e:
         _remove_failed_run(out, new_out)
@@ -748,8 +941,11 @@ def main(argv=None) -> int:
         return 2
     except KeyboardInterrupt:
         _remove_failed_run(out, new_out)
-        print("d3roma-train: interrupted; " + ("continue with --resume" if out.is_dir() else
-                                               "nothing was saved"), file=sys.stderr)
+        print(
+            "d3roma-train: interrupted; "
+            + ("continue with --resume" if out.is_dir() else "nothing was saved"),
+            file=sys.stderr,
+        )
         return 130
     except BaseException:  # a bug: its traceback is for us, but a new run leaves no half folder
         _remove_failed_run(out, new_out)

@@ -65,9 +65,13 @@ def format_validation(source, err: ValidationError, model: type[BaseModel], what
         elif e["type"] == "literal_error":  # a Literal field: the names it allows, the closest
             allowed = re.findall(r"'([^']*)'", str((e.get("ctx") or {}).get("expected", "")))
             got = e.get("input")
-            msg = (f"unknown value {_short(got, 40)}{closest(str(got), allowed) if isinstance(got, str) else ''}; "
-                   f"allowed: {', '.join(allowed)}")
-        elif e["type"] not in ("value_error", "assertion_error") and not isinstance(e.get("input"), dict):
+            msg = (
+                f"unknown value {_short(got, 40)}{closest(str(got), allowed) if isinstance(got, str) else ''}; "
+                f"allowed: {', '.join(allowed)}"
+            )
+        elif e["type"] not in ("value_error", "assertion_error") and not isinstance(
+            e.get("input"), dict
+        ):
             msg += f" (got {_short(e.get('input'))})"
         lines.append(f"field {where or '(top level)'!r}: {msg}")
     if len(lines) == 1:

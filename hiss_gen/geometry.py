@@ -41,12 +41,20 @@ def scene_meshes(scene: Scene, include=("room", "furniture", "object")) -> list[
     if "furniture" in include:
         for f in scene.furniture:
             for s in f.parts:
-                out.append(_posed(f"{f.name}/{s.name}", "furniture", 0, s.mesh, s.scale, s.pose, s.material))
+                out.append(
+                    _posed(
+                        f"{f.name}/{s.name}", "furniture", 0, s.mesh, s.scale, s.pose, s.material
+                    )
+                )
     if "object" in include:
         for o in scene.objects:
             if o.parts:  # multi-material: one mesh per part, with the part's id and material
-                out += [_posed(f"{o.name}/{p.name}", "object", p.id, p.mesh, o.scale, o.pose, p.material)
-                        for p in o.parts]
+                out += [
+                    _posed(
+                        f"{o.name}/{p.name}", "object", p.id, p.mesh, o.scale, o.pose, p.material
+                    )
+                    for p in o.parts
+                ]
                 continue
             out.append(_posed(o.name, "object", o.id, o.mesh, o.scale, o.pose, o.material))
     return out

@@ -77,8 +77,10 @@ def prepare_out(out, option: str = "--out") -> list[Path]:
         probe.unlink()
     except OSError as e:
         remove_created(created)
-        raise HissError(f"{option} {out}: output folder is not writable ({e.strerror or e}); "
-                        "choose another folder or fix its permissions / free space") from None
+        raise HissError(
+            f"{option} {out}: output folder is not writable ({e.strerror or e}); "
+            "choose another folder or fix its permissions / free space"
+        ) from None
     return created
 
 
@@ -108,14 +110,18 @@ def check_out_file(path, option: str) -> Path:
     or can be created and is writable. Creates nothing. Raises a HissError naming ``option``."""
     path = Path(path)
     if path.is_dir():
-        raise HissError(f"{option} {path}: is a folder; give a file name (e.g. {path / 'out'}{path.suffix})")
+        raise HissError(
+            f"{option} {path}: is a folder; give a file name (e.g. {path / 'out'}{path.suffix})"
+        )
     p = path.parent
     while not p.exists() and p != p.parent:
         p = p.parent
     if not p.is_dir():
         raise HissError(f"{option} {path}: {p} is not a folder")
     if not os.access(p, os.W_OK | os.X_OK) or _read_only_fs(p):
-        raise HissError(f"{option} {path}: {p} is not writable; choose another path or fix its permissions")
+        raise HissError(
+            f"{option} {path}: {p} is not writable; choose another path or fix its permissions"
+        )
     return path
 
 
@@ -134,9 +140,13 @@ def parse_size(text: str) -> int:
     """``"1G"``, ``"500M"``, ``"64k"``, ``"123"`` -> bytes (binary units)."""
     m = re.fullmatch(r"\s*(\d+(?:\.\d+)?)\s*([kKmMgGtT]?)i?[bB]?\s*", str(text))
     if not m:
-        raise ValueError(f"size {text!r}: expected a number with an optional unit k, M, G, T (e.g. 1G)")
+        raise ValueError(
+            f"size {text!r}: expected a number with an optional unit k, M, G, T (e.g. 1G)"
+        )
     mult = {"": 1, "k": 1 << 10, "m": 1 << 20, "g": 1 << 30, "t": 1 << 40}[m[2].lower()]
     return int(float(m[1]) * mult)
+
+
 #: Largest YAML file read (a recipe, preset, rig or sidecar is a few kB).
 MAX_YAML_BYTES = 16 << 20
 #: Most values a YAML document may expand to, aliases followed (a 371-byte alias bomb expands to
@@ -175,8 +185,10 @@ def load_yaml(text: str, source) -> object:
             return sizes[id(n)]
 
         if size(node) > MAX_YAML_VALUES:
-            raise ConfigError(f"{source}: YAML expands to more than {MAX_YAML_VALUES} values once its "
-                              "aliases (*name) are followed; refused (an alias bomb?)")
+            raise ConfigError(
+                f"{source}: YAML expands to more than {MAX_YAML_VALUES} values once its "
+                "aliases (*name) are followed; refused (an alias bomb?)"
+            )
         try:
             return loader.construct_document(node)
         except yaml.YAMLError as e:
@@ -213,7 +225,9 @@ def read_text_file(path, what: str, max_bytes: int = MAX_YAML_BYTES) -> str:
     try:
         return raw.decode("utf-8")
     except UnicodeDecodeError as e:
-        raise ConfigError(f"{path}: not a text {what} file (byte {e.start} is not UTF-8); binary?") from None
+        raise ConfigError(
+            f"{path}: not a text {what} file (byte {e.start} is not UTF-8); binary?"
+        ) from None
 
 
 def read_yaml_mapping(path, what: str) -> dict:
@@ -223,7 +237,9 @@ def read_yaml_mapping(path, what: str) -> dict:
     p = Path(path)
     data = load_yaml(read_text_file(p, what), p)
     if not isinstance(data, dict):
-        raise ConfigError(f"{p}: a {what} must be a YAML mapping of fields, got {type(data).__name__}")
+        raise ConfigError(
+            f"{p}: a {what} must be a YAML mapping of fields, got {type(data).__name__}"
+        )
     return data
 
 
@@ -330,16 +346,28 @@ def check_outputs_apart(outputs, inputs, own_dataset=None, inside_ok=()) -> None
     for i, (opt, out, shown) in enumerate(outs):
         for opt2, out2, _ in outs[:i]:
             if out == out2:
-                raise HissError(f"{opt} {shown}: is also the output {opt2}; give each output its own path")
+                raise HissError(
+                    f"{opt} {shown}: is also the output {opt2}; give each output its own path"
+                )
         for iopt, src, src_shown in ins:
             folder_ok = iopt in inside_ok and src.is_dir()
             if out == src and not folder_ok:
-                raise HissError(f"{opt} {shown}: is also the input {iopt} ({src_shown}); writing it "
-                                "would destroy that input; choose another path") from None
+                raise HissError(
+                    f"{opt} {shown}: is also the input {iopt} ({src_shown}); writing it "
+                    "would destroy that input; choose another path"
+                ) from None
             if src.is_dir() and src in out.parents and not folder_ok:
-                raise HissError(f"{opt} {shown}: lies inside the input {iopt} ({src_shown}); write "
-                                "outputs outside it so that its files stay as they are") from None
+                raise HissError(
+                    f"{opt} {shown}: lies inside the input {iopt} ({src_shown}); write "
+                    "outputs outside it so that its files stay as they are"
+                ) from None
         ds = dataset_root_of(out)
-        if ds is not None and ds != own and not any(ds == src and iopt in inside_ok for iopt, src, _ in ins):
-            raise HissError(f"{opt} {shown}: {'is' if ds == out else 'lies inside'} a dataset ({ds} holds "
-                            "manifest.json); choose a new or empty folder outside it") from None
+        if (
+            ds is not None
+            and ds != own
+            and not any(ds == src and iopt in inside_ok for iopt, src, _ in ins)
+        ):
+            raise HissError(
+                f"{opt} {shown}: {'is' if ds == out else 'lies inside'} a dataset ({ds} holds "
+                "manifest.json); choose a new or empty folder outside it"
+            ) from None

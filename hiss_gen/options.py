@@ -62,9 +62,13 @@ def _own_docs(cls: type) -> dict[str, str]:
     node = ast.parse(src).body[0]
     docs, body = {}, getattr(node, "body", [])
     for a, b in zip(body, body[1:]):
-        if (isinstance(a, ast.AnnAssign) and isinstance(a.target, ast.Name)
-                and isinstance(b, ast.Expr) and isinstance(b.value, ast.Constant)
-                and isinstance(b.value.value, str)):
+        if (
+            isinstance(a, ast.AnnAssign)
+            and isinstance(a.target, ast.Name)
+            and isinstance(b, ast.Expr)
+            and isinstance(b.value, ast.Constant)
+            and isinstance(b.value.value, str)
+        ):
             docs[a.target.id] = inspect.cleandoc(b.value.value)
     return docs
 
@@ -116,9 +120,21 @@ def _unoptional(ann):
 
 
 # -- bounds: declared on the field, checked on the command line and on every config object ------
-def bounded(default=dataclasses.MISSING, *, default_factory=dataclasses.MISSING, ge=None, gt=None,
-            le=None, lt=None, choices=None, check=None, flag: str | None = None,
-            option: bool = True, metavar: str | None = None, dest: str | None = None):
+def bounded(
+    default=dataclasses.MISSING,
+    *,
+    default_factory=dataclasses.MISSING,
+    ge=None,
+    gt=None,
+    le=None,
+    lt=None,
+    choices=None,
+    check=None,
+    flag: str | None = None,
+    option: bool = True,
+    metavar: str | None = None,
+    dest: str | None = None,
+):
     """A dataclass field whose value (each item, for a tuple) must satisfy the bounds
     (``ge``/``gt``/``le``/``lt``), be one of ``choices`` (names) and pass ``check`` (a function
     raising ValueError with the reason). :func:`check_fields` enforces them on a config object
@@ -128,9 +144,15 @@ def bounded(default=dataclasses.MISSING, *, default_factory=dataclasses.MISSING,
     Command line: ``flag`` the option string where it is not ``--field-name`` (it also names
     the field in messages, e.g. ``"--data PATH@WEIGHT"`` for a field set inside another
     option); ``option=False``: not a command-line option; ``metavar``/``dest``: argparse's."""
-    meta = {"bounds": {k: v for k, v in zip(_BOUND_KEYS, (ge, gt, le, lt)) if v is not None},
-            "choices": tuple(choices) if choices is not None else None, "check": check, "flag": flag,
-            "option": option, "metavar": metavar, "dest": dest}
+    meta = {
+        "bounds": {k: v for k, v in zip(_BOUND_KEYS, (ge, gt, le, lt)) if v is not None},
+        "choices": tuple(choices) if choices is not None else None,
+        "check": check,
+        "flag": flag,
+        "option": option,
+        "metavar": metavar,
+        "dest": dest,
+    }
     return dataclasses.field(default=default, default_factory=default_factory, metadata=meta)
 
 
@@ -158,8 +180,10 @@ def _bound_problem(value, meta) -> str | None:
                     return f"must be {text} {_num(lim)}, got {_num(v)}"
     allowed = meta.get("choices")
     if allowed is not None and value is not None and value not in allowed:  # None: unset
-        return (f"unknown value {str(value)[:40]!r}{closest(value, map(str, allowed))}; allowed: "
-                f"{', '.join(map(str, allowed))}")
+        return (
+            f"unknown value {str(value)[:40]!r}{closest(value, map(str, allowed))}; allowed: "
+            f"{', '.join(map(str, allowed))}"
+        )
     if meta.get("check") is not None:
         try:
             meta["check"](value)
@@ -203,9 +227,18 @@ def check_fields(obj, where: str = "") -> None:
         for i, item in enumerate(items):
             if dataclasses.is_dataclass(item):
                 check_fields(item, f"{name}[{i}]" if isinstance(v, list) else name)
-        why = _bound_problem(v, meta) if "bounds" in meta else next(
-            (f"must be a finite number, got {x}" for x in items
-             if isinstance(x, float) and not math.isfinite(x)), None)
+        why = (
+            _bound_problem(v, meta)
+            if "bounds" in meta
+            else next(
+                (
+                    f"must be a finite number, got {x}"
+                    for x in items
+                    if isinstance(x, float) and not math.isfinite(x)
+                ),
+                None,
+            )
+        )
         if why:
             flag = meta.get("flag") or "--" + f.name.replace("_", "-")
             raise ConfigError(f"{name} ({flag}): {why}")
@@ -241,6 +274,7 @@ def _with_bounds(typ, meta):
     """``typ`` followed by the field's bounds check, as one argparse type. The result carries
     ``kind`` (``int``/``float``, from ``typ``), ``bounds`` and ``choices`` (declared), so the
     generated bad-input test knows what a hand-written numeric option allows."""
+
     def parse(text):
         v = typ(text)
         why = _bound_problem(v, meta)
@@ -258,8 +292,10 @@ def _with_bounds(typ, meta):
 def number(kind: str = "int", *, ge=None, gt=None, le=None, lt=None, check=None):
     """An argparse type for a hand-written option: ``kind`` ``int`` (ASCII digits) or ``float``
     (finite) within the bounds, the same checks and messages as a :func:`bounded` field's."""
-    meta = {"bounds": {k: v for k, v in zip(_BOUND_KEYS, (ge, gt, le, lt)) if v is not None},
-            "check": check}
+    meta = {
+        "bounds": {k: v for k, v in zip(_BOUND_KEYS, (ge, gt, le, lt)) if v is not None},
+        "check": check,
+    }
     return _with_bounds({"int": strict_int, "float": strict_float}[kind], meta)
 
 
@@ -268,8 +304,9 @@ def size(text: str) -> tuple[int, int]:
     naming the option)."""
     m = re.fullmatch(r"\s*([0-9]+)\s*[xX]\s*([0-9]+)\s*", text, flags=re.ASCII)
     if not m or int(m[1]) <= 0 or int(m[2]) <= 0 or max(int(m[1]), int(m[2])) > 65536:
-        raise argparse.ArgumentTypeError(f"expected WxH with positive sizes up to 65536 (e.g. "
-                                         f"320x240), got {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"expected WxH with positive sizes up to 65536 (e.g. 320x240), got {text!r}"
+        )
     return int(m[1]), int(m[2])
 
 
@@ -363,7 +400,13 @@ def _help(text: str, default, required: bool) -> str:
     """``text (default: X)``; nothing added where the text says its default already, for a
     required option, a flag, or a default of None, "" or an empty list (nothing to show)."""
     text = " ".join(text.split())
-    if "(default" in text or required or default is None or isinstance(default, bool) or default == "":
+    if (
+        "(default" in text
+        or required
+        or default is None
+        or isinstance(default, bool)
+        or default == ""
+    ):
         return text
     if isinstance(default, (list, dict, tuple)) and not default:
         return text
@@ -400,19 +443,40 @@ def _pydantic_specs(model) -> dict[str, OptionSpec]:
         if cli.get("hidden"):
             continue
         kind, default = _kind(f.annotation), _pydantic_default(f)
-        bounds = {k: getattr(m, k) for m in f.metadata for k in _BOUND_KEYS
-                  if getattr(m, k, None) is not None} if kind in ("int", "float") else None
+        bounds = (
+            {
+                k: getattr(m, k)
+                for m in f.metadata
+                for k in _BOUND_KEYS
+                if getattr(m, k, None) is not None
+            }
+            if kind in ("int", "float")
+            else None
+        )
         choices = _literal(f.annotation)
         flag = _flag(name, kind, default, cli.get("flag"))
         required = bool(cli.get("required"))
         shown = cli.get("default", default)
-        metavar = cli.get("metavar") or ("{" + ",".join(map(str, choices)) + "}" if choices else
-                                         flag.lstrip("-").upper().replace("-", "_"))
-        out[name] = OptionSpec(name=name, flag=flag, dest=name, kind=kind, default=default,
-                               help=_help((f.description or "").strip(), shown, required),
-                               choices=choices, bounds=bounds or None, metavar=metavar,
-                               group=cli.get("group"), required=required, typed=False,
-                               meta={"allowed": cli.get("allowed")})
+        metavar = cli.get("metavar") or (
+            "{" + ",".join(map(str, choices)) + "}"
+            if choices
+            else flag.lstrip("-").upper().replace("-", "_")
+        )
+        out[name] = OptionSpec(
+            name=name,
+            flag=flag,
+            dest=name,
+            kind=kind,
+            default=default,
+            help=_help((f.description or "").strip(), shown, required),
+            choices=choices,
+            bounds=bounds or None,
+            metavar=metavar,
+            group=cli.get("group"),
+            required=required,
+            typed=False,
+            meta={"allowed": cli.get("allowed")},
+        )
     return out
 
 
@@ -421,18 +485,30 @@ def _dataclass_specs(cls) -> dict[str, OptionSpec]:
     for f in dataclasses.fields(cls):
         meta = checks[f.name]
         ann = hints[f.name]
-        if meta.get("option") is False or dataclasses.is_dataclass(_unoptional(ann)) \
-                or typing.get_origin(_unoptional(ann)) is list:
+        if (
+            meta.get("option") is False
+            or dataclasses.is_dataclass(_unoptional(ann))
+            or typing.get_origin(_unoptional(ann)) is list
+        ):
             continue  # not an option, or a nested section / list of them
         kind, default = _kind(ann), field_default(cls, f.name)
         choices = meta.get("choices")
         flag = _flag(f.name, kind, default, meta.get("flag"))
         out[f.name] = OptionSpec(
-            name=f.name, flag=flag, dest=meta.get("dest") or f.name, kind=kind, default=default,
-            help=_help(first_sentence(docs.get(f.name, "")), default, False), choices=choices,
+            name=f.name,
+            flag=flag,
+            dest=meta.get("dest") or f.name,
+            kind=kind,
+            default=default,
+            help=_help(first_sentence(docs.get(f.name, "")), default, False),
+            choices=choices,
             bounds=dict(meta["bounds"]) if kind in ("int", "float") and "bounds" in meta else None,
-            metavar=meta.get("metavar") or ("WxH" if kind == "size" else None), group=None,
-            required=False, typed=True, meta=meta)
+            metavar=meta.get("metavar") or ("WxH" if kind == "size" else None),
+            group=None,
+            required=False,
+            typed=True,
+            meta=meta,
+        )
     return out
 
 
@@ -448,8 +524,14 @@ def option_specs(cls, only: Iterable[str] | None = None) -> dict[str, OptionSpec
 _TYPES = {"int": strict_int, "float": strict_float, "str": str, "size": size, "words": words}
 
 
-def add_options(parser, cls, only: Iterable[str] | None = None, *, parser_default=_UNSET,
-                groups: dict | None = None) -> list[argparse.Action]:
+def add_options(
+    parser,
+    cls,
+    only: Iterable[str] | None = None,
+    *,
+    parser_default=_UNSET,
+    groups: dict | None = None,
+) -> list[argparse.Action]:
     """Add one option per command-line field of config class ``cls`` to ``parser`` (an
     ArgumentParser or group), in field order (``only``: just these). Each action carries its
     :class:`OptionSpec` as ``action.spec``.
@@ -488,12 +570,17 @@ def add_options(parser, cls, only: Iterable[str] | None = None, *, parser_defaul
                     if spec.kind in ("int", "float") and spec.bounds is None:
                         typ.bounds = None  # undeclared: the bad-input test asks for bounds
                 kw["type"] = typ
-                metavar = spec.metavar or ("{" + ",".join(map(str, spec.choices)) + "}" if spec.choices else
-                                           spec.flag.lstrip("-").upper().replace("-", "_"))
+                metavar = spec.metavar or (
+                    "{" + ",".join(map(str, spec.choices)) + "}"
+                    if spec.choices
+                    else spec.flag.lstrip("-").upper().replace("-", "_")
+                )
                 if metavar:
                     kw["metavar"] = metavar
             else:
-                raise TypeError(f"{cls.__name__}.{spec.name}: no command-line type for {spec.kind!r}")
+                raise TypeError(
+                    f"{cls.__name__}.{spec.name}: no command-line type for {spec.kind!r}"
+                )
         action = target.add_argument(spec.flag, **kw)
         action.spec = spec
         actions.append(action)
@@ -506,7 +593,9 @@ def options_given(model, args: argparse.Namespace, only: Iterable[str] | None = 
     return {n: getattr(args, n) for n in option_specs(model, only) if hasattr(args, n)}
 
 
-def parse_command_line(parser: argparse.ArgumentParser, argv) -> tuple[argparse.Namespace | None, int]:
+def parse_command_line(
+    parser: argparse.ArgumentParser, argv
+) -> tuple[argparse.Namespace | None, int]:
     """``parser.parse_args(argv)`` for an entry point ``main(argv) -> exit code``: ``(args, 0)``,
     or ``(None, code)`` where argparse exits (a value refused at its flag: 2, having printed the
     message; ``--help``: 0), so API callers get the code the shell would, not SystemExit."""
@@ -518,11 +607,17 @@ def parse_command_line(parser: argparse.ArgumentParser, argv) -> tuple[argparse.
 
 # -- pydantic: the model converts; its errors name the option ----------------------------------
 #: pydantic error type -> our wording (the limit from the error's context)
-_REASONS = {"greater_than": "must be > {gt}", "greater_than_equal": "must be >= {ge}",
-            "less_than": "must be < {lt}", "less_than_equal": "must be <= {le}",
-            "int_parsing": "must be an integer", "int_from_float": "must be an integer",
-            "float_parsing": "must be a number", "finite_number": "must be a finite number",
-            "bool_parsing": "must be true or false"}
+_REASONS = {
+    "greater_than": "must be > {gt}",
+    "greater_than_equal": "must be >= {ge}",
+    "less_than": "must be < {lt}",
+    "less_than_equal": "must be <= {le}",
+    "int_parsing": "must be an integer",
+    "int_from_float": "must be an integer",
+    "float_parsing": "must be a number",
+    "finite_number": "must be a finite number",
+    "bool_parsing": "must be true or false",
+}
 
 
 def _reason(err: dict, choices: tuple | None = None) -> str:
@@ -554,7 +649,9 @@ def build(model, values: dict, extra: dict | None = None):
             reason = _reason(err, spec.choices if spec else None)
             allowed = ""
             if spec and "allowed:" not in reason:
-                allowed = spec.meta.get("allowed") or (", ".join(map(str, spec.choices)) if spec.choices else "")
+                allowed = spec.meta.get("allowed") or (
+                    ", ".join(map(str, spec.choices)) if spec.choices else ""
+                )
                 allowed = f"; allowed: {allowed}" if allowed else ""
             if spec and loc in values:
                 val = values[loc]
@@ -567,7 +664,25 @@ def build(model, values: dict, extra: dict | None = None):
         raise ConfigError("; ".join(msgs)) from None
 
 
-__all__ = ["OptionSpec", "add_options", "bounded", "build", "check_fields", "field_default",
-           "field_docs", "field_type", "first_sentence", "flag_for", "model_fields", "number",
-           "option_specs", "options_given", "parse_command_line", "show_default", "size",
-           "strict_float", "strict_int", "words"]
+__all__ = [
+    "OptionSpec",
+    "add_options",
+    "bounded",
+    "build",
+    "check_fields",
+    "field_default",
+    "field_docs",
+    "field_type",
+    "first_sentence",
+    "flag_for",
+    "model_fields",
+    "number",
+    "option_specs",
+    "options_given",
+    "parse_command_line",
+    "show_default",
+    "size",
+    "strict_float",
+    "strict_int",
+    "words",
+]

@@ -11,8 +11,9 @@ from hiss_gen.format.schema import CLASS_CODES
 GROUPS = {"background": (0,), "D": (3,), "T": (2,), "S": (1,), "diffuse (bg + D)": (0, 3)}
 
 
-def raw_stats(frame: dict[str, np.ndarray], min_depth: float = 0.2, max_depth: float = 5.0,
-              band: int = 0) -> dict:
+def raw_stats(
+    frame: dict[str, np.ndarray], min_depth: float = 0.2, max_depth: float = 5.0, band: int = 0
+) -> dict:
     """Per class group: ``n`` GT-valid pixels, ``valid`` raw-valid count, ``abs_err`` sum of
     |raw_disp - disp| over pixels valid in both, ``bad1`` count of errors > 1 px; ``n_in`` and
     ``valid_in`` the same counts outside the matcher's invalid left band of ``band`` columns
@@ -29,9 +30,14 @@ def raw_stats(frame: dict[str, np.ndarray], min_depth: float = 0.2, max_depth: f
         m = gt_ok & np.isin(cls, codes)
         both = m & raw_ok
         err = np.abs(raw[both] - disp[both])
-        out[name] = {"n": int(m.sum()), "valid": int(both.sum()), "abs_err": float(err.sum()),
-                     "bad1": int((err > 1).sum()), "n_in": int((m & inside).sum()),
-                     "valid_in": int((both & inside).sum())}
+        out[name] = {
+            "n": int(m.sum()),
+            "valid": int(both.sum()),
+            "abs_err": float(err.sum()),
+            "bad1": int((err > 1).sum()),
+            "n_in": int((m & inside).sum()),
+            "valid_in": int((both & inside).sum()),
+        }
     return out
 
 
@@ -39,9 +45,15 @@ def raw_stats(frame: dict[str, np.ndarray], min_depth: float = 0.2, max_depth: f
 FAIL_REL = 0.02
 
 
-def failure_counts(depth: np.ndarray, raw_depth: np.ndarray, cls: np.ndarray,
-                   min_depth: float = 0.2, max_depth: float = 5.0, band: int = 0,
-                   rel: float = FAIL_REL) -> list[list[int]]:
+def failure_counts(
+    depth: np.ndarray,
+    raw_depth: np.ndarray,
+    cls: np.ndarray,
+    min_depth: float = 0.2,
+    max_depth: float = 5.0,
+    band: int = 0,
+    rel: float = FAIL_REL,
+) -> list[list[int]]:
     """Per class code 0..3 (background, S, T, D): ``[n, fail, holes]`` over the pixels whose GT
     depth lies in the camera's [min_depth, max_depth] right of the matcher's invalid left band
     (``band`` columns, where no match is possible): ``n`` such pixels, ``fail`` those where the
@@ -67,8 +79,10 @@ def failure_counts(depth: np.ndarray, raw_depth: np.ndarray, cls: np.ndarray,
 def failure_rates(counts) -> dict[str, float | None]:
     """Summed :func:`failure_counts` -> {class name: fail / n} (None without pixels)."""
     names = ("background", "S", "T", "D")
-    return {n: (int(counts[i][1]) / int(counts[i][0]) if counts[i][0] else None)
-            for i, n in enumerate(names)}
+    return {
+        n: (int(counts[i][1]) / int(counts[i][0]) if counts[i][0] else None)
+        for i, n in enumerate(names)
+    }
 
 
 def summarise(acc: dict) -> dict:
@@ -87,11 +101,21 @@ def summarise(acc: dict) -> dict:
 
 def accumulate(acc: dict, stats: dict) -> dict:
     for name, s in stats.items():
-        a = acc.setdefault(name, {"n": 0, "valid": 0, "abs_err": 0.0, "bad1": 0, "n_in": 0, "valid_in": 0})
+        a = acc.setdefault(
+            name, {"n": 0, "valid": 0, "abs_err": 0.0, "bad1": 0, "n_in": 0, "valid_in": 0}
+        )
         for k in a:
             a[k] += s[k]
     return acc
 
 
-__all__ = ["GROUPS", "CLASS_CODES", "FAIL_REL", "raw_stats", "failure_counts", "failure_rates",
-           "summarise", "accumulate"]
+__all__ = [
+    "GROUPS",
+    "CLASS_CODES",
+    "FAIL_REL",
+    "raw_stats",
+    "failure_counts",
+    "failure_rates",
+    "summarise",
+    "accumulate",
+]

@@ -23,11 +23,24 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))  # run from a source checkout
 
 # D415-like: a hexagonal lattice of ring cells (pattern pixels; see d415_dots).
-D415 = dict(seed=415, cell=55.4, lattice_deg=2.5, ring_step=12.0, rings=2, arc=8.0, dot_d=4.0,
-            dot_d_jitter=0.5, pos_jitter=0.2, angle_jitter=0.2, centre_jitter=0.3, level=(0.6, 1.0))
+D415 = dict(
+    seed=415,
+    cell=55.4,
+    lattice_deg=2.5,
+    ring_step=12.0,
+    rings=2,
+    arc=8.0,
+    dot_d=4.0,
+    dot_d_jitter=0.5,
+    pos_jitter=0.2,
+    angle_jitter=0.2,
+    centre_jitter=0.3,
+    level=(0.6, 1.0),
+)
 # D435-like: sparser blue-noise dots (jittered hexagonal grid with dropout).
-D435 = dict(seed=435, spacing=15.0, jitter=0.28, dropout=0.2, dot_d=5.0, dot_d_jitter=0.5,
-            level=(0.6, 1.0))
+D435 = dict(
+    seed=435, spacing=15.0, jitter=0.28, dropout=0.2, dot_d=5.0, dot_d_jitter=0.5, level=(0.6, 1.0)
+)
 # Uniform random: 4x4-pixel cells lit with probability 0.15 (ablation baseline).
 RANDOM = dict(seed=1, block=4, density=0.15)
 
@@ -53,8 +66,12 @@ def lattice_centres(cell: float, angle_deg: float, margin: float) -> np.ndarray:
     n = int(math.hypot(W, H) / cell) + 2
     i, j = np.meshgrid(np.arange(-n, n + 1), np.arange(-n, n + 1), indexing="ij")
     pts = i.reshape(-1, 1) * e1 + j.reshape(-1, 1) * e2 + (W / 2, H / 2)
-    inside = ((pts[:, 0] > -margin) & (pts[:, 0] < W + margin)
-              & (pts[:, 1] > -margin) & (pts[:, 1] < H + margin))
+    inside = (
+        (pts[:, 0] > -margin)
+        & (pts[:, 0] < W + margin)
+        & (pts[:, 1] > -margin)
+        & (pts[:, 1] < H + margin)
+    )
     return pts[inside]
 
 
@@ -105,10 +122,13 @@ def d415_dots(p=D415) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         r0 = k * p["ring_step"]
         n = int(round(2 * math.pi * r0 / p["arc"]))
         m = len(centres)
-        a = (rng.uniform(0, 2 * math.pi, (m, 1))
-             + (np.arange(n) + rng.uniform(-aj, aj, (m, n))) * (2 * math.pi / n))
+        a = rng.uniform(0, 2 * math.pi, (m, 1)) + (np.arange(n) + rng.uniform(-aj, aj, (m, n))) * (
+            2 * math.pi / n
+        )
         r = r0 + rng.uniform(-pj, pj, (m, n))
-        xy.append((centres[:, None, :] + np.stack([r * np.cos(a), r * np.sin(a)], -1)).reshape(-1, 2))
+        xy.append(
+            (centres[:, None, :] + np.stack([r * np.cos(a), r * np.sin(a)], -1)).reshape(-1, 2)
+        )
     xy = np.concatenate(xy)
     pad = p["dot_d"]
     xy = xy[(xy[:, 0] > -pad) & (xy[:, 0] < W + pad) & (xy[:, 1] > -pad) & (xy[:, 1] < H + pad)]
@@ -149,7 +169,9 @@ def dot_stats(u8: np.ndarray, thresh: int = 64) -> dict:
     import cv2
     from scipy.spatial import cKDTree
 
-    n, _, st, cen = cv2.connectedComponentsWithStats((u8 >= thresh).astype(np.uint8), connectivity=8)
+    n, _, st, cen = cv2.connectedComponentsWithStats(
+        (u8 >= thresh).astype(np.uint8), connectivity=8
+    )
     area = st[1:, cv2.CC_STAT_AREA].astype(np.float64)
     cen = cen[1:]
     nn = cKDTree(cen).query(cen, k=2)[0][:, 1] if len(cen) > 1 else np.array([0.0])
@@ -183,7 +205,10 @@ def main(argv=None) -> int:
 
     stats = {}
     for name, u8 in build_all().items():
-        atomic_write_with(a.out / f"{name}.png", lambda t, u8=u8: cv2.imwrite(t, u8) or (_ for _ in ()).throw(OSError(t)))
+        atomic_write_with(
+            a.out / f"{name}.png",
+            lambda t, u8=u8: cv2.imwrite(t, u8) or (_ for _ in ()).throw(OSError(t)),
+        )
         stats[name] = dot_stats(u8)
         print(f"wrote {a.out / (name + '.png')}  {u8.shape[1]}x{u8.shape[0]}")
     if a.stats:

@@ -1,4 +1,5 @@
 """Shared pytest configuration."""
+
 import os
 
 # Mitsuba's fast variant needs libLLVM >= 16; the project finds it itself, this only keeps

@@ -16,12 +16,21 @@ PACKAGES = ("hiss_gen", "d3roma")
 
 #: hiss_gen subpackage (or module) -> layer; a module may import its own layer or lower ones
 LAYERS = {
-    "hiss_gen": 0, "hiss_gen.errors": 0, "hiss_gen.io": 0, "hiss_gen.options": 0,
-    "hiss_gen.format": 1, "hiss_gen.spec": 1,
+    "hiss_gen": 0,
+    "hiss_gen.errors": 0,
+    "hiss_gen.io": 0,
+    "hiss_gen.options": 0,
+    "hiss_gen.format": 1,
+    "hiss_gen.spec": 1,
     "hiss_gen.assets": 2,
-    "hiss_gen.compose": 3, "hiss_gen.physics": 3, "hiss_gen.geometry": 3,
-    "hiss_gen.render": 4, "hiss_gen.sensor": 4,
-    "hiss_gen.dataset": 5, "hiss_gen.sensor_stats": 5, "hiss_gen.export": 5,
+    "hiss_gen.compose": 3,
+    "hiss_gen.physics": 3,
+    "hiss_gen.geometry": 3,
+    "hiss_gen.render": 4,
+    "hiss_gen.sensor": 4,
+    "hiss_gen.dataset": 5,
+    "hiss_gen.sensor_stats": 5,
+    "hiss_gen.export": 5,
     "hiss_gen.calib": 6,
     "hiss_gen.run": 7,
     "hiss_gen.cli": 8,
@@ -94,8 +103,13 @@ def _heavy_modules() -> set[str]:
     out = set()
     for mod, path in MODULES.items():
         for n in ast.parse(path.read_text()).body:
-            names = ([a.name for a in n.names] if isinstance(n, ast.Import) else
-                     [n.module or ""] if isinstance(n, ast.ImportFrom) and not n.level else [])
+            names = (
+                [a.name for a in n.names]
+                if isinstance(n, ast.Import)
+                else [n.module or ""]
+                if isinstance(n, ast.ImportFrom) and not n.level
+                else []
+            )
             if any(x.split(".")[0] in HEAVY for x in names):
                 out.add(mod)
     return out
@@ -118,9 +132,14 @@ def test_every_module_has_a_layer():
 
 
 def test_project_imports_are_at_module_top():
-    local = [f"{MODULES[m].relative_to(ROOT)}:{line} imports {t}" for m, t, line, top in IMPORTS
-             if not top and t not in HEAVY_MODULES]
-    assert not local, "imports of our own modules inside functions hide the order:\n" + "\n".join(local)
+    local = [
+        f"{MODULES[m].relative_to(ROOT)}:{line} imports {t}"
+        for m, t, line, top in IMPORTS
+        if not top and t not in HEAVY_MODULES
+    ]
+    assert not local, "imports of our own modules inside functions hide the order:\n" + "\n".join(
+        local
+    )
 
 
 def test_no_upward_imports():
@@ -151,7 +170,7 @@ def test_no_import_cycles():
         stack.append(n)
         for t in sorted(graph[n]):
             if state.get(t) == 1:
-                cycles.append(stack[stack.index(t):] + [t])
+                cycles.append(stack[stack.index(t) :] + [t])
             elif t not in state:
                 visit(t)
         stack.pop()
@@ -169,7 +188,9 @@ def test_heavy_backends_stay_lazy(mod):
     import subprocess
     import sys
 
-    code = (f"import sys, {mod}; bad = [m for m in {HEAVY!r} if m in sys.modules]; "
-            "print(bad); sys.exit(1 if bad else 0)")
+    code = (
+        f"import sys, {mod}; bad = [m for m in {HEAVY!r} if m in sys.modules]; "
+        "print(bad); sys.exit(1 if bad else 0)"
+    )
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr

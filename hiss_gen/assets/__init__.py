@@ -14,7 +14,6 @@
 """
 
 from hiss_gen.assets.families import (  # noqa: F401
-    FAMILY_PARTS,
     OBJECT_FAMILIES,
     OBJECT_PARAM_RANGES,
     build_mesh,
@@ -22,6 +21,7 @@ from hiss_gen.assets.families import (  # noqa: F401
     is_hollow,
     sample_object_params,
 )
+from hiss_gen.assets.household import FAMILY_PARTS  # noqa: F401
 from hiss_gen.assets.materials import (  # noqa: F401
     MITSUBA_CONDUCTORS,
     MaterialPreset,

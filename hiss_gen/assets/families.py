@@ -18,7 +18,8 @@ glass with liquid) live in :mod:`hiss_gen.assets.household`; ``pet_bottle`` and
 
 Multi-body objects: ``mug`` is the cup body plus a swept-tube handle whose flat end caps sink
 60 % of the way into the wall (two watertight bodies in one mesh that overlap inside the wall
-material only; no boolean union because no boolean engine is a dependency); ``jar`` is the open jar plus a lid resting exactly on the rim
+material only; no boolean union because no boolean engine is a dependency); ``jar`` is the open jar
+plus a lid resting exactly on the rim
 (two watertight bodies touching). Every other family above is one body; the pot has a tube
 handle like the mug, and the food clamshell is a closed shell around a sealed cavity (its inner
 surface faces into the cavity).
@@ -29,10 +30,21 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from hiss_gen.assets.household import (FAMILY_PARTS, HOLLOW as _HOUSEHOLD_HOLLOW,
-                                       HOUSEHOLD_BUILDERS, HOUSEHOLD_RANGES)
-from hiss_gen.assets.lathe import (N_WALL, arc, fit_top, open_vessel, revolve_profile,
-                                   smooth_curve, tube, vessel_profile)
+from hiss_gen.assets.household import (
+    HOLLOW as _HOUSEHOLD_HOLLOW,
+    HOUSEHOLD_BUILDERS,
+    HOUSEHOLD_RANGES,
+)
+from hiss_gen.assets.lathe import (
+    N_WALL,
+    arc,
+    fit_top,
+    open_vessel,
+    revolve_profile,
+    smooth_curve,
+    tube,
+    vessel_profile,
+)
 from hiss_gen.assets.primitives import PRIMITIVE_FAMILIES, build_primitive, check_params
 from hiss_gen.errors import AssetError, unknown_name
 

@@ -26,8 +26,17 @@ from __future__ import annotations
 
 import numpy as np
 import trimesh
-from hiss_gen.assets.lathe import (N_WALL, arc, fit_top, flat_bottom, open_vessel, revolve_profile,
-                                   smooth_curve, tube, vessel_profile)
+from hiss_gen.assets.lathe import (
+    N_WALL,
+    arc,
+    fit_top,
+    flat_bottom,
+    open_vessel,
+    revolve_profile,
+    smooth_curve,
+    tube,
+    vessel_profile,
+)
 from hiss_gen.spec import Material
 
 #: Gap between a glass's inner wall and its liquid (m); see the module docstring.
@@ -112,8 +121,10 @@ FAMILY_PARTS: dict[str, tuple[str, ...]] = {
 #: Material choice of every part but the first: preset weights, or ``"liquid"``
 #: (:func:`sample_liquid`).
 PART_MATERIALS: dict[str, dict[str, dict[str, float] | str]] = {
-    "pet_bottle": {"label": {"paper": 2.0, "plastic_matte": 1.0},
-                   "cap": {"plastic_matte": 3.0, "brushed_aluminium": 1.0}},
+    "pet_bottle": {
+        "label": {"paper": 2.0, "plastic_matte": 1.0},
+        "cap": {"plastic_matte": 3.0, "brushed_aluminium": 1.0},
+    },
     "glass_liquid": {"liquid": "liquid"},
 }
 
@@ -136,16 +147,24 @@ def sample_liquid(rng: np.random.Generator):
     ior_r, tint_r = LIQUIDS[kind]
     ior = float(rng.uniform(*ior_r))
     tint = tuple(float(rng.uniform(lo, hi)) for lo, hi in tint_r)
-    return Material(preset=f"liquid_{kind}", cls="T", bsdf="dielectric", ior=ior, tint=tint,
-                    roughness=0.0, ir_albedo=0.02)
+    return Material(
+        preset=f"liquid_{kind}",
+        cls="T",
+        bsdf="dielectric",
+        ior=ior,
+        tint=tint,
+        roughness=0.0,
+        ir_albedo=0.02,
+    )
 
 
 # --------------------------------------------------------------------------------------------
 # Slabs
 
 
-def grid_slab(x: np.ndarray, y: np.ndarray, z: np.ndarray, thickness: float,
-              keep: np.ndarray | None = None) -> trimesh.Trimesh:
+def grid_slab(
+    x: np.ndarray, y: np.ndarray, z: np.ndarray, thickness: float, keep: np.ndarray | None = None
+) -> trimesh.Trimesh:
     """Closed slab over a structured grid: the grid surface (x, y, z) lifted by ``thickness``
     along +z is the top, the surface itself the bottom, with side walls along every boundary
     edge of the kept cells.
@@ -169,8 +188,12 @@ def grid_slab(x: np.ndarray, y: np.ndarray, z: np.ndarray, thickness: float,
         faces += [[a + top, b + top, c + top], [a + top, c + top, d + top]]  # up
         faces += [[a, c, b], [a, d, c]]  # down
         # Cell edges counter-clockwise, each with the neighbour across it.
-        for (p, q), (ni, nj) in (((a, b), (i, j - 1)), ((b, c), (i + 1, j)),
-                                 ((c, d), (i, j + 1)), ((d, a), (i - 1, j))):
+        for (p, q), (ni, nj) in (
+            ((a, b), (i, j - 1)),
+            ((b, c), (i + 1, j)),
+            ((c, d), (i, j + 1)),
+            ((d, a), (i - 1, j)),
+        ):
             inside = 0 <= ni < n - 1 and 0 <= nj < m - 1 and keep[ni, nj]
             if not inside:
                 faces += [[q + top, p + top, p], [q + top, p, q]]
@@ -184,8 +207,11 @@ def grid_slab(x: np.ndarray, y: np.ndarray, z: np.ndarray, thickness: float,
 def _foil(p):
     rng = np.random.default_rng(int(p["shape_seed"]))
     n = 41
-    x, y = np.meshgrid(np.linspace(-p["sx"] / 2, p["sx"] / 2, n),
-                       np.linspace(-p["sy"] / 2, p["sy"] / 2, n), indexing="ij")
+    x, y = np.meshgrid(
+        np.linspace(-p["sx"] / 2, p["sx"] / 2, n),
+        np.linspace(-p["sy"] / 2, p["sy"] / 2, n),
+        indexing="ij",
+    )
     # Creases: ridged waves (|sin|, sharp folds) in random directions and wavelengths, plus a
     # gentle overall warp; a height field, so the slab never intersects itself.
     h = np.zeros_like(x)
@@ -195,7 +221,10 @@ def _foil(p):
         phase = rng.uniform(0, np.pi)
         u = np.cos(ang) * x + np.sin(ang) * y
         h += rng.uniform(0.5, 1.0) * (1.0 - 2.0 * np.abs(np.sin(np.pi * u / lam + phase)))
-    h += 1.5 * rng.uniform(-1, 1) * (x / p["sx"]) ** 2 + 1.5 * rng.uniform(-1, 1) * (y / p["sy"]) ** 2
+    h += (
+        1.5 * rng.uniform(-1, 1) * (x / p["sx"]) ** 2
+        + 1.5 * rng.uniform(-1, 1) * (y / p["sy"]) ** 2
+    )
     h = (h - h.min()) / max(np.ptp(h), 1e-9) * p["crumple"]
     return grid_slab(x, y, h, p["thickness"])
 
@@ -227,8 +256,13 @@ def _handle_width(xs, length, w_end, w_neck, x_neck):
 
 def _finish_flat(x, y, z, p, keep=None):
     mesh = grid_slab(x, y, z, p["thickness"], keep)
-    mesh.apply_translation([-(mesh.bounds[0, 0] + mesh.bounds[1, 0]) / 2,
-                            -(mesh.bounds[0, 1] + mesh.bounds[1, 1]) / 2, 0.0])
+    mesh.apply_translation(
+        [
+            -(mesh.bounds[0, 0] + mesh.bounds[1, 0]) / 2,
+            -(mesh.bounds[0, 1] + mesh.bounds[1, 1]) / 2,
+            0.0,
+        ]
+    )
     return mesh
 
 
@@ -325,20 +359,23 @@ def _pet_bottle(p) -> dict[str, trimesh.Trimesh]:
     body = open_vessel(ctrl, {**p, "body_height": hb}, fillet=f)
     rc = rn + 0.0015
     e = 0.0015
-    cap_prof = np.vstack([
-        [0.0, 0.0],
-        arc((rc - e, e), e, -np.pi / 2, 0.0, 5),
-        arc((rc - e, cap_h - e), e, 0.0, np.pi / 2, 5),
-        [0.0, cap_h],
-    ])
+    cap_prof = np.vstack(
+        [
+            [0.0, 0.0],
+            arc((rc - e, e), e, -np.pi / 2, 0.0, 5),
+            arc((rc - e, cap_h - e), e, 0.0, np.pi / 2, 5),
+            [0.0, cap_h],
+        ]
+    )
     cap = revolve_profile(cap_prof)
     cap.apply_translation([0.0, 0.0, h - cap_h])
     # Label band centred on the straight wall (which runs from the base fillet to z_sh0).
     lh = p["label_frac"] * (z_sh0 - f)
     zc = f + 0.5 * (z_sh0 - f)
     r_in = r + LABEL_GAP
-    label = trimesh.creation.annulus(r_min=r_in, r_max=r_in + LABEL_THICKNESS, height=lh,
-                                     sections=96)
+    label = trimesh.creation.annulus(
+        r_min=r_in, r_max=r_in + LABEL_THICKNESS, height=lh, sections=96
+    )
     label.apply_translation([0.0, 0.0, zc])
     if label.volume < 0:
         label.invert()
@@ -393,7 +430,6 @@ def _pot(p):
 def _glass_liquid(p) -> dict[str, trimesh.Trimesh]:
     import shapely.affinity as sa
     import shapely.geometry as sg
-
 
     h, r, w = p["height"], p["radius"], p["wall"]
     rb = r * p["base_ratio"]

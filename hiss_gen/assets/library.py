@@ -78,8 +78,9 @@ Range = Annotated[tuple[float, float], BeforeValidator(_range)]
 class Sidecar(BaseModel):
     """One sidecar YAML (see the module docstring); unknown fields are errors."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True,
-                              allow_inf_nan=False)
+    model_config = ConfigDict(
+        extra="forbid", frozen=True, populate_by_name=True, allow_inf_nan=False
+    )
 
     cls: Literal["S", "T", "D"] | None = Field(None, alias="class")
     material: str | None = None
@@ -97,8 +98,10 @@ class Sidecar(BaseModel):
 
         names = list_presets()
         if v not in names:
-            raise ValueError(f"unknown material preset {v!r}{closest(v, names)}; allowed: keep, "
-                             f"{', '.join(names)}")
+            raise ValueError(
+                f"unknown material preset {v!r}{closest(v, names)}; allowed: keep, "
+                f"{', '.join(names)}"
+            )
         return v
 
     @field_validator("category")
@@ -160,8 +163,10 @@ def read_sidecar(path: Path) -> Sidecar:
         for err in e.errors():
             field = ".".join(str(x) for x in err["loc"]) or "(top level)"
             if err["type"] == "extra_forbidden":
-                msgs.append(f"unknown field {field!r}{closest(field, allowed)}; allowed: "
-                            f"{', '.join(allowed)}")
+                msgs.append(
+                    f"unknown field {field!r}{closest(field, allowed)}; allowed: "
+                    f"{', '.join(allowed)}"
+                )
             else:
                 msg = err["msg"].removeprefix("Value error, ")
                 if err["type"] == "literal_error":
@@ -191,8 +196,11 @@ def load_library(folder, check: bool = True) -> list[LibraryItem]:
     if not root.is_dir():
         raise AssetError(f"{root}: objects_from folder not found (or not a folder)")
     root = root.resolve()
-    stamp = tuple((str(p), p.stat().st_size, p.stat().st_mtime_ns)
-                  for p in sorted(root.rglob("*")) if p.is_file())
+    stamp = tuple(
+        (str(p), p.stat().st_size, p.stat().st_mtime_ns)
+        for p in sorted(root.rglob("*"))
+        if p.is_file()
+    )
     key = (str(root), check, stamp)
     if key not in _LOADED:
         if len(_LOADED) > 8:
@@ -214,14 +222,18 @@ def _load(root: Path, check: bool) -> list[LibraryItem]:
         for f in meshes:
             s = Path(f).stem
             if s in stems and f"{s}.yaml" in filenames:
-                raise AssetError(f"{d / (s + '.yaml')}: sidecar is ambiguous: both {stems[s]} and "
-                                 f"{f} have the stem {s!r}; rename one of them")
+                raise AssetError(
+                    f"{d / (s + '.yaml')}: sidecar is ambiguous: both {stems[s]} and "
+                    f"{f} have the stem {s!r}; rename one of them"
+                )
             stems[s] = f
         for f in sorted(filenames):
             if f.endswith((".yaml", ".yml")) and f != FOLDER_SIDECAR and Path(f).stem not in stems:
-                raise AssetError(f"{d / f}: sidecar without a mesh: no mesh file named "
-                                 f"{Path(f).stem}.* here{closest(Path(f).stem, list(stems))}; "
-                                 f"sidecars are <mesh stem>.yaml or {FOLDER_SIDECAR}")
+                raise AssetError(
+                    f"{d / f}: sidecar without a mesh: no mesh file named "
+                    f"{Path(f).stem}.* here{closest(Path(f).stem, list(stems))}; "
+                    f"sidecars are <mesh stem>.yaml or {FOLDER_SIDECAR}"
+                )
         chain = [folder_cars[p] for p in reversed([d, *d.parents]) if p in folder_cars]
         for f in meshes:
             path = d / f
@@ -229,37 +241,63 @@ def _load(root: Path, check: bool) -> list[LibraryItem]:
             s = _merge(*chain, read_sidecar(own) if own.is_file() else None)
             where = own if own.is_file() else (d / FOLDER_SIDECAR)
             rel = path.relative_to(root)
-            category = slug(s.get("category") or (rel.parts[0] if len(rel.parts) > 1 else path.stem))
+            category = slug(
+                s.get("category") or (rel.parts[0] if len(rel.parts) > 1 else path.stem)
+            )
             if not category:
-                raise AssetError(f"{path}: no category: the name has no letters or digits; give "
-                                 "'category' in a sidecar")
+                raise AssetError(
+                    f"{path}: no category: the name has no letters or digits; give "
+                    "'category' in a sidecar"
+                )
             cls, material = s.get("cls"), s.get("material")
             if material not in (None, "keep"):
                 pc = load_preset(material).cls
                 if cls is not None and cls != pc:
-                    raise AssetError(f"{where}: field 'material': preset {material!r} is of class "
-                                     f"{pc}, but 'class' says {cls}; give a preset of class {cls}")
+                    raise AssetError(
+                        f"{where}: field 'material': preset {material!r} is of class "
+                        f"{pc}, but 'class' says {cls}; give a preset of class {cls}"
+                    )
                 cls = pc
             if s.get("size") is not None and s.get("scale") is not None:
-                raise AssetError(f"{where}: give 'size' (real largest extent, m) or 'scale' (file "
-                                 "units -> m), not both")
+                raise AssetError(
+                    f"{where}: give 'size' (real largest extent, m) or 'scale' (file "
+                    "units -> m), not both"
+                )
             weight = 1.0 if s.get("weight") is None else float(s["weight"])
             if weight == 0:
                 continue
             up = s.get("up") or ("y" if path.suffix.lower() in _Y_UP else "z")
-            ref = MeshRef(source="file", path=str(path), sha256=file_sha256(path),
-                          params={"up": {"x": 0.0, "y": 1.0, "z": 2.0}[up], "repair": 1.0})
+            ref = MeshRef(
+                source="file",
+                path=str(path),
+                sha256=file_sha256(path),
+                params={"up": {"x": 0.0, "y": 1.0, "z": 2.0}[up], "repair": 1.0},
+            )
             extent, base = 1.0, None
             if check:
                 extent, own_cls, base = inspect_mesh(path, up)
                 if material == "keep" and cls is None:
                     cls = own_cls
-            items.append(LibraryItem(path, ref, category, cls, material, s.get("size"),
-                                     s.get("scale"), weight, extent, base))
+            items.append(
+                LibraryItem(
+                    path,
+                    ref,
+                    category,
+                    cls,
+                    material,
+                    s.get("size"),
+                    s.get("scale"),
+                    weight,
+                    extent,
+                    base,
+                )
+            )
     items.sort(key=lambda it: it.path.relative_to(root).as_posix())
     if not items:
-        raise AssetError(f"{root}: no mesh files ({', '.join(MESH_EXTENSIONS)}) in the folder or "
-                         "its subfolders (or every one has weight 0)")
+        raise AssetError(
+            f"{root}: no mesh files ({', '.join(MESH_EXTENSIONS)}) in the folder or "
+            "its subfolders (or every one has weight 0)"
+        )
     return items
 
 
@@ -267,7 +305,6 @@ def library_digest(folder) -> str:
     """sha256 (16 hex) of a library folder's content: every mesh and sidecar file's relative
     path and bytes (sorted), so a changed library changes a render run's frame hash."""
     import hashlib
-
 
     root = Path(folder)
     h = hashlib.sha256()
@@ -284,9 +321,11 @@ def inspect_mesh(path: Path, up: str) -> tuple[float, str | None, tuple | None]:
 
     mesh = read_mesh_file(path)
     if len(mesh.faces) > MAX_FACES:
-        raise AssetError(f"{path}: {len(mesh.faces)} faces, more than {MAX_FACES}; decimate it "
-                         "first (e.g. Blender's Decimate modifier or Open3D's "
-                         "simplify_quadric_decimation)")
+        raise AssetError(
+            f"{path}: {len(mesh.faces)} faces, more than {MAX_FACES}; decimate it "
+            "first (e.g. Blender's Decimate modifier or Open3D's "
+            "simplify_quadric_decimation)"
+        )
     m = repair_mesh(mesh, path)
     cls, base = own_material_class(path)
     return float(m.extents.max()), cls, base

@@ -209,9 +209,10 @@ class MaterialPreset(BaseModel):
                 f"cls: {self.cls!r} does not fit bsdf {self.bsdf!r}; allowed: {', '.join(ok[self.bsdf])}"
             )
         if self.thin and self.bsdf != "dielectric":
-            raise ValueError(f"thin: only a dielectric can be thin, this preset's bsdf is {self.bsdf!r}")
+            raise ValueError(
+                f"thin: only a dielectric can be thin, this preset's bsdf is {self.bsdf!r}"
+            )
         if self.families:
-
             for f in self.families:
                 if f not in OBJECT_FAMILIES:
                     raise ValueError(
@@ -269,7 +270,9 @@ def load_preset(name_or_path) -> MaterialPreset:
         p = files[s]
     preset = _load_file(str(p.resolve()), p.stat().st_mtime_ns)
     if p.parent.resolve() == materials_dir().resolve() and preset.name != p.stem:
-        raise ConfigError(f"{p}: field 'name' must equal the file name {p.stem!r}, got {preset.name!r}")
+        raise ConfigError(
+            f"{p}: field 'name' must equal the file name {p.stem!r}, got {preset.name!r}"
+        )
     return preset
 
 
@@ -301,7 +304,6 @@ def sample_preset(preset: MaterialPreset, rng: np.random.Generator) -> Material:
     ir_albedo = float(rng.uniform(*preset.ir_albedo))
     texture = None
     if preset.texture is not None and rng.random() < preset.texture.probability:
-
         texture = sample_texture(rng, preset.texture.palette, base=albedo)
     return Material(
         preset=preset.name,
@@ -337,11 +339,14 @@ def diffuse_material(
     """
     p = load_preset(preset)
     if p.bsdf != "diffuse":
-        raise ConfigError(f"diffuse_material: preset {preset!r} has bsdf {p.bsdf!r}, needs 'diffuse'")
+        raise ConfigError(
+            f"diffuse_material: preset {preset!r} has bsdf {p.bsdf!r}, needs 'diffuse'"
+        )
     if rng is None:
         mid = _midpoint(p)
-        m = Material(preset=p.name, cls="D", bsdf="diffuse", albedo=mid["albedo"],
-                     ir_albedo=mid["ir_albedo"])
+        m = Material(
+            preset=p.name, cls="D", bsdf="diffuse", albedo=mid["albedo"], ir_albedo=mid["ir_albedo"]
+        )
     else:
         m = sample_preset(p, rng)
     updates = {}
@@ -360,7 +365,6 @@ def _midpoint(p: MaterialPreset) -> dict:
         g = sum(a.grey) / 2
         albedo = (g, g, g)
     else:
-
         albedo = hsv_to_linear(*(sum(r) / 2 for r in (a.hue, a.saturation, a.value)))
     return {"albedo": albedo, "ir_albedo": sum(p.ir_albedo) / 2}
 
@@ -373,8 +377,14 @@ TRANSMISSION_T = 0.5
 METALLIC_S = 0.5
 
 
-def imported_material(maps, base_color=(1.0, 1.0, 1.0), roughness: float = 1.0, ior: float = 1.5,
-                      thin: bool = False, mean_albedo: float | None = None) -> Material:
+def imported_material(
+    maps,
+    base_color=(1.0, 1.0, 1.0),
+    roughness: float = 1.0,
+    ior: float = 1.5,
+    thin: bool = False,
+    mean_albedo: float | None = None,
+) -> Material:
     """A :class:`Material` for an imported scene part's PBR material.
 
     ``maps``: its :class:`hiss_gen.spec.SurfaceMaps`; ``base_color``: linear RGB factor;
@@ -386,15 +396,36 @@ def imported_material(maps, base_color=(1.0, 1.0, 1.0), roughness: float = 1.0, 
     base colour (GGX alpha = roughness^2; thin when alpha-blended or a sheet); else
     ``metallic > 0.5`` -> S, else D, both ``principled`` (the maps drawn as they are)."""
     rgb = tuple(float(np.clip(c, 0.0, 1.0)) for c in base_color[:3])
-    lum = float(0.2126 * rgb[0] + 0.7152 * rgb[1] + 0.0722 * rgb[2]) if mean_albedo is None else float(mean_albedo)
+    lum = (
+        float(0.2126 * rgb[0] + 0.7152 * rgb[1] + 0.0722 * rgb[2])
+        if mean_albedo is None
+        else float(mean_albedo)
+    )
     r = float(np.clip(roughness, 0.0, 1.0))
     name = f"imported:{maps.source}" if maps.source else "imported"
     if maps.transmission > TRANSMISSION_T or maps.alpha_mode == "blend":
-        return Material(preset=name, cls="T", bsdf="dielectric", albedo=rgb, ior=float(ior),
-                        roughness=r * r, tint=rgb, thin=bool(thin or maps.alpha_mode == "blend"),
-                        ir_albedo=0.02, maps=maps)
+        return Material(
+            preset=name,
+            cls="T",
+            bsdf="dielectric",
+            albedo=rgb,
+            ior=float(ior),
+            roughness=r * r,
+            tint=rgb,
+            thin=bool(thin or maps.alpha_mode == "blend"),
+            ir_albedo=0.02,
+            maps=maps,
+        )
     cls = "S" if maps.metallic > METALLIC_S else "D"
     # near-IR: paints and fabrics reflect about as much as in the visible; metals are mirrors
     ir = 0.02 if cls == "S" else float(np.clip(lum, 0.05, 0.9))
-    return Material(preset=name, cls=cls, bsdf="principled", albedo=rgb, roughness=r, ior=float(ior),
-                    ir_albedo=ir, maps=maps)
+    return Material(
+        preset=name,
+        cls=cls,
+        bsdf="principled",
+        albedo=rgb,
+        roughness=r,
+        ior=float(ior),
+        ir_albedo=ir,
+        maps=maps,
+    )

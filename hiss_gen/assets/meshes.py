@@ -47,7 +47,9 @@ _stats = {"memory_hits": 0, "disk_hits": 0, "misses": 0}
 
 def cache_dir() -> Path:
     """``$HISS_GEN_CACHE/meshes`` (default ``~/.cache/hiss_gen/meshes``)."""
-    root = os.environ.get("HISS_GEN_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "hiss_gen")
+    root = os.environ.get("HISS_GEN_CACHE") or os.path.join(
+        os.path.expanduser("~"), ".cache", "hiss_gen"
+    )
     return Path(root) / "meshes"
 
 
@@ -154,7 +156,6 @@ def load_mesh(ref: MeshRef) -> trimesh.Trimesh:
 
 def _build(ref: MeshRef) -> trimesh.Trimesh:
     if ref.source == "procedural":
-
         return build_mesh(ref.family, dict(ref.params))
     return _normalise(read_mesh_file(ref.path), ref)
 
@@ -228,7 +229,9 @@ def read_mesh_file(path) -> trimesh.Trimesh:
     except AssetError:
         raise
     except Exception as e:
-        raise AssetError(f"{p}: cannot read as {ext[1:].upper()}: {type(e).__name__}: {e}") from None
+        raise AssetError(
+            f"{p}: cannot read as {ext[1:].upper()}: {type(e).__name__}: {e}"
+        ) from None
     mesh = _as_triangles(loaded, p)
     if len(mesh.faces) == 0 or len(mesh.vertices) < 3:
         raise AssetError(f"{p}: the file holds no triangles (an empty mesh)")
@@ -246,7 +249,9 @@ def open_usd_stage(path):
     try:
         from pxr import Usd, UsdGeom
     except ImportError:
-        raise AssetError(f"{path}: reading USD needs the optional usd-core package (pip install usd-core)") from None
+        raise AssetError(
+            f"{path}: reading USD needs the optional usd-core package (pip install usd-core)"
+        ) from None
     stage = Usd.Stage.Open(str(path))
     if stage is None:
         raise AssetError(f"{path}: cannot open as a USD stage")
@@ -273,7 +278,9 @@ def _read_usd(p: Path) -> trimesh.Trimesh:
         pts = (np.c_[pts, np.ones(len(pts))] @ m)[:, :3] * mpu  # USD matrices are row-vector form
         starts = np.r_[0, np.cumsum(counts)[:-1]]
         tris = [
-            (idx[s], idx[s + k], idx[s + k + 1]) for s, c in zip(starts, counts) for k in range(1, c - 1)
+            (idx[s], idx[s + k], idx[s + k + 1])
+            for s, c in zip(starts, counts)
+            for k in range(1, c - 1)
         ]
         if mesh.GetOrientationAttr().Get() == UsdGeom.Tokens.leftHanded:
             tris = [t[::-1] for t in tris]
@@ -293,11 +300,17 @@ def _as_triangles(loaded, p: Path) -> trimesh.Trimesh:
         geoms = [g for g in loaded.dump() if isinstance(g, trimesh.Trimesh)]
         if not geoms:
             kinds = sorted({type(g).__name__ for g in loaded.geometry.values()})
-            found = f"found only: {', '.join(kinds)}" if kinds else "nothing parsed: corrupt or not a mesh file"
+            found = (
+                f"found only: {', '.join(kinds)}"
+                if kinds
+                else "nothing parsed: corrupt or not a mesh file"
+            )
             raise AssetError(f"{p}: no triangle mesh in the file ({found})")
         return trimesh.util.concatenate(geoms)
     if isinstance(loaded, trimesh.PointCloud):
-        raise AssetError(f"{p}: a point cloud ({len(loaded.vertices)} points, no faces), not a mesh")
+        raise AssetError(
+            f"{p}: a point cloud ({len(loaded.vertices)} points, no faces), not a mesh"
+        )
     if isinstance(loaded, trimesh.Trimesh):
         return trimesh.Trimesh(loaded.vertices, loaded.faces, process=True)
     raise AssetError(f"{p}: not a triangle mesh (trimesh read a {type(loaded).__name__})")
@@ -323,7 +336,6 @@ def _file_params(ref: MeshRef) -> dict[str, float]:
 def _normalise(mesh: trimesh.Trimesh, ref: MeshRef) -> trimesh.Trimesh:
     p = _file_params(ref)
     if p["repair"]:
-
         mesh = repair_mesh(mesh, ref.path)
     mesh = mesh.copy()
     up = int(p["up"])
@@ -351,7 +363,9 @@ def load_textured_mesh(ref: MeshRef) -> trimesh.Trimesh:
             warnings.simplefilter("ignore")
             loaded = trimesh.load(str(p), force="mesh", process=False)
     except Exception as e:
-        raise AssetError(f"{p}: cannot read as {p.suffix[1:].upper()}: {type(e).__name__}: {e}") from None
+        raise AssetError(
+            f"{p}: cannot read as {p.suffix[1:].upper()}: {type(e).__name__}: {e}"
+        ) from None
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
         raise AssetError(f"{p}: no triangle mesh in the file")
     loaded.vertex_normals  # noqa: B018  (read now, so that the transforms below carry them)
@@ -381,7 +395,9 @@ def import_mesh_file(path, target_size: float = 0.15, up: str = "z") -> MeshRef:
     )
 
 
-def import_folder(folder, target_size: float = 0.15, skip_broken: bool = False, up: str = "z") -> list[MeshRef]:
+def import_folder(
+    folder, target_size: float = 0.15, skip_broken: bool = False, up: str = "z"
+) -> list[MeshRef]:
     """MeshRefs for every mesh file (by :data:`MESH_EXTENSIONS`) in ``folder``, sorted by name.
 
     A broken file raises AssetError naming it, or with ``skip_broken=True`` is skipped with a
@@ -425,6 +441,8 @@ def repair_mesh(mesh, path) -> object:
         except Exception:  # qhull fails on flat or collinear input
             hull_vol = 0.0
     if not hull_vol > 1e-9 * float(m.extents.max()) ** 3:
-        raise AssetError(f"{path}: the mesh is flat (it encloses no volume even as its convex "
-                         "hull), so it cannot be dropped as an object")
+        raise AssetError(
+            f"{path}: the mesh is flat (it encloses no volume even as its convex "
+            "hull), so it cannot be dropped as an object"
+        )
     return m

@@ -76,8 +76,15 @@ def build_primitive(family: str, params: dict[str, float]) -> trimesh.Trimesh:
     if family == "quad":
         return quad(p["sx"], p["sy"])
     if family == "wall":
-        return wall(p["sx"], p["sz"], p["thickness"], p["window_w"], p["window_h"],
-                    p["window_x"], p["window_z"])
+        return wall(
+            p["sx"],
+            p["sz"],
+            p["thickness"],
+            p["window_w"],
+            p["window_h"],
+            p["window_x"],
+            p["window_z"],
+        )
     raise AssertionError(family)
 
 

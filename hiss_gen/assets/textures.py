@@ -166,9 +166,7 @@ def hsv_to_linear(h: float, s: float, v: float) -> tuple[float, float, float]:
     return tuple(float(x) for x in srgb_to_linear(colorsys.hsv_to_rgb(h % 1.0, s, v)))
 
 
-def sample_texture(
-    rng: np.random.Generator, palette: str | None = None, base=None
-) -> Texture:
+def sample_texture(rng: np.random.Generator, palette: str | None = None, base=None) -> Texture:
     """A random Texture from a palette (``floor``, ``wall``, ``wood``, ``fabric``; None = any).
 
     Colour a is drawn in HSV from the palette's ranges (sRGB-encoded, converted to linear), or is
@@ -210,9 +208,29 @@ MAX_IMAGE_SIZE = 2048
 #: File-name words of the non-colour maps of a PBR texture set (``Wood049_2K_NormalGL.jpg``):
 #: a texture folder uses only its colour images.
 COMPANION_WORDS: tuple[str, ...] = (
-    "normal", "normalgl", "normaldx", "nrm", "rough", "roughness", "metal", "metallic",
-    "metalness", "ao", "ambientocclusion", "occlusion", "height", "disp", "displacement",
-    "bump", "opacity", "mask", "specular", "gloss", "glossiness", "emission", "emissive",
+    "normal",
+    "normalgl",
+    "normaldx",
+    "nrm",
+    "rough",
+    "roughness",
+    "metal",
+    "metallic",
+    "metalness",
+    "ao",
+    "ambientocclusion",
+    "occlusion",
+    "height",
+    "disp",
+    "displacement",
+    "bump",
+    "opacity",
+    "mask",
+    "specular",
+    "gloss",
+    "glossiness",
+    "emission",
+    "emissive",
 )
 
 
@@ -221,7 +239,9 @@ def image_cache_dir():
     import os
     from pathlib import Path
 
-    root = os.environ.get("HISS_GEN_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "hiss_gen")
+    root = os.environ.get("HISS_GEN_CACHE") or os.path.join(
+        os.path.expanduser("~"), ".cache", "hiss_gen"
+    )
     return Path(root) / "textures"
 
 
@@ -251,7 +271,6 @@ def store_image(img, name: str = "") -> ImageRef:
     Same pixels, same bytes, same ref."""
     import hashlib
     import io
-
 
     if img.mode not in ("L", "LA", "RGB", "RGBA", "I;16"):
         img = img.convert("RGBA" if "A" in img.getbands() or img.mode == "P" else "RGB")
@@ -285,15 +304,21 @@ def load_image(ref: ImageRef) -> np.ndarray:
     f = image_cache_dir() / f"{ref.sha256}.png"
     what = f"texture image {ref.name or ref.sha256[:12]!r} ({f})"
     if not f.is_file():
-        raise AssetError(f"{what}: not in the texture cache; re-import the scene or texture set "
-                         "that made it (HISS_GEN_CACHE must point at the same cache)")
+        raise AssetError(
+            f"{what}: not in the texture cache; re-import the scene or texture set "
+            "that made it (HISS_GEN_CACHE must point at the same cache)"
+        )
     data = f.read_bytes()
     if hashlib.sha256(data).hexdigest() != ref.sha256:
-        raise AssetError(f"{what}: the cached file changed (sha256 mismatch); delete it and re-import")
+        raise AssetError(
+            f"{what}: the cached file changed (sha256 mismatch); delete it and re-import"
+        )
     im = open_image(f)
     if max(im.size) > MAX_IMAGE_SIZE:
         k = MAX_IMAGE_SIZE / max(im.size)
-        im = im.resize((max(1, round(im.size[0] * k)), max(1, round(im.size[1] * k))), Image.LANCZOS)
+        im = im.resize(
+            (max(1, round(im.size[0] * k)), max(1, round(im.size[1] * k))), Image.LANCZOS
+        )
     a = np.asarray(im)
     a = a.astype(np.float32) / (65535.0 if a.dtype == np.uint16 or im.mode == "I;16" else 255.0)
     if a.ndim == 2:
@@ -314,7 +339,9 @@ def is_colour_map(path) -> bool:
     import re
     from pathlib import Path
 
-    words = [w.lower() for w in re.split(r"[^A-Za-z0-9]+|(?<=[a-z])(?=[A-Z])", Path(path).stem) if w]
+    words = [
+        w.lower() for w in re.split(r"[^A-Za-z0-9]+|(?<=[a-z])(?=[A-Z])", Path(path).stem) if w
+    ]
     return not any(w in COMPANION_WORDS for w in words)
 
 
@@ -334,8 +361,10 @@ def texture_folder(folder, check: bool = True) -> list:
     files = sorted(f for f in d.iterdir() if f.is_file() and f.suffix.lower() in IMAGE_EXTENSIONS)
     colour = [f for f in files if is_colour_map(f)]
     if not colour:
-        raise AssetError(f"{d}: no colour images ({', '.join(IMAGE_EXTENSIONS)}) in the texture folder"
-                         + (f" (only companion maps: {', '.join(f.name for f in files[:4])})" if files else ""))
+        raise AssetError(
+            f"{d}: no colour images ({', '.join(IMAGE_EXTENSIONS)}) in the texture folder"
+            + (f" (only companion maps: {', '.join(f.name for f in files[:4])})" if files else "")
+        )
     for f in colour if check else ():
         st = f.stat()
         key = (str(f), st.st_size, st.st_mtime_ns)

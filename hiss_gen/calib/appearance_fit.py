@@ -43,16 +43,30 @@ from hiss_gen.assets.meshes import import_mesh_file
 from hiss_gen.render.post import ExposureState, ir_image, vignetting_map
 from hiss_gen.render.settings import RenderSettings
 from hiss_gen.render.testscenes import _scene, _view, ceiling_light, diffuse, look_at_cv
-from hiss_gen.sensor.ir_stats import (ALL_KEYS, RING_MIN_SHARPNESS, DotStats, central_region, dot_stats,
-                                      falloff, pool)
+from hiss_gen.sensor.ir_stats import (
+    ALL_KEYS,
+    RING_MIN_SHARPNESS,
+    DotStats,
+    central_region,
+    dot_stats,
+    falloff,
+    pool,
+)
 from hiss_gen.spec import IRModel, Pose, Shape, StereoRig
 from hiss_gen.render.lighting import sample_lighting
 
 #: Figures the post-parameter fit matches, with their weights in the objective. The ring's
 #: frequency and sharpness weigh in so that shot noise and blur do not wash out the lattice (its
 #: scale is the projector FOV's); the falloff is the lens's (:func:`fit_vignetting`).
-FIT_WEIGHTS: dict[str, float] = {"density": 1.0, "area": 1.0, "contrast": 2.0, "background": 1.0, "noise": 0.5,
-                                  "ring_freq": 2.0, "ring_sharpness": 0.25}
+FIT_WEIGHTS: dict[str, float] = {
+    "density": 1.0,
+    "area": 1.0,
+    "contrast": 2.0,
+    "background": 1.0,
+    "noise": 0.5,
+    "ring_freq": 2.0,
+    "ring_sharpness": 0.25,
+}
 
 
 @dataclass
@@ -86,8 +100,9 @@ def relief_scene(depth: np.ndarray, rig: StereoRig, step: int = 4, ir_albedo: fl
     if not valid.any():
         raise ValueError("relief_scene: the depth map has no valid pixel")
     # nearest valid neighbour fill (the band and glass holes)
-    _, idx = cv2.distanceTransformWithLabels((~valid).astype(np.uint8), cv2.DIST_L2, 5,
-                                             labelType=cv2.DIST_LABEL_PIXEL)
+    _, idx = cv2.distanceTransformWithLabels(
+        (~valid).astype(np.uint8), cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_PIXEL
+    )
     vy, vx = np.nonzero(valid)
     lut = np.zeros(idx.max() + 1, np.int64)
     lab_valid = idx[vy, vx]
@@ -109,7 +124,9 @@ def relief_scene(depth: np.ndarray, rig: StereoRig, step: int = 4, ir_albedo: fl
     nv, nu = U.shape
     i = np.arange(nv - 1)[:, None] * nu + np.arange(nu - 1)[None, :]
     i = i.ravel()
-    faces = np.concatenate([np.stack([i, i + nu, i + 1], 1), np.stack([i + 1, i + nu, i + nu + 1], 1)])
+    faces = np.concatenate(
+        [np.stack([i, i + nu, i + 1], 1), np.stack([i + 1, i + nu, i + nu + 1], 1)]
+    )
     mesh = trimesh.Trimesh(pts, faces, process=False)
     return _relief_from_mesh(mesh, rig, cam, float(np.median(z[valid])), ir_albedo)
 
@@ -130,15 +147,31 @@ def _relief_from_mesh(mesh, rig: StereoRig, cam: np.ndarray, z_med: float, ir_al
     ref = import_mesh_file(path, target_size=float((hi - lo).max()), up="z")
     # file meshes are centred in x/y with their base at z = 0: put it back where it was
     offset = ((lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2])
-    shape = Shape(name="relief", mesh=ref, pose=Pose(position=tuple(float(c) for c in offset)),
-                  material=diffuse(ir_albedo=ir_albedo))
+    shape = Shape(
+        name="relief",
+        mesh=ref,
+        pose=Pose(position=tuple(float(c) for c in offset)),
+        material=diffuse(ir_albedo=ir_albedo),
+    )
     target = cam[:3, 3] + cam[:3, 2] * z_med
     light = ceiling_light(z=float(target[2] + 1.7))
-    light = light.model_copy(update={"pose": Pose(position=(float(target[0] + 0.3), float(target[1] + 0.3),
-                                                            float(target[2] + 1.7)))})
-    scene = _scene(rig, shapes=[shape], lights=[light],
-                   room_size=(float(2 * max(abs(lo[0]), abs(hi[0])) + 2), float(2 * max(abs(lo[1]), abs(hi[1])) + 2),
-                              float(hi[2] + 2)))
+    light = light.model_copy(
+        update={
+            "pose": Pose(
+                position=(float(target[0] + 0.3), float(target[1] + 0.3), float(target[2] + 1.7))
+            )
+        }
+    )
+    scene = _scene(
+        rig,
+        shapes=[shape],
+        lights=[light],
+        room_size=(
+            float(2 * max(abs(lo[0]), abs(hi[0])) + 2),
+            float(2 * max(abs(lo[1]), abs(hi[1])) + 2),
+            float(hi[2] + 2),
+        ),
+    )
     return scene, _view(cam, target)
 
 
@@ -167,7 +200,11 @@ def _levelled_camera(p_cam: np.ndarray, table_z: float = 0.75) -> np.ndarray:
     if d < 0:  # orient the normal towards the camera (the origin): it is "up"
         n, d = -n, -d
     fwd = np.array([0.0, 0.0, 1.0]) - n * n[2]  # optical axis projected on the plane = world +y
-    fwd = fwd / np.linalg.norm(fwd) if np.linalg.norm(fwd) > 1e-6 else np.array([0.0, 1.0, 0.0]) - n * n[1]
+    fwd = (
+        fwd / np.linalg.norm(fwd)
+        if np.linalg.norm(fwd) > 1e-6
+        else np.array([0.0, 1.0, 0.0]) - n * n[1]
+    )
     fwd /= np.linalg.norm(fwd)
     right = np.cross(fwd, n)
     r_wc = np.stack([right, fwd, n])  # rows: world axes in camera coordinates
@@ -177,16 +214,27 @@ def _levelled_camera(p_cam: np.ndarray, table_z: float = 0.75) -> np.ndarray:
     return m
 
 
-def render_components(renderer, scene, view, settings: RenderSettings, dot_level: float) -> tuple[np.ndarray, np.ndarray]:
+def render_components(
+    renderer, scene, view, settings: RenderSettings, dot_level: float
+) -> tuple[np.ndarray, np.ndarray]:
     """(D, A): (H, W) float32 linear left IR images of ``view`` (1 = full scale at ``dot_level``)
     from one render: the projector's light at its nominal power and the room's (every lamp on,
     where the scene puts it), as the backend's ``render_ir_components`` splits them."""
 
-    st = settings.model_copy(update={"ir_ambient": (1.0, 1.0), "projector_power": (1.0, 1.0),
-                                     "ir_dot_level": dot_level, "light_on_prob": 1.0,
-                                     "light_power": (1.0, 1.0), "light_position_jitter": 0.0})
+    st = settings.model_copy(
+        update={
+            "ir_ambient": (1.0, 1.0),
+            "projector_power": (1.0, 1.0),
+            "ir_dot_level": dot_level,
+            "light_on_prob": 1.0,
+            "light_power": (1.0, 1.0),
+            "light_position_jitter": 0.0,
+        }
+    )
     lit = sample_lighting(scene, np.random.default_rng(0), st)
-    dots, room = renderer.render_ir_components(scene, view, st, np.random.default_rng(1), lighting=lit)
+    dots, room = renderer.render_ir_components(
+        scene, view, st, np.random.default_rng(1), lighting=lit
+    )
     return np.asarray(dots["ir_l"], np.float32), np.asarray(room["ir_l"], np.float32)
 
 
@@ -213,8 +261,9 @@ class Components:
         return ambient * self.md / self.ma if self.md > 1e-12 and self.ma > 1e-12 else 1.0
 
 
-def make_components(d: np.ndarray, a: np.ndarray, intrinsics, vignetting: float, roi=(0.2, 0.8),
-                    full: bool = False) -> Components:
+def make_components(
+    d: np.ndarray, a: np.ndarray, intrinsics, vignetting: float, roi=(0.2, 0.8), full: bool = False
+) -> Components:
     """:class:`Components` of full left images ``d``, ``a`` (H, W) under lens ``vignetting``
     (cos^n of the camera ``intrinsics``); ``full`` keeps the whole image (no crop)."""
     h, w = d.shape
@@ -229,7 +278,9 @@ def make_components(d: np.ndarray, a: np.ndarray, intrinsics, vignetting: float,
     return Components(dc, ac, None if vig is None else vig[sl], reg, *means)
 
 
-def simulate(c: Components, model: IRModel, dot_level0: float, ambient: float, seed: int = 0) -> np.ndarray:
+def simulate(
+    c: Components, model: IRModel, dot_level0: float, ambient: float, seed: int = 0
+) -> np.ndarray:
     """The 8-bit IR image of components ``c`` (rendered at ``dot_level0``) under ``model`` at
     ambient ratio ``ambient``, noise from ``seed``: the renderer's own post path (mix, vignetting,
     exposure: manual from the dot level, auto metered to the setpoint without limits, blur, noise,
@@ -264,8 +315,10 @@ def _crop(d: np.ndarray, a: np.ndarray):
 
 
 def _stats_of(comps, model: IRModel, level0: float, ambient: float) -> DotStats:
-    return pool(dot_stats(simulate(c, model, level0, ambient, seed=i), region=c.reg)
-                for i, c in enumerate(comps))
+    return pool(
+        dot_stats(simulate(c, model, level0, ambient, seed=i), region=c.reg)
+        for i, c in enumerate(comps)
+    )
 
 
 def fit_vignetting(full, real_falloff: float, ambient: float, intrinsics) -> float | None:
@@ -327,13 +380,25 @@ def target_figures(stats: DotStats, ae_mean: float | None = None) -> dict:
     """The figures a fit matches, from real statistics: :data:`ALL_KEYS` plus ``area_mean``
     (the mean dot area: smoother to fit than the median of whole pixel counts) and ``ae_mean``
     (the real images' mean grey over the metered region: the auto-exposure setpoint they show)."""
-    return {**stats.figures(), "area_mean": float(np.mean(stats.areas)) if stats.areas else None,
-            "ae_mean": ae_mean}
+    return {
+        **stats.figures(),
+        "area_mean": float(np.mean(stats.areas)) if stats.areas else None,
+        "ae_mean": ae_mean,
+    }
 
 
-def fit_appearance(targets, real: dict, rig: StereoRig, renderer, *, settings: RenderSettings | None = None,
-                   start: IRModel | None = None, ambient_spread: float = 0.15, iterations: int = 3,
-                   progress=None) -> AppearanceFit:
+def fit_appearance(
+    targets,
+    real: dict,
+    rig: StereoRig,
+    renderer,
+    *,
+    settings: RenderSettings | None = None,
+    start: IRModel | None = None,
+    ambient_spread: float = 0.15,
+    iterations: int = 3,
+    progress=None,
+) -> AppearanceFit:
     """Fit the projector FOV and the IR model of ``rig`` so that renders of ``targets``
     ((scene, view) pairs whose scenes carry ``rig``) match ``real`` (figures of
     :data:`hiss_gen.sensor.ir_stats.ALL_KEYS`, None = unknown; ``area_mean`` optionally the
@@ -348,7 +413,9 @@ def fit_appearance(targets, real: dict, rig: StereoRig, renderer, *, settings: R
     settings = settings or RenderSettings(spp_ir=4)
     start = start if start is not None else rig.ir_model
     if start.exposure == "auto" and real.get("ae_mean"):
-        start = start.model_copy(update={"ae_setpoint": float(np.clip(real["ae_mean"] / 255.0, 0.01, 0.95))})
+        start = start.model_copy(
+            update={"ae_setpoint": float(np.clip(real["ae_mean"] / 255.0, 0.01, 0.95))}
+        )
     level0 = start.dot_level
     amb0 = float(np.mean(start.ambient))
     fov = rig.projector.fov
@@ -360,21 +427,29 @@ def fit_appearance(targets, real: dict, rig: StereoRig, renderer, *, settings: R
         nonlocal n_render
         if fov_ not in raw:
             r = rig.model_copy(update={"projector": rig.projector.model_copy(update={"fov": fov_})})
-            raw[fov_] = [render_components(renderer, scene.model_copy(update={"rig": r}), view, settings, level0)
-                         for scene, view in targets]
+            raw[fov_] = [
+                render_components(
+                    renderer, scene.model_copy(update={"rig": r}), view, settings, level0
+                )
+                for scene, view in targets
+            ]
             n_render += len(targets)
         return raw[fov_]
 
     def components(fov_, model_, full=False):
-        return [make_components(d, a, rig.ir, model_.vignetting, model_.ae_roi, full=full)
-                for d, a in full_components(fov_)]
+        return [
+            make_components(d, a, rig.ir, model_.vignetting, model_.ae_roi, full=full)
+            for d, a in full_components(fov_)
+        ]
 
     vig = fit_vignetting(full_components(fov), real.get("falloff"), amb0, rig.ir)
     model = start if vig is None else start.model_copy(update={"vignetting": vig})
     if vig is not None:
         trace.append({"step": "lens vignetting from the falloff", "vignetting": vig})
         if progress:
-            progress(f"appearance: lens vignetting cos^{vig:g} (real falloff {real['falloff']:.3f})")
+            progress(
+                f"appearance: lens vignetting cos^{vig:g} (real falloff {real['falloff']:.3f})"
+            )
     comps = components(fov, model)
     before = _stats_of(components(fov, start), start, level0, amb0)
     amb = amb0
@@ -383,12 +458,19 @@ def fit_appearance(targets, real: dict, rig: StereoRig, renderer, *, settings: R
         # 1. post parameters at this FOV
         model, amb, info, k = _fit_post(comps, model, amb, level0, real, grid=it == 0)
         n_eval += k
-        trace.append({"step": f"iteration {it + 1}: post parameters", "fov_deg": math.degrees(fov), **info})
+        trace.append(
+            {"step": f"iteration {it + 1}: post parameters", "fov_deg": math.degrees(fov), **info}
+        )
         if progress:
-            level = (f"setpoint {255 * model.ae_setpoint:.1f} grey" if model.exposure == "auto"
-                     else f"dot level {model.dot_level:.3f}")
-            progress(f"appearance: ambient {amb:.3f}, {level}, blur {model.blur_sigma:.2f} px, full scale "
-                     f"{model.full_scale_e:.0f} e- (loss {info['loss']:.4f})")
+            level = (
+                f"setpoint {255 * model.ae_setpoint:.1f} grey"
+                if model.exposure == "auto"
+                else f"dot level {model.dot_level:.3f}"
+            )
+            progress(
+                f"appearance: ambient {amb:.3f}, {level}, blur {model.blur_sigma:.2f} px, full scale "
+                f"{model.full_scale_e:.0f} e- (loss {info['loss']:.4f})"
+            )
         if it == iterations:
             break
         # 2. pattern scale (a length in the image ~ tan(fov / 2)) from the pattern's period: the
@@ -409,21 +491,38 @@ def fit_appearance(targets, real: dict, rig: StereoRig, renderer, *, settings: R
         new_comps = components(new_fov, model)
         new_fig = _scale_figure(_stats_of(new_comps, model, level0, amb), real, key)
         if new_fig is not None and (new_fig[1] - sim_len) * (ratio - 1) < 0:
-            trace.append({"step": f"iteration {it + 1}: fov {math.degrees(new_fov):.2f} deg moved the "
-                                  f"{key} the wrong way; kept the previous FOV", key: new_fig[1]})
+            trace.append(
+                {
+                    "step": f"iteration {it + 1}: fov {math.degrees(new_fov):.2f} deg moved the "
+                    f"{key} the wrong way; kept the previous FOV",
+                    key: new_fig[1],
+                }
+            )
             break
         fov, comps = new_fov, new_comps
-        trace.append({"step": f"iteration {it + 1}: projector fov {math.degrees(fov):.2f} deg", key: sim_len})
+        trace.append(
+            {"step": f"iteration {it + 1}: projector fov {math.degrees(fov):.2f} deg", key: sim_len}
+        )
         if progress:
-            progress(f"appearance: projector fov {math.degrees(fov):.2f} deg ({key} was {sim_len:.2f} px, "
-                     f"real {real_len:.2f})")
+            progress(
+                f"appearance: projector fov {math.degrees(fov):.2f} deg ({key} was {sim_len:.2f} px, "
+                f"real {real_len:.2f})"
+            )
     after = _stats_of(comps, model, level0, amb)
     lo, hi = amb * (1 - ambient_spread), amb * (1 + ambient_spread)
     model = model.model_copy(update={"ambient": (float(lo), float(hi))})
     samples = [simulate(c, model, level0, amb, seed=99) for c in components(fov, model, full=True)]
-    return AppearanceFit(ir_model=model, fov=fov, before=before.figures(), after=after.figures(),
-                         real={k: real.get(k) for k in ALL_KEYS}, renders=n_render,
-                         evaluations=n_eval, trace=trace, samples=samples)
+    return AppearanceFit(
+        ir_model=model,
+        fov=fov,
+        before=before.figures(),
+        after=after.figures(),
+        real={k: real.get(k) for k in ALL_KEYS},
+        renders=n_render,
+        evaluations=n_eval,
+        trace=trace,
+        samples=samples,
+    )
 
 
 def _scale_figure(sim: DotStats, real: dict, key: str | None = None):
@@ -431,11 +530,22 @@ def _scale_figure(sim: DotStats, real: dict, key: str | None = None):
     (1 / ring frequency, px) where both show a sharp ring, else the nearest-dot spacing; None
     when neither is measurable. ``key`` forces one."""
     rf, rs = real.get("ring_freq"), real.get("ring_sharpness")
-    ring_ok = (rf and rs and np.isfinite(rf) and rs >= RING_MIN_SHARPNESS and np.isfinite(sim.ring_freq)
-               and sim.ring_sharpness >= RING_MIN_SHARPNESS)
+    ring_ok = (
+        rf
+        and rs
+        and np.isfinite(rf)
+        and rs >= RING_MIN_SHARPNESS
+        and np.isfinite(sim.ring_freq)
+        and sim.ring_sharpness >= RING_MIN_SHARPNESS
+    )
     if key in (None, "ring wavelength") and ring_ok:
         return "ring wavelength", 1.0 / sim.ring_freq, 1.0 / rf
-    if key in (None, "spacing") and real.get("spacing") and np.isfinite(sim.spacing) and sim.spacing > 0:
+    if (
+        key in (None, "spacing")
+        and real.get("spacing")
+        and np.isfinite(sim.spacing)
+        and sim.spacing > 0
+    ):
         return "spacing", sim.spacing, real["spacing"]
     return None
 
@@ -458,8 +568,13 @@ def _fit_post(comps, model: IRModel, amb: float, level0: float, real: dict, grid
     shape_keys = {k: real.get(k) for k in ("density", "area", "area_mean", "contrast")}
     # the ring: shot noise and blur must not wash out the lattice the real images show
     ring = real.get("ring_sharpness") is not None and real["ring_sharpness"] >= RING_MIN_SHARPNESS
-    all_keys = {**shape_keys, "background": real.get("background"), "noise": real.get("noise"),
-                "ring_freq": real.get("ring_freq") if ring else None, "ring_sharpness": real.get("ring_sharpness")}
+    all_keys = {
+        **shape_keys,
+        "background": real.get("background"),
+        "noise": real.get("noise"),
+        "ring_freq": real.get("ring_freq") if ring else None,
+        "ring_sharpness": real.get("ring_sharpness"),
+    }
     manual = model.exposure != "auto"
 
     def with_level(m: IRModel, a_: float) -> tuple[IRModel, DotStats]:
@@ -469,11 +584,26 @@ def _fit_post(comps, model: IRModel, amb: float, level0: float, real: dict, grid
         bg = real.get("background")
         # the brightness: the dot level (manual exposure), or the setpoint where the real images'
         # metered mean is unknown (auto exposure, e.g. SENSORS.md's figures of a preset)
-        if bg and np.isfinite(st.background) and st.background > 0 and (manual or not real.get("ae_mean")):
+        if (
+            bg
+            and np.isfinite(st.background)
+            and st.background > 0
+            and (manual or not real.get("ae_mean"))
+        ):
             if manual:
-                m = m.model_copy(update={"dot_level": float(np.clip(m.dot_level * bg / st.background, 1e-3, 10.0))})
+                m = m.model_copy(
+                    update={
+                        "dot_level": float(np.clip(m.dot_level * bg / st.background, 1e-3, 10.0))
+                    }
+                )
             else:
-                m = m.model_copy(update={"ae_setpoint": float(np.clip(m.ae_setpoint * bg / st.background, 0.01, 0.95))})
+                m = m.model_copy(
+                    update={
+                        "ae_setpoint": float(
+                            np.clip(m.ae_setpoint * bg / st.background, 0.01, 0.95)
+                        )
+                    }
+                )
             st = _stats_of(comps, m, level0, a_)
             n += 1
         return m, st
@@ -500,9 +630,15 @@ def _fit_post(comps, model: IRModel, amb: float, level0: float, real: dict, grid
             model = model.model_copy(update={"full_scale_e": FULL_SCALE_GRID[i]})
 
     def params(x) -> tuple[IRModel, float]:
-        return (model.model_copy(update={"blur_sigma": float(np.clip(x[1], 0.0, 10.0)),
-                                         "full_scale_e": float(np.clip(np.exp(x[2]), 50.0, 1e6))}),
-                float(np.exp(x[0])))
+        return (
+            model.model_copy(
+                update={
+                    "blur_sigma": float(np.clip(x[1], 0.0, 10.0)),
+                    "full_scale_e": float(np.clip(np.exp(x[2]), 50.0, 1e6)),
+                }
+            ),
+            float(np.exp(x[0])),
+        )
 
     def objective(x):
         m, a_ = params(x)
@@ -510,13 +646,28 @@ def _fit_post(comps, model: IRModel, amb: float, level0: float, real: dict, grid
 
     x0 = np.array([math.log(amb), model.blur_sigma, math.log(model.full_scale_e)])
     f0 = objective(x0)
-    res = minimize(objective, x0, method="Nelder-Mead",
-                   options={"maxfev": 60, "xatol": 0.01, "fatol": 1e-5,
-                            "initial_simplex": np.array([x0, x0 + [0.15, 0, 0], x0 + [0, 0.15, 0], x0 + [0, 0, 0.3]])})
+    res = minimize(
+        objective,
+        x0,
+        method="Nelder-Mead",
+        options={
+            "maxfev": 60,
+            "xatol": 0.01,
+            "fatol": 1e-5,
+            "initial_simplex": np.array(
+                [x0, x0 + [0.15, 0, 0], x0 + [0, 0.15, 0], x0 + [0, 0, 0.3]]
+            ),
+        },
+    )
     if res.fun < f0:
         model, amb = params(res.x)
     m_final, st = with_level(model, amb)
-    info = {"loss": _loss(st, all_keys), "ambient": amb, "dot_level": m_final.dot_level,
-            "ae_setpoint": m_final.ae_setpoint, "blur_sigma": m_final.blur_sigma,
-            "full_scale_e": m_final.full_scale_e}
+    info = {
+        "loss": _loss(st, all_keys),
+        "ambient": amb,
+        "dot_level": m_final.dot_level,
+        "ae_setpoint": m_final.ae_setpoint,
+        "blur_sigma": m_final.blur_sigma,
+        "full_scale_e": m_final.full_scale_e,
+    }
     return m_final, amb, info, n

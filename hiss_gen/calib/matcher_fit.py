@@ -54,8 +54,13 @@ class MatcherScores:
         return self.agree_1px + self.hole_iou
 
     def to_dict(self) -> dict:
-        return {"agree_1px": self.agree_1px, "hole_iou": self.hole_iou, "valid_ours": self.valid_ours,
-                "valid_sensor": self.valid_sensor, "objective": self.objective}
+        return {
+            "agree_1px": self.agree_1px,
+            "hole_iou": self.hole_iou,
+            "valid_ours": self.valid_ours,
+            "valid_sensor": self.valid_sensor,
+            "objective": self.objective,
+        }
 
 
 @dataclass
@@ -84,17 +89,33 @@ def _counts(ours: np.ndarray, real: np.ndarray, band: int) -> np.ndarray:
     ov, rv = o > 0, r > 0
     both = ov & rv
     agree = int((np.abs(o[both] - r[both]) <= 1.0).sum())
-    return np.array([agree, int(both.sum()), int((~ov & ~rv).sum()), int((~ov | ~rv).sum()),
-                     int(ov.sum()), int(rv.sum()), o.size], dtype=np.float64)
+    return np.array(
+        [
+            agree,
+            int(both.sum()),
+            int((~ov & ~rv).sum()),
+            int((~ov | ~rv).sum()),
+            int(ov.sum()),
+            int(rv.sum()),
+            o.size,
+        ],
+        dtype=np.float64,
+    )
 
 
 def _scores(c: np.ndarray) -> MatcherScores:
     agree, both, h_and, h_or, ov, rv, n = c
-    return MatcherScores(agree_1px=agree / both if both else 0.0, hole_iou=h_and / h_or if h_or else 1.0,
-                         valid_ours=ov / n if n else 0.0, valid_sensor=rv / n if n else 0.0)
+    return MatcherScores(
+        agree_1px=agree / both if both else 0.0,
+        hole_iou=h_and / h_or if h_or else 1.0,
+        valid_ours=ov / n if n else 0.0,
+        valid_sensor=rv / n if n else 0.0,
+    )
 
 
-def score_matcher(pairs, rig: StereoRig, config: MatcherConfig, band: int) -> tuple[MatcherScores, list[dict]]:
+def score_matcher(
+    pairs, rig: StereoRig, config: MatcherConfig, band: int
+) -> tuple[MatcherScores, list[dict]]:
     """Pooled and per-capture scores of ``config`` on ``pairs`` (``(ir_l, ir_r, sensor_disp)``
     tuples of (H, W) arrays)."""
     total = np.zeros(7)
@@ -109,22 +130,38 @@ def score_matcher(pairs, rig: StereoRig, config: MatcherConfig, band: int) -> tu
 def plain_sgbm_config() -> MatcherConfig:
     """OpenCV SGBM as SENSORS.md's baseline: 96 disparities from 0, block 5, P1/P2 = 8/32 x
     block^2, uniqueness 10, speckle 100/2, left-right check 1, no texture threshold."""
-    return MatcherConfig(num_disparities=96, min_disparity=0, block_size=5, uniqueness_ratio=10,
-                         speckle_window_size=100, speckle_range=2, texture_threshold=0.0)
+    return MatcherConfig(
+        num_disparities=96,
+        min_disparity=0,
+        block_size=5,
+        uniqueness_ratio=10,
+        speckle_window_size=100,
+        speckle_range=2,
+        texture_threshold=0.0,
+    )
 
 
 def _range_candidates(disps, fxb: float) -> dict[str, tuple]:
     """min_disparity and num_disparities candidates covering the sensor's disparities."""
     d = np.concatenate([np.asarray(x)[np.asarray(x) > 0] for x in disps])
-    lo, hi = (np.percentile(d, [0.5, 99.5]) if d.size else (1.0, 64.0))
-    mins = sorted({0, max(0, int(math.floor(lo)) - 8), max(0, int(math.floor(lo)) - 2),
-                   int(math.floor(fxb / 5.0))})
-    nums = sorted({n for n in (64, 96, 128, 160, 192, 256) if n >= min(256, hi - min(mins) + 2)} | {128})
+    lo, hi = np.percentile(d, [0.5, 99.5]) if d.size else (1.0, 64.0)
+    mins = sorted(
+        {
+            0,
+            max(0, int(math.floor(lo)) - 8),
+            max(0, int(math.floor(lo)) - 2),
+            int(math.floor(fxb / 5.0)),
+        }
+    )
+    nums = sorted(
+        {n for n in (64, 96, 128, 160, 192, 256) if n >= min(256, hi - min(mins) + 2)} | {128}
+    )
     return {"min_disparity": tuple(mins), "num_disparities": tuple(nums)}
 
 
-def fit_matcher(pairs, rig: StereoRig, start: MatcherConfig | None = None, rounds: int = 2,
-                progress=None) -> MatcherFit:
+def fit_matcher(
+    pairs, rig: StereoRig, start: MatcherConfig | None = None, rounds: int = 2, progress=None
+) -> MatcherFit:
     """Fit the matcher to ``pairs`` (``(ir_l, ir_r, sensor_disp)``) by the coordinate search of
     the module docstring, starting from ``start`` (default ``rig.matcher``). ``progress``: a
     callable(str) told of each accepted change."""
@@ -160,15 +197,31 @@ def fit_matcher(pairs, rig: StereoRig, start: MatcherConfig | None = None, round
                 n_eval += 1
                 if s.objective > best_s.objective + 1e-6:
                     best, best_s, changed = cand, s, True
-                    trace.append({"step": f"round {r + 1}: {name} = {v}", "objective": s.objective,
-                                  "agree_1px": s.agree_1px, "hole_iou": s.hole_iou})
+                    trace.append(
+                        {
+                            "step": f"round {r + 1}: {name} = {v}",
+                            "objective": s.objective,
+                            "agree_1px": s.agree_1px,
+                            "hole_iou": s.hole_iou,
+                        }
+                    )
                     if progress:
-                        progress(f"matcher: {name} = {v} -> agree {s.agree_1px:.3f}, IoU {s.hole_iou:.3f}")
+                        progress(
+                            f"matcher: {name} = {v} -> agree {s.agree_1px:.3f}, IoU {s.hole_iou:.3f}"
+                        )
         if not changed:
             break
     after, per = score_matcher(pairs, rig, best, band)
-    return MatcherFit(config=best, before=before, after=after, plain_sgbm=plain, sensor_band=band,
-                      per_capture=per, evaluations=n_eval, trace=trace)
+    return MatcherFit(
+        config=best,
+        before=before,
+        after=after,
+        plain_sgbm=plain,
+        sensor_band=band,
+        per_capture=per,
+        evaluations=n_eval,
+        trace=trace,
+    )
 
 
 def _diff(cfg: MatcherConfig) -> dict:

@@ -186,7 +186,9 @@ class RecoveredPattern:
         img = self.filled() if filled else self.image
         h, w = img.shape
         t = self.pixel_tan
-        val = _bilinear(img.astype(np.float64).ravel(), (h, w), tu.ravel(), tv.ravel(), t).reshape(tu.shape)
+        val = _bilinear(img.astype(np.float64).ravel(), (h, w), tu.ravel(), tv.ravel(), t).reshape(
+            tu.shape
+        )
         col = np.floor(tu / t + w / 2)
         row = np.floor(tv / t + h / 2)
         inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
@@ -198,15 +200,26 @@ class RecoveredPattern:
         """``base`` (a :class:`hiss_gen.spec.Projector`, e.g. ``rig.projector``) with this pattern:
         ``pattern`` = ``png_path`` (written by :func:`write_pattern`), ``fov``, ``falloff``; the
         same ``x`` and ``power``."""
-        return base.model_copy(update={"pattern": str(png_path), "fov": float(self.fov),
-                                       "falloff": float(np.clip(self.falloff, 0.0, 12.0))})
+        return base.model_copy(
+            update={
+                "pattern": str(png_path),
+                "fov": float(self.fov),
+                "falloff": float(np.clip(self.falloff, 0.0, 12.0)),
+            }
+        )
 
     def summary(self) -> dict:
         """Plain figures for a report or JSON."""
-        return {"shape": list(self.shape), "fov_deg": math.degrees(self.fov), "falloff": self.falloff,
-                "falloff_stderr": self.falloff_stderr, "falloff_fitted": self.falloff_fitted,
-                "coverage": self.coverage, "x": self.x,
-                "captures": [{k: getattr(c, k) for k in c.__dataclass_fields__} for c in self.captures]}
+        return {
+            "shape": list(self.shape),
+            "fov_deg": math.degrees(self.fov),
+            "falloff": self.falloff,
+            "falloff_stderr": self.falloff_stderr,
+            "falloff_fitted": self.falloff_fitted,
+            "coverage": self.coverage,
+            "x": self.x,
+            "captures": [{k: getattr(c, k) for k in c.__dataclass_fields__} for c in self.captures],
+        }
 
 
 # ---------------------------------------------------------------------------------------------
@@ -241,7 +254,9 @@ def highpass(img: np.ndarray, sigma: float = 4.0) -> np.ndarray:
     return x - cv2.GaussianBlur(x, (0, 0), sigma, borderType=cv2.BORDER_REFLECT)
 
 
-def resample_pattern(image: np.ndarray, fov: float, shape: tuple[int, int], to_fov: float) -> np.ndarray:
+def resample_pattern(
+    image: np.ndarray, fov: float, shape: tuple[int, int], to_fov: float
+) -> np.ndarray:
     """A pattern ``image`` spread over horizontal ``fov`` resampled onto another pattern grid:
     ``shape`` (H, W) pixels over ``to_fov`` (both centred on the projector axis, square pixels),
     each target pixel the mean of the source over its footprint (box prefilter when the source is
@@ -256,8 +271,11 @@ def resample_pattern(image: np.ndarray, fov: float, shape: tuple[int, int], to_f
     td = 2.0 * math.tan(to_fov / 2.0) / w
     k = td / ts  # source pixels per target pixel
     if k > 1.0:
-        src = cv2.blur(src, (max(1, int(round(k))),) * 2, borderType=cv2.BORDER_CONSTANT) \
-            if abs(k - round(k)) < 0.05 else _box_blur(src, k)
+        src = (
+            cv2.blur(src, (max(1, int(round(k))),) * 2, borderType=cv2.BORDER_CONSTANT)
+            if abs(k - round(k)) < 0.05
+            else _box_blur(src, k)
+        )
     jj, ii = np.meshgrid(np.arange(w), np.arange(h))
     col = ((jj + 0.5 - w / 2) * td / ts + ws / 2 - 0.5).astype(np.float32)
     row = ((ii + 0.5 - h / 2) * td / ts + hs / 2 - 0.5).astype(np.float32)
@@ -376,8 +394,16 @@ class _Samples:
     seconds: float
 
 
-def _capture_samples(cap, rig, band: int | None, window: int | None, sigma: float | None,
-                     min_amplitude: float, disc_px: float, min_segment: int = 200) -> _Samples:
+def _capture_samples(
+    cap,
+    rig,
+    band: int | None,
+    window: int | None,
+    sigma: float | None,
+    min_amplitude: float,
+    disc_px: float,
+    min_segment: int = 200,
+) -> _Samples:
     import cv2
 
     t0 = time.perf_counter()
@@ -388,7 +414,9 @@ def _capture_samples(cap, rig, band: int | None, window: int | None, sigma: floa
     z = np.asarray(cap.depth, np.float32)
     h, w = img.shape
     if z.shape != img.shape:
-        raise ConfigError(f"capture {cap.name}: depth {z.shape} and left IR {img.shape} differ in size")
+        raise ConfigError(
+            f"capture {cap.name}: depth {z.shape} and left IR {img.shape} differ in size"
+        )
     fx, fy, cx, cy, _ = _camera_of(cap)
     xp = float(rig.projector.x)
 
@@ -397,7 +425,9 @@ def _capture_samples(cap, rig, band: int | None, window: int | None, sigma: floa
         valid[:, : int(band)] = False
     k3 = np.ones((3, 3), np.uint8)
     k5 = np.ones((5, 5), np.uint8)
-    valid_e = cv2.erode(valid.astype(np.uint8), k5, borderType=cv2.BORDER_CONSTANT, borderValue=0).astype(bool)
+    valid_e = cv2.erode(
+        valid.astype(np.uint8), k5, borderType=cv2.BORDER_CONSTANT, borderValue=0
+    ).astype(bool)
     # discontinuities and smoothing in disparity (px), where a sensor's depth noise is uniform
     fb = fx * float(cap.intr.baseline) if cap.intr.baseline else fx * float(rig.baseline)
     disp = np.where(valid, fb / np.where(valid, z, 1.0), 0.0).astype(np.float32)
@@ -407,8 +437,13 @@ def _capture_samples(cap, rig, band: int | None, window: int | None, sigma: floa
     dd = np.pad(disp_m, 2, mode="edge")
     c0 = dd[2:-2, 2:-2]
     curv = np.zeros_like(disp_m)
-    for (a0, a1), (b0, b1) in (((0, 2), (4, 2)), ((2, 0), (2, 4)), ((0, 0), (4, 4)), ((0, 4), (4, 0))):
-        cur = np.abs(dd[a0:a0 + h, a1:a1 + w] + dd[b0:b0 + h, b1:b1 + w] - 2 * c0)
+    for (a0, a1), (b0, b1) in (
+        ((0, 2), (4, 2)),
+        ((2, 0), (2, 4)),
+        ((0, 0), (4, 4)),
+        ((0, 4), (4, 0)),
+    ):
+        cur = np.abs(dd[a0 : a0 + h, a1 : a1 + w] + dd[b0 : b0 + h, b1 : b1 + w] - 2 * c0)
         curv = np.maximum(curv, cur)
     disc = valid & (curv > disc_px)
     z = np.where(valid_e & (disp_m > 0), fb / np.maximum(disp_m, 1e-6), z).astype(np.float32)
@@ -490,18 +525,33 @@ def _capture_samples(cap, rig, band: int | None, window: int | None, sigma: floa
     seg = seg_img
     sel = sel[ok]
     return _Samples(
-        name=cap.name, shape=(h, w), pix=pix, img=iv, tu=tu, tv=tv, r=r, w=wgt, k=g_s,
-        keep=np.ones(len(r), bool), sel=sel, log_cos=np.log(cos_t[ok]), log_geo=log_geo[ok],
-        seg=seg[vs[ok], us[ok]].astype(np.int64), window=win, sigma=sig,
-        seconds=time.perf_counter() - t0)
+        name=cap.name,
+        shape=(h, w),
+        pix=pix,
+        img=iv,
+        tu=tu,
+        tv=tv,
+        r=r,
+        w=wgt,
+        k=g_s,
+        keep=np.ones(len(r), bool),
+        sel=sel,
+        log_cos=np.log(cos_t[ok]),
+        log_geo=log_geo[ok],
+        seg=seg[vs[ok], us[ok]].astype(np.int64),
+        window=win,
+        sigma=sig,
+        seconds=time.perf_counter() - t0,
+    )
 
 
 # ---------------------------------------------------------------------------------------------
 # fall-off
 
 
-def fit_falloff(x: np.ndarray, y: np.ndarray, groups: np.ndarray, min_group: int = 200,
-                iterations: int = 10) -> tuple[float, float, float]:
+def fit_falloff(
+    x: np.ndarray, y: np.ndarray, groups: np.ndarray, min_group: int = 200, iterations: int = 10
+) -> tuple[float, float, float]:
     """Robust slope of ``y`` on ``x`` with one intercept per group: Tukey-biweight IRLS on the
     group-demeaned data. Returns (slope, standard error, spread of x used); nan when no group has
     ``min_group`` samples."""
@@ -565,7 +615,12 @@ def _splat(s: _Samples, keep: np.ndarray | None, t: float, shape: tuple[int, int
     S = np.zeros(n)
     W = np.zeros(n)
     N = np.zeros(n)
-    for dr, dc, bw in ((0, 0, (1 - fr) * (1 - fc)), (0, 1, (1 - fr) * fc), (1, 0, fr * (1 - fc)), (1, 1, fr * fc)):
+    for dr, dc, bw in (
+        (0, 0, (1 - fr) * (1 - fc)),
+        (0, 1, (1 - fr) * fc),
+        (1, 0, fr * (1 - fc)),
+        (1, 1, fr * fc),
+    ):
         rr, cc = r0 + dr, c0 + dc
         inside = (rr >= 0) & (rr < hp) & (cc >= 0) & (cc < wp) & (bw > 0)
         idx = rr[inside] * wp + cc[inside]
@@ -589,7 +644,12 @@ def _bilinear(flat: np.ndarray, shape, tu, tv, t):
     c0 = c0.astype(np.int64)
     r0 = r0.astype(np.int64)
     out = np.zeros(col.shape)
-    for dr, dc, bw in ((0, 0, (1 - fr) * (1 - fc)), (0, 1, (1 - fr) * fc), (1, 0, fr * (1 - fc)), (1, 1, fr * fc)):
+    for dr, dc, bw in (
+        (0, 0, (1 - fr) * (1 - fc)),
+        (0, 1, (1 - fr) * fc),
+        (1, 0, fr * (1 - fc)),
+        (1, 1, fr * fc),
+    ):
         rr, cc = r0 + dr, c0 + dc
         inside = (rr >= 0) & (rr < hp) & (cc >= 0) & (cc < wp)
         out[inside] += bw[inside] * flat[rr[inside] * wp + cc[inside]]
@@ -629,12 +689,24 @@ def _local_ncc(s: _Samples, a: np.ndarray, b: np.ndarray, m: np.ndarray, k: int 
 # the recovery
 
 
-def recover_pattern(captures, rig, *, fov: float | None = None, shape: tuple[int, int] | None = None,
-                    exclude_left_band: int | None = None, margin: float = 0.05,
-                    window: int | None = None, sigma: float | None = None, min_amplitude: float = 3.0,
-                    min_samples: float = 0.5, disc_px: float = 1.0, fit: bool = True,
-                    consistency_ncc: float = 0.3, floor: float = 1.0,
-                    check_right: bool = True) -> RecoveredPattern:
+def recover_pattern(
+    captures,
+    rig,
+    *,
+    fov: float | None = None,
+    shape: tuple[int, int] | None = None,
+    exclude_left_band: int | None = None,
+    margin: float = 0.05,
+    window: int | None = None,
+    sigma: float | None = None,
+    min_amplitude: float = 3.0,
+    min_samples: float = 0.5,
+    disc_px: float = 1.0,
+    fit: bool = True,
+    consistency_ncc: float = 0.3,
+    floor: float = 1.0,
+    check_right: bool = True,
+) -> RecoveredPattern:
     """The projector pattern that lit ``captures`` (a list of :class:`hiss_gen.format.capture.Capture`),
     from their left IR images and sensor depth, for ``rig`` (a :class:`hiss_gen.spec.StereoRig`:
     its projector's ``x`` offset, its start ``falloff``, its camera's ``vignetting``; the camera
@@ -658,12 +730,16 @@ def recover_pattern(captures, rig, *, fov: float | None = None, shape: tuple[int
     captures = list(captures)
     if not captures:
         raise ConfigError("recover_pattern: no capture given")
-    samples = [_capture_samples(c, rig, exclude_left_band, window, sigma, min_amplitude, disc_px)
-               for c in captures]
+    samples = [
+        _capture_samples(c, rig, exclude_left_band, window, sigma, min_amplitude, disc_px)
+        for c in captures
+    ]
     total = sum(len(s.r) for s in samples)
     if total < 100:
-        raise ConfigError(f"recover_pattern: only {total} usable left-image pixels in {len(captures)} "
-                          "capture(s) (no depth, all dark or saturated?)")
+        raise ConfigError(
+            f"recover_pattern: only {total} usable left-image pixels in {len(captures)} "
+            "capture(s) (no depth, all dark or saturated?)"
+        )
 
     # ---- grid: native pixel = 1 / fx of the finest capture
     fx_ref = max(float(c.intr.fx) for c in captures)
@@ -739,17 +815,31 @@ def recover_pattern(captures, rig, *, fov: float | None = None, shape: tuple[int
             xj, yj, gj, bj = x[sub], y[sub], g[sub], b[sub]
             blocks = np.unique(bj)
             if len(blocks) >= 4:
-                jk = np.array([fit_falloff(xj[bj != k], yj[bj != k], gj[bj != k], iterations=6)[0]
-                               for k in blocks])
+                jk = np.array(
+                    [
+                        fit_falloff(xj[bj != k], yj[bj != k], gj[bj != k], iterations=6)[0]
+                        for k in blocks
+                    ]
+                )
                 jk = jk[np.isfinite(jk)]
                 if len(jk) >= 4:
-                    se = max(se, float(np.sqrt((len(jk) - 1) / len(jk) * np.sum((jk - jk.mean()) ** 2))))
+                    se = max(
+                        se, float(np.sqrt((len(jk) - 1) / len(jk) * np.sum((jk - jk.mean()) ** 2)))
+                    )
             n_fit, n_se, fitted = float(np.clip(slope, 0.0, 12.0)), float(se), True
 
     # ---- per-capture figures (on the native grid, before any resampling)
-    rec = RecoveredPattern(image=image, seen=seen, fov=fov_, falloff=n_fit, coverage=float(seen.mean()),
-                           falloff_stderr=n_se, falloff_fitted=fitted, x=float(rig.projector.x),
-                           weight=count)
+    rec = RecoveredPattern(
+        image=image,
+        seen=seen,
+        fov=fov_,
+        falloff=n_fit,
+        coverage=float(seen.mean()),
+        falloff_stderr=n_se,
+        falloff_fitted=fitted,
+        x=float(rig.projector.x),
+        weight=count,
+    )
     infos = []
     flat = image.ravel().astype(np.float64)
     for i, (s, cap) in enumerate(zip(samples, captures)):
@@ -763,13 +853,32 @@ def recover_pattern(captures, rig, *, fov: float | None = None, shape: tuple[int
             except ValueError:
                 rn = None
         h, w = s.shape
-        infos.append(CaptureInfo(name=s.name, samples=int(k.sum()), dropped=dropped[i],
-                                 used_fraction=float(k.sum()) / (h * w), window=s.window, sigma=s.sigma,
-                                 amplitude=float(np.median(s.k[k])) if k.any() else 0.0, left_ncc=lncc,
-                                 right_ncc=rn, seconds=s.seconds))
-    rec = RecoveredPattern(image=image, seen=seen, fov=fov_, falloff=n_fit, coverage=float(seen.mean()),
-                           captures=tuple(infos), falloff_stderr=n_se, falloff_fitted=fitted,
-                           x=float(rig.projector.x), weight=count)
+        infos.append(
+            CaptureInfo(
+                name=s.name,
+                samples=int(k.sum()),
+                dropped=dropped[i],
+                used_fraction=float(k.sum()) / (h * w),
+                window=s.window,
+                sigma=s.sigma,
+                amplitude=float(np.median(s.k[k])) if k.any() else 0.0,
+                left_ncc=lncc,
+                right_ncc=rn,
+                seconds=s.seconds,
+            )
+        )
+    rec = RecoveredPattern(
+        image=image,
+        seen=seen,
+        fov=fov_,
+        falloff=n_fit,
+        coverage=float(seen.mean()),
+        captures=tuple(infos),
+        falloff_stderr=n_se,
+        falloff_fitted=fitted,
+        x=float(rig.projector.x),
+        weight=count,
+    )
     if shape is not None and tuple(shape) != grid:
         rec = _resampled(rec, (int(shape[0]), int(shape[1])))
     return rec
@@ -805,15 +914,29 @@ def _resampled(rec: RecoveredPattern, shape: tuple[int, int]) -> RecoveredPatter
     jj, ii = np.meshgrid(np.arange(w), np.arange(h))
     col = np.round((jj + 0.5 - w / 2) * t_out / t_in + ws / 2 - 0.5).astype(np.float32)
     row = np.round((ii + 0.5 - h / 2) * t_out / t_in + hs / 2 - 0.5).astype(np.float32)
-    seen = cv2.remap(rec.seen.astype(np.uint8), col, row, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
-                     borderValue=0).astype(bool)
+    seen = cv2.remap(
+        rec.seen.astype(np.uint8),
+        col,
+        row,
+        cv2.INTER_NEAREST,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=0,
+    ).astype(bool)
     wt = None
     if rec.weight is not None:
         wt = resample_pattern(rec.weight, rec.fov, shape, rec.fov) * (t_out / t_in) ** 2
-    return RecoveredPattern(image=np.where(seen, np.clip(img, 0, 1), 0).astype(np.float32), seen=seen,
-                            fov=rec.fov, falloff=rec.falloff, coverage=float(seen.mean()), captures=rec.captures,
-                            falloff_stderr=rec.falloff_stderr, falloff_fitted=rec.falloff_fitted,
-                            x=rec.x, weight=wt)
+    return RecoveredPattern(
+        image=np.where(seen, np.clip(img, 0, 1), 0).astype(np.float32),
+        seen=seen,
+        fov=rec.fov,
+        falloff=rec.falloff,
+        coverage=float(seen.mean()),
+        captures=rec.captures,
+        falloff_stderr=rec.falloff_stderr,
+        falloff_fitted=rec.falloff_fitted,
+        x=rec.x,
+        weight=wt,
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -857,8 +980,14 @@ def predict_right(rec: RecoveredPattern, capture, rig=None) -> tuple[np.ndarray,
     return val, ok & seen
 
 
-def heldout_right_ncc(rec: RecoveredPattern, capture, rig=None, *, exclude_left_band: int | None = None,
-                      sigma: float = 4.0) -> float:
+def heldout_right_ncc(
+    rec: RecoveredPattern,
+    capture,
+    rig=None,
+    *,
+    exclude_left_band: int | None = None,
+    sigma: float = 4.0,
+) -> float:
     """The held-out check: NCC of the high-passed (:func:`highpass`, sigma 4) capture's right IR
     image and the high-passed recovered pattern seen by the right camera
     (:func:`predict_right`), on pixels with depth, the pattern seen, not saturated, and right of
@@ -874,7 +1003,9 @@ def heldout_right_ncc(rec: RecoveredPattern, capture, rig=None, *, exclude_left_
         m[:, : int(exclude_left_band)] = False
     m = cv2.erode(m.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
     if m.sum() < 100:
-        raise ValueError(f"capture {capture.name}: too few pixels for the right-image check ({int(m.sum())})")
+        raise ValueError(
+            f"capture {capture.name}: too few pixels for the right-image check ({int(m.sum())})"
+        )
     return pattern_ncc(highpass(ir, sigma), highpass(pred, sigma), m)
 
 
@@ -903,7 +1034,9 @@ def _largest_rectangle(mask: np.ndarray) -> tuple[int, int, int, int] | None:
     return best_rect
 
 
-def fill_unseen(image: np.ndarray, seen: np.ndarray, fill: str = "mirror", max_hole: int = 64) -> np.ndarray:
+def fill_unseen(
+    image: np.ndarray, seen: np.ndarray, fill: str = "mirror", max_hole: int = 64
+) -> np.ndarray:
     """``image`` with unseen pixels filled: holes of up to ``max_hole`` pixels by
     ``cv2.inpaint`` (Telea); the rest by ``fill``: ``mirror`` (mirrored copies of the largest
     fully seen rectangle, anchored where it lies), ``mean`` (the seen mean) or ``zero``."""

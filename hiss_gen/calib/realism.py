@@ -28,7 +28,10 @@ def depth_figures(disps) -> dict[str, float]:
     disps = list(disps)
     band = sensor_band(disps)
     v = np.concatenate([(np.asarray(d)[:, band:] > 0).ravel() for d in disps])
-    return {"left_band": float(band), "valid_right_of_band": float(v.mean()) if v.size else float("nan")}
+    return {
+        "left_band": float(band),
+        "valid_right_of_band": float(v.mean()) if v.size else float("nan"),
+    }
 
 
 def compare_all(sim: dict, real: dict, tol: float = 0.2) -> dict:
@@ -38,8 +41,12 @@ def compare_all(sim: dict, real: dict, tol: float = 0.2) -> dict:
     for k in DEPTH_KEYS:
         s, r = sim.get(k), real.get(k)
         ratio = s / r if r and s is not None else None
-        cmp[k] = {"sim": s, "real": r, "ratio": ratio,
-                  "within": None if ratio is None else bool(abs(ratio - 1) <= tol)}
+        cmp[k] = {
+            "sim": s,
+            "real": r,
+            "ratio": ratio,
+            "within": None if ratio is None else bool(abs(ratio - 1) <= tol),
+        }
     return cmp
 
 
@@ -75,8 +82,10 @@ def realism(dataset, captures, max_frames: int = 50, tol: float = 0.2) -> dict:
         raise ConfigError(f"{root}: dataset folder not found")
     frames = _dataset_frames(root, max_frames)
     if not frames:
-        raise ConfigError(f"{root}: no frames with ir_l and raw_disp (neither the folder layout nor "
-                          "shards/*.tar); is this a hiss-gen dataset?")
+        raise ConfigError(
+            f"{root}: no frames with ir_l and raw_disp (neither the folder layout nor "
+            "shards/*.tar); is this a hiss-gen dataset?"
+        )
     sim_st = pool(dot_stats(ir) for ir, _ in frames)
     real_st = pool(dot_stats(c.ir_l) for c in captures)
     sim = {**sim_st.figures(), **depth_figures(d for _, d in frames)}
@@ -85,23 +94,38 @@ def realism(dataset, captures, max_frames: int = 50, tol: float = 0.2) -> dict:
     warnings = []
     for who, st in (("the dataset's", sim_st), ("the captures'", real_st)):
         if st.why_empty:
-            warnings.append(f"{who} IR images show no dots: {st.why_empty}; their dot figures are "
-                            "reported as 0 dots and no area, contrast or spacing")
+            warnings.append(
+                f"{who} IR images show no dots: {st.why_empty}; their dot figures are "
+                "reported as 0 dots and no area, contrast or spacing"
+            )
     sizes = {f"{ir.shape[1]}x{ir.shape[0]}" for ir, _ in frames}
     real_sizes = {f"{c.ir_l.shape[1]}x{c.ir_l.shape[0]}" for c in captures}
     if sizes != real_sizes:
-        warnings.append(f"the dataset's frames are {', '.join(sorted(sizes))} but the captures "
-                        f"{', '.join(sorted(real_sizes))}: dot sizes, spacings and the band are in "
-                        "pixels, so compare at one resolution (hiss-gen render --resolution)")
-    return {"dataset": str(root), "frames": len(frames), "captures": [c.name for c in captures],
-            "sim": sim, "real": real, "compare": cmp, "warnings": warnings,
-            "all_within": all(v["within"] for v in cmp.values() if v["within"] is not None)}
+        warnings.append(
+            f"the dataset's frames are {', '.join(sorted(sizes))} but the captures "
+            f"{', '.join(sorted(real_sizes))}: dot sizes, spacings and the band are in "
+            "pixels, so compare at one resolution (hiss-gen render --resolution)"
+        )
+    return {
+        "dataset": str(root),
+        "frames": len(frames),
+        "captures": [c.name for c in captures],
+        "sim": sim,
+        "real": real,
+        "compare": cmp,
+        "warnings": warnings,
+        "all_within": all(v["within"] for v in cmp.values() if v["within"] is not None),
+    }
 
 
 def realism_table(res: dict, tol: float = 0.2) -> str:
     """The comparison as a plain-text table."""
 
-    labels = {**STAT_LABELS, "left_band": "left band (px)", "valid_right_of_band": "valid right of band"}
+    labels = {
+        **STAT_LABELS,
+        "left_band": "left band (px)",
+        "valid_right_of_band": "valid right of band",
+    }
     lines = [f"{'figure':<42}{'dataset':>12}{'real':>12}{'ratio':>8}  within {100 * tol:.0f}%"]
     for k in (*ALL_KEYS, *DEPTH_KEYS):
         c = res["compare"][k]

@@ -35,8 +35,10 @@ def crop_pair(real: np.ndarray, sim: np.ndarray, size: int = 96, zoom: int = 3) 
     def c(a):
         h, w = a.shape
         y, x = max(0, h // 2 - size // 2), max(0, w // 2 - size // 2)
-        t = a[y:y + size, x:x + size]
-        return cv2.resize(t, (t.shape[1] * zoom, t.shape[0] * zoom), interpolation=cv2.INTER_NEAREST)
+        t = a[y : y + size, x : x + size]
+        return cv2.resize(
+            t, (t.shape[1] * zoom, t.shape[0] * zoom), interpolation=cv2.INTER_NEAREST
+        )
 
     a, b = c(real), c(sim)
     h = min(a.shape[0], b.shape[0])
@@ -56,8 +58,8 @@ def histogram(real, sim, bins, label: str, w: int = 300, h: int = 120) -> np.nda
         x0 = int(i * bw)
         x1 = max(x0 + 1, int((i + 1) * bw) - 1)
         xm = (x0 + x1) // 2
-        img[h - int(a / top * (h - 14)):, x0:xm] = (150, 150, 150)
-        img[h - int(b / top * (h - 14)):, xm:x1] = (200, 110, 40)
+        img[h - int(a / top * (h - 14)) :, x0:xm] = (150, 150, 150)
+        img[h - int(b / top * (h - 14)) :, xm:x1] = (200, 110, 40)
     import cv2
 
     cv2.putText(img, label, (4, 11), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (0, 0, 0), 1, cv2.LINE_AA)
@@ -80,13 +82,15 @@ def figure(cal, captures, n: int = 2) -> np.ndarray:
     and the fitted matcher's hole map (the README's picture)."""
     import cv2
 
-
     rows = []
     for c, v in list(zip(captures, cal.verify_images))[:n]:
         pair = cv2.cvtColor(crop_pair(c.ir_l, v), cv2.COLOR_GRAY2RGB)
         holes = hole_map(c.disparity, raw_disparity(c.ir_l, c.ir_r, cal.rig))
-        holes = cv2.resize(holes, (int(holes.shape[1] * pair.shape[0] / holes.shape[0]), pair.shape[0]),
-                           interpolation=cv2.INTER_NEAREST)
+        holes = cv2.resize(
+            holes,
+            (int(holes.shape[1] * pair.shape[0] / holes.shape[0]), pair.shape[0]),
+            interpolation=cv2.INTER_NEAREST,
+        )
         rows.append(np.hstack([pair, np.full((pair.shape[0], 6, 3), 255, np.uint8), holes]))
     w = max(r.shape[1] for r in rows)
     rows = [np.pad(r, ((0, 6), (0, w - r.shape[1]), (0, 0)), constant_values=255) for r in rows]
@@ -101,6 +105,7 @@ def write_report(path, cal, captures, rig_path: str = "") -> None:
     real, before, after = s["ir"]["real"], s["ir"]["before"], s["ir"]["verify"]
     rows = []
     for k in STAT_KEYS:
+
         def cell(v, ref=real[k]):
             if v is None or not np.isfinite(v):
                 return "<td>-</td>"
@@ -109,39 +114,67 @@ def write_report(path, cal, captures, rig_path: str = "") -> None:
                 ok = abs(v / ref - 1) <= 0.2
                 mark = f" <span style='color:{'green' if ok else 'crimson'}'>{'within 20%' if ok else 'off'}</span>"
             return f"<td>{v:.2f}{mark}</td>"
-        rows.append(f"<tr><th>{html.escape(STAT_LABELS[k])}</th><td>{real[k]:.2f}</td>{cell(before[k])}{cell(after[k])}</tr>")
+
+        rows.append(
+            f"<tr><th>{html.escape(STAT_LABELS[k])}</th><td>{real[k]:.2f}</td>{cell(before[k])}{cell(after[k])}</tr>"
+        )
     m = s["matcher"]
-    mrow = lambda n, d: (f"<tr><th>{n}</th><td>{d['agree_1px']:.3f}</td><td>{d['hole_iou']:.3f}</td>"  # noqa: E731
-                         f"<td>{d['valid_ours']:.3f}</td><td>{d['valid_sensor']:.3f}</td></tr>")
-    crops = "".join(f"<figure>{_img(crop_pair(c.ir_l, v), 'real | simulated')}<figcaption>"
-                    f"{html.escape(c.name)}: real (left) | fitted simulation (right)</figcaption></figure>"
-                    for c, v in zip(captures, cal.verify_images))
+
+    def mrow(n, d):
+        return (
+            f"<tr><th>{n}</th><td>{d['agree_1px']:.3f}</td><td>{d['hole_iou']:.3f}</td>"  # noqa: E731
+            f"<td>{d['valid_ours']:.3f}</td><td>{d['valid_sensor']:.3f}</td></tr>"
+        )
+
+    crops = "".join(
+        f"<figure>{_img(crop_pair(c.ir_l, v), 'real | simulated')}<figcaption>"
+        f"{html.escape(c.name)}: real (left) | fitted simulation (right)</figcaption></figure>"
+        for c, v in zip(captures, cal.verify_images)
+    )
     vpool = pool(dot_stats(v) for v in cal.verify_images)
-    hists = "".join(_img(histogram(getattr(cal.real, a), getattr(vpool, a), bins, lab), lab) for a, bins, lab in (
-        ("areas", np.arange(0.5, 20.5, 1.0), "dot area (px): real grey, sim blue"),
-        ("contrasts", np.linspace(1.0, 5.0, 33), "dot contrast: real grey, sim blue"),
-        ("spacings", np.linspace(1.0, 10.0, 37), "nearest-dot spacing (px): real grey, sim blue")))
+    hists = "".join(
+        _img(histogram(getattr(cal.real, a), getattr(vpool, a), bins, lab), lab)
+        for a, bins, lab in (
+            ("areas", np.arange(0.5, 20.5, 1.0), "dot area (px): real grey, sim blue"),
+            ("contrasts", np.linspace(1.0, 5.0, 33), "dot contrast: real grey, sim blue"),
+            (
+                "spacings",
+                np.linspace(1.0, 10.0, 37),
+                "nearest-dot spacing (px): real grey, sim blue",
+            ),
+        )
+    )
     c0 = captures[0]
-    holes = (_img(hole_map(c0.disparity, raw_disparity(c0.ir_l, c0.ir_r, cal.rig.model_copy(
-        update={"matcher": cal.start_rig.matcher}))), "start matcher") + " " +
-        _img(hole_map(c0.disparity, raw_disparity(c0.ir_l, c0.ir_r, cal.rig)), "fitted matcher"))
+    holes = (
+        _img(
+            hole_map(
+                c0.disparity,
+                raw_disparity(
+                    c0.ir_l, c0.ir_r, cal.rig.model_copy(update={"matcher": cal.start_rig.matcher})
+                ),
+            ),
+            "start matcher",
+        )
+        + " "
+        + _img(hole_map(c0.disparity, raw_disparity(c0.ir_l, c0.ir_r, cal.rig)), "fitted matcher")
+    )
     page = f"""<!doctype html><html><head><meta charset='utf-8'><title>hiss-gen calibrate</title>
 <style>body{{font-family:sans-serif;margin:1.5em}} table{{border-collapse:collapse}}
 td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}} th{{text-align:left}}
 figure{{display:inline-block;margin:4px}} img{{image-rendering:pixelated}}</style></head><body>
 <h1>Sensor calibration: {html.escape(cal.rig.name)}</h1>
 <p>{len(captures)} capture(s) at {c0.ir_l.shape[1]}x{c0.ir_l.shape[0]}, start rig
-<b>{html.escape(cal.start_rig.name)}</b>, {s['seconds']} s. Rig file: <code>{html.escape(rig_path)}</code>.</p>
+<b>{html.escape(cal.start_rig.name)}</b>, {s["seconds"]} s. Rig file: <code>{html.escape(rig_path)}</code>.</p>
 <h2>IR statistics</h2><table><tr><th>figure</th><th>real</th><th>start rig</th><th>fitted</th></tr>
-{''.join(rows)}</table>
+{"".join(rows)}</table>
 <p>Measured as SENSORS.md describes (central 60 %, sigma-4 background, top-hat threshold
 max(3, 1 std), 1-60 px components). Simulated figures: renders of each capture's own geometry.</p>
 <h2>Real and simulated IR (centre crops, 3x)</h2>{crops}
 <h2>Histograms</h2>{hists}
 <h2>Matcher</h2><table><tr><th></th><th>agree within 1 px</th><th>hole IoU</th><th>valid (ours)</th>
-<th>valid (sensor)</th></tr>{mrow('plain OpenCV SGBM', m['plain_sgbm'])}{mrow('start rig', m['before'])}
-{mrow('fitted', m['after'])}</table>
-<p>Right of the sensor's own left band ({m['sensor_left_band_px']} px). Fitted settings:
+<th>valid (sensor)</th></tr>{mrow("plain OpenCV SGBM", m["plain_sgbm"])}{mrow("start rig", m["before"])}
+{mrow("fitted", m["after"])}</table>
+<p>Right of the sensor's own left band ({m["sensor_left_band_px"]} px). Fitted settings:
 <code>{html.escape(str(cal.rig.matcher.model_dump(exclude_defaults=True)))}</code></p>
 <h2>Hole maps ({html.escape(c0.name)})</h2><p>white: both valid, black: both holes, red: hole only in
 ours, blue: hole only in the sensor's depth. Start matcher, then fitted.</p>{holes}

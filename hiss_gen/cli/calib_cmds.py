@@ -15,7 +15,12 @@ from typing import Literal
 
 from hiss_gen.options import add_options, bounded
 from hiss_gen.errors import ConfigError
-from hiss_gen.calib.calibrate import calibrate, calibration_record, figures_table, write_verification_renders
+from hiss_gen.calib.calibrate import (
+    calibrate,
+    calibration_record,
+    figures_table,
+    write_verification_renders,
+)
 from hiss_gen.format.capture import add_capture_args, load_captures
 from hiss_gen.calib.realism import realism, realism_table
 from hiss_gen.calib.report import write_report
@@ -112,11 +117,18 @@ def cmd_calibrate(args) -> int:
     renders = _check_out_dir(args.renders, "--renders")
     start = get_rig(args.camera)
     caps = load_captures(args.captures, intrinsics=args.intrinsics, depth_scale=args.depth_scale)
-    check_outputs_apart([("--out", out), ("--out", out.with_name(f"{out.stem}_pattern.png")),
-                         ("--out", out.with_name(f"{out.stem}_pattern_seen.png")), ("--report", report),
-                         ("--json-out", json_out), ("--renders", renders)],
-                        _capture_inputs(args.captures, caps, args.intrinsics)
-                        + [("--camera", args.camera if Path(args.camera).is_file() else None)])
+    check_outputs_apart(
+        [
+            ("--out", out),
+            ("--out", out.with_name(f"{out.stem}_pattern.png")),
+            ("--out", out.with_name(f"{out.stem}_pattern_seen.png")),
+            ("--report", report),
+            ("--json-out", json_out),
+            ("--renders", renders),
+        ],
+        _capture_inputs(args.captures, caps, args.intrinsics)
+        + [("--camera", args.camera if Path(args.camera).is_file() else None)],
+    )
     name = args.name or out.stem
     t0 = time.perf_counter()
 
@@ -125,8 +137,17 @@ def cmd_calibrate(args) -> int:
             print(f"[calibrate {time.perf_counter() - t0:6.1f} s] {s}", file=sys.stderr, flush=True)
 
     say(f"{len(caps)} capture(s): {', '.join(c.name for c in caps)}")
-    cal = calibrate(caps, start, get_renderer("mitsuba"), name=name, spp=args.spp, threads=args.threads,
-                    progress=say, exposure=args.exposure, pattern=args.pattern)
+    cal = calibrate(
+        caps,
+        start,
+        get_renderer("mitsuba"),
+        name=name,
+        spp=args.spp,
+        threads=args.threads,
+        progress=say,
+        exposure=args.exposure,
+        pattern=args.pattern,
+    )
     try:
         return _write_calibration(args, cal, caps, start, out, report, json_out, renders, name)
     finally:
@@ -139,26 +160,39 @@ def _write_calibration(args, cal, caps, start, out, report, json_out, renders, n
 
     worse = cal.worse()
     if worse and args.strict:
-        print(f"hiss-gen calibrate: the fitted rig matches {', '.join(worse)} worse than the start rig "
-              f"{start.name!r} (--strict): nothing written", file=sys.stderr)
-        print(figures_table({"real": cal.real.figures(), "start rig": cal.start_verify, "fitted": cal.verify}),
-              file=sys.stderr)
+        print(
+            f"hiss-gen calibrate: the fitted rig matches {', '.join(worse)} worse than the start rig "
+            f"{start.name!r} (--strict): nothing written",
+            file=sys.stderr,
+        )
+        print(
+            figures_table(
+                {"real": cal.real.figures(), "start rig": cal.start_verify, "fitted": cal.verify}
+            ),
+            file=sys.stderr,
+        )
         return 3
     rig = cal.rig
     if cal.pattern_files is not None:
         # the recovered pattern beside the rig file, referenced by its name (rig files look for a
         # relative pattern beside themselves)
-        png, seen = (out.with_name(f"{out.stem}_pattern.png"), out.with_name(f"{out.stem}_pattern_seen.png"))
+        png, seen = (
+            out.with_name(f"{out.stem}_pattern.png"),
+            out.with_name(f"{out.stem}_pattern_seen.png"),
+        )
         atomic_write_bytes(png, cal.pattern_files[0].read_bytes())
         atomic_write_bytes(seen, cal.pattern_files[1].read_bytes())
-        rig = rig.model_copy(update={"projector": rig.projector.model_copy(update={"pattern": png.name})})
+        rig = rig.model_copy(
+            update={"projector": rig.projector.model_copy(update={"pattern": png.name})}
+        )
     data = _plain(rig_to_dict(rig, calibration=calibration_record(cal)))
-    header = (f"# Rig fitted by `hiss-gen calibrate` to {len(caps)} real capture(s) from start rig "
-              f"{start.name!r}.\n# Use it wherever a camera preset is accepted: --camera {out.name}\n")
+    header = (
+        f"# Rig fitted by `hiss-gen calibrate` to {len(caps)} real capture(s) from start rig "
+        f"{start.name!r}.\n# Use it wherever a camera preset is accepted: --camera {out.name}\n"
+    )
     atomic_write_text(out, header + yaml.safe_dump(data, sort_keys=False, width=100))
     get_rig(str(out))  # the written file must load back (it is validated like any rig file)
     if report is not None:
-
         write_report(report, cal, caps, rig_path=str(out))
     summary = cal.summary()
     if json_out is not None:
@@ -170,27 +204,43 @@ def _write_calibration(args, cal, caps, start, out, report, json_out, renders, n
     else:
         m = summary["matcher"]
         print(f"{out}: rig {name!r} from {len(caps)} capture(s) in {summary['seconds']} s")
-        print(f"matcher (right of the sensor's {m['sensor_left_band_px']} px band): agree within 1 px "
-              f"{m['before']['agree_1px']:.3f} -> {m['after']['agree_1px']:.3f}, hole IoU "
-              f"{m['before']['hole_iou']:.3f} -> {m['after']['hole_iou']:.3f} "
-              f"(plain SGBM {m['plain_sgbm']['agree_1px']:.3f} / {m['plain_sgbm']['hole_iou']:.3f})")
-        print(figures_table({"real": summary["ir"]["real"], "start rig": summary["ir"]["before"],
-                             "fitted": summary["ir"]["verify"]}))
+        print(
+            f"matcher (right of the sensor's {m['sensor_left_band_px']} px band): agree within 1 px "
+            f"{m['before']['agree_1px']:.3f} -> {m['after']['agree_1px']:.3f}, hole IoU "
+            f"{m['before']['hole_iou']:.3f} -> {m['after']['hole_iou']:.3f} "
+            f"(plain SGBM {m['plain_sgbm']['agree_1px']:.3f} / {m['plain_sgbm']['hole_iou']:.3f})"
+        )
+        print(
+            figures_table(
+                {
+                    "real": summary["ir"]["real"],
+                    "start rig": summary["ir"]["before"],
+                    "fitted": summary["ir"]["verify"],
+                }
+            )
+        )
         ncc = summary["ir"]["ncc"]
-        print(f"pixel agreement (high-passed NCC on the sensor's valid depth): left {ncc['left']:.3f}, "
-              f"held-out right {ncc['right_held_out']:.3f}")
+        print(
+            f"pixel agreement (high-passed NCC on the sensor's valid depth): left {ncc['left']:.3f}, "
+            f"held-out right {ncc['right_held_out']:.3f}"
+        )
         if report is not None:
             print(f"report: {report}")
         if renders is not None:
             print(f"verification renders: {renders}")
         if summary.get("pattern"):
             pt = summary["pattern"]
-            print(f"projector pattern recovered: {out.stem}_pattern.png ({pt['shape'][1]}x{pt['shape'][0]}, "
-                  f"{pt['fov_deg']:.1f} deg, {100 * pt['coverage']:.0f} % seen: {out.stem}_pattern_seen.png; "
-                  f"fall-off cos^{pt['falloff']:.2f})")
+            print(
+                f"projector pattern recovered: {out.stem}_pattern.png ({pt['shape'][1]}x{pt['shape'][0]}, "
+                f"{pt['fov_deg']:.1f} deg, {100 * pt['coverage']:.0f} % seen: {out.stem}_pattern_seen.png; "
+                f"fall-off cos^{pt['falloff']:.2f})"
+            )
     if worse:
-        print(f"hiss-gen calibrate: warning: the fitted rig matches {', '.join(worse)} worse than the start "
-              f"rig {start.name!r} (see the table; --strict refuses such a fit)", file=sys.stderr)
+        print(
+            f"hiss-gen calibrate: warning: the fitted rig matches {', '.join(worse)} worse than the start "
+            f"rig {start.name!r} (see the table; --strict refuses such a fit)",
+            file=sys.stderr,
+        )
     return 0
 
 
@@ -217,7 +267,9 @@ def _capture_inputs(args_captures, captures, intrinsics=None) -> list[tuple[str,
     :func:`hiss_gen.io.check_outputs_apart` (a capture folder holds the real images: the
     verification renders carry the same names)."""
     ins = [("CAPTURE", Path(a)) for a in args_captures if Path(a).is_dir()]
-    ins += [("CAPTURE", Path(f)) for c in captures for f in (getattr(c, "files", None) or {}).values()]
+    ins += [
+        ("CAPTURE", Path(f)) for c in captures for f in (getattr(c, "files", None) or {}).values()
+    ]
     return ins + [("--intrinsics", intrinsics)]
 
 
@@ -225,26 +277,37 @@ def cmd_realism(args) -> int:
 
     report = _check_out(args.report, "--report", (".html", ".htm"))
     caps = load_captures(args.real, intrinsics=args.intrinsics, depth_scale=args.depth_scale)
-    check_outputs_apart([("--report", report)], [("DATASET", Path(args.dataset))]
-                        + [(o.replace("CAPTURE", "--real"), p)
-                           for o, p in _capture_inputs(args.real, caps, args.intrinsics)])
+    check_outputs_apart(
+        [("--report", report)],
+        [("DATASET", Path(args.dataset))]
+        + [
+            (o.replace("CAPTURE", "--real"), p)
+            for o, p in _capture_inputs(args.real, caps, args.intrinsics)
+        ],
+    )
     res = realism(args.dataset, caps, max_frames=args.max_frames, tol=args.tolerance)
     for w in res["warnings"]:
         print(f"hiss-gen realism: warning: {w}", file=sys.stderr)
     if report is not None:
         import html
 
-        atomic_write_text(report, "<!doctype html><html><head><meta charset='utf-8'><title>hiss-gen realism"
-                                  f"</title></head><body><h1>Realism: {html.escape(str(args.dataset))}</h1>"
-                                  f"<pre>{html.escape(realism_table(res, args.tolerance))}</pre></body></html>\n")
+        atomic_write_text(
+            report,
+            "<!doctype html><html><head><meta charset='utf-8'><title>hiss-gen realism"
+            f"</title></head><body><h1>Realism: {html.escape(str(args.dataset))}</h1>"
+            f"<pre>{html.escape(realism_table(res, args.tolerance))}</pre></body></html>\n",
+        )
     if args.json:
         print(json.dumps(res, indent=1, default=float))
     else:
         print(f"{args.dataset}: {res['frames']} frame(s) against {len(caps)} real capture(s)")
         print(realism_table(res, args.tolerance))
     if args.strict and not res["all_within"]:
-        print(f"hiss-gen realism: some figures are not within {100 * args.tolerance:g} % of the real ones "
-              "(--strict)", file=sys.stderr)
+        print(
+            f"hiss-gen realism: some figures are not within {100 * args.tolerance:g} % of the real ones "
+            "(--strict)",
+            file=sys.stderr,
+        )
         return 1
     return 0
 
@@ -252,22 +315,33 @@ def cmd_realism(args) -> int:
 def register(sub) -> None:
     """Add ``calibrate`` and ``realism`` to the ``hiss-gen`` subparsers."""
     s = sub.add_parser(
-        "calibrate", help="fit a rig's sensor model (matcher, IR appearance) to real captures",
+        "calibrate",
+        help="fit a rig's sensor model (matcher, IR appearance) to real captures",
         description="Fit the simulated sensor to real RealSense captures: the matcher against the "
         "sensor's own depth, the IR appearance (pattern scale, blur, ambient, exposure, noise) against "
-        "the real dot statistics; writes a rig YAML that --camera accepts.")
-    s.add_argument("captures", nargs="+", metavar="CAPTURE",
-                   help="capture folder (NNNN_ir_l.png, NNNN_ir_r.png, NNNN_depth.png, intrinsics.txt) or file stem")
+        "the real dot statistics; writes a rig YAML that --camera accepts.",
+    )
+    s.add_argument(
+        "captures",
+        nargs="+",
+        metavar="CAPTURE",
+        help="capture folder (NNNN_ir_l.png, NNNN_ir_r.png, NNNN_depth.png, intrinsics.txt) or file stem",
+    )
     s.add_argument("--out", required=True, help="rig YAML to write (e.g. my_sensor.yaml)")
     add_options(s, CalibrateOptions)
     add_capture_args(s)
     s.set_defaults(func=cmd_calibrate)
 
-    s = sub.add_parser("realism", help="a dataset's sensor figures beside real captures'",
-                       description="The dot statistics and raw-depth figures of a generated dataset "
-                       "(folder layout or shards) beside real captures', each marked within 20 %% or not.")
+    s = sub.add_parser(
+        "realism",
+        help="a dataset's sensor figures beside real captures'",
+        description="The dot statistics and raw-depth figures of a generated dataset "
+        "(folder layout or shards) beside real captures', each marked within 20 %% or not.",
+    )
     s.add_argument("dataset", help="dataset folder (hiss-gen render --out)")
-    s.add_argument("--real", nargs="+", required=True, metavar="CAPTURE", help="real capture folders or stems")
+    s.add_argument(
+        "--real", nargs="+", required=True, metavar="CAPTURE", help="real capture folders or stems"
+    )
     add_capture_args(s)
     add_options(s, RealismOptions)
     s.set_defaults(func=cmd_realism)

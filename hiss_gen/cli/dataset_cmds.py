@@ -36,8 +36,13 @@ def _cmd_validate(args) -> int:
     if args.report:
         check_out_file(args.report, "--report")  # before the (long) validation, not after it
         check_outputs_apart([("--report", args.report)], [("DIR", args.dir)])
-    opts = ValidateOptions(workers=args.workers, photometric=args.photometric, thumbnails=args.thumbnails,
-                           photometric_background=args.photometric_background, strict=args.strict)
+    opts = ValidateOptions(
+        workers=args.workers,
+        photometric=args.photometric,
+        thumbnails=args.thumbnails,
+        photometric_background=args.photometric_background,
+        strict=args.strict,
+    )
     res = validate(args.dir, opts, progress=not args.json and sys.stderr.isatty())
     if args.report:
         write_report(res, args.report)
@@ -58,7 +63,6 @@ def _cmd_validate(args) -> int:
                 print(f"report: {args.report}")
         sys.stdout.flush()
     except BrokenPipeError:  # `validate DIR | head -1`: the exit code is still the verdict
-
         silence_stdout()
     return code
 
@@ -90,12 +94,24 @@ def dataset_info(root) -> dict:
     m = mf.load(root)
     info: dict = {"root": str(root)}
     shards = list_shards(root / "shards")
-    frames = [p for p in find_frames(root) if not any(part.startswith(".") for part in p.relative_to(root).parts)]
+    frames = [
+        p
+        for p in find_frames(root)
+        if not any(part.startswith(".") for part in p.relative_to(root).parts)
+    ]
     if m is not None:
-        info.update(layout=m.data.get("layout"), hiss_gen_version=m.data.get("hiss_gen_version"),
-                    config=m.data.get("config"), config_hash=m.data.get("config_hash"),
-                    base_seed=m.data.get("base_seed"), counts=m.recount(),
-                    failed=[{"index": s["index"], "seed": s["seed"], "error": s.get("error")} for s in m.failed_scenes()])
+        info.update(
+            layout=m.data.get("layout"),
+            hiss_gen_version=m.data.get("hiss_gen_version"),
+            config=m.data.get("config"),
+            config_hash=m.data.get("config_hash"),
+            base_seed=m.data.get("base_seed"),
+            counts=m.recount(),
+            failed=[
+                {"index": s["index"], "seed": s["seed"], "error": s.get("error")}
+                for s in m.failed_scenes()
+            ],
+        )
     else:
         splits: dict = {}
         for p in frames:
@@ -103,9 +119,17 @@ def dataset_info(root) -> dict:
             splits.setdefault(sp, {"scenes": set(), "frames": 0})
             splits[sp]["frames"] += 1
             splits[sp]["scenes"].add(p.relative_to(root).parts[1])
-        info.update(layout=("both" if frames and shards else "shards" if shards else "hiss"), config=None,
-                    counts={"frames": len(frames), "splits": {k: {"scenes": len(v["scenes"]), "frames": v["frames"]}
-                                                              for k, v in sorted(splits.items())}})
+        info.update(
+            layout=("both" if frames and shards else "shards" if shards else "hiss"),
+            config=None,
+            counts={
+                "frames": len(frames),
+                "splits": {
+                    k: {"scenes": len(v["scenes"]), "frames": v["frames"]}
+                    for k, v in sorted(splits.items())
+                },
+            },
+        )
     meta = None
     if frames:
         meta = json.loads((frames[0].parent / f"{frames[0].name}_meta.json").read_text())
@@ -130,30 +154,41 @@ def _cmd_info(args) -> int:
     if args.json:
         print(json.dumps(info, indent=1, default=str))
         return 0
-    print(f"{info['root']}: layout {info.get('layout')}"
-          + (f", hiss-gen {info['hiss_gen_version']}" if info.get("hiss_gen_version") else ""))
+    print(
+        f"{info['root']}: layout {info.get('layout')}"
+        + (f", hiss-gen {info['hiss_gen_version']}" if info.get("hiss_gen_version") else "")
+    )
     c = info.get("counts", {})
     if "scenes" in c:
-        print(f"  scenes: {c['scenes']['done']} done, {c['scenes']['failed']} failed; frames: {c['frames']}")
+        print(
+            f"  scenes: {c['scenes']['done']} done, {c['scenes']['failed']} failed; frames: {c['frames']}"
+        )
     else:
         print(f"  frames: {c.get('frames')} (no manifest.json)")
     for sp, v in c.get("splits", {}).items():
         print(f"  split {sp:8s} {v['scenes']:6d} scenes {v['frames']:8d} frames")
     for cl, v in c.get("classes", {}).items():
-        print(f"  class {cl}: {v['objects']} objects, in {v['frames']} frames, {v['pixels']} pixels")
+        print(
+            f"  class {cl}: {v['objects']} objects, in {v['frames']} frames, {v['pixels']} pixels"
+        )
     if info.get("config"):
         print("  config: " + ", ".join(f"{k}={v}" for k, v in info["config"].items()))
         print(f"  config hash {info.get('config_hash')}, base seed {info.get('base_seed')}")
     cam = info.get("camera")
     if cam:
-        print(f"  camera {cam.get('name')}: {cam.get('width')}x{cam.get('height')} fx={cam.get('fx'):.3f} "
-              f"fy={cam.get('fy'):.3f} cx={cam.get('cx'):.3f} cy={cam.get('cy'):.3f} baseline={cam.get('baseline')} m "
-              f"depth {cam.get('min_depth')}-{cam.get('max_depth')} m")
+        print(
+            f"  camera {cam.get('name')}: {cam.get('width')}x{cam.get('height')} fx={cam.get('fx'):.3f} "
+            f"fy={cam.get('fy'):.3f} cx={cam.get('cx'):.3f} cy={cam.get('cy'):.3f} baseline={cam.get('baseline')} m "
+            f"depth {cam.get('min_depth')}-{cam.get('max_depth')} m"
+        )
     if info.get("renderer"):
         r = info["renderer"]
-        print(f"  renderer {r.get('name')} {r.get('version')} ({r.get('variant')}), spp rgb {r.get('spp_rgb')} ir {r.get('spp_ir')}"
-              f"{' (' + r['ir_sampler'] + ')' if r.get('ir_sampler') else ''}, "
-              f"colour denoise {r.get('denoise', 'none')}")
+        print(
+            f"  renderer {r.get('name')} {r.get('version')} ({r.get('variant')}), spp rgb "
+            f"{r.get('spp_rgb')} ir {r.get('spp_ir')}"
+            f"{' (' + r['ir_sampler'] + ')' if r.get('ir_sampler') else ''}, "
+            f"colour denoise {r.get('denoise', 'none')}"
+        )
     for name, v in info["sizes"].items():
         print(f"  {name + '/':10s} {v['files']:8d} files {_human(v['bytes']):>12s}")
     if info["shards"]["count"]:
@@ -176,8 +211,11 @@ def integrity_errors(root: Path, workers: int | None = None) -> dict | None:
     for p in errors:
         kinds[p.kind] = kinds.get(p.kind, 0) + 1
     first = errors[0]
-    return {"errors": len(errors), "kinds": dict(sorted(kinds.items())),
-            "first": f"{first.kind} in {first.where}: {first.message}"[:500]}
+    return {
+        "errors": len(errors),
+        "kinds": dict(sorted(kinds.items())),
+        "first": f"{first.kind} in {first.where}: {first.message}"[:500],
+    }
 
 
 def check_integrity(root: Path, workers: int | None = None) -> None:
@@ -189,7 +227,8 @@ def check_integrity(root: Path, workers: int | None = None) -> None:
             f"{root}: fails validation ({bad['errors']} errors: "
             + ", ".join(f"{k} {n}" for k, n in bad["kinds"].items())
             + f"; first: {bad['first']}); nothing packed. "
-            f"See `hiss-gen validate {root}`, or pack it anyway with --force (recorded in the manifest)")
+            f"See `hiss-gen validate {root}`, or pack it anyway with --force (recorded in the manifest)"
+        )
 
 
 def _pack_target(root: Path, out: Path) -> Path:
@@ -225,24 +264,33 @@ def _cmd_pack(args) -> int:
     if not folder_samples(root):
         raise HissError(f"{root}: no frames found (no *_meta.json under it)")
     out = Path(args.out) if args.out else root
-    check_outputs_apart([("--out", out)], [("DIR", root)], own_dataset=_pack_target(root, out),
-                        inside_ok=("DIR",) if out.resolve() == root.resolve() else ())
+    check_outputs_apart(
+        [("--out", out)],
+        [("DIR", root)],
+        own_dataset=_pack_target(root, out),
+        inside_ok=("DIR",) if out.resolve() == root.resolve() else (),
+    )
     if args.force:  # what it forces past goes into the manifest, and validate reports it
         forced = integrity_errors(root)
-        earlier = (mf.load(root).data.get("forced") if (root / mf.MANIFEST).is_file() else None)
+        earlier = mf.load(root).data.get("forced") if (root / mf.MANIFEST).is_file() else None
         if forced and set(forced["kinds"]) == {"forced"} and earlier:
             forced = earlier  # a re-pack of a forced pack: keep what the first one forced past
         if forced:
-            print(f"hiss-gen pack: --force: packing past {forced['errors']} validation errors "
-                  f"(first: {forced['first']}); recorded in the manifest", file=sys.stderr)
+            print(
+                f"hiss-gen pack: --force: packing past {forced['errors']} validation errors "
+                f"(first: {forced['first']}); recorded in the manifest",
+                file=sys.stderr,
+            )
     else:
         check_integrity(root)
         forced = None
     with output_folder(out), RunLock(out):
         infos = pack(root, out, max_samples=args.max_samples, max_bytes=max_bytes, forced=forced)
     n = sum(i.samples for i in infos)
-    print(f"{n} samples -> {len(infos)} shards in {out / 'shards'} "
-          f"({', '.join(sorted({i.split for i in infos}))}); listed in {out / 'manifest.json'}")
+    print(
+        f"{n} samples -> {len(infos)} shards in {out / 'shards'} "
+        f"({', '.join(sorted({i.split for i in infos}))}); listed in {out / 'manifest.json'}"
+    )
     return 0
 
 
@@ -271,12 +319,18 @@ class PackOptions:
 
 def register(sub) -> None:
     """Add ``validate``, ``info`` and ``pack`` to the ``hiss-gen`` subparsers."""
-    s = sub.add_parser("validate", help="check a dataset (folders and/or shards); exit 0 only when clean")
+    s = sub.add_parser(
+        "validate", help="check a dataset (folders and/or shards); exit 0 only when clean"
+    )
     s.add_argument("dir", help="dataset root (holding manifest.json, split folders and/or shards/)")
     s.add_argument("--report", default=None, help="also write a self-contained HTML report here")
     s.add_argument("--json", action="store_true", help="print the result as JSON (for machines)")
     # help, defaults and bounds from ValidateOptions (its field docstrings)
-    add_options(s, ValidateOptions, ("workers", "thumbnails", "photometric", "strict", "photometric_background"))
+    add_options(
+        s,
+        ValidateOptions,
+        ("workers", "thumbnails", "photometric", "strict", "photometric_background"),
+    )
     s.set_defaults(func=_cmd_validate)
 
     s = sub.add_parser("info", help="print what a dataset holds (config, counts, camera, sizes)")

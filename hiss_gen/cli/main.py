@@ -14,8 +14,13 @@ from hiss_gen.assets import list_presets, load_preset
 from hiss_gen.assets.library import load_library
 from hiss_gen.cli import calib_cmds
 from hiss_gen.cli.dataset_cmds import register
-from hiss_gen.cli.render_args import (add_render_args, add_scene_args, render_config_from_args,
-                                      run_options_from_args, scene_config_from_args)
+from hiss_gen.cli.render_args import (
+    add_render_args,
+    add_scene_args,
+    render_config_from_args,
+    run_options_from_args,
+    scene_config_from_args,
+)
 from hiss_gen.compose import list_recipes, load_recipe, recipe_from_dict
 from hiss_gen.options import add_options, bounded, parse_command_line
 from hiss_gen.errors import ConfigError, HissError
@@ -63,7 +68,9 @@ def _scene_recipe(args):
     when given (a recipe of its own: slug ``imported``, 6 objects, when there is no --recipe)."""
 
     if args.recipe is None and args.scene_file is None:
-        raise ConfigError("give --recipe (a recipe name or YAML file) or --scene-file (a scene mesh)")
+        raise ConfigError(
+            "give --recipe (a recipe name or YAML file) or --scene-file (a scene mesh)"
+        )
     if args.scene_file is None:
         for opt in ("up_axis", "scale"):
             if getattr(args, opt) is not None:
@@ -97,26 +104,32 @@ def _cmd_scene(args) -> int:
     for opt in ("usd", "preview"):
         if getattr(args, opt):
             check_out_file(getattr(args, opt), f"--{opt}")
-    check_outputs_apart([("--out", args.out), ("--usd", args.usd), ("--preview", args.preview)],
-                        [("--recipe", _as_file(args.recipe)), ("--scene-file", args.scene_file),
-                         ("--camera", _as_file(cfg.camera)), ("--objects-from", cfg.objects_from)])
+    check_outputs_apart(
+        [("--out", args.out), ("--usd", args.usd), ("--preview", args.preview)],
+        [
+            ("--recipe", _as_file(args.recipe)),
+            ("--scene-file", args.scene_file),
+            ("--camera", _as_file(cfg.camera)),
+            ("--objects-from", cfg.objects_from),
+        ],
+    )
     recipe = _scene_recipe(args)
-    rig = get_rig(cfg.camera, resolution=parse_resolution(cfg.resolution) if cfg.resolution else None)
+    rig = get_rig(
+        cfg.camera, resolution=parse_resolution(cfg.resolution) if cfg.resolution else None
+    )
     if cfg.objects_from is not None:  # checked (and every mesh read) before compose
-
         load_library(cfg.objects_from)
-    scene, t = make_scene(recipe, cfg.seed, rig, args.views, view_override=views,
-                          objects_from=cfg.objects_from)
+    scene, t = make_scene(
+        recipe, cfg.seed, rig, args.views, view_override=views, objects_from=cfg.objects_from
+    )
     out = Path(args.out)
     # Derived outputs first, the scene JSON last; on any failure remove what this run wrote.
     written: list[Path] = []
     try:
         if args.usd:
-
             write_usd(scene, args.usd)
             written.append(Path(args.usd))
         if args.preview:
-
             write_preview(scene, args.preview)
             written.append(Path(args.preview))
         scene.save(out)
@@ -127,7 +140,8 @@ def _cmd_scene(args) -> int:
     print(
         f"{out}: recipe {recipe.name}, seed {cfg.seed}, {len(scene.furniture)} furniture, "
         f"{len(scene.objects)} objects kept, {len(scene.dropped)} dropped, {len(scene.views)} views "
-        f"({_views_text(scene.view_distribution)}) (compose {t.compose:.2f} s, physics {t.physics:.2f} s, views {t.views:.2f} s)"
+        f"({_views_text(scene.view_distribution)}) (compose {t.compose:.2f} s, physics "
+        f"{t.physics:.2f} s, views {t.views:.2f} s)"
     )
     return 0
 
@@ -141,8 +155,10 @@ def _as_file(name):
 def _views_text(d) -> str:
     if d is None:
         return "no views"
-    return (f"distance {d.distance[0]:g}-{d.distance[1]:g} m, elevation {d.elevation_deg[0]:g}-"
-            f"{d.elevation_deg[1]:g} deg")
+    return (
+        f"distance {d.distance[0]:g}-{d.distance[1]:g} m, elevation {d.elevation_deg[0]:g}-"
+        f"{d.elevation_deg[1]:g} deg"
+    )
 
 
 def _cmd_render(args) -> int:
@@ -204,7 +220,6 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_render_args(s)
     s.set_defaults(func=_cmd_render)
-
 
     register(sub)  # validate, info, pack
 

@@ -20,8 +20,10 @@ SCENE_FIELDS = ("camera", "resolution", "seed", "objects_from") + VIEW_FIELDS
 
 #: where a scene differs from a render job: one scene's seed, and the rig's own resolution when
 #: none is given (a scene is geometry and views; rendering it resamples the rig anyway)
-_SCENE_HELP = {"resolution": "WxH of the IR/depth images: 640x360 | 1280x720 | WxH (default: the rig's own)",
-               "seed": "scene seed: composition, physics and views derive from it (default: 0)"}
+_SCENE_HELP = {
+    "resolution": "WxH of the IR/depth images: 640x360 | 1280x720 | WxH (default: the rig's own)",
+    "seed": "scene seed: composition, physics and views derive from it (default: 0)",
+}
 
 
 def add_scene_args(p: argparse.ArgumentParser) -> None:
@@ -37,7 +39,9 @@ def scene_config_from_args(args: argparse.Namespace) -> RenderJobConfig:
     """The render config holding the ``SCENE_FIELDS`` options of ``args`` (the rest default,
     but ``resolution``: None, the rig's own, when not given); ConfigError (exit 2) naming the
     option for a bad value."""
-    return build(RenderJobConfig, {"resolution": None, **options_given(RenderJobConfig, args, SCENE_FIELDS)})
+    return build(
+        RenderJobConfig, {"resolution": None, **options_given(RenderJobConfig, args, SCENE_FIELDS)}
+    )
 
 
 def add_render_args(p: argparse.ArgumentParser) -> None:

@@ -1,7 +1,8 @@
 """Materials of rooms, furniture and objects drawn from recipe choices.
 
 Room and furniture surfaces come from a :class:`~hiss_gen.compose.recipe.Finish` (a preset plus
-optional colour / texture overrides, or image textures from a folder); objects from the recipe's per-class preset weights,
+optional colour / texture overrides, or image textures from a folder); objects from the recipe's
+per-class preset weights,
 restricted to presets whose ``families`` hint fits the object's family.
 """
 
@@ -85,8 +86,9 @@ def class_presets(spec, cls: str) -> dict[str, float]:
     return {n: 1.0 for n in list_presets(cls)}
 
 
-def pick_object_material(spec, cls: str, rng: np.random.Generator,
-                         families: dict[str, float]) -> tuple[str, str]:
+def pick_object_material(
+    spec, cls: str, rng: np.random.Generator, families: dict[str, float]
+) -> tuple[str, str]:
     """Draw (family, preset) for one object of class ``cls``.
 
     The family is drawn from ``families`` among those that at least one of the class's presets
@@ -94,8 +96,11 @@ def pick_object_material(spec, cls: str, rng: np.random.Generator,
     If no combination fits, the hints are ignored. Returns (family, preset name)."""
     presets = {p: w for p, w in class_presets(spec, cls).items() if w > 0}
     fits = {p: preset_families(p) for p in presets}
-    usable = {f: w for f, w in families.items()
-              if w > 0 and any(not fam or f in fam for fam in fits.values())}
+    usable = {
+        f: w
+        for f, w in families.items()
+        if w > 0 and any(not fam or f in fam for fam in fits.values())
+    }
     if not usable:
         usable = {f: w for f, w in families.items() if w > 0}
         family = weighted(rng, usable)

@@ -36,8 +36,14 @@ _SOFT_FINISH = {"fabric": 1.0}
 EXTERNAL_MIN_HEIGHT = 2.6
 
 
-def compose(recipe: Recipe | str, rng: np.random.Generator, rig: StereoRig, seed: int,
-            scene_id: str | None = None, n_objects: int | tuple[int, int] | None = None) -> Scene:
+def compose(
+    recipe: Recipe | str,
+    rng: np.random.Generator,
+    rig: StereoRig,
+    seed: int,
+    scene_id: str | None = None,
+    n_objects: int | tuple[int, int] | None = None,
+) -> Scene:
     """Draw one :class:`Scene` from ``recipe`` (a Recipe, or a recipe name / YAML path).
 
     ``rng`` supplies every random draw; ``seed`` is recorded (the caller made ``rng`` from it);
@@ -49,8 +55,10 @@ def compose(recipe: Recipe | str, rng: np.random.Generator, rig: StereoRig, seed
         recipe = load_recipe(recipe)
     scene_id = scene_id if scene_id is not None else f"{recipe.slug}_{int(seed):06d}"
     if not path_safe(scene_id):
-        raise ConfigError(f"scene_id {scene_id!r} contains glass/mirror/bed, which the D3RoMa "
-                          "HISS loader skips in paths")
+        raise ConfigError(
+            f"scene_id {scene_id!r} contains glass/mirror/bed, which the D3RoMa "
+            "HISS loader skips in paths"
+        )
     windows = []
     if recipe.external_mesh is not None:
         room, furniture, slots, size = _external_room(recipe)
@@ -63,21 +71,28 @@ def compose(recipe: Recipe | str, rng: np.random.Generator, rig: StereoRig, seed
     lights = ceiling_lights(recipe.lights, size, rng)
     if recipe.external_mesh is not None:
         lights = _under_ceiling(lights, room)
-    lights += lamps(recipe.lights, size, supports, rng,
-                    blocked=lambda p: inside_boxes(p, boxes, 0.05))
+    lights += lamps(
+        recipe.lights, size, supports, rng, blocked=lambda p: inside_boxes(p, boxes, 0.05)
+    )
     if recipe.room is not None:
         lights += window_lights(recipe.lights, size, windows, recipe.room.wall_thickness, rng)
 
     # --- Objects ------------------------------------------------------------------------------
     library = None
     if recipe.objects_from:  # a folder of user meshes with sidecars (hiss_gen.assets.library)
-
         library = load_library(recipe.resolve(recipe.objects_from))
     objects = sample_objects(recipe.objects, slots, rng, n_objects=n_objects, library=library)
 
-    return Scene(scene_id=scene_id, recipe=recipe.name, seed=int(seed), room=room,
-                 furniture=tuple(furniture), objects=tuple(objects), lights=tuple(lights),
-                 rig=rig)
+    return Scene(
+        scene_id=scene_id,
+        recipe=recipe.name,
+        seed=int(seed),
+        room=room,
+        furniture=tuple(furniture),
+        objects=tuple(objects),
+        lights=tuple(lights),
+        rig=rig,
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -102,11 +117,11 @@ def _procedural_room(recipe: Recipe, rng):
             fp = piece.footprint()
             pl = None
             if item.near is not None and item.near in first:
-                pl = layout.try_place_near(rng, fp, piece.z_range, first[item.near],
-                                           item.relation)
+                pl = layout.try_place_near(rng, fp, piece.z_range, first[item.near], item.relation)
             if pl is None:
-                pl = layout.try_place(rng, fp, piece.z_range,
-                                      item.place or DEFAULT_PLACE[item.kind])
+                pl = layout.try_place(
+                    rng, fp, piece.z_range, item.place or DEFAULT_PLACE[item.kind]
+                )
             if pl is None:
                 if item.optional or j >= item.count[0]:  # beyond the minimum count: optional
                     continue
@@ -127,12 +142,16 @@ def _procedural_room(recipe: Recipe, rng):
 def _build(item, rng):
     """Build the piece of a furniture line with its three finishes (body, top, accent)."""
     size = tuple(uniform(rng, r) for r in (item.size or DEFAULT_SIZES[item.kind]))
-    opt = {"chairs": integer(rng, item.chairs), "levels": item.levels,
-           "mount_height": item.mount_height}
+    opt = {
+        "chairs": integer(rng, item.chairs),
+        "levels": item.levels,
+        "mount_height": item.mount_height,
+    }
     piece = build_piece(item.kind, size, rng, **opt)
     soft = item.kind in ("sofa", "bed")
-    body = sample_finish(item.finish or Finish(presets=_SOFT_FINISH if soft else _DEFAULT_FINISH),
-                         rng)
+    body = sample_finish(
+        item.finish or Finish(presets=_SOFT_FINISH if soft else _DEFAULT_FINISH), rng
+    )
     top = sample_finish(item.top, rng) if item.top else body
     accent = sample_finish(item.accent, rng) if item.accent else body
     if soft and not item.accent:  # wooden frame under the fabric
@@ -147,23 +166,33 @@ def _to_world(name, piece, mats, pl, holds: float):
     parts = []
     for p in piece.parts:
         c = r @ np.asarray(p.center) + origin
-        parts.append(Shape(
-            name=f"{name}_{p.name}",
-            mesh=MeshRef(source="procedural", family="box",
-                         params={"sx": float(p.size[0]), "sy": float(p.size[1]),
-                                 "sz": float(p.size[2])}),
-            pose=Pose(position=tuple(float(v) for v in c),
-                      quat=yaw_quat(_wrap(pl.yaw + p.yaw))),
-            material=mats[p.finish],
-        ))
+        parts.append(
+            Shape(
+                name=f"{name}_{p.name}",
+                mesh=MeshRef(
+                    source="procedural",
+                    family="box",
+                    params={"sx": float(p.size[0]), "sy": float(p.size[1]), "sz": float(p.size[2])},
+                ),
+                pose=Pose(
+                    position=tuple(float(v) for v in c), quat=yaw_quat(_wrap(pl.yaw + p.yaw))
+                ),
+                material=mats[p.finish],
+            )
+        )
     slots = []
     for s in piece.supports:
         c = r @ np.asarray(s.center) + origin
-        surf = SupportSurface(name=f"{name}_{s.surface}", center=tuple(float(v) for v in c),
-                              size=(float(s.size[0]), float(s.size[1])), yaw=_wrap(pl.yaw))
+        surf = SupportSurface(
+            name=f"{name}_{s.surface}",
+            center=tuple(float(v) for v in c),
+            size=(float(s.size[0]), float(s.size[1])),
+            yaw=_wrap(pl.yaw),
+        )
         slots.append(SupportSlot(surf, holds * s.weight, s.clearance))
-    return Furniture(name=name, kind=piece.kind, parts=tuple(parts),
-                     supports=tuple(sl.surface for sl in slots)), slots
+    return Furniture(
+        name=name, kind=piece.kind, parts=tuple(parts), supports=tuple(sl.surface for sl in slots)
+    ), slots
 
 
 def _wrap(a: float) -> float:
@@ -188,9 +217,14 @@ def _external_room(recipe: Recipe):
     # and cameras.
     size = (float(ext[0]), float(ext[1]), max(float(mesh.bounds[1, 2]), EXTERNAL_MIN_HEIGHT))
     d = recipe.supports
-    found = detect_supports(mesh, min_area=d.min_area, normal_tol_deg=d.normal_tol_deg,
-                            height_tol=d.height_tol, min_height=d.min_height,
-                            max_height=d.max_height)
+    found = detect_supports(
+        mesh,
+        min_area=d.min_area,
+        normal_tol_deg=d.normal_tol_deg,
+        height_tol=d.height_tol,
+        min_height=d.min_height,
+        max_height=d.max_height,
+    )
     if not found:
         raise ConfigError(
             f"{recipe.file or recipe.name}: external_mesh: no horizontal support of at least "
@@ -208,12 +242,13 @@ def _under_ceiling(lights, room: Room):
     """Move ceiling panels of an external mesh 2 cm below the surface above them (its real
     ceiling), if there is one below the room height."""
 
-    tri = np.vstack([np.asarray(posed_mesh(s.mesh, s.pose, s.scale).triangles)
-                     for s in room.shell])
-    pts = np.array([[l.pose.position[0], l.pose.position[1], 1.2] for l in lights]).reshape(-1, 3)
+    tri = np.vstack([np.asarray(posed_mesh(s.mesh, s.pose, s.scale).triangles) for s in room.shell])
+    pts = np.array([[lt.pose.position[0], lt.pose.position[1], 1.2] for lt in lights]).reshape(
+        -1, 3
+    )
     up = upward_hits(tri, pts)
     out = []
-    for l, d in zip(lights, up):
-        z = min(l.pose.position[2], 1.2 + float(d) - 0.02)
-        out.append(l.model_copy(update={"pose": Pose(position=(*l.pose.position[:2], z))}))
+    for lt, d in zip(lights, up):
+        z = min(lt.pose.position[2], 1.2 + float(d) - 0.02)
+        out.append(lt.model_copy(update={"pose": Pose(position=(*lt.pose.position[:2], z))}))
     return out

@@ -40,31 +40,45 @@ def quadrant_texture(size: int = 16) -> Image.Image:
     its +y side."""
     a = np.zeros((size, size, 3), dtype=np.uint8)
     a[:, : size // 2, 0] = 255
-    a[:, size // 2:, 2] = 255
+    a[:, size // 2 :, 2] = 255
     a[: size // 2, :, 1] = 255  # image rows go down: the first half is the top
     return Image.fromarray(a)
 
 
 def room_scene() -> trimesh.Scene:
     """The room as a trimesh Scene (z-up, metres; the floor top at z = 0)."""
-    floor_m = PBRMaterial(name="floor_tex", baseColorTexture=quadrant_texture(), metallicFactor=0.0,
-                          roughnessFactor=0.9)
-    wall_m = PBRMaterial(name="wall", baseColorFactor=[200, 200, 190, 255], metallicFactor=0.0,
-                         roughnessFactor=1.0)
-    table_m = PBRMaterial(name="table", baseColorFactor=[230, 230, 230, 255], metallicFactor=0.0,
-                          roughnessFactor=0.7)
-    steel_m = PBRMaterial(name="steel", baseColorFactor=[220, 220, 220, 255], metallicFactor=1.0,
-                          roughnessFactor=0.2)
-    glass_m = PBRMaterial(name="glass", baseColorFactor=[255, 255, 255, 255], metallicFactor=0.0,
-                          roughnessFactor=0.0)
+    floor_m = PBRMaterial(
+        name="floor_tex",
+        baseColorTexture=quadrant_texture(),
+        metallicFactor=0.0,
+        roughnessFactor=0.9,
+    )
+    wall_m = PBRMaterial(
+        name="wall", baseColorFactor=[200, 200, 190, 255], metallicFactor=0.0, roughnessFactor=1.0
+    )
+    table_m = PBRMaterial(
+        name="table", baseColorFactor=[230, 230, 230, 255], metallicFactor=0.0, roughnessFactor=0.7
+    )
+    steel_m = PBRMaterial(
+        name="steel", baseColorFactor=[220, 220, 220, 255], metallicFactor=1.0, roughnessFactor=0.2
+    )
+    glass_m = PBRMaterial(
+        name="glass", baseColorFactor=[255, 255, 255, 255], metallicFactor=0.0, roughnessFactor=0.0
+    )
     floor = trimesh.creation.box(extents=(3.0, 2.4, 0.1))
     floor.apply_translation((0, 0, -0.05))
     # u follows x over the floor, v follows y
     uv = np.c_[(floor.vertices[:, 0] + 1.5) / 3.0, (floor.vertices[:, 1] + 1.2) / 2.4]
     floor.visual = trimesh.visual.TextureVisuals(uv=uv, material=floor_m)
     parts = {"floor": floor}
-    for i, (e, c) in enumerate([((0.1, 2.4, 2.5), (-1.55, 0, 1.25)), ((0.1, 2.4, 2.5), (1.55, 0, 1.25)),
-                                ((3.2, 0.1, 2.5), (0, -1.25, 1.25)), ((3.2, 0.1, 2.5), (0, 1.25, 1.25))]):
+    for i, (e, c) in enumerate(
+        [
+            ((0.1, 2.4, 2.5), (-1.55, 0, 1.25)),
+            ((0.1, 2.4, 2.5), (1.55, 0, 1.25)),
+            ((3.2, 0.1, 2.5), (0, -1.25, 1.25)),
+            ((3.2, 0.1, 2.5), (0, 1.25, 1.25)),
+        ]
+    ):
         parts[f"wall{i}"] = _box(e, c, wall_m)
     parts["table"] = _box((1.2, 0.8, 0.04), (0.3, 0.4, 0.73), table_m)
     parts["steel"] = _box((0.2, 0.2, 0.2), (0.6, 0.6, 0.85), steel_m)
@@ -76,14 +90,16 @@ def add_transmission(glb: bytes, material: str = "glass") -> bytes:
     """The GLB with ``KHR_materials_transmission`` (factor 1) on ``material`` (trimesh cannot
     write the extension)."""
     n = struct.unpack("<I", glb[12:16])[0]
-    doc = json.loads(glb[20:20 + n])
+    doc = json.loads(glb[20 : 20 + n])
     for m in doc["materials"]:
         if m.get("name") == material:
-            m.setdefault("extensions", {})["KHR_materials_transmission"] = {"transmissionFactor": 1.0}
+            m.setdefault("extensions", {})["KHR_materials_transmission"] = {
+                "transmissionFactor": 1.0
+            }
     doc.setdefault("extensionsUsed", []).append("KHR_materials_transmission")
     js = json.dumps(doc, separators=(",", ":")).encode()
     js += b" " * (-len(js) % 4)
-    rest = glb[20 + n:]
+    rest = glb[20 + n :]
     body = struct.pack("<I", len(js)) + b"JSON" + js + rest
     return glb[:8] + struct.pack("<I", 12 + len(body)) + body
 
@@ -93,7 +109,9 @@ def write_room(path) -> None:
     with ``up_axis: y``)."""
 
     scene = room_scene()
-    scene.apply_transform(trimesh.transformations.rotation_matrix(-np.pi / 2, [1, 0, 0]))  # z-up -> y-up
+    scene.apply_transform(
+        trimesh.transformations.rotation_matrix(-np.pi / 2, [1, 0, 0])
+    )  # z-up -> y-up
     atomic_write_bytes(path, add_transmission(scene.export(file_type="glb")))
 
 
@@ -102,8 +120,12 @@ def write_room(path) -> None:
 
 #: world point -> what the render must show there: floor texture quadrants (linear colour
 #: order), the glass box (T) and the steel box (S) on the table
-FLOOR_POINTS = {"red": (-0.7, -0.1, 0.0), "blue": (0.9, -0.1, 0.0),
-                "yellow": (-1.1, 0.5, 0.0), "cyan": (1.2, 0.2, 0.0)}
+FLOOR_POINTS = {
+    "red": (-0.7, -0.1, 0.0),
+    "blue": (0.9, -0.1, 0.0),
+    "yellow": (-1.1, 0.5, 0.0),
+    "cyan": (1.2, 0.2, 0.0),
+}
 BOX_POINTS = {"T": (0.0, 0.6, 0.951), "S": (0.6, 0.6, 0.951)}
 EYE, TARGET = (0.2, -1.0, 1.9), (0.2, 0.3, 0.5)
 
@@ -113,10 +135,14 @@ def imported_scene(folder, rig):
 
     glb = Path(folder) / "room.glb"
     write_room(glb)
-    r = recipe_from_dict({"slug": "ext", "external_mesh": str(glb), "up_axis": "y", "objects": {"count": 1}})
+    r = recipe_from_dict(
+        {"slug": "ext", "external_mesh": str(glb), "up_axis": "y", "objects": {"count": 1}}
+    )
     scene = compose(r, np.random.default_rng(0), rig, 0).model_copy(update={"objects": ()})
     cam = look_at_cv(EYE, TARGET)
-    view = View(index=0, cam_to_world=tuple(tuple(float(x) for x in row) for row in cam), target=TARGET)
+    view = View(
+        index=0, cam_to_world=tuple(tuple(float(x) for x in row) for row in cam), target=TARGET
+    )
     return scene, view
 
 
@@ -175,7 +201,9 @@ def class_problems(gt: dict, rig, view) -> list[str]:
         if abs(float(gt["depth"][r, c]) - z) >= 0.02:
             bad.append(f"{cls} point hidden at {r},{c}")
         elif gt["cls"][r, c] != CLASS_CODES[cls] or gt["instance"][r, c] != 0:
-            bad.append(f"{cls} point at {r},{c}: class {gt['cls'][r, c]}, instance {gt['instance'][r, c]}")
+            bad.append(
+                f"{cls} point at {r},{c}: class {gt['cls'][r, c]}, instance {gt['instance'][r, c]}"
+            )
     return bad
 
 
@@ -189,11 +217,16 @@ def every_map_material():
     mr = np.zeros((4, 4, 3), np.uint8)
     mr[..., 1], mr[..., 2] = 128, 255
     nrm = np.full((4, 4, 3), (128, 128, 255), np.uint8)
-    maps = SurfaceMaps(base_color=store_image(Image.fromarray(rgba)),
-                       metallic_roughness=store_image(Image.fromarray(mr)),
-                       normal=store_image(Image.fromarray(nrm)), emissive=(0.5, 0.5, 0.5),
-                       emissive_map=store_image(Image.fromarray(rgba[..., :3])), metallic=0.2,
-                       alpha_mode="mask", source="full")
+    maps = SurfaceMaps(
+        base_color=store_image(Image.fromarray(rgba)),
+        metallic_roughness=store_image(Image.fromarray(mr)),
+        normal=store_image(Image.fromarray(nrm)),
+        emissive=(0.5, 0.5, 0.5),
+        emissive_map=store_image(Image.fromarray(rgba[..., :3])),
+        metallic=0.2,
+        alpha_mode="mask",
+        source="full",
+    )
     return imported_material(maps, (1.0, 1.0, 1.0), roughness=0.6)
 
 

@@ -34,7 +34,13 @@ import trimesh
 from hiss_gen.errors import AssetError, ConfigError
 from hiss_gen.assets import diffuse_material, load_mesh
 from hiss_gen.assets.materials import imported_material
-from hiss_gen.assets.meshes import MESH_EXTENSIONS, cache_dir, file_sha256, open_usd_stage, read_mesh_file
+from hiss_gen.assets.meshes import (
+    MESH_EXTENSIONS,
+    cache_dir,
+    file_sha256,
+    open_usd_stage,
+    read_mesh_file,
+)
 from hiss_gen.assets.textures import open_image, srgb_to_linear, store_image
 from hiss_gen.compose.raycast import upward_hits
 from hiss_gen.compose.supports import floor_height
@@ -114,8 +120,12 @@ def load_external_shapes(recipe):
     # a floor slab, found by detect-like clustering, not the slab's underside).
     z_floor = floor_height(mesh)
     mesh.apply_translation((0.0, 0.0, -z_floor))
-    shape = Shape(name="external", mesh=ref, pose=Pose(position=(0.0, 0.0, -z_floor)),
-                  material=diffuse_material(None))
+    shape = Shape(
+        name="external",
+        mesh=ref,
+        pose=Pose(position=(0.0, 0.0, -z_floor)),
+        material=diffuse_material(None),
+    )
     return [shape], mesh
 
 
@@ -134,12 +144,18 @@ def load_external(recipe) -> tuple["object", "trimesh.Trimesh"]:
     elif ext in MESH_EXTENSIONS:
         path = src
     else:
-        allowed = ", ".join(dict.fromkeys(MESH_EXTENSIONS + USD_EXTENSIONS))  # MESH_EXTENSIONS holds USD too
+        allowed = ", ".join(
+            dict.fromkeys(MESH_EXTENSIONS + USD_EXTENSIONS)
+        )  # MESH_EXTENSIONS holds USD too
         raise ConfigError(f"{where}: unsupported format {ext!r} of {src}; allowed: {allowed}")
     raw = read_mesh_file(path)
     target = scale * float(raw.extents.max())
-    ref = MeshRef(source="file", path=str(Path(path).resolve()), sha256=file_sha256(path),
-                  params={"target_size": target, "up": _UP[up]})
+    ref = MeshRef(
+        source="file",
+        path=str(Path(path).resolve()),
+        sha256=file_sha256(path),
+        params={"target_size": target, "up": _UP[up]},
+    )
     return ref, load_mesh(ref)
 
 
@@ -174,7 +190,7 @@ def _gltf_extensions(path: Path) -> list[dict]:
         if path.suffix.lower() == ".glb":
             b = path.read_bytes()
             n = struct.unpack("<I", b[12:16])[0]
-            doc = json.loads(b[20:20 + n])
+            doc = json.loads(b[20 : 20 + n])
         elif path.suffix.lower() == ".gltf":
             doc = json.loads(path.read_text())
         else:
@@ -187,8 +203,11 @@ def _gltf_extensions(path: Path) -> list[dict]:
 
 def _by_name(gltf_mats: list[dict]) -> dict[str, dict]:
     names = [m.get("name") for m in gltf_mats if isinstance(m, dict)]
-    return {m["name"]: m for m in gltf_mats
-            if isinstance(m, dict) and m.get("name") and names.count(m["name"]) == 1}
+    return {
+        m["name"]: m
+        for m in gltf_mats
+        if isinstance(m, dict) and m.get("name") and names.count(m["name"]) == 1
+    }
 
 
 def _factor(v, default: float) -> float:
@@ -211,7 +230,10 @@ def _mean_lum(img, factor_rgb) -> float:
         c = np.asarray(factor_rgb)
     else:
         small = img.convert("RGB").resize((32, 32))
-        c = srgb_to_linear(np.asarray(small, dtype=np.float64) / 255.0).reshape(-1, 3).mean(0) * factor_rgb
+        c = (
+            srgb_to_linear(np.asarray(small, dtype=np.float64) / 255.0).reshape(-1, 3).mean(0)
+            * factor_rgb
+        )
     return float(c @ np.array([0.2126, 0.7152, 0.0722]))
 
 
@@ -221,7 +243,6 @@ def part_material(visual, where: str, ext: dict[str, dict], images: dict, thin: 
     ``ext`` maps glTF material names to their JSON (for transmission and ior); ``images``
     memoises stored images by ``id`` of the Pillow image (each stored once)."""
     from trimesh.visual.material import PBRMaterial, SimpleMaterial
-
 
     def img(im, kind):
         if im is None:
@@ -236,32 +257,47 @@ def part_material(visual, where: str, ext: dict[str, dict], images: dict, thin: 
         # importer reads it: exporters write a placeholder Kd beside a map); no metal, rough
         kd = np.ones(3) if mat.image is not None else srgb_to_linear(_rgba01(mat.diffuse)[:3])
         maps = SurfaceMaps(base_color=img(mat.image, "map_Kd"), source=str(mat.name or ""))
-        return imported_material(maps, kd, roughness=0.8, thin=thin,
-                                 mean_albedo=_mean_lum(mat.image, kd))
+        return imported_material(
+            maps, kd, roughness=0.8, thin=thin, mean_albedo=_mean_lum(mat.image, kd)
+        )
     if isinstance(mat, PBRMaterial):
         j = ext.get(str(mat.name), {}) if mat.name else {}
         x = j.get("extensions", {}) if isinstance(j, dict) else {}
         base = _rgba01(mat.baseColorFactor)
         mode = str(mat.alphaMode or "OPAQUE").lower()
-        emissive = np.asarray(mat.emissiveFactor if mat.emissiveFactor is not None else (0, 0, 0), dtype=np.float64)
+        emissive = np.asarray(
+            mat.emissiveFactor if mat.emissiveFactor is not None else (0, 0, 0), dtype=np.float64
+        )
         maps = SurfaceMaps(
             base_color=img(mat.baseColorTexture, "baseColor"),
             metallic_roughness=img(mat.metallicRoughnessTexture, "metallicRoughness"),
             normal=img(mat.normalTexture, "normal"),
-            normal_scale=float(((j.get("normalTexture") or {}).get("scale", 1.0)) if isinstance(j, dict) else 1.0),
+            normal_scale=float(
+                ((j.get("normalTexture") or {}).get("scale", 1.0)) if isinstance(j, dict) else 1.0
+            ),
             emissive=tuple(float(c) for c in np.clip(emissive[:3], 0, None)),
             emissive_map=img(mat.emissiveTexture, "emissive"),
             # glTF defaults: metallic 1, roughness 1 when the factor is absent
             metallic=float(np.clip(_factor(mat.metallicFactor, 1.0), 0, 1)),
-            transmission=float(np.clip((x.get("KHR_materials_transmission") or {}).get("transmissionFactor", 0.0), 0, 1)),
+            transmission=float(
+                np.clip(
+                    (x.get("KHR_materials_transmission") or {}).get("transmissionFactor", 0.0), 0, 1
+                )
+            ),
             alpha=float(np.clip(base[3], 0, 1)),
             alpha_mode=mode if mode in ("opaque", "mask", "blend") else "opaque",
             alpha_cutoff=_factor(mat.alphaCutoff, 0.5),
             source=str(mat.name or ""),
         )
         ior = float((x.get("KHR_materials_ior") or {}).get("ior", 1.5))
-        return imported_material(maps, base[:3], roughness=_factor(mat.roughnessFactor, 1.0), ior=ior,
-                                 thin=thin, mean_albedo=_mean_lum(mat.baseColorTexture, base[:3]))
+        return imported_material(
+            maps,
+            base[:3],
+            roughness=_factor(mat.roughnessFactor, 1.0),
+            ior=ior,
+            thin=thin,
+            mean_albedo=_mean_lum(mat.baseColorTexture, base[:3]),
+        )
     # no material: colour visuals (their main colour, sRGB) or trimesh's default grey
 
     albedo = diffuse_material(None).albedo
@@ -290,7 +326,6 @@ def _usd_image(shader_input, where: str):
     import io
 
     from PIL import Image
-
 
     if not shader_input or not shader_input.HasConnectedSource():
         return None
@@ -338,7 +373,9 @@ def _usd_material(prim, cache: dict):
         return shader.GetInput(name)
 
     textured = bool(inp("diffuseColor") and inp("diffuseColor").HasConnectedSource())
-    diffuse = [float(c) for c in val("diffuseColor", (1.0, 1.0, 1.0) if textured else (0.18, 0.18, 0.18))]
+    diffuse = [
+        float(c) for c in val("diffuseColor", (1.0, 1.0, 1.0) if textured else (0.18, 0.18, 0.18))
+    ]
     opacity = float(val("opacity", 1.0))
     threshold = float(val("opacityThreshold", 0.0))
     see_through = opacity < 1.0 or bool(inp("opacity") and inp("opacity").HasConnectedSource())
@@ -387,8 +424,11 @@ def read_usd_geometries(path) -> tuple[list[trimesh.Trimesh], str, float]:
         if not prim.IsA(UsdGeom.Mesh):
             continue
         m = UsdGeom.Mesh(prim)
-        pts, counts, index = (m.GetPointsAttr().Get(), m.GetFaceVertexCountsAttr().Get(),
-                              m.GetFaceVertexIndicesAttr().Get())
+        pts, counts, index = (
+            m.GetPointsAttr().Get(),
+            m.GetFaceVertexCountsAttr().Get(),
+            m.GetFaceVertexIndicesAttr().Get(),
+        )
         if pts is None or counts is None or index is None or len(pts) == 0:
             continue
         pts = np.asarray(pts, dtype=np.float64)
@@ -397,8 +437,10 @@ def read_usd_geometries(path) -> tuple[list[trimesh.Trimesh], str, float]:
         index = np.asarray(index, dtype=np.int64)
         counts = np.asarray(counts, dtype=np.int64)
         starts = np.r_[0, np.cumsum(counts)[:-1]]
-        tris = np.asarray([(s0, s0 + k, s0 + k + 1) for s0, c in zip(starts, counts) for k in range(1, c - 1)],
-                          dtype=np.int64).reshape(-1, 3)  # corner ids
+        tris = np.asarray(
+            [(s0, s0 + k, s0 + k + 1) for s0, c in zip(starts, counts) for k in range(1, c - 1)],
+            dtype=np.int64,
+        ).reshape(-1, 3)  # corner ids
         if len(tris) == 0:
             continue
         if m.GetOrientationAttr().Get() == UsdGeom.Tokens.leftHanded:
@@ -441,7 +483,9 @@ def _geometries(p: Path) -> list[trimesh.Trimesh]:
                 g.unmerge_vertices()
         geoms = [g for g in loaded.dump() if isinstance(g, trimesh.Trimesh) and len(g.faces)]
     except Exception as e:
-        raise AssetError(f"{p}: cannot read as {p.suffix[1:].upper()}: {type(e).__name__}: {e}") from None
+        raise AssetError(
+            f"{p}: cannot read as {p.suffix[1:].upper()}: {type(e).__name__}: {e}"
+        ) from None
     if not geoms:
         raise AssetError(f"{p}: no triangle mesh in the file")
     return geoms
@@ -465,8 +509,10 @@ def _room_transform(verts: np.ndarray, up: str, scale: float) -> np.ndarray:
 def _concat(geoms) -> tuple[np.ndarray, np.ndarray]:
     """Vertices (N, 3) and faces (M, 3) of several meshes as one (vertices not merged)."""
     off = np.cumsum([0] + [len(g.vertices) for g in geoms])[:-1]
-    return (np.vstack([np.asarray(g.vertices, dtype=np.float64) for g in geoms]),
-            np.vstack([np.asarray(g.faces, dtype=np.int64) + o for g, o in zip(geoms, off)]))
+    return (
+        np.vstack([np.asarray(g.vertices, dtype=np.float64) for g in geoms]),
+        np.vstack([np.asarray(g.faces, dtype=np.int64) + o for g, o in zip(geoms, off)]),
+    )
 
 
 def _uv(g) -> np.ndarray:
@@ -484,7 +530,6 @@ def import_parts(src: Path, up: str, scale: float):
     part, ``uv`` flag set; pose = the part's offset in the room frame) and the whole scene as
     one trimesh in the room frame with the floor surface at z = 0 (for support detection)."""
     import hashlib
-
 
     geoms = _geometries(src)
     ext = _by_name(_gltf_extensions(src))
@@ -506,24 +551,45 @@ def import_parts(src: Path, up: str, scale: float):
     for k, (mat, gs) in enumerate(groups.items()):
         v, f = _concat(gs)
         v = trimesh.transform_points(v, to_room)
-        n = np.vstack([g.vertex_normals for g in gs]) @ to_room[:3, :3].T  # uniform scale: renormalise
+        n = (
+            np.vstack([g.vertex_normals for g in gs]) @ to_room[:3, :3].T
+        )  # uniform scale: renormalise
         n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
         uv = np.vstack([_uv(g) for g in gs])
         lo, hi = v.min(0), v.max(0)
         offset = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]])
-        if mat.cls == "T" and not mat.thin and not trimesh.Trimesh(v, f, process=True).is_watertight:
+        if (
+            mat.cls == "T"
+            and not mat.thin
+            and not trimesh.Trimesh(v, f, process=True).is_watertight
+        ):
             mat = mat.model_copy(update={"thin": True})  # a glass sheet, not a solid
-        mesh = trimesh.Trimesh(v - offset, f, vertex_normals=n, process=False,
-                               visual=trimesh.visual.TextureVisuals(uv=uv))
+        mesh = trimesh.Trimesh(
+            v - offset,
+            f,
+            vertex_normals=n,
+            process=False,
+            visual=trimesh.visual.TextureVisuals(uv=uv),
+        )
         data = mesh.export(file_type="glb")
         # content-addressed: a part file never changes under a Scene JSON that names it
         part = cache_dir() / "imported" / f"{hashlib.sha256(data).hexdigest()}.glb"
         if not part.is_file():
             atomic_write_bytes(part, data)
         target = float(read_mesh_file(part).extents.max())
-        ref = MeshRef(source="file", path=str(part.resolve()), sha256=file_sha256(part),
-                      params={"target_size": target, "up": 2.0, "uv": 1.0})
+        ref = MeshRef(
+            source="file",
+            path=str(part.resolve()),
+            sha256=file_sha256(part),
+            params={"target_size": target, "up": 2.0, "uv": 1.0},
+        )
         label = safe_name(mat.maps.source)[:24] if mat.maps.source else "part"
-        shapes.append(Shape(name=f"external_{k:03d}_{label}", mesh=ref,
-                            pose=Pose(position=tuple(float(c) for c in offset)), material=mat))
+        shapes.append(
+            Shape(
+                name=f"external_{k:03d}_{label}",
+                mesh=ref,
+                pose=Pose(position=tuple(float(c) for c in offset)),
+                material=mat,
+            )
+        )
     return shapes, whole

@@ -55,9 +55,19 @@ DEFAULT_SIZES: dict[str, tuple[tuple[float, float], ...]] = {
 
 #: Default placement per kind (``wall``, ``corner``, ``center``, ``any``).
 DEFAULT_PLACE: dict[str, str] = {
-    "table": "any", "dining_table": "center", "coffee_table": "center", "desk": "wall",
-    "counter": "wall", "cabinet": "wall", "shelf": "wall", "nightstand": "wall",
-    "workbench": "wall", "wall_cabinet": "wall", "sofa": "wall", "chair": "center", "bed": "wall",
+    "table": "any",
+    "dining_table": "center",
+    "coffee_table": "center",
+    "desk": "wall",
+    "counter": "wall",
+    "cabinet": "wall",
+    "shelf": "wall",
+    "nightstand": "wall",
+    "workbench": "wall",
+    "wall_cabinet": "wall",
+    "sofa": "wall",
+    "chair": "center",
+    "bed": "wall",
 }
 
 #: Default ``levels`` (shelf boards) and bottom height of wall cabinets.
@@ -108,8 +118,12 @@ class Piece:
             for dx, dy in ((-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy)):
                 pts.append((p.center[0] + c * dx - s * dy, p.center[1] + s * dx + c * dy))
         a = np.array(pts)
-        return (float(a[:, 0].min()), float(a[:, 0].max()), float(a[:, 1].min()),
-                float(a[:, 1].max()))
+        return (
+            float(a[:, 0].min()),
+            float(a[:, 0].max()),
+            float(a[:, 1].min()),
+            float(a[:, 1].max()),
+        )
 
 
 def _legs(w, d, h_leg, leg, inset, z0=0.0, name="leg"):
@@ -128,8 +142,9 @@ def _fronts(w, y_front, z0, z1, n, name="door", t=0.018, gap=0.004):
     dw = w / n
     for i in range(n):
         x = -w / 2 + dw * (i + 0.5)
-        out.append(Part(f"{name}{i}", (x, y_front - t / 2, (z0 + z1) / 2),
-                        (dw - gap, t, z1 - z0 - gap)))
+        out.append(
+            Part(f"{name}{i}", (x, y_front - t / 2, (z0 + z1) / 2), (dw - gap, t, z1 - z0 - gap))
+        )
     return out
 
 
@@ -141,12 +156,14 @@ def _table(rng, w, d, h, opt):
     parts += _legs(w, d, h - t, leg, inset)
     if opt.get("apron"):
         a = 0.08
-        for i, (x, y, sx, sy) in enumerate((
-            (0, -(d / 2 - inset - leg / 2), w - 2 * inset - 2 * leg, 0.02),
-            (0, d / 2 - inset - leg / 2, w - 2 * inset - 2 * leg, 0.02),
-            (-(w / 2 - inset - leg / 2), 0, 0.02, d - 2 * inset - 2 * leg),
-            (w / 2 - inset - leg / 2, 0, 0.02, d - 2 * inset - 2 * leg),
-        )):
+        for i, (x, y, sx, sy) in enumerate(
+            (
+                (0, -(d / 2 - inset - leg / 2), w - 2 * inset - 2 * leg, 0.02),
+                (0, d / 2 - inset - leg / 2, w - 2 * inset - 2 * leg, 0.02),
+                (-(w / 2 - inset - leg / 2), 0, 0.02, d - 2 * inset - 2 * leg),
+                (w / 2 - inset - leg / 2, 0, 0.02, d - 2 * inset - 2 * leg),
+            )
+        ):
             parts.append(Part(f"apron{i}", (x, y, h - t - a / 2), (sx, sy, a), "accent"))
     if opt.get("lower_board"):
         zb = uniform(rng, (0.1, 0.16))
@@ -177,9 +194,14 @@ def _chairs_around(rng, w, d, n):
                 c, s = math.cos(yaw), math.sin(yaw)
                 # Chair local: back at -y side facing +y (towards the table when side < 0).
                 px, py = p.center[0], -p.center[1]
-                parts.append(Part(f"chair{k}_{p.name}",
-                                  (x + c * px - s * py, yc + s * px + c * py, p.center[2]),
-                                  p.size, "accent"))
+                parts.append(
+                    Part(
+                        f"chair{k}_{p.name}",
+                        (x + c * px - s * py, yc + s * px + c * py, p.center[2]),
+                        p.size,
+                        "accent",
+                    )
+                )
             k += 1
     return parts
 
@@ -224,9 +246,15 @@ def _desk(rng, w, d, h, opt):
     parts.append(Part("pedestal", (xp, 0.0, ph / 2), (ped, d - 0.06, ph)))
     n_ch = opt.get("chairs", 0)
     if n_ch:
-        parts += [Part(f"chair0_{p.name}",
-                       (p.center[0] - side * w * 0.15, -(d / 2) - 0.1 - p.center[1], p.center[2]),
-                       p.size, "accent") for p in _chair_parts(0.46, 0.46, 0.9)]
+        parts += [
+            Part(
+                f"chair0_{p.name}",
+                (p.center[0] - side * w * 0.15, -(d / 2) - 0.1 - p.center[1], p.center[2]),
+                p.size,
+                "accent",
+            )
+            for p in _chair_parts(0.46, 0.46, 0.9)
+        ]
     return Piece("desk", parts, [LocalSupport("top", (0.0, 0.0, h), (w, d))], (0.0, h))
 
 
@@ -241,11 +269,11 @@ def _counter(rng, w, d, h, opt):
     t = uniform(rng, (0.028, 0.04))
     plinth = uniform(rng, (0.08, 0.12))
     body_d = d - 0.04
-    parts = [Part("plinth", (0.0, 0.02 + 0.03, plinth / 2), (w - 0.02, body_d - 0.06, plinth),
-                  "accent")]
+    parts = [
+        Part("plinth", (0.0, 0.02 + 0.03, plinth / 2), (w - 0.02, body_d - 0.06, plinth), "accent")
+    ]
     for p in _carcass(w, body_d, h - t - plinth, plinth, int(round(w / 0.6))):
-        parts.append(Part(p.name, (p.center[0], p.center[1] + 0.02, p.center[2]), p.size,
-                          p.finish))
+        parts.append(Part(p.name, (p.center[0], p.center[1] + 0.02, p.center[2]), p.size, p.finish))
     parts.append(Part("top", (0.0, 0.0, h - t / 2), (w, d, t), "top"))
     # Back splash strip against the wall (objects keep clear of it).
     parts.append(Part("splash", (0.0, d / 2 - 0.01, h + 0.05), (w, 0.02, 0.1), "top"))
@@ -271,8 +299,9 @@ def _nightstand(rng, w, d, h, opt):
     n = 2 if body_h > 0.35 else 1
     for i in range(n):
         z0 = foot + body_h * i / n
-        parts += _fronts(w - 0.02, -(d - 0.02) / 2, z0 + 0.005, z0 + body_h / n, 1,
-                         name=f"drawer{i}_")
+        parts += _fronts(
+            w - 0.02, -(d - 0.02) / 2, z0 + 0.005, z0 + body_h / n, 1, name=f"drawer{i}_"
+        )
     parts.append(Part("top", (0.0, 0.0, h - t / 2), (w, d, t), "top"))
     return Piece("nightstand", parts, [LocalSupport("top", (0.0, 0.0, h), (w, d))], (0.0, h))
 
@@ -295,8 +324,15 @@ def _shelf(rng, w, d, h, opt):
         if k == 0:
             continue  # the bottom board is too low to see from a standing camera
         clear = (tops[k + 1] - bt - z) if k < n else math.inf
-        supports.append(LocalSupport(f"level{k}", (0.0, -0.005, z), (inner_w, inner_d), clear,
-                                     weight=0.5 if k < n else 0.3))
+        supports.append(
+            LocalSupport(
+                f"level{k}",
+                (0.0, -0.005, z),
+                (inner_w, inner_d),
+                clear,
+                weight=0.5 if k < n else 0.3,
+            )
+        )
     return Piece("shelf", parts, supports, (0.0, h))
 
 
@@ -309,8 +345,7 @@ def _workbench(rng, w, d, h, opt):
     inner = (w - 0.06, d - 0.06)
     parts.append(Part("board", (0.0, 0.0, zb - 0.01), (*inner, 0.02), "top"))
     panel_h = uniform(rng, (0.4, 0.7))
-    parts.append(Part("panel", (0.0, d / 2 - 0.01, h + panel_h / 2), (w, 0.02, panel_h),
-                      "accent"))
+    parts.append(Part("panel", (0.0, d / 2 - 0.01, h + panel_h / 2), (w, 0.02, panel_h), "accent"))
     sups = [
         LocalSupport("top", (0.0, -0.01, h), (w, d - 0.02)),
         LocalSupport("lower", (0.0, 0.0, zb), inner, clearance=h - t - zb, weight=0.1),
@@ -332,8 +367,9 @@ def _sofa(rng, w, d, h, opt):
     base_h = seat_h - 0.14
     parts = [
         Part("base", (0.0, 0.0, base_h / 2), (w, d, base_h), "accent"),
-        Part("back", (0.0, d / 2 - back_d / 2, (base_h + h) / 2), (w - 2 * arm, back_d,
-                                                                     h - base_h)),
+        Part(
+            "back", (0.0, d / 2 - back_d / 2, (base_h + h) / 2), (w - 2 * arm, back_d, h - base_h)
+        ),
         Part("arm0", (-(w / 2 - arm / 2), 0.0, arm_h / 2), (arm, d, arm_h)),
         Part("arm1", (w / 2 - arm / 2, 0.0, arm_h / 2), (arm, d, arm_h)),
     ]
@@ -341,8 +377,11 @@ def _sofa(rng, w, d, h, opt):
     cw = (w - 2 * arm) / n
     for i in range(n):
         x = -w / 2 + arm + cw * (i + 0.5)
-        parts.append(Part(f"cushion{i}", (x, -back_d / 2, base_h + 0.07),
-                          (cw - 0.01, d - back_d - 0.01, 0.14)))
+        parts.append(
+            Part(
+                f"cushion{i}", (x, -back_d / 2, base_h + 0.07), (cw - 0.01, d - back_d - 0.01, 0.14)
+            )
+        )
     return Piece("sofa", parts, [], (0.0, h))
 
 
@@ -351,23 +390,34 @@ def _bed(rng, w, d, h, opt):
     head_h = uniform(rng, (0.9, 1.15))
     parts = [
         Part("frame", (0.0, 0.0, frame_h / 2), (w, d, frame_h), "accent"),
-        Part("mattress", (0.0, -0.02, frame_h + (h - frame_h) / 2),
-             (w - 0.04, d - 0.08, h - frame_h)),
+        Part(
+            "mattress", (0.0, -0.02, frame_h + (h - frame_h) / 2), (w - 0.04, d - 0.08, h - frame_h)
+        ),
         Part("headboard", (0.0, d / 2 - 0.03, head_h / 2), (w + 0.04, 0.06, head_h), "accent"),
     ]
     return Piece("bed", parts, [], (0.0, head_h))
 
 
 BUILDERS = {
-    "table": _table, "dining_table": _dining_table, "coffee_table": _coffee_table,
-    "desk": _desk, "counter": _counter, "cabinet": _cabinet, "shelf": _shelf,
-    "nightstand": _nightstand, "workbench": _workbench, "wall_cabinet": _wall_cabinet,
-    "sofa": _sofa, "chair": _chair, "bed": _bed,
+    "table": _table,
+    "dining_table": _dining_table,
+    "coffee_table": _coffee_table,
+    "desk": _desk,
+    "counter": _counter,
+    "cabinet": _cabinet,
+    "shelf": _shelf,
+    "nightstand": _nightstand,
+    "workbench": _workbench,
+    "wall_cabinet": _wall_cabinet,
+    "sofa": _sofa,
+    "chair": _chair,
+    "bed": _bed,
 }
 
 
-def build_piece(kind: str, size: tuple[float, float, float], rng: np.random.Generator,
-                **opt) -> Piece:
+def build_piece(
+    kind: str, size: tuple[float, float, float], rng: np.random.Generator, **opt
+) -> Piece:
     """Build a piece of ``kind`` with ``size`` (width, depth, height) metres in its local frame.
 
     ``opt``: ``chairs`` (int, tables/desks), ``levels`` ((lo, hi) range, shelf),

@@ -36,6 +36,8 @@ def scene_mesh(scene, objects: bool = True, hull_objects: bool = False):
             m = posed_mesh(o.mesh, o.pose, o.scale)
             parts.append(m.convex_hull if hull_objects else m)
             owners.append(o.id)
-    owner = np.concatenate([np.full(len(p.faces), k, dtype=np.int32) for p, k in zip(parts, owners)])
+    owner = np.concatenate(
+        [np.full(len(p.faces), k, dtype=np.int32) for p, k in zip(parts, owners)]
+    )
     mesh = trimesh.util.concatenate(parts)
     return mesh, owner

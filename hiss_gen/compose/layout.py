@@ -96,16 +96,20 @@ class Layout:
         hx, hy = self.room_xy[0] / 2, self.room_xy[1] / 2
         self.room = box(-hx, -hy, hx, hy)
 
-    def try_place(self, rng: np.random.Generator, footprint, z_range, place: str,
-                  tries: int = 200) -> Placement | None:
+    def try_place(
+        self, rng: np.random.Generator, footprint, z_range, place: str, tries: int = 200
+    ) -> Placement | None:
         """Sample a pose for a piece with local ``footprint`` (xmin, xmax, ymin, ymax) occupying
         heights ``z_range``; ``place`` in wall/corner/center/any. Returns None after ``tries``."""
         for _ in range(tries):
             mode = place
             if mode == "any":
                 mode = "wall" if rng.random() < 0.5 else "center"
-            cand = (self._wall_candidate(rng, footprint, z_range, mode == "corner")
-                    if mode in ("wall", "corner") else self._free_candidate(rng, footprint))
+            cand = (
+                self._wall_candidate(rng, footprint, z_range, mode == "corner")
+                if mode in ("wall", "corner")
+                else self._free_candidate(rng, footprint)
+            )
             if cand is None:
                 continue
             placement, placed = cand
@@ -120,8 +124,15 @@ class Layout:
         self.placed.append(placed)
         return placement
 
-    def try_place_near(self, rng: np.random.Generator, footprint, z_range, ref: Placement,
-                       relation: str, tries: int = 60) -> Placement | None:
+    def try_place_near(
+        self,
+        rng: np.random.Generator,
+        footprint,
+        z_range,
+        ref: Placement,
+        relation: str,
+        tries: int = 60,
+    ) -> Placement | None:
         """Place a piece relative to an already placed one (``ref``), with the same yaw:
 
         * ``front``: centred (+- 10 % of its width) 0.3-0.5 m in front of it (a coffee table
@@ -229,8 +240,9 @@ class Layout:
                     return False
         if new.wall is not None:
             for w in self.windows:
-                if w.wall == new.wall and _overlaps(new.along, (w.along - w.width / 2 - 0.05,
-                                                                w.along + w.width / 2 + 0.05)):
+                if w.wall == new.wall and _overlaps(
+                    new.along, (w.along - w.width / 2 - 0.05, w.along + w.width / 2 + 0.05)
+                ):
                     if _overlaps(new.z_range, (w.z0, w.z1)):
                         return False
         return True

@@ -29,16 +29,28 @@ def ceiling_lights(spec, size, rng: np.random.Generator) -> list[Light]:
         x, y = (u, v) if long_x else (v, u)
         x = float(np.clip(x, -sx / 2 + w / 2 + 0.05, sx / 2 - w / 2 - 0.05))
         y = float(np.clip(y, -sy / 2 + d / 2 + 0.05, sy / 2 - d / 2 - 0.05))
-        out.append(Light(
-            name=f"ceiling{i}", kind="area", pose=Pose(position=(x, y, sz - 0.01)), size=(w, d),
-            power=uniform(rng, spec.ceiling_power), temperature=uniform(rng, spec.temperature),
-            ir_fraction=uniform(rng, spec.ir_fraction),
-        ))
+        out.append(
+            Light(
+                name=f"ceiling{i}",
+                kind="area",
+                pose=Pose(position=(x, y, sz - 0.01)),
+                size=(w, d),
+                power=uniform(rng, spec.ceiling_power),
+                temperature=uniform(rng, spec.temperature),
+                ir_fraction=uniform(rng, spec.ir_fraction),
+            )
+        )
     return out
 
 
-def lamps(spec, size, supports: list[SupportSurface], rng: np.random.Generator,
-          blocked=None, tries: int = 20) -> list[Light]:
+def lamps(
+    spec,
+    size,
+    supports: list[SupportSurface],
+    rng: np.random.Generator,
+    blocked=None,
+    tries: int = 20,
+) -> list[Light]:
     """``spec.lamps`` point lights: a desk lamp 0.35-0.5 m above a support (when there is one
     below 1.2 m) or a floor lamp at 1.5-1.7 m near a room corner. ``blocked(point) -> bool``
     rejects positions inside furniture (redrawn up to ``tries`` times, then the lamp is left
@@ -65,15 +77,24 @@ def lamps(spec, size, supports: list[SupportSurface], rng: np.random.Generator,
                 z = uniform(rng, (1.5, 1.7))
             p = (float(x), float(y), min(float(z), sz - 0.1))
             if blocked is None or not blocked(np.array(p)):
-                out.append(Light(name=f"lamp{i}", kind="point", pose=Pose(position=p),
-                                 size=(0.05, 0.05), power=power, temperature=temp,
-                                 ir_fraction=irf))
+                out.append(
+                    Light(
+                        name=f"lamp{i}",
+                        kind="point",
+                        pose=Pose(position=p),
+                        size=(0.05, 0.05),
+                        power=power,
+                        temperature=temp,
+                        ir_fraction=irf,
+                    )
+                )
                 break
     return out
 
 
-def window_lights(spec, size, windows: list[WindowCut], wall_thickness: float,
-                  rng: np.random.Generator) -> list[Light]:
+def window_lights(
+    spec, size, windows: list[WindowCut], wall_thickness: float, rng: np.random.Generator
+) -> list[Light]:
     """One daylight area light per window, the window's size, 5 cm outside the wall, emitting
     into the room (skipped when ``spec.window_power`` is 0)."""
     sx, sy, _ = size
@@ -94,9 +115,15 @@ def window_lights(spec, size, windows: list[WindowCut], wall_thickness: float,
         x = a
         y = np.cross(z, x)
         r = np.column_stack([x, y, z])
-        out.append(Light(
-            name=f"window{win.wall}", kind="area",
-            pose=Pose(position=tuple(float(v) for v in p), quat=quat_from_matrix(r)),
-            size=(win.width, win.height), power=power, temperature=temp, ir_fraction=irf,
-        ))
+        out.append(
+            Light(
+                name=f"window{win.wall}",
+                kind="area",
+                pose=Pose(position=tuple(float(v) for v in p), quat=quat_from_matrix(r)),
+                size=(win.width, win.height),
+                power=power,
+                temperature=temp,
+                ir_fraction=irf,
+            )
+        )
     return out

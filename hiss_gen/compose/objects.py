@@ -23,8 +23,9 @@ from hiss_gen.assets.household import PART_MATERIALS, sample_liquid
 from hiss_gen.assets.library import keep_material
 
 #: Families that may start lying on their side (they roll or rest stably that way).
-LIE_FAMILIES: frozenset[str] = frozenset({"bottle", "can", "jar", "box_object", "tumbler",
-                                          "pet_bottle"})
+LIE_FAMILIES: frozenset[str] = frozenset(
+    {"bottle", "can", "jar", "box_object", "tumbler", "pet_bottle"}
+)
 
 #: Family name of objects imported from a folder of user meshes (``objects_from``).
 IMPORTED_FAMILY = "imported"
@@ -77,8 +78,14 @@ def object_count(spec, n_objects) -> tuple[int, int]:
     return (int(lo), int(hi))
 
 
-def sample_objects(spec, slots: list[SupportSlot], rng: np.random.Generator,
-                   n_objects=None, library=None, tries: int = 40) -> list[ObjectInstance]:
+def sample_objects(
+    spec,
+    slots: list[SupportSlot],
+    rng: np.random.Generator,
+    n_objects=None,
+    library=None,
+    tries: int = 40,
+) -> list[ObjectInstance]:
     """Draw objects onto ``slots`` (see the module docstring); ids 1..N in placement order.
 
     ``spec``: the recipe's ``objects`` section; ``library``: the
@@ -104,8 +111,9 @@ def sample_objects(spec, slots: list[SupportSlot], rng: np.random.Generator,
             ref, material, name = library_object(spec, library, cls, material, rng)
             family = IMPORTED_FAMILY
         else:
-            ref = MeshRef(source="procedural", family=family,
-                          params=sample_object_params(family, rng))
+            ref = MeshRef(
+                source="procedural", family=family, params=sample_object_params(family, rng)
+            )
         lying = family in LIE_FAMILIES and lie_draw < spec.lying
         body = _body(ref, family, yaw, lying, rng)
         drop = uniform(rng, spec.drop_height)
@@ -117,15 +125,26 @@ def sample_objects(spec, slots: list[SupportSlot], rng: np.random.Generator,
         slot, xy = spot
         placed[slot.surface.name].append((xy, body.radius))
         top = slot.surface.center[2]
-        pos = (float(xy[0] - body.offset_xy[0]), float(xy[1] - body.offset_xy[1]),
-               float(top + drop - body.z_min))
+        pos = (
+            float(xy[0] - body.offset_xy[0]),
+            float(xy[1] - body.offset_xy[1]),
+            float(top + drop - body.z_min),
+        )
         oid = len(out) + 1
         mass = float(np.clip(_DENSITY[material.bsdf] * body.volume, 0.01, 3.0))
-        out.append(ObjectInstance(
-            id=oid, name=f"{name or family}_{oid:02d}", family=family, mesh=ref,
-            pose=Pose(position=pos, quat=quat_from_matrix(body.rot)), material=material,
-            support=slot.surface.name, mass=mass, parts=object_parts(ref, family, material, rng),
-        ))
+        out.append(
+            ObjectInstance(
+                id=oid,
+                name=f"{name or family}_{oid:02d}",
+                family=family,
+                mesh=ref,
+                pose=Pose(position=pos, quat=quat_from_matrix(body.rot)),
+                material=material,
+                support=slot.surface.name,
+                mass=mass,
+                parts=object_parts(ref, family, material, rng),
+            )
+        )
     return number_parts(out)
 
 
@@ -162,10 +181,19 @@ def object_parts(ref: MeshRef, family: str, material, rng) -> tuple[ObjectPart, 
         m = material
         if i > 0:
             choice = PART_MATERIALS[family][name]
-            m = sample_liquid(rng) if choice == "liquid" else sample_material(weighted(rng, choice), rng)
-        parts.append(ObjectPart(id=1, name=name, material=m,
-                                mesh=MeshRef(source="procedural", family=f"{family}/{name}",
-                                             params=ref.params)))
+            m = (
+                sample_liquid(rng)
+                if choice == "liquid"
+                else sample_material(weighted(rng, choice), rng)
+            )
+        parts.append(
+            ObjectPart(
+                id=1,
+                name=name,
+                material=m,
+                mesh=MeshRef(source="procedural", family=f"{family}/{name}", params=ref.params),
+            )
+        )
     return tuple(parts)
 
 
@@ -189,8 +217,11 @@ def number_parts(objects: list[ObjectInstance]) -> list[ObjectInstance]:
 def choose_surfaces(slots: list[SupportSlot], k: int, rng) -> list[SupportSlot]:
     """``k`` distinct slots drawn without replacement with probability ~ weight x area (the
     surfaces that get this scene's objects, so they are cluttered like HISS tabletops)."""
-    pool = {str(i): s.weight * s.surface.size[0] * s.surface.size[1]
-            for i, s in enumerate(slots) if s.weight > 0}
+    pool = {
+        str(i): s.weight * s.surface.size[0] * s.surface.size[1]
+        for i, s in enumerate(slots)
+        if s.weight > 0
+    }
     out = []
     while pool and len(out) < k:
         i = weighted(rng, pool)

@@ -22,8 +22,9 @@ def camera_rays(K: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.column_stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones(len(u))])
 
 
-def first_hits(tri_world: np.ndarray, cam_to_world: np.ndarray, K: np.ndarray,
-               u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def first_hits(
+    tri_world: np.ndarray, cam_to_world: np.ndarray, K: np.ndarray, u: np.ndarray, v: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Planar depth and face index of the first surface along each pixel ray.
 
     tri_world : (F, 3, 3) float triangles in world coordinates (metres).
@@ -71,7 +72,7 @@ def first_hits(tri_world: np.ndarray, cam_to_world: np.ndarray, K: np.ndarray,
     dirs = camera_rays(K, us, vs)
     hit_t, hit_ray, hit_face = [], [], []
     for a in range(0, len(tri_i), _CHUNK):
-        ti, ri = tri_i[a:a + _CHUNK], ray_s[a:a + _CHUNK]
+        ti, ri = tri_i[a : a + _CHUNK], ray_s[a : a + _CHUNK]
         t = _moller_trumbore(tri[ti], dirs[ri])
         m = np.isfinite(t)
         hit_t.append(t[m])
@@ -131,9 +132,13 @@ def upward_hits(tri_world: np.ndarray, points: np.ndarray, eps: float = 1e-6) ->
     det = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1])
     out = np.full(len(pts), np.inf)
     for i, p in enumerate(pts):
-        cand = np.nonzero((lo[:, 0] <= p[0] + eps) & (hi[:, 0] >= p[0] - eps)
-                          & (lo[:, 1] <= p[1] + eps) & (hi[:, 1] >= p[1] - eps)
-                          & (np.abs(det) > 1e-15))[0]
+        cand = np.nonzero(
+            (lo[:, 0] <= p[0] + eps)
+            & (hi[:, 0] >= p[0] - eps)
+            & (lo[:, 1] <= p[1] + eps)
+            & (hi[:, 1] >= p[1] - eps)
+            & (np.abs(det) > 1e-15)
+        )[0]
         if len(cand) == 0:
             continue
         A, B, C, D = a[cand], b[cand], c[cand], det[cand]

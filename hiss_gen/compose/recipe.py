@@ -41,8 +41,19 @@ from hiss_gen.assets.textures import texture_folder
 
 #: Furniture kinds the composer can build (see :mod:`hiss_gen.compose.furniture`).
 FurnitureKind = Literal[
-    "table", "dining_table", "coffee_table", "desk", "counter", "cabinet", "shelf", "nightstand",
-    "workbench", "wall_cabinet", "sofa", "chair", "bed",
+    "table",
+    "dining_table",
+    "coffee_table",
+    "desk",
+    "counter",
+    "cabinet",
+    "shelf",
+    "nightstand",
+    "workbench",
+    "wall_cabinet",
+    "sofa",
+    "chair",
+    "bed",
 ]
 FURNITURE_KINDS: tuple[str, ...] = typing.get_args(FurnitureKind)
 
@@ -208,7 +219,9 @@ class Finish(_R):
     @model_validator(mode="after")
     def _one_texture_source(self):
         if self.texture_dir is not None and self.textures:
-            raise ValueError("give either 'textures' (procedural kinds) or 'texture_dir' (image files), not both")
+            raise ValueError(
+                "give either 'textures' (procedural kinds) or 'texture_dir' (image files), not both"
+            )
         return self
 
     @field_validator("textures")
@@ -265,8 +278,11 @@ class RoomSpec(_R):
     # import time.
     floor: Finish = Field(default_factory=lambda: Finish(presets={"floor": 1.0}))
     walls: Finish = Field(default_factory=lambda: Finish(presets={"painted_wall": 1.0}))
-    ceiling: Finish = Field(default_factory=lambda: Finish(
-        presets={"painted_wall": 1.0}, colors=[(0.85, 0.85, 0.85)], textures={"plain": 1.0}))
+    ceiling: Finish = Field(
+        default_factory=lambda: Finish(
+            presets={"painted_wall": 1.0}, colors=[(0.85, 0.85, 0.85)], textures={"plain": 1.0}
+        )
+    )
     windows: Windows = Windows()
 
     @field_validator("size")
@@ -286,13 +302,17 @@ class FurnitureSpec(_R):
 
     kind: FurnitureKind
     name: str | None = None  # prefix of part and support names (default: the kind)
-    count: Annotated[IntRange, AfterValidator(lambda v: _max(v, MAX_FURNITURE, "furniture count"))] = (1, 1)
+    count: Annotated[
+        IntRange, AfterValidator(lambda v: _max(v, MAX_FURNITURE, "furniture count"))
+    ] = (1, 1)
     size: Size3 | None = None
     place: Placement | None = None  # default per kind
     finish: Finish | None = None  # body (default per kind: furniture/wood, fabric for sofas)
     top: Finish | None = None  # table top / worktop / shelf boards (default: the body's)
     accent: Finish | None = None  # legs, frames, chairs, plinths (default: the body's)
-    levels: Annotated[IntRange, AfterValidator(lambda v: _max(v, 16, "levels"))] | None = None  # shelf: boards above the floor; cabinet/workbench: ignored
+    levels: Annotated[IntRange, AfterValidator(lambda v: _max(v, 16, "levels"))] | None = (
+        None  # shelf: boards above the floor; cabinet/workbench: ignored
+    )
     chairs: IntRange = (0, 0)  # tables and desks: chairs pushed in around it
     mount_height: PosRange | None = None  # wall_cabinet: bottom edge above the floor
     near: str | None = None  # place relative to an earlier line (its name, or kind if unnamed)
@@ -345,10 +365,14 @@ def _check_presets(cls: str, presets: dict[str, float]) -> None:
             continue
         everything = list_presets()
         if n in everything:
-            raise ValueError(f"material preset {n!r} is not of class {cls}; presets of class "
-                             f"{cls}: {', '.join(sorted(allowed))}")
-        raise ValueError(f"unknown material preset {n!r}{closest(n, allowed)}; allowed for "
-                         f"class {cls}: {', '.join(sorted(allowed))}")
+            raise ValueError(
+                f"material preset {n!r} is not of class {cls}; presets of class "
+                f"{cls}: {', '.join(sorted(allowed))}"
+            )
+        raise ValueError(
+            f"unknown material preset {n!r}{closest(n, allowed)}; allowed for "
+            f"class {cls}: {', '.join(sorted(allowed))}"
+        )
 
 
 def _check_families(fams: dict[str, float]) -> None:
@@ -397,9 +421,15 @@ class ObjectsSpec(_R):
     """The STD objects dropped onto the supports: how many, which classes, shape families and
     material presets (per class), and how they start (drop height, lying on their side)."""
 
-    count: Annotated[IntRange, AfterValidator(lambda v: _max(v, MAX_OBJECTS, "objects count"))] = (8, 16)
-    surfaces: Annotated[IntRange, AfterValidator(lambda v: _min1(v, "surfaces")),
-                        AfterValidator(lambda v: _max(v, 64, "surfaces"))] = (1, 3)
+    count: Annotated[IntRange, AfterValidator(lambda v: _max(v, MAX_OBJECTS, "objects count"))] = (
+        8,
+        16,
+    )
+    surfaces: Annotated[
+        IntRange,
+        AfterValidator(lambda v: _min1(v, "surfaces")),
+        AfterValidator(lambda v: _max(v, 64, "surfaces")),
+    ] = (1, 3)
     classes: Weights = {"T": 0.45, "S": 0.35, "D": 0.2}
     families: Weights = Field(default_factory=_default_families)
     class_families: ClassFamilies = ClassFamilies()  # per-class overrides of `families`
@@ -531,8 +561,10 @@ def recipe_from_dict(data: dict, source: str | Path = "<dict>") -> Recipe:
     """Validate a recipe mapping; ``source`` names it in errors and anchors relative paths."""
     if isinstance(data, dict) and not data.get("name"):
         src = Path(str(source))
-        data = {**data, "name": src.stem if src.suffix in (".yaml", ".yml") else
-                str(data.get("slug", ""))}
+        data = {
+            **data,
+            "name": src.stem if src.suffix in (".yaml", ".yml") else str(data.get("slug", "")),
+        }
     # relative paths inside sections (texture_dir) are anchored at the recipe file's folder
     base = Path(str(source)).resolve().parent if str(source) != "<dict>" else None
     try:

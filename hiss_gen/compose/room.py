@@ -39,7 +39,9 @@ def sample_windows(spec, size, rng: np.random.Generator) -> list[WindowCut]:
     return out
 
 
-def build_shell(spec, size, windows: list[WindowCut], rng: np.random.Generator) -> tuple[Shape, ...]:
+def build_shell(
+    spec, size, windows: list[WindowCut], rng: np.random.Generator
+) -> tuple[Shape, ...]:
     """Floor (``quad``), ceiling (``quad`` facing down) and 4 ``wall`` slabs (thickness
     ``spec.wall_thickness``) with their windows; one material each for floor, walls, ceiling."""
     sx, sy, sz = size
@@ -48,13 +50,19 @@ def build_shell(spec, size, windows: list[WindowCut], rng: np.random.Generator) 
     wall_m = sample_finish(spec.walls, rng)
     ceil_m = sample_finish(spec.ceiling, rng)
     shapes = [
-        Shape(name="floor", mesh=MeshRef(source="procedural", family="quad",
-                                          params={"sx": sx, "sy": sy}),
-              pose=Pose(position=(0.0, 0.0, 0.0)), material=floor_m),
+        Shape(
+            name="floor",
+            mesh=MeshRef(source="procedural", family="quad", params={"sx": sx, "sy": sy}),
+            pose=Pose(position=(0.0, 0.0, 0.0)),
+            material=floor_m,
+        ),
         # Quad faces +z; a half turn about x makes the ceiling face the room (-z).
-        Shape(name="ceiling", mesh=MeshRef(source="procedural", family="quad",
-                                            params={"sx": sx, "sy": sy}),
-              pose=Pose(position=(0.0, 0.0, sz), quat=(0.0, 1.0, 0.0, 0.0)), material=ceil_m),
+        Shape(
+            name="ceiling",
+            mesh=MeshRef(source="procedural", family="quad", params={"sx": sx, "sy": sy}),
+            pose=Pose(position=(0.0, 0.0, sz), quat=(0.0, 1.0, 0.0, 0.0)),
+            material=ceil_m,
+        ),
     ]
     by_wall = {w.wall: w for w in windows}
     for w in range(4):
@@ -65,15 +73,21 @@ def build_shell(spec, size, windows: list[WindowCut], rng: np.random.Generator) 
         params = {"sx": float(length), "sz": float(sz), "thickness": float(t)}
         if w in by_wall:
             c = by_wall[w]
-            params.update(window_w=c.width, window_h=c.height, window_x=c.along,
-                          window_z=c.z0 + c.height / 2 - sz / 2)
+            params.update(
+                window_w=c.width,
+                window_h=c.height,
+                window_x=c.along,
+                window_z=c.z0 + c.height / 2 - sz / 2,
+            )
         # The wall slab spans x-z; walls 1 and 3 turn by 90 degrees so their x runs along +y,
         # the same "along" axis the window offsets use.
         yaw = 0.0 if w in (0, 2) else math.pi / 2
-        shapes.append(Shape(
-            name=f"wall{w}",
-            mesh=MeshRef(source="procedural", family="wall", params=params),
-            pose=Pose(position=(ox * d, oy * d, sz / 2), quat=yaw_quat(yaw)),
-            material=wall_m,
-        ))
+        shapes.append(
+            Shape(
+                name=f"wall{w}",
+                mesh=MeshRef(source="procedural", family="wall", params=params),
+                pose=Pose(position=(ox * d, oy * d, sz / 2), quat=yaw_quat(yaw)),
+                material=wall_m,
+            )
+        )
     return tuple(shapes)

@@ -22,10 +22,19 @@ from hiss_gen.compose.sampling import rect_corners
 _MAX_CELLS = 250_000
 
 
-def detect_supports(mesh, *, min_area: float = 0.05, normal_tol_deg: float = 10.0,
-                    height_tol: float = 0.01, min_height: float = 0.3, max_height: float = 2.0,
-                    margin: float = 0.02, grid: float = 0.01, max_per_region: int = 3,
-                    prefix: str = "surface") -> list[SupportSurface]:
+def detect_supports(
+    mesh,
+    *,
+    min_area: float = 0.05,
+    normal_tol_deg: float = 10.0,
+    height_tol: float = 0.01,
+    min_height: float = 0.3,
+    max_height: float = 2.0,
+    margin: float = 0.02,
+    grid: float = 0.01,
+    max_per_region: int = 3,
+    prefix: str = "surface",
+) -> list[SupportSurface]:
     """Horizontal support rectangles of ``mesh`` (a ``trimesh.Trimesh`` in metres, +z up).
 
     * faces whose normal is within ``normal_tol_deg`` of +z and whose centroid height lies in
@@ -46,8 +55,12 @@ def detect_supports(mesh, *, min_area: float = 0.05, normal_tol_deg: float = 10.
     tri = np.asarray(mesh.triangles)
     areas = np.asarray(mesh.area_faces)
     cz = tri[:, :, 2].mean(axis=1)
-    up = ((normals[:, 2] >= math.cos(math.radians(normal_tol_deg))) & (cz >= min_height)
-          & (cz <= max_height) & (areas > 1e-12))
+    up = (
+        (normals[:, 2] >= math.cos(math.radians(normal_tol_deg)))
+        & (cz >= min_height)
+        & (cz <= max_height)
+        & (areas > 1e-12)
+    )
     idx = np.nonzero(up)[0]
     if len(idx) == 0:
         return []
@@ -69,8 +82,11 @@ def detect_supports(mesh, *, min_area: float = 0.05, normal_tol_deg: float = 10.
                 continue
             inside = shapely.contains(part, centroids)
             w = areas[cluster][inside]
-            height = float((cz[cluster][inside] * w).sum() / w.sum()) if w.sum() > 0 else float(
-                cz[cluster].mean())
+            height = (
+                float((cz[cluster][inside] * w).sum() / w.sum())
+                if w.sum() > 0
+                else float(cz[cluster].mean())
+            )
             # An L-shaped counter gives its largest rectangle, then the largest one left over.
             rest = part
             for _ in range(max_per_region):
@@ -86,14 +102,20 @@ def detect_supports(mesh, *, min_area: float = 0.05, normal_tol_deg: float = 10.
                     break
     found.sort(key=lambda f: (round(f[0], 6), round(f[1], 6), round(f[2], 6)))
     return [
-        SupportSurface(name=f"{prefix}{i:02d}", center=(float(x), float(y), float(h)),
-                       size=(float(sx), float(sy)), yaw=float(yaw), margin=margin)
+        SupportSurface(
+            name=f"{prefix}{i:02d}",
+            center=(float(x), float(y), float(h)),
+            size=(float(sx), float(sy)),
+            yaw=float(yaw),
+            margin=margin,
+        )
         for i, (h, x, y, sx, sy, yaw) in enumerate(found)
     ]
 
 
-def floor_height(mesh, *, normal_tol_deg: float = 10.0, height_tol: float = 0.01,
-                 search: float = 0.5) -> float:
+def floor_height(
+    mesh, *, normal_tol_deg: float = 10.0, height_tol: float = 0.01, search: float = 0.5
+) -> float:
     """Height (m) of the floor of a scene mesh: the upward-facing height cluster with the most
     area within ``search`` m of the mesh's lowest point (a floor slab's top, not its underside).
     Falls back to the lowest point if nothing faces up there."""

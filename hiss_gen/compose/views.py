@@ -65,8 +65,11 @@ def furniture_boxes(furniture):
         for p in f.parts:
             if p.mesh.source == "procedural" and p.mesh.family == "box":
                 m = p.pose.matrix()
-                half = np.array([p.mesh.params["sx"], p.mesh.params["sy"],
-                                 p.mesh.params["sz"]]) * np.asarray(p.scale) / 2
+                half = (
+                    np.array([p.mesh.params["sx"], p.mesh.params["sy"], p.mesh.params["sz"]])
+                    * np.asarray(p.scale)
+                    / 2
+                )
                 out.append((m[:3, 3], m[:3, :3], half))
     return out
 
@@ -80,14 +83,21 @@ def inside_boxes(point, boxes, margin: float) -> bool:
     return False
 
 
-def sample_views(scene: Scene, rng: np.random.Generator, n: int,
-                 views: ViewDistribution | None = None, *,
-                 distance: tuple[float, float] | None = None,
-                 elevation_deg: tuple[float, float] | None = None,
-                 roll_deg: tuple[float, float] | None = None,
-                 target_jitter: float | None = None, max_tries: int = 200,
-                 grid: tuple[int, int] = (40, 23), min_object_rays: int = 3,
-                 room_margin: float = 0.1) -> Scene:
+def sample_views(
+    scene: Scene,
+    rng: np.random.Generator,
+    n: int,
+    views: ViewDistribution | None = None,
+    *,
+    distance: tuple[float, float] | None = None,
+    elevation_deg: tuple[float, float] | None = None,
+    roll_deg: tuple[float, float] | None = None,
+    target_jitter: float | None = None,
+    max_tries: int = 200,
+    grid: tuple[int, int] = (40, 23),
+    min_object_rays: int = 3,
+    room_margin: float = 0.1,
+) -> Scene:
     """Return ``scene`` with ``n`` views (replacing any it had), index 0..n-1, and
     ``view_distribution`` set to the distribution they were drawn from: ``views`` (default: the
     ``tabletop`` profile, :mod:`hiss_gen.spec.views`) with any of ``distance``,
@@ -107,8 +117,12 @@ def sample_views(scene: Scene, rng: np.random.Generator, n: int,
     """
 
     dist = views if views is not None else resolve_views()
-    extra = ViewOverrides(distance=distance, elevation_deg=elevation_deg, roll_deg=roll_deg,
-                          target_jitter=target_jitter)
+    extra = ViewOverrides(
+        distance=distance,
+        elevation_deg=elevation_deg,
+        roll_deg=roll_deg,
+        target_jitter=target_jitter,
+    )
     if not extra.is_empty():
         dist = extra.apply(dist)
     if n <= 0:
@@ -152,8 +166,9 @@ def sample_views(scene: Scene, rng: np.random.Generator, n: int,
             el = math.radians(uniform(rng, dist.elevation_deg))
             az = uniform(rng, (0.0, 2 * math.pi))
             roll = math.radians(uniform(rng, dist.roll_deg))
-            eye = target + d * np.array([math.cos(el) * math.cos(az),
-                                         math.cos(el) * math.sin(az), math.sin(el)])
+            eye = target + d * np.array(
+                [math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)]
+            )
             why = _reject_pose(eye, sx, sy, sz, room_margin, boxes, furn_tri)
             if why is None:
                 pose = look_at(eye, target, roll, azimuth=az)
@@ -162,16 +177,23 @@ def sample_views(scene: Scene, rng: np.random.Generator, n: int,
             if why is not None:
                 reasons[why] = reasons.get(why, 0) + 1
                 continue
-            views.append(View(index=index, cam_to_world=tuple(tuple(float(x) for x in row)
-                                                              for row in pose),
-                              target=tuple(float(x) for x in target), support=name))
+            views.append(
+                View(
+                    index=index,
+                    cam_to_world=tuple(tuple(float(x) for x in row) for row in pose),
+                    target=tuple(float(x) for x in target),
+                    support=name,
+                )
+            )
             break
         else:
             detail = ", ".join(f"{k}: {c}" for k, c in sorted(reasons.items()))
-            raise HissError(f"{scene.scene_id}: no acceptable view {index} after {max_tries} "
-                            f"tries ({detail}) with distance {list(dist.distance)} m, elevation "
-                            f"{list(dist.elevation_deg)} degrees; widen them (recipe 'views:', "
-                            f"--view-distance, --view-elevation) or add objects")
+            raise HissError(
+                f"{scene.scene_id}: no acceptable view {index} after {max_tries} "
+                f"tries ({detail}) with distance {list(dist.distance)} m, elevation "
+                f"{list(dist.elevation_deg)} degrees; widen them (recipe 'views:', "
+                f"--view-distance, --view-elevation) or add objects"
+            )
     return scene.model_copy(update={"views": tuple(views), "view_distribution": dist})
 
 
@@ -190,8 +212,11 @@ def _target(s, o, rng, jitter: float) -> np.ndarray:
 def _furniture_triangles(scene: Scene) -> np.ndarray:
     """(F, 3, 3) world triangles of all furniture parts (empty for external scenes)."""
 
-    tris = [np.asarray(posed_mesh(p.mesh, p.pose, p.scale).triangles)
-            for f in scene.furniture for p in f.parts]
+    tris = [
+        np.asarray(posed_mesh(p.mesh, p.pose, p.scale).triangles)
+        for f in scene.furniture
+        for p in f.parts
+    ]
     return np.vstack(tris) if tris else np.zeros((0, 3, 3))
 
 

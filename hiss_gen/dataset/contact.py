@@ -28,7 +28,11 @@ def tile(frame: dict[str, np.ndarray], width: int = 256) -> np.ndarray:
 
     depth = frame["depth"]
     valid = depth[depth > 0]
-    lo, hi = (float(np.percentile(valid, 1)), float(np.percentile(valid, 99))) if valid.size else (0.2, 5.0)
+    lo, hi = (
+        (float(np.percentile(valid, 1)), float(np.percentile(valid, 99)))
+        if valid.size
+        else (0.2, 5.0)
+    )
     cells = []
     for key in COLUMNS:
         if key not in frame:
@@ -42,7 +46,11 @@ def tile(frame: dict[str, np.ndarray], width: int = 256) -> np.ndarray:
         else:
             a = frame[key]
         h = int(round(a.shape[0] * width / a.shape[1]))
-        a = cv2.resize(a, (width, h), interpolation=cv2.INTER_AREA if key in ("color", "ir_l", "ir_r") else cv2.INTER_NEAREST)
+        a = cv2.resize(
+            a,
+            (width, h),
+            interpolation=cv2.INTER_AREA if key in ("color", "ir_l", "ir_r") else cv2.INTER_NEAREST,
+        )
         cells.append(np.pad(a, ((2, 2), (2, 2), (0, 0)), constant_values=255))
     return np.concatenate(cells, axis=1)
 
@@ -53,12 +61,24 @@ def contact_sheet(frames: list[dict[str, np.ndarray]], width: int = 256) -> np.n
 
     rows = [tile(f, width) for f in frames]
     head = np.full((22, rows[0].shape[1], 3), 255, np.uint8)
-    for i, name in enumerate(("colour", "IR left", "IR right", "GT depth", "raw depth (SGBM)", "class S/T/D")):
-        cv2.putText(head, name, (i * (width + 4) + 6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1)
+    for i, name in enumerate(
+        ("colour", "IR left", "IR right", "GT depth", "raw depth (SGBM)", "class S/T/D")
+    ):
+        cv2.putText(
+            head, name, (i * (width + 4) + 6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1
+        )
     return np.concatenate([head, *rows], axis=0)
 
 
-SHEET_COLUMNS = ("colour", "IR left", "IR right", "GT depth", "raw depth", "class S/T/D", "instances")
+SHEET_COLUMNS = (
+    "colour",
+    "IR left",
+    "IR right",
+    "GT depth",
+    "raw depth",
+    "class S/T/D",
+    "instances",
+)
 
 
 def _instance_rgb(inst: np.ndarray) -> np.ndarray:
@@ -108,5 +128,7 @@ def thumbnail_row(frame: dict[str, np.ndarray], meta: dict, width: int = 112) ->
         a = cv2.resize(np.ascontiguousarray(a[..., :3]), (width, h), interpolation=interp)
         cells.append(a)
     hmax = max(c.shape[0] for c in cells)
-    cells = [np.pad(c, ((1, 1 + hmax - c.shape[0]), (1, 1), (0, 0)), constant_values=255) for c in cells]
+    cells = [
+        np.pad(c, ((1, 1 + hmax - c.shape[0]), (1, 1), (0, 0)), constant_values=255) for c in cells
+    ]
     return np.concatenate(cells, axis=1).astype(np.uint8)

@@ -72,7 +72,9 @@ def write_frame(prefix: Path, frame: dict[str, np.ndarray], meta: dict) -> list[
         write_png(path("normal_png"), normal_to_png(frame["normal"]))
         written.append(path("normal_png"))
     mask_json = prefix.parent / f"{prefix.name}_{MASK_JSON_FILE}"
-    atomic_write_text(mask_json, json.dumps(meta.get("objects", {}), indent=1, sort_keys=True) + "\n")
+    atomic_write_text(
+        mask_json, json.dumps(meta.get("objects", {}), indent=1, sort_keys=True) + "\n"
+    )
     written.append(mask_json)
     mp = meta_path(prefix)
     atomic_write_text(mp, json.dumps(meta, indent=1, sort_keys=True) + "\n")

@@ -66,9 +66,18 @@ class Manifest:
     @classmethod
     def new(cls, *, config: dict, config_hash: str, base_seed: int, layout: str) -> Manifest:
 
-        return cls({"format": FORMAT, "format_version": FORMAT_VERSION,
-                    "hiss_gen_version": hiss_gen.__version__, "layout": layout, "config": config,
-                    "config_hash": config_hash, "base_seed": base_seed, "shards": []})
+        return cls(
+            {
+                "format": FORMAT,
+                "format_version": FORMAT_VERSION,
+                "hiss_gen_version": hiss_gen.__version__,
+                "layout": layout,
+                "config": config,
+                "config_hash": config_hash,
+                "base_seed": base_seed,
+                "shards": [],
+            }
+        )
 
     # -- scenes ----------------------------------------------------------------------------------
     def set_scene(self, record: dict) -> None:
@@ -126,8 +135,12 @@ class Manifest:
                     if c in classes:
                         classes[c]["pixels"] += int(n)
                         classes[c]["frames"] += int(n > 0)
-        counts = {"scenes": {"done": len(done), "failed": len(failed)}, "frames": n_frames,
-                  "splits": dict(sorted(splits.items())), "classes": classes}
+        counts = {
+            "scenes": {"done": len(done), "failed": len(failed)},
+            "frames": n_frames,
+            "splits": dict(sorted(splits.items())),
+            "classes": classes,
+        }
         self.data["counts"] = counts
         return counts
 
@@ -144,7 +157,9 @@ class Manifest:
         try:
             atomic_write_text(path, self.dumps())
         except OSError as e:
-            raise ManifestError(f"cannot write {path}: {e.strerror or e}; the previous manifest is unchanged") from None
+            raise ManifestError(
+                f"cannot write {path}: {e.strerror or e}; the previous manifest is unchanged"
+            ) from None
         return path
 
 
@@ -156,9 +171,13 @@ def load(root) -> Manifest | None:
     try:
         data = json.loads(path.read_text())
     except (ValueError, UnicodeDecodeError) as e:
-        raise ManifestError(f"{path}: not valid JSON ({str(e)[:200]}); delete it to rebuild from the frames") from None
+        raise ManifestError(
+            f"{path}: not valid JSON ({str(e)[:200]}); delete it to rebuild from the frames"
+        ) from None
     except OSError as e:
-        raise ManifestUnreadable(f"{path}: cannot be read ({e.strerror or e}); fix its permissions") from None
+        raise ManifestUnreadable(
+            f"{path}: cannot be read ({e.strerror or e}); fix its permissions"
+        ) from None
     if not isinstance(data, dict):
         raise ManifestError(f"{path}: not a JSON object; delete it to rebuild from the frames")
     if data.get("format") != FORMAT:
@@ -171,8 +190,11 @@ def check_compatible(m: Manifest, config: dict, config_hash: str, path) -> None:
     if m.data.get("config_hash") == config_hash:
         return
     old = m.data.get("config", {})
-    diff = [f"{k}: {old.get(k)!r} -> {config.get(k)!r}" for k in sorted(set(old) | set(config))
-            if old.get(k) != config.get(k)]
+    diff = [
+        f"{k}: {old.get(k)!r} -> {config.get(k)!r}"
+        for k in sorted(set(old) | set(config))
+        if old.get(k) != config.get(k)
+    ]
     raise ManifestError(
         f"{Path(path) / MANIFEST} was written with other frame-affecting options "
         f"(config hash {m.data.get('config_hash')} vs {config_hash}; "
@@ -198,8 +220,11 @@ def objects_per_class(objects: dict) -> dict[str, int]:
 def frame_files(root, prefix) -> dict[str, str]:
     """relative path -> sha256 of a folder-layout frame's files (temp files excluded)."""
     root, prefix = Path(root), Path(prefix)
-    return {p.relative_to(root).as_posix(): sha256_file(p)
-            for p in sorted(prefix.parent.glob(f"{prefix.name}_*")) if ".tmp" not in p.name and p.is_file()}
+    return {
+        p.relative_to(root).as_posix(): sha256_file(p)
+        for p in sorted(prefix.parent.glob(f"{prefix.name}_*"))
+        if ".tmp" not in p.name and p.is_file()
+    }
 
 
 def frame_record(root, prefix, meta: dict, cls_map=None) -> dict:
@@ -208,8 +233,13 @@ def frame_record(root, prefix, meta: dict, cls_map=None) -> dict:
     if cls_map is None:
         frame, _ = read_frame(prefix, keys=("instance",))
         cls_map = frame.get("cls")
-    rec = {"view": int(meta["view"]), "seed": meta.get("seed"), "status": "done",
-           "key": sample_key(meta["scene_id"], meta["view"]), "files": frame_files(root, prefix)}
+    rec = {
+        "view": int(meta["view"]),
+        "seed": meta.get("seed"),
+        "status": "done",
+        "key": sample_key(meta["scene_id"], meta["view"]),
+        "files": frame_files(root, prefix),
+    }
     if cls_map is not None:
         rec["class_pixels"] = class_pixels(cls_map)
     return rec
@@ -227,12 +257,25 @@ def from_folder(folder_root) -> Manifest:
         config_hash = config_hash or meta.get("config_hash")
         idx = meta.get("scene_index")
         key = (idx if idx is not None else 1 << 62, meta["scene_id"])
-        rec = scenes.setdefault(key, {
-            "index": idx, "scene_id": meta["scene_id"], "recipe": meta.get("recipe"),
-            "seed": meta.get("scene_seed"), "split": meta["split"], "status": "done", "attempts": 1,
-            "error": None, "objects": objects_per_class(meta.get("objects", {})), "frames": []})
+        rec = scenes.setdefault(
+            key,
+            {
+                "index": idx,
+                "scene_id": meta["scene_id"],
+                "recipe": meta.get("recipe"),
+                "seed": meta.get("scene_seed"),
+                "split": meta["split"],
+                "status": "done",
+                "attempts": 1,
+                "error": None,
+                "objects": objects_per_class(meta.get("objects", {})),
+                "frames": [],
+            },
+        )
         rec["frames"].append(frame_record(root, prefix, meta))
-    m = Manifest.new(config=config or {}, config_hash=config_hash or "", base_seed=seed, layout="hiss")
+    m = Manifest.new(
+        config=config or {}, config_hash=config_hash or "", base_seed=seed, layout="hiss"
+    )
     next_free = 1 + max((r["index"] for r in scenes.values() if r["index"] is not None), default=-1)
     for key in sorted(scenes, key=lambda k: (k[0], k[1])):
         rec = scenes[key]

@@ -15,7 +15,9 @@ from hiss_gen.format.schema import FOLDER_FILES, class_map
 
 def find_frames(root) -> list[Path]:
     """Sorted frame prefixes (``.../{frame:04d}``) under ``root`` that have a ``_meta.json``."""
-    return sorted(p.with_name(p.name[: -len("_meta.json")]) for p in Path(root).rglob("*_meta.json"))
+    return sorted(
+        p.with_name(p.name[: -len("_meta.json")]) for p in Path(root).rglob("*_meta.json")
+    )
 
 
 def read_frame(prefix, keys=None) -> tuple[dict[str, np.ndarray], dict]:
@@ -23,7 +25,9 @@ def read_frame(prefix, keys=None) -> tuple[dict[str, np.ndarray], dict]:
 
     Also derives ``cls`` (H, W) uint8 from the instance mask and the mask map."""
     prefix = Path(prefix)
-    meta = json.loads(read_input_bytes(prefix.parent / f"{prefix.name}_meta.json", "frame metadata"))
+    meta = json.loads(
+        read_input_bytes(prefix.parent / f"{prefix.name}_meta.json", "frame metadata")
+    )
     frame: dict[str, np.ndarray] = {}
     for key, suffix in FOLDER_FILES.items():
         if keys is not None and key not in keys:

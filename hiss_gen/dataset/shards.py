@@ -72,10 +72,18 @@ def folder_samples(folder_root, prefixes=None) -> list[SampleRef]:
             meta = json.loads(read_input_bytes(mp, "frame metadata"))
             sid, view = meta["scene_id"], int(meta["view"])
         except (ValueError, KeyError, TypeError) as e:  # reached only past validate (pack --force)
-            raise ConfigError(f"{mp}: not a frame's meta.json ({type(e).__name__}: {str(e)[:80]})") from None
+            raise ConfigError(
+                f"{mp}: not a frame's meta.json ({type(e).__name__}: {str(e)[:80]})"
+            ) from None
         order = (int(meta.get("scene_index", 1 << 62)), sid, view)
-        refs.append(SampleRef(order, sample_key(sid, view), meta["split"],
-                              lambda p=prefix: folder_frame_members(p)))
+        refs.append(
+            SampleRef(
+                order,
+                sample_key(sid, view),
+                meta["split"],
+                lambda p=prefix: folder_frame_members(p),
+            )
+        )
     return refs
 
 
@@ -114,8 +122,14 @@ class _ShardLoader:
         raise ShardError(f"{self.path}: sample {self.key} not found")
 
 
-def write_shards(refs: list[SampleRef], out_dir, *, max_samples=DEFAULT_MAX_SAMPLES,
-                 max_bytes=DEFAULT_MAX_BYTES, name_dir="shards") -> list[ShardInfo]:
+def write_shards(
+    refs: list[SampleRef],
+    out_dir,
+    *,
+    max_samples=DEFAULT_MAX_SAMPLES,
+    max_bytes=DEFAULT_MAX_BYTES,
+    name_dir="shards",
+) -> list[ShardInfo]:
     """Pack samples into shards, per split, in (scene index, scene id, view) order.
 
     Duplicated keys (the same frame from two sources) keep the first in ``refs``. Returns the
@@ -132,10 +146,14 @@ def write_shards(refs: list[SampleRef], out_dir, *, max_samples=DEFAULT_MAX_SAMP
         for r in rs:
             sid = parse_key(r.key)[0]
             if scene_split.setdefault(sid, split) != split:
-                raise ShardError(f"scene {sid} has frames in splits {scene_split[sid]!r} and {split!r}")
+                raise ShardError(
+                    f"scene {sid} has frames in splits {scene_split[sid]!r} and {split!r}"
+                )
     infos = []
     for split in sorted(by_split):
-        with ShardWriter(out_dir, split, max_samples=max_samples, max_bytes=max_bytes, name_dir=name_dir) as w:
+        with ShardWriter(
+            out_dir, split, max_samples=max_samples, max_bytes=max_bytes, name_dir=name_dir
+        ) as w:
             for r in sorted(by_split[split]):
                 w.write(r.key, r.load())
         infos.extend(w.shards)
@@ -168,8 +186,9 @@ def _move_into_place(root: Path, listing: dict) -> None:
     fsync_dir(dest)
 
 
-def commit_shards(root, refs: list[SampleRef], *, max_samples=DEFAULT_MAX_SAMPLES,
-                  max_bytes=DEFAULT_MAX_BYTES) -> list[ShardInfo]:
+def commit_shards(
+    root, refs: list[SampleRef], *, max_samples=DEFAULT_MAX_SAMPLES, max_bytes=DEFAULT_MAX_BYTES
+) -> list[ShardInfo]:
     """Replace ``{root}/shards/`` by shards of ``refs`` (two-phase, crash safe; see module doc).
 
     ``refs`` may read from the current ``shards/`` (they are only replaced after all new shards
@@ -197,8 +216,14 @@ def commit_shards(root, refs: list[SampleRef], *, max_samples=DEFAULT_MAX_SAMPLE
     return infos
 
 
-def pack(folder_root, out_root=None, *, max_samples=DEFAULT_MAX_SAMPLES, max_bytes=DEFAULT_MAX_BYTES,
-         forced: dict | None = None) -> list[ShardInfo]:
+def pack(
+    folder_root,
+    out_root=None,
+    *,
+    max_samples=DEFAULT_MAX_SAMPLES,
+    max_bytes=DEFAULT_MAX_BYTES,
+    forced: dict | None = None,
+) -> list[ShardInfo]:
     """Turn a folder layout into shards at ``{out_root}/shards`` (default: beside the folders)
     and record them in ``{out_root}/manifest.json`` (``hiss-gen pack DIR``). ``forced``: the
     validation errors ``pack --force`` packed past, kept in the manifest as ``forced`` (which

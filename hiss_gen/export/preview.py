@@ -13,7 +13,9 @@ from hiss_gen.geometry import display_color, scene_meshes
 CLASS_COLORS = {"S": (230, 190, 40), "T": (60, 200, 230), "D": (220, 70, 60)}
 
 
-def _rasterise(tris: np.ndarray, colors: np.ndarray, depth: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+def _rasterise(
+    tris: np.ndarray, colors: np.ndarray, depth: np.ndarray, size: tuple[int, int]
+) -> np.ndarray:
     """Painter's algorithm: draw (n, 3, 2) pixel triangles far to near. Returns (H, W, 3) uint8."""
     import cv2
 
@@ -22,14 +24,15 @@ def _rasterise(tris: np.ndarray, colors: np.ndarray, depth: np.ndarray, size: tu
     order = np.argsort(-depth, kind="stable")
     pts = np.round(tris * 4).astype(np.int32)  # 2 fractional bits for cv2's shift argument
     for i in order:
-        cv2.fillConvexPoly(img, pts[i], tuple(int(c) for c in colors[i]), lineType=cv2.LINE_8, shift=2)
+        cv2.fillConvexPoly(
+            img, pts[i], tuple(int(c) for c in colors[i]), lineType=cv2.LINE_8, shift=2
+        )
     return img
 
 
 def render_preview(scene: Scene, size: int = 480) -> np.ndarray:
     """(size, 2 * size, 3) uint8 RGB: left top-down, right oblique (45 degrees)."""
     import cv2
-
 
     # Of the room only the floor: walls and ceiling would hide the inside from both viewpoints.
     meshes = [m for m in scene_meshes(scene) if m.kind != "room" or m.name.startswith("floor")]
@@ -53,7 +56,11 @@ def render_preview(scene: Scene, size: int = 480) -> np.ndarray:
             keep = n[:, 2] > 1e-3  # faces towards the viewer (looking down -z)
             if not keep.any():
                 continue
-            base = np.array(CLASS_COLORS[m.material.cls]) if m.kind == "object" else np.array(display_color(m.material)) * 255
+            base = (
+                np.array(CLASS_COLORS[m.material.cls])
+                if m.kind == "object"
+                else np.array(display_color(m.material)) * 255
+            )
             shade = 0.45 + 0.55 * np.clip((n[keep] @ (rot @ light)), 0, 1)
             tris_all.append(t[keep])
             cols_all.append(np.clip(base[None] * shade[:, None], 0, 255))
@@ -72,9 +79,21 @@ def render_preview(scene: Scene, size: int = 480) -> np.ndarray:
                 p0 = ((o[0] + half) * scale, (half - o[1]) * scale)
                 tgt = np.asarray(v.target)
                 p1 = ((tgt[0] + half) * scale, (half - tgt[1]) * scale)
-                cv2.arrowedLine(img, tuple(map(int, p0)), tuple(map(int, p1)), (30, 30, 200), 1, tipLength=0.08)
-                cv2.putText(img, str(v.index), tuple(map(int, p0)), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (30, 30, 200), 1)
-        cv2.putText(img, f"{scene.scene_id} ({view})", (8, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1)
+                cv2.arrowedLine(
+                    img, tuple(map(int, p0)), tuple(map(int, p1)), (30, 30, 200), 1, tipLength=0.08
+                )
+                cv2.putText(
+                    img,
+                    str(v.index),
+                    tuple(map(int, p0)),
+                    cv2.FONT_HERSHEY_SIMPLEX,
+                    0.4,
+                    (30, 30, 200),
+                    1,
+                )
+        cv2.putText(
+            img, f"{scene.scene_id} ({view})", (8, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1
+        )
         panels.append(img)
     return np.concatenate(panels, axis=1)
 

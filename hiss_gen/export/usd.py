@@ -45,8 +45,12 @@ def write_usd(scene: Scene, path) -> None:
             prim_path = base.AppendChild(pm.kind).AppendChild(_safe(pm.name))
             mesh = UsdGeom.Mesh.Define(stage, prim_path)
             mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(pm.vertices.astype(np.float32)))
-            mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(pm.faces), 3, np.int32)))
-            mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(pm.faces.reshape(-1).astype(np.int32)))
+            mesh.CreateFaceVertexCountsAttr(
+                Vt.IntArray.FromNumpy(np.full(len(pm.faces), 3, np.int32))
+            )
+            mesh.CreateFaceVertexIndicesAttr(
+                Vt.IntArray.FromNumpy(pm.faces.reshape(-1).astype(np.int32))
+            )
             mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
             mesh.CreateDisplayColorAttr([Gf.Vec3f(*map(float, display_color(pm.material)))])
             if pm.material.cls == "T" and pm.kind == "object":
@@ -58,7 +62,9 @@ def write_usd(scene: Scene, path) -> None:
         rig = scene.rig
         UsdGeom.Xform.Define(stage, base.AppendChild("views"))
         for v in scene.views:
-            cam = UsdGeom.Camera.Define(stage, base.AppendChild("views").AppendChild(f"view_{v.index:03d}"))
+            cam = UsdGeom.Camera.Define(
+                stage, base.AppendChild("views").AppendChild(f"view_{v.index:03d}")
+            )
             # USD cameras look down -Z with +Y up: flip the OpenCV y and z axes.
             m = np.asarray(v.cam_to_world, dtype=np.float64) @ np.diag([1.0, -1.0, -1.0, 1.0])
             cam.AddTransformOp().Set(Gf.Matrix4d(m.T.tolist()))  # USD is row-vector convention

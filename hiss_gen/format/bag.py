@@ -93,7 +93,7 @@ class _Buf:
         (n,) = self.take("<I")
         if self.pos + n > len(self.raw):
             raise ValueError(f"a field of {n} bytes runs past the message's {len(self.raw)} bytes")
-        out = self.raw[self.pos:self.pos + n]
+        out = self.raw[self.pos : self.pos + n]
         self.pos += n
         return out
 
@@ -151,9 +151,13 @@ def _parse_transform(raw) -> tuple[np.ndarray, np.ndarray]:
     if not n > 0:
         raise ValueError("rotation quaternion is zero")
     x, y, z, w = qx / n, qy / n, qz / n, qw / n
-    R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                  [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                  [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    R = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
     return R, np.array([tx, ty, tz], float)
 
 
@@ -180,18 +184,24 @@ class RealSenseBag:
         try:
             from rosbags.rosbag1 import Reader
         except ImportError:
-            raise ConfigError(f"{self.path}: reading RealSense recordings (.bag) needs the optional "
-                              f"'rosbags' package: {INSTALL_HINT}") from None
+            raise ConfigError(
+                f"{self.path}: reading RealSense recordings (.bag) needs the optional "
+                f"'rosbags' package: {INSTALL_HINT}"
+            ) from None
         if depth_scale is not None and not depth_scale > 0:
-            raise ConfigError(f"--depth-scale must be > 0 (metres per depth unit), got {depth_scale}")
+            raise ConfigError(
+                f"--depth-scale must be > 0 (metres per depth unit), got {depth_scale}"
+            )
         self._reader = Reader(self.path)
         try:
             self._reader.open()
         except Exception as e:  # rosbags' ReaderError, but also asserts / struct / lz4 errors
             self._reader = None
-            raise ConfigError(f"{self.path}: not a readable ROS bag ({_why(e)}); a recording that was "
-                              "not stopped cleanly is truncated: `rosbag reindex` may repair it, or "
-                              "record it again") from None
+            raise ConfigError(
+                f"{self.path}: not a readable ROS bag ({_why(e)}); a recording that was "
+                "not stopped cleanly is truncated: `rosbag reindex` may repair it, or "
+                "record it again"
+            ) from None
         try:
             self._index(intrinsics, depth_scale)
         except BaseException:
@@ -218,40 +228,59 @@ class RealSenseBag:
         if len(by_topic) > 8:
             have += f", ... ({len(by_topic)} topics)"
         if not devices:
-            raise self._fail("no RealSense image streams (/device_N/sensor_N/Infrared_1/image/data, "
-                             f"Infrared_2, Depth_0); the bag holds: {have}. Record with realsense-viewer "
-                             "or rs-record (bags of realsense-ros topics are not read)")
+            raise self._fail(
+                "no RealSense image streams (/device_N/sensor_N/Infrared_1/image/data, "
+                f"Infrared_2, Depth_0); the bag holds: {have}. Record with realsense-viewer "
+                "or rs-record (bags of realsense-ros topics are not read)"
+            )
         dev = next((d for d in devices if (d, "Infrared_1") in streams), devices[0])
         s = {k: v for (d, k), v in streams.items() if d == dev}
         listed = ", ".join(sorted(s))
-        for key, what in (("Infrared_1", "left IR stream (Infrared 1)"),
-                          ("Infrared_2", "right IR stream (Infrared 2)")):
+        for key, what in (
+            ("Infrared_1", "left IR stream (Infrared 1)"),
+            ("Infrared_2", "right IR stream (Infrared 2)"),
+        ):
             if key not in s:
-                raise self._fail(f"no {what}: /device_{dev}/sensor_N/{key}/image/data is not recorded "
-                                 f"(image streams: {listed}); record both IR streams and the depth")
+                raise self._fail(
+                    f"no {what}: /device_{dev}/sensor_N/{key}/image/data is not recorded "
+                    f"(image streams: {listed}); record both IR streams and the depth"
+                )
         depth_keys = sorted(k for k in s if k.startswith("Depth_"))
         if not depth_keys:
-            raise self._fail(f"no depth stream (/device_{dev}/sensor_N/Depth_0/image/data; image "
-                             f"streams: {listed}); record the depth with both IR streams")
+            raise self._fail(
+                f"no depth stream (/device_{dev}/sensor_N/Depth_0/image/data; image "
+                f"streams: {listed}); record the depth with both IR streams"
+            )
         self._dev = dev
-        self.topics = {"ir_l": s["Infrared_1"]["topic"], "ir_r": s["Infrared_2"]["topic"],
-                       "depth": s[depth_keys[0]]["topic"]}
+        self.topics = {
+            "ir_l": s["Infrared_1"]["topic"],
+            "ir_r": s["Infrared_2"]["topic"],
+            "depth": s[depth_keys[0]]["topic"],
+        }
         self._depth_stream = depth_keys[0]
-        self._sensor = {k: s[v]["sensor"] for k, v in (("ir_l", "Infrared_1"), ("ir_r", "Infrared_2"),
-                                                       ("depth", depth_keys[0]))}
+        self._sensor = {
+            k: s[v]["sensor"]
+            for k, v in (("ir_l", "Infrared_1"), ("ir_r", "Infrared_2"), ("depth", depth_keys[0]))
+        }
         for role, topic in self.topics.items():
             types = {c.msgtype for c in by_topic[topic]}
             if types != {"sensor_msgs/msg/Image"}:
-                raise self._fail(f"{topic} holds {', '.join(sorted(types))}, expected sensor_msgs/Image "
-                                 "(uncompressed frames)")
-        times = {role: np.asarray(self._times(topic), np.int64) for role, topic in self.topics.items()}
+                raise self._fail(
+                    f"{topic} holds {', '.join(sorted(types))}, expected sensor_msgs/Image "
+                    "(uncompressed frames)"
+                )
+        times = {
+            role: np.asarray(self._times(topic), np.int64) for role, topic in self.topics.items()
+        }
         for role, what in (("ir_l", "left IR"), ("ir_r", "right IR"), ("depth", "depth")):
             if times[role].size == 0:
                 raise self._fail(f"the {what} stream {self.topics[role]} has no frame")
         self.frame_times, self._pairs = self._match(times)
         if not self.frame_times:
-            raise self._fail(f"no frame with a left IR, right IR and depth image recorded together "
-                             f"(nearest timestamps more than {self._tol_ns / 1e6:.1f} ms apart)")
+            raise self._fail(
+                f"no frame with a left IR, right IR and depth image recorded together "
+                f"(nearest timestamps more than {self._tol_ns / 1e6:.1f} ms apart)"
+            )
         self._static_info()
         units = f"/device_{dev}/sensor_{self._sensor['depth']}/option/Depth Units/value"
         self._depth_units = self._values(units)
@@ -283,13 +312,19 @@ class RealSenseBag:
         near = {}
         for role in ("ir_l", "ir_r"):
             t = times[role]
-            j = np.clip(np.searchsorted(t, d), 1, max(t.size - 1, 1)) if t.size > 1 else np.zeros(d.size, int)
+            j = (
+                np.clip(np.searchsorted(t, d), 1, max(t.size - 1, 1))
+                if t.size > 1
+                else np.zeros(d.size, int)
+            )
             if t.size > 1:
                 j = np.where(np.abs(t[j - 1] - d) <= np.abs(t[j] - d), j - 1, j)
             near[role] = t[j]
         ok = (np.abs(near["ir_l"] - d) <= tol) & (np.abs(near["ir_r"] - d) <= tol)
-        pairs = [{"depth": int(d[i]), "ir_l": int(near["ir_l"][i]), "ir_r": int(near["ir_r"][i])}
-                 for i in np.flatnonzero(ok)]
+        pairs = [
+            {"depth": int(d[i]), "ir_l": int(near["ir_l"][i]), "ir_r": int(near["ir_r"][i])}
+            for i in np.flatnonzero(ok)
+        ]
         return [p["depth"] for p in pairs], pairs
 
     def _messages(self, topic: str, start: int | None = None, stop: int | None = None):
@@ -300,8 +335,10 @@ class RealSenseBag:
             msgs = self._reader.messages(connections=conns, start=start, stop=stop)
             return [(t, raw) for _, t, raw in msgs]
         except Exception as e:
-            raise self._fail(f"{topic}: unreadable message ({_why(e)}); the file looks damaged "
-                             "(truncated or corrupt)") from None
+            raise self._fail(
+                f"{topic}: unreadable message ({_why(e)}); the file looks damaged "
+                "(truncated or corrupt)"
+            ) from None
 
     def _values(self, topic: str) -> list[tuple[int, float]]:
         out = []
@@ -320,9 +357,11 @@ class RealSenseBag:
             return f"/device_{dev}/sensor_{self._sensor[role]}/{stream}/{tail}"
 
         self._info = {}
-        for key, topic in (("ir_l", stream_topic("ir_l", "Infrared_1", "info/camera_info")),
-                           ("depth", stream_topic("depth", self._depth_stream, "info/camera_info")),
-                           ("ir_r", stream_topic("ir_r", "Infrared_2", "info/camera_info"))):
+        for key, topic in (
+            ("ir_l", stream_topic("ir_l", "Infrared_1", "info/camera_info")),
+            ("depth", stream_topic("depth", self._depth_stream, "info/camera_info")),
+            ("ir_r", stream_topic("ir_r", "Infrared_2", "info/camera_info")),
+        ):
             msgs = self._messages(topic)
             if msgs:
                 try:
@@ -336,9 +375,15 @@ class RealSenseBag:
                 msgs = self._messages(topic)
                 if msgs:
                     try:
-                        self._tf[role] = (topic, topic[len(prefix):], _parse_transform(msgs[-1][1]))
+                        self._tf[role] = (
+                            topic,
+                            topic[len(prefix) :],
+                            _parse_transform(msgs[-1][1]),
+                        )
                     except ValueError as e:
-                        raise self._fail(f"{topic}: malformed geometry_msgs/Transform ({e})") from None
+                        raise self._fail(
+                            f"{topic}: malformed geometry_msgs/Transform ({e})"
+                        ) from None
                     break
 
     def _baseline(self) -> tuple[float, str]:
@@ -357,10 +402,12 @@ class RealSenseBag:
             P = ci["P"]
             if P[0] > 0 and P[3] != 0:
                 return float(-P[3] / P[0]), f"{topic} P"
-        raise self._fail(f"no stereo baseline: no Infrared 1 -> Infrared 2 extrinsic "
-                         f"(/device_{self._dev}/sensor_{self._sensor['ir_r']}/Infrared_2/tf/0) and no "
-                         "P[3] in the Infrared_2 camera_info; pass --intrinsics FILE (JSON/YAML with "
-                         "the baseline, or saved `rs-enumerate-devices -c` output)")
+        raise self._fail(
+            f"no stereo baseline: no Infrared 1 -> Infrared 2 extrinsic "
+            f"(/device_{self._dev}/sensor_{self._sensor['ir_r']}/Infrared_2/tf/0) and no "
+            "P[3] in the Infrared_2 camera_info; pass --intrinsics FILE (JSON/YAML with "
+            "the baseline, or saved `rs-enumerate-devices -c` output)"
+        )
 
     def _intrinsics(self, intrinsics, scale: float) -> StereoIntrinsics:
         w, h = self.size
@@ -370,21 +417,38 @@ class RealSenseBag:
         entry = self._info.get("ir_l") or self._info.get("depth")
         K = entry[1]["K"] if entry else None
         if entry is None or not (K[0] > 0 and K[4] > 0):
-            why = "no camera_info" if entry is None else f"{entry[0]} has no focal length (K is {list(K)})"
+            why = (
+                "no camera_info"
+                if entry is None
+                else f"{entry[0]} has no focal length (K is {list(K)})"
+            )
             want = f"/device_{self._dev}/sensor_{self._sensor['ir_l']}/Infrared_1/info/camera_info"
-            raise self._fail(f"missing intrinsics: {why} for the left IR ({want}) or the depth "
-                             "stream; pass --intrinsics FILE")
+            raise self._fail(
+                f"missing intrinsics: {why} for the left IR ({want}) or the depth "
+                "stream; pass --intrinsics FILE"
+            )
         topic, ci = entry
         if (ci["width"], ci["height"]) != (w, h):
-            raise self._fail(f"{topic} is for {ci['width']}x{ci['height']}, but the recorded images "
-                             f"are {w}x{h}")
+            raise self._fail(
+                f"{topic} is for {ci['width']}x{ci['height']}, but the recorded images are {w}x{h}"
+            )
         base, bsrc = self._baseline()
         if not 0 < base < 1.0:
-            raise self._fail(f"stereo baseline from {bsrc} is {base} m; expected 0 < b < 1 m (the right "
-                             "IR camera at +x of the left)")
-        return StereoIntrinsics(width=w, height=h, fx=float(K[0]), fy=float(K[4]), cx=float(K[2]),
-                                cy=float(K[5]), baseline=base, depth_scale=scale,
-                                source=f"{self.path} [{topic}; baseline {bsrc}]")
+            raise self._fail(
+                f"stereo baseline from {bsrc} is {base} m; expected 0 < b < 1 m (the right "
+                "IR camera at +x of the left)"
+            )
+        return StereoIntrinsics(
+            width=w,
+            height=h,
+            fx=float(K[0]),
+            fy=float(K[4]),
+            cx=float(K[2]),
+            cy=float(K[5]),
+            baseline=base,
+            depth_scale=scale,
+            source=f"{self.path} [{topic}; baseline {bsrc}]",
+        )
 
     # -- frames
     def __len__(self) -> int:
@@ -416,60 +480,85 @@ class RealSenseBag:
         topic = self.topics[role]
         msgs = self._messages(topic, start=t, stop=t + 1)
         if not msgs:
-            raise self._fail(f"{topic}: no message at {t} ns (frame {index}); the index looks damaged")
+            raise self._fail(
+                f"{topic}: no message at {t} ns (frame {index}); the index looks damaged"
+            )
         try:
             return _parse_image(msgs[0][1])
         except ValueError as e:
-            raise self._fail(f"{topic}: malformed sensor_msgs/Image in frame {index} ({e})") from None
+            raise self._fail(
+                f"{topic}: malformed sensor_msgs/Image in frame {index} ({e})"
+            ) from None
 
     def _array(self, img: _Image, role: str, index: int) -> np.ndarray:
         topic = self.topics[role]
         enc = img.encoding.lower()
         if role == "depth":
             if enc not in _MONO16:
-                raise self._fail(f"{topic}: depth encoding {img.encoding!r}; expected Z16 "
-                                 "(mono16 / 16UC1)")
+                raise self._fail(
+                    f"{topic}: depth encoding {img.encoding!r}; expected Z16 (mono16 / 16UC1)"
+                )
             bpp, dt = 2, np.dtype(">u2" if img.bigendian else "<u2")
         else:
             if enc in _MONO16:
-                raise self._fail(f"{topic}: IR recorded as 16-bit ({img.encoding}, Y16); record "
-                                 "Infrared 1 and 2 as Y8 (the default format)")
+                raise self._fail(
+                    f"{topic}: IR recorded as 16-bit ({img.encoding}, Y16); record "
+                    "Infrared 1 and 2 as Y8 (the default format)"
+                )
             if enc not in _MONO8:
-                raise self._fail(f"{topic}: IR encoding {img.encoding!r}; expected 8-bit grey "
-                                 "(Y8: 8UC1 / mono8)")
+                raise self._fail(
+                    f"{topic}: IR encoding {img.encoding!r}; expected 8-bit grey (Y8: 8UC1 / mono8)"
+                )
             bpp, dt = 1, np.dtype(np.uint8)
         w, h, step = img.width, img.height, img.step
         if w < 1 or h < 1 or step < w * bpp or len(img.data) < step * h:
-            raise self._fail(f"{topic}: frame {index} is {w}x{h} with row step {step} but holds "
-                             f"{len(img.data)} bytes; the message is damaged")
-        rows = np.frombuffer(img.data, np.uint8, count=step * h).reshape(h, step)[:, :w * bpp]
+            raise self._fail(
+                f"{topic}: frame {index} is {w}x{h} with row step {step} but holds "
+                f"{len(img.data)} bytes; the message is damaged"
+            )
+        rows = np.frombuffer(img.data, np.uint8, count=step * h).reshape(h, step)[:, : w * bpp]
         return np.ascontiguousarray(rows).view(dt).reshape(h, w).astype(dt.newbyteorder("="))
 
     def frame(self, index: int, _check: bool = True) -> BagFrame:
         """The matched frame ``index`` (0 .. len - 1): images, depth in metres."""
         n = len(self)
         if not 0 <= index < n:
-            raise self._fail(f"frame {index} out of range: the recording has {n} frame(s) with a "
-                             f"left IR, right IR and depth image (0..{n - 1})")
+            raise self._fail(
+                f"frame {index} out of range: the recording has {n} frame(s) with a "
+                f"left IR, right IR and depth image (0..{n - 1})"
+            )
         p = self._pairs[index]
         ir_l = self._array(self._image("ir_l", p["ir_l"], index), "ir_l", index)
         ir_r = self._array(self._image("ir_r", p["ir_r"], index), "ir_r", index)
         dimg = self._image("depth", p["depth"], index)
         raw = self._array(dimg, "depth", index)
         if ir_r.shape != ir_l.shape:
-            raise self._fail(f"frame {index}: right IR is {ir_r.shape[1]}x{ir_r.shape[0]} but the left "
-                             f"IR is {ir_l.shape[1]}x{ir_l.shape[0]}; a rectified pair has one size")
+            raise self._fail(
+                f"frame {index}: right IR is {ir_r.shape[1]}x{ir_r.shape[0]} but the left "
+                f"IR is {ir_l.shape[1]}x{ir_l.shape[0]}; a rectified pair has one size"
+            )
         if raw.shape != ir_l.shape:
-            raise self._fail(f"frame {index}: depth is {raw.shape[1]}x{raw.shape[0]} but the IR images are "
-                             f"{ir_l.shape[1]}x{ir_l.shape[0]}; record the depth and IR streams at one "
-                             "resolution (the depth is then registered to the left IR camera)")
+            raise self._fail(
+                f"frame {index}: depth is {raw.shape[1]}x{raw.shape[0]} but the IR images are "
+                f"{ir_l.shape[1]}x{ir_l.shape[0]}; record the depth and IR streams at one "
+                "resolution (the depth is then registered to the left IR camera)"
+            )
         if _check and (ir_l.shape[1], ir_l.shape[0]) != self.size:
-            raise self._fail(f"frame {index} is {ir_l.shape[1]}x{ir_l.shape[0]}, the recording's first "
-                             f"frame {self.size[0]}x{self.size[1]}; the stream mode changed mid-recording")
+            raise self._fail(
+                f"frame {index} is {ir_l.shape[1]}x{ir_l.shape[0]}, the recording's first "
+                f"frame {self.size[0]}x{self.size[1]}; the stream mode changed mid-recording"
+            )
         scale = self._scale_at(p["depth"], dimg.depth_units)
         depth = (raw.astype(np.float32) * np.float32(scale)).astype(np.float32)
-        return BagFrame(index=index, time_ns=p["depth"], ir_l=ir_l, ir_r=ir_r, depth_raw=raw,
-                        depth=depth, depth_scale=scale)
+        return BagFrame(
+            index=index,
+            time_ns=p["depth"],
+            ir_l=ir_l,
+            ir_r=ir_r,
+            depth_raw=raw,
+            depth=depth,
+            depth_scale=scale,
+        )
 
     def close(self) -> None:
         if getattr(self, "_reader", None) is not None:
@@ -491,8 +580,13 @@ def _why(e: BaseException) -> str:
     return f"{type(e).__name__}: {text}" if text else type(e).__name__
 
 
-def read_bag(path, *, max_frames: int | None = DEFAULT_MAX_FRAMES, intrinsics=None,
-             depth_scale: float | None = None) -> tuple[StereoIntrinsics, list[BagFrame]]:
+def read_bag(
+    path,
+    *,
+    max_frames: int | None = DEFAULT_MAX_FRAMES,
+    intrinsics=None,
+    depth_scale: float | None = None,
+) -> tuple[StereoIntrinsics, list[BagFrame]]:
     """The intrinsics and the :meth:`RealSenseBag.select`-ed frames of one recording."""
     with RealSenseBag(path, intrinsics=intrinsics, depth_scale=depth_scale) as bag:
         return bag.intr, [bag.frame(i) for i in bag.select(max_frames)]

@@ -37,8 +37,13 @@ from pathlib import Path
 
 import numpy as np
 
-from hiss_gen.format.realsense import (StereoIntrinsics, load_intrinsics, read_depth, read_ir,
-                                      write_depth_png)
+from hiss_gen.format.realsense import (
+    StereoIntrinsics,
+    load_intrinsics,
+    read_depth,
+    read_ir,
+    write_depth_png,
+)
 from hiss_gen.options import add_options, bounded
 from hiss_gen.errors import ConfigError
 from hiss_gen.format.bag import DEFAULT_MAX_FRAMES, RealSenseBag, is_bag
@@ -124,15 +129,18 @@ def find_captures(paths, intrinsics=None) -> list[tuple[str, dict[str, Path], Pa
     for arg in paths:
         p = Path(arg)
         if is_bag(p) and not p.is_dir():
-            raise ConfigError(f"{p}: a RealSense recording (.bag) holds many frames; load it with "
-                              "load_captures (or hiss_gen.format.bag.RealSenseBag)")
+            raise ConfigError(
+                f"{p}: a RealSense recording (.bag) holds many frames; load it with "
+                "load_captures (or hiss_gen.format.bag.RealSenseBag)"
+            )
         if p.is_dir():
             stems = sorted({r[0] for f in p.iterdir() if f.is_file() and (r := _role_of(f))})
             if not stems:
                 have = sorted(f.name for f in p.iterdir())[:6]
                 raise ConfigError(
                     f"{p}: no capture found (expected STEM_ir_l.png, STEM_ir_r.png and "
-                    f"STEM_depth.png; the folder holds {', '.join(have) or 'nothing'})")
+                    f"STEM_depth.png; the folder holds {', '.join(have) or 'nothing'})"
+                )
             items = [(p, s) for s in stems]
         else:
             # a stem: "dir/0001" (or one of its files, "dir/0001_ir_l.png")
@@ -144,18 +152,24 @@ def find_captures(paths, intrinsics=None) -> list[tuple[str, dict[str, Path], Pa
         for folder, stem in items:
             files = _files_of_stem(folder, stem)
             if not files:
-                raise ConfigError(f"{p}: neither a capture folder nor the stem of capture files "
-                                  f"(expected {folder / stem}_ir_l.png, _ir_r.png and _depth.png)")
+                raise ConfigError(
+                    f"{p}: neither a capture folder nor the stem of capture files "
+                    f"(expected {folder / stem}_ir_l.png, _ir_r.png and _depth.png)"
+                )
             for role in ("ir_l", "ir_r", "depth"):
                 if role not in files:
                     want = " or ".join(f"{stem}{s}.png" for s in ROLE_SUFFIXES[role])
-                    raise ConfigError(f"{folder / stem}: capture has no {role.replace('_', ' ')} image "
-                                      f"(looked for {want} in {folder})")
+                    raise ConfigError(
+                        f"{folder / stem}: capture has no {role.replace('_', ' ')} image "
+                        f"(looked for {want} in {folder})"
+                    )
             intr = Path(intrinsics) if intrinsics is not None else _intrinsics_file(folder, stem)
             if intr is None:
-                raise ConfigError(f"{folder / stem}: no intrinsics (looked for {stem}_intrinsics.* and "
-                                  f"intrinsics.{{txt,json,yaml}} in {folder}); pass --intrinsics FILE "
-                                  "(JSON/YAML or the saved output of `rs-enumerate-devices -c`)")
+                raise ConfigError(
+                    f"{folder / stem}: no intrinsics (looked for {stem}_intrinsics.* and "
+                    f"intrinsics.{{txt,json,yaml}} in {folder}); pass --intrinsics FILE "
+                    "(JSON/YAML or the saved output of `rs-enumerate-devices -c`)"
+                )
             name = f"{folder.name}/{stem}" if len(items) > 1 or p.is_dir() else stem
             found.append((name, files, intr))
     return found
@@ -169,17 +183,20 @@ def _sha(path: Path) -> str:
     return h.hexdigest()
 
 
-def load_capture(name: str, files: dict[str, Path], intrinsics: Path,
-                 depth_scale: float | None = None) -> Capture:
+def load_capture(
+    name: str, files: dict[str, Path], intrinsics: Path, depth_scale: float | None = None
+) -> Capture:
     """Read and check one capture (see the module docstring). Errors name the file: an
     unreadable or corrupt PNG, a colour IR image, an 8-bit depth image, left and right (or
     depth) sizes that differ, intrinsics of another resolution."""
     ir_l = read_ir(files["ir_l"], "left IR")
     ir_r = read_ir(files["ir_r"], "right IR")
     if ir_r.shape != ir_l.shape:
-        raise ConfigError(f"{files['ir_r']}: right IR is {ir_r.shape[1]}x{ir_r.shape[0]} but the left "
-                          f"IR {files['ir_l'].name} is {ir_l.shape[1]}x{ir_l.shape[0]}; a rectified "
-                          "pair has one size")
+        raise ConfigError(
+            f"{files['ir_r']}: right IR is {ir_r.shape[1]}x{ir_r.shape[0]} but the left "
+            f"IR {files['ir_l'].name} is {ir_l.shape[1]}x{ir_l.shape[0]}; a rectified "
+            "pair has one size"
+        )
     h, w = ir_l.shape
     intr = load_intrinsics(intrinsics, w, h, exact=True)
     scale = depth_scale if depth_scale is not None else intr.depth_scale
@@ -187,9 +204,11 @@ def load_capture(name: str, files: dict[str, Path], intrinsics: Path,
         raise ConfigError(f"--depth-scale must be > 0 (metres per depth unit), got {scale}")
     depth = read_depth(files["depth"], scale, "sensor depth")
     if depth.shape != ir_l.shape:
-        raise ConfigError(f"{files['depth']}: depth is {depth.shape[1]}x{depth.shape[0]} but the IR "
-                          f"images are {w}x{h}; the depth must be registered to the left IR camera "
-                          "at its resolution (rs2::align to infrared 1, or the depth stream as is)")
+        raise ConfigError(
+            f"{files['depth']}: depth is {depth.shape[1]}x{depth.shape[0]} but the IR "
+            f"images are {w}x{h}; the depth must be registered to the left IR camera "
+            "at its resolution (rs2::align to infrared 1, or the depth stream as is)"
+        )
     if not (depth > 0).any():
         raise ConfigError(f"{files['depth']}: the depth image has no valid pixel (all 0)")
     used = dict(files)
@@ -198,8 +217,12 @@ def load_capture(name: str, files: dict[str, Path], intrinsics: Path,
     return Capture(name=name, ir_l=ir_l, ir_r=ir_r, depth=depth, intr=intr, files=used, sha256=sha)
 
 
-def load_bag_captures(path, intrinsics=None, depth_scale: float | None = None,
-                      max_frames: int | None = DEFAULT_MAX_FRAMES) -> list[Capture]:
+def load_bag_captures(
+    path,
+    intrinsics=None,
+    depth_scale: float | None = None,
+    max_frames: int | None = DEFAULT_MAX_FRAMES,
+) -> list[Capture]:
     """The captures of one RealSense recording (see the module docstring): up to ``max_frames``
     evenly spaced frames, named ``{stem}_{index}``. Errors name the file."""
     path = Path(path)
@@ -208,19 +231,34 @@ def load_bag_captures(path, intrinsics=None, depth_scale: float | None = None,
         intr = bag.intr
     kept = [f for f in frames if (f.depth > 0).any()]
     if not kept:
-        raise ConfigError(f"{path}: the depth of the {len(frames)} selected frame(s) has no valid pixel "
-                          "(all 0); was the depth stream (or the emitter) off?")
+        raise ConfigError(
+            f"{path}: the depth of the {len(frames)} selected frame(s) has no valid pixel "
+            "(all 0); was the depth stream (or the emitter) off?"
+        )
     files = {"bag": path}
     if intrinsics is not None:
         files["intrinsics"] = Path(intrinsics)
     sha = {p.name: _sha(p) for p in files.values()}
-    return [Capture(name=f"{bag.name}_{f.index}", ir_l=f.ir_l, ir_r=f.ir_r, depth=f.depth,
-                    intr=replace(intr, depth_scale=f.depth_scale), files=dict(files), sha256=dict(sha))
-            for f in kept]
+    return [
+        Capture(
+            name=f"{bag.name}_{f.index}",
+            ir_l=f.ir_l,
+            ir_r=f.ir_r,
+            depth=f.depth,
+            intr=replace(intr, depth_scale=f.depth_scale),
+            files=dict(files),
+            sha256=dict(sha),
+        )
+        for f in kept
+    ]
 
 
-def load_captures(paths, intrinsics=None, depth_scale: float | None = None,
-                  bag_frames: int | None = DEFAULT_MAX_FRAMES) -> list[Capture]:
+def load_captures(
+    paths,
+    intrinsics=None,
+    depth_scale: float | None = None,
+    bag_frames: int | None = DEFAULT_MAX_FRAMES,
+) -> list[Capture]:
     """All captures named by ``paths`` (folders, stems or ``.bag`` recordings), loaded and
     checked, in the order given; at least one. Every argument is resolved before any is read."""
     paths = list(paths)
@@ -233,8 +271,10 @@ def load_captures(paths, intrinsics=None, depth_scale: float | None = None,
         else:
             plan.extend(("files", x) for x in find_captures([arg], intrinsics))
     if not plan:
-        raise ConfigError("no capture given (pass folders or file stems of real captures, or "
-                          "RealSense recordings (.bag))")
+        raise ConfigError(
+            "no capture given (pass folders or file stems of real captures, or "
+            "RealSense recordings (.bag))"
+        )
     if depth_scale is not None and not depth_scale > 0:
         raise ConfigError(f"--depth-scale must be > 0 (metres per depth unit), got {depth_scale}")
     out: list[Capture] = []
@@ -246,20 +286,29 @@ def load_captures(paths, intrinsics=None, depth_scale: float | None = None,
     return out
 
 
-def write_capture(folder, stem: str, ir_l: np.ndarray, ir_r: np.ndarray, depth_m: np.ndarray,
-                  intr: StereoIntrinsics, three_channel: bool = True) -> None:
+def write_capture(
+    folder,
+    stem: str,
+    ir_l: np.ndarray,
+    ir_r: np.ndarray,
+    depth_m: np.ndarray,
+    intr: StereoIntrinsics,
+    three_channel: bool = True,
+) -> None:
     """Write a capture in the D3RoMa authors' real-capture layout (3-channel grey IR PNGs,
     16-bit mm depth) and an ``intrinsics.json`` beside it: how tests and benches make
     captures from renders. Atomic writes."""
     import json
-
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     for suf, img in (("_ir_l", ir_l), ("_ir_r", ir_r)):
         write_png(folder / f"{stem}{suf}.png", np.dstack([img] * 3) if three_channel else img)
     write_depth_png(folder / f"{stem}_depth.png", depth_m, intr.depth_scale)
-    d = {k: getattr(intr, k) for k in ("width", "height", "fx", "fy", "cx", "cy", "baseline", "depth_scale")}
+    d = {
+        k: getattr(intr, k)
+        for k in ("width", "height", "fx", "fy", "cx", "cy", "baseline", "depth_scale")
+    }
     atomic_write_text(folder / "intrinsics.json", json.dumps(d, indent=1) + "\n")
 
 

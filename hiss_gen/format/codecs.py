@@ -85,7 +85,9 @@ def decode_exr_channels(src, name: str | None = None) -> dict[str, np.ndarray]:
         with OpenEXR.File(io.BytesIO(data), separate_channels=True) as f:
             return {k: np.asarray(c.pixels) for k, c in f.parts[0].channels.items()}
     except Exception as e:  # OpenEXR raises RuntimeError / ValueError with terse messages
-        raise CodecError(f"{_name(src, name)}: not a readable EXR file (truncated or not an EXR: {e})") from None
+        raise CodecError(
+            f"{_name(src, name)}: not a readable EXR file (truncated or not an EXR: {e})"
+        ) from None
 
 
 def decode_exr(src, name: str | None = None, *, dtype=np.float32) -> np.ndarray:
@@ -195,8 +197,10 @@ def decode_pfm(src, name: str | None = None) -> np.ndarray:
     except ValueError:
         scale = float("nan")
     if not (np.isfinite(scale) and scale != 0):  # its sign is the byte order: 0 says nothing
-        raise CodecError(f"{_name(src, name)}: PFM scale {m.group(4)[:20].decode(errors='replace')!r} "
-                         "is not a non-zero number")
+        raise CodecError(
+            f"{_name(src, name)}: PFM scale {m.group(4)[:20].decode(errors='replace')!r} "
+            "is not a non-zero number"
+        )
     if not (0 < w <= 65536 and 0 < h <= 65536):
         raise CodecError(f"{_name(src, name)}: PFM size {w}x{h} is not 1-65536 px per side")
     n = w * h * (3 if colour else 1)

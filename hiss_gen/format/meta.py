@@ -38,10 +38,19 @@ def camera_meta(rig: StereoRig) -> dict:
     """``meta["camera"]``: the left IR intrinsics (px), baseline and depth range (m), the colour
     camera's intrinsics and x offset (m), the projector's x offset and pattern."""
     return {
-        "name": rig.name, "width": rig.ir.width, "height": rig.ir.height,
-        "fx": rig.ir.fx, "fy": rig.ir.fy, "cx": rig.ir.cx, "cy": rig.ir.cy,
-        "baseline": rig.baseline, "min_depth": rig.min_depth, "max_depth": rig.max_depth,
-        "color": rig.color.model_dump(), "color_x": rig.color_x, "projector_x": rig.projector.x,
+        "name": rig.name,
+        "width": rig.ir.width,
+        "height": rig.ir.height,
+        "fx": rig.ir.fx,
+        "fy": rig.ir.fy,
+        "cx": rig.ir.cx,
+        "cy": rig.ir.cy,
+        "baseline": rig.baseline,
+        "min_depth": rig.min_depth,
+        "max_depth": rig.max_depth,
+        "color": rig.color.model_dump(),
+        "color_x": rig.color_x,
+        "projector_x": rig.projector.x,
         "projector_pattern": rig.projector.pattern,
     }
 
@@ -67,20 +76,46 @@ def objects_meta(objects: Iterable) -> dict[str, dict]:
         out[str(o.id)] = object_meta(o.name, o.family, o.material.preset, o.material.cls)
         for p in o.parts:
             if p.id != o.id:
-                out[str(p.id)] = object_meta(f"{o.name}/{p.name}", o.family, p.material.preset, p.material.cls)
+                out[str(p.id)] = object_meta(
+                    f"{o.name}/{p.name}", o.family, p.material.preset, p.material.cls
+                )
     return out
 
 
-def frame_meta(rig: StereoRig, poses: dict, *, scene_id: str, view: int, split: str, seed: int,
-               scene_seed: int, scene_index: int, recipe: str, surface: str, objects: dict,
-               renderer: dict, config_hash: str, **extra) -> dict:
+def frame_meta(
+    rig: StereoRig,
+    poses: dict,
+    *,
+    scene_id: str,
+    view: int,
+    split: str,
+    seed: int,
+    scene_seed: int,
+    scene_index: int,
+    recipe: str,
+    surface: str,
+    objects: dict,
+    renderer: dict,
+    config_hash: str,
+    **extra,
+) -> dict:
     """The whole ``meta.json`` of one frame; ``poses`` as :func:`hiss_gen.sensor.rig_poses` gives
     them; ``extra`` keys (``sgbm``, ``view_distribution``, ...) are added as given."""
     return {
-        "scene_id": scene_id, "view": view, "split": split, "seed": seed, "scene_seed": scene_seed,
-        "scene_index": scene_index, "recipe": recipe, "surface": surface,
-        "camera": camera_meta(rig), "poses": poses_meta(poses), "objects": objects,
-        "renderer": renderer, "config_hash": config_hash, "hiss_gen_version": hiss_gen.__version__,
+        "scene_id": scene_id,
+        "view": view,
+        "split": split,
+        "seed": seed,
+        "scene_seed": scene_seed,
+        "scene_index": scene_index,
+        "recipe": recipe,
+        "surface": surface,
+        "camera": camera_meta(rig),
+        "poses": poses_meta(poses),
+        "objects": objects,
+        "renderer": renderer,
+        "config_hash": config_hash,
+        "hiss_gen_version": hiss_gen.__version__,
         **extra,
     }
 
@@ -89,8 +124,14 @@ def intrinsics_tuple(d) -> tuple[float, float, float, float, int, int]:
     """(fx, fy, cx, cy, width, height) of a :class:`CameraIntrinsics` or a meta ``camera`` dict."""
     if isinstance(d, CameraIntrinsics):
         return d.fx, d.fy, d.cx, d.cy, d.width, d.height
-    return (float(d["fx"]), float(d["fy"]), float(d["cx"]), float(d["cy"]), int(d["width"]),
-            int(d["height"]))
+    return (
+        float(d["fx"]),
+        float(d["fy"]),
+        float(d["cx"]),
+        float(d["cy"]),
+        int(d["width"]),
+        int(d["height"]),
+    )
 
 
 def color_is_left_ir(ir, color, color_x: float, tol: float = 1e-6) -> bool:
@@ -98,5 +139,8 @@ def color_is_left_ir(ir, color, color_x: float, tol: float = 1e-6) -> bool:
     intrinsics), so the colour image is already registered. ``ir`` / ``color``:
     :class:`CameraIntrinsics` or the ``camera`` / ``camera.color`` dicts of a frame's meta.json."""
     a, b = intrinsics_tuple(ir), intrinsics_tuple(color)
-    return abs(float(color_x)) <= tol and a[4:] == b[4:] and all(
-        abs(x - y) <= tol * max(1.0, abs(x)) for x, y in zip(a[:4], b[:4]))
+    return (
+        abs(float(color_x)) <= tol
+        and a[4:] == b[4:]
+        and all(abs(x - y) <= tol * max(1.0, abs(x)) for x, y in zip(a[:4], b[:4]))
+    )

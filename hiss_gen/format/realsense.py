@@ -72,9 +72,15 @@ class StereoIntrinsics:
         """Intrinsics of the same camera resampled to ``width x height`` (per-axis scale;
         pixel-centre convention: ``c' = (c + 0.5) * s - 0.5``)."""
         sx, sy = width / self.width, height / self.height
-        return replace(self, width=int(width), height=int(height), fx=self.fx * sx,
-                       fy=self.fy * sy, cx=(self.cx + 0.5) * sx - 0.5,
-                       cy=(self.cy + 0.5) * sy - 0.5)
+        return replace(
+            self,
+            width=int(width),
+            height=int(height),
+            fx=self.fx * sx,
+            fy=self.fy * sy,
+            cx=(self.cx + 0.5) * sx - 0.5,
+            cy=(self.cy + 0.5) * sy - 0.5,
+        )
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -83,13 +89,21 @@ class StereoIntrinsics:
 # ----------------------------------------------------------------- rs-enumerate-devices -c text
 _SECTION = re.compile(r'Intrinsic of "(?P<stream>[^"]+)"\s*/\s*(?P<w>\d+)x(?P<h>\d+)')
 _FIELD = re.compile(r"^\s*(Width|Height|PPX|PPY|Fx|Fy)\s*:\s*([-+0-9.eE]+)", re.M)
-_EXTR = re.compile(r'Extrinsic from "(?P<a>[^"]+)"\s+To\s+"(?P<b>[^"]+)"\s*:(?P<body>.*?)'
-                   r'Translation Vector:\s*(?P<t>[-+0-9.eE]+\s+[-+0-9.eE]+\s+[-+0-9.eE]+)', re.S)
+_EXTR = re.compile(
+    r'Extrinsic from "(?P<a>[^"]+)"\s+To\s+"(?P<b>[^"]+)"\s*:(?P<body>.*?)'
+    r"Translation Vector:\s*(?P<t>[-+0-9.eE]+\s+[-+0-9.eE]+\s+[-+0-9.eE]+)",
+    re.S,
+)
 
 
-def parse_rs_enumerate(text: str, width: int | None = None, height: int | None = None,
-                       stream: str = "Infrared 1", source: str = "<text>",
-                       exact: bool = False) -> StereoIntrinsics:
+def parse_rs_enumerate(
+    text: str,
+    width: int | None = None,
+    height: int | None = None,
+    stream: str = "Infrared 1",
+    source: str = "<text>",
+    exact: bool = False,
+) -> StereoIntrinsics:
     """Intrinsics of ``stream`` at ``width x height`` and the IR baseline from
     ``rs-enumerate-devices -c`` output.
 
@@ -102,7 +116,7 @@ def parse_rs_enumerate(text: str, width: int | None = None, height: int | None =
     starts = list(_SECTION.finditer(text))
     for i, m in enumerate(starts):
         end = starts[i + 1].start() if i + 1 < len(starts) else len(text)
-        body = text[m.end():end]
+        body = text[m.end() : end]
         body = body.split("Extrinsic from", 1)[0]
         fields = {k.lower(): float(v) for k, v in _FIELD.findall(body)}
         if {"ppx", "ppy", "fx", "fy"} <= set(fields):
@@ -110,22 +124,28 @@ def parse_rs_enumerate(text: str, width: int | None = None, height: int | None =
     name = stream if stream in sections else ("Depth" if "Depth" in sections else None)
     if name is None:
         have = ", ".join(sorted(sections)) or "none"
-        raise ConfigError(f"{source}: no 'Intrinsic of \"{stream}\"' section with PPX/PPY/Fx/Fy "
-                          f"(streams with intrinsics: {have}); expected the output of "
-                          "`rs-enumerate-devices -c`")
+        raise ConfigError(
+            f"{source}: no 'Intrinsic of \"{stream}\"' section with PPX/PPY/Fx/Fy "
+            f"(streams with intrinsics: {have}); expected the output of "
+            "`rs-enumerate-devices -c`"
+        )
     res = sections[name]
     if width is None or height is None:
         key = max(res, key=lambda r: r[0] * r[1])
     elif (width, height) in res:
         key = (width, height)
     elif exact:
-        raise ConfigError(f"{source}: no intrinsics of {name!r} at {width}x{height} (the images' size); "
-                          f"listed: {', '.join(f'{a}x{b}' for a, b in sorted(res))}")
+        raise ConfigError(
+            f"{source}: no intrinsics of {name!r} at {width}x{height} (the images' size); "
+            f"listed: {', '.join(f'{a}x{b}' for a, b in sorted(res))}"
+        )
     else:
         same = [r for r in res if r[0] * height == r[1] * width]
         if not same:
-            raise ConfigError(f"{source}: no intrinsics of {name!r} at {width}x{height} or the same "
-                              f"aspect ratio; listed: {', '.join(f'{a}x{b}' for a, b in sorted(res))}")
+            raise ConfigError(
+                f"{source}: no intrinsics of {name!r} at {width}x{height} or the same "
+                f"aspect ratio; listed: {', '.join(f'{a}x{b}' for a, b in sorted(res))}"
+            )
         key = max(same, key=lambda r: r[0] * r[1])
     f = res[key]
     baseline = None
@@ -135,22 +155,40 @@ def parse_rs_enumerate(text: str, width: int | None = None, height: int | None =
             baseline = -t[0]
             break
     if baseline is None:
-        raise ConfigError(f"{source}: no 'Extrinsic from \"Infrared 1\" To \"Infrared 2\"' "
-                          "translation, so no stereo baseline; pass it in a JSON/YAML file "
-                          "(baseline: metres) instead")
+        raise ConfigError(
+            f'{source}: no \'Extrinsic from "Infrared 1" To "Infrared 2"\' '
+            "translation, so no stereo baseline; pass it in a JSON/YAML file "
+            "(baseline: metres) instead"
+        )
     if not baseline > 0:
-        raise ConfigError(f"{source}: Infrared 1 -> Infrared 2 translation x = {-baseline} m: "
-                          "expected a negative x (right camera at +x), got a non-positive baseline")
-    intr = StereoIntrinsics(width=key[0], height=key[1], fx=f["fx"], fy=f["fy"], cx=f["ppx"],
-                            cy=f["ppy"], baseline=float(baseline), source=f"{source} [{name} {key[0]}x{key[1]}]")
+        raise ConfigError(
+            f"{source}: Infrared 1 -> Infrared 2 translation x = {-baseline} m: "
+            "expected a negative x (right camera at +x), got a non-positive baseline"
+        )
+    intr = StereoIntrinsics(
+        width=key[0],
+        height=key[1],
+        fx=f["fx"],
+        fy=f["fy"],
+        cx=f["ppx"],
+        cy=f["ppy"],
+        baseline=float(baseline),
+        source=f"{source} [{name} {key[0]}x{key[1]}]",
+    )
     if width is not None and height is not None and key != (width, height):
         intr = intr.scaled(width, height)
     return intr
 
 
 # ------------------------------------------------------------------------------- JSON / YAML
-_ALIASES = {"cx": ("cx", "ppx"), "cy": ("cy", "ppy"), "fx": ("fx",), "fy": ("fy",),
-            "width": ("width", "w"), "height": ("height", "h")}
+_ALIASES = {
+    "cx": ("cx", "ppx"),
+    "cy": ("cy", "ppy"),
+    "fx": ("fx",),
+    "fy": ("fy",),
+    "width": ("width", "w"),
+    "height": ("height", "h"),
+}
 
 
 def _get(d: dict, names) -> float | None:
@@ -178,19 +216,28 @@ def _rescale(intr: StereoIntrinsics, width: int, height: int, exact: bool) -> St
     give fx != fy: wrong geometry)."""
     have = f"{intr.width}x{intr.height}"
     if exact:
-        raise ConfigError(f"{intr.source}: intrinsics are for {have}, the images are {width}x{height}; "
-                          f"give the intrinsics of the {width}x{height} stream (rs-enumerate-devices -c "
-                          "lists every resolution)")
+        raise ConfigError(
+            f"{intr.source}: intrinsics are for {have}, the images are {width}x{height}; "
+            f"give the intrinsics of the {width}x{height} stream (rs-enumerate-devices -c "
+            "lists every resolution)"
+        )
     if abs((width / height) / (intr.width / intr.height) - 1.0) > 0.01:
-        raise ConfigError(f"{intr.source}: intrinsics are for {have} (aspect "
-                          f"{intr.width / intr.height:.3f}), the images are {width}x{height} (aspect "
-                          f"{width / height:.3f}); rescaling would make fx != fy. Give intrinsics of "
-                          "the images' resolution or the same aspect ratio")
+        raise ConfigError(
+            f"{intr.source}: intrinsics are for {have} (aspect "
+            f"{intr.width / intr.height:.3f}), the images are {width}x{height} (aspect "
+            f"{width / height:.3f}); rescaling would make fx != fy. Give intrinsics of "
+            "the images' resolution or the same aspect ratio"
+        )
     return intr.scaled(width, height)
 
 
-def intrinsics_from_dict(data: dict, source: str = "<dict>", width: int | None = None,
-                         height: int | None = None, exact: bool = False) -> StereoIntrinsics:
+def intrinsics_from_dict(
+    data: dict,
+    source: str = "<dict>",
+    width: int | None = None,
+    height: int | None = None,
+    exact: bool = False,
+) -> StereoIntrinsics:
     """Read intrinsics from a mapping.
 
     Accepted (the first that fits): flat keys ``width, height, fx, fy, cx|ppx, cy|ppy`` with
@@ -212,7 +259,9 @@ def intrinsics_from_dict(data: dict, source: str = "<dict>", width: int | None =
         try:
             K = np.asarray(K, float).reshape(3, 3)
         except (TypeError, ValueError):
-            raise ConfigError(f"{source}: field 'K': expected 3x3 numbers (row-major), got {K!r}") from None
+            raise ConfigError(
+                f"{source}: field 'K': expected 3x3 numbers (row-major), got {K!r}"
+            ) from None
         vals["fx"] = vals["fx"] if vals["fx"] is not None else K[0, 0]
         vals["fy"] = vals["fy"] if vals["fy"] is not None else K[1, 1]
         vals["cx"] = vals["cx"] if vals["cx"] is not None else K[0, 2]
@@ -229,33 +278,50 @@ def intrinsics_from_dict(data: dict, source: str = "<dict>", width: int | None =
     if base is None:
         missing.append("baseline (m) | baseline_mm | translation")
     if missing:
-        raise ConfigError(f"{source}: missing intrinsics field(s) {', '.join(missing)}; have: "
-                          f"{', '.join(sorted(flat)) or 'nothing'}. Expected width, height, fx, fy, "
-                          "cx (or ppx), cy (or ppy), baseline (metres)")
+        raise ConfigError(
+            f"{source}: missing intrinsics field(s) {', '.join(missing)}; have: "
+            f"{', '.join(sorted(flat)) or 'nothing'}. Expected width, height, fx, fy, "
+            "cx (or ppx), cy (or ppy), baseline (metres)"
+        )
     base = _num(base, "baseline", source)
     num = {k: _num(vals[k], k, source) for k in ("width", "height", "fx", "fy", "cx", "cy")}
     for k in ("width", "height"):
         if num[k] != int(num[k]) or num[k] <= 0:
-            raise ConfigError(f"{source}: field {k!r}: expected a positive whole number of pixels, got {vals[k]!r}")
+            raise ConfigError(
+                f"{source}: field {k!r}: expected a positive whole number of pixels, got {vals[k]!r}"
+            )
     for k in ("fx", "fy"):
         if num[k] <= 0:
-            raise ConfigError(f"{source}: field {k!r}: focal length must be > 0 px, got {vals[k]!r}")
+            raise ConfigError(
+                f"{source}: field {k!r}: focal length must be > 0 px, got {vals[k]!r}"
+            )
     if not 0 < base < 1.0:
         hint = " (looks like millimetres: use baseline_mm)" if base >= 1.0 else ""
         raise ConfigError(f"{source}: baseline must be in metres, 0 < b < 1, got {base}{hint}")
     scale = _num(flat.get("depth_scale", DEFAULT_DEPTH_SCALE), "depth_scale", source)
     if not scale > 0:
-        raise ConfigError(f"{source}: field 'depth_scale': metres per depth unit must be > 0, got {scale}")
-    intr = StereoIntrinsics(width=int(num["width"]), height=int(num["height"]), fx=num["fx"],
-                            fy=num["fy"], cx=num["cx"], cy=num["cy"], baseline=base,
-                            depth_scale=scale, source=source)
+        raise ConfigError(
+            f"{source}: field 'depth_scale': metres per depth unit must be > 0, got {scale}"
+        )
+    intr = StereoIntrinsics(
+        width=int(num["width"]),
+        height=int(num["height"]),
+        fx=num["fx"],
+        fy=num["fy"],
+        cx=num["cx"],
+        cy=num["cy"],
+        baseline=base,
+        depth_scale=scale,
+        source=source,
+    )
     if width is not None and height is not None and (intr.width, intr.height) != (width, height):
         intr = _rescale(intr, width, height, exact)
     return intr
 
 
-def load_intrinsics(path, width: int | None = None, height: int | None = None,
-                    exact: bool = False) -> StereoIntrinsics:
+def load_intrinsics(
+    path, width: int | None = None, height: int | None = None, exact: bool = False
+) -> StereoIntrinsics:
     """Intrinsics from a ``.json``, ``.yaml``/``.yml`` file or saved ``rs-enumerate-devices -c``
     text (any other suffix, or detected by its ``Intrinsic of`` lines). ``width``/``height``
     (the capture size) pick the resolution; another size of the same aspect ratio is rescaled,
@@ -272,8 +338,9 @@ def load_intrinsics(path, width: int | None = None, height: int | None = None,
     except ConfigError:
         raise
     except Exception as e:
-        raise ConfigError(f"--intrinsics: {p} is neither JSON/YAML nor rs-enumerate-devices -c "
-                          f"output ({e})") from e
+        raise ConfigError(
+            f"--intrinsics: {p} is neither JSON/YAML nor rs-enumerate-devices -c output ({e})"
+        ) from e
     return intrinsics_from_dict(data, str(p), width, height, exact=exact)
 
 
@@ -282,7 +349,9 @@ def need_file(path, what: str) -> Path:
     """``path`` as a Path; ConfigError naming ``what`` unless it is an existing file."""
     p = Path(path)
     if not p.is_file():
-        raise ConfigError(f"{what}: {p} " + ("is a folder; expected a file" if p.is_dir() else "does not exist"))
+        raise ConfigError(
+            f"{what}: {p} " + ("is a folder; expected a file" if p.is_dir() else "does not exist")
+        )
     return p
 
 
@@ -321,11 +390,14 @@ def read_ir(path, what: str = "--left") -> np.ndarray:
     """An 8-bit IR image -> (H, W) uint8. Grey PNGs saved as 3 equal channels are accepted."""
     img = _imread(path, what)
     if img.dtype != np.uint8:
-        raise ConfigError(f"{what}: {path} is {img.dtype} ({8 * img.dtype.itemsize}-bit); expected an "
-                          "8-bit IR image (RealSense Y8). Convert Y16 IR with img >> 8")
+        raise ConfigError(
+            f"{what}: {path} is {img.dtype} ({8 * img.dtype.itemsize}-bit); expected an "
+            "8-bit IR image (RealSense Y8). Convert Y16 IR with img >> 8"
+        )
     if img.ndim == 3:
-        if img.shape[2] >= 3 and not (np.array_equal(img[..., 0], img[..., 1])
-                                      and np.array_equal(img[..., 1], img[..., 2])):
+        if img.shape[2] >= 3 and not (
+            np.array_equal(img[..., 0], img[..., 1]) and np.array_equal(img[..., 1], img[..., 2])
+        ):
             raise ConfigError(f"{what}: {path} is a colour image; expected a grey 8-bit IR image")
         img = img[..., 0]
     return np.ascontiguousarray(img)
@@ -339,15 +411,27 @@ def read_npy_image(path, what: str) -> np.ndarray:
     try:
         a = np.load(p, allow_pickle=False)
     except ValueError as e:  # pickled object arrays, a broken header, a truncated body
-        why = "holds pickled objects" if "pickle" in str(e) else f"is not a readable .npy file ({str(e)[:120]})"
+        why = (
+            "holds pickled objects"
+            if "pickle" in str(e)
+            else f"is not a readable .npy file ({str(e)[:120]})"
+        )
         raise ConfigError(f"{what}: {p} {why}; expected an (H, W) float array") from None
     except (OSError, EOFError) as e:
-        raise ConfigError(f"{what}: {p} cannot be read ({getattr(e, 'strerror', None) or e})") from None
-    if not isinstance(a, np.ndarray) or a.dtype.kind not in "fiub" or a.ndim not in (2, 3) or 0 in a.shape:
+        raise ConfigError(
+            f"{what}: {p} cannot be read ({getattr(e, 'strerror', None) or e})"
+        ) from None
+    if (
+        not isinstance(a, np.ndarray)
+        or a.dtype.kind not in "fiub"
+        or a.ndim not in (2, 3)
+        or 0 in a.shape
+    ):
         shape = getattr(a, "shape", "?")
         kind = getattr(getattr(a, "dtype", None), "name", type(a).__name__)
-        raise ConfigError(f"{what}: {p} holds a {kind} array of shape {shape}; expected an (H, W) "
-                          "float array")
+        raise ConfigError(
+            f"{what}: {p} holds a {kind} array of shape {shape}; expected an (H, W) float array"
+        )
     return np.asarray(a[..., 0] if a.ndim == 3 else a, np.float32)
 
 
@@ -365,12 +449,16 @@ def read_depth(path, depth_scale: float = DEFAULT_DEPTH_SCALE, what: str = "--ra
     else:
         img = _imread(p, what)
         if img.dtype == np.uint8:
-            raise ConfigError(f"{what}: {p} is an 8-bit image; expected a 16-bit depth PNG "
-                              f"(RealSense Z16, {depth_scale * 1000:g} mm per unit). Was the depth "
-                              "saved as a colourised preview?")
+            raise ConfigError(
+                f"{what}: {p} is an 8-bit image; expected a 16-bit depth PNG "
+                f"(RealSense Z16, {depth_scale * 1000:g} mm per unit). Was the depth "
+                "saved as a colourised preview?"
+            )
         if img.ndim != 2 or img.dtype != np.uint16:
-            raise ConfigError(f"{what}: {p} is {img.dtype} with shape {img.shape}; expected a "
-                              "single-channel 16-bit depth PNG")
+            raise ConfigError(
+                f"{what}: {p} is {img.dtype} with shape {img.shape}; expected a "
+                "single-channel 16-bit depth PNG"
+            )
         z = img.astype(np.float32) * depth_scale
     z = np.asarray(z, np.float32)
     if z.ndim == 3:
@@ -390,7 +478,9 @@ def read_disparity(path, what: str = "--raw-disp") -> np.ndarray:
     elif suf == ".npy":
         d = read_npy_image(p, what)
     else:
-        raise ConfigError(f"{what}: {p}: unsupported disparity file {suf!r}; allowed: .exr, .pfm, .npy")
+        raise ConfigError(
+            f"{what}: {p}: unsupported disparity file {suf!r}; allowed: .exr, .pfm, .npy"
+        )
     d = np.asarray(d, np.float32)
     if d.ndim == 3:
         d = d[..., 0]

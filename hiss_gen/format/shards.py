@@ -105,9 +105,14 @@ def fsync_dir(path: Path) -> None:
 
 def disk_error(path: Path, e: OSError) -> ShardError:
     """A ShardError saying in words why writing ``path`` failed."""
-    why = {errno.ENOSPC: "disk full", errno.EDQUOT: "disk quota exceeded", errno.EACCES: "permission denied",
-           errno.EROFS: "read-only file system", errno.EPERM: "permission denied",
-           errno.EFBIG: "file too large"}.get(e.errno, e.strerror or str(e))
+    why = {
+        errno.ENOSPC: "disk full",
+        errno.EDQUOT: "disk quota exceeded",
+        errno.EACCES: "permission denied",
+        errno.EROFS: "read-only file system",
+        errno.EPERM: "permission denied",
+        errno.EFBIG: "file too large",
+    }.get(e.errno, e.strerror or str(e))
     return ShardError(f"cannot write shard {path}: {why} ({e}); no partial shard was left behind")
 
 
@@ -150,11 +155,21 @@ class ShardWriter:
     root; default ``out_dir.parent``). Use as a context manager; on an exception the shard being
     written is deleted and the finished ones are kept (they are complete)."""
 
-    def __init__(self, out_dir, split: str, *, max_samples: int = DEFAULT_MAX_SAMPLES,
-                 max_bytes: int = DEFAULT_MAX_BYTES, start_index: int = 0, rel_to=None,
-                 name_dir: str | None = None):
+    def __init__(
+        self,
+        out_dir,
+        split: str,
+        *,
+        max_samples: int = DEFAULT_MAX_SAMPLES,
+        max_bytes: int = DEFAULT_MAX_BYTES,
+        start_index: int = 0,
+        rel_to=None,
+        name_dir: str | None = None,
+    ):
         if max_samples < 1 or max_bytes < 1:
-            raise ValueError(f"max_samples and max_bytes must be >= 1, got {max_samples}, {max_bytes}")
+            raise ValueError(
+                f"max_samples and max_bytes must be >= 1, got {max_samples}, {max_bytes}"
+            )
         self.out_dir = Path(out_dir)
         self.split = split
         self.max_samples, self.max_bytes = int(max_samples), int(max_bytes)
@@ -198,9 +213,22 @@ class ShardWriter:
             self._abort()
             raise disk_error(final, e) from None
         fsync_dir(self.out_dir)
-        rel = f"{self.name_dir}/{final.name}" if self.name_dir else os.path.relpath(final, self.rel_to)
-        self.shards.append(ShardInfo(rel, self.split, self.index, len(self._keys), self._hf.n,
-                                     self._hf.h.hexdigest(), list(self._keys)))
+        rel = (
+            f"{self.name_dir}/{final.name}"
+            if self.name_dir
+            else os.path.relpath(final, self.rel_to)
+        )
+        self.shards.append(
+            ShardInfo(
+                rel,
+                self.split,
+                self.index,
+                len(self._keys),
+                self._hf.n,
+                self._hf.h.hexdigest(),
+                list(self._keys),
+            )
+        )
         self._tmp = self._file = self._hf = self._tar = None
         self.index += 1
 
@@ -226,7 +254,9 @@ class ShardWriter:
             raise ShardError(f"duplicate sample key {key!r} in split {self.split!r}")
         self._seen.add(key)
         size = tar_size(len(v) for v in members.values())
-        if self._tar is not None and (len(self._keys) >= self.max_samples or self._bytes + size + 1024 > self.max_bytes):
+        if self._tar is not None and (
+            len(self._keys) >= self.max_samples or self._bytes + size + 1024 > self.max_bytes
+        ):
             self._finish()
         if self._tar is None:
             self._open()
@@ -330,8 +360,10 @@ class ShardReader:
                     for ti in tar:
                         if unsafe_member_name(ti.name):
                             if self.unsafe == "raise":
-                                raise ShardError(f"{self.path}: unsafe member name {ti.name!r} (absolute or "
-                                                 "with '..'): extracting it would write outside the target folder")
+                                raise ShardError(
+                                    f"{self.path}: unsafe member name {ti.name!r} (absolute or "
+                                    "with '..'): extracting it would write outside the target folder"
+                                )
                             self.unsafe_names.append(ti.name)
                             continue
                         if not ti.isfile():
@@ -340,12 +372,16 @@ class ShardReader:
                         if key is None:
                             raise ShardError(f"{self.path}: member {ti.name!r} has no extension")
                         if ti.size > MAX_MEMBER_BYTES:  # refused from its header, before reading it
-                            raise ShardError(f"{self.path}: member {ti.name[:80]!r} declares {ti.size >> 20} MiB, "
-                                             f"over the {MAX_MEMBER_BYTES >> 20} MiB any frame file needs "
-                                             "(a 4096x4096 float EXR is 64 MiB): not a frame shard")
+                            raise ShardError(
+                                f"{self.path}: member {ti.name[:80]!r} declares {ti.size >> 20} MiB, "
+                                f"over the {MAX_MEMBER_BYTES >> 20} MiB any frame file needs "
+                                "(a 4096x4096 float EXR is 64 MiB): not a frame shard"
+                            )
                         data = tar.extractfile(ti).read()
                         if len(data) != ti.size:
-                            raise tarfile.ReadError(f"member {ti.name} truncated ({len(data)} of {ti.size} bytes)")
+                            raise tarfile.ReadError(
+                                f"member {ti.name} truncated ({len(data)} of {ti.size} bytes)"
+                            )
                         if key != cur_key:
                             if cur_key is not None:
                                 self.samples += 1
@@ -372,7 +408,9 @@ def iter_shard(path) -> Iterator[tuple[str, dict[str, bytes]]]:
     return iter(ShardReader(path))
 
 
-def decode_sample(members: dict[str, bytes], name: str = "", keys=None) -> tuple[dict[str, np.ndarray], dict]:
+def decode_sample(
+    members: dict[str, bytes], name: str = "", keys=None
+) -> tuple[dict[str, np.ndarray], dict]:
     """Shard members -> (frame arrays keyed as in the schema, meta dict); adds ``cls`` from the
     instance mask and ``meta.objects``. ``keys``: only decode these frame keys. Raises
     :class:`hiss_gen.format.codecs.CodecError` naming ``{name}.{member}`` on bytes that do not

@@ -44,7 +44,7 @@ import numpy as np
 
 from hiss_gen.physics.config import SettleConfig
 from hiss_gen.io import atomic_write_with
-from hiss_gen.physics._assets import load_mesh, mesh_key
+from hiss_gen.assets import load_mesh, mesh_key
 
 Piece = tuple[np.ndarray, np.ndarray]  # vertices (n, 3) float64, faces (m, 3) int32
 Template = tuple[np.ndarray, np.ndarray, tuple[float, ...]]  # a piece and its turns about z (rad)
@@ -101,7 +101,9 @@ def _cache_key(ref, hollow: bool, config: SettleConfig) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()
 
 
-def collision_parts(ref, hollow: bool, config: SettleConfig | None = None, mesh=None) -> list[Piece]:
+def collision_parts(
+    ref, hollow: bool, config: SettleConfig | None = None, mesh=None
+) -> list[Piece]:
     """Convex collision pieces of the mesh of ``ref`` in its unscaled object frame.
 
     ref : MeshRef. hollow : decompose (True) or use the convex hull (False).
@@ -127,7 +129,9 @@ def _turn(a: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def collision_templates(ref, hollow: bool, config: SettleConfig | None = None, mesh=None) -> list[Template]:
+def collision_templates(
+    ref, hollow: bool, config: SettleConfig | None = None, mesh=None
+) -> list[Template]:
     """The cached decomposition of ``ref`` as templates (see the module docstring). The arrays
     are shared with the cache and read-only."""
     config = config or SettleConfig()
@@ -146,7 +150,6 @@ def collision_templates(ref, hollow: bool, config: SettleConfig | None = None, m
             _stats["disk_hits"] += 1
     else:
         if mesh is None:
-
             mesh = load_mesh(ref)
         t0 = time.process_time()
         templates = decompose(mesh, method, config)
@@ -287,7 +290,9 @@ def split_bodies(mesh) -> list:
     for lab in face_label[np.sort(order)]:
         sub = f[face_label == lab]
         used, inv = np.unique(sub, return_inverse=True)
-        out.append(trimesh.Trimesh(np.asarray(mesh.vertices)[used], inv.reshape(-1, 3), process=False))
+        out.append(
+            trimesh.Trimesh(np.asarray(mesh.vertices)[used], inv.reshape(-1, 3), process=False)
+        )
     return out
 
 
@@ -412,12 +417,20 @@ def _lathe_pieces(mesh, profile, config: SettleConfig) -> list[Template]:
     chains: list[dict] = []  # {"solid", "hull", "last", "strip"}
     for si, (z0, z1) in enumerate(zip(cuts[:-1], cuts[1:])):
         part = poly.intersection(shapely.box(-1.0, z0, rmax + 1.0, z1))
-        polys = [g for g in getattr(part, "geoms", [part]) if g.geom_type == "Polygon" and g.area > 1e-12]
+        polys = [
+            g for g in getattr(part, "geoms", [part]) if g.geom_type == "Polygon" and g.area > 1e-12
+        ]
         for g in sorted(polys, key=lambda g: g.bounds):
             q = g.convex_hull
             solid = q.bounds[0] < 1e-9
-            prev = next((c for c in chains if c["strip"] == si - 1 and c["solid"] == solid
-                         and c["last"].intersects(g)), None)
+            prev = next(
+                (
+                    c
+                    for c in chains
+                    if c["strip"] == si - 1 and c["solid"] == solid and c["last"].intersects(g)
+                ),
+                None,
+            )
             if prev is not None:
                 true = shapely.union(prev["true"], g)
                 joint = shapely.union(prev["hull"], q).convex_hull
@@ -435,7 +448,9 @@ def _lathe_pieces(mesh, profile, config: SettleConfig) -> list[Template]:
     for c in chains:
         qv = simplify_convex(np.asarray(c["hull"].exterior.coords)[:-1], config.hull_bulge)
         if c["solid"]:
-            piece = convex_piece(revolve_points(qv, *_full_turn(float(qv[:, 0].max()), ang, config)))
+            piece = convex_piece(
+                revolve_points(qv, *_full_turn(float(qv[:, 0].max()), ang, config))
+            )
             if piece is not None:
                 out.append((piece[0], piece[1], (0.0,)))
             continue
@@ -443,7 +458,9 @@ def _lathe_pieces(mesh, profile, config: SettleConfig) -> list[Template]:
         cols = np.arange(per + 1)
         piece = convex_piece(revolve_points(qv, cos_a[cols], sin_a[cols]))
         if piece is not None:
-            out.append((piece[0], piece[1], tuple(float(j * per * 2 * np.pi / n_col) for j in range(k))))
+            out.append(
+                (piece[0], piece[1], tuple(float(j * per * 2 * np.pi / n_col) for j in range(k)))
+            )
     return out
 
 
@@ -476,7 +493,7 @@ def simplify_convex(poly: np.ndarray, tol: float) -> np.ndarray:
             break
         x, t = _meets(P[i], E[i], P[ks], E[ks])
         # Gap: distance from the meeting point to the skipped boundary, vertices i+1 .. k.
-        seg_a, seg_b = P[i + 1: ks[-1]], P[i + 2: ks[-1] + 1]
+        seg_a, seg_b = P[i + 1 : ks[-1]], P[i + 2 : ks[-1] + 1]
         d = _point_segment_dist(x[:, None, :], seg_a[None], seg_b[None])  # (k, segment)
         upto = np.arange(len(seg_a))[None, :] < (ks - i - 1)[:, None]
         gap = np.where(upto, d, np.inf).min(axis=1)
@@ -522,11 +539,13 @@ def revolve_points(qv: np.ndarray, cos_a: np.ndarray, sin_a: np.ndarray) -> np.n
     """(n * k, 3) points (rho cos a, rho sin a, z) for profile points ``qv`` (n, 2) (rho, z) and
     directions (k,) (not necessarily unit: a circumscribed polygon's vertices), axis points
     merged."""
-    pts = np.column_stack([
-        (qv[:, 0:1] * cos_a[None]).ravel(),
-        (qv[:, 0:1] * sin_a[None]).ravel(),
-        np.repeat(qv[:, 1], len(cos_a)),
-    ])
+    pts = np.column_stack(
+        [
+            (qv[:, 0:1] * cos_a[None]).ravel(),
+            (qv[:, 0:1] * sin_a[None]).ravel(),
+            np.repeat(qv[:, 1], len(cos_a)),
+        ]
+    )
     return np.unique(np.round(pts, 12), axis=0)
 
 
@@ -555,7 +574,11 @@ def _sector_count(rmax: float, config: SettleConfig, n_col: int | None = None) -
     need = np.pi / np.arccos(max(1.0 - config.sector_fill / max(rmax, 1e-9), -1.0))
     if n_col is None:
         return int(np.clip(np.ceil(need), config.min_sectors, config.max_sectors))
-    ok = [d for d in range(1, n_col + 1) if n_col % d == 0 and config.min_sectors <= d <= config.max_sectors]
+    ok = [
+        d
+        for d in range(1, n_col + 1)
+        if n_col % d == 0 and config.min_sectors <= d <= config.max_sectors
+    ]
     if not ok:
         return n_col
     return next((d for d in ok if d >= need), ok[-1])
@@ -590,7 +613,9 @@ def _clip_pieces(mesh, config: SettleConfig) -> list[Piece]:
             sv, sf = _clip(sv, sf, (0, 0, -1.0), (0, 0, z1), slice_faces_plane)
         if not len(sf):
             continue
-        axis = np.array([[0, 0, z0], [0, 0, z1]] + [[0, 0, z0 + t * (z1 - z0)] for t in (0.25, 0.5, 0.75)])
+        axis = np.array(
+            [[0, 0, z0], [0, 0, z1]] + [[0, 0, z0 + t * (z1 - z0)] for t in (0.25, 0.5, 0.75)]
+        )
         inside = _inside_on_axis(axis_hits, axis[:, 2])
         if inside[2:].all() or not around_axis:  # no cavity around the axis: one piece
             pts = _used(sv, sf)
@@ -612,7 +637,9 @@ def _clip_pieces(mesh, config: SettleConfig) -> list[Piece]:
     pieces = []
     for col in sorted(columns):
         hulls = [(si, _hull(pts)) for si, pts in columns[col]]
-        for h in _merge_column([(si, h) for si, h in hulls if h is not None], config.merge_tolerance):
+        for h in _merge_column(
+            [(si, h) for si, h in hulls if h is not None], config.merge_tolerance
+        ):
             piece = _piece_from_hull(h)
             if piece is not None:
                 pieces.append(piece)
@@ -639,8 +666,12 @@ def _clip(v, f, normal, origin, slice_faces_plane):
     """Keep the part of the triangle soup (v, f) on the +normal side of the plane."""
     if not len(f):
         return v, f
-    out = slice_faces_plane(v, f, plane_normal=np.asarray(normal, dtype=np.float64),
-                            plane_origin=np.asarray(origin, dtype=np.float64))
+    out = slice_faces_plane(
+        v,
+        f,
+        plane_normal=np.asarray(normal, dtype=np.float64),
+        plane_origin=np.asarray(origin, dtype=np.float64),
+    )
     return out[0], out[1]
 
 
@@ -703,7 +734,9 @@ def coacd_decomposition(mesh, config: SettleConfig | None = None) -> list[Piece]
 
     config = config or SettleConfig()
     coacd.set_log_level("error")
-    cm = coacd.Mesh(np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int32))
+    cm = coacd.Mesh(
+        np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int32)
+    )
     with _lock:
         _stats["coacd_calls"] += 1
     parts = coacd.run_coacd(
@@ -731,8 +764,14 @@ def _read_npz(path: Path) -> list[Template] | None:
             ang = np.array(z["angles"], dtype=np.float64)
     except Exception:  # a corrupt cache file is recomputed, never trusted
         return None
-    return [(v[vo[i]: vo[i + 1]].copy(), f[fo[i]: fo[i + 1]].copy(),
-             tuple(float(x) for x in ang[ao[i]: ao[i + 1]])) for i in range(len(vo) - 1)]
+    return [
+        (
+            v[vo[i] : vo[i + 1]].copy(),
+            f[fo[i] : fo[i + 1]].copy(),
+            tuple(float(x) for x in ang[ao[i] : ao[i + 1]]),
+        )
+        for i in range(len(vo) - 1)
+    ]
 
 
 def _write_npz(path: Path, templates: list[Template]) -> None:

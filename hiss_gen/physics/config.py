@@ -190,8 +190,16 @@ class SettleConfig:
                     f"SettleConfig.{name}: unknown value {v!r}{closest(v, allowed)}; "
                     f"allowed: {', '.join(allowed)}"
                 )
-        positive = ("timestep", "max_time", "sector_fill", "slab_height", "rest_gap", "max_below",
-                    "rest_speed", "sleep_tolerance")
+        positive = (
+            "timestep",
+            "max_time",
+            "sector_fill",
+            "slab_height",
+            "rest_gap",
+            "max_below",
+            "rest_speed",
+            "sleep_tolerance",
+        )
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ConfigError(f"SettleConfig.{name} must be > 0, got {getattr(self, name)!r}")
@@ -215,8 +223,15 @@ class SettleConfig:
     def decomposition_settings(self, method: str) -> dict:
         """The fields that change a ``method`` decomposition (part of its cache key)."""
         if method == "sectors":
-            names = ("sector_fill", "min_sectors", "max_sectors", "slab_height", "merge_fill",
-                     "merge_tolerance", "hull_bulge")
+            names = (
+                "sector_fill",
+                "min_sectors",
+                "max_sectors",
+                "slab_height",
+                "merge_fill",
+                "merge_tolerance",
+                "hull_bulge",
+            )
         elif method == "coacd":
             names = ("coacd_threshold", "coacd_max_hulls", "coacd_seed")
         else:

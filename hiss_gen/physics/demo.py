@@ -42,32 +42,75 @@ def _rig() -> StereoRig:
 
 
 def room_and_table() -> tuple[Room, Furniture]:
-    floor = Shape(name="floor", mesh=MeshRef(source="procedural", family="quad",
-                                             params={"sx": 4.0, "sy": 4.0}), material=WOOD)
-    wall = Shape(name="wall0", mesh=MeshRef(source="procedural", family="wall",
-                                            params={"sx": 4.0, "sz": 2.5, "thickness": 0.1,
-                                                    "window_w": 1.0, "window_h": 0.8,
-                                                    "window_x": 0.5, "window_z": 0.2}),
-                 pose=Pose(position=(0.0, 2.05, 1.25)), material=WOOD)
+    floor = Shape(
+        name="floor",
+        mesh=MeshRef(source="procedural", family="quad", params={"sx": 4.0, "sy": 4.0}),
+        material=WOOD,
+    )
+    wall = Shape(
+        name="wall0",
+        mesh=MeshRef(
+            source="procedural",
+            family="wall",
+            params={
+                "sx": 4.0,
+                "sz": 2.5,
+                "thickness": 0.1,
+                "window_w": 1.0,
+                "window_h": 0.8,
+                "window_x": 0.5,
+                "window_z": 0.2,
+            },
+        ),
+        pose=Pose(position=(0.0, 2.05, 1.25)),
+        material=WOOD,
+    )
     room = Room(size=(4.0, 4.0, 2.5), shell=(floor, wall))
     top_t = 0.04
-    top = Shape(name="table_top", mesh=MeshRef(source="procedural", family="box",
-                                               params={"sx": TABLE_SIZE[0], "sy": TABLE_SIZE[1], "sz": top_t}),
-                pose=Pose(position=(0.0, 0.0, TABLE_TOP - top_t / 2)), material=WOOD)
+    top = Shape(
+        name="table_top",
+        mesh=MeshRef(
+            source="procedural",
+            family="box",
+            params={"sx": TABLE_SIZE[0], "sy": TABLE_SIZE[1], "sz": top_t},
+        ),
+        pose=Pose(position=(0.0, 0.0, TABLE_TOP - top_t / 2)),
+        material=WOOD,
+    )
     legs = tuple(
-        Shape(name=f"table_leg{i}", mesh=MeshRef(source="procedural", family="box",
-                                                  params={"sx": 0.05, "sy": 0.05, "sz": TABLE_TOP - top_t}),
-              pose=Pose(position=(sx * 0.45, sy * 0.25, (TABLE_TOP - top_t) / 2)), material=WOOD)
+        Shape(
+            name=f"table_leg{i}",
+            mesh=MeshRef(
+                source="procedural",
+                family="box",
+                params={"sx": 0.05, "sy": 0.05, "sz": TABLE_TOP - top_t},
+            ),
+            pose=Pose(position=(sx * 0.45, sy * 0.25, (TABLE_TOP - top_t) / 2)),
+            material=WOOD,
+        )
         for i, (sx, sy) in enumerate(((-1, -1), (1, -1), (1, 1), (-1, 1)))
     )
-    table = Furniture(name="table", kind="table", parts=(top, *legs),
-                      supports=(SupportSurface(name="table_top", center=(0.0, 0.0, TABLE_TOP),
-                                               size=TABLE_SIZE),))
+    table = Furniture(
+        name="table",
+        kind="table",
+        parts=(top, *legs),
+        supports=(SupportSurface(name="table_top", center=(0.0, 0.0, TABLE_TOP), size=TABLE_SIZE),),
+    )
     return room, table
 
 
-def obj(i: int, family: str, xy, params=None, material=GLASS, drop: float = 0.01, tilt: float = 0.0,
-        yaw: float = 0.0, z: float | None = None, scale=(1.0, 1.0, 1.0)) -> ObjectInstance:
+def obj(
+    i: int,
+    family: str,
+    xy,
+    params=None,
+    material=GLASS,
+    drop: float = 0.01,
+    tilt: float = 0.0,
+    yaw: float = 0.0,
+    z: float | None = None,
+    scale=(1.0, 1.0, 1.0),
+) -> ObjectInstance:
     """An object ``drop`` m above the table top at ``xy`` (or at height ``z``), tilted about x."""
     ref = MeshRef(source="procedural", family=family, params=dict(params or {}))
     # Rotation: yaw about z, then tilt about x.
@@ -75,19 +118,32 @@ def obj(i: int, family: str, xy, params=None, material=GLASS, drop: float = 0.01
     q = (cy * cx, cy * sx, sy_ * sx, sy_ * cx)
     zz = TABLE_TOP + drop if z is None else z
     if tilt and z is None:
-
         m = load_mesh(ref)
         m.apply_transform(Pose(quat=q).matrix())
         zz = TABLE_TOP + drop - float(m.vertices[:, 2].min())
-    return ObjectInstance(id=i, name=f"{family}_{i:02d}", family=family, mesh=ref,
-                          pose=Pose(position=(float(xy[0]), float(xy[1]), float(zz)), quat=q),
-                          scale=scale, material=material, support="table_top")
+    return ObjectInstance(
+        id=i,
+        name=f"{family}_{i:02d}",
+        family=family,
+        mesh=ref,
+        pose=Pose(position=(float(xy[0]), float(xy[1]), float(zz)), quat=q),
+        scale=scale,
+        material=material,
+        support="table_top",
+    )
 
 
 def make_scene(objects, seed: int = 0) -> Scene:
     room, table = room_and_table()
-    return Scene(scene_id=f"physics_test_{seed:06d}", recipe="test", seed=seed, room=room,
-                 furniture=(table,), objects=tuple(objects), rig=_rig())
+    return Scene(
+        scene_id=f"physics_test_{seed:06d}",
+        recipe="test",
+        seed=seed,
+        room=room,
+        furniture=(table,),
+        objects=tuple(objects),
+        rig=_rig(),
+    )
 
 
 def tabletop_objects():

@@ -4,7 +4,7 @@ interpenetrate, how far each object's lowest point is from its support surface."
 from __future__ import annotations
 
 import numpy as np
-from hiss_gen.physics._assets import is_hollow, load_mesh
+from hiss_gen.assets import is_hollow, load_mesh
 from hiss_gen.physics.collision import _bodies, collision_parts
 from hiss_gen.physics.config import SettleConfig
 
@@ -70,8 +70,13 @@ def sample_surface(mesh, n: int, rng: np.random.Generator) -> np.ndarray:
     return t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
 
 
-def penetration_depths(scene, n_points: int = 2000, rng: np.random.Generator | None = None,
-                       meshes: dict | None = None, config=None) -> dict[tuple[str, str], float]:
+def penetration_depths(
+    scene,
+    n_points: int = 2000,
+    rng: np.random.Generator | None = None,
+    meshes: dict | None = None,
+    config=None,
+) -> dict[tuple[str, str], float]:
     """{(name_a, name_b): depth m} for every object pair whose bounding boxes touch.
 
     depth: the largest distance from the surface of one object to the surface of the other,
@@ -79,7 +84,8 @@ def penetration_depths(scene, n_points: int = 2000, rng: np.random.Generator | N
     that lie inside the other's true mesh (exact containment, :class:`TrueSolid`, then exact
     closest-point distance with trimesh). 0.0 where nothing is inside. For thin walls this
     reads at most about half the wall thickness even when walls cross (a point inside a wall
-    is never deeper than that); ``settle`` also bounds the collision shapes' contact depth. rng: for the samples (default seed 0).
+    is never deeper than that); ``settle`` also bounds the collision shapes' contact depth. rng:
+    for the samples (default seed 0).
     meshes: posed true meshes by object name, if already built. Points that are outside every
     collision piece of the other object (which together contain its true mesh, see
     :mod:`hiss_gen.physics.collision`) are skipped before the exact test: same result, much
@@ -91,7 +97,7 @@ def penetration_depths(scene, n_points: int = 2000, rng: np.random.Generator | N
     pts, planes, solids = {}, {}, {}
     out = {}
     for i, a in enumerate(objs):
-        for b in objs[i + 1:]:
+        for b in objs[i + 1 :]:
             ma, mb = meshes[a.name], meshes[b.name]
             if not _boxes_touch(ma.bounds, mb.bounds, 1e-4):
                 continue
@@ -101,8 +107,10 @@ def penetration_depths(scene, n_points: int = 2000, rng: np.random.Generator | N
                     pts[o.name] = np.vstack([sample_surface(m, n_points, rng), m.vertices])
                     planes[o.name] = _piece_planes(o, config)
                     solids[o.name] = TrueSolid(o)
-            d = max(_depth_inside(pts[a.name], mb, planes[b.name], solids[b.name]),
-                    _depth_inside(pts[b.name], ma, planes[a.name], solids[a.name]))
+            d = max(
+                _depth_inside(pts[a.name], mb, planes[b.name], solids[b.name]),
+                _depth_inside(pts[b.name], ma, planes[a.name], solids[a.name]),
+            )
             out[(a.name, b.name)] = d
     return out
 
@@ -150,7 +158,11 @@ class TrueSolid:
         """(n,) bool for world points (n, 3)."""
         import shapely
 
-        local = (np.asarray(points, dtype=np.float64) - self.pose[:3, 3]) @ self.pose[:3, :3] / self.scale
+        local = (
+            (np.asarray(points, dtype=np.float64) - self.pose[:3, 3])
+            @ self.pose[:3, :3]
+            / self.scale
+        )
         inside = np.zeros(len(local), dtype=bool)
         for body, prof in self.bodies:
             if prof is None:
@@ -171,13 +183,19 @@ class TrueSolid:
         surface of revolution, scaled by the mean scale), the hull-plane distance otherwise."""
         import shapely
 
-        local = (np.asarray(points, dtype=np.float64) - self.pose[:3, 3]) @ self.pose[:3, :3] / self.scale
+        local = (
+            (np.asarray(points, dtype=np.float64) - self.pose[:3, 3])
+            @ self.pose[:3, :3]
+            / self.scale
+        )
         best = np.zeros(len(local))
         for body, prof in self.bodies:
             if prof is None:
                 hull = body.convex_hull
-                d = (np.asarray(hull.face_normals) @ local.T * -1.0
-                     + np.einsum("ij,ij->i", hull.face_normals, hull.triangles[:, 0])[:, None]).min(axis=0)
+                d = (
+                    np.asarray(hull.face_normals) @ local.T * -1.0
+                    + np.einsum("ij,ij->i", hull.face_normals, hull.triangles[:, 0])[:, None]
+                ).min(axis=0)
             else:
                 ring = shapely.LinearRing(prof[0])
                 r = np.hypot(local[:, 0], local[:, 1])

@@ -21,7 +21,7 @@ import numpy as np
 import trimesh
 
 from hiss_gen.physics.config import SettleConfig
-from hiss_gen.physics._assets import is_hollow, load_mesh, mesh_key
+from hiss_gen.assets import is_hollow, load_mesh, mesh_key
 from hiss_gen.physics.collision import collision_templates, expand, resolve_method
 
 _BOX_FAMILIES = ("box", "wall", "quad", "cylinder", "sphere")
@@ -85,8 +85,13 @@ def object_body(obj, config: SettleConfig) -> ObjectBody:
     rho = density_for(obj.material, config, obj.family)
 
     method = resolve_method(obj.mesh, hollow, config)
-    key = (mesh_key(obj.mesh), tuple(obj.scale), rho, hollow,
-           json.dumps(config.decomposition_settings(method), sort_keys=True))
+    key = (
+        mesh_key(obj.mesh),
+        tuple(obj.scale),
+        rho,
+        hollow,
+        json.dumps(config.decomposition_settings(method), sort_keys=True),
+    )
     hit = _bodies.get(key)
     if hit is None:
         hit = _make_body(obj, hollow, rho, config)
@@ -123,7 +128,9 @@ def _make_body(obj, hollow: bool, rho: float, config: SettleConfig) -> ObjectBod
         inertia = np.asarray(props["inertia"], dtype=np.float64)
     # only the vertices are read later: a bare copy, without the mass-property and hull caches
     # trimesh keeps on the mesh (about 1 MB per object, most of a worker's growth over scenes)
-    lean = trimesh.Trimesh(vertices=np.array(mesh.vertices), faces=np.array(mesh.faces), process=False)
+    lean = trimesh.Trimesh(
+        vertices=np.array(mesh.vertices), faces=np.array(mesh.faces), process=False
+    )
     return ObjectBody(obj.name, lean, templates, rho, mass, com, inertia)
 
 
@@ -151,11 +158,15 @@ def build_model(scene, config: SettleConfig | None = None, objects=None, bodies=
     opt = spec.option
     opt.timestep = config.timestep
     opt.impratio = config.impratio
-    opt.cone = {"elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC,
-                "pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL}[config.cone]
-    opt.integrator = {"euler": mujoco.mjtIntegrator.mjINT_EULER,
-                      "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
-                      "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST}[config.integrator]
+    opt.cone = {
+        "elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC,
+        "pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL,
+    }[config.cone]
+    opt.integrator = {
+        "euler": mujoco.mjtIntegrator.mjINT_EULER,
+        "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+        "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+    }[config.integrator]
     opt.enableflags |= int(mujoco.mjtEnableBit.mjENBL_SLEEP)
     opt.sleep_tolerance = config.sleep_tolerance
     spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
@@ -172,7 +183,9 @@ def build_model(scene, config: SettleConfig | None = None, objects=None, bodies=
     collision_s = time.process_time() - t0
 
     for obj, ob in zip(objects, built):
-        b = spec.worldbody.add_body(name=obj.name, pos=list(obj.pose.position), quat=list(obj.pose.quat))
+        b = spec.worldbody.add_body(
+            name=obj.name, pos=list(obj.pose.position), quat=list(obj.pose.quat)
+        )
         b.add_freejoint()
         b.explicitinertial = True
         b.mass = ob.mass
@@ -181,14 +194,21 @@ def build_model(scene, config: SettleConfig | None = None, objects=None, bodies=
         b.fullinertia = [i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]]
         for k, (v, f, turns) in enumerate(ob.templates):
             mname = f"{obj.name}/{k}"
-            spec.add_mesh(name=mname, uservert=np.ascontiguousarray(v, dtype=np.float64).ravel().tolist(),
-                          userface=np.ascontiguousarray(f, dtype=np.int32).ravel().tolist())
+            spec.add_mesh(
+                name=mname,
+                uservert=np.ascontiguousarray(v, dtype=np.float64).ravel().tolist(),
+                userface=np.ascontiguousarray(f, dtype=np.int32).ravel().tolist(),
+            )
             for a in turns:  # one mesh, one geom per turn about the body's z axis
                 b.add_geom(
-                    type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mname,
+                    type=mujoco.mjtGeom.mjGEOM_MESH,
+                    meshname=mname,
                     quat=[float(np.cos(a / 2)), 0.0, 0.0, float(np.sin(a / 2))],
-                    condim=config.condim, friction=list(config.friction), solref=list(config.solref),
-                    solimp=[*config.solimp, 0.5, 2.0], margin=config.margin,
+                    condim=config.condim,
+                    friction=list(config.friction),
+                    solref=list(config.solref),
+                    solimp=[*config.solimp, 0.5, 2.0],
+                    margin=config.margin,
                 )
     model = spec.compile()
     return BuiltModel(spec, model, built, collision_s, n_static)
@@ -203,15 +223,24 @@ def _add_static(spec, shape, config: SettleConfig, supports=()) -> int:
     scale = np.asarray(shape.scale, dtype=np.float64)
     rot = pose.matrix()[:3, :3]
     pos = np.asarray(pose.position, dtype=np.float64)
-    kw = dict(condim=3, friction=list(config.friction), solref=list(config.solref),
-              solimp=[*config.solimp, 0.5, 2.0])
+    kw = dict(
+        condim=3,
+        friction=list(config.friction),
+        solref=list(config.solref),
+        solimp=[*config.solimp, 0.5, 2.0],
+    )
     fam = ref.family if ref.source == "procedural" else None
     p = ref.params
 
     def box(center_local, half):
         c = pos + rot @ (np.asarray(center_local) * scale)
-        spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, pos=c.tolist(), quat=list(pose.quat),
-                                size=(np.asarray(half) * scale).tolist(), **kw)
+        spec.worldbody.add_geom(
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            pos=c.tolist(),
+            quat=list(pose.quat),
+            size=(np.asarray(half) * scale).tolist(),
+            **kw,
+        )
 
     if fam == "box":
         box((0, 0, 0), (p["sx"] / 2, p["sy"] / 2, p["sz"] / 2))
@@ -223,13 +252,21 @@ def _add_static(spec, shape, config: SettleConfig, supports=()) -> int:
     if fam == "wall":
         return _add_wall(box, p)
     if fam == "cylinder" and np.isclose(scale[0], scale[1]):
-        spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, pos=pos.tolist(),
-                                quat=list(pose.quat),
-                                size=[p["radius"] * scale[0], p["height"] / 2 * scale[2], 0], **kw)
+        spec.worldbody.add_geom(
+            type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+            pos=pos.tolist(),
+            quat=list(pose.quat),
+            size=[p["radius"] * scale[0], p["height"] / 2 * scale[2], 0],
+            **kw,
+        )
         return 1
     if fam == "sphere" and np.allclose(scale, scale[0]):
-        spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, pos=pos.tolist(),
-                                size=[p["radius"] * scale[0], 0, 0], **kw)
+        spec.worldbody.add_geom(
+            type=mujoco.mjtGeom.mjGEOM_SPHERE,
+            pos=pos.tolist(),
+            size=[p["radius"] * scale[0], 0, 0],
+            **kw,
+        )
         return 1
     # Any other mesh (an imported scene, a file furniture piece): its hull would fill rooms and
     # shelves, so it collides as its own surface near the supports instead.
@@ -245,7 +282,6 @@ def _add_surface_prisms(spec, shape, supports, config: SettleConfig, kw) -> int:
     import warnings
 
     import mujoco
-
 
     mesh = load_mesh(shape.mesh)
     m = shape.pose.matrix() @ np.diag([*shape.scale, 1.0])
@@ -271,7 +307,9 @@ def _add_surface_prisms(spec, shape, supports, config: SettleConfig, kw) -> int:
         warnings.warn(
             f"settle: static mesh {shape.name!r} has {len(idx)} triangles near the supports; "
             f"colliding with the {config.max_static_triangles} closest (SettleConfig."
-            "max_static_triangles)", stacklevel=4)
+            "max_static_triangles)",
+            stacklevel=4,
+        )
         idx = idx[np.argsort(dist[idx], kind="stable")[: config.max_static_triangles]]
     n = 0
     for i in idx:
@@ -299,7 +337,12 @@ def _add_wall(box, p) -> int:
     x0, x1, z0, z1 = wx - ww / 2, wx + ww / 2, wz - wh / 2, wz + wh / 2
     hx, hz = sx / 2, sz / 2
     n = 0
-    for cx0, cx1, cz0, cz1 in ((-hx, x0, -hz, hz), (x1, hx, -hz, hz), (x0, x1, -hz, z0), (x0, x1, z1, hz)):
+    for cx0, cx1, cz0, cz1 in (
+        (-hx, x0, -hz, hz),
+        (x1, hx, -hz, hz),
+        (x0, x1, -hz, z0),
+        (x0, x1, z1, hz),
+    ):
         if cx1 - cx0 > 1e-6 and cz1 - cz0 > 1e-6:
             box(((cx0 + cx1) / 2, 0, (cz0 + cz1) / 2), ((cx1 - cx0) / 2, ty / 2, (cz1 - cz0) / 2))
             n += 1

@@ -84,7 +84,9 @@ def settle(scene, rng: np.random.Generator, config: SettleConfig | None = None):
         built = build_model(scene, config, objects=objects, bodies=bodies)
         bodies.update({b.name: b for b in built.objects})
         collision_s += built.collision_s
-        state, (t_sim, n_steps, cpu_sim, asleep) = _run(built, scene, config, spin if passes == 0 else None)
+        state, (t_sim, n_steps, cpu_sim, asleep) = _run(
+            built, scene, config, spin if passes == 0 else None
+        )
         passes += 1
         geoms = max(geoms, int(built.model.ngeom))
         sim_time, steps, sim_s = sim_time + t_sim, steps + n_steps, sim_s + cpu_sim
@@ -96,12 +98,19 @@ def settle(scene, rng: np.random.Generator, config: SettleConfig | None = None):
             final_poses[o.name] = _pose(st[0], st[1], Pose)
         gone = [(o, v[1]) for o, v in zip(objects, verdicts) if v[0] is None]
         dropped += gone
-        again = (gone and config.resettle and passes < config.max_passes
-                 and _touches_kept(objects, verdicts, state, bodies))
+        again = (
+            gone
+            and config.resettle
+            and passes < config.max_passes
+            and _touches_kept(objects, verdicts, state, bodies)
+        )
         if not again:
             break
-        objects = [o.model_copy(update={"pose": final_poses[o.name]})
-                   for o, v in zip(objects, verdicts) if v[0] is not None]
+        objects = [
+            o.model_copy(update={"pose": final_poses[o.name]})
+            for o, v in zip(objects, verdicts)
+            if v[0] is not None
+        ]
         spin = None
 
     kept_objs, gaps, speeds = [], {}, {}
@@ -109,24 +118,39 @@ def settle(scene, rng: np.random.Generator, config: SettleConfig | None = None):
         if sup is None:
             continue
         speeds[obj.name] = (float(np.linalg.norm(st[2])), float(np.linalg.norm(st[3])))
-        kept_objs.append(obj.model_copy(update={
-            "pose": final_poses[obj.name],
-            "mass": float(bodies[obj.name].mass),
-            "support": sup,
-        }))
+        kept_objs.append(
+            obj.model_copy(
+                update={
+                    "pose": final_poses[obj.name],
+                    "mass": float(bodies[obj.name].mass),
+                    "support": sup,
+                }
+            )
+        )
         gaps[obj.name] = float(gap)
     drops = tuple(DroppedObject(name=o.name, family=o.family, reason=r) for o, r in dropped)
-    out = scene.model_copy(update={
-        "objects": tuple(kept_objs),
-        "dropped": tuple(scene.dropped) + drops,
-        "settled": True,
-    })
+    out = scene.model_copy(
+        update={
+            "objects": tuple(kept_objs),
+            "dropped": tuple(scene.dropped) + drops,
+            "settled": True,
+        }
+    )
     report = SettleReport(
-        kept=tuple(o.name for o in kept_objs), dropped=drops, sim_time=float(sim_time),
-        steps=int(steps), passes=passes, asleep=bool(asleep),
-        wall_s=time.perf_counter() - t_wall, cpu_s=time.process_time() - t_cpu,
-        collision_s=float(collision_s), sim_s=float(sim_s), geoms=geoms, gaps=gaps,
-        final_poses=final_poses, speeds=speeds,
+        kept=tuple(o.name for o in kept_objs),
+        dropped=drops,
+        sim_time=float(sim_time),
+        steps=int(steps),
+        passes=passes,
+        asleep=bool(asleep),
+        wall_s=time.perf_counter() - t_wall,
+        cpu_s=time.process_time() - t_cpu,
+        collision_s=float(collision_s),
+        sim_s=float(sim_s),
+        geoms=geoms,
+        gaps=gaps,
+        final_poses=final_poses,
+        speeds=speeds,
     )
     return out, report
 
@@ -152,10 +176,10 @@ def _run(built, scene, config: SettleConfig, spin: np.ndarray | None):
     n = len(built.objects)
     if spin is not None:
         for i in range(n):
-            d.qvel[6 * i + 3: 6 * i + 6] = spin[i]
+            d.qvel[6 * i + 3 : 6 * i + 6] = spin[i]
     mujoco.mj_forward(m, d)
     floor = min((s.center[2] for s in scene.supports), default=-np.inf) - config.retire_below
-    trees = m.body_treeid[1: n + 1]
+    trees = m.body_treeid[1 : n + 1]
     active = np.ones(n, dtype=bool)
     frozen: dict[int, tuple] = {}
     t0 = time.process_time()
@@ -164,12 +188,12 @@ def _run(built, scene, config: SettleConfig, spin: np.ndarray | None):
     while d.time < config.max_time - 1e-12:
         mujoco.mj_step(m, d, nstep=config.check_every)
         steps += config.check_every
-        for i in np.flatnonzero(active & (d.xipos[1: n + 1, 2] < floor)):
+        for i in np.flatnonzero(active & (d.xipos[1 : n + 1, 2] < floor)):
             frozen[i] = _body_state(d, i)
             active[i] = False
             g = m.body_geomadr[i + 1]
-            m.geom_contype[g: g + m.body_geomnum[i + 1]] = 0
-            m.geom_conaffinity[g: g + m.body_geomnum[i + 1]] = 0
+            m.geom_contype[g : g + m.body_geomnum[i + 1]] = 0
+            m.geom_conaffinity[g : g + m.body_geomnum[i + 1]] = 0
         if d.time >= config.min_time and not d.tree_awake[trees[active]].any():
             asleep = True
             break
@@ -179,8 +203,8 @@ def _run(built, scene, config: SettleConfig, spin: np.ndarray | None):
 
 
 def _body_state(d, i: int):
-    q = d.qpos[7 * i: 7 * i + 7]
-    v = d.qvel[6 * i: 6 * i + 6]
+    q = d.qpos[7 * i : 7 * i + 7]
+    v = d.qvel[6 * i : 6 * i + 6]
     return (q[:3].copy(), q[3:].copy(), v[:3].copy(), v[3:].copy())
 
 
@@ -194,8 +218,8 @@ def _deep_contacts(built, state, limit: float) -> list:
     n = len(built.objects)
     d = mujoco.MjData(m)
     for i, (pos, quat, _, _) in enumerate(state):
-        d.qpos[7 * i: 7 * i + 3] = pos
-        d.qpos[7 * i + 3: 7 * i + 7] = quat
+        d.qpos[7 * i : 7 * i + 3] = pos
+        d.qpos[7 * i + 3 : 7 * i + 7] = quat
     mujoco.mj_forward(m, d)
     deepest: dict = {}
     for k in range(d.ncon):
@@ -221,11 +245,13 @@ def _pose(pos, quat, Pose):
 def _rotation(quat) -> np.ndarray:
     """(3, 3) rotation matrix of a w, x, y, z quaternion (normalised first)."""
     w, x, y, z = np.asarray(quat, dtype=np.float64) / np.linalg.norm(quat)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def _world_mesh_stats(body, pos, quat):
@@ -248,8 +274,13 @@ def _judge(scene, objects, state, bodies, config: SettleConfig):
         lowest, com = _world_mesh_stats(body, pos, quat)
         cands = supports_under(scene.supports, com[:2], config.max_overhang)
         if not cands:
-            out.append((None, "fell off: centre of mass over no support surface "
-                              f"(at x={com[0]:.3f}, y={com[1]:.3f}, z={lowest:.3f} m)"))
+            out.append(
+                (
+                    None,
+                    "fell off: centre of mass over no support surface "
+                    f"(at x={com[0]:.3f}, y={com[1]:.3f}, z={lowest:.3f} m)",
+                )
+            )
             continue
         gaps = {s.name: lowest - s.center[2] for s in cands}
         ok = {n: g for n, g in gaps.items() if -config.max_below <= g <= config.rest_gap}
@@ -257,8 +288,13 @@ def _judge(scene, objects, state, bodies, config: SettleConfig):
             above = {n: g for n, g in gaps.items() if g > config.rest_gap}
             if above:
                 n, g = min(above.items(), key=lambda kv: kv[1])
-                out.append((None, f"not resting on a support surface: lowest point {g * 1000:.1f} mm "
-                                  f"above {n} (on another object)"))
+                out.append(
+                    (
+                        None,
+                        f"not resting on a support surface: lowest point {g * 1000:.1f} mm "
+                        f"above {n} (on another object)",
+                    )
+                )
             else:
                 n, g = max(gaps.items(), key=lambda kv: kv[1])
                 out.append((None, f"fell off: lowest point {-g * 1000:.1f} mm below {n}"))
@@ -285,6 +321,8 @@ def _touches_kept(objects, verdicts, state, bodies, pad: float = 0.005) -> bool:
     gone = [i for i, v in enumerate(verdicts) if v[0] is None]
     for i in gone:
         for j in kept:
-            if (boxes[i][0] <= boxes[j][1] + pad).all() and (boxes[j][0] <= boxes[i][1] + pad).all():
+            if (boxes[i][0] <= boxes[j][1] + pad).all() and (
+                boxes[j][0] <= boxes[i][1] + pad
+            ).all():
                 return True
     return False

@@ -40,8 +40,15 @@ class Renderer(Protocol):
     version: str
     variant: str
 
-    def render(self, scene: Scene, view: View, passes: Sequence[str], settings: RenderSettings,
-               rng: np.random.Generator, lighting: FrameLighting | None = None) -> dict[str, np.ndarray]:
+    def render(
+        self,
+        scene: Scene,
+        view: View,
+        passes: Sequence[str],
+        settings: RenderSettings,
+        rng: np.random.Generator,
+        lighting: FrameLighting | None = None,
+    ) -> dict[str, np.ndarray]:
         """Render ``passes`` (subset of :data:`PASSES`) of ``view`` under ``lighting`` (None:
         drawn from ``settings.seed``); keys as in the module doc."""
         ...
@@ -55,7 +62,9 @@ def _mitsuba(**options) -> Renderer:
     try:
         import mitsuba  # noqa: F401
     except ImportError:
-        raise HissError("the 'mitsuba' renderer needs the mitsuba package: pip install 'mitsuba>=3.5'") from None
+        raise HissError(
+            "the 'mitsuba' renderer needs the mitsuba package: pip install 'mitsuba>=3.5'"
+        ) from None
 
     return MitsubaRenderer(**options)
 
@@ -63,8 +72,10 @@ def _mitsuba(**options) -> Renderer:
 def _blender(**options) -> Renderer:
     import importlib.util
 
-    hint = ("the 'blender' renderer needs Blender as a Python module (bpy 5.0, Python 3.11): "
-            "pip install 'hiss-gen[blender]' (about 820 MB), or make setup-blender")
+    hint = (
+        "the 'blender' renderer needs Blender as a Python module (bpy 5.0, Python 3.11): "
+        "pip install 'hiss-gen[blender]' (about 820 MB), or make setup-blender"
+    )
     if importlib.util.find_spec("bpy") is None:
         raise HissError(hint)
     try:

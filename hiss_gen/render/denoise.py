@@ -40,16 +40,17 @@ def check_denoiser(name: str, renderer: str = "mitsuba", option: str = "--denois
     ``option``: the command-line option that asked for it (named in the message)."""
 
     if name not in DENOISERS:
-
         raise unknown_name("--denoise value", name, DENOISERS)
     if name == "oidn" and renderer != "blender":
         try:
             _import_pyoidn()
         except (ImportError, OSError) as e:  # absent, or its native library cannot be loaded
             what = "colour" if option == "--denoise" else "IR room light"
-            raise ConfigError(f"{option} oidn needs Intel Open Image Denoise's Python binding, which "
-                              f"cannot be imported ({e}); {INSTALL_HINT}, or render noisy {what} with "
-                              f"{option} none") from None
+            raise ConfigError(
+                f"{option} oidn needs Intel Open Image Denoise's Python binding, which "
+                f"cannot be imported ({e}); {INSTALL_HINT}, or render noisy {what} with "
+                f"{option} none"
+            ) from None
 
 
 _FILTERS: dict[int, tuple] = {}  # threads (0: OIDN's choice, all cores) -> (device, RT filter)
@@ -73,9 +74,15 @@ def _rt_filter(threads: int | None):
     return _FILTERS[key]
 
 
-def oidn_denoise(color: np.ndarray, albedo: np.ndarray, normal: np.ndarray, threads: int | None = None,
-                 quality: str = "high") -> np.ndarray:
-    """OIDN's RT filter (hdr mode, ``quality`` one of ``DENOISE_QUALITIES``) on ``color`` (H, W, 3) linear radiance, guided by
+def oidn_denoise(
+    color: np.ndarray,
+    albedo: np.ndarray,
+    normal: np.ndarray,
+    threads: int | None = None,
+    quality: str = "high",
+) -> np.ndarray:
+    """OIDN's RT filter (hdr mode, ``quality`` one of ``DENOISE_QUALITIES``) on ``color`` (H, W, 3)
+    linear radiance, guided by
     ``albedo`` (H, W, 3) in [0, 1] and ``normal`` (H, W, 3) in [-1, 1], on the CPU with
     ``threads`` threads (None: all cores; the render threads, so that workers do not
     oversubscribe). Returns a float64 (H, W, 3) image. Deterministic: same inputs, same bytes,
@@ -86,8 +93,11 @@ def oidn_denoise(color: np.ndarray, albedo: np.ndarray, normal: np.ndarray, thre
     def f32(a, lo, hi):
         return np.ascontiguousarray(np.clip(np.nan_to_num(a), lo, hi), dtype=np.float32)
 
-    imgs = {"color": f32(color, 0.0, np.finfo(np.float32).max), "albedo": f32(albedo, 0.0, 1.0),
-            "normal": f32(normal, -1.0, 1.0)}
+    imgs = {
+        "color": f32(color, 0.0, np.finfo(np.float32).max),
+        "albedo": f32(albedo, 0.0, 1.0),
+        "normal": f32(normal, -1.0, 1.0),
+    }
     imgs["output"] = np.empty_like(imgs["color"])
     dev, flt = _rt_filter(threads)
     for name, img in imgs.items():

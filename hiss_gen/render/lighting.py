@@ -64,7 +64,11 @@ def blackbody_rgb(temperature: float) -> tuple[float, float, float]:
         s = np.where(x < mu, s1, s2)
         return np.exp(-0.5 * ((x - mu) / s) ** 2)
 
-    xb = 1.056 * g(lam, 599.8, 37.9, 31.0) + 0.362 * g(lam, 442.0, 16.0, 26.7) - 0.065 * g(lam, 501.1, 20.4, 26.2)
+    xb = (
+        1.056 * g(lam, 599.8, 37.9, 31.0)
+        + 0.362 * g(lam, 442.0, 16.0, 26.7)
+        - 0.065 * g(lam, 501.1, 20.4, 26.2)
+    )
     yb = 0.821 * g(lam, 568.8, 46.9, 40.5) + 0.286 * g(lam, 530.9, 16.3, 31.1)
     zb = 1.217 * g(lam, 437.0, 11.8, 36.0) + 0.681 * g(lam, 459.0, 26.0, 13.8)
     lm = lam * 1e-9
@@ -79,8 +83,14 @@ def blackbody_rgb(temperature: float) -> tuple[float, float, float]:
 def _default_light(scene: Scene, power: float) -> Light:
     """A 0.6 m square ceiling panel at the room centre, facing down (for scenes without lights)."""
     sz = scene.room.size[2]
-    return Light(name="default_ceiling", kind="area", pose=Pose(position=(0.0, 0.0, sz - 0.02)),
-                 size=(0.6, 0.6), power=power, temperature=4000.0)
+    return Light(
+        name="default_ceiling",
+        kind="area",
+        pose=Pose(position=(0.0, 0.0, sz - 0.02)),
+        size=(0.6, 0.6),
+        power=power,
+        temperature=4000.0,
+    )
 
 
 def sample_lighting(scene: Scene, rng: np.random.Generator, settings) -> FrameLighting:
@@ -103,26 +113,49 @@ def sample_lighting(scene: Scene, rng: np.random.Generator, settings) -> FrameLi
     on = rng.random(len(lights)) < settings.light_on_prob
     if not on.any():
         on[int(rng.integers(len(lights)))] = True
-    place = np.random.default_rng(np.random.SeedSequence([int(scene.seed) % 2**63, _PLACEMENT_STREAM]))
+    place = np.random.default_rng(
+        np.random.SeedSequence([int(scene.seed) % 2**63, _PLACEMENT_STREAM])
+    )
     for light, is_on in zip(lights, on):
         mult = math.exp(rng.uniform(math.log(lo_p), math.log(hi_p)))
-        temp = float(np.clip(light.temperature + rng.uniform(-1, 1) * settings.light_temperature_jitter, t_lo, t_hi))
+        temp = float(
+            np.clip(
+                light.temperature + rng.uniform(-1, 1) * settings.light_temperature_jitter,
+                t_lo,
+                t_hi,
+            )
+        )
         j = settings.light_position_jitter
         xy = np.array(light.pose.position[:2]) + place.uniform(-j, j, 2)
         xy = np.clip(xy, -half, half) if scene.room.size[0] > 0 else xy
         pos = (float(xy[0]), float(xy[1]), float(light.pose.position[2]))
-        new = light.model_copy(update={"pose": Pose(position=pos, quat=light.pose.quat),
-                                       "power": float(light.power * mult), "temperature": temp})
+        new = light.model_copy(
+            update={
+                "pose": Pose(position=pos, quat=light.pose.quat),
+                "power": float(light.power * mult),
+                "temperature": temp,
+            }
+        )
         states.append(LightState(light=new, on=bool(is_on), rgb=blackbody_rgb(temp)))
     ratio = float(rng.uniform(*ir_model_for(settings, scene.rig).ambient))
     proj = float(rng.uniform(*settings.projector_power)) * scene.rig.projector.power
     sky = float(rng.uniform(*settings.sky_radiance)) if scene.room.windows > 0 else 0.0
-    return FrameLighting(lights=tuple(states), ir_ambient_ratio=ratio, projector_power=proj,
-                         sky_radiance=sky, sky_rgb=blackbody_rgb(SKY_TEMPERATURE))
+    return FrameLighting(
+        lights=tuple(states),
+        ir_ambient_ratio=ratio,
+        projector_power=proj,
+        sky_radiance=sky,
+        sky_rgb=blackbody_rgb(SKY_TEMPERATURE),
+    )
 
 
-def frame_lighting(scene: Scene, view: View, settings, rng: np.random.Generator,
-                   lighting: FrameLighting | None = None) -> FrameLighting:
+def frame_lighting(
+    scene: Scene,
+    view: View,
+    settings,
+    rng: np.random.Generator,
+    lighting: FrameLighting | None = None,
+) -> FrameLighting:
     """The lighting a backend renders a frame with: ``lighting`` if given, else drawn by
     :func:`sample_lighting` from ``settings.seed``'s own stream (or ``rng`` when no seed is set,
     see :func:`hiss_gen.render.post.lighting_rng`), then calibrated for ``view``. The same on
@@ -173,7 +206,14 @@ def ir_calibration(scene: Scene, view: View, lighting: FrameLighting, settings) 
     dot_level = ir_model_for(settings, rig).dot_level
     exposure = settings.ir_exposure or dot_level * z * z / (REFERENCE_IR_ALBEDO * nominal)
     p = lighting.projector_power
-    e_lights = sum(light_irradiance(s.light, target) * s.light.ir_fraction for s in lighting.lights if s.on)
+    e_lights = sum(
+        light_irradiance(s.light, target) * s.light.ir_fraction for s in lighting.lights if s.on
+    )
     scale = lighting.ir_ambient_ratio * math.pi * p / (z * z) / e_lights if e_lights > 0 else 0.0
-    return lighting.model_copy(update={"ir_light_scale": float(scale), "ir_exposure": float(exposure),
-                                       "ir_target_distance": z})
+    return lighting.model_copy(
+        update={
+            "ir_light_scale": float(scale),
+            "ir_exposure": float(exposure),
+            "ir_target_distance": z,
+        }
+    )

@@ -47,8 +47,12 @@ def _face_components(n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return connected_components(g, directed=False)[1]
 
 
-def crease_split(vertices: np.ndarray, faces: np.ndarray, angle: float = CREASE_ANGLE,
-                 facet_minarea: float | None = 10.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def crease_split(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    angle: float = CREASE_ANGLE,
+    facet_minarea: float | None = 10.0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Split a mesh at its creases for smooth shading: the numpy equivalent of
     ``trimesh.graph.smooth_shade(mesh, angle)`` (same vertices, faces and corner normals, tested
     on the asset families), about 3x faster; it was a quarter of a new scene's render set-up.
@@ -71,7 +75,9 @@ def crease_split(vertices: np.ndarray, faces: np.ndarray, angle: float = CREASE_
     key = e[:, 0] * nv + e[:, 1]
     order = np.argsort(key)
     ks = key[order]
-    starts = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]]) if len(ks) else np.zeros(0, dtype=np.int64)
+    starts = (
+        np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]]) if len(ks) else np.zeros(0, dtype=np.int64)
+    )
     two = starts[np.diff(np.r_[starts, len(ks)]) == 2]
     fa, fb = order[two] // 3, order[two + 1] // 3
     dihedral = np.arccos(np.clip(np.einsum("ij,ij->i", fn[fa], fn[fb]), -1.0, 1.0))
@@ -92,12 +98,16 @@ def crease_split(vertices: np.ndarray, faces: np.ndarray, angle: float = CREASE_
     lens = [np.linalg.norm(d, axis=1) for d in edges]
     w = np.empty((m, 3))
     for k in range(3):  # corner k between edge k (leaving it) and edge k-1 (arriving)
-        c = -np.einsum("ij,ij->i", edges[k], edges[k - 1]) / np.maximum(lens[k] * lens[k - 1], 1e-300)
+        c = -np.einsum("ij,ij->i", edges[k], edges[k - 1]) / np.maximum(
+            lens[k] * lens[k - 1], 1e-300
+        )
         w[:, k] = np.arccos(np.clip(c, -1.0, 1.0))
     w[dbl <= 0] = 0.0
     wn = (w[:, :, None] * fn[:, None, :]).reshape(-1, 3)
     idx = new_faces.ravel()
-    acc = np.stack([np.bincount(idx, weights=wn[:, k], minlength=len(uniq)) for k in range(3)], axis=1)
+    acc = np.stack(
+        [np.bincount(idx, weights=wn[:, k], minlength=len(uniq)) for k in range(3)], axis=1
+    )
     ln = np.linalg.norm(acc, axis=1, keepdims=True)
     return v[uniq % nv], acc / np.where(ln > 0, ln, 1.0), new_faces.astype(np.uint32)
 
@@ -119,7 +129,11 @@ def prepare_textured_mesh(mesh) -> MeshArrays:
     n = np.asarray(mesh.vertex_normals, dtype=np.float64)
     f = np.asarray(mesh.faces, dtype=np.uint32)
     uv = getattr(mesh.visual, "uv", None)
-    uv = np.zeros((len(v), 2)) if uv is None or len(uv) != len(v) else np.asarray(uv, dtype=np.float64)
+    uv = (
+        np.zeros((len(v), 2))
+        if uv is None or len(uv) != len(v)
+        else np.asarray(uv, dtype=np.float64)
+    )
     for a in (v, n, f, uv):
         a.setflags(write=False)
     return MeshArrays(v, n, f, uv)
@@ -142,7 +156,6 @@ class MeshCache:
                 self._items.move_to_end(key)
                 return self._items[key]
         if ref.source == "file" and ref.params.get("uv", 0.0) == 1.0:
-
             arrays = prepare_textured_mesh(load_textured_mesh(ref))
         else:
             arrays = prepare_mesh(load_mesh(ref))

@@ -35,7 +35,9 @@ def auto_exposure(rgb: np.ndarray, key: float, mask: np.ndarray | None = None) -
 
 def to_srgb8(rgb: np.ndarray, exposure: float) -> np.ndarray:
     """Linear RGB x exposure -> (H, W, 3) uint8 sRGB."""
-    return np.round(srgb_encode(np.asarray(rgb, dtype=np.float64) * exposure) * 255.0).astype(np.uint8)
+    return np.round(srgb_encode(np.asarray(rgb, dtype=np.float64) * exposure) * 255.0).astype(
+        np.uint8
+    )
 
 
 def lighting_rng(settings: RenderSettings, rng: np.random.Generator) -> np.random.Generator:
@@ -58,7 +60,9 @@ def pixel_rays(k) -> np.ndarray:
     return np.stack([(u - k.cx) / k.fx, (v - k.cy) / k.fy, np.ones_like(u)], axis=-1)
 
 
-def camera_normals(n_world: np.ndarray, view_dirs: np.ndarray, r_cv: np.ndarray, valid: np.ndarray) -> np.ndarray:
+def camera_normals(
+    n_world: np.ndarray, view_dirs: np.ndarray, r_cv: np.ndarray, valid: np.ndarray
+) -> np.ndarray:
     """World normals (H, W, 3) -> (H, W, 3) float32 unit normals in the camera frame (OpenCV axes),
     flipped to face the camera, 0 where not ``valid``.
 
@@ -70,7 +74,9 @@ def camera_normals(n_world: np.ndarray, view_dirs: np.ndarray, r_cv: np.ndarray,
     return np.where(valid[..., None], n_cam, 0.0).astype(np.float32)
 
 
-def gt_rgb(direct: np.ndarray, albedo: np.ndarray, valid: np.ndarray, settings: RenderSettings) -> np.ndarray:
+def gt_rgb(
+    direct: np.ndarray, albedo: np.ndarray, valid: np.ndarray, settings: RenderSettings
+) -> np.ndarray:
     """The ground-truth rgb (H, W, 3) uint8: direct diffuse shading (H, W, 3) linear plus an
     ambient term ``gt_ambient x mean brightness`` on the albedo (H, W, 3), auto-exposed on the
     ``valid`` pixels unless ``settings.color_exposure`` is set."""
@@ -81,7 +87,9 @@ def gt_rgb(direct: np.ndarray, albedo: np.ndarray, valid: np.ndarray, settings: 
     return to_srgb8(rgb_lin, exposure)
 
 
-def smooth_room_light(room: np.ndarray, albedo: np.ndarray, sigma_at_640: float = 3.0) -> np.ndarray:
+def smooth_room_light(
+    room: np.ndarray, albedo: np.ndarray, sigma_at_640: float = 3.0
+) -> np.ndarray:
     """The room light's IR component ``room`` (H, W) without its Monte Carlo noise: its
     irradiance (``room / albedo``, ``albedo`` (H, W) the first hit's, in [0, 1]) smoothed by a
     Gaussian of ``sigma_at_640`` px at 640 px width (scaled with ``W``), times the albedo again.
@@ -103,8 +111,12 @@ def smooth_room_light(room: np.ndarray, albedo: np.ndarray, sigma_at_640: float 
     return np.where(ok, a * smooth, room)
 
 
-def mix_ir(dots: dict[str, np.ndarray], room: dict[str, np.ndarray], ratio: float | None,
-           roi: tuple[float, float] = (0.2, 0.8)) -> dict[str, np.ndarray]:
+def mix_ir(
+    dots: dict[str, np.ndarray],
+    room: dict[str, np.ndarray],
+    ratio: float | None,
+    roi: tuple[float, float] = (0.2, 0.8),
+) -> dict[str, np.ndarray]:
     """The linear IR pair from its two light components, ``dots`` (projector only) and ``room``
     (room light and daylight only), each ``{"ir_l", "ir_r"}`` (H, W) float32 at the nominal
     exposure: ``dots + s * room`` with one ``s`` for both cameras, chosen so that the room light's
@@ -124,8 +136,14 @@ def mix_ir(dots: dict[str, np.ndarray], room: dict[str, np.ndarray], ratio: floa
     return {k: (dots[k] + np.float32(s) * room[k]).astype(np.float32) for k in ("ir_l", "ir_r")}
 
 
-def ir_sensor(lin: dict[str, np.ndarray], settings: RenderSettings, rng: np.random.Generator,
-              model=None, intrinsics=None, nominal_exposure: float | None = None) -> dict[str, np.ndarray]:
+def ir_sensor(
+    lin: dict[str, np.ndarray],
+    settings: RenderSettings,
+    rng: np.random.Generator,
+    model=None,
+    intrinsics=None,
+    nominal_exposure: float | None = None,
+) -> dict[str, np.ndarray]:
     """Linear IR images (``ir_l``, ``ir_r`` (H, W) float, 1 = full scale at the nominal exposure)
     -> uint8 sensor images through the IR imager ``model`` (an :class:`hiss_gen.spec.IRModel`;
     default: the settings' overrides on the default model): lens vignetting (needs the IR
@@ -138,14 +156,22 @@ def ir_sensor(lin: dict[str, np.ndarray], settings: RenderSettings, rng: np.rand
 
     if model is None:
         model = IRModel()
-    upd = {k: v for k, v in (("full_scale_e", settings.ir_full_scale_e),
-                             ("read_noise_e", settings.ir_read_noise_e)) if v is not None}
+    upd = {
+        k: v
+        for k, v in (
+            ("full_scale_e", settings.ir_full_scale_e),
+            ("read_noise_e", settings.ir_read_noise_e),
+        )
+        if v is not None
+    }
     model = model.model_copy(update=upd) if upd else model
     vig = vignetting_map(intrinsics, model.vignetting) if intrinsics is not None else None
     lin = {k: (lin[k] * vig if vig is not None else lin[k]) for k in ("ir_l", "ir_r")}
     state = auto_exposure_state(lin["ir_l"], model, nominal_exposure)
-    return {key: ir_image(lin[key], model, rng if settings.ir_noise else None, state=state)
-            for key in ("ir_l", "ir_r")}
+    return {
+        key: ir_image(lin[key], model, rng if settings.ir_noise else None, state=state)
+        for key in ("ir_l", "ir_r")
+    }
 
 
 class ExposureState(tuple):
@@ -186,8 +212,10 @@ def auto_exposure_state(lin_left: np.ndarray, model, nominal: float | None = Non
         return ExposureState(1.0, 1.0)
     h, w = lin_left.shape[:2]
     lo, hi = model.ae_roi
-    roi = lin_left[int(round(h * lo)):max(int(round(h * hi)), int(round(h * lo)) + 1),
-                   int(round(w * lo)):max(int(round(w * hi)), int(round(w * lo)) + 1)]
+    roi = lin_left[
+        int(round(h * lo)) : max(int(round(h * hi)), int(round(h * lo)) + 1),
+        int(round(w * lo)) : max(int(round(w * hi)), int(round(w * lo)) + 1),
+    ]
     m = float(np.mean(roi, dtype=np.float64)) if roi.size else 0.0
     if not np.isfinite(m) or m <= 1e-12:  # nothing lit: the camera opens up fully
         need = float("inf")
@@ -212,12 +240,21 @@ def vignetting_map(intrinsics, power: float) -> np.ndarray | None:
     (theta the angle of each pixel centre's ray off the optical axis); None when power is 0."""
     if not power:
         return None
-    return _vignetting(intrinsics.width, intrinsics.height, float(intrinsics.fx), float(intrinsics.fy),
-                       float(intrinsics.cx), float(intrinsics.cy), float(power))
+    return _vignetting(
+        intrinsics.width,
+        intrinsics.height,
+        float(intrinsics.fx),
+        float(intrinsics.fy),
+        float(intrinsics.cx),
+        float(intrinsics.cy),
+        float(power),
+    )
 
 
 @lru_cache(maxsize=8)
-def _vignetting(w: int, h: int, fx: float, fy: float, cx: float, cy: float, power: float) -> np.ndarray:
+def _vignetting(
+    w: int, h: int, fx: float, fy: float, cx: float, cy: float, power: float
+) -> np.ndarray:
     u, v = np.meshgrid((np.arange(w) - cx) / fx, (np.arange(h) - cy) / fy)
     out = (1.0 / np.sqrt(1.0 + u * u + v * v)) ** power
     out = out.astype(np.float32)
@@ -225,8 +262,9 @@ def _vignetting(w: int, h: int, fx: float, fy: float, cx: float, cy: float, powe
     return out
 
 
-def ir_image(lin: np.ndarray, model, rng: np.random.Generator | None,
-             state: ExposureState | None = None) -> np.ndarray:
+def ir_image(
+    lin: np.ndarray, model, rng: np.random.Generator | None, state: ExposureState | None = None
+) -> np.ndarray:
     """One linear IR image (H, W) float (1 = full scale at the nominal exposure) -> (H, W) uint8
     through ``model`` (an :class:`hiss_gen.spec.IRModel`): the exposure ``state`` (None: metered
     on this image without limits, :func:`auto_exposure_state`), blur, noise (skipped when
@@ -243,8 +281,13 @@ def ir_image(lin: np.ndarray, model, rng: np.random.Generator | None,
 
         ir = cv2.GaussianBlur(ir, (0, 0), float(model.blur_sigma), borderType=cv2.BORDER_REFLECT)
     if rng is not None:
-        ir = add_ir_noise(ir, rng, full_scale_e=model.full_scale_e, read_noise_e=model.read_noise_e,
-                          gain=state.gain)
+        ir = add_ir_noise(
+            ir,
+            rng,
+            full_scale_e=model.full_scale_e,
+            read_noise_e=model.read_noise_e,
+            gain=state.gain,
+        )
     if model.black_level > 0:
         ir = ir + np.float32(model.black_level)
     return to_uint8(ir)

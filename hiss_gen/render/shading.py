@@ -5,7 +5,6 @@ metal reflectances, texture images. Pure numpy; no renderer imported.
 
 from __future__ import annotations
 
-import re
 from functools import lru_cache
 
 import numpy as np
@@ -26,8 +25,11 @@ IR_DOTS_RGB: tuple[float, float, float] = (1.0, 0.0, 0.0)
 IR_ROOM_RGB: tuple[float, float, float] = (0.0, 1.0, 0.0)
 
 CONDUCTOR_RGB: dict[str, tuple[float, float, float]] = {
-    "Ag": (0.97, 0.96, 0.91), "Al": (0.91, 0.92, 0.92), "Au": (1.0, 0.78, 0.34),
-    "Cu": (0.95, 0.64, 0.54), "Cr": (0.55, 0.56, 0.55),
+    "Ag": (0.97, 0.96, 0.91),
+    "Al": (0.91, 0.92, 0.92),
+    "Au": (1.0, 0.78, 0.34),
+    "Cu": (0.95, 0.64, 0.54),
+    "Cr": (0.55, 0.56, 0.55),
 }
 CONDUCTOR_IR: dict[str, float] = {"Ag": 0.98, "Al": 0.87, "Au": 0.98, "Cu": 0.97, "Cr": 0.62}
 IR_BLEND_MIN = 1e-3  # below this ir_albedo no diffuse lobe is blended into glass/metal in IR
@@ -48,7 +50,11 @@ def gt_albedo(m: Material):
         return m.albedo
     if m.bsdf == "dielectric":
         return tuple(0.8 * t for t in m.tint)
-    base = CONDUCTOR_RGB.get(m.conductor, (0.7, 0.7, 0.7)) if m.conductor != "none" else (1.0, 1.0, 1.0)
+    base = (
+        CONDUCTOR_RGB.get(m.conductor, (0.7, 0.7, 0.7))
+        if m.conductor != "none"
+        else (1.0, 1.0, 1.0)
+    )
     return tuple(0.8 * b * s for b, s in zip(base, m.specular))
 
 
@@ -61,19 +67,56 @@ def scene_shapes(scene: Scene):
     out = []
     for i, s in enumerate(scene.room.shell):
         c = CLASS_CODES[s.material.cls] if s.material.maps is not None else 0
-        out.append((f"room_{i:02d}_{safe_name(s.name)}", s.mesh, s.pose.matrix(), s.scale, s.material, 0, c))
+        out.append(
+            (
+                f"room_{i:02d}_{safe_name(s.name)}",
+                s.mesh,
+                s.pose.matrix(),
+                s.scale,
+                s.material,
+                0,
+                c,
+            )
+        )
     for fi, f in enumerate(scene.furniture):
         for pi, s in enumerate(f.parts):
-            out.append((f"furn_{fi:02d}_{pi:02d}_{safe_name(s.name)}", s.mesh, s.pose.matrix(), s.scale,
-                        s.material, 0, 0))
+            out.append(
+                (
+                    f"furn_{fi:02d}_{pi:02d}_{safe_name(s.name)}",
+                    s.mesh,
+                    s.pose.matrix(),
+                    s.scale,
+                    s.material,
+                    0,
+                    0,
+                )
+            )
     for o in scene.objects:
         if o.parts:  # a multi-material object: each part its own shape, id and class
             for p in o.parts:
-                out.append((f"obj_{p.id:05d}_{safe_name(o.name)}_{safe_name(p.name)}", p.mesh,
-                            o.pose.matrix(), o.scale, p.material, p.id, CLASS_CODES[p.material.cls]))
+                out.append(
+                    (
+                        f"obj_{p.id:05d}_{safe_name(o.name)}_{safe_name(p.name)}",
+                        p.mesh,
+                        o.pose.matrix(),
+                        o.scale,
+                        p.material,
+                        p.id,
+                        CLASS_CODES[p.material.cls],
+                    )
+                )
             continue
-        out.append((f"obj_{o.id:05d}_{safe_name(o.name)}", o.mesh, o.pose.matrix(), o.scale, o.material,
-                    o.id, CLASS_CODES[o.material.cls]))
+        out.append(
+            (
+                f"obj_{o.id:05d}_{safe_name(o.name)}",
+                o.mesh,
+                o.pose.matrix(),
+                o.scale,
+                o.material,
+                o.id,
+                CLASS_CODES[o.material.cls],
+            )
+        )
     return out
 
 

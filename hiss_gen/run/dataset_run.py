@@ -112,8 +112,15 @@ def _workers(v):
     return auto_workers() if v is None or v == "auto" else v
 
 
-def _run_opt(default, description: str, flag: str | None = None, hidden: bool = False,
-             shown: str | None = None, allowed: str | None = None, **kw):
+def _run_opt(
+    default,
+    description: str,
+    flag: str | None = None,
+    hidden: bool = False,
+    shown: str | None = None,
+    allowed: str | None = None,
+    **kw,
+):
     cli = {"group": "dataset run"}
     if shown:
         cli["default"] = shown
@@ -133,29 +140,58 @@ class RunOptions:
     (:mod:`hiss_gen.options`)."""
 
     layout: Literal["hiss", "shards", "both"] = _run_opt(
-        "hiss", "hiss: D3RoMa folders; shards: WebDataset shards only; both")
+        "hiss", "hiss: D3RoMa folders; shards: WebDataset shards only; both"
+    )
     workers: Annotated[int, BeforeValidator(_workers)] = _run_opt(
-        "auto", "worker processes (or CPUs of a local Ray instance); auto: one per core, as many as "
-        f"the available memory holds at {WORKER_MEMORY_MB} MiB each", shown="auto",
-        allowed="auto or an integer 1-1024", ge=1, le=1024,
-        validate_default=True)
+        "auto",
+        "worker processes (or CPUs of a local Ray instance); auto: one per core, as many as "
+        f"the available memory holds at {WORKER_MEMORY_MB} MiB each",
+        shown="auto",
+        allowed="auto or an integer 1-1024",
+        ge=1,
+        le=1024,
+        validate_default=True,
+    )
     executor: Literal["local", "ray", "inline"] = _run_opt(
-        "local", "local processes | ray (a Ray cluster, optional extra) | inline (this process, "
-        "no crash isolation; debugging)")
+        "local",
+        "local processes | ray (a Ray cluster, optional extra) | inline (this process, "
+        "no crash isolation; debugging)",
+    )
     ray_address: str | None = _run_opt(None, "Ray cluster address (default: start a local Ray)")
-    retries: int = _run_opt(2, "extra attempts of a scene whose job raised or whose worker died", ge=0, le=100)
+    retries: int = _run_opt(
+        2, "extra attempts of a scene whose job raised or whose worker died", ge=0, le=100
+    )
     retry_failed: bool = _run_opt(False, "re-run scenes a previous run recorded as failed")
-    max_shard_samples: int = _run_opt(1000, "max samples per shard", flag="--shard-samples", ge=1, le=10_000_000)
+    max_shard_samples: int = _run_opt(
+        1000, "max samples per shard", flag="--shard-samples", ge=1, le=10_000_000
+    )
     max_shard_bytes: Annotated[int, BeforeValidator(_size)] = _run_opt(
-        1 << 30, "max bytes per shard: a number with an optional unit k, M, G, T, e.g. 500M",
-        flag="--shard-size", shown="1G", ge=1 << 20, le=1 << 40)
-    timeout_s: float | None = _run_opt(None, "seconds per scene attempt (local executor); default: no limit",
-                                       flag="--scene-timeout", gt=0, le=7 * 86400)
+        1 << 30,
+        "max bytes per shard: a number with an optional unit k, M, G, T, e.g. 500M",
+        flag="--shard-size",
+        shown="1G",
+        ge=1 << 20,
+        le=1 << 40,
+    )
+    timeout_s: float | None = _run_opt(
+        None,
+        "seconds per scene attempt (local executor); default: no limit",
+        flag="--scene-timeout",
+        gt=0,
+        le=7 * 86400,
+    )
     max_scenes_per_worker: Annotated[int | None, BeforeValidator(_zero_is_never)] = _run_opt(
-        20, "start a fresh worker process after this many scenes, bounding the memory renderer "
-        "and asset caches take in long runs (0: never)", flag="--worker-max-scenes", ge=0, le=10_000_000)
+        20,
+        "start a fresh worker process after this many scenes, bounding the memory renderer "
+        "and asset caches take in long runs (0: never)",
+        flag="--worker-max-scenes",
+        ge=0,
+        le=10_000_000,
+    )
     progress: bool = _run_opt(True, "progress bars", hidden=True)
-    save_every_s: float = _run_opt(5.0, "manifest write throttle while jobs complete (s)", hidden=True, ge=0)
+    save_every_s: float = _run_opt(
+        5.0, "manifest write throttle while jobs complete (s)", hidden=True, ge=0
+    )
 
     @model_validator(mode="after")
     def _ray(self):
@@ -183,7 +219,10 @@ class RunSummary:
 
     @property
     def errors(self) -> list[str]:
-        return [f"scene {f['index']} ({f.get('recipe')}, seed {f['seed']}): {f['error']}" for f in self.failed_scenes]
+        return [
+            f"scene {f['index']} ({f.get('recipe')}, seed {f['seed']}): {f['error']}"
+            for f in self.failed_scenes
+        ]
 
     @property
     def exit_code(self) -> int:
@@ -207,15 +246,19 @@ class RunLock:
             try:
                 fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
             except OSError as e:
-                raise HissError(f"{self.path}: cannot create the run lock ({e.strerror or e}); "
-                                "is the output folder writable?") from None
+                raise HissError(
+                    f"{self.path}: cannot create the run lock ({e.strerror or e}); "
+                    "is the output folder writable?"
+                ) from None
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
                 other = os.pread(fd, 64, 0).decode(errors="replace").strip()
                 os.close(fd)
-                raise HissError(f"{self.path.parent}: another hiss-gen run is writing this folder "
-                                f"(pid {other or '?'}); wait for it or choose another --out") from None
+                raise HissError(
+                    f"{self.path.parent}: another hiss-gen run is writing this folder "
+                    f"(pid {other or '?'}); wait for it or choose another --out"
+                ) from None
             try:
                 same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
             except FileNotFoundError:
@@ -279,8 +322,10 @@ def wait_for_orphans(out: Path, timeout_s: float = 120.0, log=print) -> None:
                 return
             except BlockingIOError:
                 if time.monotonic() - t0 > timeout_s:
-                    raise HissError(f"{out}: worker processes of an earlier run are still running after "
-                                    f"{timeout_s:.0f} s; stop them (see `fuser {out / WORKERS_LOCK}`)") from None
+                    raise HissError(
+                        f"{out}: worker processes of an earlier run are still running after "
+                        f"{timeout_s:.0f} s; stop them (see `fuser {out / WORKERS_LOCK}`)"
+                    ) from None
                 if not told:
                     log("waiting for worker processes of an interrupted run to exit ...")
                     told = True
@@ -330,17 +375,29 @@ def _failure_file(out: Path, job: dict, res) -> str:
     and a scene that fails the same way on every attempt is a bug to fix, not a flaky worker."""
     import re
 
-    name = re.sub(r"[^A-Za-z0-9._-]", "_", str(job.get("scene_id") or f"scene_{int(job['index']):06d}"))
+    name = re.sub(
+        r"[^A-Za-z0-9._-]", "_", str(job.get("scene_id") or f"scene_{int(job['index']):06d}")
+    )
     rel = f"{FAILURES}/{name}.txt"
     errors = list(res.errors) or [res.error or "unknown error"]
     same = len(errors) > 1 and len(set(errors)) == 1
-    lines = [f"scene {job['index']} ({job.get('scene_id')}, recipe {job.get('recipe')}, seed {job['seed']}, "
-             f"split {job['split']}): failed {res.attempts} attempt(s)"
-             + ("; the same error every time (deterministic: --retry-failed will fail again)" if same else ""),
-             f"frame seeds: {list(job.get('frame_seeds', []))}", ""]
+    lines = [
+        f"scene {job['index']} ({job.get('scene_id')}, recipe {job.get('recipe')}, seed {job['seed']}, "
+        f"split {job['split']}): failed {res.attempts} attempt(s)"
+        + (
+            "; the same error every time (deterministic: --retry-failed will fail again)"
+            if same
+            else ""
+        ),
+        f"frame seeds: {list(job.get('frame_seeds', []))}",
+        "",
+    ]
     for i, err in enumerate(errors, 1):
-        lines += [f"--- attempt {i} of {len(errors)} ---",
-                  "(the same error as attempt 1)" if i > 1 and err == errors[0] else err, ""]
+        lines += [
+            f"--- attempt {i} of {len(errors)} ---",
+            "(the same error as attempt 1)" if i > 1 and err == errors[0] else err,
+            "",
+        ]
     atomic_write_text(out / rel, "\n".join(lines))
     return rel
 
@@ -351,11 +408,23 @@ def _failure_record(job: dict, res, out: Path | None = None) -> dict:
     traceback, see :func:`_failure_file`; when ``out`` is given) and ``error_repeated`` (every
     attempt failed the same way)."""
     first = (res.error or "").splitlines()[0] if res.error else "unknown error"
-    rec = {"index": int(job["index"]), "scene_id": job.get("scene_id"), "recipe": job.get("recipe"),
-           "seed": int(job["seed"]), "split": job["split"], "status": "failed", "attempts": res.attempts,
-           "error": first, "error_detail": res.error, "objects": {},
-           "error_repeated": len(res.errors) > 1 and len(set(res.errors)) == 1,
-           "frames": [{"view": v, "seed": s, "status": "failed"} for v, s in enumerate(job.get("frame_seeds", []))]}
+    rec = {
+        "index": int(job["index"]),
+        "scene_id": job.get("scene_id"),
+        "recipe": job.get("recipe"),
+        "seed": int(job["seed"]),
+        "split": job["split"],
+        "status": "failed",
+        "attempts": res.attempts,
+        "error": first,
+        "error_detail": res.error,
+        "objects": {},
+        "error_repeated": len(res.errors) > 1 and len(set(res.errors)) == 1,
+        "frames": [
+            {"view": v, "seed": s, "status": "failed"}
+            for v, s in enumerate(job.get("frame_seeds", []))
+        ],
+    }
     if out is not None:
         try:
             rec["error_log"] = _failure_file(out, job, res)
@@ -386,15 +455,20 @@ def _pack(out: Path, m: mf.Manifest, layout: str, opts: RunOptions) -> list:
     want = {f["key"] for s in done for f in s["frames"] if f.get("status", "done") == "done"}
     have = {k: s["path"] for s in m.data.get("shards", []) for k in s.get("keys", [])}
     current = m.data.get("shards", [])
-    if want == set(have) and all((out / s["path"]).is_file() for s in current) and \
-            m.data.get("shard_limits") == [opts.max_shard_samples, opts.max_shard_bytes]:
+    if (
+        want == set(have)
+        and all((out / s["path"]).is_file() for s in current)
+        and m.data.get("shard_limits") == [opts.max_shard_samples, opts.max_shard_bytes]
+    ):
         return current  # nothing new: shards are already these scenes' (resume after the pack)
     folder_root = out if layout == "both" else out / STAGING
     staged_keys = set()
     prefixes = []
     for s in done:
         for f in s["frames"]:
-            files = f.get("files") or {k[len(STAGING) + 1:]: v for k, v in (f.get("staged_files") or {}).items()}
+            files = f.get("files") or {
+                k[len(STAGING) + 1 :]: v for k, v in (f.get("staged_files") or {}).items()
+            }
             meta = next((r for r in files if r.endswith("_meta.json")), None)
             if meta and (folder_root / meta).is_file():
                 prefixes.append(folder_root / meta[: -len("_meta.json")])
@@ -402,12 +476,20 @@ def _pack(out: Path, m: mf.Manifest, layout: str, opts: RunOptions) -> list:
     refs = sh.folder_samples(folder_root, prefixes)
     old = sorted({Path(p) for k, p in have.items() if k in want and k not in staged_keys})
     if old:
-        refs += [r for r in sh.shard_samples([out / p for p in old]) if r.key in want and r.key not in staged_keys]
+        refs += [
+            r
+            for r in sh.shard_samples([out / p for p in old])
+            if r.key in want and r.key not in staged_keys
+        ]
     missing = want - {r.key for r in refs}
     if missing:
-        raise HissError(f"{out}: {len(missing)} frames recorded as done are neither in the folders nor in the "
-                        f"shards (e.g. {sorted(missing)[0]}); run `hiss-gen validate {out}`")
-    infos = sh.commit_shards(out, refs, max_samples=opts.max_shard_samples, max_bytes=opts.max_shard_bytes)
+        raise HissError(
+            f"{out}: {len(missing)} frames recorded as done are neither in the folders nor in the "
+            f"shards (e.g. {sorted(missing)[0]}); run `hiss-gen validate {out}`"
+        )
+    infos = sh.commit_shards(
+        out, refs, max_samples=opts.max_shard_samples, max_bytes=opts.max_shard_bytes
+    )
     m.data["shard_limits"] = [opts.max_shard_samples, opts.max_shard_bytes]
     return [i.to_json() for i in infos]
 
@@ -427,24 +509,33 @@ def _drop_staging(out: Path, m: mf.Manifest) -> None:
             shutil.rmtree(d)
         for f in s["frames"]:
             f.pop("staged_files", None)
-    for d in sorted(staging.glob("*"), reverse=True) + [staging]:  # empty split folders, then staging
+    for d in sorted(staging.glob("*"), reverse=True) + [
+        staging
+    ]:  # empty split folders, then staging
         if d.is_dir() and not any(d.iterdir()):
             d.rmdir()
 
 
 # -- the run ----------------------------------------------------------------------------------
-def run_dataset(out, jobs: list[dict], job_fn: Callable[[dict], dict], *, config: dict, config_hash: str,
-                base_seed: int, opts: RunOptions | None = None, log: Callable[[str], None] = print) -> RunSummary:
+def run_dataset(
+    out,
+    jobs: list[dict],
+    job_fn: Callable[[dict], dict],
+    *,
+    config: dict,
+    config_hash: str,
+    base_seed: int,
+    opts: RunOptions | None = None,
+    log: Callable[[str], None] = print,
+) -> RunSummary:
     """Run (or resume) a dataset; see the module docstring. Returns the :class:`RunSummary`."""
 
     opts = opts or RunOptions()
     if opts.layout not in LAYOUTS:
-
         raise unknown_name("layout", opts.layout, LAYOUTS, "--layout")
     out = Path(out)
     t_start = time.perf_counter()
     with output_folder(out), RunLock(out):
-
         wait_for_orphans(out, log=log)
         recover_shards(out)
         clean_temp(out)
@@ -452,22 +543,35 @@ def run_dataset(out, jobs: list[dict], job_fn: Callable[[dict], dict], *, config
         if m is not None:
             mf.check_compatible(m, config, config_hash, out)
             if m.data.get("layout") != opts.layout:
-                raise HissError(f"{out / mf.MANIFEST}: dataset was rendered with --layout {m.data.get('layout')}, "
-                                f"not {opts.layout}; re-run with --layout {m.data.get('layout')} "
-                                f"(or `hiss-gen pack {out}` to add shards to a folder layout)")
+                raise HissError(
+                    f"{out / mf.MANIFEST}: dataset was rendered with --layout {m.data.get('layout')}, "
+                    f"not {opts.layout}; re-run with --layout {m.data.get('layout')} "
+                    f"(or `hiss-gen pack {out}` to add shards to a folder layout)"
+                )
         else:
-            m = mf.Manifest.new(config=config, config_hash=config_hash, base_seed=base_seed, layout=opts.layout)
+            m = mf.Manifest.new(
+                config=config, config_hash=config_hash, base_seed=base_seed, layout=opts.layout
+            )
         # how many scenes the run is meant to have (the largest --scenes so far), so that
         # `hiss-gen validate` can tell a killed, not yet resumed run from a complete one
         planned = 1 + max((int(j["index"]) for j in jobs), default=-1)
         m.data["planned_scenes"] = max(int(m.data.get("planned_scenes") or 0), planned)
-        shard_keys = {k for s in m.data.get("shards", []) if (out / s["path"]).is_file() for k in s.get("keys", [])}
+        shard_keys = {
+            k
+            for s in m.data.get("shards", [])
+            if (out / s["path"]).is_file()
+            for k in s.get("keys", [])
+        }
         folder_root = out if opts.layout in ("hiss", "both") else out / STAGING
         summary = RunSummary(scenes=len(jobs))
         todo = []
         for job in jobs:
             rec = m.scenes.get(int(job["index"]))
-            if rec is not None and rec["status"] == "done" and _scene_complete(out, rec, opts.layout, shard_keys):
+            if (
+                rec is not None
+                and rec["status"] == "done"
+                and _scene_complete(out, rec, opts.layout, shard_keys)
+            ):
                 summary.skipped += 1
                 continue
             if rec is not None and rec["status"] == "failed" and not opts.retry_failed:
@@ -490,8 +594,16 @@ def run_dataset(out, jobs: list[dict], job_fn: Callable[[dict], dict], *, config
             else:
                 rec, extra = _failure_record(job, res, out), {}
             m.set_scene(rec)
-            worker_log.append({"index": job["index"], "ok": res.ok, "attempts": res.attempts,
-                               "errors": res.errors, **res.worker, **extra})
+            worker_log.append(
+                {
+                    "index": job["index"],
+                    "ok": res.ok,
+                    "attempts": res.attempts,
+                    "errors": res.errors,
+                    **res.worker,
+                    **extra,
+                }
+            )
             if res.ok:
                 summary.rendered += 1
                 summary.frames_done += int(extra.get("frames_rendered", len(rec.get("frames", []))))
@@ -505,10 +617,21 @@ def run_dataset(out, jobs: list[dict], job_fn: Callable[[dict], dict], *, config
 
         bar = None
         if opts.progress and todo:
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+            from rich.progress import (
+                BarColumn,
+                MofNCompleteColumn,
+                Progress,
+                TextColumn,
+                TimeRemainingColumn,
+            )
 
-            bar = Progress(TextColumn("[bold]scenes"), BarColumn(), MofNCompleteColumn(),
-                           TextColumn("{task.fields[frames]}"), TimeRemainingColumn())
+            bar = Progress(
+                TextColumn("[bold]scenes"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TextColumn("{task.fields[frames]}"),
+                TimeRemainingColumn(),
+            )
             task = bar.add_task("scenes", total=len(todo), frames="")
             bar.start()
 
@@ -519,10 +642,23 @@ def run_dataset(out, jobs: list[dict], job_fn: Callable[[dict], dict], *, config
                 bar.update(task, advance=1, frames=f"{summary.frames_done} frames{rate}")
 
         try:
-            init = functools.partial(hold_worker_lock, str(out / WORKERS_LOCK)) if opts.executor == "local" else None
-            execute(todo, job_fn, workers=opts.workers, executor=opts.executor, ray_address=opts.ray_address,
-                    retries=opts.retries, on_result=on_result, timeout_s=opts.timeout_s, init=init,
-                    max_jobs_per_worker=opts.max_scenes_per_worker)
+            init = (
+                functools.partial(hold_worker_lock, str(out / WORKERS_LOCK))
+                if opts.executor == "local"
+                else None
+            )
+            execute(
+                todo,
+                job_fn,
+                workers=opts.workers,
+                executor=opts.executor,
+                ray_address=opts.ray_address,
+                retries=opts.retries,
+                on_result=on_result,
+                timeout_s=opts.timeout_s,
+                init=init,
+                max_jobs_per_worker=opts.max_scenes_per_worker,
+            )
         except BaseException:
             remove_workers_lock(out)  # the workers have exited: a stopped run leaves no lock either
             raise
@@ -551,27 +687,39 @@ def run_dataset(out, jobs: list[dict], job_fn: Callable[[dict], dict], *, config
 def _write_log(out: Path, opts: RunOptions, summary: RunSummary, worker_log: list[dict]) -> str:
     from dataclasses import asdict
 
-
     name = f"logs/render-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}.json"
-    body = {"options": asdict(opts), "wall_s": round(summary.wall_s, 3), "rendered": summary.rendered,
-            "skipped": summary.skipped, "failed": summary.failed, "jobs": worker_log}
+    body = {
+        "options": asdict(opts),
+        "wall_s": round(summary.wall_s, 3),
+        "rendered": summary.rendered,
+        "skipped": summary.skipped,
+        "failed": summary.failed,
+        "jobs": worker_log,
+    }
     atomic_write_text(out / name, json.dumps(body, indent=1, default=str) + "\n")
     return name
 
 
 def _print_summary(s: RunSummary, out: Path, log) -> None:
-    log(f"{s.scenes} scenes: {s.rendered} rendered, {s.skipped} already complete, {s.failed} failed; "
-        f"{s.frames} frames{f', {s.shards} shards' if s.shards else ''} in {out} ({s.wall_s:.1f} s)")
+    log(
+        f"{s.scenes} scenes: {s.rendered} rendered, {s.skipped} already complete, {s.failed} failed; "
+        f"{s.frames} frames{f', {s.shards} shards' if s.shards else ''} in {out} ({s.wall_s:.1f} s)"
+    )
     for f in s.failed_scenes[:20]:
-        log(f"  failed: scene {f['index']} ({f.get('recipe')}, seed {f['seed']}, {f['attempts']} attempts): {f['error']}"
-            + (" [the same error on every attempt]" if f.get("error_repeated") else ""))
+        log(
+            f"  failed: scene {f['index']} ({f.get('recipe')}, seed {f['seed']}, "
+            f"{f['attempts']} attempts): {f['error']}"
+            + (" [the same error on every attempt]" if f.get("error_repeated") else "")
+        )
         if f.get("error_log"):
             log(f"    traceback: {out / f['error_log']}")
     if s.failed > 20:
         log(f"  ... and {s.failed - 20} more (see manifest.json, {out / FAILURES})")
     repeated = sum(1 for f in s.failed_scenes if f.get("error_repeated"))
     if repeated:
-        log(f"  {repeated} of {s.failed} failed scenes failed the same way on every attempt: most likely a "
-            "bug (or a limit: memory, --scene-timeout) that --retry-failed will not get past; see the tracebacks")
+        log(
+            f"  {repeated} of {s.failed} failed scenes failed the same way on every attempt: most likely a "
+            "bug (or a limit: memory, --scene-timeout) that --retry-failed will not get past; see the tracebacks"
+        )
     if repeated < s.failed:
         log("  re-run the same command with --retry-failed to retry the failed scenes")

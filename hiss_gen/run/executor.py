@@ -103,7 +103,12 @@ def _call(fn, job) -> tuple[bool, Any, dict]:
     seconds = round(time.perf_counter() - t0, 3)
     peak = round(peak_rss_mb(), 1)  # the worker's peak so far, this job included
     trim_heap()
-    info = {"pid": os.getpid(), "rss_mb": round(rss_mb(), 1), "rss_peak_mb": peak, "seconds": seconds}
+    info = {
+        "pid": os.getpid(),
+        "rss_mb": round(rss_mb(), 1),
+        "rss_peak_mb": peak,
+        "seconds": seconds,
+    }
     return ok, value, info
 
 
@@ -134,13 +139,17 @@ def _worker_main(conn, fn, parent_pid: int, init) -> None:
         except (BrokenPipeError, OSError):
             return
         except Exception as e:  # unpicklable result: report it as the job's error
-            conn.send((pos, False, f"job result cannot be sent to the parent: {_format_exc(e)}", info))
+            conn.send(
+                (pos, False, f"job result cannot be sent to the parent: {_format_exc(e)}", info)
+            )
 
 
 class _Worker:
     def __init__(self, ctx, fn, init):
         self.conn, child = ctx.Pipe(duplex=True)
-        self.proc = ctx.Process(target=_worker_main, args=(child, fn, os.getpid(), init), daemon=True)
+        self.proc = ctx.Process(
+            target=_worker_main, args=(child, fn, os.getpid(), init), daemon=True
+        )
         self.proc.start()
         child.close()
         self.pos: int | None = None
@@ -167,8 +176,9 @@ class _Worker:
         self.conn.close()
 
 
-def _run_local(jobs, fn, workers, retries, on_result, timeout_s, start_method, init,
-               max_jobs_per_worker=None) -> list[JobResult]:
+def _run_local(
+    jobs, fn, workers, retries, on_result, timeout_s, start_method, init, max_jobs_per_worker=None
+) -> list[JobResult]:
     import multiprocessing as mp
     from multiprocessing.connection import wait
 
@@ -217,7 +227,11 @@ def _run_local(jobs, fn, workers, retries, on_result, timeout_s, start_method, i
                         continue
                     w.pos = None
                     w.done += 1
-                    if max_jobs_per_worker and w.done >= max_jobs_per_worker and finished + 1 < len(jobs):
+                    if (
+                        max_jobs_per_worker
+                        and w.done >= max_jobs_per_worker
+                        and finished + 1 < len(jobs)
+                    ):
                         w.stop()  # a fresh process: memory held by caches and allocators is returned
                         pool[pool.index(w)] = _Worker(ctx, fn, init)
                     finish(pos, ok, value, info)
@@ -232,9 +246,16 @@ def _run_local(jobs, fn, workers, retries, on_result, timeout_s, start_method, i
                 pos = w.pos
                 w.proc.join(timeout=5)
                 code = w.proc.exitcode
-                why = (f"timed out after {timeout_s} s (worker killed)" if w.timed_out
-                       else f"worker process died (exit code {code}{_signal_name(code)}) while running the job")
-                info = {"pid": w.proc.pid, "rss_mb": None, "seconds": round(time.monotonic() - w.started, 3)}
+                why = (
+                    f"timed out after {timeout_s} s (worker killed)"
+                    if w.timed_out
+                    else f"worker process died (exit code {code}{_signal_name(code)}) while running the job"
+                )
+                info = {
+                    "pid": w.proc.pid,
+                    "rss_mb": None,
+                    "seconds": round(time.monotonic() - w.started, 3),
+                }
                 w.conn.close()
                 pool[pool.index(w)] = _Worker(ctx, fn, init)
                 finish(pos, False, why, info)
@@ -286,8 +307,10 @@ def _import_ray():
     try:
         import ray
     except ImportError:
-        raise HissError("--executor ray needs the optional Ray extra: pip install 'hiss-gen[ray]' "
-                        "(or pip install 'ray>=2.9')") from None
+        raise HissError(
+            "--executor ray needs the optional Ray extra: pip install 'hiss-gen[ray]' "
+            "(or pip install 'ray>=2.9')"
+        ) from None
     return ray
 
 
@@ -324,14 +347,25 @@ def _run_ray(jobs, fn, workers, retries, on_result, ray_address) -> list[JobResu
                 try:
                     ok, value, info = ray.get(ref)
                 except Exception as e:  # worker died, node lost, task cancelled
-                    ok, value = False, f"ray task failed: {type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}"
+                    ok, value = (
+                        False,
+                        f"ray task failed: {type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}",
+                    )
                     info = {"pid": None, "rss_mb": None, "seconds": round(time.monotonic() - t0, 3)}
                 if not ok:
                     errors[pos].append(value)
                     if attempts[pos] <= retries:
                         todo.appendleft(pos)
                         continue
-                res = JobResult(pos, ok, value if ok else None, None if ok else value, attempts[pos], info, errors[pos])
+                res = JobResult(
+                    pos,
+                    ok,
+                    value if ok else None,
+                    None if ok else value,
+                    attempts[pos],
+                    info,
+                    errors[pos],
+                )
                 results[pos] = res
                 if on_result is not None:
                     on_result(res)
@@ -341,11 +375,20 @@ def _run_ray(jobs, fn, workers, retries, on_result, ray_address) -> list[JobResu
     return results  # type: ignore[return-value]
 
 
-def execute(jobs: Sequence, fn: Callable, *, workers: int = 1, executor: str = "local",
-            ray_address: str | None = None, retries: int = 2,
-            on_result: Callable[[JobResult], None] | None = None, timeout_s: float | None = None,
-            start_method: str = "spawn", init: Callable[[], None] | None = None,
-            max_jobs_per_worker: int | None = None) -> list[JobResult]:
+def execute(
+    jobs: Sequence,
+    fn: Callable,
+    *,
+    workers: int = 1,
+    executor: str = "local",
+    ray_address: str | None = None,
+    retries: int = 2,
+    on_result: Callable[[JobResult], None] | None = None,
+    timeout_s: float | None = None,
+    start_method: str = "spawn",
+    init: Callable[[], None] | None = None,
+    max_jobs_per_worker: int | None = None,
+) -> list[JobResult]:
     """Run ``fn(job)`` for every job; see the module docstring.
 
     ``workers``: local processes (or Ray CPUs of a local instance); ``retries``: extra attempts
@@ -355,7 +398,6 @@ def execute(jobs: Sequence, fn: Callable, *, workers: int = 1, executor: str = "
     ``max_jobs_per_worker``: replace a local worker process after this many jobs (bounds the
     memory of long runs whatever the job code caches; None: never)."""
     if executor not in EXECUTORS:
-
         raise unknown_name("executor", executor, EXECUTORS, "--executor")
     if workers < 1:
         raise HissError(f"--workers must be >= 1, got {workers}")
@@ -368,4 +410,6 @@ def execute(jobs: Sequence, fn: Callable, *, workers: int = 1, executor: str = "
         return _run_inline(jobs, fn, retries, on_result)
     if executor == "ray":
         return _run_ray(jobs, fn, workers, retries, on_result, ray_address)
-    return _run_local(jobs, fn, workers, retries, on_result, timeout_s, start_method, init, max_jobs_per_worker)
+    return _run_local(
+        jobs, fn, workers, retries, on_result, timeout_s, start_method, init, max_jobs_per_worker
+    )

@@ -19,20 +19,36 @@ from typing import Literal
 from pathlib import Path
 
 import numpy as np
-from pydantic import (BaseModel, ConfigDict, Field, PrivateAttr, field_validator,
-                      model_validator)
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, field_validator, model_validator
 
 from hiss_gen.errors import HissError
-from hiss_gen.spec.views import (VIEW_PROFILES, DistanceRange, ElevationRange, ViewDistribution,
-                                 ViewOverrides)
+from hiss_gen.spec.views import (
+    VIEW_PROFILES,
+    DistanceRange,
+    ElevationRange,
+    ViewDistribution,
+    ViewOverrides,
+)
 from hiss_gen.assets.library import library_digest
 from hiss_gen.compose import list_recipes, load_recipe
 from hiss_gen.format.meta import frame_meta, objects_meta
-from hiss_gen.render.settings import (DENOISE_QUALITIES, DENOISERS, IR_INTEGRATORS, IR_SAMPLERS,
-                                     check_sampler_spp)
+from hiss_gen.render.settings import (
+    DENOISE_QUALITIES,
+    DENOISERS,
+    IR_INTEGRATORS,
+    IR_SAMPLERS,
+    check_sampler_spp,
+)
 from hiss_gen.run.seeds import assign_split, frame_seed, scene_seed
-from hiss_gen.sensor import (depth_to_disparity, get_rig, parse_resolution, raw_depth, register_rig_color,
-                             rig_poses, sgbm_params)
+from hiss_gen.sensor import (
+    depth_to_disparity,
+    get_rig,
+    parse_resolution,
+    raw_depth,
+    register_rig_color,
+    rig_poses,
+    sgbm_params,
+)
 
 DEFAULT_SPLITS = {"train": 0.8, "val": 0.1, "test": 0.1}
 
@@ -49,73 +65,145 @@ class RenderJobConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
-    scenes: int = Field(2, ge=1, le=MAX_SCENES, description="number of scenes to compose and render",
-                        json_schema_extra={"cli": {"required": True}})
-    out: Path = Field(Path("data"), description="output folder", json_schema_extra={"cli": {"required": True}})
-    recipes: list[str] = Field(default_factory=list, description="recipes to cycle, comma-separated "
-                               "and/or repeated (default: all bundled recipes)")
+    scenes: int = Field(
+        2,
+        ge=1,
+        le=MAX_SCENES,
+        description="number of scenes to compose and render",
+        json_schema_extra={"cli": {"required": True}},
+    )
+    out: Path = Field(
+        Path("data"), description="output folder", json_schema_extra={"cli": {"required": True}}
+    )
+    recipes: list[str] = Field(
+        default_factory=list,
+        description="recipes to cycle, comma-separated "
+        "and/or repeated (default: all bundled recipes)",
+    )
     views_per_scene: int = Field(3, ge=1, le=MAX_VIEWS, description="camera views per scene")
-    camera: str = Field("d415", description="d415 | d435 | hiss | FILE.yaml (a rig file, e.g. from "
-                        "`hiss-gen calibrate`)")
-    resolution: str | None = Field("640x360", description="WxH of the IR/depth images: 640x360 | 1280x720 | WxH")
-    spp_rgb: int = Field(2, ge=1, le=MAX_SPP, description="samples per pixel of the colour pass (denoised: 2 spp + OIDN "
-                         "is 3-5x closer to a high-spp reference than 8 noisy spp and as close as 4 spp + "
-                         "OIDN on five recipes, bench/RESULTS.md)")
-    spp_ir: int = Field(4, ge=1, le=MAX_SPP, description="samples per pixel of each IR image (4 multi-jittered samples: "
-                        "SGBM's error on 30 views 0.025 px lower than with 8 independent ones, in half the "
-                        "time; bench/RESULTS.md)")
-    ir_sampler: Literal[IR_SAMPLERS] = Field("multijitter", description="Mitsuba sampler of the IR pair: multijitter (correlated "
-                            "multi-jittered, any count) | ldsampler (low-discrepancy: 1, 4, 16, 64 ... spp) | "
-                            "stratified (squares) | independent | auto (stratified when --spp-ir is a square, "
-                            "else independent: the sampler before this option). Blender: Cycles' own pattern; "
-                            "only the default is accepted",
-                            json_schema_extra={"cli": {"metavar": "{" + ",".join(IR_SAMPLERS) + "}"}})
-    seed: int = Field(0, ge=0, le=2**63 - 1, description="base seed; per-frame seeds derive from it")
+    camera: str = Field(
+        "d415",
+        description="d415 | d435 | hiss | FILE.yaml (a rig file, e.g. from `hiss-gen calibrate`)",
+    )
+    resolution: str | None = Field(
+        "640x360", description="WxH of the IR/depth images: 640x360 | 1280x720 | WxH"
+    )
+    spp_rgb: int = Field(
+        2,
+        ge=1,
+        le=MAX_SPP,
+        description="samples per pixel of the colour pass (denoised: 2 spp + OIDN "
+        "is 3-5x closer to a high-spp reference than 8 noisy spp and as close as 4 spp + "
+        "OIDN on five recipes, bench/RESULTS.md)",
+    )
+    spp_ir: int = Field(
+        4,
+        ge=1,
+        le=MAX_SPP,
+        description="samples per pixel of each IR image (4 multi-jittered samples: "
+        "SGBM's error on 30 views 0.025 px lower than with 8 independent ones, in half the "
+        "time; bench/RESULTS.md)",
+    )
+    ir_sampler: Literal[IR_SAMPLERS] = Field(
+        "multijitter",
+        description="Mitsuba sampler of the IR pair: multijitter (correlated "
+        "multi-jittered, any count) | ldsampler (low-discrepancy: 1, 4, 16, 64 ... spp) | "
+        "stratified (squares) | independent | auto (stratified when --spp-ir is a square, "
+        "else independent: the sampler before this option). Blender: Cycles' own pattern; "
+        "only the default is accepted",
+        json_schema_extra={"cli": {"metavar": "{" + ",".join(IR_SAMPLERS) + "}"}},
+    )
+    seed: int = Field(
+        0, ge=0, le=2**63 - 1, description="base seed; per-frame seeds derive from it"
+    )
     renderer: Literal["mitsuba", "blender"] = Field(
-        "mitsuba", description="renderer backend: mitsuba | blender (optional extra hiss-gen[blender])")
-    ir_integrator: Literal[IR_INTEGRATORS] = Field("hiss_ir", description="IR glass model: hiss_ir (projector shadow rays cross "
-                               "glass with Fresnel transmittance) | path (glass shadows the dots) | mnee "
-                               "(blender only: Cycles' shadow caustics)")
-    denoise: Literal[DENOISERS] = Field("oidn", description="colour-pass denoiser: oidn (Intel Open Image Denoise with albedo "
-                         "+ normal guides) | none. Never applied to the IR images",
-                         json_schema_extra={"cli": {"metavar": "{oidn,none}"}})
-    denoise_quality: Literal[DENOISE_QUALITIES] = Field("fast", description="OIDN quality: fast | balanced | high (fast: MSE within "
-                                 "0.5 % of high, 0.1-0.2 s less per 640x360 frame)",
-                                 json_schema_extra={"cli": {"metavar": "{fast,balanced,high}"}})
+        "mitsuba",
+        description="renderer backend: mitsuba | blender (optional extra hiss-gen[blender])",
+    )
+    ir_integrator: Literal[IR_INTEGRATORS] = Field(
+        "hiss_ir",
+        description="IR glass model: hiss_ir (projector shadow rays cross "
+        "glass with Fresnel transmittance) | path (glass shadows the dots) | mnee "
+        "(blender only: Cycles' shadow caustics)",
+    )
+    denoise: Literal[DENOISERS] = Field(
+        "oidn",
+        description="colour-pass denoiser: oidn (Intel Open Image Denoise with albedo "
+        "+ normal guides) | none. Never applied to the IR images",
+        json_schema_extra={"cli": {"metavar": "{oidn,none}"}},
+    )
+    denoise_quality: Literal[DENOISE_QUALITIES] = Field(
+        "fast",
+        description="OIDN quality: fast | balanced | high (fast: MSE within "
+        "0.5 % of high, 0.1-0.2 s less per 640x360 frame)",
+        json_schema_extra={"cli": {"metavar": "{fast,balanced,high}"}},
+    )
     ir_room_denoise: Literal["auto", "smooth", "oidn", "none"] = Field(
-        "auto", description="IR pass: take the Monte Carlo noise out of the room light's component "
+        "auto",
+        description="IR pass: take the Monte Carlo noise out of the room light's component "
         "alone, before the dots are added (it was most of the IR images' noise; the dots stay as "
         "rendered): smooth (its irradiance smoothed over 3 px; cheap) | oidn (Open Image Denoise, about "
-        "20x the time; Mitsuba only) | none. auto: smooth")
+        "20x the time; Mitsuba only) | none. auto: smooth",
+    )
     variant: Literal["auto", "cuda", "llvm", "scalar"] = Field(
-        "auto", description="Mitsuba variant: auto (cuda_ad_rgb when Dr.Jit finds a CUDA device, else "
+        "auto",
+        description="Mitsuba variant: auto (cuda_ad_rgb when Dr.Jit finds a CUDA device, else "
         "llvm_ad_rgb with a libLLVM >= 16, else scalar_rgb) | cuda | llvm | scalar; the same integrators "
-        "on each; recorded in the frame meta (renderer.variant), not in the hash")
-    blender_device: Literal["auto", "cpu", "gpu"] = Field("auto", description="Blender Cycles device: auto | cpu | gpu (not in the hash)")
+        "on each; recorded in the frame meta (renderer.variant), not in the hash",
+    )
+    blender_device: Literal["auto", "cpu", "gpu"] = Field(
+        "auto", description="Blender Cycles device: auto | cpu | gpu (not in the hash)"
+    )
     blend_out: Path | None = Field(
-        None, description="blender: save an inspection .blend of the first frame at this path, or of "
+        None,
+        description="blender: save an inspection .blend of the first frame at this path, or of "
         "every frame when the path holds {scene} and/or {view} (not in the hash)",
-        json_schema_extra={"cli": {"metavar": "FILE.blend"}})
-    threads: int | None = Field(None, ge=1, le=1024, description="render threads (default: all cores)")
+        json_schema_extra={"cli": {"metavar": "FILE.blend"}},
+    )
+    threads: int | None = Field(
+        None, ge=1, le=1024, description="render threads (default: all cores)"
+    )
     objects_from: Path | None = Field(
-        None, description="folder of object meshes (GLB/OBJ/PLY/USD, optional sidecar YAML) replacing "
-        "every recipe's objects_from (see README 'Objects')", json_schema_extra={"cli": {"metavar": "DIR"}})
+        None,
+        description="folder of object meshes (GLB/OBJ/PLY/USD, optional sidecar YAML) replacing "
+        "every recipe's objects_from (see README 'Objects')",
+        json_schema_extra={"cli": {"metavar": "DIR"}},
+    )
     ir_noise: bool = Field(True, description="disable the IR sensor noise (shot + read noise)")
-    splits: dict[str, float] = Field(default_factory=lambda: dict(DEFAULT_SPLITS),
-                                     json_schema_extra={"cli": {"hidden": True}})
+    splits: dict[str, float] = Field(
+        default_factory=lambda: dict(DEFAULT_SPLITS), json_schema_extra={"cli": {"hidden": True}}
+    )
     view_profile: str | None = Field(
-        None, description="camera distribution: tabletop (0.5-0.95 m, 32-90 deg elevation; the default) | "
-        "room (0.4-1.5 m, 25-85 deg); replaces each recipe's views:", json_schema_extra={"cli": {
-            "metavar": "PROFILE", "allowed": ", ".join(sorted(VIEW_PROFILES))}})
+        None,
+        description="camera distribution: tabletop (0.5-0.95 m, 32-90 deg elevation; the default) | "
+        "room (0.4-1.5 m, 25-85 deg); replaces each recipe's views:",
+        json_schema_extra={
+            "cli": {"metavar": "PROFILE", "allowed": ", ".join(sorted(VIEW_PROFILES))}
+        },
+    )
     view_distance: DistanceRange | None = Field(
-        None, description="camera-to-target distance range in m, LO,HI within (0.1, 10), e.g. 0.35,1.0 "
-        "(replaces the profile's / recipe's)", json_schema_extra={"cli": {
-            "metavar": "LO,HI", "allowed": "two numbers LO,HI in metres with 0.1 < LO <= HI < 10, e.g. 0.35,1.0"}})
+        None,
+        description="camera-to-target distance range in m, LO,HI within (0.1, 10), e.g. 0.35,1.0 "
+        "(replaces the profile's / recipe's)",
+        json_schema_extra={
+            "cli": {
+                "metavar": "LO,HI",
+                "allowed": "two numbers LO,HI in metres with 0.1 < LO <= HI < 10, e.g. 0.35,1.0",
+            }
+        },
+    )
     view_elevation: ElevationRange | None = Field(
-        None, description="camera elevation range in degrees above the horizontal, LO,HI within [0, 90], "
-        "e.g. 32,90 (replaces the profile's / recipe's)", json_schema_extra={"cli": {
-            "metavar": "LO,HI", "allowed": "two numbers LO,HI in degrees above the horizontal with "
-            "0 <= LO <= HI <= 90, e.g. 32,90"}})
+        None,
+        description="camera elevation range in degrees above the horizontal, LO,HI within [0, 90], "
+        "e.g. 32,90 (replaces the profile's / recipe's)",
+        json_schema_extra={
+            "cli": {
+                "metavar": "LO,HI",
+                "allowed": "two numbers LO,HI in degrees above the horizontal with "
+                "0 <= LO <= HI <= 90, e.g. 32,90",
+            }
+        },
+    )
 
     _views: tuple | None = PrivateAttr(default=None)
 
@@ -128,8 +216,10 @@ class RenderJobConfig(BaseModel):
             return v
         names = [r.strip() for part in v for r in str(part).split(",") if r.strip()]
         if v and not names:  # `--recipes ,` is a mistake, not "every recipe"
-            raise ValueError(f"no recipe names in {','.join(map(str, v))[:40]!r}; give names such as "
-                             "kitchen,office (`hiss-gen scenes` lists them) or leave the option out for all")
+            raise ValueError(
+                f"no recipe names in {','.join(map(str, v))[:40]!r}; give names such as "
+                "kitchen,office (`hiss-gen scenes` lists them) or leave the option out for all"
+            )
         return names
 
     @field_validator("resolution")
@@ -159,8 +249,11 @@ class RenderJobConfig(BaseModel):
 
     def view_overrides(self) -> ViewOverrides | None:
         """The ``--view-*`` options as a :class:`hiss_gen.spec.ViewOverrides` (None: none given)."""
-        o = ViewOverrides(profile=self.view_profile, distance=self.view_distance,
-                          elevation_deg=self.view_elevation)
+        o = ViewOverrides(
+            profile=self.view_profile,
+            distance=self.view_distance,
+            elevation_deg=self.view_elevation,
+        )
         return None if o.is_empty() else o
 
     def view_distributions(self) -> dict[str, ViewDistribution]:
@@ -182,14 +275,26 @@ class RenderJobConfig(BaseModel):
 
     def hashed_fields(self) -> dict:
         """The fields that change frame content (the manifest's ``config``, and the hash)."""
-        keys = ("recipes", "views_per_scene", "camera", "resolution", "spp_rgb", "spp_ir",
-                "seed", "renderer", "ir_noise", "splits")
+        keys = (
+            "recipes",
+            "views_per_scene",
+            "camera",
+            "resolution",
+            "spp_rgb",
+            "spp_ir",
+            "seed",
+            "renderer",
+            "ir_noise",
+            "splits",
+        )
         d = {k: getattr(self, k) for k in keys}
         # added after the first release: they enter only when not the default, so the frames of
         # earlier (Mitsuba, hiss_ir) runs stay complete
         if self.ir_integrator != "hiss_ir":
             d["ir_integrator"] = self.ir_integrator
-        if self.ir_sampler != "auto" and self.renderer != "blender":  # releases before the option: auto
+        if (
+            self.ir_sampler != "auto" and self.renderer != "blender"
+        ):  # releases before the option: auto
             d["ir_sampler"] = self.ir_sampler
         if self.denoise != "none":  # frames of releases before the denoiser are noisy
             d["denoise"] = self.denoise
@@ -200,7 +305,6 @@ class RenderJobConfig(BaseModel):
         if self.renderer == "blender":
             d["blender_device"] = self.blender_device  # Cycles CPU and GPU differ in the last bits
         if self.objects_from is not None:  # the library's files (and sidecars) by content
-
             d["objects_from"] = library_digest(self.objects_from)
         # the resolved camera distribution (one, or one per recipe when they differ); left out
         # when every recipe uses the 'room' profile, the views of releases before profiles, so
@@ -226,12 +330,22 @@ class RenderJobConfig(BaseModel):
         the frames, so a resume must not mix them."""
 
         try:
-            rig = get_rig(self.camera, resolution=parse_resolution(self.resolution) if self.resolution else None)
+            rig = get_rig(
+                self.camera,
+                resolution=parse_resolution(self.resolution) if self.resolution else None,
+            )
         except HissError:
             return {}  # reported where the camera is resolved, before anything is written
-        model = {"projector": rig.projector.model_dump(mode="json"), "ir_model": rig.ir_model.model_dump(mode="json"),
-                 "matcher": rig.matcher.model_dump(mode="json")}
-        out = {"sensor_model": hashlib.sha256(json.dumps(model, sort_keys=True).encode()).hexdigest()[:16]}
+        model = {
+            "projector": rig.projector.model_dump(mode="json"),
+            "ir_model": rig.ir_model.model_dump(mode="json"),
+            "matcher": rig.matcher.model_dump(mode="json"),
+        }
+        out = {
+            "sensor_model": hashlib.sha256(json.dumps(model, sort_keys=True).encode()).hexdigest()[
+                :16
+            ]
+        }
         pat = Path(rig.projector.pattern)
         if pat.suffix.lower() == ".png" and pat.is_file():
             out["pattern_file"] = hashlib.sha256(pat.read_bytes()).hexdigest()
@@ -246,18 +360,26 @@ class RenderJobConfig(BaseModel):
             if self.blend_out is not None:
                 raise ValueError("--blend-out needs --renderer blender")
             if self.ir_integrator == "mnee":
-                raise ValueError("--ir-integrator mnee (Cycles' shadow caustics) needs --renderer blender; "
-                                 f"renderer {self.renderer!r} allows: hiss_ir, path")
+                raise ValueError(
+                    "--ir-integrator mnee (Cycles' shadow caustics) needs --renderer blender; "
+                    f"renderer {self.renderer!r} allows: hiss_ir, path"
+                )
             check_sampler_spp(self.ir_sampler, self.spp_ir, "--spp-ir", "--ir-sampler")
         elif self.ir_sampler != type(self).model_fields["ir_sampler"].default:
-            raise ValueError(f"--ir-sampler {self.ir_sampler} is a Mitsuba sampler; --renderer blender renders "
-                             f"with Cycles' own sampling pattern (leave --ir-sampler at its default)")
+            raise ValueError(
+                f"--ir-sampler {self.ir_sampler} is a Mitsuba sampler; --renderer blender renders "
+                f"with Cycles' own sampling pattern (leave --ir-sampler at its default)"
+            )
         elif self.variant != "auto":
-            raise ValueError(f"--variant {self.variant} is a Mitsuba variant; --renderer blender uses "
-                             "--blender-device")
+            raise ValueError(
+                f"--variant {self.variant} is a Mitsuba variant; --renderer blender uses "
+                "--blender-device"
+            )
         elif self.ir_room_denoise == "oidn":
-            raise ValueError("--ir-room-denoise oidn is Mitsuba only; with --renderer blender use auto "
-                             "(smooth) or none")
+            raise ValueError(
+                "--ir-room-denoise oidn is Mitsuba only; with --renderer blender use auto "
+                "(smooth) or none"
+            )
         if self.blend_out is not None and self.blend_out.suffix != ".blend":
             raise ValueError(f"--blend-out must name a .blend file, got {str(self.blend_out)!r}")
         return self
@@ -302,18 +424,30 @@ def plan_jobs(cfg: RenderJobConfig) -> list[SceneJob]:
     for r in recipes:
         load_recipe(r)  # fail early with the recipe's own error
     return [
-        SceneJob(i, recipes[i % len(recipes)], scene_seed(cfg.seed, i), assign_split(cfg.seed, i, cfg.splits))
+        SceneJob(
+            i,
+            recipes[i % len(recipes)],
+            scene_seed(cfg.seed, i),
+            assign_split(cfg.seed, i, cfg.splits),
+        )
         for i in range(cfg.scenes)
     ]
 
 
-def build_meta(scene, view, rig, job: SceneJob, cfg: RenderJobConfig, renderer, settings, extra: dict) -> dict:
+def build_meta(
+    scene, view, rig, job: SceneJob, cfg: RenderJobConfig, renderer, settings, extra: dict
+) -> dict:
     """The per-frame metadata dict (:func:`hiss_gen.format.meta.frame_meta`, DATASET_FORMAT.md)."""
 
     renderer_meta = {
-        "name": renderer.name, "version": renderer.version, "variant": renderer.variant,
-        "spp_rgb": cfg.spp_rgb, "spp_ir": cfg.spp_ir,
-        "ir_sampler": "cycles" if cfg.renderer == "blender" else cfg.ir_sampler,  # Cycles' own pattern
+        "name": renderer.name,
+        "version": renderer.version,
+        "variant": renderer.variant,
+        "spp_rgb": cfg.spp_rgb,
+        "spp_ir": cfg.spp_ir,
+        "ir_sampler": "cycles"
+        if cfg.renderer == "blender"
+        else cfg.ir_sampler,  # Cycles' own pattern
         "ir_integrator": renderer.ir_integrator(settings),
         "denoise": cfg.denoise,
         "ir_room_denoise": cfg.room_denoiser(),
@@ -321,17 +455,32 @@ def build_meta(scene, view, rig, job: SceneJob, cfg: RenderJobConfig, renderer, 
     if cfg.denoise != "none":
         renderer_meta["denoise_quality"] = cfg.denoise_quality
     return frame_meta(
-        rig, rig_poses(rig, np.asarray(view.cam_to_world)), scene_id=scene.scene_id, view=view.index,
-        split=job.split, seed=frame_seed(cfg.seed, job.index, view.index), scene_seed=job.seed,
-        scene_index=job.index, recipe=scene.recipe, surface=view.support, objects=objects_meta(scene.objects),
-        renderer=renderer_meta, config_hash=cfg.frame_hash(), sgbm=sgbm_params(rig),
-        view_distribution=(scene.view_distribution.model_dump(mode="json")
-                           if scene.view_distribution is not None else None),
+        rig,
+        rig_poses(rig, np.asarray(view.cam_to_world)),
+        scene_id=scene.scene_id,
+        view=view.index,
+        split=job.split,
+        seed=frame_seed(cfg.seed, job.index, view.index),
+        scene_seed=job.seed,
+        scene_index=job.index,
+        recipe=scene.recipe,
+        surface=view.support,
+        objects=objects_meta(scene.objects),
+        renderer=renderer_meta,
+        config_hash=cfg.frame_hash(),
+        sgbm=sgbm_params(rig),
+        view_distribution=(
+            scene.view_distribution.model_dump(mode="json")
+            if scene.view_distribution is not None
+            else None
+        ),
         **extra,
     )
 
 
-def render_view(scene, view, rig, renderer, settings, rng, timings: dict, lighting) -> dict[str, np.ndarray]:
+def render_view(
+    scene, view, rig, renderer, settings, rng, timings: dict, lighting
+) -> dict[str, np.ndarray]:
     """Render all passes of one view under ``lighting`` (the frame's
     :class:`hiss_gen.render.lighting.FrameLighting`, drawn once by the job) and run the sensor
     model. Returns the frame arrays (keys of :mod:`hiss_gen.format.schema`); adds wall seconds
@@ -347,7 +496,9 @@ def render_view(scene, view, rig, renderer, settings, rng, timings: dict, lighti
     frame["raw_disp"], frame["raw_depth"] = raw_depth(frame["ir_l"], frame["ir_r"], rig)
     timings["sgbm"] = timings.get("sgbm", 0.0) + time.perf_counter() - t0
     depth = frame["depth"]
-    frame["disp"] = depth_to_disparity(depth, rig)  # the sensor's own conversion, as validate checks it
+    frame["disp"] = depth_to_disparity(
+        depth, rig
+    )  # the sensor's own conversion, as validate checks it
     if "color" in frame:  # the colour image registered to the left IR camera, and its mask
         frame["color_ir"], frame["color_ir_mask"] = register_rig_color(frame["color"], depth, rig)
     return frame

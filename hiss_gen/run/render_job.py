@@ -45,10 +45,19 @@ def plan(cfg) -> list[dict]:
     for j in plan_jobs(cfg):
         if j.recipe not in slugs:
             slugs[j.recipe] = load_recipe(j.recipe).slug
-        jobs.append({"index": j.index, "recipe": j.recipe, "seed": j.seed, "split": j.split,
-                     "scene_id": f"{slugs[j.recipe]}_{j.index:06d}",
-                     "frame_seeds": [frame_seed(cfg.seed, j.index, v) for v in range(cfg.views_per_scene)],
-                     "config": cfg.model_dump(mode="json")})
+        jobs.append(
+            {
+                "index": j.index,
+                "recipe": j.recipe,
+                "seed": j.seed,
+                "split": j.split,
+                "scene_id": f"{slugs[j.recipe]}_{j.index:06d}",
+                "frame_seeds": [
+                    frame_seed(cfg.seed, j.index, v) for v in range(cfg.views_per_scene)
+                ],
+                "config": cfg.model_dump(mode="json"),
+            }
+        )
     return jobs
 
 
@@ -61,11 +70,18 @@ def _state(config: dict, threads: int | None):
         res = parse_resolution(cfg.resolution) if cfg.resolution else None
         rig = get_rig(cfg.camera, resolution=res)
         renderer = get_renderer(cfg.renderer, **cfg.renderer_options())
-        settings = RenderSettings(spp_rgb=cfg.spp_rgb, spp_ir=cfg.spp_ir, ir_sampler=cfg.ir_sampler,
-                                  threads=threads or cfg.threads,
-                                  ir_noise=cfg.ir_noise, ir_integrator=cfg.ir_integrator, denoise=cfg.denoise,
-                                  denoise_quality=cfg.denoise_quality, ir_room_denoise=cfg.room_denoiser(),
-                                  variant=variant_for(cfg.variant) if cfg.renderer != "blender" else None)
+        settings = RenderSettings(
+            spp_rgb=cfg.spp_rgb,
+            spp_ir=cfg.spp_ir,
+            ir_sampler=cfg.ir_sampler,
+            threads=threads or cfg.threads,
+            ir_noise=cfg.ir_noise,
+            ir_integrator=cfg.ir_integrator,
+            denoise=cfg.denoise,
+            denoise_quality=cfg.denoise_quality,
+            ir_room_denoise=cfg.room_denoiser(),
+            variant=variant_for(cfg.variant) if cfg.renderer != "blender" else None,
+        )
         _STATE[key] = (cfg, rig, renderer, settings)
     return _STATE[key]
 
@@ -78,9 +94,15 @@ def render_scene_job(job: dict) -> dict:
     out = Path(job["out"])
     sj = SceneJob(int(job["index"]), job["recipe"], int(job["seed"]), job["split"])
     timings: dict[str, float] = {}
-    scene, t = make_scene(sj.recipe, sj.seed, rig, cfg.views_per_scene, scene_id=job.get("scene_id"),
-                          views=cfg.view_distributions()[sj.recipe],
-                          objects_from=str(cfg.objects_from) if cfg.objects_from else None)
+    scene, t = make_scene(
+        sj.recipe,
+        sj.seed,
+        rig,
+        cfg.views_per_scene,
+        scene_id=job.get("scene_id"),
+        views=cfg.view_distributions()[sj.recipe],
+        objects_from=str(cfg.objects_from) if cfg.objects_from else None,
+    )
     timings.update(compose=t.compose, physics=t.physics + t.views)
     h = cfg.frame_hash()
     frames = []
@@ -88,7 +110,9 @@ def render_scene_job(job: dict) -> dict:
     rendered = 0
     for view in scene.views:
         prefix = frame_prefix(out, sj.split, scene.scene_id, view.support, view.index)
-        settings = settings_base.model_copy(update={"seed": frame_seed(cfg.seed, sj.index, view.index)})
+        settings = settings_base.model_copy(
+            update={"seed": frame_seed(cfg.seed, sj.index, view.index)}
+        )
         blend = cfg.blend_path(scene.scene_id, sj.index, view.index)
         if is_complete(prefix, h):
             import json
@@ -121,10 +145,19 @@ def render_scene_job(job: dict) -> dict:
         release()
     objs = {str(o.id): {"cls": o.material.cls} for o in scene.objects}
     objs.update({str(p.id): {"cls": p.material.cls} for o in scene.objects for p in o.parts})
-    return {"index": sj.index, "scene_id": scene.scene_id, "recipe": scene.recipe, "seed": sj.seed,
-            "split": sj.split, "status": "done", "error": None, "objects": objects_per_class(objs),
-            "frames": frames, "_timings": {k: round(v, 3) for k, v in timings.items()},
-            "_frames_rendered": rendered}
+    return {
+        "index": sj.index,
+        "scene_id": scene.scene_id,
+        "recipe": scene.recipe,
+        "seed": sj.seed,
+        "split": sj.split,
+        "status": "done",
+        "error": None,
+        "objects": objects_per_class(objs),
+        "frames": frames,
+        "_timings": {k: round(v, 3) for k, v in timings.items()},
+        "_frames_rendered": rendered,
+    }
 
 
 def render_run(cfg, opts, progress: bool = True):
@@ -140,8 +173,15 @@ def render_run(cfg, opts, progress: bool = True):
         j["threads"] = threads
     config = cfg.hashed_fields()
     opts.progress = progress
-    return run_dataset(cfg.out, jobs, render_scene_job, config=config, config_hash=cfg.frame_hash(),
-                       base_seed=cfg.seed, opts=opts)
+    return run_dataset(
+        cfg.out,
+        jobs,
+        render_scene_job,
+        config=config,
+        config_hash=cfg.frame_hash(),
+        base_seed=cfg.seed,
+        opts=opts,
+    )
 
 
 def _check_writable(folder: Path, option: str) -> None:
@@ -150,7 +190,9 @@ def _check_writable(folder: Path, option: str) -> None:
     while not probe.exists() and probe != probe.parent:
         probe = probe.parent
     if not probe.is_dir() or not os.access(probe, os.W_OK):
-        raise ConfigError(f"{option}: cannot write into {folder} ({probe} is not a writable folder)")
+        raise ConfigError(
+            f"{option}: cannot write into {folder} ({probe} is not a writable folder)"
+        )
 
 
 def render_dataset(cfg: RenderJobConfig, progress: bool = True, opts=None):
@@ -165,11 +207,15 @@ def render_dataset(cfg: RenderJobConfig, progress: bool = True, opts=None):
     if cfg.room_denoiser() == "oidn":
         check_denoiser("oidn", cfg.renderer, "--ir-room-denoise")
     # the dataset folder is this run's own (a resume); it must not hold or be inside an input
-    check_outputs_apart([("--out", cfg.out), ("--blend-out", cfg.blend_out)],
-                        [("--camera", cfg.camera if Path(cfg.camera).expanduser().is_file() else None),
-                         ("--objects-from", cfg.objects_from),
-                         *[("--recipes", r) for r in cfg.recipes if Path(r).expanduser().is_file()]],
-                        own_dataset=cfg.out)
+    check_outputs_apart(
+        [("--out", cfg.out), ("--blend-out", cfg.blend_out)],
+        [
+            ("--camera", cfg.camera if Path(cfg.camera).expanduser().is_file() else None),
+            ("--objects-from", cfg.objects_from),
+            *[("--recipes", r) for r in cfg.recipes if Path(r).expanduser().is_file()],
+        ],
+        own_dataset=cfg.out,
+    )
 
     if cfg.objects_from is not None:  # every library mesh read and checked
         load_library(cfg.objects_from)
@@ -178,11 +224,15 @@ def render_dataset(cfg: RenderJobConfig, progress: bool = True, opts=None):
             r = load_recipe(name)
             if r.objects_from:
                 load_library(r.resolve(r.objects_from))
-    rig = get_rig(cfg.camera, resolution=parse_resolution(cfg.resolution) if cfg.resolution else None)
+    rig = get_rig(
+        cfg.camera, resolution=parse_resolution(cfg.resolution) if cfg.resolution else None
+    )
     for cam, k in (("ir", rig.ir), ("color", rig.color)):
         if abs(k.fy - k.fx) > 1e-3 * k.fx:  # both backends render square pixels only
-            raise ConfigError(f"--camera {cfg.camera}: {cam}.fx = {k.fx} and {cam}.fy = {k.fy} differ; "
-                              f"the renderers need square pixels (fx == fy)")
+            raise ConfigError(
+                f"--camera {cfg.camera}: {cam}.fx = {k.fx} and {cam}.fy = {k.fy} differ; "
+                f"the renderers need square pixels (fx == fy)"
+            )
     if cfg.renderer == "blender":
         # resolve --blender-device auto here, once: the device enters the frame hash, so a
         # resume on a machine that would pick the other device does not mix CPU and GPU frames
@@ -191,7 +241,9 @@ def render_dataset(cfg: RenderJobConfig, progress: bool = True, opts=None):
             get_renderer("blender")  # the install hint
 
         variant = probe_variant(cfg.blender_device)  # in a child: this process stays bpy-free
-        cfg = cfg.model_copy(update={"blender_device": "gpu" if variant.startswith("cycles-gpu") else "cpu"})
+        cfg = cfg.model_copy(
+            update={"blender_device": "gpu" if variant.startswith("cycles-gpu") else "cpu"}
+        )
         if cfg.blend_out is not None:
             _check_writable(cfg.blend_out.parent, "--blend-out")
     else:

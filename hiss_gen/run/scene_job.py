@@ -35,7 +35,8 @@ def make_scene(
     view_override: ViewOverrides | None = None,
     objects_from: str | None = None,
 ) -> tuple[Scene, SceneTimings]:
-    """Compose recipe ``recipe`` (a name, YAML path or Recipe) with ``seed``, settle it in MuJoCo and sample ``n_views`` views
+    """Compose recipe ``recipe`` (a name, YAML path or Recipe) with ``seed``, settle it in MuJoCo
+    and sample ``n_views`` views
     from the camera distribution ``views`` (default: the recipe's, with ``view_override``, the
     ``--view-*`` options, applied; see :meth:`hiss_gen.compose.Recipe.view_distribution`).
 

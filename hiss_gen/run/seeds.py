@@ -17,7 +17,9 @@ def scene_seed(base_seed: int, scene_index: int) -> int:
 
 def view_rng(base_seed: int, scene_index: int, view_index: int) -> np.random.Generator:
     """Generator for everything random in one frame (lighting, noise, render seeds)."""
-    return np.random.default_rng(np.random.SeedSequence([base_seed, scene_index, _VIEW, view_index]))
+    return np.random.default_rng(
+        np.random.SeedSequence([base_seed, scene_index, _VIEW, view_index])
+    )
 
 
 def frame_seed(base_seed: int, scene_index: int, view_index: int) -> int:

@@ -23,16 +23,20 @@ from hiss_gen.sensor import get_rig, rig_poses
 from hiss_gen.sensor.synthetic import synthetic_pair
 from hiss_gen.spec import StereoRig
 from hiss_gen.run.seeds import frame_seed, view_rng
+
 # raw-depth hole probability per class code (background, S, T, D): a real sensor fails on glass
 _HOLE_P = np.array([0.03, 0.45, 0.7, 0.03])
 
 
-def synthetic_frame(rig: StereoRig, rng: np.random.Generator, obj_cls: str = "T") -> dict[str, np.ndarray]:
+def synthetic_frame(
+    rig: StereoRig, rng: np.random.Generator, obj_cls: str = "T"
+) -> dict[str, np.ndarray]:
     """One frame at the rig's IR resolution with the arrays of :mod:`hiss_gen.format.schema`.
 
     Background plane 0.7-1.1 m, object (instance id 1, class ``obj_cls``) at 0.35-0.5 m.
     depth (H, W) float32 m, disp = fx*b/depth px, ir_l/ir_r uint8, raw maps with class-dependent
-    holes and 0.1 px (at 640 px wide, scaled with the width) of disparity noise, instance uint16, cls uint8, normal (0, 0, -1), color/color_ir/rgb_gt uint8 RGB (color_ir = color: made from
+    holes and 0.1 px (at 640 px wide, scaled with the width) of disparity noise, instance uint16,
+    cls uint8, normal (0, 0, -1), color/color_ir/rgb_gt uint8 RGB (color_ir = color: made from
     the left IR, it is registered by construction), color_ir_mask uint8 255 where there is depth."""
     w, h = rig.ir.width, rig.ir.height
     fxb = rig.fxb
@@ -44,7 +48,9 @@ def synthetic_frame(rig: StereoRig, rng: np.random.Generator, obj_cls: str = "T"
     u1, v1 = u0 + w // 3, v0 + h // 3
     # dots at least ~2 px wide so the photometric check has texture to compare at tiny sizes
     scale = max(0.4656 * w / 640.0, 0.5)  # the d415 pattern's 4 px dots -> 2 px
-    pair = synthetic_pair(w, h, rng, plane=(a, 0.0, c), foreground=(u0, v0, u1, v1, fxb / zf), scale=scale, noise=1.0)
+    pair = synthetic_pair(
+        w, h, rng, plane=(a, 0.0, c), foreground=(u0, v0, u1, v1, fxb / zf), scale=scale, noise=1.0
+    )
     disp0 = pair["disp"].astype(np.float64)
     depth = (fxb / disp0).astype(np.float32)
     disp = (fxb / depth.astype(np.float64)).astype(np.float32)
@@ -56,7 +62,9 @@ def synthetic_frame(rig: StereoRig, rng: np.random.Generator, obj_cls: str = "T"
     # matcher noise 0.1 px at 640 px wide, the same angle at any size (at 64x36 a fixed 0.1 px
     # would be ~4 % of the depth, failing every diffuse pixel by the 2 % measure of validate)
     sigma = 0.1 * w / 640.0
-    raw_disp = np.where(hole | pair["occluded"], 0.0, disp + rng.normal(0, sigma, (h, w))).astype(np.float32)
+    raw_disp = np.where(hole | pair["occluded"], 0.0, disp + rng.normal(0, sigma, (h, w))).astype(
+        np.float32
+    )
     raw_depth = np.where(raw_disp > 0, fxb / np.maximum(raw_disp, 1e-6), 0.0)
     out_of_range = (raw_depth < rig.min_depth) | (raw_depth > rig.max_depth)
     raw_disp[out_of_range] = 0
@@ -68,22 +76,58 @@ def synthetic_frame(rig: StereoRig, rng: np.random.Generator, obj_cls: str = "T"
     # made from the left IR, so registered to it by construction (whatever the rig's colour camera)
     has = depth > 0
     color_ir = np.where(has[..., None], color, 0).astype(np.uint8)
-    return {"color": color, "color_ir": color_ir, "color_ir_mask": np.where(has, 255, 0).astype(np.uint8),
-            "rgb_gt": color.copy(), "ir_l": pair["ir_l"], "ir_r": pair["ir_r"],
-            "depth": depth, "disp": disp, "raw_depth": raw_depth, "raw_disp": raw_disp,
-            "instance": instance, "cls": cls, "normal": normal}
+    return {
+        "color": color,
+        "color_ir": color_ir,
+        "color_ir_mask": np.where(has, 255, 0).astype(np.uint8),
+        "rgb_gt": color.copy(),
+        "ir_l": pair["ir_l"],
+        "ir_r": pair["ir_r"],
+        "depth": depth,
+        "disp": disp,
+        "raw_depth": raw_depth,
+        "raw_disp": raw_disp,
+        "instance": instance,
+        "cls": cls,
+        "normal": normal,
+    }
 
 
-def synthetic_meta(rig: StereoRig, *, scene_id: str, view: int, split: str, seed: int, scene_index: int,
-                   scene_seed: int, obj_cls: str, config_hash: str) -> dict:
+def synthetic_meta(
+    rig: StereoRig,
+    *,
+    scene_id: str,
+    view: int,
+    split: str,
+    seed: int,
+    scene_index: int,
+    scene_seed: int,
+    obj_cls: str,
+    config_hash: str,
+) -> dict:
     """meta.json of a synthetic frame (:func:`hiss_gen.format.meta.frame_meta`, the keys of a
     rendered one): the rig at the world origin, one box of class ``obj_cls``."""
     return frame_meta(
-        rig, rig_poses(rig, np.eye(4)), scene_id=scene_id, view=view, split=split, seed=seed,
-        scene_seed=scene_seed, scene_index=scene_index, recipe="synthetic", surface="plane",
+        rig,
+        rig_poses(rig, np.eye(4)),
+        scene_id=scene_id,
+        view=view,
+        split=split,
+        seed=seed,
+        scene_seed=scene_seed,
+        scene_index=scene_index,
+        recipe="synthetic",
+        surface="plane",
         objects={"1": object_meta(f"box_{obj_cls}", "box", f"synthetic_{obj_cls}", obj_cls)},
-        renderer={"name": "synthetic", "version": "1", "variant": "numpy", "spp_rgb": 1, "spp_ir": 1},
-        config_hash=config_hash)
+        renderer={
+            "name": "synthetic",
+            "version": "1",
+            "variant": "numpy",
+            "spp_rgb": 1,
+            "spp_ir": 1,
+        },
+        config_hash=config_hash,
+    )
 
 
 def synthetic_scene_job(job: dict) -> dict:
@@ -103,15 +147,31 @@ def synthetic_scene_job(job: dict) -> dict:
     meta = None
     for view in range(int(job["views"])):
         prefix = frame_prefix(out, job["split"], scene_id, "plane", view)
-        meta = synthetic_meta(rig, scene_id=scene_id, view=view, split=job["split"],
-                              seed=frame_seed(base, idx, view), scene_index=idx, scene_seed=int(job["seed"]),
-                              obj_cls=obj_cls, config_hash=job["config_hash"])
+        meta = synthetic_meta(
+            rig,
+            scene_id=scene_id,
+            view=view,
+            split=job["split"],
+            seed=frame_seed(base, idx, view),
+            scene_index=idx,
+            scene_seed=int(job["seed"]),
+            obj_cls=obj_cls,
+            config_hash=job["config_hash"],
+        )
         cls = None
         if not is_complete(prefix, job["config_hash"]):
             frame = synthetic_frame(rig, view_rng(base, idx, view), obj_cls)
             cls = frame.pop("cls")
             write_frame(prefix, frame, meta)
         frames.append(frame_record(out, prefix, meta, cls))
-    return {"index": idx, "scene_id": scene_id, "recipe": "synthetic", "seed": int(job["seed"]),
-            "split": job["split"], "status": "done", "error": None,
-            "objects": objects_per_class(meta["objects"]) if meta else {}, "frames": frames}
+    return {
+        "index": idx,
+        "scene_id": scene_id,
+        "recipe": "synthetic",
+        "seed": int(job["seed"]),
+        "split": job["split"],
+        "status": "done",
+        "error": None,
+        "objects": objects_per_class(meta["objects"]) if meta else {},
+        "frames": frames,
+    }

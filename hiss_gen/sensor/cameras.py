@@ -49,8 +49,15 @@ RIG_PRESETS: tuple[str, ...] = ("d415", "d435", "hiss")
 
 #: Common depth-stream resolutions offered in error messages, by aspect.
 COMMON_RESOLUTIONS: tuple[tuple[int, int], ...] = (
-    (1280, 720), (848, 480), (640, 360), (480, 270), (424, 240),
-    (1280, 800), (640, 400), (640, 480), (320, 240),
+    (1280, 720),
+    (848, 480),
+    (640, 360),
+    (480, 270),
+    (424, 240),
+    (1280, 800),
+    (640, 400),
+    (640, 480),
+    (320, 240),
 )
 
 _ASPECT_TOL = 0.01
@@ -80,8 +87,14 @@ def _projector(pattern: str, x: float, fov_deg: float | None = None) -> Projecto
 #: corners by the natural cos^4 law (0.43 outer ring / centre on a flat wall; the real frame
 #: shows 0.41).
 D415_PROJECTOR_FOV_DEG = 85.2
-D415_IR_MODEL = IRModel(ambient=(8.0, 10.0), blur_sigma=0.45, full_scale_e=4300.0, exposure="auto",
-                        ae_setpoint=0.27, vignetting=4.0)
+D415_IR_MODEL = IRModel(
+    ambient=(8.0, 10.0),
+    blur_sigma=0.45,
+    full_scale_e=4300.0,
+    exposure="auto",
+    ae_setpoint=0.27,
+    vignetting=4.0,
+)
 #: Its matcher: the real 64 px left band, a texture threshold of 1 grey level, and a 7x7 window
 #: (SAPIEN's D415 census window): on 4 tabletop views of the bundled recipes with the ring-cell
 #: pattern and auto exposure, 79 % valid right of the band with 10.7 % of the valid diffuse
@@ -95,26 +108,49 @@ D415_MATCHER = MatcherConfig(left_band=64, texture_threshold=1.0, block_size=7)
 #: D435i frame's brighter background (0.42 of full scale: 102 grey), room light 3-4 x the
 #: projector's (contrast 2.2 against the frame's 2.04).
 D435_PROJECTOR_FOV_DEG = 95.5
-D435_IR_MODEL = IRModel(ambient=(3.0, 4.0), blur_sigma=0.73, exposure="auto", ae_setpoint=0.42, vignetting=4.0)
+D435_IR_MODEL = IRModel(
+    ambient=(3.0, 4.0), blur_sigma=0.73, exposure="auto", ae_setpoint=0.42, vignetting=4.0
+)
 
 
 def _presets() -> dict[str, StereoRig]:
-    d415_ir = CameraIntrinsics(width=640, height=360, fx=443.9146, fy=443.9146, cx=315.9384, cy=186.5704)
+    d415_ir = CameraIntrinsics(
+        width=640, height=360, fx=443.9146, fy=443.9146, cx=315.9384, cy=186.5704
+    )
     hiss_ir = CameraIntrinsics(width=640, height=360, fx=446.31, fy=446.31, cx=319.5, cy=179.5)
     color_69 = _centred(640, 360, 69.4)
     return {
         "d415": StereoRig(
-            name="d415", ir=d415_ir, baseline=0.0547804, color=color_69, color_x=-0.015,
-            min_depth=0.2, max_depth=5.0, projector=_projector("d415", 0.041, D415_PROJECTOR_FOV_DEG),
-            ir_model=D415_IR_MODEL, matcher=D415_MATCHER,
+            name="d415",
+            ir=d415_ir,
+            baseline=0.0547804,
+            color=color_69,
+            color_x=-0.015,
+            min_depth=0.2,
+            max_depth=5.0,
+            projector=_projector("d415", 0.041, D415_PROJECTOR_FOV_DEG),
+            ir_model=D415_IR_MODEL,
+            matcher=D415_MATCHER,
         ),
         "hiss": StereoRig(
-            name="hiss", ir=hiss_ir, baseline=0.055, color=hiss_ir, color_x=0.0,
-            min_depth=0.2, max_depth=5.0, projector=_projector("d415", 0.041),
+            name="hiss",
+            ir=hiss_ir,
+            baseline=0.055,
+            color=hiss_ir,
+            color_x=0.0,
+            min_depth=0.2,
+            max_depth=5.0,
+            projector=_projector("d415", 0.041),
         ),
         "d435": StereoRig(
-            name="d435", ir=_centred(640, 360, 87.0), baseline=0.050, color=color_69, color_x=-0.015,
-            min_depth=0.2, max_depth=5.0, projector=_projector("d435", 0.025, D435_PROJECTOR_FOV_DEG),
+            name="d435",
+            ir=_centred(640, 360, 87.0),
+            baseline=0.050,
+            color=color_69,
+            color_x=-0.015,
+            min_depth=0.2,
+            max_depth=5.0,
+            projector=_projector("d435", 0.025, D435_PROJECTOR_FOV_DEG),
             ir_model=D435_IR_MODEL,
         ),
     }
@@ -132,7 +168,9 @@ def parse_resolution(text: str) -> tuple[int, int]:
     if m and all(0 < int(g) <= 65536 for g in m.groups()):
         return int(m[1]), int(m[2])
     allowed = ", ".join(f"{w}x{h}" for w, h in COMMON_RESOLUTIONS)
-    raise ConfigError(f"resolution {str(text)[:40]!r} is not WIDTHxHEIGHT with 1-65536 px per side (e.g. {allowed})")
+    raise ConfigError(
+        f"resolution {str(text)[:40]!r} is not WIDTHxHEIGHT with 1-65536 px per side (e.g. {allowed})"
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -162,9 +200,16 @@ class IntrinsicsFile(_Strict):
         return self
 
     def build(self) -> CameraIntrinsics:
-        fx = self.fx if self.fx is not None else (self.width / 2) / math.tan(math.radians(self.hfov_deg) / 2)
+        fx = (
+            self.fx
+            if self.fx is not None
+            else (self.width / 2) / math.tan(math.radians(self.hfov_deg) / 2)
+        )
         return CameraIntrinsics(
-            width=self.width, height=self.height, fx=fx, fy=self.fy if self.fy is not None else fx,
+            width=self.width,
+            height=self.height,
+            fx=fx,
+            fy=self.fy if self.fy is not None else fx,
             cx=self.cx if self.cx is not None else self.width / 2 - 0.5,
             cy=self.cy if self.cy is not None else self.height / 2 - 0.5,
         )
@@ -183,8 +228,13 @@ class ProjectorFile(_Strict):
 
     def build(self) -> Projector:
         fov = self.fov_deg if self.fov_deg is not None else PATTERN_FOV_DEG.get(self.pattern, 80.0)
-        return Projector(pattern=self.pattern, fov=math.radians(fov), power=self.power, x=self.x,
-                         falloff=self.falloff)
+        return Projector(
+            pattern=self.pattern,
+            fov=math.radians(fov),
+            power=self.power,
+            x=self.x,
+            falloff=self.falloff,
+        )
 
 
 class RigFile(_Strict):
@@ -221,16 +271,24 @@ class RigFile(_Strict):
     @model_validator(mode="after")
     def _range(self):
         if self.max_depth <= self.min_depth:
-            raise ValueError(f"max_depth ({self.max_depth}) must exceed min_depth ({self.min_depth})")
+            raise ValueError(
+                f"max_depth ({self.max_depth}) must exceed min_depth ({self.min_depth})"
+            )
         return self
 
     def build(self) -> StereoRig:
         ir = self.ir.build()
         return StereoRig(
-            name=self.name, ir=ir, baseline=self.baseline,
-            color=self.color.build() if self.color is not None else ir, color_x=self.color_x,
-            min_depth=self.min_depth, max_depth=self.max_depth, projector=self.projector.build(),
-            ir_model=self.ir_model, matcher=self.matcher,
+            name=self.name,
+            ir=ir,
+            baseline=self.baseline,
+            color=self.color.build() if self.color is not None else ir,
+            color_x=self.color_x,
+            min_depth=self.min_depth,
+            max_depth=self.max_depth,
+            projector=self.projector.build(),
+            ir_model=self.ir_model,
+            matcher=self.matcher,
         )
 
 
@@ -245,7 +303,9 @@ def load_rig_file(path) -> StereoRig:
     pat = spec.projector.pattern
     if pat not in PATTERN_NAMES:
         if not pat.lower().endswith(".png"):
-            err = unknown_name("projector pattern", pat, PATTERN_NAMES, where=f"{p}: field 'projector.pattern'")
+            err = unknown_name(
+                "projector pattern", pat, PATTERN_NAMES, where=f"{p}: field 'projector.pattern'"
+            )
             raise ConfigError(f"{err}, or a path to a .png image") from None
         # a relative path is taken as given (from the working directory), else next to the rig
         # file, so that a rig file and its pattern can move together
@@ -253,15 +313,18 @@ def load_rig_file(path) -> StereoRig:
         if not pat_path.is_absolute() and not pat_path.is_file() and (p.parent / pat).is_file():
             pat_path = p.parent / pat
         _check_pattern_file(p, pat_path)
-        spec = spec.model_copy(update={"projector": spec.projector.model_copy(
-            update={"pattern": str(pat_path)})})
+        spec = spec.model_copy(
+            update={"projector": spec.projector.model_copy(update={"pattern": str(pat_path)})}
+        )
     try:
         rig = spec.build()
     except ValidationError as e:
         raise ConfigError(format_validation(p, e, RigFile, "rig file")) from None
     if rig.matcher.num_disparities is not None and rig.matcher.num_disparities % 16:
-        raise ConfigError(f"{p}: field 'matcher.num_disparities': must be a multiple of 16, got "
-                          f"{rig.matcher.num_disparities}")
+        raise ConfigError(
+            f"{p}: field 'matcher.num_disparities': must be a multiple of 16, got "
+            f"{rig.matcher.num_disparities}"
+        )
     return rig
 
 
@@ -271,9 +334,11 @@ def _check_pattern_file(rig_path: Path, pat: Path) -> None:
 
     where = f"{rig_path}: field 'projector.pattern'"
     if not pat.is_file():
-        raise ConfigError(f"{where}: pattern file {str(pat)!r} not found (looked in the working "
-                          f"directory and beside the rig file; built-in patterns: "
-                          f"{', '.join(PATTERN_NAMES)})")
+        raise ConfigError(
+            f"{where}: pattern file {str(pat)!r} not found (looked in the working "
+            f"directory and beside the rig file; built-in patterns: "
+            f"{', '.join(PATTERN_NAMES)})"
+        )
     img = cv2.imread(str(pat), cv2.IMREAD_UNCHANGED)
     if img is None or img.size == 0:
         raise ConfigError(f"{where}: {str(pat)!r} is not a readable PNG image")
@@ -286,14 +351,31 @@ def rig_to_dict(rig: StereoRig, calibration: dict | None = None) -> dict:
     import math
 
     def intr(k: CameraIntrinsics) -> dict:
-        return {"width": k.width, "height": k.height, "fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy}
+        return {
+            "width": k.width,
+            "height": k.height,
+            "fx": k.fx,
+            "fy": k.fy,
+            "cx": k.cx,
+            "cy": k.cy,
+        }
 
     pr = rig.projector
     out = {
-        "name": rig.name, "ir": intr(rig.ir), "baseline": rig.baseline, "color": intr(rig.color),
-        "color_x": rig.color_x, "min_depth": rig.min_depth, "max_depth": rig.max_depth,
-        "projector": {"pattern": pr.pattern, "fov_deg": math.degrees(pr.fov), "power": pr.power, "x": pr.x,
-                      "falloff": pr.falloff},
+        "name": rig.name,
+        "ir": intr(rig.ir),
+        "baseline": rig.baseline,
+        "color": intr(rig.color),
+        "color_x": rig.color_x,
+        "min_depth": rig.min_depth,
+        "max_depth": rig.max_depth,
+        "projector": {
+            "pattern": pr.pattern,
+            "fov_deg": math.degrees(pr.fov),
+            "power": pr.power,
+            "x": pr.x,
+            "falloff": pr.falloff,
+        },
         "ir_model": rig.ir_model.model_dump(mode="json"),
         "matcher": rig.matcher.model_dump(mode="json", exclude_defaults=False),
     }
@@ -326,7 +408,9 @@ def rescale_rig(rig: StereoRig, width: int, height: int) -> StereoRig:
     m, im = rig.matcher, rig.ir_model
     # pixel-sized sensor settings follow the resolution (the real band is a fixed share of the width)
     mu = {k: int(round(getattr(m, k) * sx)) for k in ("left_band",) if getattr(m, k) is not None}
-    if m.block_size is not None and m.block_size > 3:  # as the default window: sqrt of the width ratio, odd
+    if (
+        m.block_size is not None and m.block_size > 3
+    ):  # as the default window: sqrt of the width ratio, odd
         mu["block_size"] = max(3, 2 * int(round((m.block_size * math.sqrt(sx) - 1) / 2)) + 1)
     if mu:
         upd["matcher"] = m.model_copy(update=mu)

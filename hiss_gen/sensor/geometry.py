@@ -17,8 +17,12 @@ POSE_KEYS: tuple[str, ...] = ("ir_left", "ir_right", "color", "projector")
 
 def rig_offsets(rig: StereoRig) -> dict[str, float]:
     """Offset in metres along the left IR camera's +x of each device (keys ``POSE_KEYS``)."""
-    return {"ir_left": 0.0, "ir_right": float(rig.baseline), "color": float(rig.color_x),
-            "projector": float(rig.projector.x)}
+    return {
+        "ir_left": 0.0,
+        "ir_right": float(rig.baseline),
+        "color": float(rig.color_x),
+        "projector": float(rig.projector.x),
+    }
 
 
 def translate_x(x: float) -> np.ndarray:

@@ -37,15 +37,26 @@ import numpy as np
 #: The dot figures (measured on the central region), their units and how a report names them.
 STAT_KEYS: tuple[str, ...] = ("density", "area", "contrast", "spacing", "background", "noise")
 #: The image-structure figures (measured on the whole image or its central square).
-IMAGE_KEYS: tuple[str, ...] = ("saturation", "ring_freq", "ring_sharpness", "ring_anisotropy", "falloff")
+IMAGE_KEYS: tuple[str, ...] = (
+    "saturation",
+    "ring_freq",
+    "ring_sharpness",
+    "ring_anisotropy",
+    "falloff",
+)
 #: Every figure, in report order.
 ALL_KEYS: tuple[str, ...] = STAT_KEYS + IMAGE_KEYS
 STAT_LABELS: dict[str, str] = {
-    "density": "dots per 1000 px", "area": "median dot area (px)",
-    "contrast": "median dot contrast (peak / background)", "spacing": "median nearest-dot spacing (px)",
-    "background": "background level (grey)", "noise": "background noise (grey rms)",
-    "saturation": "saturated pixels (fraction at 255)", "ring_freq": "spectral ring (cycles/px)",
-    "ring_sharpness": "ring sharpness (peak / median)", "ring_anisotropy": "ring anisotropy (sector / mean)",
+    "density": "dots per 1000 px",
+    "area": "median dot area (px)",
+    "contrast": "median dot contrast (peak / background)",
+    "spacing": "median nearest-dot spacing (px)",
+    "background": "background level (grey)",
+    "noise": "background noise (grey rms)",
+    "saturation": "saturated pixels (fraction at 255)",
+    "ring_freq": "spectral ring (cycles/px)",
+    "ring_sharpness": "ring sharpness (peak / median)",
+    "ring_anisotropy": "ring anisotropy (sector / mean)",
     "falloff": "falloff (outer ring / centre)",
 }
 #: Figures compared as differences, not ratios (a real figure near 0 makes a ratio meaningless):
@@ -56,11 +67,28 @@ ABS_TOLERANCE: dict[str, float] = {"saturation": 0.01}
 RING_MIN_SHARPNESS: float = 8.0
 #: The figures SENSORS.md gives for the real sensors (640x360); None where it gives none.
 REAL_FIGURES: dict[str, dict[str, float | None]] = {
-    "d415": {"density": 28.9, "area": 3.0, "contrast": 1.64, "spacing": 4.1, "background": 70.3, "noise": 7.2,
-             "saturation": 0.00015, "ring_freq": 0.178, "ring_sharpness": 25.0, "ring_anisotropy": 5.3,
-             "falloff": 0.41},
+    "d415": {
+        "density": 28.9,
+        "area": 3.0,
+        "contrast": 1.64,
+        "spacing": 4.1,
+        "background": 70.3,
+        "noise": 7.2,
+        "saturation": 0.00015,
+        "ring_freq": 0.178,
+        "ring_sharpness": 25.0,
+        "ring_anisotropy": 5.3,
+        "falloff": 0.41,
+    },
     # D435(i) at 1280x720: 4.8 dots per 1000 px and 12 px spacing, i.e. about 19 and 6 px at 640x360
-    "d435": {"density": 19.0, "area": None, "contrast": None, "spacing": 6.0, "background": None, "noise": None},
+    "d435": {
+        "density": 19.0,
+        "area": None,
+        "contrast": None,
+        "spacing": 6.0,
+        "background": None,
+        "noise": None,
+    },
 }
 
 
@@ -113,16 +141,28 @@ class DotStats:
         return d
 
 
-def central_region(shape: tuple[int, int], frac: tuple[float, float] = (0.2, 0.8)) -> tuple[slice, slice]:
+def central_region(
+    shape: tuple[int, int], frac: tuple[float, float] = (0.2, 0.8)
+) -> tuple[slice, slice]:
     """Row and column slices of the central region of an (H, W) image."""
     h, w = shape
-    return (slice(int(round(h * frac[0])), int(round(h * frac[1]))),
-            slice(int(round(w * frac[0])), int(round(w * frac[1]))))
+    return (
+        slice(int(round(h * frac[0])), int(round(h * frac[1]))),
+        slice(int(round(w * frac[0])), int(round(w * frac[1]))),
+    )
 
 
-def dot_stats(ir: np.ndarray, *, sigma: float = 4.0, min_threshold: float = 3.0, std_k: float = 1.0,
-              area_range: tuple[int, int] = (1, 60), frac: tuple[float, float] = (0.2, 0.8),
-              mask: np.ndarray | None = None, region: tuple[slice, slice] | None = None) -> DotStats:
+def dot_stats(
+    ir: np.ndarray,
+    *,
+    sigma: float = 4.0,
+    min_threshold: float = 3.0,
+    std_k: float = 1.0,
+    area_range: tuple[int, int] = (1, 60),
+    frac: tuple[float, float] = (0.2, 0.8),
+    mask: np.ndarray | None = None,
+    region: tuple[slice, slice] | None = None,
+) -> DotStats:
     """The dot statistics of one (H, W) uint8 IR image (see the module docstring).
 
     ``mask`` (H, W) bool, optional: only dots whose peak lies in it count, and the density is
@@ -153,11 +193,20 @@ def dot_stats(ir: np.ndarray, *, sigma: float = 4.0, min_threshold: float = 3.0,
         nan = float("nan")
         region = int(m_c.sum())
         quiet = top_c[m_c]
-        return DotStats(density=0.0 if region else nan, area=nan, contrast=nan, spacing=nan,
-                        background=float(np.median(bg_c[m_c])) if region else nan,
-                        noise=float(np.sqrt(np.mean(quiet.astype(np.float64) ** 2))) if quiet.size > 16 else nan,
-                        noise_offset=float(np.mean(quiet)) if quiet.size > 16 else nan,
-                        n_dots=0, region_px=region, **image)
+        return DotStats(
+            density=0.0 if region else nan,
+            area=nan,
+            contrast=nan,
+            spacing=nan,
+            background=float(np.median(bg_c[m_c])) if region else nan,
+            noise=float(np.sqrt(np.mean(quiet.astype(np.float64) ** 2)))
+            if quiet.size > 16
+            else nan,
+            noise_offset=float(np.mean(quiet)) if quiet.size > 16 else nan,
+            n_dots=0,
+            region_px=region,
+            **image,
+        )
     ids = lab[ys, xs]
     vals = f_c[ys, xs]
     order = np.lexsort((-vals, ids))  # by id, then brightest first
@@ -193,13 +242,26 @@ def dot_stats(ir: np.ndarray, *, sigma: float = 4.0, min_threshold: float = 3.0,
         contrast=float(np.median(c)) if len(c) else nan,
         spacing=float(np.median(sp)) if len(sp) else nan,
         background=float(np.median(bg_c[m_c])) if region else nan,
-        noise=noise, noise_offset=offset, n_dots=int(len(a)), region_px=region,
-        areas=tuple(a.tolist()), contrasts=tuple(c.tolist()), spacings=tuple(sp.tolist()), **image,
+        noise=noise,
+        noise_offset=offset,
+        n_dots=int(len(a)),
+        region_px=region,
+        areas=tuple(a.tolist()),
+        contrasts=tuple(c.tolist()),
+        spacings=tuple(sp.tolist()),
+        **image,
     )
 
 
-def ring_spectrum(ir: np.ndarray, *, box: int = 9, f_range: tuple[float, float] = (0.05, 0.45),
-                  bins: int = 80, sectors: int = 36, half_width: float = 0.01) -> dict[str, float]:
+def ring_spectrum(
+    ir: np.ndarray,
+    *,
+    box: int = 9,
+    f_range: tuple[float, float] = (0.05, 0.45),
+    bins: int = 80,
+    sectors: int = 36,
+    half_width: float = 0.01,
+) -> dict[str, float]:
     """The dot pattern's spectral ring of an (H, W) image (SENSORS.md's measure).
 
     The central square (side min(H, W)) minus its ``box`` px box blur, times a 2-D Hann window;
@@ -215,11 +277,15 @@ def ring_spectrum(ir: np.ndarray, *, box: int = 9, f_range: tuple[float, float] 
         img = img[..., 0]
     h, w = img.shape
     n = min(h, w)
-    nan = {"ring_freq": float("nan"), "ring_sharpness": float("nan"), "ring_anisotropy": float("nan")}
+    nan = {
+        "ring_freq": float("nan"),
+        "ring_sharpness": float("nan"),
+        "ring_anisotropy": float("nan"),
+    }
     if n < 16:
         return nan
     y0, x0 = (h - n) // 2, (w - n) // 2
-    sq = img[y0:y0 + n, x0:x0 + n]
+    sq = img[y0 : y0 + n, x0 : x0 + n]
     hp = sq - cv2.blur(sq, (box, box), borderType=cv2.BORDER_REFLECT)
     win = np.outer(np.hanning(n), np.hanning(n)).astype(np.float32)
     p = np.abs(np.fft.fftshift(np.fft.fft2(hp * win))) ** 2
@@ -241,7 +307,11 @@ def ring_spectrum(ir: np.ndarray, *, box: int = 9, f_range: tuple[float, float] 
     s_idx = np.minimum((ang[band] / np.pi * sectors).astype(int), sectors - 1)
     s_cnt = np.bincount(s_idx, minlength=sectors)
     s_pow = np.bincount(s_idx, weights=p[band], minlength=sectors) / np.maximum(s_cnt, 1)
-    aniso = float(s_pow.max() / max(float(s_pow[s_cnt > 0].mean()), 1e-30)) if s_cnt.any() else float("nan")
+    aniso = (
+        float(s_pow.max() / max(float(s_pow[s_cnt > 0].mean()), 1e-30))
+        if s_cnt.any()
+        else float("nan")
+    )
     return {"ring_freq": float(f0), "ring_sharpness": sharp, "ring_anisotropy": aniso}
 
 
@@ -274,8 +344,11 @@ def image_figures(ir: np.ndarray) -> dict[str, float]:
     if img.ndim == 3:
         img = img[..., 0]
     full = 255 if img.dtype == np.uint8 else float(img.max()) if img.size else 1.0
-    return {"saturation": float(np.mean(img >= full)) if img.size else float("nan"),
-            **ring_spectrum(img), "falloff": falloff(img)}
+    return {
+        "saturation": float(np.mean(img >= full)) if img.size else float("nan"),
+        **ring_spectrum(img),
+        "falloff": falloff(img),
+    }
 
 
 def pool(stats) -> DotStats:
@@ -292,12 +365,17 @@ def pool(stats) -> DotStats:
     nan = float("nan")
     return DotStats(
         density=1000.0 * n / region if region else nan,
-        area=float(np.median(a)) if len(a) else nan, contrast=float(np.median(c)) if len(c) else nan,
+        area=float(np.median(a)) if len(a) else nan,
+        contrast=float(np.median(c)) if len(c) else nan,
         spacing=float(np.median(sp)) if len(sp) else nan,
         background=_nanmedian([s.background for s in stats]),
-        noise=_nanmedian([s.noise for s in stats]), noise_offset=_nanmedian([s.noise_offset for s in stats]),
-        n_dots=n, region_px=region,
-        areas=tuple(a.tolist()), contrasts=tuple(c.tolist()), spacings=tuple(sp.tolist()),
+        noise=_nanmedian([s.noise for s in stats]),
+        noise_offset=_nanmedian([s.noise_offset for s in stats]),
+        n_dots=n,
+        region_px=region,
+        areas=tuple(a.tolist()),
+        contrasts=tuple(c.tolist()),
+        spacings=tuple(sp.tolist()),
         **{k: _nanmedian([getattr(s, k) for s in stats]) for k in IMAGE_KEYS},
     )
 
@@ -308,7 +386,9 @@ def _nanmedian(v) -> float:
     return float(np.median(v)) if v.size else float("nan")
 
 
-def compare(sim: dict[str, float], real: dict[str, float | None], tol: float = 0.2) -> dict[str, dict]:
+def compare(
+    sim: dict[str, float], real: dict[str, float | None], tol: float = 0.2
+) -> dict[str, dict]:
     """Figure by figure over :data:`ALL_KEYS`: ``{key: {sim, real, ratio, within}}``, ``within``
     when |sim / real - 1| <= ``tol`` (for :data:`ABS_TOLERANCE` figures: |sim - real| <= that
     tolerance); None where the real figure is unknown, and for the ring's frequency and
@@ -327,12 +407,21 @@ def compare(sim: dict[str, float], real: dict[str, float | None], tol: float = 0
             out[k] = {"sim": s, "real": float(r), "ratio": None, "within": False}
             continue
         if k in ABS_TOLERANCE:
-            out[k] = {"sim": float(s), "real": float(r), "ratio": float(s) / float(r) if r else None,
-                      "within": bool(abs(float(s) - float(r)) <= ABS_TOLERANCE[k])}
+            out[k] = {
+                "sim": float(s),
+                "real": float(r),
+                "ratio": float(s) / float(r) if r else None,
+                "within": bool(abs(float(s) - float(r)) <= ABS_TOLERANCE[k]),
+            }
             continue
         if not r:
             out[k] = {"sim": float(s), "real": float(r), "ratio": None, "within": None}
             continue
         ratio = float(s) / float(r)
-        out[k] = {"sim": float(s), "real": float(r), "ratio": ratio, "within": bool(abs(ratio - 1) <= tol)}
+        out[k] = {
+            "sim": float(s),
+            "real": float(r),
+            "ratio": ratio,
+            "within": bool(abs(ratio - 1) <= tol),
+        }
     return out

@@ -89,7 +89,11 @@ def _load(path: str) -> np.ndarray:
     if img is None:
         raise AssetError(
             f"projector pattern {path!r} is missing or unreadable"
-            + (" (run projector_patterns/make_patterns.py)" if path.startswith(str(PATTERNS_DIR)) else "")
+            + (
+                " (run projector_patterns/make_patterns.py)"
+                if path.startswith(str(PATTERNS_DIR))
+                else ""
+            )
         )
     if img.ndim == 3:
         img = cv2.cvtColor(img[..., :3], cv2.COLOR_BGR2GRAY)
@@ -99,8 +103,9 @@ def _load(path: str) -> np.ndarray:
     return out
 
 
-def splat_dots(xy: np.ndarray, diameter: np.ndarray, level: np.ndarray, shape: tuple[int, int],
-               ss: int = 4) -> np.ndarray:
+def splat_dots(
+    xy: np.ndarray, diameter: np.ndarray, level: np.ndarray, shape: tuple[int, int], ss: int = 4
+) -> np.ndarray:
     """Render anti-aliased discs into an (H, W) float64 image in [0, max(level)].
 
     ``xy`` (N, 2) dot centres (x = column, y = row) in pixels, where pixel (i, j) covers

@@ -26,14 +26,16 @@ from __future__ import annotations
 import numpy as np
 
 from hiss_gen.format.meta import color_is_left_ir, intrinsics_tuple as _k  # noqa: F401
-from hiss_gen.spec import CameraIntrinsics, StereoRig
+from hiss_gen.spec import StereoRig
 
 #: colour pixels: a left-IR point whose colour position a nearer point of its row reaches within
 #: this is masked as occluded (its bilinear sample would mix in the occluder)
 OCCLUSION_MARGIN = 0.5
 
 
-def registration_maps(depth: np.ndarray, ir, color, color_x: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def registration_maps(
+    depth: np.ndarray, ir, color, color_x: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Where every left-IR pixel lands in the colour image, and whether it is seen there.
 
     ``depth``: (H, W) GT planar depth in metres, left IR frame, 0 (or non-finite) = none; H, W the
@@ -60,7 +62,9 @@ def registration_maps(depth: np.ndarray, ir, color, color_x: float) -> tuple[np.
         prev = np.maximum.accumulate(reach, axis=1)
         prev = np.concatenate([np.full((h, 1), -np.inf), prev[:, :-1]], axis=1)
         valid &= ~(prev > uc - OCCLUSION_MARGIN)
-    elif color_x > 0:  # nearer points move left: hidden if a point to the right lands at or before it
+    elif (
+        color_x > 0
+    ):  # nearer points move left: hidden if a point to the right lands at or before it
         reach = np.where(has, uc, np.inf)
         nxt = np.minimum.accumulate(reach[:, ::-1], axis=1)[:, ::-1]
         nxt = np.concatenate([nxt[:, 1:], np.full((h, 1), np.inf)], axis=1)
@@ -68,7 +72,9 @@ def registration_maps(depth: np.ndarray, ir, color, color_x: float) -> tuple[np.
     return uc.astype(np.float32), np.ascontiguousarray(vc, np.float32), valid
 
 
-def register_color(color: np.ndarray, depth: np.ndarray, ir, color_k, color_x: float) -> tuple[np.ndarray, np.ndarray]:
+def register_color(
+    color: np.ndarray, depth: np.ndarray, ir, color_k, color_x: float
+) -> tuple[np.ndarray, np.ndarray]:
     """The colour image warped into the left IR camera with the GT depth.
 
     ``color``: (Hc, Wc, 3) uint8 sRGB (or (Hc, Wc)) of the colour camera with intrinsics
@@ -93,6 +99,8 @@ def register_color(color: np.ndarray, depth: np.ndarray, ir, color_k, color_x: f
     return out.astype(img.dtype, copy=False), np.where(valid, 255, 0).astype(np.uint8)
 
 
-def register_rig_color(color: np.ndarray, depth: np.ndarray, rig: StereoRig) -> tuple[np.ndarray, np.ndarray]:
+def register_rig_color(
+    color: np.ndarray, depth: np.ndarray, rig: StereoRig
+) -> tuple[np.ndarray, np.ndarray]:
     """:func:`register_color` with a rig's left IR and colour cameras."""
     return register_color(color, depth, rig.ir, rig.color, rig.color_x)

@@ -23,8 +23,12 @@ from hiss_gen.errors import ConfigError
 from hiss_gen.spec import MatcherConfig, StereoRig
 
 #: OpenCV SGBM modes by name.
-_MODES = {"sgbm": "STEREO_SGBM_MODE_SGBM", "hh": "STEREO_SGBM_MODE_HH",
-          "3way": "STEREO_SGBM_MODE_SGBM_3WAY", "hh4": "STEREO_SGBM_MODE_HH4"}
+_MODES = {
+    "sgbm": "STEREO_SGBM_MODE_SGBM",
+    "hh": "STEREO_SGBM_MODE_HH",
+    "3way": "STEREO_SGBM_MODE_SGBM_3WAY",
+    "hh4": "STEREO_SGBM_MODE_HH4",
+}
 
 #: The matcher settings model lives in the spec (a rig carries its matcher); the old name stays.
 SGBMConfig = MatcherConfig
@@ -52,7 +56,9 @@ def sgbm_params(rig: StereoRig, config: MatcherConfig | None = None) -> dict:
     min_d = c.min_disparity if c.min_disparity is not None else int(math.floor(fxb / rig.max_depth))
     if c.num_disparities is not None:
         if c.num_disparities % 16:
-            raise ConfigError(f"sgbm num_disparities must be a multiple of 16, got {c.num_disparities}")
+            raise ConfigError(
+                f"sgbm num_disparities must be a multiple of 16, got {c.num_disparities}"
+            )
         num_d = c.num_disparities
     else:
         num_d = min(_ceil16(fxb / rig.min_depth - min_d + 1), _ceil16(c.max_num_disparities))
@@ -94,13 +100,17 @@ def sgbm_params(rig: StereoRig, config: MatcherConfig | None = None) -> dict:
 def _check_pair(ir_l: np.ndarray, ir_r: np.ndarray, rig: StereoRig) -> None:
     for name, a in (("ir_l", ir_l), ("ir_r", ir_r)):
         if not isinstance(a, np.ndarray) or a.dtype != np.uint8 or a.ndim != 2:
-            raise ValueError(f"{name} must be an (H, W) uint8 array, got "
-                             f"{getattr(a, 'dtype', type(a))} {getattr(a, 'shape', '')}")
+            raise ValueError(
+                f"{name} must be an (H, W) uint8 array, got "
+                f"{getattr(a, 'dtype', type(a))} {getattr(a, 'shape', '')}"
+            )
     if ir_l.shape != ir_r.shape:
         raise ValueError(f"ir_l {ir_l.shape} and ir_r {ir_r.shape} differ in shape")
     if ir_l.shape != (rig.ir.height, rig.ir.width):
-        raise ValueError(f"images are {ir_l.shape[1]}x{ir_l.shape[0]} but rig {rig.name!r} is "
-                         f"{rig.ir.width}x{rig.ir.height}; use get_rig(..., resolution=(w, h))")
+        raise ValueError(
+            f"images are {ir_l.shape[1]}x{ir_l.shape[0]} but rig {rig.name!r} is "
+            f"{rig.ir.width}x{rig.ir.height}; use get_rig(..., resolution=(w, h))"
+        )
 
 
 def local_std(img: np.ndarray, k: int) -> np.ndarray:
@@ -124,8 +134,9 @@ def texture_map(img: np.ndarray, window: int, blur: float) -> np.ndarray:
     return local_std(f, window)
 
 
-def raw_disparity(ir_l: np.ndarray, ir_r: np.ndarray, rig: StereoRig,
-                  config: MatcherConfig | None = None) -> np.ndarray:
+def raw_disparity(
+    ir_l: np.ndarray, ir_r: np.ndarray, rig: StereoRig, config: MatcherConfig | None = None
+) -> np.ndarray:
     """Sensor-like disparity of a rectified IR pair.
 
     ``ir_l``, ``ir_r``: (H, W) uint8 grey at the rig's IR resolution (right camera at
@@ -138,10 +149,17 @@ def raw_disparity(ir_l: np.ndarray, ir_r: np.ndarray, rig: StereoRig,
     _check_pair(ir_l, ir_r, rig)
     p = sgbm_params(rig, config)
     sgbm = cv2.StereoSGBM_create(
-        minDisparity=p["minDisparity"], numDisparities=p["numDisparities"], blockSize=p["blockSize"],
-        P1=p["P1"], P2=p["P2"], disp12MaxDiff=p["disp12MaxDiff"], preFilterCap=p["preFilterCap"],
-        uniquenessRatio=p["uniquenessRatio"], speckleWindowSize=p["speckleWindowSize"],
-        speckleRange=p["speckleRange"], mode=getattr(cv2, _MODES[p["mode"]]),
+        minDisparity=p["minDisparity"],
+        numDisparities=p["numDisparities"],
+        blockSize=p["blockSize"],
+        P1=p["P1"],
+        P2=p["P2"],
+        disp12MaxDiff=p["disp12MaxDiff"],
+        preFilterCap=p["preFilterCap"],
+        uniquenessRatio=p["uniquenessRatio"],
+        speckleWindowSize=p["speckleWindowSize"],
+        speckleRange=p["speckleRange"],
+        mode=getattr(cv2, _MODES[p["mode"]]),
     )
     pad = p["pad"]
     if pad:
@@ -159,7 +177,9 @@ def raw_disparity(ir_l: np.ndarray, ir_r: np.ndarray, rig: StereoRig,
         # a median over a window that contains holes is biased towards 0: keep those as they were
         disp = np.where(valid & (med > 0), med, disp)
     if p["texture_threshold"] > 0:
-        disp[texture_map(ir_l, p["texture_window"], p["texture_blur"]) < p["texture_threshold"]] = 0.0
+        disp[texture_map(ir_l, p["texture_window"], p["texture_blur"]) < p["texture_threshold"]] = (
+            0.0
+        )
     if p["band"]:
         disp[:, : p["band"]] = 0.0
     disp[disp < 0] = 0.0
@@ -187,8 +207,9 @@ def depth_to_disparity(depth: np.ndarray, rig: StereoRig) -> np.ndarray:
     return d.astype(np.float32)
 
 
-def raw_depth(ir_l: np.ndarray, ir_r: np.ndarray, rig: StereoRig,
-              config: MatcherConfig | None = None) -> tuple[np.ndarray, np.ndarray]:
+def raw_depth(
+    ir_l: np.ndarray, ir_r: np.ndarray, rig: StereoRig, config: MatcherConfig | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """(raw_disp, raw_depth): (H, W) float32 disparity px and planar depth m in the left IR
     frame, both 0 where invalid or where the depth falls outside [min_depth, max_depth] (so
     raw_disp == fx*b/raw_depth wherever either is non-zero)."""

@@ -40,8 +40,9 @@ def pattern_dots(name: str = "d415") -> tuple[np.ndarray, np.ndarray, np.ndarray
     return xy, 2.0 * np.sqrt(area / np.pi), peak[1:]
 
 
-def _dots_in_view(name: str, scale: float, shape: tuple[int, int], rng: np.random.Generator,
-                  margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _dots_in_view(
+    name: str, scale: float, shape: tuple[int, int], rng: np.random.Generator, margin: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Pattern dots scaled by ``scale`` (camera px per pattern px), randomly shifted, tiled to
     cover the (H, W) image plus ``margin`` px left and right."""
     xy, d, lv = pattern_dots(name)
@@ -103,7 +104,12 @@ def synthetic_pair(
     if flat is not None:
         u0, v0, u1, v1 = flat
         flat_mask[v0:v1, u0:u1] = True
-        inside = (xy[:, 0] > u0 - dd) & (xy[:, 0] < u1 + dd) & (xy[:, 1] > v0 - dd) & (xy[:, 1] < v1 + dd)
+        inside = (
+            (xy[:, 0] > u0 - dd)
+            & (xy[:, 0] < u1 + dd)
+            & (xy[:, 1] > v0 - dd)
+            & (xy[:, 1] < v1 + dd)
+        )
         xy, dd, lv = xy[~inside], dd[~inside], lv[~inside]
     bg_l = splat_dots(xy, dd, lv, (h, w))
     bg_r = splat_dots(xy - np.stack([plane_d(xy), np.zeros(len(xy))], 1), dd, lv, (h, w))
@@ -133,5 +139,10 @@ def synthetic_pair(
         x = (ambient + dot_gain * img) * 255.0 + rng.normal(0.0, noise, img.shape)
         return np.clip(np.round(x), 0, 255).astype(np.uint8)
 
-    return {"ir_l": to_u8(img_l), "ir_r": to_u8(img_r), "disp": disp.astype(np.float32),
-            "occluded": occluded, "flat": flat_mask}
+    return {
+        "ir_l": to_u8(img_l),
+        "ir_r": to_u8(img_r),
+        "disp": disp.astype(np.float32),
+        "occluded": occluded,
+        "flat": flat_mask,
+    }

@@ -384,8 +384,9 @@ class Scene(_Data):
         # A part's mask id is its object's id (the main body) or one no other object uses.
         part_ids = [p.id for o in self.objects for p in o.parts if p.id != o.id]
         if len(set(part_ids)) != len(part_ids) or set(part_ids) & set(ids):
-            raise ValueError(f"object part ids must be unique and differ from object ids, got "
-                             f"{part_ids}")
+            raise ValueError(
+                f"object part ids must be unique and differ from object ids, got {part_ids}"
+            )
         return self
 
     @property
@@ -405,7 +406,6 @@ class Scene(_Data):
     def load(cls, path) -> Scene:
         """Read a scene JSON file; errors name the file."""
         from pathlib import Path
-
 
         p = Path(path)
         try:

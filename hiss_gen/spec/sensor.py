@@ -38,45 +38,77 @@ class IRModel(_Data):
     room: the camera, not the lamps, sets the brightness."""
 
     ambient: tuple[float, float] = Field(
-        (0.1, 0.5), description="per-frame range of the IR ambient level: (dimmed room-light "
+        (0.1, 0.5),
+        description="per-frame range of the IR ambient level: (dimmed room-light "
         "irradiance) / (projector dot irradiance) at the view target; a real sensor indoors "
-        "shows a bright ambient-lit background between the dots")
+        "shows a bright ambient-lit background between the dots",
+    )
     dot_level: float = Field(
-        0.45, gt=0, description="exposure: the image value (1 = full scale) of a full-intensity "
+        0.45,
+        gt=0,
+        description="exposure: the image value (1 = full scale) of a full-intensity "
         "dot of the nominal projector on a surface of IR albedo 0.5 facing it at the view's "
-        "target distance")
+        "target distance",
+    )
     blur_sigma: float = Field(
-        0.0, ge=0, le=10, description="lens/sensor point-spread function: Gaussian sigma in IR "
-        "pixels at the rig's resolution, applied to the linear image before noise (0 = none)")
+        0.0,
+        ge=0,
+        le=10,
+        description="lens/sensor point-spread function: Gaussian sigma in IR "
+        "pixels at the rig's resolution, applied to the linear image before noise (0 = none)",
+    )
     full_scale_e: float = Field(4000.0, gt=0, description="electrons at full scale (shot noise)")
     read_noise_e: float = Field(4.0, ge=0, description="read noise, electrons rms")
     black_level: float = Field(
-        0.0, ge=0, le=0.5, description="constant offset added after the noise (image units, "
-        "1 = full scale)")
+        0.0,
+        ge=0,
+        le=0.5,
+        description="constant offset added after the noise (image units, 1 = full scale)",
+    )
     exposure: Literal["manual", "auto"] = Field(
-        "manual", description="'auto': exposure and gain follow the image to ae_setpoint (a D4xx's "
-        "default); 'manual': fixed, from dot_level")
+        "manual",
+        description="'auto': exposure and gain follow the image to ae_setpoint (a D4xx's "
+        "default); 'manual': fixed, from dot_level",
+    )
     ae_setpoint: float = Field(
-        0.28, gt=0, lt=1, description="auto exposure: the mean linear image value (1 = full scale) "
-        "over ae_roi that the camera drives the left IR image to (0.28 = 71 grey)")
+        0.28,
+        gt=0,
+        lt=1,
+        description="auto exposure: the mean linear image value (1 = full scale) "
+        "over ae_roi that the camera drives the left IR image to (0.28 = 71 grey)",
+    )
     ae_roi: tuple[float, float] = Field(
-        (0.2, 0.8), description="auto exposure: the region metered, rows and columns from lo to hi "
-        "as fractions of the image (0.2-0.8: the central 60 %)")
+        (0.2, 0.8),
+        description="auto exposure: the region metered, rows and columns from lo to hi "
+        "as fractions of the image (0.2-0.8: the central 60 %)",
+    )
     exposure_range: tuple[float, float] = Field(
-        (0.002, 1.0), description="auto exposure: exposure limits, as the image value of a "
-        "full-intensity dot of the nominal projector on an albedo-0.5 surface 1 m away")
+        (0.002, 1.0),
+        description="auto exposure: exposure limits, as the image value of a "
+        "full-intensity dot of the nominal projector on an albedo-0.5 surface 1 m away",
+    )
     gain_range: tuple[float, float] = Field(
-        (1.0, 4.0), description="auto exposure: analog gain limits (1 = the sensor's lowest); gain "
-        "is raised only when the exposure is at its upper limit")
+        (1.0, 4.0),
+        description="auto exposure: analog gain limits (1 = the sensor's lowest); gain "
+        "is raised only when the exposure is at its upper limit",
+    )
     ae_max_saturated: float = Field(
-        0.01, ge=0, le=1, description="auto exposure: highlight guard, the largest fraction of the "
+        0.01,
+        ge=0,
+        le=1,
+        description="auto exposure: highlight guard, the largest fraction of the "
         "whole left image let clip at full scale before noise (a lamp, a sunlit window or a "
         "sharp, bright dot field darkens the frame instead of burning out; a real D415 frame clips "
-        "0.015 %; 1 = no guard)")
+        "0.015 %; 1 = no guard)",
+    )
     vignetting: float = Field(
-        0.0, ge=0, le=12, description="lens relative illumination cos(theta)^n (theta the pixel's "
+        0.0,
+        ge=0,
+        le=12,
+        description="lens relative illumination cos(theta)^n (theta the pixel's "
         "angle off the optical axis): 0 = none, 4 = the natural cos^4 law (a real D415 at 640x360: "
-        "outer ring / centre 0.41)")
+        "outer ring / centre 0.41)",
+    )
 
     @field_validator("ambient")
     @classmethod

@@ -60,20 +60,31 @@ def _within(lo: float, hi: float, what: str, unit: str, open_: bool):
         inside = (lambda x: lo < x < hi) if open_ else (lambda x: lo <= x <= hi)
         if not (inside(a) and inside(b)):
             br = ("(", ")") if open_ else ("[", "]")
-            raise ValueError(f"{what} [{a:g}, {b:g}] must lie within {br[0]}{lo:g}, {hi:g}{br[1]} "
-                             f"{unit}")
+            raise ValueError(
+                f"{what} [{a:g}, {b:g}] must lie within {br[0]}{lo:g}, {hi:g}{br[1]} {unit}"
+            )
         if a > b:
             raise ValueError(f"{what} [{a:g}, {b:g}] has min > max; give min <= max")
         return (float(a), float(b))
+
     return check
 
 
-DistanceRange = Annotated[tuple[float, float], BeforeValidator(_pair),
-                          AfterValidator(_within(*DISTANCE_LIMITS, "distance", "m", True))]
-ElevationRange = Annotated[tuple[float, float], BeforeValidator(_pair),
-                           AfterValidator(_within(*ELEVATION_LIMITS, "elevation", "degrees", False))]
-RollRange = Annotated[tuple[float, float], BeforeValidator(_pair),
-                      AfterValidator(_within(*ROLL_LIMITS, "roll", "degrees", False))]
+DistanceRange = Annotated[
+    tuple[float, float],
+    BeforeValidator(_pair),
+    AfterValidator(_within(*DISTANCE_LIMITS, "distance", "m", True)),
+]
+ElevationRange = Annotated[
+    tuple[float, float],
+    BeforeValidator(_pair),
+    AfterValidator(_within(*ELEVATION_LIMITS, "elevation", "degrees", False)),
+]
+RollRange = Annotated[
+    tuple[float, float],
+    BeforeValidator(_pair),
+    AfterValidator(_within(*ROLL_LIMITS, "roll", "degrees", False)),
+]
 Jitter = Annotated[float, Field(ge=0.0, le=MAX_JITTER)]
 
 
@@ -82,8 +93,9 @@ class ViewDistribution(BaseModel):
     ranges ([lo, hi], lo <= hi), azimuth uniformly from [0, 360) degrees, and moves its target
     point by a uniform offset of up to ``target_jitter`` m in x and in y (kept on the support)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False,
-                              use_attribute_docstrings=True)
+    model_config = ConfigDict(
+        extra="forbid", frozen=True, allow_inf_nan=False, use_attribute_docstrings=True
+    )
 
     distance: DistanceRange
     """Camera-to-target distance, metres, within (0.1, 10)."""
@@ -99,10 +111,12 @@ class ViewDistribution(BaseModel):
 
 #: Named camera distributions; ``tabletop`` is the default.
 VIEW_PROFILES: dict[str, ViewDistribution] = {
-    "tabletop": ViewDistribution(distance=(0.5, 0.95), elevation_deg=(32.0, 90.0),
-                                 roll_deg=(-5.0, 5.0), target_jitter=0.05),
-    "room": ViewDistribution(distance=(0.4, 1.5), elevation_deg=(25.0, 85.0),
-                             roll_deg=(-5.0, 5.0), target_jitter=0.05),
+    "tabletop": ViewDistribution(
+        distance=(0.5, 0.95), elevation_deg=(32.0, 90.0), roll_deg=(-5.0, 5.0), target_jitter=0.05
+    ),
+    "room": ViewDistribution(
+        distance=(0.4, 1.5), elevation_deg=(25.0, 85.0), roll_deg=(-5.0, 5.0), target_jitter=0.05
+    ),
 }
 DEFAULT_VIEW_PROFILE = "tabletop"
 
@@ -117,9 +131,10 @@ def view_profile(name: str) -> ViewDistribution:
 
 def _profile_name(v):
     if v is not None and v not in VIEW_PROFILES:
-
-        raise ValueError(f"unknown view profile {v!r}{closest(v, VIEW_PROFILES)}; allowed: "
-                         f"{', '.join(sorted(VIEW_PROFILES))}")
+        raise ValueError(
+            f"unknown view profile {v!r}{closest(v, VIEW_PROFILES)}; allowed: "
+            f"{', '.join(sorted(VIEW_PROFILES))}"
+        )
     return v
 
 
@@ -127,9 +142,11 @@ def _from_name(v):
     if isinstance(v, str):
         return {"profile": v}
     if not isinstance(v, (dict, ViewOverrides)):
-        raise ValueError(f"expected a view profile name ({', '.join(sorted(VIEW_PROFILES))}) or a "
-                         f"mapping of profile, distance, elevation_deg, roll_deg, target_jitter; "
-                         f"got {v!r}")
+        raise ValueError(
+            f"expected a view profile name ({', '.join(sorted(VIEW_PROFILES))}) or a "
+            f"mapping of profile, distance, elevation_deg, roll_deg, target_jitter; "
+            f"got {v!r}"
+        )
     return v
 
 
@@ -137,8 +154,9 @@ class ViewOverrides(BaseModel):
     """A choice of camera distribution: a ``profile`` and/or fields replacing that profile's
     (a recipe's ``views:``, or the ``--view-*`` options). A plain string is a profile name."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False,
-                              use_attribute_docstrings=True)
+    model_config = ConfigDict(
+        extra="forbid", frozen=True, allow_inf_nan=False, use_attribute_docstrings=True
+    )
 
     profile: str | None = None
     """Profile to start from (``tabletop`` or ``room``); None: keep what is being overridden."""
@@ -164,8 +182,11 @@ class ViewOverrides(BaseModel):
         given fields replace the profile's."""
         if self.profile is not None:
             base = VIEW_PROFILES[self.profile]
-        upd = {k: getattr(self, k) for k in ViewDistribution.model_fields
-               if getattr(self, k) is not None}
+        upd = {
+            k: getattr(self, k)
+            for k in ViewDistribution.model_fields
+            if getattr(self, k) is not None
+        }
         return ViewDistribution(**{**base.model_dump(), **upd})
 
 

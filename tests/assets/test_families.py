@@ -21,7 +21,17 @@ LATHE_FAMILIES = tuple(f for f in OBJECT_FAMILIES if f not in HOUSEHOLD_RANGES)
 SEEDS = (0, 1, 2, 3, 4)
 # Families whose revolved body is open or closed-but-empty inside: a point on the axis at
 # mid-height (of the body) lies outside the solid.
-GEOMETRICALLY_HOLLOW = {"cup", "mug", "tumbler", "wine_glass", "bottle", "jar", "bowl", "vase", "plate"}
+GEOMETRICALLY_HOLLOW = {
+    "cup",
+    "mug",
+    "tumbler",
+    "wine_glass",
+    "bottle",
+    "jar",
+    "bowl",
+    "vase",
+    "plate",
+}
 
 
 def _meshes():
@@ -106,7 +116,9 @@ def test_closed_families_are_solid(built, fam):
 
 
 def test_is_hollow_flags():
-    assert all(is_hollow(f) for f in ("cup", "mug", "tumbler", "wine_glass", "bowl", "vase", "plate"))
+    assert all(
+        is_hollow(f) for f in ("cup", "mug", "tumbler", "wine_glass", "bowl", "vase", "plate")
+    )
     assert not any(is_hollow(f) for f in ("bottle", "jar", "can", "box_object"))
     assert not any(is_hollow(f) for f in PRIMITIVE_FAMILIES)
     with pytest.raises(AssetError, match="did you mean 'bowl'"):
@@ -164,14 +176,20 @@ def test_wall_thickness_matches_param(built, fam):
         assert len(hits) == 2, (fam, seed, hits)
         horizontal = hits[1] - hits[0]
         # Horizontal thickness = wall / cos(slope); the walls here are within ~30 deg of vertical.
-        assert p["wall"] * 0.97 <= horizontal <= p["wall"] / np.cos(np.radians(35)), (fam, horizontal, p["wall"])
+        assert p["wall"] * 0.97 <= horizontal <= p["wall"] / np.cos(np.radians(35)), (
+            fam,
+            horizontal,
+            p["wall"],
+        )
 
 
 def test_plate_and_bowl_floor_thickness(built):
     for fam in ("plate", "bowl"):
         for seed in SEEDS:
             p, m = built[(fam, seed)]
-            locs, _, _ = m.ray.intersects_location([[0.0, 0.0, 1.0]], [[0.0, 0.0, -1.0]], multiple_hits=True)
+            locs, _, _ = m.ray.intersects_location(
+                [[0.0, 0.0, 1.0]], [[0.0, 0.0, -1.0]], multiple_hits=True
+            )
             zs = np.sort(locs[:, 2])
             assert zs[0] == pytest.approx(0.0, abs=1e-9)
             assert zs[-1] == pytest.approx(p.get("base", p["wall"]), rel=1e-4)
@@ -222,7 +240,15 @@ def test_bad_params_and_families():
         ("wall", {"sx": 4.0, "sz": 2.5, "thickness": 0.1}, (4.0, 0.1, 2.5)),
         (
             "wall",
-            {"sx": 4.0, "sz": 2.5, "thickness": 0.1, "window_w": 1.2, "window_h": 1.0, "window_x": 0.5, "window_z": 0.3},
+            {
+                "sx": 4.0,
+                "sz": 2.5,
+                "thickness": 0.1,
+                "window_w": 1.2,
+                "window_h": 1.0,
+                "window_x": 0.5,
+                "window_z": 0.3,
+            },
             (4.0, 0.1, 2.5),
         ),
     ],
@@ -235,7 +261,15 @@ def test_solid_primitives(fam, params, extents):
 
 
 def test_wall_window_is_a_hole():
-    p = {"sx": 4.0, "sz": 2.5, "thickness": 0.1, "window_w": 1.2, "window_h": 1.0, "window_x": 0.5, "window_z": 0.3}
+    p = {
+        "sx": 4.0,
+        "sz": 2.5,
+        "thickness": 0.1,
+        "window_w": 1.2,
+        "window_h": 1.0,
+        "window_x": 0.5,
+        "window_z": 0.3,
+    }
     m = build_mesh("wall", p)
     assert m.euler_number == 0  # genus 1: a slab with one through-hole
     assert m.volume == pytest.approx((4.0 * 2.5 - 1.2 * 1.0) * 0.1, rel=1e-9)

@@ -4,8 +4,21 @@ watertight parts with real thickness, real-world sizes, and the part structure t
 import numpy as np
 import pytest
 
-from hiss_gen.assets import FAMILY_PARTS, OBJECT_FAMILIES, build_mesh, build_parts, is_hollow, sample_object_params
-from hiss_gen.assets.household import HOUSEHOLD_RANGES, LABEL_GAP, LIQUID_GAP, grid_slab, sample_liquid
+from hiss_gen.assets import (
+    FAMILY_PARTS,
+    OBJECT_FAMILIES,
+    build_mesh,
+    build_parts,
+    is_hollow,
+    sample_object_params,
+)
+from hiss_gen.assets.household import (
+    HOUSEHOLD_RANGES,
+    LABEL_GAP,
+    LIQUID_GAP,
+    grid_slab,
+    sample_liquid,
+)
 from hiss_gen.errors import AssetError
 
 NEW = tuple(HOUSEHOLD_RANGES)
@@ -24,8 +37,16 @@ def built():
 
 def test_new_families_are_registered():
     assert set(NEW) <= set(OBJECT_FAMILIES)
-    assert set(NEW) == {"foil", "knife", "fork", "spoon", "pet_bottle", "food_container", "pot",
-                        "glass_liquid"}
+    assert set(NEW) == {
+        "foil",
+        "knife",
+        "fork",
+        "spoon",
+        "pet_bottle",
+        "food_container",
+        "pot",
+        "glass_liquid",
+    }
 
 
 @pytest.mark.parametrize("fam", NEW)
@@ -39,9 +60,16 @@ def test_every_part_is_a_watertight_solid_on_the_floor(built, fam):
         assert min(m.bounds[0, 2] for m in parts.values()) == pytest.approx(0.0, abs=1e-12)
         # The whole mesh is the parts side by side, in the same frame.
         assert len(whole.faces) == sum(len(m.faces) for m in parts.values())
-        np.testing.assert_allclose(whole.bounds, np.array([[min(m.bounds[0, k] for m in parts.values()) for k in range(3)],
-                                                           [max(m.bounds[1, k] for m in parts.values()) for k in range(3)]]),
-                                   atol=1e-12)
+        np.testing.assert_allclose(
+            whole.bounds,
+            np.array(
+                [
+                    [min(m.bounds[0, k] for m in parts.values()) for k in range(3)],
+                    [max(m.bounds[1, k] for m in parts.values()) for k in range(3)],
+                ]
+            ),
+            atol=1e-12,
+        )
 
 
 @pytest.mark.parametrize("fam", ["foil", "knife", "fork", "spoon"])
@@ -54,16 +82,23 @@ def test_thin_things_lie_flat_with_their_length_and_thickness(built, fam):
             assert ext[2] == pytest.approx(p["crumple"] + p["thickness"], rel=1e-6)
         else:
             assert ext[0] == pytest.approx(p["length"], rel=1e-6)
-            width = max(p.get("blade_width", p.get("head_width", p.get("bowl_width"))), p["handle_width"])
+            width = max(
+                p.get("blade_width", p.get("head_width", p.get("bowl_width"))), p["handle_width"]
+            )
             assert 0.8 * width <= ext[1] <= width + 1e-9
             assert ext[2] < 0.025  # a piece of cutlery lying on a table
         # Real thickness: a vertical ray through the middle of the sheet crosses it twice, the
         # thickness apart.
         c = m.bounds.mean(axis=0)
-        locs, _, _ = m.ray.intersects_location([[c[0] - 0.3 * ext[0] * (fam != "foil"), c[1], 1.0]],
-                                               [[0, 0, -1.0]], multiple_hits=True)
+        locs, _, _ = m.ray.intersects_location(
+            [[c[0] - 0.3 * ext[0] * (fam != "foil"), c[1], 1.0]], [[0, 0, -1.0]], multiple_hits=True
+        )
         zs = np.sort(locs[:, 2])
-        assert len(zs) == 2 and zs[1] - zs[0] == pytest.approx(p["thickness"], rel=1e-3), (fam, seed, zs)
+        assert len(zs) == 2 and zs[1] - zs[0] == pytest.approx(p["thickness"], rel=1e-3), (
+            fam,
+            seed,
+            zs,
+        )
 
 
 def test_fork_has_four_tines(built):
@@ -91,6 +126,7 @@ def test_pet_bottle_parts(built):
         assert not body.contains([[0, 0, 0.4 * p["height"]]])[0]
 
 
+@pytest.mark.slow
 def test_glass_liquid_inset_and_fill(built):
     for seed in SEEDS:
         p, parts, _ = built[("glass_liquid", seed)]
@@ -106,7 +142,8 @@ def test_glass_liquid_inset_and_fill(built):
         fill = p["base"] + p["fill_frac"] * (p["height"] - p["base"])
         assert liquid.bounds[1, 2] == pytest.approx(fill - LIQUID_GAP, abs=2e-5)
         assert liquid.volume > 0.5 * np.pi * (p["radius"] * p["base_ratio"] - p["wall"]) ** 2 * (
-            fill - p["base"])
+            fill - p["base"]
+        )
 
 
 def test_food_container_is_a_closed_thin_shell(built):
@@ -131,7 +168,9 @@ def test_pot_handle_sticks_out(built):
 
 def test_hollow_flags_and_parts_errors():
     assert is_hollow("pot") and is_hollow("glass_liquid")
-    assert not any(is_hollow(f) for f in ("foil", "knife", "fork", "spoon", "pet_bottle", "food_container"))
+    assert not any(
+        is_hollow(f) for f in ("foil", "knife", "fork", "spoon", "pet_bottle", "food_container")
+    )
     with pytest.raises(AssetError, match="did you mean 'label'"):
         build_mesh("pet_bottle/lable", {})
     with pytest.raises(AssetError, match="did you mean 'foil'"):

@@ -14,7 +14,7 @@ import pytest
 import trimesh
 import yaml
 
-from hiss_gen.assets.library import load_library, read_sidecar, repair_mesh
+from hiss_gen.assets.library import load_library, repair_mesh
 from hiss_gen.errors import AssetError
 
 CLI = [sys.executable, "-m", "hiss_gen.cli.main"]
@@ -98,15 +98,20 @@ def test_folder_sidecar_and_file_sidecar_precedence(tmp_path):
     trimesh.creation.box((1, 1, 1)).export(root / "cube.obj")
     lib = load_library(root)
     assert [(it.path.name, it.cls, it.size, it.weight) for it in lib] == [
-        ("a.obj", "T", (0.2, 0.3), 2.0), ("cube.obj", "T", (0.2, 0.3), 1.0)]  # b has weight 0
+        ("a.obj", "T", (0.2, 0.3), 2.0),
+        ("cube.obj", "T", (0.2, 0.3), 1.0),
+    ]  # b has weight 0
 
 
 def test_keep_takes_the_class_of_the_mesh_own_material(tmp_path):
     root = tmp_path / "lib"
     root.mkdir()
     m = trimesh.creation.box((0.1, 0.1, 0.1))
-    m.visual = trimesh.visual.TextureVisuals(material=trimesh.visual.material.PBRMaterial(
-        baseColorFactor=[200, 30, 30, 255], metallicFactor=0.9, roughnessFactor=0.2))
+    m.visual = trimesh.visual.TextureVisuals(
+        material=trimesh.visual.material.PBRMaterial(
+            baseColorFactor=[200, 30, 30, 255], metallicFactor=0.9, roughnessFactor=0.2
+        )
+    )
     m.export(root / "metal.glb")
     _write(root / "metal.yaml", {"material": "keep"})
     (item,) = load_library(root)
@@ -117,15 +122,21 @@ def test_keep_takes_the_class_of_the_mesh_own_material(tmp_path):
     assert mat.preset == "keep" and mat.cls == "S" and mat.bsdf == "conductor"
 
 
-@pytest.mark.parametrize("content,field", [
-    ({"clas": "S"}, "unknown field 'clas'.*did you mean 'class'"),
-    ({"class": "X"}, "field 'class'.*'S', 'T' or 'D'"),
-    ({"material": "clear_glas"}, "unknown material preset 'clear_glas'.*did you mean 'clear_glass'"),
-    ({"class": "S", "material": "clear_glass"}, "preset 'clear_glass' is of class T"),
-    ({"size": [0.3, 0.1]}, "field 'size': needs 0 < lo <= hi"),
-    ({"size": 0.1, "scale": 0.01}, "not both"),
-    ({"weight": -1}, "field 'weight'"),
-])
+@pytest.mark.parametrize(
+    "content,field",
+    [
+        ({"clas": "S"}, "unknown field 'clas'.*did you mean 'class'"),
+        ({"class": "X"}, "field 'class'.*'S', 'T' or 'D'"),
+        (
+            {"material": "clear_glas"},
+            "unknown material preset 'clear_glas'.*did you mean 'clear_glass'",
+        ),
+        ({"class": "S", "material": "clear_glass"}, "preset 'clear_glass' is of class T"),
+        ({"size": [0.3, 0.1]}, "field 'size': needs 0 < lo <= hi"),
+        ({"size": 0.1, "scale": 0.01}, "not both"),
+        ({"weight": -1}, "field 'weight'"),
+    ],
+)
 def test_bad_sidecars_name_file_and_field(tmp_path, content, field):
     root = tmp_path / "lib"
     root.mkdir()
@@ -146,7 +157,9 @@ def test_stray_sidecar_and_missing_folder(tmp_path):
     with pytest.raises(AssetError, match="objects_from folder not found"):
         load_library(tmp_path / "nope")
     with pytest.raises(AssetError, match="no mesh files"):
-        load_library(tmp_path / "lib" / ".." / "lib" / ".." / "empty_dir" if False else _empty(tmp_path))
+        load_library(
+            tmp_path / "lib" / ".." / "lib" / ".." / "empty_dir" if False else _empty(tmp_path)
+        )
 
 
 def _empty(tmp_path):
@@ -157,9 +170,11 @@ def _empty(tmp_path):
 
 def test_repair_fixes_what_trimesh_can_and_refuses_flat(tmp_path):
     box = trimesh.creation.box((1.0, 1.0, 1.0))
-    broken = trimesh.Trimesh(np.vstack([box.vertices, box.vertices]),  # duplicated vertices
-                             np.vstack([box.faces[:-1], box.faces[1:2], box.faces[:3] + 8]),
-                             process=False)
+    broken = trimesh.Trimesh(
+        np.vstack([box.vertices, box.vertices]),  # duplicated vertices
+        np.vstack([box.faces[:-1], box.faces[1:2], box.faces[:3] + 8]),
+        process=False,
+    )
     broken.invert()
     assert not broken.is_watertight
     fixed = repair_mesh(broken, "x.obj")
@@ -190,24 +205,40 @@ def _cli(*args):
     return subprocess.run([*CLI, *map(str, args)], capture_output=True, text=True, timeout=900)
 
 
-@pytest.mark.parametrize("bad,needle", [
-    ("garbage", "broken.obj"),
-    ("flat", "broken.obj: the mesh is flat"),
-])
+@pytest.mark.parametrize(
+    "bad,needle",
+    [
+        ("garbage", "broken.obj"),
+        ("flat", "broken.obj: the mesh is flat"),
+    ],
+)
 def test_broken_mesh_is_named_exit_2_nothing_written(tmp_path, bad, needle):
     lib = make_library(tmp_path / "lib")
     if bad == "garbage":
         (lib / "mugs" / "broken.obj").write_bytes(b"\x00\x01 not a mesh \xff" * 50)
     else:
-        trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]]).export(lib / "mugs" / "broken.obj")
+        trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]]).export(
+            lib / "mugs" / "broken.obj"
+        )
     out = tmp_path / "s.json"
     r = _cli("scene", "--recipe", "kitchen", "--objects-from", lib, "--out", out, "--views", 1)
     assert r.returncode == 2, r.stderr
     assert needle in r.stderr and "Traceback" not in r.stderr
     assert not out.exists()
     data = tmp_path / "data"
-    r = _cli("render", "--scenes", 1, "--out", data, "--objects-from", lib, "--recipes", "kitchen",
-             "--resolution", "64x36")
+    r = _cli(
+        "render",
+        "--scenes",
+        1,
+        "--out",
+        data,
+        "--objects-from",
+        lib,
+        "--recipes",
+        "kitchen",
+        "--resolution",
+        "64x36",
+    )
     assert r.returncode == 2 and "broken.obj" in r.stderr and "Traceback" not in r.stderr
     assert not data.exists() or not any(data.rglob("*.png"))
 
@@ -219,9 +250,29 @@ def test_rendered_masks_and_scene_json_carry_sidecar_classes_and_sizes(tmp_path)
     (lib / "mugs" / "m2.obj").unlink()
     (lib / "mugs").rmdir()
     data = tmp_path / "data"
-    r = _cli("render", "--scenes", 1, "--views-per-scene", 1, "--out", data, "--objects-from", lib,
-             "--recipes", "kitchen", "--resolution", "64x36", "--spp-rgb", 1, "--spp-ir", 2,
-             "--seed", 4, "--denoise", "none")
+    r = _cli(
+        "render",
+        "--scenes",
+        1,
+        "--views-per-scene",
+        1,
+        "--out",
+        data,
+        "--objects-from",
+        lib,
+        "--recipes",
+        "kitchen",
+        "--resolution",
+        "64x36",
+        "--spp-rgb",
+        1,
+        "--spp-ir",
+        2,
+        "--seed",
+        4,
+        "--denoise",
+        "none",
+    )
     assert r.returncode == 0, r.stdout + r.stderr
     from hiss_gen.assets import load_mesh
     from hiss_gen.spec import Scene

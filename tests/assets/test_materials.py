@@ -21,9 +21,31 @@ def test_enough_presets_in_every_class():
     assert len(ALL) >= 15
     t, s, d = list_presets("T"), list_presets("S"), list_presets("D")
     assert sorted(t + s + d) == ALL
-    assert {"clear_glass", "thin_glass", "frosted_glass", "tinted_glass", "clear_plastic", "acrylic"} <= set(t)
-    assert {"polished_steel", "brushed_aluminium", "chrome", "copper", "gold", "glazed_ceramic"} <= set(s)
-    assert {"plastic_matte", "wood", "cardboard", "fabric", "matte_ceramic", "rubber", "diffuse_furniture"} <= set(d)
+    assert {
+        "clear_glass",
+        "thin_glass",
+        "frosted_glass",
+        "tinted_glass",
+        "clear_plastic",
+        "acrylic",
+    } <= set(t)
+    assert {
+        "polished_steel",
+        "brushed_aluminium",
+        "chrome",
+        "copper",
+        "gold",
+        "glazed_ceramic",
+    } <= set(s)
+    assert {
+        "plastic_matte",
+        "wood",
+        "cardboard",
+        "fabric",
+        "matte_ceramic",
+        "rubber",
+        "diffuse_furniture",
+    } <= set(d)
     with pytest.raises(ConfigError, match="material class 'X'"):
         list_presets("X")
 
@@ -43,20 +65,31 @@ def test_preset_samples_within_ranges(name):
         assert isinstance(m, Material)
         assert (m.preset, m.cls, m.bsdf, m.thin) == (name, p.cls, p.bsdf, p.thin)
         assert _in(m.ior, p.ior) and _in(m.roughness, p.roughness) and _in(m.ir_albedo, p.ir_albedo)
-        assert p.albedo.contains(m.albedo) and p.tint.contains(m.tint) and p.specular.contains(m.specular)
+        assert (
+            p.albedo.contains(m.albedo)
+            and p.tint.contains(m.tint)
+            and p.specular.contains(m.specular)
+        )
         assert m.conductor in p.conductor and m.conductor in MITSUBA_CONDUCTORS
         for c in (m.albedo, m.tint, m.specular):
             assert all(0.0 <= x <= 1.0 for x in c)
         if m.texture is not None:
             assert p.texture is not None and m.texture.color_a == m.albedo
     # Same rng seed, same material.
-    assert sample_material(name, np.random.default_rng(5)) == sample_material(name, np.random.default_rng(5))
+    assert sample_material(name, np.random.default_rng(5)) == sample_material(
+        name, np.random.default_rng(5)
+    )
 
 
 def test_physical_sanity_of_key_presets():
     rng = np.random.default_rng(1)
     glass = sample_material("clear_glass", rng)
-    assert glass.cls == "T" and glass.bsdf == "dielectric" and 1.45 <= glass.ior <= 1.55 and glass.roughness == 0
+    assert (
+        glass.cls == "T"
+        and glass.bsdf == "dielectric"
+        and 1.45 <= glass.ior <= 1.55
+        and glass.roughness == 0
+    )
     assert sample_material("thin_glass", rng).thin
     assert 0.1 <= sample_material("frosted_glass", rng).roughness <= 0.3
     assert sample_material("clear_plastic", rng).ior == pytest.approx(1.575, abs=0.02)
@@ -87,7 +120,9 @@ def test_conductor_names_match_mitsuba_data():
 
 
 def test_unknown_preset_suggests_closest():
-    with pytest.raises(ConfigError, match="unknown material preset 'clear_glas'.*did you mean 'clear_glass'"):
+    with pytest.raises(
+        ConfigError, match="unknown material preset 'clear_glas'.*did you mean 'clear_glass'"
+    ):
         sample_material("clear_glas", np.random.default_rng(0))
 
 
@@ -124,13 +159,20 @@ def test_malformed_preset_names_file_and_field(tmp_path, extra, match):
 def test_bad_class_and_bsdf(tmp_path):
     f = tmp_path / "cls.yaml"
     f.write_text(GOOD.replace("cls: T", "cls: Q"))
-    with pytest.raises(ConfigError, match=r"cls.yaml.*field 'cls'.*'S', 'T' or 'D'.*got 'Q'"):
+    with pytest.raises(
+        ConfigError, match=r"cls.yaml.*field 'cls'.*unknown value 'Q'; allowed: S, T, D"
+    ):
         load_preset(f)
     f.write_text(GOOD.replace("cls: T", "cls: D"))
-    with pytest.raises(ConfigError, match=r"field.*cls.*does not fit bsdf 'dielectric'; allowed: T"):
+    with pytest.raises(
+        ConfigError, match=r"field.*cls.*does not fit bsdf 'dielectric'; allowed: T"
+    ):
         load_preset(f)
     f.write_text(GOOD.replace("bsdf: dielectric", "bsdf: glass"))
-    with pytest.raises(ConfigError, match=r"field 'bsdf'.*'diffuse', 'plastic', 'dielectric' or 'conductor'"):
+    with pytest.raises(
+        ConfigError,
+        match=r"field 'bsdf'.*unknown value 'glass'.*allowed: diffuse, plastic, dielectric, conductor",
+    ):
         load_preset(f)
     f.write_text(GOOD.replace("cls: T", "cls: D").replace("dielectric", "diffuse") + "thin: true\n")
     with pytest.raises(ConfigError, match=r"field 'thin': only a dielectric can be thin"):
@@ -157,7 +199,9 @@ def test_colour_forms(tmp_path):
         m = sample_material(str(f), np.random.default_rng(_))
         assert 0.1 <= m.albedo[0] <= 0.2 and 0.3 <= m.albedo[2] <= 0.4 and m.ir_albedo == 0.4
     assert p.albedo.rgb == ((0.1, 0.2), (0.2, 0.3), (0.3, 0.4))
-    f.write_text(f.read_text().replace("albedo: [[0.1, 0.2, 0.3], [0.2, 0.3, 0.4]]", "albedo: {hue: [0, 1]}"))
+    f.write_text(
+        f.read_text().replace("albedo: [[0.1, 0.2, 0.3], [0.2, 0.3, 0.4]]", "albedo: {hue: [0, 1]}")
+    )
     with pytest.raises(ConfigError, match="field 'albedo'.*hue, saturation and value"):
         load_preset(f)
 
@@ -174,6 +218,8 @@ def test_diffuse_material():
     tex = Texture(kind="checker", color_a=(0.1, 0.1, 0.1), color_b=(0.9, 0.9, 0.9))
     m2 = diffuse_material(np.random.default_rng(0), albedo=(0.2, 0.3, 0.4), texture=tex)
     assert m2.albedo == (0.2, 0.3, 0.4) and m2.texture == tex
-    assert diffuse_material(np.random.default_rng(0), preset="painted_wall").preset == "painted_wall"
+    assert (
+        diffuse_material(np.random.default_rng(0), preset="painted_wall").preset == "painted_wall"
+    )
     with pytest.raises(ConfigError, match="needs 'diffuse'"):
         diffuse_material(None, preset="clear_glass")

@@ -28,7 +28,9 @@ def isolated_cache(tmp_path, monkeypatch):
     clear_cache()
 
 
-CUP = MeshRef(source="procedural", family="cup", params={"height": 0.1, "radius": 0.04, "wall": 0.003})
+CUP = MeshRef(
+    source="procedural", family="cup", params={"height": 0.1, "radius": 0.04, "wall": 0.003}
+)
 
 
 def test_procedural_load_is_cached_in_memory_and_on_disk():
@@ -63,7 +65,9 @@ def test_corrupt_disk_cache_entry_is_rebuilt():
 def test_mesh_key_is_canonical():
     k = mesh_key(CUP)
     assert len(k) == 64 and int(k, 16) >= 0
-    same = MeshRef(source="procedural", family="cup", params=dict(reversed(list(CUP.params.items()))))
+    same = MeshRef(
+        source="procedural", family="cup", params=dict(reversed(list(CUP.params.items())))
+    )
     assert mesh_key(same) == k
     other = MeshRef(source="procedural", family="cup", params={**CUP.params, "wall": 0.0031})
     assert mesh_key(other) != k
@@ -97,7 +101,8 @@ def test_glb_scene_with_several_nodes_is_concatenated(tmp_path):
     s = trimesh.Scene()
     s.add_geometry(trimesh.creation.box(extents=(1, 1, 1)), node_name="a")
     s.add_geometry(
-        trimesh.creation.icosphere(radius=0.5), node_name="b",
+        trimesh.creation.icosphere(radius=0.5),
+        node_name="b",
         transform=trimesh.transformations.translation_matrix([3.0, 0, 0]),
     )
     f = tmp_path / "scene.glb"

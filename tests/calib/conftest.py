@@ -17,11 +17,20 @@ def hidden_rig():
 
     rig = get_rig("d415", resolution=(480, 270))
     fov = 2 * math.atan(HIDDEN["pattern_scale"] * math.tan(rig.projector.fov / 2))
-    return rig.model_copy(update={
-        "projector": rig.projector.model_copy(update={"fov": fov}),
-        "ir_model": rig.ir_model.model_copy(update={"ambient": (HIDDEN["ambient"],) * 2, "blur_sigma": 0.0}),
-        "matcher": rig.matcher.model_copy(update={"left_band": HIDDEN["left_band"],
-                                                  "uniqueness_ratio": HIDDEN["uniqueness_ratio"]})})
+    return rig.model_copy(
+        update={
+            "projector": rig.projector.model_copy(update={"fov": fov}),
+            "ir_model": rig.ir_model.model_copy(
+                update={"ambient": (HIDDEN["ambient"],) * 2, "blur_sigma": 0.0}
+            ),
+            "matcher": rig.matcher.model_copy(
+                update={
+                    "left_band": HIDDEN["left_band"],
+                    "uniqueness_ratio": HIDDEN["uniqueness_ratio"],
+                }
+            ),
+        }
+    )
 
 
 @pytest.fixture(scope="session")
@@ -45,12 +54,18 @@ def hidden_captures(tmp_path_factory):
     folder = tmp_path_factory.mktemp("captures")
     r = get_renderer("mitsuba")
     k = rig.ir
-    intr = StereoIntrinsics(width=k.width, height=k.height, fx=k.fx, fy=k.fy, cx=k.cx, cy=k.cy,
-                            baseline=rig.baseline)
-    scenes = [glass_on_table_scene(rig, camera_distance=0.45), glass_on_table_scene(rig, camera_distance=0.6),
-              glass_sphere_on_table_scene(rig)]
+    intr = StereoIntrinsics(
+        width=k.width, height=k.height, fx=k.fx, fy=k.fy, cx=k.cx, cy=k.cy, baseline=rig.baseline
+    )
+    scenes = [
+        glass_on_table_scene(rig, camera_distance=0.45),
+        glass_on_table_scene(rig, camera_distance=0.6),
+        glass_sphere_on_table_scene(rig),
+    ]
     for i, (scene, view) in enumerate(scenes):
-        o = r.render(scene, view, ["ir"], RenderSettings(seed=10 + i, spp_ir=8), np.random.default_rng(i))
+        o = r.render(
+            scene, view, ["ir"], RenderSettings(seed=10 + i, spp_ir=8), np.random.default_rng(i)
+        )
         _, z = raw_depth(o["ir_l"], o["ir_r"], rig)
         write_capture(folder, f"{i:04d}", o["ir_l"], o["ir_r"], z, intr)
     return folder

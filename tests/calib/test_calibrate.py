@@ -8,7 +8,6 @@ import math
 import shutil
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,20 +15,37 @@ import yaml
 
 
 def _cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "hiss_gen.cli.main", *map(str, args)],
-                          capture_output=True, text=True, cwd=cwd, timeout=600)
+    return subprocess.run(
+        [sys.executable, "-m", "hiss_gen.cli.main", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=600,
+    )
 
 
 @pytest.fixture(scope="module")
 def calibrated(hidden_captures, tmp_path_factory):
     out = tmp_path_factory.mktemp("calib")
     rig_yaml = out / "my_sensor.yaml"
-    r = _cli("calibrate", hidden_captures, "--out", rig_yaml, "--report", out / "calib.html",
-             "--json-out", out / "calib.json", "--spp", 8, "--quiet")
+    r = _cli(
+        "calibrate",
+        hidden_captures,
+        "--out",
+        rig_yaml,
+        "--report",
+        out / "calib.html",
+        "--json-out",
+        out / "calib.json",
+        "--spp",
+        8,
+        "--quiet",
+    )
     assert r.returncode == 0, r.stderr
     return rig_yaml, json.loads((out / "calib.json").read_text()), r
 
 
+@pytest.mark.slow
 def test_calibration_recovers_the_hidden_sensor(calibrated, hidden):
     from hiss_gen.sensor import get_rig
 
@@ -62,6 +78,7 @@ def test_calibration_recovers_the_hidden_sensor(calibrated, hidden):
         assert within[k], (k, rec["ir"]["verify"][k], rec["ir"]["real"][k])
 
 
+@pytest.mark.slow
 def test_rig_file_records_inputs_and_renders(calibrated, hidden_captures):
     rig_yaml, rec, r = calibrated
     data = yaml.safe_load(rig_yaml.read_text())
@@ -74,7 +91,19 @@ def test_rig_file_records_inputs_and_renders(calibrated, hidden_captures):
     assert html.count("data:image/png;base64,") >= 3 + 3 + 2  # crops, histograms, hole maps
     # --camera accepts it: a scene composes with the fitted rig
     out = rig_yaml.parent / "scene.json"
-    r = _cli("scene", "--recipe", "kitchen", "--seed", 1, "--views", 1, "--camera", rig_yaml, "--out", out)
+    r = _cli(
+        "scene",
+        "--recipe",
+        "kitchen",
+        "--seed",
+        1,
+        "--views",
+        1,
+        "--camera",
+        rig_yaml,
+        "--out",
+        out,
+    )
     assert r.returncode == 0, r.stderr
     scene = json.loads(out.read_text())
     assert scene["rig"]["matcher"]["left_band"] == data["matcher"]["left_band"]
@@ -104,6 +133,7 @@ def test_realism_compares_dataset_with_captures(hidden_captures, tmp_path):
 
 
 @pytest.mark.parametrize("value, why", [(255, "saturated"), (0, "black")])
+@pytest.mark.slow
 def test_realism_on_a_dataset_without_dots_says_why(hidden_captures, tmp_path, value, why):
     """An over-exposed (or black) dataset: no traceback, 0 dots, a warning naming the cause, and
     --strict fails it."""
@@ -134,7 +164,9 @@ def _small_capture(folder, w=64, h=36, stem="0000"):
     rng = np.random.default_rng(0)
     ir = rng.integers(0, 255, (h, w), dtype=np.uint8)
     z = np.full((h, w), 0.5, np.float32)
-    intr = StereoIntrinsics(width=w, height=h, fx=44.0, fy=44.0, cx=w / 2 - 0.5, cy=h / 2 - 0.5, baseline=0.055)
+    intr = StereoIntrinsics(
+        width=w, height=h, fx=44.0, fy=44.0, cx=w / 2 - 0.5, cy=h / 2 - 0.5, baseline=0.055
+    )
     write_capture(folder, stem, ir, ir, z, intr)
 
 
@@ -155,8 +187,11 @@ def _break_depth_8bit(d):
 
 
 def _break_intrinsics(d):
-    (d / "intrinsics.json").write_text(json.dumps({"width": 640, "height": 360, "fx": 443.9, "cx": 319.5,
-                                                   "cy": 179.5, "baseline": 0.055}))
+    (d / "intrinsics.json").write_text(
+        json.dumps(
+            {"width": 640, "height": 360, "fx": 443.9, "cx": 319.5, "cy": 179.5, "baseline": 0.055}
+        )
+    )
 
 
 def _break_empty(d):
@@ -169,19 +204,25 @@ def _break_corrupt(d):
 
 
 def _break_fx(d):
-    (d / "intrinsics.json").write_text(json.dumps({"width": 64, "height": 36, "fx": "abc", "cx": 31.5,
-                                                   "cy": 17.5, "baseline": 0.055}))
+    (d / "intrinsics.json").write_text(
+        json.dumps(
+            {"width": 64, "height": 36, "fx": "abc", "cx": 31.5, "cy": 17.5, "baseline": 0.055}
+        )
+    )
 
 
-@pytest.mark.parametrize("breaker, expect", [
-    (_break_right_missing, r"0000.*no ir r image"),
-    (_break_sizes, r"0000_ir_r.png.*50x30.*64x36"),
-    (_break_depth_8bit, r"0000_depth.png.*8-bit"),
-    (_break_intrinsics, r"intrinsics.json.*640x360.*64x36"),
-    (_break_empty, r"no capture found"),
-    (_break_corrupt, r"0000_ir_l.png.*not a readable image"),
-    (_break_fx, r"intrinsics.json.*'fx'.*'abc'"),
-])
+@pytest.mark.parametrize(
+    "breaker, expect",
+    [
+        (_break_right_missing, r"0000.*no ir r image"),
+        (_break_sizes, r"0000_ir_r.png.*50x30.*64x36"),
+        (_break_depth_8bit, r"0000_depth.png.*8-bit"),
+        (_break_intrinsics, r"intrinsics.json.*640x360.*64x36"),
+        (_break_empty, r"no capture found"),
+        (_break_corrupt, r"0000_ir_l.png.*not a readable image"),
+        (_break_fx, r"intrinsics.json.*'fx'.*'abc'"),
+    ],
+)
 def test_bad_captures_exit_2_and_write_nothing(tmp_path, breaker, expect):
     import re
 
@@ -198,21 +239,28 @@ def test_bad_captures_exit_2_and_write_nothing(tmp_path, breaker, expect):
     assert list(out.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_bad_output_paths_refused_first(tmp_path, hidden_captures):
     out = tmp_path / "out"
     out.mkdir()
-    for args, expect in ((["--out", out], "is a folder"), (["--out", out / "rig.txt"], ".yaml"),
-                         (["--out", tmp_path / "nope" / "rig.yaml"], "does not exist"),
-                         (["--out", out / "r.yaml", "--spp", "0"], "--spp"),
-                         (["--out", out / "r.yaml", "--threads", "0"], "--threads"),
-                         (["--out", out / "r.yaml", "--depth-scale", "abc"], "--depth-scale"),
-                         (["--out", out / "r.yaml", "--camera", "d999"], "allowed: d415, d435, hiss"),
-                         (["--out", out / "r.yaml", "--json-out", out / "x.txt"], ".json")):
+    for args, expect in (
+        (["--out", out], "is a folder"),
+        (["--out", out / "rig.txt"], ".yaml"),
+        (["--out", tmp_path / "nope" / "rig.yaml"], "does not exist"),
+        (["--out", out / "r.yaml", "--spp", "0"], "--spp"),
+        (["--out", out / "r.yaml", "--threads", "0"], "--threads"),
+        (["--out", out / "r.yaml", "--depth-scale", "abc"], "--depth-scale"),
+        (["--out", out / "r.yaml", "--camera", "d999"], "allowed: d415, d435, hiss"),
+        (["--out", out / "r.yaml", "--json-out", out / "x.txt"], ".json"),
+    ):
         r = _cli("calibrate", hidden_captures, *args)
         assert r.returncode == 2 and expect in r.stderr and "Traceback" not in r.stderr, r.stderr
     r = _cli("calibrate", tmp_path / "nope", "--out", out / "r.yaml")
     assert r.returncode == 2 and "neither a capture folder" in r.stderr, r.stderr
-    for args, expect in ((["--max-frames", "0"], "--max-frames"), (["--report", out], "is a folder")):
+    for args, expect in (
+        (["--max-frames", "0"], "--max-frames"),
+        (["--report", out], "is a folder"),
+    ):
         r = _cli("realism", hidden_captures, "--real", hidden_captures, *args)
         assert r.returncode == 2 and expect in r.stderr and "Traceback" not in r.stderr, r.stderr
     r = _cli("realism", tmp_path / "nope", "--real", hidden_captures)
@@ -278,7 +326,11 @@ def test_d3roma_real_layout_with_rs_enumerate_text(tmp_path):
     assert [c.name for c in caps] == ["real/0000", "real/0001"]
     c = caps[0]
     assert c.ir_l.shape == (36, 64) and c.ir_l.dtype == np.uint8
-    assert (c.intr.width, c.intr.fx, c.intr.cx) == (64, 44.39, 31.5)  # the 64x36 stream, not rescaled
+    assert (c.intr.width, c.intr.fx, c.intr.cx) == (
+        64,
+        44.39,
+        31.5,
+    )  # the 64x36 stream, not rescaled
     assert abs(c.intr.baseline - 0.0547804) < 1e-6
     assert np.allclose(c.depth, 0.5) and "0000_rgb.png" in c.sha256 and "intrinsics.txt" in c.sha256
     # a file stem names one capture
@@ -296,11 +348,22 @@ def test_rig_for_captures_keeps_square_pixels():
 
     def cap(fx, fy, w=640, h=480):
         z = np.zeros((h, w), np.uint8)
-        return Capture("c", z, z, z.astype(np.float32),
-                       StereoIntrinsics(width=w, height=h, fx=fx, fy=fy, cx=320.0, cy=240.0, baseline=0.05))
+        return Capture(
+            "c",
+            z,
+            z,
+            z.astype(np.float32),
+            StereoIntrinsics(width=w, height=h, fx=fx, fy=fy, cx=320.0, cy=240.0, baseline=0.05),
+        )
 
     rig = rig_for_captures(get_rig("d415"), cap(600.0, 600.9), "mine")
-    assert (rig.ir.width, rig.ir.height, rig.ir.fx, rig.ir.fy, rig.baseline) == (640, 480, 600.0, 600.0, 0.05)
+    assert (rig.ir.width, rig.ir.height, rig.ir.fx, rig.ir.fy, rig.baseline) == (
+        640,
+        480,
+        600.0,
+        600.0,
+        0.05,
+    )
     assert rig.color.fx == rig.color.fy and rig.name == "mine"
     with pytest.raises(ConfigError, match="differ by more than 1 %"):
         rig_for_captures(get_rig("d415"), cap(600.0, 620.0), "mine")

@@ -40,13 +40,19 @@ def _subparsers(p: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser
 def _d3roma():
     from d3roma import evaluate, infer, train
 
-    return {"d3roma-train": (train.build_parser(), train.main), "d3roma-eval": (evaluate.build_parser(), evaluate.main),
-            "d3roma-infer": (infer.build_parser(), infer.main)}
+    return {
+        "d3roma-train": (train.build_parser(), train.main),
+        "d3roma-eval": (evaluate.build_parser(), evaluate.main),
+        "d3roma-infer": (infer.build_parser(), infer.main),
+    }
 
 
 def parsers() -> dict[str, tuple[argparse.ArgumentParser, typing.Callable]]:
     """command -> (its parser, its entry point taking argv)."""
-    out = {name: (p, lambda argv, _n=name: hiss_main([_n, *argv])) for name, p in _subparsers(hiss_parser()).items()}
+    out = {
+        name: (p, lambda argv, _n=name: hiss_main([_n, *argv]))
+        for name, p in _subparsers(hiss_parser()).items()
+    }
     out.update(_d3roma())
     return out
 
@@ -98,8 +104,13 @@ OPTIONS = _options()
 def _outside(value: str, kind: str, bounds: dict) -> bool:
     """Whether a 0 / -1 ``value`` breaks ``bounds``."""
     v = float(value)
-    return any((k == "ge" and v < lim) or (k == "gt" and v <= lim) or (k == "le" and v > lim)
-               or (k == "lt" and v >= lim) for k, lim in bounds.items())
+    return any(
+        (k == "ge" and v < lim)
+        or (k == "gt" and v <= lim)
+        or (k == "le" and v > lim)
+        or (k == "lt" and v >= lim)
+        for k, lim in bounds.items()
+    )
 
 
 def _cases():
@@ -111,21 +122,29 @@ def _cases():
         for v in INT_VALUES if kind == "int" else FLOAT_VALUES:
             if v in ("0", "-1") and not _outside(v, kind, extra or {}):
                 continue  # allowed: it would run the command
-            out.append(pytest.param(cmd, flag, v, id=f"{cmd}{flag}={v.encode('unicode_escape').decode()}"))
+            out.append(
+                pytest.param(cmd, flag, v, id=f"{cmd}{flag}={v.encode('unicode_escape').decode()}")
+            )
     return out
 
 
 def test_every_numeric_option_declares_both_bounds():
     """A numeric option without a lower and an upper bound is a value nobody constrained."""
-    missing = [f"{cmd} {flag}: {b}" for cmd, flag, kind, b in OPTIONS if kind != "choice"
-               and (b is None or not {"ge", "gt"} & set(b) or not {"le", "lt"} & set(b))]
+    missing = [
+        f"{cmd} {flag}: {b}"
+        for cmd, flag, kind, b in OPTIONS
+        if kind != "choice"
+        and (b is None or not {"ge", "gt"} & set(b) or not {"le", "lt"} & set(b))
+    ]
     assert not missing, "numeric options without bounds:\n" + "\n".join(missing)
 
 
 def test_the_config_options_are_generated():
     """Most options come from a config field (a regression to hand-written options shows here)."""
-    generated = {cmd: sum(1 for a in p._actions if getattr(a, "spec", None) is not None)
-                 for cmd, (p, _) in parsers().items()}
+    generated = {
+        cmd: sum(1 for a in p._actions if getattr(a, "spec", None) is not None)
+        for cmd, (p, _) in parsers().items()
+    }
     assert generated["render"] >= 30 and generated["d3roma-train"] >= 35, generated
     assert generated["d3roma-eval"] >= 20 and generated["d3roma-infer"] >= 15, generated
     assert generated["scene"] >= 7 and generated["validate"] == 5, generated
@@ -134,29 +153,74 @@ def test_the_config_options_are_generated():
 def test_the_enumeration_sees_every_command():
     """The generator found the options of each command (a renamed entry point would hide them)."""
     cmds = {cmd for cmd, *_ in OPTIONS}
-    assert {"scene", "render", "validate", "pack", "calibrate", "realism", "d3roma-train", "d3roma-eval",
-            "d3roma-infer"} <= cmds, cmds
+    assert {
+        "scene",
+        "render",
+        "validate",
+        "pack",
+        "calibrate",
+        "realism",
+        "d3roma-train",
+        "d3roma-eval",
+        "d3roma-infer",
+    } <= cmds, cmds
     assert len(OPTIONS) >= 80
 
 
 def _base_argv(cmd: str, env, tmp) -> list[str]:
     """A valid command line of ``cmd`` (its required inputs), the bad option appended to it."""
     ds, cap, calcap = env["ds"], env["cap"], env["calcap"]
-    return [str(a) for a in {
-        "scene": ["--recipe", "kitchen", "--out", tmp / "s.json"],
-        "render": ["--scenes", "1", "--out", tmp / "o"],
-        "validate": [ds],
-        "info": [ds],
-        "pack": [ds, "--out", tmp / "packed"],
-        "calibrate": [calcap, "--intrinsics", calcap / "cam.json", "--out", tmp / "rig.yaml"],
-        "realism": [ds, "--real", calcap, "--intrinsics", calcap / "cam.json"],
-        "materials": [], "scenes": [], "cameras": [],
-        "d3roma-train": ["--data", env["shards"], "--out", tmp / "run", "--preset", "tiny", "--crop", "32x24",
-                         "--max-steps", "1", "--no-progress"],
-        "d3roma-eval": ["--ckpt", env["run"], "--data", env["shards"], "--out", tmp / "ev", "--quiet"],
-        "d3roma-infer": ["--ckpt", env["run"], "--left", cap / "ir_l.png", "--right", cap / "ir_r.png",
-                         "--raw", cap / "depth.png", "--intrinsics", cap / "cam.json", "--out", tmp / "out"],
-    }.get(cmd, [])]
+    return [
+        str(a)
+        for a in {
+            "scene": ["--recipe", "kitchen", "--out", tmp / "s.json"],
+            "render": ["--scenes", "1", "--out", tmp / "o"],
+            "validate": [ds],
+            "info": [ds],
+            "pack": [ds, "--out", tmp / "packed"],
+            "calibrate": [calcap, "--intrinsics", calcap / "cam.json", "--out", tmp / "rig.yaml"],
+            "realism": [ds, "--real", calcap, "--intrinsics", calcap / "cam.json"],
+            "materials": [],
+            "scenes": [],
+            "cameras": [],
+            "d3roma-train": [
+                "--data",
+                env["shards"],
+                "--out",
+                tmp / "run",
+                "--preset",
+                "tiny",
+                "--crop",
+                "32x24",
+                "--max-steps",
+                "1",
+                "--no-progress",
+            ],
+            "d3roma-eval": [
+                "--ckpt",
+                env["run"],
+                "--data",
+                env["shards"],
+                "--out",
+                tmp / "ev",
+                "--quiet",
+            ],
+            "d3roma-infer": [
+                "--ckpt",
+                env["run"],
+                "--left",
+                cap / "ir_l.png",
+                "--right",
+                cap / "ir_r.png",
+                "--raw",
+                cap / "depth.png",
+                "--intrinsics",
+                cap / "cam.json",
+                "--out",
+                tmp / "out",
+            ],
+        }.get(cmd, [])
+    ]
 
 
 def _tree(root) -> set:
@@ -189,37 +253,90 @@ def test_outside_reads_the_bounds():
 # is wanted (folders). Every other option with a value is placed in one of these sets, so a new
 # option fails test_every_option_is_classified until it is.
 INPUT_FILES = {  # option -> the file ending it takes
-    ("scene", "--recipe"): ".yaml", ("scene", "--scene-file"): ".glb", ("scene", "--camera"): ".yaml",
-    ("render", "--camera"): ".yaml", ("render", "--recipes"): ".yaml", ("calibrate", "--camera"): ".yaml",
-    ("calibrate", "--intrinsics"): ".json", ("realism", "--intrinsics"): ".json", ("d3roma-train", "--config"): ".json",
-    ("d3roma-infer", "--left"): ".png", ("d3roma-infer", "--right"): ".png", ("d3roma-infer", "--raw"): ".png",
-    ("d3roma-infer", "--raw-disp"): ".exr", ("d3roma-infer", "--bag"): ".bag", ("d3roma-infer", "--color"): ".png",
-    ("d3roma-infer", "--intrinsics"): ".json", ("d3roma-eval", "--intrinsics"): ".json",
+    ("scene", "--recipe"): ".yaml",
+    ("scene", "--scene-file"): ".glb",
+    ("scene", "--camera"): ".yaml",
+    ("render", "--camera"): ".yaml",
+    ("render", "--recipes"): ".yaml",
+    ("calibrate", "--camera"): ".yaml",
+    ("calibrate", "--intrinsics"): ".json",
+    ("realism", "--intrinsics"): ".json",
+    ("d3roma-train", "--config"): ".json",
+    ("d3roma-infer", "--left"): ".png",
+    ("d3roma-infer", "--right"): ".png",
+    ("d3roma-infer", "--raw"): ".png",
+    ("d3roma-infer", "--raw-disp"): ".exr",
+    ("d3roma-infer", "--bag"): ".bag",
+    ("d3roma-infer", "--color"): ".png",
+    ("d3roma-infer", "--intrinsics"): ".json",
+    ("d3roma-eval", "--intrinsics"): ".json",
 }
 INPUT_DIRS = {
-    ("scene", "--objects-from"), ("render", "--objects-from"), ("validate", "dir"), ("info", "dir"), ("pack", "dir"),
-    ("calibrate", "captures"), ("realism", "dataset"), ("realism", "--real"), ("d3roma-train", "--data"),
-    ("d3roma-train", "--val-data"), ("d3roma-train", "--sceneflow-raw"), ("d3roma-train", "--pretrained"),
-    ("d3roma-eval", "--ckpt"), ("d3roma-eval", "--data"), ("d3roma-eval", "--real"), ("d3roma-infer", "--ckpt"),
+    ("scene", "--objects-from"),
+    ("render", "--objects-from"),
+    ("validate", "dir"),
+    ("info", "dir"),
+    ("pack", "dir"),
+    ("calibrate", "captures"),
+    ("realism", "dataset"),
+    ("realism", "--real"),
+    ("d3roma-train", "--data"),
+    ("d3roma-train", "--val-data"),
+    ("d3roma-train", "--sceneflow-raw"),
+    ("d3roma-train", "--pretrained"),
+    ("d3roma-eval", "--ckpt"),
+    ("d3roma-eval", "--data"),
+    ("d3roma-eval", "--real"),
+    ("d3roma-infer", "--ckpt"),
 }
 #: outputs (tests/cli/test_bad_inputs.py: read-only, under a file, onto an input)
 OUTPUTS = {
-    ("scene", "--out"), ("scene", "--usd"), ("scene", "--preview"), ("render", "--out"), ("render", "--blend-out"),
-    ("validate", "--report"), ("pack", "--out"), ("calibrate", "--out"), ("calibrate", "--report"),
-    ("calibrate", "--json-out"), ("calibrate", "--renders"), ("realism", "--report"), ("d3roma-train", "--out"),
-    ("d3roma-eval", "--out"), ("d3roma-infer", "--out"),
+    ("scene", "--out"),
+    ("scene", "--usd"),
+    ("scene", "--preview"),
+    ("render", "--out"),
+    ("render", "--blend-out"),
+    ("validate", "--report"),
+    ("pack", "--out"),
+    ("calibrate", "--out"),
+    ("calibrate", "--report"),
+    ("calibrate", "--json-out"),
+    ("calibrate", "--renders"),
+    ("realism", "--report"),
+    ("d3roma-train", "--out"),
+    ("d3roma-eval", "--out"),
+    ("d3roma-infer", "--out"),
 }
 #: text checked by its own parser (names, sizes, ranges), in the hand table
 TEXT = {
-    ("scene", "--resolution"), ("scene", "--view-profile"), ("scene", "--view-distance"), ("scene", "--view-elevation"),
-    ("render", "--resolution"), ("render", "--view-profile"), ("render", "--view-distance"),
-    ("render", "--view-elevation"), ("render", "--ray-address"), ("pack", "--max-size"), ("calibrate", "--name"),
-    ("d3roma-train", "--preset"), ("d3roma-train", "--resume"), ("d3roma-train", "--split"),
-    ("d3roma-train", "--val-split"), ("d3roma-train", "--crop"), ("d3roma-train", "--resize"),
-    ("d3roma-train", "--skip-words"), ("d3roma-eval", "--kind"), ("d3roma-eval", "--split"), ("d3roma-eval", "--size"),
-    ("d3roma-eval", "--scheduler"), ("d3roma-eval", "--device"), ("d3roma-eval", "--guidance"),
+    ("scene", "--resolution"),
+    ("scene", "--view-profile"),
+    ("scene", "--view-distance"),
+    ("scene", "--view-elevation"),
+    ("render", "--resolution"),
+    ("render", "--view-profile"),
+    ("render", "--view-distance"),
+    ("render", "--view-elevation"),
+    ("render", "--ray-address"),
+    ("pack", "--max-size"),
+    ("calibrate", "--name"),
+    ("d3roma-train", "--preset"),
+    ("d3roma-train", "--resume"),
+    ("d3roma-train", "--split"),
+    ("d3roma-train", "--val-split"),
+    ("d3roma-train", "--crop"),
+    ("d3roma-train", "--resize"),
+    ("d3roma-train", "--skip-words"),
+    ("d3roma-eval", "--kind"),
+    ("d3roma-eval", "--split"),
+    ("d3roma-eval", "--size"),
+    ("d3roma-eval", "--scheduler"),
+    ("d3roma-eval", "--device"),
+    ("d3roma-eval", "--guidance"),
     ("d3roma-eval", "--fuse"),
-    ("d3roma-infer", "--size"), ("d3roma-infer", "--scheduler"), ("d3roma-infer", "--device"),
+    ("d3roma-infer", "--size"),
+    ("d3roma-infer", "--scheduler"),
+    ("d3roma-infer", "--device"),
     ("d3roma-infer", "--guidance"),
 }
 
@@ -239,15 +356,23 @@ def _valued_options():
 def test_every_option_is_classified():
     sets = (set(INPUT_FILES), INPUT_DIRS, OUTPUTS, TEXT)
     unplaced = [o for o in _valued_options() if sum(o in s for s in sets) != 1]
-    assert not unplaced, "place each in one of INPUT_FILES, INPUT_DIRS, OUTPUTS, TEXT: " + repr(unplaced)
+    assert not unplaced, "place each in one of INPUT_FILES, INPUT_DIRS, OUTPUTS, TEXT: " + repr(
+        unplaced
+    )
     assert not (set().union(*sets) - set(_valued_options())), "options that no longer exist"
 
 
 def _path_cases():
-    out = [pytest.param(cmd, flag, how, id=f"{cmd}{'' if flag.startswith('-') else ' '}{flag}={how}")
-           for (cmd, flag) in INPUT_FILES for how in ("missing", "folder", "binary")]
-    out += [pytest.param(cmd, flag, how, id=f"{cmd}{'' if flag.startswith('-') else ' '}{flag}={how}")
-            for (cmd, flag) in sorted(INPUT_DIRS) for how in ("missing_dir", "a_file")]
+    out = [
+        pytest.param(cmd, flag, how, id=f"{cmd}{'' if flag.startswith('-') else ' '}{flag}={how}")
+        for (cmd, flag) in INPUT_FILES
+        for how in ("missing", "folder", "binary")
+    ]
+    out += [
+        pytest.param(cmd, flag, how, id=f"{cmd}{'' if flag.startswith('-') else ' '}{flag}={how}")
+        for (cmd, flag) in sorted(INPUT_DIRS)
+        for how in ("missing_dir", "a_file")
+    ]
     return out
 
 
@@ -283,7 +408,9 @@ def test_bad_path_exits_2_naming_it(env, tmp_path, monkeypatch, cmd, flag, how):
     bad = _bad_path(tmp_path, how, INPUT_FILES.get((cmd, flag), ""))
     argv = _base_argv(cmd, env, work)
     if cmd == "d3roma-infer" and flag in ("--raw-disp", "--bag"):  # one capture source at a time
-        argv = _drop(argv, "--raw", *(("--left", "--right", "--intrinsics") if flag == "--bag" else ()))
+        argv = _drop(
+            argv, "--raw", *(("--left", "--right", "--intrinsics") if flag == "--bag" else ())
+        )
     if flag.startswith("-"):
         argv += [flag, str(bad)]
     else:  # the positional: the command's first argument

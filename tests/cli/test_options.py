@@ -39,21 +39,40 @@ def test_every_field_is_an_option_with_its_description_as_help():
 
 
 def test_values_are_converted_and_checked_by_the_model():
-    args = _args("--spp-ir", "4", "--no-ir-noise", "--recipes", "office,kitchen", "--recipes", "bedroom",
-                 "--view-distance", "0.4,0.8", "--shard-size", "500M", "--worker-max-scenes", "0")
+    args = _args(
+        "--spp-ir",
+        "4",
+        "--no-ir-noise",
+        "--recipes",
+        "office,kitchen",
+        "--recipes",
+        "bedroom",
+        "--view-distance",
+        "0.4,0.8",
+        "--shard-size",
+        "500M",
+        "--worker-max-scenes",
+        "0",
+    )
     cfg, opts = render_config_from_args(args), run_options_from_args(args)
     assert (cfg.spp_ir, cfg.ir_noise, cfg.recipes) == (4, False, ["office", "kitchen", "bedroom"])
     assert cfg.view_distance == (0.4, 0.8)
     assert opts.max_shard_bytes == 500 << 20 and opts.max_scenes_per_worker is None
 
 
-@pytest.mark.parametrize("argv, needle", [
-    (["--spp-ir", "0"], "--spp-ir 0 (field spp_ir): must be >= 1"),
-    (["--spp-ir", "abc"], "--spp-ir abc (field spp_ir): must be an integer"),
-    (["--threads", "nan"], "--threads nan (field threads): must be an integer"),
-    (["--layout", "folders"], "--layout folders (field layout): unknown value; allowed: hiss, shards, both"),
-    (["--ray-address", "x:1"], "--ray-address needs --executor ray"),
-])
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["--spp-ir", "0"], "--spp-ir 0 (field spp_ir): must be >= 1"),
+        (["--spp-ir", "abc"], "--spp-ir abc (field spp_ir): must be an integer"),
+        (["--threads", "nan"], "--threads nan (field threads): must be an integer"),
+        (
+            ["--layout", "folders"],
+            "--layout folders (field layout): unknown value; allowed: hiss, shards, both",
+        ),
+        (["--ray-address", "x:1"], "--ray-address needs --executor ray"),
+    ],
+)
 def test_bad_values_name_option_field_and_allowed(argv, needle):
     args = _args(*argv)
     with pytest.raises(ConfigError) as e:

@@ -14,14 +14,29 @@ CLI = [sys.executable, "-m", "hiss_gen.cli.main"]
 
 
 def run(*args, cwd=None):
-    return subprocess.run([*CLI, *map(str, args)], capture_output=True, text=True, cwd=cwd, timeout=600)
+    return subprocess.run(
+        [*CLI, *map(str, args)], capture_output=True, text=True, cwd=cwd, timeout=600
+    )
 
 
 @pytest.fixture(scope="module")
 def kitchen(tmp_path_factory):
     d = tmp_path_factory.mktemp("scene")
-    r = run("scene", "--recipe", "kitchen", "--seed", 7, "--out", d / "s.json",
-            "--usd", d / "s.usda", "--preview", d / "p.png", "--views", 2)
+    r = run(
+        "scene",
+        "--recipe",
+        "kitchen",
+        "--seed",
+        7,
+        "--out",
+        d / "s.json",
+        "--usd",
+        d / "s.usda",
+        "--preview",
+        d / "p.png",
+        "--views",
+        2,
+    )
     assert r.returncode == 0, r.stderr
     return d, r
 
@@ -101,13 +116,19 @@ def test_bad_cli_value_exits_2(tmp_path):
     assert not (tmp_path / "s.json").exists()
 
 
-@pytest.mark.parametrize("args, needle", [
-    (["--shard-size", "0"], "--shard-size 0 (field max_shard_bytes): must be >= 1048576"),
-    (["--scene-timeout", "0"], "--scene-timeout 0 (field timeout_s): must be > 0"),
-    (["--scene-timeout", "-5"], "--scene-timeout -5 (field timeout_s): must be > 0"),
-    (["--worker-max-scenes", "-1"], "--worker-max-scenes -1 (field max_scenes_per_worker): must be >= 0"),
-    (["--renderer", "mitsba"], "did you mean 'mitsuba'"),
-])
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--shard-size", "0"], "--shard-size 0 (field max_shard_bytes): must be >= 1048576"),
+        (["--scene-timeout", "0"], "--scene-timeout 0 (field timeout_s): must be > 0"),
+        (["--scene-timeout", "-5"], "--scene-timeout -5 (field timeout_s): must be > 0"),
+        (
+            ["--worker-max-scenes", "-1"],
+            "--worker-max-scenes -1 (field max_scenes_per_worker): must be >= 0",
+        ),
+        (["--renderer", "mitsba"], "did you mean 'mitsuba'"),
+    ],
+)
 def test_bad_render_run_option_exits_2_and_writes_nothing(tmp_path, args, needle):
     r = run("render", "--scenes", 1, "--out", tmp_path / "out", *args)
     assert r.returncode == 2 and needle in r.stderr, r.stderr
@@ -116,19 +137,35 @@ def test_bad_render_run_option_exits_2_and_writes_nothing(tmp_path, args, needle
 
 def test_non_square_pixels_exit_2_before_rendering(tmp_path):
     cam = tmp_path / "rect.yaml"
-    cam.write_text("name: rect\nir: {width: 320, height: 240, fx: 300.0, fy: 330.0}\nbaseline: 0.05\n")
-    r = run("render", "--scenes", 1, "--camera", cam, "--resolution", "320x240", "--out", tmp_path / "out")
+    cam.write_text(
+        "name: rect\nir: {width: 320, height: 240, fx: 300.0, fy: 330.0}\nbaseline: 0.05\n"
+    )
+    r = run(
+        "render",
+        "--scenes",
+        1,
+        "--camera",
+        cam,
+        "--resolution",
+        "320x240",
+        "--out",
+        tmp_path / "out",
+    )
     assert r.returncode == 2 and "ir.fx = 300.0 and ir.fy = 330.0 differ" in r.stderr, r.stderr
     assert not (tmp_path / "out").exists()
 
 
-@pytest.mark.parametrize("args, option", [
-    (["--view-distance", "0.05,0.5"], "--view-distance"),
-    (["--view-distance", "12,13"], "--view-distance"),
-    (["--view-distance", "1.0,0.5"], "--view-distance"),
-    (["--view-distance", "abc"], "--view-distance"),
-    (["--view-profile", "rooom"], "--view-profile"),
-])
+@pytest.mark.parametrize(
+    "args, option",
+    [
+        (["--view-distance", "0.05,0.5"], "--view-distance"),
+        (["--view-distance", "12,13"], "--view-distance"),
+        (["--view-distance", "1.0,0.5"], "--view-distance"),
+        (["--view-distance", "abc"], "--view-distance"),
+        (["--view-profile", "rooom"], "--view-profile"),
+    ],
+)
+@pytest.mark.slow
 def test_bad_view_options_exit_2(tmp_path, args, option):
     r = run("scene", "--recipe", "kitchen", "--out", tmp_path / "s.json", *args)
     assert r.returncode == 2
@@ -141,8 +178,23 @@ def test_view_options_reach_the_scene(kitchen, tmp_path):
 
     d, _ = kitchen
     assert Scene.load(d / "s.json").view_distribution.distance == (0.5, 0.95)  # the default
-    r = run("scene", "--recipe", "kitchen", "--seed", 7, "--out", tmp_path / "s.json", "--views", 2,
-            "--view-profile", "room", "--view-distance", "1.2,1.4", "--view-elevation", "40,50")
+    r = run(
+        "scene",
+        "--recipe",
+        "kitchen",
+        "--seed",
+        7,
+        "--out",
+        tmp_path / "s.json",
+        "--views",
+        2,
+        "--view-profile",
+        "room",
+        "--view-distance",
+        "1.2,1.4",
+        "--view-elevation",
+        "40,50",
+    )
     assert r.returncode == 0, r.stderr
     s = Scene.load(tmp_path / "s.json")
     vd = s.view_distribution

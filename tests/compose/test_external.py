@@ -55,15 +55,19 @@ def files(tmp_path_factory):
     m = room_mesh()
     m.export(d / "room.obj")
     y = m.copy()
-    y.apply_transform(trimesh.transformations.rotation_matrix(-np.pi / 2, [1, 0, 0]))  # z-up -> y-up
+    y.apply_transform(
+        trimesh.transformations.rotation_matrix(-np.pi / 2, [1, 0, 0])
+    )  # z-up -> y-up
     y.apply_scale(100.0)
     y.export(d / "room_cm.glb")
     return d
 
 
 def test_obj_scene(files):
-    r = recipe_from_dict({"slug": "ext", "external_mesh": "room.obj", "objects": {"count": 6}},
-                         source=files / "ext.yaml")
+    r = recipe_from_dict(
+        {"slug": "ext", "external_mesh": "room.obj", "objects": {"count": 6}},
+        source=files / "ext.yaml",
+    )
     s = compose(r, np.random.default_rng(0), get_rig("d415"), 0)
     _check(s)
     assert s.scene_id == "ext_000000"
@@ -72,8 +76,15 @@ def test_obj_scene(files):
 
 
 def test_yup_centimetre_glb(files):
-    r = recipe_from_dict({"slug": "ext", "external_mesh": str(files / "room_cm.glb"),
-                          "up_axis": "y", "scale": 0.01, "objects": {"count": 6}})
+    r = recipe_from_dict(
+        {
+            "slug": "ext",
+            "external_mesh": str(files / "room_cm.glb"),
+            "up_axis": "y",
+            "scale": 0.01,
+            "objects": {"count": 6},
+        }
+    )
     _check(compose(r, np.random.default_rng(1), get_rig("d415"), 1))
 
 
@@ -92,8 +103,10 @@ def test_usd_scene(files):
     mesh.CreateFaceVertexIndicesAttr([int(i) for i in m.faces.ravel()])
     UsdGeom.Xformable(mesh).AddTranslateOp().Set(Gf.Vec3d(10.0, 20.0, 0.0))
     stage.Save()
-    r = recipe_from_dict({"slug": "ext", "external_mesh": "room.usda", "objects": {"count": 6}},
-                         source=files / "ext.yaml")
+    r = recipe_from_dict(
+        {"slug": "ext", "external_mesh": "room.usda", "objects": {"count": 6}},
+        source=files / "ext.yaml",
+    )
     _check(compose(r, np.random.default_rng(2), get_rig("d415"), 2))
 
 
@@ -139,8 +152,10 @@ def textured(tmp_path_factory):
 
 
 def _textured_scene(folder, seed=0):
-    r = recipe_from_dict({"slug": "ext", "external_mesh": "room.glb", "up_axis": "y", "objects": {"count": 4}},
-                         source=folder / "ext.yaml")
+    r = recipe_from_dict(
+        {"slug": "ext", "external_mesh": "room.glb", "up_axis": "y", "objects": {"count": 4}},
+        source=folder / "ext.yaml",
+    )
     return compose(r, np.random.default_rng(seed), get_rig("d415"), seed)
 
 
@@ -205,14 +220,17 @@ def test_missing_cached_image_is_named():
         load_image(ImageRef(sha256="f" * 64, name="floor.png:baseColor"))
 
 
-@pytest.mark.parametrize("maps, cls, bsdf", [
-    ({"metallic": 0.0}, "D", "principled"),
-    ({"metallic": 0.6}, "S", "principled"),
-    ({"metallic": 0.0, "transmission": 0.6}, "T", "dielectric"),
-    ({"metallic": 1.0, "transmission": 0.9}, "T", "dielectric"),  # transmission wins
-    ({"metallic": 0.0, "alpha": 0.3, "alpha_mode": "blend"}, "T", "dielectric"),
-    ({"metallic": 0.0, "alpha": 0.3, "alpha_mode": "mask"}, "D", "principled"),
-])
+@pytest.mark.parametrize(
+    "maps, cls, bsdf",
+    [
+        ({"metallic": 0.0}, "D", "principled"),
+        ({"metallic": 0.6}, "S", "principled"),
+        ({"metallic": 0.0, "transmission": 0.6}, "T", "dielectric"),
+        ({"metallic": 1.0, "transmission": 0.9}, "T", "dielectric"),  # transmission wins
+        ({"metallic": 0.0, "alpha": 0.3, "alpha_mode": "blend"}, "T", "dielectric"),
+        ({"metallic": 0.0, "alpha": 0.3, "alpha_mode": "mask"}, "D", "principled"),
+    ],
+)
 def test_class_rule_of_imported_materials(maps, cls, bsdf):
     from hiss_gen.assets.materials import imported_material
     from hiss_gen.spec import SurfaceMaps
@@ -243,12 +261,21 @@ def test_scene_file_cli(textured, tmp_path):
     from hiss_gen.spec import Scene
 
     out = tmp_path / "s.json"
-    assert main(["scene", "--scene-file", str(textured / "room.glb"), "--out", str(out), "--views", "1"]) == 0
+    assert (
+        main(
+            ["scene", "--scene-file", str(textured / "room.glb"), "--out", str(out), "--views", "1"]
+        )
+        == 0
+    )
     s = Scene.load(out)
     assert s.recipe == "imported" and len(s.room.shell) == 5 and len(s.views) == 1
     # bad values: exit 2, nothing written
-    for argv in (["--scene-file", str(tmp_path / "none.glb")], ["--recipe", "office", "--scale", "2"],
-                 ["--scene-file", str(textured / "room.glb"), "--scale", "0"], []):
+    for argv in (
+        ["--scene-file", str(tmp_path / "none.glb")],
+        ["--recipe", "office", "--scale", "2"],
+        ["--scene-file", str(textured / "room.glb"), "--scale", "0"],
+        [],
+    ):
         o = tmp_path / "bad.json"
         assert main(["scene", *argv, "--out", str(o)]) == 2
         assert not o.exists()
@@ -290,19 +317,36 @@ def _usd_textured_room(path):
         mesh = UsdGeom.Mesh.Define(st, f"/World/{name}")
         mesh.CreatePointsAttr(Vt.Vec3fArray([Gf.Vec3f(*map(float, q)) for q in p]))
         mesh.CreateFaceVertexCountsAttr([3] * len(b.faces))
-        mesh.CreateFaceVertexIndicesAttr([int(i) for i in b.faces.ravel()])  # a rotation: winding kept
+        mesh.CreateFaceVertexIndicesAttr(
+            [int(i) for i in b.faces.ravel()]
+        )  # a rotation: winding kept
         if uv:
-            s = np.c_[(b.vertices[:, 0] - lo[0]) / (hi[0] - lo[0]), (b.vertices[:, 1] - lo[1]) / (hi[1] - lo[1])]
-            pv = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray,
-                                                         UsdGeom.Tokens.vertex)
+            s = np.c_[
+                (b.vertices[:, 0] - lo[0]) / (hi[0] - lo[0]),
+                (b.vertices[:, 1] - lo[1]) / (hi[1] - lo[1]),
+            ]
+            pv = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar(
+                "st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.vertex
+            )
             pv.Set(Vt.Vec2fArray([Gf.Vec2f(*map(float, x)) for x in s]))
         UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(m)
 
     wall = material("wall", (0.6, 0.6, 0.55))
-    box("floor", (-1.5, -1.2, -0.1), (1.5, 1.2, 0.0), material("floor", (1, 1, 1), tex="floor.png"), uv=True)
+    box(
+        "floor",
+        (-1.5, -1.2, -0.1),
+        (1.5, 1.2, 0.0),
+        material("floor", (1, 1, 1), tex="floor.png"),
+        uv=True,
+    )
     box("wall", (-1.6, -1.3, 0.0), (-1.5, 1.3, 2.5), wall)
     box("table", (-0.3, 0.0, 0.71), (0.9, 0.8, 0.75), wall)
-    box("steel", (0.5, 0.5, 0.75), (0.7, 0.7, 0.95), material("steel", (0.9, 0.9, 0.9), metallic=1.0))
+    box(
+        "steel",
+        (0.5, 0.5, 0.75),
+        (0.7, 0.7, 0.95),
+        material("steel", (0.9, 0.9, 0.9), metallic=1.0),
+    )
     box("glass", (-0.1, 0.5, 0.75), (0.1, 0.7, 0.95), material("glass", (1, 1, 1), opacity=0.1))
     st.Save()
 
@@ -312,12 +356,18 @@ def test_usd_preview_surface_materials(tmp_path):
     from hiss_gen.assets.textures import load_image
 
     _usd_textured_room(tmp_path / "room.usda")
-    r = recipe_from_dict({"slug": "ext", "external_mesh": "room.usda", "objects": {"count": 3}},
-                         source=tmp_path / "ext.yaml")
+    r = recipe_from_dict(
+        {"slug": "ext", "external_mesh": "room.usda", "objects": {"count": 3}},
+        source=tmp_path / "ext.yaml",
+    )
     s = compose(r, np.random.default_rng(0), get_rig("d415"), 0)
     m = {sh.material.maps.source.rsplit("/", 1)[-1]: sh.material for sh in s.room.shell}
     assert sorted(m) == ["floor", "glass", "steel", "wall"]
-    assert (m["glass"].cls, m["glass"].bsdf, m["glass"].thin) == ("T", "dielectric", True)  # opacity < 1
+    assert (m["glass"].cls, m["glass"].bsdf, m["glass"].thin) == (
+        "T",
+        "dielectric",
+        True,
+    )  # opacity < 1
     assert (m["steel"].cls, m["wall"].cls, m["floor"].cls) == ("S", "D", "D")
     assert m["floor"].albedo == (1.0, 1.0, 1.0)  # the texture alone, no default grey factor
     img = load_image(m["floor"].maps.base_color)
@@ -334,16 +384,21 @@ def test_obj_with_mtl_keeps_colours_and_map(tmp_path):
     from hiss_gen.compose.example_room import room_scene
 
     room_scene().export(tmp_path / "room.obj")
-    r = recipe_from_dict({"slug": "ext", "external_mesh": "room.obj", "objects": {"count": 2}},
-                         source=tmp_path / "ext.yaml")
+    r = recipe_from_dict(
+        {"slug": "ext", "external_mesh": "room.obj", "objects": {"count": 2}},
+        source=tmp_path / "ext.yaml",
+    )
     s = compose(r, np.random.default_rng(0), get_rig("d415"), 0)
     m = {sh.material.maps.source: sh.material for sh in s.room.shell}
     assert sorted(m) == ["floor_tex", "glass", "steel", "table", "wall"]
     assert {x.cls for x in m.values()} == {"D"}
     assert m["floor_tex"].albedo == (1.0, 1.0, 1.0)  # the map alone, not x the placeholder Kd
     assert load_image(m["floor_tex"].maps.base_color)[0, 0].tolist() == [1.0, 0.0, 0.0]
-    assert m["wall"].albedo == pytest.approx(tuple(((200 / 255 + 0.055) / 1.055) ** 2.4 for _ in range(2))
-                                             + (((190 / 255 + 0.055) / 1.055) ** 2.4,), abs=1e-6)
+    assert m["wall"].albedo == pytest.approx(
+        tuple(((200 / 255 + 0.055) / 1.055) ** 2.4 for _ in range(2))
+        + (((190 / 255 + 0.055) / 1.055) ** 2.4,),
+        abs=1e-6,
+    )
     assert [round(x.center[2], 3) for x in s.supports] == [0.75]
 
 

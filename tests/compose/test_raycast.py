@@ -24,7 +24,8 @@ def test_first_hits_match_trimesh():
     d_world = d_cam @ pose[:3, :3].T
     origins = np.tile(pose[:3, 3], (len(d_world), 1))
     loc, ray_idx, tri_idx = RayMeshIntersector(mesh).intersects_location(
-        origins, d_world / np.linalg.norm(d_world, axis=1, keepdims=True), multiple_hits=False)
+        origins, d_world / np.linalg.norm(d_world, axis=1, keepdims=True), multiple_hits=False
+    )
     ref = np.full(len(d_world), np.inf)
     ref[ray_idx] = (loc - pose[:3, 3]) @ pose[:3, 2]  # planar depth
     assert np.isfinite(depth).sum() == np.isfinite(ref).sum() > 500

@@ -51,8 +51,10 @@ def test_unknown_field_in_list_item(tmp_path):
 
 
 def test_range_lo_above_hi(tmp_path):
-    msg = _error(tmp_path, GOOD.replace("  - kind: table",
-                                        "  - kind: table\n    size: [[1.2, 0.8], 0.7, 0.75]"))
+    msg = _error(
+        tmp_path,
+        GOOD.replace("  - kind: table", "  - kind: table\n    size: [[1.2, 0.8], 0.7, 0.75]"),
+    )
     assert "furniture[0].size[0]" in msg and "lo > hi" in msg and "[1.2, 0.8]" in msg
 
 
@@ -76,8 +78,9 @@ def test_material_preset_of_wrong_class(tmp_path):
 def test_unknown_family_and_finish_preset(tmp_path):
     msg = _error(tmp_path, GOOD + "  families: [cup, mugg]\n")
     assert "objects.families" in msg and "did you mean 'mug'" in msg
-    msg = _error(tmp_path, GOOD.replace("  - kind: table",
-                                        "  - kind: table\n    finish: {presets: [wod]}"))
+    msg = _error(
+        tmp_path, GOOD.replace("  - kind: table", "  - kind: table\n    finish: {presets: [wod]}")
+    )
     assert "furniture[0].finish.presets" in msg and "did you mean 'wood'" in msg
 
 
@@ -119,8 +122,10 @@ def test_missing_recipe_file(tmp_path):
 
 def test_recipe_from_dict_names_its_source():
     with pytest.raises(ConfigError, match=r"<mine>: invalid recipe: field 'room.size"):
-        recipe_from_dict({"slug": "x", "room": {"size": [1, 2]}, "furniture": [{"kind": "table"}]},
-                         source="<mine>")
+        recipe_from_dict(
+            {"slug": "x", "room": {"size": [1, 2]}, "furniture": [{"kind": "table"}]},
+            source="<mine>",
+        )
 
 
 def test_views_field_profile_or_fields(tmp_path):
@@ -129,8 +134,14 @@ def test_views_field_profile_or_fields(tmp_path):
     assert load_recipe(str(_write(tmp_path, GOOD))).view_distribution() == VIEW_PROFILES["tabletop"]
     r = load_recipe(str(_write(tmp_path, GOOD + "views: room\n")))
     assert r.view_distribution() == VIEW_PROFILES["room"]
-    r = load_recipe(str(_write(tmp_path, GOOD + "views:\n  profile: room\n  distance: [0.3, 0.6]\n"
-                                        "  target_jitter: 0.02\n")))
+    r = load_recipe(
+        str(
+            _write(
+                tmp_path,
+                GOOD + "views:\n  profile: room\n  distance: [0.3, 0.6]\n  target_jitter: 0.02\n",
+            )
+        )
+    )
     d = r.view_distribution()
     assert d.distance == (0.3, 0.6) and d.elevation_deg == (25.0, 85.0) and d.target_jitter == 0.02
     r = load_recipe(str(_write(tmp_path, GOOD + "views:\n  elevation_deg: [60, 90]\n")))
@@ -138,16 +149,25 @@ def test_views_field_profile_or_fields(tmp_path):
     assert r.view_distribution().elevation_deg == (60.0, 90.0)
 
 
-@pytest.mark.parametrize("views, needles", [
-    ("views: tabeltop", ["views.profile", "did you mean 'tabletop'", "allowed: room, tabletop"]),
-    ("views:\n  distance: [0.05, 0.5]", ["views.distance", "(0.1, 10) m"]),
-    ("views:\n  distance: [12, 13]", ["views.distance", "(0.1, 10) m"]),
-    ("views:\n  distance: [1.0, 0.5]", ["views.distance", "min > max"]),
-    ("views:\n  distance: abc", ["views.distance", "two numbers"]),
-    ("views:\n  elevation_deg: [30, 95]", ["views.elevation_deg", "[0, 90] degrees"]),
-    ("views:\n  distnce: [0.5, 1]", ["views.distnce", "did you mean 'distance'", "elevation_deg"]),
-    ("views: 3", ["views", "profile name (room, tabletop)"]),
-])
+@pytest.mark.parametrize(
+    "views, needles",
+    [
+        (
+            "views: tabeltop",
+            ["views.profile", "did you mean 'tabletop'", "allowed: room, tabletop"],
+        ),
+        ("views:\n  distance: [0.05, 0.5]", ["views.distance", "(0.1, 10) m"]),
+        ("views:\n  distance: [12, 13]", ["views.distance", "(0.1, 10) m"]),
+        ("views:\n  distance: [1.0, 0.5]", ["views.distance", "min > max"]),
+        ("views:\n  distance: abc", ["views.distance", "two numbers"]),
+        ("views:\n  elevation_deg: [30, 95]", ["views.elevation_deg", "[0, 90] degrees"]),
+        (
+            "views:\n  distnce: [0.5, 1]",
+            ["views.distnce", "did you mean 'distance'", "elevation_deg"],
+        ),
+        ("views: 3", ["views", "profile name (room, tabletop)"]),
+    ],
+)
 def test_views_field_errors(tmp_path, views, needles):
     msg = _error(tmp_path, GOOD + views + "\n")
     for n in needles:

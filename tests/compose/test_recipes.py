@@ -51,8 +51,14 @@ def test_recipe_composes(name, scenes):
         sx, sy, sz = scene.room.size
         lo, hi = load_recipe(name).room.size[0]
         assert lo <= sx <= hi
-        assert {s.name for s in scene.room.shell} == {"floor", "ceiling", "wall0", "wall1",
-                                                       "wall2", "wall3"}
+        assert {s.name for s in scene.room.shell} == {
+            "floor",
+            "ceiling",
+            "wall0",
+            "wall1",
+            "wall2",
+            "wall3",
+        }
         # Supports: inside the room, above the floor, unique path-safe names.
         names = [s.name for s in scene.supports]
         assert names and len(names) == len(set(names))
@@ -71,7 +77,7 @@ def test_recipe_composes(name, scenes):
         assert 0.6 * lo <= len(scene.objects) <= hi
         assert {o.material.cls for o in scene.objects} <= {"S", "T", "D"}
         assert set(o.support for o in scene.objects) <= set(names)
-        lights = {l.kind for l in scene.lights}
+        lights = {lt.kind for lt in scene.lights}
         assert "area" in lights
 
 
@@ -109,12 +115,13 @@ def test_furniture_does_not_overlap(scenes):
                     w, q = p.pose.position, p.pose.quat
                     yaw = 2 * math.atan2(q[3], q[0])
                     sz = p.mesh.params["sz"]
-                    poly = Polygon(rect_corners(w[:2], (p.mesh.params["sx"], p.mesh.params["sy"]),
-                                                yaw))
+                    poly = Polygon(
+                        rect_corners(w[:2], (p.mesh.params["sx"], p.mesh.params["sy"]), yaw)
+                    )
                     boxes.append((f.name, poly, (w[2] - sz / 2, w[2] + sz / 2)))
             for i, (fa, pa, za) in enumerate(boxes):
                 assert pa.within(Polygon(rect_corners((0, 0), scene.room.size[:2], 0)).buffer(1e-6))
-                for fb, pb, zb in boxes[i + 1:]:
+                for fb, pb, zb in boxes[i + 1 :]:
                     if fa != fb and za[0] < zb[1] and zb[0] < za[1]:
                         assert pa.intersection(pb).area < 1e-9, (name, fa, fb)
 
@@ -149,8 +156,15 @@ _SCRIPT = (
 def test_deterministic_across_processes(rig):
     from hiss_gen.compose import sample_views
 
-    procs = [subprocess.Popen([sys.executable, "-c", _SCRIPT], stdout=subprocess.PIPE,
-                              stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", _SCRIPT],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for _ in range(2)
+    ]
     runs = []
     for p in procs:
         out, err = p.communicate(timeout=300)
@@ -178,8 +192,9 @@ def test_scene_id_with_forbidden_word_is_refused(rig):
 
 def test_recipes_differ(scenes):
     """The six recipes are distinct rooms: furniture kinds and support names differ."""
-    kinds = {name: frozenset(f.kind for sc in scenes[name] for f in sc.furniture)
-             for name in RECIPES}
+    kinds = {
+        name: frozenset(f.kind for sc in scenes[name] for f in sc.furniture) for name in RECIPES
+    }
     assert len(set(kinds.values())) == len(RECIPES)
 
 

@@ -20,14 +20,18 @@ def table_mesh(w=1.2, d=0.7, h=0.75, t=0.04, leg=0.05):
     parts = [_box((w, d, t), (0, 0, h - t / 2))]
     for sx in (-1, 1):
         for sy in (-1, 1):
-            parts.append(_box((leg, leg, h - t), (sx * (w / 2 - leg), sy * (d / 2 - leg),
-                                                  (h - t) / 2)))
+            parts.append(
+                _box((leg, leg, h - t), (sx * (w / 2 - leg), sy * (d / 2 - leg), (h - t) / 2))
+            )
     return trimesh.util.concatenate(parts)
 
 
 def shelf_mesh(w=0.9, d=0.35, h=1.6, boards=(0.3, 0.7, 1.1, 1.6), s=0.02, bt=0.02):
-    parts = [_box((s, d, h), (-(w / 2 - s / 2), 0, h / 2)), _box((s, d, h), (w / 2 - s / 2, 0, h / 2)),
-             _box((w, 0.01, h), (0, d / 2 + 0.005, h / 2))]
+    parts = [
+        _box((s, d, h), (-(w / 2 - s / 2), 0, h / 2)),
+        _box((s, d, h), (w / 2 - s / 2, 0, h / 2)),
+        _box((w, 0.01, h), (0, d / 2 + 0.005, h / 2)),
+    ]
     for z in boards:
         parts.append(_box((w - 2 * s, d, bt), (0, 0, z - bt / 2)))
     return trimesh.util.concatenate(parts)
@@ -51,7 +55,9 @@ def test_rotated_table_gets_its_yaw():
     (s,) = detect_supports(m)
     long_axis = 0.6 if s.size[0] > s.size[1] else 0.6 - math.pi / 2
     assert math.remainder(s.yaw - long_axis, math.pi) == pytest.approx(0.0, abs=1e-4)
-    assert max(s.size) == pytest.approx(1.2, abs=0.02) and min(s.size) == pytest.approx(0.7, abs=0.02)
+    assert max(s.size) == pytest.approx(1.2, abs=0.02) and min(s.size) == pytest.approx(
+        0.7, abs=0.02
+    )
 
 
 def test_shelf_boards_found_with_heights():
@@ -85,8 +91,9 @@ def test_tilted_faces_rejected_by_normal_tolerance():
 def test_split_vertices_still_one_region():
     """A top whose triangles share no vertices (as in many GLB exports) is still one support."""
     m = table_mesh().subdivide().subdivide()
-    soup = trimesh.Trimesh(m.triangles.reshape(-1, 3), np.arange(3 * len(m.faces)).reshape(-1, 3),
-                           process=False)
+    soup = trimesh.Trimesh(
+        m.triangles.reshape(-1, 3), np.arange(3 * len(m.faces)).reshape(-1, 3), process=False
+    )
     (s,) = detect_supports(soup)
     assert sorted(s.size) == pytest.approx([0.7, 1.2], abs=0.011)
 

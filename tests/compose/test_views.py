@@ -12,7 +12,13 @@ from hiss_gen.compose.geometry import scene_mesh
 from hiss_gen.compose.raycast import first_hits
 from hiss_gen.errors import ConfigError, HissError
 from hiss_gen.sensor.cameras import get_rig
-from hiss_gen.spec import VIEW_PROFILES, ViewDistribution, ViewOverrides, resolve_views, view_profile
+from hiss_gen.spec import (
+    VIEW_PROFILES,
+    ViewDistribution,
+    ViewOverrides,
+    resolve_views,
+    view_profile,
+)
 
 
 def _angles(scene, v):
@@ -63,8 +69,9 @@ def test_an_object_on_the_target_support_is_visible(scene):
     uu, vv = np.meshgrid(np.arange(64.0), np.arange(36.0))
     for v in scene.views:
         ids = {o.id for o in scene.objects if o.support == v.support}
-        depth, face = first_hits(mesh.triangles, np.array(v.cam_to_world), K, uu.ravel(),
-                                 vv.ravel())
+        depth, face = first_hits(
+            mesh.triangles, np.array(v.cam_to_world), K, uu.ravel(), vv.ravel()
+        )
         seen = set(owner[face[face >= 0]].tolist())
         assert ids & seen, v
         # Nothing is closer than the sensor's minimum range over most of the image.
@@ -102,26 +109,45 @@ def test_each_profile_samples_in_range(scene, name):
         assert p.elevation_deg[0] - 1e-6 <= el <= p.elevation_deg[1] + 1e-6
         assert p.roll_deg[0] - 1e-6 <= roll <= p.roll_deg[1] + 1e-6
         # the target is within the jitter of some object on the aimed support (xy)
-        near = [np.abs(np.array(o.pose.position[:2]) - target[:2]).max() for o in s.objects
-                if o.support == v.support]
+        near = [
+            np.abs(np.array(o.pose.position[:2]) - target[:2]).max()
+            for o in s.objects
+            if o.support == v.support
+        ]
         assert min(near) <= p.target_jitter + 1e-9
 
 
 def test_profiles_match_the_issue():
     t, r = VIEW_PROFILES["tabletop"], VIEW_PROFILES["room"]
     assert (t.distance, t.elevation_deg, t.target_jitter) == ((0.5, 0.95), (32.0, 90.0), 0.05)
-    assert (r.distance, r.elevation_deg, r.roll_deg, r.target_jitter) == \
-        ((0.4, 1.5), (25.0, 85.0), (-5.0, 5.0), 0.05)
+    assert (r.distance, r.elevation_deg, r.roll_deg, r.target_jitter) == (
+        (0.4, 1.5),
+        (25.0, 85.0),
+        (-5.0, 5.0),
+        0.05,
+    )
     assert resolve_views() == t  # the default
 
 
-@pytest.mark.parametrize("bad", [
-    dict(distance=(0.05, 0.5)), dict(distance=(0.1, 0.5)), dict(distance=(1.0, 12.0)),
-    dict(distance=(1.0, 10.0)), dict(distance=(1.0, 0.5)), dict(distance=(float("nan"), 1.0)),
-    dict(distance=(0.5, float("inf"))), dict(elevation_deg=(-1.0, 30.0)),
-    dict(elevation_deg=(30.0, 91.0)), dict(elevation_deg=(60.0, 30.0)), dict(roll_deg=(-90.0, 0.0)),
-    dict(target_jitter=-0.01), dict(target_jitter=float("nan")), dict(fov=1.0),
-])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        dict(distance=(0.05, 0.5)),
+        dict(distance=(0.1, 0.5)),
+        dict(distance=(1.0, 12.0)),
+        dict(distance=(1.0, 10.0)),
+        dict(distance=(1.0, 0.5)),
+        dict(distance=(float("nan"), 1.0)),
+        dict(distance=(0.5, float("inf"))),
+        dict(elevation_deg=(-1.0, 30.0)),
+        dict(elevation_deg=(30.0, 91.0)),
+        dict(elevation_deg=(60.0, 30.0)),
+        dict(roll_deg=(-90.0, 0.0)),
+        dict(target_jitter=-0.01),
+        dict(target_jitter=float("nan")),
+        dict(fov=1.0),
+    ],
+)
 def test_distribution_refuses_bad_values(bad):
     good = VIEW_PROFILES["tabletop"].model_dump()
     with pytest.raises(ValidationError):
@@ -161,8 +187,9 @@ def test_look_at_vertical_view():
         assert np.linalg.det(r) == pytest.approx(1.0)
         np.testing.assert_allclose(r[:, 2], [0, 0, -1], atol=1e-12)
         el = math.radians(89.99)
-        near = target + 0.8 * np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az),
-                                        math.sin(el)])
+        near = target + 0.8 * np.array(
+            [math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)]
+        )
         np.testing.assert_allclose(look_at(near, target, 0.0)[:3, :3], r, atol=1e-3)
     with pytest.raises(ValueError, match="vertical"):
         look_at((0, 0, 1.0), (0, 0, 0), 0.0)
@@ -170,8 +197,9 @@ def test_look_at_vertical_view():
 
 def test_vertical_views_are_sampled(scene):
     base = scene.model_copy(update={"views": ()})
-    top = ViewDistribution(distance=(0.6, 0.7), elevation_deg=(90.0, 90.0), roll_deg=(0.0, 0.0),
-                           target_jitter=0.0)
+    top = ViewDistribution(
+        distance=(0.6, 0.7), elevation_deg=(90.0, 90.0), roll_deg=(0.0, 0.0), target_jitter=0.0
+    )
     s = sample_views(base, np.random.default_rng(0), 2, top)
     K = s.rig.ir.matrix()
     for v in s.views:

@@ -1,12 +1,21 @@
 """Stereo-geometry guidance (paper eqs. 9-10): gradients and behaviour on a known stereo pair."""
+
 import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
 
-from d3roma.guidance import (RawGuidanceConfig, StereoGuidanceConfig, raw_disparity_guidance,
-                             smoothness_map, ssim_loss_map, ssim_map, stereo_guidance, stereo_loss,
-                             warp_right_to_left)
+from d3roma.guidance import (
+    RawGuidanceConfig,
+    StereoGuidanceConfig,
+    raw_disparity_guidance,
+    smoothness_map,
+    ssim_loss_map,
+    ssim_map,
+    stereo_guidance,
+    stereo_loss,
+    warp_right_to_left,
+)
 
 
 def textured_pair(h=48, w=96, disp=6, seed=0):
@@ -15,7 +24,7 @@ def textured_pair(h=48, w=96, disp=6, seed=0):
     t = torch.tensor(rng.random((1, 1, h, w + 40)))
     t = F.avg_pool2d(F.pad(t, (1, 1, 1, 1), mode="replicate"), 3, 1)  # dot-like, 2-3 px blobs
     off = 10
-    return t[..., off:off + w].float(), t[..., off + disp:off + disp + w].float()
+    return t[..., off : off + w].float(), t[..., off + disp : off + disp + w].float()
 
 
 def test_warp_convention_right_camera_at_plus_x():
@@ -40,19 +49,24 @@ def test_ssim_term_gradient_matches_finite_differences(window):
     R = torch.rand(1, 1, 8, 12, dtype=torch.float64, generator=g)
     # non-integer disparities: bilinear sampling is smooth between pixel centres
     d = (torch.rand(1, 1, 8, 12, dtype=torch.float64, generator=g) * 3 + 1.3).requires_grad_()
-    assert torch.autograd.gradcheck(lambda d: ssim_loss_map(L, R, d, window).sum(), (d,),
-                                    eps=1e-6, atol=1e-5, fast_mode=True)
+    assert torch.autograd.gradcheck(
+        lambda d: ssim_loss_map(L, R, d, window).sum(), (d,), eps=1e-6, atol=1e-5, fast_mode=True
+    )
 
 
 def test_smoothness_term_gradient_matches_finite_differences():
     g = torch.Generator().manual_seed(2)
     L = torch.rand(1, 1, 6, 9, dtype=torch.float64, generator=g)
     d = (torch.rand(1, 1, 6, 9, dtype=torch.float64, generator=g) * 10).requires_grad_()
-    assert torch.autograd.gradcheck(lambda d: smoothness_map(d, L).sum(), (d,), eps=1e-6, atol=1e-5, fast_mode=True)
+    assert torch.autograd.gradcheck(
+        lambda d: smoothness_map(d, L).sum(), (d,), eps=1e-6, atol=1e-5, fast_mode=True
+    )
     # value: |d_u x| exp(-|d_u I|) at one pixel, by hand
     m = smoothness_map(d.detach(), L)
     d = d.detach()
-    want = abs(float(d[0, 0, 2, 4] - d[0, 0, 2, 3])) * np.exp(-abs(float(L[0, 0, 2, 4] - L[0, 0, 2, 3])))
+    want = abs(float(d[0, 0, 2, 4] - d[0, 0, 2, 3])) * np.exp(
+        -abs(float(L[0, 0, 2, 4] - L[0, 0, 2, 3]))
+    )
     assert float(m[0, 0, 2, 3]) == pytest.approx(want, rel=1e-12)
 
 
@@ -61,8 +75,13 @@ def test_pyramid_loss_and_guidance_gradient_match_finite_differences():
     L = torch.rand(1, 1, 12, 16, dtype=torch.float64, generator=g)
     R = torch.rand(1, 1, 12, 16, dtype=torch.float64, generator=g)
     d = (torch.rand(1, 1, 12, 16, dtype=torch.float64, generator=g) * 3 + 1.2).requires_grad_()
-    assert torch.autograd.gradcheck(lambda d: stereo_loss(L, R, d, levels=3, gamma=0.1), (d,),
-                                    eps=1e-6, atol=1e-5, fast_mode=True)
+    assert torch.autograd.gradcheck(
+        lambda d: stereo_loss(L, R, d, levels=3, gamma=0.1),
+        (d,),
+        eps=1e-6,
+        atol=1e-5,
+        fast_mode=True,
+    )
     # stereo_guidance is -s * H * W * dL/dd; check one entry against a central difference
     cfg = StereoGuidanceConfig(scale=2.0, gamma=0.1, levels=3)
     step = stereo_guidance(L, R, d.detach(), cfg)

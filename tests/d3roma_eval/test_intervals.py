@@ -72,7 +72,10 @@ def test_no_difference_is_not_decided():
     for _ in range(100):
         difficulty = rng.uniform(0.6, 2.0, 15)
         a, b = _frames(rng, difficulty), _frames(rng, difficulty)
-        undecided += paired_differences(a, b, n_boot=300, seed=int(rng.integers(1 << 30)))["epe"]["verdict"] == "not decided"
+        undecided += (
+            paired_differences(a, b, n_boot=300, seed=int(rng.integers(1 << 30)))["epe"]["verdict"]
+            == "not decided"
+        )
     assert undecided >= 85, undecided
 
 
@@ -80,7 +83,9 @@ def test_direction_and_degenerate_inputs():
     rng = np.random.default_rng(5)
     good, bad = _frames(rng, [0.2] * 8), _frames(rng, [2.0] * 8)
     d = paired_differences(good, bad, n_boot=200)
-    assert d["epe"]["verdict"] == "better" and d["d105"]["verdict"] == "better"  # lower EPE, higher delta
+    assert (
+        d["epe"]["verdict"] == "better" and d["d105"]["verdict"] == "better"
+    )  # lower EPE, higher delta
     assert paired_differences(bad, good, n_boot=200)["mae"]["verdict"] == "worse"
     assert bootstrap_intervals(good[:1])["epe"] is None
     with pytest.raises(ValueError, match="same frames"):

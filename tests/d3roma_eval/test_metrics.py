@@ -1,14 +1,22 @@
 """Metric functions against hand-computed values (masks, holes, classes, alignment)."""
+
 import numpy as np
 import pytest
 
-from d3roma.metrics import (MetricTable, align_scale_shift, compute_metrics, disparity_to_depth,
-                            format_markdown, region_masks, valid_mask)
+from d3roma.metrics import (
+    MetricTable,
+    align_scale_shift,
+    compute_metrics,
+    disparity_to_depth,
+    format_markdown,
+    region_masks,
+    valid_mask,
+)
 
 
 def test_hand_computed_metrics_with_mask_and_hole():
-    gt_z = np.array([[1.0, 2.0], [4.0, 10.0]])        # 10 m is outside [0.2, 5] -> not evaluated
-    pred_z = np.array([[1.1, 0.0], [3.0, 9.0]])        # (0, 1) is a hole
+    gt_z = np.array([[1.0, 2.0], [4.0, 10.0]])  # 10 m is outside [0.2, 5] -> not evaluated
+    pred_z = np.array([[1.1, 0.0], [3.0, 9.0]])  # (0, 1) is a hole
     gt_d = np.array([[10.0, 5.0], [2.5, 1.0]])
     pred_d = np.array([[12.0, 0.0], [2.0, 1.0]])
     mask = valid_mask(gt_z, 0.2, 5.0)
@@ -22,8 +30,8 @@ def test_hand_computed_metrics_with_mask_and_hole():
     assert m["rmse"] == pytest.approx(np.sqrt((0.01 + 1.0) / 2))
     assert m["rel"] == pytest.approx((0.1 / 1.0 + 1.0 / 4.0) / 2)
     # rates over all 3 evaluated px, the hole counts as a failure
-    assert m["bad1"] == pytest.approx(100 * 2 / 3)      # |2.0| > 1 and the hole
-    assert m["bad3"] == pytest.approx(100 * 1 / 3)      # only the hole
+    assert m["bad1"] == pytest.approx(100 * 2 / 3)  # |2.0| > 1 and the hole
+    assert m["bad3"] == pytest.approx(100 * 1 / 3)  # only the hole
     # ratios: 1.1 and 4/3 -> 1.1 < 1.25 only; 1.1 is not < 1.05 or 1.10 (exactly 1.1)
     assert m["d105"] == pytest.approx(0.0)
     assert m["d125"] == pytest.approx(100 / 3)
@@ -49,7 +57,7 @@ def test_region_masks_and_pooled_table():
     t.add("a", gt_d + 3, disparity_to_depth(gt_d + 3, 10.0), gt_d, gt_z, regions)
     res = t.result()
     assert res["a"]["all"]["pixels"] == 12
-    assert res["a"]["all"]["epe"] == pytest.approx(2.0)   # pooled over both frames
+    assert res["a"]["all"]["epe"] == pytest.approx(2.0)  # pooled over both frames
     assert res["a"]["T"]["epe"] == pytest.approx(2.0)
     assert res["a"]["all"]["bad1"] == pytest.approx(50.0)
     md = format_markdown(res, title="x", notes=["holes excluded"])

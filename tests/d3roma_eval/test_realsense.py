@@ -1,15 +1,25 @@
 """Intrinsics parsing (JSON / YAML / rs-enumerate-devices -c) and RealSense capture IO."""
+
 import json
 
 import numpy as np
 import pytest
 
-from d3roma import realsense as rs
+from hiss_gen.format import realsense as rs
+from d3roma import preview
 from hiss_gen.errors import ConfigError
 
 
-D415_640 = ("Infrared 1", (640, 360), (315.938415527344, 186.570373535156, 443.914611816406, 443.914611816406))
-D415_1280 = ("Infrared 1", (1280, 720), (632.376831054688, 373.640747070312, 887.829223632812, 887.829223632812))
+D415_640 = (
+    "Infrared 1",
+    (640, 360),
+    (315.938415527344, 186.570373535156, 443.914611816406, 443.914611816406),
+)
+D415_1280 = (
+    "Infrared 1",
+    (1280, 720),
+    (632.376831054688, 373.640747070312, 887.829223632812, 887.829223632812),
+)
 
 
 def test_parse_rs_enumerate_exact_resolution_and_baseline(rs_text):
@@ -40,14 +50,27 @@ def test_parse_rs_enumerate_missing_parts_are_named(rs_text):
 
 def test_json_and_yaml_intrinsics(tmp_path, rs_text):
     j = tmp_path / "cam.json"
-    j.write_text(json.dumps({"width": 640, "height": 360, "fx": 446.31, "ppx": 319.5, "ppy": 179.5,
-                             "baseline": 0.055, "depth_scale": 0.001}))
+    j.write_text(
+        json.dumps(
+            {
+                "width": 640,
+                "height": 360,
+                "fx": 446.31,
+                "ppx": 319.5,
+                "ppy": 179.5,
+                "baseline": 0.055,
+                "depth_scale": 0.001,
+            }
+        )
+    )
     k = rs.load_intrinsics(j, 320, 180)  # rescaled to the capture size
     assert k.fx == pytest.approx(223.155) and k.fy == pytest.approx(223.155)
     assert k.cx == pytest.approx(159.5) and k.baseline == 0.055
     y = tmp_path / "cam.yaml"
-    y.write_text("camera:\n  width: 96\n  height: 64\n  K: [[67.0, 0, 47.5], [0, 67.0, 31.5], [0, 0, 1]]\n"
-                 "  baseline_mm: 55\n")
+    y.write_text(
+        "camera:\n  width: 96\n  height: 64\n  K: [[67.0, 0, 47.5], [0, 67.0, 31.5], [0, 0, 1]]\n"
+        "  baseline_mm: 55\n"
+    )
     k = rs.load_intrinsics(y)
     assert (k.fx, k.cx, k.baseline) == (67.0, 47.5, pytest.approx(0.055))
     t = tmp_path / "enum.txt"
@@ -60,7 +83,9 @@ def test_intrinsics_errors_name_fields(tmp_path):
     j.write_text(json.dumps({"width": 640, "height": 360, "cx": 1, "cy": 2, "baseline": 0.05}))
     with pytest.raises(ConfigError, match=r"cam.json: missing intrinsics field\(s\) fx"):
         rs.load_intrinsics(j)
-    j.write_text(json.dumps({"width": 640, "height": 360, "fx": 1, "cx": 1, "cy": 2, "baseline": 55}))
+    j.write_text(
+        json.dumps({"width": 640, "height": 360, "fx": 1, "cx": 1, "cy": 2, "baseline": 55})
+    )
     with pytest.raises(ConfigError, match="millimetres"):
         rs.load_intrinsics(j)
     with pytest.raises(ConfigError, match="does not exist"):
@@ -88,7 +113,9 @@ def test_backproject_uses_intrinsics():
     z = np.zeros((3, 4), np.float32)
     z[2, 3] = 2.0
     z[0, 0] = 1.0
-    pts, vu = rs.backproject(z, k)
+    pts, vu = preview.backproject(z, k)
     assert vu.tolist() == [[0, 0], [2, 3]]
-    assert np.allclose(pts, [[(0 - 1.5) * 1 / 2, (0 - 1.0) * 1 / 4, 1.0],
-                             [(3 - 1.5) * 2 / 2, (2 - 1.0) * 2 / 4, 2.0]])
+    assert np.allclose(
+        pts,
+        [[(0 - 1.5) * 1 / 2, (0 - 1.0) * 1 / 4, 1.0], [(3 - 1.5) * 2 / 2, (2 - 1.0) * 2 / 4, 2.0]],
+    )

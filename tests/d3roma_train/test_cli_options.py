@@ -35,15 +35,29 @@ def test_every_train_option_shows_its_dataclass_default():
         if default in (None, "", ()) or isinstance(default, bool):  # nothing to show
             assert help_ == first_sentence(field_docs(cls)[name]), dest
         else:
-            assert help_.endswith(shown) or "(default" in first_sentence(field_docs(cls)[name]), dest
+            assert help_.endswith(shown) or "(default" in first_sentence(field_docs(cls)[name]), (
+                dest
+            )
         assert spec.flag in text and _flat(help_) in text, dest
         # unset stays None: the preset / saved config keeps its value
         assert parser.get_default(dest) is None, dest
     # the options kept from the hand table it replaced, and no model-architecture field
     flags = {spec.flag for _, spec in options.values()}
-    assert {"--timesteps", "--val-steps", "--val-data", "--pretrained", "--sceneflow-raw", "--skip-words",
-            "--max-depth", "--ema-decay", "--cond"} <= flags
-    assert not {"--block-out-channels", "--preset", "--out", "--adam-betas", "--path", "--weight"} & flags
+    assert {
+        "--timesteps",
+        "--val-steps",
+        "--val-data",
+        "--pretrained",
+        "--sceneflow-raw",
+        "--skip-words",
+        "--max-depth",
+        "--ema-decay",
+        "--cond",
+    } <= flags
+    assert (
+        not {"--block-out-channels", "--preset", "--out", "--adam-betas", "--path", "--weight"}
+        & flags
+    )
     assert "(default: 320x240)" in _help_of(parser, "crop")
     assert "(default: 100000)" in _help_of(parser, "max_steps")
 
@@ -64,11 +78,14 @@ def test_a_changed_dataclass_default_changes_the_help(monkeypatch):
     assert _help_of(build_parser(), "batch_size").endswith("(default: 11)")
 
 
-@pytest.mark.parametrize("flag,value", [("--max-steps", "abc"), ("--crop", "32"),
-                                        ("--lr", "fast"), ("--resize", "0x24")])
+@pytest.mark.parametrize(
+    "flag,value", [("--max-steps", "abc"), ("--crop", "32"), ("--lr", "fast"), ("--resize", "0x24")]
+)
 def test_a_bad_value_exits_2_naming_the_option(tmp_path, capsys, flag, value):
     out = tmp_path / "run"
-    assert main(["--out", str(out), "--data", str(tmp_path), flag, value]) == 2  # argparse's exit, as a code
+    assert (
+        main(["--out", str(out), "--data", str(tmp_path), flag, value]) == 2
+    )  # argparse's exit, as a code
     err = capsys.readouterr().err
     assert f"argument {flag}:" in err and value in err, err
     assert not out.exists()
@@ -77,7 +94,12 @@ def test_a_bad_value_exits_2_naming_the_option(tmp_path, capsys, flag, value):
 def test_eval_and_infer_options_come_from_their_dataclasses():
     from d3roma.evaluate import EvalOptions, build_parser as eval_parser
     from d3roma.guidance import StereoGuidanceConfig
-    from d3roma.infer import SAMPLING_FIELDS, STEREO_FIELDS, InferOptions, build_parser as infer_parser
+    from d3roma.infer import (
+        SAMPLING_FIELDS,
+        STEREO_FIELDS,
+        InferOptions,
+        build_parser as infer_parser,
+    )
 
     for parser, cls in ((eval_parser(), EvalOptions), (infer_parser(), InferOptions)):
         dests = {a.dest: a for a in parser._actions}
@@ -102,9 +124,17 @@ def test_field_docs_and_first_sentence():
         """Only ``one``
         sentence, over two lines"""
 
-    assert field_docs(Opts) == {"a": "First, e.g. this. Second sentence.",
-                                "c": "Only ``one``\nsentence, over two lines"}
+    assert field_docs(Opts) == {
+        "a": "First, e.g. this. Second sentence.",
+        "c": "Only ``one``\nsentence, over two lines",
+    }
     assert first_sentence(field_docs(Opts)["a"]) == "First, e.g. this."
     assert first_sentence(field_docs(Opts)["c"]) == "Only one sentence, over two lines"
     assert [show_default(v) for v in ((320, 240), True, "", None, 1e-4, ("a", "b"))] == [
-        "320x240", "on", "none", "none", "0.0001", "a,b"]
+        "320x240",
+        "on",
+        "none",
+        "none",
+        "0.0001",
+        "a,b",
+    ]

@@ -6,10 +6,16 @@ import numpy as np
 import pytest
 import torch
 
-from d3roma import exr
+from hiss_gen.format import codecs
 from d3roma.conditioning import COND_MODES, build_condition, cond_channels, num_cond_channels
-from d3roma.data import (DataError, SampleSpec, frame_to_sample, iter_frames, open_source,
-                         warp_to_right)
+from d3roma.data import (
+    DataError,
+    SampleSpec,
+    frame_to_sample,
+    iter_frames,
+    open_source,
+    warp_to_right,
+)
 from d3roma.data.frames import HISS_BASELINE, HISS_FX
 from d3roma.data.stream import FrameStream, batches_per_source, choose_source, worker_share
 from d3roma.normalize import denormalize_disp, disp_range, normalize_disp
@@ -35,16 +41,16 @@ def test_exr_pfm_png_roundtrip(tmp_path):
     rng = np.random.default_rng(1)
     a = rng.random((7, 9), dtype=np.float32)
     n = rng.random((7, 9, 3), dtype=np.float32)
-    assert np.array_equal(exr.read_exr(exr.encode_exr(a)), a)
-    assert np.array_equal(exr.read_exr_rgb(exr.encode_exr(n)), n)
-    exr.write_pfm(tmp_path / "d.pfm", a)
-    assert np.array_equal(exr.read_pfm(tmp_path / "d.pfm"), a)
+    assert np.array_equal(codecs.decode_exr_single(codecs.encode_exr(a)), a)
+    assert np.array_equal(codecs.decode_exr_rgb(codecs.encode_exr(n)), n)
+    codecs.write_pfm(tmp_path / "d.pfm", a)
+    assert np.array_equal(codecs.decode_pfm(tmp_path / "d.pfm"), a)
     img = rng.integers(0, 255, (7, 9, 3), dtype=np.uint8)
-    assert np.array_equal(exr.read_png(exr.encode_png(img)), img)
+    assert np.array_equal(codecs.decode_png(codecs.encode_png(img, level=None)), img)
     m16 = rng.integers(0, 60000, (7, 9), dtype=np.uint16)
-    assert np.array_equal(exr.read_png(exr.encode_png(m16)), m16)
+    assert np.array_equal(codecs.decode_png(codecs.encode_png(m16, level=None)), m16)
     with pytest.raises(ValueError, match="not a readable EXR"):
-        exr.read_exr(b"garbage")
+        codecs.decode_exr_single(b"garbage")
 
 
 def test_synthetic_right_view_is_consistent(frames):
@@ -66,8 +72,11 @@ def test_synthetic_right_view_is_consistent(frames):
 
 @pytest.mark.parametrize("layout", ["shards", "folders", "sf"])
 def test_readers_agree_with_the_written_frames(layouts, frames, layout):
-    src = open_source(layouts / layout, split="TRAIN" if layout == "sf" else "train",
-                      raw_dir=str(layouts / "sf" / "raw") if layout == "sf" else "")
+    src = open_source(
+        layouts / layout,
+        split="TRAIN" if layout == "sf" else "train",
+        raw_dir=str(layouts / "sf" / "raw") if layout == "sf" else "",
+    )
     got = list(iter_frames(src, need_rgb=True))
     assert len(got) == len(frames)
     by_key = {g["key"]: g for g in got}
@@ -108,8 +117,11 @@ def test_sceneflow_without_raw_runs_sgbm(layouts):
 def test_shard_missing_member_is_named(tmp_path, frames):
     write_shards(tmp_path, frames[:2], "train", drop=("raw_disp.exr", "raw_depth.exr"))
     src = open_source(tmp_path)
-    with pytest.raises(DataError, match=r"train-000000.tar: sample 'train000/000' lacks required "
-                                        r"member\(s\) raw_disp.exr or raw_depth.exr"):
+    with pytest.raises(
+        DataError,
+        match=r"train-000000.tar: sample 'train000/000' lacks required "
+        r"member\(s\) raw_disp.exr or raw_depth.exr",
+    ):
         next(iter_frames(src))
 
 
@@ -123,8 +135,9 @@ def test_missing_dir_and_split_errors(tmp_path, layouts):
 def test_crop_resize_and_errors(layouts):
     src = open_source(layouts / "shards")
     f = next(iter_frames(src))
-    s = frame_to_sample(f, SampleSpec(crop=(32, 24), norm="fixed", max_disp=16),
-                        np.random.default_rng(0))
+    s = frame_to_sample(
+        f, SampleSpec(crop=(32, 24), norm="fixed", max_disp=16), np.random.default_rng(0)
+    )
     assert s["left"].shape == (1, 24, 32) and s["disp"].shape == (1, 24, 32)
     assert s["left"].min() >= -1 and s["left"].max() <= 1
     # resize halves disparity and fxb
@@ -182,8 +195,12 @@ def test_normalize_roundtrip(mode):
 
 @pytest.mark.parametrize("mode", list(COND_MODES))
 def test_build_condition_channels(mode):
-    b = {"left": torch.zeros(2, 1, 6, 8), "right": torch.ones(2, 1, 6, 8),
-         "raw": torch.full((2, 1, 6, 8), 2.0), "rgb": torch.full((2, 3, 6, 8), 3.0)}
+    b = {
+        "left": torch.zeros(2, 1, 6, 8),
+        "right": torch.ones(2, 1, 6, 8),
+        "raw": torch.full((2, 1, 6, 8), 2.0),
+        "rgb": torch.full((2, 3, 6, 8), 3.0),
+    }
     c = build_condition(b, mode)
     assert c.shape == (2, num_cond_channels(mode), 6, 8) == (2, len(cond_channels(mode)), 6, 8)
     if mode == "left+right+raw":
@@ -210,7 +227,10 @@ def test_stream_order_is_deterministic_and_resumable(layouts):
     # shards: same for the resampled / shuffle-buffer stream
     sh = open_source(layouts / "shards")
     b = keys(FrameStream(sh, spec, seed=3, batch_size=2, shuffle_buffer=3), 10)
-    assert keys(FrameStream(sh, spec, seed=3, batch_size=2, shuffle_buffer=3, start_batches=3), 4) == b[6:]
+    assert (
+        keys(FrameStream(sh, spec, seed=3, batch_size=2, shuffle_buffer=3, start_batches=3), 4)
+        == b[6:]
+    )
 
 
 def test_worker_share_and_mixing():

@@ -4,8 +4,7 @@ import pytest
 import torch
 
 from d3roma.config import DiffusionConfig
-from d3roma.diffusion import (make_scheduler, masked_loss, predict_x0, pyramid_noise,
-                              training_target)
+from d3roma.diffusion import make_scheduler, masked_loss, predict_x0, pyramid_noise, training_target
 
 
 @pytest.mark.parametrize("pred", ["sample", "epsilon", "v_prediction"])
@@ -16,8 +15,9 @@ def test_target_inverts_to_x0(pred):
     eps = torch.randn(x0.shape, generator=g)
     t = torch.tensor([0, 60, 127])
     x_t = sch.add_noise(x0, eps, t)
-    torch.testing.assert_close(predict_x0(sch, training_target(sch, x0, eps, t), x_t, t), x0,
-                               rtol=1e-4, atol=1e-3)
+    torch.testing.assert_close(
+        predict_x0(sch, training_target(sch, x0, eps, t), x_t, t), x0, rtol=1e-4, atol=1e-3
+    )
 
 
 def test_cosine_schedule_with_128_steps():
@@ -63,8 +63,10 @@ def test_pyramid_noise_spectrum_carries_the_stated_coarse_shares():
 
     def band_shares(x):
         p = torch.fft.fft2(x).abs().square()
-        return [float((p * ((f[:, None] < 0.5 / 2**k) & (f[None, :] < 0.5 / 2**k))).sum()
-                      / p.sum()) for k in (1, 2, 3)]
+        return [
+            float((p * ((f[:, None] < 0.5 / 2**k) & (f[None, :] < 0.5 / 2**k))).sum() / p.sum())
+            for k in (1, 2, 3)
+        ]
 
     pyr = band_shares(pyramid_noise((256, 1, 64, 64), g))
     white = band_shares(torch.randn(256, 1, 64, 64, generator=g))

@@ -8,15 +8,30 @@ import numpy as np
 import pytest
 import torch
 
-from d3roma import exr
+from hiss_gen.format import codecs
 from d3roma.data.frames import open_source
 from d3roma.synthetic import make_frames, shard_members, write_folders
 from d3roma.train import main
 
 torch.set_num_threads(1)
 
-ARGS = ["--preset", "tiny", "--crop", "32x24", "--batch-size", "2", "--num-workers", "0",
-        "--max-steps", "1", "--max-disp", "16", "--no-progress", "--cond", "rgb+raw"]
+ARGS = [
+    "--preset",
+    "tiny",
+    "--crop",
+    "32x24",
+    "--batch-size",
+    "2",
+    "--num-workers",
+    "0",
+    "--max-steps",
+    "1",
+    "--max-disp",
+    "16",
+    "--no-progress",
+    "--cond",
+    "rgb+raw",
+]
 
 
 def _beside(frames):
@@ -37,7 +52,7 @@ def _write_shard(path, frames, with_color_ir: bool):
         for fr in frames:
             s = shard_members(fr)
             if with_color_ir:
-                s["color_ir.png"] = exr.encode_png(np.full_like(fr["color"], 7))
+                s["color_ir.png"] = codecs.encode_png(np.full_like(fr["color"], 7), level=None)
             tw.write(s)
 
 
@@ -53,14 +68,26 @@ def test_folder_unregistered_colour_exits_2_naming_the_file(tmp_path, frames, ca
     assert f"{pre[0]}color.png: not registered to the left IR camera" in err, err
     assert "color_ir.png" in err and "hiss-gen render" in err and "--camera hiss" in err
     # the stereo modes do not read colour: unaffected
-    assert main(["--data", str(tmp_path / "f"), "--out", str(tmp_path / "run2"),
-                 *ARGS[:-2], "--cond", "left+right+raw"]) == 0
+    assert (
+        main(
+            [
+                "--data",
+                str(tmp_path / "f"),
+                "--out",
+                str(tmp_path / "run2"),
+                *ARGS[:-2],
+                "--cond",
+                "left+right+raw",
+            ]
+        )
+        == 0
+    )
 
 
 def test_folder_registered_colour_is_read(tmp_path, frames):
     pre = write_folders(tmp_path / "f", frames, "train")
     for p in pre:
-        exr.write_png(str(p) + "color_ir.png", np.full((48, 64, 3), 7, np.uint8))
+        codecs.write_png(str(p) + "color_ir.png", np.full((48, 64, 3), 7, np.uint8), level=None)
     src = open_source(tmp_path / "f", split="train")
     fr = src.load(0, need_rgb=True)
     assert (fr["rgb"] == 7).all()  # color_ir.png, not color.png

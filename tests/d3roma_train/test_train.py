@@ -56,15 +56,27 @@ def test_each_conditioning_mode_trains_a_step_and_loads(tmp_path, data, mode):
     assert list((tmp_path / "run" / "logs").rglob("events.out.tfevents*"))
 
 
-@pytest.mark.parametrize("pred,noise,loss,norm,cond", [
-    ("epsilon", "pyramid", "l1", "fixed", "left+right+raw"),
-    ("v_prediction", "gaussian", "mse", "minmax", "left+right+raw"),
-    ("sample", "gaussian", "mse", "minmax", "rgb"),  # monocular: scale-and-shift at validation
-])
+@pytest.mark.parametrize(
+    "pred,noise,loss,norm,cond",
+    [
+        ("epsilon", "pyramid", "l1", "fixed", "left+right+raw"),
+        ("v_prediction", "gaussian", "mse", "minmax", "left+right+raw"),
+        ("sample", "gaussian", "mse", "minmax", "rgb"),  # monocular: scale-and-shift at validation
+    ],
+)
 def test_prediction_types_noise_loss_and_norm(tmp_path, data, pred, noise, loss, norm, cond):
-    cfg = tiny_cfg(tmp_path / "run", data / "folders", diffusion__prediction_type=pred,
-                   diffusion__noise=noise, diffusion__loss=loss, val_every=2, cond=cond,
-                   data__norm=norm, data__val_fraction=0.3, diffusion__val_inference_steps=2)
+    cfg = tiny_cfg(
+        tmp_path / "run",
+        data / "folders",
+        diffusion__prediction_type=pred,
+        diffusion__noise=noise,
+        diffusion__loss=loss,
+        val_every=2,
+        cond=cond,
+        data__norm=norm,
+        data__val_fraction=0.3,
+        diffusion__val_inference_steps=2,
+    )
     s = train(cfg, progress=False)
     assert len(s["losses"]) == 2 and all(np.isfinite(s["losses"]))
     assert s["val"] and np.isfinite(s["val"][0]["epe"])
@@ -82,9 +94,11 @@ def test_bf16_mixed_precision_step(tmp_path, data):
 
 def test_mixed_sources_at_batch_level(tmp_path, data):
     cfg = tiny_cfg(tmp_path / "run", data / "shards", max_steps=8)
-    cfg.data.sources = [SourceConfig(path=str(data / "shards")),
-                        SourceConfig(path=str(data / "folders"), kind="hiss", weight=1.0),
-                        SourceConfig(path=str(data / "sf"), split="TRAIN", weight=1.0)]
+    cfg.data.sources = [
+        SourceConfig(path=str(data / "shards")),
+        SourceConfig(path=str(data / "folders"), kind="hiss", weight=1.0),
+        SourceConfig(path=str(data / "sf"), split="TRAIN", weight=1.0),
+    ]
     s = train(validate(cfg), progress=False, record=True)
     kinds = {("frames_" in k[0]) * 2 or ("/table/" in k[0]) * 1 for k in s["keys"]}
     assert kinds == {0, 1, 2}  # shards, folders and SceneFlow batches all used
@@ -92,8 +106,14 @@ def test_mixed_sources_at_batch_level(tmp_path, data):
 
 
 def test_ema_and_grad_accum_checkpoint(tmp_path, data):
-    cfg = tiny_cfg(tmp_path / "run", data / "shards", optim__ema=True, optim__ema_decay=0.5,
-                   optim__grad_accum=2, save_every=1)
+    cfg = tiny_cfg(
+        tmp_path / "run",
+        data / "shards",
+        optim__ema=True,
+        optim__ema_decay=0.5,
+        optim__grad_accum=2,
+        save_every=1,
+    )
     s = train(cfg, progress=False, record=True)
     assert s["step"] == 2 and len(s["keys"]) == 4  # 2 micro-batches per optimiser step
     ck = list_checkpoints(tmp_path / "run")[-1]
@@ -110,13 +130,18 @@ def test_ema_and_grad_accum_checkpoint(tmp_path, data):
 def test_interrupt_and_resume_continue_with_same_data_order(tmp_path, data, workers):
     kw = dict(max_steps=6, save_every=100, data__num_workers=workers)
     full = train(tiny_cfg(tmp_path / "a", data / "shards", **kw), progress=False, record=True)
-    part1 = train(tiny_cfg(tmp_path / "b", data / "shards", **kw), progress=False, record=True,
-                  stop_after=3)
+    part1 = train(
+        tiny_cfg(tmp_path / "b", data / "shards", **kw), progress=False, record=True, stop_after=3
+    )
     assert part1["step"] == 3 and not (tmp_path / "b" / "d3roma_config.json").exists()
     ck = list_checkpoints(tmp_path / "b")[-1]
     assert json.loads((ck / "trainer_state.json").read_text())["step"] == 3
-    part2 = train(tiny_cfg(tmp_path / "b", data / "shards", **kw), resume="latest",
-                  progress=False, record=True)
+    part2 = train(
+        tiny_cfg(tmp_path / "b", data / "shards", **kw),
+        resume="latest",
+        progress=False,
+        record=True,
+    )
     assert part2["step"] == 6
     assert part1["keys"] + part2["keys"] == full["keys"]
     np.testing.assert_allclose(part1["losses"] + part2["losses"], full["losses"], rtol=1e-5)
@@ -145,9 +170,29 @@ def test_loading_never_unpickles(tmp_path, data, monkeypatch):
 
 def test_cli_trains_and_resumes(tmp_path, data, capsys):
     out = tmp_path / "run"
-    args = ["--data", str(data / "shards"), "--out", str(out), "--preset", "tiny",
-            "--crop", "32x24", "--batch-size", "2", "--num-workers", "0", "--max-steps", "2",
-            "--val-every", "2", "--val-steps", "2", "--max-disp", "16", "--no-progress"]
+    args = [
+        "--data",
+        str(data / "shards"),
+        "--out",
+        str(out),
+        "--preset",
+        "tiny",
+        "--crop",
+        "32x24",
+        "--batch-size",
+        "2",
+        "--num-workers",
+        "0",
+        "--max-steps",
+        "2",
+        "--val-every",
+        "2",
+        "--val-steps",
+        "2",
+        "--max-disp",
+        "16",
+        "--no-progress",
+    ]
     assert main(args) == 0
     saved = json.loads((out / "config.json").read_text())
     assert saved["model"]["preset"] == "tiny" and saved["data"]["crop"] == [32, 24]
@@ -160,23 +205,50 @@ def test_cli_trains_and_resumes(tmp_path, data, capsys):
     assert main(["--out", str(out), "--resume", "--fxb", "99.5", "--no-progress"]) == 2
     assert "--fxb of" in capsys.readouterr().err
     # the same --data again on resume keeps the saved sources' options (not parse defaults)
-    assert main(["--out", str(out), "--resume", "--data", str(data / "shards"), "--max-steps", "4",
-                 "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "--out",
+                str(out),
+                "--resume",
+                "--data",
+                str(data / "shards"),
+                "--max-steps",
+                "4",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     assert read_meta(out)["step"] == 4  # refused runs trained nothing
 
 
-@pytest.mark.parametrize("extra,message", [
-    (["--preset", "tinny"], "unknown model preset 'tinny' (did you mean 'tiny'?)"),
-    (["--cond", "left+rigth+raw"], "did you mean 'left+right+raw'?"),
-    (["--crop", "320x240"], "--crop 320x240 is larger than the 64x48 images"),
-    (["--norm", "minmaxx"], "--norm: unknown value 'minmaxx' (did you mean 'minmax'?)"),
-    (["--hflip", "plain"], "--hflip plain breaks the left/right geometry"),
-    (["--data", "MISSING"], "no_such_dir does not exist"),
-    (["--data", "BROKEN"], "lacks required member(s) meta.json"),
-])
+@pytest.mark.parametrize(
+    "extra,message",
+    [
+        (["--preset", "tinny"], "unknown model preset 'tinny' (did you mean 'tiny'?)"),
+        (["--cond", "left+rigth+raw"], "did you mean 'left+right+raw'?"),
+        (["--crop", "320x240"], "--crop 320x240 is larger than the 64x48 images"),
+        (["--norm", "minmaxx"], "--norm: unknown value 'minmaxx' (did you mean 'minmax'?)"),
+        (["--hflip", "plain"], "--hflip plain breaks the left/right geometry"),
+        (["--data", "MISSING"], "no_such_dir does not exist"),
+        (["--data", "BROKEN"], "lacks required member(s) meta.json"),
+    ],
+)
 def test_bad_arguments_name_the_problem(tmp_path, data, capsys, extra, message):
-    args = ["--out", str(tmp_path / "run"), "--crop", "32x24", "--max-steps", "1",
-            "--num-workers", "0", "--no-progress", "--preset", "tiny"]
+    args = [
+        "--out",
+        str(tmp_path / "run"),
+        "--crop",
+        "32x24",
+        "--max-steps",
+        "1",
+        "--num-workers",
+        "0",
+        "--no-progress",
+        "--preset",
+        "tiny",
+    ]
     data_dir = {"MISSING": str(tmp_path / "no_such_dir"), "BROKEN": str(data / "broken")}
     if extra[0] == "--data":
         args += ["--data", data_dir[extra[1]]]
@@ -189,8 +261,15 @@ def test_bad_arguments_name_the_problem(tmp_path, data, capsys, extra, message):
 
 def test_overfit_fast(tmp_path, data):
     """A few dozen steps on 4 frames: the loss must drop clearly (fast variant)."""
-    cfg = tiny_cfg(tmp_path / "run", data / "folders", max_steps=40, optim__lr=2e-3,
-                   data__crop=(64, 48), data__batch_size=4, log_every=100)
+    cfg = tiny_cfg(
+        tmp_path / "run",
+        data / "folders",
+        max_steps=40,
+        optim__lr=2e-3,
+        data__crop=(64, 48),
+        data__batch_size=4,
+        log_every=100,
+    )
     L = train(cfg, progress=False)["losses"]
     assert np.mean(L[-5:]) < np.mean(L[:5]) / 3, L
 
@@ -201,13 +280,22 @@ def test_overfit_beats_raw_disparity(tmp_path):
     beats the raw (SGBM) disparity's, even measured only where the raw map has values."""
     frames = make_frames(np.random.default_rng(0), 4, 64, 48)
     write_shards(tmp_path / "shards", frames, "train", per_shard=4)
-    cfg = tiny_cfg(tmp_path / "run", tmp_path / "shards", max_steps=300, optim__lr=2e-3,
-                   data__crop=(64, 48), data__batch_size=4, data__val_split="train",
-                   val_every=300, log_every=100, diffusion__val_inference_steps=10)
+    cfg = tiny_cfg(
+        tmp_path / "run",
+        tmp_path / "shards",
+        max_steps=300,
+        optim__lr=2e-3,
+        data__crop=(64, 48),
+        data__batch_size=4,
+        data__val_split="train",
+        val_every=300,
+        log_every=100,
+        diffusion__val_inference_steps=10,
+    )
     s = train(cfg, progress=False)
     L = s["losses"]
     first, last = np.mean(L[:20]), np.mean(L[-20:])
-    print("overfit loss", [round(float(np.mean(L[i:i + 20])), 5) for i in range(0, len(L), 20)])
+    print("overfit loss", [round(float(np.mean(L[i : i + 20])), 5) for i in range(0, len(L), 20)])
     print("val", s["val"][-1])
     assert last < first / 5
     v = s["val"][-1]
@@ -220,14 +308,27 @@ def _tiny_pretrained(root):
 
     torch.manual_seed(0)
     UNet2DConditionModel(
-        sample_size=8, in_channels=4, out_channels=4, layers_per_block=1,
-        block_out_channels=(8, 16), down_block_types=("CrossAttnDownBlock2D", "DownBlock2D"),
-        up_block_types=("UpBlock2D", "CrossAttnUpBlock2D"), cross_attention_dim=8,
-        norm_num_groups=4, attention_head_dim=2).save_pretrained(root / "unet")
-    AutoencoderKL(in_channels=3, out_channels=3, latent_channels=4, block_out_channels=(8, 16),
-                  down_block_types=("DownEncoderBlock2D",) * 2,
-                  up_block_types=("UpDecoderBlock2D",) * 2, norm_num_groups=4,
-                  layers_per_block=1).save_pretrained(root / "vae")
+        sample_size=8,
+        in_channels=4,
+        out_channels=4,
+        layers_per_block=1,
+        block_out_channels=(8, 16),
+        down_block_types=("CrossAttnDownBlock2D", "DownBlock2D"),
+        up_block_types=("UpBlock2D", "CrossAttnUpBlock2D"),
+        cross_attention_dim=8,
+        norm_num_groups=4,
+        attention_head_dim=2,
+    ).save_pretrained(root / "unet")
+    AutoencoderKL(
+        in_channels=3,
+        out_channels=3,
+        latent_channels=4,
+        block_out_channels=(8, 16),
+        down_block_types=("DownEncoderBlock2D",) * 2,
+        up_block_types=("UpDecoderBlock2D",) * 2,
+        norm_num_groups=4,
+        layers_per_block=1,
+    ).save_pretrained(root / "vae")
     return root
 
 
@@ -235,9 +336,16 @@ def test_latent_variant_from_local_pretrained(tmp_path, data):
     from d3roma.checkpoint import load_codec
 
     pre = _tiny_pretrained(tmp_path / "sd")
-    cfg = tiny_cfg(tmp_path / "run", data / "shards", model__pretrained_dir=str(pre),
-                   model__latent=True, cond="rgb+raw", val_every=2, data__val_split="val",
-                   diffusion__val_inference_steps=2)
+    cfg = tiny_cfg(
+        tmp_path / "run",
+        data / "shards",
+        model__pretrained_dir=str(pre),
+        model__latent=True,
+        cond="rgb+raw",
+        val_every=2,
+        data__val_split="val",
+        diffusion__val_inference_steps=2,
+    )
     s = train(cfg, progress=False)
     assert all(np.isfinite(s["losses"])) and np.isfinite(s["val"][0]["epe"])
     unet, _, cfg2 = load_run(tmp_path / "run")
@@ -254,23 +362,48 @@ def test_pixel_pretrained_widens_conv_in(tmp_path):
     from d3roma.model import build_unet
 
     m = model_preset("tiny")
-    small = UNet2DModel(in_channels=2, out_channels=1, block_out_channels=m.block_out_channels,
-                        down_block_types=m.down_block_types, up_block_types=m.up_block_types,
-                        layers_per_block=1, norm_num_groups=4)
+    small = UNet2DModel(
+        in_channels=2,
+        out_channels=1,
+        block_out_channels=m.block_out_channels,
+        down_block_types=m.down_block_types,
+        up_block_types=m.up_block_types,
+        layers_per_block=1,
+        norm_num_groups=4,
+    )
     small.save_pretrained(tmp_path / "pre" / "unet")
     m.pretrained_dir = str(tmp_path / "pre")
     wide = build_unet(m, "left+right+raw")  # 1 + 3 = 4 input channels, twice the original
     assert wide.conv_in.in_channels == 4 and wide.config.in_channels == 4
     # Marigold widening: the same image on every copy gives the original response
     x = torch.randn(1, 2, 8, 8)
-    torch.testing.assert_close(wide.conv_in(x.repeat(1, 2, 1, 1)), small.conv_in(x),
-                               rtol=1e-4, atol=1e-5)
+    torch.testing.assert_close(
+        wide.conv_in(x.repeat(1, 2, 1, 1)), small.conv_in(x), rtol=1e-4, atol=1e-5
+    )
 
 
 def test_start_prints_seconds_per_step_and_eta(tmp_path, data, capsys):
-    args = ["--data", str(data / "shards"), "--out", str(tmp_path / "run"), "--preset", "tiny",
-            "--crop", "32x24", "--batch-size", "2", "--num-workers", "0", "--max-steps", "4",
-            "--val-every", "0", "--max-disp", "16", "--no-progress"]
+    args = [
+        "--data",
+        str(data / "shards"),
+        "--out",
+        str(tmp_path / "run"),
+        "--preset",
+        "tiny",
+        "--crop",
+        "32x24",
+        "--batch-size",
+        "2",
+        "--num-workers",
+        "0",
+        "--max-steps",
+        "4",
+        "--val-every",
+        "0",
+        "--max-disp",
+        "16",
+        "--no-progress",
+    ]
     assert main(args) == 0
     out = capsys.readouterr().out
     line = next(x for x in out.splitlines() if "s/step" in x)
@@ -283,9 +416,27 @@ def test_start_prints_seconds_per_step_and_eta(tmp_path, data, capsys):
 
 
 def test_gpu_sized_preset_on_cpu_is_named_with_the_presets_that_fit(tmp_path, data, capsys):
-    args = ["--data", str(data / "shards"), "--out", str(tmp_path / "run"), "--preset", "small",
-            "--crop", "32x24", "--batch-size", "1", "--num-workers", "0", "--max-steps", "1",
-            "--val-every", "0", "--max-disp", "16", "--no-progress"]
+    args = [
+        "--data",
+        str(data / "shards"),
+        "--out",
+        str(tmp_path / "run"),
+        "--preset",
+        "small",
+        "--crop",
+        "32x24",
+        "--batch-size",
+        "1",
+        "--num-workers",
+        "0",
+        "--max-steps",
+        "1",
+        "--val-every",
+        "0",
+        "--max-disp",
+        "16",
+        "--no-progress",
+    ]
     assert main(args) == 0
     out = capsys.readouterr().out
     assert "preset 'small' is sized for a GPU and this run is on the CPU" in out, out
@@ -294,8 +445,15 @@ def test_gpu_sized_preset_on_cpu_is_named_with_the_presets_that_fit(tmp_path, da
 
 
 def test_time_budget_stops_and_exports_with_channels_last(tmp_path, data):
-    cfg = tiny_cfg(tmp_path / "run", data / "shards", max_steps=10_000, time_budget=1e-6,
-                   channels_last=True, val_every=5000, data__val_split="val")
+    cfg = tiny_cfg(
+        tmp_path / "run",
+        data / "shards",
+        max_steps=10_000,
+        time_budget=1e-6,
+        channels_last=True,
+        val_every=5000,
+        data__val_split="val",
+    )
     s = train(cfg, progress=False)
     assert s["step"] == 1 and s["val"] and s["val"][-1]["step"] == 1  # validated at the stop
     assert read_meta(tmp_path / "run")["step"] == 1  # final export at the step reached
@@ -306,8 +464,9 @@ def test_timing_line_reads_like_the_wait():
     from d3roma.train import timing_line
 
     # d3roma-pixel on this CPU (44 s a step at batch 1) against the default 100,000 steps
-    assert timing_line(44.4, 2, 3, 100_000).endswith("ETA for --max-steps 100000: 51.4 days "
-                                                     "(99997 steps left)")
+    assert timing_line(44.4, 2, 3, 100_000).endswith(
+        "ETA for --max-steps 100000: 51.4 days (99997 steps left)"
+    )
     assert "ETA for --max-steps 4000: 59 min" in timing_line(0.9, 2, 3, 4000)
     assert "(the first step, warm-up included)" in timing_line(2.0, 0, 1, 1)
 
@@ -324,8 +483,12 @@ def test_checkpoint_pruning_keeps_exactly_keep_checkpoints(tmp_path, data):
     assert sorted(p.name for p in gone) == ["step-1", "step-2", "step-3"]
     assert [p.name for p in list_checkpoints(tmp_path / "r")] == ["step-7", "step-10"]
     # in a run: a checkpoint every step, the newest two stay
-    train(tiny_cfg(tmp_path / "run", data / "shards", max_steps=4, save_every=1,
-                   keep_checkpoints=2), progress=False)
-    assert [p.name for p in list_checkpoints(tmp_path / "run")] == ["step-00000003",
-                                                                    "step-00000004"]
+    train(
+        tiny_cfg(tmp_path / "run", data / "shards", max_steps=4, save_every=1, keep_checkpoints=2),
+        progress=False,
+    )
+    assert [p.name for p in list_checkpoints(tmp_path / "run")] == [
+        "step-00000003",
+        "step-00000004",
+    ]
     assert len(list((tmp_path / "run" / "checkpoints").iterdir())) == 2

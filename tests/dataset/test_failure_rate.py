@@ -43,18 +43,41 @@ def test_failure_counts_hole_or_relative_error():
     assert rates["T"] == pytest.approx(3 / 8) and rates["D"] == pytest.approx(1 / 8)
     # without the band the band's holes count too; with a 10 % tolerance only holes and T's fail
     assert failure_counts(f["depth"], f["raw_depth"], cls, 0.2, 5.0)[3] == [W, 3, 2]
-    assert failure_counts(f["depth"], f["raw_depth"], cls, 0.2, 5.0, BAND, rel=0.099)[2] == [n, 3, 1]
+    assert failure_counts(f["depth"], f["raw_depth"], cls, 0.2, 5.0, BAND, rel=0.099)[2] == [
+        n,
+        3,
+        1,
+    ]
     assert failure_counts(f["depth"], f["raw_depth"], cls, 0.2, 5.0, BAND, rel=0.11)[2] == [n, 1, 1]
     # GT outside the camera's range is not judged
     assert failure_counts(f["depth"] * 10, f["raw_depth"], cls, 0.2, 5.0, BAND)[2] == [0, 0, 0]
 
 
 def test_validate_frame_reports_failures_per_class():
-    meta = {"scene_id": "s", "view": 0, "split": "train", "seed": 0, "poses": {}, "objects": OBJECTS,
-            "config_hash": "x", "sgbm": {"band": BAND},
-            "camera": {"width": W, "height": H, "fx": FXB / 0.05, "fy": FXB / 0.05, "cx": 4.5, "cy": 1.5,
-                       "baseline": 0.05, "min_depth": 0.2, "max_depth": 5.0}}
-    probs, stats = check_frame(tiny_frame(), meta, OBJECTS, {}, "f", ValidateOptions(photometric=False))
+    meta = {
+        "scene_id": "s",
+        "view": 0,
+        "split": "train",
+        "seed": 0,
+        "poses": {},
+        "objects": OBJECTS,
+        "config_hash": "x",
+        "sgbm": {"band": BAND},
+        "camera": {
+            "width": W,
+            "height": H,
+            "fx": FXB / 0.05,
+            "fy": FXB / 0.05,
+            "cx": 4.5,
+            "cy": 1.5,
+            "baseline": 0.05,
+            "min_depth": 0.2,
+            "max_depth": 5.0,
+        },
+    }
+    probs, stats = check_frame(
+        tiny_frame(), meta, OBJECTS, {}, "f", ValidateOptions(photometric=False)
+    )
     assert probs == []
     assert stats["fail"] == [[8, 0, 0], [8, 2, 1], [8, 3, 1], [8, 1, 0]]
     # the old figure, holes over the whole width, stays
@@ -74,4 +97,6 @@ def test_hole_rate_warning_uses_failures():
     assert "0.060" in probs[0].message and "0.050" in probs[0].message
     # too few diffuse or T pixels: nothing to compare
     assert failure_rate_problems(flat, np.array([5000, 5000, 5000, 10]), opts) == []
-    assert [p.where for p in failure_rate_problems(flat, np.array([5000, 5000, 10, 5000]), opts)] == ["S"]
+    assert [
+        p.where for p in failure_rate_problems(flat, np.array([5000, 5000, 10, 5000]), opts)
+    ] == ["S"]

@@ -50,15 +50,25 @@ def sensor_job(job: dict) -> dict:
     frames, meta = [], None
     for view in range(int(job["views"])):
         prefix = frame_prefix(out, job["split"], scene_id, "plane", view)
-        meta = synthetic_meta(rig, scene_id=scene_id, view=view, split=job["split"],
-                              seed=frame_seed(base, idx, view), scene_index=idx, scene_seed=int(job["seed"]),
-                              obj_cls=obj_cls, config_hash=job["config_hash"])
+        meta = synthetic_meta(
+            rig,
+            scene_id=scene_id,
+            view=view,
+            split=job["split"],
+            seed=frame_seed(base, idx, view),
+            scene_index=idx,
+            scene_seed=int(job["seed"]),
+            obj_cls=obj_cls,
+            config_hash=job["config_hash"],
+        )
         meta["sgbm"] = sgbm_params(rig)
         f = synthetic_frame(rig, view_rng(base, idx, view), obj_cls)
         if fault and (faulty is None or [idx, view] in faulty):
             if fault in GAIN:
                 for k in ("ir_l", "ir_r"):
-                    f[k] = np.clip(np.rint(f[k] * job.get("gain", GAIN[fault])), 0, 255).astype(np.uint8)
+                    f[k] = np.clip(np.rint(f[k] * job.get("gain", GAIN[fault])), 0, 255).astype(
+                        np.uint8
+                    )
                 f["raw_disp"], f["raw_depth"] = raw_depth(f["ir_l"], f["ir_r"], rig)
             elif fault == "holes":
                 hole = np.random.default_rng(idx * 100 + view).random(f["depth"].shape) < 0.7
@@ -73,18 +83,47 @@ def sensor_job(job: dict) -> dict:
         cls = f.pop("cls")
         write_frame(prefix, f, meta)
         frames.append(frame_record(out, prefix, meta, cls))
-    return {"index": idx, "scene_id": scene_id, "recipe": "synthetic", "seed": int(job["seed"]),
-            "split": job["split"], "status": "done", "error": None,
-            "objects": objects_per_class(meta["objects"]) if meta else {}, "frames": frames}
+    return {
+        "index": idx,
+        "scene_id": scene_id,
+        "recipe": "synthetic",
+        "seed": int(job["seed"]),
+        "split": job["split"],
+        "status": "done",
+        "error": None,
+        "objects": objects_per_class(meta["objects"]) if meta else {},
+        "frames": frames,
+    }
 
 
 def build(out: Path, n=3, views=2, layout="hiss", **extra) -> Path:
     """n scenes (a S, T and D box in turn) of ``views`` frames; ``extra`` into every job."""
-    jobs = [{"index": i, "recipe": "synthetic", "seed": scene_seed(0, i), "split": assign_split(0, i, SPLITS),
-             "views": views, "base_seed": 0, "config_hash": "cfg1", **extra} for i in range(n)]
-    opts = RunOptions(layout=layout, workers=1, executor="inline", progress=False, max_shard_samples=4)
-    run_dataset(out, jobs, sensor_job, config={"synthetic": True, "views": views}, config_hash="cfg1",
-                base_seed=0, opts=opts, log=lambda s: None)
+    jobs = [
+        {
+            "index": i,
+            "recipe": "synthetic",
+            "seed": scene_seed(0, i),
+            "split": assign_split(0, i, SPLITS),
+            "views": views,
+            "base_seed": 0,
+            "config_hash": "cfg1",
+            **extra,
+        }
+        for i in range(n)
+    ]
+    opts = RunOptions(
+        layout=layout, workers=1, executor="inline", progress=False, max_shard_samples=4
+    )
+    run_dataset(
+        out,
+        jobs,
+        sensor_job,
+        config={"synthetic": True, "views": views},
+        config_hash="cfg1",
+        base_seed=0,
+        opts=opts,
+        log=lambda s: None,
+    )
     return out
 
 
@@ -117,7 +156,9 @@ def test_saturated_ir_is_an_error_naming_the_frame(tmp_path, layout):
     where = where_of(root, layout, 1, 1)
     assert p.where == where
     assert "IR over-exposed in 1 of 6 frames" in p.message and where in p.message
-    assert "threshold 5.0%" in p.message and "exposure" in p.message and "projector power" in p.message
+    assert (
+        "threshold 5.0%" in p.message and "exposure" in p.message and "projector power" in p.message
+    )
     # the measured fraction, per image, as percentages
     frac = res.stats["sensor"]["ir_saturated_frac_max"]
     assert 0.1 < frac < 1.0 and f"{100 * frac:.1f}%" in p.message
@@ -144,13 +185,17 @@ def test_broken_sensor_dataset_errors_instead_of_view_distance_hint(tmp_path):
     """The reported case: every frame over-exposed, the matcher finds nothing; enough diffuse
     pixels (128x72) for the [hole_rate] comparison, whose 'views too far' hint used to be the
     only message. Now: errors, and no such hint."""
-    root = build(tmp_path / "ds", n=6, layout="both", fault="saturated", gain=12.0, resolution=[128, 72])
+    root = build(
+        tmp_path / "ds", n=6, layout="both", fault="saturated", gain=12.0, resolution=[128, 72]
+    )
     res = validate(root, OPTS)
     st = res.stats
     # the fault as reported: IR nearly all 255, raw depth all holes
     assert st["sensor"]["ir_saturated_frac_max"] > 0.9 and st["raw_hole_rate"]["D"] == 1.0
     # ... on which the class comparison alone warns twice, blaming the views
-    old = failure_rate_problems(st["raw_failure_rate"], list(st["raw_failure_pixels"].values()), OPTS)
+    old = failure_rate_problems(
+        st["raw_failure_rate"], list(st["raw_failure_pixels"].values()), OPTS
+    )
     assert [p.kind for p in old] == ["hole_rate"] * 2 and all("too far" in p.message for p in old)
     kinds = res.by_kind()
     assert {"ir_saturated", "raw_holes"} <= set(kinds) and "hole_rate" not in kinds, kinds
@@ -174,7 +219,11 @@ def test_raw_holes_on_most_diffuse_pixels_is_an_error(tmp_path):
     # the worst frames: the two of scene 2 (the D box), with their own figures
     d_frames = [where_of(root, "hiss", 2, v) for v in (0, 1)]
     assert p.where in d_frames and all(w in p.message for w in d_frames)
-    assert "2 frames above 50.0%" in p.message and "matcher" in p.message and "projector power" in p.message
+    assert (
+        "2 frames above 50.0%" in p.message
+        and "matcher" in p.message
+        and "projector power" in p.message
+    )
 
 
 def test_the_matcher_band_alone_never_triggers_raw_holes(tmp_path):
@@ -182,7 +231,10 @@ def test_the_matcher_band_alone_never_triggers_raw_holes(tmp_path):
     res = validate(root, OPTS)
     # over the whole width most diffuse pixels are holes; right of the recorded band few are
     assert res.stats["raw_hole_rate"]["D"] > 0.55
-    assert res.stats["sensor"]["raw_hole_rate_D"] < 0.1 and res.stats["sensor"]["raw_hole_pixels_D"] >= 200
+    assert (
+        res.stats["sensor"]["raw_hole_rate_D"] < 0.1
+        and res.stats["sensor"]["raw_hole_pixels_D"] >= 200
+    )
     assert sensor_problems(res) == {} and res.ok, [(p.kind, p.message) for p in res.problems]
 
 
@@ -192,13 +244,19 @@ def test_working_sensor_gives_no_sensor_problem(tmp_path):
     assert res.ok and res.problems == [], [(p.kind, p.message) for p in res.problems]
     s = res.stats["sensor"]
     assert s["ir_frames"] == 6 and s["ir_saturated_frames"] == s["ir_black_frames"] == 0
-    assert s["ir_saturated_frac_max"] < 0.05 and s["ir_mean_min"] > 10 and s["raw_hole_rate_D"] < 0.1
+    assert (
+        s["ir_saturated_frac_max"] < 0.05 and s["ir_mean_min"] > 10 and s["raw_hole_rate_D"] < 0.1
+    )
 
 
 def test_cli_fails_and_prints_the_saturation_error(tmp_path):
     root = build(tmp_path / "ds", layout="both", fault="saturated", faulty=[[0, 1]])
-    r = subprocess.run([sys.executable, "-m", "hiss_gen.cli.main", "validate", str(root), "--workers", "1"],
-                       capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        [sys.executable, "-m", "hiss_gen.cli.main", "validate", str(root), "--workers", "1"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r.returncode == 1, r.stdout + r.stderr
     text = " ".join(r.stdout.split())  # rich wraps long lines
     assert "ir_saturated" in text and where_of(root, "hiss", 0, 1) in text

@@ -18,10 +18,24 @@ def build(out, n=6, views=2, layout="both", workers=1, executor="inline", job=No
     from hiss_gen.run.dataset_run import RunOptions, run_dataset
 
     jobs = dscale_jobs.make_jobs(n, views, **kw.pop("job_extra", {}))
-    opts = RunOptions(layout=layout, workers=workers, executor=executor, progress=False,
-                      max_shard_samples=kw.pop("max_shard_samples", 4), **kw)
-    return run_dataset(out, jobs, job or dscale_jobs.synthetic_scene_job, config={"synthetic": True, "views": views},
-                       config_hash="cfg1", base_seed=0, opts=opts, log=lambda s: None)
+    opts = RunOptions(
+        layout=layout,
+        workers=workers,
+        executor=executor,
+        progress=False,
+        max_shard_samples=kw.pop("max_shard_samples", 4),
+        **kw,
+    )
+    return run_dataset(
+        out,
+        jobs,
+        job or dscale_jobs.synthetic_scene_job,
+        config={"synthetic": True, "views": views},
+        config_hash="cfg1",
+        base_seed=0,
+        opts=opts,
+        log=lambda s: None,
+    )
 
 
 @pytest.fixture(scope="session")

@@ -13,10 +13,20 @@ SPLITS = {"train": 0.6, "val": 0.2, "test": 0.2}
 
 def make_jobs(n: int, views: int = 2, base_seed: int = 0, **extra) -> list[dict]:
     """Job dicts of n synthetic scenes (seeds and splits from hiss_gen.run.seeds)."""
-    return [{"index": i, "recipe": "synthetic", "seed": scene_seed(base_seed, i),
-             "split": assign_split(base_seed, i, SPLITS), "views": views, "base_seed": base_seed,
-             "frame_seeds": [frame_seed(base_seed, i, v) for v in range(views)], "config_hash": "cfg1", **extra}
-            for i in range(n)]
+    return [
+        {
+            "index": i,
+            "recipe": "synthetic",
+            "seed": scene_seed(base_seed, i),
+            "split": assign_split(base_seed, i, SPLITS),
+            "views": views,
+            "base_seed": base_seed,
+            "frame_seeds": [frame_seed(base_seed, i, v) for v in range(views)],
+            "config_hash": "cfg1",
+            **extra,
+        }
+        for i in range(n)
+    ]
 
 
 def _attempt(job) -> int:

@@ -8,7 +8,10 @@ from hiss_gen.cli.main import main
 
 def test_validate_clean_json_and_report(base_dataset, tmp_path, capsys):
     report = tmp_path / "report.html"
-    assert main(["validate", str(base_dataset), "--workers", "1", "--json", "--report", str(report)]) == 0
+    assert (
+        main(["validate", str(base_dataset), "--workers", "1", "--json", "--report", str(report)])
+        == 0
+    )
     out = json.loads(capsys.readouterr().out)
     assert out["ok"] is True and out["frames"] == 12 and out["problems"] == []
     assert set(out["stats"]["splits"]) <= {"train", "val", "test"}
@@ -16,8 +19,15 @@ def test_validate_clean_json_and_report(base_dataset, tmp_path, capsys):
     # self-contained: inline charts and thumbnails, nothing fetched
     assert html.count("data:image/png;base64,") >= 8 and "<svg" in html
     assert not re.search(r"(src|href)=['\"]https?://", html)
-    for title in ("GT depth histogram", "Material-class pixel fractions", "Raw-depth hole rate per class",
-                  "Raw-depth failure rate per class", "Raw disparity EPE per class", "Images per recipe", "Contact sheet"):
+    for title in (
+        "GT depth histogram",
+        "Material-class pixel fractions",
+        "Raw-depth hole rate per class",
+        "Raw-depth failure rate per class",
+        "Raw disparity EPE per class",
+        "Images per recipe",
+        "Contact sheet",
+    ):
         assert title in html
 
 
@@ -40,7 +50,21 @@ def test_info(base_dataset, capsys):
 
 def test_pack_cli(base_dataset, tmp_path, capsys):
     out = tmp_path / "packed"
-    assert main(["pack", str(base_dataset), "--out", str(out), "--max-samples", "5", "--max-size", "10M"]) == 0
+    assert (
+        main(
+            [
+                "pack",
+                str(base_dataset),
+                "--out",
+                str(out),
+                "--max-samples",
+                "5",
+                "--max-size",
+                "10M",
+            ]
+        )
+        == 0
+    )
     assert "12 samples" in capsys.readouterr().out
     m = json.loads((out / "manifest.json").read_text())
     assert sum(s["samples"] for s in m["shards"]) == 12

@@ -16,7 +16,13 @@ from hiss_gen.run.executor import execute  # noqa: E402
 @pytest.mark.parametrize("executor,workers", [("inline", 1), ("local", 1), ("local", 2)])
 def test_results_in_job_order(executor, workers):
     seen = []
-    res = execute(list(range(7)), dscale_jobs.square, workers=workers, executor=executor, on_result=seen.append)
+    res = execute(
+        list(range(7)),
+        dscale_jobs.square,
+        workers=workers,
+        executor=executor,
+        on_result=seen.append,
+    )
     assert [r.value for r in res] == [i * i for i in range(7)]
     assert all(r.ok and r.attempts == 1 for r in res)
     assert sorted(r.position for r in seen) == list(range(7))
@@ -49,7 +55,9 @@ def test_raise_and_dead_worker_are_retried_then_failed(tmp_path):
 def test_retries_zero_fails_at_once(tmp_path):
     marks = tmp_path / "m"
     marks.mkdir()
-    jobs = dscale_jobs.make_jobs(2, views=1, marks=str(marks), bad={"0": "flaky_raise"}, out=str(tmp_path / "o"))
+    jobs = dscale_jobs.make_jobs(
+        2, views=1, marks=str(marks), bad={"0": "flaky_raise"}, out=str(tmp_path / "o")
+    )
     res = execute(jobs, dscale_jobs.misbehaving_job, workers=1, retries=0, executor="inline")
     assert not res[0].ok and res[0].attempts == 1 and res[1].ok
 

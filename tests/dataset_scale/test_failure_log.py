@@ -21,8 +21,16 @@ def _run(out, bad, executor="inline", retries=2):
         j["scene_id"] = f"synth_{j['index']:06d}"
     lines: list[str] = []
     opts = RunOptions(layout="hiss", workers=1, executor=executor, retries=retries, progress=False)
-    s = run_dataset(out, jobs, dscale_jobs.misbehaving_job, config={"synthetic": True}, config_hash="cfg1",
-                    base_seed=0, opts=opts, log=lines.append)
+    s = run_dataset(
+        out,
+        jobs,
+        dscale_jobs.misbehaving_job,
+        config={"synthetic": True},
+        config_hash="cfg1",
+        base_seed=0,
+        opts=opts,
+        log=lines.append,
+    )
     return s, json.loads((out / "manifest.json").read_text()), "\n".join(lines)
 
 
@@ -35,14 +43,20 @@ def test_failure_traceback_file(tmp_path):
     assert rec["error"] == "ValueError: synthetic failure of scene 1"
     assert rec["error_log"] == "logs/failures/synth_000001.txt"
     # the whole traceback, the job's own frames included (not only the innermost two)
-    assert "Traceback (most recent call last)" in rec["error_detail"] and "misbehaving_job" in rec["error_detail"]
+    assert (
+        "Traceback (most recent call last)" in rec["error_detail"]
+        and "misbehaving_job" in rec["error_detail"]
+    )
     text = (out / rec["error_log"]).read_text()
     assert "seed" in text and "the same error every time" in text
     assert text.count("--- attempt") == 3 and text.count("(the same error as attempt 1)") == 2
     assert "misbehaving_job" in text and 'raise ValueError(f"synthetic failure' in text
     # the summary names the file and does not promise that a retry helps
     assert str(out / rec["error_log"]) in printed
-    assert "the same error on every attempt" in printed and "--retry-failed will not get past" in printed
+    assert (
+        "the same error on every attempt" in printed
+        and "--retry-failed will not get past" in printed
+    )
     assert "re-run the same command with --retry-failed" not in printed
     # a scene that failed once and then rendered has no failure record
     assert m["scenes"][2]["status"] == "done" and "error_log" not in m["scenes"][2]

@@ -22,8 +22,20 @@ from hiss_gen.dataset.validate import ValidateOptions, validate  # noqa: E402
 
 pytestmark = pytest.mark.slow
 ROOT = HERE.parents[1]
-TINY = ["--resolution", "64x36", "--spp-rgb", "1", "--spp-ir", "2", "--views-per-scene", "1", "--layout", "both",
-        "--shard-samples", "2"]
+TINY = [
+    "--resolution",
+    "64x36",
+    "--spp-rgb",
+    "1",
+    "--spp-ir",
+    "2",
+    "--views-per-scene",
+    "1",
+    "--layout",
+    "both",
+    "--shard-samples",
+    "2",
+]
 N = 3
 
 
@@ -36,7 +48,9 @@ def render_cmd(out, *extra):
 
 
 def run(out, *extra, timeout=900):
-    r = subprocess.run(render_cmd(out, *extra), cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+    r = subprocess.run(
+        render_cmd(out, *extra), cwd=ROOT, capture_output=True, text=True, timeout=timeout
+    )
     assert r.returncode == 0, r.stdout + r.stderr
     return r
 
@@ -70,8 +84,12 @@ def test_ray_identical(reference, tmp_path):
 
 def test_kill9_then_rerun(reference, tmp_path):
     out = tmp_path / "killed"
-    proc = subprocess.Popen(render_cmd(out, "--workers", "2"), cwd=ROOT, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        render_cmd(out, "--workers", "2"),
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     deadline = time.time() + 600
     while time.time() < deadline and proc.poll() is None:  # kill once a scene's frame exists
         if list(out.glob("*/*/*/*_meta.json")):

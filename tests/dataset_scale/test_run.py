@@ -60,7 +60,9 @@ def test_manifest_content(tmp_path):
     out = tmp_path / "ds"
     build(out, n=5, layout="both")
     m = json.loads((out / "manifest.json").read_text())
-    assert m["format"] == "hiss-gen-dataset" and m["layout"] == "both" and m["config_hash"] == "cfg1"
+    assert (
+        m["format"] == "hiss-gen-dataset" and m["layout"] == "both" and m["config_hash"] == "cfg1"
+    )
     assert [s["index"] for s in m["scenes"]] == list(range(5))
     assert m["counts"]["scenes"] == {"done": 5, "failed": 0} and m["counts"]["frames"] == 10
     assert sum(v["frames"] for v in m["counts"]["splits"].values()) == 10
@@ -90,8 +92,16 @@ def test_other_config_refused(tmp_path):
     from hiss_gen.run.dataset_run import RunOptions, run_dataset
 
     with pytest.raises(HissError, match="other frame-affecting options"):
-        run_dataset(out, dscale_jobs.make_jobs(2), dscale_jobs.synthetic_scene_job, config={"x": 1},
-                    config_hash="other", base_seed=0, opts=RunOptions(progress=False), log=lambda s: None)
+        run_dataset(
+            out,
+            dscale_jobs.make_jobs(2),
+            dscale_jobs.synthetic_scene_job,
+            config={"x": 1},
+            config_hash="other",
+            base_seed=0,
+            opts=RunOptions(progress=False),
+            log=lambda s: None,
+        )
     with pytest.raises(HissError, match="--layout hiss"):
         build(out, n=2, layout="shards")
 
@@ -100,12 +110,24 @@ def test_failures_recorded_then_retry_failed(tmp_path):
     out, marks = tmp_path / "ds", tmp_path / "marks"
     marks.mkdir()
     extra = {"marks": str(marks), "bad": {"1": "raise", "3": "exit"}}
-    s = build(out, n=5, layout="both", executor="local", workers=2, retries=1, job=dscale_jobs.misbehaving_job,
-              job_extra=extra)
+    s = build(
+        out,
+        n=5,
+        layout="both",
+        executor="local",
+        workers=2,
+        retries=1,
+        job=dscale_jobs.misbehaving_job,
+        job_extra=extra,
+    )
     assert s.exit_code == 1 and [f["index"] for f in s.failed_scenes] == [1, 3]
     m = json.loads((out / "manifest.json").read_text())
     f1, f3 = m["scenes"][1], m["scenes"][3]
-    assert f1["status"] == "failed" and f1["attempts"] == 2 and f1["error"].startswith("ValueError: synthetic failure")
+    assert (
+        f1["status"] == "failed"
+        and f1["attempts"] == 2
+        and f1["error"].startswith("ValueError: synthetic failure")
+    )
     assert f1["seed"] == dscale_jobs.make_jobs(5)[1]["seed"]
     assert [fr["seed"] for fr in f1["frames"]] == dscale_jobs.make_jobs(5)[1]["frame_seeds"]
     assert "worker process died (exit code 7" in f3["error"]
@@ -115,8 +137,14 @@ def test_failures_recorded_then_retry_failed(tmp_path):
     # the same command again keeps them failed; --retry-failed renders them (now healthy)
     s2 = build(out, n=5, layout="both", job=dscale_jobs.misbehaving_job, job_extra=extra)
     assert s2.rendered == 0 and s2.failed == 2
-    s3 = build(out, n=5, layout="both", retry_failed=True, job=dscale_jobs.misbehaving_job,
-               job_extra={"marks": str(marks), "bad": {}})
+    s3 = build(
+        out,
+        n=5,
+        layout="both",
+        retry_failed=True,
+        job=dscale_jobs.misbehaving_job,
+        job_extra={"marks": str(marks), "bad": {}},
+    )
     assert s3.rendered == 2 and s3.failed == 0 and s3.exit_code == 0
     clean = tmp_path / "clean"
     build(clean, n=5, layout="both")
@@ -144,8 +172,13 @@ def test_kill9_then_rerun_equals_uninterrupted(tmp_path, layout):
     script.write_text(RUNNER.format(here=str(HERE), n=n, delay=0.6, layout=layout))
     out = tmp_path / "killed"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen([sys.executable, str(script), str(out)], env=env, cwd=ROOT,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [sys.executable, str(script), str(out)],
+        env=env,
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     deadline = time.time() + 120
     while time.time() < deadline:  # kill once some, not all, scenes are recorded
         mp = out / "manifest.json"
@@ -162,13 +195,25 @@ def test_kill9_then_rerun_equals_uninterrupted(tmp_path, layout):
     partial = json.loads((out / "manifest.json").read_text())["counts"]["scenes"]["done"]
     assert 2 <= partial < n
     # no pause: the re-run itself waits for the orphaned workers (workers lock) before cleaning up
-    r = subprocess.run([sys.executable, str(script), str(out)], env=env, cwd=ROOT, capture_output=True, text=True,
-                       timeout=300)
+    r = subprocess.run(
+        [sys.executable, str(script), str(out)],
+        env=env,
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r.returncode == 0, r.stderr
     assert "already complete" in r.stdout
     ref = tmp_path / "ref"
-    r2 = subprocess.run([sys.executable, str(script), str(ref)], env={**env}, cwd=ROOT, capture_output=True,
-                        text=True, timeout=300)
+    r2 = subprocess.run(
+        [sys.executable, str(script), str(ref)],
+        env={**env},
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r2.returncode == 0, r2.stderr
     assert tree(out) == tree(ref)
     assert not [p for p in out.rglob("*.tmp*")]
@@ -199,8 +244,11 @@ NS_SCRIPT = textwrap.dedent("""
 """)
 
 
-@pytest.mark.skipif(not _have_unshare(), reason="needs unprivileged user+mount namespaces (unshare -rm)")
+@pytest.mark.skipif(
+    not _have_unshare(), reason="needs unprivileged user+mount namespaces (unshare -rm)"
+)
 @pytest.mark.parametrize("case", ["disk_full", "read_only"])
+@pytest.mark.slow
 def test_disk_full_and_read_only(tmp_path, base_dataset, case):
     """``hiss-gen pack`` into a 128 KiB tmpfs (the shards need ~1 MiB) and into a read-only one:
     a clear error, exit 2, and no shard (complete or partial) left behind."""
@@ -208,8 +256,14 @@ def test_disk_full_and_read_only(tmp_path, base_dataset, case):
     mnt.mkdir()
     logs.mkdir()
     opts = "size=128k" if case == "disk_full" else "ro,size=1m"
-    script = NS_SCRIPT.format(opts=opts, mnt=mnt, root=ROOT, py=sys.executable, mnt_log=logs,
-                              cmd=f"pack {base_dataset} --out {mnt} --max-samples 2")
+    script = NS_SCRIPT.format(
+        opts=opts,
+        mnt=mnt,
+        root=ROOT,
+        py=sys.executable,
+        mnt_log=logs,
+        cmd=f"pack {base_dataset} --out {mnt} --max-samples 2",
+    )
     subprocess.run(["unshare", "-rm", "sh", "-c", script], check=True, timeout=120)
     text = (logs / "out.txt").read_text()
     assert "rc=2" in text, text

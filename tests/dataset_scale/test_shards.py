@@ -10,7 +10,14 @@ import numpy as np
 import pytest
 
 from hiss_gen.dataset.reader import find_frames, read_frame
-from hiss_gen.dataset.shards import COMMIT_FILE, NEW_DIR, commit_shards, folder_samples, pack, recover_shards
+from hiss_gen.dataset.shards import (
+    COMMIT_FILE,
+    NEW_DIR,
+    commit_shards,
+    folder_samples,
+    pack,
+    recover_shards,
+)
 from hiss_gen.format.shards import (
     ShardError,
     ShardWriter,
@@ -37,7 +44,18 @@ def test_round_trip_equals_folder_frames(base_dataset):
         for key, frame, meta in iter_shard_samples(shard):
             ref, ref_meta = folder[key]
             assert meta == ref_meta and meta["split"] == split
-            for k in ("color", "ir_l", "ir_r", "depth", "disp", "raw_depth", "raw_disp", "instance", "normal", "cls"):
+            for k in (
+                "color",
+                "ir_l",
+                "ir_r",
+                "depth",
+                "disp",
+                "raw_depth",
+                "raw_disp",
+                "instance",
+                "normal",
+                "cls",
+            ):
                 np.testing.assert_array_equal(frame[k], ref[k], err_msg=f"{key} {k}")
             seen.add(key)
     assert seen == set(folder)
@@ -108,9 +126,13 @@ def test_commit_is_crash_safe(base_dataset, tmp_path):
     (root / NEW_DIR).mkdir()
     for i in infos:
         (root / NEW_DIR / Path(i.path).name).write_bytes((new / i.path).read_bytes())
-    (root / NEW_DIR / COMMIT_FILE).write_text(json.dumps({"names": [Path(i.path).name for i in infos]}))
+    (root / NEW_DIR / COMMIT_FILE).write_text(
+        json.dumps({"names": [Path(i.path).name for i in infos]})
+    )
     recover_shards(root)
-    assert sorted(p.name for p in list_shards(root / "shards")) == sorted(Path(i.path).name for i in infos)
+    assert sorted(p.name for p in list_shards(root / "shards")) == sorted(
+        Path(i.path).name for i in infos
+    )
     assert all(_sha(root / i.path) == i.sha256 for i in infos)
 
 

@@ -41,7 +41,11 @@ def test_clean_dataset_is_ok(base_dataset):
     fr = st["raw_failure_rate"]
     assert fr["T"] > 5 * fr["D"] and fr["S"] > 5 * fr["D"] and st["raw_failure_pixels"]["D"] > 1000
     judged = st["photometric_ncc"]["frames"]  # frames with enough pixels at d >= 3 px
-    assert judged >= 6 and judged + st["photometric_ncc"]["skipped"] == 12 and st["photometric_ncc"]["min"] > 0.9
+    assert (
+        judged >= 6
+        and judged + st["photometric_ncc"]["skipped"] == 12
+        and st["photometric_ncc"]["min"] > 0.9
+    )
     assert len(res.thumbnails) == 2
 
 
@@ -99,7 +103,9 @@ def _inject(root: Path, fault: str) -> tuple[str, str]:
         f("color.png").write_bytes(buf.tobytes())
         return "checksum", f"{rel}_color.png"
     if fault == "intrinsics":
-        _edit_meta(root, rel, lambda m: m["camera"].update(cx=319.5, cy=179.5))  # 640x360 values, 64x36 images
+        _edit_meta(
+            root, rel, lambda m: m["camera"].update(cx=319.5, cy=179.5)
+        )  # 640x360 values, 64x36 images
         return "intrinsics", f"{rel}_meta.json"
     if fault == "intrinsics_size":
         _edit_meta(root, rel, lambda m: m["camera"].update(width=640, height=360))
@@ -135,9 +141,21 @@ def _inject(root: Path, fault: str) -> tuple[str, str]:
     raise AssertionError(fault)
 
 
-FAULTS = ["truncated_png", "truncated_exr", "nan_depth", "wrong_size", "missing_file", "checksum",
-          "intrinsics", "intrinsics_size", "disparity", "mask_id", "split_overlap", "photometric",
-          "photometric_swapped"]
+FAULTS = [
+    "truncated_png",
+    "truncated_exr",
+    "nan_depth",
+    "wrong_size",
+    "missing_file",
+    "checksum",
+    "intrinsics",
+    "intrinsics_size",
+    "disparity",
+    "mask_id",
+    "split_overlap",
+    "photometric",
+    "photometric_swapped",
+]
 
 
 @pytest.mark.parametrize("fault", FAULTS)
@@ -154,16 +172,24 @@ def test_all_faults_at_once_parallel(dataset_copy):
     """Several faults in different frames, read by 2 worker processes: each is reported."""
     expected = set()
     metas = sorted(dataset_copy.rglob("*_meta.json"))
-    frames = [m.relative_to(dataset_copy).as_posix()[: -len("_meta.json")] for m in metas if "/val/" not in "/" + str(m.relative_to(dataset_copy))]
-    for rel, (suffix, kind) in zip(frames, [("ir_l.png", "decode"), ("depth.exr", "decode"), ("rawDisp.exr", "missing_file")]):
+    frames = [
+        m.relative_to(dataset_copy).as_posix()[: -len("_meta.json")]
+        for m in metas
+        if "/val/" not in "/" + str(m.relative_to(dataset_copy))
+    ]
+    for rel, (suffix, kind) in zip(
+        frames, [("ir_l.png", "decode"), ("depth.exr", "decode"), ("rawDisp.exr", "missing_file")]
+    ):
         p = dataset_copy / f"{rel}_{suffix}"
         if kind == "missing_file":
             p.unlink()
         else:
             _truncate(p, 0.4)
         expected.add((kind, f"{rel}_{suffix}"))
-    res, found = _problems(dataset_copy, ValidateOptions(workers=2, chunk=2, min_frames_per_worker=1,
-                                                                  photometric_background=True))
+    res, found = _problems(
+        dataset_copy,
+        ValidateOptions(workers=2, chunk=2, min_frames_per_worker=1, photometric_background=True),
+    )
     assert expected <= found
 
 
@@ -243,14 +269,17 @@ def test_shards_only_tar_read_by_tarfile_has_sorted_members(base_dataset):
         assert members == sorted(members)
 
 
-
 def test_registered_colour_faults(dataset_copy):
     """The registered colour: a mask that is not 0 / 255, and colour where the mask is 0, are
     [registration] problems of the file they are in."""
     rel = _frame(dataset_copy)
     mask_p, col_p = dataset_copy / f"{rel}_color_ir_mask.png", dataset_copy / f"{rel}_color_ir.png"
     mask, col = decode_png(mask_p), decode_png(col_p)
-    assert set(np.unique(mask)) <= {0, 255} and mask.shape == col.shape[:2] and (mask == 255).mean() > 0.9
+    assert (
+        set(np.unique(mask)) <= {0, 255}
+        and mask.shape == col.shape[:2]
+        and (mask == 255).mean() > 0.9
+    )
     mask[0, :3] = 7
     mask[1, :2] = 0
     col[1, :2] = 9

@@ -20,20 +20,41 @@ S0 = "/device_0/sensor_0"
 
 
 def _rosbags():
-    return pytest.importorskip("rosbags", reason="the optional 'bag' extra (rosbags) is not installed")
+    return pytest.importorskip(
+        "rosbags", reason="the optional 'bag' extra (rosbags) is not installed"
+    )
 
 
 def _frames(n, seed=0, w=W, h=H):
     rng = np.random.default_rng(seed)
-    return [{"ir_l": rng.integers(0, 256, (h, w), dtype=np.uint8),
-             "ir_r": rng.integers(0, 256, (h, w), dtype=np.uint8),
-             "depth": rng.integers(0, 5000, (h, w), dtype=np.uint16)} for _ in range(n)]
+    return [
+        {
+            "ir_l": rng.integers(0, 256, (h, w), dtype=np.uint8),
+            "ir_r": rng.integers(0, 256, (h, w), dtype=np.uint8),
+            "depth": rng.integers(0, 5000, (h, w), dtype=np.uint16),
+        }
+        for _ in range(n)
+    ]
 
 
-def write_bag(path, frames, *, ir=True, ir_r=True, depth=True, camera_info=True, tf=True,
-              depth_units=SCALE, p_baseline=False, rs_trailer=None, depth_size=None,
-              ir_encoding="mono8", dt_ns=33_333_333, ir_skew_ns=(1_000_000, -2_000_000),
-              extra_ir=0):
+def write_bag(
+    path,
+    frames,
+    *,
+    ir=True,
+    ir_r=True,
+    depth=True,
+    camera_info=True,
+    tf=True,
+    depth_units=SCALE,
+    p_baseline=False,
+    rs_trailer=None,
+    depth_size=None,
+    ir_encoding="mono8",
+    dt_ns=33_333_333,
+    ir_skew_ns=(1_000_000, -2_000_000),
+    extra_ir=0,
+):
     """A bag in librealsense's layout: Infrared_1/2 and Depth_0 image/data (+ camera_info, the
     Depth Units option, the Infrared_2 extrinsic). ``rs_trailer``: append librealsense's extra
     float32 depth_units to each depth image message (as rs-record does). ``extra_ir``: IR-only
@@ -52,18 +73,37 @@ def write_bag(path, frames, *, ir=True, ir_r=True, depth=True, camera_info=True,
 
     def image(arr, enc, t_ns, seq):
         step = arr.shape[1] * arr.dtype.itemsize
-        data = np.ascontiguousarray(arr).astype(arr.dtype.newbyteorder("<")).view(np.uint8).reshape(-1)
-        return T["sensor_msgs/msg/Image"](header=header(t_ns, seq), height=arr.shape[0], width=arr.shape[1],
-                                          encoding=enc, is_bigendian=0, step=step, data=data)
+        data = (
+            np.ascontiguousarray(arr).astype(arr.dtype.newbyteorder("<")).view(np.uint8).reshape(-1)
+        )
+        return T["sensor_msgs/msg/Image"](
+            header=header(t_ns, seq),
+            height=arr.shape[0],
+            width=arr.shape[1],
+            encoding=enc,
+            is_bigendian=0,
+            step=step,
+            data=data,
+        )
 
     def cam_info(w, h, P=None):
-        roi = T["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0,
-                                                    do_rectify=False)
+        roi = T["sensor_msgs/msg/RegionOfInterest"](
+            x_offset=0, y_offset=0, height=0, width=0, do_rectify=False
+        )
         K = np.array([FX, 0, CX, 0, FY, CY, 0, 0, 1], float)
         return T["sensor_msgs/msg/CameraInfo"](
-            header=header(0), height=h, width=w, distortion_model="Brown Conrady", D=np.zeros(5),
-            K=K, R=np.zeros(9), P=np.zeros(12) if P is None else np.asarray(P, float),
-            binning_x=0, binning_y=0, roi=roi)
+            header=header(0),
+            height=h,
+            width=w,
+            distortion_model="Brown Conrady",
+            D=np.zeros(5),
+            K=K,
+            R=np.zeros(9),
+            P=np.zeros(12) if P is None else np.asarray(P, float),
+            binning_x=0,
+            binning_y=0,
+            roi=roi,
+        )
 
     with Writer(path) as w:
         conns = {}
@@ -78,35 +118,70 @@ def write_bag(path, frames, *, ir=True, ir_r=True, depth=True, camera_info=True,
 
         write("/file_version", "std_msgs/msg/UInt32", T["std_msgs/msg/UInt32"](data=3), 1)
         if camera_info:
-            write(f"{S0}/Infrared_1/info/camera_info", "sensor_msgs/msg/CameraInfo", cam_info(W, H), 1)
+            write(
+                f"{S0}/Infrared_1/info/camera_info", "sensor_msgs/msg/CameraInfo", cam_info(W, H), 1
+            )
             P = [FX, 0, CX, -FX * BASELINE, 0, FY, CY, 0, 0, 0, 1, 0] if p_baseline else None
-            write(f"{S0}/Infrared_2/info/camera_info", "sensor_msgs/msg/CameraInfo", cam_info(W, H, P), 1)
+            write(
+                f"{S0}/Infrared_2/info/camera_info",
+                "sensor_msgs/msg/CameraInfo",
+                cam_info(W, H, P),
+                1,
+            )
             write(f"{S0}/Depth_0/info/camera_info", "sensor_msgs/msg/CameraInfo", cam_info(W, H), 1)
         if depth_units is not None:
-            write(f"{S0}/option/Depth Units/value", "std_msgs/msg/Float32",
-                  T["std_msgs/msg/Float32"](data=depth_units), 1)
+            write(
+                f"{S0}/option/Depth Units/value",
+                "std_msgs/msg/Float32",
+                T["std_msgs/msg/Float32"](data=depth_units),
+                1,
+            )
         if tf:
             V, Q = T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Quaternion"]
             for stream, x in (("Depth_0", 0.0), ("Infrared_1", 0.0), ("Infrared_2", -BASELINE)):
-                write(f"{S0}/{stream}/tf/0", "geometry_msgs/msg/Transform", T["geometry_msgs/msg/Transform"](
-                    translation=V(x=x, y=0.0, z=0.0), rotation=Q(x=0.0, y=0.0, z=0.0, w=1.0)), 1)
+                write(
+                    f"{S0}/{stream}/tf/0",
+                    "geometry_msgs/msg/Transform",
+                    T["geometry_msgs/msg/Transform"](
+                        translation=V(x=x, y=0.0, z=0.0), rotation=Q(x=0.0, y=0.0, z=0.0, w=1.0)
+                    ),
+                    1,
+                )
         t0 = 1_000_000_000
         for i, fr in enumerate(frames):
             t = t0 + i * dt_ns
             if ir:
-                write(f"{S0}/Infrared_1/image/data", "sensor_msgs/msg/Image",
-                      image(fr["ir_l"], ir_encoding, t + ir_skew_ns[0], i), t + ir_skew_ns[0])
+                write(
+                    f"{S0}/Infrared_1/image/data",
+                    "sensor_msgs/msg/Image",
+                    image(fr["ir_l"], ir_encoding, t + ir_skew_ns[0], i),
+                    t + ir_skew_ns[0],
+                )
             if ir_r:
-                write(f"{S0}/Infrared_2/image/data", "sensor_msgs/msg/Image",
-                      image(fr["ir_r"], ir_encoding, t + ir_skew_ns[1], i), t + ir_skew_ns[1])
+                write(
+                    f"{S0}/Infrared_2/image/data",
+                    "sensor_msgs/msg/Image",
+                    image(fr["ir_r"], ir_encoding, t + ir_skew_ns[1], i),
+                    t + ir_skew_ns[1],
+                )
             if depth:
-                d = fr["depth"] if depth_size is None else fr["depth"][:depth_size[1], :depth_size[0]]
-                write(f"{S0}/Depth_0/image/data", "sensor_msgs/msg/Image", image(d, "mono16", t, i), t)
+                d = (
+                    fr["depth"]
+                    if depth_size is None
+                    else fr["depth"][: depth_size[1], : depth_size[0]]
+                )
+                write(
+                    f"{S0}/Depth_0/image/data", "sensor_msgs/msg/Image", image(d, "mono16", t, i), t
+                )
         for k in range(extra_ir):
             t = t0 + (len(frames) + k) * dt_ns
             for stream, role in (("Infrared_1", "ir_l"), ("Infrared_2", "ir_r")):
-                write(f"{S0}/{stream}/image/data", "sensor_msgs/msg/Image",
-                      image(frames[0][role], ir_encoding, t, 0), t)
+                write(
+                    f"{S0}/{stream}/image/data",
+                    "sensor_msgs/msg/Image",
+                    image(frames[0][role], ir_encoding, t, 0),
+                    t,
+                )
     return path
 
 
@@ -141,8 +216,11 @@ def test_bag_reader_api_depth_raw_and_names(tmp_path):
     assert is_bag(bag) and not is_bag(tmp_path / "x.png")
     with RealSenseBag(bag) as b:
         assert len(b) == 3 and b.size == (W, H) and b.name == "x"
-        assert b.topics == {"ir_l": f"{S0}/Infrared_1/image/data", "ir_r": f"{S0}/Infrared_2/image/data",
-                            "depth": f"{S0}/Depth_0/image/data"}
+        assert b.topics == {
+            "ir_l": f"{S0}/Infrared_1/image/data",
+            "ir_r": f"{S0}/Infrared_2/image/data",
+            "depth": f"{S0}/Depth_0/image/data",
+        }
         f = b.frame(2)
         assert f.index == 2 and f.depth_raw.dtype == np.uint16
         np.testing.assert_array_equal(f.depth_raw, frames[2]["depth"])
@@ -156,15 +234,22 @@ def test_frames_are_evenly_spaced_up_to_the_cap(tmp_path):
     from hiss_gen.format.capture import load_captures
     from hiss_gen.format.bag import DEFAULT_MAX_FRAMES, RealSenseBag
 
-    bag = write_bag(tmp_path / "long.bag", _frames(25, seed=2, w=16, h=9), camera_info=False,
-                    tf=False)
+    bag = write_bag(
+        tmp_path / "long.bag", _frames(25, seed=2, w=16, h=9), camera_info=False, tf=False
+    )
     intr = tmp_path / "cam.json"
-    intr.write_text('{"width": 16, "height": 9, "fx": 12.0, "cx": 7.5, "cy": 4.0, "baseline": 0.05}')
+    intr.write_text(
+        '{"width": 16, "height": 9, "fx": 12.0, "cx": 7.5, "cy": 4.0, "baseline": 0.05}'
+    )
     with RealSenseBag(bag, intrinsics=intr) as b:
         assert b.select() == [0, 3, 5, 8, 11, 13, 16, 19, 21, 24] and DEFAULT_MAX_FRAMES == 10
         assert b.select(3) == [0, 12, 24] and b.select(100) == list(range(25))
         # --intrinsics replaces the geometry, the depth units stay the recording's
-        assert (b.intr.fx, b.intr.baseline, b.intr.depth_scale) == (12.0, 0.05, pytest.approx(SCALE))
+        assert (b.intr.fx, b.intr.baseline, b.intr.depth_scale) == (
+            12.0,
+            0.05,
+            pytest.approx(SCALE),
+        )
     caps = load_captures([bag], intrinsics=intr, bag_frames=3)
     assert [c.name for c in caps] == ["long_0", "long_12", "long_24"]
     assert set(caps[0].files) == {"bag", "intrinsics"}
@@ -175,8 +260,9 @@ def test_baseline_from_camera_info_P_and_depth_units_from_the_image_message(tmp_
     from hiss_gen.format.bag import RealSenseBag
 
     frames = _frames(1, seed=3)
-    bag = write_bag(tmp_path / "p.bag", frames, tf=False, p_baseline=True, depth_units=None,
-                    rs_trailer=0.00025)
+    bag = write_bag(
+        tmp_path / "p.bag", frames, tf=False, p_baseline=True, depth_units=None, rs_trailer=0.00025
+    )
     with RealSenseBag(bag) as b:
         assert b.intr.baseline == pytest.approx(BASELINE)
         f = b.frame(0)
@@ -193,8 +279,13 @@ def test_frames_pair_by_nearest_timestamp_and_skip_unmatched(tmp_path):
     from hiss_gen.format.bag import RealSenseBag
 
     frames = _frames(4, seed=4, w=8, h=4)
-    bag = write_bag(tmp_path / "s.bag", frames, camera_info=False, ir_skew_ns=(12_000_000, -9_000_000),
-                    extra_ir=3)
+    bag = write_bag(
+        tmp_path / "s.bag",
+        frames,
+        camera_info=False,
+        ir_skew_ns=(12_000_000, -9_000_000),
+        extra_ir=3,
+    )
     intr = tmp_path / "c.json"
     intr.write_text('{"width": 8, "height": 4, "fx": 6.0, "cx": 3.5, "cy": 1.5, "baseline": 0.05}')
     with RealSenseBag(bag, intrinsics=intr) as b:
@@ -221,7 +312,9 @@ def _err(path, **kw):
 def test_a_bag_without_depth_or_ir_is_refused_with_the_file_name(tmp_path):
     frames = _frames(2)
     assert "no depth stream" in _err(write_bag(tmp_path / "nodepth.bag", frames, depth=False))
-    assert "no right IR stream (Infrared 2)" in _err(write_bag(tmp_path / "noir2.bag", frames, ir_r=False))
+    assert "no right IR stream (Infrared 2)" in _err(
+        write_bag(tmp_path / "noir2.bag", frames, ir_r=False)
+    )
     msg = _err(write_bag(tmp_path / "noir.bag", frames, ir=False, ir_r=False))
     assert "no left IR stream" in msg and "Depth_0" in msg
 
@@ -249,8 +342,10 @@ def test_missing_intrinsics_mismatched_sizes_and_16bit_ir_are_refused(tmp_path):
     assert "no stereo baseline" in msg
     msg = _err(write_bag(tmp_path / "size.bag", frames, depth_size=(32, 18)))
     assert "depth is 32x18 but the IR images are 64x36" in msg
-    y16 = [{**f, "ir_l": f["ir_l"].astype(np.uint16) << 8, "ir_r": f["ir_r"].astype(np.uint16) << 8}
-           for f in frames]
+    y16 = [
+        {**f, "ir_l": f["ir_l"].astype(np.uint16) << 8, "ir_r": f["ir_r"].astype(np.uint16) << 8}
+        for f in frames
+    ]
     assert "Y16" in _err(write_bag(tmp_path / "y16.bag", y16, ir_encoding="16UC1"))
     zero = [{**f, "depth": np.zeros_like(f["depth"])} for f in frames]
     assert "no valid pixel" in _err(write_bag(tmp_path / "zero.bag", zero))
@@ -281,7 +376,7 @@ def test_infer_restores_one_frame_of_a_bag(tmp_path, capsys):
     from d3roma.checkpoint import save_run
     from d3roma.config import TrainConfig, model_preset
     from d3roma.diffusion import make_scheduler
-    from d3roma.exr import read_exr
+    from hiss_gen.format import codecs
     from d3roma.infer import main
     from d3roma.model import build_unet
 
@@ -294,14 +389,30 @@ def test_infer_restores_one_frame_of_a_bag(tmp_path, capsys):
     torch.nn.init.zeros_(unet.conv_out.weight)  # x0 = 0 -> disparity max_disp / 2 = 64 px
     torch.nn.init.zeros_(unet.conv_out.bias)
     save_run(tmp_path / "run", unet, make_scheduler(cfg.diffusion), cfg, step=0)
-    base = ["--ckpt", str(tmp_path / "run"), "--bag", str(bag), "--size", "64x36", "--steps", "1",
-            "--guidance", "none", "--fuse", "none"]  # the model's own output: its raw is near 64 px
+    base = [
+        "--ckpt",
+        str(tmp_path / "run"),
+        "--bag",
+        str(bag),
+        "--size",
+        "64x36",
+        "--steps",
+        "1",
+        "--guidance",
+        "none",
+        "--fuse",
+        "none",
+    ]  # the model's own output: its raw is near 64 px
     assert main(base + ["--frame", "1", "--out", str(tmp_path / "o")]) == 0
     info = json.loads((tmp_path / "o" / "infer.json").read_text())
     assert info["inputs"]["bag"] == str(bag) and info["inputs"]["frame"] == 1
     assert info["native_size"] == [W, H] and info["depth_scale"] == pytest.approx(SCALE)
-    assert info["intrinsics"]["fx"] == FX and info["intrinsics"]["baseline"] == pytest.approx(BASELINE)
-    assert np.allclose(read_exr(tmp_path / "o" / "depth.exr"), FX * BASELINE / 64.0, rtol=1e-5)
+    assert info["intrinsics"]["fx"] == FX and info["intrinsics"]["baseline"] == pytest.approx(
+        BASELINE
+    )
+    assert np.allclose(
+        codecs.decode_exr_single(tmp_path / "o" / "depth.exr"), FX * BASELINE / 64.0, rtol=1e-5
+    )
     # errors: out of range, --bag with --left, no capture at all
     assert main(base + ["--frame", "2", "--out", str(tmp_path / "o2")]) == 2
     assert "rec.bag: frame 2 out of range" in capsys.readouterr().err

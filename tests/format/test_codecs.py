@@ -8,7 +8,15 @@ import numpy as np
 import OpenEXR
 import pytest
 
-from hiss_gen.format.codecs import CodecError, decode_exr, decode_png, encode_exr, encode_png, write_exr, write_png
+from hiss_gen.format.codecs import (
+    CodecError,
+    decode_exr,
+    decode_png,
+    encode_exr,
+    encode_png,
+    write_exr,
+    write_png,
+)
 
 
 def test_exr_single_channel_is_Y_and_exact(tmp_path):
@@ -75,8 +83,12 @@ GOLDEN = {
 def test_bytes_equal_the_generators_before_unification():
     a = np.linspace(0, 3, 24 * 32, dtype=np.float32).reshape(24, 32)
     grey = (a * 80).astype(np.uint8)
-    got = {"exr_y": encode_exr(a), "exr_rgb": encode_exr(np.stack([a, a * 2, a * 3], -1)),
-           "png_grey_level3": encode_png(grey, 3), "png_grey": encode_png(grey)}
+    got = {
+        "exr_y": encode_exr(a),
+        "exr_rgb": encode_exr(np.stack([a, a * 2, a * 3], -1)),
+        "png_grey_level3": encode_png(grey, 3),
+        "png_grey": encode_png(grey),
+    }
     assert {k: hashlib.sha256(v).hexdigest() for k, v in got.items()} == GOLDEN
     np.testing.assert_array_equal(decode_png(got["png_grey"]), decode_png(got["png_grey_level3"]))
 
@@ -84,7 +96,9 @@ def test_bytes_equal_the_generators_before_unification():
 def test_one_decoder_for_paths_and_bytes(tmp_path):
     a = np.random.default_rng(3).random((24, 32)).astype(np.float32)
     write_exr(tmp_path / "d.exr", a)
-    np.testing.assert_array_equal(decode_exr((tmp_path / "d.exr").read_bytes()), decode_exr(tmp_path / "d.exr"))
+    np.testing.assert_array_equal(
+        decode_exr((tmp_path / "d.exr").read_bytes()), decode_exr(tmp_path / "d.exr")
+    )
     with pytest.raises(CodecError, match="member.exr: not a readable EXR"):
         decode_exr(b"\x00garbage", "member.exr")
     with pytest.raises(CodecError, match="nope.exr: file not found"):
@@ -94,26 +108,32 @@ def test_one_decoder_for_paths_and_bytes(tmp_path):
 def test_decode_keeps_the_stored_dtype_when_asked():
     half = np.full((4, 6), 1.5, np.float16)
     with io.BytesIO() as buf:
-        OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage},
-                     {"Y": half}).write(buf)
+        OpenEXR.File(
+            {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}, {"Y": half}
+        ).write(buf)
         data = buf.getvalue()
     assert decode_exr(data).dtype == np.float32  # readers get float32
     assert decode_exr(data, dtype=None).dtype == np.float16  # the validator sees what is stored
 
 
 def test_d3roma_view_is_the_same_codec():
-    """d3roma's names read the generator's files: single-channel reads of R,G,B files take B (the
+    """d3roma's conventions on the generator's files: single-channel reads of R,G,B files take B (the
     official loader's channel 0 of OpenCV's BGR); its PNGs use OpenCV's default level."""
     import cv2
 
-    from d3roma import exr
+    from hiss_gen.format import codecs
 
     rng = np.random.default_rng(4)
     d = rng.random((24, 32)).astype(np.float32)
     rgb = rng.random((24, 32, 3)).astype(np.float32)
-    np.testing.assert_array_equal(exr.read_exr(encode_exr(d)), d)
-    np.testing.assert_array_equal(exr.read_exr(encode_exr(rgb)), rgb[..., 2])
-    np.testing.assert_array_equal(exr.read_exr_rgb(encode_exr(rgb)), rgb)
+    np.testing.assert_array_equal(codecs.decode_exr_single(encode_exr(d)), d)
+    np.testing.assert_array_equal(codecs.decode_exr_single(encode_exr(rgb)), rgb[..., 2])
+    np.testing.assert_array_equal(codecs.decode_exr_rgb(encode_exr(rgb)), rgb)
     img = rng.integers(0, 256, (24, 32, 3), dtype=np.uint8)
-    assert exr.encode_png(img) == cv2.imencode(".png", img[..., ::-1].copy())[1].tobytes()
-    np.testing.assert_array_equal(exr.read_png(exr.encode_png(img)), decode_png(encode_png(img)))
+    assert (
+        codecs.encode_png(img, level=None)
+        == cv2.imencode(".png", img[..., ::-1].copy())[1].tobytes()
+    )
+    np.testing.assert_array_equal(
+        codecs.decode_png(codecs.encode_png(img, level=None)), decode_png(encode_png(img))
+    )

@@ -64,4 +64,6 @@ def test_imread_uses_the_opencv_4_api_when_utils_has_no_logging(tmp_path, monkey
     assert levels == [3, 0, 3]  # silenced while reading, then restored
     monkeypatch.delattr(cv2, "getLogLevel")
     monkeypatch.delattr(cv2, "setLogLevel")
-    assert np.array_equal(rs._imread(tmp_path / "ir.png", "--left"), ir)  # no API at all: still reads
+    assert np.array_equal(
+        rs._imread(tmp_path / "ir.png", "--left"), ir
+    )  # no API at all: still reads

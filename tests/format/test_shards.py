@@ -9,15 +9,24 @@ import pytest
 
 from hiss_gen.format.codecs import encode_exr, encode_png
 from hiss_gen.format.schema import META_MEMBER, SHARD_MEMBERS
-from hiss_gen.format.shards import ShardError, ShardReader, ShardWriter, decode_sample, iter_shard, sha256_file
+from hiss_gen.format.shards import (
+    ShardError,
+    ShardReader,
+    ShardWriter,
+    decode_sample,
+    iter_shard,
+    sha256_file,
+)
 
 
 def _members(i: int) -> dict[str, bytes]:
     rng = np.random.default_rng(i)
-    return {SHARD_MEMBERS["ir_l"]: encode_png(rng.integers(0, 256, (24, 32), dtype=np.uint8)),
-            SHARD_MEMBERS["depth"]: encode_exr(rng.random((24, 32)).astype(np.float32) + 0.5),
-            SHARD_MEMBERS["instance"]: encode_png(np.ones((24, 32), np.uint16)),
-            META_MEMBER: b'{"objects": {"1": {"cls": "T"}}}'}
+    return {
+        SHARD_MEMBERS["ir_l"]: encode_png(rng.integers(0, 256, (24, 32), dtype=np.uint8)),
+        SHARD_MEMBERS["depth"]: encode_exr(rng.random((24, 32)).astype(np.float32) + 0.5),
+        SHARD_MEMBERS["instance"]: encode_png(np.ones((24, 32), np.uint16)),
+        META_MEMBER: b'{"objects": {"1": {"cls": "T"}}}',
+    }
 
 
 @pytest.fixture
@@ -48,7 +57,9 @@ def test_decode_sample_adds_class_map(shard):
     frame, meta = decode_sample(members, key)
     assert frame["depth"].dtype == np.float32 and frame["ir_l"].shape == (24, 32)
     assert (frame["cls"] == 2).all()  # T
-    np.testing.assert_array_equal(frame["ir_l"], np.random.default_rng(0).integers(0, 256, (24, 32), dtype=np.uint8))
+    np.testing.assert_array_equal(
+        frame["ir_l"], np.random.default_rng(0).integers(0, 256, (24, 32), dtype=np.uint8)
+    )
 
 
 def _evil_tar(path):

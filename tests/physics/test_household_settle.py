@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hiss_gen.physics import SettleConfig, penetration_depths, resting_check, settle
+from hiss_gen.physics import SettleConfig, resting_check, settle
 from hiss_gen.physics.demo import GLASS, STEEL, TABLE_TOP, make_scene, obj
 from hiss_gen.spec import Material
 

@@ -30,12 +30,16 @@ def test_penetration_depth_of_known_overlap():
 
 
 def test_resting_check_measures_the_gap():
-    s = make_scene([obj(1, "cup", (0.0, 0.0), drop=0.0123), obj(2, "bowl", (0.2, 0.0), drop=-0.004)])
+    s = make_scene(
+        [obj(1, "cup", (0.0, 0.0), drop=0.0123), obj(2, "bowl", (0.2, 0.0), drop=-0.004)]
+    )
     g = resting_check(s)
     assert g["cup_01"] == pytest.approx(0.0123, abs=1e-9)
     assert g["bowl_02"] == pytest.approx(-0.004, abs=1e-9)
     off = make_scene([obj(1, "cup", (2.0, 0.0), z=TABLE_TOP)])
-    off = off.model_copy(update={"objects": (off.objects[0].model_copy(update={"support": "none"}),)})
+    off = off.model_copy(
+        update={"objects": (off.objects[0].model_copy(update={"support": "none"}),)}
+    )
     assert np.isnan(resting_check(off)["cup_01"])
 
 
@@ -50,8 +54,12 @@ def test_true_solid_matches_ray_containment(family):
     mesh = object_mesh(o)
     rng = np.random.default_rng(0)
     # (trimesh's ray test costs milliseconds per point here: keep the set small.)
-    pts = np.vstack([rng.uniform(*mesh.bounds, size=(150, 3)),
-                     mesh.sample(150) + rng.normal(scale=0.001, size=(150, 3))])
+    pts = np.vstack(
+        [
+            rng.uniform(*mesh.bounds, size=(150, 3)),
+            mesh.sample(150) + rng.normal(scale=0.001, size=(150, 3)),
+        ]
+    )
     mine = TrueSolid(o).contains(pts)
     ray = np.asarray(mesh.contains(pts), dtype=bool)
     assert 30 < mine.sum() < len(pts) - 30

@@ -20,7 +20,9 @@ def _check(recipe: str, seed: int, cache: str) -> None:
     scene = compose_mod.compose(recipe, np.random.default_rng(seed), _rig(), seed)
     out, report = settle(scene, np.random.default_rng(seed), SettleConfig(cache_dir=cache))
     assert out.settled
-    assert {o.name for o in out.objects} | {d.name for d in report.dropped} == {o.name for o in scene.objects}
+    assert {o.name for o in out.objects} | {d.name for d in report.dropped} == {
+        o.name for o in scene.objects
+    }
     assert len(out.dropped) == len(scene.dropped) + len(report.dropped)
     assert len(out.objects) >= 1
     supports = {s.name for s in out.supports}

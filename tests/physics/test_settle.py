@@ -85,8 +85,15 @@ def test_cluster_touching_objects_do_not_interpenetrate(physics_cache):
         obj(1, "cup", (0.0, 0.0), {"radius": 0.04, "height": 0.09}),
         obj(2, "cup", (0.082, 0.0), {"radius": 0.04, "height": 0.09}),
         obj(3, "tumbler", (0.04, 0.07), {"radius": 0.035, "height": 0.1}),
-        obj(4, "bottle", (0.04, -0.075), {"radius": 0.035}, tilt=np.pi / 2, yaw=np.pi / 2,
-            drop=0.005),
+        obj(
+            4,
+            "bottle",
+            (0.04, -0.075),
+            {"radius": 0.035},
+            tilt=np.pi / 2,
+            yaw=np.pi / 2,
+            drop=0.005,
+        ),
         obj(5, "cup", (-0.1, -0.05), {"radius": 0.04, "height": 0.09}, tilt=np.pi / 2, drop=0.003),
         obj(6, "can", (-0.085, 0.04), {"radius": 0.03, "height": 0.12}),
     ]
@@ -102,9 +109,17 @@ def test_cluster_touching_objects_do_not_interpenetrate(physics_cache):
 
 
 def test_nested_bowls_do_not_explode(physics_cache):
-    big = obj(1, "bowl", (0.0, 0.0), {"radius": 0.1, "height": 0.07, "base": 0.006}, material=CERAMIC)
-    small = obj(2, "bowl", (0.01, 0.0), {"radius": 0.06, "height": 0.045}, material=CERAMIC,
-                z=TABLE_TOP + 0.03)
+    big = obj(
+        1, "bowl", (0.0, 0.0), {"radius": 0.1, "height": 0.07, "base": 0.006}, material=CERAMIC
+    )
+    small = obj(
+        2,
+        "bowl",
+        (0.01, 0.0),
+        {"radius": 0.06, "height": 0.045},
+        material=CERAMIC,
+        z=TABLE_TOP + 0.03,
+    )
     scene = make_scene([big, small], seed=1)
     out, report = settle(scene, np.random.default_rng(1), SettleConfig(cache_dir=physics_cache))
     assert report.kept == ("bowl_01",)
@@ -121,7 +136,9 @@ def test_nested_bowls_do_not_explode(physics_cache):
 
 def test_scaled_instance_settles_on_its_scaled_mesh(physics_cache):
     o = obj(1, "cup", (0.0, 0.0), {"radius": 0.04, "height": 0.09}, scale=(1.5, 1.2, 0.8))
-    out, report = settle(make_scene([o]), np.random.default_rng(0), SettleConfig(cache_dir=physics_cache))
+    out, report = settle(
+        make_scene([o]), np.random.default_rng(0), SettleConfig(cache_dir=physics_cache)
+    )
     assert report.kept == ("cup_01",)
     assert 0 <= resting_check(out)["cup_01"] <= 0.002
     mesh = object_mesh(out.objects[0])
@@ -154,8 +171,13 @@ def test_deterministic_across_processes(tmp_path, physics_cache):
     env = {**os.environ, "PYTHONHASHSEED": "0"}
     digests = []
     for cache in (physics_cache, str(tmp_path / "fresh_cache")):  # warm cache and cold cache
-        r = subprocess.run([sys.executable, str(script), str(path), "7", cache], capture_output=True,
-                           text=True, env=env, timeout=300)
+        r = subprocess.run(
+            [sys.executable, str(script), str(path), "7", cache],
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=300,
+        )
         assert r.returncode == 0, r.stderr
         digests.append(r.stdout.strip().splitlines()[-1])
     out, _ = settle(scene, np.random.default_rng(7), SettleConfig(cache_dir=physics_cache))
@@ -176,7 +198,9 @@ def test_outputs_are_plain_data(tabletop_settled):
 
 
 def test_config_errors_name_field_and_closest():
-    with pytest.raises(ConfigError, match=r"SettleConfig.cone.*'elliptical'.*did you mean 'elliptic'"):
+    with pytest.raises(
+        ConfigError, match=r"SettleConfig.cone.*'elliptical'.*did you mean 'elliptic'"
+    ):
         SettleConfig(cone="elliptical")
     with pytest.raises(ConfigError, match="hollow_method"):
         SettleConfig(hollow_method="vhacd")
@@ -202,19 +226,39 @@ def test_imported_static_mesh_collides_as_its_surface(tmp_path, physics_cache):
     from hiss_gen.physics.demo import WOOD, room_and_table
     from hiss_gen.spec import Furniture, Shape, SupportSurface
 
-    parts = [trimesh.creation.box((1.0, 0.6, 0.04), trimesh.transformations.translation_matrix((0, 0, 0.73)))]
-    parts += [trimesh.creation.box((0.05, 0.05, 0.71), trimesh.transformations.translation_matrix(
-        (sx * 0.45, sy * 0.25, 0.355))) for sx in (-1, 1) for sy in (-1, 1)]
-    parts.append(trimesh.creation.box((0.9, 0.5, 0.02), trimesh.transformations.translation_matrix((0, 0, 0.3))))
+    parts = [
+        trimesh.creation.box(
+            (1.0, 0.6, 0.04), trimesh.transformations.translation_matrix((0, 0, 0.73))
+        )
+    ]
+    parts += [
+        trimesh.creation.box(
+            (0.05, 0.05, 0.71),
+            trimesh.transformations.translation_matrix((sx * 0.45, sy * 0.25, 0.355)),
+        )
+        for sx in (-1, 1)
+        for sy in (-1, 1)
+    ]
+    parts.append(
+        trimesh.creation.box(
+            (0.9, 0.5, 0.02), trimesh.transformations.translation_matrix((0, 0, 0.3))
+        )
+    )
     path = tmp_path / "table.obj"
     trimesh.util.concatenate(parts).export(path)
     ref = import_mesh_file(path, target_size=1.0)
     room, _ = room_and_table()
-    table = Furniture(name="ext", kind="external",
-                      parts=(Shape(name="ext_table", mesh=ref, material=WOOD),),
-                      supports=(SupportSurface(name="ext_top", center=(0.0, 0.0, 0.75), size=(1.0, 0.6)),))
-    objs = [obj(1, "cup", (0.1, 0.0)), obj(2, "bowl", (-0.2, 0.1), material=CERAMIC),
-            obj(3, "cup", (0.56, 0.0))]
+    table = Furniture(
+        name="ext",
+        kind="external",
+        parts=(Shape(name="ext_table", mesh=ref, material=WOOD),),
+        supports=(SupportSurface(name="ext_top", center=(0.0, 0.0, 0.75), size=(1.0, 0.6)),),
+    )
+    objs = [
+        obj(1, "cup", (0.1, 0.0)),
+        obj(2, "bowl", (-0.2, 0.1), material=CERAMIC),
+        obj(3, "cup", (0.56, 0.0)),
+    ]
     objs = [o.model_copy(update={"support": "ext_top"}) for o in objs]
     base = make_scene(objs)
     scene = base.model_copy(update={"furniture": (table,)})

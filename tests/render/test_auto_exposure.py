@@ -12,8 +12,13 @@ from hiss_gen.sensor import get_rig
 from hiss_gen.sensor.ir_stats import dot_stats
 from hiss_gen.spec import IRModel
 
-AUTO = IRModel(exposure="auto", ae_setpoint=0.3, exposure_range=(0.01, 1.0), gain_range=(1.0, 4.0),
-               ae_max_saturated=1.0)
+AUTO = IRModel(
+    exposure="auto",
+    ae_setpoint=0.3,
+    exposure_range=(0.01, 1.0),
+    gain_range=(1.0, 4.0),
+    ae_max_saturated=1.0,
+)
 
 
 def test_auto_exposure_meets_the_setpoint_within_its_limits():
@@ -65,13 +70,24 @@ def test_mix_ir_sets_the_room_light_ratio_on_the_image():
 def _render(model: IRModel, power: float = 1.0, albedo: float = 0.6, seed: int = 3):
     rig = get_rig("d415", resolution=(160, 90))
     rig = rig.model_copy(update={"ir_model": model})
-    scene, view, _, _ = plane_scene(rig, distance=0.6, tilt=np.radians(20.0),
-                                    material=diffuse(ir_albedo=albedo))
-    lights = tuple(light.model_copy(update={"power": light.power * power}) for light in scene.lights)
+    scene, view, _, _ = plane_scene(
+        rig, distance=0.6, tilt=np.radians(20.0), material=diffuse(ir_albedo=albedo)
+    )
+    lights = tuple(
+        light.model_copy(update={"power": light.power * power}) for light in scene.lights
+    )
     scene = scene.model_copy(update={"lights": lights})
-    st = RenderSettings(seed=seed, spp_ir=4, ir_sampler="multijitter", projector_power=(1.0, 1.0),
-                        light_position_jitter=0.0, light_power=(1.0, 1.0))
-    return get_renderer("mitsuba").render(scene, view, ["ir"], st, np.random.default_rng(seed))["ir_l"]
+    st = RenderSettings(
+        seed=seed,
+        spp_ir=4,
+        ir_sampler="multijitter",
+        projector_power=(1.0, 1.0),
+        light_position_jitter=0.0,
+        light_power=(1.0, 1.0),
+    )
+    return get_renderer("mitsuba").render(scene, view, ["ir"], st, np.random.default_rng(seed))[
+        "ir_l"
+    ]
 
 
 def test_same_background_under_lamps_of_half_and_twice_the_power():

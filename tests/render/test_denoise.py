@@ -20,13 +20,22 @@ def colour(renderer, rig64):
     fixed exposure (the reference's, returned last), so that only the noise differs."""
     scene, view = stereo_scene(rig64)
     base = RenderSettings(seed=7, threads=2, denoise="none")
-    ref = renderer.render(scene, view, ["color"], base.model_copy(update={"spp_rgb": 256}),
-                          np.random.default_rng(7))["color"]
+    ref = renderer.render(
+        scene, view, ["color"], base.model_copy(update={"spp_rgb": 256}), np.random.default_rng(7)
+    )["color"]
     exposure = renderer.last_color_exposure
     st = base.model_copy(update={"spp_rgb": 4, "color_exposure": exposure})
     noisy = renderer.render(scene, view, ["color"], st, np.random.default_rng(7))["color"]
-    den = [renderer.render(scene, view, ["color"], st.model_copy(update={"denoise": "oidn"}),
-                           np.random.default_rng(7))["color"] for _ in range(2)]
+    den = [
+        renderer.render(
+            scene,
+            view,
+            ["color"],
+            st.model_copy(update={"denoise": "oidn"}),
+            np.random.default_rng(7),
+        )["color"]
+        for _ in range(2)
+    ]
     return ref, noisy, den, exposure
 
 
@@ -46,9 +55,16 @@ def test_denoise_is_deterministic(colour):
 
 def test_ir_and_ground_truth_bit_identical_with_and_without_denoise(renderer, rig64):
     scene, view = stereo_scene(rig64)
-    outs = {d: renderer.render(scene, view, ["gt", "color", "ir"],
-                               RenderSettings(seed=5, spp_rgb=2, spp_ir=4, threads=2, denoise=d),
-                               np.random.default_rng(5)) for d in ("none", "oidn")}
+    outs = {
+        d: renderer.render(
+            scene,
+            view,
+            ["gt", "color", "ir"],
+            RenderSettings(seed=5, spp_rgb=2, spp_ir=4, threads=2, denoise=d),
+            np.random.default_rng(5),
+        )
+        for d in ("none", "oidn")
+    }
     for k in ("ir_l", "ir_r", "depth", "normal", "instance", "cls", "rgb_gt"):
         assert np.array_equal(outs["none"][k], outs["oidn"][k]), k
     assert not np.array_equal(outs["none"]["color"], outs["oidn"]["color"])
@@ -86,8 +102,16 @@ def test_denoise_quality_fast_is_a_different_network_and_both_denoise(colour, re
     scene, view = stereo_scene(rig64)
     st = RenderSettings(seed=7, threads=2, spp_rgb=4, color_exposure=exposure)
     assert st.denoise_quality == "fast"
-    imgs = {q: renderer.render(scene, view, ["color"], st.model_copy(update={"denoise_quality": q}),
-                               np.random.default_rng(7))["color"] for q in ("fast", "high")}
+    imgs = {
+        q: renderer.render(
+            scene,
+            view,
+            ["color"],
+            st.model_copy(update={"denoise_quality": q}),
+            np.random.default_rng(7),
+        )["color"]
+        for q in ("fast", "high")
+    }
     assert not np.array_equal(imgs["fast"], imgs["high"])
     for q, img in imgs.items():
         assert _mse(img, ref) < 0.8 * _mse(noisy, ref), (q, _mse(img, ref), _mse(noisy, ref))

@@ -10,7 +10,9 @@ from hiss_gen.render.testscenes import glass_on_table_scene, stereo_scene
 
 
 def _digest(out):
-    return {k: hashlib.sha256(np.ascontiguousarray(v).tobytes()).hexdigest() for k, v in out.items()}
+    return {
+        k: hashlib.sha256(np.ascontiguousarray(v).tobytes()).hexdigest() for k, v in out.items()
+    }
 
 
 def test_same_seed_same_bytes(renderer, rig64):
@@ -20,14 +22,24 @@ def test_same_seed_same_bytes(renderer, rig64):
     b = renderer.render(scene, view, ["gt", "color", "ir"], st, np.random.default_rng(11))
     assert set(a) == {"depth", "normal", "instance", "cls", "rgb_gt", "color", "ir_l", "ir_r"}
     assert _digest(a) == _digest(b)
-    c = renderer.render(scene, view, ["ir"], st.model_copy(update={"seed": 12}), np.random.default_rng(12))
+    c = renderer.render(
+        scene, view, ["ir"], st.model_copy(update={"seed": 12}), np.random.default_rng(12)
+    )
     assert _digest(c)["ir_l"] != _digest(a)["ir_l"]  # a new frame seed: new lighting and noise
 
 
 def test_threads_do_not_change_bytes(renderer, rig64):
     scene, view = stereo_scene(rig64)
-    outs = [renderer.render(scene, view, ["color", "ir"], RenderSettings(seed=5, spp_rgb=4, spp_ir=4, threads=t),
-                            np.random.default_rng(5)) for t in (1, 2)]
+    outs = [
+        renderer.render(
+            scene,
+            view,
+            ["color", "ir"],
+            RenderSettings(seed=5, spp_rgb=4, spp_ir=4, threads=t),
+            np.random.default_rng(5),
+        )
+        for t in (1, 2)
+    ]
     assert _digest(outs[0]) == _digest(outs[1])
 
 
@@ -45,12 +57,15 @@ def test_lighting_is_an_input(renderer, rig64):
     a = renderer.render(scene, view, ["ir"], st, np.random.default_rng(3))
     b = renderer.render(scene, view, ["ir"], st, np.random.default_rng(3), first)
     assert _digest(a) == _digest(b)
-    other = frame_lighting(scene, view, st.model_copy(update={"seed": 22}), np.random.default_rng(0))
+    other = frame_lighting(
+        scene, view, st.model_copy(update={"seed": 22}), np.random.default_rng(0)
+    )
     assert other != first
     c = renderer.render(scene, view, ["ir"], st, np.random.default_rng(3), other)
     assert _digest(c)["ir_l"] != _digest(a)["ir_l"]
 
 
+@pytest.mark.slow
 def test_scene_loaded_once_any_view_order(rig64):
     """The passes are loaded once per scene and each view set by parameter updates: a view
     rendered after another one gives the bytes of a fresh renderer's (resume, any worker count),
@@ -63,8 +78,15 @@ def test_scene_loaded_once_any_view_order(rig64):
     passes = ["gt", "color", "ir"]
 
     def frame(r, v):
-        return _digest(r.render(scene, scene.views[v], passes, st.model_copy(update={"seed": 7 + v}),
-                                np.random.default_rng(v)))
+        return _digest(
+            r.render(
+                scene,
+                scene.views[v],
+                passes,
+                st.model_copy(update={"seed": 7 + v}),
+                np.random.default_rng(v),
+            )
+        )
 
     warm = MitsubaRenderer()
     first = frame(warm, 0)
@@ -81,11 +103,19 @@ def test_scene_loaded_once_any_view_order(rig64):
 
     lit = frame_lighting(scene, scene.views[1], st, np.random.default_rng(0))
     s0 = lit.lights[0]
-    pose = Pose(position=tuple(np.add(s0.light.pose.position, (0.2, 0.1, 0.0))), quat=s0.light.pose.quat)
-    moved = lit.model_copy(update={"lights": (s0.model_copy(update={"light": s0.light.model_copy(
-        update={"pose": pose})}),) + lit.lights[1:]})
-    got = [_digest(r.render(scene, scene.views[1], passes, st, np.random.default_rng(1), moved))
-           for r in (warm, MitsubaRenderer())]
+    pose = Pose(
+        position=tuple(np.add(s0.light.pose.position, (0.2, 0.1, 0.0))), quat=s0.light.pose.quat
+    )
+    moved = lit.model_copy(
+        update={
+            "lights": (s0.model_copy(update={"light": s0.light.model_copy(update={"pose": pose})}),)
+            + lit.lights[1:]
+        }
+    )
+    got = [
+        _digest(r.render(scene, scene.views[1], passes, st, np.random.default_rng(1), moved))
+        for r in (warm, MitsubaRenderer())
+    ]
     assert got[0] == got[1] and got[0] != second
 
     # release() (a worker's end of scene) frees the loaded passes and Dr.Jit's caches; the
@@ -102,17 +132,23 @@ def test_scalar_variant_renders_the_same_ground_truth(rig64):
     from hiss_gen.render.mitsuba.backend import MitsubaRenderer
 
     scene, view = stereo_scene(rig64)
-    llvm = MitsubaRenderer().render(scene, view, ["gt"], RenderSettings(seed=1), np.random.default_rng(0))
+    llvm = MitsubaRenderer().render(
+        scene, view, ["gt"], RenderSettings(seed=1), np.random.default_rng(0)
+    )
     r = MitsubaRenderer(variant="scalar_rgb")
     try:
-        out = r.render(scene, view, ["gt", "ir"], RenderSettings(seed=1, spp_ir=1), np.random.default_rng(0))
+        out = r.render(
+            scene, view, ["gt", "ir"], RenderSettings(seed=1, spp_ir=1), np.random.default_rng(0)
+        )
         assert r.variant == "scalar_rgb"
     finally:
         from hiss_gen.render.mitsuba.variant import ensure_variant
 
         ensure_variant(None)  # back to the automatic variant for the other tests
     assert np.abs(out["depth"] - llvm["depth"]).max() < 1e-5
-    assert np.array_equal(out["instance"], llvm["instance"]) and np.array_equal(out["cls"], llvm["cls"])
+    assert np.array_equal(out["instance"], llvm["instance"]) and np.array_equal(
+        out["cls"], llvm["cls"]
+    )
     assert out["ir_l"].dtype == np.uint8 and out["ir_l"].std() > 0
 
 
@@ -131,11 +167,21 @@ def test_loaded_scene_lamp_moved_restored_off_on_renders_as_a_fresh_load():
     base = frame_lighting(scene, view, st, np.random.default_rng(0))
 
     def first_light(**update):
-        return base.model_copy(update={"lights": (base.lights[0].model_copy(update=update),) + base.lights[1:]})
+        return base.model_copy(
+            update={"lights": (base.lights[0].model_copy(update=update),) + base.lights[1:]}
+        )
 
     light = base.lights[0].light
-    moved = first_light(light=light.model_copy(update={"pose": Pose(
-        position=tuple(np.add(light.pose.position, (0.2, 0.1, 0.0))), quat=light.pose.quat)}))
+    moved = first_light(
+        light=light.model_copy(
+            update={
+                "pose": Pose(
+                    position=tuple(np.add(light.pose.position, (0.2, 0.1, 0.0))),
+                    quat=light.pose.quat,
+                )
+            }
+        )
+    )
     off = first_light(on=False)
     fresh = {}
 
@@ -143,8 +189,16 @@ def test_loaded_scene_lamp_moved_restored_off_on_renders_as_a_fresh_load():
         return _digest(r.render(scene, view, passes, st, np.random.default_rng(1), lighting))
 
     warm = MitsubaRenderer()
-    for name, lit in (("base", base), ("moved", moved), ("base", base), ("off", off), ("base", base),
-                      ("moved", moved), ("off", off), ("moved", moved)):
+    for name, lit in (
+        ("base", base),
+        ("moved", moved),
+        ("base", base),
+        ("off", off),
+        ("base", base),
+        ("moved", moved),
+        ("off", off),
+        ("moved", moved),
+    ):
         if name not in fresh:
             fresh[name] = frame(MitsubaRenderer(), lit)
         assert frame(warm, lit) == fresh[name], name

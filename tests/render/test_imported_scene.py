@@ -5,7 +5,12 @@ the glass / steel / textured parts' classes (T, S, D) in the class map."""
 import numpy as np
 import pytest
 
-from hiss_gen.compose.example_room import class_problems, every_map_material, imported_scene, texture_problems
+from hiss_gen.compose.example_room import (
+    class_problems,
+    every_map_material,
+    imported_scene,
+    texture_problems,
+)
 from hiss_gen.sensor import rig_poses
 from hiss_gen.spec import Scene
 
@@ -66,7 +71,9 @@ def test_alpha_mask_cuts_out(alpha, visible, renderer, settings, rig64):
     from hiss_gen.render.testscenes import plane_scene
     from hiss_gen.spec import SurfaceMaps
 
-    m = imported_material(SurfaceMaps(metallic=0.0, alpha=alpha, alpha_mode="mask"), (0.8, 0.2, 0.2))
+    m = imported_material(
+        SurfaceMaps(metallic=0.0, alpha=alpha, alpha_mode="mask"), (0.8, 0.2, 0.2)
+    )
     scene, view, _, _ = plane_scene(rig64, tilt=0.0, material=m)
     st = settings.model_copy(update={"color_exposure": 1.0})
     out = renderer.render(scene, view, ["color", "gt"], st, np.random.default_rng(0))

@@ -28,7 +28,10 @@ def test_matches_mitsuba_path_on_diffuse_scene(rig64, bounces):
     ours = _render(mi, tree, {"type": "hiss_ir", "max_diffuse": bounces})
     ref = _render(mi, tree, {"type": "path", "max_depth": bounces + 1})
     assert abs(ours.mean() / ref.mean() - 1) < 0.02
-    blur = lambda x: x.reshape(9, 4, 16, 4, 3).mean(axis=(1, 3))  # 4x4 blocks average the noise
+
+    def blur(x):
+        return x.reshape(9, 4, 16, 4, 3).mean(axis=(1, 3))  # 4x4 blocks average the noise
+
     assert ncc(blur(ours), blur(ref)) > 0.97
     if bounces > 1:  # and the extra bounces matter in this scene, so the check has teeth
         direct = _render(mi, tree, {"type": "path", "max_depth": 2})

@@ -32,8 +32,20 @@ def _lights():
     first's power, so that off *and* on they start out equal."""
     down = rot_x(np.pi)  # a spot's pose faces -z (down), as an area panel's
     return (
-        Light(name="ceiling0", kind="area", pose=Pose(position=(-0.4, -0.2, 2.59)), size=(0.37, 0.43), power=50.0),
-        Light(name="ceiling1", kind="area", pose=Pose(position=(0.5, 0.3, 2.59)), size=(0.37, 0.43), power=50.0),
+        Light(
+            name="ceiling0",
+            kind="area",
+            pose=Pose(position=(-0.4, -0.2, 2.59)),
+            size=(0.37, 0.43),
+            power=50.0,
+        ),
+        Light(
+            name="ceiling1",
+            kind="area",
+            pose=Pose(position=(0.5, 0.3, 2.59)),
+            size=(0.37, 0.43),
+            power=50.0,
+        ),
         Light(name="lamp0", kind="point", pose=Pose(position=(-1.3, 1.76, 1.69)), power=18.0),
         Light(name="lamp1", kind="point", pose=Pose(position=(1.3, 1.76, 1.59)), power=18.0),
         Light(name="spot0", kind="spot", pose=pose((0.2, -1.0, 2.4), down), power=30.0),
@@ -44,15 +56,21 @@ def _lights():
 def _room(rig, lights, windows=1):
     scene, view, _, _ = plane_scene(rig)
     scene = _scene(rig, shapes=scene.room.shell, lights=lights)
-    return scene.model_copy(update={"room": scene.room.model_copy(update={"windows": windows})}), view
+    return scene.model_copy(
+        update={"room": scene.room.model_copy(update={"windows": windows})}
+    ), view
 
 
 def _lighting(scene, view, st, on, seed=1, ir_light_scale=None):
     """A frame's lighting with the lights' on/off flags ``on`` (the powers drawn with ``seed``,
     then each light's power set to the scene's, so that pairs stay equal)."""
     lit = sample_lighting(scene, np.random.default_rng(seed), st)
-    states = tuple(s.model_copy(update={"on": bool(o), "light": s.light.model_copy(update={"power": src.power})})
-                   for s, o, src in zip(lit.lights, on, scene.lights))
+    states = tuple(
+        s.model_copy(
+            update={"on": bool(o), "light": s.light.model_copy(update={"power": src.power})}
+        )
+        for s, o, src in zip(lit.lights, on, scene.lights)
+    )
     lit = ir_calibration(scene, view, lit.model_copy(update={"lights": states}), st)
     if ir_light_scale is not None:  # an IR ambient of 0: every room light is 0 in the IR pass
         lit = lit.model_copy(update={"ir_light_scale": ir_light_scale})
@@ -72,20 +90,27 @@ def _check(mi, params, values):
         assert key in params, f"{key} is not a parameter of the loaded scene"
         want = np.asarray(value, dtype=np.float64)
         got = _read(params, key, kind)
-        want = want.reshape(got.shape) if want.size == got.size else np.broadcast_to(want, got.shape)
+        want = (
+            want.reshape(got.shape) if want.size == got.size else np.broadcast_to(want, got.shape)
+        )
         assert np.allclose(got, want, rtol=1e-5, atol=1e-7), f"{key}: {got} != {want}"
 
 
 def _frames(scene, view, st):
     n = len(scene.lights)
-    yield _lighting(scene, view, st, [1] + [0] * (n - 1))   # every lamp and spot off (the failing view)
-    yield _lighting(scene, view, st, [1] * n, seed=2)        # every light on, pairs equal
+    yield _lighting(
+        scene, view, st, [1] + [0] * (n - 1)
+    )  # every lamp and spot off (the failing view)
+    yield _lighting(scene, view, st, [1] * n, seed=2)  # every light on, pairs equal
     yield _lighting(scene, view, st, [0, 0] + [1] * (n - 2), seed=3)  # the panels off
     yield _lighting(scene, view, st, [0, 1, 1, 0, 0, 1], seed=4)  # one of each pair on
-    yield _lighting(scene, view, st, [1] * n, seed=5, ir_light_scale=0.0)  # IR: every light 0, sky 0
+    yield _lighting(
+        scene, view, st, [1] * n, seed=5, ir_light_scale=0.0
+    )  # IR: every light 0, sky 0
 
 
 @pytest.mark.parametrize("pass_name", PASSES)
+@pytest.mark.slow
 def test_every_light_updates_between_views(mi, rig64, pass_name):
     """Loaded for each frame in turn, then set to every other frame: each light's own values."""
     from hiss_gen.render.mitsuba.backend import LoadedScenes, make_opaque
@@ -125,7 +150,11 @@ def test_each_light_owns_its_parameters(mi, rig64):
             params[k] = type(params[k])(123.0)
             params.update()
             for j in emitters:
-                assert np.allclose(_read(params, j, "spectrum"), 123.0 if j == k else old[j]), (pass_name, k, j)
+                assert np.allclose(_read(params, j, "spectrum"), 123.0 if j == k else old[j]), (
+                    pass_name,
+                    k,
+                    j,
+                )
             params[k] = type(params[k])(*[float(x) for x in old[k]])
             params.update()
 
@@ -151,8 +180,10 @@ def test_failing_bedroom_lights_render_across_views(rig64, renderer):
     frames = [_lighting(scene, v, st, on, seed=10 + i) for i, (v, on) in enumerate(zip(views, ons))]
     passes = ("gt", "color", "ir")
     renderer.release()
-    seq = [renderer.render(scene, v, passes, st, np.random.default_rng(7 + i), lit)
-           for i, (v, lit) in enumerate(zip(views, frames))]
+    seq = [
+        renderer.render(scene, v, passes, st, np.random.default_rng(7 + i), lit)
+        for i, (v, lit) in enumerate(zip(views, frames))
+    ]
     renderer.release()
     for i in (2, 1):  # alone, in a renderer that never saw the other views
         fresh = get_renderer("mitsuba")

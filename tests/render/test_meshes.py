@@ -24,16 +24,21 @@ def _cases():
     yield "sphere", {"radius": 0.04}
 
 
-@pytest.mark.parametrize("family,params", list(_cases()), ids=lambda x: x if isinstance(x, str) else "")
+@pytest.mark.parametrize(
+    "family,params", list(_cases()), ids=lambda x: x if isinstance(x, str) else ""
+)
 def test_crease_split_matches_trimesh_smooth_shade(family, params):
     mesh = build_mesh(family, params)
     # the reference from the bare arrays: a built mesh's cached face normals can be stale (below)
-    ref = trimesh.graph.smooth_shade(trimesh.Trimesh(mesh.vertices, mesh.faces, process=False),
-                                     angle=CREASE_ANGLE)
+    ref = trimesh.graph.smooth_shade(
+        trimesh.Trimesh(mesh.vertices, mesh.faces, process=False), angle=CREASE_ANGLE
+    )
     v, n, f = crease_split(mesh.vertices, mesh.faces, CREASE_ANGLE)
     assert len(v) == len(ref.vertices), "a different split"
     assert f.shape == mesh.faces.shape and f.dtype == np.uint32
-    assert np.allclose(_corners(v, n, f), _corners(ref.vertices, ref.vertex_normals, ref.faces), atol=1e-6)
+    assert np.allclose(
+        _corners(v, n, f), _corners(ref.vertices, ref.vertex_normals, ref.faces), atol=1e-6
+    )
     assert np.allclose(np.linalg.norm(n, axis=1), 1.0)
 
 
@@ -46,7 +51,9 @@ def test_box_is_flat_and_a_sphere_smooth():
     ball = trimesh.creation.icosphere(3)
     v, n, f = crease_split(ball.vertices, ball.faces)
     assert len(v) == len(ball.vertices)  # no crease: nothing split
-    assert np.allclose(n, ball.vertices / np.linalg.norm(ball.vertices, axis=1, keepdims=True), atol=0.02)
+    assert np.allclose(
+        n, ball.vertices / np.linalg.norm(ball.vertices, axis=1, keepdims=True), atol=0.02
+    )
 
 
 def test_facet_is_its_own_flat_group():
@@ -63,7 +70,9 @@ def test_normals_follow_the_winding_not_a_stale_cache():
     # the food container's cavity is an inverted hull; trimesh's concatenate kept its face
     # normals from before the inversion, so smooth_shade shaded the cavity as if it faced into
     # the wall. The split takes the normals from the winding: the cavity faces into the cavity.
-    mesh = build_mesh("food_container", sample_object_params("food_container", np.random.default_rng(3)))
+    mesh = build_mesh(
+        "food_container", sample_object_params("food_container", np.random.default_rng(3))
+    )
     v, n, f = crease_split(mesh.vertices, mesh.faces)
     wound = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
     assert (np.einsum("ij,ij->i", n[f].mean(axis=1), wound) > 0).all()
@@ -73,8 +82,11 @@ def test_normals_follow_the_winding_not_a_stale_cache():
 
 
 def test_prepare_mesh_read_only_and_degenerate_faces():
-    mesh = trimesh.Trimesh(vertices=[[0, 0, 0], [1, 0, 0], [0, 1, 0], [2, 0, 0]],
-                           faces=[[0, 1, 2], [0, 1, 3]], process=False)  # the second: zero area
+    mesh = trimesh.Trimesh(
+        vertices=[[0, 0, 0], [1, 0, 0], [0, 1, 0], [2, 0, 0]],
+        faces=[[0, 1, 2], [0, 1, 3]],
+        process=False,
+    )  # the second: zero area
     a = prepare_mesh(mesh)
     assert not a.vertices.flags.writeable and not a.normals.flags.writeable
     assert np.isfinite(a.normals).all()

@@ -27,13 +27,17 @@ def test_registered_colour_edges_agree_with_the_left_ir_within_1px(renderer, set
     depth = renderer.render(scene, view, ["gt"], settings, rng())["depth"]
     color = renderer.render(scene, view, ["color"], settings, rng())["color"]
     at_left = rig.model_copy(update={"color": rig.ir, "color_x": 0.0})
-    ref = renderer.render(scene.model_copy(update={"rig": at_left}), view, ["color"], settings, rng())["color"]
+    ref = renderer.render(
+        scene.model_copy(update={"rig": at_left}), view, ["color"], settings, rng()
+    )["color"]
     assert color.shape == (90, 160, 3) and ref.shape == (90, 160, 3)
 
     reg, mask = register_rig_color(color, depth, rig)
     assert reg.shape == (90, 160, 3) and mask.dtype == np.uint8 and set(np.unique(mask)) <= {0, 255}
     assert not reg[mask == 0].any()
-    assert 0.85 < (mask > 0).mean() < 0.98  # image borders and the strips hidden beside box and ball
+    assert (
+        0.85 < (mask > 0).mean() < 0.98
+    )  # image borders and the strips hidden beside box and ball
     inner = cv2.erode(mask, np.ones((7, 7), np.uint8)) > 0  # no edges from the masked pixels
     e_ref = _edges(ref)
     dist = cv2.distanceTransform((~e_ref).astype(np.uint8), cv2.DIST_L2, 5)

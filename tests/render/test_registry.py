@@ -17,7 +17,9 @@ def test_blender_without_bpy_is_an_install_hint(monkeypatch):
     import importlib.util
 
     real = importlib.util.find_spec
-    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "bpy" else real(name, *a))
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda name, *a: None if name == "bpy" else real(name, *a)
+    )
     with pytest.raises(HissError, match=r"blender.*pip install 'hiss-gen\[blender\]'"):
         get_renderer("blender")
 
@@ -27,9 +29,11 @@ def test_import_never_loads_bpy():
     import subprocess
     import sys
 
-    code = ("import sys, hiss_gen, hiss_gen.render, hiss_gen.render.blender, hiss_gen.run.render; "
-            "from hiss_gen.render import get_renderer; get_renderer('mitsuba'); "
-            "assert sys.modules.get('bpy') is None, 'bpy imported'")
+    code = (
+        "import sys, hiss_gen, hiss_gen.render, hiss_gen.render.blender, hiss_gen.run.render; "
+        "from hiss_gen.render import get_renderer; get_renderer('mitsuba'); "
+        "assert sys.modules.get('bpy') is None, 'bpy imported'"
+    )
     subprocess.run([sys.executable, "-c", code], check=True)
 
 

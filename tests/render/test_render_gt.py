@@ -16,7 +16,14 @@ def _cam(view):
 def _off_centre(rig):
     """The rig with a strongly off-centre principal point (6.5 px right, 3.5 px down at 64x36)."""
     k = rig.ir
-    ir = CameraIntrinsics(width=k.width, height=k.height, fx=k.fx, fy=k.fy, cx=k.width / 2 + 6.0, cy=k.height / 2 + 3.0)
+    ir = CameraIntrinsics(
+        width=k.width,
+        height=k.height,
+        fx=k.fx,
+        fy=k.fy,
+        cx=k.width / 2 + 6.0,
+        cy=k.height / 2 + 3.0,
+    )
     return rig.model_copy(update={"ir": ir})
 
 
@@ -35,7 +42,11 @@ def test_tilted_plane_depth_and_normal(renderer, settings, rig64, strong_offset)
     facing = n_c if n_c[2] < 0 else -n_c
     assert np.abs(out["normal"] - facing).max() < 1e-4
     assert not out["instance"].any() and not out["cls"].any()  # room geometry is background
-    assert out["rgb_gt"].dtype == np.uint8 and out["rgb_gt"].shape == (36, 64, 3) and out["rgb_gt"].std() > 1
+    assert (
+        out["rgb_gt"].dtype == np.uint8
+        and out["rgb_gt"].shape == (36, 64, 3)
+        and out["rgb_gt"].std() > 1
+    )
 
 
 def test_sphere_depth_normals_and_labels(renderer, settings, rig64):
@@ -99,7 +110,9 @@ def _gt_direct(renderer, scene, view, settings, light_samples: int, seed: int = 
     import drjit as dr
     import mitsuba as mi
 
-    renderer.render(scene, view, ["gt"], settings, np.random.default_rng(0))  # loads gt_rgb for this view
+    renderer.render(
+        scene, view, ["gt"], settings, np.random.default_rng(0)
+    )  # loads gt_rgb for this view
     s = renderer.loaded.scenes["gt_rgb"][0]
     integ = mi.load_dict({"type": "hiss_gt_rgb", "light_samples": light_samples})
     return np.array(mi.render(s, integrator=integ, spp=1, seed=dr.opaque(mi.UInt32, seed)))[..., :3]
@@ -114,10 +127,18 @@ def test_gt_rgb_lit_by_every_light(renderer, settings, rig64):
     scene, view, _, _ = plane_scene(rig64, distance=1.2, tilt=0.0)
     left = ceiling_light(power=100.0).model_copy(update={"pose": pose((-1.0, 0.4, 2.0))})
     right = ceiling_light(power=300.0).model_copy(update={"pose": pose((1.0, 0.4, 2.0))})
-    fixed = settings.model_copy(update={"light_on_prob": 1.0, "light_power": (1.0, 1.0),
-                                        "light_temperature_jitter": 0.0, "light_position_jitter": 0.0})
-    a, b, both = (_gt_direct(renderer, _scene(rig64, shapes=scene.room.shell, lights=ls), view, fixed, 1)
-                  for ls in ([left], [right], [left, right]))
+    fixed = settings.model_copy(
+        update={
+            "light_on_prob": 1.0,
+            "light_power": (1.0, 1.0),
+            "light_temperature_jitter": 0.0,
+            "light_position_jitter": 0.0,
+        }
+    )
+    a, b, both = (
+        _gt_direct(renderer, _scene(rig64, shapes=scene.room.shell, lights=ls), view, fixed, 1)
+        for ls in ([left], [right], [left, right])
+    )
     assert a.mean() > 0 and b.mean() > 0
     np.testing.assert_allclose(both, a + b, rtol=1e-4, atol=1e-6)
 
@@ -127,8 +148,13 @@ def test_gt_rgb_light_points(renderer, settings, rig64):
 
     scene, view = glass_on_table_scene(rig64)
     one = _gt_direct(renderer, scene, view, settings, 1)
-    assert np.array_equal(one, _gt_direct(renderer, scene, view, settings, 1, seed=7))  # one fixed point per light
+    assert np.array_equal(
+        one, _gt_direct(renderer, scene, view, settings, 1, seed=7)
+    )  # one fixed point per light
     ref = _gt_direct(renderer, scene, view, settings, 256)
-    err = {n: np.sqrt(np.mean((_gt_direct(renderer, scene, view, settings, n) - ref) ** 2)) for n in (4, 64)}
+    err = {
+        n: np.sqrt(np.mean((_gt_direct(renderer, scene, view, settings, n) - ref) ** 2))
+        for n in (4, 64)
+    }
     assert err[64] < 0.5 * err[4]  # the points differ: more of them, less noise in the penumbrae
     assert abs(_gt_direct(renderer, scene, view, settings, 64).mean() / ref.mean() - 1) < 0.02

@@ -22,7 +22,9 @@ from hiss_gen.render.testscenes import (
 
 
 def _with_pattern(rig, pattern, x=None):
-    proj = rig.projector.model_copy(update={"pattern": pattern, **({"x": x} if x is not None else {})})
+    proj = rig.projector.model_copy(
+        update={"pattern": pattern, **({"x": x} if x is not None else {})}
+    )
     return rig.model_copy(update={"projector": proj})
 
 
@@ -60,11 +62,17 @@ def test_left_right_consistency_and_shared_exposure(renderer, tmp_path):
     """Right IR sampled at (u - d, v) matches left IR at (u, v) on diffuse, non-occluded pixels
     (160x90 with a pattern whose dots are resolved there; sensor noise on)."""
 
-    rig = _with_pattern(ideal_rig("d415", resolution=(160, 90)), dot_pattern_png(tmp_path / "coarse.png"))
+    rig = _with_pattern(
+        ideal_rig("d415", resolution=(160, 90)), dot_pattern_png(tmp_path / "coarse.png")
+    )
     scene, view = stereo_scene(rig)
     st = RenderSettings(seed=2, spp_ir=16, threads=2)
     out = renderer.render(scene, view, ["gt", "ir"], st, np.random.default_rng(2))
-    assert out["ir_l"].dtype == np.uint8 and out["ir_l"].shape == (90, 160) and out["ir_r"].shape == (90, 160)
+    assert (
+        out["ir_l"].dtype == np.uint8
+        and out["ir_l"].shape == (90, 160)
+        and out["ir_r"].shape == (90, 160)
+    )
     z = out["depth"].astype(np.float64)
     disp = np.where(z > 0, rig.fxb / np.maximum(z, 1e-9), 0).astype(np.float32)
     v, u = np.mgrid[0:90, 0:160].astype(np.float32)
@@ -74,8 +82,10 @@ def test_left_right_consistency_and_shared_exposure(renderer, tmp_path):
 
     # non-occluded: the left depth found at the matching right pixel agrees; away from depth edges
     z_at = cv2.remap(z.astype(np.float32), u - disp, v, cv2.INTER_NEAREST)
-    edges = cv2.dilate((np.abs(cv2.Laplacian(z.astype(np.float32), cv2.CV_32F)) > 0.01).astype(np.uint8),
-                       np.ones((5, 5), np.uint8)).astype(bool)
+    edges = cv2.dilate(
+        (np.abs(cv2.Laplacian(z.astype(np.float32), cv2.CV_32F)) > 0.01).astype(np.uint8),
+        np.ones((5, 5), np.uint8),
+    ).astype(bool)
     ok = (z > 0) & (u - disp >= 1) & ~edges & (np.abs(z_at - z) < 0.01)
     assert ok.mean() > 0.5
     good = ncc(out["ir_l"][ok], right_at(-disp)[ok])
@@ -96,10 +106,16 @@ def glass_dots(renderer, tmp_path_factory):
     scene, view = glass_on_table_scene(rig, glass=clear_glass())
     out = {}
     for integ in ("hiss_ir", "path"):
-        st = RenderSettings(seed=1, ir_integrator=integ, spp_ir=16, ir_ambient=(0.0, 0.0), threads=2)
+        st = RenderSettings(
+            seed=1, ir_integrator=integ, spp_ir=16, ir_ambient=(0.0, 0.0), threads=2
+        )
         d = glass_dot_stats(renderer, scene, view, st)
-        out[integ] = {"glass": d["dots_glass"], "table": d["dots_table"], "glass_mean": d["mean_glass"],
-                      "table_mean": d["mean_table"]}
+        out[integ] = {
+            "glass": d["dots_glass"],
+            "table": d["dots_table"],
+            "glass_mean": d["mean_glass"],
+            "table_mean": d["mean_table"],
+        }
     return out
 
 
@@ -125,12 +141,21 @@ def test_dots_reflected_by_metal(renderer, tmp_path):
     from hiss_gen.render.testscenes import diffuse, mirror_metal, pose, rot_z
     from hiss_gen.spec import MeshRef, ObjectInstance
 
-    rig = _with_pattern(ideal_rig("d415", resolution=(160, 90)), dot_pattern_png(tmp_path / "coarse.png"))
-    scene, view, _, _ = plane_scene(rig, distance=1.2, tilt=0.0, material=diffuse((0.6, 0.6, 0.6), 0.8))
-    mirror = ObjectInstance(id=1, name="mirror", family="box", mesh=MeshRef(source="procedural", family="box",
-                            params={"sx": 0.005, "sy": 0.5, "sz": 0.5}),
-                            pose=pose((0.25, 0.45, 1.0), rot_z(np.radians(-5))), material=mirror_metal(),
-                            support="none")
+    rig = _with_pattern(
+        ideal_rig("d415", resolution=(160, 90)), dot_pattern_png(tmp_path / "coarse.png")
+    )
+    scene, view, _, _ = plane_scene(
+        rig, distance=1.2, tilt=0.0, material=diffuse((0.6, 0.6, 0.6), 0.8)
+    )
+    mirror = ObjectInstance(
+        id=1,
+        name="mirror",
+        family="box",
+        mesh=MeshRef(source="procedural", family="box", params={"sx": 0.005, "sy": 0.5, "sz": 0.5}),
+        pose=pose((0.25, 0.45, 1.0), rot_z(np.radians(-5))),
+        material=mirror_metal(),
+        support="none",
+    )
     scene = scene.model_copy(update={"objects": (mirror,)})
     st = RenderSettings(seed=1, spp_ir=16, ir_ambient=(0.0, 0.0), threads=2)
     gt, lin = _linear_ir(renderer, scene, view, st)

@@ -6,10 +6,18 @@ from hiss_gen.errors import HissError
 from hiss_gen.render.mitsuba import variant as v
 
 
-@pytest.mark.parametrize("name,version", [
-    ("libLLVM-19.so", 19), ("libLLVM.so.19.1", 19), ("libLLVM-14.0.6.so.1", 14), ("libLLVM-17git.so", 17),
-    ("libLLVM.18.dylib", 18), ("libLLVM.so", None), ("libfoo.so", None),
-])
+@pytest.mark.parametrize(
+    "name,version",
+    [
+        ("libLLVM-19.so", 19),
+        ("libLLVM.so.19.1", 19),
+        ("libLLVM-14.0.6.so.1", 14),
+        ("libLLVM-17git.so", 17),
+        ("libLLVM.18.dylib", 18),
+        ("libLLVM.so", None),
+        ("libfoo.so", None),
+    ],
+)
 def test_llvm_version_from_name(tmp_path, name, version):
     p = tmp_path / name
     p.write_bytes(b"")
@@ -74,14 +82,18 @@ def test_select_variant(tmp_path):
 
 def test_candidate_paths_globs(tmp_path):
     _libs(tmp_path, "libLLVM-19.so", "libLLVM-19.so.txt2")
-    found = v.candidate_paths(globs=(str(tmp_path / "libLLVM*.so*"), "{conda}/lib/libLLVM*.so*"), env={})
+    found = v.candidate_paths(
+        globs=(str(tmp_path / "libLLVM*.so*"), "{conda}/lib/libLLVM*.so*"), env={}
+    )
     assert [p.split("/")[-1] for p in found] == ["libLLVM-19.so", "libLLVM-19.so.txt2"]
 
 
 # -- the --variant choice (auto | cuda | llvm | scalar) ---------------------------------------
 def test_auto_prefers_cuda_then_llvm_then_scalar():
     assert v.variant_for("auto", cuda=True) == v.CUDA_VARIANT
-    assert v.variant_for("auto", cuda=False) is None  # select_variant: llvm when libLLVM >= 16, else scalar
+    assert (
+        v.variant_for("auto", cuda=False) is None
+    )  # select_variant: llvm when libLLVM >= 16, else scalar
     assert v.variant_for("scalar", cuda=True) == v.FALLBACK_VARIANT
     assert v.variant_for("cuda", cuda=True) == v.CUDA_VARIANT
 
@@ -114,9 +126,26 @@ def test_render_variant_cuda_without_cuda_exits_2_before_writing(tmp_path):
     if ctypes.util.find_library("cuda") is not None:
         pytest.skip("this machine has an NVIDIA driver")
     out = tmp_path / "o"
-    r = subprocess.run([sys.executable, "-m", "hiss_gen.cli.main", "render", "--scenes", "1", "--variant", "cuda",
-                        "--out", str(out)], capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "hiss_gen.cli.main",
+            "render",
+            "--scenes",
+            "1",
+            "--variant",
+            "cuda",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r.returncode == 2, r.stderr
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1 and "--variant cuda" in lines[0] and "Traceback" not in r.stderr, r.stderr
+    assert len(lines) == 1 and "--variant cuda" in lines[0] and "Traceback" not in r.stderr, (
+        r.stderr
+    )
     assert not out.exists()

@@ -11,8 +11,10 @@ try:
 
     BPY_MISSING = None
 except ImportError as e:  # absent, or its X11/GL libraries are
-    BPY_MISSING = (f"bpy (Blender as a module, the optional 'blender' extra) cannot be imported ({e}): "
-                   "the Blender backend is NOT tested; run 'make setup-blender'")
+    BPY_MISSING = (
+        f"bpy (Blender as a module, the optional 'blender' extra) cannot be imported ({e}): "
+        "the Blender backend is NOT tested; run 'make setup-blender'"
+    )
 
 _HERE = Path(__file__).resolve().parent
 

@@ -16,7 +16,9 @@ pytestmark = pytest.mark.blender
 
 
 def _with_pattern(rig, pattern):
-    return rig.model_copy(update={"projector": rig.projector.model_copy(update={"pattern": pattern})})
+    return rig.model_copy(
+        update={"projector": rig.projector.model_copy(update={"pattern": pattern})}
+    )
 
 
 @pytest.fixture(scope="module")
@@ -30,9 +32,15 @@ def glass_dots(blender, tmp_path_factory):
     scene, view = glass_on_table_scene(rig, glass=clear_glass())
     out = {}
     for integ in ("hiss_ir", "path", "mnee"):
-        st = RenderSettings(seed=1, ir_integrator=integ, spp_ir=16, ir_ambient=(0.0, 0.0), threads=2)
+        st = RenderSettings(
+            seed=1, ir_integrator=integ, spp_ir=16, ir_ambient=(0.0, 0.0), threads=2
+        )
         d = glass_dot_stats(blender, scene, view, st)
-        out[integ] = {"glass": d["dots_glass"], "table": d["dots_table"], "glass_mean": d["mean_glass"]}
+        out[integ] = {
+            "glass": d["dots_glass"],
+            "table": d["dots_table"],
+            "glass_mean": d["mean_glass"],
+        }
     return out
 
 
@@ -59,7 +67,15 @@ def test_mnee_refracts_dots_through_solid_glass(blender, tmp_path):
     pattern = dot_pattern_png(tmp_path / "coarse.png", spacing=40, radius=7)
     rig = _with_pattern(ideal_rig("d415", resolution=(160, 90)), pattern)
     scene, view = glass_sphere_on_table_scene(rig)
-    mean = {integ: glass_dot_stats(blender, scene, view, RenderSettings(seed=1, ir_integrator=integ, spp_ir=16,
-                                                                        ir_ambient=(0.0, 0.0), threads=2))["mean_glass"]
-            for integ in ("mnee", "path")}
+    mean = {
+        integ: glass_dot_stats(
+            blender,
+            scene,
+            view,
+            RenderSettings(
+                seed=1, ir_integrator=integ, spp_ir=16, ir_ambient=(0.0, 0.0), threads=2
+            ),
+        )["mean_glass"]
+        for integ in ("mnee", "path")
+    }
     assert mean["mnee"] > 3 * mean["path"], mean

@@ -50,7 +50,10 @@ def test_every_map_builds_in_every_pass():
         kinds = {n.bl_idname for n in mat.node_tree.nodes}
         assert "ShaderNodeTexImage" in kinds
         if p != "gt":
-            assert {"ShaderNodeNormalMap", "ShaderNodeBsdfTransparent"} <= kinds  # normal map, cut-out
+            assert {
+                "ShaderNodeNormalMap",
+                "ShaderNodeBsdfTransparent",
+            } <= kinds  # normal map, cut-out
 
 
 @pytest.mark.parametrize("alpha, visible", [(0.2, False), (0.8, True)])
@@ -59,7 +62,9 @@ def test_alpha_mask_cuts_out(alpha, visible, blender, rig64):
     from hiss_gen.render.testscenes import plane_scene
     from hiss_gen.spec import SurfaceMaps
 
-    m = imported_material(SurfaceMaps(metallic=0.0, alpha=alpha, alpha_mode="mask"), (0.8, 0.2, 0.2))
+    m = imported_material(
+        SurfaceMaps(metallic=0.0, alpha=alpha, alpha_mode="mask"), (0.8, 0.2, 0.2)
+    )
     scene, view, _, _ = plane_scene(rig64, tilt=0.0, material=m)
     st = RenderSettings(seed=3, spp_rgb=4, threads=2, color_exposure=1.0)
     out = blender.render(scene, view, ["color"], st, np.random.default_rng(0))

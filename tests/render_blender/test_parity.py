@@ -32,23 +32,33 @@ def _gt_agreement(a, b):
     obj = (a["instance"] > 0) | (b["instance"] > 0)
     obj = obj if obj.any() else np.ones_like(obj)
     dots = np.sum(a["normal"] * b["normal"], axis=-1)[both]
-    return (depth_ok, float(np.mean((a["instance"] == b["instance"])[obj])),
-            float(np.mean((a["cls"] == b["cls"])[obj])), float(np.median(dots)) if dots.size else 1.0)
+    return (
+        depth_ok,
+        float(np.mean((a["instance"] == b["instance"])[obj])),
+        float(np.mean((a["cls"] == b["cls"])[obj])),
+        float(np.median(dots)) if dots.size else 1.0,
+    )
 
 
-@pytest.mark.parametrize("make", [
-    lambda rig: plane_scene(rig)[:2],
-    lambda rig: sphere_scene(rig)[:2],
-    lambda rig: stereo_scene(rig),
-    lambda rig: glass_on_table_scene(rig),
-], ids=["tilted_plane", "sphere", "boxes", "glass_cup"])
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda rig: plane_scene(rig)[:2],
+        lambda rig: sphere_scene(rig)[:2],
+        lambda rig: stereo_scene(rig),
+        lambda rig: glass_on_table_scene(rig),
+    ],
+    ids=["tilted_plane", "sphere", "boxes", "glass_cup"],
+)
 def test_ground_truth_matches_mitsuba(blender, mitsuba, rig64, make):
     """64x36 with an off-centre principal point (cx 31.14, cy 18.21)."""
     scene, view = make(rig64)
     st = RenderSettings(seed=3, threads=2)
     a = mitsuba.render(scene, view, ["gt"], st, np.random.default_rng(0))
     b = blender.render(scene, view, ["gt"], st, np.random.default_rng(0))
-    assert {k: (v.shape, v.dtype) for k, v in a.items()} == {k: (v.shape, v.dtype) for k, v in b.items()}
+    assert {k: (v.shape, v.dtype) for k, v in a.items()} == {
+        k: (v.shape, v.dtype) for k, v in b.items()
+    }
     depth_ok, inst, cls, ndot = _gt_agreement(a, b)
     assert depth_ok >= 0.99 and inst >= 0.99 and cls >= 0.99, (depth_ok, inst, cls)
     assert ndot > 0.999
@@ -70,7 +80,9 @@ def test_composed_scene_ground_truth_matches_mitsuba(blender, mitsuba, kitchen):
     a = mitsuba.render(scene, view, ["gt"], st, np.random.default_rng(0))
     b = blender.render(scene, view, ["gt"], st, np.random.default_rng(0))
     depth_ok, inst, cls, _ = _gt_agreement(a, b)
-    print(f"kitchen 320x180: depth<1mm {depth_ok:.4f} instance {inst:.4f} class {cls:.4f} (object pixels)")
+    print(
+        f"kitchen 320x180: depth<1mm {depth_ok:.4f} instance {inst:.4f} class {cls:.4f} (object pixels)"
+    )
     assert depth_ok >= 0.99 and inst >= 0.99 and cls >= 0.99
     assert (b["instance"] > 0).any()  # the view sees STD objects
 
@@ -133,13 +145,19 @@ def test_projector_orientation_and_fov(blender, rig64, tmp_path):
     lin = blender.render_ir_linear(scene, view, st, np.random.default_rng(1))
     d = pixel_rays(rig.ir)
     f = 800 / math.tan(rig.projector.fov / 2)
-    expected = cv2.remap(pat.astype(np.float32), (799.5 + f * d[..., 0]).astype(np.float32),
-                         (499.5 + f * d[..., 1]).astype(np.float32), cv2.INTER_LINEAR)
+    expected = cv2.remap(
+        pat.astype(np.float32),
+        (799.5 + f * d[..., 0]).astype(np.float32),
+        (499.5 + f * d[..., 1]).astype(np.float32),
+        cv2.INTER_LINEAR,
+    )
     assert ncc(lin["ir_l"], expected) > 0.95
     assert ncc(lin["ir_l"], expected[:, ::-1]) < 0.3 and ncc(lin["ir_l"], expected[::-1]) < 0.3
 
     cv2.imwrite(str(tmp_path / "white.png"), np.full((100, 160), 255, np.uint8))
-    rig = rig64.model_copy(update={"projector": proj.model_copy(update={"pattern": str(tmp_path / "white.png")})})
+    rig = rig64.model_copy(
+        update={"projector": proj.model_copy(update={"pattern": str(tmp_path / "white.png")})}
+    )
     scene, view, _, _ = plane_scene(rig, distance=1.0, tilt=0.0)
     img = blender.render_ir_linear(scene, view, st, np.random.default_rng(1))["ir_l"]
     assert np.allclose(img, img[18, 32], rtol=2e-3)  # Mitsuba's projector: flat on a facing plane
@@ -163,8 +181,12 @@ def test_textures_are_placed_as_mitsuba_places_them(blender, mitsuba):
     from hiss_gen.spec import Texture
 
     rig = ideal_rig("d415", resolution=(160, 90))
-    wood = Texture(kind="wood", color_a=(0.6, 0.4, 0.2), color_b=(0.2, 0.1, 0.05), scale=0.7, seed=3)
-    scene, view, _, _ = plane_scene(rig, distance=1.0, tilt=np.radians(20), material=diffuse(texture=wood))
+    wood = Texture(
+        kind="wood", color_a=(0.6, 0.4, 0.2), color_b=(0.2, 0.1, 0.05), scale=0.7, seed=3
+    )
+    scene, view, _, _ = plane_scene(
+        rig, distance=1.0, tilt=np.radians(20), material=diffuse(texture=wood)
+    )
     a, b = _colour_pair(blender, mitsuba, scene, view)
     for key in ("rgb_gt", "color"):
         ga, gb = a[key].mean(axis=-1).astype(np.float64), b[key].mean(axis=-1).astype(np.float64)
@@ -179,16 +201,30 @@ def test_thin_glass_matches_mitsuba(blender, mitsuba, tmp_path):
 
     rig = ideal_rig("d415", resolution=(160, 90))
     pattern = dot_pattern_png(tmp_path / "coarse.png", spacing=40, radius=7)
-    rig = rig.model_copy(update={"projector": rig.projector.model_copy(update={"pattern": pattern})})
+    rig = rig.model_copy(
+        update={"projector": rig.projector.model_copy(update={"pattern": pattern})}
+    )
     scene, view = glass_on_table_scene(rig, glass=clear_glass(thin=True))
     a, b = _colour_pair(blender, mitsuba, scene, view, ("gt", "color"))
     cup = a["instance"] == 1
-    ca, cb = a["color"].mean(axis=-1).astype(np.float64), b["color"].mean(axis=-1).astype(np.float64)
+    ca, cb = (
+        a["color"].mean(axis=-1).astype(np.float64),
+        b["color"].mean(axis=-1).astype(np.float64),
+    )
     assert ncc(ca, cb) > 0.9
     assert abs(ca[cup].mean() - cb[cup].mean()) < 0.1 * ca[cup].mean()
-    dots = {(name, integ): glass_dot_stats(r, scene, view, RenderSettings(seed=1, ir_integrator=integ, spp_ir=16,
-                                                                          ir_ambient=(0.0, 0.0), threads=2))
-            for name, r in (("mitsuba", mitsuba), ("blender", blender)) for integ in ("hiss_ir", "path")}
+    dots = {
+        (name, integ): glass_dot_stats(
+            r,
+            scene,
+            view,
+            RenderSettings(
+                seed=1, ir_integrator=integ, spp_ir=16, ir_ambient=(0.0, 0.0), threads=2
+            ),
+        )
+        for name, r in (("mitsuba", mitsuba), ("blender", blender))
+        for integ in ("hiss_ir", "path")
+    }
     ratio = {k: v["dots_glass"] / v["dots_table"] for k, v in dots.items()}
     print(ratio)  # measured: 0.378 on both with hiss_ir; 0.04 (Mitsuba), 0.0 (Blender) with path
     for name in ("mitsuba", "blender"):
@@ -198,7 +234,9 @@ def test_thin_glass_matches_mitsuba(blender, mitsuba, tmp_path):
 
 def test_portrait_camera_with_off_centre_principal_point(blender, mitsuba, rig64):
     """H > W, cx and cy off centre: Blender's shifts are fractions of the width either way."""
-    k = rig64.ir.model_copy(update={"width": 36, "height": 64, "fx": 40.0, "fy": 40.0, "cx": 16.3, "cy": 35.6})
+    k = rig64.ir.model_copy(
+        update={"width": 36, "height": 64, "fx": 40.0, "fy": 40.0, "cx": 16.3, "cy": 35.6}
+    )
     rig = rig64.model_copy(update={"ir": k})
     scene, view = plane_scene(rig)[:2]
     st = RenderSettings(seed=3, threads=2)

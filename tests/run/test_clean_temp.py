@@ -11,8 +11,10 @@ def test_clean_temp_removes_only_write_debris(tmp_path):
     d = tmp_path / "train" / "scene"
     d.mkdir(parents=True)
     # debris as the writers name it: io.atomic_write_* and the shard writer (mkstemp names)
-    for fd, _ in (tempfile.mkstemp(dir=d, prefix="0000_depth.tmp", suffix=".exr"),
-                  tempfile.mkstemp(dir=tmp_path, prefix="train-000000.tar.tmp")):
+    for fd, _ in (
+        tempfile.mkstemp(dir=d, prefix="0000_depth.tmp", suffix=".exr"),
+        tempfile.mkstemp(dir=tmp_path, prefix="train-000000.tar.tmp"),
+    ):
         os.close(fd)
     (tmp_path / "COMMIT.tmp").write_text("x")
     keep = [d / "notes.tmpfiles.csv", d / "0000_depth.exr", tmp_path / "manifest.json"]

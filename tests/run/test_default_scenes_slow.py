@@ -13,8 +13,11 @@ pytestmark = pytest.mark.slow
 
 
 def _failures(m: dict) -> list[str]:
-    return [f"scene {s['index']} ({s.get('recipe')}, seed {s['seed']}): {s.get('error')} [{s.get('error_log')}]"
-            for s in m["scenes"] if s["status"] != "done"]
+    return [
+        f"scene {s['index']} ({s.get('recipe')}, seed {s['seed']}): {s.get('error')} [{s.get('error_log')}]"
+        for s in m["scenes"]
+        if s["status"] != "done"
+    ]
 
 
 def test_failing_bedroom_scene(tmp_path):
@@ -22,7 +25,9 @@ def test_failing_bedroom_scene(tmp_path):
     from hiss_gen.run.render import RenderJobConfig
     from hiss_gen.run.render_job import plan, render_scene_job
 
-    cfg = RenderJobConfig(scenes=8, views_per_scene=3, seed=5, resolution="160x90", out=tmp_path / "ds")
+    cfg = RenderJobConfig(
+        scenes=8, views_per_scene=3, seed=5, resolution="160x90", out=tmp_path / "ds"
+    )
     job = plan(cfg)[6]
     assert (job["recipe"], job["seed"]) == ("bedroom", 913970131)
     rec = render_scene_job({**job, "out": str(tmp_path / "ds"), "threads": None})

@@ -13,23 +13,57 @@ import OpenEXR
 import pytest
 
 CLI = [sys.executable, "-m", "hiss_gen.cli.main"]
-TINY = ["--scenes", "1", "--views-per-scene", "2", "--resolution", "64x36", "--spp-rgb", "2",
-        "--spp-ir", "4", "--recipes", "office", "--seed", "3"]
-SUFFIXES = ["color.png", "color_ir.png", "color_ir_mask.png", "ir_l.png", "ir_r.png", "depth.exr",
-            "disp.exr", "simDepthImage.exr", "rawDisp.exr", "mask.png", "mask.json", "normal.exr", "normal.png", "meta.json"]
+TINY = [
+    "--scenes",
+    "1",
+    "--views-per-scene",
+    "2",
+    "--resolution",
+    "64x36",
+    "--spp-rgb",
+    "2",
+    "--spp-ir",
+    "4",
+    "--recipes",
+    "office",
+    "--seed",
+    "3",
+]
+SUFFIXES = [
+    "color.png",
+    "color_ir.png",
+    "color_ir_mask.png",
+    "ir_l.png",
+    "ir_r.png",
+    "depth.exr",
+    "disp.exr",
+    "simDepthImage.exr",
+    "rawDisp.exr",
+    "mask.png",
+    "mask.json",
+    "normal.exr",
+    "normal.png",
+    "meta.json",
+]
 
 
 def render(out, *extra):
-    r = subprocess.run([*CLI, "render", "--out", str(out), *TINY, *extra], capture_output=True,
-                       text=True, timeout=900)
+    r = subprocess.run(
+        [*CLI, "render", "--out", str(out), *TINY, *extra],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     return r
 
 
 def tree_hashes(root: Path) -> dict:
     # run logs (logs/render-<time>.json) and the run lock (holds the pid) differ by design
-    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(root.rglob("*"))
-            if p.is_file() and p.relative_to(root).parts[0] not in ("logs", ".hiss-gen.lock")}
+    return {
+        str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(root.rglob("*"))
+        if p.is_file() and p.relative_to(root).parts[0] not in ("logs", ".hiss-gen.lock")
+    }
 
 
 @pytest.fixture(scope="module")
@@ -70,7 +104,9 @@ def test_registered_colour_is_written(dataset):
         prefix = str(m)[: -len("meta.json")]
         reg, mask = decode_png(prefix + "color_ir.png"), decode_png(prefix + "color_ir_mask.png")
         assert reg.shape == (36, 64, 3) and mask.shape == (36, 64) and mask.dtype == np.uint8
-        want, want_mask = register_rig_color(decode_png(prefix + "color.png"), decode_exr(prefix + "depth.exr"), rig)
+        want, want_mask = register_rig_color(
+            decode_png(prefix + "color.png"), decode_exr(prefix + "depth.exr"), rig
+        )
         assert np.array_equal(reg, want) and np.array_equal(mask, want_mask)
         assert 0.5 < (mask > 0).mean() < 1.0  # the colour camera's narrower view clips the border
 
@@ -116,27 +152,42 @@ def test_same_seed_same_bytes_after_partial_loss(dataset, tmp_path):
 
 
 def test_bad_values_exit_2(tmp_path):
-    for args, needle in ((["--camera", "d41"], "d415"), (["--resolution", "640by360"], "640x360"),
-                         (["--recipes", "kitchn"], "kitchen"), (["--renderer", "povray"], "mitsuba")):
-        r = subprocess.run([*CLI, "render", "--scenes", "1", "--out", str(tmp_path / "o"), *args],
-                           capture_output=True, text=True, timeout=300)
+    for args, needle in (
+        (["--camera", "d41"], "d415"),
+        (["--resolution", "640by360"], "640x360"),
+        (["--recipes", "kitchn"], "kitchen"),
+        (["--renderer", "povray"], "mitsuba"),
+    ):
+        r = subprocess.run(
+            [*CLI, "render", "--scenes", "1", "--out", str(tmp_path / "o"), *args],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
         assert r.returncode == 2, (args, r.stderr)
         assert needle in r.stderr and "Traceback" not in r.stderr
         assert not list((tmp_path).rglob("*_meta.json"))
 
 
-@pytest.mark.parametrize("value, needle", [("oidm", "did you mean 'oidn'"), ("OIDN", "allowed: oidn, none"),
-                                           ("", "allowed: oidn, none")])
+@pytest.mark.parametrize(
+    "value, needle",
+    [("oidm", "did you mean 'oidn'"), ("OIDN", "allowed: oidn, none"), ("", "allowed: oidn, none")],
+)
 def test_unknown_denoise_exits_2_before_writing(tmp_path, value, needle):
     out = tmp_path / "o"
-    r = subprocess.run([*CLI, "render", "--scenes", "1", "--out", str(out), "--denoise", value],
-                       capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        [*CLI, "render", "--scenes", "1", "--out", str(out), "--denoise", value],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r.returncode == 2, r.stderr
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and "--denoise" in lines[0] and needle in lines[0], r.stderr
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_missing_denoiser_exits_2_before_writing(tmp_path):
     """Without the pyoidn binding (here: shadowed by one that fails to import) the default
     --denoise oidn is refused with the way out; --denoise none still renders."""
@@ -144,19 +195,47 @@ def test_missing_denoiser_exits_2_before_writing(tmp_path):
 
     fake = tmp_path / "fake" / "pyoidn"
     fake.mkdir(parents=True)
-    (fake / "__init__.py").write_text("raise ImportError('libOpenImageDenoise.so.2: cannot open shared object file')\n")
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(fake.parent), os.environ.get("PYTHONPATH", "")])}
+    (fake / "__init__.py").write_text(
+        "raise ImportError('libOpenImageDenoise.so.2: cannot open shared object file')\n"
+    )
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(fake.parent), os.environ.get("PYTHONPATH", "")]),
+    }
     out = tmp_path / "o"
-    r = subprocess.run([*CLI, "render", "--out", str(out), *TINY], capture_output=True, text=True,
-                       timeout=300, env=env)
+    r = subprocess.run(
+        [*CLI, "render", "--out", str(out), *TINY],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+    )
     assert r.returncode == 2, r.stderr
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1 and "pip install pyoidn" in lines[0] and "--denoise none" in lines[0], r.stderr
+    assert len(lines) == 1 and "pip install pyoidn" in lines[0] and "--denoise none" in lines[0], (
+        r.stderr
+    )
     assert "Traceback" not in r.stderr
     assert not out.exists()
-    r = subprocess.run([*CLI, "render", "--out", str(out), *TINY, "--views-per-scene", "1", "--denoise", "none",
-                        "--ir-room-denoise", "none"],
-                       capture_output=True, text=True, timeout=600, env=env)
+    r = subprocess.run(
+        [
+            *CLI,
+            "render",
+            "--out",
+            str(out),
+            *TINY,
+            "--views-per-scene",
+            "1",
+            "--denoise",
+            "none",
+            "--ir-room-denoise",
+            "none",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=env,
+    )
     assert r.returncode == 0, r.stdout + r.stderr
     metas = list(out.rglob("*_meta.json"))
     assert len(metas) == 1 and json.loads(metas[0].read_text())["renderer"]["denoise"] == "none"
@@ -198,18 +277,26 @@ def test_frames_record_their_view_distribution(dataset):
     assert man["config"]["views"] == tab  # part of the hash: a resume with other views is refused
 
 
-@pytest.mark.parametrize("args, option", [
-    (["--view-distance", "0.05,0.5"], "--view-distance"),
-    (["--view-distance", "12,13"], "--view-distance"),
-    (["--view-distance", "1.0,0.5"], "--view-distance"),
-    (["--view-distance", "abc"], "--view-distance"),
-    (["--view-elevation", "10,95"], "--view-elevation"),
-    (["--view-profile", "tabletp"], "--view-profile"),
-])
+@pytest.mark.parametrize(
+    "args, option",
+    [
+        (["--view-distance", "0.05,0.5"], "--view-distance"),
+        (["--view-distance", "12,13"], "--view-distance"),
+        (["--view-distance", "1.0,0.5"], "--view-distance"),
+        (["--view-distance", "abc"], "--view-distance"),
+        (["--view-elevation", "10,95"], "--view-elevation"),
+        (["--view-profile", "tabletp"], "--view-profile"),
+    ],
+)
+@pytest.mark.slow
 def test_bad_view_options_exit_2_before_writing(tmp_path, args, option):
     out = tmp_path / "o"
-    r = subprocess.run([*CLI, "render", "--scenes", "1", "--out", str(out), *args],
-                       capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        [*CLI, "render", "--scenes", "1", "--out", str(out), *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r.returncode == 2, (args, r.stderr)
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and option in lines[0] and "allowed:" in lines[0], r.stderr

@@ -16,8 +16,10 @@ def _rig_file(folder, pattern_value: int, band: int = 64):
     img[::7, ::7] = pattern_value
     cv2.imwrite(str(folder / "pat.png"), img)
     rig = folder / "rig.yaml"
-    rig.write_text("name: mine\nir: {width: 640, height: 360, fx: 443.9}\nbaseline: 0.055\n"
-                   f"projector: {{pattern: {folder / 'pat.png'}}}\nmatcher: {{left_band: {band}}}\n")
+    rig.write_text(
+        "name: mine\nir: {width: 640, height: 360, fx: 443.9}\nbaseline: 0.055\n"
+        f"projector: {{pattern: {folder / 'pat.png'}}}\nmatcher: {{left_band: {band}}}\n"
+    )
     return rig
 
 
@@ -30,4 +32,6 @@ def test_sensor_model_and_pattern_bytes_enter_the_hash(tmp_path):
     _rig_file(tmp_path / "b", 128)
     assert b.frame_hash() != h_b
     assert "sensor_model" in a._sensor_hash() and "pattern_file" in a._sensor_hash()
-    assert RenderJobConfig(camera="d415").frame_hash() == RenderJobConfig(camera="d415").frame_hash()
+    assert (
+        RenderJobConfig(camera="d415").frame_hash() == RenderJobConfig(camera="d415").frame_hash()
+    )

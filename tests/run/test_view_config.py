@@ -18,8 +18,10 @@ def _args(*argv):
 
 
 def _recipe(tmp_path, views: str | None):
-    text = ("slug: test_room\nroom:\n  size: [[3, 4], [3, 4], [2.5, 2.7]]\nfurniture:\n"
-            "  - kind: table\n")
+    text = (
+        "slug: test_room\nroom:\n  size: [[3, 4], [3, 4], [2.5, 2.7]]\nfurniture:\n"
+        "  - kind: table\n"
+    )
     p = tmp_path / "r.yaml"
     p.write_text(text + (f"views: {views}\n" if views else ""))
     return str(p)
@@ -48,19 +50,26 @@ def test_cli_overrides_recipe_overrides_default(tmp_path):
     d = cfg.view_distributions()
     assert d[r].distance == (0.3, 0.6) and d[r].elevation_deg == (40.0, 60.0)
     assert d["office"].distance == (0.5, 0.95) and d["office"].elevation_deg == (40.0, 60.0)
-    cfg = render_config_from_args(_args("--recipes", f"office,{r}", "--view-profile", "room",
-                                         "--view-distance", "0.35,1.0"))
+    cfg = render_config_from_args(
+        _args("--recipes", f"office,{r}", "--view-profile", "room", "--view-distance", "0.35,1.0")
+    )
     d = cfg.view_distributions()
     assert d[r] == d["office"] == VIEW_PROFILES["room"].model_copy(update={"distance": (0.35, 1.0)})
     assert cfg.hashed_fields()["views"]["distance"] == [0.35, 1.0]  # one for all
 
 
-@pytest.mark.parametrize("argv, needle", [
-    (["--view-distance", "0.05,0.5"], "(0.1, 10) m"), (["--view-distance", "12,13"], "(0.1, 10) m"),
-    (["--view-distance", "1.0,0.5"], "min > max"), (["--view-distance", "abc"], "two numbers"),
-    (["--view-distance", "0.5"], "two numbers"), (["--view-elevation=-5,30"], "[0, 90]"),
-    (["--view-profile", "rooms"], "did you mean 'room'"),
-])
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["--view-distance", "0.05,0.5"], "(0.1, 10) m"),
+        (["--view-distance", "12,13"], "(0.1, 10) m"),
+        (["--view-distance", "1.0,0.5"], "min > max"),
+        (["--view-distance", "abc"], "two numbers"),
+        (["--view-distance", "0.5"], "two numbers"),
+        (["--view-elevation=-5,30"], "[0, 90]"),
+        (["--view-profile", "rooms"], "did you mean 'room'"),
+    ],
+)
 def test_bad_view_options_name_the_option(argv, needle):
     with pytest.raises(ConfigError) as e:
         render_config_from_args(_args(*argv))

@@ -14,7 +14,12 @@ def test_presets_load_with_documented_values():
     d415 = get_rig("d415")
     assert isinstance(d415, StereoRig)
     assert (d415.ir.width, d415.ir.height) == (640, 360)
-    assert (d415.ir.fx, d415.ir.fy, d415.ir.cx, d415.ir.cy) == (443.9146, 443.9146, 315.9384, 186.5704)
+    assert (d415.ir.fx, d415.ir.fy, d415.ir.cx, d415.ir.cy) == (
+        443.9146,
+        443.9146,
+        315.9384,
+        186.5704,
+    )
     assert d415.baseline == 0.0547804 and d415.color_x == -0.015
     # derived colour intrinsics: 69.4 deg horizontal FOV at 640x360
     assert math.degrees(2 * math.atan(320 / d415.color.fx)) == pytest.approx(69.4)
@@ -26,7 +31,9 @@ def test_presets_load_with_documented_values():
     assert d435.baseline == 0.050
     assert math.degrees(2 * math.atan(320 / d435.ir.fx)) == pytest.approx(87.0)
     assert d435.projector.pattern == "d435" and d415.projector.pattern == "d415"
-    assert hiss.projector.fov == pytest.approx(math.radians(PATTERN_FOV_DEG[hiss.projector.pattern]))
+    assert hiss.projector.fov == pytest.approx(
+        math.radians(PATTERN_FOV_DEG[hiss.projector.pattern])
+    )
     assert math.degrees(d435.projector.fov) == pytest.approx(95.5)  # SENSORS.md's D435 compromise
     # the d415 preset's sensor model is calibrated to the real D415 figures (SENSORS.md)
     assert math.degrees(d415.projector.fov) == pytest.approx(85.2)
@@ -51,7 +58,9 @@ def test_resolution_scaling_pixel_centre_convention():
     assert lo.ir.cx == pytest.approx((319.5 + 0.5) * 424 / 640 - 0.5)
     # the real D415 unit's table at 480x270 agrees within a fraction of a pixel
     mid = get_rig("d415", (480, 270))
-    assert mid.ir.fx == pytest.approx(332.936, abs=1e-3) and mid.ir.cx == pytest.approx(236.954, abs=0.2)
+    assert mid.ir.fx == pytest.approx(332.936, abs=1e-3) and mid.ir.cx == pytest.approx(
+        236.954, abs=0.2
+    )
     assert get_rig("d415", (640, 360)) == base
 
 
@@ -65,7 +74,10 @@ def test_bad_resolutions():
 
 
 def test_unknown_preset_suggests_closest():
-    with pytest.raises(ConfigError, match=r"unknown camera rig 'd415x'.*did you mean 'd415'.*allowed: d415, d435, hiss"):
+    with pytest.raises(
+        ConfigError,
+        match=r"unknown camera rig 'd415x'.*did you mean 'd415'.*allowed: d415, d435, hiss",
+    ):
         get_rig("d415x")
     with pytest.raises(ConfigError, match="did you mean 'hiss'"):
         get_rig("hisss")
@@ -90,7 +102,9 @@ def test_user_yaml(tmp_path):
     assert r.name == "my_cam" and r.ir.fx == r.ir.fy == 450.0 and r.ir.cx == 320.1
     assert r.baseline == 0.06 and r.color_x == -0.015 and (r.min_depth, r.max_depth) == (0.3, 4.0)
     assert r.color.fx == pytest.approx(get_rig("d415").color.fx)
-    assert r.projector.pattern == "d435" and r.projector.fov == pytest.approx(math.radians(PATTERN_FOV_DEG["d435"]))
+    assert r.projector.pattern == "d435" and r.projector.fov == pytest.approx(
+        math.radians(PATTERN_FOV_DEG["d435"])
+    )
     r2 = get_rig(str(p), (1280, 720))
     assert r2.ir.fx == 900.0
     # minimal file: colour defaults to the IR camera, principal point to the centre
@@ -103,12 +117,24 @@ def test_user_yaml(tmp_path):
 @pytest.mark.parametrize(
     "text, pattern",
     [
-        (GOOD.replace("baseline: 0.06", "baselin: 0.06"), r"field 'baselin'.*did you mean 'baseline'.*allowed: baseline, calibration, color"),
+        (
+            GOOD.replace("baseline: 0.06", "baselin: 0.06"),
+            r"field 'baselin'.*did you mean 'baseline'.*allowed: baseline, calibration, color",
+        ),
         (GOOD.replace("fx: 450.0", "fz: 450.0"), r"field 'ir.fz'.*allowed: cx, cy, fx, fy, height"),
         (GOOD.replace("baseline: 0.06", "baseline: -1"), r"field 'baseline'.*greater than 0.*-1"),
-        (GOOD.replace("width: 640, height: 360, fx", "width: wide, height: 360, fx"), r"field 'ir.width'.*'wide'"),
-        (GOOD.replace("pattern: d435", "pattern: d453"), r"field 'projector.pattern'.*unknown projector pattern 'd453'.*allowed: d415, d435, random"),
-        (GOOD.replace("max_depth: 4.0", "max_depth: 0.1"), r"max_depth \(0.1\) must exceed min_depth"),
+        (
+            GOOD.replace("width: 640, height: 360, fx", "width: wide, height: 360, fx"),
+            r"field 'ir.width'.*'wide'",
+        ),
+        (
+            GOOD.replace("pattern: d435", "pattern: d453"),
+            r"field 'projector.pattern'.*unknown projector pattern 'd453'.*allowed: d415, d435, random",
+        ),
+        (
+            GOOD.replace("max_depth: 4.0", "max_depth: 0.1"),
+            r"max_depth \(0.1\) must exceed min_depth",
+        ),
         ("- just\n- a list\n", r"must be a YAML mapping"),
         ("name: [unclosed\n", r"not valid YAML"),
     ],

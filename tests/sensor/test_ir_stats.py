@@ -8,17 +8,28 @@ import pytest
 
 from hiss_gen.render.post import vignetting_map
 from hiss_gen.sensor import get_rig
-from hiss_gen.sensor.ir_stats import (compare, dot_stats, falloff, image_figures, pool, radius_map,
-                                      ring_spectrum)
+from hiss_gen.sensor.ir_stats import (
+    compare,
+    dot_stats,
+    falloff,
+    image_figures,
+    pool,
+    radius_map,
+    ring_spectrum,
+)
 
 
-def lattice(freq: float, shape=(360, 640), angles=(0.0, 60.0, 120.0), bg=60.0, amp=90.0, noise=3.0, seed=0):
+def lattice(
+    freq: float, shape=(360, 640), angles=(0.0, 60.0, 120.0), bg=60.0, amp=90.0, noise=3.0, seed=0
+):
     """A hexagonal lattice of bright spots at spatial frequency ``freq`` cycles/px on a flat
     background, Gaussian noise, uint8."""
     h, w = shape
     y, x = np.mgrid[0:h, 0:w].astype(np.float64)
-    s = sum(np.cos(2 * np.pi * freq * (x * math.cos(math.radians(a)) + y * math.sin(math.radians(a))))
-            for a in angles)
+    s = sum(
+        np.cos(2 * np.pi * freq * (x * math.cos(math.radians(a)) + y * math.sin(math.radians(a))))
+        for a in angles
+    )
     img = bg + amp * (s > 1.5) + np.random.default_rng(seed).normal(0, noise, shape)
     return np.clip(np.rint(img), 0, 255).astype(np.uint8)
 
@@ -30,7 +41,9 @@ def test_ring_spectrum_finds_a_lattice_and_its_directions():
     assert r["ring_anisotropy"] > 6  # three directions of 36 sectors
     # uniform random dots: no ring, no preferred direction
     rng = np.random.default_rng(1)
-    scatter = np.clip(60 + 90 * (rng.random((360, 640)) < 0.1) + rng.normal(0, 3, (360, 640)), 0, 255).astype(np.uint8)
+    scatter = np.clip(
+        60 + 90 * (rng.random((360, 640)) < 0.1) + rng.normal(0, 3, (360, 640)), 0, 255
+    ).astype(np.uint8)
     s = ring_spectrum(scatter)
     assert s["ring_sharpness"] < r["ring_sharpness"] / 10
     assert s["ring_anisotropy"] < 2
@@ -58,12 +71,19 @@ def test_saturation_and_noise_figures():
     # noise: rms of the top-hat (image - sigma-4 blur) away from the dots: on a flat, dotless
     # image a little under the added noise (its own peaks count as dots and are left out); dots
     # raise the blur over the gaps between them, which counts too
-    flat = np.clip(np.rint(80 + np.random.default_rng(3).normal(0, 5.0, (360, 640))), 0, 255).astype(np.uint8)
+    flat = np.clip(
+        np.rint(80 + np.random.default_rng(3).normal(0, 5.0, (360, 640))), 0, 255
+    ).astype(np.uint8)
     assert 0.7 * 5.0 < dot_stats(flat).noise < 5.0
-    assert dot_stats(lattice(0.15, noise=5.0, amp=120.0)).noise > dot_stats(lattice(0.15, noise=5.0, amp=30.0)).noise
+    assert (
+        dot_stats(lattice(0.15, noise=5.0, amp=120.0)).noise
+        > dot_stats(lattice(0.15, noise=5.0, amp=30.0)).noise
+    )
 
 
-@pytest.mark.parametrize("value, why", [(255, "saturated"), (0, "black"), (80, "no dot stands out")])
+@pytest.mark.parametrize(
+    "value, why", [(255, "saturated"), (0, "black"), (80, "no dot stands out")]
+)
 def test_images_without_dots_report_zero_and_why(value, why):
     img = np.full((120, 200), value, np.uint8)
     st = dot_stats(img)

@@ -18,8 +18,13 @@ def test_deterministic_with_seed():
 @pytest.mark.parametrize("signal", [0.05, 0.25, 0.8])
 def test_variance_matches_photon_transfer(signal):
     full, read, gain = 4000.0, 4.0, 1.0
-    out = add_ir_noise(np.full((300, 300), signal, np.float32), np.random.default_rng(1),
-                       full_scale_e=full, read_noise_e=read, gain=gain)
+    out = add_ir_noise(
+        np.full((300, 300), signal, np.float32),
+        np.random.default_rng(1),
+        full_scale_e=full,
+        read_noise_e=read,
+        gain=gain,
+    )
     expected = signal * gain / full + (read * gain / full) ** 2
     assert out.mean() == pytest.approx(signal, rel=2e-3)
     assert out.var() == pytest.approx(expected, rel=0.03)

@@ -12,7 +12,9 @@ from hiss_gen.sensor import PATTERN_FOV_DEG, PATTERN_NAMES, get_rig, load_patter
 
 
 def _make_patterns():
-    spec = importlib.util.spec_from_file_location("make_patterns", PATTERNS_DIR / "make_patterns.py")
+    spec = importlib.util.spec_from_file_location(
+        "make_patterns", PATTERNS_DIR / "make_patterns.py"
+    )
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
@@ -43,7 +45,7 @@ def test_unknown_or_missing_pattern(tmp_path):
 def test_user_png_pattern(tmp_path):
     import cv2
 
-    img = (np.arange(12, dtype=np.uint8).reshape(3, 4) * 20)
+    img = np.arange(12, dtype=np.uint8).reshape(3, 4) * 20
     cv2.imwrite(str(tmp_path / "p.png"), img)
     np.testing.assert_allclose(load_pattern(str(tmp_path / "p.png")), img / 255.0, rtol=1e-6)
 
@@ -56,8 +58,22 @@ def test_generator_reproduces_the_pngs(mp):
 
 # The figures stated in projector_patterns/README.md.
 README = {
-    "d415": dict(per_1000px2=10.9, equiv_diameter_px=4.3, median_nn_px=7.2, fill_fraction=0.157, cam_density=50, cam_d=2.0),
-    "d435": dict(per_1000px2=4.1, equiv_diameter_px=5.3, median_nn_px=11.4, fill_fraction=0.09, cam_density=23, cam_d=2.2),
+    "d415": dict(
+        per_1000px2=10.9,
+        equiv_diameter_px=4.3,
+        median_nn_px=7.2,
+        fill_fraction=0.157,
+        cam_density=50,
+        cam_d=2.0,
+    ),
+    "d435": dict(
+        per_1000px2=4.1,
+        equiv_diameter_px=5.3,
+        median_nn_px=11.4,
+        fill_fraction=0.09,
+        cam_density=23,
+        cam_d=2.2,
+    ),
 }
 
 
@@ -69,7 +85,11 @@ def test_statistics_match_readme(mp, name, rig):
     for k in ("per_1000px2", "equiv_diameter_px", "median_nn_px", "fill_fraction"):
         assert st[k] == pytest.approx(ref[k], rel=0.05), k
     r = get_rig(rig)
-    r = r.model_copy(update={"projector": r.projector.model_copy(update={"fov": math.radians(PATTERN_FOV_DEG[name])})})
+    r = r.model_copy(
+        update={
+            "projector": r.projector.model_copy(update={"fov": math.radians(PATTERN_FOV_DEG[name])})
+        }
+    )
     s = pattern_scale(r)
     assert st["per_1000px2"] / s**2 == pytest.approx(ref["cam_density"], rel=0.05)
     assert st["equiv_diameter_px"] * s == pytest.approx(ref["cam_d"], rel=0.05)
@@ -115,10 +135,12 @@ def _d415_preset_ir(name="d415", seed=0):
     rig = get_rig("d415")
     pat = load_pattern(name)
     s = pattern_scale(rig, pat.shape[1])
-    small = cv2.resize(pat, (round(pat.shape[1] * s), round(pat.shape[0] * s)), interpolation=cv2.INTER_AREA)
+    small = cv2.resize(
+        pat, (round(pat.shape[1] * s), round(pat.shape[0] * s)), interpolation=cv2.INTER_AREA
+    )
     h, w = rig.ir.height, rig.ir.width
     y0, x0 = (small.shape[0] - h) // 2, (small.shape[1] - w) // 2
-    ir = cv2.GaussianBlur(small[y0:y0 + h, x0:x0 + w], (0, 0), rig.ir_model.blur_sigma)
+    ir = cv2.GaussianBlur(small[y0 : y0 + h, x0 : x0 + w], (0, 0), rig.ir_model.blur_sigma)
     ir = 70.0 + 100.0 * ir + np.random.default_rng(seed).normal(0.0, 5.0, ir.shape)
     return np.clip(np.round(ir), 0, 255).astype(np.uint8)
 

@@ -29,8 +29,15 @@ def rig():
 def pair(rig):
     """640x360: slanted background plane (disparity 23.6..38.4 px), a nearer rectangle, a
     textureless patch."""
-    return synthetic_pair(640, 360, np.random.default_rng(1), plane=(0.02, -0.01, 25.0),
-                          foreground=FG, flat=FLAT, scale=pattern_scale(rig))
+    return synthetic_pair(
+        640,
+        360,
+        np.random.default_rng(1),
+        plane=(0.02, -0.01, 25.0),
+        foreground=FG,
+        flat=FLAT,
+        scale=pattern_scale(rig),
+    )
 
 
 @pytest.fixture(scope="module")
@@ -42,7 +49,7 @@ def _interior(shape, band, margin=6):
     """Background pixels away from the band, the foreground rectangle (+ occluded strip) and
     the flat patch."""
     m = np.ones(shape, bool)
-    m[:, : band] = False
+    m[:, :band] = False
     u0, v0, u1, v1, d = FG
     m[v0 - margin : v1 + margin, int(u0 - d) - margin : u1 + margin] = False
     a0, b0, a1, b1 = FLAT
@@ -148,14 +155,22 @@ def test_input_validation(pair, rig):
 
 def test_1280x720_and_sparser_d435_pattern():
     rig = get_rig("d415", (1280, 720))
-    p = synthetic_pair(1280, 720, np.random.default_rng(2), plane=(0.0, 0.02, 50.0), scale=pattern_scale(rig))
+    p = synthetic_pair(
+        1280, 720, np.random.default_rng(2), plane=(0.0, 0.02, 50.0), scale=pattern_scale(rig)
+    )
     d = raw_disparity(p["ir_l"], p["ir_r"], rig)
     m = np.zeros(d.shape, bool)
     m[8:-8, sgbm_params(rig)["band"] + 8 : -8] = True
     assert (d[m] > 0).mean() > 0.9 and np.abs(d - p["disp"])[m & (d > 0)].mean() < 0.3
     rig = get_rig("d435")
-    p = synthetic_pair(640, 360, np.random.default_rng(3), plane=(0.01, 0.0, 20.0), pattern="d435",
-                       scale=pattern_scale(rig))
+    p = synthetic_pair(
+        640,
+        360,
+        np.random.default_rng(3),
+        plane=(0.01, 0.0, 20.0),
+        pattern="d435",
+        scale=pattern_scale(rig),
+    )
     d = raw_disparity(p["ir_l"], p["ir_r"], rig)
     m = np.zeros(d.shape, bool)
     m[8:-8, sgbm_params(rig)["band"] + 8 : -8] = True
@@ -192,4 +207,6 @@ def test_left_band_narrower_than_the_search_range():
     assert np.abs(between[ok] - 30.0).mean() < 0.5
     right = slice(p_full["band"] + 8, None)
     same = (full[:, right] > 0) & (narrow[:, right] > 0)
-    assert same.mean() > 0.95 and np.abs(full[:, right][same] - narrow[:, right][same]).mean() < 0.05
+    assert (
+        same.mean() > 0.95 and np.abs(full[:, right][same] - narrow[:, right][same]).mean() < 0.05
+    )

@@ -18,7 +18,12 @@ from hiss_gen.dataset.validate.frame import DEPTH_BINS
 from hiss_gen.dataset.validate.kinds import Problem, ValidationResult
 from hiss_gen.dataset.validate.options import ValidateOptions
 from hiss_gen.dataset.validate.sensor import SensorHealth
-from hiss_gen.dataset.validate.sources import TMP_RE, check_folder_frame, check_shard, find_folder_frames
+from hiss_gen.dataset.validate.sources import (
+    TMP_RE,
+    check_folder_frame,
+    check_shard,
+    find_folder_frames,
+)
 from hiss_gen.errors import HissError
 from hiss_gen.format.schema import CLASS_CODES, OBJECT_CLASSES
 from hiss_gen.format.shards import list_shards
@@ -126,23 +131,41 @@ class _Stats:
         tot = max(1, int(self.class_pixels.sum()))
         return {
             "depth_hist": {"edges_m": DEPTH_BINS.tolist(), "counts": self.depth_hist.tolist()},
-            "depth_outside_camera_range_frac": self.depth_oor / self.depth_valid if self.depth_valid else 0.0,
+            "depth_outside_camera_range_frac": self.depth_oor / self.depth_valid
+            if self.depth_valid
+            else 0.0,
             "class_pixel_frac": {n: int(self.class_pixels[i]) / tot for i, n in enumerate(names)},
-            "raw_hole_rate": {n: (int(self.holes[i, 1]) / int(self.holes[i, 0]) if self.holes[i, 0] else None)
-                              for i, n in enumerate(names)},
+            "raw_hole_rate": {
+                n: (int(self.holes[i, 1]) / int(self.holes[i, 0]) if self.holes[i, 0] else None)
+                for i, n in enumerate(names)
+            },
             # hole, or raw depth off the GT by more than failure_rel of it, right of the left band
             "raw_failure_rate": failure_rates(self.fail.tolist()),
             "raw_failure_pixels": {n: int(self.fail[i, 0]) for i, n in enumerate(names)},
-            "raw": {k: {kk: (None if isinstance(vv, float) and np.isnan(vv) else vv) for kk, vv in v.items()}
-                    for k, v in summarise(self.raw).items()},
+            "raw": {
+                k: {
+                    kk: (None if isinstance(vv, float) and np.isnan(vv) else vv)
+                    for kk, vv in v.items()
+                }
+                for k, v in summarise(self.raw).items()
+            },
             "recipes": dict(sorted(self.recipes.items())),
-            "splits": {k: {"frames": v["frames"], "scenes": len(v["scenes"])} for k, v in sorted(self.splits.items())},
+            "splits": {
+                k: {"frames": v["frames"], "scenes": len(v["scenes"])}
+                for k, v in sorted(self.splits.items())
+            },
             "classes": self.classes,
-            "photometric_mad": {"median": float(np.median(self.mad)) if self.mad else None,
-                                "max": float(np.max(self.mad)) if self.mad else None, "frames": len(self.mad)},
-            "photometric_ncc": {"median": float(np.median(self.ncc)) if self.ncc else None,
-                                "min": float(np.min(self.ncc)) if self.ncc else None, "frames": len(self.ncc),
-                                "skipped": self.photo_skipped},
+            "photometric_mad": {
+                "median": float(np.median(self.mad)) if self.mad else None,
+                "max": float(np.max(self.mad)) if self.mad else None,
+                "frames": len(self.mad),
+            },
+            "photometric_ncc": {
+                "median": float(np.median(self.ncc)) if self.ncc else None,
+                "min": float(np.min(self.ncc)) if self.ncc else None,
+                "frames": len(self.ncc),
+                "skipped": self.photo_skipped,
+            },
             "cameras": list(self.cameras.values()),
             "sensor": self.sensor.to_json(),
         }
@@ -161,10 +184,16 @@ def failure_rate_problems(rates: dict, pixels, opts: ValidateOptions) -> list[Pr
     for c, name in (("T", "transparent"), ("S", "specular")):
         r = rates.get(c)
         if r is not None and pixels[CLASS_CODES[c]] >= opts.failure_min_pixels and r < need:
-            out.append(Problem("hole_rate", c, f"raw-depth failure rate (hole or > {opts.failure_rel:.0%} off) of "
-                               f"{name} ({r:.3f}) is not clearly above diffuse ({d:.3f}; want >= {need:.3f}, "
-                               f"{opts.failure_ratio:g}x); views too far for see-through/mirror errors to "
-                               f"exceed {opts.failure_rel:.0%}? (try --view-profile tabletop)"))
+            out.append(
+                Problem(
+                    "hole_rate",
+                    c,
+                    f"raw-depth failure rate (hole or > {opts.failure_rel:.0%} off) of "
+                    f"{name} ({r:.3f}) is not clearly above diffuse ({d:.3f}; want >= {need:.3f}, "
+                    f"{opts.failure_ratio:g}x); views too far for see-through/mirror errors to "
+                    f"exceed {opts.failure_rel:.0%}? (try --view-profile tabletop)",
+                )
+            )
     return out
 
 
@@ -177,8 +206,9 @@ class _Promises:
         self.failed_idx: set = set()
 
 
-def manifest_problems(man, root: Path, folder_frames: list[str], shard_files: list[str],
-                      opts: ValidateOptions) -> tuple[list[Problem], _Promises]:
+def manifest_problems(
+    man, root: Path, folder_frames: list[str], shard_files: list[str], opts: ValidateOptions
+) -> tuple[list[Problem], _Promises]:
     """[failed_scene], [missing_file], [unlisted] and [incomplete] from the manifest ``man`` (a
     :class:`hiss_gen.dataset.manifest.Manifest`) against what is on disk; and the checksums the
     frame and shard tasks compare with."""
@@ -187,8 +217,13 @@ def manifest_problems(man, root: Path, folder_frames: list[str], shard_files: li
     layout = man.data.get("layout", "hiss")
     for s in man.failed_scenes():
         pr.failed_idx.add(s["index"])
-        problems.append(Problem("failed_scene", f"scene {s['index']}",
-                                f"{s.get('recipe')} seed {s.get('seed')}: {s.get('error')}"))
+        problems.append(
+            Problem(
+                "failed_scene",
+                f"scene {s['index']}",
+                f"{s.get('recipe')} seed {s.get('seed')}: {s.get('error')}",
+            )
+        )
     if layout in ("hiss", "both"):
         for _, f in man.frames():
             for rel, sha in f.get("files", {}).items():
@@ -199,9 +234,14 @@ def manifest_problems(man, root: Path, folder_frames: list[str], shard_files: li
     for rel in sorted(set(pr.frame_sums) - set(folder_frames)):
         missing = sorted(r for r in pr.frame_sums[rel] if not (root / r).is_file())
         if missing:
-            problems.append(Problem("missing_file", f"{rel}_meta.json" if f"{rel}_meta.json" in missing else missing[0],
-                                    f"frame listed in manifest.json is missing {len(missing)} files: "
-                                    + ", ".join(Path(m).name for m in missing[:4])))
+            problems.append(
+                Problem(
+                    "missing_file",
+                    f"{rel}_meta.json" if f"{rel}_meta.json" in missing else missing[0],
+                    f"frame listed in manifest.json is missing {len(missing)} files: "
+                    + ", ".join(Path(m).name for m in missing[:4]),
+                )
+            )
     for rel in sorted(set(pr.shard_sums) - set(shard_files)):
         problems.append(Problem("missing_file", rel, "shard listed in manifest.json is missing"))
     for rel in shard_files:
@@ -211,26 +251,41 @@ def manifest_problems(man, root: Path, folder_frames: list[str], shard_files: li
     expected = max(planned, 1 + max(man.scenes, default=-1))
     missing_scenes = [i for i in range(expected) if i not in man.scenes]
     if missing_scenes:
-        problems.append(Problem("incomplete", str(root / mf.MANIFEST),
-                                f"incomplete: {len(missing_scenes)} scenes missing of {expected} "
-                                f"(e.g. index {missing_scenes[0]}); resume the run with the same command",
-                                strict=opts.strict))
+        problems.append(
+            Problem(
+                "incomplete",
+                str(root / mf.MANIFEST),
+                f"incomplete: {len(missing_scenes)} scenes missing of {expected} "
+                f"(e.g. index {missing_scenes[0]}); resume the run with the same command",
+                strict=opts.strict,
+            )
+        )
     return problems, pr
 
 
-def _thumbnail_picks(man, folder_frames: list[str], shard_files: list[str], n: int) -> tuple[set, dict]:
+def _thumbnail_picks(
+    man, folder_frames: list[str], shard_files: list[str], n: int
+) -> tuple[set, dict]:
     """The frames of the contact sheet, ``n`` spread evenly: folder frame indices, or per shard
     the sample keys (the manifest lists them; without one, the first sample of the first shards)."""
     if folder_frames:
-        return set(np.linspace(0, len(folder_frames) - 1, min(n, len(folder_frames))).astype(int).tolist()), {}
+        return set(
+            np.linspace(0, len(folder_frames) - 1, min(n, len(folder_frames))).astype(int).tolist()
+        ), {}
     if not shard_files:
         return set(), {}
     if man is None:
         return set(), {rel: None for rel in shard_files[:n]}
     keys = [k for sh in man.data.get("shards", []) for k in sh.get("keys", [])]
-    pick = set(np.linspace(0, len(keys) - 1, min(n, len(keys))).astype(int).tolist()) if keys else set()
-    return set(), {sh["path"]: {k for k in sh.get("keys", []) if keys.index(k) in pick}
-                   for sh in man.data.get("shards", [])}
+    pick = (
+        set(np.linspace(0, len(keys) - 1, min(n, len(keys))).astype(int).tolist())
+        if keys
+        else set()
+    )
+    return set(), {
+        sh["path"]: {k for k in sh.get("keys", []) if keys.index(k) in pick}
+        for sh in man.data.get("shards", [])
+    }
 
 
 def cross_frame_problems(stats: _Stats, st: dict, opts: ValidateOptions) -> list[Problem]:
@@ -243,14 +298,24 @@ def cross_frame_problems(stats: _Stats, st: dict, opts: ValidateOptions) -> list
     problems = []
     for sid, splits in sorted(stats.scene_splits.items()):
         if len(splits) > 1:
-            problems.append(Problem("split_overlap", sid, f"scene {sid} is in splits {sorted(splits)}"))
+            problems.append(
+                Problem("split_overlap", sid, f"scene {sid} is in splits {sorted(splits)}")
+            )
     for (layout, sid, view), wheres in sorted(stats.frame_keys.items(), key=lambda kv: str(kv[0])):
         if len(wheres) > 1:
-            problems.append(Problem("duplicate", wheres[1], f"frame {sid}/{view} stored {len(wheres)} times: {', '.join(wheres[:3])}"))
+            problems.append(
+                Problem(
+                    "duplicate",
+                    wheres[1],
+                    f"frame {sid}/{view} stored {len(wheres)} times: {', '.join(wheres[:3])}",
+                )
+            )
     problems += stats.sensor.problems()
     if stats.sensor.raw_holes_broken:
         return problems
-    return problems + failure_rate_problems(failure_rates(stats.fail_healthy.tolist()), stats.fail_healthy[:, 0], opts)
+    return problems + failure_rate_problems(
+        failure_rates(stats.fail_healthy.tolist()), stats.fail_healthy[:, 0], opts
+    )
 
 
 def _run_tasks(tasks: Iterator[tuple], n_items: int, workers: int, consume, progress: bool) -> None:
@@ -276,7 +341,9 @@ def _run_tasks(tasks: Iterator[tuple], n_items: int, workers: int, consume, prog
         else:
             import multiprocessing as mp
 
-            with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+            with ProcessPoolExecutor(
+                max_workers=workers, mp_context=mp.get_context("spawn")
+            ) as pool:
                 for out in _bounded_map(pool, tasks, 2 * workers):
                     done(out)
     finally:
@@ -296,9 +363,14 @@ def validate(root, opts: ValidateOptions | None = None, progress: bool = False) 
     try:
         man = mf.load(root)
     except mf.ManifestUnreadable as e:  # as if missing: a warning that says what is not verified
-        problems.append(Problem("no_manifest", str(root / mf.MANIFEST),
-                                f"{e}: checksums not verified (and whether scenes are missing is unknown)",
-                                strict=opts.strict))
+        problems.append(
+            Problem(
+                "no_manifest",
+                str(root / mf.MANIFEST),
+                f"{e}: checksums not verified (and whether scenes are missing is unknown)",
+                strict=opts.strict,
+            )
+        )
     except mf.ManifestError as e:
         problems.append(Problem("manifest", str(root / mf.MANIFEST), str(e)))
     shards_dir = root / "shards" if (root / "shards").is_dir() else root
@@ -316,17 +388,33 @@ def validate(root, opts: ValidateOptions | None = None, progress: bool = False) 
         if forced:
             n = forced.get("errors", "?") if isinstance(forced, dict) else "?"
             first = forced.get("first", "") if isinstance(forced, dict) else ""
-            problems.append(Problem("forced", str(root / mf.MANIFEST),
-                                    f"packed with --force past {n} validation errors (first: {first}); "
-                                    "the checksums were recorded after them, so they do not vouch for "
-                                    "these frames: re-render the damaged frames, then pack again"))
-    elif (folder_frames or shard_files) and not any(p.kind in ("manifest", "no_manifest") for p in problems):
-        problems.append(Problem("no_manifest", str(root / mf.MANIFEST),
-                                "no manifest: checksums not verified (and whether scenes are missing is "
-                                "unknown)", strict=opts.strict))
+            problems.append(
+                Problem(
+                    "forced",
+                    str(root / mf.MANIFEST),
+                    f"packed with --force past {n} validation errors (first: {first}); "
+                    "the checksums were recorded after them, so they do not vouch for "
+                    "these frames: re-render the damaged frames, then pack again",
+                )
+            )
+    elif (folder_frames or shard_files) and not any(
+        p.kind in ("manifest", "no_manifest") for p in problems
+    ):
+        problems.append(
+            Problem(
+                "no_manifest",
+                str(root / mf.MANIFEST),
+                "no manifest: checksums not verified (and whether scenes are missing is unknown)",
+                strict=opts.strict,
+            )
+        )
     for p in sorted(root.rglob("*")):
         if p.is_file() and TMP_RE.search(p.name):
-            problems.append(Problem("temp_file", p.relative_to(root).as_posix(), "leftover of an interrupted write"))
+            problems.append(
+                Problem(
+                    "temp_file", p.relative_to(root).as_posix(), "leftover of an interrupted write"
+                )
+            )
 
     # the frames, in worker tasks
     thumbs_at, shard_thumb_keys = _thumbnail_picks(man, folder_frames, shard_files, opts.thumbnails)
@@ -343,7 +431,14 @@ def validate(root, opts: ValidateOptions | None = None, progress: bool = False) 
             yield (_folder_task, str(root), items, opts)
         for rel in shard_files:
             tk = shard_thumb_keys.get(rel, set())
-            yield (_shard_task, str(root), rel, promised.shard_sums.get(rel), opts, tk if tk is not None else _FirstKey())
+            yield (
+                _shard_task,
+                str(root),
+                rel,
+                promised.shard_sums.get(rel),
+                opts,
+                tk if tk is not None else _FirstKey(),
+            )
 
     stats = _Stats(opts)
     thumbs: list[tuple[str, np.ndarray]] = []
@@ -360,7 +455,9 @@ def validate(root, opts: ValidateOptions | None = None, progress: bool = False) 
                 continue  # partial frames of a failed scene: reported as failed_scene
             problems.extend(r["problems"])
             if r["where"] in unlisted_frames:
-                problems.append(Problem("unlisted", f"{r['where']}_meta.json", "frame not in manifest.json"))
+                problems.append(
+                    Problem("unlisted", f"{r['where']}_meta.json", "frame not in manifest.json")
+                )
             res.frames += int(stats.add(r))
             res.checked += 1
             if r.get("thumb") is not None and len(thumbs) < opts.thumbnails:
@@ -369,20 +466,27 @@ def validate(root, opts: ValidateOptions | None = None, progress: bool = False) 
     n_items = len(folder_frames) + len(shard_files)
     workers = opts.workers or os.cpu_count() or 1
     # a reader process costs ~1 s to start: only worth it for ~100 frames (or a few shards) each
-    workers = max(1, min(workers, (len(folder_frames) + 50 * len(shard_files)) // opts.min_frames_per_worker))
+    workers = max(
+        1, min(workers, (len(folder_frames) + 50 * len(shard_files)) // opts.min_frames_per_worker)
+    )
     _run_tasks(tasks(), n_items, workers, consume, progress)
 
     # across frames
     st = stats.to_json()
     problems += cross_frame_problems(stats, st, opts)
     if not folder_frames and not shard_files:
-        problems.append(Problem("missing_file", str(root), "no frames (*_meta.json) and no shards found"))
+        problems.append(
+            Problem("missing_file", str(root), "no frames (*_meta.json) and no shards found")
+        )
     res.problems = sorted(problems, key=lambda p: (p.severity != "error", p.kind, p.where))
     res.stats = st
     res.thumbnails = sorted(thumbs)
     if man is not None:
-        res.stats["manifest"] = {"layout": man.data.get("layout"), "counts": man.recount(),
-                                 "config_hash": man.data.get("config_hash")}
+        res.stats["manifest"] = {
+            "layout": man.data.get("layout"),
+            "counts": man.recount(),
+            "config_hash": man.data.get("config_hash"),
+        }
     return res
 
 

@@ -32,22 +32,29 @@ KINDS = {
     "temp_file": "leftover temp file of an interrupted write (warning)",
     "blank_image": "an IR image is constant, neither saturated nor black (warning)",
     "ir_saturated": "IR over-exposed: more than ir_saturated_frac (default 5%) of an image's pixels at 255 "
-                    "(exposure / ambient too bright for the setpoint / projector power)",
+    "(exposure / ambient too bright for the setpoint / projector power)",
     "ir_black": "IR black: an image's mean grey level below ir_black_mean (default 2) (exposure too low, "
-                "projector off)",
+    "projector off)",
     "raw_holes": "raw depth a hole on more than raw_hole_max (default 50%) of the diffuse pixels, right of the "
-                 "left band (exposure, projector power, matcher)",
+    "left band (exposure, projector power, matcher)",
     "hole_rate": "transparent/specular raw depth (hole or > 2% off) not failing clearly more often "
-                 "than diffuse (warning)",
+    "than diffuse (warning)",
     "incomplete": "scenes of the run are not in the manifest: a killed run, not yet resumed "
-                  "(warning; error with --strict)",
+    "(warning; error with --strict)",
     "no_manifest": "no manifest.json: checksums not verified, completeness unknown "
-                   "(warning; error with --strict)",
+    "(warning; error with --strict)",
     "unsafe_name": "a tar member name is absolute or climbs out with '..'",
     "forced": "packed with `pack --force` past validation errors (the manifest's 'forced' record): "
-              "its checksums were written after the damage",
+    "its checksums were written after the damage",
 }
-WARNING_KINDS = {"failed_scene", "temp_file", "blank_image", "hole_rate", "incomplete", "no_manifest"}
+WARNING_KINDS = {
+    "failed_scene",
+    "temp_file",
+    "blank_image",
+    "hole_rate",
+    "incomplete",
+    "no_manifest",
+}
 STRICT_KINDS = {"incomplete", "no_manifest"}
 """warnings that ``strict`` turns into errors"""
 
@@ -94,10 +101,15 @@ class ValidationResult:
         return dict(sorted(out.items()))
 
     def to_json(self) -> dict:
-        return {"root": self.root, "ok": self.ok, "layouts": self.layouts, "frames": self.frames,
-                "checked": self.checked,
-                "errors": len(self.errors), "warnings": len(self.problems) - len(self.errors),
-                "problems_by_kind": self.by_kind(), "stats": self.stats,
-                "problems": [asdict(p) | {"severity": p.severity} for p in self.problems]}
-
-
+        return {
+            "root": self.root,
+            "ok": self.ok,
+            "layouts": self.layouts,
+            "frames": self.frames,
+            "checked": self.checked,
+            "errors": len(self.errors),
+            "warnings": len(self.problems) - len(self.errors),
+            "problems_by_kind": self.by_kind(),
+            "stats": self.stats,
+            "problems": [asdict(p) | {"severity": p.severity} for p in self.problems],
+        }

@@ -84,6 +84,5 @@ class ValidateOptions:
     min_frames_per_worker: int = 100
     """fewer frames than this per reader process: use fewer processes (each costs ~1 s to start)"""
 
-
     def __post_init__(self):
         check_fields(self)  # the bounds of the command line's options, for API callers too

@@ -28,8 +28,14 @@ def noise_sigma(img: np.ndarray) -> float:
     return float(np.sqrt(np.pi / 2) * np.abs(r).mean() / 6.0) if r.size else 0.0
 
 
-def photometric_consistency(ir_l: np.ndarray, ir_r: np.ndarray, disp: np.ndarray, eligible: np.ndarray,
-                            sigma: float = 1.0, min_disp: float = 3.0) -> dict:
+def photometric_consistency(
+    ir_l: np.ndarray,
+    ir_r: np.ndarray,
+    disp: np.ndarray,
+    eligible: np.ndarray,
+    sigma: float = 1.0,
+    min_disp: float = 3.0,
+) -> dict:
     """How well the right IR sampled at (u - s*d, v) matches the left IR at (u, v), for the
     ground-truth disparity d (s = 1) and for the geometric mistakes s = -1 (images swapped or
     the right camera on the wrong side), s = 0 (no baseline) and s = 2 (baseline doubled).
@@ -52,12 +58,23 @@ def photometric_consistency(ir_l: np.ndarray, ir_r: np.ndarray, disp: np.ndarray
     for sc in scales:
         x = uu - sc * disp
         m &= (x >= 1) & (x <= w - 2)
-    gx = np.abs(np.diff(disp, axis=1, prepend=disp[:, :1])) + np.abs(np.diff(disp, axis=1, append=disp[:, -1:]))
-    gy = np.abs(np.diff(disp, axis=0, prepend=disp[:1])) + np.abs(np.diff(disp, axis=0, append=disp[-1:]))
+    gx = np.abs(np.diff(disp, axis=1, prepend=disp[:, :1])) + np.abs(
+        np.diff(disp, axis=1, append=disp[:, -1:])
+    )
+    gy = np.abs(np.diff(disp, axis=0, prepend=disp[:1])) + np.abs(
+        np.diff(disp, axis=0, append=disp[-1:])
+    )
     edge = cv2.dilate(((gx + gy) > 0.5).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
     m &= ~edge
     n = int(m.sum())
-    out = {"n": n, "ncc": float("nan"), "ncc_alt": float("nan"), "mad": float("nan"), "std": 0.0, "ncc_max": 0.0}
+    out = {
+        "n": n,
+        "ncc": float("nan"),
+        "ncc_alt": float("nan"),
+        "mad": float("nan"),
+        "std": 0.0,
+        "ncc_max": 0.0,
+    }
     if n < 2:
         return out
     left, right = ir_l.astype(np.float32), ir_r.astype(np.float32)
@@ -72,7 +89,9 @@ def photometric_consistency(ir_l: np.ndarray, ir_r: np.ndarray, disp: np.ndarray
 
     out["ncc"] = ncc(1.0)
     out["ncc_alt"] = max(ncc(sc) for sc in scales[1:])
-    out["mad"] = float(np.median(np.abs(left - cv2.remap(right, uu - disp, vv, cv2.INTER_LINEAR))[m]))
+    out["mad"] = float(
+        np.median(np.abs(left - cv2.remap(right, uu - disp, vv, cv2.INTER_LINEAR))[m])
+    )
     out["std"] = float(lb[m].std())
     # white noise of variance s2 keeps s2 / (4 pi sigma^2) of it after a Gaussian blur of sigma
     noise_b = 0.5 * (noise_sigma(left) ** 2 + noise_sigma(right) ** 2) / (4 * np.pi * sigma**2)
@@ -81,10 +100,15 @@ def photometric_consistency(ir_l: np.ndarray, ir_r: np.ndarray, disp: np.ndarray
     return out
 
 
-
-
-def check_photometric(ir_l: np.ndarray, ir_r: np.ndarray, depth: np.ndarray, cls: np.ndarray, fxb: float,
-                      where: str, opts: ValidateOptions) -> tuple[list[Problem], dict]:
+def check_photometric(
+    ir_l: np.ndarray,
+    ir_r: np.ndarray,
+    depth: np.ndarray,
+    cls: np.ndarray,
+    fxb: float,
+    where: str,
+    opts: ValidateOptions,
+) -> tuple[list[Problem], dict]:
     """[photometric] of one frame: (H, W) uint8 IR pair, (H, W) GT depth (m), (H, W) class codes,
     fx*b (px m); ``where`` names the right IR in the message. Returns (problems, statistics:
     ``photometric_ncc`` / ``photometric_mad``, or ``photometric_skipped`` when the frame has too
@@ -95,18 +119,29 @@ def check_photometric(ir_l: np.ndarray, ir_r: np.ndarray, depth: np.ndarray, cls
     if bg is None:  # auto: tiny renders do not resolve the dots; glossy furniture then misleads
         bg = ir_l.shape[1] >= opts.photometric_background_min_width
     classes = (0, 3) if bg else (3,)
-    pc = photometric_consistency(ir_l, ir_r, d, np.isin(cls, classes), min_disp=opts.photometric_min_disp)
+    pc = photometric_consistency(
+        ir_l, ir_r, d, np.isin(cls, classes), min_disp=opts.photometric_min_disp
+    )
     if pc["n"] < opts.photometric_min_pixels or pc["std"] < opts.photometric_min_std:
         return [], {"photometric_skipped": 1}
     stats = {"photometric_ncc": pc["ncc"], "photometric_mad": pc["mad"]}
     why = None
     if pc["ncc"] < pc["ncc_alt"] - opts.photometric_tol:
-        why = (f"the images line up better with a swapped, zero or doubled baseline "
-               f"(correlation {pc['ncc_alt']:.3f}) than with the GT disparity ({pc['ncc']:.3f})")
+        why = (
+            f"the images line up better with a swapped, zero or doubled baseline "
+            f"(correlation {pc['ncc_alt']:.3f}) than with the GT disparity ({pc['ncc']:.3f})"
+        )
     elif pc["ncc_max"] >= opts.photometric_clean and pc["ncc"] < opts.photometric_min_ncc:
-        why = (f"correlation {pc['ncc']:.3f} at the GT disparity although the images' noise allows "
-               f"{pc['ncc_max']:.3f} (need >= {opts.photometric_min_ncc})")
+        why = (
+            f"correlation {pc['ncc']:.3f} at the GT disparity although the images' noise allows "
+            f"{pc['ncc_max']:.3f} (need >= {opts.photometric_min_ncc})"
+        )
     if not why:
         return [], stats
-    return [Problem("photometric", where,
-                    f"right IR at (u - d, v) does not match left IR: {why}; {pc['n']} diffuse pixels")], stats
+    return [
+        Problem(
+            "photometric",
+            where,
+            f"right IR at (u - d, v) does not match left IR: {why}; {pc['n']} diffuse pixels",
+        )
+    ], stats

@@ -29,14 +29,20 @@ from hiss_gen.format.schema import CLASS_CODES
 
 IR_KEYS = ("ir_l", "ir_r")
 
-SATURATED_CAUSE = ("likely cause: IR exposure too high, or ambient IR too bright for the sensor's exposure "
-                   "setpoint (rig ir_model: dot_level, or ae_setpoint / exposure_range with exposure: auto; "
-                   "ambient), or projector power too high; the matcher finds no dots where the image is 255")
-BLACK_CAUSE = ("likely cause: IR exposure too low (rig ir_model: dot_level, or ae_setpoint / exposure_range "
-               "with exposure: auto), or the projector off or at ~0 power (projector.power) with no ambient IR")
-HOLES_CAUSE = ("likely cause: the sensor, not the view distance: IR exposure (over-exposed or black IR), "
-               "projector power, or the matcher's settings (rig matcher: texture_threshold, uniqueness_ratio, "
-               "num_disparities)")
+SATURATED_CAUSE = (
+    "likely cause: IR exposure too high, or ambient IR too bright for the sensor's exposure "
+    "setpoint (rig ir_model: dot_level, or ae_setpoint / exposure_range with exposure: auto; "
+    "ambient), or projector power too high; the matcher finds no dots where the image is 255"
+)
+BLACK_CAUSE = (
+    "likely cause: IR exposure too low (rig ir_model: dot_level, or ae_setpoint / exposure_range "
+    "with exposure: auto), or the projector off or at ~0 power (projector.power) with no ambient IR"
+)
+HOLES_CAUSE = (
+    "likely cause: the sensor, not the view distance: IR exposure (over-exposed or black IR), "
+    "projector power, or the matcher's settings (rig matcher: texture_threshold, uniqueness_ratio, "
+    "num_disparities)"
+)
 
 
 def ir_figures(img: np.ndarray) -> list[float]:
@@ -120,12 +126,20 @@ class SensorHealth:
             self.ir_frames += 1
         if sat:
             worst = max(sat.values())
-            self.sat_range = [min(self.sat_range[0], min(sat.values())), max(self.sat_range[1], worst)]
+            self.sat_range = [
+                min(self.sat_range[0], min(sat.values())),
+                max(self.sat_range[1], worst),
+            ]
             self.saturated.add(worst, (where, ", ".join(f"{k} {_pct(v)}" for k, v in sat.items())))
         if black:
             worst = min(black.values())
-            self.black_range = [min(self.black_range[0], worst), max(self.black_range[1], max(black.values()))]
-            self.black.add(-worst, (where, ", ".join(f"{k} mean {v:.2f}" for k, v in black.items())))
+            self.black_range = [
+                min(self.black_range[0], worst),
+                max(self.black_range[1], max(black.values())),
+            ]
+            self.black.add(
+                -worst, (where, ", ".join(f"{k} mean {v:.2f}" for k, v in black.items()))
+            )
         fail = stats.get("fail")
         if fail is not None:
             n, holes = int(fail[CLASS_CODES["D"]][0]), int(fail[CLASS_CODES["D"]][2])
@@ -134,7 +148,9 @@ class SensorHealth:
                 self.d_pixels += n
                 self.d_holes += holes
                 if holes > o.raw_hole_max * n:
-                    self.hole_frames.add((round(holes / n, 3), n), (where, f"{_pct(holes / n)} of {n} px"))
+                    self.hole_frames.add(
+                        (round(holes / n, 3), n), (where, f"{_pct(holes / n)} of {n} px")
+                    )
                     self.hole_frames_bad_ir += int(bool(sat or black))
         return bool(sat or black)
 
@@ -146,7 +162,11 @@ class SensorHealth:
     def raw_holes_broken(self) -> bool:
         """True when [raw_holes] fires: diffuse raw depth a hole on more than ``raw_hole_max``."""
         r = self.d_hole_rate
-        return r is not None and self.d_pixels >= self.opts.raw_hole_min_pixels and r > self.opts.raw_hole_max
+        return (
+            r is not None
+            and self.d_pixels >= self.opts.raw_hole_min_pixels
+            and r > self.opts.raw_hole_max
+        )
 
     def problems(self) -> list[Problem]:
         o = self.opts
@@ -155,37 +175,55 @@ class SensorHealth:
             items = self.saturated.items()
             lo, hi = self.sat_range
             rng = _pct(hi) if lo == hi else f"{_pct(lo)}-{_pct(hi)}"
-            out.append(Problem(
-                "ir_saturated", items[0][0],
-                f"IR over-exposed in {self.saturated.n} of {self.ir_frames} frames: {rng} of the pixels at "
-                f"255 (threshold {_pct(o.ir_saturated_frac)}); worst: {_listing(items, self.saturated.n)}; "
-                f"{SATURATED_CAUSE}"))
+            out.append(
+                Problem(
+                    "ir_saturated",
+                    items[0][0],
+                    f"IR over-exposed in {self.saturated.n} of {self.ir_frames} frames: {rng} of the pixels at "
+                    f"255 (threshold {_pct(o.ir_saturated_frac)}); worst: {_listing(items, self.saturated.n)}; "
+                    f"{SATURATED_CAUSE}",
+                )
+            )
         if self.black.n:
             items = self.black.items()
             lo, hi = self.black_range
             rng = f"{lo:.2f}" if lo == hi else f"{lo:.2f}-{hi:.2f}"
-            out.append(Problem(
-                "ir_black", items[0][0],
-                f"IR black in {self.black.n} of {self.ir_frames} frames: mean grey level {rng} (threshold: "
-                f"below {o.ir_black_mean:g}); darkest: {_listing(items, self.black.n)}; {BLACK_CAUSE}"))
+            out.append(
+                Problem(
+                    "ir_black",
+                    items[0][0],
+                    f"IR black in {self.black.n} of {self.ir_frames} frames: mean grey level {rng} (threshold: "
+                    f"below {o.ir_black_mean:g}); darkest: {_listing(items, self.black.n)}; {BLACK_CAUSE}",
+                )
+            )
         if self.raw_holes_broken:
             items = self.hole_frames.items()
             also = ""
             if self.hole_frames_bad_ir:
-                also = (f"; {self.hole_frames_bad_ir} of these frames have over-exposed or black IR "
-                        f"(see ir_saturated / ir_black)")
-            out.append(Problem(
-                "raw_holes", items[0][0] if items else "D",
-                f"raw depth is a hole on {_pct(self.d_hole_rate)} of the diffuse (class D) pixels "
-                f"(threshold {_pct(o.raw_hole_max)}; {self.d_pixels} pixels with GT depth in the camera's range, "
-                f"right of the matcher's left band, in {self.d_frames} frames); {self.hole_frames.n} frames above "
-                f"{_pct(o.raw_hole_max)}, worst: {_listing(items, self.hole_frames.n)}{also}; {HOLES_CAUSE}"))
+                also = (
+                    f"; {self.hole_frames_bad_ir} of these frames have over-exposed or black IR "
+                    f"(see ir_saturated / ir_black)"
+                )
+            out.append(
+                Problem(
+                    "raw_holes",
+                    items[0][0] if items else "D",
+                    f"raw depth is a hole on {_pct(self.d_hole_rate)} of the diffuse (class D) pixels "
+                    f"(threshold {_pct(o.raw_hole_max)}; {self.d_pixels} pixels with GT depth in the camera's range, "
+                    f"right of the matcher's left band, in {self.d_frames} frames); {self.hole_frames.n} frames above "
+                    f"{_pct(o.raw_hole_max)}, worst: {_listing(items, self.hole_frames.n)}{also}; {HOLES_CAUSE}",
+                )
+            )
         return out
 
     def to_json(self) -> dict:
-        return {"ir_frames": self.ir_frames,
-                "ir_saturated_frames": self.saturated.n, "ir_black_frames": self.black.n,
-                "ir_saturated_frac_max": self.sat_max if self.ir_frames else None,
-                "ir_mean_min": self.mean_min if self.ir_frames else None,
-                # right of the matcher's left band, GT depth in the camera's range
-                "raw_hole_rate_D": self.d_hole_rate, "raw_hole_pixels_D": self.d_pixels}
+        return {
+            "ir_frames": self.ir_frames,
+            "ir_saturated_frames": self.saturated.n,
+            "ir_black_frames": self.black.n,
+            "ir_saturated_frac_max": self.sat_max if self.ir_frames else None,
+            "ir_mean_min": self.mean_min if self.ir_frames else None,
+            # right of the matcher's left band, GT depth in the camera's range
+            "raw_hole_rate_D": self.d_hole_rate,
+            "raw_hole_pixels_D": self.d_pixels,
+        }

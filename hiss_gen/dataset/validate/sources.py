@@ -17,8 +17,14 @@ from hiss_gen.dataset.validate.frame import check_frame
 from hiss_gen.dataset.validate.kinds import Problem
 from hiss_gen.dataset.validate.options import ValidateOptions
 from hiss_gen.format.codecs import CodecError, decode_file
-from hiss_gen.format.schema import (FOLDER_FILES, META_MEMBER, MEMBER_KEYS, OBJECT_CLASSES, REQUIRED_KEYS,
-                                    SHARD_MEMBERS)
+from hiss_gen.format.schema import (
+    FOLDER_FILES,
+    META_MEMBER,
+    MEMBER_KEYS,
+    OBJECT_CLASSES,
+    REQUIRED_KEYS,
+    SHARD_MEMBERS,
+)
 from hiss_gen.format.shards import SHARD_RE, ShardError, ShardReader
 
 #: the infix of every temp file of an atomic write (``x.tmp123.png``, ``train-000000.tar.tmpab``)
@@ -39,14 +45,27 @@ def _frame_info(meta: dict, split_at: str) -> dict:
         if isinstance(o, dict) and o.get("cls") in per:
             per[o["cls"]] += 1
     cam = meta.get("camera", {}) if isinstance(meta.get("camera"), dict) else {}
-    return {"scene_id": meta.get("scene_id"), "view": meta.get("view"), "split": split_at,
-            "meta_split": meta.get("split"), "recipe": meta.get("recipe", "?"), "objects": per,
-            "scene_index": meta.get("scene_index"),
-            "camera": {k: cam.get(k) for k in ("name", "width", "height", "fx", "fy", "cx", "cy", "baseline")}}
+    return {
+        "scene_id": meta.get("scene_id"),
+        "view": meta.get("view"),
+        "split": split_at,
+        "meta_split": meta.get("split"),
+        "recipe": meta.get("recipe", "?"),
+        "objects": per,
+        "scene_index": meta.get("scene_index"),
+        "camera": {
+            k: cam.get(k) for k in ("name", "width", "height", "fx", "fy", "cx", "cy", "baseline")
+        },
+    }
 
 
-def check_folder_frame(root: str, prefix_rel: str, checksums: dict[str, str] | None,
-                       opts: ValidateOptions, want_thumb: bool) -> dict:
+def check_folder_frame(
+    root: str,
+    prefix_rel: str,
+    checksums: dict[str, str] | None,
+    opts: ValidateOptions,
+    want_thumb: bool,
+) -> dict:
     """Check one folder-layout frame ``{root}/{prefix_rel}_*``. Returns a result dict with
     ``problems``, ``stats``, ``info`` and optionally ``thumb``."""
     rootp = Path(root)
@@ -56,7 +75,9 @@ def check_folder_frame(root: str, prefix_rel: str, checksums: dict[str, str] | N
     names["meta"], names["mask_json"] = f"{prefix_rel}_meta.json", f"{prefix_rel}_mask.json"
     split_at = Path(prefix_rel).parts[0]
     listed = set(checksums or {})
-    present = {p.name: p for p in prefix.parent.glob(f"{prefix.name}_*") if not TMP_RE.search(p.name)}
+    present = {
+        p.name: p for p in prefix.parent.glob(f"{prefix.name}_*") if not TMP_RE.search(p.name)
+    }
 
     unreadable: set[str] = set()
 
@@ -66,11 +87,17 @@ def check_folder_frame(root: str, prefix_rel: str, checksums: dict[str, str] | N
             return None
         try:
             data = p.read_bytes()
-        except OSError as e:  # permissions, a disk error: one problem naming the file, not a traceback
+        except (
+            OSError
+        ) as e:  # permissions, a disk error: one problem naming the file, not a traceback
             probs.append(Problem("decode", rel, f"cannot be read ({e.strerror or e})"))
             unreadable.add(rel)
             return None
-        if checksums is not None and rel in checksums and hashlib.sha256(data).hexdigest() != checksums[rel]:
+        if (
+            checksums is not None
+            and rel in checksums
+            and hashlib.sha256(data).hexdigest() != checksums[rel]
+        ):
             probs.append(Problem("checksum", rel, "sha256 differs from manifest.json"))
         return data
 
@@ -93,7 +120,11 @@ def check_folder_frame(root: str, prefix_rel: str, checksums: dict[str, str] | N
         try:
             objects = json.loads(mask_b)
             if meta and objects != meta.get("objects"):
-                probs.append(Problem("mask_id", names["mask_json"], "mask.json differs from meta.json objects"))
+                probs.append(
+                    Problem(
+                        "mask_id", names["mask_json"], "mask.json differs from meta.json objects"
+                    )
+                )
         except ValueError as e:
             probs.append(Problem("decode", names["mask_json"], f"not valid JSON: {e}"))
     frame, failed = {}, []
@@ -120,14 +151,28 @@ def check_folder_frame(root: str, prefix_rel: str, checksums: dict[str, str] | N
         p2, stats = check_frame(frame, meta, objects, names, prefix_rel, opts, failed)
         probs += p2
         if meta.get("split") != split_at:
-            probs.append(Problem("split", names["meta"], f"meta split {meta.get('split')!r} but stored under {split_at!r}/"))
-    res = {"where": prefix_rel, "problems": probs, "stats": stats, "info": _frame_info(meta, split_at), "layout": "hiss"}
+            probs.append(
+                Problem(
+                    "split",
+                    names["meta"],
+                    f"meta split {meta.get('split')!r} but stored under {split_at!r}/",
+                )
+            )
+    res = {
+        "where": prefix_rel,
+        "problems": probs,
+        "stats": stats,
+        "info": _frame_info(meta, split_at),
+        "layout": "hiss",
+    }
     if want_thumb and meta and not failed:
         res["thumb"] = _thumb(frame, meta, opts)
     return res
 
 
-def check_shard(root: str, shard_rel: str, sha256: str | None, opts: ValidateOptions, thumb_keys: set) -> dict:
+def check_shard(
+    root: str, shard_rel: str, sha256: str | None, opts: ValidateOptions, thumb_keys: set
+) -> dict:
     """Check every sample of a shard (and its sha256). Returns {"frames": [frame results],
     "problems": [shard-level problems]}."""
     path = Path(root) / shard_rel
@@ -167,11 +212,29 @@ def check_shard(root: str, shard_rel: str, sha256: str | None, opts: ValidateOpt
             p2, stats = check_frame(frame, meta, None, names, where, opts, failed)
             probs += p2
             if meta.get("split") != split_at:
-                probs.append(Problem("split", names["meta"], f"meta split {meta.get('split')!r} but stored in a {split_at!r} shard"))
+                probs.append(
+                    Problem(
+                        "split",
+                        names["meta"],
+                        f"meta split {meta.get('split')!r} but stored in a {split_at!r} shard",
+                    )
+                )
             sid = meta.get("scene_id")
             if sid is not None and f"{sid}/{int(meta.get('view', -1)):03d}" != key:
-                probs.append(Problem("meta", names["meta"], f"key {key!r} does not match scene_id/view {sid}/{meta.get('view')}"))
-        res = {"where": where, "problems": probs, "stats": stats, "info": _frame_info(meta, split_at), "layout": "shards"}
+                probs.append(
+                    Problem(
+                        "meta",
+                        names["meta"],
+                        f"key {key!r} does not match scene_id/view {sid}/{meta.get('view')}",
+                    )
+                )
+        res = {
+            "where": where,
+            "problems": probs,
+            "stats": stats,
+            "info": _frame_info(meta, split_at),
+            "layout": "shards",
+        }
         if key in thumb_keys and meta and not failed:
             res["thumb"] = _thumb(frame, meta, opts)
         results.append(res)
@@ -184,9 +247,18 @@ def check_shard(root: str, shard_rel: str, sha256: str | None, opts: ValidateOpt
             finish_sample(key, members)
     except ShardError as e:
         why = str(e).removeprefix(f"{path}: ")
-        shard_probs.append(Problem("decode", shard_rel, f"broken tar after {len(results)} samples: {why}"))
-    shard_probs += [Problem("unsafe_name", f"{shard_rel}:{n}", "unsafe member name (absolute or with '..'): "
-                            "extracting it would write outside the target folder") for n in reader.unsafe_names]
+        shard_probs.append(
+            Problem("decode", shard_rel, f"broken tar after {len(results)} samples: {why}")
+        )
+    shard_probs += [
+        Problem(
+            "unsafe_name",
+            f"{shard_rel}:{n}",
+            "unsafe member name (absolute or with '..'): "
+            "extracting it would write outside the target folder",
+        )
+        for n in reader.unsafe_names
+    ]
     digest = reader.sha256
     if sha256 is not None and digest is not None and digest != sha256:
         shard_probs.append(Problem("checksum", shard_rel, "sha256 differs from manifest.json"))
@@ -195,11 +267,12 @@ def check_shard(root: str, shard_rel: str, sha256: str | None, opts: ValidateOpt
 
 def find_folder_frames(root: Path) -> list[str]:
     out = []
-    for split_dir in sorted(p for p in root.iterdir() if p.is_dir() and not p.name.startswith(".")
-                            and p.name not in ("shards", "logs")):
+    for split_dir in sorted(
+        p
+        for p in root.iterdir()
+        if p.is_dir() and not p.name.startswith(".") and p.name not in ("shards", "logs")
+    ):
         for mp in split_dir.rglob("*_meta.json"):
             if not TMP_RE.search(mp.name):
                 out.append(mp.relative_to(root).as_posix()[: -len("_meta.json")])
     return sorted(out)
-
-

@@ -5,11 +5,11 @@
 Nothing here imports ``bpy`` at import time: ``import hiss_gen`` and the Mitsuba path never load
 Blender.
 """
+
 from hiss_gen.render.blender.backend import BlenderRenderer
 
 
 def __getattr__(name):
     if name == "BlenderRenderer":
-
         return BlenderRenderer
     raise AttributeError(name)

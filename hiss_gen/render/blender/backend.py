@@ -21,8 +21,18 @@ import numpy as np
 
 from hiss_gen.errors import ConfigError, HissError, unknown_name
 from hiss_gen.render.lighting import FrameLighting, frame_lighting
-from hiss_gen.render.post import (auto_exposure, camera_normals, gt_rgb, ir_sensor, mix_ir, nominal_exposure, pixel_rays,
-                                  render_seed, smooth_room_light, to_srgb8)
+from hiss_gen.render.post import (
+    auto_exposure,
+    camera_normals,
+    gt_rgb,
+    ir_sensor,
+    mix_ir,
+    nominal_exposure,
+    pixel_rays,
+    render_seed,
+    smooth_room_light,
+    to_srgb8,
+)
 from hiss_gen.render.settings import PASSES, RenderSettings, check_passes, ir_model_for
 from hiss_gen.spec import Scene, View
 from hiss_gen.render.blender.build import build_scene
@@ -95,12 +105,14 @@ def probe_variant(device: str = "auto") -> str:
     import subprocess
     import sys
 
-    code = ("import sys\nfrom hiss_gen.errors import HissError\n"
-            "try:\n    import bpy  # noqa: F401\nexcept ImportError as e:\n"
-            "    sys.exit(f'Blender (bpy) is installed but cannot be imported: {e}')\n"
-            "from hiss_gen.render.blender.backend import BlenderRenderer\n"
-            "try:\n    print(BlenderRenderer(sys.argv[1]).variant)\n"
-            "except HissError as e:\n    sys.exit(str(e))\n")
+    code = (
+        "import sys\nfrom hiss_gen.errors import HissError\n"
+        "try:\n    import bpy  # noqa: F401\nexcept ImportError as e:\n"
+        "    sys.exit(f'Blender (bpy) is installed but cannot be imported: {e}')\n"
+        "from hiss_gen.render.blender.backend import BlenderRenderer\n"
+        "try:\n    print(BlenderRenderer(sys.argv[1]).variant)\n"
+        "except HissError as e:\n    sys.exit(str(e))\n"
+    )
     r = subprocess.run([sys.executable, "-c", code, device], capture_output=True, text=True)
     lines = [x for x in r.stdout.splitlines() if x.startswith("cycles-")]
     if r.returncode != 0 or not lines:
@@ -141,7 +153,7 @@ class BlenderRenderer:
         return f"cycles-{(self._cycles_device or self._pick_device()).lower()}"
 
     def _pick_device(self) -> str:
-        """"CPU" or "GPU-<backend>": the first GPU backend Cycles reports devices for."""
+        """ "CPU" or "GPU-<backend>": the first GPU backend Cycles reports devices for."""
         if self._cycles_device is not None:
             return self._cycles_device
         dev = "CPU"
@@ -149,7 +161,10 @@ class BlenderRenderer:
             import bpy
 
             prefs = bpy.context.preferences.addons["cycles"].preferences
-            with quiet_fd(1), quiet_fd(2):  # "CUEW initialization failed" etc. where there is no GPU
+            with (
+                quiet_fd(1),
+                quiet_fd(2),
+            ):  # "CUEW initialization failed" etc. where there is no GPU
                 for backend in _GPU_BACKENDS:
                     try:
                         prefs.compute_device_type = backend
@@ -160,8 +175,10 @@ class BlenderRenderer:
                         dev = f"GPU-{backend}"
                         break
             if dev == "CPU" and self.device == "gpu":
-                raise HissError("Blender device 'gpu' asked for, but Cycles finds no GPU "
-                                f"(tried {', '.join(_GPU_BACKENDS)}): use --blender-device cpu or auto")
+                raise HissError(
+                    "Blender device 'gpu' asked for, but Cycles finds no GPU "
+                    f"(tried {', '.join(_GPU_BACKENDS)}): use --blender-device cpu or auto"
+                )
         self._cycles_device = dev
         return dev
 
@@ -180,8 +197,15 @@ class BlenderRenderer:
         return "GPU"
 
     # -- rendering -----------------------------------------------------------------------------
-    def render(self, scene: Scene, view: View, passes: Sequence[str], settings: RenderSettings,
-               rng: np.random.Generator, lighting: FrameLighting | None = None) -> dict[str, np.ndarray]:
+    def render(
+        self,
+        scene: Scene,
+        view: View,
+        passes: Sequence[str],
+        settings: RenderSettings,
+        rng: np.random.Generator,
+        lighting: FrameLighting | None = None,
+    ) -> dict[str, np.ndarray]:
         """Render ``passes`` (any of "gt", "color", "ir") of ``view``: the same arrays as
         :meth:`hiss_gen.render.mitsuba.backend.MitsubaRenderer.render` (see
         :mod:`hiss_gen.render`). ``lighting``: the frame's lighting, drawn once by the caller
@@ -197,10 +221,18 @@ class BlenderRenderer:
     def _build(self, scene, view, pass_name, settings, lighting, inspect=False):
         import bpy
 
-
         # the factory reset inside build_scene also resets the preferences: build, then select
-        cams = build_scene(bpy, scene, view, pass_name, settings, lighting, meshes=self.meshes,
-                           device="CPU", inspect=inspect)
+        cams = build_scene(
+            bpy,
+            scene,
+            view,
+            pass_name,
+            settings,
+            lighting,
+            meshes=self.meshes,
+            device="CPU",
+            inspect=inspect,
+        )
         bpy.context.scene.cycles.device = self._activate_device()
         return bpy, cams
 
@@ -237,18 +269,31 @@ class BlenderRenderer:
         # Cycles stores the diffuse lighting divided by the colour; emitters seen directly apart
         direct = _stack(ch, "Diffuse Direct", "RGB") * albedo + _stack(ch, "Emission", "RGB")
         depth = np.where(valid, z, 0.0).astype(np.float32)
-        return {"depth": depth, "normal": normal, "instance": inst, "cls": cls,
-                "rgb_gt": gt_rgb(direct, albedo, valid, settings)}
+        return {
+            "depth": depth,
+            "normal": normal,
+            "instance": inst,
+            "cls": cls,
+            "rgb_gt": gt_rgb(direct, albedo, valid, settings),
+        }
 
     def _render_color(self, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
         bpy, cams = self._build(scene, view, "color", settings, lighting)
-        img = _stack(self._render_camera(bpy, cams["color"], render_seed(rng), "color"), "Combined", "RGB")
+        img = _stack(
+            self._render_camera(bpy, cams["color"], render_seed(rng), "color"), "Combined", "RGB"
+        )
         exposure = settings.color_exposure or auto_exposure(img, settings.color_key)
         self.last_color_exposure = exposure
         return {"color": to_srgb8(img, exposure)}
 
-    def render_ir_linear(self, scene: Scene, view: View, settings: RenderSettings, rng: np.random.Generator,
-                         lighting: FrameLighting | None = None) -> dict[str, np.ndarray]:
+    def render_ir_linear(
+        self,
+        scene: Scene,
+        view: View,
+        settings: RenderSettings,
+        rng: np.random.Generator,
+        lighting: FrameLighting | None = None,
+    ) -> dict[str, np.ndarray]:
         """Both IR images before noise and quantisation: ``ir_l``, ``ir_r`` (H, W) float32,
         1.0 = full scale. ``lighting``: the frame's lighting (None: drawn from ``settings.seed``)."""
         lighting = frame_lighting(scene, view, settings, rng, lighting)
@@ -258,8 +303,14 @@ class BlenderRenderer:
         """The IR glass model the IR pass runs with ``settings``."""
         return settings.ir_integrator
 
-    def render_ir_components(self, scene: Scene, view: View, settings: RenderSettings,
-                             rng: np.random.Generator, lighting: FrameLighting | None = None):
+    def render_ir_components(
+        self,
+        scene: Scene,
+        view: View,
+        settings: RenderSettings,
+        rng: np.random.Generator,
+        lighting: FrameLighting | None = None,
+    ):
         """``(dots, room)``: the projector's and the room's light of both IR images, each
         ``{"ir_l", "ir_r"}`` (H, W) float32 at the nominal exposure (as Mitsuba's)."""
         lighting = frame_lighting(scene, view, settings, rng, lighting)
@@ -269,8 +320,10 @@ class BlenderRenderer:
         """Both IR cameras rendered, split into the projector's (red) and the room's (green)
         channels (``shading.IR_DOTS_RGB``)."""
         if settings.ir_room_denoise not in ("none", "smooth"):
-            raise ConfigError(f"ir_room_denoise {settings.ir_room_denoise!r}: the Blender backend offers "
-                              "smooth or none")
+            raise ConfigError(
+                f"ir_room_denoise {settings.ir_room_denoise!r}: the Blender backend offers "
+                "smooth or none"
+            )
         bpy, cams = self._build(scene, view, "ir", settings, lighting)
         dots, room = {}, {}
         for key, cam in (("ir_l", "ir_left"), ("ir_r", "ir_right")):
@@ -285,16 +338,29 @@ class BlenderRenderer:
 
     def _ir_linear(self, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
         dots, room = self._ir_components(scene, view, settings, rng, lighting)
-        return mix_ir(dots, room, lighting.ir_ambient_ratio, ir_model_for(settings, scene.rig).ae_roi)
+        return mix_ir(
+            dots, room, lighting.ir_ambient_ratio, ir_model_for(settings, scene.rig).ae_roi
+        )
 
     def _render_ir(self, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
-        return ir_sensor(self._ir_linear(scene, view, settings, rng, lighting), settings, rng,
-                         ir_model_for(settings, scene.rig), scene.rig.ir,
-                         nominal_exposure(lighting.ir_exposure, scene.rig.projector.power))
+        return ir_sensor(
+            self._ir_linear(scene, view, settings, rng, lighting),
+            settings,
+            rng,
+            ir_model_for(settings, scene.rig),
+            scene.rig.ir,
+            nominal_exposure(lighting.ir_exposure, scene.rig.projector.power),
+        )
 
     # -- inspection ------------------------------------------------------------------------------
-    def save_blend(self, scene: Scene, view: View, settings: RenderSettings, lighting: FrameLighting,
-                   path: str | os.PathLike) -> Path:
+    def save_blend(
+        self,
+        scene: Scene,
+        view: View,
+        settings: RenderSettings,
+        lighting: FrameLighting,
+        path: str | os.PathLike,
+    ) -> Path:
         """Save the frame as a .blend a person can open: colour-pass materials and lights, the
         three cameras, the projector (hidden in renders). Atomic (temp file + rename)."""
         bpy, _ = self._build(scene, view, "color", settings, lighting, inspect=True)

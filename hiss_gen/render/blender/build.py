@@ -44,11 +44,24 @@ import math
 import numpy as np
 
 from hiss_gen.errors import ConfigError, unknown_name
-from hiss_gen.render.blender.materials import (AOV_CLASS, AOV_INSTANCE, ImageCache, build_material, new_image,
-                                               panel_material, stop_at_diffuse_rays)
+from hiss_gen.render.blender.materials import (
+    AOV_CLASS,
+    AOV_INSTANCE,
+    ImageCache,
+    build_material,
+    new_image,
+    panel_material,
+    stop_at_diffuse_rays,
+)
 from hiss_gen.render.lighting import SPOT_BEAM_DEG, SPOT_CUTOFF_DEG, FrameLighting, ir_calibration
 from hiss_gen.render.meshes import MeshCache, place, planar_uv
-from hiss_gen.render.shading import IR_DOTS_RGB, IR_ROOM_RGB, analytic_sphere, safe_name, scene_shapes
+from hiss_gen.render.shading import (
+    IR_DOTS_RGB,
+    IR_ROOM_RGB,
+    analytic_sphere,
+    safe_name,
+    scene_shapes,
+)
 from hiss_gen.spec import CameraIntrinsics, Scene, View
 from hiss_gen.sensor import projector_image, rig_poses
 
@@ -73,7 +86,9 @@ def cv_to_blender(cam_to_world) -> np.ndarray:
 def camera_params(k: CameraIntrinsics) -> dict:
     """Blender camera settings for intrinsics ``k`` (square pixels)."""
     if abs(k.fy - k.fx) > 1e-3 * k.fx:
-        raise ConfigError(f"camera fx={k.fx} and fy={k.fy} differ: the Blender backend needs square pixels (fx == fy)")
+        raise ConfigError(
+            f"camera fx={k.fx} and fy={k.fy} differ: the Blender backend needs square pixels (fx == fy)"
+        )
     return {
         "sensor_fit": "HORIZONTAL",
         "sensor_width": SENSOR_WIDTH_MM,
@@ -103,8 +118,15 @@ def add_camera(bpy, name: str, k: CameraIntrinsics, cam_to_world):
     return obj
 
 
-def add_mesh(bpy, name: str, vertices: np.ndarray, normals: np.ndarray, faces: np.ndarray, material,
-             uv: np.ndarray | None = None):
+def add_mesh(
+    bpy,
+    name: str,
+    vertices: np.ndarray,
+    normals: np.ndarray,
+    faces: np.ndarray,
+    material,
+    uv: np.ndarray | None = None,
+):
     """A mesh object from world-space ``vertices``/``normals`` (N, 3), ``faces`` (M, 3) and
     optional per-vertex ``uv`` (N, 2); the normals become custom (split) normals."""
     me = bpy.data.meshes.new(name)
@@ -213,8 +235,14 @@ def add_projector(bpy, scene: Scene, view: View, lighting: FrameLighting, causti
     tx = math.tan(rig.projector.fov / 2)
     ty = tx * h / w
     pose = rig_poses(rig, view.cam_to_world)["projector"]
-    light, obj = _delta_light(bpy, "projector", "SPOT", cv_to_blender(pose),
-                              4 * math.pi**2 * lighting.projector_power, (1.0, 1.0, 1.0))
+    light, obj = _delta_light(
+        bpy,
+        "projector",
+        "SPOT",
+        cv_to_blender(pose),
+        4 * math.pi**2 * lighting.projector_power,
+        (1.0, 1.0, 1.0),
+    )
     light.spot_size = min(math.pi, 2 * math.atan(math.hypot(tx, ty)) + math.radians(2))
     light.spot_blend = 0.0
     light.cycles.is_caustics_light = caustics
@@ -312,7 +340,9 @@ def configure_cycles(bpy, pass_name: str, settings, spp: int, device: str) -> No
         sc.render.threads = int(settings.threads)
     sc.render.film_transparent = False
     sc.view_settings.view_transform = "Standard"
-    sc.render.use_persistent_data = False  # tried: no faster for the IR pair, and holds memory across frames
+    sc.render.use_persistent_data = (
+        False  # tried: no faster for the IR pair, and holds memory across frames
+    )
     sc.render.image_settings.media_type = "MULTI_LAYER_IMAGE"  # before file_format (Blender 5)
     sc.render.image_settings.file_format = "OPEN_EXR_MULTILAYER"
     sc.render.image_settings.color_depth = "32"
@@ -332,8 +362,18 @@ def configure_cycles(bpy, pass_name: str, settings, spp: int, device: str) -> No
             aov.type = "VALUE"
 
 
-def build_scene(bpy, scene: Scene, view: View, pass_name: str, settings, lighting: FrameLighting, *,
-                meshes: MeshCache | None = None, device: str = "CPU", inspect: bool = False) -> dict:
+def build_scene(
+    bpy,
+    scene: Scene,
+    view: View,
+    pass_name: str,
+    settings,
+    lighting: FrameLighting,
+    *,
+    meshes: MeshCache | None = None,
+    device: str = "CPU",
+    inspect: bool = False,
+) -> dict:
     """Replace Blender's current file by the ``pass_name`` scene of ``view`` (no rendering).
 
     ``pass_name``: one of :data:`PASS_NAMES`; ``settings``: :class:`RenderSettings`;
@@ -349,7 +389,9 @@ def build_scene(bpy, scene: Scene, view: View, pass_name: str, settings, lightin
     sc = bpy.context.scene
     rig = scene.rig
     poses = rig_poses(rig, view.cam_to_world)
-    spp = {"gt": settings.gt_light_samples, "color": settings.spp_rgb, "ir": settings.spp_ir}[pass_name]
+    spp = {"gt": settings.gt_light_samples, "color": settings.spp_rgb, "ir": settings.spp_ir}[
+        pass_name
+    ]
     configure_cycles(bpy, pass_name, settings, spp, device)
 
     # -- cameras ---------------------------------------------------------------------------------
@@ -366,8 +408,16 @@ def build_scene(bpy, scene: Scene, view: View, pass_name: str, settings, lightin
     images = ImageCache(bpy)
     caustics = pass_name == "ir" and ir_caustics(settings)
     for key, ref, to_world, scale, material, inst, cls in scene_shapes(scene):
-        mat = build_material(bpy, key, material, pass_name, images, instance=inst, cls=cls,
-                             ir_glass=settings.ir_integrator)
+        mat = build_material(
+            bpy,
+            key,
+            material,
+            pass_name,
+            images,
+            instance=inst,
+            cls=cls,
+            ir_glass=settings.ir_integrator,
+        )
         textured = material.texture is not None and material.bsdf in ("diffuse", "plastic")
         period = material.texture.scale if textured else None
         obj = _shape(bpy, key, ref, to_world, scale, mat, meshes, period)

@@ -19,8 +19,16 @@ import math
 import numpy as np
 
 from hiss_gen.errors import unknown_name
-from hiss_gen.render.shading import (CONDUCTOR_IR, CONDUCTOR_RGB, IR_BLEND_MIN, gt_albedo, ir_reflectance_map,
-                                     ir_texture, map_image, texture_image)
+from hiss_gen.render.shading import (
+    CONDUCTOR_IR,
+    CONDUCTOR_RGB,
+    IR_BLEND_MIN,
+    gt_albedo,
+    ir_reflectance_map,
+    ir_texture,
+    map_image,
+    texture_image,
+)
 from hiss_gen.spec import Material
 
 AOV_INSTANCE = "inst"
@@ -95,7 +103,9 @@ class ImageCache:
     def array(self, key, img: np.ndarray):
         """An image datablock of an array (an imported material's map), built once per key."""
         if key not in self._items:
-            self._items[key] = new_image(self.bpy, f"tex_{len(self._items):03d}", img, top_at_v1=False)
+            self._items[key] = new_image(
+                self.bpy, f"tex_{len(self._items):03d}", img, top_at_v1=False
+            )
         return self._items[key]
 
     def get(self, tex, ir_albedo: float | None):
@@ -103,7 +113,9 @@ class ImageCache:
         if key not in self._items:
             img = texture_image(tex)
             data = img if ir_albedo is None else ir_texture(img, ir_albedo)
-            self._items[key] = new_image(self.bpy, f"tex_{len(self._items):03d}", data, top_at_v1=False)
+            self._items[key] = new_image(
+                self.bpy, f"tex_{len(self._items):03d}", data, top_at_v1=False
+            )
         return self._items[key]
 
 
@@ -148,21 +160,44 @@ def _principled_imported(t: _Tree, m: Material, pass_name: str, images: ImageCac
         rough = map_image(mp.metallic_roughness, "roughness", scale=m.roughness)
     if np.isscalar(base):  # a grey (the near-IR reflectance): a colour socket needs RGBA
         base = _grey(base)
-    ins = {"Base Color": _map_socket(t, images, ("base", base_map, pass_name, m.albedo, m.ir_albedo, m.cls), base),
-           "Metallic": _map_socket(t, images, ("metallic", mp and mp.metallic_roughness, metallic if np.isscalar(metallic) else 0), metallic),
-           "Roughness": _map_socket(t, images, ("rough", mp and mp.metallic_roughness, m.roughness), rough),
-           "IOR": 1.5}
+    ins = {
+        "Base Color": _map_socket(
+            t, images, ("base", base_map, pass_name, m.albedo, m.ir_albedo, m.cls), base
+        ),
+        "Metallic": _map_socket(
+            t,
+            images,
+            ("metallic", mp and mp.metallic_roughness, metallic if np.isscalar(metallic) else 0),
+            metallic,
+        ),
+        "Roughness": _map_socket(
+            t, images, ("rough", mp and mp.metallic_roughness, m.roughness), rough
+        ),
+        "IOR": 1.5,
+    }
     if mp is not None and mp.normal is not None:
         nm = t.node("ShaderNodeNormalMap")
         nm.space = "TANGENT"
         nm.uv_map = "UVMap"
-        t.link(_map_socket(t, images, ("normal", mp.normal, mp.normal_scale),
-                           map_image(mp.normal, "normal", scale=mp.normal_scale)), nm.inputs["Color"])
+        t.link(
+            _map_socket(
+                t,
+                images,
+                ("normal", mp.normal, mp.normal_scale),
+                map_image(mp.normal, "normal", scale=mp.normal_scale),
+            ),
+            nm.inputs["Color"],
+        )
         ins["Normal"] = nm.outputs["Normal"]
     if pass_name == "color" and mp is not None and max(mp.emissive) > 0:
-        em = (map_image(mp.emissive_map, "emissive", mp.emissive) if mp.emissive_map is not None
-              else mp.emissive)
-        ins["Emission Color"] = _map_socket(t, images, ("emissive", mp.emissive_map, mp.emissive), em)
+        em = (
+            map_image(mp.emissive_map, "emissive", mp.emissive)
+            if mp.emissive_map is not None
+            else mp.emissive
+        )
+        ins["Emission Color"] = _map_socket(
+            t, images, ("emissive", mp.emissive_map, mp.emissive), em
+        )
         ins["Emission Strength"] = 1.0
     if pass_name == "ir" and m.cls == "D":  # as the diffuse presets in IR: grey Lambertian
         d = t.node("ShaderNodeBsdfDiffuse", Color=ins["Base Color"])
@@ -177,8 +212,12 @@ def _principled_imported(t: _Tree, m: Material, pass_name: str, images: ImageCac
     if mp is not None and mp.alpha_mode == "mask":
         alpha = map_image(base_map, "alpha", scale=mp.alpha) if base_map is not None else mp.alpha
         cut = (np.asarray(alpha) >= mp.alpha_cutoff).astype(np.float32)
-        fac = _map_socket(t, images, ("alpha", base_map, mp.alpha, mp.alpha_cutoff),
-                          float(cut) if cut.ndim == 0 else cut)
+        fac = _map_socket(
+            t,
+            images,
+            ("alpha", base_map, mp.alpha, mp.alpha_cutoff),
+            float(cut) if cut.ndim == 0 else cut,
+        )
         mix = t.node("ShaderNodeMixShader")
         if isinstance(fac, float):
             mix.inputs[0].default_value = fac
@@ -287,8 +326,17 @@ def _aov(t: _Tree, name: str, value: float):
     n.inputs["Value"].default_value = float(value)
 
 
-def build_material(bpy, name: str, m: Material, pass_name: str, images: ImageCache, *,
-                   instance: int = 0, cls: int = 0, ir_glass: str = "hiss_ir"):
+def build_material(
+    bpy,
+    name: str,
+    m: Material,
+    pass_name: str,
+    images: ImageCache,
+    *,
+    instance: int = 0,
+    cls: int = 0,
+    ir_glass: str = "hiss_ir",
+):
     """A new Blender material for ``m`` in ``pass_name`` ("gt", "color" or "ir").
 
     ``instance``/``cls`` are written to the ``inst``/``cls`` AOVs in the "gt" pass;
@@ -303,47 +351,80 @@ def build_material(bpy, name: str, m: Material, pass_name: str, images: ImageCac
     ir = pass_name == "ir"
     if pass_name == "gt" and m.bsdf == "principled":
         mp = m.maps
-        base = map_image(mp.base_color, "base", m.albedo) if mp is not None and mp.base_color is not None else m.albedo
+        base = (
+            map_image(mp.base_color, "base", m.albedo)
+            if mp is not None and mp.base_color is not None
+            else m.albedo
+        )
         colour = _map_socket(t, images, ("base", mp and mp.base_color, "gt", m.albedo), base)
         shader = t.node("ShaderNodeBsdfDiffuse", Color=colour).outputs[0]
         _aov(t, AOV_INSTANCE, instance)
         _aov(t, AOV_CLASS, cls)
     elif pass_name == "gt":
         albedo = m.albedo if m.bsdf in ("diffuse", "plastic") else gt_albedo(m)
-        shader = t.node("ShaderNodeBsdfDiffuse", Color=_colour_socket(t, m, "color", albedo, images)).outputs[0]
+        shader = t.node(
+            "ShaderNodeBsdfDiffuse", Color=_colour_socket(t, m, "color", albedo, images)
+        ).outputs[0]
         _aov(t, AOV_INSTANCE, instance)
         _aov(t, AOV_CLASS, cls)
     elif m.bsdf == "principled":
         shader = _principled_imported(t, m, pass_name, images)
     elif m.bsdf == "diffuse":
         albedo = m.ir_albedo if ir else m.albedo
-        shader = t.node("ShaderNodeBsdfDiffuse", Color=_colour_socket(t, m, pass_name, albedo, images)).outputs[0]
+        shader = t.node(
+            "ShaderNodeBsdfDiffuse", Color=_colour_socket(t, m, pass_name, albedo, images)
+        ).outputs[0]
     elif m.bsdf == "plastic":
         albedo = m.ir_albedo if ir else m.albedo
-        shader = _principled(t, **{"Base Color": _colour_socket(t, m, pass_name, albedo, images),
-                                   "Roughness": _rough(m.roughness), "IOR": float(m.ior),
-                                   "Specular IOR Level": 0.5})
+        shader = _principled(
+            t,
+            **{
+                "Base Color": _colour_socket(t, m, pass_name, albedo, images),
+                "Roughness": _rough(m.roughness),
+                "IOR": float(m.ior),
+                "Specular IOR Level": 0.5,
+            },
+        )
     elif m.bsdf == "dielectric":
         tint = _grey(float(np.max(m.tint))) if ir else _rgba(m.tint)
         if m.thin:
             shader = _thin_glass(t, m, tint, shadows=not (ir and ir_glass == "path"))
         else:
-            shader = _principled(t, **{"Base Color": tint, "Roughness": _rough(m.roughness),
-                                       "IOR": float(m.ior), "Transmission Weight": 1.0})
+            shader = _principled(
+                t,
+                **{
+                    "Base Color": tint,
+                    "Roughness": _rough(m.roughness),
+                    "IOR": float(m.ior),
+                    "Transmission Weight": 1.0,
+                },
+            )
         shader = _ir_blend(t, shader, m) if ir else shader
         if ir and ir_glass == "hiss_ir" and not m.thin:  # thin glass: Transparent BSDF already
             shader = _shadow_straight_through(t, shader, m, float(np.max(m.tint)))
     elif m.bsdf == "conductor":
         if ir:
-            r = CONDUCTOR_IR.get(m.conductor, 0.8) if m.conductor != "none" else float(np.mean(m.specular))
+            r = (
+                CONDUCTOR_IR.get(m.conductor, 0.8)
+                if m.conductor != "none"
+                else float(np.mean(m.specular))
+            )
             colour = _grey(r)
         else:
-            base = CONDUCTOR_RGB.get(m.conductor, (0.7, 0.7, 0.7)) if m.conductor != "none" else (1.0, 1.0, 1.0)
+            base = (
+                CONDUCTOR_RGB.get(m.conductor, (0.7, 0.7, 0.7))
+                if m.conductor != "none"
+                else (1.0, 1.0, 1.0)
+            )
             colour = _rgba([b * s for b, s in zip(base, m.specular)])
-        shader = _principled(t, **{"Base Color": colour, "Metallic": 1.0, "Roughness": _rough(m.roughness)})
+        shader = _principled(
+            t, **{"Base Color": colour, "Metallic": 1.0, "Roughness": _rough(m.roughness)}
+        )
         shader = _ir_blend(t, shader, m) if ir else shader
     else:
-        raise unknown_name("material bsdf", m.bsdf, ("diffuse", "plastic", "dielectric", "conductor", "principled"))
+        raise unknown_name(
+            "material bsdf", m.bsdf, ("diffuse", "plastic", "dielectric", "conductor", "principled")
+        )
     t.link(shader, t.out.inputs["Surface"])
     return mat
 

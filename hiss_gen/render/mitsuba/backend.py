@@ -15,15 +15,31 @@ from collections.abc import Sequence
 import numpy as np
 
 from hiss_gen.render.lighting import FrameLighting, frame_lighting
-from hiss_gen.render.post import (auto_exposure, camera_normals, gt_rgb, ir_sensor, mix_ir, nominal_exposure,  # noqa: F401
-                                  lighting_rng, render_seed, smooth_room_light, srgb_encode, to_srgb8)
+from hiss_gen.render.post import (
+    auto_exposure,
+    camera_normals,
+    gt_rgb,
+    ir_sensor,
+    mix_ir,
+    nominal_exposure,  # noqa: F401
+    render_seed,
+    smooth_room_light,
+    to_srgb8,
+)
 from hiss_gen.render.settings import PASSES, RenderSettings, check_passes, ir_model_for
 from hiss_gen.spec import Scene, View
 from hiss_gen.render.denoise import oidn_denoise
 from hiss_gen.render.meshes import MeshCache
 from hiss_gen.render.mitsuba.loader import load_mitsuba
-from hiss_gen.render.mitsuba.compile import (compile_scene, decode_labels, ir_integrator_for,
-                                             scene_shapes, sensor_index, structure_key, view_params)
+from hiss_gen.render.mitsuba.compile import (
+    compile_scene,
+    decode_labels,
+    ir_integrator_for,
+    scene_shapes,
+    sensor_index,
+    structure_key,
+    view_params,
+)
 from hiss_gen.render.mitsuba.variant import set_threads
 
 _seed = render_seed
@@ -142,7 +158,9 @@ def _opaque_seed(mi, seed: int):
 
 def _check_channels(img: np.ndarray, n: int, what: str) -> None:
     if img.ndim != 3 or img.shape[-1] != n:
-        raise RuntimeError(f"unexpected Mitsuba film layout for {what}: shape {img.shape}, expected {n} channels")
+        raise RuntimeError(
+            f"unexpected Mitsuba film layout for {what}: shape {img.shape}, expected {n} channels"
+        )
 
 
 class MitsubaRenderer:
@@ -163,7 +181,9 @@ class MitsubaRenderer:
         self.last_color_exposure: float | None = None  # of the last colour pass (auto or fixed)
         self.last_denoise_s: float | None = None  # wall seconds of the last colour denoise
         self._aov = None  # (variant, the aov integrator rendering the guides on scalar variants)
-        self.last_ir_denoise_s: float | None = None  # wall seconds of the last IR room-light denoise
+        self.last_ir_denoise_s: float | None = (
+            None  # wall seconds of the last IR room-light denoise
+        )
         self.last_variant: str | None = None
 
     def release(self) -> None:
@@ -200,15 +220,26 @@ class MitsubaRenderer:
 
     def _mi(self, settings: RenderSettings | None):
 
-        req = settings.variant if settings is not None and settings.variant is not None else self._variant
+        req = (
+            settings.variant
+            if settings is not None and settings.variant is not None
+            else self._variant
+        )
         mi = load_mitsuba(req)
         if settings is not None:
             set_threads(settings.threads)
         return mi
 
     # -- rendering -----------------------------------------------------------------------------
-    def render(self, scene: Scene, view: View, passes: Sequence[str], settings: RenderSettings,
-               rng: np.random.Generator, lighting: FrameLighting | None = None) -> dict[str, np.ndarray]:
+    def render(
+        self,
+        scene: Scene,
+        view: View,
+        passes: Sequence[str],
+        settings: RenderSettings,
+        rng: np.random.Generator,
+        lighting: FrameLighting | None = None,
+    ) -> dict[str, np.ndarray]:
         """Render ``passes`` (any of "gt", "color", "ir") of ``view``.
 
         Returns arrays named by :mod:`hiss_gen.format.schema`: gt -> ``depth`` (H, W) float32 m
@@ -222,7 +253,9 @@ class MitsubaRenderer:
         passes = check_passes(passes)
         mi = self._mi(settings)
         self.last_variant = mi.variant()
-        settings = settings.model_copy(update={"variant": mi.variant()})  # compile_scene sets it too
+        settings = settings.model_copy(
+            update={"variant": mi.variant()}
+        )  # compile_scene sets it too
         lighting = frame_lighting(scene, view, settings, rng, lighting)
         out: dict[str, np.ndarray] = {}
         for p in PASSES:  # fixed order: rng draws do not depend on the order asked
@@ -242,7 +275,9 @@ class MitsubaRenderer:
 
         integ = ir_integrator_for(mi, settings) if pass_name == "ir" else "hiss_ir"
         values = view_params(scene, view, pass_name, settings, lighting, integ)
-        return self.loaded.get(mi, structure_key(scene, settings, lighting), pass_name, build, values)
+        return self.loaded.get(
+            mi, structure_key(scene, settings, lighting), pass_name, build, values
+        )
 
     def _render_gt(self, mi, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
 
@@ -271,7 +306,9 @@ class MitsubaRenderer:
             direct, alb, valid = img[..., 0:3], img[..., 3:6], img[..., 6] > 0.5
             p, n, sid = img[..., 7:10], img[..., 10:13], np.rint(img[..., 13]).astype(np.int64)
             labels = {key: (inst, c) for key, _, _, _, _, inst, c in scene_shapes(scene)}
-            lut = np.zeros((max(int(reg.max(initial=0)), int(sid.max(initial=0))) + 1, 2), dtype=np.int64)
+            lut = np.zeros(
+                (max(int(reg.max(initial=0)), int(sid.max(initial=0))) + 1, 2), dtype=np.int64
+            )
             for key, rid in zip(keys, reg):
                 lut[rid] = labels.get(key, (0, 0))
             instance, cls = lut[sid, 0].astype(np.uint16), lut[sid, 1].astype(np.uint8)
@@ -280,25 +317,49 @@ class MitsubaRenderer:
         rel = (p - origin) @ r_cv  # camera-frame positions (OpenCV)
         depth = np.where(valid, rel[..., 2], 0.0).astype(np.float32)
         # direct light only: gt_rgb adds an ambient term proportional to the mean brightness
-        return {"depth": depth, "normal": camera_normals(n, rel, r_cv, valid), "instance": instance,
-                "cls": cls, "rgb_gt": gt_rgb(direct, alb, valid, settings)}
+        return {
+            "depth": depth,
+            "normal": camera_normals(n, rel, r_cv, valid),
+            "instance": instance,
+            "cls": cls,
+            "rgb_gt": gt_rgb(direct, alb, valid, settings),
+        }
 
     def _render_color(self, mi, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
         s = self._load(mi, scene, view, "color", settings, lighting)
         seed = _seed(rng)
-        film = np.array(mi.render(s, spp=settings.spp_rgb, seed=_opaque_seed(mi, seed)), dtype=np.float64)
+        film = np.array(
+            mi.render(s, spp=settings.spp_rgb, seed=_opaque_seed(mi, seed)), dtype=np.float64
+        )
         img = film[..., :3]
         if settings.denoise == "oidn":
             # JIT variants: hiss_ir rendered the guides with the colour (rgb, albedo, normal)
             guides = film[..., 3:9] if film.shape[-1] == 9 else None
-            img = self._denoise(mi, s, img, settings.spp_rgb, seed, settings.threads, settings.denoise_quality,
-                                guides)
+            img = self._denoise(
+                mi,
+                s,
+                img,
+                settings.spp_rgb,
+                seed,
+                settings.threads,
+                settings.denoise_quality,
+                guides,
+            )
         exposure = settings.color_exposure or auto_exposure(img, settings.color_key)
         self.last_color_exposure = exposure
         return {"color": to_srgb8(img, exposure)}
 
-    def _denoise(self, mi, s, img: np.ndarray, spp: int, seed: int, threads: int | None,
-                 quality: str = "fast", guides: np.ndarray | None = None) -> np.ndarray:
+    def _denoise(
+        self,
+        mi,
+        s,
+        img: np.ndarray,
+        spp: int,
+        seed: int,
+        threads: int | None,
+        quality: str = "fast",
+        guides: np.ndarray | None = None,
+    ) -> np.ndarray:
         """OIDN on the linear colour ``img`` (H, W, 3) of loaded scene ``s``, guided by albedo and
         shading normal ``guides`` (H, W, 6): on JIT variants the colour render's own AOVs
         (``hiss_ir`` with ``guides``); None (scalar variants, Mitsuba's ``path``) renders them with
@@ -308,17 +369,30 @@ class MitsubaRenderer:
 
         if guides is None:
             if self._aov is None or self._aov[0] != mi.variant():
-                self._aov = (mi.variant(), mi.load_dict({"type": "aov", "aovs": "a:albedo,n:sh_normal"}))
-            guides = np.array(mi.render(s, integrator=self._aov[1], spp=spp, seed=_opaque_seed(mi, seed)),
-                              dtype=np.float64)
+                self._aov = (
+                    mi.variant(),
+                    mi.load_dict({"type": "aov", "aovs": "a:albedo,n:sh_normal"}),
+                )
+            guides = np.array(
+                mi.render(s, integrator=self._aov[1], spp=spp, seed=_opaque_seed(mi, seed)),
+                dtype=np.float64,
+            )
         _check_channels(guides, 6, "color guides (albedo, normal)")
         t0 = time.perf_counter()
-        out = oidn_denoise(img, guides[..., 0:3], guides[..., 3:6], threads=threads, quality=quality)
+        out = oidn_denoise(
+            img, guides[..., 0:3], guides[..., 3:6], threads=threads, quality=quality
+        )
         self.last_denoise_s = time.perf_counter() - t0
         return out
 
-    def render_ir_linear(self, scene: Scene, view: View, settings: RenderSettings, rng: np.random.Generator,
-                         lighting: FrameLighting | None = None) -> dict[str, np.ndarray]:
+    def render_ir_linear(
+        self,
+        scene: Scene,
+        view: View,
+        settings: RenderSettings,
+        rng: np.random.Generator,
+        lighting: FrameLighting | None = None,
+    ) -> dict[str, np.ndarray]:
         """Both IR images before noise and quantisation: ``ir_l``, ``ir_r`` (H, W) float32,
         1.0 = full scale (for analysis; ``render(..., ["ir"])`` gives the 8-bit sensor images).
         ``lighting``: the frame's lighting (None: drawn from ``settings.seed`` as in :meth:`render`)."""
@@ -327,8 +401,14 @@ class MitsubaRenderer:
         lighting = frame_lighting(scene, view, settings, rng, lighting)
         return self._ir_linear(mi, scene, view, settings, rng, lighting)
 
-    def render_ir_components(self, scene: Scene, view: View, settings: RenderSettings,
-                             rng: np.random.Generator, lighting: FrameLighting | None = None):
+    def render_ir_components(
+        self,
+        scene: Scene,
+        view: View,
+        settings: RenderSettings,
+        rng: np.random.Generator,
+        lighting: FrameLighting | None = None,
+    ):
         """The IR pair's two light components from one render: ``(dots, room)``, each
         ``{"ir_l", "ir_r"}`` (H, W) float32 at the nominal exposure (1.0 = full scale), the
         projector's light and the room's (lamps, daylight) at the lighting's analytic scale.
@@ -343,8 +423,15 @@ class MitsubaRenderer:
         projector's (red) and the room's (green) channels (``shading.IR_DOTS_RGB``)."""
         s = self._load(mi, scene, view, "ir", settings, lighting)
         seed = _seed(rng)
-        img = np.array(mi.render(s, sensor=sensor_index(s, "ir_pair"), spp=settings.spp_ir,
-                                 seed=_opaque_seed(mi, seed)), dtype=np.float64)
+        img = np.array(
+            mi.render(
+                s,
+                sensor=sensor_index(s, "ir_pair"),
+                spp=settings.spp_ir,
+                seed=_opaque_seed(mi, seed),
+            ),
+            dtype=np.float64,
+        )
         w = img.shape[1] // 2  # the batch film: left | right
         room = img[..., 1]
         if settings.ir_room_denoise != "none":
@@ -352,10 +439,14 @@ class MitsubaRenderer:
         out = []
         for lin in (img[..., 0], room):
             lin = (lin * lighting.ir_exposure).astype(np.float32)
-            out.append({"ir_l": np.ascontiguousarray(lin[:, :w]), "ir_r": np.ascontiguousarray(lin[:, w:])})
+            out.append(
+                {"ir_l": np.ascontiguousarray(lin[:, :w]), "ir_r": np.ascontiguousarray(lin[:, w:])}
+            )
         return out[0], out[1]
 
-    def _denoise_room(self, mi, s, img: np.ndarray, seed: int, settings: RenderSettings) -> np.ndarray:
+    def _denoise_room(
+        self, mi, s, img: np.ndarray, seed: int, settings: RenderSettings
+    ) -> np.ndarray:
         """The room-light channel of the IR batch film ``img`` (H, 2W, C) without its Monte Carlo
         noise (``settings.ir_room_denoise``), each camera's half on its own, guided by albedo (and
         normal): ``hiss_ir``'s own AOVs (channels 3-8), else (the ``path`` integrator) an ``aov``
@@ -365,9 +456,20 @@ class MitsubaRenderer:
         guides = img[..., 3:9] if img.shape[-1] == 9 else None
         if guides is None:
             if self._aov is None or self._aov[0] != mi.variant():
-                self._aov = (mi.variant(), mi.load_dict({"type": "aov", "aovs": "a:albedo,n:sh_normal"}))
-            guides = np.array(mi.render(s, sensor=sensor_index(s, "ir_pair"), integrator=self._aov[1],
-                                        spp=settings.spp_ir, seed=_opaque_seed(mi, seed)), dtype=np.float64)
+                self._aov = (
+                    mi.variant(),
+                    mi.load_dict({"type": "aov", "aovs": "a:albedo,n:sh_normal"}),
+                )
+            guides = np.array(
+                mi.render(
+                    s,
+                    sensor=sensor_index(s, "ir_pair"),
+                    integrator=self._aov[1],
+                    spp=settings.spp_ir,
+                    seed=_opaque_seed(mi, seed),
+                ),
+                dtype=np.float64,
+            )
         _check_channels(guides, 6, "IR guides (albedo, normal)")
         t0 = time.perf_counter()
         w = img.shape[1] // 2
@@ -376,8 +478,11 @@ class MitsubaRenderer:
             room, g = img[:, cols, 1], guides[:, cols]
             if settings.ir_room_denoise == "oidn":
                 grey = np.repeat(room[..., None], 3, axis=-1)
-                halves.append(oidn_denoise(grey, g[..., 0:3], g[..., 3:6], threads=settings.threads,
-                                           quality="fast").mean(axis=-1))
+                halves.append(
+                    oidn_denoise(
+                        grey, g[..., 0:3], g[..., 3:6], threads=settings.threads, quality="fast"
+                    ).mean(axis=-1)
+                )
             else:
                 halves.append(smooth_room_light(room, g[..., 0:3].mean(axis=-1)))
         self.last_ir_denoise_s = time.perf_counter() - t0
@@ -386,9 +491,16 @@ class MitsubaRenderer:
     def _ir_linear(self, mi, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
         """Both IR images, the room light set to the frame's ratio on the image (``mix_ir``)."""
         dots, room = self._ir_components(mi, scene, view, settings, rng, lighting)
-        return mix_ir(dots, room, lighting.ir_ambient_ratio, ir_model_for(settings, scene.rig).ae_roi)
+        return mix_ir(
+            dots, room, lighting.ir_ambient_ratio, ir_model_for(settings, scene.rig).ae_roi
+        )
 
     def _render_ir(self, mi, scene, view, settings, rng, lighting) -> dict[str, np.ndarray]:
-        return ir_sensor(self._ir_linear(mi, scene, view, settings, rng, lighting), settings, rng,
-                         ir_model_for(settings, scene.rig), scene.rig.ir,
-                         nominal_exposure(lighting.ir_exposure, scene.rig.projector.power))
+        return ir_sensor(
+            self._ir_linear(mi, scene, view, settings, rng, lighting),
+            settings,
+            rng,
+            ir_model_for(settings, scene.rig),
+            scene.rig.ir,
+            nominal_exposure(lighting.ir_exposure, scene.rig.projector.power),
+        )

@@ -40,12 +40,23 @@ import numpy as np
 
 from hiss_gen.errors import ConfigError, unknown_name
 from hiss_gen.render.lighting import SPOT_BEAM_DEG, SPOT_CUTOFF_DEG, FrameLighting, ir_calibration
-from hiss_gen.render.shading import (CLASS_CODES, CONDUCTOR_IR, CONDUCTOR_RGB, IR_BLEND_MIN, IR_DOTS_RGB, IR_ROOM_RGB,  # noqa: F401
-                                     analytic_sphere, gt_albedo, ir_reflectance_map, ir_texture, map_image,
-                                     safe_name, scene_shapes, texture_image)
+from hiss_gen.render.shading import (
+    CONDUCTOR_IR,
+    IR_BLEND_MIN,
+    IR_ROOM_RGB,  # noqa: F401
+    analytic_sphere,
+    gt_albedo,
+    ir_reflectance_map,
+    ir_texture,
+    map_image,
+    safe_name,
+    scene_shapes,
+    texture_image,
+)
 from hiss_gen.spec import CameraIntrinsics, Material, Scene, View
 from hiss_gen.render.meshes import MeshCache
-from hiss_gen.render.mitsuba.meshes import build_mi_mesh, place, planar_uv
+from hiss_gen.render.meshes import place, planar_uv
+from hiss_gen.render.mitsuba.meshes import build_mi_mesh
 from hiss_gen.render.mitsuba.variant import ensure_variant, warn_once
 from hiss_gen.sensor import projector_image, rig_poses
 
@@ -53,7 +64,6 @@ PASS_NAMES: tuple[str, ...] = ("gt", "gt_rgb", "color", "ir")
 ID_SCALE = 65536.0
 CLS_SCALE = 4.0
 NEAR_CLIP = 0.01
-
 
 
 # ---------------------------------------------------------------------------------------------
@@ -81,8 +91,9 @@ def intrinsics_to_mitsuba(k: CameraIntrinsics) -> dict:
     }
 
 
-def camera_dict(mi, k: CameraIntrinsics, cam_to_world, spp: int, pixel_centres: bool,
-                sampler: str = "auto") -> dict:
+def camera_dict(
+    mi, k: CameraIntrinsics, cam_to_world, spp: int, pixel_centres: bool, sampler: str = "auto"
+) -> dict:
     """A ``perspective`` sensor at ``cam_to_world`` (OpenCV axes), its film and sampler.
 
     ``pixel_centres``: one sample exactly at each pixel centre (ground truth); otherwise ``spp``
@@ -108,8 +119,13 @@ def camera_dict(mi, k: CameraIntrinsics, cam_to_world, spp: int, pixel_centres: 
         "far_clip": 1.0e4,
         "to_world": mi.ScalarTransform4f(cv_to_mitsuba(cam_to_world).tolist()),
         "film": {
-            "type": "hdrfilm", "width": k.width, "height": k.height, "pixel_format": "rgb",
-            "component_format": "float32", "rfilter": {"type": "box"}, "sample_border": False,
+            "type": "hdrfilm",
+            "width": k.width,
+            "height": k.height,
+            "pixel_format": "rgb",
+            "component_format": "float32",
+            "rfilter": {"type": "box"},
+            "sample_border": False,
         },
         "sampler": sampler,
     }
@@ -130,9 +146,16 @@ def _grey(g: float) -> dict:
 def _bitmap(mi, img: np.ndarray, filter_type: str = "bilinear") -> dict:
     # an mi.Bitmap (a copy), not a TensorXf: the bitmap plugin takes a tensor over, so a tree
     # holding one could be loaded only once
-    data = np.array(img if img.ndim == 3 else img[..., None], dtype=np.float32, order="C", copy=True)
-    return {"type": "bitmap", "bitmap": mi.Bitmap(data), "raw": True, "filter_type": filter_type,
-            "wrap_mode": "repeat"}
+    data = np.array(
+        img if img.ndim == 3 else img[..., None], dtype=np.float32, order="C", copy=True
+    )
+    return {
+        "type": "bitmap",
+        "bitmap": mi.Bitmap(data),
+        "raw": True,
+        "filter_type": filter_type,
+        "wrap_mode": "repeat",
+    }
 
 
 def _reflectance(mi, m: Material, pass_name: str, albedo):
@@ -167,36 +190,65 @@ def bsdf_dict(mi, m: Material, pass_name: str) -> dict:
         return principled_dict(mi, m, pass_name)
     if pass_name == "gt_rgb":
         if m.bsdf in ("diffuse", "plastic") and m.texture is not None:
-            return _twosided({"type": "diffuse", "reflectance": _reflectance(mi, m, pass_name, m.albedo)})
+            return _twosided(
+                {"type": "diffuse", "reflectance": _reflectance(mi, m, pass_name, m.albedo)}
+            )
         return _twosided({"type": "diffuse", "reflectance": _rgb(gt_albedo(m))})
     if m.bsdf == "diffuse":
         albedo = m.ir_albedo if ir else m.albedo
         return _twosided({"type": "diffuse", "reflectance": _reflectance(mi, m, pass_name, albedo)})
     if m.bsdf == "plastic":
         albedo = m.ir_albedo if ir else m.albedo
-        b = {"type": "plastic", "diffuse_reflectance": _reflectance(mi, m, pass_name, albedo),
-             "int_ior": float(m.ior)}
+        b = {
+            "type": "plastic",
+            "diffuse_reflectance": _reflectance(mi, m, pass_name, albedo),
+            "int_ior": float(m.ior),
+        }
         if m.roughness > 0:
             b.update(type="roughplastic", distribution="ggx", alpha=float(m.roughness))
         return _twosided(b)
     if m.bsdf == "dielectric":
-        tint = _grey(float(np.max(m.tint))) if ir else _rgb(m.tint)  # glass is clearer in the near-IR than its visible tint
+        tint = (
+            _grey(float(np.max(m.tint))) if ir else _rgb(m.tint)
+        )  # glass is clearer in the near-IR than its visible tint
         if m.thin:
-            b = {"type": "thindielectric", "int_ior": float(m.ior), "ext_ior": 1.0,
-                 "specular_transmittance": tint}
+            b = {
+                "type": "thindielectric",
+                "int_ior": float(m.ior),
+                "ext_ior": 1.0,
+                "specular_transmittance": tint,
+            }
         elif m.roughness > 0:
-            b = {"type": "roughdielectric", "distribution": "ggx", "alpha": float(m.roughness),
-                 "int_ior": float(m.ior), "ext_ior": 1.0, "specular_transmittance": tint}
+            b = {
+                "type": "roughdielectric",
+                "distribution": "ggx",
+                "alpha": float(m.roughness),
+                "int_ior": float(m.ior),
+                "ext_ior": 1.0,
+                "specular_transmittance": tint,
+            }
         else:
-            b = {"type": "dielectric", "int_ior": float(m.ior), "ext_ior": 1.0,
-                 "specular_transmittance": tint}
+            b = {
+                "type": "dielectric",
+                "int_ior": float(m.ior),
+                "ext_ior": 1.0,
+                "specular_transmittance": tint,
+            }
         return _ir_blend(b, m) if ir else b
     if m.bsdf == "conductor":
         if ir:
-            r = CONDUCTOR_IR.get(m.conductor, 0.8) if m.conductor != "none" else float(np.mean(m.specular))
+            r = (
+                CONDUCTOR_IR.get(m.conductor, 0.8)
+                if m.conductor != "none"
+                else float(np.mean(m.specular))
+            )
             b = {"type": "conductor", "material": "none", "specular_reflectance": _grey(r)}
         else:
-            b = {"type": "conductor", "material": m.conductor, "specular_reflectance": _rgb(m.specular)}
+            b = {
+                "type": "conductor",
+                "material": m.conductor,
+                "specular_reflectance": _rgb(m.specular),
+            }
         if m.roughness > 0:
             b.update(type="roughconductor", distribution="ggx", alpha=float(m.roughness))
         return _twosided(_ir_blend(b, m) if ir else b)
@@ -235,7 +287,11 @@ def principled_dict(mi, m: Material, pass_name: str) -> dict:
     if pass_name == "ir" and m.cls == "S":
         # as the metal presets in IR: a grey GGX mirror (alpha = roughness^2)
         alpha = np.square(rough) if not np.isscalar(rough) else float(rough) ** 2
-        b = {"type": "conductor", "material": "none", "specular_reflectance": _grey(ir_reflectance_map(m))}
+        b = {
+            "type": "conductor",
+            "material": "none",
+            "specular_reflectance": _grey(ir_reflectance_map(m)),
+        }
         if not np.isscalar(alpha) or alpha > 0:
             b.update(type="roughconductor", distribution="ggx", alpha=_value(mi, alpha))
     elif pass_name == "ir":
@@ -243,18 +299,33 @@ def principled_dict(mi, m: Material, pass_name: str) -> dict:
         r = ir_reflectance_map(m)
         b = {"type": "diffuse", "reflectance": _grey(r) if np.isscalar(r) else _bitmap(mi, r)}
     else:
-        b = {"type": "principled", "base_color": _value(mi, base), "metallic": _value(mi, metallic),
-             "roughness": _value(mi, rough)}
+        b = {
+            "type": "principled",
+            "base_color": _value(mi, base),
+            "metallic": _value(mi, metallic),
+            "roughness": _value(mi, rough),
+        }
     if mp is not None and mp.normal is not None:
-        b = {"type": "normalmap", "normalmap": _bitmap(mi, map_image(mp.normal, "normal", scale=mp.normal_scale)),
-             "bsdf": b}
+        b = {
+            "type": "normalmap",
+            "normalmap": _bitmap(mi, map_image(mp.normal, "normal", scale=mp.normal_scale)),
+            "bsdf": b,
+        }
     if pass_name == "ir" and m.cls == "S":
         b = _ir_blend(b, m)
     b = _twosided(b)
     if mp is not None and mp.alpha_mode == "mask":
-        alpha = map_image(base_map, "alpha", scale=mp.alpha) if base_map is not None else np.float32(mp.alpha)
+        alpha = (
+            map_image(base_map, "alpha", scale=mp.alpha)
+            if base_map is not None
+            else np.float32(mp.alpha)
+        )
         cut = (np.asarray(alpha) >= mp.alpha_cutoff).astype(np.float32)
-        b = {"type": "mask", "opacity": _value(mi, float(cut) if cut.ndim == 0 else cut), "material": b}
+        b = {
+            "type": "mask",
+            "opacity": _value(mi, float(cut) if cut.ndim == 0 else cut),
+            "material": b,
+        }
     return b
 
 
@@ -265,7 +336,10 @@ def emitter_dict(m: Material, pass_name: str, mi=None) -> dict | None:
     if pass_name != "color" or mp is None or max(mp.emissive) <= 0:
         return None
     if mp.emissive_map is not None and mi is not None:
-        return {"type": "area", "radiance": _bitmap(mi, map_image(mp.emissive_map, "emissive", mp.emissive))}
+        return {
+            "type": "area",
+            "radiance": _bitmap(mi, map_image(mp.emissive_map, "emissive", mp.emissive)),
+        }
     return {"type": "area", "radiance": _rgb(mp.emissive)}
 
 
@@ -274,8 +348,12 @@ def _ir_blend(b: dict, m: Material) -> dict:
     white diffuse lobe of weight ``ir_albedo`` so faint dots land on them, as on a real D415."""
     if m.ir_albedo < IR_BLEND_MIN:
         return b
-    return {"type": "blendbsdf", "weight": float(m.ir_albedo), "bsdf_0": b,
-            "bsdf_1": {"type": "diffuse", "reflectance": _grey(1.0)}}
+    return {
+        "type": "blendbsdf",
+        "weight": float(m.ir_albedo),
+        "bsdf_0": b,
+        "bsdf_1": {"type": "diffuse", "reflectance": _grey(1.0)},
+    }
 
 
 def label_bsdf(instance: int, cls: int) -> dict:
@@ -296,26 +374,50 @@ def decode_labels(albedo: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 # geometry
 
 
-def shape_entry(mi, key, ref, to_world, scale, bsdf, meshes, texture_period: float | None,
-                emitter: dict | None = None):
+def shape_entry(
+    mi,
+    key,
+    ref,
+    to_world,
+    scale,
+    bsdf,
+    meshes,
+    texture_period: float | None,
+    emitter: dict | None = None,
+):
     """A tree entry for one shape: a ``sphere`` dict, or an in-memory ``mi.Mesh`` object (with
     the file's own UVs for an imported part, planar UVs for a procedural texture). ``bsdf``: a
     BSDF dict, or an instantiated ``mi.BSDF`` (shared by the shapes of one material)."""
 
     sph = analytic_sphere(ref, to_world, scale)
     if sph is not None:
-        return {"type": "sphere", "center": [float(c) for c in sph[0]], "radius": sph[1], "bsdf": bsdf}
+        return {
+            "type": "sphere",
+            "center": [float(c) for c in sph[0]],
+            "radius": sph[1],
+            "bsdf": bsdf,
+        }
     arrays = meshes.get(ref)
     v, n, local, faces = place(arrays, to_world, scale)
     uv = arrays.uv
     if texture_period is not None:
         idx, uv, faces = planar_uv(local, faces, texture_period)
         v, n = v[idx], n[idx]
-    return build_mi_mesh(mi, key, v, n, faces, mi.load_dict(bsdf) if isinstance(bsdf, dict) else bsdf, uv,
-                         emitter=None if emitter is None else mi.load_dict(emitter))
+    return build_mi_mesh(
+        mi,
+        key,
+        v,
+        n,
+        faces,
+        mi.load_dict(bsdf) if isinstance(bsdf, dict) else bsdf,
+        uv,
+        emitter=None if emitter is None else mi.load_dict(emitter),
+    )
 
 
-def panel_geometry(pose: np.ndarray, sx: float, sy: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def panel_geometry(
+    pose: np.ndarray, sx: float, sy: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """World vertices (4, 3), normals (4, 3) and faces (2, 3) of an ``sx`` x ``sy`` m rectangle
     in the z = 0 plane of ``pose`` (4, 4), facing its -z."""
     a, b = sx / 2, sy / 2
@@ -326,15 +428,24 @@ def panel_geometry(pose: np.ndarray, sx: float, sy: float) -> tuple[np.ndarray, 
     return v, n, faces
 
 
-def light_panel(mi, key: str, pose: np.ndarray, sx: float, sy: float, bsdf: dict, emitter: dict | None):
+def light_panel(
+    mi, key: str, pose: np.ndarray, sx: float, sy: float, bsdf: dict, emitter: dict | None
+):
     """An area light's panel: an ``sx`` x ``sy`` m rectangle in the pose's z = 0 plane, facing
     (and emitting towards) the pose's -z. Built as an in-memory mesh with world-space vertices,
     so a moved light changes only buffers (a kernel input), not a transform baked into the
     kernel."""
 
     v, n, faces = panel_geometry(pose, sx, sy)
-    return build_mi_mesh(mi, key, v, n, faces, mi.load_dict(bsdf),
-                         emitter=None if emitter is None else mi.load_dict(emitter))
+    return build_mi_mesh(
+        mi,
+        key,
+        v,
+        n,
+        faces,
+        mi.load_dict(bsdf),
+        emitter=None if emitter is None else mi.load_dict(emitter),
+    )
 
 
 def _light_values(lighting: FrameLighting, pass_name: str, ir_scale: float):
@@ -352,8 +463,13 @@ def _light_values(lighting: FrameLighting, pass_name: str, ir_scale: float):
             gain, colour = light.power * light.ir_fraction * ir_scale, IR_ROOM_RGB
         else:
             gain, colour = light.power, st.rgb
-        yield (f"light_{i:02d}_{safe_name(light.name)}", light, gain if st.on else 0.0, colour,
-               float(light.power) if st.on else off_weight)
+        yield (
+            f"light_{i:02d}_{safe_name(light.name)}",
+            light,
+            gain if st.on else 0.0,
+            colour,
+            float(light.power) if st.on else off_weight,
+        )
 
 
 def _sky_values(lighting: FrameLighting, pass_name: str, ir_scale: float):
@@ -395,31 +511,48 @@ def _light_entries(mi, lighting: FrameLighting, pass_name: str, ir_scale: float)
     daylight is an object of its own (:func:`own_emitter`), so that each keeps the parameters
     :func:`view_params` sets."""
     out = {}
-    ir = pass_name == "ir"
     for key, light, gain, colour, weight in _light_values(lighting, pass_name, ir_scale):
         m = light.pose.matrix()
         if light.kind == "area":
             sx, sy = light.size
-            bsdf = label_bsdf(0, 0) if pass_name == "gt" else {"type": "diffuse", "reflectance": _grey(0.8)}
+            bsdf = (
+                label_bsdf(0, 0)
+                if pass_name == "gt"
+                else {"type": "diffuse", "reflectance": _grey(0.8)}
+            )
             emitter = None
             if pass_name != "gt":
                 radiance = gain / (math.pi * sx * sy)
-                emitter = {"type": "area", "radiance": _rgb([radiance * c for c in colour]),
-                           "sampling_weight": weight}
+                emitter = {
+                    "type": "area",
+                    "radiance": _rgb([radiance * c for c in colour]),
+                    "sampling_weight": weight,
+                }
             out[key] = light_panel(mi, key, m, sx, sy, bsdf, emitter)
         elif pass_name != "gt":
             intensity = _rgb([gain / (4 * math.pi) * c for c in colour])
             if light.kind == "point":
-                d = {"type": "point", "position": [float(c) for c in light.pose.position],
-                     "intensity": intensity, "sampling_weight": weight}
+                d = {
+                    "type": "point",
+                    "position": [float(c) for c in light.pose.position],
+                    "intensity": intensity,
+                    "sampling_weight": weight,
+                }
             else:
-                d = {"type": "spot", "cutoff_angle": SPOT_CUTOFF_DEG, "beam_width": SPOT_BEAM_DEG,
-                     "to_world": mi.ScalarTransform4f(_spot_matrix(m).tolist()),
-                     "intensity": intensity, "sampling_weight": weight}
+                d = {
+                    "type": "spot",
+                    "cutoff_angle": SPOT_CUTOFF_DEG,
+                    "beam_width": SPOT_BEAM_DEG,
+                    "to_world": mi.ScalarTransform4f(_spot_matrix(m).tolist()),
+                    "intensity": intensity,
+                    "sampling_weight": weight,
+                }
             out[key] = own_emitter(mi, d)
     sky = _sky_values(lighting, pass_name, ir_scale)
     if sky is not None:
-        out["sky"] = own_emitter(mi, {"type": "constant", "radiance": _rgb(sky[0]), "sampling_weight": sky[1]})
+        out["sky"] = own_emitter(
+            mi, {"type": "constant", "radiance": _rgb(sky[0]), "sampling_weight": sky[1]}
+        )
     return out
 
 
@@ -448,8 +581,9 @@ def projector_dict(mi, scene: Scene, view: View, lighting: FrameLighting) -> dic
 # the tree
 
 
-def compile_scene(scene: Scene, view: View, pass_name: str, settings, lighting: FrameLighting, *,
-                  meshes=None) -> dict:
+def compile_scene(
+    scene: Scene, view: View, pass_name: str, settings, lighting: FrameLighting, *, meshes=None
+) -> dict:
     """The ``mi.load_dict`` tree of one pass of one view (no rendering).
 
     ``scene``/``view``: what to render (``view.cam_to_world`` = left IR camera, OpenCV axes);
@@ -474,9 +608,15 @@ def compile_scene(scene: Scene, view: View, pass_name: str, settings, lighting: 
         tree["ir_left"] = camera_dict(mi, rig.ir, poses["ir_left"], 1, pixel_centres=True)
     elif pass_name == "gt_rgb":
         if mi.variant().startswith("scalar"):
-            tree["integrator"] = {"type": "aov", "aovs": "a:albedo",
-                                  "shade": {"type": "direct", "emitter_samples": settings.gt_light_samples,
-                                            "bsdf_samples": 0}}
+            tree["integrator"] = {
+                "type": "aov",
+                "aovs": "a:albedo",
+                "shade": {
+                    "type": "direct",
+                    "emitter_samples": settings.gt_light_samples,
+                    "bsdf_samples": 0,
+                },
+            }
         else:
             tree["integrator"] = {"type": "hiss_gt_rgb", "light_samples": settings.gt_light_points}
         tree["ir_left"] = camera_dict(mi, rig.ir, poses["ir_left"], 1, pixel_centres=True)
@@ -484,7 +624,9 @@ def compile_scene(scene: Scene, view: View, pass_name: str, settings, lighting: 
         tree["integrator"] = path_integrator(mi, settings, settings.bounces)
         if tree["integrator"]["type"] == "hiss_ir":  # the denoiser's guides from the same samples
             tree["integrator"]["guides"] = True
-        tree["color"] = camera_dict(mi, rig.color, poses["color"], settings.spp_rgb, pixel_centres=False)
+        tree["color"] = camera_dict(
+            mi, rig.color, poses["color"], settings.spp_rgb, pixel_centres=False
+        )
     else:
         if lighting.ir_exposure is None:
             lighting = ir_calibration(scene, view, lighting, settings)
@@ -498,9 +640,15 @@ def compile_scene(scene: Scene, view: View, pass_name: str, settings, lighting: 
         else:
             tree["integrator"] = {"type": "path", "max_depth": settings.ir_bounces + 4}
             # as a scene emitter it competes with the lights (sampled by power): give it half
-            tree["projector"] = proj | {"sampling_weight": sum(s.light.power for s in lighting.lights)}
-        left = camera_dict(mi, rig.ir, poses["ir_left"], settings.spp_ir, False, settings.ir_sampler)
-        right = camera_dict(mi, rig.ir, poses["ir_right"], settings.spp_ir, False, settings.ir_sampler)
+            tree["projector"] = proj | {
+                "sampling_weight": sum(s.light.power for s in lighting.lights)
+            }
+        left = camera_dict(
+            mi, rig.ir, poses["ir_left"], settings.spp_ir, False, settings.ir_sampler
+        )
+        right = camera_dict(
+            mi, rig.ir, poses["ir_right"], settings.spp_ir, False, settings.ir_sampler
+        )
         tree["ir_pair"] = ir_pair_dict(left, right)
 
     # -- geometry ------------------------------------------------------------------------------
@@ -518,8 +666,17 @@ def compile_scene(scene: Scene, view: View, pass_name: str, settings, lighting: 
             bsdf = shared[mkey]
             textured = material.texture is not None and material.bsdf in ("diffuse", "plastic")
             period = material.texture.scale if textured else None
-        tree[key] = shape_entry(mi, key, ref, to_world, scale, bsdf, meshes, period,
-                                emitter=None if pass_name == "gt" else emitter_dict(material, pass_name, mi))
+        tree[key] = shape_entry(
+            mi,
+            key,
+            ref,
+            to_world,
+            scale,
+            bsdf,
+            meshes,
+            period,
+            emitter=None if pass_name == "gt" else emitter_dict(material, pass_name, mi),
+        )
 
     # -- lights --------------------------------------------------------------------------------
     ir_scale = (lighting.ir_light_scale or 0.0) if pass_name == "ir" else 1.0
@@ -535,8 +692,13 @@ def ir_pair_dict(left: dict, right: dict) -> dict:
     640x360, more with the other passes' scenes loaded); one launch for the pair saved 0.3 to 0.9 s
     wall per frame on the 2-core machine (bench/RESULTS.md, issue 12)."""
     film = dict(left["film"], width=2 * left["film"]["width"])
-    return {"type": "batch", "ir_left": left, "ir_right": right, "film": film,
-            "sampler": dict(left["sampler"])}
+    return {
+        "type": "batch",
+        "ir_left": left,
+        "ir_right": right,
+        "film": film,
+        "sampler": dict(left["sampler"]),
+    }
 
 
 def path_integrator(mi, settings, bounces: int) -> dict:
@@ -553,12 +715,15 @@ def ir_integrator_for(mi, settings) -> str:
     Python integrator runs per sample in scalar variants (far too slow): there it is ``path``.
     ``mnee`` is Cycles' (the Blender backend's) and is refused here."""
     if settings.ir_integrator == "mnee":
-        raise ConfigError("ir_integrator 'mnee' (Cycles' shadow caustics) needs the Blender renderer; "
-                          "the Mitsuba renderer allows: hiss_ir, path")
+        raise ConfigError(
+            "ir_integrator 'mnee' (Cycles' shadow caustics) needs the Blender renderer; "
+            "the Mitsuba renderer allows: hiss_ir, path"
+        )
     if settings.ir_integrator == "hiss_ir" and mi.variant().startswith("scalar"):
-
-        warn_once(f"the 'hiss_ir' integrator needs a JIT variant (llvm_ad_rgb); variant {mi.variant()!r} "
-                  "renders the IR pass with the plain path tracer (no projector dots through glass)")
+        warn_once(
+            f"the 'hiss_ir' integrator needs a JIT variant (llvm_ad_rgb); variant {mi.variant()!r} "
+            "renders the IR pass with the plain path tracer (no projector dots through glass)"
+        )
         return "path"
     return settings.ir_integrator
 
@@ -571,15 +736,25 @@ def sensor_index(scene_obj, name: str) -> int:
     return ids.index(name)
 
 
-
 # ---------------------------------------------------------------------------------------------
 # loaded once per scene: what changes from view to view
 
 
 #: RenderSettings fields that change a compiled tree's structure (samplers, integrators); the
 #: others (seed, lighting ranges, exposure, noise) change parameters or post-processing only.
-STRUCTURE_FIELDS = ("spp_rgb", "spp_ir", "ir_sampler", "gt_light_samples", "gt_light_points", "bounces", "ir_bounces",
-                    "max_depth", "ir_integrator", "variant", "ir_room_denoise")
+STRUCTURE_FIELDS = (
+    "spp_rgb",
+    "spp_ir",
+    "ir_sampler",
+    "gt_light_samples",
+    "gt_light_points",
+    "bounces",
+    "ir_bounces",
+    "max_depth",
+    "ir_integrator",
+    "variant",
+    "ir_room_denoise",
+)
 
 
 def structure_key(scene: Scene, settings, lighting: FrameLighting) -> str:
@@ -591,13 +766,21 @@ def structure_key(scene: Scene, settings, lighting: FrameLighting) -> str:
     import json
 
     h = hashlib.sha256(scene.model_dump_json(exclude={"views", "view_distribution"}).encode())
-    h.update(json.dumps({f: getattr(settings, f) for f in STRUCTURE_FIELDS}, sort_keys=True).encode())
+    h.update(
+        json.dumps({f: getattr(settings, f) for f in STRUCTURE_FIELDS}, sort_keys=True).encode()
+    )
     h.update(json.dumps([len(lighting.lights), lighting.sky_radiance > 0]).encode())
     return h.hexdigest()
 
 
-def view_params(scene: Scene, view: View, pass_name: str, settings, lighting: FrameLighting,
-                ir_integrator: str = "hiss_ir") -> dict[str, tuple[str, np.ndarray | float]]:
+def view_params(
+    scene: Scene,
+    view: View,
+    pass_name: str,
+    settings,
+    lighting: FrameLighting,
+    ir_integrator: str = "hiss_ir",
+) -> dict[str, tuple[str, np.ndarray | float]]:
     """The parameters of a loaded ``pass_name`` tree that depend on the view and this frame's
     lighting, as ``mi.traverse`` key -> (kind, value): kind "transform" (4, 4) camera->world in
     Mitsuba's convention, "buffer" (N*3,) float32 vertex data, "spectrum" (3,) linear RGB (or a
@@ -612,7 +795,9 @@ def view_params(scene: Scene, view: View, pass_name: str, settings, lighting: Fr
     poses = rig_poses(scene.rig, view.cam_to_world)
     ir = pass_name == "ir"
     out: dict[str, tuple[str, np.ndarray | float]] = {}
-    sensors = {"color": ("color",), "ir": ("ir_pair.ir_left", "ir_pair.ir_right")}.get(pass_name, ("ir_left",))
+    sensors = {"color": ("color",), "ir": ("ir_pair.ir_left", "ir_pair.ir_right")}.get(
+        pass_name, ("ir_left",)
+    )
     for name in sensors:
         out[f"{name}.to_world"] = ("transform", cv_to_mitsuba(poses[name.rpartition(".")[2]]))
     if ir:
@@ -621,7 +806,10 @@ def view_params(scene: Scene, view: View, pass_name: str, settings, lighting: Fr
         out["projector.to_world"] = ("transform", cv_to_mitsuba(poses["projector"]))
         out["projector.scale"] = ("float", float(lighting.projector_power))
         if ir_integrator != "hiss_ir":
-            out["projector.sampling_weight"] = ("float", float(sum(s.light.power for s in lighting.lights)))
+            out["projector.sampling_weight"] = (
+                "float",
+                float(sum(s.light.power for s in lighting.lights)),
+            )
     ir_scale = (lighting.ir_light_scale or 0.0) if ir else 1.0
 
     def spectrum(values):

@@ -94,18 +94,22 @@ def _make_class():
             self.projector_bounces = int(props.get("projector_bounces", 1))
             self.guides = bool(props.get("guides", False))
             if self.max_depth < 1 or self.max_diffuse < 1:
-                raise ValueError(f"hiss_ir: max_depth and max_diffuse must be >= 1, got "
-                                 f"{self.max_depth}, {self.max_diffuse}")
+                raise ValueError(
+                    f"hiss_ir: max_depth and max_diffuse must be >= 1, got "
+                    f"{self.max_depth}, {self.max_diffuse}"
+                )
 
         def aov_names(self):
             return ["a.R", "a.G", "a.B", "n.X", "n.Y", "n.Z"] if self.guides else []
 
         def to_string(self):
-            return (f"HissIRIntegrator[max_depth={self.max_depth}, max_diffuse={self.max_diffuse}, "
-                    f"guides={self.guides}, "
-                    f"projector_bounces={self.projector_bounces}, "
-                    f"rr_depth={self.rr_depth}, max_crossings={self.max_crossings}, "
-                    f"glass_shadows={self.glass_shadows}]")
+            return (
+                f"HissIRIntegrator[max_depth={self.max_depth}, max_diffuse={self.max_diffuse}, "
+                f"guides={self.guides}, "
+                f"projector_bounces={self.projector_bounces}, "
+                f"rr_depth={self.rr_depth}, max_crossings={self.max_crossings}, "
+                f"glass_shadows={self.glass_shadows}]"
+            )
 
         @dr.syntax
         def transmittance(self, scene, sampler, si, target, active):
@@ -120,15 +124,20 @@ def _make_class():
                 pi = scene.ray_intersect_preliminary(ray, False, active)
                 hit = active & pi.is_valid()
                 bsdf = pi.shape.bsdf()
-                passes = hit & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Transmission) & (
-                    crossings < self.max_crossings)
+                passes = (
+                    hit
+                    & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Transmission)
+                    & (crossings < self.max_crossings)
+                )
                 hit_si = pi.compute_surface_interaction(ray, mi.RayFlags.All, passes)
                 # Straight-through: the real ray would have refracted on entry, so its exit angle
                 # is the refracted one and it never totally reflects in a thin wall. By
                 # reciprocity the exit transmittance equals the entry one at the outside angle,
                 # so every crossing is evaluated from the outside (wi mirrored to the front).
                 hit_si.wi = mi.Vector3f(hit_si.wi.x, hit_si.wi.y, dr.abs(hit_si.wi.z))
-                bs, weight = bsdf.sample(ctx, hit_si, sampler.next_1d(passes), sampler.next_2d(passes), passes)
+                bs, weight = bsdf.sample(
+                    ctx, hit_si, sampler.next_1d(passes), sampler.next_2d(passes), passes
+                )
                 through = passes & (bs.pdf > 0)
                 tr[hit] = dr.select(through, tr * weight, 0.0)
                 crossings += 1
@@ -166,7 +175,9 @@ def _make_class():
                 if dr.hint(has_lights, mode="scalar"):
                     ds = mi.DirectionSample3f(scene, si=si, ref=prev_si)
                     em_pdf = scene.pdf_emitter_direction(prev_si, ds, active & ~prev_delta)
-                    w_hit = dr.select(prev_delta, 1.0, dr.select(prev_full, 0.0, mis_weight(prev_pdf, em_pdf)))
+                    w_hit = dr.select(
+                        prev_delta, 1.0, dr.select(prev_full, 0.0, mis_weight(prev_pdf, em_pdf))
+                    )
                     L += dr.select(active, beta * w_hit * ds.emitter.eval(si, active), 0.0)
 
                 active_next = active & si.is_valid() & (depth + 1 < self.max_depth)
@@ -180,13 +191,18 @@ def _make_class():
                 # light samples take the full weight (no MIS; BSDF-sampled emission after a
                 # non-delta event from there is not counted), which saves the extra ray that
                 # MIS would need.
-                smooth = active_next & (n_diffuse < self.max_diffuse) & mi.has_flag(
-                    bsdf.flags(), mi.BSDFFlags.Smooth)
+                smooth = (
+                    active_next
+                    & (n_diffuse < self.max_diffuse)
+                    & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Smooth)
+                )
                 last = n_diffuse + 1 >= self.max_diffuse
 
                 # -- room lights: next-event estimation, opaque shadow rays -------------------
                 if dr.hint(has_lights, mode="scalar"):
-                    ds_em, w_em = scene.sample_emitter_direction(si, sampler.next_2d(smooth), True, smooth)
+                    ds_em, w_em = scene.sample_emitter_direction(
+                        si, sampler.next_2d(smooth), True, smooth
+                    )
                     use_em = smooth & (ds_em.pdf != 0)
                     f_em, pdf_em = bsdf.eval_pdf(ctx, si, si.to_local(ds_em.d), use_em)
                     mis_em = dr.select(ds_em.delta | last, 1.0, mis_weight(ds_em.pdf, pdf_em))
@@ -200,13 +216,16 @@ def _make_class():
                     if dr.hint(self.glass_shadows, mode="scalar"):
                         tr = self.transmittance(scene, sampler, si, ds_p.p, use_p)
                     else:
-                        tr = dr.select(scene.ray_test(si.spawn_ray_to(ds_p.p), use_p), 0.0, mi.Spectrum(1.0))
+                        tr = dr.select(
+                            scene.ray_test(si.spawn_ray_to(ds_p.p), use_p), 0.0, mi.Spectrum(1.0)
+                        )
                     f_p = bsdf.eval(ctx, si, si.to_local(ds_p.d), use_p)
                     L += dr.select(use_p, beta * f_p * w_p * tr, 0.0)
 
                 # -- continue the path by BSDF sampling ---------------------------------------
-                bs, w = bsdf.sample(ctx, si, sampler.next_1d(active_next), sampler.next_2d(active_next),
-                                    active_next)
+                bs, w = bsdf.sample(
+                    ctx, si, sampler.next_1d(active_next), sampler.next_2d(active_next), active_next
+                )
                 beta *= w
                 eta *= bs.eta
                 prev_si = dr.detach(si, True)
@@ -289,7 +308,9 @@ def _make_gt_class():
             valid = mi.Bool(active) & si.is_valid()
             bsdf = si.bsdf(ray)
             L = dr.select(valid, si.emitter(scene).eval(si, valid), 0.0)
-            lights = [e for e in scene.emitters() if not mi.has_flag(e.flags(), mi.EmitterFlags.Infinite)]
+            lights = [
+                e for e in scene.emitters() if not mi.has_flag(e.flags(), mi.EmitterFlags.Infinite)
+            ]
             n = self.light_samples
             rows, cols = self.grid_rows, n // self.grid_rows
             lane = dr.arange(mi.UInt32, dr.width(valid)) if n > 1 else None  # the jitter's hash key
@@ -301,8 +322,13 @@ def _make_gt_class():
                     i = mi.UInt32(0)
                     while dr.hint(i < n, label="hiss_gt_rgb"):
                         key = (k * n + i) * 2
-                        jitter = mi.Point2f(mi.sample_tea_float32(lane, key), mi.sample_tea_float32(lane, key + 1))
-                        u = mi.Point2f((mi.Float(i % cols) + jitter.x) / cols, (mi.Float(i // cols) + jitter.y) / rows)
+                        jitter = mi.Point2f(
+                            mi.sample_tea_float32(lane, key), mi.sample_tea_float32(lane, key + 1)
+                        )
+                        u = mi.Point2f(
+                            (mi.Float(i % cols) + jitter.x) / cols,
+                            (mi.Float(i // cols) + jitter.y) / rows,
+                        )
                         acc += self._light(scene, ctx, si, bsdf, emitter, u, valid)
                         i += 1
                     L += acc / n
@@ -310,7 +336,22 @@ def _make_gt_class():
             p = dr.select(valid, si.p, 0.0)
             nrm = dr.select(valid, si.sh_frame.n, 0.0)
             shape_id = dr.select(valid, mi.Float(dr.reinterpret_array(mi.UInt32, si.shape)), 0.0)
-            return L, valid, [albedo.x, albedo.y, albedo.z, dr.select(valid, 1.0, 0.0),
-                              p.x, p.y, p.z, nrm.x, nrm.y, nrm.z, shape_id]
+            return (
+                L,
+                valid,
+                [
+                    albedo.x,
+                    albedo.y,
+                    albedo.z,
+                    dr.select(valid, 1.0, 0.0),
+                    p.x,
+                    p.y,
+                    p.z,
+                    nrm.x,
+                    nrm.y,
+                    nrm.z,
+                    shape_id,
+                ],
+            )
 
     return HissGTRGBIntegrator

@@ -4,11 +4,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from hiss_gen.render.meshes import MeshArrays, MeshCache, place, planar_uv, prepare_mesh  # noqa: F401
 
-
-def build_mi_mesh(mi, name: str, vertices: np.ndarray, normals: np.ndarray, faces: np.ndarray,
-                  bsdf, uv: np.ndarray | None = None, emitter=None):
+def build_mi_mesh(
+    mi,
+    name: str,
+    vertices: np.ndarray,
+    normals: np.ndarray,
+    faces: np.ndarray,
+    bsdf,
+    uv: np.ndarray | None = None,
+    emitter=None,
+):
     """An in-memory ``mi.Mesh`` with ``bsdf`` (an instantiated BSDF object) and optionally an
     area ``emitter`` (instantiated) attached.
 
@@ -17,8 +23,14 @@ def build_mi_mesh(mi, name: str, vertices: np.ndarray, normals: np.ndarray, face
     props["bsdf"] = bsdf
     if emitter is not None:
         props["emitter"] = emitter
-    mesh = mi.Mesh(name, len(vertices), len(faces), props=props, has_vertex_normals=True,
-                   has_vertex_texcoords=uv is not None)
+    mesh = mi.Mesh(
+        name,
+        len(vertices),
+        len(faces),
+        props=props,
+        has_vertex_normals=True,
+        has_vertex_texcoords=uv is not None,
+    )
     params = mi.traverse(mesh)
 
     def put(key, arr, dtype):

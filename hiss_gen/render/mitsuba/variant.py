@@ -29,8 +29,12 @@ FAST_VARIANT = "llvm_ad_rgb"
 FALLBACK_VARIANT = "scalar_rgb"
 CUDA_VARIANT = "cuda_ad_rgb"
 #: ``hiss-gen render --variant`` choices -> Mitsuba variant (``auto``: :func:`variant_for`)
-VARIANT_CHOICES: dict[str, str | None] = {"auto": None, "cuda": CUDA_VARIANT, "llvm": FAST_VARIANT,
-                                          "scalar": FALLBACK_VARIANT}
+VARIANT_CHOICES: dict[str, str | None] = {
+    "auto": None,
+    "cuda": CUDA_VARIANT,
+    "llvm": FAST_VARIANT,
+    "scalar": FALLBACK_VARIANT,
+}
 
 #: Where libLLVM usually lives. ``{conda}`` is replaced by ``$CONDA_PREFIX`` when set.
 SEARCH_GLOBS: tuple[str, ...] = (
@@ -52,7 +56,9 @@ _NAME_PATTERNS = (
     re.compile(r"^libLLVM\.so\.(\d+)"),  # libLLVM.so.19.1
     re.compile(r"^libLLVM\.(\d+)\.dylib"),  # libLLVM.18.dylib
 )
-_DIR_PATTERN = re.compile(r"llvm[-@]?(\d+)(?:[./]|$)", re.IGNORECASE)  # /usr/lib/llvm-18/lib, llvm@17
+_DIR_PATTERN = re.compile(
+    r"llvm[-@]?(\d+)(?:[./]|$)", re.IGNORECASE
+)  # /usr/lib/llvm-18/lib, llvm@17
 
 _warned: set[str] = set()
 
@@ -82,7 +88,9 @@ def llvm_version(path: str) -> int | None:
     return None
 
 
-def candidate_paths(globs: Iterable[str] = SEARCH_GLOBS, env: Mapping[str, str] | None = None) -> list[str]:
+def candidate_paths(
+    globs: Iterable[str] = SEARCH_GLOBS, env: Mapping[str, str] | None = None
+) -> list[str]:
     """Existing files matching ``globs`` (sorted, de-duplicated)."""
     env = os.environ if env is None else env
     conda = env.get("CONDA_PREFIX", "")
@@ -164,8 +172,10 @@ def variant_for(choice: str, cuda: bool | None = None) -> str | None:
         if has:
             return CUDA_VARIANT
         if choice == "cuda":
-            raise ConfigError("--variant cuda: Dr.Jit finds no CUDA device here (no NVIDIA GPU or driver); "
-                              "use --variant auto (llvm on this machine) or llvm")
+            raise ConfigError(
+                "--variant cuda: Dr.Jit finds no CUDA device here (no NVIDIA GPU or driver); "
+                "use --variant auto (llvm on this machine) or llvm"
+            )
         return None
     if choice == "llvm":
         try:
@@ -175,8 +185,11 @@ def variant_for(choice: str, cuda: bool | None = None) -> str | None:
     return VARIANT_CHOICES[choice]
 
 
-def select_variant(requested: str | None = None, env: Mapping[str, str] | None = None,
-                   candidates: Iterable[str] | None = None) -> tuple[str, str | None, str | None]:
+def select_variant(
+    requested: str | None = None,
+    env: Mapping[str, str] | None = None,
+    candidates: Iterable[str] | None = None,
+) -> tuple[str, str | None, str | None]:
     """Decide the variant without importing Mitsuba.
 
     Returns ``(variant, libllvm_path or None, warning text or None)``. ``requested`` names a
@@ -211,7 +224,6 @@ def ensure_variant(requested: str | None = None):
     Sets ``DRJIT_LIBLLVM_PATH`` before the LLVM backend starts; warns once per process (category
     :class:`RenderWarning`) on the scalar fallback. Cheap when the variant is already set."""
     import mitsuba as mi
-
 
     if requested not in _choices:
         _choices[requested] = select_variant(requested)

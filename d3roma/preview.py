@@ -1,26 +1,17 @@
-"""RealSense captures for d3roma: the readers (intrinsics from JSON / YAML / ``rs-enumerate-devices
--c`` text, IR and depth PNGs) are hiss_gen's (:mod:`hiss_gen.format.realsense`), shared with
-``hiss-gen calibrate``; this module adds previews and point clouds."""
+"""Previews and point clouds of d3roma's outputs: colour-mapped depth / uncertainty PNGs and PLY
+point clouds. The RealSense capture readers are :mod:`hiss_gen.format.realsense`."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from hiss_gen.format.realsense import (  # noqa: F401
-    DEFAULT_DEPTH_SCALE,
-    StereoIntrinsics,
-    intrinsics_from_dict,
-    load_intrinsics,
-    parse_rs_enumerate,
-    read_depth,
-    read_disparity,
-    read_ir,
-    write_depth_png,
-)
+from hiss_gen.format.realsense import StereoIntrinsics
 from hiss_gen.io import atomic_write_bytes
 
 
-def colorize(values: np.ndarray, valid: np.ndarray | None = None, *, invert: bool = False) -> np.ndarray:
+def colorize(
+    values: np.ndarray, valid: np.ndarray | None = None, *, invert: bool = False
+) -> np.ndarray:
     """(H, W) float -> (H, W, 3) uint8 RGB preview (OpenCV TURBO map, 2-98 % range of valid
     pixels; ``invert`` maps small values to warm colours, e.g. near depth). Invalid = black."""
     import cv2
@@ -54,7 +45,6 @@ def write_ply(path, points: np.ndarray, colors: np.ndarray | None = None) -> Non
     """Binary little-endian PLY of (N, 3) float32 points (+ optional (N, 3) uint8 colours), via
     trimesh, written atomically."""
     import trimesh
-
 
     pc = trimesh.PointCloud(np.asarray(points, np.float32), colors=colors)
     atomic_write_bytes(path, pc.export(file_type="ply", encoding="binary"))
