@@ -19,7 +19,9 @@ never renderer state:
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -55,6 +57,24 @@ class Renderer(Protocol):
 
     def ir_integrator(self, settings: RenderSettings) -> str:
         """The IR glass model the IR pass runs with ``settings`` (recorded in the frame's meta)."""
+        ...
+
+    def save_blend(
+        self,
+        scene: Scene,
+        view: View,
+        settings: RenderSettings,
+        lighting: FrameLighting,
+        path: str | os.PathLike,
+    ) -> Path:
+        """Save the frame as a .blend a person can open (``--blend-out``); a backend that cannot
+        raises :class:`~hiss_gen.errors.HissError` (the render config refuses ``blend_out``
+        for it before any work)."""
+        ...
+
+    def release(self) -> None:
+        """Free the current scene's renderer state; a worker calls it after each scene (the
+        next render loads what it needs again)."""
         ...
 
 

@@ -140,9 +140,7 @@ def render_scene_job(job: dict) -> dict:
             renderer.save_blend(scene, view, settings, lighting, blend)
     # the scene JSON re-renders every frame; written after them, atomically
     scene.save(out / sj.split / scene.scene_id / "scene.json")
-    release = getattr(renderer, "release", None)
-    if release is not None:  # the next job is another scene: free this one's renderer state
-        release()
+    renderer.release()  # the next job is another scene: free this one's renderer state
     objs = {str(o.id): {"cls": o.material.cls} for o in scene.objects}
     objs.update({str(p.id): {"cls": p.material.cls} for o in scene.objects for p in o.parts})
     return {

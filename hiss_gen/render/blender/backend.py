@@ -352,6 +352,10 @@ class BlenderRenderer:
             nominal_exposure(lighting.ir_exposure, scene.rig.projector.power),
         )
 
+    def release(self) -> None:
+        """Nothing to free between scenes: every frame builds into a factory-empty Blender
+        scene, and the mesh cache is what later scenes reuse."""
+
     # -- inspection ------------------------------------------------------------------------------
     def save_blend(
         self,

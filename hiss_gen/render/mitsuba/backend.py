@@ -14,6 +14,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from hiss_gen.errors import HissError
 from hiss_gen.render.lighting import FrameLighting, frame_lighting
 from hiss_gen.render.post import (
     auto_exposure,
@@ -185,6 +186,11 @@ class MitsubaRenderer:
             None  # wall seconds of the last IR room-light denoise
         )
         self.last_variant: str | None = None
+
+    def save_blend(self, scene, view, settings, lighting, path):
+        """Not a Mitsuba feature: ``--blend-out`` needs ``--renderer blender`` (the render config
+        refuses it up front; this is for API callers)."""
+        raise HissError("save_blend (--blend-out) needs the blender renderer (--renderer blender)")
 
     def release(self) -> None:
         """Free the current scene: its loaded passes, Dr.Jit's cached allocations and in-memory
