@@ -63,6 +63,7 @@ from d3roma.diffusion import (
     training_target,
 )
 from d3roma.model import LatentCodec, build_unet, count_parameters, load_unet_dir, unet_forward
+from d3roma.metrics import align_scale_shift
 from d3roma.pipeline import D3RoMaPipeline
 from hiss_gen.io import atomic_write_text, check_out_file, check_outputs_apart, quiet_closed_pipes
 
@@ -360,18 +361,19 @@ def validate_epe(
 
 
 def _align_scale_shift(x, gt, valid):
-    """Least-squares ``s * x + t`` matching ``gt`` on ``valid`` pixels, per image."""
+    """``d3roma.metrics.align_scale_shift`` (least-squares ``s * x + t`` matching ``gt`` on
+    ``valid`` pixels, as ``d3roma-eval`` aligns) per image of a (B, 1, H, W) batch; an image
+    with fewer than 2 valid pixels is returned as it is."""
     torch = _torch()
     out = torch.empty_like(x)
     for i in range(x.shape[0]):
-        v = valid[i].bool()
-        a, y = x[i][v], gt[i][v]
-        if a.numel() < 2:
+        xi, gi, vi = (t[i, 0].detach().cpu().numpy() for t in (x, gt, valid.bool()))
+        try:
+            aligned, _, _ = align_scale_shift(xi, gi, vi)
+        except ValueError:  # fewer than 2 valid pixels
             out[i] = x[i]
             continue
-        A = torch.stack([a, torch.ones_like(a)], 1)
-        sol = torch.linalg.lstsq(A, y[:, None]).solution
-        out[i] = x[i] * sol[0, 0] + sol[1, 0]
+        out[i, 0] = torch.from_numpy(aligned).to(out.dtype)
     return out
 
 
