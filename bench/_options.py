@@ -5,7 +5,6 @@ run for minutes, so a bad ``--json`` must not surface at the end)."""
 from __future__ import annotations
 
 import argparse
-import os
 from pathlib import Path
 
 
@@ -54,11 +53,13 @@ def json_target(ap: argparse.ArgumentParser, path: str, opt: str = "--json") -> 
     p = Path(path)
     if p.is_dir():
         ap.error(f"{opt} {path}: is a folder; give a file name, e.g. {p / 'results.json'}")
-    probe = p.parent
-    while not probe.exists() and probe != probe.parent:
-        probe = probe.parent
-    if not probe.is_dir() or not os.access(probe, os.W_OK):
-        ap.error(f"{opt} {path}: cannot write there ({probe} is not a writable folder)")
+    from hiss_gen.errors import HissError
+    from hiss_gen.io import writable_folder
+
+    try:
+        writable_folder(p.parent, opt, target=path)
+    except HissError as e:
+        ap.error(str(e))
     return p
 
 

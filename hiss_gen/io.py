@@ -105,6 +105,22 @@ def output_folder(out, option: str = "--out"):
         raise
 
 
+def writable_folder(folder, option: str, target=None) -> Path:
+    """The nearest existing folder at or above ``folder``, checked writable: a folder, writable
+    by this user and on a writable mount (a file is created and removed to know). The one
+    writability check of every output (files and folders, the benches' results included).
+    Creates nothing. HissError naming ``option`` and ``target`` (default: ``folder``)."""
+    probe = Path(folder)
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK) or _read_only_fs(probe):
+        raise HissError(
+            f"{option} {target if target is not None else folder}: cannot write there "
+            f"({probe} is not a writable folder)"
+        )
+    return probe
+
+
 def check_out_file(path, option: str) -> Path:
     """Check, before any work, that file ``path`` can be written: not a folder, its folder exists
     or can be created and is writable. Creates nothing. Raises a HissError naming ``option``."""
@@ -113,15 +129,7 @@ def check_out_file(path, option: str) -> Path:
         raise HissError(
             f"{option} {path}: is a folder; give a file name (e.g. {path / 'out'}{path.suffix})"
         )
-    p = path.parent
-    while not p.exists() and p != p.parent:
-        p = p.parent
-    if not p.is_dir():
-        raise HissError(f"{option} {path}: {p} is not a folder")
-    if not os.access(p, os.W_OK | os.X_OK) or _read_only_fs(p):
-        raise HissError(
-            f"{option} {path}: {p} is not writable; choose another path or fix its permissions"
-        )
+    writable_folder(path.parent, option, target=path)
     return path
 
 

@@ -11,7 +11,6 @@ the renderer starts once per worker, not once per scene.
 from __future__ import annotations
 
 import importlib.util
-import os
 import time
 from pathlib import Path
 
@@ -20,7 +19,7 @@ from hiss_gen.compose import list_recipes, load_recipe
 from hiss_gen.dataset.folder import frame_prefix, is_complete, write_frame
 from hiss_gen.dataset.manifest import frame_record, objects_per_class
 from hiss_gen.errors import ConfigError
-from hiss_gen.io import check_outputs_apart
+from hiss_gen.io import check_outputs_apart, writable_folder
 from hiss_gen.render import RenderSettings, get_renderer
 from hiss_gen.render.blender.backend import probe_variant
 from hiss_gen.render.mitsuba.variant import variant_for
@@ -182,17 +181,6 @@ def render_run(cfg, opts, progress: bool = True):
     )
 
 
-def _check_writable(folder: Path, option: str) -> None:
-    """Fail (ConfigError) unless ``folder`` exists and is writable, or can be created."""
-    probe = folder
-    while not probe.exists() and probe != probe.parent:
-        probe = probe.parent
-    if not probe.is_dir() or not os.access(probe, os.W_OK):
-        raise ConfigError(
-            f"{option}: cannot write into {folder} ({probe} is not a writable folder)"
-        )
-
-
 def render_dataset(cfg: RenderJobConfig, progress: bool = True, opts=None):
     """Render (or resume) the run described by ``cfg`` with run options ``opts``
     (:class:`hiss_gen.run.dataset_run.RunOptions`: layout, workers, executor, retries).
@@ -243,7 +231,7 @@ def render_dataset(cfg: RenderJobConfig, progress: bool = True, opts=None):
             update={"blender_device": "gpu" if variant.startswith("cycles-gpu") else "cpu"}
         )
         if cfg.blend_out is not None:
-            _check_writable(cfg.blend_out.parent, "--blend-out")
+            writable_folder(cfg.blend_out.parent, "--blend-out", target=cfg.blend_out)
     else:
         get_renderer(cfg.renderer, **cfg.renderer_options())
     return render_run(cfg, opts or RunOptions(), progress)
