@@ -150,7 +150,7 @@ def test_blend_out_is_a_loadable_scene(runs):
             ),
         ),
         (["--ir-integrator", "mnee"], "needs --renderer blender"),
-        (["--renderer", "blender", "--blend-out", "{tmp}/a_file/x.blend"], "cannot write into"),
+        (["--renderer", "blender", "--blend-out", "{tmp}/a_file/x.blend"], "cannot write there"),
         (["--renderer", "blender", "--ir-integrator", "mne"], "allowed: hiss_ir, path, mnee"),
     ],
 )
