@@ -281,9 +281,9 @@ class RenderSettings(BaseModel):
     )
     denoise_quality: str = Field(
         "fast",
-        description="OIDN quality of the colour denoiser: 'fast' (default: MSE against a "
-        "128-spp reference within 0.5 % of 'high', 0.1-0.2 s less per 640x360 frame; "
-        "bench/throughput_bench.py), 'balanced' or 'high'",
+        description="OIDN quality of the colour denoiser: 'fast' (default: about as close to "
+        "a high-spp reference as 'high', and faster; bench/throughput_bench.py, figures in "
+        "bench/RESULTS.md), 'balanced' or 'high'",
     )
     gt_ambient: float = Field(
         0.15,

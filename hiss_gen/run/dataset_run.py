@@ -83,8 +83,7 @@ def auto_workers() -> int:
     """``--workers auto``: one render process per usable core, fewer when the available memory
     holds fewer workers of ``WORKER_MEMORY_MB``. Why processes, not threads: tracing the
     integrator, post-processing, SGBM, writing and compose/physics are single-threaded, so one
-    process leaves cores idle. On the 2-core machine 2 processes x 1 thread rendered 18.7
-    frames/min against 15.5 for one process with both threads (bench/RESULTS.md, issue 12)."""
+    process leaves cores idle (processes against threads, measured: bench/RESULTS.md, issue 12)."""
     n = usable_cores()
     avail_mb = available_memory_mb()
     if avail_mb is not None:

@@ -92,17 +92,15 @@ class RenderJobConfig(BaseModel):
         2,
         ge=1,
         le=MAX_SPP,
-        description="samples per pixel of the colour pass (denoised: 2 spp + OIDN "
-        "is 3-5x closer to a high-spp reference than 8 noisy spp and as close as 4 spp + "
-        "OIDN on five recipes, bench/RESULTS.md)",
+        description="samples per pixel of the colour pass, denoised with OIDN (the default's "
+        "quality against more samples: bench/RESULTS.md)",
     )
     spp_ir: int = Field(
         4,
         ge=1,
         le=MAX_SPP,
-        description="samples per pixel of each IR image (4 multi-jittered samples: "
-        "SGBM's error on 30 views 0.025 px lower than with 8 independent ones, in half the "
-        "time; bench/RESULTS.md)",
+        description="samples per pixel of each IR image (multi-jittered; the default's SGBM "
+        "error and time against other counts: bench/RESULTS.md)",
     )
     ir_sampler: Literal[IR_SAMPLERS] = Field(
         "multijitter",
@@ -134,16 +132,16 @@ class RenderJobConfig(BaseModel):
     )
     denoise_quality: Literal[DENOISE_QUALITIES] = Field(
         "fast",
-        description="OIDN quality: fast | balanced | high (fast: MSE within "
-        "0.5 % of high, 0.1-0.2 s less per 640x360 frame)",
+        description="OIDN quality: fast | balanced | high (fast: about as close to a "
+        "reference as high, and faster; figures: bench/RESULTS.md)",
         json_schema_extra={"cli": {"metavar": "{fast,balanced,high}"}},
     )
     ir_room_denoise: Literal["auto", "smooth", "oidn", "none"] = Field(
         "auto",
         description="IR pass: take the Monte Carlo noise out of the room light's component "
-        "alone, before the dots are added (it was most of the IR images' noise; the dots stay as "
-        "rendered): smooth (its irradiance smoothed over 3 px; cheap) | oidn (Open Image Denoise, about "
-        "20x the time; Mitsuba only) | none. auto: smooth",
+        "alone, before the dots are added (the dots stay as rendered): smooth (its irradiance "
+        "smoothed over 3 px; cheap) | oidn (Open Image Denoise, far slower; Mitsuba only) | "
+        "none. auto: smooth (figures: bench/RESULTS.md)",
     )
     variant: Literal["auto", "cuda", "llvm", "scalar"] = Field(
         "auto",

@@ -688,9 +688,8 @@ def ir_pair_dict(left: dict, right: dict) -> dict:
     """Both IR cameras as one Mitsuba ``batch`` sensor: its film is the two (H, W) images side by
     side, (H, 2W), left then right; each camera keeps its own film size for its intrinsics.
 
-    Why: each ``mi.render`` call re-traces the Python integrator (0.2 to 0.6 s single-threaded at
-    640x360, more with the other passes' scenes loaded); one launch for the pair saved 0.3 to 0.9 s
-    wall per frame on the 2-core machine (bench/RESULTS.md, issue 12)."""
+    Why: each ``mi.render`` call re-traces the Python integrator, so one launch for the pair
+    traces it once per frame instead of twice (what that saved: bench/RESULTS.md, issue 12)."""
     film = dict(left["film"], width=2 * left["film"]["width"])
     return {
         "type": "batch",
