@@ -41,7 +41,7 @@ def main(argv=None) -> int:
     from hiss_gen.dataset.reader import iter_frames
     from hiss_gen.run.render import RenderJobConfig
     from hiss_gen.run.render_job import render_dataset
-    from hiss_gen.sensor_stats import accumulate, raw_stats, summarise
+    from hiss_gen.dataset.validate.sensor_stats import accumulate, raw_stats, summarise
 
     out = Path(a.out)
     if out.exists() and not a.keep:

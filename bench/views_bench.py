@@ -5,7 +5,7 @@ and diffuse (D) object pixels on the default `hiss-gen render` job, per camera p
     .venv/bin/python bench/views_bench.py --data tabletop=data/views_demo --data room=data/views_demo_room
 
 A pixel fails when its raw depth is a hole or more than 2 % off the GT depth (the measure of
-`hiss-gen validate`'s [hole_rate] check, :func:`hiss_gen.sensor_stats.failure_counts`), over
+`hiss-gen validate`'s [hole_rate] check, :func:`hiss_gen.dataset.validate.sensor_stats.failure_counts`), over
 pixels with GT depth in the camera's range right of the matcher's left band. ``--render`` first
 runs ``hiss-gen render --scenes N --seed S --out ROOT/PROFILE --view-profile PROFILE`` for each
 profile whose folder has no manifest (``tabletop`` is the default, so its frames equal the plain
@@ -32,7 +32,7 @@ sys.path.insert(0, str(ROOT))
 
 from hiss_gen.dataset.reader import iter_frames  # noqa: E402
 from hiss_gen.format.schema import CLASS_CODES  # noqa: E402
-from hiss_gen.sensor_stats import FAIL_REL, failure_counts  # noqa: E402
+from hiss_gen.dataset.validate.sensor_stats import FAIL_REL, failure_counts  # noqa: E402
 from hiss_gen.spec import Scene  # noqa: E402
 
 CLASSES = {c: CLASS_CODES[c] for c in ("T", "S", "D", "background")}  # table order

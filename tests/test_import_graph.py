@@ -29,7 +29,6 @@ LAYERS = {
     "hiss_gen.render": 4,
     "hiss_gen.sensor": 4,
     "hiss_gen.dataset": 5,
-    "hiss_gen.sensor_stats": 5,
     "hiss_gen.export": 5,
     "hiss_gen.calib": 6,
     "hiss_gen.run": 7,

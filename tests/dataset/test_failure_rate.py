@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from hiss_gen.dataset.validate import ValidateOptions, check_frame, failure_rate_problems
-from hiss_gen.sensor_stats import failure_counts, failure_rates
+from hiss_gen.dataset.validate.sensor_stats import failure_counts, failure_rates
 
 H, W, BAND = 4, 10, 2
 FXB = 20.0

@@ -27,7 +27,7 @@ from hiss_gen.dataset.validate.sources import (
 from hiss_gen.errors import HissError
 from hiss_gen.format.schema import CLASS_CODES, OBJECT_CLASSES
 from hiss_gen.format.shards import list_shards
-from hiss_gen.sensor_stats import accumulate, failure_rates, summarise
+from hiss_gen.dataset.validate.sensor_stats import accumulate, failure_rates, summarise
 
 
 def _folder_task(root, items, opts):

@@ -13,7 +13,7 @@ from hiss_gen.dataset.validate.options import ValidateOptions
 from hiss_gen.dataset.validate.photometric import check_photometric
 from hiss_gen.dataset.validate.sensor import IR_KEYS, ir_figures, ir_verdict
 from hiss_gen.format.schema import CAMERA_KEYS, DTYPES, META_KEYS, OBJECT_CLASSES, class_map
-from hiss_gen.sensor_stats import failure_counts, raw_stats
+from hiss_gen.dataset.validate.sensor_stats import failure_counts, raw_stats
 
 DEPTH_BINS = np.linspace(0.0, 6.0, 61)  # 0.1 m bins; the last bin also takes everything beyond
 

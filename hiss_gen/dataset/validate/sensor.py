@@ -10,7 +10,7 @@ sensor (rig) problem, not a property of the scene or the view, and a dataset of 
 unusable however the views are placed.
 
 Per frame only two reductions per IR image (:func:`ir_figures`); the raw-depth figure is the
-diffuse (D) row of :func:`hiss_gen.sensor_stats.failure_counts` (GT depth in the camera's range,
+diffuse (D) row of :func:`hiss_gen.dataset.validate.sensor_stats.failure_counts` (GT depth in the camera's range,
 right of the matcher's blank left band ``meta["sgbm"]["band"]``, so the band alone never counts).
 :class:`SensorHealth` sums them over the frames, keeping only the few worst frames per kind, and
 turns them into one problem per kind naming those frames, the measured figure and the threshold.
