@@ -301,7 +301,6 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     check_fields(cfg)
     check_mode(cfg.cond)
     d, m, f = cfg.data, cfg.model, cfg.diffusion
-    flag = lambda cls, name: flag_for(cls, name)  # noqa: E731
     if f.target != "direct":
         if "raw" not in cond_keys(cfg.cond):
             raise ConfigError(
@@ -328,8 +327,8 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         )
     if f.val_inference_steps > f.num_train_timesteps:
         raise ConfigError(
-            f"{flag(DiffusionConfig, 'val_inference_steps')} {f.val_inference_steps} must be "
-            f"at most {flag(DiffusionConfig, 'num_train_timesteps')} {f.num_train_timesteps}"
+            f"{flag_for(DiffusionConfig, 'val_inference_steps')} {f.val_inference_steps} must be "
+            f"at most {flag_for(DiffusionConfig, 'num_train_timesteps')} {f.num_train_timesteps}"
         )
     if f.beta_schedule == "linear" and f.beta_start >= f.beta_end:
         raise ConfigError(
@@ -350,7 +349,7 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         )
     if m.latent and not m.pretrained_dir:
         raise ConfigError(
-            f"--latent needs {flag(ModelConfig, 'pretrained_dir')} DIR (a local folder with "
+            f"--latent needs {flag_for(ModelConfig, 'pretrained_dir')} DIR (a local folder with "
             "unet/ and vae/)"
         )
     return cfg
