@@ -39,7 +39,14 @@ def family_scene(family: str, rig, seed: int):
     """(scene, view, object) of one object of ``family`` standing (or lying) on a table."""
     from hiss_gen.assets import build_mesh, sample_material, sample_object_params
     from hiss_gen.compose.objects import number_parts, object_parts
-    from hiss_gen.render.testscenes import _scene, _view, ceiling_light, diffuse, look_at_cv, pose
+    from hiss_gen.render.testscenes import (
+        hand_scene,
+        camera_view,
+        ceiling_light,
+        diffuse,
+        look_at_cv,
+        pose,
+    )
     from hiss_gen.spec import Light, MeshRef, ObjectInstance, Pose, Shape, Texture
 
     rng = np.random.default_rng(seed)
@@ -91,8 +98,8 @@ def family_scene(family: str, rig, seed: int):
         temperature=5000.0,
         ir_fraction=0.2,
     )
-    scene = _scene(rig, shapes=[table, wall], objects=[obj], lights=[ceiling_light(2.6), fill])
-    return scene, _view(look_at_cv(eye, target), target), obj, mesh
+    scene = hand_scene(rig, shapes=[table, wall], objects=[obj], lights=[ceiling_light(2.6), fill])
+    return scene, camera_view(look_at_cv(eye, target), target), obj, mesh
 
 
 def render_sheet(tile=(192, 108), spp: int = 16, seed: int = 0):

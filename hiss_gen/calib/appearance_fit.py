@@ -42,7 +42,7 @@ import numpy as np
 from hiss_gen.assets.meshes import import_mesh_file
 from hiss_gen.render.post import ExposureState, ir_image, vignetting_map
 from hiss_gen.render.settings import RenderSettings
-from hiss_gen.render.testscenes import _scene, _view, ceiling_light, diffuse, look_at_cv
+from hiss_gen.render.testscenes import hand_scene, camera_view, ceiling_light, diffuse, look_at_cv
 from hiss_gen.sensor.ir_stats import (
     ALL_KEYS,
     RING_MIN_SHARPNESS,
@@ -162,7 +162,7 @@ def _relief_from_mesh(mesh, rig: StereoRig, cam: np.ndarray, z_med: float, ir_al
             )
         }
     )
-    scene = _scene(
+    scene = hand_scene(
         rig,
         shapes=[shape],
         lights=[light],
@@ -172,7 +172,7 @@ def _relief_from_mesh(mesh, rig: StereoRig, cam: np.ndarray, z_med: float, ir_al
             float(hi[2] + 2),
         ),
     )
-    return scene, _view(cam, target)
+    return scene, camera_view(cam, target)
 
 
 def _levelled_camera(p_cam: np.ndarray, table_z: float = 0.75) -> np.ndarray:

@@ -1,6 +1,10 @@
-"""Tiny hand-built scenes with known geometry, for renderer tests and benchmarks.
+"""Tiny hand-built scenes with known geometry: public API, used by ``hiss-gen calibrate``'s
+appearance fit (:mod:`hiss_gen.calib.appearance_fit` renders a capture's depth as a relief with
+them), the renderer tests and the benches.
 
-Each returns ``(scene, view)``. Geometry is in metres, world +z up; the camera looks along world
+:func:`hand_scene` and :func:`camera_view` build a Scene and a View from parts; the named scenes
+(:func:`plane_scene`, :func:`stereo_scene`, :func:`glass_on_table_scene`, ...) each return
+``(scene, view)``. Geometry is in metres, world +z up; the camera looks along world
 +y from the origin region, so the analytic depth of every surface is easy to compute. Materials
 are built directly (no presets), so these scenes do not depend on ``materials/*.yaml``.
 """
@@ -126,7 +130,11 @@ def ceiling_light(z: float = 2.5, power: float = 200.0) -> Light:
     )
 
 
-def _scene(rig: StereoRig, shapes=(), objects=(), lights=(), room_size=(6.0, 6.0, 3.0)) -> Scene:
+def hand_scene(
+    rig: StereoRig, shapes=(), objects=(), lights=(), room_size=(6.0, 6.0, 3.0)
+) -> Scene:
+    """A Scene of hand-placed parts: ``shapes`` (room shell meshes), ``objects`` and ``lights``
+    (default: one ceiling light) in a ``room_size`` (m) room, seen by ``rig``."""
     room = Room(size=room_size, shell=tuple(shapes))
     return Scene(
         scene_id="test",
@@ -139,7 +147,9 @@ def _scene(rig: StereoRig, shapes=(), objects=(), lights=(), room_size=(6.0, 6.0
     )
 
 
-def _view(cam_to_world: np.ndarray, target) -> View:
+def camera_view(cam_to_world: np.ndarray, target) -> View:
+    """View 0 with the (4, 4) camera-to-world pose ``cam_to_world`` (OpenCV axes) looking at
+    ``target`` (world, m)."""
     return View(
         index=0,
         cam_to_world=tuple(tuple(float(c) for c in row) for row in cam_to_world),
@@ -166,7 +176,12 @@ def plane_scene(
         material=material or diffuse(),
     )
     normal = r @ np.array([0.0, 0.0, 1.0])
-    return _scene(rig, shapes=[plane]), _view(look_at_cv(eye, target), target), target, normal
+    return (
+        hand_scene(rig, shapes=[plane]),
+        camera_view(look_at_cv(eye, target), target),
+        target,
+        normal,
+    )
 
 
 def sphere_scene(
@@ -186,7 +201,12 @@ def sphere_scene(
         material=diffuse(),
         support="none",
     )
-    return _scene(rig, objects=[obj]), _view(look_at_cv(eye, target), target), centre, radius
+    return (
+        hand_scene(rig, objects=[obj]),
+        camera_view(look_at_cv(eye, target), target),
+        centre,
+        radius,
+    )
 
 
 def stereo_scene(rig: StereoRig, distance: float = 1.2):
@@ -224,7 +244,9 @@ def stereo_scene(rig: StereoRig, distance: float = 1.2):
         material=diffuse((0.7, 0.3, 0.2)),
         support="none",
     )
-    return _scene(rig, shapes=[wall], objects=[box, ball]), _view(look_at_cv(eye, target), target)
+    return hand_scene(rig, shapes=[wall], objects=[box, ball]), camera_view(
+        look_at_cv(eye, target), target
+    )
 
 
 def glass_on_table_scene(
@@ -272,8 +294,8 @@ def glass_on_table_scene(
     ang = np.radians(35.0)
     eye = target + camera_distance * np.array([0.0, -np.cos(ang), np.sin(ang)])
     return (
-        _scene(rig, shapes=[table, wall], objects=[cup], lights=[ceiling_light(2.6)]),
-        _view(look_at_cv(eye, target), target),
+        hand_scene(rig, shapes=[table, wall], objects=[cup], lights=[ceiling_light(2.6)]),
+        camera_view(look_at_cv(eye, target), target),
     )
 
 

@@ -14,7 +14,7 @@ import pytest
 
 from hiss_gen.render import RenderSettings
 from hiss_gen.render.lighting import ir_calibration, sample_lighting
-from hiss_gen.render.testscenes import _scene, _view, look_at_cv, plane_scene, pose, rot_x
+from hiss_gen.render.testscenes import hand_scene, camera_view, look_at_cv, plane_scene, pose, rot_x
 from hiss_gen.spec import Light, Pose
 
 PASSES = ("gt", "gt_rgb", "color", "ir")
@@ -55,7 +55,7 @@ def _lights():
 
 def _room(rig, lights, windows=1):
     scene, view, _, _ = plane_scene(rig)
-    scene = _scene(rig, shapes=scene.room.shell, lights=lights)
+    scene = hand_scene(rig, shapes=scene.room.shell, lights=lights)
     return scene.model_copy(
         update={"room": scene.room.model_copy(update={"windows": windows})}
     ), view
@@ -173,7 +173,7 @@ def test_failing_bedroom_lights_render_across_views(rig64, renderer):
     views = []
     for i, eye in enumerate(eyes):
         target = np.array(view.target)
-        v = _view(look_at_cv(np.array(eye), target), target)
+        v = camera_view(look_at_cv(np.array(eye), target), target)
         views.append(v.model_copy(update={"index": i}))
     scene = scene.model_copy(update={"views": tuple(views)})
     ons = ([1, 0, 0], [1, 1, 1], [0, 1, 1])

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from hiss_gen.compose.objects import number_parts, object_parts
-from hiss_gen.render.testscenes import _scene, _view, diffuse, ideal_rig, look_at_cv, pose
+from hiss_gen.render.testscenes import hand_scene, camera_view, diffuse, ideal_rig, look_at_cv, pose
 from hiss_gen.spec import Material, MeshRef, ObjectInstance, Shape
 
 PET = Material(preset="clear_plastic", cls="T", bsdf="dielectric", ior=1.58)
@@ -46,7 +46,11 @@ def parts_scene(rig):
     objs = number_parts(objs)
     target = np.array([0.0, 0.0, 0.82])
     eye = target + np.array([0.0, -0.32, 0.3])
-    return _scene(rig, shapes=[table], objects=objs), _view(look_at_cv(eye, target), target), objs
+    return (
+        hand_scene(rig, shapes=[table], objects=objs),
+        camera_view(look_at_cv(eye, target), target),
+        objs,
+    )
 
 
 def _expected(objs):

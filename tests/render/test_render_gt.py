@@ -122,7 +122,7 @@ def test_gt_rgb_lit_by_every_light(renderer, settings, rig64):
     # two ceiling lights of unequal power: the gt direct light of both is the sum of each one's.
     # Light samples drawn from the pixel-centre camera sampler were all 0.5, so one light (the
     # one the power CDF puts at 0.5) lit the whole image, scaled by 1 / its probability
-    from hiss_gen.render.testscenes import _scene, ceiling_light, pose
+    from hiss_gen.render.testscenes import hand_scene, ceiling_light, pose
 
     scene, view, _, _ = plane_scene(rig64, distance=1.2, tilt=0.0)
     left = ceiling_light(power=100.0).model_copy(update={"pose": pose((-1.0, 0.4, 2.0))})
@@ -136,7 +136,7 @@ def test_gt_rgb_lit_by_every_light(renderer, settings, rig64):
         }
     )
     a, b, both = (
-        _gt_direct(renderer, _scene(rig64, shapes=scene.room.shell, lights=ls), view, fixed, 1)
+        _gt_direct(renderer, hand_scene(rig64, shapes=scene.room.shell, lights=ls), view, fixed, 1)
         for ls in ([left], [right], [left, right])
     )
     assert a.mean() > 0 and b.mean() > 0
