@@ -149,6 +149,20 @@ def pick(res: dict, tie: float) -> dict:
     return next(r for r in scored if r["score"] <= low * (1 + tie))
 
 
+def check_data(ap, data: str, split: str, data_opt: str, split_opt: str) -> None:
+    """Exit 2 (argparse's error, naming both options) unless every split of ``split``
+    (comma-separated, as ``d3roma-eval --split``) opens in ``data``: checked for the selection
+    and the report data before any sampling, so a bad ``--data`` does not fail after the
+    selection's minutes of work."""
+    from d3roma.data import open_source
+
+    for sp in dict.fromkeys(x.strip() for x in split.split(",") if x.strip()) or [split]:
+        try:
+            open_source(data, "auto", sp)
+        except HissError as e:
+            ap.error(f"{data_opt} {data} {split_opt} {sp}: {e}")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--ckpt", required=True, help="run or checkpoint folder")
@@ -191,6 +205,14 @@ def main(argv=None) -> int:
         ap.error(f"--tie must be in [0, 1), got {a.tie}")
     target = _options.json_target(ap, a.json)
     sel_data, sel_split = a.select_data or a.data, a.select_split or a.split
+    check_data(
+        ap,
+        sel_data,
+        sel_split,
+        "--select-data" if a.select_data else "--data",
+        "--select-split" if a.select_split else "--split",
+    )
+    check_data(ap, a.data, a.split, "--data", "--split")
     same = (sel_data, sel_split) == (a.data, a.split)
     kw = dict(steps=a.steps, seed=a.seed, device=a.device, max_frames=a.max_frames)
     try:

@@ -90,7 +90,7 @@ ROOT = Path(__file__).resolve().parents[1]
             ["--ckpt", "{tmp}/none", "--data", "{tmp}", "--seed", "-1"],
             "--seed must be >= 0",
         ),
-        ("fuse_bench.py", ["--ckpt", "{tmp}/none", "--data", "{tmp}"], "no d3roma checkpoint here"),
+        ("fuse_bench.py", ["--ckpt", "{tmp}/none", "--data", "{tmp}"], "--split test: --data: "),
         ("ir_noise_bench.py", ["--scenes", "100000"], "--scenes must be <= 64"),
         ("ir_noise_bench.py", ["--views", "0"], "--views must be >= 1"),
         ("ir_noise_bench.py", ["--sweep", "8:0.4"], "expected LO-HI:BLUR"),
@@ -172,6 +172,65 @@ def test_frames_to_captures_bad_input_exits_2_and_writes_nothing(tmp_path, argv,
         timeout=120,
     )
     assert r.returncode == 2 and needle in r.stderr, r.stderr
+    assert sorted(tmp_path.rglob("*")) == before
+
+
+@pytest.mark.parametrize(
+    "extra, needle",
+    [
+        (
+            ["--data", "{tmp}/nodir"],
+            "--data {tmp}/nodir --split test: --data: {tmp}/nodir does not exist",
+        ),
+        (
+            ["--data", "{tmp}/shards", "--split", "nosuch"],
+            "--split nosuch: {tmp}/shards: no shards for split 'nosuch'",
+        ),
+        (["--data", "{tmp}/shards", "--split", "train,nosuch"], "--split nosuch:"),
+        (
+            ["--data", "{tmp}/shards", "--select-data", "{tmp}/nodir"],
+            "--select-data {tmp}/nodir --split train",
+        ),
+        (
+            ["--data", "{tmp}/shards", "--select-split", "val"],
+            "--select-split val: {tmp}/shards: no shards for split 'val'",
+        ),
+        # the data are fine: the run goes on to the checkpoint, which is missing
+        (["--data", "{tmp}/shards", "--split", "train"], "no d3roma checkpoint here"),
+    ],
+)
+@pytest.mark.slow
+def test_fuse_bench_bad_data_or_split_exits_2_before_sampling(tmp_path, extra, needle):
+    """Both the selection's and the report's data are opened before any checkpoint is loaded
+    or any frame sampled: a bad one exits 2 naming its options, and nothing is written."""
+    import numpy as np
+
+    from d3roma.synthetic import make_frames, write_shards
+
+    write_shards(tmp_path / "shards", make_frames(np.random.default_rng(0), 2, 32, 24), "train")
+    extra = [e.replace("{tmp}", str(tmp_path)) for e in extra]
+    if "--split" not in extra:
+        extra += (
+            ["--split", "train"] if "--select-data" in extra or "--select-split" in extra else []
+        )
+    before = sorted(tmp_path.rglob("*"))
+    r = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "bench" / "fuse_bench.py"),
+            "--ckpt",
+            str(tmp_path / "none"),
+            *extra,
+            "--json",
+            str(tmp_path / "fuse.json"),
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 2 and needle.replace("{tmp}", str(tmp_path)) in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr
     assert sorted(tmp_path.rglob("*")) == before
 
 
