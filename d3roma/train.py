@@ -241,6 +241,12 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
             "--resume continues the saved run; these options differ from "
             f"{saved}: {', '.join(changed)} (start a new --out instead)"
         )
+    if (
+        getattr(args, "flip_prob", None) is not None and cfg.data.hflip == "off"
+    ):  # given for nothing
+        raise ConfigError(
+            f"--flip-prob {args.flip_prob:g}: flips are off; add --hflip auto, swap or plain"
+        )
     if not cfg.data.sources:
         raise ConfigError(
             "--data is required (a shard folder, folder layout, HISS or SceneFlow root)"

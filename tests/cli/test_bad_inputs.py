@@ -689,6 +689,10 @@ CASES = {
     ),
     # d3roma-train
     "train_out_read_only": (lambda e, t: _train(e, t, out=RO / "run"), ["--out"]),
+    "train_flip_prob_without_hflip": (
+        lambda e, t: _train(e, t, "--flip-prob", "0.3"),
+        ["--flip-prob 0.3", "--hflip auto, swap or plain"],
+    ),
     "train_out_is_file": (lambda e, t: _train(e, t, out=_a_file(t)), ["--out"]),
     "train_bad_shard_member": (lambda e, t: _train(e, t, data=_bad_member_shards(e, t)), ["disp"]),
     "train_lr_nan": (lambda e, t: _train(e, t, "--lr", "nan"), ["--lr"]),
